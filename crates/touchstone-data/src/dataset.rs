@@ -1,0 +1,328 @@
+//! The in-memory dataset every loader produces and every model consumes.
+
+use crate::error::{DataError, Result};
+use serde::{Deserialize, Serialize};
+use std::collections::BTreeMap;
+
+/// A `[time, channels]` signal, row-major (one row per time step).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Signal {
+    pub data: Vec<f32>,
+    pub channels: usize,
+}
+
+impl Signal {
+    pub fn new(data: Vec<f32>, channels: usize) -> Self {
+        debug_assert!(channels > 0 && data.len() % channels == 0);
+        Signal { data, channels }
+    }
+    pub fn len(&self) -> usize {
+        if self.channels == 0 { 0 } else { self.data.len() / self.channels }
+    }
+    pub fn is_empty(&self) -> bool {
+        self.data.is_empty()
+    }
+    pub fn row(&self, t: usize) -> &[f32] {
+        &self.data[t * self.channels..(t + 1) * self.channels]
+    }
+    pub fn at(&self, t: usize, c: usize) -> f32 {
+        self.data[t * self.channels + c]
+    }
+    /// Keeps only the given channels, in the given order.
+    pub fn select(&self, channels: &[usize]) -> Signal {
+        let mut data = Vec::with_capacity(self.len() * channels.len());
+        for t in 0..self.len() {
+            let row = self.row(t);
+            data.extend(channels.iter().map(|&c| row[c]));
+        }
+        Signal::new(data, channels.len())
+    }
+    /// Rows `start..end` as a new signal.
+    pub fn slice(&self, start: usize, end: usize) -> Signal {
+        Signal::new(self.data[start * self.channels..end * self.channels].to_vec(), self.channels)
+    }
+}
+
+/// What a sample is labelled with.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Target {
+    /// Index into [`Dataset::class_names`].
+    Class(usize),
+    /// A set of indices into [`Dataset::class_names`].
+    MultiLabel(Vec<usize>),
+    /// A real value (regression), e.g. stiffness in N/m.
+    Real(f32),
+}
+
+impl Target {
+    pub fn class(&self) -> Option<usize> {
+        match self {
+            Target::Class(c) => Some(*c),
+            _ => None,
+        }
+    }
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum TaskKind {
+    Classification,
+    MultiLabel,
+    Regression,
+}
+
+/// Which side of a dataset's own published split a sample belongs to.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Partition {
+    Train,
+    Test,
+}
+
+#[derive(Debug, Clone, PartialEq)]
+pub struct Sample {
+    pub signal: Signal,
+    pub target: Target,
+    /// Run, trial, partition or object: samples sharing a group never straddle a split.
+    pub group: Option<String>,
+    /// The dataset's own train/test split, when it has one.
+    pub partition: Option<Partition>,
+}
+
+/// A named group of channels (e.g. `force` = Fx,Fy,Fz).
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+pub struct Modality {
+    pub name: String,
+    pub channels: Vec<usize>,
+}
+
+#[derive(Debug, Clone)]
+pub struct Dataset {
+    pub name: String,
+    pub samples: Vec<Sample>,
+    pub channel_names: Vec<String>,
+    pub modalities: Vec<Modality>,
+    pub class_names: Vec<String>,
+    pub task: TaskKind,
+}
+
+impl Dataset {
+    pub fn n_channels(&self) -> usize {
+        self.channel_names.len()
+    }
+    pub fn n_classes(&self) -> usize {
+        self.class_names.len()
+    }
+    pub fn len(&self) -> usize {
+        self.samples.len()
+    }
+    pub fn is_empty(&self) -> bool {
+        self.samples.is_empty()
+    }
+
+    /// Class index of every sample (classification only).
+    pub fn labels(&self) -> Result<Vec<usize>> {
+        self.samples
+            .iter()
+            .enumerate()
+            .map(|(i, s)| {
+                s.target.class().ok_or_else(|| {
+                    DataError::invalid(format!(
+                        "{}: sample {i} has target {:?}, expected a class label",
+                        self.name, s.target
+                    ))
+                })
+            })
+            .collect()
+    }
+
+    /// The samples at `indices`, keeping every piece of metadata.
+    pub fn subset(&self, indices: &[usize]) -> Dataset {
+        Dataset {
+            samples: indices.iter().map(|&i| self.samples[i].clone()).collect(),
+            ..self.empty_like()
+        }
+    }
+
+    /// Same metadata, no samples.
+    pub fn empty_like(&self) -> Dataset {
+        Dataset {
+            name: self.name.clone(),
+            samples: Vec::new(),
+            channel_names: self.channel_names.clone(),
+            modalities: self.modalities.clone(),
+            class_names: self.class_names.clone(),
+            task: self.task,
+        }
+    }
+
+    /// Indices of the samples in a partition of the dataset's own split.
+    pub fn partition_indices(&self, p: Partition) -> Vec<usize> {
+        (0..self.len()).filter(|&i| self.samples[i].partition == Some(p)).collect()
+    }
+
+    pub fn has_own_split(&self) -> bool {
+        !self.partition_indices(Partition::Test).is_empty()
+            && !self.partition_indices(Partition::Train).is_empty()
+    }
+
+    /// Count of samples per class.
+    pub fn class_counts(&self) -> Vec<usize> {
+        let mut counts = vec![0; self.n_classes()];
+        for s in &self.samples {
+            match &s.target {
+                Target::Class(c) => counts[*c] += 1,
+                Target::MultiLabel(ls) => ls.iter().for_each(|&c| counts[c] += 1),
+                Target::Real(_) => {}
+            }
+        }
+        counts
+    }
+
+    pub fn min_len(&self) -> usize {
+        self.samples.iter().map(|s| s.signal.len()).min().unwrap_or(0)
+    }
+    pub fn max_len(&self) -> usize {
+        self.samples.iter().map(|s| s.signal.len()).max().unwrap_or(0)
+    }
+
+    /// Checks the invariants every consumer relies on, so that a loader bug or a bad file is
+    /// reported here, with the sample that breaks it, rather than as a panic in a model.
+    pub fn validate(&self) -> Result<()> {
+        let c = self.n_channels();
+        if self.samples.is_empty() {
+            return Err(DataError::invalid(format!("{}: the dataset has no samples", self.name)));
+        }
+        if c == 0 {
+            return Err(DataError::invalid(format!("{}: the dataset has no channels", self.name)));
+        }
+        for m in &self.modalities {
+            if m.channels.is_empty() {
+                return Err(DataError::invalid(format!("modality `{}` has no channels", m.name)));
+            }
+            if let Some(&bad) = m.channels.iter().find(|&&ch| ch >= c) {
+                return Err(DataError::invalid(format!(
+                    "modality `{}` names channel {bad}, but the data has {c} channels (0-{})",
+                    m.name,
+                    c - 1
+                )));
+            }
+        }
+        for (i, s) in self.samples.iter().enumerate() {
+            let who = || match &s.group {
+                Some(g) => format!("{}: sample {i} ({g})", self.name),
+                None => format!("{}: sample {i}", self.name),
+            };
+            if s.signal.channels != c {
+                return Err(DataError::invalid(format!(
+                    "{}: has {} channels, expected {c}",
+                    who(),
+                    s.signal.channels
+                )));
+            }
+            if s.signal.is_empty() {
+                return Err(DataError::invalid(format!("{}: empty signal", who())));
+            }
+            if let Some(pos) = s.signal.data.iter().position(|v| !v.is_finite()) {
+                return Err(DataError::invalid(format!(
+                    "{}: non-finite value {} at time step {}, channel `{}`",
+                    who(),
+                    s.signal.data[pos],
+                    pos / c,
+                    self.channel_names[pos % c]
+                )));
+            }
+            match &s.target {
+                Target::Class(k) if *k >= self.n_classes() => {
+                    return Err(DataError::invalid(format!(
+                        "{}: class index {k} but only {} classes",
+                        who(),
+                        self.n_classes()
+                    )))
+                }
+                Target::Real(v) if !v.is_finite() => {
+                    return Err(DataError::invalid(format!("{}: non-finite target {v}", who())))
+                }
+                _ => {}
+            }
+        }
+        Ok(())
+    }
+
+    /// Requires a classification dataset with at least two non-empty classes.
+    pub fn require_classification(&self) -> Result<()> {
+        if self.task != TaskKind::Classification {
+            return Err(DataError::invalid(format!(
+                "{}: this command needs class labels, but the dataset's target is {:?}",
+                self.name, self.task
+            )));
+        }
+        let counts = self.class_counts();
+        let present = counts.iter().filter(|&&n| n > 0).count();
+        if present < 2 {
+            return Err(DataError::invalid(format!(
+                "{}: only {present} class has samples ({}); classification needs at least two",
+                self.name,
+                self.class_names
+                    .iter()
+                    .zip(&counts)
+                    .filter(|(_, &n)| n > 0)
+                    .map(|(c, n)| format!("{c}: {n}"))
+                    .collect::<Vec<_>>()
+                    .join(", ")
+            )));
+        }
+        Ok(())
+    }
+
+    /// Overrides the modalities from a `name:first-last,...` declaration.
+    pub fn set_modalities(&mut self, decl: &str) -> Result<()> {
+        let mut mods = Vec::new();
+        for part in decl.split(',').filter(|p| !p.is_empty()) {
+            let (name, range) = part.split_once(':').ok_or_else(|| {
+                DataError::invalid(format!(
+                    "modalities: `{part}` should be name:first-last (e.g. acc:0-2)"
+                ))
+            })?;
+            let (a, b) = range.split_once('-').unwrap_or((range, range));
+            let parse = |s: &str| {
+                s.trim().parse::<usize>().map_err(|_| {
+                    DataError::invalid(format!("modalities: `{part}`: `{s}` is not a channel index"))
+                })
+            };
+            let (a, b) = (parse(a)?, parse(b)?);
+            if b < a {
+                return Err(DataError::invalid(format!("modalities: `{part}`: range is reversed")));
+            }
+            mods.push(Modality { name: name.to_string(), channels: (a..=b).collect() });
+        }
+        self.modalities = mods;
+        self.validate_modalities_disjoint()?;
+        self.validate()
+    }
+
+    fn validate_modalities_disjoint(&self) -> Result<()> {
+        let mut owner = BTreeMap::new();
+        for m in &self.modalities {
+            for &c in &m.channels {
+                if let Some(prev) = owner.insert(c, &m.name) {
+                    return Err(DataError::invalid(format!(
+                        "modalities `{prev}` and `{}` both claim channel {c}",
+                        m.name
+                    )));
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// Modalities in effect: the declared ones, or all channels as one modality.
+    pub fn effective_modalities(&self) -> Vec<Modality> {
+        if self.modalities.is_empty() {
+            vec![Modality { name: "all".into(), channels: (0..self.n_channels()).collect() }]
+        } else {
+            self.modalities.clone()
+        }
+    }
+}

@@ -1,0 +1,248 @@
+//! The generic format users convert their own recordings to.
+//!
+//! A NumPy `.npz` with arrays `x` `[N, T, C]` (float32 or float64), `y` (`[N]` integer class
+//! indices or float targets, or `[N, L]` 0/1 multi-label indicators), and optionally `groups`
+//! `[N]` (integers: run/trial/object ids), `split` `[N]` (0 = train, 1 = test) and `lengths`
+//! `[N]` (true lengths when `x` is padded). Names come from a TOML manifest beside it
+//! (`data.npz` → `data.toml`, or `?manifest=FILE`):
+//!
+//! ```toml
+//! name = "my-terrain"
+//! task = "classification"        # or "regression", "multilabel"
+//! channels = ["Fx", "Fy", "Fz", "Tx", "Ty", "Tz"]
+//! classes = ["grass", "sand"]
+//! [[modalities]]
+//! name = "force"
+//! channels = ["Fx", "Fy", "Fz"]  # names or indices
+//! ```
+
+use crate::dataset::{Dataset, Modality, Partition, Sample, Signal, Target, TaskKind};
+use crate::error::{DataError, Result};
+use crate::spec::DataSpec;
+use ndarray::{Array1, Array2, Array3};
+use ndarray_npy::NpzReader;
+use serde::{Deserialize, Serialize};
+use std::path::{Path, PathBuf};
+
+#[derive(Debug, Default, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Manifest {
+    pub name: Option<String>,
+    pub task: Option<TaskKind>,
+    pub channels: Option<Vec<String>>,
+    pub classes: Option<Vec<String>>,
+    #[serde(default)]
+    pub modalities: Vec<ManifestModality>,
+}
+
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct ManifestModality {
+    pub name: String,
+    pub channels: Vec<ChannelRef>,
+}
+
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(untagged)]
+pub enum ChannelRef {
+    Index(usize),
+    Name(String),
+}
+
+pub fn load(spec: &DataSpec) -> Result<Dataset> {
+    spec.check_options(&["manifest"])?;
+    let path = &spec.path;
+    let manifest_path: PathBuf = match spec.option("manifest") {
+        Some(m) => PathBuf::from(m),
+        None => path.with_extension("toml"),
+    };
+    let manifest = if manifest_path.exists() {
+        let text = crate::io::read_to_string(&manifest_path)?;
+        toml::from_str::<Manifest>(&text).map_err(|e| DataError::format(&manifest_path, e.to_string()))?
+    } else if spec.option("manifest").is_some() {
+        return Err(DataError::format(&manifest_path, "manifest not found"));
+    } else {
+        Manifest::default()
+    };
+    let file = std::fs::File::open(path).map_err(|e| DataError::io(path, e))?;
+    let mut npz = NpzReader::new(file).map_err(|e| DataError::format(path, format!("not a valid .npz (zip) file: {e}")))?;
+    let names = npz.names().map_err(|e| DataError::format(path, format!("corrupt .npz: {e}")))?;
+    for required in ["x", "y"] {
+        if !names.iter().any(|n| n == required) {
+            return Err(DataError::format(path, format!("missing array `{required}` (found: {})", names.join(", "))));
+        }
+    }
+    let x: Array3<f32> = match npz.by_name::<ndarray::OwnedRepr<f32>, ndarray::Ix3>("x") {
+        Ok(a) => a,
+        Err(_) => npz
+            .by_name::<ndarray::OwnedRepr<f64>, ndarray::Ix3>("x")
+            .map(|a| a.mapv(|v| v as f32))
+            .map_err(|e| DataError::format(path, format!("array `x`: expected float32/float64 of shape [N, T, C]: {e}")))?,
+    };
+    let (n, t, c) = x.dim();
+    if n == 0 || t == 0 || c == 0 {
+        return Err(DataError::format(path, format!("array `x` has shape [{n}, {t}, {c}]: no samples, steps or channels")));
+    }
+    let y = read_targets(&mut npz, path)?;
+    let y_len = match &y {
+        Targets::Ints(v) => v.len(),
+        Targets::Floats(v) => v.len(),
+        Targets::Multi(m) => m.nrows(),
+    };
+    if y_len != n {
+        return Err(DataError::format(path, format!("`y` has {y_len} entries but `x` has {n} samples")));
+    }
+    let optional_ints = |npz: &mut NpzReader<std::fs::File>, name: &str| -> Result<Option<Vec<i64>>> {
+        if !names.iter().any(|k| k == name) {
+            return Ok(None);
+        }
+        let v = read_int_vec(npz, name).map_err(|e| DataError::format(path, format!("array `{name}`: {e}")))?;
+        if v.len() != n {
+            return Err(DataError::format(path, format!("`{name}` has {} entries but `x` has {n} samples", v.len())));
+        }
+        Ok(Some(v))
+    };
+    let groups = optional_ints(&mut npz, "groups")?;
+    let split = optional_ints(&mut npz, "split")?;
+    let lengths = optional_ints(&mut npz, "lengths")?;
+
+    let task = manifest.task.unwrap_or(match &y {
+        Targets::Ints(_) => TaskKind::Classification,
+        Targets::Floats(_) => TaskKind::Regression,
+        Targets::Multi(_) => TaskKind::MultiLabel,
+    });
+    let channel_names = match &manifest.channels {
+        Some(ch) if ch.len() != c => {
+            return Err(DataError::format(&manifest_path, format!("lists {} channels but `x` has {c}", ch.len())))
+        }
+        Some(ch) => ch.clone(),
+        None => (0..c).map(|i| format!("ch_{i}")).collect(),
+    };
+    let mut samples = Vec::with_capacity(n);
+    let mut max_class = 0usize;
+    for i in 0..n {
+        let len = match &lengths {
+            Some(l) if l[i] < 1 || l[i] as usize > t => {
+                return Err(DataError::format(path, format!("`lengths[{i}]` = {} is outside 1..={t}", l[i])))
+            }
+            Some(l) => l[i] as usize,
+            None => t,
+        };
+        let data: Vec<f32> = x.slice(ndarray::s![i, ..len, ..]).iter().copied().collect();
+        let target = match (&y, task) {
+            (Targets::Ints(v), TaskKind::Classification) => {
+                if v[i] < 0 {
+                    return Err(DataError::format(path, format!("`y[{i}]` = {} is a negative class index", v[i])));
+                }
+                max_class = max_class.max(v[i] as usize);
+                Target::Class(v[i] as usize)
+            }
+            (Targets::Ints(v), TaskKind::Regression) => Target::Real(v[i] as f32),
+            (Targets::Floats(v), TaskKind::Regression) => Target::Real(v[i] as f32),
+            (Targets::Multi(m), TaskKind::MultiLabel) => {
+                max_class = max_class.max(m.ncols().saturating_sub(1));
+                Target::MultiLabel((0..m.ncols()).filter(|&j| m[[i, j]] != 0).collect())
+            }
+            (_, task) => {
+                return Err(DataError::format(path, format!("`y` does not fit the manifest's task {task:?}")))
+            }
+        };
+        let partition = match &split {
+            Some(s) => Some(match s[i] {
+                0 => Partition::Train,
+                1 => Partition::Test,
+                v => return Err(DataError::format(path, format!("`split[{i}]` = {v}: expected 0 (train) or 1 (test)"))),
+            }),
+            None => None,
+        };
+        samples.push(Sample {
+            signal: Signal::new(data, c),
+            target,
+            group: groups.as_ref().map(|g| g[i].to_string()),
+            partition,
+        });
+    }
+    let class_names = match (&manifest.classes, task) {
+        (_, TaskKind::Regression) => Vec::new(),
+        (Some(cl), _) if cl.len() <= max_class => {
+            return Err(DataError::format(&manifest_path, format!("lists {} classes but `y` uses class index {max_class}", cl.len())))
+        }
+        (Some(cl), _) => cl.clone(),
+        (None, _) => (0..=max_class).map(|k| k.to_string()).collect(),
+    };
+    let modalities = manifest
+        .modalities
+        .iter()
+        .map(|m| {
+            let channels = m
+                .channels
+                .iter()
+                .map(|r| match r {
+                    ChannelRef::Index(i) => Ok(*i),
+                    ChannelRef::Name(s) => channel_names.iter().position(|c| c == s).ok_or_else(|| {
+                        DataError::format(&manifest_path, format!("modality `{}` names unknown channel `{s}`", m.name))
+                    }),
+                })
+                .collect::<Result<Vec<_>>>()?;
+            Ok(Modality { name: m.name.clone(), channels })
+        })
+        .collect::<Result<Vec<_>>>()?;
+    Ok(Dataset {
+        name: manifest.name.clone().unwrap_or_else(|| {
+            path.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_else(|| "npz".into())
+        }),
+        samples,
+        channel_names,
+        modalities,
+        class_names,
+        task,
+    })
+}
+
+enum Targets {
+    Ints(Vec<i64>),
+    Floats(Vec<f64>),
+    Multi(Array2<u8>),
+}
+
+fn read_targets(npz: &mut NpzReader<std::fs::File>, path: &Path) -> Result<Targets> {
+    if let Ok(v) = read_int_vec(npz, "y") {
+        return Ok(Targets::Ints(v));
+    }
+    if let Ok(a) = npz.by_name::<ndarray::OwnedRepr<f64>, ndarray::Ix1>("y") {
+        return Ok(Targets::Floats(a.to_vec()));
+    }
+    if let Ok(a) = npz.by_name::<ndarray::OwnedRepr<f32>, ndarray::Ix1>("y") {
+        return Ok(Targets::Floats(a.iter().map(|&v| v as f64).collect()));
+    }
+    macro_rules! multi {
+        ($t:ty) => {
+            if let Ok(a) = npz.by_name::<ndarray::OwnedRepr<$t>, ndarray::Ix2>("y") {
+                return Ok(Targets::Multi(a.mapv(|v| (v != (0 as $t)) as u8)));
+            }
+        };
+    }
+    multi!(u8);
+    multi!(i64);
+    multi!(i32);
+    multi!(f32);
+    multi!(f64);
+    Err(DataError::format(path, "array `y`: expected [N] integers or floats, or [N, L] 0/1 indicators"))
+}
+
+fn read_int_vec(npz: &mut NpzReader<std::fs::File>, name: &str) -> std::result::Result<Vec<i64>, String> {
+    macro_rules! try_int {
+        ($t:ty) => {
+            if let Ok(a) = npz.by_name::<ndarray::OwnedRepr<$t>, ndarray::Ix1>(name) {
+                let a: Array1<$t> = a;
+                return Ok(a.iter().map(|&v| v as i64).collect());
+            }
+        };
+    }
+    try_int!(i64);
+    try_int!(i32);
+    try_int!(u8);
+    try_int!(i16);
+    try_int!(u16);
+    try_int!(u32);
+    Err("expected a 1-D integer array".into())
+}

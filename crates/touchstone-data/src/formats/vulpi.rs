@@ -1,0 +1,122 @@
+//! Vulpi et al. (2021) wheeled-UGV terrain recordings, as laid out by BorealTC.
+//!
+//! `PATH/<CLASS>/imu_N.csv` (`time,wx,wy,wz,ax,ay,az`, ~50 Hz) paired with `pro_N.csv`
+//! (`time,velL,velR,curL,curR`, ~15 Hz). Columns are read by header name. The wheel service is
+//! linearly resampled onto the IMU clock; each run is cut into `partition` s pieces (default 5,
+//! the group id, so no window of a piece is on both sides of a split) and each piece into
+//! `window` s windows (default 1.7) every `stride` s (default 0.1), the published protocol.
+
+use super::csvutil::{check_increasing, resample_linear, Table};
+use crate::dataset::{Dataset, Modality, Sample, Signal, Target, TaskKind};
+use crate::error::{DataError, Result};
+use crate::spec::DataSpec;
+
+const IMU_COLS: [&str; 6] = ["wx", "wy", "wz", "ax", "ay", "az"];
+const WHEEL_COLS: [&str; 4] = ["velL", "velR", "curL", "curR"];
+
+pub fn load(spec: &DataSpec) -> Result<Dataset> {
+    spec.check_options(&["partition", "window", "stride"])?;
+    let partition_s: f32 = spec.option_parse("partition", 5.0)?;
+    let window_s: f32 = spec.option_parse("window", 1.7)?;
+    let stride_s: f32 = spec.option_parse("stride", 0.1)?;
+    if !(window_s > 0.0 && stride_s > 0.0 && partition_s >= window_s) {
+        return Err(DataError::Spec {
+            spec: spec.raw().into(),
+            msg: "need window > 0, stride > 0 and partition >= window".into(),
+        });
+    }
+    let root = &spec.path;
+    let mut classes: Vec<String> = read_dir_sorted(root)?
+        .into_iter()
+        .filter(|p| p.is_dir())
+        .filter_map(|p| p.file_name().map(|n| n.to_string_lossy().into_owned()))
+        .collect();
+    classes.sort();
+    if classes.is_empty() {
+        return Err(DataError::format(root, "expected one sub-folder per terrain class"));
+    }
+    let mut samples = Vec::new();
+    for (ci, class) in classes.iter().enumerate() {
+        let dir = root.join(class);
+        let mut runs: Vec<u32> = read_dir_sorted(&dir)?
+            .iter()
+            .filter_map(|p| p.file_name()?.to_str()?.strip_prefix("imu_")?.strip_suffix(".csv")?.parse().ok())
+            .collect();
+        runs.sort();
+        if runs.is_empty() {
+            return Err(DataError::format(&dir, "no imu_N.csv files"));
+        }
+        for run in runs {
+            let imu_p = dir.join(format!("imu_{run}.csv"));
+            let pro_p = dir.join(format!("pro_{run}.csv"));
+            if !pro_p.exists() {
+                return Err(DataError::format(&pro_p, format!("missing: {} has no wheel file", imu_p.display())));
+            }
+            let imu = Table::read(&imu_p)?;
+            let pro = Table::read(&pro_p)?;
+            let (ti, tp) = (imu.col("time")?, pro.col("time")?);
+            let imu_t = imu.column(ti)?;
+            let pro_t = pro.column(tp)?;
+            check_increasing(&imu, &imu_t, ti)?;
+            check_increasing(&pro, &pro_t, tp)?;
+            let imu_cols = IMU_COLS.iter().map(|c| imu.col(c)).collect::<Result<Vec<_>>>()?;
+            let pro_cols = WHEEL_COLS.iter().map(|c| pro.col(c)).collect::<Result<Vec<_>>>()?;
+            let imu_v = imu.matrix(&imu_cols)?;
+            let wheel = resample_linear(&pro_t, &pro.matrix(&pro_cols)?, 4, &imu_t);
+            let n = imu_t.len();
+            let mut merged = Vec::with_capacity(n * 10);
+            for t in 0..n {
+                merged.extend_from_slice(&imu_v[t * 6..t * 6 + 6]);
+                merged.extend_from_slice(&wheel[t * 4..t * 4 + 4]);
+            }
+            let dt = median_dt(&imu_t);
+            let part = (partition_s / dt).round() as usize;
+            let win = (window_s / dt).round() as usize;
+            let stride = ((stride_s / dt).round() as usize).max(1);
+            let run_signal = Signal::new(merged, 10);
+            for (pi, p0) in (0..n).step_by(part).enumerate() {
+                let p1 = (p0 + part).min(n);
+                if p1 - p0 < win {
+                    continue;
+                }
+                let group = format!("{class}/run{run}/part{pi}");
+                let mut s = p0;
+                while s + win <= p1 {
+                    samples.push(Sample {
+                        signal: run_signal.slice(s, s + win),
+                        target: Target::Class(ci),
+                        group: Some(group.clone()),
+                        partition: None,
+                    });
+                    s += stride;
+                }
+            }
+        }
+    }
+    Ok(Dataset {
+        name: "vulpi".into(),
+        samples,
+        channel_names: IMU_COLS.iter().chain(WHEEL_COLS.iter()).map(|s| s.to_string()).collect(),
+        modalities: vec![
+            Modality { name: "imu".into(), channels: (0..6).collect() },
+            Modality { name: "wheel".into(), channels: (6..10).collect() },
+        ],
+        class_names: classes,
+        task: TaskKind::Classification,
+    })
+}
+
+fn median_dt(t: &[f32]) -> f32 {
+    let mut d: Vec<f32> = t.windows(2).map(|w| w[1] - w[0]).collect();
+    d.sort_by(|a, b| a.total_cmp(b));
+    d.get(d.len() / 2).copied().unwrap_or(0.02)
+}
+
+pub(crate) fn read_dir_sorted(dir: &std::path::Path) -> Result<Vec<std::path::PathBuf>> {
+    let mut v: Vec<_> = std::fs::read_dir(dir)
+        .map_err(|e| DataError::io(dir, e))?
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .collect();
+    v.sort();
+    Ok(v)
+}

@@ -1,0 +1,190 @@
+//! Classification and regression metrics with the report's stable field names.
+
+use serde::{Deserialize, Serialize};
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ClassScore {
+    pub class: String,
+    /// Recall of this class: the fraction of its samples predicted correctly.
+    pub accuracy: f64,
+    pub precision: f64,
+    pub f1: f64,
+    pub support: usize,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ClassificationMetrics {
+    pub accuracy: f64,
+    /// Accuracy of the worst class (among classes with samples).
+    pub acc_min: f64,
+    pub acc_min_class: String,
+    pub macro_f1: f64,
+    pub per_class: Vec<ClassScore>,
+    /// `confusion[true][predicted]` counts.
+    pub confusion: Vec<Vec<usize>>,
+    /// Row-normalised confusion, in percent.
+    pub confusion_pct: Vec<Vec<f64>>,
+    pub n_samples: usize,
+}
+
+pub fn classification(truth: &[usize], pred: &[usize], class_names: &[String]) -> ClassificationMetrics {
+    assert_eq!(truth.len(), pred.len(), "one prediction per sample");
+    let k = class_names.len();
+    let mut confusion = vec![vec![0usize; k]; k];
+    for (&t, &p) in truth.iter().zip(pred) {
+        confusion[t][p] += 1;
+    }
+    let correct: usize = (0..k).map(|c| confusion[c][c]).sum();
+    let n = truth.len();
+    let mut per_class = Vec::with_capacity(k);
+    for c in 0..k {
+        let support: usize = confusion[c].iter().sum();
+        let predicted: usize = (0..k).map(|r| confusion[r][c]).sum();
+        let tp = confusion[c][c] as f64;
+        let recall = if support > 0 { tp / support as f64 } else { f64::NAN };
+        let precision = if predicted > 0 { tp / predicted as f64 } else { 0.0 };
+        let f1 = if support == 0 {
+            f64::NAN
+        } else if precision + recall > 0.0 {
+            2.0 * precision * recall / (precision + recall)
+        } else {
+            0.0
+        };
+        per_class.push(ClassScore { class: class_names[c].clone(), accuracy: recall, precision, f1, support });
+    }
+    let present: Vec<&ClassScore> = per_class.iter().filter(|c| c.support > 0).collect();
+    let (acc_min, acc_min_class) = present
+        .iter()
+        .min_by(|a, b| a.accuracy.total_cmp(&b.accuracy))
+        .map(|c| (c.accuracy, c.class.clone()))
+        .unwrap_or((f64::NAN, String::new()));
+    let macro_f1 = present.iter().map(|c| c.f1).sum::<f64>() / present.len().max(1) as f64;
+    let confusion_pct = confusion
+        .iter()
+        .map(|row| {
+            let s: usize = row.iter().sum();
+            row.iter().map(|&v| if s > 0 { 100.0 * v as f64 / s as f64 } else { 0.0 }).collect()
+        })
+        .collect();
+    // Classes absent from the evaluated set have no recall; report 0 rather than NaN in JSON.
+    for c in &mut per_class {
+        if c.support == 0 {
+            c.accuracy = 0.0;
+            c.f1 = 0.0;
+        }
+    }
+    ClassificationMetrics {
+        accuracy: if n > 0 { correct as f64 / n as f64 } else { 0.0 },
+        acc_min,
+        acc_min_class,
+        macro_f1,
+        per_class,
+        confusion,
+        confusion_pct,
+        n_samples: n,
+    }
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct RegressionMetrics {
+    pub mae: f64,
+    /// Mean absolute percentage error, in percent (samples with a zero target are skipped).
+    pub mape: f64,
+    pub rmse: f64,
+    pub n_samples: usize,
+}
+
+pub fn regression(truth: &[f32], pred: &[f32]) -> RegressionMetrics {
+    assert_eq!(truth.len(), pred.len());
+    let n = truth.len().max(1) as f64;
+    let mut abs = 0.0;
+    let mut sq = 0.0;
+    let mut pct = 0.0;
+    let mut npct = 0usize;
+    for (&t, &p) in truth.iter().zip(pred) {
+        let e = (p - t) as f64;
+        abs += e.abs();
+        sq += e * e;
+        if t != 0.0 {
+            pct += (e / t as f64).abs();
+            npct += 1;
+        }
+    }
+    RegressionMetrics {
+        mae: abs / n,
+        mape: 100.0 * pct / npct.max(1) as f64,
+        rmse: (sq / n).sqrt(),
+        n_samples: truth.len(),
+    }
+}
+
+/// Mean and sample standard deviation.
+pub fn mean_sd(xs: &[f64]) -> (f64, f64) {
+    let n = xs.len() as f64;
+    if xs.is_empty() {
+        return (f64::NAN, f64::NAN);
+    }
+    let m = xs.iter().sum::<f64>() / n;
+    let sd = if xs.len() > 1 { (xs.iter().map(|x| (x - m).powi(2)).sum::<f64>() / (n - 1.0)).sqrt() } else { 0.0 };
+    (m, sd)
+}
+
+/// Median and 99th percentile (nearest rank) of latencies.
+pub fn median_p99(xs: &mut [f64]) -> (f64, f64) {
+    if xs.is_empty() {
+        return (f64::NAN, f64::NAN);
+    }
+    xs.sort_by(|a, b| a.total_cmp(b));
+    let n = xs.len();
+    let median = if n % 2 == 1 { xs[n / 2] } else { 0.5 * (xs[n / 2 - 1] + xs[n / 2]) };
+    let rank = ((0.99 * n as f64).ceil() as usize).clamp(1, n);
+    (median, xs[rank - 1])
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn names(k: usize) -> Vec<String> {
+        (0..k).map(|i| format!("c{i}")).collect()
+    }
+
+    #[test]
+    fn hand_computed_confusion_and_scores() {
+        // truth: 0 0 0 0 1 1 2 2 ; pred: 0 0 0 1 1 2 2 2
+        let t = [0, 0, 0, 0, 1, 1, 2, 2];
+        let p = [0, 0, 0, 1, 1, 2, 2, 2];
+        let m = classification(&t, &p, &names(3));
+        assert_eq!(m.confusion, vec![vec![3, 1, 0], vec![0, 1, 1], vec![0, 0, 2]]);
+        assert!((m.accuracy - 6.0 / 8.0).abs() < 1e-12);
+        assert_eq!(m.acc_min_class, "c1");
+        assert!((m.acc_min - 0.5).abs() < 1e-12);
+        // class 1: precision 1/2, recall 1/2 → f1 0.5; class 0: p 1, r .75 → 6/7; class 2: p 2/3, r 1 → 0.8
+        let f1 = (6.0 / 7.0 + 0.5 + 0.8) / 3.0;
+        assert!((m.macro_f1 - f1).abs() < 1e-12, "{}", m.macro_f1);
+        assert!((m.confusion_pct[0][0] - 75.0).abs() < 1e-12);
+    }
+
+    #[test]
+    fn absent_class_is_not_the_worst() {
+        let m = classification(&[0, 0, 1], &[0, 0, 1], &names(3));
+        assert_eq!(m.acc_min, 1.0);
+        assert_eq!(m.per_class[2].support, 0);
+    }
+
+    #[test]
+    fn regression_metrics() {
+        let m = regression(&[100.0, 200.0], &[110.0, 180.0]);
+        assert!((m.mae - 15.0).abs() < 1e-9);
+        assert!((m.mape - 10.0).abs() < 1e-9);
+        assert!((m.rmse - (250.0f64).sqrt()).abs() < 1e-9);
+    }
+
+    #[test]
+    fn percentiles() {
+        let mut v: Vec<f64> = (1..=100).map(|x| x as f64).collect();
+        assert_eq!(median_p99(&mut v), (50.5, 99.0));
+        let (m, sd) = mean_sd(&[1.0, 2.0, 3.0]);
+        assert_eq!((m, sd), (2.0, 1.0));
+    }
+}

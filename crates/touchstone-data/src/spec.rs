@@ -1,0 +1,144 @@
+//! `FORMAT:PATH[?key=value&...]` data specifications.
+
+use crate::dataset::Dataset;
+use crate::error::{DataError, Result};
+use crate::formats;
+use std::collections::BTreeMap;
+use std::path::PathBuf;
+
+pub const FORMATS: &[&str] = &["ts", "npz", "vulpi", "icub", "bigs2", "qcat", "putany"];
+
+#[derive(Debug, Clone, PartialEq)]
+pub struct DataSpec {
+    pub format: String,
+    pub path: PathBuf,
+    pub options: BTreeMap<String, String>,
+    raw: String,
+}
+
+impl DataSpec {
+    pub fn parse(spec: &str) -> Result<DataSpec> {
+        let err = |msg: String| DataError::Spec { spec: spec.to_string(), msg };
+        let (format, rest) = spec.split_once(':').ok_or_else(|| {
+            err(format!("expected FORMAT:PATH with FORMAT one of {}", FORMATS.join(", ")))
+        })?;
+        if !FORMATS.contains(&format) {
+            return Err(err(format!(
+                "unknown format `{format}`; expected one of {}",
+                FORMATS.join(", ")
+            )));
+        }
+        let (path, query) = match rest.split_once('?') {
+            Some((p, q)) => (p, q),
+            None => (rest, ""),
+        };
+        if path.is_empty() {
+            return Err(err("the path is empty".into()));
+        }
+        let mut options = BTreeMap::new();
+        for kv in query.split('&').filter(|s| !s.is_empty()) {
+            let (k, v) = kv
+                .split_once('=')
+                .ok_or_else(|| err(format!("option `{kv}` should be key=value")))?;
+            options.insert(k.to_string(), v.to_string());
+        }
+        Ok(DataSpec { format: format.into(), path: PathBuf::from(path), options, raw: spec.into() })
+    }
+
+    pub fn option(&self, key: &str) -> Option<&str> {
+        self.options.get(key).map(|s| s.as_str())
+    }
+
+    /// A numeric option, with a clear error when it does not parse.
+    pub fn option_parse<T: std::str::FromStr>(&self, key: &str, default: T) -> Result<T> {
+        match self.option(key) {
+            None => Ok(default),
+            Some(v) => v.parse().map_err(|_| DataError::Spec {
+                spec: self.raw.clone(),
+                msg: format!("option `{key}={v}` is not a valid number"),
+            }),
+        }
+    }
+
+    /// Fails on options that the format does not know, so a typo is not silently ignored.
+    pub fn check_options(&self, known: &[&str]) -> Result<()> {
+        for k in self.options.keys() {
+            if !known.contains(&k.as_str()) && k != "modalities" {
+                let mut all: Vec<&str> = known.to_vec();
+                all.push("modalities");
+                return Err(DataError::Spec {
+                    spec: self.raw.clone(),
+                    msg: format!(
+                        "unknown option `{k}` for format {}; known: {}",
+                        self.format,
+                        all.join(", ")
+                    ),
+                });
+            }
+        }
+        Ok(())
+    }
+
+    pub fn raw(&self) -> &str {
+        &self.raw
+    }
+
+    /// Loads the dataset, applies `modalities=` and validates it.
+    pub fn load(&self) -> Result<Dataset> {
+        if !self.path.exists() {
+            return Err(DataError::format(&self.path, "no such file or directory"));
+        }
+        let mut ds = match self.format.as_str() {
+            "ts" => formats::ts::load(self)?,
+            "npz" => formats::npz::load(self)?,
+            "vulpi" => formats::vulpi::load(self)?,
+            "icub" => formats::icub::load(self)?,
+            "bigs2" => formats::bigs2::load(self)?,
+            "qcat" => formats::qcat::load(self)?,
+            "putany" => formats::putany::load(self)?,
+            other => unreachable!("format {other} passed parse()"),
+        };
+        if let Some(decl) = self.option("modalities") {
+            ds.set_modalities(decl).map_err(|e| DataError::Spec {
+                spec: self.raw.clone(),
+                msg: e.to_string(),
+            })?;
+        }
+        ds.validate()?;
+        Ok(ds)
+    }
+}
+
+pub fn load(spec: &str) -> Result<Dataset> {
+    DataSpec::parse(spec)?.load()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn parses_format_path_and_options() {
+        let s = DataSpec::parse("ts:../x/BasicMotions?modalities=acc:0-2,gyro:3-5&label=a").unwrap();
+        assert_eq!(s.format, "ts");
+        assert_eq!(s.path, PathBuf::from("../x/BasicMotions"));
+        assert_eq!(s.option("modalities"), Some("acc:0-2,gyro:3-5"));
+        assert_eq!(s.option("label"), Some("a"));
+    }
+
+    #[test]
+    fn rejects_unknown_format_and_missing_colon() {
+        let e = DataSpec::parse("csv:foo").unwrap_err().to_string();
+        assert!(e.contains("unknown format `csv`"), "{e}");
+        let e = DataSpec::parse("foo").unwrap_err().to_string();
+        assert!(e.contains("FORMAT:PATH"), "{e}");
+        let e = DataSpec::parse("ts:a?label").unwrap_err().to_string();
+        assert!(e.contains("key=value"), "{e}");
+    }
+
+    #[test]
+    fn missing_file_names_the_path() {
+        let e = load("ts:/definitely/not/here").unwrap_err().to_string();
+        assert!(e.contains("/definitely/not/here") && e.contains("no such file"), "{e}");
+    }
+}

@@ -1,0 +1,183 @@
+//! Seeded, reproducible splits: stratified k-fold, grouped stratified k-fold (a group never
+//! straddles train and test) and hold-out / validation fractions.
+
+use crate::error::{DataError, Result};
+use rand::seq::SliceRandom;
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use std::collections::BTreeMap;
+
+/// Train and test indices of one fold.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Fold {
+    pub train: Vec<usize>,
+    pub test: Vec<usize>,
+}
+
+/// Stratified k-fold: each class's samples are shuffled and dealt round-robin to the folds.
+pub fn stratified_kfold(labels: &[usize], k: usize, seed: u64) -> Result<Vec<Fold>> {
+    let groups: Vec<String> = (0..labels.len()).map(|i| i.to_string()).collect();
+    grouped_stratified_kfold(labels, &groups, k, seed)
+}
+
+/// Grouped stratified k-fold, in the spirit of scikit-learn's `StratifiedGroupKFold`: groups
+/// (shuffled, then largest first) are assigned one by one to the fold whose class proportions
+/// stay closest to the overall ones, preferring smaller folds. Whole groups move together.
+pub fn grouped_stratified_kfold(labels: &[usize], groups: &[String], k: usize, seed: u64) -> Result<Vec<Fold>> {
+    if k < 2 {
+        return Err(DataError::invalid(format!("folds must be at least 2, got {k}")));
+    }
+    if labels.len() < k {
+        return Err(DataError::invalid(format!("{} samples are fewer than the {k} folds", labels.len())));
+    }
+    let by_group = group_members(labels, groups);
+    if by_group.len() < k {
+        return Err(DataError::invalid(format!(
+            "{} groups (runs/trials/objects) are fewer than the {k} folds; a group cannot be split",
+            by_group.len()
+        )));
+    }
+    let n_classes = labels.iter().max().map_or(0, |m| m + 1);
+    let total: Vec<f64> = class_hist(labels, (0..labels.len()).collect::<Vec<_>>().as_slice(), n_classes);
+    let mut order: Vec<(Vec<usize>, Vec<f64>)> = by_group
+        .into_values()
+        .map(|members| {
+            let h = class_hist(labels, &members, n_classes);
+            (members, h)
+        })
+        .collect();
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    order.shuffle(&mut rng);
+    order.sort_by(|a, b| b.0.len().cmp(&a.0.len())); // stable: ties keep the shuffled order
+    let mut fold_hist = vec![vec![0f64; n_classes]; k];
+    let mut fold_members: Vec<Vec<usize>> = vec![Vec::new(); k];
+    for (members, h) in order {
+        let mut best = (f64::INFINITY, 0);
+        for f in 0..k {
+            let mut cost = 0.0;
+            for g in 0..k {
+                for c in 0..n_classes {
+                    let cnt = fold_hist[g][c] + if g == f { h[c] } else { 0.0 };
+                    let want = total[c] / k as f64;
+                    cost += (cnt - want).powi(2) / total[c].max(1.0);
+                }
+            }
+            // Break near-ties towards the emptiest fold, so folds stay balanced in size.
+            let cost = cost + 1e-9 * fold_members[f].len() as f64;
+            if cost < best.0 {
+                best = (cost, f);
+            }
+        }
+        let f = best.1;
+        for c in 0..n_classes {
+            fold_hist[f][c] += h[c];
+        }
+        fold_members[f].extend(members);
+    }
+    if let Some(empty) = fold_members.iter().position(|m| m.is_empty()) {
+        return Err(DataError::invalid(format!("fold {empty} would be empty; use fewer folds")));
+    }
+    Ok((0..k)
+        .map(|f| {
+            let mut test = fold_members[f].clone();
+            test.sort_unstable();
+            let mut train: Vec<usize> = (0..k).filter(|&g| g != f).flat_map(|g| fold_members[g].iter().copied()).collect();
+            train.sort_unstable();
+            Fold { train, test }
+        })
+        .collect())
+}
+
+/// Splits off about `fraction` of the samples (whole groups, stratified) as the second set.
+pub fn holdout(labels: &[usize], groups: &[String], fraction: f64, seed: u64) -> Result<Fold> {
+    if !(fraction > 0.0 && fraction < 1.0) {
+        return Err(DataError::invalid(format!("hold-out fraction must be in (0, 1), got {fraction}")));
+    }
+    let k = (1.0 / fraction).round().max(2.0) as usize;
+    let n_groups = group_members(labels, groups).len();
+    let k = k.min(n_groups);
+    let folds = grouped_stratified_kfold(labels, groups, k.max(2), seed)?;
+    Ok(folds.into_iter().next().expect("k >= 2 folds"))
+}
+
+fn group_members(labels: &[usize], groups: &[String]) -> BTreeMap<String, Vec<usize>> {
+    let mut m: BTreeMap<String, Vec<usize>> = BTreeMap::new();
+    for i in 0..labels.len() {
+        m.entry(groups[i].clone()).or_default().push(i);
+    }
+    m
+}
+
+fn class_hist(labels: &[usize], idx: &[usize], n: usize) -> Vec<f64> {
+    let mut h = vec![0f64; n];
+    for &i in idx {
+        h[labels[i]] += 1.0;
+    }
+    h
+}
+
+/// Group ids of a dataset, with each ungrouped sample its own group.
+pub fn groups_or_singletons(groups: &[Option<String>]) -> Vec<String> {
+    groups
+        .iter()
+        .enumerate()
+        .map(|(i, g)| g.clone().unwrap_or_else(|| format!("#sample{i}")))
+        .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn stratified_folds_partition_and_balance() {
+        let labels: Vec<usize> = (0..100).map(|i| if i < 70 { 0 } else { 1 }).collect();
+        let folds = stratified_kfold(&labels, 5, 7).unwrap();
+        let mut seen = vec![0; 100];
+        for f in &folds {
+            assert_eq!(f.train.len() + f.test.len(), 100);
+            for &i in &f.test {
+                seen[i] += 1;
+            }
+            let ones = f.test.iter().filter(|&&i| labels[i] == 1).count();
+            assert_eq!(ones, 6, "each fold gets 30/5 of class 1");
+            assert_eq!(f.test.len(), 20);
+        }
+        assert!(seen.iter().all(|&s| s == 1), "every sample is tested exactly once");
+        assert_eq!(folds, stratified_kfold(&labels, 5, 7).unwrap(), "same seed, same folds");
+        assert_ne!(folds, stratified_kfold(&labels, 5, 8).unwrap());
+    }
+
+    #[test]
+    fn grouped_folds_never_split_a_group() {
+        let labels: Vec<usize> = (0..120).map(|i| (i / 10) % 3).collect();
+        let groups: Vec<String> = (0..120).map(|i| format!("g{}", i / 5)).collect();
+        let folds = grouped_stratified_kfold(&labels, &groups, 4, 1).unwrap();
+        for f in &folds {
+            let tg: std::collections::HashSet<_> = f.test.iter().map(|&i| &groups[i]).collect();
+            assert!(f.train.iter().all(|i| !tg.contains(&groups[*i])));
+            for c in 0..3 {
+                let n = f.test.iter().filter(|&&i| labels[i] == c).count();
+                assert_eq!(n, 10, "class {c} balanced across folds");
+            }
+        }
+    }
+
+    #[test]
+    fn too_few_samples_or_groups_is_an_error() {
+        let e = stratified_kfold(&[0, 1, 0], 5, 0).unwrap_err().to_string();
+        assert!(e.contains("fewer than the 5 folds"), "{e}");
+        let g: Vec<String> = vec!["a".into(); 10];
+        let e = grouped_stratified_kfold(&[0; 10], &g, 2, 0).unwrap_err().to_string();
+        assert!(e.contains("1 groups"), "{e}");
+    }
+
+    #[test]
+    fn holdout_takes_about_the_fraction() {
+        let labels: Vec<usize> = (0..200).map(|i| i % 4).collect();
+        let groups: Vec<String> = (0..200).map(|i| i.to_string()).collect();
+        let f = holdout(&labels, &groups, 0.2, 3).unwrap();
+        assert_eq!(f.test.len(), 40);
+        assert_eq!(f.train.len(), 160);
+    }
+}

@@ -1,0 +1,170 @@
+//! Transforms fitted on the training split only and stored with a model.
+
+use crate::dataset::{Dataset, Signal};
+use crate::error::{DataError, Result};
+use serde::{Deserialize, Serialize};
+
+/// Per-channel standardisation `(x - mean) / std`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Standardizer {
+    pub mean: Vec<f32>,
+    pub std: Vec<f32>,
+}
+
+impl Standardizer {
+    /// Fits on every time step of every sample (f64 accumulation, so long recordings stay exact).
+    pub fn fit(ds: &Dataset) -> Standardizer {
+        let c = ds.n_channels();
+        let mut sum = vec![0f64; c];
+        let mut sq = vec![0f64; c];
+        let mut n = 0f64;
+        for s in &ds.samples {
+            for t in 0..s.signal.len() {
+                for (k, &v) in s.signal.row(t).iter().enumerate() {
+                    sum[k] += v as f64;
+                    sq[k] += (v as f64) * (v as f64);
+                }
+                n += 1.0;
+            }
+        }
+        let n = n.max(1.0);
+        let mean: Vec<f64> = sum.iter().map(|s| s / n).collect();
+        let std = sq
+            .iter()
+            .zip(&mean)
+            .map(|(q, m)| {
+                let var = (q / n - m * m).max(0.0);
+                // A constant channel carries no information; divide by 1 rather than by 0.
+                if var.sqrt() < 1e-8 { 1.0 } else { var.sqrt() as f32 }
+            })
+            .collect();
+        Standardizer { mean: mean.iter().map(|&m| m as f32).collect(), std }
+    }
+
+    pub fn apply(&self, signal: &Signal) -> Result<Signal> {
+        if signal.channels != self.mean.len() {
+            return Err(DataError::invalid(format!(
+                "signal has {} channels, the standardiser was fitted on {}",
+                signal.channels,
+                self.mean.len()
+            )));
+        }
+        let c = signal.channels;
+        let data = signal
+            .data
+            .iter()
+            .enumerate()
+            .map(|(i, &v)| (v - self.mean[i % c]) / self.std[i % c])
+            .collect();
+        Ok(Signal::new(data, c))
+    }
+
+    pub fn apply_dataset(&self, ds: &Dataset) -> Result<Dataset> {
+        let mut out = ds.clone();
+        for s in &mut out.samples {
+            s.signal = self.apply(&s.signal)?;
+        }
+        Ok(out)
+    }
+}
+
+/// A signal cropped or zero-padded to exactly `len` steps, with `mask[t] = true` on padding.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Fixed {
+    pub data: Vec<f32>,
+    pub pad_mask: Vec<bool>,
+}
+
+/// Crops (keeping the first `len` steps) or pads with zeros at the end. Zero is the mean of a
+/// standardised channel, so padding adds no spurious signal.
+pub fn fix_length(signal: &Signal, len: usize) -> Fixed {
+    let c = signal.channels;
+    let keep = signal.len().min(len);
+    let mut data = Vec::with_capacity(len * c);
+    data.extend_from_slice(&signal.data[..keep * c]);
+    data.resize(len * c, 0.0);
+    let mut pad_mask = vec![false; keep];
+    pad_mask.resize(len, true);
+    Fixed { data, pad_mask }
+}
+
+/// Keeps the named channels, in order, and the modalities that lie wholly inside them.
+pub fn select_channels(ds: &Dataset, names: &[String]) -> Result<Dataset> {
+    let idx: Vec<usize> = names
+        .iter()
+        .map(|n| {
+            ds.channel_names.iter().position(|c| c == n).ok_or_else(|| {
+                DataError::invalid(format!("channel `{n}` not in the data (has: {})", ds.channel_names.join(", ")))
+            })
+        })
+        .collect::<Result<_>>()?;
+    let mut out = ds.clone();
+    for s in &mut out.samples {
+        s.signal = s.signal.select(&idx);
+    }
+    out.channel_names = names.to_vec();
+    out.modalities = ds
+        .modalities
+        .iter()
+        .filter_map(|m| {
+            let ch: Option<Vec<usize>> = m.channels.iter().map(|c| idx.iter().position(|i| i == c)).collect();
+            ch.map(|channels| crate::dataset::Modality { name: m.name.clone(), channels })
+        })
+        .collect();
+    Ok(out)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::dataset::{Sample, Target, TaskKind};
+
+    fn ds(signals: Vec<Signal>) -> Dataset {
+        Dataset {
+            name: "t".into(),
+            samples: signals
+                .into_iter()
+                .map(|signal| Sample { signal, target: Target::Class(0), group: None, partition: None })
+                .collect(),
+            channel_names: vec!["a".into(), "b".into()],
+            modalities: vec![],
+            class_names: vec!["x".into()],
+            task: TaskKind::Classification,
+        }
+    }
+
+    #[test]
+    fn standardizer_gives_zero_mean_unit_variance() {
+        let d = ds(vec![Signal::new(vec![1.0, 5.0, 3.0, 5.0], 2), Signal::new(vec![5.0, 5.0], 2)]);
+        let s = Standardizer::fit(&d);
+        assert!((s.mean[0] - 3.0).abs() < 1e-6);
+        assert!((s.std[0] - (8.0f32 / 3.0).sqrt()).abs() < 1e-6);
+        assert_eq!(s.std[1], 1.0, "constant channel is left unscaled");
+        let z = s.apply_dataset(&d).unwrap();
+        let col0: Vec<f32> = z.samples.iter().flat_map(|s| (0..s.signal.len()).map(|t| s.signal.at(t, 0)).collect::<Vec<_>>()).collect();
+        let m: f32 = col0.iter().sum::<f32>() / 3.0;
+        let v: f32 = col0.iter().map(|x| (x - m) * (x - m)).sum::<f32>() / 3.0;
+        assert!(m.abs() < 1e-6 && (v - 1.0).abs() < 1e-5);
+        assert!(s.apply(&Signal::new(vec![1.0; 3], 3)).is_err());
+    }
+
+    #[test]
+    fn fix_length_crops_and_pads_with_mask() {
+        let s = Signal::new(vec![1.0, 2.0, 3.0, 4.0, 5.0, 6.0], 2);
+        let f = fix_length(&s, 2);
+        assert_eq!(f.data, vec![1.0, 2.0, 3.0, 4.0]);
+        assert_eq!(f.pad_mask, vec![false, false]);
+        let f = fix_length(&s, 4);
+        assert_eq!(f.data, vec![1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 0.0, 0.0]);
+        assert_eq!(f.pad_mask, vec![false, false, false, true]);
+    }
+
+    #[test]
+    fn select_channels_reorders_and_rejects_unknown() {
+        let d = ds(vec![Signal::new(vec![1.0, 2.0], 2)]);
+        let s = select_channels(&d, &["b".into(), "a".into()]).unwrap();
+        assert_eq!(s.samples[0].signal.data, vec![2.0, 1.0]);
+        let e = select_channels(&d, &["zz".into()]).unwrap_err().to_string();
+        assert!(e.contains("`zz`"), "{e}");
+    }
+}
