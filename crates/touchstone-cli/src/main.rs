@@ -1,1 +1,129 @@
-fn main() {}
+//! `touchstone`: a thin command line over the data and models crates.
+
+mod commands;
+mod input;
+
+use clap::{Parser, Subcommand};
+use std::path::PathBuf;
+
+#[derive(Parser)]
+#[command(name = "touchstone", version, about = "Learn what a robot touches: haptic datasets, HAPTR/HAPTR2 models, reports")]
+struct Cli {
+    /// Worker threads for the CPU backend (1 is fastest for single samples on small models).
+    #[arg(long, global = true, default_value_t = 1)]
+    threads: usize,
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(clap::Args, Clone)]
+pub struct TrainArgs {
+    /// Data spec FORMAT:PATH[?key=value&...]
+    #[arg(long)]
+    pub data: String,
+    /// Model name (haptr-light, haptr-base, haptr-large, haptr2-light, haptr2-base, haptr2-large)
+    #[arg(long)]
+    pub model: String,
+    #[arg(long)]
+    pub out: PathBuf,
+    #[arg(long)]
+    pub epochs: Option<usize>,
+    #[arg(long, default_value_t = 42)]
+    pub seed: u64,
+    #[arg(long)]
+    pub batch_size: Option<usize>,
+    #[arg(long)]
+    pub lr: Option<f64>,
+    #[arg(long)]
+    pub patience: Option<usize>,
+    /// Turn off inverse-frequency class weights in the loss.
+    #[arg(long)]
+    pub no_class_weights: bool,
+    /// Start afresh even if OUT holds a checkpoint of the same run.
+    #[arg(long)]
+    pub no_resume: bool,
+    /// Timed single-sample calls for the report's latency.
+    #[arg(long, default_value_t = 1000)]
+    pub latency_calls: usize,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Summarise a dataset: samples, channels, modalities, classes, lengths, class balance.
+    Inspect { spec: String },
+    /// Train a model, evaluate it on the test split (or a stratified hold-out), write DIR/report.json.
+    Train {
+        #[command(flatten)]
+        args: TrainArgs,
+        /// Hold-out fraction when the dataset has no own test split.
+        #[arg(long, default_value_t = 0.2)]
+        holdout: f64,
+    },
+    /// Evaluate a trained model on a dataset.
+    Eval {
+        #[arg(long)]
+        model: PathBuf,
+        #[arg(long)]
+        data: String,
+        #[arg(long, default_value = "test")]
+        split: String,
+        /// Output directory (default: MODEL/eval-SPLIT)
+        #[arg(long)]
+        out: Option<PathBuf>,
+        #[arg(long, default_value_t = 1000)]
+        latency_calls: usize,
+    },
+    /// K-fold (grouped, stratified) cross-validation.
+    Cv {
+        #[command(flatten)]
+        args: TrainArgs,
+        #[arg(long, default_value_t = 5)]
+        folds: usize,
+    },
+    /// Classify samples from a CSV file, a data spec, or stdin (one JSON line per sample).
+    Predict {
+        #[arg(long)]
+        model: PathBuf,
+        /// CSV (rows = time steps, header = channel names), FORMAT:PATH data spec, or - for stdin.
+        #[arg(long)]
+        input: String,
+        /// Read stdin one time step per line and classify a sliding window.
+        #[arg(long)]
+        stream: bool,
+        /// Stream: classify every N new time steps.
+        #[arg(long, default_value_t = 1)]
+        stride: usize,
+    },
+    /// Single-sample latency and batch throughput of a trained model or an untrained architecture.
+    Bench {
+        #[arg(long)]
+        model: String,
+        /// Input shape TxC for an untrained architecture, e.g. 160x6.
+        #[arg(long)]
+        shape: Option<String>,
+        #[arg(long, default_value_t = 8)]
+        classes: usize,
+        #[arg(long, default_value_t = 2000)]
+        calls: usize,
+        #[arg(long)]
+        json: Option<PathBuf>,
+    },
+}
+
+fn main() {
+    let cli = Cli::parse();
+    // One global pool: both burn CPU backends run on rayon's global pool.
+    let _ = rayon::ThreadPoolBuilder::new().num_threads(cli.threads.max(1)).build_global();
+    let result = match cli.command {
+        Command::Inspect { spec } => commands::inspect(&spec),
+        Command::Train { args, holdout } => commands::train(&args, holdout),
+        Command::Eval { model, data, split, out, latency_calls } => commands::eval(&model, &data, &split, out, latency_calls),
+        Command::Cv { args, folds } => commands::cv(&args, folds),
+        Command::Predict { model, input, stream, stride } => commands::predict(&model, &input, stream, stride),
+        Command::Bench { model, shape, classes, calls, json } => commands::bench(&model, shape.as_deref(), classes, calls, json),
+    };
+    if let Err(e) = result {
+        eprintln!("error: {e:#}");
+        std::process::exit(1);
+    }
+}

@@ -1,1 +1,34 @@
+//! Touchstone's neural models (burn) and their training.
+//!
+//! [`haptr`] holds the Haptic Transformer (HAPTR) and its successor with the Modality
+//! Attention Layer (HAPTR2); [`train`] the training loop; [`artifact`] the on-disk model
+//! directory; [`infer`] prediction and latency measurement.
 
+pub mod artifact;
+pub mod batch;
+pub mod device;
+pub mod haptr;
+pub mod infer;
+pub mod pipeline;
+pub mod registry;
+pub mod train;
+
+pub use artifact::TrainedModel;
+pub use haptr::{Classifier, Haptr, Haptr2, HaptrConfig, ModalityAttention};
+pub use registry::ModelName;
+pub use train::{TrainConfig, TrainOutcome};
+
+/// Errors of the models layer; data errors pass through with their file/line context.
+#[derive(Debug, thiserror::Error)]
+pub enum ModelError {
+    #[error(transparent)]
+    Data(#[from] touchstone_data::DataError),
+    #[error("{path}: {msg}")]
+    Artifact { path: std::path::PathBuf, msg: String },
+    #[error("{0}")]
+    Mismatch(String),
+    #[error("{0}")]
+    Invalid(String),
+}
+
+pub type Result<T, E = ModelError> = std::result::Result<T, E>;

@@ -1,0 +1,316 @@
+//! One function per subcommand; all the work lives in the library crates.
+
+use crate::input;
+use crate::TrainArgs;
+use anyhow::{bail, Context, Result};
+use burn::module::Module;
+use serde_json::json;
+use std::io::{BufRead, Write};
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+use touchstone_data::{spec, Dataset, Partition, Target, TaskKind};
+use touchstone_models::infer::{batch_throughput, single_sample_latency};
+use touchstone_models::pipeline::{self, FitOptions};
+use touchstone_models::{ModelName, TrainConfig, TrainedModel};
+
+pub fn inspect(spec_str: &str) -> Result<()> {
+    let ds = spec::load(spec_str)?;
+    let mut lens: Vec<usize> = ds.samples.iter().map(|s| s.signal.len()).collect();
+    lens.sort_unstable();
+    println!("dataset     {}", ds.name);
+    println!("task        {:?}", ds.task);
+    println!("samples     {}", ds.len());
+    if ds.has_own_split() {
+        println!(
+            "own split   train {} / test {}",
+            ds.partition_indices(Partition::Train).len(),
+            ds.partition_indices(Partition::Test).len()
+        );
+    }
+    let groups: std::collections::BTreeSet<&String> = ds.samples.iter().filter_map(|s| s.group.as_ref()).collect();
+    if !groups.is_empty() {
+        println!("groups      {}", groups.len());
+    }
+    println!("channels    {} ({})", ds.n_channels(), abbreviate(&ds.channel_names, 12));
+    if ds.modalities.is_empty() {
+        println!("modalities  none declared (add ?modalities=name:first-last,...)");
+    }
+    for m in &ds.modalities {
+        let names: Vec<String> = m.channels.iter().map(|&c| ds.channel_names[c].clone()).collect();
+        println!("modality    {:<10} {} channels ({})", m.name, m.channels.len(), abbreviate(&names, 8));
+    }
+    println!(
+        "length      min {} / median {} / max {}{}",
+        lens[0],
+        lens[lens.len() / 2],
+        lens[lens.len() - 1],
+        if lens[0] == lens[lens.len() - 1] { " (equal length)" } else { " (variable length)" }
+    );
+    match ds.task {
+        TaskKind::Regression => {
+            let v: Vec<f64> = ds.samples.iter().filter_map(|s| if let Target::Real(v) = s.target { Some(v as f64) } else { None }).collect();
+            let (m, sd) = touchstone_data::metrics::mean_sd(&v);
+            println!("target      mean {m:.4}, sd {sd:.4}, min {:.4}, max {:.4}", v.iter().cloned().fold(f64::INFINITY, f64::min), v.iter().cloned().fold(f64::NEG_INFINITY, f64::max));
+        }
+        _ => {
+            println!("classes     {}", ds.n_classes());
+            let counts = ds.class_counts();
+            let n = ds.len().max(1) as f64;
+            for (c, k) in ds.class_names.iter().zip(counts) {
+                println!("  {c:<24} {k:>6}  {:5.1} %", 100.0 * k as f64 / n);
+            }
+        }
+    }
+    Ok(())
+}
+
+fn abbreviate(names: &[String], max: usize) -> String {
+    if names.len() <= max {
+        names.join(",")
+    } else {
+        format!("{},…,{}", names[..max - 2].join(","), names[names.len() - 1])
+    }
+}
+
+fn train_config(a: &TrainArgs) -> TrainConfig {
+    let d = TrainConfig::default();
+    TrainConfig {
+        epochs: a.epochs.unwrap_or(d.epochs),
+        batch_size: a.batch_size.unwrap_or(d.batch_size),
+        lr: a.lr.unwrap_or(d.lr),
+        patience: a.patience.unwrap_or(d.patience),
+        class_weighted: !a.no_class_weights,
+        seed: a.seed,
+        ..d
+    }
+}
+
+fn fit_options(a: &TrainArgs) -> Result<FitOptions> {
+    Ok(FitOptions {
+        model: ModelName::parse(&a.model)?,
+        train: train_config(a),
+        data_spec: a.data.clone(),
+        show_progress: std::io::IsTerminal::is_terminal(&std::io::stderr()),
+        latency_calls: a.latency_calls,
+    })
+}
+
+fn load_classification(spec_str: &str) -> Result<Dataset> {
+    let ds = spec::load(spec_str)?;
+    ds.require_classification()?;
+    Ok(ds)
+}
+
+fn clear_checkpoint(dir: &Path, no_resume: bool) -> Result<()> {
+    if no_resume && dir.exists() {
+        std::fs::remove_dir_all(dir).with_context(|| format!("removing {}", dir.display()))?;
+    }
+    Ok(())
+}
+
+pub fn train(a: &TrainArgs, holdout: f64) -> Result<()> {
+    let ds = load_classification(&a.data)?;
+    let opts = fit_options(a)?;
+    let (tr, te, split) = pipeline::train_test(&ds, holdout, a.seed)?;
+    eprintln!("training {} on {} samples ({} classes), testing on {} ({split})", a.model, tr.len(), ds.n_classes(), te.len());
+    let ckpt = a.out.join("checkpoint");
+    clear_checkpoint(&ckpt, a.no_resume)?;
+    let mut model = touchstone_models::pipeline::fit(&tr, &opts, Some(&ckpt))?;
+    if !ds.has_own_split() {
+        model.manifest.holdout_fraction = Some(holdout);
+    }
+    model.save(&a.out)?;
+    let mut r = pipeline::evaluate(&model, &te, &split, a.latency_calls)?;
+    r.training = Some(pipeline::training_summary(&model));
+    pipeline::write_report(&a.out, &r, &model.manifest.class_names)?;
+    println!(
+        "{}: accuracy {:.4}, Acc_min {:.4} ({}), {} params, latency median {:.1} µs; report in {}",
+        a.model,
+        r.metrics.accuracy,
+        r.metrics.acc_min,
+        r.metrics.acc_min_class,
+        r.params,
+        r.latency_us.median,
+        a.out.join("report.json").display()
+    );
+    Ok(())
+}
+
+pub fn eval(model_dir: &Path, data: &str, split: &str, out: Option<PathBuf>, latency_calls: usize) -> Result<()> {
+    let model = TrainedModel::load(model_dir)?;
+    let ds = load_classification(data)?;
+    model.check_compatible(&ds)?;
+    let part = match split {
+        "all" => ds.clone(),
+        "train" | "test" => {
+            let want_test = split == "test";
+            if ds.has_own_split() {
+                ds.subset(&ds.partition_indices(if want_test { Partition::Test } else { Partition::Train }))
+            } else if let Some(f) = model.manifest.holdout_fraction {
+                // Reproduce the hold-out `train` made (same seed, same fraction).
+                let (tr, te, _) = pipeline::train_test(&ds, f, model.manifest.train.seed)?;
+                if want_test { te } else { tr }
+            } else {
+                bail!("{data} has no own train/test split and the model records no hold-out; use --split all")
+            }
+        }
+        other => bail!("--split `{other}`: expected test, train or all"),
+    };
+    let out = out.unwrap_or_else(|| model_dir.join(format!("eval-{split}")));
+    let mut r = pipeline::evaluate(&model, &part, split, latency_calls)?;
+    r.data = data.to_string();
+    pipeline::write_report(&out, &r, &model.manifest.class_names)?;
+    println!(
+        "{} on {data} ({split}, {} samples): accuracy {:.4}, Acc_min {:.4} ({}); report in {}",
+        model.manifest.model,
+        part.len(),
+        r.metrics.accuracy,
+        r.metrics.acc_min,
+        r.metrics.acc_min_class,
+        out.join("report.json").display()
+    );
+    Ok(())
+}
+
+pub fn cv(a: &TrainArgs, folds: usize) -> Result<()> {
+    let ds = load_classification(&a.data)?;
+    let opts = fit_options(a)?;
+    if a.no_resume {
+        for i in 1..=folds {
+            clear_checkpoint(&a.out.join(format!("fold-{i}/checkpoint")), true)?;
+        }
+    }
+    let t0 = Instant::now();
+    let cv = pipeline::cross_validate(&ds, folds, &opts, &a.out, |i, r| {
+        eprintln!("fold {}/{folds}: accuracy {:.4}, Acc_min {:.4} ({})", i + 1, r.metrics.accuracy, r.metrics.acc_min, r.metrics.acc_min_class);
+    })?;
+    println!(
+        "{} {folds}-fold CV: accuracy {:.2} ± {:.2} %, Acc_min {:.2} %, {} params, {:.0} s; report in {}",
+        a.model,
+        100.0 * cv.mean_accuracy,
+        100.0 * cv.sd_accuracy,
+        100.0 * cv.mean_acc_min,
+        cv.params,
+        t0.elapsed().as_secs_f64(),
+        a.out.join("report.json").display()
+    );
+    Ok(())
+}
+
+pub fn predict(model_dir: &Path, input_arg: &str, stream: bool, stride: usize) -> Result<()> {
+    let model = TrainedModel::load(model_dir)?;
+    let channels = model.manifest.channel_names.clone();
+    let stdout = std::io::stdout();
+    let mut out = stdout.lock();
+    if stream {
+        if input_arg != "-" {
+            bail!("--stream reads stdin: use --input -");
+        }
+        return predict_stream(&model, stride.max(1), &mut out);
+    }
+    let signals = if input_arg == "-" {
+        input::parse_csv(&input::read_stdin()?, "<stdin>", &channels)?
+    } else if spec::FORMATS.iter().any(|f| input_arg.starts_with(&format!("{f}:"))) {
+        let ds = spec::load(input_arg)?;
+        model.check_compatible(&ds)?;
+        ds.samples.into_iter().map(|s| s.signal).collect()
+    } else {
+        let p = Path::new(input_arg);
+        let text = std::fs::read_to_string(p).with_context(|| format!("{}", p.display()))?;
+        input::parse_csv(&text, input_arg, &channels)?
+    };
+    for (i, p) in model.predict(&signals)?.into_iter().enumerate() {
+        let line = json!({
+            "sample": i,
+            "class": p.class,
+            "class_index": p.class_index,
+            "probabilities": p.probabilities,
+            "modality_weights": p.modality_weights,
+        });
+        writeln!(out, "{line}")?;
+    }
+    Ok(())
+}
+
+/// A ring buffer of the last T time steps from stdin, classified every `stride` new steps.
+fn predict_stream(model: &TrainedModel, stride: usize, out: &mut impl Write) -> Result<()> {
+    let c = model.manifest.channel_names.len();
+    let t = model.seq_len();
+    let mut ring: std::collections::VecDeque<Vec<f32>> = std::collections::VecDeque::with_capacity(t);
+    let mut since = 0usize;
+    let mut step = 0usize;
+    for (i, line) in std::io::stdin().lock().lines().enumerate() {
+        let line = line.context("reading stdin")?;
+        if line.trim().is_empty() {
+            continue;
+        }
+        if i == 0 && line.split(',').any(|v| v.trim().parse::<f32>().is_err()) {
+            bail!("<stdin>:1: --stream takes rows of {c} numbers in the model's channel order ({}), without a header", model.manifest.channel_names.join(","));
+        }
+        let row = input::parse_row(&line, &format!("<stdin>:{}", i + 1), c, None)?;
+        if ring.len() == t {
+            ring.pop_front();
+        }
+        ring.push_back(row);
+        step += 1;
+        since += 1;
+        if ring.len() == t && since >= stride {
+            since = 0;
+            let sig = touchstone_data::Signal::new(ring.iter().flatten().copied().collect(), c);
+            let start = Instant::now();
+            let p = model.predict(std::slice::from_ref(&sig))?.remove(0);
+            let latency = start.elapsed().as_secs_f64() * 1e6;
+            let line = json!({
+                "step": step,
+                "class": p.class,
+                "probabilities": p.probabilities,
+                "modality_weights": p.modality_weights,
+                "latency_us": latency,
+            });
+            writeln!(out, "{line}")?;
+            out.flush()?;
+        }
+    }
+    Ok(())
+}
+
+pub fn bench(model: &str, shape: Option<&str>, classes: usize, calls: usize, json_out: Option<PathBuf>) -> Result<()> {
+    let dir = Path::new(model);
+    let (name, net, t, c, device) = if dir.is_dir() {
+        let m = TrainedModel::load(dir)?;
+        let (t, c) = (m.seq_len(), m.manifest.channel_names.len());
+        (m.manifest.model.clone(), m.net, t, c, m.device)
+    } else {
+        let name = ModelName::parse(model)?;
+        let shape = shape.context("an untrained architecture needs --shape TxC (e.g. 160x6)")?;
+        let (t, c) = shape
+            .split_once('x')
+            .and_then(|(a, b)| Some((a.parse::<usize>().ok()?, b.parse::<usize>().ok()?)))
+            .filter(|(t, c)| *t > 0 && *c > 0)
+            .with_context(|| format!("--shape `{shape}`: expected TxC, e.g. 160x6"))?;
+        // Two equal modalities (e.g. force | torque) when the channels split evenly.
+        let mods = if c % 2 == 0 && c >= 2 { vec![(0..c / 2).collect(), (c / 2..c).collect()] } else { vec![(0..c).collect()] };
+        let device = touchstone_models::device::inference_device();
+        let net = name.config(t, c, classes, mods).init(&device);
+        (name.as_str().to_string(), net, t, c, device)
+    };
+    let params = net.num_params();
+    let lat = single_sample_latency(&net, t, c, &device, calls, (calls / 10).max(10));
+    let thr = batch_throughput(&net, t, c, &device, 256, 3);
+    println!("model        {name} ({t}x{c}, {params} params, {} thread(s))", rayon::current_num_threads());
+    println!("latency      median {:.1} µs, p99 {:.1} µs (1 sample, {calls} calls)", lat.median, lat.p99);
+    println!("throughput   {thr:.0} samples/s (batch 256)");
+    if let Some(p) = json_out {
+        let v = json!({
+            "model": name,
+            "shape": [t, c],
+            "params": params,
+            "threads": rayon::current_num_threads(),
+            "latency_us": { "median": lat.median, "p99": lat.p99 },
+            "throughput_per_s": thr,
+            "calls": calls,
+        });
+        touchstone_data::io::write_json_atomic(&p, &v)?;
+    }
+    Ok(())
+}

@@ -1,0 +1,124 @@
+//! A trained model is one directory: `model.bpk` (burn's native burnpack weights) and
+//! `model.json` (architecture, channel/modality/class names, normalisation statistics,
+//! training configuration and history). Both are written atomically.
+
+use crate::haptr::{Classifier, HaptrConfig};
+use crate::train::{EpochRecord, TrainConfig};
+use crate::{ModelError, Result};
+use burn::module::Module;
+use burn::tensor::Device;
+use serde::{Deserialize, Serialize};
+use std::path::{Path, PathBuf};
+use touchstone_data::io::{with_temp_then_rename, write_json_atomic};
+use touchstone_data::transform::Standardizer;
+use touchstone_data::{Dataset, Modality};
+
+pub const MANIFEST: &str = "model.json";
+pub const WEIGHTS: &str = "model.bpk";
+pub const FORMAT_VERSION: u32 = 1;
+
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct Manifest {
+    pub format_version: u32,
+    /// Contract model name, e.g. `haptr2-light`.
+    pub model: String,
+    pub config: HaptrConfig,
+    pub channel_names: Vec<String>,
+    pub modalities: Vec<Modality>,
+    pub class_names: Vec<String>,
+    pub standardizer: Standardizer,
+    pub train: TrainConfig,
+    pub history: Vec<EpochRecord>,
+    pub best_epoch: usize,
+    pub data_spec: String,
+    pub train_samples_per_s: f64,
+    pub train_s: f64,
+    pub params: usize,
+    /// Fraction held out as the test set when the data had no own split (so `eval` can
+    /// reproduce it).
+    #[serde(default)]
+    pub holdout_fraction: Option<f64>,
+}
+
+pub struct TrainedModel {
+    pub manifest: Manifest,
+    pub net: Classifier,
+    pub device: Device,
+}
+
+fn err(path: &Path, msg: impl Into<String>) -> ModelError {
+    ModelError::Artifact { path: path.to_path_buf(), msg: msg.into() }
+}
+
+impl TrainedModel {
+    pub fn save(&self, dir: &Path) -> Result<()> {
+        std::fs::create_dir_all(dir).map_err(|e| err(dir, e.to_string()))?;
+        with_temp_then_rename(&dir.join(WEIGHTS), |tmp| {
+            self.net.clone().save_file(tmp).map_err(|e| err(tmp, e.to_string()))
+        })?;
+        write_json_atomic(&dir.join(MANIFEST), &self.manifest)?;
+        Ok(())
+    }
+
+    pub fn load(dir: &Path) -> Result<TrainedModel> {
+        let mp = dir.join(MANIFEST);
+        if !dir.is_dir() {
+            return Err(err(dir, "not a model directory (expected model.json and model.bpk)"));
+        }
+        let text = std::fs::read_to_string(&mp).map_err(|e| err(&mp, e.to_string()))?;
+        let manifest: Manifest =
+            serde_json::from_str(&text).map_err(|e| err(&mp, format!("corrupt manifest: {e}")))?;
+        if manifest.format_version != FORMAT_VERSION {
+            return Err(err(&mp, format!("format_version {} (this build reads {FORMAT_VERSION})", manifest.format_version)));
+        }
+        let wp = dir.join(WEIGHTS);
+        if !wp.exists() {
+            return Err(err(&wp, "missing weights file"));
+        }
+        let device = crate::device::inference_device();
+        let net = manifest
+            .config
+            .init(&device)
+            .try_load_file(&wp)
+            .map_err(|e| err(&wp, format!("corrupt or mismatched weights: {e}")))?
+            .valid();
+        Ok(TrainedModel { manifest, net, device })
+    }
+
+    /// Refuses data whose channels differ from the model's, saying what differs.
+    pub fn check_compatible(&self, ds: &Dataset) -> Result<()> {
+        let want = &self.manifest.channel_names;
+        let got = &ds.channel_names;
+        if want == got {
+            return Ok(());
+        }
+        let msg = if want.len() != got.len() {
+            format!("the model expects {} channels ({}) but the data has {} ({})", want.len(), want.join(","), got.len(), got.join(","))
+        } else {
+            let mut sorted_w = want.clone();
+            let mut sorted_g = got.clone();
+            sorted_w.sort();
+            sorted_g.sort();
+            let first = want.iter().zip(got).position(|(a, b)| a != b).unwrap_or(0);
+            if sorted_w == sorted_g {
+                format!("same channels in another order: position {first} is `{}` in the model but `{}` in the data", want[first], got[first])
+            } else {
+                format!("channel {first} is `{}` in the model but `{}` in the data", want[first], got[first])
+            }
+        };
+        Err(ModelError::Mismatch(msg))
+    }
+
+    pub fn params(&self) -> usize {
+        self.net.num_params()
+    }
+
+    pub fn seq_len(&self) -> usize {
+        self.manifest.config.seq_len
+    }
+}
+
+/// `DIR/report.json` etc.
+pub fn report_path(dir: &Path, name: &str) -> PathBuf {
+    dir.join(name)
+}

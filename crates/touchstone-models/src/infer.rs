@@ -1,0 +1,177 @@
+//! Prediction, evaluation reports and latency measurement.
+
+use crate::artifact::TrainedModel;
+use crate::batch::{prepare_signal, Prepared};
+use crate::haptr::Classifier;
+use crate::{ModelError, Result};
+use burn::tensor::activation::softmax;
+use burn::tensor::{Bool, Device, Tensor, TensorData};
+use serde::{Deserialize, Serialize};
+use std::time::Instant;
+use touchstone_data::metrics::{self, median_p99, ClassificationMetrics};
+use touchstone_data::{Dataset, Signal};
+
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct Prediction {
+    pub class: String,
+    pub class_index: usize,
+    pub probabilities: Vec<f32>,
+    /// HAPTR2: per-time-step modality weights `[T][M]`.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub modality_weights: Option<Vec<Vec<f32>>>,
+}
+
+#[derive(Debug, Clone, Copy, Serialize, Deserialize)]
+pub struct Latency {
+    pub median: f64,
+    pub p99: f64,
+}
+
+/// Forward on prepared arrays → (probabilities `[B][K]`, weights `[B][T][M]`).
+pub fn forward_probs(
+    net: &Classifier,
+    xs: &[&[f32]],
+    pads: &[&[bool]],
+    seq_len: usize,
+    channels: usize,
+    device: &Device,
+) -> (Vec<Vec<f32>>, Option<Vec<Vec<Vec<f32>>>>) {
+    let b = xs.len();
+    let flat: Vec<f32> = xs.iter().flat_map(|x| x.iter().copied()).collect();
+    let x = Tensor::<3>::from_data(TensorData::new(flat, [b, seq_len, channels]), device);
+    let any_pad = pads.iter().any(|p| p.iter().any(|&v| v));
+    let pad = any_pad.then(|| {
+        let flat: Vec<bool> = pads.iter().flat_map(|p| p.iter().copied()).collect();
+        Tensor::<2, Bool>::from_data(TensorData::new(flat, [b, seq_len]), device)
+    });
+    let (logits, weights) = net.forward(x, pad);
+    let k = logits.dims()[1];
+    let probs = softmax(logits, 1).into_data().try_to_vec::<f32>().unwrap_or_default();
+    let probs = probs.chunks(k).map(|c| c.to_vec()).collect();
+    let weights = weights.map(|w| {
+        let [_, t, m] = w.dims();
+        let v = w.into_data().try_to_vec::<f32>().unwrap_or_default();
+        v.chunks(t * m).map(|s| s.chunks(m).map(|r| r.to_vec()).collect()).collect()
+    });
+    (probs, weights)
+}
+
+fn argmax(p: &[f32]) -> usize {
+    p.iter().enumerate().max_by(|a, b| a.1.total_cmp(b.1)).map(|(i, _)| i).unwrap_or(0)
+}
+
+impl TrainedModel {
+    /// Predicts raw (unstandardised) signals with this model's channels.
+    pub fn predict(&self, signals: &[Signal]) -> Result<Vec<Prediction>> {
+        let c = self.manifest.channel_names.len();
+        let t = self.seq_len();
+        let mut out = Vec::with_capacity(signals.len());
+        for chunk in signals.chunks(256) {
+            let mut xs = Vec::with_capacity(chunk.len());
+            let mut ps = Vec::with_capacity(chunk.len());
+            for (i, s) in chunk.iter().enumerate() {
+                if s.channels != c {
+                    return Err(ModelError::Mismatch(format!(
+                        "sample {i} has {} channels, the model expects {c} ({})",
+                        s.channels,
+                        self.manifest.channel_names.join(",")
+                    )));
+                }
+                if let Some(pos) = s.data.iter().position(|v| !v.is_finite()) {
+                    return Err(ModelError::Invalid(format!(
+                        "sample {i}: non-finite value at time step {}, channel `{}`",
+                        pos / c,
+                        self.manifest.channel_names[pos % c]
+                    )));
+                }
+                let (x, p) = prepare_signal(s, &self.manifest.standardizer, t)?;
+                xs.push(x);
+                ps.push(p);
+            }
+            let xr: Vec<&[f32]> = xs.iter().map(|v| v.as_slice()).collect();
+            let pr: Vec<&[bool]> = ps.iter().map(|v| v.as_slice()).collect();
+            let (probs, weights) = forward_probs(&self.net, &xr, &pr, t, c, &self.device);
+            for (i, p) in probs.into_iter().enumerate() {
+                let k = argmax(&p);
+                out.push(Prediction {
+                    class: self.manifest.class_names[k].clone(),
+                    class_index: k,
+                    probabilities: p,
+                    modality_weights: weights.as_ref().map(|w| w[i].clone()),
+                });
+            }
+        }
+        Ok(out)
+    }
+
+    /// Accuracy etc. on a labelled dataset (its class names must be the model's).
+    pub fn evaluate(&self, ds: &Dataset) -> Result<ClassificationMetrics> {
+        self.check_compatible(ds)?;
+        let truth = align_labels(ds, &self.manifest.class_names)?;
+        let signals: Vec<Signal> = ds.samples.iter().map(|s| s.signal.clone()).collect();
+        let pred: Vec<usize> = self.predict(&signals)?.into_iter().map(|p| p.class_index).collect();
+        Ok(metrics::classification(&truth, &pred, &self.manifest.class_names))
+    }
+
+    /// Single-sample latency (µs) over `calls` timed calls after `warmup`, on this input shape.
+    pub fn latency(&self, calls: usize, warmup: usize) -> Latency {
+        single_sample_latency(&self.net, self.seq_len(), self.manifest.channel_names.len(), &self.device, calls, warmup)
+    }
+}
+
+/// Maps a dataset's labels onto the model's class list; unknown classes are an error.
+pub fn align_labels(ds: &Dataset, classes: &[String]) -> Result<Vec<usize>> {
+    let labels = ds.labels()?;
+    labels
+        .iter()
+        .map(|&l| {
+            let name = &ds.class_names[l];
+            classes.iter().position(|c| c == name).ok_or_else(|| {
+                ModelError::Mismatch(format!(
+                    "class `{name}` in the data is not one the model knows ({})",
+                    classes.join(", ")
+                ))
+            })
+        })
+        .collect()
+}
+
+/// Median and p99 single-sample latency, in µs, of a forward pass (input prepared in advance,
+/// output read back to host memory, as a caller would use it).
+pub fn single_sample_latency(net: &Classifier, t: usize, c: usize, device: &Device, calls: usize, warmup: usize) -> Latency {
+    let x: Vec<f32> = (0..t * c).map(|i| ((i * 7919) % 1000) as f32 / 500.0 - 1.0).collect();
+    let pad = vec![false; t];
+    let mut times = Vec::with_capacity(calls);
+    for i in 0..warmup + calls {
+        let start = Instant::now();
+        let (p, _) = forward_probs(net, &[&x], &[&pad], t, c, device);
+        std::hint::black_box(p);
+        if i >= warmup {
+            times.push(start.elapsed().as_secs_f64() * 1e6);
+        }
+    }
+    let (median, p99) = median_p99(&mut times);
+    Latency { median, p99 }
+}
+
+/// Samples per second at batch size `batch`, best of `reps` batches.
+pub fn batch_throughput(net: &Classifier, t: usize, c: usize, device: &Device, batch: usize, reps: usize) -> f64 {
+    let x: Vec<f32> = (0..batch * t * c).map(|i| ((i * 7919) % 1000) as f32 / 500.0 - 1.0).collect();
+    let xs: Vec<&[f32]> = x.chunks(t * c).collect();
+    let pad = vec![false; t];
+    let ps: Vec<&[bool]> = (0..batch).map(|_| pad.as_slice()).collect();
+    let mut best = f64::INFINITY;
+    for _ in 0..reps + 1 {
+        let start = Instant::now();
+        std::hint::black_box(forward_probs(net, &xs, &ps, t, c, device));
+        best = best.min(start.elapsed().as_secs_f64());
+    }
+    batch as f64 / best
+}
+
+/// Prepares data for a trained model (standardised, fixed length, labels in model order).
+pub fn prepare_for(model: &TrainedModel, ds: &Dataset) -> Result<Prepared> {
+    let mut p = Prepared::new(ds, &model.manifest.standardizer, model.seq_len())?;
+    p.labels = align_labels(ds, &model.manifest.class_names)?;
+    Ok(p)
+}

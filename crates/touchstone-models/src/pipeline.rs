@@ -1,0 +1,277 @@
+//! load → transform → train/evaluate → report, for one dataset and one model name.
+
+use crate::artifact::{Manifest, TrainedModel, FORMAT_VERSION};
+use crate::batch::Prepared;
+use crate::infer::Latency;
+use crate::registry::ModelName;
+use crate::train::{train, TrainConfig};
+use crate::{ModelError, Result};
+use burn::module::Module;
+use serde::{Deserialize, Serialize};
+use std::path::Path;
+use touchstone_data::metrics::{mean_sd, ClassificationMetrics};
+use touchstone_data::split::{groups_or_singletons, grouped_stratified_kfold, holdout};
+use touchstone_data::transform::Standardizer;
+use touchstone_data::{io, plot, Dataset, Partition};
+
+/// Options shared by `train` and `cv`.
+#[derive(Debug, Clone)]
+pub struct FitOptions {
+    pub model: ModelName,
+    pub train: TrainConfig,
+    pub data_spec: String,
+    pub show_progress: bool,
+    /// Timed single-sample calls for the report's latency (≥ 1000 for the contract).
+    pub latency_calls: usize,
+}
+
+/// Trains `model` on `ds` (all of it is the training side; a validation part is held out of it).
+pub fn fit(ds: &Dataset, opts: &FitOptions, checkpoint_dir: Option<&Path>) -> Result<TrainedModel> {
+    ds.require_classification()?;
+    let labels = ds.labels()?;
+    let groups = groups_or_singletons(&ds.samples.iter().map(|s| s.group.clone()).collect::<Vec<_>>());
+    let split = holdout(&labels, &groups, opts.train.val_fraction, opts.train.seed ^ 0x5EED)?;
+    let (tr, va) = (ds.subset(&split.train), ds.subset(&split.test));
+    let standardizer = Standardizer::fit(&tr);
+    let seq_len = ds.max_len();
+    let modalities = ds.effective_modalities();
+    let cfg = opts.model.config(seq_len, ds.n_channels(), ds.n_classes(), modalities.iter().map(|m| m.channels.clone()).collect());
+    let mut tc = opts.train.clone();
+    if opts.model.modality_attention && tc.sgdr_period.is_none() {
+        // HAPTR2 trains with cosine annealing with warm restarts (thesis section 3.3).
+        tc.sgdr_period = Some((tc.epochs / 7).max(1));
+    }
+    let ptr = Prepared::new(&tr, &standardizer, seq_len)?;
+    let pva = Prepared::new(&va, &standardizer, seq_len)?;
+    let out = train(&cfg, &tc, &ptr, &pva, checkpoint_dir, opts.show_progress)?;
+    let params = out.model.num_params();
+    Ok(TrainedModel {
+        manifest: Manifest {
+            format_version: FORMAT_VERSION,
+            model: opts.model.as_str().to_string(),
+            config: cfg,
+            channel_names: ds.channel_names.clone(),
+            modalities,
+            class_names: ds.class_names.clone(),
+            standardizer,
+            train: tc,
+            history: out.history,
+            best_epoch: out.best_epoch,
+            data_spec: opts.data_spec.clone(),
+            train_samples_per_s: out.samples_per_s,
+            train_s: out.train_s,
+            params,
+            holdout_fraction: None,
+        },
+        net: out.model,
+        device: crate::device::inference_device(),
+    })
+}
+
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct TrainingSummary {
+    pub epochs_run: usize,
+    pub best_epoch: usize,
+    pub samples_per_s: f64,
+    pub train_s: f64,
+}
+
+/// `report.json`: stable field names are part of the CLI contract.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct Report {
+    pub model: String,
+    pub data: String,
+    pub split: String,
+    #[serde(flatten)]
+    pub metrics: ClassificationMetrics,
+    pub params: usize,
+    pub latency_us: Latency,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub training: Option<TrainingSummary>,
+}
+
+pub fn evaluate(model: &TrainedModel, ds: &Dataset, split: &str, latency_calls: usize) -> Result<Report> {
+    let metrics = model.evaluate(ds)?;
+    Ok(Report {
+        model: model.manifest.model.clone(),
+        data: model.manifest.data_spec.clone(),
+        split: split.to_string(),
+        metrics,
+        params: model.params(),
+        latency_us: model.latency(latency_calls, latency_calls / 5),
+        training: None,
+    })
+}
+
+pub fn training_summary(m: &TrainedModel) -> TrainingSummary {
+    TrainingSummary {
+        epochs_run: m.manifest.history.len(),
+        best_epoch: m.manifest.best_epoch,
+        samples_per_s: m.manifest.train_samples_per_s,
+        train_s: m.manifest.train_s,
+    }
+}
+
+/// The dataset's own train/test split, or a stratified (grouped) hold-out of `fraction`.
+pub fn train_test(ds: &Dataset, fraction: f64, seed: u64) -> Result<(Dataset, Dataset, String)> {
+    if ds.has_own_split() {
+        return Ok((
+            ds.subset(&ds.partition_indices(Partition::Train)),
+            ds.subset(&ds.partition_indices(Partition::Test)),
+            "test".into(),
+        ));
+    }
+    let labels = ds.labels()?;
+    let groups = groups_or_singletons(&ds.samples.iter().map(|s| s.group.clone()).collect::<Vec<_>>());
+    let f = holdout(&labels, &groups, fraction, seed)?;
+    Ok((ds.subset(&f.train), ds.subset(&f.test), format!("holdout-{fraction}")))
+}
+
+pub fn write_report(dir: &Path, r: &Report, class_names: &[String]) -> Result<()> {
+    io::write_json_atomic(&dir.join("report.json"), r)?;
+    io::write_atomic(&dir.join("report.md"), report_markdown(r).as_bytes())?;
+    plot::confusion_png(&dir.join("confusion.png"), &r.metrics.confusion, class_names, &format!("{} on {} ({})", r.model, r.data, r.split))?;
+    Ok(())
+}
+
+pub fn report_markdown(r: &Report) -> String {
+    let m = &r.metrics;
+    let mut s = format!(
+        "# {} on `{}` ({} split)\n\n| metric | value |\n|---|---|\n| accuracy | {:.4} |\n| Acc_min | {:.4} ({}) |\n| macro-F1 | {:.4} |\n| samples | {} |\n| parameters | {} |\n| latency (1 sample, µs) | median {:.1}, p99 {:.1} |\n",
+        r.model, r.data, r.split, m.accuracy, m.acc_min, m.acc_min_class, m.macro_f1, m.n_samples, r.params, r.latency_us.median, r.latency_us.p99
+    );
+    if let Some(t) = &r.training {
+        s += &format!(
+            "| training | {} epochs (best {}), {:.1} s, {:.0} samples/s |\n",
+            t.epochs_run, t.best_epoch, t.train_s, t.samples_per_s
+        );
+    }
+    s += "\n## Per class\n\n| class | accuracy | precision | F1 | support |\n|---|---|---|---|---|\n";
+    for c in &m.per_class {
+        s += &format!("| {} | {:.4} | {:.4} | {:.4} | {} |\n", c.class, c.accuracy, c.precision, c.f1, c.support);
+    }
+    s += "\n## Confusion matrix (rows: true, columns: predicted; counts, row %)\n\n";
+    s += &format!("| | {} |\n|---|{}\n", m.per_class.iter().map(|c| c.class.as_str()).collect::<Vec<_>>().join(" | "), "---|".repeat(m.per_class.len()));
+    for (i, row) in m.confusion.iter().enumerate() {
+        let cells: Vec<String> = row.iter().zip(&m.confusion_pct[i]).map(|(n, p)| format!("{n} ({p:.0}%)")).collect();
+        s += &format!("| **{}** | {} |\n", m.per_class[i].class, cells.join(" | "));
+    }
+    s += "\n![confusion matrix](confusion.png)\n";
+    s
+}
+
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct CvReport {
+    pub model: String,
+    pub data: String,
+    pub folds: Vec<Report>,
+    pub mean_accuracy: f64,
+    pub sd_accuracy: f64,
+    pub mean_acc_min: f64,
+    pub sd_acc_min: f64,
+    pub mean_macro_f1: f64,
+    pub params: usize,
+    pub latency_us: Latency,
+    /// Confusion summed over the folds' test sets.
+    pub confusion: Vec<Vec<usize>>,
+    pub class_names: Vec<String>,
+    pub grouped: bool,
+}
+
+/// K-fold cross-validation, grouped by the dataset's group ids when it has them.
+pub fn cross_validate(ds: &Dataset, k: usize, opts: &FitOptions, out: &Path, mut on_fold: impl FnMut(usize, &Report)) -> Result<CvReport> {
+    ds.require_classification()?;
+    let labels = ds.labels()?;
+    let grouped = ds.samples.iter().any(|s| s.group.is_some());
+    let groups = groups_or_singletons(&ds.samples.iter().map(|s| s.group.clone()).collect::<Vec<_>>());
+    let folds = grouped_stratified_kfold(&labels, &groups, k, opts.train.seed)?;
+    let mut reports = Vec::with_capacity(k);
+    for (i, f) in folds.iter().enumerate() {
+        let dir = out.join(format!("fold-{}", i + 1));
+        let model = fit(&ds.subset(&f.train), opts, Some(&dir.join("checkpoint")))?;
+        model.save(&dir)?;
+        let mut r = evaluate(&model, &ds.subset(&f.test), &format!("fold {}/{k}", i + 1), opts.latency_calls)?;
+        r.training = Some(training_summary(&model));
+        write_report(&dir, &r, &ds.class_names)?;
+        on_fold(i, &r);
+        reports.push(r);
+    }
+    let acc: Vec<f64> = reports.iter().map(|r| r.metrics.accuracy).collect();
+    let accmin: Vec<f64> = reports.iter().map(|r| r.metrics.acc_min).collect();
+    let f1: Vec<f64> = reports.iter().map(|r| r.metrics.macro_f1).collect();
+    let (mean_accuracy, sd_accuracy) = mean_sd(&acc);
+    let (mean_acc_min, sd_acc_min) = mean_sd(&accmin);
+    let n = ds.n_classes();
+    let mut confusion = vec![vec![0; n]; n];
+    for r in &reports {
+        for (a, row) in r.metrics.confusion.iter().enumerate() {
+            for (b, v) in row.iter().enumerate() {
+                confusion[a][b] += v;
+            }
+        }
+    }
+    let mut lat: Vec<f64> = reports.iter().map(|r| r.latency_us.median).collect();
+    let mut p99: Vec<f64> = reports.iter().map(|r| r.latency_us.p99).collect();
+    let cv = CvReport {
+        model: opts.model.as_str().into(),
+        data: opts.data_spec.clone(),
+        params: reports.first().map(|r| r.params).unwrap_or(0),
+        latency_us: Latency { median: touchstone_data::metrics::median_p99(&mut lat).0, p99: touchstone_data::metrics::median_p99(&mut p99).0 },
+        folds: reports,
+        mean_accuracy,
+        sd_accuracy,
+        mean_acc_min,
+        sd_acc_min,
+        mean_macro_f1: mean_sd(&f1).0,
+        confusion,
+        class_names: ds.class_names.clone(),
+        grouped,
+    };
+    io::write_json_atomic(&out.join("report.json"), &cv)?;
+    io::write_atomic(&out.join("report.md"), cv_markdown(&cv).as_bytes())?;
+    plot::confusion_png(&out.join("confusion.png"), &cv.confusion, &cv.class_names, &format!("{} {}-fold CV on {}", cv.model, k, cv.data))?;
+    Ok(cv)
+}
+
+pub fn cv_markdown(cv: &CvReport) -> String {
+    let mut s = format!(
+        "# {} {}-fold {}cross-validation on `{}`\n\n**accuracy {:.2} ± {:.2} %**, Acc_min {:.2} ± {:.2} %, macro-F1 {:.4}, {} parameters, latency median {:.1} µs (p99 {:.1} µs)\n\n| fold | accuracy | Acc_min (class) | macro-F1 | test samples | epochs (best) | train s |\n|---|---|---|---|---|---|---|\n",
+        cv.model,
+        cv.folds.len(),
+        if cv.grouped { "grouped " } else { "" },
+        cv.data,
+        100.0 * cv.mean_accuracy,
+        100.0 * cv.sd_accuracy,
+        100.0 * cv.mean_acc_min,
+        100.0 * cv.sd_acc_min,
+        cv.mean_macro_f1,
+        cv.params,
+        cv.latency_us.median,
+        cv.latency_us.p99
+    );
+    for (i, r) in cv.folds.iter().enumerate() {
+        let t = r.training.as_ref();
+        s += &format!(
+            "| {} | {:.4} | {:.4} ({}) | {:.4} | {} | {} ({}) | {:.0} |\n",
+            i + 1,
+            r.metrics.accuracy,
+            r.metrics.acc_min,
+            r.metrics.acc_min_class,
+            r.metrics.macro_f1,
+            r.metrics.n_samples,
+            t.map_or(0, |t| t.epochs_run),
+            t.map_or(0, |t| t.best_epoch),
+            t.map_or(0.0, |t| t.train_s)
+        );
+    }
+    s += "\n![summed confusion matrix](confusion.png)\n";
+    s
+}
+
+/// Error unless the data has what a fixed-length model needs.
+pub fn ensure_trainable(ds: &Dataset) -> Result<()> {
+    if ds.max_len() == 0 {
+        return Err(ModelError::Invalid("all samples are empty".into()));
+    }
+    Ok(())
+}

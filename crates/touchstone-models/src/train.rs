@@ -1,0 +1,385 @@
+//! The training loop: AdamW, cosine (or SGDR) schedule, early stopping on validation loss with
+//! best-checkpoint keeping, optional class weights, a progress bar, and resumption from the
+//! last checkpoint. Every random choice (init, shuffles, dropout) derives from the seed, and the
+//! backend RNG is re-seeded at each epoch, so a resumed run equals an uninterrupted one.
+
+use crate::batch::Prepared;
+use crate::haptr::{Classifier, HaptrConfig};
+use crate::{ModelError, Result};
+use burn::module::Module;
+use burn::nn::loss::CrossEntropyLossConfig;
+use burn::optim::{AdamWConfig, GradientsParams};
+use burn::tensor::{Device, Tensor};
+use indicatif::{ProgressBar, ProgressStyle};
+use rand::seq::SliceRandom;
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use serde::{Deserialize, Serialize};
+use std::path::Path;
+use std::time::Instant;
+use touchstone_data::io::{with_temp_then_rename, write_json_atomic};
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
+pub struct TrainConfig {
+    pub epochs: usize,
+    pub batch_size: usize,
+    pub lr: f64,
+    pub min_lr: f64,
+    pub weight_decay: f64,
+    /// Stop after this many epochs without a better validation loss.
+    pub patience: usize,
+    /// Fraction of the training side held out (grouped, stratified) for validation.
+    pub val_fraction: f64,
+    /// Weight the loss by inverse class frequency.
+    pub class_weighted: bool,
+    /// Cosine annealing with warm restarts every `sgdr_period` epochs (doubling), else one cosine.
+    pub sgdr_period: Option<usize>,
+    pub grad_clip: Option<f32>,
+    pub seed: u64,
+}
+
+impl Default for TrainConfig {
+    fn default() -> Self {
+        TrainConfig {
+            epochs: 40,
+            batch_size: 32,
+            lr: 1e-3,
+            min_lr: 1e-4,
+            weight_decay: 1e-3,
+            patience: 12,
+            val_fraction: 0.15,
+            class_weighted: true,
+            sgdr_period: None,
+            grad_clip: Some(1.0),
+            seed: 42,
+        }
+    }
+}
+
+impl TrainConfig {
+    /// Learning rate at fractional epoch `e` (0-based).
+    pub fn lr_at(&self, e: f64) -> f64 {
+        let (pos, len) = match self.sgdr_period {
+            Some(p) if p > 0 => {
+                // Periods p, 2p, 4p, ...: find the one containing e.
+                let (mut start, mut len) = (0.0, p as f64);
+                while e >= start + len {
+                    start += len;
+                    len *= 2.0;
+                }
+                (e - start, len)
+            }
+            _ => (e, self.epochs.max(1) as f64),
+        };
+        let cos = 0.5 * (1.0 + (std::f64::consts::PI * (pos / len).min(1.0)).cos());
+        self.min_lr + (self.lr - self.min_lr) * cos
+    }
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct EpochRecord {
+    pub epoch: usize,
+    pub lr: f64,
+    pub train_loss: f64,
+    pub train_accuracy: f64,
+    pub val_loss: f64,
+    pub val_accuracy: f64,
+    pub seconds: f64,
+}
+
+#[derive(Debug, Clone, Serialize, Deserialize)]
+struct CheckpointState {
+    config: HaptrConfig,
+    train: TrainConfig,
+    history: Vec<EpochRecord>,
+    best_epoch: usize,
+    best_val_loss: f64,
+    stale: usize,
+}
+
+pub struct TrainOutcome {
+    /// The best model (lowest validation loss), in inference mode on the inference device.
+    pub model: Classifier,
+    pub history: Vec<EpochRecord>,
+    pub best_epoch: usize,
+    /// Training throughput over all epochs run in this process (forward + backward + step).
+    pub samples_per_s: f64,
+    pub train_s: f64,
+    pub resumed_from_epoch: Option<usize>,
+}
+
+/// Trains `cfg` on `train`, selecting the epoch by loss on `val`. With `checkpoint_dir`, the
+/// state after every epoch is kept there, and a run finding a matching state resumes from it.
+pub fn train(
+    cfg: &HaptrConfig,
+    tc: &TrainConfig,
+    train: &Prepared,
+    val: &Prepared,
+    checkpoint_dir: Option<&Path>,
+    show_progress: bool,
+) -> Result<TrainOutcome> {
+    if train.is_empty() || val.is_empty() {
+        return Err(ModelError::Invalid("training and validation sets must both have samples".into()));
+    }
+    if tc.batch_size == 0 || tc.epochs == 0 {
+        return Err(ModelError::Invalid("epochs and batch size must be at least 1".into()));
+    }
+    let device = crate::device::training_device();
+    device.seed(tc.seed);
+    let mut model = cfg.init(&device);
+    let mut optim = optimizer(tc).init();
+    let mut state = CheckpointState {
+        config: cfg.clone(),
+        train: tc.clone(),
+        history: Vec::new(),
+        best_epoch: 0,
+        best_val_loss: f64::INFINITY,
+        stale: 0,
+    };
+    let mut resumed_from_epoch = None;
+    if let Some(dir) = checkpoint_dir {
+        if let Some((s, m, o)) = load_checkpoint(dir, cfg, tc, &device, optim.clone())? {
+            resumed_from_epoch = Some(s.history.len());
+            state = s;
+            model = m;
+            optim = o;
+        }
+    }
+    let weights = class_weights(&train.labels, cfg.n_classes, tc.class_weighted);
+    let loss_fn = CrossEntropyLossConfig::new().with_weights(weights).init(&device);
+    let steps_per_epoch = train.len().div_ceil(tc.batch_size);
+    let bar = progress_bar(show_progress, tc.epochs as u64 * steps_per_epoch as u64);
+    bar.set_position((state.history.len() * steps_per_epoch) as u64);
+    let t_all = Instant::now();
+    let mut seen = 0usize;
+    let mut best_model = match checkpoint_dir {
+        Some(dir) if dir.join("best.bpk").exists() && resumed_from_epoch.is_some() => {
+            Some(cfg.init(&device).try_load_file(dir.join("best.bpk")).map_err(|e| artifact_err(dir, e))?)
+        }
+        _ => None,
+    };
+    for epoch in state.history.len()..tc.epochs {
+        if state.stale >= tc.patience && epoch > 0 {
+            break;
+        }
+        let t0 = Instant::now();
+        device.seed(tc.seed.wrapping_mul(1_000_003).wrapping_add(epoch as u64 + 1));
+        let mut order: Vec<usize> = (0..train.len()).collect();
+        order.shuffle(&mut ChaCha8Rng::seed_from_u64(tc.seed ^ (epoch as u64 + 1).wrapping_mul(0x9E37_79B9)));
+        let (mut loss_sum, mut correct) = (0.0f64, 0usize);
+        let mut lr = tc.lr;
+        for (step, idx) in order.chunks(tc.batch_size).enumerate() {
+            // BatchNorm needs at least two samples in training mode.
+            if idx.len() < 2 {
+                continue;
+            }
+            lr = tc.lr_at(epoch as f64 + step as f64 / steps_per_epoch as f64);
+            let (x, pad, y) = train.batch(idx, &device);
+            let (logits, _) = model.forward(x, pad);
+            correct += count_correct(logits.clone(), &train.labels, idx);
+            let loss = loss_fn.forward(logits, y);
+            let l = scalar(loss.clone());
+            if !l.is_finite() {
+                return Err(ModelError::Invalid(format!(
+                    "training diverged at epoch {} (loss {l}); try a lower --lr",
+                    epoch + 1
+                )));
+            }
+            loss_sum += l * idx.len() as f64;
+            let grads = GradientsParams::from_grads(loss.backward(), &model);
+            model = optim.step(lr, model, grads);
+            seen += idx.len();
+            bar.inc(1);
+        }
+        let (val_loss, val_acc) = evaluate_loss(&model.valid(), val, &loss_fn, tc.batch_size.max(64), &device);
+        let rec = EpochRecord {
+            epoch: epoch + 1,
+            lr,
+            train_loss: loss_sum / train.len() as f64,
+            train_accuracy: correct as f64 / train.len() as f64,
+            val_loss,
+            val_accuracy: val_acc,
+            seconds: t0.elapsed().as_secs_f64(),
+        };
+        bar.set_message(format!(
+            "epoch {}/{} loss {:.3} acc {:.3} | val loss {:.3} acc {:.3}",
+            rec.epoch, tc.epochs, rec.train_loss, rec.train_accuracy, rec.val_loss, rec.val_accuracy
+        ));
+        if !show_progress {
+            // Without a terminal bar, still say where training is (one line per epoch).
+            eprintln!(
+                "epoch {}/{} loss {:.4} acc {:.4} val_loss {:.4} val_acc {:.4} ({:.1}s)",
+                rec.epoch, tc.epochs, rec.train_loss, rec.train_accuracy, rec.val_loss, rec.val_accuracy, rec.seconds
+            );
+        }
+        let improved = val_loss < state.best_val_loss - 1e-6;
+        if improved {
+            state.best_val_loss = val_loss;
+            state.best_epoch = epoch + 1;
+            state.stale = 0;
+            best_model = Some(model.clone());
+        } else {
+            state.stale += 1;
+        }
+        state.history.push(rec);
+        if let Some(dir) = checkpoint_dir {
+            save_checkpoint(dir, &state, &model, &optim, improved)?;
+        }
+    }
+    bar.finish_and_clear();
+    let train_s = t_all.elapsed().as_secs_f64();
+    let best = best_model.unwrap_or(model);
+    let inference = crate::device::inference_device();
+    Ok(TrainOutcome {
+        model: best.valid().to_device(&inference),
+        history: state.history,
+        best_epoch: state.best_epoch,
+        samples_per_s: if train_s > 0.0 { seen as f64 / train_s } else { 0.0 },
+        train_s,
+        resumed_from_epoch,
+    })
+}
+
+fn optimizer(tc: &TrainConfig) -> AdamWConfig {
+    let mut c = AdamWConfig::new().with_weight_decay(tc.weight_decay as f32);
+    if let Some(clip) = tc.grad_clip {
+        c = c.with_grad_clipping(Some(burn::optim::grad_clipping::GradientClippingConfig::Norm(clip)));
+    }
+    c
+}
+
+fn class_weights(labels: &[usize], k: usize, on: bool) -> Option<Vec<f32>> {
+    if !on {
+        return None;
+    }
+    let mut counts = vec![0usize; k];
+    for &l in labels {
+        counts[l] += 1;
+    }
+    let n = labels.len() as f32;
+    let present = counts.iter().filter(|&&c| c > 0).count().max(1) as f32;
+    Some(counts.iter().map(|&c| if c > 0 { n / (present * c as f32) } else { 0.0 }).collect())
+}
+
+fn scalar(t: Tensor<1>) -> f64 {
+    t.into_data().try_to_vec::<f32>().map(|v| v[0] as f64).unwrap_or(f64::NAN)
+}
+
+fn count_correct(logits: Tensor<2>, labels: &[usize], idx: &[usize]) -> usize {
+    let pred = logits.argmax(1).into_data().try_to_vec::<i64>().unwrap_or_default();
+    pred.iter().zip(idx).filter(|(p, &i)| **p as usize == labels[i]).count()
+}
+
+/// Mean loss and accuracy on a prepared set, in inference mode.
+fn evaluate_loss(
+    model: &Classifier,
+    data: &Prepared,
+    loss_fn: &burn::nn::loss::CrossEntropyLoss,
+    batch: usize,
+    device: &Device,
+) -> (f64, f64) {
+    let idx: Vec<usize> = (0..data.len()).collect();
+    let (mut loss, mut correct) = (0.0, 0usize);
+    for chunk in idx.chunks(batch) {
+        let (x, pad, y) = data.batch(chunk, device);
+        let (logits, _) = model.forward(x, pad);
+        correct += count_correct(logits.clone(), &data.labels, chunk);
+        loss += scalar(loss_fn.forward(logits, y)) * chunk.len() as f64;
+    }
+    (loss / data.len() as f64, correct as f64 / data.len() as f64)
+}
+
+fn progress_bar(show: bool, total: u64) -> ProgressBar {
+    if !show {
+        return ProgressBar::hidden();
+    }
+    let bar = ProgressBar::new(total);
+    bar.set_style(
+        ProgressStyle::with_template("{bar:30} {pos}/{len} steps [{elapsed_precise} ETA {eta_precise}] {msg}")
+            .expect("valid template"),
+    );
+    bar
+}
+
+fn artifact_err(dir: &Path, e: impl std::fmt::Display) -> ModelError {
+    ModelError::Artifact { path: dir.to_path_buf(), msg: format!("checkpoint: {e}") }
+}
+
+fn save_checkpoint(
+    dir: &Path,
+    state: &CheckpointState,
+    model: &Classifier,
+    optim: &burn::optim::ModuleOptimizer,
+    improved: bool,
+) -> Result<()> {
+    std::fs::create_dir_all(dir).map_err(|e| artifact_err(dir, e))?;
+    let save = |name: &str, m: &Classifier| {
+        with_temp_then_rename(&dir.join(name), |tmp| {
+            m.clone().save_file(tmp).map_err(|e| ModelError::from(touchstone_data::DataError::format(tmp, e.to_string())))
+        })
+    };
+    save("last.bpk", model)?;
+    if improved {
+        save("best.bpk", model)?;
+    }
+    with_temp_then_rename(&dir.join("last-optim.bpk"), |tmp| {
+        optim.save(tmp).map_err(|e| ModelError::from(touchstone_data::DataError::format(tmp, e.to_string())))
+    })?;
+    // The state goes last: it is the commit point that says the files above are complete.
+    write_json_atomic(&dir.join("state.json"), state)?;
+    Ok(())
+}
+
+type Resumed = (CheckpointState, Classifier, burn::optim::ModuleOptimizer);
+
+fn load_checkpoint(
+    dir: &Path,
+    cfg: &HaptrConfig,
+    tc: &TrainConfig,
+    device: &Device,
+    optim: burn::optim::ModuleOptimizer,
+) -> Result<Option<Resumed>> {
+    let state_p = dir.join("state.json");
+    if !state_p.exists() {
+        return Ok(None);
+    }
+    let state: CheckpointState = serde_json::from_str(&touchstone_data::io::read_to_string(&state_p)?)
+        .map_err(|e| artifact_err(&state_p, e))?;
+    // Only resume the same run: a changed architecture or schedule starts afresh.
+    if state.config != *cfg || (TrainConfig { epochs: tc.epochs, ..state.train.clone() }) != *tc {
+        return Ok(None);
+    }
+    let model = cfg.init(device).try_load_file(dir.join("last.bpk")).map_err(|e| artifact_err(dir, e))?;
+    let optim = optim.load(dir.join("last-optim.bpk")).map_err(|e| artifact_err(dir, e))?;
+    Ok(Some((state, model, optim)))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn cosine_schedule_runs_from_lr_to_min_lr() {
+        let tc = TrainConfig { epochs: 10, ..Default::default() };
+        assert!((tc.lr_at(0.0) - 1e-3).abs() < 1e-12);
+        assert!((tc.lr_at(10.0) - 1e-4).abs() < 1e-12);
+        assert!(tc.lr_at(5.0) < tc.lr_at(4.0));
+    }
+
+    #[test]
+    fn sgdr_restarts_and_doubles() {
+        let tc = TrainConfig { epochs: 30, sgdr_period: Some(5), ..Default::default() };
+        assert!((tc.lr_at(5.0) - 1e-3).abs() < 1e-12, "restart at 5");
+        assert!(tc.lr_at(4.9) < 2e-4);
+        assert!((tc.lr_at(15.0) - 1e-3).abs() < 1e-12, "second period is 10 long");
+        assert!(tc.lr_at(14.9) < 2e-4);
+    }
+
+    #[test]
+    fn class_weights_balance_classes() {
+        let w = class_weights(&[0, 0, 0, 1], 3, true).unwrap();
+        assert!((w[0] * 3.0 - w[1]).abs() < 1e-6);
+        assert_eq!(w[2], 0.0);
+    }
+}
