@@ -75,10 +75,11 @@ fn abbreviate(names: &[String], max: usize) -> String {
 fn train_config(a: &TrainArgs) -> TrainConfig {
     let d = TrainConfig::default();
     TrainConfig {
-        epochs: a.epochs.unwrap_or(d.epochs),
-        batch_size: a.batch_size.unwrap_or(d.batch_size),
+        // 0 = chosen from the training-set size (pipeline::resolve_auto).
+        epochs: a.epochs.unwrap_or(0),
+        batch_size: a.batch_size.unwrap_or(0),
         lr: a.lr.unwrap_or(d.lr),
-        patience: a.patience.unwrap_or(d.patience),
+        patience: a.patience.unwrap_or(0),
         class_weighted: !a.no_class_weights,
         seed: a.seed,
         ..d
@@ -294,7 +295,7 @@ pub fn bench(model: &str, shape: Option<&str>, classes: usize, calls: usize, jso
         let net = name.config(t, c, classes, mods).init(&device);
         (name.as_str().to_string(), net, t, c, device)
     };
-    let params = net.num_params();
+    let params = net.trainable_params();
     let lat = single_sample_latency(&net, t, c, &device, calls, (calls / 10).max(10));
     let thr = batch_throughput(&net, t, c, &device, 256, 3);
     println!("model        {name} ({t}x{c}, {params} params, {} thread(s))", rayon::current_num_threads());

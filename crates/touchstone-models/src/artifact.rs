@@ -110,7 +110,7 @@ impl TrainedModel {
     }
 
     pub fn params(&self) -> usize {
-        self.net.num_params()
+        self.net.trainable_params()
     }
 
     pub fn seq_len(&self) -> usize {

@@ -220,7 +220,25 @@ pub enum Classifier {
     Haptr2(Haptr2),
 }
 
+/// BatchNorm's running mean and variance are module state, not trainable weights, but burn's
+/// `num_params` visits them too; the thesis and PyTorch count trainable weights only.
+fn batch_norm_running_stats(bn: &BatchNorm) -> usize {
+    2 * bn.gamma.val().dims()[0]
+}
+
 impl Classifier {
+    /// Trainable parameters (what the thesis and PyTorch report).
+    pub fn trainable_params(&self) -> usize {
+        let running = match self {
+            Classifier::Haptr(m) => batch_norm_running_stats(&m.time_norm),
+            Classifier::Haptr2(m) => {
+                batch_norm_running_stats(&m.body.time_norm)
+                    + m.attention.squeeze.iter().map(|s| batch_norm_running_stats(&s.norm)).sum::<usize>()
+            }
+        };
+        self.num_params() - running
+    }
+
     /// → (logits `[B, K]`, modality weights `[B, T, M]` for HAPTR2).
     pub fn forward(&self, x: Tensor<3>, pad: Option<Tensor<2, Bool>>) -> (Tensor<2>, Option<Tensor<3>>) {
         match self {
@@ -240,7 +258,7 @@ mod tests {
 
     fn count(name: &str, mods: Vec<Vec<usize>>) -> usize {
         let cfg = ModelName::parse(name).unwrap().config(160, 6, 8, mods);
-        cfg.init(&Device::flex()).num_params()
+        cfg.init(&Device::flex()).trainable_params()
     }
 
     #[test]

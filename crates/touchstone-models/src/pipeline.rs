@@ -6,7 +6,6 @@ use crate::infer::Latency;
 use crate::registry::ModelName;
 use crate::train::{train, TrainConfig};
 use crate::{ModelError, Result};
-use burn::module::Module;
 use serde::{Deserialize, Serialize};
 use std::path::Path;
 use touchstone_data::metrics::{mean_sd, ClassificationMetrics};
@@ -37,6 +36,7 @@ pub fn fit(ds: &Dataset, opts: &FitOptions, checkpoint_dir: Option<&Path>) -> Re
     let modalities = ds.effective_modalities();
     let cfg = opts.model.config(seq_len, ds.n_channels(), ds.n_classes(), modalities.iter().map(|m| m.channels.clone()).collect());
     let mut tc = opts.train.clone();
+    resolve_auto(&mut tc, tr.len());
     if opts.model.modality_attention && tc.sgdr_period.is_none() {
         // HAPTR2 trains with cosine annealing with warm restarts (thesis section 3.3).
         tc.sgdr_period = Some((tc.epochs / 7).max(1));
@@ -44,7 +44,7 @@ pub fn fit(ds: &Dataset, opts: &FitOptions, checkpoint_dir: Option<&Path>) -> Re
     let ptr = Prepared::new(&tr, &standardizer, seq_len)?;
     let pva = Prepared::new(&va, &standardizer, seq_len)?;
     let out = train(&cfg, &tc, &ptr, &pva, checkpoint_dir, opts.show_progress)?;
-    let params = out.model.num_params();
+    let params = out.model.trainable_params();
     Ok(TrainedModel {
         manifest: Manifest {
             format_version: FORMAT_VERSION,
@@ -66,6 +66,22 @@ pub fn fit(ds: &Dataset, opts: &FitOptions, checkpoint_dir: Option<&Path>) -> Re
         net: out.model,
         device: crate::device::inference_device(),
     })
+}
+
+/// `epochs = 0` / `batch_size = 0` / `patience = 0` mean "choose from the data": small sets get small batches
+/// and enough epochs for about 2000 optimiser steps (30 to 300 epochs), large sets batch 32.
+pub fn resolve_auto(tc: &mut TrainConfig, n_train: usize) {
+    if tc.batch_size == 0 {
+        tc.batch_size = if n_train < 512 { 16 } else { 32 };
+    }
+    if tc.epochs == 0 {
+        let steps = n_train.div_ceil(tc.batch_size).max(1);
+        tc.epochs = 2000usize.div_ceil(steps).clamp(30, 300);
+    }
+    if tc.patience == 0 {
+        // Small validation sets are noisy: give them a longer leash.
+        tc.patience = (tc.epochs / 4).max(10);
+    }
 }
 
 #[derive(Debug, Clone, Serialize, Deserialize)]

@@ -267,7 +267,7 @@ fn scalar(t: Tensor<1>) -> f64 {
 }
 
 fn count_correct(logits: Tensor<2>, labels: &[usize], idx: &[usize]) -> usize {
-    let pred = logits.argmax(1).into_data().try_to_vec::<i64>().unwrap_or_default();
+    let pred: Vec<i64> = logits.argmax(1).into_data().iter::<i64>().collect();
     pred.iter().zip(idx).filter(|(p, &i)| **p as usize == labels[i]).count()
 }
 
