@@ -3,7 +3,6 @@
 use crate::input;
 use crate::TrainArgs;
 use anyhow::{bail, Context, Result};
-use burn::module::Module;
 use serde_json::json;
 use std::io::{BufRead, Write};
 use std::path::{Path, PathBuf};

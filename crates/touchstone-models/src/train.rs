@@ -36,6 +36,7 @@ pub struct TrainConfig {
     /// Cosine annealing with warm restarts every `sgdr_period` epochs (doubling), else one cosine.
     pub sgdr_period: Option<usize>,
     pub grad_clip: Option<f32>,
+    pub augment: crate::batch::Augment,
     pub seed: u64,
 }
 
@@ -52,6 +53,7 @@ impl Default for TrainConfig {
             class_weighted: true,
             sgdr_period: None,
             grad_clip: Some(1.0),
+            augment: crate::batch::Augment::default(),
             seed: 42,
         }
     }
@@ -166,7 +168,8 @@ pub fn train(
         let t0 = Instant::now();
         device.seed(tc.seed.wrapping_mul(1_000_003).wrapping_add(epoch as u64 + 1));
         let mut order: Vec<usize> = (0..train.len()).collect();
-        order.shuffle(&mut ChaCha8Rng::seed_from_u64(tc.seed ^ (epoch as u64 + 1).wrapping_mul(0x9E37_79B9)));
+        let mut rng = ChaCha8Rng::seed_from_u64(tc.seed ^ (epoch as u64 + 1).wrapping_mul(0x9E37_79B9));
+        order.shuffle(&mut rng);
         let (mut loss_sum, mut correct) = (0.0f64, 0usize);
         let mut lr = tc.lr;
         for (step, idx) in order.chunks(tc.batch_size).enumerate() {
@@ -175,7 +178,7 @@ pub fn train(
                 continue;
             }
             lr = tc.lr_at(epoch as f64 + step as f64 / steps_per_epoch as f64);
-            let (x, pad, y) = train.batch(idx, &device);
+            let (x, pad, y) = train.batch_augmented(idx, &device, &tc.augment, &mut rng);
             let (logits, _) = model.forward(x, pad);
             correct += count_correct(logits.clone(), &train.labels, idx);
             let loss = loss_fn.forward(logits, y);
