@@ -17,3 +17,24 @@ pub mod transform;
 pub use dataset::{Dataset, Modality, Partition, Sample, Signal, Target, TaskKind};
 pub use error::{DataError, Result};
 pub use spec::DataSpec;
+
+/// Where the shared real datasets live, for tests and benchmarks.
+pub mod shared {
+    use std::path::PathBuf;
+
+    /// `../shared/data` relative to the workspace (or `$TOUCHSTONE_SHARED_DATA`). In CI
+    /// (`CI` set) a missing folder is a hard failure; elsewhere callers skip with a notice.
+    pub fn data_dir() -> Option<PathBuf> {
+        let p = std::env::var_os("TOUCHSTONE_SHARED_DATA").map(PathBuf::from).unwrap_or_else(|| {
+            PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../../shared/data")
+        });
+        if p.join("README.md").exists() {
+            return Some(p);
+        }
+        if std::env::var_os("CI").is_some() {
+            panic!("shared datasets not found at {} (CI must have ../shared beside the checkout)", p.display());
+        }
+        eprintln!("NOTICE: skipping: shared datasets not found at {}", p.display());
+        None
+    }
+}
