@@ -16,7 +16,7 @@ pub mod train;
 pub use artifact::TrainedModel;
 pub use haptr::{Classifier, Haptr, Haptr2, HaptrConfig, ModalityAttention};
 pub use registry::ModelName;
-pub use train::{TrainConfig, TrainOutcome};
+pub use train::{RunOptions, TrainConfig, TrainOutcome};
 
 /// Errors of the models layer; data errors pass through with their file/line context.
 #[derive(Debug, thiserror::Error)]

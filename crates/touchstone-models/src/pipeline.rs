@@ -4,7 +4,7 @@ use crate::artifact::{Manifest, TrainedModel, FORMAT_VERSION};
 use crate::batch::Prepared;
 use crate::infer::Latency;
 use crate::registry::ModelName;
-use crate::train::{train, TrainConfig};
+use crate::train::{train, RunOptions, TrainConfig};
 use crate::{ModelError, Result};
 use serde::{Deserialize, Serialize};
 use std::path::Path;
@@ -43,7 +43,7 @@ pub fn fit(ds: &Dataset, opts: &FitOptions, checkpoint_dir: Option<&Path>) -> Re
     }
     let ptr = Prepared::new(&tr, &standardizer, seq_len)?;
     let pva = Prepared::new(&va, &standardizer, seq_len)?;
-    let out = train(&cfg, &tc, &ptr, &pva, checkpoint_dir, opts.show_progress)?;
+    let out = train(&cfg, &tc, &ptr, &pva, &RunOptions { checkpoint_dir, show_progress: opts.show_progress, stop_after_epochs: None })?;
     let params = out.model.trainable_params();
     Ok(TrainedModel {
         manifest: Manifest {

@@ -111,16 +111,23 @@ pub struct TrainOutcome {
     pub resumed_from_epoch: Option<usize>,
 }
 
-/// Trains `cfg` on `train`, selecting the epoch by loss on `val`. With `checkpoint_dir`, the
-/// state after every epoch is kept there, and a run finding a matching state resumes from it.
-pub fn train(
-    cfg: &HaptrConfig,
-    tc: &TrainConfig,
-    train: &Prepared,
-    val: &Prepared,
-    checkpoint_dir: Option<&Path>,
-    show_progress: bool,
-) -> Result<TrainOutcome> {
+/// How one invocation of [`train`] runs (as opposed to what it trains).
+#[derive(Debug, Clone, Default)]
+pub struct RunOptions<'a> {
+    /// Keep the state after every epoch here; a run finding a matching state resumes from it.
+    pub checkpoint_dir: Option<&'a Path>,
+    pub show_progress: bool,
+    /// Stop (as if interrupted) once this many epochs in total are done.
+    pub stop_after_epochs: Option<usize>,
+}
+
+/// Trains `cfg` on `train`, selecting the epoch by loss on `val`.
+pub fn train(cfg: &HaptrConfig, tc: &TrainConfig, train: &Prepared, val: &Prepared, run: &RunOptions) -> Result<TrainOutcome> {
+    let (checkpoint_dir, show_progress) = (run.checkpoint_dir, run.show_progress);
+    // burn's backend RNG (initialisation, dropout) is per device and process-global: two
+    // trainings interleaving their draws would make both irreproducible, so they take turns.
+    static TRAINING: std::sync::Mutex<()> = std::sync::Mutex::new(());
+    let _turn = TRAINING.lock().unwrap_or_else(|p| p.into_inner());
     if train.is_empty() || val.is_empty() {
         return Err(ModelError::Invalid("training and validation sets must both have samples".into()));
     }
@@ -162,7 +169,7 @@ pub fn train(
         _ => None,
     };
     for epoch in state.history.len()..tc.epochs {
-        if state.stale >= tc.patience && epoch > 0 {
+        if (state.stale >= tc.patience && epoch > 0) || run.stop_after_epochs.is_some_and(|n| epoch >= n) {
             break;
         }
         let t0 = Instant::now();

@@ -1,0 +1,144 @@
+//! Training on real data (BasicMotions): determinism, resumption, model files, bad model files.
+
+use std::path::Path;
+use touchstone_data::transform::Standardizer;
+use touchstone_data::{shared, spec, Dataset, Partition};
+use touchstone_models::batch::Prepared;
+use touchstone_models::pipeline::{self, FitOptions};
+use touchstone_models::train::{train, RunOptions};
+use touchstone_models::{ModelName, TrainConfig, TrainedModel};
+
+fn basic_motions() -> Option<Dataset> {
+    let d = shared::data_dir()?;
+    Some(spec::load(&format!("ts:{}/BasicMotions?modalities=acc:0-2,gyro:3-5", d.display())).unwrap())
+}
+
+fn one_thread() {
+    let _ = rayon::ThreadPoolBuilder::new().num_threads(1).build_global();
+}
+
+struct Setup {
+    cfg: touchstone_models::HaptrConfig,
+    tr: Prepared,
+    va: Prepared,
+    te: Prepared,
+}
+
+fn setup(ds: &Dataset, model: &str) -> Setup {
+    let train = ds.subset(&ds.partition_indices(Partition::Train));
+    let test = ds.subset(&ds.partition_indices(Partition::Test));
+    let norm = Standardizer::fit(&train);
+    let (a, b): (Vec<usize>, Vec<usize>) = (0..train.len()).partition(|i| i % 5 != 0);
+    let mods = ds.modalities.iter().map(|m| m.channels.clone()).collect();
+    Setup {
+        cfg: ModelName::parse(model).unwrap().config(100, 6, 4, mods),
+        tr: Prepared::new(&train.subset(&a), &norm, 100).unwrap(),
+        va: Prepared::new(&train.subset(&b), &norm, 100).unwrap(),
+        te: Prepared::new(&test, &norm, 100).unwrap(),
+    }
+}
+
+fn test_logits(m: &touchstone_models::Classifier, te: &Prepared) -> Vec<f32> {
+    let xs: Vec<&[f32]> = te.x.iter().map(|v| v.as_slice()).collect();
+    let ps: Vec<&[bool]> = te.pad.iter().map(|v| v.as_slice()).collect();
+    let dev = touchstone_models::device::inference_device();
+    touchstone_models::infer::forward_probs(m, &xs, &ps, te.seq_len, te.channels, &dev).0.concat()
+}
+
+#[test]
+fn same_seed_same_model_other_seed_other_model() {
+    one_thread();
+    let Some(ds) = basic_motions() else { return };
+    let s = setup(&ds, "haptr2-light");
+    let tc = TrainConfig { epochs: 3, batch_size: 8, ..Default::default() };
+    let run = RunOptions::default();
+    let a = train(&s.cfg, &tc, &s.tr, &s.va, &run).unwrap();
+    let b = train(&s.cfg, &tc, &s.tr, &s.va, &run).unwrap();
+    let c = train(&s.cfg, &TrainConfig { seed: 7, ..tc.clone() }, &s.tr, &s.va, &run).unwrap();
+    assert_eq!(a.history, b.history.iter().map(|r| touchstone_models::train::EpochRecord { seconds: a.history[r.epoch - 1].seconds, ..r.clone() }).collect::<Vec<_>>());
+    assert_eq!(test_logits(&a.model, &s.te), test_logits(&b.model, &s.te), "same seed, bit-identical model");
+    assert_ne!(test_logits(&a.model, &s.te), test_logits(&c.model, &s.te));
+}
+
+#[test]
+fn resumed_training_equals_uninterrupted_training() {
+    one_thread();
+    let Some(ds) = basic_motions() else { return };
+    let s = setup(&ds, "haptr-light");
+    let tc = TrainConfig { epochs: 4, batch_size: 8, ..Default::default() };
+    let full = train(&s.cfg, &tc, &s.tr, &s.va, &RunOptions::default()).unwrap();
+    let dir = tempfile::tempdir().unwrap();
+    let ck = RunOptions { checkpoint_dir: Some(dir.path()), ..Default::default() };
+    let first = train(&s.cfg, &tc, &s.tr, &s.va, &RunOptions { stop_after_epochs: Some(2), ..ck.clone() }).unwrap();
+    assert_eq!(first.history.len(), 2, "interrupted after two epochs");
+    let resumed = train(&s.cfg, &tc, &s.tr, &s.va, &ck).unwrap();
+    assert_eq!(resumed.resumed_from_epoch, Some(2));
+    assert_eq!(resumed.history.len(), 4);
+    let loss = |h: &[touchstone_models::train::EpochRecord]| h.iter().map(|r| (r.train_loss, r.val_loss)).collect::<Vec<_>>();
+    assert_eq!(loss(&resumed.history), loss(&full.history), "same losses epoch by epoch");
+    assert_eq!(test_logits(&resumed.model, &s.te), test_logits(&full.model, &s.te));
+}
+
+fn fit_small(ds: &Dataset, dir: &Path) -> TrainedModel {
+    let opts = FitOptions {
+        model: ModelName::parse("haptr2-light").unwrap(),
+        train: TrainConfig { epochs: 2, batch_size: 8, ..Default::default() },
+        data_spec: "ts:BasicMotions".into(),
+        show_progress: false,
+        latency_calls: 20,
+    };
+    let train = ds.subset(&ds.partition_indices(Partition::Train));
+    let m = pipeline::fit(&train, &opts, None).unwrap();
+    m.save(dir).unwrap();
+    m
+}
+
+#[test]
+fn model_directory_round_trip_and_corruption() {
+    one_thread();
+    let Some(ds) = basic_motions() else { return };
+    let dir = tempfile::tempdir().unwrap();
+    let m = fit_small(&ds, dir.path());
+    // MAL: squeeze 2 x (3 + 1 + 2), query 6, key and value 2 x (100 x 2 + 2), output 6 = 428;
+    // body: projection 8 -> 16 (144), 2 LayerNorms (64), 2 encoder layers (10 784),
+    // BatchNorm(100) (200), head 100 -> 4 (404) = 11 596.
+    assert_eq!(m.params(), 428 + 11_596, "HAPTR2-Light at T = 100, 4 classes");
+    let loaded = TrainedModel::load(dir.path()).unwrap();
+    let test = ds.subset(&ds.partition_indices(Partition::Test));
+    let sig: Vec<_> = test.samples.iter().map(|s| s.signal.clone()).collect();
+    let (p1, p2) = (m.predict(&sig).unwrap(), loaded.predict(&sig).unwrap());
+    for (a, b) in p1.iter().zip(&p2) {
+        assert_eq!(a.probabilities, b.probabilities, "identical after save + load");
+        let w = a.modality_weights.as_ref().unwrap();
+        assert_eq!((w.len(), w[0].len()), (100, 2), "per-step weights over 2 modalities");
+    }
+    // Nothing half-written is left behind by the atomic writes.
+    let leftovers: Vec<_> = std::fs::read_dir(dir.path()).unwrap().filter_map(|e| e.ok()).filter(|e| e.file_name().to_string_lossy().ends_with(".tmp")).collect();
+    assert!(leftovers.is_empty());
+
+    // Channels in another order are refused with what differs.
+    let mut swapped = test.clone();
+    swapped.channel_names.swap(0, 1);
+    let e = loaded.check_compatible(&swapped).unwrap_err().to_string();
+    assert!(e.contains("another order") && e.contains("dim_0"), "{e}");
+    let e = loaded.predict(&[touchstone_data::Signal::new(vec![0.0; 10], 5)]).unwrap_err().to_string();
+    assert!(e.contains("5 channels") && e.contains("expects 6"), "{e}");
+    let mut nan = sig[0].clone();
+    nan.data[13] = f32::NAN;
+    assert!(loaded.predict(&[nan]).unwrap_err().to_string().contains("non-finite value at time step 2"));
+
+    // A truncated weights file and a corrupt manifest are clear errors.
+    let w = dir.path().join("model.bpk");
+    let bytes = std::fs::read(&w).unwrap();
+    std::fs::write(&w, &bytes[..bytes.len() / 2]).unwrap();
+    let e = TrainedModel::load(dir.path()).err().expect("truncated weights rejected").to_string();
+    assert!(e.contains("model.bpk"), "{e}");
+    std::fs::write(&w, &bytes).unwrap();
+    let mp = dir.path().join("model.json");
+    let text = std::fs::read_to_string(&mp).unwrap();
+    std::fs::write(&mp, &text[..text.len() / 3]).unwrap();
+    let e = TrainedModel::load(dir.path()).err().expect("corrupt manifest rejected").to_string();
+    assert!(e.contains("model.json") && e.contains("corrupt manifest"), "{e}");
+    let e = TrainedModel::load(&dir.path().join("nope")).err().unwrap().to_string();
+    assert!(e.contains("not a model directory"), "{e}");
+}
