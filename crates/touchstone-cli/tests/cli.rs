@@ -1,0 +1,195 @@
+//! The `touchstone` command line, end to end: the contract's commands, flags and report
+//! fields, the accuracy floors on real data, and one-line errors for bad input.
+
+use serde_json::Value;
+use std::io::Write;
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output, Stdio};
+
+fn bin() -> Command {
+    let mut c = Command::new(env!("CARGO_BIN_EXE_touchstone"));
+    c.env("RAYON_NUM_THREADS", "1");
+    c
+}
+
+fn run(args: &[&str]) -> Output {
+    bin().args(args).output().expect("run touchstone")
+}
+
+fn ok(args: &[&str]) -> String {
+    let o = run(args);
+    assert!(o.status.success(), "touchstone {args:?} failed:\n{}", String::from_utf8_lossy(&o.stderr));
+    String::from_utf8(o.stdout).unwrap()
+}
+
+/// Runs a command that must fail; returns its one-line error.
+fn fails(args: &[&str]) -> String {
+    let o = run(args);
+    assert!(!o.status.success(), "touchstone {args:?} should fail");
+    let err = String::from_utf8(o.stderr).unwrap();
+    let lines: Vec<&str> = err.lines().filter(|l| l.starts_with("error:")).collect();
+    assert_eq!(lines.len(), 1, "one error line, got:\n{err}");
+    assert!(!err.contains("panicked"), "no panic:\n{err}");
+    lines[0].to_string()
+}
+
+fn json(p: &Path) -> Value {
+    serde_json::from_str(&std::fs::read_to_string(p).unwrap_or_else(|e| panic!("{}: {e}", p.display()))).unwrap()
+}
+
+fn shared() -> Option<PathBuf> {
+    touchstone_data::shared::data_dir()
+}
+
+fn write(dir: &Path, name: &str, text: &str) -> String {
+    let p = dir.join(name);
+    std::fs::write(&p, text).unwrap();
+    p.display().to_string()
+}
+
+/// A small two-class `.ts` problem: class b has a bump in its second half.
+fn tiny_ts(dims: usize, n: usize) -> String {
+    let mut s = format!("@problemName tiny\n@dimensions {dims}\n@classLabel true a b\n@data\n");
+    for i in 0..n {
+        let cls = i % 2;
+        let dim: Vec<String> = (0..dims)
+            .map(|d| (0..12).map(|t| format!("{:.3}", ((t + d + i) % 5) as f32 * 0.1 + if cls == 1 && t > 6 { 2.0 } else { 0.0 })).collect::<Vec<_>>().join(","))
+            .collect();
+        s += &format!("{}:{}\n", dim.join(":"), if cls == 0 { "a" } else { "b" });
+    }
+    s
+}
+
+#[test]
+fn bad_input_gives_one_line_errors() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let out = d.join("m").display().to_string();
+    assert!(fails(&["inspect", "csv:whatever"]).contains("unknown format `csv`"));
+    assert!(fails(&["inspect", "ts:/no/such/dir"]).contains("/no/such/dir"));
+    let nan = write(d, "nan.ts", "@classLabel true a b\n@data\n1,2:a\n1,NaN:b\n");
+    assert!(fails(&["inspect", &format!("ts:{nan}")]).contains("nan.ts:4"));
+    let one = write(d, "one.ts", "@classLabel true a b\n@data\n1,2:a\n1,3:a\n2,2:a\n");
+    assert!(fails(&["train", "--data", &format!("ts:{one}"), "--model", "haptr-light", "--out", &out]).contains("only 1 class"));
+    let few = write(d, "few.ts", "@classLabel true a b\n@data\n1,2:a\n1,3:b\n2,2:a\n");
+    assert!(fails(&["cv", "--data", &format!("ts:{few}"), "--model", "haptr-light", "--folds", "5", "--out", &out]).contains("fewer than the 5 folds"));
+    assert!(fails(&["train", "--data", &format!("ts:{few}"), "--model", "transformer-xl", "--out", &out]).contains("unknown model"));
+
+    // A real (tiny) model, then data that does not fit it.
+    let good = write(d, "good.ts", &tiny_ts(2, 40));
+    ok(&["train", "--data", &format!("ts:{good}"), "--model", "haptr-light", "--out", &out, "--epochs", "2", "--latency-calls", "10"]);
+    let three = write(d, "three.ts", &tiny_ts(3, 10));
+    let e = fails(&["eval", "--model", &out, "--data", &format!("ts:{three}"), "--split", "all"]);
+    assert!(e.contains("expects 2 channels") && e.contains("has 3"), "{e}");
+    let unknown = write(d, "unknown.ts", &tiny_ts(2, 10).replace("@classLabel true a b", "@classLabel true a b c").replacen(":b\n", ":c\n", 1));
+    let e = fails(&["eval", "--model", &out, "--data", &format!("ts:{unknown}"), "--split", "all"]);
+    assert!(e.contains("class `c`") && e.contains("not one the model knows"), "{e}");
+    let csv = write(d, "s.csv", "dim_0,dim_1\n1,2\n3,x\n");
+    assert!(fails(&["predict", "--model", &out, "--input", &csv]).contains("s.csv:3: column 2: `x` is not a number"));
+    let csv = write(d, "r.csv", "1,2\n3\n");
+    assert!(fails(&["predict", "--model", &out, "--input", &csv]).contains("r.csv:2: row has 1 values"));
+    let csv = write(d, "h.csv", "dim_0,dim_9\n1,2\n");
+    assert!(fails(&["predict", "--model", &out, "--input", &csv]).contains("header lacks channel `dim_1`"));
+    let weights = Path::new(&out).join("model.bpk");
+    std::fs::write(&weights, b"not a burnpack").unwrap();
+    assert!(fails(&["eval", "--model", &out, "--data", &format!("ts:{good}"), "--split", "all"]).contains("model.bpk"));
+    assert!(fails(&["bench", "--model", "haptr2-light", "--shape", "160by6"]).contains("--shape"));
+}
+
+#[test]
+fn basic_motions_train_eval_predict_stream() {
+    let Some(s) = shared() else { return };
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("bm");
+    let data = format!("ts:{}/BasicMotions", s.display());
+    ok(&["train", "--data", &data, "--model", "haptr-light", "--out", out.to_str().unwrap()]);
+    let r = json(&out.join("report.json"));
+    let acc = r["accuracy"].as_f64().unwrap();
+    assert!(acc >= 0.90, "HAPTR-Light on BasicMotions test: {acc} (floor 0.90)");
+    for k in ["acc_min", "acc_min_class", "per_class", "confusion", "params", "latency_us"] {
+        assert!(!r[k].is_null(), "report.json lacks `{k}`");
+    }
+    assert_eq!(r["per_class"].as_array().unwrap().len(), 4);
+    assert!(r["latency_us"]["median"].as_f64().unwrap() > 0.0 && r["latency_us"]["p99"].as_f64().unwrap() >= r["latency_us"]["median"].as_f64().unwrap());
+    assert!(r["training"]["samples_per_s"].as_f64().unwrap() > 0.0);
+    assert!(out.join("report.md").exists() && out.join("confusion.png").exists() && out.join("model.bpk").exists());
+
+    let ev = dir.path().join("ev");
+    ok(&["eval", "--model", out.to_str().unwrap(), "--data", &data, "--split", "test", "--out", ev.to_str().unwrap()]);
+    assert_eq!(json(&ev.join("report.json"))["accuracy"], r["accuracy"], "eval reproduces train's test figure");
+
+    // One test sample as CSV (header = channel names, in shuffled column order).
+    let ds = touchstone_data::spec::load(&data).unwrap();
+    let test: Vec<_> = ds.samples.iter().filter(|x| x.partition == Some(touchstone_data::Partition::Test)).collect();
+    let sample = &test[0].signal;
+    let mut csv = String::from("dim_5,dim_0,dim_1,dim_2,dim_3,dim_4\n");
+    for t in 0..sample.len() {
+        let row = sample.row(t);
+        csv += &format!("{},{},{},{},{},{}\n", row[5], row[0], row[1], row[2], row[3], row[4]);
+    }
+    let csv_p = write(dir.path(), "sample.csv", &csv);
+    let line = ok(&["predict", "--model", out.to_str().unwrap(), "--input", &csv_p]);
+    let p: Value = serde_json::from_str(line.lines().next().unwrap()).unwrap();
+    let probs: Vec<f64> = p["probabilities"].as_array().unwrap().iter().map(|v| v.as_f64().unwrap()).collect();
+    assert!((probs.iter().sum::<f64>() - 1.0).abs() < 1e-4);
+    let truth = &ds.class_names[test[0].target.class().unwrap()];
+    assert_eq!(p["class"].as_str().unwrap(), truth, "a correctly classified test sample");
+
+    // Streaming: 120 rows, window 100, stride 10 → windows ending at rows 100, 110, 120.
+    let mut child = bin()
+        .args(["predict", "--model", out.to_str().unwrap(), "--input", "-", "--stream", "--stride", "10"])
+        .stdin(Stdio::piped())
+        .stdout(Stdio::piped())
+        .spawn()
+        .unwrap();
+    {
+        let mut stdin = child.stdin.take().unwrap();
+        for t in 0..120 {
+            let row = sample.row(t % sample.len());
+            writeln!(stdin, "{}", row.iter().map(|v| v.to_string()).collect::<Vec<_>>().join(",")).unwrap();
+        }
+    }
+    let o = child.wait_with_output().unwrap();
+    assert!(o.status.success());
+    let lines: Vec<Value> = String::from_utf8(o.stdout).unwrap().lines().map(|l| serde_json::from_str(l).unwrap()).collect();
+    assert_eq!(lines.iter().map(|l| l["step"].as_u64().unwrap()).collect::<Vec<_>>(), vec![100, 110, 120]);
+    assert_eq!(lines[0]["class"].as_str().unwrap(), truth, "the first window is the sample itself");
+    assert!(lines[0]["latency_us"].as_f64().unwrap() > 0.0);
+}
+
+#[test]
+fn icub_cross_validation_floor() {
+    let Some(s) = shared() else { return };
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("icub");
+    let data = format!("icub:{}/icub_grasp", s.display());
+    ok(&["cv", "--data", &data, "--model", "haptr-light", "--folds", "5", "--out", out.to_str().unwrap(), "--latency-calls", "200"]);
+    let r = json(&out.join("report.json"));
+    assert_eq!(r["folds"].as_array().unwrap().len(), 5);
+    let mean = r["mean_accuracy"].as_f64().unwrap();
+    assert!(mean >= 0.95, "HAPTR-Light iCub 5-fold CV: {mean} (floor 0.95)");
+    assert!(r["sd_accuracy"].as_f64().unwrap() >= 0.0 && r["mean_acc_min"].as_f64().unwrap() <= mean);
+    assert!(out.join("fold-3/report.json").exists() && out.join("confusion.png").exists());
+}
+
+#[test]
+fn bench_untrained_architecture_json() {
+    let dir = tempfile::tempdir().unwrap();
+    let j = dir.path().join("b.json");
+    ok(&["bench", "--model", "haptr2-light", "--shape", "160x6", "--classes", "8", "--calls", "50", "--json", j.to_str().unwrap()]);
+    let b = json(&j);
+    assert_eq!(b["params"], 13_268);
+    assert!(b["latency_us"]["median"].as_f64().unwrap() > 0.0);
+    assert!(b["throughput_per_s"].as_f64().unwrap() > 0.0);
+    let text = ok(&["bench", "--model", "haptr-light", "--shape", "160x6", "--calls", "20"]);
+    assert!(text.contains("12568 params"), "{text}");
+}
+
+#[test]
+fn inspect_summarises_a_dataset() {
+    let Some(s) = shared() else { return };
+    let t = ok(&["inspect", &format!("ts:{}/BasicMotions?modalities=acc:0-2,gyro:3-5", s.display())]);
+    assert!(t.contains("samples     80") && t.contains("modality    acc") && t.contains("Badminton") && t.contains("equal length"), "{t}");
+    let t = ok(&["inspect", &format!("vulpi:{}/vulpi_terrain", s.display())]);
+    assert!(t.contains("samples     5478") && t.contains("modality    wheel"), "{t}");
+}
