@@ -162,9 +162,12 @@ pub fn train(cfg: &HaptrConfig, tc: &TrainConfig, train: &Prepared, val: &Prepar
     bar.set_position((state.history.len() * steps_per_epoch) as u64);
     let t_all = Instant::now();
     let mut seen = 0usize;
-    let mut best_model = match checkpoint_dir {
+    // The best epoch's weights as a record: a snapshot. (A `clone()` of the module would not
+    // do: BatchNorm's running statistics live behind an `Arc` shared by clones, so later steps
+    // would keep updating the "best" model's statistics under its old weights.)
+    let mut best_record = match checkpoint_dir {
         Some(dir) if dir.join("best.bpk").exists() && resumed_from_epoch.is_some() => {
-            Some(cfg.init(&device).try_load_file(dir.join("best.bpk")).map_err(|e| artifact_err(dir, e))?)
+            Some(burn::store::ModuleRecord::load(dir.join("best.bpk")).map_err(|e| artifact_err(dir, e))?)
         }
         _ => None,
     };
@@ -228,7 +231,7 @@ pub fn train(cfg: &HaptrConfig, tc: &TrainConfig, train: &Prepared, val: &Prepar
             state.best_val_loss = val_loss;
             state.best_epoch = epoch + 1;
             state.stale = 0;
-            best_model = Some(model.clone());
+            best_record = Some(model.clone().into_record());
         } else {
             state.stale += 1;
         }
@@ -239,7 +242,10 @@ pub fn train(cfg: &HaptrConfig, tc: &TrainConfig, train: &Prepared, val: &Prepar
     }
     bar.finish_and_clear();
     let train_s = t_all.elapsed().as_secs_f64();
-    let best = best_model.unwrap_or(model);
+    let best = match best_record {
+        Some(r) => cfg.init(&device).try_load_record(r).map_err(|e| ModelError::Invalid(format!("restoring the best epoch: {e}")))?,
+        None => model,
+    };
     let inference = crate::device::inference_device();
     Ok(TrainOutcome {
         model: best.valid().to_device(&inference),

@@ -142,3 +142,26 @@ fn model_directory_round_trip_and_corruption() {
     let e = TrainedModel::load(&dir.path().join("nope")).err().unwrap().to_string();
     assert!(e.contains("not a model directory"), "{e}");
 }
+
+#[test]
+fn returned_model_is_the_best_epoch() {
+    one_thread();
+    let Some(ds) = basic_motions() else { return };
+    let s = setup(&ds, "haptr-light");
+    // Warm restarts make the last epochs differ from the best one.
+    let tc = TrainConfig { epochs: 12, batch_size: 8, sgdr_period: Some(3), patience: 100, ..Default::default() };
+    let out = train(&s.cfg, &tc, &s.tr, &s.va, &RunOptions::default()).unwrap();
+    let best = &out.history[out.best_epoch - 1];
+    assert!(out.history.iter().all(|r| r.val_loss >= best.val_loss));
+    let probs = test_logits(&out.model, &s.va);
+    let k = 4;
+    let correct = probs
+        .chunks(k)
+        .zip(&s.va.labels)
+        .filter(|(p, &y)| p.iter().enumerate().max_by(|a, b| a.1.total_cmp(b.1)).unwrap().0 == y)
+        .count();
+    assert_eq!(correct as f64 / s.va.len() as f64, best.val_accuracy, "weights and BatchNorm statistics of epoch {}", out.best_epoch);
+    let nll: f64 = probs.chunks(k).zip(&s.va.labels).map(|(p, &y)| -(p[y] as f64).ln()).sum::<f64>() / s.va.len() as f64;
+    // Class weights are uniform here (8 per class in va), so the weighted loss is the plain NLL.
+    assert!((nll - best.val_loss).abs() < 1e-4, "val loss {nll} vs recorded {}", best.val_loss);
+}
