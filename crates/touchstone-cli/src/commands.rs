@@ -274,12 +274,12 @@ fn predict_stream(model: &TrainedModel, stride: usize, out: &mut impl Write) -> 
     Ok(())
 }
 
-pub fn bench(model: &str, shape: Option<&str>, classes: usize, calls: usize, json_out: Option<PathBuf>) -> Result<()> {
+pub fn bench(model: &str, shape: Option<&str>, classes: usize, calls: usize, json_out: Option<PathBuf>, train_batch: Option<usize>) -> Result<()> {
     let dir = Path::new(model);
-    let (name, net, t, c, device) = if dir.is_dir() {
+    let (name, cfg, net, t, c, device) = if dir.is_dir() {
         let m = TrainedModel::load(dir)?;
         let (t, c) = (m.seq_len(), m.manifest.channel_names.len());
-        (m.manifest.model.clone(), m.net, t, c, m.device)
+        (m.manifest.model.clone(), m.manifest.config.clone(), m.net, t, c, m.device)
     } else {
         let name = ModelName::parse(model)?;
         let shape = shape.context("an untrained architecture needs --shape TxC (e.g. 160x6)")?;
@@ -291,8 +291,9 @@ pub fn bench(model: &str, shape: Option<&str>, classes: usize, calls: usize, jso
         // Two equal modalities (e.g. force | torque) when the channels split evenly.
         let mods = if c % 2 == 0 && c >= 2 { vec![(0..c / 2).collect(), (c / 2..c).collect()] } else { vec![(0..c).collect()] };
         let device = touchstone_models::device::inference_device();
-        let net = name.config(t, c, classes, mods).init(&device);
-        (name.as_str().to_string(), net, t, c, device)
+        let cfg = name.config(t, c, classes, mods);
+        let net = cfg.init(&device);
+        (name.as_str().to_string(), cfg, net, t, c, device)
     };
     let params = net.trainable_params();
     let lat = single_sample_latency(&net, t, c, &device, calls, (calls / 10).max(10));
@@ -300,6 +301,11 @@ pub fn bench(model: &str, shape: Option<&str>, classes: usize, calls: usize, jso
     println!("model        {name} ({t}x{c}, {params} params, {} thread(s))", rayon::current_num_threads());
     println!("latency      median {:.1} µs, p99 {:.1} µs (1 sample, {calls} calls)", lat.median, lat.p99);
     println!("throughput   {thr:.0} samples/s (batch 256)");
+    let train_thr = train_batch.map(|b| {
+        let v = touchstone_models::train::step_throughput(&cfg, b, 10, 42);
+        println!("training     {v:.0} samples/s (batch {b}: forward + backward + AdamW step, dropout on)");
+        v
+    });
     if let Some(p) = json_out {
         let v = json!({
             "model": name,
@@ -309,6 +315,8 @@ pub fn bench(model: &str, shape: Option<&str>, classes: usize, calls: usize, jso
             "latency_us": { "median": lat.median, "p99": lat.p99 },
             "throughput_per_s": thr,
             "calls": calls,
+            "train_samples_per_s": train_thr,
+            "train_batch": train_batch,
         });
         touchstone_data::io::write_json_atomic(&p, &v)?;
     }

@@ -107,6 +107,9 @@ enum Command {
         calls: usize,
         #[arg(long)]
         json: Option<PathBuf>,
+        /// Also measure training throughput (samples/s) at this batch size on random data.
+        #[arg(long)]
+        train_batch: Option<usize>,
     },
 }
 
@@ -120,7 +123,9 @@ fn main() {
         Command::Eval { model, data, split, out, latency_calls } => commands::eval(&model, &data, &split, out, latency_calls),
         Command::Cv { args, folds } => commands::cv(&args, folds),
         Command::Predict { model, input, stream, stride } => commands::predict(&model, &input, stream, stride),
-        Command::Bench { model, shape, classes, calls, json } => commands::bench(&model, shape.as_deref(), classes, calls, json),
+        Command::Bench { model, shape, classes, calls, json, train_batch } => {
+            commands::bench(&model, shape.as_deref(), classes, calls, json, train_batch)
+        }
     };
     if let Err(e) = result {
         eprintln!("error: {e:#}");
