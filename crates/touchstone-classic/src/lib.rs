@@ -1,1 +1,1 @@
-
+//! Classical baselines (ROCKET, MiniROCKET, KNN-DTW, clustering) land here with their issues.
