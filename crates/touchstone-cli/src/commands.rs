@@ -101,6 +101,16 @@ fn load_classification(spec_str: &str) -> Result<Dataset> {
     Ok(ds)
 }
 
+fn warn_single_modality(opts: &FitOptions, ds: &Dataset) {
+    if opts.model.modality_attention && ds.modalities.len() < 2 {
+        eprintln!(
+            "note: {} weighs modalities, but the data declares {}; add ?modalities=name:first-last,... to the spec",
+            opts.model.as_str(),
+            if ds.modalities.is_empty() { "none (all channels form one)".to_string() } else { "only one".to_string() }
+        );
+    }
+}
+
 fn clear_checkpoint(dir: &Path, no_resume: bool) -> Result<()> {
     if no_resume && dir.exists() {
         std::fs::remove_dir_all(dir).with_context(|| format!("removing {}", dir.display()))?;
@@ -111,6 +121,7 @@ fn clear_checkpoint(dir: &Path, no_resume: bool) -> Result<()> {
 pub fn train(a: &TrainArgs, holdout: f64) -> Result<()> {
     let ds = load_classification(&a.data)?;
     let opts = fit_options(a)?;
+    warn_single_modality(&opts, &ds);
     let (tr, te, split) = pipeline::train_test(&ds, holdout, a.seed)?;
     eprintln!("training {} on {} samples ({} classes), testing on {} ({split})", a.model, tr.len(), ds.n_classes(), te.len());
     let ckpt = a.out.join("checkpoint");
@@ -175,6 +186,7 @@ pub fn eval(model_dir: &Path, data: &str, split: &str, out: Option<PathBuf>, lat
 pub fn cv(a: &TrainArgs, folds: usize) -> Result<()> {
     let ds = load_classification(&a.data)?;
     let opts = fit_options(a)?;
+    warn_single_modality(&opts, &ds);
     if a.no_resume {
         for i in 1..=folds {
             clear_checkpoint(&a.out.join(format!("fold-{i}/checkpoint")), true)?;

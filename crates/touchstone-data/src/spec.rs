@@ -8,6 +8,10 @@ use std::path::PathBuf;
 
 pub const FORMATS: &[&str] = &["ts", "npz", "vulpi", "icub", "bigs2", "qcat", "putany"];
 
+/// Options every format takes: `modalities=name:first-last,...` declares modalities;
+/// `select=name,...` keeps only the channels of the named modalities (e.g. one sensor alone).
+pub const GENERIC_OPTIONS: &[&str] = &["modalities", "select"];
+
 #[derive(Debug, Clone, PartialEq)]
 pub struct DataSpec {
     pub format: String,
@@ -63,9 +67,9 @@ impl DataSpec {
     /// Fails on options that the format does not know, so a typo is not silently ignored.
     pub fn check_options(&self, known: &[&str]) -> Result<()> {
         for k in self.options.keys() {
-            if !known.contains(&k.as_str()) && k != "modalities" {
+            if !known.contains(&k.as_str()) && !GENERIC_OPTIONS.contains(&k.as_str()) {
                 let mut all: Vec<&str> = known.to_vec();
-                all.push("modalities");
+                all.extend(GENERIC_OPTIONS);
                 return Err(DataError::Spec {
                     spec: self.raw.clone(),
                     msg: format!(
@@ -104,9 +108,26 @@ impl DataSpec {
                 msg: e.to_string(),
             })?;
         }
+        if let Some(sel) = self.option("select") {
+            ds = select_modalities(&ds, sel).map_err(|e| DataError::Spec { spec: self.raw.clone(), msg: e.to_string() })?;
+        }
         ds.validate()?;
         Ok(ds)
     }
+}
+
+fn select_modalities(ds: &Dataset, sel: &str) -> Result<Dataset> {
+    let mut names = Vec::new();
+    for m in sel.split(',').filter(|s| !s.is_empty()) {
+        let found = ds.modalities.iter().find(|x| x.name == m).ok_or_else(|| {
+            DataError::invalid(format!(
+                "select: no modality `{m}` (has: {})",
+                ds.modalities.iter().map(|x| x.name.as_str()).collect::<Vec<_>>().join(", ")
+            ))
+        })?;
+        names.extend(found.channels.iter().map(|&c| ds.channel_names[c].clone()));
+    }
+    crate::transform::select_channels(ds, &names)
 }
 
 pub fn load(spec: &str) -> Result<Dataset> {
@@ -134,6 +155,21 @@ mod tests {
         assert!(e.contains("FORMAT:PATH"), "{e}");
         let e = DataSpec::parse("ts:a?label").unwrap_err().to_string();
         assert!(e.contains("key=value"), "{e}");
+    }
+
+    #[test]
+    fn select_keeps_one_modality() {
+        let dir = std::env::temp_dir().join(format!("ts-select-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let p = dir.join("s.ts");
+        std::fs::write(&p, "@classLabel true a b\n@data\n1,2:3,4:5,6:a\n7,8:9,1:2,3:b\n").unwrap();
+        let ds = load(&format!("ts:{}?modalities=x:0-0,y:1-2&select=y", p.display())).unwrap();
+        assert_eq!(ds.n_channels(), 2);
+        assert_eq!(ds.samples[0].signal.data, vec![3.0, 5.0, 4.0, 6.0]);
+        assert_eq!(ds.modalities, vec![crate::Modality { name: "y".into(), channels: vec![0, 1] }]);
+        let e = load(&format!("ts:{}?modalities=x:0-0&select=z", p.display())).unwrap_err().to_string();
+        assert!(e.contains("no modality `z`"), "{e}");
+        std::fs::remove_dir_all(dir).unwrap();
     }
 
     #[test]
