@@ -113,7 +113,20 @@ enum Command {
     },
 }
 
+/// burn allocates a fresh buffer for nearly every tensor op. glibc serves buffers over its
+/// dynamic mmap threshold with new, zero-filled pages each time, so a training step spent ~10 %
+/// in page faults (perf); keeping such buffers on the heap for reuse removes most of that.
+fn tune_allocator() {
+    #[cfg(all(target_os = "linux", target_env = "gnu"))]
+    // SAFETY: mallopt only adjusts allocator parameters; called before any other thread exists.
+    unsafe {
+        libc::mallopt(libc::M_MMAP_THRESHOLD, 256 << 20);
+        libc::mallopt(libc::M_TRIM_THRESHOLD, 512 << 20);
+    }
+}
+
 fn main() {
+    tune_allocator();
     let cli = Cli::parse();
     // One global pool: both burn CPU backends run on rayon's global pool.
     let _ = rayon::ThreadPoolBuilder::new().num_threads(cli.threads.max(1)).build_global();
