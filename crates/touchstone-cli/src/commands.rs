@@ -10,6 +10,7 @@ use std::time::Instant;
 use touchstone_data::{spec, Dataset, Partition, Target, TaskKind};
 use touchstone_models::infer::{batch_throughput, single_sample_latency};
 use touchstone_models::pipeline::{self, FitOptions};
+use touchstone_models::batch::Augment;
 use touchstone_models::{ModelName, TrainConfig, TrainedModel};
 
 pub fn inspect(spec_str: &str) -> Result<()> {
@@ -71,9 +72,31 @@ fn abbreviate(names: &[String], max: usize) -> String {
     }
 }
 
-fn train_config(a: &TrainArgs) -> TrainConfig {
+fn parse_augment(s: &str) -> Result<Augment> {
+    if s == "none" {
+        return Ok(Augment::none());
+    }
+    let mut a = Augment::default();
+    for kv in s.split(',').filter(|p| !p.is_empty()) {
+        let (k, v) = kv.split_once('=').with_context(|| format!("--augment `{kv}`: expected key=value"))?;
+        let v: f32 = v.parse().ok().filter(|v: &f32| v.is_finite() && *v >= 0.0).with_context(|| format!("--augment `{kv}`: not a non-negative number"))?;
+        match k {
+            "shift" => a.shift = v,
+            "scale" => a.scale = v,
+            "noise" => a.noise = v,
+            _ => bail!("--augment: unknown key `{k}` (shift, scale, noise)"),
+        }
+    }
+    Ok(a)
+}
+
+fn train_config(a: &TrainArgs) -> Result<TrainConfig> {
     let d = TrainConfig::default();
-    TrainConfig {
+    Ok(TrainConfig {
+        augment: match &a.augment {
+            Some(s) => parse_augment(s)?,
+            None => d.augment.clone(),
+        },
         // 0 = chosen from the training-set size (pipeline::resolve_auto).
         epochs: a.epochs.unwrap_or(0),
         batch_size: a.batch_size.unwrap_or(0),
@@ -82,13 +105,13 @@ fn train_config(a: &TrainArgs) -> TrainConfig {
         class_weighted: !a.no_class_weights,
         seed: a.seed,
         ..d
-    }
+    })
 }
 
 fn fit_options(a: &TrainArgs) -> Result<FitOptions> {
     Ok(FitOptions {
         model: ModelName::parse(&a.model)?,
-        train: train_config(a),
+        train: train_config(a)?,
         data_spec: a.data.clone(),
         show_progress: std::io::IsTerminal::is_terminal(&std::io::stderr()),
         latency_calls: a.latency_calls,

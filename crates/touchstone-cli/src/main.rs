@@ -42,6 +42,9 @@ pub struct TrainArgs {
     /// Start afresh even if OUT holds a checkpoint of the same run.
     #[arg(long)]
     pub no_resume: bool,
+    /// Training augmentation: `none`, or `shift=F,scale=F,noise=F` (defaults 0.1, 0.1, 0.03).
+    #[arg(long)]
+    pub augment: Option<String>,
     /// Timed single-sample calls for the report's latency.
     #[arg(long, default_value_t = 1000)]
     pub latency_calls: usize,

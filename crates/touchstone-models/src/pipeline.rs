@@ -36,10 +36,16 @@ pub fn fit(ds: &Dataset, opts: &FitOptions, checkpoint_dir: Option<&Path>) -> Re
     let modalities = ds.effective_modalities();
     let cfg = opts.model.config(seq_len, ds.n_channels(), ds.n_classes(), modalities.iter().map(|m| m.channels.clone()).collect());
     let mut tc = opts.train.clone();
+    let auto_patience = tc.patience == 0;
     resolve_auto(&mut tc, tr.len());
     if opts.model.modality_attention && tc.sgdr_period.is_none() {
-        // HAPTR2 trains with cosine annealing with warm restarts (thesis section 3.3).
+        // HAPTR2 trains with cosine annealing with warm restarts (thesis section 3.3): three
+        // cycles of 1, 2 and 4 periods fill the epochs. Early stopping would cut the last, longest
+        // cycle short, so by default all cycles run and the best epoch is kept.
         tc.sgdr_period = Some((tc.epochs / 7).max(1));
+        if auto_patience {
+            tc.patience = tc.epochs;
+        }
     }
     let ptr = Prepared::new(&tr, &standardizer, seq_len)?;
     let pva = Prepared::new(&va, &standardizer, seq_len)?;
