@@ -101,6 +101,7 @@ fn train_config(a: &TrainArgs) -> Result<TrainConfig> {
         epochs: a.epochs.unwrap_or(0),
         batch_size: a.batch_size.unwrap_or(0),
         lr: a.lr.unwrap_or(d.lr),
+        weight_decay: a.weight_decay.unwrap_or(d.weight_decay),
         patience: a.patience.unwrap_or(0),
         class_weighted: !a.no_class_weights,
         seed: a.seed,
@@ -115,6 +116,10 @@ fn fit_options(a: &TrainArgs) -> Result<FitOptions> {
         data_spec: a.data.clone(),
         show_progress: std::io::IsTerminal::is_terminal(&std::io::stderr()),
         latency_calls: a.latency_calls,
+        dropout: match a.dropout {
+            Some(p) if !(0.0..1.0).contains(&p) => bail!("--dropout {p}: expected a rate in [0, 1)"),
+            p => p,
+        },
     })
 }
 

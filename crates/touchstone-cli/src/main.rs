@@ -42,6 +42,12 @@ pub struct TrainArgs {
     /// Start afresh even if OUT holds a checkpoint of the same run.
     #[arg(long)]
     pub no_resume: bool,
+    /// Dropout rate of the model (default 0.1, as the thesis).
+    #[arg(long)]
+    pub dropout: Option<f64>,
+    /// AdamW weight decay (default 1e-3).
+    #[arg(long)]
+    pub weight_decay: Option<f64>,
     /// Training augmentation: `none`, or `shift=F,scale=F,noise=F` (defaults 0.1, 0.1, 0.03).
     #[arg(long)]
     pub augment: Option<String>,

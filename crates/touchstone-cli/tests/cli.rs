@@ -94,6 +94,9 @@ fn bad_input_gives_one_line_errors() {
     std::fs::write(&weights, b"not a burnpack").unwrap();
     assert!(fails(&["eval", "--model", &out, "--data", &format!("ts:{good}"), "--split", "all"]).contains("model.bpk"));
     assert!(fails(&["bench", "--model", "haptr2-light", "--shape", "160by6"]).contains("--shape"));
+    let e = fails(&["train", "--data", &format!("ts:{good}"), "--model", "haptr-light", "--out", &out, "--augment", "shift=0.1,warp=2"]);
+    assert!(e.contains("unknown key `warp`"), "{e}");
+    assert!(fails(&["train", "--data", &format!("ts:{good}"), "--model", "haptr-light", "--out", &out, "--augment", "noise=-1"]).contains("non-negative"));
 }
 
 #[test]

@@ -22,6 +22,8 @@ pub struct FitOptions {
     pub show_progress: bool,
     /// Timed single-sample calls for the report's latency (≥ 1000 for the contract).
     pub latency_calls: usize,
+    /// Overrides the architecture's dropout rate (0.1).
+    pub dropout: Option<f64>,
 }
 
 /// Trains `model` on `ds` (all of it is the training side; a validation part is held out of it).
@@ -34,7 +36,10 @@ pub fn fit(ds: &Dataset, opts: &FitOptions, checkpoint_dir: Option<&Path>) -> Re
     let standardizer = Standardizer::fit(&tr);
     let seq_len = ds.max_len();
     let modalities = ds.effective_modalities();
-    let cfg = opts.model.config(seq_len, ds.n_channels(), ds.n_classes(), modalities.iter().map(|m| m.channels.clone()).collect());
+    let mut cfg = opts.model.config(seq_len, ds.n_channels(), ds.n_classes(), modalities.iter().map(|m| m.channels.clone()).collect());
+    if let Some(p) = opts.dropout {
+        cfg.dropout = p;
+    }
     let mut tc = opts.train.clone();
     let auto_patience = tc.patience == 0;
     resolve_auto(&mut tc, tr.len());

@@ -86,6 +86,7 @@ fn fit_small(ds: &Dataset, dir: &Path) -> TrainedModel {
         data_spec: "ts:BasicMotions".into(),
         show_progress: false,
         latency_calls: 20,
+        dropout: None,
     };
     let train = ds.subset(&ds.partition_indices(Partition::Train));
     let m = pipeline::fit(&train, &opts, None).unwrap();
