@@ -61,6 +61,9 @@ pub struct Haptr {
     time_norm: BatchNorm,
     dropout: Dropout,
     head: Linear,
+    /// The `[T, d_model]` sinusoidal table, computed once (it is not a weight).
+    #[module(skip)]
+    positions: Vec<f32>,
     #[module(skip)]
     d_model: usize,
 }
@@ -77,6 +80,7 @@ impl Haptr {
             time_norm: BatchNormConfig::new(cfg.seq_len).init(device),
             dropout: DropoutConfig::new(cfg.dropout).init(),
             head: LinearConfig::new(cfg.seq_len, cfg.n_classes).init(device),
+            positions: positional_table(cfg.seq_len, cfg.d_model),
             d_model: cfg.d_model,
         }
     }
@@ -86,7 +90,8 @@ impl Haptr {
         let [_, t, _] = x.dims();
         let device = x.device();
         let h = self.projection_norm.forward(self.projection.forward(x));
-        let pe = positional_encoding(t, self.d_model, &device).unsqueeze_dim::<3>(0);
+        let pe = Tensor::<2>::from_data(TensorData::new(self.positions[..t * self.d_model].to_vec(), [t, self.d_model]), &device)
+            .unsqueeze_dim::<3>(0);
         let h = h + pe;
         let mut input = TransformerEncoderInput::new(h);
         if let Some(p) = &pad {
@@ -102,8 +107,9 @@ impl Haptr {
     }
 }
 
-/// The sinusoidal table of "Attention is all you need": sin on even, cos on odd features.
-pub fn positional_encoding(len: usize, d_model: usize, device: &Device) -> Tensor<2> {
+/// The sinusoidal table of "Attention is all you need": sin on even, cos on odd features,
+/// row-major `[len, d_model]`.
+pub fn positional_table(len: usize, d_model: usize) -> Vec<f32> {
     let mut v = Vec::with_capacity(len * d_model);
     for pos in 0..len {
         for i in 0..d_model {
@@ -112,7 +118,7 @@ pub fn positional_encoding(len: usize, d_model: usize, device: &Device) -> Tenso
             v.push(if i % 2 == 0 { angle.sin() } else { angle.cos() } as f32);
         }
     }
-    Tensor::from_data(TensorData::new(v, [len, d_model]), device)
+    v
 }
 
 /// One modality squeezed to one value per step: 1x1 Conv1d + BatchNorm + GELU + dropout.
@@ -268,6 +274,16 @@ mod tests {
         assert_eq!(count("haptr-base", vec![]), 23_352);
         assert_eq!(count("haptr-large", vec![]), 44_920);
         assert_eq!(count("haptr2-light", ft), 13_268);
+    }
+
+    #[test]
+    fn positional_table_is_the_transformer_sinusoid() {
+        let p = positional_table(3, 4);
+        assert_eq!(&p[..4], &[0.0, 1.0, 0.0, 1.0]);
+        let want = [1f64.sin(), 1f64.cos(), 0.01f64.sin(), 0.01f64.cos()];
+        for (a, b) in p[4..8].iter().zip(want) {
+            assert!((*a as f64 - b).abs() < 1e-6);
+        }
     }
 
     #[test]
