@@ -11,6 +11,7 @@
 
 use burn::config::Config;
 use burn::module::Module;
+use burn::nn::conv::{Conv1d, Conv1dConfig};
 use burn::nn::transformer::{TransformerEncoder, TransformerEncoderConfig, TransformerEncoderInput};
 use burn::nn::{BatchNorm, BatchNormConfig, Dropout, DropoutConfig, LayerNorm, LayerNormConfig, Linear, LinearConfig};
 use burn::tensor::activation::{gelu, softmax};
@@ -120,35 +121,14 @@ pub fn positional_table(len: usize, d_model: usize) -> Vec<f32> {
     v
 }
 
-/// One modality squeezed to one value per step: a 1x1 convolution (written as the equivalent
-/// per-step `Linear(c_m -> 1)`, same weights, no transposes) + BatchNorm + GELU + dropout.
+/// One modality squeezed to one value per step: 1x1 Conv1d + BatchNorm + GELU + dropout.
 #[derive(Module, Debug)]
 pub struct ModalitySqueeze {
-    conv: Linear,
+    conv: Conv1d,
     norm: BatchNorm,
     dropout: Dropout,
     #[module(skip)]
     channels: Vec<usize>,
-}
-
-impl ModalitySqueeze {
-    /// `x`: `[B, T, C]` → `[B, 1, T]`.
-    fn forward(&self, x: Tensor<3>) -> Tensor<3> {
-        let [b, t, _] = x.dims();
-        let first = self.channels[0];
-        let contiguous = self.channels.iter().enumerate().all(|(i, &c)| c == first + i);
-        let xm = if contiguous {
-            x.narrow(2, first, self.channels.len())
-        } else {
-            let idx: Vec<i64> = self.channels.iter().map(|&c| c as i64).collect();
-            let n = idx.len();
-            let idx = Tensor::<1, Int>::from_data(TensorData::new(idx, [n]), &x.device());
-            x.select(2, idx)
-        };
-        // [B, T, 1] and [B, 1, T] share one memory layout: the reshape moves no data.
-        let h = self.conv.forward(xm).reshape([b, 1, t]);
-        self.dropout.forward(gelu(self.norm.forward(h)))
-    }
 }
 
 /// The Modality Attention Layer: per-time-step weights over modalities.
@@ -175,7 +155,7 @@ impl ModalityAttention {
                 .modalities
                 .iter()
                 .map(|ch| ModalitySqueeze {
-                    conv: LinearConfig::new(ch.len(), 1).init(device),
+                    conv: Conv1dConfig::new(ch.len(), 1, 1).init(device),
                     norm: BatchNormConfig::new(1).init(device),
                     dropout: DropoutConfig::new(cfg.dropout).init(),
                     channels: ch.clone(),
@@ -191,7 +171,19 @@ impl ModalityAttention {
 
     /// `x`: `[B, T, C]` → (attended `[B, T, M]`, weights `[B, T, M]`).
     pub fn forward(&self, x: Tensor<3>) -> (Tensor<3>, Tensor<3>) {
-        let squeezed: Vec<Tensor<3>> = self.squeeze.iter().map(|s| s.forward(x.clone())).collect();
+        let device = x.device();
+        let squeezed: Vec<Tensor<3>> = self
+            .squeeze
+            .iter()
+            .map(|s| {
+                let idx: Vec<i64> = s.channels.iter().map(|&c| c as i64).collect();
+                let n = idx.len();
+                let idx = Tensor::<1, Int>::from_data(TensorData::new(idx, [n]), &device);
+                let xm = x.clone().select(2, idx).swap_dims(1, 2); // [B, c_m, T]
+                let h = gelu(s.norm.forward(s.conv.forward(xm))); // [B, 1, T]
+                s.dropout.forward(h)
+            })
+            .collect();
         let mods: Tensor<3> = Tensor::cat(squeezed, 1); // [B, M, T]
         let m = self.squeeze.len();
         let q = self.query.forward(mods.clone().swap_dims(1, 2)); // [B, T, M]
