@@ -36,7 +36,9 @@ if cv:
         t = f.get("training") or {}
         out.append(f"| {i+1} | {f['accuracy']:.4f} | {f['acc_min']:.4f} ({f['acc_min_class']}) | {f['macro_f1']:.4f} | "
                    f"{f['n_samples']} | {t.get('best_epoch')} / {t.get('epochs_run')} | {t.get('train_s', 0):.0f} | {t.get('samples_per_s', 0):.0f} |")
-    out += ["", "Details: [report](vulpi-haptr2-light-cv5/report.md), ![confusion](vulpi-haptr2-light-cv5/confusion.png)", ""]
+    out += ["", "The run shared the 2 cores with other jobs (training the other results, builds), so its "
+            "`train s` column is wall time under that load; `bench` below was measured alone.", "",
+            "Details: [report](vulpi-haptr2-light-cv5/report.md), ![confusion](vulpi-haptr2-light-cv5/confusion.png)", ""]
 else:
     out += ["(not yet generated)", ""]
 
