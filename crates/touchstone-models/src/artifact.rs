@@ -8,7 +8,7 @@ use crate::{ModelError, Result};
 use burn::module::Module;
 use burn::tensor::Device;
 use serde::{Deserialize, Serialize};
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use touchstone_data::io::{with_temp_then_rename, write_json_atomic};
 use touchstone_data::transform::Standardizer;
 use touchstone_data::{Dataset, Modality};
@@ -116,9 +116,4 @@ impl TrainedModel {
     pub fn seq_len(&self) -> usize {
         self.manifest.config.seq_len
     }
-}
-
-/// `DIR/report.json` etc.
-pub fn report_path(dir: &Path, name: &str) -> PathBuf {
-    dir.join(name)
 }

@@ -1,7 +1,7 @@
 //! Prediction, evaluation reports and latency measurement.
 
 use crate::artifact::TrainedModel;
-use crate::batch::{prepare_signal, Prepared};
+use crate::batch::prepare_signal;
 use crate::haptr::Classifier;
 use crate::{ModelError, Result};
 use burn::tensor::activation::softmax;
@@ -167,11 +167,4 @@ pub fn batch_throughput(net: &Classifier, t: usize, c: usize, device: &Device, b
         best = best.min(start.elapsed().as_secs_f64());
     }
     batch as f64 / best
-}
-
-/// Prepares data for a trained model (standardised, fixed length, labels in model order).
-pub fn prepare_for(model: &TrainedModel, ds: &Dataset) -> Result<Prepared> {
-    let mut p = Prepared::new(ds, &model.manifest.standardizer, model.seq_len())?;
-    p.labels = align_labels(ds, &model.manifest.class_names)?;
-    Ok(p)
 }

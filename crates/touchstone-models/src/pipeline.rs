@@ -5,7 +5,7 @@ use crate::batch::Prepared;
 use crate::infer::Latency;
 use crate::registry::ModelName;
 use crate::train::{train, RunOptions, TrainConfig};
-use crate::{ModelError, Result};
+use crate::Result;
 use serde::{Deserialize, Serialize};
 use std::path::Path;
 use touchstone_data::metrics::{mean_sd, ClassificationMetrics};
@@ -293,12 +293,4 @@ pub fn cv_markdown(cv: &CvReport) -> String {
     }
     s += "\n![summed confusion matrix](confusion.png)\n";
     s
-}
-
-/// Error unless the data has what a fixed-length model needs.
-pub fn ensure_trainable(ds: &Dataset) -> Result<()> {
-    if ds.max_len() == 0 {
-        return Err(ModelError::Invalid("all samples are empty".into()));
-    }
-    Ok(())
 }

@@ -95,10 +95,7 @@ impl Table {
 fn csv_err(path: &Path, e: csv::Error) -> DataError {
     match e.position() {
         Some(p) => DataError::parse(path, p.line() as usize, e.to_string()),
-        None => match e.kind() {
-            csv::ErrorKind::Io(_) => DataError::format(path, e.to_string()),
-            _ => DataError::format(path, e.to_string()),
-        },
+        None => DataError::format(path, e.to_string()),
     }
 }
 
