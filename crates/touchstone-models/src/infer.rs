@@ -46,11 +46,11 @@ pub fn forward_probs(
     });
     let (logits, weights) = net.forward(x, pad);
     let k = logits.dims()[1];
-    let probs = softmax(logits, 1).into_data().try_to_vec::<f32>().unwrap_or_default();
+    let probs: Vec<f32> = softmax(logits, 1).into_data().iter::<f32>().collect();
     let probs = probs.chunks(k).map(|c| c.to_vec()).collect();
     let weights = weights.map(|w| {
         let [_, t, m] = w.dims();
-        let v = w.into_data().try_to_vec::<f32>().unwrap_or_default();
+        let v: Vec<f32> = w.into_data().iter::<f32>().collect();
         v.chunks(t * m).map(|s| s.chunks(m).map(|r| r.to_vec()).collect()).collect()
     });
     (probs, weights)
