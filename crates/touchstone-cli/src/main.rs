@@ -1,7 +1,9 @@
 //! `touchstone`: a thin command line over the data and models crates.
 
 mod commands;
+mod demo;
 mod input;
+mod simulate;
 
 use clap::{Parser, Subcommand};
 use std::path::PathBuf;
@@ -103,6 +105,25 @@ enum Command {
         #[arg(long, default_value_t = 1)]
         stride: usize,
     },
+    /// Generate a dataset with the MuJoCo simulator, written as a directory readable as `npz:DIR`.
+    Simulate {
+        #[command(subcommand)]
+        what: SimulateWhat,
+    },
+    /// The main job: simulate terrain, train HAPTR2-Light, test, sweep noise per modality, report.
+    Demo {
+        /// Report folder (default runs/demo, or runs/demo-quick with --quick).
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Under 3 minutes: a smaller dataset and training budget (still a real model).
+        #[arg(long)]
+        quick: bool,
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+        /// Simulation worker threads (default: all cores).
+        #[arg(long)]
+        jobs: Option<usize>,
+    },
     /// Single-sample latency and batch throughput of a trained model or an untrained architecture.
     Bench {
         #[arg(long)]
@@ -119,6 +140,40 @@ enum Command {
         /// Also measure training throughput (samples/s) at this batch size on random data.
         #[arg(long)]
         train_batch: Option<usize>,
+    },
+}
+
+#[derive(Subcommand)]
+enum SimulateWhat {
+    /// Soft-gripper squeezes of objects of stiffness k (regression, 200 × 12 finger-IMU channels).
+    Gripper {
+        /// Comma-separated object shapes: ball, box, cylinder.
+        #[arg(long, default_value = "box")]
+        shapes: String,
+        #[arg(long, default_value_t = 5000)]
+        episodes: usize,
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+        #[arg(long)]
+        out: PathBuf,
+        /// Worker threads (default: all cores).
+        #[arg(long)]
+        jobs: Option<usize>,
+    },
+    /// Foot steps on 8 terrain classes (classification, 160 × 6 force/torque channels).
+    Terrain {
+        #[arg(long, default_value_t = 4000)]
+        episodes: usize,
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+        #[arg(long)]
+        out: PathBuf,
+        /// Worker threads (default: all cores).
+        #[arg(long)]
+        jobs: Option<usize>,
+        /// Per-episode spread of the class properties (default 0.3: factors in [0.7, 1.3]).
+        #[arg(long)]
+        spread: Option<f64>,
     },
 }
 
@@ -145,6 +200,17 @@ fn main() {
         Command::Eval { model, data, split, out, latency_calls } => commands::eval(&model, &data, &split, out, latency_calls),
         Command::Cv { args, folds } => commands::cv(&args, folds),
         Command::Predict { model, input, stream, stride } => commands::predict(&model, &input, stream, stride),
+        Command::Simulate { what } => match what {
+            SimulateWhat::Gripper { shapes, episodes, seed, out, jobs } => {
+                simulate::gripper(&shapes, episodes, seed, jobs.unwrap_or_else(simulate::default_jobs), &out)
+            }
+            SimulateWhat::Terrain { episodes, seed, out, jobs, spread } => simulate::terrain(
+                &simulate::terrain_config(episodes, seed, jobs.unwrap_or_else(simulate::default_jobs), spread),
+                &out,
+            )
+            .map(|_| ()),
+        },
+        Command::Demo { out, quick, seed, jobs } => demo::run(out, quick, seed, jobs.unwrap_or_else(simulate::default_jobs), cli.threads),
         Command::Bench { model, shape, classes, calls, json, train_batch } => {
             commands::bench(&model, shape.as_deref(), classes, calls, json, train_batch)
         }

@@ -5,6 +5,7 @@
 //! without leakage, and [`metrics`] / [`report`] judge predictions.
 
 pub mod dataset;
+pub mod degrade;
 pub mod error;
 pub mod formats;
 pub mod io;

@@ -11,6 +11,7 @@ pub mod haptr;
 pub mod infer;
 pub mod pipeline;
 pub mod registry;
+pub mod robustness;
 pub mod train;
 
 pub use artifact::TrainedModel;

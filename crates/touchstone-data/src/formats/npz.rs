@@ -15,6 +15,9 @@
 //! name = "force"
 //! channels = ["Fx", "Fy", "Fz"]  # names or indices
 //! ```
+//!
+//! Optional: `group_names` (the name of each integer in `groups`, e.g. the object shape) and a
+//! free-form `[simulation]` table (how the data were made: every randomised parameter and range).
 
 use crate::dataset::{Dataset, Modality, Partition, Sample, Signal, Target, TaskKind};
 use crate::error::{DataError, Result};
@@ -33,6 +36,10 @@ pub struct Manifest {
     pub classes: Option<Vec<String>>,
     #[serde(default)]
     pub modalities: Vec<ManifestModality>,
+    /// Names of the group ids in `groups` (`groups[i]` indexes this list).
+    pub group_names: Option<Vec<String>>,
+    /// Provenance of generated data; not interpreted by the loader.
+    pub simulation: Option<toml::Value>,
 }
 
 #[derive(Debug, Clone, Serialize, Deserialize)]
@@ -50,11 +57,15 @@ pub enum ChannelRef {
 
 pub fn load(spec: &DataSpec) -> Result<Dataset> {
     spec.check_options(&["manifest"])?;
-    let path = &spec.path;
+    let dir_form = spec.path.is_dir();
+    let path = &if dir_form { spec.path.join(DATA_FILE) } else { spec.path.clone() };
     let manifest_path: PathBuf = match spec.option("manifest") {
         Some(m) => PathBuf::from(m),
         None => path.with_extension("toml"),
     };
+    if dir_form && !path.exists() {
+        return Err(DataError::format(path, format!("directory {} has no {DATA_FILE}", spec.path.display())));
+    }
     let manifest = if manifest_path.exists() {
         let text = crate::io::read_to_string(&manifest_path)?;
         toml::from_str::<Manifest>(&text).map_err(|e| DataError::format(&manifest_path, e.to_string()))?
@@ -157,7 +168,19 @@ pub fn load(spec: &DataSpec) -> Result<Dataset> {
         samples.push(Sample {
             signal: Signal::new(data, c),
             target,
-            group: groups.as_ref().map(|g| g[i].to_string()),
+            group: match (&groups, &manifest.group_names) {
+                (Some(g), Some(names)) => Some(
+                    usize::try_from(g[i])
+                        .ok()
+                        .and_then(|k| names.get(k))
+                        .cloned()
+                        .ok_or_else(|| {
+                            DataError::format(&manifest_path, format!("`groups[{i}]` = {} has no entry in `group_names` ({} names)", g[i], names.len()))
+                        })?,
+                ),
+                (Some(g), None) => Some(g[i].to_string()),
+                (None, _) => None,
+            },
             partition,
         });
     }
@@ -196,6 +219,48 @@ pub fn load(spec: &DataSpec) -> Result<Dataset> {
         class_names,
         task,
     })
+}
+
+/// The array file inside a dataset directory (`npz:DIR`); the manifest is `data.toml` beside it.
+pub const DATA_FILE: &str = "data.npz";
+
+/// What [`write`] stores as `y`.
+pub enum WriteTargets<'a> {
+    Classes(&'a [i64]),
+    Reals(&'a [f32]),
+}
+
+/// Writes a dataset directory (`DIR/data.npz` + `DIR/data.toml`) readable as `npz:DIR`.
+/// Each file is written to a temporary sibling and renamed, arrays first, so a crash leaves either
+/// the previous dataset or the new one.
+pub fn write(dir: &Path, x: &Array3<f32>, y: WriteTargets<'_>, groups: Option<&[i64]>, manifest: &Manifest) -> Result<()> {
+    use ndarray_npy::NpzWriter;
+    let n = x.dim().0;
+    let y_len = match &y {
+        WriteTargets::Classes(v) => v.len(),
+        WriteTargets::Reals(v) => v.len(),
+    };
+    if y_len != n || groups.is_some_and(|g| g.len() != n) {
+        return Err(DataError::invalid(format!("dataset write: {n} samples but {y_len} targets / {:?} groups", groups.map(|g| g.len()))));
+    }
+    let npz_path = dir.join(DATA_FILE);
+    crate::io::with_temp_then_rename(&npz_path, |tmp| -> Result<()> {
+        let file = std::fs::File::create(tmp).map_err(|e| DataError::io(tmp, e))?;
+        let mut w = NpzWriter::new(std::io::BufWriter::new(file));
+        let err = |e: ndarray_npy::WriteNpzError| DataError::format(tmp, format!("writing .npz: {e}"));
+        w.add_array("x", x).map_err(err)?;
+        match y {
+            WriteTargets::Classes(v) => w.add_array("y", &Array1::from(v.to_vec())).map_err(err)?,
+            WriteTargets::Reals(v) => w.add_array("y", &Array1::from(v.to_vec())).map_err(err)?,
+        }
+        if let Some(g) = groups {
+            w.add_array("groups", &Array1::from(g.to_vec())).map_err(err)?;
+        }
+        let file = w.finish().map_err(err)?.into_inner().map_err(|e| DataError::io(tmp, e.into_error()))?;
+        file.sync_all().map_err(|e| DataError::io(tmp, e))
+    })?;
+    let text = toml::to_string_pretty(manifest).map_err(|e| DataError::invalid(format!("manifest: {e}")))?;
+    crate::io::write_atomic(&npz_path.with_extension("toml"), text.as_bytes())
 }
 
 enum Targets {

@@ -1,0 +1,119 @@
+//! `touchstone demo`, the project's main job: simulate a terrain dataset with MuJoCo, train
+//! HAPTR2-Light, test it on a held-out split, sweep sensor noise on each modality, and write a
+//! report folder. Needs no downloaded data.
+
+use crate::simulate;
+use anyhow::{Context, Result};
+use serde::Serialize;
+use std::path::PathBuf;
+use std::time::Instant;
+use touchstone_data::{io, plot, spec};
+use touchstone_models::pipeline::{self, FitOptions, Report};
+use touchstone_models::robustness::{self, SweepPoint};
+use touchstone_models::{ModelName, TrainConfig};
+use touchstone_sim::RunStats;
+
+/// Test-time Gaussian noise levels (standardised units) of the sweep.
+pub const NOISE_LEVELS: [f64; 7] = [0.0, 0.1, 0.2, 0.35, 0.5, 0.7, 1.0];
+const HOLDOUT: f64 = 0.2;
+
+/// What one run costs: the full demo fits in 15 minutes on 2 cores, `--quick` in 3.
+struct Budget {
+    episodes: usize,
+    /// HAPTR2 trains with SGDR in cycles of 1, 2 and 4 periods: a multiple of 7 ends on a cycle.
+    epochs: usize,
+}
+
+#[derive(Serialize)]
+struct DemoReport<'a> {
+    #[serde(flatten)]
+    report: &'a Report,
+    noise_sweep: &'a [SweepPoint],
+    simulation: &'a RunStats,
+    dataset: String,
+    model_dir: String,
+    quick: bool,
+    seed: u64,
+    total_s: f64,
+}
+
+pub fn run(out: Option<PathBuf>, quick: bool, seed: u64, jobs: usize, _threads: usize) -> Result<()> {
+    let start = Instant::now();
+    let out = out.unwrap_or_else(|| PathBuf::from(if quick { "runs/demo-quick" } else { "runs/demo" }));
+    let budget = if quick { Budget { episodes: 1000, epochs: 14 } } else { Budget { episodes: 4000, epochs: 21 } };
+    let engine = touchstone_sim::mujoco_version().map(|v| format!("MuJoCo {v}")).unwrap_or_else(|| "no MuJoCo".into());
+
+    eprintln!("[1/4] simulating {} foot steps on 8 terrains ({engine}, {jobs} threads)", budget.episodes);
+    let data_dir = out.join("data");
+    let cfg = simulate::terrain_config(budget.episodes, seed, jobs, None);
+    let sim_stats = simulate::terrain(&cfg, &data_dir)?;
+    let data_spec = format!("npz:{}", data_dir.display());
+    let ds = spec::load(&data_spec)?;
+
+    let (tr, te, split) = pipeline::train_test(&ds, HOLDOUT, seed)?;
+    eprintln!("[2/4] training haptr2-light on {} steps for {} epochs (testing on {} held-out steps)", tr.len(), budget.epochs, te.len());
+    let opts = FitOptions {
+        model: ModelName::parse("haptr2-light")?,
+        train: TrainConfig { epochs: budget.epochs, seed, ..TrainConfig::default() },
+        data_spec: data_spec.clone(),
+        show_progress: std::io::IsTerminal::is_terminal(&std::io::stderr()),
+        latency_calls: 1000,
+        dropout: None,
+    };
+    let model_dir = out.join("model");
+    let ckpt = model_dir.join("checkpoint");
+    if ckpt.exists() {
+        // A demo is one reproducible run, not a resumable job: start clean.
+        std::fs::remove_dir_all(&ckpt).with_context(|| format!("removing {}", ckpt.display()))?;
+    }
+    let mut model = pipeline::fit(&tr, &opts, Some(&ckpt))?;
+    model.manifest.holdout_fraction = Some(HOLDOUT);
+    model.save(&model_dir)?;
+
+    eprintln!("[3/4] testing on the held-out split");
+    let mut report = pipeline::evaluate(&model, &te, &split, opts.latency_calls)?;
+    report.training = Some(pipeline::training_summary(&model));
+
+    eprintln!("[4/4] noise sweep: Gaussian noise on force, torque and both, SD {:?}", NOISE_LEVELS);
+    let sweep = robustness::gaussian_noise_sweep(&model, &te, &NOISE_LEVELS, seed)?;
+
+    let total_s = start.elapsed().as_secs_f64();
+    let json = DemoReport {
+        report: &report,
+        noise_sweep: &sweep,
+        simulation: &sim_stats,
+        dataset: data_spec.clone(),
+        model_dir: model_dir.display().to_string(),
+        quick,
+        seed,
+        total_s,
+    };
+    io::write_json_atomic(&out.join("report.json"), &json)?;
+    let title = format!("haptr2-light on simulated terrain ({split})");
+    plot::confusion_png(&out.join("confusion.png"), &report.metrics.confusion, &model.manifest.class_names, &title)?;
+    robustness::sweep_png(&out.join("noise.png"), &sweep, "haptr2-light: test accuracy under sensor noise")?;
+    let mut md = pipeline::report_markdown(&report);
+    md += &format!(
+        "\n## Accuracy under sensor noise\n\nGaussian noise added to the standardised test signals of one modality (or all).\n\n{}\n![accuracy vs noise](noise.png)\n\n## Run\n\n- data: {} MuJoCo episodes, simulated in {:.1} s ({:.0} episodes/s on {} threads), `{data_spec}`\n- model: `{}`\n- total time {:.0} s; `touchstone demo{}` --seed {seed}\n",
+        robustness::sweep_markdown(&sweep),
+        sim_stats.episodes,
+        sim_stats.seconds,
+        sim_stats.episodes_per_s,
+        sim_stats.threads,
+        model_dir.display(),
+        total_s,
+        if quick { " --quick" } else { "" },
+    );
+    io::write_atomic(&out.join("report.md"), md.as_bytes())?;
+    let m = &report.metrics;
+    println!(
+        "demo: haptr2-light test accuracy {:.4}, Acc_min {:.4} ({}), latency median {:.0} µs, {:.0} s in all; report in {}",
+        m.accuracy,
+        m.acc_min,
+        m.acc_min_class,
+        report.latency_us.median,
+        total_s,
+        out.display()
+    );
+    Ok(())
+}

@@ -1,0 +1,75 @@
+//! `touchstone simulate`: MuJoCo datasets written as `npz:DIR` directories.
+
+use anyhow::{Context, Result};
+use indicatif::{ProgressBar, ProgressStyle};
+use std::io::IsTerminal;
+use std::path::Path;
+use touchstone_sim::gripper::{self, GripperConfig, Shape};
+use touchstone_sim::terrain::{self, TerrainConfig};
+use touchstone_sim::{write_dataset, GeneratedDataset, RunStats};
+
+pub fn default_jobs() -> usize {
+    std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1)
+}
+
+/// A bar on a terminal; otherwise a line every 10 %.
+pub fn episode_progress(total: usize, what: &str) -> (ProgressBar, impl Fn(usize) + Sync) {
+    let tty = std::io::stderr().is_terminal();
+    let bar = if tty { ProgressBar::new(total as u64) } else { ProgressBar::hidden() };
+    bar.set_style(
+        ProgressStyle::with_template("{bar:30} {pos}/{len} episodes [{elapsed_precise} ETA {eta_precise}] {per_sec}")
+            .expect("valid template"),
+    );
+    let b = bar.clone();
+    let what = what.to_string();
+    let start = std::time::Instant::now();
+    let step = (total / 10).max(1);
+    let tick = move |done: usize| {
+        b.set_position(done as u64);
+        if !tty && (done % step == 0 || done == total) {
+            let el = start.elapsed().as_secs_f64();
+            let eta = el / done as f64 * (total - done) as f64;
+            eprintln!("{what}: {done}/{total} episodes, {:.0} s elapsed, ETA {:.0} s", el, eta);
+        }
+    };
+    (bar, tick)
+}
+
+fn finish(ds: &GeneratedDataset, out: &Path, what: &str) -> Result<RunStats> {
+    write_dataset(out, ds).with_context(|| format!("writing {}", out.display()))?;
+    let s = &ds.stats;
+    println!(
+        "{what}: {} episodes in {:.1} s on {} threads ({:.1} episodes/s), {} diverged draws re-drawn; dataset npz:{}",
+        s.episodes,
+        s.seconds,
+        s.threads,
+        s.episodes_per_s,
+        s.redrawn,
+        out.display()
+    );
+    Ok(s.clone())
+}
+
+pub fn gripper(shapes: &str, episodes: usize, seed: u64, jobs: usize, out: &Path) -> Result<()> {
+    let shapes = shapes.split(',').map(|s| Shape::parse(s.trim())).collect::<Result<Vec<_>, _>>()?;
+    let cfg = GripperConfig { shapes, episodes, seed, threads: jobs, ..Default::default() };
+    let (bar, tick) = episode_progress(episodes, "simulate gripper");
+    let ds = gripper::generate(&cfg, &tick)?;
+    bar.finish_and_clear();
+    finish(&ds, out, "simulate gripper").map(|_| ())
+}
+
+pub fn terrain_config(episodes: usize, seed: u64, jobs: usize, spread: Option<f64>) -> TerrainConfig {
+    let mut cfg = TerrainConfig { episodes, seed, threads: jobs, ..Default::default() };
+    if let Some(s) = spread {
+        cfg.ranges.spread = s;
+    }
+    cfg
+}
+
+pub fn terrain(cfg: &TerrainConfig, out: &Path) -> Result<RunStats> {
+    let (bar, tick) = episode_progress(cfg.episodes, "simulate terrain");
+    let ds = terrain::generate(cfg, &tick)?;
+    bar.finish_and_clear();
+    finish(&ds, out, "simulate terrain")
+}

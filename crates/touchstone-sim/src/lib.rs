@@ -1,0 +1,56 @@
+//! Haptic episodes simulated in MuJoCo 3.17 (through `mujoco-rs`, behind the `mujoco` feature).
+//!
+//! Two generators, each a model written by this crate as MJCF text from its parameters:
+//! - [`gripper`]: a two-finger under-actuated soft gripper squeezing an object whose stiffness k
+//!   (N/m) is the regression label; two finger IMUs, 200 samples × 12 channels.
+//! - [`terrain`]: a compliant foot on a leg stepping onto terrain patches of eight classes named
+//!   after the PUTany terrains; a 6-axis force/torque sensor, 160 samples × 6 channels.
+//!
+//! Every episode draws its own physical parameters from a seeded RNG derived from
+//! (dataset seed, episode index, attempt), so a dataset is the same whatever the thread count.
+//! Episodes whose simulation diverged (MuJoCo's bad-acceleration warning or a non-finite reading)
+//! are re-drawn, never kept. The generators write the project's generic `npz` directory format.
+
+pub mod dataset;
+pub mod gripper;
+pub mod params;
+pub mod runner;
+pub mod terrain;
+#[cfg(feature = "mujoco")]
+mod mj;
+
+pub use dataset::{write_dataset, GeneratedDataset};
+pub use params::{ParamRange, Uniform};
+pub use runner::{run_episodes, RunStats};
+
+#[derive(Debug, thiserror::Error)]
+pub enum SimError {
+    #[error("this build has no MuJoCo: rebuild with `--features mujoco` after scripts/setup-mujoco.sh")]
+    NoMujoco,
+    #[error("MuJoCo rejected the generated model: {0}")]
+    Model(String),
+    #[error("episode {index}: the simulation diverged in {attempts} consecutive draws ({last})")]
+    Diverged { index: usize, attempts: usize, last: String },
+    #[error("{0}")]
+    Invalid(String),
+    #[error(transparent)]
+    Data(#[from] touchstone_data::DataError),
+}
+
+pub type Result<T> = std::result::Result<T, SimError>;
+
+/// Why one draw of an episode was thrown away.
+#[derive(Debug, Clone)]
+pub struct Divergence(pub String);
+
+/// The version string of the linked MuJoCo library, or `None` in a build without it.
+pub fn mujoco_version() -> Option<String> {
+    #[cfg(feature = "mujoco")]
+    {
+        Some(mj::version())
+    }
+    #[cfg(not(feature = "mujoco"))]
+    {
+        None
+    }
+}
