@@ -56,6 +56,14 @@ pub fn gripper(shapes: &str, episodes: usize, seed: u64, jobs: usize, out: &Path
     let (bar, tick) = episode_progress(episodes, "simulate gripper");
     let ds = gripper::generate(&cfg, &tick)?;
     bar.finish_and_clear();
+    if let touchstone_sim::dataset::Labels::Reals(k) = &ds.y {
+        let hold = gripper::hold_phase(&cfg.ranges);
+        println!("hold phase (samples {}..{}): mean |a| and |w| per k-bin", hold.start, hold.end);
+        println!("| k (N/m) | episodes | mean abs acc (m/s^2) | mean abs gyro (rad/s) |\n|---|---|---|---|");
+        for b in gripper::k_bin_profile(&ds.x, k, &cfg.ranges, 10) {
+            println!("| {:.0}-{:.0} | {} | {:.4} | {:.5} |", b.k_low, b.k_high, b.episodes, b.mean_abs_acc, b.mean_abs_gyro);
+        }
+    }
     finish(&ds, out, "simulate gripper").map(|_| ())
 }
 

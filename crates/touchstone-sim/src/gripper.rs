@@ -4,7 +4,9 @@
 //! - a fixed palm with the fingers pointing down, so each finger closes in a vertical plane that
 //!   contains gravity: a held squeeze tilts the finger and the accelerometer sees it (a finger
 //!   closing in a horizontal plane would carry the stiffness only in short transients);
-//! - each finger is a chain of three 3 cm links: a proximal pivot (soft spring) and two elastic
+//! - each finger is a chain of three 3 cm links (the two distal ones touch the object through a
+//!   rounded pad across the finger, so every shape meets the finger at a point, never along a
+//!   degenerate line that would make the contact rock): a proximal pivot (soft spring) and two elastic
 //!   flexure hinges (spring-dampers), plus a small twist hinge (about the finger axis) and a small
 //!   yaw hinge at the distal link, whose ranges are configurable, so the motion is not exactly planar;
 //! - one spatial tendon per finger along its inner face, 1 cm from the pivot, pulled by a
@@ -16,7 +18,7 @@
 //!   N/m, so it is kept stiff and the label lives in a real joint spring;
 //! - one IMU (accelerometer + gyroscope) per finger at 3/4 of its length, on the back face.
 //!
-//! One episode: the object is there, the gripper closes at sample 20 and squeezes, opens at half
+//! One episode: the object is there, the gripper closes at sample 20 and squeezes harder and harder, opens at half
 //! the episode (sample 100, both ± timing jitter); 200 samples, one per 35 ms, of
 //! [ax ay az wx wy wz] for the left then the right finger (12 channels).
 
@@ -71,6 +73,8 @@ pub const CHANNEL_NAMES: [&str; CHANNELS] = [
 /// Nominal sample at which the tendon starts pulling, and at which it lets go (half the episode).
 pub const CLOSE_AT: usize = 20;
 pub const OPEN_AT: usize = 100;
+/// Samples over which the tension rises to half the squeeze force (0.35 s).
+pub const CLOSE_RAMP: usize = 10;
 
 /// Every randomised quantity and its range. Defaults are documented in the manifest.
 #[derive(Debug, Clone, Serialize, Deserialize)]
@@ -103,7 +107,7 @@ impl Default for GripperRanges {
             size_scale: Uniform::new(0.95, 1.05),
             pad_mass: Uniform::new(0.003, 0.006),
             pivot_stiffness: Uniform::new(0.045, 0.055),
-            flexure_stiffness: Uniform::new(0.72, 0.88),
+            flexure_stiffness: Uniform::new(1.1, 1.3),
             hinge_damping: Uniform::new(0.001, 0.002),
             tendon_force: Uniform::new(24.0, 26.0),
             object_offset_x: Uniform::new(-0.0015, 0.0015),
@@ -265,12 +269,14 @@ impl Episode {
         <site name="pull_{side}" pos="{px:.4} 0 -0.03"/>
         <body name="{side}2" pos="0 0 -0.03">
           <joint name="{side}_flex1" type="hinge" axis="{axis}" stiffness="{s2:.5}" damping="{d:.5}" range="-0.3 0.8" limited="true"/>
-          <geom type="box" size="0.006 0.01 0.015" pos="0 0 -0.015" mass="0.008" contype="{bits}" conaffinity="{bits}"/>
+          <geom type="box" size="0.006 0.01 0.015" pos="0 0 -0.015" mass="0.008"/>
+          <geom type="capsule" fromto="{fx:.4} -0.008 -0.015 {fx:.4} 0.008 -0.015" size="0.004" mass="0.001" contype="{bits}" conaffinity="{bits}"/>
           <body name="{side}3" pos="0 0 -0.03">
             <joint name="{side}_flex2" type="hinge" axis="{axis}" stiffness="{s3:.5}" damping="{d:.5}" range="-0.3 0.8" limited="true"/>
             <joint name="{side}_twist" type="hinge" axis="0 0 1" stiffness="0.05" damping="0.0005" range="{tw_lo} {tw}" limited="true"/>
             <joint name="{side}_yaw" type="hinge" axis="1 0 0" stiffness="0.05" damping="0.0005" range="{yw_lo} {yw}" limited="true"/>
-            <geom type="box" size="0.006 0.01 0.015" pos="0 0 -0.015" mass="0.008" contype="{bits}" conaffinity="{bits}"/>
+            <geom type="box" size="0.006 0.01 0.015" pos="0 0 -0.015" mass="0.008"/>
+            <geom type="capsule" fromto="{fx:.4} -0.008 -0.015 {fx:.4} 0.008 -0.015" size="0.004" mass="0.001" contype="{bits}" conaffinity="{bits}"/>
             <site name="imu_{side}" pos="{ix:.4} 0 -0.0075"/>
           </body>
         </body>
@@ -280,6 +286,7 @@ impl Episode {
                 s1 = self.pivot_stiffness[f],
                 px = 0.01 * sx,
                 ix = -0.006 * sx,
+                fx = 0.006 * sx,
                 tw = self.twist_range,
                 tw_lo = -self.twist_range,
                 yw = self.yaw_range,
@@ -324,18 +331,25 @@ impl Episode {
         xml
     }
 
-    /// Tendon tension command at sample `s`: a 0.7 s ramp up from `close_at`, hold, a 0.35 s ramp
-    /// down from `open_at`.
+    /// Tendon tension command at sample `s`: from `close_at` a 0.35 s ramp to half the squeeze
+    /// force (the fingers close on the object), then a slow squeeze up to the full force until
+    /// `open_at`, then a 0.35 s release. During the squeeze the fingers keep moving at a rate set
+    /// by the object's compliance, so the gyroscopes carry k too, not only the held tilt.
     pub fn tension(&self, s: usize) -> f64 {
-        const RAMP_UP: f64 = 20.0;
-        const RAMP_DOWN: f64 = 10.0;
+        const RAMP: f64 = CLOSE_RAMP as f64;
         let f = self.tendon_force;
         if s < self.close_at {
             0.0
         } else if s < self.open_at {
-            f * ((s - self.close_at) as f64 / RAMP_UP).min(1.0)
+            let t = (s - self.close_at) as f64;
+            if t < RAMP {
+                0.5 * f * t / RAMP
+            } else {
+                let squeeze = (self.open_at - self.close_at) as f64 - RAMP;
+                f * (0.5 + 0.5 * (t - RAMP) / squeeze)
+            }
         } else {
-            f * (1.0 - (s - self.open_at) as f64 / RAMP_DOWN).max(0.0)
+            f * (1.0 - (s - self.open_at) as f64 / RAMP).max(0.0)
         }
     }
 
@@ -351,6 +365,59 @@ impl Episode {
             })
             .collect()
     }
+}
+
+/// Samples of the hold phase: from the end of the closing ramp (plus two samples for the contact
+/// impact to ring down) to the open command, less the largest timing jitter on either side, so
+/// every episode is holding and squeezing the object throughout.
+pub fn hold_phase(ranges: &GripperRanges) -> std::ops::Range<usize> {
+    let j = ranges.timing_jitter.low.abs().max(ranges.timing_jitter.high.abs()).ceil() as usize;
+    CLOSE_AT + CLOSE_RAMP + 2 + j..OPEN_AT - j
+}
+
+/// Hold-phase statistics of the episodes whose k falls in one bin.
+#[derive(Debug, Clone, Serialize)]
+pub struct KBin {
+    pub k_low: f64,
+    pub k_high: f64,
+    pub episodes: usize,
+    /// Mean of |a| over the hold phase and the six accelerometer channels, m/s².
+    pub mean_abs_acc: f64,
+    /// Mean of |ω| over the hold phase and the six gyroscope channels, rad/s.
+    pub mean_abs_gyro: f64,
+}
+
+/// Splits `range` into `bins` equal k-bins and averages each bin's hold-phase |a| and |ω|
+/// (`x` is `[episodes, SAMPLES, CHANNELS]`).
+pub fn k_bin_profile(x: &ndarray::Array3<f32>, k: &[f32], ranges: &GripperRanges, bins: usize) -> Vec<KBin> {
+    let hold = hold_phase(ranges);
+    let (lo, hi) = (ranges.stiffness.low, ranges.stiffness.high);
+    let width = (hi - lo) / bins as f64;
+    let mut acc = vec![(0usize, 0.0f64, 0.0f64); bins];
+    for (i, &ki) in k.iter().enumerate() {
+        let b = (((ki as f64 - lo) / width).floor().max(0.0) as usize).min(bins - 1);
+        let (mut a, mut w) = (0.0, 0.0);
+        for s in hold.clone() {
+            for c in 0..CHANNELS {
+                let v = (x[[i, s, c]] as f64).abs();
+                if c % 6 < 3 { a += v } else { w += v }
+            }
+        }
+        let n = (hold.len() * CHANNELS / 2) as f64;
+        acc[b].0 += 1;
+        acc[b].1 += a / n;
+        acc[b].2 += w / n;
+    }
+    acc.iter()
+        .enumerate()
+        .map(|(b, &(n, a, w))| KBin {
+            k_low: lo + b as f64 * width,
+            k_high: lo + (b + 1) as f64 * width,
+            episodes: n,
+            mean_abs_acc: if n > 0 { a / n as f64 } else { f64::NAN },
+            mean_abs_gyro: if n > 0 { w / n as f64 } else { f64::NAN },
+        })
+        .collect()
 }
 
 /// Simulates one episode: `[SAMPLES × CHANNELS]` row-major IMU readings with sensor noise.
