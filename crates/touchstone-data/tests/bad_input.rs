@@ -372,3 +372,42 @@ fn putany_pickles_numpy_and_lists() {
     std::fs::write(&p, b"\x80\x02}q\x00(X\x05").unwrap();
     assert!(err(&format!("putany:{}", p.display())).contains("not a readable pickle"));
 }
+
+#[test]
+fn npz_directory_written_by_the_writer_round_trips_and_its_defects_are_named() {
+    use touchstone_data::formats::npz::{self, Manifest, WriteTargets};
+    let dir = tempfile::tempdir().unwrap();
+    let x = Array3::from_shape_fn((4, 5, 2), |(i, t, c)| (i * 10 + t) as f32 + c as f32 * 0.5);
+    let manifest = Manifest {
+        name: Some("made".into()),
+        task: Some(TaskKind::Regression),
+        channels: Some(vec!["a".into(), "b".into()]),
+        group_names: Some(vec!["box".into(), "ball".into()]),
+        simulation: Some(toml::Value::try_from([("seed", 7)].into_iter().collect::<std::collections::BTreeMap<_, _>>()).unwrap()),
+        ..Default::default()
+    };
+    let out = dir.path().join("ds");
+    npz::write(&out, &x, WriteTargets::Reals(&[300.0, 400.0, 500.0, 600.0]), Some(&[0, 1, 1, 0]), &manifest).unwrap();
+    // No temporary files are left behind.
+    let mut names: Vec<String> = std::fs::read_dir(&out).unwrap().map(|e| e.unwrap().file_name().to_string_lossy().into_owned()).collect();
+    names.sort();
+    assert_eq!(names, ["data.npz", "data.toml"]);
+    let ds = spec::load(&format!("npz:{}", out.display())).unwrap();
+    assert_eq!(ds.name, "made");
+    assert_eq!(ds.task, TaskKind::Regression);
+    assert_eq!(ds.samples[2].signal.at(3, 1), 23.5);
+    assert_eq!(ds.samples[2].target, Target::Real(500.0));
+    assert_eq!(ds.samples.iter().map(|s| s.group.clone().unwrap()).collect::<Vec<_>>(), ["box", "ball", "ball", "box"]);
+
+    // A group id without a name, and a directory without data.npz, are named errors.
+    npz::write(&out, &x, WriteTargets::Reals(&[1.0; 4]), Some(&[0, 1, 2, 0]), &manifest).unwrap();
+    let e = err(&format!("npz:{}", out.display()));
+    assert!(e.contains("groups[2]") && e.contains("group_names"), "{e}");
+    let empty = dir.path().join("empty");
+    std::fs::create_dir_all(&empty).unwrap();
+    let e = err(&format!("npz:{}", empty.display()));
+    assert!(e.contains("data.npz"), "{e}");
+    // Mismatched lengths are refused before anything is written.
+    assert!(npz::write(&dir.path().join("bad"), &x, WriteTargets::Classes(&[0, 1]), None, &manifest).is_err());
+    assert!(!dir.path().join("bad").join("data.npz").exists());
+}

@@ -54,3 +54,13 @@ pub fn mujoco_version() -> Option<String> {
         None
     }
 }
+
+#[cfg(all(test, not(feature = "mujoco")))]
+mod tests {
+    #[test]
+    fn without_mujoco_simulating_is_a_clear_error() {
+        let cfg = crate::terrain::TerrainConfig { episodes: 2, ..Default::default() };
+        let e = crate::terrain::generate(&cfg, &|_| {}).err().unwrap().to_string();
+        assert!(e.contains("--features mujoco") && e.contains("setup-mujoco.sh"), "{e}");
+    }
+}
