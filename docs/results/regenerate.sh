@@ -1,10 +1,11 @@
 #!/usr/bin/env bash
 # Regenerates the results under docs/results/ (run from the repository root, with
-# ../shared/data beside it): `regenerate.sh [all|vulpi|small|bench]`. Each block is the exact
+# ../shared/data beside it): `regenerate.sh [all|vulpi|small|bench|demo|sim]`. Each block is the exact
 # command quoted in docs/results/README.md.
 set -euo pipefail
 cd "$(dirname "$0")/../.."
-cargo build --release --workspace
+scripts/setup-mujoco.sh
+cargo build --release --workspace --features touchstone-cli/mujoco
 T=target/release/touchstone
 D=../shared/data
 R=docs/results
@@ -40,4 +41,27 @@ if [[ $part == all || $part == bench ]]; then
     for m in haptr-light haptr2-light; do
         $T bench --model $m --shape 160x6 --classes 8 --calls 2000 --train-batch 128 --json $R/bench-$m-160x6.json
     done
+fi
+
+if [[ $part == all || $part == demo ]]; then
+    # The main job: simulated terrain (4000 steps), HAPTR2-Light, held-out test, noise sweep.
+    $T demo --out runs/demo
+    keep runs/demo $R/demo
+    cp runs/demo/noise.png $R/demo/
+fi
+
+if [[ $part == all || $part == sim ]]; then
+    # 5000 gripper episodes per shape: throughput, diverged draws, the hold-phase k-bin table,
+    # and `inspect` (which rejects any NaN/Inf) on the result.
+    mkdir -p $R/simulation
+    for s in box ball cylinder; do
+        /usr/bin/time -f "wall %e s, user %U s, max RSS %M kB" \
+            $T simulate gripper --shapes $s --episodes 5000 --seed 1 --out runs/sim_$s > $R/simulation/gripper-$s.txt 2> runs/sim_$s.log
+        tail -1 runs/sim_$s.log >> $R/simulation/gripper-$s.txt
+        $T inspect npz:runs/sim_$s >> $R/simulation/gripper-$s.txt
+    done
+    /usr/bin/time -f "wall %e s, user %U s, max RSS %M kB" \
+        $T simulate terrain --episodes 4000 --seed 1 --out runs/sim_terrain > $R/simulation/terrain.txt 2> runs/sim_terrain.log
+    tail -1 runs/sim_terrain.log >> $R/simulation/terrain.txt
+    $T inspect npz:runs/sim_terrain >> $R/simulation/terrain.txt
 fi

@@ -17,8 +17,56 @@ def load(p):
 out = ["# Results", "",
        "All figures were measured on this project's machine kind (2-core Intel Xeon, AVX-512, no GPU),",
        "with one CPU thread (`RAYON_NUM_THREADS=1`). Each block says the exact command; "
-       "`docs/results/regenerate.sh [vulpi|small|bench]` reruns them and "
+       "`docs/results/regenerate.sh [vulpi|small|bench|demo|sim]` reruns them and "
        "`python3 docs/results/summarise.py` rewrites this page.", ""]
+
+demo = load("demo/report.json")
+out += ["## The main job: `touchstone demo` (simulated terrain, HAPTR2-Light)", "",
+        "```", "touchstone demo --out runs/demo", "```", ""]
+if demo:
+    t = demo["training"]
+    sim = demo["simulation"]
+    out += [f"4000 MuJoCo foot steps on 8 terrains ({sim['seconds']:.1f} s on {sim['threads']} threads, "
+            f"{sim['episodes_per_s']:.0f} episodes/s, {sim['redrawn']} diverged draws re-drawn); HAPTR2-Light trained "
+            f"{t['epochs_run']} epochs (best {t['best_epoch']}) in {t['train_s']:.0f} s; whole run {demo['total_s']:.0f} s.", "",
+            f"**Held-out test accuracy {demo['accuracy']:.4f}, Acc_min {demo['acc_min']:.4f} ({demo['acc_min_class']})**, "
+            f"macro-F1 {demo['macro_f1']:.4f}, {demo['n_samples']} test steps, {demo['params']} parameters, "
+            f"latency median {demo['latency_us']['median']:.0f} µs.", "",
+            "| class | accuracy | F1 |", "|---|---|---|"]
+    for c in demo["per_class"]:
+        out.append(f"| {c['class']} | {c['accuracy']:.3f} | {c['f1']:.3f} |")
+    mods = []
+    for p in demo["noise_sweep"]:
+        if p["modality"] not in mods:
+            mods.append(p["modality"])
+    levels = sorted({p["level"] for p in demo["noise_sweep"]})
+    out += ["", "Accuracy with Gaussian noise (SD in standardised units) added to one modality's test signals:", "",
+            "| noise SD | " + " | ".join(f"on {m}" for m in mods) + " |", "|---|" + "---|" * len(mods)]
+    for l in levels:
+        cells = [next(f"{p['accuracy']:.3f}" for p in demo["noise_sweep"] if p["modality"] == m and p["level"] == l) for m in mods]
+        out.append(f"| {l} | " + " | ".join(cells) + " |")
+    out += ["", "Details: [report](demo/report.md), ![confusion](demo/confusion.png) ![noise](demo/noise.png)", ""]
+else:
+    out += ["(not yet generated)", ""]
+
+sim_rows = []
+for s in ["box", "ball", "cylinder"]:
+    f = R / "simulation" / f"gripper-{s}.txt"
+    if f.exists():
+        line = next((l for l in f.read_text().splitlines() if l.startswith("simulate gripper:")), "")
+        sim_rows.append(f"| {s} | {line.replace('simulate gripper: ', '')} |")
+if sim_rows:
+    out += ["## MuJoCo soft-gripper episodes (5000 per shape)", "",
+            "```", "touchstone simulate gripper --shapes SHAPE --episodes 5000 --seed 1 --out runs/sim_SHAPE", "```", "",
+            "| shape | run |", "|---|---|"] + sim_rows + ["",
+            "Box ran alone on the machine (the issue's floor: 5000 box episodes in under 10 minutes); ball and "
+            "cylinder shared the 2 cores with a test build, so their wall times are upper bounds.", "",
+            "Each file in [simulation/](simulation/) holds the hold-phase k-bin table (mean |a| and |ω| per 1/10 of the "
+            "k range) and `inspect`'s summary of the written set (the loader rejects NaN/Inf, so a summary means none). "
+            "Across the 10 bins of one uniform-k set, mean |a| falls with k and mean |ω| rises with k; at the stiff end "
+            "(signal ∝ 1/k) a neighbouring pair of bins can swap by less than the between-episode scatter. The test "
+            "`hold_phase_motion_changes_monotonically_with_k_for_every_shape` pairs the bins (same draws of every other "
+            "parameter) and finds both strictly monotonic for every shape.", ""]
 
 cv = load("vulpi-haptr2-light-cv5/report.json")
 out += ["## HAPTR2-Light, 5-fold grouped CV on Vulpi terrain (IMU + wheel, 1.7 s windows)", "",

@@ -1,1 +1,5 @@
-//! Classical baselines (ROCKET, MiniROCKET, KNN-DTW, clustering) land here with their issues.
+//! Classical baselines behind the shared [`Fit`](touchstone_data::learn::Fit) /
+//! [`Predict`](touchstone_data::learn::Predict) traits: KNN-DTW, ROCKET and MiniROCKET with a
+//! cross-validated ridge classifier.
+
+pub mod dtw;

@@ -9,6 +9,7 @@ pub mod degrade;
 pub mod error;
 pub mod formats;
 pub mod io;
+pub mod learn;
 pub mod metrics;
 pub mod plot;
 pub mod spec;

@@ -353,8 +353,8 @@ impl Episode {
         }
     }
 
-    /// Adds the episode's IMU noise and bias to clean readings.
-    fn add_sensor_noise(&self, clean: &[f64], rng: &mut impl Rng) -> Vec<f32> {
+    /// Adds the episode's IMU noise and bias to clean readings (row-major `[samples × 12]`).
+    pub fn add_sensor_noise(&self, clean: &[f64], rng: &mut impl Rng) -> Vec<f32> {
         clean
             .iter()
             .enumerate()

@@ -246,6 +246,19 @@ impl Step {
         }
     }
 
+    /// Adds the step's force/torque noise and bias to clean readings (row-major `[samples × 6]`).
+    pub fn add_sensor_noise(&self, clean: &[f64], rng: &mut impl Rng) -> Vec<f32> {
+        clean
+            .iter()
+            .enumerate()
+            .map(|(i, &v)| {
+                let c = i % CHANNELS;
+                let sd = if c < 3 { self.force_noise } else { self.torque_noise };
+                (v + self.bias[c] + sd * gaussian(rng)) as f32
+            })
+            .collect()
+    }
+
     pub fn mjcf(&self, cfg: &TerrainConfig) -> String {
         let [tc, dr] = self.contact;
         let mu = self.friction;
@@ -397,7 +410,7 @@ pub fn simulate(step: &Step, cfg: &TerrainConfig, rng: &mut impl Rng) -> Result<
     model.hfield_data_mut().copy_from_slice(&step.heights);
     let mut data = model.make_data();
     let weight = cfg.ranges.nominal_mass * 9.81;
-    let mut out = Vec::with_capacity(SAMPLES * CHANNELS);
+    let mut out: Vec<f64> = Vec::with_capacity(SAMPLES * CHANNELS);
     for _ in 0..SAMPLES {
         for _ in 0..cfg.steps_per_sample {
             let [x, z, pitch] = step.targets(data.time());
@@ -408,12 +421,9 @@ pub fn simulate(step: &Step, cfg: &TerrainConfig, rng: &mut impl Rng) -> Result<
         if let Err(d) = crate::mj::check(data.ffi(), reading) {
             return Ok(Err(d));
         }
-        for (c, &v) in reading.iter().enumerate() {
-            let sd = if c < 3 { step.force_noise } else { step.torque_noise };
-            out.push((v + step.bias[c] + sd * gaussian(rng)) as f32);
-        }
+        out.extend_from_slice(reading);
     }
-    Ok(Ok(out))
+    Ok(Ok(step.add_sensor_noise(&out, rng)))
 }
 
 #[cfg(not(feature = "mujoco"))]

@@ -1,0 +1,330 @@
+//! k-nearest-neighbour classification under multivariate *dependent* DTW (DTW_D: one warping
+//! path for all channels, squared-Euclidean local cost, as aeon), full window or a Sakoe-Chiba
+//! band. Exact: LB_Kim and LB_Keogh lower bounds prune candidates (visited in order of their
+//! bound, so the search stops at the first bound above the k-th best distance) and the DTW
+//! recurrence abandons a candidate as soon as a whole row exceeds that distance.
+//!
+//! Written here because the crates measured on this machine are either univariate only
+//! (augurs-dtw) or have no pruning and abandon (dtw_rs: 67 ms per 1-NN query against 500 series,
+//! ../shared/notes/rust-crates.md); `dtw_rs` is the cross-check in the tests.
+
+use rayon::prelude::*;
+use touchstone_data::learn::{Fit, Predict};
+use touchstone_data::{DataError, Dataset, Result, Signal};
+
+/// Hyper-parameters: `k` neighbours, `band` as a fraction of the series length (None = full
+/// window).
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct KnnDtw {
+    pub k: usize,
+    pub band: Option<f64>,
+}
+
+impl KnnDtw {
+    /// The thesis's setting: 3 neighbours, majority vote, full window.
+    pub fn thesis() -> Self {
+        KnnDtw { k: 3, band: None }
+    }
+}
+
+/// A series in f64, row-major `[len × channels]`, with its LB_Keogh envelope for a band.
+#[derive(Debug, Clone)]
+struct Series {
+    data: Vec<f64>,
+    len: usize,
+}
+
+impl Series {
+    fn from_signal(s: &Signal) -> Series {
+        Series { data: s.data.iter().map(|&v| v as f64).collect(), len: s.len() }
+    }
+    #[inline]
+    fn row(&self, t: usize, c: usize) -> &[f64] {
+        &self.data[t * c..(t + 1) * c]
+    }
+}
+
+#[inline]
+fn sqdist(a: &[f64], b: &[f64]) -> f64 {
+    a.iter().zip(b).map(|(x, y)| (x - y) * (x - y)).sum()
+}
+
+/// The columns row `i` may visit: `|j - i·(m-1)/(n-1)| ≤ w` (the diagonal for unequal lengths).
+#[inline]
+fn window(i: usize, n: usize, m: usize, w: Option<usize>) -> (usize, usize) {
+    match w {
+        None => (0, m - 1),
+        Some(w) => {
+            let centre = if n > 1 { (i as f64 * (m - 1) as f64 / (n - 1) as f64).round() as usize } else { 0 };
+            (centre.saturating_sub(w), (centre + w).min(m - 1))
+        }
+    }
+}
+
+/// Reusable rows of the DTW recurrence.
+#[derive(Default)]
+pub struct Scratch {
+    prev: Vec<f64>,
+    cur: Vec<f64>,
+}
+
+/// DTW_D distance of `a` and `b` (row-major, `channels` wide) if it is at most `bound`, else
+/// `f64::INFINITY` (computed only until every cell of a row exceeds `bound`: early abandoning).
+pub fn distance(a: &[f64], b: &[f64], channels: usize, band: Option<usize>, bound: f64, scratch: &mut Scratch) -> f64 {
+    let (n, m) = (a.len() / channels, b.len() / channels);
+    if n == 0 || m == 0 {
+        return f64::INFINITY;
+    }
+    // A band must at least bridge the length difference, or no path exists.
+    let band = band.map(|w| w.max(n.abs_diff(m)));
+    let Scratch { prev, cur } = scratch;
+    prev.clear();
+    prev.resize(m + 1, f64::INFINITY);
+    cur.clear();
+    cur.resize(m + 1, f64::INFINITY);
+    // Index j+1 holds column j; index 0 is the virtual column before the first.
+    prev[0] = 0.0;
+    let (mut lo_prev, mut hi_prev) = (0usize, 0usize); // prev row's finite span (indices)
+    for i in 0..n {
+        let (lo, hi) = window(i, n, m, band);
+        let ai = &a[i * channels..(i + 1) * channels];
+        // Cells this row reads from `cur` on its left and the next row reads above: clear them.
+        cur[lo] = f64::INFINITY;
+        let mut left = f64::INFINITY;
+        let mut row_min = f64::INFINITY;
+        for j in lo..=hi {
+            let cost = sqdist(ai, &b[j * channels..(j + 1) * channels]);
+            let best = prev[j].min(prev[j + 1]).min(left);
+            let v = cost + best;
+            cur[j + 1] = v;
+            left = v;
+            row_min = row_min.min(v);
+        }
+        if row_min > bound {
+            return f64::INFINITY;
+        }
+        // Stale values of two rows ago beyond this row's span must read as infinite.
+        for k in (hi + 2)..=(hi_prev + 1).min(m) {
+            cur[k] = f64::INFINITY;
+        }
+        for k in lo_prev..lo {
+            cur[k] = f64::INFINITY;
+        }
+        if i == 0 {
+            prev[0] = f64::INFINITY;
+        }
+        std::mem::swap(prev, cur);
+        lo_prev = lo;
+        hi_prev = hi + 1;
+    }
+    if prev[m] > bound { f64::INFINITY } else { prev[m] }
+}
+
+/// Lower bound from the two cells every warping path contains.
+#[inline]
+fn lb_kim(q: &Series, c: &Series, ch: usize) -> f64 {
+    let first = sqdist(q.row(0, ch), c.row(0, ch));
+    if q.len > 1 && c.len > 1 {
+        first + sqdist(q.row(q.len - 1, ch), c.row(c.len - 1, ch))
+    } else {
+        first
+    }
+}
+
+/// Per-channel upper/lower envelopes of `q` over ±w steps.
+fn envelope(q: &Series, ch: usize, w: usize) -> (Vec<f64>, Vec<f64>) {
+    let n = q.len;
+    let mut upper = vec![f64::MIN; n * ch];
+    let mut lower = vec![f64::MAX; n * ch];
+    for t in 0..n {
+        let (a, b) = (t.saturating_sub(w), (t + w).min(n - 1));
+        for s in a..=b {
+            for c in 0..ch {
+                let v = q.data[s * ch + c];
+                upper[t * ch + c] = upper[t * ch + c].max(v);
+                lower[t * ch + c] = lower[t * ch + c].min(v);
+            }
+        }
+    }
+    (upper, lower)
+}
+
+/// LB_Keogh for DTW_D: each candidate point is matched to some query point within the band,
+/// so it costs at least its squared distance to the query's envelope there.
+#[inline]
+fn lb_keogh(upper: &[f64], lower: &[f64], c: &Series) -> f64 {
+    c.data
+        .iter()
+        .zip(upper.iter().zip(lower))
+        .map(|(&x, (&u, &l))| {
+            if x > u {
+                (x - u) * (x - u)
+            } else if x < l {
+                (l - x) * (l - x)
+            } else {
+                0.0
+            }
+        })
+        .sum()
+}
+
+pub struct KnnDtwModel {
+    params: KnnDtw,
+    train: Vec<Series>,
+    labels: Vec<usize>,
+    n_classes: usize,
+    channels: usize,
+}
+
+impl Fit for KnnDtw {
+    type Model = KnnDtwModel;
+    fn fit(&self, train: &Dataset) -> Result<KnnDtwModel> {
+        train.require_classification()?;
+        if self.k == 0 {
+            return Err(DataError::invalid("knn-dtw: k must be at least 1"));
+        }
+        if let Some(b) = self.band {
+            if !(0.0..=1.0).contains(&b) {
+                return Err(DataError::invalid(format!("knn-dtw: band {b} is not a fraction in [0, 1]")));
+            }
+        }
+        Ok(KnnDtwModel {
+            params: *self,
+            train: train.samples.iter().map(|s| Series::from_signal(&s.signal)).collect(),
+            labels: train.labels()?,
+            n_classes: train.n_classes(),
+            channels: train.n_channels(),
+        })
+    }
+}
+
+impl KnnDtwModel {
+    fn band_steps(&self, len: usize) -> Option<usize> {
+        self.params.band.map(|b| (b * len as f64).ceil() as usize)
+    }
+
+    /// The `k` nearest training series of `q` as (distance, index), nearest first; ties in
+    /// distance go to the lower training index (as a stable argmin would).
+    pub fn neighbours(&self, q: &Signal) -> Vec<(f64, usize)> {
+        let ch = self.channels;
+        let q = Series::from_signal(q);
+        let w = self.band_steps(q.len);
+        let env = envelope(&q, ch, w.unwrap_or(q.len));
+        let mut order: Vec<(f64, usize)> = self
+            .train
+            .iter()
+            .enumerate()
+            .map(|(i, c)| {
+                let kim = lb_kim(&q, c, ch);
+                let keogh = if c.len == q.len { lb_keogh(&env.0, &env.1, c) } else { 0.0 };
+                (kim.max(keogh), i)
+            })
+            .collect();
+        order.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
+        let k = self.params.k.min(self.train.len());
+        let mut best: Vec<(f64, usize)> = Vec::with_capacity(k + 1);
+        let mut scratch = Scratch::default();
+        for &(lb, i) in &order {
+            let bound = if best.len() == k { best[k - 1].0 } else { f64::INFINITY };
+            if lb > bound {
+                break; // sorted: no later candidate can beat the k-th best
+            }
+            let d = distance(&q.data, &self.train[i].data, ch, w, bound, &mut scratch);
+            if d.is_finite() && (best.len() < k || (d, i) < best[k - 1]) {
+                let pos = best.partition_point(|&(bd, bi)| (bd, bi) < (d, i));
+                best.insert(pos, (d, i));
+                best.truncate(k);
+            }
+        }
+        best
+    }
+
+    fn vote(&self, nn: &[(f64, usize)]) -> usize {
+        let mut votes = vec![0usize; self.n_classes];
+        for &(_, i) in nn {
+            votes[self.labels[i]] += 1;
+        }
+        let top = *votes.iter().max().unwrap_or(&0);
+        // A tie goes to the tied class with the nearest member.
+        nn.iter().map(|&(_, i)| self.labels[i]).find(|&c| votes[c] == top).unwrap_or(0)
+    }
+}
+
+impl Predict for KnnDtwModel {
+    fn predict(&self, signals: &[Signal]) -> Result<Vec<usize>> {
+        if let Some((i, s)) = signals.iter().enumerate().find(|(_, s)| s.channels != self.channels) {
+            return Err(DataError::invalid(format!("knn-dtw: sample {i} has {} channels, the model was fitted on {}", s.channels, self.channels)));
+        }
+        Ok(signals.par_iter().map(|s| self.vote(&self.neighbours(s))).collect())
+    }
+    fn n_params(&self) -> usize {
+        self.train.iter().map(|s| s.data.len()).sum()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The textbook O(nm) recurrence over the full matrix (with the same window rule).
+    fn reference(a: &[f64], b: &[f64], ch: usize, w: Option<usize>) -> f64 {
+        let (n, m) = (a.len() / ch, b.len() / ch);
+        let w = w.map(|w| w.max(n.abs_diff(m)));
+        let mut d = vec![vec![f64::INFINITY; m + 1]; n + 1];
+        d[0][0] = 0.0;
+        for i in 1..=n {
+            let (lo, hi) = window(i - 1, n, m, w);
+            for j in (lo + 1)..=(hi + 1) {
+                let cost = sqdist(&a[(i - 1) * ch..i * ch], &b[(j - 1) * ch..j * ch]);
+                d[i][j] = cost + d[i - 1][j - 1].min(d[i - 1][j]).min(d[i][j - 1]);
+            }
+        }
+        d[n][m]
+    }
+
+    fn series(seed: u64, n: usize, ch: usize) -> Vec<f64> {
+        use rand::{Rng, SeedableRng};
+        let mut r = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+        (0..n * ch).map(|_| r.random_range(-1.0..1.0)).collect()
+    }
+
+    #[test]
+    fn matches_the_full_matrix_recurrence_for_bands_and_unequal_lengths() {
+        let mut s = Scratch::default();
+        for (n, m, ch) in [(20, 20, 3), (17, 23, 2), (1, 5, 1), (30, 12, 4)] {
+            let (a, b) = (series(n as u64, n, ch), series(100 + m as u64, m, ch));
+            for w in [None, Some(0), Some(2), Some(5)] {
+                let want = reference(&a, &b, ch, w);
+                let got = distance(&a, &b, ch, w, f64::INFINITY, &mut s);
+                assert!((got - want).abs() < 1e-9 * want.max(1.0), "n {n} m {m} w {w:?}: {got} vs {want}");
+                // Abandoning: a bound below the distance gives infinity, a bound at or above gives the distance.
+                assert_eq!(distance(&a, &b, ch, w, want * 0.5, &mut s), f64::INFINITY);
+                assert_eq!(distance(&a, &b, ch, w, got, &mut s), got);
+            }
+        }
+    }
+
+    #[test]
+    fn agrees_with_dtw_rs_on_multivariate_frames() {
+        let (a, b) = (series(1, 40, 3), series(2, 40, 3));
+        let fa: Vec<[f64; 3]> = a.chunks(3).map(|c| [c[0], c[1], c[2]]).collect();
+        let fb: Vec<[f64; 3]> = b.chunks(3).map(|c| [c[0], c[1], c[2]]).collect();
+        use dtw_rs::Solution;
+        let r = dtw_rs::dtw_with_distance(&fa, &fb, |x: &[f64; 3], y: &[f64; 3]| sqdist(x, y));
+        let got = distance(&a, &b, 3, None, f64::INFINITY, &mut Scratch::default());
+        assert!((got - r.distance()).abs() < 1e-9, "{got} vs dtw_rs {}", r.distance());
+    }
+
+    #[test]
+    fn lower_bounds_never_exceed_the_distance() {
+        for seed in 0..50u64 {
+            let (q, c) = (Series { data: series(seed, 25, 2), len: 25 }, Series { data: series(seed + 500, 25, 2), len: 25 });
+            for w in [1usize, 3, 25] {
+                let d = distance(&q.data, &c.data, 2, Some(w), f64::INFINITY, &mut Scratch::default());
+                let (u, l) = envelope(&q, 2, w);
+                assert!(lb_keogh(&u, &l, &c) <= d + 1e-12, "LB_Keogh above DTW");
+                assert!(lb_kim(&q, &c, 2) <= d + 1e-12, "LB_Kim above DTW");
+            }
+        }
+    }
+}
