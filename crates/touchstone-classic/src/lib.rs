@@ -3,3 +3,7 @@
 //! cross-validated ridge classifier.
 
 pub mod dtw;
+pub mod features;
+pub mod minirocket;
+pub mod ridge;
+pub mod rocket;

@@ -1,0 +1,75 @@
+//! A random-feature transform followed by the cross-validated ridge classifier: ROCKET and
+//! MiniROCKET share this head.
+
+use crate::ridge::{default_alphas, RidgeClassifier};
+use rayon::prelude::*;
+use touchstone_data::learn::Predict;
+use touchstone_data::{DataError, Dataset, Result, Signal};
+
+/// A fitted series → feature-vector map.
+pub trait FeatureTransform: Sync {
+    fn n_features(&self) -> usize;
+    fn n_channels(&self) -> usize;
+    /// Writes the features of `s` into `out` (`n_features()` long).
+    fn transform_into(&self, s: &Signal, out: &mut [f32]);
+    /// Parameters of the transform itself (kernel weights and biases).
+    fn n_params(&self) -> usize;
+
+    /// Features of many series, row-major, in parallel.
+    fn transform_all(&self, signals: &[Signal]) -> Vec<f32> {
+        let p = self.n_features();
+        let mut out = vec![0f32; signals.len() * p];
+        out.par_chunks_mut(p.max(1)).zip(signals.par_iter()).for_each(|(row, s)| self.transform_into(s, row));
+        out
+    }
+}
+
+pub struct FeatureClassifier<T: FeatureTransform> {
+    pub transform: T,
+    pub ridge: RidgeClassifier,
+}
+
+impl<T: FeatureTransform> FeatureClassifier<T> {
+    pub fn fit(transform: T, train: &Dataset) -> Result<Self> {
+        let labels = train.labels()?;
+        let x = transform.transform_all(&train.samples.iter().map(|s| s.signal.clone()).collect::<Vec<_>>());
+        let ridge = RidgeClassifier::fit(&x, train.len(), transform.n_features(), &labels, train.n_classes(), &default_alphas())?;
+        Ok(FeatureClassifier { transform, ridge })
+    }
+}
+
+impl<T: FeatureTransform> Predict for FeatureClassifier<T> {
+    fn predict(&self, signals: &[Signal]) -> Result<Vec<usize>> {
+        if let Some((i, s)) = signals.iter().enumerate().find(|(_, s)| s.channels != self.transform.n_channels()) {
+            return Err(DataError::invalid(format!("sample {i} has {} channels, the model was fitted on {}", s.channels, self.transform.n_channels())));
+        }
+        let p = self.transform.n_features();
+        Ok(signals
+            .par_iter()
+            .map_init(|| vec![0f32; p], |buf, s| {
+                self.transform.transform_into(s, buf);
+                self.ridge.predict(buf)
+            })
+            .collect())
+    }
+    fn n_params(&self) -> usize {
+        self.transform.n_params() + self.ridge.n_params()
+    }
+}
+
+/// Channel-major copy of a signal (`[channels][len]`), optionally z-normalised per channel.
+pub fn channel_major(s: &Signal, normalise: bool) -> Vec<Vec<f32>> {
+    let (t, c) = (s.len(), s.channels);
+    let mut out: Vec<Vec<f32>> = (0..c).map(|ch| (0..t).map(|i| s.data[i * c + ch]).collect()).collect();
+    if normalise {
+        for x in &mut out {
+            let m = x.iter().map(|&v| v as f64).sum::<f64>() / t.max(1) as f64;
+            let sd = (x.iter().map(|&v| (v as f64 - m).powi(2)).sum::<f64>() / t.max(1) as f64).sqrt();
+            let sd = if sd > 1e-8 { sd } else { 1.0 };
+            for v in x.iter_mut() {
+                *v = ((*v as f64 - m) / sd) as f32;
+            }
+        }
+    }
+    out
+}

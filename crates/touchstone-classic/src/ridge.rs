@@ -1,0 +1,241 @@
+//! Ridge classifier with the regularisation strength chosen by efficient leave-one-out
+//! cross-validation (what scikit-learn's `RidgeClassifierCV` does): targets are ±1 one-vs-all
+//! codes, features standardised and centred (an intercept), and one eigendecomposition serves
+//! every candidate α — of the Gram matrix X Xᵀ when there are fewer samples than features (the
+//! ROCKET case), of Xᵀ X otherwise. Linear algebra on faer (no hand-rolled solver).
+
+use faer::{Accum, Mat, Par, Side};
+#[cfg(test)]
+use faer::linalg::solvers::Solve;
+use touchstone_data::{DataError, Result};
+
+/// The α grid of `RidgeClassifierCV(alphas=np.logspace(-3, 3, 10))`, aeon's ROCKET default.
+pub fn default_alphas() -> Vec<f64> {
+    (0..10).map(|i| 10f64.powf(-3.0 + 6.0 * i as f64 / 9.0)).collect()
+}
+
+#[derive(Debug, Clone)]
+pub struct RidgeClassifier {
+    /// `[features × classes]`, applied to standardised features.
+    weights: Mat<f64>,
+    intercept: Vec<f64>,
+    mean: Vec<f64>,
+    scale: Vec<f64>,
+    pub alpha: f64,
+    pub n_classes: usize,
+}
+
+impl RidgeClassifier {
+    /// `x`: `n` rows of `p` features (row-major), `labels` in `0..n_classes`.
+    pub fn fit(x: &[f32], n: usize, p: usize, labels: &[usize], n_classes: usize, alphas: &[f64]) -> Result<RidgeClassifier> {
+        if n < 2 || x.len() != n * p || labels.len() != n || alphas.is_empty() {
+            return Err(DataError::invalid(format!("ridge: {n} samples × {p} features, {} labels: need at least 2 samples", labels.len())));
+        }
+        if let Some(i) = x.iter().position(|v| !v.is_finite()) {
+            return Err(DataError::invalid(format!("ridge: feature {} of sample {} is not finite", i % p, i / p)));
+        }
+        // Standardise (mean, SD; constant features get scale 1) and centre the ±1 targets.
+        let mut mean = vec![0f64; p];
+        let mut scale = vec![0f64; p];
+        for r in 0..n {
+            for (j, m) in mean.iter_mut().enumerate() {
+                *m += x[r * p + j] as f64 / n as f64;
+            }
+        }
+        for r in 0..n {
+            for j in 0..p {
+                scale[j] += (x[r * p + j] as f64 - mean[j]).powi(2) / n as f64;
+            }
+        }
+        for s in &mut scale {
+            *s = if *s > 1e-24 { s.sqrt() } else { 1.0 };
+        }
+        let xs = Mat::<f64>::from_fn(n, p, |r, j| (x[r * p + j] as f64 - mean[j]) / scale[j]);
+        let k = n_classes.max(2);
+        let mut y = Mat::<f64>::from_fn(n, k, |r, c| if labels[r] == c { 1.0 } else { -1.0 });
+        let ymean: Vec<f64> = (0..k).map(|c| (0..n).map(|r| y[(r, c)]).sum::<f64>() / n as f64).collect();
+        for r in 0..n {
+            for c in 0..k {
+                y[(r, c)] -= ymean[c];
+            }
+        }
+
+        let (_, alpha, weights) = if n <= p { dual(&xs, &y, alphas)? } else { primal(&xs, &y, alphas)? };
+        // intercept: ȳ (x̄ is 0 after centring)
+        Ok(RidgeClassifier { weights, intercept: ymean, mean, scale, alpha, n_classes })
+    }
+
+    /// Decision values of one feature vector.
+    pub fn decision(&self, f: &[f32]) -> Vec<f64> {
+        let k = self.weights.ncols();
+        let mut out = self.intercept.clone();
+        for (j, &v) in f.iter().enumerate() {
+            let z = (v as f64 - self.mean[j]) / self.scale[j];
+            if z != 0.0 {
+                for (c, o) in out.iter_mut().enumerate().take(k) {
+                    *o += z * self.weights[(j, c)];
+                }
+            }
+        }
+        out
+    }
+
+    pub fn predict(&self, f: &[f32]) -> usize {
+        let d = self.decision(f);
+        (0..self.n_classes).max_by(|&a, &b| d[a].total_cmp(&d[b]).then(b.cmp(&a))).unwrap_or(0)
+    }
+
+    pub fn n_params(&self) -> usize {
+        self.weights.nrows() * self.weights.ncols() + self.intercept.len()
+    }
+}
+
+fn matmul(a: faer::MatRef<'_, f64>, b: faer::MatRef<'_, f64>) -> Mat<f64> {
+    let mut out = Mat::<f64>::zeros(a.nrows(), b.ncols());
+    faer::linalg::matmul::matmul(out.as_mut(), Accum::Replace, a, b, 1.0, Par::Seq);
+    out
+}
+
+fn evd_err(e: impl std::fmt::Debug) -> DataError {
+    DataError::invalid(format!("ridge: eigendecomposition failed: {e:?}"))
+}
+
+/// Sum of squared leave-one-out residuals over samples and targets, given each sample's residual
+/// on the full fit and its hat-matrix diagonal.
+fn loo_error(resid: &Mat<f64>, hat_diag: &[f64]) -> f64 {
+    let mut e = 0.0;
+    for r in 0..resid.nrows() {
+        let d = (1.0 - hat_diag[r]).max(1e-12);
+        for c in 0..resid.ncols() {
+            e += (resid[(r, c)] / d).powi(2);
+        }
+    }
+    e
+}
+
+/// n ≤ p: K = X Xᵀ = Q Λ Qᵀ; the fit is c = Q (Λ + α)⁻¹ Qᵀ y, ŷ = K c, W = Xᵀ c.
+/// Returns the LOO error of every α, the best α and the weights at it.
+fn dual(x: &Mat<f64>, y: &Mat<f64>, alphas: &[f64]) -> Result<(Vec<f64>, f64, Mat<f64>)> {
+    let n = x.nrows();
+    let gram = matmul(x.as_ref(), x.transpose());
+    let evd = gram.self_adjoint_eigen(Side::Lower).map_err(evd_err)?;
+    let q = evd.U();
+    let lam: Vec<f64> = (0..n).map(|i| evd.S().column_vector()[i].max(0.0)).collect();
+    let qty = matmul(q.transpose(), y.as_ref());
+    let mut best = (f64::INFINITY, alphas[0]);
+    let mut errors = Vec::with_capacity(alphas.len());
+    for &a in alphas {
+        // H = Q Λ/(Λ+α) Qᵀ; residual = y − H y.
+        let shrink: Vec<f64> = lam.iter().map(|l| l / (l + a)).collect();
+        let hat_diag: Vec<f64> = (0..n).map(|r| (0..n).map(|j| q[(r, j)] * q[(r, j)] * shrink[j]).sum()).collect();
+        let scaled = Mat::<f64>::from_fn(n, y.ncols(), |j, c| qty[(j, c)] * shrink[j]);
+        let fitted = matmul(q, scaled.as_ref());
+        let resid = Mat::<f64>::from_fn(n, y.ncols(), |r, c| y[(r, c)] - fitted[(r, c)]);
+        let e = loo_error(&resid, &hat_diag);
+        errors.push(e);
+        if e < best.0 {
+            best = (e, a);
+        }
+    }
+    let a = best.1;
+    let coef = matmul(q, Mat::<f64>::from_fn(n, y.ncols(), |j, c| qty[(j, c)] / (lam[j] + a)).as_ref());
+    Ok((errors, a, matmul(x.transpose(), coef.as_ref())))
+}
+
+/// n > p: C = Xᵀ X = V S Vᵀ; W = V (S + α)⁻¹ Vᵀ Xᵀ y; hat diagonal h_i = Σ_j (X V)_ij² / (s_j + α).
+fn primal(x: &Mat<f64>, y: &Mat<f64>, alphas: &[f64]) -> Result<(Vec<f64>, f64, Mat<f64>)> {
+    let (n, p) = (x.nrows(), x.ncols());
+    let cov = matmul(x.transpose(), x.as_ref());
+    let evd = cov.self_adjoint_eigen(Side::Lower).map_err(evd_err)?;
+    let v = evd.U();
+    let s: Vec<f64> = (0..p).map(|i| evd.S().column_vector()[i].max(0.0)).collect();
+    let xv = matmul(x.as_ref(), v);
+    let vtxty = matmul(xv.transpose(), y.as_ref());
+    let mut best = (f64::INFINITY, alphas[0]);
+    let mut errors = Vec::with_capacity(alphas.len());
+    for &a in alphas {
+        let hat_diag: Vec<f64> = (0..n).map(|r| (0..p).map(|j| xv[(r, j)] * xv[(r, j)] / (s[j] + a)).sum()).collect();
+        let fitted = matmul(xv.as_ref(), Mat::<f64>::from_fn(p, y.ncols(), |j, c| vtxty[(j, c)] / (s[j] + a)).as_ref());
+        let resid = Mat::<f64>::from_fn(n, y.ncols(), |r, c| y[(r, c)] - fitted[(r, c)]);
+        let e = loo_error(&resid, &hat_diag);
+        errors.push(e);
+        if e < best.0 {
+            best = (e, a);
+        }
+    }
+    let a = best.1;
+    let w = matmul(v, Mat::<f64>::from_fn(p, y.ncols(), |j, c| vtxty[(j, c)] / (s[j] + a)).as_ref());
+    Ok((errors, a, w))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::{Rng, SeedableRng};
+
+    fn data(n: usize, p: usize, seed: u64) -> (Vec<f32>, Vec<usize>) {
+        let mut r = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+        let labels: Vec<usize> = (0..n).map(|i| i % 3).collect();
+        let x = (0..n * p).map(|i| r.random_range(-1.0f32..1.0) + if i % p < 3 && labels[i / p] == i % p { 1.5 } else { 0.0 }).collect();
+        (x, labels)
+    }
+
+    /// Brute-force leave-one-out for one α: refit without each sample (primal normal equations).
+    fn brute_loo(x: &[f32], n: usize, p: usize, labels: &[usize], a: f64) -> f64 {
+        let m = RidgeClassifier::fit(x, n, p, labels, 3, &[a]).unwrap();
+        let xs = Mat::<f64>::from_fn(n, p, |r, j| (x[r * p + j] as f64 - m.mean[j]) / m.scale[j]);
+        let y = Mat::<f64>::from_fn(n, 3, |r, c| if labels[r] == c { 1.0 } else { -1.0 } - m.intercept[c]);
+        let mut e = 0.0;
+        for out in 0..n {
+            let keep: Vec<usize> = (0..n).filter(|&r| r != out).collect();
+            let xk = Mat::<f64>::from_fn(n - 1, p, |r, j| xs[(keep[r], j)]);
+            let yk = Mat::<f64>::from_fn(n - 1, 3, |r, c| y[(keep[r], c)]);
+            let mut c = matmul(xk.transpose(), xk.as_ref());
+            for j in 0..p {
+                c[(j, j)] += a;
+            }
+            let rhs = matmul(xk.transpose(), yk.as_ref());
+            let w = c.llt(Side::Lower).unwrap().solve(rhs.as_ref());
+            for k in 0..3 {
+                let pred: f64 = (0..p).map(|j| xs[(out, j)] * w[(j, k)]).sum();
+                e += (y[(out, k)] - pred).powi(2);
+            }
+        }
+        e
+    }
+
+    #[test]
+    fn closed_form_loo_matches_refitting_and_both_forms_agree() {
+        // The closed form equals refitting without each sample when the intercept is held at the
+        // full-data mean (as scikit-learn's GCV does); check both forms, on both sides of n = p.
+        for (n, p) in [(30, 8), (12, 40)] {
+            let (x, labels) = data(n, p, 1);
+            let m = RidgeClassifier::fit(&x, n, p, &labels, 3, &[0.5]).unwrap();
+            let xs = Mat::<f64>::from_fn(n, p, |r, j| (x[r * p + j] as f64 - m.mean[j]) / m.scale[j]);
+            let y = Mat::<f64>::from_fn(n, 3, |r, c| if labels[r] == c { 1.0 } else { -1.0 } - m.intercept[c]);
+            let (e_dual, _, w_dual) = dual(&xs, &y, &[0.5]).unwrap();
+            let (e_primal, _, w_primal) = primal(&xs, &y, &[0.5]).unwrap();
+            for j in 0..p {
+                for c in 0..3 {
+                    assert!((w_dual[(j, c)] - w_primal[(j, c)]).abs() < 1e-8, "dual and primal weights differ");
+                }
+            }
+            let brute = brute_loo(&x, n, p, &labels, 0.5);
+            for (form, e) in [("dual", e_dual[0]), ("primal", e_primal[0])] {
+                assert!((e - brute).abs() < 1e-6 * brute, "{form} LOO error {e} vs refits {brute} (n {n}, p {p})");
+            }
+        }
+    }
+
+    #[test]
+    fn separable_classes_are_learned_and_bad_input_is_refused() {
+        let (x, labels) = data(60, 10, 2);
+        let m = RidgeClassifier::fit(&x, 60, 10, &labels, 3, &default_alphas()).unwrap();
+        let correct = (0..60).filter(|&r| m.predict(&x[r * 10..(r + 1) * 10]) == labels[r]).count();
+        assert!(correct >= 55, "{correct}/60");
+        let mut bad = x.clone();
+        bad[17] = f32::NAN;
+        let e = RidgeClassifier::fit(&bad, 60, 10, &labels, 3, &default_alphas()).unwrap_err().to_string();
+        assert!(e.contains("feature 7 of sample 1"), "{e}");
+    }
+}
