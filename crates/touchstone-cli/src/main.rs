@@ -1,6 +1,7 @@
 //! `touchstone`: a thin command line over the data and models crates.
 
 mod commands;
+mod compare;
 mod demo;
 mod input;
 mod simulate;
@@ -105,6 +106,21 @@ enum Command {
         #[arg(long, default_value_t = 1)]
         stride: usize,
     },
+    /// Train and test several methods on the same split(s): accuracy, Acc_min, params, latency, train time.
+    Compare {
+        #[arg(long)]
+        data: String,
+        /// Comma-separated: haptr-light, haptr2-light, tcn-light, cnn-rnn, rocket, minirocket, knn-dtw, 1nn-dtw, rocket-per-channel, ...
+        #[arg(long)]
+        methods: String,
+        /// Grouped stratified K-fold CV instead of one train/test split.
+        #[arg(long)]
+        folds: Option<usize>,
+        #[arg(long, default_value_t = 42)]
+        seed: u64,
+        #[arg(long)]
+        out: PathBuf,
+    },
     /// Generate a dataset with the MuJoCo simulator, written as a directory readable as `npz:DIR`.
     Simulate {
         #[command(subcommand)]
@@ -200,6 +216,7 @@ fn main() {
         Command::Eval { model, data, split, out, latency_calls } => commands::eval(&model, &data, &split, out, latency_calls),
         Command::Cv { args, folds } => commands::cv(&args, folds),
         Command::Predict { model, input, stream, stride } => commands::predict(&model, &input, stream, stride),
+        Command::Compare { data, methods, folds, seed, out } => compare::run(&data, &methods, folds, seed, &out),
         Command::Simulate { what } => match what {
             SimulateWhat::Gripper { shapes, episodes, seed, out, jobs } => {
                 simulate::gripper(&shapes, episodes, seed, jobs.unwrap_or_else(simulate::default_jobs), &out)

@@ -129,3 +129,46 @@ pub fn line_chart_png(path: &Path, title: &str, x_label: &str, y_label: &str, se
     }
     std::fs::rename(&tmp, path).map_err(|e| DataError::io(path, e))
 }
+
+/// A labelled scatter plot, optionally with a log-scale x axis (accuracy against latency or
+/// parameters, as the thesis's figures 6.1-6.2).
+pub fn scatter_png(path: &Path, title: &str, x_label: &str, y_label: &str, points: &[(String, f64, f64)], log_x: bool) -> Result<()> {
+    let tmp = crate::io::temp_path(path).with_extension("tmp.png");
+    if let Some(dir) = path.parent().filter(|p| !p.as_os_str().is_empty()) {
+        std::fs::create_dir_all(dir).map_err(|e| DataError::io(dir, e))?;
+    }
+    let pts: Vec<&(String, f64, f64)> = points.iter().filter(|p| p.1.is_finite() && p.2.is_finite() && (!log_x || p.1 > 0.0)).collect();
+    if pts.is_empty() {
+        return Err(DataError::invalid(format!("{}: no points to draw", path.display())));
+    }
+    let (x0, x1) = pts.iter().fold((f64::MAX, f64::MIN), |(a, b), p| (a.min(p.1), b.max(p.1)));
+    let (y0, y1) = pts.iter().fold((f64::MAX, f64::MIN), |(a, b), p| (a.min(p.2), b.max(p.2)));
+    let (y0, y1) = ((y0 - 0.05).max(0.0), (y1 + 0.05).min(1.05));
+    {
+        let root = BitMapBackend::new(&tmp, (800, 550)).into_drawing_area();
+        root.fill(&WHITE).map_err(|e| plot_err(path, e))?;
+        let mut builder = ChartBuilder::on(&root);
+        builder.caption(title, ("sans-serif", 20)).margin(20).x_label_area_size(45).y_label_area_size(60);
+        macro_rules! draw {
+            ($chart:expr) => {{
+                let mut chart = $chart.map_err(|e| plot_err(path, e))?;
+                chart.configure_mesh().x_desc(x_label).y_desc(y_label).draw().map_err(|e| plot_err(path, e))?;
+                for (i, p) in pts.iter().enumerate() {
+                    let color = Palette99::pick(i).to_rgba();
+                    chart.draw_series(std::iter::once(Circle::new((p.1, p.2), 6, color.filled()))).map_err(|e| plot_err(path, e))?;
+                    chart
+                        .draw_series(std::iter::once(Text::new(p.0.clone(), (p.1, p.2), ("sans-serif", 14).into_font())))
+                        .map_err(|e| plot_err(path, e))?;
+                }
+            }};
+        }
+        if log_x {
+            draw!(builder.build_cartesian_2d(((x0 / 2.0)..(x1 * 2.0)).log_scale(), y0..y1));
+        } else {
+            let pad = (x1 - x0).max(1e-9) * 0.1;
+            draw!(builder.build_cartesian_2d((x0 - pad)..(x1 + pad), y0..y1));
+        }
+        root.present().map_err(|e| plot_err(path, e))?;
+    }
+    std::fs::rename(&tmp, path).map_err(|e| DataError::io(path, e))
+}

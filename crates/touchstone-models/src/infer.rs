@@ -168,3 +168,15 @@ pub fn batch_throughput(net: &Classifier, t: usize, c: usize, device: &Device, b
     }
     batch as f64 / best
 }
+
+/// HAPTR models behind the same trait as the classical baselines (`compare` uses it).
+impl touchstone_data::learn::Predict for TrainedModel {
+    fn predict(&self, signals: &[Signal]) -> touchstone_data::Result<Vec<usize>> {
+        TrainedModel::predict(self, signals)
+            .map(|p| p.into_iter().map(|p| p.class_index).collect())
+            .map_err(|e| touchstone_data::DataError::invalid(e.to_string()))
+    }
+    fn n_params(&self) -> usize {
+        self.params()
+    }
+}
