@@ -94,11 +94,10 @@ pub fn distance(a: &[f64], b: &[f64], channels: usize, band: Option<usize>, boun
         let mut row_min = f64::INFINITY;
         for j in lo..=hi {
             let cost = sqdist(ai, &b[j * channels..(j + 1) * channels]);
-            let best = prev[j].min(prev[j + 1]).min(left);
-            let v = cost + best;
+            let v = cost + fmin(fmin(prev[j], prev[j + 1]), left);
             cur[j + 1] = v;
             left = v;
-            row_min = row_min.min(v);
+            row_min = fmin(row_min, v);
         }
         if row_min > bound {
             return f64::INFINITY;
@@ -118,6 +117,106 @@ pub fn distance(a: &[f64], b: &[f64], channels: usize, band: Option<usize>, boun
         hi_prev = hi + 1;
     }
     if prev[m] > bound { f64::INFINITY } else { prev[m] }
+}
+
+/// Candidates compared at once by [`distance_lanes`]: two AVX2 registers of four f64 lanes, so
+/// two independent dependency chains run through the recurrence's serial add-min.
+pub const LANES: usize = 8;
+
+/// `min` without NaN handling (inputs are finite): one `vminpd` instead of min + compare + blend.
+#[inline(always)]
+fn fmin(a: f64, b: f64) -> f64 {
+    if a < b { a } else { b }
+}
+
+/// DTW_D of `q` against `LANES` candidates of equal length `m`, interleaved `[m][channels][LANES]`,
+/// with the same arithmetic per lane as [`distance`] (so the same distances, bit for bit). A lane
+/// above `bound` comes back infinite; the whole batch is abandoned once every lane's row exceeds it.
+/// Reusable rows of [`distance_lanes`]: previous row, current row, and per-cell (cost, min above).
+pub type LaneRows = ([Vec<[f64; LANES]>; 2], Vec<([f64; LANES], [f64; LANES])>);
+
+#[inline(always)]
+fn distance_lanes_body(q: &[f64], cands: &[f64], channels: usize, band: Option<usize>, bound: f64, rows: &mut LaneRows) -> [f64; LANES] {
+    let n = q.len() / channels;
+    let m = cands.len() / (channels * LANES);
+    let inf = [f64::INFINITY; LANES];
+    let ([prev, cur], diag_up) = rows;
+    prev.clear();
+    prev.resize(m + 1, inf);
+    cur.clear();
+    cur.resize(m + 1, inf);
+    diag_up.resize(m, ([0.0; LANES], [0.0; LANES]));
+    prev[0] = [0.0; LANES];
+    let mut hi_prev = 0usize;
+    for i in 0..n {
+        let (lo, hi) = window(i, n, m, band);
+        let qi = &q[i * channels..(i + 1) * channels];
+        cur[lo] = inf;
+        // Pass 1 (no serial dependency, vectorises across cells and lanes): the local cost plus
+        // the better of the two cells above.
+        for j in lo..=hi {
+            let b = &cands[j * channels * LANES..(j + 1) * channels * LANES];
+            let mut cost = [0.0f64; LANES];
+            for (c, &qc) in qi.iter().enumerate() {
+                for l in 0..LANES {
+                    let d = qc - b[c * LANES + l];
+                    cost[l] += d * d;
+                }
+            }
+            let (pj, pj1) = (prev[j], prev[j + 1]);
+            let mut up = [0.0f64; LANES];
+            for l in 0..LANES {
+                up[l] = fmin(pj[l], pj1[l]);
+            }
+            diag_up[j] = (cost, up);
+        }
+        // Pass 2: the serial part, one add and one min per cell.
+        let mut left = inf;
+        let mut row_min = inf;
+        for j in lo..=hi {
+            let (cost, up) = diag_up[j];
+            let mut v = [0.0f64; LANES];
+            for l in 0..LANES {
+                v[l] = cost[l] + fmin(up[l], left[l]);
+                row_min[l] = fmin(row_min[l], v[l]);
+            }
+            cur[j + 1] = v;
+            left = v;
+        }
+        if row_min.iter().all(|&r| r > bound) {
+            return inf;
+        }
+        for k in (hi + 2)..=(hi_prev + 1).min(m) {
+            cur[k] = inf;
+        }
+        std::mem::swap(prev, cur);
+        hi_prev = hi + 1;
+    }
+    let mut out = prev[m];
+    for v in &mut out {
+        if *v > bound {
+            *v = f64::INFINITY;
+        }
+    }
+    out
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+unsafe fn distance_lanes_avx2(q: &[f64], cands: &[f64], channels: usize, band: Option<usize>, bound: f64, rows: &mut LaneRows) -> [f64; LANES] {
+    distance_lanes_body(q, cands, channels, band, bound, rows)
+}
+
+/// [`distance_lanes_body`], compiled for AVX2 when the CPU has it (runtime dispatch: the binary
+/// stays portable to any x86-64).
+pub fn distance_lanes(q: &[f64], cands: &[f64], channels: usize, band: Option<usize>, bound: f64, rows: &mut LaneRows) -> [f64; LANES] {
+    let band = band.map(|w| w.max((q.len() / channels).abs_diff(cands.len() / (channels * LANES))));
+    #[cfg(target_arch = "x86_64")]
+    if std::is_x86_feature_detected!("avx2") && std::is_x86_feature_detected!("fma") {
+        // SAFETY: the CPU supports the enabled features (checked just above).
+        return unsafe { distance_lanes_avx2(q, cands, channels, band, bound, rows) };
+    }
+    distance_lanes_body(q, cands, channels, band, bound, rows)
 }
 
 /// Lower bound from the two cells every warping path contains.
@@ -224,17 +323,49 @@ impl KnnDtwModel {
         let k = self.params.k.min(self.train.len());
         let mut best: Vec<(f64, usize)> = Vec::with_capacity(k + 1);
         let mut scratch = Scratch::default();
-        for &(lb, i) in &order {
-            let bound = if best.len() == k { best[k - 1].0 } else { f64::INFINITY };
-            if lb > bound {
-                break; // sorted: no later candidate can beat the k-th best
-            }
-            let d = distance(&q.data, &self.train[i].data, ch, w, bound, &mut scratch);
+        let mut rows: LaneRows = Default::default();
+        let mut lanes = Vec::new();
+        let push = |best: &mut Vec<(f64, usize)>, d: f64, i: usize| {
             if d.is_finite() && (best.len() < k || (d, i) < best[k - 1]) {
                 let pos = best.partition_point(|&(bd, bi)| (bd, bi) < (d, i));
                 best.insert(pos, (d, i));
                 best.truncate(k);
             }
+        };
+        let mut pos = 0;
+        while pos < order.len() {
+            let bound = if best.len() == k { best[k - 1].0 } else { f64::INFINITY };
+            if order[pos].0 > bound {
+                break; // sorted: no later candidate can beat the k-th best
+            }
+            // The next candidates whose bound can still win, up to LANES of the query's length.
+            let group: Vec<usize> = order[pos..]
+                .iter()
+                .take(LANES)
+                .take_while(|&&(lb, i)| lb <= bound && self.train[i].len == q.len)
+                .map(|&(_, i)| i)
+                .collect();
+            if group.len() < 2 {
+                let i = order[pos].1;
+                let d = distance(&q.data, &self.train[i].data, ch, w, bound, &mut scratch);
+                push(&mut best, d, i);
+                pos += 1;
+                continue;
+            }
+            // Interleave [t][c][lane]; short groups repeat their last member (result ignored).
+            lanes.clear();
+            for t in 0..q.len {
+                for c in 0..ch {
+                    for l in 0..LANES {
+                        lanes.push(self.train[group[l.min(group.len() - 1)]].data[t * ch + c]);
+                    }
+                }
+            }
+            let d = distance_lanes(&q.data, &lanes, ch, w, bound, &mut rows);
+            for (l, &i) in group.iter().enumerate() {
+                push(&mut best, d[l], i);
+            }
+            pos += group.len();
         }
         best
     }
@@ -300,6 +431,35 @@ mod tests {
                 // Abandoning: a bound below the distance gives infinity, a bound at or above gives the distance.
                 assert_eq!(distance(&a, &b, ch, w, want * 0.5, &mut s), f64::INFINITY);
                 assert_eq!(distance(&a, &b, ch, w, got, &mut s), got);
+            }
+        }
+    }
+
+    #[test]
+    fn lane_batches_give_the_scalar_distances_bit_for_bit() {
+        let (n, ch) = (33, 3);
+        let q = series(7, n, ch);
+        let cands: Vec<Vec<f64>> = (0..LANES).map(|l| series(50 + l as u64, n, ch)).collect();
+        let mut inter = Vec::new();
+        for t in 0..n {
+            for c in 0..ch {
+                for cand in &cands {
+                    inter.push(cand[t * ch + c]);
+                }
+            }
+        }
+        let mut rows: LaneRows = Default::default();
+        for w in [None, Some(3)] {
+            let scalar: Vec<f64> = cands.iter().map(|c| distance(&q, c, ch, w, f64::INFINITY, &mut Scratch::default())).collect();
+            let lanes = distance_lanes(&q, &inter, ch, w, f64::INFINITY, &mut rows);
+            assert_eq!(lanes.to_vec(), scalar, "band {w:?}");
+            // With a bound between the distances, the lanes above it are infinite, the others exact.
+            let mut sorted = scalar.clone();
+            sorted.sort_by(f64::total_cmp);
+            let bound = (sorted[1] + sorted[2]) / 2.0;
+            let cut = distance_lanes(&q, &inter, ch, w, bound, &mut rows);
+            for l in 0..LANES {
+                assert_eq!(cut[l], if scalar[l] <= bound { scalar[l] } else { f64::INFINITY });
             }
         }
     }

@@ -314,20 +314,27 @@ fn predict_stream(model: &TrainedModel, stride: usize, out: &mut impl Write) -> 
     Ok(())
 }
 
-pub fn bench(model: &str, shape: Option<&str>, classes: usize, calls: usize, json_out: Option<PathBuf>, train_batch: Option<usize>) -> Result<()> {
+fn parse_shape(shape: &str) -> Result<(usize, usize)> {
+    shape
+        .split_once('x')
+        .and_then(|(a, b)| Some((a.parse::<usize>().ok()?, b.parse::<usize>().ok()?)))
+        .filter(|(t, c)| *t > 0 && *c > 0)
+        .with_context(|| format!("--shape `{shape}`: expected TxC, e.g. 160x6"))
+}
+
+pub fn bench(model: &str, shape: Option<&str>, classes: usize, calls: usize, json_out: Option<PathBuf>, train_batch: Option<usize>, train_n: usize) -> Result<()> {
     let dir = Path::new(model);
+    if !dir.is_dir() && crate::compare::is_classic(model) {
+        let (t, c) = parse_shape(shape.context("a classical method needs --shape TxC (e.g. 160x6)")?)?;
+        return crate::compare::bench_classic(model, t, c, classes, train_n, 7, json_out.as_deref());
+    }
     let (name, cfg, net, t, c, device) = if dir.is_dir() {
         let m = TrainedModel::load(dir)?;
         let (t, c) = (m.seq_len(), m.manifest.channel_names.len());
         (m.manifest.model.clone(), m.manifest.config.clone(), m.net, t, c, m.device)
     } else {
         let name = ModelName::parse(model)?;
-        let shape = shape.context("an untrained architecture needs --shape TxC (e.g. 160x6)")?;
-        let (t, c) = shape
-            .split_once('x')
-            .and_then(|(a, b)| Some((a.parse::<usize>().ok()?, b.parse::<usize>().ok()?)))
-            .filter(|(t, c)| *t > 0 && *c > 0)
-            .with_context(|| format!("--shape `{shape}`: expected TxC, e.g. 160x6"))?;
+        let (t, c) = parse_shape(shape.context("an untrained architecture needs --shape TxC (e.g. 160x6)")?)?;
         // Two equal modalities (e.g. force | torque) when the channels split evenly.
         let mods = if c % 2 == 0 && c >= 2 { vec![(0..c / 2).collect(), (c / 2..c).collect()] } else { vec![(0..c).collect()] };
         let device = touchstone_models::device::inference_device();

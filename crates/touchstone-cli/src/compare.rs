@@ -18,8 +18,13 @@ use touchstone_models::{ModelName, TrainConfig};
 /// Every method name `compare` knows (the contract's names).
 pub const METHODS: &[&str] = &[
     "haptr-light", "haptr-base", "haptr-large", "haptr2-light", "haptr2-base", "haptr2-large", "rocket", "rocket-per-channel",
-    "minirocket", "knn-dtw", "1nn-dtw", "tcn-light", "tcn-base", "tcn-large", "cnn-rnn",
+    "minirocket", "knn-dtw", "1nn-dtw", "knn-dtw-band", "tcn-light", "tcn-base", "tcn-large", "cnn-rnn",
 ];
+
+/// The classical (non-burn) methods.
+pub fn is_classic(name: &str) -> bool {
+    matches!(name, "rocket" | "rocket-per-channel" | "minirocket" | "knn-dtw" | "1nn-dtw" | "knn-dtw-band")
+}
 
 #[derive(Serialize, Clone, Copy)]
 struct LatencyUs {
@@ -65,6 +70,8 @@ fn fit(name: &str, train: &Dataset, data_spec: &str, seed: u64) -> Result<Box<dy
         "minirocket" => Box::new(MiniRocket { seed, ..MiniRocket::default() }.fit(train)?),
         "knn-dtw" => Box::new(KnnDtw::thesis().fit(train)?),
         "1nn-dtw" => Box::new(KnnDtw { k: 1, band: None }.fit(train)?),
+        // k = 3 within a Sakoe-Chiba band of 10 % of the length.
+        "knn-dtw-band" => Box::new(KnnDtw { k: 3, band: Some(0.1) }.fit(train)?),
         n if n.starts_with("haptr") => {
             let opts = FitOptions {
                 model: ModelName::parse(n)?,
@@ -178,5 +185,48 @@ pub fn run(data: &str, methods: &str, folds: Option<usize>, seed: u64, out: &Pat
     plot::scatter_png(&out.join("accuracy_params.png"), "accuracy vs parameters", "parameters (log)", "accuracy", &pts(&|r| r.params as f64), true)?;
     println!("{md}");
     println!("report in {}", out.join("report.json").display());
+    Ok(())
+}
+
+/// Classical methods in `touchstone bench`: fitted on `train_n` random series of the given shape
+/// (the PUTany setting: 3443 × 160 × 6, 8 classes), then timed one query at a time.
+pub fn bench_classic(name: &str, t: usize, c: usize, classes: usize, train_n: usize, seed: u64, json_out: Option<&Path>) -> Result<()> {
+    use rand::{Rng, SeedableRng};
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+    let mut normal = || touchstone_data::degrade::standard_normal(&mut rng) as f32;
+    let samples: Vec<touchstone_data::Sample> = (0..train_n)
+        .map(|i| touchstone_data::Sample {
+            signal: Signal::new((0..t * c).map(|_| normal()).collect(), c),
+            target: touchstone_data::Target::Class(i % classes),
+            group: None,
+            partition: None,
+        })
+        .collect();
+    let ds = Dataset {
+        name: "random".into(),
+        samples,
+        channel_names: (0..c).map(|i| format!("ch_{i}")).collect(),
+        modalities: vec![],
+        class_names: (0..classes).map(|k| k.to_string()).collect(),
+        task: touchstone_data::TaskKind::Classification,
+    };
+    let t0 = Instant::now();
+    let model = fit(name, &ds, "random", seed)?;
+    let fit_s = t0.elapsed().as_secs_f64();
+    let mut qrng = rand_chacha::ChaCha8Rng::seed_from_u64(seed + 1);
+    let query = Signal::new((0..t * c).map(|_| qrng.random_range(-2.0f32..2.0)).collect(), c);
+    let lat = latency(model.as_ref(), &query)?;
+    println!(
+        "{name} ({train_n} training series of {t}x{c}): fit {fit_s:.2} s, single-query latency median {:.2} ms, p99 {:.2} ms, {} params",
+        lat.median / 1e3,
+        lat.p99 / 1e3,
+        model.n_params()
+    );
+    if let Some(p) = json_out {
+        io::write_json_atomic(p, &serde_json::json!({
+            "model": name, "shape": [t, c], "train_series": train_n, "fit_s": fit_s,
+            "latency_us": {"median": lat.median, "p99": lat.p99}, "params": model.n_params(),
+        }))?;
+    }
     Ok(())
 }

@@ -156,6 +156,9 @@ enum Command {
         /// Also measure training throughput (samples/s) at this batch size on random data.
         #[arg(long)]
         train_batch: Option<usize>,
+        /// Classical methods: random training series to fit on (the PUTany training-set size).
+        #[arg(long, default_value_t = 3443)]
+        train: usize,
     },
 }
 
@@ -228,8 +231,8 @@ fn main() {
             .map(|_| ()),
         },
         Command::Demo { out, quick, seed, jobs } => demo::run(out, quick, seed, jobs.unwrap_or_else(simulate::default_jobs), cli.threads),
-        Command::Bench { model, shape, classes, calls, json, train_batch } => {
-            commands::bench(&model, shape.as_deref(), classes, calls, json, train_batch)
+        Command::Bench { model, shape, classes, calls, json, train_batch, train } => {
+            commands::bench(&model, shape.as_deref(), classes, calls, json, train_batch, train)
         }
     };
     if let Err(e) = result {
