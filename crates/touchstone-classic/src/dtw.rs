@@ -49,6 +49,20 @@ fn sqdist(a: &[f64], b: &[f64]) -> f64 {
     a.iter().zip(b).map(|(x, y)| (x - y) * (x - y)).sum()
 }
 
+#[inline(always)]
+fn sqnorm(a: &[f64]) -> f64 {
+    a.iter().fold(0.0, |s, &x| s + x * x)
+}
+
+/// The DTW local cost ‖a − b‖² as ‖a‖² + ‖b‖² − 2 a·b: with the norms computed once per step this
+/// takes one multiply-add per channel instead of three operations (the batched path's hot loop).
+/// Every path (scalar and batched) uses this same expression, so they agree bit for bit.
+#[inline(always)]
+fn local_cost(an: f64, bn: f64, a: &[f64], b: &[f64]) -> f64 {
+    let dot = a.iter().zip(b).fold(0.0, |s, (&x, &y)| s + x * y);
+    (an + bn) - 2.0 * dot
+}
+
 /// The columns row `i` may visit: `|j - i·(m-1)/(n-1)| ≤ w` (the diagonal for unequal lengths).
 #[inline]
 fn window(i: usize, n: usize, m: usize, w: Option<usize>) -> (usize, usize) {
@@ -88,12 +102,14 @@ pub fn distance(a: &[f64], b: &[f64], channels: usize, band: Option<usize>, boun
     for i in 0..n {
         let (lo, hi) = window(i, n, m, band);
         let ai = &a[i * channels..(i + 1) * channels];
+        let an = sqnorm(ai);
         // Cells this row reads from `cur` on its left and the next row reads above: clear them.
         cur[lo] = f64::INFINITY;
         let mut left = f64::INFINITY;
         let mut row_min = f64::INFINITY;
         for j in lo..=hi {
-            let cost = sqdist(ai, &b[j * channels..(j + 1) * channels]);
+            let bj = &b[j * channels..(j + 1) * channels];
+            let cost = local_cost(an, sqnorm(bj), ai, bj);
             let v = cost + fmin(fmin(prev[j], prev[j + 1]), left);
             cur[j + 1] = v;
             left = v;
@@ -136,7 +152,7 @@ fn fmin(a: f64, b: f64) -> f64 {
 pub type LaneRows = ([Vec<[f64; LANES]>; 2], Vec<([f64; LANES], [f64; LANES])>);
 
 #[inline(always)]
-fn distance_lanes_body(q: &[f64], cands: &[f64], channels: usize, band: Option<usize>, bound: f64, rows: &mut LaneRows) -> [f64; LANES] {
+fn distance_lanes_body(q: &[f64], cands: &[f64], norms: &[f64], channels: usize, band: Option<usize>, bound: f64, rows: &mut LaneRows) -> [f64; LANES] {
     let n = q.len() / channels;
     let m = cands.len() / (channels * LANES);
     let inf = [f64::INFINITY; LANES];
@@ -151,17 +167,22 @@ fn distance_lanes_body(q: &[f64], cands: &[f64], channels: usize, band: Option<u
     for i in 0..n {
         let (lo, hi) = window(i, n, m, band);
         let qi = &q[i * channels..(i + 1) * channels];
+        let qn = sqnorm(qi);
         cur[lo] = inf;
         // Pass 1 (no serial dependency, vectorises across cells and lanes): the local cost plus
         // the better of the two cells above.
         for j in lo..=hi {
             let b = &cands[j * channels * LANES..(j + 1) * channels * LANES];
-            let mut cost = [0.0f64; LANES];
+            let mut dot = [0.0f64; LANES];
             for (c, &qc) in qi.iter().enumerate() {
                 for l in 0..LANES {
-                    let d = qc - b[c * LANES + l];
-                    cost[l] += d * d;
+                    dot[l] += qc * b[c * LANES + l];
                 }
+            }
+            let bn = &norms[j * LANES..(j + 1) * LANES];
+            let mut cost = [0.0f64; LANES];
+            for l in 0..LANES {
+                cost[l] = (qn + bn[l]) - 2.0 * dot[l];
             }
             let (pj, pj1) = (prev[j], prev[j + 1]);
             let mut up = [0.0f64; LANES];
@@ -203,20 +224,21 @@ fn distance_lanes_body(q: &[f64], cands: &[f64], channels: usize, band: Option<u
 
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2,fma")]
-unsafe fn distance_lanes_avx2(q: &[f64], cands: &[f64], channels: usize, band: Option<usize>, bound: f64, rows: &mut LaneRows) -> [f64; LANES] {
-    distance_lanes_body(q, cands, channels, band, bound, rows)
+unsafe fn distance_lanes_avx2(q: &[f64], cands: &[f64], norms: &[f64], channels: usize, band: Option<usize>, bound: f64, rows: &mut LaneRows) -> [f64; LANES] {
+    distance_lanes_body(q, cands, norms, channels, band, bound, rows)
 }
 
 /// [`distance_lanes_body`], compiled for AVX2 when the CPU has it (runtime dispatch: the binary
 /// stays portable to any x86-64).
-pub fn distance_lanes(q: &[f64], cands: &[f64], channels: usize, band: Option<usize>, bound: f64, rows: &mut LaneRows) -> [f64; LANES] {
+/// `cands` is `[m][channels][LANES]`, `norms` the per-step squared norms `[m][LANES]`.
+pub fn distance_lanes(q: &[f64], cands: &[f64], norms: &[f64], channels: usize, band: Option<usize>, bound: f64, rows: &mut LaneRows) -> [f64; LANES] {
     let band = band.map(|w| w.max((q.len() / channels).abs_diff(cands.len() / (channels * LANES))));
     #[cfg(target_arch = "x86_64")]
     if std::is_x86_feature_detected!("avx2") && std::is_x86_feature_detected!("fma") {
         // SAFETY: the CPU supports the enabled features (checked just above).
-        return unsafe { distance_lanes_avx2(q, cands, channels, band, bound, rows) };
+        return unsafe { distance_lanes_avx2(q, cands, norms, channels, band, bound, rows) };
     }
-    distance_lanes_body(q, cands, channels, band, bound, rows)
+    distance_lanes_body(q, cands, norms, channels, band, bound, rows)
 }
 
 /// Lower bound from the two cells every warping path contains.
@@ -252,19 +274,40 @@ fn envelope(q: &Series, ch: usize, w: usize) -> (Vec<f64>, Vec<f64>) {
 /// so it costs at least its squared distance to the query's envelope there.
 #[inline]
 fn lb_keogh(upper: &[f64], lower: &[f64], c: &Series) -> f64 {
-    c.data
-        .iter()
-        .zip(upper.iter().zip(lower))
-        .map(|(&x, (&u, &l))| {
-            if x > u {
-                (x - u) * (x - u)
-            } else if x < l {
-                (l - x) * (l - x)
-            } else {
-                0.0
+    // Branch-free (at most one of the two gaps is positive), so it vectorises.
+    c.data.iter().zip(upper.iter().zip(lower)).fold(0.0, |s, (&x, (&u, &l))| {
+        let above = if x > u { x - u } else { 0.0 };
+        let below = if l > x { l - x } else { 0.0 };
+        s + above * above + below * below
+    })
+}
+
+/// `LANES` training series of one length, interleaved for [`distance_lanes`] at fit time.
+struct Block {
+    /// Training indices; a short last block repeats its final member (its result is ignored).
+    members: Vec<usize>,
+    data: Vec<f64>,
+    norms: Vec<f64>,
+}
+
+impl Block {
+    fn new(members: Vec<usize>, train: &[Series], ch: usize) -> Block {
+        let len = train[members[0]].len;
+        let pick = |l: usize| &train[members[l.min(members.len() - 1)]];
+        let mut data = Vec::with_capacity(len * ch * LANES);
+        let mut norms = Vec::with_capacity(len * LANES);
+        for t in 0..len {
+            for c in 0..ch {
+                for l in 0..LANES {
+                    data.push(pick(l).data[t * ch + c]);
+                }
             }
-        })
-        .sum()
+            for l in 0..LANES {
+                norms.push(sqnorm(pick(l).row(t, ch)));
+            }
+        }
+        Block { members, data, norms }
+    }
 }
 
 pub struct KnnDtwModel {
@@ -273,6 +316,8 @@ pub struct KnnDtwModel {
     labels: Vec<usize>,
     n_classes: usize,
     channels: usize,
+    /// Present when every training series has the same length (the batched search).
+    blocks: Option<(usize, Vec<Block>)>,
 }
 
 impl Fit for KnnDtw {
@@ -287,12 +332,19 @@ impl Fit for KnnDtw {
                 return Err(DataError::invalid(format!("knn-dtw: band {b} is not a fraction in [0, 1]")));
             }
         }
+        let series: Vec<Series> = train.samples.iter().map(|s| Series::from_signal(&s.signal)).collect();
+        let ch = train.n_channels();
+        let blocks = (!series.is_empty() && series.iter().all(|s| s.len == series[0].len)).then(|| {
+            let idx: Vec<usize> = (0..series.len()).collect();
+            (series[0].len, idx.chunks(LANES).map(|m| Block::new(m.to_vec(), &series, ch)).collect())
+        });
         Ok(KnnDtwModel {
             params: *self,
-            train: train.samples.iter().map(|s| Series::from_signal(&s.signal)).collect(),
+            train: series,
             labels: train.labels()?,
             n_classes: train.n_classes(),
-            channels: train.n_channels(),
+            channels: ch,
+            blocks,
         })
     }
 }
@@ -309,22 +361,17 @@ impl KnnDtwModel {
         let q = Series::from_signal(q);
         let w = self.band_steps(q.len);
         let env = envelope(&q, ch, w.unwrap_or(q.len));
-        let mut order: Vec<(f64, usize)> = self
+        let lbs: Vec<f64> = self
             .train
             .iter()
-            .enumerate()
-            .map(|(i, c)| {
+            .map(|c| {
                 let kim = lb_kim(&q, c, ch);
                 let keogh = if c.len == q.len { lb_keogh(&env.0, &env.1, c) } else { 0.0 };
-                (kim.max(keogh), i)
+                kim.max(keogh)
             })
             .collect();
-        order.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
         let k = self.params.k.min(self.train.len());
         let mut best: Vec<(f64, usize)> = Vec::with_capacity(k + 1);
-        let mut scratch = Scratch::default();
-        let mut rows: LaneRows = Default::default();
-        let mut lanes = Vec::new();
         let push = |best: &mut Vec<(f64, usize)>, d: f64, i: usize| {
             if d.is_finite() && (best.len() < k || (d, i) < best[k - 1]) {
                 let pos = best.partition_point(|&(bd, bi)| (bd, bi) < (d, i));
@@ -332,40 +379,41 @@ impl KnnDtwModel {
                 best.truncate(k);
             }
         };
-        let mut pos = 0;
-        while pos < order.len() {
-            let bound = if best.len() == k { best[k - 1].0 } else { f64::INFINITY };
-            if order[pos].0 > bound {
-                break; // sorted: no later candidate can beat the k-th best
-            }
-            // The next candidates whose bound can still win, up to LANES of the query's length.
-            let group: Vec<usize> = order[pos..]
-                .iter()
-                .take(LANES)
-                .take_while(|&&(lb, i)| lb <= bound && self.train[i].len == q.len)
-                .map(|&(_, i)| i)
-                .collect();
-            if group.len() < 2 {
-                let i = order[pos].1;
-                let d = distance(&q.data, &self.train[i].data, ch, w, bound, &mut scratch);
-                push(&mut best, d, i);
-                pos += 1;
-                continue;
-            }
-            // Interleave [t][c][lane]; short groups repeat their last member (result ignored).
-            lanes.clear();
-            for t in 0..q.len {
-                for c in 0..ch {
-                    for l in 0..LANES {
-                        lanes.push(self.train[group[l.min(group.len() - 1)]].data[t * ch + c]);
+        // The bounds are exact but the distance is computed through the norm expansion, which can
+        // round a hair below the textbook value: prune only with a margin, so ties stay exact.
+        let prunes = |lb: f64, bound: f64| lb > bound + 1e-9 * bound.abs() + 1e-12;
+        let bound_of = |best: &Vec<(f64, usize)>| if best.len() == k { best[k - 1].0 } else { f64::INFINITY };
+        match &self.blocks {
+            Some((len, blocks)) if *len == q.len => {
+                // Visit blocks in order of their best member's bound; stop at the first that cannot win.
+                let mut order: Vec<(f64, usize)> =
+                    blocks.iter().enumerate().map(|(b, blk)| (blk.members.iter().map(|&i| lbs[i]).fold(f64::INFINITY, f64::min), b)).collect();
+                order.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
+                let mut rows: LaneRows = Default::default();
+                for &(lb, b) in &order {
+                    let bound = bound_of(&best);
+                    if prunes(lb, bound) {
+                        break;
+                    }
+                    let blk = &blocks[b];
+                    let d = distance_lanes(&q.data, &blk.data, &blk.norms, ch, w, bound, &mut rows);
+                    for (l, &i) in blk.members.iter().enumerate() {
+                        push(&mut best, d[l], i);
                     }
                 }
             }
-            let d = distance_lanes(&q.data, &lanes, ch, w, bound, &mut rows);
-            for (l, &i) in group.iter().enumerate() {
-                push(&mut best, d[l], i);
+            _ => {
+                let mut order: Vec<(f64, usize)> = lbs.iter().copied().zip(0..).collect();
+                order.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
+                let mut scratch = Scratch::default();
+                for &(lb, i) in &order {
+                    let bound = bound_of(&best);
+                    if prunes(lb, bound) {
+                        break;
+                    }
+                    push(&mut best, distance(&q.data, &self.train[i].data, ch, w, bound, &mut scratch), i);
+                }
             }
-            pos += group.len();
         }
         best
     }
@@ -441,23 +489,27 @@ mod tests {
         let q = series(7, n, ch);
         let cands: Vec<Vec<f64>> = (0..LANES).map(|l| series(50 + l as u64, n, ch)).collect();
         let mut inter = Vec::new();
+        let mut norms = Vec::new();
         for t in 0..n {
             for c in 0..ch {
                 for cand in &cands {
                     inter.push(cand[t * ch + c]);
                 }
             }
+            for cand in &cands {
+                norms.push(sqnorm(&cand[t * ch..(t + 1) * ch]));
+            }
         }
         let mut rows: LaneRows = Default::default();
         for w in [None, Some(3)] {
             let scalar: Vec<f64> = cands.iter().map(|c| distance(&q, c, ch, w, f64::INFINITY, &mut Scratch::default())).collect();
-            let lanes = distance_lanes(&q, &inter, ch, w, f64::INFINITY, &mut rows);
+            let lanes = distance_lanes(&q, &inter, &norms, ch, w, f64::INFINITY, &mut rows);
             assert_eq!(lanes.to_vec(), scalar, "band {w:?}");
             // With a bound between the distances, the lanes above it are infinite, the others exact.
             let mut sorted = scalar.clone();
             sorted.sort_by(f64::total_cmp);
             let bound = (sorted[1] + sorted[2]) / 2.0;
-            let cut = distance_lanes(&q, &inter, ch, w, bound, &mut rows);
+            let cut = distance_lanes(&q, &inter, &norms, ch, w, bound, &mut rows);
             for l in 0..LANES {
                 assert_eq!(cut[l], if scalar[l] <= bound { scalar[l] } else { f64::INFINITY });
             }
