@@ -99,34 +99,52 @@ pub struct Transform {
 }
 
 impl Transform {
-    /// The response of every kernel at dilation `d` (with zero padding, same length as the
-    /// series) summed over `chans`: C = Σ_j −x(·+(j−4)d) + 3 Σ_{j∈S} x(·+(j−4)d).
-    fn responses(x: &[Vec<f32>], chans: &[usize], d: usize, kernels: &[[usize; 3]], out: &mut Vec<Vec<f32>>) {
+    /// Per-channel pieces of every kernel's response at dilation `d` (zero padding, same length
+    /// as the series): `alpha[c] = −Σ_j x_c(·+(j−4)d)` and the nine shifted copies `x_c(·+(j−4)d)`,
+    /// so a kernel with 2-weights at S responds `Σ_c alpha[c] + 3 Σ_{j∈S} shifted[c][j]`.
+    fn pieces(x: &[Vec<f32>], d: usize) -> (Vec<Vec<f32>>, Vec<[Vec<f32>; KERNEL_LEN]>) {
         let t = x[0].len();
-        // Shifted copies (zero padded) of the channel sum, one per tap.
-        let mut sum = vec![0f32; t];
-        for &c in chans {
-            for (s, &v) in sum.iter_mut().zip(&x[c]) {
-                *s += v;
-            }
-        }
-        let shifted: Vec<Vec<f32>> = (0..KERNEL_LEN)
-            .map(|j| {
+        let mut alphas = Vec::with_capacity(x.len());
+        let mut shifts = Vec::with_capacity(x.len());
+        for xc in x {
+            let shifted: [Vec<f32>; KERNEL_LEN] = std::array::from_fn(|j| {
                 let off = (j as isize - 4) * d as isize;
-                (0..t as isize).map(|i| if (0..t as isize).contains(&(i + off)) { sum[(i + off) as usize] } else { 0.0 }).collect()
-            })
-            .collect();
-        let mut alpha = vec![0f32; t];
-        for s in &shifted {
-            for (a, &v) in alpha.iter_mut().zip(s) {
-                *a -= v;
+                (0..t as isize).map(|i| if (0..t as isize).contains(&(i + off)) { xc[(i + off) as usize] } else { 0.0 }).collect()
+            });
+            let mut alpha = vec![0f32; t];
+            for s in &shifted {
+                for (a, &v) in alpha.iter_mut().zip(s) {
+                    *a -= v;
+                }
+            }
+            alphas.push(alpha);
+            shifts.push(shifted);
+        }
+        (alphas, shifts)
+    }
+
+    /// One kernel's response summed over `chans`, into `out`.
+    fn response(pieces: &(Vec<Vec<f32>>, Vec<[Vec<f32>; KERNEL_LEN]>), chans: &[usize], idx: &[usize; 3], out: &mut Vec<f32>) {
+        let (alphas, shifts) = pieces;
+        let t = alphas[0].len();
+        out.clear();
+        out.resize(t, 0.0);
+        for &c in chans {
+            let (a, s) = (&alphas[c], &shifts[c]);
+            let (s0, s1, s2) = (&s[idx[0]][..t], &s[idx[1]][..t], &s[idx[2]][..t]);
+            for ((((o, &a), &x0), &x1), &x2) in out.iter_mut().zip(&a[..t]).zip(s0).zip(s1).zip(s2) {
+                *o += a + 3.0 * (x0 + x1 + x2);
             }
         }
+    }
+
+    /// Responses of `kernels` at dilation `d` summed over `chans` (used by the tests).
+    #[cfg(test)]
+    fn responses(x: &[Vec<f32>], chans: &[usize], d: usize, kernels: &[[usize; 3]], out: &mut Vec<Vec<f32>>) {
+        let p = Self::pieces(x, d);
         out.resize(kernels.len(), Vec::new());
         for (k, idx) in kernels.iter().enumerate() {
-            let c = &mut out[k];
-            c.clear();
-            c.extend(alpha.iter().enumerate().map(|(i, &a)| a + 3.0 * (shifted[idx[0]][i] + shifted[idx[1]][i] + shifted[idx[2]][i])));
+            Self::response(&p, chans, idx, &mut out[k]);
         }
     }
 
@@ -161,8 +179,8 @@ impl Transform {
             for k in 0..N_KERNELS {
                 let example = &train[rng.random_range(0..train.len())];
                 let x = channel_major(example, false);
-                Self::responses(&x, &channels[di * N_KERNELS + k], d, &kernels[k..k + 1], &mut resp);
-                let mut sorted = resp[0].clone();
+                Self::response(&Self::pieces(&x, d), &channels[di * N_KERNELS + k], &kernels[k], &mut resp);
+                let mut sorted = resp.clone();
                 sorted.sort_by(|a, b| a.total_cmp(b));
                 for _ in 0..per_dilation[di] {
                     biases.push(quantile_sorted(&sorted, q[biases.len()]));
@@ -188,14 +206,17 @@ impl FeatureTransform for Transform {
         let mut f = 0;
         for (di, &d) in self.dilations.iter().enumerate() {
             let padding = (KERNEL_LEN - 1) * d / 2;
+            let pieces = Self::pieces(&x, d);
             for k in 0..N_KERNELS {
-                Self::responses(&x, &self.channels[di * N_KERNELS + k], d, &kernels[k..k + 1], &mut resp);
-                let c = &resp[0];
+                Self::response(&pieces, &self.channels[di * N_KERNELS + k], &kernels[k], &mut resp);
+                let c = &resp;
                 // Alternate kernels use the full (padded) response or only its valid part.
                 let part: &[f32] = if (di + k) % 2 == 0 || t <= 2 * padding { c } else { &c[padding..t - padding] };
                 for _ in 0..self.per_dilation[di] {
                     let b = self.biases[f];
-                    out[f] = part.iter().filter(|&&v| v > b).count() as f32 / part.len() as f32;
+                    // Branch-free count: vectorises.
+                    let above: u32 = part.iter().map(|&v| (v > b) as u32).sum();
+                    out[f] = above as f32 / part.len() as f32;
                     f += 1;
                 }
             }

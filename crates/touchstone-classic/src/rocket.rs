@@ -78,6 +78,7 @@ impl Transform {
     }
 
     /// Convolves one kernel over the given channel rows; returns (PPV, max).
+    #[inline(always)]
     fn apply(k: &Kernel, rows: &[&[f32]], buf: &mut Vec<f32>) -> (f32, f32) {
         let t = rows[0].len();
         let span = (k.length - 1) * k.dilation;
@@ -103,13 +104,44 @@ impl Transform {
                 }
             }
         }
-        let mut positive = 0usize;
+        let mut positive = 0u32;
         let mut max = f32::MIN;
         for &v in buf.iter() {
-            positive += (v > 0.0) as usize;
-            max = max.max(v);
+            positive += (v > 0.0) as u32;
+            max = if v > max { v } else { max };
         }
         (positive as f32 / out_len as f32, max)
+    }
+}
+
+impl Transform {
+    #[inline(always)]
+    fn transform_body(&self, s: &Signal, out: &mut [f32]) {
+        let x = channel_major(s, self.normalise);
+        let mut buf = Vec::new();
+        let mut f = 0;
+        let groups: Vec<Vec<&[f32]>> = if self.per_channel {
+            x.iter().map(|row| vec![row.as_slice()]).collect()
+        } else {
+            vec![x.iter().map(|r| r.as_slice()).collect()]
+        };
+        for rows in &groups {
+            for k in &self.kernels {
+                let picked: Vec<&[f32]> = k.channels.iter().map(|&c| rows[c]).collect();
+                let (ppv, max) = Self::apply(k, &picked, &mut buf);
+                out[f] = ppv;
+                out[f + 1] = max;
+                f += 2;
+            }
+        }
+    }
+
+    /// The same code compiled for AVX2 (8 f32 lanes per tap instead of SSE2's 4); runtime
+    /// dispatch keeps the binary portable.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2,fma")]
+    unsafe fn transform_avx2(&self, s: &Signal, out: &mut [f32]) {
+        self.transform_body(s, out)
     }
 }
 
@@ -131,23 +163,12 @@ impl FeatureTransform for Transform {
         self.n_channels
     }
     fn transform_into(&self, s: &Signal, out: &mut [f32]) {
-        let x = channel_major(s, self.normalise);
-        let mut buf = Vec::new();
-        let mut f = 0;
-        let groups: Vec<Vec<&[f32]>> = if self.per_channel {
-            x.iter().map(|row| vec![row.as_slice()]).collect()
-        } else {
-            vec![x.iter().map(|r| r.as_slice()).collect()]
-        };
-        for rows in &groups {
-            for k in &self.kernels {
-                let picked: Vec<&[f32]> = k.channels.iter().map(|&c| rows[c]).collect();
-                let (ppv, max) = Self::apply(k, &picked, &mut buf);
-                out[f] = ppv;
-                out[f + 1] = max;
-                f += 2;
-            }
+        #[cfg(target_arch = "x86_64")]
+        if std::is_x86_feature_detected!("avx2") && std::is_x86_feature_detected!("fma") {
+            // SAFETY: the CPU has the features the function is compiled for (checked above).
+            return unsafe { self.transform_avx2(s, out) };
         }
+        self.transform_body(s, out)
     }
     fn n_params(&self) -> usize {
         self.kernels.iter().map(|k| k.weights.len() + 1).sum()
