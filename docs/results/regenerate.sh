@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # Regenerates the results under docs/results/ (run from the repository root, with
-# ../shared/data beside it): `regenerate.sh [all|vulpi|small|bench|demo|sim]`. Each block is the exact
+# ../shared/data beside it): `regenerate.sh [all|vulpi|small|bench|demo|sim|classic]`. Each block is the exact
 # command quoted in docs/results/README.md.
 set -euo pipefail
 cd "$(dirname "$0")/../.."
@@ -64,4 +64,16 @@ if [[ $part == all || $part == sim ]]; then
         $T simulate terrain --episodes 4000 --seed 1 --out runs/sim_terrain > $R/simulation/terrain.txt 2> runs/sim_terrain.log
     tail -1 runs/sim_terrain.log >> $R/simulation/terrain.txt
     $T inspect npz:runs/sim_terrain >> $R/simulation/terrain.txt
+fi
+
+if [[ $part == all || $part == classic ]]; then
+    # Classical baselines: single-query latency on the PUTany shape (3443 random training series
+    # of 160x6, 8 classes, one thread), and the method comparison on BasicMotions.
+    for m in knn-dtw knn-dtw-band 1nn-dtw rocket rocket-per-channel minirocket; do
+        $T bench --model $m --shape 160x6 --classes 8 --train 3443 --json $R/bench-$m-160x6.json
+    done
+    $T compare --data "ts:$D/BasicMotions?modalities=acc:0-2,gyro:3-5" \
+        --methods haptr-light,haptr2-light,rocket,rocket-per-channel,minirocket,knn-dtw,1nn-dtw --out runs/compare-bm
+    mkdir -p $R/compare-basicmotions
+    cp runs/compare-bm/report.json runs/compare-bm/report.md runs/compare-bm/*.png $R/compare-basicmotions/
 fi

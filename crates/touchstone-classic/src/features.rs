@@ -73,3 +73,17 @@ pub fn channel_major(s: &Signal, normalise: bool) -> Vec<Vec<f32>> {
     }
     out
 }
+
+/// A random subset of channels for one kernel, as ROCKET and MiniROCKET draw it: its size is
+/// ⌊2^U(0, log2(limit + 1))⌋ (at least 1, at most `limit`), its members drawn without replacement.
+pub fn random_channels(rng: &mut impl rand::Rng, n_channels: usize, limit: usize) -> Vec<usize> {
+    let limit = limit.min(n_channels).max(1);
+    let k = (2f64.powf(rng.random_range(0.0..((limit + 1) as f64).log2())) as usize).clamp(1, limit);
+    let mut idx: Vec<usize> = (0..n_channels).collect();
+    for i in 0..k {
+        let j = rng.random_range(i..n_channels);
+        idx.swap(i, j);
+    }
+    idx.truncate(k);
+    idx
+}

@@ -6,7 +6,7 @@
 //!
 //! Written here (no maintained crate has it); follows the reference algorithm step for step.
 
-use crate::features::{channel_major, FeatureClassifier, FeatureTransform};
+use crate::features::{channel_major, random_channels, FeatureClassifier, FeatureTransform};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
@@ -157,18 +157,8 @@ impl Transform {
         let (dilations, per_dilation) = fit_dilations(len, cfg.features, cfg.max_dilations_per_kernel);
         let mut rng = ChaCha8Rng::seed_from_u64(cfg.seed);
         let combos = dilations.len() * N_KERNELS;
-        let max_ch = n_channels.min(KERNEL_LEN);
         let channels: Vec<Vec<usize>> = (0..combos)
-            .map(|_| {
-                let k = (2f64.powf(rng.random_range(0.0..((max_ch + 1) as f64).log2())) as usize).clamp(1, max_ch);
-                let mut idx: Vec<usize> = (0..n_channels).collect();
-                for i in 0..k {
-                    let j = rng.random_range(i..n_channels);
-                    idx.swap(i, j);
-                }
-                idx.truncate(k);
-                idx
-            })
+            .map(|_| random_channels(&mut rng, n_channels, KERNEL_LEN))
             .collect();
         let kernels = kernel_indices();
         let total: usize = per_dilation.iter().sum::<usize>() * N_KERNELS;

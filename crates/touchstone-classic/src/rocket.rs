@@ -7,7 +7,7 @@
 //! Written here: no maintained crate provides it (../shared/notes/rust-crates.md). The
 //! convolution runs tap by tap over contiguous slices so the compiler vectorises it.
 
-use crate::features::{channel_major, FeatureClassifier, FeatureTransform};
+use crate::features::{channel_major, random_channels, FeatureClassifier, FeatureTransform};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
@@ -58,9 +58,8 @@ impl Transform {
         let kernels = (0..cfg.kernels)
             .map(|_| {
                 let length = [7usize, 9, 11][rng.random_range(0..3)];
-                let limit = kernel_channels.min(length);
-                let n_ch = (2f64.powf(rng.random_range(0.0..((limit + 1) as f64).log2())) as usize).clamp(1, limit);
-                let channels = sample_without_replacement(&mut rng, kernel_channels, n_ch);
+                let channels = random_channels(&mut rng, kernel_channels, length);
+                let n_ch = channels.len();
                 let mut weights = Vec::with_capacity(n_ch * length);
                 for _ in 0..n_ch {
                     let w: Vec<f64> = (0..length).map(|_| standard_normal(&mut rng)).collect();
@@ -145,15 +144,6 @@ impl Transform {
     }
 }
 
-fn sample_without_replacement(rng: &mut impl Rng, n: usize, k: usize) -> Vec<usize> {
-    let mut idx: Vec<usize> = (0..n).collect();
-    for i in 0..k {
-        let j = rng.random_range(i..n);
-        idx.swap(i, j);
-    }
-    idx.truncate(k);
-    idx
-}
 
 impl FeatureTransform for Transform {
     fn n_features(&self) -> usize {

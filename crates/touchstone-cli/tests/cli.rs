@@ -196,3 +196,29 @@ fn inspect_summarises_a_dataset() {
     let t = ok(&["inspect", &format!("vulpi:{}/vulpi_terrain", s.display())]);
     assert!(t.contains("samples     5478") && t.contains("modality    wheel"), "{t}");
 }
+
+#[test]
+fn compare_writes_the_contract_table_on_basic_motions() {
+    let Some(d) = shared() else { return };
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("cmp");
+    let data = format!("ts:{}", d.join("BasicMotions").display());
+    ok(&["compare", "--data", &data, "--methods", "minirocket,1nn-dtw", "--out", out.to_str().unwrap()]);
+    let r = json(&out.join("report.json"));
+    let methods = r["methods"].as_array().unwrap();
+    assert_eq!(methods.iter().map(|m| m["name"].as_str().unwrap()).collect::<Vec<_>>(), ["minirocket", "1nn-dtw"]);
+    for m in methods {
+        for f in ["accuracy", "acc_min", "params", "train_s"] {
+            assert!(m[f].is_number(), "{}: `{f}` missing", m["name"]);
+        }
+        assert!(m["latency_us"]["median"].as_f64().unwrap() > 0.0 && m["latency_us"]["p99"].is_number());
+    }
+    // BasicMotions' own split: 1-NN DTW_D is 0.975 (published), MiniROCKET reaches the floor.
+    assert_eq!(methods[1]["accuracy"].as_f64().unwrap(), 0.975);
+    assert!(methods[0]["accuracy"].as_f64().unwrap() >= 0.975);
+    for f in ["report.md", "accuracy_latency.png", "accuracy_params.png"] {
+        assert!(out.join(f).exists(), "{f} missing");
+    }
+    let e = fails(&["compare", "--data", &data, "--methods", "rocket,bogus", "--out", out.to_str().unwrap()]);
+    assert!(e.contains("unknown method `bogus`"), "{e}");
+}

@@ -424,21 +424,8 @@ pub fn k_bin_profile(x: &ndarray::Array3<f32>, k: &[f32], ranges: &GripperRanges
 #[cfg(feature = "mujoco")]
 pub fn simulate(ep: &Episode, cfg: &GripperConfig, rng: &mut impl Rng) -> Result<std::result::Result<Vec<f32>, Divergence>> {
     let model = crate::mj::compile(&ep.mjcf(cfg.timestep))?;
-    let mut data = model.make_data();
-    let mut clean = Vec::with_capacity(SAMPLES * CHANNELS);
-    for s in 0..SAMPLES {
-        let t = ep.tension(s);
-        data.ctrl_mut().copy_from_slice(&[t, t]);
-        for _ in 0..cfg.steps_per_sample {
-            data.step();
-        }
-        let reading = data.sensordata();
-        if let Err(d) = crate::mj::check(data.ffi(), reading) {
-            return Ok(Err(d));
-        }
-        clean.extend_from_slice(reading);
-    }
-    Ok(Ok(ep.add_sensor_noise(&clean, rng)))
+    let clean = crate::mj::record(&model, SAMPLES, cfg.steps_per_sample, |_, s, ctrl| ctrl.fill(ep.tension(s)));
+    Ok(clean.map(|c| ep.add_sensor_noise(&c, rng)))
 }
 
 #[cfg(not(feature = "mujoco"))]

@@ -35,3 +35,27 @@ pub fn check(data: &mujoco_rs::mujoco_c::mjData, readings: &[f64]) -> std::resul
     }
     Ok(())
 }
+
+/// Steps `model` for `samples` × `steps_per_sample` physics steps, calling `control(time, sample,
+/// ctrl)` before every step, and records the sensor readings at the end of each sample window
+/// (row-major `[samples × nsensordata]`). A diverged run comes back as `Err`.
+pub fn record(
+    model: &MjModel,
+    samples: usize,
+    steps_per_sample: usize,
+    mut control: impl FnMut(f64, usize, &mut [f64]),
+) -> std::result::Result<Vec<f64>, Divergence> {
+    let mut data = model.make_data();
+    let mut out = Vec::new();
+    for s in 0..samples {
+        for _ in 0..steps_per_sample {
+            let t = data.time();
+            control(t, s, data.ctrl_mut());
+            data.step();
+        }
+        let reading = data.sensordata();
+        check(data.ffi(), reading)?;
+        out.extend_from_slice(reading);
+    }
+    Ok(out)
+}

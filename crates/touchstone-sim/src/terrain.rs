@@ -408,22 +408,12 @@ fn relief(relief: &Relief, rng: &mut impl Rng) -> Vec<f32> {
 pub fn simulate(step: &Step, cfg: &TerrainConfig, rng: &mut impl Rng) -> Result<std::result::Result<Vec<f32>, Divergence>> {
     let mut model = crate::mj::compile(&step.mjcf(cfg))?;
     model.hfield_data_mut().copy_from_slice(&step.heights);
-    let mut data = model.make_data();
     let weight = cfg.ranges.nominal_mass * 9.81;
-    let mut out: Vec<f64> = Vec::with_capacity(SAMPLES * CHANNELS);
-    for _ in 0..SAMPLES {
-        for _ in 0..cfg.steps_per_sample {
-            let [x, z, pitch] = step.targets(data.time());
-            data.ctrl_mut().copy_from_slice(&[x, z, pitch, weight]);
-            data.step();
-        }
-        let reading = data.sensordata();
-        if let Err(d) = crate::mj::check(data.ffi(), reading) {
-            return Ok(Err(d));
-        }
-        out.extend_from_slice(reading);
-    }
-    Ok(Ok(step.add_sensor_noise(&out, rng)))
+    let clean = crate::mj::record(&model, SAMPLES, cfg.steps_per_sample, |t, _, ctrl| {
+        let [x, z, pitch] = step.targets(t);
+        ctrl.copy_from_slice(&[x, z, pitch, weight]);
+    });
+    Ok(clean.map(|c| step.add_sensor_noise(&c, rng)))
 }
 
 #[cfg(not(feature = "mujoco"))]
