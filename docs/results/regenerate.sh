@@ -76,4 +76,8 @@ if [[ $part == all || $part == classic ]]; then
         --methods haptr-light,haptr2-light,rocket,rocket-per-channel,minirocket,knn-dtw,1nn-dtw --out runs/compare-bm
     mkdir -p $R/compare-basicmotions
     cp runs/compare-bm/report.json runs/compare-bm/report.md runs/compare-bm/*.png $R/compare-basicmotions/
+    # The classical methods on the demo's simulated terrain set and split (run `demo` first).
+    $T compare --data npz:runs/demo/data --methods rocket,minirocket,knn-dtw-band,knn-dtw,1nn-dtw --seed 1 --out runs/compare-simterrain
+    mkdir -p $R/compare-simterrain
+    cp runs/compare-simterrain/report.json runs/compare-simterrain/report.md runs/compare-simterrain/*.png $R/compare-simterrain/
 fi

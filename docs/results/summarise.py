@@ -17,7 +17,7 @@ def load(p):
 out = ["# Results", "",
        "All figures were measured on this project's machine kind (2-core Intel Xeon, AVX-512, no GPU),",
        "with one CPU thread (`RAYON_NUM_THREADS=1`). Each block says the exact command; "
-       "`docs/results/regenerate.sh [vulpi|small|bench|demo|sim]` reruns them and "
+       "`docs/results/regenerate.sh [vulpi|small|bench|demo|sim|classic]` reruns them and "
        "`python3 docs/results/summarise.py` rewrites this page.", ""]
 
 demo = load("demo/report.json")
@@ -123,5 +123,44 @@ for m in ["haptr-light", "haptr2-light"]:
         out.append(f"| {m} | {b['params']} | {b['latency_us']['median']:.0f} / {b['latency_us']['p99']:.0f} | {b['throughput_per_s']:.0f} | "
                    f"{(b.get('train_samples_per_s') or 0):.0f} | {ref[m]} |")
 out.append("")
+
+aeon = {"knn-dtw": "aeon 659 ms, thesis 1,620 ms; floor 150 ms", "knn-dtw-band": "aeon 125 ms; floor 20 ms",
+        "1nn-dtw": "", "rocket": "aeon 43 ms (transform), thesis 180 ms; floor 10 ms", "rocket-per-channel": "floor 40 ms",
+        "minirocket": ""}
+rows = []
+for m in ["knn-dtw", "knn-dtw-band", "1nn-dtw", "rocket", "rocket-per-channel", "minirocket"]:
+    b = load(f"bench-{m}-160x6.json")
+    if b:
+        rows.append(f"| {m} | {b['latency_us']['median']/1e3:.1f} / {b['latency_us']['p99']/1e3:.1f} | {b['fit_s']:.1f} | {b['params']} | {aeon[m]} |")
+if rows:
+    out += ["## Classical baselines: single-query latency on the PUTany shape", "",
+            "3443 random training series of 160 x 6 (8 classes), one query at a time, one thread; latency includes the "
+            "classifier (ridge / neighbour vote). `knn-dtw` is k = 3 with the full window (the thesis), `knn-dtw-band` "
+            "k = 3 within a 10 % Sakoe-Chiba band, `1nn-dtw` k = 1, full window.", "",
+            "```", "touchstone bench --model METHOD --shape 160x6 --classes 8 --train 3443 --json docs/results/bench-METHOD-160x6.json", "```", "",
+            "| method | latency median / p99 ms | fit s | params | reference (../shared/notes/python-baselines.md) |",
+            "|---|---|---|---|---|"] + rows + ["",
+            "Random series defeat the lower bounds (every candidate is about equally far), so the DTW figures are the "
+            "worst case: the pruning only pays on real data.", ""]
+
+for tag, title, cmd in [
+    ("compare-basicmotions", "Method comparison on BasicMotions (own train/test split)",
+     'touchstone compare --data "ts:../shared/data/BasicMotions?modalities=acc:0-2,gyro:3-5" --methods haptr-light,haptr2-light,rocket,rocket-per-channel,minirocket,knn-dtw,1nn-dtw --out runs/compare-bm'),
+    ("compare-simterrain", "Method comparison on the simulated terrain set (the demo's data and 20 % hold-out, seed 1)",
+     "touchstone compare --data npz:runs/demo/data --methods rocket,minirocket,knn-dtw-band,knn-dtw,1nn-dtw --seed 1 --out runs/compare-simterrain"),
+]:
+    r = load(f"{tag}/report.json")
+    if not r:
+        continue
+    out += [f"## {title}", "", "```", cmd, "```", "",
+            "| method | accuracy | Acc_min (class) | params | latency median / p99 µs | train s |", "|---|---|---|---|---|---|"]
+    for m in r["methods"]:
+        out.append(f"| {m['name']} | {m['accuracy']:.4f} | {m['acc_min']:.4f} ({m['acc_min_class']}) | {m['params']} | "
+                   f"{m['latency_us']['median']:.0f} / {m['latency_us']['p99']:.0f} | {m['train_s']:.1f} |")
+    if tag == "compare-simterrain" and demo:
+        out.append(f"| haptr2-light (from `touchstone demo`, same split) | {demo['accuracy']:.4f} | {demo['acc_min']:.4f} ({demo['acc_min_class']}) | "
+                   f"{demo['params']} | {demo['latency_us']['median']:.0f} / {demo['latency_us']['p99']:.0f} | {demo['training']['train_s']:.1f} |")
+    out += ["", f"Plots: ![accuracy vs latency]({tag}/accuracy_latency.png) ![accuracy vs parameters]({tag}/accuracy_params.png)", ""]
+
 (R / "README.md").write_text("\n".join(out) + "\n")
 print("wrote", R / "README.md")

@@ -130,7 +130,7 @@ fn load_classification(spec_str: &str) -> Result<Dataset> {
 }
 
 fn warn_single_modality(opts: &FitOptions, ds: &Dataset) {
-    if opts.model.modality_attention && ds.modalities.len() < 2 {
+    if opts.model.modality_attention() && ds.modalities.len() < 2 {
         eprintln!(
             "note: {} weighs modalities, but the data declares {}; add ?modalities=name:first-last,... to the spec",
             opts.model.as_str(),

@@ -72,10 +72,11 @@ fn fit(name: &str, train: &Dataset, data_spec: &str, seed: u64) -> Result<Box<dy
         "1nn-dtw" => Box::new(KnnDtw { k: 1, band: None }.fit(train)?),
         // k = 3 within a Sakoe-Chiba band of 10 % of the length.
         "knn-dtw-band" => Box::new(KnnDtw { k: 3, band: Some(0.1) }.fit(train)?),
-        n if n.starts_with("haptr") => {
+        n if ModelName::parse(n).is_ok() => {
             let opts = FitOptions {
                 model: ModelName::parse(n)?,
-                train: TrainConfig { seed, ..TrainConfig::default() },
+                // 0 = chosen from the data, exactly as `train` without flags does.
+                train: TrainConfig { seed, epochs: 0, batch_size: 0, patience: 0, ..TrainConfig::default() },
                 data_spec: data_spec.to_string(),
                 show_progress: std::io::IsTerminal::is_terminal(&std::io::stderr()),
                 latency_calls: 0,
@@ -83,7 +84,6 @@ fn fit(name: &str, train: &Dataset, data_spec: &str, seed: u64) -> Result<Box<dy
             };
             Box::new(pipeline::fit(train, &opts, None)?)
         }
-        n if METHODS.contains(&n) => bail!("method `{n}` is not implemented yet (see the open issues)"),
         n => bail!("unknown method `{n}`: expected one of {}", METHODS.join(", ")),
     })
 }

@@ -24,7 +24,7 @@ pub struct TrainArgs {
     /// Data spec FORMAT:PATH[?key=value&...]
     #[arg(long)]
     pub data: String,
-    /// Model name (haptr-light, haptr-base, haptr-large, haptr2-light, haptr2-base, haptr2-large)
+    /// Model name (haptr-light, haptr-base, haptr-large, haptr2-light, haptr2-base, haptr2-large, tcn-light, tcn-base, tcn-large, cnn-rnn)
     #[arg(long)]
     pub model: String,
     #[arg(long)]

@@ -2,7 +2,8 @@
 //! `model.json` (architecture, channel/modality/class names, normalisation statistics,
 //! training configuration and history). Both are written atomically.
 
-use crate::haptr::{Classifier, HaptrConfig};
+use crate::haptr::Classifier;
+use crate::registry::ModelConfig;
 use crate::train::{EpochRecord, TrainConfig};
 use crate::{ModelError, Result};
 use burn::module::Module;
@@ -22,7 +23,7 @@ pub struct Manifest {
     pub format_version: u32,
     /// Contract model name, e.g. `haptr2-light`.
     pub model: String,
-    pub config: HaptrConfig,
+    pub config: ModelConfig,
     pub channel_names: Vec<String>,
     pub modalities: Vec<Modality>,
     pub class_names: Vec<String>,
@@ -114,6 +115,6 @@ impl TrainedModel {
     }
 
     pub fn seq_len(&self) -> usize {
-        self.manifest.config.seq_len
+        self.manifest.config.seq_len()
     }
 }

@@ -224,6 +224,8 @@ impl Haptr2 {
 pub enum Classifier {
     Haptr(Haptr),
     Haptr2(Haptr2),
+    Tcn(crate::tcn::Tcn),
+    CnnRnn(crate::tcn::CnnRnn),
 }
 
 /// BatchNorm's running mean and variance are module state, not trainable weights, but burn's
@@ -241,6 +243,8 @@ impl Classifier {
                 batch_norm_running_stats(&m.body.time_norm)
                     + m.attention.squeeze.iter().map(|s| batch_norm_running_stats(&s.norm)).sum::<usize>()
             }
+            Classifier::Tcn(_) => 0,
+            Classifier::CnnRnn(m) => m.norms().map(batch_norm_running_stats).sum(),
         };
         self.num_params() - running
     }
@@ -253,6 +257,8 @@ impl Classifier {
                 let (l, w) = m.forward(x, pad);
                 (l, Some(w))
             }
+            Classifier::Tcn(m) => (m.forward(x, pad), None),
+            Classifier::CnnRnn(m) => (m.forward(x, pad), None),
         }
     }
 }

@@ -12,11 +12,12 @@ pub mod infer;
 pub mod pipeline;
 pub mod registry;
 pub mod robustness;
+pub mod tcn;
 pub mod train;
 
 pub use artifact::TrainedModel;
 pub use haptr::{Classifier, Haptr, Haptr2, HaptrConfig, ModalityAttention};
-pub use registry::ModelName;
+pub use registry::{ModelConfig, ModelName};
 pub use train::{RunOptions, TrainConfig, TrainOutcome};
 
 /// Errors of the models layer; data errors pass through with their file/line context.

@@ -38,12 +38,12 @@ pub fn fit(ds: &Dataset, opts: &FitOptions, checkpoint_dir: Option<&Path>) -> Re
     let modalities = ds.effective_modalities();
     let mut cfg = opts.model.config(seq_len, ds.n_channels(), ds.n_classes(), modalities.iter().map(|m| m.channels.clone()).collect());
     if let Some(p) = opts.dropout {
-        cfg.dropout = p;
+        cfg.set_dropout(p);
     }
     let mut tc = opts.train.clone();
     let auto_patience = tc.patience == 0;
     resolve_auto(&mut tc, tr.len());
-    if opts.model.modality_attention && tc.sgdr_period.is_none() {
+    if opts.model.modality_attention() && tc.sgdr_period.is_none() {
         // HAPTR2 trains with cosine annealing with warm restarts (thesis section 3.3): three
         // cycles of 1, 2 and 4 periods fill the epochs. Early stopping would cut the last, longest
         // cycle short, so by default all cycles run and the best epoch is kept.

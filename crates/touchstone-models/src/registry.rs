@@ -1,6 +1,8 @@
-//! Model names of the CLI contract (`haptr-light` … `haptr2-large`).
+//! Model names of the CLI contract (`haptr-light` … `haptr2-large`, `tcn-*`, `cnn-rnn`) and the
+//! hyper-parameter value each one builds.
 
-use crate::haptr::HaptrConfig;
+use crate::haptr::{Classifier, HaptrConfig};
+use crate::tcn::{CnnRnnConfig, TcnConfig};
 use crate::{ModelError, Result};
 use serde::{Deserialize, Serialize};
 
@@ -13,23 +15,35 @@ pub enum Size {
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Family {
+    Haptr,
+    /// HAPTR with the Modality Attention Layer.
+    Haptr2,
+    Tcn,
+    CnnRnn,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 pub struct ModelName {
-    /// HAPTR2 (with the Modality Attention Layer) rather than HAPTR.
-    pub modality_attention: bool,
+    pub family: Family,
     pub size: Size,
 }
 
-pub const MODEL_NAMES: &[&str] =
-    &["haptr-light", "haptr-base", "haptr-large", "haptr2-light", "haptr2-base", "haptr2-large"];
+pub const MODEL_NAMES: &[&str] = &[
+    "haptr-light", "haptr-base", "haptr-large", "haptr2-light", "haptr2-base", "haptr2-large", "tcn-light", "tcn-base", "tcn-large", "cnn-rnn",
+];
 
 impl ModelName {
     pub fn parse(name: &str) -> Result<ModelName> {
-        let (family, size) = name
-            .split_once('-')
-            .ok_or_else(|| unknown(name))?;
-        let modality_attention = match family {
-            "haptr" => false,
-            "haptr2" => true,
+        if name == "cnn-rnn" {
+            return Ok(ModelName { family: Family::CnnRnn, size: Size::Light });
+        }
+        let (family, size) = name.split_once('-').ok_or_else(|| unknown(name))?;
+        let family = match family {
+            "haptr" => Family::Haptr,
+            "haptr2" => Family::Haptr2,
+            "tcn" => Family::Tcn,
             _ => return Err(unknown(name)),
         };
         let size = match size {
@@ -38,20 +52,29 @@ impl ModelName {
             "large" => Size::Large,
             _ => return Err(unknown(name)),
         };
-        Ok(ModelName { modality_attention, size })
+        Ok(ModelName { family, size })
     }
 
     pub fn as_str(&self) -> &'static str {
-        let i = self.modality_attention as usize * 3
-            + match self.size {
-                Size::Light => 0,
-                Size::Base => 1,
-                Size::Large => 2,
-            };
-        MODEL_NAMES[i]
+        let size = match self.size {
+            Size::Light => 0,
+            Size::Base => 1,
+            Size::Large => 2,
+        };
+        match self.family {
+            Family::Haptr => MODEL_NAMES[size],
+            Family::Haptr2 => MODEL_NAMES[3 + size],
+            Family::Tcn => MODEL_NAMES[6 + size],
+            Family::CnnRnn => "cnn-rnn",
+        }
     }
 
-    /// (encoder layers, attention heads) of the thesis's variants.
+    /// HAPTR2 weighs modalities (and trains with warm restarts).
+    pub fn modality_attention(&self) -> bool {
+        self.family == Family::Haptr2
+    }
+
+    /// (encoder layers, attention heads) of the thesis's HAPTR variants.
     pub fn layers_heads(&self) -> (usize, usize) {
         match self.size {
             Size::Light => (2, 4),
@@ -62,11 +85,75 @@ impl ModelName {
 
     /// The architecture for an input of `seq_len` steps, `channels` channels, `classes` classes
     /// and the given modalities (channel indices), with the thesis's widths.
-    pub fn config(&self, seq_len: usize, channels: usize, classes: usize, modalities: Vec<Vec<usize>>) -> HaptrConfig {
-        let (layers, heads) = self.layers_heads();
-        HaptrConfig::new(channels, seq_len, classes, heads, layers)
-            .with_modalities(modalities)
-            .with_modality_attention(self.modality_attention)
+    pub fn config(&self, seq_len: usize, channels: usize, classes: usize, modalities: Vec<Vec<usize>>) -> ModelConfig {
+        match self.family {
+            Family::Haptr | Family::Haptr2 => {
+                let (layers, heads) = self.layers_heads();
+                ModelConfig::Haptr(
+                    HaptrConfig::new(channels, seq_len, classes, heads, layers)
+                        .with_modalities(modalities)
+                        .with_modality_attention(self.modality_attention()),
+                )
+            }
+            // Light (4 levels, 8 channels, MLP 128), Base (8, 16, 256), Large (16, 25, 256).
+            Family::Tcn => {
+                let (levels, hidden, mlp) = match self.size {
+                    Size::Light => (4, 8, 128),
+                    Size::Base => (8, 16, 256),
+                    Size::Large => (16, 25, 256),
+                };
+                ModelConfig::Tcn(TcnConfig::new(channels, seq_len, classes, levels, hidden, mlp))
+            }
+            Family::CnnRnn => ModelConfig::CnnRnn(CnnRnnConfig::new(channels, seq_len, classes)),
+        }
+    }
+}
+
+/// The hyper-parameters of any model: one serialisable value in the model manifest. Untagged,
+/// so a manifest written before TCN and CNN-RNN existed (a bare HAPTR config) still loads.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(untagged)]
+pub enum ModelConfig {
+    Haptr(HaptrConfig),
+    Tcn(TcnConfig),
+    CnnRnn(CnnRnnConfig),
+}
+
+impl ModelConfig {
+    pub fn init(&self, device: &burn::tensor::Device) -> Classifier {
+        match self {
+            ModelConfig::Haptr(c) => c.init(device),
+            ModelConfig::Tcn(c) => Classifier::Tcn(c.init(device)),
+            ModelConfig::CnnRnn(c) => Classifier::CnnRnn(c.init(device)),
+        }
+    }
+    pub fn seq_len(&self) -> usize {
+        match self {
+            ModelConfig::Haptr(c) => c.seq_len,
+            ModelConfig::Tcn(c) => c.seq_len,
+            ModelConfig::CnnRnn(c) => c.seq_len,
+        }
+    }
+    pub fn n_channels(&self) -> usize {
+        match self {
+            ModelConfig::Haptr(c) => c.n_channels,
+            ModelConfig::Tcn(c) => c.n_channels,
+            ModelConfig::CnnRnn(c) => c.n_channels,
+        }
+    }
+    pub fn n_classes(&self) -> usize {
+        match self {
+            ModelConfig::Haptr(c) => c.n_classes,
+            ModelConfig::Tcn(c) => c.n_classes,
+            ModelConfig::CnnRnn(c) => c.n_classes,
+        }
+    }
+    pub fn set_dropout(&mut self, p: f64) {
+        match self {
+            ModelConfig::Haptr(c) => c.dropout = p,
+            ModelConfig::Tcn(c) => c.dropout = p,
+            ModelConfig::CnnRnn(c) => c.dropout = p,
+        }
     }
 }
 

@@ -4,7 +4,8 @@
 //! backend RNG is re-seeded at each epoch, so a resumed run equals an uninterrupted one.
 
 use crate::batch::Prepared;
-use crate::haptr::{Classifier, HaptrConfig};
+use crate::haptr::Classifier;
+use crate::registry::ModelConfig;
 use crate::{ModelError, Result};
 use burn::module::Module;
 use burn::nn::loss::CrossEntropyLossConfig;
@@ -92,7 +93,7 @@ pub struct EpochRecord {
 
 #[derive(Debug, Clone, Serialize, Deserialize)]
 struct CheckpointState {
-    config: HaptrConfig,
+    config: ModelConfig,
     train: TrainConfig,
     history: Vec<EpochRecord>,
     best_epoch: usize,
@@ -122,7 +123,7 @@ pub struct RunOptions<'a> {
 }
 
 /// Trains `cfg` on `train`, selecting the epoch by loss on `val`.
-pub fn train(cfg: &HaptrConfig, tc: &TrainConfig, train: &Prepared, val: &Prepared, run: &RunOptions) -> Result<TrainOutcome> {
+pub fn train(cfg: &ModelConfig, tc: &TrainConfig, train: &Prepared, val: &Prepared, run: &RunOptions) -> Result<TrainOutcome> {
     let (checkpoint_dir, show_progress) = (run.checkpoint_dir, run.show_progress);
     // burn's backend RNG (initialisation, dropout) is per device and process-global: two
     // trainings interleaving their draws would make both irreproducible, so they take turns.
@@ -155,7 +156,7 @@ pub fn train(cfg: &HaptrConfig, tc: &TrainConfig, train: &Prepared, val: &Prepar
             optim = o;
         }
     }
-    let weights = class_weights(&train.labels, cfg.n_classes, tc.class_weighted);
+    let weights = class_weights(&train.labels, cfg.n_classes(), tc.class_weighted);
     let loss_fn = CrossEntropyLossConfig::new().with_weights(weights).init(&device);
     let steps_per_epoch = train.len().div_ceil(tc.batch_size);
     let bar = progress_bar(show_progress, tc.epochs as u64 * steps_per_epoch as u64);
@@ -351,7 +352,7 @@ type Resumed = (CheckpointState, Classifier, burn::optim::ModuleOptimizer);
 
 fn load_checkpoint(
     dir: &Path,
-    cfg: &HaptrConfig,
+    cfg: &ModelConfig,
     tc: &TrainConfig,
     device: &Device,
     optim: burn::optim::ModuleOptimizer,
@@ -402,14 +403,14 @@ mod tests {
 
 /// Training throughput (samples/s) of `cfg` at `batch` on random data: forward, loss,
 /// backward and an AdamW step, median over `steps` steps after two warm-up steps.
-pub fn step_throughput(cfg: &HaptrConfig, batch: usize, steps: usize, seed: u64) -> f64 {
+pub fn step_throughput(cfg: &ModelConfig, batch: usize, steps: usize, seed: u64) -> f64 {
     let device = crate::device::training_device();
     device.seed(seed);
     let mut model = cfg.init(&device);
     let mut optim = optimizer(&TrainConfig::default()).init();
     let loss_fn = CrossEntropyLossConfig::new().init(&device);
-    let x = Tensor::<3>::random([batch, cfg.seq_len, cfg.n_channels], burn::tensor::Distribution::Normal(0.0, 1.0), &device);
-    let y_data: Vec<i64> = (0..batch).map(|i| (i % cfg.n_classes) as i64).collect();
+    let x = Tensor::<3>::random([batch, cfg.seq_len(), cfg.n_channels()], burn::tensor::Distribution::Normal(0.0, 1.0), &device);
+    let y_data: Vec<i64> = (0..batch).map(|i| (i % cfg.n_classes()) as i64).collect();
     let y = Tensor::<1, burn::tensor::Int>::from_data(burn::tensor::TensorData::new(y_data, [batch]), &device);
     let mut times = Vec::with_capacity(steps);
     for i in 0..steps + 2 {

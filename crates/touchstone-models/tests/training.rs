@@ -18,7 +18,7 @@ fn one_thread() {
 }
 
 struct Setup {
-    cfg: touchstone_models::HaptrConfig,
+    cfg: touchstone_models::ModelConfig,
     tr: Prepared,
     va: Prepared,
     te: Prepared,
