@@ -80,4 +80,7 @@ if [[ $part == all || $part == classic ]]; then
     $T compare --data npz:runs/demo/data --methods rocket,minirocket,knn-dtw-band,knn-dtw,1nn-dtw --seed 1 --out runs/compare-simterrain
     mkdir -p $R/compare-simterrain
     cp runs/compare-simterrain/report.json runs/compare-simterrain/report.md runs/compare-simterrain/*.png $R/compare-simterrain/
+    $T compare --data npz:runs/demo/data --methods tcn-light,tcn-base,cnn-rnn --seed 1 --out runs/compare-simterrain-deep
+    mkdir -p $R/compare-simterrain-deep
+    cp runs/compare-simterrain-deep/report.json runs/compare-simterrain-deep/report.md runs/compare-simterrain-deep/*.png $R/compare-simterrain-deep/
 fi

@@ -151,6 +151,8 @@ for tag, title, cmd in [
      'touchstone compare --data "ts:../shared/data/BasicMotions?modalities=acc:0-2,gyro:3-5" --methods haptr-light,haptr2-light,rocket,rocket-per-channel,minirocket,knn-dtw,1nn-dtw --out runs/compare-bm'),
     ("compare-simterrain", "Method comparison on the simulated terrain set (the demo's data and 20 % hold-out, seed 1)",
      "touchstone compare --data npz:runs/demo/data --methods rocket,minirocket,knn-dtw-band,knn-dtw,1nn-dtw --seed 1 --out runs/compare-simterrain"),
+    ("compare-simterrain-deep", "TCN and CNN-RNN on the same simulated terrain split (seed 1)",
+     "touchstone compare --data npz:runs/demo/data --methods tcn-light,tcn-base,cnn-rnn --seed 1 --out runs/compare-simterrain-deep"),
 ]:
     r = load(f"{tag}/report.json")
     if not r:

@@ -114,6 +114,13 @@ fn loo_error(resid: &Mat<f64>, hat_diag: &[f64]) -> f64 {
 }
 
 /// n ≤ p: K = X Xᵀ = Q Λ Qᵀ; the fit is c = Q (Λ + α)⁻¹ Qᵀ y, ŷ = K c, W = Xᵀ c.
+/// The LOO error of every α and the α with the smallest (the first of equals).
+fn select_alpha(alphas: &[f64], mut loo: impl FnMut(f64) -> f64) -> (Vec<f64>, f64) {
+    let errors: Vec<f64> = alphas.iter().map(|&a| loo(a)).collect();
+    let best = (0..alphas.len()).fold(0, |b, i| if errors[i] < errors[b] { i } else { b });
+    (errors, alphas[best])
+}
+
 /// Returns the LOO error of every α, the best α and the weights at it.
 fn dual(x: &Mat<f64>, y: &Mat<f64>, alphas: &[f64]) -> Result<(Vec<f64>, f64, Mat<f64>)> {
     let n = x.nrows();
@@ -122,22 +129,15 @@ fn dual(x: &Mat<f64>, y: &Mat<f64>, alphas: &[f64]) -> Result<(Vec<f64>, f64, Ma
     let q = evd.U();
     let lam: Vec<f64> = (0..n).map(|i| evd.S().column_vector()[i].max(0.0)).collect();
     let qty = matmul(q.transpose(), y.as_ref());
-    let mut best = (f64::INFINITY, alphas[0]);
-    let mut errors = Vec::with_capacity(alphas.len());
-    for &a in alphas {
+    let (errors, a) = select_alpha(alphas, |a| {
         // H = Q Λ/(Λ+α) Qᵀ; residual = y − H y.
         let shrink: Vec<f64> = lam.iter().map(|l| l / (l + a)).collect();
         let hat_diag: Vec<f64> = (0..n).map(|r| (0..n).map(|j| q[(r, j)] * q[(r, j)] * shrink[j]).sum()).collect();
         let scaled = Mat::<f64>::from_fn(n, y.ncols(), |j, c| qty[(j, c)] * shrink[j]);
         let fitted = matmul(q, scaled.as_ref());
         let resid = Mat::<f64>::from_fn(n, y.ncols(), |r, c| y[(r, c)] - fitted[(r, c)]);
-        let e = loo_error(&resid, &hat_diag);
-        errors.push(e);
-        if e < best.0 {
-            best = (e, a);
-        }
-    }
-    let a = best.1;
+        loo_error(&resid, &hat_diag)
+    });
     let coef = matmul(q, Mat::<f64>::from_fn(n, y.ncols(), |j, c| qty[(j, c)] / (lam[j] + a)).as_ref());
     Ok((errors, a, matmul(x.transpose(), coef.as_ref())))
 }
@@ -151,19 +151,12 @@ fn primal(x: &Mat<f64>, y: &Mat<f64>, alphas: &[f64]) -> Result<(Vec<f64>, f64, 
     let s: Vec<f64> = (0..p).map(|i| evd.S().column_vector()[i].max(0.0)).collect();
     let xv = matmul(x.as_ref(), v);
     let vtxty = matmul(xv.transpose(), y.as_ref());
-    let mut best = (f64::INFINITY, alphas[0]);
-    let mut errors = Vec::with_capacity(alphas.len());
-    for &a in alphas {
+    let (errors, a) = select_alpha(alphas, |a| {
         let hat_diag: Vec<f64> = (0..n).map(|r| (0..p).map(|j| xv[(r, j)] * xv[(r, j)] / (s[j] + a)).sum()).collect();
         let fitted = matmul(xv.as_ref(), Mat::<f64>::from_fn(p, y.ncols(), |j, c| vtxty[(j, c)] / (s[j] + a)).as_ref());
         let resid = Mat::<f64>::from_fn(n, y.ncols(), |r, c| y[(r, c)] - fitted[(r, c)]);
-        let e = loo_error(&resid, &hat_diag);
-        errors.push(e);
-        if e < best.0 {
-            best = (e, a);
-        }
-    }
-    let a = best.1;
+        loo_error(&resid, &hat_diag)
+    });
     let w = matmul(v, Mat::<f64>::from_fn(p, y.ncols(), |j, c| vtxty[(j, c)] / (s[j] + a)).as_ref());
     Ok((errors, a, w))
 }
