@@ -142,9 +142,7 @@ if rows:
             "|---|---|---|---|---|"] + rows + ["",
             "Random series defeat the lower bounds (every candidate is about equally far), so the DTW figures are the "
             "worst case: the pruning only pays on real data (on the simulated terrain set below, `knn-dtw-band` answers in "
-            "15 ms). These JSON files were written while a build shared the 2 cores; on the quiet machine the same "
-            "binary measured ROCKET at 7.2 ms and per-channel ROCKET at 26 ms (`--train 200`: the training-set size "
-            "does not enter a ROCKET query), so rerun `regenerate.sh classic` alone for clean figures.", ""]
+            "15 ms). Measured on the otherwise idle machine.", ""]
 
 for tag, title, cmd in [
     ("compare-basicmotions", "Method comparison on BasicMotions (own train/test split)",
