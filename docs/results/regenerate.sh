@@ -72,6 +72,8 @@ if [[ $part == all || $part == classic ]]; then
     for m in knn-dtw knn-dtw-band 1nn-dtw rocket rocket-per-channel minirocket; do
         $T bench --model $m --shape 160x6 --classes 8 --train 3443 --json $R/bench-$m-160x6.json
     done
+    # aeon's KNN-DTW and ROCKET on the same shape, beside ours (needs `pip install aeon==1.6.0`).
+    NUMBA_NUM_THREADS=1 OMP_NUM_THREADS=1 python docs/results/aeon_bench.py
     $T compare --data "ts:$D/BasicMotions?modalities=acc:0-2,gyro:3-5" \
         --methods haptr-light,haptr2-light,rocket,rocket-per-channel,minirocket,knn-dtw,1nn-dtw --out runs/compare-bm
     mkdir -p $R/compare-basicmotions

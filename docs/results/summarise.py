@@ -124,9 +124,14 @@ for m in ["haptr-light", "haptr2-light"]:
                    f"{(b.get('train_samples_per_s') or 0):.0f} | {ref[m]} |")
 out.append("")
 
-aeon = {"knn-dtw": "aeon 659 ms, thesis 1,620 ms; floor 150 ms", "knn-dtw-band": "aeon 125 ms; floor 20 ms",
-        "1nn-dtw": "", "rocket": "aeon 43 ms (transform), thesis 180 ms; floor 10 ms", "rocket-per-channel": "floor 40 ms",
-        "minirocket": ""}
+# aeon measured beside ours by aeon_bench.py (same data shape, one thread, same session).
+ae = load("aeon-160x6.json") or {}
+def aeon_ms(key):
+    return f"aeon {ae[key]['median']/1e3:.1f} ms (median, measured beside ours)" if key in ae else "aeon not measured"
+aeon = {"knn-dtw": aeon_ms("knn-dtw") + "; thesis 1,620 ms; floor 150 ms",
+        "knn-dtw-band": aeon_ms("knn-dtw-band") + "; floor 20 ms",
+        "1nn-dtw": "", "rocket": aeon_ms("rocket-transform").replace(" ms", " ms transform", 1) + "; thesis 180 ms; floor 10 ms",
+        "rocket-per-channel": "floor 40 ms", "minirocket": ""}
 rows = []
 for m in ["knn-dtw", "knn-dtw-band", "1nn-dtw", "rocket", "rocket-per-channel", "minirocket"]:
     b = load(f"bench-{m}-160x6.json")
@@ -138,11 +143,13 @@ if rows:
             "classifier (ridge / neighbour vote). `knn-dtw` is k = 3 with the full window (the thesis), `knn-dtw-band` "
             "k = 3 within a 10 % Sakoe-Chiba band, `1nn-dtw` k = 1, full window.", "",
             "```", "touchstone bench --model METHOD --shape 160x6 --classes 8 --train 3443 --json docs/results/bench-METHOD-160x6.json", "```", "",
-            "| method | latency median / p99 ms | fit s | params | reference (../shared/notes/python-baselines.md) |",
+            "| method | latency median / p99 ms | fit s | params | reference |",
             "|---|---|---|---|---|"] + rows + ["",
             "Random series defeat the lower bounds (every candidate is about equally far), so the DTW figures are the "
             "worst case: the pruning only pays on real data (on the simulated terrain set below, `knn-dtw-band` answers in "
-            "15 ms). Measured on the otherwise idle machine.", ""]
+            "13 ms). Ours and aeon's figures were taken in the same session, each on one core while a `compare` run "
+            "used the other core. aeon: `NUMBA_NUM_THREADS=1 python docs/results/aeon_bench.py` (aeon 1.6.0, "
+            f"numpy {ae.get('numpy', '?')}), numba compiled before timing.", ""]
 
 for tag, title, cmd in [
     ("compare-basicmotions", "Method comparison on BasicMotions (own train/test split)",

@@ -135,9 +135,10 @@ pub fn distance(a: &[f64], b: &[f64], channels: usize, band: Option<usize>, boun
     if prev[m] > bound { f64::INFINITY } else { prev[m] }
 }
 
-/// Candidates compared at once by [`distance_lanes`]: two AVX2 registers of four f64 lanes, so
-/// two independent dependency chains run through the recurrence's serial add-min.
-pub const LANES: usize = 8;
+/// Candidates compared at once by [`distance_lanes`]: two AVX-512 registers of eight f64 lanes
+/// (four AVX2 registers), so at least two independent dependency chains run through the
+/// recurrence's serial add-min while the next cells' costs are computed out of order.
+pub const LANES: usize = 16;
 
 /// `min` without NaN handling (inputs are finite): one `vminpd` instead of min + compare + blend.
 #[inline(always)]
@@ -145,63 +146,52 @@ fn fmin(a: f64, b: f64) -> f64 {
     if a < b { a } else { b }
 }
 
+/// Reusable rows of [`distance_lanes`]: the previous and the current row of the recurrence.
+pub type LaneRows = [Vec<[f64; LANES]>; 2];
+
 /// DTW_D of `q` against `LANES` candidates of equal length `m`, interleaved `[m][channels][LANES]`,
 /// with the same arithmetic per lane as [`distance`] (so the same distances, bit for bit). A lane
 /// above `bound` comes back infinite; the whole batch is abandoned once every lane's row exceeds it.
-/// Reusable rows of [`distance_lanes`]: previous row, current row, and per-cell (cost, min above).
-pub type LaneRows = ([Vec<[f64; LANES]>; 2], Vec<([f64; LANES], [f64; LANES])>);
-
 #[inline(always)]
 fn distance_lanes_body(q: &[f64], cands: &[f64], norms: &[f64], channels: usize, band: Option<usize>, bound: f64, rows: &mut LaneRows) -> [f64; LANES] {
     let n = q.len() / channels;
     let m = cands.len() / (channels * LANES);
     let inf = [f64::INFINITY; LANES];
-    let ([prev, cur], diag_up) = rows;
+    let [prev, cur] = rows;
     prev.clear();
     prev.resize(m + 1, inf);
     cur.clear();
     cur.resize(m + 1, inf);
-    diag_up.resize(m, ([0.0; LANES], [0.0; LANES]));
     prev[0] = [0.0; LANES];
     let mut hi_prev = 0usize;
+    let stride = channels * LANES;
     for i in 0..n {
         let (lo, hi) = window(i, n, m, band);
         let qi = &q[i * channels..(i + 1) * channels];
         let qn = sqnorm(qi);
         cur[lo] = inf;
-        // Pass 1 (no serial dependency, vectorises across cells and lanes): the local cost plus
-        // the better of the two cells above.
-        for j in lo..=hi {
-            let b = &cands[j * channels * LANES..(j + 1) * channels * LANES];
-            let mut dot = [0.0f64; LANES];
-            for (c, &qc) in qi.iter().enumerate() {
-                for l in 0..LANES {
-                    dot[l] += qc * b[c * LANES + l];
-                }
-            }
-            let bn = &norms[j * LANES..(j + 1) * LANES];
-            let mut cost = [0.0f64; LANES];
-            for l in 0..LANES {
-                cost[l] = (qn + bn[l]) - 2.0 * dot[l];
-            }
-            let (pj, pj1) = (prev[j], prev[j + 1]);
-            let mut up = [0.0f64; LANES];
-            for l in 0..LANES {
-                up[l] = fmin(pj[l], pj1[l]);
-            }
-            diag_up[j] = (cost, up);
-        }
-        // Pass 2: the serial part, one add and one min per cell.
         let mut left = inf;
         let mut row_min = inf;
-        for j in lo..=hi {
-            let (cost, up) = diag_up[j];
+        // One fused pass: a cell's local cost and the better of the two cells above do not depend
+        // on the cell to the left, so the CPU computes them ahead while the serial add-min of
+        // the previous cells is still in flight.
+        let above = prev[lo..hi + 2].windows(2);
+        let cells = cands[lo * stride..(hi + 1) * stride].chunks_exact(stride);
+        let bns = norms[lo * LANES..(hi + 1) * LANES].chunks_exact(LANES);
+        for (((out, up), b), bn) in cur[lo + 1..hi + 2].iter_mut().zip(above).zip(cells).zip(bns) {
+            let mut dot = [0.0f64; LANES];
+            for (bc, &qc) in b.chunks_exact(LANES).zip(qi) {
+                for l in 0..LANES {
+                    dot[l] += qc * bc[l];
+                }
+            }
             let mut v = [0.0f64; LANES];
             for l in 0..LANES {
-                v[l] = cost[l] + fmin(up[l], left[l]);
+                let cost = (qn + bn[l]) - 2.0 * dot[l];
+                v[l] = cost + fmin(fmin(up[0][l], up[1][l]), left[l]);
                 row_min[l] = fmin(row_min[l], v[l]);
             }
-            cur[j + 1] = v;
+            *out = v;
             left = v;
         }
         if row_min.iter().all(|&r| r > bound) {
@@ -223,20 +213,32 @@ fn distance_lanes_body(q: &[f64], cands: &[f64], norms: &[f64], channels: usize,
 }
 
 #[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f,avx2,fma")]
+unsafe fn distance_lanes_avx512(q: &[f64], cands: &[f64], norms: &[f64], channels: usize, band: Option<usize>, bound: f64, rows: &mut LaneRows) -> [f64; LANES] {
+    distance_lanes_body(q, cands, norms, channels, band, bound, rows)
+}
+
+#[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2,fma")]
 unsafe fn distance_lanes_avx2(q: &[f64], cands: &[f64], norms: &[f64], channels: usize, band: Option<usize>, bound: f64, rows: &mut LaneRows) -> [f64; LANES] {
     distance_lanes_body(q, cands, norms, channels, band, bound, rows)
 }
 
-/// [`distance_lanes_body`], compiled for AVX2 when the CPU has it (runtime dispatch: the binary
-/// stays portable to any x86-64).
+/// [`distance_lanes_body`], compiled for AVX-512 or AVX2 when the CPU has it (runtime dispatch:
+/// the binary stays portable to any x86-64).
 /// `cands` is `[m][channels][LANES]`, `norms` the per-step squared norms `[m][LANES]`.
 pub fn distance_lanes(q: &[f64], cands: &[f64], norms: &[f64], channels: usize, band: Option<usize>, bound: f64, rows: &mut LaneRows) -> [f64; LANES] {
     let band = band.map(|w| w.max((q.len() / channels).abs_diff(cands.len() / (channels * LANES))));
     #[cfg(target_arch = "x86_64")]
-    if std::is_x86_feature_detected!("avx2") && std::is_x86_feature_detected!("fma") {
-        // SAFETY: the CPU supports the enabled features (checked just above).
-        return unsafe { distance_lanes_avx2(q, cands, norms, channels, band, bound, rows) };
+    {
+        if std::is_x86_feature_detected!("avx512f") {
+            // SAFETY: the CPU supports the enabled features (checked just above).
+            return unsafe { distance_lanes_avx512(q, cands, norms, channels, band, bound, rows) };
+        }
+        if std::is_x86_feature_detected!("avx2") && std::is_x86_feature_detected!("fma") {
+            // SAFETY: as above.
+            return unsafe { distance_lanes_avx2(q, cands, norms, channels, band, bound, rows) };
+        }
     }
     distance_lanes_body(q, cands, norms, channels, band, bound, rows)
 }

@@ -8,7 +8,7 @@ use std::time::Instant;
 use touchstone_classic::dtw::KnnDtw;
 use touchstone_classic::minirocket::MiniRocket;
 use touchstone_classic::rocket::Rocket;
-use touchstone_data::learn::{Fit, Predict};
+use touchstone_data::learn::{Fit, Predict, StandardiseFirst};
 use touchstone_data::metrics::{self, median_p99};
 use touchstone_data::split::{groups_or_singletons, grouped_stratified_kfold};
 use touchstone_data::{io, plot, spec, Dataset, Signal};
@@ -62,16 +62,25 @@ struct CompareReport {
     methods: Vec<MethodResult>,
 }
 
+/// A classical method fitted on per-channel standardised inputs (the deep models' pipeline
+/// standardises the same way), behind the shared trait.
+fn classic<F: Fit>(method: F, train: &Dataset) -> Result<Box<dyn Predict + Sync>>
+where
+    F::Model: Sync + 'static,
+{
+    Ok(Box::new(StandardiseFirst(method).fit(train)?))
+}
+
 /// Fits `name` on `train`; returns the fitted model behind the shared trait.
 fn fit(name: &str, train: &Dataset, data_spec: &str, seed: u64) -> Result<Box<dyn Predict + Sync>> {
     Ok(match name {
-        "rocket" => Box::new(Rocket { seed, ..Rocket::default() }.fit(train)?),
-        "rocket-per-channel" => Box::new(Rocket { seed, per_channel: true, ..Rocket::default() }.fit(train)?),
-        "minirocket" => Box::new(MiniRocket { seed, ..MiniRocket::default() }.fit(train)?),
-        "knn-dtw" => Box::new(KnnDtw::thesis().fit(train)?),
-        "1nn-dtw" => Box::new(KnnDtw { k: 1, band: None }.fit(train)?),
+        "rocket" => classic(Rocket { seed, ..Rocket::default() }, train)?,
+        "rocket-per-channel" => classic(Rocket { seed, per_channel: true, ..Rocket::default() }, train)?,
+        "minirocket" => classic(MiniRocket { seed, ..MiniRocket::default() }, train)?,
+        "knn-dtw" => classic(KnnDtw::thesis(), train)?,
+        "1nn-dtw" => classic(KnnDtw { k: 1, band: None }, train)?,
         // k = 3 within a Sakoe-Chiba band of 10 % of the length.
-        "knn-dtw-band" => Box::new(KnnDtw { k: 3, band: Some(0.1) }.fit(train)?),
+        "knn-dtw-band" => classic(KnnDtw { k: 3, band: Some(0.1) }, train)?,
         n if ModelName::parse(n).is_ok() => {
             let opts = FitOptions {
                 model: ModelName::parse(n)?,

@@ -5,6 +5,7 @@
 
 use crate::dataset::{Dataset, Signal};
 use crate::error::Result;
+use crate::transform::Standardizer;
 
 pub trait Fit {
     type Model: Predict;
@@ -17,4 +18,86 @@ pub trait Predict {
     fn predict(&self, signals: &[Signal]) -> Result<Vec<usize>>;
     /// Learned parameters (weights, or stored training values for instance-based methods).
     fn n_params(&self) -> usize;
+}
+
+/// Fits the inner method on inputs standardised per channel with the training split's mean and
+/// SD, as the deep models' pipeline does, so every method in a comparison sees the same inputs
+/// (distance-based methods such as DTW would otherwise be ruled by the widest-ranging channel).
+#[derive(Debug, Clone, Copy)]
+pub struct StandardiseFirst<F>(pub F);
+
+/// A fitted model with the per-channel standardiser of its training split in front.
+pub struct Standardised<M> {
+    pub scaler: Standardizer,
+    pub model: M,
+}
+
+impl<F: Fit> Fit for StandardiseFirst<F> {
+    type Model = Standardised<F::Model>;
+    fn fit(&self, train: &Dataset) -> Result<Self::Model> {
+        let scaler = Standardizer::fit(train);
+        let model = self.0.fit(&scaler.apply_dataset(train)?)?;
+        Ok(Standardised { scaler, model })
+    }
+}
+
+impl<M: Predict> Predict for Standardised<M> {
+    fn predict(&self, signals: &[Signal]) -> Result<Vec<usize>> {
+        let scaled = signals.iter().map(|s| self.scaler.apply(s)).collect::<Result<Vec<_>>>()?;
+        self.model.predict(&scaled)
+    }
+    fn n_params(&self) -> usize {
+        self.model.n_params() + 2 * self.scaler.mean.len()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::dataset::{Sample, Target, TaskKind};
+
+    /// Nearest neighbour under Euclidean distance: sensitive to channel scale.
+    struct OneNn;
+    struct OneNnModel(Vec<(Signal, usize)>);
+    impl Fit for OneNn {
+        type Model = OneNnModel;
+        fn fit(&self, train: &Dataset) -> Result<OneNnModel> {
+            Ok(OneNnModel(train.samples.iter().map(|s| (s.signal.clone(), s.target.class().unwrap())).collect()))
+        }
+    }
+    impl Predict for OneNnModel {
+        fn predict(&self, signals: &[Signal]) -> Result<Vec<usize>> {
+            let d = |a: &Signal, b: &Signal| a.data.iter().zip(&b.data).map(|(x, y)| (x - y) * (x - y)).sum::<f32>();
+            Ok(signals.iter().map(|q| self.0.iter().min_by(|a, b| d(q, &a.0).total_cmp(&d(q, &b.0))).unwrap().1).collect())
+        }
+        fn n_params(&self) -> usize {
+            0
+        }
+    }
+
+    #[test]
+    fn standardising_first_lets_a_narrow_channel_decide() {
+        // Channel 0 spans ±100 and only loosely follows the class; channel 1 spans 0.1 and gives it.
+        let sample = |wide: f32, narrow: f32, class: usize| Sample {
+            signal: Signal::new(vec![wide, narrow], 2),
+            target: Target::Class(class),
+            group: None,
+            partition: None,
+        };
+        let train = Dataset {
+            name: "t".into(),
+            samples: vec![sample(-100.0, 0.0, 0), sample(100.0, 0.1, 1), sample(-20.0, 0.1, 1), sample(20.0, 0.0, 0)],
+            channel_names: vec!["wide".into(), "narrow".into()],
+            modalities: vec![],
+            class_names: vec!["a".into(), "b".into()],
+            task: TaskKind::Classification,
+        };
+        let query = [Signal::new(vec![-90.0, 0.1], 2), Signal::new(vec![90.0, 0.0], 2)];
+        // Raw, the wide channel picks the neighbour (wrong classes); standardised, the narrow one.
+        assert_eq!(OneNn.fit(&train).unwrap().predict(&query).unwrap(), vec![0, 1]);
+        let m = StandardiseFirst(OneNn).fit(&train).unwrap();
+        assert_eq!(m.predict(&query).unwrap(), vec![1, 0]);
+        // A wrong channel count is an error, not a silent answer.
+        assert!(m.predict(&[Signal::new(vec![1.0], 1)]).is_err());
+    }
 }
