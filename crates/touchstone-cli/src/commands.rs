@@ -123,7 +123,7 @@ fn fit_options(a: &TrainArgs) -> Result<FitOptions> {
     })
 }
 
-fn load_classification(spec_str: &str) -> Result<Dataset> {
+pub fn load_classification(spec_str: &str) -> Result<Dataset> {
     let ds = spec::load(spec_str)?;
     ds.require_classification()?;
     Ok(ds)
@@ -175,11 +175,10 @@ pub fn train(a: &TrainArgs, holdout: f64) -> Result<()> {
     Ok(())
 }
 
-pub fn eval(model_dir: &Path, data: &str, split: &str, out: Option<PathBuf>, latency_calls: usize) -> Result<()> {
-    let model = TrainedModel::load(model_dir)?;
-    let ds = load_classification(data)?;
-    model.check_compatible(&ds)?;
-    let part = match split {
+/// The part of `ds` named by `split`: `test` / `train` (the data's own split, or the hold-out
+/// `train` made, reproduced from the model's seed and fraction) or `all`.
+pub fn held_out(model: &TrainedModel, ds: &Dataset, data: &str, split: &str) -> Result<Dataset> {
+    Ok(match split {
         "all" => ds.clone(),
         "train" | "test" => {
             let want_test = split == "test";
@@ -187,14 +186,21 @@ pub fn eval(model_dir: &Path, data: &str, split: &str, out: Option<PathBuf>, lat
                 ds.subset(&ds.partition_indices(if want_test { Partition::Test } else { Partition::Train }))
             } else if let Some(f) = model.manifest.holdout_fraction {
                 // Reproduce the hold-out `train` made (same seed, same fraction).
-                let (tr, te, _) = pipeline::train_test(&ds, f, model.manifest.train.seed)?;
+                let (tr, te, _) = pipeline::train_test(ds, f, model.manifest.train.seed)?;
                 if want_test { te } else { tr }
             } else {
                 bail!("{data} has no own train/test split and the model records no hold-out; use --split all")
             }
         }
         other => bail!("--split `{other}`: expected test, train or all"),
-    };
+    })
+}
+
+pub fn eval(model_dir: &Path, data: &str, split: &str, out: Option<PathBuf>, latency_calls: usize) -> Result<()> {
+    let model = TrainedModel::load(model_dir)?;
+    let ds = load_classification(data)?;
+    model.check_compatible(&ds)?;
+    let part = held_out(&model, &ds, data, split)?;
     let out = out.unwrap_or_else(|| model_dir.join(format!("eval-{split}")));
     let mut r = pipeline::evaluate(&model, &part, split, latency_calls)?;
     r.data = data.to_string();

@@ -4,6 +4,7 @@ mod commands;
 mod compare;
 mod demo;
 mod input;
+mod robustness;
 mod simulate;
 
 use clap::{Parser, Subcommand};
@@ -121,6 +122,35 @@ enum Command {
         #[arg(long)]
         out: PathBuf,
     },
+    /// Degrade a trained model's held-out data (noise, dead sensors, payload) per modality subset.
+    Robustness {
+        #[arg(long)]
+        model: PathBuf,
+        #[arg(long)]
+        data: String,
+        /// Which part of DATA to degrade: test (the model's held-out set), train or all.
+        #[arg(long, default_value = "test")]
+        split: String,
+        /// Degradations CODE[:LEVEL] (N σ 0.7, U a 0.5, 0, RN σ 0.7, RU a 0.5), each applied to every non-empty subset of modalities.
+        #[arg(long, default_value = "N,U,0,RN,RU")]
+        scenarios: String,
+        /// Noise sweep KIND:FROM:TO:STEPS on each modality alone and on all (repeatable).
+        #[arg(long, default_value = "uniform:0:0.25:11")]
+        sweep: Vec<String>,
+        /// Payload sweep FROM:TO:STEPS of extra mass (0 = original, 2 = three times), e.g. 0:2:11.
+        #[arg(long)]
+        payload: Option<String>,
+        /// Force channels x,y,z (names or indices) for --payload (default: the `force` modality).
+        #[arg(long)]
+        force_channels: Option<String>,
+        /// Leg angle from the ground normal over the stance, FROM:TO degrees.
+        #[arg(long, default_value = "60:15")]
+        swing: String,
+        #[arg(long, default_value_t = 42)]
+        seed: u64,
+        #[arg(long)]
+        out: PathBuf,
+    },
     /// Generate a dataset with the MuJoCo simulator, written as a directory readable as `npz:DIR`.
     Simulate {
         #[command(subcommand)]
@@ -230,6 +260,18 @@ fn main() {
             )
             .map(|_| ()),
         },
+        Command::Robustness { model, data, split, scenarios, sweep, payload, force_channels, swing, seed, out } => robustness::run(&robustness::Args {
+            model: &model,
+            data: &data,
+            split: &split,
+            scenarios: &scenarios,
+            sweeps: &sweep,
+            payload: payload.as_deref(),
+            force_channels: force_channels.as_deref(),
+            swing: &swing,
+            seed,
+            out: &out,
+        }),
         Command::Demo { out, quick, seed, jobs } => demo::run(out, quick, seed, jobs.unwrap_or_else(simulate::default_jobs), cli.threads),
         Command::Bench { model, shape, classes, calls, json, train_batch, train } => {
             commands::bench(&model, shape.as_deref(), classes, calls, json, train_batch, train)

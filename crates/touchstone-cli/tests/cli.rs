@@ -222,3 +222,55 @@ fn compare_writes_the_contract_table_on_basic_motions() {
     let e = fails(&["compare", "--data", &data, "--methods", "rocket,bogus", "--out", out.to_str().unwrap()]);
     assert!(e.contains("unknown method `bogus`"), "{e}");
 }
+
+#[test]
+fn robustness_writes_the_contract_report_deterministically() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let data = format!("ts:{}?modalities=left:0-2,right:3-5", write(d, "tiny.ts", &tiny_ts(6, 40)));
+    let model = d.join("m").display().to_string();
+    ok(&["train", "--data", &data, "--model", "haptr2-light", "--out", &model, "--epochs", "3", "--latency-calls", "10"]);
+    let rob = |out: &str| {
+        ok(&[
+            "robustness", "--model", &model, "--data", &data, "--scenarios", "N,U,0,RN,RU", "--sweep", "uniform:0:0.25:11",
+            "--payload", "0:2:3", "--force-channels", "0,1,2", "--out", out,
+        ])
+    };
+    let (a, b) = (d.join("r1").display().to_string(), d.join("r2").display().to_string());
+    rob(&a);
+    rob(&b);
+    let ra = std::fs::read_to_string(Path::new(&a).join("report.json")).unwrap();
+    assert_eq!(ra, std::fs::read_to_string(Path::new(&b).join("report.json")).unwrap(), "same seed, same report");
+    let r: Value = serde_json::from_str(&ra).unwrap();
+    let clean = r["clean_accuracy"].as_f64().unwrap();
+    let eval: Value = json(&Path::new(&model).join("report.json"));
+    assert_eq!(clean, eval["accuracy"].as_f64().unwrap(), "clean accuracy is the held-out accuracy");
+    let sc = r["scenarios"].as_array().unwrap();
+    assert_eq!(sc.len(), 5 * 3, "five scenarios × three modality subsets");
+    for s in sc {
+        assert!(s["scenario"].is_string() && s["modalities"].is_array() && s["level"].is_number());
+        let acc = s["accuracy"].as_f64().unwrap();
+        assert!((0.0..=1.0).contains(&acc));
+    }
+    // Every channel dead: all inputs are the same, so one class is predicted for all 8
+    // (stratified, 4 + 4) test samples.
+    let dead = sc.iter().find(|s| s["scenario"] == "0" && s["modalities"].as_array().unwrap().len() == 2).unwrap();
+    assert_eq!(dead["accuracy"].as_f64().unwrap(), 0.5);
+    let sweeps = r["sweeps"].as_array().unwrap();
+    assert_eq!(sweeps.len(), 3, "each modality alone and both");
+    for c in sweeps {
+        let pts = c["points"].as_array().unwrap();
+        assert_eq!(pts.len(), 11);
+        assert_eq!(pts[0]["accuracy"].as_f64().unwrap(), clean, "no noise is the clean set");
+    }
+    assert_eq!(r["payload"]["points"].as_array().unwrap().len(), 3);
+    assert!(r["modality_weights"]["per_step"].as_array().unwrap().len() > 0, "HAPTR2 reports its modality weights");
+    for f in ["heatmap.png", "sweep-uniform.png", "payload.png", "weights-per-step.png", "report.md"] {
+        assert!(Path::new(&a).join(f).exists(), "{f}");
+    }
+    // Bad flags are one-line errors that say what was expected.
+    let out = d.join("bad").display().to_string();
+    assert!(fails(&["robustness", "--model", &model, "--data", &data, "--payload", "0:2:3", "--out", &out]).contains("no `force` modality"));
+    assert!(fails(&["robustness", "--model", &model, "--data", &data, "--sweep", "pink:0:1:3", "--out", &out]).contains("unknown kind `pink`"));
+    assert!(fails(&["robustness", "--model", &model, "--data", &data, "--scenarios", "N,Q", "--out", &out]).contains("unknown degradation `Q`"));
+}

@@ -76,6 +76,69 @@ impl Degradation {
     }
 }
 
+/// A heavier payload (thesis fig. 6.5): the foot presses harder along gravity, the torques stay.
+/// The force sensor turns with the leg, which swings in the sensor's x-z plane from
+/// `swing_deg.0` to `swing_deg.1` from the ground normal over the stance (linearly over the
+/// sample's time steps), so gravity seen by the sensor points along (sin θ, 0, cos θ), with x
+/// forward and z along the leg. The bias at extra mass `extra` (0 = the original mass, 2 = three
+/// times) is `extra × weight` along that direction, `weight` being the nominal load: the norm of
+/// the training-set mean force. Each axis takes the sign of the nominal mean force on it, so the
+/// extra load adds to the reading the robot's own weight already produces.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Payload {
+    /// Force channels, in sensor axis order x, y, z.
+    pub force: [usize; 3],
+    /// Leg angle from the ground normal at the first and at the last time step, degrees.
+    pub swing_deg: (f64, f64),
+    /// Nominal load magnitude in raw units.
+    pub weight: f64,
+    /// Sign of the nominal load on the x and z axes.
+    pub sign: (f64, f64),
+}
+
+impl Payload {
+    /// The geometry for `force` channels, with the nominal load taken from the training
+    /// standardiser's means.
+    pub fn new(force: [usize; 3], swing_deg: (f64, f64), scale: &Standardizer) -> Result<Payload> {
+        if let Some(&bad) = force.iter().find(|&&c| c >= scale.mean.len()) {
+            return Err(DataError::invalid(format!("payload: force channel index {bad} is out of range ({} channels)", scale.mean.len())));
+        }
+        if !(swing_deg.0.is_finite() && swing_deg.1.is_finite()) {
+            return Err(DataError::invalid("payload: the swing angles must be finite degrees"));
+        }
+        let m = force.map(|c| scale.mean[c] as f64);
+        let weight = (m[0] * m[0] + m[1] * m[1] + m[2] * m[2]).sqrt();
+        let sign = |v: f64| if v < 0.0 { -1.0 } else { 1.0 };
+        Ok(Payload { force, swing_deg, weight, sign: (sign(m[0]), sign(m[2])) })
+    }
+
+    /// The bias (raw units, x, y, z) at step `t` of a sample of `n` steps, for `extra` masses.
+    pub fn bias(&self, t: usize, n: usize, extra: f64) -> [f64; 3] {
+        let frac = if n > 1 { t as f64 / (n - 1) as f64 } else { 0.0 };
+        let theta = (self.swing_deg.0 + (self.swing_deg.1 - self.swing_deg.0) * frac).to_radians();
+        let f = extra * self.weight;
+        [f * self.sign.0 * theta.sin(), 0.0, f * self.sign.1 * theta.cos()]
+    }
+
+    /// A copy of `ds` with the payload bias on the force channels.
+    pub fn apply_dataset(&self, ds: &Dataset, extra: f64) -> Result<Dataset> {
+        if let Some(&bad) = self.force.iter().find(|&&c| c >= ds.n_channels()) {
+            return Err(DataError::invalid(format!("payload: force channel index {bad} is out of range ({} channels)", ds.n_channels())));
+        }
+        let mut out = ds.clone();
+        for s in &mut out.samples {
+            let (n, c) = (s.signal.len(), s.signal.channels);
+            for (t, row) in s.signal.data.chunks_mut(c).enumerate() {
+                let b = self.bias(t, n, extra);
+                for (axis, &ch) in self.force.iter().enumerate() {
+                    row[ch] = (row[ch] as f64 + b[axis]) as f32;
+                }
+            }
+        }
+        Ok(out)
+    }
+}
+
 fn uniform(rng: &mut impl Rng, a: f64) -> f64 {
     if a > 0.0 { rng.random_range(-a..=a) } else { 0.0 }
 }
@@ -185,5 +248,47 @@ mod tests {
         assert_eq!(a.samples[3].signal, b.samples[3].signal);
         let e = Degradation::Zero.apply_dataset(&ds, &[3], &s, 4).unwrap_err().to_string();
         assert!(e.contains("channel index 3"), "{e}");
+    }
+
+    #[test]
+    fn payload_bias_follows_gravity_in_the_swinging_sensor_frame() {
+        // Channels: fx, fy, fz, one torque; nominal mean force (1, 0, -2) → weight √5.
+        let samples = (0..4)
+            .map(|i| Sample {
+                signal: Signal::new((0..10).flat_map(|_| [1.0f32, 0.0, -2.0, 0.5 * i as f32]).collect(), 4),
+                target: Target::Class(i % 2),
+                group: None,
+                partition: None,
+            })
+            .collect();
+        let ds = Dataset {
+            name: "p".into(),
+            samples,
+            channel_names: vec!["fx".into(), "fy".into(), "fz".into(), "tx".into()],
+            modalities: vec![],
+            class_names: vec!["x".into(), "y".into()],
+            task: TaskKind::Classification,
+        };
+        let s = Standardizer::fit(&ds);
+        let p = Payload::new([0, 1, 2], (60.0, 15.0), &s).unwrap();
+        assert!((p.weight - 5f64.sqrt()).abs() < 1e-6);
+        let out = p.apply_dataset(&ds, 2.0).unwrap();
+        for (a, b) in ds.samples.iter().zip(&out.samples) {
+            for t in 0..10 {
+                let d: Vec<f64> = (0..3).map(|c| b.signal.at(t, c) as f64 - a.signal.at(t, c) as f64).collect();
+                // Magnitude: twice the nominal load; direction: θ from the leg axis, x forward
+                // (the sign of the mean fx, +) and z with the sign of the mean fz (−).
+                let norm = (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt();
+                assert!((norm - 2.0 * 5f64.sqrt()).abs() < 1e-4, "step {t}: |bias| {norm}");
+                let theta = 60.0 - 45.0 * t as f64 / 9.0;
+                assert!((d[0].atan2(-d[2]).to_degrees() - theta).abs() < 1e-3, "step {t}: angle");
+                assert!(d[0] > 0.0 && d[2] < 0.0 && d[1] == 0.0);
+                // The torque channel is untouched.
+                assert_eq!(a.signal.at(t, 3), b.signal.at(t, 3));
+            }
+        }
+        // No extra mass: the data is unchanged; a bad channel is an error.
+        assert_eq!(p.apply_dataset(&ds, 0.0).unwrap().samples[2].signal, ds.samples[2].signal);
+        assert!(Payload::new([0, 1, 7], (60.0, 15.0), &s).unwrap_err().to_string().contains("index 7"));
     }
 }

@@ -8,60 +8,84 @@ fn plot_err(path: &Path, e: impl std::fmt::Display) -> DataError {
     DataError::format(path, format!("cannot draw: {e}"))
 }
 
-/// A row-normalised confusion matrix heat map with counts and percentages in each cell.
-pub fn confusion_png(path: &Path, confusion: &[Vec<usize>], class_names: &[String], title: &str) -> Result<()> {
-    let k = class_names.len().max(1);
-    let cell = if k > 20 { 24 } else { 64 };
-    let label_w = 12 * class_names.iter().map(|c| c.len()).max().unwrap_or(4).min(24) as u32 + 20;
-    let w = label_w + cell * k as u32 + 40;
-    let h = label_w + cell * k as u32 + 60;
+/// One cell of a [`heatmap_png`]: its shade in [0, 1] (0 white, 1 full colour) and its text lines.
+pub struct Cell {
+    pub shade: f64,
+    pub text: Vec<String>,
+}
+
+/// A labelled grid of shaded cells (confusion matrices, accuracy over scenario × degraded
+/// modalities, modality weights per condition), with a footnote under it. Written to a temporary
+/// file, then renamed.
+pub fn heatmap_png(path: &Path, title: &str, row_labels: &[String], col_labels: &[String], cells: &[Vec<Cell>], footnote: &str) -> Result<()> {
+    let (rows, cols) = (row_labels.len().max(1), col_labels.len().max(1));
+    let cell = if rows.max(cols) > 20 { 24 } else { 64 };
+    let cell_w = if cell >= 48 { cell.max(8 * col_labels.iter().map(|c| c.len()).max().unwrap_or(0).min(16) as u32 + 8) } else { cell };
+    let text_w = |labels: &[String]| 7 * labels.iter().map(|c| c.chars().count()).max().unwrap_or(4).min(32) as u32 + 20;
+    let label_w = text_w(row_labels);
+    let label_h = if cell_w > cell { 30 } else { text_w(col_labels) };
+    let w = (label_w + cell_w * cols as u32 + 40).max(9 * title.chars().count() as u32 + 20).max(label_w + 7 * footnote.chars().count() as u32 + 20);
+    let h = label_h + cell * rows as u32 + 70;
     // plotters picks the image format from the extension, so the temporary file keeps `.png`.
     let tmp = crate::io::temp_path(path).with_extension("tmp.png");
     if let Some(dir) = path.parent().filter(|p| !p.as_os_str().is_empty()) {
         std::fs::create_dir_all(dir).map_err(|e| DataError::io(dir, e))?;
     }
     {
-            let root = BitMapBackend::new(&tmp, (w, h)).into_drawing_area();
-            root.fill(&WHITE).map_err(|e| plot_err(path, e))?;
-            root.draw(&Text::new(title.to_string(), (10, 10), ("sans-serif", 18).into_font()))
-                .map_err(|e| plot_err(path, e))?;
-            let x0 = label_w as i32;
-            let y0 = 40;
-            for (r, row) in confusion.iter().enumerate() {
-                let total: usize = row.iter().sum();
-                for (c, &v) in row.iter().enumerate() {
-                    let frac = if total > 0 { v as f64 / total as f64 } else { 0.0 };
-                    let shade = (255.0 * (1.0 - frac)) as u8;
-                    let (xa, ya) = (x0 + c as i32 * cell as i32, y0 + r as i32 * cell as i32);
-                    root.draw(&Rectangle::new(
-                        [(xa, ya), (xa + cell as i32, ya + cell as i32)],
-                        RGBColor(shade, shade, 255).filled(),
-                    ))
-                    .map_err(|e| plot_err(path, e))?;
-                    if cell >= 48 {
-                        let color = if frac > 0.5 { WHITE } else { BLACK };
-                        let style = ("sans-serif", 13).into_font().color(&color);
-                        root.draw(&Text::new(format!("{v}"), (xa + 6, ya + 10), style.clone()))
-                            .map_err(|e| plot_err(path, e))?;
-                        root.draw(&Text::new(format!("{:.0}%", 100.0 * frac), (xa + 6, ya + 32), style))
-                            .map_err(|e| plot_err(path, e))?;
+        let root = BitMapBackend::new(&tmp, (w, h)).into_drawing_area();
+        let e = |err| plot_err(path, err);
+        root.fill(&WHITE).map_err(e)?;
+        root.draw(&Text::new(title.to_string(), (10, 10), ("sans-serif", 18).into_font())).map_err(e)?;
+        let (x0, y0) = (label_w as i32, 40);
+        let (cw, ch) = (cell_w as i32, cell as i32);
+        for (r, row) in cells.iter().enumerate() {
+            for (c, v) in row.iter().enumerate() {
+                let frac = v.shade.clamp(0.0, 1.0);
+                let shade = (255.0 * (1.0 - frac)) as u8;
+                let (xa, ya) = (x0 + c as i32 * cw, y0 + r as i32 * ch);
+                root.draw(&Rectangle::new([(xa, ya), (xa + cw, ya + ch)], RGBColor(shade, shade, 255).filled())).map_err(e)?;
+                if cell >= 48 {
+                    let color = if frac > 0.5 { WHITE } else { BLACK };
+                    let style = ("sans-serif", 13).into_font().color(&color);
+                    for (k, line) in v.text.iter().enumerate() {
+                        root.draw(&Text::new(line.clone(), (xa + 6, ya + 10 + 22 * k as i32), style.clone())).map_err(e)?;
                     }
                 }
-                let name: String = class_names[r].chars().take(24).collect();
-                root.draw(&Text::new(name, (6, y0 + r as i32 * cell as i32 + cell as i32 / 3), ("sans-serif", 13).into_font()))
-                    .map_err(|e| plot_err(path, e))?;
             }
-            for (c, name) in class_names.iter().enumerate() {
-                let name: String = name.chars().take(24).collect();
+            let name: String = row_labels.get(r).map(|l| l.chars().take(32).collect()).unwrap_or_default();
+            root.draw(&Text::new(name, (6, y0 + r as i32 * ch + ch / 3), ("sans-serif", 13).into_font())).map_err(e)?;
+        }
+        let y_cols = y0 + (cell * rows as u32) as i32 + 6;
+        for (c, name) in col_labels.iter().enumerate() {
+            let name: String = name.chars().take(32).collect();
+            if cell_w > cell {
+                root.draw(&Text::new(name, (x0 + c as i32 * cw + 4, y_cols), ("sans-serif", 13).into_font())).map_err(e)?;
+            } else {
                 let style = ("sans-serif", 13).into_font().transform(FontTransform::Rotate90);
-                root.draw(&Text::new(name, (x0 + c as i32 * cell as i32 + cell as i32 / 2, y0 + (cell * k as u32) as i32 + 6), style))
-                    .map_err(|e| plot_err(path, e))?;
+                root.draw(&Text::new(name, (x0 + c as i32 * cw + cw / 2, y_cols), style)).map_err(e)?;
             }
-            root.draw(&Text::new("rows: true class, columns: predicted", (x0, h as i32 - 18), ("sans-serif", 12).into_font()))
-                .map_err(|e| plot_err(path, e))?;
-            root.present().map_err(|e| plot_err(path, e))?;
+        }
+        root.draw(&Text::new(footnote.to_string(), (x0, h as i32 - 18), ("sans-serif", 12).into_font())).map_err(e)?;
+        root.present().map_err(e)?;
     }
     std::fs::rename(&tmp, path).map_err(|e| DataError::io(path, e))
+}
+
+/// A row-normalised confusion matrix heat map with counts and percentages in each cell.
+pub fn confusion_png(path: &Path, confusion: &[Vec<usize>], class_names: &[String], title: &str) -> Result<()> {
+    let cells: Vec<Vec<Cell>> = confusion
+        .iter()
+        .map(|row| {
+            let total: usize = row.iter().sum();
+            row.iter()
+                .map(|&v| {
+                    let frac = if total > 0 { v as f64 / total as f64 } else { 0.0 };
+                    Cell { shade: frac, text: vec![format!("{v}"), format!("{:.0}%", 100.0 * frac)] }
+                })
+                .collect()
+        })
+        .collect();
+    heatmap_png(path, title, class_names, class_names, &cells, "rows: true class, columns: predicted")
 }
 
 /// One named series of a line chart.
