@@ -84,7 +84,9 @@ fn parse_augment(s: &str) -> Result<Augment> {
             "shift" => a.shift = v,
             "scale" => a.scale = v,
             "noise" => a.noise = v,
-            _ => bail!("--augment: unknown key `{k}` (shift, scale, noise)"),
+            "degrade" if v <= 1.0 => a.degrade = v,
+            "degrade" => bail!("--augment degrade={v}: expected a fraction of samples in [0, 1]"),
+            _ => bail!("--augment: unknown key `{k}` (shift, scale, noise, degrade)"),
         }
     }
     Ok(a)
@@ -109,10 +111,30 @@ fn train_config(a: &TrainArgs) -> Result<TrainConfig> {
     })
 }
 
-fn fit_options(a: &TrainArgs) -> Result<FitOptions> {
+/// The channels of the modality `--leading-modality` names (degradation augmentation).
+fn leading_channels(a: &TrainArgs, ds: &Dataset) -> Result<Vec<usize>> {
+    match &a.leading_modality {
+        None => Ok(vec![]),
+        Some(name) => match ds.modalities.iter().find(|m| &m.name == name) {
+            Some(m) => Ok(m.channels.clone()),
+            None => bail!(
+                "--leading-modality `{name}`: {} declares {}",
+                a.data,
+                if ds.modalities.is_empty() { "no modalities".to_string() } else { format!("only {}", ds.modalities.iter().map(|m| m.name.as_str()).collect::<Vec<_>>().join(", ")) }
+            ),
+        },
+    }
+}
+
+fn fit_options(a: &TrainArgs, ds: &Dataset) -> Result<FitOptions> {
+    let mut train = train_config(a)?;
+    train.augment.degrade_channels = leading_channels(a, ds)?;
+    if train.augment.degrade > 0.0 && train.augment.degrade_channels.is_empty() {
+        bail!("--augment degrade={}: name the modality to degrade with --leading-modality", train.augment.degrade);
+    }
     Ok(FitOptions {
         model: ModelName::parse(&a.model)?,
-        train: train_config(a)?,
+        train,
         data_spec: a.data.clone(),
         show_progress: std::io::IsTerminal::is_terminal(&std::io::stderr()),
         latency_calls: a.latency_calls,
@@ -148,7 +170,7 @@ fn clear_checkpoint(dir: &Path, no_resume: bool) -> Result<()> {
 
 pub fn train(a: &TrainArgs, holdout: f64) -> Result<()> {
     let ds = load_classification(&a.data)?;
-    let opts = fit_options(a)?;
+    let opts = fit_options(a, &ds)?;
     warn_single_modality(&opts, &ds);
     let (tr, te, split) = pipeline::train_test(&ds, holdout, a.seed)?;
     eprintln!("training {} on {} samples ({} classes), testing on {} ({split})", a.model, tr.len(), ds.n_classes(), te.len());
@@ -217,9 +239,62 @@ pub fn eval(model_dir: &Path, data: &str, split: &str, out: Option<PathBuf>, lat
     Ok(())
 }
 
+/// Trains the model on each modality alone and on all of them, on the same hold-out split, and
+/// names the leading modality (the best alone). Each model is kept under OUT/<modalities>/.
+pub fn ablation(a: &TrainArgs, holdout: f64) -> Result<()> {
+    let ds = load_classification(&a.data)?;
+    if ds.modalities.len() < 2 {
+        bail!("ablation: {} declares {} modalities; at least 2 are needed (add ?modalities=name:first-last,...)", a.data, ds.modalities.len());
+    }
+    let names: Vec<&str> = ds.modalities.iter().map(|m| m.name.as_str()).collect();
+    let mut subsets: Vec<Vec<&str>> = names.iter().map(|&n| vec![n]).collect();
+    subsets.push(names.clone());
+    // The leading modality is what this finds: degradation augmentation does not apply here.
+    let plain = TrainArgs { leading_modality: None, ..a.clone() };
+    let mut rows = Vec::new();
+    let mut split_name = String::new();
+    for sub in &subsets {
+        let part = ds.with_modalities(sub)?;
+        let mut opts = fit_options(&plain, &part)?;
+        opts.train.augment.degrade = 0.0;
+        let (tr, te, split) = pipeline::train_test(&part, holdout, a.seed)?;
+        split_name = split.clone();
+        let tag = sub.join("+");
+        eprintln!("ablation: {} on {tag} ({} channels), {} train / {} test", a.model, part.n_channels(), tr.len(), te.len());
+        let mut model = pipeline::fit(&tr, &opts, None)?;
+        if !part.has_own_split() {
+            model.manifest.holdout_fraction = Some(holdout);
+        }
+        let dir = a.out.join(&tag);
+        model.save(&dir)?;
+        let mut r = pipeline::evaluate(&model, &te, &split, a.latency_calls)?;
+        r.training = Some(pipeline::training_summary(&model));
+        pipeline::write_report(&dir, &r, &model.manifest.class_names)?;
+        eprintln!("ablation: {tag}: accuracy {:.4}, Acc_min {:.4} ({})", r.metrics.accuracy, r.metrics.acc_min, r.metrics.acc_min_class);
+        rows.push(json!({
+            "modalities": sub, "accuracy": r.metrics.accuracy, "acc_min": r.metrics.acc_min, "acc_min_class": r.metrics.acc_min_class,
+            "macro_f1": r.metrics.macro_f1, "params": r.params, "channels": part.n_channels(), "model_dir": tag,
+        }));
+    }
+    let singles = &rows[..names.len()];
+    let best = singles.iter().max_by(|x, y| x["accuracy"].as_f64().unwrap().total_cmp(&y["accuracy"].as_f64().unwrap())).unwrap();
+    let leading = best["modalities"][0].as_str().unwrap_or_default().to_string();
+    let report = json!({"model": a.model, "data": a.data, "split": split_name, "seed": a.seed, "ablation": rows, "leading_modality": leading});
+    touchstone_data::io::write_json_atomic(&a.out.join("report.json"), &report)?;
+    let mut md = format!("# Modality ablation: {} on `{}` ({split_name}, seed {})\n\n| trained on | accuracy | Acc_min (class) | macro-F1 | params |\n|---|---|---|---|---|\n", a.model, a.data, a.seed);
+    for r in &rows {
+        let mods: Vec<&str> = r["modalities"].as_array().unwrap().iter().filter_map(|v| v.as_str()).collect();
+        md += &format!("| {} | {:.4} | {:.4} ({}) | {:.4} | {} |\n", mods.join(" + "), r["accuracy"].as_f64().unwrap(), r["acc_min"].as_f64().unwrap(), r["acc_min_class"].as_str().unwrap_or(""), r["macro_f1"].as_f64().unwrap(), r["params"]);
+    }
+    md += &format!("\nLeading modality (best alone): **{leading}**.\n");
+    touchstone_data::io::write_atomic(&a.out.join("report.md"), md.as_bytes())?;
+    println!("ablation: leading modality {leading}; report in {}", a.out.join("report.json").display());
+    Ok(())
+}
+
 pub fn cv(a: &TrainArgs, folds: usize) -> Result<()> {
     let ds = load_classification(&a.data)?;
-    let opts = fit_options(a)?;
+    let opts = fit_options(a, &ds)?;
     warn_single_modality(&opts, &ds);
     if a.no_resume {
         for i in 1..=folds {

@@ -52,9 +52,14 @@ pub struct TrainArgs {
     /// AdamW weight decay (default 1e-3).
     #[arg(long)]
     pub weight_decay: Option<f64>,
-    /// Training augmentation: `none`, or `shift=F,scale=F,noise=F` (defaults 0.1, 0.1, 0.03).
+    /// Training augmentation: `none`, or `shift=F,scale=F,noise=F,degrade=F` (defaults 0.1, 0.1,
+    /// 0.03, 0); `degrade` is the fraction of samples whose --leading-modality is noised (N, σ 0.7)
+    /// or zeroed, half each (thesis section 7.1.3; 0.33 there).
     #[arg(long)]
     pub augment: Option<String>,
+    /// The modality `--augment degrade=F` degrades (see `touchstone ablation`).
+    #[arg(long)]
+    pub leading_modality: Option<String>,
     /// Timed single-sample calls for the report's latency.
     #[arg(long, default_value_t = 1000)]
     pub latency_calls: usize,
@@ -85,6 +90,14 @@ enum Command {
         out: Option<PathBuf>,
         #[arg(long, default_value_t = 1000)]
         latency_calls: usize,
+    },
+    /// Train on each modality alone and on all (same split): the table and the leading modality.
+    Ablation {
+        #[command(flatten)]
+        args: TrainArgs,
+        /// Hold-out fraction when the dataset has no own test split.
+        #[arg(long, default_value_t = 0.2)]
+        holdout: f64,
     },
     /// K-fold (grouped, stratified) cross-validation.
     Cv {
@@ -248,6 +261,7 @@ fn main() {
         Command::Train { args, holdout } => commands::train(&args, holdout),
         Command::Eval { model, data, split, out, latency_calls } => commands::eval(&model, &data, &split, out, latency_calls),
         Command::Cv { args, folds } => commands::cv(&args, folds),
+        Command::Ablation { args, holdout } => commands::ablation(&args, holdout),
         Command::Predict { model, input, stream, stride } => commands::predict(&model, &input, stream, stride),
         Command::Compare { data, methods, folds, seed, out } => compare::run(&data, &methods, folds, seed, &out),
         Command::Simulate { what } => match what {

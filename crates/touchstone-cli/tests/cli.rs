@@ -274,3 +274,42 @@ fn robustness_writes_the_contract_report_deterministically() {
     assert!(fails(&["robustness", "--model", &model, "--data", &data, "--sweep", "pink:0:1:3", "--out", &out]).contains("unknown kind `pink`"));
     assert!(fails(&["robustness", "--model", &model, "--data", &data, "--scenarios", "N,Q", "--out", &out]).contains("unknown degradation `Q`"));
 }
+
+#[test]
+fn ablation_finds_the_modality_that_carries_the_class() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    // Channels 0-1 ("left") are class-free patterns; channels 2-3 ("right") carry a step for class b.
+    let mut ts = String::from("@problemName abl\n@dimensions 4\n@classLabel true a b\n@data\n");
+    for i in 0..60 {
+        let cls = i % 2;
+        let dims: Vec<String> = (0..4)
+            .map(|dim| {
+                (0..12)
+                    .map(|t| {
+                        let v = if dim < 2 { ((t * 7 + i * 3 + dim * 5) % 11) as f32 * 0.2 } else { ((t + i) % 3) as f32 * 0.05 + if cls == 1 && t > 5 { 1.5 } else { 0.0 } };
+                        format!("{v:.3}")
+                    })
+                    .collect::<Vec<_>>()
+                    .join(",")
+            })
+            .collect();
+        ts += &format!("{}:{}\n", dims.join(":"), if cls == 0 { "a" } else { "b" });
+    }
+    let data = format!("ts:{}?modalities=left:0-1,right:2-3", write(d, "abl.ts", &ts));
+    let out = d.join("abl").display().to_string();
+    ok(&["ablation", "--data", &data, "--model", "haptr-light", "--epochs", "40", "--latency-calls", "5", "--out", &out]);
+    let r = json(&Path::new(&out).join("report.json"));
+    let rows = r["ablation"].as_array().unwrap();
+    assert_eq!(rows.len(), 3, "each modality alone, then both");
+    assert_eq!(r["leading_modality"], "right");
+    let acc = |i: usize| rows[i]["accuracy"].as_f64().unwrap();
+    assert!(acc(1) >= 0.9 && acc(2) >= 0.9, "right alone {} / both {}", acc(1), acc(2));
+    assert!(acc(0) <= 0.8, "left alone carries no class information, got {}", acc(0));
+    assert_eq!(rows[0]["channels"], 2);
+    assert!(Path::new(&out).join("right").join("report.json").exists(), "each model is kept");
+    let one = format!("ts:{}", write(d, "one.ts", &tiny_ts(2, 10)));
+    assert!(fails(&["ablation", "--data", &one, "--model", "haptr-light", "--out", &out]).contains("at least 2 are needed"));
+    assert!(fails(&["train", "--data", &data, "--model", "haptr-light", "--augment", "degrade=0.3", "--out", &out]).contains("--leading-modality"));
+    assert!(fails(&["train", "--data", &data, "--model", "haptr-light", "--augment", "degrade=0.3", "--leading-modality", "up", "--out", &out]).contains("only left, right"));
+}

@@ -145,6 +145,39 @@ impl Dataset {
         }
     }
 
+    /// The named modalities' channels only (in the dataset's channel order), for training on a
+    /// subset of the sensors; the kept modalities are renumbered.
+    pub fn with_modalities(&self, names: &[&str]) -> Result<Dataset> {
+        let mut keep: Vec<usize> = Vec::new();
+        for &n in names {
+            let m = self.modalities.iter().find(|m| m.name == n).ok_or_else(|| {
+                DataError::invalid(format!(
+                    "{}: no modality `{n}` (declared: {})",
+                    self.name,
+                    self.modalities.iter().map(|m| m.name.as_str()).collect::<Vec<_>>().join(", ")
+                ))
+            })?;
+            keep.extend(&m.channels);
+        }
+        keep.sort_unstable();
+        keep.dedup();
+        let new_index = |c: usize| keep.iter().position(|&k| k == c);
+        let modalities = self
+            .modalities
+            .iter()
+            .filter(|m| names.contains(&m.name.as_str()))
+            .map(|m| Modality { name: m.name.clone(), channels: m.channels.iter().filter_map(|&c| new_index(c)).collect() })
+            .collect();
+        Ok(Dataset {
+            name: format!("{} [{}]", self.name, names.join("+")),
+            samples: self.samples.iter().map(|s| Sample { signal: s.signal.select(&keep), ..s.clone() }).collect(),
+            channel_names: keep.iter().map(|&c| self.channel_names[c].clone()).collect(),
+            modalities,
+            class_names: self.class_names.clone(),
+            task: self.task,
+        })
+    }
+
     /// Same metadata, no samples.
     pub fn empty_like(&self) -> Dataset {
         Dataset {

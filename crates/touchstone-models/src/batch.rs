@@ -93,21 +93,26 @@ pub struct Augment {
     pub scale: f32,
     /// Additive Gaussian jitter (in standard deviations of the standardised channel).
     pub noise: f32,
+    /// Degradation augmentation (thesis section 7.1.3): this fraction of the samples of each
+    /// batch get `degrade_channels` (the leading modality) noised with N(0, 0.7) or zeroed,
+    /// half each, so the model learns not to lean on one sensor alone.
+    pub degrade: f32,
+    pub degrade_channels: Vec<usize>,
 }
 
 impl Default for Augment {
     fn default() -> Self {
-        Augment { shift: 0.1, scale: 0.1, noise: 0.03 }
+        Augment { shift: 0.1, scale: 0.1, noise: 0.03, degrade: 0.0, degrade_channels: vec![] }
     }
 }
 
 impl Augment {
     pub fn none() -> Self {
-        Augment { shift: 0.0, scale: 0.0, noise: 0.0 }
+        Augment { shift: 0.0, scale: 0.0, noise: 0.0, degrade: 0.0, degrade_channels: vec![] }
     }
 
     pub fn is_none(&self) -> bool {
-        self.shift == 0.0 && self.scale == 0.0 && self.noise == 0.0
+        self.shift == 0.0 && self.scale == 0.0 && self.noise == 0.0 && (self.degrade == 0.0 || self.degrade_channels.is_empty())
     }
 
     /// `x`: `[T * C]`, of which the first `valid` steps are real (the rest padding).
@@ -126,6 +131,15 @@ impl Augment {
                 *v += self.noise * standard_normal(rng);
             }
         }
+        if self.degrade > 0.0 && !self.degrade_channels.is_empty() && rng.random::<f32>() < self.degrade {
+            let zero = rng.random::<bool>();
+            for row in x[..valid * c].chunks_mut(c) {
+                for &ch in &self.degrade_channels {
+                    // Standardised units: zero is the training mean (a dead sensor).
+                    row[ch] = if zero { 0.0 } else { row[ch] + 0.7 * standard_normal(rng) };
+                }
+            }
+        }
     }
 }
 
@@ -141,4 +155,42 @@ pub fn standard_normal(rng: &mut impl rand::Rng) -> f32 {
     let u1: f32 = rng.random_range(f32::EPSILON..1.0);
     let u2: f32 = rng.random();
     (-2.0 * u1.ln()).sqrt() * (std::f32::consts::TAU * u2).cos()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::SeedableRng;
+
+    #[test]
+    fn degradation_augmentation_zeroes_or_noises_the_leading_channels_only() {
+        let aug = Augment { degrade: 0.5, degrade_channels: vec![1, 2], ..Augment::none() };
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(5);
+        let (t, c) = (50, 4);
+        let clean: Vec<f32> = (0..t * c).map(|i| (i % 7) as f32 * 0.3 - 1.0).collect();
+        let (mut zeroed, mut noised, mut kept) = (0, 0, 0);
+        let mut deltas = Vec::new();
+        for _ in 0..2000 {
+            let mut x = clean.clone();
+            aug.apply(&mut x, t, c, &mut rng);
+            for (a, b) in x.chunks(c).zip(clean.chunks(c)) {
+                assert_eq!((a[0], a[3]), (b[0], b[3]), "other channels untouched");
+            }
+            if x == clean {
+                kept += 1;
+            } else if x.chunks(c).all(|r| r[1] == 0.0 && r[2] == 0.0) {
+                zeroed += 1;
+            } else {
+                noised += 1;
+                deltas.extend(x.chunks(c).zip(clean.chunks(c)).flat_map(|(a, b)| [(a[1] - b[1]) as f64, (a[2] - b[2]) as f64]));
+            }
+        }
+        // Half the samples degraded, half of those zeroed (binomial SD ≈ 22 and 16).
+        assert!((kept as i32 - 1000).abs() < 100, "kept {kept}");
+        assert!((zeroed as i32 - 500).abs() < 80 && (noised as i32 - 500).abs() < 80, "zeroed {zeroed}, noised {noised}");
+        let n = deltas.len() as f64;
+        let mean = deltas.iter().sum::<f64>() / n;
+        let var = deltas.iter().map(|d| (d - mean).powi(2)).sum::<f64>() / n;
+        assert!(mean.abs() < 0.01 && (var / 0.49 - 1.0).abs() < 0.03, "noise mean {mean}, variance {var}");
+    }
 }
