@@ -1,12 +1,12 @@
 #!/usr/bin/env bash
 # Regenerates the results under docs/results/ (run from the repository root, with
-# ../shared/data beside it): `regenerate.sh [all|vulpi|small|bench|demo|sim|classic]`. Each block is the exact
+# ../shared/data beside it): `regenerate.sh [all|vulpi|small|bench|demo|sim|classic|robust]`. Each block is the exact
 # command quoted in docs/results/README.md.
 set -euo pipefail
 cd "$(dirname "$0")/../.."
 scripts/setup-mujoco.sh
 cargo build --release --workspace --features touchstone-cli/mujoco
-T=target/release/touchstone
+T=${TOUCHSTONE:-target/release/touchstone}
 D=../shared/data
 R=docs/results
 part=${1:-all}
@@ -15,6 +15,10 @@ export RAYON_NUM_THREADS=1
 keep() { # keep(run_dir, result_dir): the reports, not the weights
     mkdir -p "$2"
     cp "$1"/report.json "$1"/report.md "$1"/confusion.png "$2"/
+}
+keep_all() { # keep_all(run_dir, result_dir): every report and picture of a run
+    mkdir -p "$2"
+    cp "$1"/report.json "$1"/report.md "$1"/*.png "$2"/
 }
 
 if [[ $part == all || $part == vulpi ]]; then
@@ -85,4 +89,30 @@ if [[ $part == all || $part == classic ]]; then
     $T compare --data npz:runs/demo/data --methods tcn-light,tcn-base,cnn-rnn --seed 1 --out runs/compare-simterrain-deep
     mkdir -p $R/compare-simterrain-deep
     cp runs/compare-simterrain-deep/report.json runs/compare-simterrain-deep/report.md runs/compare-simterrain-deep/*.png $R/compare-simterrain-deep/
+fi
+
+if [[ $part == all || $part == robust ]]; then
+    # Robustness on the demo's simulated terrain split (run `demo` first). The ablation trains
+    # HAPTR-Light on force, torque and both with the demo's budget; its force+torque model is the
+    # no-MAL model beside the demo's HAPTR2-Light. Then HAPTR2-Light again with 33 % of the
+    # training samples' leading modality noised or zeroed (thesis section 7.1.3).
+    SIM=npz:runs/demo/data
+    FIX="--epochs 21 --batch-size 32 --patience 12 --seed 1"
+    $T ablation --data $SIM --model haptr-light $FIX --out runs/sim-ablation
+    mkdir -p $R/ablation-sim && cp runs/sim-ablation/report.json runs/sim-ablation/report.md $R/ablation-sim/
+    lead=$(python3 -c "import json; print(json.load(open('runs/sim-ablation/report.json'))['leading_modality'])")
+    $T train --data $SIM --model haptr2-light $FIX --augment degrade=0.33 --leading-modality $lead --out runs/sim-haptr2-aug
+    for pair in haptr2-light:runs/demo/model haptr-light:runs/sim-ablation/force+torque haptr2-light-aug:runs/sim-haptr2-aug; do
+        name=${pair%%:*}; dir=${pair#*:}
+        $T robustness --model $dir --data $SIM --scenarios N,U,0,RN,RU --sweep uniform:0:0.25:11 --sweep gaussian:0:1.5:7 \
+            --payload 0:2:11 --seed 1 --out runs/robust-sim-$name
+        keep_all runs/robust-sim-$name $R/robustness-sim-$name
+    done
+    # Vulpi: HAPTR2-Light and HAPTR-Light on a grouped 20 % hold-out (no force sensor: no payload).
+    for m in haptr2-light haptr-light; do
+        $T train --data vulpi:$D/vulpi_terrain --model $m --out runs/vulpi-$m --no-resume
+        $T robustness --model runs/vulpi-$m --data vulpi:$D/vulpi_terrain --scenarios N,U,0,RN,RU \
+            --sweep uniform:0:0.25:11 --sweep gaussian:0:1.5:7 --seed 1 --out runs/robust-vulpi-$m
+        keep_all runs/robust-vulpi-$m $R/robustness-vulpi-$m
+    done
 fi

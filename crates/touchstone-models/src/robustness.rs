@@ -175,6 +175,7 @@ pub struct PayloadCurve {
 #[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct ModalityWeights {
     pub modalities: Vec<String>,
+    pub class_names: Vec<String>,
     /// `[class][modality]`: mean weight over the class's samples and their time steps.
     pub per_class: Vec<Vec<f64>>,
     /// `[step][modality]`: mean weight over samples at each time step.
@@ -274,7 +275,8 @@ fn mean_weights(w: &[Vec<Vec<f32>>]) -> Vec<f64> {
 }
 
 /// Per-class and per-step means of the clean weights.
-fn weight_summary(w: &[Vec<Vec<f32>>], truth: &[usize], n_classes: usize, names: Vec<String>) -> ModalityWeights {
+fn weight_summary(w: &[Vec<Vec<f32>>], truth: &[usize], class_names: &[String], names: Vec<String>) -> ModalityWeights {
+    let n_classes = class_names.len();
     let m = names.len();
     let mut per_class = vec![vec![0f64; m]; n_classes];
     let mut class_n = vec![0usize; n_classes];
@@ -297,7 +299,7 @@ fn weight_summary(w: &[Vec<Vec<f32>>], truth: &[usize], n_classes: usize, names:
     for (row, &n) in per_step.iter_mut().zip(&step_n) {
         row.iter_mut().for_each(|v| *v /= n.max(1) as f64);
     }
-    ModalityWeights { modalities: names, per_class, per_step, mean: mean_weights(w) }
+    ModalityWeights { modalities: names, class_names: class_names.to_vec(), per_class, per_step, mean: mean_weights(w) }
 }
 
 /// The RNG seed of one degraded copy.
@@ -314,7 +316,7 @@ pub fn evaluate(model: &TrainedModel, ds: &Dataset, plan: &RobustnessPlan, mut p
     let names: Vec<String> = groups.iter().map(|g| g.0.clone()).collect();
     let clean = run(model, ds, &truth)?;
     progress(&format!("clean: accuracy {:.4}", clean.metrics.accuracy));
-    let modality_weights = clean.weights.as_ref().map(|w| weight_summary(w, &truth, model.manifest.class_names.len(), names.clone()));
+    let modality_weights = clean.weights.as_ref().map(|w| weight_summary(w, &truth, &model.manifest.class_names, names.clone()));
 
     let subsets = modality_subsets(&groups)?;
     let mut scenarios = Vec::new();
@@ -472,6 +474,8 @@ pub fn write(dir: &std::path::Path, r: &RobustnessReport) -> Result<()> {
             .map(|(k, name)| Series { name: name.clone(), points: w.per_step.iter().enumerate().map(|(t, row)| (t as f64, row[k])).collect() })
             .collect();
         line_chart_png(&dir.join("weights-per-step.png"), &format!("{}: mean modality weight per time step (clean)", r.model), "time step", "weight", &series, Some((0.0, 1.0)))?;
+        let class_cells: Vec<Vec<Cell>> = w.per_class.iter().map(|row| row.iter().map(|&v| Cell { shade: v, text: vec![format!("{v:.2}")] }).collect()).collect();
+        heatmap_png(&dir.join("weights-per-class.png"), &format!("{}: mean modality weight per true class (clean)", r.model), &w.class_names, &w.modalities, &class_cells, "rows: true class, columns: modality")?;
         // Rows: clean, then each scenario on each single modality; columns: modalities.
         let mut labels = vec!["clean".to_string()];
         let mut cells = vec![w.mean.iter().map(|&v| Cell { shade: v, text: vec![format!("{v:.2}")] }).collect::<Vec<_>>()];
@@ -537,7 +541,7 @@ pub fn markdown(r: &RobustnessReport) -> String {
         s += "\n![payload](payload.png)\n\n";
     }
     if let Some(w) = &r.modality_weights {
-        s += &format!("## Modality attention weights (clean)\n\nMean: {}\n\n![per step](weights-per-step.png) ![shift](weights-shift.png)\n\n", 
+        s += &format!("## Modality attention weights (clean)\n\nMean: {}\n\n![per step](weights-per-step.png) ![per class](weights-per-class.png) ![shift](weights-shift.png)\n\n", 
             w.modalities.iter().zip(&w.mean).map(|(n, v)| format!("{n} {v:.3}")).collect::<Vec<_>>().join(", "));
     }
     s
