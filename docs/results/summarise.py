@@ -17,7 +17,7 @@ def load(p):
 out = ["# Results", "",
        "All figures were measured on this project's machine kind (2-core Intel Xeon, AVX-512, no GPU),",
        "with one CPU thread (`RAYON_NUM_THREADS=1`). Each block says the exact command; "
-       "`docs/results/regenerate.sh [vulpi|small|bench|demo|sim|classic]` reruns them and "
+       "`docs/results/regenerate.sh [vulpi|small|bench|demo|sim|classic|robust]` reruns them and "
        "`python3 docs/results/summarise.py` rewrites this page.", ""]
 
 demo = load("demo/report.json")
@@ -156,6 +156,8 @@ for tag, title, cmd in [
      'touchstone compare --data "ts:../shared/data/BasicMotions?modalities=acc:0-2,gyro:3-5" --methods haptr-light,haptr2-light,rocket,rocket-per-channel,minirocket,knn-dtw,1nn-dtw --out runs/compare-bm'),
     ("compare-simterrain", "Method comparison on the simulated terrain set (the demo's data and 20 % hold-out, seed 1)",
      "touchstone compare --data npz:runs/demo/data --methods rocket,minirocket,knn-dtw-band,knn-dtw,1nn-dtw --seed 1 --out runs/compare-simterrain"),
+    ("compare-vulpi", "Method comparison on Vulpi (grouped 5-fold CV, the folds of the HAPTR2-Light CV above)",
+     "touchstone compare --data vulpi:../shared/data/vulpi_terrain --methods rocket,minirocket,rocket-per-channel,1nn-dtw,knn-dtw,knn-dtw-band,tcn-light,tcn-base --folds 5 --out runs/compare-vulpi"),
     ("compare-simterrain-deep", "TCN and CNN-RNN on the same simulated terrain split (seed 1)",
      "touchstone compare --data npz:runs/demo/data --methods tcn-light,tcn-base,cnn-rnn --seed 1 --out runs/compare-simterrain-deep"),
 ]:
@@ -165,12 +167,120 @@ for tag, title, cmd in [
     out += [f"## {title}", "", "```", cmd, "```", "",
             "| method | accuracy | Acc_min (class) | params | latency median / p99 µs | train s |", "|---|---|---|---|---|---|"]
     for m in r["methods"]:
-        out.append(f"| {m['name']} | {m['accuracy']:.4f} | {m['acc_min']:.4f} ({m['acc_min_class']}) | {m['params']} | "
+        sd = f" ± {m['accuracy_sd']:.4f}" if len(m.get("folds", [])) > 1 else ""
+        out.append(f"| {m['name']} | {m['accuracy']:.4f}{sd} | {m['acc_min']:.4f} ({m['acc_min_class']}) | {m['params']} | "
                    f"{m['latency_us']['median']:.0f} / {m['latency_us']['p99']:.0f} | {m['train_s']:.1f} |")
+    if tag == "compare-vulpi" and cv:
+        out.append(f"| haptr2-light (the CV above, same folds) | {cv['mean_accuracy']:.4f} ± {cv['sd_accuracy']:.4f} | {cv['mean_acc_min']:.4f} (mean) | "
+                   f"{cv['params']} | {cv['latency_us']['median']:.0f} / {cv['latency_us']['p99']:.0f} | "
+                   f"{sum((f.get('training') or {}).get('train_s', 0) for f in cv['folds']) / len(cv['folds']):.1f} |")
     if tag == "compare-simterrain" and demo:
         out.append(f"| haptr2-light (from `touchstone demo`, same split) | {demo['accuracy']:.4f} | {demo['acc_min']:.4f} ({demo['acc_min_class']}) | "
                    f"{demo['params']} | {demo['latency_us']['median']:.0f} / {demo['latency_us']['p99']:.0f} | {demo['training']['train_s']:.1f} |")
     out += ["", f"Plots: ![accuracy vs latency]({tag}/accuracy_latency.png) ![accuracy vs parameters]({tag}/accuracy_params.png)", ""]
+
+
+# ---- Robustness (issue 5) ----
+def rob(tag):
+    return load(f"robustness-{tag}/report.json")
+
+
+def curve(r, kind, mods):
+    for c in r["sweeps"]:
+        if c["kind"] == kind and c["modalities"] == mods:
+            return c["points"]
+    return None
+
+
+def scen(r, code, mods):
+    for x in r["scenarios"]:
+        if x["scenario"] == code and x["modalities"] == mods:
+            return x["accuracy"]
+    return None
+
+
+for ds_tag, ds_title, models in [
+    ("sim", "simulated terrain (the demo's data and split, seed 1)", ["haptr2-light", "haptr-light", "haptr2-light-aug"]),
+    ("vulpi", "Vulpi (grouped 20 % hold-out)", ["haptr2-light", "haptr-light"]),
+]:
+    reps = {m: rob(f"{ds_tag}-{m}") for m in models}
+    reps = {m: r for m, r in reps.items() if r}
+    if not reps:
+        continue
+    base = next(iter(reps.values()))
+    mods = base["modalities"]
+    targets = [[m] for m in mods] + ([mods] if len(mods) > 1 else [])
+    out += [f"## Robustness on {ds_title}", "",
+            "```", "docs/results/regenerate.sh robust   # the exact commands are in that block", "```", "",
+            "Clean held-out accuracy: " + ", ".join(f"{m} {r['clean_accuracy']:.4f}" for m, r in reps.items()) + ".", ""]
+    for kind, label in [("uniform", "Uniform noise U(−a, a) added to one modality (thesis fig. 6.6)"), ("gaussian", "Gaussian noise N(0, σ) added")]:
+        cols = [(m, t) for t in targets for m in reps if curve(reps[m], kind, t)]
+        if not cols:
+            continue
+        out += [f"### {label}: accuracy", "",
+                "| level | " + " | ".join(f"{m} on {'+'.join(t)}" for m, t in cols) + " |", "|---|" + "---|" * len(cols)]
+        levels = [p["level"] for p in curve(reps[cols[0][0]], kind, cols[0][1])]
+        for i, l in enumerate(levels):
+            out.append(f"| {l:.3f} | " + " | ".join(f"{curve(reps[m], kind, t)[i]['accuracy']:.4f}" for m, t in cols) + " |")
+        out.append("")
+        if "haptr2-light" in reps and "haptr-light" in reps:
+            diffs = []
+            for t in targets:
+                a, b = curve(reps["haptr2-light"], kind, t), curve(reps["haptr-light"], kind, t)
+                if a and b:
+                    diffs.append(f"on {'+'.join(t)} {100 * (a[-1]['accuracy'] - b[-1]['accuracy']):+.1f} points")
+            out += [f"HAPTR2-Light (MAL) minus HAPTR-Light at the highest level ({levels[-1]:g}): " + ", ".join(diffs) + ".", ""]
+    pay = {m: r["payload"] for m, r in reps.items() if r.get("payload")}
+    if pay:
+        first = next(iter(pay.values()))
+        out += [f"### Payload change (bias on {', '.join(first['force_channels'])} along gravity, leg {first['swing_deg'][0]:g}° → "
+                f"{first['swing_deg'][1]:g}° from the normal; 0 = original mass, 2 = three times; thesis fig. 6.5)", "",
+                "| extra mass | " + " | ".join(pay) + " |", "|---|" + "---|" * len(pay)]
+        for i, p in enumerate(first["points"]):
+            out.append(f"| {p['level']:.1f} | " + " | ".join(f"{pay[m]['points'][i]['accuracy']:.4f}" for m in pay) + " |")
+        out.append("")
+    out += ["### Accuracy under each degradation, per degraded modality subset (thesis figs. 7.1-7.3)", ""]
+    for m, r in reps.items():
+        subsets = []
+        for x in r["scenarios"]:
+            if x["modalities"] not in subsets:
+                subsets.append(x["modalities"])
+        codes = []
+        for x in r["scenarios"]:
+            if x["scenario"] not in codes:
+                codes.append(x["scenario"])
+        out += [f"**{m}** (clean {r['clean_accuracy']:.4f}):", "",
+                "| degradation | " + " | ".join("+".join(t) for t in subsets) + " |", "|---|" + "---|" * len(subsets)]
+        for c in codes:
+            out.append(f"| {c} | " + " | ".join(f"{scen(r, c, t):.4f}" for t in subsets) + " |")
+        out += ["", f"![{m} heat map](robustness-{ds_tag}-{m}/heatmap.png)", ""]
+        w = r.get("modality_weights")
+        if w:
+            out += [f"Modality attention (clean, mean over samples and steps): " + ", ".join(f"{n} {v:.3f}" for n, v in zip(w["modalities"], w["mean"])) +
+                    f". ![weights per step](robustness-{ds_tag}-{m}/weights-per-step.png) ![per class](robustness-{ds_tag}-{m}/weights-per-class.png) "
+                    f"![under degradation](robustness-{ds_tag}-{m}/weights-shift.png)", ""]
+
+abl = load("ablation-sim/report.json")
+if abl:
+    out += ["## Single-modality ablation on the simulated terrain split (HAPTR-Light, the demo's budget)", "",
+            "```", "touchstone ablation --data npz:runs/demo/data --model haptr-light --epochs 21 --batch-size 32 --patience 12 --seed 1 --out runs/sim-ablation", "```", "",
+            "| trained on | accuracy | Acc_min (class) | params |", "|---|---|---|---|"]
+    for row in abl["ablation"]:
+        out.append(f"| {' + '.join(row['modalities'])} | {row['accuracy']:.4f} | {row['acc_min']:.4f} ({row['acc_min_class']}) | {row['params']} |")
+    out += ["", f"Leading modality: **{abl['leading_modality']}** (thesis, PUTany: torques alone 88 %, forces alone 60 %).", ""]
+    lead = abl["leading_modality"]
+    rows = [(m, rob(f"sim-{m}")) for m in ["haptr2-light", "haptr-light", "haptr2-light-aug"]]
+    rows = [(m, r) for m, r in rows if r]
+    if rows:
+        out += [f"## Degradation augmentation (thesis tables 7.4-7.6): clean, noised and zeroed {lead} at test time", "",
+                f"`haptr2-light-aug` is HAPTR2-Light trained with `--augment degrade=0.33 --leading-modality {lead}`; "
+                "the noise is N(0, 0.7), zeroing is a dead sensor.", "",
+                f"| model | clean | N σ=0.7 on {lead} | 0 on {lead} | N σ=0.7 on all | 0 on all |", "|---|---|---|---|---|---|"]
+        for m, r in rows:
+            allm = r["modalities"]
+            out.append(f"| {m} | {r['clean_accuracy']:.4f} | {scen(r, 'N', [lead]):.4f} | {scen(r, '0', [lead]):.4f} | "
+                       f"{scen(r, 'N', allm):.4f} | {scen(r, '0', allm):.4f} |")
+        out.append("")
 
 (R / "README.md").write_text("\n".join(out) + "\n")
 print("wrote", R / "README.md")
