@@ -145,6 +145,31 @@ fn fit_options(a: &TrainArgs, ds: &Dataset) -> Result<FitOptions> {
     })
 }
 
+/// A dataset for `train` / `eval` / `cv`: class labels (at least two classes) or a real target.
+fn load_supervised(spec_str: &str) -> Result<Dataset> {
+    let ds = spec::load(spec_str)?;
+    match ds.task {
+        TaskKind::Regression => Ok(ds),
+        TaskKind::Classification => {
+            ds.require_classification()?;
+            Ok(ds)
+        }
+        TaskKind::MultiLabel => bail!("{spec_str}: multi-label targets are not supported by this command yet (the fusion models will take them)"),
+    }
+}
+
+fn print_regression(name: &str, r: &pipeline::RegressionReport, out: &Path) {
+    println!(
+        "{name}: MAE {:.4}, MAPE {:.2} %, RMSE {:.4}, {} params, latency median {:.1} µs; report in {}",
+        r.metrics.mae,
+        r.metrics.mape,
+        r.metrics.rmse,
+        r.params,
+        r.latency_us.median,
+        out.join("report.json").display()
+    );
+}
+
 pub fn load_classification(spec_str: &str) -> Result<Dataset> {
     let ds = spec::load(spec_str)?;
     ds.require_classification()?;
@@ -169,11 +194,12 @@ fn clear_checkpoint(dir: &Path, no_resume: bool) -> Result<()> {
 }
 
 pub fn train(a: &TrainArgs, holdout: f64) -> Result<()> {
-    let ds = load_classification(&a.data)?;
+    let ds = load_supervised(&a.data)?;
     let opts = fit_options(a, &ds)?;
     warn_single_modality(&opts, &ds);
     let (tr, te, split) = pipeline::train_test(&ds, holdout, a.seed)?;
-    eprintln!("training {} on {} samples ({} classes), testing on {} ({split})", a.model, tr.len(), ds.n_classes(), te.len());
+    let what = if ds.task == TaskKind::Regression { "a real target".to_string() } else { format!("{} classes", ds.n_classes()) };
+    eprintln!("training {} on {} samples ({what}), testing on {} ({split})", a.model, tr.len(), te.len());
     let ckpt = a.out.join("checkpoint");
     clear_checkpoint(&ckpt, a.no_resume)?;
     let mut model = touchstone_models::pipeline::fit(&tr, &opts, Some(&ckpt))?;
@@ -181,6 +207,13 @@ pub fn train(a: &TrainArgs, holdout: f64) -> Result<()> {
         model.manifest.holdout_fraction = Some(holdout);
     }
     model.save(&a.out)?;
+    if model.is_regression() {
+        let mut r = pipeline::evaluate_regression(&model, &te, &split, a.latency_calls)?;
+        r.training = Some(pipeline::training_summary(&model));
+        pipeline::write_regression_report(&a.out, &r)?;
+        print_regression(&a.model, &r, &a.out);
+        return Ok(());
+    }
     let mut r = pipeline::evaluate(&model, &te, &split, a.latency_calls)?;
     r.training = Some(pipeline::training_summary(&model));
     pipeline::write_report(&a.out, &r, &model.manifest.class_names)?;
@@ -220,10 +253,20 @@ pub fn held_out(model: &TrainedModel, ds: &Dataset, data: &str, split: &str) -> 
 
 pub fn eval(model_dir: &Path, data: &str, split: &str, out: Option<PathBuf>, latency_calls: usize) -> Result<()> {
     let model = TrainedModel::load(model_dir)?;
-    let ds = load_classification(data)?;
+    let ds = load_supervised(data)?;
     model.check_compatible(&ds)?;
+    if model.is_regression() != (ds.task == TaskKind::Regression) {
+        bail!("{data}: the model {} but the data has {:?} targets", if model.is_regression() { "predicts a real value" } else { "predicts classes" }, ds.task);
+    }
     let part = held_out(&model, &ds, data, split)?;
     let out = out.unwrap_or_else(|| model_dir.join(format!("eval-{split}")));
+    if model.is_regression() {
+        let mut r = pipeline::evaluate_regression(&model, &part, split, latency_calls)?;
+        r.data = data.to_string();
+        pipeline::write_regression_report(&out, &r)?;
+        print_regression(&model.manifest.model, &r, &out);
+        return Ok(());
+    }
     let mut r = pipeline::evaluate(&model, &part, split, latency_calls)?;
     r.data = data.to_string();
     pipeline::write_report(&out, &r, &model.manifest.class_names)?;
@@ -293,7 +336,7 @@ pub fn ablation(a: &TrainArgs, holdout: f64) -> Result<()> {
 }
 
 pub fn cv(a: &TrainArgs, folds: usize) -> Result<()> {
-    let ds = load_classification(&a.data)?;
+    let ds = load_supervised(&a.data)?;
     let opts = fit_options(a, &ds)?;
     warn_single_modality(&opts, &ds);
     if a.no_resume {
@@ -302,6 +345,24 @@ pub fn cv(a: &TrainArgs, folds: usize) -> Result<()> {
         }
     }
     let t0 = Instant::now();
+    if ds.task == TaskKind::Regression {
+        let cv = pipeline::cross_validate_regression(&ds, folds, &opts, &a.out, |i, r| {
+            eprintln!("fold {}/{folds}: MAE {:.4}, MAPE {:.2} %, RMSE {:.4}", i + 1, r.metrics.mae, r.metrics.mape, r.metrics.rmse);
+        })?;
+        println!(
+            "{} {folds}-fold CV: MAE {:.4} ± {:.4}, MAPE {:.2} ± {:.2} %, RMSE {:.4}, {} params, {:.0} s; report in {}",
+            a.model,
+            cv.mean_mae,
+            cv.sd_mae,
+            cv.mean_mape,
+            cv.sd_mape,
+            cv.mean_rmse,
+            cv.params,
+            t0.elapsed().as_secs_f64(),
+            a.out.join("report.json").display()
+        );
+        return Ok(());
+    }
     let cv = pipeline::cross_validate(&ds, folds, &opts, &a.out, |i, r| {
         eprintln!("fold {}/{folds}: accuracy {:.4}, Acc_min {:.4} ({})", i + 1, r.metrics.accuracy, r.metrics.acc_min, r.metrics.acc_min_class);
     })?;

@@ -37,7 +37,7 @@ struct DemoReport<'a> {
     total_s: f64,
 }
 
-pub fn run(out: Option<PathBuf>, quick: bool, seed: u64, jobs: usize, _threads: usize) -> Result<()> {
+pub fn run(out: Option<PathBuf>, quick: bool, seed: u64, jobs: usize) -> Result<()> {
     let start = Instant::now();
     let out = out.unwrap_or_else(|| PathBuf::from(if quick { "runs/demo-quick" } else { "runs/demo" }));
     let budget = if quick { Budget { episodes: 1000, epochs: 14 } } else { Budget { episodes: 4000, epochs: 21 } };

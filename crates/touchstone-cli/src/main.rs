@@ -147,7 +147,7 @@ enum Command {
         /// Degradations CODE[:LEVEL] (N σ 0.7, U a 0.5, 0, RN σ 0.7, RU a 0.5), each applied to every non-empty subset of modalities.
         #[arg(long, default_value = "N,U,0,RN,RU")]
         scenarios: String,
-        /// Noise sweep KIND:FROM:TO:STEPS on each modality alone and on all (repeatable).
+        /// Noise sweep KIND:FROM:TO:STEPS or KIND:L1,L2,... (uniform, gaussian, replace-uniform, replace-gaussian) on each modality alone and on all (repeatable).
         #[arg(long, default_value = "uniform:0:0.25:11")]
         sweep: Vec<String>,
         /// Payload sweep FROM:TO:STEPS of extra mass (0 = original, 2 = three times), e.g. 0:2:11.
@@ -286,7 +286,7 @@ fn main() {
             seed,
             out: &out,
         }),
-        Command::Demo { out, quick, seed, jobs } => demo::run(out, quick, seed, jobs.unwrap_or_else(simulate::default_jobs), cli.threads),
+        Command::Demo { out, quick, seed, jobs } => demo::run(out, quick, seed, jobs.unwrap_or_else(simulate::default_jobs)),
         Command::Bench { model, shape, classes, calls, json, train_batch, train } => {
             commands::bench(&model, shape.as_deref(), classes, calls, json, train_batch, train)
         }

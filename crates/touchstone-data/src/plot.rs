@@ -196,3 +196,37 @@ pub fn scatter_png(path: &Path, title: &str, x_label: &str, y_label: &str, point
     }
     std::fs::rename(&tmp, path).map_err(|e| DataError::io(path, e))
 }
+
+/// Predicted against true values (one dot per sample) with the identity line, for regression
+/// reports. Written to a temporary file, then renamed.
+pub fn predicted_vs_true_png(path: &Path, title: &str, unit: &str, pairs: &[(f64, f64)]) -> Result<()> {
+    let tmp = crate::io::temp_path(path).with_extension("tmp.png");
+    if let Some(dir) = path.parent().filter(|p| !p.as_os_str().is_empty()) {
+        std::fs::create_dir_all(dir).map_err(|e| DataError::io(dir, e))?;
+    }
+    let finite: Vec<(f64, f64)> = pairs.iter().copied().filter(|(a, b)| a.is_finite() && b.is_finite()).collect();
+    if finite.is_empty() {
+        return Err(DataError::invalid(format!("{}: no points to draw", path.display())));
+    }
+    let (lo, hi) = finite.iter().fold((f64::MAX, f64::MIN), |(l, h), &(a, b)| (l.min(a).min(b), h.max(a).max(b)));
+    let pad = (hi - lo).max(1e-9) * 0.05;
+    let (lo, hi) = (lo - pad, hi + pad);
+    {
+        let root = BitMapBackend::new(&tmp, (650, 600)).into_drawing_area();
+        let e = |err| plot_err(path, err);
+        root.fill(&WHITE).map_err(e)?;
+        let mut chart = ChartBuilder::on(&root)
+            .caption(title, ("sans-serif", 18))
+            .margin(15)
+            .x_label_area_size(45)
+            .y_label_area_size(70)
+            .build_cartesian_2d(lo..hi, lo..hi)
+            .map_err(e)?;
+        chart.configure_mesh().x_desc(format!("true {unit}")).y_desc(format!("predicted {unit}")).draw().map_err(e)?;
+        chart.draw_series(LineSeries::new([(lo, lo), (hi, hi)], BLACK.mix(0.5).stroke_width(1))).map_err(e)?;
+        let dot = Palette99::pick(0).mix(0.5).filled();
+        chart.draw_series(finite.iter().map(|&(t, p)| Circle::new((t, p), 2, dot))).map_err(e)?;
+        root.present().map_err(e)?;
+    }
+    std::fs::rename(&tmp, path).map_err(|e| DataError::io(path, e))
+}

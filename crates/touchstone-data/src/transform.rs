@@ -68,6 +68,40 @@ impl Standardizer {
     }
 }
 
+/// Standardisation of a real-valued target (fitted on the training split): the regressors learn
+/// `(y - mean) / sd` and their outputs are mapped back to the target's units.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct TargetScale {
+    pub mean: f64,
+    pub sd: f64,
+}
+
+impl TargetScale {
+    pub fn fit(ds: &Dataset) -> Result<TargetScale> {
+        let v: Vec<f64> = ds
+            .samples
+            .iter()
+            .enumerate()
+            .map(|(i, s)| match s.target {
+                crate::dataset::Target::Real(v) => Ok(v as f64),
+                ref t => Err(DataError::invalid(format!("{}: sample {i} has target {t:?}, expected a real value", ds.name))),
+            })
+            .collect::<Result<_>>()?;
+        if v.is_empty() {
+            return Err(DataError::invalid(format!("{}: no samples to fit the target scale on", ds.name)));
+        }
+        let mean = v.iter().sum::<f64>() / v.len() as f64;
+        let var = v.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / v.len() as f64;
+        Ok(TargetScale { mean, sd: if var.sqrt() < 1e-12 { 1.0 } else { var.sqrt() } })
+    }
+    pub fn standardise(&self, y: f64) -> f64 {
+        (y - self.mean) / self.sd
+    }
+    pub fn restore(&self, z: f64) -> f64 {
+        z * self.sd + self.mean
+    }
+}
+
 /// A signal cropped or zero-padded to exactly `len` steps, with `mask[t] = true` on padding.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Fixed {

@@ -11,7 +11,7 @@ use burn::tensor::Device;
 use serde::{Deserialize, Serialize};
 use std::path::Path;
 use touchstone_data::io::{with_temp_then_rename, write_json_atomic};
-use touchstone_data::transform::Standardizer;
+use touchstone_data::transform::{Standardizer, TargetScale};
 use touchstone_data::{Dataset, Modality};
 
 pub const MANIFEST: &str = "model.json";
@@ -39,6 +39,9 @@ pub struct Manifest {
     /// reproduce it).
     #[serde(default)]
     pub holdout_fraction: Option<f64>,
+    /// Regression models: the training split's target scale (outputs are mapped back with it).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub target_scale: Option<TargetScale>,
 }
 
 pub struct TrainedModel {

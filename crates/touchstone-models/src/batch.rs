@@ -1,8 +1,8 @@
 //! Samples turned into fixed-length, standardised arrays once, and batches of them into tensors.
 
 use burn::tensor::{Bool, Device, Int, Tensor, TensorData};
-use touchstone_data::transform::{fix_length, Standardizer};
-use touchstone_data::{Dataset, Signal};
+use touchstone_data::transform::{fix_length, Standardizer, TargetScale};
+use touchstone_data::{Dataset, Signal, Target, TaskKind};
 
 /// A dataset ready for a fixed-length model: `[T * C]` per sample, a padding mask, labels.
 pub struct Prepared {
@@ -11,13 +11,35 @@ pub struct Prepared {
     pub x: Vec<Vec<f32>>,
     pub pad: Vec<Vec<bool>>,
     pub labels: Vec<usize>,
+    /// Regression: the standardised targets (then `labels` are all 0); empty for classification.
+    pub values: Vec<f32>,
+    /// Regression: the target's SD, to report errors in its units.
+    pub value_sd: f64,
     /// True when some sample needed padding (so the mask matters).
     pub any_padding: bool,
 }
 
 impl Prepared {
-    pub fn new(ds: &Dataset, norm: &Standardizer, seq_len: usize) -> touchstone_data::Result<Prepared> {
-        let labels = ds.labels()?;
+    /// A classification set, or a regression set when `target` (the training split's target
+    /// scale) is given.
+    pub fn new(ds: &Dataset, norm: &Standardizer, seq_len: usize, target: Option<&TargetScale>) -> touchstone_data::Result<Prepared> {
+        let (labels, values, value_sd) = match (ds.task, target) {
+            (TaskKind::Regression, Some(scale)) => {
+                let values = ds
+                    .samples
+                    .iter()
+                    .map(|s| match s.target {
+                        Target::Real(v) => scale.standardise(v as f64) as f32,
+                        _ => f32::NAN,
+                    })
+                    .collect();
+                (vec![0; ds.len()], values, scale.sd)
+            }
+            (TaskKind::Regression, None) => {
+                return Err(touchstone_data::DataError::invalid(format!("{}: a regression set needs its target scale", ds.name)))
+            }
+            _ => (ds.labels()?, Vec::new(), 1.0),
+        };
         let mut x = Vec::with_capacity(ds.len());
         let mut pad = Vec::with_capacity(ds.len());
         for s in &ds.samples {
@@ -26,7 +48,7 @@ impl Prepared {
             pad.push(p);
         }
         let any_padding = pad.iter().any(|p| p.iter().any(|&b| b));
-        Ok(Prepared { seq_len, channels: ds.n_channels(), x, pad, labels, any_padding })
+        Ok(Prepared { seq_len, channels: ds.n_channels(), x, pad, labels, values, value_sd, any_padding })
     }
 
     pub fn len(&self) -> usize {
@@ -34,6 +56,15 @@ impl Prepared {
     }
     pub fn is_empty(&self) -> bool {
         self.x.is_empty()
+    }
+    pub fn is_regression(&self) -> bool {
+        !self.values.is_empty()
+    }
+
+    /// Regression targets `[B, 1]` (standardised) of the samples at `idx`.
+    pub fn values_batch(&self, idx: &[usize], device: &Device) -> Tensor<2> {
+        let v: Vec<f32> = idx.iter().map(|&i| self.values[i]).collect();
+        Tensor::from_data(TensorData::new(v, [idx.len(), 1]), device)
     }
 
     /// Input `[B, T, C]`, padding mask `[B, T]` (if any sample is padded), labels `[B]`.

@@ -226,6 +226,7 @@ pub enum Classifier {
     Haptr2(Haptr2),
     Tcn(crate::tcn::Tcn),
     CnnRnn(crate::tcn::CnnRnn),
+    Conv(crate::stiffness::ConvRegressor),
 }
 
 /// BatchNorm's running mean and variance are module state, not trainable weights, but burn's
@@ -245,6 +246,7 @@ impl Classifier {
             }
             Classifier::Tcn(_) => 0,
             Classifier::CnnRnn(m) => m.norms().map(batch_norm_running_stats).sum(),
+            Classifier::Conv(m) => m.norms().map(batch_norm_running_stats).sum(),
         };
         self.num_params() - running
     }
@@ -259,6 +261,7 @@ impl Classifier {
             }
             Classifier::Tcn(m) => (m.forward(x, pad), None),
             Classifier::CnnRnn(m) => (m.forward(x, pad), None),
+            Classifier::Conv(m) => (m.forward(x), None),
         }
     }
 }

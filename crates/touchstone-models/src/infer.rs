@@ -8,8 +8,8 @@ use burn::tensor::activation::softmax;
 use burn::tensor::{Bool, Device, Tensor, TensorData};
 use serde::{Deserialize, Serialize};
 use std::time::Instant;
-use touchstone_data::metrics::{self, median_p99, ClassificationMetrics};
-use touchstone_data::{Dataset, Signal};
+use touchstone_data::metrics::{self, median_p99, ClassificationMetrics, RegressionMetrics};
+use touchstone_data::{Dataset, Signal, Target};
 
 #[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct Prediction {
@@ -27,6 +27,31 @@ pub struct Latency {
     pub p99: f64,
 }
 
+/// Forward on prepared arrays → (raw outputs `[B][K]`, weights `[B][T][M]`).
+fn forward_raw(net: &Classifier, xs: &[&[f32]], pads: &[&[bool]], seq_len: usize, channels: usize, device: &Device) -> (Tensor<2>, Option<Vec<Vec<Vec<f32>>>>) {
+    let b = xs.len();
+    let flat: Vec<f32> = xs.iter().flat_map(|x| x.iter().copied()).collect();
+    let x = Tensor::<3>::from_data(TensorData::new(flat, [b, seq_len, channels]), device);
+    let any_pad = pads.iter().any(|p| p.iter().any(|&v| v));
+    let pad = any_pad.then(|| {
+        let flat: Vec<bool> = pads.iter().flat_map(|p| p.iter().copied()).collect();
+        Tensor::<2, Bool>::from_data(TensorData::new(flat, [b, seq_len]), device)
+    });
+    let (out, weights) = net.forward(x, pad);
+    let weights = weights.map(|w| {
+        let [_, t, m] = w.dims();
+        let v: Vec<f32> = w.into_data().iter::<f32>().collect();
+        v.chunks(t * m).map(|s| s.chunks(m).map(|r| r.to_vec()).collect()).collect()
+    });
+    (out, weights)
+}
+
+fn rows(t: Tensor<2>) -> Vec<Vec<f32>> {
+    let k = t.dims()[1];
+    let v: Vec<f32> = t.into_data().iter::<f32>().collect();
+    v.chunks(k).map(|c| c.to_vec()).collect()
+}
+
 /// Forward on prepared arrays → (probabilities `[B][K]`, weights `[B][T][M]`).
 pub fn forward_probs(
     net: &Classifier,
@@ -36,24 +61,8 @@ pub fn forward_probs(
     channels: usize,
     device: &Device,
 ) -> (Vec<Vec<f32>>, Option<Vec<Vec<Vec<f32>>>>) {
-    let b = xs.len();
-    let flat: Vec<f32> = xs.iter().flat_map(|x| x.iter().copied()).collect();
-    let x = Tensor::<3>::from_data(TensorData::new(flat, [b, seq_len, channels]), device);
-    let any_pad = pads.iter().any(|p| p.iter().any(|&v| v));
-    let pad = any_pad.then(|| {
-        let flat: Vec<bool> = pads.iter().flat_map(|p| p.iter().copied()).collect();
-        Tensor::<2, Bool>::from_data(TensorData::new(flat, [b, seq_len]), device)
-    });
-    let (logits, weights) = net.forward(x, pad);
-    let k = logits.dims()[1];
-    let probs: Vec<f32> = softmax(logits, 1).into_data().iter::<f32>().collect();
-    let probs = probs.chunks(k).map(|c| c.to_vec()).collect();
-    let weights = weights.map(|w| {
-        let [_, t, m] = w.dims();
-        let v: Vec<f32> = w.into_data().iter::<f32>().collect();
-        v.chunks(t * m).map(|s| s.chunks(m).map(|r| r.to_vec()).collect()).collect()
-    });
-    (probs, weights)
+    let (logits, weights) = forward_raw(net, xs, pads, seq_len, channels, device);
+    (rows(softmax(logits, 1)), weights)
 }
 
 fn argmax(p: &[f32]) -> usize {
@@ -61,33 +70,48 @@ fn argmax(p: &[f32]) -> usize {
 }
 
 impl TrainedModel {
-    /// Predicts raw (unstandardised) signals with this model's channels.
-    pub fn predict(&self, signals: &[Signal]) -> Result<Vec<Prediction>> {
+    /// Standardised, fixed-length inputs of `chunk`, after checking channels and values.
+    fn prepare(&self, chunk: &[Signal], first: usize) -> Result<(Vec<Vec<f32>>, Vec<Vec<bool>>)> {
         let c = self.manifest.channel_names.len();
         let t = self.seq_len();
-        let mut out = Vec::with_capacity(signals.len());
-        for chunk in signals.chunks(256) {
-            let mut xs = Vec::with_capacity(chunk.len());
-            let mut ps = Vec::with_capacity(chunk.len());
-            for (i, s) in chunk.iter().enumerate() {
-                if s.channels != c {
-                    return Err(ModelError::Mismatch(format!(
-                        "sample {i} has {} channels, the model expects {c} ({})",
-                        s.channels,
-                        self.manifest.channel_names.join(",")
-                    )));
-                }
-                if let Some(pos) = s.data.iter().position(|v| !v.is_finite()) {
-                    return Err(ModelError::Invalid(format!(
-                        "sample {i}: non-finite value at time step {}, channel `{}`",
-                        pos / c,
-                        self.manifest.channel_names[pos % c]
-                    )));
-                }
-                let (x, p) = prepare_signal(s, &self.manifest.standardizer, t)?;
-                xs.push(x);
-                ps.push(p);
+        let mut xs = Vec::with_capacity(chunk.len());
+        let mut ps = Vec::with_capacity(chunk.len());
+        for (k, s) in chunk.iter().enumerate() {
+            let i = first + k;
+            if s.channels != c {
+                return Err(ModelError::Mismatch(format!(
+                    "sample {i} has {} channels, the model expects {c} ({})",
+                    s.channels,
+                    self.manifest.channel_names.join(",")
+                )));
             }
+            if let Some(pos) = s.data.iter().position(|v| !v.is_finite()) {
+                return Err(ModelError::Invalid(format!(
+                    "sample {i}: non-finite value at time step {}, channel `{}`",
+                    pos / c,
+                    self.manifest.channel_names[pos % c]
+                )));
+            }
+            let (x, p) = prepare_signal(s, &self.manifest.standardizer, t)?;
+            xs.push(x);
+            ps.push(p);
+        }
+        Ok((xs, ps))
+    }
+
+    pub fn is_regression(&self) -> bool {
+        self.manifest.target_scale.is_some()
+    }
+
+    /// Predicts raw (unstandardised) signals with this model's channels.
+    pub fn predict(&self, signals: &[Signal]) -> Result<Vec<Prediction>> {
+        if self.is_regression() {
+            return Err(ModelError::Invalid(format!("{} predicts a real value, not a class", self.manifest.model)));
+        }
+        let (c, t) = (self.manifest.channel_names.len(), self.seq_len());
+        let mut out = Vec::with_capacity(signals.len());
+        for (ci, chunk) in signals.chunks(256).enumerate() {
+            let (xs, ps) = self.prepare(chunk, ci * 256)?;
             let xr: Vec<&[f32]> = xs.iter().map(|v| v.as_slice()).collect();
             let pr: Vec<&[bool]> = ps.iter().map(|v| v.as_slice()).collect();
             let (probs, weights) = forward_probs(&self.net, &xr, &pr, t, c, &self.device);
@@ -102,6 +126,39 @@ impl TrainedModel {
             }
         }
         Ok(out)
+    }
+
+    /// A regression model's predictions, in the target's units.
+    pub fn predict_values(&self, signals: &[Signal]) -> Result<Vec<f64>> {
+        let scale = self.manifest.target_scale.ok_or_else(|| ModelError::Invalid(format!("{} is a classifier: it predicts classes, not values", self.manifest.model)))?;
+        let (c, t) = (self.manifest.channel_names.len(), self.seq_len());
+        let mut out = Vec::with_capacity(signals.len());
+        for (ci, chunk) in signals.chunks(256).enumerate() {
+            let (xs, ps) = self.prepare(chunk, ci * 256)?;
+            let xr: Vec<&[f32]> = xs.iter().map(|v| v.as_slice()).collect();
+            let pr: Vec<&[bool]> = ps.iter().map(|v| v.as_slice()).collect();
+            let (raw, _) = forward_raw(&self.net, &xr, &pr, t, c, &self.device);
+            out.extend(rows(raw).into_iter().map(|r| scale.restore(r[0] as f64)));
+        }
+        Ok(out)
+    }
+
+    /// MAE, MAPE, RMSE on a dataset with real targets, and the (truth, prediction) pairs.
+    pub fn evaluate_regression(&self, ds: &Dataset) -> Result<(RegressionMetrics, Vec<(f64, f64)>)> {
+        self.check_compatible(ds)?;
+        let truth: Vec<f64> = ds
+            .samples
+            .iter()
+            .enumerate()
+            .map(|(i, s)| match s.target {
+                Target::Real(v) => Ok(v as f64),
+                ref t => Err(ModelError::Invalid(format!("{}: sample {i} has target {t:?}, expected a real value", ds.name))),
+            })
+            .collect::<Result<_>>()?;
+        let signals: Vec<Signal> = ds.samples.iter().map(|s| s.signal.clone()).collect();
+        let pred = self.predict_values(&signals)?;
+        let (t32, p32): (Vec<f32>, Vec<f32>) = truth.iter().zip(&pred).map(|(&a, &b)| (a as f32, b as f32)).unzip();
+        Ok((metrics::regression(&t32, &p32), truth.into_iter().zip(pred).collect()))
     }
 
     /// Accuracy etc. on a labelled dataset (its class names must be the model's).

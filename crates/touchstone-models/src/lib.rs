@@ -12,6 +12,7 @@ pub mod infer;
 pub mod pipeline;
 pub mod registry;
 pub mod robustness;
+pub mod stiffness;
 pub mod tcn;
 pub mod train;
 

@@ -8,10 +8,10 @@ use crate::train::{train, RunOptions, TrainConfig};
 use crate::Result;
 use serde::{Deserialize, Serialize};
 use std::path::Path;
-use touchstone_data::metrics::{mean_sd, ClassificationMetrics};
+use touchstone_data::metrics::{mean_sd, ClassificationMetrics, RegressionMetrics};
 use touchstone_data::split::{groups_or_singletons, grouped_stratified_kfold, holdout};
-use touchstone_data::transform::Standardizer;
-use touchstone_data::{io, plot, Dataset, Partition};
+use touchstone_data::transform::{Standardizer, TargetScale};
+use touchstone_data::{io, plot, Dataset, Partition, TaskKind};
 
 /// Options shared by `train` and `cv`.
 #[derive(Debug, Clone)]
@@ -28,15 +28,21 @@ pub struct FitOptions {
 
 /// Trains `model` on `ds` (all of it is the training side; a validation part is held out of it).
 pub fn fit(ds: &Dataset, opts: &FitOptions, checkpoint_dir: Option<&Path>) -> Result<TrainedModel> {
-    ds.require_classification()?;
-    let labels = ds.labels()?;
-    let groups = groups_or_singletons(&ds.samples.iter().map(|s| s.group.clone()).collect::<Vec<_>>());
+    let regression = ds.task == TaskKind::Regression;
+    if !regression {
+        ds.require_classification()?;
+    }
+    // Regression: one stratum (the holdout stays grouped where the data has groups).
+    let labels = strata(ds)?;
+    let groups = split_groups(ds, (1.0 / opts.train.val_fraction).ceil() as usize);
     let split = holdout(&labels, &groups, opts.train.val_fraction, opts.train.seed ^ 0x5EED)?;
     let (tr, va) = (ds.subset(&split.train), ds.subset(&split.test));
     let standardizer = Standardizer::fit(&tr);
     let seq_len = ds.max_len();
     let modalities = ds.effective_modalities();
-    let mut cfg = opts.model.config(seq_len, ds.n_channels(), ds.n_classes(), modalities.iter().map(|m| m.channels.clone()).collect());
+    let target_scale = if regression { Some(TargetScale::fit(&tr)?) } else { None };
+    let outputs = if regression { 1 } else { ds.n_classes() };
+    let mut cfg = opts.model.config(seq_len, ds.n_channels(), outputs, modalities.iter().map(|m| m.channels.clone()).collect());
     if let Some(p) = opts.dropout {
         cfg.set_dropout(p);
     }
@@ -52,8 +58,8 @@ pub fn fit(ds: &Dataset, opts: &FitOptions, checkpoint_dir: Option<&Path>) -> Re
             tc.patience = tc.epochs;
         }
     }
-    let ptr = Prepared::new(&tr, &standardizer, seq_len)?;
-    let pva = Prepared::new(&va, &standardizer, seq_len)?;
+    let ptr = Prepared::new(&tr, &standardizer, seq_len, target_scale.as_ref())?;
+    let pva = Prepared::new(&va, &standardizer, seq_len, target_scale.as_ref())?;
     let out = train(&cfg, &tc, &ptr, &pva, &RunOptions { checkpoint_dir, show_progress: opts.show_progress, stop_after_epochs: None })?;
     let params = out.model.trainable_params();
     Ok(TrainedModel {
@@ -73,6 +79,7 @@ pub fn fit(ds: &Dataset, opts: &FitOptions, checkpoint_dir: Option<&Path>) -> Re
             train_s: out.train_s,
             params,
             holdout_fraction: None,
+            target_scale,
         },
         net: out.model,
         device: crate::device::inference_device(),
@@ -148,8 +155,8 @@ pub fn train_test(ds: &Dataset, fraction: f64, seed: u64) -> Result<(Dataset, Da
             "test".into(),
         ));
     }
-    let labels = ds.labels()?;
-    let groups = groups_or_singletons(&ds.samples.iter().map(|s| s.group.clone()).collect::<Vec<_>>());
+    let labels = strata(ds)?;
+    let groups = split_groups(ds, (1.0 / fraction).ceil() as usize);
     let f = holdout(&labels, &groups, fraction, seed)?;
     Ok((ds.subset(&f.train), ds.subset(&f.test), format!("holdout-{fraction}")))
 }
@@ -293,4 +300,154 @@ pub fn cv_markdown(cv: &CvReport) -> String {
     }
     s += "\n![summed confusion matrix](confusion.png)\n";
     s
+}
+
+/// The groups a split keeps together. Classes: the data's groups (runs, trials, objects), as
+/// leakage units. A real target: its groups only when there are at least `parts` of them; a
+/// regression set's group is often a category (the gripper's object shape), and splitting by
+/// shape is the separate shape-generalisation experiment.
+fn split_groups(ds: &Dataset, parts: usize) -> Vec<String> {
+    let ids: Vec<Option<String>> = ds.samples.iter().map(|s| s.group.clone()).collect();
+    if ds.task == TaskKind::Regression {
+        let distinct: std::collections::BTreeSet<&String> = ids.iter().flatten().collect();
+        if distinct.len() < parts.max(2) {
+            return groups_or_singletons(&vec![None; ds.len()]);
+        }
+    }
+    groups_or_singletons(&ids)
+}
+
+/// The labels splits stratify on: the classes, or one stratum for a real-valued target.
+fn strata(ds: &Dataset) -> Result<Vec<usize>> {
+    Ok(if ds.task == TaskKind::Regression { vec![0; ds.len()] } else { ds.labels()? })
+}
+
+// ---- Real-valued targets (stiffness k, Covid3Month) ----
+
+/// `report.json` of a regression model: `mae`, `mape` (%), `rmse` are part of the CLI contract.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct RegressionReport {
+    pub model: String,
+    pub data: String,
+    pub split: String,
+    #[serde(flatten)]
+    pub metrics: RegressionMetrics,
+    pub params: usize,
+    pub latency_us: Latency,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub training: Option<TrainingSummary>,
+    /// (true, predicted) per test sample, in the target's units.
+    pub predictions: Vec<(f64, f64)>,
+}
+
+pub fn evaluate_regression(model: &TrainedModel, ds: &Dataset, split: &str, latency_calls: usize) -> Result<RegressionReport> {
+    let (metrics, predictions) = model.evaluate_regression(ds)?;
+    Ok(RegressionReport {
+        model: model.manifest.model.clone(),
+        data: model.manifest.data_spec.clone(),
+        split: split.to_string(),
+        metrics,
+        params: model.params(),
+        latency_us: model.latency(latency_calls, latency_calls / 5),
+        training: None,
+        predictions,
+    })
+}
+
+pub fn write_regression_report(dir: &Path, r: &RegressionReport) -> Result<()> {
+    io::write_json_atomic(&dir.join("report.json"), r)?;
+    let m = &r.metrics;
+    let mut md = format!(
+        "# {} on `{}` ({})\n\n**MAE {:.4}, MAPE {:.2} %, RMSE {:.4}** over {} samples; {} parameters, latency median {:.1} µs (p99 {:.1} µs)\n\n",
+        r.model, r.data, r.split, m.mae, m.mape, m.rmse, m.n_samples, r.params, r.latency_us.median, r.latency_us.p99
+    );
+    if let Some(t) = &r.training {
+        md += &format!("Trained {} epochs (best {}), {:.0} samples/s, {:.1} s.\n\n", t.epochs_run, t.best_epoch, t.samples_per_s, t.train_s);
+    }
+    md += "![predicted vs true](predicted.png)\n";
+    io::write_atomic(&dir.join("report.md"), md.as_bytes())?;
+    plot::predicted_vs_true_png(&dir.join("predicted.png"), &format!("{} on {} ({})", r.model, r.data, r.split), "", &r.predictions)?;
+    Ok(())
+}
+
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct RegressionCvReport {
+    pub model: String,
+    pub data: String,
+    pub folds: Vec<RegressionReport>,
+    pub mean_mae: f64,
+    pub sd_mae: f64,
+    pub mean_mape: f64,
+    pub sd_mape: f64,
+    pub mean_rmse: f64,
+    pub sd_rmse: f64,
+    /// Pooled over the folds' test sets (each sample is tested once).
+    pub mae: f64,
+    pub mape: f64,
+    pub rmse: f64,
+    pub params: usize,
+    pub latency_us: Latency,
+    pub grouped: bool,
+}
+
+/// K-fold cross-validation for a real-valued target: grouped when the data has at least K
+/// groups, otherwise over samples (e.g. gripper episodes, whose group is the object shape:
+/// shape generalisation is its own experiment).
+pub fn cross_validate_regression(ds: &Dataset, k: usize, opts: &FitOptions, out: &Path, mut on_fold: impl FnMut(usize, &RegressionReport)) -> Result<RegressionCvReport> {
+    let distinct: std::collections::BTreeSet<&String> = ds.samples.iter().filter_map(|s| s.group.as_ref()).collect();
+    let grouped = distinct.len() >= k;
+    let groups = split_groups(ds, k);
+    let folds = grouped_stratified_kfold(&vec![0; ds.len()], &groups, k, opts.train.seed)?;
+    let mut reports = Vec::with_capacity(k);
+    for (i, f) in folds.iter().enumerate() {
+        let dir = out.join(format!("fold-{}", i + 1));
+        let model = fit(&ds.subset(&f.train), opts, Some(&dir.join("checkpoint")))?;
+        model.save(&dir)?;
+        let mut r = evaluate_regression(&model, &ds.subset(&f.test), &format!("fold {}/{k}", i + 1), opts.latency_calls)?;
+        r.training = Some(training_summary(&model));
+        write_regression_report(&dir, &r)?;
+        on_fold(i, &r);
+        reports.push(r);
+    }
+    let col = |f: fn(&RegressionMetrics) -> f64| mean_sd(&reports.iter().map(|r| f(&r.metrics)).collect::<Vec<_>>());
+    let ((mean_mae, sd_mae), (mean_mape, sd_mape), (mean_rmse, sd_rmse)) = (col(|m| m.mae), col(|m| m.mape), col(|m| m.rmse));
+    let pooled: Vec<(f64, f64)> = reports.iter().flat_map(|r| r.predictions.iter().copied()).collect();
+    let (t, p): (Vec<f32>, Vec<f32>) = pooled.iter().map(|&(a, b)| (a as f32, b as f32)).unzip();
+    let all = touchstone_data::metrics::regression(&t, &p);
+    let mut lat: Vec<f64> = reports.iter().map(|r| r.latency_us.median).collect();
+    let mut p99: Vec<f64> = reports.iter().map(|r| r.latency_us.p99).collect();
+    let cv = RegressionCvReport {
+        model: opts.model.as_str().into(),
+        data: opts.data_spec.clone(),
+        params: reports.first().map(|r| r.params).unwrap_or(0),
+        latency_us: Latency { median: touchstone_data::metrics::median_p99(&mut lat).0, p99: touchstone_data::metrics::median_p99(&mut p99).0 },
+        folds: reports,
+        mean_mae,
+        sd_mae,
+        mean_mape,
+        sd_mape,
+        mean_rmse,
+        sd_rmse,
+        mae: all.mae,
+        mape: all.mape,
+        rmse: all.rmse,
+        grouped,
+    };
+    io::write_json_atomic(&out.join("report.json"), &cv)?;
+    let mut md = format!(
+        "# {} {k}-fold {}cross-validation on `{}`\n\n**MAE {:.4} ± {:.4}, MAPE {:.2} ± {:.2} %, RMSE {:.4} ± {:.4}** (mean ± SD over folds); {} parameters\n\n| fold | MAE | MAPE % | RMSE | test samples | epochs (best) | train s |\n|---|---|---|---|---|---|---|\n",
+        cv.model, if grouped { "grouped " } else { "" }, cv.data, mean_mae, sd_mae, mean_mape, sd_mape, mean_rmse, sd_rmse, cv.params
+    );
+    for (i, r) in cv.folds.iter().enumerate() {
+        let t = r.training.as_ref();
+        md += &format!(
+            "| {} | {:.4} | {:.2} | {:.4} | {} | {} ({}) | {:.0} |\n",
+            i + 1, r.metrics.mae, r.metrics.mape, r.metrics.rmse, r.metrics.n_samples,
+            t.map_or(0, |t| t.epochs_run), t.map_or(0, |t| t.best_epoch), t.map_or(0.0, |t| t.train_s)
+        );
+    }
+    md += "\n![predicted vs true, all folds](predicted.png)\n";
+    io::write_atomic(&out.join("report.md"), md.as_bytes())?;
+    plot::predicted_vs_true_png(&out.join("predicted.png"), &format!("{} {k}-fold CV on {}", cv.model, cv.data), "", &pooled)?;
+    Ok(cv)
 }

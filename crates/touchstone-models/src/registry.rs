@@ -2,6 +2,7 @@
 //! hyper-parameter value each one builds.
 
 use crate::haptr::{Classifier, HaptrConfig};
+use crate::stiffness::{ConvRegressorConfig, RecurrentBlock};
 use crate::tcn::{CnnRnnConfig, TcnConfig};
 use crate::{ModelError, Result};
 use serde::{Deserialize, Serialize};
@@ -22,6 +23,10 @@ pub enum Family {
     Haptr2,
     Tcn,
     CnnRnn,
+    /// The stiffness regressors (thesis section 2.4.4): CNN, CNN-LSTM, CNN-BiLSTM.
+    Cnn,
+    CnnLstm,
+    CnnBiLstm,
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -32,12 +37,20 @@ pub struct ModelName {
 
 pub const MODEL_NAMES: &[&str] = &[
     "haptr-light", "haptr-base", "haptr-large", "haptr2-light", "haptr2-base", "haptr2-large", "tcn-light", "tcn-base", "tcn-large", "cnn-rnn",
+    "cnn", "cnn-lstm", "cnn-bilstm",
 ];
 
 impl ModelName {
     pub fn parse(name: &str) -> Result<ModelName> {
-        if name == "cnn-rnn" {
-            return Ok(ModelName { family: Family::CnnRnn, size: Size::Light });
+        let single = match name {
+            "cnn-rnn" => Some(Family::CnnRnn),
+            "cnn" => Some(Family::Cnn),
+            "cnn-lstm" => Some(Family::CnnLstm),
+            "cnn-bilstm" => Some(Family::CnnBiLstm),
+            _ => None,
+        };
+        if let Some(family) = single {
+            return Ok(ModelName { family, size: Size::Light });
         }
         let (family, size) = name.split_once('-').ok_or_else(|| unknown(name))?;
         let family = match family {
@@ -66,6 +79,9 @@ impl ModelName {
             Family::Haptr2 => MODEL_NAMES[3 + size],
             Family::Tcn => MODEL_NAMES[6 + size],
             Family::CnnRnn => "cnn-rnn",
+            Family::Cnn => "cnn",
+            Family::CnnLstm => "cnn-lstm",
+            Family::CnnBiLstm => "cnn-bilstm",
         }
     }
 
@@ -105,6 +121,9 @@ impl ModelName {
                 ModelConfig::Tcn(TcnConfig::new(channels, seq_len, classes, levels, hidden, mlp))
             }
             Family::CnnRnn => ModelConfig::CnnRnn(CnnRnnConfig::new(channels, seq_len, classes)),
+            Family::Cnn => ModelConfig::Conv(ConvRegressorConfig::new(channels, seq_len, classes, RecurrentBlock::None)),
+            Family::CnnLstm => ModelConfig::Conv(ConvRegressorConfig::new(channels, seq_len, classes, RecurrentBlock::Lstm)),
+            Family::CnnBiLstm => ModelConfig::Conv(ConvRegressorConfig::new(channels, seq_len, classes, RecurrentBlock::BiLstm)),
         }
     }
 }
@@ -117,6 +136,8 @@ pub enum ModelConfig {
     Haptr(HaptrConfig),
     Tcn(TcnConfig),
     CnnRnn(CnnRnnConfig),
+    /// `n_outputs` plays the role of `n_classes` (1 for a regression target).
+    Conv(ConvRegressorConfig),
 }
 
 impl ModelConfig {
@@ -125,6 +146,7 @@ impl ModelConfig {
             ModelConfig::Haptr(c) => c.init(device),
             ModelConfig::Tcn(c) => Classifier::Tcn(c.init(device)),
             ModelConfig::CnnRnn(c) => Classifier::CnnRnn(c.init(device)),
+            ModelConfig::Conv(c) => Classifier::Conv(c.init(device)),
         }
     }
     pub fn seq_len(&self) -> usize {
@@ -132,6 +154,7 @@ impl ModelConfig {
             ModelConfig::Haptr(c) => c.seq_len,
             ModelConfig::Tcn(c) => c.seq_len,
             ModelConfig::CnnRnn(c) => c.seq_len,
+            ModelConfig::Conv(c) => c.seq_len,
         }
     }
     pub fn n_channels(&self) -> usize {
@@ -139,6 +162,7 @@ impl ModelConfig {
             ModelConfig::Haptr(c) => c.n_channels,
             ModelConfig::Tcn(c) => c.n_channels,
             ModelConfig::CnnRnn(c) => c.n_channels,
+            ModelConfig::Conv(c) => c.n_channels,
         }
     }
     pub fn n_classes(&self) -> usize {
@@ -146,6 +170,7 @@ impl ModelConfig {
             ModelConfig::Haptr(c) => c.n_classes,
             ModelConfig::Tcn(c) => c.n_classes,
             ModelConfig::CnnRnn(c) => c.n_classes,
+            ModelConfig::Conv(c) => c.n_outputs,
         }
     }
     pub fn set_dropout(&mut self, p: f64) {
@@ -153,6 +178,7 @@ impl ModelConfig {
             ModelConfig::Haptr(c) => c.dropout = p,
             ModelConfig::Tcn(c) => c.dropout = p,
             ModelConfig::CnnRnn(c) => c.dropout = p,
+            ModelConfig::Conv(c) => c.dropout = p,
         }
     }
 }

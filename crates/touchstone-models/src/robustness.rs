@@ -68,7 +68,7 @@ impl Scenario {
     }
 }
 
-/// `KIND:FROM:TO:STEPS`, e.g. `uniform:0:0.25:11`; KIND is `uniform`/`U`, `gaussian`/`N`,
+/// `KIND:FROM:TO:STEPS`, e.g. `uniform:0:0.25:11`, or `KIND:L1,L2,...`; KIND is `uniform`/`U`, `gaussian`/`N`,
 /// `replace-uniform`/`RU` or `replace-gaussian`/`RN`.
 #[derive(Debug, Clone, PartialEq)]
 pub struct SweepSpec {
@@ -116,7 +116,16 @@ impl SweepSpec {
                 )))
             }
         };
-        let levels = parse_range("--sweep", range)?;
+        // FROM:TO:STEPS, or an explicit list L1,L2,... of levels.
+        let levels = if range.contains(',') || !range.contains(':') {
+            range
+                .split(',')
+                .map(|l| l.trim().parse::<f64>().ok().filter(|v| v.is_finite()))
+                .collect::<Option<Vec<f64>>>()
+                .ok_or_else(|| ModelError::Invalid(format!("--sweep `{spec}`: expected KIND:FROM:TO:STEPS or KIND:L1,L2,... with numbers")))?
+        } else {
+            parse_range("--sweep", range)?
+        };
         if levels.iter().any(|&l| l < 0.0) {
             return Err(ModelError::Invalid(format!("--sweep `{spec}`: noise levels must be ≥ 0")));
         }
@@ -632,6 +641,8 @@ mod tests {
         assert!(SweepSpec::parse("pink:0:1:3").unwrap_err().to_string().contains("unknown kind `pink`"));
         assert!(SweepSpec::parse("uniform:0:1").unwrap_err().to_string().contains("FROM:TO:STEPS"));
         assert!(SweepSpec::parse("gaussian:-1:1:3").is_err());
+        assert_eq!(SweepSpec::parse("RN:0.5,1,2").unwrap(), SweepSpec { code: "RN".into(), levels: vec![0.5, 1.0, 2.0] });
+        assert!(SweepSpec::parse("N:0.5,x").is_err());
         assert_eq!(parse_range("--payload", "0:2:11").unwrap()[5], 1.0);
         assert!(parse_range("--payload", "0:nan:3").is_err());
     }

@@ -8,7 +8,7 @@ use crate::haptr::Classifier;
 use crate::registry::ModelConfig;
 use crate::{ModelError, Result};
 use burn::module::Module;
-use burn::nn::loss::CrossEntropyLossConfig;
+use burn::nn::loss::{CrossEntropyLossConfig, HuberLossConfig, MseLoss, Reduction};
 use burn::optim::{AdamWConfig, GradientsParams};
 use burn::tensor::{Device, Tensor};
 use indicatif::{ProgressBar, ProgressStyle};
@@ -39,6 +39,8 @@ pub struct TrainConfig {
     pub grad_clip: Option<f32>,
     pub augment: crate::batch::Augment,
     pub seed: u64,
+    /// Regression loss: Huber with this delta (standardised target units), else MSE.
+    pub huber_delta: Option<f64>,
 }
 
 impl Default for TrainConfig {
@@ -56,6 +58,7 @@ impl Default for TrainConfig {
             grad_clip: Some(1.0),
             augment: crate::batch::Augment::default(),
             seed: 42,
+            huber_delta: None,
         }
     }
 }
@@ -85,10 +88,16 @@ pub struct EpochRecord {
     pub epoch: usize,
     pub lr: f64,
     pub train_loss: f64,
+    /// Classification only (0 for a regression target).
     pub train_accuracy: f64,
     pub val_loss: f64,
     pub val_accuracy: f64,
     pub seconds: f64,
+    /// Regression: mean absolute error in the target's units.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub train_mae: Option<f64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub val_mae: Option<f64>,
 }
 
 #[derive(Debug, Clone, Serialize, Deserialize)]
@@ -156,8 +165,11 @@ pub fn train(cfg: &ModelConfig, tc: &TrainConfig, train: &Prepared, val: &Prepar
             optim = o;
         }
     }
-    let weights = class_weights(&train.labels, cfg.n_classes(), tc.class_weighted);
-    let loss_fn = CrossEntropyLossConfig::new().with_weights(weights).init(&device);
+    let weights = class_weights(&train.labels, cfg.n_classes(), tc.class_weighted && !train.is_regression());
+    let loss_fn = Loss {
+        classes: CrossEntropyLossConfig::new().with_weights(weights).init(&device),
+        huber: tc.huber_delta.map(|d| HuberLossConfig::new(d as f32).init()),
+    };
     let steps_per_epoch = train.len().div_ceil(tc.batch_size);
     let bar = progress_bar(show_progress, tc.epochs as u64 * steps_per_epoch as u64);
     bar.set_position((state.history.len() * steps_per_epoch) as u64);
@@ -181,7 +193,7 @@ pub fn train(cfg: &ModelConfig, tc: &TrainConfig, train: &Prepared, val: &Prepar
         let mut order: Vec<usize> = (0..train.len()).collect();
         let mut rng = ChaCha8Rng::seed_from_u64(tc.seed ^ (epoch as u64 + 1).wrapping_mul(0x9E37_79B9));
         order.shuffle(&mut rng);
-        let (mut loss_sum, mut correct) = (0.0f64, 0usize);
+        let (mut loss_sum, mut correct, mut abs_err) = (0.0f64, 0usize, 0.0f64);
         let mut lr = tc.lr;
         for (step, idx) in order.chunks(tc.batch_size).enumerate() {
             // BatchNorm needs at least two samples in training mode.
@@ -190,9 +202,15 @@ pub fn train(cfg: &ModelConfig, tc: &TrainConfig, train: &Prepared, val: &Prepar
             }
             lr = tc.lr_at(epoch as f64 + step as f64 / steps_per_epoch as f64);
             let (x, pad, y) = train.batch_augmented(idx, &device, &tc.augment, &mut rng);
-            let (logits, _) = model.forward(x, pad);
-            correct += count_correct(logits.clone(), &train.labels, idx);
-            let loss = loss_fn.forward(logits, y);
+            let (out, _) = model.forward(x, pad);
+            let loss = if train.is_regression() {
+                let target = train.values_batch(idx, &device);
+                abs_err += sum_abs(out.clone(), target.clone());
+                loss_fn.regression(out, target)
+            } else {
+                correct += count_correct(out.clone(), &train.labels, idx);
+                loss_fn.classes.forward(out, y)
+            };
             let l = scalar(loss.clone());
             if !l.is_finite() {
                 return Err(ModelError::Invalid(format!(
@@ -206,25 +224,29 @@ pub fn train(cfg: &ModelConfig, tc: &TrainConfig, train: &Prepared, val: &Prepar
             seen += idx.len();
             bar.inc(1);
         }
-        let (val_loss, val_acc) = evaluate_loss(&model.valid(), val, &loss_fn, tc.batch_size.max(64), &device);
+        let (val_loss, val_acc, val_mae) = evaluate_loss(&model.valid(), val, &loss_fn, tc.batch_size.max(64), &device);
+        let regression = train.is_regression();
         let rec = EpochRecord {
             epoch: epoch + 1,
             lr,
             train_loss: loss_sum / train.len() as f64,
-            train_accuracy: correct as f64 / train.len() as f64,
+            train_accuracy: if regression { 0.0 } else { correct as f64 / train.len() as f64 },
             val_loss,
             val_accuracy: val_acc,
             seconds: t0.elapsed().as_secs_f64(),
+            train_mae: regression.then(|| abs_err / train.len() as f64 * train.value_sd),
+            val_mae,
         };
-        bar.set_message(format!(
-            "epoch {}/{} loss {:.3} acc {:.3} | val loss {:.3} acc {:.3}",
-            rec.epoch, tc.epochs, rec.train_loss, rec.train_accuracy, rec.val_loss, rec.val_accuracy
-        ));
+        let (metric, train_m, val_m) = match (rec.train_mae, rec.val_mae) {
+            (Some(t), Some(v)) => ("mae", t, v),
+            _ => ("acc", rec.train_accuracy, rec.val_accuracy),
+        };
+        bar.set_message(format!("epoch {}/{} loss {:.3} {metric} {train_m:.3} | val loss {:.3} {metric} {val_m:.3}", rec.epoch, tc.epochs, rec.train_loss, rec.val_loss));
         if !show_progress {
             // Without a terminal bar, still say where training is (one line per epoch).
             eprintln!(
-                "epoch {}/{} loss {:.4} acc {:.4} val_loss {:.4} val_acc {:.4} ({:.1}s)",
-                rec.epoch, tc.epochs, rec.train_loss, rec.train_accuracy, rec.val_loss, rec.val_accuracy, rec.seconds
+                "epoch {}/{} loss {:.4} {metric} {train_m:.4} val_loss {:.4} val_{metric} {val_m:.4} ({:.1}s)",
+                rec.epoch, tc.epochs, rec.train_loss, rec.val_loss, rec.seconds
             );
         }
         let improved = val_loss < state.best_val_loss - 1e-6;
@@ -288,23 +310,45 @@ fn count_correct(logits: Tensor<2>, labels: &[usize], idx: &[usize]) -> usize {
     pred.iter().zip(idx).filter(|(p, &i)| **p as usize == labels[i]).count()
 }
 
-/// Mean loss and accuracy on a prepared set, in inference mode.
-fn evaluate_loss(
-    model: &Classifier,
-    data: &Prepared,
-    loss_fn: &burn::nn::loss::CrossEntropyLoss,
-    batch: usize,
-    device: &Device,
-) -> (f64, f64) {
+/// The training loss: (weighted) cross-entropy for classes; MSE or Huber on standardised reals.
+struct Loss {
+    classes: burn::nn::loss::CrossEntropyLoss,
+    huber: Option<burn::nn::loss::HuberLoss>,
+}
+
+impl Loss {
+    fn regression(&self, pred: Tensor<2>, target: Tensor<2>) -> Tensor<1> {
+        match &self.huber {
+            Some(h) => h.forward(pred, target, Reduction::Mean),
+            None => MseLoss::new().forward(pred, target, Reduction::Mean),
+        }
+    }
+}
+
+fn sum_abs(pred: Tensor<2>, target: Tensor<2>) -> f64 {
+    scalar((pred - target).abs().sum())
+}
+
+/// Mean loss and accuracy (classification) or mean absolute error in target units
+/// (regression) on a prepared set, in inference mode.
+fn evaluate_loss(model: &Classifier, data: &Prepared, loss_fn: &Loss, batch: usize, device: &Device) -> (f64, f64, Option<f64>) {
     let idx: Vec<usize> = (0..data.len()).collect();
-    let (mut loss, mut correct) = (0.0, 0usize);
+    let (mut loss, mut correct, mut abs_err) = (0.0, 0usize, 0.0);
     for chunk in idx.chunks(batch) {
         let (x, pad, y) = data.batch(chunk, device);
-        let (logits, _) = model.forward(x, pad);
-        correct += count_correct(logits.clone(), &data.labels, chunk);
-        loss += scalar(loss_fn.forward(logits, y)) * chunk.len() as f64;
+        let (out, _) = model.forward(x, pad);
+        if data.is_regression() {
+            let target = data.values_batch(chunk, device);
+            abs_err += sum_abs(out.clone(), target.clone());
+            loss += scalar(loss_fn.regression(out, target)) * chunk.len() as f64;
+        } else {
+            correct += count_correct(out.clone(), &data.labels, chunk);
+            loss += scalar(loss_fn.classes.forward(out, y)) * chunk.len() as f64;
+        }
     }
-    (loss / data.len() as f64, correct as f64 / data.len() as f64)
+    let n = data.len() as f64;
+    let mae = data.is_regression().then(|| abs_err / n * data.value_sd);
+    (loss / n, if mae.is_some() { 0.0 } else { correct as f64 / n }, mae)
 }
 
 fn progress_bar(show: bool, total: u64) -> ProgressBar {

@@ -32,9 +32,9 @@ fn setup(ds: &Dataset, model: &str) -> Setup {
     let mods = ds.modalities.iter().map(|m| m.channels.clone()).collect();
     Setup {
         cfg: ModelName::parse(model).unwrap().config(100, 6, 4, mods),
-        tr: Prepared::new(&train.subset(&a), &norm, 100).unwrap(),
-        va: Prepared::new(&train.subset(&b), &norm, 100).unwrap(),
-        te: Prepared::new(&test, &norm, 100).unwrap(),
+        tr: Prepared::new(&train.subset(&a), &norm, 100, None).unwrap(),
+        va: Prepared::new(&train.subset(&b), &norm, 100, None).unwrap(),
+        te: Prepared::new(&test, &norm, 100, None).unwrap(),
     }
 }
 
