@@ -401,6 +401,12 @@ pub fn predict(model_dir: &Path, input_arg: &str, stream: bool, stride: usize) -
         let text = std::fs::read_to_string(p).with_context(|| format!("{}", p.display()))?;
         input::parse_csv(&text, input_arg, &channels)?
     };
+    if model.is_regression() {
+        for (i, v) in model.predict_values(&signals)?.into_iter().enumerate() {
+            writeln!(out, "{}", json!({"sample": i, "value": v}))?;
+        }
+        return Ok(());
+    }
     for (i, p) in model.predict(&signals)?.into_iter().enumerate() {
         let line = json!({
             "sample": i,

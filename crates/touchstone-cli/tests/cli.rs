@@ -313,3 +313,43 @@ fn ablation_finds_the_modality_that_carries_the_class() {
     assert!(fails(&["train", "--data", &data, "--model", "haptr-light", "--augment", "degrade=0.3", "--out", &out]).contains("--leading-modality"));
     assert!(fails(&["train", "--data", &data, "--model", "haptr-light", "--augment", "degrade=0.3", "--leading-modality", "up", "--out", &out]).contains("only left, right"));
 }
+
+/// A univariate regression `.ts` problem: the target is the series' level (plus a ramp).
+fn level_ts(n: usize) -> String {
+    let mut s = String::from("@problemName level\n@univariate true\n@targetlabel true\n@data\n");
+    for i in 0..n {
+        let level = (i * 37 % 100) as f32 / 10.0;
+        let series: Vec<String> = (0..24).map(|t| format!("{:.3}", level + ((t * 5 + i) % 7) as f32 * 0.05)).collect();
+        s += &format!("{}:{level:.3}\n", series.join(","));
+    }
+    s
+}
+
+#[test]
+fn regression_targets_train_evaluate_cross_validate_and_predict() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let data = format!("ts:{}", write(d, "level.ts", &level_ts(120)));
+    let model = d.join("cnn").display().to_string();
+    ok(&["train", "--data", &data, "--model", "cnn", "--out", &model, "--epochs", "30", "--latency-calls", "5"]);
+    let r = json(&Path::new(&model).join("report.json"));
+    let (mae, mape, rmse) = (r["mae"].as_f64().unwrap(), r["mape"].as_f64().unwrap(), r["rmse"].as_f64().unwrap());
+    assert!(rmse >= mae && mape > 0.0, "mae {mae} mape {mape} rmse {rmse}");
+    // Predicting the mean level (SD ≈ 2.9 over 0..9.9) would give MAE ≈ 2.5: the model learned.
+    assert!(mae < 1.0, "MAE {mae}");
+    assert!(Path::new(&model).join("predicted.png").exists());
+    let lines = ok(&["predict", "--model", &model, "--input", &data]);
+    assert_eq!(lines.lines().count(), 120);
+    assert!(lines.lines().next().unwrap().contains("\"value\""), "{lines}");
+    // A classifier's data is refused by a regressor, with a one-line error.
+    let cls = format!("ts:{}", write(d, "tiny.ts", &tiny_ts(1, 20)));
+    assert!(fails(&["eval", "--model", &model, "--data", &cls]).contains("predicts a real value"));
+    let cv = d.join("cv").display().to_string();
+    ok(&["cv", "--data", &data, "--model", "cnn", "--folds", "3", "--epochs", "2", "--out", &cv, "--latency-calls", "5"]);
+    let r = json(&Path::new(&cv).join("report.json"));
+    assert_eq!(r["folds"].as_array().unwrap().len(), 3);
+    for k in ["mae", "mape", "rmse", "mean_mae", "sd_mae", "mean_mape"] {
+        assert!(r[k].is_number(), "cv report lacks {k}");
+    }
+    assert!(r["folds"][0]["mae"].is_number());
+}
