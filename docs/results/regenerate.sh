@@ -79,7 +79,7 @@ if [[ $part == all || $part == classic ]]; then
     # aeon's KNN-DTW and ROCKET on the same shape, beside ours (needs `pip install aeon==1.6.0`).
     NUMBA_NUM_THREADS=1 OMP_NUM_THREADS=1 python docs/results/aeon_bench.py
     $T compare --data "ts:$D/BasicMotions?modalities=acc:0-2,gyro:3-5" \
-        --methods haptr-light,haptr2-light,rocket,rocket-per-channel,minirocket,knn-dtw,1nn-dtw --out runs/compare-bm
+        --methods haptr-light,haptr2-light,rocket,rocket-per-channel,minirocket,knn-dtw,1nn-dtw --raw --out runs/compare-bm
     mkdir -p $R/compare-basicmotions
     cp runs/compare-bm/report.json runs/compare-bm/report.md runs/compare-bm/*.png $R/compare-basicmotions/
     # The classical methods on the demo's simulated terrain set and split (run `demo` first).

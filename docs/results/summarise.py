@@ -153,7 +153,7 @@ if rows:
 
 for tag, title, cmd in [
     ("compare-basicmotions", "Method comparison on BasicMotions (own train/test split)",
-     'touchstone compare --data "ts:../shared/data/BasicMotions?modalities=acc:0-2,gyro:3-5" --methods haptr-light,haptr2-light,rocket,rocket-per-channel,minirocket,knn-dtw,1nn-dtw --out runs/compare-bm'),
+     'touchstone compare --data "ts:../shared/data/BasicMotions?modalities=acc:0-2,gyro:3-5" --methods haptr-light,haptr2-light,rocket,rocket-per-channel,minirocket,knn-dtw,1nn-dtw --raw --out runs/compare-bm'),
     ("compare-simterrain", "Method comparison on the simulated terrain set (the demo's data and 20 % hold-out, seed 1)",
      "touchstone compare --data npz:runs/demo/data --methods rocket,minirocket,knn-dtw-band,knn-dtw,1nn-dtw --seed 1 --out runs/compare-simterrain"),
     ("compare-vulpi", "Method comparison on Vulpi (grouped 5-fold CV, the folds of the HAPTR2-Light CV above)",

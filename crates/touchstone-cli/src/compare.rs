@@ -59,28 +59,31 @@ struct CompareReport {
     data: String,
     split: String,
     seed: u64,
+    /// `standardised` (per channel, training-split statistics) or `raw` for the classical methods.
+    classical_inputs: &'static str,
     methods: Vec<MethodResult>,
 }
 
-/// A classical method fitted on per-channel standardised inputs (the deep models' pipeline
-/// standardises the same way), behind the shared trait.
-fn classic<F: Fit>(method: F, train: &Dataset) -> Result<Box<dyn Predict + Sync>>
+/// A classical method behind the shared trait, fitted on per-channel standardised inputs (the
+/// deep models' pipeline standardises the same way) unless `raw` (as aeon and the published
+/// UCR/UEA figures, which see the recordings as they are).
+fn classic<F: Fit>(method: F, train: &Dataset, raw: bool) -> Result<Box<dyn Predict + Sync>>
 where
     F::Model: Sync + 'static,
 {
-    Ok(Box::new(StandardiseFirst(method).fit(train)?))
+    Ok(if raw { Box::new(method.fit(train)?) } else { Box::new(StandardiseFirst(method).fit(train)?) })
 }
 
 /// Fits `name` on `train`; returns the fitted model behind the shared trait.
-fn fit(name: &str, train: &Dataset, data_spec: &str, seed: u64) -> Result<Box<dyn Predict + Sync>> {
+fn fit(name: &str, train: &Dataset, data_spec: &str, seed: u64, raw: bool) -> Result<Box<dyn Predict + Sync>> {
     Ok(match name {
-        "rocket" => classic(Rocket { seed, ..Rocket::default() }, train)?,
-        "rocket-per-channel" => classic(Rocket { seed, per_channel: true, ..Rocket::default() }, train)?,
-        "minirocket" => classic(MiniRocket { seed, ..MiniRocket::default() }, train)?,
-        "knn-dtw" => classic(KnnDtw::thesis(), train)?,
-        "1nn-dtw" => classic(KnnDtw { k: 1, band: None }, train)?,
+        "rocket" => classic(Rocket { seed, ..Rocket::default() }, train, raw)?,
+        "rocket-per-channel" => classic(Rocket { seed, per_channel: true, ..Rocket::default() }, train, raw)?,
+        "minirocket" => classic(MiniRocket { seed, ..MiniRocket::default() }, train, raw)?,
+        "knn-dtw" => classic(KnnDtw::thesis(), train, raw)?,
+        "1nn-dtw" => classic(KnnDtw { k: 1, band: None }, train, raw)?,
         // k = 3 within a Sakoe-Chiba band of 10 % of the length.
-        "knn-dtw-band" => classic(KnnDtw { k: 3, band: Some(0.1) }, train)?,
+        "knn-dtw-band" => classic(KnnDtw { k: 3, band: Some(0.1) }, train, raw)?,
         n if ModelName::parse(n).is_ok() => {
             let opts = FitOptions {
                 model: ModelName::parse(n)?,
@@ -114,7 +117,7 @@ fn latency(model: &dyn Predict, sample: &Signal) -> Result<LatencyUs> {
     Ok(LatencyUs { median, p99 })
 }
 
-pub fn run(data: &str, methods: &str, folds: Option<usize>, seed: u64, out: &Path) -> Result<()> {
+pub fn run(data: &str, methods: &str, folds: Option<usize>, seed: u64, raw: bool, out: &Path) -> Result<()> {
     let ds = spec::load(data)?;
     ds.require_classification()?;
     let names: Vec<&str> = methods.split(',').map(str::trim).filter(|s| !s.is_empty()).collect();
@@ -147,7 +150,7 @@ pub fn run(data: &str, methods: &str, folds: Option<usize>, seed: u64, out: &Pat
         for (fi, (train, test)) in splits.iter().enumerate() {
             eprintln!("compare: {name}, split {}/{} ({} train, {} test)", fi + 1, splits.len(), train.len(), test.len());
             let t0 = Instant::now();
-            let model = fit(name, train, data, seed)?;
+            let model = fit(name, train, data, seed, raw)?;
             let train_s = t0.elapsed().as_secs_f64();
             let signals: Vec<Signal> = test.samples.iter().map(|s| s.signal.clone()).collect();
             let pred = model.predict(&signals)?;
@@ -176,10 +179,11 @@ pub fn run(data: &str, methods: &str, folds: Option<usize>, seed: u64, out: &Pat
             folds: fold_results,
         });
     }
-    let report = CompareReport { data: data.to_string(), split: split_name.clone(), seed, methods: results };
+    let classical_inputs = if raw { "raw" } else { "standardised" };
+    let report = CompareReport { data: data.to_string(), split: split_name.clone(), seed, classical_inputs, methods: results };
     io::write_json_atomic(&out.join("report.json"), &report)?;
     let mut md = format!(
-        "# Method comparison on `{data}` ({split_name}, seed {seed})\n\n| method | accuracy | Acc_min (worst class) | macro-F1 | params | latency median / p99 µs | train s |\n|---|---|---|---|---|---|---|\n"
+        "# Method comparison on `{data}` ({split_name}, seed {seed}; classical methods on {classical_inputs} inputs)\n\n| method | accuracy | Acc_min (worst class) | macro-F1 | params | latency median / p99 µs | train s |\n|---|---|---|---|---|---|---|\n"
     );
     for r in &report.methods {
         md += &format!(
@@ -220,7 +224,7 @@ pub fn bench_classic(name: &str, t: usize, c: usize, classes: usize, train_n: us
         task: touchstone_data::TaskKind::Classification,
     };
     let t0 = Instant::now();
-    let model = fit(name, &ds, "random", seed)?;
+    let model = fit(name, &ds, "random", seed, false)?;
     let fit_s = t0.elapsed().as_secs_f64();
     let mut qrng = rand_chacha::ChaCha8Rng::seed_from_u64(seed + 1);
     let query = Signal::new((0..t * c).map(|_| qrng.random_range(-2.0f32..2.0)).collect(), c);

@@ -132,6 +132,10 @@ enum Command {
         folds: Option<usize>,
         #[arg(long, default_value_t = 42)]
         seed: u64,
+        /// Feed the classical methods the raw recordings (as aeon and the published UCR/UEA
+        /// figures) instead of per-channel standardised ones.
+        #[arg(long)]
+        raw: bool,
         #[arg(long)]
         out: PathBuf,
     },
@@ -263,7 +267,7 @@ fn main() {
         Command::Cv { args, folds } => commands::cv(&args, folds),
         Command::Ablation { args, holdout } => commands::ablation(&args, holdout),
         Command::Predict { model, input, stream, stride } => commands::predict(&model, &input, stream, stride),
-        Command::Compare { data, methods, folds, seed, out } => compare::run(&data, &methods, folds, seed, &out),
+        Command::Compare { data, methods, folds, seed, raw, out } => compare::run(&data, &methods, folds, seed, raw, &out),
         Command::Simulate { what } => match what {
             SimulateWhat::Gripper { shapes, episodes, seed, out, jobs } => {
                 simulate::gripper(&shapes, episodes, seed, jobs.unwrap_or_else(simulate::default_jobs), &out)

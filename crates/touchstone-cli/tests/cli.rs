@@ -203,8 +203,10 @@ fn compare_writes_the_contract_table_on_basic_motions() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("cmp");
     let data = format!("ts:{}", d.join("BasicMotions").display());
-    ok(&["compare", "--data", &data, "--methods", "minirocket,1nn-dtw", "--out", out.to_str().unwrap()]);
+    // Raw inputs, as the published figures; by default the classical methods are standardised.
+    ok(&["compare", "--data", &data, "--methods", "minirocket,1nn-dtw", "--raw", "--out", out.to_str().unwrap()]);
     let r = json(&out.join("report.json"));
+    assert_eq!(r["classical_inputs"], "raw");
     let methods = r["methods"].as_array().unwrap();
     assert_eq!(methods.iter().map(|m| m["name"].as_str().unwrap()).collect::<Vec<_>>(), ["minirocket", "1nn-dtw"]);
     for m in methods {

@@ -103,19 +103,27 @@ impl TrainedModel {
         self.manifest.target_scale.is_some()
     }
 
+    /// Runs the network over `signals` in chunks of 256: raw outputs and modality weights per chunk.
+    fn forward_chunks(&self, signals: &[Signal], mut each: impl FnMut(Tensor<2>, Option<Vec<Vec<Vec<f32>>>>)) -> Result<()> {
+        let (c, t) = (self.manifest.channel_names.len(), self.seq_len());
+        for (ci, chunk) in signals.chunks(256).enumerate() {
+            let (xs, ps) = self.prepare(chunk, ci * 256)?;
+            let xr: Vec<&[f32]> = xs.iter().map(|v| v.as_slice()).collect();
+            let pr: Vec<&[bool]> = ps.iter().map(|v| v.as_slice()).collect();
+            let (raw, weights) = forward_raw(&self.net, &xr, &pr, t, c, &self.device);
+            each(raw, weights);
+        }
+        Ok(())
+    }
+
     /// Predicts raw (unstandardised) signals with this model's channels.
     pub fn predict(&self, signals: &[Signal]) -> Result<Vec<Prediction>> {
         if self.is_regression() {
             return Err(ModelError::Invalid(format!("{} predicts a real value, not a class", self.manifest.model)));
         }
-        let (c, t) = (self.manifest.channel_names.len(), self.seq_len());
         let mut out = Vec::with_capacity(signals.len());
-        for (ci, chunk) in signals.chunks(256).enumerate() {
-            let (xs, ps) = self.prepare(chunk, ci * 256)?;
-            let xr: Vec<&[f32]> = xs.iter().map(|v| v.as_slice()).collect();
-            let pr: Vec<&[bool]> = ps.iter().map(|v| v.as_slice()).collect();
-            let (probs, weights) = forward_probs(&self.net, &xr, &pr, t, c, &self.device);
-            for (i, p) in probs.into_iter().enumerate() {
+        self.forward_chunks(signals, |logits, weights| {
+            for (i, p) in rows(softmax(logits, 1)).into_iter().enumerate() {
                 let k = argmax(&p);
                 out.push(Prediction {
                     class: self.manifest.class_names[k].clone(),
@@ -124,22 +132,15 @@ impl TrainedModel {
                     modality_weights: weights.as_ref().map(|w| w[i].clone()),
                 });
             }
-        }
+        })?;
         Ok(out)
     }
 
     /// A regression model's predictions, in the target's units.
     pub fn predict_values(&self, signals: &[Signal]) -> Result<Vec<f64>> {
         let scale = self.manifest.target_scale.ok_or_else(|| ModelError::Invalid(format!("{} is a classifier: it predicts classes, not values", self.manifest.model)))?;
-        let (c, t) = (self.manifest.channel_names.len(), self.seq_len());
         let mut out = Vec::with_capacity(signals.len());
-        for (ci, chunk) in signals.chunks(256).enumerate() {
-            let (xs, ps) = self.prepare(chunk, ci * 256)?;
-            let xr: Vec<&[f32]> = xs.iter().map(|v| v.as_slice()).collect();
-            let pr: Vec<&[bool]> = ps.iter().map(|v| v.as_slice()).collect();
-            let (raw, _) = forward_raw(&self.net, &xr, &pr, t, c, &self.device);
-            out.extend(rows(raw).into_iter().map(|r| scale.restore(r[0] as f64)));
-        }
+        self.forward_chunks(signals, |raw, _| out.extend(rows(raw).into_iter().map(|r| scale.restore(r[0] as f64))))?;
         Ok(out)
     }
 

@@ -244,13 +244,11 @@ pub fn cross_validate(ds: &Dataset, k: usize, opts: &FitOptions, out: &Path, mut
             }
         }
     }
-    let mut lat: Vec<f64> = reports.iter().map(|r| r.latency_us.median).collect();
-    let mut p99: Vec<f64> = reports.iter().map(|r| r.latency_us.p99).collect();
     let cv = CvReport {
         model: opts.model.as_str().into(),
         data: opts.data_spec.clone(),
         params: reports.first().map(|r| r.params).unwrap_or(0),
-        latency_us: Latency { median: touchstone_data::metrics::median_p99(&mut lat).0, p99: touchstone_data::metrics::median_p99(&mut p99).0 },
+        latency_us: median_latency(reports.iter().map(|r| r.latency_us)),
         folds: reports,
         mean_accuracy,
         sd_accuracy,
@@ -317,6 +315,12 @@ fn split_groups(ds: &Dataset, parts: usize) -> Vec<String> {
     groups_or_singletons(&ids)
 }
 
+/// The median over folds of each fold's median and p99 latency.
+fn median_latency(folds: impl Iterator<Item = Latency>) -> Latency {
+    let (mut med, mut p99): (Vec<f64>, Vec<f64>) = folds.map(|l| (l.median, l.p99)).unzip();
+    Latency { median: touchstone_data::metrics::median_p99(&mut med).0, p99: touchstone_data::metrics::median_p99(&mut p99).0 }
+}
+
 /// The labels splits stratify on: the classes, or one stratum for a real-valued target.
 fn strata(ds: &Dataset) -> Result<Vec<usize>> {
     Ok(if ds.task == TaskKind::Regression { vec![0; ds.len()] } else { ds.labels()? })
@@ -336,13 +340,45 @@ pub struct RegressionReport {
     pub latency_us: Latency,
     #[serde(skip_serializing_if = "Option::is_none")]
     pub training: Option<TrainingSummary>,
+    /// Per group of the test data (the gripper's object shape: thesis table 5.2), when it has
+    /// more than one.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub per_group: Vec<GroupScore>,
     /// (true, predicted) per test sample, in the target's units.
     pub predictions: Vec<(f64, f64)>,
 }
 
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct GroupScore {
+    pub group: String,
+    #[serde(flatten)]
+    pub metrics: RegressionMetrics,
+}
+
 pub fn evaluate_regression(model: &TrainedModel, ds: &Dataset, split: &str, latency_calls: usize) -> Result<RegressionReport> {
     let (metrics, predictions) = model.evaluate_regression(ds)?;
+    let mut names: Vec<&String> = ds.samples.iter().filter_map(|s| s.group.as_ref()).collect();
+    names.sort();
+    names.dedup();
+    let per_group = if names.len() > 1 {
+        names
+            .iter()
+            .map(|&g| {
+                let (t, p): (Vec<f32>, Vec<f32>) = ds
+                    .samples
+                    .iter()
+                    .zip(&predictions)
+                    .filter(|(s, _)| s.group.as_ref() == Some(g))
+                    .map(|(_, &(t, p))| (t as f32, p as f32))
+                    .unzip();
+                GroupScore { group: g.clone(), metrics: touchstone_data::metrics::regression(&t, &p) }
+            })
+            .collect()
+    } else {
+        Vec::new()
+    };
     Ok(RegressionReport {
+        per_group,
         model: model.manifest.model.clone(),
         data: model.manifest.data_spec.clone(),
         split: split.to_string(),
@@ -363,6 +399,13 @@ pub fn write_regression_report(dir: &Path, r: &RegressionReport) -> Result<()> {
     );
     if let Some(t) = &r.training {
         md += &format!("Trained {} epochs (best {}), {:.0} samples/s, {:.1} s.\n\n", t.epochs_run, t.best_epoch, t.samples_per_s, t.train_s);
+    }
+    if !r.per_group.is_empty() {
+        md += "| group | MAE | MAPE % | RMSE | samples |\n|---|---|---|---|---|\n";
+        for g in &r.per_group {
+            md += &format!("| {} | {:.4} | {:.2} | {:.4} | {} |\n", g.group, g.metrics.mae, g.metrics.mape, g.metrics.rmse, g.metrics.n_samples);
+        }
+        md += "\n";
     }
     md += "![predicted vs true](predicted.png)\n";
     io::write_atomic(&dir.join("report.md"), md.as_bytes())?;
@@ -414,13 +457,11 @@ pub fn cross_validate_regression(ds: &Dataset, k: usize, opts: &FitOptions, out:
     let pooled: Vec<(f64, f64)> = reports.iter().flat_map(|r| r.predictions.iter().copied()).collect();
     let (t, p): (Vec<f32>, Vec<f32>) = pooled.iter().map(|&(a, b)| (a as f32, b as f32)).unzip();
     let all = touchstone_data::metrics::regression(&t, &p);
-    let mut lat: Vec<f64> = reports.iter().map(|r| r.latency_us.median).collect();
-    let mut p99: Vec<f64> = reports.iter().map(|r| r.latency_us.p99).collect();
     let cv = RegressionCvReport {
         model: opts.model.as_str().into(),
         data: opts.data_spec.clone(),
         params: reports.first().map(|r| r.params).unwrap_or(0),
-        latency_us: Latency { median: touchstone_data::metrics::median_p99(&mut lat).0, p99: touchstone_data::metrics::median_p99(&mut p99).0 },
+        latency_us: median_latency(reports.iter().map(|r| r.latency_us)),
         folds: reports,
         mean_mae,
         sd_mae,

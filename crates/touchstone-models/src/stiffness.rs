@@ -12,7 +12,8 @@
 
 use burn::config::Config;
 use burn::module::Module;
-use burn::nn::conv::{Conv1d, Conv1dConfig};
+use crate::tcn::ConvBlock;
+use burn::nn::conv::Conv1dConfig;
 use burn::nn::{BatchNorm, BatchNormConfig, BiLstm, BiLstmConfig, Dropout, DropoutConfig, Linear, LinearConfig, Lstm, LstmConfig, PaddingConfig1d};
 use burn::tensor::activation::relu;
 use burn::tensor::{Device, Tensor};
@@ -39,12 +40,6 @@ pub struct ConvRegressorConfig {
     pub lstm_units: usize,
     #[config(default = 0.1)]
     pub dropout: f64,
-}
-
-#[derive(Module, Debug)]
-pub struct ConvBlock {
-    conv: Conv1d,
-    norm: BatchNorm,
 }
 
 #[derive(Module, Debug)]

@@ -132,10 +132,11 @@ pub struct CnnRnnConfig {
     pub dropout: f64,
 }
 
+/// Conv1d followed by BatchNorm (ReLU applied by the caller); shared with the stiffness nets.
 #[derive(Module, Debug)]
 pub struct ConvBlock {
-    conv: Conv1d,
-    norm: BatchNorm,
+    pub(crate) conv: Conv1d,
+    pub(crate) norm: BatchNorm,
 }
 
 #[derive(Module, Debug)]
