@@ -164,7 +164,9 @@ for tag, title, cmd in [
     r = load(f"{tag}/report.json")
     if not r:
         continue
+    inputs = r.get("classical_inputs", "raw")
     out += [f"## {title}", "", "```", cmd, "```", "",
+            f"Classical methods on {inputs} inputs" + (" (per channel, training-split statistics, as the deep models)." if inputs == "standardised" else " (as the published figures)."), "",
             "| method | accuracy | Acc_min (class) | params | latency median / p99 µs | train s |", "|---|---|---|---|---|---|"]
     for m in r["methods"]:
         sd = f" ± {m['accuracy_sd']:.4f}" if len(m.get("folds", [])) > 1 else ""

@@ -107,6 +107,14 @@ fn train_config(a: &TrainArgs) -> Result<TrainConfig> {
         patience: a.patience.unwrap_or(0),
         class_weighted: !a.no_class_weights,
         seed: a.seed,
+        huber_delta: match a.loss.as_deref() {
+            None | Some("mse") => None,
+            Some("huber") => Some(1.0),
+            Some(other) => match other.strip_prefix("huber:").map(str::parse::<f64>) {
+                Some(Ok(delta)) if delta.is_finite() && delta > 0.0 => Some(delta),
+                _ => bail!("--loss `{other}`: expected mse, huber or huber:DELTA with DELTA > 0"),
+            },
+        },
         ..d
     })
 }

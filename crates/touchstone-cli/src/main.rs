@@ -57,6 +57,9 @@ pub struct TrainArgs {
     /// or zeroed, half each (thesis section 7.1.3; 0.33 there).
     #[arg(long)]
     pub augment: Option<String>,
+    /// Regression loss on the standardised target: `mse` (default) or `huber[:DELTA]` (delta 1.0).
+    #[arg(long)]
+    pub loss: Option<String>,
     /// The modality `--augment degrade=F` degrades (see `touchstone ablation`).
     #[arg(long)]
     pub leading_modality: Option<String>,

@@ -346,6 +346,7 @@ fn regression_targets_train_evaluate_cross_validate_and_predict() {
     // A classifier's data is refused by a regressor, with a one-line error.
     let cls = format!("ts:{}", write(d, "tiny.ts", &tiny_ts(1, 20)));
     assert!(fails(&["eval", "--model", &model, "--data", &cls]).contains("predicts a real value"));
+    assert!(fails(&["train", "--data", &data, "--model", "cnn", "--loss", "l7", "--out", &model]).contains("expected mse, huber"));
     let cv = d.join("cv").display().to_string();
     ok(&["cv", "--data", &data, "--model", "cnn", "--folds", "3", "--epochs", "2", "--out", &cv, "--latency-calls", "5"]);
     let r = json(&Path::new(&cv).join("report.json"));
