@@ -102,6 +102,17 @@ enum Command {
         #[arg(long, default_value_t = 0.2)]
         holdout: f64,
     },
+    /// Sim-to-real: train on --data (simulated) plus N samples of --real, test on the rest of --real, for each N.
+    Sim2real {
+        #[command(flatten)]
+        args: TrainArgs,
+        /// The second ("real") dataset, same channels, real-valued target.
+        #[arg(long)]
+        real: String,
+        /// Real samples added to the training set, comma-separated.
+        #[arg(long, default_value = "0,50,100,150,200")]
+        n: String,
+    },
     /// K-fold (grouped, stratified) cross-validation.
     Cv {
         #[command(flatten)]
@@ -228,6 +239,9 @@ enum SimulateWhat {
         /// Worker threads (default: all cores).
         #[arg(long)]
         jobs: Option<usize>,
+        /// `shifted`: stiffer fingers, noisier and biased IMUs, a 0.8 ms step (a stand-in "real" domain for `sim2real`).
+        #[arg(long, default_value = "default")]
+        domain: String,
     },
     /// Foot steps on 8 terrain classes (classification, 160 × 6 force/torque channels).
     Terrain {
@@ -269,11 +283,12 @@ fn main() {
         Command::Eval { model, data, split, out, latency_calls } => commands::eval(&model, &data, &split, out, latency_calls),
         Command::Cv { args, folds } => commands::cv(&args, folds),
         Command::Ablation { args, holdout } => commands::ablation(&args, holdout),
+        Command::Sim2real { args, real, n } => commands::sim2real(&args, &real, &n),
         Command::Predict { model, input, stream, stride } => commands::predict(&model, &input, stream, stride),
         Command::Compare { data, methods, folds, seed, raw, out } => compare::run(&data, &methods, folds, seed, raw, &out),
         Command::Simulate { what } => match what {
-            SimulateWhat::Gripper { shapes, episodes, seed, out, jobs } => {
-                simulate::gripper(&shapes, episodes, seed, jobs.unwrap_or_else(simulate::default_jobs), &out)
+            SimulateWhat::Gripper { shapes, episodes, seed, out, jobs, domain } => {
+                simulate::gripper(&shapes, episodes, seed, jobs.unwrap_or_else(simulate::default_jobs), &domain, &out)
             }
             SimulateWhat::Terrain { episodes, seed, out, jobs, spread } => simulate::terrain(
                 &simulate::terrain_config(episodes, seed, jobs.unwrap_or_else(simulate::default_jobs), spread),

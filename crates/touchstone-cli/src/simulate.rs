@@ -50,9 +50,14 @@ fn finish(ds: &GeneratedDataset, out: &Path, what: &str) -> Result<RunStats> {
     Ok(s.clone())
 }
 
-pub fn gripper(shapes: &str, episodes: usize, seed: u64, jobs: usize, out: &Path) -> Result<()> {
+pub fn gripper(shapes: &str, episodes: usize, seed: u64, jobs: usize, domain: &str, out: &Path) -> Result<()> {
     let shapes = shapes.split(',').map(|s| Shape::parse(s.trim())).collect::<Result<Vec<_>, _>>()?;
     let cfg = GripperConfig { shapes, episodes, seed, threads: jobs, ..Default::default() };
+    let cfg = match domain {
+        "default" => cfg,
+        "shifted" => cfg.shifted_domain(),
+        other => anyhow::bail!("--domain `{other}`: expected default or shifted"),
+    };
     let (bar, tick) = episode_progress(episodes, "simulate gripper");
     let ds = gripper::generate(&cfg, &tick)?;
     bar.finish_and_clear();

@@ -356,3 +356,31 @@ fn regression_targets_train_evaluate_cross_validate_and_predict() {
     }
     assert!(r["folds"][0]["mae"].is_number());
 }
+
+#[test]
+fn sim2real_scores_every_n_on_the_same_real_samples() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let sim = format!("ts:{}", write(d, "sim.ts", &level_ts(80)));
+    // The "real" domain: the same problem with every reading shifted by 0.5.
+    let shifted: String = level_ts(60)
+        .lines()
+        .map(|l| match l.rsplit_once(':') {
+            Some((series, y)) if !l.starts_with('@') => {
+                let s: Vec<String> = series.split(',').map(|v| format!("{:.3}", v.parse::<f32>().unwrap() + 0.5)).collect();
+                format!("{}:{y}\n", s.join(","))
+            }
+            _ => format!("{l}\n"),
+        })
+        .collect();
+    let real = format!("ts:{}", write(d, "real.ts", &shifted));
+    let out = d.join("s2r").display().to_string();
+    ok(&["sim2real", "--data", &sim, "--real", &real, "--model", "cnn", "--n", "0,20", "--epochs", "3", "--latency-calls", "5", "--out", &out]);
+    let r = json(&Path::new(&out).join("report.json"));
+    assert_eq!(r["real_test_samples"], 40, "60 real samples, 20 reserved for the largest N");
+    let curve = r["curve"].as_array().unwrap();
+    assert_eq!(curve.iter().map(|c| c["n"].as_u64().unwrap()).collect::<Vec<_>>(), [0, 20]);
+    assert!(curve.iter().all(|c| c["mae"].is_number() && c["mape"].is_number()));
+    assert!(Path::new(&out).join("curve.png").exists() && Path::new(&out).join("n-20").join("report.json").exists());
+    assert!(fails(&["sim2real", "--data", &sim, "--real", &real, "--model", "cnn", "--n", "0,55", "--out", &out]).contains("fewer than 10 to test on"));
+}

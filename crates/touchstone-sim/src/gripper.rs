@@ -158,6 +158,29 @@ pub struct GripperConfig {
     pub ranges: GripperRanges,
 }
 
+impl GripperConfig {
+    /// A second simulated domain with shifted physics, the stand-in for a "real" gripper in
+    /// sim-to-real experiments: stiffer fingers (flexures +25 %, pivot +20 %), noisier and more
+    /// biased IMUs, and a finer physics step (0.8 ms; 44 steps ≈ the same 35 ms per sample).
+    pub fn shifted_domain(self) -> GripperConfig {
+        let r = self.ranges;
+        GripperConfig {
+            timestep: 0.0008,
+            steps_per_sample: 44,
+            ranges: GripperRanges {
+                flexure_stiffness: Uniform::new(1.4, 1.6),
+                pivot_stiffness: Uniform::new(0.055, 0.065),
+                acc_noise: Uniform::new(0.05, 0.12),
+                gyro_noise: Uniform::new(0.01, 0.03),
+                acc_bias: Uniform::new(-0.2, 0.2),
+                gyro_bias: Uniform::new(-0.02, 0.02),
+                ..r
+            },
+            ..self
+        }
+    }
+}
+
 impl Default for GripperConfig {
     fn default() -> Self {
         Self {
