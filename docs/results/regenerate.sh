@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # Regenerates the results under docs/results/ (run from the repository root, with
-# ../shared/data beside it): `regenerate.sh [all|vulpi|small|bench|demo|sim|classic|robust]`. Each block is the exact
+# ../shared/data beside it): `regenerate.sh [all|vulpi|small|bench|demo|sim|classic|robust|regress]`. Each block is the exact
 # command quoted in docs/results/README.md.
 set -euo pipefail
 cd "$(dirname "$0")/../.."
@@ -114,5 +114,13 @@ if [[ $part == all || $part == robust ]]; then
         $T robustness --model runs/vulpi-$m --data vulpi:$D/vulpi_terrain --scenarios N,U,0,RN,RU \
             --sweep uniform:0:0.25:11 --sweep gaussian:0:1.5:7 --seed 1 --out runs/robust-vulpi-$m
         keep_all runs/robust-vulpi-$m $R/robustness-vulpi-$m
+    done
+fi
+
+if [[ $part == all || $part == regress ]]; then
+    # The stiffness regressors on Covid3Month (own train/test split, default budget).
+    for m in cnn cnn-lstm cnn-bilstm; do
+        $T train --data ts:$D/Covid3Month --model $m --out runs/covid-$m --no-resume
+        mkdir -p $R/covid3month-$m && cp runs/covid-$m/report.json runs/covid-$m/report.md runs/covid-$m/predicted.png $R/covid3month-$m/
     done
 fi

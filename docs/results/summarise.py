@@ -182,6 +182,21 @@ for tag, title, cmd in [
     out += ["", f"Plots: ![accuracy vs latency]({tag}/accuracy_latency.png) ![accuracy vs parameters]({tag}/accuracy_params.png)", ""]
 
 
+cov = [(m, load(f"covid3month-{m}/report.json")) for m in ["cnn", "cnn-lstm", "cnn-bilstm"]]
+cov = [(m, r) for m, r in cov if r]
+if cov:
+    out += ["## Regression on Covid3Month (own split: 140 train / 61 test)", "",
+            "```", "touchstone train --data ts:../shared/data/Covid3Month --model MODEL --out runs/covid-MODEL", "```", "",
+            "| model | test RMSE | MAE | params | best epoch / run |", "|---|---|---|---|---|"]
+    for m, r in cov:
+        t = r.get("training") or {}
+        out.append(f"| {m} | {r['rmse']:.4f} | {r['mae']:.4f} | {r['params']} | {t.get('best_epoch')} / {t.get('epochs_run')} |")
+    out += ["", "Published test RMSE (../shared/data/README.md): ROCKET 0.0389, 1NN-DTW 0.0522, 1NN-ED 0.0531, "
+            "InceptionTime 0.0556; predicting the training mean gives 0.0447. The thesis's regressors (about 0.9 M "
+            "parameters) overfit 119 training series from the second epoch on: the kept model is the first epoch's, "
+            "which predicts almost the mean. They are built for thousands of gripper episodes; on this set they "
+            "are no better than the mean (lower learning rates, 3e-4 and 1e-4, gave the same).", ""]
+
 # ---- Robustness (issue 5) ----
 def rob(tag):
     return load(f"robustness-{tag}/report.json")
