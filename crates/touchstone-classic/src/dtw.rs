@@ -9,7 +9,7 @@
 //! ../shared/notes/rust-crates.md); `dtw_rs` is the cross-check in the tests.
 
 use rayon::prelude::*;
-use touchstone_data::learn::{Fit, Predict};
+use touchstone_data::learn::{real_targets, Fit, FitRegressor, Predict, PredictValue};
 use touchstone_data::{DataError, Dataset, Result, Signal};
 
 /// Hyper-parameters: `k` neighbours, `band` as a fraction of the series length (None = full
@@ -317,15 +317,16 @@ pub struct KnnDtwModel {
     train: Vec<Series>,
     labels: Vec<usize>,
     n_classes: usize,
+    /// Regression: the training targets (the prediction is the mean over the k neighbours).
+    values: Vec<f64>,
     channels: usize,
     /// Present when every training series has the same length (the batched search).
     blocks: Option<(usize, Vec<Block>)>,
 }
 
-impl Fit for KnnDtw {
-    type Model = KnnDtwModel;
-    fn fit(&self, train: &Dataset) -> Result<KnnDtwModel> {
-        train.require_classification()?;
+impl KnnDtw {
+    /// Checks the hyper-parameters and indexes the training series (targets filled in by the caller).
+    fn index(&self, train: &Dataset) -> Result<KnnDtwModel> {
         if self.k == 0 {
             return Err(DataError::invalid("knn-dtw: k must be at least 1"));
         }
@@ -340,14 +341,22 @@ impl Fit for KnnDtw {
             let idx: Vec<usize> = (0..series.len()).collect();
             (series[0].len, idx.chunks(LANES).map(|m| Block::new(m.to_vec(), &series, ch)).collect())
         });
-        Ok(KnnDtwModel {
-            params: *self,
-            train: series,
-            labels: train.labels()?,
-            n_classes: train.n_classes(),
-            channels: ch,
-            blocks,
-        })
+        Ok(KnnDtwModel { params: *self, train: series, labels: Vec::new(), n_classes: 0, values: Vec::new(), channels: ch, blocks })
+    }
+}
+
+impl Fit for KnnDtw {
+    type Model = KnnDtwModel;
+    fn fit(&self, train: &Dataset) -> Result<KnnDtwModel> {
+        train.require_classification()?;
+        Ok(KnnDtwModel { labels: train.labels()?, n_classes: train.n_classes(), ..self.index(train)? })
+    }
+}
+
+impl FitRegressor for KnnDtw {
+    type Model = KnnDtwModel;
+    fn fit_regressor(&self, train: &Dataset) -> Result<KnnDtwModel> {
+        Ok(KnnDtwModel { values: real_targets(train)?, ..self.index(train)? })
     }
 }
 
@@ -431,11 +440,40 @@ impl KnnDtwModel {
     }
 }
 
+impl KnnDtwModel {
+    fn check(&self, signals: &[Signal]) -> Result<()> {
+        match signals.iter().enumerate().find(|(_, s)| s.channels != self.channels) {
+            Some((i, s)) => Err(DataError::invalid(format!("knn-dtw: sample {i} has {} channels, the model was fitted on {}", s.channels, self.channels))),
+            None => Ok(()),
+        }
+    }
+}
+
+impl PredictValue for KnnDtwModel {
+    fn predict_values(&self, signals: &[Signal]) -> Result<Vec<f64>> {
+        if self.values.is_empty() {
+            return Err(DataError::invalid("knn-dtw: this model was fitted on classes, not on a real target"));
+        }
+        self.check(signals)?;
+        Ok(signals
+            .par_iter()
+            .map(|s| {
+                let nn = self.neighbours(s);
+                nn.iter().map(|&(_, i)| self.values[i]).sum::<f64>() / nn.len().max(1) as f64
+            })
+            .collect())
+    }
+    fn n_params(&self) -> usize {
+        self.train.iter().map(|s| s.data.len()).sum()
+    }
+}
+
 impl Predict for KnnDtwModel {
     fn predict(&self, signals: &[Signal]) -> Result<Vec<usize>> {
-        if let Some((i, s)) = signals.iter().enumerate().find(|(_, s)| s.channels != self.channels) {
-            return Err(DataError::invalid(format!("knn-dtw: sample {i} has {} channels, the model was fitted on {}", s.channels, self.channels)));
+        if self.labels.is_empty() {
+            return Err(DataError::invalid("knn-dtw: this model was fitted on a real target, not on classes"));
         }
+        self.check(signals)?;
         Ok(signals.par_iter().map(|s| self.vote(&self.neighbours(s))).collect())
     }
     fn n_params(&self) -> usize {

@@ -1,9 +1,9 @@
 //! A random-feature transform followed by the cross-validated ridge classifier: ROCKET and
 //! MiniROCKET share this head.
 
-use crate::ridge::{default_alphas, RidgeClassifier};
+use crate::ridge::{default_alphas, RidgeClassifier, RidgeRegressor};
 use rayon::prelude::*;
-use touchstone_data::learn::Predict;
+use touchstone_data::learn::{real_targets, Predict, PredictValue};
 use touchstone_data::{DataError, Dataset, Result, Signal};
 
 /// A fitted series → feature-vector map.
@@ -40,9 +40,7 @@ impl<T: FeatureTransform> FeatureClassifier<T> {
 
 impl<T: FeatureTransform> Predict for FeatureClassifier<T> {
     fn predict(&self, signals: &[Signal]) -> Result<Vec<usize>> {
-        if let Some((i, s)) = signals.iter().enumerate().find(|(_, s)| s.channels != self.transform.n_channels()) {
-            return Err(DataError::invalid(format!("sample {i} has {} channels, the model was fitted on {}", s.channels, self.transform.n_channels())));
-        }
+        check_channels(signals, self.transform.n_channels())?;
         let p = self.transform.n_features();
         Ok(signals
             .par_iter()
@@ -54,6 +52,45 @@ impl<T: FeatureTransform> Predict for FeatureClassifier<T> {
     }
     fn n_params(&self) -> usize {
         self.transform.n_params() + self.ridge.n_params()
+    }
+}
+
+/// The same transform followed by ridge regression (`RidgeCV`) of a real target.
+pub struct FeatureRegressor<T: FeatureTransform> {
+    pub transform: T,
+    pub ridge: RidgeRegressor,
+}
+
+impl<T: FeatureTransform> FeatureRegressor<T> {
+    pub fn fit(transform: T, train: &Dataset) -> Result<Self> {
+        let y = real_targets(train)?;
+        let x = transform.transform_all(&train.samples.iter().map(|s| s.signal.clone()).collect::<Vec<_>>());
+        let ridge = RidgeRegressor::fit(&x, train.len(), transform.n_features(), &y, &default_alphas())?;
+        Ok(FeatureRegressor { transform, ridge })
+    }
+}
+
+impl<T: FeatureTransform> PredictValue for FeatureRegressor<T> {
+    fn predict_values(&self, signals: &[Signal]) -> Result<Vec<f64>> {
+        check_channels(signals, self.transform.n_channels())?;
+        let p = self.transform.n_features();
+        Ok(signals
+            .par_iter()
+            .map_init(|| vec![0f32; p], |buf, s| {
+                self.transform.transform_into(s, buf);
+                self.ridge.predict(buf)
+            })
+            .collect())
+    }
+    fn n_params(&self) -> usize {
+        self.transform.n_params() + self.ridge.n_params()
+    }
+}
+
+fn check_channels(signals: &[Signal], channels: usize) -> Result<()> {
+    match signals.iter().enumerate().find(|(_, s)| s.channels != channels) {
+        Some((i, s)) => Err(DataError::invalid(format!("sample {i} has {} channels, the model was fitted on {channels}", s.channels))),
+        None => Ok(()),
     }
 }
 

@@ -6,11 +6,11 @@
 //!
 //! Written here (no maintained crate has it); follows the reference algorithm step for step.
 
-use crate::features::{channel_major, random_channels, FeatureClassifier, FeatureTransform};
+use crate::features::{channel_major, random_channels, FeatureClassifier, FeatureRegressor, FeatureTransform};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
-use touchstone_data::learn::Fit;
+use touchstone_data::learn::{Fit, FitRegressor};
 use touchstone_data::{DataError, Dataset, Result, Signal};
 
 const KERNEL_LEN: usize = 9;
@@ -223,6 +223,14 @@ impl Fit for MiniRocket {
         train.require_classification()?;
         let signals: Vec<Signal> = train.samples.iter().map(|s| s.signal.clone()).collect();
         FeatureClassifier::fit(Transform::fit(self, &signals)?, train)
+    }
+}
+
+impl FitRegressor for MiniRocket {
+    type Model = FeatureRegressor<Transform>;
+    fn fit_regressor(&self, train: &Dataset) -> Result<Self::Model> {
+        let signals: Vec<Signal> = train.samples.iter().map(|s| s.signal.clone()).collect();
+        FeatureRegressor::fit(Transform::fit(self, &signals)?, train)
     }
 }
 

@@ -14,27 +14,28 @@ pub fn default_alphas() -> Vec<f64> {
     (0..10).map(|i| 10f64.powf(-3.0 + 6.0 * i as f64 / 9.0)).collect()
 }
 
+/// A multi-output linear model on standardised features with an intercept, its α chosen by
+/// leave-one-out over the grid: the shared core of the classifier and the regressor.
 #[derive(Debug, Clone)]
-pub struct RidgeClassifier {
-    /// `[features × classes]`, applied to standardised features.
+struct Linear {
+    /// `[features × outputs]`, applied to standardised features.
     weights: Mat<f64>,
     intercept: Vec<f64>,
     mean: Vec<f64>,
     scale: Vec<f64>,
-    pub alpha: f64,
-    pub n_classes: usize,
+    alpha: f64,
 }
 
-impl RidgeClassifier {
-    /// `x`: `n` rows of `p` features (row-major), `labels` in `0..n_classes`.
-    pub fn fit(x: &[f32], n: usize, p: usize, labels: &[usize], n_classes: usize, alphas: &[f64]) -> Result<RidgeClassifier> {
-        if n < 2 || x.len() != n * p || labels.len() != n || alphas.is_empty() {
-            return Err(DataError::invalid(format!("ridge: {n} samples × {p} features, {} labels: need at least 2 samples", labels.len())));
+impl Linear {
+    /// `x`: `n` rows of `p` features (row-major); `y`: `n × outputs` targets (centred here).
+    fn fit(x: &[f32], n: usize, p: usize, mut y: Mat<f64>, alphas: &[f64]) -> Result<Linear> {
+        if n < 2 || x.len() != n * p || y.nrows() != n || alphas.is_empty() {
+            return Err(DataError::invalid(format!("ridge: {n} samples × {p} features, {} targets: need at least 2 samples", y.nrows())));
         }
         if let Some(i) = x.iter().position(|v| !v.is_finite()) {
             return Err(DataError::invalid(format!("ridge: feature {} of sample {} is not finite", i % p, i / p)));
         }
-        // Standardise (mean, SD; constant features get scale 1) and centre the ±1 targets.
+        // Standardise (mean, SD; constant features get scale 1) and centre the targets.
         let mut mean = vec![0f64; p];
         let mut scale = vec![0f64; p];
         for r in 0..n {
@@ -51,22 +52,19 @@ impl RidgeClassifier {
             *s = if *s > 1e-24 { s.sqrt() } else { 1.0 };
         }
         let xs = Mat::<f64>::from_fn(n, p, |r, j| (x[r * p + j] as f64 - mean[j]) / scale[j]);
-        let k = n_classes.max(2);
-        let mut y = Mat::<f64>::from_fn(n, k, |r, c| if labels[r] == c { 1.0 } else { -1.0 });
+        let k = y.ncols();
         let ymean: Vec<f64> = (0..k).map(|c| (0..n).map(|r| y[(r, c)]).sum::<f64>() / n as f64).collect();
         for r in 0..n {
             for c in 0..k {
                 y[(r, c)] -= ymean[c];
             }
         }
-
         let (_, alpha, weights) = if n <= p { dual(&xs, &y, alphas)? } else { primal(&xs, &y, alphas)? };
         // intercept: ȳ (x̄ is 0 after centring)
-        Ok(RidgeClassifier { weights, intercept: ymean, mean, scale, alpha, n_classes })
+        Ok(Linear { weights, intercept: ymean, mean, scale, alpha })
     }
 
-    /// Decision values of one feature vector.
-    pub fn decision(&self, f: &[f32]) -> Vec<f64> {
+    fn decision(&self, f: &[f32]) -> Vec<f64> {
         let k = self.weights.ncols();
         let mut out = self.intercept.clone();
         for (j, &v) in f.iter().enumerate() {
@@ -80,13 +78,74 @@ impl RidgeClassifier {
         out
     }
 
+    fn n_params(&self) -> usize {
+        self.weights.nrows() * self.weights.ncols() + self.intercept.len()
+    }
+}
+
+/// `RidgeClassifierCV`: ±1 one-vs-all targets, the class of the largest decision value.
+#[derive(Debug, Clone)]
+pub struct RidgeClassifier {
+    linear: Linear,
+    pub n_classes: usize,
+}
+
+impl RidgeClassifier {
+    /// `x`: `n` rows of `p` features (row-major), `labels` in `0..n_classes`.
+    pub fn fit(x: &[f32], n: usize, p: usize, labels: &[usize], n_classes: usize, alphas: &[f64]) -> Result<RidgeClassifier> {
+        if labels.len() != n {
+            return Err(DataError::invalid(format!("ridge: {n} samples but {} labels", labels.len())));
+        }
+        let y = Mat::<f64>::from_fn(n, n_classes.max(2), |r, c| if labels[r] == c { 1.0 } else { -1.0 });
+        Ok(RidgeClassifier { linear: Linear::fit(x, n, p, y, alphas)?, n_classes })
+    }
+
+    pub fn alpha(&self) -> f64 {
+        self.linear.alpha
+    }
+
+    /// Decision values of one feature vector.
+    pub fn decision(&self, f: &[f32]) -> Vec<f64> {
+        self.linear.decision(f)
+    }
+
     pub fn predict(&self, f: &[f32]) -> usize {
         let d = self.decision(f);
         (0..self.n_classes).max_by(|&a, &b| d[a].total_cmp(&d[b]).then(b.cmp(&a))).unwrap_or(0)
     }
 
     pub fn n_params(&self) -> usize {
-        self.weights.nrows() * self.weights.ncols() + self.intercept.len()
+        self.linear.n_params()
+    }
+}
+
+/// `RidgeCV` for one real target: the same features, standardisation and LOO α choice.
+#[derive(Debug, Clone)]
+pub struct RidgeRegressor {
+    linear: Linear,
+}
+
+impl RidgeRegressor {
+    pub fn fit(x: &[f32], n: usize, p: usize, y: &[f64], alphas: &[f64]) -> Result<RidgeRegressor> {
+        if y.len() != n {
+            return Err(DataError::invalid(format!("ridge: {n} samples but {} targets", y.len())));
+        }
+        if let Some(i) = y.iter().position(|v| !v.is_finite()) {
+            return Err(DataError::invalid(format!("ridge: target of sample {i} is not finite")));
+        }
+        Ok(RidgeRegressor { linear: Linear::fit(x, n, p, Mat::<f64>::from_fn(n, 1, |r, _| y[r]), alphas)? })
+    }
+
+    pub fn alpha(&self) -> f64 {
+        self.linear.alpha
+    }
+
+    pub fn predict(&self, f: &[f32]) -> f64 {
+        self.linear.decision(f)[0]
+    }
+
+    pub fn n_params(&self) -> usize {
+        self.linear.n_params()
     }
 }
 
@@ -176,8 +235,8 @@ mod tests {
     /// Brute-force leave-one-out for one α: refit without each sample (primal normal equations).
     fn brute_loo(x: &[f32], n: usize, p: usize, labels: &[usize], a: f64) -> f64 {
         let m = RidgeClassifier::fit(x, n, p, labels, 3, &[a]).unwrap();
-        let xs = Mat::<f64>::from_fn(n, p, |r, j| (x[r * p + j] as f64 - m.mean[j]) / m.scale[j]);
-        let y = Mat::<f64>::from_fn(n, 3, |r, c| if labels[r] == c { 1.0 } else { -1.0 } - m.intercept[c]);
+        let xs = Mat::<f64>::from_fn(n, p, |r, j| (x[r * p + j] as f64 - m.linear.mean[j]) / m.linear.scale[j]);
+        let y = Mat::<f64>::from_fn(n, 3, |r, c| if labels[r] == c { 1.0 } else { -1.0 } - m.linear.intercept[c]);
         let mut e = 0.0;
         for out in 0..n {
             let keep: Vec<usize> = (0..n).filter(|&r| r != out).collect();
@@ -204,8 +263,8 @@ mod tests {
         for (n, p) in [(30, 8), (12, 40)] {
             let (x, labels) = data(n, p, 1);
             let m = RidgeClassifier::fit(&x, n, p, &labels, 3, &[0.5]).unwrap();
-            let xs = Mat::<f64>::from_fn(n, p, |r, j| (x[r * p + j] as f64 - m.mean[j]) / m.scale[j]);
-            let y = Mat::<f64>::from_fn(n, 3, |r, c| if labels[r] == c { 1.0 } else { -1.0 } - m.intercept[c]);
+            let xs = Mat::<f64>::from_fn(n, p, |r, j| (x[r * p + j] as f64 - m.linear.mean[j]) / m.linear.scale[j]);
+            let y = Mat::<f64>::from_fn(n, 3, |r, c| if labels[r] == c { 1.0 } else { -1.0 } - m.linear.intercept[c]);
             let (e_dual, _, w_dual) = dual(&xs, &y, &[0.5]).unwrap();
             let (e_primal, _, w_primal) = primal(&xs, &y, &[0.5]).unwrap();
             for j in 0..p {
@@ -230,5 +289,16 @@ mod tests {
         bad[17] = f32::NAN;
         let e = RidgeClassifier::fit(&bad, 60, 10, &labels, 3, &default_alphas()).unwrap_err().to_string();
         assert!(e.contains("feature 7 of sample 1"), "{e}");
+    }
+
+    #[test]
+    fn the_regressor_recovers_a_linear_target() {
+        let (x, _) = data(80, 6, 3);
+        let y: Vec<f64> = (0..80).map(|r| 3.0 * x[r * 6] as f64 - 2.0 * x[r * 6 + 4] as f64 + 10.0).collect();
+        let m = RidgeRegressor::fit(&x, 80, 6, &y, &default_alphas()).unwrap();
+        let worst = (0..80).map(|r| (m.predict(&x[r * 6..(r + 1) * 6]) - y[r]).abs()).fold(0.0, f64::max);
+        // The smallest α of the grid (1e-3) barely shrinks: exact up to that bias.
+        assert!(m.alpha() <= 1e-2 && worst < 0.01, "alpha {} worst error {worst}", m.alpha());
+        assert!(RidgeRegressor::fit(&x, 80, 6, &y[..79], &default_alphas()).is_err());
     }
 }

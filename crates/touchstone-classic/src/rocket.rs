@@ -7,12 +7,12 @@
 //! Written here: no maintained crate provides it (../shared/notes/rust-crates.md). The
 //! convolution runs tap by tap over contiguous slices so the compiler vectorises it.
 
-use crate::features::{channel_major, random_channels, FeatureClassifier, FeatureTransform};
+use crate::features::{channel_major, random_channels, FeatureClassifier, FeatureRegressor, FeatureTransform};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 use touchstone_data::degrade::standard_normal;
-use touchstone_data::learn::Fit;
+use touchstone_data::learn::{Fit, FitRegressor};
 use touchstone_data::{DataError, Dataset, Result, Signal};
 
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -173,6 +173,16 @@ impl Fit for Rocket {
             return Err(DataError::invalid("rocket: kernels must be at least 1"));
         }
         FeatureClassifier::fit(Transform::new(self, train.n_channels(), train.max_len()), train)
+    }
+}
+
+impl FitRegressor for Rocket {
+    type Model = FeatureRegressor<Transform>;
+    fn fit_regressor(&self, train: &Dataset) -> Result<Self::Model> {
+        if self.kernels == 0 {
+            return Err(DataError::invalid("rocket: kernels must be at least 1"));
+        }
+        FeatureRegressor::fit(Transform::new(self, train.n_channels(), train.max_len()), train)
     }
 }
 

@@ -4,7 +4,7 @@
 use touchstone_classic::dtw::KnnDtw;
 use touchstone_classic::minirocket::MiniRocket;
 use touchstone_classic::rocket::Rocket;
-use touchstone_data::learn::{Fit, Predict};
+use touchstone_data::learn::{Fit, FitRegressor, Predict, PredictValue};
 use touchstone_data::{spec, Dataset, Partition, Signal};
 
 fn split(name: &str) -> Option<(Dataset, Dataset)> {
@@ -60,4 +60,24 @@ fn basic_motions_rocket_and_minirocket_reach_the_floor() {
     println!("BasicMotions: ROCKET {rocket}, per-channel {per_channel}, MiniROCKET {mini}");
     assert!(rocket >= 0.975 && mini >= 0.975, "ROCKET {rocket}, MiniROCKET {mini}");
     assert!(per_channel >= 0.95, "per-channel ROCKET {per_channel}");
+}
+
+fn rmse(model: &impl PredictValue, test: &Dataset) -> f64 {
+    let signals: Vec<Signal> = test.samples.iter().map(|s| s.signal.clone()).collect();
+    let pred = model.predict_values(&signals).unwrap();
+    let truth = touchstone_data::learn::real_targets(test).unwrap();
+    (pred.iter().zip(&truth).map(|(p, t)| (p - t).powi(2)).sum::<f64>() / truth.len() as f64).sqrt()
+}
+
+#[test]
+fn regression_on_covid3month_lands_near_the_published_rmse() {
+    // tsml-eval TSER archive, default split: ROCKET 0.0389, 1NN-DTW 0.0522; the training mean 0.0447.
+    let Some((train, test)) = split("Covid3Month") else { return };
+    let rocket: Vec<f64> = (0..3).map(|seed| rmse(&Rocket { seed, ..Rocket::default() }.fit_regressor(&train).unwrap(), &test)).collect();
+    let mean = rocket.iter().sum::<f64>() / 3.0;
+    let dtw = rmse(&KnnDtw { k: 1, band: None }.fit_regressor(&train).unwrap(), &test);
+    println!("Covid3Month: ROCKET RMSE {rocket:?} (mean {mean:.4}, published 0.0389), 1-NN DTW {dtw:.4} (published 0.0522)");
+    assert!((mean - 0.0389).abs() < 0.004, "ROCKET RMSE {mean}");
+    assert!(mean < 0.0447, "ROCKET must beat predicting the mean");
+    assert!((dtw - 0.0522).abs() < 0.004, "1-NN DTW RMSE {dtw}");
 }

@@ -8,10 +8,9 @@ use std::time::Instant;
 use touchstone_classic::dtw::KnnDtw;
 use touchstone_classic::minirocket::MiniRocket;
 use touchstone_classic::rocket::Rocket;
-use touchstone_data::learn::{Fit, Predict, StandardiseFirst};
+use touchstone_data::learn::{real_targets, Fit, FitRegressor, Predict, PredictValue, StandardiseFirst};
 use touchstone_data::metrics::{self, median_p99};
-use touchstone_data::split::{groups_or_singletons, grouped_stratified_kfold};
-use touchstone_data::{io, plot, spec, Dataset, Signal};
+use touchstone_data::{io, plot, spec, Dataset, Signal, TaskKind};
 use touchstone_models::pipeline::{self, FitOptions};
 use touchstone_models::{ModelName, TrainConfig};
 
@@ -20,6 +19,9 @@ pub const METHODS: &[&str] = &[
     "haptr-light", "haptr-base", "haptr-large", "haptr2-light", "haptr2-base", "haptr2-large", "rocket", "rocket-per-channel",
     "minirocket", "knn-dtw", "1nn-dtw", "knn-dtw-band", "tcn-light", "tcn-base", "tcn-large", "cnn-rnn",
 ];
+
+/// The methods `compare` runs on a real-valued target.
+pub const REGRESSION_METHODS: &[&str] = &["rocket", "rocket-per-channel", "minirocket", "knn-dtw", "1nn-dtw", "knn-dtw-band", "cnn", "cnn-lstm", "cnn-bilstm", "tcn-light", "tcn-base", "tcn-large"];
 
 /// The classical (non-burn) methods.
 pub fn is_classic(name: &str) -> bool {
@@ -84,18 +86,7 @@ fn fit(name: &str, train: &Dataset, data_spec: &str, seed: u64, raw: bool) -> Re
         "1nn-dtw" => classic(KnnDtw { k: 1, band: None }, train, raw)?,
         // k = 3 within a Sakoe-Chiba band of 10 % of the length.
         "knn-dtw-band" => classic(KnnDtw { k: 3, band: Some(0.1) }, train, raw)?,
-        n if ModelName::parse(n).is_ok() => {
-            let opts = FitOptions {
-                model: ModelName::parse(n)?,
-                // 0 = chosen from the data, exactly as `train` without flags does.
-                train: TrainConfig { seed, epochs: 0, batch_size: 0, patience: 0, ..TrainConfig::default() },
-                data_spec: data_spec.to_string(),
-                show_progress: std::io::IsTerminal::is_terminal(&std::io::stderr()),
-                latency_calls: 0,
-                dropout: None,
-            };
-            Box::new(pipeline::fit(train, &opts, None)?)
-        }
+        n if ModelName::parse(n).is_ok() => Box::new(pipeline::fit(train, &deep_options(n, data_spec, seed)?, None)?),
         n => bail!("unknown method `{n}`: expected one of {}", METHODS.join(", ")),
     })
 }
@@ -103,44 +94,165 @@ fn fit(name: &str, train: &Dataset, data_spec: &str, seed: u64, raw: bool) -> Re
 /// Single-sample latency: as many calls as fit in about 2 s (at least 20, at most 1000).
 fn latency(model: &dyn Predict, sample: &Signal) -> Result<LatencyUs> {
     let one = std::slice::from_ref(sample);
+    time_calls(|| model.predict(one).map(drop))
+}
+
+/// Median and p99 of as many calls as fit in about 2 s (at least 20, at most 1000).
+fn time_calls(mut call: impl FnMut() -> touchstone_data::Result<()>) -> Result<LatencyUs> {
     let t0 = Instant::now();
-    model.predict(one)?;
+    call()?;
     let first = t0.elapsed().as_secs_f64();
     let calls = ((2.0 / first.max(1e-6)) as usize).clamp(20, 1000);
     let mut us = Vec::with_capacity(calls);
     for _ in 0..calls {
         let t = Instant::now();
-        model.predict(one)?;
+        call()?;
         us.push(t.elapsed().as_secs_f64() * 1e6);
     }
     let (median, p99) = median_p99(&mut us);
     Ok(LatencyUs { median, p99 })
 }
 
+/// The train/test splits of a comparison: K folds, or the data's own split / a 20 % hold-out.
+fn splits(ds: &Dataset, folds: Option<usize>, seed: u64) -> Result<(Vec<(Dataset, Dataset)>, String)> {
+    Ok(match folds {
+        Some(k) => (
+            pipeline::kfold(ds, k, seed)?.into_iter().map(|f| (ds.subset(&f.train), ds.subset(&f.test))).collect(),
+            if ds.samples.iter().any(|s| s.group.is_some()) { format!("grouped-{k}-fold") } else { format!("{k}-fold") },
+        ),
+        None => {
+            let (tr, te, s) = pipeline::train_test(ds, 0.2, seed)?;
+            (vec![(tr, te)], s)
+        }
+    })
+}
+
+/// A regression method behind [`PredictValue`]: the classical ones with ridge regression (ROCKET,
+/// MiniROCKET) or the neighbours' mean (KNN-DTW), any burn model with one output.
+fn fit_regressor(name: &str, train: &Dataset, data_spec: &str, seed: u64, raw: bool) -> Result<Box<dyn PredictValue + Sync>> {
+    fn classic<F: FitRegressor>(method: F, train: &Dataset, raw: bool) -> Result<Box<dyn PredictValue + Sync>>
+    where
+        F::Model: Sync + 'static,
+    {
+        Ok(if raw { Box::new(method.fit_regressor(train)?) } else { Box::new(StandardiseFirst(method).fit_regressor(train)?) })
+    }
+    Ok(match name {
+        "rocket" => classic(Rocket { seed, ..Rocket::default() }, train, raw)?,
+        "rocket-per-channel" => classic(Rocket { seed, per_channel: true, ..Rocket::default() }, train, raw)?,
+        "minirocket" => classic(MiniRocket { seed, ..MiniRocket::default() }, train, raw)?,
+        "knn-dtw" => classic(KnnDtw::thesis(), train, raw)?,
+        "1nn-dtw" => classic(KnnDtw { k: 1, band: None }, train, raw)?,
+        "knn-dtw-band" => classic(KnnDtw { k: 3, band: Some(0.1) }, train, raw)?,
+        n => Box::new(pipeline::fit(train, &deep_options(n, data_spec, seed)?, None)?),
+    })
+}
+
+/// `train`'s defaults (epochs, batch and patience chosen from the data) for a burn model.
+fn deep_options(name: &str, data_spec: &str, seed: u64) -> Result<FitOptions> {
+    Ok(FitOptions {
+        model: ModelName::parse(name)?,
+        train: TrainConfig { seed, epochs: 0, batch_size: 0, patience: 0, ..TrainConfig::default() },
+        data_spec: data_spec.to_string(),
+        show_progress: std::io::IsTerminal::is_terminal(&std::io::stderr()),
+        latency_calls: 0,
+        dropout: None,
+    })
+}
+
+#[derive(Serialize)]
+struct RegressionFold {
+    mae: f64,
+    mape: f64,
+    rmse: f64,
+    train_s: f64,
+}
+
+#[derive(Serialize)]
+struct RegressionMethod {
+    name: String,
+    mae: f64,
+    mape: f64,
+    rmse: f64,
+    rmse_sd: f64,
+    params: usize,
+    latency_us: LatencyUs,
+    train_s: f64,
+    folds: Vec<RegressionFold>,
+}
+
+/// `compare` on a real-valued target: MAE, MAPE, RMSE per method (means over the splits).
+fn run_regression(ds: &Dataset, data: &str, names: &[&str], folds: Option<usize>, seed: u64, raw: bool, out: &Path) -> Result<()> {
+    let (splits, split_name) = splits(ds, folds, seed)?;
+    let mut results = Vec::new();
+    for &name in names {
+        let (mut fold_results, mut params, mut lat) = (Vec::new(), 0, LatencyUs { median: f64::NAN, p99: f64::NAN });
+        for (fi, (train, test)) in splits.iter().enumerate() {
+            eprintln!("compare: {name}, split {}/{} ({} train, {} test)", fi + 1, splits.len(), train.len(), test.len());
+            let t0 = Instant::now();
+            let model = fit_regressor(name, train, data, seed, raw)?;
+            let train_s = t0.elapsed().as_secs_f64();
+            let signals: Vec<Signal> = test.samples.iter().map(|s| s.signal.clone()).collect();
+            let pred = model.predict_values(&signals)?;
+            let truth = real_targets(test)?;
+            let (t32, p32): (Vec<f32>, Vec<f32>) = truth.iter().zip(&pred).map(|(&a, &b)| (a as f32, b as f32)).unzip();
+            let m = metrics::regression(&t32, &p32);
+            if fi == 0 {
+                params = model.n_params();
+                let one = std::slice::from_ref(&signals[0]);
+                lat = time_calls(|| model.predict_values(one).map(drop))?;
+            }
+            eprintln!("compare: {name}: RMSE {:.4}, MAE {:.4}, MAPE {:.2} %, {train_s:.1} s", m.rmse, m.mae, m.mape);
+            fold_results.push(RegressionFold { mae: m.mae, mape: m.mape, rmse: m.rmse, train_s });
+        }
+        let mean = |f: &dyn Fn(&RegressionFold) -> f64| fold_results.iter().map(f).sum::<f64>() / fold_results.len() as f64;
+        let (_, rmse_sd) = metrics::mean_sd(&fold_results.iter().map(|f| f.rmse).collect::<Vec<_>>());
+        results.push(RegressionMethod {
+            name: name.to_string(),
+            mae: mean(&|f| f.mae),
+            mape: mean(&|f| f.mape),
+            rmse: mean(&|f| f.rmse),
+            rmse_sd,
+            params,
+            latency_us: lat,
+            train_s: mean(&|f| f.train_s),
+            folds: fold_results,
+        });
+    }
+    let classical_inputs = if raw { "raw" } else { "standardised" };
+    let report = serde_json::json!({"data": data, "split": split_name, "seed": seed, "task": "regression", "classical_inputs": classical_inputs, "methods": results});
+    io::write_json_atomic(&out.join("report.json"), &report)?;
+    let mut md = format!(
+        "# Method comparison on `{data}` (regression, {split_name}, seed {seed}; classical methods on {classical_inputs} inputs)\n\n| method | RMSE | MAE | MAPE % | params | latency median / p99 µs | train s |\n|---|---|---|---|---|---|---|\n"
+    );
+    for r in &results {
+        md += &format!(
+            "| {} | {:.4} ± {:.4} | {:.4} | {:.2} | {} | {:.0} / {:.0} | {:.1} |\n",
+            r.name, r.rmse, r.rmse_sd, r.mae, r.mape, r.params, r.latency_us.median, r.latency_us.p99, r.train_s
+        );
+    }
+    md += "\nLatency: one sample per call, one CPU thread.\n";
+    io::write_atomic(&out.join("report.md"), md.as_bytes())?;
+    println!("{md}");
+    println!("report in {}", out.join("report.json").display());
+    Ok(())
+}
+
 pub fn run(data: &str, methods: &str, folds: Option<usize>, seed: u64, raw: bool, out: &Path) -> Result<()> {
     let ds = spec::load(data)?;
-    ds.require_classification()?;
     let names: Vec<&str> = methods.split(',').map(str::trim).filter(|s| !s.is_empty()).collect();
+    let regression = ds.task == TaskKind::Regression;
     for n in &names {
-        if !METHODS.contains(n) {
-            bail!("--methods: unknown method `{n}`: expected one of {}", METHODS.join(", "));
+        let known = if regression { REGRESSION_METHODS.contains(n) } else { METHODS.contains(n) };
+        if !known {
+            let list = if regression { REGRESSION_METHODS } else { METHODS };
+            bail!("--methods: unknown method `{n}`{}: expected one of {}", if regression { " for a real-valued target" } else { "" }, list.join(", "));
         }
     }
-    let splits: Vec<(Dataset, Dataset)>;
-    let split_name;
-    match folds {
-        Some(k) => {
-            let labels = ds.labels()?;
-            let groups = groups_or_singletons(&ds.samples.iter().map(|s| s.group.clone()).collect::<Vec<_>>());
-            splits = grouped_stratified_kfold(&labels, &groups, k, seed)?.into_iter().map(|f| (ds.subset(&f.train), ds.subset(&f.test))).collect();
-            split_name = format!("grouped-{k}-fold");
-        }
-        None => {
-            let (tr, te, s) = pipeline::train_test(&ds, 0.2, seed)?;
-            splits = vec![(tr, te)];
-            split_name = s;
-        }
+    if regression {
+        return run_regression(&ds, data, &names, folds, seed, raw, out);
     }
+    ds.require_classification()?;
+    let (splits, split_name) = splits(&ds, folds, seed)?;
     let mut results = Vec::new();
     for name in &names {
         let mut fold_results = Vec::new();

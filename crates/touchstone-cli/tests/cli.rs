@@ -384,3 +384,23 @@ fn sim2real_scores_every_n_on_the_same_real_samples() {
     assert!(Path::new(&out).join("curve.png").exists() && Path::new(&out).join("n-20").join("report.json").exists());
     assert!(fails(&["sim2real", "--data", &sim, "--real", &real, "--model", "cnn", "--n", "0,55", "--out", &out]).contains("fewer than 10 to test on"));
 }
+
+#[test]
+fn compare_on_a_real_valued_target_reports_rmse_mae_mape() {
+    let Some(d) = shared() else { return };
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("cmp");
+    let data = format!("ts:{}", d.join("Covid3Month").display());
+    ok(&["compare", "--data", &data, "--methods", "minirocket,1nn-dtw", "--raw", "--out", out.to_str().unwrap()]);
+    let r = json(&out.join("report.json"));
+    assert_eq!(r["task"], "regression");
+    for m in r["methods"].as_array().unwrap() {
+        for f in ["rmse", "mae", "mape", "params", "train_s"] {
+            assert!(m[f].is_number(), "{}: `{f}` missing", m["name"]);
+        }
+    }
+    // 1-NN DTW on the default split: published RMSE 0.0522.
+    assert!((r["methods"][1]["rmse"].as_f64().unwrap() - 0.0522).abs() < 0.004);
+    let e = fails(&["compare", "--data", &data, "--methods", "haptr2-light", "--out", out.to_str().unwrap()]);
+    assert!(e.contains("for a real-valued target"), "{e}");
+}

@@ -20,6 +20,30 @@ pub trait Predict {
     fn n_params(&self) -> usize;
 }
 
+/// The regression twins of [`Fit`] / [`Predict`]: a method that learns a real-valued target,
+/// and a fitted model that predicts it (in the target's units).
+pub trait FitRegressor {
+    type Model: PredictValue;
+    fn fit_regressor(&self, train: &Dataset) -> Result<Self::Model>;
+}
+
+pub trait PredictValue {
+    fn predict_values(&self, signals: &[Signal]) -> Result<Vec<f64>>;
+    fn n_params(&self) -> usize;
+}
+
+/// The real targets of a regression set, or an error naming the first sample without one.
+pub fn real_targets(ds: &Dataset) -> Result<Vec<f64>> {
+    ds.samples
+        .iter()
+        .enumerate()
+        .map(|(i, s)| match s.target {
+            crate::dataset::Target::Real(v) => Ok(v as f64),
+            ref t => Err(crate::error::DataError::invalid(format!("{}: sample {i} has target {t:?}, expected a real value", ds.name))),
+        })
+        .collect()
+}
+
 /// Fits the inner method on inputs standardised per channel with the training split's mean and
 /// SD, as the deep models' pipeline does, so every method in a comparison sees the same inputs
 /// (distance-based methods such as DTW would otherwise be ruled by the widest-ranging channel).
@@ -38,6 +62,25 @@ impl<F: Fit> Fit for StandardiseFirst<F> {
         let scaler = Standardizer::fit(train);
         let model = self.0.fit(&scaler.apply_dataset(train)?)?;
         Ok(Standardised { scaler, model })
+    }
+}
+
+impl<F: FitRegressor> FitRegressor for StandardiseFirst<F> {
+    type Model = Standardised<F::Model>;
+    fn fit_regressor(&self, train: &Dataset) -> Result<Self::Model> {
+        let scaler = Standardizer::fit(train);
+        let model = self.0.fit_regressor(&scaler.apply_dataset(train)?)?;
+        Ok(Standardised { scaler, model })
+    }
+}
+
+impl<M: PredictValue> PredictValue for Standardised<M> {
+    fn predict_values(&self, signals: &[Signal]) -> Result<Vec<f64>> {
+        let scaled = signals.iter().map(|s| self.scaler.apply(s)).collect::<Result<Vec<_>>>()?;
+        self.model.predict_values(&scaled)
+    }
+    fn n_params(&self) -> usize {
+        self.model.n_params() + 2 * self.scaler.mean.len()
     }
 }
 

@@ -238,3 +238,13 @@ impl touchstone_data::learn::Predict for TrainedModel {
         self.params()
     }
 }
+
+/// Regression models behind the same trait as the classical regressors.
+impl touchstone_data::learn::PredictValue for TrainedModel {
+    fn predict_values(&self, signals: &[Signal]) -> touchstone_data::Result<Vec<f64>> {
+        TrainedModel::predict_values(self, signals).map_err(|e| touchstone_data::DataError::invalid(e.to_string()))
+    }
+    fn n_params(&self) -> usize {
+        self.params()
+    }
+}

@@ -215,10 +215,8 @@ pub struct CvReport {
 /// K-fold cross-validation, grouped by the dataset's group ids when it has them.
 pub fn cross_validate(ds: &Dataset, k: usize, opts: &FitOptions, out: &Path, mut on_fold: impl FnMut(usize, &Report)) -> Result<CvReport> {
     ds.require_classification()?;
-    let labels = ds.labels()?;
     let grouped = ds.samples.iter().any(|s| s.group.is_some());
-    let groups = groups_or_singletons(&ds.samples.iter().map(|s| s.group.clone()).collect::<Vec<_>>());
-    let folds = grouped_stratified_kfold(&labels, &groups, k, opts.train.seed)?;
+    let folds = kfold(ds, k, opts.train.seed)?;
     let mut reports = Vec::with_capacity(k);
     for (i, f) in folds.iter().enumerate() {
         let dir = out.join(format!("fold-{}", i + 1));
@@ -313,6 +311,12 @@ fn split_groups(ds: &Dataset, parts: usize) -> Vec<String> {
         }
     }
     groups_or_singletons(&ids)
+}
+
+/// The K folds `cv` and `compare --folds` use: stratified by class and grouped by the data's
+/// groups; for a real target, one stratum and groups only when there are at least K.
+pub fn kfold(ds: &Dataset, k: usize, seed: u64) -> Result<Vec<touchstone_data::split::Fold>> {
+    Ok(grouped_stratified_kfold(&strata(ds)?, &split_groups(ds, k), k, seed)?)
 }
 
 /// The median over folds of each fold's median and p99 latency.
@@ -439,8 +443,7 @@ pub struct RegressionCvReport {
 pub fn cross_validate_regression(ds: &Dataset, k: usize, opts: &FitOptions, out: &Path, mut on_fold: impl FnMut(usize, &RegressionReport)) -> Result<RegressionCvReport> {
     let distinct: std::collections::BTreeSet<&String> = ds.samples.iter().filter_map(|s| s.group.as_ref()).collect();
     let grouped = distinct.len() >= k;
-    let groups = split_groups(ds, k);
-    let folds = grouped_stratified_kfold(&vec![0; ds.len()], &groups, k, opts.train.seed)?;
+    let folds = kfold(ds, k, opts.train.seed)?;
     let mut reports = Vec::with_capacity(k);
     for (i, f) in folds.iter().enumerate() {
         let dir = out.join(format!("fold-{}", i + 1));
