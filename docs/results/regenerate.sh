@@ -123,4 +123,6 @@ if [[ $part == all || $part == regress ]]; then
         $T train --data ts:$D/Covid3Month --model $m --out runs/covid-$m --no-resume
         mkdir -p $R/covid3month-$m && cp runs/covid-$m/report.json runs/covid-$m/report.md runs/covid-$m/predicted.png $R/covid3month-$m/
     done
+    $T compare --data ts:$D/Covid3Month --methods rocket,minirocket,knn-dtw,1nn-dtw,cnn,cnn-lstm,cnn-bilstm --raw --seed 0 --out runs/compare-covid
+    mkdir -p $R/compare-covid3month && cp runs/compare-covid/report.json runs/compare-covid/report.md $R/compare-covid3month/
 fi

@@ -197,6 +197,17 @@ if cov:
             "which predicts almost the mean. They are built for thousands of gripper episodes; on this set they "
             "are no better than the mean (lower learning rates, 3e-4 and 1e-4, gave the same).", ""]
 
+cc = load("compare-covid3month/report.json")
+if cc:
+    out += ["### All regression methods on Covid3Month, one `compare` run", "",
+            "```", "touchstone compare --data ts:../shared/data/Covid3Month --methods rocket,minirocket,knn-dtw,1nn-dtw,cnn,cnn-lstm,cnn-bilstm --raw --seed 0 --out runs/compare-covid", "```", "",
+            "| method | test RMSE | MAE | params | latency median µs | train s |", "|---|---|---|---|---|---|"]
+    for m in cc["methods"]:
+        out.append(f"| {m['name']} | {m['rmse']:.4f} | {m['mae']:.4f} | {m['params']} | {m['latency_us']['median']:.0f} | {m['train_s']:.1f} |")
+    out += ["", "ROCKET is ridge regression (`RidgeCV` α grid) on the 20,000 ROCKET features, KNN-DTW the mean "
+            "target of the neighbours. A test checks ROCKET (mean of 3 seeds, 0.0413) and 1-NN DTW (0.0541) against "
+            "the published 0.0389 / 0.0522 within 0.004. Measured while other jobs shared the 2 cores (p99 latencies are inflated).", ""]
+
 # ---- Robustness (issue 5) ----
 def rob(tag):
     return load(f"robustness-{tag}/report.json")
