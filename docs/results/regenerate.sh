@@ -123,6 +123,12 @@ if [[ $part == all || $part == regress ]]; then
         $T train --data ts:$D/Covid3Month --model $m --out runs/covid-$m --no-resume
         mkdir -p $R/covid3month-$m && cp runs/covid-$m/report.json runs/covid-$m/report.md runs/covid-$m/predicted.png $R/covid3month-$m/
     done
+    # Stiffness from 1200 simulated box squeezes (held-out 20 %), 60 epochs.
+    $T simulate gripper --shapes box --episodes 1200 --seed 5 --out runs/grip1200
+    for m in cnn cnn-lstm; do
+        $T train --data npz:runs/grip1200 --model $m --epochs 60 --out runs/grip1200-$m --no-resume
+        mkdir -p $R/stiffness-box1200-$m && cp runs/grip1200-$m/report.json runs/grip1200-$m/report.md runs/grip1200-$m/predicted.png $R/stiffness-box1200-$m/
+    done
     $T compare --data ts:$D/Covid3Month --methods rocket,minirocket,knn-dtw,1nn-dtw,cnn,cnn-lstm,cnn-bilstm --raw --seed 0 --out runs/compare-covid
     mkdir -p $R/compare-covid3month && cp runs/compare-covid/report.json runs/compare-covid/report.md $R/compare-covid3month/
 fi

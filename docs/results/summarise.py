@@ -182,6 +182,20 @@ for tag, title, cmd in [
     out += ["", f"Plots: ![accuracy vs latency]({tag}/accuracy_latency.png) ![accuracy vs parameters]({tag}/accuracy_params.png)", ""]
 
 
+st = [(m, load(f"stiffness-box1200-{m}/report.json")) for m in ["cnn", "cnn-lstm"]]
+st = [(m, r) for m, r in st if r]
+if st:
+    out += ["## Stiffness k from simulated squeezes (1200 box episodes, held-out 20 %)", "",
+            "```", "touchstone simulate gripper --shapes box --episodes 1200 --seed 5 --out runs/grip1200",
+            "touchstone train --data npz:runs/grip1200 --model MODEL --epochs 60 --out runs/grip1200-MODEL", "```", "",
+            "| model | MAE N/m | MAPE % | RMSE N/m | params | latency median µs | train s |", "|---|---|---|---|---|---|---|"]
+    for m, r in st:
+        out.append(f"| {m} | {r['mae']:.1f} | {r['mape']:.2f} | {r['rmse']:.1f} | {r['params']} | {r['latency_us']['median']:.0f} | {r['training']['train_s']:.0f} |")
+    out += ["", "k is drawn U(300, 1400) N/m. The thesis (its own simulator, 5000 episodes, 5-fold CV): CNN 15.7 N/m / 2.0 %, "
+            "CNN-LSTM 6.8 / 0.9 %, CNN-BiLSTM 6.5 / 0.9 %: the same ranking (the recurrent block halves the error). The "
+            "5-fold CV on 5000 episodes is not run yet (about 5 h of one core for the three models). Trained while other "
+            "jobs shared the 2 cores.", ""]
+
 cov = [(m, load(f"covid3month-{m}/report.json")) for m in ["cnn", "cnn-lstm", "cnn-bilstm"]]
 cov = [(m, r) for m, r in cov if r]
 if cov:
