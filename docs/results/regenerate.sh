@@ -25,6 +25,10 @@ if [[ $part == all || $part == vulpi ]]; then
     # HAPTR2-Light, 5-fold grouped CV on Vulpi (about 45 min on one core).
     $T cv --data vulpi:$D/vulpi_terrain --model haptr2-light --folds 5 --out runs/vulpi-cv --no-resume
     keep runs/vulpi-cv $R/vulpi-haptr2-light-cv5
+    # Every other method on the same grouped folds (same seed).
+    $T compare --data vulpi:$D/vulpi_terrain --methods rocket,minirocket,rocket-per-channel,1nn-dtw,knn-dtw,knn-dtw-band,tcn-light,tcn-base \
+        --folds 5 --out runs/compare-vulpi
+    mkdir -p $R/compare-vulpi && cp runs/compare-vulpi/report.json runs/compare-vulpi/report.md runs/compare-vulpi/*.png $R/compare-vulpi/
 fi
 
 if [[ $part == all || $part == small ]]; then
