@@ -90,6 +90,9 @@ if [[ $part == all || $part == classic ]]; then
     $T compare --data npz:runs/demo/data --methods rocket,minirocket,knn-dtw-band,knn-dtw,1nn-dtw --seed 1 --out runs/compare-simterrain
     mkdir -p $R/compare-simterrain
     cp runs/compare-simterrain/report.json runs/compare-simterrain/report.md runs/compare-simterrain/*.png $R/compare-simterrain/
+    $T compare --data npz:runs/demo/data --methods rocket,minirocket,knn-dtw-band,knn-dtw,1nn-dtw --seed 1 --raw --out runs/compare-simterrain-raw
+    mkdir -p $R/compare-simterrain-raw
+    cp runs/compare-simterrain-raw/report.json runs/compare-simterrain-raw/report.md runs/compare-simterrain-raw/*.png $R/compare-simterrain-raw/
     $T compare --data npz:runs/demo/data --methods tcn-light,tcn-base,cnn-rnn --seed 1 --out runs/compare-simterrain-deep
     mkdir -p $R/compare-simterrain-deep
     cp runs/compare-simterrain-deep/report.json runs/compare-simterrain-deep/report.md runs/compare-simterrain-deep/*.png $R/compare-simterrain-deep/

@@ -147,7 +147,7 @@ if rows:
             "|---|---|---|---|---|"] + rows + ["",
             "Random series defeat the lower bounds (every candidate is about equally far), so the DTW figures are the "
             "worst case: the pruning only pays on real data (on the simulated terrain set below, `knn-dtw-band` answers in "
-            "13 ms). Ours and aeon's figures were taken in the same session, each on one core while a `compare` run "
+            "9.5 ms, measured under load). Ours and aeon's figures were taken in the same session, each on one core while a `compare` run "
             "used the other core. aeon: `NUMBA_NUM_THREADS=1 python docs/results/aeon_bench.py` (aeon 1.6.0, "
             f"numpy {ae.get('numpy', '?')}), numba compiled before timing.", ""]
 
@@ -158,6 +158,8 @@ for tag, title, cmd in [
      "touchstone compare --data npz:runs/demo/data --methods rocket,minirocket,knn-dtw-band,knn-dtw,1nn-dtw --seed 1 --out runs/compare-simterrain"),
     ("compare-vulpi", "Method comparison on Vulpi (grouped 5-fold CV, the folds of the HAPTR2-Light CV above)",
      "touchstone compare --data vulpi:../shared/data/vulpi_terrain --methods rocket,minirocket,rocket-per-channel,1nn-dtw,knn-dtw,knn-dtw-band,tcn-light,tcn-base --folds 5 --out runs/compare-vulpi"),
+    ("compare-simterrain-raw", "The same, classical methods on raw inputs (run before per-channel standardisation became the default)",
+     "touchstone compare --data npz:runs/demo/data --methods rocket,minirocket,knn-dtw-band,knn-dtw,1nn-dtw --seed 1 --raw --out runs/compare-simterrain-raw"),
     ("compare-simterrain-deep", "TCN and CNN-RNN on the same simulated terrain split (seed 1)",
      "touchstone compare --data npz:runs/demo/data --methods tcn-light,tcn-base,cnn-rnn --seed 1 --out runs/compare-simterrain-deep"),
 ]:
@@ -176,7 +178,7 @@ for tag, title, cmd in [
         out.append(f"| haptr2-light (the CV above, same folds) | {cv['mean_accuracy']:.4f} ± {cv['sd_accuracy']:.4f} | {cv['mean_acc_min']:.4f} (mean) | "
                    f"{cv['params']} | {cv['latency_us']['median']:.0f} / {cv['latency_us']['p99']:.0f} | "
                    f"{sum((f.get('training') or {}).get('train_s', 0) for f in cv['folds']) / len(cv['folds']):.1f} |")
-    if tag == "compare-simterrain" and demo:
+    if tag in ("compare-simterrain", "compare-simterrain-raw") and demo:
         out.append(f"| haptr2-light (from `touchstone demo`, same split) | {demo['accuracy']:.4f} | {demo['acc_min']:.4f} ({demo['acc_min_class']}) | "
                    f"{demo['params']} | {demo['latency_us']['median']:.0f} / {demo['latency_us']['p99']:.0f} | {demo['training']['train_s']:.1f} |")
     out += ["", f"Plots: ![accuracy vs latency]({tag}/accuracy_latency.png) ![accuracy vs parameters]({tag}/accuracy_params.png)", ""]
