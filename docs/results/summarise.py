@@ -268,12 +268,18 @@ for ds_tag, ds_title, models in [
             out.append(f"| {l:.3f} | " + " | ".join(f"{curve(reps[m], kind, t)[i]['accuracy']:.4f}" for m, t in cols) + " |")
         out.append("")
         if "haptr2-light" in reps and "haptr-light" in reps:
-            diffs = []
+            diffs, vals = [], []
             for t in targets:
                 a, b = curve(reps["haptr2-light"], kind, t), curve(reps["haptr-light"], kind, t)
                 if a and b:
-                    diffs.append(f"on {'+'.join(t)} {100 * (a[-1]['accuracy'] - b[-1]['accuracy']):+.1f} points")
-            out += [f"HAPTR2-Light (MAL) minus HAPTR-Light at the highest level ({levels[-1]:g}): " + ", ".join(diffs) + ".", ""]
+                    d = 100 * (a[-1]['accuracy'] - b[-1]['accuracy'])
+                    drop_a, drop_b = 100 * (a[0]['accuracy'] - a[-1]['accuracy']), 100 * (b[0]['accuracy'] - b[-1]['accuracy'])
+                    vals.append(d)
+                    diffs.append(f"on {'+'.join(t)} {d:+.1f} points (drops from clean: {drop_a:.1f} vs {drop_b:.1f})")
+            verdict = ("**the MAL does not help here**" if all(v < 0 for v in vals) else
+                       "**the MAL helps here**" if all(v > 0 for v in vals) else "the MAL's effect is mixed here")
+            out += [f"HAPTR2-Light (MAL) minus HAPTR-Light at the highest level ({levels[-1]:g}): " + ", ".join(diffs) +
+                    f": {verdict} (the thesis: about +10 points at its highest noise).", ""]
     pay = {m: r["payload"] for m, r in reps.items() if r.get("payload")}
     if pay:
         first = next(iter(pay.values()))
