@@ -40,15 +40,7 @@ impl<T: FeatureTransform> FeatureClassifier<T> {
 
 impl<T: FeatureTransform> Predict for FeatureClassifier<T> {
     fn predict(&self, signals: &[Signal]) -> Result<Vec<usize>> {
-        check_channels(signals, self.transform.n_channels())?;
-        let p = self.transform.n_features();
-        Ok(signals
-            .par_iter()
-            .map_init(|| vec![0f32; p], |buf, s| {
-                self.transform.transform_into(s, buf);
-                self.ridge.predict(buf)
-            })
-            .collect())
+        map_features(&self.transform, signals, |f| self.ridge.predict(f))
     }
     fn n_params(&self) -> usize {
         self.transform.n_params() + self.ridge.n_params()
@@ -72,19 +64,25 @@ impl<T: FeatureTransform> FeatureRegressor<T> {
 
 impl<T: FeatureTransform> PredictValue for FeatureRegressor<T> {
     fn predict_values(&self, signals: &[Signal]) -> Result<Vec<f64>> {
-        check_channels(signals, self.transform.n_channels())?;
-        let p = self.transform.n_features();
-        Ok(signals
-            .par_iter()
-            .map_init(|| vec![0f32; p], |buf, s| {
-                self.transform.transform_into(s, buf);
-                self.ridge.predict(buf)
-            })
-            .collect())
+        map_features(&self.transform, signals, |f| self.ridge.predict(f))
     }
     fn n_params(&self) -> usize {
         self.transform.n_params() + self.ridge.n_params()
     }
+}
+
+/// `head` applied to the features of every signal (in parallel, one buffer per worker), after
+/// checking the channel count.
+fn map_features<T: FeatureTransform, R: Send>(transform: &T, signals: &[Signal], head: impl Fn(&[f32]) -> R + Sync) -> Result<Vec<R>> {
+    check_channels(signals, transform.n_channels())?;
+    let p = transform.n_features();
+    Ok(signals
+        .par_iter()
+        .map_init(|| vec![0f32; p], |buf, s| {
+            transform.transform_into(s, buf);
+            head(buf)
+        })
+        .collect())
 }
 
 fn check_channels(signals: &[Signal], channels: usize) -> Result<()> {

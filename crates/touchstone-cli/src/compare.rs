@@ -66,29 +66,63 @@ struct CompareReport {
     methods: Vec<MethodResult>,
 }
 
-/// A classical method behind the shared trait, fitted on per-channel standardised inputs (the
-/// deep models' pipeline standardises the same way) unless `raw` (as aeon and the published
-/// UCR/UEA figures, which see the recordings as they are).
-fn classic<F: Fit>(method: F, train: &Dataset, raw: bool) -> Result<Box<dyn Predict + Sync>>
-where
-    F::Model: Sync + 'static,
-{
-    Ok(if raw { Box::new(method.fit(train)?) } else { Box::new(StandardiseFirst(method).fit(train)?) })
+/// A classical method named in `--methods`, with its hyper-parameters.
+enum Classical {
+    Rocket(Rocket),
+    MiniRocket(MiniRocket),
+    KnnDtw(KnnDtw),
+}
+
+/// Boxes a fitted model, standardising its inputs per channel (training-split statistics, as the
+/// deep models' pipeline does) unless `raw` (as aeon and the published UCR/UEA figures).
+macro_rules! boxed {
+    ($method:expr, $fit:ident, $train:expr, $raw:expr) => {
+        if $raw {
+            Box::new($method.$fit($train)?)
+        } else {
+            Box::new(StandardiseFirst($method).$fit($train)?)
+        }
+    };
+}
+
+impl Classical {
+    fn parse(name: &str, seed: u64) -> Option<Classical> {
+        Some(match name {
+            "rocket" => Classical::Rocket(Rocket { seed, ..Rocket::default() }),
+            "rocket-per-channel" => Classical::Rocket(Rocket { seed, per_channel: true, ..Rocket::default() }),
+            "minirocket" => Classical::MiniRocket(MiniRocket { seed, ..MiniRocket::default() }),
+            "knn-dtw" => Classical::KnnDtw(KnnDtw::thesis()),
+            "1nn-dtw" => Classical::KnnDtw(KnnDtw { k: 1, band: None }),
+            // k = 3 within a Sakoe-Chiba band of 10 % of the length.
+            "knn-dtw-band" => Classical::KnnDtw(KnnDtw { k: 3, band: Some(0.1) }),
+            _ => return None,
+        })
+    }
+
+    fn fit_classes(self, train: &Dataset, raw: bool) -> Result<Box<dyn Predict + Sync>> {
+        Ok(match self {
+            Classical::Rocket(m) => boxed!(m, fit, train, raw),
+            Classical::MiniRocket(m) => boxed!(m, fit, train, raw),
+            Classical::KnnDtw(m) => boxed!(m, fit, train, raw),
+        })
+    }
+
+    fn fit_values(self, train: &Dataset, raw: bool) -> Result<Box<dyn PredictValue + Sync>> {
+        Ok(match self {
+            Classical::Rocket(m) => boxed!(m, fit_regressor, train, raw),
+            Classical::MiniRocket(m) => boxed!(m, fit_regressor, train, raw),
+            Classical::KnnDtw(m) => boxed!(m, fit_regressor, train, raw),
+        })
+    }
 }
 
 /// Fits `name` on `train`; returns the fitted model behind the shared trait.
 fn fit(name: &str, train: &Dataset, data_spec: &str, seed: u64, raw: bool) -> Result<Box<dyn Predict + Sync>> {
-    Ok(match name {
-        "rocket" => classic(Rocket { seed, ..Rocket::default() }, train, raw)?,
-        "rocket-per-channel" => classic(Rocket { seed, per_channel: true, ..Rocket::default() }, train, raw)?,
-        "minirocket" => classic(MiniRocket { seed, ..MiniRocket::default() }, train, raw)?,
-        "knn-dtw" => classic(KnnDtw::thesis(), train, raw)?,
-        "1nn-dtw" => classic(KnnDtw { k: 1, band: None }, train, raw)?,
-        // k = 3 within a Sakoe-Chiba band of 10 % of the length.
-        "knn-dtw-band" => classic(KnnDtw { k: 3, band: Some(0.1) }, train, raw)?,
-        n if ModelName::parse(n).is_ok() => Box::new(pipeline::fit(train, &deep_options(n, data_spec, seed)?, None)?),
-        n => bail!("unknown method `{n}`: expected one of {}", METHODS.join(", ")),
-    })
+    match Classical::parse(name, seed) {
+        Some(m) => m.fit_classes(train, raw),
+        None if ModelName::parse(name).is_ok() => Ok(Box::new(pipeline::fit(train, &deep_options(name, data_spec, seed)?, None)?)),
+        None => bail!("unknown method `{name}`: expected one of {}", METHODS.join(", ")),
+    }
 }
 
 /// Single-sample latency: as many calls as fit in about 2 s (at least 20, at most 1000).
@@ -130,21 +164,10 @@ fn splits(ds: &Dataset, folds: Option<usize>, seed: u64) -> Result<(Vec<(Dataset
 /// A regression method behind [`PredictValue`]: the classical ones with ridge regression (ROCKET,
 /// MiniROCKET) or the neighbours' mean (KNN-DTW), any burn model with one output.
 fn fit_regressor(name: &str, train: &Dataset, data_spec: &str, seed: u64, raw: bool) -> Result<Box<dyn PredictValue + Sync>> {
-    fn classic<F: FitRegressor>(method: F, train: &Dataset, raw: bool) -> Result<Box<dyn PredictValue + Sync>>
-    where
-        F::Model: Sync + 'static,
-    {
-        Ok(if raw { Box::new(method.fit_regressor(train)?) } else { Box::new(StandardiseFirst(method).fit_regressor(train)?) })
+    match Classical::parse(name, seed) {
+        Some(m) => m.fit_values(train, raw),
+        None => Ok(Box::new(pipeline::fit(train, &deep_options(name, data_spec, seed)?, None)?)),
     }
-    Ok(match name {
-        "rocket" => classic(Rocket { seed, ..Rocket::default() }, train, raw)?,
-        "rocket-per-channel" => classic(Rocket { seed, per_channel: true, ..Rocket::default() }, train, raw)?,
-        "minirocket" => classic(MiniRocket { seed, ..MiniRocket::default() }, train, raw)?,
-        "knn-dtw" => classic(KnnDtw::thesis(), train, raw)?,
-        "1nn-dtw" => classic(KnnDtw { k: 1, band: None }, train, raw)?,
-        "knn-dtw-band" => classic(KnnDtw { k: 3, band: Some(0.1) }, train, raw)?,
-        n => Box::new(pipeline::fit(train, &deep_options(n, data_spec, seed)?, None)?),
-    })
 }
 
 /// `train`'s defaults (epochs, batch and patience chosen from the data) for a burn model.
