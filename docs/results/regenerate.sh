@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # Regenerates the results under docs/results/ (run from the repository root, with
-# ../shared/data beside it): `regenerate.sh [all|vulpi|small|bench|demo|sim|classic|robust|regress]`. Each block is the exact
+# ../shared/data beside it): `regenerate.sh [all|vulpi|small|bench|demo|sim|classic|robust|regress|stiffness]`. Each block is the exact
 # command quoted in docs/results/README.md.
 set -euo pipefail
 cd "$(dirname "$0")/../.."
@@ -138,4 +138,21 @@ if [[ $part == all || $part == regress ]]; then
     done
     $T compare --data ts:$D/Covid3Month --methods rocket,minirocket,knn-dtw,1nn-dtw,cnn,cnn-lstm,cnn-bilstm --raw --seed 0 --out runs/compare-covid
     mkdir -p $R/compare-covid3month && cp runs/compare-covid/report.json runs/compare-covid/report.md $R/compare-covid3month/
+fi
+
+if [[ $part == all || $part == stiffness ]]; then
+    # Stiffness estimation at a budget that fits a session on 2 cores: 2000 box episodes, 30 epochs.
+    $T simulate gripper --shapes box --episodes 2000 --seed 21 --out runs/grip2000
+    for m in cnn-lstm cnn cnn-bilstm; do
+        $T cv --data npz:runs/grip2000 --model $m --folds 5 --epochs 30 --out runs/stiff-cv-$m --no-resume
+        mkdir -p $R/stiffness-cv5-$m && cp runs/stiff-cv-$m/report.json runs/stiff-cv-$m/report.md runs/stiff-cv-$m/predicted.png $R/stiffness-cv5-$m/
+    done
+    # Shape generalisation (thesis table 5.2): trained on all three shapes, scored per shape.
+    $T simulate gripper --shapes box,ball,cylinder --episodes 2100 --seed 22 --out runs/grip-shapes
+    $T train --data npz:runs/grip-shapes --model cnn-lstm --epochs 30 --out runs/stiff-shapes --no-resume
+    mkdir -p $R/stiffness-shapes && cp runs/stiff-shapes/report.json runs/stiff-shapes/report.md runs/stiff-shapes/predicted.png $R/stiffness-shapes/
+    # Sim-to-real (thesis table 5.3) with the shifted simulated domain as the "real" gripper.
+    $T simulate gripper --shapes box --episodes 500 --seed 23 --domain shifted --out runs/grip-shifted
+    $T sim2real --data npz:runs/grip2000 --real npz:runs/grip-shifted --model cnn-lstm --epochs 30 --n 0,50,100,150,200 --out runs/stiff-s2r
+    mkdir -p $R/stiffness-sim2real && cp runs/stiff-s2r/report.json runs/stiff-s2r/report.md runs/stiff-s2r/curve.png $R/stiffness-sim2real/
 fi
