@@ -198,6 +198,38 @@ if st:
             "5-fold CV on 5000 episodes is not run yet (about 5 h of one core for the three models). Trained while other "
             "jobs shared the 2 cores.", ""]
 
+scv = [(m, load(f"stiffness-cv5-{m}/report.json")) for m in ["cnn", "cnn-lstm", "cnn-bilstm"]]
+scv = [(m, r) for m, r in scv if r]
+if scv:
+    out += ["## Stiffness: 5-fold CV on 2000 simulated box squeezes (30 epochs)", "",
+            "```", "docs/results/regenerate.sh stiffness   # simulate gripper --episodes 2000 --seed 21; cv --model MODEL --folds 5 --epochs 30", "```", "",
+            "| model | MAE N/m (mean ± SD) | MAPE % (mean ± SD) | RMSE N/m | params | thesis MAE / MAPE |", "|---|---|---|---|---|---|"]
+    thesis = {"cnn": "15.7 / 2.0 %", "cnn-lstm": "6.8 / 0.9 %", "cnn-bilstm": "6.5 / 0.9 %"}
+    for m, r in scv:
+        out.append(f"| {m} | {r['mean_mae']:.1f} ± {r['sd_mae']:.1f} | {r['mean_mape']:.2f} ± {r['sd_mape']:.2f} | {r['mean_rmse']:.1f} | {r['params']} | {thesis[m]} |")
+    out += ["", "A smaller budget than the thesis (2000 episodes instead of 5000, 30 epochs, a different simulator), "
+            "trained while other jobs shared the 2 cores. Per-fold tables: `stiffness-cv5-MODEL/report.md`.", ""]
+sh = load("stiffness-shapes/report.json")
+if sh:
+    out += ["## Stiffness: shape generalisation (thesis table 5.2)", "",
+            "CNN-LSTM trained on 2100 episodes of all three shapes (`simulate gripper --shapes box,ball,cylinder --episodes 2100 --seed 22`), "
+            "30 epochs, scored on the held-out 20 % per shape:", "",
+            "| shape | MAE N/m | MAPE % | RMSE N/m | test episodes |", "|---|---|---|---|---|"]
+    for g in sh.get("per_group", []):
+        out.append(f"| {g['group']} | {g['mae']:.1f} | {g['mape']:.2f} | {g['rmse']:.1f} | {g['n_samples']} |")
+    out.append(f"| all | {sh['mae']:.1f} | {sh['mape']:.2f} | {sh['rmse']:.1f} | {sh['n_samples']} |")
+    out.append("")
+s2r = load("stiffness-sim2real/report.json")
+if s2r:
+    out += ["## Stiffness: sim-to-real (thesis table 5.3)", "",
+            "CNN-LSTM trained on the 2000 simulated box episodes plus N episodes of a second simulated domain with shifted "
+            "physics (`simulate gripper --domain shifted`: fingers 25 % stiffer, noisier and biased IMUs, a 0.8 ms step; "
+            f"500 episodes, seed 23), tested on the same {s2r['real_test_samples']} shifted-domain episodes for every N:", "",
+            "| N | MAE N/m | MAPE % | RMSE N/m |", "|---|---|---|---|"]
+    for c in s2r["curve"]:
+        out.append(f"| {c['n']} | {c['mae']:.1f} | {c['mape']:.2f} | {c['rmse']:.1f} |")
+    out += ["", "![MAE against N](stiffness-sim2real/curve.png)", ""]
+
 cov = [(m, load(f"covid3month-{m}/report.json")) for m in ["cnn", "cnn-lstm", "cnn-bilstm"]]
 cov = [(m, r) for m, r in cov if r]
 if cov:
