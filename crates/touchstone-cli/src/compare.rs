@@ -215,10 +215,8 @@ fn run_regression(ds: &Dataset, data: &str, names: &[&str], folds: Option<usize>
             let model = fit_regressor(name, train, data, seed, raw)?;
             let train_s = t0.elapsed().as_secs_f64();
             let signals: Vec<Signal> = test.samples.iter().map(|s| s.signal.clone()).collect();
-            let pred = model.predict_values(&signals)?;
-            let truth = real_targets(test)?;
-            let (t32, p32): (Vec<f32>, Vec<f32>) = truth.iter().zip(&pred).map(|(&a, &b)| (a as f32, b as f32)).unzip();
-            let m = metrics::regression(&t32, &p32);
+            let pairs: Vec<(f64, f64)> = real_targets(test)?.into_iter().zip(model.predict_values(&signals)?).collect();
+            let m = metrics::regression(&pairs);
             if fi == 0 {
                 params = model.n_params();
                 let one = std::slice::from_ref(&signals[0]);

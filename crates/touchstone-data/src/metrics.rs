@@ -94,19 +94,19 @@ pub struct RegressionMetrics {
     pub n_samples: usize,
 }
 
-pub fn regression(truth: &[f32], pred: &[f32]) -> RegressionMetrics {
-    assert_eq!(truth.len(), pred.len());
-    let n = truth.len().max(1) as f64;
+/// MAE, MAPE and RMSE of (true, predicted) pairs.
+pub fn regression(pairs: &[(f64, f64)]) -> RegressionMetrics {
+    let n = pairs.len().max(1) as f64;
     let mut abs = 0.0;
     let mut sq = 0.0;
     let mut pct = 0.0;
     let mut npct = 0usize;
-    for (&t, &p) in truth.iter().zip(pred) {
-        let e = (p - t) as f64;
+    for &(t, p) in pairs {
+        let e = p - t;
         abs += e.abs();
         sq += e * e;
         if t != 0.0 {
-            pct += (e / t as f64).abs();
+            pct += (e / t).abs();
             npct += 1;
         }
     }
@@ -114,7 +114,7 @@ pub fn regression(truth: &[f32], pred: &[f32]) -> RegressionMetrics {
         mae: abs / n,
         mape: 100.0 * pct / npct.max(1) as f64,
         rmse: (sq / n).sqrt(),
-        n_samples: truth.len(),
+        n_samples: pairs.len(),
     }
 }
 
@@ -174,7 +174,7 @@ mod tests {
 
     #[test]
     fn regression_metrics() {
-        let m = regression(&[100.0, 200.0], &[110.0, 180.0]);
+        let m = regression(&[(100.0, 110.0), (200.0, 180.0)]);
         assert!((m.mae - 15.0).abs() < 1e-9);
         assert!((m.mape - 10.0).abs() < 1e-9);
         assert!((m.rmse - (250.0f64).sqrt()).abs() < 1e-9);

@@ -78,15 +78,7 @@ pub struct TargetScale {
 
 impl TargetScale {
     pub fn fit(ds: &Dataset) -> Result<TargetScale> {
-        let v: Vec<f64> = ds
-            .samples
-            .iter()
-            .enumerate()
-            .map(|(i, s)| match s.target {
-                crate::dataset::Target::Real(v) => Ok(v as f64),
-                ref t => Err(DataError::invalid(format!("{}: sample {i} has target {t:?}, expected a real value", ds.name))),
-            })
-            .collect::<Result<_>>()?;
+        let v = crate::learn::real_targets(ds)?;
         if v.is_empty() {
             return Err(DataError::invalid(format!("{}: no samples to fit the target scale on", ds.name)));
         }

@@ -2,7 +2,7 @@
 
 use burn::tensor::{Bool, Device, Int, Tensor, TensorData};
 use touchstone_data::transform::{fix_length, Standardizer, TargetScale};
-use touchstone_data::{Dataset, Signal, Target, TaskKind};
+use touchstone_data::{Dataset, Signal, TaskKind};
 
 /// A dataset ready for a fixed-length model: `[T * C]` per sample, a padding mask, labels.
 pub struct Prepared {
@@ -25,14 +25,7 @@ impl Prepared {
     pub fn new(ds: &Dataset, norm: &Standardizer, seq_len: usize, target: Option<&TargetScale>) -> touchstone_data::Result<Prepared> {
         let (labels, values, value_sd) = match (ds.task, target) {
             (TaskKind::Regression, Some(scale)) => {
-                let values = ds
-                    .samples
-                    .iter()
-                    .map(|s| match s.target {
-                        Target::Real(v) => scale.standardise(v as f64) as f32,
-                        _ => f32::NAN,
-                    })
-                    .collect();
+                let values = touchstone_data::learn::real_targets(ds)?.into_iter().map(|v| scale.standardise(v) as f32).collect();
                 (vec![0; ds.len()], values, scale.sd)
             }
             (TaskKind::Regression, None) => {

@@ -9,7 +9,7 @@ use burn::tensor::{Bool, Device, Tensor, TensorData};
 use serde::{Deserialize, Serialize};
 use std::time::Instant;
 use touchstone_data::metrics::{self, median_p99, ClassificationMetrics, RegressionMetrics};
-use touchstone_data::{Dataset, Signal, Target};
+use touchstone_data::{Dataset, Signal};
 
 #[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct Prediction {
@@ -147,19 +147,10 @@ impl TrainedModel {
     /// MAE, MAPE, RMSE on a dataset with real targets, and the (truth, prediction) pairs.
     pub fn evaluate_regression(&self, ds: &Dataset) -> Result<(RegressionMetrics, Vec<(f64, f64)>)> {
         self.check_compatible(ds)?;
-        let truth: Vec<f64> = ds
-            .samples
-            .iter()
-            .enumerate()
-            .map(|(i, s)| match s.target {
-                Target::Real(v) => Ok(v as f64),
-                ref t => Err(ModelError::Invalid(format!("{}: sample {i} has target {t:?}, expected a real value", ds.name))),
-            })
-            .collect::<Result<_>>()?;
+        let truth = touchstone_data::learn::real_targets(ds)?;
         let signals: Vec<Signal> = ds.samples.iter().map(|s| s.signal.clone()).collect();
-        let pred = self.predict_values(&signals)?;
-        let (t32, p32): (Vec<f32>, Vec<f32>) = truth.iter().zip(&pred).map(|(&a, &b)| (a as f32, b as f32)).unzip();
-        Ok((metrics::regression(&t32, &p32), truth.into_iter().zip(pred).collect()))
+        let pairs: Vec<(f64, f64)> = truth.into_iter().zip(self.predict_values(&signals)?).collect();
+        Ok((metrics::regression(&pairs), pairs))
     }
 
     /// Accuracy etc. on a labelled dataset (its class names must be the model's).

@@ -368,14 +368,9 @@ pub fn evaluate_regression(model: &TrainedModel, ds: &Dataset, split: &str, late
         names
             .iter()
             .map(|&g| {
-                let (t, p): (Vec<f32>, Vec<f32>) = ds
-                    .samples
-                    .iter()
-                    .zip(&predictions)
-                    .filter(|(s, _)| s.group.as_ref() == Some(g))
-                    .map(|(_, &(t, p))| (t as f32, p as f32))
-                    .unzip();
-                GroupScore { group: g.clone(), metrics: touchstone_data::metrics::regression(&t, &p) }
+                let pairs: Vec<(f64, f64)> =
+                    ds.samples.iter().zip(&predictions).filter(|(s, _)| s.group.as_ref() == Some(g)).map(|(_, &tp)| tp).collect();
+                GroupScore { group: g.clone(), metrics: touchstone_data::metrics::regression(&pairs) }
             })
             .collect()
     } else {
@@ -458,8 +453,7 @@ pub fn cross_validate_regression(ds: &Dataset, k: usize, opts: &FitOptions, out:
     let col = |f: fn(&RegressionMetrics) -> f64| mean_sd(&reports.iter().map(|r| f(&r.metrics)).collect::<Vec<_>>());
     let ((mean_mae, sd_mae), (mean_mape, sd_mape), (mean_rmse, sd_rmse)) = (col(|m| m.mae), col(|m| m.mape), col(|m| m.rmse));
     let pooled: Vec<(f64, f64)> = reports.iter().flat_map(|r| r.predictions.iter().copied()).collect();
-    let (t, p): (Vec<f32>, Vec<f32>) = pooled.iter().map(|&(a, b)| (a as f32, b as f32)).unzip();
-    let all = touchstone_data::metrics::regression(&t, &p);
+    let all = touchstone_data::metrics::regression(&pooled);
     let cv = RegressionCvReport {
         model: opts.model.as_str().into(),
         data: opts.data_spec.clone(),
