@@ -7,3 +7,5 @@ pub mod features;
 pub mod minirocket;
 pub mod ridge;
 pub mod rocket;
+pub mod cluster;
+pub mod tsne;

@@ -4,6 +4,7 @@
 //! turns it into a [`Dataset`], [`transform`] standardises and crops it, [`split`] divides it
 //! without leakage, and [`metrics`] / [`report`] judge predictions.
 
+pub mod clustering;
 pub mod dataset;
 pub mod degrade;
 pub mod error;
