@@ -141,10 +141,11 @@ if [[ $part == all || $part == regress ]]; then
 fi
 
 if [[ $part == all || $part == stiffness ]]; then
-    # Stiffness estimation at a budget that fits a session on 2 cores: 2000 box episodes, 30 epochs.
-    $T simulate gripper --shapes box --episodes 2000 --seed 21 --out runs/grip2000
+    # Stiffness estimation, the protocol: 5-fold CV on 5000 box episodes (30 epochs, about
+    # 35 min per model on one core).
+    $T simulate gripper --shapes box --episodes 5000 --seed 21 --out runs/grip5000
     for m in cnn-lstm cnn cnn-bilstm; do
-        $T cv --data npz:runs/grip2000 --model $m --folds 5 --epochs 30 --out runs/stiff-cv-$m --no-resume
+        $T cv --data npz:runs/grip5000 --model $m --folds 5 --epochs 30 --out runs/stiff-cv-$m --no-resume
         mkdir -p $R/stiffness-cv5-$m && cp runs/stiff-cv-$m/report.json runs/stiff-cv-$m/report.md runs/stiff-cv-$m/predicted.png $R/stiffness-cv5-$m/
     done
     # Shape generalisation (thesis table 5.2): trained on all three shapes, scored per shape.
@@ -152,6 +153,7 @@ if [[ $part == all || $part == stiffness ]]; then
     $T train --data npz:runs/grip-shapes --model cnn-lstm --epochs 30 --out runs/stiff-shapes --no-resume
     mkdir -p $R/stiffness-shapes && cp runs/stiff-shapes/report.json runs/stiff-shapes/report.md runs/stiff-shapes/predicted.png $R/stiffness-shapes/
     # Sim-to-real (thesis table 5.3) with the shifted simulated domain as the "real" gripper.
+    $T simulate gripper --shapes box --episodes 2000 --seed 21 --out runs/grip2000
     $T simulate gripper --shapes box --episodes 500 --seed 23 --domain shifted --out runs/grip-shifted
     $T sim2real --data npz:runs/grip2000 --real npz:runs/grip-shifted --model cnn-lstm --epochs 30 --n 0,50,100,150,200 --out runs/stiff-s2r
     mkdir -p $R/stiffness-sim2real && cp runs/stiff-s2r/report.json runs/stiff-s2r/report.md runs/stiff-s2r/curve.png $R/stiffness-sim2real/
