@@ -1,5 +1,6 @@
 //! `touchstone`: a thin command line over the data and models crates.
 
+mod cluster;
 mod commands;
 mod compare;
 mod demo;
@@ -201,6 +202,30 @@ enum Command {
         #[arg(long)]
         jobs: Option<usize>,
     },
+    /// Group samples without labels (DEC, k-means, GMM, BIRCH, agglomerative, Ward, spectral) and score against the labels.
+    Cluster {
+        #[command(flatten)]
+        flags: cluster::ClusterFlags,
+        /// dec-raw, dec-latent, kmeans, gmm, birch, agglomerative, ward, spectral (comma-separated) or all.
+        #[arg(long, default_value = "all")]
+        method: String,
+        /// Number of clusters (default: the number of classes).
+        #[arg(long)]
+        clusters: Option<usize>,
+        /// Report means over this many seeds (seed, seed+1, ...).
+        #[arg(long, default_value_t = 1)]
+        seeds: usize,
+    },
+    /// Silhouette score of one clustering method for each number of clusters, with per-sample plots.
+    Silhouette {
+        #[command(flatten)]
+        flags: cluster::ClusterFlags,
+        #[arg(long, default_value = "dec-latent")]
+        method: String,
+        /// FROM..TO (inclusive) or a comma-separated list.
+        #[arg(long, default_value = "2..7")]
+        clusters: String,
+    },
     /// Single-sample latency and batch throughput of a trained model or an untrained architecture.
     Bench {
         #[arg(long)]
@@ -309,6 +334,8 @@ fn main() {
             out: &out,
         }),
         Command::Demo { out, quick, seed, jobs } => demo::run(out, quick, seed, jobs.unwrap_or_else(simulate::default_jobs)),
+        Command::Cluster { flags, method, clusters, seeds } => cluster::cluster(&flags, &method, clusters, seeds),
+        Command::Silhouette { flags, method, clusters } => cluster::silhouette(&flags, &method, &clusters),
         Command::Bench { model, shape, classes, calls, json, train_batch, train } => {
             commands::bench(&model, shape.as_deref(), classes, calls, json, train_batch, train)
         }

@@ -230,3 +230,101 @@ pub fn predicted_vs_true_png(path: &Path, title: &str, unit: &str, pairs: &[(f64
     }
     std::fs::rename(&tmp, path).map_err(|e| DataError::io(path, e))
 }
+
+/// A colour per category that stays distinct for dozens of categories (hue wheel, three
+/// lightness bands).
+fn category_colour(c: usize, n: usize) -> RGBColor {
+    let band = c % 3;
+    let hue = (c as f64 / n.max(1) as f64 + band as f64 * 0.11) % 1.0;
+    let l = [0.45, 0.62, 0.32][band];
+    let (r, g, b) = HSLColor(hue, 0.75, l).rgb();
+    RGBColor(r, g, b)
+}
+
+/// Points in the plane coloured by category (t-SNE of an embedding, by cluster or by true
+/// class); a legend when there are at most 12 categories. Written to a temporary file, then renamed.
+pub fn category_scatter_png(path: &Path, title: &str, xy: &[(f64, f64)], category: &[usize], names: &[String]) -> Result<()> {
+    if xy.len() != category.len() || xy.is_empty() {
+        return Err(DataError::invalid(format!("{}: {} points for {} categories", path.display(), xy.len(), category.len())));
+    }
+    let tmp = crate::io::temp_path(path).with_extension("tmp.png");
+    if let Some(dir) = path.parent().filter(|p| !p.as_os_str().is_empty()) {
+        std::fs::create_dir_all(dir).map_err(|e| DataError::io(dir, e))?;
+    }
+    let (x0, x1) = xy.iter().fold((f64::MAX, f64::MIN), |(a, b), p| (a.min(p.0), b.max(p.0)));
+    let (y0, y1) = xy.iter().fold((f64::MAX, f64::MIN), |(a, b), p| (a.min(p.1), b.max(p.1)));
+    let (px, py) = ((x1 - x0).max(1e-9) * 0.03, (y1 - y0).max(1e-9) * 0.03);
+    let n = names.len().max(category.iter().max().map_or(1, |m| m + 1));
+    {
+        let root = BitMapBackend::new(&tmp, (760, 720)).into_drawing_area();
+        let e = |err| plot_err(path, err);
+        root.fill(&WHITE).map_err(e)?;
+        let mut chart = ChartBuilder::on(&root)
+            .caption(title, ("sans-serif", 18))
+            .margin(15)
+            .x_label_area_size(30)
+            .y_label_area_size(40)
+            .build_cartesian_2d((x0 - px)..(x1 + px), (y0 - py)..(y1 + py))
+            .map_err(e)?;
+        chart.configure_mesh().disable_mesh().draw().map_err(e)?;
+        for c in 0..n {
+            let colour = category_colour(c, n);
+            let s = chart
+                .draw_series(xy.iter().zip(category).filter(|(_, &k)| k == c).map(|(&p, _)| Circle::new(p, 2, colour.mix(0.8).filled())))
+                .map_err(e)?;
+            if n <= 12 {
+                let name = names.get(c).cloned().unwrap_or_else(|| c.to_string());
+                s.label(name).legend(move |(x, y)| Circle::new((x + 8, y), 4, colour.filled()));
+            }
+        }
+        if n <= 12 {
+            chart.configure_series_labels().background_style(WHITE.mix(0.8)).border_style(BLACK).draw().map_err(e)?;
+        }
+        root.present().map_err(e)?;
+    }
+    std::fs::rename(&tmp, path).map_err(|e| DataError::io(path, e))
+}
+
+/// The classic silhouette plot: each cluster's per-sample silhouettes sorted and drawn as
+/// horizontal bars, clusters stacked, with the mean as a dashed line.
+pub fn silhouette_png(path: &Path, title: &str, values: &[f64], labels: &[usize]) -> Result<()> {
+    if values.len() != labels.len() || values.is_empty() {
+        return Err(DataError::invalid(format!("{}: {} silhouettes for {} labels", path.display(), values.len(), labels.len())));
+    }
+    let tmp = crate::io::temp_path(path).with_extension("tmp.png");
+    if let Some(dir) = path.parent().filter(|p| !p.as_os_str().is_empty()) {
+        std::fs::create_dir_all(dir).map_err(|e| DataError::io(dir, e))?;
+    }
+    let k = labels.iter().max().map_or(1, |m| m + 1);
+    let gap = (values.len() / 50).max(2);
+    let mean = values.iter().sum::<f64>() / values.len() as f64;
+    let lo = values.iter().copied().fold(0.0f64, f64::min).max(-1.0) - 0.05;
+    let height = values.len() + gap * (k + 1);
+    {
+        let root = BitMapBackend::new(&tmp, (700, 700)).into_drawing_area();
+        let e = |err| plot_err(path, err);
+        root.fill(&WHITE).map_err(e)?;
+        let mut chart = ChartBuilder::on(&root)
+            .caption(title, ("sans-serif", 18))
+            .margin(15)
+            .x_label_area_size(40)
+            .y_label_area_size(50)
+            .build_cartesian_2d(lo..1.0f64, 0..height)
+            .map_err(e)?;
+        chart.configure_mesh().disable_y_mesh().y_labels(0).x_desc("silhouette").y_desc("cluster").draw().map_err(e)?;
+        let mut y = gap;
+        for c in 0..k {
+            let mut v: Vec<f64> = values.iter().zip(labels).filter(|(_, &l)| l == c).map(|(&s, _)| s).collect();
+            if v.is_empty() {
+                continue;
+            }
+            v.sort_by(f64::total_cmp);
+            let colour = category_colour(c, k);
+            chart.draw_series(v.iter().enumerate().map(|(i, &s)| Rectangle::new([(0.0, y + i), (s, y + i + 1)], colour.filled()))).map_err(e)?;
+            y += v.len() + gap;
+        }
+        chart.draw_series(DashedLineSeries::new([(mean, 0), (mean, height)], 6, 4, RED.stroke_width(2))).map_err(e)?;
+        root.present().map_err(e)?;
+    }
+    std::fs::rename(&tmp, path).map_err(|e| DataError::io(path, e))
+}

@@ -6,6 +6,8 @@
 
 pub mod artifact;
 pub mod batch;
+pub mod clustering;
+pub mod dec;
 pub mod device;
 pub mod haptr;
 pub mod infer;

@@ -131,13 +131,17 @@ pub struct RunOptions<'a> {
     pub stop_after_epochs: Option<usize>,
 }
 
+/// burn's backend RNG (initialisation, dropout) is per device and process-global: two
+/// trainings interleaving their draws would make both irreproducible, so they take turns.
+pub(crate) fn training_turn() -> std::sync::MutexGuard<'static, ()> {
+    static TRAINING: std::sync::Mutex<()> = std::sync::Mutex::new(());
+    TRAINING.lock().unwrap_or_else(|p| p.into_inner())
+}
+
 /// Trains `cfg` on `train`, selecting the epoch by loss on `val`.
 pub fn train(cfg: &ModelConfig, tc: &TrainConfig, train: &Prepared, val: &Prepared, run: &RunOptions) -> Result<TrainOutcome> {
     let (checkpoint_dir, show_progress) = (run.checkpoint_dir, run.show_progress);
-    // burn's backend RNG (initialisation, dropout) is per device and process-global: two
-    // trainings interleaving their draws would make both irreproducible, so they take turns.
-    static TRAINING: std::sync::Mutex<()> = std::sync::Mutex::new(());
-    let _turn = TRAINING.lock().unwrap_or_else(|p| p.into_inner());
+    let _turn = training_turn();
     if train.is_empty() || val.is_empty() {
         return Err(ModelError::Invalid("training and validation sets must both have samples".into()));
     }
@@ -301,7 +305,7 @@ fn class_weights(labels: &[usize], k: usize, on: bool) -> Option<Vec<f32>> {
     Some(counts.iter().map(|&c| if c > 0 { n / (present * c as f32) } else { 0.0 }).collect())
 }
 
-fn scalar(t: Tensor<1>) -> f64 {
+pub(crate) fn scalar(t: Tensor<1>) -> f64 {
     t.into_data().try_to_vec::<f32>().map(|v| v[0] as f64).unwrap_or(f64::NAN)
 }
 
@@ -351,7 +355,7 @@ fn evaluate_loss(model: &Classifier, data: &Prepared, loss_fn: &Loss, batch: usi
     (loss / n, if mae.is_some() { 0.0 } else { correct as f64 / n }, mae)
 }
 
-fn progress_bar(show: bool, total: u64) -> ProgressBar {
+pub(crate) fn progress_bar(show: bool, total: u64) -> ProgressBar {
     if !show {
         return ProgressBar::hidden();
     }

@@ -1,0 +1,413 @@
+//! The unsupervised pipeline behind `touchstone cluster` and `touchstone silhouette`: a dataset's
+//! signals become scaled points, each named method groups them (over several seeds), and the
+//! groupings are scored against the true labels and drawn (t-SNE coloured by cluster and by
+//! label, silhouette plots).
+//!
+//! Protocol: with a dataset that has its own train/test split (UCR sets), methods fit on the
+//! train rows and the test rows are scored, each taking its nearest cluster mean (as Holder et
+//! al. 2023 score k-means); otherwise (BiGS V2 pooled) all rows are clustered and scored.
+
+use crate::dec::{DecConfig, EncoderKind};
+use crate::{ModelError, Result};
+use serde::{Deserialize, Serialize};
+use std::path::Path;
+use std::time::Instant;
+use touchstone_classic::cluster::{Affinity, Agglomerative, Birch, GaussianMixture, KMeans, Linkage, Spectral, TruncatedSvd};
+use touchstone_data::clustering::{cluster_scores, silhouette_samples, Clustering, FitClusters, Points, Scaler, Scaling};
+use touchstone_data::io::{write_atomic, write_json_atomic};
+use touchstone_data::metrics::mean_sd;
+use touchstone_data::{plot, Dataset, Partition};
+
+/// Every method `cluster --method all` runs, in report order.
+pub const METHODS: &[&str] = &["dec-raw", "dec-latent", "kmeans", "gmm", "birch", "agglomerative", "ward", "spectral"];
+
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct ClusterOptions {
+    pub scaling: Scaling,
+    /// Reduce the classical baselines' inputs to this many truncated-SVD dimensions first.
+    pub svd: Option<usize>,
+    pub seeds: usize,
+    pub seed: u64,
+    /// Spectral affinity: `rbf` or `knn:M`.
+    pub affinity: String,
+    pub dec_pretrain_epochs: Option<usize>,
+    pub dec_batch: Option<usize>,
+    pub dec_max_steps: Option<usize>,
+    pub show_progress: bool,
+}
+
+impl Default for ClusterOptions {
+    fn default() -> Self {
+        ClusterOptions {
+            scaling: Scaling::Standard,
+            svd: None,
+            seeds: 1,
+            seed: 0,
+            affinity: "knn:10".into(),
+            dec_pretrain_epochs: None,
+            dec_batch: None,
+            dec_max_steps: None,
+            show_progress: false,
+        }
+    }
+}
+
+impl ClusterOptions {
+    fn dec(&self, encoder: EncoderKind, channels: usize) -> DecConfig {
+        let mut c = DecConfig::new(encoder, channels).with_show_progress(self.show_progress);
+        if let Some(e) = self.dec_pretrain_epochs {
+            c = c.with_pretrain_epochs(e);
+        }
+        if let Some(b) = self.dec_batch {
+            c = c.with_batch_size(b);
+        }
+        if let Some(s) = self.dec_max_steps {
+            c = c.with_max_steps(s);
+        }
+        c
+    }
+
+    fn affinity(&self) -> Result<Affinity> {
+        match self.affinity.as_str() {
+            "rbf" => Ok(Affinity::Rbf(None)),
+            a => a
+                .strip_prefix("knn:")
+                .and_then(|m| m.parse().ok())
+                .map(Affinity::NearestNeighbours)
+                .ok_or_else(|| ModelError::Invalid(format!("--affinity `{a}`: expected rbf or knn:M"))),
+        }
+    }
+}
+
+/// The method named `name`, for signals of `channels` channels and `steps` steps.
+pub fn method(name: &str, channels: usize, steps: usize, opts: &ClusterOptions) -> Result<Box<dyn FitClusters>> {
+    // Static readings (one step) get a fully connected autoencoder, time series a convolutional one.
+    let latent_kind = if steps > 1 { EncoderKind::Conv } else { EncoderKind::Dense };
+    Ok(match name {
+        "dec-raw" => Box::new(opts.dec(EncoderKind::None, channels)),
+        "dec-latent" => Box::new(opts.dec(latent_kind, channels)),
+        "kmeans" => Box::new(KMeans::default()),
+        "gmm" => Box::new(GaussianMixture::default()),
+        "birch" => Box::new(Birch::default()),
+        "agglomerative" => Box::new(Agglomerative { linkage: Linkage::Average }),
+        "ward" => Box::new(Agglomerative { linkage: Linkage::Ward }),
+        "spectral" => Box::new(Spectral { affinity: opts.affinity()?, ..Spectral::default() }),
+        other => return Err(ModelError::Invalid(format!("unknown clustering method `{other}`: expected one of {}, or all", METHODS.join(", ")))),
+    })
+}
+
+/// `all` or a comma-separated list, checked.
+pub fn parse_methods(list: &str) -> Result<Vec<String>> {
+    if list == "all" {
+        return Ok(METHODS.iter().map(|s| s.to_string()).collect());
+    }
+    let names: Vec<String> = list.split(',').map(|s| s.trim().to_string()).filter(|s| !s.is_empty()).collect();
+    for n in &names {
+        if !METHODS.contains(&n.as_str()) {
+            return Err(ModelError::Invalid(format!("unknown clustering method `{n}`: expected one of {}, or all", METHODS.join(", "))));
+        }
+    }
+    if names.is_empty() {
+        return Err(ModelError::Invalid("--method: no method named".into()));
+    }
+    Ok(names)
+}
+
+fn is_dec(name: &str) -> bool {
+    name.starts_with("dec-")
+}
+
+/// The data as the methods see it: scaled fit rows (and scored rows), their labels, and the
+/// baselines' SVD-reduced copies.
+pub struct ClusterInputs {
+    pub fit: Points,
+    pub fit_labels: Vec<usize>,
+    /// Rows scored when they are not the fit rows (the test split).
+    pub scored: Option<(Points, Vec<usize>)>,
+    pub reduced: Option<(Points, Option<Points>, Vec<f64>)>,
+    pub channels: usize,
+    pub steps: usize,
+    pub class_names: Vec<String>,
+}
+
+impl ClusterInputs {
+    pub fn new(ds: &Dataset, opts: &ClusterOptions) -> Result<ClusterInputs> {
+        ds.require_classification()?;
+        let (fit_ds, score_ds) = if ds.has_own_split() {
+            (ds.subset(&ds.partition_indices(Partition::Train)), Some(ds.subset(&ds.partition_indices(Partition::Test))))
+        } else {
+            (ds.clone(), None)
+        };
+        let raw = Points::from_dataset(&fit_ds)?;
+        let channels = ds.n_channels();
+        let scaler = Scaler::fit(opts.scaling, &raw, channels);
+        let fit = scaler.apply(&raw);
+        let scored = match &score_ds {
+            Some(t) => {
+                let p = Points::from_dataset(t)?;
+                if p.d != raw.d {
+                    return Err(ModelError::Invalid(format!("{}: test signals have {} values, train signals {}: equal lengths needed", ds.name, p.d, raw.d)));
+                }
+                Some((scaler.apply(&p), t.labels()?))
+            }
+            None => None,
+        };
+        let reduced = match opts.svd {
+            Some(dims) => {
+                let svd = TruncatedSvd::fit(&fit, dims)?;
+                let f = svd.transform(&fit)?;
+                let s = scored.as_ref().map(|(p, _)| svd.transform(p)).transpose()?;
+                Some((f, s, svd.explained.clone()))
+            }
+            None => None,
+        };
+        Ok(ClusterInputs { fit, fit_labels: fit_ds.labels()?, scored, reduced, channels, steps: raw.d / channels.max(1), class_names: ds.class_names.clone() })
+    }
+
+    /// The fit and scored rows a method sees (DEC: the scaled signals; baselines: after SVD).
+    fn inputs(&self, name: &str) -> (&Points, Option<&Points>) {
+        match (&self.reduced, is_dec(name)) {
+            (Some((f, s, _)), false) => (f, s.as_ref()),
+            _ => (&self.fit, self.scored.as_ref().map(|(p, _)| p)),
+        }
+    }
+
+    fn scored_labels(&self) -> &[usize] {
+        self.scored.as_ref().map_or(&self.fit_labels, |(_, l)| l)
+    }
+}
+
+/// One method, one seed.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct SeedResult {
+    pub seed: u64,
+    pub accuracy: f64,
+    pub nmi: f64,
+    pub purity: f64,
+    pub ari: f64,
+    pub silhouette: f64,
+    pub seconds: f64,
+}
+
+/// One method over all seeds (the contract fields are the means).
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct MethodResult {
+    pub name: String,
+    pub accuracy: f64,
+    pub nmi: f64,
+    pub purity: f64,
+    pub ari: f64,
+    pub silhouette: f64,
+    pub sd_accuracy: f64,
+    pub sd_nmi: f64,
+    pub sd_purity: f64,
+    pub sd_ari: f64,
+    pub sd_silhouette: f64,
+    /// Where the silhouette was measured: `input` (scaled signals), `svd` or `latent` (DEC).
+    pub silhouette_space: String,
+    pub seconds: f64,
+    pub seeds: Vec<SeedResult>,
+}
+
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct ClusterReport {
+    pub data: String,
+    pub clusters: usize,
+    pub n_fit: usize,
+    pub n_scored: usize,
+    pub features: usize,
+    /// `all` (every row clustered and scored) or `train` (test rows scored by nearest cluster mean).
+    pub fit_on: String,
+    pub scored_on: String,
+    pub options: ClusterOptions,
+    /// Fraction of the squared norm the SVD components keep (when `--svd`).
+    pub svd_explained: Option<f64>,
+    pub methods: Vec<MethodResult>,
+}
+
+/// A fitted grouping, scored; also returns the clustering for plots.
+fn run_one(prep: &ClusterInputs, name: &str, k: usize, seed: u64, opts: &ClusterOptions) -> Result<(SeedResult, Clustering, Vec<usize>, Vec<f64>, String)> {
+    let m = method(name, prep.channels, prep.steps, opts)?;
+    let (fit, scored) = prep.inputs(name);
+    let t0 = Instant::now();
+    let c = m.fit_clusters(fit, k, seed)?;
+    let seconds = t0.elapsed().as_secs_f64();
+    let pred = match scored {
+        Some(p) => c.assign(p)?,
+        None => c.labels.clone(),
+    };
+    let s = cluster_scores(prep.scored_labels(), &pred)?;
+    // Silhouette where the method grouped: DEC's latent space, or its input space.
+    let (space, name_of_space) = match (&c.embedding, scored) {
+        (Some(e), None) => (e, "latent"),
+        (_, Some(p)) => (p, if prep.reduced.is_some() && !is_dec(name) { "svd" } else { "input" }),
+        (None, None) => (fit, if prep.reduced.is_some() && !is_dec(name) { "svd" } else { "input" }),
+    };
+    let sil = silhouette_samples(space, &pred).unwrap_or_else(|_| vec![0.0; pred.len()]);
+    let mean_sil = sil.iter().sum::<f64>() / sil.len() as f64;
+    Ok((
+        SeedResult { seed, accuracy: s.accuracy, nmi: s.nmi, purity: s.purity, ari: s.ari, silhouette: mean_sil, seconds },
+        c,
+        pred,
+        sil,
+        name_of_space.to_string(),
+    ))
+}
+
+fn summarise(name: &str, seeds: Vec<SeedResult>, space: String) -> MethodResult {
+    let col = |f: fn(&SeedResult) -> f64| mean_sd(&seeds.iter().map(f).collect::<Vec<_>>());
+    let (accuracy, sd_accuracy) = col(|s| s.accuracy);
+    let (nmi, sd_nmi) = col(|s| s.nmi);
+    let (purity, sd_purity) = col(|s| s.purity);
+    let (ari, sd_ari) = col(|s| s.ari);
+    let (silhouette, sd_silhouette) = col(|s| s.silhouette);
+    let seconds = seeds.iter().map(|s| s.seconds).sum::<f64>() / seeds.len().max(1) as f64;
+    MethodResult { name: name.into(), accuracy, nmi, purity, ari, silhouette, sd_accuracy, sd_nmi, sd_purity, sd_ari, sd_silhouette, silhouette_space: space, seconds, seeds }
+}
+
+fn xy(p: &Points) -> Vec<(f64, f64)> {
+    (0..p.n).map(|i| (p.row(i)[0], p.row(i)[1])).collect()
+}
+
+/// Runs every method of `names` over `opts.seeds` seeds; writes `report.json`, `report.md` and
+/// the t-SNE pictures into `out`.
+pub fn benchmark(ds: &Dataset, data_spec: &str, names: &[String], k: usize, opts: &ClusterOptions, out: &Path) -> Result<ClusterReport> {
+    if opts.seeds == 0 {
+        return Err(ModelError::Invalid("--seeds must be at least 1".into()));
+    }
+    std::fs::create_dir_all(out).map_err(|e| touchstone_data::DataError::io(out, e))?;
+    let prep = ClusterInputs::new(ds, opts)?;
+    let scored_rows = prep.scored.as_ref().map(|(p, _)| p).unwrap_or(&prep.fit);
+    // One t-SNE of the scored inputs for every method's picture (and DEC's latent its own).
+    let tsne_input = touchstone_classic::tsne::tsne_2d(scored_rows, opts.seed)?;
+    let labels_xy = xy(&tsne_input);
+    plot::category_scatter_png(&out.join("tsne-input-labels.png"), &format!("{}: t-SNE of the inputs, true labels", ds.name), &labels_xy, prep.scored_labels(), &prep.class_names)?;
+    let mut methods = Vec::new();
+    for name in names {
+        let mut seeds = Vec::new();
+        let mut space = String::new();
+        for s in 0..opts.seeds as u64 {
+            let seed = opts.seed + s;
+            let (r, c, pred, _, sp) = run_one(&prep, name, k, seed, opts)?;
+            eprintln!(
+                "{name} seed {seed}: accuracy {:.4} nmi {:.4} purity {:.4} ari {:.4} silhouette {:.4} ({:.1} s)",
+                r.accuracy, r.nmi, r.purity, r.ari, r.silhouette, r.seconds
+            );
+            if s == 0 {
+                let cluster_names: Vec<String> = (0..k).map(|i| format!("cluster {i}")).collect();
+                plot::category_scatter_png(&out.join(format!("tsne-input-{name}.png")), &format!("{name}: clusters on the t-SNE of the inputs"), &labels_xy, &pred, &cluster_names)?;
+                if let (Some(e), None) = (&c.embedding, &prep.scored) {
+                    let t = touchstone_classic::tsne::tsne_2d(e, opts.seed)?;
+                    let lxy = xy(&t);
+                    plot::category_scatter_png(&out.join(format!("tsne-latent-{name}-clusters.png")), &format!("{name}: t-SNE of the latent space, clusters"), &lxy, &pred, &cluster_names)?;
+                    plot::category_scatter_png(&out.join(format!("tsne-latent-{name}-labels.png")), &format!("{name}: t-SNE of the latent space, true labels"), &lxy, prep.scored_labels(), &prep.class_names)?;
+                }
+            }
+            seeds.push(r);
+            space = sp;
+        }
+        methods.push(summarise(name, seeds, space));
+    }
+    let report = ClusterReport {
+        data: data_spec.into(),
+        clusters: k,
+        n_fit: prep.fit.n,
+        n_scored: scored_rows.n,
+        features: prep.fit.d,
+        fit_on: if prep.scored.is_some() { "train" } else { "all" }.into(),
+        scored_on: if prep.scored.is_some() { "test" } else { "all" }.into(),
+        options: opts.clone(),
+        svd_explained: prep.reduced.as_ref().map(|r| r.2.iter().sum()),
+        methods,
+    };
+    write_json_atomic(&out.join("report.json"), &report)?;
+    write_atomic(&out.join("report.md"), markdown(&report).as_bytes())?;
+    Ok(report)
+}
+
+pub fn markdown(r: &ClusterReport) -> String {
+    let mut s = format!(
+        "# Clustering: {}\n\n{} clusters; fitted on {} ({} rows), scored on {} ({} rows); {} features, scaling {:?}{}; mean ± SD over {} seed(s) from {}.\n\n",
+        r.data,
+        r.clusters,
+        r.fit_on,
+        r.n_fit,
+        r.scored_on,
+        r.n_scored,
+        r.features,
+        r.options.scaling,
+        r.options.svd.map_or(String::new(), |d| format!(", baselines on {d} SVD dimensions ({:.1} % of the squared norm)", 100.0 * r.svd_explained.unwrap_or(0.0))),
+        r.options.seeds,
+        r.options.seed
+    );
+    s += "| method | accuracy | NMI | purity | ARI | silhouette (space) | seconds |\n|---|---|---|---|---|---|---|\n";
+    for m in &r.methods {
+        s += &format!(
+            "| {} | {:.4} ± {:.4} | {:.4} ± {:.4} | {:.4} ± {:.4} | {:.4} ± {:.4} | {:.4} ({}) | {:.1} |\n",
+            m.name, m.accuracy, m.sd_accuracy, m.nmi, m.sd_nmi, m.purity, m.sd_purity, m.ari, m.sd_ari, m.silhouette, m.silhouette_space, m.seconds
+        );
+    }
+    s
+}
+
+/// One row of the silhouette analysis.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct SilhouetteRow {
+    pub clusters: usize,
+    pub silhouette: f64,
+    pub accuracy: f64,
+    pub nmi: f64,
+    pub purity: f64,
+    pub ari: f64,
+}
+
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct SilhouetteReport {
+    pub data: String,
+    pub method: String,
+    pub silhouette_space: String,
+    pub options: ClusterOptions,
+    pub rows: Vec<SilhouetteRow>,
+}
+
+/// The silhouette score of `name` for each cluster count in `counts` (thesis table 5.4), with a
+/// per-sample silhouette plot for each and the score against the count.
+pub fn silhouette_analysis(ds: &Dataset, data_spec: &str, name: &str, counts: &[usize], opts: &ClusterOptions, out: &Path) -> Result<SilhouetteReport> {
+    std::fs::create_dir_all(out).map_err(|e| touchstone_data::DataError::io(out, e))?;
+    let prep = ClusterInputs::new(ds, opts)?;
+    let mut rows = Vec::new();
+    let mut space = String::new();
+    for &k in counts {
+        let (r, _, pred, sil, sp) = run_one(&prep, name, k, opts.seed, opts)?;
+        eprintln!("{name} with {k} clusters: silhouette {:.4} (accuracy {:.4}, nmi {:.4})", r.silhouette, r.accuracy, r.nmi);
+        plot::silhouette_png(&out.join(format!("silhouette-k{k}.png")), &format!("{name}, {k} clusters: mean silhouette {:.3}", r.silhouette), &sil, &pred)?;
+        rows.push(SilhouetteRow { clusters: k, silhouette: r.silhouette, accuracy: r.accuracy, nmi: r.nmi, purity: r.purity, ari: r.ari });
+        space = sp;
+    }
+    let series = [plot::Series { name: name.into(), points: rows.iter().map(|r| (r.clusters as f64, r.silhouette)).collect() }];
+    plot::line_chart_png(&out.join("silhouette.png"), &format!("{}: silhouette against the number of clusters", ds.name), "clusters", "mean silhouette", &series, None)?;
+    let report = SilhouetteReport { data: data_spec.into(), method: name.into(), silhouette_space: space, options: opts.clone(), rows };
+    write_json_atomic(&out.join("report.json"), &report)?;
+    let mut md = format!("# Silhouette analysis: {} ({name}, silhouette in the {} space)\n\n| clusters | silhouette | accuracy | NMI | purity | ARI |\n|---|---|---|---|---|---|\n", data_spec, report.silhouette_space);
+    for r in &report.rows {
+        md += &format!("| {} | {:.4} | {:.4} | {:.4} | {:.4} | {:.4} |\n", r.clusters, r.silhouette, r.accuracy, r.nmi, r.purity, r.ari);
+    }
+    write_atomic(&out.join("report.md"), md.as_bytes())?;
+    Ok(report)
+}
+
+/// `2..7` (inclusive) or a comma-separated list.
+pub fn parse_counts(s: &str) -> Result<Vec<usize>> {
+    let bad = || ModelError::Invalid(format!("--clusters `{s}`: expected FROM..TO (inclusive, e.g. 2..7) or a comma-separated list of counts ≥ 2"));
+    let v: Vec<usize> = match s.split_once("..") {
+        Some((a, b)) => {
+            let (a, b): (usize, usize) = (a.trim().parse().map_err(|_| bad())?, b.trim().parse().map_err(|_| bad())?);
+            (a..=b).collect()
+        }
+        None => s.split(',').map(|x| x.trim().parse().map_err(|_| bad())).collect::<Result<_>>()?,
+    };
+    if v.is_empty() || v.iter().any(|&k| k < 2) {
+        return Err(bad());
+    }
+    Ok(v)
+}
