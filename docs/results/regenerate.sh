@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # Regenerates the results under docs/results/ (run from the repository root, with
-# ../shared/data beside it): `regenerate.sh [all|vulpi|small|bench|demo|sim|classic|robust|regress|stiffness]`. Each block is the exact
+# ../shared/data beside it): `regenerate.sh [all|vulpi|small|bench|demo|sim|classic|robust|regress|stiffness|cluster]`. Each block is the exact
 # command quoted in docs/results/README.md.
 set -euo pipefail
 cd "$(dirname "$0")/../.."
@@ -157,4 +157,22 @@ if [[ $part == all || $part == stiffness ]]; then
     $T simulate gripper --shapes box --episodes 500 --seed 23 --domain shifted --out runs/grip-shifted
     $T sim2real --data npz:runs/grip2000 --real npz:runs/grip-shifted --model cnn-lstm --epochs 30 --n 0,50,100,150,200 --out runs/stiff-s2r
     mkdir -p $R/stiffness-sim2real && cp runs/stiff-s2r/report.json runs/stiff-s2r/report.md runs/stiff-s2r/curve.png $R/stiffness-sim2real/
+fi
+
+if [[ $part == all || $part == cluster ]]; then
+    # Unsupervised recognition on BiGS V2: all six files pooled, 51 objects, every method, 5 seeds.
+    B="bigs2:$D/bigs_v2?label=object&split=pooled"
+    $T cluster --data "$B" --method all --clusters 51 --seeds 5 --dec-epochs 30 --out runs/cluster-bigs
+    keep_all runs/cluster-bigs $R/cluster-bigs
+    # The same with rank-scaled electrodes (robust to their heavy tails).
+    $T cluster --data "$B" --method kmeans,ward,spectral,dec-latent --clusters 51 --seeds 5 --scale quantile --dec-epochs 30 --out runs/cluster-bigs-quantile
+    keep_all runs/cluster-bigs-quantile $R/cluster-bigs-quantile
+    # Silhouette analysis (thesis table 5.4).
+    $T silhouette --data "$B" --method dec-latent --clusters 2..7 --dec-epochs 30 --out runs/silhouette-bigs
+    keep_all runs/silhouette-bigs $R/silhouette-bigs
+    # k-means on the UCR sets against Holder et al. 2023 (fit on train, score test, z-normalised series).
+    for s in ArrowHead GunPoint ItalyPowerDemand OSULeaf; do
+        $T cluster --data ts:$D/$s --method kmeans --scale series --seeds 5 --out runs/cluster-$s
+        keep_all runs/cluster-$s $R/cluster-ucr-$s
+    done
 fi

@@ -28,7 +28,7 @@ pub struct ClusterFlags {
     /// DEC: refinement batch size (default 16).
     #[arg(long)]
     pub dec_batch: Option<usize>,
-    /// DEC: most refinement steps (default 20000).
+    /// DEC: most refinement steps (default 5000).
     #[arg(long)]
     pub dec_steps: Option<usize>,
     #[arg(long)]

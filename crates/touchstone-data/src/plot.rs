@@ -311,7 +311,7 @@ pub fn silhouette_png(path: &Path, title: &str, values: &[f64], labels: &[usize]
             .y_label_area_size(50)
             .build_cartesian_2d(lo..1.0f64, 0..height)
             .map_err(e)?;
-        chart.configure_mesh().disable_y_mesh().y_labels(0).x_desc("silhouette").y_desc("cluster").draw().map_err(e)?;
+        chart.configure_mesh().disable_y_mesh().y_label_formatter(&|_| String::new()).x_desc("silhouette").y_desc("cluster").draw().map_err(e)?;
         let mut y = gap;
         for c in 0..k {
             let mut v: Vec<f64> = values.iter().zip(labels).filter(|(_, &l)| l == c).map(|(&s, _)| s).collect();
@@ -323,7 +323,7 @@ pub fn silhouette_png(path: &Path, title: &str, values: &[f64], labels: &[usize]
             chart.draw_series(v.iter().enumerate().map(|(i, &s)| Rectangle::new([(0.0, y + i), (s, y + i + 1)], colour.filled()))).map_err(e)?;
             y += v.len() + gap;
         }
-        chart.draw_series(DashedLineSeries::new([(mean, 0), (mean, height)], 6, 4, RED.stroke_width(2))).map_err(e)?;
+        chart.draw_series(LineSeries::new([(mean, 0), (mean, height)], RED.stroke_width(2))).map_err(e)?;
         root.present().map_err(e)?;
     }
     std::fs::rename(&tmp, path).map_err(|e| DataError::io(path, e))

@@ -72,8 +72,8 @@ pub struct DecConfig {
     /// Stop when fewer than this fraction of assignments changed since the last update.
     #[config(default = 0.001)]
     pub tol: f64,
-    /// Upper bound on refinement steps.
-    #[config(default = 20000)]
+    /// Upper bound on refinement steps (5000 batches of 16: about 14 passes over BiGS V2).
+    #[config(default = 5000)]
     pub max_steps: usize,
     #[config(default = 20)]
     pub kmeans_restarts: usize,
@@ -370,6 +370,15 @@ impl DecConfig {
             bar.inc(1);
         }
         bar.finish_and_clear();
+        if self.show_progress {
+            eprintln!(
+                "DEC: autoencoder loss {}, {} refinement steps, {}, last label change {:.3} %",
+                trace.pretrain_losses.last().map_or("-".into(), |l| format!("{l:.4}")),
+                trace.steps,
+                if trace.converged { "converged" } else { "step limit reached" },
+                100.0 * trace.label_changes.last().copied().unwrap_or(f64::NAN)
+            );
+        }
         let q = q_all(&model)?;
         let labels = argmax_rows(&q, k);
         let embedding = match model.encoder {
