@@ -17,7 +17,7 @@ def load(p):
 out = ["# Results", "",
        "All figures were measured on this project's machine kind (2-core Intel Xeon, AVX-512, no GPU),",
        "with one CPU thread (`RAYON_NUM_THREADS=1`). Each block says the exact command; "
-       "`docs/results/regenerate.sh [vulpi|small|bench|demo|sim|classic|robust]` reruns them and "
+       "`docs/results/regenerate.sh [vulpi|small|bench|demo|sim|classic|robust|regress|stiffness|cluster]` reruns them and "
        "`python3 docs/results/summarise.py` rewrites this page.", ""]
 
 demo = load("demo/report.json")
@@ -201,13 +201,13 @@ if st:
 scv = [(m, load(f"stiffness-cv5-{m}/report.json")) for m in ["cnn", "cnn-lstm", "cnn-bilstm"]]
 scv = [(m, r) for m, r in scv if r]
 if scv:
-    out += ["## Stiffness: 5-fold CV on 2000 simulated box squeezes (30 epochs)", "",
-            "```", "docs/results/regenerate.sh stiffness   # simulate gripper --episodes 2000 --seed 21; cv --model MODEL --folds 5 --epochs 30", "```", "",
+    out += ["## Stiffness: 5-fold CV on 5000 simulated box squeezes (30 epochs)", "",
+            "```", "docs/results/regenerate.sh stiffness   # simulate gripper --episodes 5000 --seed 21; cv --model MODEL --folds 5 --epochs 30", "```", "",
             "| model | MAE N/m (mean ± SD) | MAPE % (mean ± SD) | RMSE N/m | params | thesis MAE / MAPE |", "|---|---|---|---|---|---|"]
     thesis = {"cnn": "15.7 / 2.0 %", "cnn-lstm": "6.8 / 0.9 %", "cnn-bilstm": "6.5 / 0.9 %"}
     for m, r in scv:
         out.append(f"| {m} | {r['mean_mae']:.1f} ± {r['sd_mae']:.1f} | {r['mean_mape']:.2f} ± {r['sd_mape']:.2f} | {r['mean_rmse']:.1f} | {r['params']} | {thesis[m]} |")
-    out += ["", "A smaller budget than the thesis (2000 episodes instead of 5000, 30 epochs, a different simulator), "
+    out += ["", "The thesis's protocol (5000 episodes, 5 folds of 1000 held-out squeezes) on our own simulator, 30 epochs per fold, "
             "trained while other jobs shared the 2 cores. Per-fold tables: `stiffness-cv5-MODEL/report.md`.", ""]
 sh = load("stiffness-shapes/report.json")
 if sh:
@@ -363,6 +363,64 @@ if abl:
             out.append(f"| {m} | {r['clean_accuracy']:.4f} | {scen(r, 'N', [lead]):.4f} | {scen(r, '0', [lead]):.4f} | "
                        f"{scen(r, 'N', allm):.4f} | {scen(r, '0', allm):.4f} |")
         out.append("")
+
+cl = load("cluster-bigs/report.json")
+if cl:
+    out += ["## Unsupervised recognition on BiGS V2 (thesis figs. 5.2-5.3): 51 objects, all six files pooled", "",
+            "```", "docs/results/regenerate.sh cluster   # cluster --data \"bigs2:../shared/data/bigs_v2?label=object&split=pooled\" --method all --clusters 51 --seeds 5 --dec-epochs 30", "```", "",
+            f"{cl['n_fit']} static readings of 72 electrodes, standardised per electrode; mean ± SD over {cl['options']['seeds']} seeds. "
+            "Silhouette in the space each method grouped in (DEC-latent: its 10-d latent space).", "",
+            "| method | accuracy | NMI | purity | ARI | silhouette | s per run |", "|---|---|---|---|---|---|---|"]
+    for m in cl["methods"]:
+        out.append(f"| {m['name']} | {m['accuracy']:.3f} ± {m['sd_accuracy']:.3f} | {m['nmi']:.3f} ± {m['sd_nmi']:.3f} | "
+                   f"{m['purity']:.3f} ± {m['sd_purity']:.3f} | {m['ari']:.3f} | {m['silhouette']:.3f} ({m['silhouette_space']}) | {m['seconds']:.0f} |")
+    q = load("cluster-bigs-quantile/report.json")
+    if q:
+        out += ["", "The same with rank-scaled electrodes (`--scale quantile`, robust to the electrodes' heavy tails):", "",
+                "| method | accuracy | NMI | purity | ARI |", "|---|---|---|---|---|"]
+        for m in q["methods"]:
+            out.append(f"| {m['name']} | {m['accuracy']:.3f} ± {m['sd_accuracy']:.3f} | {m['nmi']:.3f} | {m['purity']:.3f} | {m['ari']:.3f} |")
+    out += ["", "Thesis (DEC on autoencoder latents): accuracy 0.79, NMI 0.90, purity 0.80. Not reached here, by any method: "
+            "see the note below the pictures.", "",
+            "![t-SNE of the inputs, true objects](cluster-bigs/tsne-input-labels.png)",
+            "![t-SNE of DEC's latent space, true objects](cluster-bigs/tsne-latent-dec-latent-labels.png)", "",
+            "How separable the 51 objects are at all (`python3 docs/results/bigs_separability.py`, scikit-learn on the same pooled readings): "
+            "supervised 1-NN, 5-fold stratified: 0.29 (standardised), 0.75 (rank-scaled); random forest (300 trees): 0.79; "
+            "scikit-learn's k-means (51, 10 restarts) 0.14 / NMI 0.30, Ward 0.15, spectral (10-NN graph) 0.16 — the figures of our "
+            "implementations above. An unsupervised accuracy of 0.79 would equal a supervised random forest's.", ""]
+sil = load("silhouette-bigs/report.json")
+if sil:
+    out += ["## Silhouette analysis on BiGS V2 (thesis table 5.4)", "",
+            "```", "touchstone silhouette --data \"bigs2:../shared/data/bigs_v2?label=object&split=pooled\" --method dec-latent --clusters 2..7 --dec-epochs 30 --out runs/silhouette-bigs", "```", "",
+            f"Mean silhouette of DEC-latent in its {sil['silhouette_space']} space, one seed:", "",
+            "| clusters | silhouette | accuracy | NMI |", "|---|---|---|---|"]
+    for r in sil["rows"]:
+        out.append(f"| {r['clusters']} | {r['silhouette']:.4f} | {r['accuracy']:.4f} | {r['nmi']:.4f} |")
+    best = max(sil["rows"], key=lambda r: r["silhouette"])
+    out += ["", f"![silhouette against the number of clusters](silhouette-bigs/silhouette.png)",
+            f"![per-sample silhouettes, {best['clusters']} clusters](silhouette-bigs/silhouette-k{best['clusters']}.png)", ""]
+ucr = [(s_, load(f"cluster-ucr-{s_}/report.json")) for s_ in ["ArrowHead", "GunPoint", "ItalyPowerDemand", "OSULeaf"]]
+ucr = [(s_, r) for s_, r in ucr if r]
+if ucr:
+    import csv
+    pub = {}
+    for kind in ["clacc", "nmi"]:
+        f = R.parent.parent.parent / "shared/data/published_results/distance_based_clustering_2023" / f"TEST_{kind}_normalised.csv"
+        if f.exists():
+            rows = list(csv.reader(f.open()))
+            col = rows[0].index("ed")
+            pub[kind] = {r[0]: float(r[col]) for r in rows[1:]}
+    out += ["## k-means (Euclidean) on UCR sets: fitted on train, scored on test", "",
+            "```", "touchstone cluster --data ts:../shared/data/SET --method kmeans --scale series --seeds 5 --out runs/cluster-SET", "```", "",
+            "Series z-normalised; k = number of classes; test series take the nearest centroid; mean of 5 seeds. Published: "
+            "Holder, Middlehurst & Bagnall 2023, k-means with Euclidean distance (`ed`), normalised.", "",
+            "| set | accuracy | published | NMI | published |", "|---|---|---|---|---|"]
+    for s_, r in ucr:
+        m = r["methods"][0]
+        pa = pub.get("clacc", {}).get(s_)
+        pn = pub.get("nmi", {}).get(s_)
+        out.append(f"| {s_} | {m['accuracy']:.4f} | {pa:.4f} | {m['nmi']:.4f} | {pn:.4f} |" if pa is not None and pn is not None else f"| {s_} | {m['accuracy']:.4f} | - | {m['nmi']:.4f} | - |")
+    out.append("")
 
 (R / "README.md").write_text("\n".join(out) + "\n")
 print("wrote", R / "README.md")

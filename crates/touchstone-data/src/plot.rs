@@ -4,6 +4,15 @@ use crate::error::{DataError, Result};
 use plotters::prelude::*;
 use std::path::Path;
 
+/// The temporary file a picture is drawn into before the rename (plotters picks the format
+/// from the extension, so it keeps `.png`), its folder created.
+fn png_temp(path: &Path) -> Result<std::path::PathBuf> {
+    if let Some(dir) = path.parent().filter(|p| !p.as_os_str().is_empty()) {
+        std::fs::create_dir_all(dir).map_err(|e| DataError::io(dir, e))?;
+    }
+    Ok(crate::io::temp_path(path).with_extension("tmp.png"))
+}
+
 fn plot_err(path: &Path, e: impl std::fmt::Display) -> DataError {
     DataError::format(path, format!("cannot draw: {e}"))
 }
@@ -26,11 +35,7 @@ pub fn heatmap_png(path: &Path, title: &str, row_labels: &[String], col_labels: 
     let label_h = if cell_w > cell { 30 } else { text_w(col_labels) };
     let w = (label_w + cell_w * cols as u32 + 40).max(9 * title.chars().count() as u32 + 20).max(label_w + 7 * footnote.chars().count() as u32 + 20);
     let h = label_h + cell * rows as u32 + 70;
-    // plotters picks the image format from the extension, so the temporary file keeps `.png`.
-    let tmp = crate::io::temp_path(path).with_extension("tmp.png");
-    if let Some(dir) = path.parent().filter(|p| !p.as_os_str().is_empty()) {
-        std::fs::create_dir_all(dir).map_err(|e| DataError::io(dir, e))?;
-    }
+    let tmp = png_temp(path)?;
     {
         let root = BitMapBackend::new(&tmp, (w, h)).into_drawing_area();
         let e = |err| plot_err(path, err);
@@ -97,10 +102,7 @@ pub struct Series {
 /// A line chart with markers, one colour per series (e.g. accuracy against noise level per
 /// modality). Written to a temporary file, then renamed.
 pub fn line_chart_png(path: &Path, title: &str, x_label: &str, y_label: &str, series: &[Series], y_range: Option<(f64, f64)>) -> Result<()> {
-    let tmp = crate::io::temp_path(path).with_extension("tmp.png");
-    if let Some(dir) = path.parent().filter(|p| !p.as_os_str().is_empty()) {
-        std::fs::create_dir_all(dir).map_err(|e| DataError::io(dir, e))?;
-    }
+    let tmp = png_temp(path)?;
     let all = series.iter().flat_map(|s| s.points.iter());
     let (mut x0, mut x1, mut y0, mut y1) = (f64::MAX, f64::MIN, f64::MAX, f64::MIN);
     for &(x, y) in all {
@@ -157,10 +159,7 @@ pub fn line_chart_png(path: &Path, title: &str, x_label: &str, y_label: &str, se
 /// A labelled scatter plot, optionally with a log-scale x axis (accuracy against latency or
 /// parameters, as the thesis's figures 6.1-6.2).
 pub fn scatter_png(path: &Path, title: &str, x_label: &str, y_label: &str, points: &[(String, f64, f64)], log_x: bool) -> Result<()> {
-    let tmp = crate::io::temp_path(path).with_extension("tmp.png");
-    if let Some(dir) = path.parent().filter(|p| !p.as_os_str().is_empty()) {
-        std::fs::create_dir_all(dir).map_err(|e| DataError::io(dir, e))?;
-    }
+    let tmp = png_temp(path)?;
     let pts: Vec<&(String, f64, f64)> = points.iter().filter(|p| p.1.is_finite() && p.2.is_finite() && (!log_x || p.1 > 0.0)).collect();
     if pts.is_empty() {
         return Err(DataError::invalid(format!("{}: no points to draw", path.display())));
@@ -200,10 +199,7 @@ pub fn scatter_png(path: &Path, title: &str, x_label: &str, y_label: &str, point
 /// Predicted against true values (one dot per sample) with the identity line, for regression
 /// reports. Written to a temporary file, then renamed.
 pub fn predicted_vs_true_png(path: &Path, title: &str, unit: &str, pairs: &[(f64, f64)]) -> Result<()> {
-    let tmp = crate::io::temp_path(path).with_extension("tmp.png");
-    if let Some(dir) = path.parent().filter(|p| !p.as_os_str().is_empty()) {
-        std::fs::create_dir_all(dir).map_err(|e| DataError::io(dir, e))?;
-    }
+    let tmp = png_temp(path)?;
     let finite: Vec<(f64, f64)> = pairs.iter().copied().filter(|(a, b)| a.is_finite() && b.is_finite()).collect();
     if finite.is_empty() {
         return Err(DataError::invalid(format!("{}: no points to draw", path.display())));
@@ -247,10 +243,7 @@ pub fn category_scatter_png(path: &Path, title: &str, xy: &[(f64, f64)], categor
     if xy.len() != category.len() || xy.is_empty() {
         return Err(DataError::invalid(format!("{}: {} points for {} categories", path.display(), xy.len(), category.len())));
     }
-    let tmp = crate::io::temp_path(path).with_extension("tmp.png");
-    if let Some(dir) = path.parent().filter(|p| !p.as_os_str().is_empty()) {
-        std::fs::create_dir_all(dir).map_err(|e| DataError::io(dir, e))?;
-    }
+    let tmp = png_temp(path)?;
     let (x0, x1) = xy.iter().fold((f64::MAX, f64::MIN), |(a, b), p| (a.min(p.0), b.max(p.0)));
     let (y0, y1) = xy.iter().fold((f64::MAX, f64::MIN), |(a, b), p| (a.min(p.1), b.max(p.1)));
     let (px, py) = ((x1 - x0).max(1e-9) * 0.03, (y1 - y0).max(1e-9) * 0.03);
@@ -291,10 +284,7 @@ pub fn silhouette_png(path: &Path, title: &str, values: &[f64], labels: &[usize]
     if values.len() != labels.len() || values.is_empty() {
         return Err(DataError::invalid(format!("{}: {} silhouettes for {} labels", path.display(), values.len(), labels.len())));
     }
-    let tmp = crate::io::temp_path(path).with_extension("tmp.png");
-    if let Some(dir) = path.parent().filter(|p| !p.as_os_str().is_empty()) {
-        std::fs::create_dir_all(dir).map_err(|e| DataError::io(dir, e))?;
-    }
+    let tmp = png_temp(path)?;
     let k = labels.iter().max().map_or(1, |m| m + 1);
     let gap = (values.len() / 50).max(2);
     let mean = values.iter().sum::<f64>() / values.len() as f64;
