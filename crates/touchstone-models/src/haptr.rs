@@ -278,6 +278,8 @@ mod tests {
 
     #[test]
     fn parameter_counts_match_the_reference() {
+        // Draws from the device RNG: take turns with the seeded trainings in this test binary.
+        let _turn = crate::train::training_turn();
         let ft = vec![vec![0, 1, 2], vec![3, 4, 5]];
         assert_eq!(count("haptr-light", vec![]), 12_568);
         assert_eq!(count("haptr-base", vec![]), 23_352);
@@ -297,6 +299,8 @@ mod tests {
 
     #[test]
     fn modality_weights_are_a_distribution_per_step() {
+        // Draws from the device RNG: take turns with the seeded trainings in this test binary.
+        let _turn = crate::train::training_turn();
         let cfg = ModelName::parse("haptr2-light").unwrap().config(20, 6, 3, vec![vec![0, 1, 2], vec![3, 4, 5]]);
         let dev = Device::flex();
         let model = cfg.init(&dev);

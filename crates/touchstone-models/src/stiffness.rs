@@ -147,6 +147,8 @@ mod tests {
 
     #[test]
     fn shapes_and_parameter_counts_follow_the_thesis_layout() {
+        // Draws from the device RNG: take turns with the seeded trainings in this test binary.
+        let _turn = crate::train::training_turn();
         let dev = Device::flex();
         for (kind, feat) in [(RecurrentBlock::None, 512), (RecurrentBlock::Lstm, 128), (RecurrentBlock::BiLstm, 256)] {
             let cfg = ConvRegressorConfig::new(12, 200, 1, kind);
