@@ -42,3 +42,13 @@ for name, est in [("k-means", KMeans(51, n_init=10, random_state=0)), ("Ward", A
                   ("spectral 10-NN", SpectralClustering(51, affinity="nearest_neighbors", n_neighbors=10, random_state=0))]:
     p = est.fit_predict(std)
     print(f"{name}, standardised: accuracy {acc(y, p):.3f}, NMI {nmi(y, p):.3f}")
+
+# Does an object's identity carry over between palm orientations (the three file pairs)?
+# Train on two orientations, test on the third.
+palm = np.concatenate([[("down" if "down" in f else "side" if "side" in f else "45")] * len(pd.read_csv(f))
+                       for f in sorted(glob.glob(f"{root}/*.csv"))])
+for p in ["down", "45", "side"]:
+    tr, te = palm != p, palm == p
+    a = KNeighborsClassifier(1).fit(std[tr], y[tr]).score(std[te], y[te])
+    r = RandomForestClassifier(200, random_state=0).fit(raw[tr], y[tr]).score(raw[te], y[te])
+    print(f"objects across orientations, test on palm {p}: 1-NN {a:.3f}, random forest {r:.3f} (chance {1 / 51:.3f})")

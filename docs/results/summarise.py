@@ -385,9 +385,12 @@ if cl:
             "![t-SNE of the inputs, true objects](cluster-bigs/tsne-input-labels.png)",
             "![t-SNE of DEC's latent space, true objects](cluster-bigs/tsne-latent-dec-latent-labels.png)", "",
             "How separable the 51 objects are at all (`python3 docs/results/bigs_separability.py`, scikit-learn on the same pooled readings): "
-            "supervised 1-NN, 5-fold stratified: 0.29 (standardised), 0.75 (rank-scaled); random forest (300 trees): 0.79; "
             "scikit-learn's k-means (51, 10 restarts) 0.14 / NMI 0.30, Ward 0.15, spectral (10-NN graph) 0.16 — the figures of our "
-            "implementations above. An unsupervised accuracy of 0.79 would equal a supervised random forest's.", ""]
+            "implementations above. Supervised, shuffled 5-fold: 1-NN 0.72, random forest 0.79 — but only because a test reading's "
+            "neighbours are the same object's readings from the same orientation and session. Trained on two palm orientations and "
+            "tested on the third, 1-NN scores 0.03–0.04 and a random forest 0.01–0.04 (chance 0.02): an object's readings at "
+            "different orientations share nothing a classifier can use, so every object is at least three unrelated groups, and a "
+            "one-to-one matching of 51 clusters to 51 objects cannot approach 0.79 on the pooled set.", ""]
 sil = load("silhouette-bigs/report.json")
 if sil:
     out += ["## Silhouette analysis on BiGS V2 (thesis table 5.4)", "",
