@@ -167,6 +167,11 @@ if [[ $part == all || $part == cluster ]]; then
     # The same with rank-scaled electrodes (robust to their heavy tails).
     $T cluster --data "$B" --method kmeans,ward,spectral,dec-latent --clusters 51 --seeds 5 --scale quantile --dec-epochs 30 --out runs/cluster-bigs-quantile
     keep_all runs/cluster-bigs-quantile $R/cluster-bigs-quantile
+    # One palm orientation at a time (an object's readings share little across orientations).
+    for p in down 45 side; do
+        $T cluster --data "$B&palm=$p" --method all --clusters 51 --seeds 5 --dec-epochs 30 --out runs/cluster-bigs-$p
+        keep_all runs/cluster-bigs-$p $R/cluster-bigs-palm-$p
+    done
     # Silhouette analysis (thesis table 5.4).
     $T silhouette --data "$B" --method dec-latent --clusters 2..7 --dec-epochs 30 --out runs/silhouette-bigs
     keep_all runs/silhouette-bigs $R/silhouette-bigs

@@ -391,6 +391,16 @@ if cl:
             "tested on the third, 1-NN scores 0.03–0.04 and a random forest 0.01–0.04 (chance 0.02): an object's readings at "
             "different orientations share nothing a classifier can use, so every object is at least three unrelated groups, and a "
             "one-to-one matching of 51 clusters to 51 objects cannot approach 0.79 on the pooled set.", ""]
+palms = [(p_, load(f"cluster-bigs-palm-{p_}/report.json")) for p_ in ["down", "45", "side"]]
+palms = [(p_, r) for p_, r in palms if r]
+if palms:
+    out += ["## BiGS V2 clustering, one palm orientation at a time", "",
+            "```", "touchstone cluster --data \"bigs2:../shared/data/bigs_v2?label=object&split=pooled&palm=P\" --method all --clusters 51 --seeds 5 --dec-epochs 30 --out runs/cluster-bigs-P", "```", "",
+            "Each orientation's train and test file (all 51 objects); accuracy / NMI, mean of 5 seeds:", "",
+            "| method | " + " | ".join(f"palm {p_}" for p_, _ in palms) + " |", "|---|" + "---|" * len(palms)]
+    for i, m in enumerate(palms[0][1]["methods"]):
+        out.append(f"| {m['name']} | " + " | ".join(f"{r['methods'][i]['accuracy']:.3f} / {r['methods'][i]['nmi']:.3f}" for _, r in palms) + " |")
+    out.append("")
 sil = load("silhouette-bigs/report.json")
 if sil:
     out += ["## Silhouette analysis on BiGS V2 (thesis table 5.4)", "",

@@ -130,4 +130,8 @@ fn bigs2_labels_and_unseen_object_split() {
     let palm = spec::load(&format!("bigs2:{}?label=palm", root.display())).unwrap();
     assert_eq!(palm.class_counts(), vec![1276 + 316, 2133 + 511, 1273 + 322]);
     assert!(spec::load(&format!("bigs2:{}?label=colour", root.display())).unwrap_err().to_string().contains("label="));
+    // One palm orientation: its train and test file, all 51 objects.
+    let down = spec::load(&format!("bigs2:{}?label=object&split=pooled&palm=down", root.display())).unwrap();
+    assert_eq!((down.len(), down.n_classes()), (1276 + 316, 51));
+    assert!(spec::load(&format!("bigs2:{}?palm=up", root.display())).unwrap_err().to_string().contains("expected down, 45 or side"));
 }

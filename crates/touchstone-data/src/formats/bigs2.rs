@@ -4,7 +4,8 @@
 //! `_test` (unseen objects). Header `object,slipped,ff_biotac_1..24,mf_biotac_1..24,th_biotac_1..24`;
 //! each row is one static reading (a one-step signal of 72 electrodes). Options:
 //! `label=slipped|object|palm` (default `slipped`); `split=files` (default: train files vs test
-//! files) or `split=pooled` (no own split). The object is the group id, so grouped CV never
+//! files) or `split=pooled` (no own split); `palm=down|45|side` keeps one palm orientation's two
+//! files (an object's readings share little across orientations). The object is the group id, so grouped CV never
 //! puts one object on both sides. Modalities: the three fingers `ff`, `mf`, `th`.
 
 use super::csvutil::Table;
@@ -16,7 +17,11 @@ const PALMS: [&str; 3] = ["down", "45", "side"];
 const FINGERS: [&str; 3] = ["ff", "mf", "th"];
 
 pub fn load(spec: &DataSpec) -> Result<Dataset> {
-    spec.check_options(&["label", "split"])?;
+    spec.check_options(&["label", "split", "palm"])?;
+    let only_palm = spec.option("palm");
+    if let Some(p) = only_palm.filter(|p| !PALMS.contains(p)) {
+        return Err(DataError::Spec { spec: spec.raw().into(), msg: format!("palm=`{p}`: expected down, 45 or side") });
+    }
     let label = spec.option("label").unwrap_or("slipped");
     if !["slipped", "object", "palm"].contains(&label) {
         return Err(DataError::Spec {
@@ -36,6 +41,9 @@ pub fn load(spec: &DataSpec) -> Result<Dataset> {
     };
     let mut rows: Vec<(String, u8, usize, Vec<f32>, Partition)> = Vec::new();
     for (pi, palm) in PALMS.iter().enumerate() {
+        if only_palm.is_some_and(|p| p != *palm) {
+            continue;
+        }
         for (suffix, part) in [("", Partition::Train), ("_test", Partition::Test)] {
             let path = spec.path.join(format!("bts3v2_palm_{palm}{suffix}.csv"));
             if !path.exists() {
