@@ -167,6 +167,9 @@ if [[ $part == all || $part == cluster ]]; then
     # The same with rank-scaled electrodes (robust to their heavy tails).
     $T cluster --data "$B" --method kmeans,ward,spectral,dec-latent --clusters 51 --seeds 5 --scale quantile --dec-epochs 30 --out runs/cluster-bigs-quantile
     keep_all runs/cluster-bigs-quantile $R/cluster-bigs-quantile
+    # The baselines on truncated-SVD-reduced inputs (10 dimensions), as the thesis runs them.
+    $T cluster --data "$B" --method kmeans,gmm,birch,agglomerative,ward,spectral --clusters 51 --seeds 5 --svd 10 --out runs/cluster-bigs-svd10
+    keep_all runs/cluster-bigs-svd10 $R/cluster-bigs-svd10
     # One palm orientation at a time (an object's readings share little across orientations).
     for p in down 45 side; do
         $T cluster --data "$B&palm=$p" --method all --clusters 51 --seeds 5 --dec-epochs 30 --out runs/cluster-bigs-$p

@@ -380,6 +380,12 @@ if cl:
                 "| method | accuracy | NMI | purity | ARI |", "|---|---|---|---|---|"]
         for m in q["methods"]:
             out.append(f"| {m['name']} | {m['accuracy']:.3f} ± {m['sd_accuracy']:.3f} | {m['nmi']:.3f} | {m['purity']:.3f} | {m['ari']:.3f} |")
+    v = load("cluster-bigs-svd10/report.json")
+    if v:
+        out += ["", f"The baselines on 10 truncated-SVD dimensions (`--svd 10`, {100 * v['svd_explained']:.1f} % of the squared norm), as the thesis runs them:", "",
+                "| method | accuracy | NMI | purity | ARI |", "|---|---|---|---|---|"]
+        for m in v["methods"]:
+            out.append(f"| {m['name']} | {m['accuracy']:.3f} ± {m['sd_accuracy']:.3f} | {m['nmi']:.3f} | {m['purity']:.3f} | {m['ari']:.3f} |")
     out += ["", "Thesis (DEC on autoencoder latents): accuracy 0.79, NMI 0.90, purity 0.80. Not reached here, by any method: "
             "see the note below the pictures.", "",
             "![t-SNE of the inputs, true objects](cluster-bigs/tsne-input-labels.png)",
