@@ -210,8 +210,7 @@ fn empirical_cdf(sorted: &[f64], v: f64) -> f64 {
 #[derive(Debug, Clone)]
 pub struct Clustering {
     pub labels: Vec<usize>,
-    pub k: usize,
-    /// Cluster means in the space the method was given (the rule for new rows: nearest mean).
+    /// Cluster means (one row per cluster, so `centroids.n` is the cluster count) in the space the method was given (the rule for new rows: nearest mean).
     pub centroids: Points,
     /// The space the method grouped in, where it is not the input (DEC's latent vectors).
     pub embedding: Option<Points>,
@@ -221,7 +220,7 @@ impl Clustering {
     /// Labels in `0..k` for the rows of `x`, with their input-space means as centroids.
     pub fn from_labels(x: &Points, labels: Vec<usize>, k: usize) -> Clustering {
         let centroids = x.cluster_means(&labels, k);
-        Clustering { labels, k, centroids, embedding: None }
+        Clustering { labels, centroids, embedding: None }
     }
 
     /// Clusters for new rows: the nearest cluster mean.

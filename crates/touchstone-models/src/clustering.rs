@@ -225,36 +225,43 @@ pub struct ClusterReport {
     pub methods: Vec<MethodResult>,
 }
 
-/// A fitted grouping, scored; also returns the clustering for plots.
-fn run_one(prep: &ClusterInputs, name: &str, k: usize, seed: u64, opts: &ClusterOptions) -> Result<(SeedResult, Clustering, Vec<usize>, Vec<f64>, String)> {
+/// One method run on one seed: its scores, the grouping and what the plots need.
+struct Run {
+    result: SeedResult,
+    clustering: Clustering,
+    /// Cluster of every scored row.
+    pred: Vec<usize>,
+    /// Per-sample silhouettes of the scored rows (empty when undefined: fewer than 2 clusters used).
+    silhouettes: Vec<f64>,
+    space: &'static str,
+}
+
+fn run_one(prep: &ClusterInputs, name: &str, k: usize, seed: u64, opts: &ClusterOptions) -> Result<Run> {
     let m = method(name, prep.channels, prep.steps, opts)?;
     let (fit, scored) = prep.inputs(name);
     let t0 = Instant::now();
-    let c = m.fit_clusters(fit, k, seed)?;
+    let clustering = m.fit_clusters(fit, k, seed)?;
     let seconds = t0.elapsed().as_secs_f64();
     let pred = match scored {
-        Some(p) => c.assign(p)?,
-        None => c.labels.clone(),
+        Some(p) => clustering.assign(p)?,
+        None => clustering.labels.clone(),
     };
     let s = cluster_scores(prep.scored_labels(), &pred)?;
-    // Silhouette where the method grouped: DEC's latent space, or its input space.
-    let (space, name_of_space) = match (&c.embedding, scored) {
+    // Silhouette where the method grouped: DEC's latent space, or its (possibly SVD-reduced) input.
+    let input_space = if prep.reduced.is_some() && !is_dec(name) { "svd" } else { "input" };
+    let (points, space) = match (&clustering.embedding, scored) {
         (Some(e), None) => (e, "latent"),
-        (_, Some(p)) => (p, if prep.reduced.is_some() && !is_dec(name) { "svd" } else { "input" }),
-        (None, None) => (fit, if prep.reduced.is_some() && !is_dec(name) { "svd" } else { "input" }),
+        (_, Some(p)) => (p, input_space),
+        (None, None) => (fit, input_space),
     };
-    let sil = silhouette_samples(space, &pred).unwrap_or_else(|_| vec![0.0; pred.len()]);
-    let mean_sil = sil.iter().sum::<f64>() / sil.len() as f64;
-    Ok((
-        SeedResult { seed, accuracy: s.accuracy, nmi: s.nmi, purity: s.purity, ari: s.ari, silhouette: mean_sil, seconds },
-        c,
-        pred,
-        sil,
-        name_of_space.to_string(),
-    ))
+    // Undefined (all rows in one cluster): NaN, written as null, never a made-up 0.
+    let silhouettes = silhouette_samples(points, &pred).unwrap_or_default();
+    let silhouette = if silhouettes.is_empty() { f64::NAN } else { silhouettes.iter().sum::<f64>() / silhouettes.len() as f64 };
+    let result = SeedResult { seed, accuracy: s.accuracy, nmi: s.nmi, purity: s.purity, ari: s.ari, silhouette, seconds };
+    Ok(Run { result, clustering, pred, silhouettes, space })
 }
 
-fn summarise(name: &str, seeds: Vec<SeedResult>, space: String) -> MethodResult {
+fn summarise(name: &str, seeds: Vec<SeedResult>, space: &str) -> MethodResult {
     let col = |f: fn(&SeedResult) -> f64| mean_sd(&seeds.iter().map(f).collect::<Vec<_>>());
     let (accuracy, sd_accuracy) = col(|s| s.accuracy);
     let (nmi, sd_nmi) = col(|s| s.nmi);
@@ -262,7 +269,7 @@ fn summarise(name: &str, seeds: Vec<SeedResult>, space: String) -> MethodResult 
     let (ari, sd_ari) = col(|s| s.ari);
     let (silhouette, sd_silhouette) = col(|s| s.silhouette);
     let seconds = seeds.iter().map(|s| s.seconds).sum::<f64>() / seeds.len().max(1) as f64;
-    MethodResult { name: name.into(), accuracy, nmi, purity, ari, silhouette, sd_accuracy, sd_nmi, sd_purity, sd_ari, sd_silhouette, silhouette_space: space, seconds, seeds }
+    MethodResult { name: name.into(), accuracy, nmi, purity, ari, silhouette, sd_accuracy, sd_nmi, sd_purity, sd_ari, sd_silhouette, silhouette_space: space.into(), seconds, seeds }
 }
 
 fn xy(p: &Points) -> Vec<(f64, f64)> {
@@ -285,10 +292,10 @@ pub fn benchmark(ds: &Dataset, data_spec: &str, names: &[String], k: usize, opts
     let mut methods = Vec::new();
     for name in names {
         let mut seeds = Vec::new();
-        let mut space = String::new();
+        let mut space = "";
         for s in 0..opts.seeds as u64 {
             let seed = opts.seed + s;
-            let (r, c, pred, _, sp) = run_one(&prep, name, k, seed, opts)?;
+            let Run { result: r, clustering: c, pred, space: sp, .. } = run_one(&prep, name, k, seed, opts)?;
             eprintln!(
                 "{name} seed {seed}: accuracy {:.4} nmi {:.4} purity {:.4} ari {:.4} silhouette {:.4} ({:.1} s)",
                 r.accuracy, r.nmi, r.purity, r.ari, r.silhouette, r.seconds
@@ -376,17 +383,19 @@ pub fn silhouette_analysis(ds: &Dataset, data_spec: &str, name: &str, counts: &[
     std::fs::create_dir_all(out).map_err(|e| touchstone_data::DataError::io(out, e))?;
     let prep = ClusterInputs::new(ds, opts)?;
     let mut rows = Vec::new();
-    let mut space = String::new();
+    let mut space = "";
     for &k in counts {
-        let (r, _, pred, sil, sp) = run_one(&prep, name, k, opts.seed, opts)?;
+        let Run { result: r, pred, silhouettes: sil, space: sp, .. } = run_one(&prep, name, k, opts.seed, opts)?;
         eprintln!("{name} with {k} clusters: silhouette {:.4} (accuracy {:.4}, nmi {:.4})", r.silhouette, r.accuracy, r.nmi);
-        plot::silhouette_png(&out.join(format!("silhouette-k{k}.png")), &format!("{name}, {k} clusters: mean silhouette {:.3}", r.silhouette), &sil, &pred)?;
+        if !sil.is_empty() {
+            plot::silhouette_png(&out.join(format!("silhouette-k{k}.png")), &format!("{name}, {k} clusters: mean silhouette {:.3}", r.silhouette), &sil, &pred)?;
+        }
         rows.push(SilhouetteRow { clusters: k, silhouette: r.silhouette, accuracy: r.accuracy, nmi: r.nmi, purity: r.purity, ari: r.ari });
         space = sp;
     }
     let series = [plot::Series { name: name.into(), points: rows.iter().map(|r| (r.clusters as f64, r.silhouette)).collect() }];
     plot::line_chart_png(&out.join("silhouette.png"), &format!("{}: silhouette against the number of clusters", ds.name), "clusters", "mean silhouette", &series, None)?;
-    let report = SilhouetteReport { data: data_spec.into(), method: name.into(), silhouette_space: space, options: opts.clone(), rows };
+    let report = SilhouetteReport { data: data_spec.into(), method: name.into(), silhouette_space: space.into(), options: opts.clone(), rows };
     write_json_atomic(&out.join("report.json"), &report)?;
     let mut md = format!("# Silhouette analysis: {} ({name}, silhouette in the {} space)\n\n| clusters | silhouette | accuracy | NMI | purity | ARI |\n|---|---|---|---|---|---|\n", data_spec, report.silhouette_space);
     for r in &report.rows {

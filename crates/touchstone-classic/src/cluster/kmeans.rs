@@ -35,6 +35,6 @@ impl FitClusters for KMeans {
         let labels = model.predict(&a).to_vec();
         let c = model.centroids();
         let centroids = Points { n: k, d: x.d, data: c.iter().copied().collect() };
-        Ok(Clustering { labels, k, centroids, embedding: None })
+        Ok(Clustering { labels, centroids, embedding: None })
     }
 }

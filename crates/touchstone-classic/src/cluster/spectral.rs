@@ -77,10 +77,18 @@ impl Spectral {
                 }
             }
         }
-        let deg: Vec<f64> = (0..n).map(|i| (0..n).map(|j| a[(i, j)]).sum::<f64>()).collect();
-        let inv_sqrt: Vec<f64> = deg.iter().map(|&v| if v > 0.0 { 1.0 / v.sqrt() } else { 0.0 }).collect();
-        let m = Mat::from_fn(n, n, |i, j| a[(i, j)] * inv_sqrt[i] * inv_sqrt[j]);
-        let eig = m.self_adjoint_eigen(Side::Lower).map_err(|e| DataError::invalid(format!("spectral: eigendecomposition failed: {e:?}")))?;
+        drop(d2);
+        // Normalise in place: one n × n matrix, not two.
+        let inv_sqrt: Vec<f64> = (0..n)
+            .map(|i| (0..n).map(|j| a[(i, j)]).sum::<f64>())
+            .map(|v| if v > 0.0 { 1.0 / v.sqrt() } else { 0.0 })
+            .collect();
+        for j in 0..n {
+            for i in 0..n {
+                a[(i, j)] *= inv_sqrt[i] * inv_sqrt[j];
+            }
+        }
+        let eig = a.self_adjoint_eigen(Side::Lower).map_err(|e| DataError::invalid(format!("spectral: eigendecomposition failed: {e:?}")))?;
         // Eigenvalues ascend: the last k columns.
         let u = eig.U();
         let mut data = vec![0.0; n * k];
