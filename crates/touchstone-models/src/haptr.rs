@@ -227,6 +227,7 @@ pub enum Classifier {
     Tcn(crate::tcn::Tcn),
     CnnRnn(crate::tcn::CnnRnn),
     Conv(crate::stiffness::ConvRegressor),
+    Fusion(crate::fusion::Fusion),
 }
 
 /// BatchNorm's running mean and variance are module state, not trainable weights, but burn's
@@ -247,11 +248,12 @@ impl Classifier {
             Classifier::Tcn(_) => 0,
             Classifier::CnnRnn(m) => m.norms().map(batch_norm_running_stats).sum(),
             Classifier::Conv(m) => m.norms().map(batch_norm_running_stats).sum(),
+            Classifier::Fusion(_) => 0,
         };
         self.num_params() - running
     }
 
-    /// → (logits `[B, K]`, modality weights `[B, T, M]` for HAPTR2).
+    /// → (logits `[B, K]`, modality weights: `[B, T, M]` for HAPTR2, `[B, 1, M]` for the MoE gate).
     pub fn forward(&self, x: Tensor<3>, pad: Option<Tensor<2, Bool>>) -> (Tensor<2>, Option<Tensor<3>>) {
         match self {
             Classifier::Haptr(m) => (m.forward(x, pad), None),
@@ -262,6 +264,7 @@ impl Classifier {
             Classifier::Tcn(m) => (m.forward(x, pad), None),
             Classifier::CnnRnn(m) => (m.forward(x, pad), None),
             Classifier::Conv(m) => (m.forward(x), None),
+            Classifier::Fusion(m) => m.forward(x, pad),
         }
     }
 }

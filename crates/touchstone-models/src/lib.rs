@@ -8,6 +8,7 @@ pub mod artifact;
 pub mod batch;
 pub mod clustering;
 pub mod dec;
+pub mod fusion;
 pub mod device;
 pub mod haptr;
 pub mod infer;

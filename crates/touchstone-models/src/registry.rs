@@ -1,6 +1,7 @@
 //! Model names of the CLI contract (`haptr-light` … `haptr2-large`, `tcn-*`, `cnn-rnn`) and the
 //! hyper-parameter value each one builds.
 
+use crate::fusion::{FusionConfig, FusionMethod};
 use crate::haptr::{Classifier, HaptrConfig};
 use crate::stiffness::{ConvRegressorConfig, RecurrentBlock};
 use crate::tcn::{CnnRnnConfig, TcnConfig};
@@ -27,6 +28,8 @@ pub enum Family {
     Cnn,
     CnnLstm,
     CnnBiLstm,
+    /// Multi-modal fusion (thesis chapter 7): `fusion-late`, `fusion-moe`, `fusion-mid`, `fusion-lmf`.
+    Fusion(FusionMethod),
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -37,7 +40,7 @@ pub struct ModelName {
 
 pub const MODEL_NAMES: &[&str] = &[
     "haptr-light", "haptr-base", "haptr-large", "haptr2-light", "haptr2-base", "haptr2-large", "tcn-light", "tcn-base", "tcn-large", "cnn-rnn",
-    "cnn", "cnn-lstm", "cnn-bilstm",
+    "cnn", "cnn-lstm", "cnn-bilstm", "fusion-late", "fusion-moe", "fusion-mid", "fusion-lmf",
 ];
 
 impl ModelName {
@@ -47,6 +50,10 @@ impl ModelName {
             "cnn" => Some(Family::Cnn),
             "cnn-lstm" => Some(Family::CnnLstm),
             "cnn-bilstm" => Some(Family::CnnBiLstm),
+            "fusion-late" => Some(Family::Fusion(FusionMethod::Late)),
+            "fusion-moe" => Some(Family::Fusion(FusionMethod::Moe)),
+            "fusion-mid" => Some(Family::Fusion(FusionMethod::Mid)),
+            "fusion-lmf" => Some(Family::Fusion(FusionMethod::Lmf)),
             _ => None,
         };
         if let Some(family) = single {
@@ -82,6 +89,10 @@ impl ModelName {
             Family::Cnn => "cnn",
             Family::CnnLstm => "cnn-lstm",
             Family::CnnBiLstm => "cnn-bilstm",
+            Family::Fusion(FusionMethod::Late) => "fusion-late",
+            Family::Fusion(FusionMethod::Moe) => "fusion-moe",
+            Family::Fusion(FusionMethod::Mid) => "fusion-mid",
+            Family::Fusion(FusionMethod::Lmf) => "fusion-lmf",
         }
     }
 
@@ -124,6 +135,7 @@ impl ModelName {
             Family::Cnn => ModelConfig::Conv(ConvRegressorConfig::new(channels, seq_len, classes, RecurrentBlock::None)),
             Family::CnnLstm => ModelConfig::Conv(ConvRegressorConfig::new(channels, seq_len, classes, RecurrentBlock::Lstm)),
             Family::CnnBiLstm => ModelConfig::Conv(ConvRegressorConfig::new(channels, seq_len, classes, RecurrentBlock::BiLstm)),
+            Family::Fusion(method) => ModelConfig::Fusion(FusionConfig::new(channels, seq_len, classes, method, modalities)),
         }
     }
 }
@@ -133,6 +145,9 @@ impl ModelName {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(untagged)]
 pub enum ModelConfig {
+    /// First: its required `method` keeps other configs from parsing as a fusion, while
+    /// CNN-RNN's all-default fields would swallow a fusion config placed after it.
+    Fusion(FusionConfig),
     Haptr(HaptrConfig),
     Tcn(TcnConfig),
     CnnRnn(CnnRnnConfig),
@@ -147,6 +162,7 @@ impl ModelConfig {
             ModelConfig::Tcn(c) => Classifier::Tcn(c.init(device)),
             ModelConfig::CnnRnn(c) => Classifier::CnnRnn(c.init(device)),
             ModelConfig::Conv(c) => Classifier::Conv(c.init(device)),
+            ModelConfig::Fusion(c) => Classifier::Fusion(c.init(device)),
         }
     }
     pub fn seq_len(&self) -> usize {
@@ -155,6 +171,7 @@ impl ModelConfig {
             ModelConfig::Tcn(c) => c.seq_len,
             ModelConfig::CnnRnn(c) => c.seq_len,
             ModelConfig::Conv(c) => c.seq_len,
+            ModelConfig::Fusion(c) => c.seq_len,
         }
     }
     pub fn n_channels(&self) -> usize {
@@ -163,6 +180,7 @@ impl ModelConfig {
             ModelConfig::Tcn(c) => c.n_channels,
             ModelConfig::CnnRnn(c) => c.n_channels,
             ModelConfig::Conv(c) => c.n_channels,
+            ModelConfig::Fusion(c) => c.n_channels,
         }
     }
     pub fn n_classes(&self) -> usize {
@@ -171,6 +189,7 @@ impl ModelConfig {
             ModelConfig::Tcn(c) => c.n_classes,
             ModelConfig::CnnRnn(c) => c.n_classes,
             ModelConfig::Conv(c) => c.n_outputs,
+            ModelConfig::Fusion(c) => c.n_classes,
         }
     }
     pub fn set_dropout(&mut self, p: f64) {
@@ -179,6 +198,7 @@ impl ModelConfig {
             ModelConfig::Tcn(c) => c.dropout = p,
             ModelConfig::CnnRnn(c) => c.dropout = p,
             ModelConfig::Conv(c) => c.dropout = p,
+            ModelConfig::Fusion(c) => c.dropout = p,
         }
     }
 }
