@@ -346,6 +346,7 @@ pub fn bench_classic(name: &str, t: usize, c: usize, classes: usize, train_n: us
             target: touchstone_data::Target::Class(i % classes),
             group: None,
             partition: None,
+            streams: Vec::new(),
         })
         .collect();
     let ds = Dataset {
@@ -355,6 +356,7 @@ pub fn bench_classic(name: &str, t: usize, c: usize, classes: usize, train_n: us
         modalities: vec![],
         class_names: (0..classes).map(|k| k.to_string()).collect(),
         task: touchstone_data::TaskKind::Classification,
+        streams: Vec::new(),
     };
     let t0 = Instant::now();
     let model = fit(name, &ds, "random", seed, false)?;

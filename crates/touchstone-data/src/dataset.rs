@@ -88,6 +88,9 @@ pub struct Sample {
     pub group: Option<String>,
     /// The dataset's own train/test split, when it has one.
     pub partition: Option<Partition>,
+    /// Modalities recorded at their own clock (one per [`Dataset::streams`] entry), kept at
+    /// their native rate and length instead of being resampled onto `signal`'s time steps.
+    pub streams: Vec<Signal>,
 }
 
 /// A named group of channels (e.g. `force` = Fx,Fy,Fz).
@@ -95,6 +98,16 @@ pub struct Sample {
 pub struct Modality {
     pub name: String,
     pub channels: Vec<usize>,
+}
+
+/// A modality with its own clock: every sample holds it in `Sample::streams`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Stream {
+    pub name: String,
+    pub channel_names: Vec<String>,
+    /// Nominal sampling rate, when known (for reports only).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub rate_hz: Option<f32>,
 }
 
 #[derive(Debug, Clone)]
@@ -105,6 +118,9 @@ pub struct Dataset {
     pub modalities: Vec<Modality>,
     pub class_names: Vec<String>,
     pub task: TaskKind,
+    /// Modalities at their own rates (empty for single-clock data): `modalities` group the
+    /// channels of `signal`, these are the other series of each sample.
+    pub streams: Vec<Stream>,
 }
 
 impl Dataset {
@@ -145,22 +161,29 @@ impl Dataset {
         }
     }
 
-    /// The named modalities' channels only (in the dataset's channel order), for training on a
-    /// subset of the sensors; the kept modalities are renumbered.
+    /// The named modalities only (channel groups of `signal` in the dataset's channel order, and
+    /// streams), for training on a subset of the sensors; the kept modalities are renumbered.
     pub fn with_modalities(&self, names: &[&str]) -> Result<Dataset> {
         let mut keep: Vec<usize> = Vec::new();
+        let mut keep_streams: Vec<usize> = Vec::new();
         for &n in names {
+            if let Some(i) = self.streams.iter().position(|s| s.name == n) {
+                keep_streams.push(i);
+                continue;
+            }
             let m = self.modalities.iter().find(|m| m.name == n).ok_or_else(|| {
                 DataError::invalid(format!(
                     "{}: no modality `{n}` (declared: {})",
                     self.name,
-                    self.modalities.iter().map(|m| m.name.as_str()).collect::<Vec<_>>().join(", ")
+                    self.modality_names().join(", ")
                 ))
             })?;
             keep.extend(&m.channels);
         }
         keep.sort_unstable();
         keep.dedup();
+        keep_streams.sort_unstable();
+        keep_streams.dedup();
         let new_index = |c: usize| keep.iter().position(|&k| k == c);
         let modalities = self
             .modalities
@@ -170,12 +193,31 @@ impl Dataset {
             .collect();
         Ok(Dataset {
             name: format!("{} [{}]", self.name, names.join("+")),
-            samples: self.samples.iter().map(|s| Sample { signal: s.signal.select(&keep), ..s.clone() }).collect(),
+            samples: self
+                .samples
+                .iter()
+                .map(|s| Sample {
+                    signal: s.signal.select(&keep),
+                    streams: keep_streams.iter().map(|&i| s.streams[i].clone()).collect(),
+                    ..s.clone()
+                })
+                .collect(),
             channel_names: keep.iter().map(|&c| self.channel_names[c].clone()).collect(),
             modalities,
             class_names: self.class_names.clone(),
             task: self.task,
+            streams: keep_streams.iter().map(|&i| self.streams[i].clone()).collect(),
         })
+    }
+
+    /// Every modality's name: the channel groups of `signal`, then the streams.
+    pub fn modality_names(&self) -> Vec<String> {
+        self.modalities.iter().map(|m| m.name.clone()).chain(self.streams.iter().map(|s| s.name.clone())).collect()
+    }
+
+    /// Longest series of each stream over the samples.
+    pub fn stream_max_lens(&self) -> Vec<usize> {
+        (0..self.streams.len()).map(|i| self.samples.iter().map(|s| s.streams.get(i).map_or(0, |x| x.len())).max().unwrap_or(0)).collect()
     }
 
     /// Same metadata, no samples.
@@ -187,6 +229,7 @@ impl Dataset {
             modalities: self.modalities.clone(),
             class_names: self.class_names.clone(),
             task: self.task,
+            streams: self.streams.clone(),
         }
     }
 
@@ -265,6 +308,31 @@ impl Dataset {
                     pos / c,
                     self.channel_names[pos % c]
                 )));
+            }
+            if s.streams.len() != self.streams.len() {
+                return Err(DataError::invalid(format!("{}: has {} streams, expected {}", who(), s.streams.len(), self.streams.len())));
+            }
+            for (x, st) in s.streams.iter().zip(&self.streams) {
+                let sc = st.channel_names.len();
+                if x.channels != sc || x.is_empty() {
+                    return Err(DataError::invalid(format!(
+                        "{}: stream `{}` has {} channels and {} steps, expected {sc} channels and at least one step",
+                        who(),
+                        st.name,
+                        x.channels,
+                        x.len()
+                    )));
+                }
+                if let Some(pos) = x.data.iter().position(|v| !v.is_finite()) {
+                    return Err(DataError::invalid(format!(
+                        "{}: stream `{}`: non-finite value {} at step {}, channel `{}`",
+                        who(),
+                        st.name,
+                        x.data[pos],
+                        pos / sc,
+                        st.channel_names[pos % sc]
+                    )));
+                }
             }
             match &s.target {
                 Target::Class(k) if *k >= self.n_classes() => {

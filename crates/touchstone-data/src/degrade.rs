@@ -163,6 +163,7 @@ mod tests {
                 target: Target::Class(i % 2),
                 group: None,
                 partition: None,
+                streams: Vec::new(),
             })
             .collect();
         Dataset {
@@ -172,6 +173,7 @@ mod tests {
             modalities: vec![],
             class_names: vec!["x".into(), "y".into()],
             task: TaskKind::Classification,
+            streams: Vec::new(),
         }
     }
 
@@ -259,6 +261,7 @@ mod tests {
                 target: Target::Class(i % 2),
                 group: None,
                 partition: None,
+                streams: Vec::new(),
             })
             .collect();
         let ds = Dataset {
@@ -268,6 +271,7 @@ mod tests {
             modalities: vec![],
             class_names: vec!["x".into(), "y".into()],
             task: TaskKind::Classification,
+            streams: Vec::new(),
         };
         let s = Standardizer::fit(&ds);
         let p = Payload::new([0, 1, 2], (60.0, 15.0), &s).unwrap();

@@ -126,6 +126,7 @@ mod tests {
             target: Target::Class(class),
             group: None,
             partition: None,
+            streams: Vec::new(),
         };
         let train = Dataset {
             name: "t".into(),
@@ -134,6 +135,7 @@ mod tests {
             modalities: vec![],
             class_names: vec!["a".into(), "b".into()],
             task: TaskKind::Classification,
+            streams: Vec::new(),
         };
         let query = [Signal::new(vec![-90.0, 0.1], 2), Signal::new(vec![90.0, 0.0], 2)];
         // Raw, the wide channel picks the neighbour (wrong classes); standardised, the narrow one.

@@ -14,13 +14,22 @@ pub struct Standardizer {
 impl Standardizer {
     /// Fits on every time step of every sample (f64 accumulation, so long recordings stay exact).
     pub fn fit(ds: &Dataset) -> Standardizer {
-        let c = ds.n_channels();
+        Self::fit_signals(ds.samples.iter().map(|s| &s.signal), ds.n_channels())
+    }
+
+    /// Fits stream `i` of every sample (a modality at its own rate).
+    pub fn fit_stream(ds: &Dataset, i: usize) -> Standardizer {
+        Self::fit_signals(ds.samples.iter().filter_map(|s| s.streams.get(i)), ds.streams[i].channel_names.len())
+    }
+
+    /// Fits on every time step of `signals`, each of `c` channels.
+    pub fn fit_signals<'a>(signals: impl Iterator<Item = &'a Signal>, c: usize) -> Standardizer {
         let mut sum = vec![0f64; c];
         let mut sq = vec![0f64; c];
         let mut n = 0f64;
-        for s in &ds.samples {
-            for t in 0..s.signal.len() {
-                for (k, &v) in s.signal.row(t).iter().enumerate() {
+        for signal in signals {
+            for t in 0..signal.len() {
+                for (k, &v) in signal.row(t).iter().enumerate() {
                     sum[k] += v as f64;
                     sq[k] += (v as f64) * (v as f64);
                 }
@@ -150,12 +159,13 @@ mod tests {
             name: "t".into(),
             samples: signals
                 .into_iter()
-                .map(|signal| Sample { signal, target: Target::Class(0), group: None, partition: None })
+                .map(|signal| Sample { signal, target: Target::Class(0), group: None, partition: None, streams: Vec::new() })
                 .collect(),
             channel_names: vec!["a".into(), "b".into()],
             modalities: vec![],
             class_names: vec!["x".into()],
             task: TaskKind::Classification,
+            streams: Vec::new(),
         }
     }
 

@@ -96,6 +96,31 @@ fn vulpi_windows_partitions_and_resampled_wheel() {
 }
 
 #[test]
+fn vulpi_native_rates_keep_the_wheel_at_15_hz() {
+    let d = data_or_skip!();
+    let root = d.join("vulpi_terrain");
+    let ds = spec::load(&format!("vulpi:{}?rates=native", root.display())).unwrap();
+    let resampled = spec::load(&format!("vulpi:{}", root.display())).unwrap();
+    assert_eq!(ds.len(), resampled.len(), "the same windows");
+    assert_eq!(ds.n_channels(), 6);
+    assert_eq!(ds.modality_names(), ["imu", "wheel"]);
+    assert_eq!(ds.streams[0].channel_names, ["velL", "velR", "curL", "curR"]);
+    // 1.7 s of a ~15 Hz service: 25 or 26 rows, never resampled to the IMU's 85.
+    for s in &ds.samples {
+        assert!((24..=27).contains(&s.streams[0].len()), "{} wheel rows", s.streams[0].len());
+        assert_eq!(s.signal.len(), 85);
+    }
+    // The first window's first wheel row is pro_1's first row (t = 0), untouched; the IMU
+    // channels equal the resampled set's.
+    let s0 = &ds.samples[0];
+    assert!((s0.streams[0].at(0, 0) - 0.467_364_4).abs() < 1e-6);
+    assert_eq!(s0.signal.data, resampled.samples[0].signal.select(&[0, 1, 2, 3, 4, 5]).data);
+    let imu_only = ds.with_modalities(&["wheel"]).unwrap();
+    assert_eq!((imu_only.n_channels(), imu_only.streams.len()), (0, 1));
+    assert!(spec::load(&format!("vulpi:{}?rates=fast", root.display())).unwrap_err().to_string().contains("rates"));
+}
+
+#[test]
 fn icub_grasps_without_full_coke() {
     let d = data_or_skip!();
     let ds = spec::load(&format!("icub:{}/icub_grasp", d.display())).unwrap();

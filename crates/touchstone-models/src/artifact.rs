@@ -12,7 +12,7 @@ use serde::{Deserialize, Serialize};
 use std::path::Path;
 use touchstone_data::io::{with_temp_then_rename, write_json_atomic};
 use touchstone_data::transform::{Standardizer, TargetScale};
-use touchstone_data::{Dataset, Modality};
+use touchstone_data::{Dataset, Modality, Stream};
 
 pub const MANIFEST: &str = "model.json";
 pub const WEIGHTS: &str = "model.bpk";
@@ -42,6 +42,18 @@ pub struct Manifest {
     /// Regression models: the training split's target scale (outputs are mapped back with it).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub target_scale: Option<TargetScale>,
+    /// Modalities read at their own rates (fusion models), in the data's stream order.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub streams: Vec<StreamInput>,
+}
+
+/// A stream as a model reads it: its names, its own standardisation and its fixed length.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct StreamInput {
+    #[serde(flatten)]
+    pub stream: Stream,
+    pub standardizer: Standardizer,
+    pub seq_len: usize,
 }
 
 pub struct TrainedModel {
@@ -91,6 +103,25 @@ impl TrainedModel {
 
     /// Refuses data whose channels differ from the model's, saying what differs.
     pub fn check_compatible(&self, ds: &Dataset) -> Result<()> {
+        let want: Vec<&str> = self.manifest.streams.iter().map(|s| s.stream.name.as_str()).collect();
+        let got: Vec<&str> = ds.streams.iter().map(|s| s.name.as_str()).collect();
+        if want != got {
+            return Err(ModelError::Mismatch(format!(
+                "the model reads modalities at their own rates [{}] but the data has [{}]",
+                want.join(", "),
+                got.join(", ")
+            )));
+        }
+        for (w, g) in self.manifest.streams.iter().zip(&ds.streams) {
+            if w.stream.channel_names != g.channel_names {
+                return Err(ModelError::Mismatch(format!(
+                    "stream `{}`: the model expects channels {} but the data has {}",
+                    g.name,
+                    w.stream.channel_names.join(","),
+                    g.channel_names.join(",")
+                )));
+            }
+        }
         let want = &self.manifest.channel_names;
         let got = &ds.channel_names;
         if want == got {

@@ -4,6 +4,23 @@ use burn::tensor::{Bool, Device, Int, Tensor, TensorData};
 use touchstone_data::transform::{fix_length, Standardizer, TargetScale};
 use touchstone_data::{Dataset, Signal, TaskKind};
 
+/// One model input: the signal `[B, T, C]`, its padding mask, and the streams (modalities at
+/// their own rates) with theirs.
+pub struct Batch {
+    pub x: Tensor<3>,
+    pub pad: Option<Tensor<2, Bool>>,
+    pub streams: Vec<crate::fusion::StreamBatch>,
+}
+
+/// One stream of a prepared dataset: `[T_s * C_s]` per sample, fixed to `seq_len` steps.
+pub struct PreparedStream {
+    pub seq_len: usize,
+    pub channels: usize,
+    pub x: Vec<Vec<f32>>,
+    pub pad: Vec<Vec<bool>>,
+    pub any_padding: bool,
+}
+
 /// A dataset ready for a fixed-length model: `[T * C]` per sample, a padding mask, labels.
 pub struct Prepared {
     pub seq_len: usize,
@@ -17,6 +34,8 @@ pub struct Prepared {
     pub value_sd: f64,
     /// True when some sample needed padding (so the mask matters).
     pub any_padding: bool,
+    /// Modalities at their own rates, each standardised with its own statistics.
+    pub streams: Vec<PreparedStream>,
 }
 
 impl Prepared {
@@ -41,7 +60,28 @@ impl Prepared {
             pad.push(p);
         }
         let any_padding = pad.iter().any(|p| p.iter().any(|&b| b));
-        Ok(Prepared { seq_len, channels: ds.n_channels(), x, pad, labels, values, value_sd, any_padding })
+        Ok(Prepared { seq_len, channels: ds.n_channels(), x, pad, labels, values, value_sd, any_padding, streams: Vec::new() })
+    }
+
+    /// Adds `ds`'s streams, standardised by `norms` and fixed to `lens` steps.
+    pub fn with_streams(mut self, ds: &Dataset, norms: &[Standardizer], lens: &[usize]) -> touchstone_data::Result<Prepared> {
+        self.streams = norms
+            .iter()
+            .zip(lens)
+            .enumerate()
+            .map(|(i, (norm, &seq_len))| {
+                let (mut x, mut pad) = (Vec::with_capacity(ds.len()), Vec::with_capacity(ds.len()));
+                for s in &ds.samples {
+                    let signal = s.streams.get(i).ok_or_else(|| touchstone_data::DataError::invalid(format!("{}: a sample lacks stream {i}", ds.name)))?;
+                    let (d, p) = prepare_signal(signal, norm, seq_len)?;
+                    x.push(d);
+                    pad.push(p);
+                }
+                let any_padding = pad.iter().any(|p: &Vec<bool>| p.iter().any(|&b| b));
+                Ok(PreparedStream { seq_len, channels: norm.mean.len(), x, pad, any_padding })
+            })
+            .collect::<touchstone_data::Result<_>>()?;
+        Ok(self)
     }
 
     pub fn len(&self) -> usize {
@@ -60,49 +100,65 @@ impl Prepared {
         Tensor::from_data(TensorData::new(v, [idx.len(), 1]), device)
     }
 
-    /// Input `[B, T, C]`, padding mask `[B, T]` (if any sample is padded), labels `[B]`.
-    pub fn batch(&self, idx: &[usize], device: &Device) -> (Tensor<3>, Option<Tensor<2, Bool>>, Tensor<1, Int>) {
-        self.batch_with(idx, device, |_, _| {})
+    /// Input `[B, T, C]`, padding mask `[B, T]` (if any sample is padded), streams, labels `[B]`.
+    pub fn batch(&self, idx: &[usize], device: &Device) -> (Batch, Tensor<1, Int>) {
+        self.batch_with(idx, device, |_, _, _| {})
     }
 
-    /// As [`batch`](Self::batch), with each sample's `[T * C]` copy augmented in place.
-    pub fn batch_augmented(
-        &self,
-        idx: &[usize],
-        device: &Device,
-        aug: &Augment,
-        rng: &mut impl rand::Rng,
-    ) -> (Tensor<3>, Option<Tensor<2, Bool>>, Tensor<1, Int>) {
+    /// As [`batch`](Self::batch), with each sample's `[T * C]` copy (and each stream's)
+    /// augmented in place.
+    pub fn batch_augmented(&self, idx: &[usize], device: &Device, aug: &Augment, rng: &mut impl rand::Rng) -> (Batch, Tensor<1, Int>) {
         let c = self.channels;
-        self.batch_with(idx, device, |x, valid| aug.apply(x, valid, c, rng))
+        let plain = Augment { degrade: 0.0, ..aug.clone() };
+        self.batch_with(idx, device, |x, valid, stream| match stream {
+            None => aug.apply(x, valid, c, rng),
+            // Degradation augmentation names signal channels; streams get the jitter only.
+            Some(s) => plain.apply(x, valid, self.streams[s].channels, rng),
+        })
     }
 
-    fn batch_with(
-        &self,
-        idx: &[usize],
-        device: &Device,
-        mut edit: impl FnMut(&mut [f32], usize),
-    ) -> (Tensor<3>, Option<Tensor<2, Bool>>, Tensor<1, Int>) {
+    fn batch_with(&self, idx: &[usize], device: &Device, mut edit: impl FnMut(&mut [f32], usize, Option<usize>)) -> (Batch, Tensor<1, Int>) {
         let b = idx.len();
-        let n = self.seq_len * self.channels;
-        let mut xs = Vec::with_capacity(b * n);
-        let mut ps = Vec::with_capacity(b * self.seq_len);
-        let mut ys = Vec::with_capacity(b);
-        for &i in idx {
-            let start = xs.len();
-            xs.extend_from_slice(&self.x[i]);
-            let valid = self.pad[i].iter().filter(|&&p| !p).count();
-            edit(&mut xs[start..start + n], valid);
-            ps.extend_from_slice(&self.pad[i]);
-            ys.push(self.labels[i] as i64);
-        }
-        let x = Tensor::from_data(TensorData::new(xs, [b, self.seq_len, self.channels]), device);
-        let pad = self
-            .any_padding
-            .then(|| Tensor::<2, Bool>::from_data(TensorData::new(ps, [b, self.seq_len]), device));
+        let (x, pad) = stack(idx, &self.x, &self.pad, self.seq_len, self.channels, self.any_padding, device, |x, v| edit(x, v, None));
+        let streams = self
+            .streams
+            .iter()
+            .enumerate()
+            .map(|(si, s)| stack(idx, &s.x, &s.pad, s.seq_len, s.channels, s.any_padding, device, |x, v| edit(x, v, Some(si))))
+            .collect();
+        let ys: Vec<i64> = idx.iter().map(|&i| self.labels[i] as i64).collect();
         let y = Tensor::<1, Int>::from_data(TensorData::new(ys, [b]), device);
-        (x, pad, y)
+        (Batch { x, pad, streams }, y)
     }
+}
+
+/// The samples at `idx` of one prepared array as `[B, T, C]` (each copy edited by `edit` with
+/// its number of real steps) and the padding mask when `any_padding`.
+#[allow(clippy::too_many_arguments)]
+fn stack(
+    idx: &[usize],
+    xs: &[Vec<f32>],
+    pads: &[Vec<bool>],
+    t: usize,
+    c: usize,
+    any_padding: bool,
+    device: &Device,
+    mut edit: impl FnMut(&mut [f32], usize),
+) -> (Tensor<3>, Option<Tensor<2, Bool>>) {
+    let b = idx.len();
+    let n = t * c;
+    let mut flat = Vec::with_capacity(b * n);
+    let mut ps = Vec::with_capacity(b * t);
+    for &i in idx {
+        let start = flat.len();
+        flat.extend_from_slice(&xs[i]);
+        let valid = pads[i].iter().filter(|&&p| !p).count();
+        edit(&mut flat[start..start + n], valid);
+        ps.extend_from_slice(&pads[i]);
+    }
+    let x = Tensor::from_data(TensorData::new(flat, [b, t, c]), device);
+    let pad = any_padding.then(|| Tensor::<2, Bool>::from_data(TensorData::new(ps, [b, t]), device));
+    (x, pad)
 }
 
 /// Training-time augmentation of standardised signals. Window-cut terrain data and activity

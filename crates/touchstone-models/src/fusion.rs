@@ -65,7 +65,20 @@ pub struct FusionConfig {
     pub rank: usize,
     #[config(default = 0.1)]
     pub dropout: f64,
+    /// Modalities at their own rates (after the channel groups): channels and steps of each.
+    #[config(default = "Vec::new()")]
+    pub streams: Vec<StreamShape>,
 }
+
+/// A modality with its own clock, as the model reads it: `seq_len` steps of `channels` values.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub struct StreamShape {
+    pub channels: usize,
+    pub seq_len: usize,
+}
+
+/// One stream of a batch: `[B, T_s, C_s]` and its padding mask `[B, T_s]` (if any is padded).
+pub type StreamBatch = (Tensor<3>, Option<Tensor<2, Bool>>);
 
 /// 3 × (Conv1d k5 s2 + ReLU) → LSTM → FC → FC, for a modality that is a time series.
 #[derive(Module, Debug)]
@@ -246,18 +259,22 @@ pub struct Fusion {
 
 impl FusionConfig {
     pub fn init(&self, device: &Device) -> Fusion {
-        let mods: Vec<Vec<usize>> = if self.modalities.is_empty() { vec![(0..self.n_channels).collect()] } else { self.modalities.clone() };
-        let m = mods.len();
-        let encoders = mods
-            .iter()
-            .map(|ch| {
-                if self.seq_len > 1 {
-                    ModalityEncoder::Series(SeriesEncoder::new(self, ch.len(), device))
-                } else {
-                    ModalityEncoder::Static(StaticEncoder::new(self, ch.len(), device))
-                }
-            })
-            .collect();
+        let mut mods: Vec<Vec<usize>> = if self.modalities.is_empty() && self.n_channels > 0 {
+            vec![(0..self.n_channels).collect()]
+        } else {
+            self.modalities.clone()
+        };
+        mods.retain(|m| !m.is_empty());
+        let encoder = |channels: usize, steps: usize| {
+            if steps > 1 {
+                ModalityEncoder::Series(SeriesEncoder::new(self, channels, device))
+            } else {
+                ModalityEncoder::Static(StaticEncoder::new(self, channels, device))
+            }
+        };
+        let encoders: Vec<ModalityEncoder> =
+            mods.iter().map(|ch| encoder(ch.len(), self.seq_len)).chain(self.streams.iter().map(|s| encoder(s.channels, s.seq_len))).collect();
+        let m = encoders.len();
         let (d, k) = (self.latent, self.n_classes);
         let linears = |n: usize| (0..n).map(|_| LinearConfig::new(d, k).init(device)).collect::<Vec<_>>();
         let head = match self.method {
@@ -281,51 +298,71 @@ impl FusionConfig {
     }
 }
 
+/// `x * (1 - pad)` and the real length of each sample, or `x` as is.
+fn zero_padding(x: Tensor<3>, pad: Option<Tensor<2, Bool>>) -> (Tensor<3>, Option<Tensor<1, Int>>) {
+    match pad {
+        Some(p) => {
+            let keep = p.bool_not();
+            let len = keep.clone().int().sum_dim(1).squeeze_dim::<1>(1);
+            (x * keep.float().unsqueeze_dim::<3>(2), Some(len))
+        }
+        None => (x, None),
+    }
+}
+
+impl ModalityEncoder {
+    fn encode(&self, x: Tensor<3>, len: Option<Tensor<1, Int>>) -> Tensor<2> {
+        match self {
+            ModalityEncoder::Series(e) => e.forward(x, len),
+            ModalityEncoder::Static(e) => {
+                let [b, t, c] = x.dims();
+                e.forward(x.reshape([b, t * c]))
+            }
+        }
+    }
+}
+
 impl Fusion {
+    /// Modalities: the channel groups of the signal, then the streams.
     pub fn n_modalities(&self) -> usize {
-        self.channels.len()
+        self.encoders.len()
     }
 
-    /// Each modality's latent `[B, latent]`.
-    pub fn latents(&self, x: Tensor<3>, pad: Option<Tensor<2, Bool>>) -> Vec<Tensor<2>> {
+    /// Each modality's latent `[B, latent]`: the channel groups of `x`, then `streams`.
+    pub fn latents(&self, x: Tensor<3>, pad: Option<Tensor<2, Bool>>, streams: Vec<StreamBatch>) -> Vec<Tensor<2>> {
         let device = x.device();
-        let [b, t, _] = x.dims();
         // Padded steps are zero (the training mean) and the series encoders read each sequence
         // at its last real step.
-        let (x, len) = match pad {
-            Some(p) => {
-                let keep = p.bool_not();
-                let len = keep.clone().int().sum_dim(1).squeeze_dim::<1>(1);
-                (x * keep.float().unsqueeze_dim::<3>(2), Some(len))
-            }
-            None => (x, None),
-        };
-        self.encoders
+        let (x, len) = zero_padding(x, pad);
+        let mut out: Vec<Tensor<2>> = self
+            .encoders
             .iter()
             .zip(&self.channels)
             .map(|(enc, ch)| {
                 let idx: Vec<i64> = ch.iter().map(|&c| c as i64).collect();
                 let xm = x.clone().select(2, Tensor::<1, Int>::from_data(TensorData::new(idx, [ch.len()]), &device));
-                match enc {
-                    ModalityEncoder::Series(e) => e.forward(xm, len.clone()),
-                    ModalityEncoder::Static(e) => e.forward(xm.reshape([b, t * ch.len()])),
-                }
+                enc.encode(xm, len.clone())
             })
-            .collect()
+            .collect();
+        for (enc, (xs, pad)) in self.encoders[self.channels.len()..].iter().zip(streams) {
+            let (xs, len) = zero_padding(xs, pad);
+            out.push(enc.encode(xs, len));
+        }
+        out
     }
 
     /// Late fusion: each modality's logits `[B, K]` (their sum is the output); `None` for the
     /// other methods, whose modalities do not contribute separately.
-    pub fn contributions(&self, x: Tensor<3>, pad: Option<Tensor<2, Bool>>) -> Option<Vec<Tensor<2>>> {
+    pub fn contributions(&self, x: Tensor<3>, pad: Option<Tensor<2, Bool>>, streams: Vec<StreamBatch>) -> Option<Vec<Tensor<2>>> {
         match &self.head {
-            FusionHead::Late(h) => Some(h.heads.iter().zip(self.latents(x, pad)).map(|(l, z)| l.forward(z)).collect()),
+            FusionHead::Late(h) => Some(h.heads.iter().zip(self.latents(x, pad, streams)).map(|(l, z)| l.forward(z)).collect()),
             _ => None,
         }
     }
 
     /// → (logits `[B, K]`, MoE gate weights `[B, 1, M]`).
-    pub fn forward(&self, x: Tensor<3>, pad: Option<Tensor<2, Bool>>) -> (Tensor<2>, Option<Tensor<3>>) {
-        let latents = self.latents(x, pad);
+    pub fn forward(&self, x: Tensor<3>, pad: Option<Tensor<2, Bool>>, streams: Vec<StreamBatch>) -> (Tensor<2>, Option<Tensor<3>>) {
+        let latents = self.latents(x, pad, streams);
         match &self.head {
             FusionHead::Late(h) => {
                 let sum = h.heads.iter().zip(latents).map(|(l, z)| l.forward(z)).reduce(|a, b| a + b).expect("at least one modality");
@@ -456,7 +493,7 @@ mod tests {
         for seq_len in [1, 12] {
             let net = config(FusionMethod::Moe, seq_len).init(&device);
             let x = Tensor::<3>::random([4, seq_len, 5], Distribution::Normal(0.0, 2.0), &device);
-            let (logits, w) = net.forward(x, None);
+            let (logits, w) = net.forward(x, None, vec![]);
             assert_eq!(logits.dims(), [4, 3]);
             let w = w.expect("MoE reports its gate");
             assert_eq!(w.dims(), [4, 1, 3]);
@@ -482,13 +519,13 @@ mod tests {
                 }
             }
             let x = |v: Vec<f32>| Tensor::<3>::from_data(TensorData::new(v, [2, seq_len, 5]), &device);
-            let before: Vec<Vec<f32>> = net.contributions(x(raw.clone()), None).unwrap().into_iter().map(values).collect();
-            let after: Vec<Vec<f32>> = net.contributions(x(zeroed), None).unwrap().into_iter().map(values).collect();
+            let before: Vec<Vec<f32>> = net.contributions(x(raw.clone()), None, vec![]).unwrap().into_iter().map(values).collect();
+            let after: Vec<Vec<f32>> = net.contributions(x(zeroed), None, vec![]).unwrap().into_iter().map(values).collect();
             assert_eq!(before[0], after[0], "modality 0 untouched");
             assert_eq!(before[2], after[2], "modality 2 untouched");
             assert!(before[1].iter().zip(&after[1]).any(|(a, b)| (a - b).abs() > 1e-4), "modality 1 changed");
             // The output is the sum of the contributions.
-            let logits = values(net.forward(x(raw), None).0);
+            let logits = values(net.forward(x(raw), None, vec![]).0);
             for (i, l) in logits.iter().enumerate() {
                 let s: f32 = before.iter().map(|c| c[i]).sum();
                 assert!((l - s).abs() < 1e-5);
@@ -507,10 +544,11 @@ mod tests {
         let mut padded = real.clone();
         padded.extend((0..7 * 5).map(|i| 100.0 + i as f32));
         let mask: Vec<bool> = (0..16).map(|t| t >= 9).collect();
-        let short = net.latents(Tensor::from_data(TensorData::new(real, [1, 9, 5]), &device), None);
+        let short = net.latents(Tensor::from_data(TensorData::new(real, [1, 9, 5]), &device), None, vec![]);
         let long = net.latents(
             Tensor::from_data(TensorData::new(padded, [1, 16, 5]), &device),
             Some(Tensor::<2, Bool>::from_data(TensorData::new(mask, [1, 16]), &device)),
+            vec![],
         );
         for (a, b) in short.into_iter().zip(long) {
             for (x, y) in values(a).iter().zip(values(b)) {

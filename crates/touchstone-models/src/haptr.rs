@@ -264,8 +264,21 @@ impl Classifier {
             Classifier::Tcn(m) => (m.forward(x, pad), None),
             Classifier::CnnRnn(m) => (m.forward(x, pad), None),
             Classifier::Conv(m) => (m.forward(x), None),
-            Classifier::Fusion(m) => m.forward(x, pad),
+            Classifier::Fusion(m) => m.forward(x, pad, Vec::new()),
         }
+    }
+
+    /// As [`forward`](Self::forward) on a whole batch: the fusion models also read its streams.
+    pub fn forward_batch(&self, b: crate::batch::Batch) -> (Tensor<2>, Option<Tensor<3>>) {
+        match self {
+            Classifier::Fusion(m) => m.forward(b.x, b.pad, b.streams),
+            _ => self.forward(b.x, b.pad),
+        }
+    }
+
+    /// Whether this model reads modalities at their own rates (streams).
+    pub fn reads_streams(&self) -> bool {
+        matches!(self, Classifier::Fusion(_))
     }
 }
 

@@ -2,6 +2,7 @@
 
 use crate::artifact::TrainedModel;
 use crate::batch::prepare_signal;
+use touchstone_data::transform::Standardizer;
 use crate::haptr::Classifier;
 use crate::{ModelError, Result};
 use burn::tensor::activation::softmax;
@@ -9,7 +10,7 @@ use burn::tensor::{Bool, Device, Tensor, TensorData};
 use serde::{Deserialize, Serialize};
 use std::time::Instant;
 use touchstone_data::metrics::{self, median_p99, ClassificationMetrics, RegressionMetrics};
-use touchstone_data::{Dataset, Signal};
+use touchstone_data::{Dataset, Sample, Signal};
 
 #[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct Prediction {
@@ -27,17 +28,33 @@ pub struct Latency {
     pub p99: f64,
 }
 
-/// Forward on prepared arrays → (raw outputs `[B][K]`, weights `[B][T][M]`).
-fn forward_raw(net: &Classifier, xs: &[&[f32]], pads: &[&[bool]], seq_len: usize, channels: usize, device: &Device) -> (Tensor<2>, Option<Vec<Vec<Vec<f32>>>>) {
-    let b = xs.len();
-    let flat: Vec<f32> = xs.iter().flat_map(|x| x.iter().copied()).collect();
-    let x = Tensor::<3>::from_data(TensorData::new(flat, [b, seq_len, channels]), device);
-    let any_pad = pads.iter().any(|p| p.iter().any(|&v| v));
-    let pad = any_pad.then(|| {
-        let flat: Vec<bool> = pads.iter().flat_map(|p| p.iter().copied()).collect();
-        Tensor::<2, Bool>::from_data(TensorData::new(flat, [b, seq_len]), device)
-    });
-    let (out, weights) = net.forward(x, pad);
+/// One prepared array per input: `[T * C]` values and `[T]` padding flags per sample.
+pub struct Arrays<'a> {
+    pub xs: Vec<&'a [f32]>,
+    pub pads: Vec<&'a [bool]>,
+    pub seq_len: usize,
+    pub channels: usize,
+}
+
+impl Arrays<'_> {
+    fn tensors(&self, device: &Device) -> (Tensor<3>, Option<Tensor<2, Bool>>) {
+        let b = self.xs.len();
+        let flat: Vec<f32> = self.xs.iter().flat_map(|x| x.iter().copied()).collect();
+        let x = Tensor::<3>::from_data(TensorData::new(flat, [b, self.seq_len, self.channels]), device);
+        let any_pad = self.pads.iter().any(|p| p.iter().any(|&v| v));
+        let pad = any_pad.then(|| {
+            let flat: Vec<bool> = self.pads.iter().flat_map(|p| p.iter().copied()).collect();
+            Tensor::<2, Bool>::from_data(TensorData::new(flat, [b, self.seq_len]), device)
+        });
+        (x, pad)
+    }
+}
+
+/// Forward on prepared arrays (the signal, then each stream) → (raw outputs `[B][K]`, weights `[B][T][M]`).
+fn forward_raw(net: &Classifier, signal: &Arrays, streams: &[Arrays], device: &Device) -> (Tensor<2>, Option<Vec<Vec<Vec<f32>>>>) {
+    let (x, pad) = signal.tensors(device);
+    let streams = streams.iter().map(|s| s.tensors(device)).collect();
+    let (out, weights) = net.forward_batch(crate::batch::Batch { x, pad, streams });
     let weights = weights.map(|w| {
         let [_, t, m] = w.dims();
         let v: Vec<f32> = w.into_data().iter::<f32>().collect();
@@ -52,7 +69,7 @@ fn rows(t: Tensor<2>) -> Vec<Vec<f32>> {
     v.chunks(k).map(|c| c.to_vec()).collect()
 }
 
-/// Forward on prepared arrays → (probabilities `[B][K]`, weights `[B][T][M]`).
+/// Forward on prepared single-clock arrays → (probabilities `[B][K]`, weights `[B][T][M]`).
 pub fn forward_probs(
     net: &Classifier,
     xs: &[&[f32]],
@@ -61,7 +78,12 @@ pub fn forward_probs(
     channels: usize,
     device: &Device,
 ) -> (Vec<Vec<f32>>, Option<Vec<Vec<Vec<f32>>>>) {
-    let (logits, weights) = forward_raw(net, xs, pads, seq_len, channels, device);
+    forward_probs_streams(net, &Arrays { xs: xs.to_vec(), pads: pads.to_vec(), seq_len, channels }, &[], device)
+}
+
+/// Forward on prepared arrays with streams → (probabilities `[B][K]`, weights `[B][T][M]`).
+pub fn forward_probs_streams(net: &Classifier, signal: &Arrays, streams: &[Arrays], device: &Device) -> (Vec<Vec<f32>>, Option<Vec<Vec<Vec<f32>>>>) {
+    let (logits, weights) = forward_raw(net, signal, streams, device);
     (rows(softmax(logits, 1)), weights)
 }
 
@@ -69,60 +91,93 @@ fn argmax(p: &[f32]) -> usize {
     p.iter().enumerate().max_by(|a, b| a.1.total_cmp(b.1)).map(|(i, _)| i).unwrap_or(0)
 }
 
-impl TrainedModel {
-    /// Standardised, fixed-length inputs of `chunk`, after checking channels and values.
-    fn prepare(&self, chunk: &[Signal], first: usize) -> Result<(Vec<Vec<f32>>, Vec<Vec<bool>>)> {
-        let c = self.manifest.channel_names.len();
-        let t = self.seq_len();
-        let mut xs = Vec::with_capacity(chunk.len());
-        let mut ps = Vec::with_capacity(chunk.len());
-        for (k, s) in chunk.iter().enumerate() {
-            let i = first + k;
-            if s.channels != c {
-                return Err(ModelError::Mismatch(format!(
-                    "sample {i} has {} channels, the model expects {c} ({})",
-                    s.channels,
-                    self.manifest.channel_names.join(",")
-                )));
-            }
-            if let Some(pos) = s.data.iter().position(|v| !v.is_finite()) {
-                return Err(ModelError::Invalid(format!(
-                    "sample {i}: non-finite value at time step {}, channel `{}`",
-                    pos / c,
-                    self.manifest.channel_names[pos % c]
-                )));
-            }
-            let (x, p) = prepare_signal(s, &self.manifest.standardizer, t)?;
-            xs.push(x);
-            ps.push(p);
-        }
-        Ok((xs, ps))
-    }
+/// Standardised, fixed-length arrays of one input (the signal or one stream) of a chunk.
+struct Chunk {
+    xs: Vec<Vec<f32>>,
+    pads: Vec<Vec<bool>>,
+    seq_len: usize,
+    channels: usize,
+}
 
+impl Chunk {
+    fn arrays(&self) -> Arrays<'_> {
+        Arrays {
+            xs: self.xs.iter().map(|v| v.as_slice()).collect(),
+            pads: self.pads.iter().map(|v| v.as_slice()).collect(),
+            seq_len: self.seq_len,
+            channels: self.channels,
+        }
+    }
+}
+
+/// Checks `signals` (sample `first + k` is `signals[k]`) against `names` and prepares them.
+fn prepare_input(what: &str, signals: &[&Signal], names: &[String], norm: &Standardizer, seq_len: usize, first: usize) -> Result<Chunk> {
+    let c = names.len();
+    let mut xs = Vec::with_capacity(signals.len());
+    let mut pads = Vec::with_capacity(signals.len());
+    for (k, s) in signals.iter().enumerate() {
+        let i = first + k;
+        if s.channels != c {
+            return Err(ModelError::Mismatch(format!("sample {i}: {what} has {} channels, the model expects {c} ({})", s.channels, names.join(","))));
+        }
+        if let Some(pos) = s.data.iter().position(|v| !v.is_finite()) {
+            let at = if what == "the signal" { String::new() } else { format!("{what}: ") };
+            return Err(ModelError::Invalid(format!("sample {i}: {at}non-finite value at time step {}, channel `{}`", pos / c, names[pos % c])));
+        }
+        let (x, p) = prepare_signal(s, norm, seq_len)?;
+        xs.push(x);
+        pads.push(p);
+    }
+    Ok(Chunk { xs, pads, seq_len, channels: c })
+}
+
+impl TrainedModel {
     pub fn is_regression(&self) -> bool {
         self.manifest.target_scale.is_some()
     }
 
-    /// Runs the network over `signals` in chunks of 256: raw outputs and modality weights per chunk.
-    fn forward_chunks(&self, signals: &[Signal], mut each: impl FnMut(Tensor<2>, Option<Vec<Vec<Vec<f32>>>>)) -> Result<()> {
-        let (c, t) = (self.manifest.channel_names.len(), self.seq_len());
+    /// Runs the network over the samples (signal, streams) in chunks of 256: raw outputs and
+    /// modality weights per chunk.
+    fn forward_chunks(&self, signals: &[&Signal], streams: &[&[Signal]], mut each: impl FnMut(Tensor<2>, Option<Vec<Vec<Vec<f32>>>>)) -> Result<()> {
+        let m = &self.manifest;
         for (ci, chunk) in signals.chunks(256).enumerate() {
-            let (xs, ps) = self.prepare(chunk, ci * 256)?;
-            let xr: Vec<&[f32]> = xs.iter().map(|v| v.as_slice()).collect();
-            let pr: Vec<&[bool]> = ps.iter().map(|v| v.as_slice()).collect();
-            let (raw, weights) = forward_raw(&self.net, &xr, &pr, t, c, &self.device);
+            let first = ci * 256;
+            let signal = prepare_input("the signal", chunk, &m.channel_names, &m.standardizer, self.seq_len(), first)?;
+            let mut inputs = Vec::with_capacity(m.streams.len());
+            for (si, st) in m.streams.iter().enumerate() {
+                let own: Vec<&Signal> = (first..first + chunk.len())
+                    .map(|i| {
+                        streams.get(i).and_then(|s| s.get(si)).ok_or_else(|| {
+                            ModelError::Mismatch(format!("sample {i} has no `{}` stream, which the model reads at its own rate", st.stream.name))
+                        })
+                    })
+                    .collect::<Result<_>>()?;
+                inputs.push(prepare_input(&format!("stream `{}`", st.stream.name), &own, &st.stream.channel_names, &st.standardizer, st.seq_len, first)?);
+            }
+            let arrays: Vec<Arrays> = inputs.iter().map(|c| c.arrays()).collect();
+            let (raw, weights) = forward_raw(&self.net, &signal.arrays(), &arrays, &self.device);
             each(raw, weights);
         }
         Ok(())
     }
 
-    /// Predicts raw (unstandardised) signals with this model's channels.
-    pub fn predict(&self, signals: &[Signal]) -> Result<Vec<Prediction>> {
+    /// Single-clock inputs: an error for a model that also reads streams.
+    fn signals_only<'a>(&self, signals: &'a [Signal]) -> Result<Vec<&'a Signal>> {
+        if let Some(st) = self.manifest.streams.first() {
+            return Err(ModelError::Mismatch(format!(
+                "{} also reads the `{}` modality at its own rate: predict whole samples (a data spec), not bare signals",
+                self.manifest.model, st.stream.name
+            )));
+        }
+        Ok(signals.iter().collect())
+    }
+
+    fn predictions(&self, signals: &[&Signal], streams: &[&[Signal]]) -> Result<Vec<Prediction>> {
         if self.is_regression() {
             return Err(ModelError::Invalid(format!("{} predicts a real value, not a class", self.manifest.model)));
         }
         let mut out = Vec::with_capacity(signals.len());
-        self.forward_chunks(signals, |logits, weights| {
+        self.forward_chunks(signals, streams, |logits, weights| {
             for (i, p) in rows(softmax(logits, 1)).into_iter().enumerate() {
                 let k = argmax(&p);
                 out.push(Prediction {
@@ -136,11 +191,23 @@ impl TrainedModel {
         Ok(out)
     }
 
+    /// Predicts raw (unstandardised) signals with this model's channels.
+    pub fn predict(&self, signals: &[Signal]) -> Result<Vec<Prediction>> {
+        self.predictions(&self.signals_only(signals)?, &[])
+    }
+
+    /// Predicts whole samples: the signal and, for a model that reads them, the streams.
+    pub fn predict_samples(&self, samples: &[Sample]) -> Result<Vec<Prediction>> {
+        let signals: Vec<&Signal> = samples.iter().map(|s| &s.signal).collect();
+        let streams: Vec<&[Signal]> = samples.iter().map(|s| s.streams.as_slice()).collect();
+        self.predictions(&signals, &streams)
+    }
+
     /// A regression model's predictions, in the target's units.
     pub fn predict_values(&self, signals: &[Signal]) -> Result<Vec<f64>> {
         let scale = self.manifest.target_scale.ok_or_else(|| ModelError::Invalid(format!("{} is a classifier: it predicts classes, not values", self.manifest.model)))?;
         let mut out = Vec::with_capacity(signals.len());
-        self.forward_chunks(signals, |raw, _| out.extend(rows(raw).into_iter().map(|r| scale.restore(r[0] as f64))))?;
+        self.forward_chunks(&self.signals_only(signals)?, &[], |raw, _| out.extend(rows(raw).into_iter().map(|r| scale.restore(r[0] as f64))))?;
         Ok(out)
     }
 
@@ -157,14 +224,14 @@ impl TrainedModel {
     pub fn evaluate(&self, ds: &Dataset) -> Result<ClassificationMetrics> {
         self.check_compatible(ds)?;
         let truth = align_labels(ds, &self.manifest.class_names)?;
-        let signals: Vec<Signal> = ds.samples.iter().map(|s| s.signal.clone()).collect();
-        let pred: Vec<usize> = self.predict(&signals)?.into_iter().map(|p| p.class_index).collect();
+        let pred: Vec<usize> = self.predict_samples(&ds.samples)?.into_iter().map(|p| p.class_index).collect();
         Ok(metrics::classification(&truth, &pred, &self.manifest.class_names))
     }
 
     /// Single-sample latency (µs) over `calls` timed calls after `warmup`, on this input shape.
     pub fn latency(&self, calls: usize, warmup: usize) -> Latency {
-        single_sample_latency(&self.net, self.seq_len(), self.manifest.channel_names.len(), &self.device, calls, warmup)
+        let streams: Vec<(usize, usize)> = self.manifest.streams.iter().map(|s| (s.seq_len, s.stream.channel_names.len())).collect();
+        latency_with_streams(&self.net, (self.seq_len(), self.manifest.channel_names.len()), &streams, &self.device, calls, warmup)
     }
 }
 
@@ -188,12 +255,26 @@ pub fn align_labels(ds: &Dataset, classes: &[String]) -> Result<Vec<usize>> {
 /// Median and p99 single-sample latency, in µs, of a forward pass (input prepared in advance,
 /// output read back to host memory, as a caller would use it).
 pub fn single_sample_latency(net: &Classifier, t: usize, c: usize, device: &Device, calls: usize, warmup: usize) -> Latency {
-    let x: Vec<f32> = (0..t * c).map(|i| ((i * 7919) % 1000) as f32 / 500.0 - 1.0).collect();
+    latency_with_streams(net, (t, c), &[], device, calls, warmup)
+}
+
+/// As [`single_sample_latency`], with streams of `(steps, channels)` beside the `(t, c)` signal.
+pub fn latency_with_streams(net: &Classifier, (t, c): (usize, usize), streams: &[(usize, usize)], device: &Device, calls: usize, warmup: usize) -> Latency {
+    let fill = |n: usize| -> Vec<f32> { (0..n).map(|i| ((i * 7919) % 1000) as f32 / 500.0 - 1.0).collect() };
+    let x = fill(t * c);
     let pad = vec![false; t];
+    let sx: Vec<Vec<f32>> = streams.iter().map(|&(st, sc)| fill(st * sc)).collect();
+    let sp: Vec<Vec<bool>> = streams.iter().map(|&(st, _)| vec![false; st]).collect();
     let mut times = Vec::with_capacity(calls);
     for i in 0..warmup + calls {
         let start = Instant::now();
-        let (p, _) = forward_probs(net, &[&x], &[&pad], t, c, device);
+        let signal = Arrays { xs: vec![&x], pads: vec![&pad], seq_len: t, channels: c };
+        let own: Vec<Arrays> = streams
+            .iter()
+            .enumerate()
+            .map(|(k, &(st, sc))| Arrays { xs: vec![&sx[k]], pads: vec![&sp[k]], seq_len: st, channels: sc })
+            .collect();
+        let (p, _) = forward_probs_streams(net, &signal, &own, device);
         std::hint::black_box(p);
         if i >= warmup {
             times.push(start.elapsed().as_secs_f64() * 1e6);

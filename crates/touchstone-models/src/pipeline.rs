@@ -1,6 +1,9 @@
 //! load → transform → train/evaluate → report, for one dataset and one model name.
 
-use crate::artifact::{Manifest, TrainedModel, FORMAT_VERSION};
+use crate::artifact::{Manifest, StreamInput, TrainedModel, FORMAT_VERSION};
+use crate::fusion::StreamShape;
+use crate::registry::ModelConfig;
+use crate::ModelError;
 use crate::batch::Prepared;
 use crate::infer::Latency;
 use crate::registry::ModelName;
@@ -43,6 +46,22 @@ pub fn fit(ds: &Dataset, opts: &FitOptions, checkpoint_dir: Option<&Path>) -> Re
     let target_scale = if regression { Some(TargetScale::fit(&tr)?) } else { None };
     let outputs = if regression { 1 } else { ds.n_classes() };
     let mut cfg = opts.model.config(seq_len, ds.n_channels(), outputs, modalities.iter().map(|m| m.channels.clone()).collect());
+    // Modalities at their own rates: each with its own standardisation and fixed length.
+    let stream_norms: Vec<Standardizer> = (0..ds.streams.len()).map(|i| Standardizer::fit_stream(&tr, i)).collect();
+    let stream_lens = ds.stream_max_lens();
+    match (&mut cfg, ds.streams.first()) {
+        (ModelConfig::Fusion(c), _) => {
+            c.streams = stream_lens.iter().zip(&ds.streams).map(|(&seq_len, s)| StreamShape { channels: s.channel_names.len(), seq_len }).collect();
+        }
+        (_, Some(s)) => {
+            return Err(ModelError::Invalid(format!(
+                "{} reads one clock, but the data's `{}` modality has its own rate: use a fusion-* model, or load the data resampled onto one clock",
+                opts.model.as_str(),
+                s.name
+            )))
+        }
+        _ => {}
+    }
     if let Some(p) = opts.dropout {
         cfg.set_dropout(p);
     }
@@ -58,8 +77,8 @@ pub fn fit(ds: &Dataset, opts: &FitOptions, checkpoint_dir: Option<&Path>) -> Re
             tc.patience = tc.epochs;
         }
     }
-    let ptr = Prepared::new(&tr, &standardizer, seq_len, target_scale.as_ref())?;
-    let pva = Prepared::new(&va, &standardizer, seq_len, target_scale.as_ref())?;
+    let ptr = Prepared::new(&tr, &standardizer, seq_len, target_scale.as_ref())?.with_streams(&tr, &stream_norms, &stream_lens)?;
+    let pva = Prepared::new(&va, &standardizer, seq_len, target_scale.as_ref())?.with_streams(&va, &stream_norms, &stream_lens)?;
     let out = train(&cfg, &tc, &ptr, &pva, &RunOptions { checkpoint_dir, show_progress: opts.show_progress, stop_after_epochs: None })?;
     let params = out.model.trainable_params();
     Ok(TrainedModel {
@@ -80,6 +99,13 @@ pub fn fit(ds: &Dataset, opts: &FitOptions, checkpoint_dir: Option<&Path>) -> Re
             params,
             holdout_fraction: None,
             target_scale,
+            streams: ds
+                .streams
+                .iter()
+                .zip(stream_norms)
+                .zip(&stream_lens)
+                .map(|((stream, standardizer), &seq_len)| StreamInput { stream: stream.clone(), standardizer, seq_len })
+                .collect(),
         },
         net: out.model,
         device: crate::device::inference_device(),

@@ -11,7 +11,8 @@ use serde::{Deserialize, Serialize};
 use touchstone_data::degrade::{Degradation, Payload};
 use touchstone_data::metrics;
 use touchstone_data::plot::{heatmap_png, line_chart_png, Cell, Series};
-use touchstone_data::{Dataset, Signal};
+use rand::SeedableRng;
+use touchstone_data::Dataset;
 
 /// A degradation code (`N`, `U`, `0`, `RN`, `RU`) at one level (standardised units).
 #[derive(Debug, Clone, PartialEq)]
@@ -222,14 +223,51 @@ pub struct RobustnessPlan {
 }
 
 /// The model's modalities as (name, channels); a model without declared modalities has one,
-/// `all`, made of every channel.
+/// `all`, made of every channel. A stream's channels are numbered after the signal's (stream 0
+/// from `C`, stream 1 after it, …), so one index list names any mix of them (see [`degrade`]).
 pub fn modality_groups(model: &TrainedModel) -> Vec<(String, Vec<usize>)> {
     let m = &model.manifest;
-    if m.modalities.is_empty() {
-        vec![("all".into(), (0..m.channel_names.len()).collect())]
+    let mut groups: Vec<(String, Vec<usize>)> = if m.modalities.is_empty() {
+        if m.channel_names.is_empty() { Vec::new() } else { vec![("all".into(), (0..m.channel_names.len()).collect())] }
     } else {
         m.modalities.iter().map(|md| (md.name.clone(), md.channels.clone())).collect()
+    };
+    let mut next = m.channel_names.len();
+    for s in &m.streams {
+        let n = s.stream.channel_names.len();
+        groups.push((s.stream.name.clone(), (next..next + n).collect()));
+        next += n;
     }
+    groups
+}
+
+/// Every channel the model reads, the streams' included (numbered as in [`modality_groups`]).
+fn all_channels(model: &TrainedModel) -> Vec<usize> {
+    let m = &model.manifest;
+    (0..m.channel_names.len() + m.streams.iter().map(|s| s.stream.channel_names.len()).sum::<usize>()).collect()
+}
+
+/// A degraded copy of `ds`: `channels` (numbered as in [`modality_groups`]) of the signal and of
+/// the streams, each in its own standardised units.
+pub fn degrade(model: &TrainedModel, d: Degradation, ds: &Dataset, channels: &[usize], seed: u64) -> Result<Dataset> {
+    let m = &model.manifest;
+    let c = m.channel_names.len();
+    let own: Vec<usize> = channels.iter().copied().filter(|&ch| ch < c).collect();
+    let mut out = if own.is_empty() { ds.clone() } else { d.apply_dataset(ds, &own, &m.standardizer, seed)? };
+    let mut first = c;
+    for (si, st) in m.streams.iter().enumerate() {
+        let n = st.stream.channel_names.len();
+        let picked: Vec<usize> = channels.iter().filter(|&&ch| ch >= first && ch < first + n).map(|&ch| ch - first).collect();
+        if !picked.is_empty() {
+            let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed ^ (si as u64 + 1).wrapping_mul(0xD1B5_4A32_D192_ED03));
+            for s in &mut out.samples {
+                let x = s.streams.get_mut(si).ok_or_else(|| ModelError::Mismatch(format!("a sample has no `{}` stream", st.stream.name)))?;
+                d.apply(x, &picked, &st.standardizer, &mut rng);
+            }
+        }
+        first += n;
+    }
+    Ok(out)
 }
 
 /// Every non-empty subset of the modalities, smallest first (singles, pairs, …, all), as
@@ -259,8 +297,7 @@ struct Outcome {
 }
 
 fn run(model: &TrainedModel, ds: &Dataset, truth: &[usize]) -> Result<Outcome> {
-    let signals: Vec<Signal> = ds.samples.iter().map(|s| s.signal.clone()).collect();
-    let preds = model.predict(&signals)?;
+    let preds = model.predict_samples(&ds.samples)?;
     let classes: Vec<usize> = preds.iter().map(|p| p.class_index).collect();
     let weights = preds.iter().map(|p| p.modality_weights.clone()).collect::<Option<Vec<_>>>();
     // Only the real (unpadded) steps of each sample count towards its weights.
@@ -320,7 +357,6 @@ fn seed_of(seed: u64, scenario: usize, subset: usize, level: usize) -> u64 {
 pub fn evaluate(model: &TrainedModel, ds: &Dataset, plan: &RobustnessPlan, mut progress: impl FnMut(&str)) -> Result<RobustnessReport> {
     model.check_compatible(ds)?;
     let truth = align_labels(ds, &model.manifest.class_names)?;
-    let scale = &model.manifest.standardizer;
     let groups = modality_groups(model);
     let names: Vec<String> = groups.iter().map(|g| g.0.clone()).collect();
     let clean = run(model, ds, &truth)?;
@@ -331,7 +367,7 @@ pub fn evaluate(model: &TrainedModel, ds: &Dataset, plan: &RobustnessPlan, mut p
     let mut scenarios = Vec::new();
     for (si, sc) in plan.scenarios.iter().enumerate() {
         for (bi, (mods, ch)) in subsets.iter().enumerate() {
-            let degraded = sc.degradation().apply_dataset(ds, ch, scale, seed_of(plan.seed, si, bi, 0))?;
+            let degraded = degrade(model, sc.degradation(), ds, ch, seed_of(plan.seed, si, bi, 0))?;
             let o = run(model, &degraded, &truth)?;
             progress(&format!("{} on {}: accuracy {:.4}", sc.label(), mods.join("+"), o.metrics.accuracy));
             scenarios.push(ScenarioResult {
@@ -348,7 +384,7 @@ pub fn evaluate(model: &TrainedModel, ds: &Dataset, plan: &RobustnessPlan, mut p
     // Sweeps: each modality alone, and all of them together when there are several.
     let mut targets: Vec<(Vec<String>, Vec<usize>)> = groups.iter().map(|(n, c)| (vec![n.clone()], c.clone())).collect();
     if groups.len() > 1 {
-        targets.push((names.clone(), (0..model.manifest.channel_names.len()).collect()));
+        targets.push((names.clone(), all_channels(model)));
     }
     let mut sweeps = Vec::new();
     for (wi, sw) in plan.sweeps.iter().enumerate() {
@@ -360,7 +396,7 @@ pub fn evaluate(model: &TrainedModel, ds: &Dataset, plan: &RobustnessPlan, mut p
                 let accuracy = if level == 0.0 && matches!(d, Degradation::Gaussian(_) | Degradation::Uniform(_)) {
                     clean.metrics.accuracy
                 } else {
-                    let degraded = d.apply_dataset(ds, ch, scale, seed_of(plan.seed ^ 0x5eed, wi, ti, li))?;
+                    let degraded = degrade(model, d, ds, ch, seed_of(plan.seed ^ 0x5eed, wi, ti, li))?;
                     run(model, &degraded, &truth)?.metrics.accuracy
                 };
                 points.push(CurvePoint { level, accuracy });

@@ -205,8 +205,8 @@ pub fn train(cfg: &ModelConfig, tc: &TrainConfig, train: &Prepared, val: &Prepar
                 continue;
             }
             lr = tc.lr_at(epoch as f64 + step as f64 / steps_per_epoch as f64);
-            let (x, pad, y) = train.batch_augmented(idx, &device, &tc.augment, &mut rng);
-            let (out, _) = model.forward(x, pad);
+            let (input, y) = train.batch_augmented(idx, &device, &tc.augment, &mut rng);
+            let (out, _) = model.forward_batch(input);
             let loss = if train.is_regression() {
                 let target = train.values_batch(idx, &device);
                 abs_err += sum_abs(out.clone(), target.clone());
@@ -339,8 +339,8 @@ fn evaluate_loss(model: &Classifier, data: &Prepared, loss_fn: &Loss, batch: usi
     let idx: Vec<usize> = (0..data.len()).collect();
     let (mut loss, mut correct, mut abs_err) = (0.0, 0usize, 0.0);
     for chunk in idx.chunks(batch) {
-        let (x, pad, y) = data.batch(chunk, device);
-        let (out, _) = model.forward(x, pad);
+        let (input, y) = data.batch(chunk, device);
+        let (out, _) = model.forward_batch(input);
         if data.is_regression() {
             let target = data.values_batch(chunk, device);
             abs_err += sum_abs(out.clone(), target.clone());

@@ -94,6 +94,7 @@ pub fn load(spec: &DataSpec) -> Result<Dataset> {
                 target: Target::Class(class),
                 group: Some(object),
                 partition: if pooled { None } else { Some(part) },
+                streams: Vec::new(),
             }
         })
         .collect();
@@ -112,5 +113,6 @@ pub fn load(spec: &DataSpec) -> Result<Dataset> {
             .collect(),
         class_names,
         task: TaskKind::Classification,
+        streams: Vec::new(),
     })
 }

@@ -49,6 +49,7 @@ pub fn load(spec: &DataSpec) -> Result<Dataset> {
                 target: Target::Class(ci),
                 group: Some(format!("{object}_{trial}")),
                 partition: None,
+                streams: Vec::new(),
             });
         }
     }
@@ -66,6 +67,7 @@ pub fn load(spec: &DataSpec) -> Result<Dataset> {
         ],
         class_names,
         task: TaskKind::Classification,
+        streams: Vec::new(),
     })
 }
 

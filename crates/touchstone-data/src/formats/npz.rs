@@ -182,6 +182,7 @@ pub fn load(spec: &DataSpec) -> Result<Dataset> {
                 (None, _) => None,
             },
             partition,
+            streams: Vec::new(),
         });
     }
     let class_names = match (&manifest.classes, task) {
@@ -218,6 +219,7 @@ pub fn load(spec: &DataSpec) -> Result<Dataset> {
         modalities,
         class_names,
         task,
+        streams: Vec::new(),
     })
 }
 

@@ -50,7 +50,7 @@ pub fn load(spec: &DataSpec) -> Result<Dataset> {
             if signal.channels != 6 {
                 return Err(DataError::format(path, format!("{at}.signal has {} channels, expected 6 (Fx..Tz)", signal.channels)));
             }
-            samples.push(Sample { signal, target: Target::Class(label), group: None, partition: Some(part) });
+            samples.push(Sample { signal, target: Target::Class(label), group: None, partition: Some(part), streams: Vec::new() });
         }
     }
     if !found {
@@ -66,6 +66,7 @@ pub fn load(spec: &DataSpec) -> Result<Dataset> {
         ],
         class_names: (0..=max_label).map(|k| k.to_string()).collect(),
         task: TaskKind::Classification,
+        streams: Vec::new(),
     })
 }
 

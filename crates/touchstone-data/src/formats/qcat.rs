@@ -135,6 +135,7 @@ pub fn load(spec: &DataSpec) -> Result<Dataset> {
             target: Target::Class(present.binary_search(&terrain).expect("collected above")),
             group: Some(group),
             partition: None,
+            streams: Vec::new(),
         })
         .collect();
     let mut modalities = vec![Modality { name: "force".into(), channels: (0..n_force).collect() }];
@@ -148,6 +149,7 @@ pub fn load(spec: &DataSpec) -> Result<Dataset> {
         modalities,
         class_names: present.iter().map(|&t| TERRAINS[t].to_string()).collect(),
         task: TaskKind::Classification,
+        streams: Vec::new(),
     })
 }
 

@@ -191,7 +191,7 @@ impl Parsed {
                     DataError::parse(&self.path, line, format!("label `{label}` is not among the declared classes {:?}", class_names))
                 })?),
             };
-            samples.push(Sample { signal, target, group: None, partition: part });
+            samples.push(Sample { signal, target, group: None, partition: part, streams: Vec::new() });
         }
         Ok(Dataset {
             name: name.to_string(),
@@ -200,6 +200,7 @@ impl Parsed {
             modalities: Vec::new(),
             class_names,
             task,
+            streams: Vec::new(),
         })
     }
 }

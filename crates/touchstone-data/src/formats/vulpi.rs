@@ -15,7 +15,14 @@ const IMU_COLS: [&str; 6] = ["wx", "wy", "wz", "ax", "ay", "az"];
 const WHEEL_COLS: [&str; 4] = ["velL", "velR", "curL", "curR"];
 
 pub fn load(spec: &DataSpec) -> Result<Dataset> {
-    spec.check_options(&["partition", "window", "stride"])?;
+    spec.check_options(&["partition", "window", "stride", "rates"])?;
+    let native = match spec.option("rates").unwrap_or("resampled") {
+        "resampled" => false,
+        "native" => true,
+        other => {
+            return Err(DataError::Spec { spec: spec.raw().into(), msg: format!("rates=`{other}`: expected resampled or native") })
+        }
+    };
     let partition_s: f32 = spec.option_parse("partition", 5.0)?;
     let window_s: f32 = spec.option_parse("window", 1.7)?;
     let stride_s: f32 = spec.option_parse("stride", 0.1)?;
@@ -62,18 +69,24 @@ pub fn load(spec: &DataSpec) -> Result<Dataset> {
             let imu_cols = IMU_COLS.iter().map(|c| imu.col(c)).collect::<Result<Vec<_>>>()?;
             let pro_cols = WHEEL_COLS.iter().map(|c| pro.col(c)).collect::<Result<Vec<_>>>()?;
             let imu_v = imu.matrix(&imu_cols)?;
-            let wheel = resample_linear(&pro_t, &pro.matrix(&pro_cols)?, 4, &imu_t);
+            let pro_v = pro.matrix(&pro_cols)?;
             let n = imu_t.len();
-            let mut merged = Vec::with_capacity(n * 10);
-            for t in 0..n {
-                merged.extend_from_slice(&imu_v[t * 6..t * 6 + 6]);
-                merged.extend_from_slice(&wheel[t * 4..t * 4 + 4]);
-            }
+            let run_signal = if native {
+                Signal::new(imu_v, 6)
+            } else {
+                let wheel = resample_linear(&pro_t, &pro_v, 4, &imu_t);
+                let mut merged = Vec::with_capacity(n * 10);
+                for t in 0..n {
+                    merged.extend_from_slice(&imu_v[t * 6..t * 6 + 6]);
+                    merged.extend_from_slice(&wheel[t * 4..t * 4 + 4]);
+                }
+                Signal::new(merged, 10)
+            };
+            let wheel_signal = Signal::new(pro_v, 4);
             let dt = median_dt(&imu_t);
             let part = (partition_s / dt).round() as usize;
             let win = (window_s / dt).round() as usize;
             let stride = ((stride_s / dt).round() as usize).max(1);
-            let run_signal = Signal::new(merged, 10);
             for (pi, p0) in (0..n).step_by(part).enumerate() {
                 let p1 = (p0 + part).min(n);
                 if p1 - p0 < win {
@@ -82,27 +95,54 @@ pub fn load(spec: &DataSpec) -> Result<Dataset> {
                 let group = format!("{class}/run{run}/part{pi}");
                 let mut s = p0;
                 while s + win <= p1 {
+                    let streams = if native {
+                        // The wheel rows inside [first IMU time, last IMU time + dt).
+                        let (t0, t1) = (imu_t[s], imu_t[s + win - 1] + dt);
+                        let a = pro_t.partition_point(|&t| t < t0);
+                        let b = pro_t.partition_point(|&t| t < t1);
+                        if b <= a {
+                            return Err(DataError::format(&pro_p, format!("no wheel rows between {t0:.2} s and {t1:.2} s (window of {})", imu_p.display())));
+                        }
+                        vec![wheel_signal.slice(a, b)]
+                    } else {
+                        Vec::new()
+                    };
                     samples.push(Sample {
                         signal: run_signal.slice(s, s + win),
                         target: Target::Class(ci),
                         group: Some(group.clone()),
                         partition: None,
+                        streams,
                     });
                     s += stride;
                 }
             }
         }
     }
+    let wheel_names: Vec<String> = WHEEL_COLS.iter().map(|s| s.to_string()).collect();
+    let imu_names = IMU_COLS.iter().map(|s| s.to_string());
+    if native {
+        return Ok(Dataset {
+            name: "vulpi".into(),
+            samples,
+            channel_names: imu_names.collect(),
+            modalities: vec![Modality { name: "imu".into(), channels: (0..6).collect() }],
+            class_names: classes,
+            task: TaskKind::Classification,
+            streams: vec![crate::dataset::Stream { name: "wheel".into(), channel_names: wheel_names, rate_hz: Some(15.0) }],
+        });
+    }
     Ok(Dataset {
         name: "vulpi".into(),
         samples,
-        channel_names: IMU_COLS.iter().chain(WHEEL_COLS.iter()).map(|s| s.to_string()).collect(),
+        channel_names: imu_names.chain(wheel_names).collect(),
         modalities: vec![
             Modality { name: "imu".into(), channels: (0..6).collect() },
             Modality { name: "wheel".into(), channels: (6..10).collect() },
         ],
         class_names: classes,
         task: TaskKind::Classification,
+        streams: Vec::new(),
     })
 }
 
