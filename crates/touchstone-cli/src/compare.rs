@@ -260,6 +260,12 @@ fn run_regression(ds: &Dataset, data: &str, names: &[&str], folds: Option<usize>
 
 pub fn run(data: &str, methods: &str, folds: Option<usize>, seed: u64, raw: bool, out: &Path) -> Result<()> {
     let ds = spec::load(data)?;
+    if let Some(st) = ds.streams.first() {
+        bail!(
+            "{data}: the `{}` modality has its own rate; compare's methods read one clock per sample: load the data resampled, or use `cv --model fusion-*`",
+            st.name
+        );
+    }
     let names: Vec<&str> = methods.split(',').map(str::trim).filter(|s| !s.is_empty()).collect();
     let regression = ds.task == TaskKind::Regression;
     for n in &names {

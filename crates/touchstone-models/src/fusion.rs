@@ -284,7 +284,10 @@ impl FusionConfig {
                 gate: vec![
                     LinearConfig::new(m * d, 128).init(device),
                     LinearConfig::new(128, 64).init(device),
-                    LinearConfig::new(64, m).init(device),
+                    // Zero: the gate starts uniform, so no expert is starved of gradient
+                    // before the others have learnt anything (else the gate locks onto
+                    // whichever modality is ahead after a few steps).
+                    LinearConfig::new(64, m).with_initializer(Initializer::Zeros).init(device),
                 ],
             }),
             FusionMethod::Mid => FusionHead::Mid(MidHead {
