@@ -1,11 +1,14 @@
 #!/usr/bin/env bash
 # Regenerates the results under docs/results/ (run from the repository root, with
-# ../shared/data beside it): `regenerate.sh [all|vulpi|small|bench|demo|sim|classic|robust|regress|stiffness|cluster]`. Each block is the exact
+# ../shared/data beside it): `regenerate.sh [all|vulpi|small|bench|demo|sim|classic|robust|regress|stiffness|cluster|fusion]`. Each block is the exact
 # command quoted in docs/results/README.md.
 set -euo pipefail
 cd "$(dirname "$0")/../.."
-scripts/setup-mujoco.sh
-cargo build --release --workspace --features touchstone-cli/mujoco
+# TOUCHSTONE=path/to/binary runs an already built binary (no build step).
+if [[ -z ${TOUCHSTONE:-} ]]; then
+    scripts/setup-mujoco.sh
+    cargo build --release --workspace --features touchstone-cli/mujoco
+fi
 T=${TOUCHSTONE:-target/release/touchstone}
 D=../shared/data
 R=docs/results
@@ -183,4 +186,52 @@ if [[ $part == all || $part == cluster ]]; then
         $T cluster --data ts:$D/$s --method kmeans --scale series --seeds 5 --out runs/cluster-$s
         keep_all runs/cluster-$s $R/cluster-ucr-$s
     done
+fi
+
+if [[ $part == all || $part == fusion ]]; then
+    # Multi-modal fusion (thesis chapter 7) on three real data sets: BiGS V2 slip with the three
+    # fingers (static readings; the own split tests on 10 unseen objects), iCub grasps with joint
+    # encoders and taxels (variable length), Vulpi terrain with the IMU (50 Hz) and the wheel
+    # service (15 Hz) each read at its own rate (rates=native: nothing resampled).
+    BIGS="bigs2:$D/bigs_v2"; ICUB="icub:$D/icub_grasp/iCubGraspDataset"; VULPI="vulpi:$D/vulpi_terrain?rates=native"
+    # 5-fold CV of the four fusions (thesis tables 7.1-7.3; grouped by object / 5 s partition).
+    for pair in "bigs:$BIGS" "icub:$ICUB" "vulpi:$VULPI"; do
+        name=${pair%%:*}; spec=${pair#*:}
+        for m in late moe mid lmf; do
+            $T cv --data "$spec" --model fusion-$m --folds 5 --seed 1 --out runs/fusion-cv-$name-$m --no-resume
+            keep runs/fusion-cv-$name-$m $R/fusion-cv-$name-$m
+        done
+    done
+    # BiGS V2 slip on the unseen-object files (train files -> test files), three seeds each.
+    for m in late moe mid lmf; do
+        for s in 1 2 3; do
+            $T train --data "$BIGS" --model fusion-$m --seed $s --out runs/fusion-bigs-$m-s$s --no-resume
+            keep runs/fusion-bigs-$m-s$s $R/fusion-bigs-unseen-$m-s$s
+        done
+    done
+    # Degradation heat maps (N, U, 0, RN, RU x every modality subset; MoE gate weights under
+    # each) of the seed-1 models, then the same models trained with 33 % of the samples'
+    # leading modality (best alone, from a fusion-mid ablation) noised or zeroed (tables 7.4-7.6).
+    for pair in "bigs:$BIGS" "icub:$ICUB" "vulpi:$VULPI"; do
+        name=${pair%%:*}; spec=${pair#*:}
+        $T ablation --data "$spec" --model fusion-mid --seed 1 --out runs/fusion-ablation-$name
+        mkdir -p $R/fusion-ablation-$name && cp runs/fusion-ablation-$name/report.json runs/fusion-ablation-$name/report.md $R/fusion-ablation-$name/
+        lead=$(python3 -c "import json; print(json.load(open('runs/fusion-ablation-$name/report.json'))['leading_modality'])")
+        for m in late moe mid lmf; do
+            if [[ $name == bigs ]]; then
+                dir=runs/fusion-bigs-$m-s1
+            else
+                dir=runs/fusion-$name-$m
+                $T train --data "$spec" --model fusion-$m --seed 1 --out $dir --no-resume
+            fi
+            $T train --data "$spec" --model fusion-$m --seed 1 --augment degrade=0.33 --leading-modality $lead --out $dir-aug --no-resume
+            for d in $dir $dir-aug; do
+                tag=${d#runs/}
+                $T robustness --model $d --data "$spec" --scenarios N,U,0,RN,RU --sweep uniform:0:0.25:11 --seed 1 --out runs/robust-$tag
+                keep_all runs/robust-$tag $R/robustness-$tag
+                cp $d/report.json $R/robustness-$tag/train-report.json
+            done
+        done
+    done
+    python3 $R/fusion_tables.py
 fi

@@ -119,25 +119,32 @@ fn train_config(a: &TrainArgs) -> Result<TrainConfig> {
     })
 }
 
-/// The channels of the modality `--leading-modality` names (degradation augmentation).
-fn leading_channels(a: &TrainArgs, ds: &Dataset) -> Result<Vec<usize>> {
+/// The channels (or the stream) of the modality `--leading-modality` names (degradation
+/// augmentation).
+fn leading_channels(a: &TrainArgs, ds: &Dataset) -> Result<(Vec<usize>, Vec<usize>)> {
     match &a.leading_modality {
-        None => Ok(vec![]),
-        Some(name) => match ds.modalities.iter().find(|m| &m.name == name) {
-            Some(m) => Ok(m.channels.clone()),
-            None => bail!(
+        None => Ok((vec![], vec![])),
+        Some(name) => {
+            if let Some(m) = ds.modalities.iter().find(|m| &m.name == name) {
+                return Ok((m.channels.clone(), vec![]));
+            }
+            if let Some(i) = ds.streams.iter().position(|s| &s.name == name) {
+                return Ok((vec![], vec![i]));
+            }
+            let names = ds.modality_names();
+            bail!(
                 "--leading-modality `{name}`: {} declares {}",
                 a.data,
-                if ds.modalities.is_empty() { "no modalities".to_string() } else { format!("only {}", ds.modalities.iter().map(|m| m.name.as_str()).collect::<Vec<_>>().join(", ")) }
-            ),
-        },
+                if names.is_empty() { "no modalities".to_string() } else { format!("only {}", names.join(", ")) }
+            )
+        }
     }
 }
 
 fn fit_options(a: &TrainArgs, ds: &Dataset) -> Result<FitOptions> {
     let mut train = train_config(a)?;
-    train.augment.degrade_channels = leading_channels(a, ds)?;
-    if train.augment.degrade > 0.0 && train.augment.degrade_channels.is_empty() {
+    (train.augment.degrade_channels, train.augment.degrade_streams) = leading_channels(a, ds)?;
+    if train.augment.degrade > 0.0 && train.augment.degrade_channels.is_empty() && train.augment.degrade_streams.is_empty() {
         bail!("--augment degrade={}: name the modality to degrade with --leading-modality", train.augment.degrade);
     }
     Ok(FitOptions {
@@ -294,10 +301,11 @@ pub fn eval(model_dir: &Path, data: &str, split: &str, out: Option<PathBuf>, lat
 /// names the leading modality (the best alone). Each model is kept under OUT/<modalities>/.
 pub fn ablation(a: &TrainArgs, holdout: f64) -> Result<()> {
     let ds = load_classification(&a.data)?;
-    if ds.modalities.len() < 2 {
-        bail!("ablation: {} declares {} modalities; at least 2 are needed (add ?modalities=name:first-last,...)", a.data, ds.modalities.len());
+    let all_names = ds.modality_names();
+    if all_names.len() < 2 {
+        bail!("ablation: {} declares {} modalities; at least 2 are needed (add ?modalities=name:first-last,...)", a.data, all_names.len());
     }
-    let names: Vec<&str> = ds.modalities.iter().map(|m| m.name.as_str()).collect();
+    let names: Vec<&str> = all_names.iter().map(|m| m.as_str()).collect();
     let mut subsets: Vec<Vec<&str>> = names.iter().map(|&n| vec![n]).collect();
     subsets.push(names.clone());
     // The leading modality is what this finds: degradation augmentation does not apply here.

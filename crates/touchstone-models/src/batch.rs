@@ -109,11 +109,16 @@ impl Prepared {
     /// augmented in place.
     pub fn batch_augmented(&self, idx: &[usize], device: &Device, aug: &Augment, rng: &mut impl rand::Rng) -> (Batch, Tensor<1, Int>) {
         let c = self.channels;
-        let plain = Augment { degrade: 0.0, ..aug.clone() };
+        // A stream is degraded whole when it is the leading modality, else only jittered.
+        let per_stream: Vec<Augment> = (0..self.streams.len())
+            .map(|s| {
+                let whole = if aug.degrade_streams.contains(&s) { (0..self.streams[s].channels).collect() } else { vec![] };
+                Augment { degrade_channels: whole, degrade_streams: vec![], ..aug.clone() }
+            })
+            .collect();
         self.batch_with(idx, device, |x, valid, stream| match stream {
             None => aug.apply(x, valid, c, rng),
-            // Degradation augmentation names signal channels; streams get the jitter only.
-            Some(s) => plain.apply(x, valid, self.streams[s].channels, rng),
+            Some(s) => per_stream[s].apply(x, valid, self.streams[s].channels, rng),
         })
     }
 
@@ -178,21 +183,24 @@ pub struct Augment {
     /// half each, so the model learns not to lean on one sensor alone.
     pub degrade: f32,
     pub degrade_channels: Vec<usize>,
+    /// Streams (modalities at their own rates) degraded as the leading modality, whole.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub degrade_streams: Vec<usize>,
 }
 
 impl Default for Augment {
     fn default() -> Self {
-        Augment { shift: 0.1, scale: 0.1, noise: 0.03, degrade: 0.0, degrade_channels: vec![] }
+        Augment { shift: 0.1, scale: 0.1, noise: 0.03, degrade: 0.0, degrade_channels: vec![], degrade_streams: vec![] }
     }
 }
 
 impl Augment {
     pub fn none() -> Self {
-        Augment { shift: 0.0, scale: 0.0, noise: 0.0, degrade: 0.0, degrade_channels: vec![] }
+        Augment { shift: 0.0, scale: 0.0, noise: 0.0, degrade: 0.0, degrade_channels: vec![], degrade_streams: vec![] }
     }
 
     pub fn is_none(&self) -> bool {
-        self.shift == 0.0 && self.scale == 0.0 && self.noise == 0.0 && (self.degrade == 0.0 || self.degrade_channels.is_empty())
+        self.shift == 0.0 && self.scale == 0.0 && self.noise == 0.0 && (self.degrade == 0.0 || (self.degrade_channels.is_empty() && self.degrade_streams.is_empty()))
     }
 
     /// `x`: `[T * C]`, of which the first `valid` steps are real (the rest padding).
