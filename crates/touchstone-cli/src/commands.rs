@@ -169,8 +169,25 @@ fn load_supervised(spec_str: &str) -> Result<Dataset> {
             ds.require_classification()?;
             Ok(ds)
         }
-        TaskKind::MultiLabel => bail!("{spec_str}: multi-label targets are not supported by this command yet (the fusion models will take them)"),
+        TaskKind::MultiLabel => {
+            if ds.n_classes() < 2 {
+                bail!("{spec_str}: a multi-label task needs at least two labels, found {}", ds.n_classes());
+            }
+            Ok(ds)
+        }
     }
+}
+
+fn print_multilabel(name: &str, r: &pipeline::MultiLabelReport, out: &Path) {
+    println!(
+        "{name}: AUC-ROC {:.4}, subset accuracy {:.4}, micro-F1 {:.4}, {} params, latency median {:.1} µs; report in {}",
+        r.metrics.auc,
+        r.metrics.subset_accuracy,
+        r.metrics.micro_f1,
+        r.params,
+        r.latency_us.median,
+        out.join("report.json").display()
+    );
 }
 
 fn print_regression(name: &str, r: &pipeline::RegressionReport, out: &Path) {
@@ -222,6 +239,13 @@ pub fn train(a: &TrainArgs, holdout: f64) -> Result<()> {
         model.manifest.holdout_fraction = Some(holdout);
     }
     model.save(&a.out)?;
+    if model.manifest.multi_label {
+        let mut r = pipeline::evaluate_multilabel(&model, &te, &split, a.latency_calls)?;
+        r.training = Some(pipeline::training_summary(&model));
+        pipeline::write_multilabel_report(&a.out, &r)?;
+        print_multilabel(&a.model, &r, &a.out);
+        return Ok(());
+    }
     if model.is_regression() {
         let mut r = pipeline::evaluate_regression(&model, &te, &split, a.latency_calls)?;
         r.training = Some(pipeline::training_summary(&model));
@@ -275,6 +299,16 @@ pub fn eval(model_dir: &Path, data: &str, split: &str, out: Option<PathBuf>, lat
     }
     let part = held_out(&model, &ds, data, split)?;
     let out = out.unwrap_or_else(|| model_dir.join(format!("eval-{split}")));
+    if model.manifest.multi_label != (ds.task == TaskKind::MultiLabel) {
+        bail!("{data}: the model {} but the data has {:?} targets", if model.manifest.multi_label { "predicts label sets" } else { "predicts one class per sample" }, ds.task);
+    }
+    if model.manifest.multi_label {
+        let mut r = pipeline::evaluate_multilabel(&model, &part, split, latency_calls)?;
+        r.data = data.to_string();
+        pipeline::write_multilabel_report(&out, &r)?;
+        print_multilabel(&model.manifest.model, &r, &out);
+        return Ok(());
+    }
     if model.is_regression() {
         let mut r = pipeline::evaluate_regression(&model, &part, split, latency_calls)?;
         r.data = data.to_string();
@@ -417,6 +451,23 @@ pub fn cv(a: &TrainArgs, folds: usize) -> Result<()> {
         }
     }
     let t0 = Instant::now();
+    if ds.task == TaskKind::MultiLabel {
+        let cv = pipeline::cross_validate_multilabel(&ds, folds, &opts, &a.out, |i, r| {
+            eprintln!("fold {}/{folds}: AUC-ROC {:.4}, subset accuracy {:.4}", i + 1, r.metrics.auc, r.metrics.subset_accuracy);
+        })?;
+        println!(
+            "{} {folds}-fold CV: AUC-ROC {:.4} ± {:.4}, subset accuracy {:.4} ± {:.4}, {} params, {:.0} s; report in {}",
+            a.model,
+            cv.mean_auc,
+            cv.sd_auc,
+            cv.mean_subset_accuracy,
+            cv.sd_subset_accuracy,
+            cv.params,
+            t0.elapsed().as_secs_f64(),
+            a.out.join("report.json").display()
+        );
+        return Ok(());
+    }
     if ds.task == TaskKind::Regression {
         let cv = pipeline::cross_validate_regression(&ds, folds, &opts, &a.out, |i, r| {
             eprintln!("fold {}/{folds}: MAE {:.4}, MAPE {:.2} %, RMSE {:.4}", i + 1, r.metrics.mae, r.metrics.mape, r.metrics.rmse);

@@ -503,3 +503,158 @@ fn silhouette_per_cluster_count_and_dec_on_a_time_series() {
         assert!(m["accuracy"].as_f64().unwrap() >= 0.5, "{m}");
     }
 }
+
+/// Trains (or reads) a BiGS V2 slip model; `None` (with a notice) outside CI without ../shared.
+fn bigs_spec() -> Option<String> {
+    shared().map(|d| format!("bigs2:{}", d.join("bigs_v2").display()))
+}
+
+#[test]
+fn fusion_beats_one_nn_on_unseen_bigs_objects_and_reports_moe_gates() {
+    let Some(spec) = bigs_spec() else { return };
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("moe");
+    let o = out.display().to_string();
+    ok(&["train", "--data", &spec, "--model", "fusion-moe", "--seed", "1", "--out", &o, "--latency-calls", "50"]);
+    let r = json(&out.join("report.json"));
+    assert_eq!(r["split"], "test", "train files -> unseen-object test files");
+    assert_eq!(r["metrics"]["n_samples"].as_u64().or(r["n_samples"].as_u64()), Some(1149));
+    let acc = r["accuracy"].as_f64().unwrap();
+    // 1-NN on the same split: 0.686 (../shared/data/README.md); majority 0.51.
+    assert!(acc > 0.70, "fusion-moe on unseen objects: {acc}");
+    let m = json(&out.join("model.json"));
+    assert_eq!(m["config"]["method"], "moe");
+    assert_eq!(m["config"]["modalities"].as_array().unwrap().len(), 3, "index, middle, thumb");
+    // Same seed, same model.
+    let again = dir.path().join("again");
+    ok(&["train", "--data", &spec, "--model", "fusion-moe", "--seed", "1", "--out", &again.display().to_string(), "--latency-calls", "50"]);
+    assert_eq!(json(&again.join("report.json"))["confusion"], r["confusion"]);
+    // The gate's weights under each degradation: a distribution over the three fingers.
+    let rob = dir.path().join("rob");
+    ok(&["robustness", "--model", &o, "--data", &spec, "--scenarios", "0,N", "--sweep", "uniform:0:0.1:2", "--seed", "1", "--out", &rob.display().to_string()]);
+    let rr = json(&rob.join("report.json"));
+    let scen = rr["scenarios"].as_array().unwrap();
+    assert_eq!(scen.len(), 2 * 7, "two scenarios x 7 finger subsets");
+    for s in scen {
+        let w: Vec<f64> = s["modality_weights"].as_array().unwrap().iter().map(|v| v.as_f64().unwrap()).collect();
+        assert_eq!(w.len(), 3);
+        assert!((w.iter().sum::<f64>() - 1.0).abs() < 1e-4, "{w:?}");
+    }
+    assert!(rob.join("heatmap.png").exists());
+}
+
+#[test]
+fn fusion_reads_the_vulpi_wheel_at_its_own_rate() {
+    let Some(d) = shared() else { return };
+    let spec = format!("vulpi:{}?rates=native", d.join("vulpi_terrain").display());
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("late");
+    let o = out.display().to_string();
+    ok(&["train", "--data", &spec, "--model", "fusion-late", "--epochs", "3", "--seed", "1", "--out", &o, "--latency-calls", "20"]);
+    let m = json(&out.join("model.json"));
+    let st = &m["streams"][0];
+    assert_eq!(st["name"], "wheel");
+    let wheel_len = st["seq_len"].as_u64().unwrap();
+    assert!((25..=27).contains(&wheel_len), "the wheel's own 15 Hz length, not the IMU's 85: {wheel_len}");
+    assert_eq!(m["config"]["streams"][0]["channels"], 4);
+    assert_eq!(m["channel_names"].as_array().unwrap().len(), 6, "the signal is the IMU alone");
+    let acc = json(&out.join("report.json"))["accuracy"].as_f64().unwrap();
+    assert!(acc > 0.5, "3 epochs on IMU + wheel: {acc} (4 classes)");
+    // Degrading the wheel stream is a modality like any other.
+    let rob = dir.path().join("rob");
+    ok(&["robustness", "--model", &o, "--data", &spec, "--scenarios", "0", "--sweep", "uniform:0:0.1:2", "--seed", "1", "--out", &rob.display().to_string()]);
+    let rr = json(&rob.join("report.json"));
+    let mods: Vec<String> = rr["scenarios"].as_array().unwrap().iter().map(|s| s["modalities"].as_array().unwrap().iter().map(|v| v.as_str().unwrap()).collect::<Vec<_>>().join("+")).collect();
+    assert_eq!(mods, ["imu", "wheel", "imu+wheel"]);
+    let dead: Vec<f64> = rr["scenarios"].as_array().unwrap().iter().map(|s| s["accuracy"].as_f64().unwrap()).collect();
+    assert!(dead[1] != acc || dead[0] != acc, "a dead sensor changes something: {dead:?}");
+    // Single-clock models and the classical comparison refuse streamed data, saying why.
+    let x = dir.path().join("x").display().to_string();
+    assert!(fails(&["train", "--data", &spec, "--model", "haptr-light", "--out", &x]).contains("own rate"));
+    assert!(fails(&["compare", "--data", &spec, "--methods", "rocket", "--out", &x]).contains("own rate"));
+    // A model that reads the wheel stream refuses data without it.
+    let resampled = format!("vulpi:{}", d.join("vulpi_terrain").display());
+    assert!(fails(&["eval", "--model", &o, "--data", &resampled]).contains("channels"));
+}
+
+/// A generated multi-label set: label `a` = a bump in modality one, `b` = a bump in modality
+/// two, `c` = modality one's level is raised; each present with probability about 0.4.
+fn multilabel_npz(dir: &Path) -> String {
+    use ndarray::{Array2, Array3};
+    let (n, t, c) = (300usize, 16usize, 4usize);
+    let mut x = Array3::<f32>::zeros((n, t, c));
+    let mut y = Array2::<u8>::zeros((n, 3));
+    let mut state = 12345u64;
+    let mut next = || {
+        state = state.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+        ((state >> 33) as f64) / (1u64 << 31) as f64
+    };
+    for i in 0..n {
+        for l in 0..3 {
+            y[[i, l]] = (next() < 0.4) as u8;
+        }
+        for s in 0..t {
+            for ch in 0..c {
+                let mut v = (next() as f32 - 0.5) * 0.6;
+                if ch < 2 && y[[i, 0]] == 1 && (5..10).contains(&s) {
+                    v += 1.5;
+                }
+                if ch >= 2 && y[[i, 1]] == 1 && (8..13).contains(&s) {
+                    v += 1.5;
+                }
+                if ch < 2 && y[[i, 2]] == 1 {
+                    v += 0.8;
+                }
+                x[[i, s, ch]] = v;
+            }
+        }
+    }
+    let manifest = touchstone_data::formats::npz::Manifest {
+        name: Some("multi".into()),
+        task: Some(touchstone_data::TaskKind::MultiLabel),
+        channels: Some(vec!["p".into(), "q".into(), "r".into(), "s".into()]),
+        classes: Some(vec!["a".into(), "b".into(), "c".into()]),
+        modalities: vec![
+            touchstone_data::formats::npz::ManifestModality { name: "one".into(), channels: vec![touchstone_data::formats::npz::ChannelRef::Index(0), touchstone_data::formats::npz::ChannelRef::Index(1)] },
+            touchstone_data::formats::npz::ManifestModality { name: "two".into(), channels: vec![touchstone_data::formats::npz::ChannelRef::Index(2), touchstone_data::formats::npz::ChannelRef::Index(3)] },
+        ],
+        ..Default::default()
+    };
+    touchstone_data::formats::npz::write(dir, &x, touchstone_data::formats::npz::WriteTargets::Labels(&y), None, &manifest).unwrap();
+    format!("npz:{}", dir.display())
+}
+
+#[test]
+fn multilabel_fusion_trains_cross_validates_and_scores_auc() {
+    let dir = tempfile::tempdir().unwrap();
+    let data_dir = dir.path().join("data");
+    std::fs::create_dir_all(&data_dir).unwrap();
+    let spec = multilabel_npz(&data_dir);
+    let out = dir.path().join("mid");
+    let o = out.display().to_string();
+    ok(&["train", "--data", &spec, "--model", "fusion-mid", "--seed", "2", "--epochs", "40", "--out", &o, "--latency-calls", "20"]);
+    let r = json(&out.join("report.json"));
+    let auc = r["auc"].as_f64().unwrap();
+    assert!(auc > 0.9, "AUC-ROC {auc}");
+    assert_eq!(r["per_label"].as_array().unwrap().len(), 3);
+    assert!(r["subset_accuracy"].as_f64().unwrap() > 0.5);
+    assert_eq!(json(&out.join("model.json"))["multi_label"], true);
+    // The hold-out keeps every label on both sides (iterative stratification).
+    for l in r["per_label"].as_array().unwrap() {
+        assert!(l["support"].as_u64().unwrap() >= 15, "{l}");
+        assert!(l["auc"].as_f64().is_some());
+    }
+    let ev = dir.path().join("ev");
+    ok(&["eval", "--model", &o, "--data", &spec, "--out", &ev.display().to_string(), "--latency-calls", "10"]);
+    assert_eq!(json(&ev.join("report.json"))["auc"], r["auc"], "eval reproduces the hold-out");
+    let cv = dir.path().join("cv");
+    ok(&["cv", "--data", &spec, "--model", "fusion-late", "--folds", "3", "--epochs", "15", "--seed", "1", "--out", &cv.display().to_string(), "--latency-calls", "10"]);
+    let c = json(&cv.join("report.json"));
+    assert_eq!(c["folds"].as_array().unwrap().len(), 3);
+    assert!(c["mean_auc"].as_f64().unwrap() > 0.8, "{}", c["mean_auc"]);
+    // A classifier trained on one class per sample cannot be scored on label sets.
+    let bm = dir.path().join("single");
+    let good = write(dir.path(), "good.ts", &tiny_ts(4, 40));
+    ok(&["train", "--data", &format!("ts:{good}"), "--model", "fusion-late", "--epochs", "1", "--out", &bm.display().to_string(), "--latency-calls", "5"]);
+    assert!(fails(&["eval", "--model", &bm.display().to_string(), "--data", &spec]).contains("one class per sample"));
+}

@@ -119,6 +119,96 @@ pub fn regression(pairs: &[(f64, f64)]) -> RegressionMetrics {
 }
 
 /// Mean and sample standard deviation.
+/// One label of a multi-label task.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct LabelScore {
+    pub label: String,
+    /// Area under the ROC curve; `null` when the test set lacks positives or negatives.
+    pub auc: Option<f64>,
+    /// F1 at probability 0.5.
+    pub f1: f64,
+    /// Samples carrying the label.
+    pub support: usize,
+}
+
+/// Multi-label scores: `auc` (AUC-ROC averaged over the labels that have both positives and
+/// negatives) is the headline figure, as in the thesis.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct MultiLabelMetrics {
+    pub auc: f64,
+    /// Every label predicted exactly (at 0.5).
+    pub subset_accuracy: f64,
+    /// 1 - Hamming loss: the fraction of (sample, label) decisions that are right.
+    pub label_accuracy: f64,
+    pub micro_f1: f64,
+    pub per_label: Vec<LabelScore>,
+    pub n_samples: usize,
+}
+
+/// AUC-ROC of `scores` against 0/1 `truth` (Mann-Whitney: the probability that a random
+/// positive outranks a random negative, ties counting one half); `None` without both classes.
+pub fn roc_auc(scores: &[f64], truth: &[bool]) -> Option<f64> {
+    let pos = truth.iter().filter(|&&t| t).count();
+    let neg = truth.len() - pos;
+    if pos == 0 || neg == 0 {
+        return None;
+    }
+    let mut order: Vec<usize> = (0..scores.len()).collect();
+    order.sort_by(|&a, &b| scores[a].total_cmp(&scores[b]));
+    // Average ranks (1-based) over ties.
+    let mut rank_sum_pos = 0.0;
+    let mut i = 0;
+    while i < order.len() {
+        let mut j = i;
+        while j + 1 < order.len() && scores[order[j + 1]] == scores[order[i]] {
+            j += 1;
+        }
+        let avg = (i + j) as f64 / 2.0 + 1.0;
+        rank_sum_pos += order[i..=j].iter().filter(|&&k| truth[k]).count() as f64 * avg;
+        i = j + 1;
+    }
+    let (p, n) = (pos as f64, neg as f64);
+    Some((rank_sum_pos - p * (p + 1.0) / 2.0) / (p * n))
+}
+
+/// Scores of probabilities `probs[sample][label]` against label sets `truth[sample]`.
+pub fn multilabel(truth: &[Vec<usize>], probs: &[Vec<f32>], label_names: &[String]) -> MultiLabelMetrics {
+    assert_eq!(truth.len(), probs.len(), "one prediction per sample");
+    let (n, k) = (truth.len(), label_names.len());
+    let has = |i: usize, l: usize| truth[i].contains(&l);
+    let mut per_label = Vec::with_capacity(k);
+    let (mut tp_all, mut fp_all, mut fn_all, mut right) = (0usize, 0usize, 0usize, 0usize);
+    for (l, name) in label_names.iter().enumerate() {
+        let t: Vec<bool> = (0..n).map(|i| has(i, l)).collect();
+        let s: Vec<f64> = probs.iter().map(|p| p[l] as f64).collect();
+        let (mut tp, mut fp, mut fnn) = (0usize, 0usize, 0usize);
+        for i in 0..n {
+            match (s[i] >= 0.5, t[i]) {
+                (true, true) => tp += 1,
+                (true, false) => fp += 1,
+                (false, true) => fnn += 1,
+                (false, false) => {}
+            }
+        }
+        right += n - fp - fnn;
+        tp_all += tp;
+        fp_all += fp;
+        fn_all += fnn;
+        let f1 = if tp == 0 { 0.0 } else { 2.0 * tp as f64 / (2 * tp + fp + fnn) as f64 };
+        per_label.push(LabelScore { label: name.clone(), auc: roc_auc(&s, &t), f1, support: t.iter().filter(|&&b| b).count() });
+    }
+    let aucs: Vec<f64> = per_label.iter().filter_map(|p| p.auc).collect();
+    let exact = (0..n).filter(|&i| (0..k).all(|l| (probs[i][l] >= 0.5) == has(i, l))).count();
+    MultiLabelMetrics {
+        auc: if aucs.is_empty() { f64::NAN } else { aucs.iter().sum::<f64>() / aucs.len() as f64 },
+        subset_accuracy: exact as f64 / n.max(1) as f64,
+        label_accuracy: right as f64 / (n * k).max(1) as f64,
+        micro_f1: if tp_all == 0 { 0.0 } else { 2.0 * tp_all as f64 / (2 * tp_all + fp_all + fn_all) as f64 },
+        per_label,
+        n_samples: n,
+    }
+}
+
 pub fn mean_sd(xs: &[f64]) -> (f64, f64) {
     let n = xs.len() as f64;
     if xs.is_empty() {
@@ -186,5 +276,22 @@ mod tests {
         assert_eq!(median_p99(&mut v), (50.5, 99.0));
         let (m, sd) = mean_sd(&[1.0, 2.0, 3.0]);
         assert_eq!((m, sd), (2.0, 1.0));
+    }
+
+    #[test]
+    fn auc_matches_hand_worked_values() {
+        // scikit-learn's roc_auc_score example: 0.75.
+        assert_eq!(roc_auc(&[0.1, 0.4, 0.35, 0.8], &[false, false, true, true]), Some(0.75));
+        // Ties count one half; a perfect ranking is 1; one class only is undefined.
+        assert_eq!(roc_auc(&[0.5, 0.5], &[false, true]), Some(0.5));
+        assert_eq!(roc_auc(&[0.1, 0.2, 0.9], &[false, false, true]), Some(1.0));
+        assert_eq!(roc_auc(&[0.1, 0.2], &[true, true]), None);
+        let names: Vec<String> = ["a", "b"].iter().map(|s| s.to_string()).collect();
+        let m = multilabel(&[vec![0], vec![0, 1], vec![]], &[vec![0.9, 0.2], vec![0.8, 0.7], vec![0.6, 0.1]], &names);
+        assert_eq!((m.per_label[0].auc, m.per_label[1].auc), (Some(1.0), Some(1.0)));
+        assert!((m.subset_accuracy - 2.0 / 3.0).abs() < 1e-12, "the third sample's false `a` breaks it");
+        assert!((m.label_accuracy - 5.0 / 6.0).abs() < 1e-12);
+        assert!((m.micro_f1 - 6.0 / 7.0).abs() < 1e-12, "tp 3, fp 1, fn 0");
+        assert_eq!(m.per_label[1].support, 1);
     }
 }

@@ -125,6 +125,107 @@ pub fn groups_or_singletons(groups: &[Option<String>]) -> Vec<String> {
         .collect()
 }
 
+/// Iterative stratification for multi-label data (Sechidis, Tsoumakas, Vlahavas, ECML PKDD
+/// 2011), over whole groups: `labels[i]` is sample i's label set; returns the subset (0..the
+/// number of `proportions`) of every sample. Repeatedly the label with the fewest unassigned
+/// samples is dealt out first, each of its groups going to the subset that still wants that
+/// label most (ties: the subset that wants the most samples, then at random), so rare labels are
+/// spread before common ones fill the subsets. Groups without labels go where most samples are
+/// still wanted. Written here: no maintained Rust crate implements it.
+pub fn iterative_stratification(labels: &[Vec<usize>], groups: &[String], proportions: &[f64], seed: u64) -> Vec<usize> {
+    let n_labels = labels.iter().flatten().max().map_or(0, |m| m + 1);
+    let k = proportions.len();
+    // Units: groups, each with its members and per-label counts.
+    let flat: Vec<usize> = vec![0; labels.len()];
+    let mut units: Vec<(Vec<usize>, Vec<f64>)> = group_members(&flat, groups)
+        .into_values()
+        .map(|members| {
+            let mut h = vec![0f64; n_labels];
+            for &i in &members {
+                for &l in &labels[i] {
+                    h[l] += 1.0;
+                }
+            }
+            (members, h)
+        })
+        .collect();
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    units.shuffle(&mut rng);
+    let n = labels.len() as f64;
+    let mut want_n: Vec<f64> = proportions.iter().map(|r| r * n).collect();
+    let totals: Vec<f64> = (0..n_labels).map(|l| units.iter().map(|u| u.1[l]).sum()).collect();
+    let mut want: Vec<Vec<f64>> = proportions.iter().map(|r| totals.iter().map(|t| r * t).collect()).collect();
+    let mut remaining: Vec<f64> = totals.clone();
+    let mut assigned = vec![usize::MAX; labels.len()];
+    let mut open: Vec<bool> = vec![true; units.len()];
+    let mut place = |u: usize, subset: usize, want: &mut Vec<Vec<f64>>, want_n: &mut Vec<f64>, remaining: &mut Vec<f64>, open: &mut Vec<bool>| {
+        open[u] = false;
+        for &i in &units[u].0 {
+            assigned[i] = subset;
+        }
+        want_n[subset] -= units[u].0.len() as f64;
+        for l in 0..n_labels {
+            want[subset][l] -= units[u].1[l];
+            remaining[l] -= units[u].1[l];
+        }
+    };
+    loop {
+        // The label with the fewest unassigned samples (first in label order on ties).
+        let Some(l) = (0..n_labels).filter(|&l| remaining[l] > 0.0).min_by(|&a, &b| remaining[a].total_cmp(&remaining[b])) else { break };
+        for u in 0..units.len() {
+            if !open[u] || units[u].1[l] == 0.0 {
+                continue;
+            }
+            let best = (0..k)
+                .max_by(|&a, &b| want[a][l].total_cmp(&want[b][l]).then(want_n[a].total_cmp(&want_n[b])).then(b.cmp(&a)))
+                .expect("at least one subset");
+            place(u, best, &mut want, &mut want_n, &mut remaining, &mut open);
+        }
+    }
+    for u in 0..units.len() {
+        if open[u] {
+            let best = (0..k).max_by(|&a, &b| want_n[a].total_cmp(&want_n[b]).then(b.cmp(&a))).expect("at least one subset");
+            place(u, best, &mut want, &mut want_n, &mut remaining, &mut open);
+        }
+    }
+    assigned
+}
+
+/// K folds of multi-label data by [`iterative_stratification`] (whole groups).
+pub fn multilabel_kfold(labels: &[Vec<usize>], groups: &[String], k: usize, seed: u64) -> Result<Vec<Fold>> {
+    if k < 2 {
+        return Err(DataError::invalid(format!("folds must be at least 2, got {k}")));
+    }
+    let n_groups = group_members(&vec![0; labels.len()], groups).len();
+    if n_groups < k {
+        return Err(DataError::invalid(format!("{n_groups} groups (or samples) are fewer than the {k} folds")));
+    }
+    let subset = iterative_stratification(labels, groups, &vec![1.0 / k as f64; k], seed);
+    Ok((0..k)
+        .map(|f| Fold {
+            train: (0..labels.len()).filter(|&i| subset[i] != f).collect(),
+            test: (0..labels.len()).filter(|&i| subset[i] == f).collect(),
+        })
+        .collect())
+}
+
+/// About `fraction` of multi-label data (whole groups) as the second set, by
+/// [`iterative_stratification`].
+pub fn multilabel_holdout(labels: &[Vec<usize>], groups: &[String], fraction: f64, seed: u64) -> Result<Fold> {
+    if !(fraction > 0.0 && fraction < 1.0) {
+        return Err(DataError::invalid(format!("hold-out fraction must be in (0, 1), got {fraction}")));
+    }
+    let subset = iterative_stratification(labels, groups, &[1.0 - fraction, fraction], seed);
+    let fold = Fold {
+        train: (0..labels.len()).filter(|&i| subset[i] == 0).collect(),
+        test: (0..labels.len()).filter(|&i| subset[i] == 1).collect(),
+    };
+    if fold.train.is_empty() || fold.test.is_empty() {
+        return Err(DataError::invalid(format!("a {fraction} hold-out of {} samples leaves one side empty", labels.len())));
+    }
+    Ok(fold)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -179,5 +280,37 @@ mod tests {
         let f = holdout(&labels, &groups, 0.2, 3).unwrap();
         assert_eq!(f.test.len(), 40);
         assert_eq!(f.train.len(), 160);
+    }
+
+    #[test]
+    fn iterative_stratification_spreads_every_label_evenly() {
+        // 200 samples, 5 labels of very different frequencies, label sets of 0-3 labels.
+        let labels: Vec<Vec<usize>> = (0..200usize)
+            .map(|i| (0..5).filter(|&l| (i * 7 + l * 13) % (l * 3 + 2) == 0).collect())
+            .collect();
+        let groups: Vec<String> = (0..200).map(|i| i.to_string()).collect();
+        let folds = multilabel_kfold(&labels, &groups, 5, 9).unwrap();
+        let mut seen = vec![0; 200];
+        for l in 0..5 {
+            let total = labels.iter().filter(|s| s.contains(&l)).count() as f64;
+            for f in &folds {
+                let n = f.test.iter().filter(|&&i| labels[i].contains(&l)).count() as f64;
+                assert!((n - total / 5.0).abs() <= 1.0, "label {l}: {n} in a fold, want {}", total / 5.0);
+            }
+        }
+        for f in &folds {
+            assert!((f.test.len() as i64 - 40).abs() <= 2, "fold of {}", f.test.len());
+            f.test.iter().for_each(|&i| seen[i] += 1);
+        }
+        assert!(seen.iter().all(|&s| s == 1));
+        assert_eq!(folds, multilabel_kfold(&labels, &groups, 5, 9).unwrap());
+        // Whole groups stay together.
+        let g: Vec<String> = (0..200).map(|i| format!("g{}", i / 4)).collect();
+        for f in multilabel_kfold(&labels, &g, 5, 1).unwrap() {
+            let tg: std::collections::HashSet<_> = f.test.iter().map(|&i| &g[i]).collect();
+            assert!(f.train.iter().all(|i| !tg.contains(&g[*i])));
+        }
+        let h = multilabel_holdout(&labels, &groups, 0.25, 2).unwrap();
+        assert!((h.test.len() as i64 - 50).abs() <= 2);
     }
 }

@@ -42,6 +42,9 @@ pub struct Manifest {
     /// Regression models: the training split's target scale (outputs are mapped back with it).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub target_scale: Option<TargetScale>,
+    /// A multi-label model: sigmoid outputs, one per label (`class_names` are the labels).
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub multi_label: bool,
     /// Modalities read at their own rates (fusion models), in the data's stream order.
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub streams: Vec<StreamInput>,

@@ -36,6 +36,9 @@ pub struct Prepared {
     pub any_padding: bool,
     /// Modalities at their own rates, each standardised with its own statistics.
     pub streams: Vec<PreparedStream>,
+    /// Multi-label: `[N * L]` 0/1 indicators (then `labels` are all 0); empty otherwise.
+    pub multi_hot: Vec<f32>,
+    pub n_labels: usize,
 }
 
 impl Prepared {
@@ -50,8 +53,10 @@ impl Prepared {
             (TaskKind::Regression, None) => {
                 return Err(touchstone_data::DataError::invalid(format!("{}: a regression set needs its target scale", ds.name)))
             }
+            (TaskKind::MultiLabel, _) => (vec![0; ds.len()], Vec::new(), 1.0),
             _ => (ds.labels()?, Vec::new(), 1.0),
         };
+        let (multi_hot, n_labels) = if ds.task == TaskKind::MultiLabel { (touchstone_data::learn::multi_hot(ds)?, ds.n_classes()) } else { (Vec::new(), 0) };
         let mut x = Vec::with_capacity(ds.len());
         let mut pad = Vec::with_capacity(ds.len());
         for s in &ds.samples {
@@ -60,7 +65,7 @@ impl Prepared {
             pad.push(p);
         }
         let any_padding = pad.iter().any(|p| p.iter().any(|&b| b));
-        Ok(Prepared { seq_len, channels: ds.n_channels(), x, pad, labels, values, value_sd, any_padding, streams: Vec::new() })
+        Ok(Prepared { seq_len, channels: ds.n_channels(), x, pad, labels, values, value_sd, any_padding, streams: Vec::new(), multi_hot, n_labels })
     }
 
     /// Adds `ds`'s streams, standardised by `norms` and fixed to `lens` steps.
@@ -92,6 +97,16 @@ impl Prepared {
     }
     pub fn is_regression(&self) -> bool {
         !self.values.is_empty()
+    }
+    pub fn is_multilabel(&self) -> bool {
+        self.n_labels > 0
+    }
+
+    /// Multi-label targets `[B, L]` (0/1) of the samples at `idx`.
+    pub fn multi_batch(&self, idx: &[usize], device: &Device) -> Tensor<2> {
+        let l = self.n_labels;
+        let v: Vec<f32> = idx.iter().flat_map(|&i| self.multi_hot[i * l..(i + 1) * l].iter().copied()).collect();
+        Tensor::from_data(TensorData::new(v, [idx.len(), l]), device)
     }
 
     /// Regression targets `[B, 1]` (standardised) of the samples at `idx`.

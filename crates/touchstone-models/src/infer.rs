@@ -9,7 +9,7 @@ use burn::tensor::activation::softmax;
 use burn::tensor::{Bool, Device, Tensor, TensorData};
 use serde::{Deserialize, Serialize};
 use std::time::Instant;
-use touchstone_data::metrics::{self, median_p99, ClassificationMetrics, RegressionMetrics};
+use touchstone_data::metrics::{self, median_p99, ClassificationMetrics, MultiLabelMetrics, RegressionMetrics};
 use touchstone_data::{Dataset, Sample, Signal};
 
 #[derive(Debug, Clone, Serialize, Deserialize)]
@@ -17,7 +17,11 @@ pub struct Prediction {
     pub class: String,
     pub class_index: usize,
     pub probabilities: Vec<f32>,
-    /// HAPTR2: per-time-step modality weights `[T][M]`.
+    /// Multi-label models: every label with probability ≥ 0.5 (`probabilities` are then the
+    /// labels' independent sigmoid outputs, and `class` the most probable label).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub labels: Option<Vec<String>>,
+    /// HAPTR2: per-time-step modality weights `[T][M]`; MoE fusion: `[1][M]` gate weights.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub modality_weights: Option<Vec<Vec<f32>>>,
 }
@@ -177,12 +181,16 @@ impl TrainedModel {
             return Err(ModelError::Invalid(format!("{} predicts a real value, not a class", self.manifest.model)));
         }
         let mut out = Vec::with_capacity(signals.len());
+        let multi = self.manifest.multi_label;
+        let names = &self.manifest.class_names;
         self.forward_chunks(signals, streams, |logits, weights| {
-            for (i, p) in rows(softmax(logits, 1)).into_iter().enumerate() {
+            let probs = if multi { rows(burn::tensor::activation::sigmoid(logits)) } else { rows(softmax(logits, 1)) };
+            for (i, p) in probs.into_iter().enumerate() {
                 let k = argmax(&p);
                 out.push(Prediction {
-                    class: self.manifest.class_names[k].clone(),
+                    class: names[k].clone(),
                     class_index: k,
+                    labels: multi.then(|| p.iter().zip(names).filter(|(&v, _)| v >= 0.5).map(|(_, n)| n.clone()).collect()),
                     probabilities: p,
                     modality_weights: weights.as_ref().map(|w| w[i].clone()),
                 });
@@ -218,6 +226,24 @@ impl TrainedModel {
         let signals: Vec<Signal> = ds.samples.iter().map(|s| s.signal.clone()).collect();
         let pairs: Vec<(f64, f64)> = truth.into_iter().zip(self.predict_values(&signals)?).collect();
         Ok((metrics::regression(&pairs), pairs))
+    }
+
+    /// AUC-ROC etc. on a multi-label dataset (its label names must be the model's).
+    pub fn evaluate_multilabel(&self, ds: &Dataset) -> Result<MultiLabelMetrics> {
+        self.check_compatible(ds)?;
+        if !self.manifest.multi_label {
+            return Err(ModelError::Mismatch(format!("{} predicts one class per sample, not label sets", self.manifest.model)));
+        }
+        if ds.class_names != self.manifest.class_names {
+            return Err(ModelError::Mismatch(format!(
+                "the data's labels ({}) are not the model's ({})",
+                ds.class_names.join(", "),
+                self.manifest.class_names.join(", ")
+            )));
+        }
+        let truth = touchstone_data::learn::label_sets(ds)?;
+        let probs: Vec<Vec<f32>> = self.predict_samples(&ds.samples)?.into_iter().map(|p| p.probabilities).collect();
+        Ok(metrics::multilabel(&truth, &probs, &self.manifest.class_names))
     }
 
     /// Accuracy etc. on a labelled dataset (its class names must be the model's).

@@ -11,8 +11,8 @@ use crate::train::{train, RunOptions, TrainConfig};
 use crate::Result;
 use serde::{Deserialize, Serialize};
 use std::path::Path;
-use touchstone_data::metrics::{mean_sd, ClassificationMetrics, RegressionMetrics};
-use touchstone_data::split::{groups_or_singletons, grouped_stratified_kfold, holdout};
+use touchstone_data::metrics::{mean_sd, ClassificationMetrics, MultiLabelMetrics, RegressionMetrics};
+use touchstone_data::split::{groups_or_singletons, grouped_stratified_kfold, holdout, multilabel_holdout, multilabel_kfold};
 use touchstone_data::transform::{Standardizer, TargetScale};
 use touchstone_data::{io, plot, Dataset, Partition, TaskKind};
 
@@ -32,13 +32,12 @@ pub struct FitOptions {
 /// Trains `model` on `ds` (all of it is the training side; a validation part is held out of it).
 pub fn fit(ds: &Dataset, opts: &FitOptions, checkpoint_dir: Option<&Path>) -> Result<TrainedModel> {
     let regression = ds.task == TaskKind::Regression;
-    if !regression {
+    let multi_label = ds.task == TaskKind::MultiLabel;
+    if ds.task == TaskKind::Classification {
         ds.require_classification()?;
     }
     // Regression: one stratum (the holdout stays grouped where the data has groups).
-    let labels = strata(ds)?;
-    let groups = split_groups(ds, (1.0 / opts.train.val_fraction).ceil() as usize);
-    let split = holdout(&labels, &groups, opts.train.val_fraction, opts.train.seed ^ 0x5EED)?;
+    let split = split_off(ds, opts.train.val_fraction, opts.train.seed ^ 0x5EED)?;
     let (tr, va) = (ds.subset(&split.train), ds.subset(&split.test));
     let standardizer = Standardizer::fit(&tr);
     let seq_len = ds.max_len();
@@ -99,6 +98,7 @@ pub fn fit(ds: &Dataset, opts: &FitOptions, checkpoint_dir: Option<&Path>) -> Re
             params,
             holdout_fraction: None,
             target_scale,
+            multi_label,
             streams: ds
                 .streams
                 .iter()
@@ -181,10 +181,18 @@ pub fn train_test(ds: &Dataset, fraction: f64, seed: u64) -> Result<(Dataset, Da
             "test".into(),
         ));
     }
-    let labels = strata(ds)?;
-    let groups = split_groups(ds, (1.0 / fraction).ceil() as usize);
-    let f = holdout(&labels, &groups, fraction, seed)?;
+    let f = split_off(ds, fraction, seed)?;
     Ok((ds.subset(&f.train), ds.subset(&f.test), format!("holdout-{fraction}")))
+}
+
+/// About `fraction` of `ds` (whole groups; stratified by class, or by iterative stratification
+/// for label sets) as the second side.
+fn split_off(ds: &Dataset, fraction: f64, seed: u64) -> Result<touchstone_data::split::Fold> {
+    let groups = split_groups(ds, (1.0 / fraction).ceil() as usize);
+    if ds.task == TaskKind::MultiLabel {
+        return Ok(multilabel_holdout(&touchstone_data::learn::label_sets(ds)?, &groups, fraction, seed)?);
+    }
+    Ok(holdout(&strata(ds)?, &groups, fraction, seed)?)
 }
 
 pub fn write_report(dir: &Path, r: &Report, class_names: &[String]) -> Result<()> {
@@ -342,6 +350,9 @@ fn split_groups(ds: &Dataset, parts: usize) -> Vec<String> {
 /// The K folds `cv` and `compare --folds` use: stratified by class and grouped by the data's
 /// groups; for a real target, one stratum and groups only when there are at least K.
 pub fn kfold(ds: &Dataset, k: usize, seed: u64) -> Result<Vec<touchstone_data::split::Fold>> {
+    if ds.task == TaskKind::MultiLabel {
+        return Ok(multilabel_kfold(&touchstone_data::learn::label_sets(ds)?, &split_groups(ds, k), k, seed)?);
+    }
     Ok(grouped_stratified_kfold(&strata(ds)?, &split_groups(ds, k), k, seed)?)
 }
 
@@ -513,5 +524,111 @@ pub fn cross_validate_regression(ds: &Dataset, k: usize, opts: &FitOptions, out:
     md += "\n![predicted vs true, all folds](predicted.png)\n";
     io::write_atomic(&out.join("report.md"), md.as_bytes())?;
     plot::predicted_vs_true_png(&out.join("predicted.png"), &format!("{} {k}-fold CV on {}", cv.model, cv.data), "", &pooled)?;
+    Ok(cv)
+}
+
+// ---- Label sets (multi-label tasks) ----
+
+/// `report.json` of a multi-label model: `auc` (AUC-ROC averaged over labels) first.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct MultiLabelReport {
+    pub model: String,
+    pub data: String,
+    pub split: String,
+    #[serde(flatten)]
+    pub metrics: MultiLabelMetrics,
+    pub params: usize,
+    pub latency_us: Latency,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub training: Option<TrainingSummary>,
+}
+
+pub fn evaluate_multilabel(model: &TrainedModel, ds: &Dataset, split: &str, latency_calls: usize) -> Result<MultiLabelReport> {
+    Ok(MultiLabelReport {
+        model: model.manifest.model.clone(),
+        data: model.manifest.data_spec.clone(),
+        split: split.to_string(),
+        metrics: model.evaluate_multilabel(ds)?,
+        params: model.params(),
+        latency_us: model.latency(latency_calls, latency_calls / 5),
+        training: None,
+    })
+}
+
+pub fn multilabel_markdown(r: &MultiLabelReport) -> String {
+    let m = &r.metrics;
+    let mut s = format!(
+        "# {} on `{}` ({})\n\n**AUC-ROC {:.4}** (mean over labels), subset accuracy {:.4}, label accuracy {:.4}, micro-F1 {:.4} over {} samples; {} parameters, latency median {:.1} µs (p99 {:.1} µs)\n\n| label | AUC-ROC | F1 (p ≥ 0.5) | support |\n|---|---|---|---|\n",
+        r.model, r.data, r.split, m.auc, m.subset_accuracy, m.label_accuracy, m.micro_f1, m.n_samples, r.params, r.latency_us.median, r.latency_us.p99
+    );
+    for l in &m.per_label {
+        s += &format!("| {} | {} | {:.4} | {} |\n", l.label, l.auc.map_or("—".into(), |a| format!("{a:.4}")), l.f1, l.support);
+    }
+    if let Some(t) = &r.training {
+        s += &format!("\nTrained {} epochs (best {}), {:.1} s.\n", t.epochs_run, t.best_epoch, t.train_s);
+    }
+    s
+}
+
+pub fn write_multilabel_report(dir: &Path, r: &MultiLabelReport) -> Result<()> {
+    io::write_json_atomic(&dir.join("report.json"), r)?;
+    io::write_atomic(&dir.join("report.md"), multilabel_markdown(r).as_bytes())?;
+    Ok(())
+}
+
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct MultiLabelCvReport {
+    pub model: String,
+    pub data: String,
+    pub folds: Vec<MultiLabelReport>,
+    pub mean_auc: f64,
+    pub sd_auc: f64,
+    pub mean_subset_accuracy: f64,
+    pub sd_subset_accuracy: f64,
+    pub mean_micro_f1: f64,
+    pub params: usize,
+    pub latency_us: Latency,
+    pub grouped: bool,
+}
+
+/// K-fold cross-validation of a multi-label task, folds by iterative stratification.
+pub fn cross_validate_multilabel(ds: &Dataset, k: usize, opts: &FitOptions, out: &Path, mut on_fold: impl FnMut(usize, &MultiLabelReport)) -> Result<MultiLabelCvReport> {
+    let grouped = ds.samples.iter().any(|s| s.group.is_some());
+    let folds = kfold(ds, k, opts.train.seed)?;
+    let mut reports = Vec::with_capacity(k);
+    for (i, f) in folds.iter().enumerate() {
+        let dir = out.join(format!("fold-{}", i + 1));
+        let model = fit(&ds.subset(&f.train), opts, Some(&dir.join("checkpoint")))?;
+        model.save(&dir)?;
+        let mut r = evaluate_multilabel(&model, &ds.subset(&f.test), &format!("fold {}/{k}", i + 1), opts.latency_calls)?;
+        r.training = Some(training_summary(&model));
+        write_multilabel_report(&dir, &r)?;
+        on_fold(i, &r);
+        reports.push(r);
+    }
+    let col = |f: fn(&MultiLabelMetrics) -> f64| mean_sd(&reports.iter().map(|r| f(&r.metrics)).collect::<Vec<_>>());
+    let ((mean_auc, sd_auc), (mean_subset_accuracy, sd_subset_accuracy)) = (col(|m| m.auc), col(|m| m.subset_accuracy));
+    let cv = MultiLabelCvReport {
+        model: opts.model.as_str().into(),
+        data: opts.data_spec.clone(),
+        params: reports.first().map(|r| r.params).unwrap_or(0),
+        latency_us: median_latency(reports.iter().map(|r| r.latency_us)),
+        mean_micro_f1: col(|m| m.micro_f1).0,
+        folds: reports,
+        mean_auc,
+        sd_auc,
+        mean_subset_accuracy,
+        sd_subset_accuracy,
+        grouped,
+    };
+    io::write_json_atomic(&out.join("report.json"), &cv)?;
+    let mut md = format!(
+        "# {} {k}-fold {}cross-validation on `{}` (multi-label, iterative stratification)\n\n**AUC-ROC {:.4} ± {:.4}**, subset accuracy {:.4} ± {:.4}, micro-F1 {:.4}; {} parameters\n\n| fold | AUC-ROC | subset accuracy | micro-F1 | test samples |\n|---|---|---|---|---|\n",
+        cv.model, if grouped { "grouped " } else { "" }, cv.data, mean_auc, sd_auc, mean_subset_accuracy, sd_subset_accuracy, cv.mean_micro_f1, cv.params
+    );
+    for (i, r) in cv.folds.iter().enumerate() {
+        md += &format!("| {} | {:.4} | {:.4} | {:.4} | {} |\n", i + 1, r.metrics.auc, r.metrics.subset_accuracy, r.metrics.micro_f1, r.metrics.n_samples);
+    }
+    io::write_atomic(&out.join("report.md"), md.as_bytes())?;
     Ok(cv)
 }

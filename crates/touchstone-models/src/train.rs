@@ -197,7 +197,7 @@ pub fn train(cfg: &ModelConfig, tc: &TrainConfig, train: &Prepared, val: &Prepar
         let mut order: Vec<usize> = (0..train.len()).collect();
         let mut rng = ChaCha8Rng::seed_from_u64(tc.seed ^ (epoch as u64 + 1).wrapping_mul(0x9E37_79B9));
         order.shuffle(&mut rng);
-        let (mut loss_sum, mut correct, mut abs_err) = (0.0f64, 0usize, 0.0f64);
+        let (mut loss_sum, mut correct, mut abs_err) = (0.0f64, 0.0f64, 0.0f64);
         let mut lr = tc.lr;
         for (step, idx) in order.chunks(tc.batch_size).enumerate() {
             // BatchNorm needs at least two samples in training mode.
@@ -211,8 +211,12 @@ pub fn train(cfg: &ModelConfig, tc: &TrainConfig, train: &Prepared, val: &Prepar
                 let target = train.values_batch(idx, &device);
                 abs_err += sum_abs(out.clone(), target.clone());
                 loss_fn.regression(out, target)
+            } else if train.is_multilabel() {
+                let target = train.multi_batch(idx, &device);
+                correct += label_hits(out.clone(), target.clone());
+                bce_with_logits(out, target)
             } else {
-                correct += count_correct(out.clone(), &train.labels, idx);
+                correct += count_correct(out.clone(), &train.labels, idx) as f64;
                 loss_fn.classes.forward(out, y)
             };
             let l = scalar(loss.clone());
@@ -234,7 +238,7 @@ pub fn train(cfg: &ModelConfig, tc: &TrainConfig, train: &Prepared, val: &Prepar
             epoch: epoch + 1,
             lr,
             train_loss: loss_sum / train.len() as f64,
-            train_accuracy: if regression { 0.0 } else { correct as f64 / train.len() as f64 },
+            train_accuracy: if regression { 0.0 } else { correct / train.len() as f64 },
             val_loss,
             val_accuracy: val_acc,
             seconds: t0.elapsed().as_secs_f64(),
@@ -314,6 +318,21 @@ fn count_correct(logits: Tensor<2>, labels: &[usize], idx: &[usize]) -> usize {
     pred.iter().zip(idx).filter(|(p, &i)| **p as usize == labels[i]).count()
 }
 
+/// Multi-label loss: binary cross-entropy on the logits, averaged over samples and labels,
+/// in the stable form max(x, 0) − x·y + log(1 + e^−|x|).
+fn bce_with_logits(logits: Tensor<2>, target: Tensor<2>) -> Tensor<1> {
+    let stable = logits.clone().clamp_min(0.0) - logits.clone() * target + logits.abs().neg().exp().log1p();
+    stable.mean()
+}
+
+/// Multi-label: per sample, the fraction of labels decided right at probability 0.5 (logit 0),
+/// summed over the batch.
+fn label_hits(logits: Tensor<2>, target: Tensor<2>) -> f64 {
+    let l = logits.dims()[1].max(1) as f64;
+    let right = logits.greater_equal_elem(0.0).float().equal(target).float().sum();
+    scalar(right) / l
+}
+
 /// The training loss: (weighted) cross-entropy for classes; MSE or Huber on standardised reals.
 struct Loss {
     classes: burn::nn::loss::CrossEntropyLoss,
@@ -337,7 +356,7 @@ fn sum_abs(pred: Tensor<2>, target: Tensor<2>) -> f64 {
 /// (regression) on a prepared set, in inference mode.
 fn evaluate_loss(model: &Classifier, data: &Prepared, loss_fn: &Loss, batch: usize, device: &Device) -> (f64, f64, Option<f64>) {
     let idx: Vec<usize> = (0..data.len()).collect();
-    let (mut loss, mut correct, mut abs_err) = (0.0, 0usize, 0.0);
+    let (mut loss, mut correct, mut abs_err) = (0.0, 0.0f64, 0.0);
     for chunk in idx.chunks(batch) {
         let (input, y) = data.batch(chunk, device);
         let (out, _) = model.forward_batch(input);
@@ -345,14 +364,18 @@ fn evaluate_loss(model: &Classifier, data: &Prepared, loss_fn: &Loss, batch: usi
             let target = data.values_batch(chunk, device);
             abs_err += sum_abs(out.clone(), target.clone());
             loss += scalar(loss_fn.regression(out, target)) * chunk.len() as f64;
+        } else if data.is_multilabel() {
+            let target = data.multi_batch(chunk, device);
+            correct += label_hits(out.clone(), target.clone());
+            loss += scalar(bce_with_logits(out, target)) * chunk.len() as f64;
         } else {
-            correct += count_correct(out.clone(), &data.labels, chunk);
+            correct += count_correct(out.clone(), &data.labels, chunk) as f64;
             loss += scalar(loss_fn.classes.forward(out, y)) * chunk.len() as f64;
         }
     }
     let n = data.len() as f64;
     let mae = data.is_regression().then(|| abs_err / n * data.value_sd);
-    (loss / n, if mae.is_some() { 0.0 } else { correct as f64 / n }, mae)
+    (loss / n, if mae.is_some() { 0.0 } else { correct / n }, mae)
 }
 
 pub(crate) fn progress_bar(show: bool, total: u64) -> ProgressBar {

@@ -230,6 +230,8 @@ pub const DATA_FILE: &str = "data.npz";
 pub enum WriteTargets<'a> {
     Classes(&'a [i64]),
     Reals(&'a [f32]),
+    /// `[N, L]` 0/1 label indicators (multi-label).
+    Labels(&'a Array2<u8>),
 }
 
 /// Writes a dataset directory (`DIR/data.npz` + `DIR/data.toml`) readable as `npz:DIR`.
@@ -241,6 +243,7 @@ pub fn write(dir: &Path, x: &Array3<f32>, y: WriteTargets<'_>, groups: Option<&[
     let y_len = match &y {
         WriteTargets::Classes(v) => v.len(),
         WriteTargets::Reals(v) => v.len(),
+        WriteTargets::Labels(a) => a.nrows(),
     };
     if y_len != n || groups.is_some_and(|g| g.len() != n) {
         return Err(DataError::invalid(format!("dataset write: {n} samples but {y_len} targets / {:?} groups", groups.map(|g| g.len()))));
@@ -254,6 +257,7 @@ pub fn write(dir: &Path, x: &Array3<f32>, y: WriteTargets<'_>, groups: Option<&[
         match y {
             WriteTargets::Classes(v) => w.add_array("y", &Array1::from(v.to_vec())).map_err(err)?,
             WriteTargets::Reals(v) => w.add_array("y", &Array1::from(v.to_vec())).map_err(err)?,
+            WriteTargets::Labels(a) => w.add_array("y", a).map_err(err)?,
         }
         if let Some(g) = groups {
             w.add_array("groups", &Array1::from(g.to_vec())).map_err(err)?;
