@@ -293,15 +293,15 @@ pub fn held_out(model: &TrainedModel, ds: &Dataset, data: &str, split: &str) -> 
 pub fn eval(model_dir: &Path, data: &str, split: &str, out: Option<PathBuf>, latency_calls: usize) -> Result<()> {
     let model = TrainedModel::load(model_dir)?;
     let ds = load_supervised(data)?;
+    if model.manifest.multi_label != (ds.task == TaskKind::MultiLabel) {
+        bail!("{data}: the model {} but the data has {:?} targets", if model.manifest.multi_label { "predicts label sets" } else { "predicts one class per sample" }, ds.task);
+    }
     model.check_compatible(&ds)?;
     if model.is_regression() != (ds.task == TaskKind::Regression) {
         bail!("{data}: the model {} but the data has {:?} targets", if model.is_regression() { "predicts a real value" } else { "predicts classes" }, ds.task);
     }
     let part = held_out(&model, &ds, data, split)?;
     let out = out.unwrap_or_else(|| model_dir.join(format!("eval-{split}")));
-    if model.manifest.multi_label != (ds.task == TaskKind::MultiLabel) {
-        bail!("{data}: the model {} but the data has {:?} targets", if model.manifest.multi_label { "predicts label sets" } else { "predicts one class per sample" }, ds.task);
-    }
     if model.manifest.multi_label {
         let mut r = pipeline::evaluate_multilabel(&model, &part, split, latency_calls)?;
         r.data = data.to_string();

@@ -574,7 +574,7 @@ fn fusion_reads_the_vulpi_wheel_at_its_own_rate() {
     assert!(fails(&["compare", "--data", &spec, "--methods", "rocket", "--out", &x]).contains("own rate"));
     // A model that reads the wheel stream refuses data without it.
     let resampled = format!("vulpi:{}", d.join("vulpi_terrain").display());
-    assert!(fails(&["eval", "--model", &o, "--data", &resampled]).contains("channels"));
+    assert!(fails(&["eval", "--model", &o, "--data", &resampled]).contains("own rates [wheel]"));
 }
 
 /// A generated multi-label set: label `a` = a bump in modality one, `b` = a bump in modality

@@ -169,7 +169,7 @@ pub fn train(cfg: &ModelConfig, tc: &TrainConfig, train: &Prepared, val: &Prepar
             optim = o;
         }
     }
-    let weights = class_weights(&train.labels, cfg.n_classes(), tc.class_weighted && !train.is_regression());
+    let weights = class_weights(&train.labels, cfg.n_classes(), tc.class_weighted && !train.is_regression() && !train.is_multilabel());
     let loss_fn = Loss {
         classes: CrossEntropyLossConfig::new().with_weights(weights).init(&device),
         huber: tc.huber_delta.map(|d| HuberLossConfig::new(d as f32).init()),
