@@ -108,6 +108,16 @@ pub struct Stream {
     /// Nominal sampling rate, when known (for reports only).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub rate_hz: Option<f32>,
+    /// An image modality: each sample's stream is `height × width` pixels (row-major) of the
+    /// stream's channels, every sample the same size.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub image: Option<ImageShape>,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub struct ImageShape {
+    pub height: usize,
+    pub width: usize,
 }
 
 #[derive(Debug, Clone)]
@@ -314,6 +324,16 @@ impl Dataset {
             }
             for (x, st) in s.streams.iter().zip(&self.streams) {
                 let sc = st.channel_names.len();
+                if let Some(img) = st.image.filter(|img| x.len() != img.height * img.width) {
+                    return Err(DataError::invalid(format!(
+                        "{}: image `{}` has {} pixels, expected {}×{}",
+                        who(),
+                        st.name,
+                        x.len(),
+                        img.height,
+                        img.width
+                    )));
+                }
                 if x.channels != sc || x.is_empty() {
                     return Err(DataError::invalid(format!(
                         "{}: stream `{}` has {} channels and {} steps, expected {sc} channels and at least one step",

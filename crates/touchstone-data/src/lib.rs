@@ -17,7 +17,7 @@ pub mod spec;
 pub mod split;
 pub mod transform;
 
-pub use dataset::{Dataset, Modality, Partition, Sample, Signal, Stream, Target, TaskKind};
+pub use dataset::{Dataset, ImageShape, Modality, Partition, Sample, Signal, Stream, Target, TaskKind};
 pub use error::{DataError, Result};
 pub use spec::DataSpec;
 

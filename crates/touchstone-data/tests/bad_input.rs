@@ -411,3 +411,59 @@ fn npz_directory_written_by_the_writer_round_trips_and_its_defects_are_named() {
     assert!(npz::write(&dir.path().join("bad"), &x, WriteTargets::Classes(&[0, 1]), None, &manifest).is_err());
     assert!(!dir.path().join("bad").join("data.npz").exists());
 }
+
+/// A 3-sample npz dataset whose image modality `cam` lists `files` (written by the caller).
+fn image_dataset(dir: &Path, files: &[&str]) -> String {
+    use touchstone_data::formats::npz::{self, Manifest, ManifestImages, WriteTargets};
+    let x = Array3::<f32>::zeros((3, 4, 1));
+    let manifest = Manifest {
+        images: vec![ManifestImages { name: "cam".into(), files: files.iter().map(|s| s.to_string()).collect(), list: None }],
+        ..Default::default()
+    };
+    npz::write(dir, &x, WriteTargets::Classes(&[0, 1, 0]), None, &manifest).unwrap();
+    format!("npz:{}", dir.display())
+}
+
+#[test]
+fn png_image_modalities_load_and_each_defect_is_named() {
+    use touchstone_data::formats::image::write_png;
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    // 3 × 2 RGB images: pixel (row 1, col 2) of image k is (k·100, 50, 255).
+    for k in 0..3u8 {
+        let mut px = vec![0u8; 2 * 3 * 3];
+        px[(3 + 2) * 3..(3 + 2) * 3 + 3].copy_from_slice(&[k * 100, 50, 255]);
+        write_png(&d.join(format!("img{k}.png")), 3, 2, 3, &px).unwrap();
+    }
+    let ds = spec::load(&image_dataset(d, &["img0.png", "img1.png", "img2.png"])).unwrap();
+    assert_eq!(ds.streams.len(), 1);
+    assert_eq!(ds.streams[0].channel_names, ["r", "g", "b"]);
+    assert_eq!(ds.streams[0].image, Some(touchstone_data::ImageShape { height: 2, width: 3 }));
+    let img = &ds.samples[2].streams[0];
+    assert_eq!(img.len(), 6, "row-major pixels");
+    assert_eq!(img.row(5), [200.0 / 255.0, 50.0 / 255.0, 1.0]);
+    assert_eq!(img.row(0), [0.0, 0.0, 0.0]);
+
+    // A missing file, a corrupt file, a size mismatch, a count mismatch: each names its cause.
+    let sub = |name: &str| {
+        let p = d.join(name);
+        std::fs::create_dir_all(&p).unwrap();
+        for k in 0..3 {
+            std::fs::copy(d.join(format!("img{k}.png")), p.join(format!("img{k}.png"))).unwrap();
+        }
+        p
+    };
+    let missing = sub("missing");
+    let e = err(&image_dataset(&missing, &["img0.png", "nope.png", "img2.png"]));
+    assert!(e.contains("nope.png"), "{e}");
+    let corrupt = sub("corrupt");
+    std::fs::write(corrupt.join("img1.png"), b"\x89PNG\r\n\x1a\nthis is not a png").unwrap();
+    let e = err(&image_dataset(&corrupt, &["img0.png", "img1.png", "img2.png"]));
+    assert!(e.contains("img1.png") && e.contains("not a readable PNG"), "{e}");
+    let sized = sub("sized");
+    write_png(&sized.join("img2.png"), 4, 2, 3, &[0u8; 24]).unwrap();
+    let e = err(&image_dataset(&sized, &["img0.png", "img1.png", "img2.png"]));
+    assert!(e.contains("img2.png") && e.contains("must match"), "{e}");
+    let e = err(&image_dataset(&sub("count"), &["img0.png", "img1.png"]));
+    assert!(e.contains("lists 2 images") && e.contains("3 samples"), "{e}");
+}

@@ -14,6 +14,8 @@ pub struct Batch {
 
 /// One stream of a prepared dataset: `[T_s * C_s]` per sample, fixed to `seq_len` steps.
 pub struct PreparedStream {
+    /// An image (pixels, not time steps).
+    pub image: bool,
     pub seq_len: usize,
     pub channels: usize,
     pub x: Vec<Vec<f32>>,
@@ -70,6 +72,7 @@ impl Prepared {
 
     /// Adds `ds`'s streams, standardised by `norms` and fixed to `lens` steps.
     pub fn with_streams(mut self, ds: &Dataset, norms: &[Standardizer], lens: &[usize]) -> touchstone_data::Result<Prepared> {
+        let images: Vec<bool> = ds.streams.iter().map(|s| s.image.is_some()).collect();
         self.streams = norms
             .iter()
             .zip(lens)
@@ -83,7 +86,7 @@ impl Prepared {
                     pad.push(p);
                 }
                 let any_padding = pad.iter().any(|p: &Vec<bool>| p.iter().any(|&b| b));
-                Ok(PreparedStream { seq_len, channels: norm.mean.len(), x, pad, any_padding })
+                Ok(PreparedStream { image: images.get(i).copied().unwrap_or(false), seq_len, channels: norm.mean.len(), x, pad, any_padding })
             })
             .collect::<touchstone_data::Result<_>>()?;
         Ok(self)
@@ -124,11 +127,13 @@ impl Prepared {
     /// augmented in place.
     pub fn batch_augmented(&self, idx: &[usize], device: &Device, aug: &Augment, rng: &mut impl rand::Rng) -> (Batch, Tensor<1, Int>) {
         let c = self.channels;
-        // A stream is degraded whole when it is the leading modality, else only jittered.
+        // A stream is degraded whole when it is the leading modality, else only jittered; an
+        // image is never shifted (its steps are pixels, a shift would wrap rows).
         let per_stream: Vec<Augment> = (0..self.streams.len())
             .map(|s| {
                 let whole = if aug.degrade_streams.contains(&s) { (0..self.streams[s].channels).collect() } else { vec![] };
-                Augment { degrade_channels: whole, degrade_streams: vec![], ..aug.clone() }
+                let shift = if self.streams[s].image { 0.0 } else { aug.shift };
+                Augment { degrade_channels: whole, degrade_streams: vec![], shift, ..aug.clone() }
             })
             .collect();
         self.batch_with(idx, device, |x, valid, stream| match stream {

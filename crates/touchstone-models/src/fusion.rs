@@ -13,13 +13,14 @@
 //!
 //! Encoders: a time series (more than one step) goes through 3 × Conv1d (64 filters, kernel 5,
 //! stride 2, ReLU) → LSTM (32) → FC 128 → FC latent, reading the LSTM at each sequence's last
-//! real step; a static reading (one step, e.g. a BioTac snapshot) through an MLP 128-128-latent.
+//! real step; a static reading (one step, e.g. a BioTac snapshot) through an MLP 128-128-latent;
+//! an image through 2 × Conv2d (64 filters, 5×5, stride 2, ReLU) → FC 128 → FC latent.
 //! Each modality is read at its own length: nothing is resampled inside the model.
 
 use burn::config::Config;
 use burn::module::{Module, Param};
-use burn::nn::conv::{Conv1d, Conv1dConfig};
-use burn::nn::{Dropout, DropoutConfig, Initializer, Linear, LinearConfig, Lstm, LstmConfig, PaddingConfig1d};
+use burn::nn::conv::{Conv1d, Conv1dConfig, Conv2d, Conv2dConfig};
+use burn::nn::{Dropout, DropoutConfig, Initializer, Linear, LinearConfig, Lstm, LstmConfig, PaddingConfig1d, PaddingConfig2d};
 use burn::tensor::activation::{relu, softmax};
 use burn::tensor::{Bool, Device, Int, Tensor, TensorData};
 use serde::{Deserialize, Serialize};
@@ -75,6 +76,9 @@ pub struct FusionConfig {
 pub struct StreamShape {
     pub channels: usize,
     pub seq_len: usize,
+    /// An image modality: `seq_len` = height × width pixels, read by the 2-D encoder.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub image: Option<(usize, usize)>,
 }
 
 /// One stream of a batch: `[B, T_s, C_s]` and its padding mask `[B, T_s]` (if any is padded).
@@ -98,10 +102,58 @@ pub struct StaticEncoder {
     dropout: Dropout,
 }
 
+/// 2 × (Conv2d 64 filters 5×5 stride 2 + ReLU) → FC 128 → FC latent, for an image modality.
+#[derive(Module, Debug)]
+pub struct ImageEncoder {
+    convs: Vec<Conv2d>,
+    fc: Linear,
+    out: Linear,
+    dropout: Dropout,
+    #[module(skip)]
+    height: usize,
+    #[module(skip)]
+    width: usize,
+}
+
+impl ImageEncoder {
+    fn new(cfg: &FusionConfig, c_in: usize, (height, width): (usize, usize), device: &Device) -> Self {
+        let f = cfg.conv_filters;
+        let halve = |n: usize| (n + 4 - 5) / 2 + 1;
+        let (h, w) = (halve(halve(height)), halve(halve(width)));
+        ImageEncoder {
+            convs: (0..2)
+                .map(|i| {
+                    Conv2dConfig::new([if i == 0 { c_in } else { f }, f], [5, 5])
+                        .with_stride([2, 2])
+                        .with_padding(PaddingConfig2d::Explicit(2, 2, 2, 2))
+                        .init(device)
+                })
+                .collect(),
+            fc: LinearConfig::new(f * h * w, cfg.hidden).init(device),
+            out: LinearConfig::new(cfg.hidden, cfg.latent).init(device),
+            dropout: DropoutConfig::new(cfg.dropout).init(),
+            height,
+            width,
+        }
+    }
+
+    /// `x`: `[B, H·W, C]` (row-major pixels) → `[B, latent]`.
+    fn forward(&self, x: Tensor<3>) -> Tensor<2> {
+        let [b, _, c] = x.dims();
+        let mut h: Tensor<4> = x.reshape([b, self.height, self.width, c]).permute([0, 3, 1, 2]);
+        for conv in &self.convs {
+            h = relu(conv.forward(h));
+        }
+        let flat: Tensor<2> = h.flatten(1, 3);
+        self.out.forward(self.dropout.forward(relu(self.fc.forward(flat))))
+    }
+}
+
 #[derive(Module, Debug)]
 pub enum ModalityEncoder {
     Series(SeriesEncoder),
     Static(StaticEncoder),
+    Image(ImageEncoder),
 }
 
 impl SeriesEncoder {
@@ -272,8 +324,14 @@ impl FusionConfig {
                 ModalityEncoder::Static(StaticEncoder::new(self, channels, device))
             }
         };
-        let encoders: Vec<ModalityEncoder> =
-            mods.iter().map(|ch| encoder(ch.len(), self.seq_len)).chain(self.streams.iter().map(|s| encoder(s.channels, s.seq_len))).collect();
+        let encoders: Vec<ModalityEncoder> = mods
+            .iter()
+            .map(|ch| encoder(ch.len(), self.seq_len))
+            .chain(self.streams.iter().map(|s| match s.image {
+                Some(hw) => ModalityEncoder::Image(ImageEncoder::new(self, s.channels, hw, device)),
+                None => encoder(s.channels, s.seq_len),
+            }))
+            .collect();
         let m = encoders.len();
         let (d, k) = (self.latent, self.n_classes);
         let linears = |n: usize| (0..n).map(|_| LinearConfig::new(d, k).init(device)).collect::<Vec<_>>();
@@ -321,6 +379,7 @@ impl ModalityEncoder {
                 let [b, t, c] = x.dims();
                 e.forward(x.reshape([b, t * c]))
             }
+            ModalityEncoder::Image(e) => e.forward(x),
         }
     }
 }

@@ -50,7 +50,7 @@ pub fn fit(ds: &Dataset, opts: &FitOptions, checkpoint_dir: Option<&Path>) -> Re
     let stream_lens = ds.stream_max_lens();
     match (&mut cfg, ds.streams.first()) {
         (ModelConfig::Fusion(c), _) => {
-            c.streams = stream_lens.iter().zip(&ds.streams).map(|(&seq_len, s)| StreamShape { channels: s.channel_names.len(), seq_len }).collect();
+            c.streams = stream_lens.iter().zip(&ds.streams).map(|(&seq_len, s)| StreamShape { channels: s.channel_names.len(), seq_len, image: s.image.map(|i| (i.height, i.width)) }).collect();
         }
         (_, Some(s)) => {
             return Err(ModelError::Invalid(format!(

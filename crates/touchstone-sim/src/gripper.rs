@@ -503,6 +503,7 @@ pub fn generate(cfg: &GripperConfig, progress: &(dyn Fn(usize) + Sync)) -> Resul
         modalities: vec![imu("L"), imu("R")],
         group_names: Some(shape_names),
         simulation: Some(simulation),
+        images: Vec::new(),
     };
     Ok(GeneratedDataset {
         x: GeneratedDataset::stack(&signals, SAMPLES, CHANNELS),

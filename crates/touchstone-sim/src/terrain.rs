@@ -462,6 +462,7 @@ pub fn generate(cfg: &TerrainConfig, progress: &(dyn Fn(usize) + Sync)) -> Resul
         modalities: vec![modality("force", &["Fx", "Fy", "Fz"]), modality("torque", &["Tx", "Ty", "Tz"])],
         group_names: None,
         simulation: Some(simulation),
+        images: Vec::new(),
     };
     Ok(GeneratedDataset {
         x: GeneratedDataset::stack(&signals, SAMPLES, CHANNELS),

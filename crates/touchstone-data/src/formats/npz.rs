@@ -16,8 +16,15 @@
 //! channels = ["Fx", "Fy", "Fz"]  # names or indices
 //! ```
 //!
-//! Optional: `group_names` (the name of each integer in `groups`, e.g. the object shape) and a
-//! free-form `[simulation]` table (how the data were made: every randomised parameter and range).
+//! Optional: `group_names` (the name of each integer in `groups`, e.g. the object shape), a
+//! free-form `[simulation]` table (how the data were made: every randomised parameter and range)
+//! and image modalities, one PNG per sample (see [`ManifestImages`]):
+//!
+//! ```toml
+//! [[images]]
+//! name = "camera"
+//! list = "camera.txt"   # one path per line, or files = ["img/0.png", ...]
+//! ```
 
 use crate::dataset::{Dataset, Modality, Partition, Sample, Signal, Target, TaskKind};
 use crate::error::{DataError, Result};
@@ -40,6 +47,21 @@ pub struct Manifest {
     pub group_names: Option<Vec<String>>,
     /// Provenance of generated data; not interpreted by the loader.
     pub simulation: Option<toml::Value>,
+    /// Image modalities: one PNG per sample, in sample order.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub images: Vec<ManifestImages>,
+}
+
+/// `[[images]] name = "camera"` with `files = ["img/0.png", …]` or `list = "images.txt"` (one
+/// path per line); paths are relative to the manifest's folder.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ManifestImages {
+    pub name: String,
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub files: Vec<String>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub list: Option<String>,
 }
 
 #[derive(Debug, Clone, Serialize, Deserialize)]
@@ -210,6 +232,27 @@ pub fn load(spec: &DataSpec) -> Result<Dataset> {
             Ok(Modality { name: m.name.clone(), channels })
         })
         .collect::<Result<Vec<_>>>()?;
+    // Image modalities: the streams of the samples.
+    let base = manifest_path.parent().map(Path::to_path_buf).unwrap_or_default();
+    let mut streams = Vec::new();
+    for im in &manifest.images {
+        let files: Vec<String> = match (&im.list, im.files.is_empty()) {
+            (Some(list), true) => {
+                let lp = base.join(list);
+                crate::io::read_to_string(&lp)?.lines().map(str::trim).filter(|l| !l.is_empty()).map(String::from).collect()
+            }
+            (None, false) => im.files.clone(),
+            _ => return Err(DataError::format(&manifest_path, format!("image modality `{}`: give either `files` or `list`", im.name))),
+        };
+        if files.len() != n {
+            return Err(DataError::format(&manifest_path, format!("image modality `{}` lists {} images but `x` has {n} samples", im.name, files.len())));
+        }
+        let (shape, names, pixels) = super::image::read_all(&base, &files, &im.name)?;
+        for (s, p) in samples.iter_mut().zip(pixels) {
+            s.streams.push(p);
+        }
+        streams.push(crate::dataset::Stream { name: im.name.clone(), channel_names: names, rate_hz: None, image: Some(shape) });
+    }
     Ok(Dataset {
         name: manifest.name.clone().unwrap_or_else(|| {
             path.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_else(|| "npz".into())
@@ -219,7 +262,7 @@ pub fn load(spec: &DataSpec) -> Result<Dataset> {
         modalities,
         class_names,
         task,
-        streams: Vec::new(),
+        streams,
     })
 }
 

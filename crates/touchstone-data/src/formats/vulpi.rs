@@ -129,7 +129,7 @@ pub fn load(spec: &DataSpec) -> Result<Dataset> {
             modalities: vec![Modality { name: "imu".into(), channels: (0..6).collect() }],
             class_names: classes,
             task: TaskKind::Classification,
-            streams: vec![crate::dataset::Stream { name: "wheel".into(), channel_names: wheel_names, rate_hz: Some(15.0) }],
+            streams: vec![crate::dataset::Stream { name: "wheel".into(), channel_names: wheel_names, rate_hz: Some(15.0), image: None }],
         });
     }
     Ok(Dataset {
