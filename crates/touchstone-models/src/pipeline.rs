@@ -246,22 +246,71 @@ pub struct CvReport {
     pub grouped: bool,
 }
 
-/// K-fold cross-validation, grouped by the dataset's group ids when it has them.
-pub fn cross_validate(ds: &Dataset, k: usize, opts: &FitOptions, out: &Path, mut on_fold: impl FnMut(usize, &Report)) -> Result<CvReport> {
-    ds.require_classification()?;
-    let grouped = ds.samples.iter().any(|s| s.group.is_some());
+/// What one fold of a cross-validation reports: classes, a real target or label sets.
+trait FoldReport: Sized {
+    fn evaluate(model: &TrainedModel, ds: &Dataset, split: &str, latency_calls: usize) -> Result<Self>;
+    fn set_training(&mut self, t: TrainingSummary);
+    fn write(&self, dir: &Path, class_names: &[String]) -> Result<()>;
+}
+
+impl FoldReport for Report {
+    fn evaluate(model: &TrainedModel, ds: &Dataset, split: &str, latency_calls: usize) -> Result<Self> {
+        evaluate(model, ds, split, latency_calls)
+    }
+    fn set_training(&mut self, t: TrainingSummary) {
+        self.training = Some(t);
+    }
+    fn write(&self, dir: &Path, class_names: &[String]) -> Result<()> {
+        write_report(dir, self, class_names)
+    }
+}
+
+impl FoldReport for RegressionReport {
+    fn evaluate(model: &TrainedModel, ds: &Dataset, split: &str, latency_calls: usize) -> Result<Self> {
+        evaluate_regression(model, ds, split, latency_calls)
+    }
+    fn set_training(&mut self, t: TrainingSummary) {
+        self.training = Some(t);
+    }
+    fn write(&self, dir: &Path, _: &[String]) -> Result<()> {
+        write_regression_report(dir, self)
+    }
+}
+
+impl FoldReport for MultiLabelReport {
+    fn evaluate(model: &TrainedModel, ds: &Dataset, split: &str, latency_calls: usize) -> Result<Self> {
+        evaluate_multilabel(model, ds, split, latency_calls)
+    }
+    fn set_training(&mut self, t: TrainingSummary) {
+        self.training = Some(t);
+    }
+    fn write(&self, dir: &Path, _: &[String]) -> Result<()> {
+        write_multilabel_report(dir, self)
+    }
+}
+
+/// Trains and tests one model per fold of [`kfold`], each kept with its report in `out/fold-K/`.
+fn run_folds<R: FoldReport>(ds: &Dataset, k: usize, opts: &FitOptions, out: &Path, on_fold: &mut impl FnMut(usize, &R)) -> Result<Vec<R>> {
     let folds = kfold(ds, k, opts.train.seed)?;
     let mut reports = Vec::with_capacity(k);
     for (i, f) in folds.iter().enumerate() {
         let dir = out.join(format!("fold-{}", i + 1));
         let model = fit(&ds.subset(&f.train), opts, Some(&dir.join("checkpoint")))?;
         model.save(&dir)?;
-        let mut r = evaluate(&model, &ds.subset(&f.test), &format!("fold {}/{k}", i + 1), opts.latency_calls)?;
-        r.training = Some(training_summary(&model));
-        write_report(&dir, &r, &ds.class_names)?;
+        let mut r = R::evaluate(&model, &ds.subset(&f.test), &format!("fold {}/{k}", i + 1), opts.latency_calls)?;
+        r.set_training(training_summary(&model));
+        r.write(&dir, &ds.class_names)?;
         on_fold(i, &r);
         reports.push(r);
     }
+    Ok(reports)
+}
+
+/// K-fold cross-validation, grouped by the dataset's group ids when it has them.
+pub fn cross_validate(ds: &Dataset, k: usize, opts: &FitOptions, out: &Path, mut on_fold: impl FnMut(usize, &Report)) -> Result<CvReport> {
+    ds.require_classification()?;
+    let grouped = ds.samples.iter().any(|s| s.group.is_some());
+    let reports: Vec<Report> = run_folds(ds, k, opts, out, &mut on_fold)?;
     let acc: Vec<f64> = reports.iter().map(|r| r.metrics.accuracy).collect();
     let accmin: Vec<f64> = reports.iter().map(|r| r.metrics.acc_min).collect();
     let f1: Vec<f64> = reports.iter().map(|r| r.metrics.macro_f1).collect();
@@ -475,18 +524,7 @@ pub struct RegressionCvReport {
 pub fn cross_validate_regression(ds: &Dataset, k: usize, opts: &FitOptions, out: &Path, mut on_fold: impl FnMut(usize, &RegressionReport)) -> Result<RegressionCvReport> {
     let distinct: std::collections::BTreeSet<&String> = ds.samples.iter().filter_map(|s| s.group.as_ref()).collect();
     let grouped = distinct.len() >= k;
-    let folds = kfold(ds, k, opts.train.seed)?;
-    let mut reports = Vec::with_capacity(k);
-    for (i, f) in folds.iter().enumerate() {
-        let dir = out.join(format!("fold-{}", i + 1));
-        let model = fit(&ds.subset(&f.train), opts, Some(&dir.join("checkpoint")))?;
-        model.save(&dir)?;
-        let mut r = evaluate_regression(&model, &ds.subset(&f.test), &format!("fold {}/{k}", i + 1), opts.latency_calls)?;
-        r.training = Some(training_summary(&model));
-        write_regression_report(&dir, &r)?;
-        on_fold(i, &r);
-        reports.push(r);
-    }
+    let reports: Vec<RegressionReport> = run_folds(ds, k, opts, out, &mut on_fold)?;
     let col = |f: fn(&RegressionMetrics) -> f64| mean_sd(&reports.iter().map(|r| f(&r.metrics)).collect::<Vec<_>>());
     let ((mean_mae, sd_mae), (mean_mape, sd_mape), (mean_rmse, sd_rmse)) = (col(|m| m.mae), col(|m| m.mape), col(|m| m.rmse));
     let pooled: Vec<(f64, f64)> = reports.iter().flat_map(|r| r.predictions.iter().copied()).collect();
@@ -594,18 +632,7 @@ pub struct MultiLabelCvReport {
 /// K-fold cross-validation of a multi-label task, folds by iterative stratification.
 pub fn cross_validate_multilabel(ds: &Dataset, k: usize, opts: &FitOptions, out: &Path, mut on_fold: impl FnMut(usize, &MultiLabelReport)) -> Result<MultiLabelCvReport> {
     let grouped = ds.samples.iter().any(|s| s.group.is_some());
-    let folds = kfold(ds, k, opts.train.seed)?;
-    let mut reports = Vec::with_capacity(k);
-    for (i, f) in folds.iter().enumerate() {
-        let dir = out.join(format!("fold-{}", i + 1));
-        let model = fit(&ds.subset(&f.train), opts, Some(&dir.join("checkpoint")))?;
-        model.save(&dir)?;
-        let mut r = evaluate_multilabel(&model, &ds.subset(&f.test), &format!("fold {}/{k}", i + 1), opts.latency_calls)?;
-        r.training = Some(training_summary(&model));
-        write_multilabel_report(&dir, &r)?;
-        on_fold(i, &r);
-        reports.push(r);
-    }
+    let reports: Vec<MultiLabelReport> = run_folds(ds, k, opts, out, &mut on_fold)?;
     let col = |f: fn(&MultiLabelMetrics) -> f64| mean_sd(&reports.iter().map(|r| f(&r.metrics)).collect::<Vec<_>>());
     let ((mean_auc, sd_auc), (mean_subset_accuracy, sd_subset_accuracy)) = (col(|m| m.auc), col(|m| m.subset_accuracy));
     let cv = MultiLabelCvReport {
