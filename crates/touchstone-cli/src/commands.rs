@@ -513,34 +513,47 @@ pub fn predict(model_dir: &Path, input_arg: &str, stream: bool, stride: usize) -
         }
         return predict_stream(&model, stride.max(1), &mut out);
     }
-    let signals = if input_arg == "-" {
-        input::parse_csv(&input::read_stdin()?, "<stdin>", &channels)?
+    // Whole samples (with any streams and images) from a data spec; bare signals otherwise.
+    let samples: Vec<touchstone_data::Sample> = if input_arg == "-" {
+        bare_samples(input::parse_csv(&input::read_stdin()?, "<stdin>", &channels)?)
     } else if spec::FORMATS.iter().any(|f| input_arg.starts_with(&format!("{f}:"))) {
         let ds = spec::load(input_arg)?;
         model.check_compatible(&ds)?;
-        ds.samples.into_iter().map(|s| s.signal).collect()
+        ds.samples
     } else {
         let p = Path::new(input_arg);
         let text = std::fs::read_to_string(p).with_context(|| format!("{}", p.display()))?;
-        input::parse_csv(&text, input_arg, &channels)?
+        bare_samples(input::parse_csv(&text, input_arg, &channels)?)
     };
     if model.is_regression() {
+        let signals: Vec<touchstone_data::Signal> = samples.into_iter().map(|s| s.signal).collect();
         for (i, v) in model.predict_values(&signals)?.into_iter().enumerate() {
             writeln!(out, "{}", json!({"sample": i, "value": v}))?;
         }
         return Ok(());
     }
-    for (i, p) in model.predict(&signals)?.into_iter().enumerate() {
-        let line = json!({
+    for (i, p) in model.predict_samples(&samples)?.into_iter().enumerate() {
+        let mut line = json!({
             "sample": i,
             "class": p.class,
             "class_index": p.class_index,
             "probabilities": p.probabilities,
             "modality_weights": p.modality_weights,
         });
+        if let Some(labels) = p.labels {
+            line["labels"] = json!(labels);
+        }
         writeln!(out, "{line}")?;
     }
     Ok(())
+}
+
+/// Signals with no target or streams, for prediction.
+fn bare_samples(signals: Vec<touchstone_data::Signal>) -> Vec<touchstone_data::Sample> {
+    signals
+        .into_iter()
+        .map(|signal| touchstone_data::Sample { signal, target: touchstone_data::Target::Class(0), group: None, partition: None, streams: Vec::new() })
+        .collect()
 }
 
 /// A ring buffer of the last T time steps from stdin, classified every `stride` new steps.

@@ -568,6 +568,11 @@ fn fusion_reads_the_vulpi_wheel_at_its_own_rate() {
     assert_eq!(mods, ["imu", "wheel", "imu+wheel"]);
     let dead: Vec<f64> = rr["scenarios"].as_array().unwrap().iter().map(|s| s["accuracy"].as_f64().unwrap()).collect();
     assert!(dead[1] != acc || dead[0] != acc, "a dead sensor changes something: {dead:?}");
+    // Prediction from a data spec reads the wheel stream too.
+    let lines = ok(&["predict", "--model", &o, "--input", &spec]);
+    let first: Value = serde_json::from_str(lines.lines().next().unwrap()).unwrap();
+    assert_eq!(first["probabilities"].as_array().unwrap().len(), 4);
+    assert_eq!(lines.lines().count(), 5478);
     // Single-clock models and the classical comparison refuse streamed data, saying why.
     let x = dir.path().join("x").display().to_string();
     assert!(fails(&["train", "--data", &spec, "--model", "haptr-light", "--out", &x]).contains("own rate"));
@@ -644,6 +649,14 @@ fn multilabel_fusion_trains_cross_validates_and_scores_auc() {
         assert!(l["support"].as_u64().unwrap() >= 15, "{l}");
         assert!(l["auc"].as_f64().is_some());
     }
+    let lines = ok(&["predict", "--model", &o, "--input", &spec]);
+    let first: Value = serde_json::from_str(lines.lines().next().unwrap()).unwrap();
+    assert!(first["labels"].is_array(), "label sets: {first}");
+    assert!(first["probabilities"].as_array().unwrap().iter().all(|p| (0.0..=1.0).contains(&p.as_f64().unwrap())));
+    let lines = ok(&["predict", "--model", &o, "--input", &spec]);
+    let first: Value = serde_json::from_str(lines.lines().next().unwrap()).unwrap();
+    assert!(first["labels"].is_array(), "label sets: {first}");
+    assert!(first["probabilities"].as_array().unwrap().iter().all(|p| (0.0..=1.0).contains(&p.as_f64().unwrap())));
     let ev = dir.path().join("ev");
     ok(&["eval", "--model", &o, "--data", &spec, "--out", &ev.display().to_string(), "--latency-calls", "10"]);
     assert_eq!(json(&ev.join("report.json"))["auc"], r["auc"], "eval reproduces the hold-out");
