@@ -17,7 +17,7 @@ def load(p):
 out = ["# Results", "",
        "All figures were measured on this project's machine kind (2-core Intel Xeon, AVX-512, no GPU),",
        "with one CPU thread (`RAYON_NUM_THREADS=1`). Each block says the exact command; "
-       "`docs/results/regenerate.sh [vulpi|small|bench|demo|sim|classic|robust|regress|stiffness|cluster]` reruns them and "
+       "`docs/results/regenerate.sh [vulpi|small|bench|demo|sim|classic|robust|regress|stiffness|cluster|fusion]` reruns them and "
        "`python3 docs/results/summarise.py` rewrites this page.", ""]
 
 demo = load("demo/report.json")
@@ -439,6 +439,18 @@ if ucr:
         pa = pub.get("clacc", {}).get(s_)
         pn = pub.get("nmi", {}).get(s_)
         out.append(f"| {s_} | {m['accuracy']:.4f} | {pa:.4f} | {m['nmi']:.4f} | {pn:.4f} |" if pa is not None and pn is not None else f"| {s_} | {m['accuracy']:.4f} | - | {m['nmi']:.4f} | - |")
+    out.append("")
+
+# ---- Multi-modal fusion (issue 8): fusion_tables.py writes fusion.md; its headline tables here ----
+fusion = R / "fusion.md"
+if fusion.exists():
+    lines = fusion.read_text().splitlines()
+    heads = [i for i, l in enumerate(lines) if l.startswith("## ")]
+    cut = heads[2] if len(heads) > 2 else len(lines)
+    out += ["## Multi-modal fusion (Late, MoE, Mid, LMF)", "",
+            "```", "docs/results/regenerate.sh fusion   # cv / train / ablation / robustness with --model fusion-late|moe|mid|lmf", "```", "",
+            "Heat maps, augmentation tables and MoE gate weights per degradation: [fusion.md](fusion.md).", ""]
+    out += [("#" + l if l.startswith("## ") else l) for l in lines[heads[0]:cut]]
     out.append("")
 
 (R / "README.md").write_text("\n".join(out) + "\n")

@@ -39,6 +39,20 @@ pub fn inspect(spec_str: &str) -> Result<()> {
         let names: Vec<String> = m.channels.iter().map(|&c| ds.channel_names[c].clone()).collect();
         println!("modality    {:<10} {} channels ({})", m.name, m.channels.len(), abbreviate(&names, 8));
     }
+    for (i, st) in ds.streams.iter().enumerate() {
+        let mut l: Vec<usize> = ds.samples.iter().filter_map(|s| s.streams.get(i).map(|x| x.len())).collect();
+        l.sort_unstable();
+        let what = match st.image {
+            Some(img) => format!("image {}×{}", img.width, img.height),
+            None => format!(
+                "own rate{}, {}–{} steps",
+                st.rate_hz.map(|r| format!(" ({r} Hz)")).unwrap_or_default(),
+                l.first().copied().unwrap_or(0),
+                l.last().copied().unwrap_or(0)
+            ),
+        };
+        println!("modality    {:<10} {} channels ({}), {what}", st.name, st.channel_names.len(), abbreviate(&st.channel_names, 8));
+    }
     println!(
         "length      min {} / median {} / max {}{}",
         lens[0],

@@ -506,7 +506,7 @@ fn silhouette_per_cluster_count_and_dec_on_a_time_series() {
 
 /// Trains (or reads) a BiGS V2 slip model; `None` (with a notice) outside CI without ../shared.
 fn bigs_spec() -> Option<String> {
-    shared().map(|d| format!("bigs2:{}", d.join("bigs_v2").display()))
+    shared().map(|d| format!("bigs2:{}?label=slipped", d.join("bigs_v2").display()))
 }
 
 #[test]
