@@ -8,7 +8,7 @@ use std::io::{BufRead, Write};
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 use touchstone_data::{spec, Dataset, Partition, Target, TaskKind};
-use touchstone_models::infer::{batch_throughput, single_sample_latency};
+use touchstone_models::infer::{latency_with_streams, throughput_with_streams};
 use touchstone_models::pipeline::{self, FitOptions};
 use touchstone_models::batch::Augment;
 use touchstone_models::{ModelName, TrainConfig, TrainedModel};
@@ -626,10 +626,11 @@ pub fn bench(model: &str, shape: Option<&str>, classes: usize, calls: usize, jso
         let (t, c) = parse_shape(shape.context("a classical method needs --shape TxC (e.g. 160x6)")?)?;
         return crate::compare::bench_classic(model, t, c, classes, train_n, 7, json_out.as_deref());
     }
-    let (name, cfg, net, t, c, device) = if dir.is_dir() {
+    let (name, cfg, net, t, c, device, streams) = if dir.is_dir() {
         let m = TrainedModel::load(dir)?;
         let (t, c) = (m.seq_len(), m.manifest.channel_names.len());
-        (m.manifest.model.clone(), m.manifest.config.clone(), m.net, t, c, m.device)
+        let streams = m.stream_shapes();
+        (m.manifest.model.clone(), m.manifest.config.clone(), m.net, t, c, m.device, streams)
     } else {
         let name = ModelName::parse(model)?;
         let (t, c) = parse_shape(shape.context("an untrained architecture needs --shape TxC (e.g. 160x6)")?)?;
@@ -638,11 +639,11 @@ pub fn bench(model: &str, shape: Option<&str>, classes: usize, calls: usize, jso
         let device = touchstone_models::device::inference_device();
         let cfg = name.config(t, c, classes, mods);
         let net = cfg.init(&device);
-        (name.as_str().to_string(), cfg, net, t, c, device)
+        (name.as_str().to_string(), cfg, net, t, c, device, Vec::new())
     };
     let params = net.trainable_params();
-    let lat = single_sample_latency(&net, t, c, &device, calls, (calls / 10).max(10));
-    let thr = batch_throughput(&net, t, c, &device, 256, 3);
+    let lat = latency_with_streams(&net, (t, c), &streams, &device, calls, (calls / 10).max(10));
+    let thr = throughput_with_streams(&net, (t, c), &streams, &device, 256, 3);
     println!("model        {name} ({t}x{c}, {params} params, {} thread(s))", rayon::current_num_threads());
     println!("latency      median {:.1} µs, p99 {:.1} µs (1 sample, {calls} calls)", lat.median, lat.p99);
     println!("throughput   {thr:.0} samples/s (batch 256)");

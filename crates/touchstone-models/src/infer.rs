@@ -256,8 +256,7 @@ impl TrainedModel {
 
     /// Single-sample latency (µs) over `calls` timed calls after `warmup`, on this input shape.
     pub fn latency(&self, calls: usize, warmup: usize) -> Latency {
-        let streams: Vec<(usize, usize)> = self.manifest.streams.iter().map(|s| (s.seq_len, s.stream.channel_names.len())).collect();
-        latency_with_streams(&self.net, (self.seq_len(), self.manifest.channel_names.len()), &streams, &self.device, calls, warmup)
+        latency_with_streams(&self.net, (self.seq_len(), self.manifest.channel_names.len()), &self.stream_shapes(), &self.device, calls, warmup)
     }
 }
 
@@ -312,17 +311,43 @@ pub fn latency_with_streams(net: &Classifier, (t, c): (usize, usize), streams: &
 
 /// Samples per second at batch size `batch`, best of `reps` batches.
 pub fn batch_throughput(net: &Classifier, t: usize, c: usize, device: &Device, batch: usize, reps: usize) -> f64 {
-    let x: Vec<f32> = (0..batch * t * c).map(|i| ((i * 7919) % 1000) as f32 / 500.0 - 1.0).collect();
-    let xs: Vec<&[f32]> = x.chunks(t * c).collect();
+    throughput_with_streams(net, (t, c), &[], device, batch, reps)
+}
+
+/// As [`batch_throughput`], with streams of `(steps, channels)` beside the `(t, c)` signal.
+pub fn throughput_with_streams(net: &Classifier, (t, c): (usize, usize), streams: &[(usize, usize)], device: &Device, batch: usize, reps: usize) -> f64 {
+    let fill = |n: usize| -> Vec<f32> { (0..n).map(|i| ((i * 7919) % 1000) as f32 / 500.0 - 1.0).collect() };
+    let x = fill(batch * t * c);
     let pad = vec![false; t];
-    let ps: Vec<&[bool]> = (0..batch).map(|_| pad.as_slice()).collect();
+    let sx: Vec<Vec<f32>> = streams.iter().map(|&(st, sc)| fill(batch * st * sc)).collect();
+    let sp: Vec<Vec<bool>> = streams.iter().map(|&(st, _)| vec![false; st]).collect();
+    fn arrays<'a>(data: &'a [f32], pad: &'a [bool], steps: usize, channels: usize, batch: usize) -> Arrays<'a> {
+        let n = steps * channels;
+        // A model may read streams only (no signal channels): empty rows, one per sample.
+        let xs = if n == 0 { vec![&data[..0]; batch] } else { data.chunks(n).take(batch).collect() };
+        Arrays { xs, pads: (0..batch).map(|_| pad).collect(), seq_len: steps, channels }
+    }
     let mut best = f64::INFINITY;
     for _ in 0..reps + 1 {
         let start = Instant::now();
-        std::hint::black_box(forward_probs(net, &xs, &ps, t, c, device));
+        let signal = arrays(&x, &pad, t, c, batch);
+        let own: Vec<Arrays> = streams.iter().enumerate().map(|(k, &(st, sc))| arrays(&sx[k], &sp[k], st, sc, batch)).collect();
+        std::hint::black_box(forward_probs_streams(net, &signal, &own, device));
         best = best.min(start.elapsed().as_secs_f64());
     }
     batch as f64 / best
+}
+
+impl TrainedModel {
+    /// The `(steps, channels)` of each stream the model reads.
+    pub fn stream_shapes(&self) -> Vec<(usize, usize)> {
+        self.manifest.streams.iter().map(|s| (s.seq_len, s.stream.channel_names.len())).collect()
+    }
+
+    /// Samples per second at batch size `batch` (best of `reps`), streams included.
+    pub fn throughput(&self, batch: usize, reps: usize) -> f64 {
+        throughput_with_streams(&self.net, (self.seq_len(), self.manifest.channel_names.len()), &self.stream_shapes(), &self.device, batch, reps)
+    }
 }
 
 /// HAPTR models behind the same trait as the classical baselines (`compare` uses it).

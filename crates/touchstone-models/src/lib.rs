@@ -1,7 +1,8 @@
 //! Touchstone's neural models (burn) and their training.
 //!
 //! [`haptr`] holds the Haptic Transformer (HAPTR) and its successor with the Modality
-//! Attention Layer (HAPTR2); [`train`] the training loop; [`artifact`] the on-disk model
+//! Attention Layer (HAPTR2); [`fusion`] the multi-modal fusion models (Late, MoE, Mid, LMF),
+//! the only ones that read modalities at their own rates and images; [`train`] the training loop; [`artifact`] the on-disk model
 //! directory; [`infer`] prediction and latency measurement.
 
 pub mod artifact;
