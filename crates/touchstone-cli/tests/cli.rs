@@ -568,6 +568,10 @@ fn fusion_reads_the_vulpi_wheel_at_its_own_rate() {
     assert_eq!(mods, ["imu", "wheel", "imu+wheel"]);
     let dead: Vec<f64> = rr["scenarios"].as_array().unwrap().iter().map(|s| s["accuracy"].as_f64().unwrap()).collect();
     assert!(dead[1] != acc || dead[0] != acc, "a dead sensor changes something: {dead:?}");
+    // bench times the model with its stream.
+    let bj = dir.path().join("bench.json");
+    ok(&["bench", "--model", &o, "--calls", "10", "--json", &bj.display().to_string()]);
+    assert!(json(&bj)["latency_us"]["median"].as_f64().unwrap() > 0.0);
     // Prediction from a data spec reads the wheel stream too.
     let lines = ok(&["predict", "--model", &o, "--input", &spec]);
     let first: Value = serde_json::from_str(lines.lines().next().unwrap()).unwrap();
