@@ -54,18 +54,18 @@ impl HaptrConfig {
 /// HAPTR: the transformer classifier (also HAPTR2's body).
 #[derive(Module, Debug)]
 pub struct Haptr {
-    projection: Linear,
-    projection_norm: LayerNorm,
-    encoder: TransformerEncoder,
-    final_norm: LayerNorm,
-    time_norm: BatchNorm,
-    dropout: Dropout,
-    head: Linear,
+    pub(crate) projection: Linear,
+    pub(crate) projection_norm: LayerNorm,
+    pub(crate) encoder: TransformerEncoder,
+    pub(crate) final_norm: LayerNorm,
+    pub(crate) time_norm: BatchNorm,
+    pub(crate) dropout: Dropout,
+    pub(crate) head: Linear,
     /// The `[T, d_model]` sinusoidal table, computed once (it is not a weight).
     #[module(skip)]
-    positions: Vec<f32>,
+    pub(crate) positions: Vec<f32>,
     #[module(skip)]
-    d_model: usize,
+    pub(crate) d_model: usize,
 }
 
 impl Haptr {
@@ -124,11 +124,11 @@ pub fn positional_table(len: usize, d_model: usize) -> Vec<f32> {
 /// One modality squeezed to one value per step: 1x1 Conv1d + BatchNorm + GELU + dropout.
 #[derive(Module, Debug)]
 pub struct ModalitySqueeze {
-    conv: Conv1d,
-    norm: BatchNorm,
-    dropout: Dropout,
+    pub(crate) conv: Conv1d,
+    pub(crate) norm: BatchNorm,
+    pub(crate) dropout: Dropout,
     #[module(skip)]
-    channels: Vec<usize>,
+    pub(crate) channels: Vec<usize>,
 }
 
 /// The Modality Attention Layer: per-time-step weights over modalities.
@@ -139,12 +139,12 @@ pub struct ModalitySqueeze {
 /// with `embed_dim = M`, `kdim = vdim = T`.
 #[derive(Module, Debug)]
 pub struct ModalityAttention {
-    squeeze: Vec<ModalitySqueeze>,
-    query: Linear,
-    key: Linear,
-    value: Linear,
-    output: Linear,
-    dropout: Dropout,
+    pub(crate) squeeze: Vec<ModalitySqueeze>,
+    pub(crate) query: Linear,
+    pub(crate) key: Linear,
+    pub(crate) value: Linear,
+    pub(crate) output: Linear,
+    pub(crate) dropout: Dropout,
 }
 
 impl ModalityAttention {
@@ -199,8 +199,8 @@ impl ModalityAttention {
 /// HAPTR2: [`ModalityAttention`] in front of a HAPTR body that sees `C + M` features per step.
 #[derive(Module, Debug)]
 pub struct Haptr2 {
-    attention: ModalityAttention,
-    body: Haptr,
+    pub(crate) attention: ModalityAttention,
+    pub(crate) body: Haptr,
 }
 
 impl Haptr2 {

@@ -9,6 +9,7 @@ pub mod artifact;
 pub mod batch;
 pub mod clustering;
 pub mod dec;
+pub mod fast;
 pub mod fusion;
 pub mod device;
 pub mod haptr;
