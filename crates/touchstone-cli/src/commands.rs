@@ -642,11 +642,29 @@ pub fn bench(model: &str, shape: Option<&str>, classes: usize, calls: usize, jso
         (name.as_str().to_string(), cfg, net, t, c, device, Vec::new())
     };
     let params = net.trainable_params();
-    let lat = latency_with_streams(&net, (t, c), &streams, &device, calls, (calls / 10).max(10));
-    let thr = throughput_with_streams(&net, (t, c), &streams, &device, 256, 3);
+    let warmup = (calls / 10).max(10);
+    // The fast CPU path where the model has one (HAPTR, HAPTR2), beside burn's in the same run.
+    let fast = touchstone_models::fast::FastHaptr::from_classifier(&net).ok();
+    let fast_figures = fast.map(|mut f| {
+        let lat = touchstone_models::fast::latency(&mut f, calls, warmup);
+        let thr = touchstone_models::fast::throughput(&f, 256, 3);
+        (lat, thr)
+    });
+    // burn: fewer calls when the fast path leads (each takes a millisecond or more).
+    let burn_calls = if fast_figures.is_some() { calls.min(1000) } else { calls };
+    let burn_lat = latency_with_streams(&net, (t, c), &streams, &device, burn_calls, (burn_calls / 10).max(10));
+    let burn_thr = throughput_with_streams(&net, (t, c), &streams, &device, 256, 3);
+    let (lat, thr, path) = match fast_figures {
+        Some((l, th)) => (l, th, "fast"),
+        None => (burn_lat, burn_thr, "burn"),
+    };
     println!("model        {name} ({t}x{c}, {params} params, {} thread(s))", rayon::current_num_threads());
-    println!("latency      median {:.1} µs, p99 {:.1} µs (1 sample, {calls} calls)", lat.median, lat.p99);
-    println!("throughput   {thr:.0} samples/s (batch 256)");
+    println!("latency      median {:.1} µs, p99 {:.1} µs (1 sample, {calls} calls, {path} path)", lat.median, lat.p99);
+    println!("throughput   {thr:.0} samples/s (batch 256, {path} path)");
+    if path == "fast" {
+        println!("burn         median {:.1} µs, p99 {:.1} µs ({burn_calls} calls), {burn_thr:.0} samples/s (batch 256)", burn_lat.median, burn_lat.p99);
+        println!("ratio        {:.1}x lower median latency, {:.1}x throughput", burn_lat.median / lat.median, thr / burn_thr);
+    }
     let train_thr = train_batch.map(|b| {
         let v = touchstone_models::train::step_throughput(&cfg, b, 10, 42);
         println!("training     {v:.0} samples/s (batch {b}: forward + backward + AdamW step, dropout on)");
@@ -660,6 +678,10 @@ pub fn bench(model: &str, shape: Option<&str>, classes: usize, calls: usize, jso
             "threads": rayon::current_num_threads(),
             "latency_us": { "median": lat.median, "p99": lat.p99 },
             "throughput_per_s": thr,
+            "path": path,
+            "burn": { "latency_us": { "median": burn_lat.median, "p99": burn_lat.p99 }, "throughput_per_s": burn_thr, "calls": burn_calls },
+            "latency_ratio": burn_lat.median / lat.median,
+            "throughput_ratio": thr / burn_thr,
             "calls": calls,
             "train_samples_per_s": train_thr,
             "train_batch": train_batch,

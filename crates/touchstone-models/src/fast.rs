@@ -105,8 +105,6 @@ struct Scratch {
     matt: Vec<f32>,
     h: Vec<f32>,
     qkv: Vec<f32>,
-    kt: Vec<f32>,
-    vt: Vec<f32>,
     scores: Vec<f32>,
     ctx: Vec<f32>,
     tmp: Vec<f32>,
@@ -131,6 +129,7 @@ pub struct FastHaptr {
     time_scale: Vec<f32>,
     time_shift: Vec<f32>,
     head: Dense,
+    kernels: Kernels,
     scratch: Scratch,
 }
 
@@ -205,6 +204,7 @@ impl FastHaptr {
             time_scale: time.0,
             time_shift: time.1,
             head: Dense::from(&body.head),
+            kernels: Kernels::for_this_cpu(),
             scratch: Scratch::default(),
         })
     }
@@ -227,24 +227,7 @@ impl FastHaptr {
     pub fn forward(&mut self, x: &[f32], valid: usize, weights: Option<&mut Vec<f32>>) -> &[f32] {
         assert_eq!(x.len(), self.seq_len * self.channels, "input is [T * C]");
         let valid = valid.clamp(1, self.seq_len);
-        #[cfg(target_arch = "x86_64")]
-        {
-            if std::is_x86_feature_detected!("avx512f") && std::is_x86_feature_detected!("fma") {
-                // SAFETY: the CPU has the features the function is compiled for (checked above).
-                unsafe { self.forward_avx512(x, valid) };
-                return self.finish(weights);
-            }
-            if std::is_x86_feature_detected!("avx2") && std::is_x86_feature_detected!("fma") {
-                // SAFETY: as above.
-                unsafe { self.forward_avx2(x, valid) };
-                return self.finish(weights);
-            }
-        }
-        self.forward_body::<false>(x, valid);
-        self.finish(weights)
-    }
-
-    fn finish(&self, weights: Option<&mut Vec<f32>>) -> &[f32] {
+        self.forward_body(x, valid);
         if let Some(w) = weights {
             w.clear();
             w.extend_from_slice(&self.scratch.mw);
@@ -252,20 +235,9 @@ impl FastHaptr {
         &self.scratch.logits
     }
 
-    #[cfg(target_arch = "x86_64")]
-    #[target_feature(enable = "avx512f,avx2,fma")]
-    unsafe fn forward_avx512(&mut self, x: &[f32], valid: usize) {
-        self.forward_body::<true>(x, valid)
-    }
-
-    #[cfg(target_arch = "x86_64")]
-    #[target_feature(enable = "avx2,fma")]
-    unsafe fn forward_avx2(&mut self, x: &[f32], valid: usize) {
-        self.forward_body::<true>(x, valid)
-    }
-
-    #[inline(always)]
-    fn forward_body<const FMA: bool>(&mut self, x: &[f32], valid: usize) {
+    fn forward_body(&mut self, x: &[f32], valid: usize) {
+        const FMA: bool = false; // the small MAL loops run as plain code; the kernels below are dispatched
+        let k = self.kernels;
         let (t, c, d) = (self.seq_len, self.channels, self.d);
         let s = &mut self.scratch;
         // ---- HAPTR2: the Modality Attention Layer → the body's input [T][C + M] ----
@@ -325,71 +297,35 @@ impl FastHaptr {
         }
         // ---- The body: projection, LayerNorm, positions ----
         resize(&mut s.h, t * d);
+        // SAFETY (every kernel call): `kernels` was chosen for this CPU's features in `build`.
+        unsafe { (k.matmul)(&s.input, &self.projection, &mut s.h, t) };
         for step in 0..t {
             let out = &mut s.h[step * d..(step + 1) * d];
-            dense_row::<FMA>(&self.projection, &s.input[step * f_in..(step + 1) * f_in], out);
             layer_norm(out, &self.projection_norm);
             for (o, p) in out.iter_mut().zip(&self.positions[step * d..(step + 1) * d]) {
                 *o += p;
             }
         }
-        // ---- Post-norm encoder layers ----
+        // ---- Post-norm encoder layers, every product over all steps at once ----
         let heads = self.heads;
         let dk = d / heads;
         let scale = 1.0 / (dk as f32).sqrt();
+        let ff = self.layers.first().map_or(0, |l| l.ff1.n_out);
         resize(&mut s.qkv, t * 3 * d);
-        resize(&mut s.kt, d * t);
-        resize(&mut s.vt, d * t);
-        resize(&mut s.scores, t);
+        resize(&mut s.scores, t * LANES);
         resize(&mut s.ctx, t * d);
-        resize(&mut s.tmp, d.max(self.layers.first().map_or(0, |l| l.ff1.n_out)));
-        resize(&mut s.ff, d);
+        resize(&mut s.tmp, t * ff.max(d));
+        resize(&mut s.ff, t * d);
         for layer in &self.layers {
-            for step in 0..t {
-                dense_row::<FMA>(&layer.qkv, &s.h[step * d..(step + 1) * d], &mut s.qkv[step * 3 * d..(step + 1) * 3 * d]);
-            }
-            // Keys and values transposed, `[d][T]`: feature f of head h is row h * dk + f.
-            for step in 0..t {
-                let row = &s.qkv[step * 3 * d..(step + 1) * 3 * d];
-                for f in 0..d {
-                    s.kt[f * t + step] = row[d + f];
-                    s.vt[f * t + step] = row[2 * d + f];
-                }
-            }
-            for step in 0..t {
-                for h in 0..heads {
-                    let q = &s.qkv[step * 3 * d + h * dk..step * 3 * d + (h + 1) * dk];
-                    let sc = &mut s.scores[..t];
-                    sc.iter_mut().for_each(|v| *v = 0.0);
-                    for (f, &qf) in q.iter().enumerate() {
-                        let k = &s.kt[(h * dk + f) * t..(h * dk + f + 1) * t];
-                        for (a, &kv) in sc.iter_mut().zip(k) {
-                            *a = madd::<FMA>(qf * scale, kv, *a);
-                        }
-                    }
-                    // Padded keys: burn fills their scores with -1e4 (not -inf).
-                    sc[valid..].iter_mut().for_each(|v| *v = -1.0e4);
-                    softmax_in_place::<FMA>(sc);
-                    for f in 0..dk {
-                        s.ctx[step * d + h * dk + f] = dot::<FMA>(sc, &s.vt[(h * dk + f) * t..(h * dk + f + 1) * t]);
-                    }
-                }
-            }
-            for step in 0..t {
-                let hrow = &mut s.h[step * d..(step + 1) * d];
-                dense_row::<FMA>(&layer.out, &s.ctx[step * d..(step + 1) * d], &mut s.ff[..d]);
-                for (a, &b) in hrow.iter_mut().zip(&s.ff[..d]) {
-                    *a += b;
-                }
-                layer_norm(hrow, &layer.norm1);
-                let inner = &mut s.tmp[..layer.ff1.n_out];
-                dense_row::<FMA>(&layer.ff1, hrow, inner);
-                inner.iter_mut().for_each(|v| *v = gelu::<FMA>(*v));
-                dense_row::<FMA>(&layer.ff2, inner, &mut s.ff[..d]);
-                for (a, &b) in hrow.iter_mut().zip(&s.ff[..d]) {
-                    *a += b;
-                }
-                layer_norm(hrow, &layer.norm2);
+            unsafe {
+                (k.matmul)(&s.h, &layer.qkv, &mut s.qkv, t);
+                (k.attention)(&s.qkv, &mut s.ctx, &mut s.scores, t, d, heads, valid, scale);
+                (k.matmul)(&s.ctx, &layer.out, &mut s.ff, t);
+                (k.residual_norm)(&mut s.h, &s.ff, &layer.norm1);
+                (k.matmul)(&s.h, &layer.ff1, &mut s.tmp[..t * ff], t);
+                (k.gelu)(&mut s.tmp[..t * ff]);
+                (k.matmul)(&s.tmp[..t * ff], &layer.ff2, &mut s.ff, t);
+                (k.residual_norm)(&mut s.h, &s.ff, &layer.norm2);
             }
         }
         // ---- Final norm, mean over features, BatchNorm over steps, classifier ----
@@ -397,11 +333,215 @@ impl FastHaptr {
         for step in 0..t {
             let row = &mut s.h[step * d..(step + 1) * d];
             layer_norm(row, &self.final_norm);
-            let mean = if step < valid { row.iter().sum::<f32>() / d as f32 } else { 0.0 };
+            let mean = if step < valid { hsum(row) / d as f32 } else { 0.0 };
             s.per_step[step] = madd::<FMA>(mean, self.time_scale[step], self.time_shift[step]);
         }
         resize(&mut s.logits, self.head.n_out);
         dense_row::<FMA>(&self.head, &s.per_step, &mut s.logits);
+    }
+}
+
+impl FastHaptr {
+    /// Class probabilities of one standardised sample into `probs` (softmax of the logits).
+    pub fn probabilities(&mut self, x: &[f32], valid: usize, probs: &mut Vec<f32>, weights: Option<&mut Vec<f32>>) {
+        let logits = self.forward(x, valid, weights);
+        probs.clear();
+        probs.extend_from_slice(logits);
+        let max = probs.iter().fold(f32::NEG_INFINITY, |m, &v| m.max(v));
+        let mut sum = 0.0;
+        for p in probs.iter_mut() {
+            *p = (*p - max).exp();
+            sum += *p;
+        }
+        probs.iter_mut().for_each(|p| *p /= sum);
+    }
+}
+
+/// Median and p99 single-sample latency (µs) of the fast path on a fixed input, probabilities
+/// included, after `warmup` calls.
+pub fn latency(fast: &mut FastHaptr, calls: usize, warmup: usize) -> crate::infer::Latency {
+    let n = fast.seq_len() * fast.channels();
+    let x: Vec<f32> = (0..n).map(|i| ((i * 7919) % 1000) as f32 / 500.0 - 1.0).collect();
+    let valid = fast.seq_len();
+    let mut probs = Vec::new();
+    let mut times = Vec::with_capacity(calls);
+    for i in 0..warmup + calls {
+        let start = std::time::Instant::now();
+        fast.probabilities(&x, valid, &mut probs, None);
+        std::hint::black_box(&probs);
+        if i >= warmup {
+            times.push(start.elapsed().as_secs_f64() * 1e6);
+        }
+    }
+    let (median, p99) = touchstone_data::metrics::median_p99(&mut times);
+    crate::infer::Latency { median, p99 }
+}
+
+/// Samples per second over batches of `batch` samples (best of `reps`), split over the rayon
+/// pool's threads (one copy of the network per thread).
+pub fn throughput(fast: &FastHaptr, batch: usize, reps: usize) -> f64 {
+    use rayon::prelude::*;
+    let n = fast.seq_len() * fast.channels();
+    let x: Vec<f32> = (0..batch * n).map(|i| ((i * 7919) % 1000) as f32 / 500.0 - 1.0).collect();
+    let threads = rayon::current_num_threads().max(1);
+    let per = batch.div_ceil(threads).max(1);
+    let mut best = f64::INFINITY;
+    for _ in 0..reps + 1 {
+        let start = std::time::Instant::now();
+        x.par_chunks(per * n).for_each_init(
+            || (fast.clone(), Vec::new()),
+            |(net, probs), part| {
+                for sample in part.chunks(n) {
+                    net.probabilities(sample, net.seq_len(), probs, None);
+                    std::hint::black_box(&probs);
+                }
+            },
+        );
+        best = best.min(start.elapsed().as_secs_f64());
+    }
+    batch as f64 / best
+}
+
+/// Multi-head self-attention of one sample: `qkv` `[T][3d]` (q, k, v per step) → `ctx` `[T][d]`
+/// (heads side by side). Sixteen queries go through at once, one per lane, so the scores, their
+/// maximum, the exponentials, their sum and the weighted values are all lane-wise along the keys:
+/// no horizontal reduction anywhere. Padded keys (from `valid` on) are skipped: burn's -1e4
+/// fill gives them a weight of exactly 0 too. `scores` holds `[T][16]`.
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+fn attention<const FMA: bool>(qkv: &[f32], ctx: &mut [f32], scores: &mut [f32], t: usize, d: usize, heads: usize, valid: usize, scale: f32) {
+    const MAX_DK: usize = 16;
+    let dk = d / heads;
+    assert!(dk <= MAX_DK, "head size {dk} > {MAX_DK}");
+    let row = 3 * d;
+    for h in 0..heads {
+        for q0 in (0..t).step_by(LANES) {
+            let n_q = LANES.min(t - q0);
+            let mut q = [[0f32; LANES]; MAX_DK];
+            for l in 0..n_q {
+                for f in 0..dk {
+                    q[f][l] = qkv[(q0 + l) * row + h * dk + f] * scale;
+                }
+            }
+            let mut max = [f32::NEG_INFINITY; LANES];
+            for j in 0..valid {
+                let k = &qkv[j * row + d + h * dk..j * row + d + (h + 1) * dk];
+                let mut sc = [0f32; LANES];
+                for (f, &kf) in k.iter().enumerate() {
+                    for l in 0..LANES {
+                        sc[l] = madd::<FMA>(q[f][l], kf, sc[l]);
+                    }
+                }
+                for l in 0..LANES {
+                    max[l] = if sc[l] > max[l] { sc[l] } else { max[l] };
+                }
+                scores[j * LANES..(j + 1) * LANES].copy_from_slice(&sc);
+            }
+            let mut sum = [0f32; LANES];
+            let mut acc = [[0f32; LANES]; MAX_DK];
+            for j in 0..valid {
+                let v = &qkv[j * row + 2 * d + h * dk..j * row + 2 * d + (h + 1) * dk];
+                let sc = &scores[j * LANES..(j + 1) * LANES];
+                let mut p = [0f32; LANES];
+                for l in 0..LANES {
+                    p[l] = exp::<FMA>(sc[l] - max[l]);
+                    sum[l] += p[l];
+                }
+                for (f, &vf) in v.iter().enumerate() {
+                    for l in 0..LANES {
+                        acc[f][l] = madd::<FMA>(p[l], vf, acc[f][l]);
+                    }
+                }
+            }
+            for l in 0..n_q {
+                let inv = 1.0 / sum[l];
+                for f in 0..dk {
+                    ctx[(q0 + l) * d + h * dk + f] = acc[f][l] * inv;
+                }
+            }
+        }
+    }
+}
+
+/// The heavy loops, each compiled for one instruction set. They are separate functions (not
+/// inlined into one big forward pass) so that every helper they use is inlined into a function
+/// that has the target features: a helper the inliner left out of line would be compiled for
+/// plain x86-64, its `mul_add` a library call.
+#[derive(Clone, Copy)]
+struct Kernels {
+    name: &'static str,
+    matmul: unsafe fn(&[f32], &Dense, &mut [f32], usize),
+    #[allow(clippy::type_complexity)]
+    attention: unsafe fn(&[f32], &mut [f32], &mut [f32], usize, usize, usize, usize, f32),
+    gelu: unsafe fn(&mut [f32]),
+    residual_norm: unsafe fn(&mut [f32], &[f32], &Norm),
+}
+
+impl std::fmt::Debug for Kernels {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name)
+    }
+}
+
+macro_rules! kernel_set {
+    ($module:ident, $name:literal, $fma:literal $(, $features:literal)?) => {
+        mod $module {
+            use super::{Dense, Kernels, Norm};
+            $(#[target_feature(enable = $features)])?
+            pub unsafe fn matmul(x: &[f32], l: &Dense, y: &mut [f32], rows: usize) {
+                super::matmul::<$fma>(x, l, y, rows)
+            }
+            #[allow(clippy::too_many_arguments)]
+            $(#[target_feature(enable = $features)])?
+            pub unsafe fn attention(qkv: &[f32], ctx: &mut [f32], scores: &mut [f32], t: usize, d: usize, heads: usize, valid: usize, scale: f32) {
+                super::attention::<$fma>(qkv, ctx, scores, t, d, heads, valid, scale)
+            }
+            $(#[target_feature(enable = $features)])?
+            pub unsafe fn gelu(v: &mut [f32]) {
+                for x in v.iter_mut() {
+                    *x = super::gelu::<$fma>(*x);
+                }
+            }
+            $(#[target_feature(enable = $features)])?
+            pub unsafe fn residual_norm(h: &mut [f32], add: &[f32], n: &Norm) {
+                let d = n.g.len();
+                for (row, a) in h.chunks_exact_mut(d).zip(add.chunks_exact(d)) {
+                    for k in 0..d {
+                        row[k] += a[k];
+                    }
+                    super::layer_norm(row, n);
+                }
+            }
+            pub const SET: Kernels = Kernels { name: $name, matmul, attention, gelu, residual_norm };
+        }
+    };
+}
+
+#[cfg(target_arch = "x86_64")]
+kernel_set!(avx512, "avx512", true, "avx512f,avx2,fma");
+#[cfg(target_arch = "x86_64")]
+kernel_set!(avx2, "avx2", true, "avx2,fma");
+kernel_set!(portable, "portable", false);
+
+impl Kernels {
+    fn for_this_cpu() -> Kernels {
+        #[cfg(target_arch = "x86_64")]
+        {
+            if std::is_x86_feature_detected!("avx512f") && std::is_x86_feature_detected!("fma") {
+                return avx512::SET;
+            }
+            if std::is_x86_feature_detected!("avx2") && std::is_x86_feature_detected!("fma") {
+                return avx2::SET;
+            }
+        }
+        portable::SET
+    }
+}
+
+impl FastHaptr {
+    /// Which kernel set runs here (`avx512`, `avx2` or `portable`).
+    pub fn instruction_set(&self) -> &'static str {
+        self.kernels.name
     }
 }
 
@@ -483,9 +623,15 @@ fn softmax_in_place<const FMA: bool>(v: &mut [f32]) {
 /// polynomial, 2^n through the exponent bits. Relative error below 2e-7 on [-87, 88].
 #[inline(always)]
 fn exp<const FMA: bool>(x: f32) -> f32 {
-    let x = x.clamp(-87.0, 88.0);
-    // Round to nearest by the 1.5 × 2^23 trick (vectorises, unlike `round`).
-    let n = madd::<FMA>(x, std::f32::consts::LOG2_E, 12_582_912.0) - 12_582_912.0;
+    // min/max rather than `clamp` (whose NaN and argument checks keep loops scalar).
+    let x = x.max(-87.0).min(88.0);
+    // Round x·log2(e) to the nearest integer n by adding 1.5 × 2^23: n then sits in the low
+    // mantissa bits of `y`, read out with integer ops (no float-to-int cast, which saturates
+    // and stops vectorisation).
+    const MAGIC: f32 = 12_582_912.0;
+    let y = madd::<FMA>(x, std::f32::consts::LOG2_E, MAGIC);
+    let n_bits = y.to_bits().wrapping_sub(MAGIC.to_bits());
+    let n = y - MAGIC;
     let r = madd::<FMA>(n, -0.693_145_75, x);
     let r = madd::<FMA>(n, -1.428_606_8e-6, r);
     let mut p = 1.0 / 720.0;
@@ -495,7 +641,7 @@ fn exp<const FMA: bool>(x: f32) -> f32 {
     p = madd::<FMA>(p, r, 0.5);
     p = madd::<FMA>(p, r, 1.0);
     p = madd::<FMA>(p, r, 1.0);
-    p * f32::from_bits(((n as i32 + 127) as u32) << 23)
+    p * f32::from_bits(n_bits.wrapping_add(127) << 23)
 }
 
 /// GELU with the exact erf form burn uses, erf by Abramowitz & Stegun 7.1.26 (|error| < 1.5e-7).
@@ -514,12 +660,86 @@ fn gelu<const FMA: bool>(x: f32) -> f32 {
     0.5 * x * (1.0 + erf)
 }
 
+/// Σ v in four interleaved partial sums (short dependency chains).
+#[inline(always)]
+fn hsum(v: &[f32]) -> f32 {
+    let mut a = [0f32; 4];
+    let c = v.chunks_exact(4);
+    let r = c.remainder();
+    for x in c {
+        for k in 0..4 {
+            a[k] += x[k];
+        }
+    }
+    (a[0] + a[2]) + (a[1] + a[3]) + r.iter().sum::<f32>()
+}
+
+/// `y[r] = b + x[r] · W` for `rows` rows: tiles of 8 rows × 16 outputs kept in registers while
+/// the inputs stream past, so every multiply-add has 8 independent neighbours (one row at a time
+/// would chain them through memory).
+#[inline(always)]
+fn matmul<const FMA: bool>(x: &[f32], l: &Dense, y: &mut [f32], rows: usize) {
+    const R: usize = 8;
+    let (n_in, n_out) = (l.n_in, l.n_out);
+    let full = n_out / LANES * LANES;
+    let mut r0 = 0;
+    while r0 + R <= rows {
+        for c0 in (0..full).step_by(LANES) {
+            let mut acc = [[0f32; LANES]; R];
+            for a in acc.iter_mut() {
+                a.copy_from_slice(&l.b[c0..c0 + LANES]);
+            }
+            for i in 0..n_in {
+                let w: &[f32; LANES] = l.w[i * n_out + c0..i * n_out + c0 + LANES].try_into().expect("16 weights");
+                for (r, a) in acc.iter_mut().enumerate() {
+                    let xv = x[(r0 + r) * n_in + i];
+                    for k in 0..LANES {
+                        a[k] = madd::<FMA>(xv, w[k], a[k]);
+                    }
+                }
+            }
+            for (r, a) in acc.iter().enumerate() {
+                y[(r0 + r) * n_out + c0..(r0 + r) * n_out + c0 + LANES].copy_from_slice(a);
+            }
+        }
+        if full < n_out {
+            for r in r0..r0 + R {
+                dense_cols::<FMA>(l, &x[r * n_in..(r + 1) * n_in], &mut y[r * n_out..(r + 1) * n_out], full);
+            }
+        }
+        r0 += R;
+    }
+    for r in r0..rows {
+        dense_cols::<FMA>(l, &x[r * n_in..(r + 1) * n_in], &mut y[r * n_out..(r + 1) * n_out], 0);
+    }
+}
+
+/// Outputs `from..` of one row of `b + x · W`.
+#[inline(always)]
+fn dense_cols<const FMA: bool>(l: &Dense, x: &[f32], out: &mut [f32], from: usize) {
+    let n = l.n_out;
+    out[from..].copy_from_slice(&l.b[from..]);
+    for (i, &xi) in x.iter().enumerate().take(l.n_in) {
+        for (o, &wv) in out[from..].iter_mut().zip(&l.w[i * n + from..(i + 1) * n]) {
+            *o = madd::<FMA>(xi, wv, *o);
+        }
+    }
+}
+
 /// LayerNorm of one row in place (biased variance, as burn).
 #[inline(always)]
 fn layer_norm(row: &mut [f32], n: &Norm) {
     let len = row.len() as f32;
-    let mean = row.iter().sum::<f32>() / len;
-    let var = row.iter().map(|v| (v - mean) * (v - mean)).sum::<f32>() / len;
+    let mean = hsum(row) / len;
+    let mut sq = [0f32; 4];
+    let c = row.chunks_exact(4);
+    let rem: f32 = c.remainder().iter().map(|v| (v - mean) * (v - mean)).sum();
+    for x in c {
+        for k in 0..4 {
+            sq[k] += (x[k] - mean) * (x[k] - mean);
+        }
+    }
+    let var = ((sq[0] + sq[2]) + (sq[1] + sq[3]) + rem) / len;
     let inv = 1.0 / (var + LN_EPS).sqrt();
     for ((v, g), b) in row.iter_mut().zip(&n.g).zip(&n.b) {
         *v = (*v - mean) * inv * g + b;
@@ -603,4 +823,66 @@ mod tests {
         let net = ModelName::parse("tcn-light").unwrap().config(32, 3, 2, vec![]).init(&Device::flex());
         assert!(FastHaptr::from_classifier(&net).unwrap_err().to_string().contains("HAPTR"));
     }
+}
+#[cfg(test)]
+mod timing_probe {
+    use super::*;
+    #[test]
+    #[ignore]
+    fn probe() {
+        let device = burn::tensor::Device::flex();
+        let cfg = crate::registry::ModelName::parse("haptr-light").unwrap().config(160, 6, 8, vec![vec![0, 1, 2], vec![3, 4, 5]]);
+        let net = { use burn::module::Module; cfg.init(&device).valid() };
+        let mut f = FastHaptr::from_classifier(&net).unwrap();
+        let x: Vec<f32> = (0..960).map(|i| ((i * 7919) % 1000) as f32 / 500.0 - 1.0).collect();
+        for _ in 0..200 { f.forward(&x, 160, None); }
+        let t0 = std::time::Instant::now();
+        for _ in 0..2000 { std::hint::black_box(f.forward(&x, 160, None)); }
+        eprintln!("forward: {:.1} µs", t0.elapsed().as_secs_f64() * 1e6 / 2000.0);
+        let mut v: Vec<f32> = (0..160).map(|i| i as f32 * 0.01).collect();
+        let t0 = std::time::Instant::now();
+        for _ in 0..200000 { unsafe { sm(&mut v) }; std::hint::black_box(&v); }
+        eprintln!("softmax160: {:.1} ns", t0.elapsed().as_secs_f64() * 1e9 / 200000.0);
+        let a: Vec<f32> = (0..160).map(|i| i as f32).collect();
+        let t0 = std::time::Instant::now();
+        let mut s = 0.0;
+        for _ in 0..200000 { s += unsafe { dt(&a, &v) }; }
+        eprintln!("dot160: {:.1} ns {s}", t0.elapsed().as_secs_f64() * 1e9 / 200000.0);
+        let qkv: Vec<f32> = (0..160 * 48).map(|i| ((i * 31) % 17) as f32 / 17.0).collect();
+        let mut ctx = vec![0f32; 160 * 16];
+        let mut sc = vec![0f32; 160 * 16];
+        let t0 = std::time::Instant::now();
+        for _ in 0..2000 { unsafe { att(&qkv, &mut ctx, &mut sc) }; std::hint::black_box(&ctx); }
+        eprintln!("attention layer: {:.1} µs", t0.elapsed().as_secs_f64() * 1e6 / 2000.0);
+        let mut g: Vec<f32> = (0..128).map(|i| i as f32 * 0.03 - 2.0).collect();
+        let t0 = std::time::Instant::now();
+        for _ in 0..200000 { unsafe { ge(&mut g) }; std::hint::black_box(&g); }
+        eprintln!("gelu128: {:.1} ns", t0.elapsed().as_secs_f64() * 1e9 / 200000.0);
+    }
+    #[target_feature(enable = "avx512f,avx2,fma")]
+    unsafe fn att(q: &[f32], c: &mut [f32], s: &mut [f32]) { attention::<true>(q, c, s, 160, 16, 4, 160, 0.5) }
+    #[test]
+    #[ignore]
+    fn probe_matmul() {
+        let l = Dense { w: (0..128 * 16).map(|i| (i % 7) as f32 * 0.1).collect(), b: vec![0.0; 16], n_in: 128, n_out: 16 };
+        let x: Vec<f32> = (0..160 * 128).map(|i| (i % 5) as f32).collect();
+        let mut y = vec![0f32; 160 * 16];
+        let t0 = std::time::Instant::now();
+        for _ in 0..2000 { unsafe { mm(&x, &l, &mut y) }; std::hint::black_box(&y); }
+        eprintln!("matmul 160x128x16: {:.1} µs", t0.elapsed().as_secs_f64() * 1e6 / 2000.0);
+        let l = Dense { w: (0..128 * 16).map(|i| (i % 7) as f32 * 0.1).collect(), b: vec![0.0; 128], n_in: 16, n_out: 128 };
+        let x: Vec<f32> = (0..160 * 16).map(|i| (i % 5) as f32).collect();
+        let mut y = vec![0f32; 160 * 128];
+        let t0 = std::time::Instant::now();
+        for _ in 0..2000 { unsafe { mm(&x, &l, &mut y) }; std::hint::black_box(&y); }
+        eprintln!("matmul 160x16x128: {:.1} µs", t0.elapsed().as_secs_f64() * 1e6 / 2000.0);
+    }
+    #[target_feature(enable = "avx512f,avx2,fma")]
+    unsafe fn mm(x: &[f32], l: &Dense, y: &mut [f32]) { matmul::<true>(x, l, y, 160) }
+    #[target_feature(enable = "avx512f,avx2,fma")]
+    unsafe fn ge(v: &mut [f32]) { v.iter_mut().for_each(|x| *x = gelu::<true>(*x)) }
+    #[target_feature(enable = "avx512f,avx2,fma")]
+    unsafe fn sm(v: &mut [f32]) { softmax_in_place::<true>(v) }
+    #[target_feature(enable = "avx512f,avx2,fma")]
+    unsafe fn dt(a: &[f32], b: &[f32]) -> f32 { dot::<true>(a, b) }
 }
