@@ -93,16 +93,91 @@ struct Mal {
     output: Dense,
 }
 
+/// The Modality Attention Layer's buffers.
+#[derive(Debug, Clone, Default)]
+struct MalBuffers {
+    /// `[M][T]`: each modality squeezed to one value per step.
+    squeezed: Vec<f32>,
+    /// `[T][M]` queries, `[M][M]` keys and values, `[T][M]` weights.
+    query: Vec<f32>,
+    key: Vec<f32>,
+    value: Vec<f32>,
+    weights: Vec<f32>,
+    attended: Vec<f32>,
+    column: Vec<f32>,
+}
+
+/// HAPTR2's Modality Attention Layer for one sample: `x` `[T][C]` → `input` `[T][C + M]` (the
+/// channels, then the attended modalities), weights `[T][M]` in `b.weights`.
+#[inline(always)]
+fn modality_attention<const FMA: bool>(mal: &Mal, x: &[f32], t: usize, c: usize, b: &mut MalBuffers, input: &mut [f32]) {
+    let m = mal.squeeze.len();
+    let f_in = c + m;
+    resize(&mut b.squeezed, m * t);
+    for (k, (chs, w, bias, scale, shift)) in mal.squeeze.iter().enumerate() {
+        for step in 0..t {
+            let row = &x[step * c..(step + 1) * c];
+            let mut z = *bias;
+            for (wi, &ch) in w.iter().zip(chs) {
+                z = madd::<FMA>(*wi, row[ch], z);
+            }
+            b.squeezed[k * t + step] = gelu::<FMA>(madd::<FMA>(z, *scale, *shift));
+        }
+    }
+    // Keys and values per modality `[M][M]`, from its whole squeezed series.
+    resize(&mut b.key, m * m);
+    resize(&mut b.value, m * m);
+    for k in 0..m {
+        dense_row::<FMA>(&mal.key, &b.squeezed[k * t..(k + 1) * t], &mut b.key[k * m..(k + 1) * m]);
+        dense_row::<FMA>(&mal.value, &b.squeezed[k * t..(k + 1) * t], &mut b.value[k * m..(k + 1) * m]);
+    }
+    resize(&mut b.query, m);
+    resize(&mut b.column, m);
+    resize(&mut b.weights, t * m);
+    resize(&mut b.attended, m);
+    let inv = 1.0 / (m as f32).sqrt();
+    for step in 0..t {
+        // The step's query from its squeezed column; scores over the M keys; softmax.
+        for k in 0..m {
+            b.column[k] = b.squeezed[k * t + step];
+        }
+        dense_row::<FMA>(&mal.query, &b.column, &mut b.query);
+        let w = &mut b.weights[step * m..(step + 1) * m];
+        let mut max = f32::NEG_INFINITY;
+        for k in 0..m {
+            let mut sc = 0.0;
+            for j in 0..m {
+                sc = madd::<FMA>(b.query[j], b.key[k * m + j], sc);
+            }
+            w[k] = sc * inv;
+            max = max.max(w[k]);
+        }
+        let mut sum = 0.0;
+        for v in w.iter_mut() {
+            *v = exp::<FMA>(*v - max);
+            sum += *v;
+        }
+        for v in w.iter_mut() {
+            *v /= sum;
+        }
+        b.attended.iter_mut().for_each(|v| *v = 0.0);
+        for (k, &wk) in w.iter().enumerate() {
+            for (a, &v) in b.attended.iter_mut().zip(&b.value[k * m..(k + 1) * m]) {
+                *a = madd::<FMA>(wk, v, *a);
+            }
+        }
+        let row = &mut input[step * f_in..(step + 1) * f_in];
+        row[..c].copy_from_slice(&x[step * c..(step + 1) * c]);
+        dense_row::<FMA>(&mal.output, &b.attended, &mut row[c..]);
+    }
+}
+
 /// Every buffer one forward pass needs, allocated once.
 #[derive(Debug, Clone, Default)]
 struct Scratch {
     input: Vec<f32>,
-    squeezed: Vec<f32>,
-    mq: Vec<f32>,
-    mk: Vec<f32>,
-    mv: Vec<f32>,
-    mw: Vec<f32>,
-    matt: Vec<f32>,
+    input_t: Vec<f32>,
+    mal: MalBuffers,
     h: Vec<f32>,
     qkv: Vec<f32>,
     scores: Vec<f32>,
@@ -198,7 +273,17 @@ impl FastHaptr {
             mal,
             projection,
             projection_norm: Norm::from(&body.projection_norm),
-            positions: body.positions[..seq_len * d].to_vec(),
+            positions: {
+                // Feature-major `[d][Tp]`, as the body's buffers.
+                let tp = seq_len.div_ceil(LANES) * LANES;
+                let mut p = vec![0f32; d * tp];
+                for step in 0..seq_len {
+                    for f in 0..d {
+                        p[f * tp + step] = body.positions[step * d + f];
+                    }
+                }
+                p
+            },
             layers,
             final_norm: Norm::from(&body.final_norm),
             time_scale: time.0,
@@ -230,7 +315,7 @@ impl FastHaptr {
         self.forward_body(x, valid);
         if let Some(w) = weights {
             w.clear();
-            w.extend_from_slice(&self.scratch.mw);
+            w.extend_from_slice(&self.scratch.mal.weights);
         }
         &self.scratch.logits
     }
@@ -245,95 +330,52 @@ impl FastHaptr {
         resize(&mut s.input, t * f_in);
         match &self.mal {
             None => s.input.copy_from_slice(x),
-            Some(mal) => {
-                let m = mal.squeeze.len();
-                resize(&mut s.squeezed, m * t);
-                for (k, (chs, w, b, scale, shift)) in mal.squeeze.iter().enumerate() {
-                    for step in 0..t {
-                        let row = &x[step * c..(step + 1) * c];
-                        let mut z = *b;
-                        for (wi, &ch) in w.iter().zip(chs) {
-                            z = madd::<FMA>(*wi, row[ch], z);
-                        }
-                        s.squeezed[k * t + step] = gelu::<FMA>(madd::<FMA>(z, *scale, *shift));
-                    }
-                }
-                // Queries per step [T][M] (from the squeezed column at each step); keys and values
-                // per modality [M][M] (from its whole squeezed series).
-                resize(&mut s.mq, t * m);
-                resize(&mut s.tmp, m);
-                for step in 0..t {
-                    for k in 0..m {
-                        s.tmp[k] = s.squeezed[k * t + step];
-                    }
-                    dense_row::<FMA>(&mal.query, &s.tmp, &mut s.mq[step * m..(step + 1) * m]);
-                }
-                resize(&mut s.mk, m * m);
-                resize(&mut s.mv, m * m);
-                for k in 0..m {
-                    dense_row::<FMA>(&mal.key, &s.squeezed[k * t..(k + 1) * t], &mut s.mk[k * m..(k + 1) * m]);
-                    dense_row::<FMA>(&mal.value, &s.squeezed[k * t..(k + 1) * t], &mut s.mv[k * m..(k + 1) * m]);
-                }
-                resize(&mut s.mw, t * m);
-                resize(&mut s.matt, m);
-                let inv = 1.0 / (m as f32).sqrt();
-                for step in 0..t {
-                    let w = &mut s.mw[step * m..(step + 1) * m];
-                    for k in 0..m {
-                        w[k] = dot::<FMA>(&s.mq[step * m..(step + 1) * m], &s.mk[k * m..(k + 1) * m]) * inv;
-                    }
-                    softmax_in_place::<FMA>(w);
-                    s.matt.iter_mut().for_each(|v| *v = 0.0);
-                    for (k, &wk) in w.iter().enumerate() {
-                        for (a, &v) in s.matt.iter_mut().zip(&s.mv[k * m..(k + 1) * m]) {
-                            *a = madd::<FMA>(wk, v, *a);
-                        }
-                    }
-                    let row = &mut s.input[step * f_in..(step + 1) * f_in];
-                    row[..c].copy_from_slice(&x[step * c..(step + 1) * c]);
-                    dense_row::<FMA>(&mal.output, &s.matt, &mut row[c..]);
-                }
-            }
+            // SAFETY: `kernels` was chosen for this CPU's features in `build`.
+            Some(mal) => unsafe { (k.mal)(mal, x, t, c, &mut s.mal, &mut s.input) },
         }
-        // ---- The body: projection, LayerNorm, positions ----
-        resize(&mut s.h, t * d);
-        // SAFETY (every kernel call): `kernels` was chosen for this CPU's features in `build`.
-        unsafe { (k.matmul)(&s.input, &self.projection, &mut s.h, t) };
+        // ---- The body, feature-major: every buffer is [features][Tp], Tp = T rounded up to 16,
+        // so each step is one lane and every op (products, norms, attention, GELU) runs along
+        // contiguous steps. Padding columns stay zero and are never read back.
+        let tp = t.div_ceil(LANES) * LANES;
+        resize(&mut s.input_t, f_in * tp);
         for step in 0..t {
-            let out = &mut s.h[step * d..(step + 1) * d];
-            layer_norm(out, &self.projection_norm);
-            for (o, p) in out.iter_mut().zip(&self.positions[step * d..(step + 1) * d]) {
-                *o += p;
+            for f in 0..f_in {
+                s.input_t[f * tp + step] = s.input[step * f_in + f];
             }
         }
-        // ---- Post-norm encoder layers, every product over all steps at once ----
+        resize(&mut s.h, d * tp);
         let heads = self.heads;
         let dk = d / heads;
         let scale = 1.0 / (dk as f32).sqrt();
         let ff = self.layers.first().map_or(0, |l| l.ff1.n_out);
-        resize(&mut s.qkv, t * 3 * d);
+        resize(&mut s.qkv, 3 * d * tp);
         resize(&mut s.scores, t * LANES);
-        resize(&mut s.ctx, t * d);
-        resize(&mut s.tmp, t * ff.max(d));
-        resize(&mut s.ff, t * d);
-        for layer in &self.layers {
-            unsafe {
-                (k.matmul)(&s.h, &layer.qkv, &mut s.qkv, t);
-                (k.attention)(&s.qkv, &mut s.ctx, &mut s.scores, t, d, heads, valid, scale);
-                (k.matmul)(&s.ctx, &layer.out, &mut s.ff, t);
-                (k.residual_norm)(&mut s.h, &s.ff, &layer.norm1);
-                (k.matmul)(&s.h, &layer.ff1, &mut s.tmp[..t * ff], t);
-                (k.gelu)(&mut s.tmp[..t * ff]);
-                (k.matmul)(&s.tmp[..t * ff], &layer.ff2, &mut s.ff, t);
-                (k.residual_norm)(&mut s.h, &s.ff, &layer.norm2);
+        resize(&mut s.ctx, d * tp);
+        resize(&mut s.tmp, ff.max(d) * tp);
+        resize(&mut s.ff, d * tp);
+        // SAFETY (every kernel call): `kernels` was chosen for this CPU's features in `build`.
+        unsafe {
+            (k.matmul)(&s.input_t, &self.projection, &mut s.h, tp);
+            (k.residual_norm)(&mut s.h, None, &self.projection_norm, tp);
+            for (a, &p) in s.h.iter_mut().zip(&self.positions) {
+                *a += p;
             }
+            for layer in &self.layers {
+                (k.matmul)(&s.h, &layer.qkv, &mut s.qkv, tp);
+                (k.attention)(&s.qkv, &mut s.ctx, &mut s.scores, t, tp, d, heads, valid, scale);
+                (k.matmul)(&s.ctx, &layer.out, &mut s.ff, tp);
+                (k.residual_norm)(&mut s.h, Some(&s.ff), &layer.norm1, tp);
+                (k.matmul)(&s.h, &layer.ff1, &mut s.tmp[..ff * tp], tp);
+                (k.gelu)(&mut s.tmp[..ff * tp]);
+                (k.matmul)(&s.tmp[..ff * tp], &layer.ff2, &mut s.ff, tp);
+                (k.residual_norm)(&mut s.h, Some(&s.ff), &layer.norm2, tp);
+            }
+            (k.residual_norm)(&mut s.h, None, &self.final_norm, tp);
         }
-        // ---- Final norm, mean over features, BatchNorm over steps, classifier ----
+        // ---- Mean over features, BatchNorm over steps, classifier ----
         resize(&mut s.per_step, t);
         for step in 0..t {
-            let row = &mut s.h[step * d..(step + 1) * d];
-            layer_norm(row, &self.final_norm);
-            let mean = if step < valid { hsum(row) / d as f32 } else { 0.0 };
+            let mean = if step < valid { (0..d).map(|f| s.h[f * tp + step]).sum::<f32>() / d as f32 } else { 0.0 };
             s.per_step[step] = madd::<FMA>(mean, self.time_scale[step], self.time_shift[step]);
         }
         resize(&mut s.logits, self.head.n_out);
@@ -402,67 +444,6 @@ pub fn throughput(fast: &FastHaptr, batch: usize, reps: usize) -> f64 {
     batch as f64 / best
 }
 
-/// Multi-head self-attention of one sample: `qkv` `[T][3d]` (q, k, v per step) → `ctx` `[T][d]`
-/// (heads side by side). Sixteen queries go through at once, one per lane, so the scores, their
-/// maximum, the exponentials, their sum and the weighted values are all lane-wise along the keys:
-/// no horizontal reduction anywhere. Padded keys (from `valid` on) are skipped: burn's -1e4
-/// fill gives them a weight of exactly 0 too. `scores` holds `[T][16]`.
-#[inline(always)]
-#[allow(clippy::too_many_arguments)]
-fn attention<const FMA: bool>(qkv: &[f32], ctx: &mut [f32], scores: &mut [f32], t: usize, d: usize, heads: usize, valid: usize, scale: f32) {
-    const MAX_DK: usize = 16;
-    let dk = d / heads;
-    assert!(dk <= MAX_DK, "head size {dk} > {MAX_DK}");
-    let row = 3 * d;
-    for h in 0..heads {
-        for q0 in (0..t).step_by(LANES) {
-            let n_q = LANES.min(t - q0);
-            let mut q = [[0f32; LANES]; MAX_DK];
-            for l in 0..n_q {
-                for f in 0..dk {
-                    q[f][l] = qkv[(q0 + l) * row + h * dk + f] * scale;
-                }
-            }
-            let mut max = [f32::NEG_INFINITY; LANES];
-            for j in 0..valid {
-                let k = &qkv[j * row + d + h * dk..j * row + d + (h + 1) * dk];
-                let mut sc = [0f32; LANES];
-                for (f, &kf) in k.iter().enumerate() {
-                    for l in 0..LANES {
-                        sc[l] = madd::<FMA>(q[f][l], kf, sc[l]);
-                    }
-                }
-                for l in 0..LANES {
-                    max[l] = if sc[l] > max[l] { sc[l] } else { max[l] };
-                }
-                scores[j * LANES..(j + 1) * LANES].copy_from_slice(&sc);
-            }
-            let mut sum = [0f32; LANES];
-            let mut acc = [[0f32; LANES]; MAX_DK];
-            for j in 0..valid {
-                let v = &qkv[j * row + 2 * d + h * dk..j * row + 2 * d + (h + 1) * dk];
-                let sc = &scores[j * LANES..(j + 1) * LANES];
-                let mut p = [0f32; LANES];
-                for l in 0..LANES {
-                    p[l] = exp::<FMA>(sc[l] - max[l]);
-                    sum[l] += p[l];
-                }
-                for (f, &vf) in v.iter().enumerate() {
-                    for l in 0..LANES {
-                        acc[f][l] = madd::<FMA>(p[l], vf, acc[f][l]);
-                    }
-                }
-            }
-            for l in 0..n_q {
-                let inv = 1.0 / sum[l];
-                for f in 0..dk {
-                    ctx[(q0 + l) * d + h * dk + f] = acc[f][l] * inv;
-                }
-            }
-        }
-    }
-}
-
 /// The heavy loops, each compiled for one instruction set. They are separate functions (not
 /// inlined into one big forward pass) so that every helper they use is inlined into a function
 /// that has the target features: a helper the inliner left out of line would be compiled for
@@ -472,9 +453,10 @@ struct Kernels {
     name: &'static str,
     matmul: unsafe fn(&[f32], &Dense, &mut [f32], usize),
     #[allow(clippy::type_complexity)]
-    attention: unsafe fn(&[f32], &mut [f32], &mut [f32], usize, usize, usize, usize, f32),
+    attention: unsafe fn(&[f32], &mut [f32], &mut [f32], usize, usize, usize, usize, usize, f32),
     gelu: unsafe fn(&mut [f32]),
-    residual_norm: unsafe fn(&mut [f32], &[f32], &Norm),
+    residual_norm: unsafe fn(&mut [f32], Option<&[f32]>, &Norm, usize),
+    mal: unsafe fn(&Mal, &[f32], usize, usize, &mut MalBuffers, &mut [f32]),
 }
 
 impl std::fmt::Debug for Kernels {
@@ -486,15 +468,15 @@ impl std::fmt::Debug for Kernels {
 macro_rules! kernel_set {
     ($module:ident, $name:literal, $fma:literal $(, $features:literal)?) => {
         mod $module {
-            use super::{Dense, Kernels, Norm};
+            use super::{Dense, Kernels, Mal, MalBuffers, Norm};
             $(#[target_feature(enable = $features)])?
-            pub unsafe fn matmul(x: &[f32], l: &Dense, y: &mut [f32], rows: usize) {
-                super::matmul::<$fma>(x, l, y, rows)
+            pub unsafe fn matmul(x: &[f32], l: &Dense, y: &mut [f32], tp: usize) {
+                super::matmul_t::<$fma>(x, l, y, tp)
             }
             #[allow(clippy::too_many_arguments)]
             $(#[target_feature(enable = $features)])?
-            pub unsafe fn attention(qkv: &[f32], ctx: &mut [f32], scores: &mut [f32], t: usize, d: usize, heads: usize, valid: usize, scale: f32) {
-                super::attention::<$fma>(qkv, ctx, scores, t, d, heads, valid, scale)
+            pub unsafe fn attention(qkv: &[f32], ctx: &mut [f32], scores: &mut [f32], t: usize, tp: usize, d: usize, heads: usize, valid: usize, scale: f32) {
+                super::attention_t::<$fma>(qkv, ctx, scores, t, tp, d, heads, valid, scale)
             }
             $(#[target_feature(enable = $features)])?
             pub unsafe fn gelu(v: &mut [f32]) {
@@ -503,18 +485,168 @@ macro_rules! kernel_set {
                 }
             }
             $(#[target_feature(enable = $features)])?
-            pub unsafe fn residual_norm(h: &mut [f32], add: &[f32], n: &Norm) {
-                let d = n.g.len();
-                for (row, a) in h.chunks_exact_mut(d).zip(add.chunks_exact(d)) {
-                    for k in 0..d {
-                        row[k] += a[k];
-                    }
-                    super::layer_norm(row, n);
-                }
+            pub unsafe fn residual_norm(h: &mut [f32], add: Option<&[f32]>, n: &Norm, tp: usize) {
+                super::residual_norm_t::<$fma>(h, add, n, tp)
             }
-            pub const SET: Kernels = Kernels { name: $name, matmul, attention, gelu, residual_norm };
+            $(#[target_feature(enable = $features)])?
+            pub unsafe fn mal(m: &Mal, x: &[f32], t: usize, c: usize, b: &mut MalBuffers, input: &mut [f32]) {
+                super::modality_attention::<$fma>(m, x, t, c, b, input)
+            }
+            pub const SET: Kernels = Kernels { name: $name, matmul, attention, gelu, residual_norm, mal };
         }
     };
+}
+
+/// `y[o][·] = b[o] + Σ_i W[i][o] x[i][·]` on feature-major `[n][Tp]` buffers: tiles of 16 steps
+/// × 8 outputs stay in registers while the inputs stream past (one vector load, eight broadcast
+/// multiply-adds per input feature).
+#[inline(always)]
+fn matmul_t<const FMA: bool>(x: &[f32], l: &Dense, y: &mut [f32], tp: usize) {
+    const RO: usize = 8;
+    let (n_in, n_out) = (l.n_in, l.n_out);
+    let full = n_out / RO * RO;
+    for t0 in (0..tp).step_by(LANES) {
+        for o0 in (0..full).step_by(RO) {
+            // A fixed 8 × 16 tile: fully unrolled, so the accumulators live in registers.
+            let mut acc = [[0f32; LANES]; RO];
+            for r in 0..RO {
+                acc[r] = [l.b[o0 + r]; LANES];
+            }
+            for i in 0..n_in {
+                let xv: &[f32; LANES] = x[i * tp + t0..i * tp + t0 + LANES].try_into().expect("16 steps");
+                let w: &[f32; RO] = l.w[i * n_out + o0..i * n_out + o0 + RO].try_into().expect("8 weights");
+                for r in 0..RO {
+                    fma16::<FMA>(&mut acc[r], w[r], xv);
+                }
+            }
+            for r in 0..RO {
+                y[(o0 + r) * tp + t0..(o0 + r) * tp + t0 + LANES].copy_from_slice(&acc[r]);
+            }
+        }
+        // The last n_out mod 8 outputs, one at a time.
+        for o in full..n_out {
+            let mut acc = [l.b[o]; LANES];
+            for i in 0..n_in {
+                let xv: &[f32; LANES] = x[i * tp + t0..i * tp + t0 + LANES].try_into().expect("16 steps");
+                let wv = l.w[i * n_out + o];
+                for k in 0..LANES {
+                    acc[k] = madd::<FMA>(wv, xv[k], acc[k]);
+                }
+            }
+            y[o * tp + t0..o * tp + t0 + LANES].copy_from_slice(&acc);
+        }
+    }
+}
+
+/// `a += s · x` on 16 lanes (one AVX-512 register).
+#[inline(always)]
+fn fma16<const FMA: bool>(a: &mut [f32; LANES], s: f32, x: &[f32; LANES]) {
+    for k in 0..LANES {
+        a[k] = madd::<FMA>(s, x[k], a[k]);
+    }
+}
+
+/// `h += add` (if any), then LayerNorm over the features of every step, feature-major.
+#[inline(always)]
+fn residual_norm_t<const FMA: bool>(h: &mut [f32], add: Option<&[f32]>, n: &Norm, tp: usize) {
+    let d = n.g.len();
+    if let Some(a) = add {
+        for (x, &y) in h[..d * tp].iter_mut().zip(&a[..d * tp]) {
+            *x += y;
+        }
+    }
+    let inv_d = 1.0 / d as f32;
+    for t0 in (0..tp).step_by(LANES) {
+        let mut mean = [0f32; LANES];
+        for f in 0..d {
+            let v = &h[f * tp + t0..f * tp + t0 + LANES];
+            for k in 0..LANES {
+                mean[k] += v[k];
+            }
+        }
+        for m in mean.iter_mut() {
+            *m *= inv_d;
+        }
+        let mut var = [0f32; LANES];
+        for f in 0..d {
+            let v = &h[f * tp + t0..f * tp + t0 + LANES];
+            for k in 0..LANES {
+                let c = v[k] - mean[k];
+                var[k] = madd::<FMA>(c, c, var[k]);
+            }
+        }
+        let mut inv = [0f32; LANES];
+        for k in 0..LANES {
+            inv[k] = 1.0 / (var[k] * inv_d + LN_EPS).sqrt();
+        }
+        for f in 0..d {
+            let (g, b) = (n.g[f], n.b[f]);
+            let v = &mut h[f * tp + t0..f * tp + t0 + LANES];
+            for k in 0..LANES {
+                v[k] = madd::<FMA>((v[k] - mean[k]) * inv[k], g, b);
+            }
+        }
+    }
+}
+
+/// Multi-head self-attention on feature-major `qkv` `[3d][Tp]` → `ctx` `[d][Tp]`: sixteen
+/// queries at once, one per lane, so the scores, their maximum, the exponentials, their sum and
+/// the weighted values are all lane-wise along the keys — no horizontal reduction. Padded keys
+/// (from `valid` on) are skipped: burn's -1e4 fill gives them a weight of exactly 0 too.
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+fn attention_t<const FMA: bool>(qkv: &[f32], ctx: &mut [f32], scores: &mut [f32], t: usize, tp: usize, d: usize, heads: usize, valid: usize, scale: f32) {
+    const MAX_DK: usize = 16;
+    let dk = d / heads;
+    assert!(dk <= MAX_DK, "head size {dk} > {MAX_DK}");
+    for h in 0..heads {
+        let (qr, kr, vr) = (h * dk, d + h * dk, 2 * d + h * dk);
+        for q0 in (0..t).step_by(LANES) {
+            let mut q = [[0f32; LANES]; MAX_DK];
+            for (f, qf) in q.iter_mut().enumerate().take(dk) {
+                let src = &qkv[(qr + f) * tp + q0..(qr + f) * tp + q0 + LANES];
+                for k in 0..LANES {
+                    qf[k] = src[k] * scale;
+                }
+            }
+            let mut max = [f32::NEG_INFINITY; LANES];
+            for j in 0..valid {
+                let mut sc = [0f32; LANES];
+                for (f, qf) in q.iter().enumerate().take(dk) {
+                    let kf = qkv[(kr + f) * tp + j];
+                    for l in 0..LANES {
+                        sc[l] = madd::<FMA>(qf[l], kf, sc[l]);
+                    }
+                }
+                for l in 0..LANES {
+                    max[l] = if sc[l] > max[l] { sc[l] } else { max[l] };
+                }
+                scores[j * LANES..(j + 1) * LANES].copy_from_slice(&sc);
+            }
+            let mut sum = [0f32; LANES];
+            let mut acc = [[0f32; LANES]; MAX_DK];
+            for j in 0..valid {
+                let sc = &scores[j * LANES..(j + 1) * LANES];
+                let mut p = [0f32; LANES];
+                for l in 0..LANES {
+                    p[l] = exp::<FMA>(sc[l] - max[l]);
+                    sum[l] += p[l];
+                }
+                for (f, af) in acc.iter_mut().enumerate().take(dk) {
+                    let vf = qkv[(vr + f) * tp + j];
+                    for l in 0..LANES {
+                        af[l] = madd::<FMA>(p[l], vf, af[l]);
+                    }
+                }
+            }
+            for (f, af) in acc.iter().enumerate().take(dk) {
+                let dst = &mut ctx[(qr + f) * tp + q0..(qr + f) * tp + q0 + LANES];
+                for l in 0..LANES {
+                    dst[l] = af[l] / sum[l];
+                }
+            }
+        }
+    }
 }
 
 #[cfg(target_arch = "x86_64")]
@@ -568,56 +700,8 @@ fn dense_row<const FMA: bool>(l: &Dense, x: &[f32], out: &mut [f32]) {
     }
 }
 
-/// Σ a·b in 16 independent lanes (vectorisable without reassociating one running sum).
-#[inline(always)]
-fn dot<const FMA: bool>(a: &[f32], b: &[f32]) -> f32 {
-    let mut acc = [0f32; LANES];
-    let (ca, cb) = (a.chunks_exact(LANES), b.chunks_exact(LANES));
-    let (ra, rb) = (ca.remainder(), cb.remainder());
-    for (x, y) in ca.zip(cb) {
-        for l in 0..LANES {
-            acc[l] = madd::<FMA>(x[l], y[l], acc[l]);
-        }
-    }
-    let mut sum: f32 = acc.iter().sum();
-    for (x, y) in ra.iter().zip(rb) {
-        sum = madd::<FMA>(*x, *y, sum);
-    }
-    sum
-}
 
-#[inline(always)]
-fn lane_max(v: &[f32]) -> f32 {
-    let mut acc = [f32::NEG_INFINITY; LANES];
-    let c = v.chunks_exact(LANES);
-    let r = c.remainder();
-    for x in c {
-        for l in 0..LANES {
-            acc[l] = if x[l] > acc[l] { x[l] } else { acc[l] };
-        }
-    }
-    acc.iter().chain(r).fold(f32::NEG_INFINITY, |m, &x| if x > m { x } else { m })
-}
 
-#[inline(always)]
-fn softmax_in_place<const FMA: bool>(v: &mut [f32]) {
-    let max = lane_max(v);
-    let mut acc = [0f32; LANES];
-    let mut chunks = v.chunks_exact_mut(LANES);
-    for x in &mut chunks {
-        for l in 0..LANES {
-            x[l] = exp::<FMA>(x[l] - max);
-            acc[l] += x[l];
-        }
-    }
-    let mut sum: f32 = acc.iter().sum();
-    for x in chunks.into_remainder() {
-        *x = exp::<FMA>(*x - max);
-        sum += *x;
-    }
-    let inv = 1.0 / sum;
-    v.iter_mut().for_each(|x| *x *= inv);
-}
 
 /// e^x, branch-free: x = n ln 2 + r with |r| ≤ ln2 / 2 (Cody-Waite), e^r by a degree-6
 /// polynomial, 2^n through the exponent bits. Relative error below 2e-7 on [-87, 88].
@@ -644,106 +728,25 @@ fn exp<const FMA: bool>(x: f32) -> f32 {
     p * f32::from_bits(n_bits.wrapping_add(127) << 23)
 }
 
-/// GELU with the exact erf form burn uses, erf by Abramowitz & Stegun 7.1.26 (|error| < 1.5e-7).
+/// GELU with the exact erf form burn uses; erf by Abramowitz & Stegun 7.1.28,
+/// 1 − (1 + a₁x + … + a₆x⁶)^−16 (|error| < 3e-7): one division and no exponential.
 #[inline(always)]
 fn gelu<const FMA: bool>(x: f32) -> f32 {
     let z = x * std::f32::consts::FRAC_1_SQRT_2;
     let a = z.abs();
-    let t = 1.0 / madd::<FMA>(0.327_591_1, a, 1.0);
-    let mut p = 1.061_405_4;
-    p = madd::<FMA>(p, t, -1.453_152_1);
-    p = madd::<FMA>(p, t, 1.421_413_8);
-    p = madd::<FMA>(p, t, -0.284_496_74);
-    p = madd::<FMA>(p, t, 0.254_829_6);
-    let erf_abs = 1.0 - p * t * exp::<FMA>(-a * a);
-    let erf = erf_abs.copysign(z);
-    0.5 * x * (1.0 + erf)
-}
-
-/// Σ v in four interleaved partial sums (short dependency chains).
-#[inline(always)]
-fn hsum(v: &[f32]) -> f32 {
-    let mut a = [0f32; 4];
-    let c = v.chunks_exact(4);
-    let r = c.remainder();
-    for x in c {
-        for k in 0..4 {
-            a[k] += x[k];
-        }
-    }
-    (a[0] + a[2]) + (a[1] + a[3]) + r.iter().sum::<f32>()
-}
-
-/// `y[r] = b + x[r] · W` for `rows` rows: tiles of 8 rows × 16 outputs kept in registers while
-/// the inputs stream past, so every multiply-add has 8 independent neighbours (one row at a time
-/// would chain them through memory).
-#[inline(always)]
-fn matmul<const FMA: bool>(x: &[f32], l: &Dense, y: &mut [f32], rows: usize) {
-    const R: usize = 8;
-    let (n_in, n_out) = (l.n_in, l.n_out);
-    let full = n_out / LANES * LANES;
-    let mut r0 = 0;
-    while r0 + R <= rows {
-        for c0 in (0..full).step_by(LANES) {
-            let mut acc = [[0f32; LANES]; R];
-            for a in acc.iter_mut() {
-                a.copy_from_slice(&l.b[c0..c0 + LANES]);
-            }
-            for i in 0..n_in {
-                let w: &[f32; LANES] = l.w[i * n_out + c0..i * n_out + c0 + LANES].try_into().expect("16 weights");
-                for (r, a) in acc.iter_mut().enumerate() {
-                    let xv = x[(r0 + r) * n_in + i];
-                    for k in 0..LANES {
-                        a[k] = madd::<FMA>(xv, w[k], a[k]);
-                    }
-                }
-            }
-            for (r, a) in acc.iter().enumerate() {
-                y[(r0 + r) * n_out + c0..(r0 + r) * n_out + c0 + LANES].copy_from_slice(a);
-            }
-        }
-        if full < n_out {
-            for r in r0..r0 + R {
-                dense_cols::<FMA>(l, &x[r * n_in..(r + 1) * n_in], &mut y[r * n_out..(r + 1) * n_out], full);
-            }
-        }
-        r0 += R;
-    }
-    for r in r0..rows {
-        dense_cols::<FMA>(l, &x[r * n_in..(r + 1) * n_in], &mut y[r * n_out..(r + 1) * n_out], 0);
-    }
-}
-
-/// Outputs `from..` of one row of `b + x · W`.
-#[inline(always)]
-fn dense_cols<const FMA: bool>(l: &Dense, x: &[f32], out: &mut [f32], from: usize) {
-    let n = l.n_out;
-    out[from..].copy_from_slice(&l.b[from..]);
-    for (i, &xi) in x.iter().enumerate().take(l.n_in) {
-        for (o, &wv) in out[from..].iter_mut().zip(&l.w[i * n + from..(i + 1) * n]) {
-            *o = madd::<FMA>(xi, wv, *o);
-        }
-    }
-}
-
-/// LayerNorm of one row in place (biased variance, as burn).
-#[inline(always)]
-fn layer_norm(row: &mut [f32], n: &Norm) {
-    let len = row.len() as f32;
-    let mean = hsum(row) / len;
-    let mut sq = [0f32; 4];
-    let c = row.chunks_exact(4);
-    let rem: f32 = c.remainder().iter().map(|v| (v - mean) * (v - mean)).sum();
-    for x in c {
-        for k in 0..4 {
-            sq[k] += (x[k] - mean) * (x[k] - mean);
-        }
-    }
-    let var = ((sq[0] + sq[2]) + (sq[1] + sq[3]) + rem) / len;
-    let inv = 1.0 / (var + LN_EPS).sqrt();
-    for ((v, g), b) in row.iter_mut().zip(&n.g).zip(&n.b) {
-        *v = (*v - mean) * inv * g + b;
-    }
+    let mut p = 0.000_043_063_8;
+    p = madd::<FMA>(p, a, 0.000_276_567_2);
+    p = madd::<FMA>(p, a, 0.000_152_014_3);
+    p = madd::<FMA>(p, a, 0.009_270_527_2);
+    p = madd::<FMA>(p, a, 0.042_282_012_3);
+    p = madd::<FMA>(p, a, 0.070_523_078_4);
+    p = madd::<FMA>(p, a, 1.0);
+    let p2 = p * p;
+    let p4 = p2 * p2;
+    let p8 = p4 * p4;
+    // p^16 overflows to +inf for |z| beyond ~19, and 1 / inf = 0: erf = 1 there, as it should.
+    let erf_abs = 1.0 - 1.0 / (p8 * p8);
+    0.5 * x * (1.0 + erf_abs.copysign(z))
 }
 
 #[cfg(test)]
@@ -831,58 +834,31 @@ mod timing_probe {
     #[ignore]
     fn probe() {
         let device = burn::tensor::Device::flex();
-        let cfg = crate::registry::ModelName::parse("haptr-light").unwrap().config(160, 6, 8, vec![vec![0, 1, 2], vec![3, 4, 5]]);
-        let net = { use burn::module::Module; cfg.init(&device).valid() };
-        let mut f = FastHaptr::from_classifier(&net).unwrap();
-        let x: Vec<f32> = (0..960).map(|i| ((i * 7919) % 1000) as f32 / 500.0 - 1.0).collect();
-        for _ in 0..200 { f.forward(&x, 160, None); }
+        for name in ["haptr-light", "haptr2-light"] {
+            let cfg = crate::registry::ModelName::parse(name).unwrap().config(160, 6, 8, vec![vec![0, 1, 2], vec![3, 4, 5]]);
+            let net = { use burn::module::Module; cfg.init(&device).valid() };
+            let mut f = FastHaptr::from_classifier(&net).unwrap();
+            let x: Vec<f32> = (0..960).map(|i| ((i * 7919) % 1000) as f32 / 500.0 - 1.0).collect();
+            for _ in 0..200 { f.forward(&x, 160, None); }
+            let t0 = std::time::Instant::now();
+            for _ in 0..3000 { std::hint::black_box(f.forward(&x, 160, None)); }
+            eprintln!("{name} forward ({}): {:.1} µs", f.instruction_set(), t0.elapsed().as_secs_f64() * 1e6 / 3000.0);
+        }
+        let k = Kernels::for_this_cpu();
+        let qkv: Vec<f32> = (0..48 * 160).map(|i| ((i * 31) % 17) as f32 / 17.0).collect();
+        let (mut ctx, mut sc) = (vec![0f32; 16 * 160], vec![0f32; 160 * 16]);
         let t0 = std::time::Instant::now();
-        for _ in 0..2000 { std::hint::black_box(f.forward(&x, 160, None)); }
-        eprintln!("forward: {:.1} µs", t0.elapsed().as_secs_f64() * 1e6 / 2000.0);
-        let mut v: Vec<f32> = (0..160).map(|i| i as f32 * 0.01).collect();
-        let t0 = std::time::Instant::now();
-        for _ in 0..200000 { unsafe { sm(&mut v) }; std::hint::black_box(&v); }
-        eprintln!("softmax160: {:.1} ns", t0.elapsed().as_secs_f64() * 1e9 / 200000.0);
-        let a: Vec<f32> = (0..160).map(|i| i as f32).collect();
-        let t0 = std::time::Instant::now();
-        let mut s = 0.0;
-        for _ in 0..200000 { s += unsafe { dt(&a, &v) }; }
-        eprintln!("dot160: {:.1} ns {s}", t0.elapsed().as_secs_f64() * 1e9 / 200000.0);
-        let qkv: Vec<f32> = (0..160 * 48).map(|i| ((i * 31) % 17) as f32 / 17.0).collect();
-        let mut ctx = vec![0f32; 160 * 16];
-        let mut sc = vec![0f32; 160 * 16];
-        let t0 = std::time::Instant::now();
-        for _ in 0..2000 { unsafe { att(&qkv, &mut ctx, &mut sc) }; std::hint::black_box(&ctx); }
-        eprintln!("attention layer: {:.1} µs", t0.elapsed().as_secs_f64() * 1e6 / 2000.0);
-        let mut g: Vec<f32> = (0..128).map(|i| i as f32 * 0.03 - 2.0).collect();
-        let t0 = std::time::Instant::now();
-        for _ in 0..200000 { unsafe { ge(&mut g) }; std::hint::black_box(&g); }
-        eprintln!("gelu128: {:.1} ns", t0.elapsed().as_secs_f64() * 1e9 / 200000.0);
-    }
-    #[target_feature(enable = "avx512f,avx2,fma")]
-    unsafe fn att(q: &[f32], c: &mut [f32], s: &mut [f32]) { attention::<true>(q, c, s, 160, 16, 4, 160, 0.5) }
-    #[test]
-    #[ignore]
-    fn probe_matmul() {
+        for _ in 0..3000 { unsafe { (k.attention)(&qkv, &mut ctx, &mut sc, 160, 160, 16, 4, 160, 0.5) }; std::hint::black_box(&ctx); }
+        eprintln!("attention layer: {:.1} µs", t0.elapsed().as_secs_f64() * 1e6 / 3000.0);
         let l = Dense { w: (0..128 * 16).map(|i| (i % 7) as f32 * 0.1).collect(), b: vec![0.0; 16], n_in: 128, n_out: 16 };
         let x: Vec<f32> = (0..160 * 128).map(|i| (i % 5) as f32).collect();
         let mut y = vec![0f32; 160 * 16];
         let t0 = std::time::Instant::now();
-        for _ in 0..2000 { unsafe { mm(&x, &l, &mut y) }; std::hint::black_box(&y); }
-        eprintln!("matmul 160x128x16: {:.1} µs", t0.elapsed().as_secs_f64() * 1e6 / 2000.0);
-        let l = Dense { w: (0..128 * 16).map(|i| (i % 7) as f32 * 0.1).collect(), b: vec![0.0; 128], n_in: 16, n_out: 128 };
-        let x: Vec<f32> = (0..160 * 16).map(|i| (i % 5) as f32).collect();
-        let mut y = vec![0f32; 160 * 128];
+        for _ in 0..3000 { unsafe { (k.matmul)(&x, &l, &mut y, 160) }; std::hint::black_box(&y); }
+        eprintln!("matmul 128->16: {:.1} µs", t0.elapsed().as_secs_f64() * 1e6 / 3000.0);
+        let mut g: Vec<f32> = (0..128 * 160).map(|i| (i % 300) as f32 * 0.013 - 2.0).collect();
         let t0 = std::time::Instant::now();
-        for _ in 0..2000 { unsafe { mm(&x, &l, &mut y) }; std::hint::black_box(&y); }
-        eprintln!("matmul 160x16x128: {:.1} µs", t0.elapsed().as_secs_f64() * 1e6 / 2000.0);
+        for _ in 0..3000 { unsafe { (k.gelu)(&mut g) }; std::hint::black_box(&g); }
+        eprintln!("gelu 128x160: {:.1} µs", t0.elapsed().as_secs_f64() * 1e6 / 3000.0);
     }
-    #[target_feature(enable = "avx512f,avx2,fma")]
-    unsafe fn mm(x: &[f32], l: &Dense, y: &mut [f32]) { matmul::<true>(x, l, y, 160) }
-    #[target_feature(enable = "avx512f,avx2,fma")]
-    unsafe fn ge(v: &mut [f32]) { v.iter_mut().for_each(|x| *x = gelu::<true>(*x)) }
-    #[target_feature(enable = "avx512f,avx2,fma")]
-    unsafe fn sm(v: &mut [f32]) { softmax_in_place::<true>(v) }
-    #[target_feature(enable = "avx512f,avx2,fma")]
-    unsafe fn dt(a: &[f32], b: &[f32]) -> f32 { dot::<true>(a, b) }
 }
