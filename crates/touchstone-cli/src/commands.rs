@@ -573,8 +573,7 @@ fn bare_samples(signals: Vec<touchstone_data::Signal>) -> Vec<touchstone_data::S
 /// A ring buffer of the last T time steps from stdin, classified every `stride` new steps.
 fn predict_stream(model: &TrainedModel, stride: usize, out: &mut impl Write) -> Result<()> {
     let c = model.manifest.channel_names.len();
-    let t = model.seq_len();
-    let mut ring: std::collections::VecDeque<Vec<f32>> = std::collections::VecDeque::with_capacity(t);
+    let mut window = touchstone_models::infer::WindowClassifier::new(model)?;
     let mut since = 0usize;
     let mut step = 0usize;
     for (i, line) in std::io::stdin().lock().lines().enumerate() {
@@ -586,17 +585,13 @@ fn predict_stream(model: &TrainedModel, stride: usize, out: &mut impl Write) -> 
             bail!("<stdin>:1: --stream takes rows of {c} numbers in the model's channel order ({}), without a header", model.manifest.channel_names.join(","));
         }
         let row = input::parse_row(&line, &format!("<stdin>:{}", i + 1), c, None)?;
-        if ring.len() == t {
-            ring.pop_front();
-        }
-        ring.push_back(row);
+        let full = window.push(&row).with_context(|| format!("<stdin>:{}", i + 1))?;
         step += 1;
         since += 1;
-        if ring.len() == t && since >= stride {
+        if full && since >= stride {
             since = 0;
-            let sig = touchstone_data::Signal::new(ring.iter().flatten().copied().collect(), c);
             let start = Instant::now();
-            let p = model.predict(std::slice::from_ref(&sig))?.remove(0);
+            let p = window.classify()?;
             let latency = start.elapsed().as_secs_f64() * 1e6;
             let line = json!({
                 "step": step,

@@ -727,3 +727,50 @@ fn fusion_reads_a_png_image_modality_beside_a_time_series() {
     assert_eq!(m["config"]["streams"][0]["image"], serde_json::json!([12, 12]));
     assert_eq!(m["streams"][0]["channel_names"], serde_json::json!(["gray"]));
 }
+
+#[test]
+fn streaming_ten_thousand_steps_matches_offline_prediction_of_the_same_windows() {
+    let Some(s) = shared() else { return };
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("m");
+    let o = out.display().to_string();
+    let data = format!("ts:{}/BasicMotions?modalities=acc:0-2,gyro:3-5", s.display());
+    ok(&["train", "--data", &data, "--model", "haptr2-light", "--epochs", "5", "--seed", "3", "--out", &o, "--latency-calls", "10"]);
+    // 10,000 rows: the test samples' rows one after another (so windows straddle samples).
+    let ds = touchstone_data::spec::load(&data).unwrap();
+    let rows: Vec<Vec<f32>> = ds.samples.iter().filter(|x| x.partition == Some(touchstone_data::Partition::Test)).flat_map(|x| (0..x.signal.len()).map(|t| x.signal.row(t).to_vec()).collect::<Vec<_>>()).cycle().take(10_000).collect();
+    let text = |r: &Vec<f32>| r.iter().map(|v| v.to_string()).collect::<Vec<_>>().join(",");
+    let (t, stride) = (100usize, 25usize);
+    let mut child = bin().args(["predict", "--model", &o, "--input", "-", "--stream", "--stride", &stride.to_string()]).stdin(Stdio::piped()).stdout(Stdio::piped()).spawn().unwrap();
+    // Feed stdin from another thread: the output (~80 KB) would fill the pipe meanwhile.
+    let mut stdin = child.stdin.take().unwrap();
+    let feed: String = rows.iter().map(|r| text(r) + "\n").collect();
+    let writer = std::thread::spawn(move || stdin.write_all(feed.as_bytes()).unwrap());
+    let so = child.wait_with_output().unwrap();
+    writer.join().unwrap();
+    assert!(so.status.success());
+    let streamed: Vec<Value> = String::from_utf8(so.stdout).unwrap().lines().map(|l| serde_json::from_str(l).unwrap()).collect();
+    // Windows end at steps 100, 125, ..., 10000.
+    let ends: Vec<usize> = (t..=rows.len()).step_by(stride).collect();
+    assert_eq!(streamed.iter().map(|l| l["step"].as_u64().unwrap() as usize).collect::<Vec<_>>(), ends);
+    // The same windows offline, as one CSV of samples separated by blank lines.
+    let mut csv = String::new();
+    for &e in &ends {
+        for r in &rows[e - t..e] {
+            csv += &text(r);
+            csv.push('\n');
+        }
+        csv.push('\n');
+    }
+    let csv_p = write(dir.path(), "windows.csv", &csv);
+    let offline: Vec<Value> = ok(&["predict", "--model", &o, "--input", &csv_p]).lines().map(|l| serde_json::from_str(l).unwrap()).collect();
+    assert_eq!(offline.len(), ends.len());
+    for (a, b) in streamed.iter().zip(&offline) {
+        assert_eq!(a["class"], b["class"], "window ending at {}", a["step"]);
+        let pa: Vec<f64> = a["probabilities"].as_array().unwrap().iter().map(|v| v.as_f64().unwrap()).collect();
+        let pb: Vec<f64> = b["probabilities"].as_array().unwrap().iter().map(|v| v.as_f64().unwrap()).collect();
+        assert!(pa.iter().zip(&pb).all(|(x, y)| (x - y).abs() < 1e-6), "{pa:?} vs {pb:?}");
+        assert_eq!(a["modality_weights"].as_array().unwrap().len(), t, "per-step weights of HAPTR2");
+        assert!(a["latency_us"].as_f64().unwrap() > 0.0);
+    }
+}

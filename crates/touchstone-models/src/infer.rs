@@ -26,6 +26,14 @@ pub struct Prediction {
     pub modality_weights: Option<Vec<Vec<f32>>>,
 }
 
+/// Which implementation runs a model: the fast CPU path where the model has one (HAPTR,
+/// HAPTR2), else burn's; or burn's forward pass always.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Path {
+    Fast,
+    Burn,
+}
+
 #[derive(Debug, Clone, Copy, Serialize, Deserialize)]
 pub struct Latency {
     pub median: f64,
@@ -176,39 +184,84 @@ impl TrainedModel {
         Ok(signals.iter().collect())
     }
 
-    fn predictions(&self, signals: &[&Signal], streams: &[&[Signal]]) -> Result<Vec<Prediction>> {
+    fn predictions(&self, signals: &[&Signal], streams: &[&[Signal]], path: Path) -> Result<Vec<Prediction>> {
         if self.is_regression() {
             return Err(ModelError::Invalid(format!("{} predicts a real value, not a class", self.manifest.model)));
         }
         let mut out = Vec::with_capacity(signals.len());
-        let multi = self.manifest.multi_label;
-        let names = &self.manifest.class_names;
+        if path == Path::Fast && self.manifest.streams.is_empty() {
+            if let Some(mut fast) = self.fast() {
+                self.fast_predictions(&mut fast, signals, &mut out)?;
+                return Ok(out);
+            }
+        }
         self.forward_chunks(signals, streams, |logits, weights| {
-            let probs = if multi { rows(burn::tensor::activation::sigmoid(logits)) } else { rows(softmax(logits, 1)) };
-            for (i, p) in probs.into_iter().enumerate() {
-                let k = argmax(&p);
-                out.push(Prediction {
-                    class: names[k].clone(),
-                    class_index: k,
-                    labels: multi.then(|| p.iter().zip(names).filter(|(&v, _)| v >= 0.5).map(|(_, n)| n.clone()).collect()),
-                    probabilities: p,
-                    modality_weights: weights.as_ref().map(|w| w[i].clone()),
-                });
+            let raw = rows(logits);
+            for (i, logits) in raw.into_iter().enumerate() {
+                out.push(self.prediction(&logits, weights.as_ref().map(|w| w[i].clone())));
             }
         })?;
         Ok(out)
     }
 
+    /// Probabilities (softmax, or per-label sigmoid) and the class or label set of raw outputs.
+    fn prediction(&self, logits: &[f32], modality_weights: Option<Vec<Vec<f32>>>) -> Prediction {
+        let multi = self.manifest.multi_label;
+        let names = &self.manifest.class_names;
+        let p: Vec<f32> = if multi {
+            logits.iter().map(|&v| 1.0 / (1.0 + (-v).exp())).collect()
+        } else {
+            let max = logits.iter().fold(f32::NEG_INFINITY, |m, &v| m.max(v));
+            let e: Vec<f32> = logits.iter().map(|&v| (v - max).exp()).collect();
+            let sum: f32 = e.iter().sum();
+            e.into_iter().map(|v| v / sum).collect()
+        };
+        let k = argmax(&p);
+        Prediction {
+            class: names[k].clone(),
+            class_index: k,
+            labels: multi.then(|| p.iter().zip(names).filter(|(&v, _)| v >= 0.5).map(|(_, n)| n.clone()).collect()),
+            probabilities: p,
+            modality_weights,
+        }
+    }
+
+    /// The fast CPU path of this model (HAPTR, HAPTR2), if it has one.
+    pub fn fast(&self) -> Option<crate::fast::FastHaptr> {
+        crate::fast::FastHaptr::from_classifier(&self.net).ok()
+    }
+
+    fn fast_predictions(&self, fast: &mut crate::fast::FastHaptr, signals: &[&Signal], out: &mut Vec<Prediction>) -> Result<()> {
+        let m = &self.manifest;
+        let n_mod = fast.n_modalities();
+        let mut weights = Vec::new();
+        for (ci, chunk) in signals.chunks(256).enumerate() {
+            let prepared = prepare_input("the signal", chunk, &m.channel_names, &m.standardizer, self.seq_len(), ci * 256)?;
+            for (x, pad) in prepared.xs.iter().zip(&prepared.pads) {
+                let valid = pad.iter().filter(|&&p| !p).count();
+                let logits = fast.forward(x, valid, (n_mod > 0).then_some(&mut weights)).to_vec();
+                let w = (n_mod > 0).then(|| weights.chunks(n_mod).map(|r| r.to_vec()).collect());
+                out.push(self.prediction(&logits, w));
+            }
+        }
+        Ok(())
+    }
+
     /// Predicts raw (unstandardised) signals with this model's channels.
     pub fn predict(&self, signals: &[Signal]) -> Result<Vec<Prediction>> {
-        self.predictions(&self.signals_only(signals)?, &[])
+        self.predictions(&self.signals_only(signals)?, &[], Path::Fast)
+    }
+
+    /// As [`predict`](Self::predict) on the chosen path (`Path::Burn` for burn's forward pass).
+    pub fn predict_on(&self, signals: &[Signal], path: Path) -> Result<Vec<Prediction>> {
+        self.predictions(&self.signals_only(signals)?, &[], path)
     }
 
     /// Predicts whole samples: the signal and, for a model that reads them, the streams.
     pub fn predict_samples(&self, samples: &[Sample]) -> Result<Vec<Prediction>> {
         let signals: Vec<&Signal> = samples.iter().map(|s| &s.signal).collect();
         let streams: Vec<&[Signal]> = samples.iter().map(|s| s.streams.as_slice()).collect();
-        self.predictions(&signals, &streams)
+        self.predictions(&signals, &streams, Path::Fast)
     }
 
     /// A regression model's predictions, in the target's units.
@@ -369,5 +422,82 @@ impl touchstone_data::learn::PredictValue for TrainedModel {
     }
     fn n_params(&self) -> usize {
         self.params()
+    }
+}
+
+/// Classifies the window of the last T rows of a stream (one row per time step), on the fast
+/// path where the model has one: rows are standardised as they arrive into a ring buffer, and a
+/// window costs one copy into a preallocated buffer plus the forward pass.
+pub struct WindowClassifier<'m> {
+    model: &'m TrainedModel,
+    fast: Option<crate::fast::FastHaptr>,
+    ring: Vec<f32>,
+    /// Where the next row goes (and, once full, the oldest row).
+    next: usize,
+    filled: usize,
+    window: Vec<f32>,
+    weights: Vec<f32>,
+}
+
+impl<'m> WindowClassifier<'m> {
+    pub fn new(model: &'m TrainedModel) -> Result<WindowClassifier<'m>> {
+        if model.is_regression() {
+            return Err(ModelError::Invalid(format!("{} predicts a real value: streaming classifies", model.manifest.model)));
+        }
+        if let Some(st) = model.manifest.streams.first() {
+            return Err(ModelError::Mismatch(format!(
+                "{} also reads `{}` at its own rate; a stream of rows has one clock",
+                model.manifest.model, st.stream.name
+            )));
+        }
+        let n = model.seq_len() * model.manifest.channel_names.len();
+        Ok(WindowClassifier { model, fast: model.fast(), ring: vec![0.0; n], next: 0, filled: 0, window: vec![0.0; n], weights: Vec::new() })
+    }
+
+    /// Adds one raw row (the model's channels, in order); true once a whole window is held.
+    pub fn push(&mut self, row: &[f32]) -> Result<bool> {
+        let m = &self.model.manifest;
+        let c = m.channel_names.len();
+        if row.len() != c {
+            return Err(ModelError::Mismatch(format!("a row has {} values, the model expects {c} ({})", row.len(), m.channel_names.join(","))));
+        }
+        if let Some(k) = row.iter().position(|v| !v.is_finite()) {
+            return Err(ModelError::Invalid(format!("non-finite value in channel `{}`", m.channel_names[k])));
+        }
+        let dst = &mut self.ring[self.next * c..(self.next + 1) * c];
+        for (k, (d, &v)) in dst.iter_mut().zip(row).enumerate() {
+            // The same expression as `Standardizer::apply`, so a window equals its offline copy.
+            *d = (v - m.standardizer.mean[k]) / m.standardizer.std[k];
+        }
+        let t = self.model.seq_len();
+        self.next = (self.next + 1) % t;
+        self.filled = (self.filled + 1).min(t);
+        Ok(self.filled == t)
+    }
+
+    /// The class of the current window (the last T rows, oldest first).
+    pub fn classify(&mut self) -> Result<Prediction> {
+        let (t, c) = (self.model.seq_len(), self.model.manifest.channel_names.len());
+        if self.filled < t {
+            return Err(ModelError::Invalid(format!("{} of {t} rows so far: no whole window yet", self.filled)));
+        }
+        let split = self.next * c;
+        self.window[..t * c - split].copy_from_slice(&self.ring[split..]);
+        self.window[t * c - split..].copy_from_slice(&self.ring[..split]);
+        match &mut self.fast {
+            Some(fast) => {
+                let n_mod = fast.n_modalities();
+                let logits = fast.forward(&self.window, t, (n_mod > 0).then_some(&mut self.weights)).to_vec();
+                let w = (n_mod > 0).then(|| self.weights.chunks(n_mod).map(|r| r.to_vec()).collect());
+                Ok(self.model.prediction(&logits, w))
+            }
+            None => {
+                let pad = vec![false; t];
+                let signal = Arrays { xs: vec![&self.window], pads: vec![&pad], seq_len: t, channels: c };
+                let (raw, weights) = forward_raw(&self.model.net, &signal, &[], &self.model.device);
+                let logits = rows(raw).remove(0);
+                Ok(self.model.prediction(&logits, weights.map(|mut w| w.remove(0))))
+            }
+        }
     }
 }

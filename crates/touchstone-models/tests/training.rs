@@ -166,3 +166,43 @@ fn returned_model_is_the_best_epoch() {
     // Class weights are uniform here (8 per class in va), so the weighted loss is the plain NLL.
     assert!((nll - best.val_loss).abs() < 1e-4, "val loss {nll} vs recorded {}", best.val_loss);
 }
+
+#[test]
+fn fast_path_agrees_with_burn_on_trained_models_over_the_test_set() {
+    // HAPTR and HAPTR2 trained on BasicMotions (and JapaneseVowels: variable length, padded),
+    // then every test sample through both paths: the same class, logits within 1e-4.
+    one_thread();
+    let Some(d) = shared::data_dir() else { return };
+    use touchstone_models::infer::Path as P;
+    for (data, model) in [
+        (format!("ts:{}/BasicMotions?modalities=acc:0-2,gyro:3-5", d.display()), "haptr2-light"),
+        (format!("ts:{}/BasicMotions", d.display()), "haptr-light"),
+        (format!("ts:{}/JapaneseVowels?modalities=a:0-5,b:6-11", d.display()), "haptr2-light"),
+    ] {
+        let ds = spec::load(&data).unwrap();
+        let train_ds = ds.subset(&ds.partition_indices(Partition::Train));
+        let test = ds.subset(&ds.partition_indices(Partition::Test));
+        let opts = FitOptions {
+            model: ModelName::parse(model).unwrap(),
+            train: TrainConfig { epochs: 4, batch_size: 16, ..Default::default() },
+            data_spec: data.clone(),
+            show_progress: false,
+            latency_calls: 10,
+            dropout: None,
+        };
+        let m = pipeline::fit(&train_ds, &opts, None).unwrap();
+        assert!(m.fast().is_some(), "{model} has a fast path");
+        let signals: Vec<touchstone_data::Signal> = test.samples.iter().map(|s| s.signal.clone()).collect();
+        let fast = m.predict_on(&signals, P::Fast).unwrap();
+        let slow = m.predict_on(&signals, P::Burn).unwrap();
+        for (i, (a, b)) in fast.iter().zip(&slow).enumerate() {
+            assert_eq!(a.class_index, b.class_index, "{data} {model}: sample {i}");
+            let dp = a.probabilities.iter().zip(&b.probabilities).map(|(x, y)| (x - y).abs()).fold(0.0, f32::max);
+            assert!(dp < 1e-4, "{data} {model}: sample {i}: probabilities differ by {dp}");
+            if let (Some(wa), Some(wb)) = (&a.modality_weights, &b.modality_weights) {
+                let dw = wa.iter().flatten().zip(wb.iter().flatten()).map(|(x, y)| (x - y).abs()).fold(0.0, f32::max);
+                assert!(dw < 1e-4, "{model}: modality weights differ by {dw}");
+            }
+        }
+    }
+}
