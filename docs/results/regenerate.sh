@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # Regenerates the results under docs/results/ (run from the repository root, with
-# ../shared/data beside it): `regenerate.sh [all|vulpi|small|bench|demo|sim|classic|robust|regress|stiffness|cluster|fusion]`. Each block is the exact
+# ../shared/data beside it): `regenerate.sh [all|vulpi|small|bench|demo|sim|classic|robust|regress|stiffness|cluster|fusion|fast]`. Each block is the exact
 # command quoted in docs/results/README.md.
 set -euo pipefail
 cd "$(dirname "$0")/../.."
@@ -51,6 +51,13 @@ if [[ $part == all || $part == bench ]]; then
     # Parameters, single-sample latency and training throughput on the PUTany shape.
     for m in haptr-light haptr2-light; do
         $T bench --model $m --shape 160x6 --classes 8 --calls 2000 --train-batch 128 --json $R/bench-$m-160x6.json
+    done
+fi
+
+if [[ $part == all || $part == fast ]]; then
+    # The fast CPU inference path beside burn's forward pass, in the same run, one thread.
+    for m in haptr-light haptr2-light haptr-base haptr2-base haptr-large haptr2-large; do
+        $T bench --model $m --shape 160x6 --classes 8 --calls 5000 --json $R/bench-fast-$m-160x6.json
     done
 fi
 

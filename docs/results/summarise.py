@@ -17,7 +17,7 @@ def load(p):
 out = ["# Results", "",
        "All figures were measured on this project's machine kind (2-core Intel Xeon, AVX-512, no GPU),",
        "with one CPU thread (`RAYON_NUM_THREADS=1`). Each block says the exact command; "
-       "`docs/results/regenerate.sh [vulpi|small|bench|demo|sim|classic|robust|regress|stiffness|cluster|fusion]` reruns them and "
+       "`docs/results/regenerate.sh [vulpi|small|bench|demo|sim|classic|robust|regress|stiffness|cluster|fusion|fast]` reruns them and "
        "`python3 docs/results/summarise.py` rewrites this page.", ""]
 
 demo = load("demo/report.json")
@@ -123,6 +123,21 @@ for m in ["haptr-light", "haptr2-light"]:
         out.append(f"| {m} | {b['params']} | {b['latency_us']['median']:.0f} / {b['latency_us']['p99']:.0f} | {b['throughput_per_s']:.0f} | "
                    f"{(b.get('train_samples_per_s') or 0):.0f} | {ref[m]} |")
 out.append("")
+
+fast = [(m, load(f"bench-fast-{m}-160x6.json")) for m in ["haptr-light", "haptr2-light", "haptr-base", "haptr2-base", "haptr-large", "haptr2-large"]]
+if any(b for _, b in fast):
+    out += ["## Fast CPU inference beside burn's forward pass (160 × 6, 8 classes, one thread)", "",
+            "```", "docs/results/regenerate.sh fast   # touchstone bench --model MODEL --shape 160x6 --classes 8 --calls 5000 --json docs/results/bench-fast-MODEL-160x6.json", "```", "",
+            "Both paths measured in the same run: single-sample latency (input prepared in advance, probabilities out) and batch-256 "
+            "throughput. Floors (HAPTR2-Light): median ≤ 100 µs, p99 ≤ 200 µs, throughput ≥ 10× burn. PyTorch on this machine "
+            "(../shared/notes/python-baselines.md): HAPTR-Light 0.62 ms, HAPTR2-Light 1.06 ms; the thesis's laptop 1.38 ms.", "",
+            "| model | fast median / p99 µs | burn median / p99 µs | latency ratio | fast batch-256 samples/s | burn samples/s | throughput ratio | kernels |",
+            "|---|---|---|---|---|---|---|---|"]
+    for m, b in fast:
+        if b:
+            out.append(f"| {m} | {b['latency_us']['median']:.1f} / {b['latency_us']['p99']:.1f} | {b['burn']['latency_us']['median']:.0f} / {b['burn']['latency_us']['p99']:.0f} | "
+                       f"{b['latency_ratio']:.1f}× | {b['throughput_per_s']:.0f} | {b['burn']['throughput_per_s']:.0f} | {b['throughput_ratio']:.1f}× | {b.get('instruction_set', '')} |")
+    out.append("")
 
 # aeon measured beside ours by aeon_bench.py (same data shape, one thread, same session).
 ae = load("aeon-160x6.json") or {}

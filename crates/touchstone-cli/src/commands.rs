@@ -640,6 +640,7 @@ pub fn bench(model: &str, shape: Option<&str>, classes: usize, calls: usize, jso
     let warmup = (calls / 10).max(10);
     // The fast CPU path where the model has one (HAPTR, HAPTR2), beside burn's in the same run.
     let fast = touchstone_models::fast::FastHaptr::from_classifier(&net).ok();
+    let instruction_set = fast.as_ref().map(|f| f.instruction_set());
     let fast_figures = fast.map(|mut f| {
         let lat = touchstone_models::fast::latency(&mut f, calls, warmup);
         let thr = touchstone_models::fast::throughput(&f, 256, 3);
@@ -654,7 +655,12 @@ pub fn bench(model: &str, shape: Option<&str>, classes: usize, calls: usize, jso
         None => (burn_lat, burn_thr, "burn"),
     };
     println!("model        {name} ({t}x{c}, {params} params, {} thread(s))", rayon::current_num_threads());
-    println!("latency      median {:.1} µs, p99 {:.1} µs (1 sample, {calls} calls, {path} path)", lat.median, lat.p99);
+    println!(
+        "latency      median {:.1} µs, p99 {:.1} µs (1 sample, {calls} calls, {path} path{})",
+        lat.median,
+        lat.p99,
+        instruction_set.map(|k| format!(", {k} kernels")).unwrap_or_default()
+    );
     println!("throughput   {thr:.0} samples/s (batch 256, {path} path)");
     if path == "fast" {
         println!("burn         median {:.1} µs, p99 {:.1} µs ({burn_calls} calls), {burn_thr:.0} samples/s (batch 256)", burn_lat.median, burn_lat.p99);
@@ -674,6 +680,7 @@ pub fn bench(model: &str, shape: Option<&str>, classes: usize, calls: usize, jso
             "latency_us": { "median": lat.median, "p99": lat.p99 },
             "throughput_per_s": thr,
             "path": path,
+            "instruction_set": instruction_set,
             "burn": { "latency_us": { "median": burn_lat.median, "p99": burn_lat.p99 }, "throughput_per_s": burn_thr, "calls": burn_calls },
             "latency_ratio": burn_lat.median / lat.median,
             "throughput_ratio": thr / burn_thr,

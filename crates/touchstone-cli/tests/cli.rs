@@ -184,7 +184,15 @@ fn bench_untrained_architecture_json() {
     assert_eq!(b["params"], 13_268);
     assert!(b["latency_us"]["median"].as_f64().unwrap() > 0.0);
     assert!(b["throughput_per_s"].as_f64().unwrap() > 0.0);
+    // The contract: the fast path's figures, and burn's beside them with the same fields.
+    assert_eq!(b["path"], "fast");
+    for k in ["median", "p99"] {
+        assert!(b["burn"]["latency_us"][k].as_f64().unwrap() > 0.0);
+    }
+    assert!(b["burn"]["throughput_per_s"].as_f64().unwrap() > 0.0);
+    assert!(b["latency_ratio"].as_f64().unwrap() > 0.0);
     let text = ok(&["bench", "--model", "haptr-light", "--shape", "160x6", "--calls", "20"]);
+    assert!(text.contains("ratio"), "{text}");
     assert!(text.contains("12568 params"), "{text}");
 }
 
