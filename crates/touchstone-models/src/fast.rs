@@ -771,6 +771,28 @@ mod tests {
         }
     }
 
+    #[test]
+    fn every_kernel_set_this_cpu_runs_gives_the_same_gelu_and_softmax_weights() {
+        // The kernels compiled for this CPU (AVX-512 here) against the portable ones.
+        let xs: Vec<f32> = (0..4099).map(|i| (i as f32 - 2049.0) * 0.013).chain([40.0, -40.0, 0.0]).collect();
+        let mut want = xs.clone();
+        unsafe { (portable::SET.gelu)(&mut want) };
+        let mut got = xs.clone();
+        unsafe { (Kernels::for_this_cpu().gelu)(&mut got) };
+        for ((x, a), b) in xs.iter().zip(&got).zip(&want) {
+            assert!((a - b).abs() <= 2e-6 * x.abs().max(1.0), "gelu({x}): {a} vs {b}");
+        }
+        let (t, d, heads) = (37usize, 16usize, 4usize);
+        let tp = t.div_ceil(LANES) * LANES;
+        let qkv: Vec<f32> = (0..3 * d * tp).map(|i| ((i * 7919) % 1013) as f32 / 300.0 - 1.7).collect();
+        let (mut c1, mut c2, mut sc) = (vec![0f32; d * tp], vec![0f32; d * tp], vec![0f32; t * LANES]);
+        unsafe { (portable::SET.attention)(&qkv, &mut c1, &mut sc, t, tp, d, heads, 30, 0.5) };
+        unsafe { (Kernels::for_this_cpu().attention)(&qkv, &mut c2, &mut sc, t, tp, d, heads, 30, 0.5) };
+        for (a, b) in c1.iter().zip(&c2) {
+            assert!((a - b).abs() < 1e-5, "{a} vs {b}");
+        }
+    }
+
     /// erf by its Taylor series (exact enough for |x| ≤ 4.3 in f64), for the test only.
     fn libm_erf(x: f64) -> f64 {
         if x.abs() > 4.0 {
@@ -825,40 +847,5 @@ mod tests {
         let _turn = crate::train::training_turn();
         let net = ModelName::parse("tcn-light").unwrap().config(32, 3, 2, vec![]).init(&Device::flex());
         assert!(FastHaptr::from_classifier(&net).unwrap_err().to_string().contains("HAPTR"));
-    }
-}
-#[cfg(test)]
-mod timing_probe {
-    use super::*;
-    #[test]
-    #[ignore]
-    fn probe() {
-        let device = burn::tensor::Device::flex();
-        for name in ["haptr-light", "haptr2-light"] {
-            let cfg = crate::registry::ModelName::parse(name).unwrap().config(160, 6, 8, vec![vec![0, 1, 2], vec![3, 4, 5]]);
-            let net = { use burn::module::Module; cfg.init(&device).valid() };
-            let mut f = FastHaptr::from_classifier(&net).unwrap();
-            let x: Vec<f32> = (0..960).map(|i| ((i * 7919) % 1000) as f32 / 500.0 - 1.0).collect();
-            for _ in 0..200 { f.forward(&x, 160, None); }
-            let t0 = std::time::Instant::now();
-            for _ in 0..3000 { std::hint::black_box(f.forward(&x, 160, None)); }
-            eprintln!("{name} forward ({}): {:.1} µs", f.instruction_set(), t0.elapsed().as_secs_f64() * 1e6 / 3000.0);
-        }
-        let k = Kernels::for_this_cpu();
-        let qkv: Vec<f32> = (0..48 * 160).map(|i| ((i * 31) % 17) as f32 / 17.0).collect();
-        let (mut ctx, mut sc) = (vec![0f32; 16 * 160], vec![0f32; 160 * 16]);
-        let t0 = std::time::Instant::now();
-        for _ in 0..3000 { unsafe { (k.attention)(&qkv, &mut ctx, &mut sc, 160, 160, 16, 4, 160, 0.5) }; std::hint::black_box(&ctx); }
-        eprintln!("attention layer: {:.1} µs", t0.elapsed().as_secs_f64() * 1e6 / 3000.0);
-        let l = Dense { w: (0..128 * 16).map(|i| (i % 7) as f32 * 0.1).collect(), b: vec![0.0; 16], n_in: 128, n_out: 16 };
-        let x: Vec<f32> = (0..160 * 128).map(|i| (i % 5) as f32).collect();
-        let mut y = vec![0f32; 160 * 16];
-        let t0 = std::time::Instant::now();
-        for _ in 0..3000 { unsafe { (k.matmul)(&x, &l, &mut y, 160) }; std::hint::black_box(&y); }
-        eprintln!("matmul 128->16: {:.1} µs", t0.elapsed().as_secs_f64() * 1e6 / 3000.0);
-        let mut g: Vec<f32> = (0..128 * 160).map(|i| (i % 300) as f32 * 0.013 - 2.0).collect();
-        let t0 = std::time::Instant::now();
-        for _ in 0..3000 { unsafe { (k.gelu)(&mut g) }; std::hint::black_box(&g); }
-        eprintln!("gelu 128x160: {:.1} µs", t0.elapsed().as_secs_f64() * 1e6 / 3000.0);
     }
 }
