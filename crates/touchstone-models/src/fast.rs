@@ -708,7 +708,9 @@ fn dense_row<const FMA: bool>(l: &Dense, x: &[f32], out: &mut [f32]) {
 #[inline(always)]
 fn exp<const FMA: bool>(x: f32) -> f32 {
     // min/max rather than `clamp` (whose NaN and argument checks keep loops scalar).
-    let x = x.max(-87.0).min(88.0);
+    // Selects, not f32::max/min: their NaN rules cost two extra instructions each (no NaN here).
+    let x = if x > -87.0 { x } else { -87.0 };
+    let x = if x < 88.0 { x } else { 88.0 };
     // Round x·log2(e) to the nearest integer n by adding 1.5 × 2^23: n then sits in the low
     // mantissa bits of `y`, read out with integer ops (no float-to-int cast, which saturates
     // and stops vectorisation).
