@@ -1,14 +1,14 @@
 //! A single-sample CPU inference path for HAPTR and HAPTR2, built from a trained model's weights.
 //!
-//! burn's forward pass costs about 1.9 ms per HAPTR2-Light sample here: some hundred tensor ops,
+//! burn's forward pass costs about 1.2 ms per HAPTR2-Light sample here: some hundred tensor ops,
 //! each allocating and dispatching, for only ~3.3 M multiply-adds. This path runs the same
-//! network as plain loops over preallocated buffers: weights in `[in][out]` rows so every
-//! matrix product is a broadcast-and-add along contiguous outputs, keys and values stored
-//! transposed per head so attention scores, softmax and context run along contiguous steps,
-//! and reductions kept in 16 independent lanes so the compiler vectorises them without
-//! reordering a sum it must keep. exp and erf are branch-free polynomials (max relative error
-//! about 2e-7 and 1.5e-7), so they vectorise too. The kernels are compiled for AVX-512, for
-//! AVX2 + FMA and for plain x86-64, and picked at run time.
+//! network as plain loops over preallocated buffers, feature-major (`[features][T]`), so that 16
+//! time steps fill one AVX-512 register in every op: matrix products in 8 × 16 register tiles,
+//! LayerNorm, GELU and residuals lane-wise, and attention with 16 queries per register, whose
+//! scores, maximum, exponentials, sum and weighted values all run along the keys without a
+//! horizontal reduction. exp and erf are branch-free polynomials (relative error below 3e-7),
+//! so they vectorise too. The kernels are compiled for AVX-512, for AVX2 + FMA and for plain
+//! x86-64 as separate functions, and picked at run time.
 //!
 //! No inference crate was used: a well-kept one that reads burn models does not exist (tract and
 //! candle would need the network re-expressed in ONNX or their own graph), and their per-op
