@@ -275,11 +275,6 @@ impl Classifier {
             _ => self.forward(b.x, b.pad),
         }
     }
-
-    /// Whether this model reads modalities at their own rates (streams).
-    pub fn reads_streams(&self) -> bool {
-        matches!(self, Classifier::Fusion(_))
-    }
 }
 
 #[cfg(test)]

@@ -233,18 +233,24 @@ impl TrainedModel {
 
     fn fast_predictions(&self, fast: &mut crate::fast::FastHaptr, signals: &[&Signal], out: &mut Vec<Prediction>) -> Result<()> {
         let m = &self.manifest;
-        let n_mod = fast.n_modalities();
         let mut weights = Vec::new();
         for (ci, chunk) in signals.chunks(256).enumerate() {
             let prepared = prepare_input("the signal", chunk, &m.channel_names, &m.standardizer, self.seq_len(), ci * 256)?;
             for (x, pad) in prepared.xs.iter().zip(&prepared.pads) {
                 let valid = pad.iter().filter(|&&p| !p).count();
-                let logits = fast.forward(x, valid, (n_mod > 0).then_some(&mut weights)).to_vec();
-                let w = (n_mod > 0).then(|| weights.chunks(n_mod).map(|r| r.to_vec()).collect());
-                out.push(self.prediction(&logits, w));
+                out.push(self.fast_prediction(fast, x, valid, &mut weights));
             }
         }
         Ok(())
+    }
+
+    /// One standardised sample through the fast path: probabilities, class and (HAPTR2) the
+    /// per-step modality weights, `weights` being the reusable buffer they land in.
+    fn fast_prediction(&self, fast: &mut crate::fast::FastHaptr, x: &[f32], valid: usize, weights: &mut Vec<f32>) -> Prediction {
+        let n_mod = fast.n_modalities();
+        let logits = fast.forward(x, valid, (n_mod > 0).then_some(&mut *weights)).to_vec();
+        let w = (n_mod > 0).then(|| weights.chunks(n_mod).map(|r| r.to_vec()).collect());
+        self.prediction(&logits, w)
     }
 
     /// Predicts raw (unstandardised) signals with this model's channels.
@@ -330,13 +336,9 @@ pub fn align_labels(ds: &Dataset, classes: &[String]) -> Result<Vec<usize>> {
         .collect()
 }
 
-/// Median and p99 single-sample latency, in µs, of a forward pass (input prepared in advance,
-/// output read back to host memory, as a caller would use it).
-pub fn single_sample_latency(net: &Classifier, t: usize, c: usize, device: &Device, calls: usize, warmup: usize) -> Latency {
-    latency_with_streams(net, (t, c), &[], device, calls, warmup)
-}
 
-/// As [`single_sample_latency`], with streams of `(steps, channels)` beside the `(t, c)` signal.
+/// Median and p99 single-sample latency, in µs, of a forward pass on a `(t, c)` signal and streams
+/// of `(steps, channels)` (inputs prepared in advance, output read back, as a caller would use it).
 pub fn latency_with_streams(net: &Classifier, (t, c): (usize, usize), streams: &[(usize, usize)], device: &Device, calls: usize, warmup: usize) -> Latency {
     let fill = |n: usize| -> Vec<f32> { (0..n).map(|i| ((i * 7919) % 1000) as f32 / 500.0 - 1.0).collect() };
     let x = fill(t * c);
@@ -362,12 +364,9 @@ pub fn latency_with_streams(net: &Classifier, (t, c): (usize, usize), streams: &
     Latency { median, p99 }
 }
 
-/// Samples per second at batch size `batch`, best of `reps` batches.
-pub fn batch_throughput(net: &Classifier, t: usize, c: usize, device: &Device, batch: usize, reps: usize) -> f64 {
-    throughput_with_streams(net, (t, c), &[], device, batch, reps)
-}
 
-/// As [`batch_throughput`], with streams of `(steps, channels)` beside the `(t, c)` signal.
+/// Samples per second at batch size `batch`, best of `reps` batches, on a `(t, c)` signal and
+/// streams of `(steps, channels)`.
 pub fn throughput_with_streams(net: &Classifier, (t, c): (usize, usize), streams: &[(usize, usize)], device: &Device, batch: usize, reps: usize) -> f64 {
     let fill = |n: usize| -> Vec<f32> { (0..n).map(|i| ((i * 7919) % 1000) as f32 / 500.0 - 1.0).collect() };
     let x = fill(batch * t * c);
@@ -485,12 +484,7 @@ impl<'m> WindowClassifier<'m> {
         self.window[..t * c - split].copy_from_slice(&self.ring[split..]);
         self.window[t * c - split..].copy_from_slice(&self.ring[..split]);
         match &mut self.fast {
-            Some(fast) => {
-                let n_mod = fast.n_modalities();
-                let logits = fast.forward(&self.window, t, (n_mod > 0).then_some(&mut self.weights)).to_vec();
-                let w = (n_mod > 0).then(|| self.weights.chunks(n_mod).map(|r| r.to_vec()).collect());
-                Ok(self.model.prediction(&logits, w))
-            }
+            Some(fast) => Ok(self.model.fast_prediction(fast, &self.window, t, &mut self.weights)),
             None => {
                 let pad = vec![false; t];
                 let signal = Arrays { xs: vec![&self.window], pads: vec![&pad], seq_len: t, channels: c };
