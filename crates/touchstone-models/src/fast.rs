@@ -88,94 +88,146 @@ struct Mal {
     /// Per modality: channels, 1×1 conv weights, bias, and the folded BatchNorm (scale, shift).
     squeeze: Vec<(Vec<usize>, Vec<f32>, f32, f32, f32)>,
     query: Dense,
-    key: Dense,
-    value: Dense,
+    /// The key and value layers (`T` → `M`) transposed to `[M][Tp]`, zero past `T`, so each
+    /// key is a dot product along the steps.
+    key_t: Vec<f32>,
+    key_b: Vec<f32>,
+    value_t: Vec<f32>,
+    value_b: Vec<f32>,
     output: Dense,
 }
 
-/// The Modality Attention Layer's buffers.
+/// `[n_in][n_out]` weights → `[n_out][tp]`, zero-padded past `n_in`.
+fn transposed(l: &Dense, tp: usize) -> Vec<f32> {
+    let mut w = vec![0f32; l.n_out * tp];
+    for i in 0..l.n_in {
+        for o in 0..l.n_out {
+            w[o * tp + i] = l.w[i * l.n_out + o];
+        }
+    }
+    w
+}
+
+/// The Modality Attention Layer's buffers, feature-major `[M][Tp]` but for the `[M][M]` keys
+/// and values and the `[T][M]` weights handed out.
 #[derive(Debug, Clone, Default)]
 struct MalBuffers {
-    /// `[M][T]`: each modality squeezed to one value per step.
     squeezed: Vec<f32>,
-    /// `[T][M]` queries, `[M][M]` keys and values, `[T][M]` weights.
     query: Vec<f32>,
     key: Vec<f32>,
     value: Vec<f32>,
-    weights: Vec<f32>,
+    scores: Vec<f32>,
     attended: Vec<f32>,
-    column: Vec<f32>,
+    weights: Vec<f32>,
 }
 
-/// HAPTR2's Modality Attention Layer for one sample: `x` `[T][C]` → `input` `[T][C + M]` (the
-/// channels, then the attended modalities), weights `[T][M]` in `b.weights`.
+/// `y[o][·] = b[o] + Σ_i W[i][o] x[i][·]` over 16-step blocks, for the MAL's few rows.
 #[inline(always)]
-fn modality_attention<const FMA: bool>(mal: &Mal, x: &[f32], t: usize, c: usize, b: &mut MalBuffers, input: &mut [f32]) {
-    let m = mal.squeeze.len();
-    let f_in = c + m;
-    resize(&mut b.squeezed, m * t);
-    for (k, (chs, w, bias, scale, shift)) in mal.squeeze.iter().enumerate() {
-        for step in 0..t {
-            let row = &x[step * c..(step + 1) * c];
-            let mut z = *bias;
-            for (wi, &ch) in w.iter().zip(chs) {
-                z = madd::<FMA>(*wi, row[ch], z);
+fn small_matmul<const FMA: bool>(l: &Dense, x: &[f32], y: &mut [f32], tp: usize) {
+    for o in 0..l.n_out {
+        for t0 in (0..tp).step_by(LANES) {
+            let mut acc = [l.b[o]; LANES];
+            for i in 0..l.n_in {
+                let xv: &[f32; LANES] = x[i * tp + t0..i * tp + t0 + LANES].try_into().expect("16 steps");
+                fma16::<FMA>(&mut acc, l.w[i * l.n_out + o], xv);
             }
-            b.squeezed[k * t + step] = gelu::<FMA>(madd::<FMA>(z, *scale, *shift));
+            y[o * tp + t0..o * tp + t0 + LANES].copy_from_slice(&acc);
         }
     }
-    // Keys and values per modality `[M][M]`, from its whole squeezed series.
+}
+
+/// HAPTR2's Modality Attention Layer for one sample, feature-major: the channels `input[..C]`
+/// `[C][Tp]` → the attended modalities in `input[C..C + M]`, weights `[T][M]` in `b.weights`.
+/// Every step is a lane, as in the body; the keys and values see all `T` steps (padding
+/// included), as burn's layer does.
+#[inline(always)]
+fn modality_attention<const FMA: bool>(mal: &Mal, input: &mut [f32], t: usize, tp: usize, c: usize, b: &mut MalBuffers) {
+    let m = mal.squeeze.len();
+    for buf in [&mut b.squeezed, &mut b.query, &mut b.scores, &mut b.attended] {
+        resize(buf, m * tp);
+    }
     resize(&mut b.key, m * m);
     resize(&mut b.value, m * m);
-    for k in 0..m {
-        dense_row::<FMA>(&mal.key, &b.squeezed[k * t..(k + 1) * t], &mut b.key[k * m..(k + 1) * m]);
-        dense_row::<FMA>(&mal.value, &b.squeezed[k * t..(k + 1) * t], &mut b.value[k * m..(k + 1) * m]);
-    }
-    resize(&mut b.query, m);
-    resize(&mut b.column, m);
     resize(&mut b.weights, t * m);
-    resize(&mut b.attended, m);
+    for (k, (chs, w, bias, scale, shift)) in mal.squeeze.iter().enumerate() {
+        for t0 in (0..tp).step_by(LANES) {
+            let mut z = [*bias; LANES];
+            for (wi, &ch) in w.iter().zip(chs) {
+                let xv: &[f32; LANES] = input[ch * tp + t0..ch * tp + t0 + LANES].try_into().expect("16 steps");
+                fma16::<FMA>(&mut z, *wi, xv);
+            }
+            let dst = &mut b.squeezed[k * tp + t0..k * tp + t0 + LANES];
+            for l in 0..LANES {
+                dst[l] = gelu::<FMA>(madd::<FMA>(z[l], *scale, *shift));
+            }
+        }
+    }
+    // Keys and values `[M][M]`: dot products of each squeezed series with the transposed
+    // weights (zero past T, so the padding lanes add nothing).
+    for k in 0..m {
+        let s = &b.squeezed[k * tp..(k + 1) * tp];
+        for o in 0..m {
+            for (wt, bias, out) in [(&mal.key_t, &mal.key_b, &mut b.key), (&mal.value_t, &mal.value_b, &mut b.value)] {
+                let mut acc = [0f32; LANES];
+                for (sv, wv) in s.chunks_exact(LANES).zip(wt[o * tp..(o + 1) * tp].chunks_exact(LANES)) {
+                    for l in 0..LANES {
+                        acc[l] = madd::<FMA>(sv[l], wv[l], acc[l]);
+                    }
+                }
+                out[k * m + o] = bias[o] + acc.iter().sum::<f32>();
+            }
+        }
+    }
+    small_matmul::<FMA>(&mal.query, &b.squeezed, &mut b.query, tp);
+    // Scores over the M keys per step, softmax lane-wise, then the weighted values.
     let inv = 1.0 / (m as f32).sqrt();
-    for step in 0..t {
-        // The step's query from its squeezed column; scores over the M keys; softmax.
+    for t0 in (0..tp).step_by(LANES) {
+        let mut max = [f32::NEG_INFINITY; LANES];
         for k in 0..m {
-            b.column[k] = b.squeezed[k * t + step];
-        }
-        dense_row::<FMA>(&mal.query, &b.column, &mut b.query);
-        let w = &mut b.weights[step * m..(step + 1) * m];
-        let mut max = f32::NEG_INFINITY;
-        for k in 0..m {
-            let mut sc = 0.0;
+            let mut sc = [0f32; LANES];
             for j in 0..m {
-                sc = madd::<FMA>(b.query[j], b.key[k * m + j], sc);
+                let qv: &[f32; LANES] = b.query[j * tp + t0..j * tp + t0 + LANES].try_into().expect("16 steps");
+                fma16::<FMA>(&mut sc, b.key[k * m + j] * inv, qv);
             }
-            w[k] = sc * inv;
-            max = max.max(w[k]);
+            for l in 0..LANES {
+                max[l] = if sc[l] > max[l] { sc[l] } else { max[l] };
+            }
+            b.scores[k * tp + t0..k * tp + t0 + LANES].copy_from_slice(&sc);
         }
-        let mut sum = 0.0;
-        for v in w.iter_mut() {
-            *v = exp::<FMA>(*v - max);
-            sum += *v;
-        }
-        for v in w.iter_mut() {
-            *v /= sum;
-        }
-        b.attended.iter_mut().for_each(|v| *v = 0.0);
-        for (k, &wk) in w.iter().enumerate() {
-            for (a, &v) in b.attended.iter_mut().zip(&b.value[k * m..(k + 1) * m]) {
-                *a = madd::<FMA>(wk, v, *a);
+        let mut sum = [0f32; LANES];
+        for k in 0..m {
+            let sc = &mut b.scores[k * tp + t0..k * tp + t0 + LANES];
+            for l in 0..LANES {
+                sc[l] = exp::<FMA>(sc[l] - max[l]);
+                sum[l] += sc[l];
             }
         }
-        let row = &mut input[step * f_in..(step + 1) * f_in];
-        row[..c].copy_from_slice(&x[step * c..(step + 1) * c]);
-        dense_row::<FMA>(&mal.output, &b.attended, &mut row[c..]);
+        for k in 0..m {
+            let sc = &mut b.scores[k * tp + t0..k * tp + t0 + LANES];
+            for l in 0..LANES {
+                sc[l] /= sum[l];
+            }
+        }
+        for o in 0..m {
+            let mut acc = [0f32; LANES];
+            for k in 0..m {
+                let wv: &[f32; LANES] = b.scores[k * tp + t0..k * tp + t0 + LANES].try_into().expect("16 steps");
+                fma16::<FMA>(&mut acc, b.value[k * m + o], wv);
+            }
+            b.attended[o * tp + t0..o * tp + t0 + LANES].copy_from_slice(&acc);
+        }
+    }
+    small_matmul::<FMA>(&mal.output, &b.attended, &mut input[c * tp..(c + m) * tp], tp);
+    for step in 0..t {
+        for k in 0..m {
+            b.weights[step * m + k] = b.scores[k * tp + step];
+        }
     }
 }
 
 /// Every buffer one forward pass needs, allocated once.
 #[derive(Debug, Clone, Default)]
 struct Scratch {
-    input: Vec<f32>,
     input_t: Vec<f32>,
     mal: MalBuffers,
     h: Vec<f32>,
@@ -222,6 +274,7 @@ impl FastHaptr {
         let d = body.d_model;
         let time = folded_batch_norm(&body.time_norm);
         let seq_len = time.0.len();
+        let tp = seq_len.div_ceil(LANES) * LANES;
         let first = body.encoder.layers.first().ok_or_else(|| ModelError::Invalid("HAPTR without encoder layers".into()))?;
         let heads = first.mha.n_heads;
         let layers = body
@@ -259,8 +312,10 @@ impl FastHaptr {
                 })
                 .collect(),
             query: Dense::from(&a.query),
-            key: Dense::from(&a.key),
-            value: Dense::from(&a.value),
+            key_t: transposed(&Dense::from(&a.key), tp),
+            key_b: Dense::from(&a.key).b,
+            value_t: transposed(&Dense::from(&a.value), tp),
+            value_b: Dense::from(&a.value).b,
             output: Dense::from(&a.output),
         });
         let projection = Dense::from(&body.projection);
@@ -275,7 +330,6 @@ impl FastHaptr {
             projection_norm: Norm::from(&body.projection_norm),
             positions: {
                 // Feature-major `[d][Tp]`, as the body's buffers.
-                let tp = seq_len.div_ceil(LANES) * LANES;
                 let mut p = vec![0f32; d * tp];
                 for step in 0..seq_len {
                     for f in 0..d {
@@ -325,23 +379,21 @@ impl FastHaptr {
         let k = self.kernels;
         let (t, c, d) = (self.seq_len, self.channels, self.d);
         let s = &mut self.scratch;
-        // ---- HAPTR2: the Modality Attention Layer → the body's input [T][C + M] ----
-        let f_in = self.projection.n_in;
-        resize(&mut s.input, t * f_in);
-        match &self.mal {
-            None => s.input.copy_from_slice(x),
-            // SAFETY: `kernels` was chosen for this CPU's features in `build`.
-            Some(mal) => unsafe { (k.mal)(mal, x, t, c, &mut s.mal, &mut s.input) },
-        }
-        // ---- The body, feature-major: every buffer is [features][Tp], Tp = T rounded up to 16,
-        // so each step is one lane and every op (products, norms, attention, GELU) runs along
-        // contiguous steps. Padding columns stay zero and are never read back.
+        // Every buffer is feature-major, [features][Tp], Tp = T rounded up to 16, so each step
+        // is one lane and every op (products, norms, attention, GELU) runs along contiguous
+        // steps. Padding columns stay zero and are never read back.
         let tp = t.div_ceil(LANES) * LANES;
+        let f_in = self.projection.n_in;
         resize(&mut s.input_t, f_in * tp);
         for step in 0..t {
-            for f in 0..f_in {
-                s.input_t[f * tp + step] = s.input[step * f_in + f];
+            for f in 0..c {
+                s.input_t[f * tp + step] = x[step * c + f];
             }
+        }
+        // ---- HAPTR2: the Modality Attention Layer appends M attended rows to the channels ----
+        if let Some(mal) = &self.mal {
+            // SAFETY: `kernels` was chosen for this CPU's features in `build`.
+            unsafe { (k.mal)(mal, &mut s.input_t, t, tp, c, &mut s.mal) };
         }
         resize(&mut s.h, d * tp);
         let heads = self.heads;
@@ -349,7 +401,7 @@ impl FastHaptr {
         let scale = 1.0 / (dk as f32).sqrt();
         let ff = self.layers.first().map_or(0, |l| l.ff1.n_out);
         resize(&mut s.qkv, 3 * d * tp);
-        resize(&mut s.scores, t * LANES);
+        resize(&mut s.scores, t * (LANES + 2 * d));
         resize(&mut s.ctx, d * tp);
         resize(&mut s.tmp, ff.max(d) * tp);
         resize(&mut s.ff, d * tp);
@@ -456,7 +508,7 @@ struct Kernels {
     attention: unsafe fn(&[f32], &mut [f32], &mut [f32], usize, usize, usize, usize, usize, f32),
     gelu: unsafe fn(&mut [f32]),
     residual_norm: unsafe fn(&mut [f32], Option<&[f32]>, &Norm, usize),
-    mal: unsafe fn(&Mal, &[f32], usize, usize, &mut MalBuffers, &mut [f32]),
+    mal: unsafe fn(&Mal, &mut [f32], usize, usize, usize, &mut MalBuffers),
 }
 
 impl std::fmt::Debug for Kernels {
@@ -466,7 +518,7 @@ impl std::fmt::Debug for Kernels {
 }
 
 macro_rules! kernel_set {
-    ($module:ident, $name:literal, $fma:literal $(, $features:literal)?) => {
+    ($module:ident, $name:literal, $fma:literal, $wide:literal $(, $features:literal)?) => {
         mod $module {
             use super::{Dense, Kernels, Mal, MalBuffers, Norm};
             $(#[target_feature(enable = $features)])?
@@ -476,7 +528,7 @@ macro_rules! kernel_set {
             #[allow(clippy::too_many_arguments)]
             $(#[target_feature(enable = $features)])?
             pub unsafe fn attention(qkv: &[f32], ctx: &mut [f32], scores: &mut [f32], t: usize, tp: usize, d: usize, heads: usize, valid: usize, scale: f32) {
-                super::attention_t::<$fma>(qkv, ctx, scores, t, tp, d, heads, valid, scale)
+                super::attention_t::<$fma, $wide>(qkv, ctx, scores, t, tp, d, heads, valid, scale)
             }
             $(#[target_feature(enable = $features)])?
             pub unsafe fn gelu(v: &mut [f32]) {
@@ -489,51 +541,69 @@ macro_rules! kernel_set {
                 super::residual_norm_t::<$fma>(h, add, n, tp)
             }
             $(#[target_feature(enable = $features)])?
-            pub unsafe fn mal(m: &Mal, x: &[f32], t: usize, c: usize, b: &mut MalBuffers, input: &mut [f32]) {
-                super::modality_attention::<$fma>(m, x, t, c, b, input)
+            pub unsafe fn mal(m: &Mal, input: &mut [f32], t: usize, tp: usize, c: usize, b: &mut MalBuffers) {
+                super::modality_attention::<$fma>(m, input, t, tp, c, b)
             }
             pub const SET: Kernels = Kernels { name: $name, matmul, attention, gelu, residual_norm, mal };
         }
     };
 }
 
-/// `y[o][·] = b[o] + Σ_i W[i][o] x[i][·]` on feature-major `[n][Tp]` buffers: tiles of 16 steps
-/// × 8 outputs stay in registers while the inputs stream past (one vector load, eight broadcast
-/// multiply-adds per input feature).
+/// `y[o][·] = b[o] + Σ_i W[i][o] x[i][·]` on feature-major `[n][Tp]` buffers: tiles of 32 steps
+/// × 8 outputs (16 registers) stay in registers while the inputs stream past — per input
+/// feature two vector loads and eight broadcast weights feed sixteen multiply-adds, so the FMA
+/// ports, not the loads, set the pace. A last odd block of 16 steps takes 16 × 8 tiles.
 #[inline(always)]
 fn matmul_t<const FMA: bool>(x: &[f32], l: &Dense, y: &mut [f32], tp: usize) {
+    let blocks = tp / LANES;
+    let mut t0 = 0;
+    for _ in 0..blocks / 2 {
+        matmul_tile::<FMA, 2>(x, l, y, tp, t0);
+        t0 += 2 * LANES;
+    }
+    if blocks % 2 == 1 {
+        matmul_tile::<FMA, 1>(x, l, y, tp, t0);
+    }
+}
+
+#[inline(always)]
+fn matmul_tile<const FMA: bool, const B: usize>(x: &[f32], l: &Dense, y: &mut [f32], tp: usize, t0: usize) {
     const RO: usize = 8;
     let (n_in, n_out) = (l.n_in, l.n_out);
     let full = n_out / RO * RO;
-    for t0 in (0..tp).step_by(LANES) {
-        for o0 in (0..full).step_by(RO) {
-            // A fixed 8 × 16 tile: fully unrolled, so the accumulators live in registers.
-            let mut acc = [[0f32; LANES]; RO];
-            for r in 0..RO {
-                acc[r] = [l.b[o0 + r]; LANES];
-            }
-            for i in 0..n_in {
-                let xv: &[f32; LANES] = x[i * tp + t0..i * tp + t0 + LANES].try_into().expect("16 steps");
-                let w: &[f32; RO] = l.w[i * n_out + o0..i * n_out + o0 + RO].try_into().expect("8 weights");
+    for o0 in (0..full).step_by(RO) {
+        // A fixed 8 × (16 B) tile: fully unrolled, so the accumulators live in registers.
+        let mut acc = [[[0f32; LANES]; B]; RO];
+        for r in 0..RO {
+            acc[r] = [[l.b[o0 + r]; LANES]; B];
+        }
+        for i in 0..n_in {
+            let w: &[f32; RO] = l.w[i * n_out + o0..i * n_out + o0 + RO].try_into().expect("8 weights");
+            for b in 0..B {
+                let s = i * tp + t0 + b * LANES;
+                let xv: &[f32; LANES] = x[s..s + LANES].try_into().expect("16 steps");
                 for r in 0..RO {
-                    fma16::<FMA>(&mut acc[r], w[r], xv);
+                    fma16::<FMA>(&mut acc[r][b], w[r], xv);
                 }
-            }
-            for r in 0..RO {
-                y[(o0 + r) * tp + t0..(o0 + r) * tp + t0 + LANES].copy_from_slice(&acc[r]);
             }
         }
-        // The last n_out mod 8 outputs, one at a time.
-        for o in full..n_out {
+        for r in 0..RO {
+            for b in 0..B {
+                let s = (o0 + r) * tp + t0 + b * LANES;
+                y[s..s + LANES].copy_from_slice(&acc[r][b]);
+            }
+        }
+    }
+    // The last n_out mod 8 outputs, one at a time.
+    for o in full..n_out {
+        for b in 0..B {
             let mut acc = [l.b[o]; LANES];
             for i in 0..n_in {
-                let xv: &[f32; LANES] = x[i * tp + t0..i * tp + t0 + LANES].try_into().expect("16 steps");
-                let wv = l.w[i * n_out + o];
-                for k in 0..LANES {
-                    acc[k] = madd::<FMA>(wv, xv[k], acc[k]);
-                }
+                let s = i * tp + t0 + b * LANES;
+                let xv: &[f32; LANES] = x[s..s + LANES].try_into().expect("16 steps");
+                fma16::<FMA>(&mut acc, l.w[i * n_out + o], xv);
             }
-            y[o * tp + t0..o * tp + t0 + LANES].copy_from_slice(&acc);
+            y[o * tp + t0 + b * LANES..o * tp + t0 + (b + 1) * LANES].copy_from_slice(&acc);
         }
     }
 }
@@ -590,56 +660,111 @@ fn residual_norm_t<const FMA: bool>(h: &mut [f32], add: Option<&[f32]>, n: &Norm
 }
 
 /// Multi-head self-attention on feature-major `qkv` `[3d][Tp]` → `ctx` `[d][Tp]`: sixteen
-/// queries at once, one per lane, so the scores, their maximum, the exponentials, their sum and
-/// the weighted values are all lane-wise along the keys — no horizontal reduction. Padded keys
-/// (from `valid` on) are skipped: burn's -1e4 fill gives them a weight of exactly 0 too.
+/// queries at once, one per lane, so the scores, the exponentials, their sum and the weighted
+/// values are all lane-wise along the keys — no horizontal reduction. Padded keys (from `valid`
+/// on) are skipped: burn's -1e4 fill gives them a weight of exactly 0 too.
+///
+/// The scores are taken in base 2 (the queries carry log2 e) and softmax needs no pass for the
+/// maximum: by Cauchy-Schwarz every score of query i lies within ±b_i = |q_i| max_j |k_j|, so
+/// 2^(s - max(0, b_i - 64)) stays inside [2^-126, 2^64] whenever b_i ≤ 95, where the
+/// clamp-free [`exp2_near`] is exact to 1e-7 and the sum of ≤ 2^20 terms cannot overflow. Blocks
+/// whose bound is larger take the classic two passes (scores and their maximum, then the
+/// exponentials). Softmax is shift-invariant, so both give burn's weights.
 #[inline(always)]
 #[allow(clippy::too_many_arguments)]
-fn attention_t<const FMA: bool>(qkv: &[f32], ctx: &mut [f32], scores: &mut [f32], t: usize, tp: usize, d: usize, heads: usize, valid: usize, scale: f32) {
-    const MAX_DK: usize = 16;
-    let dk = d / heads;
-    assert!(dk <= MAX_DK, "head size {dk} > {MAX_DK}");
+fn attention_t<const FMA: bool, const WIDE: bool>(qkv: &[f32], ctx: &mut [f32], scores: &mut [f32], t: usize, tp: usize, d: usize, heads: usize, valid: usize, scale: f32) {
+    // The head size as a constant, so the per-key loops unroll and the queries, sums and
+    // accumulators stay in registers.
+    match d / heads {
+        1 => attention_dk::<FMA, WIDE, 1>(qkv, ctx, scores, t, tp, d, heads, valid, scale),
+        2 => attention_dk::<FMA, WIDE, 2>(qkv, ctx, scores, t, tp, d, heads, valid, scale),
+        4 => attention_dk::<FMA, WIDE, 4>(qkv, ctx, scores, t, tp, d, heads, valid, scale),
+        8 => attention_dk::<FMA, WIDE, 8>(qkv, ctx, scores, t, tp, d, heads, valid, scale),
+        16 => attention_dk::<FMA, WIDE, 16>(qkv, ctx, scores, t, tp, d, heads, valid, scale),
+        dk => panic!("head size {dk} is not 1, 2, 4, 8 or 16"),
+    }
+}
+
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+fn attention_dk<const FMA: bool, const WIDE: bool, const DK: usize>(qkv: &[f32], ctx: &mut [f32], scores: &mut [f32], t: usize, tp: usize, d: usize, heads: usize, valid: usize, scale: f32) {
+    const BOUND: f32 = 95.0;
+    let scale = scale * std::f32::consts::LOG2_E;
+    // `scores` holds the head's keys and values packed key-major, `[valid][2 DK]`, so the
+    // per-key loops read one contiguous run (broadcast straight from memory), then the scores
+    // of the two-pass fallback, `[valid][16]`.
+    let (kv, rest) = scores.split_at_mut(valid * 2 * DK);
+    let kv: &mut [f32] = kv;
     for h in 0..heads {
-        let (qr, kr, vr) = (h * dk, d + h * dk, 2 * d + h * dk);
+        let (qr, kr, vr) = (h * DK, d + h * DK, 2 * d + h * DK);
+        for f in 0..DK {
+            let (ks, vs) = (&qkv[(kr + f) * tp..(kr + f) * tp + valid], &qkv[(vr + f) * tp..(vr + f) * tp + valid]);
+            for ((row, &k), &v) in kv.chunks_exact_mut(2 * DK).zip(ks).zip(vs) {
+                row[f] = k;
+                row[DK + f] = v;
+            }
+        }
+        // The largest key norm over the real keys, for the score bound.
+        let k_max = kv.chunks_exact(2 * DK).map(|row| row[..DK].iter().map(|k| k * k).sum::<f32>()).fold(0f32, |m, v| if v > m { v } else { m }).sqrt();
         for q0 in (0..t).step_by(LANES) {
-            let mut q = [[0f32; LANES]; MAX_DK];
-            for (f, qf) in q.iter_mut().enumerate().take(dk) {
+            let mut q = [[0f32; LANES]; DK];
+            let mut q2 = [0f32; LANES];
+            for (f, qf) in q.iter_mut().enumerate() {
                 let src = &qkv[(qr + f) * tp + q0..(qr + f) * tp + q0 + LANES];
-                for k in 0..LANES {
-                    qf[k] = src[k] * scale;
+                for l in 0..LANES {
+                    qf[l] = src[l] * scale;
+                    q2[l] = madd::<FMA>(qf[l], qf[l], q2[l]);
                 }
             }
-            let mut max = [f32::NEG_INFINITY; LANES];
-            for j in 0..valid {
-                let mut sc = [0f32; LANES];
-                for (f, qf) in q.iter().enumerate().take(dk) {
-                    let kf = qkv[(kr + f) * tp + j];
-                    for l in 0..LANES {
-                        sc[l] = madd::<FMA>(qf[l], kf, sc[l]);
-                    }
-                }
-                for l in 0..LANES {
-                    max[l] = if sc[l] > max[l] { sc[l] } else { max[l] };
-                }
-                scores[j * LANES..(j + 1) * LANES].copy_from_slice(&sc);
+            let mut shift = [0f32; LANES];
+            let mut widest = 0f32;
+            for l in 0..LANES {
+                let b = q2[l].sqrt() * k_max;
+                widest = if b > widest { b } else { widest };
+                shift[l] = if b > 64.0 { 64.0 - b } else { 0.0 };
             }
             let mut sum = [0f32; LANES];
-            let mut acc = [[0f32; LANES]; MAX_DK];
-            for j in 0..valid {
-                let sc = &scores[j * LANES..(j + 1) * LANES];
-                let mut p = [0f32; LANES];
-                for l in 0..LANES {
-                    p[l] = exp::<FMA>(sc[l] - max[l]);
-                    sum[l] += p[l];
-                }
-                for (f, af) in acc.iter_mut().enumerate().take(dk) {
-                    let vf = qkv[(vr + f) * tp + j];
+            let mut acc = [[0f32; LANES]; DK];
+            if widest <= BOUND {
+                // One pass: score, exponential, sum and weighted values per key.
+                for row in kv.chunks_exact(2 * DK) {
+                    let mut sc = shift;
+                    for f in 0..DK {
+                        fma16::<FMA>(&mut sc, row[f], &q[f]);
+                    }
+                    let p = exp2_lanes::<FMA, WIDE>(&sc);
                     for l in 0..LANES {
-                        af[l] = madd::<FMA>(p[l], vf, af[l]);
+                        sum[l] += p[l];
+                    }
+                    for f in 0..DK {
+                        fma16::<FMA>(&mut acc[f], row[DK + f], &p);
+                    }
+                }
+            } else {
+                let mut max = [f32::NEG_INFINITY; LANES];
+                for (row, sc) in kv.chunks_exact(2 * DK).zip(rest.chunks_exact_mut(LANES)) {
+                    let sc: &mut [f32; LANES] = sc.try_into().expect("16 scores");
+                    *sc = [0f32; LANES];
+                    for f in 0..DK {
+                        fma16::<FMA>(sc, row[f], &q[f]);
+                    }
+                    for l in 0..LANES {
+                        max[l] = if sc[l] > max[l] { sc[l] } else { max[l] };
+                    }
+                }
+                for (row, sc) in kv.chunks_exact(2 * DK).zip(rest.chunks_exact(LANES)) {
+                    let mut p = [0f32; LANES];
+                    for l in 0..LANES {
+                        let x = sc[l] - max[l];
+                        p[l] = exp2_near::<FMA>(if x > -126.0 { x } else { -126.0 });
+                        sum[l] += p[l];
+                    }
+                    for f in 0..DK {
+                        fma16::<FMA>(&mut acc[f], row[DK + f], &p);
                     }
                 }
             }
-            for (f, af) in acc.iter().enumerate().take(dk) {
+            for (f, af) in acc.iter().enumerate() {
                 let dst = &mut ctx[(qr + f) * tp + q0..(qr + f) * tp + q0 + LANES];
                 for l in 0..LANES {
                     dst[l] = af[l] / sum[l];
@@ -650,10 +775,10 @@ fn attention_t<const FMA: bool>(qkv: &[f32], ctx: &mut [f32], scores: &mut [f32]
 }
 
 #[cfg(target_arch = "x86_64")]
-kernel_set!(avx512, "avx512", true, "avx512f,avx2,fma");
+kernel_set!(avx512, "avx512", true, true, "avx512f,avx2,fma");
 #[cfg(target_arch = "x86_64")]
-kernel_set!(avx2, "avx2", true, "avx2,fma");
-kernel_set!(portable, "portable", false);
+kernel_set!(avx2, "avx2", true, false, "avx2,fma");
+kernel_set!(portable, "portable", false, false);
 
 impl Kernels {
     fn for_this_cpu() -> Kernels {
@@ -730,25 +855,79 @@ fn exp<const FMA: bool>(x: f32) -> f32 {
     p * f32::from_bits(n_bits.wrapping_add(127) << 23)
 }
 
+/// 2^r on |r| ≤ 1/2, highest power first: the degree-4 polynomial minimising the relative
+/// error (Lawson-weighted least squares on Chebyshev nodes), 2.6e-6. That is the softmax's
+/// error budget: it moves the logits by ~1e-7 (tests hold them within 1e-4 of burn), and one
+/// fewer multiply-add per (query, key) pair is 6 % of the attention.
+const EXP2_POLY: [f32; 5] = [9.570_101_7e-3, 5.591_786e-2, 0.240_247_45, 0.693_121_8, 0.999_999_26];
+
+/// 2^x for |x| ≤ 126, without clamps (the caller guarantees the range): x = n + r with
+/// |r| ≤ 1/2, 2^r by [`EXP2_POLY`], and n added straight to the result's exponent bits. Nine
+/// vector ops, against fifteen for the clamped natural [`exp`]: the attention's softmax is
+/// mostly this.
+#[inline(always)]
+fn exp2_near<const FMA: bool>(x: f32) -> f32 {
+    // Adding 1.5 × 2^23 rounds x to the nearest integer n, which lands in the low mantissa bits;
+    // shifted left by 23 it is exactly n in the exponent field (MAGIC's own bits shift out).
+    const MAGIC: f32 = 12_582_912.0;
+    let y = x + MAGIC;
+    let r = x - (y - MAGIC);
+    let mut p = EXP2_POLY[0];
+    for c in &EXP2_POLY[1..] {
+        p = madd::<FMA>(p, r, *c);
+    }
+    f32::from_bits(p.to_bits().wrapping_add(y.to_bits() << 23))
+}
+
+/// [`exp2_near`] on 16 lanes; with `WIDE` (AVX-512 kernels only) as `vrndscaleps` for n and
+/// `vscalefps` for the 2^n scaling: seven vector ops instead of nine.
+#[inline(always)]
+fn exp2_lanes<const FMA: bool, const WIDE: bool>(x: &[f32; LANES]) -> [f32; LANES] {
+    #[cfg(target_arch = "x86_64")]
+    if WIDE {
+        use std::arch::x86_64::*;
+        // SAFETY: `WIDE` is only set in the kernel set compiled for (and chosen on) AVX-512F.
+        unsafe {
+            let v = _mm512_loadu_ps(x.as_ptr());
+            let n = _mm512_roundscale_ps::<{ _MM_FROUND_TO_NEAREST_INT | _MM_FROUND_NO_EXC }>(v);
+            let r = _mm512_sub_ps(v, n);
+            let mut p = _mm512_set1_ps(EXP2_POLY[0]);
+            for c in &EXP2_POLY[1..] {
+                p = _mm512_fmadd_ps(p, r, _mm512_set1_ps(*c));
+            }
+            let mut out = [0f32; LANES];
+            _mm512_storeu_ps(out.as_mut_ptr(), _mm512_scalef_ps(p, n));
+            return out;
+        }
+    }
+    let mut out = [0f32; LANES];
+    for l in 0..LANES {
+        out[l] = exp2_near::<FMA>(x[l]);
+    }
+    out
+}
+
 /// GELU with the exact erf form burn uses; erf by Abramowitz & Stegun 7.1.28,
-/// 1 − (1 + a₁x + … + a₆x⁶)^−16 (|error| < 3e-7): one division and no exponential.
+/// erf(z) = 1 − q, q = (1 + a₁z + … + a₆z⁶)^−16 (|error| < 3e-7), with z = |x|/√2 folded into
+/// the coefficients. With h = |x| q / 2, GELU(x) = x − h for x ≥ 0 and −h below: one division,
+/// no exponential, no sign juggling.
 #[inline(always)]
 fn gelu<const FMA: bool>(x: f32) -> f32 {
-    let z = x * std::f32::consts::FRAC_1_SQRT_2;
-    let a = z.abs();
-    let mut p = 0.000_043_063_8;
-    p = madd::<FMA>(p, a, 0.000_276_567_2);
-    p = madd::<FMA>(p, a, 0.000_152_014_3);
-    p = madd::<FMA>(p, a, 0.009_270_527_2);
-    p = madd::<FMA>(p, a, 0.042_282_012_3);
-    p = madd::<FMA>(p, a, 0.070_523_078_4);
+    // a_k / √2^k, highest power first.
+    const A: [f32; 6] = [5.382_975e-6, 4.889_063_6e-5, 3.800_357_5e-5, 3.277_626_3e-3, 2.114_100_6e-2, 4.986_734_7e-2];
+    let a = x.abs();
+    let mut p = A[0];
+    for c in &A[1..] {
+        p = madd::<FMA>(p, a, *c);
+    }
     p = madd::<FMA>(p, a, 1.0);
     let p2 = p * p;
     let p4 = p2 * p2;
     let p8 = p4 * p4;
-    // p^16 overflows to +inf for |z| beyond ~19, and 1 / inf = 0: erf = 1 there, as it should.
-    let erf_abs = 1.0 - 1.0 / (p8 * p8);
-    0.5 * x * (1.0 + erf_abs.copysign(z))
+    // p^16 overflows to +inf for |x| beyond ~27, and 1 / inf = 0: erf = 1 there, as it should.
+    let h = (0.5 * a) / (p8 * p8);
+    let positive = if x > 0.0 { x } else { 0.0 };
+    positive - h
 }
 
 #[cfg(test)]
@@ -774,6 +953,15 @@ mod tests {
     }
 
     #[test]
+    fn exp2_near_matches_powf_over_its_range() {
+        for i in -12600..=12600 {
+            let x = i as f32 * 0.01;
+            let (want, got) = (2f64.powf(x as f64), exp2_near::<false>(x) as f64);
+            assert!(((got - want) / want).abs() < 3e-6, "2^{x} = {got}, want {want}");
+        }
+    }
+
+    #[test]
     fn every_kernel_set_this_cpu_runs_gives_the_same_gelu_and_softmax_weights() {
         // The kernels compiled for this CPU (AVX-512 here) against the portable ones.
         let xs: Vec<f32> = (0..4099).map(|i| (i as f32 - 2049.0) * 0.013).chain([40.0, -40.0, 0.0]).collect();
@@ -787,11 +975,38 @@ mod tests {
         let (t, d, heads) = (37usize, 16usize, 4usize);
         let tp = t.div_ceil(LANES) * LANES;
         let qkv: Vec<f32> = (0..3 * d * tp).map(|i| ((i * 7919) % 1013) as f32 / 300.0 - 1.7).collect();
-        let (mut c1, mut c2, mut sc) = (vec![0f32; d * tp], vec![0f32; d * tp], vec![0f32; t * LANES]);
+        let (mut c1, mut c2, mut sc) = (vec![0f32; d * tp], vec![0f32; d * tp], vec![0f32; t * (LANES + 2 * d)]);
         unsafe { (portable::SET.attention)(&qkv, &mut c1, &mut sc, t, tp, d, heads, 30, 0.5) };
         unsafe { (Kernels::for_this_cpu().attention)(&qkv, &mut c2, &mut sc, t, tp, d, heads, 30, 0.5) };
         for (a, b) in c1.iter().zip(&c2) {
             assert!((a - b).abs() < 1e-5, "{a} vs {b}");
+        }
+    }
+
+    #[test]
+    fn attention_equals_softmax_attention_on_both_sides_of_the_score_bound() {
+        // Scale 0.5 keeps every score bound small (one pass); scale 30 pushes it past 95 (the
+        // two-pass fallback with the maximum). Both against softmax attention in f64.
+        let (t, d, heads, valid) = (37usize, 16usize, 4usize, 30usize);
+        let (tp, dk) = (t.div_ceil(LANES) * LANES, d / heads);
+        let qkv: Vec<f32> = (0..3 * d * tp).map(|i| ((i * 7919) % 1013) as f32 / 300.0 - 1.7).collect();
+        for scale in [0.5f32, 30.0] {
+            let (mut ctx, mut sc) = (vec![0f32; d * tp], vec![0f32; t * (LANES + 2 * d)]);
+            unsafe { (Kernels::for_this_cpu().attention)(&qkv, &mut ctx, &mut sc, t, tp, d, heads, valid, scale) };
+            let at = |row: usize, step: usize| qkv[row * tp + step] as f64;
+            for h in 0..heads {
+                for i in 0..t {
+                    let s: Vec<f64> = (0..valid).map(|j| (0..dk).map(|f| at(h * dk + f, i) * at(d + h * dk + f, j)).sum::<f64>() * scale as f64).collect();
+                    let max = s.iter().cloned().fold(f64::NEG_INFINITY, f64::max);
+                    let w: Vec<f64> = s.iter().map(|v| (v - max).exp()).collect();
+                    let total: f64 = w.iter().sum();
+                    for f in 0..dk {
+                        let want = (0..valid).map(|j| w[j] * at(2 * d + h * dk + f, j)).sum::<f64>() / total;
+                        let got = ctx[(h * dk + f) * tp + i] as f64;
+                        assert!((got - want).abs() < 2e-5, "scale {scale}, head {h}, query {i}: {got} vs {want}");
+                    }
+                }
+            }
         }
     }
 
