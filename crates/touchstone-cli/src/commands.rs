@@ -638,12 +638,13 @@ pub fn bench(model: &str, shape: Option<&str>, classes: usize, calls: usize, jso
     };
     let params = net.trainable_params();
     let warmup = (calls / 10).max(10);
-    // The fast CPU path where the model has one (HAPTR, HAPTR2), beside burn's in the same run.
-    let fast = touchstone_models::fast::FastHaptr::from_classifier(&net).ok();
+    // The fast CPU path, beside burn's in the same run.
+    let shapes: Vec<(usize, usize)> = std::iter::once((t, c)).chain(streams.iter().copied()).collect();
+    let fast = touchstone_models::fast::FastNet::from_classifier(&net).ok();
     let instruction_set = fast.as_ref().map(|f| f.instruction_set());
     let fast_figures = fast.map(|mut f| {
-        let lat = touchstone_models::fast::latency(&mut f, calls, warmup);
-        let thr = touchstone_models::fast::throughput(&f, 256, 3);
+        let lat = touchstone_models::fast::latency(&mut f, &shapes, calls, warmup);
+        let thr = touchstone_models::fast::throughput(&f, &shapes, 256, 3);
         (lat, thr)
     });
     // burn: fewer calls when the fast path leads (each takes a millisecond or more).

@@ -87,32 +87,32 @@ pub type StreamBatch = (Tensor<3>, Option<Tensor<2, Bool>>);
 /// 3 × (Conv1d k5 s2 + ReLU) → LSTM → FC → FC, for a modality that is a time series.
 #[derive(Module, Debug)]
 pub struct SeriesEncoder {
-    convs: Vec<Conv1d>,
-    lstm: Lstm,
-    fc: Linear,
-    out: Linear,
+    pub(crate) convs: Vec<Conv1d>,
+    pub(crate) lstm: Lstm,
+    pub(crate) fc: Linear,
+    pub(crate) out: Linear,
     dropout: Dropout,
 }
 
 /// An MLP for a static modality (one reading per sample).
 #[derive(Module, Debug)]
 pub struct StaticEncoder {
-    layers: Vec<Linear>,
-    out: Linear,
+    pub(crate) layers: Vec<Linear>,
+    pub(crate) out: Linear,
     dropout: Dropout,
 }
 
 /// 2 × (Conv2d 64 filters 5×5 stride 2 + ReLU) → FC 128 → FC latent, for an image modality.
 #[derive(Module, Debug)]
 pub struct ImageEncoder {
-    convs: Vec<Conv2d>,
-    fc: Linear,
-    out: Linear,
+    pub(crate) convs: Vec<Conv2d>,
+    pub(crate) fc: Linear,
+    pub(crate) out: Linear,
     dropout: Dropout,
     #[module(skip)]
-    height: usize,
+    pub(crate) height: usize,
     #[module(skip)]
-    width: usize,
+    pub(crate) width: usize,
 }
 
 impl ImageEncoder {
@@ -231,20 +231,20 @@ impl StaticEncoder {
 /// Per-modality linear heads (Late, and MoE's experts).
 #[derive(Module, Debug)]
 pub struct LateHead {
-    heads: Vec<Linear>,
+    pub(crate) heads: Vec<Linear>,
 }
 
 #[derive(Module, Debug)]
 pub struct MoeHead {
-    experts: Vec<Linear>,
+    pub(crate) experts: Vec<Linear>,
     /// latents → 128 → 64 → M.
-    gate: Vec<Linear>,
+    pub(crate) gate: Vec<Linear>,
 }
 
 #[derive(Module, Debug)]
 pub struct MidHead {
-    fc: Linear,
-    out: Linear,
+    pub(crate) fc: Linear,
+    pub(crate) out: Linear,
     dropout: Dropout,
 }
 
@@ -303,10 +303,10 @@ pub enum FusionHead {
 
 #[derive(Module, Debug)]
 pub struct Fusion {
-    encoders: Vec<ModalityEncoder>,
-    head: FusionHead,
+    pub(crate) encoders: Vec<ModalityEncoder>,
+    pub(crate) head: FusionHead,
     #[module(skip)]
-    channels: Vec<Vec<usize>>,
+    pub(crate) channels: Vec<Vec<usize>>,
 }
 
 impl FusionConfig {

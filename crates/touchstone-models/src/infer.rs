@@ -3,6 +3,7 @@
 use crate::artifact::TrainedModel;
 use crate::batch::prepare_signal;
 use touchstone_data::transform::Standardizer;
+use crate::fast::{FastNet, Input};
 use crate::haptr::Classifier;
 use crate::{ModelError, Result};
 use burn::tensor::activation::softmax;
@@ -26,8 +27,8 @@ pub struct Prediction {
     pub modality_weights: Option<Vec<Vec<f32>>>,
 }
 
-/// Which implementation runs a model: the fast CPU path where the model has one (HAPTR,
-/// HAPTR2), else burn's; or burn's forward pass always.
+/// Which implementation runs a model: the fast CPU path (every model has one), or burn's
+/// forward pass (kept for comparison and as the reference the fast path is tested against).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Path {
     Fast,
@@ -112,6 +113,11 @@ struct Chunk {
 }
 
 impl Chunk {
+    /// Sample `i` as a fast-path input.
+    fn input(&self, i: usize) -> Input<'_> {
+        Input { x: &self.xs[i], steps: self.seq_len, valid: self.pads[i].iter().filter(|&&p| !p).count() }
+    }
+
     fn arrays(&self) -> Arrays<'_> {
         Arrays {
             xs: self.xs.iter().map(|v| v.as_slice()).collect(),
@@ -148,27 +154,48 @@ impl TrainedModel {
         self.manifest.target_scale.is_some()
     }
 
-    /// Runs the network over the samples (signal, streams) in chunks of 256: raw outputs and
-    /// modality weights per chunk.
-    fn forward_chunks(&self, signals: &[&Signal], streams: &[&[Signal]], mut each: impl FnMut(Tensor<2>, Option<Vec<Vec<Vec<f32>>>>)) -> Result<()> {
+    /// The samples `first..first + signals.len()` standardised and fixed to the model's lengths:
+    /// the signal, then each stream the model reads.
+    fn prepare_chunk(&self, signals: &[&Signal], streams: &[&[Signal]], first: usize) -> Result<(Chunk, Vec<Chunk>)> {
         let m = &self.manifest;
-        for (ci, chunk) in signals.chunks(256).enumerate() {
-            let first = ci * 256;
-            let signal = prepare_input("the signal", chunk, &m.channel_names, &m.standardizer, self.seq_len(), first)?;
-            let mut inputs = Vec::with_capacity(m.streams.len());
-            for (si, st) in m.streams.iter().enumerate() {
-                let own: Vec<&Signal> = (first..first + chunk.len())
-                    .map(|i| {
-                        streams.get(i).and_then(|s| s.get(si)).ok_or_else(|| {
-                            ModelError::Mismatch(format!("sample {i} has no `{}` stream, which the model reads at its own rate", st.stream.name))
-                        })
+        let signal = prepare_input("the signal", signals, &m.channel_names, &m.standardizer, self.seq_len(), first)?;
+        let mut inputs = Vec::with_capacity(m.streams.len());
+        for (si, st) in m.streams.iter().enumerate() {
+            let own: Vec<&Signal> = (first..first + signals.len())
+                .map(|i| {
+                    streams.get(i).and_then(|s| s.get(si)).ok_or_else(|| {
+                        ModelError::Mismatch(format!("sample {i} has no `{}` stream, which the model reads at its own rate", st.stream.name))
                     })
-                    .collect::<Result<_>>()?;
-                inputs.push(prepare_input(&format!("stream `{}`", st.stream.name), &own, &st.stream.channel_names, &st.standardizer, st.seq_len, first)?);
-            }
+                })
+                .collect::<Result<_>>()?;
+            inputs.push(prepare_input(&format!("stream `{}`", st.stream.name), &own, &st.stream.channel_names, &st.standardizer, st.seq_len, first)?);
+        }
+        Ok((signal, inputs))
+    }
+
+    /// Runs burn's forward pass over the samples (signal, streams) in chunks of 256: raw outputs
+    /// and modality weights per chunk.
+    fn forward_chunks(&self, signals: &[&Signal], streams: &[&[Signal]], mut each: impl FnMut(Tensor<2>, Option<Vec<Vec<Vec<f32>>>>)) -> Result<()> {
+        for (ci, chunk) in signals.chunks(256).enumerate() {
+            let (signal, inputs) = self.prepare_chunk(chunk, streams, ci * 256)?;
             let arrays: Vec<Arrays> = inputs.iter().map(|c| c.arrays()).collect();
             let (raw, weights) = forward_raw(&self.net, &signal.arrays(), &arrays, &self.device);
             each(raw, weights);
+        }
+        Ok(())
+    }
+
+    /// Runs the fast path over the samples one at a time: `each` gets the network and the
+    /// sample's inputs (signal, then streams).
+    fn fast_outputs(&self, mut fast: FastNet, signals: &[&Signal], streams: &[&[Signal]], mut each: impl FnMut(&mut FastNet, &[Input])) -> Result<()> {
+        for (ci, chunk) in signals.chunks(256).enumerate() {
+            let (signal, streams) = self.prepare_chunk(chunk, streams, ci * 256)?;
+            let mut inputs = Vec::with_capacity(1 + streams.len());
+            for i in 0..chunk.len() {
+                inputs.clear();
+                inputs.extend(std::iter::once(&signal).chain(&streams).map(|c| c.input(i)));
+                each(&mut fast, &inputs);
+            }
         }
         Ok(())
     }
@@ -189,18 +216,19 @@ impl TrainedModel {
             return Err(ModelError::Invalid(format!("{} predicts a real value, not a class", self.manifest.model)));
         }
         let mut out = Vec::with_capacity(signals.len());
-        if path == Path::Fast && self.manifest.streams.is_empty() {
-            if let Some(mut fast) = self.fast() {
-                self.fast_predictions(&mut fast, signals, &mut out)?;
-                return Ok(out);
+        // burn's path also stands in should a network ever have no fast path.
+        match (path, self.fast()) {
+            (Path::Fast, Ok(fast)) => {
+                let mut weights = Vec::new();
+                self.fast_outputs(fast, signals, streams, |fast, inputs| out.push(self.fast_prediction(fast, inputs, &mut weights)))?;
             }
+            _ => self.forward_chunks(signals, streams, |logits, weights| {
+                let raw = rows(logits);
+                for (i, logits) in raw.into_iter().enumerate() {
+                    out.push(self.prediction(&logits, weights.as_ref().map(|w| w[i].clone())));
+                }
+            })?,
         }
-        self.forward_chunks(signals, streams, |logits, weights| {
-            let raw = rows(logits);
-            for (i, logits) in raw.into_iter().enumerate() {
-                out.push(self.prediction(&logits, weights.as_ref().map(|w| w[i].clone())));
-            }
-        })?;
         Ok(out)
     }
 
@@ -226,29 +254,16 @@ impl TrainedModel {
         }
     }
 
-    /// The fast CPU path of this model (HAPTR, HAPTR2), if it has one.
-    pub fn fast(&self) -> Option<crate::fast::FastHaptr> {
-        crate::fast::FastHaptr::from_classifier(&self.net).ok()
+    /// The fast CPU path of this model.
+    pub fn fast(&self) -> Result<FastNet> {
+        FastNet::from_classifier(&self.net)
     }
 
-    fn fast_predictions(&self, fast: &mut crate::fast::FastHaptr, signals: &[&Signal], out: &mut Vec<Prediction>) -> Result<()> {
-        let m = &self.manifest;
-        let mut weights = Vec::new();
-        for (ci, chunk) in signals.chunks(256).enumerate() {
-            let prepared = prepare_input("the signal", chunk, &m.channel_names, &m.standardizer, self.seq_len(), ci * 256)?;
-            for (x, pad) in prepared.xs.iter().zip(&prepared.pads) {
-                let valid = pad.iter().filter(|&&p| !p).count();
-                out.push(self.fast_prediction(fast, x, valid, &mut weights));
-            }
-        }
-        Ok(())
-    }
-
-    /// One standardised sample through the fast path: probabilities, class and (HAPTR2) the
-    /// per-step modality weights, `weights` being the reusable buffer they land in.
-    fn fast_prediction(&self, fast: &mut crate::fast::FastHaptr, x: &[f32], valid: usize, weights: &mut Vec<f32>) -> Prediction {
-        let n_mod = fast.n_modalities();
-        let logits = fast.forward(x, valid, (n_mod > 0).then_some(&mut *weights)).to_vec();
+    /// One sample's inputs through the fast path: probabilities, class and the modality weights
+    /// (HAPTR2 per step, the MoE gate), `weights` being the reusable buffer they land in.
+    fn fast_prediction(&self, fast: &mut FastNet, inputs: &[Input], weights: &mut Vec<f32>) -> Prediction {
+        let n_mod = fast.weight_width();
+        let logits = fast.forward(inputs[0], &inputs[1..], (n_mod > 0).then_some(&mut *weights)).to_vec();
         let w = (n_mod > 0).then(|| weights.chunks(n_mod).map(|r| r.to_vec()).collect());
         self.prediction(&logits, w)
     }
@@ -274,7 +289,11 @@ impl TrainedModel {
     pub fn predict_values(&self, signals: &[Signal]) -> Result<Vec<f64>> {
         let scale = self.manifest.target_scale.ok_or_else(|| ModelError::Invalid(format!("{} is a classifier: it predicts classes, not values", self.manifest.model)))?;
         let mut out = Vec::with_capacity(signals.len());
-        self.forward_chunks(&self.signals_only(signals)?, &[], |raw, _| out.extend(rows(raw).into_iter().map(|r| scale.restore(r[0] as f64))))?;
+        let signals = self.signals_only(signals)?;
+        match self.fast() {
+            Ok(fast) => self.fast_outputs(fast, &signals, &[], |fast, inputs| out.push(scale.restore(fast.forward(inputs[0], &inputs[1..], None)[0] as f64)))?,
+            Err(_) => self.forward_chunks(&signals, &[], |raw, _| out.extend(rows(raw).into_iter().map(|r| scale.restore(r[0] as f64))))?,
+        }
         Ok(out)
     }
 
@@ -425,11 +444,11 @@ impl touchstone_data::learn::PredictValue for TrainedModel {
 }
 
 /// Classifies the window of the last T rows of a stream (one row per time step), on the fast
-/// path where the model has one: rows are standardised as they arrive into a ring buffer, and a
-/// window costs one copy into a preallocated buffer plus the forward pass.
+/// path: rows are standardised as they arrive into a ring buffer, and a window costs one copy
+/// into a preallocated buffer plus the forward pass.
 pub struct WindowClassifier<'m> {
     model: &'m TrainedModel,
-    fast: Option<crate::fast::FastHaptr>,
+    fast: FastNet,
     ring: Vec<f32>,
     /// Where the next row goes (and, once full, the oldest row).
     next: usize,
@@ -450,7 +469,7 @@ impl<'m> WindowClassifier<'m> {
             )));
         }
         let n = model.seq_len() * model.manifest.channel_names.len();
-        Ok(WindowClassifier { model, fast: model.fast(), ring: vec![0.0; n], next: 0, filled: 0, window: vec![0.0; n], weights: Vec::new() })
+        Ok(WindowClassifier { model, fast: model.fast()?, ring: vec![0.0; n], next: 0, filled: 0, window: vec![0.0; n], weights: Vec::new() })
     }
 
     /// Adds one raw row (the model's channels, in order); true once a whole window is held.
@@ -483,15 +502,7 @@ impl<'m> WindowClassifier<'m> {
         let split = self.next * c;
         self.window[..t * c - split].copy_from_slice(&self.ring[split..]);
         self.window[t * c - split..].copy_from_slice(&self.ring[..split]);
-        match &mut self.fast {
-            Some(fast) => Ok(self.model.fast_prediction(fast, &self.window, t, &mut self.weights)),
-            None => {
-                let pad = vec![false; t];
-                let signal = Arrays { xs: vec![&self.window], pads: vec![&pad], seq_len: t, channels: c };
-                let (raw, weights) = forward_raw(&self.model.net, &signal, &[], &self.model.device);
-                let logits = rows(raw).remove(0);
-                Ok(self.model.prediction(&logits, weights.map(|mut w| w.remove(0))))
-            }
-        }
+        let input = Input { x: &self.window, steps: t, valid: t };
+        Ok(self.model.fast_prediction(&mut self.fast, &[input], &mut self.weights))
     }
 }

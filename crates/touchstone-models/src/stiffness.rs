@@ -50,10 +50,10 @@ pub enum Recurrence {
 
 #[derive(Module, Debug)]
 pub struct ConvRegressor {
-    convs: Vec<ConvBlock>,
-    recurrence: Option<Recurrence>,
-    head: Vec<Linear>,
-    out: Linear,
+    pub(crate) convs: Vec<ConvBlock>,
+    pub(crate) recurrence: Option<Recurrence>,
+    pub(crate) head: Vec<Linear>,
+    pub(crate) out: Linear,
     dropout: Dropout,
 }
 

@@ -32,9 +32,9 @@ pub struct TcnConfig {
 
 #[derive(Module, Debug)]
 pub struct TcnBlock {
-    conv1: Conv1d,
-    conv2: Conv1d,
-    skip: Option<Conv1d>,
+    pub(crate) conv1: Conv1d,
+    pub(crate) conv2: Conv1d,
+    pub(crate) skip: Option<Conv1d>,
     dropout: Dropout,
 }
 
@@ -56,9 +56,9 @@ impl TcnBlock {
 
 #[derive(Module, Debug)]
 pub struct Tcn {
-    blocks: Vec<TcnBlock>,
-    fc: Linear,
-    out: Linear,
+    pub(crate) blocks: Vec<TcnBlock>,
+    pub(crate) fc: Linear,
+    pub(crate) out: Linear,
     dropout: Dropout,
 }
 
@@ -148,9 +148,9 @@ pub enum Recurrent {
 #[derive(Module, Debug)]
 pub struct CnnRnn {
     pub(crate) convs: Vec<ConvBlock>,
-    rnn: Recurrent,
-    fc: Linear,
-    out: Linear,
+    pub(crate) rnn: Recurrent,
+    pub(crate) fc: Linear,
+    pub(crate) out: Linear,
     dropout: Dropout,
 }
 

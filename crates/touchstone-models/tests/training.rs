@@ -169,16 +169,20 @@ fn returned_model_is_the_best_epoch() {
 
 #[test]
 fn fast_path_agrees_with_burn_on_trained_models_over_the_test_set() {
-    // HAPTR and HAPTR2 trained on BasicMotions (and JapaneseVowels: variable length, padded),
-    // then every test sample through both paths: the same class, logits within 1e-4.
+    // Every model family trained on BasicMotions (and on JapaneseVowels: variable length,
+    // padded), then every test sample through both paths: the same class, probabilities within
+    // 1e-4. Trained BatchNorm statistics, gates and fusion heads, not just random weights.
     one_thread();
     let Some(d) = shared::data_dir() else { return };
     use touchstone_models::infer::Path as P;
-    for (data, model) in [
-        (format!("ts:{}/BasicMotions?modalities=acc:0-2,gyro:3-5", d.display()), "haptr2-light"),
-        (format!("ts:{}/BasicMotions", d.display()), "haptr-light"),
-        (format!("ts:{}/JapaneseVowels?modalities=a:0-5,b:6-11", d.display()), "haptr2-light"),
-    ] {
+    let motions = format!("ts:{}/BasicMotions?modalities=acc:0-2,gyro:3-5", d.display());
+    let vowels = format!("ts:{}/JapaneseVowels?modalities=a:0-5,b:6-11", d.display());
+    let mut runs = vec![(motions.clone(), "haptr2-light"), (format!("ts:{}/BasicMotions", d.display()), "haptr-light"), (vowels.clone(), "haptr2-light")];
+    for model in ["tcn-light", "cnn-rnn", "cnn", "cnn-lstm", "cnn-bilstm", "fusion-late", "fusion-moe", "fusion-mid", "fusion-lmf"] {
+        runs.push((motions.clone(), model));
+    }
+    runs.extend([(vowels.clone(), "tcn-light"), (vowels.clone(), "cnn-rnn"), (vowels, "fusion-mid")]);
+    for (data, model) in runs {
         let ds = spec::load(&data).unwrap();
         let train_ds = ds.subset(&ds.partition_indices(Partition::Train));
         let test = ds.subset(&ds.partition_indices(Partition::Test));
@@ -191,7 +195,7 @@ fn fast_path_agrees_with_burn_on_trained_models_over_the_test_set() {
             dropout: None,
         };
         let m = pipeline::fit(&train_ds, &opts, None).unwrap();
-        assert!(m.fast().is_some(), "{model} has a fast path");
+        m.fast().unwrap_or_else(|e| panic!("{model} has no fast path: {e}"));
         let signals: Vec<touchstone_data::Signal> = test.samples.iter().map(|s| s.signal.clone()).collect();
         let fast = m.predict_on(&signals, P::Fast).unwrap();
         let slow = m.predict_on(&signals, P::Burn).unwrap();

@@ -1,0 +1,561 @@
+//! Single-sample CPU inference for every Touchstone model, built from a trained model's weights:
+//! [`FastNet`] covers HAPTR and HAPTR2 ([`FastHaptr`]), the TCN, the CNN-RNN and the stiffness
+//! regressors ([`FastSeq`]), and the four fusion models ([`FastFusion`]).
+//!
+//! burn's forward pass costs about 1.2 ms per HAPTR2-Light sample here: some hundred tensor ops,
+//! each allocating and dispatching, for only ~3.3 M multiply-adds. These paths run the same
+//! networks as plain loops over preallocated buffers, feature-major (`[features][T]`), so that 16
+//! time steps fill one AVX-512 register in every op: matrix products (and convolutions, as
+//! im2col products) in 8 × 32 register tiles, LayerNorm, GELU and residuals lane-wise, attention
+//! with 16 queries per register, whose scores, exponentials, sum and weighted values all run
+//! along the keys without a horizontal reduction, and recurrent cells as products along their
+//! contiguous gate rows. exp and erf are branch-free polynomials, so they vectorise too. The
+//! kernels are compiled for AVX-512, for AVX2 + FMA and for plain x86-64 as separate functions,
+//! and picked at run time.
+//!
+//! No inference crate was used: a well-kept one that reads burn models does not exist (tract and
+//! candle would need the networks re-expressed in ONNX or their own graph), and their per-op
+//! dispatch is the cost this path removes. Outputs match burn's within 1e-4 (tests).
+
+mod fusion;
+mod haptr;
+mod seq;
+
+pub use fusion::FastFusion;
+pub use haptr::FastHaptr;
+pub use seq::FastSeq;
+
+use crate::haptr::Classifier;
+use crate::Result;
+use burn::module::Param;
+use burn::nn::{BatchNorm, LayerNorm, Linear};
+use burn::tensor::Tensor;
+
+const LANES: usize = 16;
+const LN_EPS: f32 = 1e-5;
+
+fn values<const D: usize>(t: Tensor<D>) -> Vec<f32> {
+    t.into_data().iter::<f32>().collect()
+}
+
+fn param<const D: usize>(p: &Param<Tensor<D>>) -> Vec<f32> {
+    values(p.val())
+}
+
+/// A linear layer as `[in][out]` weights and `[out]` bias.
+#[derive(Debug, Clone)]
+struct Dense {
+    w: Vec<f32>,
+    b: Vec<f32>,
+    n_in: usize,
+    n_out: usize,
+}
+
+impl Dense {
+    fn from(l: &Linear) -> Dense {
+        let [n_in, n_out] = l.weight.val().dims();
+        Dense { w: param(&l.weight), b: l.bias.as_ref().map(param).unwrap_or_else(|| vec![0.0; n_out]), n_in, n_out }
+    }
+}
+
+/// A dense layer's weights regrouped for [`matmul_t`]: blocks of eight outputs, each `[n_in][8]`
+/// contiguous, then the last `n_out mod 8` outputs as one `[n_in]` column each. A tile's
+/// weights then stream in order; read straight from `[n_in][n_out]` they stride a whole row
+/// apart, which defeats the prefetcher once a layer outgrows the L1 (the stiffness nets'
+/// 768 × 512 convolution spent half its time waiting on those loads).
+#[derive(Debug, Clone)]
+struct Packed {
+    w: Vec<f32>,
+    b: Vec<f32>,
+    n_in: usize,
+    n_out: usize,
+}
+
+impl Packed {
+    const RO: usize = 8;
+
+    fn new(d: &Dense) -> Packed {
+        let (n_in, n_out) = (d.n_in, d.n_out);
+        let full = n_out / Self::RO * Self::RO;
+        let mut w = Vec::with_capacity(n_in * n_out);
+        for o0 in (0..full).step_by(Self::RO) {
+            for i in 0..n_in {
+                w.extend_from_slice(&d.w[i * n_out + o0..i * n_out + o0 + Self::RO]);
+            }
+        }
+        for o in full..n_out {
+            w.extend((0..n_in).map(|i| d.w[i * n_out + o]));
+        }
+        Packed { w, b: d.b.clone(), n_in, n_out }
+    }
+}
+
+/// γ and β of a LayerNorm.
+#[derive(Debug, Clone)]
+struct Norm {
+    g: Vec<f32>,
+    b: Vec<f32>,
+}
+
+impl Norm {
+    fn from(n: &LayerNorm) -> Norm {
+        let g = param(&n.gamma);
+        let b = n.beta.as_ref().map(param).unwrap_or_else(|| vec![0.0; g.len()]);
+        Norm { g, b }
+    }
+}
+
+/// An inference-mode BatchNorm folded to `x * scale + shift`.
+fn folded_batch_norm(bn: &BatchNorm) -> (Vec<f32>, Vec<f32>) {
+    let (g, b) = (param(&bn.gamma), param(&bn.beta));
+    let (m, v) = (values(bn.running_mean.value()), values(bn.running_var.value()));
+    let scale: Vec<f32> = g.iter().zip(&v).map(|(g, v)| g / (v + bn.epsilon as f32).sqrt()).collect();
+    let shift = b.iter().zip(&m).zip(&scale).map(|((b, m), s)| b - m * s).collect();
+    (scale, shift)
+}
+
+/// The heavy loops, each compiled for one instruction set. They are separate functions (not
+/// inlined into one big forward pass) so that every helper they use is inlined into a function
+/// that has the target features: a helper the inliner left out of line would be compiled for
+/// plain x86-64, its `mul_add` a library call.
+#[derive(Clone, Copy)]
+struct Kernels {
+    name: &'static str,
+    /// `y[o][·] = b[o] + Σ_i W[i][o] x[i][·]` on feature-major `[n][Tp]` buffers.
+    matmul: unsafe fn(&[f32], &Packed, &mut [f32], usize),
+    /// `out = b + x · W` for one input vector.
+    dense: unsafe fn(&Dense, &[f32], &mut [f32]),
+    #[allow(clippy::type_complexity)]
+    attention: unsafe fn(&[f32], &mut [f32], &mut [f32], usize, usize, usize, usize, usize, f32),
+    gelu: unsafe fn(&mut [f32]),
+    residual_norm: unsafe fn(&mut [f32], Option<&[f32]>, &Norm, usize),
+    mal: unsafe fn(&haptr::Mal, &mut [f32], usize, usize, usize, &mut haptr::MalBuffers),
+    /// One LSTM step from the input and hidden parts `[4H]` of the gates (i, f, g, o): updates
+    /// `c` and `h`.
+    lstm_cell: unsafe fn(&[f32], &[f32], &mut [f32], &mut [f32]),
+    /// One GRU step from the input part `[3H]` and the hidden part `[3H]` (z, r, n): updates `h`.
+    gru_cell: unsafe fn(&[f32], &[f32], &mut [f32]),
+}
+
+impl std::fmt::Debug for Kernels {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name)
+    }
+}
+
+macro_rules! kernel_set {
+    ($module:ident, $name:literal, $fma:literal, $wide:literal $(, $features:literal)?) => {
+        mod $module {
+            use super::haptr::{Mal, MalBuffers};
+            use super::{Dense, Kernels, Norm, Packed};
+            $(#[target_feature(enable = $features)])?
+            pub unsafe fn matmul(x: &[f32], l: &Packed, y: &mut [f32], tp: usize) {
+                super::matmul_t::<$fma>(x, l, y, tp)
+            }
+            $(#[target_feature(enable = $features)])?
+            pub unsafe fn dense(l: &Dense, x: &[f32], out: &mut [f32]) {
+                super::dense_row::<$fma>(l, x, out)
+            }
+            #[allow(clippy::too_many_arguments)]
+            $(#[target_feature(enable = $features)])?
+            pub unsafe fn attention(qkv: &[f32], ctx: &mut [f32], scores: &mut [f32], t: usize, tp: usize, d: usize, heads: usize, valid: usize, scale: f32) {
+                super::haptr::attention_t::<$fma, $wide>(qkv, ctx, scores, t, tp, d, heads, valid, scale)
+            }
+            $(#[target_feature(enable = $features)])?
+            pub unsafe fn gelu(v: &mut [f32]) {
+                for x in v.iter_mut() {
+                    *x = super::gelu::<$fma>(*x);
+                }
+            }
+            $(#[target_feature(enable = $features)])?
+            pub unsafe fn residual_norm(h: &mut [f32], add: Option<&[f32]>, n: &Norm, tp: usize) {
+                super::haptr::residual_norm_t::<$fma>(h, add, n, tp)
+            }
+            $(#[target_feature(enable = $features)])?
+            pub unsafe fn mal(m: &Mal, input: &mut [f32], t: usize, tp: usize, c: usize, b: &mut MalBuffers) {
+                super::haptr::modality_attention::<$fma>(m, input, t, tp, c, b)
+            }
+            $(#[target_feature(enable = $features)])?
+            pub unsafe fn lstm_cell(x: &[f32], hh: &[f32], c: &mut [f32], h: &mut [f32]) {
+                super::seq::lstm_cell_t::<$fma>(x, hh, c, h)
+            }
+            $(#[target_feature(enable = $features)])?
+            pub unsafe fn gru_cell(x: &[f32], hh: &[f32], h: &mut [f32]) {
+                super::seq::gru_cell_t::<$fma>(x, hh, h)
+            }
+            pub const SET: Kernels = Kernels { name: $name, matmul, dense, attention, gelu, residual_norm, mal, lstm_cell, gru_cell };
+        }
+    };
+}
+
+/// `y[o][·] = b[o] + Σ_i W[i][o] x[i][·]` on feature-major `[n][Tp]` buffers: tiles of 32 steps
+/// × 8 outputs (16 registers) stay in registers while the inputs stream past — per input
+/// feature two vector loads and eight broadcast weights feed sixteen multiply-adds, so the FMA
+/// ports, not the loads, set the pace. A last odd block of 16 steps takes 16 × 8 tiles.
+#[inline(always)]
+fn matmul_t<const FMA: bool>(x: &[f32], l: &Packed, y: &mut [f32], tp: usize) {
+    let blocks = tp / LANES;
+    let mut t0 = 0;
+    for _ in 0..blocks / 2 {
+        matmul_tile::<FMA, 2>(x, l, y, tp, t0);
+        t0 += 2 * LANES;
+    }
+    if blocks % 2 == 1 {
+        matmul_tile::<FMA, 1>(x, l, y, tp, t0);
+    }
+}
+
+#[inline(always)]
+fn matmul_tile<const FMA: bool, const B: usize>(x: &[f32], l: &Packed, y: &mut [f32], tp: usize, t0: usize) {
+    const RO: usize = Packed::RO;
+    let (n_in, n_out) = (l.n_in, l.n_out);
+    let full = n_out / RO * RO;
+    for o0 in (0..full).step_by(RO) {
+        // A fixed 8 × (16 B) tile: fully unrolled, so the accumulators live in registers.
+        let mut acc = [[[0f32; LANES]; B]; RO];
+        for r in 0..RO {
+            acc[r] = [[l.b[o0 + r]; LANES]; B];
+        }
+        let tile = &l.w[o0 * n_in..(o0 + RO) * n_in];
+        for (i, w) in tile.chunks_exact(RO).enumerate() {
+            for b in 0..B {
+                let s = i * tp + t0 + b * LANES;
+                let xv: &[f32; LANES] = x[s..s + LANES].try_into().expect("16 steps");
+                for r in 0..RO {
+                    fma16::<FMA>(&mut acc[r][b], w[r], xv);
+                }
+            }
+        }
+        for r in 0..RO {
+            for b in 0..B {
+                let s = (o0 + r) * tp + t0 + b * LANES;
+                y[s..s + LANES].copy_from_slice(&acc[r][b]);
+            }
+        }
+    }
+    // The last n_out mod 8 outputs, one at a time.
+    for o in full..n_out {
+        let column = &l.w[full * n_in + (o - full) * n_in..full * n_in + (o - full + 1) * n_in];
+        for b in 0..B {
+            let mut acc = [l.b[o]; LANES];
+            for (i, &wv) in column.iter().enumerate() {
+                let s = i * tp + t0 + b * LANES;
+                let xv: &[f32; LANES] = x[s..s + LANES].try_into().expect("16 steps");
+                fma16::<FMA>(&mut acc, wv, xv);
+            }
+            y[o * tp + t0 + b * LANES..o * tp + t0 + (b + 1) * LANES].copy_from_slice(&acc);
+        }
+    }
+}
+
+/// `a += s · x` on 16 lanes (one AVX-512 register).
+#[inline(always)]
+fn fma16<const FMA: bool>(a: &mut [f32; LANES], s: f32, x: &[f32; LANES]) {
+    for k in 0..LANES {
+        a[k] = madd::<FMA>(s, x[k], a[k]);
+    }
+}
+
+
+#[cfg(target_arch = "x86_64")]
+kernel_set!(avx512, "avx512", true, true, "avx512f,avx2,fma");
+#[cfg(target_arch = "x86_64")]
+kernel_set!(avx2, "avx2", true, false, "avx2,fma");
+kernel_set!(portable, "portable", false, false);
+
+impl Kernels {
+    /// The fastest set this CPU runs.
+    fn for_this_cpu() -> Kernels {
+        #[cfg(target_arch = "x86_64")]
+        {
+            if std::is_x86_feature_detected!("avx512f") && std::is_x86_feature_detected!("fma") {
+                return avx512::SET;
+            }
+            if std::is_x86_feature_detected!("avx2") && std::is_x86_feature_detected!("fma") {
+                return avx2::SET;
+            }
+        }
+        portable::SET
+    }
+}
+
+
+fn resize(v: &mut Vec<f32>, n: usize) {
+    if v.len() != n {
+        v.resize(n, 0.0);
+    }
+}
+
+#[inline(always)]
+fn madd<const FMA: bool>(a: f32, b: f32, c: f32) -> f32 {
+    if FMA { a.mul_add(b, c) } else { a * b + c }
+}
+
+/// `out = b + x · W` for one input vector: 128 outputs (eight registers) at a time stay in
+/// registers while the inputs broadcast past, so each weight is loaded once and `out` is
+/// written once (a recurrent step is mostly this, along its contiguous gate rows).
+#[inline(always)]
+fn dense_row<const FMA: bool>(l: &Dense, x: &[f32], out: &mut [f32]) {
+    const R: usize = 8;
+    let n = l.n_out;
+    let wide = n / (R * LANES) * (R * LANES);
+    for o0 in (0..wide).step_by(R * LANES) {
+        let mut acc = [[0f32; LANES]; R];
+        for (r, a) in acc.iter_mut().enumerate() {
+            a.copy_from_slice(&l.b[o0 + r * LANES..o0 + (r + 1) * LANES]);
+        }
+        for (i, &xi) in x.iter().enumerate().take(l.n_in) {
+            for (r, a) in acc.iter_mut().enumerate() {
+                let s = i * n + o0 + r * LANES;
+                fma16::<FMA>(a, xi, l.w[s..s + LANES].try_into().expect("16 weights"));
+            }
+        }
+        for (r, a) in acc.iter().enumerate() {
+            out[o0 + r * LANES..o0 + (r + 1) * LANES].copy_from_slice(a);
+        }
+    }
+    // The last n mod 128 outputs, streamed.
+    out[wide..n].copy_from_slice(&l.b[wide..n]);
+    for (i, &xi) in x.iter().enumerate().take(l.n_in) {
+        let w = &l.w[i * n + wide..(i + 1) * n];
+        for (o, &wv) in out[wide..n].iter_mut().zip(w) {
+            *o = madd::<FMA>(xi, wv, *o);
+        }
+    }
+}
+
+/// e^x, branch-free: x = n ln 2 + r with |r| ≤ ln2 / 2 (Cody-Waite), e^r by a degree-6
+/// polynomial, 2^n through the exponent bits. Relative error below 2e-7 on [-87, 88].
+#[inline(always)]
+fn exp<const FMA: bool>(x: f32) -> f32 {
+    // min/max rather than `clamp` (whose NaN and argument checks keep loops scalar).
+    // Selects, not f32::max/min: their NaN rules cost two extra instructions each (no NaN here).
+    let x = if x > -87.0 { x } else { -87.0 };
+    let x = if x < 88.0 { x } else { 88.0 };
+    // Round x·log2(e) to the nearest integer n by adding 1.5 × 2^23: n then sits in the low
+    // mantissa bits of `y`, read out with integer ops (no float-to-int cast, which saturates
+    // and stops vectorisation).
+    const MAGIC: f32 = 12_582_912.0;
+    let y = madd::<FMA>(x, std::f32::consts::LOG2_E, MAGIC);
+    let n_bits = y.to_bits().wrapping_sub(MAGIC.to_bits());
+    let n = y - MAGIC;
+    let r = madd::<FMA>(n, -0.693_145_75, x);
+    let r = madd::<FMA>(n, -1.428_606_8e-6, r);
+    let mut p = 1.0 / 720.0;
+    p = madd::<FMA>(p, r, 1.0 / 120.0);
+    p = madd::<FMA>(p, r, 1.0 / 24.0);
+    p = madd::<FMA>(p, r, 1.0 / 6.0);
+    p = madd::<FMA>(p, r, 0.5);
+    p = madd::<FMA>(p, r, 1.0);
+    p = madd::<FMA>(p, r, 1.0);
+    p * f32::from_bits(n_bits.wrapping_add(127) << 23)
+}
+
+/// 2^r on |r| ≤ 1/2, highest power first: the degree-4 polynomial minimising the relative
+/// error (Lawson-weighted least squares on Chebyshev nodes), 2.6e-6. That is the softmax's
+/// error budget: it moves the logits by ~1e-7 (tests hold them within 1e-4 of burn), and one
+/// fewer multiply-add per (query, key) pair is 6 % of the attention.
+const EXP2_POLY: [f32; 5] = [9.570_101_7e-3, 5.591_786e-2, 0.240_247_45, 0.693_121_8, 0.999_999_26];
+
+/// 2^x for |x| ≤ 126, without clamps (the caller guarantees the range): x = n + r with
+/// |r| ≤ 1/2, 2^r by [`EXP2_POLY`], and n added straight to the result's exponent bits. Nine
+/// vector ops, against fifteen for the clamped natural [`exp`]: the attention's softmax is
+/// mostly this.
+#[inline(always)]
+fn exp2_near<const FMA: bool>(x: f32) -> f32 {
+    // Adding 1.5 × 2^23 rounds x to the nearest integer n, which lands in the low mantissa bits;
+    // shifted left by 23 it is exactly n in the exponent field (MAGIC's own bits shift out).
+    const MAGIC: f32 = 12_582_912.0;
+    let y = x + MAGIC;
+    let r = x - (y - MAGIC);
+    let mut p = EXP2_POLY[0];
+    for c in &EXP2_POLY[1..] {
+        p = madd::<FMA>(p, r, *c);
+    }
+    f32::from_bits(p.to_bits().wrapping_add(y.to_bits() << 23))
+}
+
+/// [`exp2_near`] on 16 lanes; with `WIDE` (AVX-512 kernels only) as `vrndscaleps` for n and
+/// `vscalefps` for the 2^n scaling: seven vector ops instead of nine.
+#[inline(always)]
+fn exp2_lanes<const FMA: bool, const WIDE: bool>(x: &[f32; LANES]) -> [f32; LANES] {
+    #[cfg(target_arch = "x86_64")]
+    if WIDE {
+        use std::arch::x86_64::*;
+        // SAFETY: `WIDE` is only set in the kernel set compiled for (and chosen on) AVX-512F.
+        unsafe {
+            let v = _mm512_loadu_ps(x.as_ptr());
+            let n = _mm512_roundscale_ps::<{ _MM_FROUND_TO_NEAREST_INT | _MM_FROUND_NO_EXC }>(v);
+            let r = _mm512_sub_ps(v, n);
+            let mut p = _mm512_set1_ps(EXP2_POLY[0]);
+            for c in &EXP2_POLY[1..] {
+                p = _mm512_fmadd_ps(p, r, _mm512_set1_ps(*c));
+            }
+            let mut out = [0f32; LANES];
+            _mm512_storeu_ps(out.as_mut_ptr(), _mm512_scalef_ps(p, n));
+            return out;
+        }
+    }
+    let mut out = [0f32; LANES];
+    for l in 0..LANES {
+        out[l] = exp2_near::<FMA>(x[l]);
+    }
+    out
+}
+
+/// GELU with the exact erf form burn uses; erf by Abramowitz & Stegun 7.1.28,
+/// erf(z) = 1 − q, q = (1 + a₁z + … + a₆z⁶)^−16 (|error| < 3e-7), with z = |x|/√2 folded into
+/// the coefficients. With h = |x| q / 2, GELU(x) = x − h for x ≥ 0 and −h below: one division,
+/// no exponential, no sign juggling.
+#[inline(always)]
+fn gelu<const FMA: bool>(x: f32) -> f32 {
+    // a_k / √2^k, highest power first.
+    const A: [f32; 6] = [5.382_975e-6, 4.889_063_6e-5, 3.800_357_5e-5, 3.277_626_3e-3, 2.114_100_6e-2, 4.986_734_7e-2];
+    let a = x.abs();
+    let mut p = A[0];
+    for c in &A[1..] {
+        p = madd::<FMA>(p, a, *c);
+    }
+    p = madd::<FMA>(p, a, 1.0);
+    let p2 = p * p;
+    let p4 = p2 * p2;
+    let p8 = p4 * p4;
+    // p^16 overflows to +inf for |x| beyond ~27, and 1 / inf = 0: erf = 1 there, as it should.
+    let h = (0.5 * a) / (p8 * p8);
+    let positive = if x > 0.0 { x } else { 0.0 };
+    positive - h
+}
+
+/// One input of a sample: its standardised values `[steps * C]` (end-padded) and how many of
+/// its steps are real.
+#[derive(Debug, Clone, Copy)]
+pub struct Input<'a> {
+    pub x: &'a [f32],
+    pub steps: usize,
+    pub valid: usize,
+}
+
+/// The fast CPU path of any Touchstone model.
+#[derive(Debug, Clone)]
+pub enum FastNet {
+    Haptr(FastHaptr),
+    Seq(FastSeq),
+    Fusion(FastFusion),
+}
+
+impl FastNet {
+    pub fn from_classifier(net: &Classifier) -> Result<FastNet> {
+        match net {
+            Classifier::Haptr(_) | Classifier::Haptr2(_) => FastHaptr::from_classifier(net).map(FastNet::Haptr),
+            Classifier::Tcn(_) | Classifier::CnnRnn(_) | Classifier::Conv(_) => FastSeq::from_classifier(net).map(FastNet::Seq),
+            Classifier::Fusion(f) => FastFusion::new(f).map(FastNet::Fusion),
+        }
+    }
+
+    /// Raw outputs `[K]` (logits, or a regressor's standardised values) of one sample: the
+    /// signal, then every stream the model reads. Modality weights land in `weights` when
+    /// given: HAPTR2's `[T][M]` per step, the MoE gate's `[M]`, nothing for the others.
+    pub fn forward(&mut self, signal: Input, streams: &[Input], weights: Option<&mut Vec<f32>>) -> &[f32] {
+        match self {
+            FastNet::Haptr(h) => h.forward(signal.x, signal.valid, weights),
+            FastNet::Seq(s) => {
+                if let Some(w) = weights {
+                    w.clear();
+                }
+                s.forward(signal.x, signal.valid)
+            }
+            FastNet::Fusion(f) => f.forward(signal, streams, weights),
+        }
+    }
+
+    /// Modalities per row of the weights `forward` hands out (0: the model has none).
+    pub fn weight_width(&self) -> usize {
+        match self {
+            FastNet::Haptr(h) => h.n_modalities(),
+            FastNet::Seq(_) => 0,
+            FastNet::Fusion(f) => if f.has_gate() { f.n_modalities() } else { 0 },
+        }
+    }
+
+    /// Which kernel set runs here (`avx512`, `avx2` or `portable`).
+    pub fn instruction_set(&self) -> &'static str {
+        match self {
+            FastNet::Haptr(h) => h.instruction_set(),
+            FastNet::Seq(s) => s.instruction_set(),
+            FastNet::Fusion(f) => f.instruction_set(),
+        }
+    }
+
+    /// Softmax of the outputs of one fully real sample into `probs`.
+    fn probabilities(&mut self, inputs: &[Input], probs: &mut Vec<f32>) {
+        let out = self.forward(inputs[0], &inputs[1..], None);
+        probs.clear();
+        probs.extend_from_slice(out);
+        let max = probs.iter().fold(f32::NEG_INFINITY, |m, &v| m.max(v));
+        let mut sum = 0.0;
+        for p in probs.iter_mut() {
+            *p = (*p - max).exp();
+            sum += *p;
+        }
+        probs.iter_mut().for_each(|p| *p /= sum);
+    }
+}
+
+/// A fixed pseudo-random sample for each `(steps, channels)` input shape (signal first).
+fn bench_inputs(shapes: &[(usize, usize)], samples: usize) -> Vec<Vec<f32>> {
+    shapes.iter().map(|&(t, c)| (0..samples * t * c).map(|i| ((i * 7919) % 1000) as f32 / 500.0 - 1.0).collect()).collect()
+}
+
+fn inputs_of<'a>(data: &'a [Vec<f32>], shapes: &[(usize, usize)], sample: usize) -> Vec<Input<'a>> {
+    data.iter()
+        .zip(shapes)
+        .map(|(d, &(t, c))| Input { x: &d[sample * t * c..(sample + 1) * t * c], steps: t, valid: t })
+        .collect()
+}
+
+/// Median and p99 single-sample latency (µs) of the fast path on a fixed input of the given
+/// shapes (signal, then streams), probabilities included, after `warmup` calls.
+pub fn latency(fast: &mut FastNet, shapes: &[(usize, usize)], calls: usize, warmup: usize) -> crate::infer::Latency {
+    let data = bench_inputs(shapes, 1);
+    let inputs = inputs_of(&data, shapes, 0);
+    let mut probs = Vec::new();
+    let mut times = Vec::with_capacity(calls);
+    for i in 0..warmup + calls {
+        let start = std::time::Instant::now();
+        fast.probabilities(&inputs, &mut probs);
+        std::hint::black_box(&probs);
+        if i >= warmup {
+            times.push(start.elapsed().as_secs_f64() * 1e6);
+        }
+    }
+    let (median, p99) = touchstone_data::metrics::median_p99(&mut times);
+    crate::infer::Latency { median, p99 }
+}
+
+/// Samples per second over batches of `batch` samples (best of `reps`), split over the rayon
+/// pool's threads (one copy of the network per thread).
+pub fn throughput(fast: &FastNet, shapes: &[(usize, usize)], batch: usize, reps: usize) -> f64 {
+    use rayon::prelude::*;
+    let data = bench_inputs(shapes, batch);
+    let threads = rayon::current_num_threads().max(1);
+    let per = batch.div_ceil(threads).max(1);
+    let parts: Vec<std::ops::Range<usize>> = (0..batch).step_by(per).map(|a| a..(a + per).min(batch)).collect();
+    let mut best = f64::INFINITY;
+    for _ in 0..reps + 1 {
+        let start = std::time::Instant::now();
+        parts.par_iter().for_each_init(
+            || (fast.clone(), Vec::new()),
+            |(net, probs), range| {
+                for i in range.clone() {
+                    net.probabilities(&inputs_of(&data, shapes, i), probs);
+                    std::hint::black_box(&probs);
+                }
+            },
+        );
+        best = best.min(start.elapsed().as_secs_f64());
+    }
+    batch as f64 / best
+}
+
+#[cfg(test)]
+mod tests;
