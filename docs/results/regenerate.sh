@@ -55,9 +55,13 @@ if [[ $part == all || $part == bench ]]; then
 fi
 
 if [[ $part == all || $part == fast ]]; then
-    # The fast CPU inference path beside burn's forward pass, in the same run, one thread.
+    # The fast CPU inference path beside burn's forward pass, in the same run, one thread:
+    # every model family, untrained, on the same 160 x 6 input with 8 classes.
     for m in haptr-light haptr2-light haptr-base haptr2-base haptr-large haptr2-large; do
-        $T bench --model $m --shape 160x6 --classes 8 --calls 5000 --json $R/bench-fast-$m-160x6.json
+        $T bench --model $m --shape 160x6 --classes 8 --calls 20000 --json $R/bench-fast-$m-160x6.json
+    done
+    for m in tcn-light tcn-base tcn-large cnn-rnn cnn cnn-lstm cnn-bilstm fusion-late fusion-moe fusion-mid fusion-lmf; do
+        $T bench --model $m --shape 160x6 --classes 8 --calls 3000 --json $R/bench-fast-$m-160x6.json
     done
 fi
 

@@ -124,13 +124,17 @@ for m in ["haptr-light", "haptr2-light"]:
                    f"{(b.get('train_samples_per_s') or 0):.0f} | {ref[m]} |")
 out.append("")
 
-fast = [(m, load(f"bench-fast-{m}-160x6.json")) for m in ["haptr-light", "haptr2-light", "haptr-base", "haptr2-base", "haptr-large", "haptr2-large"]]
+fast_models = ["haptr-light", "haptr2-light", "haptr-base", "haptr2-base", "haptr-large", "haptr2-large", "tcn-light", "tcn-base", "tcn-large",
+               "cnn-rnn", "cnn", "cnn-lstm", "cnn-bilstm", "fusion-late", "fusion-moe", "fusion-mid", "fusion-lmf"]
+fast = [(m, load(f"bench-fast-{m}-160x6.json")) for m in fast_models]
 if any(b for _, b in fast):
     out += ["## Fast CPU inference beside burn's forward pass (160 × 6, 8 classes, one thread)", "",
-            "```", "docs/results/regenerate.sh fast   # touchstone bench --model MODEL --shape 160x6 --classes 8 --calls 5000 --json docs/results/bench-fast-MODEL-160x6.json", "```", "",
+            "```", "docs/results/regenerate.sh fast   # touchstone bench --model MODEL --shape 160x6 --classes 8 --calls N --json docs/results/bench-fast-MODEL-160x6.json", "```", "",
             "Both paths measured in the same run: single-sample latency (input prepared in advance, probabilities out) and batch-256 "
             "throughput. Floors (HAPTR2-Light): median ≤ 100 µs, p99 ≤ 200 µs, throughput ≥ 10× burn. PyTorch on this machine "
-            "(../shared/notes/python-baselines.md): HAPTR-Light 0.62 ms, HAPTR2-Light 1.06 ms; the thesis's laptop 1.38 ms.", "",
+            "(../shared/notes/python-baselines.md): HAPTR-Light 0.62 ms, HAPTR2-Light 1.06 ms; the thesis's laptop 1.38 ms. "
+            "The convolutional nets are compute-bound either way (CNN: ~12 M multiply-adds per sample), so burn's batched GEMM "
+            "keeps up with ours in throughput while the fast path wins on single-sample latency.", "",
             "| model | fast median / p99 µs | burn median / p99 µs | latency ratio | fast batch-256 samples/s | burn samples/s | throughput ratio | kernels |",
             "|---|---|---|---|---|---|---|---|"]
     for m, b in fast:

@@ -63,6 +63,9 @@ pub struct TrainedModel {
     pub manifest: Manifest,
     pub net: Classifier,
     pub device: Device,
+    /// The fast CPU path of `net`, built on first use (copying burn's weights out is the slow
+    /// part; `robustness` predicts tens of degraded copies of a test set).
+    pub(crate) fast: std::sync::OnceLock<std::result::Result<crate::fast::FastNet, String>>,
 }
 
 fn err(path: &Path, msg: impl Into<String>) -> ModelError {
@@ -101,7 +104,7 @@ impl TrainedModel {
             .try_load_file(&wp)
             .map_err(|e| err(&wp, format!("corrupt or mismatched weights: {e}")))?
             .valid();
-        Ok(TrainedModel { manifest, net, device })
+        Ok(TrainedModel { manifest, net, device, fast: Default::default() })
     }
 
     /// Refuses data whose channels differ from the model's, saying what differs.

@@ -217,12 +217,13 @@ impl TrainedModel {
         }
         let mut out = Vec::with_capacity(signals.len());
         // burn's path also stands in should a network ever have no fast path.
-        match (path, self.fast()) {
-            (Path::Fast, Ok(fast)) => {
+        let fast = if path == Path::Fast { self.fast().ok() } else { None };
+        match fast {
+            Some(fast) => {
                 let mut weights = Vec::new();
                 self.fast_outputs(fast, signals, streams, |fast, inputs| out.push(self.fast_prediction(fast, inputs, &mut weights)))?;
             }
-            _ => self.forward_chunks(signals, streams, |logits, weights| {
+            None => self.forward_chunks(signals, streams, |logits, weights| {
                 let raw = rows(logits);
                 for (i, logits) in raw.into_iter().enumerate() {
                     out.push(self.prediction(&logits, weights.as_ref().map(|w| w[i].clone())));
@@ -254,9 +255,9 @@ impl TrainedModel {
         }
     }
 
-    /// The fast CPU path of this model.
+    /// The fast CPU path of this model (a copy of the one built on first use).
     pub fn fast(&self) -> Result<FastNet> {
-        FastNet::from_classifier(&self.net)
+        self.fast.get_or_init(|| FastNet::from_classifier(&self.net).map_err(|e| e.to_string())).clone().map_err(ModelError::Invalid)
     }
 
     /// One sample's inputs through the fast path: probabilities, class and the modality weights

@@ -108,6 +108,7 @@ pub fn fit(ds: &Dataset, opts: &FitOptions, checkpoint_dir: Option<&Path>) -> Re
                 .collect(),
         },
         net: out.model,
+        fast: Default::default(),
         device: crate::device::inference_device(),
     })
 }

@@ -13,9 +13,12 @@
 //! kernels are compiled for AVX-512, for AVX2 + FMA and for plain x86-64 as separate functions,
 //! and picked at run time.
 //!
-//! No inference crate was used: a well-kept one that reads burn models does not exist (tract and
-//! candle would need the networks re-expressed in ONNX or their own graph), and their per-op
-//! dispatch is the cost this path removes. Outputs match burn's within 1e-4 (tests).
+//! No inference crate reaches the target: candle-core + candle-nn 0.11.1 runs the same
+//! HAPTR network in 1.02 ms median per sample on this machine kind (one thread, hand-written
+//! attention: ../shared/notes/rust-crates.md), burn 1.2 ms, plain scalar Rust 1.1 ms; tract
+//! would need the networks exported to ONNX first, and none of them reads burn's modules. Their
+//! per-op dispatch and scalar exp are the costs removed here. Outputs match burn's within 1e-4
+//! (tests).
 
 mod fusion;
 mod haptr;
