@@ -2,7 +2,7 @@
 //! LSTM read at the last real step; static readings: an MLP; images: 2-D convolutions and an
 //! MLP) to a latent, then the Late, MoE, Mid or LMF head.
 
-use super::seq::{mlp, Conv, Fc, Feat, Rnn, RnnScratch};
+use super::seq::{mlp, Conv, ConvScratch, Fc, Feat, Rnn, RnnScratch};
 use super::{param, resize, Dense, Input, Kernels};
 use crate::fusion::{Fusion, FusionHead, ModalityEncoder};
 use crate::{ModelError, Result};
@@ -27,7 +27,7 @@ enum Head {
 struct Scratch {
     x: Feat,
     a: Feat,
-    col: Feat,
+    col: ConvScratch,
     rnn: RnnScratch,
     v1: Vec<f32>,
     v2: Vec<f32>,

@@ -57,6 +57,14 @@ impl Feat {
     }
 }
 
+/// A convolution's working buffers: the im2col matrix and one zero-padded input line split
+/// into its stride phases.
+#[derive(Debug, Clone, Default)]
+pub(super) struct ConvScratch {
+    col: Feat,
+    phases: Vec<f32>,
+}
+
 /// Zero padding of one axis: burn's `Same` rule (its arithmetic, dilation ignored as burn
 /// does) or explicit (start, end).
 #[derive(Debug, Clone, Copy)]
@@ -150,33 +158,74 @@ impl Conv {
     }
 
     /// `x` (`[c_in][h·w]`) → `y` (`[c_out][ho·wo]`); returns `(ho, wo)`.
-    pub(super) fn forward(&self, k: Kernels, x: &Feat, (h, w): (usize, usize), col: &mut Feat, y: &mut Feat) -> (usize, usize) {
+    pub(super) fn forward(&self, k: Kernels, x: &Feat, (h, w): (usize, usize), scratch: &mut ConvScratch, y: &mut Feat) -> (usize, usize) {
         debug_assert_eq!((x.rows, x.len), (self.c_in, h * w));
         let (ho, wo) = (self.out_size(0, h), self.out_size(1, w));
         let (top, _) = self.pad[0].of(h, self.k[0], self.stride[0]);
-        let (left, _) = self.pad[1].of(w, self.k[1], self.stride[1]);
+        let (left, right) = self.pad[1].of(w, self.k[1], self.stride[1]);
+        let col = &mut scratch.col;
         col.shape(self.w.n_in, ho * wo);
         y.shape(self.c_out(), ho * wo);
         let tp = col.tp;
+        let (s, dil) = (self.stride[1], self.dilation[1]);
+        // One input line (a row of the image, or the whole 1-D series) zero-padded on both sides
+        // and split into its stride phases: phase p holds padded[p], padded[p + s], ... Tap b
+        // then reads phase (b·dil) mod s from offset (b·dil) / s, a contiguous run of wo values.
+        let span = (w + left + right).div_ceil(s) + self.k[1] * dil / s + 1;
+        scratch.phases.clear();
+        scratch.phases.resize(s * span, 0.0);
         for ci in 0..self.c_in {
             let src = x.row(ci);
             for a in 0..self.k[0] {
-                for b in 0..self.k[1] {
-                    let r = (ci * self.k[0] + a) * self.k[1] + b;
-                    let dst = &mut col.v[r * tp..r * tp + ho * wo];
-                    for oy in 0..ho {
-                        let iy = (oy * self.stride[0] + a * self.dilation[0]) as isize - top as isize;
-                        for ox in 0..wo {
-                            let ix = (ox * self.stride[1] + b * self.dilation[1]) as isize - left as isize;
-                            let inside = iy >= 0 && (iy as usize) < h && ix >= 0 && (ix as usize) < w;
-                            dst[oy * wo + ox] = if inside { src[iy as usize * w + ix as usize] } else { 0.0 };
+                for oy in 0..ho {
+                    let iy = (oy * self.stride[0] + a * self.dilation[0]) as isize - top as isize;
+                    let inside = iy >= 0 && (iy as usize) < h;
+                    if inside && s == 1 {
+                        // Stride 1: each tap is the line itself, shifted, between zero margins.
+                        let line = &src[iy as usize * w..(iy as usize + 1) * w];
+                        for b in 0..self.k[1] {
+                            let r = (ci * self.k[0] + a) * self.k[1] + b;
+                            let dst = &mut col.v[r * tp + oy * wo..r * tp + (oy + 1) * wo];
+                            let off = (b * dil) as isize - left as isize;
+                            let lo = (-off).clamp(0, wo as isize) as usize;
+                            let hi = (w as isize - off).clamp(lo as isize, wo as isize) as usize;
+                            dst[..lo].fill(0.0);
+                            dst[hi..].fill(0.0);
+                            if hi > lo {
+                                let first = (lo as isize + off) as usize;
+                                dst[lo..hi].copy_from_slice(&line[first..first + (hi - lo)]);
+                            }
+                        }
+                        continue;
+                    }
+                    if inside {
+                        let line = &src[iy as usize * w..(iy as usize + 1) * w];
+                        scratch.phases.fill(0.0);
+                        for p in 0..s {
+                            // The first input j with (j + left) ≡ p (mod s), then every s-th.
+                            let j0 = (p + s - left % s) % s;
+                            let base = p * span + (j0 + left) / s;
+                            let n = if j0 < w { (w - j0).div_ceil(s) } else { 0 };
+                            for (d, &v) in scratch.phases[base..base + n].iter_mut().zip(line[j0.min(w)..].iter().step_by(s)) {
+                                *d = v;
+                            }
+                        }
+                    }
+                    for b in 0..self.k[1] {
+                        let r = (ci * self.k[0] + a) * self.k[1] + b;
+                        let dst = &mut col.v[r * tp + oy * wo..r * tp + (oy + 1) * wo];
+                        if inside {
+                            let (p, q0) = ((b * dil) % s, (b * dil) / s);
+                            dst.copy_from_slice(&scratch.phases[p * span + q0..p * span + q0 + wo]);
+                        } else {
+                            dst.fill(0.0);
                         }
                     }
                 }
             }
         }
         // SAFETY: `k` was chosen for this CPU's features.
-        unsafe { (k.matmul)(&col.v, &self.w, &mut y.v, y.tp) };
+        unsafe { (k.matmul)(&scratch.col.v, &self.w, &mut y.v, y.tp) };
         if self.relu {
             relu(&mut y.v);
         }
@@ -184,8 +233,8 @@ impl Conv {
     }
 
     /// A 1-D convolution over `x`'s `len` steps.
-    pub(super) fn forward_1d(&self, k: Kernels, x: &Feat, col: &mut Feat, y: &mut Feat) {
-        self.forward(k, x, (1, x.len), col, y);
+    pub(super) fn forward_1d(&self, k: Kernels, x: &Feat, scratch: &mut ConvScratch, y: &mut Feat) {
+        self.forward(k, x, (1, x.len), scratch, y);
     }
 }
 
@@ -351,11 +400,27 @@ fn tanh<const FMA: bool>(x: f32) -> f32 {
     1.0 - 2.0 / (super::exp::<FMA>(2.0 * x) + 1.0)
 }
 
-/// One LSTM step: `xi + hh` are the gates' pre-activations (i, f, g, o).
+/// One LSTM step: `xi + hh` are the gates' pre-activations (i, f, g, o). Sixteen units at a
+/// time in fixed-size lanes, so the exponentials and divisions vectorise whole.
 #[inline(always)]
 pub(super) fn lstm_cell_t<const FMA: bool>(xi: &[f32], hh: &[f32], c: &mut [f32], h: &mut [f32]) {
     let n = h.len();
-    for j in 0..n {
+    let lanes = |v: &[f32], gate: usize, j0: usize| -> [f32; LANES] { v[gate * n + j0..gate * n + j0 + LANES].try_into().expect("16 units") };
+    let full = n / LANES * LANES;
+    for j0 in (0..full).step_by(LANES) {
+        let (xs, hs) = ([0, 1, 2, 3].map(|g| lanes(xi, g, j0)), [0, 1, 2, 3].map(|g| lanes(hh, g, j0)));
+        let cj: &mut [f32; LANES] = (&mut c[j0..j0 + LANES]).try_into().expect("16 units");
+        let hj: &mut [f32; LANES] = (&mut h[j0..j0 + LANES]).try_into().expect("16 units");
+        for l in 0..LANES {
+            let i = sigmoid::<FMA>(xs[0][l] + hs[0][l]);
+            let f = sigmoid::<FMA>(xs[1][l] + hs[1][l]);
+            let g = tanh::<FMA>(xs[2][l] + hs[2][l]);
+            let o = sigmoid::<FMA>(xs[3][l] + hs[3][l]);
+            cj[l] = madd::<FMA>(f, cj[l], i * g);
+            hj[l] = o * tanh::<FMA>(cj[l]);
+        }
+    }
+    for j in full..n {
         let i = sigmoid::<FMA>(xi[j] + hh[j]);
         let f = sigmoid::<FMA>(xi[n + j] + hh[n + j]);
         let g = tanh::<FMA>(xi[2 * n + j] + hh[2 * n + j]);
@@ -403,7 +468,7 @@ struct SeqScratch {
     a: Feat,
     b: Feat,
     res: Feat,
-    col: Feat,
+    col: ConvScratch,
     rnn: RnnScratch,
     seq: Feat,
     v1: Vec<f32>,
@@ -482,7 +547,7 @@ impl FastSeq {
     /// Raw outputs (logits, or a regressor's standardised value) of one standardised sample `x`
     /// (`[T * C]`, the first `valid` steps real).
     pub fn forward(&mut self, x: &[f32], valid: usize) -> &[f32] {
-        assert!(!x.is_empty() && x.len() % self.channels == 0, "input is [T * C]");
+        assert!(!x.is_empty() && x.len().is_multiple_of(self.channels), "input is [T * C]");
         let k = self.kernels;
         let t = x.len() / self.channels;
         let len = if self.truncate { valid.clamp(1, t) } else { t };
