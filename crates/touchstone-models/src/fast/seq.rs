@@ -431,15 +431,28 @@ pub(super) fn lstm_cell_t<const FMA: bool>(xi: &[f32], hh: &[f32], c: &mut [f32]
 }
 
 /// One GRU step (reset after): z = σ(xz + hz), r = σ(xr + hr), n = tanh(xn + r·hn),
-/// h = (1 − z)·n + z·h.
+/// h = (1 − z)·n + z·h; sixteen units at a time, as the LSTM cell.
 #[inline(always)]
 pub(super) fn gru_cell_t<const FMA: bool>(xi: &[f32], hh: &[f32], h: &mut [f32]) {
+    #[inline(always)]
+    fn unit<const FMA: bool>(xz: f32, hz: f32, xr: f32, hr: f32, xn: f32, hn: f32, h: f32) -> f32 {
+        let z = sigmoid::<FMA>(xz + hz);
+        let r = sigmoid::<FMA>(xr + hr);
+        let cand = tanh::<FMA>(madd::<FMA>(r, hn, xn));
+        madd::<FMA>(z, h - cand, cand)
+    }
     let n = h.len();
-    for j in 0..n {
-        let z = sigmoid::<FMA>(xi[j] + hh[j]);
-        let r = sigmoid::<FMA>(xi[n + j] + hh[n + j]);
-        let cand = tanh::<FMA>(madd::<FMA>(r, hh[2 * n + j], xi[2 * n + j]));
-        h[j] = madd::<FMA>(z, h[j] - cand, cand);
+    let lanes = |v: &[f32], gate: usize, j0: usize| -> [f32; LANES] { v[gate * n + j0..gate * n + j0 + LANES].try_into().expect("16 units") };
+    let full = n / LANES * LANES;
+    for j0 in (0..full).step_by(LANES) {
+        let (xs, hs) = ([0, 1, 2].map(|g| lanes(xi, g, j0)), [0, 1, 2].map(|g| lanes(hh, g, j0)));
+        let hj: &mut [f32; LANES] = (&mut h[j0..j0 + LANES]).try_into().expect("16 units");
+        for l in 0..LANES {
+            hj[l] = unit::<FMA>(xs[0][l], hs[0][l], xs[1][l], hs[1][l], xs[2][l], hs[2][l], hj[l]);
+        }
+    }
+    for j in full..n {
+        h[j] = unit::<FMA>(xi[j], hh[j], xi[n + j], hh[n + j], xi[2 * n + j], hh[2 * n + j], h[j]);
     }
 }
 
