@@ -194,6 +194,14 @@ fn bench_untrained_architecture_json() {
     let text = ok(&["bench", "--model", "haptr-light", "--shape", "160x6", "--calls", "20"]);
     assert!(text.contains("ratio"), "{text}");
     assert!(text.contains("12568 params"), "{text}");
+    // Every other family has a fast path too, reported with burn's beside it.
+    for model in ["tcn-light", "cnn-rnn", "cnn-lstm", "fusion-moe"] {
+        ok(&["bench", "--model", model, "--shape", "40x6", "--classes", "3", "--calls", "10", "--json", j.to_str().unwrap()]);
+        let b = json(&j);
+        assert_eq!(b["path"], "fast", "{model}");
+        assert!(b["burn"]["latency_us"]["median"].as_f64().unwrap() > 0.0, "{model}");
+        assert!(b["throughput_per_s"].as_f64().unwrap() > 0.0, "{model}");
+    }
 }
 
 #[test]
