@@ -333,9 +333,18 @@ impl TrainedModel {
         Ok(metrics::classification(&truth, &pred, &self.manifest.class_names))
     }
 
-    /// Single-sample latency (µs) over `calls` timed calls after `warmup`, on this input shape.
+    /// Single-sample latency (µs) over `calls` timed calls after `warmup`, on this input shape,
+    /// of the path predictions take (the fast one).
     pub fn latency(&self, calls: usize, warmup: usize) -> Latency {
-        latency_with_streams(&self.net, (self.seq_len(), self.manifest.channel_names.len()), &self.stream_shapes(), &self.device, calls, warmup)
+        match self.fast() {
+            Ok(mut fast) => crate::fast::latency(&mut fast, &self.input_shapes(), calls, warmup),
+            Err(_) => latency_with_streams(&self.net, (self.seq_len(), self.manifest.channel_names.len()), &self.stream_shapes(), &self.device, calls, warmup),
+        }
+    }
+
+    /// `(steps, channels)` of the signal, then of each stream.
+    pub fn input_shapes(&self) -> Vec<(usize, usize)> {
+        std::iter::once((self.seq_len(), self.manifest.channel_names.len())).chain(self.stream_shapes()).collect()
     }
 }
 
@@ -416,9 +425,13 @@ impl TrainedModel {
         self.manifest.streams.iter().map(|s| (s.seq_len, s.stream.channel_names.len())).collect()
     }
 
-    /// Samples per second at batch size `batch` (best of `reps`), streams included.
+    /// Samples per second at batch size `batch` (best of `reps`), streams included, on the
+    /// path predictions take (the fast one).
     pub fn throughput(&self, batch: usize, reps: usize) -> f64 {
-        throughput_with_streams(&self.net, (self.seq_len(), self.manifest.channel_names.len()), &self.stream_shapes(), &self.device, batch, reps)
+        match self.fast() {
+            Ok(fast) => crate::fast::throughput(&fast, &self.input_shapes(), batch, reps),
+            Err(_) => throughput_with_streams(&self.net, (self.seq_len(), self.manifest.channel_names.len()), &self.stream_shapes(), &self.device, batch, reps),
+        }
     }
 }
 
