@@ -63,9 +63,9 @@ pub struct TrainedModel {
     pub manifest: Manifest,
     pub net: Classifier,
     pub device: Device,
-    /// The fast CPU path of `net`, built on first use (copying burn's weights out is the slow
-    /// part; `robustness` predicts tens of degraded copies of a test set).
-    pub(crate) fast: std::sync::OnceLock<std::result::Result<crate::fast::FastNet, String>>,
+    /// The fast CPU path of `net`, built on first use and reused by every prediction (building
+    /// it copies burn's weights out; a stiffness net holds a million of them).
+    pub(crate) fast: std::sync::Mutex<Option<std::result::Result<crate::fast::FastNet, String>>>,
 }
 
 fn err(path: &Path, msg: impl Into<String>) -> ModelError {

@@ -187,14 +187,14 @@ impl TrainedModel {
 
     /// Runs the fast path over the samples one at a time: `each` gets the network and the
     /// sample's inputs (signal, then streams).
-    fn fast_outputs(&self, mut fast: FastNet, signals: &[&Signal], streams: &[&[Signal]], mut each: impl FnMut(&mut FastNet, &[Input])) -> Result<()> {
+    fn fast_outputs(&self, fast: &mut FastNet, signals: &[&Signal], streams: &[&[Signal]], mut each: impl FnMut(&mut FastNet, &[Input])) -> Result<()> {
         for (ci, chunk) in signals.chunks(256).enumerate() {
             let (signal, streams) = self.prepare_chunk(chunk, streams, ci * 256)?;
             let mut inputs = Vec::with_capacity(1 + streams.len());
             for i in 0..chunk.len() {
                 inputs.clear();
                 inputs.extend(std::iter::once(&signal).chain(&streams).map(|c| c.input(i)));
-                each(&mut fast, &inputs);
+                each(fast, &inputs);
             }
         }
         Ok(())
@@ -217,12 +217,13 @@ impl TrainedModel {
         }
         let mut out = Vec::with_capacity(signals.len());
         // burn's path also stands in should a network ever have no fast path.
-        let fast = if path == Path::Fast { self.fast().ok() } else { None };
+        let mut weights = Vec::new();
+        let fast = match path {
+            Path::Fast => self.with_fast(|fast| self.fast_outputs(fast, signals, streams, |fast, inputs| out.push(self.fast_prediction(fast, inputs, &mut weights)))).ok(),
+            Path::Burn => None,
+        };
         match fast {
-            Some(fast) => {
-                let mut weights = Vec::new();
-                self.fast_outputs(fast, signals, streams, |fast, inputs| out.push(self.fast_prediction(fast, inputs, &mut weights)))?;
-            }
+            Some(done) => done?,
             None => self.forward_chunks(signals, streams, |logits, weights| {
                 let raw = rows(logits);
                 for (i, logits) in raw.into_iter().enumerate() {
@@ -255,9 +256,21 @@ impl TrainedModel {
         }
     }
 
-    /// The fast CPU path of this model (a copy of the one built on first use).
+    /// A copy of this model's fast CPU path.
     pub fn fast(&self) -> Result<FastNet> {
-        self.fast.get_or_init(|| FastNet::from_classifier(&self.net).map_err(|e| e.to_string())).clone().map_err(ModelError::Invalid)
+        self.with_fast(|f| f.clone())
+    }
+
+    /// Runs `f` on this model's fast network: the one kept on the model (built on first use)
+    /// when no other thread holds it, else a fresh one.
+    fn with_fast<R>(&self, f: impl FnOnce(&mut FastNet) -> R) -> Result<R> {
+        match self.fast.try_lock() {
+            Ok(mut kept) => match kept.get_or_insert_with(|| FastNet::from_classifier(&self.net).map_err(|e| e.to_string())) {
+                Ok(net) => Ok(f(net)),
+                Err(e) => Err(ModelError::Invalid(e.clone())),
+            },
+            Err(_) => Ok(f(&mut FastNet::from_classifier(&self.net)?)),
+        }
     }
 
     /// One sample's inputs through the fast path: probabilities, class and the modality weights
@@ -291,8 +304,9 @@ impl TrainedModel {
         let scale = self.manifest.target_scale.ok_or_else(|| ModelError::Invalid(format!("{} is a classifier: it predicts classes, not values", self.manifest.model)))?;
         let mut out = Vec::with_capacity(signals.len());
         let signals = self.signals_only(signals)?;
-        match self.fast() {
-            Ok(fast) => self.fast_outputs(fast, &signals, &[], |fast, inputs| out.push(scale.restore(fast.forward(inputs[0], &inputs[1..], None)[0] as f64)))?,
+        let fast = self.with_fast(|fast| self.fast_outputs(fast, &signals, &[], |fast, inputs| out.push(scale.restore(fast.forward(inputs[0], &inputs[1..], None)[0] as f64))));
+        match fast {
+            Ok(done) => done?,
             Err(_) => self.forward_chunks(&signals, &[], |raw, _| out.extend(rows(raw).into_iter().map(|r| scale.restore(r[0] as f64))))?,
         }
         Ok(out)
@@ -336,8 +350,8 @@ impl TrainedModel {
     /// Single-sample latency (µs) over `calls` timed calls after `warmup`, on this input shape,
     /// of the path predictions take (the fast one).
     pub fn latency(&self, calls: usize, warmup: usize) -> Latency {
-        match self.fast() {
-            Ok(mut fast) => crate::fast::latency(&mut fast, &self.input_shapes(), calls, warmup),
+        match self.with_fast(|fast| crate::fast::latency(fast, &self.input_shapes(), calls, warmup)) {
+            Ok(lat) => lat,
             Err(_) => latency_with_streams(&self.net, (self.seq_len(), self.manifest.channel_names.len()), &self.stream_shapes(), &self.device, calls, warmup),
         }
     }
@@ -428,8 +442,8 @@ impl TrainedModel {
     /// Samples per second at batch size `batch` (best of `reps`), streams included, on the
     /// path predictions take (the fast one).
     pub fn throughput(&self, batch: usize, reps: usize) -> f64 {
-        match self.fast() {
-            Ok(fast) => crate::fast::throughput(&fast, &self.input_shapes(), batch, reps),
+        match self.with_fast(|fast| crate::fast::throughput(fast, &self.input_shapes(), batch, reps)) {
+            Ok(thr) => thr,
             Err(_) => throughput_with_streams(&self.net, (self.seq_len(), self.manifest.channel_names.len()), &self.stream_shapes(), &self.device, batch, reps),
         }
     }
