@@ -134,7 +134,9 @@ if any(b for _, b in fast):
             "throughput. Floors (HAPTR2-Light): median ≤ 100 µs, p99 ≤ 200 µs, throughput ≥ 10× burn. PyTorch on this machine "
             "(../shared/notes/python-baselines.md): HAPTR-Light 0.62 ms, HAPTR2-Light 1.06 ms; the thesis's laptop 1.38 ms. "
             "The convolutional nets are compute-bound either way (CNN: ~12 M multiply-adds per sample), so burn's batched GEMM "
-            "keeps up with ours in throughput while the fast path wins on single-sample latency.", "",
+            "keeps up with ours in throughput while the fast path wins on single-sample latency. This is a shared VM: on 2026-12-15 "
+            "repeated runs put HAPTR2-Light's median between 85 and 117 µs, burn's moving by the same factor (1.21–1.48 ms) — "
+            "the ratio stays 13–14×; this table is one run of the command.", "",
             "| model | fast median / p99 µs | burn median / p99 µs | latency ratio | fast batch-256 samples/s | burn samples/s | throughput ratio | kernels |",
             "|---|---|---|---|---|---|---|---|"]
     for m, b in fast:
