@@ -301,13 +301,21 @@ impl TrainedModel {
 
     /// A regression model's predictions, in the target's units.
     pub fn predict_values(&self, signals: &[Signal]) -> Result<Vec<f64>> {
+        self.predict_values_on(signals, Path::Fast)
+    }
+
+    /// As [`predict_values`](Self::predict_values) on the chosen path.
+    pub fn predict_values_on(&self, signals: &[Signal], path: Path) -> Result<Vec<f64>> {
         let scale = self.manifest.target_scale.ok_or_else(|| ModelError::Invalid(format!("{} is a classifier: it predicts classes, not values", self.manifest.model)))?;
         let mut out = Vec::with_capacity(signals.len());
         let signals = self.signals_only(signals)?;
-        let fast = self.with_fast(|fast| self.fast_outputs(fast, &signals, &[], |fast, inputs| out.push(scale.restore(fast.forward(inputs[0], &inputs[1..], None)[0] as f64))));
+        let fast = match path {
+            Path::Fast => self.with_fast(|fast| self.fast_outputs(fast, &signals, &[], |fast, inputs| out.push(scale.restore(fast.forward(inputs[0], &inputs[1..], None)[0] as f64)))).ok(),
+            Path::Burn => None,
+        };
         match fast {
-            Ok(done) => done?,
-            Err(_) => self.forward_chunks(&signals, &[], |raw, _| out.extend(rows(raw).into_iter().map(|r| scale.restore(r[0] as f64))))?,
+            Some(done) => done?,
+            None => self.forward_chunks(&signals, &[], |raw, _| out.extend(rows(raw).into_iter().map(|r| scale.restore(r[0] as f64))))?,
         }
         Ok(out)
     }

@@ -210,3 +210,34 @@ fn fast_path_agrees_with_burn_on_trained_models_over_the_test_set() {
         }
     }
 }
+
+#[test]
+fn fast_path_agrees_with_burn_on_trained_regressors() {
+    // The stiffness nets as regressors of a real target (UCR/TSER Covid3Month), trained, then
+    // every test series through both paths: values within 1e-4 of the target's spread.
+    one_thread();
+    let Some(d) = shared::data_dir() else { return };
+    use touchstone_models::infer::Path as P;
+    let data = format!("ts:{}/Covid3Month", d.display());
+    let ds = spec::load(&data).unwrap();
+    let train_ds = ds.subset(&ds.partition_indices(Partition::Train));
+    let test = ds.subset(&ds.partition_indices(Partition::Test));
+    let signals: Vec<touchstone_data::Signal> = test.samples.iter().map(|s| s.signal.clone()).collect();
+    for model in ["cnn", "cnn-lstm", "cnn-bilstm"] {
+        let opts = FitOptions {
+            model: ModelName::parse(model).unwrap(),
+            train: TrainConfig { epochs: 3, batch_size: 16, ..Default::default() },
+            data_spec: data.clone(),
+            show_progress: false,
+            latency_calls: 10,
+            dropout: None,
+        };
+        let m = pipeline::fit(&train_ds, &opts, None).unwrap();
+        let spread = m.manifest.target_scale.as_ref().map(|s| s.restore(1.0) - s.restore(0.0)).unwrap().abs();
+        let fast = m.predict_values_on(&signals, P::Fast).unwrap();
+        let slow = m.predict_values_on(&signals, P::Burn).unwrap();
+        assert_eq!(fast.len(), test.len());
+        let d = fast.iter().zip(&slow).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
+        assert!(d <= 1e-4 * spread, "{model}: values differ by {d} (target spread {spread})");
+    }
+}
