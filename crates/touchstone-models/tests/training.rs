@@ -167,6 +167,20 @@ fn returned_model_is_the_best_epoch() {
     assert!((nll - best.val_loss).abs() < 1e-4, "val loss {nll} vs recorded {}", best.val_loss);
 }
 
+/// `model` trained for a few epochs (batch 16) on `train`: enough to move every weight and
+/// BatchNorm statistic away from its initial value.
+fn fit_briefly(train: &Dataset, model: &str, data: &str, epochs: usize) -> TrainedModel {
+    let opts = FitOptions {
+        model: ModelName::parse(model).unwrap(),
+        train: TrainConfig { epochs, batch_size: 16, ..Default::default() },
+        data_spec: data.to_string(),
+        show_progress: false,
+        latency_calls: 10,
+        dropout: None,
+    };
+    pipeline::fit(train, &opts, None).unwrap()
+}
+
 #[test]
 fn fast_path_agrees_with_burn_on_trained_models_over_the_test_set() {
     // Every model family trained on BasicMotions (and on JapaneseVowels: variable length,
@@ -186,15 +200,7 @@ fn fast_path_agrees_with_burn_on_trained_models_over_the_test_set() {
         let ds = spec::load(&data).unwrap();
         let train_ds = ds.subset(&ds.partition_indices(Partition::Train));
         let test = ds.subset(&ds.partition_indices(Partition::Test));
-        let opts = FitOptions {
-            model: ModelName::parse(model).unwrap(),
-            train: TrainConfig { epochs: 4, batch_size: 16, ..Default::default() },
-            data_spec: data.clone(),
-            show_progress: false,
-            latency_calls: 10,
-            dropout: None,
-        };
-        let m = pipeline::fit(&train_ds, &opts, None).unwrap();
+        let m = fit_briefly(&train_ds, model, &data, 4);
         m.fast().unwrap_or_else(|e| panic!("{model} has no fast path: {e}"));
         let signals: Vec<touchstone_data::Signal> = test.samples.iter().map(|s| s.signal.clone()).collect();
         let fast = m.predict_on(&signals, P::Fast).unwrap();
@@ -224,15 +230,7 @@ fn fast_path_agrees_with_burn_on_trained_regressors() {
     let test = ds.subset(&ds.partition_indices(Partition::Test));
     let signals: Vec<touchstone_data::Signal> = test.samples.iter().map(|s| s.signal.clone()).collect();
     for model in ["cnn", "cnn-lstm", "cnn-bilstm"] {
-        let opts = FitOptions {
-            model: ModelName::parse(model).unwrap(),
-            train: TrainConfig { epochs: 3, batch_size: 16, ..Default::default() },
-            data_spec: data.clone(),
-            show_progress: false,
-            latency_calls: 10,
-            dropout: None,
-        };
-        let m = pipeline::fit(&train_ds, &opts, None).unwrap();
+        let m = fit_briefly(&train_ds, model, &data, 3);
         let spread = m.manifest.target_scale.as_ref().map(|s| s.restore(1.0) - s.restore(0.0)).unwrap().abs();
         let fast = m.predict_values_on(&signals, P::Fast).unwrap();
         let slow = m.predict_values_on(&signals, P::Burn).unwrap();
