@@ -216,13 +216,8 @@ impl TrainedModel {
             return Err(ModelError::Invalid(format!("{} predicts a real value, not a class", self.manifest.model)));
         }
         let mut out = Vec::with_capacity(signals.len());
-        // burn's path also stands in should a network ever have no fast path.
         let mut weights = Vec::new();
-        let fast = match path {
-            Path::Fast => self.with_fast(|fast| self.fast_outputs(fast, signals, streams, |fast, inputs| out.push(self.fast_prediction(fast, inputs, &mut weights)))).ok(),
-            Path::Burn => None,
-        };
-        match fast {
+        match self.on_path(path, |fast| self.fast_outputs(fast, signals, streams, |fast, inputs| out.push(self.fast_prediction(fast, inputs, &mut weights)))) {
             Some(done) => done?,
             None => self.forward_chunks(signals, streams, |logits, weights| {
                 let raw = rows(logits);
@@ -259,6 +254,15 @@ impl TrainedModel {
     /// A copy of this model's fast CPU path.
     pub fn fast(&self) -> Result<FastNet> {
         self.with_fast(|f| f.clone())
+    }
+
+    /// `f` on the fast network when `path` asks for it; `None`: take burn's path (also the
+    /// stand-in should a network ever have no fast path).
+    fn on_path<R>(&self, path: Path, f: impl FnOnce(&mut FastNet) -> R) -> Option<R> {
+        match path {
+            Path::Fast => self.with_fast(f).ok(),
+            Path::Burn => None,
+        }
     }
 
     /// Runs `f` on this model's fast network: the one kept on the model (built on first use)
@@ -309,11 +313,7 @@ impl TrainedModel {
         let scale = self.manifest.target_scale.ok_or_else(|| ModelError::Invalid(format!("{} is a classifier: it predicts classes, not values", self.manifest.model)))?;
         let mut out = Vec::with_capacity(signals.len());
         let signals = self.signals_only(signals)?;
-        let fast = match path {
-            Path::Fast => self.with_fast(|fast| self.fast_outputs(fast, &signals, &[], |fast, inputs| out.push(scale.restore(fast.forward(inputs[0], &inputs[1..], None)[0] as f64)))).ok(),
-            Path::Burn => None,
-        };
-        match fast {
+        match self.on_path(path, |fast| self.fast_outputs(fast, &signals, &[], |fast, inputs| out.push(scale.restore(fast.forward(inputs[0], &inputs[1..], None)[0] as f64)))) {
             Some(done) => done?,
             None => self.forward_chunks(&signals, &[], |raw, _| out.extend(rows(raw).into_iter().map(|r| scale.restore(r[0] as f64))))?,
         }
@@ -358,9 +358,9 @@ impl TrainedModel {
     /// Single-sample latency (µs) over `calls` timed calls after `warmup`, on this input shape,
     /// of the path predictions take (the fast one).
     pub fn latency(&self, calls: usize, warmup: usize) -> Latency {
-        match self.with_fast(|fast| crate::fast::latency(fast, &self.input_shapes(), calls, warmup)) {
-            Ok(lat) => lat,
-            Err(_) => latency_with_streams(&self.net, (self.seq_len(), self.manifest.channel_names.len()), &self.stream_shapes(), &self.device, calls, warmup),
+        match self.on_path(Path::Fast, |fast| crate::fast::latency(fast, &self.input_shapes(), calls, warmup)) {
+            Some(lat) => lat,
+            None => latency_with_streams(&self.net, (self.seq_len(), self.manifest.channel_names.len()), &self.stream_shapes(), &self.device, calls, warmup),
         }
     }
 
@@ -450,9 +450,9 @@ impl TrainedModel {
     /// Samples per second at batch size `batch` (best of `reps`), streams included, on the
     /// path predictions take (the fast one).
     pub fn throughput(&self, batch: usize, reps: usize) -> f64 {
-        match self.with_fast(|fast| crate::fast::throughput(fast, &self.input_shapes(), batch, reps)) {
-            Ok(thr) => thr,
-            Err(_) => throughput_with_streams(&self.net, (self.seq_len(), self.manifest.channel_names.len()), &self.stream_shapes(), &self.device, batch, reps),
+        match self.on_path(Path::Fast, |fast| crate::fast::throughput(fast, &self.input_shapes(), batch, reps)) {
+            Some(thr) => thr,
+            None => throughput_with_streams(&self.net, (self.seq_len(), self.manifest.channel_names.len()), &self.stream_shapes(), &self.device, batch, reps),
         }
     }
 }

@@ -84,10 +84,10 @@ impl FastFusion {
             FusionHead::Mid(h) => Head::Mid(vec![fc(&h.fc, true), fc(&h.out, false)]),
             FusionHead::Lmf(l) => Head::Lmf { factors: l.factors.iter().map(param).collect(), rank_weights: param(&l.rank_weights), bias: param(&l.bias) },
         };
-        let latent = match &head {
-            Head::Late(h) | Head::Moe { experts: h, .. } => h.first().map(|d| d.n_in),
-            Head::Mid(h) => h.first().map(|d| d.l.n_in / encoders.len().max(1)),
-            Head::Lmf { factors, rank_weights, bias } => factors.first().map(|w| w.len() / (rank_weights.len() * bias.len()) - 1),
+        // Every encoder ends in the latent: the width of its last layer.
+        let latent = match encoders.first() {
+            Some(Encoder::Series { head, .. } | Encoder::Image { head, .. }) | Some(Encoder::Static { layers: head }) => head.last().map(|l| l.l.n_out),
+            None => None,
         }
         .ok_or_else(|| ModelError::Invalid("a fusion model without modalities".into()))?;
         Ok(FastFusion { encoders, channels: f.channels.clone(), head, latent, kernels: Kernels::for_this_cpu(), scratch: Scratch::default() })
@@ -158,7 +158,6 @@ impl FastFusion {
             }
             s.latents[m * d..(m + 1) * d].copy_from_slice(&s.v1[..d]);
         }
-        let n = self.encoders.len();
         match &self.head {
             Head::Late(heads) => {
                 s.out.clear();
@@ -195,7 +194,7 @@ impl FastFusion {
                 let (rank, kk) = (rank_weights.len(), bias.len());
                 s.lmf.clear();
                 s.lmf.resize(rank * kk, 1.0);
-                for (m, w) in factors.iter().enumerate().take(n) {
+                for (m, w) in factors.iter().enumerate() {
                     let z = &s.latents[m * d..(m + 1) * d];
                     for r in 0..rank {
                         let wr = &w[r * (d + 1) * kk..(r + 1) * (d + 1) * kk];

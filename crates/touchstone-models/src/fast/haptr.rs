@@ -282,15 +282,6 @@ impl FastHaptr {
         })
     }
 
-    pub fn seq_len(&self) -> usize {
-        self.seq_len
-    }
-    pub fn channels(&self) -> usize {
-        self.channels
-    }
-    pub fn n_classes(&self) -> usize {
-        self.head.n_out
-    }
     pub fn n_modalities(&self) -> usize {
         self.mal.as_ref().map_or(0, |m| m.squeeze.len())
     }

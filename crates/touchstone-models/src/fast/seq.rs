@@ -167,11 +167,8 @@ impl Conv {
         col.shape(self.w.n_in, ho * wo);
         y.shape(self.c_out(), ho * wo);
         let tp = col.tp;
-        let (s, dil) = (self.stride[1], self.dilation[1]);
-        // One input line (a row of the image, or the whole 1-D series) zero-padded on both sides
-        // and split into its stride phases: phase p holds padded[p], padded[p + s], ... Tap b
-        // then reads phase (b·dil) mod s from offset (b·dil) / s, a contiguous run of wo values.
-        let span = (w + left + right).div_ceil(s) + self.k[1] * dil / s + 1;
+        let s = self.stride[1];
+        let span = (w + left + right).div_ceil(s) + self.k[1] * self.dilation[1] / s + 1;
         scratch.phases.clear();
         scratch.phases.resize(s * span, 0.0);
         for ci in 0..self.c_in {
@@ -179,48 +176,10 @@ impl Conv {
             for a in 0..self.k[0] {
                 for oy in 0..ho {
                     let iy = (oy * self.stride[0] + a * self.dilation[0]) as isize - top as isize;
-                    let inside = iy >= 0 && (iy as usize) < h;
-                    if inside && s == 1 {
-                        // Stride 1: each tap is the line itself, shifted, between zero margins.
-                        let line = &src[iy as usize * w..(iy as usize + 1) * w];
-                        for b in 0..self.k[1] {
-                            let r = (ci * self.k[0] + a) * self.k[1] + b;
-                            let dst = &mut col.v[r * tp + oy * wo..r * tp + (oy + 1) * wo];
-                            let off = (b * dil) as isize - left as isize;
-                            let lo = (-off).clamp(0, wo as isize) as usize;
-                            let hi = (w as isize - off).clamp(lo as isize, wo as isize) as usize;
-                            dst[..lo].fill(0.0);
-                            dst[hi..].fill(0.0);
-                            if hi > lo {
-                                let first = (lo as isize + off) as usize;
-                                dst[lo..hi].copy_from_slice(&line[first..first + (hi - lo)]);
-                            }
-                        }
-                        continue;
-                    }
-                    if inside {
-                        let line = &src[iy as usize * w..(iy as usize + 1) * w];
-                        scratch.phases.fill(0.0);
-                        for p in 0..s {
-                            // The first input j with (j + left) ≡ p (mod s), then every s-th.
-                            let j0 = (p + s - left % s) % s;
-                            let base = p * span + (j0 + left) / s;
-                            let n = if j0 < w { (w - j0).div_ceil(s) } else { 0 };
-                            for (d, &v) in scratch.phases[base..base + n].iter_mut().zip(line[j0.min(w)..].iter().step_by(s)) {
-                                *d = v;
-                            }
-                        }
-                    }
-                    for b in 0..self.k[1] {
-                        let r = (ci * self.k[0] + a) * self.k[1] + b;
-                        let dst = &mut col.v[r * tp + oy * wo..r * tp + (oy + 1) * wo];
-                        if inside {
-                            let (p, q0) = ((b * dil) % s, (b * dil) / s);
-                            dst.copy_from_slice(&scratch.phases[p * span + q0..p * span + q0 + wo]);
-                        } else {
-                            dst.fill(0.0);
-                        }
-                    }
+                    let line = (iy >= 0 && (iy as usize) < h).then(|| &src[iy as usize * w..(iy as usize + 1) * w]);
+                    // Tap b's values for this output row go to im2col row r0 + b, columns oy·wo...
+                    let r0 = (ci * self.k[0] + a) * self.k[1];
+                    self.line_taps(line, left, wo, &mut scratch.phases, span, &mut col.v[r0 * tp + oy * wo..], tp);
                 }
             }
         }
@@ -230,6 +189,53 @@ impl Conv {
             relu(&mut y.v);
         }
         (ho, wo)
+    }
+
+    /// One input line's `wo` outputs for every horizontal tap b, into `dst[b · tp..][..wo]`
+    /// (`None`: the line is vertical zero padding).
+    ///
+    /// Stride 1: each tap is the line itself, shifted, between zero margins. Stride s: the line,
+    /// zero-padded on both sides, is split into its s phases (phase p holds padded[p],
+    /// padded[p + s], ...), and tap b reads phase (b·dil) mod s from offset (b·dil) / s, one
+    /// contiguous run — no index arithmetic per element.
+    #[allow(clippy::too_many_arguments)]
+    fn line_taps(&self, line: Option<&[f32]>, left: usize, wo: usize, phases: &mut [f32], span: usize, dst: &mut [f32], tp: usize) {
+        let (s, dil) = (self.stride[1], self.dilation[1]);
+        let tap = |b: usize| b * tp..b * tp + wo;
+        let Some(line) = line else {
+            (0..self.k[1]).for_each(|b| dst[tap(b)].fill(0.0));
+            return;
+        };
+        let w = line.len();
+        if s == 1 {
+            for b in 0..self.k[1] {
+                let out = &mut dst[tap(b)];
+                let off = (b * dil) as isize - left as isize;
+                let lo = (-off).clamp(0, wo as isize) as usize;
+                let hi = (w as isize - off).clamp(lo as isize, wo as isize) as usize;
+                out[..lo].fill(0.0);
+                out[hi..].fill(0.0);
+                if hi > lo {
+                    let first = (lo as isize + off) as usize;
+                    out[lo..hi].copy_from_slice(&line[first..first + (hi - lo)]);
+                }
+            }
+            return;
+        }
+        phases.fill(0.0);
+        for p in 0..s {
+            // The first input j with (j + left) ≡ p (mod s), then every s-th.
+            let j0 = (p + s - left % s) % s;
+            let base = p * span + (j0 + left) / s;
+            let n = if j0 < w { (w - j0).div_ceil(s) } else { 0 };
+            for (d, &v) in phases[base..base + n].iter_mut().zip(line[j0.min(w)..].iter().step_by(s)) {
+                *d = v;
+            }
+        }
+        for b in 0..self.k[1] {
+            let (p, q0) = ((b * dil) % s, (b * dil) / s);
+            dst[tap(b)].copy_from_slice(&phases[p * span + q0..p * span + q0 + wo]);
+        }
     }
 
     /// A 1-D convolution over `x`'s `len` steps.
@@ -550,9 +556,6 @@ impl FastSeq {
         Ok(FastSeq { channels, convs, blocks, tail, head, truncate, kernels, scratch: SeqScratch::default() })
     }
 
-    pub fn channels(&self) -> usize {
-        self.channels
-    }
     pub fn instruction_set(&self) -> &'static str {
         self.kernels.name
     }
