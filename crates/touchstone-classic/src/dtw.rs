@@ -9,7 +9,7 @@
 //! ../shared/notes/rust-crates.md); `dtw_rs` is the cross-check in the tests.
 
 use rayon::prelude::*;
-use touchstone_data::learn::{real_targets, Fit, FitRegressor, Predict, PredictValue};
+use touchstone_data::learn::{Fit, FitRegressor, Predict, PredictValue};
 use touchstone_data::{DataError, Dataset, Result, Signal};
 
 /// Hyper-parameters: `k` neighbours, `band` as a fraction of the series length (None = full
@@ -132,7 +132,11 @@ pub fn distance(a: &[f64], b: &[f64], channels: usize, band: Option<usize>, boun
         lo_prev = lo;
         hi_prev = hi + 1;
     }
-    if prev[m] > bound { f64::INFINITY } else { prev[m] }
+    if prev[m] > bound {
+        f64::INFINITY
+    } else {
+        prev[m]
+    }
 }
 
 /// Candidates compared at once by [`distance_lanes`]: two AVX-512 registers of eight f64 lanes
@@ -143,7 +147,11 @@ pub const LANES: usize = 16;
 /// `min` without NaN handling (inputs are finite): one `vminpd` instead of min + compare + blend.
 #[inline(always)]
 fn fmin(a: f64, b: f64) -> f64 {
-    if a < b { a } else { b }
+    if a < b {
+        a
+    } else {
+        b
+    }
 }
 
 /// Reusable rows of [`distance_lanes`]: the previous and the current row of the recurrence.
@@ -153,7 +161,15 @@ pub type LaneRows = [Vec<[f64; LANES]>; 2];
 /// with the same arithmetic per lane as [`distance`] (so the same distances, bit for bit). A lane
 /// above `bound` comes back infinite; the whole batch is abandoned once every lane's row exceeds it.
 #[inline(always)]
-fn distance_lanes_body(q: &[f64], cands: &[f64], norms: &[f64], channels: usize, band: Option<usize>, bound: f64, rows: &mut LaneRows) -> [f64; LANES] {
+fn distance_lanes_body(
+    q: &[f64],
+    cands: &[f64],
+    norms: &[f64],
+    channels: usize,
+    band: Option<usize>,
+    bound: f64,
+    rows: &mut LaneRows,
+) -> [f64; LANES] {
     let n = q.len() / channels;
     let m = cands.len() / (channels * LANES);
     let inf = [f64::INFINITY; LANES];
@@ -214,20 +230,44 @@ fn distance_lanes_body(q: &[f64], cands: &[f64], norms: &[f64], channels: usize,
 
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx512f,avx2,fma")]
-unsafe fn distance_lanes_avx512(q: &[f64], cands: &[f64], norms: &[f64], channels: usize, band: Option<usize>, bound: f64, rows: &mut LaneRows) -> [f64; LANES] {
+unsafe fn distance_lanes_avx512(
+    q: &[f64],
+    cands: &[f64],
+    norms: &[f64],
+    channels: usize,
+    band: Option<usize>,
+    bound: f64,
+    rows: &mut LaneRows,
+) -> [f64; LANES] {
     distance_lanes_body(q, cands, norms, channels, band, bound, rows)
 }
 
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2,fma")]
-unsafe fn distance_lanes_avx2(q: &[f64], cands: &[f64], norms: &[f64], channels: usize, band: Option<usize>, bound: f64, rows: &mut LaneRows) -> [f64; LANES] {
+unsafe fn distance_lanes_avx2(
+    q: &[f64],
+    cands: &[f64],
+    norms: &[f64],
+    channels: usize,
+    band: Option<usize>,
+    bound: f64,
+    rows: &mut LaneRows,
+) -> [f64; LANES] {
     distance_lanes_body(q, cands, norms, channels, band, bound, rows)
 }
 
 /// [`distance_lanes_body`], compiled for AVX-512 or AVX2 when the CPU has it (runtime dispatch:
 /// the binary stays portable to any x86-64).
 /// `cands` is `[m][channels][LANES]`, `norms` the per-step squared norms `[m][LANES]`.
-pub fn distance_lanes(q: &[f64], cands: &[f64], norms: &[f64], channels: usize, band: Option<usize>, bound: f64, rows: &mut LaneRows) -> [f64; LANES] {
+pub fn distance_lanes(
+    q: &[f64],
+    cands: &[f64],
+    norms: &[f64],
+    channels: usize,
+    band: Option<usize>,
+    bound: f64,
+    rows: &mut LaneRows,
+) -> [f64; LANES] {
     let band = band.map(|w| w.max((q.len() / channels).abs_diff(cands.len() / (channels * LANES))));
     #[cfg(target_arch = "x86_64")]
     {
@@ -356,7 +396,7 @@ impl Fit for KnnDtw {
 impl FitRegressor for KnnDtw {
     type Model = KnnDtwModel;
     fn fit_regressor(&self, train: &Dataset) -> Result<KnnDtwModel> {
-        Ok(KnnDtwModel { values: real_targets(train)?, ..self.index(train)? })
+        Ok(KnnDtwModel { values: train.real_targets()?, ..self.index(train)? })
     }
 }
 
@@ -443,7 +483,9 @@ impl KnnDtwModel {
 impl KnnDtwModel {
     fn check(&self, signals: &[Signal]) -> Result<()> {
         match signals.iter().enumerate().find(|(_, s)| s.channels != self.channels) {
-            Some((i, s)) => Err(DataError::invalid(format!("knn-dtw: sample {i} has {} channels, the model was fitted on {}", s.channels, self.channels))),
+            Some((i, s)) => {
+                Err(DataError::invalid(format!("knn-dtw: sample {i} has {} channels, the model was fitted on {}", s.channels, self.channels)))
+            }
             None => Ok(()),
         }
     }

@@ -3,7 +3,7 @@
 
 use crate::ridge::{default_alphas, RidgeClassifier, RidgeRegressor};
 use rayon::prelude::*;
-use touchstone_data::learn::{real_targets, Predict, PredictValue};
+use touchstone_data::learn::{Predict, PredictValue};
 use touchstone_data::{DataError, Dataset, Result, Signal};
 
 /// A fitted series → feature-vector map.
@@ -55,7 +55,7 @@ pub struct FeatureRegressor<T: FeatureTransform> {
 
 impl<T: FeatureTransform> FeatureRegressor<T> {
     pub fn fit(transform: T, train: &Dataset) -> Result<Self> {
-        let y = real_targets(train)?;
+        let y = train.real_targets()?;
         let x = transform.transform_all(&train.samples.iter().map(|s| s.signal.clone()).collect::<Vec<_>>());
         let ridge = RidgeRegressor::fit(&x, train.len(), transform.n_features(), &y, &default_alphas())?;
         Ok(FeatureRegressor { transform, ridge })
@@ -78,10 +78,13 @@ fn map_features<T: FeatureTransform, R: Send>(transform: &T, signals: &[Signal],
     let p = transform.n_features();
     Ok(signals
         .par_iter()
-        .map_init(|| vec![0f32; p], |buf, s| {
-            transform.transform_into(s, buf);
-            head(buf)
-        })
+        .map_init(
+            || vec![0f32; p],
+            |buf, s| {
+                transform.transform_into(s, buf);
+                head(buf)
+            },
+        )
         .collect())
 }
 

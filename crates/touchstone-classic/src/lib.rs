@@ -2,10 +2,10 @@
 //! [`Predict`](touchstone_data::learn::Predict) traits: KNN-DTW, ROCKET and MiniROCKET with a
 //! cross-validated ridge classifier.
 
+pub mod cluster;
 pub mod dtw;
 pub mod features;
 pub mod minirocket;
 pub mod ridge;
 pub mod rocket;
-pub mod cluster;
 pub mod tsne;

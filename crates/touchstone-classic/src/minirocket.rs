@@ -157,9 +157,7 @@ impl Transform {
         let (dilations, per_dilation) = fit_dilations(len, cfg.features, cfg.max_dilations_per_kernel);
         let mut rng = ChaCha8Rng::seed_from_u64(cfg.seed);
         let combos = dilations.len() * N_KERNELS;
-        let channels: Vec<Vec<usize>> = (0..combos)
-            .map(|_| random_channels(&mut rng, n_channels, KERNEL_LEN))
-            .collect();
+        let channels: Vec<Vec<usize>> = (0..combos).map(|_| random_channels(&mut rng, n_channels, KERNEL_LEN)).collect();
         let kernels = kernel_indices();
         let total: usize = per_dilation.iter().sum::<usize>() * N_KERNELS;
         let q = quantiles(total);

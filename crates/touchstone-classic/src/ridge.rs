@@ -4,9 +4,9 @@
 //! every candidate α — of the Gram matrix X Xᵀ when there are fewer samples than features (the
 //! ROCKET case), of Xᵀ X otherwise. Linear algebra on faer (no hand-rolled solver).
 
-use faer::{Accum, Mat, Par, Side};
 #[cfg(test)]
 use faer::linalg::solvers::Solve;
+use faer::{Accum, Mat, Par, Side};
 use touchstone_data::{DataError, Result};
 
 /// The α grid of `RidgeClassifierCV(alphas=np.logspace(-3, 3, 10))`, aeon's ROCKET default.

@@ -119,11 +119,8 @@ impl Transform {
         let x = channel_major(s, self.normalise);
         let mut buf = Vec::new();
         let mut f = 0;
-        let groups: Vec<Vec<&[f32]>> = if self.per_channel {
-            x.iter().map(|row| vec![row.as_slice()]).collect()
-        } else {
-            vec![x.iter().map(|r| r.as_slice()).collect()]
-        };
+        let groups: Vec<Vec<&[f32]>> =
+            if self.per_channel { x.iter().map(|row| vec![row.as_slice()]).collect() } else { vec![x.iter().map(|r| r.as_slice()).collect()] };
         for rows in &groups {
             for k in &self.kernels {
                 let picked: Vec<&[f32]> = k.channels.iter().map(|&c| rows[c]).collect();
@@ -143,7 +140,6 @@ impl Transform {
         self.transform_body(s, out)
     }
 }
-
 
 impl FeatureTransform for Transform {
     fn n_features(&self) -> usize {

@@ -5,11 +5,11 @@ use touchstone_classic::dtw::KnnDtw;
 use touchstone_classic::minirocket::MiniRocket;
 use touchstone_classic::rocket::Rocket;
 use touchstone_data::learn::{Fit, FitRegressor, Predict, PredictValue};
-use touchstone_data::{spec, Dataset, Partition, Signal};
+use touchstone_data::{Dataset, Partition, Signal};
 
 fn split(name: &str) -> Option<(Dataset, Dataset)> {
     let dir = touchstone_data::shared::data_dir()?;
-    let ds = spec::load(&format!("ts:{}", dir.join(name).display())).unwrap();
+    let ds = touchstone_data::load(&format!("ts:{}", dir.join(name).display())).unwrap();
     Some((ds.subset(&ds.partition_indices(Partition::Train)), ds.subset(&ds.partition_indices(Partition::Test))))
 }
 
@@ -65,7 +65,7 @@ fn basic_motions_rocket_and_minirocket_reach_the_floor() {
 fn rmse(model: &impl PredictValue, test: &Dataset) -> f64 {
     let signals: Vec<Signal> = test.samples.iter().map(|s| s.signal.clone()).collect();
     let pred = model.predict_values(&signals).unwrap();
-    let truth = touchstone_data::learn::real_targets(test).unwrap();
+    let truth = test.real_targets().unwrap();
     (pred.iter().zip(&truth).map(|(p, t)| (p - t).powi(2)).sum::<f64>() / truth.len() as f64).sqrt()
 }
 

@@ -1,11 +1,11 @@
 //! `touchstone cluster` and `touchstone silhouette`: thin wrappers over
-//! `touchstone_models::clustering`.
+//! `touchstone_eval::clustering`.
 
-use crate::commands::load_classification;
 use anyhow::Result;
 use clap::Args;
 use std::path::PathBuf;
-use touchstone_models::clustering::{self, ClusterOptions};
+use touchstone_eval::clustering::{self, ClusterOptions};
+use touchstone_eval::protocol::load_classification;
 
 #[derive(Args, Debug)]
 pub struct ClusterFlags {

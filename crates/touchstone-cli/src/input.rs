@@ -52,9 +52,10 @@ fn header_order(cells: &[&str], channels: &[String]) -> Result<Vec<usize>> {
     channels
         .iter()
         .map(|c| {
-            cells.iter().position(|h| h == c).with_context(|| {
-                format!("header lacks channel `{c}` (model channels: {}; header: {})", channels.join(","), cells.join(","))
-            })
+            cells
+                .iter()
+                .position(|h| h == c)
+                .with_context(|| format!("header lacks channel `{c}` (model channels: {}; header: {})", channels.join(","), cells.join(",")))
         })
         .collect()
 }

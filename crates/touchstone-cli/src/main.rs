@@ -1,15 +1,15 @@
-//! `touchstone`: a thin command line over the data and models crates.
+//! `touchstone`: a thin command line over the experiments crate (`touchstone-eval`): clap's
+//! arguments become the experiment's options, one library call does the work, and the result
+//! is printed.
 
 mod cluster;
 mod commands;
-mod compare;
-mod demo;
 mod input;
-mod robustness;
-mod simulate;
 
 use clap::{Parser, Subcommand};
 use std::path::PathBuf;
+use touchstone_eval::methods::{self, Kind};
+use touchstone_eval::simulate;
 
 #[derive(Parser)]
 #[command(name = "touchstone", version, about = "Learn what a robot touches: haptic datasets, HAPTR/HAPTR2 models, reports")]
@@ -26,8 +26,7 @@ pub struct TrainArgs {
     /// Data spec FORMAT:PATH[?key=value&...]
     #[arg(long)]
     pub data: String,
-    /// Model name (haptr-light, haptr-base, haptr-large, haptr2-light, haptr2-base, haptr2-large, tcn-light, tcn-base, tcn-large, cnn-rnn)
-    #[arg(long)]
+    #[arg(long, help = deep_help())]
     pub model: String,
     #[arg(long)]
     pub out: PathBuf,
@@ -139,8 +138,7 @@ enum Command {
     Compare {
         #[arg(long)]
         data: String,
-        /// Comma-separated: haptr-light, haptr2-light, tcn-light, cnn-rnn, rocket, minirocket, knn-dtw, 1nn-dtw, rocket-per-channel, ...
-        #[arg(long)]
+        #[arg(long, help = methods_help())]
         methods: String,
         /// Grouped stratified K-fold CV instead of one train/test split.
         #[arg(long)]
@@ -151,6 +149,9 @@ enum Command {
         /// figures) instead of per-channel standardised ones.
         #[arg(long)]
         raw: bool,
+        /// Epochs of the deep methods (default: chosen from the data, as `train`).
+        #[arg(long)]
+        epochs: Option<usize>,
         #[arg(long)]
         out: PathBuf,
     },
@@ -285,6 +286,16 @@ enum SimulateWhat {
     },
 }
 
+/// `--model`'s help: every deep model name, from the registry.
+fn deep_help() -> String {
+    format!("Model name. {}", methods::help(|m| m.kind == Kind::Deep))
+}
+
+/// `--methods`' help: every method name, from the registry.
+fn methods_help() -> String {
+    format!("Comma-separated method names. {}", methods::help(|_| true))
+}
+
 /// burn allocates a fresh buffer for nearly every tensor op. glibc serves buffers over its
 /// dynamic mmap threshold with new, zero-filled pages each time, so a training step spent ~10 %
 /// in page faults (perf); keeping such buffers on the heap for reuse removes most of that.
@@ -310,34 +321,56 @@ fn main() {
         Command::Ablation { args, holdout } => commands::ablation(&args, holdout),
         Command::Sim2real { args, real, n } => commands::sim2real(&args, &real, &n),
         Command::Predict { model, input, stream, stride } => commands::predict(&model, &input, stream, stride),
-        Command::Compare { data, methods, folds, seed, raw, out } => compare::run(&data, &methods, folds, seed, raw, &out),
+        Command::Compare { data, methods, folds, seed, raw, epochs, out } => {
+            let methods = methods.split(',').map(str::trim).filter(|s| !s.is_empty()).map(String::from).collect();
+            touchstone_eval::compare::run(&touchstone_eval::compare::CompareOptions { data, methods, folds, seed, raw, epochs, out: out.clone() })
+                .map(|_| {
+                    println!("{}", std::fs::read_to_string(out.join("report.md")).unwrap_or_default());
+                    println!("report in {}", out.join("report.json").display());
+                })
+        }
         Command::Simulate { what } => match what {
             SimulateWhat::Gripper { shapes, episodes, seed, out, jobs, domain } => {
                 simulate::gripper(&shapes, episodes, seed, jobs.unwrap_or_else(simulate::default_jobs), &domain, &out)
+                    .map(|lines| lines.iter().for_each(|l| println!("{l}")))
             }
-            SimulateWhat::Terrain { episodes, seed, out, jobs, spread } => simulate::terrain(
-                &simulate::terrain_config(episodes, seed, jobs.unwrap_or_else(simulate::default_jobs), spread),
-                &out,
-            )
-            .map(|_| ()),
+            SimulateWhat::Terrain { episodes, seed, out, jobs, spread } => {
+                simulate::terrain(&simulate::terrain_config(episodes, seed, jobs.unwrap_or_else(simulate::default_jobs), spread), &out)
+                    .map(|(_, line)| println!("{line}"))
+            }
         },
-        Command::Robustness { model, data, split, scenarios, sweep, payload, force_channels, swing, seed, out } => robustness::run(&robustness::Args {
-            model: &model,
-            data: &data,
-            split: &split,
-            scenarios: &scenarios,
-            sweeps: &sweep,
-            payload: payload.as_deref(),
-            force_channels: force_channels.as_deref(),
-            swing: &swing,
-            seed,
-            out: &out,
-        }),
-        Command::Demo { out, quick, seed, jobs } => demo::run(out, quick, seed, jobs.unwrap_or_else(simulate::default_jobs)),
+        Command::Robustness { model, data, split, scenarios, sweep, payload, force_channels, swing, seed, out } => {
+            let o = touchstone_eval::robustness::RobustnessOptions {
+                model,
+                data,
+                split,
+                scenarios,
+                sweeps: sweep,
+                payload,
+                force_channels,
+                swing,
+                seed,
+                out,
+            };
+            touchstone_eval::robustness::run(&o).map_err(anyhow::Error::from).map(|r| {
+                println!(
+                    "{}: clean accuracy {:.4}; {} scenario results, {} sweep curves{}; report in {}",
+                    r.model,
+                    r.clean_accuracy,
+                    r.scenarios.len(),
+                    r.sweeps.len(),
+                    if r.payload.is_some() { ", payload curve" } else { "" },
+                    o.out.join("report.json").display()
+                )
+            })
+        }
+        Command::Demo { out, quick, seed, jobs } => {
+            touchstone_eval::demo::run(out, quick, seed, jobs.unwrap_or_else(simulate::default_jobs)).map(|line| println!("{line}"))
+        }
         Command::Cluster { flags, method, clusters, seeds } => cluster::cluster(&flags, &method, clusters, seeds),
         Command::Silhouette { flags, method, clusters } => cluster::silhouette(&flags, &method, &clusters),
         Command::Bench { model, shape, classes, calls, json, train_batch, train } => {
-            commands::bench(&model, shape.as_deref(), classes, calls, json, train_batch, train)
+            commands::bench(&touchstone_eval::bench::BenchOptions { model, shape, classes, calls, json, train_batch, train })
         }
     };
     if let Err(e) = result {

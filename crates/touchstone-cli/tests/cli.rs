@@ -53,7 +53,12 @@ fn tiny_ts(dims: usize, n: usize) -> String {
     for i in 0..n {
         let cls = i % 2;
         let dim: Vec<String> = (0..dims)
-            .map(|d| (0..12).map(|t| format!("{:.3}", ((t + d + i) % 5) as f32 * 0.1 + if cls == 1 && t > 6 { 2.0 } else { 0.0 })).collect::<Vec<_>>().join(","))
+            .map(|d| {
+                (0..12)
+                    .map(|t| format!("{:.3}", ((t + d + i) % 5) as f32 * 0.1 + if cls == 1 && t > 6 { 2.0 } else { 0.0 }))
+                    .collect::<Vec<_>>()
+                    .join(",")
+            })
             .collect();
         s += &format!("{}:{}\n", dim.join(":"), if cls == 0 { "a" } else { "b" });
     }
@@ -72,7 +77,9 @@ fn bad_input_gives_one_line_errors() {
     let one = write(d, "one.ts", "@classLabel true a b\n@data\n1,2:a\n1,3:a\n2,2:a\n");
     assert!(fails(&["train", "--data", &format!("ts:{one}"), "--model", "haptr-light", "--out", &out]).contains("only 1 class"));
     let few = write(d, "few.ts", "@classLabel true a b\n@data\n1,2:a\n1,3:b\n2,2:a\n");
-    assert!(fails(&["cv", "--data", &format!("ts:{few}"), "--model", "haptr-light", "--folds", "5", "--out", &out]).contains("fewer than the 5 folds"));
+    assert!(
+        fails(&["cv", "--data", &format!("ts:{few}"), "--model", "haptr-light", "--folds", "5", "--out", &out]).contains("fewer than the 5 folds")
+    );
     assert!(fails(&["train", "--data", &format!("ts:{few}"), "--model", "transformer-xl", "--out", &out]).contains("unknown model"));
 
     // A real (tiny) model, then data that does not fit it.
@@ -96,7 +103,9 @@ fn bad_input_gives_one_line_errors() {
     assert!(fails(&["bench", "--model", "haptr2-light", "--shape", "160by6"]).contains("--shape"));
     let e = fails(&["train", "--data", &format!("ts:{good}"), "--model", "haptr-light", "--out", &out, "--augment", "shift=0.1,warp=2"]);
     assert!(e.contains("unknown key `warp`"), "{e}");
-    assert!(fails(&["train", "--data", &format!("ts:{good}"), "--model", "haptr-light", "--out", &out, "--augment", "noise=-1"]).contains("non-negative"));
+    assert!(
+        fails(&["train", "--data", &format!("ts:{good}"), "--model", "haptr-light", "--out", &out, "--augment", "noise=-1"]).contains("non-negative")
+    );
 }
 
 #[test]
@@ -113,7 +122,9 @@ fn basic_motions_train_eval_predict_stream() {
         assert!(!r[k].is_null(), "report.json lacks `{k}`");
     }
     assert_eq!(r["per_class"].as_array().unwrap().len(), 4);
-    assert!(r["latency_us"]["median"].as_f64().unwrap() > 0.0 && r["latency_us"]["p99"].as_f64().unwrap() >= r["latency_us"]["median"].as_f64().unwrap());
+    assert!(
+        r["latency_us"]["median"].as_f64().unwrap() > 0.0 && r["latency_us"]["p99"].as_f64().unwrap() >= r["latency_us"]["median"].as_f64().unwrap()
+    );
     assert!(r["training"]["samples_per_s"].as_f64().unwrap() > 0.0);
     assert!(out.join("report.md").exists() && out.join("confusion.png").exists() && out.join("model.bpk").exists());
 
@@ -122,7 +133,7 @@ fn basic_motions_train_eval_predict_stream() {
     assert_eq!(json(&ev.join("report.json"))["accuracy"], r["accuracy"], "eval reproduces train's test figure");
 
     // One test sample as CSV (header = channel names, in shuffled column order).
-    let ds = touchstone_data::spec::load(&data).unwrap();
+    let ds = touchstone_data::load(&data).unwrap();
     let test: Vec<_> = ds.samples.iter().filter(|x| x.partition == Some(touchstone_data::Partition::Test)).collect();
     let sample = &test[0].signal;
     let mut csv = String::from("dim_5,dim_0,dim_1,dim_2,dim_3,dim_4\n");
@@ -250,8 +261,21 @@ fn robustness_writes_the_contract_report_deterministically() {
     ok(&["train", "--data", &data, "--model", "haptr2-light", "--out", &model, "--epochs", "3", "--latency-calls", "10"]);
     let rob = |out: &str| {
         ok(&[
-            "robustness", "--model", &model, "--data", &data, "--scenarios", "N,U,0,RN,RU", "--sweep", "uniform:0:0.25:11",
-            "--payload", "0:2:3", "--force-channels", "0,1,2", "--out", out,
+            "robustness",
+            "--model",
+            &model,
+            "--data",
+            &data,
+            "--scenarios",
+            "N,U,0,RN,RU",
+            "--sweep",
+            "uniform:0:0.25:11",
+            "--payload",
+            "0:2:3",
+            "--force-channels",
+            "0,1,2",
+            "--out",
+            out,
         ])
     };
     let (a, b) = (d.join("r1").display().to_string(), d.join("r2").display().to_string());
@@ -305,7 +329,11 @@ fn ablation_finds_the_modality_that_carries_the_class() {
             .map(|dim| {
                 (0..12)
                     .map(|t| {
-                        let v = if dim < 2 { ((t * 7 + i * 3 + dim * 5) % 11) as f32 * 0.2 } else { ((t + i) % 3) as f32 * 0.05 + if cls == 1 && t > 5 { 1.5 } else { 0.0 } };
+                        let v = if dim < 2 {
+                            ((t * 7 + i * 3 + dim * 5) % 11) as f32 * 0.2
+                        } else {
+                            ((t + i) % 3) as f32 * 0.05 + if cls == 1 && t > 5 { 1.5 } else { 0.0 }
+                        };
                         format!("{v:.3}")
                     })
                     .collect::<Vec<_>>()
@@ -329,7 +357,8 @@ fn ablation_finds_the_modality_that_carries_the_class() {
     let one = format!("ts:{}", write(d, "one.ts", &tiny_ts(2, 10)));
     assert!(fails(&["ablation", "--data", &one, "--model", "haptr-light", "--out", &out]).contains("at least 2 are needed"));
     assert!(fails(&["train", "--data", &data, "--model", "haptr-light", "--augment", "degrade=0.3", "--out", &out]).contains("--leading-modality"));
-    assert!(fails(&["train", "--data", &data, "--model", "haptr-light", "--augment", "degrade=0.3", "--leading-modality", "up", "--out", &out]).contains("only left, right"));
+    assert!(fails(&["train", "--data", &data, "--model", "haptr-light", "--augment", "degrade=0.3", "--leading-modality", "up", "--out", &out])
+        .contains("only left, right"));
 }
 
 /// A univariate regression `.ts` problem: the target is the series' level (plus a ramp).
@@ -398,7 +427,9 @@ fn sim2real_scores_every_n_on_the_same_real_samples() {
     assert_eq!(curve.iter().map(|c| c["n"].as_u64().unwrap()).collect::<Vec<_>>(), [0, 20]);
     assert!(curve.iter().all(|c| c["mae"].is_number() && c["mape"].is_number()));
     assert!(Path::new(&out).join("curve.png").exists() && Path::new(&out).join("n-20").join("report.json").exists());
-    assert!(fails(&["sim2real", "--data", &sim, "--real", &real, "--model", "cnn", "--n", "0,55", "--out", &out]).contains("fewer than 10 to test on"));
+    assert!(
+        fails(&["sim2real", "--data", &sim, "--real", &real, "--model", "cnn", "--n", "0,55", "--out", &out]).contains("fewer than 10 to test on")
+    );
 }
 
 #[test]
@@ -434,7 +465,19 @@ fn kmeans_on_ucr_matches_the_published_clustering_accuracy() {
     for set in ["ArrowHead", "GunPoint", "ItalyPowerDemand", "OSULeaf"] {
         let want: f64 = published.lines().find(|l| l.starts_with(&format!("{set},"))).unwrap().split(',').nth(ed).unwrap().parse().unwrap();
         let out = dir.path().join(set);
-        ok(&["cluster", "--data", &format!("ts:{}", d.join(set).display()), "--method", "kmeans", "--scale", "series", "--seeds", "2", "--out", out.to_str().unwrap()]);
+        ok(&[
+            "cluster",
+            "--data",
+            &format!("ts:{}", d.join(set).display()),
+            "--method",
+            "kmeans",
+            "--scale",
+            "series",
+            "--seeds",
+            "2",
+            "--out",
+            out.to_str().unwrap(),
+        ]);
         let r = json(&out.join("report.json"));
         assert_eq!((r["fit_on"].as_str(), r["scored_on"].as_str()), (Some("train"), Some("test")));
         let m = &r["methods"][0];
@@ -512,7 +555,21 @@ fn silhouette_per_cluster_count_and_dec_on_a_time_series() {
     }
     assert!(out.join("silhouette.png").exists());
     let dec = dir.path().join("dec");
-    ok(&["cluster", "--data", &gun, "--method", "dec-latent,dec-raw", "--scale", "series", "--dec-epochs", "20", "--dec-steps", "400", "--out", dec.to_str().unwrap()]);
+    ok(&[
+        "cluster",
+        "--data",
+        &gun,
+        "--method",
+        "dec-latent,dec-raw",
+        "--scale",
+        "series",
+        "--dec-epochs",
+        "20",
+        "--dec-steps",
+        "400",
+        "--out",
+        dec.to_str().unwrap(),
+    ]);
     let r = json(&dec.join("report.json"));
     for m in r["methods"].as_array().unwrap() {
         // Two classes: any grouping matches at least half the test series.
@@ -547,7 +604,21 @@ fn fusion_beats_one_nn_on_unseen_bigs_objects_and_reports_moe_gates() {
     assert_eq!(json(&again.join("report.json"))["confusion"], r["confusion"]);
     // The gate's weights under each degradation: a distribution over the three fingers.
     let rob = dir.path().join("rob");
-    ok(&["robustness", "--model", &o, "--data", &spec, "--scenarios", "0,N", "--sweep", "uniform:0:0.1:2", "--seed", "1", "--out", &rob.display().to_string()]);
+    ok(&[
+        "robustness",
+        "--model",
+        &o,
+        "--data",
+        &spec,
+        "--scenarios",
+        "0,N",
+        "--sweep",
+        "uniform:0:0.1:2",
+        "--seed",
+        "1",
+        "--out",
+        &rob.display().to_string(),
+    ]);
     let rr = json(&rob.join("report.json"));
     let scen = rr["scenarios"].as_array().unwrap();
     assert_eq!(scen.len(), 2 * 7, "two scenarios x 7 finger subsets");
@@ -578,9 +649,28 @@ fn fusion_reads_the_vulpi_wheel_at_its_own_rate() {
     assert!(acc > 0.5, "3 epochs on IMU + wheel: {acc} (4 classes)");
     // Degrading the wheel stream is a modality like any other.
     let rob = dir.path().join("rob");
-    ok(&["robustness", "--model", &o, "--data", &spec, "--scenarios", "0", "--sweep", "uniform:0:0.1:2", "--seed", "1", "--out", &rob.display().to_string()]);
+    ok(&[
+        "robustness",
+        "--model",
+        &o,
+        "--data",
+        &spec,
+        "--scenarios",
+        "0",
+        "--sweep",
+        "uniform:0:0.1:2",
+        "--seed",
+        "1",
+        "--out",
+        &rob.display().to_string(),
+    ]);
     let rr = json(&rob.join("report.json"));
-    let mods: Vec<String> = rr["scenarios"].as_array().unwrap().iter().map(|s| s["modalities"].as_array().unwrap().iter().map(|v| v.as_str().unwrap()).collect::<Vec<_>>().join("+")).collect();
+    let mods: Vec<String> = rr["scenarios"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|s| s["modalities"].as_array().unwrap().iter().map(|v| v.as_str().unwrap()).collect::<Vec<_>>().join("+"))
+        .collect();
     assert_eq!(mods, ["imu", "wheel", "imu+wheel"]);
     let dead: Vec<f64> = rr["scenarios"].as_array().unwrap().iter().map(|s| s["accuracy"].as_f64().unwrap()).collect();
     assert!(dead[1] != acc || dead[0] != acc, "a dead sensor changes something: {dead:?}");
@@ -640,8 +730,14 @@ fn multilabel_npz(dir: &Path) -> String {
         channels: Some(vec!["p".into(), "q".into(), "r".into(), "s".into()]),
         classes: Some(vec!["a".into(), "b".into(), "c".into()]),
         modalities: vec![
-            touchstone_data::formats::npz::ManifestModality { name: "one".into(), channels: vec![touchstone_data::formats::npz::ChannelRef::Index(0), touchstone_data::formats::npz::ChannelRef::Index(1)] },
-            touchstone_data::formats::npz::ManifestModality { name: "two".into(), channels: vec![touchstone_data::formats::npz::ChannelRef::Index(2), touchstone_data::formats::npz::ChannelRef::Index(3)] },
+            touchstone_data::formats::npz::ManifestModality {
+                name: "one".into(),
+                channels: vec![touchstone_data::formats::npz::ChannelRef::Index(0), touchstone_data::formats::npz::ChannelRef::Index(1)],
+            },
+            touchstone_data::formats::npz::ManifestModality {
+                name: "two".into(),
+                channels: vec![touchstone_data::formats::npz::ChannelRef::Index(2), touchstone_data::formats::npz::ChannelRef::Index(3)],
+            },
         ],
         ..Default::default()
     };
@@ -681,14 +777,42 @@ fn multilabel_fusion_trains_cross_validates_and_scores_auc() {
     ok(&["eval", "--model", &o, "--data", &spec, "--out", &ev.display().to_string(), "--latency-calls", "10"]);
     assert_eq!(json(&ev.join("report.json"))["auc"], r["auc"], "eval reproduces the hold-out");
     let cv = dir.path().join("cv");
-    ok(&["cv", "--data", &spec, "--model", "fusion-late", "--folds", "3", "--epochs", "15", "--seed", "1", "--out", &cv.display().to_string(), "--latency-calls", "10"]);
+    ok(&[
+        "cv",
+        "--data",
+        &spec,
+        "--model",
+        "fusion-late",
+        "--folds",
+        "3",
+        "--epochs",
+        "15",
+        "--seed",
+        "1",
+        "--out",
+        &cv.display().to_string(),
+        "--latency-calls",
+        "10",
+    ]);
     let c = json(&cv.join("report.json"));
     assert_eq!(c["folds"].as_array().unwrap().len(), 3);
     assert!(c["mean_auc"].as_f64().unwrap() > 0.8, "{}", c["mean_auc"]);
     // A classifier trained on one class per sample cannot be scored on label sets.
     let bm = dir.path().join("single");
     let good = write(dir.path(), "good.ts", &tiny_ts(4, 40));
-    ok(&["train", "--data", &format!("ts:{good}"), "--model", "fusion-late", "--epochs", "1", "--out", &bm.display().to_string(), "--latency-calls", "5"]);
+    ok(&[
+        "train",
+        "--data",
+        &format!("ts:{good}"),
+        "--model",
+        "fusion-late",
+        "--epochs",
+        "1",
+        "--out",
+        &bm.display().to_string(),
+        "--latency-calls",
+        "5",
+    ]);
     assert!(fails(&["eval", "--model", &bm.display().to_string(), "--data", &spec]).contains("one class per sample"));
 }
 
@@ -736,7 +860,21 @@ fn fusion_reads_a_png_image_modality_beside_a_time_series() {
     npz::write(&d, &x, WriteTargets::Classes(&y), None, &manifest).unwrap();
     let spec = format!("npz:{}", d.display());
     let out = dir.path().join("m");
-    ok(&["train", "--data", &spec, "--model", "fusion-mid", "--epochs", "25", "--seed", "1", "--out", &out.display().to_string(), "--latency-calls", "10"]);
+    ok(&[
+        "train",
+        "--data",
+        &spec,
+        "--model",
+        "fusion-mid",
+        "--epochs",
+        "25",
+        "--seed",
+        "1",
+        "--out",
+        &out.display().to_string(),
+        "--latency-calls",
+        "10",
+    ]);
     let acc = json(&out.join("report.json"))["accuracy"].as_f64().unwrap();
     assert!(acc > 0.9, "the image decides the class: {acc}");
     let m = json(&out.join("model.json"));
@@ -753,11 +891,23 @@ fn streaming_ten_thousand_steps_matches_offline_prediction_of_the_same_windows()
     let data = format!("ts:{}/BasicMotions?modalities=acc:0-2,gyro:3-5", s.display());
     ok(&["train", "--data", &data, "--model", "haptr2-light", "--epochs", "5", "--seed", "3", "--out", &o, "--latency-calls", "10"]);
     // 10,000 rows: the test samples' rows one after another (so windows straddle samples).
-    let ds = touchstone_data::spec::load(&data).unwrap();
-    let rows: Vec<Vec<f32>> = ds.samples.iter().filter(|x| x.partition == Some(touchstone_data::Partition::Test)).flat_map(|x| (0..x.signal.len()).map(|t| x.signal.row(t).to_vec()).collect::<Vec<_>>()).cycle().take(10_000).collect();
+    let ds = touchstone_data::load(&data).unwrap();
+    let rows: Vec<Vec<f32>> = ds
+        .samples
+        .iter()
+        .filter(|x| x.partition == Some(touchstone_data::Partition::Test))
+        .flat_map(|x| (0..x.signal.len()).map(|t| x.signal.row(t).to_vec()).collect::<Vec<_>>())
+        .cycle()
+        .take(10_000)
+        .collect();
     let text = |r: &Vec<f32>| r.iter().map(|v| v.to_string()).collect::<Vec<_>>().join(",");
     let (t, stride) = (100usize, 25usize);
-    let mut child = bin().args(["predict", "--model", &o, "--input", "-", "--stream", "--stride", &stride.to_string()]).stdin(Stdio::piped()).stdout(Stdio::piped()).spawn().unwrap();
+    let mut child = bin()
+        .args(["predict", "--model", &o, "--input", "-", "--stream", "--stride", &stride.to_string()])
+        .stdin(Stdio::piped())
+        .stdout(Stdio::piped())
+        .spawn()
+        .unwrap();
     // Feed stdin from another thread: the output (~80 KB) would fill the pipe meanwhile.
     let mut stdin = child.stdin.take().unwrap();
     let feed: String = rows.iter().map(|r| text(r) + "\n").collect();

@@ -42,7 +42,9 @@ fn quick_demo_trains_a_real_model_and_writes_the_report_folder() {
     assert!(stdout.contains(out.to_str().unwrap()), "the report path is not printed: {stdout}");
     let r: Value = serde_json::from_str(&std::fs::read_to_string(out.join("report.json")).unwrap()).unwrap();
     // The same fields as `train`'s report.
-    for field in ["model", "data", "split", "accuracy", "acc_min", "acc_min_class", "macro_f1", "per_class", "confusion", "params", "latency_us", "training"] {
+    for field in
+        ["model", "data", "split", "accuracy", "acc_min", "acc_min_class", "macro_f1", "per_class", "confusion", "params", "latency_us", "training"]
+    {
         assert!(r.get(field).is_some(), "report.json lacks `{field}`");
     }
     assert_eq!(r["model"], "haptr2-light");
@@ -53,7 +55,8 @@ fn quick_demo_trains_a_real_model_and_writes_the_report_folder() {
     for m in ["force", "torque", "all"] {
         assert!(sweep.iter().any(|p| p["modality"] == m), "no sweep over {m}");
     }
-    let at = |m: &str, level: f64| sweep.iter().find(|p| p["modality"] == m && p["level"].as_f64() == Some(level)).unwrap()["accuracy"].as_f64().unwrap();
+    let at =
+        |m: &str, level: f64| sweep.iter().find(|p| p["modality"] == m && p["level"].as_f64() == Some(level)).unwrap()["accuracy"].as_f64().unwrap();
     assert_eq!(at("all", 0.0), acc, "the clean point of the sweep is the test accuracy");
     assert!(at("all", 1.0) < acc - 0.1, "noise of one SD on every channel should cost accuracy");
     for f in ["report.md", "confusion.png", "noise.png", "model/model.json", "data/data.npz"] {
@@ -70,9 +73,31 @@ fn cnn_lstm_trained_on_simulated_squeezes_predicts_fresh_stiffness_within_ten_pe
     let (train, fresh, model) = (dir.path().join("train"), dir.path().join("fresh"), dir.path().join("cnn-lstm"));
     ok(&["simulate", "gripper", "--shapes", "box", "--episodes", "1200", "--seed", "11", "--out", train.to_str().unwrap()]);
     ok(&["simulate", "gripper", "--shapes", "box", "--episodes", "200", "--seed", "12", "--out", fresh.to_str().unwrap()]);
-    ok(&["train", "--data", &format!("npz:{}", train.display()), "--model", "cnn-lstm", "--epochs", "30", "--latency-calls", "10", "--out", model.to_str().unwrap()]);
+    ok(&[
+        "train",
+        "--data",
+        &format!("npz:{}", train.display()),
+        "--model",
+        "cnn-lstm",
+        "--epochs",
+        "30",
+        "--latency-calls",
+        "10",
+        "--out",
+        model.to_str().unwrap(),
+    ]);
     let out = dir.path().join("eval");
-    ok(&["eval", "--model", model.to_str().unwrap(), "--data", &format!("npz:{}", fresh.display()), "--split", "all", "--out", out.to_str().unwrap()]);
+    ok(&[
+        "eval",
+        "--model",
+        model.to_str().unwrap(),
+        "--data",
+        &format!("npz:{}", fresh.display()),
+        "--split",
+        "all",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
     let r: Value = serde_json::from_str(&std::fs::read_to_string(out.join("report.json")).unwrap()).unwrap();
     let (mae, mape) = (r["mae"].as_f64().unwrap(), r["mape"].as_f64().unwrap());
     assert_eq!(r["n_samples"], 200);

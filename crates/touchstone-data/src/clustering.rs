@@ -85,12 +85,7 @@ impl Points {
     /// The index of the nearest row of `centres` for every row.
     pub fn nearest(&self, centres: &Points) -> Vec<usize> {
         (0..self.n)
-            .map(|i| {
-                (0..centres.n)
-                    .map(|c| (c, self.sq_dist(i, centres.row(c))))
-                    .min_by(|a, b| a.1.total_cmp(&b.1))
-                    .map_or(0, |(c, _)| c)
-            })
+            .map(|i| (0..centres.n).map(|c| (c, self.sq_dist(i, centres.row(c)))).min_by(|a, b| a.1.total_cmp(&b.1)).map_or(0, |(c, _)| c))
             .collect()
     }
 }

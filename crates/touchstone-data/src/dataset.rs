@@ -17,7 +17,11 @@ impl Signal {
         Signal { data, channels }
     }
     pub fn len(&self) -> usize {
-        if self.channels == 0 { 0 } else { self.data.len() / self.channels }
+        if self.channels == 0 {
+            0
+        } else {
+            self.data.len() / self.channels
+        }
     }
     pub fn is_empty(&self) -> bool {
         self.data.is_empty()
@@ -147,28 +151,61 @@ impl Dataset {
         self.samples.is_empty()
     }
 
+    /// The label sets of a multi-label dataset.
+    pub fn label_sets(&self) -> Result<Vec<Vec<usize>>> {
+        self.samples
+            .iter()
+            .enumerate()
+            .map(|(i, s)| match &s.target {
+                Target::MultiLabel(ls) => Ok(ls.clone()),
+                other => Err(DataError::invalid(format!("{}: sample {i} has target {other:?}, expected a label set", self.name))),
+            })
+            .collect()
+    }
+
+    /// `[N * L]` 0/1 indicators of a multi-label dataset's label sets.
+    pub fn multi_hot(&self) -> Result<Vec<f32>> {
+        let l = self.n_classes();
+        let mut out = vec![0f32; self.len() * l];
+        for (i, set) in self.label_sets()?.iter().enumerate() {
+            for &k in set {
+                if k >= l {
+                    return Err(DataError::invalid(format!("{}: sample {i} has label {k}, but only {l} labels", self.name)));
+                }
+                out[i * l + k] = 1.0;
+            }
+        }
+        Ok(out)
+    }
+
+    /// The real targets of a regression set, or an error naming the first sample without one.
+    pub fn real_targets(&self) -> Result<Vec<f64>> {
+        self.samples
+            .iter()
+            .enumerate()
+            .map(|(i, s)| match s.target {
+                Target::Real(v) => Ok(v as f64),
+                ref t => Err(DataError::invalid(format!("{}: sample {i} has target {t:?}, expected a real value", self.name))),
+            })
+            .collect()
+    }
+
     /// Class index of every sample (classification only).
     pub fn labels(&self) -> Result<Vec<usize>> {
         self.samples
             .iter()
             .enumerate()
             .map(|(i, s)| {
-                s.target.class().ok_or_else(|| {
-                    DataError::invalid(format!(
-                        "{}: sample {i} has target {:?}, expected a class label",
-                        self.name, s.target
-                    ))
-                })
+                s.target
+                    .class()
+                    .ok_or_else(|| DataError::invalid(format!("{}: sample {i} has target {:?}, expected a class label", self.name, s.target)))
             })
             .collect()
     }
 
     /// The samples at `indices`, keeping every piece of metadata.
     pub fn subset(&self, indices: &[usize]) -> Dataset {
-        Dataset {
-            samples: indices.iter().map(|&i| self.samples[i].clone()).collect(),
-            ..self.empty_like()
-        }
+        Dataset { samples: indices.iter().map(|&i| self.samples[i].clone()).collect(), ..self.empty_like() }
     }
 
     /// The named modalities only (channel groups of `signal` in the dataset's channel order, and
@@ -181,13 +218,10 @@ impl Dataset {
                 keep_streams.push(i);
                 continue;
             }
-            let m = self.modalities.iter().find(|m| m.name == n).ok_or_else(|| {
-                DataError::invalid(format!(
-                    "{}: no modality `{n}` (declared: {})",
-                    self.name,
-                    self.modality_names().join(", ")
-                ))
-            })?;
+            let m =
+                self.modalities.iter().find(|m| m.name == n).ok_or_else(|| {
+                    DataError::invalid(format!("{}: no modality `{n}` (declared: {})", self.name, self.modality_names().join(", ")))
+                })?;
             keep.extend(&m.channels);
         }
         keep.sort_unstable();
@@ -249,8 +283,7 @@ impl Dataset {
     }
 
     pub fn has_own_split(&self) -> bool {
-        !self.partition_indices(Partition::Test).is_empty()
-            && !self.partition_indices(Partition::Train).is_empty()
+        !self.partition_indices(Partition::Test).is_empty() && !self.partition_indices(Partition::Train).is_empty()
     }
 
     /// Count of samples per class.
@@ -288,11 +321,7 @@ impl Dataset {
                 return Err(DataError::invalid(format!("modality `{}` has no channels", m.name)));
             }
             if let Some(&bad) = m.channels.iter().find(|&&ch| ch >= c) {
-                return Err(DataError::invalid(format!(
-                    "modality `{}` names channel {bad}, but the data has {c} channels (0-{})",
-                    m.name,
-                    c - 1
-                )));
+                return Err(DataError::invalid(format!("modality `{}` names channel {bad}, but the data has {c} channels (0-{})", m.name, c - 1)));
             }
         }
         for (i, s) in self.samples.iter().enumerate() {
@@ -301,11 +330,7 @@ impl Dataset {
                 None => format!("{}: sample {i}", self.name),
             };
             if s.signal.channels != c {
-                return Err(DataError::invalid(format!(
-                    "{}: has {} channels, expected {c}",
-                    who(),
-                    s.signal.channels
-                )));
+                return Err(DataError::invalid(format!("{}: has {} channels, expected {c}", who(), s.signal.channels)));
             }
             if s.signal.is_empty() {
                 return Err(DataError::invalid(format!("{}: empty signal", who())));
@@ -356,15 +381,9 @@ impl Dataset {
             }
             match &s.target {
                 Target::Class(k) if *k >= self.n_classes() => {
-                    return Err(DataError::invalid(format!(
-                        "{}: class index {k} but only {} classes",
-                        who(),
-                        self.n_classes()
-                    )))
+                    return Err(DataError::invalid(format!("{}: class index {k} but only {} classes", who(), self.n_classes())))
                 }
-                Target::Real(v) if !v.is_finite() => {
-                    return Err(DataError::invalid(format!("{}: non-finite target {v}", who())))
-                }
+                Target::Real(v) if !v.is_finite() => return Err(DataError::invalid(format!("{}: non-finite target {v}", who()))),
                 _ => {}
             }
         }
@@ -374,10 +393,7 @@ impl Dataset {
     /// Requires a classification dataset with at least two non-empty classes.
     pub fn require_classification(&self) -> Result<()> {
         if self.task != TaskKind::Classification {
-            return Err(DataError::invalid(format!(
-                "{}: this command needs class labels, but the dataset's target is {:?}",
-                self.name, self.task
-            )));
+            return Err(DataError::invalid(format!("{}: this command needs class labels, but the dataset's target is {:?}", self.name, self.task)));
         }
         let counts = self.class_counts();
         let present = counts.iter().filter(|&&n| n > 0).count();
@@ -385,13 +401,7 @@ impl Dataset {
             return Err(DataError::invalid(format!(
                 "{}: only {present} class has samples ({}); classification needs at least two",
                 self.name,
-                self.class_names
-                    .iter()
-                    .zip(&counts)
-                    .filter(|(_, &n)| n > 0)
-                    .map(|(c, n)| format!("{c}: {n}"))
-                    .collect::<Vec<_>>()
-                    .join(", ")
+                self.class_names.iter().zip(&counts).filter(|(_, &n)| n > 0).map(|(c, n)| format!("{c}: {n}")).collect::<Vec<_>>().join(", ")
             )));
         }
         Ok(())
@@ -401,17 +411,11 @@ impl Dataset {
     pub fn set_modalities(&mut self, decl: &str) -> Result<()> {
         let mut mods = Vec::new();
         for part in decl.split(',').filter(|p| !p.is_empty()) {
-            let (name, range) = part.split_once(':').ok_or_else(|| {
-                DataError::invalid(format!(
-                    "modalities: `{part}` should be name:first-last (e.g. acc:0-2)"
-                ))
-            })?;
+            let (name, range) =
+                part.split_once(':').ok_or_else(|| DataError::invalid(format!("modalities: `{part}` should be name:first-last (e.g. acc:0-2)")))?;
             let (a, b) = range.split_once('-').unwrap_or((range, range));
-            let parse = |s: &str| {
-                s.trim().parse::<usize>().map_err(|_| {
-                    DataError::invalid(format!("modalities: `{part}`: `{s}` is not a channel index"))
-                })
-            };
+            let parse =
+                |s: &str| s.trim().parse::<usize>().map_err(|_| DataError::invalid(format!("modalities: `{part}`: `{s}` is not a channel index")));
             let (a, b) = (parse(a)?, parse(b)?);
             if b < a {
                 return Err(DataError::invalid(format!("modalities: `{part}`: range is reversed")));
@@ -428,10 +432,7 @@ impl Dataset {
         for m in &self.modalities {
             for &c in &m.channels {
                 if let Some(prev) = owner.insert(c, &m.name) {
-                    return Err(DataError::invalid(format!(
-                        "modalities `{prev}` and `{}` both claim channel {c}",
-                        m.name
-                    )));
+                    return Err(DataError::invalid(format!("modalities `{prev}` and `{}` both claim channel {c}", m.name)));
                 }
             }
         }

@@ -140,7 +140,11 @@ impl Payload {
 }
 
 fn uniform(rng: &mut impl Rng, a: f64) -> f64 {
-    if a > 0.0 { rng.random_range(-a..=a) } else { 0.0 }
+    if a > 0.0 {
+        rng.random_range(-a..=a)
+    } else {
+        0.0
+    }
 }
 
 /// Box-Muller standard normal.
@@ -187,7 +191,11 @@ mod tests {
                 (0..x.signal.len()).map(move |t| {
                     let after = (y.signal.at(t, ch) as f64 - s.mean[ch] as f64) / s.std[ch] as f64;
                     let before = (x.signal.at(t, ch) as f64 - s.mean[ch] as f64) / s.std[ch] as f64;
-                    if replace { after } else { after - before }
+                    if replace {
+                        after
+                    } else {
+                        after - before
+                    }
                 })
             })
             .collect();

@@ -24,10 +24,7 @@ pub fn temp_path(path: &Path) -> std::path::PathBuf {
 }
 
 /// Runs `write` on a temporary sibling path, then renames it to `path`.
-pub fn with_temp_then_rename<E>(
-    path: &Path,
-    write: impl FnOnce(&Path) -> std::result::Result<(), E>,
-) -> std::result::Result<(), E>
+pub fn with_temp_then_rename<E>(path: &Path, write: impl FnOnce(&Path) -> std::result::Result<(), E>) -> std::result::Result<(), E>
 where
     E: From<DataError>,
 {
@@ -42,8 +39,7 @@ where
 
 /// Serialises `value` as pretty JSON and writes it atomically.
 pub fn write_json_atomic<T: serde::Serialize>(path: &Path, value: &T) -> Result<()> {
-    let mut s = serde_json::to_string_pretty(value)
-        .map_err(|e| DataError::invalid(format!("cannot serialise {}: {e}", path.display())))?;
+    let mut s = serde_json::to_string_pretty(value).map_err(|e| DataError::invalid(format!("cannot serialise {}: {e}", path.display())))?;
     s.push('\n');
     write_atomic(path, s.as_bytes())
 }

@@ -4,7 +4,7 @@
 //! can treat them alike.
 
 use crate::dataset::{Dataset, Signal};
-use crate::error::{DataError, Result};
+use crate::error::Result;
 use crate::transform::Standardizer;
 
 pub trait Fit {
@@ -30,45 +30,6 @@ pub trait FitRegressor {
 pub trait PredictValue {
     fn predict_values(&self, signals: &[Signal]) -> Result<Vec<f64>>;
     fn n_params(&self) -> usize;
-}
-
-/// The label sets of a multi-label dataset.
-pub fn label_sets(ds: &Dataset) -> Result<Vec<Vec<usize>>> {
-    ds.samples
-        .iter()
-        .enumerate()
-        .map(|(i, s)| match &s.target {
-            crate::Target::MultiLabel(ls) => Ok(ls.clone()),
-            other => Err(DataError::invalid(format!("{}: sample {i} has target {other:?}, expected a label set", ds.name))),
-        })
-        .collect()
-}
-
-/// `[N * L]` 0/1 indicators of a multi-label dataset's label sets.
-pub fn multi_hot(ds: &Dataset) -> Result<Vec<f32>> {
-    let l = ds.n_classes();
-    let mut out = vec![0f32; ds.len() * l];
-    for (i, set) in label_sets(ds)?.iter().enumerate() {
-        for &k in set {
-            if k >= l {
-                return Err(DataError::invalid(format!("{}: sample {i} has label {k}, but only {l} labels", ds.name)));
-            }
-            out[i * l + k] = 1.0;
-        }
-    }
-    Ok(out)
-}
-
-/// The real targets of a regression set, or an error naming the first sample without one.
-pub fn real_targets(ds: &Dataset) -> Result<Vec<f64>> {
-    ds.samples
-        .iter()
-        .enumerate()
-        .map(|(i, s)| match s.target {
-            crate::dataset::Target::Real(v) => Ok(v as f64),
-            ref t => Err(crate::error::DataError::invalid(format!("{}: sample {i} has target {t:?}, expected a real value", ds.name))),
-        })
-        .collect()
 }
 
 /// Fits the inner method on inputs standardised per channel with the training split's mean and

@@ -12,13 +12,14 @@ pub mod formats;
 pub mod io;
 pub mod learn;
 pub mod metrics;
-pub mod plot;
 pub mod spec;
 pub mod split;
+pub mod timing;
 pub mod transform;
 
 pub use dataset::{Dataset, ImageShape, Modality, Partition, Sample, Signal, Stream, Target, TaskKind};
 pub use error::{DataError, Result};
+pub use formats::{load, load_spec};
 pub use spec::DataSpec;
 
 /// Where the shared real datasets live, for tests and benchmarks.
@@ -28,9 +29,9 @@ pub mod shared {
     /// `../shared/data` relative to the workspace (or `$TOUCHSTONE_SHARED_DATA`). In CI
     /// (`CI` set) a missing folder is a hard failure; elsewhere callers skip with a notice.
     pub fn data_dir() -> Option<PathBuf> {
-        let p = std::env::var_os("TOUCHSTONE_SHARED_DATA").map(PathBuf::from).unwrap_or_else(|| {
-            PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../../shared/data")
-        });
+        let p = std::env::var_os("TOUCHSTONE_SHARED_DATA")
+            .map(PathBuf::from)
+            .unwrap_or_else(|| PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../../shared/data"));
         if p.join("README.md").exists() {
             return Some(p);
         }

@@ -53,11 +53,8 @@ pub fn classification(truth: &[usize], pred: &[usize], class_names: &[String]) -
         per_class.push(ClassScore { class: class_names[c].clone(), accuracy: recall, precision, f1, support });
     }
     let present: Vec<&ClassScore> = per_class.iter().filter(|c| c.support > 0).collect();
-    let (acc_min, acc_min_class) = present
-        .iter()
-        .min_by(|a, b| a.accuracy.total_cmp(&b.accuracy))
-        .map(|c| (c.accuracy, c.class.clone()))
-        .unwrap_or((f64::NAN, String::new()));
+    let (acc_min, acc_min_class) =
+        present.iter().min_by(|a, b| a.accuracy.total_cmp(&b.accuracy)).map(|c| (c.accuracy, c.class.clone())).unwrap_or((f64::NAN, String::new()));
     let macro_f1 = present.iter().map(|c| c.f1).sum::<f64>() / present.len().max(1) as f64;
     let confusion_pct = confusion
         .iter()
@@ -110,12 +107,7 @@ pub fn regression(pairs: &[(f64, f64)]) -> RegressionMetrics {
             npct += 1;
         }
     }
-    RegressionMetrics {
-        mae: abs / n,
-        mape: 100.0 * pct / npct.max(1) as f64,
-        rmse: (sq / n).sqrt(),
-        n_samples: pairs.len(),
-    }
+    RegressionMetrics { mae: abs / n, mape: 100.0 * pct / npct.max(1) as f64, rmse: (sq / n).sqrt(), n_samples: pairs.len() }
 }
 
 /// Mean and sample standard deviation.

@@ -1,8 +1,6 @@
 //! `FORMAT:PATH[?key=value&...]` data specifications.
 
-use crate::dataset::Dataset;
 use crate::error::{DataError, Result};
-use crate::formats;
 use std::collections::BTreeMap;
 use std::path::PathBuf;
 
@@ -23,14 +21,9 @@ pub struct DataSpec {
 impl DataSpec {
     pub fn parse(spec: &str) -> Result<DataSpec> {
         let err = |msg: String| DataError::Spec { spec: spec.to_string(), msg };
-        let (format, rest) = spec.split_once(':').ok_or_else(|| {
-            err(format!("expected FORMAT:PATH with FORMAT one of {}", FORMATS.join(", ")))
-        })?;
+        let (format, rest) = spec.split_once(':').ok_or_else(|| err(format!("expected FORMAT:PATH with FORMAT one of {}", FORMATS.join(", "))))?;
         if !FORMATS.contains(&format) {
-            return Err(err(format!(
-                "unknown format `{format}`; expected one of {}",
-                FORMATS.join(", ")
-            )));
+            return Err(err(format!("unknown format `{format}`; expected one of {}", FORMATS.join(", "))));
         }
         let (path, query) = match rest.split_once('?') {
             Some((p, q)) => (p, q),
@@ -41,9 +34,7 @@ impl DataSpec {
         }
         let mut options = BTreeMap::new();
         for kv in query.split('&').filter(|s| !s.is_empty()) {
-            let (k, v) = kv
-                .split_once('=')
-                .ok_or_else(|| err(format!("option `{kv}` should be key=value")))?;
+            let (k, v) = kv.split_once('=').ok_or_else(|| err(format!("option `{kv}` should be key=value")))?;
             options.insert(k.to_string(), v.to_string());
         }
         Ok(DataSpec { format: format.into(), path: PathBuf::from(path), options, raw: spec.into() })
@@ -57,10 +48,7 @@ impl DataSpec {
     pub fn option_parse<T: std::str::FromStr>(&self, key: &str, default: T) -> Result<T> {
         match self.option(key) {
             None => Ok(default),
-            Some(v) => v.parse().map_err(|_| DataError::Spec {
-                spec: self.raw.clone(),
-                msg: format!("option `{key}={v}` is not a valid number"),
-            }),
+            Some(v) => v.parse().map_err(|_| DataError::Spec { spec: self.raw.clone(), msg: format!("option `{key}={v}` is not a valid number") }),
         }
     }
 
@@ -72,11 +60,7 @@ impl DataSpec {
                 all.extend(GENERIC_OPTIONS);
                 return Err(DataError::Spec {
                     spec: self.raw.clone(),
-                    msg: format!(
-                        "unknown option `{k}` for format {}; known: {}",
-                        self.format,
-                        all.join(", ")
-                    ),
+                    msg: format!("unknown option `{k}` for format {}; known: {}", self.format, all.join(", ")),
                 });
             }
         }
@@ -86,52 +70,6 @@ impl DataSpec {
     pub fn raw(&self) -> &str {
         &self.raw
     }
-
-    /// Loads the dataset, applies `modalities=` and validates it.
-    pub fn load(&self) -> Result<Dataset> {
-        if !self.path.exists() {
-            return Err(DataError::format(&self.path, "no such file or directory"));
-        }
-        let mut ds = match self.format.as_str() {
-            "ts" => formats::ts::load(self)?,
-            "npz" => formats::npz::load(self)?,
-            "vulpi" => formats::vulpi::load(self)?,
-            "icub" => formats::icub::load(self)?,
-            "bigs2" => formats::bigs2::load(self)?,
-            "qcat" => formats::qcat::load(self)?,
-            "putany" => formats::putany::load(self)?,
-            other => unreachable!("format {other} passed parse()"),
-        };
-        if let Some(decl) = self.option("modalities") {
-            ds.set_modalities(decl).map_err(|e| DataError::Spec {
-                spec: self.raw.clone(),
-                msg: e.to_string(),
-            })?;
-        }
-        if let Some(sel) = self.option("select") {
-            ds = select_modalities(&ds, sel).map_err(|e| DataError::Spec { spec: self.raw.clone(), msg: e.to_string() })?;
-        }
-        ds.validate()?;
-        Ok(ds)
-    }
-}
-
-fn select_modalities(ds: &Dataset, sel: &str) -> Result<Dataset> {
-    let mut names = Vec::new();
-    for m in sel.split(',').filter(|s| !s.is_empty()) {
-        let found = ds.modalities.iter().find(|x| x.name == m).ok_or_else(|| {
-            DataError::invalid(format!(
-                "select: no modality `{m}` (has: {})",
-                ds.modalities.iter().map(|x| x.name.as_str()).collect::<Vec<_>>().join(", ")
-            ))
-        })?;
-        names.extend(found.channels.iter().map(|&c| ds.channel_names[c].clone()));
-    }
-    crate::transform::select_channels(ds, &names)
-}
-
-pub fn load(spec: &str) -> Result<Dataset> {
-    DataSpec::parse(spec)?.load()
 }
 
 #[cfg(test)]
@@ -155,26 +93,5 @@ mod tests {
         assert!(e.contains("FORMAT:PATH"), "{e}");
         let e = DataSpec::parse("ts:a?label").unwrap_err().to_string();
         assert!(e.contains("key=value"), "{e}");
-    }
-
-    #[test]
-    fn select_keeps_one_modality() {
-        let dir = std::env::temp_dir().join(format!("ts-select-{}", std::process::id()));
-        std::fs::create_dir_all(&dir).unwrap();
-        let p = dir.join("s.ts");
-        std::fs::write(&p, "@classLabel true a b\n@data\n1,2:3,4:5,6:a\n7,8:9,1:2,3:b\n").unwrap();
-        let ds = load(&format!("ts:{}?modalities=x:0-0,y:1-2&select=y", p.display())).unwrap();
-        assert_eq!(ds.n_channels(), 2);
-        assert_eq!(ds.samples[0].signal.data, vec![3.0, 5.0, 4.0, 6.0]);
-        assert_eq!(ds.modalities, vec![crate::Modality { name: "y".into(), channels: vec![0, 1] }]);
-        let e = load(&format!("ts:{}?modalities=x:0-0&select=z", p.display())).unwrap_err().to_string();
-        assert!(e.contains("no modality `z`"), "{e}");
-        std::fs::remove_dir_all(dir).unwrap();
-    }
-
-    #[test]
-    fn missing_file_names_the_path() {
-        let e = load("ts:/definitely/not/here").unwrap_err().to_string();
-        assert!(e.contains("/definitely/not/here") && e.contains("no such file"), "{e}");
     }
 }

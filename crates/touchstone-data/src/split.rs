@@ -1,6 +1,7 @@
 //! Seeded, reproducible splits: stratified k-fold, grouped stratified k-fold (a group never
 //! straddles train and test) and hold-out / validation fractions.
 
+use crate::dataset::{Dataset, TaskKind};
 use crate::error::{DataError, Result};
 use rand::seq::SliceRandom;
 use rand::SeedableRng;
@@ -118,11 +119,7 @@ fn class_hist(labels: &[usize], idx: &[usize], n: usize) -> Vec<f64> {
 
 /// Group ids of a dataset, with each ungrouped sample its own group.
 pub fn groups_or_singletons(groups: &[Option<String>]) -> Vec<String> {
-    groups
-        .iter()
-        .enumerate()
-        .map(|(i, g)| g.clone().unwrap_or_else(|| format!("#sample{i}")))
-        .collect()
+    groups.iter().enumerate().map(|(i, g)| g.clone().unwrap_or_else(|| format!("#sample{i}"))).collect()
 }
 
 /// Iterative stratification for multi-label data (Sechidis, Tsoumakas, Vlahavas, ECML PKDD
@@ -216,14 +213,52 @@ pub fn multilabel_holdout(labels: &[Vec<usize>], groups: &[String], fraction: f6
         return Err(DataError::invalid(format!("hold-out fraction must be in (0, 1), got {fraction}")));
     }
     let subset = iterative_stratification(labels, groups, &[1.0 - fraction, fraction], seed);
-    let fold = Fold {
-        train: (0..labels.len()).filter(|&i| subset[i] == 0).collect(),
-        test: (0..labels.len()).filter(|&i| subset[i] == 1).collect(),
-    };
+    let fold = Fold { train: (0..labels.len()).filter(|&i| subset[i] == 0).collect(), test: (0..labels.len()).filter(|&i| subset[i] == 1).collect() };
     if fold.train.is_empty() || fold.test.is_empty() {
         return Err(DataError::invalid(format!("a {fraction} hold-out of {} samples leaves one side empty", labels.len())));
     }
     Ok(fold)
+}
+
+// ---- The rules of the test protocol, on a whole dataset ----
+
+/// The groups a split of `ds` keeps together. Classes: the data's groups (runs, trials,
+/// objects), as leakage units. A real target: its groups only when there are at least `parts` of
+/// them; a regression set's group is often a category (the gripper's object shape), and
+/// splitting by shape is the separate shape-generalisation experiment.
+fn split_groups(ds: &Dataset, parts: usize) -> Vec<String> {
+    let ids: Vec<Option<String>> = ds.samples.iter().map(|s| s.group.clone()).collect();
+    if ds.task == TaskKind::Regression {
+        let distinct: std::collections::BTreeSet<&String> = ids.iter().flatten().collect();
+        if distinct.len() < parts.max(2) {
+            return groups_or_singletons(&vec![None; ds.len()]);
+        }
+    }
+    groups_or_singletons(&ids)
+}
+
+/// The labels splits stratify on: the classes, or one stratum for a real-valued target.
+fn strata(ds: &Dataset) -> Result<Vec<usize>> {
+    Ok(if ds.task == TaskKind::Regression { vec![0; ds.len()] } else { ds.labels()? })
+}
+
+/// About `fraction` of `ds` as the second side: whole groups, stratified by class (or by
+/// iterative stratification for label sets; one stratum for a real target).
+pub fn dataset_holdout(ds: &Dataset, fraction: f64, seed: u64) -> Result<Fold> {
+    let groups = split_groups(ds, (1.0 / fraction).ceil() as usize);
+    if ds.task == TaskKind::MultiLabel {
+        return multilabel_holdout(&ds.label_sets()?, &groups, fraction, seed);
+    }
+    holdout(&strata(ds)?, &groups, fraction, seed)
+}
+
+/// The K folds `cv` and `compare --folds` use: stratified by class and grouped by the data's
+/// groups; for a real target, one stratum and groups only when there are at least K.
+pub fn dataset_kfold(ds: &Dataset, k: usize, seed: u64) -> Result<Vec<Fold>> {
+    if ds.task == TaskKind::MultiLabel {
+        return multilabel_kfold(&ds.label_sets()?, &split_groups(ds, k), k, seed);
+    }
+    grouped_stratified_kfold(&strata(ds)?, &split_groups(ds, k), k, seed)
 }
 
 #[cfg(test)]
@@ -285,9 +320,7 @@ mod tests {
     #[test]
     fn iterative_stratification_spreads_every_label_evenly() {
         // 200 samples, 5 labels of very different frequencies, label sets of 0-3 labels.
-        let labels: Vec<Vec<usize>> = (0..200usize)
-            .map(|i| (0..5).filter(|&l| (i * 7 + l * 13) % (l * 3 + 2) == 0).collect())
-            .collect();
+        let labels: Vec<Vec<usize>> = (0..200usize).map(|i| (0..5).filter(|&l| (i * 7 + l * 13) % (l * 3 + 2) == 0).collect()).collect();
         let groups: Vec<String> = (0..200).map(|i| i.to_string()).collect();
         let folds = multilabel_kfold(&labels, &groups, 5, 9).unwrap();
         let mut seen = vec![0; 200];

@@ -44,7 +44,11 @@ impl Standardizer {
             .map(|(q, m)| {
                 let var = (q / n - m * m).max(0.0);
                 // A constant channel carries no information; divide by 1 rather than by 0.
-                if var.sqrt() < 1e-8 { 1.0 } else { var.sqrt() as f32 }
+                if var.sqrt() < 1e-8 {
+                    1.0
+                } else {
+                    var.sqrt() as f32
+                }
             })
             .collect();
         Standardizer { mean: mean.iter().map(|&m| m as f32).collect(), std }
@@ -52,19 +56,10 @@ impl Standardizer {
 
     pub fn apply(&self, signal: &Signal) -> Result<Signal> {
         if signal.channels != self.mean.len() {
-            return Err(DataError::invalid(format!(
-                "signal has {} channels, the standardiser was fitted on {}",
-                signal.channels,
-                self.mean.len()
-            )));
+            return Err(DataError::invalid(format!("signal has {} channels, the standardiser was fitted on {}", signal.channels, self.mean.len())));
         }
         let c = signal.channels;
-        let data = signal
-            .data
-            .iter()
-            .enumerate()
-            .map(|(i, &v)| (v - self.mean[i % c]) / self.std[i % c])
-            .collect();
+        let data = signal.data.iter().enumerate().map(|(i, &v)| (v - self.mean[i % c]) / self.std[i % c]).collect();
         Ok(Signal::new(data, c))
     }
 
@@ -87,7 +82,7 @@ pub struct TargetScale {
 
 impl TargetScale {
     pub fn fit(ds: &Dataset) -> Result<TargetScale> {
-        let v = crate::learn::real_targets(ds)?;
+        let v = ds.real_targets()?;
         if v.is_empty() {
             return Err(DataError::invalid(format!("{}: no samples to fit the target scale on", ds.name)));
         }
@@ -128,9 +123,10 @@ pub fn select_channels(ds: &Dataset, names: &[String]) -> Result<Dataset> {
     let idx: Vec<usize> = names
         .iter()
         .map(|n| {
-            ds.channel_names.iter().position(|c| c == n).ok_or_else(|| {
-                DataError::invalid(format!("channel `{n}` not in the data (has: {})", ds.channel_names.join(", ")))
-            })
+            ds.channel_names
+                .iter()
+                .position(|c| c == n)
+                .ok_or_else(|| DataError::invalid(format!("channel `{n}` not in the data (has: {})", ds.channel_names.join(", "))))
         })
         .collect::<Result<_>>()?;
     let mut out = ds.clone();

@@ -4,7 +4,7 @@
 use ndarray::{Array1, Array2, Array3};
 use ndarray_npy::NpzWriter;
 use std::path::{Path, PathBuf};
-use touchstone_data::{spec, Partition, Target, TaskKind};
+use touchstone_data::{Partition, Target, TaskKind};
 
 fn write(dir: &Path, name: &str, text: &str) -> PathBuf {
     let p = dir.join(name);
@@ -16,7 +16,7 @@ fn write(dir: &Path, name: &str, text: &str) -> PathBuf {
 }
 
 fn err(spec_str: &str) -> String {
-    spec::load(spec_str).expect_err("should be rejected").to_string()
+    touchstone_data::load(spec_str).expect_err("should be rejected").to_string()
 }
 
 const TS_HEAD: &str = "@problemName t\n@univariate false\n@dimensions 2\n@equalLength true\n@classLabel true a b\n@data\n";
@@ -25,7 +25,7 @@ const TS_HEAD: &str = "@problemName t\n@univariate false\n@dimensions 2\n@equalL
 fn ts_good_file_and_each_defect() {
     let dir = tempfile::tempdir().unwrap();
     let good = write(dir.path(), "g.ts", &format!("{TS_HEAD}1,2,3:4,5,6:a\n7,8,9:1,1,1:b\n"));
-    let ds = spec::load(&format!("ts:{}", good.display())).unwrap();
+    let ds = touchstone_data::load(&format!("ts:{}", good.display())).unwrap();
     assert_eq!(ds.len(), 2);
     assert_eq!(ds.samples[0].signal.data, vec![1.0, 4.0, 2.0, 5.0, 3.0, 6.0], "dims become channels");
     assert_eq!(ds.samples[1].target, Target::Class(1));
@@ -55,7 +55,7 @@ fn ts_good_file_and_each_defect() {
 fn dataset_level_defects() {
     let dir = tempfile::tempdir().unwrap();
     let one = write(dir.path(), "one.ts", &format!("{TS_HEAD}1,2:3,4:a\n5,6:7,8:a\n"));
-    let ds = spec::load(&format!("ts:{}", one.display())).unwrap();
+    let ds = touchstone_data::load(&format!("ts:{}", one.display())).unwrap();
     let e = ds.require_classification().unwrap_err().to_string();
     assert!(e.contains("only 1 class"), "{e}");
     let e = err(&format!("ts:{}?modalities=a:0-5", one.display()));
@@ -87,11 +87,11 @@ fn vulpi_tree(dir: &Path, imu_extra: &str) {
 fn vulpi_layout_and_defects() {
     let dir = tempfile::tempdir().unwrap();
     vulpi_tree(dir.path(), "");
-    let ds = spec::load(&format!("vulpi:{}", dir.path().display())).unwrap();
+    let ds = touchstone_data::load(&format!("vulpi:{}", dir.path().display())).unwrap();
     // 600 rows = 12 s: two full 5 s partitions (34 windows each) and a 2 s remainder
     // (100 rows: (100 - 85) / 5 + 1 = 4 windows).
     assert_eq!(ds.len(), 2 * (34 + 34 + 4));
-    let w = spec::load(&format!("vulpi:{}?window=1.0&stride=0.5", dir.path().display())).unwrap();
+    let w = touchstone_data::load(&format!("vulpi:{}?window=1.0&stride=0.5", dir.path().display())).unwrap();
     assert_eq!(w.max_len(), 50);
 
     let bad = tempfile::tempdir().unwrap();
@@ -132,7 +132,7 @@ fn icub_layout_and_defects() {
     write(dir.path(), "ball_1.txt", &icub_trial(3));
     write(dir.path(), "ball_2.txt", &icub_trial(5));
     write(dir.path(), "full_coke_1.txt", &icub_trial(2));
-    let ds = spec::load(&format!("icub:{}", dir.path().display())).unwrap();
+    let ds = touchstone_data::load(&format!("icub:{}", dir.path().display())).unwrap();
     assert_eq!(ds.len(), 2, "full_coke excluded");
     assert_eq!(ds.samples[0].signal.len(), 3);
     assert_eq!(ds.samples[0].signal.at(1, 0), 10.0, "encoder of step 2");
@@ -165,7 +165,7 @@ fn bigs2_defects() {
             write(dir.path(), &format!("bts3v2_palm_{palm}{sfx}.csv"), &format!("{header}\n{}{}", row("cup", "0", "100"), row("can", "1", "200")));
         }
     }
-    let ds = spec::load(&format!("bigs2:{}", dir.path().display())).unwrap();
+    let ds = touchstone_data::load(&format!("bigs2:{}", dir.path().display())).unwrap();
     assert_eq!(ds.len(), 12);
     assert_eq!(ds.samples[0].signal.len(), 1);
     write(dir.path(), "bts3v2_palm_45_test.csv", &format!("{header}\n{}", row("can", "2", "200")));
@@ -193,9 +193,14 @@ fn npz_with_manifest_groups_split_lengths() {
     let x = Array3::from_shape_fn((4, 5, 3), |(i, t, c)| (i * 100 + t * 10 + c) as f32);
     let y = Array1::from(vec![0i64, 1, 0, 1]);
     let p = dir.path().join("d.npz");
-    write_npz(&p, &x, &y, &[("groups", Array1::from(vec![7, 7, 8, 8])), ("split", Array1::from(vec![0, 0, 0, 1])), ("lengths", Array1::from(vec![5, 5, 3, 5]))]);
+    write_npz(
+        &p,
+        &x,
+        &y,
+        &[("groups", Array1::from(vec![7, 7, 8, 8])), ("split", Array1::from(vec![0, 0, 0, 1])), ("lengths", Array1::from(vec![5, 5, 3, 5]))],
+    );
     write(dir.path(), "d.toml", "name = \"mine\"\nchannels = [\"Fx\", \"Fy\", \"Fz\"]\nclasses = [\"grass\", \"sand\"]\n[[modalities]]\nname = \"force\"\nchannels = [\"Fx\", 2]\n");
-    let ds = spec::load(&format!("npz:{}", p.display())).unwrap();
+    let ds = touchstone_data::load(&format!("npz:{}", p.display())).unwrap();
     assert_eq!(ds.name, "mine");
     assert_eq!(ds.class_names, ["grass", "sand"]);
     assert_eq!(ds.modalities[0].channels, vec![0, 2]);
@@ -210,7 +215,7 @@ fn npz_with_manifest_groups_split_lengths() {
     w.add_array("x", &x).unwrap();
     w.add_array("y", &Array1::from(vec![300.5f32, 800.0, 1200.0, 420.0])).unwrap();
     w.finish().unwrap();
-    let r = spec::load(&format!("npz:{}", pr.display())).unwrap();
+    let r = touchstone_data::load(&format!("npz:{}", pr.display())).unwrap();
     assert_eq!(r.task, TaskKind::Regression);
     assert_eq!(r.samples[0].target, Target::Real(300.5));
 
@@ -220,7 +225,7 @@ fn npz_with_manifest_groups_split_lengths() {
     w.add_array("x", &x).unwrap();
     w.add_array("y", &Array2::from_shape_vec((4, 3), vec![1u8, 0, 1, 0, 1, 0, 0, 0, 0, 1, 1, 1]).unwrap()).unwrap();
     w.finish().unwrap();
-    let m = spec::load(&format!("npz:{}", pm.display())).unwrap();
+    let m = touchstone_data::load(&format!("npz:{}", pm.display())).unwrap();
     assert_eq!(m.task, TaskKind::MultiLabel);
     assert_eq!(m.samples[0].target, Target::MultiLabel(vec![0, 2]));
 }
@@ -277,7 +282,7 @@ fn qcat_layout() {
         write(dir.path(), &format!("{terrain}_{speed}_legSensors_raw.csv"), &raw);
         write(dir.path(), &format!("{terrain}_{speed}_legSensors_imu.csv"), &imu);
     }
-    let ds = spec::load(&format!("qcat:{}", dir.path().display())).unwrap();
+    let ds = touchstone_data::load(&format!("qcat:{}", dir.path().display())).unwrap();
     assert_eq!(ds.class_names, ["Concrete", "Sand"]);
     // 3 trials x 8 steps per file; shortest trial 16 rows → 2 rows per step.
     assert_eq!(ds.len(), 2 * 3 * 8);
@@ -286,7 +291,7 @@ fn qcat_layout() {
     assert_eq!(ds.modalities[1].name, "imu");
     assert_eq!(ds.samples[1].signal.at(0, 0), 2.0, "step 2 starts at row 2");
     assert_eq!(ds.samples[1].signal.at(0, 4), 2.0, "IMU aligned by time");
-    let no_imu = spec::load(&format!("qcat:{}?imu=false", dir.path().display())).unwrap();
+    let no_imu = touchstone_data::load(&format!("qcat:{}?imu=false", dir.path().display())).unwrap();
     assert_eq!(no_imu.n_channels(), 4);
     write(dir.path(), "0_1_legSensors_raw.csv", "time (ms),a,b,eval_id,FL_x (N)\n0,0,0,1,zz\n");
     let e = err(&format!("qcat:{}?steps=1&imu=false", dir.path().display()));
@@ -343,12 +348,11 @@ fn numpy_pickle(samples: &[(Vec<f32>, usize, usize, i64)], split: &[&str]) -> Ve
 #[test]
 fn putany_pickles_numpy_and_lists() {
     let dir = tempfile::tempdir().unwrap();
-    let samples: Vec<(Vec<f32>, usize, usize, i64)> = (0..4)
-        .map(|i| ((0..160 * 6).map(|k| (k as f32) * 0.5 + i as f32).collect(), 160, 6, i as i64))
-        .collect();
+    let samples: Vec<(Vec<f32>, usize, usize, i64)> =
+        (0..4).map(|i| ((0..160 * 6).map(|k| (k as f32) * 0.5 + i as f32).collect(), 160, 6, i as i64)).collect();
     let p = dir.path().join("putany.pickle");
     std::fs::write(&p, numpy_pickle(&samples, &["train", "test"])).unwrap();
-    let ds = spec::load(&format!("putany:{}", p.display())).unwrap();
+    let ds = touchstone_data::load(&format!("putany:{}", p.display())).unwrap();
     assert_eq!(ds.len(), 4);
     assert_eq!(ds.max_len(), 160);
     assert_eq!(ds.partition_indices(Partition::Test).len(), 2);
@@ -363,7 +367,7 @@ fn putany_pickles_numpy_and_lists() {
     let top = V::Dict([(H::String("train".into()), V::List(vec![item]))].into_iter().collect());
     let pl = dir.path().join("lists.pickle");
     std::fs::write(&pl, serde_pickle::value_to_vec(&top, Default::default()).unwrap()).unwrap();
-    let ds = spec::load(&format!("putany:{}", pl.display())).unwrap();
+    let ds = touchstone_data::load(&format!("putany:{}", pl.display())).unwrap();
     assert_eq!(ds.samples[0].signal.at(2, 5), 17.0);
 
     let bad: Vec<(Vec<f32>, usize, usize, i64)> = vec![(vec![0.0; 160 * 5], 160, 5, 0)];
@@ -392,7 +396,7 @@ fn npz_directory_written_by_the_writer_round_trips_and_its_defects_are_named() {
     let mut names: Vec<String> = std::fs::read_dir(&out).unwrap().map(|e| e.unwrap().file_name().to_string_lossy().into_owned()).collect();
     names.sort();
     assert_eq!(names, ["data.npz", "data.toml"]);
-    let ds = spec::load(&format!("npz:{}", out.display())).unwrap();
+    let ds = touchstone_data::load(&format!("npz:{}", out.display())).unwrap();
     assert_eq!(ds.name, "made");
     assert_eq!(ds.task, TaskKind::Regression);
     assert_eq!(ds.samples[2].signal.at(3, 1), 23.5);
@@ -435,7 +439,7 @@ fn png_image_modalities_load_and_each_defect_is_named() {
         px[(3 + 2) * 3..(3 + 2) * 3 + 3].copy_from_slice(&[k * 100, 50, 255]);
         write_png(&d.join(format!("img{k}.png")), 3, 2, 3, &px).unwrap();
     }
-    let ds = spec::load(&image_dataset(d, &["img0.png", "img1.png", "img2.png"])).unwrap();
+    let ds = touchstone_data::load(&image_dataset(d, &["img0.png", "img1.png", "img2.png"])).unwrap();
     assert_eq!(ds.streams.len(), 1);
     assert_eq!(ds.streams[0].channel_names, ["r", "g", "b"]);
     assert_eq!(ds.streams[0].image, Some(touchstone_data::ImageShape { height: 2, width: 3 }));

@@ -1,6 +1,6 @@
 //! Every loader on the real, published files in ../shared/data.
 
-use touchstone_data::{shared, spec, Partition, TaskKind};
+use touchstone_data::{shared, Partition, TaskKind};
 
 macro_rules! data_or_skip {
     () => {
@@ -14,7 +14,7 @@ macro_rules! data_or_skip {
 #[test]
 fn uea_multivariate_basic_motions() {
     let d = data_or_skip!();
-    let ds = spec::load(&format!("ts:{}/BasicMotions?modalities=acc:0-2,gyro:3-5", d.display())).unwrap();
+    let ds = touchstone_data::load(&format!("ts:{}/BasicMotions?modalities=acc:0-2,gyro:3-5", d.display())).unwrap();
     assert_eq!(ds.len(), 80);
     assert_eq!(ds.n_channels(), 6);
     assert_eq!((ds.min_len(), ds.max_len()), (100, 100));
@@ -29,7 +29,7 @@ fn uea_multivariate_basic_motions() {
 #[test]
 fn uea_variable_length_japanese_vowels() {
     let d = data_or_skip!();
-    let ds = spec::load(&format!("ts:{}/JapaneseVowels", d.display())).unwrap();
+    let ds = touchstone_data::load(&format!("ts:{}/JapaneseVowels", d.display())).unwrap();
     assert_eq!(ds.len(), 640);
     assert_eq!(ds.n_channels(), 12);
     assert_eq!((ds.min_len(), ds.max_len()), (7, 29));
@@ -40,20 +40,17 @@ fn uea_variable_length_japanese_vowels() {
 #[test]
 fn ucr_univariate_sets() {
     let d = data_or_skip!();
-    for (name, train, test, len, classes) in [
-        ("GunPoint", 50, 150, 150, 2),
-        ("ArrowHead", 36, 175, 251, 3),
-        ("ItalyPowerDemand", 67, 1029, 24, 2),
-        ("OSULeaf", 200, 242, 427, 6),
-    ] {
-        let ds = spec::load(&format!("ts:{}/{name}", d.display())).unwrap();
+    for (name, train, test, len, classes) in
+        [("GunPoint", 50, 150, 150, 2), ("ArrowHead", 36, 175, 251, 3), ("ItalyPowerDemand", 67, 1029, 24, 2), ("OSULeaf", 200, 242, 427, 6)]
+    {
+        let ds = touchstone_data::load(&format!("ts:{}/{name}", d.display())).unwrap();
         assert_eq!(ds.partition_indices(Partition::Train).len(), train, "{name}");
         assert_eq!(ds.partition_indices(Partition::Test).len(), test, "{name}");
         assert_eq!((ds.min_len(), ds.max_len()), (len, len), "{name}");
         assert_eq!(ds.n_classes(), classes, "{name}");
         assert_eq!(ds.n_channels(), 1);
     }
-    let ds = spec::load(&format!("ts:{}/PickupGestureWiimoteZ", d.display())).unwrap();
+    let ds = touchstone_data::load(&format!("ts:{}/PickupGestureWiimoteZ", d.display())).unwrap();
     assert_eq!(ds.len(), 100);
     assert_eq!((ds.min_len(), ds.max_len()), (29, 361));
     assert_eq!(ds.n_classes(), 10);
@@ -62,7 +59,7 @@ fn ucr_univariate_sets() {
 #[test]
 fn tser_regression_covid() {
     let d = data_or_skip!();
-    let ds = spec::load(&format!("ts:{}/Covid3Month", d.display())).unwrap();
+    let ds = touchstone_data::load(&format!("ts:{}/Covid3Month", d.display())).unwrap();
     assert_eq!(ds.task, TaskKind::Regression);
     assert_eq!(ds.partition_indices(Partition::Train).len(), 140);
     assert_eq!(ds.partition_indices(Partition::Test).len(), 61);
@@ -74,7 +71,7 @@ fn tser_regression_covid() {
 fn vulpi_windows_partitions_and_resampled_wheel() {
     let d = data_or_skip!();
     let root = d.join("vulpi_terrain");
-    let ds = spec::load(&format!("vulpi:{}", root.display())).unwrap();
+    let ds = touchstone_data::load(&format!("vulpi:{}", root.display())).unwrap();
     assert_eq!(ds.class_names, ["CONCRETE", "DIRT_ROAD", "PLOUGHED", "UNPLOUGHED"]);
     assert_eq!(ds.n_channels(), 10);
     assert_eq!((ds.min_len(), ds.max_len()), (85, 85), "1.7 s at 50 Hz");
@@ -99,8 +96,8 @@ fn vulpi_windows_partitions_and_resampled_wheel() {
 fn vulpi_native_rates_keep_the_wheel_at_15_hz() {
     let d = data_or_skip!();
     let root = d.join("vulpi_terrain");
-    let ds = spec::load(&format!("vulpi:{}?rates=native", root.display())).unwrap();
-    let resampled = spec::load(&format!("vulpi:{}", root.display())).unwrap();
+    let ds = touchstone_data::load(&format!("vulpi:{}?rates=native", root.display())).unwrap();
+    let resampled = touchstone_data::load(&format!("vulpi:{}", root.display())).unwrap();
     assert_eq!(ds.len(), resampled.len(), "the same windows");
     assert_eq!(ds.n_channels(), 6);
     assert_eq!(ds.modality_names(), ["imu", "wheel"]);
@@ -117,13 +114,13 @@ fn vulpi_native_rates_keep_the_wheel_at_15_hz() {
     assert_eq!(s0.signal.data, resampled.samples[0].signal.select(&[0, 1, 2, 3, 4, 5]).data);
     let imu_only = ds.with_modalities(&["wheel"]).unwrap();
     assert_eq!((imu_only.n_channels(), imu_only.streams.len()), (0, 1));
-    assert!(spec::load(&format!("vulpi:{}?rates=fast", root.display())).unwrap_err().to_string().contains("rates"));
+    assert!(touchstone_data::load(&format!("vulpi:{}?rates=fast", root.display())).unwrap_err().to_string().contains("rates"));
 }
 
 #[test]
 fn icub_grasps_without_full_coke() {
     let d = data_or_skip!();
-    let ds = spec::load(&format!("icub:{}/icub_grasp", d.display())).unwrap();
+    let ds = touchstone_data::load(&format!("icub:{}/icub_grasp", d.display())).unwrap();
     assert_eq!(ds.len(), 203);
     assert_eq!(ds.n_classes(), 10);
     assert!(!ds.class_names.iter().any(|c| c == "full_coke"));
@@ -137,26 +134,24 @@ fn icub_grasps_without_full_coke() {
 fn bigs2_labels_and_unseen_object_split() {
     let d = data_or_skip!();
     let root = d.join("bigs_v2");
-    let ds = spec::load(&format!("bigs2:{}", root.display())).unwrap();
+    let ds = touchstone_data::load(&format!("bigs2:{}", root.display())).unwrap();
     assert_eq!(ds.len(), 5831);
     assert_eq!(ds.partition_indices(Partition::Train).len(), 4682);
     assert_eq!(ds.partition_indices(Partition::Test).len(), 1149);
     assert_eq!(ds.class_counts(), vec![2888, 2943]);
     assert_eq!(ds.modalities.len(), 3);
-    let train_objs: std::collections::BTreeSet<_> =
-        ds.partition_indices(Partition::Train).iter().map(|&i| ds.samples[i].group.clone()).collect();
-    let test_objs: std::collections::BTreeSet<_> =
-        ds.partition_indices(Partition::Test).iter().map(|&i| ds.samples[i].group.clone()).collect();
+    let train_objs: std::collections::BTreeSet<_> = ds.partition_indices(Partition::Train).iter().map(|&i| ds.samples[i].group.clone()).collect();
+    let test_objs: std::collections::BTreeSet<_> = ds.partition_indices(Partition::Test).iter().map(|&i| ds.samples[i].group.clone()).collect();
     assert_eq!((train_objs.len(), test_objs.len()), (41, 10));
     assert!(train_objs.is_disjoint(&test_objs), "test objects are unseen");
-    let obj = spec::load(&format!("bigs2:{}?label=object&split=pooled", root.display())).unwrap();
+    let obj = touchstone_data::load(&format!("bigs2:{}?label=object&split=pooled", root.display())).unwrap();
     assert_eq!(obj.n_classes(), 51);
     assert!(!obj.has_own_split());
-    let palm = spec::load(&format!("bigs2:{}?label=palm", root.display())).unwrap();
+    let palm = touchstone_data::load(&format!("bigs2:{}?label=palm", root.display())).unwrap();
     assert_eq!(palm.class_counts(), vec![1276 + 316, 2133 + 511, 1273 + 322]);
-    assert!(spec::load(&format!("bigs2:{}?label=colour", root.display())).unwrap_err().to_string().contains("label="));
+    assert!(touchstone_data::load(&format!("bigs2:{}?label=colour", root.display())).unwrap_err().to_string().contains("label="));
     // One palm orientation: its train and test file, all 51 objects.
-    let down = spec::load(&format!("bigs2:{}?label=object&split=pooled&palm=down", root.display())).unwrap();
+    let down = touchstone_data::load(&format!("bigs2:{}?label=object&split=pooled&palm=down", root.display())).unwrap();
     assert_eq!((down.len(), down.n_classes()), (1276 + 316, 51));
-    assert!(spec::load(&format!("bigs2:{}?palm=up", root.display())).unwrap_err().to_string().contains("expected down, 45 or side"));
+    assert!(touchstone_data::load(&format!("bigs2:{}?palm=up", root.display())).unwrap_err().to_string().contains("expected down, 45 or side"));
 }

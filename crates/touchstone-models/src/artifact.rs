@@ -75,9 +75,7 @@ fn err(path: &Path, msg: impl Into<String>) -> ModelError {
 impl TrainedModel {
     pub fn save(&self, dir: &Path) -> Result<()> {
         std::fs::create_dir_all(dir).map_err(|e| err(dir, e.to_string()))?;
-        with_temp_then_rename(&dir.join(WEIGHTS), |tmp| {
-            self.net.clone().save_file(tmp).map_err(|e| err(tmp, e.to_string()))
-        })?;
+        with_temp_then_rename(&dir.join(WEIGHTS), |tmp| self.net.clone().save_file(tmp).map_err(|e| err(tmp, e.to_string())))?;
         write_json_atomic(&dir.join(MANIFEST), &self.manifest)?;
         Ok(())
     }
@@ -88,8 +86,7 @@ impl TrainedModel {
             return Err(err(dir, "not a model directory (expected model.json and model.bpk)"));
         }
         let text = std::fs::read_to_string(&mp).map_err(|e| err(&mp, e.to_string()))?;
-        let manifest: Manifest =
-            serde_json::from_str(&text).map_err(|e| err(&mp, format!("corrupt manifest: {e}")))?;
+        let manifest: Manifest = serde_json::from_str(&text).map_err(|e| err(&mp, format!("corrupt manifest: {e}")))?;
         if manifest.format_version != FORMAT_VERSION {
             return Err(err(&mp, format!("format_version {} (this build reads {FORMAT_VERSION})", manifest.format_version)));
         }
@@ -98,12 +95,7 @@ impl TrainedModel {
             return Err(err(&wp, "missing weights file"));
         }
         let device = crate::device::inference_device();
-        let net = manifest
-            .config
-            .init(&device)
-            .try_load_file(&wp)
-            .map_err(|e| err(&wp, format!("corrupt or mismatched weights: {e}")))?
-            .valid();
+        let net = manifest.config.init(&device).try_load_file(&wp).map_err(|e| err(&wp, format!("corrupt or mismatched weights: {e}")))?.valid();
         Ok(TrainedModel { manifest, net, device, fast: Default::default() })
     }
 

@@ -49,7 +49,7 @@ impl Prepared {
     pub fn new(ds: &Dataset, norm: &Standardizer, seq_len: usize, target: Option<&TargetScale>) -> touchstone_data::Result<Prepared> {
         let (labels, values, value_sd) = match (ds.task, target) {
             (TaskKind::Regression, Some(scale)) => {
-                let values = touchstone_data::learn::real_targets(ds)?.into_iter().map(|v| scale.standardise(v) as f32).collect();
+                let values = ds.real_targets()?.into_iter().map(|v| scale.standardise(v) as f32).collect();
                 (vec![0; ds.len()], values, scale.sd)
             }
             (TaskKind::Regression, None) => {
@@ -58,7 +58,7 @@ impl Prepared {
             (TaskKind::MultiLabel, _) => (vec![0; ds.len()], Vec::new(), 1.0),
             _ => (ds.labels()?, Vec::new(), 1.0),
         };
-        let (multi_hot, n_labels) = if ds.task == TaskKind::MultiLabel { (touchstone_data::learn::multi_hot(ds)?, ds.n_classes()) } else { (Vec::new(), 0) };
+        let (multi_hot, n_labels) = if ds.task == TaskKind::MultiLabel { (ds.multi_hot()?, ds.n_classes()) } else { (Vec::new(), 0) };
         let mut x = Vec::with_capacity(ds.len());
         let mut pad = Vec::with_capacity(ds.len());
         for s in &ds.samples {
@@ -80,7 +80,8 @@ impl Prepared {
             .map(|(i, (norm, &seq_len))| {
                 let (mut x, mut pad) = (Vec::with_capacity(ds.len()), Vec::with_capacity(ds.len()));
                 for s in &ds.samples {
-                    let signal = s.streams.get(i).ok_or_else(|| touchstone_data::DataError::invalid(format!("{}: a sample lacks stream {i}", ds.name)))?;
+                    let signal =
+                        s.streams.get(i).ok_or_else(|| touchstone_data::DataError::invalid(format!("{}: a sample lacks stream {i}", ds.name)))?;
                     let (d, p) = prepare_signal(signal, norm, seq_len)?;
                     x.push(d);
                     pad.push(p);
@@ -220,7 +221,10 @@ impl Augment {
     }
 
     pub fn is_none(&self) -> bool {
-        self.shift == 0.0 && self.scale == 0.0 && self.noise == 0.0 && (self.degrade == 0.0 || (self.degrade_channels.is_empty() && self.degrade_streams.is_empty()))
+        self.shift == 0.0
+            && self.scale == 0.0
+            && self.noise == 0.0
+            && (self.degrade == 0.0 || (self.degrade_channels.is_empty() && self.degrade_streams.is_empty()))
     }
 
     /// `x`: `[T * C]`, of which the first `valid` steps are real (the rest padding).

@@ -435,7 +435,13 @@ mod tests {
             data.extend(centres[i % k].iter().map(|c| c + rng.random_range(-1.0..1.0)));
         }
         let x = Points::new(k * per, d, data).unwrap();
-        let cfg = DecConfig::new(EncoderKind::Dense, 1).with_hidden(vec![32]).with_latent(4).with_pretrain_epochs(30).with_pretrain_batch(32).with_max_steps(300).with_update_interval(50);
+        let cfg = DecConfig::new(EncoderKind::Dense, 1)
+            .with_hidden(vec![32])
+            .with_latent(4)
+            .with_pretrain_epochs(30)
+            .with_pretrain_batch(32)
+            .with_max_steps(300)
+            .with_update_interval(50);
         let (c, trace) = cfg.run(&x, k, 3).unwrap();
         let s = touchstone_data::clustering::cluster_scores(&truth, &c.labels).unwrap();
         assert_eq!(s.accuracy, 1.0, "{s:?}");

@@ -162,10 +162,7 @@ impl SeriesEncoder {
         SeriesEncoder {
             convs: (0..3)
                 .map(|i| {
-                    Conv1dConfig::new(if i == 0 { c_in } else { f }, f, 5)
-                        .with_stride(2)
-                        .with_padding(PaddingConfig1d::Explicit(2, 2))
-                        .init(device)
+                    Conv1dConfig::new(if i == 0 { c_in } else { f }, f, 5).with_stride(2).with_padding(PaddingConfig1d::Explicit(2, 2)).init(device)
                 })
                 .collect(),
             lstm: LstmConfig::new(f, cfg.lstm_units, true).init(device),
@@ -311,11 +308,8 @@ pub struct Fusion {
 
 impl FusionConfig {
     pub fn init(&self, device: &Device) -> Fusion {
-        let mut mods: Vec<Vec<usize>> = if self.modalities.is_empty() && self.n_channels > 0 {
-            vec![(0..self.n_channels).collect()]
-        } else {
-            self.modalities.clone()
-        };
+        let mut mods: Vec<Vec<usize>> =
+            if self.modalities.is_empty() && self.n_channels > 0 { vec![(0..self.n_channels).collect()] } else { self.modalities.clone() };
         mods.retain(|m| !m.is_empty());
         let encoder = |channels: usize, steps: usize| {
             if steps > 1 {

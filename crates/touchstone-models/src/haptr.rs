@@ -73,9 +73,7 @@ impl Haptr {
         Haptr {
             projection: LinearConfig::new(in_features, cfg.d_model).init(device),
             projection_norm: LayerNormConfig::new(cfg.d_model).init(device),
-            encoder: TransformerEncoderConfig::new(cfg.d_model, cfg.d_ff, cfg.n_heads, cfg.n_layers)
-                .with_dropout(cfg.dropout)
-                .init(device),
+            encoder: TransformerEncoderConfig::new(cfg.d_model, cfg.d_ff, cfg.n_heads, cfg.n_layers).with_dropout(cfg.dropout).init(device),
             final_norm: LayerNormConfig::new(cfg.d_model).init(device),
             time_norm: BatchNormConfig::new(cfg.seq_len).init(device),
             dropout: DropoutConfig::new(cfg.dropout).init(),
@@ -90,8 +88,8 @@ impl Haptr {
         let [_, t, _] = x.dims();
         let device = x.device();
         let h = self.projection_norm.forward(self.projection.forward(x));
-        let pe = Tensor::<2>::from_data(TensorData::new(self.positions[..t * self.d_model].to_vec(), [t, self.d_model]), &device)
-            .unsqueeze_dim::<3>(0);
+        let pe =
+            Tensor::<2>::from_data(TensorData::new(self.positions[..t * self.d_model].to_vec(), [t, self.d_model]), &device).unsqueeze_dim::<3>(0);
         let h = h + pe;
         let mut input = TransformerEncoderInput::new(h);
         if let Some(p) = &pad {
@@ -205,10 +203,7 @@ pub struct Haptr2 {
 
 impl Haptr2 {
     fn new(cfg: &HaptrConfig, device: &Device) -> Self {
-        Haptr2 {
-            attention: ModalityAttention::new(cfg, device),
-            body: Haptr::new(cfg, cfg.n_channels + cfg.modalities.len(), device),
-        }
+        Haptr2 { attention: ModalityAttention::new(cfg, device), body: Haptr::new(cfg, cfg.n_channels + cfg.modalities.len(), device) }
     }
 
     /// → (logits `[B, K]`, modality weights `[B, T, M]`).
@@ -242,8 +237,7 @@ impl Classifier {
         let running = match self {
             Classifier::Haptr(m) => batch_norm_running_stats(&m.time_norm),
             Classifier::Haptr2(m) => {
-                batch_norm_running_stats(&m.body.time_norm)
-                    + m.attention.squeeze.iter().map(|s| batch_norm_running_stats(&s.norm)).sum::<usize>()
+                batch_norm_running_stats(&m.body.time_norm) + m.attention.squeeze.iter().map(|s| batch_norm_running_stats(&s.norm)).sum::<usize>()
             }
             Classifier::Tcn(_) => 0,
             Classifier::CnnRnn(m) => m.norms().map(batch_norm_running_stats).sum(),

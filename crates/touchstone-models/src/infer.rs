@@ -2,7 +2,6 @@
 
 use crate::artifact::TrainedModel;
 use crate::batch::prepare_signal;
-use touchstone_data::transform::Standardizer;
 use crate::fast::{FastNet, Input};
 use crate::haptr::Classifier;
 use crate::{ModelError, Result};
@@ -10,7 +9,9 @@ use burn::tensor::activation::softmax;
 use burn::tensor::{Bool, Device, Tensor, TensorData};
 use serde::{Deserialize, Serialize};
 use std::time::Instant;
-use touchstone_data::metrics::{self, median_p99, ClassificationMetrics, MultiLabelMetrics, RegressionMetrics};
+use touchstone_data::metrics::{self, ClassificationMetrics, MultiLabelMetrics, RegressionMetrics};
+use touchstone_data::timing::{time_calls, Latency};
+use touchstone_data::transform::Standardizer;
 use touchstone_data::{Dataset, Sample, Signal};
 
 #[derive(Debug, Clone, Serialize, Deserialize)]
@@ -33,12 +34,6 @@ pub struct Prediction {
 pub enum Path {
     Fast,
     Burn,
-}
-
-#[derive(Debug, Clone, Copy, Serialize, Deserialize)]
-pub struct Latency {
-    pub median: f64,
-    pub p99: f64,
 }
 
 /// One prepared array per input: `[T * C]` values and `[T]` padding flags per sample.
@@ -187,7 +182,13 @@ impl TrainedModel {
 
     /// Runs the fast path over the samples one at a time: `each` gets the network and the
     /// sample's inputs (signal, then streams).
-    fn fast_outputs(&self, fast: &mut FastNet, signals: &[&Signal], streams: &[&[Signal]], mut each: impl FnMut(&mut FastNet, &[Input])) -> Result<()> {
+    fn fast_outputs(
+        &self,
+        fast: &mut FastNet,
+        signals: &[&Signal],
+        streams: &[&[Signal]],
+        mut each: impl FnMut(&mut FastNet, &[Input]),
+    ) -> Result<()> {
         for (ci, chunk) in signals.chunks(256).enumerate() {
             let (signal, streams) = self.prepare_chunk(chunk, streams, ci * 256)?;
             let mut inputs = Vec::with_capacity(1 + streams.len());
@@ -217,7 +218,9 @@ impl TrainedModel {
         }
         let mut out = Vec::with_capacity(signals.len());
         let mut weights = Vec::new();
-        match self.on_path(path, |fast| self.fast_outputs(fast, signals, streams, |fast, inputs| out.push(self.fast_prediction(fast, inputs, &mut weights)))) {
+        match self.on_path(path, |fast| {
+            self.fast_outputs(fast, signals, streams, |fast, inputs| out.push(self.fast_prediction(fast, inputs, &mut weights)))
+        }) {
             Some(done) => done?,
             None => self.forward_chunks(signals, streams, |logits, weights| {
                 let raw = rows(logits);
@@ -310,10 +313,15 @@ impl TrainedModel {
 
     /// As [`predict_values`](Self::predict_values) on the chosen path.
     pub fn predict_values_on(&self, signals: &[Signal], path: Path) -> Result<Vec<f64>> {
-        let scale = self.manifest.target_scale.ok_or_else(|| ModelError::Invalid(format!("{} is a classifier: it predicts classes, not values", self.manifest.model)))?;
+        let scale = self
+            .manifest
+            .target_scale
+            .ok_or_else(|| ModelError::Invalid(format!("{} is a classifier: it predicts classes, not values", self.manifest.model)))?;
         let mut out = Vec::with_capacity(signals.len());
         let signals = self.signals_only(signals)?;
-        match self.on_path(path, |fast| self.fast_outputs(fast, &signals, &[], |fast, inputs| out.push(scale.restore(fast.forward(inputs[0], &inputs[1..], None)[0] as f64)))) {
+        match self.on_path(path, |fast| {
+            self.fast_outputs(fast, &signals, &[], |fast, inputs| out.push(scale.restore(fast.forward(inputs[0], &inputs[1..], None)[0] as f64)))
+        }) {
             Some(done) => done?,
             None => self.forward_chunks(&signals, &[], |raw, _| out.extend(rows(raw).into_iter().map(|r| scale.restore(r[0] as f64))))?,
         }
@@ -323,7 +331,7 @@ impl TrainedModel {
     /// MAE, MAPE, RMSE on a dataset with real targets, and the (truth, prediction) pairs.
     pub fn evaluate_regression(&self, ds: &Dataset) -> Result<(RegressionMetrics, Vec<(f64, f64)>)> {
         self.check_compatible(ds)?;
-        let truth = touchstone_data::learn::real_targets(ds)?;
+        let truth = ds.real_targets()?;
         let signals: Vec<Signal> = ds.samples.iter().map(|s| s.signal.clone()).collect();
         let pairs: Vec<(f64, f64)> = truth.into_iter().zip(self.predict_values(&signals)?).collect();
         Ok((metrics::regression(&pairs), pairs))
@@ -342,7 +350,7 @@ impl TrainedModel {
                 self.manifest.class_names.join(", ")
             )));
         }
-        let truth = touchstone_data::learn::label_sets(ds)?;
+        let truth = ds.label_sets()?;
         let probs: Vec<Vec<f32>> = self.predict_samples(&ds.samples)?.into_iter().map(|p| p.probabilities).collect();
         Ok(metrics::multilabel(&truth, &probs, &self.manifest.class_names))
     }
@@ -360,7 +368,14 @@ impl TrainedModel {
     pub fn latency(&self, calls: usize, warmup: usize) -> Latency {
         match self.on_path(Path::Fast, |fast| crate::fast::latency(fast, &self.input_shapes(), calls, warmup)) {
             Some(lat) => lat,
-            None => latency_with_streams(&self.net, (self.seq_len(), self.manifest.channel_names.len()), &self.stream_shapes(), &self.device, calls, warmup),
+            None => latency_with_streams(
+                &self.net,
+                (self.seq_len(), self.manifest.channel_names.len()),
+                &self.stream_shapes(),
+                &self.device,
+                calls,
+                warmup,
+            ),
         }
     }
 
@@ -377,48 +392,48 @@ pub fn align_labels(ds: &Dataset, classes: &[String]) -> Result<Vec<usize>> {
         .iter()
         .map(|&l| {
             let name = &ds.class_names[l];
-            classes.iter().position(|c| c == name).ok_or_else(|| {
-                ModelError::Mismatch(format!(
-                    "class `{name}` in the data is not one the model knows ({})",
-                    classes.join(", ")
-                ))
-            })
+            classes
+                .iter()
+                .position(|c| c == name)
+                .ok_or_else(|| ModelError::Mismatch(format!("class `{name}` in the data is not one the model knows ({})", classes.join(", "))))
         })
         .collect()
 }
 
-
 /// Median and p99 single-sample latency, in µs, of a forward pass on a `(t, c)` signal and streams
 /// of `(steps, channels)` (inputs prepared in advance, output read back, as a caller would use it).
-pub fn latency_with_streams(net: &Classifier, (t, c): (usize, usize), streams: &[(usize, usize)], device: &Device, calls: usize, warmup: usize) -> Latency {
+pub fn latency_with_streams(
+    net: &Classifier,
+    (t, c): (usize, usize),
+    streams: &[(usize, usize)],
+    device: &Device,
+    calls: usize,
+    warmup: usize,
+) -> Latency {
     let fill = |n: usize| -> Vec<f32> { (0..n).map(|i| ((i * 7919) % 1000) as f32 / 500.0 - 1.0).collect() };
     let x = fill(t * c);
     let pad = vec![false; t];
     let sx: Vec<Vec<f32>> = streams.iter().map(|&(st, sc)| fill(st * sc)).collect();
     let sp: Vec<Vec<bool>> = streams.iter().map(|&(st, _)| vec![false; st]).collect();
-    let mut times = Vec::with_capacity(calls);
-    for i in 0..warmup + calls {
-        let start = Instant::now();
+    time_calls(calls, warmup, || {
         let signal = Arrays { xs: vec![&x], pads: vec![&pad], seq_len: t, channels: c };
-        let own: Vec<Arrays> = streams
-            .iter()
-            .enumerate()
-            .map(|(k, &(st, sc))| Arrays { xs: vec![&sx[k]], pads: vec![&sp[k]], seq_len: st, channels: sc })
-            .collect();
+        let own: Vec<Arrays> =
+            streams.iter().enumerate().map(|(k, &(st, sc))| Arrays { xs: vec![&sx[k]], pads: vec![&sp[k]], seq_len: st, channels: sc }).collect();
         let (p, _) = forward_probs_streams(net, &signal, &own, device);
         std::hint::black_box(p);
-        if i >= warmup {
-            times.push(start.elapsed().as_secs_f64() * 1e6);
-        }
-    }
-    let (median, p99) = median_p99(&mut times);
-    Latency { median, p99 }
+    })
 }
-
 
 /// Samples per second at batch size `batch`, best of `reps` batches, on a `(t, c)` signal and
 /// streams of `(steps, channels)`.
-pub fn throughput_with_streams(net: &Classifier, (t, c): (usize, usize), streams: &[(usize, usize)], device: &Device, batch: usize, reps: usize) -> f64 {
+pub fn throughput_with_streams(
+    net: &Classifier,
+    (t, c): (usize, usize),
+    streams: &[(usize, usize)],
+    device: &Device,
+    batch: usize,
+    reps: usize,
+) -> f64 {
     let fill = |n: usize| -> Vec<f32> { (0..n).map(|i| ((i * 7919) % 1000) as f32 / 500.0 - 1.0).collect() };
     let x = fill(batch * t * c);
     let pad = vec![false; t];
@@ -452,7 +467,14 @@ impl TrainedModel {
     pub fn throughput(&self, batch: usize, reps: usize) -> f64 {
         match self.on_path(Path::Fast, |fast| crate::fast::throughput(fast, &self.input_shapes(), batch, reps)) {
             Some(thr) => thr,
-            None => throughput_with_streams(&self.net, (self.seq_len(), self.manifest.channel_names.len()), &self.stream_shapes(), &self.device, batch, reps),
+            None => throughput_with_streams(
+                &self.net,
+                (self.seq_len(), self.manifest.channel_names.len()),
+                &self.stream_shapes(),
+                &self.device,
+                batch,
+                reps,
+            ),
         }
     }
 }

@@ -3,25 +3,26 @@
 //! [`haptr`] holds the Haptic Transformer (HAPTR) and its successor with the Modality
 //! Attention Layer (HAPTR2); [`fusion`] the multi-modal fusion models (Late, MoE, Mid, LMF),
 //! the only ones that read modalities at their own rates and images; [`train`] the training loop; [`artifact`] the on-disk model
-//! directory; [`infer`] prediction and latency measurement.
+//! directory; [`fit`] a model trained on a dataset; [`infer`] prediction and latency measurement;
+//! [`fast`] the CPU fast path every prediction takes. Experiments (hold-out, CV, compare,
+//! robustness, clustering) live a layer up, in `touchstone-eval`.
 
 pub mod artifact;
 pub mod batch;
-pub mod clustering;
 pub mod dec;
-pub mod fast;
-pub mod fusion;
 pub mod device;
+pub mod fast;
+pub mod fit;
+pub mod fusion;
 pub mod haptr;
 pub mod infer;
-pub mod pipeline;
 pub mod registry;
-pub mod robustness;
 pub mod stiffness;
 pub mod tcn;
 pub mod train;
 
 pub use artifact::TrainedModel;
+pub use fit::{fit, FitOptions};
 pub use haptr::{Classifier, Haptr, Haptr2, HaptrConfig, ModalityAttention};
 pub use registry::{ModelConfig, ModelName};
 pub use train::{RunOptions, TrainConfig, TrainOutcome};

@@ -39,8 +39,23 @@ pub struct ModelName {
 }
 
 pub const MODEL_NAMES: &[&str] = &[
-    "haptr-light", "haptr-base", "haptr-large", "haptr2-light", "haptr2-base", "haptr2-large", "tcn-light", "tcn-base", "tcn-large", "cnn-rnn",
-    "cnn", "cnn-lstm", "cnn-bilstm", "fusion-late", "fusion-moe", "fusion-mid", "fusion-lmf",
+    "haptr-light",
+    "haptr-base",
+    "haptr-large",
+    "haptr2-light",
+    "haptr2-base",
+    "haptr2-large",
+    "tcn-light",
+    "tcn-base",
+    "tcn-large",
+    "cnn-rnn",
+    "cnn",
+    "cnn-lstm",
+    "cnn-bilstm",
+    "fusion-late",
+    "fusion-moe",
+    "fusion-mid",
+    "fusion-lmf",
 ];
 
 impl ModelName {

@@ -10,9 +10,9 @@
 //! classifies. Input is end-padded to the model's length; the stride-2 convolutions see the
 //! zero (mean) padding, which is why the regressors are meant for fixed-length episodes.
 
+use crate::tcn::ConvBlock;
 use burn::config::Config;
 use burn::module::Module;
-use crate::tcn::ConvBlock;
 use burn::nn::conv::Conv1dConfig;
 use burn::nn::{BatchNorm, BatchNormConfig, BiLstm, BiLstmConfig, Dropout, DropoutConfig, Linear, LinearConfig, Lstm, LstmConfig, PaddingConfig1d};
 use burn::tensor::activation::relu;
@@ -85,10 +85,9 @@ impl ConvRegressorConfig {
         let u = self.lstm_units;
         let (recurrence, features) = match self.recurrent {
             RecurrentBlock::None => (None, filters[2]),
-            RecurrentBlock::Lstm => (
-                Some(Recurrence::Stacked(vec![LstmConfig::new(filters[2], u, true).init(device), LstmConfig::new(u, u, true).init(device)])),
-                u,
-            ),
+            RecurrentBlock::Lstm => {
+                (Some(Recurrence::Stacked(vec![LstmConfig::new(filters[2], u, true).init(device), LstmConfig::new(u, u, true).init(device)])), u)
+            }
             RecurrentBlock::BiLstm => (Some(Recurrence::Bidirectional(BiLstmConfig::new(filters[2], u, true).init(device))), 2 * u),
         };
         let mut d = features;
@@ -100,7 +99,13 @@ impl ConvRegressorConfig {
                 l
             })
             .collect();
-        ConvRegressor { convs, recurrence, head, out: LinearConfig::new(d, self.n_outputs).init(device), dropout: DropoutConfig::new(self.dropout).init() }
+        ConvRegressor {
+            convs,
+            recurrence,
+            head,
+            out: LinearConfig::new(d, self.n_outputs).init(device),
+            dropout: DropoutConfig::new(self.dropout).init(),
+        }
     }
 }
 

@@ -152,14 +152,8 @@ pub fn train(cfg: &ModelConfig, tc: &TrainConfig, train: &Prepared, val: &Prepar
     device.seed(tc.seed);
     let mut model = cfg.init(&device);
     let mut optim = optimizer(tc).init();
-    let mut state = CheckpointState {
-        config: cfg.clone(),
-        train: tc.clone(),
-        history: Vec::new(),
-        best_epoch: 0,
-        best_val_loss: f64::INFINITY,
-        stale: 0,
-    };
+    let mut state =
+        CheckpointState { config: cfg.clone(), train: tc.clone(), history: Vec::new(), best_epoch: 0, best_val_loss: f64::INFINITY, stale: 0 };
     let mut resumed_from_epoch = None;
     if let Some(dir) = checkpoint_dir {
         if let Some((s, m, o)) = load_checkpoint(dir, cfg, tc, &device, optim.clone())? {
@@ -221,10 +215,7 @@ pub fn train(cfg: &ModelConfig, tc: &TrainConfig, train: &Prepared, val: &Prepar
             };
             let l = scalar(loss.clone());
             if !l.is_finite() {
-                return Err(ModelError::Invalid(format!(
-                    "training diverged at epoch {} (loss {l}); try a lower --lr",
-                    epoch + 1
-                )));
+                return Err(ModelError::Invalid(format!("training diverged at epoch {} (loss {l}); try a lower --lr", epoch + 1)));
             }
             loss_sum += l * idx.len() as f64;
             let grads = GradientsParams::from_grads(loss.backward(), &model);
@@ -249,7 +240,10 @@ pub fn train(cfg: &ModelConfig, tc: &TrainConfig, train: &Prepared, val: &Prepar
             (Some(t), Some(v)) => ("mae", t, v),
             _ => ("acc", rec.train_accuracy, rec.val_accuracy),
         };
-        bar.set_message(format!("epoch {}/{} loss {:.3} {metric} {train_m:.3} | val loss {:.3} {metric} {val_m:.3}", rec.epoch, tc.epochs, rec.train_loss, rec.val_loss));
+        bar.set_message(format!(
+            "epoch {}/{} loss {:.3} {metric} {train_m:.3} | val loss {:.3} {metric} {val_m:.3}",
+            rec.epoch, tc.epochs, rec.train_loss, rec.val_loss
+        ));
         if !show_progress {
             // Without a terminal bar, still say where training is (one line per epoch).
             eprintln!(
@@ -383,10 +377,7 @@ pub(crate) fn progress_bar(show: bool, total: u64) -> ProgressBar {
         return ProgressBar::hidden();
     }
     let bar = ProgressBar::new(total);
-    bar.set_style(
-        ProgressStyle::with_template("{bar:30} {pos}/{len} steps [{elapsed_precise} ETA {eta_precise}] {msg}")
-            .expect("valid template"),
-    );
+    bar.set_style(ProgressStyle::with_template("{bar:30} {pos}/{len} steps [{elapsed_precise} ETA {eta_precise}] {msg}").expect("valid template"));
     bar
 }
 
@@ -394,13 +385,7 @@ fn artifact_err(dir: &Path, e: impl std::fmt::Display) -> ModelError {
     ModelError::Artifact { path: dir.to_path_buf(), msg: format!("checkpoint: {e}") }
 }
 
-fn save_checkpoint(
-    dir: &Path,
-    state: &CheckpointState,
-    model: &Classifier,
-    optim: &burn::optim::ModuleOptimizer,
-    improved: bool,
-) -> Result<()> {
+fn save_checkpoint(dir: &Path, state: &CheckpointState, model: &Classifier, optim: &burn::optim::ModuleOptimizer, improved: bool) -> Result<()> {
     std::fs::create_dir_all(dir).map_err(|e| artifact_err(dir, e))?;
     let save = |name: &str, m: &Classifier| {
         with_temp_then_rename(&dir.join(name), |tmp| {
@@ -421,19 +406,12 @@ fn save_checkpoint(
 
 type Resumed = (CheckpointState, Classifier, burn::optim::ModuleOptimizer);
 
-fn load_checkpoint(
-    dir: &Path,
-    cfg: &ModelConfig,
-    tc: &TrainConfig,
-    device: &Device,
-    optim: burn::optim::ModuleOptimizer,
-) -> Result<Option<Resumed>> {
+fn load_checkpoint(dir: &Path, cfg: &ModelConfig, tc: &TrainConfig, device: &Device, optim: burn::optim::ModuleOptimizer) -> Result<Option<Resumed>> {
     let state_p = dir.join("state.json");
     if !state_p.exists() {
         return Ok(None);
     }
-    let state: CheckpointState = serde_json::from_str(&touchstone_data::io::read_to_string(&state_p)?)
-        .map_err(|e| artifact_err(&state_p, e))?;
+    let state: CheckpointState = serde_json::from_str(&touchstone_data::io::read_to_string(&state_p)?).map_err(|e| artifact_err(&state_p, e))?;
     // Only resume the same run: a changed architecture or schedule starts afresh.
     if state.config != *cfg || (TrainConfig { epochs: tc.epochs, ..state.train.clone() }) != *tc {
         return Ok(None);

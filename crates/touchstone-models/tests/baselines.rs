@@ -3,15 +3,15 @@
 //! the TCN, the last real step's hidden state for the CNN-RNN).
 
 use burn::tensor::{Bool, Tensor, TensorData};
-use touchstone_data::{shared, spec, Partition};
-use touchstone_models::pipeline::{self, FitOptions};
+use touchstone_data::{shared, Partition};
+use touchstone_models::{fit, FitOptions};
 use touchstone_models::{ModelName, TrainConfig};
 
 #[test]
 fn tcn_and_cnn_rnn_learn_basic_motions() {
     let _ = rayon::ThreadPoolBuilder::new().num_threads(1).build_global();
     let Some(d) = shared::data_dir() else { return };
-    let ds = spec::load(&format!("ts:{}/BasicMotions", d.display())).unwrap();
+    let ds = touchstone_data::load(&format!("ts:{}/BasicMotions", d.display())).unwrap();
     let train = ds.subset(&ds.partition_indices(Partition::Train));
     let test = ds.subset(&ds.partition_indices(Partition::Test));
     for (name, floor) in [("tcn-light", 0.8), ("cnn-rnn", 0.8)] {
@@ -23,7 +23,7 @@ fn tcn_and_cnn_rnn_learn_basic_motions() {
             latency_calls: 0,
             dropout: None,
         };
-        let model = pipeline::fit(&train, &opts, None).unwrap();
+        let model = fit(&train, &opts, None).unwrap();
         let acc = model.evaluate(&test).unwrap().accuracy;
         println!("{name}: BasicMotions test accuracy {acc} ({} params)", model.params());
         assert!(acc >= floor, "{name}: accuracy {acc} below {floor}");

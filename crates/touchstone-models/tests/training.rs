@@ -2,15 +2,15 @@
 
 use std::path::Path;
 use touchstone_data::transform::Standardizer;
-use touchstone_data::{shared, spec, Dataset, Partition};
+use touchstone_data::{shared, Dataset, Partition};
 use touchstone_models::batch::Prepared;
-use touchstone_models::pipeline::{self, FitOptions};
 use touchstone_models::train::{train, RunOptions};
+use touchstone_models::{fit, FitOptions};
 use touchstone_models::{ModelName, TrainConfig, TrainedModel};
 
 fn basic_motions() -> Option<Dataset> {
     let d = shared::data_dir()?;
-    Some(spec::load(&format!("ts:{}/BasicMotions?modalities=acc:0-2,gyro:3-5", d.display())).unwrap())
+    Some(touchstone_data::load(&format!("ts:{}/BasicMotions?modalities=acc:0-2,gyro:3-5", d.display())).unwrap())
 }
 
 fn one_thread() {
@@ -55,7 +55,10 @@ fn same_seed_same_model_other_seed_other_model() {
     let a = train(&s.cfg, &tc, &s.tr, &s.va, &run).unwrap();
     let b = train(&s.cfg, &tc, &s.tr, &s.va, &run).unwrap();
     let c = train(&s.cfg, &TrainConfig { seed: 7, ..tc.clone() }, &s.tr, &s.va, &run).unwrap();
-    assert_eq!(a.history, b.history.iter().map(|r| touchstone_models::train::EpochRecord { seconds: a.history[r.epoch - 1].seconds, ..r.clone() }).collect::<Vec<_>>());
+    assert_eq!(
+        a.history,
+        b.history.iter().map(|r| touchstone_models::train::EpochRecord { seconds: a.history[r.epoch - 1].seconds, ..r.clone() }).collect::<Vec<_>>()
+    );
     assert_eq!(test_logits(&a.model, &s.te), test_logits(&b.model, &s.te), "same seed, bit-identical model");
     assert_ne!(test_logits(&a.model, &s.te), test_logits(&c.model, &s.te));
 }
@@ -89,7 +92,7 @@ fn fit_small(ds: &Dataset, dir: &Path) -> TrainedModel {
         dropout: None,
     };
     let train = ds.subset(&ds.partition_indices(Partition::Train));
-    let m = pipeline::fit(&train, &opts, None).unwrap();
+    let m = fit(&train, &opts, None).unwrap();
     m.save(dir).unwrap();
     m
 }
@@ -114,7 +117,8 @@ fn model_directory_round_trip_and_corruption() {
         assert_eq!((w.len(), w[0].len()), (100, 2), "per-step weights over 2 modalities");
     }
     // Nothing half-written is left behind by the atomic writes.
-    let leftovers: Vec<_> = std::fs::read_dir(dir.path()).unwrap().filter_map(|e| e.ok()).filter(|e| e.file_name().to_string_lossy().ends_with(".tmp")).collect();
+    let leftovers: Vec<_> =
+        std::fs::read_dir(dir.path()).unwrap().filter_map(|e| e.ok()).filter(|e| e.file_name().to_string_lossy().ends_with(".tmp")).collect();
     assert!(leftovers.is_empty());
 
     // Channels in another order are refused with what differs.
@@ -156,11 +160,7 @@ fn returned_model_is_the_best_epoch() {
     assert!(out.history.iter().all(|r| r.val_loss >= best.val_loss));
     let probs = test_logits(&out.model, &s.va);
     let k = 4;
-    let correct = probs
-        .chunks(k)
-        .zip(&s.va.labels)
-        .filter(|(p, &y)| p.iter().enumerate().max_by(|a, b| a.1.total_cmp(b.1)).unwrap().0 == y)
-        .count();
+    let correct = probs.chunks(k).zip(&s.va.labels).filter(|(p, &y)| p.iter().enumerate().max_by(|a, b| a.1.total_cmp(b.1)).unwrap().0 == y).count();
     assert_eq!(correct as f64 / s.va.len() as f64, best.val_accuracy, "weights and BatchNorm statistics of epoch {}", out.best_epoch);
     let nll: f64 = probs.chunks(k).zip(&s.va.labels).map(|(p, &y)| -(p[y] as f64).ln()).sum::<f64>() / s.va.len() as f64;
     // Class weights are uniform here (8 per class in va), so the weighted loss is the plain NLL.
@@ -178,7 +178,7 @@ fn fit_briefly(train: &Dataset, model: &str, data: &str, epochs: usize) -> Train
         latency_calls: 10,
         dropout: None,
     };
-    pipeline::fit(train, &opts, None).unwrap()
+    fit(train, &opts, None).unwrap()
 }
 
 #[test]
@@ -191,13 +191,14 @@ fn fast_path_agrees_with_burn_on_trained_models_over_the_test_set() {
     use touchstone_models::infer::Path as P;
     let motions = format!("ts:{}/BasicMotions?modalities=acc:0-2,gyro:3-5", d.display());
     let vowels = format!("ts:{}/JapaneseVowels?modalities=a:0-5,b:6-11", d.display());
-    let mut runs = vec![(motions.clone(), "haptr2-light"), (format!("ts:{}/BasicMotions", d.display()), "haptr-light"), (vowels.clone(), "haptr2-light")];
+    let mut runs =
+        vec![(motions.clone(), "haptr2-light"), (format!("ts:{}/BasicMotions", d.display()), "haptr-light"), (vowels.clone(), "haptr2-light")];
     for model in ["tcn-light", "cnn-rnn", "cnn", "cnn-lstm", "cnn-bilstm", "fusion-late", "fusion-moe", "fusion-mid", "fusion-lmf"] {
         runs.push((motions.clone(), model));
     }
     runs.extend([(vowels.clone(), "tcn-light"), (vowels.clone(), "cnn-rnn"), (vowels, "fusion-mid")]);
     for (data, model) in runs {
-        let ds = spec::load(&data).unwrap();
+        let ds = touchstone_data::load(&data).unwrap();
         let train_ds = ds.subset(&ds.partition_indices(Partition::Train));
         let test = ds.subset(&ds.partition_indices(Partition::Test));
         let m = fit_briefly(&train_ds, model, &data, 4);
@@ -225,7 +226,7 @@ fn fast_path_agrees_with_burn_on_trained_regressors() {
     let Some(d) = shared::data_dir() else { return };
     use touchstone_models::infer::Path as P;
     let data = format!("ts:{}/Covid3Month", d.display());
-    let ds = spec::load(&data).unwrap();
+    let ds = touchstone_data::load(&data).unwrap();
     let train_ds = ds.subset(&ds.partition_indices(Partition::Train));
     let test = ds.subset(&ds.partition_indices(Partition::Test));
     let signals: Vec<touchstone_data::Signal> = test.samples.iter().map(|s| s.signal.clone()).collect();

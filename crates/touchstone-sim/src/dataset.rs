@@ -43,12 +43,7 @@ pub fn write_dataset(dir: &Path, data: &GeneratedDataset) -> Result<()> {
 }
 
 /// `[simulation]` table common to both generators.
-pub fn provenance(
-    generator: &str,
-    seed: u64,
-    stats: &RunStats,
-    extra: impl serde::Serialize,
-) -> Result<toml::Value> {
+pub fn provenance(generator: &str, seed: u64, stats: &RunStats, extra: impl serde::Serialize) -> Result<toml::Value> {
     #[derive(serde::Serialize)]
     struct Header<'a, E> {
         generator: &'a str,

@@ -67,9 +67,7 @@ impl Shape {
 
 pub const SAMPLES: usize = 200;
 pub const CHANNELS: usize = 12;
-pub const CHANNEL_NAMES: [&str; CHANNELS] = [
-    "L_ax", "L_ay", "L_az", "L_wx", "L_wy", "L_wz", "R_ax", "R_ay", "R_az", "R_wx", "R_wy", "R_wz",
-];
+pub const CHANNEL_NAMES: [&str; CHANNELS] = ["L_ax", "L_ay", "L_az", "L_wx", "L_wy", "L_wz", "R_ax", "R_ay", "R_az", "R_wx", "R_wy", "R_wz"];
 /// Nominal sample at which the tendon starts pulling, and at which it lets go (half the episode).
 pub const CLOSE_AT: usize = 20;
 pub const OPEN_AT: usize = 100;
@@ -423,7 +421,11 @@ pub fn k_bin_profile(x: &ndarray::Array3<f32>, k: &[f32], ranges: &GripperRanges
         for s in hold.clone() {
             for c in 0..CHANNELS {
                 let v = (x[[i, s, c]] as f64).abs();
-                if c % 6 < 3 { a += v } else { w += v }
+                if c % 6 < 3 {
+                    a += v
+                } else {
+                    w += v
+                }
             }
         }
         let n = (hold.len() * CHANNELS / 2) as f64;
@@ -505,11 +507,5 @@ pub fn generate(cfg: &GripperConfig, progress: &(dyn Fn(usize) + Sync)) -> Resul
         simulation: Some(simulation),
         images: Vec::new(),
     };
-    Ok(GeneratedDataset {
-        x: GeneratedDataset::stack(&signals, SAMPLES, CHANNELS),
-        y: Labels::Reals(y),
-        groups: Some(groups),
-        manifest,
-        stats,
-    })
+    Ok(GeneratedDataset { x: GeneratedDataset::stack(&signals, SAMPLES, CHANNELS), y: Labels::Reals(y), groups: Some(groups), manifest, stats })
 }

@@ -13,11 +13,11 @@
 
 pub mod dataset;
 pub mod gripper;
+#[cfg(feature = "mujoco")]
+mod mj;
 pub mod params;
 pub mod runner;
 pub mod terrain;
-#[cfg(feature = "mujoco")]
-mod mj;
 
 pub use dataset::{write_dataset, GeneratedDataset};
 pub use params::{ParamRange, Uniform};

@@ -30,13 +30,7 @@ pub fn episode_rng(seed: u64, index: usize, attempt: usize) -> ChaCha8Rng {
 /// Runs `episode(rng, index)` for `0..n` on `threads` workers; a draw that returns `Err(Divergence)`
 /// is re-drawn with the next attempt's RNG. Results come back in index order. `progress(done)` is
 /// called after each finished episode.
-pub fn run_episodes<T, F>(
-    n: usize,
-    seed: u64,
-    threads: usize,
-    progress: &(dyn Fn(usize) + Sync),
-    episode: F,
-) -> Result<(Vec<T>, RunStats)>
+pub fn run_episodes<T, F>(n: usize, seed: u64, threads: usize, progress: &(dyn Fn(usize) + Sync), episode: F) -> Result<(Vec<T>, RunStats)>
 where
     T: Send,
     F: Fn(&mut ChaCha8Rng, usize) -> Result<std::result::Result<T, Divergence>> + Sync,
@@ -90,12 +84,6 @@ where
     }
     let out: Vec<T> = slots.into_iter().map(|m| m.into_inner().unwrap().expect("every slot filled")).collect();
     let seconds = start.elapsed().as_secs_f64();
-    let stats = RunStats {
-        episodes: n,
-        redrawn: redrawn.into_inner(),
-        threads,
-        seconds,
-        episodes_per_s: n as f64 / seconds.max(1e-9),
-    };
+    let stats = RunStats { episodes: n, redrawn: redrawn.into_inner(), threads, seconds, episodes_per_s: n as f64 / seconds.max(1e-9) };
     Ok((out, stats))
 }

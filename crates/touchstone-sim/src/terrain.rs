@@ -139,7 +139,12 @@ impl Default for TerrainRanges {
 impl TerrainRanges {
     pub fn table(&self) -> Vec<ParamRange> {
         vec![
-            ParamRange::new("class_property_factor", Uniform::new(1.0 - self.spread, 1.0 + self.spread), "1", "factor on every class property (contact, friction, roughness, layer, incline)"),
+            ParamRange::new(
+                "class_property_factor",
+                Uniform::new(1.0 - self.spread, 1.0 + self.spread),
+                "1",
+                "factor on every class property (contact, friction, roughness, layer, incline)",
+            ),
             ParamRange::new("approach_speed", self.approach_speed, "m/s", "foot descent speed"),
             ParamRange::new("start_height", self.start_height, "m", "foot height above the surface at the start"),
             ParamRange::new("foot_angle", self.foot_angle, "rad", "leg pitch at touch-down (it swings to -angle/2 during stance)"),
@@ -334,11 +339,7 @@ impl Step {
         const LIFT_SPEED: f64 = 0.3;
         // Lowest target: `preload` below the mean surface, which lies half the relief below its top.
         let bottom = -(self.start_height + 0.5 * self.roughness + self.preload);
-        let z = if t < T_LIFT {
-            (-self.approach_speed * t).max(bottom)
-        } else {
-            (bottom + LIFT_SPEED * (t - T_LIFT)).min(0.01)
-        };
+        let z = if t < T_LIFT { (-self.approach_speed * t).max(bottom) } else { (bottom + LIFT_SPEED * (t - T_LIFT)).min(0.01) };
         let s = ((t - T_STANCE) / (T_LIFT - T_STANCE)).clamp(0.0, 1.0);
         [self.stride * s, z, -1.5 * self.foot_angle * s]
     }
@@ -464,11 +465,5 @@ pub fn generate(cfg: &TerrainConfig, progress: &(dyn Fn(usize) + Sync)) -> Resul
         simulation: Some(simulation),
         images: Vec::new(),
     };
-    Ok(GeneratedDataset {
-        x: GeneratedDataset::stack(&signals, SAMPLES, CHANNELS),
-        y: Labels::Classes(y),
-        groups: None,
-        manifest,
-        stats,
-    })
+    Ok(GeneratedDataset { x: GeneratedDataset::stack(&signals, SAMPLES, CHANNELS), y: Labels::Classes(y), groups: None, manifest, stats })
 }

@@ -72,7 +72,7 @@ fn written_dataset_loads_as_npz_dir_with_shapes_as_groups_and_the_parameter_tabl
     let ds = gripper::generate(&cfg, &|_| {}).unwrap();
     let dir = tempfile::tempdir().unwrap();
     touchstone_sim::write_dataset(dir.path(), &ds).unwrap();
-    let loaded = touchstone_data::spec::load(&format!("npz:{}", dir.path().display())).unwrap();
+    let loaded = touchstone_data::load(&format!("npz:{}", dir.path().display())).unwrap();
     assert_eq!(loaded.task, touchstone_data::TaskKind::Regression);
     assert_eq!(loaded.len(), 6);
     assert_eq!(loaded.n_channels(), 12);

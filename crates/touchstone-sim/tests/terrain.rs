@@ -114,7 +114,7 @@ fn written_terrain_set_loads_with_force_and_torque_modalities() {
     let ds = terrain::generate(&cfg, &|_| {}).unwrap();
     let dir = tempfile::tempdir().unwrap();
     touchstone_sim::write_dataset(dir.path(), &ds).unwrap();
-    let loaded = touchstone_data::spec::load(&format!("npz:{}", dir.path().display())).unwrap();
+    let loaded = touchstone_data::load(&format!("npz:{}", dir.path().display())).unwrap();
     assert_eq!(loaded.class_names, ["carpet", "artificial_grass", "rubber", "sand", "foam", "rocks", "ceramic_tiles", "pvc"]);
     assert_eq!(loaded.channel_names, ["Fx", "Fy", "Fz", "Tx", "Ty", "Tz"]);
     let mods: Vec<(&str, &[usize])> = loaded.modalities.iter().map(|m| (m.name.as_str(), m.channels.as_slice())).collect();

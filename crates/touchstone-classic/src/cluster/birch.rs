@@ -117,7 +117,11 @@ impl Node {
         let (mut keep, mut other) = (Vec::new(), Vec::new());
         for (i, e) in std::mem::take(&mut self.entries).into_iter().enumerate() {
             let to_a = i == a || (i != b && e.cf.sq_dist_to(&ca) <= e.cf.sq_dist_to(&cb));
-            if to_a { keep.push(e) } else { other.push(e) }
+            if to_a {
+                keep.push(e)
+            } else {
+                other.push(e)
+            }
         }
         self.entries = keep;
         Node { leaf: self.leaf, entries: other }

@@ -52,7 +52,11 @@ impl Spectral {
                     Some(g) if g > 0.0 => g,
                     Some(g) => return Err(DataError::invalid(format!("spectral: RBF γ must be positive, got {g}"))),
                     None => {
-                        let mut off: Vec<f64> = (0..n).flat_map(|i| (i + 1..n).map(move |j| (i, j))).step_by(((n * n) / 2_000_000).max(1)).map(|(i, j)| d2[i * n + j]).collect();
+                        let mut off: Vec<f64> = (0..n)
+                            .flat_map(|i| (i + 1..n).map(move |j| (i, j)))
+                            .step_by(((n * n) / 2_000_000).max(1))
+                            .map(|(i, j)| d2[i * n + j])
+                            .collect();
                         off.sort_by(f64::total_cmp);
                         1.0 / off.get(off.len() / 2).copied().filter(|m| *m > 0.0).unwrap_or(1.0)
                     }
@@ -79,10 +83,7 @@ impl Spectral {
         }
         drop(d2);
         // Normalise in place: one n × n matrix, not two.
-        let inv_sqrt: Vec<f64> = (0..n)
-            .map(|i| (0..n).map(|j| a[(i, j)]).sum::<f64>())
-            .map(|v| if v > 0.0 { 1.0 / v.sqrt() } else { 0.0 })
-            .collect();
+        let inv_sqrt: Vec<f64> = (0..n).map(|i| (0..n).map(|j| a[(i, j)]).sum::<f64>()).map(|v| if v > 0.0 { 1.0 / v.sqrt() } else { 0.0 }).collect();
         for j in 0..n {
             for i in 0..n {
                 a[(i, j)] *= inv_sqrt[i] * inv_sqrt[j];

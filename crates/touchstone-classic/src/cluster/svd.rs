@@ -24,10 +24,7 @@ impl TruncatedSvd {
         let s: Vec<f64> = (0..x.d.min(x.n)).map(|i| svd.S()[i]).collect();
         let total: f64 = s.iter().map(|v| v * v).sum::<f64>().max(1e-300);
         let v = svd.V();
-        Ok(TruncatedSvd {
-            components: Mat::from_fn(x.d, dims, |i, j| v[(i, j)]),
-            explained: s[..dims].iter().map(|v| v * v / total).collect(),
-        })
+        Ok(TruncatedSvd { components: Mat::from_fn(x.d, dims, |i, j| v[(i, j)]), explained: s[..dims].iter().map(|v| v * v / total).collect() })
     }
 
     pub fn transform(&self, x: &Points) -> Result<Points> {

@@ -24,20 +24,12 @@ pub fn load(spec: &DataSpec) -> Result<Dataset> {
     }
     let label = spec.option("label").unwrap_or("slipped");
     if !["slipped", "object", "palm"].contains(&label) {
-        return Err(DataError::Spec {
-            spec: spec.raw().into(),
-            msg: format!("label=`{label}`: expected slipped, object or palm"),
-        });
+        return Err(DataError::Spec { spec: spec.raw().into(), msg: format!("label=`{label}`: expected slipped, object or palm") });
     }
     let pooled = match spec.option("split").unwrap_or("files") {
         "files" => false,
         "pooled" => true,
-        other => {
-            return Err(DataError::Spec {
-                spec: spec.raw().into(),
-                msg: format!("split=`{other}`: expected files or pooled"),
-            })
-        }
+        other => return Err(DataError::Spec { spec: spec.raw().into(), msg: format!("split=`{other}`: expected files or pooled") }),
     };
     let mut rows: Vec<(String, u8, usize, Vec<f32>, Partition)> = Vec::new();
     for (pi, palm) in PALMS.iter().enumerate() {
@@ -106,11 +98,7 @@ pub fn load(spec: &DataSpec) -> Result<Dataset> {
         name: format!("bigs2-{label}"),
         samples,
         channel_names,
-        modalities: FINGERS
-            .iter()
-            .enumerate()
-            .map(|(i, f)| Modality { name: f.to_string(), channels: (i * 24..(i + 1) * 24).collect() })
-            .collect(),
+        modalities: FINGERS.iter().enumerate().map(|(i, f)| Modality { name: f.to_string(), channels: (i * 24..(i + 1) * 24).collect() }).collect(),
         class_names,
         task: TaskKind::Classification,
         streams: Vec::new(),

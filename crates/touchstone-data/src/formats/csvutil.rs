@@ -12,14 +12,9 @@ pub struct Table {
 
 impl Table {
     pub fn read(path: &Path) -> Result<Table> {
-        let mut rdr = csv::ReaderBuilder::new()
-            .has_headers(true)
-            .flexible(true)
-            .trim(csv::Trim::All)
-            .from_path(path)
-            .map_err(|e| csv_err(path, e))?;
-        let header: Vec<String> =
-            rdr.headers().map_err(|e| csv_err(path, e))?.iter().map(|s| s.to_string()).collect();
+        let mut rdr =
+            csv::ReaderBuilder::new().has_headers(true).flexible(true).trim(csv::Trim::All).from_path(path).map_err(|e| csv_err(path, e))?;
+        let header: Vec<String> = rdr.headers().map_err(|e| csv_err(path, e))?.iter().map(|s| s.to_string()).collect();
         if header.is_empty() || header.iter().all(|h| h.is_empty()) {
             return Err(DataError::format(path, "empty file: expected a header line"));
         }
@@ -31,11 +26,7 @@ impl Table {
                 continue;
             }
             if rec.len() != header.len() {
-                return Err(DataError::parse(
-                    path,
-                    line,
-                    format!("row has {} fields, the header has {}", rec.len(), header.len()),
-                ));
+                return Err(DataError::parse(path, line, format!("row has {} fields, the header has {}", rec.len(), header.len())));
             }
             rows.push((line, rec.iter().map(|s| s.to_string()).collect()));
         }
@@ -47,27 +38,19 @@ impl Table {
 
     /// Index of a column by exact header name.
     pub fn col(&self, name: &str) -> Result<usize> {
-        self.header.iter().position(|h| h == name).ok_or_else(|| {
-            DataError::format(
-                &self.path,
-                format!("missing column `{name}` (header: {})", self.header.join(",")),
-            )
-        })
+        self.header
+            .iter()
+            .position(|h| h == name)
+            .ok_or_else(|| DataError::format(&self.path, format!("missing column `{name}` (header: {})", self.header.join(","))))
     }
 
     /// Parses one cell as a finite number.
     pub fn num(&self, row: usize, col: usize) -> Result<f32> {
         let (line, cells) = &self.rows[row];
         let s = &cells[col];
-        let v: f32 = s.parse().map_err(|_| {
-            DataError::parse(&self.path, *line, format!("column `{}`: `{s}` is not a number", self.header[col]))
-        })?;
+        let v: f32 = s.parse().map_err(|_| DataError::parse(&self.path, *line, format!("column `{}`: `{s}` is not a number", self.header[col])))?;
         if !v.is_finite() {
-            return Err(DataError::parse(
-                &self.path,
-                *line,
-                format!("column `{}`: non-finite value `{s}`", self.header[col]),
-            ));
+            return Err(DataError::parse(&self.path, *line, format!("column `{}`: non-finite value `{s}`", self.header[col])));
         }
         Ok(v)
     }
@@ -90,6 +73,13 @@ impl Table {
     pub fn cell(&self, row: usize, col: usize) -> &str {
         &self.rows[row].1[col]
     }
+}
+
+/// The entries of `dir`, sorted by path (loaders of folder layouts list runs and classes with it).
+pub(crate) fn read_dir_sorted(dir: &Path) -> Result<Vec<PathBuf>> {
+    let mut v: Vec<_> = std::fs::read_dir(dir).map_err(|e| DataError::io(dir, e))?.filter_map(|e| e.ok().map(|e| e.path())).collect();
+    v.sort();
+    Ok(v)
 }
 
 fn csv_err(path: &Path, e: csv::Error) -> DataError {

@@ -7,7 +7,7 @@
 //! `full_coke` is excluded, as the dataset's README marks it unreliable. Modalities: `encoders`
 //! (9 channels) and `taxels` (60). Each trial is its own group.
 
-use super::vulpi::read_dir_sorted;
+use super::csvutil::read_dir_sorted;
 use crate::dataset::{Dataset, Modality, Sample, Signal, Target, TaskKind};
 use crate::error::{DataError, Result};
 use crate::spec::DataSpec;
@@ -73,8 +73,7 @@ pub fn load(spec: &DataSpec) -> Result<Dataset> {
 
 fn read_trial(path: &Path) -> Result<Signal> {
     let text = crate::io::read_to_string(path)?;
-    let lines: Vec<(usize, &str)> =
-        text.lines().enumerate().map(|(i, l)| (i + 1, l.trim())).filter(|(_, l)| !l.is_empty()).collect();
+    let lines: Vec<(usize, &str)> = text.lines().enumerate().map(|(i, l)| (i + 1, l.trim())).filter(|(_, l)| !l.is_empty()).collect();
     let Some(((_, first), body)) = lines.split_first() else {
         return Err(DataError::format(path, "empty file"));
     };
@@ -95,9 +94,10 @@ fn read_trial(path: &Path) -> Result<Signal> {
             let vals: Vec<f32> = text
                 .split_whitespace()
                 .map(|v| {
-                    v.parse::<f32>().ok().filter(|x| x.is_finite()).ok_or_else(|| {
-                        DataError::parse(path, *line, format!("`{v}` is not a finite number"))
-                    })
+                    v.parse::<f32>()
+                        .ok()
+                        .filter(|x| x.is_finite())
+                        .ok_or_else(|| DataError::parse(path, *line, format!("`{v}` is not a finite number")))
                 })
                 .collect::<Result<_>>()?;
             if vals.len() != BLOCK[k] {

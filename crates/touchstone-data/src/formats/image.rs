@@ -39,7 +39,11 @@ pub fn read_png(path: &Path) -> Result<Image> {
     if data.len() != w * h * c || w == 0 || h == 0 {
         return Err(DataError::format(path, format!("{w}×{h} image with {c} channels decoded to {} values", data.len())));
     }
-    Ok(Image { shape: ImageShape { height: h, width: w }, channel_names: names.iter().map(|s| s.to_string()).collect(), pixels: Signal::new(data, c) })
+    Ok(Image {
+        shape: ImageShape { height: h, width: w },
+        channel_names: names.iter().map(|s| s.to_string()).collect(),
+        pixels: Signal::new(data, c),
+    })
 }
 
 /// Reads every path of `files` (relative to `base`); all must share size and colour type.

@@ -144,9 +144,7 @@ pub fn load(spec: &DataSpec) -> Result<Dataset> {
         Targets::Multi(_) => TaskKind::MultiLabel,
     });
     let channel_names = match &manifest.channels {
-        Some(ch) if ch.len() != c => {
-            return Err(DataError::format(&manifest_path, format!("lists {} channels but `x` has {c}", ch.len())))
-        }
+        Some(ch) if ch.len() != c => return Err(DataError::format(&manifest_path, format!("lists {} channels but `x` has {c}", ch.len()))),
         Some(ch) => ch.clone(),
         None => (0..c).map(|i| format!("ch_{i}")).collect(),
     };
@@ -154,9 +152,7 @@ pub fn load(spec: &DataSpec) -> Result<Dataset> {
     let mut max_class = 0usize;
     for i in 0..n {
         let len = match &lengths {
-            Some(l) if l[i] < 1 || l[i] as usize > t => {
-                return Err(DataError::format(path, format!("`lengths[{i}]` = {} is outside 1..={t}", l[i])))
-            }
+            Some(l) if l[i] < 1 || l[i] as usize > t => return Err(DataError::format(path, format!("`lengths[{i}]` = {} is outside 1..={t}", l[i]))),
             Some(l) => l[i] as usize,
             None => t,
         };
@@ -175,9 +171,7 @@ pub fn load(spec: &DataSpec) -> Result<Dataset> {
                 max_class = max_class.max(m.ncols().saturating_sub(1));
                 Target::MultiLabel((0..m.ncols()).filter(|&j| m[[i, j]] != 0).collect())
             }
-            (_, task) => {
-                return Err(DataError::format(path, format!("`y` does not fit the manifest's task {task:?}")))
-            }
+            (_, task) => return Err(DataError::format(path, format!("`y` does not fit the manifest's task {task:?}"))),
         };
         let partition = match &split {
             Some(s) => Some(match s[i] {
@@ -191,15 +185,9 @@ pub fn load(spec: &DataSpec) -> Result<Dataset> {
             signal: Signal::new(data, c),
             target,
             group: match (&groups, &manifest.group_names) {
-                (Some(g), Some(names)) => Some(
-                    usize::try_from(g[i])
-                        .ok()
-                        .and_then(|k| names.get(k))
-                        .cloned()
-                        .ok_or_else(|| {
-                            DataError::format(&manifest_path, format!("`groups[{i}]` = {} has no entry in `group_names` ({} names)", g[i], names.len()))
-                        })?,
-                ),
+                (Some(g), Some(names)) => Some(usize::try_from(g[i]).ok().and_then(|k| names.get(k)).cloned().ok_or_else(|| {
+                    DataError::format(&manifest_path, format!("`groups[{i}]` = {} has no entry in `group_names` ({} names)", g[i], names.len()))
+                })?),
                 (Some(g), None) => Some(g[i].to_string()),
                 (None, _) => None,
             },
@@ -224,9 +212,10 @@ pub fn load(spec: &DataSpec) -> Result<Dataset> {
                 .iter()
                 .map(|r| match r {
                     ChannelRef::Index(i) => Ok(*i),
-                    ChannelRef::Name(s) => channel_names.iter().position(|c| c == s).ok_or_else(|| {
-                        DataError::format(&manifest_path, format!("modality `{}` names unknown channel `{s}`", m.name))
-                    }),
+                    ChannelRef::Name(s) => channel_names
+                        .iter()
+                        .position(|c| c == s)
+                        .ok_or_else(|| DataError::format(&manifest_path, format!("modality `{}` names unknown channel `{s}`", m.name))),
                 })
                 .collect::<Result<Vec<_>>>()?;
             Ok(Modality { name: m.name.clone(), channels })
@@ -245,7 +234,10 @@ pub fn load(spec: &DataSpec) -> Result<Dataset> {
             _ => return Err(DataError::format(&manifest_path, format!("image modality `{}`: give either `files` or `list`", im.name))),
         };
         if files.len() != n {
-            return Err(DataError::format(&manifest_path, format!("image modality `{}` lists {} images but `x` has {n} samples", im.name, files.len())));
+            return Err(DataError::format(
+                &manifest_path,
+                format!("image modality `{}` lists {} images but `x` has {n} samples", im.name, files.len()),
+            ));
         }
         let (shape, names, pixels) = super::image::read_all(&base, &files, &im.name)?;
         for (s, p) in samples.iter_mut().zip(pixels) {
@@ -254,9 +246,7 @@ pub fn load(spec: &DataSpec) -> Result<Dataset> {
         streams.push(crate::dataset::Stream { name: im.name.clone(), channel_names: names, rate_hz: None, image: Some(shape) });
     }
     Ok(Dataset {
-        name: manifest.name.clone().unwrap_or_else(|| {
-            path.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_else(|| "npz".into())
-        }),
+        name: manifest.name.clone().unwrap_or_else(|| path.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_else(|| "npz".into())),
         samples,
         channel_names,
         modalities,

@@ -36,10 +36,7 @@ pub fn load(spec: &DataSpec) -> Result<Dataset> {
             let Value::Dict(d) = item else {
                 return Err(DataError::format(path, format!("{at} is not a dict")));
             };
-            let get = |k: &str| {
-                d.get(&HashableValue::String(k.into()))
-                    .ok_or_else(|| DataError::format(path, format!("{at} has no `{k}`")))
-            };
+            let get = |k: &str| d.get(&HashableValue::String(k.into())).ok_or_else(|| DataError::format(path, format!("{at} has no `{k}`")));
             let label = match get("label")? {
                 Value::I64(v) if *v >= 0 => *v as usize,
                 Value::Int(v) => v.to_string().parse::<usize>().map_err(|_| DataError::format(path, format!("{at}.label is not a class index")))?,
@@ -60,10 +57,7 @@ pub fn load(spec: &DataSpec) -> Result<Dataset> {
         name: "putany".into(),
         samples,
         channel_names: ["Fx", "Fy", "Fz", "Tx", "Ty", "Tz"].iter().map(|s| s.to_string()).collect(),
-        modalities: vec![
-            Modality { name: "force".into(), channels: vec![0, 1, 2] },
-            Modality { name: "torque".into(), channels: vec![3, 4, 5] },
-        ],
+        modalities: vec![Modality { name: "force".into(), channels: vec![0, 1, 2] }, Modality { name: "torque".into(), channels: vec![3, 4, 5] }],
         class_names: (0..=max_label).map(|k| k.to_string()).collect(),
         task: TaskKind::Classification,
         streams: Vec::new(),

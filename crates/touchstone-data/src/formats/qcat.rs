@@ -10,8 +10,8 @@
 //! resampled onto the force clock of the same trial. Terrains: 0 Concrete, 1 Grass, 2 Gravel,
 //! 3 Mulch, 4 Dirt, 5 Sand. The group id is terrain, speed and trial.
 
+use super::csvutil::read_dir_sorted;
 use super::csvutil::{resample_linear, Table};
-use super::vulpi::read_dir_sorted;
 use crate::dataset::{Dataset, Modality, Sample, Signal, Target, TaskKind};
 use crate::error::{DataError, Result};
 use crate::spec::DataSpec;
@@ -54,11 +54,7 @@ pub fn load(spec: &DataSpec) -> Result<Dataset> {
         let imu = if use_imu && imu_p.exists() { Some(Table::read(&imu_p)?) } else { None };
         let imu_cols: Vec<usize> = imu
             .as_ref()
-            .map(|t| {
-                (0..t.header.len())
-                    .filter(|&i| ["ang_vel_", "lin_acc_", "ori_"].iter().any(|p| t.header[i].starts_with(p)))
-                    .collect()
-            })
+            .map(|t| (0..t.header.len()).filter(|&i| ["ang_vel_", "lin_acc_", "ori_"].iter().any(|p| t.header[i].starts_with(p))).collect())
             .unwrap_or_default();
         let mut names: Vec<String> = force_cols.iter().map(|&i| raw.header[i].clone()).collect();
         if let Some(t) = &imu {
@@ -104,9 +100,7 @@ pub fn load(spec: &DataSpec) -> Result<Dataset> {
             let times = rows.iter().map(|&r| raw.num(r, tc)).collect::<Result<Vec<_>>>()?;
             let imu_res = match (&imu, imu_trials.get(id)) {
                 (Some(_), Some((it, iv))) => Some(resample_linear(it, iv, imu_cols.len(), &times)),
-                (Some(_), None) => {
-                    return Err(DataError::format(&imu_p, format!("has no rows for trial eval_id={id} of {}", raw_p.display())))
-                }
+                (Some(_), None) => return Err(DataError::format(&imu_p, format!("has no rows for trial eval_id={id} of {}", raw_p.display()))),
                 _ => None,
             };
             for k in 0..steps {

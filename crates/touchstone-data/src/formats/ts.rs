@@ -15,17 +15,12 @@ pub fn load(spec: &DataSpec) -> Result<Dataset> {
     spec.check_options(&[])?;
     let path = &spec.path;
     if path.is_dir() {
-        let name = path
-            .file_name()
-            .map(|n| n.to_string_lossy().into_owned())
-            .ok_or_else(|| DataError::format(path, "cannot name the dataset directory"))?;
+        let name =
+            path.file_name().map(|n| n.to_string_lossy().into_owned()).ok_or_else(|| DataError::format(path, "cannot name the dataset directory"))?;
         let train_p = path.join(format!("{name}_TRAIN.ts"));
         let test_p = path.join(format!("{name}_TEST.ts"));
         if !train_p.exists() {
-            return Err(DataError::format(
-                path,
-                format!("expected {name}_TRAIN.ts (and {name}_TEST.ts) in this directory"),
-            ));
+            return Err(DataError::format(path, format!("expected {name}_TRAIN.ts (and {name}_TEST.ts) in this directory")));
         }
         let train = parse_file(&train_p)?;
         let mut ds = train.into_dataset(&name, Some(Partition::Train), None)?;
@@ -37,10 +32,7 @@ pub fn load(spec: &DataSpec) -> Result<Dataset> {
         }
         Ok(ds)
     } else {
-        let name = path
-            .file_stem()
-            .map(|n| n.to_string_lossy().into_owned())
-            .unwrap_or_else(|| "ts".into());
+        let name = path.file_stem().map(|n| n.to_string_lossy().into_owned()).unwrap_or_else(|| "ts".into());
         parse_file(path)?.into_dataset(&name, None, None)
     }
 }
@@ -83,13 +75,10 @@ fn parse_file(path: &Path) -> Result<Parsed> {
                         classes = Some(args[1..].iter().map(|s| s.to_string()).collect());
                     }
                 }
-                "@targetlabel" => {
-                    regression = args.first().map(|s| s.eq_ignore_ascii_case("true")) == Some(true)
-                }
+                "@targetlabel" => regression = args.first().map(|s| s.eq_ignore_ascii_case("true")) == Some(true),
                 "@dimensions" => {
-                    dims_decl = Some(args.first().and_then(|s| s.parse().ok()).ok_or_else(|| {
-                        DataError::parse(path, line_no, "@dimensions needs a number")
-                    })?)
+                    dims_decl =
+                        Some(args.first().and_then(|s| s.parse().ok()).ok_or_else(|| DataError::parse(path, line_no, "@dimensions needs a number"))?)
                 }
                 _ => {}
             }
@@ -100,19 +89,12 @@ fn parse_file(path: &Path) -> Result<Parsed> {
         if has_label && fields.len() < 2 {
             return Err(DataError::parse(path, line_no, "expected dimensions followed by `:label`"));
         }
-        let (dims, label) = if has_label {
-            (&fields[..fields.len() - 1], fields[fields.len() - 1].trim().to_string())
-        } else {
-            (&fields[..], String::new())
-        };
+        let (dims, label) =
+            if has_label { (&fields[..fields.len() - 1], fields[fields.len() - 1].trim().to_string()) } else { (&fields[..], String::new()) };
         let n_dims = dims.len();
         if let Some(d) = dims_decl.or(dims_seen) {
             if d != n_dims {
-                return Err(DataError::parse(
-                    path,
-                    line_no,
-                    format!("case has {n_dims} dimensions, expected {d}"),
-                ));
+                return Err(DataError::parse(path, line_no, format!("case has {n_dims} dimensions, expected {d}")));
             }
         }
         dims_seen = Some(n_dims);
@@ -128,9 +110,7 @@ fn parse_file(path: &Path) -> Result<Parsed> {
                         format!("missing value `{v}` in dimension {d} at position {j}: missing values are not supported, impute them first"),
                     ));
                 }
-                let x: f32 = v.parse().map_err(|_| {
-                    DataError::parse(path, line_no, format!("dimension {d}, position {j}: `{v}` is not a number"))
-                })?;
+                let x: f32 = v.parse().map_err(|_| DataError::parse(path, line_no, format!("dimension {d}, position {j}: `{v}` is not a number")))?;
                 if !x.is_finite() {
                     return Err(DataError::parse(path, line_no, format!("dimension {d}, position {j}: non-finite value `{v}`")));
                 }
@@ -171,9 +151,7 @@ impl Parsed {
         let (task, class_names) = match (&self.classes, self.regression) {
             (_, true) => (TaskKind::Regression, Vec::new()),
             (Some(c), false) => (TaskKind::Classification, c.clone()),
-            (None, false) => {
-                return Err(DataError::format(&self.path, "no @classLabel or @targetLabel: the file has no targets"))
-            }
+            (None, false) => return Err(DataError::format(&self.path, "no @classLabel or @targetLabel: the file has no targets")),
         };
         if let Some(like) = like {
             if like.n_channels() != channels {
@@ -184,9 +162,9 @@ impl Parsed {
         let mut samples = Vec::with_capacity(self.cases.len());
         for (line, signal, label) in self.cases {
             let target = match task {
-                TaskKind::Regression => Target::Real(label.parse().map_err(|_| {
-                    DataError::parse(&self.path, line, format!("target `{label}` is not a number"))
-                })?),
+                TaskKind::Regression => {
+                    Target::Real(label.parse().map_err(|_| DataError::parse(&self.path, line, format!("target `{label}` is not a number")))?)
+                }
                 _ => Target::Class(class_names.iter().position(|c| *c == label).ok_or_else(|| {
                     DataError::parse(&self.path, line, format!("label `{label}` is not among the declared classes {:?}", class_names))
                 })?),

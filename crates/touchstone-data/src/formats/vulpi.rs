@@ -6,7 +6,7 @@
 //! the group id, so no window of a piece is on both sides of a split) and each piece into
 //! `window` s windows (default 1.7) every `stride` s (default 0.1), the published protocol.
 
-use super::csvutil::{check_increasing, resample_linear, Table};
+use super::csvutil::{check_increasing, read_dir_sorted, resample_linear, Table};
 use crate::dataset::{Dataset, Modality, Sample, Signal, Target, TaskKind};
 use crate::error::{DataError, Result};
 use crate::spec::DataSpec;
@@ -19,41 +19,40 @@ pub fn load(spec: &DataSpec) -> Result<Dataset> {
     let native = match spec.option("rates").unwrap_or("resampled") {
         "resampled" => false,
         "native" => true,
-        other => {
-            return Err(DataError::Spec { spec: spec.raw().into(), msg: format!("rates=`{other}`: expected resampled or native") })
-        }
+        other => return Err(DataError::Spec { spec: spec.raw().into(), msg: format!("rates=`{other}`: expected resampled or native") }),
     };
     let partition_s: f32 = spec.option_parse("partition", 5.0)?;
     let window_s: f32 = spec.option_parse("window", 1.7)?;
     let stride_s: f32 = spec.option_parse("stride", 0.1)?;
     if !(window_s > 0.0 && stride_s > 0.0 && partition_s >= window_s) {
-        return Err(DataError::Spec {
-            spec: spec.raw().into(),
-            msg: "need window > 0, stride > 0 and partition >= window".into(),
-        });
+        return Err(DataError::Spec { spec: spec.raw().into(), msg: "need window > 0, stride > 0 and partition >= window".into() });
     }
     let root = &spec.path;
-    let mut classes: Vec<String> = read_dir_sorted(root)?
-        .into_iter()
-        .filter(|p| p.is_dir())
-        .filter_map(|p| p.file_name().map(|n| n.to_string_lossy().into_owned()))
-        .collect();
+    let mut classes: Vec<String> =
+        read_dir_sorted(root)?.into_iter().filter(|p| p.is_dir()).filter_map(|p| p.file_name().map(|n| n.to_string_lossy().into_owned())).collect();
     classes.sort();
     if classes.is_empty() {
         return Err(DataError::format(root, "expected one sub-folder per terrain class"));
     }
     let mut samples = Vec::new();
+    // Each run's median wheel interval: the wheel stream's rate is computed, not assumed.
+    let mut wheel_dts = Vec::new();
     for (ci, class) in classes.iter().enumerate() {
         let dir = root.join(class);
-        let mut runs: Vec<u32> = read_dir_sorted(&dir)?
+        // Run ids are paired by their literal text (`imu_01.csv` with `pro_01.csv`, as other
+        // recordings in this layout name them), ordered by number, then by text.
+        let mut runs: Vec<(u64, String)> = read_dir_sorted(&dir)?
             .iter()
-            .filter_map(|p| p.file_name()?.to_str()?.strip_prefix("imu_")?.strip_suffix(".csv")?.parse().ok())
+            .filter_map(|p| {
+                let id = p.file_name()?.to_str()?.strip_prefix("imu_")?.strip_suffix(".csv")?;
+                Some((id.parse().ok().filter(|_| id.bytes().all(|b| b.is_ascii_digit()))?, id.to_string()))
+            })
             .collect();
         runs.sort();
         if runs.is_empty() {
             return Err(DataError::format(&dir, "no imu_N.csv files"));
         }
-        for run in runs {
+        for (_, run) in runs {
             let imu_p = dir.join(format!("imu_{run}.csv"));
             let pro_p = dir.join(format!("pro_{run}.csv"));
             if !pro_p.exists() {
@@ -83,6 +82,7 @@ pub fn load(spec: &DataSpec) -> Result<Dataset> {
                 Signal::new(merged, 10)
             };
             let wheel_signal = Signal::new(pro_v, 4);
+            wheel_dts.push(median_dt(&pro_t));
             let dt = median_dt(&imu_t);
             let part = (partition_s / dt).round() as usize;
             let win = (window_s / dt).round() as usize;
@@ -101,7 +101,10 @@ pub fn load(spec: &DataSpec) -> Result<Dataset> {
                         let a = pro_t.partition_point(|&t| t < t0);
                         let b = pro_t.partition_point(|&t| t < t1);
                         if b <= a {
-                            return Err(DataError::format(&pro_p, format!("no wheel rows between {t0:.2} s and {t1:.2} s (window of {})", imu_p.display())));
+                            return Err(DataError::format(
+                                &pro_p,
+                                format!("no wheel rows between {t0:.2} s and {t1:.2} s (window of {})", imu_p.display()),
+                            ));
                         }
                         vec![wheel_signal.slice(a, b)]
                     } else {
@@ -129,17 +132,19 @@ pub fn load(spec: &DataSpec) -> Result<Dataset> {
             modalities: vec![Modality { name: "imu".into(), channels: (0..6).collect() }],
             class_names: classes,
             task: TaskKind::Classification,
-            streams: vec![crate::dataset::Stream { name: "wheel".into(), channel_names: wheel_names, rate_hz: Some(15.0), image: None }],
+            streams: vec![crate::dataset::Stream {
+                name: "wheel".into(),
+                channel_names: wheel_names,
+                rate_hz: wheel_rate_hz(&mut wheel_dts),
+                image: None,
+            }],
         });
     }
     Ok(Dataset {
         name: "vulpi".into(),
         samples,
         channel_names: imu_names.chain(wheel_names).collect(),
-        modalities: vec![
-            Modality { name: "imu".into(), channels: (0..6).collect() },
-            Modality { name: "wheel".into(), channels: (6..10).collect() },
-        ],
+        modalities: vec![Modality { name: "imu".into(), channels: (0..6).collect() }, Modality { name: "wheel".into(), channels: (6..10).collect() }],
         class_names: classes,
         task: TaskKind::Classification,
         streams: Vec::new(),
@@ -152,11 +157,9 @@ fn median_dt(t: &[f32]) -> f32 {
     d.get(d.len() / 2).copied().unwrap_or(0.02)
 }
 
-pub(crate) fn read_dir_sorted(dir: &std::path::Path) -> Result<Vec<std::path::PathBuf>> {
-    let mut v: Vec<_> = std::fs::read_dir(dir)
-        .map_err(|e| DataError::io(dir, e))?
-        .filter_map(|e| e.ok().map(|e| e.path()))
-        .collect();
-    v.sort();
-    Ok(v)
+/// The wheel service's rate: the median over runs of each run's median interval, to 0.1 Hz.
+fn wheel_rate_hz(dts: &mut [f32]) -> Option<f32> {
+    dts.sort_by(f32::total_cmp);
+    let dt = *dts.get(dts.len() / 2)?;
+    (dt > 0.0).then(|| (10.0 / dt).round() / 10.0)
 }

@@ -17,10 +17,17 @@ enum Encoder {
 #[derive(Debug, Clone)]
 enum Head {
     Late(Vec<Dense>),
-    Moe { experts: Vec<Dense>, gate: Vec<Fc> },
+    Moe {
+        experts: Vec<Dense>,
+        gate: Vec<Fc>,
+    },
     Mid(Vec<Fc>),
     /// Per modality `[R][d + 1][K]`, the rank weights `[R]` and the bias `[K]`.
-    Lmf { factors: Vec<Vec<f32>>, rank_weights: Vec<f32>, bias: Vec<f32> },
+    Lmf {
+        factors: Vec<Vec<f32>>,
+        rank_weights: Vec<f32>,
+        bias: Vec<f32>,
+    },
 }
 
 #[derive(Debug, Clone, Default)]
@@ -65,7 +72,9 @@ impl FastFusion {
                         lstm: Rnn::lstm(&s.lstm)?,
                         head: vec![fc(&s.fc, true), fc(&s.out, false)],
                     },
-                    ModalityEncoder::Static(s) => Encoder::Static { layers: s.layers.iter().map(|l| fc(l, true)).chain([fc(&s.out, false)]).collect() },
+                    ModalityEncoder::Static(s) => {
+                        Encoder::Static { layers: s.layers.iter().map(|l| fc(l, true)).chain([fc(&s.out, false)]).collect() }
+                    }
                     ModalityEncoder::Image(i) => Encoder::Image {
                         convs: i.convs.iter().map(|c| Conv::conv2d(c, true)).collect::<Result<_>>()?,
                         head: vec![fc(&i.fc, true), fc(&i.out, false)],
@@ -79,14 +88,21 @@ impl FastFusion {
             FusionHead::Late(h) => Head::Late(h.heads.iter().map(Dense::from).collect()),
             FusionHead::Moe(h) => {
                 let n = h.gate.len();
-                Head::Moe { experts: h.experts.iter().map(Dense::from).collect(), gate: h.gate.iter().enumerate().map(|(i, l)| fc(l, i + 1 < n)).collect() }
+                Head::Moe {
+                    experts: h.experts.iter().map(Dense::from).collect(),
+                    gate: h.gate.iter().enumerate().map(|(i, l)| fc(l, i + 1 < n)).collect(),
+                }
             }
             FusionHead::Mid(h) => Head::Mid(vec![fc(&h.fc, true), fc(&h.out, false)]),
-            FusionHead::Lmf(l) => Head::Lmf { factors: l.factors.iter().map(param).collect(), rank_weights: param(&l.rank_weights), bias: param(&l.bias) },
+            FusionHead::Lmf(l) => {
+                Head::Lmf { factors: l.factors.iter().map(param).collect(), rank_weights: param(&l.rank_weights), bias: param(&l.bias) }
+            }
         };
         // Every encoder ends in the latent: the width of its last layer.
         let latent = match encoders.first() {
-            Some(Encoder::Series { head, .. } | Encoder::Image { head, .. }) | Some(Encoder::Static { layers: head }) => head.last().map(|l| l.l.n_out),
+            Some(Encoder::Series { head, .. } | Encoder::Image { head, .. }) | Some(Encoder::Static { layers: head }) => {
+                head.last().map(|l| l.l.n_out)
+            }
             None => None,
         }
         .ok_or_else(|| ModelError::Invalid("a fusion model without modalities".into()))?;

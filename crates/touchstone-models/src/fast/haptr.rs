@@ -1,7 +1,9 @@
 //! HAPTR and HAPTR2 on the CPU: the transformer body with fused attention, and HAPTR2's
 //! Modality Attention Layer, all feature-major (one time step per lane).
 
-use super::{dense_row, exp, exp2_lanes, exp2_near, fma16, folded_batch_norm, gelu, madd, param, resize, Dense, Kernels, Norm, Packed, LANES, LN_EPS};
+use super::{
+    dense_row, exp, exp2_lanes, exp2_near, fma16, folded_batch_norm, gelu, madd, param, resize, Dense, Kernels, Norm, Packed, LANES, LN_EPS,
+};
 use crate::haptr::{Classifier, Haptr, ModalityAttention};
 use crate::{ModelError, Result};
 
@@ -360,8 +362,6 @@ impl FastHaptr {
     }
 }
 
-
-
 /// `h += add` (if any), then LayerNorm over the features of every step, feature-major.
 #[inline(always)]
 pub(super) fn residual_norm_t<const FMA: bool>(h: &mut [f32], add: Option<&[f32]>, n: &Norm, tp: usize) {
@@ -418,7 +418,17 @@ pub(super) fn residual_norm_t<const FMA: bool>(h: &mut [f32], add: Option<&[f32]
 /// exponentials). Softmax is shift-invariant, so both give burn's weights.
 #[inline(always)]
 #[allow(clippy::too_many_arguments)]
-pub(super) fn attention_t<const FMA: bool, const WIDE: bool>(qkv: &[f32], ctx: &mut [f32], scores: &mut [f32], t: usize, tp: usize, d: usize, heads: usize, valid: usize, scale: f32) {
+pub(super) fn attention_t<const FMA: bool, const WIDE: bool>(
+    qkv: &[f32],
+    ctx: &mut [f32],
+    scores: &mut [f32],
+    t: usize,
+    tp: usize,
+    d: usize,
+    heads: usize,
+    valid: usize,
+    scale: f32,
+) {
     // The head size as a constant, so the per-key loops unroll and the queries, sums and
     // accumulators stay in registers.
     match d / heads {
@@ -433,7 +443,17 @@ pub(super) fn attention_t<const FMA: bool, const WIDE: bool>(qkv: &[f32], ctx: &
 
 #[inline(always)]
 #[allow(clippy::too_many_arguments)]
-fn attention_dk<const FMA: bool, const WIDE: bool, const DK: usize>(qkv: &[f32], ctx: &mut [f32], scores: &mut [f32], t: usize, tp: usize, d: usize, heads: usize, valid: usize, scale: f32) {
+fn attention_dk<const FMA: bool, const WIDE: bool, const DK: usize>(
+    qkv: &[f32],
+    ctx: &mut [f32],
+    scores: &mut [f32],
+    t: usize,
+    tp: usize,
+    d: usize,
+    heads: usize,
+    valid: usize,
+    scale: f32,
+) {
     const BOUND: f32 = 95.0;
     let scale = scale * std::f32::consts::LOG2_E;
     // `scores` holds the head's keys and values packed key-major, `[valid][2 DK]`, so the
@@ -451,7 +471,8 @@ fn attention_dk<const FMA: bool, const WIDE: bool, const DK: usize>(qkv: &[f32],
             }
         }
         // The largest key norm over the real keys, for the score bound.
-        let k_max = kv.chunks_exact(2 * DK).map(|row| row[..DK].iter().map(|k| k * k).sum::<f32>()).fold(0f32, |m, v| if v > m { v } else { m }).sqrt();
+        let k_max =
+            kv.chunks_exact(2 * DK).map(|row| row[..DK].iter().map(|k| k * k).sum::<f32>()).fold(0f32, |m, v| if v > m { v } else { m }).sqrt();
         for q0 in (0..t).step_by(LANES) {
             let mut q = [[0f32; LANES]; DK];
             let mut q2 = [0f32; LANES];
@@ -520,7 +541,6 @@ fn attention_dk<const FMA: bool, const WIDE: bool, const DK: usize>(qkv: &[f32],
     }
 }
 
-
 impl FastHaptr {
     /// Which kernel set runs here (`avx512`, `avx2` or `portable`).
     pub fn instruction_set(&self) -> &'static str {
@@ -548,7 +568,8 @@ mod tests {
             let at = |row: usize, step: usize| qkv[row * tp + step] as f64;
             for h in 0..heads {
                 for i in 0..t {
-                    let s: Vec<f64> = (0..valid).map(|j| (0..dk).map(|f| at(h * dk + f, i) * at(d + h * dk + f, j)).sum::<f64>() * scale as f64).collect();
+                    let s: Vec<f64> =
+                        (0..valid).map(|j| (0..dk).map(|f| at(h * dk + f, i) * at(d + h * dk + f, j)).sum::<f64>() * scale as f64).collect();
                     let max = s.iter().cloned().fold(f64::NEG_INFINITY, f64::max);
                     let w: Vec<f64> = s.iter().map(|v| (v - max).exp()).collect();
                     let total: f64 = w.iter().sum();
@@ -561,7 +582,6 @@ mod tests {
             }
         }
     }
-
 
     fn burn_logits(net: &Classifier, x: &[f32], t: usize, c: usize, valid: usize) -> (Vec<f32>, Option<Vec<f32>>) {
         let device = Device::flex();
@@ -598,5 +618,4 @@ mod tests {
             }
         }
     }
-
 }

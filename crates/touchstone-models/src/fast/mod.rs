@@ -33,6 +33,7 @@ use crate::Result;
 use burn::module::Param;
 use burn::nn::{BatchNorm, LayerNorm, Linear};
 use burn::tensor::Tensor;
+use touchstone_data::timing::{time_calls, Latency};
 
 const LANES: usize = 16;
 const LN_EPS: f32 = 1e-5;
@@ -259,7 +260,6 @@ fn fma16<const FMA: bool>(a: &mut [f32; LANES], s: f32, x: &[f32; LANES]) {
     }
 }
 
-
 #[cfg(target_arch = "x86_64")]
 kernel_set!(avx512, "avx512", true, true, "avx512f,avx2,fma");
 #[cfg(target_arch = "x86_64")]
@@ -282,7 +282,6 @@ impl Kernels {
     }
 }
 
-
 fn resize(v: &mut Vec<f32>, n: usize) {
     if v.len() != n {
         v.resize(n, 0.0);
@@ -291,7 +290,11 @@ fn resize(v: &mut Vec<f32>, n: usize) {
 
 #[inline(always)]
 fn madd<const FMA: bool>(a: f32, b: f32, c: f32) -> f32 {
-    if FMA { a.mul_add(b, c) } else { a * b + c }
+    if FMA {
+        a.mul_add(b, c)
+    } else {
+        a * b + c
+    }
 }
 
 /// `out = b + x · W` for one input vector: 128 outputs (eight registers) at a time stay in
@@ -476,7 +479,13 @@ impl FastNet {
         match self {
             FastNet::Haptr(h) => h.n_modalities(),
             FastNet::Seq(_) => 0,
-            FastNet::Fusion(f) => if f.has_gate() { f.n_modalities() } else { 0 },
+            FastNet::Fusion(f) => {
+                if f.has_gate() {
+                    f.n_modalities()
+                } else {
+                    0
+                }
+            }
         }
     }
 
@@ -510,29 +519,19 @@ fn bench_inputs(shapes: &[(usize, usize)], samples: usize) -> Vec<Vec<f32>> {
 }
 
 fn inputs_of<'a>(data: &'a [Vec<f32>], shapes: &[(usize, usize)], sample: usize) -> Vec<Input<'a>> {
-    data.iter()
-        .zip(shapes)
-        .map(|(d, &(t, c))| Input { x: &d[sample * t * c..(sample + 1) * t * c], steps: t, valid: t })
-        .collect()
+    data.iter().zip(shapes).map(|(d, &(t, c))| Input { x: &d[sample * t * c..(sample + 1) * t * c], steps: t, valid: t }).collect()
 }
 
 /// Median and p99 single-sample latency (µs) of the fast path on a fixed input of the given
 /// shapes (signal, then streams), probabilities included, after `warmup` calls.
-pub fn latency(fast: &mut FastNet, shapes: &[(usize, usize)], calls: usize, warmup: usize) -> crate::infer::Latency {
+pub fn latency(fast: &mut FastNet, shapes: &[(usize, usize)], calls: usize, warmup: usize) -> Latency {
     let data = bench_inputs(shapes, 1);
     let inputs = inputs_of(&data, shapes, 0);
     let mut probs = Vec::new();
-    let mut times = Vec::with_capacity(calls);
-    for i in 0..warmup + calls {
-        let start = std::time::Instant::now();
+    time_calls(calls, warmup, || {
         fast.probabilities(&inputs, &mut probs);
         std::hint::black_box(&probs);
-        if i >= warmup {
-            times.push(start.elapsed().as_secs_f64() * 1e6);
-        }
-    }
-    let (median, p99) = touchstone_data::metrics::median_p99(&mut times);
-    crate::infer::Latency { median, p99 }
+    })
 }
 
 /// Samples per second over batches of `batch` samples (best of `reps`), split over the rayon

@@ -106,7 +106,18 @@ impl Conv {
             PaddingConfig1d::Valid => Pad::Explicit(0, 0),
             PaddingConfig1d::Explicit(a, b) => Pad::Explicit(a, b),
         };
-        Self::build(&param(&c.weight), c.weight.val().dims()[..2].try_into().expect("2"), [1, c.kernel_size], c.groups, c.bias.as_ref().map(param), bn, relu, [1, c.stride], [1, c.dilation], [Pad::Explicit(0, 0), pad])
+        Self::build(
+            &param(&c.weight),
+            c.weight.val().dims()[..2].try_into().expect("2"),
+            [1, c.kernel_size],
+            c.groups,
+            c.bias.as_ref().map(param),
+            bn,
+            relu,
+            [1, c.stride],
+            [1, c.dilation],
+            [Pad::Explicit(0, 0), pad],
+        )
     }
 
     pub(super) fn conv2d(c: &Conv2d, relu: bool) -> Result<Conv> {
@@ -115,11 +126,33 @@ impl Conv {
             PaddingConfig2d::Valid => [Pad::Explicit(0, 0), Pad::Explicit(0, 0)],
             PaddingConfig2d::Explicit(top, left, bottom, right) => [Pad::Explicit(top, bottom), Pad::Explicit(left, right)],
         };
-        Self::build(&param(&c.weight), c.weight.val().dims()[..2].try_into().expect("2"), c.kernel_size, c.groups, c.bias.as_ref().map(param), None, relu, c.stride, c.dilation, pad)
+        Self::build(
+            &param(&c.weight),
+            c.weight.val().dims()[..2].try_into().expect("2"),
+            c.kernel_size,
+            c.groups,
+            c.bias.as_ref().map(param),
+            None,
+            relu,
+            c.stride,
+            c.dilation,
+            pad,
+        )
     }
 
     #[allow(clippy::too_many_arguments)]
-    fn build(w: &[f32], [c_out, c_in]: [usize; 2], k: [usize; 2], groups: usize, bias: Option<Vec<f32>>, bn: Option<&BatchNorm>, relu: bool, stride: [usize; 2], dilation: [usize; 2], pad: [Pad; 2]) -> Result<Conv> {
+    fn build(
+        w: &[f32],
+        [c_out, c_in]: [usize; 2],
+        k: [usize; 2],
+        groups: usize,
+        bias: Option<Vec<f32>>,
+        bn: Option<&BatchNorm>,
+        relu: bool,
+        stride: [usize; 2],
+        dilation: [usize; 2],
+        pad: [Pad; 2],
+    ) -> Result<Conv> {
         if groups != 1 {
             return Err(ModelError::Invalid("the fast path covers ungrouped convolutions only".into()));
         }
@@ -154,7 +187,11 @@ impl Conv {
     fn out_size(&self, axis: usize, size: usize) -> usize {
         let (a, b) = self.pad[axis].of(size, self.k[axis], self.stride[axis]);
         let span = self.dilation[axis] * (self.k[axis] - 1) + 1;
-        if size + a + b < span { 0 } else { (size + a + b - span) / self.stride[axis] + 1 }
+        if size + a + b < span {
+            0
+        } else {
+            (size + a + b - span) / self.stride[axis] + 1
+        }
     }
 
     /// `x` (`[c_in][h·w]`) → `y` (`[c_out][ho·wo]`); returns `(ho, wo)`.
@@ -331,8 +368,16 @@ fn gates_side_by_side(parts: &[&burn::nn::Linear]) -> Dense {
 
 impl Rnn {
     pub(super) fn lstm(l: &Lstm) -> Result<Rnn> {
-        let plain = !l.input_forget && l.clip.is_none() && l.batch_first && is_sigmoid(&l.gate_activation) && is_tanh(&l.cell_activation) && is_tanh(&l.hidden_activation);
-        let forget = l.forget_gate.as_ref().filter(|_| plain).ok_or_else(|| ModelError::Invalid("the fast path covers the standard LSTM (sigmoid gates, tanh, no clipping, a forget gate)".into()))?;
+        let plain = !l.input_forget
+            && l.clip.is_none()
+            && l.batch_first
+            && is_sigmoid(&l.gate_activation)
+            && is_tanh(&l.cell_activation)
+            && is_tanh(&l.hidden_activation);
+        let forget =
+            l.forget_gate.as_ref().filter(|_| plain).ok_or_else(|| {
+                ModelError::Invalid("the fast path covers the standard LSTM (sigmoid gates, tanh, no clipping, a forget gate)".into())
+            })?;
         let gates = [&l.input_gate, forget, &l.cell_gate, &l.output_gate];
         let mut input = gates_side_by_side(&gates.map(|g| &g.input_transform));
         let mut hidden = gates_side_by_side(&gates.map(|g| &g.hidden_transform));
@@ -552,7 +597,11 @@ impl FastSeq {
             }
             _ => return Err(ModelError::Invalid("not a TCN, CNN-RNN or stiffness net".into())),
         };
-        let channels = convs.first().or(blocks.first().map(|b| &b.conv1)).map(|c| c.c_in).ok_or_else(|| ModelError::Invalid("a network without convolutions".into()))?;
+        let channels = convs
+            .first()
+            .or(blocks.first().map(|b| &b.conv1))
+            .map(|c| c.c_in)
+            .ok_or_else(|| ModelError::Invalid("a network without convolutions".into()))?;
         Ok(FastSeq { channels, convs, blocks, tail, head, truncate, kernels, scratch: SeqScratch::default() })
     }
 

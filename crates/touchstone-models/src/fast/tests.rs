@@ -10,67 +10,65 @@ use crate::tcn::CnnRnnConfig;
 use burn::module::{Module, RunningState};
 use burn::tensor::{Bool, Device, Distribution, TensorData};
 
-    #[test]
-    fn exp_and_gelu_match_the_library_functions() {
-        for i in -2000..2000 {
-            let x = i as f32 * 0.02;
-            let (want, got) = (x.exp(), exp::<false>(x));
-            assert!(((got - want) / want).abs() < 3e-7, "exp({x}) = {got}, want {want}");
-        }
-        assert!(exp::<false>(-200.0) >= 0.0 && exp::<false>(-200.0) < 1e-37);
-        for i in -600..600 {
-            let x = i as f64 * 0.01;
-            let want = 0.5 * x * (1.0 + libm_erf(x / std::f64::consts::SQRT_2));
-            let got = gelu::<false>(x as f32) as f64;
-            assert!((got - want).abs() < 5e-7 * x.abs().max(1.0), "gelu({x}) = {got}, want {want}");
-        }
+#[test]
+fn exp_and_gelu_match_the_library_functions() {
+    for i in -2000..2000 {
+        let x = i as f32 * 0.02;
+        let (want, got) = (x.exp(), exp::<false>(x));
+        assert!(((got - want) / want).abs() < 3e-7, "exp({x}) = {got}, want {want}");
     }
-
-    #[test]
-    fn exp2_near_matches_powf_over_its_range() {
-        for i in -12600..=12600 {
-            let x = i as f32 * 0.01;
-            let (want, got) = (2f64.powf(x as f64), exp2_near::<false>(x) as f64);
-            assert!(((got - want) / want).abs() < 3e-6, "2^{x} = {got}, want {want}");
-        }
+    assert!(exp::<false>(-200.0) >= 0.0 && exp::<false>(-200.0) < 1e-37);
+    for i in -600..600 {
+        let x = i as f64 * 0.01;
+        let want = 0.5 * x * (1.0 + libm_erf(x / std::f64::consts::SQRT_2));
+        let got = gelu::<false>(x as f32) as f64;
+        assert!((got - want).abs() < 5e-7 * x.abs().max(1.0), "gelu({x}) = {got}, want {want}");
     }
+}
 
-    #[test]
-    fn every_kernel_set_this_cpu_runs_gives_the_same_gelu_and_softmax_weights() {
-        // The kernels compiled for this CPU (AVX-512 here) against the portable ones.
-        let xs: Vec<f32> = (0..4099).map(|i| (i as f32 - 2049.0) * 0.013).chain([40.0, -40.0, 0.0]).collect();
-        let mut want = xs.clone();
-        unsafe { (portable::SET.gelu)(&mut want) };
-        let mut got = xs.clone();
-        unsafe { (Kernels::for_this_cpu().gelu)(&mut got) };
-        for ((x, a), b) in xs.iter().zip(&got).zip(&want) {
-            assert!((a - b).abs() <= 2e-6 * x.abs().max(1.0), "gelu({x}): {a} vs {b}");
-        }
-        let (t, d, heads) = (37usize, 16usize, 4usize);
-        let tp = t.div_ceil(LANES) * LANES;
-        let qkv: Vec<f32> = (0..3 * d * tp).map(|i| ((i * 7919) % 1013) as f32 / 300.0 - 1.7).collect();
-        let (mut c1, mut c2, mut sc) = (vec![0f32; d * tp], vec![0f32; d * tp], vec![0f32; t * (LANES + 2 * d)]);
-        unsafe { (portable::SET.attention)(&qkv, &mut c1, &mut sc, t, tp, d, heads, 30, 0.5) };
-        unsafe { (Kernels::for_this_cpu().attention)(&qkv, &mut c2, &mut sc, t, tp, d, heads, 30, 0.5) };
-        for (a, b) in c1.iter().zip(&c2) {
-            assert!((a - b).abs() < 1e-5, "{a} vs {b}");
-        }
+#[test]
+fn exp2_near_matches_powf_over_its_range() {
+    for i in -12600..=12600 {
+        let x = i as f32 * 0.01;
+        let (want, got) = (2f64.powf(x as f64), exp2_near::<false>(x) as f64);
+        assert!(((got - want) / want).abs() < 3e-6, "2^{x} = {got}, want {want}");
     }
+}
 
-
-    /// erf by its Taylor series (exact enough for |x| ≤ 4.3 in f64), for the test only.
-    fn libm_erf(x: f64) -> f64 {
-        if x.abs() > 4.0 {
-            return x.signum();
-        }
-        let (mut term, mut sum) = (x, x);
-        for n in 1..200 {
-            term *= -x * x / n as f64;
-            sum += term / (2 * n + 1) as f64;
-        }
-        2.0 / std::f64::consts::PI.sqrt() * sum
+#[test]
+fn every_kernel_set_this_cpu_runs_gives_the_same_gelu_and_softmax_weights() {
+    // The kernels compiled for this CPU (AVX-512 here) against the portable ones.
+    let xs: Vec<f32> = (0..4099).map(|i| (i as f32 - 2049.0) * 0.013).chain([40.0, -40.0, 0.0]).collect();
+    let mut want = xs.clone();
+    unsafe { (portable::SET.gelu)(&mut want) };
+    let mut got = xs.clone();
+    unsafe { (Kernels::for_this_cpu().gelu)(&mut got) };
+    for ((x, a), b) in xs.iter().zip(&got).zip(&want) {
+        assert!((a - b).abs() <= 2e-6 * x.abs().max(1.0), "gelu({x}): {a} vs {b}");
     }
+    let (t, d, heads) = (37usize, 16usize, 4usize);
+    let tp = t.div_ceil(LANES) * LANES;
+    let qkv: Vec<f32> = (0..3 * d * tp).map(|i| ((i * 7919) % 1013) as f32 / 300.0 - 1.7).collect();
+    let (mut c1, mut c2, mut sc) = (vec![0f32; d * tp], vec![0f32; d * tp], vec![0f32; t * (LANES + 2 * d)]);
+    unsafe { (portable::SET.attention)(&qkv, &mut c1, &mut sc, t, tp, d, heads, 30, 0.5) };
+    unsafe { (Kernels::for_this_cpu().attention)(&qkv, &mut c2, &mut sc, t, tp, d, heads, 30, 0.5) };
+    for (a, b) in c1.iter().zip(&c2) {
+        assert!((a - b).abs() < 1e-5, "{a} vs {b}");
+    }
+}
 
+/// erf by its Taylor series (exact enough for |x| ≤ 4.3 in f64), for the test only.
+fn libm_erf(x: f64) -> f64 {
+    if x.abs() > 4.0 {
+        return x.signum();
+    }
+    let (mut term, mut sum) = (x, x);
+    for n in 1..200 {
+        term *= -x * x / n as f64;
+        sum += term / (2 * n + 1) as f64;
+    }
+    2.0 / std::f64::consts::PI.sqrt() * sum
+}
 
 /// Fills every BatchNorm of a CNN-RNN or stiffness net with random γ, β and running statistics.
 fn randomise_batch_norms(net: &mut Classifier, device: &Device) {
@@ -100,7 +98,8 @@ fn burn_forward(net: &Classifier, inputs: &[(Vec<f32>, usize, usize, usize)], de
         .iter()
         .map(|(x, t, c, valid)| {
             let tx = Tensor::<3>::from_data(TensorData::new(x.clone(), [1, *t, *c]), device);
-            let pad = (valid < t).then(|| Tensor::<2, Bool>::from_data(TensorData::new((0..*t).map(|s| s >= *valid).collect::<Vec<_>>(), [1, *t]), device));
+            let pad =
+                (valid < t).then(|| Tensor::<2, Bool>::from_data(TensorData::new((0..*t).map(|s| s >= *valid).collect::<Vec<_>>(), [1, *t]), device));
             (tx, pad)
         })
         .collect();

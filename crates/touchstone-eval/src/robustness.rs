@@ -5,14 +5,15 @@
 //! Every degraded copy draws from an RNG seeded by (seed, scenario, subset, level), so a run is
 //! reproducible.
 
-use crate::infer::align_labels;
-use crate::{ModelError, Result, TrainedModel};
+use crate::plot::{heatmap_png, line_chart_png, Cell, Series};
+use crate::protocol::{held_out, load_classification};
+use rand::SeedableRng;
 use serde::{Deserialize, Serialize};
 use touchstone_data::degrade::{Degradation, Payload};
 use touchstone_data::metrics;
-use touchstone_data::plot::{heatmap_png, line_chart_png, Cell, Series};
-use rand::SeedableRng;
 use touchstone_data::Dataset;
+use touchstone_models::infer::align_labels;
+use touchstone_models::{ModelError, Result, TrainedModel};
 
 /// A degradation code (`N`, `U`, `0`, `RN`, `RU`) at one level (standardised units).
 #[derive(Debug, Clone, PartialEq)]
@@ -228,7 +229,11 @@ pub struct RobustnessPlan {
 pub fn modality_groups(model: &TrainedModel) -> Vec<(String, Vec<usize>)> {
     let m = &model.manifest;
     let mut groups: Vec<(String, Vec<usize>)> = if m.modalities.is_empty() {
-        if m.channel_names.is_empty() { Vec::new() } else { vec![("all".into(), (0..m.channel_names.len()).collect())] }
+        if m.channel_names.is_empty() {
+            Vec::new()
+        } else {
+            vec![("all".into(), (0..m.channel_names.len()).collect())]
+        }
     } else {
         m.modalities.iter().map(|md| (md.name.clone(), md.channels.clone())).collect()
     };
@@ -296,14 +301,12 @@ struct Outcome {
     weights: Option<Vec<Vec<Vec<f32>>>>,
 }
 
-fn run(model: &TrainedModel, ds: &Dataset, truth: &[usize]) -> Result<Outcome> {
+fn score(model: &TrainedModel, ds: &Dataset, truth: &[usize]) -> Result<Outcome> {
     let preds = model.predict_samples(&ds.samples)?;
     let classes: Vec<usize> = preds.iter().map(|p| p.class_index).collect();
     let weights = preds.iter().map(|p| p.modality_weights.clone()).collect::<Option<Vec<_>>>();
     // Only the real (unpadded) steps of each sample count towards its weights.
-    let weights = weights.map(|w| {
-        w.into_iter().zip(&ds.samples).map(|(w, s)| w.into_iter().take(s.signal.len().max(1)).collect()).collect()
-    });
+    let weights = weights.map(|w| w.into_iter().zip(&ds.samples).map(|(w, s)| w.into_iter().take(s.signal.len().max(1)).collect()).collect());
     Ok(Outcome { metrics: metrics::classification(truth, &classes, &model.manifest.class_names), weights })
 }
 
@@ -359,7 +362,7 @@ pub fn evaluate(model: &TrainedModel, ds: &Dataset, plan: &RobustnessPlan, mut p
     let truth = align_labels(ds, &model.manifest.class_names)?;
     let groups = modality_groups(model);
     let names: Vec<String> = groups.iter().map(|g| g.0.clone()).collect();
-    let clean = run(model, ds, &truth)?;
+    let clean = score(model, ds, &truth)?;
     progress(&format!("clean: accuracy {:.4}", clean.metrics.accuracy));
     let modality_weights = clean.weights.as_ref().map(|w| weight_summary(w, &truth, &model.manifest.class_names, names.clone()));
 
@@ -368,7 +371,7 @@ pub fn evaluate(model: &TrainedModel, ds: &Dataset, plan: &RobustnessPlan, mut p
     for (si, sc) in plan.scenarios.iter().enumerate() {
         for (bi, (mods, ch)) in subsets.iter().enumerate() {
             let degraded = degrade(model, sc.degradation(), ds, ch, seed_of(plan.seed, si, bi, 0))?;
-            let o = run(model, &degraded, &truth)?;
+            let o = score(model, &degraded, &truth)?;
             progress(&format!("{} on {}: accuracy {:.4}", sc.label(), mods.join("+"), o.metrics.accuracy));
             scenarios.push(ScenarioResult {
                 scenario: sc.code.clone(),
@@ -397,11 +400,17 @@ pub fn evaluate(model: &TrainedModel, ds: &Dataset, plan: &RobustnessPlan, mut p
                     clean.metrics.accuracy
                 } else {
                     let degraded = degrade(model, d, ds, ch, seed_of(plan.seed ^ 0x5eed, wi, ti, li))?;
-                    run(model, &degraded, &truth)?.metrics.accuracy
+                    score(model, &degraded, &truth)?.metrics.accuracy
                 };
                 points.push(CurvePoint { level, accuracy });
             }
-            progress(&format!("{} sweep on {}: {:.4} → {:.4}", sw.kind_name(), mods.join("+"), points[0].accuracy, points.last().map(|p| p.accuracy).unwrap_or(f64::NAN)));
+            progress(&format!(
+                "{} sweep on {}: {:.4} → {:.4}",
+                sw.kind_name(),
+                mods.join("+"),
+                points[0].accuracy,
+                points.last().map(|p| p.accuracy).unwrap_or(f64::NAN)
+            ));
             sweeps.push(SweepCurve { kind: sw.kind_name().into(), scenario: sw.code.clone(), modalities: mods.clone(), points });
         }
     }
@@ -411,7 +420,8 @@ pub fn evaluate(model: &TrainedModel, ds: &Dataset, plan: &RobustnessPlan, mut p
         Some((levels, p)) => {
             let mut points = Vec::new();
             for &extra in levels {
-                let accuracy = if extra == 0.0 { clean.metrics.accuracy } else { run(model, &p.apply_dataset(ds, extra)?, &truth)?.metrics.accuracy };
+                let accuracy =
+                    if extra == 0.0 { clean.metrics.accuracy } else { score(model, &p.apply_dataset(ds, extra)?, &truth)?.metrics.accuracy };
                 points.push(CurvePoint { level: extra, accuracy });
             }
             progress(&format!("payload sweep: {:.4} → {:.4}", points[0].accuracy, points.last().map(|p| p.accuracy).unwrap_or(f64::NAN)));
@@ -502,14 +512,25 @@ pub fn write(dir: &std::path::Path, r: &RobustnessReport) -> Result<()> {
             .sweeps
             .iter()
             .filter(|s| s.kind == *kind)
-            .map(|s| Series { name: format!("noise on {}", s.modalities.join("+")), points: s.points.iter().map(|p| (p.level, p.accuracy)).collect() })
+            .map(|s| Series {
+                name: format!("noise on {}", s.modalities.join("+")),
+                points: s.points.iter().map(|p| (p.level, p.accuracy)).collect(),
+            })
             .collect();
         let x = if kind.contains("gaussian") { "noise SD (standardised units)" } else { "noise half-range a (standardised units)" };
         line_chart_png(&dir.join(format!("sweep-{kind}.png")), &format!("{}: {kind} noise", r.model), x, "test accuracy", &series, Some((0.0, 1.0)))?;
     }
     if let Some(p) = &r.payload {
-        let series = [Series { name: format!("bias on {}", p.force_channels.join(",")), points: p.points.iter().map(|q| (q.level, q.accuracy)).collect() }];
-        line_chart_png(&dir.join("payload.png"), &format!("{}: payload change", r.model), "extra mass (× original)", "test accuracy", &series, Some((0.0, 1.0)))?;
+        let series =
+            [Series { name: format!("bias on {}", p.force_channels.join(",")), points: p.points.iter().map(|q| (q.level, q.accuracy)).collect() }];
+        line_chart_png(
+            &dir.join("payload.png"),
+            &format!("{}: payload change", r.model),
+            "extra mass (× original)",
+            "test accuracy",
+            &series,
+            Some((0.0, 1.0)),
+        )?;
     }
     if let Some(w) = &r.modality_weights {
         let series: Vec<Series> = w
@@ -518,9 +539,24 @@ pub fn write(dir: &std::path::Path, r: &RobustnessReport) -> Result<()> {
             .enumerate()
             .map(|(k, name)| Series { name: name.clone(), points: w.per_step.iter().enumerate().map(|(t, row)| (t as f64, row[k])).collect() })
             .collect();
-        line_chart_png(&dir.join("weights-per-step.png"), &format!("{}: mean modality weight per time step (clean)", r.model), "time step", "weight", &series, Some((0.0, 1.0)))?;
-        let class_cells: Vec<Vec<Cell>> = w.per_class.iter().map(|row| row.iter().map(|&v| Cell { shade: v, text: vec![format!("{v:.2}")] }).collect()).collect();
-        heatmap_png(&dir.join("weights-per-class.png"), &format!("{}: mean modality weight per true class (clean)", r.model), &w.class_names, &w.modalities, &class_cells, "rows: true class, columns: modality")?;
+        line_chart_png(
+            &dir.join("weights-per-step.png"),
+            &format!("{}: mean modality weight per time step (clean)", r.model),
+            "time step",
+            "weight",
+            &series,
+            Some((0.0, 1.0)),
+        )?;
+        let class_cells: Vec<Vec<Cell>> =
+            w.per_class.iter().map(|row| row.iter().map(|&v| Cell { shade: v, text: vec![format!("{v:.2}")] }).collect()).collect();
+        heatmap_png(
+            &dir.join("weights-per-class.png"),
+            &format!("{}: mean modality weight per true class (clean)", r.model),
+            &w.class_names,
+            &w.modalities,
+            &class_cells,
+            "rows: true class, columns: modality",
+        )?;
         // Rows: clean, then each scenario on each single modality; columns: modalities.
         let mut labels = vec!["clean".to_string()];
         let mut cells = vec![w.mean.iter().map(|&v| Cell { shade: v, text: vec![format!("{v:.2}")] }).collect::<Vec<_>>()];
@@ -530,7 +566,14 @@ pub fn write(dir: &std::path::Path, r: &RobustnessReport) -> Result<()> {
                 cells.push(mw.iter().map(|&v| Cell { shade: v, text: vec![format!("{v:.2}")] }).collect());
             }
         }
-        heatmap_png(&dir.join("weights-shift.png"), &format!("{}: mean modality weight", r.model), &labels, &w.modalities, &cells, "rows: test condition, columns: modality")?;
+        heatmap_png(
+            &dir.join("weights-shift.png"),
+            &format!("{}: mean modality weight", r.model),
+            &labels,
+            &w.modalities,
+            &cells,
+            "rows: test condition, columns: modality",
+        )?;
     }
     io::write_json_atomic(&dir.join("report.json"), r)?;
     io::write_atomic(&dir.join("report.md"), markdown(r).as_bytes())?;
@@ -554,7 +597,8 @@ pub fn markdown(r: &RobustnessReport) -> String {
         s += &cols.iter().map(|c| c.join("+")).collect::<Vec<_>>().join(" | ");
         s += &format!(" |\n|---|{}\n", "---|".repeat(cols.len()));
         for (code, level) in scenario_rows(r) {
-            let cells: Vec<String> = cols.iter().map(|m| find(r, &code, level, m).map(|x| format!("{:.2}", 100.0 * x.accuracy)).unwrap_or_default()).collect();
+            let cells: Vec<String> =
+                cols.iter().map(|m| find(r, &code, level, m).map(|x| format!("{:.2}", 100.0 * x.accuracy)).unwrap_or_default()).collect();
             s += &format!("| {} | {} |\n", Scenario { code, level }.label(), cells.join(" | "));
         }
         s += "\n![heat map](heatmap.png)\n\n";
@@ -648,7 +692,11 @@ pub fn sweep_markdown(points: &[SweepPoint]) -> String {
             levels.push(p.level);
         }
     }
-    let mut s = format!("| noise SD | {} |\n|---|{}\n", names.iter().map(|n| format!("noise on {n}")).collect::<Vec<_>>().join(" | "), "---|".repeat(names.len()));
+    let mut s = format!(
+        "| noise SD | {} |\n|---|{}\n",
+        names.iter().map(|n| format!("noise on {n}")).collect::<Vec<_>>().join(" | "),
+        "---|".repeat(names.len())
+    );
     for l in levels {
         let cells: Vec<String> = names
             .iter()
@@ -666,7 +714,10 @@ mod tests {
     #[test]
     fn parses_scenarios_sweeps_and_ranges_with_clear_errors() {
         let s = Scenario::parse_list("N,U,0,RN:1.5,RU").unwrap();
-        assert_eq!(s.iter().map(|x| (x.code.as_str(), x.level)).collect::<Vec<_>>(), vec![("N", 0.7), ("U", 0.5), ("0", 0.0), ("RN", 1.5), ("RU", 0.5)]);
+        assert_eq!(
+            s.iter().map(|x| (x.code.as_str(), x.level)).collect::<Vec<_>>(),
+            vec![("N", 0.7), ("U", 0.5), ("0", 0.0), ("RN", 1.5), ("RU", 0.5)]
+        );
         assert!(Scenario::parse_list("N,X").unwrap_err().to_string().contains("unknown degradation `X`"));
         assert!(Scenario::parse_list("N:abc").unwrap_err().to_string().contains("not a number"));
         assert!(Scenario::parse_list("").is_err());
@@ -694,4 +745,97 @@ mod tests {
         let names: std::collections::BTreeSet<Vec<String>> = s.iter().map(|x| x.0.clone()).collect();
         assert_eq!(names.len(), 7, "no subset twice");
     }
+}
+
+// ---- The `robustness` experiment ----
+
+/// What `robustness` degrades and how (the CLI's flags).
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct RobustnessOptions {
+    pub model: std::path::PathBuf,
+    pub data: String,
+    /// `test` (the model's held-out set), `train` or `all`.
+    pub split: String,
+    /// Degradations `CODE[:LEVEL]`, comma-separated.
+    pub scenarios: String,
+    /// Noise sweeps `KIND:FROM:TO:STEPS` or `KIND:L1,L2,...`.
+    pub sweeps: Vec<String>,
+    /// Payload sweep `FROM:TO:STEPS`.
+    pub payload: Option<String>,
+    pub force_channels: Option<String>,
+    /// Leg angle over the stance, `FROM:TO` degrees.
+    pub swing: String,
+    pub seed: u64,
+    pub out: std::path::PathBuf,
+}
+
+/// The three force channels: named (or numbered) by `--force-channels`, else the model's
+/// `force` modality.
+fn force_channels(model: &TrainedModel, flag: Option<&str>) -> anyhow::Result<[usize; 3]> {
+    let names = &model.manifest.channel_names;
+    let picked: Vec<usize> = match flag {
+        Some(list) => list
+            .split(',')
+            .map(str::trim)
+            .map(|c| match names.iter().position(|n| n == c) {
+                Some(i) => Ok(i),
+                None => c.parse::<usize>().ok().filter(|&i| i < names.len()).ok_or_else(|| {
+                    anyhow::anyhow!(
+                        "--force-channels: `{c}` is neither a channel of the model ({}) nor an index below {}",
+                        names.join(","),
+                        names.len()
+                    )
+                }),
+            })
+            .collect::<anyhow::Result<_>>()?,
+        None => match model.manifest.modalities.iter().find(|m| m.name == "force") {
+            Some(m) => m.channels.clone(),
+            None => anyhow::bail!("--payload needs the force channels: the model declares no `force` modality; pass --force-channels X,Y,Z"),
+        },
+    };
+    match picked.as_slice() {
+        &[x, y, z] => Ok([x, y, z]),
+        other => anyhow::bail!("--payload: expected 3 force channels (x, y, z), got {}", other.len()),
+    }
+}
+
+fn parse_swing(s: &str) -> anyhow::Result<(f64, f64)> {
+    let bad = || anyhow::anyhow!("--swing `{s}`: expected FROM:TO in degrees, e.g. 60:15");
+    let (a, b) = s.split_once(':').ok_or_else(bad)?;
+    let (a, b): (f64, f64) = (a.trim().parse().map_err(|_| bad())?, b.trim().parse().map_err(|_| bad())?);
+    if !(a.is_finite() && b.is_finite()) {
+        return Err(bad());
+    }
+    Ok((a, b))
+}
+
+/// `robustness`: degrades the model's held-out data and writes the report into `a.out`.
+pub fn run(a: &RobustnessOptions) -> anyhow::Result<RobustnessReport> {
+    let model = TrainedModel::load(&a.model)?;
+    let ds = load_classification(&a.data)?;
+    model.check_compatible(&ds)?;
+    let part = held_out(&model, &ds, &a.data, &a.split)?;
+    if part.is_empty() {
+        anyhow::bail!("{} ({}) holds no samples", a.data, a.split);
+    }
+    let payload = match a.payload.as_deref() {
+        None => None,
+        Some(spec) => {
+            let levels = parse_range("--payload", spec)?;
+            let p = Payload::new(force_channels(&model, a.force_channels.as_deref())?, parse_swing(&a.swing)?, &model.manifest.standardizer)?;
+            Some((levels, p))
+        }
+    };
+    let plan = RobustnessPlan {
+        scenarios: Scenario::parse_list(&a.scenarios)?,
+        sweeps: a.sweeps.iter().map(|s| SweepSpec::parse(s)).collect::<Result<_, _>>()?,
+        payload,
+        seed: a.seed,
+    };
+    eprintln!("robustness: {} on {} ({}, {} samples)", model.manifest.model, a.data, a.split, part.len());
+    let mut r = evaluate(&model, &part, &plan, |msg| eprintln!("robustness: {msg}"))?;
+    r.data = a.data.clone();
+    r.split = a.split.clone();
+    write(&a.out, &r)?;
+    Ok(r)
 }

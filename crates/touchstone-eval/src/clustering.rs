@@ -7,8 +7,7 @@
 //! train rows and the test rows are scored, each taking its nearest cluster mean (as Holder et
 //! al. 2023 score k-means); otherwise (BiGS V2 pooled) all rows are clustered and scored.
 
-use crate::dec::{DecConfig, EncoderKind};
-use crate::{ModelError, Result};
+use crate::plot;
 use serde::{Deserialize, Serialize};
 use std::path::Path;
 use std::time::Instant;
@@ -16,7 +15,9 @@ use touchstone_classic::cluster::{Affinity, Agglomerative, Birch, GaussianMixtur
 use touchstone_data::clustering::{cluster_scores, silhouette_samples, Clustering, FitClusters, Points, Scaler, Scaling};
 use touchstone_data::io::{write_atomic, write_json_atomic};
 use touchstone_data::metrics::mean_sd;
-use touchstone_data::{plot, Dataset, Partition};
+use touchstone_data::{Dataset, Partition};
+use touchstone_models::dec::{DecConfig, EncoderKind};
+use touchstone_models::{ModelError, Result};
 
 /// Every method `cluster --method all` runs, in report order.
 pub const METHODS: &[&str] = &["dec-raw", "dec-latent", "kmeans", "gmm", "birch", "agglomerative", "ward", "spectral"];
@@ -146,7 +147,10 @@ impl ClusterInputs {
             Some(t) => {
                 let p = Points::from_dataset(t)?;
                 if p.d != raw.d {
-                    return Err(ModelError::Invalid(format!("{}: test signals have {} values, train signals {}: equal lengths needed", ds.name, p.d, raw.d)));
+                    return Err(ModelError::Invalid(format!(
+                        "{}: test signals have {} values, train signals {}: equal lengths needed",
+                        ds.name, p.d, raw.d
+                    )));
                 }
                 Some((scaler.apply(&p), t.labels()?))
             }
@@ -161,7 +165,15 @@ impl ClusterInputs {
             }
             None => None,
         };
-        Ok(ClusterInputs { fit, fit_labels: fit_ds.labels()?, scored, reduced, channels, steps: raw.d / channels.max(1), class_names: ds.class_names.clone() })
+        Ok(ClusterInputs {
+            fit,
+            fit_labels: fit_ds.labels()?,
+            scored,
+            reduced,
+            channels,
+            steps: raw.d / channels.max(1),
+            class_names: ds.class_names.clone(),
+        })
     }
 
     /// The fit and scored rows a method sees (DEC: the scaled signals; baselines: after SVD).
@@ -269,7 +281,22 @@ fn summarise(name: &str, seeds: Vec<SeedResult>, space: &str) -> MethodResult {
     let (ari, sd_ari) = col(|s| s.ari);
     let (silhouette, sd_silhouette) = col(|s| s.silhouette);
     let seconds = seeds.iter().map(|s| s.seconds).sum::<f64>() / seeds.len().max(1) as f64;
-    MethodResult { name: name.into(), accuracy, nmi, purity, ari, silhouette, sd_accuracy, sd_nmi, sd_purity, sd_ari, sd_silhouette, silhouette_space: space.into(), seconds, seeds }
+    MethodResult {
+        name: name.into(),
+        accuracy,
+        nmi,
+        purity,
+        ari,
+        silhouette,
+        sd_accuracy,
+        sd_nmi,
+        sd_purity,
+        sd_ari,
+        sd_silhouette,
+        silhouette_space: space.into(),
+        seconds,
+        seeds,
+    }
 }
 
 fn xy(p: &Points) -> Vec<(f64, f64)> {
@@ -288,7 +315,13 @@ pub fn benchmark(ds: &Dataset, data_spec: &str, names: &[String], k: usize, opts
     // One t-SNE of the scored inputs for every method's picture (and DEC's latent its own).
     let tsne_input = touchstone_classic::tsne::tsne_2d(scored_rows, opts.seed)?;
     let labels_xy = xy(&tsne_input);
-    plot::category_scatter_png(&out.join("tsne-input-labels.png"), &format!("{}: t-SNE of the inputs, true labels", ds.name), &labels_xy, prep.scored_labels(), &prep.class_names)?;
+    plot::category_scatter_png(
+        &out.join("tsne-input-labels.png"),
+        &format!("{}: t-SNE of the inputs, true labels", ds.name),
+        &labels_xy,
+        prep.scored_labels(),
+        &prep.class_names,
+    )?;
     let mut methods = Vec::new();
     for name in names {
         let mut seeds = Vec::new();
@@ -302,12 +335,30 @@ pub fn benchmark(ds: &Dataset, data_spec: &str, names: &[String], k: usize, opts
             );
             if s == 0 {
                 let cluster_names: Vec<String> = (0..k).map(|i| format!("cluster {i}")).collect();
-                plot::category_scatter_png(&out.join(format!("tsne-input-{name}.png")), &format!("{name}: clusters on the t-SNE of the inputs"), &labels_xy, &pred, &cluster_names)?;
+                plot::category_scatter_png(
+                    &out.join(format!("tsne-input-{name}.png")),
+                    &format!("{name}: clusters on the t-SNE of the inputs"),
+                    &labels_xy,
+                    &pred,
+                    &cluster_names,
+                )?;
                 if let (Some(e), None) = (&c.embedding, &prep.scored) {
                     let t = touchstone_classic::tsne::tsne_2d(e, opts.seed)?;
                     let lxy = xy(&t);
-                    plot::category_scatter_png(&out.join(format!("tsne-latent-{name}-clusters.png")), &format!("{name}: t-SNE of the latent space, clusters"), &lxy, &pred, &cluster_names)?;
-                    plot::category_scatter_png(&out.join(format!("tsne-latent-{name}-labels.png")), &format!("{name}: t-SNE of the latent space, true labels"), &lxy, prep.scored_labels(), &prep.class_names)?;
+                    plot::category_scatter_png(
+                        &out.join(format!("tsne-latent-{name}-clusters.png")),
+                        &format!("{name}: t-SNE of the latent space, clusters"),
+                        &lxy,
+                        &pred,
+                        &cluster_names,
+                    )?;
+                    plot::category_scatter_png(
+                        &out.join(format!("tsne-latent-{name}-labels.png")),
+                        &format!("{name}: t-SNE of the latent space, true labels"),
+                        &lxy,
+                        prep.scored_labels(),
+                        &prep.class_names,
+                    )?;
                 }
             }
             seeds.push(r);
@@ -379,7 +430,14 @@ pub struct SilhouetteReport {
 
 /// The silhouette score of `name` for each cluster count in `counts` (thesis table 5.4), with a
 /// per-sample silhouette plot for each and the score against the count.
-pub fn silhouette_analysis(ds: &Dataset, data_spec: &str, name: &str, counts: &[usize], opts: &ClusterOptions, out: &Path) -> Result<SilhouetteReport> {
+pub fn silhouette_analysis(
+    ds: &Dataset,
+    data_spec: &str,
+    name: &str,
+    counts: &[usize],
+    opts: &ClusterOptions,
+    out: &Path,
+) -> Result<SilhouetteReport> {
     std::fs::create_dir_all(out).map_err(|e| touchstone_data::DataError::io(out, e))?;
     let prep = ClusterInputs::new(ds, opts)?;
     let mut rows = Vec::new();
@@ -388,13 +446,25 @@ pub fn silhouette_analysis(ds: &Dataset, data_spec: &str, name: &str, counts: &[
         let Run { result: r, pred, silhouettes: sil, space: sp, .. } = run_one(&prep, name, k, opts.seed, opts)?;
         eprintln!("{name} with {k} clusters: silhouette {:.4} (accuracy {:.4}, nmi {:.4})", r.silhouette, r.accuracy, r.nmi);
         if !sil.is_empty() {
-            plot::silhouette_png(&out.join(format!("silhouette-k{k}.png")), &format!("{name}, {k} clusters: mean silhouette {:.3}", r.silhouette), &sil, &pred)?;
+            plot::silhouette_png(
+                &out.join(format!("silhouette-k{k}.png")),
+                &format!("{name}, {k} clusters: mean silhouette {:.3}", r.silhouette),
+                &sil,
+                &pred,
+            )?;
         }
         rows.push(SilhouetteRow { clusters: k, silhouette: r.silhouette, accuracy: r.accuracy, nmi: r.nmi, purity: r.purity, ari: r.ari });
         space = sp;
     }
     let series = [plot::Series { name: name.into(), points: rows.iter().map(|r| (r.clusters as f64, r.silhouette)).collect() }];
-    plot::line_chart_png(&out.join("silhouette.png"), &format!("{}: silhouette against the number of clusters", ds.name), "clusters", "mean silhouette", &series, None)?;
+    plot::line_chart_png(
+        &out.join("silhouette.png"),
+        &format!("{}: silhouette against the number of clusters", ds.name),
+        "clusters",
+        "mean silhouette",
+        &series,
+        None,
+    )?;
     let report = SilhouetteReport { data: data_spec.into(), method: name.into(), silhouette_space: space.into(), options: opts.clone(), rows };
     write_json_atomic(&out.join("report.json"), &report)?;
     let mut md = format!("# Silhouette analysis: {} ({name}, silhouette in the {} space)\n\n| clusters | silhouette | accuracy | NMI | purity | ARI |\n|---|---|---|---|---|---|\n", data_spec, report.silhouette_space);

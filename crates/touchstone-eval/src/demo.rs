@@ -2,16 +2,20 @@
 //! HAPTR2-Light, test it on a held-out split, sweep sensor noise on each modality, and write a
 //! report folder. Needs no downloaded data.
 
-use crate::simulate;
+use crate::evaluation::{Evaluation, Scores, TrainingSummary};
+use crate::protocol::train_test;
+use crate::robustness::{self, SweepPoint};
+use crate::{plot, simulate};
 use anyhow::{Context, Result};
 use serde::Serialize;
 use std::path::PathBuf;
 use std::time::Instant;
-use touchstone_data::{io, plot, spec};
-use touchstone_models::pipeline::{self, FitOptions, Report};
-use touchstone_models::robustness::{self, SweepPoint};
-use touchstone_models::{ModelName, TrainConfig};
+use touchstone_data::io;
+use touchstone_data::metrics::ClassificationMetrics;
+use touchstone_models::{fit, FitOptions, ModelName, TrainConfig};
 use touchstone_sim::RunStats;
+
+type Report = Evaluation<ClassificationMetrics>;
 
 /// Test-time Gaussian noise levels (standardised units) of the sweep.
 pub const NOISE_LEVELS: [f64; 7] = [0.0, 0.1, 0.2, 0.35, 0.5, 0.7, 1.0];
@@ -37,7 +41,8 @@ struct DemoReport<'a> {
     total_s: f64,
 }
 
-pub fn run(out: Option<PathBuf>, quick: bool, seed: u64, jobs: usize) -> Result<()> {
+/// `demo`: the main job, end to end; returns the one-line summary to print.
+pub fn run(out: Option<PathBuf>, quick: bool, seed: u64, jobs: usize) -> Result<String> {
     let start = Instant::now();
     let out = out.unwrap_or_else(|| PathBuf::from(if quick { "runs/demo-quick" } else { "runs/demo" }));
     let budget = if quick { Budget { episodes: 1000, epochs: 14 } } else { Budget { episodes: 4000, epochs: 21 } };
@@ -46,11 +51,12 @@ pub fn run(out: Option<PathBuf>, quick: bool, seed: u64, jobs: usize) -> Result<
     eprintln!("[1/4] simulating {} foot steps on 8 terrains ({engine}, {jobs} threads)", budget.episodes);
     let data_dir = out.join("data");
     let cfg = simulate::terrain_config(budget.episodes, seed, jobs, None);
-    let sim_stats = simulate::terrain(&cfg, &data_dir)?;
+    let (sim_stats, sim_line) = simulate::terrain(&cfg, &data_dir)?;
+    eprintln!("{sim_line}");
     let data_spec = format!("npz:{}", data_dir.display());
-    let ds = spec::load(&data_spec)?;
+    let ds = touchstone_data::load(&data_spec)?;
 
-    let (tr, te, split) = pipeline::train_test(&ds, HOLDOUT, seed)?;
+    let (tr, te, split) = train_test(&ds, HOLDOUT, seed)?;
     eprintln!("[2/4] training haptr2-light on {} steps for {} epochs (testing on {} held-out steps)", tr.len(), budget.epochs, te.len());
     let opts = FitOptions {
         model: ModelName::parse("haptr2-light")?,
@@ -66,13 +72,13 @@ pub fn run(out: Option<PathBuf>, quick: bool, seed: u64, jobs: usize) -> Result<
         // A demo is one reproducible run, not a resumable job: start clean.
         std::fs::remove_dir_all(&ckpt).with_context(|| format!("removing {}", ckpt.display()))?;
     }
-    let mut model = pipeline::fit(&tr, &opts, Some(&ckpt))?;
+    let mut model = fit(&tr, &opts, Some(&ckpt))?;
     model.manifest.holdout_fraction = Some(HOLDOUT);
     model.save(&model_dir)?;
 
     eprintln!("[3/4] testing on the held-out split");
-    let mut report = pipeline::evaluate(&model, &te, &split, opts.latency_calls)?;
-    report.training = Some(pipeline::training_summary(&model));
+    let mut report = Report::of(&model, &te, &split, opts.latency_calls)?;
+    report.training = Some(TrainingSummary::of(&model));
 
     eprintln!("[4/4] noise sweep: Gaussian noise on force, torque and both, SD {:?}", NOISE_LEVELS);
     let sweep = robustness::gaussian_noise_sweep(&model, &te, &NOISE_LEVELS, seed)?;
@@ -90,9 +96,9 @@ pub fn run(out: Option<PathBuf>, quick: bool, seed: u64, jobs: usize) -> Result<
     };
     io::write_json_atomic(&out.join("report.json"), &json)?;
     let title = format!("haptr2-light on simulated terrain ({split})");
-    plot::confusion_png(&out.join("confusion.png"), &report.metrics.confusion, &model.manifest.class_names, &title)?;
+    plot::confusion_png(&out.join("confusion.png"), &report.scores.confusion, &model.manifest.class_names, &title)?;
     robustness::sweep_png(&out.join("noise.png"), &sweep, "haptr2-light: test accuracy under sensor noise")?;
-    let mut md = pipeline::report_markdown(&report);
+    let mut md = ClassificationMetrics::markdown(&report);
     md += &format!(
         "\n## Accuracy under sensor noise\n\nGaussian noise added to the standardised test signals of one modality (or all).\n\n{}\n![accuracy vs noise](noise.png)\n\n## Run\n\n- data: {} MuJoCo episodes, simulated in {:.1} s ({:.0} episodes/s on {} threads), `{data_spec}`\n- model: `{}`\n- total time {:.0} s; `touchstone demo{}` --seed {seed}\n",
         robustness::sweep_markdown(&sweep),
@@ -105,8 +111,8 @@ pub fn run(out: Option<PathBuf>, quick: bool, seed: u64, jobs: usize) -> Result<
         if quick { " --quick" } else { "" },
     );
     io::write_atomic(&out.join("report.md"), md.as_bytes())?;
-    let m = &report.metrics;
-    println!(
+    let m = &report.scores;
+    Ok(format!(
         "demo: haptr2-light test accuracy {:.4}, Acc_min {:.4} ({}), latency median {:.0} µs, {:.0} s in all; report in {}",
         m.accuracy,
         m.acc_min,
@@ -114,6 +120,5 @@ pub fn run(out: Option<PathBuf>, quick: bool, seed: u64, jobs: usize) -> Result<
         report.latency_us.median,
         total_s,
         out.display()
-    );
-    Ok(())
+    ))
 }

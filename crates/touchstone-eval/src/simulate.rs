@@ -17,8 +17,7 @@ pub fn episode_progress(total: usize, what: &str) -> (ProgressBar, impl Fn(usize
     let tty = std::io::stderr().is_terminal();
     let bar = if tty { ProgressBar::new(total as u64) } else { ProgressBar::hidden() };
     bar.set_style(
-        ProgressStyle::with_template("{bar:30} {pos}/{len} episodes [{elapsed_precise} ETA {eta_precise}] {per_sec}")
-            .expect("valid template"),
+        ProgressStyle::with_template("{bar:30} {pos}/{len} episodes [{elapsed_precise} ETA {eta_precise}] {per_sec}").expect("valid template"),
     );
     let b = bar.clone();
     let what = what.to_string();
@@ -35,10 +34,11 @@ pub fn episode_progress(total: usize, what: &str) -> (ProgressBar, impl Fn(usize
     (bar, tick)
 }
 
-fn finish(ds: &GeneratedDataset, out: &Path, what: &str) -> Result<RunStats> {
+/// Writes the dataset; returns its run statistics and the line that describes the run.
+fn finish(ds: &GeneratedDataset, out: &Path, what: &str) -> Result<(RunStats, String)> {
     write_dataset(out, ds).with_context(|| format!("writing {}", out.display()))?;
     let s = &ds.stats;
-    println!(
+    let line = format!(
         "{what}: {} episodes in {:.1} s on {} threads ({:.1} episodes/s), {} diverged draws re-drawn; dataset npz:{}",
         s.episodes,
         s.seconds,
@@ -47,10 +47,13 @@ fn finish(ds: &GeneratedDataset, out: &Path, what: &str) -> Result<RunStats> {
         s.redrawn,
         out.display()
     );
-    Ok(s.clone())
+    Ok((s.clone(), line))
 }
 
-pub fn gripper(shapes: &str, episodes: usize, seed: u64, jobs: usize, domain: &str, out: &Path) -> Result<()> {
+/// `simulate gripper`: soft-gripper squeezes → `npz:out`; returns the lines to print (the
+/// hold-phase k-bin table, then the run).
+pub fn gripper(shapes: &str, episodes: usize, seed: u64, jobs: usize, domain: &str, out: &Path) -> Result<Vec<String>> {
+    let mut lines = Vec::new();
     let shapes = shapes.split(',').map(|s| Shape::parse(s.trim())).collect::<Result<Vec<_>, _>>()?;
     let cfg = GripperConfig { shapes, episodes, seed, threads: jobs, ..Default::default() };
     let cfg = match domain {
@@ -63,13 +66,14 @@ pub fn gripper(shapes: &str, episodes: usize, seed: u64, jobs: usize, domain: &s
     bar.finish_and_clear();
     if let touchstone_sim::dataset::Labels::Reals(k) = &ds.y {
         let hold = gripper::hold_phase(&cfg.ranges);
-        println!("hold phase (samples {}..{}): mean |a| and |w| per k-bin", hold.start, hold.end);
-        println!("| k (N/m) | episodes | mean abs acc (m/s^2) | mean abs gyro (rad/s) |\n|---|---|---|---|");
+        lines.push(format!("hold phase (samples {}..{}): mean |a| and |w| per k-bin", hold.start, hold.end));
+        lines.push(format!("| k (N/m) | episodes | mean abs acc (m/s^2) | mean abs gyro (rad/s) |\n|---|---|---|---|"));
         for b in gripper::k_bin_profile(&ds.x, k, &cfg.ranges, 10) {
-            println!("| {:.0}-{:.0} | {} | {:.4} | {:.5} |", b.k_low, b.k_high, b.episodes, b.mean_abs_acc, b.mean_abs_gyro);
+            lines.push(format!("| {:.0}-{:.0} | {} | {:.4} | {:.5} |", b.k_low, b.k_high, b.episodes, b.mean_abs_acc, b.mean_abs_gyro));
         }
     }
-    finish(&ds, out, "simulate gripper").map(|_| ())
+    lines.push(finish(&ds, out, "simulate gripper")?.1);
+    Ok(lines)
 }
 
 pub fn terrain_config(episodes: usize, seed: u64, jobs: usize, spread: Option<f64>) -> TerrainConfig {
@@ -80,7 +84,8 @@ pub fn terrain_config(episodes: usize, seed: u64, jobs: usize, spread: Option<f6
     cfg
 }
 
-pub fn terrain(cfg: &TerrainConfig, out: &Path) -> Result<RunStats> {
+/// `simulate terrain`: foot steps on 8 terrains → `npz:out`; the run's statistics and its line.
+pub fn terrain(cfg: &TerrainConfig, out: &Path) -> Result<(RunStats, String)> {
     let (bar, tick) = episode_progress(cfg.episodes, "simulate terrain");
     let ds = terrain::generate(cfg, &tick)?;
     bar.finish_and_clear();

@@ -1,16 +1,34 @@
 //! Pictures beside the reports: confusion matrices (PNG) and simple line/scatter charts.
+//!
+//! Text is drawn with plotters' pure-Rust `ab_glyph` renderer from DejaVu Sans embedded in the
+//! binary (the `dejavu` crate): no fontconfig, freetype or system fonts are needed.
 
-use crate::error::{DataError, Result};
 use plotters::prelude::*;
 use std::path::Path;
+use touchstone_data::{io, DataError, Result};
+
+/// Registers the embedded font as plotters' `sans-serif` once per process.
+fn register_fonts() -> Result<()> {
+    static REGISTERED: std::sync::OnceLock<bool> = std::sync::OnceLock::new();
+    let ok = *REGISTERED.get_or_init(|| {
+        plotters::style::register_font("sans-serif", FontStyle::Normal, dejavu::sans::regular()).is_ok()
+            && plotters::style::register_font("sans-serif", FontStyle::Bold, dejavu::sans::bold()).is_ok()
+    });
+    if ok {
+        Ok(())
+    } else {
+        Err(DataError::invalid("the embedded DejaVu Sans font did not parse".to_string()))
+    }
+}
 
 /// The temporary file a picture is drawn into before the rename (plotters picks the format
 /// from the extension, so it keeps `.png`), its folder created.
 fn png_temp(path: &Path) -> Result<std::path::PathBuf> {
+    register_fonts()?;
     if let Some(dir) = path.parent().filter(|p| !p.as_os_str().is_empty()) {
         std::fs::create_dir_all(dir).map_err(|e| DataError::io(dir, e))?;
     }
-    Ok(crate::io::temp_path(path).with_extension("tmp.png"))
+    Ok(io::temp_path(path).with_extension("tmp.png"))
 }
 
 fn plot_err(path: &Path, e: impl std::fmt::Display) -> DataError {
@@ -128,12 +146,7 @@ pub fn line_chart_png(path: &Path, title: &str, x_label: &str, y_label: &str, se
             .y_label_area_size(60)
             .build_cartesian_2d(x0..x1, y0..y1)
             .map_err(|e| plot_err(path, e))?;
-        chart
-            .configure_mesh()
-            .x_desc(x_label)
-            .y_desc(y_label)
-            .draw()
-            .map_err(|e| plot_err(path, e))?;
+        chart.configure_mesh().x_desc(x_label).y_desc(y_label).draw().map_err(|e| plot_err(path, e))?;
         for (i, s) in series.iter().enumerate() {
             let color = Palette99::pick(i).to_rgba();
             chart
@@ -141,16 +154,9 @@ pub fn line_chart_png(path: &Path, title: &str, x_label: &str, y_label: &str, se
                 .map_err(|e| plot_err(path, e))?
                 .label(s.name.clone())
                 .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], color.stroke_width(2)));
-            chart
-                .draw_series(s.points.iter().map(|&p| Circle::new(p, 4, color.filled())))
-                .map_err(|e| plot_err(path, e))?;
+            chart.draw_series(s.points.iter().map(|&p| Circle::new(p, 4, color.filled()))).map_err(|e| plot_err(path, e))?;
         }
-        chart
-            .configure_series_labels()
-            .background_style(WHITE.mix(0.8))
-            .border_style(BLACK)
-            .draw()
-            .map_err(|e| plot_err(path, e))?;
+        chart.configure_series_labels().background_style(WHITE.mix(0.8)).border_style(BLACK).draw().map_err(|e| plot_err(path, e))?;
         root.present().map_err(|e| plot_err(path, e))?;
     }
     std::fs::rename(&tmp, path).map_err(|e| DataError::io(path, e))

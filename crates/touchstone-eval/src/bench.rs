@@ -1,0 +1,173 @@
+//! `touchstone bench`: speed of a model (fast path beside burn, same run) or a classical method.
+
+use anyhow::{Context, Result};
+use serde::{Deserialize, Serialize};
+use serde_json::json;
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+use touchstone_data::timing::time_within;
+use touchstone_data::{Dataset, Signal};
+use touchstone_models::infer::{latency_with_streams, throughput_with_streams};
+use touchstone_models::{ModelName, TrainedModel};
+
+fn parse_shape(shape: &str) -> Result<(usize, usize)> {
+    shape
+        .split_once('x')
+        .and_then(|(a, b)| Some((a.parse::<usize>().ok()?, b.parse::<usize>().ok()?)))
+        .filter(|(t, c)| *t > 0 && *c > 0)
+        .with_context(|| format!("--shape `{shape}`: expected TxC, e.g. 160x6"))
+}
+
+/// What `bench` measures.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct BenchOptions {
+    /// A trained model's folder, or a registered method name (an untrained architecture).
+    pub model: String,
+    /// `TxC` for an untrained architecture or a classical method.
+    pub shape: Option<String>,
+    pub classes: usize,
+    pub calls: usize,
+    pub json: Option<PathBuf>,
+    /// Also measure training throughput at this batch size.
+    pub train_batch: Option<usize>,
+    /// Classical methods: random training series to fit on.
+    pub train: usize,
+}
+
+/// `bench`: single-sample latency (median, p99) and batch-256 throughput of the fast path and of
+/// burn's forward pass in the same run, optionally training throughput; a classical method is
+/// fitted on random series and timed one query at a time. Returns the lines to print; the JSON
+/// goes to `o.json`.
+pub fn bench(o: &BenchOptions) -> Result<Vec<String>> {
+    let (model, shape, classes, calls, json_out, train_batch, train_n) =
+        (o.model.as_str(), o.shape.as_deref(), o.classes, o.calls, o.json.clone(), o.train_batch, o.train);
+    let mut lines = Vec::new();
+    let dir = Path::new(model);
+    if !dir.is_dir() && crate::methods::is_classical(model) {
+        let (t, c) = parse_shape(shape.context("a classical method needs --shape TxC (e.g. 160x6)")?)?;
+        return bench_classic(model, t, c, classes, train_n, 7, json_out.as_deref());
+    }
+    let (name, cfg, net, t, c, device, streams) = if dir.is_dir() {
+        let m = TrainedModel::load(dir)?;
+        let (t, c) = (m.seq_len(), m.manifest.channel_names.len());
+        let streams = m.stream_shapes();
+        (m.manifest.model.clone(), m.manifest.config.clone(), m.net, t, c, m.device, streams)
+    } else {
+        let name = ModelName::parse(model)?;
+        let (t, c) = parse_shape(shape.context("an untrained architecture needs --shape TxC (e.g. 160x6)")?)?;
+        // Two equal modalities (e.g. force | torque) when the channels split evenly.
+        let mods = if c % 2 == 0 && c >= 2 { vec![(0..c / 2).collect(), (c / 2..c).collect()] } else { vec![(0..c).collect()] };
+        let device = touchstone_models::device::inference_device();
+        let cfg = name.config(t, c, classes, mods);
+        let net = cfg.init(&device);
+        (name.as_str().to_string(), cfg, net, t, c, device, Vec::new())
+    };
+    let params = net.trainable_params();
+    let warmup = (calls / 10).max(10);
+    // The fast CPU path, beside burn's in the same run.
+    let shapes: Vec<(usize, usize)> = std::iter::once((t, c)).chain(streams.iter().copied()).collect();
+    let fast = touchstone_models::fast::FastNet::from_classifier(&net).ok();
+    let instruction_set = fast.as_ref().map(|f| f.instruction_set());
+    let fast_figures = fast.map(|mut f| {
+        let lat = touchstone_models::fast::latency(&mut f, &shapes, calls, warmup);
+        let thr = touchstone_models::fast::throughput(&f, &shapes, 256, 3);
+        (lat, thr)
+    });
+    // burn: fewer calls when the fast path leads (each takes a millisecond or more).
+    let burn_calls = if fast_figures.is_some() { calls.min(1000) } else { calls };
+    let burn_lat = latency_with_streams(&net, (t, c), &streams, &device, burn_calls, (burn_calls / 10).max(10));
+    let burn_thr = throughput_with_streams(&net, (t, c), &streams, &device, 256, 3);
+    let (lat, thr, path) = match fast_figures {
+        Some((l, th)) => (l, th, "fast"),
+        None => (burn_lat, burn_thr, "burn"),
+    };
+    lines.push(format!("model        {name} ({t}x{c}, {params} params, {} thread(s))", rayon::current_num_threads()));
+    lines.push(format!(
+        "latency      median {:.1} µs, p99 {:.1} µs (1 sample, {calls} calls, {path} path{})",
+        lat.median,
+        lat.p99,
+        instruction_set.map(|k| format!(", {k} kernels")).unwrap_or_default()
+    ));
+    lines.push(format!("throughput   {thr:.0} samples/s (batch 256, {path} path)"));
+    if path == "fast" {
+        lines.push(format!(
+            "burn         median {:.1} µs, p99 {:.1} µs ({burn_calls} calls), {burn_thr:.0} samples/s (batch 256)",
+            burn_lat.median, burn_lat.p99
+        ));
+        lines.push(format!("ratio        {:.1}x lower median latency, {:.1}x throughput", burn_lat.median / lat.median, thr / burn_thr));
+    }
+    let train_thr = train_batch.map(|b| {
+        let v = touchstone_models::train::step_throughput(&cfg, b, 10, 42);
+        lines.push(format!("training     {v:.0} samples/s (batch {b}: forward + backward + AdamW step, dropout on)"));
+        v
+    });
+    if let Some(p) = json_out {
+        let v = json!({
+            "model": name,
+            "shape": [t, c],
+            "params": params,
+            "threads": rayon::current_num_threads(),
+            "latency_us": { "median": lat.median, "p99": lat.p99 },
+            "throughput_per_s": thr,
+            "path": path,
+            "instruction_set": instruction_set,
+            "burn": { "latency_us": { "median": burn_lat.median, "p99": burn_lat.p99 }, "throughput_per_s": burn_thr, "calls": burn_calls },
+            "latency_ratio": burn_lat.median / lat.median,
+            "throughput_ratio": thr / burn_thr,
+            "calls": calls,
+            "train_samples_per_s": train_thr,
+            "train_batch": train_batch,
+        });
+        touchstone_data::io::write_json_atomic(&p, &v)?;
+    }
+    Ok(lines)
+}
+
+/// Classical methods in `touchstone bench`: fitted on `train_n` random series of the given shape
+/// (the PUTany setting: 3443 × 160 × 6, 8 classes), then timed one query at a time.
+fn bench_classic(name: &str, t: usize, c: usize, classes: usize, train_n: usize, seed: u64, json_out: Option<&Path>) -> Result<Vec<String>> {
+    use rand::{Rng, SeedableRng};
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+    let mut normal = || touchstone_data::degrade::standard_normal(&mut rng) as f32;
+    let samples: Vec<touchstone_data::Sample> = (0..train_n)
+        .map(|i| touchstone_data::Sample {
+            signal: Signal::new((0..t * c).map(|_| normal()).collect(), c),
+            target: touchstone_data::Target::Class(i % classes),
+            group: None,
+            partition: None,
+            streams: Vec::new(),
+        })
+        .collect();
+    let ds = Dataset {
+        name: "random".into(),
+        samples,
+        channel_names: (0..c).map(|i| format!("ch_{i}")).collect(),
+        modalities: vec![],
+        class_names: (0..classes).map(|k| k.to_string()).collect(),
+        task: touchstone_data::TaskKind::Classification,
+        streams: Vec::new(),
+    };
+    let t0 = Instant::now();
+    let model = crate::methods::lookup(name)?.fit_classes(&ds, "random", seed, false, None)?;
+    let fit_s = t0.elapsed().as_secs_f64();
+    let mut qrng = rand_chacha::ChaCha8Rng::seed_from_u64(seed + 1);
+    let query = Signal::new((0..t * c).map(|_| qrng.random_range(-2.0f32..2.0)).collect(), c);
+    let one = std::slice::from_ref(&query);
+    let lat = time_within(2.0, 20, 1000, || model.predict(one).map(drop))?;
+    let line = format!(
+        "{name} ({train_n} training series of {t}x{c}): fit {fit_s:.2} s, single-query latency median {:.2} ms, p99 {:.2} ms, {} params",
+        lat.median / 1e3,
+        lat.p99 / 1e3,
+        model.n_params()
+    );
+    if let Some(p) = json_out {
+        touchstone_data::io::write_json_atomic(
+            p,
+            &serde_json::json!({
+                "model": name, "shape": [t, c], "train_series": train_n, "fit_s": fit_s,
+                "latency_us": {"median": lat.median, "p99": lat.p99}, "params": model.n_params(),
+            }),
+        )?;
+    }
+    Ok(vec![line])
+}

@@ -1,0 +1,203 @@
+//! The one registry of method names, deep and classical: each name, what it is, which targets
+//! it learns, and its constructor. `--model` / `--methods` help and the README's model list come
+//! from here.
+
+use crate::protocol::deep_defaults;
+use anyhow::{bail, Result};
+use touchstone_classic::dtw::KnnDtw;
+use touchstone_classic::minirocket::MiniRocket;
+use touchstone_classic::rocket::Rocket;
+use touchstone_data::learn::{Fit, FitRegressor, Predict, PredictValue, StandardiseFirst};
+use touchstone_data::{Dataset, TaskKind};
+use touchstone_models::fit;
+
+/// Whether a method is a burn network (trained by the training loop) or a classical one.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Kind {
+    Deep,
+    Classical,
+}
+
+/// One registered method.
+#[derive(Debug, Clone, Copy)]
+pub struct Method {
+    pub name: &'static str,
+    pub kind: Kind,
+    /// Learns class labels (`compare` on a classification set).
+    pub classes: bool,
+    /// Learns a real-valued target (`compare` on a regression set).
+    pub values: bool,
+    pub help: &'static str,
+}
+
+const fn deep(name: &'static str, classes: bool, values: bool, help: &'static str) -> Method {
+    Method { name, kind: Kind::Deep, classes, values, help }
+}
+
+const fn classical(name: &'static str, help: &'static str) -> Method {
+    Method { name, kind: Kind::Classical, classes: true, values: true, help }
+}
+
+/// Every method name of the CLI contract, in the order help lists them.
+pub const METHODS: &[Method] = &[
+    deep("haptr-light", true, false, "Haptic Transformer, 2 layers × 4 heads"),
+    deep("haptr-base", true, false, "Haptic Transformer, 4 layers × 8 heads"),
+    deep("haptr-large", true, false, "Haptic Transformer, 8 layers × 8 heads"),
+    deep("haptr2-light", true, false, "HAPTR2: HAPTR with the Modality Attention Layer, light"),
+    deep("haptr2-base", true, false, "HAPTR2, base"),
+    deep("haptr2-large", true, false, "HAPTR2, large"),
+    deep("tcn-light", true, true, "temporal convolutional network, 4 levels × 8 channels"),
+    deep("tcn-base", true, true, "TCN, 8 levels × 16 channels"),
+    deep("tcn-large", true, true, "TCN, 16 levels × 25 channels"),
+    deep("cnn-rnn", true, false, "convolutions then an LSTM"),
+    deep("cnn", false, true, "stiffness regressor: 1-D convolutions"),
+    deep("cnn-lstm", false, true, "stiffness regressor: convolutions then an LSTM"),
+    deep("cnn-bilstm", false, true, "stiffness regressor: convolutions then a bidirectional LSTM"),
+    deep("fusion-late", true, false, "one encoder per modality, summed logits"),
+    deep("fusion-moe", true, false, "one encoder per modality, mixed by a gate (mixture of experts)"),
+    deep("fusion-mid", true, false, "one encoder per modality, concatenated latents, MLP"),
+    deep("fusion-lmf", true, false, "one encoder per modality, low-rank multimodal fusion (rank 8)"),
+    classical("rocket", "ROCKET, 10,000 random kernels over all channels, ridge"),
+    classical("rocket-per-channel", "ROCKET with each kernel on one channel"),
+    classical("minirocket", "MiniROCKET, ~10,000 features, ridge"),
+    classical("knn-dtw", "k = 3 nearest neighbours by DTW, full window"),
+    classical("1nn-dtw", "1 nearest neighbour by DTW, full window"),
+    classical("knn-dtw-band", "k = 3 nearest neighbours by DTW in a 10 % Sakoe-Chiba band"),
+];
+
+/// The registered method of this name, or an error listing them all.
+pub fn lookup(name: &str) -> Result<&'static Method> {
+    match METHODS.iter().find(|m| m.name == name) {
+        Some(m) => Ok(m),
+        None => bail!("unknown method `{name}`: expected one of {}", names(|_| true).join(", ")),
+    }
+}
+
+/// The names of the methods `keep` accepts.
+pub fn names(keep: impl Fn(&Method) -> bool) -> Vec<&'static str> {
+    METHODS.iter().filter(|m| keep(m)).map(|m| m.name).collect()
+}
+
+/// Whether `name` is a classical (non-burn) method.
+pub fn is_classical(name: &str) -> bool {
+    METHODS.iter().any(|m| m.name == name && m.kind == Kind::Classical)
+}
+
+impl Method {
+    /// Whether this method learns the target of a dataset of this kind.
+    pub fn learns(&self, task: TaskKind) -> bool {
+        match task {
+            TaskKind::Classification => self.classes,
+            TaskKind::Regression => self.values,
+            TaskKind::MultiLabel => false,
+        }
+    }
+
+    /// Fits a classifier on `train` (classical methods on per-channel standardised inputs unless
+    /// `raw`; deep ones with `train`'s automatic epochs unless `epochs` is given).
+    pub fn fit_classes(&self, train: &Dataset, data_spec: &str, seed: u64, raw: bool, epochs: Option<usize>) -> Result<Box<dyn Predict + Sync>> {
+        Ok(match classical_of(self.name, seed) {
+            Some(m) => m.fit_classes(train, raw)?,
+            None => Box::new(fit(train, &deep_defaults(self.name, data_spec, seed, epochs)?, None)?),
+        })
+    }
+
+    /// Fits a regressor on `train`: ROCKET / MiniROCKET with ridge regression, KNN-DTW with the
+    /// neighbours' mean, a burn model with one output.
+    pub fn fit_values(&self, train: &Dataset, data_spec: &str, seed: u64, raw: bool, epochs: Option<usize>) -> Result<Box<dyn PredictValue + Sync>> {
+        Ok(match classical_of(self.name, seed) {
+            Some(m) => m.fit_values(train, raw)?,
+            None => Box::new(fit(train, &deep_defaults(self.name, data_spec, seed, epochs)?, None)?),
+        })
+    }
+}
+
+/// A classical method with its hyper-parameters.
+enum Classical {
+    Rocket(Rocket),
+    MiniRocket(MiniRocket),
+    KnnDtw(KnnDtw),
+}
+
+fn classical_of(name: &str, seed: u64) -> Option<Classical> {
+    Some(match name {
+        "rocket" => Classical::Rocket(Rocket { seed, ..Rocket::default() }),
+        "rocket-per-channel" => Classical::Rocket(Rocket { seed, per_channel: true, ..Rocket::default() }),
+        "minirocket" => Classical::MiniRocket(MiniRocket { seed, ..MiniRocket::default() }),
+        "knn-dtw" => Classical::KnnDtw(KnnDtw::thesis()),
+        "1nn-dtw" => Classical::KnnDtw(KnnDtw { k: 1, band: None }),
+        // k = 3 within a Sakoe-Chiba band of 10 % of the length.
+        "knn-dtw-band" => Classical::KnnDtw(KnnDtw { k: 3, band: Some(0.1) }),
+        _ => return None,
+    })
+}
+
+/// Boxes a fitted model, standardising its inputs per channel (training-split statistics, as the
+/// deep models' pipeline does) unless `raw` (as aeon and the published UCR/UEA figures).
+macro_rules! boxed {
+    ($method:expr, $fit:ident, $train:expr, $raw:expr) => {
+        if $raw {
+            Box::new($method.$fit($train)?)
+        } else {
+            Box::new(StandardiseFirst($method).$fit($train)?)
+        }
+    };
+}
+
+impl Classical {
+    fn fit_classes(self, train: &Dataset, raw: bool) -> Result<Box<dyn Predict + Sync>> {
+        Ok(match self {
+            Classical::Rocket(m) => boxed!(m, fit, train, raw),
+            Classical::MiniRocket(m) => boxed!(m, fit, train, raw),
+            Classical::KnnDtw(m) => boxed!(m, fit, train, raw),
+        })
+    }
+
+    fn fit_values(self, train: &Dataset, raw: bool) -> Result<Box<dyn PredictValue + Sync>> {
+        Ok(match self {
+            Classical::Rocket(m) => boxed!(m, fit_regressor, train, raw),
+            Classical::MiniRocket(m) => boxed!(m, fit_regressor, train, raw),
+            Classical::KnnDtw(m) => boxed!(m, fit_regressor, train, raw),
+        })
+    }
+}
+
+/// `--model` / `--methods` help: every name with its one-line description.
+pub fn help(keep: impl Fn(&Method) -> bool) -> String {
+    METHODS.iter().filter(|m| keep(m)).map(|m| format!("{}: {}", m.name, m.help)).collect::<Vec<_>>().join("; ")
+}
+
+/// The README's model table (Markdown), generated from the registry.
+pub fn markdown_table() -> String {
+    let mut s = String::from("| name | kind | classes | real target | what it is |\n|---|---|---|---|---|\n");
+    for m in METHODS {
+        let yes = |b: bool| if b { "yes" } else { "" };
+        let kind = if m.kind == Kind::Deep { "deep (burn)" } else { "classical" };
+        s += &format!("| `{}` | {kind} | {} | {} | {} |\n", m.name, yes(m.classes), yes(m.values), m.help);
+    }
+    s
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn deep_names_are_exactly_the_models_crates() {
+        assert_eq!(names(|m| m.kind == Kind::Deep), touchstone_models::registry::MODEL_NAMES.to_vec());
+        for m in METHODS.iter().filter(|m| m.kind == Kind::Deep) {
+            assert_eq!(touchstone_models::ModelName::parse(m.name).unwrap().as_str(), m.name);
+        }
+    }
+
+    #[test]
+    fn every_name_is_unique_and_learns_something() {
+        let mut all = names(|_| true);
+        let n = all.len();
+        all.sort();
+        all.dedup();
+        assert_eq!(all.len(), n);
+        assert!(METHODS.iter().all(|m| m.classes || m.values));
+        assert!(lookup("bogus").unwrap_err().to_string().contains("unknown method `bogus`"));
+    }
+}

@@ -1,0 +1,332 @@
+//! The test protocol: which samples train and which test (the data's own split, a grouped
+//! stratified hold-out, K folds), and the `train`, `eval` and `cv` experiments built on it.
+
+use crate::evaluation::{evaluate, model_task, AnyCv, AnyEvaluation, CvReport, Evaluation, RegressionScores, Scores, TrainingSummary};
+use anyhow::{bail, Context, Result};
+use serde::{Deserialize, Serialize};
+use std::path::{Path, PathBuf};
+use touchstone_data::metrics::{ClassificationMetrics, MultiLabelMetrics};
+use touchstone_data::split::{dataset_holdout, dataset_kfold, Fold};
+use touchstone_data::{Dataset, Partition, TaskKind};
+use touchstone_models::batch::Augment;
+use touchstone_models::{fit, FitOptions, ModelName, TrainConfig, TrainedModel};
+
+/// What a user asks of a training run (the CLI's `train` / `cv` / `ablation` / `sim2real`
+/// flags); `None` means "chosen from the data" or the model's default.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct TrainOptions {
+    /// Data spec `FORMAT:PATH[?key=value&...]`.
+    pub data: String,
+    /// A deep model name (see [`crate::methods`]).
+    pub model: String,
+    pub out: PathBuf,
+    pub epochs: Option<usize>,
+    pub seed: u64,
+    pub batch_size: Option<usize>,
+    pub lr: Option<f64>,
+    pub patience: Option<usize>,
+    /// Turn off inverse-frequency class weights in the loss.
+    pub no_class_weights: bool,
+    /// Start afresh even if `out` holds a checkpoint of the same run.
+    pub no_resume: bool,
+    pub dropout: Option<f64>,
+    pub weight_decay: Option<f64>,
+    /// `none`, or `shift=F,scale=F,noise=F,degrade=F`.
+    pub augment: Option<String>,
+    /// `mse` (default) or `huber[:DELTA]`.
+    pub loss: Option<String>,
+    /// The modality `augment degrade=F` degrades.
+    pub leading_modality: Option<String>,
+    /// Timed single-sample calls for the report's latency.
+    pub latency_calls: usize,
+    /// Draw progress bars (on a terminal).
+    pub show_progress: bool,
+}
+
+impl TrainOptions {
+    /// The defaults of the CLI for this data, model and output folder.
+    pub fn new(data: &str, model: &str, out: impl Into<PathBuf>) -> TrainOptions {
+        TrainOptions {
+            data: data.to_string(),
+            model: model.to_string(),
+            out: out.into(),
+            epochs: None,
+            seed: 42,
+            batch_size: None,
+            lr: None,
+            patience: None,
+            no_class_weights: false,
+            no_resume: false,
+            dropout: None,
+            weight_decay: None,
+            augment: None,
+            loss: None,
+            leading_modality: None,
+            latency_calls: 1000,
+            show_progress: std::io::IsTerminal::is_terminal(&std::io::stderr()),
+        }
+    }
+}
+
+fn parse_augment(s: &str) -> Result<Augment> {
+    if s == "none" {
+        return Ok(Augment::none());
+    }
+    let mut a = Augment::default();
+    for kv in s.split(',').filter(|p| !p.is_empty()) {
+        let (k, v) = kv.split_once('=').with_context(|| format!("--augment `{kv}`: expected key=value"))?;
+        let v: f32 =
+            v.parse().ok().filter(|v: &f32| v.is_finite() && *v >= 0.0).with_context(|| format!("--augment `{kv}`: not a non-negative number"))?;
+        match k {
+            "shift" => a.shift = v,
+            "scale" => a.scale = v,
+            "noise" => a.noise = v,
+            "degrade" if v <= 1.0 => a.degrade = v,
+            "degrade" => bail!("--augment degrade={v}: expected a fraction of samples in [0, 1]"),
+            _ => bail!("--augment: unknown key `{k}` (shift, scale, noise, degrade)"),
+        }
+    }
+    Ok(a)
+}
+
+fn train_config(a: &TrainOptions) -> Result<TrainConfig> {
+    let d = TrainConfig::default();
+    Ok(TrainConfig {
+        augment: match &a.augment {
+            Some(s) => parse_augment(s)?,
+            None => d.augment.clone(),
+        },
+        // 0 = chosen from the training-set size (touchstone_models::fit::resolve_auto).
+        epochs: a.epochs.unwrap_or(0),
+        batch_size: a.batch_size.unwrap_or(0),
+        lr: a.lr.unwrap_or(d.lr),
+        weight_decay: a.weight_decay.unwrap_or(d.weight_decay),
+        patience: a.patience.unwrap_or(0),
+        class_weighted: !a.no_class_weights,
+        seed: a.seed,
+        huber_delta: match a.loss.as_deref() {
+            None | Some("mse") => None,
+            Some("huber") => Some(1.0),
+            Some(other) => match other.strip_prefix("huber:").map(str::parse::<f64>) {
+                Some(Ok(delta)) if delta.is_finite() && delta > 0.0 => Some(delta),
+                _ => bail!("--loss `{other}`: expected mse, huber or huber:DELTA with DELTA > 0"),
+            },
+        },
+        ..d
+    })
+}
+
+/// The channels (or the stream) of the modality `leading_modality` names (degradation
+/// augmentation).
+fn leading_channels(a: &TrainOptions, ds: &Dataset) -> Result<(Vec<usize>, Vec<usize>)> {
+    match &a.leading_modality {
+        None => Ok((vec![], vec![])),
+        Some(name) => {
+            if let Some(m) = ds.modalities.iter().find(|m| &m.name == name) {
+                return Ok((m.channels.clone(), vec![]));
+            }
+            if let Some(i) = ds.streams.iter().position(|s| &s.name == name) {
+                return Ok((vec![], vec![i]));
+            }
+            let names = ds.modality_names();
+            bail!(
+                "--leading-modality `{name}`: {} declares {}",
+                a.data,
+                if names.is_empty() { "no modalities".to_string() } else { format!("only {}", names.join(", ")) }
+            )
+        }
+    }
+}
+
+/// The models crate's options for a run on `ds`, every flag checked before any training.
+pub fn fit_options(a: &TrainOptions, ds: &Dataset) -> Result<FitOptions> {
+    let mut train = train_config(a)?;
+    (train.augment.degrade_channels, train.augment.degrade_streams) = leading_channels(a, ds)?;
+    if train.augment.degrade > 0.0 && train.augment.degrade_channels.is_empty() && train.augment.degrade_streams.is_empty() {
+        bail!("--augment degrade={}: name the modality to degrade with --leading-modality", train.augment.degrade);
+    }
+    Ok(FitOptions {
+        model: ModelName::parse(&a.model)?,
+        train,
+        data_spec: a.data.clone(),
+        show_progress: a.show_progress,
+        latency_calls: a.latency_calls,
+        dropout: match a.dropout {
+            Some(p) if !(0.0..1.0).contains(&p) => bail!("--dropout {p}: expected a rate in [0, 1)"),
+            p => p,
+        },
+    })
+}
+
+/// `train`'s defaults (epochs, batch and patience chosen from the data unless `epochs` is given)
+/// for a deep model in an experiment that sets nothing else (`compare`).
+pub fn deep_defaults(name: &str, data_spec: &str, seed: u64, epochs: Option<usize>) -> Result<FitOptions> {
+    Ok(FitOptions {
+        model: ModelName::parse(name)?,
+        train: TrainConfig { seed, epochs: epochs.unwrap_or(0), batch_size: 0, patience: 0, ..TrainConfig::default() },
+        data_spec: data_spec.to_string(),
+        show_progress: std::io::IsTerminal::is_terminal(&std::io::stderr()),
+        latency_calls: 0,
+        dropout: None,
+    })
+}
+
+/// A dataset for `train` / `eval` / `cv`: class labels (at least two classes), a real target,
+/// or label sets (at least two labels).
+pub fn load_supervised(spec: &str) -> Result<Dataset> {
+    let ds = touchstone_data::load(spec)?;
+    match ds.task {
+        TaskKind::Regression => {}
+        TaskKind::Classification => ds.require_classification()?,
+        TaskKind::MultiLabel if ds.n_classes() < 2 => bail!("{spec}: a multi-label task needs at least two labels, found {}", ds.n_classes()),
+        TaskKind::MultiLabel => {}
+    }
+    Ok(ds)
+}
+
+/// A classification dataset (at least two classes).
+pub fn load_classification(spec: &str) -> Result<Dataset> {
+    let ds = touchstone_data::load(spec)?;
+    ds.require_classification()?;
+    Ok(ds)
+}
+
+/// The dataset's own train/test split, or a stratified (grouped) hold-out of `fraction`, and
+/// the split's name for the report.
+pub fn train_test(ds: &Dataset, fraction: f64, seed: u64) -> Result<(Dataset, Dataset, String)> {
+    if ds.has_own_split() {
+        return Ok((ds.subset(&ds.partition_indices(Partition::Train)), ds.subset(&ds.partition_indices(Partition::Test)), "test".into()));
+    }
+    let f = dataset_holdout(ds, fraction, seed)?;
+    Ok((ds.subset(&f.train), ds.subset(&f.test), format!("holdout-{fraction}")))
+}
+
+/// The K folds `cv` and `compare --folds` use (grouped and stratified: `touchstone_data::split`).
+pub fn kfold(ds: &Dataset, k: usize, seed: u64) -> Result<Vec<Fold>> {
+    Ok(dataset_kfold(ds, k, seed)?)
+}
+
+/// The part of `ds` named by `split`: `test` / `train` (the data's own split, or the hold-out
+/// `train` made, reproduced from the model's seed and fraction) or `all`.
+pub fn held_out(model: &TrainedModel, ds: &Dataset, data: &str, split: &str) -> Result<Dataset> {
+    Ok(match split {
+        "all" => ds.clone(),
+        "train" | "test" => {
+            let want_test = split == "test";
+            if ds.has_own_split() {
+                ds.subset(&ds.partition_indices(if want_test { Partition::Test } else { Partition::Train }))
+            } else if let Some(f) = model.manifest.holdout_fraction {
+                // Reproduce the hold-out `train` made (same seed, same fraction).
+                let (tr, te, _) = train_test(ds, f, model.manifest.train.seed)?;
+                if want_test {
+                    te
+                } else {
+                    tr
+                }
+            } else {
+                bail!("{data} has no own train/test split and the model records no hold-out; use --split all")
+            }
+        }
+        other => bail!("--split `{other}`: expected test, train or all"),
+    })
+}
+
+fn warn_single_modality(opts: &FitOptions, ds: &Dataset) {
+    if opts.model.modality_attention() && ds.modalities.len() < 2 {
+        eprintln!(
+            "note: {} weighs modalities, but the data declares {}; add ?modalities=name:first-last,... to the spec",
+            opts.model.as_str(),
+            if ds.modalities.is_empty() { "none (all channels form one)".to_string() } else { "only one".to_string() }
+        );
+    }
+}
+
+/// Removes a checkpoint folder when the user asked to start afresh.
+fn clear_checkpoint(dir: &Path, no_resume: bool) -> Result<()> {
+    if no_resume && dir.exists() {
+        std::fs::remove_dir_all(dir).with_context(|| format!("removing {}", dir.display()))?;
+    }
+    Ok(())
+}
+
+/// `train`: trains on the training side (resuming from `out/checkpoint`), tests on the data's own
+/// test split or a hold-out of `holdout`, and writes the model and its report into `out`.
+pub fn train(a: &TrainOptions, holdout: f64) -> Result<AnyEvaluation> {
+    let ds = load_supervised(&a.data)?;
+    let opts = fit_options(a, &ds)?;
+    warn_single_modality(&opts, &ds);
+    let (tr, te, split) = train_test(&ds, holdout, a.seed)?;
+    let what = if ds.task == TaskKind::Regression { "a real target".to_string() } else { format!("{} classes", ds.n_classes()) };
+    eprintln!("training {} on {} samples ({what}), testing on {} ({split})", a.model, tr.len(), te.len());
+    let ckpt = a.out.join("checkpoint");
+    clear_checkpoint(&ckpt, a.no_resume)?;
+    let mut model = fit(&tr, &opts, Some(&ckpt))?;
+    if !ds.has_own_split() {
+        model.manifest.holdout_fraction = Some(holdout);
+    }
+    model.save(&a.out)?;
+    let mut r = evaluate(&model, &te, &split, a.latency_calls)?;
+    r.set_training(TrainingSummary::of(&model));
+    r.write(&a.out, &model.manifest.class_names)?;
+    Ok(r)
+}
+
+/// `eval`: scores a trained model on the `split` part of `data` → `out/report.json`.
+pub fn eval(model_dir: &Path, data: &str, split: &str, out: &Path, latency_calls: usize) -> Result<AnyEvaluation> {
+    let model = TrainedModel::load(model_dir)?;
+    let ds = load_supervised(data)?;
+    let task = model_task(&model);
+    if task != ds.task {
+        let predicts = match task {
+            TaskKind::MultiLabel => "predicts label sets",
+            TaskKind::Regression => "predicts a real value",
+            TaskKind::Classification if ds.task == TaskKind::MultiLabel => "predicts one class per sample",
+            TaskKind::Classification => "predicts classes",
+        };
+        bail!("{data}: the model {predicts} but the data has {:?} targets", ds.task);
+    }
+    model.check_compatible(&ds)?;
+    let part = held_out(&model, &ds, data, split)?;
+    let mut r = evaluate(&model, &part, split, latency_calls)?;
+    r.set_data(data);
+    r.write(out, &model.manifest.class_names)?;
+    Ok(r)
+}
+
+/// `cv`: K-fold cross-validation, grouped by the dataset's group ids when it has them; one model
+/// and report per fold in `out/fold-K/`, the aggregate in `out/report.json`. `on_fold` hears
+/// each fold's summary line as it finishes.
+pub fn cross_validate(a: &TrainOptions, k: usize, on_fold: impl FnMut(usize, &str)) -> Result<AnyCv> {
+    let ds = load_supervised(&a.data)?;
+    let opts = fit_options(a, &ds)?;
+    warn_single_modality(&opts, &ds);
+    if a.no_resume {
+        for i in 1..=k {
+            clear_checkpoint(&a.out.join(format!("fold-{i}/checkpoint")), true)?;
+        }
+    }
+    Ok(match ds.task {
+        TaskKind::Classification => ClassificationMetrics::wrap_cv(run_folds(&ds, k, &opts, &a.out, on_fold)?),
+        TaskKind::Regression => RegressionScores::wrap_cv(run_folds(&ds, k, &opts, &a.out, on_fold)?),
+        TaskKind::MultiLabel => MultiLabelMetrics::wrap_cv(run_folds(&ds, k, &opts, &a.out, on_fold)?),
+    })
+}
+
+/// Trains and tests one model per fold of [`kfold`], each kept with its report in `out/fold-K/`.
+fn run_folds<S: Scores>(ds: &Dataset, k: usize, opts: &FitOptions, out: &Path, mut on_fold: impl FnMut(usize, &str)) -> Result<CvReport<S>> {
+    let folds = kfold(ds, k, opts.train.seed)?;
+    let mut reports = Vec::with_capacity(k);
+    for (i, f) in folds.iter().enumerate() {
+        let dir = out.join(format!("fold-{}", i + 1));
+        let model = fit(&ds.subset(&f.train), opts, Some(&dir.join("checkpoint")))?;
+        model.save(&dir)?;
+        let mut r = Evaluation::<S>::of(&model, &ds.subset(&f.test), &format!("fold {}/{k}", i + 1), opts.latency_calls)?;
+        r.training = Some(TrainingSummary::of(&model));
+        r.write(&dir, &ds.class_names)?;
+        on_fold(i, &r.scores.headline());
+        reports.push(r);
+    }
+    let cv = CvReport::aggregate(opts.model.as_str(), &opts.data_spec, reports, &ds.class_names, S::grouped(ds, k));
+    cv.write(out)?;
+    Ok(cv)
+}

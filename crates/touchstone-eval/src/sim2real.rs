@@ -1,0 +1,73 @@
+//! `touchstone sim2real`: train on simulated data plus N real samples, test on the rest of the real set.
+
+use crate::evaluation::{Evaluation, RegressionScores, TrainingSummary};
+use crate::plot;
+use crate::protocol::{fit_options, load_supervised, TrainOptions};
+use anyhow::{bail, Result};
+use serde_json::json;
+use touchstone_data::{io, TaskKind};
+use touchstone_models::fit;
+
+/// Sim-to-real (thesis table 5.3): train on the simulated set (`--data`) plus N samples of a
+/// second, "real" set, test on the rest of the real set, for each N. The real samples are
+/// shuffled once (seed); the first max(N) form the pool the training draws from, the others are
+/// the fixed test set, so every N is scored on the same samples.
+pub fn sim2real(a: &TrainOptions, real_spec: &str, counts: &[usize]) -> Result<serde_json::Value> {
+    use rand::seq::SliceRandom;
+    use rand::SeedableRng;
+    let sim = load_supervised(&a.data)?;
+    let real = load_supervised(real_spec)?;
+    if sim.task != TaskKind::Regression || real.task != TaskKind::Regression {
+        bail!("sim2real: both sets need a real-valued target ({} is {:?}, {real_spec} is {:?})", a.data, sim.task, real.task);
+    }
+    if sim.channel_names != real.channel_names {
+        bail!("sim2real: the channels differ: {} has {} but {real_spec} has {}", a.data, sim.channel_names.join(","), real.channel_names.join(","));
+    }
+    let max_n = counts.iter().copied().max().unwrap_or(0);
+    if counts.is_empty() || real.len() < max_n + 10 {
+        bail!("sim2real: {real_spec} has {} samples; --n up to {max_n} leaves fewer than 10 to test on", real.len());
+    }
+    let mut order: Vec<usize> = (0..real.len()).collect();
+    order.shuffle(&mut rand_chacha::ChaCha8Rng::seed_from_u64(a.seed ^ 0x51_2EA1));
+    let test = real.subset(&order[max_n..]);
+    let opts = fit_options(a, &sim)?;
+    let mut rows = Vec::new();
+    let mut curve = Vec::new();
+    for &n in counts {
+        let mut train = sim.clone();
+        train.samples.extend(real.subset(&order[..n]).samples);
+        eprintln!("sim2real: {} on {} simulated + {n} real samples, testing on {} real", a.model, sim.len(), test.len());
+        let model = fit(&train, &opts, None)?;
+        let dir = a.out.join(format!("n-{n}"));
+        model.save(&dir)?;
+        let mut r = Evaluation::<RegressionScores>::of(&model, &test, &format!("real, {n} in training"), a.latency_calls)?;
+        r.training = Some(TrainingSummary::of(&model));
+        r.write(&dir, &[])?;
+        eprintln!("sim2real: N = {n}: MAE {:.4}, MAPE {:.2} %", r.scores.metrics.mae, r.scores.metrics.mape);
+        curve.push((n as f64, r.scores.metrics.mae));
+        rows.push(json!({"n": n, "mae": r.scores.metrics.mae, "mape": r.scores.metrics.mape, "rmse": r.scores.metrics.rmse}));
+    }
+    let report = json!({"model": a.model, "sim": a.data, "real": real_spec, "seed": a.seed, "sim_samples": sim.len(), "real_test_samples": test.len(), "curve": rows});
+    io::write_json_atomic(&a.out.join("report.json"), &report)?;
+    let mut md = format!("# Sim-to-real: {} trained on `{}` + N samples of `{real_spec}`\n\nTested on the same {} real samples for every N.\n\n| N | MAE | MAPE % | RMSE |\n|---|---|---|---|\n", a.model, a.data, test.len());
+    for r in &rows {
+        md += &format!(
+            "| {} | {:.4} | {:.2} | {:.4} |\n",
+            r["n"],
+            r["mae"].as_f64().unwrap_or(f64::NAN),
+            r["mape"].as_f64().unwrap_or(f64::NAN),
+            r["rmse"].as_f64().unwrap_or(f64::NAN)
+        );
+    }
+    md += "\n![MAE against N](curve.png)\n";
+    io::write_atomic(&a.out.join("report.md"), md.as_bytes())?;
+    plot::line_chart_png(
+        &a.out.join("curve.png"),
+        &format!("{}: sim-to-real", a.model),
+        "real samples in training (N)",
+        "MAE on the real test set",
+        &[plot::Series { name: a.model.clone(), points: curve }],
+        None,
+    )?;
+    Ok(report)
+}

@@ -1,0 +1,131 @@
+//! A model trained on a dataset: the architecture sized from the data, standardisers fitted on
+//! the training side, a validation part held out of it, then [`crate::train`]'s loop.
+
+use crate::artifact::{Manifest, StreamInput, TrainedModel, FORMAT_VERSION};
+use crate::batch::Prepared;
+use crate::fusion::StreamShape;
+use crate::registry::{ModelConfig, ModelName};
+use crate::train::{train, RunOptions, TrainConfig};
+use crate::{ModelError, Result};
+use serde::{Deserialize, Serialize};
+use std::path::Path;
+use touchstone_data::split::dataset_holdout;
+use touchstone_data::transform::{Standardizer, TargetScale};
+use touchstone_data::{Dataset, TaskKind};
+
+/// Options shared by `train` and `cv`.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct FitOptions {
+    pub model: ModelName,
+    pub train: TrainConfig,
+    pub data_spec: String,
+    pub show_progress: bool,
+    /// Timed single-sample calls for the report's latency (≥ 1000 for the contract).
+    pub latency_calls: usize,
+    /// Overrides the architecture's dropout rate (0.1).
+    pub dropout: Option<f64>,
+}
+
+/// Trains `model` on `ds` (all of it is the training side; a validation part is held out of it).
+pub fn fit(ds: &Dataset, opts: &FitOptions, checkpoint_dir: Option<&Path>) -> Result<TrainedModel> {
+    let regression = ds.task == TaskKind::Regression;
+    let multi_label = ds.task == TaskKind::MultiLabel;
+    if ds.task == TaskKind::Classification {
+        ds.require_classification()?;
+    }
+    // Regression: one stratum (the holdout stays grouped where the data has groups).
+    let split = dataset_holdout(ds, opts.train.val_fraction, opts.train.seed ^ 0x5EED)?;
+    let (tr, va) = (ds.subset(&split.train), ds.subset(&split.test));
+    let standardizer = Standardizer::fit(&tr);
+    let seq_len = ds.max_len();
+    let modalities = ds.effective_modalities();
+    let target_scale = if regression { Some(TargetScale::fit(&tr)?) } else { None };
+    let outputs = if regression { 1 } else { ds.n_classes() };
+    let mut cfg = opts.model.config(seq_len, ds.n_channels(), outputs, modalities.iter().map(|m| m.channels.clone()).collect());
+    // Modalities at their own rates: each with its own standardisation and fixed length.
+    let stream_norms: Vec<Standardizer> = (0..ds.streams.len()).map(|i| Standardizer::fit_stream(&tr, i)).collect();
+    let stream_lens = ds.stream_max_lens();
+    match (&mut cfg, ds.streams.first()) {
+        (ModelConfig::Fusion(c), _) => {
+            c.streams = stream_lens
+                .iter()
+                .zip(&ds.streams)
+                .map(|(&seq_len, s)| StreamShape { channels: s.channel_names.len(), seq_len, image: s.image.map(|i| (i.height, i.width)) })
+                .collect();
+        }
+        (_, Some(s)) => {
+            return Err(ModelError::Invalid(format!(
+                "{} reads one clock, but the data's `{}` modality has its own rate: use a fusion-* model, or load the data resampled onto one clock",
+                opts.model.as_str(),
+                s.name
+            )))
+        }
+        _ => {}
+    }
+    if let Some(p) = opts.dropout {
+        cfg.set_dropout(p);
+    }
+    let mut tc = opts.train.clone();
+    let auto_patience = tc.patience == 0;
+    resolve_auto(&mut tc, tr.len());
+    if opts.model.modality_attention() && tc.sgdr_period.is_none() {
+        // HAPTR2 trains with cosine annealing with warm restarts (thesis section 3.3): three
+        // cycles of 1, 2 and 4 periods fill the epochs. Early stopping would cut the last, longest
+        // cycle short, so by default all cycles run and the best epoch is kept.
+        tc.sgdr_period = Some((tc.epochs / 7).max(1));
+        if auto_patience {
+            tc.patience = tc.epochs;
+        }
+    }
+    let ptr = Prepared::new(&tr, &standardizer, seq_len, target_scale.as_ref())?.with_streams(&tr, &stream_norms, &stream_lens)?;
+    let pva = Prepared::new(&va, &standardizer, seq_len, target_scale.as_ref())?.with_streams(&va, &stream_norms, &stream_lens)?;
+    let out = train(&cfg, &tc, &ptr, &pva, &RunOptions { checkpoint_dir, show_progress: opts.show_progress, stop_after_epochs: None })?;
+    let params = out.model.trainable_params();
+    Ok(TrainedModel {
+        manifest: Manifest {
+            format_version: FORMAT_VERSION,
+            model: opts.model.as_str().to_string(),
+            config: cfg,
+            channel_names: ds.channel_names.clone(),
+            modalities,
+            class_names: ds.class_names.clone(),
+            standardizer,
+            train: tc,
+            history: out.history,
+            best_epoch: out.best_epoch,
+            data_spec: opts.data_spec.clone(),
+            train_samples_per_s: out.samples_per_s,
+            train_s: out.train_s,
+            params,
+            holdout_fraction: None,
+            target_scale,
+            multi_label,
+            streams: ds
+                .streams
+                .iter()
+                .zip(stream_norms)
+                .zip(&stream_lens)
+                .map(|((stream, standardizer), &seq_len)| StreamInput { stream: stream.clone(), standardizer, seq_len })
+                .collect(),
+        },
+        net: out.model,
+        fast: Default::default(),
+        device: crate::device::inference_device(),
+    })
+}
+
+/// `epochs = 0` / `batch_size = 0` / `patience = 0` mean "choose from the data": small sets get small batches
+/// and enough epochs for about 2000 optimiser steps (30 to 300 epochs), large sets batch 32.
+pub fn resolve_auto(tc: &mut TrainConfig, n_train: usize) {
+    if tc.batch_size == 0 {
+        tc.batch_size = if n_train < 512 { 16 } else { 32 };
+    }
+    if tc.epochs == 0 {
+        let steps = n_train.div_ceil(tc.batch_size).max(1);
+        tc.epochs = 2000usize.div_ceil(steps).clamp(30, 300);
+    }
+    if tc.patience == 0 {
+        // Small validation sets are noisy: give them a longer leash.
+        tc.patience = (tc.epochs / 4).max(10);
+    }
+}
