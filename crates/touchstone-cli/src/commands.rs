@@ -1,15 +1,11 @@
 //! One function per subcommand: clap's arguments → the experiment's options → one library call
 //! → print. The work lives in `touchstone-eval` and the crates below it.
 
-use crate::input;
 use crate::TrainArgs;
-use anyhow::{bail, Context, Result};
-use serde_json::json;
-use std::io::{BufRead, Write};
+use anyhow::{Context, Result};
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 use touchstone_eval::protocol::{self, TrainOptions};
-use touchstone_models::TrainedModel;
 
 impl TrainArgs {
     pub fn options(&self) -> TrainOptions {
@@ -79,106 +75,6 @@ pub fn sim2real(a: &TrainArgs, real: &str, ns: &str) -> Result<()> {
         .collect::<Result<_>>()?;
     touchstone_eval::sim2real::sim2real(&a.options(), real, &counts)?;
     println!("sim2real: {}", report_in(&a.out));
-    Ok(())
-}
-
-pub fn predict(model_dir: &Path, input_arg: &str, stream: bool, stride: usize) -> Result<()> {
-    let model = TrainedModel::load(model_dir)?;
-    let channels = model.manifest.channel_names.clone();
-    let stdout = std::io::stdout();
-    let mut out = stdout.lock();
-    if stream {
-        if input_arg != "-" {
-            bail!("--stream reads stdin: use --input -");
-        }
-        return predict_stream(&model, stride.max(1), &mut out);
-    }
-    // Whole samples (with any streams and images) from a data spec; bare signals otherwise.
-    let samples: Vec<touchstone_data::Sample> = if input_arg == "-" {
-        bare_samples(input::parse_csv(&input::read_stdin()?, "<stdin>", &channels)?)
-    } else if touchstone_data::spec::FORMATS.iter().any(|f| input_arg.starts_with(&format!("{f}:"))) {
-        let ds = touchstone_data::load(input_arg)?;
-        model.check_compatible(&ds)?;
-        ds.samples
-    } else {
-        let p = Path::new(input_arg);
-        let text = std::fs::read_to_string(p).with_context(|| format!("{}", p.display()))?;
-        bare_samples(input::parse_csv(&text, input_arg, &channels)?)
-    };
-    if model.is_regression() {
-        let signals: Vec<touchstone_data::Signal> = samples.into_iter().map(|s| s.signal).collect();
-        for (i, v) in model.predict_values(&signals)?.into_iter().enumerate() {
-            writeln!(out, "{}", json!({"sample": i, "value": v}))?;
-        }
-        return Ok(());
-    }
-    for (i, p) in model.predict_samples(&samples)?.into_iter().enumerate() {
-        let mut line = json!({
-            "sample": i,
-            "class": p.class,
-            "class_index": p.class_index,
-            "probabilities": p.probabilities,
-            "modality_weights": p.modality_weights,
-        });
-        if let Some(labels) = p.labels {
-            line["labels"] = json!(labels);
-        }
-        writeln!(out, "{line}")?;
-    }
-    Ok(())
-}
-
-/// Signals with no target or streams, for prediction.
-fn bare_samples(signals: Vec<touchstone_data::Signal>) -> Vec<touchstone_data::Sample> {
-    signals
-        .into_iter()
-        .map(|signal| touchstone_data::Sample {
-            signal,
-            target: touchstone_data::Target::Class(0),
-            group: None,
-            partition: None,
-            streams: Vec::new(),
-        })
-        .collect()
-}
-
-/// A ring buffer of the last T time steps from stdin, classified every `stride` new steps.
-fn predict_stream(model: &TrainedModel, stride: usize, out: &mut impl Write) -> Result<()> {
-    let c = model.manifest.channel_names.len();
-    let mut window = touchstone_models::infer::WindowClassifier::new(model)?;
-    let mut since = 0usize;
-    let mut step = 0usize;
-    for (i, line) in std::io::stdin().lock().lines().enumerate() {
-        let line = line.context("reading stdin")?;
-        if line.trim().is_empty() {
-            continue;
-        }
-        if i == 0 && line.split(',').any(|v| v.trim().parse::<f32>().is_err()) {
-            bail!(
-                "<stdin>:1: --stream takes rows of {c} numbers in the model's channel order ({}), without a header",
-                model.manifest.channel_names.join(",")
-            );
-        }
-        let row = input::parse_row(&line, &format!("<stdin>:{}", i + 1), c, None)?;
-        let full = window.push(&row).with_context(|| format!("<stdin>:{}", i + 1))?;
-        step += 1;
-        since += 1;
-        if full && since >= stride {
-            since = 0;
-            let start = Instant::now();
-            let p = window.classify()?;
-            let latency = start.elapsed().as_secs_f64() * 1e6;
-            let line = json!({
-                "step": step,
-                "class": p.class,
-                "probabilities": p.probabilities,
-                "modality_weights": p.modality_weights,
-                "latency_us": latency,
-            });
-            writeln!(out, "{line}")?;
-            out.flush()?;
-        }
-    }
     Ok(())
 }
 

@@ -4,7 +4,6 @@
 
 mod cluster;
 mod commands;
-mod input;
 
 use clap::{Parser, Subcommand};
 use std::path::PathBuf;
@@ -320,7 +319,11 @@ fn main() {
         Command::Cv { args, folds } => commands::cv(&args, folds),
         Command::Ablation { args, holdout } => commands::ablation(&args, holdout),
         Command::Sim2real { args, real, n } => commands::sim2real(&args, &real, &n),
-        Command::Predict { model, input, stream, stride } => commands::predict(&model, &input, stream, stride),
+        Command::Predict { model, input, stream, stride } => touchstone_eval::predict::run(
+            &touchstone_eval::predict::PredictOptions { model, input, stream, stride },
+            std::io::stdin().lock(),
+            &mut std::io::stdout().lock(),
+        ),
         Command::Compare { data, methods, folds, seed, raw, epochs, out } => {
             let methods = methods.split(',').map(str::trim).filter(|s| !s.is_empty()).map(String::from).collect();
             touchstone_eval::compare::run(&touchstone_eval::compare::CompareOptions { data, methods, folds, seed, raw, epochs, out: out.clone() })

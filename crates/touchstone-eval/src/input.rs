@@ -83,10 +83,10 @@ pub fn parse_row(line: &str, at: &str, n: usize, order: Option<&[usize]>) -> Res
     })
 }
 
-/// Reads all of stdin.
-pub fn read_stdin() -> Result<String> {
+/// Reads all of a reader (stdin), line by line.
+pub fn read_all(reader: impl BufRead) -> Result<String> {
     let mut s = String::new();
-    for line in std::io::stdin().lock().lines() {
+    for line in reader.lines() {
         s.push_str(&line.context("reading stdin")?);
         s.push('\n');
     }
