@@ -355,7 +355,7 @@ fn main() {
                 seed,
                 out,
             };
-            touchstone_eval::robustness::run(&o).map_err(anyhow::Error::from).map(|r| {
+            touchstone_eval::robustness::run(&o).map(|r| {
                 println!(
                     "{}: clean accuracy {:.4}; {} scenario results, {} sweep curves{}; report in {}",
                     r.model,

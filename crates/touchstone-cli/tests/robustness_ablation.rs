@@ -58,7 +58,7 @@ fn robustness_writes_the_contract_report_deterministically() {
         assert_eq!(pts[0]["accuracy"].as_f64().unwrap(), clean, "no noise is the clean set");
     }
     assert_eq!(r["payload"]["points"].as_array().unwrap().len(), 3);
-    assert!(r["modality_weights"]["per_step"].as_array().unwrap().len() > 0, "HAPTR2 reports its modality weights");
+    assert!(!r["modality_weights"]["per_step"].as_array().unwrap().is_empty(), "HAPTR2 reports its modality weights");
     for f in ["heatmap.png", "sweep-uniform.png", "payload.png", "weights-per-step.png", "report.md"] {
         assert!(Path::new(&a).join(f).exists(), "{f}");
     }

@@ -4,6 +4,7 @@ mod common;
 
 use common::*;
 use std::io::Write;
+use std::process::Stdio;
 
 #[test]
 fn bad_input_gives_one_line_errors() {

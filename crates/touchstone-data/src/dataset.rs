@@ -13,15 +13,11 @@ pub struct Signal {
 
 impl Signal {
     pub fn new(data: Vec<f32>, channels: usize) -> Self {
-        debug_assert!(channels > 0 && data.len() % channels == 0);
+        debug_assert!(channels > 0 && data.len().is_multiple_of(channels));
         Signal { data, channels }
     }
     pub fn len(&self) -> usize {
-        if self.channels == 0 {
-            0
-        } else {
-            self.data.len() / self.channels
-        }
+        self.data.len().checked_div(self.channels).unwrap_or(0)
     }
     pub fn is_empty(&self) -> bool {
         self.data.is_empty()

@@ -49,7 +49,7 @@ pub fn grouped_stratified_kfold(labels: &[usize], groups: &[String], k: usize, s
         .collect();
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     order.shuffle(&mut rng);
-    order.sort_by(|a, b| b.0.len().cmp(&a.0.len())); // stable: ties keep the shuffled order
+    order.sort_by_key(|x| std::cmp::Reverse(x.0.len())); // stable: ties keep the shuffled order
     let mut fold_hist = vec![vec![0f64; n_classes]; k];
     let mut fold_members: Vec<Vec<usize>> = vec![Vec::new(); k];
     for (members, h) in order {
@@ -166,9 +166,8 @@ pub fn iterative_stratification(labels: &[Vec<usize>], groups: &[String], propor
             remaining[l] -= units[u].1[l];
         }
     };
-    loop {
-        // The label with the fewest unassigned samples (first in label order on ties).
-        let Some(l) = (0..n_labels).filter(|&l| remaining[l] > 0.0).min_by(|&a, &b| remaining[a].total_cmp(&remaining[b])) else { break };
+    // Each time, the label with the fewest unassigned samples (first in label order on ties).
+    while let Some(l) = (0..n_labels).filter(|&l| remaining[l] > 0.0).min_by(|&a, &b| remaining[a].total_cmp(&remaining[b])) {
         for u in 0..units.len() {
             if !open[u] || units[u].1[l] == 0.0 {
                 continue;

@@ -119,7 +119,7 @@ fn icub_trial(steps: usize) -> String {
         s += &(0..9).map(|j| format!("{}", t * 10 + j)).collect::<Vec<_>>().join(" ");
         s += "\n11 12 13 14 15\n";
         for _ in 0..5 {
-            s += &vec!["250"; 12].join(" ");
+            s += &["250"; 12].join(" ");
             s += "\n";
         }
     }

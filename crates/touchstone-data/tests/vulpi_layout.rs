@@ -6,7 +6,7 @@ use touchstone_data::shared;
 
 /// Copies runs 1 and 2 of two classes of the real terrain set into `dst`, named by `id(run)`.
 fn copy_runs(src: &Path, dst: &Path, id: impl Fn(u32) -> String) {
-    for class in ["CONCRETE", "DIRT_ROAD"] {
+    for class in ["CONCRETE", "PLOUGHED"] {
         std::fs::create_dir_all(dst.join(class)).unwrap();
         for run in [1, 2] {
             for kind in ["imu", "pro"] {

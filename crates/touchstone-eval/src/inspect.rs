@@ -26,7 +26,7 @@ pub fn inspect(spec: &str) -> Result<Vec<String>> {
     }
     out.push(format!("channels    {} ({})", ds.n_channels(), abbreviate(&ds.channel_names, 12)));
     if ds.modalities.is_empty() {
-        out.push(format!("modalities  none declared (add ?modalities=name:first-last,...)"));
+        out.push("modalities  none declared (add ?modalities=name:first-last,...)".to_string());
     }
     for m in &ds.modalities {
         let names: Vec<String> = m.channels.iter().map(|&c| ds.channel_names[c].clone()).collect();

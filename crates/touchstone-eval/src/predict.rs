@@ -123,4 +123,3 @@ fn predict_stream(model: &TrainedModel, stride: usize, stdin: impl BufRead, out:
     }
     Ok(())
 }
-

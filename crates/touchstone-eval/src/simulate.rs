@@ -25,7 +25,7 @@ pub fn episode_progress(total: usize, what: &str) -> (ProgressBar, impl Fn(usize
     let step = (total / 10).max(1);
     let tick = move |done: usize| {
         b.set_position(done as u64);
-        if !tty && (done % step == 0 || done == total) {
+        if !tty && (done.is_multiple_of(step) || done == total) {
             let el = start.elapsed().as_secs_f64();
             let eta = el / done as f64 * (total - done) as f64;
             eprintln!("{what}: {done}/{total} episodes, {:.0} s elapsed, ETA {:.0} s", el, eta);
@@ -67,7 +67,7 @@ pub fn gripper(shapes: &str, episodes: usize, seed: u64, jobs: usize, domain: &s
     if let touchstone_sim::dataset::Labels::Reals(k) = &ds.y {
         let hold = gripper::hold_phase(&cfg.ranges);
         lines.push(format!("hold phase (samples {}..{}): mean |a| and |w| per k-bin", hold.start, hold.end));
-        lines.push(format!("| k (N/m) | episodes | mean abs acc (m/s^2) | mean abs gyro (rad/s) |\n|---|---|---|---|"));
+        lines.push("| k (N/m) | episodes | mean abs acc (m/s^2) | mean abs gyro (rad/s) |\n|---|---|---|---|".to_string());
         for b in gripper::k_bin_profile(&ds.x, k, &cfg.ranges, 10) {
             lines.push(format!("| {:.0}-{:.0} | {} | {:.4} | {:.5} |", b.k_low, b.k_high, b.episodes, b.mean_abs_acc, b.mean_abs_gyro));
         }

@@ -282,7 +282,7 @@ mod tests {
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(5);
         let (t, c) = (50, 4);
         let clean: Vec<f32> = (0..t * c).map(|i| (i % 7) as f32 * 0.3 - 1.0).collect();
-        let (mut zeroed, mut noised, mut kept) = (0, 0, 0);
+        let (mut zeroed, mut noised, mut kept) = (0i32, 0i32, 0i32);
         let mut deltas = Vec::new();
         for _ in 0..2000 {
             let mut x = clean.clone();
@@ -300,8 +300,8 @@ mod tests {
             }
         }
         // Half the samples degraded, half of those zeroed (binomial SD ≈ 22 and 16).
-        assert!((kept as i32 - 1000).abs() < 100, "kept {kept}");
-        assert!((zeroed as i32 - 500).abs() < 80 && (noised as i32 - 500).abs() < 80, "zeroed {zeroed}, noised {noised}");
+        assert!((kept - 1000).abs() < 100, "kept {kept}");
+        assert!((zeroed - 500).abs() < 80 && (noised - 500).abs() < 80, "zeroed {zeroed}, noised {noised}");
         let n = deltas.len() as f64;
         let mean = deltas.iter().sum::<f64>() / n;
         let var = deltas.iter().map(|d| (d - mean).powi(2)).sum::<f64>() / n;

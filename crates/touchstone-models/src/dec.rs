@@ -165,7 +165,7 @@ impl DecConfig {
                 Encoder::Dense(DenseStack::new(&w, device))
             }
             EncoderKind::Conv => {
-                if self.channels == 0 || d % self.channels != 0 {
+                if self.channels == 0 || !d.is_multiple_of(self.channels) {
                     return Err(ModelError::Invalid(format!("DEC: {d} features are not steps × {} channels", self.channels)));
                 }
                 let mut t = d / self.channels;

@@ -421,6 +421,34 @@ fn load_checkpoint(dir: &Path, cfg: &ModelConfig, tc: &TrainConfig, device: &Dev
     Ok(Some((state, model, optim)))
 }
 
+/// Training throughput (samples/s) of `cfg` at `batch` on random data: forward, loss,
+/// backward and an AdamW step, median over `steps` steps after two warm-up steps.
+pub fn step_throughput(cfg: &ModelConfig, batch: usize, steps: usize, seed: u64) -> f64 {
+    let device = crate::device::training_device();
+    device.seed(seed);
+    let mut model = cfg.init(&device);
+    let mut optim = optimizer(&TrainConfig::default()).init();
+    let loss_fn = CrossEntropyLossConfig::new().init(&device);
+    let x = Tensor::<3>::random([batch, cfg.seq_len(), cfg.n_channels()], burn::tensor::Distribution::Normal(0.0, 1.0), &device);
+    let y_data: Vec<i64> = (0..batch).map(|i| (i % cfg.n_classes()) as i64).collect();
+    let y = Tensor::<1, burn::tensor::Int>::from_data(burn::tensor::TensorData::new(y_data, [batch]), &device);
+    let mut times = Vec::with_capacity(steps);
+    for i in 0..steps + 2 {
+        let t0 = Instant::now();
+        let (logits, _) = model.forward(x.clone(), None);
+        let loss = loss_fn.forward(logits, y.clone());
+        let grads = GradientsParams::from_grads(loss.backward(), &model);
+        model = optim.step(1e-3, model, grads);
+        // Reading a value back makes the step complete before the clock stops.
+        std::hint::black_box(scalar(Tensor::<1>::from_data(burn::tensor::TensorData::new(vec![0f32], [1]), &device)));
+        if i >= 2 {
+            times.push(t0.elapsed().as_secs_f64());
+        }
+    }
+    let (median, _) = touchstone_data::metrics::median_p99(&mut times);
+    batch as f64 / median
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -448,32 +476,4 @@ mod tests {
         assert!((w[0] * 3.0 - w[1]).abs() < 1e-6);
         assert_eq!(w[2], 0.0);
     }
-}
-
-/// Training throughput (samples/s) of `cfg` at `batch` on random data: forward, loss,
-/// backward and an AdamW step, median over `steps` steps after two warm-up steps.
-pub fn step_throughput(cfg: &ModelConfig, batch: usize, steps: usize, seed: u64) -> f64 {
-    let device = crate::device::training_device();
-    device.seed(seed);
-    let mut model = cfg.init(&device);
-    let mut optim = optimizer(&TrainConfig::default()).init();
-    let loss_fn = CrossEntropyLossConfig::new().init(&device);
-    let x = Tensor::<3>::random([batch, cfg.seq_len(), cfg.n_channels()], burn::tensor::Distribution::Normal(0.0, 1.0), &device);
-    let y_data: Vec<i64> = (0..batch).map(|i| (i % cfg.n_classes()) as i64).collect();
-    let y = Tensor::<1, burn::tensor::Int>::from_data(burn::tensor::TensorData::new(y_data, [batch]), &device);
-    let mut times = Vec::with_capacity(steps);
-    for i in 0..steps + 2 {
-        let t0 = Instant::now();
-        let (logits, _) = model.forward(x.clone(), None);
-        let loss = loss_fn.forward(logits, y.clone());
-        let grads = GradientsParams::from_grads(loss.backward(), &model);
-        model = optim.step(1e-3, model, grads);
-        // Reading a value back makes the step complete before the clock stops.
-        std::hint::black_box(scalar(Tensor::<1>::from_data(burn::tensor::TensorData::new(vec![0f32], [1]), &device)));
-        if i >= 2 {
-            times.push(t0.elapsed().as_secs_f64());
-        }
-    }
-    let (median, _) = touchstone_data::metrics::median_p99(&mut times);
-    batch as f64 / median
 }

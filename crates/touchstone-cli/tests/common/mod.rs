@@ -4,7 +4,7 @@
 
 pub use serde_json::Value;
 pub use std::path::{Path, PathBuf};
-pub use std::process::{Command, Output, Stdio};
+pub use std::process::{Command, Output};
 
 pub fn bin() -> Command {
     let mut c = Command::new(env!("CARGO_BIN_EXE_touchstone"));

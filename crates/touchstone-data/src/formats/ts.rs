@@ -67,13 +67,11 @@ fn parse_file(path: &Path) -> Result<Parsed> {
             let args: Vec<&str> = parts.collect();
             match key.as_str() {
                 "@data" => in_data = true,
-                "@classlabel" => {
-                    if args.first().map(|s| s.eq_ignore_ascii_case("true")) == Some(true) {
-                        if args.len() < 2 {
-                            return Err(DataError::parse(path, line_no, "@classLabel true lists no labels"));
-                        }
-                        classes = Some(args[1..].iter().map(|s| s.to_string()).collect());
+                "@classlabel" if args.first().map(|s| s.eq_ignore_ascii_case("true")) == Some(true) => {
+                    if args.len() < 2 {
+                        return Err(DataError::parse(path, line_no, "@classLabel true lists no labels"));
                     }
+                    classes = Some(args[1..].iter().map(|s| s.to_string()).collect());
                 }
                 "@targetlabel" => regression = args.first().map(|s| s.eq_ignore_ascii_case("true")) == Some(true),
                 "@dimensions" => {
