@@ -256,7 +256,7 @@ unsafe fn distance_lanes_avx2(
     distance_lanes_body(q, cands, norms, channels, band, bound, rows)
 }
 
-/// [`distance_lanes_body`], compiled for AVX-512 or AVX2 when the CPU has it (runtime dispatch:
+/// `distance_lanes_body`, compiled for AVX-512 or AVX2 when the CPU has it (runtime dispatch:
 /// the binary stays portable to any x86-64).
 /// `cands` is `[m][channels][LANES]`, `norms` the per-step squared norms `[m][LANES]`.
 pub fn distance_lanes(

@@ -2,7 +2,8 @@
 //!
 //! Data flows one way: a [`spec::DataSpec`] names a file and a format, a loader in [`formats`]
 //! turns it into a [`Dataset`], [`transform`] standardises and crops it, [`split`] divides it
-//! without leakage, and [`metrics`] / [`report`] judge predictions.
+//! without leakage, and [`metrics`] judge predictions ([`timing`] times them). Reports and
+//! pictures are written a layer up, in `touchstone-eval`.
 
 pub mod clustering;
 pub mod dataset;

@@ -9,7 +9,7 @@ use touchstone_data::metrics::ClassificationMetrics;
 use touchstone_models::fit;
 
 /// Trains the model on each modality alone and on all of them, on the same hold-out split, and
-/// names the leading modality (the best alone). Each model is kept under OUT/<modalities>/.
+/// names the leading modality (the best alone). Each model is kept under `OUT/<modalities>/`.
 pub fn ablation(a: &TrainOptions, holdout: f64) -> Result<serde_json::Value> {
     let ds = load_classification(&a.data)?;
     let all_names = ds.modality_names();

@@ -3,7 +3,7 @@
 //! [`haptr`] holds the Haptic Transformer (HAPTR) and its successor with the Modality
 //! Attention Layer (HAPTR2); [`fusion`] the multi-modal fusion models (Late, MoE, Mid, LMF),
 //! the only ones that read modalities at their own rates and images; [`train`] the training loop; [`artifact`] the on-disk model
-//! directory; [`fit`] a model trained on a dataset; [`infer`] prediction and latency measurement;
+//! directory; [`mod@fit`] a model trained on a dataset; [`infer`] prediction and latency measurement;
 //! [`fast`] the CPU fast path every prediction takes. Experiments (hold-out, CV, compare,
 //! robustness, clustering) live a layer up, in `touchstone-eval`.
 

@@ -259,7 +259,7 @@ pub fn load(spec: &DataSpec) -> Result<Dataset> {
 /// The array file inside a dataset directory (`npz:DIR`); the manifest is `data.toml` beside it.
 pub const DATA_FILE: &str = "data.npz";
 
-/// What [`write`] stores as `y`.
+/// What [`write()`] stores as `y`.
 pub enum WriteTargets<'a> {
     Classes(&'a [i64]),
     Reals(&'a [f32]),
