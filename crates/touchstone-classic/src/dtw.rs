@@ -5,8 +5,8 @@
 //! recurrence abandons a candidate as soon as a whole row exceeds that distance.
 //!
 //! Written here because the crates measured on this machine are either univariate only
-//! (augurs-dtw) or have no pruning and abandon (dtw_rs: 67 ms per 1-NN query against 500 series,
-//! ../shared/notes/rust-crates.md); `dtw_rs` is the cross-check in the tests.
+//! (augurs-dtw) or have no pruning and abandon (dtw_rs 0.10: 67 ms per 1-NN query against 500 series of 160 × 6, measured on this machine
+//! kind); `dtw_rs` is the cross-check in the tests.
 
 use rayon::prelude::*;
 use touchstone_data::learn::{Fit, FitRegressor, Predict, PredictValue};

@@ -4,7 +4,8 @@
 //! maximum. Multivariate kernels span a random subset of channels (as sktime/aeon); per-channel
 //! mode applies every univariate kernel to each channel separately (the thesis's setting).
 //!
-//! Written here: no maintained crate provides it (../shared/notes/rust-crates.md). The
+//! Written here: no maintained crate provides it (`tsai_models` has a burn ROCKET inside a whole
+//! model zoo). The
 //! convolution runs tap by tap over contiguous slices so the compiler vectorises it.
 
 use crate::features::{channel_major, random_channels, FeatureClassifier, FeatureRegressor, FeatureTransform};

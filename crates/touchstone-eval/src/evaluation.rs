@@ -4,7 +4,7 @@
 //!
 //! [`Scores`] is what differs between the kinds (the metrics, their Markdown, their pictures,
 //! their CV summary); [`Evaluation`] and [`CvReport`] are the same for all. The task kind is
-//! decided once, in [`evaluate`] and [`crate::protocol::cross_validate`], and carried by
+//! decided once, in [`evaluate`] and in the protocol's `cross_validate`, and carried by
 //! [`AnyEvaluation`] / [`AnyCv`] so no caller branches on it.
 
 use crate::plot;

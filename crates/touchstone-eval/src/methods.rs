@@ -2,14 +2,13 @@
 //! it learns, and its constructor. `--model` / `--methods` help and the README's model list come
 //! from here.
 
-use crate::protocol::deep_defaults;
 use anyhow::{bail, Result};
 use touchstone_classic::dtw::KnnDtw;
 use touchstone_classic::minirocket::MiniRocket;
 use touchstone_classic::rocket::Rocket;
 use touchstone_data::learn::{Fit, FitRegressor, Predict, PredictValue, StandardiseFirst};
 use touchstone_data::{Dataset, TaskKind};
-use touchstone_models::fit;
+use touchstone_models::{fit, FitOptions, ModelName, TrainConfig};
 
 /// Whether a method is a burn network (trained by the training loop) or a classical one.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -110,6 +109,19 @@ impl Method {
             None => Box::new(fit(train, &deep_defaults(self.name, data_spec, seed, epochs)?, None)?),
         })
     }
+}
+
+/// `train`'s defaults (epochs, batch and patience chosen from the data unless `epochs` is given)
+/// for a deep model in an experiment that sets nothing else (`compare`).
+fn deep_defaults(name: &str, data_spec: &str, seed: u64, epochs: Option<usize>) -> Result<FitOptions> {
+    Ok(FitOptions {
+        model: ModelName::parse(name)?,
+        train: TrainConfig { seed, epochs: epochs.unwrap_or(0), batch_size: 0, patience: 0, ..TrainConfig::default() },
+        data_spec: data_spec.to_string(),
+        show_progress: std::io::IsTerminal::is_terminal(&std::io::stderr()),
+        latency_calls: 0,
+        dropout: None,
+    })
 }
 
 /// A classical method with its hyper-parameters.

@@ -17,7 +17,7 @@ use touchstone_models::{fit, FitOptions, ModelName, TrainConfig, TrainedModel};
 pub struct TrainOptions {
     /// Data spec `FORMAT:PATH[?key=value&...]`.
     pub data: String,
-    /// A deep model name (see [`crate::methods`]).
+    /// A deep model name (one of the registry's, `touchstone_eval::methods`).
     pub model: String,
     pub out: PathBuf,
     pub epochs: Option<usize>,
@@ -155,19 +155,6 @@ pub fn fit_options(a: &TrainOptions, ds: &Dataset) -> Result<FitOptions> {
             Some(p) if !(0.0..1.0).contains(&p) => bail!("--dropout {p}: expected a rate in [0, 1)"),
             p => p,
         },
-    })
-}
-
-/// `train`'s defaults (epochs, batch and patience chosen from the data unless `epochs` is given)
-/// for a deep model in an experiment that sets nothing else (`compare`).
-pub fn deep_defaults(name: &str, data_spec: &str, seed: u64, epochs: Option<usize>) -> Result<FitOptions> {
-    Ok(FitOptions {
-        model: ModelName::parse(name)?,
-        train: TrainConfig { seed, epochs: epochs.unwrap_or(0), batch_size: 0, patience: 0, ..TrainConfig::default() },
-        data_spec: data_spec.to_string(),
-        show_progress: std::io::IsTerminal::is_terminal(&std::io::stderr()),
-        latency_calls: 0,
-        dropout: None,
     })
 }
 

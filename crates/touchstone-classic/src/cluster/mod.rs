@@ -1,7 +1,8 @@
 //! Classical clustering baselines (thesis section 5.2), each a [`FitClusters`] value:
 //! k-means and Gaussian mixtures (linfa-clustering), agglomerative average linkage and Ward
-//! (kodama), BIRCH and spectral clustering (ours, on faer: the crates that offer them are
-//! incomplete — see ../shared/notes/rust-crates.md), plus truncated SVD to reduce inputs first.
+//! (kodama), BIRCH and spectral clustering (ours, on faer: the one crate that offers them,
+//! ferrolearn-cluster 0.5, needs a system BLAS and has a flat CF list for BIRCH and RBF-only
+//! spectral clustering by its own account), plus truncated SVD to reduce inputs first.
 
 mod birch;
 mod gmm;

@@ -1,5 +1,4 @@
-//! One loader per on-disk format. Each documents the exact layout it reads; the layouts of the
-//! shared datasets are described in `../shared/data/README.md`.
+//! One loader per on-disk format. Each documents the exact layout it reads.
 
 pub mod bigs2;
 pub mod icub;

@@ -15,7 +15,7 @@
 //!
 //! No inference crate reaches the target: candle-core + candle-nn 0.11.1 runs the same
 //! HAPTR network in 1.02 ms median per sample on this machine kind (one thread, hand-written
-//! attention: ../shared/notes/rust-crates.md), burn 1.2 ms, plain scalar Rust 1.1 ms; tract
+//! attention; measured when the crates were chosen), burn 1.2 ms, plain scalar Rust 1.1 ms; tract
 //! would need the networks exported to ONNX first, and none of them reads burn's modules. Their
 //! per-op dispatch and scalar exp are the costs removed here. Outputs match burn's within 1e-4
 //! (tests).
