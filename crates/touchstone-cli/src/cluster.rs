@@ -56,8 +56,8 @@ pub fn cluster(flags: &ClusterFlags, methods: &str, clusters: Option<usize>, see
     let ds = load_classification(&flags.data)?;
     let k = clusters.unwrap_or_else(|| ds.n_classes());
     let report = clustering::benchmark(&ds, &flags.data, &names, k, &flags.options(seeds)?, &flags.out)?;
-    print!("{}", clustering::markdown(&report));
-    println!("report: {}", flags.out.join("report.json").display());
+    say!("{}", clustering::markdown(&report).trim_end());
+    say!("report: {}", flags.out.join("report.json").display());
     Ok(())
 }
 
@@ -70,8 +70,8 @@ pub fn silhouette(flags: &ClusterFlags, method: &str, clusters: &str) -> Result<
     let ds = load_classification(&flags.data)?;
     let report = clustering::silhouette_analysis(&ds, &flags.data, &names[0], &counts, &flags.options(1)?, &flags.out)?;
     for r in &report.rows {
-        println!("{} clusters: silhouette {:.4}", r.clusters, r.silhouette);
+        say!("{} clusters: silhouette {:.4}", r.clusters, r.silhouette);
     }
-    println!("report: {}", flags.out.join("report.json").display());
+    say!("report: {}", flags.out.join("report.json").display());
     Ok(())
 }

@@ -37,34 +37,34 @@ fn report_in(dir: &Path) -> String {
 
 pub fn inspect(spec: &str) -> Result<()> {
     for line in touchstone_eval::inspect::inspect(spec)? {
-        println!("{line}");
+        say!("{line}");
     }
     Ok(())
 }
 
 pub fn train(a: &TrainArgs, holdout: f64) -> Result<()> {
     let r = protocol::train(&a.options(), holdout)?;
-    println!("{}: {}; {}", a.model, r.summary_line(), report_in(&a.out));
+    say!("{}: {}; {}", a.model, r.summary_line(), report_in(&a.out));
     Ok(())
 }
 
 pub fn eval(model_dir: &Path, data: &str, split: &str, out: Option<PathBuf>, latency_calls: usize) -> Result<()> {
     let out = out.unwrap_or_else(|| model_dir.join(format!("eval-{split}")));
     let r = protocol::eval(model_dir, data, split, &out, latency_calls)?;
-    println!("{} on {data} ({split}): {}; {}", model_dir.display(), r.summary_line(), report_in(&out));
+    say!("{} on {data} ({split}): {}; {}", model_dir.display(), r.summary_line(), report_in(&out));
     Ok(())
 }
 
 pub fn cv(a: &TrainArgs, folds: usize) -> Result<()> {
     let t0 = Instant::now();
-    let cv = protocol::cross_validate(&a.options(), folds, |i, line| eprintln!("fold {}/{folds}: {line}", i + 1))?;
-    println!("{} {}, {:.0} s; {}", a.model, cv.summary_line(), t0.elapsed().as_secs_f64(), report_in(&a.out));
+    let cv = protocol::cross_validate(&a.options(), folds, |i, line| touchstone_data::note!("fold {}/{folds}: {line}", i + 1))?;
+    say!("{} {}, {:.0} s; {}", a.model, cv.summary_line(), t0.elapsed().as_secs_f64(), report_in(&a.out));
     Ok(())
 }
 
 pub fn ablation(a: &TrainArgs, holdout: f64) -> Result<()> {
     let r = touchstone_eval::ablation::ablation(&a.options(), holdout)?;
-    println!("ablation: leading modality {}; {}", r["leading_modality"].as_str().unwrap_or_default(), report_in(&a.out));
+    say!("ablation: leading modality {}; {}", r["leading_modality"].as_str().unwrap_or_default(), report_in(&a.out));
     Ok(())
 }
 
@@ -74,13 +74,13 @@ pub fn sim2real(a: &TrainArgs, real: &str, ns: &str) -> Result<()> {
         .map(|n| n.trim().parse::<usize>().with_context(|| format!("--n `{n}`: expected a count of real samples")))
         .collect::<Result<_>>()?;
     touchstone_eval::sim2real::sim2real(&a.options(), real, &counts)?;
-    println!("sim2real: {}", report_in(&a.out));
+    say!("sim2real: {}", report_in(&a.out));
     Ok(())
 }
 
 pub fn bench(o: &touchstone_eval::bench::BenchOptions) -> Result<()> {
     for line in touchstone_eval::bench::bench(o)? {
-        println!("{line}");
+        say!("{line}");
     }
     Ok(())
 }

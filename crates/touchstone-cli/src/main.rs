@@ -4,6 +4,15 @@
 // Doc comments here are clap's --help text (`CODE[:LEVEL]` is a syntax, not a link).
 #![allow(rustdoc::broken_intra_doc_links)]
 
+/// A line on stdout that never panics: a reader that went away (`| head`) ends the output, not
+/// the process.
+macro_rules! say {
+    ($($arg:tt)*) => {{
+        use std::io::Write as _;
+        let _ = writeln!(std::io::stdout(), $($arg)*);
+    }};
+}
+
 mod cluster;
 mod commands;
 
@@ -309,11 +318,33 @@ fn tune_allocator() {
     }
 }
 
+/// Most worker threads `--threads` accepts (more than any machine this runs on has cores).
+const MAX_THREADS: usize = 1024;
+
+/// Exit status of a panic (EX_SOFTWARE), so scripts can tell a bug from a refused input (1).
+const PANIC_EXIT: i32 = 70;
+
 fn main() {
+    // Any panic left is a bug: one line that says so (tests look for "panicked"), then exit 70.
+    std::panic::set_hook(Box::new(|info| {
+        let payload = info.payload();
+        let msg = payload.downcast_ref::<&str>().map(|s| s.to_string()).or_else(|| payload.downcast_ref::<String>().cloned()).unwrap_or_default();
+        let at = info.location().map(|l| format!(" at {}:{}", l.file(), l.line())).unwrap_or_default();
+        touchstone_data::note!("error: touchstone panicked{at}: {msg} (a bug: please report it with the command that caused it)");
+    }));
+    let code = std::panic::catch_unwind(run).unwrap_or(PANIC_EXIT);
+    std::process::exit(code);
+}
+
+fn run() -> i32 {
     tune_allocator();
     let cli = Cli::parse();
+    if !(1..=MAX_THREADS).contains(&cli.threads) {
+        touchstone_data::note!("error: --threads {}: expected 1 to {MAX_THREADS}", cli.threads);
+        return 2;
+    }
     // One global pool: both burn CPU backends run on rayon's global pool.
-    let _ = rayon::ThreadPoolBuilder::new().num_threads(cli.threads.max(1)).build_global();
+    let _ = rayon::ThreadPoolBuilder::new().num_threads(cli.threads).build_global();
     let result = match cli.command {
         Command::Inspect { spec } => commands::inspect(&spec),
         Command::Train { args, holdout } => commands::train(&args, holdout),
@@ -330,18 +361,18 @@ fn main() {
             let methods = methods.split(',').map(str::trim).filter(|s| !s.is_empty()).map(String::from).collect();
             touchstone_eval::compare::run(&touchstone_eval::compare::CompareOptions { data, methods, folds, seed, raw, epochs, out: out.clone() })
                 .map(|_| {
-                    println!("{}", std::fs::read_to_string(out.join("report.md")).unwrap_or_default());
-                    println!("report in {}", out.join("report.json").display());
+                    say!("{}", std::fs::read_to_string(out.join("report.md")).unwrap_or_default());
+                    say!("report in {}", out.join("report.json").display());
                 })
         }
         Command::Simulate { what } => match what {
             SimulateWhat::Gripper { shapes, episodes, seed, out, jobs, domain } => {
                 simulate::gripper(&shapes, episodes, seed, jobs.unwrap_or_else(simulate::default_jobs), &domain, &out)
-                    .map(|lines| lines.iter().for_each(|l| println!("{l}")))
+                    .map(|lines| lines.iter().for_each(|l| say!("{l}")))
             }
             SimulateWhat::Terrain { episodes, seed, out, jobs, spread } => {
                 simulate::terrain(&simulate::terrain_config(episodes, seed, jobs.unwrap_or_else(simulate::default_jobs), spread), &out)
-                    .map(|(_, line)| println!("{line}"))
+                    .map(|(_, line)| say!("{line}"))
             }
         },
         Command::Robustness { model, data, split, scenarios, sweep, payload, force_channels, swing, seed, out } => {
@@ -358,7 +389,7 @@ fn main() {
                 out,
             };
             touchstone_eval::robustness::run(&o).map(|r| {
-                println!(
+                say!(
                     "{}: clean accuracy {:.4}; {} scenario results, {} sweep curves{}; report in {}",
                     r.model,
                     r.clean_accuracy,
@@ -370,7 +401,7 @@ fn main() {
             })
         }
         Command::Demo { out, quick, seed, jobs } => {
-            touchstone_eval::demo::run(out, quick, seed, jobs.unwrap_or_else(simulate::default_jobs)).map(|line| println!("{line}"))
+            touchstone_eval::demo::run(out, quick, seed, jobs.unwrap_or_else(simulate::default_jobs)).map(|line| say!("{line}"))
         }
         Command::Cluster { flags, method, clusters, seeds } => cluster::cluster(&flags, &method, clusters, seeds),
         Command::Silhouette { flags, method, clusters } => cluster::silhouette(&flags, &method, &clusters),
@@ -378,8 +409,11 @@ fn main() {
             commands::bench(&touchstone_eval::bench::BenchOptions { model, shape, classes, calls, json, train_batch, train })
         }
     };
-    if let Err(e) = result {
-        eprintln!("error: {e:#}");
-        std::process::exit(1);
+    match result {
+        Ok(()) => 0,
+        Err(e) => {
+            touchstone_data::note!("error: {e:#}");
+            1
+        }
     }
 }

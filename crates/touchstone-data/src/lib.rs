@@ -23,6 +23,16 @@ pub use error::{DataError, Result};
 pub use formats::{load, load_spec};
 pub use spec::DataSpec;
 
+/// A line of progress or a warning on stderr. Unlike `eprintln!` it never panics: a closed
+/// stderr (`touchstone train ... 2>&1 | head -2`) must not kill a training run.
+#[macro_export]
+macro_rules! note {
+    ($($arg:tt)*) => {{
+        use std::io::Write as _;
+        let _ = writeln!(std::io::stderr(), $($arg)*);
+    }};
+}
+
 /// Where the shared real datasets live, for tests and benchmarks.
 pub mod shared {
     use std::path::PathBuf;

@@ -30,7 +30,7 @@ pub fn ablation(a: &TrainOptions, holdout: f64) -> Result<serde_json::Value> {
         let (tr, te, split) = train_test(&part, holdout, a.seed)?;
         split_name = split.clone();
         let tag = sub.join("+");
-        eprintln!("ablation: {} on {tag} ({} channels), {} train / {} test", a.model, part.n_channels(), tr.len(), te.len());
+        touchstone_data::note!("ablation: {} on {tag} ({} channels), {} train / {} test", a.model, part.n_channels(), tr.len(), te.len());
         let mut model = fit(&tr, &opts, None)?;
         if !part.has_own_split() {
             model.manifest.holdout_fraction = Some(holdout);
@@ -40,7 +40,7 @@ pub fn ablation(a: &TrainOptions, holdout: f64) -> Result<serde_json::Value> {
         let mut r = Evaluation::<ClassificationMetrics>::of(&model, &te, &split, a.latency_calls)?;
         r.training = Some(TrainingSummary::of(&model));
         r.write(&dir, &model.manifest.class_names)?;
-        eprintln!("ablation: {tag}: accuracy {:.4}, Acc_min {:.4} ({})", r.scores.accuracy, r.scores.acc_min, r.scores.acc_min_class);
+        touchstone_data::note!("ablation: {tag}: accuracy {:.4}, Acc_min {:.4} ({})", r.scores.accuracy, r.scores.acc_min, r.scores.acc_min_class);
         rows.push(json!({
             "modalities": sub, "accuracy": r.scores.accuracy, "acc_min": r.scores.acc_min, "acc_min_class": r.scores.acc_min_class,
             "macro_f1": r.scores.macro_f1, "params": r.params, "channels": part.n_channels(), "model_dir": tag,

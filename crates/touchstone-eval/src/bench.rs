@@ -1,6 +1,6 @@
 //! `touchstone bench`: speed of a model (fast path beside burn, same run) or a classical method.
 
-use anyhow::{Context, Result};
+use anyhow::{bail, Context, Result};
 use serde::{Deserialize, Serialize};
 use serde_json::json;
 use std::path::{Path, PathBuf};
@@ -10,12 +10,39 @@ use touchstone_data::{Dataset, Signal};
 use touchstone_models::infer::{latency_with_streams, throughput_with_streams};
 use touchstone_models::{ModelName, TrainedModel};
 
+/// Longest series `--shape` takes (attention is quadratic in it) and most values per sample.
+const MAX_STEPS: usize = 4096;
+const MAX_VALUES: usize = 10_000_000;
+/// Largest `--train-batch`, `--calls` and `--train` (each a count of samples or calls).
+const MAX_COUNT: usize = 1_000_000;
+
 fn parse_shape(shape: &str) -> Result<(usize, usize)> {
-    shape
+    let (t, c) = shape
         .split_once('x')
         .and_then(|(a, b)| Some((a.parse::<usize>().ok()?, b.parse::<usize>().ok()?)))
         .filter(|(t, c)| *t > 0 && *c > 0)
-        .with_context(|| format!("--shape `{shape}`: expected TxC, e.g. 160x6"))
+        .with_context(|| format!("--shape `{shape}`: expected TxC, e.g. 160x6"))?;
+    if t > MAX_STEPS || t.saturating_mul(c) > MAX_VALUES {
+        bail!("--shape `{shape}`: at most {MAX_STEPS} steps and {MAX_VALUES} values per sample");
+    }
+    Ok((t, c))
+}
+
+/// The counts `bench` takes, checked before anything is built or timed.
+fn check_counts(o: &BenchOptions) -> Result<()> {
+    if o.classes < 2 || o.classes > MAX_COUNT {
+        bail!("--classes {}: expected 2 to {MAX_COUNT}", o.classes);
+    }
+    if o.calls == 0 || o.calls > MAX_COUNT {
+        bail!("--calls {}: expected 1 to {MAX_COUNT}", o.calls);
+    }
+    if let Some(b) = o.train_batch.filter(|&b| b == 0 || b > MAX_COUNT) {
+        bail!("--train-batch {b}: expected 1 to {MAX_COUNT}");
+    }
+    if o.train < o.classes || o.train > MAX_COUNT {
+        bail!("--train {}: expected {} (one series per class) to {MAX_COUNT}", o.train, o.classes);
+    }
+    Ok(())
 }
 
 /// What `bench` measures.
@@ -41,6 +68,7 @@ pub struct BenchOptions {
 pub fn bench(o: &BenchOptions) -> Result<Vec<String>> {
     let (model, shape, classes, calls, json_out, train_batch, train_n) =
         (o.model.as_str(), o.shape.as_deref(), o.classes, o.calls, o.json.clone(), o.train_batch, o.train);
+    check_counts(o)?;
     let mut lines = Vec::new();
     let dir = Path::new(model);
     if !dir.is_dir() && crate::methods::is_classical(model) {

@@ -329,9 +329,14 @@ pub fn benchmark(ds: &Dataset, data_spec: &str, names: &[String], k: usize, opts
         for s in 0..opts.seeds as u64 {
             let seed = opts.seed + s;
             let Run { result: r, clustering: c, pred, space: sp, .. } = run_one(&prep, name, k, seed, opts)?;
-            eprintln!(
+            touchstone_data::note!(
                 "{name} seed {seed}: accuracy {:.4} nmi {:.4} purity {:.4} ari {:.4} silhouette {:.4} ({:.1} s)",
-                r.accuracy, r.nmi, r.purity, r.ari, r.silhouette, r.seconds
+                r.accuracy,
+                r.nmi,
+                r.purity,
+                r.ari,
+                r.silhouette,
+                r.seconds
             );
             if s == 0 {
                 let cluster_names: Vec<String> = (0..k).map(|i| format!("cluster {i}")).collect();
@@ -444,7 +449,7 @@ pub fn silhouette_analysis(
     let mut space = "";
     for &k in counts {
         let Run { result: r, pred, silhouettes: sil, space: sp, .. } = run_one(&prep, name, k, opts.seed, opts)?;
-        eprintln!("{name} with {k} clusters: silhouette {:.4} (accuracy {:.4}, nmi {:.4})", r.silhouette, r.accuracy, r.nmi);
+        touchstone_data::note!("{name} with {k} clusters: silhouette {:.4} (accuracy {:.4}, nmi {:.4})", r.silhouette, r.accuracy, r.nmi);
         if !sil.is_empty() {
             plot::silhouette_png(
                 &out.join(format!("silhouette-k{k}.png")),

@@ -113,7 +113,7 @@ fn run_regression(ds: &Dataset, o: &CompareOptions, methods: &[&Method]) -> Resu
         let name = m.name;
         let (mut fold_results, mut params, mut lat) = (Vec::new(), 0, LatencyUs { median: f64::NAN, p99: f64::NAN });
         for (fi, (train, test)) in splits.iter().enumerate() {
-            eprintln!("compare: {name}, split {}/{} ({} train, {} test)", fi + 1, splits.len(), train.len(), test.len());
+            touchstone_data::note!("compare: {name}, split {}/{} ({} train, {} test)", fi + 1, splits.len(), train.len(), test.len());
             let t0 = Instant::now();
             let model = m.fit_values(train, data, seed, raw, o.epochs)?;
             let train_s = t0.elapsed().as_secs_f64();
@@ -125,7 +125,7 @@ fn run_regression(ds: &Dataset, o: &CompareOptions, methods: &[&Method]) -> Resu
                 let one = std::slice::from_ref(&signals[0]);
                 lat = time_within(2.0, 20, 1000, || model.predict_values(one).map(drop))?;
             }
-            eprintln!("compare: {name}: RMSE {:.4}, MAE {:.4}, MAPE {:.2} %, {train_s:.1} s", m.rmse, m.mae, m.mape);
+            touchstone_data::note!("compare: {name}: RMSE {:.4}, MAE {:.4}, MAPE {:.2} %, {train_s:.1} s", m.rmse, m.mae, m.mape);
             fold_results.push(RegressionFold { mae: m.mae, mape: m.mape, rmse: m.rmse, train_s });
         }
         let mean = |f: &dyn Fn(&RegressionFold) -> f64| fold_results.iter().map(f).sum::<f64>() / fold_results.len() as f64;
@@ -200,7 +200,7 @@ pub fn run(o: &CompareOptions) -> Result<serde_json::Value> {
         let mut lat = LatencyUs { median: f64::NAN, p99: f64::NAN };
         let mut f1 = Vec::new();
         for (fi, (train, test)) in splits.iter().enumerate() {
-            eprintln!("compare: {name}, split {}/{} ({} train, {} test)", fi + 1, splits.len(), train.len(), test.len());
+            touchstone_data::note!("compare: {name}, split {}/{} ({} train, {} test)", fi + 1, splits.len(), train.len(), test.len());
             let t0 = Instant::now();
             let model = m.fit_classes(train, data, seed, raw, o.epochs)?;
             let train_s = t0.elapsed().as_secs_f64();
@@ -211,7 +211,7 @@ pub fn run(o: &CompareOptions) -> Result<serde_json::Value> {
                 params = model.n_params();
                 lat = latency(model.as_ref(), &signals[0])?;
             }
-            eprintln!("compare: {name}: accuracy {:.4}, Acc_min {:.4} ({}), {:.1} s", m.accuracy, m.acc_min, m.acc_min_class, train_s);
+            touchstone_data::note!("compare: {name}: accuracy {:.4}, Acc_min {:.4} ({}), {:.1} s", m.accuracy, m.acc_min, m.acc_min_class, train_s);
             f1.push(m.macro_f1);
             fold_results.push(FoldResult { accuracy: m.accuracy, acc_min: m.acc_min, acc_min_class: m.acc_min_class, train_s });
         }

@@ -48,16 +48,16 @@ pub fn run(out: Option<PathBuf>, quick: bool, seed: u64, jobs: usize) -> Result<
     let budget = if quick { Budget { episodes: 1000, epochs: 14 } } else { Budget { episodes: 4000, epochs: 21 } };
     let engine = touchstone_sim::mujoco_version().map(|v| format!("MuJoCo {v}")).unwrap_or_else(|| "no MuJoCo".into());
 
-    eprintln!("[1/4] simulating {} foot steps on 8 terrains ({engine}, {jobs} threads)", budget.episodes);
+    touchstone_data::note!("[1/4] simulating {} foot steps on 8 terrains ({engine}, {jobs} threads)", budget.episodes);
     let data_dir = out.join("data");
     let cfg = simulate::terrain_config(budget.episodes, seed, jobs, None);
     let (sim_stats, sim_line) = simulate::terrain(&cfg, &data_dir)?;
-    eprintln!("{sim_line}");
+    touchstone_data::note!("{sim_line}");
     let data_spec = format!("npz:{}", data_dir.display());
     let ds = touchstone_data::load(&data_spec)?;
 
     let (tr, te, split) = train_test(&ds, HOLDOUT, seed)?;
-    eprintln!("[2/4] training haptr2-light on {} steps for {} epochs (testing on {} held-out steps)", tr.len(), budget.epochs, te.len());
+    touchstone_data::note!("[2/4] training haptr2-light on {} steps for {} epochs (testing on {} held-out steps)", tr.len(), budget.epochs, te.len());
     let opts = FitOptions {
         model: ModelName::parse("haptr2-light")?,
         train: TrainConfig { epochs: budget.epochs, seed, ..TrainConfig::default() },
@@ -76,11 +76,11 @@ pub fn run(out: Option<PathBuf>, quick: bool, seed: u64, jobs: usize) -> Result<
     model.manifest.holdout_fraction = Some(HOLDOUT);
     model.save(&model_dir)?;
 
-    eprintln!("[3/4] testing on the held-out split");
+    touchstone_data::note!("[3/4] testing on the held-out split");
     let mut report = Report::of(&model, &te, &split, opts.latency_calls)?;
     report.training = Some(TrainingSummary::of(&model));
 
-    eprintln!("[4/4] noise sweep: Gaussian noise on force, torque and both, SD {:?}", NOISE_LEVELS);
+    touchstone_data::note!("[4/4] noise sweep: Gaussian noise on force, torque and both, SD {:?}", NOISE_LEVELS);
     let sweep = robustness::gaussian_noise_sweep(&model, &te, &NOISE_LEVELS, seed)?;
 
     let total_s = start.elapsed().as_secs_f64();

@@ -220,7 +220,7 @@ pub fn held_out(model: &TrainedModel, ds: &Dataset, data: &str, split: &str) -> 
 
 fn warn_single_modality(opts: &FitOptions, ds: &Dataset) {
     if opts.model.modality_attention() && ds.modalities.len() < 2 {
-        eprintln!(
+        touchstone_data::note!(
             "note: {} weighs modalities, but the data declares {}; add ?modalities=name:first-last,... to the spec",
             opts.model.as_str(),
             if ds.modalities.is_empty() { "none (all channels form one)".to_string() } else { "only one".to_string() }
@@ -243,8 +243,9 @@ pub fn train(a: &TrainOptions, holdout: f64) -> Result<AnyEvaluation> {
     let opts = fit_options(a, &ds)?;
     warn_single_modality(&opts, &ds);
     let (tr, te, split) = train_test(&ds, holdout, a.seed)?;
+    check_test_classes_trained(&tr, &te, &a.data)?;
     let what = if ds.task == TaskKind::Regression { "a real target".to_string() } else { format!("{} classes", ds.n_classes()) };
-    eprintln!("training {} on {} samples ({what}), testing on {} ({split})", a.model, tr.len(), te.len());
+    touchstone_data::note!("training {} on {} samples ({what}), testing on {} ({split})", a.model, tr.len(), te.len());
     let ckpt = a.out.join("checkpoint");
     clear_checkpoint(&ckpt, a.no_resume)?;
     let mut model = fit(&tr, &opts, Some(&ckpt))?;
@@ -256,6 +257,25 @@ pub fn train(a: &TrainOptions, holdout: f64) -> Result<AnyEvaluation> {
     r.set_training(TrainingSummary::of(&model));
     r.write(&a.out, &model.manifest.class_names)?;
     Ok(r)
+}
+
+/// A test set whose classes the training side never shows cannot be learned: say so before
+/// training (e.g. `bigs2:...?label=object` with its default `split=files`, whose test objects
+/// are unseen by design).
+fn check_test_classes_trained(tr: &Dataset, te: &Dataset, data: &str) -> Result<()> {
+    if tr.task != TaskKind::Classification {
+        return Ok(());
+    }
+    let (train_counts, test_counts) = (tr.class_counts(), te.class_counts());
+    let unseen: Vec<&str> =
+        tr.class_names.iter().zip(train_counts.iter().zip(&test_counts)).filter(|(_, (&a, &b))| a == 0 && b > 0).map(|(c, _)| c.as_str()).collect();
+    if !unseen.is_empty() {
+        bail!(
+            "{data}: the test split has classes with no training samples ({}); a classifier cannot learn them — choose a split that shows every class in training",
+            unseen.join(", ")
+        );
+    }
+    Ok(())
 }
 
 /// `eval`: scores a trained model on the `split` part of `data` → `out/report.json`.

@@ -832,8 +832,8 @@ pub fn run(a: &RobustnessOptions) -> anyhow::Result<RobustnessReport> {
         payload,
         seed: a.seed,
     };
-    eprintln!("robustness: {} on {} ({}, {} samples)", model.manifest.model, a.data, a.split, part.len());
-    let mut r = evaluate(&model, &part, &plan, |msg| eprintln!("robustness: {msg}"))?;
+    touchstone_data::note!("robustness: {} on {} ({}, {} samples)", model.manifest.model, a.data, a.split, part.len());
+    let mut r = evaluate(&model, &part, &plan, |msg| touchstone_data::note!("robustness: {msg}"))?;
     r.data = a.data.clone();
     r.split = a.split.clone();
     write(&a.out, &r)?;

@@ -36,14 +36,14 @@ pub fn sim2real(a: &TrainOptions, real_spec: &str, counts: &[usize]) -> Result<s
     for &n in counts {
         let mut train = sim.clone();
         train.samples.extend(real.subset(&order[..n]).samples);
-        eprintln!("sim2real: {} on {} simulated + {n} real samples, testing on {} real", a.model, sim.len(), test.len());
+        touchstone_data::note!("sim2real: {} on {} simulated + {n} real samples, testing on {} real", a.model, sim.len(), test.len());
         let model = fit(&train, &opts, None)?;
         let dir = a.out.join(format!("n-{n}"));
         model.save(&dir)?;
         let mut r = Evaluation::<RegressionScores>::of(&model, &test, &format!("real, {n} in training"), a.latency_calls)?;
         r.training = Some(TrainingSummary::of(&model));
         r.write(&dir, &[])?;
-        eprintln!("sim2real: N = {n}: MAE {:.4}, MAPE {:.2} %", r.scores.metrics.mae, r.scores.metrics.mape);
+        touchstone_data::note!("sim2real: N = {n}: MAE {:.4}, MAPE {:.2} %", r.scores.metrics.mae, r.scores.metrics.mape);
         curve.push((n as f64, r.scores.metrics.mae));
         rows.push(json!({"n": n, "mae": r.scores.metrics.mae, "mape": r.scores.metrics.mape, "rmse": r.scores.metrics.rmse}));
     }

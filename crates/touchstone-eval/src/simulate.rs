@@ -28,7 +28,7 @@ pub fn episode_progress(total: usize, what: &str) -> (ProgressBar, impl Fn(usize
         if !tty && (done.is_multiple_of(step) || done == total) {
             let el = start.elapsed().as_secs_f64();
             let eta = el / done as f64 * (total - done) as f64;
-            eprintln!("{what}: {done}/{total} episodes, {:.0} s elapsed, ETA {:.0} s", el, eta);
+            touchstone_data::note!("{what}: {done}/{total} episodes, {:.0} s elapsed, ETA {:.0} s", el, eta);
         }
     };
     (bar, tick)

@@ -39,6 +39,11 @@ pub struct Manifest {
     /// reproduce it).
     #[serde(default)]
     pub holdout_fraction: Option<f64>,
+    /// SHA-256 of `model.bpk` (hex), written by `save` and checked by `load`: a corrupted or
+    /// swapped weights file is refused instead of silently predicting something else. Manifests
+    /// written before it existed load without the check.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub weights_sha256: Option<String>,
     /// Regression models: the training split's target scale (outputs are mapped back with it).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub target_scale: Option<TargetScale>,
@@ -68,6 +73,51 @@ pub struct TrainedModel {
     pub(crate) fast: std::sync::Mutex<Option<std::result::Result<crate::fast::FastNet, String>>>,
 }
 
+impl Manifest {
+    /// Checks what the rest of the manifest must agree with before a network is built: the
+    /// configuration (`ModelConfig::validate`), the channel and class names against it, and
+    /// standardisers that are finite with positive spreads (a `std` of 0 made every probability
+    /// NaN while a class was still printed). Returns `field: what was expected`.
+    pub fn validate(&self) -> std::result::Result<(), String> {
+        self.config.validate().map_err(|e| format!("config.{e}"))?;
+        let channels = self.config.n_channels();
+        if self.channel_names.len() != channels {
+            return Err(format!("channel_names: {} names, expected the config's {channels} channels", self.channel_names.len()));
+        }
+        let regression = self.target_scale.is_some();
+        if !regression && self.class_names.len() != self.config.n_classes() {
+            return Err(format!("class_names: {} names, expected the config's {} classes", self.class_names.len(), self.config.n_classes()));
+        }
+        let standardizers = std::iter::once(("standardizer".to_string(), &self.standardizer, channels)).chain(
+            self.streams.iter().enumerate().map(|(i, s)| (format!("streams[{i}].standardizer"), &s.standardizer, s.stream.channel_names.len())),
+        );
+        for (field, st, n) in standardizers {
+            if st.mean.len() != n || st.std.len() != n {
+                return Err(format!("{field}: {} means and {} SDs, expected {n}", st.mean.len(), st.std.len()));
+            }
+            if let Some(i) = st.mean.iter().position(|m| !m.is_finite() || m.abs() > 1e30) {
+                return Err(format!("{field}.mean[{i}]: {}, expected a finite value", st.mean[i]));
+            }
+            if let Some(i) = st.std.iter().position(|s| !(s.is_finite() && *s > 0.0)) {
+                return Err(format!("{field}.std[{i}]: {}, expected a finite value > 0", st.std[i]));
+            }
+        }
+        if let Some(t) = &self.target_scale {
+            if !(t.mean.is_finite() && t.sd.is_finite() && t.sd > 0.0) {
+                return Err(format!("target_scale: mean {}, sd {}, expected finite with sd > 0", t.mean, t.sd));
+            }
+        }
+        Ok(())
+    }
+}
+
+/// The SHA-256 of a file, as lowercase hex.
+fn sha256_file(path: &Path) -> Result<String> {
+    use sha2::Digest;
+    let bytes = std::fs::read(path).map_err(|e| err(path, e.to_string()))?;
+    Ok(sha2::Sha256::digest(&bytes).iter().map(|b| format!("{b:02x}")).collect())
+}
+
 fn err(path: &Path, msg: impl Into<String>) -> ModelError {
     ModelError::Artifact { path: path.to_path_buf(), msg: msg.into() }
 }
@@ -75,8 +125,14 @@ fn err(path: &Path, msg: impl Into<String>) -> ModelError {
 impl TrainedModel {
     pub fn save(&self, dir: &Path) -> Result<()> {
         std::fs::create_dir_all(dir).map_err(|e| err(dir, e.to_string()))?;
-        with_temp_then_rename(&dir.join(WEIGHTS), |tmp| self.net.clone().save_file(tmp).map_err(|e| err(tmp, e.to_string())))?;
-        write_json_atomic(&dir.join(MANIFEST), &self.manifest)?;
+        let mut digest = String::new();
+        with_temp_then_rename(&dir.join(WEIGHTS), |tmp| {
+            self.net.clone().save_file(tmp).map_err(|e| err(tmp, e.to_string()))?;
+            digest = sha256_file(tmp)?;
+            Ok::<(), ModelError>(())
+        })?;
+        let manifest = Manifest { weights_sha256: Some(digest), ..self.manifest.clone() };
+        write_json_atomic(&dir.join(MANIFEST), &manifest)?;
         Ok(())
     }
 
@@ -90,9 +146,19 @@ impl TrainedModel {
         if manifest.format_version != FORMAT_VERSION {
             return Err(err(&mp, format!("format_version {} (this build reads {FORMAT_VERSION})", manifest.format_version)));
         }
+        manifest.validate().map_err(|e| err(&mp, e))?;
         let wp = dir.join(WEIGHTS);
         if !wp.exists() {
             return Err(err(&wp, "missing weights file"));
+        }
+        if let Some(want) = &manifest.weights_sha256 {
+            let got = sha256_file(&wp)?;
+            if &got != want {
+                return Err(err(
+                    &wp,
+                    format!("checksum {got} differs from model.json's weights_sha256 {want}: the weights file is corrupted or not this model's"),
+                ));
+            }
         }
         let device = crate::device::inference_device();
         let net = manifest.config.init(&device).try_load_file(&wp).map_err(|e| err(&wp, format!("corrupt or mismatched weights: {e}")))?.valid();

@@ -371,7 +371,7 @@ impl DecConfig {
         }
         bar.finish_and_clear();
         if self.show_progress {
-            eprintln!(
+            touchstone_data::note!(
                 "DEC: autoencoder loss {}, {} refinement steps, {}, last label change {:.3} %",
                 trace.pretrain_losses.last().map_or("-".into(), |l| format!("{l:.4}")),
                 trace.steps,

@@ -98,6 +98,7 @@ pub fn fit(ds: &Dataset, opts: &FitOptions, checkpoint_dir: Option<&Path>) -> Re
             train_s: out.train_s,
             params,
             holdout_fraction: None,
+            weights_sha256: None,
             target_scale,
             multi_label,
             streams: ds

@@ -207,6 +207,75 @@ impl ModelConfig {
             ModelConfig::Fusion(c) => c.n_classes,
         }
     }
+    /// The dropout rate.
+    pub fn dropout(&self) -> f64 {
+        match self {
+            ModelConfig::Haptr(c) => c.dropout,
+            ModelConfig::Tcn(c) => c.dropout,
+            ModelConfig::CnnRnn(c) => c.dropout,
+            ModelConfig::Conv(c) => c.dropout,
+            ModelConfig::Fusion(c) => c.dropout,
+        }
+    }
+
+    /// Checks a configuration read from a file before anything is built from it: sizes within
+    /// bounds (so a hostile `model.json` cannot ask for terabytes), modalities inside the
+    /// channels, attention heads that divide the width into a head size the fast path has.
+    /// Returns the first problem as `field: what was expected`.
+    pub fn validate(&self) -> std::result::Result<(), String> {
+        const MAX_STEPS: usize = 1 << 20;
+        const MAX_WIDTH: usize = 1 << 16;
+        let bounded =
+            |field: &str, v: usize, max: usize| if (1..=max).contains(&v) { Ok(()) } else { Err(format!("{field}: {v}, expected 1 to {max}")) };
+        bounded("seq_len", self.seq_len(), MAX_STEPS)?;
+        bounded("n_channels", self.n_channels(), MAX_WIDTH)?;
+        bounded("n_classes", self.n_classes(), MAX_WIDTH)?;
+        let p = self.dropout();
+        if !(0.0..1.0).contains(&p) {
+            return Err(format!("dropout: {p}, expected a rate in [0, 1)"));
+        }
+        let modalities = |mods: &[Vec<usize>], channels: usize| -> std::result::Result<(), String> {
+            for (i, m) in mods.iter().enumerate() {
+                if m.is_empty() {
+                    return Err(format!("modalities[{i}]: empty, expected channel indices"));
+                }
+                if let Some(&c) = m.iter().find(|&&c| c >= channels) {
+                    return Err(format!("modalities[{i}]: channel {c}, expected an index below n_channels {channels}"));
+                }
+            }
+            Ok(())
+        };
+        match self {
+            ModelConfig::Haptr(c) => {
+                bounded("d_model", c.d_model, MAX_WIDTH)?;
+                bounded("d_ff", c.d_ff, MAX_WIDTH)?;
+                bounded("n_layers", c.n_layers, 64)?;
+                bounded("n_heads", c.n_heads, c.d_model)?;
+                let head = c.d_model / c.n_heads;
+                if c.d_model % c.n_heads != 0 || ![1, 2, 4, 8, 16].contains(&head) {
+                    return Err(format!(
+                        "n_heads: {} splits d_model {} into heads of {}, expected 1, 2, 4, 8 or 16",
+                        c.n_heads,
+                        c.d_model,
+                        c.d_model as f64 / c.n_heads as f64
+                    ));
+                }
+                modalities(&c.modalities, c.n_channels)
+            }
+            ModelConfig::Tcn(c) => bounded("levels", c.levels, 64),
+            ModelConfig::CnnRnn(_) | ModelConfig::Conv(_) => Ok(()),
+            ModelConfig::Fusion(c) => {
+                bounded("latent", c.latent, MAX_WIDTH)?;
+                modalities(&c.modalities, c.n_channels)?;
+                for (i, s) in c.streams.iter().enumerate() {
+                    bounded(&format!("streams[{i}].seq_len"), s.seq_len, MAX_STEPS)?;
+                    bounded(&format!("streams[{i}].channels"), s.channels, MAX_WIDTH)?;
+                }
+                Ok(())
+            }
+        }
+    }
+
     pub fn set_dropout(&mut self, p: f64) {
         match self {
             ModelConfig::Haptr(c) => c.dropout = p,

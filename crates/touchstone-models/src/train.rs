@@ -246,9 +246,13 @@ pub fn train(cfg: &ModelConfig, tc: &TrainConfig, train: &Prepared, val: &Prepar
         ));
         if !show_progress {
             // Without a terminal bar, still say where training is (one line per epoch).
-            eprintln!(
+            touchstone_data::note!(
                 "epoch {}/{} loss {:.4} {metric} {train_m:.4} val_loss {:.4} val_{metric} {val_m:.4} ({:.1}s)",
-                rec.epoch, tc.epochs, rec.train_loss, rec.val_loss, rec.seconds
+                rec.epoch,
+                tc.epochs,
+                rec.train_loss,
+                rec.val_loss,
+                rec.seconds
             );
         }
         let improved = val_loss < state.best_val_loss - 1e-6;
@@ -300,7 +304,9 @@ fn class_weights(labels: &[usize], k: usize, on: bool) -> Option<Vec<f32>> {
     }
     let n = labels.len() as f32;
     let present = counts.iter().filter(|&&c| c > 0).count().max(1) as f32;
-    Some(counts.iter().map(|&c| if c > 0 { n / (present * c as f32) } else { 0.0 }).collect())
+    // A class with no training samples never weighs a term of the loss; it gets weight 1 because
+    // burn requires every weight to be positive (a 0 panicked inside it).
+    Some(counts.iter().map(|&c| if c > 0 { n / (present * c as f32) } else { 1.0 }).collect())
 }
 
 pub(crate) fn scalar(t: Tensor<1>) -> f64 {

@@ -24,8 +24,8 @@ pub fn load(spec: &DataSpec) -> Result<Dataset> {
     let partition_s: f32 = spec.option_parse("partition", 5.0)?;
     let window_s: f32 = spec.option_parse("window", 1.7)?;
     let stride_s: f32 = spec.option_parse("stride", 0.1)?;
-    if !(window_s > 0.0 && stride_s > 0.0 && partition_s >= window_s) {
-        return Err(DataError::Spec { spec: spec.raw().into(), msg: "need window > 0, stride > 0 and partition >= window".into() });
+    if !(window_s.is_finite() && stride_s.is_finite() && partition_s.is_finite() && window_s > 0.0 && stride_s > 0.0 && partition_s >= window_s) {
+        return Err(DataError::Spec { spec: spec.raw().into(), msg: format!("partition={partition_s}, window={window_s}, stride={stride_s}: need finite values with window > 0, stride > 0 and partition >= window") });
     }
     let root = &spec.path;
     let mut classes: Vec<String> =
@@ -86,7 +86,17 @@ pub fn load(spec: &DataSpec) -> Result<Dataset> {
             let dt = median_dt(&imu_t);
             let part = (partition_s / dt).round() as usize;
             let win = (window_s / dt).round() as usize;
-            let stride = ((stride_s / dt).round() as usize).max(1);
+            // A stride beyond the partition gives one window per partition, as the partition's length does.
+            let stride = ((stride_s / dt).round() as usize).clamp(1, part.max(1));
+            if win < 2 || dt.is_nan() || dt <= 0.0 {
+                return Err(DataError::Spec {
+                    spec: spec.raw().into(),
+                    msg: format!(
+                        "window={window_s} s is {win} steps of {}'s median interval ({dt} s): at least 2 are needed (is `time` in seconds?)",
+                        imu_p.display()
+                    ),
+                });
+            }
             for (pi, p0) in (0..n).step_by(part).enumerate() {
                 let p1 = (p0 + part).min(n);
                 if p1 - p0 < win {

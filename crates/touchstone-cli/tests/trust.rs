@@ -1,0 +1,140 @@
+//! Inputs that used to panic, abort or kill a run (issue 18's first cases): each now gets a
+//! one-line error, or works.
+
+mod common;
+
+use common::*;
+use std::process::Stdio;
+
+#[test]
+fn a_test_class_with_no_training_samples_is_refused_before_training() {
+    let Some(d) = shared() else { return };
+    // bigs2's default split=files tests on objects the training files never show.
+    let spec = format!("bigs2:{}?label=object", d.join("bigs_v2").display());
+    let out = tempfile::tempdir().unwrap();
+    let e = fails(&["train", "--data", &spec, "--model", "haptr-light", "--out", out.path().to_str().unwrap()]);
+    assert!(e.contains("no training samples"), "{e}");
+    assert!(!out.path().join("model.bpk").exists(), "refused before any training");
+}
+
+#[test]
+fn a_declared_class_without_samples_trains_instead_of_panicking() {
+    let dir = tempfile::tempdir().unwrap();
+    // Classes a, b and an unused c: c gets no samples anywhere.
+    let ts = tiny_ts(2, 24).replace("@classLabel true a b", "@classLabel true a b c");
+    let data = format!("ts:{}", write(dir.path(), "abc.ts", &ts));
+    let out = dir.path().join("m");
+    ok(&["train", "--data", &data, "--model", "haptr-light", "--epochs", "2", "--latency-calls", "10", "--out", out.to_str().unwrap()]);
+    let r = json(&out.join("report.json"));
+    assert!(r["accuracy"].as_f64().unwrap() <= 1.0);
+}
+
+fn vulpi_tree(dir: &Path) {
+    let mut imu = String::from("time,wx,wy,wz,ax,ay,az\n");
+    for i in 0..600 {
+        imu += &format!("{},0.1,0.2,0.3,0.4,0.5,9.8\n", i as f32 * 0.02);
+    }
+    let mut pro = String::from("time,velL,velR,curL,curR\n");
+    for i in 0..200 {
+        pro += &format!("{},{},1,2,3\n", i as f32 * 0.0625, i);
+    }
+    for class in ["A", "B"] {
+        std::fs::create_dir_all(dir.join(class)).unwrap();
+        write(dir, &format!("{class}/imu_1.csv"), &imu);
+        write(dir, &format!("{class}/pro_1.csv"), &pro);
+    }
+}
+
+#[test]
+fn vulpi_windows_that_round_to_nothing_or_strides_past_infinity_are_clear() {
+    let dir = tempfile::tempdir().unwrap();
+    vulpi_tree(dir.path());
+    let root = dir.path().display().to_string();
+    let e = fails(&["inspect", &format!("vulpi:{root}?partition=0.001&window=0.001")]);
+    assert!(e.contains("at least 2"), "{e}");
+    let e = fails(&["inspect", &format!("vulpi:{root}?stride=inf")]);
+    assert!(e.contains("finite"), "{e}");
+    // A stride beyond the partition: one window per partition (three partitions of 12 s).
+    let t = ok(&["inspect", &format!("vulpi:{root}?stride=1e30")]);
+    assert!(t.contains("samples     6"), "{t}");
+}
+
+#[test]
+fn bench_refuses_counts_that_crashed_it() {
+    for (args, want) in [
+        (vec!["--model", "haptr-light", "--shape", "160x6", "--train-batch", "0"], "--train-batch 0"),
+        (vec!["--model", "haptr-light", "--shape", "160x6", "--classes", "0"], "--classes 0"),
+        (vec!["--model", "knn-dtw", "--shape", "16x2", "--train", "1", "--classes", "2"], "--train 1"),
+        (vec!["--model", "haptr-light", "--shape", "100000x100000"], "at most 4096 steps"),
+        (vec!["--model", "haptr-light", "--shape", "160x6", "--calls", "0"], "--calls 0"),
+    ] {
+        let e = fails(&[&["bench"], args.as_slice()].concat());
+        assert!(e.contains(want), "{e}");
+    }
+    let o = bin().args(["--threads", "100000", "inspect", "ts:x"]).output().unwrap();
+    assert!(!o.status.success() && String::from_utf8_lossy(&o.stderr).contains("--threads 100000"));
+}
+
+#[test]
+fn a_closed_stderr_does_not_kill_training() {
+    let dir = tempfile::tempdir().unwrap();
+    let data = format!("ts:{}", write(dir.path(), "t.ts", &tiny_ts(2, 24)));
+    let out = dir.path().join("m");
+    let mut child = bin()
+        .args(["train", "--data", &data, "--model", "haptr-light", "--epochs", "3", "--latency-calls", "10", "--out", out.to_str().unwrap()])
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    drop(child.stderr.take()); // the reader goes away, as `| head -2` does
+    let status = child.wait().unwrap();
+    assert!(status.success(), "{status:?}");
+    assert!(out.join("report.json").exists());
+}
+
+/// A small trained HAPTR2 model (two modalities) to corrupt.
+fn trained_model(dir: &Path) -> (String, String) {
+    let data = format!("ts:{}?modalities=a:0-0,b:1-1", write(dir, "t.ts", &tiny_ts(2, 24)));
+    let out = dir.join("m");
+    ok(&["train", "--data", &data, "--model", "haptr2-light", "--epochs", "2", "--latency-calls", "10", "--out", out.to_str().unwrap()]);
+    (out.display().to_string(), data)
+}
+
+#[test]
+fn a_corrupt_model_json_or_weights_file_is_refused_on_load() {
+    let dir = tempfile::tempdir().unwrap();
+    let (model, data) = trained_model(dir.path());
+    let manifest_path = Path::new(&model).join("model.json");
+    let good = std::fs::read_to_string(&manifest_path).unwrap();
+    let edits: Vec<(&str, Box<dyn Fn(&mut Value)>)> = vec![
+        ("modalities", Box::new(|m| m["config"]["modalities"][1][0] = 99.into())),
+        ("n_heads", Box::new(|m| m["config"]["n_heads"] = 0.into())),
+        ("n_heads", Box::new(|m| m["config"]["n_heads"] = 3.into())),
+        ("seq_len", Box::new(|m| m["config"]["seq_len"] = 0.into())),
+        ("dropout", Box::new(|m| m["config"]["dropout"] = 2.0.into())),
+        ("class_names", Box::new(|m| m["class_names"] = serde_json::json!([]))),
+        ("channel_names", Box::new(|m| m["channel_names"] = serde_json::json!(["x"]))),
+        ("std[0]", Box::new(|m| m["standardizer"]["std"][0] = 0.0.into())),
+        ("std[1]", Box::new(|m| m["standardizer"]["std"][1] = (-1.0).into())),
+        ("mean[0]", Box::new(|m| m["standardizer"]["mean"][0] = 1e39.into())),
+    ];
+    for (field, edit) in edits {
+        let mut m: Value = serde_json::from_str(&good).unwrap();
+        edit(&mut m);
+        std::fs::write(&manifest_path, m.to_string()).unwrap();
+        for cmd in [&["eval", "--model", &model, "--data", &data, "--split", "all"][..], &["bench", "--model", &model][..]] {
+            let e = fails(cmd);
+            assert!(e.contains("model.json") && e.contains(field), "{field}: {e}");
+        }
+    }
+    std::fs::write(&manifest_path, &good).unwrap();
+    ok(&["eval", "--model", &model, "--data", &data, "--split", "all"]);
+    // One flipped byte in the tensor data: refused, not silently served.
+    let weights = Path::new(&model).join("model.bpk");
+    let mut bytes = std::fs::read(&weights).unwrap();
+    let at = bytes.len() - 17;
+    bytes[at] ^= 0x40;
+    std::fs::write(&weights, &bytes).unwrap();
+    let e = fails(&["eval", "--model", &model, "--data", &data, "--split", "all"]);
+    assert!(e.contains("model.bpk") && e.contains("checksum"), "{e}");
+}
