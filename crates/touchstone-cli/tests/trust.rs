@@ -138,3 +138,55 @@ fn a_corrupt_model_json_or_weights_file_is_refused_on_load() {
     let e = fails(&["eval", "--model", &model, "--data", &data, "--split", "all"]);
     assert!(e.contains("model.bpk") && e.contains("checksum"), "{e}");
 }
+
+/// Checkpoint writing steps per epoch (`crash_point` calls in `touchstone_models::train`).
+const STEPS_PER_CHECKPOINT: usize = 7;
+
+#[test]
+fn a_training_killed_at_any_checkpoint_step_resumes_to_the_uninterrupted_model() {
+    let dir = tempfile::tempdir().unwrap();
+    let data = format!("ts:{}", write(dir.path(), "t.ts", &tiny_ts(2, 32)));
+    let epochs = 3;
+    let train = |out: &Path, abort_at: Option<usize>| {
+        let mut c = bin();
+        c.args(["train", "--data", &data, "--model", "haptr-light", "--epochs", &epochs.to_string(), "--seed", "7"]);
+        c.args(["--latency-calls", "10", "--out", out.to_str().unwrap()]);
+        if let Some(k) = abort_at {
+            c.env("TOUCHSTONE_ABORT_AT_CHECKPOINT_STEP", k.to_string());
+        }
+        c.output().unwrap()
+    };
+    // The model's outputs on every sample, written with full f32 precision: equal outputs of
+    // equal architectures are equal weights. (model.bpk's bytes also hold burn's random
+    // parameter ids, which differ between any two processes.)
+    let outputs = |model: &Path| ok(&["predict", "--model", model.to_str().unwrap(), "--input", &data]);
+    let whole = dir.path().join("whole");
+    assert!(train(&whole, None).status.success());
+    let want = outputs(&whole);
+    let want_accuracy = json(&whole.join("report.json"))["accuracy"].clone();
+    for k in 1..=epochs * STEPS_PER_CHECKPOINT {
+        let out = dir.path().join(format!("killed-{k}"));
+        let killed = train(&out, Some(k));
+        assert!(!killed.status.success(), "step {k}: the run should have been killed");
+        assert!(!out.join("model.bpk").exists(), "step {k}: killed before the model was written");
+        let resumed = train(&out, None);
+        assert!(resumed.status.success(), "step {k}: {}", String::from_utf8_lossy(&resumed.stderr));
+        assert_eq!(outputs(&out), want, "step {k}: the resumed model differs from the uninterrupted one");
+        assert_eq!(json(&out.join("report.json"))["accuracy"], want_accuracy, "step {k}");
+        let left: Vec<String> =
+            std::fs::read_dir(out.join("checkpoint")).unwrap().map(|e| e.unwrap().file_name().to_string_lossy().into_owned()).collect();
+        assert_eq!(left, vec![format!("gen-{epochs:06}")], "step {k}: one committed generation, no temporary folders");
+    }
+}
+
+#[test]
+fn no_resume_removes_only_what_training_wrote() {
+    let dir = tempfile::tempdir().unwrap();
+    let data = format!("ts:{}", write(dir.path(), "t.ts", &tiny_ts(2, 24)));
+    let out = dir.path().join("m");
+    let args = ["train", "--data", &data, "--model", "haptr-light", "--epochs", "2", "--latency-calls", "10", "--out", out.to_str().unwrap()];
+    ok(&args);
+    write(&out.join("checkpoint"), "my-notes.txt", "mine");
+    ok(&[&args[..], &["--no-resume"]].concat());
+    assert_eq!(std::fs::read_to_string(out.join("checkpoint/my-notes.txt")).unwrap(), "mine");
+}

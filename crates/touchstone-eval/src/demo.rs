@@ -6,7 +6,7 @@ use crate::evaluation::{Evaluation, Scores, TrainingSummary};
 use crate::protocol::train_test;
 use crate::robustness::{self, SweepPoint};
 use crate::{plot, simulate};
-use anyhow::{Context, Result};
+use anyhow::Result;
 use serde::Serialize;
 use std::path::PathBuf;
 use std::time::Instant;
@@ -68,10 +68,8 @@ pub fn run(out: Option<PathBuf>, quick: bool, seed: u64, jobs: usize) -> Result<
     };
     let model_dir = out.join("model");
     let ckpt = model_dir.join("checkpoint");
-    if ckpt.exists() {
-        // A demo is one reproducible run, not a resumable job: start clean.
-        std::fs::remove_dir_all(&ckpt).with_context(|| format!("removing {}", ckpt.display()))?;
-    }
+    // A demo is one reproducible run, not a resumable job: start clean.
+    touchstone_models::train::clear_checkpoint(&ckpt)?;
     let mut model = fit(&tr, &opts, Some(&ckpt))?;
     model.manifest.holdout_fraction = Some(HOLDOUT);
     model.save(&model_dir)?;

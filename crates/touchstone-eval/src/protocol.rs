@@ -228,10 +228,11 @@ fn warn_single_modality(opts: &FitOptions, ds: &Dataset) {
     }
 }
 
-/// Removes a checkpoint folder when the user asked to start afresh.
+/// Removes a checkpoint's generations when the user asked to start afresh (only what training
+/// wrote: other files in the folder stay).
 fn clear_checkpoint(dir: &Path, no_resume: bool) -> Result<()> {
-    if no_resume && dir.exists() {
-        std::fs::remove_dir_all(dir).with_context(|| format!("removing {}", dir.display()))?;
+    if no_resume {
+        touchstone_models::train::clear_checkpoint(dir)?;
     }
     Ok(())
 }

@@ -18,7 +18,6 @@ use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 use std::path::Path;
 use std::time::Instant;
-use touchstone_data::io::{with_temp_then_rename, write_json_atomic};
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default)]
@@ -155,12 +154,14 @@ pub fn train(cfg: &ModelConfig, tc: &TrainConfig, train: &Prepared, val: &Prepar
     let mut state =
         CheckpointState { config: cfg.clone(), train: tc.clone(), history: Vec::new(), best_epoch: 0, best_val_loss: f64::INFINITY, stale: 0 };
     let mut resumed_from_epoch = None;
+    let mut resumed_generation = None;
     if let Some(dir) = checkpoint_dir {
-        if let Some((s, m, o)) = load_checkpoint(dir, cfg, tc, &device, optim.clone())? {
+        if let Some((s, m, o, generation)) = load_checkpoint(dir, cfg, tc, &device, optim.clone())? {
             resumed_from_epoch = Some(s.history.len());
             state = s;
             model = m;
             optim = o;
+            resumed_generation = Some(generation);
         }
     }
     let weights = class_weights(&train.labels, cfg.n_classes(), tc.class_weighted && !train.is_regression() && !train.is_multilabel());
@@ -176,10 +177,8 @@ pub fn train(cfg: &ModelConfig, tc: &TrainConfig, train: &Prepared, val: &Prepar
     // The best epoch's weights as a record: a snapshot. (A `clone()` of the module would not
     // do: BatchNorm's running statistics live behind an `Arc` shared by clones, so later steps
     // would keep updating the "best" model's statistics under its old weights.)
-    let mut best_record = match checkpoint_dir {
-        Some(dir) if dir.join("best.bpk").exists() && resumed_from_epoch.is_some() => {
-            Some(burn::store::ModuleRecord::load(dir.join("best.bpk")).map_err(|e| artifact_err(dir, e))?)
-        }
+    let mut best_record = match &resumed_generation {
+        Some(g) if g.join("best.bpk").exists() => Some(burn::store::ModuleRecord::load(g.join("best.bpk")).map_err(|e| artifact_err(g, e))?),
         _ => None,
     };
     for epoch in state.history.len()..tc.epochs {
@@ -391,40 +390,141 @@ fn artifact_err(dir: &Path, e: impl std::fmt::Display) -> ModelError {
     ModelError::Artifact { path: dir.to_path_buf(), msg: format!("checkpoint: {e}") }
 }
 
-fn save_checkpoint(dir: &Path, state: &CheckpointState, model: &Classifier, optim: &burn::optim::ModuleOptimizer, improved: bool) -> Result<()> {
-    std::fs::create_dir_all(dir).map_err(|e| artifact_err(dir, e))?;
-    let save = |name: &str, m: &Classifier| {
-        with_temp_then_rename(&dir.join(name), |tmp| {
-            m.clone().save_file(tmp).map_err(|e| ModelError::from(touchstone_data::DataError::format(tmp, e.to_string())))
-        })
-    };
-    save("last.bpk", model)?;
-    if improved {
-        save("best.bpk", model)?;
+// ---- Checkpoints ----
+//
+// A checkpoint is one generation folder `gen-NNNNNN` (NNNNNN = epochs done) holding the model
+// after that epoch (`last.bpk`), the best model so far (`best.bpk`), the optimiser
+// (`last-optim.bpk`) and the loop's state (`state.json`). It is written whole under a temporary
+// name and committed by one rename of the folder, so a kill at any instant leaves either the old
+// generation or the new one complete — never a mix. Resume reads the newest generation; older
+// ones, and temporary folders of killed runs, are removed.
+
+const GENERATION: &str = "gen-";
+const WRITING: &str = ".writing-";
+/// Files of the pre-generation layout, removed with the rest of a checkpoint.
+const LEGACY_FILES: [&str; 4] = ["last.bpk", "best.bpk", "last-optim.bpk", "state.json"];
+
+/// Test hook for the kill test: `TOUCHSTONE_ABORT_AT_CHECKPOINT_STEP=N` aborts the process (as
+/// `kill -9` would, with no cleanup) at the N-th step of checkpoint writing, counted from 1 over
+/// the run. Unset (always, outside that test) it does nothing.
+fn crash_point() {
+    use std::sync::atomic::{AtomicUsize, Ordering};
+    static STEP: AtomicUsize = AtomicUsize::new(0);
+    static AT: std::sync::OnceLock<Option<usize>> = std::sync::OnceLock::new();
+    let at = *AT.get_or_init(|| std::env::var("TOUCHSTONE_ABORT_AT_CHECKPOINT_STEP").ok().and_then(|v| v.parse().ok()));
+    if let Some(at) = at {
+        if STEP.fetch_add(1, Ordering::SeqCst) + 1 == at {
+            std::process::abort();
+        }
     }
-    with_temp_then_rename(&dir.join("last-optim.bpk"), |tmp| {
-        optim.save(tmp).map_err(|e| ModelError::from(touchstone_data::DataError::format(tmp, e.to_string())))
-    })?;
-    // The state goes last: it is the commit point that says the files above are complete.
-    write_json_atomic(&dir.join("state.json"), state)?;
+}
+
+/// Committed generations in `dir`, oldest first.
+fn generations(dir: &Path) -> Result<Vec<(usize, std::path::PathBuf)>> {
+    let mut gens = Vec::new();
+    let entries = match std::fs::read_dir(dir) {
+        Ok(e) => e,
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(gens),
+        Err(e) => return Err(artifact_err(dir, e)),
+    };
+    for entry in entries.flatten() {
+        let name = entry.file_name().to_string_lossy().into_owned();
+        if let Some(n) = name.strip_prefix(GENERATION).and_then(|n| n.parse::<usize>().ok()) {
+            gens.push((n, entry.path()));
+        }
+    }
+    gens.sort();
+    Ok(gens)
+}
+
+/// Removes what a checkpoint folder holds of ours — generations, temporary folders of killed
+/// runs, the pre-generation files — and nothing else (`--no-resume` keeps a user's own files).
+pub fn clear_checkpoint(dir: &Path) -> Result<()> {
+    remove_stale(dir)?;
+    for (_, g) in generations(dir)? {
+        std::fs::remove_dir_all(&g).map_err(|e| artifact_err(&g, e))?;
+    }
+    for f in LEGACY_FILES {
+        let p = dir.join(f);
+        if p.exists() {
+            std::fs::remove_file(&p).map_err(|e| artifact_err(&p, e))?;
+        }
+    }
     Ok(())
 }
 
-type Resumed = (CheckpointState, Classifier, burn::optim::ModuleOptimizer);
-
-fn load_checkpoint(dir: &Path, cfg: &ModelConfig, tc: &TrainConfig, device: &Device, optim: burn::optim::ModuleOptimizer) -> Result<Option<Resumed>> {
-    let state_p = dir.join("state.json");
-    if !state_p.exists() {
-        return Ok(None);
+/// Removes temporary generation folders a killed run left behind.
+fn remove_stale(dir: &Path) -> Result<()> {
+    let Ok(entries) = std::fs::read_dir(dir) else { return Ok(()) };
+    for entry in entries.flatten() {
+        if entry.file_name().to_string_lossy().starts_with(WRITING) {
+            std::fs::remove_dir_all(entry.path()).map_err(|e| artifact_err(&entry.path(), e))?;
+        }
     }
+    Ok(())
+}
+
+fn save_checkpoint(dir: &Path, state: &CheckpointState, model: &Classifier, optim: &burn::optim::ModuleOptimizer, improved: bool) -> Result<()> {
+    let epochs = state.history.len();
+    let tmp = dir.join(format!("{WRITING}{epochs:06}-{}", std::process::id()));
+    if tmp.exists() {
+        std::fs::remove_dir_all(&tmp).map_err(|e| artifact_err(&tmp, e))?;
+    }
+    std::fs::create_dir_all(&tmp).map_err(|e| artifact_err(&tmp, e))?;
+    crash_point();
+    let save = |name: &str, m: &Classifier| m.clone().save_file(tmp.join(name)).map_err(|e| artifact_err(&tmp.join(name), e));
+    save("last.bpk", model)?;
+    crash_point();
+    let previous = generations(dir)?.pop();
+    match (&previous, improved) {
+        (Some((_, prev)), false) if prev.join("best.bpk").exists() => {
+            let (from, to) = (prev.join("best.bpk"), tmp.join("best.bpk"));
+            std::fs::hard_link(&from, &to).or_else(|_| std::fs::copy(&from, &to).map(drop)).map_err(|e| artifact_err(&to, e))?;
+        }
+        _ => save("best.bpk", model)?,
+    }
+    crash_point();
+    optim.save(tmp.join("last-optim.bpk")).map_err(|e| artifact_err(&tmp.join("last-optim.bpk"), e))?;
+    crash_point();
+    let text = serde_json::to_string_pretty(state).map_err(|e| artifact_err(&tmp, e))?;
+    std::fs::write(tmp.join("state.json"), text).map_err(|e| artifact_err(&tmp.join("state.json"), e))?;
+    crash_point();
+    // The commit: one rename makes the whole generation visible.
+    let target = dir.join(format!("{GENERATION}{epochs:06}"));
+    if target.exists() {
+        std::fs::remove_dir_all(&target).map_err(|e| artifact_err(&target, e))?;
+    }
+    std::fs::rename(&tmp, &target).map_err(|e| artifact_err(&target, e))?;
+    crash_point();
+    for (n, g) in generations(dir)? {
+        if n < epochs {
+            std::fs::remove_dir_all(&g).map_err(|e| artifact_err(&g, e))?;
+        }
+    }
+    crash_point();
+    Ok(())
+}
+
+type Resumed = (CheckpointState, Classifier, burn::optim::ModuleOptimizer, std::path::PathBuf);
+
+/// The newest committed generation of the same run (same architecture and schedule), if any.
+fn load_checkpoint(dir: &Path, cfg: &ModelConfig, tc: &TrainConfig, device: &Device, optim: burn::optim::ModuleOptimizer) -> Result<Option<Resumed>> {
+    remove_stale(dir)?;
+    let mut gens = generations(dir)?;
+    let Some((_, generation)) = gens.pop() else { return Ok(None) };
+    // Older generations a kill left beside a committed newer one.
+    for (_, g) in gens {
+        std::fs::remove_dir_all(&g).map_err(|e| artifact_err(&g, e))?;
+    }
+    let state_p = generation.join("state.json");
     let state: CheckpointState = serde_json::from_str(&touchstone_data::io::read_to_string(&state_p)?).map_err(|e| artifact_err(&state_p, e))?;
     // Only resume the same run: a changed architecture or schedule starts afresh.
     if state.config != *cfg || (TrainConfig { epochs: tc.epochs, ..state.train.clone() }) != *tc {
         return Ok(None);
     }
-    let model = cfg.init(device).try_load_file(dir.join("last.bpk")).map_err(|e| artifact_err(dir, e))?;
-    let optim = optim.load(dir.join("last-optim.bpk")).map_err(|e| artifact_err(dir, e))?;
-    Ok(Some((state, model, optim)))
+    let model = cfg.init(device).try_load_file(generation.join("last.bpk")).map_err(|e| artifact_err(&generation, e))?;
+    let optim = optim.load(generation.join("last-optim.bpk")).map_err(|e| artifact_err(&generation, e))?;
+    Ok(Some((state, model, optim, generation)))
 }
 
 /// Training throughput (samples/s) of `cfg` at `batch` on random data: forward, loss,
