@@ -312,6 +312,17 @@ impl Dataset {
         if c == 0 {
             return Err(DataError::invalid(format!("{}: the dataset has no channels", self.name)));
         }
+        // Names that must be distinct: a repeated one would silently merge or shadow another.
+        for (what, names) in [("channel", &self.channel_names), ("class", &self.class_names)] {
+            if let Some(dup) = names.iter().enumerate().find(|(i, n)| names[..*i].contains(n)).map(|(_, n)| n) {
+                return Err(DataError::invalid(format!("{}: {what} name `{dup}` appears twice: {what} names must be distinct", self.name)));
+            }
+        }
+        let modality_names: Vec<&String> = self.modalities.iter().map(|m| &m.name).chain(self.streams.iter().map(|s| &s.name)).collect();
+        if let Some(dup) = modality_names.iter().enumerate().find(|(i, n)| modality_names[..*i].contains(n)).map(|(_, n)| n) {
+            return Err(DataError::invalid(format!("{}: modality `{dup}` is declared twice", self.name)));
+        }
+        self.validate_modalities_disjoint()?;
         for m in &self.modalities {
             if m.channels.is_empty() {
                 return Err(DataError::invalid(format!("modality `{}` has no channels", m.name)));
@@ -416,10 +427,17 @@ impl Dataset {
             if b < a {
                 return Err(DataError::invalid(format!("modalities: `{part}`: range is reversed")));
             }
+            // Checked before the range is built: a hostile `0-18446744073709551615` must not allocate.
+            let c = self.n_channels();
+            if b >= c {
+                return Err(DataError::invalid(format!(
+                    "modality `{name}` names channel {b}, but the data has {c} channels (0-{})",
+                    c.saturating_sub(1)
+                )));
+            }
             mods.push(Modality { name: name.to_string(), channels: (a..=b).collect() });
         }
         self.modalities = mods;
-        self.validate_modalities_disjoint()?;
         self.validate()
     }
 
@@ -427,8 +445,10 @@ impl Dataset {
         let mut owner = BTreeMap::new();
         for m in &self.modalities {
             for &c in &m.channels {
-                if let Some(prev) = owner.insert(c, &m.name) {
-                    return Err(DataError::invalid(format!("modalities `{prev}` and `{}` both claim channel {c}", m.name)));
+                match owner.insert(c, &m.name) {
+                    Some(prev) if prev == &m.name => return Err(DataError::invalid(format!("modality `{prev}` lists channel {c} twice"))),
+                    Some(prev) => return Err(DataError::invalid(format!("modalities `{prev}` and `{}` both claim channel {c}", m.name))),
+                    None => {}
                 }
             }
         }

@@ -229,6 +229,9 @@ impl TrainedModel {
                 }
             })?,
         }
+        if let Some(i) = out.iter().position(|p| !p.is_finite()) {
+            return Err(non_finite(&self.manifest.model, i));
+        }
         Ok(out)
     }
 
@@ -325,6 +328,9 @@ impl TrainedModel {
             Some(done) => done?,
             None => self.forward_chunks(&signals, &[], |raw, _| out.extend(rows(raw).into_iter().map(|r| scale.restore(r[0] as f64))))?,
         }
+        if let Some(i) = out.iter().position(|v| !v.is_finite()) {
+            return Err(non_finite(&self.manifest.model, i));
+        }
         Ok(out)
     }
 
@@ -382,6 +388,18 @@ impl TrainedModel {
     /// `(steps, channels)` of the signal, then of each stream.
     pub fn input_shapes(&self) -> Vec<(usize, usize)> {
         std::iter::once((self.seq_len(), self.manifest.channel_names.len())).chain(self.stream_shapes()).collect()
+    }
+}
+
+/// A NaN or infinite output is an error, never a printed class or a scored value.
+fn non_finite(model: &str, sample: usize) -> ModelError {
+    ModelError::Invalid(format!("{model}: the output for sample {sample} is not finite (NaN or infinite): the model or its inputs are broken"))
+}
+
+impl Prediction {
+    /// Every probability and modality weight is a finite number.
+    pub fn is_finite(&self) -> bool {
+        self.probabilities.iter().all(|p| p.is_finite()) && self.modality_weights.iter().flatten().flatten().all(|w| w.is_finite())
     }
 }
 
@@ -561,6 +579,10 @@ impl<'m> WindowClassifier<'m> {
         self.window[..t * c - split].copy_from_slice(&self.ring[split..]);
         self.window[t * c - split..].copy_from_slice(&self.ring[..split]);
         let input = Input { x: &self.window, steps: t, valid: t };
-        Ok(self.model.fast_prediction(&mut self.fast, &[input], &mut self.weights))
+        let p = self.model.fast_prediction(&mut self.fast, &[input], &mut self.weights);
+        if !p.is_finite() {
+            return Err(non_finite(&self.model.manifest.model, 0));
+        }
+        Ok(p)
     }
 }

@@ -165,6 +165,9 @@ pub fn train(cfg: &ModelConfig, tc: &TrainConfig, train: &Prepared, val: &Prepar
         }
     }
     let weights = class_weights(&train.labels, cfg.n_classes(), tc.class_weighted && !train.is_regression() && !train.is_multilabel());
+    // A class with no training samples never weighs a term of the loss, but burn requires every
+    // weight to be positive (its 0 panicked inside burn): give it 1, which changes nothing.
+    let weights = weights.map(|w| w.into_iter().map(|v| if v > 0.0 { v } else { 1.0 }).collect::<Vec<_>>());
     let loss_fn = Loss {
         classes: CrossEntropyLossConfig::new().with_weights(weights).init(&device),
         huber: tc.huber_delta.map(|d| HuberLossConfig::new(d as f32).init()),
@@ -303,9 +306,7 @@ fn class_weights(labels: &[usize], k: usize, on: bool) -> Option<Vec<f32>> {
     }
     let n = labels.len() as f32;
     let present = counts.iter().filter(|&&c| c > 0).count().max(1) as f32;
-    // A class with no training samples never weighs a term of the loss; it gets weight 1 because
-    // burn requires every weight to be positive (a 0 panicked inside it).
-    Some(counts.iter().map(|&c| if c > 0 { n / (present * c as f32) } else { 1.0 }).collect())
+    Some(counts.iter().map(|&c| if c > 0 { n / (present * c as f32) } else { 0.0 }).collect())
 }
 
 pub(crate) fn scalar(t: Tensor<1>) -> f64 {

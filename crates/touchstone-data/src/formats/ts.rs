@@ -151,7 +151,13 @@ impl Parsed {
             (Some(c), false) => (TaskKind::Classification, c.clone()),
             (None, false) => return Err(DataError::format(&self.path, "no @classLabel or @targetLabel: the file has no targets")),
         };
+        if let Some(dup) = class_names.iter().enumerate().find(|(i, c)| class_names[..*i].contains(c)).map(|(_, c)| c) {
+            return Err(DataError::format(&self.path, format!("@classLabel lists `{dup}` twice: class names must be distinct")));
+        }
         if let Some(like) = like {
+            if like.task != task {
+                return Err(DataError::format(&self.path, format!("its targets are {task:?} but the TRAIN file's are {:?}", like.task)));
+            }
             if like.n_channels() != channels {
                 return Err(DataError::format(&self.path, format!("has {channels} dimensions but the TRAIN file has {}", like.n_channels())));
             }

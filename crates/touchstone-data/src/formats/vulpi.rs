@@ -69,6 +69,7 @@ pub fn load(spec: &DataSpec) -> Result<Dataset> {
             let pro_cols = WHEEL_COLS.iter().map(|c| pro.col(c)).collect::<Result<Vec<_>>>()?;
             let imu_v = imu.matrix(&imu_cols)?;
             let pro_v = pro.matrix(&pro_cols)?;
+            check_covers(&pro_p, &pro_t, &imu_p, &imu_t)?;
             let n = imu_t.len();
             let run_signal = if native {
                 Signal::new(imu_v, 6)
@@ -165,6 +166,28 @@ fn median_dt(t: &[f32]) -> f32 {
     let mut d: Vec<f32> = t.windows(2).map(|w| w[1] - w[0]).collect();
     d.sort_by(|a, b| a.total_cmp(b));
     d.get(d.len() / 2).copied().unwrap_or(0.02)
+}
+
+/// Most seconds the wheel service may start after, or end before, the IMU: beyond it the
+/// resampled wheel channels would be constant extrapolations, not measurements.
+const MAX_WHEEL_GAP_S: f32 = 1.0;
+
+/// The wheel rows must span the IMU's time (within [`MAX_WHEEL_GAP_S`]) with at least two rows.
+fn check_covers(pro_p: &std::path::Path, pro_t: &[f32], imu_p: &std::path::Path, imu_t: &[f32]) -> Result<()> {
+    let (Some(&p0), Some(&p1), Some(&i0), Some(&i1)) = (pro_t.first(), pro_t.last(), imu_t.first(), imu_t.last()) else {
+        return Err(DataError::format(pro_p, "no rows"));
+    };
+    if pro_t.len() < 2 || p0 - i0 > MAX_WHEEL_GAP_S || i1 - p1 > MAX_WHEEL_GAP_S {
+        return Err(DataError::format(
+            pro_p,
+            format!(
+                "{} wheel rows over {p0:.2}–{p1:.2} s do not span {}'s {i0:.2}–{i1:.2} s (at most {MAX_WHEEL_GAP_S} s may be missing at either end)",
+                pro_t.len(),
+                imu_p.display()
+            ),
+        ));
+    }
+    Ok(())
 }
 
 /// The wheel service's rate: the median over runs of each run's median interval, to 0.1 Hz.
