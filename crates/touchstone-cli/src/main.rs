@@ -143,6 +143,9 @@ enum Command {
         /// Stream: classify every N new time steps.
         #[arg(long, default_value_t = 1)]
         stride: usize,
+        /// A sample longer than the model's window: `error` (default) or `crop` to its first steps.
+        #[arg(long, default_value = "error", value_parser = ["error", "crop"])]
+        length_mismatch: String,
     },
     /// Train and test several methods on the same split(s): accuracy, Acc_min, params, latency, train time.
     Compare {
@@ -352,8 +355,8 @@ fn run() -> i32 {
         Command::Cv { args, folds } => commands::cv(&args, folds),
         Command::Ablation { args, holdout } => commands::ablation(&args, holdout),
         Command::Sim2real { args, real, n } => commands::sim2real(&args, &real, &n),
-        Command::Predict { model, input, stream, stride } => touchstone_eval::predict::run(
-            &touchstone_eval::predict::PredictOptions { model, input, stream, stride },
+        Command::Predict { model, input, stream, stride, length_mismatch } => touchstone_eval::predict::run(
+            &touchstone_eval::predict::PredictOptions { model, input, stream, stride, crop_longer: length_mismatch == "crop" },
             std::io::stdin().lock(),
             &mut std::io::stdout().lock(),
         ),

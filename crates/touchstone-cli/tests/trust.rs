@@ -190,3 +190,54 @@ fn no_resume_removes_only_what_training_wrote() {
     ok(&[&args[..], &["--no-resume"]].concat());
     assert_eq!(std::fs::read_to_string(out.join("checkpoint/my-notes.txt")).unwrap(), "mine");
 }
+
+#[test]
+fn predict_refuses_samples_longer_than_the_window_unless_asked_to_crop() {
+    let dir = tempfile::tempdir().unwrap();
+    let data = format!("ts:{}", write(dir.path(), "t.ts", &tiny_ts(2, 24)));
+    let out = dir.path().join("m");
+    ok(&["train", "--data", &data, "--model", "haptr-light", "--epochs", "2", "--latency-calls", "10", "--out", out.to_str().unwrap()]);
+    let model = out.to_str().unwrap();
+    // The model reads 12 steps: a 20-row CSV sample would have been cut silently.
+    let rows: String = (0..20).map(|t| format!("{}.0,{}.5\n", t % 5, t % 3)).collect();
+    let long = write(dir.path(), "long.csv", &format!("dim_0,dim_1\n{rows}"));
+    let e = fails(&["predict", "--model", model, "--input", &long]);
+    assert!(e.contains("long.csv") && e.contains("20 time steps") && e.contains("reads 12"), "{e}");
+    let o = bin().args(["predict", "--model", model, "--input", &long, "--length-mismatch", "crop"]).output().unwrap();
+    assert!(o.status.success());
+    assert!(String::from_utf8_lossy(&o.stderr).contains("cut to their first 12"));
+    let cropped: Value = serde_json::from_str(String::from_utf8_lossy(&o.stdout).lines().next().unwrap()).unwrap();
+    let first12 = write(dir.path(), "first12.csv", &format!("dim_0,dim_1\n{}", rows.lines().take(12).map(|l| format!("{l}\n")).collect::<String>()));
+    let exact: Value = serde_json::from_str(ok(&["predict", "--model", model, "--input", &first12]).lines().next().unwrap()).unwrap();
+    assert_eq!(cropped["probabilities"], exact["probabilities"], "crop keeps the first 12 steps");
+    // Shorter samples are padded, and said so.
+    let short = write(dir.path(), "short.csv", "dim_0,dim_1\n1,2\n3,4\n");
+    let o = bin().args(["predict", "--model", model, "--input", &short]).output().unwrap();
+    assert!(o.status.success() && String::from_utf8_lossy(&o.stderr).contains("padded"));
+}
+
+#[test]
+fn a_second_run_into_the_same_out_folder_is_refused_while_the_first_writes() {
+    let dir = tempfile::tempdir().unwrap();
+    let data = format!("ts:{}", write(dir.path(), "t.ts", &tiny_ts(2, 24)));
+    let out = dir.path().join("m");
+    let out_s = out.to_str().unwrap().to_string();
+    let args = |epochs: &str| -> Vec<String> {
+        ["train", "--data", &data, "--model", "haptr-large", "--epochs", epochs, "--latency-calls", "10", "--out", &out_s].map(String::from).to_vec()
+    };
+    let mut first = bin().args(args("200")).stdout(Stdio::null()).stderr(Stdio::null()).spawn().unwrap();
+    // Wait until the first run holds the lock (its checkpoint folder appears after its first epoch).
+    let t0 = std::time::Instant::now();
+    while !out.join("checkpoint").exists() && t0.elapsed().as_secs() < 60 {
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    }
+    let second = bin().args(args("2")).output().unwrap();
+    first.kill().unwrap();
+    first.wait().unwrap();
+    let err = String::from_utf8_lossy(&second.stderr);
+    assert!(!second.status.success() && err.contains("another touchstone run is writing here"), "{err}");
+    // A file given as --out fails before any training.
+    let file = write(dir.path(), "a-file", "x");
+    let e = fails(&["train", "--data", &data, "--model", "haptr-light", "--epochs", "2", "--out", &file]);
+    assert!(e.contains("--out") && e.contains("a-file"), "{e}");
+}

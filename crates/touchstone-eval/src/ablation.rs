@@ -12,6 +12,7 @@ use touchstone_models::fit;
 /// names the leading modality (the best alone). Each model is kept under `OUT/<modalities>/`.
 pub fn ablation(a: &TrainOptions, holdout: f64) -> Result<serde_json::Value> {
     let ds = load_classification(&a.data)?;
+    let _lock = crate::protocol::lock_out(&a.out)?;
     let all_names = ds.modality_names();
     if all_names.len() < 2 {
         bail!("ablation: {} declares {} modalities; at least 2 are needed (add ?modalities=name:first-last,...)", a.data, all_names.len());

@@ -165,6 +165,7 @@ fn run_regression(ds: &Dataset, o: &CompareOptions, methods: &[&Method]) -> Resu
 pub fn run(o: &CompareOptions) -> Result<serde_json::Value> {
     let (data, folds, seed, raw, out) = (o.data.as_str(), o.folds, o.seed, o.raw, o.out.as_path());
     let ds = touchstone_data::load(data)?;
+    let _lock = crate::protocol::lock_out(out)?;
     if let Some(st) = ds.streams.first() {
         bail!(
             "{data}: the `{}` modality has its own rate; compare's methods read one clock per sample: load the data resampled, or use `cv --model fusion-*`",

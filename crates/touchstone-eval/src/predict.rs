@@ -20,6 +20,9 @@ pub struct PredictOptions {
     pub stream: bool,
     /// Stream: classify every `stride` new time steps.
     pub stride: usize,
+    /// Cut samples longer than the model's window to the window (noted on stderr) instead of
+    /// refusing them. Shorter samples are padded, as the training batches were.
+    pub crop_longer: bool,
 }
 
 /// `predict`: one JSON line per sample of `o.input` (a CSV file, a data spec, or `-` for
@@ -47,6 +50,7 @@ pub fn run(o: &PredictOptions, stdin: impl BufRead, out: &mut impl Write) -> Res
         let text = std::fs::read_to_string(p).with_context(|| format!("{}", p.display()))?;
         bare_samples(input::parse_csv(&text, input_arg, &channels)?)
     };
+    check_lengths(&samples, model.seq_len(), o.crop_longer, input_arg)?;
     if model.is_regression() {
         let signals: Vec<touchstone_data::Signal> = samples.into_iter().map(|s| s.signal).collect();
         for (i, v) in model.predict_values(&signals)?.into_iter().enumerate() {
@@ -66,6 +70,27 @@ pub fn run(o: &PredictOptions, stdin: impl BufRead, out: &mut impl Write) -> Res
             line["labels"] = json!(labels);
         }
         writeln!(out, "{line}")?;
+    }
+    Ok(())
+}
+
+/// A sample longer than the model's window would be cut without a word: refuse it unless asked
+/// to crop; say how many shorter ones are padded.
+fn check_lengths(samples: &[touchstone_data::Sample], window: usize, crop_longer: bool, source: &str) -> Result<()> {
+    let longer: Vec<usize> = samples.iter().enumerate().filter(|(_, s)| s.signal.len() > window).map(|(i, _)| i).collect();
+    if let Some(&first) = longer.first() {
+        let rows = samples[first].signal.len();
+        if !crop_longer {
+            bail!(
+                "{source}: sample {first} has {rows} time steps, the model reads {window} ({} such samples): pass --length-mismatch crop to use the first {window}",
+                longer.len()
+            );
+        }
+        touchstone_data::note!("note: {source}: {} samples longer than the model's {window} steps were cut to their first {window}", longer.len());
+    }
+    let shorter = samples.iter().filter(|s| s.signal.len() < window).count();
+    if shorter > 0 {
+        touchstone_data::note!("note: {source}: {shorter} samples shorter than the model's {window} steps were padded, as in training");
     }
     Ok(())
 }

@@ -228,6 +228,29 @@ fn warn_single_modality(opts: &FitOptions, ds: &Dataset) {
     }
 }
 
+/// Takes the exclusive lock of an output folder (created if missing) for as long as the returned
+/// file lives: a second run into the same `--out` is refused at once instead of both writing
+/// over each other. Also the first write into the folder, so an `--out` that cannot be written
+/// (a file, a read-only filesystem) fails before any work.
+pub fn lock_out(dir: &Path) -> Result<std::fs::File> {
+    let what = || format!("--out {}", dir.display());
+    std::fs::create_dir_all(dir).with_context(|| format!("{}: cannot create the folder", what()))?;
+    let path = dir.join(".touchstone.lock");
+    let file = std::fs::OpenOptions::new()
+        .create(true)
+        .truncate(false)
+        .write(true)
+        .open(&path)
+        .with_context(|| format!("{}: cannot write into it", what()))?;
+    match file.try_lock() {
+        Ok(()) => Ok(file),
+        Err(std::fs::TryLockError::WouldBlock) => {
+            bail!("{}: another touchstone run is writing here (it holds {}); wait for it or choose another folder", what(), path.display())
+        }
+        Err(std::fs::TryLockError::Error(e)) => Err(e).with_context(|| format!("{}: cannot lock {}", what(), path.display())),
+    }
+}
+
 /// Removes a checkpoint's generations when the user asked to start afresh (only what training
 /// wrote: other files in the folder stay).
 fn clear_checkpoint(dir: &Path, no_resume: bool) -> Result<()> {
@@ -241,6 +264,7 @@ fn clear_checkpoint(dir: &Path, no_resume: bool) -> Result<()> {
 /// test split or a hold-out of `holdout`, and writes the model and its report into `out`.
 pub fn train(a: &TrainOptions, holdout: f64) -> Result<AnyEvaluation> {
     let ds = load_supervised(&a.data)?;
+    let _lock = lock_out(&a.out)?;
     let opts = fit_options(a, &ds)?;
     warn_single_modality(&opts, &ds);
     let (tr, te, split) = train_test(&ds, holdout, a.seed)?;
@@ -295,6 +319,7 @@ pub fn eval(model_dir: &Path, data: &str, split: &str, out: &Path, latency_calls
     }
     model.check_compatible(&ds)?;
     let part = held_out(&model, &ds, data, split)?;
+    let _lock = lock_out(out)?;
     let mut r = evaluate(&model, &part, split, latency_calls)?;
     r.set_data(data);
     r.write(out, &model.manifest.class_names)?;
@@ -306,6 +331,7 @@ pub fn eval(model_dir: &Path, data: &str, split: &str, out: &Path, latency_calls
 /// each fold's summary line as it finishes.
 pub fn cross_validate(a: &TrainOptions, k: usize, on_fold: impl FnMut(usize, &str)) -> Result<AnyCv> {
     let ds = load_supervised(&a.data)?;
+    let _lock = lock_out(&a.out)?;
     let opts = fit_options(a, &ds)?;
     warn_single_modality(&opts, &ds);
     if a.no_resume {

@@ -815,6 +815,7 @@ pub fn run(a: &RobustnessOptions) -> anyhow::Result<RobustnessReport> {
     let ds = load_classification(&a.data)?;
     model.check_compatible(&ds)?;
     let part = held_out(&model, &ds, &a.data, &a.split)?;
+    let _lock = crate::protocol::lock_out(&a.out)?;
     if part.is_empty() {
         anyhow::bail!("{} ({}) holds no samples", a.data, a.split);
     }
