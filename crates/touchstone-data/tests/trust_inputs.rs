@@ -84,3 +84,48 @@ fn npz_manifests_get_the_checks_of_a_modalities_option() {
     let spec = npz_with(d.path(), &["a", "b", "c"], vec![]);
     assert!(err(&format!("{spec}?modalities=a:0-18446744073709551615")).contains("names channel 18446744073709551615"));
 }
+
+/// A `.npy` member: a version-1 header for `shape` of `descr`, then `payload` bytes.
+fn npy(descr: &str, shape: &str, payload: usize) -> Vec<u8> {
+    let mut dict = format!("{{'descr': '{descr}', 'fortran_order': False, 'shape': {shape}, }}");
+    while (10 + dict.len() + 1) % 64 != 0 {
+        dict.push(' ');
+    }
+    dict.push('\n');
+    let mut out = b"\x93NUMPY\x01\x00".to_vec();
+    out.extend((dict.len() as u16).to_le_bytes());
+    out.extend(dict.as_bytes());
+    out.extend(std::iter::repeat_n(0u8, payload));
+    out
+}
+
+fn npz_of(path: &Path, members: &[(&str, Vec<u8>)]) {
+    use std::io::Write;
+    let mut z = zip::ZipWriter::new(std::fs::File::create(path).unwrap());
+    let opts = zip::write::SimpleFileOptions::default().compression_method(zip::CompressionMethod::Stored);
+    for (name, bytes) in members {
+        z.start_file(*name, opts).unwrap();
+        z.write_all(bytes).unwrap();
+    }
+    z.finish().unwrap();
+}
+
+#[test]
+fn npz_sizes_are_checked_before_anything_is_allocated() {
+    let dir = tempfile::tempdir().unwrap();
+    let p = dir.path().join("data.npz");
+    // A header claiming 10^12 × 50 × 6 floats (1.2 PB) over 16 bytes of data.
+    npz_of(&p, &[("x.npy", npy("<f4", "(1000000000000, 50, 6)", 16)), ("y.npy", npy("<i8", "(2,)", 16))]);
+    let e = err(&format!("npz:{}", p.display()));
+    assert!(e.contains("x.npy") && e.contains("describes 1200000000000000 bytes") && e.contains("holds 16"), "{e}");
+    // A wrong byte count is named as such (it read as "incorrect descriptor").
+    npz_of(&p, &[("x.npy", npy("<f4", "(2, 3, 1)", 20)), ("y.npy", npy("<i8", "(2,)", 16))]);
+    let e = err(&format!("npz:{}", p.display()));
+    assert!(e.contains("describes 24 bytes") && e.contains("holds 20"), "{e}");
+    // A class index of 2^62 without a `classes` list.
+    let x = Array3::<f32>::zeros((2, 3, 1));
+    let d = dir.path().join("huge-y");
+    npz::write(&d, &x, WriteTargets::Classes(&[0, 1 << 62]), None, &Manifest::default()).unwrap();
+    let e = err(&format!("npz:{}", d.display()));
+    assert!(e.contains("class index 4611686018427387904") && e.contains("at most 100000"), "{e}");
+}

@@ -77,6 +77,73 @@ pub enum ChannelRef {
     Name(String),
 }
 
+/// Most classes a `y` may number without a `classes` list (a stray 2^62 must not allocate names).
+const MAX_UNNAMED_CLASSES: usize = 100_000;
+
+/// Checks every `.npy` member's header against its stored size before anything is read: ndarray-npy
+/// allocates what the header's shape asks for, so a header claiming (10^12, 50, 6) would try to
+/// allocate 1.2 PB, and a wrong byte count surfaced as a misleading descriptor error.
+fn check_npy_sizes(path: &Path) -> Result<()> {
+    use std::io::Read;
+    let file = std::fs::File::open(path).map_err(|e| DataError::io(path, e))?;
+    let mut zip = zip::ZipArchive::new(file).map_err(|e| DataError::format(path, format!("not a valid .npz (zip) file: {e}")))?;
+    for i in 0..zip.len() {
+        let mut member = zip.by_index(i).map_err(|e| DataError::format(path, format!("corrupt .npz: {e}")))?;
+        let name = member.name().to_string();
+        if !name.ends_with(".npy") {
+            continue;
+        }
+        let stored = member.size();
+        let mut head = vec![0u8; 10];
+        member.read_exact(&mut head).map_err(|_| DataError::format(path, format!("{name}: too short for a .npy header")))?;
+        if &head[..6] != b"\x93NUMPY" {
+            return Err(DataError::format(path, format!("{name}: not a .npy array (no \\x93NUMPY magic)")));
+        }
+        // Version 1 has a 2-byte header length, versions 2 and 3 a 4-byte one.
+        let (prefix, len) = match head[6] {
+            1 => (10u64, u16::from_le_bytes([head[8], head[9]]) as u64),
+            _ => {
+                let mut more = [0u8; 2];
+                member.read_exact(&mut more).map_err(|_| DataError::format(path, format!("{name}: truncated .npy header")))?;
+                (12u64, u32::from_le_bytes([head[8], head[9], more[0], more[1]]) as u64)
+            }
+        };
+        if prefix + len > stored || len > 1 << 20 {
+            return Err(DataError::format(path, format!("{name}: header of {len} bytes does not fit the {stored}-byte member")));
+        }
+        let mut dict = vec![0u8; len as usize];
+        member.read_exact(&mut dict).map_err(|_| DataError::format(path, format!("{name}: truncated .npy header")))?;
+        let dict = String::from_utf8_lossy(&dict);
+        let Some(bytes) = npy_payload_bytes(&dict) else { continue }; // an unusual header: ndarray-npy judges it
+        let payload = stored - prefix - len;
+        if bytes != Some(payload) {
+            return Err(DataError::format(
+                path,
+                format!(
+                    "{name}: its header ({}) describes {} bytes of data but the member holds {payload}",
+                    dict.trim().trim_end_matches(','),
+                    bytes.map_or("more than 2^64".to_string(), |b| b.to_string())
+                ),
+            ));
+        }
+    }
+    Ok(())
+}
+
+/// The data size a `.npy` header dictionary describes: item size × the product of the shape.
+/// `None`: not understood here (left to ndarray-npy); `Some(None)`: beyond 2^64 bytes.
+fn npy_payload_bytes(dict: &str) -> Option<Option<u64>> {
+    let descr = dict.split("'descr':").nth(1)?.trim_start().trim_start_matches('\'');
+    let item: u64 = descr.get(2..)?.split(|c: char| !c.is_ascii_digit()).next()?.parse().ok()?;
+    let shape = dict.split("'shape':").nth(1)?.trim_start().strip_prefix('(')?.split(')').next()?;
+    let mut bytes = Some(item);
+    for d in shape.split(',').map(str::trim).filter(|d| !d.is_empty()) {
+        let d: u64 = d.parse().ok()?;
+        bytes = bytes.and_then(|b| b.checked_mul(d));
+    }
+    Some(bytes)
+}
+
 pub fn load(spec: &DataSpec) -> Result<Dataset> {
     spec.check_options(&["manifest"])?;
     let dir_form = spec.path.is_dir();
@@ -96,6 +163,7 @@ pub fn load(spec: &DataSpec) -> Result<Dataset> {
     } else {
         Manifest::default()
     };
+    check_npy_sizes(path)?;
     let file = std::fs::File::open(path).map_err(|e| DataError::io(path, e))?;
     let mut npz = NpzReader::new(file).map_err(|e| DataError::format(path, format!("not a valid .npz (zip) file: {e}")))?;
     let names = npz.names().map_err(|e| DataError::format(path, format!("corrupt .npz: {e}")))?;
@@ -194,6 +262,12 @@ pub fn load(spec: &DataSpec) -> Result<Dataset> {
             partition,
             streams: Vec::new(),
         });
+    }
+    if manifest.classes.is_none() && task != TaskKind::Regression && max_class >= MAX_UNNAMED_CLASSES {
+        return Err(DataError::format(
+            path,
+            format!("`y` uses class index {max_class}: without a `classes` list in data.toml at most {MAX_UNNAMED_CLASSES} classes are numbered"),
+        ));
     }
     let class_names = match (&manifest.classes, task) {
         (_, TaskKind::Regression) => Vec::new(),
