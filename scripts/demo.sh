@@ -6,6 +6,8 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 scripts/setup-mujoco.sh >&2
-# The same features as the test command, so the demo and the tests share one build.
-cargo build --release --locked --workspace --features touchstone-cli/mujoco >&2
+# Built the way the test command builds it (`cargo test --no-run` also makes
+# target/release/touchstone): `cargo build` unifies features without the dev-dependencies and
+# would compile the deep-learning stack a second time (~4 min) beside the tests' build.
+cargo test --release --locked --workspace --features touchstone-cli/mujoco --no-run >&2
 exec target/release/touchstone demo "$@"
