@@ -4,6 +4,7 @@
 mod common;
 
 use common::*;
+use std::io::Write;
 use std::process::Stdio;
 
 #[test]
@@ -240,4 +241,32 @@ fn a_second_run_into_the_same_out_folder_is_refused_while_the_first_writes() {
     let file = write(dir.path(), "a-file", "x");
     let e = fails(&["train", "--data", &data, "--model", "haptr-light", "--epochs", "2", "--out", &file]);
     assert!(e.contains("--out") && e.contains("a-file"), "{e}");
+}
+
+#[test]
+fn zero_counts_and_a_stream_too_short_for_a_window_are_named() {
+    let dir = tempfile::tempdir().unwrap();
+    let data = format!("ts:{}", write(dir.path(), "t.ts", &tiny_ts(2, 24)));
+    let out = dir.path().join("m");
+    let o = out.to_str().unwrap();
+    let base = ["train", "--data", data.as_str(), "--model", "haptr-light", "--out", o];
+    for (flag, want) in
+        [("--epochs", "--epochs 0"), ("--batch-size", "--batch-size 0"), ("--patience", "--patience 0"), ("--latency-calls", "--latency-calls 0")]
+    {
+        let e = fails(&[&base[..], &[flag, "0"]].concat());
+        assert!(e.contains(want), "{e}");
+    }
+    ok(&[&base[..], &["--epochs", "2", "--latency-calls", "10"]].concat());
+    // The model reads 12 rows: a stream of 5 ends before any window.
+    let mut child = bin()
+        .args(["predict", "--model", o, "--input", "-", "--stream"])
+        .stdin(Stdio::piped())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    child.stdin.take().unwrap().write_all(b"1,2\n3,4\n5,6\n7,8\n9,0\n").unwrap();
+    let done = child.wait_with_output().unwrap();
+    let err = String::from_utf8_lossy(&done.stderr);
+    assert!(!done.status.success() && err.contains("ended after 5 rows") && err.contains("12"), "{err}");
 }

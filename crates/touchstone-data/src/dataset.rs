@@ -68,6 +68,8 @@ impl Target {
 #[serde(rename_all = "snake_case")]
 pub enum TaskKind {
     Classification,
+    /// `multi_label` (also read as `multilabel`, the spelling the npz docs used).
+    #[serde(alias = "multilabel")]
     MultiLabel,
     Regression,
 }

@@ -129,3 +129,14 @@ fn npz_sizes_are_checked_before_anything_is_allocated() {
     let e = err(&format!("npz:{}", d.display()));
     assert!(e.contains("class index 4611686018427387904") && e.contains("at most 100000"), "{e}");
 }
+
+#[test]
+fn npz_task_multilabel_is_read_as_the_docs_spelled_it() {
+    let d = tempfile::tempdir().unwrap();
+    let spec = npz_with(d.path(), &["a", "b"], vec![]);
+    let toml_path = d.path().join("data.toml");
+    let text = std::fs::read_to_string(&toml_path).unwrap();
+    let parsed: Manifest = toml::from_str(&format!("task = \"multilabel\"\n{text}")).unwrap();
+    assert_eq!(parsed.task, Some(touchstone_data::TaskKind::MultiLabel));
+    assert!(touchstone_data::load(&spec).is_ok());
+}

@@ -146,5 +146,8 @@ fn predict_stream(model: &TrainedModel, stride: usize, stdin: impl BufRead, out:
             out.flush()?;
         }
     }
+    if step < model.seq_len() {
+        bail!("<stdin>: the stream ended after {step} rows, before the first whole window of {} rows", model.seq_len());
+    }
     Ok(())
 }

@@ -140,6 +140,15 @@ fn leading_channels(a: &TrainOptions, ds: &Dataset) -> Result<(Vec<usize>, Vec<u
 
 /// The models crate's options for a run on `ds`, every flag checked before any training.
 pub fn fit_options(a: &TrainOptions, ds: &Dataset) -> Result<FitOptions> {
+    // 0 used to mean "choose from the data" without a word; leaving the flag out does that.
+    for (flag, v) in [("--epochs", a.epochs), ("--batch-size", a.batch_size), ("--patience", a.patience)] {
+        if v == Some(0) {
+            bail!("{flag} 0: expected at least 1 (leave the flag out to choose from the data)");
+        }
+    }
+    if a.latency_calls == 0 {
+        bail!("--latency-calls 0: expected at least 1 timed call (0 wrote NaN latencies)");
+    }
     let mut train = train_config(a)?;
     (train.augment.degrade_channels, train.augment.degrade_streams) = leading_channels(a, ds)?;
     if train.augment.degrade > 0.0 && train.augment.degrade_channels.is_empty() && train.augment.degrade_streams.is_empty() {
