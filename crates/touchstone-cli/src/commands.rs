@@ -26,6 +26,7 @@ impl TrainArgs {
             loss: self.loss.clone(),
             leading_modality: self.leading_modality.clone(),
             latency_calls: self.latency_calls,
+            max_memory_gib: self.max_memory_gib,
             show_progress: std::io::IsTerminal::is_terminal(&std::io::stderr()),
         }
     }

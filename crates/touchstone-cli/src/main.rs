@@ -76,6 +76,10 @@ pub struct TrainArgs {
     /// Timed single-sample calls for the report's latency.
     #[arg(long, default_value_t = 1000)]
     pub latency_calls: usize,
+    /// Refuse, before training, data whose shape needs more memory than this (GiB), e.g. HAPTR's
+    /// attention over very long samples.
+    #[arg(long, default_value_t = touchstone_models::fit::DEFAULT_MAX_MEMORY_GIB)]
+    pub max_memory_gib: f64,
 }
 
 #[derive(Subcommand)]

@@ -181,6 +181,76 @@ fn a_training_killed_at_any_checkpoint_step_resumes_to_the_uninterrupted_model()
 }
 
 #[test]
+fn a_model_folder_killed_while_committing_holds_the_old_model_or_the_new_one_never_a_mix() {
+    let dir = tempfile::tempdir().unwrap();
+    let data = format!("ts:{}", write(dir.path(), "t.ts", &tiny_ts(2, 24)));
+    let train = |out: &Path, seed: &str, abort_at: Option<usize>| {
+        let mut c = bin();
+        c.args(["train", "--data", &data, "--model", "haptr-light", "--epochs", "2", "--seed", seed, "--latency-calls", "10"]);
+        c.args(["--no-resume", "--out", out.to_str().unwrap()]);
+        if let Some(k) = abort_at {
+            c.env("TOUCHSTONE_ABORT_AT_COMMIT_STEP", k.to_string());
+        }
+        c.output().unwrap()
+    };
+    let old = dir.path().join("old");
+    assert!(train(&old, "1", None).status.success());
+    let files = ["model.json", "model.bpk", "report.json", "report.md"];
+    let read = |d: &Path| files.iter().map(|f| std::fs::read(d.join(f)).unwrap()).collect::<Vec<_>>();
+    let old_files = read(&old);
+    let mut k = 1;
+    loop {
+        let out = dir.path().join(format!("killed-{k}"));
+        std::fs::create_dir_all(&out).unwrap();
+        for f in std::fs::read_dir(&old).unwrap() {
+            let f = f.unwrap();
+            if f.file_type().unwrap().is_file() {
+                std::fs::copy(f.path(), out.join(f.file_name())).unwrap();
+            }
+        }
+        let run = train(&out, "2", Some(k));
+        if run.status.success() {
+            break;
+        }
+        // A reader first (it completes a committed write), then the folder as it is left.
+        ok(&["predict", "--model", out.to_str().unwrap(), "--input", &data]);
+        let now = read(&out);
+        if k == 1 {
+            assert_eq!(now, old_files, "killed before the commit point: the old model and report, whole");
+        } else {
+            // (report.md and the pictures may well be equal: two seeds can score alike.)
+            for (f, (a, b)) in files.iter().zip(now.iter().zip(&old_files)).take(3) {
+                assert_ne!(a, b, "step {k}: {f} is still the old one beside the new model");
+            }
+            let (manifest, report) = (json(&out.join("model.json")), json(&out.join("report.json")));
+            assert_eq!(manifest["train_s"], report["training"]["train_s"], "step {k}: the report is not this model's");
+        }
+        let names: Vec<String> = std::fs::read_dir(&out).unwrap().map(|e| e.unwrap().file_name().to_string_lossy().into_owned()).collect();
+        // An uncommitted stage may stay (readers ignore it, the next writer removes it); a
+        // committed one is always finished by the reader.
+        assert!(!names.iter().any(|n| n == ".commit.ready"), "step {k}: a committed stage is left: {names:?}");
+        k += 1;
+        assert!(k < 40, "the commit should finish within 40 steps");
+    }
+    assert!(k > 3, "the commit has a crash point before and after its commit point and per file");
+}
+
+#[test]
+fn temporary_files_and_stages_a_killed_run_left_are_removed_by_the_next_writer() {
+    let dir = tempfile::tempdir().unwrap();
+    let data = format!("ts:{}", write(dir.path(), "t.ts", &tiny_ts(2, 24)));
+    let out = dir.path().join("m");
+    write(&out, ".report.json.4000001.tmp", "half a report");
+    write(&out.join("fold-1"), ".model.json.4000002.tmp", "half a manifest");
+    write(&out.join(".commit.writing"), "model.bpk", "half the weights");
+    write(&out, "notes.tmp", "mine");
+    ok(&["train", "--data", &data, "--model", "haptr-light", "--epochs", "1", "--latency-calls", "10", "--out", out.to_str().unwrap()]);
+    assert!(!out.join(".report.json.4000001.tmp").exists() && !out.join("fold-1/.model.json.4000002.tmp").exists());
+    assert!(!out.join(".commit.writing").exists());
+    assert_eq!(std::fs::read_to_string(out.join("notes.tmp")).unwrap(), "mine");
+}
+
+#[test]
 fn no_resume_removes_only_what_training_wrote() {
     let dir = tempfile::tempdir().unwrap();
     let data = format!("ts:{}", write(dir.path(), "t.ts", &tiny_ts(2, 24)));
@@ -269,4 +339,19 @@ fn zero_counts_and_a_stream_too_short_for_a_window_are_named() {
     let done = child.wait_with_output().unwrap();
     let err = String::from_utf8_lossy(&done.stderr);
     assert!(!done.status.success() && err.contains("ended after 5 rows") && err.contains("12"), "{err}");
+}
+
+#[test]
+fn samples_too_long_for_attention_are_refused_before_training() {
+    let dir = tempfile::tempdir().unwrap();
+    let long: Vec<String> = (0..200_000).map(|i| format!("{}", (i % 13) as f32 * 0.5)).collect();
+    let case = long.join(",");
+    let text = format!("@problemName long\n@classLabel true a b\n@data\n{case}:a\n{case}:b\n{case}:a\n{case}:b\n");
+    let data = format!("ts:{}", write(dir.path(), "long.ts", &text));
+    let out = dir.path().join("m");
+    let e = fails(&["train", "--data", &data, "--model", "haptr-light", "--out", out.to_str().unwrap()]);
+    assert!(e.contains("attention over 200000 × 200000 steps") && e.contains("--max-memory-gib 16"), "{e}");
+    assert!(!out.join("checkpoint").exists(), "refused before the first epoch: {e}");
+    let e = fails(&["train", "--data", &data, "--model", "haptr-light", "--max-memory-gib", "0", "--out", out.to_str().unwrap()]);
+    assert!(e.contains("--max-memory-gib 0: expected a positive size"), "{e}");
 }

@@ -5,6 +5,10 @@ use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 
 /// A `[time, channels]` signal, row-major (one row per time step).
+/// Most classes a loader numbers itself when the file gives indices without names (a stray
+/// 2^62 must not allocate names).
+pub const MAX_UNNAMED_CLASSES: usize = 100_000;
+
 #[derive(Debug, Clone, PartialEq)]
 pub struct Signal {
     pub data: Vec<f32>,

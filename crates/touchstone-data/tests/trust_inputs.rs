@@ -140,3 +140,39 @@ fn npz_task_multilabel_is_read_as_the_docs_spelled_it() {
     assert_eq!(parsed.task, Some(touchstone_data::TaskKind::MultiLabel));
     assert!(touchstone_data::load(&spec).is_ok());
 }
+
+#[test]
+fn npz_targets_that_contradict_the_manifest_are_refused() {
+    let d = tempfile::tempdir().unwrap();
+    let x = Array3::<f32>::zeros((4, 3, 1));
+    // Float targets with a classes list used to become regression without a word.
+    let classes = Manifest { classes: Some(vec!["grass".into(), "sand".into()]), ..Default::default() };
+    npz::write(d.path(), &x, WriteTargets::Reals(&[0.0, 1.0, 0.0, 1.0]), None, &classes).unwrap();
+    let e = err(&format!("npz:{}", d.path().display()));
+    assert!(e.contains("data.toml") && e.contains("lists classes but `y` holds floats"), "{e}");
+    // Multi-label indicators with fewer or more columns than labels named.
+    let labels = Manifest { classes: Some((0..4).map(|i| format!("l{i}")).collect()), ..Default::default() };
+    for cols in [1, 3] {
+        let y = ndarray::Array2::<u8>::from_shape_fn((4, cols), |(i, j)| ((i + j) % 2) as u8);
+        npz::write(d.path(), &x, WriteTargets::Labels(&y), None, &labels).unwrap();
+        let e = err(&format!("npz:{}", d.path().display()));
+        assert!(e.contains("data.toml") && e.contains(&format!("lists 4 labels but `y` has {cols} label columns")), "{e}");
+    }
+}
+
+#[test]
+fn vulpi_one_run_number_written_twice_is_refused_and_a_lone_padded_run_loads() {
+    let dir = tempfile::tempdir().unwrap();
+    vulpi_with_wheel(dir.path(), &(0..200).map(|i| (i as f32 * 0.0625, i as f32)).collect::<Vec<_>>());
+    let spec = format!("vulpi:{}", dir.path().display());
+    let runs = touchstone_data::load(&spec).unwrap().len();
+    for class in ["A", "B"] {
+        std::fs::rename(dir.path().join(format!("{class}/imu_1.csv")), dir.path().join(format!("{class}/imu_01.csv"))).unwrap();
+        std::fs::rename(dir.path().join(format!("{class}/pro_1.csv")), dir.path().join(format!("{class}/pro_01.csv"))).unwrap();
+    }
+    assert_eq!(touchstone_data::load(&spec).unwrap().len(), runs, "imu_01.csv pairs with pro_01.csv");
+    std::fs::copy(dir.path().join("A/imu_01.csv"), dir.path().join("A/imu_1.csv")).unwrap();
+    std::fs::copy(dir.path().join("A/pro_01.csv"), dir.path().join("A/pro_1.csv")).unwrap();
+    let e = err(&spec);
+    assert!(e.contains("imu_01.csv and imu_1.csv are both run 1"), "{e}");
+}

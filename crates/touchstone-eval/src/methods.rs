@@ -121,6 +121,7 @@ fn deep_defaults(name: &str, data_spec: &str, seed: u64, epochs: Option<usize>) 
         show_progress: std::io::IsTerminal::is_terminal(&std::io::stderr()),
         latency_calls: 0,
         dropout: None,
+        max_memory_gib: touchstone_models::fit::DEFAULT_MAX_MEMORY_GIB,
     })
 }
 

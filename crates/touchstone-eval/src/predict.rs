@@ -53,12 +53,13 @@ pub fn run(o: &PredictOptions, stdin: impl BufRead, out: &mut impl Write) -> Res
     check_lengths(&samples, model.seq_len(), o.crop_longer, input_arg)?;
     if model.is_regression() {
         let signals: Vec<touchstone_data::Signal> = samples.into_iter().map(|s| s.signal).collect();
-        for (i, v) in model.predict_values(&signals)?.into_iter().enumerate() {
+        for (i, v) in model.predict_values(&signals).with_context(|| format!("model {}", o.model.display()))?.into_iter().enumerate() {
             writeln!(out, "{}", json!({"sample": i, "value": v}))?;
         }
         return Ok(());
     }
-    for (i, p) in model.predict_samples(&samples)?.into_iter().enumerate() {
+    // A model that computes NaN is named, so the user knows which folder is broken.
+    for (i, p) in model.predict_samples(&samples).with_context(|| format!("model {}", o.model.display()))?.into_iter().enumerate() {
         let mut line = json!({
             "sample": i,
             "class": p.class,

@@ -7,7 +7,7 @@ use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 use touchstone_data::metrics::{ClassificationMetrics, MultiLabelMetrics};
 use touchstone_data::split::{dataset_holdout, dataset_kfold, Fold};
-use touchstone_data::{Dataset, Partition, TaskKind};
+use touchstone_data::{io, Dataset, Partition, TaskKind};
 use touchstone_models::batch::Augment;
 use touchstone_models::{fit, FitOptions, ModelName, TrainConfig, TrainedModel};
 
@@ -41,6 +41,8 @@ pub struct TrainOptions {
     pub latency_calls: usize,
     /// Draw progress bars (on a terminal).
     pub show_progress: bool,
+    /// Refuse data whose shape needs more training memory than this (GiB).
+    pub max_memory_gib: f64,
 }
 
 impl TrainOptions {
@@ -63,6 +65,7 @@ impl TrainOptions {
             loss: None,
             leading_modality: None,
             latency_calls: 1000,
+            max_memory_gib: touchstone_models::fit::DEFAULT_MAX_MEMORY_GIB,
             show_progress: std::io::IsTerminal::is_terminal(&std::io::stderr()),
         }
     }
@@ -164,6 +167,10 @@ pub fn fit_options(a: &TrainOptions, ds: &Dataset) -> Result<FitOptions> {
             Some(p) if !(0.0..1.0).contains(&p) => bail!("--dropout {p}: expected a rate in [0, 1)"),
             p => p,
         },
+        max_memory_gib: match a.max_memory_gib {
+            g if g.is_finite() && g > 0.0 => g,
+            g => bail!("--max-memory-gib {g}: expected a positive size in GiB"),
+        },
     })
 }
 
@@ -244,7 +251,7 @@ fn warn_single_modality(opts: &FitOptions, ds: &Dataset) {
 pub fn lock_out(dir: &Path) -> Result<std::fs::File> {
     let what = || format!("--out {}", dir.display());
     std::fs::create_dir_all(dir).with_context(|| format!("{}: cannot create the folder", what()))?;
-    let path = dir.join(".touchstone.lock");
+    let path = dir.join(io::LOCK_FILE);
     let file = std::fs::OpenOptions::new()
         .create(true)
         .truncate(false)
@@ -252,12 +259,33 @@ pub fn lock_out(dir: &Path) -> Result<std::fs::File> {
         .open(&path)
         .with_context(|| format!("{}: cannot write into it", what()))?;
     match file.try_lock() {
-        Ok(()) => Ok(file),
+        Ok(()) => {
+            clean_out(dir)?;
+            Ok(file)
+        }
         Err(std::fs::TryLockError::WouldBlock) => {
             bail!("{}: another touchstone run is writing here (it holds {}); wait for it or choose another folder", what(), path.display())
         }
         Err(std::fs::TryLockError::Error(e)) => Err(e).with_context(|| format!("{}: cannot lock {}", what(), path.display())),
     }
+}
+
+/// What a killed earlier run left in an output folder we now hold: its committed model or report
+/// is moved into place (or an uncommitted stage dropped) in the folder and its `fold-K/`
+/// sub-folders, and its temporary files are removed.
+fn clean_out(dir: &Path) -> Result<()> {
+    io::recover_folder(dir)?;
+    for entry in std::fs::read_dir(dir).with_context(|| format!("{}: cannot list it", dir.display()))? {
+        let sub = entry.with_context(|| format!("{}: cannot list it", dir.display()))?.path();
+        if sub.is_dir() && (sub.join(io::STAGE_READY).exists() || sub.join(io::STAGE_WRITING).exists()) {
+            io::recover_folder(&sub)?;
+        }
+    }
+    let removed = io::remove_stale_temps(dir)?;
+    if removed > 0 {
+        touchstone_data::note!("{}: removed {removed} temporary file(s) a killed run left", dir.display());
+    }
+    Ok(())
 }
 
 /// Removes a checkpoint's generations when the user asked to start afresh (only what training
@@ -286,10 +314,13 @@ pub fn train(a: &TrainOptions, holdout: f64) -> Result<AnyEvaluation> {
     if !ds.has_own_split() {
         model.manifest.holdout_fraction = Some(holdout);
     }
-    model.save(&a.out)?;
     let mut r = evaluate(&model, &te, &split, a.latency_calls)?;
     r.set_training(TrainingSummary::of(&model));
-    r.write(&a.out, &model.manifest.class_names)?;
+    // The model and its report in one commit: never new weights beside an old report.
+    io::commit_folder(&a.out, |stage| {
+        model.save(stage)?;
+        r.write(stage, &model.manifest.class_names)
+    })?;
     Ok(r)
 }
 
@@ -331,7 +362,7 @@ pub fn eval(model_dir: &Path, data: &str, split: &str, out: &Path, latency_calls
     let _lock = lock_out(out)?;
     let mut r = evaluate(&model, &part, split, latency_calls)?;
     r.set_data(data);
-    r.write(out, &model.manifest.class_names)?;
+    io::commit_folder(out, |stage| r.write(stage, &model.manifest.class_names))?;
     Ok(r)
 }
 
@@ -362,14 +393,16 @@ fn run_folds<S: Scores>(ds: &Dataset, k: usize, opts: &FitOptions, out: &Path, m
     for (i, f) in folds.iter().enumerate() {
         let dir = out.join(format!("fold-{}", i + 1));
         let model = fit(&ds.subset(&f.train), opts, Some(&dir.join("checkpoint")))?;
-        model.save(&dir)?;
         let mut r = Evaluation::<S>::of(&model, &ds.subset(&f.test), &format!("fold {}/{k}", i + 1), opts.latency_calls)?;
         r.training = Some(TrainingSummary::of(&model));
-        r.write(&dir, &ds.class_names)?;
+        io::commit_folder(&dir, |stage| {
+            model.save(stage)?;
+            r.write(stage, &ds.class_names)
+        })?;
         on_fold(i, &r.scores.headline());
         reports.push(r);
     }
     let cv = CvReport::aggregate(opts.model.as_str(), &opts.data_spec, reports, &ds.class_names, S::grouped(ds, k));
-    cv.write(out)?;
+    io::commit_folder(out, |stage| cv.write(stage))?;
     Ok(cv)
 }

@@ -1,6 +1,8 @@
 //! A trained model is one directory: `model.bpk` (burn's native burnpack weights) and
 //! `model.json` (architecture, channel/modality/class names, normalisation statistics,
-//! training configuration and history). Both are written atomically.
+//! training configuration and history). `save` writes each file atomically; the experiments
+//! write a model and its report as one commit (`touchstone_data::io::commit_folder`), which
+//! `load` completes first if a crash interrupted it.
 
 use crate::haptr::Classifier;
 use crate::registry::ModelConfig;
@@ -141,6 +143,7 @@ impl TrainedModel {
         if !dir.is_dir() {
             return Err(err(dir, "not a model directory (expected model.json and model.bpk)"));
         }
+        touchstone_data::io::finish_pending_commit(dir)?;
         let text = std::fs::read_to_string(&mp).map_err(|e| err(&mp, e.to_string()))?;
         let manifest: Manifest = serde_json::from_str(&text).map_err(|e| err(&mp, format!("corrupt manifest: {e}")))?;
         if manifest.format_version != FORMAT_VERSION {

@@ -24,6 +24,36 @@ pub struct FitOptions {
     pub latency_calls: usize,
     /// Overrides the architecture's dropout rate (0.1).
     pub dropout: Option<f64>,
+    /// Refuse, before training, data whose shape needs more memory than this (GiB): a `.ts`
+    /// case of 200,000 steps once made HAPTR try 10 TB of attention.
+    pub max_memory_gib: f64,
+}
+
+/// The default of [`FitOptions::max_memory_gib`] (`--max-memory-gib`).
+pub const DEFAULT_MAX_MEMORY_GIB: f64 = 16.0;
+
+/// What training will hold that the data's shape decides: the standardised samples, and for the
+/// attention models the T × T scores of every head and layer of a batch, kept for the backward
+/// pass (about three copies: scores, softmax, gradient). An estimate, made to refuse the
+/// impossible before the first epoch, not to budget the possible.
+fn check_memory(cfg: &ModelConfig, batch: usize, samples: usize, seq_len: usize, channels: usize, limit_gib: f64) -> Result<()> {
+    const GIB: f64 = (1u64 << 30) as f64;
+    let data = samples as f64 * seq_len as f64 * channels as f64 * 4.0 / GIB;
+    let attention = match cfg {
+        ModelConfig::Haptr(c) => batch as f64 * c.n_heads as f64 * (seq_len as f64).powi(2) * 4.0 * 3.0 * c.n_layers as f64 / GIB,
+        _ => 0.0,
+    };
+    if data + attention > limit_gib {
+        let why = if attention > data {
+            format!("attention over {seq_len} × {seq_len} steps for a batch of {batch} needs about {attention:.1} GiB")
+        } else {
+            format!("{samples} samples of {seq_len} steps × {channels} channels need about {data:.1} GiB")
+        };
+        return Err(ModelError::Invalid(format!(
+            "{why}, above --max-memory-gib {limit_gib}: cut the recordings into shorter windows, lower --batch-size, or raise --max-memory-gib"
+        )));
+    }
+    Ok(())
 }
 
 /// Trains `model` on `ds` (all of it is the training side; a validation part is held out of it).
@@ -68,6 +98,7 @@ pub fn fit(ds: &Dataset, opts: &FitOptions, checkpoint_dir: Option<&Path>) -> Re
     let mut tc = opts.train.clone();
     let auto_patience = tc.patience == 0;
     resolve_auto(&mut tc, tr.len());
+    check_memory(&cfg, tc.batch_size, ds.len(), seq_len, ds.n_channels(), opts.max_memory_gib)?;
     if opts.model.modality_attention() && tc.sgdr_period.is_none() {
         // HAPTR2 trains with cosine annealing with warm restarts (thesis section 3.3): three
         // cycles of 1, 2 and 4 periods fill the epochs. Early stopping would cut the last, longest

@@ -18,6 +18,7 @@ use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 use std::path::Path;
 use std::time::Instant;
+use touchstone_data::io::CrashHook;
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default)]
@@ -405,19 +406,12 @@ const WRITING: &str = ".writing-";
 /// Files of the pre-generation layout, removed with the rest of a checkpoint.
 const LEGACY_FILES: [&str; 4] = ["last.bpk", "best.bpk", "last-optim.bpk", "state.json"];
 
-/// Test hook for the kill test: `TOUCHSTONE_ABORT_AT_CHECKPOINT_STEP=N` aborts the process (as
-/// `kill -9` would, with no cleanup) at the N-th step of checkpoint writing, counted from 1 over
-/// the run. Unset (always, outside that test) it does nothing.
+/// The kill test's crash points in checkpoint writing: `TOUCHSTONE_ABORT_AT_CHECKPOINT_STEP=N`
+/// aborts at the N-th step, counted from 1 over the run (see [`CrashHook`]).
+static CHECKPOINT_CRASH: CrashHook = CrashHook::new("TOUCHSTONE_ABORT_AT_CHECKPOINT_STEP");
+
 fn crash_point() {
-    use std::sync::atomic::{AtomicUsize, Ordering};
-    static STEP: AtomicUsize = AtomicUsize::new(0);
-    static AT: std::sync::OnceLock<Option<usize>> = std::sync::OnceLock::new();
-    let at = *AT.get_or_init(|| std::env::var("TOUCHSTONE_ABORT_AT_CHECKPOINT_STEP").ok().and_then(|v| v.parse().ok()));
-    if let Some(at) = at {
-        if STEP.fetch_add(1, Ordering::SeqCst) + 1 == at {
-            std::process::abort();
-        }
-    }
+    CHECKPOINT_CRASH.point();
 }
 
 /// Committed generations in `dir`, oldest first.

@@ -22,6 +22,7 @@ fn tcn_and_cnn_rnn_learn_basic_motions() {
             show_progress: false,
             latency_calls: 0,
             dropout: None,
+            max_memory_gib: touchstone_models::fit::DEFAULT_MAX_MEMORY_GIB,
         };
         let model = fit(&train, &opts, None).unwrap();
         let acc = model.evaluate(&test).unwrap().accuracy;

@@ -90,6 +90,7 @@ fn fit_small(ds: &Dataset, dir: &Path) -> TrainedModel {
         show_progress: false,
         latency_calls: 20,
         dropout: None,
+        max_memory_gib: touchstone_models::fit::DEFAULT_MAX_MEMORY_GIB,
     };
     let train = ds.subset(&ds.partition_indices(Partition::Train));
     let m = fit(&train, &opts, None).unwrap();
@@ -177,6 +178,7 @@ fn fit_briefly(train: &Dataset, model: &str, data: &str, epochs: usize) -> Train
         show_progress: false,
         latency_calls: 10,
         dropout: None,
+        max_memory_gib: touchstone_models::fit::DEFAULT_MAX_MEMORY_GIB,
     };
     fit(train, &opts, None).unwrap()
 }

@@ -43,6 +43,7 @@ pub fn shared() -> Option<PathBuf> {
 
 pub fn write(dir: &Path, name: &str, text: &str) -> String {
     let p = dir.join(name);
+    std::fs::create_dir_all(p.parent().unwrap()).unwrap();
     std::fs::write(&p, text).unwrap();
     p.display().to_string()
 }

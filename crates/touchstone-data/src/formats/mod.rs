@@ -15,8 +15,16 @@ use crate::dataset::Dataset;
 use crate::error::{DataError, Result};
 use crate::spec::DataSpec;
 
-/// Loads the dataset a spec names, applies `modalities=` / `select=` and validates it.
+/// Loads the dataset a spec names, applies `modalities=` / `select=` and validates it. Every
+/// error names the file, or the spec (which holds the path) where a check spans the dataset.
 pub fn load_spec(spec: &DataSpec) -> Result<Dataset> {
+    load_spec_inner(spec).map_err(|e| match e {
+        DataError::Invalid(msg) => DataError::Spec { spec: spec.raw().to_string(), msg },
+        other => other,
+    })
+}
+
+fn load_spec_inner(spec: &DataSpec) -> Result<Dataset> {
     if !spec.path.exists() {
         return Err(DataError::format(&spec.path, "no such file or directory"));
     }

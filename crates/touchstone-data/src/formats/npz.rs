@@ -26,6 +26,7 @@
 //! list = "camera.txt"   # one path per line, or files = ["img/0.png", ...]
 //! ```
 
+use crate::dataset::MAX_UNNAMED_CLASSES;
 use crate::dataset::{Dataset, Modality, Partition, Sample, Signal, Target, TaskKind};
 use crate::error::{DataError, Result};
 use crate::spec::DataSpec;
@@ -76,9 +77,6 @@ pub enum ChannelRef {
     Index(usize),
     Name(String),
 }
-
-/// Most classes a `y` may number without a `classes` list (a stray 2^62 must not allocate names).
-const MAX_UNNAMED_CLASSES: usize = 100_000;
 
 /// Checks every `.npy` member's header against its stored size before anything is read: ndarray-npy
 /// allocates what the header's shape asks for, so a header claiming (10^12, 50, 6) would try to
@@ -157,7 +155,7 @@ pub fn load(spec: &DataSpec) -> Result<Dataset> {
     }
     let manifest = if manifest_path.exists() {
         let text = crate::io::read_to_string(&manifest_path)?;
-        toml::from_str::<Manifest>(&text).map_err(|e| DataError::format(&manifest_path, e.to_string()))?
+        toml::from_str::<Manifest>(&text).map_err(|e| toml_error(&manifest_path, &text, &e))?
     } else if spec.option("manifest").is_some() {
         return Err(DataError::format(&manifest_path, "manifest not found"));
     } else {
@@ -211,6 +209,23 @@ pub fn load(spec: &DataSpec) -> Result<Dataset> {
         Targets::Floats(_) => TaskKind::Regression,
         Targets::Multi(_) => TaskKind::MultiLabel,
     });
+    // Class names beside real-valued targets: one of the two is a mistake, and guessing
+    // regression would silently train the wrong kind of model.
+    if task == TaskKind::Regression && manifest.classes.is_some() {
+        let why = if manifest.task.is_some() { "task = \"regression\"" } else { "`y` holds floats (regression targets)" };
+        return Err(DataError::format(
+            &manifest_path,
+            format!("lists classes but {why}: store `y` as integer class indices for classification, or drop `classes` for regression"),
+        ));
+    }
+    if let (Targets::Multi(m), Some(cl)) = (&y, &manifest.classes) {
+        if m.ncols() != cl.len() {
+            return Err(DataError::format(
+                &manifest_path,
+                format!("lists {} labels but `y` has {} label columns ([N, L] with L = one per label)", cl.len(), m.ncols()),
+            ));
+        }
+    }
     let channel_names = match &manifest.channels {
         Some(ch) if ch.len() != c => return Err(DataError::format(&manifest_path, format!("lists {} channels but `x` has {c}", ch.len()))),
         Some(ch) => ch.clone(),
@@ -423,4 +438,14 @@ fn read_int_vec(npz: &mut NpzReader<std::fs::File>, name: &str) -> std::result::
     try_int!(u16);
     try_int!(u32);
     Err("expected a 1-D integer array".into())
+}
+
+/// A TOML error as one line, `FILE:LINE: message` (toml's own text spans several lines with a
+/// caret picture).
+fn toml_error(path: &Path, text: &str, e: &toml::de::Error) -> DataError {
+    let msg = e.message().trim().replace('\n', "; ");
+    match e.span() {
+        Some(span) => DataError::parse(path, 1 + text.as_bytes()[..span.start.min(text.len())].iter().filter(|&&b| b == b'\n').count(), msg),
+        None => DataError::format(path, msg),
+    }
 }

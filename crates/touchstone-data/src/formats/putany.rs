@@ -6,6 +6,7 @@
 //! float64) or nested lists. `train` and `val` form the train partition, `test` the test one.
 //! Channels are `Fx, Fy, Fz, Tx, Ty, Tz`, modalities `force` and `torque`.
 
+use crate::dataset::MAX_UNNAMED_CLASSES;
 use crate::dataset::{Dataset, Modality, Partition, Sample, Signal, Target, TaskKind};
 use crate::error::{DataError, Result};
 use crate::spec::DataSpec;
@@ -40,8 +41,18 @@ pub fn load(spec: &DataSpec) -> Result<Dataset> {
             let label = match get("label")? {
                 Value::I64(v) if *v >= 0 => *v as usize,
                 Value::Int(v) => v.to_string().parse::<usize>().map_err(|_| DataError::format(path, format!("{at}.label is not a class index")))?,
+                // numpy globals are not run, so a numpy scalar (np.int64(3)) arrives as None.
+                Value::None => {
+                    return Err(DataError::format(
+                        path,
+                        format!("{at}.label is a numpy scalar or None: store labels as Python ints (`int(label)`) when pickling"),
+                    ))
+                }
                 v => return Err(DataError::format(path, format!("{at}.label: expected a non-negative int, found {v:?}"))),
             };
+            if label >= MAX_UNNAMED_CLASSES {
+                return Err(DataError::format(path, format!("{at}.label = {label}: at most {MAX_UNNAMED_CLASSES} classes are numbered")));
+            }
             max_label = max_label.max(label);
             let signal = to_signal(get("signal")?, path, &at)?;
             if signal.channels != 6 {
@@ -91,19 +102,26 @@ fn to_signal(v: &Value, path: &Path, at: &str) -> Result<Signal> {
             }
             Ok(Signal::new(data, c.unwrap_or(0).max(1)))
         }
-        other => numpy_array(other).ok_or_else(|| bad("expected a (T, C) numpy float array or nested list".into())),
+        other => match numpy_array(other) {
+            Some(Ok(signal)) => Ok(signal),
+            Some(Err(msg)) => Err(bad(msg)),
+            None => Err(bad("expected a (T, C) numpy float array or nested list".into())),
+        },
     }
 }
 
 /// Decodes the state tuple numpy's `ndarray.__reduce__` leaves after an unresolved-global load:
 /// `(version, shape, dtype_state, fortran_order, raw_bytes)`, possibly nested in the REDUCE.
-fn numpy_array(v: &Value) -> Option<Signal> {
-    fn find_state(v: &Value) -> Option<(&Vec<Value>, &Vec<u8>)> {
+/// `None` if `v` holds no array; `Some(Err)` says what is wrong with the array it holds. The dtype
+/// state keeps the byte order but not the kind (numpy's `dtype('f4')` call is not run), so the
+/// element size comes from the bytes and integer arrays are told apart by their bit patterns.
+fn numpy_array(v: &Value) -> Option<std::result::Result<Signal, String>> {
+    fn find_state(v: &Value) -> Option<(&Vec<Value>, &Value, &Vec<u8>)> {
         match v {
             Value::Tuple(items) | Value::List(items) => {
                 if items.len() == 5 {
                     if let (Value::Tuple(shape), Value::Bytes(raw)) = (&items[1], &items[4]) {
-                        return Some((shape, raw));
+                        return Some((shape, &items[2], raw));
                     }
                 }
                 items.iter().find_map(find_state)
@@ -111,19 +129,34 @@ fn numpy_array(v: &Value) -> Option<Signal> {
             _ => None,
         }
     }
-    let (shape, raw) = find_state(v)?;
-    let dims: Vec<usize> = shape.iter().map(|d| num(d).map(|x| x as usize)).collect::<Option<_>>()?;
-    if dims.len() != 2 || dims[0] * dims[1] == 0 {
-        return None;
-    }
-    let n = dims[0] * dims[1];
-    let data: Vec<f32> = match raw.len() / n {
-        4 if raw.len() == 4 * n => raw.chunks_exact(4).map(|b| f32::from_le_bytes(b.try_into().unwrap())).collect(),
-        8 if raw.len() == 8 * n => raw.chunks_exact(8).map(|b| f64::from_le_bytes(b.try_into().unwrap()) as f32).collect(),
-        _ => return None,
-    };
-    if data.iter().any(|x| !x.is_finite()) {
-        return None;
-    }
-    Some(Signal::new(data, dims[1]))
+    let (shape, dtype, raw) = find_state(v)?;
+    Some((|| {
+        let dims: Vec<usize> =
+            shape.iter().map(|d| num(d).filter(|x| *x >= 0.0 && *x < 1e12).map(|x| x as usize)).collect::<Option<_>>().ok_or("bad shape")?;
+        let n = match dims[..] {
+            [t, c] if t > 0 && c > 0 => t.checked_mul(c).ok_or("shape too large")?,
+            _ => return Err(format!("a numpy array of shape {dims:?}, expected (T, C) with T, C > 0")),
+        };
+        if let Value::Tuple(d) = dtype {
+            if let Some(Value::String(order)) = d.get(1) {
+                if order == ">" {
+                    return Err("a big-endian numpy array: convert it with `.astype('<f4')` before pickling".into());
+                }
+            }
+        }
+        let data: Vec<f32> = match raw.len().checked_div(n) {
+            Some(4) if raw.len() == 4 * n => raw.chunks_exact(4).map(|b| f32::from_le_bytes(b.try_into().unwrap())).collect(),
+            Some(8) if raw.len() == 8 * n => raw.chunks_exact(8).map(|b| f64::from_le_bytes(b.try_into().unwrap()) as f32).collect(),
+            _ => return Err(format!("{} bytes for shape {dims:?}: expected a float32 or float64 array", raw.len())),
+        };
+        if let Some(i) = data.iter().position(|x| !x.is_finite()) {
+            return Err(format!("value at row {}, column {} is {}: every model here needs finite signals", i / dims[1], i % dims[1], data[i]));
+        }
+        // Small integers read as floats are subnormal or zero: no sensor records only those.
+        let ints_as_floats = data.iter().any(|x| *x != 0.0) && data.iter().all(|x| *x == 0.0 || x.abs() < 1e-30);
+        if ints_as_floats {
+            return Err("looks like an integer numpy array: convert it with `.astype(np.float32)` before pickling".into());
+        }
+        Ok(Signal::new(data, dims[1]))
+    })())
 }

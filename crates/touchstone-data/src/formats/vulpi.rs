@@ -52,6 +52,14 @@ pub fn load(spec: &DataSpec) -> Result<Dataset> {
         if runs.is_empty() {
             return Err(DataError::format(&dir, "no imu_N.csv files"));
         }
+        // `imu_02.csv` beside `imu_2.csv` is one run number twice: most likely a copy, which would
+        // put the same windows on both sides of a split.
+        if let Some(w) = runs.windows(2).find(|w| w[0].0 == w[1].0) {
+            return Err(DataError::format(
+                &dir,
+                format!("imu_{}.csv and imu_{}.csv are both run {}: keep one (or number them apart)", w[0].1, w[1].1, w[0].0),
+            ));
+        }
         for (_, run) in runs {
             let imu_p = dir.join(format!("imu_{run}.csv"));
             let pro_p = dir.join(format!("pro_{run}.csv"));
