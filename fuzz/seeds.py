@@ -129,7 +129,7 @@ def model_seeds(shared, touchstone):
     sample = "dim_0,dim_1,dim_2,dim_3,dim_4,dim_5\n" + "".join(",".join(d[t] for d in dims) + "\n" for t in range(len(dims[0])))
     work = Path(tempfile.mkdtemp())
     try:
-        for model in ["haptr-light", "haptr2-light", "tcn"]:
+        for model in ["haptr-light", "haptr2-light", "tcn-light"]:
             out = work / model
             subprocess.run([touchstone, "train", "--data", f"ts:{ts}", "--model", model, "--epochs", "1", "--seed", "1", "--out", str(out)], check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
             manifest = json.loads((out / "model.json").read_text())
@@ -148,7 +148,7 @@ def main():
     ap.add_argument("--touchstone", default=str(HERE.parent / "target" / "release" / "touchstone"))
     a = ap.parse_args()
     shared = Path(a.shared)
-    shutil.rmtree(HERE / "corpus", ignore_errors=True)
+    # Seeds are (over)written by name; what the fuzzers added to a corpus stays.
     ts_seeds(shared); npz_seeds(); vulpi_seeds(shared); icub_seeds(shared); bigs2_seeds(shared); qcat_seeds(); putany_seeds()
     model_seeds(shared, a.touchstone)
     for d in sorted((HERE / "corpus").iterdir()):

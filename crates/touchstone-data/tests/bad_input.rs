@@ -301,6 +301,11 @@ fn qcat_layout() {
 /// A protocol-2 pickle of `{"train": [...], "test": [...]}` whose signals are numpy float32
 /// arrays, written opcode by opcode the way numpy's `ndarray.__reduce__` emits them.
 fn numpy_pickle(samples: &[(Vec<f32>, usize, usize, i64)], split: &[&str]) -> Vec<u8> {
+    numpy_pickle_ordered(samples, split, "<")
+}
+
+/// [`numpy_pickle`] with the dtype's byte order (`<` or `>`) as numpy records it.
+fn numpy_pickle_ordered(samples: &[(Vec<f32>, usize, usize, i64)], split: &[&str], order: &str) -> Vec<u8> {
     fn s(out: &mut Vec<u8>, v: &str) {
         out.push(b'X');
         out.extend((v.len() as u32).to_le_bytes());
@@ -322,7 +327,7 @@ fn numpy_pickle(samples: &[(Vec<f32>, usize, usize, i64)], split: &[&str]) -> Ve
             o.extend(b"cnumpy\ndtype\n");
             s(&mut o, "f4");
             o.extend([0x89, 0x88, 0x87, b'R', b'(', b'K', 3]);
-            s(&mut o, "<");
+            s(&mut o, order);
             o.extend([b'N', b'N', b'N', b'J']);
             o.extend((-1i32).to_le_bytes());
             o.push(b'J');
@@ -375,6 +380,25 @@ fn putany_pickles_numpy_and_lists() {
     assert!(err(&format!("putany:{}", p.display())).contains("5 channels, expected 6"));
     std::fs::write(&p, b"\x80\x02}q\x00(X\x05").unwrap();
     assert!(err(&format!("putany:{}", p.display())).contains("not a readable pickle"));
+}
+
+#[test]
+fn putany_arrays_that_are_not_little_endian_finite_floats_are_named_as_such() {
+    let dir = tempfile::tempdir().unwrap();
+    let p = dir.path().join("putany.pickle");
+    let spec = format!("putany:{}", p.display());
+    let mut nan: Vec<f32> = (0..20 * 6).map(|k| k as f32 * 0.5 + 1.0).collect();
+    nan[6 + 2] = f32::NAN;
+    std::fs::write(&p, numpy_pickle(&[(nan, 20, 6, 0)], &["train"])).unwrap();
+    let e = err(&spec);
+    assert!(e.contains("train[0].signal") && e.contains("value at row 1, column 2 is NaN"), "{e}");
+    // An int32 array's bytes read as float32: every value subnormal.
+    let ints: Vec<f32> = (0..20 * 6).map(|k| f32::from_bits(k as u32)).collect();
+    std::fs::write(&p, numpy_pickle(&[(ints, 20, 6, 0)], &["train"])).unwrap();
+    assert!(err(&spec).contains("looks like an integer numpy array"));
+    let fine: Vec<f32> = (0..20 * 6).map(|k| k as f32).collect();
+    std::fs::write(&p, numpy_pickle_ordered(&[(fine, 20, 6, 0)], &["train"], ">")).unwrap();
+    assert!(err(&spec).contains("a big-endian numpy array"));
 }
 
 #[test]

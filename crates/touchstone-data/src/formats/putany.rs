@@ -105,6 +105,11 @@ fn to_signal(v: &Value, path: &Path, at: &str) -> Result<Signal> {
         other => match numpy_array(other) {
             Some(Ok(signal)) => Ok(signal),
             Some(Err(msg)) => Err(bad(msg)),
+            // serde-pickle's memo keeps the object before numpy's state was set, so an array
+            // pickled a second time (the same object in two places) reads as None.
+            None if matches!(other, Value::None) => {
+                Err(bad("None, or a numpy array that appeared earlier in the pickle (pickle stores it once): store a copy (`signal.copy()`)".into()))
+            }
             None => Err(bad("expected a (T, C) numpy float array or nested list".into())),
         },
     }
@@ -144,18 +149,26 @@ fn numpy_array(v: &Value) -> Option<std::result::Result<Signal, String>> {
                 }
             }
         }
-        let data: Vec<f32> = match raw.len().checked_div(n) {
-            Some(4) if raw.len() == 4 * n => raw.chunks_exact(4).map(|b| f32::from_le_bytes(b.try_into().unwrap())).collect(),
-            Some(8) if raw.len() == 8 * n => raw.chunks_exact(8).map(|b| f64::from_le_bytes(b.try_into().unwrap()) as f32).collect(),
+        // Small integers read as floats are subnormal or zero (judged in the stored precision):
+        // no sensor records only those.
+        let (data, ints_as_floats): (Vec<f32>, bool) = match raw.len().checked_div(n) {
+            Some(4) if raw.len() == 4 * n => {
+                let v: Vec<f32> = raw.chunks_exact(4).map(|b| f32::from_le_bytes(b.try_into().unwrap())).collect();
+                let ints = v.iter().any(|x| *x != 0.0) && v.iter().all(|x| *x == 0.0 || x.is_subnormal());
+                (v, ints)
+            }
+            Some(8) if raw.len() == 8 * n => {
+                let v: Vec<f64> = raw.chunks_exact(8).map(|b| f64::from_le_bytes(b.try_into().unwrap())).collect();
+                let ints = v.iter().any(|x| *x != 0.0) && v.iter().all(|x| *x == 0.0 || x.is_subnormal());
+                (v.into_iter().map(|x| x as f32).collect(), ints)
+            }
             _ => return Err(format!("{} bytes for shape {dims:?}: expected a float32 or float64 array", raw.len())),
         };
-        if let Some(i) = data.iter().position(|x| !x.is_finite()) {
-            return Err(format!("value at row {}, column {} is {}: every model here needs finite signals", i / dims[1], i % dims[1], data[i]));
-        }
-        // Small integers read as floats are subnormal or zero: no sensor records only those.
-        let ints_as_floats = data.iter().any(|x| *x != 0.0) && data.iter().all(|x| *x == 0.0 || x.abs() < 1e-30);
         if ints_as_floats {
             return Err("looks like an integer numpy array: convert it with `.astype(np.float32)` before pickling".into());
+        }
+        if let Some(i) = data.iter().position(|x| !x.is_finite()) {
+            return Err(format!("value at row {}, column {} is {}: every model here needs finite signals", i / dims[1], i % dims[1], data[i]));
         }
         Ok(Signal::new(data, dims[1]))
     })())
