@@ -78,6 +78,14 @@ def vulpi_seeds(shared):
             write("vulpi", f"{cls}_{run}", head_lines(imu, imu_rows), head_lines(pro, pro_rows), q)
 
 
+def rosbag_seeds(shared):
+    # The smallest real bag, cut short by the windows of the query.
+    bag = shared / "vulpi_bags" / "CONCRETE" / "run_1" / "run_1.mcap"
+    if bag.exists():
+        write("rosbag", "concrete_run_1", bag.read_bytes(), b"partition=2&window=1&stride=0.5")
+        write("rosbag", "concrete_run_1_native", bag.read_bytes(), b"rates=native&clock=receive&topics=/imu/data,/wheels/joint_states")
+
+
 def icub_seeds(shared):
     d = shared / "icub_grasp" / "iCubGraspDataset"
     for name in ["blue_bear_1.txt", "blue_bear_10.txt"]:
@@ -149,7 +157,7 @@ def main():
     a = ap.parse_args()
     shared = Path(a.shared)
     # Seeds are (over)written by name; what the fuzzers added to a corpus stays.
-    ts_seeds(shared); npz_seeds(); vulpi_seeds(shared); icub_seeds(shared); bigs2_seeds(shared); qcat_seeds(); putany_seeds()
+    ts_seeds(shared); npz_seeds(); vulpi_seeds(shared); rosbag_seeds(shared); icub_seeds(shared); bigs2_seeds(shared); qcat_seeds(); putany_seeds()
     model_seeds(shared, a.touchstone)
     for d in sorted((HERE / "corpus").iterdir()):
         print(f"{d.name}: {len(list(d.iterdir()))} seeds")

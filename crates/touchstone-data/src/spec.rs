@@ -4,7 +4,7 @@ use crate::error::{DataError, Result};
 use std::collections::BTreeMap;
 use std::path::PathBuf;
 
-pub const FORMATS: &[&str] = &["ts", "npz", "vulpi", "icub", "bigs2", "qcat", "putany"];
+pub const FORMATS: &[&str] = &["ts", "npz", "vulpi", "icub", "bigs2", "qcat", "putany", "rosbag"];
 
 /// Options every format takes: `modalities=name:first-last,...` declares modalities;
 /// `select=name,...` keeps only the channels of the named modalities (e.g. one sensor alone).

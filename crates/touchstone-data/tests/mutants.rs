@@ -171,6 +171,21 @@ fn recordings(d: &Path) -> Vec<Recording> {
         Recording { format: "npz", files: npz_recording(d), spec: |p| format!("npz:{}/data.npz", p.display()), mutants: 70 },
         Recording { format: "putany", files: putany_recording(d), spec: |p| format!("putany:{}/putany.pickle", p.display()), mutants: 50 },
         Recording { format: "qcat", files: qcat_recording(d), spec: |p| format!("qcat:{}?steps=3", p.display()), mutants: 40 },
+        Recording {
+            format: "rosbag",
+            files: ["DIRT_ROAD", "UNPLOUGHED"]
+                .iter()
+                .flat_map(|c| {
+                    let bag = d.join("vulpi_bags").join(c).join("run_1");
+                    [
+                        (format!("{c}/run_1/metadata.yaml"), std::fs::read(bag.join("metadata.yaml")).unwrap()),
+                        (format!("{c}/run_1/run_1.mcap"), std::fs::read(bag.join("run_1.mcap")).unwrap()),
+                    ]
+                })
+                .collect(),
+            spec: |p| format!("rosbag:{}?partition=2&window=1&stride=0.5", p.display()),
+            mutants: 60,
+        },
     ]
 }
 

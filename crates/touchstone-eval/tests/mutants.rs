@@ -1,7 +1,10 @@
 //! The mutation test for `predict` (issue 18): deterministic mutants of a real trained model
 //! folder (`model.json`, `model.bpk`) and of a real sample CSV. Each prediction must succeed with
 //! finite outputs or fail with a one-line error naming the model folder or the sample file —
-//! never panic, never hang. The mutator is the loaders' (touchstone-data/tests/mutate).
+//! never panic, never hang. The mutator is the loaders' (touchstone-data/tests/mutate). The
+//! mutants are the same every run, but the files they mutate are not quite: `model.bpk` holds
+//! burn's random parameter ids and `model.json` the training time, so how many mutants predict
+//! varies by a few between runs; every mutant's outcome is checked all the same.
 
 #[path = "../../touchstone-data/tests/mutate/mod.rs"]
 mod mutate;

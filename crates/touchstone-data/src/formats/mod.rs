@@ -6,10 +6,12 @@ pub mod image;
 pub mod npz;
 pub mod putany;
 pub mod qcat;
+pub mod rosbag;
 pub mod ts;
 pub mod vulpi;
 
 mod csvutil;
+mod windows;
 
 use crate::dataset::Dataset;
 use crate::error::{DataError, Result};
@@ -36,6 +38,7 @@ fn load_spec_inner(spec: &DataSpec) -> Result<Dataset> {
         "bigs2" => bigs2::load(spec)?,
         "qcat" => qcat::load(spec)?,
         "putany" => putany::load(spec)?,
+        "rosbag" => rosbag::load(spec)?,
         other => unreachable!("format {other} passed parse()"),
     };
     if let Some(decl) = spec.option("modalities") {

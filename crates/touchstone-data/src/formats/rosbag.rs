@@ -1,0 +1,658 @@
+//! ROS 2 bags (rosbag2), as `ros2 bag record` writes them: MCAP storage (the default since
+//! Iron) or sqlite3 (`.db3`), messages serialised as CDR.
+//!
+//! `PATH` is a folder of class sub-folders of bags (the class is the folder name, as `vulpi`).
+//! A bag is a rosbag2 directory (`metadata.yaml` naming its storage files, several per bag
+//! too), or a single `.mcap` / `.db3` file. Bags are ordered by the number their name ends
+//! with, then by name; each bag's windows are grouped as `CLASS/BAG/partK`, with `run_N` written
+//! `runN` so that a bag cut from a `vulpi` CSV run groups exactly as that run does.
+//!
+//! Options:
+//! - `topics=/imu/data,/wheels/joint_states`: the topics read, each one modality; the first is
+//!   the signal's clock, the others are resampled onto it (`rates=resampled`, default) or kept
+//!   at their own rates as streams (`rates=native`). Default: every topic of a supported type,
+//!   fastest first (then by name).
+//! - `names=/imu/data:imu,...`: modality names (default: the topic without its leading `/`,
+//!   other `/` as `_`). Channels are `MODALITY.FIELD`, e.g. `imu.angular_velocity.x`.
+//! - `joint=velocity,effort`: the `JointState` fields read, per joint name (default: the
+//!   fields the first message fills).
+//! - `clock=header|receive`: time from the header stamp (default) or the bag's receive time.
+//! - `partition`, `window`, `stride` (seconds) as `vulpi` (the published protocol's defaults).
+//!
+//! Decoded types: `sensor_msgs/msg/Imu` (angular velocity, linear acceleration, and orientation
+//! when its covariance does not mark it unset with -1), `geometry_msgs/msg/WrenchStamped`
+//! (force, torque), `sensor_msgs/msg/JointState`, `geometry_msgs/msg/TwistStamped` and
+//! `nav_msgs/msg/Odometry` (the twist). Other types are an error naming the topic and type.
+//!
+//! What is written here and why: the message structs below (the ROS 2 Humble definitions, as
+//! serde types for the `cdr` crate — a generic decoder from the bags' embedded schemas would be
+//! a dynamic-type system for five fixed types) and the bag layout (rosbag2's directory, its
+//! `topics`/`messages` tables), which no maintained Rust crate reads without a ROS install.
+
+use super::csvutil::read_dir_sorted;
+use super::windows::{self, Part, Series, Windowing};
+use crate::dataset::Dataset;
+use crate::error::{DataError, Result};
+use crate::spec::DataSpec;
+use serde::Deserialize;
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+/// The message types this reader decodes.
+pub const TYPES: [&str; 5] = [
+    "sensor_msgs/msg/Imu",
+    "geometry_msgs/msg/WrenchStamped",
+    "sensor_msgs/msg/JointState",
+    "geometry_msgs/msg/TwistStamped",
+    "nav_msgs/msg/Odometry",
+];
+
+// ---- ROS 2 messages, field for field (CDR is positional) ----
+
+#[derive(Deserialize)]
+struct Time {
+    sec: i32,
+    nanosec: u32,
+}
+
+#[derive(Deserialize)]
+struct Header {
+    stamp: Time,
+    #[allow(dead_code)]
+    frame_id: String,
+}
+
+#[derive(Deserialize)]
+struct Vector3 {
+    x: f64,
+    y: f64,
+    z: f64,
+}
+
+#[derive(Deserialize)]
+struct Quaternion {
+    x: f64,
+    y: f64,
+    z: f64,
+    w: f64,
+}
+
+#[derive(Deserialize)]
+struct Imu {
+    header: Header,
+    orientation: Quaternion,
+    orientation_covariance: [f64; 9],
+    angular_velocity: Vector3,
+    #[allow(dead_code)]
+    angular_velocity_covariance: [f64; 9],
+    linear_acceleration: Vector3,
+    #[allow(dead_code)]
+    linear_acceleration_covariance: [f64; 9],
+}
+
+#[derive(Deserialize)]
+struct JointState {
+    header: Header,
+    name: Vec<String>,
+    position: Vec<f64>,
+    velocity: Vec<f64>,
+    effort: Vec<f64>,
+}
+
+#[derive(Deserialize)]
+struct Wrench {
+    force: Vector3,
+    torque: Vector3,
+}
+
+#[derive(Deserialize)]
+struct WrenchStamped {
+    header: Header,
+    wrench: Wrench,
+}
+
+#[derive(Deserialize)]
+struct Twist {
+    linear: Vector3,
+    angular: Vector3,
+}
+
+#[derive(Deserialize)]
+struct TwistStamped {
+    header: Header,
+    twist: Twist,
+}
+
+#[derive(Deserialize)]
+#[allow(dead_code)]
+struct Pose {
+    position: Vector3,
+    orientation: Quaternion,
+}
+
+#[derive(Deserialize)]
+#[allow(dead_code)]
+struct PoseWithCovariance {
+    pose: Pose,
+    covariance: [[f64; 6]; 6],
+}
+
+#[derive(Deserialize)]
+struct TwistWithCovariance {
+    twist: Twist,
+    #[allow(dead_code)]
+    covariance: [[f64; 6]; 6],
+}
+
+#[derive(Deserialize)]
+struct Odometry {
+    header: Header,
+    #[allow(dead_code)]
+    child_frame_id: String,
+    #[allow(dead_code)]
+    pose: PoseWithCovariance,
+    twist: TwistWithCovariance,
+}
+
+fn stamp_ns(h: &Header) -> i64 {
+    h.stamp.sec as i64 * 1_000_000_000 + h.stamp.nanosec as i64
+}
+
+fn xyz(v: &Vector3) -> [f64; 3] {
+    [v.x, v.y, v.z]
+}
+
+// ---- Bags on disk ----
+
+/// A topic as the bag declares it.
+#[derive(Debug, Clone)]
+struct Topic {
+    name: String,
+    type_name: String,
+    encoding: String,
+}
+
+/// One message: its topic (index into the bag's topics), receive time and CDR bytes.
+struct Message {
+    topic: usize,
+    receive_ns: i64,
+    data: Vec<u8>,
+}
+
+/// A bag read into memory: its storage file(s) (for messages), topics and messages.
+struct Bag {
+    file: PathBuf,
+    topics: Vec<Topic>,
+    messages: Vec<Message>,
+}
+
+impl Bag {
+    fn topic_index(&mut self, t: Topic) -> usize {
+        match self.topics.iter().position(|x| x.name == t.name) {
+            Some(i) => i,
+            None => {
+                self.topics.push(t);
+                self.topics.len() - 1
+            }
+        }
+    }
+}
+
+/// Reads the storage files of a bag (a rosbag2 directory, or one `.mcap` / `.db3`).
+fn read_bag(path: &Path) -> Result<Bag> {
+    let files = if path.is_dir() { storage_files(path)? } else { vec![path.to_path_buf()] };
+    let mut bag = Bag { file: files[0].clone(), topics: Vec::new(), messages: Vec::new() };
+    for f in &files {
+        match f.extension().and_then(|e| e.to_str()) {
+            Some("mcap") => read_mcap(f, &mut bag)?,
+            Some("db3") => read_db3(f, &mut bag)?,
+            _ => return Err(DataError::format(f, "not a bag storage file: expected .mcap or .db3")),
+        }
+    }
+    if bag.messages.is_empty() {
+        return Err(DataError::format(&bag.file, "the bag holds no messages"));
+    }
+    Ok(bag)
+}
+
+/// rosbag2's `metadata.yaml`, the part that names the storage files.
+#[derive(Deserialize)]
+struct Metadata {
+    rosbag2_bagfile_information: BagInfo,
+}
+
+#[derive(Deserialize)]
+struct BagInfo {
+    relative_file_paths: Vec<String>,
+}
+
+/// The storage files of a bag directory: those its `metadata.yaml` names (each must exist), or
+/// without one the `.mcap` / `.db3` files in it.
+fn storage_files(dir: &Path) -> Result<Vec<PathBuf>> {
+    let meta = dir.join("metadata.yaml");
+    if meta.exists() {
+        let text = std::fs::read_to_string(&meta).map_err(|e| DataError::io(&meta, e))?;
+        let m: Metadata = serde_yaml_ng::from_str(&text).map_err(|e| DataError::format(&meta, format!("not a rosbag2 metadata file: {e}")))?;
+        let files = m.rosbag2_bagfile_information.relative_file_paths;
+        if files.is_empty() {
+            return Err(DataError::format(&meta, "relative_file_paths is empty: the bag has no storage files"));
+        }
+        return files
+            .iter()
+            .map(|f| {
+                let p = dir.join(f);
+                if p.is_file() {
+                    Ok(p)
+                } else {
+                    Err(DataError::format(&meta, format!("names storage file `{f}`, which is not there")))
+                }
+            })
+            .collect();
+    }
+    let files: Vec<PathBuf> = read_dir_sorted(dir)?.into_iter().filter(|p| is_storage_file(p)).collect();
+    if files.is_empty() {
+        return Err(DataError::format(dir, "not a bag: no metadata.yaml and no .mcap or .db3 file"));
+    }
+    Ok(files)
+}
+
+fn is_storage_file(p: &Path) -> bool {
+    p.is_file() && matches!(p.extension().and_then(|e| e.to_str()), Some("mcap" | "db3"))
+}
+
+fn is_bag(p: &Path) -> bool {
+    is_storage_file(p)
+        || (p.is_dir() && (p.join("metadata.yaml").exists() || read_dir_sorted(p).is_ok_and(|fs| fs.iter().any(|f| is_storage_file(f)))))
+}
+
+fn read_mcap(path: &Path, bag: &mut Bag) -> Result<()> {
+    let bytes = std::fs::read(path).map_err(|e| DataError::io(path, e))?;
+    let bad = |e: mcap::McapError| DataError::format(path, format!("not a readable MCAP file: {e}"));
+    let mut ids: BTreeMap<u16, usize> = BTreeMap::new();
+    for m in mcap::MessageStream::new(&bytes).map_err(bad)? {
+        let m = m.map_err(bad)?;
+        let topic = match ids.get(&m.channel.id) {
+            Some(&i) => i,
+            None => {
+                let t = Topic {
+                    name: m.channel.topic.clone(),
+                    type_name: m.channel.schema.as_ref().map(|s| s.name.clone()).unwrap_or_default(),
+                    encoding: m.channel.message_encoding.clone(),
+                };
+                let i = bag.topic_index(t);
+                ids.insert(m.channel.id, i);
+                i
+            }
+        };
+        bag.messages.push(Message { topic, receive_ns: m.log_time as i64, data: m.data.into_owned() });
+    }
+    Ok(())
+}
+
+fn read_db3(path: &Path, bag: &mut Bag) -> Result<()> {
+    use rusqlite::{Connection, OpenFlags};
+    let bad = |e: rusqlite::Error| DataError::format(path, format!("not a readable rosbag2 sqlite3 file: {e}"));
+    let db = Connection::open_with_flags(path, OpenFlags::SQLITE_OPEN_READ_ONLY | OpenFlags::SQLITE_OPEN_NO_MUTEX).map_err(bad)?;
+    let mut ids: BTreeMap<i64, usize> = BTreeMap::new();
+    let mut q = db.prepare("SELECT id, name, type, serialization_format FROM topics ORDER BY id").map_err(bad)?;
+    let rows = q.query_map([], |r| Ok((r.get::<_, i64>(0)?, r.get::<_, String>(1)?, r.get::<_, String>(2)?, r.get::<_, String>(3)?))).map_err(bad)?;
+    for row in rows {
+        let (id, name, type_name, encoding) = row.map_err(bad)?;
+        ids.insert(id, bag.topic_index(Topic { name, type_name, encoding }));
+    }
+    let mut q = db.prepare("SELECT topic_id, timestamp, data FROM messages ORDER BY timestamp, id").map_err(bad)?;
+    let rows = q.query_map([], |r| Ok((r.get::<_, i64>(0)?, r.get::<_, i64>(1)?, r.get::<_, Vec<u8>>(2)?))).map_err(bad)?;
+    for row in rows {
+        let (topic_id, receive_ns, data) = row.map_err(bad)?;
+        let topic = *ids
+            .get(&topic_id)
+            .ok_or_else(|| DataError::format(path, format!("a message names topic id {topic_id}, which the topics table lacks")))?;
+        bag.messages.push(Message { topic, receive_ns, data });
+    }
+    Ok(())
+}
+
+// ---- Topics to series ----
+
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum JointField {
+    Position,
+    Velocity,
+    Effort,
+}
+
+impl JointField {
+    fn name(self) -> &'static str {
+        match self {
+            JointField::Position => "position",
+            JointField::Velocity => "velocity",
+            JointField::Effort => "effort",
+        }
+    }
+    fn of(m: &JointState, f: JointField) -> &[f64] {
+        match f {
+            JointField::Position => &m.position,
+            JointField::Velocity => &m.velocity,
+            JointField::Effort => &m.effort,
+        }
+    }
+}
+
+/// How one topic's messages become channels; fixed by the first bag, checked in the others.
+#[derive(Debug, Clone, PartialEq)]
+enum Decoder {
+    Imu { orientation: bool },
+    Wrench,
+    Twist,
+    Odometry,
+    Joint { names: Vec<String>, fields: Vec<JointField> },
+}
+
+impl Decoder {
+    fn channel_names(&self) -> Vec<String> {
+        let axes = |prefix: &str| ["x", "y", "z"].map(|a| format!("{prefix}.{a}")).to_vec();
+        match self {
+            Decoder::Imu { orientation } => {
+                let mut v = if *orientation { ["x", "y", "z", "w"].map(|a| format!("orientation.{a}")).to_vec() } else { Vec::new() };
+                v.extend(axes("angular_velocity"));
+                v.extend(axes("linear_acceleration"));
+                v
+            }
+            Decoder::Wrench => [axes("force"), axes("torque")].concat(),
+            Decoder::Twist => [axes("linear"), axes("angular")].concat(),
+            Decoder::Odometry => [axes("twist.linear"), axes("twist.angular")].concat(),
+            Decoder::Joint { names, fields } => fields.iter().flat_map(|f| names.iter().map(move |n| format!("{n}.{}", f.name()))).collect(),
+        }
+    }
+}
+
+fn cdr<'a, T: Deserialize<'a>>(data: &'a [u8]) -> std::result::Result<T, String> {
+    cdr::deserialize_from::<_, T, _>(data, cdr::Bounded(data.len() as u64)).map_err(|e| format!("not a valid CDR message of this type: {e}"))
+}
+
+/// The decoder a topic's first message calls for (`joint`: the `joint=` option's fields).
+fn decoder_for(t: &Topic, first: &[u8], joint: Option<&[JointField]>) -> std::result::Result<Decoder, String> {
+    if t.encoding != "cdr" {
+        return Err(format!("topic `{}` is encoded as `{}`; this reader decodes ROS 2's cdr", t.name, t.encoding));
+    }
+    Ok(match t.type_name.as_str() {
+        "sensor_msgs/msg/Imu" => Decoder::Imu { orientation: cdr::<Imu>(first)?.orientation_covariance[0] != -1.0 },
+        "geometry_msgs/msg/WrenchStamped" => Decoder::Wrench,
+        "geometry_msgs/msg/TwistStamped" => Decoder::Twist,
+        "nav_msgs/msg/Odometry" => Decoder::Odometry,
+        "sensor_msgs/msg/JointState" => {
+            let m: JointState = cdr(first)?;
+            let fields = match joint {
+                Some(f) => f.to_vec(),
+                None => [JointField::Position, JointField::Velocity, JointField::Effort]
+                    .into_iter()
+                    .filter(|&f| !JointField::of(&m, f).is_empty())
+                    .collect(),
+            };
+            if m.name.is_empty() || fields.is_empty() {
+                return Err(format!("topic `{}`: the first JointState names no joints or fills no field", t.name));
+            }
+            Decoder::Joint { names: m.name, fields }
+        }
+        other => return Err(format!("topic `{}` has type `{other}`, which this reader does not decode (it decodes {})", t.name, TYPES.join(", "))),
+    })
+}
+
+/// One message's header stamp and values.
+fn decode(d: &Decoder, data: &[u8]) -> std::result::Result<(i64, Vec<f64>), String> {
+    Ok(match d {
+        Decoder::Imu { orientation } => {
+            let m: Imu = cdr(data)?;
+            let mut v = if *orientation { vec![m.orientation.x, m.orientation.y, m.orientation.z, m.orientation.w] } else { Vec::new() };
+            v.extend(xyz(&m.angular_velocity));
+            v.extend(xyz(&m.linear_acceleration));
+            (stamp_ns(&m.header), v)
+        }
+        Decoder::Wrench => {
+            let m: WrenchStamped = cdr(data)?;
+            (stamp_ns(&m.header), [xyz(&m.wrench.force), xyz(&m.wrench.torque)].concat())
+        }
+        Decoder::Twist => {
+            let m: TwistStamped = cdr(data)?;
+            (stamp_ns(&m.header), [xyz(&m.twist.linear), xyz(&m.twist.angular)].concat())
+        }
+        Decoder::Odometry => {
+            let m: Odometry = cdr(data)?;
+            (stamp_ns(&m.header), [xyz(&m.twist.twist.linear), xyz(&m.twist.twist.angular)].concat())
+        }
+        Decoder::Joint { names, fields } => {
+            let m: JointState = cdr(data)?;
+            if &m.name != names {
+                return Err(format!("joints [{}] differ from the first message's [{}]", m.name.join(", "), names.join(", ")));
+            }
+            let mut v = Vec::with_capacity(names.len() * fields.len());
+            for &f in fields {
+                let x = JointField::of(&m, f);
+                if x.len() != names.len() {
+                    return Err(format!("{} has {} values for {} joints", f.name(), x.len(), names.len()));
+                }
+                v.extend_from_slice(x);
+            }
+            (stamp_ns(&m.header), v)
+        }
+    })
+}
+
+/// What the options ask for, resolved once.
+struct Options {
+    topics: Option<Vec<String>>,
+    names: BTreeMap<String, String>,
+    joint: Option<Vec<JointField>>,
+    header_clock: bool,
+}
+
+fn options(spec: &DataSpec) -> Result<Options> {
+    let bad = |msg: String| DataError::Spec { spec: spec.raw().into(), msg };
+    let topics = spec.option("topics").map(|t| t.split(',').filter(|s| !s.is_empty()).map(str::to_string).collect::<Vec<_>>());
+    if topics.as_ref().is_some_and(|t| t.is_empty()) {
+        return Err(bad("topics=: name at least one topic".into()));
+    }
+    let mut names = BTreeMap::new();
+    for pair in spec.option("names").unwrap_or("").split(',').filter(|s| !s.is_empty()) {
+        let (topic, name) = pair.rsplit_once(':').ok_or_else(|| bad(format!("names: `{pair}` should be TOPIC:NAME")))?;
+        names.insert(topic.to_string(), name.to_string());
+    }
+    let joint = match spec.option("joint") {
+        None => None,
+        Some(j) => Some(
+            j.split(',')
+                .map(|f| match f {
+                    "position" => Ok(JointField::Position),
+                    "velocity" => Ok(JointField::Velocity),
+                    "effort" => Ok(JointField::Effort),
+                    other => Err(bad(format!("joint: `{other}`: expected position, velocity or effort"))),
+                })
+                .collect::<Result<Vec<_>>>()?,
+        ),
+    };
+    let header_clock = match spec.option("clock").unwrap_or("header") {
+        "header" => true,
+        "receive" => false,
+        other => return Err(bad(format!("clock=`{other}`: expected header or receive"))),
+    };
+    Ok(Options { topics, names, joint, header_clock })
+}
+
+/// The topics of the first bag to read, in clock-first order: those named, or every decodable one
+/// fastest first.
+fn choose_topics(bag: &Bag, o: &Options) -> Result<Vec<String>> {
+    let counts = |i: usize| bag.messages.iter().filter(|m| m.topic == i).count();
+    if let Some(want) = &o.topics {
+        for t in want {
+            if !bag.topics.iter().any(|x| &x.name == t) {
+                return Err(DataError::format(&bag.file, format!("no topic `{t}` (the bag has: {})", topic_list(bag))));
+            }
+        }
+        return Ok(want.clone());
+    }
+    let mut found: Vec<(usize, String)> =
+        bag.topics.iter().enumerate().filter(|(_, t)| TYPES.contains(&t.type_name.as_str())).map(|(i, t)| (counts(i), t.name.clone())).collect();
+    if found.is_empty() {
+        return Err(DataError::format(
+            &bag.file,
+            format!("no topic of a type this reader decodes ({}); the bag has: {}", TYPES.join(", "), topic_list(bag)),
+        ));
+    }
+    found.sort_by(|a, b| b.0.cmp(&a.0).then_with(|| a.1.cmp(&b.1)));
+    Ok(found.into_iter().map(|(_, t)| t).collect())
+}
+
+fn topic_list(bag: &Bag) -> String {
+    bag.topics.iter().map(|t| format!("{} ({})", t.name, t.type_name)).collect::<Vec<_>>().join(", ")
+}
+
+fn modality_name(topic: &str, o: &Options) -> String {
+    o.names.get(topic).cloned().unwrap_or_else(|| topic.trim_start_matches('/').replace('/', "_"))
+}
+
+/// The chosen topics of one bag as series on one time base (seconds since the earliest message
+/// of them), with each topic's decoder (fixed by the first bag: `decoders` is filled then).
+fn bag_series(bag: &Bag, topics: &[String], o: &Options, decoders: &mut Vec<Decoder>) -> Result<Vec<Series>> {
+    let mut raw: Vec<(Vec<i64>, Vec<f64>, usize)> = Vec::new();
+    for (k, name) in topics.iter().enumerate() {
+        let ti = bag
+            .topics
+            .iter()
+            .position(|t| &t.name == name)
+            .ok_or_else(|| DataError::format(&bag.file, format!("no topic `{name}` (the bag has: {})", topic_list(bag))))?;
+        let topic = &bag.topics[ti];
+        let msgs: Vec<&Message> = bag.messages.iter().filter(|m| m.topic == ti).collect();
+        let Some(first) = msgs.first() else {
+            return Err(DataError::format(&bag.file, format!("topic `{name}` has no messages")));
+        };
+        let d = decoder_for(topic, &first.data, o.joint.as_deref()).map_err(|e| DataError::format(&bag.file, e))?;
+        match decoders.get(k) {
+            None => decoders.push(d),
+            Some(want) if *want != d => {
+                return Err(DataError::format(
+                    &bag.file,
+                    format!(
+                        "topic `{name}` gives channels [{}], the first bag's gave [{}]",
+                        d.channel_names().join(", "),
+                        want.channel_names().join(", ")
+                    ),
+                ))
+            }
+            Some(_) => {}
+        }
+        let d = &decoders[k];
+        let width = d.channel_names().len();
+        let (mut t, mut v) = (Vec::with_capacity(msgs.len()), Vec::with_capacity(msgs.len() * width));
+        for (i, m) in msgs.iter().enumerate() {
+            let (stamp, values) = decode(d, &m.data).map_err(|e| DataError::format(&bag.file, format!("topic `{name}`, message {i}: {e}")))?;
+            let ns = if o.header_clock { stamp } else { m.receive_ns };
+            if let Some(&prev) = t.last() {
+                if ns <= prev {
+                    let clock = if o.header_clock { "header stamp" } else { "receive time" };
+                    return Err(DataError::format(
+                        &bag.file,
+                        format!("topic `{name}`, message {i}: {clock} {ns} ns does not increase (after {prev} ns)"),
+                    ));
+                }
+            }
+            if let Some(j) = values.iter().position(|x| !x.is_finite()) {
+                return Err(DataError::format(&bag.file, format!("topic `{name}`, message {i}: {} is {}", d.channel_names()[j], values[j])));
+            }
+            t.push(ns);
+            v.extend(values);
+        }
+        raw.push((t, v, width));
+    }
+    let t0 = raw.iter().filter_map(|(t, _, _)| t.first().copied()).min().unwrap_or(0);
+    Ok(raw
+        .into_iter()
+        .zip(topics)
+        .map(|((t, v, channels), name)| Series {
+            t: t.iter().map(|&ns| ((ns - t0) as f64 / 1e9) as f32).collect(),
+            v: v.into_iter().map(|x| x as f32).collect(),
+            channels,
+            source: format!("{} topic {name}", bag.file.display()),
+            unit: "messages",
+        })
+        .collect())
+}
+
+/// A bag's name in group ids: `run_N` as `runN` (the `vulpi` CSV run's), otherwise its name.
+fn group_name(bag: &Path) -> String {
+    let stem = if bag.is_dir() { bag.file_name() } else { bag.file_stem() };
+    let stem = stem.map(|s| s.to_string_lossy().into_owned()).unwrap_or_default();
+    match stem.strip_prefix("run_") {
+        Some(n) if !n.is_empty() && n.bytes().all(|b| b.is_ascii_digit()) => format!("run{n}"),
+        _ => stem,
+    }
+}
+
+/// Bags in a class folder, ordered by their trailing number, then by name.
+fn bags_in(dir: &Path) -> Result<Vec<PathBuf>> {
+    let mut bags: Vec<PathBuf> = read_dir_sorted(dir)?.into_iter().filter(|p| is_bag(p)).collect();
+    let number = |p: &PathBuf| {
+        let s = p.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default();
+        let digits: String = s.chars().rev().take_while(char::is_ascii_digit).collect::<Vec<_>>().into_iter().rev().collect();
+        digits.parse::<u64>().unwrap_or(u64::MAX)
+    };
+    bags.sort_by(|a, b| number(a).cmp(&number(b)).then_with(|| a.cmp(b)));
+    if bags.is_empty() {
+        return Err(DataError::format(dir, "no bags (rosbag2 folders, .mcap or .db3 files) in this class folder"));
+    }
+    Ok(bags)
+}
+
+pub fn load(spec: &DataSpec) -> Result<Dataset> {
+    let mut known = windows::OPTIONS.to_vec();
+    known.extend(["topics", "names", "joint", "clock"]);
+    spec.check_options(&known)?;
+    let w = Windowing::from_spec(spec)?;
+    let o = options(spec)?;
+    let root = &spec.path;
+    if is_bag(root) {
+        return Err(DataError::format(
+            root,
+            "a single bag has no class: put each class's bags in a sub-folder named after the class, and load the folder above them",
+        ));
+    }
+    let classes: Vec<PathBuf> = read_dir_sorted(root)?.into_iter().filter(|p| p.is_dir()).collect();
+    if classes.is_empty() {
+        return Err(DataError::format(root, "expected one sub-folder of bags per class"));
+    }
+    let class_names: Vec<String> = classes.iter().map(|p| p.file_name().unwrap_or_default().to_string_lossy().into_owned()).collect();
+    let mut topics: Option<Vec<String>> = None;
+    let mut decoders = Vec::new();
+    let mut samples = Vec::new();
+    let mut dts: Vec<Vec<f32>> = Vec::new();
+    for (ci, (dir, class)) in classes.iter().zip(&class_names).enumerate() {
+        for bag_path in bags_in(dir)? {
+            let bag = read_bag(&bag_path)?;
+            let chosen = match &topics {
+                Some(t) => t.clone(),
+                None => {
+                    let t = choose_topics(&bag, &o)?;
+                    dts = vec![Vec::new(); t.len().saturating_sub(1)];
+                    topics = Some(t.clone());
+                    t
+                }
+            };
+            let mut series = bag_series(&bag, &chosen, &o, &mut decoders)?;
+            let clock = series.remove(0);
+            for (d, s) in dts.iter_mut().zip(&series) {
+                d.push(windows::median_dt(&s.t));
+            }
+            windows::cut_run(&w, spec, &clock, &series, ci, &format!("{class}/{}", group_name(&bag_path)), &mut samples)?;
+        }
+    }
+    let topics = topics.unwrap_or_default();
+    let mut parts: Vec<Part> = topics
+        .iter()
+        .zip(&decoders)
+        .map(|(t, d)| {
+            let m = modality_name(t, &o);
+            Part { channel_names: d.channel_names().into_iter().map(|c| format!("{m}.{c}")).collect(), name: m }
+        })
+        .collect();
+    let clock = parts.remove(0);
+    Ok(windows::assemble("rosbag", samples, class_names, clock, parts, w.native, &mut dts))
+}

@@ -1,0 +1,263 @@
+//! The `rosbag` loader (issue 19) on the real bags in ../shared/data: the same windows as the
+//! `vulpi` loader cuts from the CSV runs the bags were written from, MCAP and sqlite3 alike, and a
+//! one-line error naming the file for each kind of bad bag.
+
+use serde::Serialize;
+use std::collections::BTreeMap;
+use std::path::Path;
+use touchstone_data::{shared, Dataset};
+
+fn load(spec: &str) -> Dataset {
+    touchstone_data::load(spec).unwrap_or_else(|e| panic!("{spec}: {e}"))
+}
+
+fn err(spec: &str) -> String {
+    touchstone_data::load(spec).expect_err("should be refused").to_string()
+}
+
+/// Two datasets hold the same windows: classes, groups, lengths, and values to float precision
+/// (the CSV's decimal text is read to f32 directly, the bag's through f64).
+fn assert_same_windows(a: &Dataset, b: &Dataset, what: &str) {
+    assert_eq!(a.class_names, b.class_names, "{what}: classes");
+    assert_eq!(a.len(), b.len(), "{what}: windows");
+    assert_eq!(a.n_channels(), b.n_channels(), "{what}: channels");
+    assert_eq!(
+        a.modalities.iter().map(|m| m.channels.clone()).collect::<Vec<_>>(),
+        b.modalities.iter().map(|m| m.channels.clone()).collect::<Vec<_>>()
+    );
+    assert_eq!(a.streams.len(), b.streams.len(), "{what}: streams");
+    for (i, (x, y)) in a.samples.iter().zip(&b.samples).enumerate() {
+        assert_eq!(x.target, y.target, "{what}: window {i}");
+        assert_eq!(x.group, y.group, "{what}: window {i}");
+        let signals = std::iter::once((&x.signal, &y.signal)).chain(x.streams.iter().zip(&y.streams));
+        for (s, t) in signals {
+            assert_eq!((s.len(), s.channels), (t.len(), t.channels), "{what}: window {i} ({:?})", x.group);
+            for (u, v) in s.data.iter().zip(&t.data) {
+                assert!((u - v).abs() <= 1e-6 * u.abs().max(1.0), "{what}: window {i} ({:?}): {u} vs {v}", x.group);
+            }
+        }
+    }
+}
+
+#[test]
+fn vulpi_bags_cut_the_windows_the_csv_runs_do_at_either_rate() {
+    let Some(d) = shared::data_dir() else { return };
+    for rates in ["resampled", "native"] {
+        let csv = load(&format!("vulpi:{}?rates={rates}", d.join("vulpi_terrain").display()));
+        let bags = load(&format!("rosbag:{}?rates={rates}", d.join("vulpi_bags").display()));
+        assert!(csv.len() > 1000);
+        assert_same_windows(&csv, &bags, rates);
+        assert_eq!(bags.modalities[0].name, "imu_data");
+        assert_eq!(bags.channel_names[0], "imu_data.angular_velocity.x");
+        let wheel = if rates == "native" { bags.streams[0].channel_names.clone() } else { bags.channel_names[6..].to_vec() };
+        let want: Vec<String> = ["left_wheel.velocity", "right_wheel.velocity", "left_wheel.effort", "right_wheel.effort"]
+            .iter()
+            .map(|c| format!("wheels_joint_states.{c}"))
+            .collect();
+        assert_eq!(wheel, want, "velocity = velL, velR; effort = curL, curR, as the CSV columns");
+    }
+}
+
+#[test]
+fn sqlite3_bags_give_the_windows_of_their_mcap_twins() {
+    let Some(d) = shared::data_dir() else { return };
+    let db3 = load(&format!("rosbag:{}", d.join("vulpi_bags_sqlite3").display()));
+    let mcap = load(&format!("rosbag:{}", d.join("vulpi_bags").display()));
+    let twins: Vec<usize> = (0..mcap.len())
+        .filter(|&i| mcap.samples[i].group.as_deref().is_some_and(|g| g.starts_with("CONCRETE/run1/") || g.starts_with("DIRT_ROAD/run1/")))
+        .collect();
+    let mut mcap = mcap.subset(&twins);
+    mcap.class_names.truncate(2);
+    assert!(db3.len() > 100);
+    assert_same_windows(&db3, &mcap, "sqlite3 vs MCAP");
+    // Receive times equal the header stamps in these bags.
+    assert_same_windows(&load(&format!("rosbag:{}?clock=receive", d.join("vulpi_bags_sqlite3").display())), &db3, "clock=receive");
+}
+
+// ---- bags written here, with Foxglove's MCAP writer and the cdr crate ----
+
+#[derive(Serialize)]
+struct Time {
+    sec: i32,
+    nanosec: u32,
+}
+
+#[derive(Serialize)]
+struct Header {
+    stamp: Time,
+    frame_id: String,
+}
+
+#[derive(Serialize)]
+struct Vector3 {
+    x: f64,
+    y: f64,
+    z: f64,
+}
+
+#[derive(Serialize)]
+struct Wrench {
+    force: Vector3,
+    torque: Vector3,
+}
+
+#[derive(Serialize)]
+struct WrenchStamped {
+    header: Header,
+    wrench: Wrench,
+}
+
+fn wrench(t_ns: i64, k: f64) -> Vec<u8> {
+    let m = WrenchStamped {
+        header: Header { stamp: Time { sec: (t_ns / 1_000_000_000) as i32, nanosec: (t_ns % 1_000_000_000) as u32 }, frame_id: "foot".into() },
+        wrench: Wrench { force: Vector3 { x: k, y: 2.0 * k, z: 9.8 }, torque: Vector3 { x: 0.1, y: -k, z: 0.0 } },
+    };
+    cdr::serialize::<_, _, cdr::CdrLe>(&m, cdr::Infinite).unwrap()
+}
+
+/// An MCAP bag at `path` with one topic of `type_name` and the given (stamp, CDR bytes) messages.
+fn write_mcap(path: &Path, topic: &str, type_name: &str, messages: &[(i64, Vec<u8>)]) {
+    std::fs::create_dir_all(path.parent().unwrap()).unwrap();
+    let mut w = mcap::Writer::new(std::io::BufWriter::new(std::fs::File::create(path).unwrap())).unwrap();
+    let schema = w.add_schema(type_name, "ros2msg", b"").unwrap();
+    let channel = w.add_channel(schema, topic, "cdr", &BTreeMap::new()).unwrap();
+    for (i, (t, data)) in messages.iter().enumerate() {
+        let header = mcap::records::MessageHeader { channel_id: channel, sequence: i as u32, log_time: *t as u64, publish_time: *t as u64 };
+        w.write_to_known_channel(&header, data).unwrap();
+    }
+    w.finish().unwrap();
+}
+
+/// A foot force/torque run: 10 s at 100 Hz, stamps from `t0`.
+fn foot_run(t0: i64, k: f64) -> Vec<(i64, Vec<u8>)> {
+    (0..1000).map(|i| (t0 + i * 10_000_000, wrench(t0 + i * 10_000_000, k + (i % 7) as f64 * 0.1))).collect()
+}
+
+#[test]
+fn wrench_bags_load_as_force_torque_windows() {
+    let dir = tempfile::tempdir().unwrap();
+    for (class, k) in [("grass", 1.0), ("sand", 3.0)] {
+        for run in 1..=2 {
+            write_mcap(
+                &dir.path().join(format!("{class}/run_{run}.mcap")),
+                "/foot/wrench",
+                "geometry_msgs/msg/WrenchStamped",
+                &foot_run(1_700_000_000_000_000_000 + run * 3_600_000_000_000, k),
+            );
+        }
+    }
+    let ds = load(&format!("rosbag:{}?window=1&stride=0.5&partition=5&names=/foot/wrench:foot", dir.path().display()));
+    assert_eq!(ds.class_names, ["grass", "sand"]);
+    assert_eq!(ds.channel_names, ["foot.force.x", "foot.force.y", "foot.force.z", "foot.torque.x", "foot.torque.y", "foot.torque.z"]);
+    // 10 s = two 5 s pieces of 500 steps, each 9 windows of 100 steps every 50.
+    assert_eq!(ds.len(), 2 * 2 * 2 * 9);
+    assert_eq!(ds.samples[0].group.as_deref(), Some("grass/run1/part0"));
+    assert_eq!(ds.samples[0].signal.at(0, 2), 9.8);
+    assert_eq!(ds.samples[0].signal.at(0, 1), 2.0);
+}
+
+#[test]
+fn bad_bags_get_one_line_naming_the_file_and_the_problem() {
+    let dir = tempfile::tempdir().unwrap();
+    let root = dir.path();
+    let good = root.join("good/a/run_1.mcap");
+    write_mcap(&good, "/foot/wrench", "geometry_msgs/msg/WrenchStamped", &foot_run(0, 1.0));
+    write_mcap(&root.join("good/b/run_1.mcap"), "/foot/wrench", "geometry_msgs/msg/WrenchStamped", &foot_run(0, 2.0));
+    let spec = |sub: &str, q: &str| format!("rosbag:{}{q}", root.join(sub).display());
+    assert_eq!(load(&spec("good", "")).n_classes(), 2);
+    let copy_good = |sub: &str| {
+        for class in ["a", "b"] {
+            std::fs::create_dir_all(root.join(sub).join(class)).unwrap();
+            std::fs::copy(root.join(format!("good/{class}/run_1.mcap")), root.join(format!("{sub}/{class}/run_1.mcap"))).unwrap();
+        }
+    };
+
+    let cases: Vec<(&str, Box<dyn Fn() -> String>, &str, &str)> = vec![
+        (
+            "missing topic",
+            Box::new(|| err(&spec("good", "?topics=/imu/data"))),
+            "run_1.mcap",
+            "no topic `/imu/data` (the bag has: /foot/wrench (geometry_msgs/msg/WrenchStamped))",
+        ),
+        (
+            "truncated",
+            Box::new(|| {
+                copy_good("truncated");
+                let p = root.join("truncated/a/run_1.mcap");
+                let bytes = std::fs::read(&p).unwrap();
+                std::fs::write(&p, &bytes[..bytes.len() / 2]).unwrap();
+                err(&spec("truncated", ""))
+            }),
+            "truncated/a/run_1.mcap",
+            "not a readable MCAP file",
+        ),
+        (
+            "unsupported type",
+            Box::new(|| {
+                copy_good("strings");
+                write_mcap(
+                    &root.join("strings/a/run_1.mcap"),
+                    "/chatter",
+                    "std_msgs/msg/String",
+                    &[(0, vec![0, 1, 0, 0, 3, 0, 0, 0, b'h', b'i', 0])],
+                );
+                err(&spec("strings", "?topics=/chatter"))
+            }),
+            "strings/a/run_1.mcap",
+            "topic `/chatter` has type `std_msgs/msg/String`, which this reader does not decode",
+        ),
+        (
+            "stamps out of order",
+            Box::new(|| {
+                copy_good("order");
+                let mut msgs = foot_run(0, 1.0);
+                msgs.swap(10, 11);
+                write_mcap(&root.join("order/a/run_1.mcap"), "/foot/wrench", "geometry_msgs/msg/WrenchStamped", &msgs);
+                err(&spec("order", ""))
+            }),
+            "order/a/run_1.mcap",
+            "topic `/foot/wrench`, message 11: header stamp 100000000 ns does not increase (after 110000000 ns)",
+        ),
+        (
+            "empty",
+            Box::new(|| {
+                copy_good("empty");
+                write_mcap(&root.join("empty/a/run_1.mcap"), "/foot/wrench", "geometry_msgs/msg/WrenchStamped", &[]);
+                err(&spec("empty", ""))
+            }),
+            "empty/a/run_1.mcap",
+            "the bag holds no messages",
+        ),
+        (
+            "corrupt db3",
+            Box::new(|| {
+                copy_good("db3");
+                std::fs::remove_file(root.join("db3/a/run_1.mcap")).unwrap();
+                std::fs::write(root.join("db3/a/run_1.db3"), b"SQLite format 3\0 but then nothing a database holds").unwrap();
+                err(&spec("db3", ""))
+            }),
+            "db3/a/run_1.db3",
+            "not a readable rosbag2 sqlite3 file",
+        ),
+        (
+            "metadata naming absent files",
+            Box::new(|| {
+                copy_good("meta");
+                let bag = root.join("meta/a/run_1");
+                std::fs::create_dir_all(&bag).unwrap();
+                std::fs::rename(root.join("meta/a/run_1.mcap"), bag.join("run_1_0.mcap")).unwrap();
+                let yaml = "rosbag2_bagfile_information:\n  version: 8\n  storage_identifier: mcap\n  relative_file_paths:\n  - run_1_0.mcap\n  - run_1_1.mcap\n";
+                std::fs::write(bag.join("metadata.yaml"), yaml).unwrap();
+                err(&spec("meta", ""))
+            }),
+            "meta/a/run_1/metadata.yaml",
+            "names storage file `run_1_1.mcap`, which is not there",
+        ),
+        ("a single bag", Box::new(|| err(&format!("rosbag:{}", good.display()))), "run_1.mcap", "a single bag has no class"),
+    ];
+    for (what, run, file, msg) in cases {
+        let e = run();
+        assert!(e.contains(file) && e.contains(msg), "{what}: {e}");
+        assert!(!e.contains('\n'), "{what}: not one line: {e}");
+    }
+}
