@@ -14,7 +14,7 @@ libfuzzer_sys::fuzz_target!(|data: &[u8]| {
     common::put(&dir, "m/model.json", p[0]);
     common::put(&dir, "m/model.bpk", p[1]);
     let sample = common::put(&dir, "sample.csv", p[2]);
-    let o = PredictOptions { model: dir.join("m"), input: sample.display().to_string(), stream: false, stride: 1, crop_longer: true };
+    let o = PredictOptions { model: dir.join("m"), input: sample.display().to_string(), stream: false, stride: None, out: None, crop_longer: true };
     let mut out = Vec::new();
     let _ = run(&o, std::io::empty(), &mut out);
 });

@@ -144,9 +144,14 @@ enum Command {
         /// Read stdin one time step per line and classify a sliding window.
         #[arg(long)]
         stream: bool,
-        /// Stream: classify every N new time steps.
-        #[arg(long, default_value_t = 1)]
-        stride: usize,
+        /// Classify every N new time steps: a stream's (default 1), or a bag replay's (default:
+        /// the training data's stride).
+        #[arg(long)]
+        stride: Option<usize>,
+        /// Replay a `rosbag:` input and write its predictions to FILE: `.mcap` (the bag's topics
+        /// plus `/touchstone/prediction`, for Foxglove / Lichtblick / PlotJuggler) or JSON lines.
+        #[arg(long, value_name = "FILE")]
+        out: Option<PathBuf>,
         /// A sample longer than the model's window: `error` (default) or `crop` to its first steps.
         #[arg(long, default_value = "error", value_parser = ["error", "crop"])]
         length_mismatch: String,
@@ -359,8 +364,8 @@ fn run() -> i32 {
         Command::Cv { args, folds } => commands::cv(&args, folds),
         Command::Ablation { args, holdout } => commands::ablation(&args, holdout),
         Command::Sim2real { args, real, n } => commands::sim2real(&args, &real, &n),
-        Command::Predict { model, input, stream, stride, length_mismatch } => touchstone_eval::predict::run(
-            &touchstone_eval::predict::PredictOptions { model, input, stream, stride, crop_longer: length_mismatch == "crop" },
+        Command::Predict { model, input, stream, stride, out, length_mismatch } => touchstone_eval::predict::run(
+            &touchstone_eval::predict::PredictOptions { model, input, stream, stride, out, crop_longer: length_mismatch == "crop" },
             std::io::stdin().lock(),
             &mut std::io::stdout().lock(),
         ),

@@ -22,6 +22,7 @@ pub mod methods;
 pub mod plot;
 pub mod predict;
 pub mod protocol;
+pub mod replay;
 pub mod robustness;
 pub mod sim2real;
 pub mod simulate;

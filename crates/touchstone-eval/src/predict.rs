@@ -18,8 +18,12 @@ pub struct PredictOptions {
     pub input: String,
     /// Read one time step per line and classify a sliding window.
     pub stream: bool,
-    /// Stream: classify every `stride` new time steps.
-    pub stride: usize,
+    /// Stream or bag replay: classify every `stride` new time steps (default: every step for a
+    /// stream, the training data's stride for a replay).
+    pub stride: Option<usize>,
+    /// A bag replay's output (`rosbag:` input): `.mcap` (the input topics plus
+    /// `/touchstone/prediction`) or JSON lines (any other name).
+    pub out: Option<PathBuf>,
     /// Cut samples longer than the model's window to the window (noted on stderr) instead of
     /// refusing them. Shorter samples are padded, as the training batches were.
     pub crop_longer: bool,
@@ -29,14 +33,25 @@ pub struct PredictOptions {
 /// `stdin`) — class, probabilities, modality weights (label sets, or a value for a regressor) —
 /// or, with `o.stream`, one line per window of the rows streamed on `stdin`.
 pub fn run(o: &PredictOptions, stdin: impl BufRead, out: &mut impl Write) -> Result<()> {
-    let (input_arg, stream, stride) = (o.input.as_str(), o.stream, o.stride);
+    let (input_arg, stream) = (o.input.as_str(), o.stream);
+    if o.stride == Some(0) {
+        bail!("--stride 0: expected at least 1 step between predictions");
+    }
     let model = TrainedModel::load(&o.model)?;
     let channels = model.manifest.channel_names.clone();
     if stream {
         if input_arg != "-" {
             bail!("--stream reads stdin: use --input -");
         }
-        return predict_stream(&model, stride.max(1), stdin, out);
+        return predict_stream(&model, o.stride.unwrap_or(1), stdin, out);
+    }
+    if let Some(path) = &o.out {
+        if !input_arg.starts_with("rosbag:") {
+            bail!("--out {}: a replay's output; the input must be a bag (rosbag:PATH), else predictions go to stdout", path.display());
+        }
+        let summary = crate::replay::run(&model, input_arg, o.stride, path)?;
+        writeln!(out, "{}", serde_json::to_string(&summary)?)?;
+        return Ok(());
     }
     // Whole samples (with any streams and images) from a data spec; bare signals otherwise.
     let samples: Vec<touchstone_data::Sample> = if input_arg == "-" {

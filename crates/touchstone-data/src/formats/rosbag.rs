@@ -164,19 +164,23 @@ fn xyz(v: &Vector3) -> [f64; 3] {
 
 // ---- Bags on disk ----
 
-/// A topic as the bag declares it.
+/// A topic as the bag declares it (with its schema, so a replay can copy it out).
 #[derive(Debug, Clone)]
-struct Topic {
-    name: String,
-    type_name: String,
-    encoding: String,
+pub struct Topic {
+    pub name: String,
+    pub type_name: String,
+    /// The message encoding (`cdr`).
+    pub encoding: String,
+    /// The schema's encoding and text (`ros2msg`; empty from sqlite3 storage, which holds none).
+    pub schema_encoding: String,
+    pub schema: Vec<u8>,
 }
 
 /// One message: its topic (index into the bag's topics), receive time and CDR bytes.
-struct Message {
-    topic: usize,
-    receive_ns: i64,
-    data: Vec<u8>,
+pub struct Message {
+    pub topic: usize,
+    pub receive_ns: i64,
+    pub data: Vec<u8>,
 }
 
 /// A bag read into memory: its storage file(s) (for messages), topics and messages.
@@ -274,10 +278,13 @@ fn read_mcap(path: &Path, bag: &mut Bag) -> Result<()> {
         let topic = match ids.get(&m.channel.id) {
             Some(&i) => i,
             None => {
+                let schema = m.channel.schema.as_ref();
                 let t = Topic {
                     name: m.channel.topic.clone(),
-                    type_name: m.channel.schema.as_ref().map(|s| s.name.clone()).unwrap_or_default(),
+                    type_name: schema.map(|s| s.name.clone()).unwrap_or_default(),
                     encoding: m.channel.message_encoding.clone(),
+                    schema_encoding: schema.map(|s| s.encoding.clone()).unwrap_or_default(),
+                    schema: schema.map(|s| s.data.to_vec()).unwrap_or_default(),
                 };
                 let i = bag.topic_index(t);
                 ids.insert(m.channel.id, i);
@@ -298,7 +305,7 @@ fn read_db3(path: &Path, bag: &mut Bag) -> Result<()> {
     let rows = q.query_map([], |r| Ok((r.get::<_, i64>(0)?, r.get::<_, String>(1)?, r.get::<_, String>(2)?, r.get::<_, String>(3)?))).map_err(bad)?;
     for row in rows {
         let (id, name, type_name, encoding) = row.map_err(bad)?;
-        ids.insert(id, bag.topic_index(Topic { name, type_name, encoding }));
+        ids.insert(id, bag.topic_index(Topic { name, type_name, encoding, schema_encoding: "ros2msg".into(), schema: Vec::new() }));
     }
     let mut q = db.prepare("SELECT topic_id, timestamp, data FROM messages ORDER BY timestamp, id").map_err(bad)?;
     let rows = q.query_map([], |r| Ok((r.get::<_, i64>(0)?, r.get::<_, i64>(1)?, r.get::<_, Vec<u8>>(2)?))).map_err(bad)?;
@@ -512,7 +519,7 @@ fn modality_name(topic: &str, o: &Options) -> String {
 
 /// The chosen topics of one bag as series on one time base (seconds since the earliest message
 /// of them), with each topic's decoder (fixed by the first bag: `decoders` is filled then).
-fn bag_series(bag: &Bag, topics: &[String], o: &Options, decoders: &mut Vec<Decoder>) -> Result<Vec<Series>> {
+fn bag_series(bag: &Bag, topics: &[String], o: &Options, decoders: &mut Vec<Decoder>) -> Result<(Vec<Series>, Vec<i64>)> {
     let mut raw: Vec<(Vec<i64>, Vec<f64>, usize)> = Vec::new();
     for (k, name) in topics.iter().enumerate() {
         let ti = bag
@@ -564,7 +571,8 @@ fn bag_series(bag: &Bag, topics: &[String], o: &Options, decoders: &mut Vec<Deco
         raw.push((t, v, width));
     }
     let t0 = raw.iter().filter_map(|(t, _, _)| t.first().copied()).min().unwrap_or(0);
-    Ok(raw
+    let clock_ns = raw[0].0.clone();
+    let series = raw
         .into_iter()
         .zip(topics)
         .map(|((t, v, channels), name)| Series {
@@ -574,7 +582,8 @@ fn bag_series(bag: &Bag, topics: &[String], o: &Options, decoders: &mut Vec<Deco
             source: format!("{} topic {name}", bag.file.display()),
             unit: "messages",
         })
-        .collect())
+        .collect();
+    Ok((series, clock_ns))
 }
 
 /// A bag's name in group ids: `run_N` as `runN` (the `vulpi` CSV run's), otherwise its name.
@@ -636,7 +645,7 @@ pub fn load(spec: &DataSpec) -> Result<Dataset> {
                     t
                 }
             };
-            let mut series = bag_series(&bag, &chosen, &o, &mut decoders)?;
+            let (mut series, _) = bag_series(&bag, &chosen, &o, &mut decoders)?;
             let clock = series.remove(0);
             for (d, s) in dts.iter_mut().zip(&series) {
                 d.push(windows::median_dt(&s.t));
@@ -655,4 +664,68 @@ pub fn load(spec: &DataSpec) -> Result<Dataset> {
         .collect();
     let clock = parts.remove(0);
     Ok(windows::assemble("rosbag", samples, class_names, clock, parts, w.native, &mut dts))
+}
+
+/// A bag as a robot streamed it, for replaying through a streaming classifier: the chosen
+/// topics on the first one's clock (the others resampled onto it, as `rates=resampled` loads
+/// them), each row's absolute stamp, and the bag's own topics and messages to copy out.
+pub struct Replay {
+    pub bag: PathBuf,
+    pub channel_names: Vec<String>,
+    /// Each row's time on the chosen clock (header stamp or receive time), ns since the epoch.
+    pub stamps_ns: Vec<i64>,
+    /// Rows × channels, row-major (raw values, not standardised).
+    pub rows: Vec<f32>,
+    /// The clock's median step, seconds.
+    pub dt_s: f32,
+    pub topics: Vec<Topic>,
+    pub messages: Vec<Message>,
+}
+
+/// Every bag a `rosbag:` spec names (one bag, or a folder of class folders of bags, in the
+/// loader's order), each as a [`Replay`]. The window options do not apply: a replay is the
+/// whole recording.
+pub fn replay(spec: &DataSpec) -> Result<Vec<Replay>> {
+    let mut known = windows::OPTIONS.to_vec();
+    known.extend(["topics", "names", "joint", "clock"]);
+    spec.check_options(&known)?;
+    let o = options(spec)?;
+    let root = &spec.path;
+    let bags = if is_bag(root) {
+        vec![root.clone()]
+    } else {
+        let mut all = Vec::new();
+        for class in read_dir_sorted(root)?.into_iter().filter(|p| p.is_dir()) {
+            all.extend(bags_in(&class)?);
+        }
+        if all.is_empty() {
+            return Err(DataError::format(root, "expected a bag, or one sub-folder of bags per class"));
+        }
+        all
+    };
+    let mut topics: Option<Vec<String>> = None;
+    let mut decoders = Vec::new();
+    let mut out = Vec::new();
+    for path in bags {
+        let bag = read_bag(&path)?;
+        let chosen = match &topics {
+            Some(t) => t.clone(),
+            None => topics.insert(choose_topics(&bag, &o)?).clone(),
+        };
+        let (mut series, stamps_ns) = bag_series(&bag, &chosen, &o, &mut decoders)?;
+        let clock = series.remove(0);
+        windows::check_spans(&clock, &series)?;
+        let rows = windows::merged(&clock, &series).data;
+        let channel_names = chosen
+            .iter()
+            .zip(&decoders)
+            .flat_map(|(t, d)| {
+                let m = modality_name(t, &o);
+                d.channel_names().into_iter().map(move |c| format!("{m}.{c}"))
+            })
+            .collect();
+        let dt_s = windows::median_dt(&clock.t);
+        out.push(Replay { bag: bag.file, channel_names, stamps_ns, rows, dt_s, topics: bag.topics, messages: bag.messages });
+    }
+    Ok(out)
 }

@@ -77,20 +77,7 @@ pub(crate) fn cut_run(
         check_covers(o, clock)?;
     }
     let n = clock.t.len();
-    let run_signal = if w.native || others.is_empty() {
-        Signal::new(clock.v.clone(), clock.channels)
-    } else {
-        let resampled: Vec<Vec<f32>> = others.iter().map(|o| resample_linear(&o.t, &o.v, o.channels, &clock.t)).collect();
-        let width = clock.channels + others.iter().map(|o| o.channels).sum::<usize>();
-        let mut merged = Vec::with_capacity(n * width);
-        for t in 0..n {
-            merged.extend_from_slice(&clock.v[t * clock.channels..(t + 1) * clock.channels]);
-            for (o, r) in others.iter().zip(&resampled) {
-                merged.extend_from_slice(&r[t * o.channels..(t + 1) * o.channels]);
-            }
-        }
-        Signal::new(merged, width)
-    };
+    let run_signal = if w.native { Signal::new(clock.v.clone(), clock.channels) } else { merged(clock, others) };
     let native: Vec<Signal> = others.iter().map(|o| Signal::new(o.v.clone(), o.channels)).collect();
     let dt = median_dt(&clock.t);
     let part = (w.partition_s / dt).round() as usize;
@@ -146,6 +133,27 @@ pub(crate) fn cut_run(
         }
     }
     Ok(())
+}
+
+/// The clock's rows with every other series linearly resampled onto its time steps, their
+/// channels after the clock's.
+pub(crate) fn merged(clock: &Series, others: &[Series]) -> Signal {
+    let n = clock.t.len();
+    let resampled: Vec<Vec<f32>> = others.iter().map(|o| resample_linear(&o.t, &o.v, o.channels, &clock.t)).collect();
+    let width = clock.channels + others.iter().map(|o| o.channels).sum::<usize>();
+    let mut rows = Vec::with_capacity(n * width);
+    for t in 0..n {
+        rows.extend_from_slice(&clock.v[t * clock.channels..(t + 1) * clock.channels]);
+        for (o, r) in others.iter().zip(&resampled) {
+            rows.extend_from_slice(&r[t * o.channels..(t + 1) * o.channels]);
+        }
+    }
+    Signal::new(rows, width)
+}
+
+/// Checks, for a replay, that every other series spans the clock (as [`cut_run`] does).
+pub(crate) fn check_spans(clock: &Series, others: &[Series]) -> Result<()> {
+    others.iter().try_for_each(|o| check_covers(o, clock))
 }
 
 /// A named series kind of a dataset: its modality name and channel names.

@@ -1,0 +1,112 @@
+//! Bags in, predictions back to the robot's tools (issue 19): a model trained on `rosbag:` data,
+//! a bag replayed through the streaming classifier into MCAP, and that MCAP read back by the
+//! Python `mcap` package (not our code), every prediction equal to offline `predict` on the same
+//! windows.
+
+mod common;
+
+use common::*;
+use std::path::PathBuf;
+
+/// The Python with the `mcap` package (`.ci/run` makes `.venv-ci`); required in CI.
+fn python_with_mcap() -> Option<PathBuf> {
+    let p = std::env::var_os("TOUCHSTONE_PYTHON")
+        .map(PathBuf::from)
+        .unwrap_or_else(|| PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../.venv-ci/bin/python"));
+    let ok = std::process::Command::new(&p).args(["-c", "import mcap"]).output().is_ok_and(|o| o.status.success());
+    if ok {
+        return Some(p);
+    }
+    if std::env::var_os("CI").is_some() {
+        panic!("{} cannot import mcap (.ci/run makes .venv-ci with it)", p.display());
+    }
+    eprintln!("NOTICE: skipping: no Python with the mcap package at {}", p.display());
+    None
+}
+
+const READ_BACK: &str = r#"
+import json, sys
+from mcap.reader import make_reader
+with open(sys.argv[1], "rb") as f:
+    for schema, channel, message in make_reader(f).iter_messages(topics=["/touchstone/prediction"]):
+        assert schema.encoding == "jsonschema" and channel.message_encoding == "json"
+        p = json.loads(message.data)
+        assert message.log_time == p["stamp_ns"]
+        print(json.dumps(p))
+"#;
+
+#[test]
+fn a_replayed_bag_predicts_into_mcap_that_another_reader_reads_as_offline_predict_does() {
+    let Some(d) = shared() else { return };
+    let Some(python) = python_with_mcap() else { return };
+    let dir = tempfile::tempdir().unwrap();
+    let bags = d.join("vulpi_bags_sqlite3");
+    let model = dir.path().join("m");
+    let m = model.to_str().unwrap();
+    ok(&[
+        "train",
+        "--data",
+        &format!("rosbag:{}?stride=1", bags.display()),
+        "--model",
+        "haptr-light",
+        "--epochs",
+        "2",
+        "--latency-calls",
+        "10",
+        "--out",
+        m,
+    ]);
+    let out = dir.path().join("predictions.mcap");
+    let summary: serde_json::Value = serde_json::from_str(
+        ok(&["predict", "--model", m, "--input", &format!("rosbag:{}", bags.display()), "--stride", "5", "--out", out.to_str().unwrap()]).trim(),
+    )
+    .unwrap();
+    assert_eq!(summary["bags"], 2);
+    // The same windows offline: one piece per run, 1.7 s (the model's 85 steps) every 0.1 s (5).
+    let offline = ok(&["predict", "--model", m, "--input", &format!("rosbag:{}?partition=100000&stride=0.1", bags.display())]);
+    let read = std::process::Command::new(&python).args(["-c", READ_BACK, out.to_str().unwrap()]).output().unwrap();
+    assert!(read.status.success(), "{}", String::from_utf8_lossy(&read.stderr));
+    let replayed: Vec<serde_json::Value> = String::from_utf8(read.stdout).unwrap().lines().map(|l| serde_json::from_str(l).unwrap()).collect();
+    let offline: Vec<serde_json::Value> = offline.lines().map(|l| serde_json::from_str(l).unwrap()).collect();
+    assert_eq!(replayed.len(), offline.len());
+    assert_eq!(summary["windows"], replayed.len());
+    assert!(replayed.len() > 500);
+    for (i, (r, o)) in replayed.iter().zip(&offline).enumerate() {
+        assert_eq!(r["class"], o["class"], "window {i}");
+        let (rp, op) = (r["probabilities"].as_array().unwrap(), o["probabilities"].as_array().unwrap());
+        for (a, b) in rp.iter().zip(op) {
+            assert!((a.as_f64().unwrap() - b.as_f64().unwrap()).abs() < 1e-5, "window {i}: {rp:?} vs {op:?}");
+        }
+    }
+    // Stamps increase within each bag, one stride (0.1 s) apart.
+    let s: Vec<i64> = replayed.iter().map(|r| r["stamp_ns"].as_i64().unwrap()).collect();
+    assert_eq!(s[1] - s[0], 100_000_000);
+}
+
+#[test]
+fn a_replay_of_a_bag_whose_channels_are_not_the_models_is_refused() {
+    let Some(d) = shared() else { return };
+    let dir = tempfile::tempdir().unwrap();
+    let model = dir.path().join("m");
+    let bags = d.join("vulpi_bags_sqlite3");
+    let m = model.to_str().unwrap();
+    ok(&[
+        "train",
+        "--data",
+        &format!("rosbag:{}?stride=1", bags.display()),
+        "--model",
+        "haptr-light",
+        "--epochs",
+        "1",
+        "--latency-calls",
+        "10",
+        "--out",
+        m,
+    ]);
+    let out = dir.path().join("p.mcap");
+    let e = fails(&["predict", "--model", m, "--input", &format!("rosbag:{}?topics=/imu/data", bags.display()), "--out", out.to_str().unwrap()]);
+    assert!(e.contains("the bag's channels") && e.contains("are not the model's"), "{e}");
+    let e = fails(&["predict", "--model", m, "--input", "x.csv", "--out", out.to_str().unwrap()]);
+    assert!(e.contains("the input must be a bag"), "{e}");
+    assert!(!out.exists());
+}
