@@ -110,3 +110,21 @@ fn a_replay_of_a_bag_whose_channels_are_not_the_models_is_refused() {
     assert!(e.contains("the input must be a bag"), "{e}");
     assert!(!out.exists());
 }
+
+#[test]
+fn five_fold_cv_on_the_bags_gives_the_folds_and_figures_of_the_csv_runs() {
+    let Some(d) = shared() else { return };
+    let dir = tempfile::tempdir().unwrap();
+    let cv = |data: String, out: &str| {
+        let out = dir.path().join(out);
+        ok(&["cv", "--data", &data, "--model", "haptr-light", "--epochs", "1", "--latency-calls", "10", "--out", out.to_str().unwrap()]);
+        json(&out.join("report.json"))
+    };
+    let csv = cv(format!("vulpi:{}?stride=0.5", d.join("vulpi_terrain").display()), "csv");
+    let bags = cv(format!("rosbag:{}?stride=0.5", d.join("vulpi_bags").display()), "bags");
+    let folds =
+        |r: &serde_json::Value| r["folds"].as_array().unwrap().iter().map(|f| (f["accuracy"].clone(), f["confusion"].clone())).collect::<Vec<_>>();
+    assert_eq!(folds(&csv).len(), 5);
+    assert_eq!(folds(&csv), folds(&bags), "the same folds (confusion matrices) and the same figures");
+    assert_eq!(csv["mean_accuracy"], bags["mean_accuracy"]);
+}
