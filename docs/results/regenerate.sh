@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # Regenerates the results under docs/results/ (run from the repository root, with
-# ../shared/data beside it): `regenerate.sh [all|vulpi|small|bench|demo|sim|classic|robust|regress|stiffness|cluster|fusion|fast]`. Each block is the exact
+# ../shared/data beside it): `regenerate.sh [all|vulpi|small|bench|demo|sim|classic|robust|regress|stiffness|cluster|fusion|fast|rosbag]`. Each block is the exact
 # command quoted in docs/results/README.md.
 set -euo pipefail
 cd "$(dirname "$0")/../.."
@@ -245,4 +245,19 @@ if [[ $part == all || $part == fusion ]]; then
         done
     done
     python3 $R/fusion_tables.py
+fi
+
+if [[ $part == all || $part == rosbag ]]; then
+    # ROS 2 bags: load time of the 18 MCAP bags beside the CSV runs they were written from (one
+    # core, three runs each), then a replay of every bag through HAPTR-Light into MCAP.
+    mkdir -p $R/rosbag
+    : > $R/rosbag/load.txt
+    for spec in rosbag:$D/vulpi_bags rosbag:$D/vulpi_bags_sqlite3 vulpi:$D/vulpi_terrain; do
+        for i in 1 2 3; do
+            echo "$spec $(taskset -c 0 $T inspect $spec | grep -E '^(samples|loaded)' | tr -s ' ' | tr '\n' ' ')" >> $R/rosbag/load.txt
+        done
+    done
+    $T train --data "rosbag:$D/vulpi_bags?stride=0.5" --model haptr-light --epochs 5 --out runs/rosbag-haptr-light --no-resume
+    keep runs/rosbag-haptr-light $R/rosbag/haptr-light
+    taskset -c 0 $T predict --model runs/rosbag-haptr-light --input rosbag:$D/vulpi_bags --stride 5 --out runs/rosbag-replay.mcap > $R/rosbag/replay.json
 fi

@@ -6,13 +6,18 @@ use touchstone_data::{Partition, Target, TaskKind};
 /// `inspect`: the lines that summarise a dataset (samples, channels, modalities, classes,
 /// lengths, class balance). The `samples N` line is part of the CLI contract.
 pub fn inspect(spec: &str) -> Result<Vec<String>> {
+    let started = std::time::Instant::now();
     let ds = touchstone_data::load(spec)?;
+    let load_ms = started.elapsed().as_secs_f64() * 1e3;
     let mut out = Vec::new();
     let mut lens: Vec<usize> = ds.samples.iter().map(|s| s.signal.len()).collect();
     lens.sort_unstable();
     out.push(format!("dataset     {}", ds.name));
     out.push(format!("task        {:?}", ds.task));
     out.push(format!("samples     {}", ds.len()));
+    // How long reading, decoding and cutting took (one core): the loaders' speed, measured where
+    // a user sees it.
+    out.push(format!("loaded in   {load_ms:.0} ms"));
     if ds.has_own_split() {
         out.push(format!(
             "own split   train {} / test {}",
