@@ -128,6 +128,53 @@ fn write_mcap(path: &Path, topic: &str, type_name: &str, messages: &[(i64, Vec<u
     w.finish().unwrap();
 }
 
+#[derive(Serialize)]
+struct Text {
+    data: String,
+}
+
+/// An MCAP bag with a wrench topic and a `std_msgs/msg/String` label topic.
+fn write_labelled_mcap(path: &Path, wrenches: &[(i64, Vec<u8>)], labels: &[(i64, &str)]) {
+    std::fs::create_dir_all(path.parent().unwrap()).unwrap();
+    let mut w = mcap::Writer::new(std::io::BufWriter::new(std::fs::File::create(path).unwrap())).unwrap();
+    let ws = w.add_schema("geometry_msgs/msg/WrenchStamped", "ros2msg", b"").unwrap();
+    let wc = w.add_channel(ws, "/foot/wrench", "cdr", &BTreeMap::new()).unwrap();
+    let ls = w.add_schema("std_msgs/msg/String", "ros2msg", b"").unwrap();
+    let lc = w.add_channel(ls, "/terrain", "cdr", &BTreeMap::new()).unwrap();
+    let mut all: Vec<(i64, u16, Vec<u8>)> = wrenches.iter().map(|(t, d)| (*t, wc, d.clone())).collect();
+    all.extend(labels.iter().map(|(t, l)| (*t, lc, cdr::serialize::<_, _, cdr::CdrLe>(&Text { data: l.to_string() }, cdr::Infinite).unwrap())));
+    all.sort_by_key(|m| m.0);
+    for (i, (t, ch, data)) in all.iter().enumerate() {
+        let header = mcap::records::MessageHeader { channel_id: *ch, sequence: i as u32, log_time: *t as u64, publish_time: *t as u64 };
+        w.write_to_known_channel(&header, data).unwrap();
+    }
+    w.finish().unwrap();
+}
+
+#[test]
+fn labels_from_a_file_of_intervals_or_a_label_topic_drop_windows_that_straddle_two() {
+    let dir = tempfile::tempdir().unwrap();
+    let bag = dir.path().join("bags/run_1.mcap");
+    let t0 = 1_700_000_000_000_000_000;
+    write_labelled_mcap(&bag, &foot_run(t0, 1.0), &[(t0, "grass"), (t0 + 5_000_000_000, "sand")]);
+    let labels = dir.path().join("labels.csv");
+    std::fs::write(&labels, "bag,start_s,end_s,label\nrun_1,0,5,grass\nrun_1,5,10,sand\n").unwrap();
+    let q = "window=1&stride=0.5&partition=10";
+    let by_file = load(&format!("rosbag:{}?{q}&labels={}", dir.path().join("bags").display(), labels.display()));
+    let by_topic = load(&format!("rosbag:{}?{q}&label_topic=/terrain", bag.display()));
+    for ds in [&by_file, &by_topic] {
+        assert_eq!(ds.class_names, ["grass", "sand"]);
+        // Windows start every 0.5 s from 0 to 9 s; the one from 4.5 s spans both labels.
+        assert_eq!(ds.class_counts(), vec![9, 9]);
+        assert_eq!(ds.channel_names.len(), 6, "the label topic is not a signal");
+    }
+    std::fs::write(&labels, "bag,start_s,end_s,label\nrun_2,0,5,grass\n").unwrap();
+    let e = err(&format!("rosbag:{}?{q}&labels={}", dir.path().join("bags").display(), labels.display()));
+    assert!(e.contains("labels.csv:2") && e.contains("bag `run_2` is not among the bags loaded (run_1)"), "{e}");
+    let e = err(&format!("rosbag:{}?{q}&label_topic=/foot/wrench", bag.display()));
+    assert!(e.contains("run_1.mcap") && e.contains("expected std_msgs/msg/String"), "{e}");
+}
+
 /// A foot force/torque run: 10 s at 100 Hz, stamps from `t0`.
 fn foot_run(t0: i64, k: f64) -> Vec<(i64, Vec<u8>)> {
     (0..1000).map(|i| (t0 + i * 10_000_000, wrench(t0 + i * 10_000_000, k + (i % 7) as f64 * 0.1))).collect()
@@ -253,7 +300,7 @@ fn bad_bags_get_one_line_naming_the_file_and_the_problem() {
             "meta/a/run_1/metadata.yaml",
             "names storage file `run_1_1.mcap`, which is not there",
         ),
-        ("a single bag", Box::new(|| err(&format!("rosbag:{}", good.display()))), "run_1.mcap", "a single bag has no class"),
+        ("a single bag", Box::new(|| err(&format!("rosbag:{}", good.display()))), "run_1.mcap", "a single bag has no class: name its labels"),
     ];
     for (what, run, file, msg) in cases {
         let e = run();

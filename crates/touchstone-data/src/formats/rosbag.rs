@@ -1,7 +1,12 @@
 //! ROS 2 bags (rosbag2), as `ros2 bag record` writes them: MCAP storage (the default since
 //! Iron) or sqlite3 (`.db3`), messages serialised as CDR.
 //!
-//! `PATH` is a folder of class sub-folders of bags (the class is the folder name, as `vulpi`).
+//! `PATH` is a folder of class sub-folders of bags (the class is the folder name, as `vulpi`);
+//! or, with `labels=FILE.csv` or `label_topic=TOPIC`, one bag, a folder of bags, or a folder of
+//! sub-folders of bags. `labels=` rows are `bag,start_s,end_s,label` (the bag's folder or file
+//! name; seconds from its first message on the chosen clock); `label_topic=` is a
+//! `std_msgs/msg/String` topic whose last message before a window is its label (placed by receive
+//! time). A window that straddles two labels, or has none, is dropped.
 //! A bag is a rosbag2 directory (`metadata.yaml` naming its storage files, several per bag
 //! too), or a single `.mcap` / `.db3` file. Bags are ordered by the number their name ends
 //! with, then by name; each bag's windows are grouped as `CLASS/BAG/partK`, with `run_N` written
@@ -264,9 +269,10 @@ fn is_storage_file(p: &Path) -> bool {
     p.is_file() && matches!(p.extension().and_then(|e| e.to_str()), Some("mcap" | "db3"))
 }
 
+/// A bag: a storage file, or a rosbag2 folder (one with `metadata.yaml`; a folder of storage
+/// files without one is a folder of single-file bags).
 fn is_bag(p: &Path) -> bool {
-    is_storage_file(p)
-        || (p.is_dir() && (p.join("metadata.yaml").exists() || read_dir_sorted(p).is_ok_and(|fs| fs.iter().any(|f| is_storage_file(f)))))
+    is_storage_file(p) || (p.is_dir() && p.join("metadata.yaml").is_file())
 }
 
 fn read_mcap(path: &Path, bag: &mut Bag) -> Result<()> {
@@ -611,49 +617,199 @@ fn bags_in(dir: &Path) -> Result<Vec<PathBuf>> {
     Ok(bags)
 }
 
+/// Where a bag's windows get their class.
+enum Labels {
+    /// The class folder's index.
+    Folder(usize),
+    /// `labels=FILE.csv` rows of this bag: (start s, end s, class).
+    Intervals(Vec<(f32, f32, usize)>),
+    /// `label_topic=` messages of this bag: (time s, class), in time order.
+    Topic(Vec<(f32, usize)>),
+}
+
+impl Labels {
+    /// The class of a window spanning `[a, b]` seconds: the interval holding all of it, or the
+    /// label topic's last message at or before `a` with none inside `(a, b]`.
+    fn of(&self, a: f32, b: f32) -> Option<usize> {
+        match self {
+            Labels::Folder(c) => Some(*c),
+            Labels::Intervals(iv) => iv.iter().find(|(s, e, _)| *s <= a && b <= *e).map(|x| x.2),
+            Labels::Topic(msgs) => {
+                let k = msgs.partition_point(|(t, _)| *t <= a);
+                let (_, class) = *msgs.get(k.checked_sub(1)?)?;
+                msgs[k..].iter().take_while(|(t, _)| *t <= b).all(|(_, c)| *c == class).then_some(class)
+            }
+        }
+    }
+}
+
+#[derive(Deserialize)]
+struct LabelRow {
+    bag: String,
+    start_s: f32,
+    end_s: f32,
+    label: String,
+}
+
+/// `labels=FILE.csv`: `bag,start_s,end_s,label` rows (seconds from the bag's first message on
+/// the chosen clock), keyed by bag name.
+fn read_label_file(path: &Path) -> Result<Vec<(usize, LabelRow)>> {
+    let mut rdr = csv::ReaderBuilder::new().trim(csv::Trim::All).from_path(path).map_err(|e| DataError::format(path, e.to_string()))?;
+    let mut rows = Vec::new();
+    for (i, r) in rdr.deserialize::<LabelRow>().enumerate() {
+        let line = i + 2;
+        let r = r.map_err(|e| DataError::parse(path, line, format!("expected bag,start_s,end_s,label: {e}")))?;
+        if !(r.start_s.is_finite() && r.end_s.is_finite() && r.start_s < r.end_s) {
+            return Err(DataError::parse(path, line, format!("start_s {} and end_s {}: expected finite times with start < end", r.start_s, r.end_s)));
+        }
+        rows.push((line, r));
+    }
+    if rows.is_empty() {
+        return Err(DataError::format(path, "no label rows (expected a header bag,start_s,end_s,label and one row per interval)"));
+    }
+    Ok(rows)
+}
+
+/// A bag's name as the label file names it: its folder, or its file without the extension.
+fn bag_name(bag: &Path) -> String {
+    let n = if bag.is_dir() { bag.file_name() } else { bag.file_stem() };
+    n.map(|s| s.to_string_lossy().into_owned()).unwrap_or_default()
+}
+
+/// `label_topic=`: the `std_msgs/msg/String` messages of a topic, placed by receive time (they
+/// carry no header), relative to `t0_ns`.
+fn label_messages(bag: &Bag, topic: &str, t0_ns: i64) -> Result<Vec<(f32, String)>> {
+    let ti = bag
+        .topics
+        .iter()
+        .position(|t| t.name == topic)
+        .ok_or_else(|| DataError::format(&bag.file, format!("no label topic `{topic}` (the bag has: {})", topic_list(bag))))?;
+    if bag.topics[ti].type_name != "std_msgs/msg/String" {
+        return Err(DataError::format(
+            &bag.file,
+            format!("label topic `{topic}` has type `{}`, expected std_msgs/msg/String", bag.topics[ti].type_name),
+        ));
+    }
+    #[derive(Deserialize)]
+    struct Text {
+        data: String,
+    }
+    let mut out: Vec<(f32, String)> = Vec::new();
+    for (i, m) in bag.messages.iter().filter(|m| m.topic == ti).enumerate() {
+        let t: Text = cdr(&m.data).map_err(|e| DataError::format(&bag.file, format!("label topic `{topic}`, message {i}: {e}")))?;
+        out.push((((m.receive_ns - t0_ns) as f64 / 1e9) as f32, t.data));
+    }
+    out.sort_by(|a, b| a.0.total_cmp(&b.0));
+    Ok(out)
+}
+
+/// The bags under `root` when labels come from a file or a topic: `root` itself, the bags in
+/// it, or those in its sub-folders (then grouped under the sub-folder's name).
+fn labelled_bags(root: &Path) -> Result<Vec<(PathBuf, String)>> {
+    if is_bag(root) {
+        return Ok(vec![(root.to_path_buf(), group_name(root))]);
+    }
+    let flat: Vec<PathBuf> = read_dir_sorted(root)?.into_iter().filter(|p| is_bag(p)).collect();
+    if !flat.is_empty() {
+        return Ok(bags_in(root)?.into_iter().map(|b| (b.clone(), group_name(&b))).collect());
+    }
+    let mut out = Vec::new();
+    for sub in read_dir_sorted(root)?.into_iter().filter(|p| p.is_dir()) {
+        let name = sub.file_name().unwrap_or_default().to_string_lossy().into_owned();
+        out.extend(bags_in(&sub)?.into_iter().map(|b| (b.clone(), format!("{name}/{}", group_name(&b)))));
+    }
+    if out.is_empty() {
+        return Err(DataError::format(root, "no bags (rosbag2 folders, .mcap or .db3 files) here or in its sub-folders"));
+    }
+    Ok(out)
+}
+
 pub fn load(spec: &DataSpec) -> Result<Dataset> {
     let mut known = windows::OPTIONS.to_vec();
-    known.extend(["topics", "names", "joint", "clock"]);
+    known.extend(["topics", "names", "joint", "clock", "labels", "label_topic"]);
     spec.check_options(&known)?;
     let w = Windowing::from_spec(spec)?;
     let o = options(spec)?;
     let root = &spec.path;
-    if is_bag(root) {
-        return Err(DataError::format(
-            root,
-            "a single bag has no class: put each class's bags in a sub-folder named after the class, and load the folder above them",
-        ));
+    let (label_file, label_topic) = (spec.option("labels"), spec.option("label_topic"));
+    if label_file.is_some() && label_topic.is_some() {
+        return Err(DataError::Spec { spec: spec.raw().into(), msg: "labels= and label_topic= both name the labels: choose one".into() });
     }
-    let classes: Vec<PathBuf> = read_dir_sorted(root)?.into_iter().filter(|p| p.is_dir()).collect();
-    if classes.is_empty() {
-        return Err(DataError::format(root, "expected one sub-folder of bags per class"));
-    }
-    let class_names: Vec<String> = classes.iter().map(|p| p.file_name().unwrap_or_default().to_string_lossy().into_owned()).collect();
-    let mut topics: Option<Vec<String>> = None;
-    let mut decoders = Vec::new();
-    let mut samples = Vec::new();
-    let mut dts: Vec<Vec<f32>> = Vec::new();
-    for (ci, (dir, class)) in classes.iter().zip(&class_names).enumerate() {
-        for bag_path in bags_in(dir)? {
-            let bag = read_bag(&bag_path)?;
-            let chosen = match &topics {
-                Some(t) => t.clone(),
-                None => {
-                    let t = choose_topics(&bag, &o)?;
-                    dts = vec![Vec::new(); t.len().saturating_sub(1)];
-                    topics = Some(t.clone());
-                    t
-                }
-            };
-            let (mut series, _) = bag_series(&bag, &chosen, &o, &mut decoders)?;
-            let clock = series.remove(0);
-            for (d, s) in dts.iter_mut().zip(&series) {
-                d.push(windows::median_dt(&s.t));
-            }
-            windows::cut_run(&w, spec, &clock, &series, ci, &format!("{class}/{}", group_name(&bag_path)), &mut samples)?;
+    // (bag, group prefix, class folder index) for every bag, and the class names.
+    let (bags, mut class_names): (Vec<(PathBuf, String, Option<usize>)>, Vec<String>) = if label_file.is_some() || label_topic.is_some() {
+        (labelled_bags(root)?.into_iter().map(|(b, g)| (b, g, None)).collect(), Vec::new())
+    } else {
+        if is_bag(root) {
+            return Err(DataError::format(
+                root,
+                "a single bag has no class: name its labels (?labels=FILE.csv or ?label_topic=TOPIC), or put each class's bags in a sub-folder named after the class and load the folder above them",
+            ));
         }
+        let classes: Vec<PathBuf> = read_dir_sorted(root)?.into_iter().filter(|p| p.is_dir()).collect();
+        if classes.is_empty() {
+            return Err(DataError::format(root, "expected one sub-folder of bags per class (or ?labels=FILE.csv / ?label_topic=TOPIC)"));
+        }
+        let names: Vec<String> = classes.iter().map(|p| p.file_name().unwrap_or_default().to_string_lossy().into_owned()).collect();
+        let mut bags = Vec::new();
+        for (ci, (dir, class)) in classes.iter().zip(&names).enumerate() {
+            bags.extend(bags_in(dir)?.into_iter().map(|b| (b.clone(), format!("{class}/{}", group_name(&b)), Some(ci))));
+        }
+        (bags, names)
+    };
+    let label_rows = match label_file {
+        Some(f) => {
+            let path = PathBuf::from(f);
+            let rows = read_label_file(&path)?;
+            // Every labelled bag must be there: a misspelt name would silently drop its windows.
+            let names: Vec<String> = bags.iter().map(|(b, _, _)| bag_name(b)).collect();
+            if let Some((line, r)) = rows.iter().find(|(_, r)| !names.contains(&r.bag)) {
+                return Err(DataError::parse(&path, *line, format!("bag `{}` is not among the bags loaded ({})", r.bag, names.join(", "))));
+            }
+            let mut labels: Vec<String> = rows.iter().map(|(_, r)| r.label.clone()).collect();
+            labels.sort();
+            labels.dedup();
+            class_names = labels;
+            Some(rows)
+        }
+        None => None,
+    };
+    // Read every bag first: a label topic's classes are known only once all are read.
+    let read: Vec<Bag> = bags.iter().map(|(b, _, _)| read_bag(b)).collect::<Result<_>>()?;
+    let topics = choose_topics(&read[0], &o)?;
+    let mut decoders = Vec::new();
+    let mut runs = Vec::with_capacity(read.len());
+    let mut topic_labels: Vec<Vec<(f32, String)>> = Vec::new();
+    for bag in &read {
+        let (series, clock_ns) = bag_series(bag, &topics, &o, &mut decoders)?;
+        if let Some(t) = label_topic {
+            let t0 = clock_ns[0] - (series[0].t[0] as f64 * 1e9).round() as i64;
+            topic_labels.push(label_messages(bag, t, t0)?);
+        }
+        runs.push(series);
     }
-    let topics = topics.unwrap_or_default();
+    if label_topic.is_some() {
+        let mut labels: Vec<String> = topic_labels.iter().flatten().map(|(_, l)| l.clone()).collect();
+        labels.sort();
+        labels.dedup();
+        class_names = labels;
+    }
+    let mut samples = Vec::new();
+    let mut dts: Vec<Vec<f32>> = vec![Vec::new(); topics.len() - 1];
+    for (k, ((path, group, folder), mut series)) in bags.iter().zip(runs).enumerate() {
+        let class = |l: &str| class_names.iter().position(|c| c == l).unwrap_or(0);
+        let labels = match (folder, &label_rows) {
+            (Some(ci), _) => Labels::Folder(*ci),
+            (None, Some(rows)) => {
+                Labels::Intervals(rows.iter().filter(|(_, r)| r.bag == bag_name(path)).map(|(_, r)| (r.start_s, r.end_s, class(&r.label))).collect())
+            }
+            (None, None) => Labels::Topic(topic_labels[k].iter().map(|(t, l)| (*t, class(l))).collect()),
+        };
+        let clock = series.remove(0);
+        for (d, s) in dts.iter_mut().zip(&series) {
+            d.push(windows::median_dt(&s.t));
+        }
+        windows::cut_run(&w, spec, &clock, &series, &|a, b| labels.of(a, b), group, &mut samples)?;
+    }
     let mut parts: Vec<Part> = topics
         .iter()
         .zip(&decoders)
@@ -687,7 +843,7 @@ pub struct Replay {
 /// whole recording.
 pub fn replay(spec: &DataSpec) -> Result<Vec<Replay>> {
     let mut known = windows::OPTIONS.to_vec();
-    known.extend(["topics", "names", "joint", "clock"]);
+    known.extend(["topics", "names", "joint", "clock", "labels", "label_topic"]);
     spec.check_options(&known)?;
     let o = options(spec)?;
     let root = &spec.path;

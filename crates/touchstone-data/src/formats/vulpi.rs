@@ -60,7 +60,7 @@ pub fn load(spec: &DataSpec) -> Result<Dataset> {
             let imu = series(&imu_p, &IMU_COLS, "rows")?;
             let wheel = series(&pro_p, &WHEEL_COLS, "wheel rows")?;
             wheel_dts[0].push(windows::median_dt(&wheel.t));
-            windows::cut_run(&w, spec, &imu, &[wheel], ci, &format!("{class}/run{run}"), &mut samples)?;
+            windows::cut_run(&w, spec, &imu, &[wheel], &|_, _| Some(ci), &format!("{class}/run{run}"), &mut samples)?;
         }
     }
     let names = |cols: &[&str]| cols.iter().map(|s| s.to_string()).collect::<Vec<_>>();

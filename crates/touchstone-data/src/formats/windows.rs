@@ -63,13 +63,14 @@ impl Windowing {
 /// resampled channels would be constant extrapolations, not measurements.
 const MAX_GAP_S: f32 = 1.0;
 
-/// Cuts one run into samples of class `class`, grouped as `{group_prefix}/part{K}`.
+/// Cuts one run into samples grouped as `{group_prefix}/part{K}`, each labelled with
+/// `label(first time, last time)` of its rows (a window it gives no class is dropped).
 pub(crate) fn cut_run(
     w: &Windowing,
     spec: &DataSpec,
     clock: &Series,
     others: &[Series],
-    class: usize,
+    label: &dyn Fn(f32, f32) -> Option<usize>,
     group_prefix: &str,
     samples: &mut Vec<Sample>,
 ) -> Result<()> {
@@ -101,6 +102,11 @@ pub(crate) fn cut_run(
         let group = format!("{group_prefix}/part{pi}");
         let mut s = p0;
         while s + win <= p1 {
+            // The class of the window's time span; none (unlabelled, or two labels) drops it.
+            let Some(class) = label(clock.t[s], clock.t[s + win - 1]) else {
+                s += stride;
+                continue;
+            };
             let streams = if w.native {
                 // Each series' rows inside [first clock time, last clock time + dt).
                 let (t0, t1) = (clock.t[s], clock.t[s + win - 1] + dt);
