@@ -6,7 +6,7 @@
 mod common;
 
 use common::*;
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 /// The Python with the `mcap` package (`.ci/run` makes `.venv-ci`); required in CI.
 fn python_with_mcap() -> Option<PathBuf> {
@@ -22,6 +22,27 @@ fn python_with_mcap() -> Option<PathBuf> {
     }
     eprintln!("NOTICE: skipping: no Python with the mcap package at {}", p.display());
     None
+}
+
+/// HAPTR-Light trained for `epochs` on the two sqlite3 bags (windows every 1 s) → (bags, model).
+fn bag_model(d: &Path, dir: &Path, epochs: usize) -> (PathBuf, PathBuf) {
+    let bags = d.join("vulpi_bags_sqlite3");
+    let model = dir.join("m");
+    let data = format!("rosbag:{}?stride=1", bags.display());
+    ok(&[
+        "train",
+        "--data",
+        &data,
+        "--model",
+        "haptr-light",
+        "--epochs",
+        &epochs.to_string(),
+        "--latency-calls",
+        "10",
+        "--out",
+        model.to_str().unwrap(),
+    ]);
+    (bags, model)
 }
 
 const READ_BACK: &str = r#"
@@ -40,22 +61,8 @@ fn a_replayed_bag_predicts_into_mcap_that_another_reader_reads_as_offline_predic
     let Some(d) = shared() else { return };
     let Some(python) = python_with_mcap() else { return };
     let dir = tempfile::tempdir().unwrap();
-    let bags = d.join("vulpi_bags_sqlite3");
-    let model = dir.path().join("m");
+    let (bags, model) = bag_model(&d, dir.path(), 2);
     let m = model.to_str().unwrap();
-    ok(&[
-        "train",
-        "--data",
-        &format!("rosbag:{}?stride=1", bags.display()),
-        "--model",
-        "haptr-light",
-        "--epochs",
-        "2",
-        "--latency-calls",
-        "10",
-        "--out",
-        m,
-    ]);
     let out = dir.path().join("predictions.mcap");
     let summary: serde_json::Value = serde_json::from_str(
         ok(&["predict", "--model", m, "--input", &format!("rosbag:{}", bags.display()), "--stride", "5", "--out", out.to_str().unwrap()]).trim(),
@@ -87,22 +94,8 @@ fn a_replayed_bag_predicts_into_mcap_that_another_reader_reads_as_offline_predic
 fn a_replay_of_a_bag_whose_channels_are_not_the_models_is_refused() {
     let Some(d) = shared() else { return };
     let dir = tempfile::tempdir().unwrap();
-    let model = dir.path().join("m");
-    let bags = d.join("vulpi_bags_sqlite3");
+    let (bags, model) = bag_model(&d, dir.path(), 1);
     let m = model.to_str().unwrap();
-    ok(&[
-        "train",
-        "--data",
-        &format!("rosbag:{}?stride=1", bags.display()),
-        "--model",
-        "haptr-light",
-        "--epochs",
-        "1",
-        "--latency-calls",
-        "10",
-        "--out",
-        m,
-    ]);
     let out = dir.path().join("p.mcap");
     let e = fails(&["predict", "--model", m, "--input", &format!("rosbag:{}?topics=/imu/data", bags.display()), "--out", out.to_str().unwrap()]);
     assert!(e.contains("the bag's channels") && e.contains("are not the model's"), "{e}");
