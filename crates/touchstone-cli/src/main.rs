@@ -339,6 +339,10 @@ const PANIC_EXIT: i32 = 70;
 fn main() {
     // Any panic left is a bug: one line that says so (tests look for "panicked"), then exit 70.
     std::panic::set_hook(Box::new(|info| {
+        // A third-party parser's panic that the data layer turns into an ordinary error.
+        if touchstone_data::io::in_foreign_parser() {
+            return;
+        }
         let payload = info.payload();
         let msg = payload.downcast_ref::<&str>().map(|s| s.to_string()).or_else(|| payload.downcast_ref::<String>().cloned()).unwrap_or_default();
         let at = info.location().map(|l| format!(" at {}:{}", l.file(), l.line())).unwrap_or_default();

@@ -211,3 +211,23 @@ pub fn remove_stale_temps(dir: &Path) -> Result<usize> {
     }
     Ok(removed)
 }
+
+thread_local! {
+    static IN_FOREIGN_PARSER: std::cell::Cell<bool> = const { std::cell::Cell::new(false) };
+}
+
+/// Runs a third-party parser that can panic on malformed input (a bug in that crate: the fuzz
+/// suite found `mcap` 0.26 slicing past a chunk's end), turning the panic into `Err(message)`.
+/// While it runs, [`in_foreign_parser`] is true, so a front door's panic hook can stay quiet
+/// about a panic that becomes an ordinary error.
+pub fn catch_foreign_panic<T>(f: impl FnOnce() -> T) -> std::result::Result<T, String> {
+    IN_FOREIGN_PARSER.with(|g| g.set(true));
+    let out = std::panic::catch_unwind(std::panic::AssertUnwindSafe(f));
+    IN_FOREIGN_PARSER.with(|g| g.set(false));
+    out.map_err(|p| p.downcast_ref::<&str>().map(|s| s.to_string()).or_else(|| p.downcast_ref::<String>().cloned()).unwrap_or_default())
+}
+
+/// True inside [`catch_foreign_panic`] on this thread.
+pub fn in_foreign_parser() -> bool {
+    IN_FOREIGN_PARSER.with(|g| g.get())
+}

@@ -308,3 +308,45 @@ fn bad_bags_get_one_line_naming_the_file_and_the_problem() {
         assert!(!e.contains('\n'), "{what}: not one line: {e}");
     }
 }
+
+#[test]
+fn an_mcap_record_longer_than_its_chunk_is_an_error_not_a_panic() {
+    // Record lengths inside an uncompressed chunk that overrun it. (The fuzz suite's finding —
+    // `mcap` 0.26 panicking in its linear reader on a damaged chunk of a real bag — is a mutant
+    // of ../shared data, so it is not kept here; `read_mcap` now turns any panic of that crate
+    // into this one-line error.)
+    let dir = tempfile::tempdir().unwrap();
+    let p = dir.path().join("a/run_1.mcap");
+    std::fs::create_dir_all(p.parent().unwrap()).unwrap();
+    {
+        let opts = mcap::WriteOptions::new().compression(None);
+        let mut w = opts.create(std::io::BufWriter::new(std::fs::File::create(&p).unwrap())).unwrap();
+        let schema = w.add_schema("geometry_msgs/msg/WrenchStamped", "ros2msg", b"").unwrap();
+        let ch = w.add_channel(schema, "/foot/wrench", "cdr", &BTreeMap::new()).unwrap();
+        for (i, (t, data)) in foot_run(0, 1.0).iter().take(50).enumerate() {
+            w.write_to_known_channel(
+                &mcap::records::MessageHeader { channel_id: ch, sequence: i as u32, log_time: *t as u64, publish_time: *t as u64 },
+                data,
+            )
+            .unwrap();
+        }
+        w.finish().unwrap();
+    }
+    let good = std::fs::read(&p).unwrap();
+    let record_len = (22 + wrench(0, 1.0).len()) as u64;
+    let mut tried = 0;
+    for at in (0..good.len() - 9).filter(|&i| good[i] == 0x05 && u64::from_le_bytes(good[i + 1..i + 9].try_into().unwrap()) == record_len).take(3) {
+        for extra in [1u64, 7, 1000] {
+            let mut bad = good.clone();
+            bad[at + 1..at + 9].copy_from_slice(&(record_len + extra).to_le_bytes());
+            std::fs::write(&p, &bad).unwrap();
+            let spec = format!("rosbag:{}", dir.path().display());
+            let e = std::panic::catch_unwind(|| touchstone_data::load(&spec).map(|_| ()).map_err(|e| e.to_string())).expect("no panic");
+            if let Err(e) = e {
+                assert!(e.contains("run_1.mcap"), "{e}");
+            }
+            tried += 1;
+        }
+    }
+    assert!(tried > 0, "found the message records to damage");
+}

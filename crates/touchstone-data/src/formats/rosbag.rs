@@ -277,9 +277,14 @@ fn is_bag(p: &Path) -> bool {
 
 fn read_mcap(path: &Path, bag: &mut Bag) -> Result<()> {
     let bytes = std::fs::read(path).map_err(|e| DataError::io(path, e))?;
+    crate::io::catch_foreign_panic(|| read_mcap_bytes(path, &bytes, bag))
+        .map_err(|msg| DataError::format(path, format!("not a readable MCAP file (the MCAP reader failed: {msg})")))?
+}
+
+fn read_mcap_bytes(path: &Path, bytes: &[u8], bag: &mut Bag) -> Result<()> {
     let bad = |e: mcap::McapError| DataError::format(path, format!("not a readable MCAP file: {e}"));
     let mut ids: BTreeMap<u16, usize> = BTreeMap::new();
-    for m in mcap::MessageStream::new(&bytes).map_err(bad)? {
+    for m in mcap::MessageStream::new(bytes).map_err(bad)? {
         let m = m.map_err(bad)?;
         let topic = match ids.get(&m.channel.id) {
             Some(&i) => i,
