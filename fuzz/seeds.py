@@ -78,12 +78,44 @@ def vulpi_seeds(shared):
             write("vulpi", f"{cls}_{run}", head_lines(imu, imu_rows), head_lines(pro, pro_rows), q)
 
 
+def short_bag(bag, seconds, compression, chunk_size):
+    """The first `seconds` of a real bag, rewritten with the same schemas, channels and CDR
+    messages: a 430 KB seed keeps libFuzzer near 2 executions per second, a few KB near 100."""
+    from mcap.reader import make_reader
+    from mcap.writer import CompressionType, Writer
+    buf = io.BytesIO()
+    w = Writer(buf, chunk_size=chunk_size, compression=getattr(CompressionType, compression))
+    w.start(profile="ros2", library="touchstone fuzz/seeds.py")
+    schemas, channels = {}, {}
+    with open(bag, "rb") as f:
+        reader = make_reader(f)
+        start = None
+        for schema, channel, message in reader.iter_messages(log_time_order=True):
+            start = message.log_time if start is None else start
+            if message.log_time - start > seconds * 1e9:
+                break
+            if schema.id not in schemas:
+                schemas[schema.id] = w.register_schema(schema.name, schema.encoding, schema.data)
+            if channel.id not in channels:
+                channels[channel.id] = w.register_channel(channel.topic, channel.message_encoding, schemas[schema.id], channel.metadata)
+            w.add_message(channels[channel.id], message.log_time, message.data, message.publish_time, message.sequence)
+    w.finish()
+    return buf.getvalue()
+
+
 def rosbag_seeds(shared):
-    # The smallest real bag, cut short by the windows of the query.
     bag = shared / "vulpi_bags" / "CONCRETE" / "run_1" / "run_1.mcap"
-    if bag.exists():
+    if not bag.exists():
+        return
+    try:
+        import mcap  # noqa: F401  (PyPI `mcap`; .ci/run's .venv-ci has it)
+    except ImportError:
+        print("rosbag: no `mcap` Python package, so the seeds are the whole 430 KB bag (slow to fuzz)")
         write("rosbag", "concrete_run_1", bag.read_bytes(), b"partition=2&window=1&stride=0.5")
-        write("rosbag", "concrete_run_1_native", bag.read_bytes(), b"rates=native&clock=receive&topics=/imu/data,/wheels/joint_states")
+        return
+    write("rosbag", "concrete_short", short_bag(bag, 2.5, "NONE", 4096), b"partition=2&window=1&stride=0.5")
+    write("rosbag", "concrete_short_zstd", short_bag(bag, 1.2, "ZSTD", 2048), b"partition=1&window=0.5&stride=0.25")
+    write("rosbag", "concrete_short_native", short_bag(bag, 1.2, "LZ4", 1 << 20), b"rates=native&clock=receive&topics=/imu/data,/wheels/joint_states&partition=1&window=0.5")
 
 
 def icub_seeds(shared):

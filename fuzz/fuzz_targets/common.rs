@@ -60,7 +60,23 @@ pub fn query(part: &[u8]) -> String {
 /// Loads a spec. An `Err` is a fine answer (the mutation test, `tests/mutants.rs` in
 /// touchstone-eval, checks what errors say); only its message is built, to exercise `Display`.
 pub fn load(spec: &str) {
+    quiet_inside_foreign_parsers();
     if let Err(e) = touchstone_data::load(spec) {
         assert!(!e.to_string().is_empty());
     }
+}
+
+/// libFuzzer's panic hook aborts on every panic, but a panic inside a third-party parser that
+/// `touchstone_data::io::catch_foreign_panic` wraps becomes an ordinary error for the user (the
+/// CLI's hook stays quiet there too): let it unwind to that guard, and abort on any other.
+fn quiet_inside_foreign_parsers() {
+    static ONCE: std::sync::Once = std::sync::Once::new();
+    ONCE.call_once(|| {
+        let abort_hook = std::panic::take_hook();
+        std::panic::set_hook(Box::new(move |info| {
+            if !touchstone_data::io::in_foreign_parser() {
+                abort_hook(info);
+            }
+        }));
+    });
 }

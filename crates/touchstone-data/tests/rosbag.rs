@@ -350,3 +350,40 @@ fn an_mcap_record_longer_than_its_chunk_is_an_error_not_a_panic() {
     }
     assert!(tried > 0, "found the message records to damage");
 }
+
+/// An MCAP file of one zstd chunk holding `records`, with `declared` as the chunk's stated
+/// uncompressed size; the zstd frame is one raw block, written by hand.
+fn mcap_with_zstd_chunk(records: &[u8], declared: u64) -> Vec<u8> {
+    let string = |s: &str| [&(s.len() as u32).to_le_bytes()[..], s.as_bytes()].concat();
+    let record = |op: u8, body: &[u8]| [&[op][..], &(body.len() as u64).to_le_bytes(), body].concat();
+    assert!(records.len() < 256);
+    let zstd = [&[0x28, 0xB5, 0x2F, 0xFD, 0x20, records.len() as u8][..], &((records.len() as u32) << 3 | 1).to_le_bytes()[..3], records].concat();
+    let chunk = [&0u64.to_le_bytes()[..], &0u64.to_le_bytes(), &declared.to_le_bytes(), &0u32.to_le_bytes(), &string("zstd"), &(zstd.len() as u64).to_le_bytes(), &zstd].concat();
+    [&b"\x89MCAP0\r\n"[..], &record(0x01, &[string("ros2"), string("t")].concat()), &record(0x06, &chunk)].concat()
+}
+
+#[test]
+fn a_compressed_chunk_that_declares_a_huge_record_or_size_is_refused_before_any_allocation() {
+    // The fuzz suite's second `mcap` 0.26 finding: inside a compressed chunk the crate sizes its
+    // buffer from a record's declared length (here 2^50 bytes, which would abort the process
+    // with an allocation failure; 2^63 panicked with "capacity overflow"). `read_mcap` now caps
+    // declared lengths (`MAX_MCAP_RECORD`), so both are one-line errors naming the file.
+    let huge_message = [&[0x05][..], &(1u64 << 50).to_le_bytes(), &[0u8; 16]].concat();
+    let ok = [&[0x05][..], &16u64.to_le_bytes(), &[0u8; 16]].concat();
+    for (what, bytes) in [
+        ("a record of 2^50 bytes", mcap_with_zstd_chunk(&huge_message, huge_message.len() as u64)),
+        ("a record of 2^63 bytes", mcap_with_zstd_chunk(&[&[0x05][..], &(1u64 << 63).to_le_bytes(), &[0u8; 16]].concat(), 25)),
+        ("a chunk of 2^50 bytes", mcap_with_zstd_chunk(&ok, 1 << 50)),
+    ] {
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path().join("a/run_1.mcap");
+        std::fs::create_dir_all(p.parent().unwrap()).unwrap();
+        std::fs::write(&p, &bytes).unwrap();
+        let e = err(&format!("rosbag:{}", dir.path().display()));
+        assert!(e.contains("run_1.mcap") && e.contains("not a readable MCAP file"), "{what}: {e}");
+        if what.starts_with("a record") {
+            assert!(e.contains("exceeds limit"), "{what}: names the size: {e}");
+        }
+        assert!(!e.contains('\n'), "{what}: {e}");
+    }
+}

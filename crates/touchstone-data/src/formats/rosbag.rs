@@ -275,17 +275,34 @@ fn is_bag(p: &Path) -> bool {
     is_storage_file(p) || (p.is_dir() && p.join("metadata.yaml").is_file())
 }
 
+/// The longest record (a chunk's decompressed contents, or one message) an MCAP file may declare.
+/// The `mcap` crate sizes its buffers from these declared lengths before reading them, and its
+/// message stream sets no limit: the fuzz suite found a damaged chunk asking for 2^64 bytes.
+/// ROS 2's writers chunk at about 1 MiB, and a 4K RGB image is 25 MiB.
+const MAX_MCAP_RECORD: usize = 512 << 20;
+
 fn read_mcap(path: &Path, bag: &mut Bag) -> Result<()> {
-    let bytes = std::fs::read(path).map_err(|e| DataError::io(path, e))?;
-    crate::io::catch_foreign_panic(|| read_mcap_bytes(path, &bytes, bag))
+    let file = std::fs::File::open(path).map_err(|e| DataError::io(path, e))?;
+    crate::io::catch_foreign_panic(|| read_mcap_stream(path, file, bag))
         .map_err(|msg| DataError::format(path, format!("not a readable MCAP file (the MCAP reader failed: {msg})")))?
 }
 
-fn read_mcap_bytes(path: &Path, bytes: &[u8], bag: &mut Bag) -> Result<()> {
+/// Streams the messages of an MCAP file from `file` (the file is never held whole in memory).
+fn read_mcap_stream(path: &Path, mut file: std::fs::File, bag: &mut Bag) -> Result<()> {
+    use mcap::sans_io::{LinearReaderOptions, MessageReadEvent, MessageReader};
+    use std::io::Read;
     let bad = |e: mcap::McapError| DataError::format(path, format!("not a readable MCAP file: {e}"));
+    let mut reader = MessageReader::new_with_options(LinearReaderOptions::default().with_record_length_limit(MAX_MCAP_RECORD));
     let mut ids: BTreeMap<u16, usize> = BTreeMap::new();
-    for m in mcap::MessageStream::new(bytes).map_err(bad)? {
-        let m = m.map_err(bad)?;
+    while let Some(event) = reader.next_event() {
+        let m = match event.map_err(bad)? {
+            MessageReadEvent::ReadRequest(need) => {
+                let n = file.read(reader.insert(need)).map_err(|e| DataError::io(path, e))?;
+                reader.notify_read(n);
+                continue;
+            }
+            MessageReadEvent::Message(m) => m,
+        };
         let topic = match ids.get(&m.channel.id) {
             Some(&i) => i,
             None => {
