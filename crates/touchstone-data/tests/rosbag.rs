@@ -387,3 +387,33 @@ fn a_compressed_chunk_that_declares_a_huge_record_or_size_is_refused_before_any_
         assert!(!e.contains('\n'), "{what}: {e}");
     }
 }
+
+/// This process's peak resident memory (Linux `VmHWM`), in MiB.
+fn peak_rss_mib() -> u64 {
+    let status = std::fs::read_to_string("/proc/self/status").unwrap();
+    let kb: u64 = status.lines().find_map(|l| l.strip_prefix("VmHWM:")).unwrap().trim().trim_end_matches("kB").trim().parse().unwrap();
+    kb / 1024
+}
+
+#[test]
+fn a_string_length_of_four_gib_in_a_message_is_an_error_without_the_allocation() {
+    // The fuzz suite's `cdr` 0.2.4 finding: a JointState whose first joint name declares
+    // 0xFFFFFFF0 bytes made the decoder allocate (and zero) 4 GiB before noticing the message
+    // is 40 bytes long. Strings are now read as checked byte sequences.
+    let mut js = vec![0u8, 1, 0, 0]; // CDR little-endian encapsulation
+    js.extend(1i32.to_le_bytes()); // header.stamp.sec
+    js.extend(0u32.to_le_bytes()); // header.stamp.nanosec
+    js.extend(2u32.to_le_bytes()); // header.frame_id: "a\0"
+    js.extend(b"a\0\0\0"); // (padded to 4)
+    js.extend(1u32.to_le_bytes()); // name: one string
+    js.extend(0xFFFF_FFF0u32.to_le_bytes()); // of 4 GiB
+    js.extend(b"left_wheel\0");
+    let dir = tempfile::tempdir().unwrap();
+    let p = dir.path().join("a/run_1.mcap");
+    write_mcap(&p, "/wheels/joint_states", "sensor_msgs/msg/JointState", &[(1_000_000_000, js.clone()), (2_000_000_000, js)]);
+    let before = peak_rss_mib();
+    let e = err(&format!("rosbag:{}", dir.path().display()));
+    let grew = peak_rss_mib().saturating_sub(before);
+    assert!(e.contains("run_1.mcap") && e.contains("not a valid CDR message"), "{e}");
+    assert!(grew < 1024, "reading a 40-byte message raised the peak memory by {grew} MiB");
+}

@@ -60,11 +60,30 @@ struct Time {
     nanosec: u32,
 }
 
+/// A CDR string, read as the byte sequence it is on the wire (a u32 length, then the bytes and a
+/// NUL). The `cdr` crate (0.2.4) allocates a string's declared length before checking it against
+/// the message, so a damaged length made a 20-byte message allocate 4 GiB (found by the fuzz
+/// suite); a sequence's elements are checked against the message one by one.
+#[derive(Deserialize, PartialEq)]
+#[serde(transparent)]
+struct CdrString(Vec<u8>);
+
+impl CdrString {
+    fn text(&self) -> std::result::Result<String, String> {
+        let bytes = self.0.strip_suffix(&[0]).unwrap_or(&self.0);
+        String::from_utf8(bytes.to_vec()).map_err(|e| format!("not a valid CDR message of this type: a string is not UTF-8 ({e})"))
+    }
+}
+
+fn texts(strings: &[CdrString]) -> std::result::Result<Vec<String>, String> {
+    strings.iter().map(CdrString::text).collect()
+}
+
 #[derive(Deserialize)]
 struct Header {
     stamp: Time,
     #[allow(dead_code)]
-    frame_id: String,
+    frame_id: CdrString,
 }
 
 #[derive(Deserialize)]
@@ -98,7 +117,7 @@ struct Imu {
 #[derive(Deserialize)]
 struct JointState {
     header: Header,
-    name: Vec<String>,
+    name: Vec<CdrString>,
     position: Vec<f64>,
     velocity: Vec<f64>,
     effort: Vec<f64>,
@@ -153,7 +172,7 @@ struct TwistWithCovariance {
 struct Odometry {
     header: Header,
     #[allow(dead_code)]
-    child_frame_id: String,
+    child_frame_id: CdrString,
     #[allow(dead_code)]
     pose: PoseWithCovariance,
     twist: TwistWithCovariance,
@@ -427,7 +446,7 @@ fn decoder_for(t: &Topic, first: &[u8], joint: Option<&[JointField]>) -> std::re
             if m.name.is_empty() || fields.is_empty() {
                 return Err(format!("topic `{}`: the first JointState names no joints or fills no field", t.name));
             }
-            Decoder::Joint { names: m.name, fields }
+            Decoder::Joint { names: texts(&m.name)?, fields }
         }
         other => return Err(format!("topic `{}` has type `{other}`, which this reader does not decode (it decodes {})", t.name, TYPES.join(", "))),
     })
@@ -457,8 +476,9 @@ fn decode(d: &Decoder, data: &[u8]) -> std::result::Result<(i64, Vec<f64>), Stri
         }
         Decoder::Joint { names, fields } => {
             let m: JointState = cdr(data)?;
-            if &m.name != names {
-                return Err(format!("joints [{}] differ from the first message's [{}]", m.name.join(", "), names.join(", ")));
+            let got = texts(&m.name)?;
+            if &got != names {
+                return Err(format!("joints [{}] differ from the first message's [{}]", got.join(", "), names.join(", ")));
             }
             let mut v = Vec::with_capacity(names.len() * fields.len());
             for &f in fields {
@@ -714,12 +734,13 @@ fn label_messages(bag: &Bag, topic: &str, t0_ns: i64) -> Result<Vec<(f32, String
     }
     #[derive(Deserialize)]
     struct Text {
-        data: String,
+        data: CdrString,
     }
     let mut out: Vec<(f32, String)> = Vec::new();
     for (i, m) in bag.messages.iter().filter(|m| m.topic == ti).enumerate() {
         let t: Text = cdr(&m.data).map_err(|e| DataError::format(&bag.file, format!("label topic `{topic}`, message {i}: {e}")))?;
-        out.push((((m.receive_ns - t0_ns) as f64 / 1e9) as f32, t.data));
+        let label = t.data.text().map_err(|e| DataError::format(&bag.file, format!("label topic `{topic}`, message {i}: {e}")))?;
+        out.push((((m.receive_ns - t0_ns) as f64 / 1e9) as f32, label));
     }
     out.sort_by(|a, b| a.0.total_cmp(&b.0));
     Ok(out)
