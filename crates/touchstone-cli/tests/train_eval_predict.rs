@@ -224,3 +224,32 @@ fn streaming_ten_thousand_steps_matches_offline_prediction_of_the_same_windows()
         assert!(a["latency_us"].as_f64().unwrap() > 0.0);
     }
 }
+
+/// `model.json` without what a run measures (its timings) and the weights' digest.
+fn manifest_without_timings(dir: &Path) -> serde_json::Value {
+    let mut m = json(&dir.join("model.json"));
+    for k in ["train_samples_per_s", "train_s", "weights_sha256"] {
+        m.as_object_mut().unwrap().remove(k);
+    }
+    for e in m["history"].as_array_mut().unwrap() {
+        e.as_object_mut().unwrap().remove("seconds");
+    }
+    m
+}
+
+#[test]
+fn the_same_data_and_seed_give_byte_identical_weights_in_two_processes() {
+    // burn draws parameter ids at random and burnpack stores them: `save` renumbers them, so a
+    // model is reproducible down to its bytes (and the Python package's parity holds).
+    let dir = tempfile::tempdir().unwrap();
+    let data = write(dir.path(), "tiny.ts", &tiny_ts(3, 24));
+    for model in ["haptr2-light", "tcn-light"] {
+        let outs: Vec<_> = (0..2).map(|i| dir.path().join(format!("{model}-{i}"))).collect();
+        for o in &outs {
+            ok(&["train", "--data", &data, "--model", model, "--epochs", "2", "--seed", "5", "--out", &o.display().to_string(), "--latency-calls", "3"]);
+        }
+        let bpk = |o: &Path| std::fs::read(o.join("model.bpk")).unwrap();
+        assert!(bpk(&outs[0]) == bpk(&outs[1]), "{model}: model.bpk differs between two runs of the same seed");
+        assert_eq!(manifest_without_timings(&outs[0]), manifest_without_timings(&outs[1]), "{model}");
+    }
+}

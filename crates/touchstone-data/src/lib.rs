@@ -29,8 +29,23 @@ pub use spec::DataSpec;
 macro_rules! note {
     ($($arg:tt)*) => {{
         use std::io::Write as _;
-        let _ = writeln!(std::io::stderr(), $($arg)*);
+        if $crate::notes_enabled() {
+            let _ = writeln!(std::io::stderr(), $($arg)*);
+        }
     }};
+}
+
+static NOTES: std::sync::atomic::AtomicBool = std::sync::atomic::AtomicBool::new(true);
+
+/// Turns [`note!`] lines on or off for the whole process (on by default; the Python package
+/// turns them off unless an estimator is `verbose`, as a library should be quiet).
+pub fn set_notes(enabled: bool) {
+    NOTES.store(enabled, std::sync::atomic::Ordering::Relaxed);
+}
+
+/// Whether [`note!`] lines are printed.
+pub fn notes_enabled() -> bool {
+    NOTES.load(std::sync::atomic::Ordering::Relaxed)
 }
 
 /// Where the shared real datasets live, for tests and benchmarks.

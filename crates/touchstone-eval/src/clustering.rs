@@ -97,6 +97,20 @@ pub fn method(name: &str, channels: usize, steps: usize, opts: &ClusterOptions) 
     })
 }
 
+/// Groups equal-length `signals` into `k` clusters with the method `name`, on inputs scaled (and
+/// SVD-reduced, for a baseline, when `opts.svd` asks) as `cluster` prepares them: the Python
+/// package's `fit_predict`.
+pub fn cluster_signals(signals: &[&touchstone_data::Signal], name: &str, k: usize, opts: &ClusterOptions) -> Result<Clustering> {
+    let raw = Points::from_signals("the data", signals)?;
+    let channels = signals.first().map(|s| s.channels).unwrap_or(1);
+    let scaled = Scaler::fit(opts.scaling, &raw, channels).apply(&raw);
+    let x = match opts.svd {
+        Some(dims) if !is_dec(name) => TruncatedSvd::fit(&scaled, dims)?.transform(&scaled)?,
+        _ => scaled,
+    };
+    method(name, channels, raw.d / channels.max(1), opts)?.fit_clusters(&x, k, opts.seed).map_err(Into::into)
+}
+
 /// `all` or a comma-separated list, checked.
 pub fn parse_methods(list: &str) -> Result<Vec<String>> {
     if list == "all" {

@@ -178,13 +178,29 @@ pub fn fit_options(a: &TrainOptions, ds: &Dataset) -> Result<FitOptions> {
 /// or label sets (at least two labels).
 pub fn load_supervised(spec: &str) -> Result<Dataset> {
     let ds = touchstone_data::load(spec)?;
+    require_supervised(&ds, spec)?;
+    Ok(ds)
+}
+
+fn require_supervised(ds: &Dataset, spec: &str) -> Result<()> {
     match ds.task {
         TaskKind::Regression => {}
         TaskKind::Classification => ds.require_classification()?,
         TaskKind::MultiLabel if ds.n_classes() < 2 => bail!("{spec}: a multi-label task needs at least two labels, found {}", ds.n_classes()),
         TaskKind::MultiLabel => {}
     }
-    Ok(ds)
+    Ok(())
+}
+
+/// Trains `a.model` on all of `ds` with `train`'s checks and options, but no test split, report,
+/// checkpoint or folder: the Python package's `fit`. The same data and options give the model
+/// `train` fits on its training side, byte for byte.
+pub fn fit_dataset(a: &TrainOptions, ds: &Dataset) -> Result<TrainedModel> {
+    ds.validate()?;
+    require_supervised(ds, &a.data)?;
+    let opts = fit_options(a, ds)?;
+    warn_single_modality(&opts, ds);
+    Ok(fit(ds, &opts, None)?)
 }
 
 /// A classification dataset (at least two classes).

@@ -8,8 +8,8 @@ use crate::haptr::Classifier;
 use crate::registry::ModelConfig;
 use crate::train::{EpochRecord, TrainConfig};
 use crate::{ModelError, Result};
-use burn::module::Module;
-use burn::tensor::Device;
+use burn::module::{Module, ModuleMapper, Param, ParamId};
+use burn::tensor::{Bool, Device, Int, Tensor};
 use serde::{Deserialize, Serialize};
 use std::path::Path;
 use touchstone_data::io::{with_temp_then_rename, write_json_atomic};
@@ -113,11 +113,42 @@ impl Manifest {
     }
 }
 
+/// Renumbers the parameters 1, 2, … in module order for saving. burn draws each parameter's id
+/// at random and the burnpack file stores it, so without this the same weights (the same data
+/// and seed) gave different `model.bpk` bytes in every process; ids only pair parameters with
+/// optimiser state, which a saved model does not carry.
+struct CanonicalIds(u64);
+
+impl CanonicalIds {
+    fn next(&mut self) -> ParamId {
+        self.0 += 1;
+        ParamId::from(self.0)
+    }
+}
+
+impl ModuleMapper for CanonicalIds {
+    fn map_float<const D: usize>(&mut self, param: Param<Tensor<D>>) -> Param<Tensor<D>> {
+        let (_, value, mapper) = param.consume();
+        Param::from_mapped_value(self.next(), value, mapper)
+    }
+    fn map_int<const D: usize>(&mut self, param: Param<Tensor<D, Int>>) -> Param<Tensor<D, Int>> {
+        let (_, value, mapper) = param.consume();
+        Param::from_mapped_value(self.next(), value, mapper)
+    }
+    fn map_bool<const D: usize>(&mut self, param: Param<Tensor<D, Bool>>) -> Param<Tensor<D, Bool>> {
+        let (_, value, mapper) = param.consume();
+        Param::from_mapped_value(self.next(), value, mapper)
+    }
+}
+
 /// The SHA-256 of a file, as lowercase hex.
 fn sha256_file(path: &Path) -> Result<String> {
+    Ok(sha256_hex(&std::fs::read(path).map_err(|e| err(path, e.to_string()))?))
+}
+
+fn sha256_hex(bytes: &[u8]) -> String {
     use sha2::Digest;
-    let bytes = std::fs::read(path).map_err(|e| err(path, e.to_string()))?;
-    Ok(sha2::Sha256::digest(&bytes).iter().map(|b| format!("{b:02x}")).collect())
+    sha2::Sha256::digest(bytes).iter().map(|b| format!("{b:02x}")).collect()
 }
 
 fn err(path: &Path, msg: impl Into<String>) -> ModelError {
@@ -129,7 +160,7 @@ impl TrainedModel {
         std::fs::create_dir_all(dir).map_err(|e| err(dir, e.to_string()))?;
         let mut digest = String::new();
         with_temp_then_rename(&dir.join(WEIGHTS), |tmp| {
-            self.net.clone().save_file(tmp).map_err(|e| err(tmp, e.to_string()))?;
+            self.net.clone().map(&mut CanonicalIds(0)).save_file(tmp).map_err(|e| err(tmp, e.to_string()))?;
             digest = sha256_file(tmp)?;
             Ok::<(), ModelError>(())
         })?;
@@ -154,8 +185,13 @@ impl TrainedModel {
         if !wp.exists() {
             return Err(err(&wp, "missing weights file"));
         }
+        // Read once into memory: the checksum is of the bytes that are loaded, and burn's file
+        // loader reads tensors lazily by path, so a model loaded from a folder that a later
+        // commit replaced (or a temporary folder since removed) read the new file's weights or
+        // panicked at its first prediction.
+        let bytes = std::fs::read(&wp).map_err(|e| err(&wp, e.to_string()))?;
         if let Some(want) = &manifest.weights_sha256 {
-            let got = sha256_file(&wp)?;
+            let got = sha256_hex(&bytes);
             if &got != want {
                 return Err(err(
                     &wp,
@@ -164,7 +200,9 @@ impl TrainedModel {
             }
         }
         let device = crate::device::inference_device();
-        let net = manifest.config.init(&device).try_load_file(&wp).map_err(|e| err(&wp, format!("corrupt or mismatched weights: {e}")))?.valid();
+        let record = burn::store::ModuleRecord::from_bytes(burn::tensor::Bytes::from_bytes_vec(bytes))
+            .map_err(|e| err(&wp, format!("corrupt or mismatched weights: {e}")))?;
+        let net = manifest.config.init(&device).try_load_record(record).map_err(|e| err(&wp, format!("corrupt or mismatched weights: {e}")))?.valid();
         Ok(TrainedModel { manifest, net, device, fast: Default::default() })
     }
 

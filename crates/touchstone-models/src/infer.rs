@@ -521,9 +521,10 @@ impl touchstone_data::learn::PredictValue for TrainedModel {
 
 /// Classifies the window of the last T rows of a stream (one row per time step), on the fast
 /// path: rows are standardised as they arrive into a ring buffer, and a window costs one copy
-/// into a preallocated buffer plus the forward pass.
-pub struct WindowClassifier<'m> {
-    model: &'m TrainedModel,
+/// into a preallocated buffer plus the forward pass. It holds the model as `&TrainedModel` or,
+/// to outlive the caller's borrow (the Python package's `Stream`), as `Arc<TrainedModel>`.
+pub struct WindowClassifier<M: std::borrow::Borrow<TrainedModel>> {
+    owner: M,
     fast: FastNet,
     ring: Vec<f32>,
     /// Where the next row goes (and, once full, the oldest row).
@@ -533,8 +534,9 @@ pub struct WindowClassifier<'m> {
     weights: Vec<f32>,
 }
 
-impl<'m> WindowClassifier<'m> {
-    pub fn new(model: &'m TrainedModel) -> Result<WindowClassifier<'m>> {
+impl<M: std::borrow::Borrow<TrainedModel>> WindowClassifier<M> {
+    pub fn new(owner: M) -> Result<WindowClassifier<M>> {
+        let model = owner.borrow();
         if model.is_regression() {
             return Err(ModelError::Invalid(format!("{} predicts a real value: streaming classifies", model.manifest.model)));
         }
@@ -545,12 +547,22 @@ impl<'m> WindowClassifier<'m> {
             )));
         }
         let n = model.seq_len() * model.manifest.channel_names.len();
-        Ok(WindowClassifier { model, fast: model.fast()?, ring: vec![0.0; n], next: 0, filled: 0, window: vec![0.0; n], weights: Vec::new() })
+        let fast = model.fast()?;
+        Ok(WindowClassifier { owner, fast, ring: vec![0.0; n], next: 0, filled: 0, window: vec![0.0; n], weights: Vec::new() })
+    }
+
+    fn model(&self) -> &TrainedModel {
+        self.owner.borrow()
+    }
+
+    /// The model's channels: what each row holds, in order.
+    pub fn channels(&self) -> &[String] {
+        &self.model().manifest.channel_names
     }
 
     /// Adds one raw row (the model's channels, in order); true once a whole window is held.
     pub fn push(&mut self, row: &[f32]) -> Result<bool> {
-        let m = &self.model.manifest;
+        let m = &self.owner.borrow().manifest;
         let c = m.channel_names.len();
         if row.len() != c {
             return Err(ModelError::Mismatch(format!("a row has {} values, the model expects {c} ({})", row.len(), m.channel_names.join(","))));
@@ -563,7 +575,7 @@ impl<'m> WindowClassifier<'m> {
             // The same expression as `Standardizer::apply`, so a window equals its offline copy.
             *d = (v - m.standardizer.mean[k]) / m.standardizer.std[k];
         }
-        let t = self.model.seq_len();
+        let t = self.owner.borrow().seq_len();
         self.next = (self.next + 1) % t;
         self.filled = (self.filled + 1).min(t);
         Ok(self.filled == t)
@@ -571,7 +583,8 @@ impl<'m> WindowClassifier<'m> {
 
     /// The class of the current window (the last T rows, oldest first).
     pub fn classify(&mut self) -> Result<Prediction> {
-        let (t, c) = (self.model.seq_len(), self.model.manifest.channel_names.len());
+        let model = self.owner.borrow();
+        let (t, c) = (model.seq_len(), model.manifest.channel_names.len());
         if self.filled < t {
             return Err(ModelError::Invalid(format!("{} of {t} rows so far: no whole window yet", self.filled)));
         }
@@ -579,9 +592,9 @@ impl<'m> WindowClassifier<'m> {
         self.window[..t * c - split].copy_from_slice(&self.ring[split..]);
         self.window[t * c - split..].copy_from_slice(&self.ring[..split]);
         let input = Input { x: &self.window, steps: t, valid: t };
-        let p = self.model.fast_prediction(&mut self.fast, &[input], &mut self.weights);
+        let p = model.fast_prediction(&mut self.fast, &[input], &mut self.weights);
         if !p.is_finite() {
-            return Err(non_finite(&self.model.manifest.model, 0));
+            return Err(non_finite(&model.manifest.model, 0));
         }
         Ok(p)
     }

@@ -1,0 +1,416 @@
+"""scikit-learn estimators over Touchstone's Rust models.
+
+Every estimator takes aeon's layout (see `_arrays`), is configured by keyword arguments only
+(`get_params` / `set_params`, `clone`), learns in `fit` and keeps what it learned in attributes
+ending in `_`. Training and prediction run in Rust with the GIL released: the deep models
+through the same library call as `touchstone train` (so the same data and seed give the same
+model files), the classical ones through the same registry as `touchstone compare`.
+"""
+import json
+
+import numpy as np
+from sklearn.base import BaseEstimator, ClassifierMixin, ClusterMixin, RegressorMixin
+from sklearn.utils.multiclass import check_classification_targets
+from sklearn.utils.validation import check_is_fitted, column_or_1d
+
+from . import _native
+from ._arrays import as_series, n_cases, n_channels
+from ._model import TrainedModel
+
+DEFAULT_SEED = 42  # the CLI's default --seed, used when random_state is None
+
+
+def _seed(random_state):
+    """A 64-bit seed: an int as given, None as the CLI's default, a RandomState drawn from."""
+    if random_state is None:
+        return DEFAULT_SEED
+    if isinstance(random_state, (int, np.integer)):
+        return int(random_state) % (1 << 64)
+    if isinstance(random_state, np.random.RandomState):
+        return int(random_state.randint(0, 2**31 - 1))
+    raise ValueError(f"random_state: expected None, an int or a numpy RandomState, got {random_state!r}")
+
+
+def _features(est, X_raw, reset):
+    """Records (fit) or checks (predict) the width of the input: channels of a 3-D `X`, time
+    points of a 2-D one, as scikit-learn's `n_features_in_`."""
+    width = None
+    if hasattr(X_raw, "shape") and len(X_raw.shape) >= 2:
+        width = X_raw.shape[1]
+    elif isinstance(X_raw, (list, tuple)) and X_raw and hasattr(X_raw[0], "shape") and len(X_raw[0].shape) == 2:
+        width = X_raw[0].shape[0]
+    if reset:
+        if width is not None:
+            est.n_features_in_ = int(width)
+        return
+    want = getattr(est, "n_features_in_", None)
+    if want is not None and width is not None and width != want:
+        raise ValueError(f"X has {width} features, but {type(est).__name__} is expecting {want} features as input.")
+
+
+def _checked(X, y, real=False):
+    """`X` as series and `y` as a 1-D array of as many entries (real: finite floats)."""
+    X = as_series(X)
+    y = column_or_1d(np.asarray(y, dtype=np.float64) if real else np.asarray(y), warn=True)
+    if real and not np.all(np.isfinite(y)):
+        raise ValueError("Input y contains NaN or infinity.")
+    if n_cases(X) != len(y):
+        raise ValueError(f"X has {n_cases(X)} cases but y has {len(y)} entries")
+    return X, y
+
+
+def _modalities(modalities, channels):
+    """`{"name": [channel, ...]}`, `[(name, [channels])]` or `"acc:0-2,gyro:3-5"` → pairs."""
+    if modalities is None:
+        return []
+    if isinstance(modalities, str):
+        out = []
+        for part in filter(None, modalities.split(",")):
+            name, _, rng = part.partition(":")
+            a, _, b = rng.partition("-")
+            out.append((name, list(range(int(a), int(b or a) + 1))))
+        return out
+    items = modalities.items() if isinstance(modalities, dict) else modalities
+    out = []
+    for name, chans in items:
+        idx = [channels.index(c) if isinstance(c, str) else int(c) for c in chans]
+        out.append((str(name), idx))
+    return out
+
+
+def _with_params(cls):
+    """Gives `cls` an `__init__(self, *, name=default, ...)` of plain assignments for the
+    `(name, default)` pairs in `cls._params`: scikit-learn reads an estimator's parameters from
+    its constructor's signature and wants nothing else done there, so one generated constructor
+    serves every estimator instead of fifteen hand-written copies."""
+    args = ", ".join(f"{name}={default!r}" for name, default in cls._params)
+    body = "".join(f"    self.{name} = {name}\n" for name, _ in cls._params) or "    pass\n"
+    ns = {}
+    exec(f"def __init__(self, {args}):\n{body}", ns)  # noqa: S102 (assignments only)
+    ns["__init__"].__qualname__ = f"{cls.__name__}.__init__"
+    cls.__init__ = ns["__init__"]
+    return cls
+
+
+# `train`'s options as estimator parameters (None: chosen from the data, as the CLI does).
+TRAIN = [("epochs", None), ("batch_size", None), ("learning_rate", None), ("patience", None), ("dropout", None), ("weight_decay", None),
+         ("augment", None), ("channel_names", None), ("random_state", None), ("verbose", False)]
+CLASSIFY = [("class_weight", "balanced")]
+
+class _Deep(BaseEstimator):
+    """What the deep estimators share: `train`'s options as parameters, a `TrainedModel`."""
+
+    _family = None  # the registry's name stem, e.g. "tcn"
+
+    def _model_name(self):
+        return f"{self._family}-{self.size}"
+
+    def _options(self):
+        o = {
+            "model": self._model_name(),
+            "seed": _seed(self.random_state),
+            "epochs": self.epochs,
+            "batch_size": self.batch_size,
+            "lr": self.learning_rate,
+            "patience": self.patience,
+            "dropout": self.dropout,
+            "weight_decay": self.weight_decay,
+            "augment": self.augment,
+            "show_progress": False,
+            "latency_calls": 1,
+        }
+        if getattr(self, "class_weight", "balanced") is None:
+            o["no_class_weights"] = True
+        return o
+
+    def _fit(self, X_raw, X, y, classes):
+        _features(self, X_raw, reset=True)
+        channels = list(self.channel_names) if self.channel_names is not None else None
+        if channels is not None and len(channels) != n_channels(X):
+            raise ValueError(f"channel_names: {len(channels)} names for {n_channels(X)} channels")
+        mods = _modalities(self.modalities, channels or [f"ch_{i}" for i in range(n_channels(X))])
+        native = _native.fit_deep(X, y, classes, channels, mods, json.dumps(self._options()), bool(self.verbose))
+        self.model_ = TrainedModel(native)
+        self.n_params_ = native.n_params
+        return self
+
+    def save(self, path):
+        """Writes the model folder (`model.json` + `model.bpk`), the one `touchstone predict` reads."""
+        check_is_fitted(self, "model_")
+        self.model_.save(path)
+
+    def _series(self, X):
+        check_is_fitted(self, "model_")
+        X_raw = X
+        X = as_series(X)
+        _features(self, X_raw, reset=False)
+        return X
+
+
+class _DeepClassifier(ClassifierMixin, _Deep):
+    def fit(self, X, y):
+        """Trains on `X` (`(n_cases, n_channels, n_timepoints)`) and labels `y`."""
+        X_raw, X, y = X, *_checked(X, y)
+        check_classification_targets(y)
+        self.classes_, idx = np.unique(y, return_inverse=True)
+        return self._fit(X_raw, X, idx.astype(np.int64), [str(c) for c in self.classes_])
+
+    def predict_proba(self, X):
+        """Class probabilities `(n_cases, n_classes)`, columns in `classes_` order (fast path)."""
+        X = self._series(X)
+        return self.model_.predict_proba(X).astype(np.float64)
+
+    def predict(self, X):
+        k = np.argmax(self.predict_proba(X), axis=1)
+        return self.classes_[k]
+
+
+class _DeepRegressor(RegressorMixin, _Deep):
+    def fit(self, X, y):
+        """Trains on `X` and real targets `y`."""
+        X_raw, X, y = X, *_checked(X, y, real=True)
+        return self._fit(X_raw, X, y, [])
+
+    def predict(self, X):
+        X = self._series(X)
+        return self.model_.predict_values(X)
+
+
+_TRAIN_PARAMS = """
+    epochs, batch_size, learning_rate, patience, dropout, weight_decay : as `touchstone train`'s
+        flags; None chooses from the data as the CLI does.
+    augment : str or None, `none` or `shift=F,scale=F,noise=F,degrade=F` (default: the CLI's).
+    channel_names : list of str, names recorded in the model (default `ch_0`, `ch_1`, ...).
+    random_state : int, RandomState or None (None: the CLI's default seed, 42).
+    verbose : bool, draw training progress.
+"""
+
+
+@_with_params
+class HaptrClassifier(_DeepClassifier):
+    __doc__ = (
+        """Haptic Transformer (HAPTR) or HAPTR2 with the Modality Attention Layer.
+
+    Parameters
+    ----------
+    variant : "haptr2" (default) or "haptr".
+    size : "light" (default), "base" or "large".
+    modalities : channel groups HAPTR2 weighs, as `{"acc": [0, 1, 2], "gyro": [3, 4, 5]}`,
+        `[(name, channels)]` or `"acc:0-2,gyro:3-5"` (default: all channels form one).
+    class_weight : "balanced" (inverse-frequency loss weights, the default) or None.
+"""
+        + _TRAIN_PARAMS
+    )
+
+    _params = [("variant", "haptr2"), ("size", "light"), ("modalities", None)] + CLASSIFY + TRAIN
+
+    def _model_name(self):
+        if self.variant not in ("haptr", "haptr2"):
+            raise ValueError(f"variant: expected 'haptr' or 'haptr2', got {self.variant!r}")
+        return f"{self.variant}-{self.size}"
+
+    def modality_weights(self, x):
+        """HAPTR2's per-step weights of each modality `(n_timepoints, n_modalities)` for one case."""
+        x = self._series(x)
+        w = self.model_.native.modality_weights(x)
+        return None if w is None else np.asarray(w)
+
+
+def _simple(name, family, base, doc, params):
+    """A deep estimator of the registry family `family` (`family-size` where it has sizes)."""
+    attrs = {"__doc__": doc + _TRAIN_PARAMS, "_family": family, "_params": params, "__module__": __name__}
+    if not any(p == "size" for p, _ in params):
+        attrs["_model_name"] = lambda self: family
+    return _with_params(type(name, (base,), attrs))
+
+
+TcnClassifier = _simple("TcnClassifier", "tcn", _DeepClassifier, "Temporal convolutional network (size light, base or large).\n", [("size", "light"), ("modalities", None)] + CLASSIFY + TRAIN)
+CnnRnnClassifier = _simple("CnnRnnClassifier", "cnn-rnn", _DeepClassifier, "Convolutions then an LSTM.\n", [("modalities", None)] + CLASSIFY + TRAIN)
+TcnRegressor = _simple("TcnRegressor", "tcn", _DeepRegressor, "TCN with one real output (size light, base or large).\n", [("size", "light"), ("modalities", None)] + TRAIN)
+
+
+@_with_params
+class FusionClassifier(_DeepClassifier):
+    __doc__ = (
+        """One encoder per modality, fused late (summed logits), by a gate (moe), mid (concatenated
+    latents) or by low-rank multimodal fusion (lmf).
+
+    Parameters
+    ----------
+    fusion : "mid" (default), "late", "moe" or "lmf".
+    modalities : the channel groups, as for `HaptrClassifier` (needed: one encoder each).
+    class_weight : "balanced" (default) or None.
+"""
+        + _TRAIN_PARAMS
+    )
+
+    _params = [("fusion", "mid"), ("modalities", None)] + CLASSIFY + TRAIN
+
+    def _model_name(self):
+        return f"fusion-{self.fusion}"
+
+
+@_with_params
+class StiffnessRegressor(_DeepRegressor):
+    __doc__ = (
+        """The stiffness regressors of the soft-gripper study: 1-D convolutions (`cnn`), then an LSTM
+    (`cnn-lstm`) or a bidirectional LSTM (`cnn-bilstm`).
+
+    Parameters
+    ----------
+    architecture : "cnn-lstm" (default), "cnn" or "cnn-bilstm".
+"""
+        + _TRAIN_PARAMS
+    )
+
+    _params = [("architecture", "cnn-lstm"), ("modalities", None)] + TRAIN
+
+    def _model_name(self):
+        return self.architecture
+
+
+class _Classical(BaseEstimator):
+    """ROCKET, MiniROCKET and KNN-DTW from the method registry (`touchstone compare` fits the same).
+
+    Fitted state lives in Rust; a pickle holds the training arrays and refits on load, which is
+    deterministic (the same seed gives the same kernels), so predictions survive the round trip.
+    """
+
+    _method = None
+
+    def _name(self):
+        return self._method
+
+    def _fit(self, X_raw, X, y, classes):
+        _features(self, X_raw, reset=True)
+        self._fit_args = (X, y, classes)
+        self.fitted_ = _native.fit_classical(self._name(), X, y, classes, _seed(getattr(self, "random_state", None)), bool(self.raw))
+        self.n_params_ = self.fitted_.n_params
+        return self
+
+    def _series(self, X):
+        check_is_fitted(self, "fitted_")
+        X_raw = X
+        X = as_series(X)
+        _features(self, X_raw, reset=False)
+        return X
+
+    def __getstate__(self):
+        state = self.__dict__.copy()
+        state.pop("fitted_", None)
+        return state
+
+    def __setstate__(self, state):
+        self.__dict__.update(state)
+        if "_fit_args" in state:
+            X, y, classes = state["_fit_args"]
+            self.fitted_ = _native.fit_classical(self._name(), X, y, classes, _seed(getattr(self, "random_state", None)), bool(self.raw))
+
+
+class _ClassicalClassifier(ClassifierMixin, _Classical):
+    def fit(self, X, y):
+        X_raw, X, y = X, *_checked(X, y)
+        check_classification_targets(y)
+        self.classes_, idx = np.unique(y, return_inverse=True)
+        if len(self.classes_) < 2:
+            raise ValueError(f"only 1 class in y ({self.classes_[0]!r}): classification needs at least two classes")
+        return self._fit(X_raw, X, idx.astype(np.int64), [str(c) for c in self.classes_])
+
+    def predict(self, X):
+        X = self._series(X)
+        k = self.fitted_.predict(X)
+        return self.classes_[k]
+
+    def predict_proba(self, X):
+        """One-hot rows of `predict` (a ridge or a neighbour vote decides one class, as aeon's
+        ROCKET classifiers' `predict_proba` does)."""
+        X = self._series(X)
+        k = self.fitted_.predict(X)
+        p = np.zeros((len(k), len(self.classes_)))
+        p[np.arange(len(k)), k] = 1.0
+        return p
+
+
+class _ClassicalRegressor(RegressorMixin, _Classical):
+    def fit(self, X, y):
+        X_raw, X, y = X, *_checked(X, y, real=True)
+        return self._fit(X_raw, X, y, [])
+
+    def predict(self, X):
+        X = self._series(X)
+        return self.fitted_.predict(X)
+
+
+def _classical(name, base, method, doc, seeded=True):
+    full = doc + "\n\n    raw : bool, fit on the recordings as given (as aeon and the UCR/UEA figures) instead of per-channel standardised inputs.\n"
+    if seeded:
+        full += "    random_state : int, RandomState or None (None: the CLI's default seed, 42).\n"
+    params = [("raw", False)] + ([("random_state", None)] if seeded else [])
+    return _with_params(type(name, (base,), {"__doc__": full, "_method": method, "_params": params, "__module__": __name__}))
+
+
+RocketClassifier = _classical("RocketClassifier", _ClassicalClassifier, "rocket", "ROCKET: 10,000 random convolution kernels, ridge classifier.")
+MiniRocketClassifier = _classical("MiniRocketClassifier", _ClassicalClassifier, "minirocket", "MiniROCKET: ~10,000 features, ridge classifier.")
+KnnDtwClassifier = _classical("KnnDtwClassifier", _ClassicalClassifier, "knn-dtw", "k = 3 nearest neighbours by DTW, full window.", seeded=False)
+RocketRegressor = _classical("RocketRegressor", _ClassicalRegressor, "rocket", "ROCKET features, ridge regression.")
+MiniRocketRegressor = _classical("MiniRocketRegressor", _ClassicalRegressor, "minirocket", "MiniROCKET features, ridge regression.")
+KnnDtwRegressor = _classical("KnnDtwRegressor", _ClassicalRegressor, "knn-dtw", "Mean target of the k = 3 nearest neighbours by DTW.", seeded=False)
+
+
+class _Clusterer(ClusterMixin, BaseEstimator):
+    """The `touchstone cluster` methods: inputs standardised as the CLI scales them."""
+
+    _method = None
+
+    def _name(self):
+        return self._method
+
+    def _options(self):
+        return {"seed": _seed(self.random_state)}
+
+    def fit(self, X, y=None):
+        X_raw = X
+        X = as_series(X)
+        _features(self, X_raw, reset=True)
+        if isinstance(X, list):
+            raise ValueError("clustering needs cases of one length")
+        if self.n_clusters < 1 or self.n_clusters > n_cases(X):
+            raise ValueError(f"n_clusters={self.n_clusters}: expected 1 to n_cases={n_cases(X)}")
+        self.labels_ = _native.cluster(self._name(), X, int(self.n_clusters), json.dumps(self._options()))
+        return self
+
+    def fit_predict(self, X, y=None):
+        return self.fit(X).labels_
+
+
+def _clusterer(name, method, doc):
+    full = doc + "\n\n    n_clusters : int (default 8).\n    random_state : int or None.\n"
+    return _with_params(type(name, (_Clusterer,), {"__doc__": full, "_method": method, "_params": [("n_clusters", 8), ("random_state", None)], "__module__": __name__}))
+
+
+@_with_params
+class DecClustering(_Clusterer):
+    """Deep Embedded Clustering: an autoencoder's latent space (`latent=True`, the default) or
+    the scaled signals themselves, refined by DEC's self-training.
+
+    n_clusters : int (default 8).
+    latent : bool, cluster in a learned latent space.
+    pretrain_epochs, batch_size, max_steps : DEC's schedule (None: the CLI's defaults).
+    random_state : int or None.
+    """
+
+    _params = [("n_clusters", 8), ("latent", True), ("pretrain_epochs", None), ("batch_size", None), ("max_steps", None), ("random_state", None)]
+
+    def _name(self):
+        return "dec-latent" if self.latent else "dec-raw"
+
+    def _options(self):
+        return {"seed": _seed(self.random_state), "dec_pretrain_epochs": self.pretrain_epochs, "dec_batch": self.batch_size, "dec_max_steps": self.max_steps}
+
+
+KMeansClustering = _clusterer("KMeansClustering", "kmeans", "k-means (k-means++ initialisation, several restarts).")
+GaussianMixtureClustering = _clusterer("GaussianMixtureClustering", "gmm", "A Gaussian mixture fitted by EM.")
+BirchClustering = _clusterer("BirchClustering", "birch", "BIRCH: a clustering-feature tree, its leaves grouped.")
+AgglomerativeClustering = _clusterer("AgglomerativeClustering", "agglomerative", "Agglomerative clustering, average linkage.")
+WardClustering = _clusterer("WardClustering", "ward", "Agglomerative clustering, Ward linkage.")
+SpectralClustering = _clusterer("SpectralClustering", "spectral", "Spectral clustering on a 10-nearest-neighbour graph.")

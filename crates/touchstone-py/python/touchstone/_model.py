@@ -1,0 +1,128 @@
+"""A trained deep model folder, predicted on the fast path, and its row-by-row stream."""
+import os
+import tempfile
+
+import numpy as np
+
+from . import _native
+from ._arrays import as_series
+
+MANIFEST, WEIGHTS = "model.json", "model.bpk"
+
+
+class TrainedModel:
+    """A model folder (`model.json` + `model.bpk`) as `touchstone train` writes it.
+
+    `predict_proba` / `predict` run the Rust fast path (one call per batch; the GIL is released);
+    `stream()` classifies rows as they arrive. Pickles as the folder's two files, byte for byte.
+    """
+
+    def __init__(self, native):
+        self.native = native
+
+    @property
+    def class_names(self):
+        return list(self.native.class_names)
+
+    @property
+    def channel_names(self):
+        return list(self.native.channel_names)
+
+    @property
+    def name(self):
+        return self.native.name
+
+    @property
+    def n_params(self):
+        return self.native.n_params
+
+    @property
+    def seq_len(self):
+        return self.native.seq_len
+
+    def manifest(self):
+        """`model.json` as a dict."""
+        import json
+
+        return json.loads(self.native.manifest_json())
+
+    def predict_proba(self, X):
+        """Class probabilities `(n_cases, n_classes)` (float32), columns in `class_names` order.
+        `X` in aeon's layout; a float32 C-contiguous `(n, C, T)` array goes to Rust uncopied."""
+        if not (isinstance(X, np.ndarray) and X.dtype == np.float32 and X.ndim == 3 and X.flags.c_contiguous):
+            X = as_series(X)
+        return self.native.predict_proba(X)
+
+    def predict(self, X):
+        """Class names (classifiers) or values in the target's units (regressors)."""
+        X = as_series(X)
+        if self.native.is_regression:
+            return self.native.predict_values(X)
+        return np.asarray(self.class_names, dtype=object)[np.argmax(self.native.predict_proba(X), axis=1)]
+
+    def predict_values(self, X):
+        return self.native.predict_values(as_series(X))
+
+    def latency_us(self, calls=1000):
+        """Median single-case latency of the Rust fast path (µs), timed in Rust as the reports time it."""
+        return self.native.latency_us(int(calls))
+
+    def save(self, path):
+        """Writes the folder; both files change together or not at all."""
+        self.native.save(os.fspath(path))
+
+    def stream(self, stride=1):
+        """A `Stream` of rows (the model's channels in order), classified every `stride` rows once
+        `seq_len` rows are held — as `touchstone predict --stream` does."""
+        return Stream(self.native.stream(int(stride)), self.class_names)
+
+    def __reduce__(self):
+        with tempfile.TemporaryDirectory() as d:
+            self.save(d)
+            with open(os.path.join(d, MANIFEST), "rb") as f:
+                manifest = f.read()
+            with open(os.path.join(d, WEIGHTS), "rb") as f:
+                weights = f.read()
+        return (_from_files, (manifest, weights))
+
+    def __repr__(self):
+        return f"TrainedModel({self.name}, {len(self.channel_names)} channels, classes={self.class_names})"
+
+
+def _from_files(manifest, weights):
+    with tempfile.TemporaryDirectory() as d:
+        with open(os.path.join(d, MANIFEST), "wb") as f:
+            f.write(manifest)
+        with open(os.path.join(d, WEIGHTS), "wb") as f:
+            f.write(weights)
+        return TrainedModel(_native.Model.load(d))
+
+
+def load_model(path):
+    """Loads a model folder written by `touchstone train` / `cv` or by an estimator's `save`."""
+    return TrainedModel(_native.Model.load(os.fspath(path)))
+
+
+class Stream:
+    """Rows in, a prediction out every `stride` rows: for an `rclpy` subscription callback.
+
+    >>> s = model.stream(stride=10)
+    >>> p = s.push(row)            # None until a window is due
+    >>> if p: print(p["class"], p["probabilities"])
+    """
+
+    def __init__(self, native, class_names):
+        self._native = native
+        self._class_names = class_names
+
+    @property
+    def channel_names(self):
+        return list(self._native.channel_names)
+
+    def push(self, row):
+        """One raw row; returns `{"class", "class_index", "probabilities"}` when a window is due."""
+        out = self._native.push(np.ascontiguousarray(row, dtype=np.float32).reshape(-1))
+        if out is None:
+            return None
+        k, p = out
+        return {"class": self._class_names[k], "class_index": k, "probabilities": np.asarray(p, dtype=np.float32)}

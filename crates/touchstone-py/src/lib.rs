@@ -1,0 +1,470 @@
+//! `touchstone._native`: the Rust side of the Python package. Each function turns numpy arrays
+//! into the library's types, calls one library function (the same ones the CLI calls: nothing
+//! here trains, predicts or scores by itself) with the GIL released, and turns the answer back
+//! into numpy arrays or JSON text. The scikit-learn estimators around it are in
+//! `python/touchstone/`.
+//!
+//! Series arrive as aeon lays them out, `(n_cases, n_channels, n_timepoints)` float32 (or a list
+//! of `(n_channels, n_timepoints_i)` arrays for unequal lengths); the library's `Signal` is
+//! time-major, so each case is transposed once on the way in.
+
+use numpy::ndarray::{Array2, ArrayView2};
+use numpy::{IntoPyArray, PyArray1, PyArray2, PyReadonlyArray1, PyReadonlyArray2, PyReadonlyArray3};
+use pyo3::exceptions::{PyRuntimeError, PyValueError};
+use pyo3::prelude::*;
+use pyo3::types::PyList;
+use serde::de::DeserializeOwned;
+use serde::Serialize;
+use std::path::PathBuf;
+use std::sync::{Arc, Mutex};
+use touchstone_data::learn::{Predict, PredictValue};
+use touchstone_data::{Dataset, Modality, Partition, Sample, Signal, Target, TaskKind};
+use touchstone_eval::protocol::{self, TrainOptions};
+use touchstone_models::infer::WindowClassifier;
+use touchstone_models::TrainedModel;
+
+/// Every error reaches Python as a `ValueError` with the library's one-line message.
+fn value_error(e: impl std::fmt::Display) -> PyErr {
+    PyValueError::new_err(e.to_string())
+}
+
+/// Time-major signals from a `(n, C, T)` float32 array or a list of `(C, T_i)` arrays.
+fn signals(x: &Bound<'_, PyAny>) -> PyResult<Vec<Signal>> {
+    if let Ok(a) = x.extract::<PyReadonlyArray3<'_, f32>>() {
+        let v = a.as_array();
+        return Ok(v.outer_iter().map(|case| transposed(case)).collect());
+    }
+    if let Ok(list) = x.cast::<PyList>() {
+        return list
+            .iter()
+            .enumerate()
+            .map(|(i, item)| {
+                let a = item.extract::<PyReadonlyArray2<'_, f32>>().map_err(|_| value_error(format!("X[{i}]: expected a 2-D float32 array (n_channels, n_timepoints)")))?;
+                Ok(transposed(a.as_array()))
+            })
+            .collect();
+    }
+    Err(value_error("X: expected a float32 array of shape (n_cases, n_channels, n_timepoints) or a list of (n_channels, n_timepoints) arrays"))
+}
+
+fn transposed(case: ArrayView2<'_, f32>) -> Signal {
+    let (c, t) = case.dim();
+    let mut data = Vec::with_capacity(c * t);
+    for s in 0..t {
+        data.extend(case.column(s).iter());
+    }
+    Signal::new(data, c.max(1))
+}
+
+/// A dataset of signals `x` and targets `y` (class indices into `class_names`, or real values
+/// for `regression`), named as the Python caller names them.
+fn dataset(x: &Bound<'_, PyAny>, y: &Bound<'_, PyAny>, classes: Vec<String>, channels: Option<Vec<String>>, modalities: Vec<(String, Vec<usize>)>) -> PyResult<Dataset> {
+    let signals = signals(x)?;
+    let regression = classes.is_empty();
+    let targets: Vec<Target> = if regression {
+        let y = y.extract::<PyReadonlyArray1<'_, f64>>()?;
+        y.as_array().iter().map(|&v| Target::Real(v as f32)).collect()
+    } else {
+        let y = y.extract::<PyReadonlyArray1<'_, i64>>()?;
+        y.as_array().iter().map(|&k| Target::Class(k.max(0) as usize)).collect()
+    };
+    if targets.len() != signals.len() {
+        return Err(value_error(format!("y has {} entries but X has {} cases", targets.len(), signals.len())));
+    }
+    let n_channels = signals.first().map(|s| s.channels).unwrap_or(0);
+    let ds = Dataset {
+        name: "the arrays".into(),
+        samples: signals.into_iter().zip(targets).map(|(signal, target)| Sample { signal, target, group: None, partition: None, streams: Vec::new() }).collect(),
+        channel_names: channels.unwrap_or_else(|| (0..n_channels).map(|i| format!("ch_{i}")).collect()),
+        modalities: modalities.into_iter().map(|(name, channels)| Modality { name, channels }).collect(),
+        class_names: classes,
+        task: if regression { TaskKind::Regression } else { TaskKind::Classification },
+        streams: Vec::new(),
+    };
+    ds.validate().map_err(value_error)?;
+    Ok(ds)
+}
+
+/// `defaults` with the keys of the JSON object `overrides` replaced: the CLI's defaults, and
+/// the Python keyword arguments over them (an unknown key is an error naming it).
+fn with_overrides<T: Serialize + DeserializeOwned>(defaults: &T, overrides: &str) -> PyResult<T> {
+    let mut base = serde_json::to_value(defaults).map_err(value_error)?;
+    let over: serde_json::Value = serde_json::from_str(overrides).map_err(value_error)?;
+    let (Some(b), Some(o)) = (base.as_object_mut(), over.as_object()) else { return Err(value_error("options: expected a dict")) };
+    for (k, v) in o {
+        if !b.contains_key(k) {
+            let known: Vec<&String> = b.keys().collect();
+            return Err(value_error(format!("unknown option `{k}`: expected one of {}", known.iter().map(|s| s.as_str()).collect::<Vec<_>>().join(", "))));
+        }
+        b.insert(k.clone(), v.clone());
+    }
+    serde_json::from_value(base).map_err(value_error)
+}
+
+/// A trained deep model: a model folder's `TrainedModel`, predicted on the fast path.
+#[pyclass(frozen, module = "touchstone._native")]
+struct Model {
+    inner: Arc<TrainedModel>,
+}
+
+#[pymethods]
+impl Model {
+    /// Loads a model folder (`model.json` + `model.bpk`), as `touchstone predict` does.
+    #[staticmethod]
+    fn load(py: Python<'_>, dir: PathBuf) -> PyResult<Model> {
+        let m = py.detach(|| TrainedModel::load(&dir)).map_err(value_error)?;
+        Ok(Model { inner: Arc::new(m) })
+    }
+
+    /// Writes the model folder (both files in one commit: a crash leaves the old model or the new).
+    fn save(&self, py: Python<'_>, dir: PathBuf) -> PyResult<()> {
+        let m = &self.inner;
+        py.detach(|| touchstone_data::io::commit_folder(&dir, |stage| m.save(stage).map_err(anyhow::Error::from))).map_err(value_error)
+    }
+
+    /// Class probabilities `(n_cases, n_classes)`, columns in `class_names` order.
+    fn predict_proba<'py>(&self, py: Python<'py>, x: &Bound<'py, PyAny>) -> PyResult<Bound<'py, PyArray2<f32>>> {
+        let signals = signals(x)?;
+        let m = &self.inner;
+        let k = m.manifest.class_names.len();
+        let preds = py.detach(|| m.predict(&signals)).map_err(value_error)?;
+        let flat: Vec<f32> = preds.into_iter().flat_map(|p| p.probabilities).collect();
+        Ok(Array2::from_shape_vec((flat.len() / k.max(1), k), flat).map_err(value_error)?.into_pyarray(py))
+    }
+
+    /// A regression model's predictions, in the target's units.
+    fn predict_values<'py>(&self, py: Python<'py>, x: &Bound<'py, PyAny>) -> PyResult<Bound<'py, PyArray1<f64>>> {
+        let signals = signals(x)?;
+        let m = &self.inner;
+        Ok(py.detach(|| m.predict_values(&signals)).map_err(value_error)?.into_pyarray(py))
+    }
+
+    /// HAPTR2's per-step modality weights `(n_timepoints, n_modalities)` for one case.
+    fn modality_weights<'py>(&self, py: Python<'py>, x: &Bound<'py, PyAny>) -> PyResult<Option<Vec<Vec<f32>>>> {
+        let signals = signals(x)?;
+        let m = &self.inner;
+        let mut preds = py.detach(|| m.predict(&signals[..1.min(signals.len())])).map_err(value_error)?;
+        Ok(preds.pop().and_then(|p| p.modality_weights))
+    }
+
+    /// `model.json`, as text.
+    fn manifest_json(&self) -> PyResult<String> {
+        serde_json::to_string(&self.inner.manifest).map_err(value_error)
+    }
+
+    #[getter]
+    fn class_names(&self) -> Vec<String> {
+        self.inner.manifest.class_names.clone()
+    }
+
+    #[getter]
+    fn channel_names(&self) -> Vec<String> {
+        self.inner.manifest.channel_names.clone()
+    }
+
+    #[getter]
+    fn name(&self) -> String {
+        self.inner.manifest.model.clone()
+    }
+
+    #[getter]
+    fn n_params(&self) -> usize {
+        self.inner.params()
+    }
+
+    #[getter]
+    fn seq_len(&self) -> usize {
+        self.inner.seq_len()
+    }
+
+    #[getter]
+    fn is_regression(&self) -> bool {
+        self.inner.is_regression()
+    }
+
+    /// Median single-case latency (µs) of the fast path over `calls` calls, as the reports time it.
+    fn latency_us(&self, py: Python<'_>, calls: usize) -> f64 {
+        let m = &self.inner;
+        py.detach(|| m.latency(calls.max(1), (calls / 10).max(1)).median)
+    }
+
+    /// A row-by-row classifier of the last `seq_len` rows.
+    fn stream(&self, stride: usize) -> PyResult<Stream> {
+        let window = WindowClassifier::new(self.inner.clone()).map_err(value_error)?;
+        Ok(Stream { state: Mutex::new(StreamState { window, since: 0 }), stride: stride.max(1) })
+    }
+}
+
+struct StreamState {
+    window: WindowClassifier<Arc<TrainedModel>>,
+    /// Rows pushed since the last classified window (or the start).
+    since: usize,
+}
+
+/// Rows in, a prediction every `stride` rows once a whole window is held (the CLI's
+/// `predict --stream`): for an `rclpy` subscription callback.
+#[pyclass(frozen, module = "touchstone._native")]
+struct Stream {
+    state: Mutex<StreamState>,
+    stride: usize,
+}
+
+#[pymethods]
+impl Stream {
+    /// Adds one raw row (the model's channels in order); returns `(class_index, probabilities)`
+    /// when a window is due, else `None`.
+    fn push(&self, row: PyReadonlyArray1<'_, f32>) -> PyResult<Option<(usize, Vec<f32>)>> {
+        let row = row.as_slice().map_err(value_error)?;
+        let mut s = self.state.lock().map_err(|_| PyRuntimeError::new_err("stream poisoned by an earlier panic"))?;
+        let full = s.window.push(row).map_err(value_error)?;
+        // As `predict --stream`: a window every `stride` rows, once the first is whole.
+        s.since += 1;
+        if !(full && s.since >= self.stride) {
+            return Ok(None);
+        }
+        s.since = 0;
+        let p = s.window.classify().map_err(value_error)?;
+        Ok(Some((p.class_index, p.probabilities)))
+    }
+
+    #[getter]
+    fn channel_names(&self) -> PyResult<Vec<String>> {
+        Ok(self.state.lock().map_err(|_| PyRuntimeError::new_err("stream poisoned"))?.window.channels().to_vec())
+    }
+}
+
+/// Runs `f` with the library's progress lines on when `verbose` (a library is quiet unless
+/// asked: the module turns them off when it is imported).
+fn with_notes<T>(verbose: bool, f: impl FnOnce() -> T) -> T {
+    touchstone_data::set_notes(verbose);
+    let out = f();
+    touchstone_data::set_notes(false);
+    out
+}
+
+/// Trains a deep model on arrays: `options` (JSON) are `train`'s options over its defaults.
+#[pyfunction]
+#[pyo3(signature = (x, y, classes, channels, modalities, options, verbose=false))]
+fn fit_deep(
+    py: Python<'_>,
+    x: &Bound<'_, PyAny>,
+    y: &Bound<'_, PyAny>,
+    classes: Vec<String>,
+    channels: Option<Vec<String>>,
+    modalities: Vec<(String, Vec<usize>)>,
+    options: &str,
+    verbose: bool,
+) -> PyResult<Model> {
+    let ds = dataset(x, y, classes, channels, modalities)?;
+    let defaults = TrainOptions { show_progress: false, ..TrainOptions::new("python:arrays", "haptr2-light", "") };
+    let a = with_overrides(&defaults, options)?;
+    let m = py.detach(|| with_notes(verbose, || protocol::fit_dataset(&a, &ds))).map_err(value_error)?;
+    Ok(Model { inner: Arc::new(m) })
+}
+
+enum Fitted {
+    Classes(Box<dyn Predict + Send + Sync>),
+    Values(Box<dyn PredictValue + Send + Sync>),
+}
+
+/// A fitted classical method (ROCKET, MiniROCKET, KNN-DTW) of the method registry.
+#[pyclass(frozen, module = "touchstone._native")]
+struct Classical {
+    fitted: Fitted,
+}
+
+#[pymethods]
+impl Classical {
+    /// Class indices (classifiers) or values (regressors), one per case.
+    fn predict<'py>(&self, py: Python<'py>, x: &Bound<'py, PyAny>) -> PyResult<Bound<'py, PyAny>> {
+        let signals = signals(x)?;
+        Ok(match &self.fitted {
+            Fitted::Classes(m) => {
+                let k: Vec<i64> = py.detach(|| m.predict(&signals)).map_err(value_error)?.into_iter().map(|k| k as i64).collect();
+                k.into_pyarray(py).into_any()
+            }
+            Fitted::Values(m) => py.detach(|| m.predict_values(&signals)).map_err(value_error)?.into_pyarray(py).into_any(),
+        })
+    }
+
+    #[getter]
+    fn n_params(&self) -> usize {
+        match &self.fitted {
+            Fitted::Classes(m) => m.n_params(),
+            Fitted::Values(m) => m.n_params(),
+        }
+    }
+}
+
+/// Fits the registered classical method `name` (classes when `classes` is non-empty, else a real
+/// target), on per-channel standardised inputs unless `raw`, as `compare` fits it.
+#[pyfunction]
+#[pyo3(signature = (name, x, y, classes, seed, raw))]
+fn fit_classical(py: Python<'_>, name: &str, x: &Bound<'_, PyAny>, y: &Bound<'_, PyAny>, classes: Vec<String>, seed: u64, raw: bool) -> PyResult<Classical> {
+    let method = touchstone_eval::methods::lookup(name).map_err(value_error)?;
+    if method.kind != touchstone_eval::methods::Kind::Classical {
+        return Err(value_error(format!("`{name}` is a deep model: use fit_deep")));
+    }
+    let regression = classes.is_empty();
+    let ds = dataset(x, y, classes, None, Vec::new())?;
+    let fitted = py
+        .detach(|| -> anyhow::Result<Fitted> {
+            Ok(if regression {
+                Fitted::Values(method.fit_values(&ds, "python:arrays", seed, raw, None)?)
+            } else {
+                ds.require_classification()?;
+                Fitted::Classes(method.fit_classes(&ds, "python:arrays", seed, raw, None)?)
+            })
+        })
+        .map_err(value_error)?;
+    Ok(Classical { fitted })
+}
+
+/// Cluster labels of `x` by the `cluster` command's method `name`; `options` (JSON) over the
+/// `cluster` defaults.
+#[pyfunction]
+fn cluster<'py>(py: Python<'py>, name: &str, x: &Bound<'py, PyAny>, k: usize, options: &str) -> PyResult<Bound<'py, PyArray1<i64>>> {
+    let signals = signals(x)?;
+    let opts = with_overrides(&touchstone_eval::clustering::ClusterOptions::default(), options)?;
+    let refs: Vec<&Signal> = signals.iter().collect();
+    let c = py.detach(|| touchstone_eval::clustering::cluster_signals(&refs, name, k, &opts)).map_err(value_error)?;
+    Ok(c.labels.into_iter().map(|l| l as i64).collect::<Vec<_>>().into_pyarray(py))
+}
+
+/// Loads a data spec into `(X, y, split, groups, class_names, channel_names, task, modalities)`:
+/// `X` a `(n, C, T)` array when every case has one length, else a list of `(C, T_i)` arrays.
+#[pyfunction]
+fn load<'py>(py: Python<'py>, spec: &str) -> PyResult<Bound<'py, pyo3::types::PyDict>> {
+    let ds = py.detach(|| touchstone_data::load(spec)).map_err(value_error)?;
+    let d = pyo3::types::PyDict::new(py);
+    let (c, t) = (ds.n_channels(), ds.max_len());
+    let channel_major = |s: &Signal| -> Array2<f32> {
+        let (len, c) = (s.len(), s.channels);
+        Array2::from_shape_fn((c, len), |(ch, step)| s.data[step * c + ch])
+    };
+    if ds.min_len() == t {
+        let mut x = numpy::ndarray::Array3::<f32>::zeros((ds.len(), c, t));
+        for (i, s) in ds.samples.iter().enumerate() {
+            x.index_axis_mut(numpy::ndarray::Axis(0), i).assign(&channel_major(&s.signal));
+        }
+        d.set_item("X", x.into_pyarray(py))?;
+    } else {
+        let list = PyList::empty(py);
+        for s in &ds.samples {
+            list.append(channel_major(&s.signal).into_pyarray(py))?;
+        }
+        d.set_item("X", list)?;
+    }
+    match ds.task {
+        TaskKind::Regression => d.set_item("y", ds.real_targets().map_err(value_error)?.into_pyarray(py))?,
+        TaskKind::Classification => d.set_item("y", ds.labels().map_err(value_error)?.into_iter().map(|k| k as i64).collect::<Vec<_>>().into_pyarray(py))?,
+        TaskKind::MultiLabel => {
+            let hot = ds.multi_hot().map_err(value_error)?;
+            d.set_item("y", Array2::from_shape_vec((ds.len(), ds.n_classes()), hot).map_err(value_error)?.into_pyarray(py))?
+        }
+    }
+    if ds.has_own_split() {
+        let split: Vec<i64> = ds.samples.iter().map(|s| i64::from(s.partition == Some(Partition::Test))).collect();
+        d.set_item("split", split.into_pyarray(py))?;
+    }
+    if ds.samples.iter().any(|s| s.group.is_some()) {
+        let groups: Vec<String> = ds.samples.iter().map(|s| s.group.clone().unwrap_or_default()).collect();
+        d.set_item("groups", groups)?;
+    }
+    d.set_item("class_names", &ds.class_names)?;
+    d.set_item("channel_names", &ds.channel_names)?;
+    d.set_item("task", serde_json::to_value(ds.task).map_err(value_error)?.as_str().unwrap_or_default())?;
+    d.set_item("modalities", ds.modalities.iter().map(|m| (m.name.clone(), m.channels.clone())).collect::<Vec<_>>())?;
+    d.set_item("name", &ds.name)?;
+    Ok(d)
+}
+
+/// Runs the CLI's experiment `command` (`train`, `cv`, `compare`, `robustness`, `eval`) with
+/// `options` (JSON) over its defaults and returns the `report.json` it wrote, as text.
+#[pyfunction]
+fn experiment(py: Python<'_>, command: &str, options: &str, verbose: bool) -> PyResult<String> {
+    let over: serde_json::Value = serde_json::from_str(options).map_err(value_error)?;
+    with_notes(verbose, || run_experiment(py, command, &over, options))
+}
+
+fn run_experiment(py: Python<'_>, command: &str, over: &serde_json::Value, options: &str) -> PyResult<String> {
+    let get = |k: &str| over.get(k).and_then(|v| v.as_str()).map(str::to_string).ok_or_else(|| value_error(format!("{command}: `{k}` is required")));
+    let out = PathBuf::from(get("out")?);
+    let rest = |drop: &[&str]| {
+        let mut o = over.clone();
+        if let Some(m) = o.as_object_mut() {
+            for k in drop {
+                m.remove(*k);
+            }
+        }
+        o.to_string()
+    };
+    match command {
+        "train" | "cv" => {
+            let defaults = TrainOptions { show_progress: false, ..TrainOptions::new(&get("data")?, &get("model")?, &out) };
+            let holdout = over.get("holdout").and_then(|v| v.as_f64()).unwrap_or(0.2);
+            let folds = over.get("folds").and_then(|v| v.as_u64()).unwrap_or(5) as usize;
+            let a = with_overrides(&defaults, &rest(&["holdout", "folds"]))?;
+            py.detach(|| if command == "train" { protocol::train(&a, holdout).map(|_| ()) } else { protocol::cross_validate(&a, folds, |_, _| {}).map(|_| ()) })
+                .map_err(value_error)?;
+        }
+        "compare" => {
+            let defaults = touchstone_eval::compare::CompareOptions { data: get("data")?, methods: Vec::new(), folds: None, seed: 42, raw: false, epochs: None, out: out.clone() };
+            let o = with_overrides(&defaults, options)?;
+            py.detach(|| touchstone_eval::compare::run(&o).map(|_| ())).map_err(value_error)?;
+        }
+        "robustness" => {
+            let defaults = touchstone_eval::robustness::RobustnessOptions {
+                model: PathBuf::from(get("model")?),
+                data: get("data")?,
+                split: "test".into(),
+                scenarios: "N,U,0,RN,RU".into(),
+                sweeps: vec!["uniform:0:0.25:11".into()],
+                payload: None,
+                force_channels: None,
+                swing: "60:15".into(),
+                seed: 42,
+                out: out.clone(),
+            };
+            let o = with_overrides(&defaults, options)?;
+            py.detach(|| touchstone_eval::robustness::run(&o).map(|_| ())).map_err(value_error)?;
+        }
+        "eval" => {
+            let split = over.get("split").and_then(|v| v.as_str()).unwrap_or("test").to_string();
+            let calls = over.get("latency_calls").and_then(|v| v.as_u64()).unwrap_or(1000) as usize;
+            let (model, data) = (PathBuf::from(get("model")?), get("data")?);
+            py.detach(|| protocol::eval(&model, &data, &split, &out, calls).map(|_| ())).map_err(value_error)?;
+        }
+        other => return Err(value_error(format!("unknown experiment `{other}`: expected train, cv, compare, robustness or eval"))),
+    }
+    let report = out.join("report.json");
+    std::fs::read_to_string(&report).map_err(|e| value_error(format!("{}: {e}", report.display())))
+}
+
+/// The registered method names: `(name, kind, learns classes, learns values, help)`.
+#[pyfunction]
+fn methods() -> Vec<(String, String, bool, bool, String)> {
+    touchstone_eval::methods::METHODS
+        .iter()
+        .map(|m| {
+            let kind = if m.kind == touchstone_eval::methods::Kind::Deep { "deep" } else { "classical" };
+            (m.name.to_string(), kind.to_string(), m.classes, m.values, m.help.to_string())
+        })
+        .collect()
+}
+
+#[pymodule]
+fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add_class::<Model>()?;
+    m.add_class::<Stream>()?;
+    m.add_class::<Classical>()?;
+    m.add_function(wrap_pyfunction!(fit_deep, m)?)?;
+    m.add_function(wrap_pyfunction!(fit_classical, m)?)?;
+    m.add_function(wrap_pyfunction!(cluster, m)?)?;
+    m.add_function(wrap_pyfunction!(load, m)?)?;
+    m.add_function(wrap_pyfunction!(experiment, m)?)?;
+    m.add_function(wrap_pyfunction!(methods, m)?)?;
+    m.add("__version__", env!("CARGO_PKG_VERSION"))?;
+    touchstone_data::set_notes(false);
+    Ok(())
+}

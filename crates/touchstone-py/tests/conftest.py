@@ -1,0 +1,40 @@
+"""Shared fixtures: the real data in ../shared/data (a hard failure in CI when missing, a skip
+elsewhere, as the Rust tests do) and the `touchstone` binary the CLI parity tests run."""
+import os
+import pathlib
+import subprocess
+
+import pytest
+
+REPO = pathlib.Path(__file__).resolve().parents[3]
+
+
+def shared_data():
+    d = pathlib.Path(os.environ.get("TOUCHSTONE_SHARED_DATA", REPO.parent / "shared" / "data"))
+    if d.is_dir():
+        return d
+    if os.environ.get("CI"):
+        raise RuntimeError(f"{d} is missing: CI needs ../shared/data")
+    pytest.skip(f"{d} is missing (the tests on real data need ../shared/data)")
+
+
+@pytest.fixture
+def shared():
+    return shared_data()
+
+
+@pytest.fixture
+def cli():
+    """Runs the `touchstone` binary (TOUCHSTONE=PATH, else target/release/touchstone)."""
+    exe = pathlib.Path(os.environ.get("TOUCHSTONE", REPO / "target" / "release" / "touchstone"))
+    if not exe.exists():
+        if os.environ.get("CI"):
+            raise RuntimeError(f"{exe} is missing: build it first (cargo test --release builds it)")
+        pytest.skip(f"{exe} is missing: cargo build --release -p touchstone-cli")
+
+    def run(*args):
+        p = subprocess.run([str(exe), *map(str, args)], capture_output=True, text=True)
+        assert p.returncode == 0, f"touchstone {' '.join(map(str, args))}: {p.stderr}"
+        return p.stdout
+
+    return run
