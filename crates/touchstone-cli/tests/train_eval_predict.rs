@@ -242,11 +242,25 @@ fn the_same_data_and_seed_give_byte_identical_weights_in_two_processes() {
     // burn draws parameter ids at random and burnpack stores them: `save` renumbers them, so a
     // model is reproducible down to its bytes (and the Python package's parity holds).
     let dir = tempfile::tempdir().unwrap();
-    let data = write(dir.path(), "tiny.ts", &tiny_ts(3, 24));
+    let data = format!("ts:{}?modalities=a:0-1,b:2-2", write(dir.path(), "tiny.ts", &tiny_ts(3, 24)));
     for model in ["haptr2-light", "tcn-light"] {
         let outs: Vec<_> = (0..2).map(|i| dir.path().join(format!("{model}-{i}"))).collect();
         for o in &outs {
-            ok(&["train", "--data", &data, "--model", model, "--epochs", "2", "--seed", "5", "--out", &o.display().to_string(), "--latency-calls", "3"]);
+            ok(&[
+                "train",
+                "--data",
+                &data,
+                "--model",
+                model,
+                "--epochs",
+                "2",
+                "--seed",
+                "5",
+                "--out",
+                &o.display().to_string(),
+                "--latency-calls",
+                "3",
+            ]);
         }
         let bpk = |o: &Path| std::fs::read(o.join("model.bpk")).unwrap();
         assert!(bpk(&outs[0]) == bpk(&outs[1]), "{model}: model.bpk differs between two runs of the same seed");

@@ -358,7 +358,16 @@ fn mcap_with_zstd_chunk(records: &[u8], declared: u64) -> Vec<u8> {
     let record = |op: u8, body: &[u8]| [&[op][..], &(body.len() as u64).to_le_bytes(), body].concat();
     assert!(records.len() < 256);
     let zstd = [&[0x28, 0xB5, 0x2F, 0xFD, 0x20, records.len() as u8][..], &((records.len() as u32) << 3 | 1).to_le_bytes()[..3], records].concat();
-    let chunk = [&0u64.to_le_bytes()[..], &0u64.to_le_bytes(), &declared.to_le_bytes(), &0u32.to_le_bytes(), &string("zstd"), &(zstd.len() as u64).to_le_bytes(), &zstd].concat();
+    let chunk = [
+        &0u64.to_le_bytes()[..],
+        &0u64.to_le_bytes(),
+        &declared.to_le_bytes(),
+        &0u32.to_le_bytes(),
+        &string("zstd"),
+        &(zstd.len() as u64).to_le_bytes(),
+        &zstd,
+    ]
+    .concat();
     [&b"\x89MCAP0\r\n"[..], &record(0x01, &[string("ros2"), string("t")].concat()), &record(0x06, &chunk)].concat()
 }
 

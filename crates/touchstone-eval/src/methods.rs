@@ -94,7 +94,14 @@ impl Method {
 
     /// Fits a classifier on `train` (classical methods on per-channel standardised inputs unless
     /// `raw`; deep ones with `train`'s automatic epochs unless `epochs` is given).
-    pub fn fit_classes(&self, train: &Dataset, data_spec: &str, seed: u64, raw: bool, epochs: Option<usize>) -> Result<Box<dyn Predict + Send + Sync>> {
+    pub fn fit_classes(
+        &self,
+        train: &Dataset,
+        data_spec: &str,
+        seed: u64,
+        raw: bool,
+        epochs: Option<usize>,
+    ) -> Result<Box<dyn Predict + Send + Sync>> {
         Ok(match classical_of(self.name, seed) {
             Some(m) => m.fit_classes(train, raw)?,
             None => Box::new(fit(train, &deep_defaults(self.name, data_spec, seed, epochs)?, None)?),
@@ -103,7 +110,14 @@ impl Method {
 
     /// Fits a regressor on `train`: ROCKET / MiniROCKET with ridge regression, KNN-DTW with the
     /// neighbours' mean, a burn model with one output.
-    pub fn fit_values(&self, train: &Dataset, data_spec: &str, seed: u64, raw: bool, epochs: Option<usize>) -> Result<Box<dyn PredictValue + Send + Sync>> {
+    pub fn fit_values(
+        &self,
+        train: &Dataset,
+        data_spec: &str,
+        seed: u64,
+        raw: bool,
+        epochs: Option<usize>,
+    ) -> Result<Box<dyn PredictValue + Send + Sync>> {
         Ok(match classical_of(self.name, seed) {
             Some(m) => m.fit_values(train, raw)?,
             None => Box::new(fit(train, &deep_defaults(self.name, data_spec, seed, epochs)?, None)?),

@@ -8,8 +8,8 @@ use crate::haptr::Classifier;
 use crate::registry::ModelConfig;
 use crate::train::{EpochRecord, TrainConfig};
 use crate::{ModelError, Result};
-use burn::module::{Module, ModuleMapper, Param, ParamId};
-use burn::tensor::{Bool, Device, Int, Tensor};
+use burn::module::Module;
+use burn::tensor::Device;
 use serde::{Deserialize, Serialize};
 use std::path::Path;
 use touchstone_data::io::{with_temp_then_rename, write_json_atomic};
@@ -113,39 +113,28 @@ impl Manifest {
     }
 }
 
-/// Renumbers the parameters 1, 2, … in module order for saving. burn draws each parameter's id
-/// at random and the burnpack file stores it, so without this the same weights (the same data
-/// and seed) gave different `model.bpk` bytes in every process; ids only pair parameters with
-/// optimiser state, which a saved model does not carry.
-struct CanonicalIds(u64);
-
-impl CanonicalIds {
-    fn next(&mut self) -> ParamId {
-        self.0 += 1;
-        ParamId::from(self.0)
-    }
+/// The burnpack bytes of `net` with its tensors' parameter ids renumbered 1, 2, … in file order.
+/// burn draws each parameter's id (and each BatchNorm running statistic's) at random and the file
+/// stores it, so without this the same weights — the same data and seed — gave different
+/// `model.bpk` bytes in every process. Ids only pair parameters with optimiser state, which a
+/// saved model does not carry. (A `ModuleMapper` cannot do it: running statistics keep their id.)
+fn canonical_weights(net: &Classifier) -> std::result::Result<Vec<u8>, String> {
+    let bytes = net.clone().into_record().into_bytes().map_err(|e| e.to_string())?;
+    let tensors = burn_pack::Reader::from_bytes(bytes).and_then(|r| r.into_tensors()).map_err(|e| e.to_string())?;
+    let renumbered = tensors
+        .into_iter()
+        .enumerate()
+        .map(|(i, t)| {
+            let (path, dtype, shape, _, data) = t.into_parts()?;
+            Ok(burn_pack::Tensor::new(path, dtype, shape, Some(i as u64 + 1), data))
+        })
+        .collect::<std::result::Result<Vec<_>, burn_pack::Error>>()
+        .map_err(|e| e.to_string())?;
+    let out = burn_pack::Writer::new(renumbered).into_bytes().map_err(|e| e.to_string())?;
+    Ok(out.to_vec())
 }
 
-impl ModuleMapper for CanonicalIds {
-    fn map_float<const D: usize>(&mut self, param: Param<Tensor<D>>) -> Param<Tensor<D>> {
-        let (_, value, mapper) = param.consume();
-        Param::from_mapped_value(self.next(), value, mapper)
-    }
-    fn map_int<const D: usize>(&mut self, param: Param<Tensor<D, Int>>) -> Param<Tensor<D, Int>> {
-        let (_, value, mapper) = param.consume();
-        Param::from_mapped_value(self.next(), value, mapper)
-    }
-    fn map_bool<const D: usize>(&mut self, param: Param<Tensor<D, Bool>>) -> Param<Tensor<D, Bool>> {
-        let (_, value, mapper) = param.consume();
-        Param::from_mapped_value(self.next(), value, mapper)
-    }
-}
-
-/// The SHA-256 of a file, as lowercase hex.
-fn sha256_file(path: &Path) -> Result<String> {
-    Ok(sha256_hex(&std::fs::read(path).map_err(|e| err(path, e.to_string()))?))
-}
-
+/// The SHA-256 of bytes, as lowercase hex.
 fn sha256_hex(bytes: &[u8]) -> String {
     use sha2::Digest;
     sha2::Sha256::digest(bytes).iter().map(|b| format!("{b:02x}")).collect()
@@ -158,12 +147,9 @@ fn err(path: &Path, msg: impl Into<String>) -> ModelError {
 impl TrainedModel {
     pub fn save(&self, dir: &Path) -> Result<()> {
         std::fs::create_dir_all(dir).map_err(|e| err(dir, e.to_string()))?;
-        let mut digest = String::new();
-        with_temp_then_rename(&dir.join(WEIGHTS), |tmp| {
-            self.net.clone().map(&mut CanonicalIds(0)).save_file(tmp).map_err(|e| err(tmp, e.to_string()))?;
-            digest = sha256_file(tmp)?;
-            Ok::<(), ModelError>(())
-        })?;
+        let weights = canonical_weights(&self.net).map_err(|e| err(&dir.join(WEIGHTS), e))?;
+        let digest = sha256_hex(&weights);
+        with_temp_then_rename(&dir.join(WEIGHTS), |tmp| std::fs::write(tmp, &weights).map_err(|e| err(tmp, e.to_string())))?;
         let manifest = Manifest { weights_sha256: Some(digest), ..self.manifest.clone() };
         write_json_atomic(&dir.join(MANIFEST), &manifest)?;
         Ok(())

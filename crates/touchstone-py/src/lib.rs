@@ -39,7 +39,9 @@ fn signals(x: &Bound<'_, PyAny>) -> PyResult<Vec<Signal>> {
             .iter()
             .enumerate()
             .map(|(i, item)| {
-                let a = item.extract::<PyReadonlyArray2<'_, f32>>().map_err(|_| value_error(format!("X[{i}]: expected a 2-D float32 array (n_channels, n_timepoints)")))?;
+                let a = item
+                    .extract::<PyReadonlyArray2<'_, f32>>()
+                    .map_err(|_| value_error(format!("X[{i}]: expected a 2-D float32 array (n_channels, n_timepoints)")))?;
                 Ok(transposed(a.as_array()))
             })
             .collect();
@@ -58,7 +60,13 @@ fn transposed(case: ArrayView2<'_, f32>) -> Signal {
 
 /// A dataset of signals `x` and targets `y` (class indices into `class_names`, or real values
 /// for `regression`), named as the Python caller names them.
-fn dataset(x: &Bound<'_, PyAny>, y: &Bound<'_, PyAny>, classes: Vec<String>, channels: Option<Vec<String>>, modalities: Vec<(String, Vec<usize>)>) -> PyResult<Dataset> {
+fn dataset(
+    x: &Bound<'_, PyAny>,
+    y: &Bound<'_, PyAny>,
+    classes: Vec<String>,
+    channels: Option<Vec<String>>,
+    modalities: Vec<(String, Vec<usize>)>,
+) -> PyResult<Dataset> {
     let signals = signals(x)?;
     let regression = classes.is_empty();
     let targets: Vec<Target> = if regression {
@@ -74,7 +82,11 @@ fn dataset(x: &Bound<'_, PyAny>, y: &Bound<'_, PyAny>, classes: Vec<String>, cha
     let n_channels = signals.first().map(|s| s.channels).unwrap_or(0);
     let ds = Dataset {
         name: "the arrays".into(),
-        samples: signals.into_iter().zip(targets).map(|(signal, target)| Sample { signal, target, group: None, partition: None, streams: Vec::new() }).collect(),
+        samples: signals
+            .into_iter()
+            .zip(targets)
+            .map(|(signal, target)| Sample { signal, target, group: None, partition: None, streams: Vec::new() })
+            .collect(),
         channel_names: channels.unwrap_or_else(|| (0..n_channels).map(|i| format!("ch_{i}")).collect()),
         modalities: modalities.into_iter().map(|(name, channels)| Modality { name, channels }).collect(),
         class_names: classes,
@@ -94,7 +106,10 @@ fn with_overrides<T: Serialize + DeserializeOwned>(defaults: &T, overrides: &str
     for (k, v) in o {
         if !b.contains_key(k) {
             let known: Vec<&String> = b.keys().collect();
-            return Err(value_error(format!("unknown option `{k}`: expected one of {}", known.iter().map(|s| s.as_str()).collect::<Vec<_>>().join(", "))));
+            return Err(value_error(format!(
+                "unknown option `{k}`: expected one of {}",
+                known.iter().map(|s| s.as_str()).collect::<Vec<_>>().join(", ")
+            )));
         }
         b.insert(k.clone(), v.clone());
     }
@@ -300,7 +315,15 @@ impl Classical {
 /// target), on per-channel standardised inputs unless `raw`, as `compare` fits it.
 #[pyfunction]
 #[pyo3(signature = (name, x, y, classes, seed, raw))]
-fn fit_classical(py: Python<'_>, name: &str, x: &Bound<'_, PyAny>, y: &Bound<'_, PyAny>, classes: Vec<String>, seed: u64, raw: bool) -> PyResult<Classical> {
+fn fit_classical(
+    py: Python<'_>,
+    name: &str,
+    x: &Bound<'_, PyAny>,
+    y: &Bound<'_, PyAny>,
+    classes: Vec<String>,
+    seed: u64,
+    raw: bool,
+) -> PyResult<Classical> {
     let method = touchstone_eval::methods::lookup(name).map_err(value_error)?;
     if method.kind != touchstone_eval::methods::Kind::Classical {
         return Err(value_error(format!("`{name}` is a deep model: use fit_deep")));
@@ -357,7 +380,9 @@ fn load<'py>(py: Python<'py>, spec: &str) -> PyResult<Bound<'py, pyo3::types::Py
     }
     match ds.task {
         TaskKind::Regression => d.set_item("y", ds.real_targets().map_err(value_error)?.into_pyarray(py))?,
-        TaskKind::Classification => d.set_item("y", ds.labels().map_err(value_error)?.into_iter().map(|k| k as i64).collect::<Vec<_>>().into_pyarray(py))?,
+        TaskKind::Classification => {
+            d.set_item("y", ds.labels().map_err(value_error)?.into_iter().map(|k| k as i64).collect::<Vec<_>>().into_pyarray(py))?
+        }
         TaskKind::MultiLabel => {
             let hot = ds.multi_hot().map_err(value_error)?;
             d.set_item("y", Array2::from_shape_vec((ds.len(), ds.n_classes()), hot).map_err(value_error)?.into_pyarray(py))?
@@ -405,11 +430,25 @@ fn run_experiment(py: Python<'_>, command: &str, over: &serde_json::Value, optio
             let holdout = over.get("holdout").and_then(|v| v.as_f64()).unwrap_or(0.2);
             let folds = over.get("folds").and_then(|v| v.as_u64()).unwrap_or(5) as usize;
             let a = with_overrides(&defaults, &rest(&["holdout", "folds"]))?;
-            py.detach(|| if command == "train" { protocol::train(&a, holdout).map(|_| ()) } else { protocol::cross_validate(&a, folds, |_, _| {}).map(|_| ()) })
-                .map_err(value_error)?;
+            py.detach(|| {
+                if command == "train" {
+                    protocol::train(&a, holdout).map(|_| ())
+                } else {
+                    protocol::cross_validate(&a, folds, |_, _| {}).map(|_| ())
+                }
+            })
+            .map_err(value_error)?;
         }
         "compare" => {
-            let defaults = touchstone_eval::compare::CompareOptions { data: get("data")?, methods: Vec::new(), folds: None, seed: 42, raw: false, epochs: None, out: out.clone() };
+            let defaults = touchstone_eval::compare::CompareOptions {
+                data: get("data")?,
+                methods: Vec::new(),
+                folds: None,
+                seed: 42,
+                raw: false,
+                epochs: None,
+                out: out.clone(),
+            };
             let o = with_overrides(&defaults, options)?;
             py.detach(|| touchstone_eval::compare::run(&o).map(|_| ())).map_err(value_error)?;
         }

@@ -119,8 +119,11 @@ class _Deep(BaseEstimator):
             "show_progress": False,
             "latency_calls": 1,
         }
-        if getattr(self, "class_weight", "balanced") is None:
+        weight = getattr(self, "class_weight", "balanced")
+        if weight is None:
             o["no_class_weights"] = True
+        elif not (isinstance(weight, str) and weight == "balanced"):
+            raise ValueError(f"class_weight: expected 'balanced' (inverse class frequency) or None, got {weight!r}; per-class weights are not supported")
         return o
 
     def _fit(self, X_raw, X, y, classes):
@@ -374,9 +377,18 @@ class _Clusterer(ClusterMixin, BaseEstimator):
         _features(self, X_raw, reset=True)
         if isinstance(X, list):
             raise ValueError("clustering needs cases of one length")
-        if self.n_clusters < 1 or self.n_clusters > n_cases(X):
-            raise ValueError(f"n_clusters={self.n_clusters}: expected 1 to n_cases={n_cases(X)}")
-        self.labels_ = _native.cluster(self._name(), X, int(self.n_clusters), json.dumps(self._options()))
+        n = n_cases(X)
+        if self.n_clusters < 1 or self.n_clusters > n:
+            raise ValueError(f"n_clusters={self.n_clusters}: expected 1 to n_samples={n}")
+        if self.n_clusters == 1:
+            # One cluster holds everything; the methods need two or more to have anything to do.
+            self.labels_ = np.zeros(n, dtype=np.int64)
+            return self
+        options = self._options()
+        if self._name() == "spectral":
+            # The CLI's 10-nearest-neighbour graph, on fewer neighbours when there are few cases.
+            options["affinity"] = f"knn:{min(10, n - 1)}"
+        self.labels_ = _native.cluster(self._name(), X, int(self.n_clusters), json.dumps(options))
         return self
 
     def fit_predict(self, X, y=None):

@@ -22,11 +22,11 @@ def cv(data, model, out, *, folds=5, seed=42, **options):
     return _run("cv", data=data, model=model, out=out, folds=folds, seed=seed, **options)
 
 
-def compare(data, methods, out, *, folds=None, seed=42, raw=False, epochs=None):
+def compare(data, methods, out, *, folds=None, seed=42, raw=False, epochs=None, verbose=True):
     """`touchstone compare`: several methods on identical splits (accuracy, Acc_min, params, latency)."""
     if isinstance(methods, str):
         methods = [m.strip() for m in methods.split(",") if m.strip()]
-    return _run("compare", data=data, methods=list(methods), out=out, folds=folds, seed=seed, raw=raw, epochs=epochs)
+    return _run("compare", verbose, data=data, methods=list(methods), out=out, folds=folds, seed=seed, raw=raw, epochs=epochs)
 
 
 def robustness(model, data, out, **options):

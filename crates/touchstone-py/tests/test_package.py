@@ -1,0 +1,110 @@
+"""The package as a user meets it: loading data specs, unequal lengths, streaming rows, pickles,
+and one-line errors for bad input."""
+import pickle
+
+import numpy as np
+import pytest
+
+import touchstone as ts
+
+
+def test_load_gives_aeon_arrays_and_the_metadata(shared):
+    ds = ts.load(f"ts:{shared}/BasicMotions?modalities=acc:0-2,gyro:3-5")
+    assert ds.X.shape == (80, 6, 100) and ds.X.dtype == np.float32
+    assert list(ds.split) == [0] * 40 + [1] * 40
+    assert sorted(set(ds.y)) == ["Badminton", "Running", "Standing", "Walking"]
+    assert ds.modalities == [("acc", [0, 1, 2]), ("gyro", [3, 4, 5])]
+    assert ds.task == "classification" and ds.groups is None
+    # Unequal lengths come as a list of (C, T_i) arrays (aeon's layout).
+    jv = ts.load(f"ts:{shared}/JapaneseVowels")
+    assert isinstance(jv.X, list) and jv.X[0].shape[0] == 12 and len({x.shape[1] for x in jv.X}) > 1
+    # A ROS 2 bag folder: runs are groups.
+    bags = ts.load(f"rosbag:{shared}/vulpi_bags")
+    assert bags.X.ndim == 3 and bags.groups is not None and len(set(bags.groups)) > 10
+
+
+def test_a_bad_spec_is_a_value_error_naming_the_file(tmp_path):
+    with pytest.raises(ValueError, match="nope"):
+        ts.load(f"ts:{tmp_path}/nope.ts")
+    with pytest.raises(ValueError, match="model"):
+        ts.load_model(tmp_path)
+
+
+def test_unequal_lengths_train_and_predict(shared):
+    jv = ts.load(f"ts:{shared}/JapaneseVowels")
+    X_train, y_train, X_test, y_test = jv.train_test()
+    knn = ts.KnnDtwClassifier().fit(X_train, y_train)
+    # Published 1-NN DTW (full window) on JapaneseVowels: 0.95; k = 3 is close.
+    assert knn.score(X_test, y_test) > 0.9
+    tcn = ts.TcnClassifier(epochs=15, random_state=0).fit(X_train, y_train)
+    assert tcn.score(X_test, y_test) > 0.8
+
+
+def test_streaming_rows_equals_predicting_each_window_offline(shared):
+    ds = ts.load(f"ts:{shared}/BasicMotions")
+    X_train, y_train, X_test, _ = ds.train_test()
+    clf = ts.HaptrClassifier(modalities="acc:0-2,gyro:3-5", epochs=5, random_state=2).fit(X_train, y_train)
+    rows = np.concatenate([x.T for x in X_test[:4]])  # 400 rows, windows straddle cases
+    stream, t, stride = clf.model_.stream(stride=7), clf.model_.seq_len, 7
+    got = [(i, p) for i, row in enumerate(rows) if (p := stream.push(row)) is not None]
+    assert [i for i, _ in got] == list(range(max(t, stride) - 1, len(rows), stride))
+    windows = np.stack([rows[i + 1 - t : i + 1].T for i, _ in got])
+    offline = clf.model_.predict_proba(windows)
+    assert np.allclose(np.stack([p["probabilities"] for _, p in got]), offline, atol=1e-6)
+    assert [p["class"] for _, p in got] == list(clf.model_.predict(windows))
+
+
+def test_pickles_round_trip_the_exact_model(shared):
+    ds = ts.load(f"ts:{shared}/BasicMotions")
+    X_train, y_train, X_test, y_test = ds.train_test()
+    for est in [ts.HaptrClassifier(epochs=3, random_state=1), ts.MiniRocketClassifier(random_state=1)]:
+        est.fit(X_train, y_train)
+        back = pickle.loads(pickle.dumps(est))
+        assert np.array_equal(back.predict(X_test), est.predict(X_test))
+        assert np.array_equal(back.predict_proba(X_test), est.predict_proba(X_test))
+
+
+def test_bad_arrays_are_refused_with_a_clear_error(shared):
+    ds = ts.load(f"ts:{shared}/BasicMotions")
+    X_train, y_train, X_test, _ = ds.train_test()
+    bad = X_train.copy()
+    bad[3, 2, 5] = np.nan
+    with pytest.raises(ValueError, match="NaN"):
+        ts.HaptrClassifier(epochs=1).fit(bad, y_train)
+    clf = ts.RocketClassifier(random_state=0).fit(X_train, y_train)
+    with pytest.raises(ValueError, match="X has 5 features, but RocketClassifier is expecting 6"):
+        clf.predict(X_test[:, :5])
+    with pytest.raises(ValueError, match="channel_names"):
+        ts.TcnClassifier(epochs=1, channel_names=["a"]).fit(X_train, y_train)
+    with pytest.raises(ValueError, match="unknown option"):
+        ts.train("ts:x", "tcn-light", "/tmp/never", bogus=1)
+
+
+def test_clusterers_group_well_separated_series():
+    rng = np.random.default_rng(0)
+    t = np.linspace(0, 1, 40)
+    X = np.concatenate([np.sin(2 * np.pi * f * t) + 0.05 * rng.standard_normal((30, 1, 40)) for f in (1, 3, 7)])
+    truth = np.repeat([0, 1, 2], 30)
+    from sklearn.metrics import adjusted_rand_score
+
+    for est in [ts.KMeansClustering(n_clusters=3, random_state=0), ts.WardClustering(n_clusters=3), ts.DecClustering(n_clusters=3, random_state=0)]:
+        assert adjusted_rand_score(truth, est.fit_predict(X)) > 0.9, type(est).__name__
+
+
+def test_the_readme_example_runs_as_written(shared, tmp_path, monkeypatch):
+    """The README's Python example, run from the repository root as a user would."""
+    import contextlib
+    import io
+    import pathlib
+    import re
+
+    repo = pathlib.Path(__file__).resolve().parents[3]
+    readme = (repo / "README.md").read_text()
+    code = re.search(r"## Python\n.*?```python\n(.*?)```", readme, re.S).group(1)
+    code = code.replace("../shared/data", str(shared)).replace("runs/basicmotions-py", str(tmp_path / "m"))
+    out = io.StringIO()
+    with contextlib.redirect_stdout(out):
+        exec(compile(code, "README.md", "exec"), {})
+    lines = out.getvalue().splitlines()
+    assert float(lines[0]) >= 0.75, f"test accuracy {lines[0]}"
+    assert len(lines) > 1 and lines[1].split()[0] in {"Badminton", "Running", "Standing", "Walking"}
