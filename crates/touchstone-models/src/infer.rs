@@ -297,6 +297,31 @@ impl TrainedModel {
         self.predictions(&self.signals_only(signals)?, &[], Path::Fast)
     }
 
+    /// Class probabilities only, `n × classes` row-major, on the fast path: no class names, no
+    /// modality weights (HAPTR2 would compute and copy T × M of them per sample) — the Python
+    /// package's `predict_proba`, whose per-call cost is all overhead but the forward pass.
+    pub fn predict_proba(&self, signals: &[Signal]) -> Result<Vec<f32>> {
+        if self.is_regression() || self.manifest.multi_label {
+            return Ok(self.predict(signals)?.into_iter().flat_map(|p| p.probabilities).collect());
+        }
+        let signals = self.signals_only(signals)?;
+        let mut out = Vec::with_capacity(signals.len() * self.manifest.class_names.len());
+        self.with_fast(|fast| {
+            self.fast_outputs(fast, &signals, &[], |fast, inputs| {
+                let logits = fast.forward(inputs[0], &inputs[1..], None);
+                let max = logits.iter().fold(f32::NEG_INFINITY, |m, &v| m.max(v));
+                let start = out.len();
+                out.extend(logits.iter().map(|&v| (v - max).exp()));
+                let sum: f32 = out[start..].iter().sum();
+                out[start..].iter_mut().for_each(|v| *v /= sum);
+            })
+        })??;
+        if let Some(i) = out.iter().position(|v| !v.is_finite()) {
+            return Err(non_finite(&self.manifest.model, i / self.manifest.class_names.len().max(1)));
+        }
+        Ok(out)
+    }
+
     /// As [`predict`](Self::predict) on the chosen path (`Path::Burn` for burn's forward pass).
     pub fn predict_on(&self, signals: &[Signal], path: Path) -> Result<Vec<Prediction>> {
         self.predictions(&self.signals_only(signals)?, &[], path)

@@ -6,7 +6,8 @@ package's import time. Writes JSON and Markdown (docs/results/python/ by default
 A HAPTR2-Light is fitted for 2 epochs on random 160 x 6 cases (timing needs weights, not
 accuracy); `predict_proba` on one (1, 6, 160) float32 case is timed call by call with
 `perf_counter_ns`, and `TrainedModel.latency_us` times the same model's fast path inside Rust
-(the figure the CLI's reports give). Medians over `--calls` calls after 10 % warm-up.
+(the figure the CLI's reports give) and `predict_proba` of the same case timed inside Rust (the
+call Python makes, without the binding). Medians over `--calls` calls after 10 % warm-up.
 """
 import argparse
 import json
@@ -46,22 +47,31 @@ def main():
     model = clf.model_
     one = np.ascontiguousarray(X[:1])
     warm = max(a.calls // 10, 1)
-    rows = {}
-    for name, call in [("TrainedModel.predict_proba", lambda: model.predict_proba(one)), ("HaptrClassifier.predict_proba", lambda: clf.predict_proba(one))]:
-        for _ in range(warm):
-            call()
-        ns = []
-        for _ in range(a.calls):
-            t = time.perf_counter_ns()
-            call()
-            ns.append(time.perf_counter_ns() - t)
-        rows[name] = statistics.median(ns) / 1000
-    rust = model.latency_us(a.calls)
+    calls = [("TrainedModel.predict_proba", lambda: model.predict_proba(one)), ("HaptrClassifier.predict_proba", lambda: clf.predict_proba(one))]
+    # Three rounds, each timing the Rust baselines and the Python calls back to back; medians of
+    # the rounds (the machine's other load moves all of them together).
+    rounds = []
+    for _ in range(3):
+        r = {"rust": model.native.predict_proba_latency_us(one, a.calls), "rust_network": model.latency_us(a.calls)}
+        for name, call in calls:
+            for _ in range(warm):
+                call()
+            ns = []
+            for _ in range(a.calls):
+                t = time.perf_counter_ns()
+                call()
+                ns.append(time.perf_counter_ns() - t)
+            r[name] = statistics.median(ns) / 1000
+        rounds.append(r)
+    med = {k: statistics.median(r[k] for r in rounds) for k in rounds[0]}
+    rust, rust_report = med.pop("rust"), med.pop("rust_network")
+    rows = med
     result = {
         "model": "haptr2-light",
         "shape": "1x6x160",
         "calls": a.calls,
-        "rust_fast_path_median_us": rust,
+        "rust_predict_proba_median_us": rust,
+        "rust_fast_path_network_median_us": rust_report,
         "python_median_us": rows,
         "python_overhead_us": {k: v - rust for k, v in rows.items()},
         "import_s": {"import touchstone": import_seconds("import touchstone"), "import touchstone + estimators (scikit-learn)": import_seconds("import touchstone; touchstone.HaptrClassifier")},
@@ -79,9 +89,14 @@ def main():
         "",
         f"HAPTR2-Light, one {result['shape']} float32 case, median of {a.calls} calls after warm-up; Python {result['python']}, numpy {result['numpy']}.",
         "",
-        "| call | median µs | over the Rust fast path |",
+        "Timings move with the machine's load (the fast path is ~100 µs on an idle AVX-512 core, several times that on a loaded",
+        "AVX2 one); the Rust and Python figures are taken back to back in one process, three rounds, so their difference is the",
+        "binding's cost.",
+        "",
+        "| call | median µs | over the same call in Rust |",
         "|---|---|---|",
-        f"| Rust fast path (`latency_us`, timed in Rust) | {rust:.1f} | — |",
+        f"| Rust: the network alone on prepared inputs (the reports' latency) | {rust_report:.1f} | — |",
+        f"| Rust: `TrainedModel::predict_proba` on the case (standardise, pad, forward, softmax), timed in Rust | {rust:.1f} | — |",
     ]
     md += [f"| `{k}` | {v:.1f} | +{v - rust:.1f} µs |" for k, v in rows.items()]
     md += ["", "| import | seconds |", "|---|---|"] + [f"| `{k}` | {v:.3f} |" for k, v in result["import_s"].items()]

@@ -142,8 +142,7 @@ impl Model {
         let signals = signals(x)?;
         let m = &self.inner;
         let k = m.manifest.class_names.len();
-        let preds = py.detach(|| m.predict(&signals)).map_err(value_error)?;
-        let flat: Vec<f32> = preds.into_iter().flat_map(|p| p.probabilities).collect();
+        let flat = py.detach(|| m.predict_proba(&signals)).map_err(value_error)?;
         Ok(Array2::from_shape_vec((flat.len() / k.max(1), k), flat).map_err(value_error)?.into_pyarray(py))
     }
 
@@ -201,6 +200,20 @@ impl Model {
     fn latency_us(&self, py: Python<'_>, calls: usize) -> f64 {
         let m = &self.inner;
         py.detach(|| m.latency(calls.max(1), (calls / 10).max(1)).median)
+    }
+
+    /// Median latency (µs) of `predict_proba` on `x` timed inside Rust (the same call Python makes,
+    /// without the binding): the baseline the Python per-call overhead is measured against.
+    fn predict_proba_latency_us(&self, py: Python<'_>, x: &Bound<'_, PyAny>, calls: usize) -> PyResult<f64> {
+        let signals = signals(x)?;
+        let m = &self.inner;
+        m.predict_proba(&signals).map_err(value_error)?;
+        Ok(py.detach(|| {
+            touchstone_data::timing::time_calls(calls.max(1), (calls / 10).max(1), || {
+                std::hint::black_box(m.predict_proba(&signals).ok());
+            })
+            .median
+        }))
     }
 
     /// A row-by-row classifier of the last `seq_len` rows.

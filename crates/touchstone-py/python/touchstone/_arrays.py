@@ -10,6 +10,8 @@ import numpy as np
 
 def as_series(X, *, name="X"):
     """`X` as a C-contiguous float32 `(n, C, T)` array, or a list of `(C, T_i)` arrays."""
+    if isinstance(X, np.ndarray) and X.dtype == np.float32 and X.ndim == 3 and X.flags.c_contiguous and X.size and np.isfinite(X).all():
+        return X  # already what Rust reads: skip check_array (a few hundred µs per call)
     from sklearn.utils.validation import check_array  # here: importing scikit-learn takes a second
 
     if isinstance(X, (list, tuple)) and len(X) > 0 and all(hasattr(x, "shape") or isinstance(x, (list, tuple)) for x in X):

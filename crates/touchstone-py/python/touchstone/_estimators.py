@@ -11,7 +11,8 @@ import json
 import numpy as np
 from sklearn.base import BaseEstimator, ClassifierMixin, ClusterMixin, RegressorMixin
 from sklearn.utils.multiclass import check_classification_targets
-from sklearn.utils.validation import check_is_fitted, column_or_1d
+from sklearn.exceptions import NotFittedError
+from sklearn.utils.validation import column_or_1d
 
 from . import _native
 from ._arrays import as_series, n_cases, n_channels
@@ -46,6 +47,13 @@ def _features(est, X_raw, reset):
     want = getattr(est, "n_features_in_", None)
     if want is not None and width is not None and width != want:
         raise ValueError(f"X has {width} features, but {type(est).__name__} is expecting {want} features as input.")
+
+
+def _fitted(est, attribute):
+    """scikit-learn's `check_is_fitted` for the one attribute fit sets (it inspects every
+    attribute, which costs more than a prediction on one case)."""
+    if not hasattr(est, attribute):
+        raise NotFittedError(f"This {type(est).__name__} instance is not fitted yet. Call 'fit' with appropriate arguments before using this estimator.")
 
 
 def _checked(X, y, real=False):
@@ -139,11 +147,11 @@ class _Deep(BaseEstimator):
 
     def save(self, path):
         """Writes the model folder (`model.json` + `model.bpk`), the one `touchstone predict` reads."""
-        check_is_fitted(self, "model_")
+        _fitted(self, "model_")
         self.model_.save(path)
 
     def _series(self, X):
-        check_is_fitted(self, "model_")
+        _fitted(self, "model_")
         X_raw = X
         X = as_series(X)
         _features(self, X_raw, reset=False)
@@ -292,7 +300,7 @@ class _Classical(BaseEstimator):
         return self
 
     def _series(self, X):
-        check_is_fitted(self, "fitted_")
+        _fitted(self, "fitted_")
         X_raw = X
         X = as_series(X)
         _features(self, X_raw, reset=False)
