@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # Regenerates the results under docs/results/ (run from the repository root, with
-# ../shared/data beside it): `regenerate.sh [all|vulpi|small|bench|demo|sim|classic|robust|regress|stiffness|cluster|fusion|fast|rosbag]`. Each block is the exact
+# ../shared/data beside it): `regenerate.sh [all|vulpi|small|bench|demo|sim|classic|robust|regress|stiffness|cluster|fusion|fast|rosbag|python]`. Each block is the exact
 # command quoted in docs/results/README.md.
 set -euo pipefail
 cd "$(dirname "$0")/../.."
@@ -260,4 +260,12 @@ if [[ $part == all || $part == rosbag ]]; then
     $T train --data "rosbag:$D/vulpi_bags?stride=0.5" --model haptr-light --epochs 5 --out runs/rosbag-haptr-light --no-resume
     keep runs/rosbag-haptr-light $R/rosbag/haptr-light
     taskset -c 0 $T predict --model runs/rosbag-haptr-light --input rosbag:$D/vulpi_bags --stride 5 --out runs/rosbag-replay.mcap > $R/rosbag/replay.json
+fi
+
+if [[ $part == all || $part == python ]]; then
+    # The Python package's per-call cost against the same call timed in Rust, and import time
+    # (a venv of its own; the wheel builds from this target directory).
+    python3 -m venv runs/venv-py
+    MATURIN_PEP517_ARGS="--features mujoco" runs/venv-py/bin/pip install --quiet ./crates/touchstone-py
+    runs/venv-py/bin/python crates/touchstone-py/bench/bench.py --out $R/python --calls 3000
 fi
