@@ -56,6 +56,14 @@ def _fitted(est, attribute):
         raise NotFittedError(f"This {type(est).__name__} instance is not fitted yet. Call 'fit' with appropriate arguments before using this estimator.")
 
 
+def _series_for(est, X, attribute):
+    """`X` as series for a fitted estimator (`attribute` is what fit set), its width checked."""
+    _fitted(est, attribute)
+    series = as_series(X)
+    _features(est, X, reset=False)
+    return series
+
+
 def _checked(X, y, real=False):
     """`X` as series and `y` as a 1-D array of as many entries (real: finite floats)."""
     X = as_series(X)
@@ -65,6 +73,15 @@ def _checked(X, y, real=False):
     if n_cases(X) != len(y):
         raise ValueError(f"X has {n_cases(X)} cases but y has {len(y)} entries")
     return X, y
+
+
+def _classes(est, X, y):
+    """Checked `X` and labels: sets `classes_` (sorted, as scikit-learn orders them) and returns
+    `(X as given, X as series, class index per case, class names)`."""
+    X_raw, X, y = X, *_checked(X, y)
+    check_classification_targets(y)
+    est.classes_, idx = np.unique(y, return_inverse=True)
+    return X_raw, X, idx.astype(np.int64), [str(c) for c in est.classes_]
 
 
 def _modalities(modalities, channels):
@@ -151,20 +168,13 @@ class _Deep(BaseEstimator):
         self.model_.save(path)
 
     def _series(self, X):
-        _fitted(self, "model_")
-        X_raw = X
-        X = as_series(X)
-        _features(self, X_raw, reset=False)
-        return X
+        return _series_for(self, X, "model_")
 
 
 class _DeepClassifier(ClassifierMixin, _Deep):
     def fit(self, X, y):
         """Trains on `X` (`(n_cases, n_channels, n_timepoints)`) and labels `y`."""
-        X_raw, X, y = X, *_checked(X, y)
-        check_classification_targets(y)
-        self.classes_, idx = np.unique(y, return_inverse=True)
-        return self._fit(X_raw, X, idx.astype(np.int64), [str(c) for c in self.classes_])
+        return self._fit(*_classes(self, X, y))
 
     def predict_proba(self, X):
         """Class probabilities `(n_cases, n_classes)`, columns in `classes_` order (fast path)."""
@@ -176,14 +186,20 @@ class _DeepClassifier(ClassifierMixin, _Deep):
         return self.classes_[k]
 
 
-class _DeepRegressor(RegressorMixin, _Deep):
+class _Regressor(RegressorMixin):
+    """`fit` / `predict` of every regressor: real targets in, values in the target's units out."""
+
     def fit(self, X, y):
         """Trains on `X` and real targets `y`."""
         X_raw, X, y = X, *_checked(X, y, real=True)
         return self._fit(X_raw, X, y, [])
 
     def predict(self, X):
-        X = self._series(X)
+        return self._values(self._series(X))
+
+
+class _DeepRegressor(_Regressor, _Deep):
+    def _values(self, X):
         return self.model_.predict_values(X)
 
 
@@ -300,11 +316,7 @@ class _Classical(BaseEstimator):
         return self
 
     def _series(self, X):
-        _fitted(self, "fitted_")
-        X_raw = X
-        X = as_series(X)
-        _features(self, X_raw, reset=False)
-        return X
+        return _series_for(self, X, "fitted_")
 
     def __getstate__(self):
         state = self.__dict__.copy()
@@ -320,12 +332,10 @@ class _Classical(BaseEstimator):
 
 class _ClassicalClassifier(ClassifierMixin, _Classical):
     def fit(self, X, y):
-        X_raw, X, y = X, *_checked(X, y)
-        check_classification_targets(y)
-        self.classes_, idx = np.unique(y, return_inverse=True)
-        if len(self.classes_) < 2:
-            raise ValueError(f"only 1 class in y ({self.classes_[0]!r}): classification needs at least two classes")
-        return self._fit(X_raw, X, idx.astype(np.int64), [str(c) for c in self.classes_])
+        X_raw, X, idx, names = _classes(self, X, y)
+        if len(names) < 2:
+            raise ValueError(f"only 1 class in y ({names[0]!r}): classification needs at least two classes")
+        return self._fit(X_raw, X, idx, names)
 
     def predict(self, X):
         X = self._series(X)
@@ -342,13 +352,8 @@ class _ClassicalClassifier(ClassifierMixin, _Classical):
         return p
 
 
-class _ClassicalRegressor(RegressorMixin, _Classical):
-    def fit(self, X, y):
-        X_raw, X, y = X, *_checked(X, y, real=True)
-        return self._fit(X_raw, X, y, [])
-
-    def predict(self, X):
-        X = self._series(X)
+class _ClassicalRegressor(_Regressor, _Classical):
+    def _values(self, X):
         return self.fitted_.predict(X)
 
 
