@@ -84,3 +84,12 @@ def test_compare_returns_the_cli_report(shared, tmp_path):
     r = ts.compare(f"ts:{shared}/BasicMotions", ["minirocket", "knn-dtw"], tmp_path / "c", verbose=False)
     assert r == _json(tmp_path / "c" / "report.json")
     assert [m["name"] for m in r["methods"]] == ["minirocket", "knn-dtw"]
+
+
+def test_robustness_from_python_is_the_cli_report(shared, tmp_path):
+    data = f"ts:{shared}/BasicMotions?modalities=acc:0-2,gyro:3-5"
+    trained = ts.train(data, "haptr2-light", tmp_path / "m", epochs=3, seed=2, latency_calls=3, verbose=False)
+    r = ts.robustness(tmp_path / "m", data, tmp_path / "r", scenarios="N,0", sweeps=["gaussian:0:0.5:3"], verbose=False)
+    assert r == _json(tmp_path / "r" / "report.json")
+    assert abs(r["clean_accuracy"] - trained["accuracy"]) < 1e-9
+    assert len(r["sweeps"]) > 0 and len(r["scenarios"]) > 0
