@@ -108,3 +108,15 @@ def test_the_readme_example_runs_as_written(shared, tmp_path, monkeypatch):
     lines = out.getvalue().splitlines()
     assert float(lines[0]) >= 0.75, f"test accuracy {lines[0]}"
     assert len(lines) > 1 and lines[1].split()[0] in {"Badminton", "Running", "Standing", "Walking"}
+
+
+def test_every_estimator_takes_random_state_and_imports_lazily():
+    import subprocess
+    import sys
+
+    for name in ts._ESTIMATORS:
+        est = getattr(ts, name)()
+        assert "random_state" in est.get_params(), name
+    # Loading a model and predicting needs numpy and the extension, not scikit-learn.
+    code = "import sys, touchstone; touchstone.load_model; assert 'sklearn' not in sys.modules, 'sklearn imported'"
+    subprocess.run([sys.executable, "-c", code], check=True)

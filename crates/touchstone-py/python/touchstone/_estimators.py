@@ -361,7 +361,9 @@ def _classical(name, base, method, doc, seeded=True):
     full = doc + "\n\n    raw : bool, fit on the recordings as given (as aeon and the UCR/UEA figures) instead of per-channel standardised inputs.\n"
     if seeded:
         full += "    random_state : int, RandomState or None (None: the CLI's default seed, 42).\n"
-    params = [("raw", False)] + ([("random_state", None)] if seeded else [])
+    else:
+        full += "    random_state : accepted like every estimator's, and unused: the method draws nothing at random.\n"
+    params = [("raw", False), ("random_state", None)]
     return _with_params(type(name, (base,), {"__doc__": full, "_method": method, "_params": params, "__module__": __name__}))
 
 
