@@ -74,7 +74,11 @@ fn dataset(
         y.as_array().iter().map(|&v| Target::Real(v as f32)).collect()
     } else {
         let y = y.extract::<PyReadonlyArray1<'_, i64>>()?;
-        y.as_array().iter().map(|&k| Target::Class(k.max(0) as usize)).collect()
+        y.as_array()
+            .iter()
+            .enumerate()
+            .map(|(i, &k)| usize::try_from(k).map(Target::Class).map_err(|_| value_error(format!("y[{i}] = {k}: expected a class index ≥ 0"))))
+            .collect::<PyResult<_>>()?
     };
     if targets.len() != signals.len() {
         return Err(value_error(format!("y has {} entries but X has {} cases", targets.len(), signals.len())));
