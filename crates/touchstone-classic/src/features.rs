@@ -1,8 +1,10 @@
-//! A random-feature transform followed by the cross-validated ridge classifier: ROCKET and
-//! MiniROCKET share this head.
+//! A random-feature transform followed by a linear head — the cross-validated ridge, or for
+//! large sets the softmax head trained by Adam: ROCKET and MiniROCKET share both.
 
+use crate::logistic::{SoftmaxClassifier, SoftmaxConfig};
 use crate::ridge::{default_alphas, RidgeClassifier, RidgeRegressor};
 use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
 use touchstone_data::learn::{Predict, PredictValue};
 use touchstone_data::{DataError, Dataset, Result, Signal};
 
@@ -24,26 +26,84 @@ pub trait FeatureTransform: Sync {
     }
 }
 
+/// Which linear head a feature classifier fits on the transformed series.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum HeadChoice {
+    /// The ridge up to [`SOFTMAX_FROM`] training series, the softmax head above (the authors'
+    /// recipe: the ridge's leave-one-out solve grows as n·p²).
+    #[default]
+    Auto,
+    Ridge,
+    Softmax,
+}
+
+/// Training-set size from which [`HeadChoice::Auto`] switches to the softmax head (the ROCKET
+/// paper's "more than about 10,000 training examples").
+pub const SOFTMAX_FROM: usize = 10_000;
+
+/// A fitted linear head.
+#[derive(Debug, Clone)]
+pub enum Head {
+    Ridge(RidgeClassifier),
+    Softmax(SoftmaxClassifier),
+}
+
+impl Head {
+    fn decision(&self, f: &[f32]) -> Vec<f64> {
+        match self {
+            Head::Ridge(r) => r.decision(f),
+            Head::Softmax(s) => s.decision(f),
+        }
+    }
+
+    fn n_params(&self) -> usize {
+        match self {
+            Head::Ridge(r) => r.n_params(),
+            Head::Softmax(s) => s.n_params(),
+        }
+    }
+}
+
 pub struct FeatureClassifier<T: FeatureTransform> {
     pub transform: T,
-    pub ridge: RidgeClassifier,
+    pub head: Head,
+    pub n_classes: usize,
 }
 
 impl<T: FeatureTransform> FeatureClassifier<T> {
-    pub fn fit(transform: T, train: &Dataset) -> Result<Self> {
+    /// Transforms `train` and fits the head `choice` names (`seed` drives the softmax head's
+    /// validation split and minibatch order).
+    pub fn fit(transform: T, train: &Dataset, choice: HeadChoice, seed: u64) -> Result<Self> {
         let labels = train.labels()?;
         let x = transform.transform_all(&train.samples.iter().map(|s| s.signal.clone()).collect::<Vec<_>>());
-        let ridge = RidgeClassifier::fit(&x, train.len(), transform.n_features(), &labels, train.n_classes(), &default_alphas())?;
-        Ok(FeatureClassifier { transform, ridge })
+        let (n, p, k) = (train.len(), transform.n_features(), train.n_classes());
+        let softmax = match choice {
+            HeadChoice::Auto => n > SOFTMAX_FROM,
+            HeadChoice::Ridge => false,
+            HeadChoice::Softmax => true,
+        };
+        let head = if softmax {
+            Head::Softmax(SoftmaxClassifier::fit(x, n, p, &labels, k, &SoftmaxConfig { seed, ..SoftmaxConfig::default() })?)
+        } else {
+            Head::Ridge(RidgeClassifier::fit(&x, n, p, &labels, k, &default_alphas())?)
+        };
+        Ok(FeatureClassifier { transform, head, n_classes: k })
+    }
+
+    /// The class of the largest decision value (the first of equals).
+    fn class_of(&self, f: &[f32]) -> usize {
+        let d = self.head.decision(f);
+        (0..self.n_classes).max_by(|&a, &b| d[a].total_cmp(&d[b]).then(b.cmp(&a))).unwrap_or(0)
     }
 }
 
 impl<T: FeatureTransform> Predict for FeatureClassifier<T> {
     fn predict(&self, signals: &[Signal]) -> Result<Vec<usize>> {
-        map_features(&self.transform, signals, |f| self.ridge.predict(f))
+        map_features(&self.transform, signals, |f| self.class_of(f))
     }
     fn n_params(&self) -> usize {
-        self.transform.n_params() + self.ridge.n_params()
+        self.transform.n_params() + self.head.n_params()
     }
 }
 

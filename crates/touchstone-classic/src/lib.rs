@@ -1,10 +1,11 @@
 //! Classical baselines behind the shared [`Fit`](touchstone_data::learn::Fit) /
 //! [`Predict`](touchstone_data::learn::Predict) traits: KNN-DTW, ROCKET and MiniROCKET with a
-//! cross-validated ridge classifier.
+//! cross-validated ridge classifier, or the softmax head trained by Adam for large sets.
 
 pub mod cluster;
 pub mod dtw;
 pub mod features;
+pub mod logistic;
 pub mod minirocket;
 pub mod ridge;
 pub mod rocket;

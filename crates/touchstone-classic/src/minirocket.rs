@@ -6,7 +6,7 @@
 //!
 //! Written here (no maintained crate has it); follows the reference algorithm step for step.
 
-use crate::features::{channel_major, random_channels, FeatureClassifier, FeatureRegressor, FeatureTransform};
+use crate::features::{channel_major, random_channels, FeatureClassifier, FeatureRegressor, FeatureTransform, HeadChoice};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
@@ -21,11 +21,14 @@ pub struct MiniRocket {
     pub features: usize,
     pub max_dilations_per_kernel: usize,
     pub seed: u64,
+    /// The classifier's linear head (regression always uses the ridge).
+    #[serde(default)]
+    pub head: HeadChoice,
 }
 
 impl Default for MiniRocket {
     fn default() -> Self {
-        MiniRocket { features: 10_000, max_dilations_per_kernel: 32, seed: 0 }
+        MiniRocket { features: 10_000, max_dilations_per_kernel: 32, seed: 0, head: HeadChoice::Auto }
     }
 }
 
@@ -220,7 +223,7 @@ impl Fit for MiniRocket {
     fn fit(&self, train: &Dataset) -> Result<Self::Model> {
         train.require_classification()?;
         let signals: Vec<Signal> = train.samples.iter().map(|s| s.signal.clone()).collect();
-        FeatureClassifier::fit(Transform::fit(self, &signals)?, train)
+        FeatureClassifier::fit(Transform::fit(self, &signals)?, train, self.head, self.seed)
     }
 }
 

@@ -65,17 +65,15 @@ impl Linear {
     }
 
     fn decision(&self, f: &[f32]) -> Vec<f64> {
-        let k = self.weights.ncols();
-        let mut out = self.intercept.clone();
-        for (j, &v) in f.iter().enumerate() {
-            let z = (v as f64 - self.mean[j]) / self.scale[j];
-            if z != 0.0 {
-                for (c, o) in out.iter_mut().enumerate().take(k) {
-                    *o += z * self.weights[(j, c)];
-                }
-            }
-        }
-        out
+        // Standardise once, then one contiguous dot product per output column (indexing the
+        // matrix element by element cost a tenth of a ROCKET query).
+        let z: Vec<f64> = f.iter().zip(&self.mean).zip(&self.scale).map(|((&v, m), s)| (v as f64 - m) / s).collect();
+        (0..self.weights.ncols())
+            .map(|c| {
+                let col = self.weights.col(c).try_as_col_major().expect("faer matrices are column-major").as_slice();
+                self.intercept[c] + z.iter().zip(col).map(|(a, b)| a * b).sum::<f64>()
+            })
+            .collect()
     }
 
     fn n_params(&self) -> usize {

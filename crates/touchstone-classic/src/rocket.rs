@@ -8,7 +8,7 @@
 //! model zoo). The
 //! convolution runs tap by tap over contiguous slices so the compiler vectorises it.
 
-use crate::features::{channel_major, random_channels, FeatureClassifier, FeatureRegressor, FeatureTransform};
+use crate::features::{channel_major, random_channels, FeatureClassifier, FeatureRegressor, FeatureTransform, HeadChoice};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
@@ -24,11 +24,14 @@ pub struct Rocket {
     /// z-normalise each series per channel first (aeon's default).
     pub normalise: bool,
     pub seed: u64,
+    /// The classifier's linear head (regression always uses the ridge).
+    #[serde(default)]
+    pub head: HeadChoice,
 }
 
 impl Default for Rocket {
     fn default() -> Self {
-        Rocket { kernels: 10_000, per_channel: false, normalise: true, seed: 0 }
+        Rocket { kernels: 10_000, per_channel: false, normalise: true, seed: 0, head: HeadChoice::Auto }
     }
 }
 
@@ -77,68 +80,147 @@ impl Transform {
         Transform { kernels, per_channel: cfg.per_channel, normalise: cfg.normalise, n_channels }
     }
 
-    /// Convolves one kernel over the given channel rows; returns (PPV, max).
+    /// Widest zero padding any kernel asks for: every row is stored with this many zeros
+    /// before it and this many plus [`LANES`] after it, so no tap needs a bounds clip.
+    fn max_padding(&self) -> usize {
+        self.kernels.iter().map(|k| k.padding).max().unwrap_or(0)
+    }
+
+    /// Convolves one kernel over the given zero-padded channel rows (`pad` zeros in front of
+    /// `t` values, at least `pad + LANES` behind) and returns (PPV, max).
+    ///
+    /// Why this shape: a query of 30 steps used to cost half as much as one of 160, because
+    /// the time went into ~270,000 short tap loops each clipped to the series and ending in a
+    /// scalar remainder. Here 32 outputs are accumulated in registers over all taps and
+    /// channels and stored never: the padded rows make every tap an unclipped 32-wide load, and
+    /// the cost is proportional to the series length. The sum runs in the same order as the
+    /// definition (bias, then channel by channel, tap by tap), the padding adding exact zeros.
     #[inline(always)]
-    fn apply(k: &Kernel, rows: &[&[f32]], buf: &mut Vec<f32>) -> (f32, f32) {
-        let t = rows[0].len();
+    fn apply(k: &Kernel, rows: &[&[f32]], pad: usize, t: usize) -> (f32, f32) {
         let span = (k.length - 1) * k.dilation;
         let out_len = (t + 2 * k.padding).saturating_sub(span);
         if out_len == 0 {
             return (0.0, 0.0);
         }
-        buf.clear();
-        buf.resize(out_len, k.bias);
-        for (ci, row) in rows.iter().enumerate() {
-            let w = &k.weights[ci * k.length..(ci + 1) * k.length];
-            for (j, &wj) in w.iter().enumerate() {
-                // Output i reads input i + j·d − padding: keep the indices inside the series.
-                let offset = (j * k.dilation) as isize - k.padding as isize;
-                let start = (-offset).max(0) as usize;
-                let end = ((t as isize - offset).max(0) as usize).min(out_len);
-                if start >= end {
-                    continue;
-                }
-                let src = &row[(start as isize + offset) as usize..(end as isize + offset) as usize];
-                for (o, &x) in buf[start..end].iter_mut().zip(src) {
-                    *o += wj * x;
-                }
-            }
-        }
+        // Output i reads input i + j·d − padding, stored at pad + i + j·d − padding.
+        let base = pad - k.padding;
         let mut positive = 0u32;
         let mut max = f32::MIN;
-        for &v in buf.iter() {
-            positive += (v > 0.0) as u32;
-            max = if v > max { v } else { max };
+        let mut i = 0;
+        while i < out_len {
+            let mut acc = [[k.bias; REGISTER]; LANES / REGISTER];
+            for (ci, row) in rows.iter().enumerate() {
+                let w = &k.weights[ci * k.length..(ci + 1) * k.length];
+                for (j, &wj) in w.iter().enumerate() {
+                    let at = base + i + j * k.dilation;
+                    for (r, acc) in acc.iter_mut().enumerate() {
+                        let x: &[f32; REGISTER] = row[at + r * REGISTER..at + (r + 1) * REGISTER].try_into().expect("rows are padded by LANES");
+                        for l in 0..REGISTER {
+                            acc[l] += wj * x[l];
+                        }
+                    }
+                }
+            }
+            for &v in acc.as_flattened()[..(out_len - i).min(LANES)].iter() {
+                positive += (v > 0.0) as u32;
+                max = if v > max { v } else { max };
+            }
+            i += LANES;
         }
         (positive as f32 / out_len as f32, max)
     }
+    /// [`Transform::apply`] with explicit AVX2 intrinsics: up to four registers of eight
+    /// outputs, independent chains of `mul` then `add` (not FMA: the same roundings as the
+    /// portable code). LLVM's auto-vectoriser turned the portable loop into scalar code with
+    /// spills; a short series' last block uses only the registers it fills.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    fn apply_avx2(k: &Kernel, rows: &[&[f32]], pad: usize, t: usize) -> (f32, f32) {
+        let span = (k.length - 1) * k.dilation;
+        let out_len = (t + 2 * k.padding).saturating_sub(span);
+        if out_len == 0 {
+            return (0.0, 0.0);
+        }
+        let base = pad - k.padding;
+        let mut positive = 0u32;
+        let mut max = f32::MIN;
+        let mut block = [0f32; LANES];
+        let mut i = 0;
+        while i < out_len {
+            let left = out_len - i;
+            match left.div_ceil(REGISTER) {
+                1 => Self::block_avx2::<1>(k, rows, base + i, &mut block),
+                2 => Self::block_avx2::<2>(k, rows, base + i, &mut block),
+                _ => Self::block_avx2::<4>(k, rows, base + i, &mut block),
+            }
+            for &v in &block[..left.min(LANES)] {
+                positive += (v > 0.0) as u32;
+                max = if v > max { v } else { max };
+            }
+            i += LANES;
+        }
+        (positive as f32 / out_len as f32, max)
+    }
+
+    /// `R` registers (8·R outputs from stored position `at`) of one kernel, into `block`.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    #[inline]
+    fn block_avx2<const R: usize>(k: &Kernel, rows: &[&[f32]], at: usize, block: &mut [f32; LANES]) {
+        use std::arch::x86_64::*;
+        let mut acc = [_mm256_set1_ps(k.bias); R];
+        for (ci, row) in rows.iter().enumerate() {
+            let w = &k.weights[ci * k.length..(ci + 1) * k.length];
+            for (j, &wj) in w.iter().enumerate() {
+                let from = at + j * k.dilation;
+                let x: &[f32; LANES] = row[from..from + LANES].try_into().expect("rows are padded by LANES");
+                let wv = _mm256_set1_ps(wj);
+                for (r, a) in acc.iter_mut().enumerate() {
+                    // SAFETY: `x` holds LANES ≥ 8·R floats, so r·8 .. r·8 + 8 is inside it.
+                    let v = unsafe { _mm256_loadu_ps(x.as_ptr().add(r * REGISTER)) };
+                    *a = _mm256_add_ps(*a, _mm256_mul_ps(wv, v));
+                }
+            }
+        }
+        for (r, a) in acc.iter().enumerate() {
+            // SAFETY: `block` holds LANES ≥ 8·R floats.
+            unsafe { _mm256_storeu_ps(block.as_mut_ptr().add(r * REGISTER), *a) };
+        }
+    }
 }
 
+/// Outputs accumulated together: four AVX2 registers of f32, so four independent chains of
+/// additions hide the adder's latency (one register alone left the loop latency-bound).
+const LANES: usize = 32;
+/// f32 lanes of one AVX2 register.
+const REGISTER: usize = 8;
+
 impl Transform {
+    /// Every kernel's (PPV, max) for `s`, each computed by `apply`.
     #[inline(always)]
-    fn transform_body(&self, s: &Signal, out: &mut [f32]) {
+    fn transform_with(&self, s: &Signal, out: &mut [f32], apply: impl Fn(&Kernel, &[&[f32]], usize, usize) -> (f32, f32)) {
         let x = channel_major(s, self.normalise);
-        let mut buf = Vec::new();
+        let t = s.len();
+        let pad = self.max_padding();
+        let stride = pad + t + pad + LANES;
+        let mut padded = vec![0f32; x.len() * stride];
+        for (c, row) in x.iter().enumerate() {
+            padded[c * stride + pad..c * stride + pad + t].copy_from_slice(row);
+        }
+        let rows: Vec<&[f32]> = padded.chunks_exact(stride).collect();
+        let mut picked: Vec<&[f32]> = Vec::with_capacity(x.len());
         let mut f = 0;
-        let groups: Vec<Vec<&[f32]>> =
-            if self.per_channel { x.iter().map(|row| vec![row.as_slice()]).collect() } else { vec![x.iter().map(|r| r.as_slice()).collect()] };
-        for rows in &groups {
+        let groups: Vec<Vec<&[f32]>> = if self.per_channel { rows.iter().map(|&r| vec![r]).collect() } else { vec![rows.clone()] };
+        for group in &groups {
             for k in &self.kernels {
-                let picked: Vec<&[f32]> = k.channels.iter().map(|&c| rows[c]).collect();
-                let (ppv, max) = Self::apply(k, &picked, &mut buf);
+                picked.clear();
+                picked.extend(k.channels.iter().map(|&c| group[c]));
+                let (ppv, max) = apply(k, &picked, pad, t);
                 out[f] = ppv;
                 out[f + 1] = max;
                 f += 2;
             }
         }
-    }
-
-    /// The same code compiled for AVX2 (8 f32 lanes per tap instead of SSE2's 4); runtime
-    /// dispatch keeps the binary portable.
-    #[cfg(target_arch = "x86_64")]
-    #[target_feature(enable = "avx2,fma")]
-    unsafe fn transform_avx2(&self, s: &Signal, out: &mut [f32]) {
-        self.transform_body(s, out)
     }
 }
 
@@ -151,11 +233,11 @@ impl FeatureTransform for Transform {
     }
     fn transform_into(&self, s: &Signal, out: &mut [f32]) {
         #[cfg(target_arch = "x86_64")]
-        if std::is_x86_feature_detected!("avx2") && std::is_x86_feature_detected!("fma") {
-            // SAFETY: the CPU has the features the function is compiled for (checked above).
-            return unsafe { self.transform_avx2(s, out) };
+        if std::is_x86_feature_detected!("avx2") {
+            // SAFETY: the CPU has AVX2, which `apply_avx2` is compiled for (checked above).
+            return self.transform_with(s, out, |k, rows, pad, t| unsafe { Self::apply_avx2(k, rows, pad, t) });
         }
-        self.transform_body(s, out)
+        self.transform_with(s, out, Self::apply)
     }
     fn n_params(&self) -> usize {
         self.kernels.iter().map(|k| k.weights.len() + 1).sum()
@@ -169,7 +251,7 @@ impl Fit for Rocket {
         if self.kernels == 0 {
             return Err(DataError::invalid("rocket: kernels must be at least 1"));
         }
-        FeatureClassifier::fit(Transform::new(self, train.n_channels(), train.max_len()), train)
+        FeatureClassifier::fit(Transform::new(self, train.n_channels(), train.max_len()), train, self.head, self.seed)
     }
 }
 
@@ -189,42 +271,66 @@ mod tests {
 
     #[test]
     fn one_kernel_equals_the_direct_definition() {
-        let cfg = Rocket { kernels: 200, per_channel: false, normalise: false, seed: 3 };
-        let t = 50;
-        let sig = Signal::new((0..t * 3).map(|i| ((i * 37 % 17) as f32 - 8.0) / 5.0).collect(), 3);
-        let tr = Transform::new(&cfg, 3, t);
-        let mut out = vec![0f32; tr.n_features()];
-        tr.transform_into(&sig, &mut out);
-        for (ki, k) in tr.kernels.iter().enumerate() {
-            let out_len = t + 2 * k.padding - (k.length - 1) * k.dilation;
-            let mut vals = Vec::new();
-            for i in 0..out_len {
-                let mut s = k.bias as f64;
-                for (ci, &c) in k.channels.iter().enumerate() {
-                    for j in 0..k.length {
-                        let idx = i as isize + (j * k.dilation) as isize - k.padding as isize;
-                        if idx >= 0 && (idx as usize) < t {
-                            s += k.weights[ci * k.length + j] as f64 * sig.at(idx as usize, c) as f64;
+        let cfg = Rocket { kernels: 200, per_channel: false, normalise: false, seed: 3, head: HeadChoice::Auto };
+        let fitted_len = 50;
+        let tr = Transform::new(&cfg, 3, fitted_len);
+        // The fitted length, a shorter query for which some kernels span the whole series (no
+        // output at all) and others read mostly padding, and a longer one.
+        for t in [fitted_len, 13, 61] {
+            let sig = Signal::new((0..t * 3).map(|i| ((i * 37 % 17) as f32 - 8.0) / 5.0).collect(), 3);
+            let mut out = vec![0f32; tr.n_features()];
+            tr.transform_into(&sig, &mut out);
+            for (ki, k) in tr.kernels.iter().enumerate() {
+                let Some(out_len) = (t + 2 * k.padding).checked_sub((k.length - 1) * k.dilation).filter(|&n| n > 0) else {
+                    assert_eq!((out[2 * ki], out[2 * ki + 1]), (0.0, 0.0), "kernel {ki} has no output at {t} steps");
+                    continue;
+                };
+                let mut vals = Vec::new();
+                for i in 0..out_len {
+                    let mut s = k.bias as f64;
+                    for (ci, &c) in k.channels.iter().enumerate() {
+                        for j in 0..k.length {
+                            let idx = i as isize + (j * k.dilation) as isize - k.padding as isize;
+                            if idx >= 0 && (idx as usize) < t {
+                                s += k.weights[ci * k.length + j] as f64 * sig.at(idx as usize, c) as f64;
+                            }
                         }
                     }
+                    vals.push(s);
                 }
-                vals.push(s);
+                let ppv = vals.iter().filter(|&&v| v > 0.0).count() as f32 / out_len as f32;
+                let max = vals.iter().cloned().fold(f64::MIN, f64::max) as f32;
+                assert!((out[2 * ki] - ppv).abs() < 1e-6, "kernel {ki}: ppv {} vs {ppv}", out[2 * ki]);
+                assert!((out[2 * ki + 1] - max).abs() < 1e-4, "kernel {ki}: max {} vs {max}", out[2 * ki + 1]);
             }
-            let ppv = vals.iter().filter(|&&v| v > 0.0).count() as f32 / out_len as f32;
-            let max = vals.iter().cloned().fold(f64::MIN, f64::max) as f32;
-            assert!((out[2 * ki] - ppv).abs() < 1e-6, "kernel {ki}: ppv {} vs {ppv}", out[2 * ki]);
-            assert!((out[2 * ki + 1] - max).abs() < 1e-4, "kernel {ki}: max {} vs {max}", out[2 * ki + 1]);
         }
         // The drawn hyper-parameters stay in their stated ranges.
         for k in &tr.kernels {
             assert!([7, 9, 11].contains(&k.length));
-            assert!((k.length - 1) * k.dilation < t + k.length, "dilation {} too large", k.dilation);
+            assert!((k.length - 1) * k.dilation < fitted_len + k.length, "dilation {} too large", k.dilation);
             assert!(k.bias.abs() <= 1.0);
             for c in 0..k.channels.len() {
                 let m: f32 = k.weights[c * k.length..(c + 1) * k.length].iter().sum::<f32>() / k.length as f32;
                 assert!(m.abs() < 1e-5, "weights not mean-centred");
             }
         }
-        assert_eq!(Transform::new(&Rocket { per_channel: true, ..cfg }, 3, t).n_features(), 2 * 200 * 3);
+        assert_eq!(Transform::new(&Rocket { per_channel: true, ..cfg }, 3, fitted_len).n_features(), 2 * 200 * 3);
+    }
+
+    #[test]
+    fn the_portable_kernels_give_the_same_features_as_the_dispatched_ones_bit_for_bit() {
+        // On an AVX2 machine `transform_into` runs the intrinsics; the portable loop must agree
+        // exactly (same order of the same roundings), per channel and across channels, at lengths
+        // that end in every kind of partial block.
+        for per_channel in [false, true] {
+            let tr = Transform::new(&Rocket { kernels: 300, per_channel, normalise: true, seed: 5, head: HeadChoice::Auto }, 2, 70);
+            for t in [9, 17, 33, 70, 101] {
+                let sig = Signal::new((0..t * 2).map(|i| ((i * 53 % 29) as f32 - 14.0) / 7.0).collect(), 2);
+                let (mut fast, mut portable) = (vec![0f32; tr.n_features()], vec![0f32; tr.n_features()]);
+                tr.transform_into(&sig, &mut fast);
+                tr.transform_with(&sig, &mut portable, Transform::apply);
+                assert_eq!(fast, portable, "{t} steps, per_channel {per_channel}");
+            }
+        }
     }
 }

@@ -4,6 +4,7 @@
 
 use anyhow::{bail, Result};
 use touchstone_classic::dtw::KnnDtw;
+use touchstone_classic::features::HeadChoice;
 use touchstone_classic::minirocket::MiniRocket;
 use touchstone_classic::rocket::Rocket;
 use touchstone_data::learn::{Fit, FitRegressor, Predict, PredictValue, StandardiseFirst};
@@ -56,9 +57,16 @@ pub const METHODS: &[Method] = &[
     deep("fusion-moe", true, false, "one encoder per modality, mixed by a gate (mixture of experts)"),
     deep("fusion-mid", true, false, "one encoder per modality, concatenated latents, MLP"),
     deep("fusion-lmf", true, false, "one encoder per modality, low-rank multimodal fusion (rank 8)"),
-    classical("rocket", "ROCKET, 10,000 random kernels over all channels, ridge"),
+    classical("rocket", "ROCKET, 10,000 random kernels over all channels, ridge (the softmax head above 10,000 series)"),
     classical("rocket-per-channel", "ROCKET with each kernel on one channel"),
-    classical("minirocket", "MiniROCKET, ~10,000 features, ridge"),
+    classical("minirocket", "MiniROCKET, ~10,000 features, ridge (the softmax head above 10,000 series)"),
+    Method {
+        name: "minirocket-softmax",
+        kind: Kind::Classical,
+        classes: true,
+        values: false,
+        help: "MiniROCKET with the softmax head trained by Adam at any size",
+    },
     classical("knn-dtw", "k = 3 nearest neighbours by DTW, full window"),
     classical("1nn-dtw", "1 nearest neighbour by DTW, full window"),
     classical("knn-dtw-band", "k = 3 nearest neighbours by DTW in a 10 % Sakoe-Chiba band"),
@@ -151,6 +159,7 @@ fn classical_of(name: &str, seed: u64) -> Option<Classical> {
         "rocket" => Classical::Rocket(Rocket { seed, ..Rocket::default() }),
         "rocket-per-channel" => Classical::Rocket(Rocket { seed, per_channel: true, ..Rocket::default() }),
         "minirocket" => Classical::MiniRocket(MiniRocket { seed, ..MiniRocket::default() }),
+        "minirocket-softmax" => Classical::MiniRocket(MiniRocket { seed, head: HeadChoice::Softmax, ..MiniRocket::default() }),
         "knn-dtw" => Classical::KnnDtw(KnnDtw::thesis()),
         "1nn-dtw" => Classical::KnnDtw(KnnDtw { k: 1, band: None }),
         // k = 3 within a Sakoe-Chiba band of 10 % of the length.

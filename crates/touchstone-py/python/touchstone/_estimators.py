@@ -367,8 +367,8 @@ def _classical(name, base, method, doc, seeded=True):
     return _with_params(type(name, (base,), {"__doc__": full, "_method": method, "_params": params, "__module__": __name__}))
 
 
-RocketClassifier = _classical("RocketClassifier", _ClassicalClassifier, "rocket", "ROCKET: 10,000 random convolution kernels, ridge classifier.")
-MiniRocketClassifier = _classical("MiniRocketClassifier", _ClassicalClassifier, "minirocket", "MiniROCKET: ~10,000 features, ridge classifier.")
+RocketClassifier = _classical("RocketClassifier", _ClassicalClassifier, "rocket", "ROCKET: 10,000 random convolution kernels, ridge classifier (the softmax head trained by Adam above 10,000 series).")
+MiniRocketClassifier = _classical("MiniRocketClassifier", _ClassicalClassifier, "minirocket", "MiniROCKET: ~10,000 features, ridge classifier (the softmax head trained by Adam above 10,000 series).")
 KnnDtwClassifier = _classical("KnnDtwClassifier", _ClassicalClassifier, "knn-dtw", "k = 3 nearest neighbours by DTW, full window.", seeded=False)
 RocketRegressor = _classical("RocketRegressor", _ClassicalRegressor, "rocket", "ROCKET features, ridge regression.")
 MiniRocketRegressor = _classical("MiniRocketRegressor", _ClassicalRegressor, "minirocket", "MiniROCKET features, ridge regression.")

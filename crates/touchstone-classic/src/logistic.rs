@@ -1,0 +1,279 @@
+//! Softmax (multinomial logistic) regression trained by minibatch Adam: the head the ROCKET and
+//! MiniROCKET authors use instead of the cross-validated ridge once there are more than about
+//! 10,000 training series (Dempster et al. 2020, §4.3; their `softmax.py`): zero-initialised
+//! weights on standardised features, Adam, the learning rate halved when the validation loss
+//! stops falling, early stopping with the best epoch's weights restored.
+//!
+//! Why not the ridge: its leave-one-out solve over p ≈ 10,000 features costs n·p² plus a p × p
+//! eigendecomposition (517 s at n = 25,000 on one core); an epoch here costs 6·n·p·k flops.
+//! Written here on faer's matrix products: no maintained crate trains a softmax head on
+//! in-memory f32 features with this recipe (linfa-logistic is L-BFGS on f64 ndarrays, a full
+//! copy of the 1 GB feature matrix and many passes over it).
+
+use faer::{Accum, Mat, MatRef, Par};
+use rand::seq::SliceRandom;
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use touchstone_data::{DataError, Result};
+
+/// The training recipe.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SoftmaxConfig {
+    /// Adam's initial step (PyTorch's default, as the reference code).
+    pub learning_rate: f32,
+    pub batch: usize,
+    pub max_epochs: usize,
+    /// Epochs without a better validation loss before the learning rate is halved.
+    pub lr_patience: usize,
+    /// Epochs without a better validation loss before training stops.
+    pub patience: usize,
+    /// Series held out for the validation loss (at most a tenth of the set).
+    pub validation: usize,
+    pub seed: u64,
+}
+
+impl Default for SoftmaxConfig {
+    fn default() -> Self {
+        SoftmaxConfig { learning_rate: 1e-3, batch: 256, max_epochs: 100, lr_patience: 2, patience: 5, validation: 2048, seed: 0 }
+    }
+}
+
+/// A fitted softmax head on standardised features.
+#[derive(Debug, Clone)]
+pub struct SoftmaxClassifier {
+    /// `[features × classes]`, applied to standardised features.
+    weights: Mat<f32>,
+    bias: Vec<f32>,
+    mean: Vec<f32>,
+    scale: Vec<f32>,
+    pub n_classes: usize,
+    /// Epochs run and the one whose weights were kept (1-based).
+    pub epochs_run: usize,
+    pub best_epoch: usize,
+}
+
+/// Mean cross-entropy of `logits` (row-major `rows × k`) against `labels`, turning each row into
+/// the gradient of the summed loss with respect to the logits (softmax − one-hot) in place.
+fn softmax_cross_entropy(logits: &mut [f32], k: usize, labels: impl Iterator<Item = usize>) -> f64 {
+    let mut loss = 0.0f64;
+    for (row, label) in logits.chunks_exact_mut(k).zip(labels) {
+        let m = row.iter().copied().fold(f32::MIN, f32::max);
+        let mut sum = 0.0f32;
+        for v in row.iter_mut() {
+            *v = (*v - m).exp();
+            sum += *v;
+        }
+        loss += -((row[label] / sum).max(1e-30) as f64).ln();
+        for v in row.iter_mut() {
+            *v /= sum;
+        }
+        row[label] -= 1.0;
+    }
+    loss
+}
+
+/// `out (rows × k, row-major) = x_rows · w + bias`.
+fn logits_of(x: MatRef<'_, f32>, w: &Mat<f32>, bias: &[f32], out: &mut Vec<f32>) {
+    let (rows, k) = (x.nrows(), w.ncols());
+    out.clear();
+    out.extend((0..rows).flat_map(|_| bias.iter().copied()));
+    let dst = faer::MatMut::from_row_major_slice_mut(out.as_mut_slice(), rows, k);
+    faer::linalg::matmul::matmul(dst, Accum::Add, x, w.as_ref(), 1.0f32, Par::Seq);
+}
+
+impl SoftmaxClassifier {
+    /// `x`: `n` rows of `p` features (row-major, standardised here in place); `labels` in
+    /// `0..n_classes`.
+    pub fn fit(mut x: Vec<f32>, n: usize, p: usize, labels: &[usize], n_classes: usize, cfg: &SoftmaxConfig) -> Result<SoftmaxClassifier> {
+        if n < 2 || x.len() != n * p || labels.len() != n || p == 0 {
+            return Err(DataError::invalid(format!("softmax head: {n} samples × {p} features, {} labels: need at least 2 samples", labels.len())));
+        }
+        if cfg.batch == 0 || cfg.max_epochs == 0 {
+            return Err(DataError::invalid("softmax head: batch and max_epochs must be at least 1"));
+        }
+        if let Some(i) = x.iter().position(|v| !v.is_finite()) {
+            return Err(DataError::invalid(format!("softmax head: feature {} of sample {} is not finite", i % p, i / p)));
+        }
+        if let Some(i) = labels.iter().position(|&l| l >= n_classes) {
+            return Err(DataError::invalid(format!("softmax head: label {} of sample {i} is not below {n_classes}", labels[i])));
+        }
+        let k = n_classes.max(2);
+        // Standardise with the training statistics (f64 sums; constant features get scale 1).
+        let mut mean64 = vec![0f64; p];
+        for row in x.chunks_exact(p) {
+            for (m, &v) in mean64.iter_mut().zip(row) {
+                *m += v as f64;
+            }
+        }
+        mean64.iter_mut().for_each(|m| *m /= n as f64);
+        let mut var64 = vec![0f64; p];
+        for row in x.chunks_exact(p) {
+            for ((s, &v), &m) in var64.iter_mut().zip(row).zip(&mean64) {
+                *s += (v as f64 - m).powi(2);
+            }
+        }
+        let mean: Vec<f32> = mean64.iter().map(|&m| m as f32).collect();
+        let scale: Vec<f32> = var64.iter().map(|&s| if s / n as f64 > 1e-24 { (s / n as f64).sqrt() as f32 } else { 1.0 }).collect();
+        for row in x.chunks_exact_mut(p) {
+            for ((v, &m), &s) in row.iter_mut().zip(&mean).zip(&scale) {
+                *v = (*v - m) / s;
+            }
+        }
+        // Hold out a random validation set; train on the rest.
+        let mut rng = ChaCha8Rng::seed_from_u64(cfg.seed);
+        let mut order: Vec<usize> = (0..n).collect();
+        order.shuffle(&mut rng);
+        let n_val = cfg.validation.min(n / 10);
+        let (val_idx, train_idx) = order.split_at(n_val);
+        let mut train_idx = train_idx.to_vec();
+        let gather = |idx: &[usize], buf: &mut Vec<f32>| {
+            buf.clear();
+            for &r in idx {
+                buf.extend_from_slice(&x[r * p..(r + 1) * p]);
+            }
+        };
+        let mut val_x = Vec::new();
+        gather(val_idx, &mut val_x);
+
+        let mut w = Mat::<f32>::zeros(p, k);
+        let mut bias = vec![0f32; k];
+        let (mut m_w, mut v_w) = (Mat::<f32>::zeros(p, k), Mat::<f32>::zeros(p, k));
+        let (mut m_b, mut v_b) = (vec![0f32; k], vec![0f32; k]);
+        let mut grad_w = Mat::<f32>::zeros(p, k);
+        let (beta1, beta2, eps) = (0.9f32, 0.999f32, 1e-8f32);
+        let mut lr = cfg.learning_rate;
+        let mut step = 0i32;
+        let (mut batch_x, mut logits) = (Vec::new(), Vec::new());
+        let mut best = (f64::INFINITY, w.clone(), bias.clone(), 0usize);
+        let (mut since_best, mut since_lr) = (0usize, 0usize);
+        let mut epochs_run = 0;
+        for epoch in 1..=cfg.max_epochs {
+            epochs_run = epoch;
+            train_idx.shuffle(&mut rng);
+            let mut train_loss = 0.0;
+            for idx in train_idx.chunks(cfg.batch) {
+                let b = idx.len();
+                gather(idx, &mut batch_x);
+                let xb = MatRef::from_row_major_slice(batch_x.as_slice(), b, p);
+                logits_of(xb, &w, &bias, &mut logits);
+                train_loss += softmax_cross_entropy(&mut logits, k, idx.iter().map(|&r| labels[r]));
+                // Gradient of the batch's mean loss.
+                let g = MatRef::from_row_major_slice(logits.as_slice(), b, k);
+                faer::linalg::matmul::matmul(grad_w.as_mut(), Accum::Replace, xb.transpose(), g, 1.0 / b as f32, Par::Seq);
+                let grad_b: Vec<f32> = (0..k).map(|c| (0..b).map(|r| g[(r, c)]).sum::<f32>() / b as f32).collect();
+                step += 1;
+                let (c1, c2) = (1.0 - beta1.powi(step), 1.0 - beta2.powi(step));
+                let adam = |param: &mut f32, m: &mut f32, v: &mut f32, g: f32| {
+                    *m = beta1 * *m + (1.0 - beta1) * g;
+                    *v = beta2 * *v + (1.0 - beta2) * g * g;
+                    *param -= lr * (*m / c1) / ((*v / c2).sqrt() + eps);
+                };
+                for c in 0..k {
+                    let (wc, mc, vc, gc) =
+                        (w.col_mut(c).try_as_col_major_mut().unwrap().as_slice_mut(), m_w.col_mut(c), v_w.col_mut(c), grad_w.col(c));
+                    let (mc, vc) = (mc.try_as_col_major_mut().unwrap().as_slice_mut(), vc.try_as_col_major_mut().unwrap().as_slice_mut());
+                    let gc = gc.try_as_col_major().unwrap().as_slice();
+                    for j in 0..p {
+                        adam(&mut wc[j], &mut mc[j], &mut vc[j], gc[j]);
+                    }
+                    adam(&mut bias[c], &mut m_b[c], &mut v_b[c], grad_b[c]);
+                }
+            }
+            // Validation loss (the training loss when the set is too small to hold any out).
+            let val_loss = if n_val > 0 {
+                let mut loss = 0.0;
+                for (ci, chunk) in val_x.chunks(2048 * p).enumerate() {
+                    let rows = chunk.len() / p;
+                    logits_of(MatRef::from_row_major_slice(chunk, rows, p), &w, &bias, &mut logits);
+                    loss += softmax_cross_entropy(&mut logits, k, val_idx[ci * 2048..ci * 2048 + rows].iter().map(|&r| labels[r]));
+                }
+                loss / n_val as f64
+            } else {
+                train_loss / train_idx.len() as f64
+            };
+            if val_loss < best.0 {
+                best = (val_loss, w.clone(), bias.clone(), epoch);
+                since_best = 0;
+                since_lr = 0;
+            } else {
+                since_best += 1;
+                since_lr += 1;
+                if since_best >= cfg.patience {
+                    break;
+                }
+                if since_lr >= cfg.lr_patience {
+                    lr *= 0.5;
+                    since_lr = 0;
+                }
+            }
+        }
+        let (_, weights, bias, best_epoch) = best;
+        Ok(SoftmaxClassifier { weights, bias, mean, scale, n_classes, epochs_run, best_epoch })
+    }
+
+    /// Logits of one feature vector.
+    pub fn decision(&self, f: &[f32]) -> Vec<f64> {
+        let k = self.weights.ncols();
+        let mut out: Vec<f64> = self.bias.iter().map(|&b| b as f64).collect();
+        for (j, &v) in f.iter().enumerate() {
+            let z = (v - self.mean[j]) / self.scale[j];
+            if z != 0.0 {
+                for (c, o) in out.iter_mut().enumerate().take(k) {
+                    *o += (z * self.weights[(j, c)]) as f64;
+                }
+            }
+        }
+        out
+    }
+
+    pub fn n_params(&self) -> usize {
+        self.weights.nrows() * self.weights.ncols() + self.bias.len()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::Rng;
+
+    #[test]
+    fn the_gradient_is_softmax_minus_one_hot_and_the_loss_is_the_cross_entropy() {
+        let mut logits = vec![1.0f32, 2.0, 0.5, -1.0, 0.0, 3.0];
+        let loss = softmax_cross_entropy(&mut logits, 3, [1usize, 2].into_iter());
+        let p = |v: [f64; 3], i: usize| v[i].exp() / v.iter().map(|x| x.exp()).sum::<f64>();
+        let expected = -p([1.0, 2.0, 0.5], 1).ln() - p([-1.0, 0.0, 3.0], 2).ln();
+        assert!((loss - expected).abs() < 1e-5, "{loss} vs {expected}");
+        assert!((logits[1] as f64 - (p([1.0, 2.0, 0.5], 1) - 1.0)).abs() < 1e-6);
+        assert!((logits[3] as f64 - p([-1.0, 0.0, 3.0], 0)).abs() < 1e-6);
+        // Each row of the gradient sums to zero.
+        assert!(logits.chunks(3).all(|r| r.iter().sum::<f32>().abs() < 1e-6));
+    }
+
+    #[test]
+    fn learns_separable_classes_deterministically_and_refuses_bad_input() {
+        let (n, p) = (600, 20);
+        let mut r = ChaCha8Rng::seed_from_u64(4);
+        let labels: Vec<usize> = (0..n).map(|i| i % 3).collect();
+        let x: Vec<f32> = (0..n * p).map(|i| r.random_range(-1.0f32..1.0) + if i % p < 3 && labels[i / p] == i % p { 1.5 } else { 0.0 }).collect();
+        // Small batches: the recipe is made for sets of 10,000 and more (many steps per epoch).
+        let cfg = SoftmaxConfig { validation: 60, batch: 16, ..SoftmaxConfig::default() };
+        let m = SoftmaxClassifier::fit(x.clone(), n, p, &labels, 3, &cfg).unwrap();
+        let argmax = |d: Vec<f64>| (0..3).max_by(|&a, &b| d[a].total_cmp(&d[b])).unwrap();
+        let correct = (0..n).filter(|&i| argmax(m.decision(&x[i * p..(i + 1) * p])) == labels[i]).count();
+        assert!(correct >= 540, "{correct}/{n} (epochs {}, best {})", m.epochs_run, m.best_epoch);
+        assert!(m.best_epoch >= 1 && m.best_epoch <= m.epochs_run);
+        // As accurate as the cross-validated ridge on the same features, within 2 %.
+        let ridge = crate::ridge::RidgeClassifier::fit(&x, n, p, &labels, 3, &crate::ridge::default_alphas()).unwrap();
+        let ridge_correct = (0..n).filter(|&i| ridge.predict(&x[i * p..(i + 1) * p]) == labels[i]).count();
+        assert!(correct + 12 >= ridge_correct, "softmax {correct}, ridge {ridge_correct} (epochs {}, best {})", m.epochs_run, m.best_epoch);
+        let again = SoftmaxClassifier::fit(x.clone(), n, p, &labels, 3, &cfg).unwrap();
+        assert_eq!(m.decision(&x[..p]), again.decision(&x[..p]), "same seed, same model");
+        let mut bad = x.clone();
+        bad[p + 4] = f32::INFINITY;
+        let e = SoftmaxClassifier::fit(bad, n, p, &labels, 3, &cfg).unwrap_err().to_string();
+        assert!(e.contains("feature 4 of sample 1"), "{e}");
+        let mut bad_labels = labels.clone();
+        bad_labels[7] = 3;
+        assert!(SoftmaxClassifier::fit(x, n, p, &bad_labels, 3, &cfg).unwrap_err().to_string().contains("sample 7"));
+    }
+}
