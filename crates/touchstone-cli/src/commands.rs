@@ -56,10 +56,26 @@ pub fn eval(model_dir: &Path, data: &str, split: &str, out: Option<PathBuf>, lat
     Ok(())
 }
 
-pub fn cv(a: &TrainArgs, folds: usize) -> Result<()> {
+pub fn cv(a: &TrainArgs, folds: usize, jobs: usize, fold: Option<usize>, merge: bool) -> Result<()> {
     let t0 = Instant::now();
-    let cv = protocol::cross_validate(&a.options(), folds, |i, line| touchstone_data::note!("fold {}/{folds}: {line}", i + 1))?;
-    say!("{} {}, {:.0} s; {}", a.model, cv.summary_line(), t0.elapsed().as_secs_f64(), report_in(&a.out));
+    let how = match (fold, merge) {
+        (Some(k), _) => protocol::CvRun::Fold(k),
+        (None, true) => protocol::CvRun::Merge,
+        (None, false) => protocol::CvRun::All { jobs },
+    };
+    match protocol::cross_validate_as(&a.options(), folds, how, |i, line| touchstone_data::note!("fold {}/{folds}: {line}", i + 1))? {
+        protocol::CvOutcome::Aggregate(cv) => say!("{} {}, {:.0} s; {}", a.model, cv.summary_line(), t0.elapsed().as_secs_f64(), report_in(&a.out)),
+        protocol::CvOutcome::Fold(r) => {
+            let k = fold.unwrap_or_default();
+            say!(
+                "{} fold {k}/{folds}: {}, {:.0} s; {}",
+                a.model,
+                r.summary_line(),
+                t0.elapsed().as_secs_f64(),
+                report_in(&a.out.join(format!("fold-{k}")))
+            )
+        }
+    }
     Ok(())
 }
 

@@ -127,12 +127,24 @@ enum Command {
         #[arg(long, default_value = "0,50,100,150,200")]
         n: String,
     },
-    /// K-fold (grouped, stratified) cross-validation.
+    /// K-fold (grouped, stratified) cross-validation: all folds, one fold (--fold), or a merge.
     Cv {
         #[command(flatten)]
         args: TrainArgs,
         #[arg(long, default_value_t = 5)]
         folds: usize,
+        /// Folds trained at once, each on --threads threads (JOBS × --threads cores in all); every
+        /// fold gives the same model as when trained alone.
+        #[arg(long, default_value_t = 1)]
+        jobs: usize,
+        /// Train only fold K (1 to --folds) into OUT/fold-K/: one task of a SLURM job array or a
+        /// Ray job. Tasks of one CV may run at once; `--merge` then writes OUT/report.json.
+        #[arg(long, value_name = "K", conflicts_with_all = ["merge", "jobs"])]
+        fold: Option<usize>,
+        /// Train nothing: aggregate the finished OUT/fold-*/ into OUT/report.json, as one cv run
+        /// would. Give the flags the folds ran with (each fold's fold.json is checked).
+        #[arg(long, conflicts_with = "jobs")]
+        merge: bool,
     },
     /// Classify samples from a CSV file, a data spec, or stdin (one JSON line per sample).
     Predict {
@@ -365,7 +377,7 @@ fn run() -> i32 {
         Command::Inspect { spec } => commands::inspect(&spec),
         Command::Train { args, holdout } => commands::train(&args, holdout),
         Command::Eval { model, data, split, out, latency_calls } => commands::eval(&model, &data, &split, out, latency_calls),
-        Command::Cv { args, folds } => commands::cv(&args, folds),
+        Command::Cv { args, folds, jobs, fold, merge } => commands::cv(&args, folds, jobs, fold, merge),
         Command::Ablation { args, holdout } => commands::ablation(&args, holdout),
         Command::Sim2real { args, real, n } => commands::sim2real(&args, &real, &n),
         Command::Predict { model, input, stream, stride, out, length_mismatch } => touchstone_eval::predict::run(

@@ -265,6 +265,41 @@ fn warn_single_modality(opts: &FitOptions, ds: &Dataset) {
 /// over each other. Also the first write into the folder, so an `--out` that cannot be written
 /// (a file, a read-only filesystem) fails before any work.
 pub fn lock_out(dir: &Path) -> Result<std::fs::File> {
+    let (file, path) = open_lock(dir)?;
+    match file.try_lock() {
+        Ok(()) => {
+            clean_out(dir)?;
+            Ok(file)
+        }
+        Err(std::fs::TryLockError::WouldBlock) => {
+            bail!(
+                "--out {}: another touchstone run is writing here (it holds {}); wait for it or choose another folder",
+                dir.display(),
+                path.display()
+            )
+        }
+        Err(std::fs::TryLockError::Error(e)) => Err(e).with_context(|| format!("--out {}: cannot lock {}", dir.display(), path.display())),
+    }
+}
+
+/// The shared lock of an output folder (created if missing): the fold tasks of one `cv` hold it
+/// together, so a whole run or a merge (which take it exclusively) cannot start beside them,
+/// and they beside it. The folder is not cleaned: its siblings are writing.
+pub fn lock_out_shared(dir: &Path) -> Result<std::fs::File> {
+    let (file, path) = open_lock(dir)?;
+    match file.try_lock_shared() {
+        Ok(()) => Ok(file),
+        Err(std::fs::TryLockError::WouldBlock) => bail!(
+            "--out {}: a whole touchstone run or a merge is writing here (it holds {}); wait for it or choose another folder",
+            dir.display(),
+            path.display()
+        ),
+        Err(std::fs::TryLockError::Error(e)) => Err(e).with_context(|| format!("--out {}: cannot lock {}", dir.display(), path.display())),
+    }
+}
+
+/// Creates `dir` and opens its lock file: the first write into the folder.
+fn open_lock(dir: &Path) -> Result<(std::fs::File, PathBuf)> {
     let what = || format!("--out {}", dir.display());
     std::fs::create_dir_all(dir).with_context(|| format!("{}: cannot create the folder", what()))?;
     let path = dir.join(io::LOCK_FILE);
@@ -274,16 +309,7 @@ pub fn lock_out(dir: &Path) -> Result<std::fs::File> {
         .write(true)
         .open(&path)
         .with_context(|| format!("{}: cannot write into it", what()))?;
-    match file.try_lock() {
-        Ok(()) => {
-            clean_out(dir)?;
-            Ok(file)
-        }
-        Err(std::fs::TryLockError::WouldBlock) => {
-            bail!("{}: another touchstone run is writing here (it holds {}); wait for it or choose another folder", what(), path.display())
-        }
-        Err(std::fs::TryLockError::Error(e)) => Err(e).with_context(|| format!("{}: cannot lock {}", what(), path.display())),
-    }
+    Ok((file, path))
 }
 
 /// What a killed earlier run left in an output folder we now hold: its committed model or report
@@ -382,43 +408,233 @@ pub fn eval(model_dir: &Path, data: &str, split: &str, out: &Path, latency_calls
     Ok(r)
 }
 
+/// How `cv` runs: every fold (`jobs` at a time), one fold only, or none (merging finished ones).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum CvRun {
+    /// All K folds, `jobs` of them at once (each on its own pool of the caller's thread count).
+    All { jobs: usize },
+    /// Only this fold (1-based) into `out/fold-K/`; no aggregate report.
+    Fold(usize),
+    /// No training: aggregate the finished `out/fold-*/` into `out/report.json`.
+    Merge,
+}
+
+/// What `cv` produced: the aggregate, or one fold's evaluation (`CvRun::Fold`).
+#[derive(Debug)]
+pub enum CvOutcome {
+    Aggregate(AnyCv),
+    Fold(AnyEvaluation),
+}
+
+/// Most folds trained at once (`--jobs`).
+pub const MAX_JOBS: usize = 256;
+
 /// `cv`: K-fold cross-validation, grouped by the dataset's group ids when it has them; one model
 /// and report per fold in `out/fold-K/`, the aggregate in `out/report.json`. `on_fold` hears
 /// each fold's summary line as it finishes.
-pub fn cross_validate(a: &TrainOptions, k: usize, on_fold: impl FnMut(usize, &str)) -> Result<AnyCv> {
+pub fn cross_validate(a: &TrainOptions, k: usize, on_fold: impl FnMut(usize, &str) + Send) -> Result<AnyCv> {
+    match cross_validate_as(a, k, CvRun::All { jobs: 1 }, on_fold)? {
+        CvOutcome::Aggregate(cv) => Ok(cv),
+        CvOutcome::Fold(_) => unreachable!("CvRun::All aggregates"),
+    }
+}
+
+/// [`cross_validate`] run as `how` says: folds concurrently, one fold (a SLURM array task, a Ray
+/// task), or a merge of finished folds. Every fold is the same model and report whichever way
+/// it ran; the merge's `report.json` equals the one a single run writes.
+pub fn cross_validate_as(a: &TrainOptions, k: usize, how: CvRun, on_fold: impl FnMut(usize, &str) + Send) -> Result<CvOutcome> {
+    match how {
+        CvRun::All { jobs } if jobs == 0 || jobs > MAX_JOBS => bail!("--jobs {jobs}: expected 1 to {MAX_JOBS} folds at once"),
+        CvRun::Fold(f) if f == 0 || f > k => bail!("--fold {f}: expected a fold from 1 to --folds {k}"),
+        _ => {}
+    }
     let ds = load_supervised(&a.data)?;
-    let _lock = lock_out(&a.out)?;
+    // A fold task shares the folder with its sibling tasks (and holds its own fold exclusively);
+    // a whole run or a merge holds it alone.
+    let _lock = match how {
+        CvRun::Fold(_) => lock_out_shared(&a.out)?,
+        _ => lock_out(&a.out)?,
+    };
     let opts = fit_options(a, &ds)?;
-    warn_single_modality(&opts, &ds);
-    if a.no_resume {
+    if how != CvRun::Merge {
+        warn_single_modality(&opts, &ds);
+    }
+    if a.no_resume && how != CvRun::Merge {
         for i in 1..=k {
-            clear_checkpoint(&a.out.join(format!("fold-{i}/checkpoint")), true)?;
+            if matches!(how, CvRun::All { .. }) || how == CvRun::Fold(i) {
+                clear_checkpoint(&a.out.join(format!("fold-{i}/checkpoint")), true)?;
+            }
         }
     }
     Ok(match ds.task {
-        TaskKind::Classification => ClassificationMetrics::wrap_cv(run_folds(&ds, k, &opts, &a.out, on_fold)?),
-        TaskKind::Regression => RegressionScores::wrap_cv(run_folds(&ds, k, &opts, &a.out, on_fold)?),
-        TaskKind::MultiLabel => MultiLabelMetrics::wrap_cv(run_folds(&ds, k, &opts, &a.out, on_fold)?),
+        TaskKind::Classification => run_cv(&ds, k, &opts, &a.out, how, on_fold, ClassificationMetrics::wrap_cv, ClassificationMetrics::wrap)?,
+        TaskKind::Regression => run_cv(&ds, k, &opts, &a.out, how, on_fold, RegressionScores::wrap_cv, RegressionScores::wrap)?,
+        TaskKind::MultiLabel => run_cv(&ds, k, &opts, &a.out, how, on_fold, MultiLabelMetrics::wrap_cv, MultiLabelMetrics::wrap)?,
     })
 }
 
-/// Trains and tests one model per fold of [`kfold`], each kept with its report in `out/fold-K/`.
-fn run_folds<S: Scores>(ds: &Dataset, k: usize, opts: &FitOptions, out: &Path, mut on_fold: impl FnMut(usize, &str)) -> Result<CvReport<S>> {
-    let folds = kfold(ds, k, opts.train.seed)?;
-    let mut reports = Vec::with_capacity(k);
-    for (i, f) in folds.iter().enumerate() {
-        let dir = out.join(format!("fold-{}", i + 1));
-        let model = fit(&ds.subset(&f.train), opts, Some(&dir.join("checkpoint")))?;
-        let mut r = Evaluation::<S>::of(&model, &ds.subset(&f.test), &format!("fold {}/{k}", i + 1), opts.latency_calls)?;
-        r.training = Some(TrainingSummary::of(&model));
-        io::commit_folder(&dir, |stage| {
-            model.save(stage)?;
-            r.write(stage, &ds.class_names)
-        })?;
-        on_fold(i, &r.scores.headline());
-        reports.push(r);
+/// The stamp each fold folder carries (`fold.json`, committed with its model and report): what
+/// the fold was trained on and with, so a merge refuses folds of another run.
+pub const FOLD_STAMP: &str = "fold.json";
+
+fn fold_stamp(ds: &Dataset, fold: &Fold, i: usize, k: usize, opts: &FitOptions) -> serde_json::Value {
+    // FNV-1a over the test indices: the same partition of the same data.
+    let fingerprint = fold.test.iter().fold(0xcbf2_9ce4_8422_2325u64, |h, &x| (h ^ x as u64).wrapping_mul(0x0100_0000_01b3));
+    serde_json::json!({
+        "data": opts.data_spec,
+        "model": opts.model.as_str(),
+        "folds": k,
+        "fold": i + 1,
+        "samples": ds.len(),
+        "test_samples": fold.test.len(),
+        "test_fingerprint": format!("{fingerprint:016x}"),
+        "dropout": opts.dropout,
+        "train": opts.train,
+    })
+}
+
+/// The first field (dotted path) where two stamps differ, with both values.
+fn stamp_difference(found: &serde_json::Value, expected: &serde_json::Value, path: &str) -> Option<(String, String, String)> {
+    match (found, expected) {
+        (serde_json::Value::Object(f), serde_json::Value::Object(e)) => {
+            let keys: std::collections::BTreeSet<&String> = f.keys().chain(e.keys()).collect();
+            keys.into_iter().find_map(|key| {
+                let sub = if path.is_empty() { key.clone() } else { format!("{path}.{key}") };
+                let null = serde_json::Value::Null;
+                stamp_difference(f.get(key).unwrap_or(&null), e.get(key).unwrap_or(&null), &sub)
+            })
+        }
+        (f, e) if f != e => Some((path.to_string(), f.to_string(), e.to_string())),
+        _ => None,
     }
+}
+
+/// Trains and tests fold `i` of `folds`, committing its model, report and stamp into
+/// `out/fold-(i+1)/` (whose lock it holds meanwhile).
+fn run_fold<S: Scores>(ds: &Dataset, folds: &[Fold], i: usize, opts: &FitOptions, out: &Path) -> Result<Evaluation<S>> {
+    let k = folds.len();
+    let dir = out.join(format!("fold-{}", i + 1));
+    let _lock = lock_out(&dir)?;
+    let f = &folds[i];
+    let model = fit(&ds.subset(&f.train), opts, Some(&dir.join("checkpoint")))?;
+    let mut r = Evaluation::<S>::of(&model, &ds.subset(&f.test), &format!("fold {}/{k}", i + 1), opts.latency_calls)?;
+    r.training = Some(TrainingSummary::of(&model));
+    let stamp = fold_stamp(ds, f, i, k, opts);
+    io::commit_folder(&dir, |stage| {
+        model.save(stage)?;
+        r.write(stage, &ds.class_names)?;
+        Ok::<_, anyhow::Error>(io::write_json_atomic(&stage.join(FOLD_STAMP), &stamp)?)
+    })?;
+    Ok(r)
+}
+
+/// A finished fold's report, refused unless its stamp matches this run's fold.
+fn read_fold<S: Scores>(ds: &Dataset, folds: &[Fold], i: usize, opts: &FitOptions, out: &Path) -> Result<Evaluation<S>> {
+    let dir = out.join(format!("fold-{}", i + 1));
+    io::finish_pending_commit(&dir)?;
+    let read = |name: &str| -> Result<serde_json::Value> {
+        let path = dir.join(name);
+        let text =
+            std::fs::read_to_string(&path).with_context(|| format!("--merge: {} is missing: fold {} has not finished", path.display(), i + 1))?;
+        serde_json::from_str(&text).with_context(|| format!("{}: not valid JSON", path.display()))
+    };
+    let stamp = read(FOLD_STAMP)?;
+    // Compared as written and read back (f32 settings widened to f64 print with their noise).
+    let expected: serde_json::Value = serde_json::from_str(&fold_stamp(ds, &folds[i], i, folds.len(), opts).to_string())?;
+    if let Some((field, found, expected)) = stamp_difference(&stamp, &expected, "") {
+        bail!(
+            "--merge: {} has {field} = {found}, this command's fold has {expected}; merge with the flags the folds ran with",
+            dir.join(FOLD_STAMP).display()
+        );
+    }
+    let path = dir.join("report.json");
+    serde_json::from_value(read("report.json")?).with_context(|| format!("{}: not a fold report of this task", path.display()))
+}
+
+/// The folds of [`kfold`] run as `how` says; each kept with its report in `out/fold-K/`.
+#[allow(clippy::too_many_arguments)]
+fn run_cv<S: Scores + Send>(
+    ds: &Dataset,
+    k: usize,
+    opts: &FitOptions,
+    out: &Path,
+    how: CvRun,
+    on_fold: impl FnMut(usize, &str) + Send,
+    wrap_cv: fn(CvReport<S>) -> AnyCv,
+    wrap: fn(Evaluation<S>) -> AnyEvaluation,
+) -> Result<CvOutcome> {
+    let folds = kfold(ds, k, opts.train.seed)?;
+    let reports: Vec<Evaluation<S>> = match how {
+        CvRun::Fold(f) => {
+            let mut on_fold = on_fold;
+            let r = run_fold::<S>(ds, &folds, f - 1, opts, out)?;
+            on_fold(f - 1, &r.scores.headline());
+            return Ok(CvOutcome::Fold(wrap(r)));
+        }
+        CvRun::Merge => (0..k).map(|i| read_fold::<S>(ds, &folds, i, opts, out)).collect::<Result<_>>()?,
+        CvRun::All { jobs } => run_folds_concurrently(ds, &folds, opts, out, jobs, on_fold)?,
+    };
     let cv = CvReport::aggregate(opts.model.as_str(), &opts.data_spec, reports, &ds.class_names, S::grouped(ds, k));
     io::commit_folder(out, |stage| cv.write(stage))?;
-    Ok(cv)
+    Ok(CvOutcome::Aggregate(wrap_cv(cv)))
+}
+
+/// Every fold, `jobs` at a time: each worker thread takes the next fold and trains it on a
+/// rayon pool of the caller's size (so a fold computes exactly what it computes alone). Progress
+/// bars are drawn for one fold at a time only. The first failure stops new folds from starting
+/// and is returned once the running ones end.
+fn run_folds_concurrently<S: Scores + Send>(
+    ds: &Dataset,
+    folds: &[Fold],
+    opts: &FitOptions,
+    out: &Path,
+    jobs: usize,
+    on_fold: impl FnMut(usize, &str) + Send,
+) -> Result<Vec<Evaluation<S>>> {
+    let k = folds.len();
+    if jobs <= 1 {
+        let mut on_fold = on_fold;
+        let mut reports = Vec::with_capacity(k);
+        for i in 0..k {
+            let r = run_fold::<S>(ds, folds, i, opts, out)?;
+            on_fold(i, &r.scores.headline());
+            reports.push(r);
+        }
+        return Ok(reports);
+    }
+    let opts = FitOptions { show_progress: false, ..opts.clone() };
+    let threads = rayon::current_num_threads();
+    let next = std::sync::atomic::AtomicUsize::new(0);
+    let failed = std::sync::atomic::AtomicBool::new(false);
+    let on_fold = std::sync::Mutex::new(on_fold);
+    let results: Vec<(usize, Result<Evaluation<S>>)> = std::thread::scope(|scope| {
+        let workers: Vec<_> = (0..jobs.min(k))
+            .map(|_| {
+                scope.spawn(|| {
+                    let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build();
+                    let mut done = Vec::new();
+                    loop {
+                        let i = next.fetch_add(1, std::sync::atomic::Ordering::SeqCst);
+                        if i >= k || failed.load(std::sync::atomic::Ordering::SeqCst) {
+                            return done;
+                        }
+                        touchstone_data::note!("fold {}/{k}: training", i + 1);
+                        let r = match &pool {
+                            Ok(pool) => pool.install(|| run_fold::<S>(ds, folds, i, &opts, out)),
+                            Err(e) => Err(anyhow::anyhow!("cannot start a thread pool for fold {}: {e}", i + 1)),
+                        };
+                        match &r {
+                            Ok(r) => (on_fold.lock().unwrap_or_else(|p| p.into_inner()))(i, &r.scores.headline()),
+                            Err(_) => failed.store(true, std::sync::atomic::Ordering::SeqCst),
+                        }
+                        done.push((i, r));
+                    }
+                })
+            })
+            .collect();
+        workers.into_iter().flat_map(|w| w.join().unwrap_or_else(|p| std::panic::resume_unwind(p))).collect()
+    });
+    let mut results = results;
+    results.sort_by_key(|(i, _)| *i);
+    results.into_iter().map(|(_, r)| r).collect()
 }
