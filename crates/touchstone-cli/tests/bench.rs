@@ -20,6 +20,27 @@ fn bench_untrained_architecture_json() {
     }
     assert!(b["burn"]["throughput_per_s"].as_f64().unwrap() > 0.0);
     assert!(b["latency_ratio"].as_f64().unwrap() > 0.0);
+    // Training throughput: the engines side by side under `train` (the fast engine's figure is
+    // null until it can train).
+    ok(&[
+        "bench",
+        "--model",
+        "haptr-light",
+        "--shape",
+        "40x6",
+        "--classes",
+        "3",
+        "--calls",
+        "10",
+        "--train-batch",
+        "8",
+        "--json",
+        j.to_str().unwrap(),
+    ]);
+    let b = json(&j);
+    assert!(b["train"]["burn_samples_per_s"].as_f64().unwrap() > 0.0, "{b}");
+    assert!(b["train"].as_object().unwrap().contains_key("fast_samples_per_s"), "{b}");
+    assert_eq!(b["train"]["batch"], 8);
     let text = ok(&["bench", "--model", "haptr-light", "--shape", "160x6", "--calls", "20"]);
     assert!(text.contains("ratio"), "{text}");
     assert!(text.contains("12568 params"), "{text}");

@@ -30,7 +30,8 @@ fn without_timings(mut v: Value) -> Value {
 }
 
 fn cv_args<'a>(data: &'a str, out: &'a str, extra: &[&'a str]) -> Vec<&'a str> {
-    let mut a = vec!["cv", "--data", data, "--model", "haptr2-light", "--folds", "3", "--epochs", "2", "--seed", "3", "--latency-calls", "5", "--out", out];
+    let mut a =
+        vec!["cv", "--data", data, "--model", "haptr2-light", "--folds", "3", "--epochs", "2", "--seed", "3", "--latency-calls", "5", "--out", out];
     a.extend_from_slice(extra);
     a
 }
@@ -49,7 +50,12 @@ fn concurrent_single_and_merged_folds_equal_one_sequential_run() {
     let tasks: Vec<_> = (1..=3)
         .map(|k| {
             let k = k.to_string();
-            bin().args(cv_args(&data, &split, &["--fold", &k])).stdout(std::process::Stdio::null()).stderr(std::process::Stdio::piped()).spawn().unwrap()
+            bin()
+                .args(cv_args(&data, &split, &["--fold", &k]))
+                .stdout(std::process::Stdio::null())
+                .stderr(std::process::Stdio::piped())
+                .spawn()
+                .unwrap()
         })
         .collect();
     for t in tasks {

@@ -126,7 +126,9 @@ pub fn bench(o: &BenchOptions) -> Result<Vec<String>> {
     }
     let train_thr = train_batch.map(|b| {
         let v = touchstone_models::train::step_throughput(&cfg, b, 10, 42);
-        lines.push(format!("training     {v:.0} samples/s (batch {b}: forward + backward + AdamW step, dropout on)"));
+        lines.push(format!(
+            "training     {v:.0} samples/s (burn, batch {b}: forward + backward + AdamW step, dropout on; no fast training engine yet)"
+        ));
         v
     });
     if let Some(p) = json_out {
@@ -145,6 +147,9 @@ pub fn bench(o: &BenchOptions) -> Result<Vec<String>> {
             "calls": calls,
             "train_samples_per_s": train_thr,
             "train_batch": train_batch,
+            // The training-engine comparison (issue contract): burn's step today; the fast
+            // engine's figure is null until the fast path has its backward pass.
+            "train": train_thr.map(|burn| json!({ "burn_samples_per_s": burn, "fast_samples_per_s": null, "batch": train_batch })),
         });
         touchstone_data::io::write_json_atomic(&p, &v)?;
     }

@@ -446,15 +446,29 @@ fn run_experiment(py: Python<'_>, command: &str, over: &serde_json::Value, optio
             let defaults = TrainOptions { show_progress: false, ..TrainOptions::new(&get("data")?, &get("model")?, &out) };
             let holdout = over.get("holdout").and_then(|v| v.as_f64()).unwrap_or(0.2);
             let folds = over.get("folds").and_then(|v| v.as_u64()).unwrap_or(5) as usize;
-            let a = with_overrides(&defaults, &rest(&["holdout", "folds"]))?;
+            let jobs = over.get("jobs").and_then(|v| v.as_u64()).unwrap_or(1) as usize;
+            let fold = over.get("fold").and_then(|v| v.as_u64()).map(|k| k as usize);
+            let merge = over.get("merge").and_then(|v| v.as_bool()).unwrap_or(false);
+            let how = match (fold, merge) {
+                (Some(_), true) => return Err(value_error("cv: `fold` and `merge` exclude each other")),
+                (Some(k), false) => protocol::CvRun::Fold(k),
+                (None, true) => protocol::CvRun::Merge,
+                (None, false) => protocol::CvRun::All { jobs },
+            };
+            let a = with_overrides(&defaults, &rest(&["holdout", "folds", "jobs", "fold", "merge"]))?;
             py.detach(|| {
                 if command == "train" {
                     protocol::train(&a, holdout).map(|_| ())
                 } else {
-                    protocol::cross_validate(&a, folds, |_, _| {}).map(|_| ())
+                    protocol::cross_validate_as(&a, folds, how, |_, _| {}).map(|_| ())
                 }
             })
             .map_err(value_error)?;
+            if let Some(k) = fold {
+                // One fold's report: the fold's own folder.
+                let report = out.join(format!("fold-{k}/report.json"));
+                return std::fs::read_to_string(&report).map_err(|e| value_error(format!("{}: {e}", report.display())));
+            }
         }
         "compare" => {
             let defaults = touchstone_eval::compare::CompareOptions {

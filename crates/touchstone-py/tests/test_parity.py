@@ -78,6 +78,12 @@ def test_cross_validation_from_python_is_the_cli_cross_validation(shared, cli, t
     cli("cv", "--data", data, "--model", "tcn-light", "--folds", "3", "--epochs", "2", "--seed", "5", "--out", tmp_path / "cli", "--latency-calls", "3")
     assert _strip(r) == _strip(_json(tmp_path / "cli" / "report.json"))
     assert len(r["folds"]) == 3 and 0 <= r["mean_accuracy"] <= 1
+    # One fold per call (as cluster tasks would), then a merge: the same report.
+    kw = dict(folds=3, epochs=2, seed=5, latency_calls=3, verbose=False)
+    for k in (1, 2, 3):
+        f = ts.cv(data, "tcn-light", tmp_path / "split", fold=k, **kw)
+        assert _strip(f) == _strip(r["folds"][k - 1])
+    assert _strip(ts.cv(data, "tcn-light", tmp_path / "split", merge=True, **kw)) == _strip(r)
 
 
 def test_compare_returns_the_cli_report(shared, tmp_path):

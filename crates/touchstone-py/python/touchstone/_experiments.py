@@ -17,9 +17,13 @@ def train(data, model, out, *, holdout=0.2, seed=42, **options):
     return _run("train", data=data, model=model, out=out, holdout=holdout, seed=seed, **options)
 
 
-def cv(data, model, out, *, folds=5, seed=42, **options):
-    """`touchstone cv`: grouped, stratified K-fold cross-validation (`out/fold-K/` and the aggregate)."""
-    return _run("cv", data=data, model=model, out=out, folds=folds, seed=seed, **options)
+def cv(data, model, out, *, folds=5, seed=42, jobs=1, fold=None, merge=False, **options):
+    """`touchstone cv`: grouped, stratified K-fold cross-validation (`out/fold-K/` and the aggregate).
+
+    `jobs`: folds trained at once (the same folds as one at a time). `fold=K`: train only fold K
+    (one task of a cluster job) and return its report; `merge=True`: train nothing, aggregate
+    the finished folds (given the options they ran with). See docs/scale-out.md."""
+    return _run("cv", data=data, model=model, out=out, folds=folds, seed=seed, jobs=jobs, fold=fold, merge=merge, **options)
 
 
 def compare(data, methods, out, *, folds=None, seed=42, raw=False, epochs=None, verbose=True):
