@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # Regenerates the results under docs/results/ (run from the repository root, with
-# ../shared/data beside it): `regenerate.sh [all|vulpi|small|bench|demo|sim|classic|robust|regress|stiffness|cluster|fusion|fast|rosbag|python]`. Each block is the exact
+# ../shared/data beside it): `regenerate.sh [all|vulpi|small|bench|demo|sim|classic|robust|regress|stiffness|cluster|fusion|fast|rosbag|python|scale]`. Each block is the exact
 # command quoted in docs/results/README.md.
 set -euo pipefail
 cd "$(dirname "$0")/../.."
@@ -268,4 +268,32 @@ if [[ $part == all || $part == python ]]; then
     python3 -m venv runs/venv-py
     MATURIN_PEP517_ARGS="--features mujoco" runs/venv-py/bin/pip install --quiet ./crates/touchstone-py
     runs/venv-py/bin/python crates/touchstone-py/bench/bench.py --out $R/python --calls 3000
+fi
+
+if [[ $part == all || $part == scale ]]; then
+    # Issue 21's classical and scale-out figures (docs/results/scale.md).
+    mkdir -p $R/scale
+    # MiniROCKET on 25,000 random windows of 170 x 10 (the softmax head above 10,000 series).
+    $T bench --model minirocket --shape 170x10 --classes 5 --train 25000 --json $R/scale/bench-minirocket-170x10-25000.json
+    # ROCKET's single-query latency, short and long series, back to back.
+    for s in 30x6 160x6; do
+        $T bench --model rocket --shape $s --classes 4 --train 100 --json $R/scale/bench-rocket-$s.json
+    done
+    # The two heads on the same terrain folds (0.1 s stride: ~4,400 training windows per fold).
+    $T compare --data vulpi:$D/vulpi_terrain --methods minirocket,minirocket-softmax --folds 5 --out runs/heads-vulpi
+    keep_all runs/heads-vulpi $R/scale/heads-vulpi
+    # MiniROCKET at a 0.02 s stride (~21,000 training windows per fold: the softmax head).
+    $T compare --data "vulpi:$D/vulpi_terrain?stride=0.02" --methods minirocket --folds 5 --out runs/minirocket-vulpi-stride002
+    keep_all runs/minirocket-vulpi-stride002 $R/scale/minirocket-vulpi-stride002
+    # cv --jobs 2 against --jobs 1 (one thread per fold), wall clock into a JSON.
+    cv_bm() { $T cv --data "ts:$D/BasicMotions?modalities=acc:0-2,gyro:3-5" --model haptr-light --folds 4 --epochs 15 --seed 1 --latency-calls 50 --no-resume --out "$@"; }
+    t0=$(date +%s.%N); cv_bm runs/cv-jobs1 --jobs 1; t1=$(date +%s.%N); cv_bm runs/cv-jobs2 --jobs 2; t2=$(date +%s.%N)
+    python3 - "$t0" "$t1" "$t2" runs/cv-jobs1/report.json runs/cv-jobs2/report.json $R/scale/cv-jobs.json <<'PY'
+import json, sys
+t0, t1, t2 = map(float, sys.argv[1:4])
+a, b = (json.load(open(p)) for p in sys.argv[4:6])
+same = [fa["accuracy"] == fb["accuracy"] and fa["acc_min"] == fb["acc_min"] for fa, fb in zip(a["folds"], b["folds"])]
+json.dump({"jobs1_s": t1 - t0, "jobs2_s": t2 - t1, "speedup": (t1 - t0) / (t2 - t1), "fold_accuracies": [f["accuracy"] for f in a["folds"]],
+           "identical_folds": all(same)}, open(sys.argv[6], "w"), indent=1)
+PY
 fi

@@ -63,7 +63,8 @@ pub fn cv(a: &TrainArgs, folds: usize, jobs: usize, fold: Option<usize>, merge: 
         (None, true) => protocol::CvRun::Merge,
         (None, false) => protocol::CvRun::All { jobs },
     };
-    match protocol::cross_validate_as(&a.options(), folds, how, |i, line| touchstone_data::note!("fold {}/{folds}: {line}", i + 1))? {
+    let launch = |k: usize| launch_fold(k, folds);
+    match protocol::cross_validate_as(&a.options(), folds, how, Some(&launch), |i, line| touchstone_data::note!("fold {}/{folds}: {line}", i + 1))? {
         protocol::CvOutcome::Aggregate(cv) => say!("{} {}, {:.0} s; {}", a.model, cv.summary_line(), t0.elapsed().as_secs_f64(), report_in(&a.out)),
         protocol::CvOutcome::Fold(r) => {
             let k = fold.unwrap_or_default();
@@ -77,6 +78,50 @@ pub fn cv(a: &TrainArgs, folds: usize, jobs: usize, fold: Option<usize>, merge: 
         }
     }
     Ok(())
+}
+
+/// `cv --jobs N`'s fold process: this program with the same arguments, less `--jobs`, plus
+/// `--fold K`; its stderr forwarded line by line (it is not a terminal, so it prints epoch lines
+/// instead of progress bars), its error line kept for the failure.
+fn launch_fold(k: usize, folds: usize) -> Result<()> {
+    use std::io::BufRead;
+    let mut args: Vec<std::ffi::OsString> = Vec::new();
+    let mut skip_value = false;
+    for arg in std::env::args_os().skip(1) {
+        if std::mem::take(&mut skip_value) {
+            continue;
+        }
+        match arg.to_str() {
+            Some("--jobs") => skip_value = true,
+            Some(s) if s.starts_with("--jobs=") => {}
+            _ => args.push(arg),
+        }
+    }
+    let exe = std::env::current_exe().context("cv --jobs: cannot find this program to start a fold")?;
+    let mut child = std::process::Command::new(&exe)
+        .args(&args)
+        .args(["--fold", &k.to_string()])
+        .stdin(std::process::Stdio::null())
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .with_context(|| format!("cv --jobs: cannot start {} for fold {k}", exe.display()))?;
+    let mut error = None;
+    if let Some(stderr) = child.stderr.take() {
+        for line in std::io::BufReader::new(stderr).lines().map_while(std::result::Result::ok) {
+            if let Some(e) = line.strip_prefix("error: ") {
+                error = Some(e.to_string());
+            } else {
+                touchstone_data::note!("[fold {k}/{folds}] {line}");
+            }
+        }
+    }
+    let status = child.wait().with_context(|| format!("cv --jobs: fold {k}"))?;
+    match (status.success(), error) {
+        (true, _) => Ok(()),
+        (false, Some(e)) => anyhow::bail!("{e}"),
+        (false, None) => anyhow::bail!("the fold process ended with {status}"),
+    }
 }
 
 pub fn ablation(a: &TrainArgs, holdout: f64) -> Result<()> {

@@ -133,8 +133,8 @@ enum Command {
         args: TrainArgs,
         #[arg(long, default_value_t = 5)]
         folds: usize,
-        /// Folds trained at once, each on --threads threads (JOBS × --threads cores in all); every
-        /// fold gives the same model as when trained alone.
+        /// Folds trained at once, as processes of their own, each on --threads threads (JOBS ×
+        /// --threads cores in all); every fold gives the same model as when trained alone.
         #[arg(long, default_value_t = 1)]
         jobs: usize,
         /// Train only fold K (1 to --folds) into OUT/fold-K/: one task of a SLURM job array or a

@@ -432,20 +432,42 @@ pub const MAX_JOBS: usize = 256;
 /// `cv`: K-fold cross-validation, grouped by the dataset's group ids when it has them; one model
 /// and report per fold in `out/fold-K/`, the aggregate in `out/report.json`. `on_fold` hears
 /// each fold's summary line as it finishes.
-pub fn cross_validate(a: &TrainOptions, k: usize, on_fold: impl FnMut(usize, &str) + Send) -> Result<AnyCv> {
-    match cross_validate_as(a, k, CvRun::All { jobs: 1 }, on_fold)? {
+pub fn cross_validate(a: &TrainOptions, k: usize, on_fold: impl FnMut(usize, &str)) -> Result<AnyCv> {
+    match cross_validate_as(a, k, CvRun::All { jobs: 1 }, None, on_fold)? {
         CvOutcome::Aggregate(cv) => Ok(cv),
         CvOutcome::Fold(_) => unreachable!("CvRun::All aggregates"),
     }
 }
 
+/// Runs fold K (1-based) of the same `cv` to completion in a process of its own (the front door
+/// knows how: the CLI starts itself with `--fold K`, Python its interpreter).
+pub type FoldLauncher<'a> = dyn Fn(usize) -> Result<()> + Sync + 'a;
+
 /// [`cross_validate`] run as `how` says: folds concurrently, one fold (a SLURM array task, a Ray
 /// task), or a merge of finished folds. Every fold is the same model and report whichever way
 /// it ran; the merge's `report.json` equals the one a single run writes.
-pub fn cross_validate_as(a: &TrainOptions, k: usize, how: CvRun, on_fold: impl FnMut(usize, &str) + Send) -> Result<CvOutcome> {
+///
+/// Folds run concurrently as processes (`launch`), not threads: burn's random generator (weight
+/// initialisation, dropout) is one per process, so two trainings in one process take turns
+/// (`touchstone_models::train`) and would gain nothing. `jobs` workers each launch the next
+/// fold while the folder's lock is held shared (as fold tasks hold it), then the finished folds
+/// are merged under the exclusive lock.
+pub fn cross_validate_as(
+    a: &TrainOptions,
+    k: usize,
+    how: CvRun,
+    launch: Option<&FoldLauncher<'_>>,
+    on_fold: impl FnMut(usize, &str),
+) -> Result<CvOutcome> {
     match how {
         CvRun::All { jobs } if jobs == 0 || jobs > MAX_JOBS => bail!("--jobs {jobs}: expected 1 to {MAX_JOBS} folds at once"),
         CvRun::Fold(f) if f == 0 || f > k => bail!("--fold {f}: expected a fold from 1 to --folds {k}"),
+        CvRun::All { jobs } if jobs > 1 => {
+            let launch = launch.context(
+                "--jobs above 1 runs each fold as a process of its own, which this caller cannot start: run the folds with --fold K, then --merge",
+            )?;
+            return launch_folds(a, k, jobs, launch);
+        }
         _ => {}
     }
     let ds = load_supervised(&a.data)?;
@@ -553,13 +575,13 @@ fn read_fold<S: Scores>(ds: &Dataset, folds: &[Fold], i: usize, opts: &FitOption
 
 /// The folds of [`kfold`] run as `how` says; each kept with its report in `out/fold-K/`.
 #[allow(clippy::too_many_arguments)]
-fn run_cv<S: Scores + Send>(
+fn run_cv<S: Scores>(
     ds: &Dataset,
     k: usize,
     opts: &FitOptions,
     out: &Path,
     how: CvRun,
-    on_fold: impl FnMut(usize, &str) + Send,
+    on_fold: impl FnMut(usize, &str),
     wrap_cv: fn(CvReport<S>) -> AnyCv,
     wrap: fn(Evaluation<S>) -> AnyEvaluation,
 ) -> Result<CvOutcome> {
@@ -572,69 +594,64 @@ fn run_cv<S: Scores + Send>(
             return Ok(CvOutcome::Fold(wrap(r)));
         }
         CvRun::Merge => (0..k).map(|i| read_fold::<S>(ds, &folds, i, opts, out)).collect::<Result<_>>()?,
-        CvRun::All { jobs } => run_folds_concurrently(ds, &folds, opts, out, jobs, on_fold)?,
+        CvRun::All { .. } => run_folds_in_turn(ds, &folds, opts, out, on_fold)?,
     };
     let cv = CvReport::aggregate(opts.model.as_str(), &opts.data_spec, reports, &ds.class_names, S::grouped(ds, k));
     io::commit_folder(out, |stage| cv.write(stage))?;
     Ok(CvOutcome::Aggregate(wrap_cv(cv)))
 }
 
-/// Every fold, `jobs` at a time: each worker thread takes the next fold and trains it on a
-/// rayon pool of the caller's size (so a fold computes exactly what it computes alone). Progress
-/// bars are drawn for one fold at a time only. The first failure stops new folds from starting
-/// and is returned once the running ones end.
-fn run_folds_concurrently<S: Scores + Send>(
+/// Every fold in turn, each heard by `on_fold` as it finishes.
+fn run_folds_in_turn<S: Scores>(
     ds: &Dataset,
     folds: &[Fold],
     opts: &FitOptions,
     out: &Path,
-    jobs: usize,
-    on_fold: impl FnMut(usize, &str) + Send,
+    mut on_fold: impl FnMut(usize, &str),
 ) -> Result<Vec<Evaluation<S>>> {
-    let k = folds.len();
-    if jobs <= 1 {
-        let mut on_fold = on_fold;
-        let mut reports = Vec::with_capacity(k);
-        for i in 0..k {
-            let r = run_fold::<S>(ds, folds, i, opts, out)?;
-            on_fold(i, &r.scores.headline());
-            reports.push(r);
-        }
-        return Ok(reports);
+    let mut reports = Vec::with_capacity(folds.len());
+    for i in 0..folds.len() {
+        let r = run_fold::<S>(ds, folds, i, opts, out)?;
+        on_fold(i, &r.scores.headline());
+        reports.push(r);
     }
-    let opts = FitOptions { show_progress: false, ..opts.clone() };
-    let threads = rayon::current_num_threads();
-    let next = std::sync::atomic::AtomicUsize::new(0);
-    let failed = std::sync::atomic::AtomicBool::new(false);
-    let on_fold = std::sync::Mutex::new(on_fold);
-    let results: Vec<(usize, Result<Evaluation<S>>)> = std::thread::scope(|scope| {
-        let workers: Vec<_> = (0..jobs.min(k))
-            .map(|_| {
-                scope.spawn(|| {
-                    let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build();
-                    let mut done = Vec::new();
-                    loop {
-                        let i = next.fetch_add(1, std::sync::atomic::Ordering::SeqCst);
-                        if i >= k || failed.load(std::sync::atomic::Ordering::SeqCst) {
-                            return done;
-                        }
-                        touchstone_data::note!("fold {}/{k}: training", i + 1);
-                        let r = match &pool {
-                            Ok(pool) => pool.install(|| run_fold::<S>(ds, folds, i, &opts, out)),
-                            Err(e) => Err(anyhow::anyhow!("cannot start a thread pool for fold {}: {e}", i + 1)),
-                        };
-                        match &r {
-                            Ok(r) => (on_fold.lock().unwrap_or_else(|p| p.into_inner()))(i, &r.scores.headline()),
-                            Err(_) => failed.store(true, std::sync::atomic::Ordering::SeqCst),
-                        }
-                        done.push((i, r));
+    Ok(reports)
+}
+
+/// `cv --jobs N`: the folds as N concurrent processes, then their merge. The data and flags are
+/// checked first (a bad flag fails once, here, not in N children); the first failed fold stops
+/// new ones from starting and is reported once the running ones end.
+fn launch_folds(a: &TrainOptions, k: usize, jobs: usize, launch: &FoldLauncher<'_>) -> Result<CvOutcome> {
+    let ds = load_supervised(&a.data)?;
+    fit_options(a, &ds)?;
+    kfold(&ds, k, a.seed)?;
+    drop(ds);
+    // Finish what a killed run left (exclusive), then share the folder with the fold processes.
+    drop(lock_out(&a.out)?);
+    {
+        let _shared = lock_out_shared(&a.out)?;
+        let next = std::sync::atomic::AtomicUsize::new(1);
+        let failure: std::sync::Mutex<Option<(usize, anyhow::Error)>> = std::sync::Mutex::new(None);
+        std::thread::scope(|scope| {
+            for _ in 0..jobs.min(k) {
+                scope.spawn(|| loop {
+                    let fold = next.fetch_add(1, std::sync::atomic::Ordering::SeqCst);
+                    let failed = failure.lock().unwrap_or_else(|p| p.into_inner()).is_some();
+                    if fold > k || failed {
+                        return;
                     }
-                })
-            })
-            .collect();
-        workers.into_iter().flat_map(|w| w.join().unwrap_or_else(|p| std::panic::resume_unwind(p))).collect()
-    });
-    let mut results = results;
-    results.sort_by_key(|(i, _)| *i);
-    results.into_iter().map(|(_, r)| r).collect()
+                    if let Err(e) = launch(fold) {
+                        let mut f = failure.lock().unwrap_or_else(|p| p.into_inner());
+                        if f.as_ref().is_none_or(|(first, _)| fold < *first) {
+                            *f = Some((fold, e));
+                        }
+                    }
+                });
+            }
+        });
+        if let Some((fold, e)) = failure.into_inner().unwrap_or_else(|p| p.into_inner()) {
+            return Err(e.context(format!("fold {fold}/{k} failed")));
+        }
+    }
+    cross_validate_as(a, k, CvRun::Merge, None, |_, _| {})
 }

@@ -456,11 +456,30 @@ fn run_experiment(py: Python<'_>, command: &str, over: &serde_json::Value, optio
                 (None, false) => protocol::CvRun::All { jobs },
             };
             let a = with_overrides(&defaults, &rest(&["holdout", "folds", "jobs", "fold", "merge"]))?;
+            // `jobs` > 1: each fold in an interpreter of its own (burn's generator is per process).
+            let python = py.import("sys")?.getattr("executable")?.extract::<String>()?;
+            let launch = |k: usize| -> anyhow::Result<()> {
+                let mut fold_options = over.clone();
+                if let Some(m) = fold_options.as_object_mut() {
+                    m.remove("jobs");
+                    m.insert("fold".into(), k.into());
+                }
+                let out = std::process::Command::new(&python)
+                    .args(["-c", "import sys, touchstone._experiments as e, json; e._run('cv', False, **json.loads(sys.argv[1]))"])
+                    .arg(fold_options.to_string())
+                    .stdin(std::process::Stdio::null())
+                    .output()?;
+                if !out.status.success() {
+                    let err = String::from_utf8_lossy(&out.stderr);
+                    anyhow::bail!("{}", err.lines().rev().find(|l| !l.trim().is_empty()).unwrap_or("the fold process failed"));
+                }
+                Ok(())
+            };
             py.detach(|| {
                 if command == "train" {
                     protocol::train(&a, holdout).map(|_| ())
                 } else {
-                    protocol::cross_validate_as(&a, folds, how, |_, _| {}).map(|_| ())
+                    protocol::cross_validate_as(&a, folds, how, Some(&launch), |_, _| {}).map(|_| ())
                 }
             })
             .map_err(value_error)?;

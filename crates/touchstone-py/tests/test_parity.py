@@ -84,6 +84,8 @@ def test_cross_validation_from_python_is_the_cli_cross_validation(shared, cli, t
         f = ts.cv(data, "tcn-light", tmp_path / "split", fold=k, **kw)
         assert _strip(f) == _strip(r["folds"][k - 1])
     assert _strip(ts.cv(data, "tcn-light", tmp_path / "split", merge=True, **kw)) == _strip(r)
+    # Two folds at once (each in an interpreter of its own): the same report again.
+    assert _strip(ts.cv(data, "tcn-light", tmp_path / "jobs", jobs=2, **kw)) == _strip(r)
 
 
 def test_compare_returns_the_cli_report(shared, tmp_path):
