@@ -97,6 +97,29 @@ impl Transform {
     /// definition (bias, then channel by channel, tap by tap), the padding adding exact zeros.
     #[inline(always)]
     fn apply(k: &Kernel, rows: &[&[f32]], pad: usize, t: usize) -> (f32, f32) {
+        Self::ppv_max(k, pad, t, |at, _, block| {
+            let mut acc = [[k.bias; REGISTER]; LANES / REGISTER];
+            for (ci, row) in rows.iter().enumerate() {
+                let w = &k.weights[ci * k.length..(ci + 1) * k.length];
+                for (j, &wj) in w.iter().enumerate() {
+                    let from = at + j * k.dilation;
+                    for (r, acc) in acc.iter_mut().enumerate() {
+                        let x: &[f32; REGISTER] = row[from + r * REGISTER..from + (r + 1) * REGISTER].try_into().expect("rows are padded by LANES");
+                        for l in 0..REGISTER {
+                            acc[l] += wj * x[l];
+                        }
+                    }
+                }
+            }
+            block.copy_from_slice(acc.as_flattened());
+        })
+    }
+
+    /// The loop both kernels share: `block(at, left, out)` writes the responses of the outputs
+    /// stored from `at` on (`left` of them still wanted) into `out`, block after block; returns
+    /// the proportion of positive responses and the largest.
+    #[inline(always)]
+    fn ppv_max(k: &Kernel, pad: usize, t: usize, mut block: impl FnMut(usize, usize, &mut [f32; LANES])) -> (f32, f32) {
         let span = (k.length - 1) * k.dilation;
         let out_len = (t + 2 * k.padding).saturating_sub(span);
         if out_len == 0 {
@@ -106,22 +129,12 @@ impl Transform {
         let base = pad - k.padding;
         let mut positive = 0u32;
         let mut max = f32::MIN;
+        let mut out = [0f32; LANES];
         let mut i = 0;
         while i < out_len {
-            let mut acc = [[k.bias; REGISTER]; LANES / REGISTER];
-            for (ci, row) in rows.iter().enumerate() {
-                let w = &k.weights[ci * k.length..(ci + 1) * k.length];
-                for (j, &wj) in w.iter().enumerate() {
-                    let at = base + i + j * k.dilation;
-                    for (r, acc) in acc.iter_mut().enumerate() {
-                        let x: &[f32; REGISTER] = row[at + r * REGISTER..at + (r + 1) * REGISTER].try_into().expect("rows are padded by LANES");
-                        for l in 0..REGISTER {
-                            acc[l] += wj * x[l];
-                        }
-                    }
-                }
-            }
-            for &v in acc.as_flattened()[..(out_len - i).min(LANES)].iter() {
+            let left = out_len - i;
+            block(base + i, left, &mut out);
+            for &v in &out[..left.min(LANES)] {
                 positive += (v > 0.0) as u32;
                 max = if v > max { v } else { max };
             }
@@ -129,6 +142,7 @@ impl Transform {
         }
         (positive as f32 / out_len as f32, max)
     }
+
     /// [`Transform::apply`] with explicit AVX2 intrinsics: up to four registers of eight
     /// outputs, independent chains of `mul` then `add` (not FMA: the same roundings as the
     /// portable code). LLVM's auto-vectoriser turned the portable loop into scalar code with
@@ -136,30 +150,11 @@ impl Transform {
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx2")]
     fn apply_avx2(k: &Kernel, rows: &[&[f32]], pad: usize, t: usize) -> (f32, f32) {
-        let span = (k.length - 1) * k.dilation;
-        let out_len = (t + 2 * k.padding).saturating_sub(span);
-        if out_len == 0 {
-            return (0.0, 0.0);
-        }
-        let base = pad - k.padding;
-        let mut positive = 0u32;
-        let mut max = f32::MIN;
-        let mut block = [0f32; LANES];
-        let mut i = 0;
-        while i < out_len {
-            let left = out_len - i;
-            match left.div_ceil(REGISTER) {
-                1 => Self::block_avx2::<1>(k, rows, base + i, &mut block),
-                2 => Self::block_avx2::<2>(k, rows, base + i, &mut block),
-                _ => Self::block_avx2::<4>(k, rows, base + i, &mut block),
-            }
-            for &v in &block[..left.min(LANES)] {
-                positive += (v > 0.0) as u32;
-                max = if v > max { v } else { max };
-            }
-            i += LANES;
-        }
-        (positive as f32 / out_len as f32, max)
+        Self::ppv_max(k, pad, t, |at, left, out| match left.div_ceil(REGISTER) {
+            1 => Self::block_avx2::<1>(k, rows, at, out),
+            2 => Self::block_avx2::<2>(k, rows, at, out),
+            _ => Self::block_avx2::<4>(k, rows, at, out),
+        })
     }
 
     /// `R` registers (8·R outputs from stored position `at`) of one kernel, into `block`.
