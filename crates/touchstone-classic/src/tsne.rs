@@ -24,10 +24,16 @@ pub fn tsne_2d(x: &Points, seed: u64) -> Result<Points> {
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
     let start: Vec<f32> = (0..2 * x.n).map(|_| (normal(&mut rng) * 1e-4) as f32).collect();
     let perplexity = 30.0f32.min((x.n as f32 - 1.0) / 3.0 - 1e-3);
-    let mut t: bhtsne::tSNE<f32, Vec<f32>> = bhtsne::tSNE::new(&rows);
-    t.perplexity(perplexity).epochs(1000).initial_embedding(start);
-    t.barnes_hut(0.5, |a: &Vec<f32>, b: &Vec<f32>| a.iter().zip(b).map(|(p, q)| (p - q) * (p - q)).sum::<f32>().sqrt());
-    let y = t.embedding();
+    // On one thread: bhtsne sums its gradients in rayon reductions whose grouping follows the
+    // work stealing, so on two or more threads the same seed drew (slightly) different layouts.
+    let pool =
+        rayon::ThreadPoolBuilder::new().num_threads(1).build().map_err(|e| DataError::invalid(format!("t-SNE: cannot start its thread: {e}")))?;
+    let y = pool.install(|| {
+        let mut t: bhtsne::tSNE<f32, Vec<f32>> = bhtsne::tSNE::new(&rows);
+        t.perplexity(perplexity).epochs(1000).initial_embedding(start);
+        t.barnes_hut(0.5, |a: &Vec<f32>, b: &Vec<f32>| a.iter().zip(b).map(|(p, q)| (p - q) * (p - q)).sum::<f32>().sqrt());
+        t.embedding()
+    });
     Points::new(x.n, 2, y.into_iter().map(|v| v as f64).collect())
 }
 
@@ -42,6 +48,9 @@ mod tests {
         // Every point is nearer its own blob's 2-D centre than any other blob's.
         let centres = y.cluster_means(&truth, 3);
         assert_eq!(y.nearest(&centres), truth);
+        // The same layout again, also when called from a pool of several threads.
         assert_eq!(y, tsne_2d(&x, 4).unwrap());
+        let pool = rayon::ThreadPoolBuilder::new().num_threads(4).build().unwrap();
+        assert_eq!(y, pool.install(|| tsne_2d(&x, 4).unwrap()));
     }
 }

@@ -162,7 +162,12 @@ impl TrainedModel {
         }
         touchstone_data::io::finish_pending_commit(dir)?;
         let text = std::fs::read_to_string(&mp).map_err(|e| err(&mp, e.to_string()))?;
-        let manifest: Manifest = serde_json::from_str(&text).map_err(|e| err(&mp, format!("corrupt manifest: {e}")))?;
+        // A number beyond f32 (e.g. 1e39) is "out of range" to serde_json's exact float parser,
+        // an error without the field's name; read through a JSON value it becomes infinite and
+        // the checks below name the field. Every other fault keeps the parser's line and column.
+        let manifest: Manifest = serde_json::from_str(&text)
+            .or_else(|e| serde_json::from_str::<serde_json::Value>(&text).and_then(serde_json::from_value).map_err(|_| e))
+            .map_err(|e| err(&mp, format!("corrupt manifest: {e}")))?;
         if manifest.format_version != FORMAT_VERSION {
             return Err(err(&mp, format!("format_version {} (this build reads {FORMAT_VERSION})", manifest.format_version)));
         }
