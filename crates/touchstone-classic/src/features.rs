@@ -1,7 +1,7 @@
 //! A random-feature transform followed by a linear head — the cross-validated ridge, or for
 //! large sets the softmax head trained by Adam: ROCKET and MiniROCKET share both.
 
-use crate::logistic::{SoftmaxClassifier, SoftmaxConfig};
+use crate::logistic::{AdamRegressor, SoftmaxClassifier, SoftmaxConfig};
 use crate::ridge::{default_alphas, RidgeClassifier, RidgeRegressor};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
@@ -36,6 +36,17 @@ pub enum HeadChoice {
     Auto,
     Ridge,
     Softmax,
+}
+
+impl HeadChoice {
+    /// Whether `n` training series get the Adam-trained head.
+    fn adam(self, n: usize) -> bool {
+        match self {
+            HeadChoice::Auto => n > SOFTMAX_FROM,
+            HeadChoice::Ridge => false,
+            HeadChoice::Softmax => true,
+        }
+    }
 }
 
 /// Training-set size from which [`HeadChoice::Auto`] switches to the softmax head (the ROCKET
@@ -78,12 +89,7 @@ impl<T: FeatureTransform> FeatureClassifier<T> {
         let labels = train.labels()?;
         let x = transform.transform_all(&train.samples.iter().map(|s| s.signal.clone()).collect::<Vec<_>>());
         let (n, p, k) = (train.len(), transform.n_features(), train.n_classes());
-        let softmax = match choice {
-            HeadChoice::Auto => n > SOFTMAX_FROM,
-            HeadChoice::Ridge => false,
-            HeadChoice::Softmax => true,
-        };
-        let head = if softmax {
+        let head = if choice.adam(n) {
             Head::Softmax(SoftmaxClassifier::fit(x, n, p, &labels, k, &SoftmaxConfig { seed, ..SoftmaxConfig::default() })?)
         } else {
             Head::Ridge(RidgeClassifier::fit(&x, n, p, &labels, k, &default_alphas())?)
@@ -107,27 +113,49 @@ impl<T: FeatureTransform> Predict for FeatureClassifier<T> {
     }
 }
 
-/// The same transform followed by ridge regression (`RidgeCV`) of a real target.
+/// The same transform followed by ridge regression (`RidgeCV`) of a real target, or above
+/// [`SOFTMAX_FROM`] series least squares trained by Adam (the ridge's solve is as slow for one
+/// target as for classes).
 pub struct FeatureRegressor<T: FeatureTransform> {
     pub transform: T,
-    pub ridge: RidgeRegressor,
+    pub head: ValueHead,
+}
+
+/// A fitted regression head.
+#[derive(Debug, Clone)]
+pub enum ValueHead {
+    Ridge(RidgeRegressor),
+    Adam(AdamRegressor),
 }
 
 impl<T: FeatureTransform> FeatureRegressor<T> {
-    pub fn fit(transform: T, train: &Dataset) -> Result<Self> {
+    /// `choice` as for classes: `Softmax` names the Adam-trained head here.
+    pub fn fit(transform: T, train: &Dataset, choice: HeadChoice, seed: u64) -> Result<Self> {
         let y = train.real_targets()?;
         let x = transform.transform_all(&train.samples.iter().map(|s| s.signal.clone()).collect::<Vec<_>>());
-        let ridge = RidgeRegressor::fit(&x, train.len(), transform.n_features(), &y, &default_alphas())?;
-        Ok(FeatureRegressor { transform, ridge })
+        let (n, p) = (train.len(), transform.n_features());
+        let head = if choice.adam(n) {
+            ValueHead::Adam(AdamRegressor::fit(x, n, p, &y, &SoftmaxConfig { seed, ..SoftmaxConfig::default() })?)
+        } else {
+            ValueHead::Ridge(RidgeRegressor::fit(&x, n, p, &y, &default_alphas())?)
+        };
+        Ok(FeatureRegressor { transform, head })
     }
 }
 
 impl<T: FeatureTransform> PredictValue for FeatureRegressor<T> {
     fn predict_values(&self, signals: &[Signal]) -> Result<Vec<f64>> {
-        map_features(&self.transform, signals, |f| self.ridge.predict(f))
+        map_features(&self.transform, signals, |f| match &self.head {
+            ValueHead::Ridge(r) => r.predict(f),
+            ValueHead::Adam(a) => a.predict(f),
+        })
     }
     fn n_params(&self) -> usize {
-        self.transform.n_params() + self.ridge.n_params()
+        self.transform.n_params()
+            + match &self.head {
+                ValueHead::Ridge(r) => r.n_params(),
+                ValueHead::Adam(a) => a.n_params(),
+            }
     }
 }
 

@@ -1,4 +1,5 @@
-//! Softmax (multinomial logistic) regression trained by minibatch Adam: the head the ROCKET and
+//! Softmax (multinomial logistic) regression trained by minibatch Adam — and least squares
+//! trained the same way, for real targets: the head the ROCKET and
 //! MiniROCKET authors use instead of the cross-validated ridge once there are more than about
 //! 10,000 training series (Dempster et al. 2020, §4.3; their `softmax.py`): zero-initialised
 //! weights on standardised features, Adam, the learning rate halved when the validation loss
@@ -41,15 +42,80 @@ impl Default for SoftmaxConfig {
 /// A fitted softmax head on standardised features.
 #[derive(Debug, Clone)]
 pub struct SoftmaxClassifier {
-    /// `[features × classes]`, applied to standardised features.
+    linear: AdamLinear,
+    pub n_classes: usize,
+}
+
+/// Least squares trained the same way, for a real target (standardised inside): the regression
+/// head of ROCKET and MiniROCKET above 10,000 series, where the ridge's solve is as slow as for
+/// classes.
+#[derive(Debug, Clone)]
+pub struct AdamRegressor {
+    linear: AdamLinear,
+    y_mean: f64,
+    y_scale: f64,
+}
+
+/// What the head learns: classes (softmax cross-entropy) or one standardised real target
+/// (half the squared error).
+#[derive(Clone, Copy)]
+enum Targets<'a> {
+    Classes(&'a [usize], usize),
+    Values(&'a [f32]),
+}
+
+impl Targets<'_> {
+    fn outputs(&self) -> usize {
+        match self {
+            Targets::Classes(_, k) => (*k).max(2),
+            Targets::Values(_) => 1,
+        }
+    }
+
+    /// The loss summed over `rows`, turning `out` (their outputs, row-major) into the gradient
+    /// of that sum with respect to them.
+    fn loss_and_gradient(&self, out: &mut [f32], rows: &[usize]) -> f64 {
+        match self {
+            Targets::Classes(labels, k) => softmax_cross_entropy(out, (*k).max(2), rows.iter().map(|&r| labels[r])),
+            Targets::Values(y) => out
+                .iter_mut()
+                .zip(rows)
+                .map(|(o, &r)| {
+                    *o -= y[r];
+                    0.5 * (*o as f64).powi(2)
+                })
+                .sum(),
+        }
+    }
+}
+
+/// A linear map of standardised features fitted by [`fit_adam`]; the epochs it ran and the one
+/// whose weights it kept (1-based).
+#[derive(Debug, Clone)]
+struct AdamLinear {
+    /// `[features × outputs]`, applied to standardised features.
     weights: Mat<f32>,
     bias: Vec<f32>,
     mean: Vec<f32>,
     scale: Vec<f32>,
-    pub n_classes: usize,
-    /// Epochs run and the one whose weights were kept (1-based).
-    pub epochs_run: usize,
-    pub best_epoch: usize,
+    epochs_run: usize,
+    best_epoch: usize,
+}
+
+impl AdamLinear {
+    fn outputs(&self, f: &[f32]) -> Vec<f64> {
+        let mut out: Vec<f64> = self.bias.iter().map(|&b| b as f64).collect();
+        let z: Vec<f32> = f.iter().zip(&self.mean).zip(&self.scale).map(|((&v, m), s)| (v - m) / s).collect();
+        for (c, o) in out.iter_mut().enumerate() {
+            let col = self.weights.col(c).try_as_col_major().expect("faer matrices are column-major").as_slice();
+            *o += z.iter().zip(col).map(|(a, b)| (a * b) as f64).sum::<f64>();
+        }
+        out
+    }
+
+    fn n_params(&self) -> usize {
+        self.weights.nrows() * self.weights.ncols() + self.bias.len()
+    }
 }
 
 /// Mean cross-entropy of `logits` (row-major `rows × k`) against `labels`, turning each row into
@@ -81,153 +147,183 @@ fn logits_of(x: MatRef<'_, f32>, w: &Mat<f32>, bias: &[f32], out: &mut Vec<f32>)
     faer::linalg::matmul::matmul(dst, Accum::Add, x, w.as_ref(), 1.0f32, Par::Seq);
 }
 
+/// Checks the inputs, standardises `x` in place (training statistics, f64 sums; constant
+/// features get scale 1) and trains the linear map by minibatch Adam on all but a random
+/// validation hold-out, keeping the weights of the epoch with the lowest validation loss.
+fn fit_adam(what: &str, mut x: Vec<f32>, n: usize, p: usize, targets: Targets<'_>, cfg: &SoftmaxConfig) -> Result<AdamLinear> {
+    if n < 2 || x.len() != n * p || p == 0 {
+        return Err(DataError::invalid(format!("{what}: {n} samples × {p} features: need at least 2 samples and 1 feature")));
+    }
+    if cfg.batch == 0 || cfg.max_epochs == 0 {
+        return Err(DataError::invalid(format!("{what}: batch and max_epochs must be at least 1")));
+    }
+    if let Some(i) = x.iter().position(|v| !v.is_finite()) {
+        return Err(DataError::invalid(format!("{what}: feature {} of sample {} is not finite", i % p, i / p)));
+    }
+    let k = targets.outputs();
+    let mut mean64 = vec![0f64; p];
+    for row in x.chunks_exact(p) {
+        for (m, &v) in mean64.iter_mut().zip(row) {
+            *m += v as f64;
+        }
+    }
+    mean64.iter_mut().for_each(|m| *m /= n as f64);
+    let mut var64 = vec![0f64; p];
+    for row in x.chunks_exact(p) {
+        for ((s, &v), &m) in var64.iter_mut().zip(row).zip(&mean64) {
+            *s += (v as f64 - m).powi(2);
+        }
+    }
+    let mean: Vec<f32> = mean64.iter().map(|&m| m as f32).collect();
+    let scale: Vec<f32> = var64.iter().map(|&s| if s / n as f64 > 1e-24 { (s / n as f64).sqrt() as f32 } else { 1.0 }).collect();
+    for row in x.chunks_exact_mut(p) {
+        for ((v, &m), &s) in row.iter_mut().zip(&mean).zip(&scale) {
+            *v = (*v - m) / s;
+        }
+    }
+    // Hold out a random validation set; train on the rest.
+    let mut rng = ChaCha8Rng::seed_from_u64(cfg.seed);
+    let mut order: Vec<usize> = (0..n).collect();
+    order.shuffle(&mut rng);
+    let n_val = cfg.validation.min(n / 10);
+    let (val_idx, train_idx) = order.split_at(n_val);
+    let mut train_idx = train_idx.to_vec();
+    let gather = |idx: &[usize], buf: &mut Vec<f32>| {
+        buf.clear();
+        for &r in idx {
+            buf.extend_from_slice(&x[r * p..(r + 1) * p]);
+        }
+    };
+    let mut val_x = Vec::new();
+    gather(val_idx, &mut val_x);
+
+    let mut w = Mat::<f32>::zeros(p, k);
+    let mut bias = vec![0f32; k];
+    let (mut m_w, mut v_w) = (Mat::<f32>::zeros(p, k), Mat::<f32>::zeros(p, k));
+    let (mut m_b, mut v_b) = (vec![0f32; k], vec![0f32; k]);
+    let mut grad_w = Mat::<f32>::zeros(p, k);
+    let (beta1, beta2, eps) = (0.9f32, 0.999f32, 1e-8f32);
+    let mut lr = cfg.learning_rate;
+    let mut step = 0i32;
+    let (mut batch_x, mut out) = (Vec::new(), Vec::new());
+    let mut best = (f64::INFINITY, w.clone(), bias.clone(), 0usize);
+    let (mut since_best, mut since_lr) = (0usize, 0usize);
+    let mut epochs_run = 0;
+    for epoch in 1..=cfg.max_epochs {
+        epochs_run = epoch;
+        train_idx.shuffle(&mut rng);
+        let mut train_loss = 0.0;
+        for idx in train_idx.chunks(cfg.batch) {
+            let b = idx.len();
+            gather(idx, &mut batch_x);
+            let xb = MatRef::from_row_major_slice(batch_x.as_slice(), b, p);
+            logits_of(xb, &w, &bias, &mut out);
+            train_loss += targets.loss_and_gradient(&mut out, idx);
+            // Gradient of the batch's mean loss.
+            let g = MatRef::from_row_major_slice(out.as_slice(), b, k);
+            faer::linalg::matmul::matmul(grad_w.as_mut(), Accum::Replace, xb.transpose(), g, 1.0 / b as f32, Par::Seq);
+            let grad_b: Vec<f32> = (0..k).map(|c| (0..b).map(|r| g[(r, c)]).sum::<f32>() / b as f32).collect();
+            step += 1;
+            let (c1, c2) = (1.0 - beta1.powi(step), 1.0 - beta2.powi(step));
+            let adam = |param: &mut f32, m: &mut f32, v: &mut f32, g: f32| {
+                *m = beta1 * *m + (1.0 - beta1) * g;
+                *v = beta2 * *v + (1.0 - beta2) * g * g;
+                *param -= lr * (*m / c1) / ((*v / c2).sqrt() + eps);
+            };
+            for c in 0..k {
+                fn col(m: &mut Mat<f32>, c: usize) -> &mut [f32] {
+                    m.col_mut(c).try_as_col_major_mut().expect("faer matrices are column-major").as_slice_mut()
+                }
+                let (wc, mc, vc) = (col(&mut w, c), col(&mut m_w, c), col(&mut v_w, c));
+                let gc = grad_w.col(c).try_as_col_major().expect("column-major").as_slice();
+                for j in 0..p {
+                    adam(&mut wc[j], &mut mc[j], &mut vc[j], gc[j]);
+                }
+                adam(&mut bias[c], &mut m_b[c], &mut v_b[c], grad_b[c]);
+            }
+        }
+        // Validation loss (the training loss when the set is too small to hold any out).
+        let val_loss = if n_val > 0 {
+            let mut loss = 0.0;
+            for (ci, chunk) in val_x.chunks(2048 * p).enumerate() {
+                let rows = chunk.len() / p;
+                logits_of(MatRef::from_row_major_slice(chunk, rows, p), &w, &bias, &mut out);
+                loss += targets.loss_and_gradient(&mut out, &val_idx[ci * 2048..ci * 2048 + rows]);
+            }
+            loss / n_val as f64
+        } else {
+            train_loss / train_idx.len() as f64
+        };
+        if val_loss < best.0 {
+            best = (val_loss, w.clone(), bias.clone(), epoch);
+            since_best = 0;
+            since_lr = 0;
+        } else {
+            since_best += 1;
+            since_lr += 1;
+            if since_best >= cfg.patience {
+                break;
+            }
+            if since_lr >= cfg.lr_patience {
+                lr *= 0.5;
+                since_lr = 0;
+            }
+        }
+    }
+    let (_, weights, bias, best_epoch) = best;
+    Ok(AdamLinear { weights, bias, mean, scale, epochs_run, best_epoch })
+}
+
 impl SoftmaxClassifier {
     /// `x`: `n` rows of `p` features (row-major, standardised here in place); `labels` in
     /// `0..n_classes`.
-    pub fn fit(mut x: Vec<f32>, n: usize, p: usize, labels: &[usize], n_classes: usize, cfg: &SoftmaxConfig) -> Result<SoftmaxClassifier> {
-        if n < 2 || x.len() != n * p || labels.len() != n || p == 0 {
-            return Err(DataError::invalid(format!("softmax head: {n} samples × {p} features, {} labels: need at least 2 samples", labels.len())));
-        }
-        if cfg.batch == 0 || cfg.max_epochs == 0 {
-            return Err(DataError::invalid("softmax head: batch and max_epochs must be at least 1"));
-        }
-        if let Some(i) = x.iter().position(|v| !v.is_finite()) {
-            return Err(DataError::invalid(format!("softmax head: feature {} of sample {} is not finite", i % p, i / p)));
+    pub fn fit(x: Vec<f32>, n: usize, p: usize, labels: &[usize], n_classes: usize, cfg: &SoftmaxConfig) -> Result<SoftmaxClassifier> {
+        if labels.len() != n {
+            return Err(DataError::invalid(format!("softmax head: {n} samples but {} labels", labels.len())));
         }
         if let Some(i) = labels.iter().position(|&l| l >= n_classes) {
             return Err(DataError::invalid(format!("softmax head: label {} of sample {i} is not below {n_classes}", labels[i])));
         }
-        let k = n_classes.max(2);
-        // Standardise with the training statistics (f64 sums; constant features get scale 1).
-        let mut mean64 = vec![0f64; p];
-        for row in x.chunks_exact(p) {
-            for (m, &v) in mean64.iter_mut().zip(row) {
-                *m += v as f64;
-            }
-        }
-        mean64.iter_mut().for_each(|m| *m /= n as f64);
-        let mut var64 = vec![0f64; p];
-        for row in x.chunks_exact(p) {
-            for ((s, &v), &m) in var64.iter_mut().zip(row).zip(&mean64) {
-                *s += (v as f64 - m).powi(2);
-            }
-        }
-        let mean: Vec<f32> = mean64.iter().map(|&m| m as f32).collect();
-        let scale: Vec<f32> = var64.iter().map(|&s| if s / n as f64 > 1e-24 { (s / n as f64).sqrt() as f32 } else { 1.0 }).collect();
-        for row in x.chunks_exact_mut(p) {
-            for ((v, &m), &s) in row.iter_mut().zip(&mean).zip(&scale) {
-                *v = (*v - m) / s;
-            }
-        }
-        // Hold out a random validation set; train on the rest.
-        let mut rng = ChaCha8Rng::seed_from_u64(cfg.seed);
-        let mut order: Vec<usize> = (0..n).collect();
-        order.shuffle(&mut rng);
-        let n_val = cfg.validation.min(n / 10);
-        let (val_idx, train_idx) = order.split_at(n_val);
-        let mut train_idx = train_idx.to_vec();
-        let gather = |idx: &[usize], buf: &mut Vec<f32>| {
-            buf.clear();
-            for &r in idx {
-                buf.extend_from_slice(&x[r * p..(r + 1) * p]);
-            }
-        };
-        let mut val_x = Vec::new();
-        gather(val_idx, &mut val_x);
-
-        let mut w = Mat::<f32>::zeros(p, k);
-        let mut bias = vec![0f32; k];
-        let (mut m_w, mut v_w) = (Mat::<f32>::zeros(p, k), Mat::<f32>::zeros(p, k));
-        let (mut m_b, mut v_b) = (vec![0f32; k], vec![0f32; k]);
-        let mut grad_w = Mat::<f32>::zeros(p, k);
-        let (beta1, beta2, eps) = (0.9f32, 0.999f32, 1e-8f32);
-        let mut lr = cfg.learning_rate;
-        let mut step = 0i32;
-        let (mut batch_x, mut logits) = (Vec::new(), Vec::new());
-        let mut best = (f64::INFINITY, w.clone(), bias.clone(), 0usize);
-        let (mut since_best, mut since_lr) = (0usize, 0usize);
-        let mut epochs_run = 0;
-        for epoch in 1..=cfg.max_epochs {
-            epochs_run = epoch;
-            train_idx.shuffle(&mut rng);
-            let mut train_loss = 0.0;
-            for idx in train_idx.chunks(cfg.batch) {
-                let b = idx.len();
-                gather(idx, &mut batch_x);
-                let xb = MatRef::from_row_major_slice(batch_x.as_slice(), b, p);
-                logits_of(xb, &w, &bias, &mut logits);
-                train_loss += softmax_cross_entropy(&mut logits, k, idx.iter().map(|&r| labels[r]));
-                // Gradient of the batch's mean loss.
-                let g = MatRef::from_row_major_slice(logits.as_slice(), b, k);
-                faer::linalg::matmul::matmul(grad_w.as_mut(), Accum::Replace, xb.transpose(), g, 1.0 / b as f32, Par::Seq);
-                let grad_b: Vec<f32> = (0..k).map(|c| (0..b).map(|r| g[(r, c)]).sum::<f32>() / b as f32).collect();
-                step += 1;
-                let (c1, c2) = (1.0 - beta1.powi(step), 1.0 - beta2.powi(step));
-                let adam = |param: &mut f32, m: &mut f32, v: &mut f32, g: f32| {
-                    *m = beta1 * *m + (1.0 - beta1) * g;
-                    *v = beta2 * *v + (1.0 - beta2) * g * g;
-                    *param -= lr * (*m / c1) / ((*v / c2).sqrt() + eps);
-                };
-                for c in 0..k {
-                    let (wc, mc, vc, gc) =
-                        (w.col_mut(c).try_as_col_major_mut().unwrap().as_slice_mut(), m_w.col_mut(c), v_w.col_mut(c), grad_w.col(c));
-                    let (mc, vc) = (mc.try_as_col_major_mut().unwrap().as_slice_mut(), vc.try_as_col_major_mut().unwrap().as_slice_mut());
-                    let gc = gc.try_as_col_major().unwrap().as_slice();
-                    for j in 0..p {
-                        adam(&mut wc[j], &mut mc[j], &mut vc[j], gc[j]);
-                    }
-                    adam(&mut bias[c], &mut m_b[c], &mut v_b[c], grad_b[c]);
-                }
-            }
-            // Validation loss (the training loss when the set is too small to hold any out).
-            let val_loss = if n_val > 0 {
-                let mut loss = 0.0;
-                for (ci, chunk) in val_x.chunks(2048 * p).enumerate() {
-                    let rows = chunk.len() / p;
-                    logits_of(MatRef::from_row_major_slice(chunk, rows, p), &w, &bias, &mut logits);
-                    loss += softmax_cross_entropy(&mut logits, k, val_idx[ci * 2048..ci * 2048 + rows].iter().map(|&r| labels[r]));
-                }
-                loss / n_val as f64
-            } else {
-                train_loss / train_idx.len() as f64
-            };
-            if val_loss < best.0 {
-                best = (val_loss, w.clone(), bias.clone(), epoch);
-                since_best = 0;
-                since_lr = 0;
-            } else {
-                since_best += 1;
-                since_lr += 1;
-                if since_best >= cfg.patience {
-                    break;
-                }
-                if since_lr >= cfg.lr_patience {
-                    lr *= 0.5;
-                    since_lr = 0;
-                }
-            }
-        }
-        let (_, weights, bias, best_epoch) = best;
-        Ok(SoftmaxClassifier { weights, bias, mean, scale, n_classes, epochs_run, best_epoch })
+        Ok(SoftmaxClassifier { linear: fit_adam("softmax head", x, n, p, Targets::Classes(labels, n_classes), cfg)?, n_classes })
     }
 
     /// Logits of one feature vector.
     pub fn decision(&self, f: &[f32]) -> Vec<f64> {
-        let k = self.weights.ncols();
-        let mut out: Vec<f64> = self.bias.iter().map(|&b| b as f64).collect();
-        for (j, &v) in f.iter().enumerate() {
-            let z = (v - self.mean[j]) / self.scale[j];
-            if z != 0.0 {
-                for (c, o) in out.iter_mut().enumerate().take(k) {
-                    *o += (z * self.weights[(j, c)]) as f64;
-                }
-            }
-        }
-        out
+        self.linear.outputs(f)
+    }
+
+    /// Epochs run and the one whose weights were kept (1-based).
+    pub fn epochs(&self) -> (usize, usize) {
+        (self.linear.epochs_run, self.linear.best_epoch)
     }
 
     pub fn n_params(&self) -> usize {
-        self.weights.nrows() * self.weights.ncols() + self.bias.len()
+        self.linear.n_params()
+    }
+}
+
+impl AdamRegressor {
+    /// `x`: `n` rows of `p` features (row-major, standardised here in place); `y` the targets.
+    pub fn fit(x: Vec<f32>, n: usize, p: usize, y: &[f64], cfg: &SoftmaxConfig) -> Result<AdamRegressor> {
+        if y.len() != n {
+            return Err(DataError::invalid(format!("least-squares head: {n} samples but {} targets", y.len())));
+        }
+        if let Some(i) = y.iter().position(|v| !v.is_finite()) {
+            return Err(DataError::invalid(format!("least-squares head: target of sample {i} is not finite")));
+        }
+        let y_mean = y.iter().sum::<f64>() / n.max(1) as f64;
+        let sd = (y.iter().map(|v| (v - y_mean).powi(2)).sum::<f64>() / n.max(1) as f64).sqrt();
+        let y_scale = if sd > 1e-12 { sd } else { 1.0 };
+        let z: Vec<f32> = y.iter().map(|v| ((v - y_mean) / y_scale) as f32).collect();
+        Ok(AdamRegressor { linear: fit_adam("least-squares head", x, n, p, Targets::Values(&z), cfg)?, y_mean, y_scale })
+    }
+
+    pub fn predict(&self, f: &[f32]) -> f64 {
+        self.y_mean + self.y_scale * self.linear.outputs(f)[0]
+    }
+
+    pub fn n_params(&self) -> usize {
+        self.linear.n_params()
     }
 }
 
@@ -250,6 +346,25 @@ mod tests {
     }
 
     #[test]
+    fn the_least_squares_head_recovers_a_linear_target_as_the_ridge_does() {
+        let (n, p) = (2000, 8);
+        let mut r = ChaCha8Rng::seed_from_u64(9);
+        let x: Vec<f32> = (0..n * p).map(|_| r.random_range(-1.0f32..1.0)).collect();
+        let y: Vec<f64> = (0..n).map(|i| 300.0 + 40.0 * x[i * p] as f64 - 25.0 * x[i * p + 5] as f64 + r.random_range(-1.0..1.0)).collect();
+        let cfg = SoftmaxConfig { batch: 32, ..SoftmaxConfig::default() };
+        let m = AdamRegressor::fit(x.clone(), n, p, &y, &cfg).unwrap();
+        let ridge = crate::ridge::RidgeRegressor::fit(&x, n, p, &y, &crate::ridge::default_alphas()).unwrap();
+        let rmse = |f: &dyn Fn(&[f32]) -> f64| ((0..n).map(|i| (f(&x[i * p..(i + 1) * p]) - y[i]).powi(2)).sum::<f64>() / n as f64).sqrt();
+        let (adam, exact) = (rmse(&|f| m.predict(f)), rmse(&|f| ridge.predict(f)));
+        // The noise is U(−1, 1): RMSE 0.58 at best; the target's SD is about 27.
+        assert!(adam < exact * 1.1 + 0.05, "Adam RMSE {adam}, ridge {exact}");
+        assert!(AdamRegressor::fit(x.clone(), n, p, &y[..10], &cfg).unwrap_err().to_string().contains("10 targets"));
+        let mut bad = y.clone();
+        bad[3] = f64::NAN;
+        assert!(AdamRegressor::fit(x, n, p, &bad, &cfg).unwrap_err().to_string().contains("sample 3"));
+    }
+
+    #[test]
     fn learns_separable_classes_deterministically_and_refuses_bad_input() {
         let (n, p) = (600, 20);
         let mut r = ChaCha8Rng::seed_from_u64(4);
@@ -260,12 +375,13 @@ mod tests {
         let m = SoftmaxClassifier::fit(x.clone(), n, p, &labels, 3, &cfg).unwrap();
         let argmax = |d: Vec<f64>| (0..3).max_by(|&a, &b| d[a].total_cmp(&d[b])).unwrap();
         let correct = (0..n).filter(|&i| argmax(m.decision(&x[i * p..(i + 1) * p])) == labels[i]).count();
-        assert!(correct >= 540, "{correct}/{n} (epochs {}, best {})", m.epochs_run, m.best_epoch);
-        assert!(m.best_epoch >= 1 && m.best_epoch <= m.epochs_run);
+        assert!(correct >= 540, "{correct}/{n} (epochs {:?})", m.epochs());
+        let (run, kept) = m.epochs();
+        assert!(kept >= 1 && kept <= run);
         // As accurate as the cross-validated ridge on the same features, within 2 %.
         let ridge = crate::ridge::RidgeClassifier::fit(&x, n, p, &labels, 3, &crate::ridge::default_alphas()).unwrap();
         let ridge_correct = (0..n).filter(|&i| ridge.predict(&x[i * p..(i + 1) * p]) == labels[i]).count();
-        assert!(correct + 12 >= ridge_correct, "softmax {correct}, ridge {ridge_correct} (epochs {}, best {})", m.epochs_run, m.best_epoch);
+        assert!(correct + 12 >= ridge_correct, "softmax {correct}, ridge {ridge_correct} (epochs {:?})", m.epochs());
         let again = SoftmaxClassifier::fit(x.clone(), n, p, &labels, 3, &cfg).unwrap();
         assert_eq!(m.decision(&x[..p]), again.decision(&x[..p]), "same seed, same model");
         let mut bad = x.clone();

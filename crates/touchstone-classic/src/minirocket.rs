@@ -21,7 +21,7 @@ pub struct MiniRocket {
     pub features: usize,
     pub max_dilations_per_kernel: usize,
     pub seed: u64,
-    /// The classifier's linear head (regression always uses the ridge).
+    /// The linear head (the ridge, or above 10,000 series the Adam-trained one).
     #[serde(default)]
     pub head: HeadChoice,
 }
@@ -231,7 +231,7 @@ impl FitRegressor for MiniRocket {
     type Model = FeatureRegressor<Transform>;
     fn fit_regressor(&self, train: &Dataset) -> Result<Self::Model> {
         let signals: Vec<Signal> = train.samples.iter().map(|s| s.signal.clone()).collect();
-        FeatureRegressor::fit(Transform::fit(self, &signals)?, train)
+        FeatureRegressor::fit(Transform::fit(self, &signals)?, train, self.head, self.seed)
     }
 }
 

@@ -24,7 +24,7 @@ pub struct Rocket {
     /// z-normalise each series per channel first (aeon's default).
     pub normalise: bool,
     pub seed: u64,
-    /// The classifier's linear head (regression always uses the ridge).
+    /// The linear head (the ridge, or above 10,000 series the Adam-trained one).
     #[serde(default)]
     pub head: HeadChoice,
 }
@@ -256,7 +256,7 @@ impl FitRegressor for Rocket {
         if self.kernels == 0 {
             return Err(DataError::invalid("rocket: kernels must be at least 1"));
         }
-        FeatureRegressor::fit(Transform::new(self, train.n_channels(), train.max_len()), train)
+        FeatureRegressor::fit(Transform::new(self, train.n_channels(), train.max_len()), train, self.head, self.seed)
     }
 }
 
