@@ -67,7 +67,8 @@ def _poor(kind, what):
 
 EXPECTED_FAILED = {
     "MiniRocketClassifier": {c: SHORT_FOR_MINIROCKET for c in MINIROCKET_CHECKS},
-    "MiniRocketRegressor": {c: SHORT_FOR_MINIROCKET for c in MINIROCKET_CHECKS},
+    # Its train and int checks use 10 features (a 10-step series, long enough): they pass.
+    "MiniRocketRegressor": {c: SHORT_FOR_MINIROCKET for c in MINIROCKET_CHECKS if not c.startswith(("check_regressors_train", "check_regressors_int"))},
     "RocketClassifier": _poor("classifiers", "ROCKET (kernels of 7-11 steps, mostly over padding)"),
     "KnnDtwRegressor": _poor("regressors", "DTW (it warps the features' order away)"),
     "StiffnessRegressor": _poor("regressors", "the stiffness CNN in 3 epochs"),
