@@ -1,7 +1,7 @@
 //! A random-feature transform followed by a linear head — the cross-validated ridge, or for
 //! large sets the softmax head trained by Adam: ROCKET and MiniROCKET share both.
 
-use crate::logistic::{AdamRegressor, SoftmaxClassifier, SoftmaxConfig};
+use crate::logistic::{AdamHeadConfig, AdamRegressor, SoftmaxClassifier};
 use crate::ridge::{default_alphas, RidgeClassifier, RidgeRegressor};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
@@ -90,7 +90,7 @@ impl<T: FeatureTransform> FeatureClassifier<T> {
         let x = transform.transform_all(&train.samples.iter().map(|s| s.signal.clone()).collect::<Vec<_>>());
         let (n, p, k) = (train.len(), transform.n_features(), train.n_classes());
         let head = if choice.adam(n) {
-            Head::Softmax(SoftmaxClassifier::fit(x, n, p, &labels, k, &SoftmaxConfig { seed, ..SoftmaxConfig::default() })?)
+            Head::Softmax(SoftmaxClassifier::fit(x, n, p, &labels, k, &AdamHeadConfig { seed, ..AdamHeadConfig::default() })?)
         } else {
             Head::Ridge(RidgeClassifier::fit(&x, n, p, &labels, k, &default_alphas())?)
         };
@@ -135,7 +135,7 @@ impl<T: FeatureTransform> FeatureRegressor<T> {
         let x = transform.transform_all(&train.samples.iter().map(|s| s.signal.clone()).collect::<Vec<_>>());
         let (n, p) = (train.len(), transform.n_features());
         let head = if choice.adam(n) {
-            ValueHead::Adam(AdamRegressor::fit(x, n, p, &y, &SoftmaxConfig { seed, ..SoftmaxConfig::default() })?)
+            ValueHead::Adam(AdamRegressor::fit(x, n, p, &y, &AdamHeadConfig { seed, ..AdamHeadConfig::default() })?)
         } else {
             ValueHead::Ridge(RidgeRegressor::fit(&x, n, p, &y, &default_alphas())?)
         };
@@ -143,19 +143,28 @@ impl<T: FeatureTransform> FeatureRegressor<T> {
     }
 }
 
-impl<T: FeatureTransform> PredictValue for FeatureRegressor<T> {
-    fn predict_values(&self, signals: &[Signal]) -> Result<Vec<f64>> {
-        map_features(&self.transform, signals, |f| match &self.head {
+impl ValueHead {
+    fn predict(&self, f: &[f32]) -> f64 {
+        match self {
             ValueHead::Ridge(r) => r.predict(f),
             ValueHead::Adam(a) => a.predict(f),
-        })
+        }
+    }
+
+    fn n_params(&self) -> usize {
+        match self {
+            ValueHead::Ridge(r) => r.n_params(),
+            ValueHead::Adam(a) => a.n_params(),
+        }
+    }
+}
+
+impl<T: FeatureTransform> PredictValue for FeatureRegressor<T> {
+    fn predict_values(&self, signals: &[Signal]) -> Result<Vec<f64>> {
+        map_features(&self.transform, signals, |f| self.head.predict(f))
     }
     fn n_params(&self) -> usize {
-        self.transform.n_params()
-            + match &self.head {
-                ValueHead::Ridge(r) => r.n_params(),
-                ValueHead::Adam(a) => a.n_params(),
-            }
+        self.transform.n_params() + self.head.n_params()
     }
 }
 

@@ -17,9 +17,9 @@ use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use touchstone_data::{DataError, Result};
 
-/// The training recipe.
+/// The training recipe of both Adam-trained heads (softmax and least squares).
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub struct SoftmaxConfig {
+pub struct AdamHeadConfig {
     /// Adam's initial step (PyTorch's default, as the reference code).
     pub learning_rate: f32,
     pub batch: usize,
@@ -33,9 +33,9 @@ pub struct SoftmaxConfig {
     pub seed: u64,
 }
 
-impl Default for SoftmaxConfig {
+impl Default for AdamHeadConfig {
     fn default() -> Self {
-        SoftmaxConfig { learning_rate: 1e-3, batch: 256, max_epochs: 100, lr_patience: 2, patience: 5, validation: 2048, seed: 0 }
+        AdamHeadConfig { learning_rate: 1e-3, batch: 256, max_epochs: 100, lr_patience: 2, patience: 5, validation: 2048, seed: 0 }
     }
 }
 
@@ -118,7 +118,8 @@ impl AdamLinear {
     }
 }
 
-/// Mean cross-entropy of `logits` (row-major `rows × k`) against `labels`, turning each row into
+/// Cross-entropy of `logits` (row-major `rows × k`) against `labels`, summed over the rows,
+/// turning each row into
 /// the gradient of the summed loss with respect to the logits (softmax − one-hot) in place.
 fn softmax_cross_entropy(logits: &mut [f32], k: usize, labels: impl Iterator<Item = usize>) -> f64 {
     let mut loss = 0.0f64;
@@ -150,7 +151,7 @@ fn logits_of(x: MatRef<'_, f32>, w: &Mat<f32>, bias: &[f32], out: &mut Vec<f32>)
 /// Checks the inputs, standardises `x` in place (training statistics, f64 sums; constant
 /// features get scale 1) and trains the linear map by minibatch Adam on all but a random
 /// validation hold-out, keeping the weights of the epoch with the lowest validation loss.
-fn fit_adam(what: &str, mut x: Vec<f32>, n: usize, p: usize, targets: Targets<'_>, cfg: &SoftmaxConfig) -> Result<AdamLinear> {
+fn fit_adam(what: &str, mut x: Vec<f32>, n: usize, p: usize, targets: Targets<'_>, cfg: &AdamHeadConfig) -> Result<AdamLinear> {
     if n < 2 || x.len() != n * p || p == 0 {
         return Err(DataError::invalid(format!("{what}: {n} samples × {p} features: need at least 2 samples and 1 feature")));
     }
@@ -277,7 +278,7 @@ fn fit_adam(what: &str, mut x: Vec<f32>, n: usize, p: usize, targets: Targets<'_
 impl SoftmaxClassifier {
     /// `x`: `n` rows of `p` features (row-major, standardised here in place); `labels` in
     /// `0..n_classes`.
-    pub fn fit(x: Vec<f32>, n: usize, p: usize, labels: &[usize], n_classes: usize, cfg: &SoftmaxConfig) -> Result<SoftmaxClassifier> {
+    pub fn fit(x: Vec<f32>, n: usize, p: usize, labels: &[usize], n_classes: usize, cfg: &AdamHeadConfig) -> Result<SoftmaxClassifier> {
         if labels.len() != n {
             return Err(DataError::invalid(format!("softmax head: {n} samples but {} labels", labels.len())));
         }
@@ -304,7 +305,7 @@ impl SoftmaxClassifier {
 
 impl AdamRegressor {
     /// `x`: `n` rows of `p` features (row-major, standardised here in place); `y` the targets.
-    pub fn fit(x: Vec<f32>, n: usize, p: usize, y: &[f64], cfg: &SoftmaxConfig) -> Result<AdamRegressor> {
+    pub fn fit(x: Vec<f32>, n: usize, p: usize, y: &[f64], cfg: &AdamHeadConfig) -> Result<AdamRegressor> {
         if y.len() != n {
             return Err(DataError::invalid(format!("least-squares head: {n} samples but {} targets", y.len())));
         }
@@ -351,7 +352,7 @@ mod tests {
         let mut r = ChaCha8Rng::seed_from_u64(9);
         let x: Vec<f32> = (0..n * p).map(|_| r.random_range(-1.0f32..1.0)).collect();
         let y: Vec<f64> = (0..n).map(|i| 300.0 + 40.0 * x[i * p] as f64 - 25.0 * x[i * p + 5] as f64 + r.random_range(-1.0..1.0)).collect();
-        let cfg = SoftmaxConfig { batch: 32, ..SoftmaxConfig::default() };
+        let cfg = AdamHeadConfig { batch: 32, ..AdamHeadConfig::default() };
         let m = AdamRegressor::fit(x.clone(), n, p, &y, &cfg).unwrap();
         let ridge = crate::ridge::RidgeRegressor::fit(&x, n, p, &y, &crate::ridge::default_alphas()).unwrap();
         let rmse = |f: &dyn Fn(&[f32]) -> f64| ((0..n).map(|i| (f(&x[i * p..(i + 1) * p]) - y[i]).powi(2)).sum::<f64>() / n as f64).sqrt();
@@ -371,7 +372,7 @@ mod tests {
         let labels: Vec<usize> = (0..n).map(|i| i % 3).collect();
         let x: Vec<f32> = (0..n * p).map(|i| r.random_range(-1.0f32..1.0) + if i % p < 3 && labels[i / p] == i % p { 1.5 } else { 0.0 }).collect();
         // Small batches: the recipe is made for sets of 10,000 and more (many steps per epoch).
-        let cfg = SoftmaxConfig { validation: 60, batch: 16, ..SoftmaxConfig::default() };
+        let cfg = AdamHeadConfig { validation: 60, batch: 16, ..AdamHeadConfig::default() };
         let m = SoftmaxClassifier::fit(x.clone(), n, p, &labels, 3, &cfg).unwrap();
         let argmax = |d: Vec<f64>| (0..3).max_by(|&a, &b| d[a].total_cmp(&d[b])).unwrap();
         let correct = (0..n).filter(|&i| argmax(m.decision(&x[i * p..(i + 1) * p])) == labels[i]).count();

@@ -411,7 +411,8 @@ pub fn eval(model_dir: &Path, data: &str, split: &str, out: &Path, latency_calls
 /// How `cv` runs: every fold (`jobs` at a time), one fold only, or none (merging finished ones).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum CvRun {
-    /// All K folds, `jobs` of them at once (each on its own pool of the caller's thread count).
+    /// All K folds, `jobs` of them at once (above 1: each a process started by the caller's
+    /// [`FoldLauncher`], with the caller's thread count).
     All { jobs: usize },
     /// Only this fold (1-based) into `out/fold-K/`; no aggregate report.
     Fold(usize),
@@ -481,12 +482,14 @@ pub fn cross_validate_as(
     if how != CvRun::Merge {
         warn_single_modality(&opts, &ds);
     }
-    if a.no_resume && how != CvRun::Merge {
-        for i in 1..=k {
-            if matches!(how, CvRun::All { .. }) || how == CvRun::Fold(i) {
-                clear_checkpoint(&a.out.join(format!("fold-{i}/checkpoint")), true)?;
-            }
-        }
+    // `--no-resume` clears the checkpoints of the folds this run trains (none for a merge).
+    let trained = match how {
+        CvRun::All { .. } => 1..k + 1,
+        CvRun::Fold(f) => f..f + 1,
+        CvRun::Merge => 0..0,
+    };
+    for i in trained {
+        clear_checkpoint(&a.out.join(format!("fold-{i}/checkpoint")), a.no_resume)?;
     }
     Ok(match ds.task {
         TaskKind::Classification => run_cv(&ds, k, &opts, &a.out, how, on_fold, ClassificationMetrics::wrap_cv, ClassificationMetrics::wrap)?,
@@ -561,9 +564,8 @@ fn read_fold<S: Scores>(ds: &Dataset, folds: &[Fold], i: usize, opts: &FitOption
         serde_json::from_str(&text).with_context(|| format!("{}: not valid JSON", path.display()))
     };
     let stamp = read(FOLD_STAMP)?;
-    // Compared as written and read back (f32 settings widened to f64 print with their noise).
-    let expected: serde_json::Value = serde_json::from_str(&fold_stamp(ds, &folds[i], i, folds.len(), opts).to_string())?;
-    if let Some((field, found, expected)) = stamp_difference(&stamp, &expected, "") {
+    // Exact: serde_json reads floats back as written (`float_roundtrip`).
+    if let Some((field, found, expected)) = stamp_difference(&stamp, &fold_stamp(ds, &folds[i], i, folds.len(), opts), "") {
         bail!(
             "--merge: {} has {field} = {found}, this command's fold has {expected}; merge with the flags the folds ran with",
             dir.join(FOLD_STAMP).display()
