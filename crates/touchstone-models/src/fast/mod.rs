@@ -22,11 +22,14 @@
 
 mod fusion;
 mod haptr;
+pub mod params;
 mod seq;
+pub mod train;
 
 pub use fusion::FastFusion;
 pub use haptr::FastHaptr;
 pub use seq::FastSeq;
+pub use train::FastTrainer;
 
 use crate::haptr::Classifier;
 use crate::Result;
@@ -79,18 +82,31 @@ impl Packed {
     const RO: usize = 8;
 
     fn new(d: &Dense) -> Packed {
-        let (n_in, n_out) = (d.n_in, d.n_out);
+        let mut p = Packed { w: Vec::new(), b: Vec::new(), n_in: 0, n_out: 0 };
+        p.fill(d.n_in, d.n_out, |i, o| d.w[i * d.n_out + o], Some(&d.b));
+        p
+    }
+
+    /// Repacks in place (no allocation once the buffers have the size): the weight of input
+    /// `i` to output `o` is `at(i, o)`; no bias is zeros. The training engine repacks every
+    /// step, and its backward products are the same products on the transposed weights.
+    fn fill(&mut self, n_in: usize, n_out: usize, at: impl Fn(usize, usize) -> f32, bias: Option<&[f32]>) {
         let full = n_out / Self::RO * Self::RO;
-        let mut w = Vec::with_capacity(n_in * n_out);
+        self.w.clear();
         for o0 in (0..full).step_by(Self::RO) {
             for i in 0..n_in {
-                w.extend_from_slice(&d.w[i * n_out + o0..i * n_out + o0 + Self::RO]);
+                self.w.extend((o0..o0 + Self::RO).map(|o| at(i, o)));
             }
         }
         for o in full..n_out {
-            w.extend((0..n_in).map(|i| d.w[i * n_out + o]));
+            self.w.extend((0..n_in).map(|i| at(i, o)));
         }
-        Packed { w, b: d.b.clone(), n_in, n_out }
+        self.b.clear();
+        match bias {
+            Some(b) => self.b.extend_from_slice(&b[..n_out]),
+            None => self.b.resize(n_out, 0.0),
+        }
+        (self.n_in, self.n_out) = (n_in, n_out);
     }
 }
 

@@ -1,0 +1,1545 @@
+//! The fast training engine of HAPTR and HAPTR2: a training-mode forward pass that keeps what
+//! the backward pass needs, the backward pass of every layer, and AdamW as burn runs it, on the
+//! fast path's feature-major buffers (`[features][Tp]`, one time step per lane) and its kernels.
+//!
+//! burn's step spends most of its time outside arithmetic (per-op dispatch and allocation, a
+//! Bernoulli draw per dropout element, a materialised `[T, T]` softmax per head). Here a step is
+//! loops over preallocated buffers:
+//! - products (forward, and the backward's `dx = Wᵀ dy`) are the fast path's register-tiled
+//!   `matmul_t` on packed (and transposed) weights, repacked once per step; weight gradients
+//!   are lane-wise dot products along the steps;
+//! - attention never stores its `[T, T]` weights: the forward keeps each query's log-sum-exp
+//!   and the backward recomputes the weights twice, once with 16 queries per register (for the
+//!   query gradients) and once with 16 keys per register (key and value gradients), as
+//!   FlashAttention's backward does;
+//! - dropout masks are a hash of (step seed, site, sample, element), so the backward pass
+//!   recomputes them instead of storing them, and a seed gives the same masks on any machine;
+//! - BatchNorm (over the time steps before the classifier, and HAPTR2's per-modality squeeze)
+//!   is the only coupling between samples: the batch runs in stages around it.
+//!
+//! Gradients equal burn's autodiff (tests: every parameter, padded and unpadded batches,
+//! running statistics included).
+
+use super::params::FlatParams;
+use super::{exp, gelu, madd, matmul_t, resize, Packed, LANES, LN_EPS};
+use crate::haptr::Classifier;
+use crate::{ModelError, Result};
+
+const BN_EPS: f32 = 1e-5;
+const BN_MOMENTUM: f32 = 0.1;
+
+/// Terms of the backward pass the mutation tests drop one at a time: a gradient test that still
+/// passes without one of them would not be testing it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Term {
+    LayerNormMean,
+    LayerNormProjection,
+    SoftmaxJacobian,
+    BatchNormMean,
+    GeluDensity,
+    ModalitySoftmax,
+}
+
+mod mutation {
+    use super::Term;
+    #[cfg(test)]
+    thread_local! {
+        static DROPPED: std::cell::Cell<Option<Term>> = const { std::cell::Cell::new(None) };
+    }
+    #[cfg(test)]
+    pub(super) fn set(t: Option<Term>) {
+        DROPPED.with(|d| d.set(t));
+    }
+    /// 0 when the tests dropped `t`, else 1 (always 1 outside tests).
+    #[inline(always)]
+    pub(super) fn keep(t: Term) -> f32 {
+        #[cfg(test)]
+        if DROPPED.with(|d| d.get()) == Some(t) {
+            return 0.0;
+        }
+        let _ = t;
+        1.0
+    }
+}
+
+/// A dropout mask that is a pure function of its element's index: `factor(i)` is 0 with
+/// probability p and 1 / (1 − p) otherwise.
+#[derive(Debug, Clone, Copy)]
+struct Mask {
+    seed: u32,
+    threshold: u32,
+    scale: f32,
+    on: bool,
+}
+
+/// A 32-bit integer mixer (lowbias32, Wellons): consecutive inputs give unrelated outputs.
+#[inline(always)]
+fn mix(mut x: u32) -> u32 {
+    x ^= x >> 16;
+    x = x.wrapping_mul(0x21f0_aaad);
+    x ^= x >> 15;
+    x = x.wrapping_mul(0x735a_2d97);
+    x ^= x >> 15;
+    x
+}
+
+impl Mask {
+    fn new(p: f32, step_seed: u64, site: u32, sample: u32) -> Mask {
+        let s = mix((step_seed as u32) ^ mix((step_seed >> 32) as u32 ^ mix(site.wrapping_mul(0x9E37_79B9) ^ mix(sample))));
+        let on = p > 0.0;
+        Mask { seed: s, threshold: (p.clamp(0.0, 1.0) as f64 * 4_294_967_296.0).min(4_294_967_295.0) as u32, scale: 1.0 / (1.0 - p), on }
+    }
+
+    #[inline(always)]
+    fn factor(&self, i: u32) -> f32 {
+        if mix(self.seed ^ i.wrapping_mul(0x9E37_79B9)) >= self.threshold {
+            self.scale
+        } else {
+            0.0
+        }
+    }
+}
+
+/// Tensor offsets of one encoder layer inside the flat parameter vector.
+#[derive(Debug, Clone)]
+struct LayerAt {
+    q: (usize, usize),
+    k: (usize, usize),
+    v: (usize, usize),
+    o: (usize, usize),
+    ff1: (usize, usize),
+    ff2: (usize, usize),
+    n1: (usize, usize),
+    n2: (usize, usize),
+}
+
+/// One squeezed modality of the MAL: its channels, conv weight and bias, BatchNorm γ, β, mean, var.
+#[derive(Debug, Clone)]
+struct SqueezeAt {
+    channels: Vec<usize>,
+    w: usize,
+    b: usize,
+    bn: [usize; 4],
+}
+
+#[derive(Debug, Clone)]
+struct MalAt {
+    squeeze: Vec<SqueezeAt>,
+    q: (usize, usize),
+    k: (usize, usize),
+    v: (usize, usize),
+    o: (usize, usize),
+}
+
+/// Where every tensor lives in the flat vector (offsets of weight and bias).
+#[derive(Debug, Clone)]
+struct At {
+    proj: (usize, usize),
+    proj_norm: (usize, usize),
+    layers: Vec<LayerAt>,
+    final_norm: (usize, usize),
+    time_bn: [usize; 4],
+    head: (usize, usize),
+    mal: Option<MalAt>,
+}
+
+fn locate(p: &FlatParams, haptr2: bool, n_layers: usize, n_mod: usize) -> Result<At> {
+    let body = if haptr2 { "Haptr2.body" } else { "Haptr" };
+    let off = |path: String| p.slot(&path).map(|s| s.offset);
+    let lin = |path: String| -> Result<(usize, usize)> { Ok((off(format!("{path}.weight"))?, off(format!("{path}.bias"))?)) };
+    let norm = |path: String| -> Result<(usize, usize)> { Ok((off(format!("{path}.gamma"))?, off(format!("{path}.beta"))?)) };
+    let bn = |path: String| -> Result<[usize; 4]> {
+        Ok([off(format!("{path}.gamma"))?, off(format!("{path}.beta"))?, off(format!("{path}.running_mean"))?, off(format!("{path}.running_var"))?])
+    };
+    let layers = (0..n_layers)
+        .map(|l| {
+            let at = format!("{body}.encoder.layers.{l}");
+            Ok(LayerAt {
+                q: lin(format!("{at}.mha.query"))?,
+                k: lin(format!("{at}.mha.key"))?,
+                v: lin(format!("{at}.mha.value"))?,
+                o: lin(format!("{at}.mha.output"))?,
+                ff1: lin(format!("{at}.pwff.linear_inner"))?,
+                ff2: lin(format!("{at}.pwff.linear_outer"))?,
+                n1: norm(format!("{at}.norm_1"))?,
+                n2: norm(format!("{at}.norm_2"))?,
+            })
+        })
+        .collect::<Result<Vec<_>>>()?;
+    let mal = if haptr2 {
+        Some(MalAt {
+            squeeze: (0..n_mod)
+                .map(|k| {
+                    let at = format!("Haptr2.attention.squeeze.{k}");
+                    Ok(SqueezeAt { channels: Vec::new(), w: off(format!("{at}.conv.weight"))?, b: off(format!("{at}.conv.bias"))?, bn: bn(format!("{at}.norm"))? })
+                })
+                .collect::<Result<Vec<_>>>()?,
+            q: lin("Haptr2.attention.query".into())?,
+            k: lin("Haptr2.attention.key".into())?,
+            v: lin("Haptr2.attention.value".into())?,
+            o: lin("Haptr2.attention.output".into())?,
+        })
+    } else {
+        None
+    };
+    Ok(At {
+        proj: lin(format!("{body}.projection"))?,
+        proj_norm: norm(format!("{body}.projection_norm"))?,
+        layers,
+        final_norm: norm(format!("{body}.final_norm"))?,
+        time_bn: bn(format!("{body}.time_norm"))?,
+        head: lin(format!("{body}.head"))?,
+        mal,
+    })
+}
+
+/// The sizes of the network.
+#[derive(Debug, Clone, Copy)]
+struct Dims {
+    t: usize,
+    tp: usize,
+    c: usize,
+    m: usize,
+    d: usize,
+    heads: usize,
+    ff: usize,
+    k: usize,
+}
+
+/// Packed weights of one layer for the forward products (and transposed for the backward).
+#[derive(Debug, Clone)]
+struct LayerPacks {
+    qkv: Packed,
+    out: Packed,
+    ff1: Packed,
+    ff2: Packed,
+    qkv_t: Packed,
+    out_t: Packed,
+    ff1_t: Packed,
+    ff2_t: Packed,
+}
+
+fn empty_pack() -> Packed {
+    Packed { w: Vec::new(), b: Vec::new(), n_in: 0, n_out: 0 }
+}
+
+/// What one sample's forward pass keeps for its backward pass.
+#[derive(Debug, Clone, Default)]
+struct LayerCache {
+    /// The layer's input `[d][Tp]`.
+    x: Vec<f32>,
+    qkv: Vec<f32>,
+    ctx: Vec<f32>,
+    /// Per head and query: the log-sum-exp of the scores `[heads][Tp]`.
+    lse: Vec<f32>,
+    xhat1: Vec<f32>,
+    rstd1: Vec<f32>,
+    /// Output of the first norm, the feed-forward's input.
+    x1: Vec<f32>,
+    /// The feed-forward's pre-activation `[ff][Tp]`.
+    u: Vec<f32>,
+    xhat2: Vec<f32>,
+    rstd2: Vec<f32>,
+}
+
+#[derive(Debug, Clone, Default)]
+struct MalCache {
+    /// Conv outputs `[M][Tp]` (before BatchNorm), then their normalised values.
+    z: Vec<f32>,
+    zhat: Vec<f32>,
+    /// Squeezed, dropped-out modalities `[M][Tp]` (zero past T).
+    sq: Vec<f32>,
+    query: Vec<f32>,
+    key: Vec<f32>,
+    value: Vec<f32>,
+    /// Softmax weights `[M][Tp]` and their dropped-out copy.
+    w: Vec<f32>,
+    wd: Vec<f32>,
+    att: Vec<f32>,
+}
+
+#[derive(Debug, Clone, Default)]
+struct SampleCache {
+    valid: usize,
+    /// Input rows `[C + M][Tp]`.
+    input: Vec<f32>,
+    xhat0: Vec<f32>,
+    rstd0: Vec<f32>,
+    layers: Vec<LayerCache>,
+    /// The last layer's output, then the final norm's statistics and output.
+    h: Vec<f32>,
+    xhatf: Vec<f32>,
+    rstdf: Vec<f32>,
+    per_step: Vec<f32>,
+    mal: MalCache,
+}
+
+/// Buffers of the backward pass, shared by the samples.
+#[derive(Debug, Clone, Default)]
+struct Work {
+    dh: Vec<f32>,
+    dx1: Vec<f32>,
+    dff: Vec<f32>,
+    dqkv: Vec<f32>,
+    dctx: Vec<f32>,
+    tmp: Vec<f32>,
+    kv: Vec<f32>,
+    scores: Vec<f32>,
+    din: Vec<f32>,
+    mal: Vec<Vec<f32>>,
+}
+
+/// A training step's inputs: `[B][T * C]` standardised samples, their real steps and labels.
+pub struct StepBatch<'a> {
+    pub x: &'a [f32],
+    pub valid: &'a [usize],
+    pub labels: &'a [usize],
+}
+
+/// What a step reports: the batch's mean loss and how many predictions were right.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct StepResult {
+    pub loss: f64,
+    pub correct: usize,
+}
+
+/// AdamW exactly as burn 0.22 runs it (β 0.9 / 0.999, ε 1e-5, decoupled decay, bias-corrected
+/// moments; gradients clipped by each tensor's own L2 norm first).
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct AdamState {
+    pub time: u32,
+    pub m: Vec<f32>,
+    pub v: Vec<f32>,
+}
+
+/// HAPTR or HAPTR2 being trained on the CPU.
+#[derive(Debug, Clone)]
+pub struct FastTrainer {
+    dims: Dims,
+    dropout: f32,
+    pub params: FlatParams,
+    pub grads: Vec<f32>,
+    at: At,
+    positions: Vec<f32>,
+    proj: Packed,
+    proj_t: Packed,
+    packs: Vec<LayerPacks>,
+    caches: Vec<SampleCache>,
+    work: Work,
+    pub adam: AdamState,
+    /// Per-batch buffers of the time BatchNorm and the classifier.
+    batch_bn: Vec<f32>,
+    /// 1/σ of each squeezed modality in this batch (HAPTR2).
+    mal_rstd: Vec<f32>,
+    kernels: TrainKernels,
+}
+
+impl FastTrainer {
+    /// The engine for a HAPTR / HAPTR2 network (its weights are read from `net`); other models
+    /// have none yet (an error naming it).
+    pub fn new(net: &Classifier, dropout: f64) -> Result<FastTrainer> {
+        let (body, mal) = match net {
+            Classifier::Haptr(h) => (h, None),
+            Classifier::Haptr2(h) => (&h.body, Some(&h.attention)),
+            _ => return Err(ModelError::Invalid("the fast training engine covers HAPTR and HAPTR2 only".into())),
+        };
+        let params = FlatParams::of(net);
+        let d = body.d_model;
+        let [t] = body.time_norm.gamma.val().dims();
+        let n_layers = body.encoder.layers.len();
+        let heads = body.encoder.layers.first().map(|l| l.mha.n_heads).ok_or_else(|| ModelError::Invalid("HAPTR without layers".into()))?;
+        if !matches!(d / heads, 1 | 2 | 4 | 8 | 16) || d % heads != 0 {
+            return Err(ModelError::Invalid(format!("head size {} is not 1, 2, 4, 8 or 16", d / heads)));
+        }
+        let ff = body.encoder.layers[0].pwff.linear_inner.weight.val().dims()[1];
+        let [f_in, _] = body.projection.weight.val().dims();
+        let m = mal.map_or(0, |a| a.squeeze.len());
+        let k = body.head.weight.val().dims()[1];
+        let mut at = locate(&params, mal.is_some(), n_layers, m)?;
+        if let (Some(a), Some(mal_at)) = (mal, at.mal.as_mut()) {
+            for (s, sq) in a.squeeze.iter().zip(mal_at.squeeze.iter_mut()) {
+                sq.channels = s.channels.clone();
+            }
+        }
+        let tp = t.div_ceil(LANES) * LANES;
+        let mut positions = vec![0f32; d * tp];
+        for step in 0..t {
+            for f in 0..d {
+                positions[f * tp + step] = body.positions[step * d + f];
+            }
+        }
+        let n = params.values.len();
+        let packs = (0..n_layers)
+            .map(|_| LayerPacks {
+                qkv: empty_pack(),
+                out: empty_pack(),
+                ff1: empty_pack(),
+                ff2: empty_pack(),
+                qkv_t: empty_pack(),
+                out_t: empty_pack(),
+                ff1_t: empty_pack(),
+                ff2_t: empty_pack(),
+            })
+            .collect();
+        let mut tr = FastTrainer {
+            dims: Dims { t, tp, c: f_in - m, m, d, heads, ff, k },
+            dropout: dropout as f32,
+            params,
+            grads: vec![0.0; n],
+            at,
+            positions,
+            proj: empty_pack(),
+            proj_t: empty_pack(),
+            packs,
+            caches: Vec::new(),
+            work: Work::default(),
+            adam: AdamState { time: 0, m: vec![0.0; n], v: vec![0.0; n] },
+            batch_bn: Vec::new(),
+            mal_rstd: Vec::new(),
+            kernels: TrainKernels::for_this_cpu(),
+        };
+        tr.repack();
+        Ok(tr)
+    }
+
+    /// The weights back in a burn network of the same architecture.
+    pub fn write_into(&self, net: Classifier) -> Classifier {
+        self.params.write_into(net)
+    }
+
+    /// Which kernel set runs the step here.
+    pub fn instruction_set(&self) -> &'static str {
+        self.kernels.name
+    }
+
+    fn repack(&mut self) {
+        let p = &self.params.values;
+        let Dims { d, ff, c, m, .. } = self.dims;
+        let f_in = c + m;
+        let (pw, pb) = self.at.proj;
+        self.proj.fill(f_in, d, |i, o| p[pw + i * d + o], Some(&p[pb..pb + d]));
+        self.proj_t.fill(d, f_in, |i, o| p[pw + o * d + i], None);
+        for (la, pk) in self.at.layers.iter().zip(self.packs.iter_mut()) {
+            let bias: Vec<f32> = [la.q.1, la.k.1, la.v.1].iter().flat_map(|&b| p[b..b + d].iter().copied()).collect();
+            let qkv_w = |i: usize, o: usize| {
+                let (w, oo) = match o / d {
+                    0 => (la.q.0, o),
+                    1 => (la.k.0, o - d),
+                    _ => (la.v.0, o - 2 * d),
+                };
+                p[w + i * d + oo]
+            };
+            pk.qkv.fill(d, 3 * d, qkv_w, Some(&bias));
+            pk.qkv_t.fill(3 * d, d, |i, o| qkv_w(o, i), None);
+            pk.out.fill(d, d, |i, o| p[la.o.0 + i * d + o], Some(&p[la.o.1..la.o.1 + d]));
+            pk.out_t.fill(d, d, |i, o| p[la.o.0 + o * d + i], None);
+            pk.ff1.fill(d, ff, |i, o| p[la.ff1.0 + i * ff + o], Some(&p[la.ff1.1..la.ff1.1 + ff]));
+            pk.ff1_t.fill(ff, d, |i, o| p[la.ff1.0 + o * ff + i], None);
+            pk.ff2.fill(ff, d, |i, o| p[la.ff2.0 + i * d + o], Some(&p[la.ff2.1..la.ff2.1 + d]));
+            pk.ff2_t.fill(d, ff, |i, o| p[la.ff2.0 + o * d + i], None);
+        }
+    }
+
+    /// Forward and backward on one batch: gradients in `self.grads` (overwritten), BatchNorm
+    /// running statistics updated, and the loss. `class_weights`: one weight per class (the
+    /// weighted mean cross-entropy), or none. `step_seed` draws the dropout masks.
+    pub fn forward_backward(&mut self, batch: &StepBatch, class_weights: Option<&[f32]>, step_seed: u64) -> Result<StepResult> {
+        let Dims { t, c, .. } = self.dims;
+        let b = batch.labels.len();
+        if b < 2 || batch.x.len() != b * t * c || batch.valid.len() != b {
+            return Err(ModelError::Invalid(format!("a training batch of {b} samples of {t} × {c} (at least 2)")));
+        }
+        if let Some(&bad) = batch.labels.iter().find(|&&l| l >= self.dims.k) {
+            return Err(ModelError::Invalid(format!("label {bad} of {} classes", self.dims.k)));
+        }
+        self.grads.iter_mut().for_each(|g| *g = 0.0);
+        if self.caches.len() < b {
+            self.caches.resize_with(b, SampleCache::default);
+        }
+        let kern = self.kernels;
+        let masks = Masks { p: self.dropout, seed: step_seed };
+        // ---- HAPTR2: the squeeze convolutions, then their BatchNorm over batch and steps ----
+        if let Some(mal) = &self.at.mal {
+            for (s, cache) in self.caches[..b].iter_mut().enumerate() {
+                let valid = batch.valid[s].clamp(1, t);
+                cache.valid = valid;
+                load_input(cache, &batch.x[s * t * c..(s + 1) * t * c], &self.dims);
+                mal_squeeze(mal, &self.params.values, cache, &self.dims);
+            }
+            mal_batch_norm(mal, &mut self.params.values, &mut self.caches[..b], &mut self.mal_rstd, &self.dims);
+        }
+        // ---- Every sample's forward pass up to its per-step means ----
+        for (s, cache) in self.caches[..b].iter_mut().enumerate() {
+            if self.at.mal.is_none() {
+                cache.valid = batch.valid[s].clamp(1, t);
+                load_input(cache, &batch.x[s * t * c..(s + 1) * t * c], &self.dims);
+            }
+            let net = NetRef { dims: &self.dims, at: &self.at, p: &self.params.values, positions: &self.positions, proj: &self.proj, packs: &self.packs };
+            // SAFETY: `kernels` was chosen for this CPU's features.
+            unsafe { (kern.forward)(&net, cache, &masks, s as u32, &mut self.work) };
+        }
+        // ---- BatchNorm over the steps, dropout, classifier, loss; their backward ----
+        let result = self.head_and_loss(b, batch.labels, class_weights, &masks);
+        // ---- Every sample's backward pass ----
+        for (s, cache) in self.caches[..b].iter_mut().enumerate() {
+            let net = NetRef { dims: &self.dims, at: &self.at, p: &self.params.values, positions: &self.positions, proj: &self.proj, packs: &self.packs };
+            let dper = &self.batch_bn[s * t..(s + 1) * t];
+            // SAFETY: as above.
+            unsafe { (kern.backward)(&net, cache, dper, &masks, s as u32, &mut self.work, &mut self.grads, &self.proj_t) };
+        }
+        if let Some(mal) = &self.at.mal {
+            mal_batch_norm_backward(mal, &self.params.values, &self.caches[..b], &self.mal_rstd, &self.work, &mut self.grads, &self.dims);
+        }
+        Ok(result)
+    }
+
+    /// The batch part: time BatchNorm (training statistics, running ones updated), dropout,
+    /// the linear classifier and the weighted cross-entropy; leaves d loss / d per-step mean
+    /// `[B][T]` in `batch_bn`.
+    fn head_and_loss(&mut self, b: usize, labels: &[usize], class_weights: Option<&[f32]>, masks: &Masks) -> StepResult {
+        let Dims { t, k, .. } = self.dims;
+        let [g, beta, rm, rv] = self.at.time_bn;
+        let (hw, hb) = self.at.head;
+        let p = &mut self.params.values;
+        let mut xhat = vec![0f32; b * t];
+        let mut zd = vec![0f32; b * t];
+        let mut rstd = vec![0f32; t];
+        for step in 0..t {
+            let mean = (0..b).map(|s| self.caches[s].per_step[step]).sum::<f32>() / b as f32;
+            let var = (0..b).map(|s| (self.caches[s].per_step[step] - mean).powi(2)).sum::<f32>() / b as f32;
+            rstd[step] = 1.0 / (var + BN_EPS).sqrt();
+            p[rm + step] = p[rm + step] * (1.0 - BN_MOMENTUM) + mean * BN_MOMENTUM;
+            p[rv + step] = p[rv + step] * (1.0 - BN_MOMENTUM) + var * BN_MOMENTUM;
+            for s in 0..b {
+                xhat[s * t + step] = (self.caches[s].per_step[step] - mean) * rstd[step];
+            }
+        }
+        let mut masks_s = Vec::with_capacity(b);
+        for s in 0..b {
+            let mask = masks.site(SITE_HEAD, s as u32);
+            for step in 0..t {
+                let z = xhat[s * t + step] * p[g + step] + p[beta + step];
+                zd[s * t + step] = if mask.on { z * mask.factor(step as u32) } else { z };
+            }
+            masks_s.push(mask);
+        }
+        // Logits, softmax, loss and d loss / d logits.
+        let total_w: f32 = labels.iter().map(|&y| class_weights.map_or(1.0, |w| w[y])).sum();
+        let mut dlogits = vec![0f32; b * k];
+        let (mut loss, mut correct) = (0f64, 0usize);
+        for s in 0..b {
+            let row = &mut dlogits[s * k..(s + 1) * k];
+            row.copy_from_slice(&p[hb..hb + k]);
+            for step in 0..t {
+                let z = zd[s * t + step];
+                for (o, r) in row.iter_mut().enumerate() {
+                    *r += z * p[hw + step * k + o];
+                }
+            }
+            let y = labels[s];
+            let arg = row.iter().enumerate().fold(0, |best, (i, &v)| if v > row[best] { i } else { best });
+            correct += (arg == y) as usize;
+            let max = row.iter().fold(f32::NEG_INFINITY, |a, &v| a.max(v));
+            let sum: f32 = row.iter().map(|v| (v - max).exp()).sum();
+            let w = class_weights.map_or(1.0, |w| w[y]);
+            loss += (w * (max + sum.ln() - row[y])) as f64;
+            for (o, r) in row.iter_mut().enumerate() {
+                let prob = (*r - max).exp() / sum;
+                *r = w * (prob - if o == y { 1.0 } else { 0.0 }) / total_w;
+            }
+        }
+        // Backward: classifier, dropout, BatchNorm.
+        let grads = &mut self.grads;
+        let mut dz = vec![0f32; b * t];
+        for s in 0..b {
+            let row = &dlogits[s * k..(s + 1) * k];
+            for (o, &dl) in row.iter().enumerate() {
+                grads[hb + o] += dl;
+            }
+            for step in 0..t {
+                let z = zd[s * t + step];
+                let mut acc = 0f32;
+                for (o, &dl) in row.iter().enumerate() {
+                    grads[hw + step * k + o] += z * dl;
+                    acc += p[hw + step * k + o] * dl;
+                }
+                dz[s * t + step] = if masks_s[s].on { acc * masks_s[s].factor(step as u32) } else { acc };
+            }
+        }
+        resize(&mut self.batch_bn, b * t);
+        for step in 0..t {
+            let (mut sum_dy, mut sum_dyx) = (0f32, 0f32);
+            for s in 0..b {
+                let dy = dz[s * t + step];
+                sum_dy += dy;
+                sum_dyx += dy * xhat[s * t + step];
+            }
+            grads[g + step] += sum_dyx;
+            grads[beta + step] += sum_dy;
+            let (m1, m2) = (sum_dy * p[g + step] / b as f32 * mutation::keep(Term::BatchNormMean), sum_dyx * p[g + step] / b as f32);
+            for s in 0..b {
+                let valid = self.caches[s].valid;
+                let dxh = dz[s * t + step] * p[g + step];
+                // Padded steps were filled with 0 after the mean: no gradient flows back there.
+                self.batch_bn[s * t + step] = if step < valid { rstd[step] * (dxh - m1 - xhat[s * t + step] * m2) } else { 0.0 };
+            }
+        }
+        StepResult { loss: loss / total_w as f64, correct }
+    }
+
+    /// Clips each tensor's gradient to `clip` (L2), then one AdamW step at `lr`; repacks.
+    pub fn adamw_step(&mut self, lr: f64, weight_decay: f64, clip: Option<f32>) {
+        const B1: f32 = 0.9;
+        const B2: f32 = 0.999;
+        const EPS: f32 = 1e-5;
+        self.adam.time += 1;
+        let time = self.adam.time as i32;
+        let (c1, c2) = (1.0 - B1.powi(time), 1.0 - B2.powi(time));
+        let decay = (1.0 - lr * weight_decay) as f32;
+        let lr = lr as f32;
+        for slot in self.params.slots.iter().filter(|s| s.trainable) {
+            let r = slot.offset..slot.offset + slot.len;
+            let g = &mut self.grads[r.clone()];
+            if let Some(max) = clip {
+                let norm = g.iter().map(|v| v * v).sum::<f32>().sqrt();
+                let coef = (max / (norm + f32::MIN_POSITIVE)).min(1.0);
+                g.iter_mut().for_each(|v| *v *= coef);
+            }
+            let (w, m, v) = (&mut self.params.values[r.clone()], &mut self.adam.m[r.clone()], &mut self.adam.v[r]);
+            for i in 0..g.len() {
+                m[i] = m[i] * B1 + g[i] * (1.0 - B1);
+                v[i] = v[i] * B2 + g[i] * g[i] * (1.0 - B2);
+                let delta = (m[i] / c1) / ((v[i] / c2).sqrt() + EPS);
+                w[i] = w[i] * decay - delta * lr;
+            }
+        }
+        self.repack();
+    }
+}
+
+/// The weights one sample's passes read.
+struct NetRef<'a> {
+    dims: &'a Dims,
+    at: &'a At,
+    p: &'a [f32],
+    positions: &'a [f32],
+    proj: &'a Packed,
+    packs: &'a [LayerPacks],
+}
+
+/// Dropout sites: every layer that drops draws its own mask.
+const SITE_HEAD: u32 = 1;
+const SITE_MAL_WEIGHTS: u32 = 2;
+const SITE_SQUEEZE: u32 = 100;
+const SITE_LAYER: u32 = 1000;
+
+#[derive(Debug, Clone, Copy)]
+struct Masks {
+    p: f32,
+    seed: u64,
+}
+
+impl Masks {
+    fn site(&self, site: u32, sample: u32) -> Mask {
+        Mask::new(self.p, self.seed, site, sample)
+    }
+}
+
+fn load_input(cache: &mut SampleCache, x: &[f32], d: &Dims) {
+    let Dims { t, tp, c, m, .. } = *d;
+    resize(&mut cache.input, (c + m) * tp);
+    cache.input.iter_mut().for_each(|v| *v = 0.0);
+    for step in 0..t {
+        for f in 0..c {
+            cache.input[f * tp + step] = x[step * c + f];
+        }
+    }
+}
+
+/// HAPTR2's squeeze convolutions of one sample: `z` `[M][Tp]` (zero past T).
+fn mal_squeeze(mal: &MalAt, p: &[f32], cache: &mut SampleCache, d: &Dims) {
+    let Dims { t, tp, .. } = *d;
+    let mm = mal.squeeze.len();
+    resize(&mut cache.mal.z, mm * tp);
+    for (k, sq) in mal.squeeze.iter().enumerate() {
+        for step in 0..tp {
+            cache.mal.z[k * tp + step] = if step < t {
+                sq.channels.iter().enumerate().fold(p[sq.b], |a, (j, &ch)| a + p[sq.w + j] * cache.input[ch * tp + step])
+            } else {
+                0.0
+            };
+        }
+    }
+}
+
+/// BatchNorm of each squeezed modality over the batch and all T steps (training statistics;
+/// running ones updated): `zhat` per sample, each modality's 1/σ in `rstd`.
+fn mal_batch_norm(mal: &MalAt, p: &mut [f32], caches: &mut [SampleCache], rstd: &mut Vec<f32>, d: &Dims) {
+    let Dims { t, tp, m, .. } = *d;
+    let n = (caches.len() * t) as f32;
+    rstd.clear();
+    for c in caches.iter_mut() {
+        resize(&mut c.mal.zhat, m * tp);
+    }
+    for (k, sq) in mal.squeeze.iter().enumerate() {
+        let mean = caches.iter().map(|c| c.mal.z[k * tp..k * tp + t].iter().sum::<f32>()).sum::<f32>() / n;
+        let var = caches.iter().map(|c| c.mal.z[k * tp..k * tp + t].iter().map(|z| (z - mean).powi(2)).sum::<f32>()).sum::<f32>() / n;
+        let r = 1.0 / (var + BN_EPS).sqrt();
+        let [_, _, rm, rv] = sq.bn;
+        p[rm] = p[rm] * (1.0 - BN_MOMENTUM) + mean * BN_MOMENTUM;
+        p[rv] = p[rv] * (1.0 - BN_MOMENTUM) + var * BN_MOMENTUM;
+        for c in caches.iter_mut() {
+            for step in 0..tp {
+                c.mal.zhat[k * tp + step] = if step < t { (c.mal.z[k * tp + step] - mean) * r } else { 0.0 };
+            }
+        }
+        rstd.push(r);
+    }
+}
+
+/// The per-modality BatchNorm's backward (from the gradient w.r.t. its output, in
+/// `work.mal[s]`), then the squeeze convolutions' weight gradients.
+fn mal_batch_norm_backward(mal: &MalAt, p: &[f32], caches: &[SampleCache], rstd: &[f32], work: &Work, grads: &mut [f32], d: &Dims) {
+    let Dims { t, tp, .. } = *d;
+    let n = (caches.len() * t) as f32;
+    for (k, sq) in mal.squeeze.iter().enumerate() {
+        let [g, beta, _, _] = sq.bn;
+        let (mut sum_dy, mut sum_dyx) = (0f32, 0f32);
+        for (s, c) in caches.iter().enumerate() {
+            for step in 0..t {
+                let dy = work.mal[s][k * tp + step];
+                sum_dy += dy;
+                sum_dyx += dy * c.mal.zhat[k * tp + step];
+            }
+        }
+        grads[g] += sum_dyx;
+        grads[beta] += sum_dy;
+        let (m1, m2) = (sum_dy * p[g] / n, sum_dyx * p[g] / n);
+        for (s, c) in caches.iter().enumerate() {
+            for step in 0..t {
+                let dz = rstd[k] * (work.mal[s][k * tp + step] * p[g] - m1 - c.mal.zhat[k * tp + step] * m2);
+                grads[sq.b] += dz;
+                for (j, &ch) in sq.channels.iter().enumerate() {
+                    grads[sq.w + j] += dz * c.input[ch * tp + step];
+                }
+            }
+        }
+    }
+}
+
+// ---- Per-sample passes, compiled once per instruction set ----
+
+/// The kernels of one sample's forward and backward pass for one instruction set.
+#[derive(Clone, Copy)]
+struct TrainKernels {
+    name: &'static str,
+    forward: unsafe fn(&NetRef<'_>, &mut SampleCache, &Masks, u32, &mut Work),
+    #[allow(clippy::type_complexity)]
+    backward: unsafe fn(&NetRef<'_>, &mut SampleCache, &[f32], &Masks, u32, &mut Work, &mut [f32], &Packed),
+}
+
+impl std::fmt::Debug for TrainKernels {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name)
+    }
+}
+
+macro_rules! train_kernel_set {
+    ($module:ident, $name:literal, $fma:literal $(, $features:literal)?) => {
+        mod $module {
+            use super::{Masks, NetRef, SampleCache, TrainKernels, Work};
+            use crate::fast::Packed;
+            $(#[target_feature(enable = $features)])?
+            unsafe fn forward(net: &NetRef<'_>, cache: &mut SampleCache, masks: &Masks, sample: u32, work: &mut Work) {
+                super::forward_sample::<$fma>(net, cache, masks, sample, work)
+            }
+            #[allow(clippy::too_many_arguments)]
+            $(#[target_feature(enable = $features)])?
+            unsafe fn backward(net: &NetRef<'_>, cache: &mut SampleCache, dper: &[f32], masks: &Masks, sample: u32, work: &mut Work, grads: &mut [f32], proj_t: &Packed) {
+                super::backward_sample::<$fma>(net, cache, dper, masks, sample, work, grads, proj_t)
+            }
+            pub const SET: TrainKernels = TrainKernels { name: $name, forward, backward };
+        }
+    };
+}
+
+#[cfg(target_arch = "x86_64")]
+train_kernel_set!(avx512, "avx512", true, "avx512f,avx2,fma");
+#[cfg(target_arch = "x86_64")]
+train_kernel_set!(avx2, "avx2", true, "avx2,fma");
+train_kernel_set!(portable, "portable", false);
+
+impl TrainKernels {
+    fn for_this_cpu() -> TrainKernels {
+        #[cfg(target_arch = "x86_64")]
+        {
+            if std::is_x86_feature_detected!("avx512f") && std::is_x86_feature_detected!("fma") {
+                return avx512::SET;
+            }
+            if std::is_x86_feature_detected!("avx2") && std::is_x86_feature_detected!("fma") {
+                return avx2::SET;
+            }
+        }
+        portable::SET
+    }
+}
+
+/// d/dx GELU(x) = Φ(x) + x φ(x), with Φ from the same erf approximation as [`gelu`].
+#[inline(always)]
+fn gelu_grad<const FMA: bool>(x: f32) -> f32 {
+    const A: [f32; 6] = [5.382_975e-6, 4.889_063_6e-5, 3.800_357_5e-5, 3.277_626_3e-3, 2.114_100_6e-2, 4.986_734_7e-2];
+    let a = x.abs();
+    let mut p = A[0];
+    for c in &A[1..] {
+        p = madd::<FMA>(p, a, *c);
+    }
+    p = madd::<FMA>(p, a, 1.0);
+    let p2 = p * p;
+    let p4 = p2 * p2;
+    let p8 = p4 * p4;
+    let half_q = 0.5 / (p8 * p8);
+    let cdf = if x > 0.0 { 1.0 - half_q } else { half_q };
+    madd::<FMA>(x * 0.398_942_3 * mutation::keep(Term::GeluDensity), exp::<FMA>(-0.5 * x * x), cdf)
+}
+
+/// LayerNorm over the features of every step, in place: `h` ← γ x̂ + β, keeping x̂ and 1/σ.
+#[inline(always)]
+fn ln_forward<const FMA: bool>(h: &mut [f32], xhat: &mut Vec<f32>, rstd: &mut Vec<f32>, g: &[f32], b: &[f32], d: usize, tp: usize) {
+    resize(xhat, d * tp);
+    resize(rstd, tp);
+    let inv_d = 1.0 / d as f32;
+    for t0 in (0..tp).step_by(LANES) {
+        let mut mean = [0f32; LANES];
+        for f in 0..d {
+            for l in 0..LANES {
+                mean[l] += h[f * tp + t0 + l];
+            }
+        }
+        for v in mean.iter_mut() {
+            *v *= inv_d;
+        }
+        let mut var = [0f32; LANES];
+        for f in 0..d {
+            for l in 0..LANES {
+                let c = h[f * tp + t0 + l] - mean[l];
+                var[l] = madd::<FMA>(c, c, var[l]);
+            }
+        }
+        let mut inv = [0f32; LANES];
+        for l in 0..LANES {
+            inv[l] = 1.0 / (var[l] * inv_d + LN_EPS).sqrt();
+            rstd[t0 + l] = inv[l];
+        }
+        for f in 0..d {
+            for l in 0..LANES {
+                let i = f * tp + t0 + l;
+                let x = (h[i] - mean[l]) * inv[l];
+                xhat[i] = x;
+                h[i] = madd::<FMA>(x, g[f], b[f]);
+            }
+        }
+    }
+}
+
+/// LayerNorm's backward in place: `dy` ← dx = (1/σ)(ĝ − mean(ĝ) − x̂ mean(ĝ x̂)), ĝ = γ dy;
+/// dγ += Σ dy x̂ and dβ += Σ dy over the first `tv` steps.
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+fn ln_backward<const FMA: bool>(dy: &mut [f32], xhat: &[f32], rstd: &[f32], g: &[f32], dg: &mut [f32], db: &mut [f32], d: usize, tp: usize, tv: usize) {
+    let (k1, k2) = (mutation::keep(Term::LayerNormMean), mutation::keep(Term::LayerNormProjection));
+    let inv_d = 1.0 / d as f32;
+    for t0 in (0..tv).step_by(LANES) {
+        let (mut m1, mut m2) = ([0f32; LANES], [0f32; LANES]);
+        for f in 0..d {
+            let (mut sg, mut sb) = ([0f32; LANES], [0f32; LANES]);
+            for l in 0..LANES {
+                let i = f * tp + t0 + l;
+                let gy = dy[i] * g[f];
+                m1[l] += gy;
+                m2[l] = madd::<FMA>(gy, xhat[i], m2[l]);
+                sg[l] = dy[i] * xhat[i];
+                sb[l] = dy[i];
+            }
+            dg[f] += sg.iter().sum::<f32>();
+            db[f] += sb.iter().sum::<f32>();
+        }
+        for l in 0..LANES {
+            m1[l] *= inv_d * k1;
+            m2[l] *= inv_d * k2;
+        }
+        for f in 0..d {
+            for l in 0..LANES {
+                let i = f * tp + t0 + l;
+                let gy = dy[i] * g[f];
+                dy[i] = rstd[t0 + l] * (gy - m1[l] - xhat[i] * m2[l]);
+            }
+        }
+    }
+}
+
+/// Weight and bias gradients of a dense layer on feature-major buffers: `gw[i][o] += Σ_t
+/// x[i][t] dy[o][t]`, `gb[o] += Σ_t dy[o][t]`, over the first `tv` steps (`dy` is zero past
+/// the real steps). Two inputs × two outputs per pass, so each loaded row feeds two products.
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+fn outer_acc<const FMA: bool>(x: &[f32], dy: &[f32], n_in: usize, n_out: usize, tp: usize, tv: usize, gw: &mut [f32], gb: &mut [f32]) {
+    for o in 0..n_out {
+        let mut acc = [0f32; LANES];
+        for t0 in (0..tv).step_by(LANES) {
+            for l in 0..LANES {
+                acc[l] += dy[o * tp + t0 + l];
+            }
+        }
+        gb[o] += acc.iter().sum::<f32>();
+    }
+    let mut i = 0;
+    while i < n_in {
+        let two_i = i + 1 < n_in;
+        let mut o = 0;
+        while o < n_out {
+            let two_o = o + 1 < n_out;
+            let mut acc = [[0f32; LANES]; 4];
+            for t0 in (0..tv).step_by(LANES) {
+                let x0: &[f32; LANES] = x[i * tp + t0..i * tp + t0 + LANES].try_into().expect("16 steps");
+                let x1: &[f32; LANES] = if two_i { x[(i + 1) * tp + t0..(i + 1) * tp + t0 + LANES].try_into().expect("16 steps") } else { x0 };
+                let d0: &[f32; LANES] = dy[o * tp + t0..o * tp + t0 + LANES].try_into().expect("16 steps");
+                let d1: &[f32; LANES] = if two_o { dy[(o + 1) * tp + t0..(o + 1) * tp + t0 + LANES].try_into().expect("16 steps") } else { d0 };
+                for l in 0..LANES {
+                    acc[0][l] = madd::<FMA>(x0[l], d0[l], acc[0][l]);
+                    acc[1][l] = madd::<FMA>(x0[l], d1[l], acc[1][l]);
+                    acc[2][l] = madd::<FMA>(x1[l], d0[l], acc[2][l]);
+                    acc[3][l] = madd::<FMA>(x1[l], d1[l], acc[3][l]);
+                }
+            }
+            gw[i * n_out + o] += acc[0].iter().sum::<f32>();
+            if two_o {
+                gw[i * n_out + o + 1] += acc[1].iter().sum::<f32>();
+            }
+            if two_i {
+                gw[(i + 1) * n_out + o] += acc[2].iter().sum::<f32>();
+                if two_o {
+                    gw[(i + 1) * n_out + o + 1] += acc[3].iter().sum::<f32>();
+                }
+            }
+            o += 2;
+        }
+        i += 2;
+    }
+}
+
+/// `y[i] *= mask(i)` over a feature-major buffer (index f · Tp + step).
+#[inline(always)]
+fn apply_mask(y: &mut [f32], mask: &Mask) {
+    if mask.on {
+        for (i, v) in y.iter_mut().enumerate() {
+            *v *= mask.factor(i as u32);
+        }
+    }
+}
+
+#[inline(always)]
+fn forward_sample<const FMA: bool>(net: &NetRef, cache: &mut SampleCache, masks: &Masks, sample: u32, work: &mut Work) {
+    let Dims { t, tp, c, m, d, heads, ff, .. } = *net.dims;
+    let p = net.p;
+    let valid = cache.valid;
+    let n_layers = net.at.layers.len();
+    if let Some(mal) = &net.at.mal {
+        mal_forward::<FMA>(mal, p, cache, masks, sample, net.dims);
+    }
+    let _ = (c, m);
+    cache.layers.resize_with(n_layers, LayerCache::default);
+    // Projection, its norm, the positions: the first layer's input.
+    {
+        let x = &mut cache.layers[0].x;
+        resize(x, d * tp);
+        matmul_t::<FMA>(&cache.input, net.proj, x, tp);
+        let (g, b) = net.at.proj_norm;
+        ln_forward::<FMA>(x, &mut cache.xhat0, &mut cache.rstd0, &p[g..g + d], &p[b..b + d], d, tp);
+        for (a, &pe) in x.iter_mut().zip(net.positions) {
+            *a += pe;
+        }
+    }
+    let scale = 1.0 / ((d / heads) as f32).sqrt();
+    resize(&mut work.tmp, ff.max(3 * d) * tp);
+    resize(&mut work.dff, ff * tp);
+    resize(&mut cache.h, d * tp);
+    for l in 0..n_layers {
+        let (la, pk) = (&net.at.layers[l], &net.packs[l]);
+        let site = SITE_LAYER + 4 * l as u32;
+        let (head, tail) = cache.layers.split_at_mut(l + 1);
+        let lc = &mut head[l];
+        resize(&mut lc.qkv, 3 * d * tp);
+        resize(&mut lc.ctx, d * tp);
+        resize(&mut lc.lse, heads * tp);
+        resize(&mut lc.x1, d * tp);
+        resize(&mut lc.u, ff * tp);
+        matmul_t::<FMA>(&lc.x, &pk.qkv, &mut lc.qkv, tp);
+        attention_forward::<FMA>(&lc.qkv, &mut lc.ctx, &mut lc.lse, work, t, tp, d, heads, valid, scale, &masks.site(site, sample));
+        // x1 = LN1(x + dropout(out(ctx)))
+        matmul_t::<FMA>(&lc.ctx, &pk.out, &mut work.tmp[..d * tp], tp);
+        apply_mask(&mut work.tmp[..d * tp], &masks.site(site + 1, sample));
+        for ((o, &a), &b) in lc.x1.iter_mut().zip(&lc.x).zip(&work.tmp[..d * tp]) {
+            *o = a + b;
+        }
+        ln_forward::<FMA>(&mut lc.x1, &mut lc.xhat1, &mut lc.rstd1, &p[la.n1.0..la.n1.0 + d], &p[la.n1.1..la.n1.1 + d], d, tp);
+        // out = LN2(x1 + dropout(ff2(dropout(gelu(ff1(x1))))))
+        matmul_t::<FMA>(&lc.x1, &pk.ff1, &mut lc.u, tp);
+        for (g, &u) in work.dff.iter_mut().zip(&lc.u) {
+            *g = gelu::<FMA>(u);
+        }
+        apply_mask(&mut work.dff, &masks.site(site + 2, sample));
+        matmul_t::<FMA>(&work.dff, &pk.ff2, &mut work.tmp[..d * tp], tp);
+        apply_mask(&mut work.tmp[..d * tp], &masks.site(site + 3, sample));
+        let out = if l + 1 < n_layers { &mut tail[0].x } else { &mut cache.h };
+        resize(out, d * tp);
+        for ((o, &a), &b) in out.iter_mut().zip(&lc.x1).zip(&work.tmp[..d * tp]) {
+            *o = a + b;
+        }
+        ln_forward::<FMA>(out, &mut lc.xhat2, &mut lc.rstd2, &p[la.n2.0..la.n2.0 + d], &p[la.n2.1..la.n2.1 + d], d, tp);
+    }
+    let (g, b) = net.at.final_norm;
+    ln_forward::<FMA>(&mut cache.h, &mut cache.xhatf, &mut cache.rstdf, &p[g..g + d], &p[b..b + d], d, tp);
+    resize(&mut cache.per_step, t);
+    for step in 0..t {
+        cache.per_step[step] = if step < valid { (0..d).map(|f| cache.h[f * tp + step]).sum::<f32>() / d as f32 } else { 0.0 };
+    }
+}
+
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+fn backward_sample<const FMA: bool>(
+    net: &NetRef,
+    cache: &mut SampleCache,
+    dper: &[f32],
+    masks: &Masks,
+    sample: u32,
+    work: &mut Work,
+    grads: &mut [f32],
+    proj_t: &Packed,
+) {
+    let Dims { t, tp, c, m, d, heads, ff, .. } = *net.dims;
+    let p = net.p;
+    let valid = cache.valid;
+    let tv = valid.div_ceil(LANES) * LANES;
+    let scale = 1.0 / ((d / heads) as f32).sqrt();
+    resize(&mut work.dh, d * tp);
+    resize(&mut work.dx1, d * tp);
+    resize(&mut work.dqkv, 3 * d * tp);
+    resize(&mut work.dctx, d * tp);
+    resize(&mut work.tmp, ff.max(3 * d) * tp);
+    resize(&mut work.dff, ff * tp);
+    let dh = &mut work.dh;
+    dh.iter_mut().for_each(|v| *v = 0.0);
+    for step in 0..valid.min(t) {
+        for f in 0..d {
+            dh[f * tp + step] = dper[step] / d as f32;
+        }
+    }
+    {
+        let (g, b) = net.at.final_norm;
+        let (dg, db) = two_mut(grads, g, b, d);
+        ln_backward::<FMA>(dh, &cache.xhatf, &cache.rstdf, &p[g..g + d], dg, db, d, tp, tv);
+    }
+    for l in (0..net.at.layers.len()).rev() {
+        let (la, pk, lc) = (&net.at.layers[l], &net.packs[l], &cache.layers[l]);
+        let site = SITE_LAYER + 4 * l as u32;
+        // LN2: dh → d(x1 + r2).
+        {
+            let (dg, db) = two_mut(grads, la.n2.0, la.n2.1, d);
+            ln_backward::<FMA>(&mut work.dh, &lc.xhat2, &lc.rstd2, &p[la.n2.0..la.n2.0 + d], dg, db, d, tp, tv);
+        }
+        work.dx1.copy_from_slice(&work.dh);
+        let df = &mut work.tmp[..d * tp];
+        df.copy_from_slice(&work.dh);
+        apply_mask(df, &masks.site(site + 3, sample));
+        // ff2: the dropped activations again, then their weight gradient.
+        for (g, &u) in work.dff.iter_mut().zip(&lc.u) {
+            *g = gelu::<FMA>(u);
+        }
+        let mask_ff = masks.site(site + 2, sample);
+        apply_mask(&mut work.dff, &mask_ff);
+        {
+            let (gw, gb) = two_mut(grads, la.ff2.0, la.ff2.1, ff * d);
+            outer_acc::<FMA>(&work.dff, &work.tmp[..d * tp], ff, d, tp, tv, gw, &mut gb[..d]);
+        }
+        // d gelu input = (W2ᵀ df) · mask · gelu'(u)
+        {
+            let (df, rest) = work.tmp.split_at_mut(d * tp);
+            let _ = rest;
+            matmul_t::<FMA>(df, &pk.ff2_t, &mut work.dff, tp);
+        }
+        if mask_ff.on {
+            for (i, (g, &u)) in work.dff.iter_mut().zip(&lc.u).enumerate() {
+                *g *= mask_ff.factor(i as u32) * gelu_grad::<FMA>(u);
+            }
+        } else {
+            for (g, &u) in work.dff.iter_mut().zip(&lc.u) {
+                *g *= gelu_grad::<FMA>(u);
+            }
+        }
+        {
+            let (gw, gb) = two_mut(grads, la.ff1.0, la.ff1.1, d * ff);
+            outer_acc::<FMA>(&lc.x1, &work.dff, d, ff, tp, tv, gw, &mut gb[..ff]);
+        }
+        matmul_t::<FMA>(&work.dff, &pk.ff1_t, &mut work.tmp[..d * tp], tp);
+        for (a, &b) in work.dx1.iter_mut().zip(&work.tmp[..d * tp]) {
+            *a += b;
+        }
+        // LN1: dx1 → d(x + r1).
+        {
+            let (dg, db) = two_mut(grads, la.n1.0, la.n1.1, d);
+            ln_backward::<FMA>(&mut work.dx1, &lc.xhat1, &lc.rstd1, &p[la.n1.0..la.n1.0 + d], dg, db, d, tp, tv);
+        }
+        work.dh.copy_from_slice(&work.dx1);
+        let dmha = &mut work.tmp[..d * tp];
+        dmha.copy_from_slice(&work.dx1);
+        apply_mask(dmha, &masks.site(site + 1, sample));
+        {
+            let (gw, gb) = two_mut(grads, la.o.0, la.o.1, d * d);
+            outer_acc::<FMA>(&lc.ctx, &work.tmp[..d * tp], d, d, tp, tv, gw, &mut gb[..d]);
+        }
+        matmul_t::<FMA>(&work.tmp[..d * tp], &pk.out_t, &mut work.dctx, tp);
+        attention_backward::<FMA>(&lc.qkv, &lc.ctx, &work.dctx, &lc.lse, &mut work.dqkv, &mut work.kv, t, tp, d, heads, valid, scale, &masks.site(site, sample));
+        for (j, (w, b)) in [la.q, la.k, la.v].into_iter().enumerate() {
+            let (gw, gb) = two_mut(grads, w, b, d * d);
+            outer_acc::<FMA>(&lc.x, &work.dqkv[j * d * tp..(j + 1) * d * tp], d, d, tp, tv, gw, &mut gb[..d]);
+        }
+        matmul_t::<FMA>(&work.dqkv, &pk.qkv_t, &mut work.tmp[..d * tp], tp);
+        for (a, &b) in work.dh.iter_mut().zip(&work.tmp[..d * tp]) {
+            *a += b;
+        }
+    }
+    // The projection's norm and the projection.
+    {
+        let (g, b) = net.at.proj_norm;
+        let (dg, db) = two_mut(grads, g, b, d);
+        ln_backward::<FMA>(&mut work.dh, &cache.xhat0, &cache.rstd0, &p[g..g + d], dg, db, d, tp, tv);
+    }
+    let f_in = c + m;
+    {
+        let (pw, pb) = net.at.proj;
+        let (gw, gb) = two_mut(grads, pw, pb, f_in * d);
+        outer_acc::<FMA>(&cache.input, &work.dh, f_in, d, tp, tv, gw, &mut gb[..d]);
+    }
+    if let Some(mal) = &net.at.mal {
+        resize(&mut work.din, f_in * tp);
+        matmul_t::<FMA>(&work.dh, proj_t, &mut work.din, tp);
+        mal_backward(mal, p, cache, masks, sample, work, grads, net.dims);
+    }
+}
+
+/// Two disjoint mutable ranges of the gradient vector: `[a, a + n)` and the rest from `b` on
+/// (a bias always follows its weight in burn's order; `b > a`).
+#[inline(always)]
+fn two_mut(g: &mut [f32], a: usize, b: usize, n: usize) -> (&mut [f32], &mut [f32]) {
+    debug_assert!(b >= a + n);
+    let (lo, hi) = g.split_at_mut(b);
+    (&mut lo[a..a + n], hi)
+}
+
+/// Training attention forward: `ctx` `[d][Tp]` and each query's log-sum-exp `lse` `[heads][Tp]`
+/// from feature-major `qkv`; the weights are dropped out by `mask` (index (h·T + i)·T + j).
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+fn attention_forward<const FMA: bool>(
+    qkv: &[f32],
+    ctx: &mut [f32],
+    lse: &mut [f32],
+    work: &mut Work,
+    t: usize,
+    tp: usize,
+    d: usize,
+    heads: usize,
+    valid: usize,
+    scale: f32,
+    mask: &Mask,
+) {
+    match d / heads {
+        1 => attn_fwd::<FMA, 1>(qkv, ctx, lse, work, t, tp, d, heads, valid, scale, mask),
+        2 => attn_fwd::<FMA, 2>(qkv, ctx, lse, work, t, tp, d, heads, valid, scale, mask),
+        4 => attn_fwd::<FMA, 4>(qkv, ctx, lse, work, t, tp, d, heads, valid, scale, mask),
+        8 => attn_fwd::<FMA, 8>(qkv, ctx, lse, work, t, tp, d, heads, valid, scale, mask),
+        _ => attn_fwd::<FMA, 16>(qkv, ctx, lse, work, t, tp, d, heads, valid, scale, mask),
+    }
+}
+
+/// The head's keys and values key-major, `[valid][2 DK]`, so a key's features are contiguous.
+#[inline(always)]
+fn pack_kv<const DK: usize>(qkv: &[f32], kv: &mut Vec<f32>, h: usize, d: usize, tp: usize, valid: usize) {
+    resize(kv, valid * 2 * DK);
+    for f in 0..DK {
+        let (kr, vr) = ((d + h * DK + f) * tp, (2 * d + h * DK + f) * tp);
+        for (j, row) in kv.chunks_exact_mut(2 * DK).enumerate() {
+            row[f] = qkv[kr + j];
+            row[DK + f] = qkv[vr + j];
+        }
+    }
+}
+
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+fn attn_fwd<const FMA: bool, const DK: usize>(
+    qkv: &[f32],
+    ctx: &mut [f32],
+    lse: &mut [f32],
+    work: &mut Work,
+    t: usize,
+    tp: usize,
+    d: usize,
+    heads: usize,
+    valid: usize,
+    scale: f32,
+    mask: &Mask,
+) {
+    resize(&mut work.scores, valid * LANES);
+    for h in 0..heads {
+        pack_kv::<DK>(qkv, &mut work.kv, h, d, tp, valid);
+        let kv = &work.kv;
+        for q0 in (0..tp).step_by(LANES) {
+            let mut q = [[0f32; LANES]; DK];
+            for (f, qf) in q.iter_mut().enumerate() {
+                for l in 0..LANES {
+                    qf[l] = qkv[(h * DK + f) * tp + q0 + l] * scale;
+                }
+            }
+            let mut max = [f32::NEG_INFINITY; LANES];
+            for (row, sc) in kv.chunks_exact(2 * DK).zip(work.scores.chunks_exact_mut(LANES)) {
+                let mut s = [0f32; LANES];
+                for f in 0..DK {
+                    for l in 0..LANES {
+                        s[l] = madd::<FMA>(q[f][l], row[f], s[l]);
+                    }
+                }
+                for l in 0..LANES {
+                    max[l] = if s[l] > max[l] { s[l] } else { max[l] };
+                }
+                sc.copy_from_slice(&s);
+            }
+            let mut sum = [0f32; LANES];
+            let mut acc = [[0f32; LANES]; DK];
+            for (j, (row, sc)) in kv.chunks_exact(2 * DK).zip(work.scores.chunks_exact(LANES)).enumerate() {
+                let mut e = [0f32; LANES];
+                for l in 0..LANES {
+                    e[l] = exp::<FMA>(sc[l] - max[l]);
+                    sum[l] += e[l];
+                }
+                if mask.on {
+                    for (l, el) in e.iter_mut().enumerate() {
+                        *el *= mask.factor(((h * t + q0 + l) * t + j) as u32);
+                    }
+                }
+                for f in 0..DK {
+                    for l in 0..LANES {
+                        acc[f][l] = madd::<FMA>(e[l], row[DK + f], acc[f][l]);
+                    }
+                }
+            }
+            for f in 0..DK {
+                for l in 0..LANES {
+                    ctx[(h * DK + f) * tp + q0 + l] = acc[f][l] / sum[l];
+                }
+            }
+            for l in 0..LANES {
+                lse[h * tp + q0 + l] = max[l] + sum[l].ln();
+            }
+        }
+    }
+}
+
+/// Training attention backward: from `dctx` to `dqkv` (overwritten). The weights are
+/// recomputed from the scores and the stored log-sum-exp; with D_i = dO_i · O_i (which the
+/// dropout leaves as it is), dS_ij = P_ij (m_ij dO_i · v_j − D_i). Queries run 16 to a register
+/// for dQ, then keys 16 to a register for dK and dV, so neither needs a horizontal sum.
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+fn attention_backward<const FMA: bool>(
+    qkv: &[f32],
+    ctx: &[f32],
+    dctx: &[f32],
+    lse: &[f32],
+    dqkv: &mut [f32],
+    kv: &mut Vec<f32>,
+    t: usize,
+    tp: usize,
+    d: usize,
+    heads: usize,
+    valid: usize,
+    scale: f32,
+    mask: &Mask,
+) {
+    match d / heads {
+        1 => attn_bwd::<FMA, 1>(qkv, ctx, dctx, lse, dqkv, kv, t, tp, d, heads, valid, scale, mask),
+        2 => attn_bwd::<FMA, 2>(qkv, ctx, dctx, lse, dqkv, kv, t, tp, d, heads, valid, scale, mask),
+        4 => attn_bwd::<FMA, 4>(qkv, ctx, dctx, lse, dqkv, kv, t, tp, d, heads, valid, scale, mask),
+        8 => attn_bwd::<FMA, 8>(qkv, ctx, dctx, lse, dqkv, kv, t, tp, d, heads, valid, scale, mask),
+        _ => attn_bwd::<FMA, 16>(qkv, ctx, dctx, lse, dqkv, kv, t, tp, d, heads, valid, scale, mask),
+    }
+}
+
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+fn attn_bwd<const FMA: bool, const DK: usize>(
+    qkv: &[f32],
+    ctx: &[f32],
+    dctx: &[f32],
+    lse: &[f32],
+    dqkv: &mut [f32],
+    kv: &mut Vec<f32>,
+    t: usize,
+    tp: usize,
+    d: usize,
+    heads: usize,
+    valid: usize,
+    scale: f32,
+    mask: &Mask,
+) {
+    dqkv.iter_mut().for_each(|v| *v = 0.0);
+    let tv = valid.div_ceil(LANES) * LANES;
+    let mut dsum = vec![0f32; tp];
+    let jacobian = mutation::keep(Term::SoftmaxJacobian);
+    for h in 0..heads {
+        for (i, ds) in dsum.iter_mut().enumerate() {
+            *ds = (0..DK).map(|f| dctx[(h * DK + f) * tp + i] * ctx[(h * DK + f) * tp + i]).sum::<f32>() * jacobian;
+        }
+        pack_kv::<DK>(qkv, kv, h, d, tp, valid);
+        // dQ: 16 queries per register, along the keys.
+        for q0 in (0..tv).step_by(LANES) {
+            let (mut q, mut dout) = ([[0f32; LANES]; DK], [[0f32; LANES]; DK]);
+            for f in 0..DK {
+                for l in 0..LANES {
+                    q[f][l] = qkv[(h * DK + f) * tp + q0 + l] * scale;
+                    dout[f][l] = dctx[(h * DK + f) * tp + q0 + l];
+                }
+            }
+            let (lq, dq_sum): (&[f32], &[f32]) = (&lse[h * tp + q0..h * tp + q0 + LANES], &dsum[q0..q0 + LANES]);
+            let mut dq = [[0f32; LANES]; DK];
+            for (j, row) in kv.chunks_exact(2 * DK).enumerate() {
+                let (mut s, mut dp) = ([0f32; LANES], [0f32; LANES]);
+                for f in 0..DK {
+                    for l in 0..LANES {
+                        s[l] = madd::<FMA>(q[f][l], row[f], s[l]);
+                        dp[l] = madd::<FMA>(dout[f][l], row[DK + f], dp[l]);
+                    }
+                }
+                if mask.on {
+                    for (l, v) in dp.iter_mut().enumerate() {
+                        *v *= mask.factor(((h * t + q0 + l) * t + j) as u32);
+                    }
+                }
+                let mut ds = [0f32; LANES];
+                for l in 0..LANES {
+                    ds[l] = exp::<FMA>(s[l] - lq[l]) * (dp[l] - dq_sum[l]);
+                }
+                for f in 0..DK {
+                    for l in 0..LANES {
+                        dq[f][l] = madd::<FMA>(ds[l], row[f], dq[f][l]);
+                    }
+                }
+            }
+            for f in 0..DK {
+                for l in 0..LANES {
+                    dqkv[(h * DK + f) * tp + q0 + l] = dq[f][l] * scale;
+                }
+            }
+        }
+        // dK and dV: 16 keys per register, along the (real) queries.
+        for j0 in (0..tv).step_by(LANES) {
+            let (mut k, mut v) = ([[0f32; LANES]; DK], [[0f32; LANES]; DK]);
+            for f in 0..DK {
+                for l in 0..LANES {
+                    k[f][l] = qkv[(d + h * DK + f) * tp + j0 + l];
+                    v[f][l] = qkv[(2 * d + h * DK + f) * tp + j0 + l];
+                }
+            }
+            let mut live = [0f32; LANES];
+            for (l, lv) in live.iter_mut().enumerate() {
+                *lv = if j0 + l < valid { 1.0 } else { 0.0 };
+            }
+            let (mut dk, mut dv) = ([[0f32; LANES]; DK], [[0f32; LANES]; DK]);
+            for i in 0..valid {
+                let (mut qi, mut doi) = ([0f32; DK], [0f32; DK]);
+                for f in 0..DK {
+                    qi[f] = qkv[(h * DK + f) * tp + i] * scale;
+                    doi[f] = dctx[(h * DK + f) * tp + i];
+                }
+                let (li, di) = (lse[h * tp + i], dsum[i]);
+                let (mut s, mut dp) = ([0f32; LANES], [0f32; LANES]);
+                for f in 0..DK {
+                    for l in 0..LANES {
+                        s[l] = madd::<FMA>(k[f][l], qi[f], s[l]);
+                        dp[l] = madd::<FMA>(v[f][l], doi[f], dp[l]);
+                    }
+                }
+                let mut pm = [0f32; LANES];
+                let mut ds = [0f32; LANES];
+                for l in 0..LANES {
+                    let pr = exp::<FMA>(s[l] - li) * live[l];
+                    let mf = if mask.on { mask.factor(((h * t + i) * t + j0 + l) as u32) } else { 1.0 };
+                    pm[l] = pr * mf;
+                    ds[l] = pr * (mf * dp[l] - di);
+                }
+                for f in 0..DK {
+                    for l in 0..LANES {
+                        dk[f][l] = madd::<FMA>(ds[l], qi[f], dk[f][l]);
+                        dv[f][l] = madd::<FMA>(pm[l], doi[f], dv[f][l]);
+                    }
+                }
+            }
+            for f in 0..DK {
+                for l in 0..LANES {
+                    dqkv[(d + h * DK + f) * tp + j0 + l] = dk[f][l];
+                    dqkv[(2 * d + h * DK + f) * tp + j0 + l] = dv[f][l];
+                }
+            }
+        }
+    }
+}
+
+/// HAPTR2's Modality Attention Layer after the squeeze BatchNorm, for one sample: GELU and
+/// dropout of each modality, queries per step, keys and values per modality over all T steps,
+/// softmax over the modalities, the attended rows into `input[C..C + M]`.
+fn mal_forward<const FMA: bool>(mal: &MalAt, p: &[f32], cache: &mut SampleCache, masks: &Masks, sample: u32, dims: &Dims) {
+    let Dims { t, tp, c, m, .. } = *dims;
+    let mc = &mut cache.mal;
+    for buf in [&mut mc.sq, &mut mc.query, &mut mc.w, &mut mc.wd, &mut mc.att] {
+        resize(buf, m * tp);
+        buf.iter_mut().for_each(|v| *v = 0.0);
+    }
+    resize(&mut mc.key, m * m);
+    resize(&mut mc.value, m * m);
+    for (k, sq) in mal.squeeze.iter().enumerate() {
+        let [g, b, _, _] = sq.bn;
+        let mask = masks.site(SITE_SQUEEZE + k as u32, sample);
+        for step in 0..t {
+            let y = gelu::<FMA>(mc.zhat[k * tp + step] * p[g] + p[b]);
+            mc.sq[k * tp + step] = if mask.on { y * mask.factor(step as u32) } else { y };
+        }
+    }
+    let (qw, qb) = mal.q;
+    for j in 0..m {
+        for step in 0..t {
+            mc.query[j * tp + step] = (0..m).fold(p[qb + j], |a, i| a + p[qw + i * m + j] * mc.sq[i * tp + step]);
+        }
+    }
+    for (lin, out) in [(mal.k, &mut mc.key), (mal.v, &mut mc.value)] {
+        for k in 0..m {
+            for o in 0..m {
+                out[k * m + o] = (0..t).fold(p[lin.1 + o], |a, step| a + p[lin.0 + step * m + o] * mc.sq[k * tp + step]);
+            }
+        }
+    }
+    let inv = 1.0 / (m as f32).sqrt();
+    let mask = masks.site(SITE_MAL_WEIGHTS, sample);
+    for step in 0..t {
+        let mut s = vec![0f32; m];
+        for (k, sk) in s.iter_mut().enumerate() {
+            *sk = (0..m).map(|j| mc.query[j * tp + step] * mc.key[k * m + j]).sum::<f32>() * inv;
+        }
+        let max = s.iter().fold(f32::NEG_INFINITY, |a, &v| a.max(v));
+        let sum: f32 = s.iter().map(|v| (v - max).exp()).sum();
+        for k in 0..m {
+            let w = (s[k] - max).exp() / sum;
+            mc.w[k * tp + step] = w;
+            mc.wd[k * tp + step] = if mask.on { w * mask.factor((k * tp + step) as u32) } else { w };
+        }
+        for o in 0..m {
+            mc.att[o * tp + step] = (0..m).map(|k| mc.wd[k * tp + step] * mc.value[k * m + o]).sum();
+        }
+    }
+    let (ow, ob) = mal.o;
+    for o in 0..m {
+        for step in 0..tp {
+            cache.input[(c + o) * tp + step] = if step < t { (0..m).fold(p[ob + o], |a, i| a + p[ow + i * m + o] * mc.att[i * tp + step]) } else { 0.0 };
+        }
+    }
+}
+
+/// The MAL's backward for one sample, from the gradient of its rows of the body's input
+/// (`work.din[C..C + M]`) to the gradient of the squeeze BatchNorm's output (`work.mal[sample]`).
+#[allow(clippy::too_many_arguments)]
+fn mal_backward(mal: &MalAt, p: &[f32], cache: &SampleCache, masks: &Masks, sample: u32, work: &mut Work, grads: &mut [f32], dims: &Dims) {
+    let Dims { t, tp, c, m, .. } = *dims;
+    let mc = &cache.mal;
+    let dout = &work.din[c * tp..(c + m) * tp];
+    let (ow, ob) = mal.o;
+    let mut datt = vec![0f32; m * tp];
+    for o2 in 0..m {
+        for step in 0..t {
+            let g = dout[o2 * tp + step];
+            grads[ob + o2] += g;
+            for o in 0..m {
+                grads[ow + o * m + o2] += mc.att[o * tp + step] * g;
+                datt[o * tp + step] += p[ow + o * m + o2] * g;
+            }
+        }
+    }
+    let mut dvalue = vec![0f32; m * m];
+    let mut dw = vec![0f32; m * tp];
+    let mask = masks.site(SITE_MAL_WEIGHTS, sample);
+    for step in 0..t {
+        for k in 0..m {
+            let mut g = 0f32;
+            for o in 0..m {
+                g += datt[o * tp + step] * mc.value[k * m + o];
+                dvalue[k * m + o] += mc.wd[k * tp + step] * datt[o * tp + step];
+            }
+            dw[k * tp + step] = if mask.on { g * mask.factor((k * tp + step) as u32) } else { g };
+        }
+    }
+    let inv = 1.0 / (m as f32).sqrt();
+    let mut dquery = vec![0f32; m * tp];
+    let mut dkey = vec![0f32; m * m];
+    for step in 0..t {
+        let dot: f32 = (0..m).map(|k| mc.w[k * tp + step] * dw[k * tp + step]).sum::<f32>() * mutation::keep(Term::ModalitySoftmax);
+        for k in 0..m {
+            let ds = mc.w[k * tp + step] * (dw[k * tp + step] - dot) * inv;
+            for j in 0..m {
+                dquery[j * tp + step] += ds * mc.key[k * m + j];
+                dkey[k * m + j] += ds * mc.query[j * tp + step];
+            }
+        }
+    }
+    let mut dsq = vec![0f32; m * tp];
+    let (qw, qb) = mal.q;
+    for j in 0..m {
+        for step in 0..t {
+            let g = dquery[j * tp + step];
+            grads[qb + j] += g;
+            for i in 0..m {
+                grads[qw + i * m + j] += mc.sq[i * tp + step] * g;
+                dsq[i * tp + step] += p[qw + i * m + j] * g;
+            }
+        }
+    }
+    for (lin, dlin) in [(mal.k, &dkey), (mal.v, &dvalue)] {
+        for k in 0..m {
+            for o in 0..m {
+                let g = dlin[k * m + o];
+                grads[lin.1 + o] += g;
+                for step in 0..t {
+                    grads[lin.0 + step * m + o] += mc.sq[k * tp + step] * g;
+                    dsq[k * tp + step] += p[lin.0 + step * m + o] * g;
+                }
+            }
+        }
+    }
+    if work.mal.len() <= sample as usize {
+        work.mal.resize_with(sample as usize + 1, Vec::new);
+    }
+    let out = &mut work.mal[sample as usize];
+    resize(out, m * tp);
+    out.iter_mut().for_each(|v| *v = 0.0);
+    for (k, sq) in mal.squeeze.iter().enumerate() {
+        let [g, b, _, _] = sq.bn;
+        let mask = masks.site(SITE_SQUEEZE + k as u32, sample);
+        for step in 0..t {
+            let y = mc.zhat[k * tp + step] * p[g] + p[b];
+            let mf = if mask.on { mask.factor(step as u32) } else { 1.0 };
+            out[k * tp + step] = dsq[k * tp + step] * mf * gelu_grad::<false>(y);
+        }
+    }
+}
+
+#[cfg(test)]
+#[path = "train_tests.rs"]
+mod tests;

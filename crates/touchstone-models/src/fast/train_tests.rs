@@ -1,0 +1,199 @@
+//! The fast engine's gradients against burn's autodiff on random networks and batches, padded
+//! and unpadded; mutations of the backward pass must fail the same comparison; the dropout
+//! backward against a finite difference of the engine's own loss.
+
+use super::*;
+use crate::registry::ModelName;
+use burn::module::{Module, ModuleVisitor, Param};
+use burn::nn::loss::CrossEntropyLossConfig;
+use burn::optim::GradientsParams;
+use burn::tensor::{Bool, Device, Int, Tensor, TensorData};
+
+struct GradsOf<'a> {
+    grads: &'a GradientsParams,
+    out: Vec<Option<Vec<f32>>>,
+}
+
+impl ModuleVisitor for GradsOf<'_> {
+    fn visit_float<const D: usize>(&mut self, param: &Param<Tensor<D>>) {
+        self.out.push(self.grads.get::<D>(param.id).map(|g| g.into_data().iter::<f32>().collect()));
+    }
+}
+
+struct Case {
+    x: Vec<f32>,
+    valid: Vec<usize>,
+    labels: Vec<usize>,
+    weights: Vec<f32>,
+}
+
+fn case(b: usize, t: usize, c: usize, k: usize, padded: bool, seed: usize) -> Case {
+    let x: Vec<f32> = (0..b * t * c).map(|i| (((i + seed * 131) * 7919) % 1013) as f32 / 300.0 - 1.7).collect();
+    let valid: Vec<usize> = (0..b).map(|s| if padded && s % 2 == 1 { t - 5 - s } else { t }).collect();
+    let mut x = x;
+    for (s, &v) in valid.iter().enumerate() {
+        // fix_length pads with zeros.
+        x[(s * t + v) * c..(s + 1) * t * c].iter_mut().for_each(|e| *e = 0.0);
+    }
+    Case { x, valid, labels: (0..b).map(|s| (s * 7 + seed) % k).collect(), weights: (0..k).map(|i| 0.5 + i as f32 * 0.3).collect() }
+}
+
+/// burn's gradients (one per visited tensor; None for running statistics) and the network's
+/// tensors after its training-mode forward (running statistics updated).
+fn burn_grads(net: &Classifier, cs: &Case, t: usize, c: usize) -> (Vec<Option<Vec<f32>>>, FlatParams) {
+    let device = crate::device::training_device();
+    let b = cs.labels.len();
+    let x = Tensor::<3>::from_data(TensorData::new(cs.x.clone(), [b, t, c]), &device);
+    let padded = cs.valid.iter().any(|&v| v < t);
+    let pad = padded.then(|| {
+        let m: Vec<bool> = cs.valid.iter().flat_map(|&v| (0..t).map(move |s| s >= v)).collect();
+        Tensor::<2, Bool>::from_data(TensorData::new(m, [b, t]), &device)
+    });
+    let y = Tensor::<1, Int>::from_data(TensorData::new(cs.labels.iter().map(|&l| l as i64).collect::<Vec<_>>(), [b]), &device);
+    let (logits, _) = net.forward(x, pad);
+    let loss = CrossEntropyLossConfig::new().with_weights(Some(cs.weights.clone())).init(&device).forward(logits, y);
+    let grads = GradientsParams::from_grads(loss.backward(), net);
+    let mut v = GradsOf { grads: &grads, out: Vec::new() };
+    net.visit(&mut v);
+    // burn keeps a running statistic's update per thread until it is read in sync.
+    let norms: Vec<&burn::nn::BatchNorm> = match net {
+        Classifier::Haptr(h) => vec![&h.time_norm],
+        Classifier::Haptr2(h) => std::iter::once(&h.body.time_norm).chain(h.attention.squeeze.iter().map(|s| &s.norm)).collect(),
+        _ => vec![],
+    };
+    for bn in norms {
+        bn.running_mean.value_sync();
+        bn.running_var.value_sync();
+    }
+    (v.out, FlatParams::of(net))
+}
+
+/// Norm scales and shifts away from burn's 1 and 0 (at those, HAPTR's per-step feature mean is
+/// 0 up to rounding and the classifier sees only rounding noise), running statistics random.
+fn randomised(net: Classifier, seed: u32) -> Classifier {
+    let mut flat = FlatParams::of(&net);
+    for slot in flat.slots.clone() {
+        let noise = |i: usize| (mix(seed ^ mix(i as u32)) as f32 / u32::MAX as f32) - 0.5;
+        for i in slot.offset..slot.offset + slot.len {
+            let v = &mut flat.values[i];
+            if slot.path.ends_with("gamma") || slot.path.ends_with("running_var") {
+                *v = 1.0 + 0.8 * noise(i);
+            } else if slot.path.ends_with("beta") || slot.path.ends_with("running_mean") {
+                *v = 0.6 * noise(i);
+            }
+        }
+    }
+    flat.write_into(net)
+}
+
+fn rel_l2(a: &[f32], b: &[f32]) -> f64 {
+    let num: f64 = a.iter().zip(b).map(|(x, y)| ((x - y) as f64).powi(2)).sum::<f64>().sqrt();
+    let den: f64 = b.iter().map(|y| (*y as f64).powi(2)).sum::<f64>().sqrt();
+    num / (den + 1e-6 / 1e-4)
+}
+
+/// The worst per-tensor relative error of the fast gradients (and running statistics) against
+/// burn's, with the path of that tensor.
+fn worst_error(name: &str, padded: bool, seed: usize) -> (f64, String) {
+    let _turn = crate::train::training_turn();
+    let (t, c, k, b) = (37, 6, 4, 5);
+    let device = crate::device::training_device();
+    device.seed(seed as u64 + 3);
+    let cfg = match ModelName::parse(name).unwrap().config(t, c, k, vec![vec![0, 1, 2], vec![3, 4, 5]]) {
+        crate::registry::ModelConfig::Haptr(h) => h.with_dropout(0.0),
+        _ => unreachable!(),
+    };
+    let net = randomised(cfg.init(&device), seed as u32);
+    let cs = case(b, t, c, k, padded, seed);
+    let mut fast = FastTrainer::new(&net, 0.0).unwrap();
+    let (want, after) = burn_grads(&net, &cs, t, c);
+    fast.forward_backward(&StepBatch { x: &cs.x, valid: &cs.valid, labels: &cs.labels }, Some(&cs.weights), 9).unwrap();
+    let mut worst = (0.0, String::new());
+    for (slot, w) in fast.params.slots.iter().zip(&want) {
+        let r = slot.offset..slot.offset + slot.len;
+        let err = match w {
+            Some(w) => rel_l2(&fast.grads[r], w),
+            None if !slot.trainable => {
+                if std::env::var("DEBUG_BN").is_ok() {
+                    eprintln!("{} fast {:?} burn {:?}", slot.path, &fast.params.values[r.start..r.start + 4], &after.values[r.start..r.start + 4]);
+                }
+                rel_l2(&fast.params.values[r.clone()], &after.values[r])
+            }
+            None => panic!("{name}: burn has no gradient for {}", slot.path),
+        };
+        if err > worst.0 {
+            worst = (err, slot.path.clone());
+        }
+    }
+    worst
+}
+
+#[test]
+fn gradients_equal_burns_autodiff_for_haptr_and_haptr2() {
+    for name in ["haptr-light", "haptr2-light", "haptr2-base"] {
+        for padded in [false, true] {
+            let (err, path) = worst_error(name, padded, 1);
+            eprintln!("{name} padded {padded}: worst {err:e} at {path}");
+            assert!(err < 1e-4, "{name} (padded {padded}): {path} differs from burn's gradient by {err:e} (relative L2)");
+        }
+    }
+}
+
+#[test]
+fn a_dropped_term_in_the_backward_pass_fails_the_comparison() {
+    for term in [Term::LayerNormMean, Term::LayerNormProjection, Term::SoftmaxJacobian, Term::BatchNormMean, Term::GeluDensity, Term::ModalitySoftmax] {
+        mutation::set(Some(term));
+        let (err, path) = worst_error("haptr2-light", true, 2);
+        eprintln!("without {term:?}: worst {err:e} at {path}");
+        mutation::set(None);
+        assert!(err > 1e-3, "dropping {term:?} went unnoticed (worst error {err:e})");
+    }
+}
+
+#[test]
+fn dropout_backward_matches_a_finite_difference_of_the_loss() {
+    let _turn = crate::train::training_turn();
+    let (t, c, k, b) = (40, 6, 3, 4);
+    let device = Device::flex();
+    device.seed(5);
+    let cfg = match ModelName::parse("haptr2-light").unwrap().config(t, c, k, vec![vec![0, 1, 2], vec![3, 4, 5]]) {
+        crate::registry::ModelConfig::Haptr(h) => h.with_dropout(0.3),
+        _ => unreachable!(),
+    };
+    let net = randomised(cfg.init(&device), 4);
+    let cs = case(b, t, c, k, true, 4);
+    let batch = StepBatch { x: &cs.x, valid: &cs.valid, labels: &cs.labels };
+    let mut fast = FastTrainer::new(&net, 0.3).unwrap();
+    fast.forward_backward(&batch, None, 77).unwrap();
+    let grads = fast.grads.clone();
+    // A random direction over the trainable tensors; the masks are the same at every call.
+    let mut dir = vec![0f32; grads.len()];
+    for slot in fast.params.slots.iter().filter(|s| s.trainable) {
+        for i in slot.offset..slot.offset + slot.len {
+            dir[i] = (mix(i as u32) as f32 / u32::MAX as f32) - 0.5;
+        }
+    }
+    let want: f64 = grads.iter().zip(&dir).map(|(g, u)| (g * u) as f64).sum();
+    let base = fast.params.values.clone();
+    let eps = 2e-3f32;
+    let mut loss_at = |sign: f32| {
+        for (i, v) in fast.params.values.iter_mut().enumerate() {
+            *v = base[i] + sign * eps * dir[i];
+        }
+        fast.repack();
+        fast.forward_backward(&batch, None, 77).unwrap().loss
+    };
+    let got = (loss_at(1.0) - loss_at(-1.0)) / (2.0 * eps as f64);
+    assert!((got - want).abs() < 0.02 * want.abs().max(1e-3), "directional derivative {got} by differences, {want} by the backward pass");
+}
+
+#[test]
+fn dropout_masks_keep_one_minus_p_and_depend_on_the_site() {
+    let a = Mask::new(0.25, 42, 7, 3);
+    let kept = (0..100_000u32).filter(|&i| a.factor(i) > 0.0).count() as f64 / 100_000.0;
+    assert!((kept - 0.75).abs() < 0.01, "kept {kept}");
+    assert!((0..64u32).all(|i| a.factor(i) == 0.0 || (a.factor(i) - 1.0 / 0.75).abs() < 1e-6));
+    let b = Mask::new(0.25, 42, 8, 3);
+    let same = (0..10_000u32).filter(|&i| (a.factor(i) > 0.0) == (b.factor(i) > 0.0)).count();
+    assert!(same < 7_000, "two sites drew nearly the same mask ({same} of 10000 agree)");
+}
