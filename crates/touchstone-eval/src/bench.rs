@@ -125,11 +125,14 @@ pub fn bench(o: &BenchOptions) -> Result<Vec<String>> {
         lines.push(format!("ratio        {:.1}x lower median latency, {:.1}x throughput", burn_lat.median / lat.median, thr / burn_thr));
     }
     let train_thr = train_batch.map(|b| {
-        let v = touchstone_models::train::step_throughput(&cfg, b, 10, 42);
-        lines.push(format!(
-            "training     {v:.0} samples/s (burn, batch {b}: forward + backward + AdamW step, dropout on; no fast training engine yet)"
-        ));
-        v
+        let burn = touchstone_models::train::step_throughput(&cfg, b, 10, 42);
+        let fast = touchstone_models::fast::train::step_throughput(&cfg, b, 10, 42);
+        let what = format!("batch {b}: forward + backward + AdamW step, dropout on");
+        match fast {
+            Some(f) => lines.push(format!("training     {f:.0} samples/s (fast engine, {what}); burn {burn:.0} samples/s, {:.1}x", f / burn)),
+            None => lines.push(format!("training     {burn:.0} samples/s (burn, {what}; the fast engine covers HAPTR and HAPTR2)")),
+        }
+        (burn, fast)
     });
     if let Some(p) = json_out {
         let v = json!({
@@ -145,11 +148,12 @@ pub fn bench(o: &BenchOptions) -> Result<Vec<String>> {
             "latency_ratio": burn_lat.median / lat.median,
             "throughput_ratio": thr / burn_thr,
             "calls": calls,
-            "train_samples_per_s": train_thr,
+            // The engine a training of this model takes by default.
+            "train_samples_per_s": train_thr.map(|(burn, fast)| fast.unwrap_or(burn)),
             "train_batch": train_batch,
-            // The training-engine comparison (issue contract): burn's step today; the fast
-            // engine's figure is null until the fast path has its backward pass.
-            "train": train_thr.map(|burn| json!({ "burn_samples_per_s": burn, "fast_samples_per_s": null, "batch": train_batch })),
+            // The training-engine comparison (issue contract); `fast_samples_per_s` is null
+            // for a model the fast engine does not cover.
+            "train": train_thr.map(|(burn, fast)| json!({ "burn_samples_per_s": burn, "fast_samples_per_s": fast, "batch": train_batch })),
         });
         touchstone_data::io::write_json_atomic(&p, &v)?;
     }

@@ -21,7 +21,7 @@
 //! running statistics included).
 
 use super::params::FlatParams;
-use super::{exp, gelu, madd, matmul_t, resize, Packed, LANES, LN_EPS};
+use super::{exp, gelu, madd, resize, Packed, LANES, LN_EPS};
 use crate::haptr::Classifier;
 use crate::{ModelError, Result};
 
@@ -476,7 +476,7 @@ impl FastTrainer {
             }
             let net = NetRef { dims: &self.dims, at: &self.at, p: &self.params.values, positions: &self.positions, proj: &self.proj, packs: &self.packs };
             // SAFETY: `kernels` was chosen for this CPU's features.
-            unsafe { (kern.forward)(&net, cache, &masks, s as u32, &mut self.work) };
+            unsafe { forward_sample(&kern, &net, cache, &masks, s as u32, &mut self.work) };
         }
         // ---- BatchNorm over the steps, dropout, classifier, loss; their backward ----
         let result = self.head_and_loss(b, batch.labels, class_weights, &masks);
@@ -485,7 +485,7 @@ impl FastTrainer {
             let net = NetRef { dims: &self.dims, at: &self.at, p: &self.params.values, positions: &self.positions, proj: &self.proj, packs: &self.packs };
             let dper = &self.batch_bn[s * t..(s + 1) * t];
             // SAFETY: as above.
-            unsafe { (kern.backward)(&net, cache, dper, &masks, s as u32, &mut self.work, &mut self.grads, &self.proj_t) };
+            unsafe { backward_sample(&kern, &net, cache, dper, &masks, s as u32, &mut self.work, &mut self.grads, &self.proj_t) };
         }
         if let Some(mal) = &self.at.mal {
             mal_batch_norm_backward(mal, &self.params.values, &self.caches[..b], &self.mal_rstd, &self.work, &mut self.grads, &self.dims);
@@ -617,6 +617,35 @@ impl FastTrainer {
     }
 }
 
+/// Training throughput (samples/s) of the fast engine on `cfg` at `batch`: forward, loss,
+/// backward and an AdamW step with dropout on, median over `steps` steps after two warm-up
+/// steps; `None` for a model the engine does not cover.
+pub fn step_throughput(cfg: &crate::registry::ModelConfig, batch: usize, steps: usize, seed: u64) -> Option<f64> {
+    let crate::registry::ModelConfig::Haptr(h) = cfg else { return None };
+    let device = burn::tensor::Device::flex();
+    let net = {
+        let _turn = crate::train::training_turn();
+        device.seed(seed);
+        cfg.init(&device)
+    };
+    let mut tr = FastTrainer::new(&net, h.dropout).ok()?;
+    let (t, c, k) = (cfg.seq_len(), cfg.n_channels(), cfg.n_classes());
+    let x: Vec<f32> = (0..batch * t * c).map(|i| ((i as u32).wrapping_mul(2_654_435_761) >> 8) as f32 / 16_777_216.0 * 3.4 - 1.7).collect();
+    let valid = vec![t; batch];
+    let labels: Vec<usize> = (0..batch).map(|i| i % k).collect();
+    let mut times = Vec::with_capacity(steps);
+    for i in 0..steps + 2 {
+        let t0 = std::time::Instant::now();
+        tr.forward_backward(&StepBatch { x: &x, valid: &valid, labels: &labels }, None, i as u64).ok()?;
+        tr.adamw_step(1e-3, 1e-3, Some(1.0));
+        if i >= 2 {
+            times.push(t0.elapsed().as_secs_f64());
+        }
+    }
+    let (median, _) = touchstone_data::metrics::median_p99(&mut times);
+    Some(batch as f64 / median)
+}
+
 /// The weights one sample's passes read.
 struct NetRef<'a> {
     dims: &'a Dims,
@@ -729,13 +758,26 @@ fn mal_batch_norm_backward(mal: &MalAt, p: &[f32], caches: &[SampleCache], rstd:
 
 // ---- Per-sample passes, compiled once per instruction set ----
 
-/// The kernels of one sample's forward and backward pass for one instruction set.
+/// The heavy loops of a training step, each compiled for one instruction set. Separate
+/// functions, as the inference kernels are: inlined into one large pass they were scheduled
+/// badly (spills), up to 3× slower.
 #[derive(Clone, Copy)]
 struct TrainKernels {
     name: &'static str,
-    forward: unsafe fn(&NetRef<'_>, &mut SampleCache, &Masks, u32, &mut Work),
+    matmul: unsafe fn(&[f32], &Packed, &mut [f32], usize),
     #[allow(clippy::type_complexity)]
-    backward: unsafe fn(&NetRef<'_>, &mut SampleCache, &[f32], &Masks, u32, &mut Work, &mut [f32], &Packed),
+    attn_fwd: unsafe fn(&[f32], &mut [f32], &mut [f32], &mut Work, usize, usize, usize, usize, usize, f32, &Mask),
+    #[allow(clippy::type_complexity)]
+    attn_bwd: unsafe fn(&[f32], &[f32], &[f32], &[f32], &mut [f32], &mut Vec<f32>, usize, usize, usize, usize, usize, f32, &Mask),
+    ln_fwd: unsafe fn(&mut [f32], &mut Vec<f32>, &mut Vec<f32>, &[f32], &[f32], usize, usize),
+    #[allow(clippy::type_complexity)]
+    ln_bwd: unsafe fn(&mut [f32], &[f32], &[f32], &[f32], &mut [f32], &mut [f32], usize, usize, usize),
+    #[allow(clippy::type_complexity)]
+    outer: unsafe fn(&[f32], &[f32], usize, usize, usize, usize, &mut [f32], &mut [f32]),
+    /// `g = gelu(u)`, then masked.
+    gelu_fwd: unsafe fn(&[f32], &mut [f32], &Mask),
+    /// `g *= mask · gelu'(u)`.
+    gelu_bwd: unsafe fn(&[f32], &mut [f32], &Mask),
 }
 
 impl std::fmt::Debug for TrainKernels {
@@ -745,43 +787,82 @@ impl std::fmt::Debug for TrainKernels {
 }
 
 macro_rules! train_kernel_set {
-    ($module:ident, $name:literal, $fma:literal $(, $features:literal)?) => {
+    ($module:ident, $name:literal, $fma:literal, $inference:path $(, $features:literal)?) => {
         mod $module {
-            use super::{Masks, NetRef, SampleCache, TrainKernels, Work};
-            use crate::fast::Packed;
+            #![allow(clippy::too_many_arguments)]
+            use super::{Mask, TrainKernels, Work};
             $(#[target_feature(enable = $features)])?
-            unsafe fn forward(net: &NetRef<'_>, cache: &mut SampleCache, masks: &Masks, sample: u32, work: &mut Work) {
-                super::forward_sample::<$fma>(net, cache, masks, sample, work)
+            unsafe fn attn_fwd(qkv: &[f32], ctx: &mut [f32], lse: &mut [f32], work: &mut Work, t: usize, tp: usize, d: usize, heads: usize, valid: usize, scale: f32, mask: &Mask) {
+                super::attention_forward::<$fma>(qkv, ctx, lse, work, t, tp, d, heads, valid, scale, mask)
             }
-            #[allow(clippy::too_many_arguments)]
             $(#[target_feature(enable = $features)])?
-            unsafe fn backward(net: &NetRef<'_>, cache: &mut SampleCache, dper: &[f32], masks: &Masks, sample: u32, work: &mut Work, grads: &mut [f32], proj_t: &Packed) {
-                super::backward_sample::<$fma>(net, cache, dper, masks, sample, work, grads, proj_t)
+            unsafe fn attn_bwd(qkv: &[f32], ctx: &[f32], dctx: &[f32], lse: &[f32], dqkv: &mut [f32], kv: &mut Vec<f32>, t: usize, tp: usize, d: usize, heads: usize, valid: usize, scale: f32, mask: &Mask) {
+                super::attention_backward::<$fma>(qkv, ctx, dctx, lse, dqkv, kv, t, tp, d, heads, valid, scale, mask)
             }
-            pub const SET: TrainKernels = TrainKernels { name: $name, forward, backward };
+            $(#[target_feature(enable = $features)])?
+            unsafe fn ln_fwd(h: &mut [f32], xhat: &mut Vec<f32>, rstd: &mut Vec<f32>, g: &[f32], b: &[f32], d: usize, tp: usize) {
+                super::ln_forward::<$fma>(h, xhat, rstd, g, b, d, tp)
+            }
+            $(#[target_feature(enable = $features)])?
+            unsafe fn ln_bwd(dy: &mut [f32], xhat: &[f32], rstd: &[f32], g: &[f32], dg: &mut [f32], db: &mut [f32], d: usize, tp: usize, tv: usize) {
+                super::ln_backward::<$fma>(dy, xhat, rstd, g, dg, db, d, tp, tv)
+            }
+            $(#[target_feature(enable = $features)])?
+            unsafe fn outer(x: &[f32], dy: &[f32], n_in: usize, n_out: usize, tp: usize, tv: usize, gw: &mut [f32], gb: &mut [f32]) {
+                super::outer_acc::<$fma>(x, dy, n_in, n_out, tp, tv, gw, gb)
+            }
+            $(#[target_feature(enable = $features)])?
+            unsafe fn gelu_fwd(u: &[f32], g: &mut [f32], mask: &Mask) {
+                for (g, &u) in g.iter_mut().zip(u) {
+                    *g = crate::fast::gelu::<$fma>(u);
+                }
+                super::apply_mask(g, mask);
+            }
+            $(#[target_feature(enable = $features)])?
+            unsafe fn gelu_bwd(u: &[f32], g: &mut [f32], mask: &Mask) {
+                if mask.on {
+                    for (i, (g, &u)) in g.iter_mut().zip(u).enumerate() {
+                        *g *= mask.factor(i as u32) * super::gelu_grad::<$fma>(u);
+                    }
+                } else {
+                    for (g, &u) in g.iter_mut().zip(u) {
+                        *g *= super::gelu_grad::<$fma>(u);
+                    }
+                }
+            }
+            pub const SET: TrainKernels =
+                TrainKernels { name: $name, matmul: $inference.matmul, attn_fwd, attn_bwd, ln_fwd, ln_bwd, outer, gelu_fwd, gelu_bwd };
         }
     };
 }
 
 #[cfg(target_arch = "x86_64")]
-train_kernel_set!(avx512, "avx512", true, "avx512f,avx2,fma");
+train_kernel_set!(avx512, "avx512", true, crate::fast::avx512::SET, "avx512f,avx2,fma");
 #[cfg(target_arch = "x86_64")]
-train_kernel_set!(avx2, "avx2", true, "avx2,fma");
-train_kernel_set!(portable, "portable", false);
+train_kernel_set!(avx2, "avx2", true, crate::fast::avx2::SET, "avx2,fma");
+train_kernel_set!(portable, "portable", false, crate::fast::portable::SET);
 
 impl TrainKernels {
     fn for_this_cpu() -> TrainKernels {
-        #[cfg(target_arch = "x86_64")]
-        {
-            if std::is_x86_feature_detected!("avx512f") && std::is_x86_feature_detected!("fma") {
-                return avx512::SET;
-            }
-            if std::is_x86_feature_detected!("avx2") && std::is_x86_feature_detected!("fma") {
-                return avx2::SET;
-            }
+        match super::Kernels::for_this_cpu().name {
+            #[cfg(target_arch = "x86_64")]
+            "avx512" => avx512::SET,
+            #[cfg(target_arch = "x86_64")]
+            "avx2" => avx2::SET,
+            _ => portable::SET,
         }
-        portable::SET
     }
+}
+
+/// The 16 lanes of `s` from `at` (one bounds check for the lot, so the loops vectorise).
+#[inline(always)]
+fn lanes(s: &[f32], at: usize) -> &[f32; LANES] {
+    s[at..at + LANES].try_into().expect("16 lanes")
+}
+
+#[inline(always)]
+fn lanes_mut(s: &mut [f32], at: usize) -> &mut [f32; LANES] {
+    (&mut s[at..at + LANES]).try_into().expect("16 lanes")
 }
 
 /// d/dx GELU(x) = Φ(x) + x φ(x), with Φ from the same erf approximation as [`gelu`].
@@ -811,8 +892,9 @@ fn ln_forward<const FMA: bool>(h: &mut [f32], xhat: &mut Vec<f32>, rstd: &mut Ve
     for t0 in (0..tp).step_by(LANES) {
         let mut mean = [0f32; LANES];
         for f in 0..d {
+            let v = lanes(h, f * tp + t0);
             for l in 0..LANES {
-                mean[l] += h[f * tp + t0 + l];
+                mean[l] += v[l];
             }
         }
         for v in mean.iter_mut() {
@@ -820,22 +902,25 @@ fn ln_forward<const FMA: bool>(h: &mut [f32], xhat: &mut Vec<f32>, rstd: &mut Ve
         }
         let mut var = [0f32; LANES];
         for f in 0..d {
+            let v = lanes(h, f * tp + t0);
             for l in 0..LANES {
-                let c = h[f * tp + t0 + l] - mean[l];
+                let c = v[l] - mean[l];
                 var[l] = madd::<FMA>(c, c, var[l]);
             }
         }
         let mut inv = [0f32; LANES];
         for l in 0..LANES {
             inv[l] = 1.0 / (var[l] * inv_d + LN_EPS).sqrt();
-            rstd[t0 + l] = inv[l];
         }
+        lanes_mut(rstd, t0).copy_from_slice(&inv);
         for f in 0..d {
+            let (gf, bf) = (g[f], b[f]);
+            let xh = lanes_mut(xhat, f * tp + t0);
+            let v = lanes_mut(h, f * tp + t0);
             for l in 0..LANES {
-                let i = f * tp + t0 + l;
-                let x = (h[i] - mean[l]) * inv[l];
-                xhat[i] = x;
-                h[i] = madd::<FMA>(x, g[f], b[f]);
+                let x = (v[l] - mean[l]) * inv[l];
+                xh[l] = x;
+                v[l] = madd::<FMA>(x, gf, bf);
             }
         }
     }
@@ -851,14 +936,14 @@ fn ln_backward<const FMA: bool>(dy: &mut [f32], xhat: &[f32], rstd: &[f32], g: &
     for t0 in (0..tv).step_by(LANES) {
         let (mut m1, mut m2) = ([0f32; LANES], [0f32; LANES]);
         for f in 0..d {
+            let (y, xh, gf) = (lanes(dy, f * tp + t0), lanes(xhat, f * tp + t0), g[f]);
             let (mut sg, mut sb) = ([0f32; LANES], [0f32; LANES]);
             for l in 0..LANES {
-                let i = f * tp + t0 + l;
-                let gy = dy[i] * g[f];
+                let gy = y[l] * gf;
                 m1[l] += gy;
-                m2[l] = madd::<FMA>(gy, xhat[i], m2[l]);
-                sg[l] = dy[i] * xhat[i];
-                sb[l] = dy[i];
+                m2[l] = madd::<FMA>(gy, xh[l], m2[l]);
+                sg[l] = y[l] * xh[l];
+                sb[l] = y[l];
             }
             dg[f] += sg.iter().sum::<f32>();
             db[f] += sb.iter().sum::<f32>();
@@ -867,11 +952,12 @@ fn ln_backward<const FMA: bool>(dy: &mut [f32], xhat: &[f32], rstd: &[f32], g: &
             m1[l] *= inv_d * k1;
             m2[l] *= inv_d * k2;
         }
+        let r = *lanes(rstd, t0);
         for f in 0..d {
+            let (xh, gf) = (*lanes(xhat, f * tp + t0), g[f]);
+            let y = lanes_mut(dy, f * tp + t0);
             for l in 0..LANES {
-                let i = f * tp + t0 + l;
-                let gy = dy[i] * g[f];
-                dy[i] = rstd[t0 + l] * (gy - m1[l] - xhat[i] * m2[l]);
+                y[l] = r[l] * (y[l] * gf - m1[l] - xh[l] * m2[l]);
             }
         }
     }
@@ -937,14 +1023,18 @@ fn apply_mask(y: &mut [f32], mask: &Mask) {
     }
 }
 
-#[inline(always)]
-fn forward_sample<const FMA: bool>(net: &NetRef, cache: &mut SampleCache, masks: &Masks, sample: u32, work: &mut Work) {
+/// One sample's training forward pass.
+///
+/// # Safety
+/// `k` must be a kernel set this CPU runs.
+#[allow(unsafe_op_in_unsafe_fn)]
+unsafe fn forward_sample(k: &TrainKernels, net: &NetRef, cache: &mut SampleCache, masks: &Masks, sample: u32, work: &mut Work) {
     let Dims { t, tp, c, m, d, heads, ff, .. } = *net.dims;
     let p = net.p;
     let valid = cache.valid;
     let n_layers = net.at.layers.len();
     if let Some(mal) = &net.at.mal {
-        mal_forward::<FMA>(mal, p, cache, masks, sample, net.dims);
+        mal_forward::<false>(mal, p, cache, masks, sample, net.dims);
     }
     let _ = (c, m);
     cache.layers.resize_with(n_layers, LayerCache::default);
@@ -952,9 +1042,9 @@ fn forward_sample<const FMA: bool>(net: &NetRef, cache: &mut SampleCache, masks:
     {
         let x = &mut cache.layers[0].x;
         resize(x, d * tp);
-        matmul_t::<FMA>(&cache.input, net.proj, x, tp);
+        (k.matmul)(&cache.input, net.proj, x, tp);
         let (g, b) = net.at.proj_norm;
-        ln_forward::<FMA>(x, &mut cache.xhat0, &mut cache.rstd0, &p[g..g + d], &p[b..b + d], d, tp);
+        (k.ln_fwd)(x, &mut cache.xhat0, &mut cache.rstd0, &p[g..g + d], &p[b..b + d], d, tp);
         for (a, &pe) in x.iter_mut().zip(net.positions) {
             *a += pe;
         }
@@ -973,41 +1063,43 @@ fn forward_sample<const FMA: bool>(net: &NetRef, cache: &mut SampleCache, masks:
         resize(&mut lc.lse, heads * tp);
         resize(&mut lc.x1, d * tp);
         resize(&mut lc.u, ff * tp);
-        matmul_t::<FMA>(&lc.x, &pk.qkv, &mut lc.qkv, tp);
-        attention_forward::<FMA>(&lc.qkv, &mut lc.ctx, &mut lc.lse, work, t, tp, d, heads, valid, scale, &masks.site(site, sample));
+        (k.matmul)(&lc.x, &pk.qkv, &mut lc.qkv, tp);
+        (k.attn_fwd)(&lc.qkv, &mut lc.ctx, &mut lc.lse, work, t, tp, d, heads, valid, scale, &masks.site(site, sample));
         // x1 = LN1(x + dropout(out(ctx)))
-        matmul_t::<FMA>(&lc.ctx, &pk.out, &mut work.tmp[..d * tp], tp);
+        (k.matmul)(&lc.ctx, &pk.out, &mut work.tmp[..d * tp], tp);
         apply_mask(&mut work.tmp[..d * tp], &masks.site(site + 1, sample));
         for ((o, &a), &b) in lc.x1.iter_mut().zip(&lc.x).zip(&work.tmp[..d * tp]) {
             *o = a + b;
         }
-        ln_forward::<FMA>(&mut lc.x1, &mut lc.xhat1, &mut lc.rstd1, &p[la.n1.0..la.n1.0 + d], &p[la.n1.1..la.n1.1 + d], d, tp);
+        (k.ln_fwd)(&mut lc.x1, &mut lc.xhat1, &mut lc.rstd1, &p[la.n1.0..la.n1.0 + d], &p[la.n1.1..la.n1.1 + d], d, tp);
         // out = LN2(x1 + dropout(ff2(dropout(gelu(ff1(x1))))))
-        matmul_t::<FMA>(&lc.x1, &pk.ff1, &mut lc.u, tp);
-        for (g, &u) in work.dff.iter_mut().zip(&lc.u) {
-            *g = gelu::<FMA>(u);
-        }
-        apply_mask(&mut work.dff, &masks.site(site + 2, sample));
-        matmul_t::<FMA>(&work.dff, &pk.ff2, &mut work.tmp[..d * tp], tp);
+        (k.matmul)(&lc.x1, &pk.ff1, &mut lc.u, tp);
+        (k.gelu_fwd)(&lc.u, &mut work.dff, &masks.site(site + 2, sample));
+        (k.matmul)(&work.dff, &pk.ff2, &mut work.tmp[..d * tp], tp);
         apply_mask(&mut work.tmp[..d * tp], &masks.site(site + 3, sample));
         let out = if l + 1 < n_layers { &mut tail[0].x } else { &mut cache.h };
         resize(out, d * tp);
         for ((o, &a), &b) in out.iter_mut().zip(&lc.x1).zip(&work.tmp[..d * tp]) {
             *o = a + b;
         }
-        ln_forward::<FMA>(out, &mut lc.xhat2, &mut lc.rstd2, &p[la.n2.0..la.n2.0 + d], &p[la.n2.1..la.n2.1 + d], d, tp);
+        (k.ln_fwd)(out, &mut lc.xhat2, &mut lc.rstd2, &p[la.n2.0..la.n2.0 + d], &p[la.n2.1..la.n2.1 + d], d, tp);
     }
     let (g, b) = net.at.final_norm;
-    ln_forward::<FMA>(&mut cache.h, &mut cache.xhatf, &mut cache.rstdf, &p[g..g + d], &p[b..b + d], d, tp);
+    (k.ln_fwd)(&mut cache.h, &mut cache.xhatf, &mut cache.rstdf, &p[g..g + d], &p[b..b + d], d, tp);
     resize(&mut cache.per_step, t);
     for step in 0..t {
         cache.per_step[step] = if step < valid { (0..d).map(|f| cache.h[f * tp + step]).sum::<f32>() / d as f32 } else { 0.0 };
     }
 }
 
-#[inline(always)]
+/// One sample's backward pass, from d loss / d per-step mean.
+///
+/// # Safety
+/// `k` must be a kernel set this CPU runs.
 #[allow(clippy::too_many_arguments)]
-fn backward_sample<const FMA: bool>(
+#[allow(unsafe_op_in_unsafe_fn)]
+unsafe fn backward_sample(
+    k: &TrainKernels,
     net: &NetRef,
     cache: &mut SampleCache,
     dper: &[f32],
@@ -1038,7 +1130,7 @@ fn backward_sample<const FMA: bool>(
     {
         let (g, b) = net.at.final_norm;
         let (dg, db) = two_mut(grads, g, b, d);
-        ln_backward::<FMA>(dh, &cache.xhatf, &cache.rstdf, &p[g..g + d], dg, db, d, tp, tv);
+        (k.ln_bwd)(dh, &cache.xhatf, &cache.rstdf, &p[g..g + d], dg, db, d, tp, tv);
     }
     for l in (0..net.at.layers.len()).rev() {
         let (la, pk, lc) = (&net.at.layers[l], &net.packs[l], &cache.layers[l]);
@@ -1046,49 +1138,38 @@ fn backward_sample<const FMA: bool>(
         // LN2: dh → d(x1 + r2).
         {
             let (dg, db) = two_mut(grads, la.n2.0, la.n2.1, d);
-            ln_backward::<FMA>(&mut work.dh, &lc.xhat2, &lc.rstd2, &p[la.n2.0..la.n2.0 + d], dg, db, d, tp, tv);
+            (k.ln_bwd)(&mut work.dh, &lc.xhat2, &lc.rstd2, &p[la.n2.0..la.n2.0 + d], dg, db, d, tp, tv);
         }
         work.dx1.copy_from_slice(&work.dh);
         let df = &mut work.tmp[..d * tp];
         df.copy_from_slice(&work.dh);
         apply_mask(df, &masks.site(site + 3, sample));
         // ff2: the dropped activations again, then their weight gradient.
-        for (g, &u) in work.dff.iter_mut().zip(&lc.u) {
-            *g = gelu::<FMA>(u);
-        }
         let mask_ff = masks.site(site + 2, sample);
-        apply_mask(&mut work.dff, &mask_ff);
+        (k.gelu_fwd)(&lc.u, &mut work.dff, &mask_ff);
         {
             let (gw, gb) = two_mut(grads, la.ff2.0, la.ff2.1, ff * d);
-            outer_acc::<FMA>(&work.dff, &work.tmp[..d * tp], ff, d, tp, tv, gw, &mut gb[..d]);
+            (k.outer)(&work.dff, &work.tmp[..d * tp], ff, d, tp, tv, gw, &mut gb[..d]);
         }
         // d gelu input = (W2ᵀ df) · mask · gelu'(u)
         {
             let (df, rest) = work.tmp.split_at_mut(d * tp);
             let _ = rest;
-            matmul_t::<FMA>(df, &pk.ff2_t, &mut work.dff, tp);
+            (k.matmul)(df, &pk.ff2_t, &mut work.dff, tp);
         }
-        if mask_ff.on {
-            for (i, (g, &u)) in work.dff.iter_mut().zip(&lc.u).enumerate() {
-                *g *= mask_ff.factor(i as u32) * gelu_grad::<FMA>(u);
-            }
-        } else {
-            for (g, &u) in work.dff.iter_mut().zip(&lc.u) {
-                *g *= gelu_grad::<FMA>(u);
-            }
-        }
+        (k.gelu_bwd)(&lc.u, &mut work.dff, &mask_ff);
         {
             let (gw, gb) = two_mut(grads, la.ff1.0, la.ff1.1, d * ff);
-            outer_acc::<FMA>(&lc.x1, &work.dff, d, ff, tp, tv, gw, &mut gb[..ff]);
+            (k.outer)(&lc.x1, &work.dff, d, ff, tp, tv, gw, &mut gb[..ff]);
         }
-        matmul_t::<FMA>(&work.dff, &pk.ff1_t, &mut work.tmp[..d * tp], tp);
+        (k.matmul)(&work.dff, &pk.ff1_t, &mut work.tmp[..d * tp], tp);
         for (a, &b) in work.dx1.iter_mut().zip(&work.tmp[..d * tp]) {
             *a += b;
         }
         // LN1: dx1 → d(x + r1).
         {
             let (dg, db) = two_mut(grads, la.n1.0, la.n1.1, d);
-            ln_backward::<FMA>(&mut work.dx1, &lc.xhat1, &lc.rstd1, &p[la.n1.0..la.n1.0 + d], dg, db, d, tp, tv);
+            (k.ln_bwd)(&mut work.dx1, &lc.xhat1, &lc.rstd1, &p[la.n1.0..la.n1.0 + d], dg, db, d, tp, tv);
         }
         work.dh.copy_from_slice(&work.dx1);
         let dmha = &mut work.tmp[..d * tp];
@@ -1096,15 +1177,15 @@ fn backward_sample<const FMA: bool>(
         apply_mask(dmha, &masks.site(site + 1, sample));
         {
             let (gw, gb) = two_mut(grads, la.o.0, la.o.1, d * d);
-            outer_acc::<FMA>(&lc.ctx, &work.tmp[..d * tp], d, d, tp, tv, gw, &mut gb[..d]);
+            (k.outer)(&lc.ctx, &work.tmp[..d * tp], d, d, tp, tv, gw, &mut gb[..d]);
         }
-        matmul_t::<FMA>(&work.tmp[..d * tp], &pk.out_t, &mut work.dctx, tp);
-        attention_backward::<FMA>(&lc.qkv, &lc.ctx, &work.dctx, &lc.lse, &mut work.dqkv, &mut work.kv, t, tp, d, heads, valid, scale, &masks.site(site, sample));
+        (k.matmul)(&work.tmp[..d * tp], &pk.out_t, &mut work.dctx, tp);
+        (k.attn_bwd)(&lc.qkv, &lc.ctx, &work.dctx, &lc.lse, &mut work.dqkv, &mut work.kv, t, tp, d, heads, valid, scale, &masks.site(site, sample));
         for (j, (w, b)) in [la.q, la.k, la.v].into_iter().enumerate() {
             let (gw, gb) = two_mut(grads, w, b, d * d);
-            outer_acc::<FMA>(&lc.x, &work.dqkv[j * d * tp..(j + 1) * d * tp], d, d, tp, tv, gw, &mut gb[..d]);
+            (k.outer)(&lc.x, &work.dqkv[j * d * tp..(j + 1) * d * tp], d, d, tp, tv, gw, &mut gb[..d]);
         }
-        matmul_t::<FMA>(&work.dqkv, &pk.qkv_t, &mut work.tmp[..d * tp], tp);
+        (k.matmul)(&work.dqkv, &pk.qkv_t, &mut work.tmp[..d * tp], tp);
         for (a, &b) in work.dh.iter_mut().zip(&work.tmp[..d * tp]) {
             *a += b;
         }
@@ -1113,17 +1194,17 @@ fn backward_sample<const FMA: bool>(
     {
         let (g, b) = net.at.proj_norm;
         let (dg, db) = two_mut(grads, g, b, d);
-        ln_backward::<FMA>(&mut work.dh, &cache.xhat0, &cache.rstd0, &p[g..g + d], dg, db, d, tp, tv);
+        (k.ln_bwd)(&mut work.dh, &cache.xhat0, &cache.rstd0, &p[g..g + d], dg, db, d, tp, tv);
     }
     let f_in = c + m;
     {
         let (pw, pb) = net.at.proj;
         let (gw, gb) = two_mut(grads, pw, pb, f_in * d);
-        outer_acc::<FMA>(&cache.input, &work.dh, f_in, d, tp, tv, gw, &mut gb[..d]);
+        (k.outer)(&cache.input, &work.dh, f_in, d, tp, tv, gw, &mut gb[..d]);
     }
     if let Some(mal) = &net.at.mal {
         resize(&mut work.din, f_in * tp);
-        matmul_t::<FMA>(&work.dh, proj_t, &mut work.din, tp);
+        (k.matmul)(&work.dh, proj_t, &mut work.din, tp);
         mal_backward(mal, p, cache, masks, sample, work, grads, net.dims);
     }
 }
@@ -1176,6 +1257,13 @@ fn pack_kv<const DK: usize>(qkv: &[f32], kv: &mut Vec<f32>, h: usize, d: usize, 
     }
 }
 
+/// 2^x for x ≤ 0, flushed to 0 below 2^-126 ([`exp2_near`] needs |x| ≤ 126).
+#[inline(always)]
+fn exp2_neg<const FMA: bool>(x: f32) -> f32 {
+    let x = if x > -126.0 { x } else { -126.0 };
+    super::exp2_near::<FMA>(x)
+}
+
 #[inline(always)]
 #[allow(clippy::too_many_arguments)]
 fn attn_fwd<const FMA: bool, const DK: usize>(
@@ -1191,6 +1279,8 @@ fn attn_fwd<const FMA: bool, const DK: usize>(
     scale: f32,
     mask: &Mask,
 ) {
+    // Scores in base 2 (the queries carry log2 e); `lse` is kept in base 2 as well.
+    let scale = scale * std::f32::consts::LOG2_E;
     resize(&mut work.scores, valid * LANES);
     for h in 0..heads {
         pack_kv::<DK>(qkv, &mut work.kv, h, d, tp, valid);
@@ -1198,8 +1288,9 @@ fn attn_fwd<const FMA: bool, const DK: usize>(
         for q0 in (0..tp).step_by(LANES) {
             let mut q = [[0f32; LANES]; DK];
             for (f, qf) in q.iter_mut().enumerate() {
+                let src = lanes(qkv, (h * DK + f) * tp + q0);
                 for l in 0..LANES {
-                    qf[l] = qkv[(h * DK + f) * tp + q0 + l] * scale;
+                    qf[l] = src[l] * scale;
                 }
             }
             let mut max = [f32::NEG_INFINITY; LANES];
@@ -1220,7 +1311,7 @@ fn attn_fwd<const FMA: bool, const DK: usize>(
             for (j, (row, sc)) in kv.chunks_exact(2 * DK).zip(work.scores.chunks_exact(LANES)).enumerate() {
                 let mut e = [0f32; LANES];
                 for l in 0..LANES {
-                    e[l] = exp::<FMA>(sc[l] - max[l]);
+                    e[l] = exp2_neg::<FMA>(sc[l] - max[l]);
                     sum[l] += e[l];
                 }
                 if mask.on {
@@ -1234,13 +1325,15 @@ fn attn_fwd<const FMA: bool, const DK: usize>(
                     }
                 }
             }
-            for f in 0..DK {
+            for (f, af) in acc.iter().enumerate() {
+                let dst = lanes_mut(ctx, (h * DK + f) * tp + q0);
                 for l in 0..LANES {
-                    ctx[(h * DK + f) * tp + q0 + l] = acc[f][l] / sum[l];
+                    dst[l] = af[l] / sum[l];
                 }
             }
+            let dst = lanes_mut(lse, h * tp + q0);
             for l in 0..LANES {
-                lse[h * tp + q0 + l] = max[l] + sum[l].ln();
+                dst[l] = max[l] + sum[l].log2();
             }
         }
     }
@@ -1295,23 +1388,36 @@ fn attn_bwd<const FMA: bool, const DK: usize>(
 ) {
     dqkv.iter_mut().for_each(|v| *v = 0.0);
     let tv = valid.div_ceil(LANES) * LANES;
+    // Scores in base 2 as in the forward pass; the gradients are w.r.t. the natural scores.
+    let scale2 = scale * std::f32::consts::LOG2_E;
     let mut dsum = vec![0f32; tp];
     let jacobian = mutation::keep(Term::SoftmaxJacobian);
     for h in 0..heads {
-        for (i, ds) in dsum.iter_mut().enumerate() {
-            *ds = (0..DK).map(|f| dctx[(h * DK + f) * tp + i] * ctx[(h * DK + f) * tp + i]).sum::<f32>() * jacobian;
+        for q0 in (0..tp).step_by(LANES) {
+            let ds = lanes_mut(&mut dsum, q0);
+            *ds = [0f32; LANES];
+            for f in 0..DK {
+                let (a, b) = (lanes(dctx, (h * DK + f) * tp + q0), lanes(ctx, (h * DK + f) * tp + q0));
+                for l in 0..LANES {
+                    ds[l] = madd::<FMA>(a[l], b[l], ds[l]);
+                }
+            }
+            for v in ds.iter_mut() {
+                *v *= jacobian;
+            }
         }
         pack_kv::<DK>(qkv, kv, h, d, tp, valid);
         // dQ: 16 queries per register, along the keys.
         for q0 in (0..tv).step_by(LANES) {
             let (mut q, mut dout) = ([[0f32; LANES]; DK], [[0f32; LANES]; DK]);
             for f in 0..DK {
+                let (src, dsrc) = (lanes(qkv, (h * DK + f) * tp + q0), lanes(dctx, (h * DK + f) * tp + q0));
                 for l in 0..LANES {
-                    q[f][l] = qkv[(h * DK + f) * tp + q0 + l] * scale;
-                    dout[f][l] = dctx[(h * DK + f) * tp + q0 + l];
+                    q[f][l] = src[l] * scale2;
+                    dout[f][l] = dsrc[l];
                 }
             }
-            let (lq, dq_sum): (&[f32], &[f32]) = (&lse[h * tp + q0..h * tp + q0 + LANES], &dsum[q0..q0 + LANES]);
+            let (lq, dq_sum) = (*lanes(lse, h * tp + q0), *lanes(&dsum, q0));
             let mut dq = [[0f32; LANES]; DK];
             for (j, row) in kv.chunks_exact(2 * DK).enumerate() {
                 let (mut s, mut dp) = ([0f32; LANES], [0f32; LANES]);
@@ -1328,7 +1434,7 @@ fn attn_bwd<const FMA: bool, const DK: usize>(
                 }
                 let mut ds = [0f32; LANES];
                 for l in 0..LANES {
-                    ds[l] = exp::<FMA>(s[l] - lq[l]) * (dp[l] - dq_sum[l]);
+                    ds[l] = exp2_neg::<FMA>(s[l] - lq[l]) * (dp[l] - dq_sum[l]);
                 }
                 for f in 0..DK {
                     for l in 0..LANES {
@@ -1336,9 +1442,10 @@ fn attn_bwd<const FMA: bool, const DK: usize>(
                     }
                 }
             }
-            for f in 0..DK {
+            for (f, dqf) in dq.iter().enumerate() {
+                let dst = lanes_mut(dqkv, (h * DK + f) * tp + q0);
                 for l in 0..LANES {
-                    dqkv[(h * DK + f) * tp + q0 + l] = dq[f][l] * scale;
+                    dst[l] = dqf[l] * scale;
                 }
             }
         }
@@ -1346,10 +1453,8 @@ fn attn_bwd<const FMA: bool, const DK: usize>(
         for j0 in (0..tv).step_by(LANES) {
             let (mut k, mut v) = ([[0f32; LANES]; DK], [[0f32; LANES]; DK]);
             for f in 0..DK {
-                for l in 0..LANES {
-                    k[f][l] = qkv[(d + h * DK + f) * tp + j0 + l];
-                    v[f][l] = qkv[(2 * d + h * DK + f) * tp + j0 + l];
-                }
+                k[f] = *lanes(qkv, (d + h * DK + f) * tp + j0);
+                v[f] = *lanes(qkv, (2 * d + h * DK + f) * tp + j0);
             }
             let mut live = [0f32; LANES];
             for (l, lv) in live.iter_mut().enumerate() {
@@ -1359,7 +1464,7 @@ fn attn_bwd<const FMA: bool, const DK: usize>(
             for i in 0..valid {
                 let (mut qi, mut doi) = ([0f32; DK], [0f32; DK]);
                 for f in 0..DK {
-                    qi[f] = qkv[(h * DK + f) * tp + i] * scale;
+                    qi[f] = qkv[(h * DK + f) * tp + i] * scale2;
                     doi[f] = dctx[(h * DK + f) * tp + i];
                 }
                 let (li, di) = (lse[h * tp + i], dsum[i]);
@@ -1370,13 +1475,17 @@ fn attn_bwd<const FMA: bool, const DK: usize>(
                         dp[l] = madd::<FMA>(v[f][l], doi[f], dp[l]);
                     }
                 }
-                let mut pm = [0f32; LANES];
-                let mut ds = [0f32; LANES];
+                let mut mf = [1f32; LANES];
+                if mask.on {
+                    for (l, m) in mf.iter_mut().enumerate() {
+                        *m = mask.factor(((h * t + i) * t + j0 + l) as u32);
+                    }
+                }
+                let (mut pm, mut ds) = ([0f32; LANES], [0f32; LANES]);
                 for l in 0..LANES {
-                    let pr = exp::<FMA>(s[l] - li) * live[l];
-                    let mf = if mask.on { mask.factor(((h * t + i) * t + j0 + l) as u32) } else { 1.0 };
-                    pm[l] = pr * mf;
-                    ds[l] = pr * (mf * dp[l] - di);
+                    let pr = exp2_neg::<FMA>(s[l] - li) * live[l];
+                    pm[l] = pr * mf[l];
+                    ds[l] = pr * (mf[l] * dp[l] - di);
                 }
                 for f in 0..DK {
                     for l in 0..LANES {
@@ -1385,11 +1494,13 @@ fn attn_bwd<const FMA: bool, const DK: usize>(
                     }
                 }
             }
+            // dk was accumulated against the base-2 queries: back to the natural scale.
             for f in 0..DK {
+                let dst = lanes_mut(dqkv, (d + h * DK + f) * tp + j0);
                 for l in 0..LANES {
-                    dqkv[(d + h * DK + f) * tp + j0 + l] = dk[f][l];
-                    dqkv[(2 * d + h * DK + f) * tp + j0 + l] = dv[f][l];
+                    dst[l] = dk[f][l] * std::f32::consts::LN_2;
                 }
+                *lanes_mut(dqkv, (2 * d + h * DK + f) * tp + j0) = dv[f];
             }
         }
     }

@@ -86,13 +86,12 @@ fn randomised(net: Classifier, seed: u32) -> Classifier {
     flat.write_into(net)
 }
 
-fn rel_l2(a: &[f32], b: &[f32]) -> f64 {
-    let num: f64 = a.iter().zip(b).map(|(x, y)| ((x - y) as f64).powi(2)).sum::<f64>().sqrt();
-    let den: f64 = b.iter().map(|y| (*y as f64).powi(2)).sum::<f64>().sqrt();
-    num / (den + 1e-6 / 1e-4)
+/// The largest |a − b| in units of the tolerance 1e-4 |b| + 1e-6 (≤ 1: within tolerance).
+fn excess(a: &[f32], b: &[f32]) -> f64 {
+    a.iter().zip(b).map(|(x, y)| ((x - y).abs() as f64) / (1e-4 * (*y as f64).abs() + 1e-6)).fold(0.0, f64::max)
 }
 
-/// The worst per-tensor relative error of the fast gradients (and running statistics) against
+/// The worst error (in tolerances, see [`excess`]) of the fast gradients (and running statistics) against
 /// burn's, with the path of that tensor.
 fn worst_error(name: &str, padded: bool, seed: usize) -> (f64, String) {
     let _turn = crate::train::training_turn();
@@ -112,12 +111,12 @@ fn worst_error(name: &str, padded: bool, seed: usize) -> (f64, String) {
     for (slot, w) in fast.params.slots.iter().zip(&want) {
         let r = slot.offset..slot.offset + slot.len;
         let err = match w {
-            Some(w) => rel_l2(&fast.grads[r], w),
+            Some(w) => excess(&fast.grads[r], w),
             None if !slot.trainable => {
                 if std::env::var("DEBUG_BN").is_ok() {
                     eprintln!("{} fast {:?} burn {:?}", slot.path, &fast.params.values[r.start..r.start + 4], &after.values[r.start..r.start + 4]);
                 }
-                rel_l2(&fast.params.values[r.clone()], &after.values[r])
+                excess(&fast.params.values[r.clone()], &after.values[r])
             }
             None => panic!("{name}: burn has no gradient for {}", slot.path),
         };
@@ -134,7 +133,7 @@ fn gradients_equal_burns_autodiff_for_haptr_and_haptr2() {
         for padded in [false, true] {
             let (err, path) = worst_error(name, padded, 1);
             eprintln!("{name} padded {padded}: worst {err:e} at {path}");
-            assert!(err < 1e-4, "{name} (padded {padded}): {path} differs from burn's gradient by {err:e} (relative L2)");
+            assert!(err <= 1.0, "{name} (padded {padded}): {path} differs from burn's gradient by {err:.2} times the tolerance 1e-4 |g| + 1e-6");
         }
     }
 }
@@ -146,7 +145,7 @@ fn a_dropped_term_in_the_backward_pass_fails_the_comparison() {
         let (err, path) = worst_error("haptr2-light", true, 2);
         eprintln!("without {term:?}: worst {err:e} at {path}");
         mutation::set(None);
-        assert!(err > 1e-3, "dropping {term:?} went unnoticed (worst error {err:e})");
+        assert!(err > 10.0, "dropping {term:?} went unnoticed (worst error {err:.2} times the tolerance)");
     }
 }
 
@@ -196,4 +195,64 @@ fn dropout_masks_keep_one_minus_p_and_depend_on_the_site() {
     let b = Mask::new(0.25, 42, 8, 3);
     let same = (0..10_000u32).filter(|&i| (a.factor(i) > 0.0) == (b.factor(i) > 0.0)).count();
     assert!(same < 7_000, "two sites drew nearly the same mask ({same} of 10000 agree)");
+}
+
+#[test]
+#[ignore]
+fn profile_step() {
+    for p in [0.0, 0.1] {
+        let (t, c, k, b) = (160, 6, 8, 128);
+        let cfg = match ModelName::parse("haptr-light").unwrap().config(t, c, k, vec![]) {
+            crate::registry::ModelConfig::Haptr(h) => h.with_dropout(p),
+            _ => unreachable!(),
+        };
+        let net = cfg.init(&Device::flex());
+        let mut tr = FastTrainer::new(&net, p).unwrap();
+        let cs = case(b, t, c, k, false, 1);
+        let batch = StepBatch { x: &cs.x, valid: &cs.valid, labels: &cs.labels };
+        let kern = if std::env::var("PORTABLE").is_ok() { portable::SET } else { tr.kernels };
+        tr.kernels = kern;
+        let masks = Masks { p: p as f32, seed: 3 };
+        tr.forward_backward(&batch, None, 1).unwrap();
+        let t0 = std::time::Instant::now();
+        for _ in 0..3 {
+            for (s, cache) in tr.caches[..b].iter_mut().enumerate() {
+                let net = NetRef { dims: &tr.dims, at: &tr.at, p: &tr.params.values, positions: &tr.positions, proj: &tr.proj, packs: &tr.packs };
+                unsafe { forward_sample(&kern, &net, cache, &masks, s as u32, &mut tr.work) };
+            }
+        }
+        let fwd = t0.elapsed().as_secs_f64() / 3.0;
+        let t0 = std::time::Instant::now();
+        for _ in 0..3 {
+            for _ in 0..b {
+                let net = NetRef { dims: &tr.dims, at: &tr.at, p: &tr.params.values, positions: &tr.positions, proj: &tr.proj, packs: &tr.packs };
+                unsafe { forward_sample(&kern, &net, &mut tr.caches[0], &masks, 0, &mut tr.work) };
+            }
+        }
+        eprintln!("same cache: {:.1} ms", t0.elapsed().as_secs_f64() / 3.0 * 1e3);
+        let mut w = Work::default();
+        let (mut ctx, mut lse) = (vec![0f32; 16 * 160], vec![0f32; 4 * 160]);
+        let qkv = tr.caches[0].layers[0].qkv.clone();
+        let t0 = std::time::Instant::now();
+        for _ in 0..b {
+            attention_forward::<false>(&qkv, &mut ctx, &mut lse, &mut w, 160, 160, 16, 4, 160, 0.5, &masks.site(1, 0));
+        }
+        eprintln!("attention (portable) x{b}: {:.1} ms", t0.elapsed().as_secs_f64() * 1e3);
+        let t0 = std::time::Instant::now();
+        for _ in 0..b {
+            outer_acc::<false>(&tr.caches[0].layers[0].x1, &tr.caches[0].layers[0].u, 16, 128, 160, 160, &mut tr.grads[..2048], &mut vec![0f32; 128]);
+        }
+        eprintln!("outer ff1 (portable) x{b}: {:.1} ms", t0.elapsed().as_secs_f64() * 1e3);
+        let t0 = std::time::Instant::now();
+        for _ in 0..3 {
+            tr.forward_backward(&batch, None, 1).unwrap();
+        }
+        let all = t0.elapsed().as_secs_f64() / 3.0;
+        let t0 = std::time::Instant::now();
+        for _ in 0..3 {
+            tr.adamw_step(1e-3, 1e-3, Some(1.0));
+        }
+        let adam = t0.elapsed().as_secs_f64() / 3.0;
+        eprintln!("p {p}: forward {:.1} ms, forward+backward {:.1} ms, adam {:.2} ms per batch of {b}; {:.0} samples/s", fwd * 1e3, all * 1e3, adam * 1e3, b as f64 / (all + adam));
+    }
 }
