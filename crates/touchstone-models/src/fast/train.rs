@@ -68,6 +68,8 @@ mod mutation {
 struct Mask {
     seed: u32,
     threshold: u32,
+    /// p in 1/65536ths, for [`Mask::pair`].
+    threshold16: u32,
     scale: f32,
     on: bool,
 }
@@ -87,7 +89,24 @@ impl Mask {
     fn new(p: f32, step_seed: u64, site: u32, sample: u32) -> Mask {
         let s = mix((step_seed as u32) ^ mix((step_seed >> 32) as u32 ^ mix(site.wrapping_mul(0x9E37_79B9) ^ mix(sample))));
         let on = p > 0.0;
-        Mask { seed: s, threshold: (p.clamp(0.0, 1.0) as f64 * 4_294_967_296.0).min(4_294_967_295.0) as u32, scale: 1.0 / (1.0 - p), on }
+        let p64 = p.clamp(0.0, 1.0) as f64;
+        Mask {
+            seed: s,
+            threshold: (p64 * 4_294_967_296.0).min(4_294_967_295.0) as u32,
+            threshold16: (p64 * 65_536.0).round() as u32,
+            scale: 1.0 / (1.0 - p),
+            on,
+        }
+    }
+
+    /// The factors of elements `2k` and `2k + 1` (`u` = 2k) from one hash, 16 bits each: the
+    /// attention's dropout draws one per (query, key) pair, and halving the hashes halved its
+    /// cost. p is rounded to 1/65536.
+    #[inline(always)]
+    fn pair(&self, u: u32) -> (f32, f32) {
+        let h = mix(self.seed ^ (u >> 1).wrapping_mul(0x9E37_79B9));
+        let keep = |bits: u32| if bits >= self.threshold16 { self.scale } else { 0.0 };
+        (keep(h & 0xFFFF), keep(h >> 16))
     }
 
     #[inline(always)]
@@ -230,8 +249,10 @@ struct LayerCache {
     x: Vec<f32>,
     qkv: Vec<f32>,
     ctx: Vec<f32>,
-    /// Per head and query: the log-sum-exp of the scores `[heads][Tp]`.
+    /// Per head and query: the log-sum-exp of the scores `[heads][Tp]` (base 2).
     lse: Vec<f32>,
+    /// The attention dropout's kept weights, a bit per query of each (head, block, key).
+    drop: Vec<u16>,
     xhat1: Vec<f32>,
     rstd1: Vec<f32>,
     /// Output of the first norm, the feed-forward's input.
@@ -766,9 +787,9 @@ struct TrainKernels {
     name: &'static str,
     matmul: unsafe fn(&[f32], &Packed, &mut [f32], usize),
     #[allow(clippy::type_complexity)]
-    attn_fwd: unsafe fn(&[f32], &mut [f32], &mut [f32], &mut Work, usize, usize, usize, usize, usize, f32, &Mask),
+    attn_fwd: unsafe fn(&[f32], &mut [f32], &mut [f32], &mut Vec<u16>, &mut Work, usize, usize, usize, usize, usize, f32, &Mask),
     #[allow(clippy::type_complexity)]
-    attn_bwd: unsafe fn(&[f32], &[f32], &[f32], &[f32], &mut [f32], &mut Vec<f32>, usize, usize, usize, usize, usize, f32, &Mask),
+    attn_bwd: unsafe fn(&[f32], &[f32], &[f32], &[f32], &[u16], &mut [f32], &mut Vec<f32>, usize, usize, usize, usize, usize, f32, &Mask),
     ln_fwd: unsafe fn(&mut [f32], &mut Vec<f32>, &mut Vec<f32>, &[f32], &[f32], usize, usize),
     #[allow(clippy::type_complexity)]
     ln_bwd: unsafe fn(&mut [f32], &[f32], &[f32], &[f32], &mut [f32], &mut [f32], usize, usize, usize),
@@ -778,6 +799,8 @@ struct TrainKernels {
     gelu_fwd: unsafe fn(&[f32], &mut [f32], &Mask),
     /// `g *= mask · gelu'(u)`.
     gelu_bwd: unsafe fn(&[f32], &mut [f32], &Mask),
+    /// `y *= mask` (dropout, forward and backward).
+    mask: unsafe fn(&mut [f32], &Mask),
 }
 
 impl std::fmt::Debug for TrainKernels {
@@ -787,17 +810,17 @@ impl std::fmt::Debug for TrainKernels {
 }
 
 macro_rules! train_kernel_set {
-    ($module:ident, $name:literal, $fma:literal, $inference:path $(, $features:literal)?) => {
+    ($module:ident, $name:literal, $fma:literal, $width:literal, $inference:path $(, $features:literal)?) => {
         mod $module {
             #![allow(clippy::too_many_arguments)]
             use super::{Mask, TrainKernels, Work};
             $(#[target_feature(enable = $features)])?
-            unsafe fn attn_fwd(qkv: &[f32], ctx: &mut [f32], lse: &mut [f32], work: &mut Work, t: usize, tp: usize, d: usize, heads: usize, valid: usize, scale: f32, mask: &Mask) {
-                super::attention_forward::<$fma>(qkv, ctx, lse, work, t, tp, d, heads, valid, scale, mask)
+            unsafe fn attn_fwd(qkv: &[f32], ctx: &mut [f32], lse: &mut [f32], drop: &mut Vec<u16>, work: &mut Work, t: usize, tp: usize, d: usize, heads: usize, valid: usize, scale: f32, mask: &Mask) {
+                super::attention_forward::<$fma, $width>(qkv, ctx, lse, drop, work, t, tp, d, heads, valid, scale, mask)
             }
             $(#[target_feature(enable = $features)])?
-            unsafe fn attn_bwd(qkv: &[f32], ctx: &[f32], dctx: &[f32], lse: &[f32], dqkv: &mut [f32], kv: &mut Vec<f32>, t: usize, tp: usize, d: usize, heads: usize, valid: usize, scale: f32, mask: &Mask) {
-                super::attention_backward::<$fma>(qkv, ctx, dctx, lse, dqkv, kv, t, tp, d, heads, valid, scale, mask)
+            unsafe fn attn_bwd(qkv: &[f32], ctx: &[f32], dctx: &[f32], lse: &[f32], drop: &[u16], dqkv: &mut [f32], kv: &mut Vec<f32>, t: usize, tp: usize, d: usize, heads: usize, valid: usize, scale: f32, mask: &Mask) {
+                super::attention_backward::<$fma, $width>(qkv, ctx, dctx, lse, drop, dqkv, kv, t, tp, d, heads, valid, scale, mask)
             }
             $(#[target_feature(enable = $features)])?
             unsafe fn ln_fwd(h: &mut [f32], xhat: &mut Vec<f32>, rstd: &mut Vec<f32>, g: &[f32], b: &[f32], d: usize, tp: usize) {
@@ -830,17 +853,21 @@ macro_rules! train_kernel_set {
                     }
                 }
             }
+            $(#[target_feature(enable = $features)])?
+            unsafe fn mask(y: &mut [f32], m: &Mask) {
+                super::apply_mask(y, m)
+            }
             pub const SET: TrainKernels =
-                TrainKernels { name: $name, matmul: $inference.matmul, attn_fwd, attn_bwd, ln_fwd, ln_bwd, outer, gelu_fwd, gelu_bwd };
+                TrainKernels { name: $name, matmul: $inference.matmul, attn_fwd, attn_bwd, ln_fwd, ln_bwd, outer, gelu_fwd, gelu_bwd, mask };
         }
     };
 }
 
 #[cfg(target_arch = "x86_64")]
-train_kernel_set!(avx512, "avx512", true, crate::fast::avx512::SET, "avx512f,avx2,fma");
+train_kernel_set!(avx512, "avx512", true, 16, crate::fast::avx512::SET, "avx512f,avx2,fma");
 #[cfg(target_arch = "x86_64")]
-train_kernel_set!(avx2, "avx2", true, crate::fast::avx2::SET, "avx2,fma");
-train_kernel_set!(portable, "portable", false, crate::fast::portable::SET);
+train_kernel_set!(avx2, "avx2", true, 8, crate::fast::avx2::SET, "avx2,fma");
+train_kernel_set!(portable, "portable", false, 16, crate::fast::portable::SET);
 
 impl TrainKernels {
     fn for_this_cpu() -> TrainKernels {
@@ -862,7 +889,19 @@ fn lanes(s: &[f32], at: usize) -> &[f32; LANES] {
 
 #[inline(always)]
 fn lanes_mut(s: &mut [f32], at: usize) -> &mut [f32; LANES] {
-    (&mut s[at..at + LANES]).try_into().expect("16 lanes")
+    lanes_w_mut::<LANES>(s, at)
+}
+
+/// `W` lanes of `s` from `at`: the attention kernels run 8 steps to a block on AVX2 (one
+/// register; 16 would need twice the 16 registers it has) and 16 elsewhere.
+#[inline(always)]
+fn lanes_w<const W: usize>(s: &[f32], at: usize) -> &[f32; W] {
+    s[at..at + W].try_into().expect("W lanes")
+}
+
+#[inline(always)]
+fn lanes_w_mut<const W: usize>(s: &mut [f32], at: usize) -> &mut [f32; W] {
+    (&mut s[at..at + W]).try_into().expect("W lanes")
 }
 
 /// d/dx GELU(x) = Φ(x) + x φ(x), with Φ from the same erf approximation as [`gelu`].
@@ -1064,10 +1103,10 @@ unsafe fn forward_sample(k: &TrainKernels, net: &NetRef, cache: &mut SampleCache
         resize(&mut lc.x1, d * tp);
         resize(&mut lc.u, ff * tp);
         (k.matmul)(&lc.x, &pk.qkv, &mut lc.qkv, tp);
-        (k.attn_fwd)(&lc.qkv, &mut lc.ctx, &mut lc.lse, work, t, tp, d, heads, valid, scale, &masks.site(site, sample));
+        (k.attn_fwd)(&lc.qkv, &mut lc.ctx, &mut lc.lse, &mut lc.drop, work, t, tp, d, heads, valid, scale, &masks.site(site, sample));
         // x1 = LN1(x + dropout(out(ctx)))
         (k.matmul)(&lc.ctx, &pk.out, &mut work.tmp[..d * tp], tp);
-        apply_mask(&mut work.tmp[..d * tp], &masks.site(site + 1, sample));
+        (k.mask)(&mut work.tmp[..d * tp], &masks.site(site + 1, sample));
         for ((o, &a), &b) in lc.x1.iter_mut().zip(&lc.x).zip(&work.tmp[..d * tp]) {
             *o = a + b;
         }
@@ -1076,7 +1115,7 @@ unsafe fn forward_sample(k: &TrainKernels, net: &NetRef, cache: &mut SampleCache
         (k.matmul)(&lc.x1, &pk.ff1, &mut lc.u, tp);
         (k.gelu_fwd)(&lc.u, &mut work.dff, &masks.site(site + 2, sample));
         (k.matmul)(&work.dff, &pk.ff2, &mut work.tmp[..d * tp], tp);
-        apply_mask(&mut work.tmp[..d * tp], &masks.site(site + 3, sample));
+        (k.mask)(&mut work.tmp[..d * tp], &masks.site(site + 3, sample));
         let out = if l + 1 < n_layers { &mut tail[0].x } else { &mut cache.h };
         resize(out, d * tp);
         for ((o, &a), &b) in out.iter_mut().zip(&lc.x1).zip(&work.tmp[..d * tp]) {
@@ -1143,7 +1182,7 @@ unsafe fn backward_sample(
         work.dx1.copy_from_slice(&work.dh);
         let df = &mut work.tmp[..d * tp];
         df.copy_from_slice(&work.dh);
-        apply_mask(df, &masks.site(site + 3, sample));
+        (k.mask)(df, &masks.site(site + 3, sample));
         // ff2: the dropped activations again, then their weight gradient.
         let mask_ff = masks.site(site + 2, sample);
         (k.gelu_fwd)(&lc.u, &mut work.dff, &mask_ff);
@@ -1174,13 +1213,13 @@ unsafe fn backward_sample(
         work.dh.copy_from_slice(&work.dx1);
         let dmha = &mut work.tmp[..d * tp];
         dmha.copy_from_slice(&work.dx1);
-        apply_mask(dmha, &masks.site(site + 1, sample));
+        (k.mask)(dmha, &masks.site(site + 1, sample));
         {
             let (gw, gb) = two_mut(grads, la.o.0, la.o.1, d * d);
             (k.outer)(&lc.ctx, &work.tmp[..d * tp], d, d, tp, tv, gw, &mut gb[..d]);
         }
         (k.matmul)(&work.tmp[..d * tp], &pk.out_t, &mut work.dctx, tp);
-        (k.attn_bwd)(&lc.qkv, &lc.ctx, &work.dctx, &lc.lse, &mut work.dqkv, &mut work.kv, t, tp, d, heads, valid, scale, &masks.site(site, sample));
+        (k.attn_bwd)(&lc.qkv, &lc.ctx, &work.dctx, &lc.lse, &lc.drop, &mut work.dqkv, &mut work.kv, t, tp, d, heads, valid, scale, &masks.site(site, sample));
         for (j, (w, b)) in [la.q, la.k, la.v].into_iter().enumerate() {
             let (gw, gb) = two_mut(grads, w, b, d * d);
             (k.outer)(&lc.x, &work.dqkv[j * d * tp..(j + 1) * d * tp], d, d, tp, tv, gw, &mut gb[..d]);
@@ -1222,10 +1261,11 @@ fn two_mut(g: &mut [f32], a: usize, b: usize, n: usize) -> (&mut [f32], &mut [f3
 /// from feature-major `qkv`; the weights are dropped out by `mask` (index (h·T + i)·T + j).
 #[inline(always)]
 #[allow(clippy::too_many_arguments)]
-fn attention_forward<const FMA: bool>(
+fn attention_forward<const FMA: bool, const W: usize>(
     qkv: &[f32],
     ctx: &mut [f32],
     lse: &mut [f32],
+    drop: &mut Vec<u16>,
     work: &mut Work,
     t: usize,
     tp: usize,
@@ -1236,11 +1276,11 @@ fn attention_forward<const FMA: bool>(
     mask: &Mask,
 ) {
     match d / heads {
-        1 => attn_fwd::<FMA, 1>(qkv, ctx, lse, work, t, tp, d, heads, valid, scale, mask),
-        2 => attn_fwd::<FMA, 2>(qkv, ctx, lse, work, t, tp, d, heads, valid, scale, mask),
-        4 => attn_fwd::<FMA, 4>(qkv, ctx, lse, work, t, tp, d, heads, valid, scale, mask),
-        8 => attn_fwd::<FMA, 8>(qkv, ctx, lse, work, t, tp, d, heads, valid, scale, mask),
-        _ => attn_fwd::<FMA, 16>(qkv, ctx, lse, work, t, tp, d, heads, valid, scale, mask),
+        1 => attn_fwd::<FMA, W, 1>(qkv, ctx, lse, drop, work, t, tp, d, heads, valid, scale, mask),
+        2 => attn_fwd::<FMA, W, 2>(qkv, ctx, lse, drop, work, t, tp, d, heads, valid, scale, mask),
+        4 => attn_fwd::<FMA, W, 4>(qkv, ctx, lse, drop, work, t, tp, d, heads, valid, scale, mask),
+        8 => attn_fwd::<FMA, W, 8>(qkv, ctx, lse, drop, work, t, tp, d, heads, valid, scale, mask),
+        _ => attn_fwd::<FMA, W, 16>(qkv, ctx, lse, drop, work, t, tp, d, heads, valid, scale, mask),
     }
 }
 
@@ -1266,10 +1306,11 @@ fn exp2_neg<const FMA: bool>(x: f32) -> f32 {
 
 #[inline(always)]
 #[allow(clippy::too_many_arguments)]
-fn attn_fwd<const FMA: bool, const DK: usize>(
+fn attn_fwd<const FMA: bool, const W: usize, const DK: usize>(
     qkv: &[f32],
     ctx: &mut [f32],
     lse: &mut [f32],
+    drop: &mut Vec<u16>,
     work: &mut Work,
     t: usize,
     tp: usize,
@@ -1281,58 +1322,69 @@ fn attn_fwd<const FMA: bool, const DK: usize>(
 ) {
     // Scores in base 2 (the queries carry log2 e); `lse` is kept in base 2 as well.
     let scale = scale * std::f32::consts::LOG2_E;
-    resize(&mut work.scores, valid * LANES);
+    resize(&mut work.scores, valid * W);
+    // The kept weights as bits, one word per (head, query block, key), for the backward pass.
+    let blocks = tp / W;
+    if mask.on {
+        drop.resize(heads * blocks * valid, 0);
+    }
     for h in 0..heads {
         pack_kv::<DK>(qkv, &mut work.kv, h, d, tp, valid);
         let kv = &work.kv;
-        for q0 in (0..tp).step_by(LANES) {
-            let mut q = [[0f32; LANES]; DK];
+        for q0 in (0..tp).step_by(W) {
+            let mut q = [[0f32; W]; DK];
             for (f, qf) in q.iter_mut().enumerate() {
-                let src = lanes(qkv, (h * DK + f) * tp + q0);
-                for l in 0..LANES {
+                let src = lanes_w::<W>(qkv, (h * DK + f) * tp + q0);
+                for l in 0..W {
                     qf[l] = src[l] * scale;
                 }
             }
-            let mut max = [f32::NEG_INFINITY; LANES];
-            for (row, sc) in kv.chunks_exact(2 * DK).zip(work.scores.chunks_exact_mut(LANES)) {
-                let mut s = [0f32; LANES];
+            let mut max = [f32::NEG_INFINITY; W];
+            for (row, sc) in kv.chunks_exact(2 * DK).zip(work.scores.chunks_exact_mut(W)) {
+                let mut s = [0f32; W];
                 for f in 0..DK {
-                    for l in 0..LANES {
+                    for l in 0..W {
                         s[l] = madd::<FMA>(q[f][l], row[f], s[l]);
                     }
                 }
-                for l in 0..LANES {
+                for l in 0..W {
                     max[l] = if s[l] > max[l] { s[l] } else { max[l] };
                 }
                 sc.copy_from_slice(&s);
             }
-            let mut sum = [0f32; LANES];
-            let mut acc = [[0f32; LANES]; DK];
-            for (j, (row, sc)) in kv.chunks_exact(2 * DK).zip(work.scores.chunks_exact(LANES)).enumerate() {
-                let mut e = [0f32; LANES];
-                for l in 0..LANES {
+            let mut sum = [0f32; W];
+            let mut acc = [[0f32; W]; DK];
+            for (j, (row, sc)) in kv.chunks_exact(2 * DK).zip(work.scores.chunks_exact(W)).enumerate() {
+                let mut e = [0f32; W];
+                for l in 0..W {
                     e[l] = exp2_neg::<FMA>(sc[l] - max[l]);
                     sum[l] += e[l];
                 }
                 if mask.on {
-                    for (l, el) in e.iter_mut().enumerate() {
-                        *el *= mask.factor(((h * t + q0 + l) * t + j) as u32);
+                    // Queries along the lanes are consecutive elements (index (h T + j) Tp + i).
+                    let mut bits = 0u16;
+                    for l in (0..W).step_by(2) {
+                        let (a, b) = mask.pair(((h * t + j) * tp + q0 + l) as u32);
+                        bits |= (((a > 0.0) as u16) << l) | (((b > 0.0) as u16) << (l + 1));
+                        e[l] *= a;
+                        e[l + 1] *= b;
                     }
+                    drop[(h * blocks + q0 / W) * valid + j] = bits;
                 }
                 for f in 0..DK {
-                    for l in 0..LANES {
+                    for l in 0..W {
                         acc[f][l] = madd::<FMA>(e[l], row[DK + f], acc[f][l]);
                     }
                 }
             }
             for (f, af) in acc.iter().enumerate() {
-                let dst = lanes_mut(ctx, (h * DK + f) * tp + q0);
-                for l in 0..LANES {
+                let dst = lanes_w_mut::<W>(ctx, (h * DK + f) * tp + q0);
+                for l in 0..W {
                     dst[l] = af[l] / sum[l];
                 }
             }
-            let dst = lanes_mut(lse, h * tp + q0);
-            for l in 0..LANES {
+            let dst = lanes_w_mut::<W>(lse, h * tp + q0);
+            for l in 0..W {
                 dst[l] = max[l] + sum[l].log2();
             }
         }
@@ -1345,11 +1397,12 @@ fn attn_fwd<const FMA: bool, const DK: usize>(
 /// for dQ, then keys 16 to a register for dK and dV, so neither needs a horizontal sum.
 #[inline(always)]
 #[allow(clippy::too_many_arguments)]
-fn attention_backward<const FMA: bool>(
+fn attention_backward<const FMA: bool, const W: usize>(
     qkv: &[f32],
     ctx: &[f32],
     dctx: &[f32],
     lse: &[f32],
+    drop: &[u16],
     dqkv: &mut [f32],
     kv: &mut Vec<f32>,
     t: usize,
@@ -1361,23 +1414,24 @@ fn attention_backward<const FMA: bool>(
     mask: &Mask,
 ) {
     match d / heads {
-        1 => attn_bwd::<FMA, 1>(qkv, ctx, dctx, lse, dqkv, kv, t, tp, d, heads, valid, scale, mask),
-        2 => attn_bwd::<FMA, 2>(qkv, ctx, dctx, lse, dqkv, kv, t, tp, d, heads, valid, scale, mask),
-        4 => attn_bwd::<FMA, 4>(qkv, ctx, dctx, lse, dqkv, kv, t, tp, d, heads, valid, scale, mask),
-        8 => attn_bwd::<FMA, 8>(qkv, ctx, dctx, lse, dqkv, kv, t, tp, d, heads, valid, scale, mask),
-        _ => attn_bwd::<FMA, 16>(qkv, ctx, dctx, lse, dqkv, kv, t, tp, d, heads, valid, scale, mask),
+        1 => attn_bwd::<FMA, W, 1>(qkv, ctx, dctx, lse, drop, dqkv, kv, t, tp, d, heads, valid, scale, mask),
+        2 => attn_bwd::<FMA, W, 2>(qkv, ctx, dctx, lse, drop, dqkv, kv, t, tp, d, heads, valid, scale, mask),
+        4 => attn_bwd::<FMA, W, 4>(qkv, ctx, dctx, lse, drop, dqkv, kv, t, tp, d, heads, valid, scale, mask),
+        8 => attn_bwd::<FMA, W, 8>(qkv, ctx, dctx, lse, drop, dqkv, kv, t, tp, d, heads, valid, scale, mask),
+        _ => attn_bwd::<FMA, W, 16>(qkv, ctx, dctx, lse, drop, dqkv, kv, t, tp, d, heads, valid, scale, mask),
     }
 }
 
 #[inline(always)]
 #[allow(clippy::too_many_arguments)]
-fn attn_bwd<const FMA: bool, const DK: usize>(
+fn attn_bwd<const FMA: bool, const W: usize, const DK: usize>(
     qkv: &[f32],
     ctx: &[f32],
     dctx: &[f32],
     lse: &[f32],
+    drop: &[u16],
     dqkv: &mut [f32],
-    kv: &mut Vec<f32>,
+    scratch: &mut Vec<f32>,
     t: usize,
     tp: usize,
     d: usize,
@@ -1386,19 +1440,25 @@ fn attn_bwd<const FMA: bool, const DK: usize>(
     scale: f32,
     mask: &Mask,
 ) {
+    let _ = t; // the dropout bits came from the forward pass
     dqkv.iter_mut().for_each(|v| *v = 0.0);
-    let tv = valid.div_ceil(LANES) * LANES;
+    let tv = valid.div_ceil(W) * W;
     // Scores in base 2 as in the forward pass; the gradients are w.r.t. the natural scores.
     let scale2 = scale * std::f32::consts::LOG2_E;
-    let mut dsum = vec![0f32; tp];
     let jacobian = mutation::keep(Term::SoftmaxJacobian);
+    // scratch: the head's keys and values `[valid][2 DK]`, then dS and the dropped weights
+    // `[valid][tv]` each (key-major, queries along the lanes), then D `[tp]`.
+    resize(scratch, valid * 2 * DK + 2 * valid * tv + tp);
+    let (kv, rest) = scratch.split_at_mut(valid * 2 * DK);
+    let (dss, rest) = rest.split_at_mut(valid * tv);
+    let (pms, dsum) = rest.split_at_mut(valid * tv);
     for h in 0..heads {
-        for q0 in (0..tp).step_by(LANES) {
-            let ds = lanes_mut(&mut dsum, q0);
-            *ds = [0f32; LANES];
+        for q0 in (0..tp).step_by(W) {
+            let ds = lanes_w_mut::<W>(dsum, q0);
+            *ds = [0f32; W];
             for f in 0..DK {
-                let (a, b) = (lanes(dctx, (h * DK + f) * tp + q0), lanes(ctx, (h * DK + f) * tp + q0));
-                for l in 0..LANES {
+                let (a, b) = (lanes_w::<W>(dctx, (h * DK + f) * tp + q0), lanes_w::<W>(ctx, (h * DK + f) * tp + q0));
+                for l in 0..W {
                     ds[l] = madd::<FMA>(a[l], b[l], ds[l]);
                 }
             }
@@ -1406,101 +1466,79 @@ fn attn_bwd<const FMA: bool, const DK: usize>(
                 *v *= jacobian;
             }
         }
-        pack_kv::<DK>(qkv, kv, h, d, tp, valid);
-        // dQ: 16 queries per register, along the keys.
-        for q0 in (0..tv).step_by(LANES) {
-            let (mut q, mut dout) = ([[0f32; LANES]; DK], [[0f32; LANES]; DK]);
+        for f in 0..DK {
+            let (kr, vr) = ((d + h * DK + f) * tp, (2 * d + h * DK + f) * tp);
+            for (j, row) in kv.chunks_exact_mut(2 * DK).enumerate() {
+                row[f] = qkv[kr + j];
+                row[DK + f] = qkv[vr + j];
+            }
+        }
+        // One pass over (query block, key): the weights again from the scores and the stored
+        // log-sum-exp, dQ accumulated in registers, dS and the dropped weights kept for dK, dV.
+        for q0 in (0..tv).step_by(W) {
+            let (mut q, mut dout) = ([[0f32; W]; DK], [[0f32; W]; DK]);
             for f in 0..DK {
-                let (src, dsrc) = (lanes(qkv, (h * DK + f) * tp + q0), lanes(dctx, (h * DK + f) * tp + q0));
-                for l in 0..LANES {
+                let (src, dsrc) = (lanes_w::<W>(qkv, (h * DK + f) * tp + q0), lanes_w::<W>(dctx, (h * DK + f) * tp + q0));
+                for l in 0..W {
                     q[f][l] = src[l] * scale2;
                     dout[f][l] = dsrc[l];
                 }
             }
-            let (lq, dq_sum) = (*lanes(lse, h * tp + q0), *lanes(&dsum, q0));
-            let mut dq = [[0f32; LANES]; DK];
+            let (lq, dq_sum) = (*lanes_w::<W>(lse, h * tp + q0), *lanes_w::<W>(dsum, q0));
+            let mut dq = [[0f32; W]; DK];
             for (j, row) in kv.chunks_exact(2 * DK).enumerate() {
-                let (mut s, mut dp) = ([0f32; LANES], [0f32; LANES]);
+                let (mut s, mut dp) = ([0f32; W], [0f32; W]);
                 for f in 0..DK {
-                    for l in 0..LANES {
+                    for l in 0..W {
                         s[l] = madd::<FMA>(q[f][l], row[f], s[l]);
                         dp[l] = madd::<FMA>(dout[f][l], row[DK + f], dp[l]);
                     }
                 }
+                let mut mf = [1f32; W];
                 if mask.on {
-                    for (l, v) in dp.iter_mut().enumerate() {
-                        *v *= mask.factor(((h * t + q0 + l) * t + j) as u32);
+                    let bits = drop[(h * (tp / W) + q0 / W) * valid + j];
+                    for (l, m) in mf.iter_mut().enumerate() {
+                        *m = if (bits >> l) & 1 == 1 { mask.scale } else { 0.0 };
                     }
                 }
-                let mut ds = [0f32; LANES];
-                for l in 0..LANES {
-                    ds[l] = exp2_neg::<FMA>(s[l] - lq[l]) * (dp[l] - dq_sum[l]);
+                let (mut ds, mut pm) = ([0f32; W], [0f32; W]);
+                for l in 0..W {
+                    let pr = exp2_neg::<FMA>(s[l] - lq[l]);
+                    pm[l] = pr * mf[l];
+                    ds[l] = pr * (mf[l] * dp[l] - dq_sum[l]);
                 }
+                *lanes_w_mut::<W>(dss, j * tv + q0) = ds;
+                *lanes_w_mut::<W>(pms, j * tv + q0) = pm;
                 for f in 0..DK {
-                    for l in 0..LANES {
+                    for l in 0..W {
                         dq[f][l] = madd::<FMA>(ds[l], row[f], dq[f][l]);
                     }
                 }
             }
             for (f, dqf) in dq.iter().enumerate() {
-                let dst = lanes_mut(dqkv, (h * DK + f) * tp + q0);
-                for l in 0..LANES {
+                let dst = lanes_w_mut::<W>(dqkv, (h * DK + f) * tp + q0);
+                for l in 0..W {
                     dst[l] = dqf[l] * scale;
                 }
             }
         }
-        // dK and dV: 16 keys per register, along the (real) queries.
-        for j0 in (0..tv).step_by(LANES) {
-            let (mut k, mut v) = ([[0f32; LANES]; DK], [[0f32; LANES]; DK]);
+        // dK_j = scale Σ_i dS_ij q_i and dV_j = Σ_i m_ij P_ij dO_i: dot products along the
+        // queries (padded queries have dO = 0, so dS = 0 and they add nothing).
+        for j in 0..valid {
+            let (mut dk, mut dv) = ([[0f32; W]; DK], [[0f32; W]; DK]);
+            for i0 in (0..tv).step_by(W) {
+                let (ds, pm) = (lanes_w::<W>(dss, j * tv + i0), lanes_w::<W>(pms, j * tv + i0));
+                for f in 0..DK {
+                    let (qf, of) = (lanes_w::<W>(qkv, (h * DK + f) * tp + i0), lanes_w::<W>(dctx, (h * DK + f) * tp + i0));
+                    for l in 0..W {
+                        dk[f][l] = madd::<FMA>(ds[l], qf[l], dk[f][l]);
+                        dv[f][l] = madd::<FMA>(pm[l], of[l], dv[f][l]);
+                    }
+                }
+            }
             for f in 0..DK {
-                k[f] = *lanes(qkv, (d + h * DK + f) * tp + j0);
-                v[f] = *lanes(qkv, (2 * d + h * DK + f) * tp + j0);
-            }
-            let mut live = [0f32; LANES];
-            for (l, lv) in live.iter_mut().enumerate() {
-                *lv = if j0 + l < valid { 1.0 } else { 0.0 };
-            }
-            let (mut dk, mut dv) = ([[0f32; LANES]; DK], [[0f32; LANES]; DK]);
-            for i in 0..valid {
-                let (mut qi, mut doi) = ([0f32; DK], [0f32; DK]);
-                for f in 0..DK {
-                    qi[f] = qkv[(h * DK + f) * tp + i] * scale2;
-                    doi[f] = dctx[(h * DK + f) * tp + i];
-                }
-                let (li, di) = (lse[h * tp + i], dsum[i]);
-                let (mut s, mut dp) = ([0f32; LANES], [0f32; LANES]);
-                for f in 0..DK {
-                    for l in 0..LANES {
-                        s[l] = madd::<FMA>(k[f][l], qi[f], s[l]);
-                        dp[l] = madd::<FMA>(v[f][l], doi[f], dp[l]);
-                    }
-                }
-                let mut mf = [1f32; LANES];
-                if mask.on {
-                    for (l, m) in mf.iter_mut().enumerate() {
-                        *m = mask.factor(((h * t + i) * t + j0 + l) as u32);
-                    }
-                }
-                let (mut pm, mut ds) = ([0f32; LANES], [0f32; LANES]);
-                for l in 0..LANES {
-                    let pr = exp2_neg::<FMA>(s[l] - li) * live[l];
-                    pm[l] = pr * mf[l];
-                    ds[l] = pr * (mf[l] * dp[l] - di);
-                }
-                for f in 0..DK {
-                    for l in 0..LANES {
-                        dk[f][l] = madd::<FMA>(ds[l], qi[f], dk[f][l]);
-                        dv[f][l] = madd::<FMA>(pm[l], doi[f], dv[f][l]);
-                    }
-                }
-            }
-            // dk was accumulated against the base-2 queries: back to the natural scale.
-            for f in 0..DK {
-                let dst = lanes_mut(dqkv, (d + h * DK + f) * tp + j0);
-                for l in 0..LANES {
-                    dst[l] = dk[f][l] * std::f32::consts::LN_2;
-                }
-                *lanes_mut(dqkv, (2 * d + h * DK + f) * tp + j0) = dv[f];
+                dqkv[(d + h * DK + f) * tp + j] = dk[f].iter().sum::<f32>() * scale;
+                dqkv[(2 * d + h * DK + f) * tp + j] = dv[f].iter().sum::<f32>();
             }
         }
     }

@@ -192,6 +192,8 @@ fn dropout_masks_keep_one_minus_p_and_depend_on_the_site() {
     let kept = (0..100_000u32).filter(|&i| a.factor(i) > 0.0).count() as f64 / 100_000.0;
     assert!((kept - 0.75).abs() < 0.01, "kept {kept}");
     assert!((0..64u32).all(|i| a.factor(i) == 0.0 || (a.factor(i) - 1.0 / 0.75).abs() < 1e-6));
+    let pairs = (0..50_000u32).map(|k| a.pair(2 * k)).flat_map(|(x, y)| [x, y]).filter(|&f| f > 0.0).count() as f64 / 100_000.0;
+    assert!((pairs - 0.75).abs() < 0.01, "pairs kept {pairs}");
     let b = Mask::new(0.25, 42, 8, 3);
     let same = (0..10_000u32).filter(|&i| (a.factor(i) > 0.0) == (b.factor(i) > 0.0)).count();
     assert!(same < 7_000, "two sites drew nearly the same mask ({same} of 10000 agree)");
@@ -235,7 +237,7 @@ fn profile_step() {
         let qkv = tr.caches[0].layers[0].qkv.clone();
         let t0 = std::time::Instant::now();
         for _ in 0..b {
-            attention_forward::<false>(&qkv, &mut ctx, &mut lse, &mut w, 160, 160, 16, 4, 160, 0.5, &masks.site(1, 0));
+            attention_forward::<false, 16>(&qkv, &mut ctx, &mut lse, &mut Vec::new(), &mut w, 160, 160, 16, 4, 160, 0.5, &masks.site(1, 0));
         }
         eprintln!("attention (portable) x{b}: {:.1} ms", t0.elapsed().as_secs_f64() * 1e3);
         let t0 = std::time::Instant::now();
