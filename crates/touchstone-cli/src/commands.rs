@@ -24,6 +24,7 @@ impl TrainArgs {
             weight_decay: self.weight_decay,
             augment: self.augment.clone(),
             loss: self.loss.clone(),
+            engine: Some(self.engine.clone()),
             leading_modality: self.leading_modality.clone(),
             latency_calls: self.latency_calls,
             max_memory_gib: self.max_memory_gib,

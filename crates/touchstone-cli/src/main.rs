@@ -70,6 +70,10 @@ pub struct TrainArgs {
     /// Regression loss on the standardised target: `mse` (default) or `huber[:DELTA]` (delta 1.0).
     #[arg(long)]
     pub loss: Option<String>,
+    /// Training engine: `fast` (the CPU engine; HAPTR and HAPTR2 on class labels, other models
+    /// fall back to burn) or `burn` (burn's autodiff). The report and model.json say which ran.
+    #[arg(long, value_parser = ["fast", "burn"], default_value = "fast")]
+    pub engine: String,
     /// The modality `--augment degrade=F` degrades (see `touchstone ablation`).
     #[arg(long)]
     pub leading_modality: Option<String>,

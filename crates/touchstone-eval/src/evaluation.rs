@@ -24,6 +24,9 @@ pub struct TrainingSummary {
     pub best_epoch: usize,
     pub samples_per_s: f64,
     pub train_s: f64,
+    /// The engine that trained the model (`fast` or `burn`).
+    #[serde(default)]
+    pub engine: String,
 }
 
 impl TrainingSummary {
@@ -33,6 +36,7 @@ impl TrainingSummary {
             best_epoch: m.manifest.best_epoch,
             samples_per_s: m.manifest.train_samples_per_s,
             train_s: m.manifest.train_s,
+            engine: m.manifest.engine.clone(),
         }
     }
 }
@@ -258,7 +262,10 @@ impl Scores for ClassificationMetrics {
             r.model, r.data, r.split, m.accuracy, m.acc_min, m.acc_min_class, m.macro_f1, m.n_samples, r.params, r.latency_us.median, r.latency_us.p99
         );
         if let Some(t) = &r.training {
-            s += &format!("| training | {} epochs (best {}), {:.1} s, {:.0} samples/s |\n", t.epochs_run, t.best_epoch, t.train_s, t.samples_per_s);
+            s += &format!(
+                "| training | {} epochs (best {}), {:.1} s, {:.0} samples/s, {} engine |\n",
+                t.epochs_run, t.best_epoch, t.train_s, t.samples_per_s, t.engine
+            );
         }
         s += "\n## Per class\n\n| class | accuracy | precision | F1 | support |\n|---|---|---|---|---|\n";
         for c in &m.per_class {
@@ -429,7 +436,10 @@ impl Scores for RegressionScores {
             r.model, r.data, r.split, m.mae, m.mape, m.rmse, m.n_samples, r.params, r.latency_us.median, r.latency_us.p99
         );
         if let Some(t) = &r.training {
-            md += &format!("Trained {} epochs (best {}), {:.0} samples/s, {:.1} s.\n\n", t.epochs_run, t.best_epoch, t.samples_per_s, t.train_s);
+            md += &format!(
+                "Trained {} epochs (best {}), {:.0} samples/s, {:.1} s, {} engine.\n\n",
+                t.epochs_run, t.best_epoch, t.samples_per_s, t.train_s, t.engine
+            );
         }
         if !r.scores.per_group.is_empty() {
             md += "| group | MAE | MAPE % | RMSE | samples |\n|---|---|---|---|---|\n";

@@ -35,6 +35,9 @@ pub struct TrainOptions {
     pub augment: Option<String>,
     /// `mse` (default) or `huber[:DELTA]`.
     pub loss: Option<String>,
+    /// `fast` (default where the model has it) or `burn`.
+    #[serde(default)]
+    pub engine: Option<String>,
     /// The modality `augment degrade=F` degrades.
     pub leading_modality: Option<String>,
     /// Timed single-sample calls for the report's latency.
@@ -63,6 +66,7 @@ impl TrainOptions {
             weight_decay: None,
             augment: None,
             loss: None,
+            engine: None,
             leading_modality: None,
             latency_calls: 1000,
             max_memory_gib: touchstone_models::fit::DEFAULT_MAX_MEMORY_GIB,
@@ -107,6 +111,10 @@ fn train_config(a: &TrainOptions) -> Result<TrainConfig> {
         patience: a.patience.unwrap_or(0),
         class_weighted: !a.no_class_weights,
         seed: a.seed,
+        engine: match &a.engine {
+            Some(e) => touchstone_models::train::Engine::parse(e)?,
+            None => touchstone_models::train::Engine::Fast,
+        },
         huber_delta: match a.loss.as_deref() {
             None | Some("mse") => None,
             Some("huber") => Some(1.0),

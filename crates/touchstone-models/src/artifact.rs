@@ -36,6 +36,10 @@ pub struct Manifest {
     pub data_spec: String,
     pub train_samples_per_s: f64,
     pub train_s: f64,
+    /// The engine that ran the training steps (`fast` or `burn`; manifests written before the
+    /// fast engine existed were all trained on burn).
+    #[serde(default = "burn_engine")]
+    pub engine: String,
     pub params: usize,
     /// Fraction held out as the test set when the data had no own split (so `eval` can
     /// reproduce it).
@@ -73,6 +77,10 @@ pub struct TrainedModel {
     /// The fast CPU path of `net`, built on first use and reused by every prediction (building
     /// it copies burn's weights out; a stiffness net holds a million of them).
     pub(crate) fast: std::sync::Mutex<Option<std::result::Result<crate::fast::FastNet, String>>>,
+}
+
+fn burn_engine() -> String {
+    "burn".into()
 }
 
 impl Manifest {

@@ -128,19 +128,45 @@ impl Prepared {
     /// augmented in place.
     pub fn batch_augmented(&self, idx: &[usize], device: &Device, aug: &Augment, rng: &mut impl rand::Rng) -> (Batch, Tensor<1, Int>) {
         let c = self.channels;
-        // A stream is degraded whole when it is the leading modality, else only jittered; an
-        // image is never shifted (its steps are pixels, a shift would wrap rows).
-        let per_stream: Vec<Augment> = (0..self.streams.len())
+        let per_stream = self.stream_augments(aug);
+        self.batch_with(idx, device, |x, valid, stream| match stream {
+            None => aug.apply(x, valid, c, rng),
+            Some(s) => per_stream[s].apply(x, valid, self.streams[s].channels, rng),
+        })
+    }
+
+    /// A stream is degraded whole when it is the leading modality, else only jittered; an
+    /// image is never shifted (its steps are pixels, a shift would wrap rows).
+    fn stream_augments(&self, aug: &Augment) -> Vec<Augment> {
+        (0..self.streams.len())
             .map(|s| {
                 let whole = if aug.degrade_streams.contains(&s) { (0..self.streams[s].channels).collect() } else { vec![] };
                 let shift = if self.streams[s].image { 0.0 } else { aug.shift };
                 Augment { degrade_channels: whole, degrade_streams: vec![], shift, ..aug.clone() }
             })
-            .collect();
-        self.batch_with(idx, device, |x, valid, stream| match stream {
-            None => aug.apply(x, valid, c, rng),
-            Some(s) => per_stream[s].apply(x, valid, self.streams[s].channels, rng),
-        })
+            .collect()
+    }
+
+    /// The signal of the samples at `idx`, augmented, as flat `[B * T * C]` values and each
+    /// sample's number of real steps (the fast training engine's batch). Draws from `rng`
+    /// exactly as [`batch_augmented`](Self::batch_augmented) does, so both engines see the
+    /// same augmented data. Samples with streams are not covered (the fusion models train on
+    /// burn).
+    pub fn signal_augmented(&self, idx: &[usize], aug: &Augment, rng: &mut impl rand::Rng) -> (Vec<f32>, Vec<usize>) {
+        let c = self.channels;
+        let mut valid = Vec::with_capacity(idx.len());
+        let flat = stack_flat(idx, &self.x, &self.pad, self.seq_len, c, |x, v| {
+            valid.push(v);
+            aug.apply(x, v, c, rng)
+        });
+        (flat, valid)
+    }
+
+    /// The unaugmented signal of the samples at `idx` (as [`signal_augmented`](Self::signal_augmented)).
+    pub fn signal(&self, idx: &[usize]) -> (Vec<f32>, Vec<usize>) {
+        let mut valid = Vec::with_capacity(idx.len());
+        let flat = stack_flat(idx, &self.x, &self.pad, self.seq_len, self.channels, |_, v| valid.push(v));
+        (flat, valid)
     }
 
     fn batch_with(&self, idx: &[usize], device: &Device, mut edit: impl FnMut(&mut [f32], usize, Option<usize>)) -> (Batch, Tensor<1, Int>) {
@@ -158,6 +184,20 @@ impl Prepared {
     }
 }
 
+/// The samples at `idx` of one prepared array as flat `[B * T * C]` values, each copy edited by
+/// `edit` with its number of real steps.
+fn stack_flat(idx: &[usize], xs: &[Vec<f32>], pads: &[Vec<bool>], t: usize, c: usize, mut edit: impl FnMut(&mut [f32], usize)) -> Vec<f32> {
+    let n = t * c;
+    let mut flat = Vec::with_capacity(idx.len() * n);
+    for &i in idx {
+        let start = flat.len();
+        flat.extend_from_slice(&xs[i]);
+        let valid = pads[i].iter().filter(|&&p| !p).count();
+        edit(&mut flat[start..start + n], valid);
+    }
+    flat
+}
+
 /// The samples at `idx` of one prepared array as `[B, T, C]` (each copy edited by `edit` with
 /// its number of real steps) and the padding mask when `any_padding`.
 #[allow(clippy::too_many_arguments)]
@@ -169,21 +209,15 @@ fn stack(
     c: usize,
     any_padding: bool,
     device: &Device,
-    mut edit: impl FnMut(&mut [f32], usize),
+    edit: impl FnMut(&mut [f32], usize),
 ) -> (Tensor<3>, Option<Tensor<2, Bool>>) {
     let b = idx.len();
-    let n = t * c;
-    let mut flat = Vec::with_capacity(b * n);
-    let mut ps = Vec::with_capacity(b * t);
-    for &i in idx {
-        let start = flat.len();
-        flat.extend_from_slice(&xs[i]);
-        let valid = pads[i].iter().filter(|&&p| !p).count();
-        edit(&mut flat[start..start + n], valid);
-        ps.extend_from_slice(&pads[i]);
-    }
+    let flat = stack_flat(idx, xs, pads, t, c, edit);
     let x = Tensor::from_data(TensorData::new(flat, [b, t, c]), device);
-    let pad = any_padding.then(|| Tensor::<2, Bool>::from_data(TensorData::new(ps, [b, t]), device));
+    let pad = any_padding.then(|| {
+        let ps: Vec<bool> = idx.iter().flat_map(|&i| pads[i].iter().copied()).collect();
+        Tensor::<2, Bool>::from_data(TensorData::new(ps, [b, t]), device)
+    });
     (x, pad)
 }
 

@@ -127,6 +127,7 @@ pub fn fit(ds: &Dataset, opts: &FitOptions, checkpoint_dir: Option<&Path>) -> Re
             data_spec: opts.data_spec.clone(),
             train_samples_per_s: out.samples_per_s,
             train_s: out.train_s,
+            engine: out.engine.as_str().into(),
             params,
             holdout_fraction: None,
             weights_sha256: None,

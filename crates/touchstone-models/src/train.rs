@@ -4,6 +4,8 @@
 //! backend RNG is re-seeded at each epoch, so a resumed run equals an uninterrupted one.
 
 use crate::batch::Prepared;
+use crate::fast::train::{AdamState, StepBatch};
+use crate::fast::FastTrainer;
 use crate::haptr::Classifier;
 use crate::registry::ModelConfig;
 use crate::{ModelError, Result};
@@ -19,6 +21,33 @@ use serde::{Deserialize, Serialize};
 use std::path::Path;
 use std::time::Instant;
 use touchstone_data::io::CrashHook;
+
+/// Which implementation runs the training steps: the fast CPU engine (`fast::train`: HAPTR and
+/// HAPTR2 on class labels) or burn's autodiff (every model). `Fast` falls back to burn where the
+/// fast engine does not cover the model or the task; [`TrainOutcome::engine`] says which ran.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Engine {
+    #[default]
+    Fast,
+    Burn,
+}
+
+impl Engine {
+    pub fn parse(s: &str) -> Result<Engine> {
+        match s {
+            "fast" => Ok(Engine::Fast),
+            "burn" => Ok(Engine::Burn),
+            other => Err(ModelError::Invalid(format!("--engine `{other}`: expected fast or burn"))),
+        }
+    }
+    pub fn as_str(&self) -> &'static str {
+        match self {
+            Engine::Fast => "fast",
+            Engine::Burn => "burn",
+        }
+    }
+}
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default)]
@@ -41,6 +70,8 @@ pub struct TrainConfig {
     pub seed: u64,
     /// Regression loss: Huber with this delta (standardised target units), else MSE.
     pub huber_delta: Option<f64>,
+    /// The engine asked for (`fast` where the model has it, else burn).
+    pub engine: Engine,
 }
 
 impl Default for TrainConfig {
@@ -59,6 +90,7 @@ impl Default for TrainConfig {
             augment: crate::batch::Augment::default(),
             seed: 42,
             huber_delta: None,
+            engine: Engine::Fast,
         }
     }
 }
@@ -119,6 +151,8 @@ pub struct TrainOutcome {
     pub samples_per_s: f64,
     pub train_s: f64,
     pub resumed_from_epoch: Option<usize>,
+    /// The engine that ran the steps.
+    pub engine: Engine,
 }
 
 /// How one invocation of [`train`] runs (as opposed to what it trains).
@@ -157,11 +191,16 @@ pub fn train(cfg: &ModelConfig, tc: &TrainConfig, train: &Prepared, val: &Prepar
     let mut resumed_from_epoch = None;
     let mut resumed_generation = None;
     if let Some(dir) = checkpoint_dir {
-        if let Some((s, m, o, generation)) = load_checkpoint(dir, cfg, tc, &device, optim.clone())? {
+        if let Some((s, m, generation)) = load_checkpoint(dir, cfg, tc, &device)? {
             resumed_from_epoch = Some(s.history.len());
             state = s;
             model = m;
-            optim = o;
+            // The optimiser state of the engine that wrote the checkpoint; resumed on the other
+            // engine, the weights and history carry over and the Adam moments start afresh.
+            let burn_optim = generation.join("last-optim.bpk");
+            if burn_optim.exists() {
+                optim = optim.load(&burn_optim).map_err(|e| artifact_err(&generation, e))?;
+            }
             resumed_generation = Some(generation);
         }
     }
@@ -169,6 +208,10 @@ pub fn train(cfg: &ModelConfig, tc: &TrainConfig, train: &Prepared, val: &Prepar
     // A class with no training samples never weighs a term of the loss, but burn requires every
     // weight to be positive (its 0 panicked inside burn): give it 1, which changes nothing.
     let weights = weights.map(|w| w.into_iter().map(|v| if v > 0.0 { v } else { 1.0 }).collect::<Vec<_>>());
+    if fast_engine_covers(cfg, tc, train) {
+        let resumed = resumed_from_epoch.zip(resumed_generation);
+        return train_fast(cfg, tc, train, val, run, model, state, resumed, weights, &device);
+    }
     let loss_fn = Loss {
         classes: CrossEntropyLossConfig::new().with_weights(weights).init(&device),
         huber: tc.huber_delta.map(|d| HuberLossConfig::new(d as f32).init()),
@@ -227,49 +270,13 @@ pub fn train(cfg: &ModelConfig, tc: &TrainConfig, train: &Prepared, val: &Prepar
             bar.inc(1);
         }
         let (val_loss, val_acc, val_mae) = evaluate_loss(&model.valid(), val, &loss_fn, tc.batch_size.max(64), &device);
-        let regression = train.is_regression();
-        let rec = EpochRecord {
-            epoch: epoch + 1,
-            lr,
-            train_loss: loss_sum / train.len() as f64,
-            train_accuracy: if regression { 0.0 } else { correct / train.len() as f64 },
-            val_loss,
-            val_accuracy: val_acc,
-            seconds: t0.elapsed().as_secs_f64(),
-            train_mae: regression.then(|| abs_err / train.len() as f64 * train.value_sd),
-            val_mae,
-        };
-        let (metric, train_m, val_m) = match (rec.train_mae, rec.val_mae) {
-            (Some(t), Some(v)) => ("mae", t, v),
-            _ => ("acc", rec.train_accuracy, rec.val_accuracy),
-        };
-        bar.set_message(format!(
-            "epoch {}/{} loss {:.3} {metric} {train_m:.3} | val loss {:.3} {metric} {val_m:.3}",
-            rec.epoch, tc.epochs, rec.train_loss, rec.val_loss
-        ));
-        if !show_progress {
-            // Without a terminal bar, still say where training is (one line per epoch).
-            touchstone_data::note!(
-                "epoch {}/{} loss {:.4} {metric} {train_m:.4} val_loss {:.4} val_{metric} {val_m:.4} ({:.1}s)",
-                rec.epoch,
-                tc.epochs,
-                rec.train_loss,
-                rec.val_loss,
-                rec.seconds
-            );
-        }
-        let improved = val_loss < state.best_val_loss - 1e-6;
+        let epoch_sums = EpochSums { lr, loss_sum, correct, abs_err, val_loss, val_acc, val_mae, t0 };
+        let improved = end_epoch(&mut state, epoch, tc, train, &epoch_sums, &bar, show_progress);
         if improved {
-            state.best_val_loss = val_loss;
-            state.best_epoch = epoch + 1;
-            state.stale = 0;
             best_record = Some(model.clone().into_record());
-        } else {
-            state.stale += 1;
         }
-        state.history.push(rec);
         if let Some(dir) = checkpoint_dir {
-            save_checkpoint(dir, &state, &model, &optim, improved)?;
+            save_checkpoint(dir, &state, &model, OptimState::Burn(&optim), improved)?;
         }
     }
     bar.finish_and_clear();
@@ -286,7 +293,198 @@ pub fn train(cfg: &ModelConfig, tc: &TrainConfig, train: &Prepared, val: &Prepar
         samples_per_s: if train_s > 0.0 { seen as f64 / train_s } else { 0.0 },
         train_s,
         resumed_from_epoch,
+        engine: Engine::Burn,
     })
+}
+
+/// One epoch's running sums, and its validation figures.
+struct EpochSums {
+    lr: f64,
+    loss_sum: f64,
+    correct: f64,
+    abs_err: f64,
+    val_loss: f64,
+    val_acc: f64,
+    val_mae: Option<f64>,
+    t0: Instant,
+}
+
+/// The end of an epoch on either engine: its record, the progress line, the best-epoch and
+/// patience bookkeeping. True when the epoch is the best so far.
+fn end_epoch(
+    state: &mut CheckpointState,
+    epoch: usize,
+    tc: &TrainConfig,
+    train: &Prepared,
+    e: &EpochSums,
+    bar: &ProgressBar,
+    show_progress: bool,
+) -> bool {
+    let regression = train.is_regression();
+    let rec = EpochRecord {
+        epoch: epoch + 1,
+        lr: e.lr,
+        train_loss: e.loss_sum / train.len() as f64,
+        train_accuracy: if regression { 0.0 } else { e.correct / train.len() as f64 },
+        val_loss: e.val_loss,
+        val_accuracy: e.val_acc,
+        seconds: e.t0.elapsed().as_secs_f64(),
+        train_mae: regression.then(|| e.abs_err / train.len() as f64 * train.value_sd),
+        val_mae: e.val_mae,
+    };
+    let (metric, train_m, val_m) = match (rec.train_mae, rec.val_mae) {
+        (Some(t), Some(v)) => ("mae", t, v),
+        _ => ("acc", rec.train_accuracy, rec.val_accuracy),
+    };
+    bar.set_message(format!(
+        "epoch {}/{} loss {:.3} {metric} {train_m:.3} | val loss {:.3} {metric} {val_m:.3}",
+        rec.epoch, tc.epochs, rec.train_loss, rec.val_loss
+    ));
+    if !show_progress {
+        // Without a terminal bar, still say where training is (one line per epoch).
+        touchstone_data::note!(
+            "epoch {}/{} loss {:.4} {metric} {train_m:.4} val_loss {:.4} val_{metric} {val_m:.4} ({:.1}s)",
+            rec.epoch,
+            tc.epochs,
+            rec.train_loss,
+            rec.val_loss,
+            rec.seconds
+        );
+    }
+    let improved = e.val_loss < state.best_val_loss - 1e-6;
+    if improved {
+        state.best_val_loss = e.val_loss;
+        state.best_epoch = epoch + 1;
+        state.stale = 0;
+    } else {
+        state.stale += 1;
+    }
+    state.history.push(rec);
+    improved
+}
+
+/// Whether the fast engine trains this run: asked for, a HAPTR / HAPTR2, one class per sample,
+/// no streams.
+fn fast_engine_covers(cfg: &ModelConfig, tc: &TrainConfig, train: &Prepared) -> bool {
+    tc.engine == Engine::Fast && matches!(cfg, ModelConfig::Haptr(_)) && !train.is_regression() && !train.is_multilabel() && train.streams.is_empty()
+}
+
+/// The training loop on the fast engine: the same schedule, shuffles, augmentation draws,
+/// validation, early stopping, best-epoch restore and checkpoints as on burn.
+#[allow(clippy::too_many_arguments)]
+fn train_fast(
+    cfg: &ModelConfig,
+    tc: &TrainConfig,
+    train: &Prepared,
+    val: &Prepared,
+    run: &RunOptions,
+    model: Classifier,
+    mut state: CheckpointState,
+    resumed: Option<(usize, std::path::PathBuf)>,
+    weights: Option<Vec<f32>>,
+    device: &Device,
+) -> Result<TrainOutcome> {
+    let ModelConfig::Haptr(h) = cfg else { return Err(ModelError::Invalid("the fast engine trains HAPTR and HAPTR2".into())) };
+    let mut tr = FastTrainer::new(&model, h.dropout)?;
+    let mut best: Option<Vec<f32>> = None;
+    if let Some((_, g)) = &resumed {
+        if let Some(adam) = load_adam(g, tr.params.values.len())? {
+            tr.adam = adam;
+        }
+        if g.join("best.bpk").exists() {
+            let b = cfg.init(device).try_load_file(g.join("best.bpk")).map_err(|e| artifact_err(g, e))?;
+            best = Some(crate::fast::params::FlatParams::of(&b).values);
+        }
+    }
+    let steps_per_epoch = train.len().div_ceil(tc.batch_size);
+    let bar = progress_bar(run.show_progress, tc.epochs as u64 * steps_per_epoch as u64);
+    bar.set_position((state.history.len() * steps_per_epoch) as u64);
+    let t_all = Instant::now();
+    let mut seen = 0usize;
+    let template = model;
+    for epoch in state.history.len()..tc.epochs {
+        if (state.stale >= tc.patience && epoch > 0) || run.stop_after_epochs.is_some_and(|n| epoch >= n) {
+            break;
+        }
+        let t0 = Instant::now();
+        let mut order: Vec<usize> = (0..train.len()).collect();
+        let mut rng = ChaCha8Rng::seed_from_u64(tc.seed ^ (epoch as u64 + 1).wrapping_mul(0x9E37_79B9));
+        order.shuffle(&mut rng);
+        let (mut loss_sum, mut correct) = (0.0f64, 0.0f64);
+        let mut lr = tc.lr;
+        for (step, idx) in order.chunks(tc.batch_size).enumerate() {
+            // BatchNorm needs at least two samples in training mode (as on burn).
+            if idx.len() < 2 {
+                continue;
+            }
+            lr = tc.lr_at(epoch as f64 + step as f64 / steps_per_epoch as f64);
+            let (x, valid) = train.signal_augmented(idx, &tc.augment, &mut rng);
+            let labels: Vec<usize> = idx.iter().map(|&i| train.labels[i]).collect();
+            let step_seed = tc.seed.wrapping_mul(1_000_003) ^ (((epoch as u64) << 32) | step as u64);
+            let r = tr.forward_backward(&StepBatch { x: &x, valid: &valid, labels: &labels }, weights.as_deref(), step_seed)?;
+            if !r.loss.is_finite() {
+                return Err(ModelError::Invalid(format!("training diverged at epoch {} (loss {}); try a lower --lr", epoch + 1, r.loss)));
+            }
+            loss_sum += r.loss * idx.len() as f64;
+            correct += r.correct as f64;
+            tr.adamw_step(lr, tc.weight_decay, tc.grad_clip);
+            seen += idx.len();
+            bar.inc(1);
+        }
+        let net = tr.write_into(template.clone());
+        let (val_loss, val_acc) = fast_val_loss(&net.valid(), val, weights.as_deref(), tc.batch_size.max(64))?;
+        let epoch_sums = EpochSums { lr, loss_sum, correct, abs_err: 0.0, val_loss, val_acc, val_mae: None, t0 };
+        let improved = end_epoch(&mut state, epoch, tc, train, &epoch_sums, &bar, run.show_progress);
+        if improved {
+            best = Some(tr.params.values.clone());
+        }
+        if let Some(dir) = run.checkpoint_dir {
+            save_checkpoint(dir, &state, &net, OptimState::Fast(&tr.adam), improved)?;
+        }
+    }
+    bar.finish_and_clear();
+    let train_s = t_all.elapsed().as_secs_f64();
+    let mut flat = tr.params.clone();
+    if let Some(b) = best {
+        flat.values = b;
+    }
+    let model = flat.write_into(cfg.init(device));
+    Ok(TrainOutcome {
+        model: model.valid().to_device(&crate::device::inference_device()),
+        history: state.history,
+        best_epoch: state.best_epoch,
+        samples_per_s: if train_s > 0.0 { seen as f64 / train_s } else { 0.0 },
+        train_s,
+        resumed_from_epoch: resumed.map(|(n, _)| n),
+        engine: Engine::Fast,
+    })
+}
+
+/// Validation loss (class-weighted cross-entropy, averaged per chunk as burn's loss is) and
+/// accuracy of a HAPTR / HAPTR2 on the fast inference path.
+fn fast_val_loss(net: &Classifier, data: &Prepared, weights: Option<&[f32]>, chunk: usize) -> Result<(f64, f64)> {
+    let mut fast = crate::fast::FastHaptr::from_classifier(net)?;
+    let (t, c) = (data.seq_len, data.channels);
+    let idx: Vec<usize> = (0..data.len()).collect();
+    let (mut loss, mut correct) = (0.0f64, 0usize);
+    for part in idx.chunks(chunk) {
+        let (x, valid) = data.signal(part);
+        let (mut num, mut den) = (0.0f64, 0.0f64);
+        for (s, &i) in part.iter().enumerate() {
+            let logits = fast.forward(&x[s * t * c..(s + 1) * t * c], valid[s], None);
+            let y = data.labels[i];
+            let max = logits.iter().fold(f32::NEG_INFINITY, |a, &v| a.max(v)) as f64;
+            let lse = max + logits.iter().map(|&v| (v as f64 - max).exp()).sum::<f64>().ln();
+            let w = weights.map_or(1.0, |w| w[y] as f64);
+            num += w * (lse - logits[y] as f64);
+            den += w;
+            let arg = logits.iter().enumerate().fold(0, |b, (k, &v)| if v > logits[b] { k } else { b });
+            correct += (arg == y) as usize;
+        }
+        loss += num / den * part.len() as f64;
+    }
+    let n = data.len() as f64;
+    Ok((loss / n, correct as f64 / n))
 }
 
 fn optimizer(tc: &TrainConfig) -> AdamWConfig {
@@ -459,7 +657,53 @@ fn remove_stale(dir: &Path) -> Result<()> {
     Ok(())
 }
 
-fn save_checkpoint(dir: &Path, state: &CheckpointState, model: &Classifier, optim: &burn::optim::ModuleOptimizer, improved: bool) -> Result<()> {
+/// The optimiser state a checkpoint keeps: burn's record, or the fast engine's Adam moments.
+enum OptimState<'a> {
+    Burn(&'a burn::optim::ModuleOptimizer),
+    Fast(&'a AdamState),
+}
+
+const ADAM_FILE: &str = "last-adam.bin";
+const ADAM_MAGIC: &[u8; 8] = b"TSADAM01";
+
+/// The fast engine's Adam state: magic, step count (u32), length (u64), then the first and
+/// second moments as little-endian f32.
+fn adam_bytes(a: &AdamState) -> Vec<u8> {
+    let mut out = Vec::with_capacity(20 + 8 * a.m.len());
+    out.extend_from_slice(ADAM_MAGIC);
+    out.extend_from_slice(&a.time.to_le_bytes());
+    out.extend_from_slice(&(a.m.len() as u64).to_le_bytes());
+    for v in a.m.iter().chain(&a.v) {
+        out.extend_from_slice(&v.to_le_bytes());
+    }
+    out
+}
+
+/// The Adam state a fast-engine checkpoint holds (None when the checkpoint came from burn).
+fn load_adam(generation: &Path, n: usize) -> Result<Option<AdamState>> {
+    let p = generation.join(ADAM_FILE);
+    if !p.exists() {
+        return Ok(None);
+    }
+    let bytes = std::fs::read(&p).map_err(|e| artifact_err(&p, e))?;
+    let bad = |what: &str| ModelError::Artifact { path: p.clone(), msg: format!("checkpoint: {what}") };
+    if bytes.len() < 20 || &bytes[..8] != ADAM_MAGIC {
+        return Err(bad("not a Touchstone Adam state"));
+    }
+    let time = u32::from_le_bytes(bytes[8..12].try_into().expect("4 bytes"));
+    let len = u64::from_le_bytes(bytes[12..20].try_into().expect("8 bytes")) as usize;
+    if len != n || bytes.len() != 20 + 8 * len {
+        return Err(bad(&format!("Adam state for {len} values, the network has {n}")));
+    }
+    let vals: Vec<f32> = bytes[20..].chunks_exact(4).map(|c| f32::from_le_bytes(c.try_into().expect("4 bytes"))).collect();
+    if vals.iter().any(|v| !v.is_finite()) {
+        return Err(bad("Adam state holds a non-finite value"));
+    }
+    let (m, v) = vals.split_at(len);
+    Ok(Some(AdamState { time, m: m.to_vec(), v: v.to_vec() }))
+}
+
+fn save_checkpoint(dir: &Path, state: &CheckpointState, model: &Classifier, optim: OptimState, improved: bool) -> Result<()> {
     let epochs = state.history.len();
     let tmp = dir.join(format!("{WRITING}{epochs:06}-{}", std::process::id()));
     if tmp.exists() {
@@ -479,7 +723,10 @@ fn save_checkpoint(dir: &Path, state: &CheckpointState, model: &Classifier, opti
         _ => save("best.bpk", model)?,
     }
     crash_point();
-    optim.save(tmp.join("last-optim.bpk")).map_err(|e| artifact_err(&tmp.join("last-optim.bpk"), e))?;
+    match optim {
+        OptimState::Burn(o) => o.save(tmp.join("last-optim.bpk")).map_err(|e| artifact_err(&tmp.join("last-optim.bpk"), e))?,
+        OptimState::Fast(a) => std::fs::write(tmp.join(ADAM_FILE), adam_bytes(a)).map_err(|e| artifact_err(&tmp.join(ADAM_FILE), e))?,
+    }
     crash_point();
     let text = serde_json::to_string_pretty(state).map_err(|e| artifact_err(&tmp, e))?;
     std::fs::write(tmp.join("state.json"), text).map_err(|e| artifact_err(&tmp.join("state.json"), e))?;
@@ -500,10 +747,11 @@ fn save_checkpoint(dir: &Path, state: &CheckpointState, model: &Classifier, opti
     Ok(())
 }
 
-type Resumed = (CheckpointState, Classifier, burn::optim::ModuleOptimizer, std::path::PathBuf);
+type Resumed = (CheckpointState, Classifier, std::path::PathBuf);
 
-/// The newest committed generation of the same run (same architecture and schedule), if any.
-fn load_checkpoint(dir: &Path, cfg: &ModelConfig, tc: &TrainConfig, device: &Device, optim: burn::optim::ModuleOptimizer) -> Result<Option<Resumed>> {
+/// The newest committed generation of the same run (same architecture and schedule, on either
+/// engine), if any.
+fn load_checkpoint(dir: &Path, cfg: &ModelConfig, tc: &TrainConfig, device: &Device) -> Result<Option<Resumed>> {
     remove_stale(dir)?;
     let mut gens = generations(dir)?;
     let Some((_, generation)) = gens.pop() else { return Ok(None) };
@@ -514,12 +762,11 @@ fn load_checkpoint(dir: &Path, cfg: &ModelConfig, tc: &TrainConfig, device: &Dev
     let state_p = generation.join("state.json");
     let state: CheckpointState = serde_json::from_str(&touchstone_data::io::read_to_string(&state_p)?).map_err(|e| artifact_err(&state_p, e))?;
     // Only resume the same run: a changed architecture or schedule starts afresh.
-    if state.config != *cfg || (TrainConfig { epochs: tc.epochs, ..state.train.clone() }) != *tc {
+    if state.config != *cfg || (TrainConfig { epochs: tc.epochs, engine: tc.engine, ..state.train.clone() }) != *tc {
         return Ok(None);
     }
     let model = cfg.init(device).try_load_file(generation.join("last.bpk")).map_err(|e| artifact_err(&generation, e))?;
-    let optim = optim.load(generation.join("last-optim.bpk")).map_err(|e| artifact_err(&generation, e))?;
-    Ok(Some((state, model, optim, generation)))
+    Ok(Some((state, model, generation)))
 }
 
 /// Training throughput (samples/s) of `cfg` at `batch` on random data: forward, loss,

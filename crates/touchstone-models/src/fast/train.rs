@@ -190,7 +190,12 @@ fn locate(p: &FlatParams, haptr2: bool, n_layers: usize, n_mod: usize) -> Result
             squeeze: (0..n_mod)
                 .map(|k| {
                     let at = format!("Haptr2.attention.squeeze.{k}");
-                    Ok(SqueezeAt { channels: Vec::new(), w: off(format!("{at}.conv.weight"))?, b: off(format!("{at}.conv.bias"))?, bn: bn(format!("{at}.norm"))? })
+                    Ok(SqueezeAt {
+                        channels: Vec::new(),
+                        w: off(format!("{at}.conv.weight"))?,
+                        b: off(format!("{at}.conv.bias"))?,
+                        bn: bn(format!("{at}.norm"))?,
+                    })
                 })
                 .collect::<Result<Vec<_>>>()?,
             q: lin("Haptr2.attention.query".into())?,
@@ -495,7 +500,8 @@ impl FastTrainer {
                 cache.valid = batch.valid[s].clamp(1, t);
                 load_input(cache, &batch.x[s * t * c..(s + 1) * t * c], &self.dims);
             }
-            let net = NetRef { dims: &self.dims, at: &self.at, p: &self.params.values, positions: &self.positions, proj: &self.proj, packs: &self.packs };
+            let net =
+                NetRef { dims: &self.dims, at: &self.at, p: &self.params.values, positions: &self.positions, proj: &self.proj, packs: &self.packs };
             // SAFETY: `kernels` was chosen for this CPU's features.
             unsafe { forward_sample(&kern, &net, cache, &masks, s as u32, &mut self.work) };
         }
@@ -503,7 +509,8 @@ impl FastTrainer {
         let result = self.head_and_loss(b, batch.labels, class_weights, &masks);
         // ---- Every sample's backward pass ----
         for (s, cache) in self.caches[..b].iter_mut().enumerate() {
-            let net = NetRef { dims: &self.dims, at: &self.at, p: &self.params.values, positions: &self.positions, proj: &self.proj, packs: &self.packs };
+            let net =
+                NetRef { dims: &self.dims, at: &self.at, p: &self.params.values, positions: &self.positions, proj: &self.proj, packs: &self.packs };
             let dper = &self.batch_bn[s * t..(s + 1) * t];
             // SAFETY: as above.
             unsafe { backward_sample(&kern, &net, cache, dper, &masks, s as u32, &mut self.work, &mut self.grads, &self.proj_t) };
@@ -969,7 +976,17 @@ fn ln_forward<const FMA: bool>(h: &mut [f32], xhat: &mut Vec<f32>, rstd: &mut Ve
 /// dγ += Σ dy x̂ and dβ += Σ dy over the first `tv` steps.
 #[inline(always)]
 #[allow(clippy::too_many_arguments)]
-fn ln_backward<const FMA: bool>(dy: &mut [f32], xhat: &[f32], rstd: &[f32], g: &[f32], dg: &mut [f32], db: &mut [f32], d: usize, tp: usize, tv: usize) {
+fn ln_backward<const FMA: bool>(
+    dy: &mut [f32],
+    xhat: &[f32],
+    rstd: &[f32],
+    g: &[f32],
+    dg: &mut [f32],
+    db: &mut [f32],
+    d: usize,
+    tp: usize,
+    tv: usize,
+) {
     let (k1, k2) = (mutation::keep(Term::LayerNormMean), mutation::keep(Term::LayerNormProjection));
     let inv_d = 1.0 / d as f32;
     for t0 in (0..tv).step_by(LANES) {
@@ -1219,7 +1236,22 @@ unsafe fn backward_sample(
             (k.outer)(&lc.ctx, &work.tmp[..d * tp], d, d, tp, tv, gw, &mut gb[..d]);
         }
         (k.matmul)(&work.tmp[..d * tp], &pk.out_t, &mut work.dctx, tp);
-        (k.attn_bwd)(&lc.qkv, &lc.ctx, &work.dctx, &lc.lse, &lc.drop, &mut work.dqkv, &mut work.kv, t, tp, d, heads, valid, scale, &masks.site(site, sample));
+        (k.attn_bwd)(
+            &lc.qkv,
+            &lc.ctx,
+            &work.dctx,
+            &lc.lse,
+            &lc.drop,
+            &mut work.dqkv,
+            &mut work.kv,
+            t,
+            tp,
+            d,
+            heads,
+            valid,
+            scale,
+            &masks.site(site, sample),
+        );
         for (j, (w, b)) in [la.q, la.k, la.v].into_iter().enumerate() {
             let (gw, gb) = two_mut(grads, w, b, d * d);
             (k.outer)(&lc.x, &work.dqkv[j * d * tp..(j + 1) * d * tp], d, d, tp, tv, gw, &mut gb[..d]);
@@ -1598,7 +1630,8 @@ fn mal_forward<const FMA: bool>(mal: &MalAt, p: &[f32], cache: &mut SampleCache,
     let (ow, ob) = mal.o;
     for o in 0..m {
         for step in 0..tp {
-            cache.input[(c + o) * tp + step] = if step < t { (0..m).fold(p[ob + o], |a, i| a + p[ow + i * m + o] * mc.att[i * tp + step]) } else { 0.0 };
+            cache.input[(c + o) * tp + step] =
+                if step < t { (0..m).fold(p[ob + o], |a, i| a + p[ow + i * m + o] * mc.att[i * tp + step]) } else { 0.0 };
         }
     }
 }

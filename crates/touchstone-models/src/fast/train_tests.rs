@@ -140,7 +140,8 @@ fn gradients_equal_burns_autodiff_for_haptr_and_haptr2() {
 
 #[test]
 fn a_dropped_term_in_the_backward_pass_fails_the_comparison() {
-    for term in [Term::LayerNormMean, Term::LayerNormProjection, Term::SoftmaxJacobian, Term::BatchNormMean, Term::GeluDensity, Term::ModalitySoftmax] {
+    for term in [Term::LayerNormMean, Term::LayerNormProjection, Term::SoftmaxJacobian, Term::BatchNormMean, Term::GeluDensity, Term::ModalitySoftmax]
+    {
         mutation::set(Some(term));
         let (err, path) = worst_error("haptr2-light", true, 2);
         eprintln!("without {term:?}: worst {err:e} at {path}");
@@ -255,6 +256,12 @@ fn profile_step() {
             tr.adamw_step(1e-3, 1e-3, Some(1.0));
         }
         let adam = t0.elapsed().as_secs_f64() / 3.0;
-        eprintln!("p {p}: forward {:.1} ms, forward+backward {:.1} ms, adam {:.2} ms per batch of {b}; {:.0} samples/s", fwd * 1e3, all * 1e3, adam * 1e3, b as f64 / (all + adam));
+        eprintln!(
+            "p {p}: forward {:.1} ms, forward+backward {:.1} ms, adam {:.2} ms per batch of {b}; {:.0} samples/s",
+            fwd * 1e3,
+            all * 1e3,
+            adam * 1e3,
+            b as f64 / (all + adam)
+        );
     }
 }
