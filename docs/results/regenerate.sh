@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # Regenerates the results under docs/results/ (run from the repository root, with
-# ../shared/data beside it): `regenerate.sh [all|vulpi|small|bench|demo|sim|classic|robust|regress|stiffness|cluster|fusion|fast|rosbag|python|scale]`. Each block is the exact
+# ../shared/data beside it): `regenerate.sh [all|vulpi|small|bench|demo|sim|classic|robust|regress|stiffness|cluster|fusion|fast|rosbag|python|scale|train-engine]`. Each block is the exact
 # command quoted in docs/results/README.md.
 set -euo pipefail
 cd "$(dirname "$0")/../.."
@@ -25,9 +25,12 @@ keep_all() { # keep_all(run_dir, result_dir): every report and picture of a run
 }
 
 if [[ $part == all || $part == vulpi ]]; then
-    # HAPTR2-Light, 5-fold grouped CV on Vulpi (about 45 min on one core).
+    # HAPTR2-Light, 5-fold grouped CV on Vulpi (about 8 min on one core on the fast engine).
     $T cv --data vulpi:$D/vulpi_terrain --model haptr2-light --folds 5 --out runs/vulpi-cv --no-resume
     keep runs/vulpi-cv $R/vulpi-haptr2-light-cv5
+    # The same on burn's engine, for the wall-clock beside it (about 50 min).
+    $T cv --data vulpi:$D/vulpi_terrain --model haptr2-light --folds 5 --out runs/vulpi-cv-burn --no-resume --engine burn
+    keep runs/vulpi-cv-burn $R/vulpi-haptr2-light-cv5-burn
     # Every other method on the same grouped folds (same seed).
     $T compare --data vulpi:$D/vulpi_terrain --methods rocket,minirocket,rocket-per-channel,1nn-dtw,knn-dtw,knn-dtw-band,tcn-light,tcn-base \
         --folds 5 --out runs/compare-vulpi
@@ -296,4 +299,14 @@ same = [fa["accuracy"] == fb["accuracy"] and fa["acc_min"] == fb["acc_min"] for 
 json.dump({"jobs1_s": t1 - t0, "jobs2_s": t2 - t1, "speedup": (t1 - t0) / (t2 - t1), "fold_accuracies": [f["accuracy"] for f in a["folds"]],
            "identical_folds": all(same)}, open(sys.argv[6], "w"), indent=1)
 PY
+fi
+
+if [[ $part == all || $part == train-engine ]]; then
+    # The fast training engine beside burn (docs/results/train-engine.md), three runs each.
+    mkdir -p $R/train-engine
+    for i in 1 2 3; do
+        for m in haptr-light haptr2-light; do
+            $T bench --model $m --shape 160x6 --classes 8 --train-batch 128 --calls 200 --json $R/train-engine/bench-$m-160x6-run$i.json
+        done
+    done
 fi

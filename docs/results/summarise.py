@@ -84,8 +84,18 @@ if cv:
         t = f.get("training") or {}
         out.append(f"| {i+1} | {f['accuracy']:.4f} | {f['acc_min']:.4f} ({f['acc_min_class']}) | {f['macro_f1']:.4f} | "
                    f"{f['n_samples']} | {t.get('best_epoch')} / {t.get('epochs_run')} | {t.get('train_s', 0):.0f} | {t.get('samples_per_s', 0):.0f} |")
-    out += ["", "The run shared the 2 cores with other jobs (training the other results, builds), so its "
-            "`train s` column is wall time under that load; `bench` below was measured alone.", "",
+    old = load("vulpi-haptr2-light-cv5-burn/report.json")
+    if old:
+        new_s = sum((f.get("training") or {}).get("train_s", 0) for f in cv["folds"])
+        old_s = sum((f.get("training") or {}).get("train_s", 0) for f in old["folds"])
+        out += ["", f"Trained on the fast engine (the default): **{new_s:.0f} s of training for the 5 folds** (450 s wall "
+                f"for the whole command). The same command on burn (`--engine burn`, an earlier run, "
+                f"[vulpi-haptr2-light-cv5-burn](vulpi-haptr2-light-cv5-burn/report.md)): "
+                f"{100*old['mean_accuracy']:.2f} ± {100*old['sd_accuracy']:.2f} %, Acc_min {100*old['mean_acc_min']:.2f} %, "
+                f"{old_s:.0f} s of training ({old_s/new_s:.1f}× longer). The two engines draw different dropout masks, "
+                "so their folds differ within the seed-to-seed spread."]
+    out += ["", "Fold 2 of the fast run shared the cores with a build for a minute, so its `train s` is wall "
+            "time under that load; `bench` below was measured alone.", "",
             "Details: [report](vulpi-haptr2-light-cv5/report.md), ![confusion](vulpi-haptr2-light-cv5/confusion.png)", ""]
 else:
     out += ["(not yet generated)", ""]

@@ -914,17 +914,7 @@ fn lanes_w_mut<const W: usize>(s: &mut [f32], at: usize) -> &mut [f32; W] {
 /// d/dx GELU(x) = Φ(x) + x φ(x), with Φ from the same erf approximation as [`gelu`].
 #[inline(always)]
 fn gelu_grad<const FMA: bool>(x: f32) -> f32 {
-    const A: [f32; 6] = [5.382_975e-6, 4.889_063_6e-5, 3.800_357_5e-5, 3.277_626_3e-3, 2.114_100_6e-2, 4.986_734_7e-2];
-    let a = x.abs();
-    let mut p = A[0];
-    for c in &A[1..] {
-        p = madd::<FMA>(p, a, *c);
-    }
-    p = madd::<FMA>(p, a, 1.0);
-    let p2 = p * p;
-    let p4 = p2 * p2;
-    let p8 = p4 * p4;
-    let half_q = 0.5 / (p8 * p8);
+    let half_q = 0.5 / super::erfc_denominator::<FMA>(x.abs());
     let cdf = if x > 0.0 { 1.0 - half_q } else { half_q };
     madd::<FMA>(x * 0.398_942_3 * mutation::keep(Term::GeluDensity), exp::<FMA>(-0.5 * x * x), cdf)
 }
@@ -1425,8 +1415,9 @@ fn attn_fwd<const FMA: bool, const W: usize, const DK: usize>(
 
 /// Training attention backward: from `dctx` to `dqkv` (overwritten). The weights are
 /// recomputed from the scores and the stored log-sum-exp; with D_i = dO_i · O_i (which the
-/// dropout leaves as it is), dS_ij = P_ij (m_ij dO_i · v_j − D_i). Queries run 16 to a register
-/// for dQ, then keys 16 to a register for dK and dV, so neither needs a horizontal sum.
+/// dropout leaves as it is), dS_ij = P_ij (m_ij dO_i · v_j − D_i). One pass with the queries
+/// along the lanes gives dQ and keeps dS and the dropped weights; dK and dV are then dot
+/// products along the queries.
 #[inline(always)]
 #[allow(clippy::too_many_arguments)]
 fn attention_backward<const FMA: bool, const W: usize>(

@@ -119,7 +119,7 @@ def _with_params(cls):
 
 # `train`'s options as estimator parameters (None: chosen from the data, as the CLI does).
 TRAIN = [("epochs", None), ("batch_size", None), ("learning_rate", None), ("patience", None), ("dropout", None), ("weight_decay", None),
-         ("augment", None), ("channel_names", None), ("random_state", None), ("verbose", False)]
+         ("augment", None), ("engine", "fast"), ("channel_names", None), ("random_state", None), ("verbose", False)]
 CLASSIFY = [("class_weight", "balanced")]
 
 class _Deep(BaseEstimator):
@@ -141,6 +141,7 @@ class _Deep(BaseEstimator):
             "dropout": self.dropout,
             "weight_decay": self.weight_decay,
             "augment": self.augment,
+            "engine": self.engine,
             "show_progress": False,
             "latency_calls": 1,
         }
@@ -207,6 +208,8 @@ _TRAIN_PARAMS = """
     epochs, batch_size, learning_rate, patience, dropout, weight_decay : as `touchstone train`'s
         flags; None chooses from the data as the CLI does.
     augment : str or None, `none` or `shift=F,scale=F,noise=F,degrade=F` (default: the CLI's).
+    engine : `fast` (default; HAPTR / HAPTR2 train on the fast CPU engine, other models on burn)
+        or `burn`, as `touchstone train --engine`.
     channel_names : list of str, names recorded in the model (default `ch_0`, `ch_1`, ...).
     random_state : int, RandomState or None (None: the CLI's default seed, 42).
     verbose : bool, draw training progress.
