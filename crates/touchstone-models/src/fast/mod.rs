@@ -164,13 +164,13 @@ impl std::fmt::Debug for Kernels {
 }
 
 macro_rules! kernel_set {
-    ($module:ident, $name:literal, $fma:literal, $wide:literal, $w:literal, $b:literal $(, $features:literal)?) => {
+    ($module:ident, $name:literal, $fma:literal, $wide:literal $(, $features:literal)?) => {
         mod $module {
             use super::haptr::{Mal, MalBuffers};
             use super::{Dense, Kernels, Norm, Packed};
             $(#[target_feature(enable = $features)])?
             pub unsafe fn matmul(x: &[f32], l: &Packed, y: &mut [f32], tp: usize) {
-                super::matmul_t::<$fma, $w, $b>(x, l, y, tp)
+                super::matmul_t::<$fma>(x, l, y, tp)
             }
             $(#[target_feature(enable = $features)])?
             pub unsafe fn dense(l: &Dense, x: &[f32], out: &mut [f32]) {
@@ -208,53 +208,48 @@ macro_rules! kernel_set {
     };
 }
 
-/// `y[o][·] = b[o] + Σ_i W[i][o] x[i][·]` on feature-major `[n][Tp]` buffers: tiles of 8
-/// outputs × `B` blocks of `W` steps stay in registers while the inputs stream past — per input
-/// feature `B` vector loads and eight broadcast weights feed 8 `B` multiply-adds, so the FMA
-/// ports, not the loads, set the pace. AVX-512 takes 8 × 32 tiles (16 of its 32 registers), AVX2
-/// 8 × 8 (8 of its 16: its 8 × 32 tile would need 32 registers and spilled). A last odd block
-/// takes a one-block tile.
+/// `y[o][·] = b[o] + Σ_i W[i][o] x[i][·]` on feature-major `[n][Tp]` buffers: tiles of 32 steps
+/// × 8 outputs (16 registers) stay in registers while the inputs stream past — per input
+/// feature two vector loads and eight broadcast weights feed sixteen multiply-adds, so the FMA
+/// ports, not the loads, set the pace. A last odd block of 16 steps takes 16 × 8 tiles.
 #[inline(always)]
-fn matmul_t<const FMA: bool, const W: usize, const B: usize>(x: &[f32], l: &Packed, y: &mut [f32], tp: usize) {
-    let blocks = tp / W;
+fn matmul_t<const FMA: bool>(x: &[f32], l: &Packed, y: &mut [f32], tp: usize) {
+    let blocks = tp / LANES;
     let mut t0 = 0;
-    for _ in 0..blocks / B {
-        matmul_tile::<FMA, W, B>(x, l, y, tp, t0);
-        t0 += B * W;
+    for _ in 0..blocks / 2 {
+        matmul_tile::<FMA, 2>(x, l, y, tp, t0);
+        t0 += 2 * LANES;
     }
-    for _ in 0..blocks % B {
-        matmul_tile::<FMA, W, 1>(x, l, y, tp, t0);
-        t0 += W;
+    if blocks % 2 == 1 {
+        matmul_tile::<FMA, 1>(x, l, y, tp, t0);
     }
 }
 
 #[inline(always)]
-fn matmul_tile<const FMA: bool, const W: usize, const B: usize>(x: &[f32], l: &Packed, y: &mut [f32], tp: usize, t0: usize) {
+fn matmul_tile<const FMA: bool, const B: usize>(x: &[f32], l: &Packed, y: &mut [f32], tp: usize, t0: usize) {
     const RO: usize = Packed::RO;
     let (n_in, n_out) = (l.n_in, l.n_out);
     let full = n_out / RO * RO;
     for o0 in (0..full).step_by(RO) {
-        // A fixed 8 × (W B) tile: fully unrolled, so the accumulators live in registers.
-        let mut acc = [[[0f32; W]; B]; RO];
+        // A fixed 8 × (16 B) tile: fully unrolled, so the accumulators live in registers.
+        let mut acc = [[[0f32; LANES]; B]; RO];
         for r in 0..RO {
-            acc[r] = [[l.b[o0 + r]; W]; B];
+            acc[r] = [[l.b[o0 + r]; LANES]; B];
         }
         let tile = &l.w[o0 * n_in..(o0 + RO) * n_in];
         for (i, w) in tile.chunks_exact(RO).enumerate() {
             for b in 0..B {
-                let s = i * tp + t0 + b * W;
-                let xv: &[f32; W] = x[s..s + W].try_into().expect("W steps");
+                let s = i * tp + t0 + b * LANES;
+                let xv: &[f32; LANES] = x[s..s + LANES].try_into().expect("16 steps");
                 for r in 0..RO {
-                    for k in 0..W {
-                        acc[r][b][k] = madd::<FMA>(w[r], xv[k], acc[r][b][k]);
-                    }
+                    fma16::<FMA>(&mut acc[r][b], w[r], xv);
                 }
             }
         }
         for r in 0..RO {
             for b in 0..B {
-                let s = (o0 + r) * tp + t0 + b * W;
-                y[s..s + W].copy_from_slice(&acc[r][b]);
+                let s = (o0 + r) * tp + t0 + b * LANES;
+                y[s..s + LANES].copy_from_slice(&acc[r][b]);
             }
         }
     }
@@ -262,15 +257,13 @@ fn matmul_tile<const FMA: bool, const W: usize, const B: usize>(x: &[f32], l: &P
     for o in full..n_out {
         let column = &l.w[full * n_in + (o - full) * n_in..full * n_in + (o - full + 1) * n_in];
         for b in 0..B {
-            let mut acc = [l.b[o]; W];
+            let mut acc = [l.b[o]; LANES];
             for (i, &wv) in column.iter().enumerate() {
-                let s = i * tp + t0 + b * W;
-                let xv: &[f32; W] = x[s..s + W].try_into().expect("W steps");
-                for k in 0..W {
-                    acc[k] = madd::<FMA>(wv, xv[k], acc[k]);
-                }
+                let s = i * tp + t0 + b * LANES;
+                let xv: &[f32; LANES] = x[s..s + LANES].try_into().expect("16 steps");
+                fma16::<FMA>(&mut acc, wv, xv);
             }
-            y[o * tp + t0 + b * W..o * tp + t0 + (b + 1) * W].copy_from_slice(&acc);
+            y[o * tp + t0 + b * LANES..o * tp + t0 + (b + 1) * LANES].copy_from_slice(&acc);
         }
     }
 }
@@ -284,10 +277,10 @@ fn fma16<const FMA: bool>(a: &mut [f32; LANES], s: f32, x: &[f32; LANES]) {
 }
 
 #[cfg(target_arch = "x86_64")]
-kernel_set!(avx512, "avx512", true, true, 16, 2, "avx512f,avx2,fma");
+kernel_set!(avx512, "avx512", true, true, "avx512f,avx2,fma");
 #[cfg(target_arch = "x86_64")]
-kernel_set!(avx2, "avx2", true, false, 8, 1, "avx2,fma");
-kernel_set!(portable, "portable", false, false, 16, 2);
+kernel_set!(avx2, "avx2", true, false, "avx2,fma");
+kernel_set!(portable, "portable", false, false);
 
 impl Kernels {
     /// The fastest set this CPU runs.
