@@ -1075,14 +1075,13 @@ fn apply_mask(y: &mut [f32], mask: &Mask) {
 /// `k` must be a kernel set this CPU runs.
 #[allow(unsafe_op_in_unsafe_fn)]
 unsafe fn forward_sample(k: &TrainKernels, net: &NetRef, cache: &mut SampleCache, masks: &Masks, sample: u32, work: &mut Work) {
-    let Dims { t, tp, c, m, d, heads, ff, .. } = *net.dims;
+    let Dims { t, tp, d, heads, ff, .. } = *net.dims;
     let p = net.p;
     let valid = cache.valid;
     let n_layers = net.at.layers.len();
     if let Some(mal) = &net.at.mal {
         mal_forward::<false>(mal, p, cache, masks, sample, net.dims);
     }
-    let _ = (c, m);
     cache.layers.resize_with(n_layers, LayerCache::default);
     // Projection, its norm, the positions: the first layer's input.
     {
@@ -1198,11 +1197,7 @@ unsafe fn backward_sample(
             (k.outer)(&work.dff, &work.tmp[..d * tp], ff, d, tp, tv, gw, &mut gb[..d]);
         }
         // d gelu input = (W2ᵀ df) · mask · gelu'(u)
-        {
-            let (df, rest) = work.tmp.split_at_mut(d * tp);
-            let _ = rest;
-            (k.matmul)(df, &pk.ff2_t, &mut work.dff, tp);
-        }
+        (k.matmul)(&work.tmp[..d * tp], &pk.ff2_t, &mut work.dff, tp);
         (k.gelu_bwd)(&lc.u, &mut work.dff, &mask_ff);
         {
             let (gw, gb) = two_mut(grads, la.ff1.0, la.ff1.1, d * ff);
