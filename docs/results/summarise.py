@@ -88,8 +88,7 @@ if cv:
     if old:
         new_s = sum((f.get("training") or {}).get("train_s", 0) for f in cv["folds"])
         old_s = sum((f.get("training") or {}).get("train_s", 0) for f in old["folds"])
-        out += ["", f"Trained on the fast engine (the default): **{new_s:.0f} s of training for the 5 folds** (450 s wall "
-                f"for the whole command). The same command on burn (`--engine burn`, an earlier run, "
+        out += ["", f"Trained on the fast engine (the default): **{new_s:.0f} s of training for the 5 folds**. The same command on burn (`--engine burn`, an earlier run, "
                 f"[vulpi-haptr2-light-cv5-burn](vulpi-haptr2-light-cv5-burn/report.md)): "
                 f"{100*old['mean_accuracy']:.2f} ± {100*old['sd_accuracy']:.2f} %, Acc_min {100*old['mean_acc_min']:.2f} %, "
                 f"{old_s:.0f} s of training ({old_s/new_s:.1f}× longer). The two engines draw different dropout masks, "
