@@ -25,6 +25,7 @@ impl TrainArgs {
             augment: self.augment.clone(),
             loss: self.loss.clone(),
             engine: Some(self.engine.clone()),
+            features: self.features.clone(),
             leading_modality: self.leading_modality.clone(),
             latency_calls: self.latency_calls,
             max_memory_gib: self.max_memory_gib,

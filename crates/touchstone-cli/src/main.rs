@@ -74,6 +74,12 @@ pub struct TrainArgs {
     /// fall back to burn) or `burn` (burn's autodiff). The report and model.json say which ran.
     #[arg(long, value_parser = ["fast", "burn"], default_value = "fast")]
     pub engine: String,
+    /// A feature front-end between the raw rows and the network, recorded in model.json and
+    /// applied by `predict` and `predict --stream`: `spectrogram[:window=STEPS,hop=STEPS,
+    /// taper=rect|hamming|hann,log=true|false,channels=A;B,group=modality|band|channel]`
+    /// (defaults 20, 10, hamming, false, all, modality: 0.4 s / 0.2 s frames at 50 Hz).
+    #[arg(long, value_name = "SPEC")]
+    pub features: Option<String>,
     /// The modality `--augment degrade=F` degrades (see `touchstone ablation`).
     #[arg(long)]
     pub leading_modality: Option<String>,

@@ -174,20 +174,60 @@ fn streaming_ten_thousand_steps_matches_offline_prediction_of_the_same_windows()
     let o = out.display().to_string();
     let data = format!("ts:{}/BasicMotions?modalities=acc:0-2,gyro:3-5", s.display());
     ok(&["train", "--data", &data, "--model", "haptr2-light", "--epochs", "5", "--seed", "3", "--out", &o, "--latency-calls", "10"]);
-    // 10,000 rows: the test samples' rows one after another (so windows straddle samples).
     let ds = touchstone_data::load(&data).unwrap();
-    let rows: Vec<Vec<f32>> = ds
-        .samples
-        .iter()
-        .filter(|x| x.partition == Some(touchstone_data::Partition::Test))
-        .flat_map(|x| (0..x.signal.len()).map(|t| x.signal.row(t).to_vec()).collect::<Vec<_>>())
-        .cycle()
-        .take(10_000)
-        .collect();
+    let test: Vec<&touchstone_data::Sample> = ds.samples.iter().filter(|x| x.partition == Some(touchstone_data::Partition::Test)).collect();
+    stream_equals_offline(&o, &test, 100, 25, 100, dir.path());
+}
+
+#[test]
+fn a_spectrogram_front_end_streams_raw_rows_as_offline() {
+    // The front-end lives in model.json: `predict --stream` buffers raw rows (85 at 50 Hz, the
+    // 1.7 s window) and runs the same spectrogram and standardiser as offline prediction.
+    let Some(s) = shared() else { return };
+    let dir = tempfile::tempdir().unwrap();
+    let data = format!("vulpi:{}/vulpi_terrain?stride=1.7", s.display());
+    let ds = touchstone_data::load(&data).unwrap();
+    let samples: Vec<&touchstone_data::Sample> = ds.samples.iter().step_by(7).take(60).collect();
+    for (model, features, frames, epochs) in
+        [("cnn-spectrogram", None, 7, "3"), ("haptr2-light", Some("spectrogram:window=16,hop=6,log=true,group=band"), 12, "12")]
+    {
+        let o = dir.path().join(model).display().to_string();
+        let mut args = vec!["train", "--data", &data, "--model", model, "--epochs", epochs, "--seed", "4", "--out", &o, "--latency-calls", "5"];
+        if let Some(f) = features {
+            args.extend(["--features", f]);
+        }
+        ok(&args);
+        let m = json(&Path::new(&o).join("model.json"));
+        assert_eq!(m["features"]["input_len"], 85, "{model}: the raw window is recorded");
+        assert_eq!(m["config"]["seq_len"], frames, "{model}: the network reads frames");
+        assert_eq!(m["channel_names"].as_array().unwrap().len(), 10, "{model}: callers send the raw channels");
+        stream_equals_offline(&o, &samples, 85, 17, if model == "haptr2-light" { frames } else { 0 }, dir.path());
+    }
+    // Too short a window for one frame is refused before training.
+    let e = fails(&[
+        "train",
+        "--data",
+        &data,
+        "--model",
+        "haptr-light",
+        "--features",
+        "spectrogram:window=100",
+        "--out",
+        &dir.path().join("x").display().to_string(),
+    ]);
+    assert!(e.contains("85 time steps") && e.contains("100 steps"), "{e}");
+}
+
+/// Streams the rows of `samples` one after another (10,000 rows, cycling; windows straddle
+/// samples) into `predict --stream` of model `o` with window `t`, and checks every window's
+/// prediction equals offline `predict` of the same rows (`weights_per_window` modality-weight
+/// rows in each, 0 for a model without them).
+fn stream_equals_offline(o: &str, samples: &[&touchstone_data::Sample], t: usize, stride: usize, weights_per_window: usize, dir: &Path) {
+    let rows: Vec<Vec<f32>> =
+        samples.iter().flat_map(|x| (0..x.signal.len()).map(|t| x.signal.row(t).to_vec()).collect::<Vec<_>>()).cycle().take(10_000).collect();
     let text = |r: &Vec<f32>| r.iter().map(|v| v.to_string()).collect::<Vec<_>>().join(",");
-    let (t, stride) = (100usize, 25usize);
     let mut child = bin()
-        .args(["predict", "--model", &o, "--input", "-", "--stream", "--stride", &stride.to_string()])
+        .args(["predict", "--model", o, "--input", "-", "--stream", "--stride", &stride.to_string()])
         .stdin(Stdio::piped())
         .stdout(Stdio::piped())
         .spawn()
@@ -198,9 +238,9 @@ fn streaming_ten_thousand_steps_matches_offline_prediction_of_the_same_windows()
     let writer = std::thread::spawn(move || stdin.write_all(feed.as_bytes()).unwrap());
     let so = child.wait_with_output().unwrap();
     writer.join().unwrap();
-    assert!(so.status.success());
+    assert!(so.status.success(), "{o}");
     let streamed: Vec<Value> = String::from_utf8(so.stdout).unwrap().lines().map(|l| serde_json::from_str(l).unwrap()).collect();
-    // Windows end at steps 100, 125, ..., 10000.
+    // Windows end at steps t, t + stride, ..., up to 10000.
     let ends: Vec<usize> = (t..=rows.len()).step_by(stride).collect();
     assert_eq!(streamed.iter().map(|l| l["step"].as_u64().unwrap() as usize).collect::<Vec<_>>(), ends);
     // The same windows offline, as one CSV of samples separated by blank lines.
@@ -212,17 +252,21 @@ fn streaming_ten_thousand_steps_matches_offline_prediction_of_the_same_windows()
         }
         csv.push('\n');
     }
-    let csv_p = write(dir.path(), "windows.csv", &csv);
-    let offline: Vec<Value> = ok(&["predict", "--model", &o, "--input", &csv_p]).lines().map(|l| serde_json::from_str(l).unwrap()).collect();
+    let csv_p = write(dir, "windows.csv", &csv);
+    let offline: Vec<Value> = ok(&["predict", "--model", o, "--input", &csv_p]).lines().map(|l| serde_json::from_str(l).unwrap()).collect();
     assert_eq!(offline.len(), ends.len());
+    let mut classes = std::collections::BTreeSet::new();
     for (a, b) in streamed.iter().zip(&offline) {
         assert_eq!(a["class"], b["class"], "window ending at {}", a["step"]);
+        classes.insert(a["class"].to_string());
         let pa: Vec<f64> = a["probabilities"].as_array().unwrap().iter().map(|v| v.as_f64().unwrap()).collect();
         let pb: Vec<f64> = b["probabilities"].as_array().unwrap().iter().map(|v| v.as_f64().unwrap()).collect();
         assert!(pa.iter().zip(&pb).all(|(x, y)| (x - y).abs() < 1e-6), "{pa:?} vs {pb:?}");
-        assert_eq!(a["modality_weights"].as_array().unwrap().len(), t, "per-step weights of HAPTR2");
+        let w = a["modality_weights"].as_array().map_or(0, |w| w.len());
+        assert_eq!(w, weights_per_window, "modality-weight rows per window");
         assert!(a["latency_us"].as_f64().unwrap() > 0.0);
     }
+    assert!(classes.len() > 1, "{o}: every window got one class; the comparison shows nothing");
 }
 
 /// `model.json` without what a run measures (its timings) and the weights' digest.

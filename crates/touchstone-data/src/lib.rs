@@ -9,6 +9,7 @@ pub mod clustering;
 pub mod dataset;
 pub mod degrade;
 pub mod error;
+pub mod features;
 pub mod formats;
 pub mod io;
 pub mod learn;

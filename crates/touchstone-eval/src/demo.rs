@@ -66,6 +66,7 @@ pub fn run(out: Option<PathBuf>, quick: bool, seed: u64, jobs: usize) -> Result<
         latency_calls: 1000,
         dropout: None,
         max_memory_gib: touchstone_models::fit::DEFAULT_MAX_MEMORY_GIB,
+        features: None,
     };
     let model_dir = out.join("model");
     let ckpt = model_dir.join("checkpoint");

@@ -57,6 +57,12 @@ pub const METHODS: &[Method] = &[
     deep("fusion-moe", true, false, "one encoder per modality, mixed by a gate (mixture of experts)"),
     deep("fusion-mid", true, false, "one encoder per modality, concatenated latents, MLP"),
     deep("fusion-lmf", true, false, "one encoder per modality, low-rank multimodal fusion (rank 8)"),
+    deep(
+        "cnn-spectrogram",
+        true,
+        false,
+        "Vulpi et al.'s spectrogram CNN (1×1 and 3×3 convolutions on Hamming STFT magnitudes; --features sets the front-end)",
+    ),
     classical("rocket", "ROCKET, 10,000 random kernels over all channels, ridge (the softmax head above 10,000 series)"),
     classical("rocket-per-channel", "ROCKET with each kernel on one channel"),
     classical("minirocket", "MiniROCKET, ~10,000 features, ridge (the softmax head above 10,000 series)"),
@@ -144,6 +150,7 @@ fn deep_defaults(name: &str, data_spec: &str, seed: u64, epochs: Option<usize>) 
         latency_calls: 0,
         dropout: None,
         max_memory_gib: touchstone_models::fit::DEFAULT_MAX_MEMORY_GIB,
+        features: None,
     })
 }
 

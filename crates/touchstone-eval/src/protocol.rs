@@ -38,6 +38,11 @@ pub struct TrainOptions {
     /// `fast` (default where the model has it) or `burn`.
     #[serde(default)]
     pub engine: Option<String>,
+    /// A feature front-end before the network: `spectrogram[:window=STEPS,hop=STEPS,...]`
+    /// (`touchstone_data::features`); `None`: the model's default (raw input for all but
+    /// `cnn-spectrogram`).
+    #[serde(default)]
+    pub features: Option<String>,
     /// The modality `augment degrade=F` degrades.
     pub leading_modality: Option<String>,
     /// Timed single-sample calls for the report's latency.
@@ -67,6 +72,7 @@ impl TrainOptions {
             augment: None,
             loss: None,
             engine: None,
+            features: None,
             leading_modality: None,
             latency_calls: 1000,
             max_memory_gib: touchstone_models::fit::DEFAULT_MAX_MEMORY_GIB,
@@ -165,8 +171,18 @@ pub fn fit_options(a: &TrainOptions, ds: &Dataset) -> Result<FitOptions> {
     if train.augment.degrade > 0.0 && train.augment.degrade_channels.is_empty() && train.augment.degrade_streams.is_empty() {
         bail!("--augment degrade={}: name the modality to degrade with --leading-modality", train.augment.degrade);
     }
+    let model = ModelName::parse(&a.model)?;
+    let features = a.features.as_deref().map(str::parse::<touchstone_data::features::Features>).transpose()?;
+    if let Some(f) = features.as_ref().or(model.default_features().as_ref()) {
+        // Before any training: the channels it names exist and every window holds a frame.
+        let layout = f.layout(&ds.channel_names, &ds.effective_modalities())?;
+        if let Some((i, s)) = ds.samples.iter().enumerate().find(|(_, s)| f.out_steps(s.signal.len()) == 0) {
+            f.apply(&s.signal, &layout, &format!("{}: sample {i}", a.data))?;
+        }
+    }
     Ok(FitOptions {
-        model: ModelName::parse(&a.model)?,
+        model,
+        features,
         train,
         data_spec: a.data.clone(),
         show_progress: a.show_progress,

@@ -812,6 +812,11 @@ fn parse_swing(s: &str) -> anyhow::Result<(f64, f64)> {
 /// `robustness`: degrades the model's held-out data and writes the report into `a.out`.
 pub fn run(a: &RobustnessOptions) -> anyhow::Result<RobustnessReport> {
     let model = TrainedModel::load(&a.model)?;
+    if model.manifest.features.is_some() {
+        // Its degradations are drawn in the standardised units of the raw channels, which a
+        // model behind a front-end does not keep.
+        anyhow::bail!("{}: robustness of a model behind a feature front-end (--features) is not supported yet", a.model.display());
+    }
     let ds = load_classification(&a.data)?;
     model.check_compatible(&ds)?;
     let part = held_out(&model, &ds, &a.data, &a.split)?;

@@ -12,6 +12,7 @@ use burn::module::Module;
 use burn::tensor::Device;
 use serde::{Deserialize, Serialize};
 use std::path::Path;
+use touchstone_data::features::Features;
 use touchstone_data::io::{with_temp_then_rename, write_json_atomic};
 use touchstone_data::transform::{Standardizer, TargetScale};
 use touchstone_data::{Dataset, Modality, Stream};
@@ -59,6 +60,19 @@ pub struct Manifest {
     /// Modalities read at their own rates (fusion models), in the data's stream order.
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub streams: Vec<StreamInput>,
+    /// A feature front-end between the raw rows and the network (`--features`): `channel_names`
+    /// are then the raw channels a caller sends, while `standardizer`, `modalities` and the
+    /// config are over the front-end's output.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub features: Option<FeatureInput>,
+}
+
+/// The front-end a model applies to each raw signal, and the raw window it was trained on.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct FeatureInput {
+    pub front_end: Features,
+    /// Raw time steps of a training window (what `predict --stream` buffers).
+    pub input_len: usize,
 }
 
 /// A stream as a model reads it: its names, its own standardisation and its fixed length.
@@ -91,8 +105,42 @@ impl Manifest {
     pub fn validate(&self) -> std::result::Result<(), String> {
         self.config.validate().map_err(|e| format!("config.{e}"))?;
         let channels = self.config.n_channels();
-        if self.channel_names.len() != channels {
-            return Err(format!("channel_names: {} names, expected the config's {channels} channels", self.channel_names.len()));
+        match &self.features {
+            None if self.channel_names.len() != channels => {
+                return Err(format!("channel_names: {} names, expected the config's {channels} channels", self.channel_names.len()));
+            }
+            None => {}
+            Some(f) => {
+                let sp = f.front_end.spectrogram();
+                if !(2..=4096).contains(&sp.window) || sp.hop == 0 {
+                    return Err(format!(
+                        "features.front_end: window {} and hop {}, expected a window of 2 to 4096 steps and a hop of at least 1",
+                        sp.window, sp.hop
+                    ));
+                }
+                if !(1..=1 << 20).contains(&f.input_len) {
+                    return Err(format!("features.input_len: {}, expected 1 to {}", f.input_len, 1 << 20));
+                }
+                let layout = f.front_end.layout(&self.channel_names, &[]).map_err(|e| format!("features.front_end: {e}"))?;
+                if layout.channel_names.len() != channels {
+                    return Err(format!(
+                        "features: {} channels through the front-end give {} features, expected the config's {channels}",
+                        self.channel_names.len(),
+                        layout.channel_names.len()
+                    ));
+                }
+                let steps = f.front_end.out_steps(f.input_len);
+                if steps != self.config.seq_len() {
+                    return Err(format!(
+                        "features.input_len: {} steps give {steps} frames, expected the config's {}",
+                        f.input_len,
+                        self.config.seq_len()
+                    ));
+                }
+            }
+        }
+        if !self.streams.is_empty() && self.features.is_some() {
+            return Err("features: a front-end over data with modalities at their own rates is not supported".into());
         }
         let regression = self.target_scale.is_some();
         if !regression && self.class_names.len() != self.config.n_classes() {
@@ -252,7 +300,14 @@ impl TrainedModel {
         self.net.trainable_params()
     }
 
+    /// Raw time steps of one window as a caller sends it (with a front-end: the training
+    /// windows' length, which the front-end turns into the network's steps).
     pub fn seq_len(&self) -> usize {
-        self.manifest.config.seq_len()
+        self.manifest.features.as_ref().map_or(self.manifest.config.seq_len(), |f| f.input_len)
+    }
+
+    /// `(steps, channels)` the network reads after the front-end (the raw shape without one).
+    pub fn net_input(&self) -> (usize, usize) {
+        (self.manifest.config.seq_len(), self.manifest.config.n_channels())
     }
 }

@@ -1,7 +1,7 @@
 //! A model trained on a dataset: the architecture sized from the data, standardisers fitted on
 //! the training side, a validation part held out of it, then [`crate::train`]'s loop.
 
-use crate::artifact::{Manifest, StreamInput, TrainedModel, FORMAT_VERSION};
+use crate::artifact::{FeatureInput, Manifest, StreamInput, TrainedModel, FORMAT_VERSION};
 use crate::batch::Prepared;
 use crate::fusion::StreamShape;
 use crate::registry::{ModelConfig, ModelName};
@@ -9,6 +9,7 @@ use crate::train::{train, RunOptions, TrainConfig};
 use crate::{ModelError, Result};
 use serde::{Deserialize, Serialize};
 use std::path::Path;
+use touchstone_data::features::Features;
 use touchstone_data::split::dataset_holdout;
 use touchstone_data::transform::{Standardizer, TargetScale};
 use touchstone_data::{Dataset, TaskKind};
@@ -27,6 +28,10 @@ pub struct FitOptions {
     /// Refuse, before training, data whose shape needs more memory than this (GiB): a `.ts`
     /// case of 200,000 steps once made HAPTR try 10 TB of attention.
     pub max_memory_gib: f64,
+    /// A feature front-end applied to every raw signal before the standardiser (`--features`;
+    /// `None`: the model's own default, e.g. `cnn-spectrogram`'s published spectrogram).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub features: Option<Features>,
 }
 
 /// The default of [`FitOptions::max_memory_gib`] (`--max-memory-gib`).
@@ -57,7 +62,21 @@ fn check_memory(cfg: &ModelConfig, batch: usize, samples: usize, seq_len: usize,
 }
 
 /// Trains `model` on `ds` (all of it is the training side; a validation part is held out of it).
-pub fn fit(ds: &Dataset, opts: &FitOptions, checkpoint_dir: Option<&Path>) -> Result<TrainedModel> {
+/// With a front-end (`opts.features`, or the model's default) the network learns the front-end's
+/// output, and the model keeps the raw channel names and window length for its callers.
+pub fn fit(raw: &Dataset, opts: &FitOptions, checkpoint_dir: Option<&Path>) -> Result<TrainedModel> {
+    let front_end = opts.features.clone().or_else(|| opts.model.default_features());
+    if opts.model.needs_spectrogram() && front_end.is_none() {
+        return Err(ModelError::Invalid(format!("{} reads a spectrogram: pass --features spectrogram[:...]", opts.model.as_str())));
+    }
+    let featured;
+    let ds = match &front_end {
+        Some(f) => {
+            featured = f.apply_dataset(raw)?;
+            &featured
+        }
+        None => raw,
+    };
     let regression = ds.task == TaskKind::Regression;
     let multi_label = ds.task == TaskKind::MultiLabel;
     if ds.task == TaskKind::Classification {
@@ -92,6 +111,9 @@ pub fn fit(ds: &Dataset, opts: &FitOptions, checkpoint_dir: Option<&Path>) -> Re
         }
         _ => {}
     }
+    if let (ModelConfig::SpectrogramCnn(c), Some(f)) = (&mut cfg, &front_end) {
+        c.bins = f.spectrogram().bins();
+    }
     if let Some(p) = opts.dropout {
         cfg.set_dropout(p);
     }
@@ -117,7 +139,7 @@ pub fn fit(ds: &Dataset, opts: &FitOptions, checkpoint_dir: Option<&Path>) -> Re
             format_version: FORMAT_VERSION,
             model: opts.model.as_str().to_string(),
             config: cfg,
-            channel_names: ds.channel_names.clone(),
+            channel_names: raw.channel_names.clone(),
             modalities,
             class_names: ds.class_names.clone(),
             standardizer,
@@ -140,6 +162,7 @@ pub fn fit(ds: &Dataset, opts: &FitOptions, checkpoint_dir: Option<&Path>) -> Re
                 .zip(&stream_lens)
                 .map(|((stream, standardizer), &seq_len)| StreamInput { stream: stream.clone(), standardizer, seq_len })
                 .collect(),
+            features: front_end.map(|front_end| FeatureInput { front_end, input_len: raw.max_len() }),
         },
         net: out.model,
         fast: Default::default(),

@@ -223,6 +223,7 @@ pub enum Classifier {
     CnnRnn(crate::tcn::CnnRnn),
     Conv(crate::stiffness::ConvRegressor),
     Fusion(crate::fusion::Fusion),
+    SpectrogramCnn(crate::spectro::SpectrogramCnn),
 }
 
 /// BatchNorm's running mean and variance are module state, not trainable weights, but burn's
@@ -243,6 +244,7 @@ impl Classifier {
             Classifier::CnnRnn(m) => m.norms().map(batch_norm_running_stats).sum(),
             Classifier::Conv(m) => m.norms().map(batch_norm_running_stats).sum(),
             Classifier::Fusion(_) => 0,
+            Classifier::SpectrogramCnn(m) => batch_norm_running_stats(&m.norm),
         };
         self.num_params() - running
     }
@@ -258,6 +260,7 @@ impl Classifier {
             Classifier::Tcn(m) => (m.forward(x, pad), None),
             Classifier::CnnRnn(m) => (m.forward(x, pad), None),
             Classifier::Conv(m) => (m.forward(x), None),
+            Classifier::SpectrogramCnn(m) => (m.forward(x), None),
             Classifier::Fusion(m) => m.forward(x, pad, Vec::new()),
         }
     }

@@ -1,6 +1,6 @@
 //! Prediction, evaluation reports and latency measurement.
 
-use crate::artifact::TrainedModel;
+use crate::artifact::{FeatureInput, TrainedModel};
 use crate::batch::prepare_signal;
 use crate::fast::{FastNet, Input};
 use crate::haptr::Classifier;
@@ -123,9 +123,19 @@ impl Chunk {
     }
 }
 
-/// Checks `signals` (sample `first + k` is `signals[k]`) against `names` and prepares them.
-fn prepare_input(what: &str, signals: &[&Signal], names: &[String], norm: &Standardizer, seq_len: usize, first: usize) -> Result<Chunk> {
+/// Checks `signals` (sample `first + k` is `signals[k]`) against `names` and prepares them:
+/// through the front-end when there is one, then standardised and fixed to `seq_len` steps.
+fn prepare_input(
+    what: &str,
+    signals: &[&Signal],
+    names: &[String],
+    features: Option<&FeatureInput>,
+    norm: &Standardizer,
+    seq_len: usize,
+    first: usize,
+) -> Result<Chunk> {
     let c = names.len();
+    let layout = features.map(|f| f.front_end.layout(names, &[])).transpose()?;
     let mut xs = Vec::with_capacity(signals.len());
     let mut pads = Vec::with_capacity(signals.len());
     for (k, s) in signals.iter().enumerate() {
@@ -137,11 +147,14 @@ fn prepare_input(what: &str, signals: &[&Signal], names: &[String], norm: &Stand
             let at = if what == "the signal" { String::new() } else { format!("{what}: ") };
             return Err(ModelError::Invalid(format!("sample {i}: {at}non-finite value at time step {}, channel `{}`", pos / c, names[pos % c])));
         }
-        let (x, p) = prepare_signal(s, norm, seq_len)?;
+        let (x, p) = match (features, &layout) {
+            (Some(f), Some(layout)) => prepare_signal(&f.front_end.apply(s, layout, &format!("sample {i}"))?, norm, seq_len)?,
+            _ => prepare_signal(s, norm, seq_len)?,
+        };
         xs.push(x);
         pads.push(p);
     }
-    Ok(Chunk { xs, pads, seq_len, channels: c })
+    Ok(Chunk { xs, pads, seq_len, channels: norm.mean.len() })
 }
 
 impl TrainedModel {
@@ -153,7 +166,7 @@ impl TrainedModel {
     /// the signal, then each stream the model reads.
     fn prepare_chunk(&self, signals: &[&Signal], streams: &[&[Signal]], first: usize) -> Result<(Chunk, Vec<Chunk>)> {
         let m = &self.manifest;
-        let signal = prepare_input("the signal", signals, &m.channel_names, &m.standardizer, self.seq_len(), first)?;
+        let signal = prepare_input("the signal", signals, &m.channel_names, m.features.as_ref(), &m.standardizer, self.net_input().0, first)?;
         let mut inputs = Vec::with_capacity(m.streams.len());
         for (si, st) in m.streams.iter().enumerate() {
             let own: Vec<&Signal> = (first..first + signals.len())
@@ -163,7 +176,15 @@ impl TrainedModel {
                     })
                 })
                 .collect::<Result<_>>()?;
-            inputs.push(prepare_input(&format!("stream `{}`", st.stream.name), &own, &st.stream.channel_names, &st.standardizer, st.seq_len, first)?);
+            inputs.push(prepare_input(
+                &format!("stream `{}`", st.stream.name),
+                &own,
+                &st.stream.channel_names,
+                None,
+                &st.standardizer,
+                st.seq_len,
+                first,
+            )?);
         }
         Ok((signal, inputs))
     }
@@ -399,20 +420,13 @@ impl TrainedModel {
     pub fn latency(&self, calls: usize, warmup: usize) -> Latency {
         match self.on_path(Path::Fast, |fast| crate::fast::latency(fast, &self.input_shapes(), calls, warmup)) {
             Some(lat) => lat,
-            None => latency_with_streams(
-                &self.net,
-                (self.seq_len(), self.manifest.channel_names.len()),
-                &self.stream_shapes(),
-                &self.device,
-                calls,
-                warmup,
-            ),
+            None => latency_with_streams(&self.net, self.net_input(), &self.stream_shapes(), &self.device, calls, warmup),
         }
     }
 
     /// `(steps, channels)` of the signal, then of each stream.
     pub fn input_shapes(&self) -> Vec<(usize, usize)> {
-        std::iter::once((self.seq_len(), self.manifest.channel_names.len())).chain(self.stream_shapes()).collect()
+        std::iter::once(self.net_input()).chain(self.stream_shapes()).collect()
     }
 }
 
@@ -510,14 +524,7 @@ impl TrainedModel {
     pub fn throughput(&self, batch: usize, reps: usize) -> f64 {
         match self.on_path(Path::Fast, |fast| crate::fast::throughput(fast, &self.input_shapes(), batch, reps)) {
             Some(thr) => thr,
-            None => throughput_with_streams(
-                &self.net,
-                (self.seq_len(), self.manifest.channel_names.len()),
-                &self.stream_shapes(),
-                &self.device,
-                batch,
-                reps,
-            ),
+            None => throughput_with_streams(&self.net, self.net_input(), &self.stream_shapes(), &self.device, batch, reps),
         }
     }
 }
@@ -573,6 +580,8 @@ impl<M: std::borrow::Borrow<TrainedModel>> WindowClassifier<M> {
         }
         let n = model.seq_len() * model.manifest.channel_names.len();
         let fast = model.fast()?;
+        // With a front-end, the ring holds raw rows: the window goes through the same front-end
+        // and standardiser calls as an offline sample.
         Ok(WindowClassifier { owner, fast, ring: vec![0.0; n], next: 0, filled: 0, window: vec![0.0; n], weights: Vec::new() })
     }
 
@@ -596,9 +605,13 @@ impl<M: std::borrow::Borrow<TrainedModel>> WindowClassifier<M> {
             return Err(ModelError::Invalid(format!("non-finite value in channel `{}`", m.channel_names[k])));
         }
         let dst = &mut self.ring[self.next * c..(self.next + 1) * c];
-        for (k, (d, &v)) in dst.iter_mut().zip(row).enumerate() {
-            // The same expression as `Standardizer::apply`, so a window equals its offline copy.
-            *d = (v - m.standardizer.mean[k]) / m.standardizer.std[k];
+        if m.features.is_some() {
+            dst.copy_from_slice(row);
+        } else {
+            for (k, (d, &v)) in dst.iter_mut().zip(row).enumerate() {
+                // The same expression as `Standardizer::apply`, so a window equals its offline copy.
+                *d = (v - m.standardizer.mean[k]) / m.standardizer.std[k];
+            }
         }
         let t = self.owner.borrow().seq_len();
         self.next = (self.next + 1) % t;
@@ -616,8 +629,14 @@ impl<M: std::borrow::Borrow<TrainedModel>> WindowClassifier<M> {
         let split = self.next * c;
         self.window[..t * c - split].copy_from_slice(&self.ring[split..]);
         self.window[t * c - split..].copy_from_slice(&self.ring[..split]);
-        let input = Input { x: &self.window, steps: t, valid: t };
-        let p = model.fast_prediction(&mut self.fast, &[input], &mut self.weights);
+        let p = if model.manifest.features.is_some() {
+            let raw = Signal::new(self.window.clone(), c);
+            let chunk = model.prepare_chunk(&[&raw], &[], 0)?;
+            model.fast_prediction(&mut self.fast, &[chunk.0.input(0)], &mut self.weights)
+        } else {
+            let input = Input { x: &self.window, steps: t, valid: t };
+            model.fast_prediction(&mut self.fast, &[input], &mut self.weights)
+        };
         if !p.is_finite() {
             return Err(non_finite(&model.manifest.model, 0));
         }

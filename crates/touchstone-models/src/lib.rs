@@ -17,6 +17,7 @@ pub mod fusion;
 pub mod haptr;
 pub mod infer;
 pub mod registry;
+pub mod spectro;
 pub mod stiffness;
 pub mod tcn;
 pub mod train;

@@ -3,10 +3,12 @@
 
 use crate::fusion::{FusionConfig, FusionMethod};
 use crate::haptr::{Classifier, HaptrConfig};
+use crate::spectro::SpectrogramCnnConfig;
 use crate::stiffness::{ConvRegressorConfig, RecurrentBlock};
 use crate::tcn::{CnnRnnConfig, TcnConfig};
 use crate::{ModelError, Result};
 use serde::{Deserialize, Serialize};
+use touchstone_data::features::{Features, Spectrogram};
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
@@ -30,6 +32,8 @@ pub enum Family {
     CnnBiLstm,
     /// Multi-modal fusion (thesis chapter 7): `fusion-late`, `fusion-moe`, `fusion-mid`, `fusion-lmf`.
     Fusion(FusionMethod),
+    /// The spectrogram CNN of Vulpi et al. (2021) / BorealTC: `cnn-spectrogram`.
+    CnnSpectrogram,
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -56,6 +60,7 @@ pub const MODEL_NAMES: &[&str] = &[
     "fusion-moe",
     "fusion-mid",
     "fusion-lmf",
+    "cnn-spectrogram",
 ];
 
 impl ModelName {
@@ -69,6 +74,7 @@ impl ModelName {
             "fusion-moe" => Some(Family::Fusion(FusionMethod::Moe)),
             "fusion-mid" => Some(Family::Fusion(FusionMethod::Mid)),
             "fusion-lmf" => Some(Family::Fusion(FusionMethod::Lmf)),
+            "cnn-spectrogram" => Some(Family::CnnSpectrogram),
             _ => None,
         };
         if let Some(family) = single {
@@ -108,12 +114,24 @@ impl ModelName {
             Family::Fusion(FusionMethod::Moe) => "fusion-moe",
             Family::Fusion(FusionMethod::Mid) => "fusion-mid",
             Family::Fusion(FusionMethod::Lmf) => "fusion-lmf",
+            Family::CnnSpectrogram => "cnn-spectrogram",
         }
     }
 
     /// HAPTR2 weighs modalities (and trains with warm restarts).
     pub fn modality_attention(&self) -> bool {
         self.family == Family::Haptr2
+    }
+
+    /// Reads a spectrogram image (the front-end's `sensor × bin` channels): refuses raw input.
+    pub fn needs_spectrogram(&self) -> bool {
+        self.family == Family::CnnSpectrogram
+    }
+
+    /// The front-end the model uses when none is given: the published spectrogram for
+    /// `cnn-spectrogram` (0.4 s Hamming frames every 0.2 s at 50 Hz), none for the others.
+    pub fn default_features(&self) -> Option<Features> {
+        self.needs_spectrogram().then(|| Features::Spectrogram(Spectrogram::vulpi()))
     }
 
     /// (encoder layers, attention heads) of the thesis's HAPTR variants.
@@ -151,6 +169,8 @@ impl ModelName {
             Family::CnnLstm => ModelConfig::Conv(ConvRegressorConfig::new(channels, seq_len, classes, RecurrentBlock::Lstm)),
             Family::CnnBiLstm => ModelConfig::Conv(ConvRegressorConfig::new(channels, seq_len, classes, RecurrentBlock::BiLstm)),
             Family::Fusion(method) => ModelConfig::Fusion(FusionConfig::new(channels, seq_len, classes, method, modalities)),
+            // The bins are the front-end's (`fit` sets them); the published spectrogram's 11 until then.
+            Family::CnnSpectrogram => ModelConfig::SpectrogramCnn(SpectrogramCnnConfig::new(channels, seq_len, classes, Spectrogram::vulpi().bins())),
         }
     }
 }
@@ -165,6 +185,9 @@ pub enum ModelConfig {
     Fusion(FusionConfig),
     Haptr(HaptrConfig),
     Tcn(TcnConfig),
+    /// Before CNN-RNN (whose all-default fields would swallow it); its required `bins` keeps
+    /// the others from parsing as it.
+    SpectrogramCnn(SpectrogramCnnConfig),
     CnnRnn(CnnRnnConfig),
     /// `n_outputs` plays the role of `n_classes` (1 for a regression target).
     Conv(ConvRegressorConfig),
@@ -178,6 +201,7 @@ impl ModelConfig {
             ModelConfig::CnnRnn(c) => Classifier::CnnRnn(c.init(device)),
             ModelConfig::Conv(c) => Classifier::Conv(c.init(device)),
             ModelConfig::Fusion(c) => Classifier::Fusion(c.init(device)),
+            ModelConfig::SpectrogramCnn(c) => Classifier::SpectrogramCnn(c.init(device)),
         }
     }
     pub fn seq_len(&self) -> usize {
@@ -187,6 +211,7 @@ impl ModelConfig {
             ModelConfig::CnnRnn(c) => c.seq_len,
             ModelConfig::Conv(c) => c.seq_len,
             ModelConfig::Fusion(c) => c.seq_len,
+            ModelConfig::SpectrogramCnn(c) => c.seq_len,
         }
     }
     pub fn n_channels(&self) -> usize {
@@ -196,6 +221,7 @@ impl ModelConfig {
             ModelConfig::CnnRnn(c) => c.n_channels,
             ModelConfig::Conv(c) => c.n_channels,
             ModelConfig::Fusion(c) => c.n_channels,
+            ModelConfig::SpectrogramCnn(c) => c.n_channels,
         }
     }
     pub fn n_classes(&self) -> usize {
@@ -205,6 +231,7 @@ impl ModelConfig {
             ModelConfig::CnnRnn(c) => c.n_classes,
             ModelConfig::Conv(c) => c.n_outputs,
             ModelConfig::Fusion(c) => c.n_classes,
+            ModelConfig::SpectrogramCnn(c) => c.n_classes,
         }
     }
     /// The dropout rate.
@@ -215,6 +242,7 @@ impl ModelConfig {
             ModelConfig::CnnRnn(c) => c.dropout,
             ModelConfig::Conv(c) => c.dropout,
             ModelConfig::Fusion(c) => c.dropout,
+            ModelConfig::SpectrogramCnn(c) => c.dropout,
         }
     }
 
@@ -264,6 +292,7 @@ impl ModelConfig {
             }
             ModelConfig::Tcn(c) => bounded("levels", c.levels, 64),
             ModelConfig::CnnRnn(_) | ModelConfig::Conv(_) => Ok(()),
+            ModelConfig::SpectrogramCnn(c) => c.validate(),
             ModelConfig::Fusion(c) => {
                 bounded("latent", c.latent, MAX_WIDTH)?;
                 modalities(&c.modalities, c.n_channels)?;
@@ -283,6 +312,7 @@ impl ModelConfig {
             ModelConfig::CnnRnn(c) => c.dropout = p,
             ModelConfig::Conv(c) => c.dropout = p,
             ModelConfig::Fusion(c) => c.dropout = p,
+            ModelConfig::SpectrogramCnn(c) => c.dropout = p,
         }
     }
 }

@@ -23,6 +23,7 @@ fn tcn_and_cnn_rnn_learn_basic_motions() {
             latency_calls: 0,
             dropout: None,
             max_memory_gib: touchstone_models::fit::DEFAULT_MAX_MEMORY_GIB,
+            features: None,
         };
         let model = fit(&train, &opts, None).unwrap();
         let acc = model.evaluate(&test).unwrap().accuracy;

@@ -91,6 +91,7 @@ fn fit_small(ds: &Dataset, dir: &Path) -> TrainedModel {
         latency_calls: 20,
         dropout: None,
         max_memory_gib: touchstone_models::fit::DEFAULT_MAX_MEMORY_GIB,
+        features: None,
     };
     let train = ds.subset(&ds.partition_indices(Partition::Train));
     let m = fit(&train, &opts, None).unwrap();
@@ -179,6 +180,7 @@ fn fit_briefly(train: &Dataset, model: &str, data: &str, epochs: usize) -> Train
         latency_calls: 10,
         dropout: None,
         max_memory_gib: touchstone_models::fit::DEFAULT_MAX_MEMORY_GIB,
+        features: None,
     };
     fit(train, &opts, None).unwrap()
 }

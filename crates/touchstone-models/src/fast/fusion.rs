@@ -76,7 +76,7 @@ impl FastFusion {
                         Encoder::Static { layers: s.layers.iter().map(|l| fc(l, true)).chain([fc(&s.out, false)]).collect() }
                     }
                     ModalityEncoder::Image(i) => Encoder::Image {
-                        convs: i.convs.iter().map(|c| Conv::conv2d(c, true)).collect::<Result<_>>()?,
+                        convs: i.convs.iter().map(|c| Conv::conv2d(c, None, true)).collect::<Result<_>>()?,
                         head: vec![fc(&i.fc, true), fc(&i.out, false)],
                         height: i.height,
                         width: i.width,

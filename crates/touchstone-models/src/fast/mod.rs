@@ -476,7 +476,9 @@ impl FastNet {
     pub fn from_classifier(net: &Classifier) -> Result<FastNet> {
         match net {
             Classifier::Haptr(_) | Classifier::Haptr2(_) => FastHaptr::from_classifier(net).map(FastNet::Haptr),
-            Classifier::Tcn(_) | Classifier::CnnRnn(_) | Classifier::Conv(_) => FastSeq::from_classifier(net).map(FastNet::Seq),
+            Classifier::Tcn(_) | Classifier::CnnRnn(_) | Classifier::Conv(_) | Classifier::SpectrogramCnn(_) => {
+                FastSeq::from_classifier(net).map(FastNet::Seq)
+            }
             Classifier::Fusion(f) => FastFusion::new(f).map(FastNet::Fusion),
         }
     }

@@ -120,7 +120,7 @@ impl Conv {
         )
     }
 
-    pub(super) fn conv2d(c: &Conv2d, relu: bool) -> Result<Conv> {
+    pub(super) fn conv2d(c: &Conv2d, bn: Option<&BatchNorm>, relu: bool) -> Result<Conv> {
         let pad = match c.padding {
             PaddingConfig2d::Same => [Pad::Same, Pad::Same],
             PaddingConfig2d::Valid => [Pad::Explicit(0, 0), Pad::Explicit(0, 0)],
@@ -132,7 +132,7 @@ impl Conv {
             c.kernel_size,
             c.groups,
             c.bias.as_ref().map(param),
-            None,
+            bn,
             relu,
             c.stride,
             c.dilation,
@@ -516,6 +516,8 @@ enum Tail {
     Stacked(Vec<Rnn>),
     /// A bidirectional LSTM: both directions' final states, side by side.
     Bidirectional(Rnn, Rnn),
+    /// Every output row, in order (the spectrogram CNN: filter, bin, frame as burn flattens).
+    Flatten,
 }
 
 /// A TCN block's convolutions: `relu(relu(conv2(relu(conv1(x)))) + skip(x))`.
@@ -554,6 +556,9 @@ pub struct FastSeq {
     /// causal, so the real steps never see the padding; CNN-RNN: padding zeroed, then read at the
     /// last real step), false for the stiffness nets, which see the zero padding as burn does.
     truncate: bool,
+    /// The spectrogram CNN: each step's `sensors × bins` features are laid out as the image
+    /// `[sensor][bin][frame]` and the convolutions run in 2-D.
+    image: Option<(usize, usize)>,
     kernels: Kernels,
     scratch: SeqScratch,
 }
@@ -562,6 +567,7 @@ impl FastSeq {
     /// The fast path of a TCN, CNN-RNN or stiffness net; other models have none (an error).
     pub fn from_classifier(net: &Classifier) -> Result<FastSeq> {
         let kernels = Kernels::for_this_cpu();
+        let mut image = None;
         let (convs, blocks, tail, head, truncate) = match net {
             Classifier::Tcn(t) => {
                 let blocks = t
@@ -595,14 +601,21 @@ impl FastSeq {
                 let head = m.head.iter().map(|l| Fc::new(l, true)).chain([Fc::new(&m.out, false)]).collect();
                 (convs, Vec::new(), tail, head, false)
             }
-            _ => return Err(ModelError::Invalid("not a TCN, CNN-RNN or stiffness net".into())),
+            Classifier::SpectrogramCnn(m) => {
+                image = Some((m.sensors, m.bins));
+                // BatchNorm follows the 1 × 1 mixing convolution: folded into it.
+                let convs = vec![Conv::conv2d(&m.mix, Some(&m.norm), false)?, Conv::conv2d(&m.conv, None, true)?];
+                (convs, Vec::new(), Tail::Flatten, vec![Fc::new(&m.out, false)], false)
+            }
+            _ => return Err(ModelError::Invalid("not a TCN, CNN-RNN, stiffness net or spectrogram CNN".into())),
         };
-        let channels = convs
+        let first = convs
             .first()
             .or(blocks.first().map(|b| &b.conv1))
             .map(|c| c.c_in)
             .ok_or_else(|| ModelError::Invalid("a network without convolutions".into()))?;
-        Ok(FastSeq { channels, convs, blocks, tail, head, truncate, kernels, scratch: SeqScratch::default() })
+        let channels = image.map_or(first, |(sensors, bins)| sensors * bins);
+        Ok(FastSeq { channels, convs, blocks, tail, head, truncate, image, kernels, scratch: SeqScratch::default() })
     }
 
     pub fn instruction_set(&self) -> &'static str {
@@ -617,11 +630,27 @@ impl FastSeq {
         let t = x.len() / self.channels;
         let len = if self.truncate { valid.clamp(1, t) } else { t };
         let s = &mut self.scratch;
-        s.x.load(x, self.channels, None, len);
         let mut cur = std::mem::take(&mut s.x);
-        for c in &self.convs {
-            c.forward_1d(k, &cur, &mut s.col, &mut s.a);
-            std::mem::swap(&mut cur, &mut s.a);
+        if let Some((sensors, bins)) = self.image {
+            // Step f's feature (sensor i, bin b) → image row i, column b · frames + f.
+            cur.shape(sensors, bins * t);
+            let tp = cur.tp;
+            for (f, step) in x.chunks_exact(self.channels).enumerate() {
+                for (j, &v) in step.iter().enumerate() {
+                    cur.v[(j / bins) * tp + (j % bins) * t + f] = v;
+                }
+            }
+            let mut hw = (bins, t);
+            for c in &self.convs {
+                hw = c.forward(k, &cur, hw, &mut s.col, &mut s.a);
+                std::mem::swap(&mut cur, &mut s.a);
+            }
+        } else {
+            cur.load(x, self.channels, None, len);
+            for c in &self.convs {
+                c.forward_1d(k, &cur, &mut s.col, &mut s.a);
+                std::mem::swap(&mut cur, &mut s.a);
+            }
         }
         for b in &self.blocks {
             b.conv1.forward_1d(k, &cur, &mut s.col, &mut s.a);
@@ -644,6 +673,12 @@ impl FastSeq {
         }
         match &self.tail {
             Tail::Mean => cur.mean_into(&mut s.v1),
+            Tail::Flatten => {
+                s.v1.clear();
+                for r in 0..cur.rows {
+                    s.v1.extend_from_slice(cur.row(r));
+                }
+            }
             Tail::Stacked(layers) => {
                 for (i, l) in layers.iter().enumerate() {
                     let last = i + 1 == layers.len();

@@ -76,6 +76,7 @@ fn randomise_batch_norms(net: &mut Classifier, device: &Device) {
     let norms: Vec<&mut burn::nn::BatchNorm> = match net {
         Classifier::CnnRnn(m) => m.convs.iter_mut().map(|c| &mut c.norm).collect(),
         Classifier::Conv(m) => m.convs.iter_mut().map(|c| &mut c.norm).collect(),
+        Classifier::SpectrogramCnn(m) => vec![&mut m.norm],
         _ => Vec::new(),
     };
     for bn in norms {
@@ -147,6 +148,25 @@ fn tcn_cnn_rnn_and_stiffness_nets_match_burn() {
         for (seed, valid) in [(0, t), (1, 27)] {
             assert_parity(&format!("{name}, {valid} real steps"), &net, &[(sample(t, c, valid, seed), t, c, valid)], &device);
         }
+    }
+}
+
+#[test]
+fn spectrogram_cnn_matches_burn() {
+    let _turn = crate::train::training_turn();
+    let device = Device::flex();
+    device.seed(31);
+    // The published layout (10 sensors × 11 bins, 7 frames) and an odd one (3 × 5, 9 frames,
+    // 5 × 5 kernels of 4 filters).
+    for (sensors, bins, frames, cfg) in [
+        (10, 11, 7, crate::spectro::SpectrogramCnnConfig::new(110, 7, 4, 11)),
+        (3, 5, 9, crate::spectro::SpectrogramCnnConfig::new(15, 9, 3, 5).with_filters(4).with_kernel(5)),
+    ] {
+        let mut net = crate::registry::ModelConfig::SpectrogramCnn(cfg).init(&device);
+        randomise_batch_norms(&mut net, &device);
+        let net = net.valid();
+        let c = sensors * bins;
+        assert_parity(&format!("spectrogram cnn {sensors}x{bins}x{frames}"), &net, &[(sample(frames, c, frames, 3), frames, c, frames)], &device);
     }
 }
 
