@@ -26,6 +26,7 @@ impl TrainArgs {
             loss: self.loss.clone(),
             engine: Some(self.engine.clone()),
             features: self.features.clone(),
+            keep_epoch: Some(self.keep_epoch.clone()),
             leading_modality: self.leading_modality.clone(),
             latency_calls: self.latency_calls,
             max_memory_gib: self.max_memory_gib,

@@ -80,6 +80,10 @@ pub struct TrainArgs {
     /// (defaults 20, 10, hamming, false, all, modality: 0.4 s / 0.2 s frames at 50 Hz).
     #[arg(long, value_name = "SPEC")]
     pub features: Option<String>,
+    /// The epoch whose weights the run keeps: `best` (lowest validation loss) or `last` (the end
+    /// of the learning-rate schedule, which no noisy validation split can swing).
+    #[arg(long, value_parser = ["best", "last"], default_value = "best")]
+    pub keep_epoch: String,
     /// The modality `--augment degrade=F` degrades (see `touchstone ablation`).
     #[arg(long)]
     pub leading_modality: Option<String>,

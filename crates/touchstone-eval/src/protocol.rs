@@ -43,6 +43,9 @@ pub struct TrainOptions {
     /// `cnn-spectrogram`).
     #[serde(default)]
     pub features: Option<String>,
+    /// `best` (lowest validation loss; default) or `last`.
+    #[serde(default)]
+    pub keep_epoch: Option<String>,
     /// The modality `augment degrade=F` degrades.
     pub leading_modality: Option<String>,
     /// Timed single-sample calls for the report's latency.
@@ -73,6 +76,7 @@ impl TrainOptions {
             loss: None,
             engine: None,
             features: None,
+            keep_epoch: None,
             leading_modality: None,
             latency_calls: 1000,
             max_memory_gib: touchstone_models::fit::DEFAULT_MAX_MEMORY_GIB,
@@ -120,6 +124,10 @@ fn train_config(a: &TrainOptions) -> Result<TrainConfig> {
         engine: match &a.engine {
             Some(e) => touchstone_models::train::Engine::parse(e)?,
             None => touchstone_models::train::Engine::Fast,
+        },
+        keep_epoch: match &a.keep_epoch {
+            Some(k) => touchstone_models::train::KeepEpoch::parse(k)?,
+            None => touchstone_models::train::KeepEpoch::Best,
         },
         huber_delta: match a.loss.as_deref() {
             None | Some("mse") => None,

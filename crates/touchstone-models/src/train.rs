@@ -72,6 +72,30 @@ pub struct TrainConfig {
     pub huber_delta: Option<f64>,
     /// The engine asked for (`fast` where the model has it, else burn).
     pub engine: Engine,
+    /// Which epoch's weights the run returns: the lowest validation loss (default) or the last.
+    pub keep_epoch: KeepEpoch,
+}
+
+/// The epoch a training run returns (`--keep-epoch`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum KeepEpoch {
+    /// The lowest validation loss (best-epoch restore).
+    #[default]
+    Best,
+    /// The last epoch run: with a schedule that ends at its minimum rate (cosine, SGDR) a choice
+    /// no noisy validation split can swing.
+    Last,
+}
+
+impl KeepEpoch {
+    pub fn parse(s: &str) -> Result<KeepEpoch> {
+        match s {
+            "best" => Ok(KeepEpoch::Best),
+            "last" => Ok(KeepEpoch::Last),
+            other => Err(ModelError::Invalid(format!("--keep-epoch `{other}`: expected best or last"))),
+        }
+    }
 }
 
 impl Default for TrainConfig {
@@ -91,6 +115,7 @@ impl Default for TrainConfig {
             seed: 42,
             huber_delta: None,
             engine: Engine::Fast,
+            keep_epoch: KeepEpoch::Best,
         }
     }
 }
@@ -282,14 +307,16 @@ pub fn train(cfg: &ModelConfig, tc: &TrainConfig, train: &Prepared, val: &Prepar
     bar.finish_and_clear();
     let train_s = t_all.elapsed().as_secs_f64();
     let best = match best_record {
-        Some(r) => cfg.init(&device).try_load_record(r).map_err(|e| ModelError::Invalid(format!("restoring the best epoch: {e}")))?,
-        None => model,
+        Some(r) if tc.keep_epoch == KeepEpoch::Best => {
+            cfg.init(&device).try_load_record(r).map_err(|e| ModelError::Invalid(format!("restoring the best epoch: {e}")))?
+        }
+        _ => model,
     };
     let inference = crate::device::inference_device();
     Ok(TrainOutcome {
         model: best.valid().to_device(&inference),
+        best_epoch: kept_epoch(tc, &state),
         history: state.history,
-        best_epoch: state.best_epoch,
         samples_per_s: if train_s > 0.0 { seen as f64 / train_s } else { 0.0 },
         train_s,
         resumed_from_epoch,
@@ -307,6 +334,15 @@ struct EpochSums {
     val_acc: f64,
     val_mae: Option<f64>,
     t0: Instant,
+}
+
+/// The epoch whose weights a run returns (1-based): the best, or with `--keep-epoch last` the
+/// last one run.
+fn kept_epoch(tc: &TrainConfig, state: &CheckpointState) -> usize {
+    match tc.keep_epoch {
+        KeepEpoch::Best => state.best_epoch,
+        KeepEpoch::Last => state.history.len(),
+    }
 }
 
 /// The end of an epoch on either engine: its record, the progress line, the best-epoch and
@@ -445,14 +481,14 @@ fn train_fast(
     bar.finish_and_clear();
     let train_s = t_all.elapsed().as_secs_f64();
     let mut flat = tr.params.clone();
-    if let Some(b) = best {
+    if let (Some(b), KeepEpoch::Best) = (best, tc.keep_epoch) {
         flat.values = b;
     }
     let model = flat.write_into(cfg.init(device));
     Ok(TrainOutcome {
         model: model.valid().to_device(&crate::device::inference_device()),
+        best_epoch: kept_epoch(tc, &state),
         history: state.history,
-        best_epoch: state.best_epoch,
         samples_per_s: if train_s > 0.0 { seen as f64 / train_s } else { 0.0 },
         train_s,
         resumed_from_epoch: resumed.map(|(n, _)| n),

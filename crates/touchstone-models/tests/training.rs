@@ -82,6 +82,51 @@ fn resumed_training_equals_uninterrupted_training() {
     assert_eq!(test_logits(&resumed.model, &s.te), test_logits(&full.model, &s.te));
 }
 
+/// Accuracy of `m` on a prepared set.
+fn accuracy(m: &touchstone_models::Classifier, set: &Prepared) -> f64 {
+    let probs = test_logits(m, set);
+    let k = probs.len() / set.len();
+    let hits =
+        probs.chunks(k).zip(&set.labels).filter(|(p, &y)| p.iter().enumerate().max_by(|a, b| a.1.total_cmp(b.1)).map(|(i, _)| i) == Some(y)).count();
+    hits as f64 / set.len() as f64
+}
+
+#[test]
+fn keep_epoch_returns_the_best_or_the_last_epochs_weights() {
+    // The returned model scores on the validation part exactly what the history recorded for
+    // the epoch it claims to be from.
+    one_thread();
+    let Some(ds) = basic_motions() else { return };
+    let mut s = setup(&ds, "haptr-light");
+    // Validation labels rotated by one class: the better the model learns, the worse its
+    // validation loss, so the best epoch comes early and the last is another.
+    s.va.labels.iter_mut().for_each(|y| *y = (*y + 1) % 4);
+    let tc = TrainConfig { epochs: 8, batch_size: 8, patience: 8, lr: 3e-3, ..Default::default() };
+    let best = train(&s.cfg, &tc, &s.tr, &s.va, &RunOptions::default()).unwrap();
+    let last =
+        train(&s.cfg, &TrainConfig { keep_epoch: touchstone_models::train::KeepEpoch::Last, ..tc.clone() }, &s.tr, &s.va, &RunOptions::default())
+            .unwrap();
+    assert_eq!(last.best_epoch, 8, "the last epoch is the one kept");
+    assert!(best.best_epoch < 8, "a run whose best epoch is not its last (else the test shows nothing)");
+    assert_eq!(
+        best.history,
+        last.history
+            .iter()
+            .map(|r| touchstone_models::train::EpochRecord { seconds: best.history[r.epoch - 1].seconds, ..r.clone() })
+            .collect::<Vec<_>>(),
+        "the same run"
+    );
+    for (out, what) in [(&best, "best"), (&last, "last")] {
+        let rec = &out.history[out.best_epoch - 1];
+        assert!(
+            (accuracy(&out.model, &s.va) - rec.val_accuracy).abs() < 1e-9,
+            "{what}: epoch {} recorded val accuracy {}",
+            out.best_epoch,
+            rec.val_accuracy
+        );
+    }
+}
+
 fn fit_small(ds: &Dataset, dir: &Path) -> TrainedModel {
     let opts = FitOptions {
         model: ModelName::parse("haptr2-light").unwrap(),

@@ -119,7 +119,8 @@ def _with_params(cls):
 
 # `train`'s options as estimator parameters (None: chosen from the data, as the CLI does).
 TRAIN = [("epochs", None), ("batch_size", None), ("learning_rate", None), ("patience", None), ("dropout", None), ("weight_decay", None),
-         ("augment", None), ("engine", "fast"), ("channel_names", None), ("random_state", None), ("verbose", False)]
+         ("augment", None), ("engine", "fast"), ("features", None), ("keep_epoch", "best"), ("channel_names", None), ("random_state", None),
+         ("verbose", False)]
 CLASSIFY = [("class_weight", "balanced")]
 
 class _Deep(BaseEstimator):
@@ -142,6 +143,8 @@ class _Deep(BaseEstimator):
             "weight_decay": self.weight_decay,
             "augment": self.augment,
             "engine": self.engine,
+            "features": self.features,
+            "keep_epoch": self.keep_epoch,
             "show_progress": False,
             "latency_calls": 1,
         }
@@ -210,6 +213,10 @@ _TRAIN_PARAMS = """
     augment : str or None, `none` or `shift=F,scale=F,noise=F,degrade=F` (default: the CLI's).
     engine : `fast` (default; HAPTR / HAPTR2 train on the fast CPU engine, other models on burn)
         or `burn`, as `touchstone train --engine`.
+    features : str or None, a front-end before the network, as `touchstone train --features`
+        (e.g. `spectrogram:window=20,hop=10,taper=hamming`); kept in the model, so `predict` and
+        `Stream` take raw time steps.
+    keep_epoch : `best` (lowest validation loss, default) or `last`, as `--keep-epoch`.
     channel_names : list of str, names recorded in the model (default `ch_0`, `ch_1`, ...).
     random_state : int, RandomState or None (None: the CLI's default seed, 42).
     verbose : bool, draw training progress.
