@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # Regenerates the results under docs/results/ (run from the repository root, with
-# ../shared/data beside it): `regenerate.sh [all|vulpi|small|bench|demo|sim|classic|robust|regress|stiffness|cluster|fusion|fast|rosbag|python|scale|train-engine]`. Each block is the exact
+# ../shared/data beside it): `regenerate.sh [all|vulpi|small|bench|demo|sim|classic|robust|regress|stiffness|cluster|fusion|fast|rosbag|python|scale|train-engine|terrain|terrain-best]`. Each block is the exact
 # command quoted in docs/results/README.md.
 set -euo pipefail
 cd "$(dirname "$0")/../.."
@@ -309,4 +309,38 @@ if [[ $part == all || $part == train-engine ]]; then
             $T bench --model $m --shape 160x6 --classes 8 --train-batch 128 --calls 200 --json $R/train-engine/bench-$m-160x6-run$i.json
         done
     done
+fi
+
+if [[ $part == all || $part == terrain-best ]]; then
+    # The best configuration on the wheeled-robot terrain set (docs/results/terrain.md): HAPTR2-Light
+    # on the published spectrogram (0.4 s Hamming frames every 0.2 s: 7 frames of 10 channels x
+    # 11 bins), grouped 5-fold CV, the default recipe (about 2.5 min on one core).
+    $T cv --data vulpi:$D/vulpi_terrain --model haptr2-light --features spectrogram --folds 5 --out runs/terrain-best --no-resume
+    keep runs/terrain-best $R/terrain-best
+fi
+
+if [[ $part == all || $part == terrain ]]; then
+    # docs/results/terrain.md: the spectrogram CNN and HAPTR2 on spectral tokens, three seeds each
+    # (seed 42 of HAPTR2 is terrain-best), the last epoch instead of the best one, bands as
+    # modalities; the spectrogram CNN through `compare` on the same folds as every other row.
+    V=vulpi:$D/vulpi_terrain
+    for s in 42 1 2; do
+        $T cv --data $V --model cnn-spectrogram --folds 5 --seed $s --out runs/terrain-cnn-spectrogram-s$s --no-resume
+        keep runs/terrain-cnn-spectrogram-s$s $R/terrain/cnn-spectrogram-s$s
+        $T cv --data $V --model haptr2-light --features spectrogram --keep-epoch last --folds 5 --seed $s --out runs/terrain-haptr2-last-s$s --no-resume
+        keep runs/terrain-haptr2-last-s$s $R/terrain/haptr2-light-spectrogram-last-s$s
+    done
+    for s in 1 2; do
+        $T cv --data $V --model haptr2-light --features spectrogram --folds 5 --seed $s --out runs/terrain-haptr2-s$s --no-resume
+        keep runs/terrain-haptr2-s$s $R/terrain/haptr2-light-spectrogram-s$s
+    done
+    $T cv --data $V --model haptr2-light --features spectrogram:group=band --folds 5 --out runs/terrain-haptr2-band --no-resume
+    keep runs/terrain-haptr2-band $R/terrain/haptr2-light-spectrogram-band-s42
+    $T compare --data $V --methods cnn-spectrogram --folds 5 --out runs/terrain-compare-cnn-spectrogram
+    keep_all runs/terrain-compare-cnn-spectrogram $R/terrain/compare-cnn-spectrogram
+    # Streaming latency of a terrain-best fold model, front-end included: 3,000 raw rows of one run.
+    python3 $R/terrain_table.py rows $D/vulpi_terrain/PLOUGHED/imu_1.csv $D/vulpi_terrain/PLOUGHED/pro_1.csv 3000 \
+        | taskset -c 0 $T predict --model runs/terrain-best/fold-1 --input - --stream > runs/terrain-stream.jsonl
+    python3 $R/terrain_table.py latency runs/terrain-stream.jsonl > $R/terrain/stream-latency.json
+    python3 $R/terrain_table.py table > $R/terrain.md
 fi

@@ -7,7 +7,7 @@ use touchstone_eval::methods::{names, METHODS};
 /// A `.ts` set of `n` two-channel series of `t` steps: class `b` (or a larger target) has a
 /// larger second channel, so every method can learn it.
 fn tiny_ts(dir: &std::path::Path, regression: bool) -> String {
-    let (n, t) = (24, 16);
+    let (n, t) = (24, 24);
     let mut s = String::from(if regression { "@targetLabel true\n@data\n" } else { "@classLabel true a b\n@data\n" });
     for i in 0..n {
         let k = i % 2;
