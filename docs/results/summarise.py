@@ -471,6 +471,20 @@ if ucr:
         out.append(f"| {s_} | {m['accuracy']:.4f} | {pa:.4f} | {m['nmi']:.4f} | {pn:.4f} |" if pa is not None and pn is not None else f"| {s_} | {m['accuracy']:.4f} | - | {m['nmi']:.4f} | - |")
     out.append("")
 
+# ---- Terrain (issue 22): terrain_table.py writes terrain.md; its first table here ----
+terrain = R / "terrain.md"
+if terrain.exists():
+    lines = terrain.read_text().splitlines()
+    heads = [i for i, l in enumerate(lines) if l.startswith("## ")]
+    first = next(i for i, l in enumerate(lines) if l.startswith("| method"))
+    end = heads[0] if heads else len(lines)
+    out += ["## Wheeled-robot terrain: every method on the published protocol", "",
+            "```", "docs/results/regenerate.sh terrain-best   # HAPTR2-Light on the spectrogram, 5-fold grouped CV",
+            "docs/results/regenerate.sh terrain        # the other rows, seeds, best vs last epoch", "```", "",
+            "Seeds, the epoch choice fold by fold and streaming latency: [terrain.md](terrain.md).", ""]
+    out += lines[first:end]
+    out.append("")
+
 # ---- Multi-modal fusion (issue 8): fusion_tables.py writes fusion.md; its headline tables here ----
 fusion = R / "fusion.md"
 if fusion.exists():
@@ -483,5 +497,8 @@ if fusion.exists():
     out += [("#" + l if l.startswith("## ") else l) for l in lines[heads[0]:cut]]
     out.append("")
 
-(R / "README.md").write_text("\n".join(out) + "\n")
+# Hand-written sections at the end (from `## ROS 2 bags` on) are kept as they are.
+previous = (R / "README.md").read_text() if (R / "README.md").exists() else ""
+tail = previous[previous.find("## ROS 2 bags"):] if "## ROS 2 bags" in previous else ""
+(R / "README.md").write_text("\n".join(out) + "\n" + tail)
 print("wrote", R / "README.md")

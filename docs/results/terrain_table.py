@@ -111,7 +111,29 @@ def table():
     lines += ["", "Published on the same data and protocol (BorealTC's `metrics/`; accuracy only):", "",
               "| method | input | accuracy % |", "|---|---|---|"]
     lines += [f"| {m} | {i} | {a:.2f} |" for m, i, a in PUBLISHED]
+    c42 = load(cnn(42))
     lines += [
+        "",
+        "**The published CNN, reproduced.** `cnn-spectrogram` is BorealTC's `CNNTerrain` (1 × 1",
+        "convolution over the 10 sensor channels, BatchNorm2d, 3 filters of 3 × 3, ReLU, flatten,",
+        "linear) on BorealTC's Hamming spectrogram (0.4 s frames every 0.2 s, single-sided",
+        f"amplitudes): {100 * c42['mean_accuracy']:.2f} % against the published 94.12 %, "
+        f"{94.12 - 100 * c42['mean_accuracy']:.2f} points below. Differences of protocol that remain:",
+        "BorealTC computes the wheel spectrogram at its own 15 Hz (6-sample frames, 4 bins repeated",
+        "up to 11) where ours is of the wheel resampled linearly onto the IMU clock; BorealTC",
+        "balances the classes by giving each class its own window stride (\"homogeneous",
+        "augmentation\") where ours keeps every window at 0.1 s and weights the loss by inverse class",
+        "frequency; BorealTC trains with AdamW at 5e-3, batch 10, a plateau schedule and early",
+        "stopping after 8 checks, ours with the training loop's defaults (AdamW 1e-3, batch 32,",
+        "one cosine over up to 30 epochs, early stopping after 10 without a better validation loss,",
+        "the best validation epoch kept). Their folds are drawn with",
+        "scikit-learn's `StratifiedKFold(random_state=21)` over partitions, ours by Touchstone's",
+        "grouped stratified split: the same kind of folds, not the same ones.",
+        "",
+        "**Nothing was tuned on the test folds.** The winning configuration is the first one",
+        "tried: the published front-end with every option at its default and HAPTR2-Light with every",
+        "training setting at its default. Bands as modalities and the last epoch were measured after",
+        "it and are shown, not chosen.",
         "",
         "## Seeds",
         "",
