@@ -313,6 +313,40 @@ struct Work {
     scores: Vec<f32>,
     din: Vec<f32>,
     mal: Vec<Vec<f32>>,
+    /// The Modality Attention Layer's per-sample buffers (reused: no allocation per step).
+    mal_scratch: MalScratch,
+}
+
+/// Buffers of [`mal_forward`] (`scores`) and [`mal_backward`] (the rest).
+#[derive(Debug, Clone, Default)]
+struct MalScratch {
+    scores: Vec<f32>,
+    datt: Vec<f32>,
+    dvalue: Vec<f32>,
+    dw: Vec<f32>,
+    dquery: Vec<f32>,
+    dkey: Vec<f32>,
+    dsq: Vec<f32>,
+}
+
+/// Buffers of [`FastTrainer::head_and_loss`], reused from step to step.
+#[derive(Debug, Clone, Default)]
+struct HeadScratch {
+    xhat: Vec<f32>,
+    zd: Vec<f32>,
+    rstd: Vec<f32>,
+    dlogits: Vec<f32>,
+    dz: Vec<f32>,
+    masks: Vec<Mask>,
+    /// The q, k, v biases side by side (`repack`).
+    qkv_bias: Vec<f32>,
+}
+
+/// `v` as `n` zeros, keeping its allocation.
+fn zeroed(v: &mut Vec<f32>, n: usize) -> &mut Vec<f32> {
+    v.clear();
+    v.resize(n, 0.0);
+    v
 }
 
 /// A training step's inputs: `[B][T * C]` standardised samples, their real steps and labels.
@@ -357,6 +391,7 @@ pub struct FastTrainer {
     batch_bn: Vec<f32>,
     /// 1/σ of each squeezed modality in this batch (HAPTR2).
     mal_rstd: Vec<f32>,
+    head: HeadScratch,
     kernels: TrainKernels,
 }
 
@@ -422,6 +457,7 @@ impl FastTrainer {
             adam: AdamState { time: 0, m: vec![0.0; n], v: vec![0.0; n] },
             batch_bn: Vec::new(),
             mal_rstd: Vec::new(),
+            head: HeadScratch::default(),
             kernels: TrainKernels::for_this_cpu(),
         };
         tr.repack();
@@ -445,8 +481,10 @@ impl FastTrainer {
         let (pw, pb) = self.at.proj;
         self.proj.fill(f_in, d, |i, o| p[pw + i * d + o], Some(&p[pb..pb + d]));
         self.proj_t.fill(d, f_in, |i, o| p[pw + o * d + i], None);
+        let bias = &mut self.head.qkv_bias;
         for (la, pk) in self.at.layers.iter().zip(self.packs.iter_mut()) {
-            let bias: Vec<f32> = [la.q.1, la.k.1, la.v.1].iter().flat_map(|&b| p[b..b + d].iter().copied()).collect();
+            bias.clear();
+            bias.extend([la.q.1, la.k.1, la.v.1].iter().flat_map(|&b| p[b..b + d].iter().copied()));
             let qkv_w = |i: usize, o: usize| {
                 let (w, oo) = match o / d {
                     0 => (la.q.0, o),
@@ -455,7 +493,7 @@ impl FastTrainer {
                 };
                 p[w + i * d + oo]
             };
-            pk.qkv.fill(d, 3 * d, qkv_w, Some(&bias));
+            pk.qkv.fill(d, 3 * d, qkv_w, Some(bias));
             pk.qkv_t.fill(3 * d, d, |i, o| qkv_w(o, i), None);
             pk.out.fill(d, d, |i, o| p[la.o.0 + i * d + o], Some(&p[la.o.1..la.o.1 + d]));
             pk.out_t.fill(d, d, |i, o| p[la.o.0 + o * d + i], None);
@@ -529,9 +567,10 @@ impl FastTrainer {
         let [g, beta, rm, rv] = self.at.time_bn;
         let (hw, hb) = self.at.head;
         let p = &mut self.params.values;
-        let mut xhat = vec![0f32; b * t];
-        let mut zd = vec![0f32; b * t];
-        let mut rstd = vec![0f32; t];
+        let h = &mut self.head;
+        let xhat = zeroed(&mut h.xhat, b * t);
+        let zd = zeroed(&mut h.zd, b * t);
+        let rstd = zeroed(&mut h.rstd, t);
         for step in 0..t {
             let mean = (0..b).map(|s| self.caches[s].per_step[step]).sum::<f32>() / b as f32;
             let var = (0..b).map(|s| (self.caches[s].per_step[step] - mean).powi(2)).sum::<f32>() / b as f32;
@@ -542,7 +581,8 @@ impl FastTrainer {
                 xhat[s * t + step] = (self.caches[s].per_step[step] - mean) * rstd[step];
             }
         }
-        let mut masks_s = Vec::with_capacity(b);
+        let masks_s = &mut h.masks;
+        masks_s.clear();
         for s in 0..b {
             let mask = masks.site(SITE_HEAD, s as u32);
             for step in 0..t {
@@ -553,7 +593,7 @@ impl FastTrainer {
         }
         // Logits, softmax, loss and d loss / d logits.
         let total_w: f32 = labels.iter().map(|&y| class_weights.map_or(1.0, |w| w[y])).sum();
-        let mut dlogits = vec![0f32; b * k];
+        let dlogits = zeroed(&mut h.dlogits, b * k);
         let (mut loss, mut correct) = (0f64, 0usize);
         for s in 0..b {
             let row = &mut dlogits[s * k..(s + 1) * k];
@@ -578,7 +618,7 @@ impl FastTrainer {
         }
         // Backward: classifier, dropout, BatchNorm.
         let grads = &mut self.grads;
-        let mut dz = vec![0f32; b * t];
+        let dz = zeroed(&mut h.dz, b * t);
         for s in 0..b {
             let row = &dlogits[s * k..(s + 1) * k];
             for (o, &dl) in row.iter().enumerate() {
@@ -1080,7 +1120,7 @@ unsafe fn forward_sample(k: &TrainKernels, net: &NetRef, cache: &mut SampleCache
     let valid = cache.valid;
     let n_layers = net.at.layers.len();
     if let Some(mal) = &net.at.mal {
-        mal_forward::<false>(mal, p, cache, masks, sample, net.dims);
+        mal_forward::<false>(mal, p, cache, masks, sample, net.dims, &mut work.mal_scratch.scores);
     }
     cache.layers.resize_with(n_layers, LayerCache::default);
     // Projection, its norm, the positions: the first layer's input.
@@ -1565,7 +1605,8 @@ fn attn_bwd<const FMA: bool, const W: usize, const DK: usize>(
 /// HAPTR2's Modality Attention Layer after the squeeze BatchNorm, for one sample: GELU and
 /// dropout of each modality, queries per step, keys and values per modality over all T steps,
 /// softmax over the modalities, the attended rows into `input[C..C + M]`.
-fn mal_forward<const FMA: bool>(mal: &MalAt, p: &[f32], cache: &mut SampleCache, masks: &Masks, sample: u32, dims: &Dims) {
+#[allow(clippy::too_many_arguments)]
+fn mal_forward<const FMA: bool>(mal: &MalAt, p: &[f32], cache: &mut SampleCache, masks: &Masks, sample: u32, dims: &Dims, scores: &mut Vec<f32>) {
     let Dims { t, tp, c, m, .. } = *dims;
     let mc = &mut cache.mal;
     for buf in [&mut mc.sq, &mut mc.query, &mut mc.w, &mut mc.wd, &mut mc.att] {
@@ -1597,8 +1638,8 @@ fn mal_forward<const FMA: bool>(mal: &MalAt, p: &[f32], cache: &mut SampleCache,
     }
     let inv = 1.0 / (m as f32).sqrt();
     let mask = masks.site(SITE_MAL_WEIGHTS, sample);
+    let s = zeroed(scores, m);
     for step in 0..t {
-        let mut s = vec![0f32; m];
         for (k, sk) in s.iter_mut().enumerate() {
             *sk = (0..m).map(|j| mc.query[j * tp + step] * mc.key[k * m + j]).sum::<f32>() * inv;
         }
@@ -1630,7 +1671,8 @@ fn mal_backward(mal: &MalAt, p: &[f32], cache: &SampleCache, masks: &Masks, samp
     let mc = &cache.mal;
     let dout = &work.din[c * tp..(c + m) * tp];
     let (ow, ob) = mal.o;
-    let mut datt = vec![0f32; m * tp];
+    let mut sc = std::mem::take(&mut work.mal_scratch);
+    let datt = zeroed(&mut sc.datt, m * tp);
     for o2 in 0..m {
         for step in 0..t {
             let g = dout[o2 * tp + step];
@@ -1641,8 +1683,8 @@ fn mal_backward(mal: &MalAt, p: &[f32], cache: &SampleCache, masks: &Masks, samp
             }
         }
     }
-    let mut dvalue = vec![0f32; m * m];
-    let mut dw = vec![0f32; m * tp];
+    let dvalue = zeroed(&mut sc.dvalue, m * m);
+    let dw = zeroed(&mut sc.dw, m * tp);
     let mask = masks.site(SITE_MAL_WEIGHTS, sample);
     for step in 0..t {
         for k in 0..m {
@@ -1655,8 +1697,8 @@ fn mal_backward(mal: &MalAt, p: &[f32], cache: &SampleCache, masks: &Masks, samp
         }
     }
     let inv = 1.0 / (m as f32).sqrt();
-    let mut dquery = vec![0f32; m * tp];
-    let mut dkey = vec![0f32; m * m];
+    let dquery = zeroed(&mut sc.dquery, m * tp);
+    let dkey = zeroed(&mut sc.dkey, m * m);
     for step in 0..t {
         let dot: f32 = (0..m).map(|k| mc.w[k * tp + step] * dw[k * tp + step]).sum::<f32>() * mutation::keep(Term::ModalitySoftmax);
         for k in 0..m {
@@ -1667,7 +1709,7 @@ fn mal_backward(mal: &MalAt, p: &[f32], cache: &SampleCache, masks: &Masks, samp
             }
         }
     }
-    let mut dsq = vec![0f32; m * tp];
+    let dsq = zeroed(&mut sc.dsq, m * tp);
     let (qw, qb) = mal.q;
     for j in 0..m {
         for step in 0..t {
@@ -1679,7 +1721,7 @@ fn mal_backward(mal: &MalAt, p: &[f32], cache: &SampleCache, masks: &Masks, samp
             }
         }
     }
-    for (lin, dlin) in [(mal.k, &dkey), (mal.v, &dvalue)] {
+    for (lin, dlin) in [(mal.k, &*dkey), (mal.v, &*dvalue)] {
         for k in 0..m {
             for o in 0..m {
                 let g = dlin[k * m + o];
@@ -1706,6 +1748,7 @@ fn mal_backward(mal: &MalAt, p: &[f32], cache: &SampleCache, masks: &Masks, samp
             out[k * tp + step] = dsq[k * tp + step] * mf * gelu_grad::<false>(y);
         }
     }
+    work.mal_scratch = sc;
 }
 
 #[cfg(test)]
