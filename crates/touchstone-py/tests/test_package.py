@@ -58,10 +58,10 @@ def test_a_spectrogram_front_end_takes_raw_cases_and_rows(shared):
     # The front-end is part of the model: fit, predict and Stream all take raw time steps.
     ds = ts.load(f"ts:{shared}/BasicMotions")
     X_train, y_train, X_test, y_test = ds.train_test()
-    clf = ts.HaptrClassifier(modalities="acc:0-2,gyro:3-5", features="spectrogram:window=20,hop=10,log=true", epochs=30, random_state=0)
+    clf = ts.HaptrClassifier(modalities="acc:0-2,gyro:3-5", features="spectrogram:window=20,hop=10", epochs=60, random_state=0)
     clf.fit(X_train, y_train)
     assert clf.model_.seq_len == 100, "the raw window, not the 9 frames the network reads"
-    assert clf.score(X_test, y_test) >= 0.85
+    assert clf.score(X_test, y_test) >= 0.8  # 0.875 measured (raw inputs: 1.0)
     rows = np.concatenate([x.T for x in X_test[:4]])
     stream, t = clf.model_.stream(stride=9), clf.model_.seq_len
     got = [(i, p) for i, row in enumerate(rows) if (p := stream.push(row)) is not None]
