@@ -68,7 +68,7 @@ impl SpectrogramCnnConfig {
         if self.bins == 0 || !self.n_channels.is_multiple_of(self.bins) {
             return Err(format!("bins: {}, expected a divisor of n_channels {} (sensor channels × bins)", self.bins, self.n_channels));
         }
-        if !(1..=1024).contains(&self.filters) || !(1..=15).contains(&self.kernel) || self.kernel % 2 == 0 {
+        if !(1..=1024).contains(&self.filters) || !(1..=15).contains(&self.kernel) || self.kernel.is_multiple_of(2) {
             return Err(format!("filters {} / kernel {}: expected 1 to 1024 filters and an odd kernel of 1 to 15", self.filters, self.kernel));
         }
         Ok(())
