@@ -201,7 +201,12 @@ fn a_spectrogram_front_end_streams_raw_rows_as_offline() {
         assert_eq!(m["features"]["input_len"], 85, "{model}: the raw window is recorded");
         assert_eq!(m["config"]["seq_len"], frames, "{model}: the network reads frames");
         assert_eq!(m["channel_names"].as_array().unwrap().len(), 10, "{model}: callers send the raw channels");
-        stream_equals_offline(&o, &samples, 85, 17, if model == "haptr2-light" { frames } else { 0 }, dir.path());
+        let classes = stream_equals_offline(&o, &samples, 85, 17, if model == "haptr2-light" { frames } else { 0 }, dir.path());
+        assert!(classes.len() > 1, "{model}: every window got one class; the comparison shows nothing");
+        // The benchmark times the network on its own input shape (frames × features).
+        let bench = ok(&["bench", "--model", &o, "--calls", "20"]);
+        let channels = m["config"]["n_channels"].as_u64().unwrap();
+        assert!(bench.contains(&format!("({frames}x{channels},")), "{bench}");
     }
     // Too short a window for one frame is refused before training.
     let e = fails(&[
@@ -221,8 +226,15 @@ fn a_spectrogram_front_end_streams_raw_rows_as_offline() {
 /// Streams the rows of `samples` one after another (10,000 rows, cycling; windows straddle
 /// samples) into `predict --stream` of model `o` with window `t`, and checks every window's
 /// prediction equals offline `predict` of the same rows (`weights_per_window` modality-weight
-/// rows in each, 0 for a model without them).
-fn stream_equals_offline(o: &str, samples: &[&touchstone_data::Sample], t: usize, stride: usize, weights_per_window: usize, dir: &Path) {
+/// rows in each, 0 for a model without them). Returns the classes the windows got.
+fn stream_equals_offline(
+    o: &str,
+    samples: &[&touchstone_data::Sample],
+    t: usize,
+    stride: usize,
+    weights_per_window: usize,
+    dir: &Path,
+) -> std::collections::BTreeSet<String> {
     let rows: Vec<Vec<f32>> =
         samples.iter().flat_map(|x| (0..x.signal.len()).map(|t| x.signal.row(t).to_vec()).collect::<Vec<_>>()).cycle().take(10_000).collect();
     let text = |r: &Vec<f32>| r.iter().map(|v| v.to_string()).collect::<Vec<_>>().join(",");
@@ -266,7 +278,7 @@ fn stream_equals_offline(o: &str, samples: &[&touchstone_data::Sample], t: usize
         assert_eq!(w, weights_per_window, "modality-weight rows per window");
         assert!(a["latency_us"].as_f64().unwrap() > 0.0);
     }
-    assert!(classes.len() > 1, "{o}: every window got one class; the comparison shows nothing");
+    classes
 }
 
 /// `model.json` without what a run measures (its timings) and the weights' digest.

@@ -77,7 +77,8 @@ pub fn bench(o: &BenchOptions) -> Result<Vec<String>> {
     }
     let (name, cfg, net, t, c, device, streams) = if dir.is_dir() {
         let m = TrainedModel::load(dir)?;
-        let (t, c) = (m.seq_len(), m.manifest.channel_names.len());
+        // The network's own input: after the front-end, when the model has one.
+        let (t, c) = m.net_input();
         let streams = m.stream_shapes();
         (m.manifest.model.clone(), m.manifest.config.clone(), m.net, t, c, m.device, streams)
     } else {

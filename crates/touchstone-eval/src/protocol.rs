@@ -546,6 +546,7 @@ fn fold_stamp(ds: &Dataset, fold: &Fold, i: usize, k: usize, opts: &FitOptions) 
         "test_samples": fold.test.len(),
         "test_fingerprint": format!("{fingerprint:016x}"),
         "dropout": opts.dropout,
+        "features": opts.features,
         "train": opts.train,
     })
 }
