@@ -186,6 +186,17 @@ pub fn run(o: &CompareOptions) -> Result<serde_json::Value> {
                 methods::names(|m| m.learns(ds.task)).join(", ")
             );
         }
+        // A method behind a front-end (`cnn-spectrogram`) needs windows of at least one frame:
+        // said now, not after the other methods have trained.
+        if let Some(f) = touchstone_models::ModelName::parse(n).ok().and_then(|model| model.default_features()) {
+            if let Some((i, s)) = ds.samples.iter().enumerate().find(|(_, s)| f.out_steps(s.signal.len()) == 0) {
+                bail!(
+                    "--methods {n}: sample {i} of {data} has {} time steps, fewer than its spectrogram's frame of {}",
+                    s.signal.len(),
+                    f.spectrogram().window
+                );
+            }
+        }
         chosen.push(m);
     }
     if regression {

@@ -7,7 +7,11 @@ use touchstone_eval::methods::{names, METHODS};
 /// A `.ts` set of `n` two-channel series of `t` steps: class `b` (or a larger target) has a
 /// larger second channel, so every method can learn it.
 fn tiny_ts(dir: &std::path::Path, regression: bool) -> String {
-    let (n, t) = (24, 24);
+    tiny_ts_of(dir, regression, 24)
+}
+
+fn tiny_ts_of(dir: &std::path::Path, regression: bool, t: usize) -> String {
+    let n = 24;
     let mut s = String::from(if regression { "@targetLabel true\n@data\n" } else { "@classLabel true a b\n@data\n" });
     for i in 0..n {
         let k = i % 2;
@@ -43,6 +47,17 @@ fn every_registered_name_trains_through_compare() {
     }
     // Between the two kinds, every registered name ran.
     assert!(METHODS.iter().all(|m| m.classes || m.values));
+}
+
+#[test]
+fn a_window_shorter_than_a_spectrogram_frame_is_refused_before_any_training() {
+    let dir = tempfile::tempdir().unwrap();
+    let data = tiny_ts_of(dir.path(), false, 16);
+    let out = dir.path().join("short");
+    let opts =
+        CompareOptions { data, methods: vec!["rocket".into(), "cnn-spectrogram".into()], folds: None, seed: 3, raw: false, epochs: Some(2), out };
+    let e = run(&opts).unwrap_err().to_string();
+    assert!(e.contains("--methods cnn-spectrogram") && e.contains("16 time steps") && e.contains("frame of 20"), "{e}");
 }
 
 /// The README's model table is the registry's, verbatim (regenerate it by pasting
