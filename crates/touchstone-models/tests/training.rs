@@ -196,6 +196,48 @@ fn model_directory_round_trip_and_corruption() {
 }
 
 #[test]
+fn a_front_end_in_model_json_is_checked_at_load() {
+    // A hand-edited or hostile `features` block is refused naming the field, never run (a hop of
+    // 0 would divide by zero; a wrong window would feed the network another shape).
+    one_thread();
+    let Some(ds) = basic_motions() else { return };
+    let dir = tempfile::tempdir().unwrap();
+    let opts = FitOptions {
+        model: ModelName::parse("cnn-spectrogram").unwrap(),
+        train: TrainConfig { epochs: 1, batch_size: 8, ..Default::default() },
+        data_spec: "ts:BasicMotions".into(),
+        show_progress: false,
+        latency_calls: 5,
+        dropout: None,
+        max_memory_gib: touchstone_models::fit::DEFAULT_MAX_MEMORY_GIB,
+        features: None,
+    };
+    let train = ds.subset(&ds.partition_indices(Partition::Train));
+    let m = fit(&train, &opts, None).unwrap();
+    m.save(dir.path()).unwrap();
+    assert_eq!((m.seq_len(), m.net_input()), (100, (9, 66)), "100 raw steps → 9 frames of 6 channels × 11 bins");
+    let mp = dir.path().join("model.json");
+    let good: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&mp).unwrap()).unwrap();
+    for (edit, want) in [
+        (("front_end", "hop", serde_json::json!(0)), "features.front_end: window 20 and hop 0"),
+        (("front_end", "window", serde_json::json!(30)), "features: 6 channels through the front-end give 96 features, expected the config's 66"),
+        (("front_end", "channels", serde_json::json!(["dim_0", "nope"])), "`nope` is not a channel"),
+        (("input_len", "", serde_json::json!(60)), "features.input_len: 60 steps give 5 frames, expected the config's 9"),
+    ] {
+        let mut v = good.clone();
+        let (a, b, value) = edit;
+        if b.is_empty() {
+            v["features"][a] = value;
+        } else {
+            v["features"][a][b] = value;
+        }
+        std::fs::write(&mp, serde_json::to_string(&v).unwrap()).unwrap();
+        let e = TrainedModel::load(dir.path()).err().expect("refused").to_string();
+        assert!(e.contains("model.json") && e.contains(want), "{a}.{b}: {e}");
+    }
+}
+
+#[test]
 fn returned_model_is_the_best_epoch() {
     one_thread();
     let Some(ds) = basic_motions() else { return };
