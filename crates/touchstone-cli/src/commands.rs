@@ -8,11 +8,16 @@ use std::time::Instant;
 use touchstone_eval::protocol::{self, TrainOptions};
 
 impl TrainArgs {
+    /// `--out` (clap requires it everywhere but in `cv`, whose folder `cv_folder` settles).
+    pub fn out_dir(&self) -> &Path {
+        self.out.as_deref().unwrap_or(Path::new(""))
+    }
+
     pub fn options(&self) -> TrainOptions {
         TrainOptions {
             data: self.data.clone(),
             model: self.model.clone(),
-            out: self.out.clone(),
+            out: self.out_dir().to_path_buf(),
             epochs: self.epochs,
             seed: self.seed,
             batch_size: self.batch_size,
@@ -48,7 +53,7 @@ pub fn inspect(spec: &str) -> Result<()> {
 
 pub fn train(a: &TrainArgs, holdout: f64) -> Result<()> {
     let r = protocol::train(&a.options(), holdout)?;
-    say!("{}: {}; {}", a.model, r.summary_line(), report_in(&a.out));
+    say!("{}: {}; {}", a.model, r.summary_line(), report_in(a.out_dir()));
     Ok(())
 }
 
@@ -59,16 +64,19 @@ pub fn eval(model_dir: &Path, data: &str, split: &str, out: Option<PathBuf>, lat
     Ok(())
 }
 
-pub fn cv(a: &TrainArgs, folds: usize, jobs: usize, fold: Option<usize>, merge: bool) -> Result<()> {
+pub fn cv(a: &TrainArgs, folds: usize, jobs: usize, fold: Option<usize>, merge: Option<Option<PathBuf>>) -> Result<()> {
     let t0 = Instant::now();
+    let a = &cv_folder(a, merge.as_ref().and_then(|m| m.as_deref()))?;
     let how = match (fold, merge) {
         (Some(k), _) => protocol::CvRun::Fold(k),
-        (None, true) => protocol::CvRun::Merge,
-        (None, false) => protocol::CvRun::All { jobs },
+        (None, Some(_)) => protocol::CvRun::Merge,
+        (None, None) => protocol::CvRun::All { jobs },
     };
     let launch = |k: usize| launch_fold(k, folds);
     match protocol::cross_validate_as(&a.options(), folds, how, Some(&launch), |i, line| touchstone_data::note!("fold {}/{folds}: {line}", i + 1))? {
-        protocol::CvOutcome::Aggregate(cv) => say!("{} {}, {:.0} s; {}", a.model, cv.summary_line(), t0.elapsed().as_secs_f64(), report_in(&a.out)),
+        protocol::CvOutcome::Aggregate(cv) => {
+            say!("{} {}, {:.0} s; {}", a.model, cv.summary_line(), t0.elapsed().as_secs_f64(), report_in(a.out_dir()))
+        }
         protocol::CvOutcome::Fold(r) => {
             let k = fold.unwrap_or_default();
             say!(
@@ -76,11 +84,23 @@ pub fn cv(a: &TrainArgs, folds: usize, jobs: usize, fold: Option<usize>, merge: 
                 a.model,
                 r.summary_line(),
                 t0.elapsed().as_secs_f64(),
-                report_in(&a.out.join(format!("fold-{k}")))
+                report_in(&a.out_dir().join(format!("fold-{k}")))
             )
         }
     }
     Ok(())
+}
+
+/// The CV's folder: `--out DIR`, or `--merge DIR` (the same folder when both are given).
+fn cv_folder(a: &TrainArgs, merge: Option<&Path>) -> Result<TrainArgs> {
+    let folder = match (merge, &a.out) {
+        (Some(m), None) => m.to_path_buf(),
+        (Some(m), Some(out)) if out == m => m.to_path_buf(),
+        (Some(m), Some(out)) => anyhow::bail!("--merge {} and --out {}: two folders for one cv; give one of them", m.display(), out.display()),
+        (None, Some(out)) => out.clone(),
+        (None, None) => anyhow::bail!("cv: --out DIR is required (the folds' folder), or --merge DIR to aggregate it"),
+    };
+    Ok(TrainArgs { out: Some(folder), ..a.clone() })
 }
 
 /// `cv --jobs N`'s fold process: this program with the same arguments, less `--jobs`, plus
@@ -129,7 +149,7 @@ fn launch_fold(k: usize, folds: usize) -> Result<()> {
 
 pub fn ablation(a: &TrainArgs, holdout: f64) -> Result<()> {
     let r = touchstone_eval::ablation::ablation(&a.options(), holdout)?;
-    say!("ablation: leading modality {}; {}", r["leading_modality"].as_str().unwrap_or_default(), report_in(&a.out));
+    say!("ablation: leading modality {}; {}", r["leading_modality"].as_str().unwrap_or_default(), report_in(a.out_dir()));
     Ok(())
 }
 
@@ -139,7 +159,7 @@ pub fn sim2real(a: &TrainArgs, real: &str, ns: &str) -> Result<()> {
         .map(|n| n.trim().parse::<usize>().with_context(|| format!("--n `{n}`: expected a count of real samples")))
         .collect::<Result<_>>()?;
     touchstone_eval::sim2real::sim2real(&a.options(), real, &counts)?;
-    say!("sim2real: {}", report_in(&a.out));
+    say!("sim2real: {}", report_in(a.out_dir()));
     Ok(())
 }
 

@@ -38,8 +38,9 @@ pub struct TrainArgs {
     pub data: String,
     #[arg(long, help = deep_help())]
     pub model: String,
-    #[arg(long)]
-    pub out: PathBuf,
+    /// Output folder (`cv --merge DIR` may name it instead).
+    #[arg(long, required = true)]
+    pub out: Option<PathBuf>,
     #[arg(long)]
     pub epochs: Option<usize>,
     #[arg(long, default_value_t = 42)]
@@ -142,6 +143,8 @@ enum Command {
         n: String,
     },
     /// K-fold (grouped, stratified) cross-validation: all folds, one fold (--fold), or a merge.
+    // `--merge DIR` names the folder itself, so `--out` is optional here (checked in `cv`).
+    #[command(mut_arg("out", |a| a.required(false)))]
     Cv {
         #[command(flatten)]
         args: TrainArgs,
@@ -155,10 +158,11 @@ enum Command {
         /// Ray job. Tasks of one CV may run at once; `--merge` then writes OUT/report.json.
         #[arg(long, value_name = "K", conflicts_with_all = ["merge", "jobs"])]
         fold: Option<usize>,
-        /// Train nothing: aggregate the finished OUT/fold-*/ into OUT/report.json, as one cv run
-        /// would. Give the flags the folds ran with (each fold's fold.json is checked).
-        #[arg(long, conflicts_with = "jobs")]
-        merge: bool,
+        /// Train nothing: aggregate the finished DIR/fold-*/ into DIR/report.json, as one cv run
+        /// would (DIR: the folds' --out, which it replaces). Give the flags the folds ran with
+        /// (each fold's fold.json is checked).
+        #[arg(long, value_name = "DIR", num_args = 0..=1, conflicts_with = "jobs")]
+        merge: Option<Option<PathBuf>>,
     },
     /// Classify samples from a CSV file, a data spec, or stdin (one JSON line per sample).
     Predict {

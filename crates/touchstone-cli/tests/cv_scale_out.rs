@@ -1,4 +1,4 @@
-//! `cv --jobs N`, `cv --fold K` and `cv --merge`: folds trained concurrently, one at a time in
+//! `cv --jobs N`, `cv --fold K` and `cv --merge DIR`: folds trained concurrently, one at a time in
 //! separate processes (a SLURM array), or all in one run give the same folds and the same
 //! aggregate report.
 
@@ -63,7 +63,11 @@ fn concurrent_single_and_merged_folds_equal_one_sequential_run() {
         assert!(out.status.success(), "fold task failed: {}", String::from_utf8_lossy(&out.stderr));
     }
     assert!(!Path::new(&split).join("report.json").exists(), "a fold task wrote the aggregate");
-    ok(&cv_args(&data, &split, &["--merge"]));
+    // `--merge DIR` names the folder without `--out` (the contract's form).
+    let mut merge = cv_args(&data, &split, &["--merge", &split]);
+    let at = merge.iter().position(|a| *a == "--out").unwrap();
+    merge.drain(at..at + 2);
+    ok(&merge);
 
     let reference = without_timings(json(&Path::new(&seq).join("report.json")));
     assert!(reference["mean_accuracy"].is_number() && reference["folds"].as_array().unwrap().len() == 3);
@@ -89,4 +93,8 @@ fn concurrent_single_and_merged_folds_equal_one_sequential_run() {
     assert!(fails(&cv_args(&data, &split, &["--fold", "0"])).contains("--fold 0"));
     assert!(fails(&cv_args(&data, &split, &["--jobs", "0"])).contains("--jobs 0"));
     assert!(fails(&cv_args(&data, &split, &["--fold", "1", "--merge"])).contains("cannot be used with"));
+    let e = fails(&cv_args(&data, &split, &["--merge", &seq]));
+    assert!(e.contains("two folders for one cv"), "{e}");
+    merge.truncate(merge.len() - 2);
+    assert!(fails(&merge).contains("--out DIR is required"));
 }
