@@ -170,7 +170,7 @@ macro_rules! kernel_set {
             use super::{Dense, Kernels, Norm, Packed};
             $(#[target_feature(enable = $features)])?
             pub unsafe fn matmul(x: &[f32], l: &Packed, y: &mut [f32], tp: usize) {
-                super::matmul_t::<$fma>(x, l, y, tp)
+                super::matmul_t::<$fma, $wide>(x, l, y, tp)
             }
             $(#[target_feature(enable = $features)])?
             pub unsafe fn dense(l: &Dense, x: &[f32], out: &mut [f32]) {
@@ -213,7 +213,10 @@ macro_rules! kernel_set {
 /// feature two vector loads and eight broadcast weights feed sixteen multiply-adds, so the FMA
 /// ports, not the loads, set the pace. A last odd block of 16 steps takes 16 × 8 tiles.
 #[inline(always)]
-fn matmul_t<const FMA: bool>(x: &[f32], l: &Packed, y: &mut [f32], tp: usize) {
+fn matmul_t<const FMA: bool, const WIDE: bool>(x: &[f32], l: &Packed, y: &mut [f32], tp: usize) {
+    if FMA && !WIDE {
+        return matmul_t_narrow::<FMA>(x, l, y, tp);
+    }
     let blocks = tp / LANES;
     let mut t0 = 0;
     for _ in 0..blocks / 2 {
@@ -222,6 +225,50 @@ fn matmul_t<const FMA: bool>(x: &[f32], l: &Packed, y: &mut [f32], tp: usize) {
     }
     if blocks % 2 == 1 {
         matmul_tile::<FMA, 1>(x, l, y, tp, t0);
+    }
+}
+
+/// [`matmul_t`] for AVX2's sixteen 8-lane registers, where the 8 × 32 tile (32 registers'
+/// worth of accumulators) spills: tiles of 16 steps × 4 outputs, eight accumulators, two loads
+/// and four broadcast weights per input feature for eight multiply-adds. Each output sums its
+/// inputs in the same order as the wide tile, so both give the same bits.
+#[inline(always)]
+fn matmul_t_narrow<const FMA: bool>(x: &[f32], l: &Packed, y: &mut [f32], tp: usize) {
+    const RO: usize = Packed::RO;
+    const HALF: usize = RO / 2;
+    let (n_in, n_out) = (l.n_in, l.n_out);
+    let full = n_out / RO * RO;
+    for t0 in (0..tp).step_by(LANES) {
+        for o0 in (0..full).step_by(RO) {
+            let tile = &l.w[o0 * n_in..(o0 + RO) * n_in];
+            for half in [0, HALF] {
+                let mut acc = [[0f32; LANES]; HALF];
+                for (r, a) in acc.iter_mut().enumerate() {
+                    *a = [l.b[o0 + half + r]; LANES];
+                }
+                for (i, w) in tile.chunks_exact(RO).enumerate() {
+                    let s = i * tp + t0;
+                    let xv: &[f32; LANES] = x[s..s + LANES].try_into().expect("16 steps");
+                    for (r, a) in acc.iter_mut().enumerate() {
+                        fma16::<FMA>(a, w[half + r], xv);
+                    }
+                }
+                for (r, a) in acc.iter().enumerate() {
+                    let s = (o0 + half + r) * tp + t0;
+                    y[s..s + LANES].copy_from_slice(a);
+                }
+            }
+        }
+        for o in full..n_out {
+            let column = &l.w[full * n_in + (o - full) * n_in..full * n_in + (o - full + 1) * n_in];
+            let mut acc = [l.b[o]; LANES];
+            for (i, &wv) in column.iter().enumerate() {
+                let s = i * tp + t0;
+                let xv: &[f32; LANES] = x[s..s + LANES].try_into().expect("16 steps");
+                fma16::<FMA>(&mut acc, wv, xv);
+            }
+            y[o * tp + t0..o * tp + t0 + LANES].copy_from_slice(&acc);
+        }
     }
 }
 

@@ -68,7 +68,7 @@ mod mutation {
 struct Mask {
     seed: u32,
     threshold: u32,
-    /// p in 1/65536ths, for [`Mask::pair`].
+    /// p in 1/65536ths, for [`Mask::lanes`].
     threshold16: u32,
     scale: f32,
     on: bool,
@@ -101,12 +101,81 @@ impl Mask {
 
     /// The factors of elements `2k` and `2k + 1` (`u` = 2k) from one hash, 16 bits each: the
     /// attention's dropout draws one per (query, key) pair, and halving the hashes halved its
-    /// cost. p is rounded to 1/65536.
-    #[inline(always)]
+    /// cost. p is rounded to 1/65536. The definition [`Mask::lanes`] follows (a test).
+    #[cfg(test)]
     fn pair(&self, u: u32) -> (f32, f32) {
         let h = mix(self.seed ^ (u >> 1).wrapping_mul(0x9E37_79B9));
         let keep = |bits: u32| if bits >= self.threshold16 { self.scale } else { 0.0 };
         (keep(h & 0xFFFF), keep(h >> 16))
+    }
+
+    /// The factors of elements `u .. u + W` (`u` even) and which of them are kept, as bits: the
+    /// same draws as `Mask::pair`, one hash per lane (each pair's hash twice) so that the
+    /// lanes vectorise. W = 8 is the AVX2 kernels' width (only they instantiate it), where the
+    /// draws and the bits are explicit intrinsics: LLVM turned the portable loop's bit packing
+    /// into a chain of scalar inserts.
+    #[inline(always)]
+    fn lanes<const W: usize>(&self, u: u32) -> ([f32; W], u16) {
+        #[cfg(target_arch = "x86_64")]
+        if W == 8 {
+            // SAFETY: W = 8 runs only in the AVX2 kernel set (see `train_kernel_set!`).
+            let (f, bits) = unsafe { self.lanes_avx2(u) };
+            let mut out = [0f32; W];
+            out[..8].copy_from_slice(&f);
+            return (out, bits);
+        }
+        let (mut factor, mut bits) = ([0f32; W], 0u16);
+        for (l, f) in factor.iter_mut().enumerate() {
+            let h = mix(self.seed ^ ((u >> 1) + (l as u32 >> 1)).wrapping_mul(0x9E37_79B9));
+            let kept = ((h >> ((l as u32 & 1) * 16)) & 0xFFFF) >= self.threshold16;
+            bits |= (kept as u16) << l;
+            *f = if kept { self.scale } else { 0.0 };
+        }
+        (factor, bits)
+    }
+
+    /// The factors of W lanes from their kept bits (as [`Mask::lanes`] returns them).
+    #[inline(always)]
+    fn factors_of_bits<const W: usize>(&self, bits: u16) -> [f32; W] {
+        #[cfg(target_arch = "x86_64")]
+        if W == 8 {
+            use std::arch::x86_64::*;
+            // SAFETY: W = 8 runs only in the AVX2 kernel set (see `train_kernel_set!`).
+            unsafe {
+                let lane_bits = _mm256_setr_epi32(1, 2, 4, 8, 16, 32, 64, 128);
+                let kept = _mm256_cmpeq_epi32(_mm256_and_si256(_mm256_set1_epi32(bits as i32), lane_bits), lane_bits);
+                let mut out = [0f32; W];
+                _mm256_storeu_ps(out.as_mut_ptr(), _mm256_and_ps(_mm256_castsi256_ps(kept), _mm256_set1_ps(self.scale)));
+                return out;
+            }
+        }
+        let mut out = [0f32; W];
+        for (l, m) in out.iter_mut().enumerate() {
+            *m = if (bits >> l) & 1 == 1 { self.scale } else { 0.0 };
+        }
+        out
+    }
+
+    /// [`Mask::lanes`] for 8 lanes in AVX2 registers.
+    #[cfg(target_arch = "x86_64")]
+    #[inline(always)]
+    unsafe fn lanes_avx2(&self, u: u32) -> ([f32; 8], u16) {
+        use std::arch::x86_64::*;
+        let c = |v: u32| _mm256_set1_epi32(v as i32);
+        let pair = _mm256_add_epi32(c(u >> 1), _mm256_setr_epi32(0, 0, 1, 1, 2, 2, 3, 3));
+        let mut x = _mm256_xor_si256(c(self.seed), _mm256_mullo_epi32(pair, c(0x9E37_79B9)));
+        x = _mm256_xor_si256(x, _mm256_srli_epi32::<16>(x));
+        x = _mm256_mullo_epi32(x, c(0x21f0_aaad));
+        x = _mm256_xor_si256(x, _mm256_srli_epi32::<15>(x));
+        x = _mm256_mullo_epi32(x, c(0x735a_2d97));
+        x = _mm256_xor_si256(x, _mm256_srli_epi32::<15>(x));
+        let half = _mm256_and_si256(_mm256_srlv_epi32(x, _mm256_setr_epi32(0, 16, 0, 16, 0, 16, 0, 16)), c(0xFFFF));
+        // half ≥ threshold16 as a signed compare: both are at most 65536.
+        let kept = _mm256_cmpgt_epi32(half, _mm256_set1_epi32(self.threshold16 as i32 - 1));
+        let factor = _mm256_and_ps(_mm256_castsi256_ps(kept), _mm256_set1_ps(self.scale));
+        let mut out = [0f32; 8];
+        _mm256_storeu_ps(out.as_mut_ptr(), factor);
+        (out, _mm256_movemask_ps(_mm256_castsi256_ps(kept)) as u16)
     }
 
     #[inline(always)]
@@ -310,7 +379,6 @@ struct Work {
     dctx: Vec<f32>,
     tmp: Vec<f32>,
     kv: Vec<f32>,
-    scores: Vec<f32>,
     din: Vec<f32>,
     mal: Vec<Vec<f32>>,
     /// The Modality Attention Layer's per-sample buffers (reused: no allocation per step).
@@ -879,7 +947,7 @@ macro_rules! train_kernel_set {
             }
             $(#[target_feature(enable = $features)])?
             unsafe fn outer(x: &[f32], dy: &[f32], n_in: usize, n_out: usize, tp: usize, tv: usize, gw: &mut [f32], gb: &mut [f32]) {
-                super::outer_acc::<$fma>(x, dy, n_in, n_out, tp, tv, gw, gb)
+                super::outer_acc::<$fma, $width>(x, dy, n_in, n_out, tp, tv, gw, gb)
             }
             $(#[target_feature(enable = $features)])?
             unsafe fn gelu_fwd(u: &[f32], g: &mut [f32], mask: &Mask) {
@@ -1051,10 +1119,19 @@ fn ln_backward<const FMA: bool>(
 
 /// Weight and bias gradients of a dense layer on feature-major buffers: `gw[i][o] += Σ_t
 /// x[i][t] dy[o][t]`, `gb[o] += Σ_t dy[o][t]`, over the first `tv` steps (`dy` is zero past
-/// the real steps). Two inputs × two outputs per pass, so each loaded row feeds two products.
+/// the real steps).
 #[inline(always)]
 #[allow(clippy::too_many_arguments)]
-fn outer_acc<const FMA: bool>(x: &[f32], dy: &[f32], n_in: usize, n_out: usize, tp: usize, tv: usize, gw: &mut [f32], gb: &mut [f32]) {
+fn outer_acc<const FMA: bool, const W: usize>(
+    x: &[f32],
+    dy: &[f32],
+    n_in: usize,
+    n_out: usize,
+    tp: usize,
+    tv: usize,
+    gw: &mut [f32],
+    gb: &mut [f32],
+) {
     for o in 0..n_out {
         let mut acc = [0f32; LANES];
         for t0 in (0..tv).step_by(LANES) {
@@ -1064,6 +1141,12 @@ fn outer_acc<const FMA: bool>(x: &[f32], dy: &[f32], n_in: usize, n_out: usize, 
         }
         gb[o] += acc.iter().sum::<f32>();
     }
+    #[cfg(target_arch = "x86_64")]
+    if W == 8 {
+        // SAFETY: W = 8 runs only in the AVX2 kernel set (see `train_kernel_set!`).
+        unsafe { outer_avx2(x, dy, n_in, n_out, tp, tv, gw) };
+        return;
+    }
     let mut i = 0;
     while i < n_in {
         let two_i = i + 1 < n_in;
@@ -1072,16 +1155,14 @@ fn outer_acc<const FMA: bool>(x: &[f32], dy: &[f32], n_in: usize, n_out: usize, 
             let two_o = o + 1 < n_out;
             let mut acc = [[0f32; LANES]; 4];
             for t0 in (0..tv).step_by(LANES) {
-                let x0: &[f32; LANES] = x[i * tp + t0..i * tp + t0 + LANES].try_into().expect("16 steps");
-                let x1: &[f32; LANES] = if two_i { x[(i + 1) * tp + t0..(i + 1) * tp + t0 + LANES].try_into().expect("16 steps") } else { x0 };
-                let d0: &[f32; LANES] = dy[o * tp + t0..o * tp + t0 + LANES].try_into().expect("16 steps");
-                let d1: &[f32; LANES] = if two_o { dy[(o + 1) * tp + t0..(o + 1) * tp + t0 + LANES].try_into().expect("16 steps") } else { d0 };
-                for l in 0..LANES {
-                    acc[0][l] = madd::<FMA>(x0[l], d0[l], acc[0][l]);
-                    acc[1][l] = madd::<FMA>(x0[l], d1[l], acc[1][l]);
-                    acc[2][l] = madd::<FMA>(x1[l], d0[l], acc[2][l]);
-                    acc[3][l] = madd::<FMA>(x1[l], d1[l], acc[3][l]);
-                }
+                let x0 = lanes(x, i * tp + t0);
+                let x1 = if two_i { lanes(x, (i + 1) * tp + t0) } else { x0 };
+                let d0 = lanes(dy, o * tp + t0);
+                let d1 = if two_o { lanes(dy, (o + 1) * tp + t0) } else { d0 };
+                fma_lanes::<FMA, LANES>(&mut acc[0], x0, d0);
+                fma_lanes::<FMA, LANES>(&mut acc[1], x0, d1);
+                fma_lanes::<FMA, LANES>(&mut acc[2], x1, d0);
+                fma_lanes::<FMA, LANES>(&mut acc[3], x1, d1);
             }
             gw[i * n_out + o] += acc[0].iter().sum::<f32>();
             if two_o {
@@ -1096,6 +1177,53 @@ fn outer_acc<const FMA: bool>(x: &[f32], dy: &[f32], n_in: usize, n_out: usize, 
             o += 2;
         }
         i += 2;
+    }
+}
+
+/// [`outer_acc`]'s weight gradients on AVX2: tiles of 2 inputs × 4 outputs, 8 steps per
+/// register, so eight accumulators and six loads feed eight multiply-adds (the FMA ports set
+/// the pace). Written with intrinsics: LLVM vectorised the portable form of this tile across
+/// the accumulators, with shuffles in the inner loop. Rows past the end repeat the last one
+/// and are not written back.
+#[cfg(target_arch = "x86_64")]
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+unsafe fn outer_avx2(x: &[f32], dy: &[f32], n_in: usize, n_out: usize, tp: usize, tv: usize, gw: &mut [f32]) {
+    use std::arch::x86_64::*;
+    assert!(tv % 8 == 0 && n_in > 0 && n_out > 0 && x.len() >= (n_in - 1) * tp + tv && dy.len() >= (n_out - 1) * tp + tv);
+    let hsum = |v: __m256| {
+        let s = _mm_add_ps(_mm256_castps256_ps128(v), _mm256_extractf128_ps::<1>(v));
+        let s = _mm_add_ps(s, _mm_movehl_ps(s, s));
+        _mm_cvtss_f32(_mm_add_ss(s, _mm_movehdup_ps(s)))
+    };
+    for i in (0..n_in).step_by(2) {
+        let xr = [x.as_ptr().add(i * tp), x.as_ptr().add((i + 1).min(n_in - 1) * tp)];
+        for o in (0..n_out).step_by(4) {
+            let dr: [*const f32; 4] = std::array::from_fn(|r| dy.as_ptr().add((o + r).min(n_out - 1) * tp));
+            let mut acc = [[_mm256_setzero_ps(); 4]; 2];
+            for t0 in (0..tv).step_by(8) {
+                let xa = _mm256_loadu_ps(xr[0].add(t0));
+                let xb = _mm256_loadu_ps(xr[1].add(t0));
+                for b in 0..4 {
+                    let d = _mm256_loadu_ps(dr[b].add(t0));
+                    acc[0][b] = _mm256_fmadd_ps(xa, d, acc[0][b]);
+                    acc[1][b] = _mm256_fmadd_ps(xb, d, acc[1][b]);
+                }
+            }
+            for (a, row) in acc.iter().enumerate().take(n_in - i) {
+                for (b, &v) in row.iter().enumerate().take(n_out - o) {
+                    gw[(i + a) * n_out + o + b] += hsum(v);
+                }
+            }
+        }
+    }
+}
+
+/// `a += x · y` lane-wise.
+#[inline(always)]
+fn fma_lanes<const FMA: bool, const W: usize>(a: &mut [f32; W], x: &[f32; W], y: &[f32; W]) {
+    for l in 0..W {
+        a[l] = madd::<FMA>(x[l], y[l], a[l]);
     }
 }
 
@@ -1379,7 +1507,6 @@ fn attn_fwd<const FMA: bool, const W: usize, const DK: usize>(
 ) {
     // Scores in base 2 (the queries carry log2 e); `lse` is kept in base 2 as well.
     let scale = scale * std::f32::consts::LOG2_E;
-    resize(&mut work.scores, valid * W);
     // The kept weights as bits, one word per (head, query block, key), for the backward pass.
     let blocks = tp / W;
     if mask.on {
@@ -1388,43 +1515,67 @@ fn attn_fwd<const FMA: bool, const W: usize, const DK: usize>(
     for h in 0..heads {
         pack_kv::<DK>(qkv, &mut work.kv, h, d, tp, valid);
         let kv = &work.kv;
+        // The largest key norm over the real keys, for the score bound (as the inference
+        // kernel: every score of query i lies within ±|q_i| max_j |k_j|).
+        let k_max =
+            kv.chunks_exact(2 * DK).map(|row| row[..DK].iter().map(|k| k * k).sum::<f32>()).fold(0f32, |m, v| if v > m { v } else { m }).sqrt();
         for q0 in (0..tp).step_by(W) {
             let mut q = [[0f32; W]; DK];
+            let mut q2 = [0f32; W];
             for (f, qf) in q.iter_mut().enumerate() {
                 let src = lanes_w::<W>(qkv, (h * DK + f) * tp + q0);
                 for l in 0..W {
                     qf[l] = src[l] * scale;
+                    q2[l] = madd::<FMA>(qf[l], qf[l], q2[l]);
                 }
             }
-            let mut max = [f32::NEG_INFINITY; W];
-            for (row, sc) in kv.chunks_exact(2 * DK).zip(work.scores.chunks_exact_mut(W)) {
-                let mut s = [0f32; W];
+            // The exponentials' shift: −max(0, b_i − 64) from the bound b_i when every bound
+            // of the block is at most 95 (one pass: 2^(s + shift) stays in [2^-126, 2^64]),
+            // else minus the scores' maximum (a first pass finds it).
+            let mut shift = [0f32; W];
+            let mut widest = 0f32;
+            for l in 0..W {
+                let b = q2[l].sqrt() * k_max;
+                widest = if b > widest { b } else { widest };
+                shift[l] = if b > 64.0 { 64.0 - b } else { 0.0 };
+            }
+            let one_pass = widest <= 95.0;
+            if !one_pass {
+                let mut max = [f32::NEG_INFINITY; W];
+                for row in kv.chunks_exact(2 * DK) {
+                    let mut s = [0f32; W];
+                    for f in 0..DK {
+                        for l in 0..W {
+                            s[l] = madd::<FMA>(q[f][l], row[f], s[l]);
+                        }
+                    }
+                    for l in 0..W {
+                        max[l] = if s[l] > max[l] { s[l] } else { max[l] };
+                    }
+                }
+                for l in 0..W {
+                    shift[l] = -max[l];
+                }
+            }
+            let mut sum = [0f32; W];
+            let mut acc = [[0f32; W]; DK];
+            for (j, row) in kv.chunks_exact(2 * DK).enumerate() {
+                let mut s = shift;
                 for f in 0..DK {
                     for l in 0..W {
                         s[l] = madd::<FMA>(q[f][l], row[f], s[l]);
                     }
                 }
-                for l in 0..W {
-                    max[l] = if s[l] > max[l] { s[l] } else { max[l] };
-                }
-                sc.copy_from_slice(&s);
-            }
-            let mut sum = [0f32; W];
-            let mut acc = [[0f32; W]; DK];
-            for (j, (row, sc)) in kv.chunks_exact(2 * DK).zip(work.scores.chunks_exact(W)).enumerate() {
                 let mut e = [0f32; W];
                 for l in 0..W {
-                    e[l] = exp2_neg::<FMA>(sc[l] - max[l]);
+                    e[l] = exp2_neg::<FMA>(s[l]);
                     sum[l] += e[l];
                 }
                 if mask.on {
                     // Queries along the lanes are consecutive elements (index (h T + j) Tp + i).
-                    let mut bits = 0u16;
-                    for l in (0..W).step_by(2) {
-                        let (a, b) = mask.pair(((h * t + j) * tp + q0 + l) as u32);
-                        bits |= (((a > 0.0) as u16) << l) | (((b > 0.0) as u16) << (l + 1));
-                        e[l] *= a;
-                        e[l + 1] *= b;
+                    let (factor, bits) = mask.lanes::<W>(((h * t + j) * tp + q0) as u32);
+                    for l in 0..W {
+                        e[l] *= factor[l];
                     }
                     drop[(h * blocks + q0 / W) * valid + j] = bits;
                 }
@@ -1442,7 +1593,7 @@ fn attn_fwd<const FMA: bool, const W: usize, const DK: usize>(
             }
             let dst = lanes_w_mut::<W>(lse, h * tp + q0);
             for l in 0..W {
-                dst[l] = max[l] + sum[l].log2();
+                dst[l] = sum[l].log2() - shift[l];
             }
         }
     }
@@ -1505,7 +1656,8 @@ fn attn_bwd<const FMA: bool, const W: usize, const DK: usize>(
     let scale2 = scale * std::f32::consts::LOG2_E;
     let jacobian = mutation::keep(Term::SoftmaxJacobian);
     // scratch: the head's keys and values `[valid][2 DK]`, then dS and the dropped weights
-    // `[valid][tv]` each (key-major, queries along the lanes), then D `[tp]`.
+    // `[tv / W][valid][W]` each (block-major: query blocks, keys, W queries along the lanes),
+    // then D `[tp]`.
     resize(scratch, valid * 2 * DK + 2 * valid * tv + tp);
     let (kv, rest) = scratch.split_at_mut(valid * 2 * DK);
     let (dss, rest) = rest.split_at_mut(valid * tv);
@@ -1552,21 +1704,16 @@ fn attn_bwd<const FMA: bool, const W: usize, const DK: usize>(
                         dp[l] = madd::<FMA>(dout[f][l], row[DK + f], dp[l]);
                     }
                 }
-                let mut mf = [1f32; W];
-                if mask.on {
-                    let bits = drop[(h * (tp / W) + q0 / W) * valid + j];
-                    for (l, m) in mf.iter_mut().enumerate() {
-                        *m = if (bits >> l) & 1 == 1 { mask.scale } else { 0.0 };
-                    }
-                }
+                let mf = if mask.on { mask.factors_of_bits::<W>(drop[(h * (tp / W) + q0 / W) * valid + j]) } else { [1f32; W] };
                 let (mut ds, mut pm) = ([0f32; W], [0f32; W]);
                 for l in 0..W {
                     let pr = exp2_neg::<FMA>(s[l] - lq[l]);
                     pm[l] = pr * mf[l];
                     ds[l] = pr * (mf[l] * dp[l] - dq_sum[l]);
                 }
-                *lanes_w_mut::<W>(dss, j * tv + q0) = ds;
-                *lanes_w_mut::<W>(pms, j * tv + q0) = pm;
+                // Block-major (`[query block][key][W]`): this pass writes them in sequence.
+                *lanes_w_mut::<W>(dss, q0 * valid + j * W) = ds;
+                *lanes_w_mut::<W>(pms, q0 * valid + j * W) = pm;
                 for f in 0..DK {
                     for l in 0..W {
                         dq[f][l] = madd::<FMA>(ds[l], row[f], dq[f][l]);
@@ -1582,24 +1729,55 @@ fn attn_bwd<const FMA: bool, const W: usize, const DK: usize>(
         }
         // dK_j = scale Σ_i dS_ij q_i and dV_j = Σ_i m_ij P_ij dO_i: dot products along the
         // queries (padded queries have dO = 0, so dS = 0 and they add nothing).
-        for j in 0..valid {
-            let (mut dk, mut dv) = ([[0f32; W]; DK], [[0f32; W]; DK]);
-            for i0 in (0..tv).step_by(W) {
-                let (ds, pm) = (lanes_w::<W>(dss, j * tv + i0), lanes_w::<W>(pms, j * tv + i0));
-                for f in 0..DK {
-                    let (qf, of) = (lanes_w::<W>(qkv, (h * DK + f) * tp + i0), lanes_w::<W>(dctx, (h * DK + f) * tp + i0));
-                    for l in 0..W {
-                        dk[f][l] = madd::<FMA>(ds[l], qf[l], dk[f][l]);
-                        dv[f][l] = madd::<FMA>(pm[l], of[l], dv[f][l]);
-                    }
-                }
-            }
+        // Two keys at a time, dK and dV in loops of their own: each query block's q (or dO) is
+        // loaded once for both keys, and the accumulators fit the registers.
+        let (k_rows, v_rows) = ((d + h * DK) * tp, (2 * d + h * DK) * tp);
+        for j in (0..valid).step_by(2) {
+            let j1 = if j + 1 < valid { j + 1 } else { j };
+            let dk = two_key_dots::<FMA, W, DK>(qkv, h * DK * tp, tp, dss, j * W, j1 * W, valid, tv);
+            let dv = two_key_dots::<FMA, W, DK>(dctx, h * DK * tp, tp, pms, j * W, j1 * W, valid, tv);
             for f in 0..DK {
-                dqkv[(d + h * DK + f) * tp + j] = dk[f].iter().sum::<f32>() * scale;
-                dqkv[(2 * d + h * DK + f) * tp + j] = dv[f].iter().sum::<f32>();
+                dqkv[k_rows + f * tp + j] = dk[0][f] * scale;
+                dqkv[v_rows + f * tp + j] = dv[0][f];
+                dqkv[k_rows + f * tp + j1] = dk[1][f] * scale;
+                dqkv[v_rows + f * tp + j1] = dv[1][f];
             }
         }
     }
+}
+
+/// Σ_i w_a[i] x_f[i] and Σ_i w_b[i] x_f[i] for the DK rows x_f = `x[x0 + f tp ..]` over `n`
+/// queries (a multiple of W), the weights block-major as the backward pass stores them: query
+/// block i0 / W of key row `a` (or `b`) at `w[i0 keys + a ..][..W]`.
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+fn two_key_dots<const FMA: bool, const W: usize, const DK: usize>(
+    x: &[f32],
+    x0: usize,
+    tp: usize,
+    w: &[f32],
+    a: usize,
+    b: usize,
+    keys: usize,
+    n: usize,
+) -> [[f32; DK]; 2] {
+    let (mut acc_a, mut acc_b) = ([[0f32; W]; DK], [[0f32; W]; DK]);
+    for i0 in (0..n).step_by(W) {
+        let (wa, wb) = (lanes_w::<W>(w, i0 * keys + a), lanes_w::<W>(w, i0 * keys + b));
+        for f in 0..DK {
+            let xf = lanes_w::<W>(x, x0 + f * tp + i0);
+            for l in 0..W {
+                acc_a[f][l] = madd::<FMA>(wa[l], xf[l], acc_a[f][l]);
+                acc_b[f][l] = madd::<FMA>(wb[l], xf[l], acc_b[f][l]);
+            }
+        }
+    }
+    let mut out = [[0f32; DK]; 2];
+    for f in 0..DK {
+        out[0][f] = acc_a[f].iter().sum::<f32>();
+        out[1][f] = acc_b[f].iter().sum::<f32>();
+    }
+    out
 }
 
 /// HAPTR2's Modality Attention Layer after the squeeze BatchNorm, for one sample: GELU and

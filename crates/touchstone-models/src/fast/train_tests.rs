@@ -93,7 +93,7 @@ fn excess(a: &[f32], b: &[f32]) -> f64 {
 
 /// The worst error (in tolerances, see [`excess`]) of the fast gradients (and running statistics) against
 /// burn's, with the path of that tensor.
-fn worst_error(name: &str, padded: bool, seed: usize) -> (f64, String) {
+fn worst_error(name: &str, padded: bool, seed: usize, kernels: TrainKernels) -> (f64, String) {
     let _turn = crate::train::training_turn();
     let (t, c, k, b) = (37, 6, 4, 5);
     let device = crate::device::training_device();
@@ -105,6 +105,7 @@ fn worst_error(name: &str, padded: bool, seed: usize) -> (f64, String) {
     let net = randomised(cfg.init(&device), seed as u32);
     let cs = case(b, t, c, k, padded, seed);
     let mut fast = FastTrainer::new(&net, 0.0).unwrap();
+    fast.kernels = kernels;
     let (want, after) = burn_grads(&net, &cs, t, c);
     fast.forward_backward(&StepBatch { x: &cs.x, valid: &cs.valid, labels: &cs.labels }, Some(&cs.weights), 9).unwrap();
     let mut worst = (0.0, String::new());
@@ -129,11 +130,27 @@ fn worst_error(name: &str, padded: bool, seed: usize) -> (f64, String) {
 
 #[test]
 fn gradients_equal_burns_autodiff_for_haptr_and_haptr2() {
-    for name in ["haptr-light", "haptr2-light", "haptr2-base"] {
-        for padded in [false, true] {
-            let (err, path) = worst_error(name, padded, 1);
-            eprintln!("{name} padded {padded}: worst {err:e} at {path}");
-            assert!(err <= 1.0, "{name} (padded {padded}): {path} differs from burn's gradient by {err:.2} times the tolerance 1e-4 |g| + 1e-6");
+    // Every kernel set this CPU runs: their tiles and lane widths differ (AVX2: 8 lanes).
+    let mut sets = vec![portable::SET];
+    #[cfg(target_arch = "x86_64")]
+    {
+        if std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma") {
+            sets.push(avx2::SET);
+        }
+        if std::arch::is_x86_feature_detected!("avx512f") && std::arch::is_x86_feature_detected!("fma") {
+            sets.push(avx512::SET);
+        }
+    }
+    for kernels in sets {
+        for name in ["haptr-light", "haptr2-light", "haptr2-base"] {
+            for padded in [false, true] {
+                let (err, path) = worst_error(name, padded, 1, kernels);
+                eprintln!("{kernels:?} {name} padded {padded}: worst {err:e} at {path}");
+                assert!(
+                    err <= 1.0,
+                    "{kernels:?} kernels, {name} (padded {padded}): {path} differs from burn's gradient by {err:.2} times the tolerance 1e-4 |g| + 1e-6"
+                );
+            }
         }
     }
 }
@@ -143,7 +160,7 @@ fn a_dropped_term_in_the_backward_pass_fails_the_comparison() {
     for term in [Term::LayerNormMean, Term::LayerNormProjection, Term::SoftmaxJacobian, Term::BatchNormMean, Term::GeluDensity, Term::ModalitySoftmax]
     {
         mutation::set(Some(term));
-        let (err, path) = worst_error("haptr2-light", true, 2);
+        let (err, path) = worst_error("haptr2-light", true, 2, TrainKernels::for_this_cpu());
         eprintln!("without {term:?}: worst {err:e} at {path}");
         mutation::set(None);
         assert!(err > 10.0, "dropping {term:?} went unnoticed (worst error {err:.2} times the tolerance)");
@@ -164,8 +181,17 @@ fn dropout_backward_matches_a_finite_difference_of_the_loss() {
     let cs = case(b, t, c, k, true, 4);
     let batch = StepBatch { x: &cs.x, valid: &cs.valid, labels: &cs.labels };
     let mut fast = FastTrainer::new(&net, 0.3).unwrap();
-    fast.forward_backward(&batch, None, 77).unwrap();
+    let loss = fast.forward_backward(&batch, None, 77).unwrap().loss;
     let grads = fast.grads.clone();
+    // The portable kernels (16 lanes) draw the same masks as this CPU's (AVX2: 8 lanes), so
+    // they compute the same loss and gradients up to rounding.
+    let mut portable_engine = FastTrainer::new(&net, 0.3).unwrap();
+    portable_engine.kernels = portable::SET;
+    let portable_loss = portable_engine.forward_backward(&batch, None, 77).unwrap().loss;
+    assert!((portable_loss - loss).abs() < 1e-5 * loss.abs(), "loss {loss} here, {portable_loss} with the portable kernels");
+    // (A mask drawn differently would change a gradient by its whole size, not by rounding.)
+    let e = excess(&portable_engine.grads, &grads);
+    assert!(e < 5.0, "the portable kernels' gradients differ by {e:.1} times 1e-4 |g| + 1e-6");
     // A random direction over the trainable tensors; the masks are the same at every call.
     let mut dir = vec![0f32; grads.len()];
     for slot in fast.params.slots.iter().filter(|s| s.trainable) {
@@ -198,4 +224,70 @@ fn dropout_masks_keep_one_minus_p_and_depend_on_the_site() {
     let b = Mask::new(0.25, 42, 8, 3);
     let same = (0..10_000u32).filter(|&i| (a.factor(i) > 0.0) == (b.factor(i) > 0.0)).count();
     assert!(same < 7_000, "two sites drew nearly the same mask ({same} of 10000 agree)");
+}
+
+#[test]
+fn the_attention_lanes_draw_the_pair_masks_and_their_bits_give_back_the_factors() {
+    fn check<const W: usize>(m: &Mask) {
+        for block in 0..500u32 {
+            let u = block * W as u32;
+            let (factor, bits) = m.lanes::<W>(u);
+            let want: Vec<f32> = (0..W as u32 / 2).flat_map(|k| <[f32; 2]>::from(m.pair(u + 2 * k))).collect();
+            assert_eq!(factor.to_vec(), want, "lanes from element {u}");
+            assert_eq!((0..W).filter(|&l| (bits >> l) & 1 == 1).count(), want.iter().filter(|&&f| f > 0.0).count());
+            assert_eq!(m.factors_of_bits::<W>(bits), factor, "factors of the bits {bits:#b}");
+        }
+    }
+    let m = Mask::new(0.3, 9, 4, 2);
+    check::<16>(&m);
+    // W = 8 takes the AVX2 intrinsics (the AVX2 kernels' width).
+    #[cfg(target_arch = "x86_64")]
+    if std::arch::is_x86_feature_detected!("avx2") {
+        check::<8>(&m);
+    }
+}
+
+#[test]
+fn training_attention_forward_equals_softmax_attention_on_both_sides_of_the_score_bound() {
+    // Scale 0.5 keeps every score bound small (one pass, no shift), 170 puts bounds between 64
+    // and 95 (one pass, shifted) and 600 past 95 (the
+    // two-pass fallback). The log-sum-exp the backward pass reads must be right on both.
+    let (t, d, heads, valid) = (37usize, 16, 4, 30);
+    let tp = t.div_ceil(LANES) * LANES;
+    let dk = d / heads;
+    let no_dropout = Mask::new(0.0, 1, 1, 1);
+    for scale_q in [0.5f32, 170.0, 600.0] {
+        let qkv: Vec<f32> =
+            (0..3 * d * tp).map(|i| ((mix(i as u32) as f32 / u32::MAX as f32) - 0.5) * if i < d * tp { scale_q } else { 1.0 }).collect();
+        let (mut ctx, mut lse, mut drop, mut work) = (vec![0f32; d * tp], vec![0f32; heads * tp], Vec::new(), Work::default());
+        let scale = 1.0 / (dk as f32).sqrt();
+        attention_forward::<false, 16>(&qkv, &mut ctx, &mut lse, &mut drop, &mut work, t, tp, d, heads, valid, scale, &no_dropout);
+        // The widest score bound (base 2) of head 0, to see that each case takes its branch.
+        let norm = |r: usize, j: usize| (0..dk).map(|f| qkv[(r + f) * tp + j].powi(2)).sum::<f32>().sqrt();
+        let k_max = (0..valid).map(|j| norm(d, j)).fold(0f32, f32::max);
+        let widest = (0..t).map(|i| norm(0, i)).fold(0f32, f32::max) * scale * std::f32::consts::LOG2_E * k_max;
+        let branch_ok = match scale_q {
+            0.5 => widest <= 64.0,
+            170.0 => widest > 64.0 && widest <= 95.0,
+            _ => widest > 95.0,
+        };
+        assert!(branch_ok, "scale {scale_q}: widest bound {widest} is not in the branch this case is for");
+        for h in 0..heads {
+            for i in 0..valid {
+                let s: Vec<f64> = (0..valid)
+                    .map(|j| (0..dk).map(|f| qkv[(h * dk + f) * tp + i] as f64 * qkv[(d + h * dk + f) * tp + j] as f64).sum::<f64>() * scale as f64)
+                    .collect();
+                let m = s.iter().cloned().fold(f64::NEG_INFINITY, f64::max);
+                let z: f64 = s.iter().map(|v| (v - m).exp()).sum();
+                let want_lse = (m + z.ln()) / std::f64::consts::LN_2;
+                let got_lse = lse[h * tp + i] as f64;
+                assert!((got_lse - want_lse).abs() < 1e-4 * want_lse.abs().max(1.0), "scale {scale_q}: lse {got_lse} vs {want_lse}");
+                for f in 0..dk {
+                    let want: f64 = s.iter().enumerate().map(|(j, v)| (v - m).exp() / z * qkv[(2 * d + h * dk + f) * tp + j] as f64).sum();
+                    let got = ctx[(h * dk + f) * tp + i] as f64;
+                    assert!((got - want).abs() < 1e-5 + 1e-4 * want.abs(), "scale {scale_q}, head {h}, query {i}: {got} vs {want}");
+                }
+            }
+        }
+    }
 }
