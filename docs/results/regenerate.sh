@@ -304,10 +304,13 @@ fi
 if [[ $part == all || $part == train-engine ]]; then
     # The fast training engine beside burn (docs/results/train-engine.md), three runs each.
     mkdir -p $R/train-engine
+    # Each run ends with the reference PyTorch step (docs/results/torch_train_bench.py; PYTHON_TORCH
+    # names a Python with torch installed: PyPI's build, which runs on the CPU).
     for i in 1 2 3; do
         for m in haptr-light haptr2-light; do
             $T bench --model $m --shape 160x6 --classes 8 --train-batch 128 --calls 200 --json $R/train-engine/bench-$m-160x6-run$i.json
         done
+        ${PYTHON_TORCH:-python3} $R/torch_train_bench.py --shape 160x6 --classes 8 --batch 128 --json $R/train-engine/torch-160x6-run$i.json
     done
 fi
 
