@@ -441,6 +441,46 @@ pub(super) fn attention_t<const FMA: bool, const WIDE: bool>(
     }
 }
 
+/// The widest score bound (base 2) a block may have for the one-pass softmax.
+pub(super) const SCORE_BOUND: f32 = 95.0;
+
+/// The largest key norm over packed `[keys][2 DK]` rows (each row: the key, then the value), for
+/// the score bound.
+#[inline(always)]
+pub(super) fn key_norm_max<const DK: usize>(kv: &[f32]) -> f32 {
+    kv.chunks_exact(2 * DK).map(|row| row[..DK].iter().map(|k| k * k).sum::<f32>()).fold(0f32, |m, v| if v > m { v } else { m }).sqrt()
+}
+
+/// W queries from feature-major `qkv` (feature f of the first at `at + f tp`), times `scale`;
+/// each one's softmax shift −max(0, b − 64) from its score bound b = |q| · `k_max`, and the
+/// block's widest bound (the one-pass softmax holds while it is at most [`SCORE_BOUND`]).
+#[inline(always)]
+pub(super) fn bounded_queries<const FMA: bool, const W: usize, const DK: usize>(
+    qkv: &[f32],
+    at: usize,
+    tp: usize,
+    scale: f32,
+    k_max: f32,
+) -> ([[f32; W]; DK], [f32; W], f32) {
+    let mut q = [[0f32; W]; DK];
+    let mut q2 = [0f32; W];
+    for (f, qf) in q.iter_mut().enumerate() {
+        let src: &[f32; W] = qkv[at + f * tp..at + f * tp + W].try_into().expect("W queries");
+        for l in 0..W {
+            qf[l] = src[l] * scale;
+            q2[l] = madd::<FMA>(qf[l], qf[l], q2[l]);
+        }
+    }
+    let mut shift = [0f32; W];
+    let mut widest = 0f32;
+    for l in 0..W {
+        let b = q2[l].sqrt() * k_max;
+        widest = if b > widest { b } else { widest };
+        shift[l] = if b > 64.0 { 64.0 - b } else { 0.0 };
+    }
+    (q, shift, widest)
+}
+
 #[inline(always)]
 #[allow(clippy::too_many_arguments)]
 fn attention_dk<const FMA: bool, const WIDE: bool, const DK: usize>(
@@ -454,7 +494,6 @@ fn attention_dk<const FMA: bool, const WIDE: bool, const DK: usize>(
     valid: usize,
     scale: f32,
 ) {
-    const BOUND: f32 = 95.0;
     let scale = scale * std::f32::consts::LOG2_E;
     // `scores` holds the head's keys and values packed key-major, `[valid][2 DK]`, so the
     // per-key loops read one contiguous run (broadcast straight from memory), then the scores
@@ -470,29 +509,12 @@ fn attention_dk<const FMA: bool, const WIDE: bool, const DK: usize>(
                 row[DK + f] = v;
             }
         }
-        // The largest key norm over the real keys, for the score bound.
-        let k_max =
-            kv.chunks_exact(2 * DK).map(|row| row[..DK].iter().map(|k| k * k).sum::<f32>()).fold(0f32, |m, v| if v > m { v } else { m }).sqrt();
+        let k_max = key_norm_max::<DK>(kv);
         for q0 in (0..t).step_by(LANES) {
-            let mut q = [[0f32; LANES]; DK];
-            let mut q2 = [0f32; LANES];
-            for (f, qf) in q.iter_mut().enumerate() {
-                let src = &qkv[(qr + f) * tp + q0..(qr + f) * tp + q0 + LANES];
-                for l in 0..LANES {
-                    qf[l] = src[l] * scale;
-                    q2[l] = madd::<FMA>(qf[l], qf[l], q2[l]);
-                }
-            }
-            let mut shift = [0f32; LANES];
-            let mut widest = 0f32;
-            for l in 0..LANES {
-                let b = q2[l].sqrt() * k_max;
-                widest = if b > widest { b } else { widest };
-                shift[l] = if b > 64.0 { 64.0 - b } else { 0.0 };
-            }
+            let (q, shift, widest) = bounded_queries::<FMA, LANES, DK>(qkv, qr * tp + q0, tp, scale, k_max);
             let mut sum = [0f32; LANES];
             let mut acc = [[0f32; LANES]; DK];
-            if widest <= BOUND {
+            if widest <= SCORE_BOUND {
                 // One pass: score, exponential, sum and weighted values per key.
                 for row in kv.chunks_exact(2 * DK) {
                     let mut sc = shift;

@@ -1190,7 +1190,7 @@ fn outer_acc<const FMA: bool, const W: usize>(
 #[allow(clippy::too_many_arguments)]
 unsafe fn outer_avx2(x: &[f32], dy: &[f32], n_in: usize, n_out: usize, tp: usize, tv: usize, gw: &mut [f32]) {
     use std::arch::x86_64::*;
-    assert!(tv % 8 == 0 && n_in > 0 && n_out > 0 && x.len() >= (n_in - 1) * tp + tv && dy.len() >= (n_out - 1) * tp + tv);
+    assert!(tv.is_multiple_of(8) && n_in > 0 && n_out > 0 && x.len() >= (n_in - 1) * tp + tv && dy.len() >= (n_out - 1) * tp + tv);
     let hsum = |v: __m256| {
         let s = _mm_add_ps(_mm256_castps256_ps128(v), _mm256_extractf128_ps::<1>(v));
         let s = _mm_add_ps(s, _mm_movehl_ps(s, s));
@@ -1515,31 +1515,14 @@ fn attn_fwd<const FMA: bool, const W: usize, const DK: usize>(
     for h in 0..heads {
         pack_kv::<DK>(qkv, &mut work.kv, h, d, tp, valid);
         let kv = &work.kv;
-        // The largest key norm over the real keys, for the score bound (as the inference
-        // kernel: every score of query i lies within ±|q_i| max_j |k_j|).
-        let k_max =
-            kv.chunks_exact(2 * DK).map(|row| row[..DK].iter().map(|k| k * k).sum::<f32>()).fold(0f32, |m, v| if v > m { v } else { m }).sqrt();
+        // The inference kernel's score bound: every score of query i lies within ±|q_i| max_j |k_j|.
+        let k_max = super::haptr::key_norm_max::<DK>(kv);
         for q0 in (0..tp).step_by(W) {
-            let mut q = [[0f32; W]; DK];
-            let mut q2 = [0f32; W];
-            for (f, qf) in q.iter_mut().enumerate() {
-                let src = lanes_w::<W>(qkv, (h * DK + f) * tp + q0);
-                for l in 0..W {
-                    qf[l] = src[l] * scale;
-                    q2[l] = madd::<FMA>(qf[l], qf[l], q2[l]);
-                }
-            }
             // The exponentials' shift: −max(0, b_i − 64) from the bound b_i when every bound
-            // of the block is at most 95 (one pass: 2^(s + shift) stays in [2^-126, 2^64]),
-            // else minus the scores' maximum (a first pass finds it).
-            let mut shift = [0f32; W];
-            let mut widest = 0f32;
-            for l in 0..W {
-                let b = q2[l].sqrt() * k_max;
-                widest = if b > widest { b } else { widest };
-                shift[l] = if b > 64.0 { 64.0 - b } else { 0.0 };
-            }
-            let one_pass = widest <= 95.0;
+            // of the block allows one pass (2^(s + shift) stays in [2^-126, 2^64]), else
+            // minus the scores' maximum (a first pass finds it).
+            let (q, mut shift, widest) = super::haptr::bounded_queries::<FMA, W, DK>(qkv, h * DK * tp + q0, tp, scale, k_max);
+            let one_pass = widest <= super::haptr::SCORE_BOUND;
             if !one_pass {
                 let mut max = [f32::NEG_INFINITY; W];
                 for row in kv.chunks_exact(2 * DK) {
