@@ -35,6 +35,10 @@ if [[ $part == all || $part == vulpi ]]; then
     $T compare --data vulpi:$D/vulpi_terrain --methods rocket,minirocket,rocket-per-channel,1nn-dtw,knn-dtw,knn-dtw-band,tcn-light,tcn-base \
         --folds 5 --out runs/compare-vulpi
     mkdir -p $R/compare-vulpi && cp runs/compare-vulpi/report.json runs/compare-vulpi/report.md runs/compare-vulpi/*.png $R/compare-vulpi/
+    # HAPTR-Light on the same folds (about 4 min on the fast engine; it was left out while a
+    # 5-fold CV of it took 50 minutes on burn's).
+    $T compare --data vulpi:$D/vulpi_terrain --methods haptr-light --folds 5 --out runs/compare-vulpi-haptr
+    mkdir -p $R/compare-vulpi-haptr && cp runs/compare-vulpi-haptr/report.json runs/compare-vulpi-haptr/report.md runs/compare-vulpi-haptr/*.png $R/compare-vulpi-haptr/
 fi
 
 if [[ $part == all || $part == small ]]; then

@@ -187,7 +187,8 @@ for tag, title, cmd in [
     ("compare-simterrain", "Method comparison on the simulated terrain set (the demo's data and 20 % hold-out, seed 1)",
      "touchstone compare --data npz:runs/demo/data --methods rocket,minirocket,knn-dtw-band,knn-dtw,1nn-dtw --seed 1 --out runs/compare-simterrain"),
     ("compare-vulpi", "Method comparison on Vulpi (grouped 5-fold CV, the folds of the HAPTR2-Light CV above)",
-     "touchstone compare --data vulpi:../shared/data/vulpi_terrain --methods rocket,minirocket,rocket-per-channel,1nn-dtw,knn-dtw,knn-dtw-band,tcn-light,tcn-base --folds 5 --out runs/compare-vulpi"),
+     "touchstone compare --data vulpi:../shared/data/vulpi_terrain --methods rocket,minirocket,rocket-per-channel,1nn-dtw,knn-dtw,knn-dtw-band,tcn-light,tcn-base --folds 5 --out runs/compare-vulpi\n"
+     "touchstone compare --data vulpi:../shared/data/vulpi_terrain --methods haptr-light --folds 5 --out runs/compare-vulpi-haptr"),
     ("compare-simterrain-raw", "The same, classical methods on raw inputs (run before per-channel standardisation became the default)",
      "touchstone compare --data npz:runs/demo/data --methods rocket,minirocket,knn-dtw-band,knn-dtw,1nn-dtw --seed 1 --raw --out runs/compare-simterrain-raw"),
     ("compare-simterrain-deep", "TCN and CNN-RNN on the same simulated terrain split (seed 1)",
@@ -208,6 +209,10 @@ for tag, title, cmd in [
         out.append(f"| haptr2-light (the CV above, same folds) | {cv['mean_accuracy']:.4f} ± {cv['sd_accuracy']:.4f} | {cv['mean_acc_min']:.4f} (mean) | "
                    f"{cv['params']} | {cv['latency_us']['median']:.0f} / {cv['latency_us']['p99']:.0f} | "
                    f"{sum((f.get('training') or {}).get('train_s', 0) for f in cv['folds']) / len(cv['folds']):.1f} |")
+    extra = load("compare-vulpi-haptr/report.json") if tag == "compare-vulpi" else None
+    for m in (extra or {}).get("methods", []):
+        out.append(f"| {m['name']} (`compare-vulpi-haptr`, same folds) | {m['accuracy']:.4f} ± {m['accuracy_sd']:.4f} | {m['acc_min']:.4f} ({m['acc_min_class']}) | "
+                   f"{m['params']} | {m['latency_us']['median']:.0f} / {m['latency_us']['p99']:.0f} | {m['train_s']:.1f} |")
     if tag in ("compare-simterrain", "compare-simterrain-raw") and demo:
         out.append(f"| haptr2-light (from `touchstone demo`, same split) | {demo['accuracy']:.4f} | {demo['acc_min']:.4f} ({demo['acc_min_class']}) | "
                    f"{demo['params']} | {demo['latency_us']['median']:.0f} / {demo['latency_us']['p99']:.0f} | {demo['training']['train_s']:.1f} |")

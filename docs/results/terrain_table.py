@@ -108,6 +108,7 @@ def table():
         if name in comp:
             lines.append(fmt(f"`{name}`", "raw", comp[name], "compare-vulpi/report.json"))
     lines.append(fmt("HAPTR2-Light", "raw (85 steps × 10 ch)", cv_row("vulpi-haptr2-light-cv5/report.json"), "vulpi-haptr2-light-cv5/report.json"))
+    lines.append(fmt("`haptr-light`", "raw", compare_rows("compare-vulpi-haptr/report.json")["haptr-light"], "compare-vulpi-haptr/report.json"))
     lines += ["", "Published on the same data and protocol (BorealTC's `metrics/`; accuracy only):", "",
               "| method | input | accuracy % |", "|---|---|---|"]
     lines += [f"| {m} | {i} | {a:.2f} |" for m, i, a in PUBLISHED]
