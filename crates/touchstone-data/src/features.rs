@@ -212,9 +212,64 @@ impl Features {
     }
 
     /// The front-end applied to one raw signal whose channels are the layout's input set.
-    /// `context` names the sample in the error of a signal shorter than one frame.
+    /// `context` names the sample in the error of a signal shorter than one frame. (Many
+    /// signals: plan it once with [`FrontEnd::new`].)
     pub fn apply(&self, signal: &Signal, layout: &Layout, context: &str) -> Result<Signal> {
-        let sp = self.spectrogram();
+        FrontEnd::new(self, layout.clone()).apply(signal, context)
+    }
+
+    /// The front-end applied to every sample of `ds`: the returned dataset has the layout's
+    /// channels and modalities. Data with modalities at their own rates is refused (each would
+    /// need its own frames).
+    pub fn apply_dataset(&self, ds: &Dataset) -> Result<Dataset> {
+        if let Some(s) = ds.streams.first() {
+            return Err(DataError::invalid(format!(
+                "--features spectrogram: the data's `{}` modality has its own rate; load it resampled onto one clock (drop `rates=native`)",
+                s.name
+            )));
+        }
+        let front_end = FrontEnd::new(self, self.layout(&ds.channel_names, &ds.effective_modalities())?);
+        let mut out = ds.clone();
+        for (i, s) in out.samples.iter_mut().enumerate() {
+            s.signal = front_end.apply(&s.signal, &format!("{}: sample {i}", ds.name))?;
+        }
+        out.channel_names = front_end.layout.channel_names;
+        out.modalities = front_end.layout.modalities;
+        Ok(out)
+    }
+}
+
+/// A front-end planned for one layout: the transform and the taper are made once, so applying
+/// it to many windows (a dataset, `predict`, `predict --stream`) does not plan them again.
+#[derive(Clone)]
+pub struct FrontEnd {
+    spectrogram: Spectrogram,
+    layout: Layout,
+    taper: Vec<f32>,
+    fft: std::sync::Arc<dyn realfft::RealToComplex<f32>>,
+}
+
+impl std::fmt::Debug for FrontEnd {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("FrontEnd").field("spectrogram", &self.spectrogram).field("layout", &self.layout).finish()
+    }
+}
+
+impl FrontEnd {
+    pub fn new(features: &Features, layout: Layout) -> FrontEnd {
+        let sp = features.spectrogram().clone();
+        let fft = RealFftPlanner::<f32>::new().plan_fft_forward(sp.window);
+        FrontEnd { taper: sp.taper_weights(), spectrogram: sp, layout, fft }
+    }
+
+    pub fn layout(&self) -> &Layout {
+        &self.layout
+    }
+
+    /// The front-end applied to one raw signal whose channels are the layout's input set.
+    /// `context` names the sample in the error of a signal shorter than one frame.
+    pub fn apply(&self, signal: &Signal, context: &str) -> Result<Signal> {
+        let (sp, layout, fft) = (&self.spectrogram, &self.layout, &self.fft);
         let frames = sp.frames(signal.len());
         if frames == 0 {
             return Err(DataError::invalid(format!(
@@ -224,8 +279,6 @@ impl Features {
             )));
         }
         let (n, bins) = (sp.window, sp.bins());
-        let taper = sp.taper_weights();
-        let fft = RealFftPlanner::<f32>::new().plan_fft_forward(n);
         let (mut frame, mut spectrum, mut scratch) = (fft.make_input_vec(), fft.make_output_vec(), fft.make_scratch_vec());
         let width = layout.inputs.len() * bins;
         let mut out = vec![0f32; frames * width];
@@ -233,7 +286,7 @@ impl Features {
             let start = f * sp.hop;
             for (p, &c) in layout.inputs.iter().enumerate() {
                 for (i, v) in frame.iter_mut().enumerate() {
-                    *v = signal.at(start + i, c) * taper[i];
+                    *v = signal.at(start + i, c) * self.taper[i];
                 }
                 fft.process_with_scratch(&mut frame, &mut spectrum, &mut scratch)
                     .map_err(|e| DataError::invalid(format!("{context}: spectrogram transform failed: {e}")))?;
@@ -248,26 +301,6 @@ impl Features {
             }
         }
         Ok(Signal::new(out, width))
-    }
-
-    /// The front-end applied to every sample of `ds`: the returned dataset has the layout's
-    /// channels and modalities. Data with modalities at their own rates is refused (each would
-    /// need its own frames).
-    pub fn apply_dataset(&self, ds: &Dataset) -> Result<Dataset> {
-        if let Some(s) = ds.streams.first() {
-            return Err(DataError::invalid(format!(
-                "--features spectrogram: the data's `{}` modality has its own rate; load it resampled onto one clock (drop `rates=native`)",
-                s.name
-            )));
-        }
-        let layout = self.layout(&ds.channel_names, &ds.effective_modalities())?;
-        let mut out = ds.clone();
-        for (i, s) in out.samples.iter_mut().enumerate() {
-            s.signal = self.apply(&s.signal, &layout, &format!("{}: sample {i}", ds.name))?;
-        }
-        out.channel_names = layout.channel_names;
-        out.modalities = layout.modalities;
-        Ok(out)
     }
 }
 

@@ -91,6 +91,8 @@ pub struct TrainedModel {
     /// The fast CPU path of `net`, built on first use and reused by every prediction (building
     /// it copies burn's weights out; a stiffness net holds a million of them).
     pub(crate) fast: std::sync::Mutex<Option<std::result::Result<crate::fast::FastNet, String>>>,
+    /// The manifest's front-end, planned once for its channels ([`Manifest::plan_front_end`]).
+    pub(crate) front_end: Option<touchstone_data::features::FrontEnd>,
 }
 
 fn burn_engine() -> String {
@@ -98,6 +100,17 @@ fn burn_engine() -> String {
 }
 
 impl Manifest {
+    /// The front-end planned over the model's raw channels (None without one).
+    pub(crate) fn plan_front_end(&self) -> std::result::Result<Option<touchstone_data::features::FrontEnd>, String> {
+        self.features
+            .as_ref()
+            .map(|f| {
+                let layout = f.front_end.layout(&self.channel_names, &[]).map_err(|e| format!("features.front_end: {e}"))?;
+                Ok(touchstone_data::features::FrontEnd::new(&f.front_end, layout))
+            })
+            .transpose()
+    }
+
     /// Checks what the rest of the manifest must agree with before a network is built: the
     /// configuration (`ModelConfig::validate`), the channel and class names against it, and
     /// standardisers that are finite with positive spreads (a `std` of 0 made every probability
@@ -250,7 +263,8 @@ impl TrainedModel {
         let record = burn::store::ModuleRecord::from_bytes(burn::tensor::Bytes::from_bytes_vec(bytes))
             .map_err(|e| err(&wp, format!("corrupt or mismatched weights: {e}")))?;
         let net = manifest.config.init(&device).try_load_record(record).map_err(|e| err(&wp, format!("corrupt or mismatched weights: {e}")))?.valid();
-        Ok(TrainedModel { manifest, net, device, fast: Default::default() })
+        let front_end = manifest.plan_front_end().map_err(|e| err(&mp, e))?;
+        Ok(TrainedModel { manifest, net, device, fast: Default::default(), front_end })
     }
 
     /// Refuses data whose channels differ from the model's, saying what differs.

@@ -134,40 +134,37 @@ pub fn fit(raw: &Dataset, opts: &FitOptions, checkpoint_dir: Option<&Path>) -> R
     let pva = Prepared::new(&va, &standardizer, seq_len, target_scale.as_ref())?.with_streams(&va, &stream_norms, &stream_lens)?;
     let out = train(&cfg, &tc, &ptr, &pva, &RunOptions { checkpoint_dir, show_progress: opts.show_progress, stop_after_epochs: None })?;
     let params = out.model.trainable_params();
-    Ok(TrainedModel {
-        manifest: Manifest {
-            format_version: FORMAT_VERSION,
-            model: opts.model.as_str().to_string(),
-            config: cfg,
-            channel_names: raw.channel_names.clone(),
-            modalities,
-            class_names: ds.class_names.clone(),
-            standardizer,
-            train: tc,
-            history: out.history,
-            best_epoch: out.best_epoch,
-            data_spec: opts.data_spec.clone(),
-            train_samples_per_s: out.samples_per_s,
-            train_s: out.train_s,
-            engine: out.engine.as_str().into(),
-            params,
-            holdout_fraction: None,
-            weights_sha256: None,
-            target_scale,
-            multi_label,
-            streams: ds
-                .streams
-                .iter()
-                .zip(stream_norms)
-                .zip(&stream_lens)
-                .map(|((stream, standardizer), &seq_len)| StreamInput { stream: stream.clone(), standardizer, seq_len })
-                .collect(),
-            features: front_end.map(|front_end| FeatureInput { front_end, input_len: raw.max_len() }),
-        },
-        net: out.model,
-        fast: Default::default(),
-        device: crate::device::inference_device(),
-    })
+    let manifest = Manifest {
+        format_version: FORMAT_VERSION,
+        model: opts.model.as_str().to_string(),
+        config: cfg,
+        channel_names: raw.channel_names.clone(),
+        modalities,
+        class_names: ds.class_names.clone(),
+        standardizer,
+        train: tc,
+        history: out.history,
+        best_epoch: out.best_epoch,
+        data_spec: opts.data_spec.clone(),
+        train_samples_per_s: out.samples_per_s,
+        train_s: out.train_s,
+        engine: out.engine.as_str().into(),
+        params,
+        holdout_fraction: None,
+        weights_sha256: None,
+        target_scale,
+        multi_label,
+        streams: ds
+            .streams
+            .iter()
+            .zip(stream_norms)
+            .zip(&stream_lens)
+            .map(|((stream, standardizer), &seq_len)| StreamInput { stream: stream.clone(), standardizer, seq_len })
+            .collect(),
+        features: front_end.map(|front_end| FeatureInput { front_end, input_len: raw.max_len() }),
+    };
+    let front_end = manifest.plan_front_end().map_err(ModelError::Invalid)?;
+    Ok(TrainedModel { manifest, net: out.model, fast: Default::default(), device: crate::device::inference_device(), front_end })
 }
 
 /// `epochs = 0` / `batch_size = 0` / `patience = 0` mean "choose from the data": small sets get small batches

@@ -1,6 +1,6 @@
 //! Prediction, evaluation reports and latency measurement.
 
-use crate::artifact::{FeatureInput, TrainedModel};
+use crate::artifact::TrainedModel;
 use crate::batch::prepare_signal;
 use crate::fast::{FastNet, Input};
 use crate::haptr::Classifier;
@@ -129,13 +129,12 @@ fn prepare_input(
     what: &str,
     signals: &[&Signal],
     names: &[String],
-    features: Option<&FeatureInput>,
+    front_end: Option<&touchstone_data::features::FrontEnd>,
     norm: &Standardizer,
     seq_len: usize,
     first: usize,
 ) -> Result<Chunk> {
     let c = names.len();
-    let layout = features.map(|f| f.front_end.layout(names, &[])).transpose()?;
     let mut xs = Vec::with_capacity(signals.len());
     let mut pads = Vec::with_capacity(signals.len());
     for (k, s) in signals.iter().enumerate() {
@@ -147,9 +146,9 @@ fn prepare_input(
             let at = if what == "the signal" { String::new() } else { format!("{what}: ") };
             return Err(ModelError::Invalid(format!("sample {i}: {at}non-finite value at time step {}, channel `{}`", pos / c, names[pos % c])));
         }
-        let (x, p) = match (features, &layout) {
-            (Some(f), Some(layout)) => prepare_signal(&f.front_end.apply(s, layout, &format!("sample {i}"))?, norm, seq_len)?,
-            _ => prepare_signal(s, norm, seq_len)?,
+        let (x, p) = match front_end {
+            Some(f) => prepare_signal(&f.apply(s, &format!("sample {i}"))?, norm, seq_len)?,
+            None => prepare_signal(s, norm, seq_len)?,
         };
         xs.push(x);
         pads.push(p);
@@ -166,7 +165,7 @@ impl TrainedModel {
     /// the signal, then each stream the model reads.
     fn prepare_chunk(&self, signals: &[&Signal], streams: &[&[Signal]], first: usize) -> Result<(Chunk, Vec<Chunk>)> {
         let m = &self.manifest;
-        let signal = prepare_input("the signal", signals, &m.channel_names, m.features.as_ref(), &m.standardizer, self.net_input().0, first)?;
+        let signal = prepare_input("the signal", signals, &m.channel_names, self.front_end.as_ref(), &m.standardizer, self.net_input().0, first)?;
         let mut inputs = Vec::with_capacity(m.streams.len());
         for (si, st) in m.streams.iter().enumerate() {
             let own: Vec<&Signal> = (first..first + signals.len())
