@@ -164,6 +164,13 @@ enum Command {
         #[arg(long, value_name = "DIR", num_args = 0..=1, conflicts_with = "jobs")]
         merge: Option<Option<PathBuf>>,
     },
+    /// Stamp a model folder's model.bpk checksum into its model.json (for folders written before
+    /// manifests carried `weights_sha256`; loading refuses a folder without it). The folder is
+    /// loaded afterwards: weights that do not fit the manifest are refused, not stamped.
+    Restamp {
+        /// The model folder.
+        model: PathBuf,
+    },
     /// Classify samples from a CSV file, a data spec, or stdin (one JSON line per sample).
     Predict {
         #[arg(long)]
@@ -398,6 +405,9 @@ fn run() -> i32 {
         Command::Cv { args, folds, jobs, fold, merge } => commands::cv(&args, folds, jobs, fold, merge),
         Command::Ablation { args, holdout } => commands::ablation(&args, holdout),
         Command::Sim2real { args, real, n } => commands::sim2real(&args, &real, &n),
+        Command::Restamp { model } => touchstone_models::artifact::TrainedModel::restamp(&model)
+            .map(|digest| say!("{}: weights_sha256 {digest}", model.join("model.json").display()))
+            .map_err(anyhow::Error::from),
         Command::Predict { model, input, stream, stride, out, length_mismatch } => touchstone_eval::predict::run(
             &touchstone_eval::predict::PredictOptions { model, input, stream, stride, out, crop_longer: length_mismatch == "crop" },
             std::io::stdin().lock(),

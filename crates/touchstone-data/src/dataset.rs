@@ -137,6 +137,10 @@ pub struct Dataset {
     /// Modalities at their own rates (empty for single-clock data): `modalities` group the
     /// channels of `signal`, these are the other series of each sample.
     pub streams: Vec<Stream>,
+    /// The signals' sampling rate in Hz, where the format records time (timestamped runs and
+    /// bags); `None` where it does not (a `.ts` case is just steps). Front-ends given in seconds
+    /// turn into steps with it.
+    pub rate_hz: Option<f32>,
 }
 
 impl Dataset {
@@ -253,6 +257,7 @@ impl Dataset {
             class_names: self.class_names.clone(),
             task: self.task,
             streams: keep_streams.iter().map(|&i| self.streams[i].clone()).collect(),
+            rate_hz: self.rate_hz,
         })
     }
 
@@ -276,6 +281,7 @@ impl Dataset {
             class_names: self.class_names.clone(),
             task: self.task,
             streams: self.streams.clone(),
+            rate_hz: self.rate_hz,
         }
     }
 
@@ -325,6 +331,31 @@ impl Dataset {
             }
         }
         let modality_names: Vec<&String> = self.modalities.iter().map(|m| &m.name).chain(self.streams.iter().map(|s| &s.name)).collect();
+        // Names end up in reports, model.json and prediction lines: none empty (`modalities=:0-2`
+        // named a modality ""), none with a NUL or another control character.
+        for (what, names) in [
+            ("modality", &modality_names.iter().map(|n| n.as_str()).collect::<Vec<_>>()),
+            ("class", &self.class_names.iter().map(String::as_str).collect()),
+            ("channel", &self.channel_names.iter().map(String::as_str).collect()),
+        ] {
+            if what == "modality" && names.iter().any(|n| n.is_empty()) {
+                return Err(DataError::invalid(format!("{}: a {what} has an empty name: name every {what}", self.name)));
+            }
+            if let Some(n) = names.iter().find(|n| n.chars().any(char::is_control)) {
+                return Err(DataError::invalid(format!(
+                    "{}: {what} name `{}` holds a control character (NUL, tab, newline…): names must be printable",
+                    self.name,
+                    crate::io::excerpt(n, 60)
+                )));
+            }
+        }
+        if let Some(g) = self.samples.iter().filter_map(|s| s.group.as_deref()).find(|g| g.chars().any(char::is_control)) {
+            return Err(DataError::invalid(format!(
+                "{}: group `{}` holds a control character (NUL, tab, newline…): group names must be printable",
+                self.name,
+                crate::io::excerpt(g, 60)
+            )));
+        }
         if let Some(dup) = modality_names.iter().enumerate().find(|(i, n)| modality_names[..*i].contains(n)).map(|(_, n)| n) {
             return Err(DataError::invalid(format!("{}: modality `{dup}` is declared twice", self.name)));
         }

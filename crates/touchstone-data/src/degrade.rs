@@ -178,6 +178,7 @@ mod tests {
             class_names: vec!["x".into(), "y".into()],
             task: TaskKind::Classification,
             streams: Vec::new(),
+            rate_hz: None,
         }
     }
 
@@ -280,6 +281,7 @@ mod tests {
             class_names: vec!["x".into(), "y".into()],
             task: TaskKind::Classification,
             streams: Vec::new(),
+            rate_hz: None,
         };
         let s = Standardizer::fit(&ds);
         let p = Payload::new([0, 1, 2], (60.0, 15.0), &s).unwrap();

@@ -48,10 +48,22 @@ pub enum Grouping {
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Spectrogram {
-    /// Frame length, in time steps.
+    /// Frame length, in time steps (from [`Spectrogram::window_s`] at the data's rate when that
+    /// is given).
     pub window: usize,
     /// Steps between frame starts.
     pub hop: usize,
+    /// The frame asked for in seconds (`window=0.4s`, and the default): turned into `window`
+    /// steps by the dataset's rate ([`Features::at_rate`]). `None`: asked for in steps.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub window_s: Option<f32>,
+    /// The hop asked for in seconds (`hop=0.2s`, and the default).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub hop_s: Option<f32>,
+    /// The data's rate (Hz) the seconds were turned into steps at; `None`: not known, or all in
+    /// steps.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub rate_hz: Option<f32>,
     pub taper: Taper,
     /// ln(amplitude + 1e-6) instead of the amplitude.
     pub log: bool,
@@ -62,12 +74,28 @@ pub struct Spectrogram {
 }
 
 /// The options `spectrogram:` takes, for error messages.
-const SPECTROGRAM_KEYS: &str = "window=STEPS, hop=STEPS, taper=rect|hamming|hann, log=true|false, channels=A;B;..., group=modality|band|channel";
+const SPECTROGRAM_KEYS: &str =
+    "window=STEPS|SECONDSs, hop=STEPS|SECONDSs, taper=rect|hamming|hann, log=true|false, channels=A;B;..., group=modality|band|channel";
+
+/// The published frame and hop, in seconds.
+const VULPI_WINDOW_S: f32 = 0.4;
+const VULPI_HOP_S: f32 = 0.2;
 
 impl Spectrogram {
-    /// The published front-end: 0.4 s frames every 0.2 s at the terrain set's 50 Hz, Hamming.
+    /// The published front-end: 0.4 s Hamming frames every 0.2 s, which are 20 and 10 steps at
+    /// the terrain set's 50 Hz (the steps kept for data whose rate is unknown).
     pub fn vulpi() -> Spectrogram {
-        Spectrogram { window: 20, hop: 10, taper: Taper::Hamming, log: false, channels: None, group: Grouping::Modality }
+        Spectrogram {
+            window: 20,
+            hop: 10,
+            window_s: Some(VULPI_WINDOW_S),
+            hop_s: Some(VULPI_HOP_S),
+            rate_hz: None,
+            taper: Taper::Hamming,
+            log: false,
+            channels: None,
+            group: Grouping::Modality,
+        }
     }
 
     /// Frequency bins per channel.
@@ -118,8 +146,20 @@ impl std::str::FromStr for Features {
                 kv.split_once('=').ok_or_else(|| DataError::invalid(format!("--features {s}: `{kv}` is not KEY=VALUE ({SPECTROGRAM_KEYS})")))?;
             let bad = |what: &str| DataError::invalid(format!("--features {s}: {k}={v}: expected {what}"));
             match k {
-                "window" => sp.window = v.parse().ok().filter(|&w| (2..=4096).contains(&w)).ok_or_else(|| bad("a frame of 2 to 4096 steps"))?,
-                "hop" => sp.hop = v.parse().ok().filter(|&h| h >= 1).ok_or_else(|| bad("at least 1 step"))?,
+                "window" => match seconds(v) {
+                    Some(t) => sp.window_s = Some(t.ok_or_else(|| bad("a positive number of seconds"))?),
+                    None => {
+                        sp.window = v.parse().ok().filter(|&w| (2..=4096).contains(&w)).ok_or_else(|| bad("a frame of 2 to 4096 steps"))?;
+                        sp.window_s = None;
+                    }
+                },
+                "hop" => match seconds(v) {
+                    Some(t) => sp.hop_s = Some(t.ok_or_else(|| bad("a positive number of seconds"))?),
+                    None => {
+                        sp.hop = v.parse().ok().filter(|&h| h >= 1).ok_or_else(|| bad("at least 1 step"))?;
+                        sp.hop_s = None;
+                    }
+                },
                 "taper" => {
                     sp.taper = match v {
                         "rect" | "boxcar" => Taper::Rect,
@@ -151,6 +191,12 @@ impl std::str::FromStr for Features {
     }
 }
 
+/// `Some` for a value in seconds (`0.4s`): the seconds if positive and finite.
+fn seconds(v: &str) -> Option<Option<f32>> {
+    let t = v.strip_suffix('s')?;
+    Some(t.parse::<f32>().ok().filter(|t| t.is_finite() && *t > 0.0))
+}
+
 /// What a front-end makes of a dataset's channels: which input channels it reads, the output
 /// channels' names and the modalities over them.
 #[derive(Debug, Clone, PartialEq)]
@@ -161,6 +207,54 @@ pub struct Layout {
 }
 
 impl Features {
+    /// The front-end for data sampled at `rate_hz`: a frame or hop given in seconds becomes that
+    /// many steps (at least 2 for the frame, 1 for the hop). Without a rate, the published
+    /// defaults keep their 50 Hz steps (with a note); seconds asked for explicitly are an error.
+    pub fn at_rate(&self, rate_hz: Option<f32>) -> Result<Features> {
+        let Features::Spectrogram(sp) = self;
+        let mut sp = sp.clone();
+        if sp.window_s.is_none() && sp.hop_s.is_none() {
+            return Ok(Features::Spectrogram(sp));
+        }
+        let Some(rate) = rate_hz.filter(|r| r.is_finite() && *r > 0.0) else {
+            let default = |v: Option<f32>, d: f32| v.is_none_or(|v| v == d);
+            if default(sp.window_s, VULPI_WINDOW_S) && default(sp.hop_s, VULPI_HOP_S) {
+                crate::note!(
+                    "note: the data's sampling rate is unknown: the spectrogram's 0.4 s / 0.2 s defaults are taken as {} / {} steps (50 Hz); give window= and hop= in steps to choose",
+                    sp.window,
+                    sp.hop
+                );
+                return Ok(Features::Spectrogram(sp));
+            }
+            return Err(DataError::invalid(
+                "--features spectrogram: a window or hop in seconds needs the data's sampling rate, which this format does not record: give them in steps",
+            ));
+        };
+        if let Some(w) = sp.window_s {
+            sp.window = ((w * rate).round() as usize).clamp(2, 4096);
+        }
+        if let Some(h) = sp.hop_s {
+            sp.hop = ((h * rate).round() as usize).max(1);
+        }
+        sp.rate_hz = Some(rate);
+        Ok(Features::Spectrogram(sp))
+    }
+
+    /// One line for reports: `spectrogram, 40-step frames every 20 steps (0.4 s / 0.2 s at 100 Hz), hamming`.
+    pub fn describe(&self) -> String {
+        let sp = self.spectrogram();
+        let secs = match sp.rate_hz {
+            Some(r) => format!(" ({} s / {} s at {r} Hz)", sp.window as f32 / r, sp.hop as f32 / r),
+            None => String::new(),
+        };
+        let taper = match sp.taper {
+            Taper::Rect => "rect",
+            Taper::Hamming => "hamming",
+            Taper::Hann => "hann",
+        };
+        format!("spectrogram, {}-step frames every {} steps{secs}, {taper}{}", sp.window, sp.hop, if sp.log { ", log" } else { "" })
+    }
+
     pub fn spectrogram(&self) -> &Spectrogram {
         match self {
             Features::Spectrogram(s) => s,

@@ -124,6 +124,7 @@ mod tests {
             class_names: vec!["a".into(), "b".into()],
             task: TaskKind::Classification,
             streams: Vec::new(),
+            rate_hz: None,
         };
         let query = [Signal::new(vec![-90.0, 0.1], 2), Signal::new(vec![90.0, 0.0], 2)];
         // Raw, the wide channel picks the neighbour (wrong classes); standardised, the narrow one.

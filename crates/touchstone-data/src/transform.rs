@@ -162,6 +162,7 @@ mod tests {
             class_names: vec!["x".into()],
             task: TaskKind::Classification,
             streams: Vec::new(),
+            rate_hz: None,
         }
     }
 

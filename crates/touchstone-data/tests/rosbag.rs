@@ -426,3 +426,156 @@ fn a_string_length_of_four_gib_in_a_message_is_an_error_without_the_allocation()
     assert!(e.contains("run_1.mcap") && e.contains("not a valid CDR message"), "{e}");
     assert!(grew < 1024, "reading a 40-byte message raised the peak memory by {grew} MiB");
 }
+
+/// A copy of the MCAP in `src` at `dst` without the messages of `topic` logged after `until_ns`.
+fn copy_mcap_without_tail(src: &Path, dst: &Path, topic: &str, until_ns: u64) {
+    let bytes = std::fs::read(src).unwrap();
+    std::fs::create_dir_all(dst.parent().unwrap()).unwrap();
+    let mut w = mcap::Writer::new(std::io::BufWriter::new(std::fs::File::create(dst).unwrap())).unwrap();
+    let mut channels: BTreeMap<u16, u16> = BTreeMap::new();
+    for m in mcap::MessageStream::new(&bytes).unwrap() {
+        let m = m.unwrap();
+        if m.channel.topic == topic && m.log_time > until_ns {
+            continue;
+        }
+        let ch = match channels.get(&m.channel.id) {
+            Some(&c) => c,
+            None => {
+                let s = m.channel.schema.as_ref().unwrap();
+                let schema = w.add_schema(&s.name, &s.encoding, &s.data).unwrap();
+                let c = w.add_channel(schema, &m.channel.topic, &m.channel.message_encoding, &BTreeMap::new()).unwrap();
+                channels.insert(m.channel.id, c);
+                c
+            }
+        };
+        let header = mcap::records::MessageHeader { channel_id: ch, sequence: m.sequence, log_time: m.log_time, publish_time: m.publish_time };
+        w.write_to_known_channel(&header, &m.data).unwrap();
+    }
+    w.finish().unwrap();
+}
+
+#[test]
+fn a_bag_whose_wheel_topic_ends_early_gives_the_windows_of_its_cut_csv_twin() {
+    // Issue 30, item 1 for bags: CONCRETE run 1 with its wheel log 1.2 s short, as a bag and as
+    // CSV files cut at the same instant, load to the same windows (those of the common span).
+    let Some(d) = shared::data_dir() else { return };
+    let dir = tempfile::tempdir().unwrap();
+    let (bags, csv) = (dir.path().join("bags"), dir.path().join("csv"));
+    let imu = std::fs::read_to_string(d.join("vulpi_terrain/CONCRETE/imu_1.csv")).unwrap();
+    let last: f64 = imu.lines().last().unwrap().split(',').next().unwrap().parse().unwrap();
+    let cut_s = last - 1.2;
+    let pro = std::fs::read_to_string(d.join("vulpi_terrain/CONCRETE/pro_1.csv")).unwrap();
+    let kept: Vec<&str> =
+        pro.lines().enumerate().filter(|(i, l)| *i == 0 || l.split(',').next().unwrap().parse::<f64>().unwrap() <= cut_s).map(|(_, l)| l).collect();
+    std::fs::create_dir_all(csv.join("CONCRETE")).unwrap();
+    std::fs::write(csv.join("CONCRETE/imu_1.csv"), &imu).unwrap();
+    std::fs::write(csv.join("CONCRETE/pro_1.csv"), kept.join("\n") + "\n").unwrap();
+    // The bags' clock starts at 1623000000 s (metadata.yaml's starting time), their stamps equal
+    // the CSV times from there.
+    let t0_ns = 1_623_000_000_000_000_000u64;
+    copy_mcap_without_tail(
+        &d.join("vulpi_bags/CONCRETE/run_1/run_1.mcap"),
+        &bags.join("CONCRETE/run_1.mcap"),
+        "/wheels/joint_states",
+        t0_ns + (cut_s * 1e9).round() as u64 + 1_000_000,
+    );
+    let from_csv = load(&format!("vulpi:{}", csv.display()));
+    let from_bag = load(&format!("rosbag:{}", bags.display()));
+    let whole = load(&format!("vulpi:{}", d.join("vulpi_terrain").display()));
+    let whole_run: usize = whole.samples.iter().filter(|s| s.group.as_deref().is_some_and(|g| g.starts_with("CONCRETE/run1/"))).count();
+    assert!(from_bag.len() < whole_run && from_bag.len() + 30 > whole_run, "{} of {whole_run} windows", from_bag.len());
+    assert_same_windows(&from_csv, &from_bag, "ragged bag vs ragged CSV");
+    let e = err(&format!("rosbag:{}?span=strict", bags.display()));
+    assert!(e.contains("run_1.mcap") && e.contains("do not span"), "{e}");
+}
+
+// ---- Issue 30: nothing outside the bag folder is read; errors quote no file ----
+
+/// Copies of two shared bag folders (CONCRETE run 1 and DIRT_ROAD run 1) as two classes.
+fn two_bag_classes(d: &Path, root: &Path) {
+    for class in ["CONCRETE", "DIRT_ROAD"] {
+        let (src, dst) = (d.join(format!("vulpi_bags/{class}/run_1")), root.join(format!("{class}/run_1")));
+        std::fs::create_dir_all(&dst).unwrap();
+        for f in ["metadata.yaml", "run_1.mcap"] {
+            std::fs::copy(src.join(f), dst.join(f)).unwrap();
+        }
+    }
+}
+
+#[test]
+fn metadata_storage_paths_that_leave_the_bag_folder_are_refused() {
+    let Some(d) = shared::data_dir() else { return };
+    let dir = tempfile::tempdir().unwrap();
+    let root = dir.path().join("bags");
+    two_bag_classes(&d, &root);
+    let meta = root.join("CONCRETE/run_1/metadata.yaml");
+    let good = std::fs::read_to_string(&meta).unwrap();
+    let spec = format!("rosbag:{}", root.display());
+    let whole = load(&spec).len();
+    let other = root.join("DIRT_ROAD/run_1/run_1.mcap");
+    let cases: Vec<(&str, String)> = vec![
+        ("`..`", good.replace("  - run_1.mcap", "  - run_1.mcap\n  - ../../DIRT_ROAD/run_1/run_1.mcap")),
+        ("an absolute path", good.replace("  - run_1.mcap", &format!("  - run_1.mcap\n  - {}", other.display()))),
+    ];
+    for (what, text) in cases {
+        std::fs::write(&meta, text).unwrap();
+        let e = err(&spec);
+        assert!(e.contains("metadata.yaml") && e.contains("out of the bag folder"), "{what}: {e}");
+    }
+    // A link inside the folder that leads out of it.
+    std::os::unix::fs::symlink(&other, root.join("CONCRETE/run_1/run_1_1.mcap")).unwrap();
+    std::fs::write(&meta, good.replace("  - run_1.mcap", "  - run_1.mcap\n  - run_1_1.mcap")).unwrap();
+    let e = err(&spec);
+    assert!(e.contains("metadata.yaml") && e.contains("outside the bag folder"), "symlink: {e}");
+    // Put back, the bag loads as before (no other class's windows merged in).
+    std::fs::remove_file(root.join("CONCRETE/run_1/run_1_1.mcap")).unwrap();
+    std::fs::write(&meta, &good).unwrap();
+    assert_eq!(load(&spec).len(), whole);
+}
+
+#[test]
+fn a_metadata_file_linked_to_another_file_is_quoted_by_a_short_excerpt_only() {
+    let Some(d) = shared::data_dir() else { return };
+    let dir = tempfile::tempdir().unwrap();
+    let root = dir.path().join("bags");
+    two_bag_classes(&d, &root);
+    let meta = root.join("CONCRETE/run_1/metadata.yaml");
+    std::fs::remove_file(&meta).unwrap();
+    // A 600 KB CSV that YAML reads as one long plain scalar.
+    std::os::unix::fs::symlink(d.join("vulpi_terrain/DIRT_ROAD/imu_1.csv"), &meta).unwrap();
+    let e = err(&format!("rosbag:{}", root.display()));
+    assert!(e.contains("metadata.yaml") && e.contains("not a rosbag2 metadata file"), "{e}");
+    assert!(e.len() < 600, "the error quotes {} characters", e.len());
+    assert!(!e.contains("0.02,"), "no rows of the linked file: {e}");
+}
+
+#[test]
+fn a_damaged_chunk_whose_crc_no_longer_matches_is_refused() {
+    let dir = tempfile::tempdir().unwrap();
+    let p = dir.path().join("a/run_1.mcap");
+    std::fs::create_dir_all(p.parent().unwrap()).unwrap();
+    {
+        // Uncompressed chunks, so a flipped byte changes a value rather than the compression.
+        let mut w = mcap::WriteOptions::new().compression(None).create(std::io::BufWriter::new(std::fs::File::create(&p).unwrap())).unwrap();
+        let schema = w.add_schema("geometry_msgs/msg/WrenchStamped", "ros2msg", b"").unwrap();
+        let ch = w.add_channel(schema, "/foot/wrench", "cdr", &BTreeMap::new()).unwrap();
+        for (i, (t, data)) in foot_run(0, 1.0).iter().enumerate() {
+            let h = mcap::records::MessageHeader { channel_id: ch, sequence: i as u32, log_time: *t as u64, publish_time: *t as u64 };
+            w.write_to_known_channel(&h, data).unwrap();
+        }
+        w.finish().unwrap();
+    }
+    std::fs::copy(&p, dir.path().join("b_run_1.mcap")).unwrap();
+    std::fs::create_dir_all(dir.path().join("b")).unwrap();
+    std::fs::rename(dir.path().join("b_run_1.mcap"), dir.path().join("b/run_1.mcap")).unwrap();
+    let spec = format!("rosbag:{}", dir.path().display());
+    load(&spec);
+    let mut bytes = std::fs::read(&p).unwrap();
+    // The last byte of the first message's force.x (a double) inside the first chunk.
+    let first = wrench(0, 1.0);
+    let at = bytes.windows(first.len()).position(|w| w == first.as_slice()).expect("the first message") + 4 + 8 + 8 + 4 + 7;
+    bytes[at] ^= 0x40;
+    std::fs::write(&p, &bytes).unwrap();
+    let e = err(&spec);
+    assert!(e.contains("run_1.mcap") && e.to_lowercase().contains("crc"), "{e}");
+}

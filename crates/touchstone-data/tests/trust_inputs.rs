@@ -176,3 +176,150 @@ fn vulpi_one_run_number_written_twice_is_refused_and_a_lone_padded_run_loads() {
     let e = err(&spec);
     assert!(e.contains("imu_01.csv and imu_1.csv are both run 1"), "{e}");
 }
+
+// ---- Ragged ends (issue 30, item 1) ----
+
+/// A copy of two shared Vulpi classes (CONCRETE runs 1–2 and DIRT_ROAD) in `dir`, with the wheel
+/// file of CONCRETE run 1 ending `cut_1` s and DIRT_ROAD's `cut_2` s before its IMU log.
+fn ragged_vulpi_copy(shared: &Path, dir: &Path, cut_1: f32, cut_2: f32) {
+    let src = shared.join("vulpi_terrain");
+    for (class, run, cut) in [("CONCRETE", 1, cut_1), ("CONCRETE", 2, 0.0), ("DIRT_ROAD", 1, cut_2)] {
+        let imu = std::fs::read_to_string(src.join(format!("{class}/imu_{run}.csv"))).unwrap();
+        let last: f32 = imu.lines().last().unwrap().split(',').next().unwrap().parse().unwrap();
+        let pro = std::fs::read_to_string(src.join(format!("{class}/pro_{run}.csv"))).unwrap();
+        let kept: Vec<&str> = pro
+            .lines()
+            .enumerate()
+            .filter(|(i, l)| *i == 0 || l.split(',').next().unwrap().parse::<f32>().unwrap() <= last - cut)
+            .map(|(_, l)| l)
+            .collect();
+        write(dir, &format!("{class}/imu_{run}.csv"), &imu);
+        write(dir, &format!("{class}/pro_{run}.csv"), &(kept.join("\n") + "\n"));
+    }
+}
+
+/// The windows of one run's group prefix, as (group, signal values).
+fn run_windows(d: &touchstone_data::Dataset, prefix: &str) -> Vec<(String, Vec<f32>)> {
+    d.samples
+        .iter()
+        .filter(|s| s.group.as_deref().is_some_and(|g| g.starts_with(prefix)))
+        .map(|s| (s.group.clone().unwrap(), s.signal.data.clone()))
+        .collect()
+}
+
+#[test]
+fn runs_whose_wheel_log_ends_early_load_with_the_windows_of_the_common_span() {
+    let Some(shared) = touchstone_data::shared::data_dir() else { return };
+    let whole = tempfile::tempdir().unwrap();
+    ragged_vulpi_copy(&shared, whole.path(), 0.0, 0.0);
+    let ragged = tempfile::tempdir().unwrap();
+    ragged_vulpi_copy(&shared, ragged.path(), 1.2, 3.0);
+    let spec = |d: &Path, extra: &str| format!("vulpi:{}{extra}", d.display());
+    let full = touchstone_data::load(&spec(whole.path(), "")).unwrap();
+    let cut = touchstone_data::load(&spec(ragged.path(), "")).unwrap_or_else(|e| panic!("ragged ends must load: {e}"));
+    // The untouched run keeps every window; a cut run keeps exactly the windows that end where
+    // its wheel log still covers (within one wheel interval, 1/15 s): a prefix of the original's.
+    assert_eq!(run_windows(&full, "CONCRETE/run2/"), run_windows(&cut, "CONCRETE/run2/"));
+    let src = shared.join("vulpi_terrain");
+    for (prefix, class, cut_s) in [("CONCRETE/run1/", "CONCRETE", 1.2f32), ("DIRT_ROAD/run1/", "DIRT_ROAD", 3.0)] {
+        let (a, b) = (run_windows(&full, prefix), run_windows(&cut, prefix));
+        let imu = std::fs::read_to_string(src.join(format!("{class}/imu_1.csv"))).unwrap();
+        let t: Vec<f32> = imu.lines().skip(1).map(|l| l.split(',').next().unwrap().parse().unwrap()).collect();
+        let pro = std::fs::read_to_string(ragged.path().join(format!("{class}/pro_1.csv"))).unwrap();
+        let wheel_end: f32 = pro.lines().last().unwrap().split(',').next().unwrap().parse().unwrap();
+        // The published protocol's windows (250-row pieces, 85-row windows every 5 rows) whose
+        // last row lies inside the covered span.
+        let covered = |end: f32| end <= wheel_end + 1.0 / 15.0 + 1e-3;
+        let mut ends = Vec::new();
+        for p0 in (0..t.len()).step_by(250) {
+            let p1 = (p0 + 250).min(t.len());
+            ends.extend((p0..).step_by(5).take_while(|s| s + 85 <= p1).map(|s| t[s + 84]));
+        }
+        assert_eq!(ends.len(), a.len(), "{prefix}: the protocol's windows of the whole run");
+        assert!(wheel_end < t[t.len() - 1] - cut_s + 0.1, "{class}: the copy's wheel log is cut");
+        assert_eq!(b.len(), ends.iter().filter(|&&e| covered(e)).count(), "{prefix}: windows of the common span");
+        assert!(b.len() < a.len(), "{prefix}: the windows past the wheel log are dropped");
+        for (i, ((ga, xa), (gb, xb))) in a.iter().zip(&b).enumerate() {
+            assert_eq!(ga, gb, "{prefix}: window {i}");
+            if ends[i] <= wheel_end {
+                assert_eq!(xa, xb, "{prefix}: window {i} is the original one, unchanged");
+            } else {
+                // Within one wheel interval past its last row the wheel value is held, not
+                // interpolated towards a row that is gone: the IMU channels are unchanged.
+                let imu = |x: &[f32]| x.chunks(10).map(|r| r[..6].to_vec()).collect::<Vec<_>>();
+                assert_eq!(imu(xa), imu(xb), "{prefix}: window {i}'s IMU rows");
+            }
+        }
+    }
+    // `span=strict` keeps today's rule: at most 1 s may be missing at either end.
+    let e = touchstone_data::load(&spec(ragged.path(), "?span=strict")).expect_err("strict refuses 1.2 s").to_string();
+    assert!(e.contains("pro_1.csv") && e.contains("do not span") && e.contains("imu_1.csv"), "{e}");
+    let e = touchstone_data::load(&spec(ragged.path(), "?span=loose")).expect_err("unknown rule").to_string();
+    assert!(e.contains("span=`loose`") && e.contains("common or strict"), "{e}");
+}
+
+#[test]
+fn a_wheel_log_covering_less_than_half_of_its_run_names_both_files() {
+    let dir = tempfile::tempdir().unwrap();
+    // 12 s of IMU, wheel rows over its first 5 s only.
+    vulpi_with_wheel(dir.path(), &(0..80).map(|i| (i as f32 * 0.0625, i as f32)).collect::<Vec<_>>());
+    let e = err(&format!("vulpi:{}", dir.path().display()));
+    assert!(e.contains("pro_1.csv") && e.contains("imu_1.csv") && e.contains("half"), "{e}");
+    // Over 7 s of the 12 it loads, with the windows of those 7 s.
+    let dir = tempfile::tempdir().unwrap();
+    vulpi_with_wheel(dir.path(), &(0..113).map(|i| (i as f32 * 0.0625, i as f32)).collect::<Vec<_>>());
+    let d = touchstone_data::load(&format!("vulpi:{}", dir.path().display())).unwrap();
+    // 7.0 s + one wheel interval covered, 354 IMU rows: a 250-row piece (5 s) gives 34 windows,
+    // the 104 rows left give 4.
+    assert_eq!(d.len(), 2 * (34 + 4), "two classes of one run each");
+}
+
+// ---- Every read bounded and regular (issue 30, items 4 and 12) ----
+
+#[test]
+fn devices_fifos_and_folders_are_refused_before_they_are_read() {
+    // `ts:/dev/zero` read 2.2 GB before anything stopped it; a FIFO blocked forever.
+    let e = err("ts:/dev/zero");
+    assert!(e.contains("/dev/zero") && e.contains("a device, not a regular file"), "{e}");
+    let dir = tempfile::tempdir().unwrap();
+    let fifo = dir.path().join("pipe.ts");
+    assert!(std::process::Command::new("mkfifo").arg(&fifo).status().unwrap().success());
+    let e = err(&format!("ts:{}", fifo.display()));
+    assert!(e.contains("pipe.ts") && e.contains("FIFO"), "{e}");
+    // A link to a device is judged by what it leads to.
+    let link = dir.path().join("zero.ts");
+    std::os::unix::fs::symlink("/dev/zero", &link).unwrap();
+    assert!(err(&format!("ts:{}", link.display())).contains("a device"));
+    // The same for CSV runs and an npz manifest.
+    let runs = dir.path().join("runs");
+    vulpi_with_wheel(&runs, &(0..200).map(|i| (i as f32 * 0.0625, i as f32)).collect::<Vec<_>>());
+    std::fs::remove_file(runs.join("A/pro_1.csv")).unwrap();
+    std::os::unix::fs::symlink("/dev/zero", runs.join("A/pro_1.csv")).unwrap();
+    let e = err(&format!("vulpi:{}", runs.display()));
+    assert!(e.contains("pro_1.csv") && e.contains("not a regular file"), "{e}");
+}
+
+#[test]
+fn a_series_length_header_that_contradicts_the_data_is_an_error() {
+    let dir = tempfile::tempdir().unwrap();
+    let head = "@problemName t\n@univariate true\n@equalLength true\n@seriesLength 4\n@classLabel true a b\n@data\n";
+    let p = dir.path().join("t.ts");
+    std::fs::write(&p, format!("{head}1,2,3,4:a\n1,2,3,4,5:b\n")).unwrap();
+    let e = err(&format!("ts:{}", p.display()));
+    assert!(e.contains("t.ts:8") && e.contains("@seriesLength 4") && e.contains("5 values"), "{e}");
+    // Honest headers load; `@equalLength false` makes the length a maximum nobody checks.
+    std::fs::write(&p, format!("{head}1,2,3,4:a\n5,6,7,8:b\n")).unwrap();
+    assert_eq!(touchstone_data::load(&format!("ts:{}", p.display())).unwrap().len(), 2);
+    std::fs::write(&p, format!("{}1,2,3:a\n5,6,7,8:b\n", head.replace("@equalLength true", "@equalLength false"))).unwrap();
+    assert_eq!(touchstone_data::load(&format!("ts:{}", p.display())).unwrap().len(), 2);
+}
+
+#[test]
+fn an_error_quotes_a_short_excerpt_of_a_long_value() {
+    let dir = tempfile::tempdir().unwrap();
+    let p = dir.path().join("long.ts");
+    let junk = "x".repeat(100_000);
+    std::fs::write(&p, format!("@problemName t\n@univariate true\n@classLabel true a b\n@data\n1,{junk},3:a\n")).unwrap();
+    let e = err(&format!("ts:{}", p.display()));
+    assert!(e.contains("long.ts:5") && e.contains("is not a number") && e.len() < 300, "{} characters", e.len());
+}

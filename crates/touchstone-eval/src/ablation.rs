@@ -11,6 +11,7 @@ use touchstone_models::fit;
 /// Trains the model on each modality alone and on all of them, on the same hold-out split, and
 /// names the leading modality (the best alone). Each model is kept under `OUT/<modalities>/`.
 pub fn ablation(a: &TrainOptions, holdout: f64) -> Result<serde_json::Value> {
+    crate::protocol::refuse_out_over_input(&a.out, &a.data)?;
     let ds = load_classification(&a.data)?;
     let _lock = crate::protocol::lock_out(&a.out)?;
     let all_names = ds.modality_names();

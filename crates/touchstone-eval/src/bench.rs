@@ -184,6 +184,7 @@ fn bench_classic(name: &str, t: usize, c: usize, classes: usize, train_n: usize,
         class_names: (0..classes).map(|k| k.to_string()).collect(),
         task: touchstone_data::TaskKind::Classification,
         streams: Vec::new(),
+        rate_hz: None,
     };
     let t0 = Instant::now();
     let model = crate::methods::lookup(name)?.fit_classes(&ds, "random", seed, false, None)?;

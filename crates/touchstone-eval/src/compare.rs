@@ -164,6 +164,7 @@ fn run_regression(ds: &Dataset, o: &CompareOptions, methods: &[&Method]) -> Resu
 /// accuracy-vs-parameters plots. Returns the report; its Markdown is in `out/report.md`.
 pub fn run(o: &CompareOptions) -> Result<serde_json::Value> {
     let (data, folds, seed, raw, out) = (o.data.as_str(), o.folds, o.seed, o.raw, o.out.as_path());
+    crate::protocol::refuse_out_over_input(out, data)?;
     let ds = touchstone_data::load(data)?;
     let _lock = crate::protocol::lock_out(out)?;
     if let Some(st) = ds.streams.first() {
@@ -188,7 +189,9 @@ pub fn run(o: &CompareOptions) -> Result<serde_json::Value> {
         }
         // A method behind a front-end (`cnn-spectrogram`) needs windows of at least one frame:
         // said now, not after the other methods have trained.
-        if let Some(f) = touchstone_models::ModelName::parse(n).ok().and_then(|model| model.default_features()) {
+        if let Some(f) =
+            touchstone_models::ModelName::parse(n).ok().and_then(|model| model.default_features()).map(|f| f.at_rate(ds.rate_hz)).transpose()?
+        {
             if let Some((i, s)) = ds.samples.iter().enumerate().find(|(_, s)| f.out_steps(s.signal.len()) == 0) {
                 bail!(
                     "--methods {n}: sample {i} of {data} has {} time steps, fewer than its spectrogram's frame of {}",

@@ -27,6 +27,10 @@ pub struct TrainingSummary {
     /// The engine that trained the model (`fast` or `burn`).
     #[serde(default)]
     pub engine: String,
+    /// The feature front-end the network read, in steps and (when given so) seconds at the
+    /// data's rate.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub front_end: Option<touchstone_data::features::Features>,
 }
 
 impl TrainingSummary {
@@ -37,6 +41,7 @@ impl TrainingSummary {
             samples_per_s: m.manifest.train_samples_per_s,
             train_s: m.manifest.train_s,
             engine: m.manifest.engine.clone(),
+            front_end: m.manifest.features.as_ref().map(|f| f.front_end.clone()),
         }
     }
 }
@@ -266,10 +271,21 @@ impl Scores for ClassificationMetrics {
                 "| training | {} epochs (best {}), {:.1} s, {:.0} samples/s, {} engine |\n",
                 t.epochs_run, t.best_epoch, t.train_s, t.samples_per_s, t.engine
             );
+            if let Some(f) = &t.front_end {
+                s += &format!("| front-end | {} |\n", f.describe());
+            }
         }
         s += "\n## Per class\n\n| class | accuracy | precision | F1 | support |\n|---|---|---|---|---|\n";
         for c in &m.per_class {
             s += &format!("| {} | {:.4} | {:.4} | {:.4} | {} |\n", c.class, c.accuracy, c.precision, c.f1, c.support);
+        }
+        if m.confusion.len() > plot::MAX_CONFUSION_CLASSES {
+            s += &format!(
+                "\n## Confusion matrix\n\n{} classes: the matrix is in report.json (`confusion`); it is tabled and drawn up to {} classes.\n",
+                m.confusion.len(),
+                plot::MAX_CONFUSION_CLASSES
+            );
+            return s;
         }
         s += "\n## Confusion matrix (rows: true, columns: predicted; counts, row %)\n\n";
         s += &format!(
@@ -347,7 +363,9 @@ impl Scores for ClassificationMetrics {
                 m.n_samples
             );
         }
-        s += "\n![summed confusion matrix](confusion.png)\n";
+        if c.confusion.len() <= plot::MAX_CONFUSION_CLASSES {
+            s += "\n![summed confusion matrix](confusion.png)\n";
+        }
         s
     }
 

@@ -72,15 +72,19 @@ fn header_order(cells: &[&str], channels: &[String]) -> Result<Vec<usize>> {
 
 /// One time step: `n` finite numbers, reordered by `order` if the input had a header.
 pub fn parse_row(line: &str, at: &str, n: usize, order: Option<&[usize]>) -> Result<Vec<f32>> {
+    if line.contains('\t') && !line.contains(',') {
+        bail!("{at}: the values are separated by tabs: rows must be comma-separated ({n} numbers)");
+    }
     let vals: Vec<f32> = line
         .split(',')
         .enumerate()
         .map(|(j, v)| {
             let v = v.trim();
+            let shown = touchstone_data::io::excerpt(v, 40);
             match v.parse::<f32>() {
                 Ok(x) if x.is_finite() => Ok(x),
-                Ok(_) => bail!("{at}: column {}: non-finite value `{v}`", j + 1),
-                Err(_) => bail!("{at}: column {}: `{v}` is not a number", j + 1),
+                Ok(_) => bail!("{at}: column {}: non-finite value `{shown}`", j + 1),
+                Err(_) => bail!("{at}: column {}: `{shown}` is not a number", j + 1),
             }
         })
         .collect::<Result<_>>()?;
@@ -93,12 +97,46 @@ pub fn parse_row(line: &str, at: &str, n: usize, order: Option<&[usize]>) -> Res
     })
 }
 
-/// Reads all of a reader (stdin), line by line.
-pub fn read_all(reader: impl BufRead) -> Result<String> {
-    let mut s = String::new();
-    for line in reader.lines() {
-        s.push_str(&line.context("reading stdin")?);
+/// The longest line `predict` reads from stdin, for rows of `channels` numbers: 64 bytes a value
+/// (a float's longest text is under 50) and never under 64 KiB. A longer line is refused
+/// before it is held whole: a stream without a newline would otherwise grow without end.
+pub fn max_line_bytes(channels: usize) -> usize {
+    (channels.saturating_mul(64)).max(64 << 10)
+}
+
+/// The next line of `reader` (without its line ending) into `buf`, refused past `limit` bytes;
+/// `false` at the end of the input. `line` is its 1-based number, for the message.
+pub fn read_line_bounded(reader: &mut impl BufRead, buf: &mut String, limit: usize, line: usize) -> Result<bool> {
+    use std::io::Read;
+    let mut bytes = Vec::new();
+    reader.by_ref().take(limit as u64 + 1).read_until(b'\n', &mut bytes).context("reading stdin")?;
+    if bytes.is_empty() {
+        return Ok(false);
+    }
+    if bytes.last() == Some(&b'\n') {
+        bytes.pop();
+        if bytes.last() == Some(&b'\r') {
+            bytes.pop();
+        }
+    } else if bytes.len() > limit {
+        bail!("<stdin>:{line}: a line of more than {limit} bytes: rows are a time step's values, one row per line");
+    }
+    *buf = String::from_utf8(bytes).map_err(|_| anyhow::anyhow!("<stdin>:{line}: not UTF-8 text"))?;
+    Ok(true)
+}
+
+/// Reads all of a reader (stdin), line by line: lines of at most `max_line` bytes, at most the
+/// input limit in all (`touchstone_data::io::max_input_bytes`).
+pub fn read_all(mut reader: impl BufRead, max_line: usize) -> Result<String> {
+    let (mut s, mut line, mut n) = (String::new(), String::new(), 0);
+    let limit = touchstone_data::io::max_input_bytes();
+    while read_line_bounded(&mut reader, &mut line, max_line, n + 1)? {
+        n += 1;
+        s.push_str(&line);
         s.push('\n');
+        if s.len() as u64 > limit {
+            bail!("<stdin>: more than {limit} bytes (TOUCHSTONE_MAX_INPUT_GIB raises the limit)");
+        }
     }
     Ok(s)
 }

@@ -94,8 +94,22 @@ pub fn heatmap_png(path: &Path, title: &str, row_labels: &[String], col_labels: 
     std::fs::rename(&tmp, path).map_err(|e| DataError::io(path, e))
 }
 
-/// A row-normalised confusion matrix heat map with counts and percentages in each cell.
+/// The most classes a confusion matrix is drawn (and tabled in Markdown) for: above it the
+/// picture would be tens of thousands of pixels wide (5,000 classes made plotters ask for
+/// gigabytes and panic); the matrix is still in `report.json`.
+pub const MAX_CONFUSION_CLASSES: usize = 100;
+
+/// A row-normalised confusion matrix heat map with counts and percentages in each cell; nothing
+/// (and a note) above [`MAX_CONFUSION_CLASSES`].
 pub fn confusion_png(path: &Path, confusion: &[Vec<usize>], class_names: &[String], title: &str) -> Result<()> {
+    if confusion.len() > MAX_CONFUSION_CLASSES {
+        touchstone_data::note!(
+            "note: {} classes: no {} above {MAX_CONFUSION_CLASSES} classes (the matrix is in report.json)",
+            confusion.len(),
+            path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default()
+        );
+        return Ok(());
+    }
     let cells: Vec<Vec<Cell>> = confusion
         .iter()
         .map(|row| {

@@ -55,17 +55,18 @@ pub fn run(o: &PredictOptions, stdin: impl BufRead, out: &mut impl Write) -> Res
     }
     // Whole samples (with any streams and images) from a data spec; bare signals otherwise.
     let samples: Vec<touchstone_data::Sample> = if input_arg == "-" {
-        bare_samples(input::parse_csv(&input::read_all(stdin)?, "<stdin>", &channels)?)
+        bare_samples(input::parse_csv(&input::read_all(stdin, input::max_line_bytes(channels.len()))?, "<stdin>", &channels)?)
     } else if touchstone_data::spec::FORMATS.iter().any(|f| input_arg.starts_with(&format!("{f}:"))) {
         let ds = touchstone_data::load(input_arg)?;
         model.check_compatible(&ds)?;
         ds.samples
     } else {
         let p = Path::new(input_arg);
-        let text = std::fs::read_to_string(p).with_context(|| format!("{}", p.display()))?;
+        let text = touchstone_data::io::read_to_string(p)?;
         bare_samples(input::parse_csv(&text, input_arg, &channels)?)
     };
-    check_lengths(&samples, model.seq_len(), o.crop_longer, input_arg)?;
+    let remedy = format!("pass --length-mismatch crop to use the first {}", model.seq_len());
+    check_lengths(&samples, model.seq_len(), o.crop_longer, input_arg, &remedy)?;
     if model.is_regression() {
         let signals: Vec<touchstone_data::Signal> = samples.into_iter().map(|s| s.signal).collect();
         for (i, v) in model.predict_values(&signals).with_context(|| format!("model {}", o.model.display()))?.into_iter().enumerate() {
@@ -92,15 +93,14 @@ pub fn run(o: &PredictOptions, stdin: impl BufRead, out: &mut impl Write) -> Res
 
 /// A sample longer than the model's window would be cut without a word: refuse it unless asked
 /// to crop; say how many shorter ones are padded.
-fn check_lengths(samples: &[touchstone_data::Sample], window: usize, crop_longer: bool, source: &str) -> Result<()> {
+/// `eval` applies the same rule (without the crop: a score of cropped windows is not the
+/// model's score on that data).
+pub(crate) fn check_lengths(samples: &[touchstone_data::Sample], window: usize, crop_longer: bool, source: &str, remedy: &str) -> Result<()> {
     let longer: Vec<usize> = samples.iter().enumerate().filter(|(_, s)| s.signal.len() > window).map(|(i, _)| i).collect();
     if let Some(&first) = longer.first() {
         let rows = samples[first].signal.len();
         if !crop_longer {
-            bail!(
-                "{source}: sample {first} has {rows} time steps, the model reads {window} ({} such samples): pass --length-mismatch crop to use the first {window}",
-                longer.len()
-            );
+            bail!("{source}: sample {first} has {rows} time steps, the model reads {window} ({} such samples): {remedy}", longer.len());
         }
         touchstone_data::note!("note: {source}: {} samples longer than the model's {window} steps were cut to their first {window}", longer.len());
     }
@@ -126,17 +126,20 @@ fn bare_samples(signals: Vec<touchstone_data::Signal>) -> Vec<touchstone_data::S
 }
 
 /// A ring buffer of the last T time steps from stdin, classified every `stride` new steps.
-fn predict_stream(model: &TrainedModel, stride: usize, stdin: impl BufRead, out: &mut impl Write) -> Result<()> {
+fn predict_stream(model: &TrainedModel, stride: usize, mut stdin: impl BufRead, out: &mut impl Write) -> Result<()> {
     let c = model.manifest.channel_names.len();
     let mut window = touchstone_models::infer::WindowClassifier::new(model)?;
     let mut since = 0usize;
     let mut step = 0usize;
-    for (i, line) in stdin.lines().enumerate() {
-        let line = line.context("reading stdin")?;
+    let (mut line, max_line) = (String::new(), input::max_line_bytes(c));
+    for i in 0.. {
+        if !input::read_line_bounded(&mut stdin, &mut line, max_line, i + 1)? {
+            break;
+        }
         if line.trim().is_empty() {
             continue;
         }
-        if i == 0 && line.split(',').any(|v| v.trim().parse::<f32>().is_err()) {
+        if i == 0 && !line.contains('\t') && line.split(',').any(|v| v.trim().parse::<f32>().is_err()) {
             bail!(
                 "<stdin>:1: --stream takes rows of {c} numbers in the model's channel order ({}), without a header",
                 model.manifest.channel_names.join(",")

@@ -181,7 +181,10 @@ pub fn fit_options(a: &TrainOptions, ds: &Dataset) -> Result<FitOptions> {
     }
     let model = ModelName::parse(&a.model)?;
     let features = a.features.as_deref().map(str::parse::<touchstone_data::features::Features>).transpose()?;
-    if let Some(f) = features.as_ref().or(model.default_features().as_ref()) {
+    // Seconds become steps at the data's rate now, so the checks below and the fold stamps see
+    // the frames that will be trained on.
+    let features = features.or(model.default_features()).map(|f| f.at_rate(ds.rate_hz)).transpose()?;
+    if let Some(f) = features.as_ref() {
         // Before any training: the channels it names exist and every window holds a frame.
         let layout = f.layout(&ds.channel_names, &ds.effective_modalities())?;
         if let Some((i, s)) = ds.samples.iter().enumerate().find(|(_, s)| f.out_steps(s.signal.len()) == 0) {
@@ -292,6 +295,47 @@ fn warn_single_modality(opts: &FitOptions, ds: &Dataset) {
     }
 }
 
+/// Refuses an output (`--out` folder or file) that is, or is inside, the input `data` names (its
+/// path, or a `labels=` / `manifest=` file of it): writing there would overwrite a recording, or
+/// leave a model folder inside a data root that then no longer loads.
+pub fn refuse_out_over_input(out: &Path, data: &str) -> Result<()> {
+    let Ok(spec) = touchstone_data::DataSpec::parse(data) else { return Ok(()) };
+    let mut inputs = vec![spec.path.clone()];
+    inputs.extend(["labels", "manifest"].iter().filter_map(|k| spec.option(k)).map(PathBuf::from));
+    let out_real = resolved(out);
+    for input in inputs {
+        let Ok(input_real) = std::fs::canonicalize(&input) else { continue };
+        if out_real == input_real || (input_real.is_dir() && out_real.starts_with(&input_real)) {
+            bail!(
+                "--out {}: {} the input {}: an output never goes into its data; choose a place outside it",
+                out.display(),
+                if out_real == input_real { "is" } else { "is inside" },
+                input.display()
+            );
+        }
+    }
+    Ok(())
+}
+
+/// `p` with its longest existing ancestor resolved (links followed) and the rest appended.
+fn resolved(p: &Path) -> PathBuf {
+    let abs = std::path::absolute(p).unwrap_or_else(|_| p.to_path_buf());
+    let mut rest = Vec::new();
+    let mut here = abs.as_path();
+    loop {
+        if let Ok(real) = std::fs::canonicalize(here) {
+            return rest.iter().rev().fold(real, |acc: PathBuf, part| acc.join(part));
+        }
+        match (here.parent(), here.file_name()) {
+            (Some(parent), Some(name)) => {
+                rest.push(name.to_os_string());
+                here = parent;
+            }
+            _ => return abs,
+        }
+    }
+}
+
 /// Takes the exclusive lock of an output folder (created if missing) for as long as the returned
 /// file lives: a second run into the same `--out` is refused at once instead of both writing
 /// over each other. Also the first write into the folder, so an `--out` that cannot be written
@@ -374,6 +418,7 @@ fn clear_checkpoint(dir: &Path, no_resume: bool) -> Result<()> {
 /// `train`: trains on the training side (resuming from `out/checkpoint`), tests on the data's own
 /// test split or a hold-out of `holdout`, and writes the model and its report into `out`.
 pub fn train(a: &TrainOptions, holdout: f64) -> Result<AnyEvaluation> {
+    refuse_out_over_input(&a.out, &a.data)?;
     let ds = load_supervised(&a.data)?;
     let _lock = lock_out(&a.out)?;
     let opts = fit_options(a, &ds)?;
@@ -433,6 +478,12 @@ pub fn eval(model_dir: &Path, data: &str, split: &str, out: &Path, latency_calls
     }
     model.check_compatible(&ds)?;
     let part = held_out(&model, &ds, data, split)?;
+    // One rule with `predict`: a window longer than the model's is refused, a shorter one padded.
+    if model.manifest.streams.is_empty() {
+        let remedy = format!("a score is of whole windows, so load the data cut into windows of {} steps (the spec's window=)", model.seq_len());
+        crate::predict::check_lengths(&part.samples, model.seq_len(), false, data, &remedy)?;
+    }
+    refuse_out_over_input(out, data)?;
     let _lock = lock_out(out)?;
     let mut r = evaluate(&model, &part, split, latency_calls)?;
     r.set_data(data);
@@ -492,6 +543,7 @@ pub fn cross_validate_as(
     launch: Option<&FoldLauncher<'_>>,
     on_fold: impl FnMut(usize, &str),
 ) -> Result<CvOutcome> {
+    refuse_out_over_input(&a.out, &a.data)?;
     match how {
         CvRun::All { jobs } if jobs == 0 || jobs > MAX_JOBS => bail!("--jobs {jobs}: expected 1 to {MAX_JOBS} folds at once"),
         CvRun::Fold(f) if f == 0 || f > k => bail!("--fold {f}: expected a fold from 1 to --folds {k}"),
@@ -589,11 +641,13 @@ fn run_fold<S: Scores>(ds: &Dataset, folds: &[Fold], i: usize, opts: &FitOptions
 /// A finished fold's report, refused unless its stamp matches this run's fold.
 fn read_fold<S: Scores>(ds: &Dataset, folds: &[Fold], i: usize, opts: &FitOptions, out: &Path) -> Result<Evaluation<S>> {
     let dir = out.join(format!("fold-{}", i + 1));
-    io::finish_pending_commit(&dir)?;
+    let committed = io::finish_pending_commit(&dir)?;
     let read = |name: &str| -> Result<serde_json::Value> {
         let path = dir.join(name);
-        let text =
-            std::fs::read_to_string(&path).with_context(|| format!("--merge: {} is missing: fold {} has not finished", path.display(), i + 1))?;
+        let bytes = committed
+            .read(name, io::MAX_TEXT_BYTES)
+            .with_context(|| format!("--merge: {} is missing: fold {} has not finished", path.display(), i + 1))?;
+        let text = String::from_utf8(bytes).with_context(|| format!("{}: not UTF-8 text", path.display()))?;
         serde_json::from_str(&text).with_context(|| format!("{}: not valid JSON", path.display()))
     };
     let stamp = read(FOLD_STAMP)?;

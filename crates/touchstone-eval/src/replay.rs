@@ -73,6 +73,7 @@ fn training_stride(model: &TrainedModel, dt_s: f32) -> usize {
 
 /// Replays every bag `input` names through `model` every `stride` steps and writes `out`.
 pub fn run(model: &TrainedModel, input: &str, stride: Option<usize>, out: &Path) -> Result<ReplaySummary> {
+    crate::protocol::refuse_out_over_input(out, input)?;
     let spec = DataSpec::parse(input)?;
     let started = Instant::now();
     let bags = rosbag::replay(&spec)?;

@@ -17,6 +17,8 @@ pub fn sim2real(a: &TrainOptions, real_spec: &str, counts: &[usize]) -> Result<s
     use rand::SeedableRng;
     let sim = load_supervised(&a.data)?;
     let real = load_supervised(real_spec)?;
+    crate::protocol::refuse_out_over_input(&a.out, &a.data)?;
+    crate::protocol::refuse_out_over_input(&a.out, real_spec)?;
     let _lock = crate::protocol::lock_out(&a.out)?;
     if sim.task != TaskKind::Regression || real.task != TaskKind::Regression {
         bail!("sim2real: both sets need a real-valued target ({} is {:?}, {real_spec} is {:?})", a.data, sim.task, real.task);

@@ -66,10 +66,13 @@ fn mutants_of_a_model_folder_and_a_sample_predict_or_fail_naming_the_file() {
     let manifest = std::fs::read(trained.join("model.json")).unwrap();
     let weights = std::fs::read(trained.join("model.bpk")).unwrap();
     let sample = sample_csv(&d);
-    // Without the checksum, mutated weights reach burn's reader instead of the checksum test.
-    let mut unchecked: serde_json::Value = serde_json::from_slice(&manifest).unwrap();
-    unchecked.as_object_mut().unwrap().remove("weights_sha256");
-    let unchecked = serde_json::to_vec_pretty(&unchecked).unwrap();
+    // With the checksum of the mutated weights (a stamp that matches, as a re-stamp of a damaged
+    // file would write), they reach burn's reader instead of stopping at the checksum test.
+    let stamped = |weights: &[u8]| {
+        let mut m: serde_json::Value = serde_json::from_slice(&manifest).unwrap();
+        m["weights_sha256"] = serde_json::Value::String(touchstone_models::artifact::sha256_hex(weights));
+        serde_json::to_vec_pretty(&m).unwrap()
+    };
 
     // (which file, how many mutants, whether the manifest keeps its checksum)
     let plan = [("model.json", 90, true), ("model.bpk", 20, true), ("model.bpk", 60, false), ("sample.csv", 80, true)];
@@ -81,17 +84,17 @@ fn mutants_of_a_model_folder_and_a_sample_predict_or_fail_naming_the_file() {
             let model = dir.join("model");
             std::fs::create_dir_all(&model).unwrap();
             let mut files = [manifest.clone(), weights.clone(), sample.clone()];
-            if !checked {
-                files[0] = unchecked.clone();
-            }
             let i = ["model.json", "model.bpk", "sample.csv"].iter().position(|f| *f == target).unwrap();
             let (how, bytes) = m.mutate(&files[i]);
             files[i] = bytes;
+            if !checked {
+                files[0] = stamped(&files[1]);
+            }
             std::fs::write(model.join("model.json"), &files[0]).unwrap();
             std::fs::write(model.join("model.bpk"), &files[1]).unwrap();
             let input = dir.join("sample.csv");
             std::fs::write(&input, &files[2]).unwrap();
-            let what = format!("{target} mutant {k}{} ({how})", if checked { "" } else { " without weights_sha256" });
+            let what = format!("{target} mutant {k}{} ({how})", if checked { "" } else { " with weights_sha256 re-stamped" });
             if check(&what, model.clone(), input.clone(), &[&model, &input]) {
                 served += 1;
             } else {

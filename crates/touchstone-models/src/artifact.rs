@@ -116,8 +116,37 @@ impl Manifest {
     /// standardisers that are finite with positive spreads (a `std` of 0 made every probability
     /// NaN while a class was still printed). Returns `field: what was expected`.
     pub fn validate(&self) -> std::result::Result<(), String> {
+        let name = crate::registry::ModelName::parse(&self.model).map_err(|e| format!("model: {e}"))?;
+        if !self.config.matches(&name) {
+            return Err(format!("config: not the configuration of a `{}` network", self.model));
+        }
+        if !["fast", "burn"].contains(&self.engine.as_str()) {
+            return Err(format!("engine: `{}`, expected fast or burn", touchstone_data::io::excerpt(&self.engine, 40)));
+        }
         self.config.validate().map_err(|e| format!("config.{e}"))?;
+        distinct_names("class_names", &self.class_names)?;
+        distinct_names("channel_names", &self.channel_names)?;
         let channels = self.config.n_channels();
+        let mut modality_names: Vec<&str> = Vec::new();
+        let mut claimed = vec![None; channels];
+        for (i, m) in self.modalities.iter().enumerate() {
+            check_name(&format!("modalities[{i}].name"), &m.name)?;
+            if modality_names.contains(&m.name.as_str()) {
+                return Err(format!("modalities[{i}].name: `{}` twice, expected distinct modality names", m.name));
+            }
+            modality_names.push(&m.name);
+            if m.channels.is_empty() {
+                return Err(format!("modalities[{i}].channels: empty, expected channel indices"));
+            }
+            for &c in &m.channels {
+                let Some(slot) = claimed.get_mut(c) else {
+                    return Err(format!("modalities[{i}].channels: channel {c}, expected an index below the network's {channels} input channels"));
+                };
+                if let Some(j) = slot.replace(i) {
+                    return Err(format!("modalities[{i}].channels: channel {c} is already modality {j}'s, expected each channel in one modality"));
+                }
+            }
+        }
         match &self.features {
             None if self.channel_names.len() != channels => {
                 return Err(format!("channel_names: {} names, expected the config's {channels} channels", self.channel_names.len()));
@@ -182,6 +211,30 @@ impl Manifest {
     }
 }
 
+/// A name from a manifest: non-empty and free of control characters (a NUL would cut it short in
+/// any C tool that reads the output).
+fn check_name(field: &str, name: &str) -> std::result::Result<(), String> {
+    if name.is_empty() {
+        return Err(format!("{field}: empty, expected a name"));
+    }
+    if name.chars().any(char::is_control) {
+        return Err(format!("{field}: `{}` holds a control character, expected printable text", touchstone_data::io::excerpt(name, 60)));
+    }
+    Ok(())
+}
+
+/// Names that must all differ (two classes of one name print as one class).
+fn distinct_names(field: &str, names: &[String]) -> std::result::Result<(), String> {
+    let mut seen = std::collections::HashMap::new();
+    for (i, n) in names.iter().enumerate() {
+        check_name(&format!("{field}[{i}]"), n)?;
+        if let Some(j) = seen.insert(n.as_str(), i) {
+            return Err(format!("{field}[{i}]: `{}` is also {field}[{j}], expected distinct names", touchstone_data::io::excerpt(n, 60)));
+        }
+    }
+    Ok(())
+}
+
 /// The burnpack bytes of `net` with its tensors' parameter ids renumbered 1, 2, … in file order.
 /// burn draws each parameter's id (and each BatchNorm running statistic's) at random and the file
 /// stores it, so without this the same weights — the same data and seed — gave different
@@ -203,8 +256,30 @@ fn canonical_weights(net: &Classifier) -> std::result::Result<Vec<u8>, String> {
     Ok(out.to_vec())
 }
 
-/// The SHA-256 of bytes, as lowercase hex.
-fn sha256_hex(bytes: &[u8]) -> String {
+/// The most bytes a configuration's `model.bpk` may hold: its parameters as f32 with room for
+/// the file's names and alignment (a weights file linked to `/dev/zero`, or 10 GB of anything,
+/// is refused before it is read).
+fn max_weights_bytes(net: &Classifier) -> u64 {
+    let params = net.num_params() as u64;
+    params.saturating_mul(8).saturating_add(16 << 20)
+}
+
+/// Every key of the manifest's `config` object must be a field of the configuration it parsed
+/// as: `config` is read untagged, so a misspelt or foreign field (`n_layers` in a TCN) was
+/// silently dropped, or made the whole object parse as another family's defaults.
+fn check_config_fields(text: &str, config: &ModelConfig) -> std::result::Result<(), String> {
+    let raw: serde_json::Value = serde_json::from_str(text).map_err(|e| format!("corrupt manifest: {e}"))?;
+    let known = serde_json::to_value(config).map_err(|e| e.to_string())?;
+    if let (Some(raw), Some(known)) = (raw.get("config").and_then(|c| c.as_object()), known.as_object()) {
+        if let Some(k) = raw.keys().find(|k| !known.contains_key(k.as_str())) {
+            return Err(format!("config.{}: not a field of this model's configuration", touchstone_data::io::excerpt(k, 40)));
+        }
+    }
+    Ok(())
+}
+
+/// The SHA-256 of bytes, as lowercase hex (`weights_sha256`).
+pub fn sha256_hex(bytes: &[u8]) -> String {
     use sha2::Digest;
     sha2::Sha256::digest(bytes).iter().map(|b| format!("{b:02x}")).collect()
 }
@@ -229,42 +304,78 @@ impl TrainedModel {
         if !dir.is_dir() {
             return Err(err(dir, "not a model directory (expected model.json and model.bpk)"));
         }
-        touchstone_data::io::finish_pending_commit(dir)?;
-        let text = std::fs::read_to_string(&mp).map_err(|e| err(&mp, e.to_string()))?;
+        let committed = touchstone_data::io::finish_pending_commit(dir)?;
+        let text = String::from_utf8(committed.read(MANIFEST, touchstone_data::io::MAX_TEXT_BYTES)?).map_err(|_| err(&mp, "not UTF-8 text"))?;
         // A number beyond f32 (e.g. 1e39) is "out of range" to serde_json's exact float parser,
         // an error without the field's name; read through a JSON value it becomes infinite and
         // the checks below name the field. Every other fault keeps the parser's line and column.
         let manifest: Manifest = serde_json::from_str(&text)
             .or_else(|e| serde_json::from_str::<serde_json::Value>(&text).and_then(serde_json::from_value).map_err(|_| e))
-            .map_err(|e| err(&mp, format!("corrupt manifest: {e}")))?;
+            .map_err(|e| err(&mp, format!("corrupt manifest: {}", touchstone_data::io::excerpt(&e.to_string(), 200))))?;
+        check_config_fields(&text, &manifest.config).map_err(|e| err(&mp, e))?;
         if manifest.format_version != FORMAT_VERSION {
             return Err(err(&mp, format!("format_version {} (this build reads {FORMAT_VERSION})", manifest.format_version)));
         }
         manifest.validate().map_err(|e| err(&mp, e))?;
         let wp = dir.join(WEIGHTS);
-        if !wp.exists() {
+        if !committed.path(WEIGHTS).exists() {
             return Err(err(&wp, "missing weights file"));
         }
         // Read once into memory: the checksum is of the bytes that are loaded, and burn's file
         // loader reads tensors lazily by path, so a model loaded from a folder that a later
         // commit replaced (or a temporary folder since removed) read the new file's weights or
         // panicked at its first prediction.
-        let bytes = std::fs::read(&wp).map_err(|e| err(&wp, e.to_string()))?;
-        if let Some(want) = &manifest.weights_sha256 {
-            let got = sha256_hex(&bytes);
-            if &got != want {
-                return Err(err(
-                    &wp,
-                    format!("checksum {got} differs from model.json's weights_sha256 {want}: the weights file is corrupted or not this model's"),
-                ));
-            }
-        }
+        let Some(want) = &manifest.weights_sha256 else {
+            return Err(err(
+                &mp,
+                format!(
+                    "weights_sha256: missing, so the weights cannot be checked (a folder written before checksums, or the field was removed); if model.bpk is the one you trained, stamp it with `touchstone restamp {}`",
+                    dir.display()
+                ),
+            ));
+        };
         let device = crate::device::inference_device();
+        let fresh = manifest.config.init(&device);
+        let bytes = committed.read(WEIGHTS, max_weights_bytes(&fresh))?;
+        let got = sha256_hex(&bytes);
+        if &got != want {
+            return Err(err(
+                &wp,
+                format!(
+                    "checksum {got} differs from model.json's weights_sha256 {}: the weights file is corrupted or not this model's",
+                    touchstone_data::io::excerpt(want, 64)
+                ),
+            ));
+        }
         let record = burn::store::ModuleRecord::from_bytes(burn::tensor::Bytes::from_bytes_vec(bytes))
             .map_err(|e| err(&wp, format!("corrupt or mismatched weights: {e}")))?;
-        let net = manifest.config.init(&device).try_load_record(record).map_err(|e| err(&wp, format!("corrupt or mismatched weights: {e}")))?.valid();
+        let net = fresh.try_load_record(record).map_err(|e| err(&wp, format!("corrupt or mismatched weights: {e}")))?.valid();
         let front_end = manifest.plan_front_end().map_err(|e| err(&mp, e))?;
         Ok(TrainedModel { manifest, net, device, fast: Default::default(), front_end })
+    }
+
+    /// Writes the SHA-256 of the folder's `model.bpk` into its `model.json` (`touchstone restamp`):
+    /// for a folder written before manifests carried the checksum. The manifest must parse and
+    /// validate; the weights are then checked by loading the folder, so a file that is not this
+    /// model's is refused, not stamped.
+    pub fn restamp(dir: &Path) -> Result<String> {
+        let mp = dir.join(MANIFEST);
+        let wp = dir.join(WEIGHTS);
+        let text = touchstone_data::io::read_text(&mp, touchstone_data::io::MAX_TEXT_BYTES)?;
+        let mut manifest: Manifest =
+            serde_json::from_str(&text).map_err(|e| err(&mp, format!("corrupt manifest: {}", touchstone_data::io::excerpt(&e.to_string(), 200))))?;
+        manifest.validate().map_err(|e| err(&mp, e))?;
+        let bytes = touchstone_data::io::read_bounded(&wp, max_weights_bytes(&manifest.config.init(&crate::device::inference_device())))?;
+        let digest = sha256_hex(&bytes);
+        let previous = manifest.weights_sha256.replace(digest.clone());
+        touchstone_data::io::commit_folder(dir, |stage| write_json_atomic(&stage.join(MANIFEST), &manifest).map_err(ModelError::from))?;
+        if let Err(e) = TrainedModel::load(dir) {
+            // Put the manifest back as it was: the weights do not fit this model.
+            manifest.weights_sha256 = previous;
+            touchstone_data::io::commit_folder(dir, |stage| write_json_atomic(&stage.join(MANIFEST), &manifest).map_err(ModelError::from))?;
+            return Err(e);
+        }
+        Ok(digest)
     }
 
     /// Refuses data whose channels differ from the model's, saying what differs.

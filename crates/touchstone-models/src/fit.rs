@@ -28,8 +28,9 @@ pub struct FitOptions {
     /// Refuse, before training, data whose shape needs more memory than this (GiB): a `.ts`
     /// case of 200,000 steps once made HAPTR try 10 TB of attention.
     pub max_memory_gib: f64,
-    /// A feature front-end applied to every raw signal before the standardiser (`--features`;
-    /// `None`: the model's own default, e.g. `cnn-spectrogram`'s published spectrogram).
+    /// A feature front-end applied to every raw signal before the standardiser (`--features`, at
+    /// the data's rate: `Features::at_rate`; `None`: the model's own default, e.g.
+    /// `cnn-spectrogram`'s published spectrogram).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub features: Option<Features>,
 }
@@ -41,9 +42,21 @@ pub const DEFAULT_MAX_MEMORY_GIB: f64 = 16.0;
 /// attention models the T × T scores of every head and layer of a batch, kept for the backward
 /// pass (about three copies: scores, softmax, gradient). An estimate, made to refuse the
 /// impossible before the first epoch, not to budget the possible.
+///
+/// The number of classes counts too: the evaluation holds every sample's probabilities and the
+/// report a K × K confusion matrix (counts and row shares, in JSON and Markdown), about 40 bytes
+/// a cell in all.
 fn check_memory(cfg: &ModelConfig, batch: usize, samples: usize, seq_len: usize, channels: usize, limit_gib: f64) -> Result<()> {
     const GIB: f64 = (1u64 << 30) as f64;
-    let data = samples as f64 * seq_len as f64 * channels as f64 * 4.0 / GIB;
+    let classes = cfg.n_classes() as f64;
+    let per_class = (classes * classes * 40.0 + samples as f64 * classes * 8.0) / GIB;
+    if per_class > limit_gib {
+        return Err(ModelError::Invalid(format!(
+            "{} classes need about {per_class:.1} GiB for their probabilities and confusion matrix, above --max-memory-gib {limit_gib}: is the label column a class (not an id or a measurement)?",
+            cfg.n_classes()
+        )));
+    }
+    let data = per_class + samples as f64 * seq_len as f64 * channels as f64 * 4.0 / GIB;
     let attention = match cfg {
         ModelConfig::Haptr(c) => batch as f64 * c.n_heads as f64 * (seq_len as f64).powi(2) * 4.0 * 3.0 * c.n_layers as f64 / GIB,
         _ => 0.0,
@@ -65,7 +78,12 @@ fn check_memory(cfg: &ModelConfig, batch: usize, samples: usize, seq_len: usize,
 /// With a front-end (`opts.features`, or the model's default) the network learns the front-end's
 /// output, and the model keeps the raw channel names and window length for its callers.
 pub fn fit(raw: &Dataset, opts: &FitOptions, checkpoint_dir: Option<&Path>) -> Result<TrainedModel> {
-    let front_end = opts.features.clone().or_else(|| opts.model.default_features());
+    // The model's default front-end is in seconds: steps at the data's rate, recorded in
+    // model.json (given features come at the data's rate from the caller's options).
+    let front_end = match &opts.features {
+        Some(f) => Some(f.clone()),
+        None => opts.model.default_features().map(|f| f.at_rate(raw.rate_hz)).transpose()?,
+    };
     if opts.model.needs_spectrogram() && front_end.is_none() {
         return Err(ModelError::Invalid(format!("{} reads a spectrogram: pass --features spectrogram[:...]", opts.model.as_str())));
     }

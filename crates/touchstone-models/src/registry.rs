@@ -290,11 +290,27 @@ impl ModelConfig {
                 }
                 modalities(&c.modalities, c.n_channels)
             }
-            ModelConfig::Tcn(c) => bounded("levels", c.levels, 64),
-            ModelConfig::CnnRnn(_) | ModelConfig::Conv(_) => Ok(()),
+            ModelConfig::Tcn(c) => {
+                bounded("levels", c.levels, 64)?;
+                bounded("hidden", c.hidden, MAX_WIDTH)?;
+                bounded("mlp", c.mlp, MAX_WIDTH)?;
+                bounded("kernel", c.kernel, 1024)
+            }
+            ModelConfig::CnnRnn(c) => {
+                bounded("conv_layers", c.conv_layers, 64)?;
+                bounded("conv_channels", c.conv_channels, MAX_WIDTH)?;
+                bounded("kernel", c.kernel, 1024)?;
+                bounded("hidden", c.hidden, MAX_WIDTH)?;
+                bounded("mlp", c.mlp, MAX_WIDTH)
+            }
+            ModelConfig::Conv(c) => bounded("lstm_units", c.lstm_units, MAX_WIDTH),
             ModelConfig::SpectrogramCnn(c) => c.validate(),
             ModelConfig::Fusion(c) => {
                 bounded("latent", c.latent, MAX_WIDTH)?;
+                bounded("conv_filters", c.conv_filters, MAX_WIDTH)?;
+                bounded("lstm_units", c.lstm_units, MAX_WIDTH)?;
+                bounded("hidden", c.hidden, MAX_WIDTH)?;
+                bounded("rank", c.rank, MAX_WIDTH)?;
                 modalities(&c.modalities, c.n_channels)?;
                 for (i, s) in c.streams.iter().enumerate() {
                     bounded(&format!("streams[{i}].seq_len"), s.seq_len, MAX_STEPS)?;
@@ -302,6 +318,23 @@ impl ModelConfig {
                 }
                 Ok(())
             }
+        }
+    }
+
+    /// Whether this configuration is the kind of network `name` builds (a manifest's `model` and
+    /// `config` must agree: `config` is read untagged, so a hand-edited one can parse as another
+    /// family's).
+    pub fn matches(&self, name: &ModelName) -> bool {
+        match (self, name.family) {
+            (ModelConfig::Haptr(c), Family::Haptr) => !c.modality_attention,
+            (ModelConfig::Haptr(c), Family::Haptr2) => c.modality_attention,
+            (ModelConfig::Tcn(_), Family::Tcn) | (ModelConfig::CnnRnn(_), Family::CnnRnn) => true,
+            (ModelConfig::Conv(c), Family::Cnn) => c.recurrent == RecurrentBlock::None,
+            (ModelConfig::Conv(c), Family::CnnLstm) => c.recurrent == RecurrentBlock::Lstm,
+            (ModelConfig::Conv(c), Family::CnnBiLstm) => c.recurrent == RecurrentBlock::BiLstm,
+            (ModelConfig::Fusion(c), Family::Fusion(m)) => c.method == m,
+            (ModelConfig::SpectrogramCnn(_), Family::CnnSpectrogram) => true,
+            _ => false,
         }
     }
 

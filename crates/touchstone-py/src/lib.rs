@@ -96,6 +96,7 @@ fn dataset(
         class_names: classes,
         task: if regression { TaskKind::Regression } else { TaskKind::Classification },
         streams: Vec::new(),
+        rate_hz: None,
     };
     ds.validate().map_err(value_error)?;
     Ok(ds)

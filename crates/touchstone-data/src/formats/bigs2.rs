@@ -102,5 +102,6 @@ pub fn load(spec: &DataSpec) -> Result<Dataset> {
         class_names,
         task: TaskKind::Classification,
         streams: Vec::new(),
+        rate_hz: None,
     })
 }

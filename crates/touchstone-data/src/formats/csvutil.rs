@@ -12,8 +12,8 @@ pub struct Table {
 
 impl Table {
     pub fn read(path: &Path) -> Result<Table> {
-        let mut rdr =
-            csv::ReaderBuilder::new().has_headers(true).flexible(true).trim(csv::Trim::All).from_path(path).map_err(|e| csv_err(path, e))?;
+        let (file, _) = crate::io::open_regular(path, crate::io::max_input_bytes())?;
+        let mut rdr = csv::ReaderBuilder::new().has_headers(true).flexible(true).trim(csv::Trim::All).from_reader(std::io::BufReader::new(file));
         let header: Vec<String> = rdr.headers().map_err(|e| csv_err(path, e))?.iter().map(|s| s.to_string()).collect();
         if header.is_empty() || header.iter().all(|h| h.is_empty()) {
             return Err(DataError::format(path, "empty file: expected a header line"));

@@ -14,7 +14,7 @@ pub struct Image {
 }
 
 pub fn read_png(path: &Path) -> Result<Image> {
-    let file = std::fs::File::open(path).map_err(|e| DataError::io(path, e))?;
+    let (file, _) = crate::io::open_regular(path, crate::io::max_input_bytes())?;
     let mut decoder = png::Decoder::new(std::io::BufReader::new(file));
     decoder.set_transformations(png::Transformations::EXPAND);
     let bad = |e: png::DecodingError| DataError::format(path, format!("not a readable PNG: {e}"));

@@ -83,8 +83,23 @@ pub enum ChannelRef {
 /// allocate 1.2 PB, and a wrong byte count surfaced as a misleading descriptor error.
 fn check_npy_sizes(path: &Path) -> Result<()> {
     use std::io::Read;
-    let file = std::fs::File::open(path).map_err(|e| DataError::io(path, e))?;
+    let (file, _) = crate::io::open_regular(path, crate::io::max_input_bytes())?;
     let mut zip = zip::ZipArchive::new(file).map_err(|e| DataError::format(path, format!("not a valid .npz (zip) file: {e}")))?;
+    // What the members inflate to, as the archive declares it, bounded before anything is
+    // decompressed: a 4 MB archive can declare (and hold) 4 GB of zeros.
+    let mut inflated = 0u64;
+    for i in 0..zip.len() {
+        let member = zip.by_index_raw(i).map_err(|e| DataError::format(path, format!("corrupt .npz: {e}")))?;
+        inflated = inflated.saturating_add(member.size());
+    }
+    let limit = crate::io::max_input_bytes();
+    if inflated > limit {
+        return Err(DataError::format(
+            path,
+            format!("its members inflate to {inflated} bytes, above the {limit}-byte input limit (TOUCHSTONE_MAX_INPUT_GIB raises it)"),
+        ));
+    }
+    crate::io::check_allocation(path, inflated, "inflating its members")?;
     for i in 0..zip.len() {
         let mut member = zip.by_index(i).map_err(|e| DataError::format(path, format!("corrupt .npz: {e}")))?;
         let name = member.name().to_string();
@@ -154,7 +169,7 @@ pub fn load(spec: &DataSpec) -> Result<Dataset> {
         return Err(DataError::format(path, format!("directory {} has no {DATA_FILE}", spec.path.display())));
     }
     let manifest = if manifest_path.exists() {
-        let text = crate::io::read_to_string(&manifest_path)?;
+        let text = crate::io::read_text(&manifest_path, crate::io::MAX_TEXT_BYTES)?;
         toml::from_str::<Manifest>(&text).map_err(|e| toml_error(&manifest_path, &text, &e))?
     } else if spec.option("manifest").is_some() {
         return Err(DataError::format(&manifest_path, "manifest not found"));
@@ -162,7 +177,7 @@ pub fn load(spec: &DataSpec) -> Result<Dataset> {
         Manifest::default()
     };
     check_npy_sizes(path)?;
-    let file = std::fs::File::open(path).map_err(|e| DataError::io(path, e))?;
+    let (file, _) = crate::io::open_regular(path, crate::io::max_input_bytes())?;
     let mut npz = NpzReader::new(file).map_err(|e| DataError::format(path, format!("not a valid .npz (zip) file: {e}")))?;
     let names = npz.names().map_err(|e| DataError::format(path, format!("corrupt .npz: {e}")))?;
     for required in ["x", "y"] {
@@ -317,7 +332,7 @@ pub fn load(spec: &DataSpec) -> Result<Dataset> {
         let files: Vec<String> = match (&im.list, im.files.is_empty()) {
             (Some(list), true) => {
                 let lp = base.join(list);
-                crate::io::read_to_string(&lp)?.lines().map(str::trim).filter(|l| !l.is_empty()).map(String::from).collect()
+                crate::io::read_text(&lp, crate::io::MAX_TEXT_BYTES)?.lines().map(str::trim).filter(|l| !l.is_empty()).map(String::from).collect()
             }
             (None, false) => im.files.clone(),
             _ => return Err(DataError::format(&manifest_path, format!("image modality `{}`: give either `files` or `list`", im.name))),
@@ -342,6 +357,7 @@ pub fn load(spec: &DataSpec) -> Result<Dataset> {
         class_names,
         task,
         streams,
+        rate_hz: None,
     })
 }
 

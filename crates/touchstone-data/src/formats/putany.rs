@@ -16,7 +16,7 @@ use std::path::Path;
 pub fn load(spec: &DataSpec) -> Result<Dataset> {
     spec.check_options(&[])?;
     let path = &spec.path;
-    let bytes = std::fs::read(path).map_err(|e| DataError::io(path, e))?;
+    let bytes = crate::io::read_bounded(path, crate::io::max_input_bytes())?;
     // numpy arrays pickle as calls to numpy globals; keep them as raw tuples and decode below.
     let value = serde_pickle::value_from_slice(&bytes, DeOptions::new().replace_unresolved_globals())
         .map_err(|e| DataError::format(path, format!("not a readable pickle: {e}")))?;
@@ -72,6 +72,7 @@ pub fn load(spec: &DataSpec) -> Result<Dataset> {
         class_names: (0..=max_label).map(|k| k.to_string()).collect(),
         task: TaskKind::Classification,
         streams: Vec::new(),
+        rate_hz: None,
     })
 }
 

@@ -144,6 +144,7 @@ pub fn load(spec: &DataSpec) -> Result<Dataset> {
         class_names: present.iter().map(|&t| TERRAINS[t].to_string()).collect(),
         task: TaskKind::Classification,
         streams: Vec::new(),
+        rate_hz: None,
     })
 }
 

@@ -259,29 +259,50 @@ struct BagInfo {
 fn storage_files(dir: &Path) -> Result<Vec<PathBuf>> {
     let meta = dir.join("metadata.yaml");
     if meta.exists() {
-        let text = std::fs::read_to_string(&meta).map_err(|e| DataError::io(&meta, e))?;
-        let m: Metadata = serde_yaml_ng::from_str(&text).map_err(|e| DataError::format(&meta, format!("not a rosbag2 metadata file: {e}")))?;
+        let text = crate::io::read_text(&meta, crate::io::MAX_TEXT_BYTES)?;
+        // The YAML parser's message can quote the document (a metadata.yaml linked to another
+        // file would print that file): only a short excerpt of it is shown.
+        let m: Metadata = serde_yaml_ng::from_str(&text)
+            .map_err(|e| DataError::format(&meta, format!("not a rosbag2 metadata file: {}", crate::io::excerpt(&e.to_string(), 160))))?;
         let files = m.rosbag2_bagfile_information.relative_file_paths;
         if files.is_empty() {
             return Err(DataError::format(&meta, "relative_file_paths is empty: the bag has no storage files"));
         }
-        return files
-            .iter()
-            .map(|f| {
-                let p = dir.join(f);
-                if p.is_file() {
-                    Ok(p)
-                } else {
-                    Err(DataError::format(&meta, format!("names storage file `{f}`, which is not there")))
-                }
-            })
-            .collect();
+        let inside = std::fs::canonicalize(dir).map_err(|e| DataError::io(dir, e))?;
+        return files.iter().map(|f| storage_file_inside(dir, &inside, &meta, f)).collect();
     }
     let files: Vec<PathBuf> = read_dir_sorted(dir)?.into_iter().filter(|p| is_storage_file(p)).collect();
     if files.is_empty() {
         return Err(DataError::format(dir, "not a bag: no metadata.yaml and no .mcap or .db3 file"));
     }
     Ok(files)
+}
+
+/// A storage file `metadata.yaml` names, which must lie inside the bag folder: no absolute path,
+/// no `..`, and no symbolic link that leads out of it (such a path would read another bag's
+/// recording into this one).
+fn storage_file_inside(dir: &Path, inside: &Path, meta: &Path, name: &str) -> Result<PathBuf> {
+    use std::path::Component;
+    let shown = crate::io::excerpt(name, 120);
+    let rel = Path::new(name);
+    if rel.components().any(|c| !matches!(c, Component::Normal(_) | Component::CurDir)) {
+        return Err(DataError::format(meta, format!("names storage file `{shown}`, a path out of the bag folder: storage files must be inside it")));
+    }
+    let p = dir.join(rel);
+    if !p.exists() {
+        return Err(DataError::format(meta, format!("names storage file `{shown}`, which is not there")));
+    }
+    let real = std::fs::canonicalize(&p).map_err(|e| DataError::io(&p, e))?;
+    if !real.starts_with(inside) {
+        return Err(DataError::format(
+            meta,
+            format!("names storage file `{shown}`, a link to {} outside the bag folder: storage files must be inside it", real.display()),
+        ));
+    }
+    if !real.is_file() {
+        return Err(DataError::format(meta, format!("names storage file `{shown}`, which is not a regular file")));
+    }
+    Ok(p)
 }
 
 fn is_storage_file(p: &Path) -> bool {
@@ -301,7 +322,7 @@ fn is_bag(p: &Path) -> bool {
 const MAX_MCAP_RECORD: usize = 512 << 20;
 
 fn read_mcap(path: &Path, bag: &mut Bag) -> Result<()> {
-    let file = std::fs::File::open(path).map_err(|e| DataError::io(path, e))?;
+    let (file, _) = crate::io::open_regular(path, crate::io::max_input_bytes())?;
     crate::io::catch_foreign_panic(|| read_mcap_stream(path, file, bag))
         .map_err(|msg| DataError::format(path, format!("not a readable MCAP file (the MCAP reader failed: {msg})")))?
 }
@@ -311,7 +332,10 @@ fn read_mcap_stream(path: &Path, mut file: std::fs::File, bag: &mut Bag) -> Resu
     use mcap::sans_io::{LinearReaderOptions, MessageReadEvent, MessageReader};
     use std::io::Read;
     let bad = |e: mcap::McapError| DataError::format(path, format!("not a readable MCAP file: {e}"));
-    let mut reader = MessageReader::new_with_options(LinearReaderOptions::default().with_record_length_limit(MAX_MCAP_RECORD));
+    // A chunk's CRC is checked where the writer stored one (0 means none): a flipped bit in a
+    // compressed chunk would otherwise decode to other numbers without a word.
+    let options = LinearReaderOptions::default().with_record_length_limit(MAX_MCAP_RECORD).with_validate_chunk_crcs(true);
+    let mut reader = MessageReader::new_with_options(options);
     let mut ids: BTreeMap<u16, usize> = BTreeMap::new();
     while let Some(event) = reader.next_event() {
         let m = match event.map_err(bad)? {
@@ -346,6 +370,8 @@ fn read_mcap_stream(path: &Path, mut file: std::fs::File, bag: &mut Bag) -> Resu
 fn read_db3(path: &Path, bag: &mut Bag) -> Result<()> {
     use rusqlite::{Connection, OpenFlags};
     let bad = |e: rusqlite::Error| DataError::format(path, format!("not a readable rosbag2 sqlite3 file: {e}"));
+    // SQLite opens the path itself: refuse a device, FIFO or oversized file first.
+    drop(crate::io::open_regular(path, crate::io::max_input_bytes())?);
     let db = Connection::open_with_flags(path, OpenFlags::SQLITE_OPEN_READ_ONLY | OpenFlags::SQLITE_OPEN_NO_MUTEX).map_err(bad)?;
     let mut ids: BTreeMap<i64, usize> = BTreeMap::new();
     let mut q = db.prepare("SELECT id, name, type, serialization_format FROM topics ORDER BY id").map_err(bad)?;
@@ -696,7 +722,8 @@ struct LabelRow {
 /// `labels=FILE.csv`: `bag,start_s,end_s,label` rows (seconds from the bag's first message on
 /// the chosen clock), keyed by bag name.
 fn read_label_file(path: &Path) -> Result<Vec<(usize, LabelRow)>> {
-    let mut rdr = csv::ReaderBuilder::new().trim(csv::Trim::All).from_path(path).map_err(|e| DataError::format(path, e.to_string()))?;
+    let (file, _) = crate::io::open_regular(path, crate::io::MAX_TEXT_BYTES)?;
+    let mut rdr = csv::ReaderBuilder::new().trim(csv::Trim::All).from_reader(std::io::BufReader::new(file));
     let mut rows = Vec::new();
     for (i, r) in rdr.deserialize::<LabelRow>().enumerate() {
         let line = i + 2;
@@ -838,6 +865,7 @@ pub fn load(spec: &DataSpec) -> Result<Dataset> {
     }
     let mut samples = Vec::new();
     let mut dts: Vec<Vec<f32>> = vec![Vec::new(); topics.len() - 1];
+    let mut clock_dts = Vec::new();
     for (k, ((path, group, folder), mut series)) in bags.iter().zip(runs).enumerate() {
         let class = |l: &str| class_names.iter().position(|c| c == l).unwrap_or(0);
         let labels = match (folder, &label_rows) {
@@ -848,6 +876,7 @@ pub fn load(spec: &DataSpec) -> Result<Dataset> {
             (None, None) => Labels::Topic(topic_labels[k].iter().map(|(t, l)| (*t, class(l))).collect()),
         };
         let clock = series.remove(0);
+        clock_dts.push(windows::median_dt(&clock.t));
         for (d, s) in dts.iter_mut().zip(&series) {
             d.push(windows::median_dt(&s.t));
         }
@@ -862,7 +891,7 @@ pub fn load(spec: &DataSpec) -> Result<Dataset> {
         })
         .collect();
     let clock = parts.remove(0);
-    Ok(windows::assemble("rosbag", samples, class_names, clock, parts, w.native, &mut dts))
+    Ok(windows::assemble("rosbag", samples, class_names, clock, parts, w.native, &mut clock_dts, &mut dts))
 }
 
 /// A bag as a robot streamed it, for replaying through a streaming classifier: the chosen
@@ -883,11 +912,12 @@ pub struct Replay {
 
 /// Every bag a `rosbag:` spec names (one bag, or a folder of class folders of bags, in the
 /// loader's order), each as a [`Replay`]. The window options do not apply: a replay is the
-/// whole recording.
+/// whole recording, less the rows outside the span every topic covers (`span=`, as loading).
 pub fn replay(spec: &DataSpec) -> Result<Vec<Replay>> {
     let mut known = windows::OPTIONS.to_vec();
     known.extend(["topics", "names", "joint", "clock", "labels", "label_topic"]);
     spec.check_options(&known)?;
+    let w = Windowing::from_spec(spec)?;
     let o = options(spec)?;
     let root = &spec.path;
     let bags = if is_bag(root) {
@@ -911,9 +941,14 @@ pub fn replay(spec: &DataSpec) -> Result<Vec<Replay>> {
             Some(t) => t.clone(),
             None => topics.insert(choose_topics(&bag, &o)?).clone(),
         };
-        let (mut series, stamps_ns) = bag_series(&bag, &chosen, &o, &mut decoders)?;
-        let clock = series.remove(0);
-        windows::check_spans(&clock, &series)?;
+        let (mut series, mut stamps_ns) = bag_series(&bag, &chosen, &o, &mut decoders)?;
+        let mut clock = series.remove(0);
+        // The rows a window could be cut from, as the loader keeps them.
+        let keep = windows::covered_rows(w.strict_span, &clock, &series)?;
+        if keep != (0..clock.t.len()) {
+            clock = clock.rows(keep.clone());
+            stamps_ns = stamps_ns[keep].to_vec();
+        }
         let rows = windows::merged(&clock, &series).data;
         let channel_names = chosen
             .iter()

@@ -49,6 +49,8 @@ fn parse_file(path: &Path) -> Result<Parsed> {
     let mut classes = None;
     let mut regression = false;
     let mut dims_decl: Option<usize> = None;
+    // `@seriesLength N` (with `@equalLength true`, or alone) promises N values per dimension.
+    let (mut length_decl, mut equal_length): (Option<(usize, usize)>, Option<bool>) = (None, None);
     let mut in_data = false;
     let mut cases = Vec::new();
     let mut dims_seen: Option<usize> = None;
@@ -74,6 +76,12 @@ fn parse_file(path: &Path) -> Result<Parsed> {
                     classes = Some(args[1..].iter().map(|s| s.to_string()).collect());
                 }
                 "@targetlabel" => regression = args.first().map(|s| s.eq_ignore_ascii_case("true")) == Some(true),
+                "@serieslength" => {
+                    let n =
+                        args.first().and_then(|s| s.parse().ok()).ok_or_else(|| DataError::parse(path, line_no, "@seriesLength needs a number"))?;
+                    length_decl = Some((n, line_no));
+                }
+                "@equallength" => equal_length = args.first().map(|s| s.eq_ignore_ascii_case("true")),
                 "@dimensions" => {
                     dims_decl =
                         Some(args.first().and_then(|s| s.parse().ok()).ok_or_else(|| DataError::parse(path, line_no, "@dimensions needs a number"))?)
@@ -108,7 +116,9 @@ fn parse_file(path: &Path) -> Result<Parsed> {
                         format!("missing value `{v}` in dimension {d} at position {j}: missing values are not supported, impute them first"),
                     ));
                 }
-                let x: f32 = v.parse().map_err(|_| DataError::parse(path, line_no, format!("dimension {d}, position {j}: `{v}` is not a number")))?;
+                let x: f32 = v.parse().map_err(|_| {
+                    DataError::parse(path, line_no, format!("dimension {d}, position {j}: `{}` is not a number", crate::io::excerpt(v, 40)))
+                })?;
                 if !x.is_finite() {
                     return Err(DataError::parse(path, line_no, format!("dimension {d}, position {j}: non-finite value `{v}`")));
                 }
@@ -126,6 +136,15 @@ fn parse_file(path: &Path) -> Result<Parsed> {
             cols.push(col);
         }
         let len = cols[0].len();
+        if let (Some((want, at)), false) = (length_decl, equal_length == Some(false)) {
+            if len != want {
+                return Err(DataError::parse(
+                    path,
+                    line_no,
+                    format!("case has {len} values per dimension, but line {at} declares @seriesLength {want}"),
+                ));
+            }
+        }
         let mut data = Vec::with_capacity(len * n_dims);
         for t in 0..len {
             for col in &cols {
@@ -166,11 +185,17 @@ impl Parsed {
         let mut samples = Vec::with_capacity(self.cases.len());
         for (line, signal, label) in self.cases {
             let target = match task {
-                TaskKind::Regression => {
-                    Target::Real(label.parse().map_err(|_| DataError::parse(&self.path, line, format!("target `{label}` is not a number")))?)
-                }
+                TaskKind::Regression => Target::Real(
+                    label
+                        .parse()
+                        .map_err(|_| DataError::parse(&self.path, line, format!("target `{}` is not a number", crate::io::excerpt(&label, 40))))?,
+                ),
                 _ => Target::Class(class_names.iter().position(|c| *c == label).ok_or_else(|| {
-                    DataError::parse(&self.path, line, format!("label `{label}` is not among the declared classes {:?}", class_names))
+                    DataError::parse(
+                        &self.path,
+                        line,
+                        format!("label `{}` is not among the declared classes {:?}", crate::io::excerpt(&label, 40), class_names),
+                    )
                 })?),
             };
             samples.push(Sample { signal, target, group: None, partition: part, streams: Vec::new() });
@@ -183,6 +208,7 @@ impl Parsed {
             class_names,
             task,
             streams: Vec::new(),
+            rate_hz: None,
         })
     }
 }

@@ -28,6 +28,7 @@ pub fn load(spec: &DataSpec) -> Result<Dataset> {
     let mut samples = Vec::new();
     // Each run's median wheel interval: the wheel stream's rate is computed, not assumed.
     let mut wheel_dts = vec![Vec::new()];
+    let mut imu_dts = Vec::new();
     for (ci, class) in classes.iter().enumerate() {
         let dir = root.join(class);
         // Run ids are paired by their literal text (`imu_01.csv` with `pro_01.csv`, as other
@@ -60,13 +61,14 @@ pub fn load(spec: &DataSpec) -> Result<Dataset> {
             let imu = series(&imu_p, &IMU_COLS, "rows")?;
             let wheel = series(&pro_p, &WHEEL_COLS, "wheel rows")?;
             wheel_dts[0].push(windows::median_dt(&wheel.t));
+            imu_dts.push(windows::median_dt(&imu.t));
             windows::cut_run(&w, spec, &imu, &[wheel], &|_, _| Some(ci), &format!("{class}/run{run}"), &mut samples)?;
         }
     }
     let names = |cols: &[&str]| cols.iter().map(|s| s.to_string()).collect::<Vec<_>>();
     let imu = Part { name: "imu".into(), channel_names: names(&IMU_COLS) };
     let wheel = Part { name: "wheel".into(), channel_names: names(&WHEEL_COLS) };
-    Ok(windows::assemble("vulpi", samples, classes, imu, vec![wheel], w.native, &mut wheel_dts))
+    Ok(windows::assemble("vulpi", samples, classes, imu, vec![wheel], w.native, &mut imu_dts, &mut wheel_dts))
 }
 
 /// A CSV run: its increasing `time` column and the named value columns.

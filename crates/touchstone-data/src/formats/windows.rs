@@ -15,7 +15,7 @@ use crate::spec::DataSpec;
 use std::path::PathBuf;
 
 /// The window options every timestamped loader takes.
-pub(crate) const OPTIONS: [&str; 4] = ["partition", "window", "stride", "rates"];
+pub(crate) const OPTIONS: [&str; 5] = ["partition", "window", "stride", "rates", "span"];
 
 /// One time series of a run: times in seconds (increasing), row-major values.
 pub(crate) struct Series {
@@ -34,6 +34,9 @@ pub(crate) struct Windowing {
     pub window_s: f32,
     pub stride_s: f32,
     pub native: bool,
+    /// `span=strict`: every other series must span the clock's whole run (within
+    /// [`MAX_GAP_S`]); the default `span=common` cuts windows from the span they all cover.
+    pub strict_span: bool,
 }
 
 impl Windowing {
@@ -43,6 +46,11 @@ impl Windowing {
             "resampled" => false,
             "native" => true,
             other => return Err(DataError::Spec { spec: spec.raw().into(), msg: format!("rates=`{other}`: expected resampled or native") }),
+        };
+        let strict_span = match spec.option("span").unwrap_or("common") {
+            "common" => false,
+            "strict" => true,
+            other => return Err(DataError::Spec { spec: spec.raw().into(), msg: format!("span=`{other}`: expected common or strict") }),
         };
         let partition_s: f32 = spec.option_parse("partition", 5.0)?;
         let window_s: f32 = spec.option_parse("window", 1.7)?;
@@ -55,7 +63,7 @@ impl Windowing {
                 ),
             });
         }
-        Ok(Windowing { partition_s, window_s, stride_s, native })
+        Ok(Windowing { partition_s, window_s, stride_s, native, strict_span })
     }
 }
 
@@ -74,9 +82,14 @@ pub(crate) fn cut_run(
     group_prefix: &str,
     samples: &mut Vec<Sample>,
 ) -> Result<()> {
-    for o in others {
-        check_covers(o, clock)?;
-    }
+    let keep = covered_rows(w.strict_span, clock, others)?;
+    let trimmed;
+    let clock = if keep == (0..clock.t.len()) {
+        clock
+    } else {
+        trimmed = clock.rows(keep);
+        &trimmed
+    };
     let n = clock.t.len();
     let run_signal = if w.native { Signal::new(clock.v.clone(), clock.channels) } else { merged(clock, others) };
     let native: Vec<Signal> = others.iter().map(|o| Signal::new(o.v.clone(), o.channels)).collect();
@@ -157,9 +170,66 @@ pub(crate) fn merged(clock: &Series, others: &[Series]) -> Signal {
     Signal::new(rows, width)
 }
 
-/// Checks, for a replay, that every other series spans the clock (as [`cut_run`] does).
-pub(crate) fn check_spans(clock: &Series, others: &[Series]) -> Result<()> {
-    others.iter().try_for_each(|o| check_covers(o, clock))
+/// The clock's rows that every other series covers, as [`cut_run`] keeps them (with a note when
+/// rows are dropped). Under `strict`, every other series must span the whole clock instead.
+///
+/// A series covers the times from one of its own median intervals before its first row to one
+/// after its last: within that the resampled value is its nearest measurement, held (a 15 Hz
+/// stream that ends 0.03 s before a 50 Hz clock still covers the clock's last rows). Beyond it
+/// the values would be extrapolations, not measurements, so those clock rows are dropped. A
+/// series covering less than half of the clock's run is an error: that is a wrong pairing of
+/// files (or a dead sensor), not a ragged end.
+pub(crate) fn covered_rows(strict: bool, clock: &Series, others: &[Series]) -> Result<std::ops::Range<usize>> {
+    let n = clock.t.len();
+    if strict {
+        others.iter().try_for_each(|o| check_covers(o, clock))?;
+        return Ok(0..n);
+    }
+    let (Some(&c0), Some(&c1)) = (clock.t.first(), clock.t.last()) else {
+        return Err(DataError::format(PathBuf::from(&clock.source), format!("no {}", clock.unit)));
+    };
+    let (mut lo, mut hi) = (c0, c1);
+    for o in others {
+        let (Some(&o0), Some(&o1)) = (o.t.first(), o.t.last()) else {
+            return Err(DataError::format(PathBuf::from(&o.source), format!("no {} (paired with {})", o.unit, clock.source)));
+        };
+        if o.t.len() < 2 {
+            return Err(DataError::format(
+                PathBuf::from(&o.source),
+                format!("{} {} at {o0:.2} s: at least two are needed to resample onto {}", o.t.len(), o.unit, clock.source),
+            ));
+        }
+        let dt = median_dt(&o.t);
+        let (a, b) = (o0 - dt, o1 + dt);
+        let overlap = (b.min(c1) - a.max(c0)).max(0.0);
+        if overlap < 0.5 * (c1 - c0) {
+            return Err(DataError::format(
+                PathBuf::from(&o.source),
+                format!(
+                    "{} {} over {o0:.2}–{o1:.2} s do not span half of {}'s {c0:.2}–{c1:.2} s (they cover {:.0} % of it)",
+                    o.t.len(),
+                    o.unit,
+                    clock.source,
+                    100.0 * overlap / (c1 - c0).max(f32::MIN_POSITIVE)
+                ),
+            ));
+        }
+        lo = lo.max(a);
+        hi = hi.min(b);
+    }
+    let first = clock.t.partition_point(|&t| t < lo);
+    let end = clock.t.partition_point(|&t| t <= hi).max(first);
+    if first > 0 || end < n {
+        let head = if first > 0 { clock.t[first.min(n - 1)] - c0 } else { 0.0 };
+        let tail = if end < n { c1 - clock.t[end.saturating_sub(1)] } else { 0.0 };
+        crate::note!(
+            "{}: {:.2} s dropped ({head:.2} s at the start, {tail:.2} s at the end: {} rows the other streams do not cover; span=strict refuses such a run)",
+            clock.source,
+            head + tail,
+            n - (end - first),
+        );
+    }
+    Ok(first..end)
 }
 
 /// A named series kind of a dataset: its modality name and channel names.
@@ -170,7 +240,8 @@ pub(crate) struct Part {
 
 /// The dataset of cut runs: the clock's channels, then (resampled) the others' as further
 /// modalities, or (native) the others as streams with their median rates (`other_dts[i]`: each
-/// run's median interval of series `i`).
+/// run's median interval of series `i`; `clock_dts`: the clock's, for the dataset's rate).
+#[allow(clippy::too_many_arguments)]
 pub(crate) fn assemble(
     name: &str,
     samples: Vec<Sample>,
@@ -178,6 +249,7 @@ pub(crate) fn assemble(
     clock: Part,
     others: Vec<Part>,
     native: bool,
+    clock_dts: &mut [f32],
     other_dts: &mut [Vec<f32>],
 ) -> Dataset {
     let mut channel_names = clock.channel_names.clone();
@@ -192,7 +264,30 @@ pub(crate) fn assemble(
             modalities.push(Modality { name: o.name, channels: (first..channel_names.len()).collect() });
         }
     }
-    Dataset { name: name.into(), samples, channel_names, modalities, class_names: classes, task: TaskKind::Classification, streams }
+    Dataset {
+        name: name.into(),
+        samples,
+        channel_names,
+        modalities,
+        class_names: classes,
+        task: TaskKind::Classification,
+        streams,
+        rate_hz: rate_hz(clock_dts),
+    }
+}
+
+impl Series {
+    /// The rows `range` of this series.
+    pub(crate) fn rows(&self, range: std::ops::Range<usize>) -> Series {
+        let c = self.channels;
+        Series {
+            t: self.t[range.clone()].to_vec(),
+            v: self.v[range.start * c..range.end * c].to_vec(),
+            channels: c,
+            source: self.source.clone(),
+            unit: self.unit,
+        }
+    }
 }
 
 pub(crate) fn median_dt(t: &[f32]) -> f32 {
