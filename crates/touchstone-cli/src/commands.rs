@@ -57,9 +57,9 @@ pub fn train(a: &TrainArgs, holdout: f64) -> Result<()> {
     Ok(())
 }
 
-pub fn eval(model_dir: &Path, data: &str, split: &str, out: Option<PathBuf>, latency_calls: usize) -> Result<()> {
+pub fn eval(model_dir: &Path, data: &str, split: &str, out: Option<PathBuf>, latency_calls: usize, crop_longer: bool) -> Result<()> {
     let out = out.unwrap_or_else(|| model_dir.join(format!("eval-{split}")));
-    let r = protocol::eval(model_dir, data, split, &out, latency_calls)?;
+    let r = protocol::eval(model_dir, data, split, &out, latency_calls, crop_longer)?;
     say!("{} on {data} ({split}): {}; {}", model_dir.display(), r.summary_line(), report_in(&out));
     Ok(())
 }

@@ -122,6 +122,10 @@ enum Command {
         out: Option<PathBuf>,
         #[arg(long, default_value_t = 1000)]
         latency_calls: usize,
+        /// A sample longer than the model's window: `error` (default, as `predict`) or `crop` to
+        /// its first steps (the score is then of the cropped windows).
+        #[arg(long, default_value = "error", value_parser = ["error", "crop"])]
+        length_mismatch: String,
     },
     /// Train on each modality alone and on all (same split): the table and the leading modality.
     Ablation {
@@ -401,7 +405,9 @@ fn run() -> i32 {
     let result = match cli.command {
         Command::Inspect { spec } => commands::inspect(&spec),
         Command::Train { args, holdout } => commands::train(&args, holdout),
-        Command::Eval { model, data, split, out, latency_calls } => commands::eval(&model, &data, &split, out, latency_calls),
+        Command::Eval { model, data, split, out, latency_calls, length_mismatch } => {
+            commands::eval(&model, &data, &split, out, latency_calls, length_mismatch == "crop")
+        }
         Command::Cv { args, folds, jobs, fold, merge } => commands::cv(&args, folds, jobs, fold, merge),
         Command::Ablation { args, holdout } => commands::ablation(&args, holdout),
         Command::Sim2real { args, real, n } => commands::sim2real(&args, &real, &n),

@@ -318,7 +318,28 @@ fn eval_refuses_windows_longer_than_the_model_as_predict_does() {
     let data = format!("ts:{}", write(dir.path(), "long.ts", &(long + "\n")));
     let out = dir.path().join("eval");
     let e = fails(&["eval", "--model", model.to_str().unwrap(), "--data", &data, "--split", "all", "--out", out.to_str().unwrap()]);
-    assert!(e.contains("long.ts") && e.contains("24 time steps, the model reads 12"), "{e}");
+    assert!(e.contains("long.ts") && e.contains("24 time steps, the model reads 12") && e.contains("--length-mismatch crop"), "{e}");
+    // The same escape hatch as predict's: scored on the first 12 steps, said so.
+    let o = run(&[
+        "eval",
+        "--model",
+        model.to_str().unwrap(),
+        "--data",
+        &data,
+        "--split",
+        "all",
+        "--length-mismatch",
+        "crop",
+        "--latency-calls",
+        "10",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(
+        o.status.success() && String::from_utf8_lossy(&o.stderr).contains("were cut to their first 12"),
+        "{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
     let rows: String = (0..24).map(|t| format!("{t},{t}\n")).collect();
     let e = fails(&["predict", "--model", model.to_str().unwrap(), "--input", &write(dir.path(), "long.csv", &rows)]);
     assert!(e.contains("24 time steps, the model reads 12"), "{e}");

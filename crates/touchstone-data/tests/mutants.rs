@@ -260,3 +260,68 @@ fn mutants_of_real_recordings_load_or_fail_naming_the_file() {
     }
     assert!(tried >= 300, "{tried} mutants");
 }
+
+/// What a careless or hostile folder holds in place of one of a recording's files (issue 30):
+/// a device, a FIFO, a folder, a link out of the recording.
+#[derive(Debug, Clone, Copy)]
+enum FileKind {
+    LinkToDevZero,
+    Fifo,
+    Folder,
+    LinkOutside,
+}
+
+fn replace_with(path: &Path, kind: FileKind, outside: &Path) {
+    std::fs::remove_file(path).unwrap();
+    match kind {
+        FileKind::LinkToDevZero => std::os::unix::fs::symlink("/dev/zero", path).unwrap(),
+        FileKind::Fifo => assert!(std::process::Command::new("mkfifo").arg(path).status().unwrap().success()),
+        FileKind::Folder => std::fs::create_dir_all(path).unwrap(),
+        FileKind::LinkOutside => std::os::unix::fs::symlink(outside, path).unwrap(),
+    }
+}
+
+#[test]
+fn files_that_are_devices_fifos_folders_or_links_out_are_refused_or_read_as_files() {
+    let Some(d) = shared::data_dir() else { return };
+    // A regular file of another format outside the recording: read as what it is (and refused by
+    // the loader that expects another layout), never followed elsewhere.
+    let outside = d.join("GunPoint/GunPoint_TRAIN.ts");
+    let kinds = [FileKind::LinkToDevZero, FileKind::Fifo, FileKind::Folder, FileKind::LinkOutside];
+    let (mut refused, mut loaded) = (0, 0);
+    for rec in recordings(&d) {
+        for (fi, (rel, _)) in rec.files.iter().enumerate() {
+            for kind in kinds {
+                let base = tempfile::tempdir().unwrap();
+                let dir = base.path().join("r");
+                write_all(&dir, &rec.files);
+                replace_with(&dir.join(rel), kind, &outside);
+                let what = format!("{} file {fi} ({rel}) as {kind:?}", rec.format);
+                match check(&what, (rec.spec)(&dir), &dir) {
+                    Ok(_) => {
+                        // Only a link to a regular file may still load (e.g. an unused file).
+                        assert!(matches!(kind, FileKind::LinkOutside), "{what}: loaded");
+                        loaded += 1;
+                    }
+                    Err(_) => refused += 1,
+                }
+            }
+        }
+    }
+    // rosbag: storage paths in metadata.yaml that leave the bag folder.
+    let bags = recordings(&d).into_iter().find(|r| r.format == "rosbag").unwrap();
+    let meta_rel = "DIRT_ROAD/run_1/metadata.yaml";
+    let meta = String::from_utf8(bags.files.iter().find(|(r, _)| r == meta_rel).unwrap().1.clone()).unwrap();
+    let other_bag = "../../UNPLOUGHED/run_1/run_1.mcap";
+    for (k, path) in [other_bag.to_string(), "/etc/hostname".into(), "sub/../../x.mcap".into(), "./../run_1.mcap".into()].iter().enumerate() {
+        let base = tempfile::tempdir().unwrap();
+        let dir = base.path().join("r");
+        write_all(&dir, &bags.files);
+        std::fs::write(dir.join(meta_rel), meta.replace("  - run_1.mcap", &format!("  - run_1.mcap\n  - {path}"))).unwrap();
+        let msg = check(&format!("rosbag storage path {k} ({path})"), (bags.spec)(&dir), &dir).expect_err("refused");
+        assert!(msg.contains("out of the bag folder"), "{path}: {msg}");
+        refused += 1;
+    }
+    println!("file kinds: {} cases, {loaded} loaded (links to a regular file), {refused} refused", loaded + refused);
+    assert!(refused >= 4 * 15);
+}

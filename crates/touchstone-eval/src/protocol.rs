@@ -463,7 +463,10 @@ fn check_test_classes_trained(tr: &Dataset, te: &Dataset, data: &str) -> Result<
 }
 
 /// `eval`: scores a trained model on the `split` part of `data` → `out/report.json`.
-pub fn eval(model_dir: &Path, data: &str, split: &str, out: &Path, latency_calls: usize) -> Result<AnyEvaluation> {
+///
+/// A window longer than the model's is refused unless `crop_longer` (`--length-mismatch crop`),
+/// as `predict` does; a shorter one is padded, as in training.
+pub fn eval(model_dir: &Path, data: &str, split: &str, out: &Path, latency_calls: usize, crop_longer: bool) -> Result<AnyEvaluation> {
     let model = TrainedModel::load(model_dir)?;
     let ds = load_supervised(data)?;
     let task = model_task(&model);
@@ -480,8 +483,8 @@ pub fn eval(model_dir: &Path, data: &str, split: &str, out: &Path, latency_calls
     let part = held_out(&model, &ds, data, split)?;
     // One rule with `predict`: a window longer than the model's is refused, a shorter one padded.
     if model.manifest.streams.is_empty() {
-        let remedy = format!("a score is of whole windows, so load the data cut into windows of {} steps (the spec's window=)", model.seq_len());
-        crate::predict::check_lengths(&part.samples, model.seq_len(), false, data, &remedy)?;
+        let remedy = format!("pass --length-mismatch crop to score their first {} steps", model.seq_len());
+        crate::predict::check_lengths(&part.samples, model.seq_len(), crop_longer, data, &remedy)?;
     }
     refuse_out_over_input(out, data)?;
     let _lock = lock_out(out)?;

@@ -522,8 +522,9 @@ fn run_experiment(py: Python<'_>, command: &str, over: &serde_json::Value, optio
         "eval" => {
             let split = over.get("split").and_then(|v| v.as_str()).unwrap_or("test").to_string();
             let calls = over.get("latency_calls").and_then(|v| v.as_u64()).unwrap_or(1000) as usize;
+            let crop = over.get("length_mismatch").and_then(|v| v.as_str()).unwrap_or("error") == "crop";
             let (model, data) = (PathBuf::from(get("model")?), get("data")?);
-            py.detach(|| protocol::eval(&model, &data, &split, &out, calls).map(|_| ())).map_err(value_error)?;
+            py.detach(|| protocol::eval(&model, &data, &split, &out, calls, crop).map(|_| ())).map_err(value_error)?;
         }
         other => return Err(value_error(format!("unknown experiment `{other}`: expected train, cv, compare, robustness or eval"))),
     }

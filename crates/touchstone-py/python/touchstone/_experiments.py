@@ -38,9 +38,9 @@ def robustness(model, data, out, **options):
     return _run("robustness", model=model, data=data, out=out, **options)
 
 
-def evaluate(model, data, out, *, split="test", latency_calls=1000):
+def evaluate(model, data, out, *, split="test", latency_calls=1000, length_mismatch="error"):
     """`touchstone eval`: scores a model folder on a split of the data."""
-    return _run("eval", model=model, data=data, out=out, split=split, latency_calls=latency_calls)
+    return _run("eval", model=model, data=data, out=out, split=split, latency_calls=latency_calls, length_mismatch=length_mismatch)
 
 
 def methods():
