@@ -579,3 +579,11 @@ fn a_damaged_chunk_whose_crc_no_longer_matches_is_refused() {
     let e = err(&spec);
     assert!(e.contains("run_1.mcap") && e.to_lowercase().contains("crc"), "{e}");
 }
+
+#[test]
+fn a_topic_renamed_to_nothing_is_refused() {
+    // Issue 30, item 8: `names=/imu/data:` named a modality "".
+    let Some(d) = shared::data_dir() else { return };
+    let e = err(&format!("rosbag:{}?names=/imu/data:", d.join("vulpi_bags_sqlite3").display()));
+    assert!(e.contains("vulpi_bags_sqlite3") && e.contains("empty name"), "{e}");
+}
