@@ -18,6 +18,23 @@ fn tiny_model(dir: &Path, dims: usize) -> (PathBuf, String) {
     (model, data)
 }
 
+/// A tiny model of `dims` channels in its own folder, a sample of its data as CSV and what
+/// `predict` prints for that sample.
+struct Trained {
+    _dir: tempfile::TempDir,
+    model: PathBuf,
+    sample: String,
+    predicted: String,
+}
+
+fn trained(dims: usize) -> Trained {
+    let dir = tempfile::tempdir().unwrap();
+    let (model, _) = tiny_model(dir.path(), dims);
+    let sample = sample_csv(dir.path(), dims);
+    let predicted = ok(&["predict", "--model", model.to_str().unwrap(), "--input", &sample]);
+    Trained { _dir: dir, model, sample, predicted }
+}
+
 /// One sample of the tiny problem as CSV rows.
 fn sample_csv(dir: &Path, dims: usize) -> String {
     let rows: Vec<String> = (0..12).map(|t| (0..dims).map(|d| format!("{:.2}", (t + d) as f32 * 0.1)).collect::<Vec<_>>().join(",")).collect();
@@ -46,68 +63,37 @@ fn one_error_line(stderr: &str) -> String {
 #[test]
 fn model_files_that_are_devices_or_fifos_are_refused_without_reading_them() {
     // Item 4: model.bpk / model.json linked to /dev/zero read 9–12 GB; a FIFO blocked forever.
-    let dir = tempfile::tempdir().unwrap();
-    let (model, _) = tiny_model(dir.path(), 2);
-    let sample = sample_csv(dir.path(), 2);
+    let Trained { model, sample, .. } = &trained(2);
     let m = model.to_str().unwrap();
     for file in ["model.bpk", "model.json"] {
         let keep = std::fs::read(model.join(file)).unwrap();
         std::fs::remove_file(model.join(file)).unwrap();
         std::os::unix::fs::symlink("/dev/zero", model.join(file)).unwrap();
-        let e = fails(&["predict", "--model", m, "--input", &sample]);
+        let e = fails(&["predict", "--model", m, "--input", sample]);
         assert!(e.contains(file) && e.contains("not a regular file"), "{file}: {e}");
         std::fs::remove_file(model.join(file)).unwrap();
         assert!(Command::new("mkfifo").arg(model.join(file)).status().unwrap().success());
         let started = Instant::now();
-        let e = fails(&["predict", "--model", m, "--input", &sample]);
+        let e = fails(&["predict", "--model", m, "--input", sample]);
         assert!(e.contains(file) && e.contains("FIFO"), "{file}: {e}");
         assert!(started.elapsed() < Duration::from_secs(60), "did not block");
         std::fs::remove_file(model.join(file)).unwrap();
         std::fs::write(model.join(file), keep).unwrap();
     }
-    ok(&["predict", "--model", m, "--input", &sample]);
+    ok(&["predict", "--model", m, "--input", sample]);
 }
 
-/// An `.npz` whose `x` is `n` float32 zeros of shape (n / 40, 10, 4), deflated: a few hundred KB
-/// on disk for every 100 MB it inflates to.
-fn inflating_npz(path: &Path, n: u64) {
-    use zip::write::SimpleFileOptions;
-    let mut z = zip::ZipWriter::new(std::fs::File::create(path).unwrap());
-    let opts = SimpleFileOptions::default().compression_method(zip::CompressionMethod::Deflated).large_file(true);
-    let cases = n / 40;
-    let npy = |descr: &str, shape: &str| {
-        let mut dict = format!("{{'descr': '{descr}', 'fortran_order': False, 'shape': {shape}, }}");
-        while (10 + dict.len() + 1) % 64 != 0 {
-            dict.push(' ');
-        }
-        dict.push('\n');
-        let mut h = b"\x93NUMPY\x01\x00".to_vec();
-        h.extend((dict.len() as u16).to_le_bytes());
-        h.extend(dict.as_bytes());
-        h
-    };
-    z.start_file("x.npy", opts).unwrap();
-    z.write_all(&npy("<f4", &format!("({cases}, 10, 4)"))).unwrap();
-    let zeros = vec![0u8; 1 << 20];
-    let mut left = cases * 160;
-    while left > 0 {
-        let k = left.min(zeros.len() as u64) as usize;
-        z.write_all(&zeros[..k]).unwrap();
-        left -= k as u64;
-    }
-    z.start_file("y.npy", opts).unwrap();
-    z.write_all(&npy("<i8", &format!("({cases},)"))).unwrap();
-    z.write_all(&vec![0u8; cases as usize * 8]).unwrap();
-    z.finish().unwrap();
-}
+#[path = "../../touchstone-data/tests/mutate/inflating.rs"]
+mod inflating;
 
 #[test]
 fn an_npz_whose_members_inflate_past_the_limit_is_refused_before_decompressing() {
     // Item 4: a 3.9 MB npz whose member inflates to 4 GB aborted (rc 134) under a memory limit.
     let dir = tempfile::tempdir().unwrap();
     let p = dir.path().join("big.npz");
-    inflating_npz(&p, 400 << 20);
-    assert!(std::fs::metadata(&p).unwrap().len() < 4 << 20, "small on disk");
+    inflating::write_inflating_npz(&p, 400 << 20);
+    let on_disk = std::fs::metadata(&p).unwrap().len();
+    assert!(on_disk < 8 << 20, "small on disk: {on_disk} bytes");
     let spec = format!("npz:{}", p.display());
     // Under a 0.25 GiB input limit the 400 MB of members are refused by their declared sizes.
     let o = bin().args(["inspect", &spec]).env("TOUCHSTONE_MAX_INPUT_GIB", "0.25").output().unwrap();
@@ -192,17 +178,14 @@ fn more_classes_than_a_picture_holds_still_write_the_json_and_markdown() {
 #[test]
 fn a_manifest_without_its_weights_checksum_is_refused_until_restamped() {
     // Item 7: removing `weights_sha256` switched the integrity check off.
-    let dir = tempfile::tempdir().unwrap();
-    let (model, _) = tiny_model(dir.path(), 2);
-    let sample = sample_csv(dir.path(), 2);
+    let Trained { model, sample, predicted: good, .. } = &trained(2);
     let m = model.to_str().unwrap();
-    let good = ok(&["predict", "--model", m, "--input", &sample]);
     let mp = model.join("model.json");
     let mut manifest = json(&mp);
     let stamp = manifest["weights_sha256"].as_str().unwrap().to_string();
     manifest.as_object_mut().unwrap().remove("weights_sha256");
     std::fs::write(&mp, serde_json::to_string_pretty(&manifest).unwrap()).unwrap();
-    let e = fails(&["predict", "--model", m, "--input", &sample]);
+    let e = fails(&["predict", "--model", m, "--input", sample.as_str()]);
     assert!(e.contains("model.json") && e.contains("weights_sha256: missing") && e.contains(&format!("touchstone restamp {m}")), "{e}");
     // The same with a bit-flipped model.bpk: still refused, not served with other probabilities.
     let wp = model.join("model.bpk");
@@ -211,21 +194,19 @@ fn a_manifest_without_its_weights_checksum_is_refused_until_restamped() {
     let at = flipped.len() - 9;
     flipped[at] ^= 0x10;
     std::fs::write(&wp, &flipped).unwrap();
-    assert!(fails(&["predict", "--model", m, "--input", &sample]).contains("weights_sha256: missing"));
+    assert!(fails(&["predict", "--model", m, "--input", sample.as_str()]).contains("weights_sha256: missing"));
     // Restamped with the right weights, the folder serves the same predictions as before.
     std::fs::write(&wp, &weights).unwrap();
     let said = ok(&["restamp", m]);
     assert!(said.contains(&stamp), "{said}");
     assert_eq!(json(&mp)["weights_sha256"].as_str(), Some(stamp.as_str()));
-    assert_eq!(ok(&["predict", "--model", m, "--input", &sample]), good);
+    assert_eq!(ok(&["predict", "--model", m, "--input", sample.as_str()]), good.as_str());
 }
 
 #[test]
 fn every_field_of_a_manifest_is_validated_at_load() {
     // Item 8: each of these loaded and predicted (72 of 80 samples printed as one class, ...).
-    let dir = tempfile::tempdir().unwrap();
-    let (model, _) = tiny_model(dir.path(), 3);
-    let sample = sample_csv(dir.path(), 3);
+    let Trained { model, sample, _dir: dir, .. } = trained(3);
     let mp = model.join("model.json");
     let good: Value = json(&mp);
     let cases: Vec<(&str, Box<dyn Fn(&mut Value)>, &str)> = vec![
@@ -349,18 +330,15 @@ fn eval_refuses_windows_longer_than_the_model_as_predict_does() {
 fn a_damaged_stage_beside_a_good_model_is_set_aside_and_the_model_served() {
     // Item 10: a garbage `.commit.ready/` was moved into place by `predict` (model.json became
     // 8 bytes).
-    let dir = tempfile::tempdir().unwrap();
-    let (model, _) = tiny_model(dir.path(), 2);
-    let sample = sample_csv(dir.path(), 2);
+    let Trained { model, sample, predicted: good, .. } = &trained(2);
     let m = model.to_str().unwrap();
-    let good = ok(&["predict", "--model", m, "--input", &sample]);
     let manifest = std::fs::read(model.join("model.json")).unwrap();
     let ready = model.join(".commit.ready");
     std::fs::create_dir_all(&ready).unwrap();
     std::fs::write(ready.join("model.json"), "garbage\n").unwrap();
-    let o = run(&["predict", "--model", m, "--input", &sample]);
+    let o = run(&["predict", "--model", m, "--input", sample.as_str()]);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    assert_eq!(String::from_utf8_lossy(&o.stdout), good);
+    assert_eq!(String::from_utf8_lossy(&o.stdout), good.as_str());
     assert!(String::from_utf8_lossy(&o.stderr).contains("set aside"), "{}", String::from_utf8_lossy(&o.stderr));
     assert_eq!(std::fs::read(model.join("model.json")).unwrap(), manifest, "the good manifest is untouched");
     assert!(!ready.exists() && model.join(".commit.rejected/model.json").exists());
@@ -370,7 +348,7 @@ fn a_damaged_stage_beside_a_good_model_is_set_aside_and_the_model_served() {
     let mut other = manifest.clone();
     *other.last_mut().unwrap() = b' ';
     std::fs::write(ready.join(".commit.sha256"), format!("{}  model.json\n", touchstone_data_sha256(&other))).unwrap();
-    assert_eq!(ok(&["predict", "--model", m, "--input", &sample]), good);
+    assert_eq!(ok(&["predict", "--model", m, "--input", sample.as_str()]), good.as_str());
     assert!(!ready.exists() && model.join(".commit.rejected/.commit.sha256").exists());
 }
 
@@ -471,42 +449,19 @@ fn spectrogram_defaults_are_seconds_turned_into_steps_at_the_data_rate() {
         vulpi_at(&root, rate);
         let out = dir.path().join(format!("m{rate}"));
         let data = format!("vulpi:{}?stride=0.5", root.display());
-        ok(&[
-            "train",
-            "--data",
-            &data,
-            "--model",
-            "haptr-light",
-            "--features",
-            "spectrogram",
-            "--epochs",
-            "1",
-            "--latency-calls",
-            "10",
-            "--out",
-            out.to_str().unwrap(),
-        ]);
+        let train = |features: &str, out: &Path| {
+            let args =
+                ["train", "--data", &data, "--model", "haptr-light", "--features", features, "--epochs", "1", "--latency-calls", "10", "--out"];
+            ok(&[&args[..], &[out.to_str().unwrap()]].concat());
+        };
+        train("spectrogram", &out);
         let sp = &json(&out.join("model.json"))["features"]["front_end"];
         assert_eq!((sp["window"].as_u64(), sp["hop"].as_u64()), (Some(window), Some(hop)), "{rate} Hz: {sp}");
         assert_eq!(sp["rate_hz"].as_f64(), Some(rate as f64));
         assert_eq!(json(&out.join("report.json"))["training"]["front_end"]["window"].as_u64(), Some(window), "stated in the report");
         // Steps are still steps.
         let out = dir.path().join(format!("s{rate}"));
-        ok(&[
-            "train",
-            "--data",
-            &data,
-            "--model",
-            "haptr-light",
-            "--features",
-            "spectrogram:window=16,hop=8",
-            "--epochs",
-            "1",
-            "--latency-calls",
-            "10",
-            "--out",
-            out.to_str().unwrap(),
-        ]);
+        train("spectrogram:window=16,hop=8", &out);
         let sp = &json(&out.join("model.json"))["features"]["front_end"];
         assert_eq!((sp["window"].as_u64(), sp["hop"].as_u64()), (Some(16), Some(8)));
     }

@@ -3,6 +3,8 @@
 //! an error that names the file or folder — never panic, never hang. (The coverage-guided
 //! counterpart is the cargo-fuzz suite in fuzz/; this one runs in CI.)
 
+#[path = "mutate/inflating.rs"]
+mod inflating;
 mod mutate;
 
 use mutate::{guarded, Mutator};
@@ -330,38 +332,9 @@ fn files_that_are_devices_fifos_folders_or_links_out_are_refused_or_read_as_file
 fn an_npz_member_that_inflates_past_the_input_limit_is_refused_before_decompressing() {
     // The inflating-member mutant (issue 30): 4.5 GiB of zeros that deflate to ~4.5 MB, declared
     // honestly in the archive and the .npy header, so only the bound stops the allocation.
-    use std::io::Write;
     let dir = tempfile::tempdir().unwrap();
     let p = dir.path().join("data.npz");
-    let cases: u64 = (9 << 29) / 160; // (cases, 10, 4) float32 = 4.5 GiB
-    let npy = |descr: &str, shape: String| {
-        let mut dict = format!("{{'descr': '{descr}', 'fortran_order': False, 'shape': {shape}, }}");
-        while (10 + dict.len() + 1) % 64 != 0 {
-            dict.push(' ');
-        }
-        dict.push('\n');
-        let mut h = b"\x93NUMPY\x01\x00".to_vec();
-        h.extend((dict.len() as u16).to_le_bytes());
-        h.extend(dict.as_bytes());
-        h
-    };
-    {
-        let opts =
-            zip::write::SimpleFileOptions::default().compression_method(zip::CompressionMethod::Deflated).compression_level(Some(1)).large_file(true);
-        let mut z = zip::ZipWriter::new(std::io::BufWriter::new(std::fs::File::create(&p).unwrap()));
-        z.start_file("x.npy", opts).unwrap();
-        z.write_all(&npy("<f4", format!("({cases}, 10, 4)"))).unwrap();
-        let zeros = vec![0u8; 4 << 20];
-        let mut left = cases * 160;
-        while left > 0 {
-            let k = left.min(zeros.len() as u64) as usize;
-            z.write_all(&zeros[..k]).unwrap();
-            left -= k as u64;
-        }
-        z.start_file("y.npy", opts).unwrap();
-        z.write_all(&npy("<i8", format!("({cases},)"))).unwrap();
-        z.finish().unwrap();
-    }
+    inflating::write_inflating_npz(&p, 9 << 29);
     let spec = format!("npz:{}", p.display());
     let msg = guarded("an inflating npz", Duration::from_secs(60), move || touchstone_data::load(&spec).map(|d| d.len()).map_err(|e| e.to_string()))
         .expect_err("refused");
