@@ -214,8 +214,9 @@ _TRAIN_PARAMS = """
     engine : `fast` (default; HAPTR / HAPTR2 train on the fast CPU engine, other models on burn)
         or `burn`, as `touchstone train --engine`.
     features : str or None, a front-end before the network, as `touchstone train --features`
-        (e.g. `spectrogram:window=20,hop=10,taper=hamming`); kept in the model, so `predict` and
-        `Stream` take raw time steps.
+        (e.g. `spectrogram:window=20,hop=10,taper=hamming`, in steps: arrays carry no sampling
+        rate, so frames given in seconds are refused and the 0.4 s / 0.2 s defaults are taken as
+        20 / 10 steps); kept in the model, so `predict` and `Stream` take raw time steps.
     keep_epoch : `best` (lowest validation loss, default) or `last`, as `--keep-epoch`.
     channel_names : list of str, names recorded in the model (default `ch_0`, `ch_1`, ...).
     random_state : int, RandomState or None (None: the CLI's default seed, 42).
