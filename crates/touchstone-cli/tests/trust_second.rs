@@ -350,6 +350,12 @@ fn a_damaged_stage_beside_a_good_model_is_set_aside_and_the_model_served() {
     std::fs::write(ready.join(".commit.sha256"), format!("{}  model.json\n", touchstone_data_sha256(&other))).unwrap();
     assert_eq!(ok(&["predict", "--model", m, "--input", sample.as_str()]), good.as_str());
     assert!(!ready.exists() && model.join(".commit.rejected/.commit.sha256").exists());
+    // A stage whose listed file is a FIFO: set aside without blocking on it.
+    std::fs::create_dir_all(&ready).unwrap();
+    assert!(Command::new("mkfifo").arg(ready.join("model.json")).status().unwrap().success());
+    std::fs::write(ready.join(".commit.sha256"), format!("{}  model.json\n", touchstone_data_sha256(&manifest))).unwrap();
+    assert_eq!(ok(&["predict", "--model", m, "--input", sample.as_str()]), good.as_str());
+    assert!(!ready.exists());
 }
 
 #[test]

@@ -236,7 +236,7 @@ pub fn commit_folder<E: From<DataError>>(dir: &Path, write: impl FnOnce(&Path) -
 
 fn sha256_file(path: &Path) -> Result<String> {
     use sha2::Digest;
-    let mut f = std::fs::File::open(path).map_err(|e| DataError::io(path, e))?;
+    let (mut f, _) = open_regular(path, max_input_bytes())?;
     let mut h = sha2::Sha256::new();
     std::io::copy(&mut f, &mut h).map_err(|e| DataError::io(path, e))?;
     Ok(h.finalize().iter().map(|b| format!("{b:02x}")).collect())
@@ -272,9 +272,14 @@ fn stage_fault(dir: &Path, ready: &Path) -> Result<Option<String>> {
         if rel.components().any(|c| !matches!(c, std::path::Component::Normal(_))) {
             return Ok(Some(format!("{STAGE_LIST} line {} names a path outside the folder", n + 1)));
         }
-        let staged = ready.join(&rel);
-        let at = if staged.exists() { staged } else { dir.join(&rel) };
-        if !at.is_file() || sha256_file(&at)? != hash {
+        // In the stage, or already moved into the folder (a writer may move it meanwhile). A
+        // file that cannot be read as a regular file (a FIFO, a folder) does not match.
+        let not_found = |r: &Result<String>| matches!(r, Err(DataError::Io { source, .. }) if source.kind() == std::io::ErrorKind::NotFound);
+        let mut digest = sha256_file(&ready.join(&rel));
+        if not_found(&digest) {
+            digest = sha256_file(&dir.join(&rel));
+        }
+        if digest.ok().as_deref() != Some(hash) {
             return Ok(Some(format!("{} does not match its checksum", rel.display())));
         }
         listed.push(rel);
