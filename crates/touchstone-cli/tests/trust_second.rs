@@ -389,10 +389,7 @@ fn a_reader_that_cannot_take_the_lock_reads_the_whole_committed_stage() {
     assert!(!ready.exists());
 }
 
-fn touchstone_data_sha256(bytes: &[u8]) -> String {
-    use sha2::Digest;
-    sha2::Sha256::digest(bytes).iter().map(|b| format!("{b:02x}")).collect()
-}
+use touchstone_data::io::sha256_hex as touchstone_data_sha256;
 
 #[test]
 fn an_output_is_never_written_into_its_input() {

@@ -234,12 +234,23 @@ pub fn commit_folder<E: From<DataError>>(dir: &Path, write: impl FnOnce(&Path) -
     Ok(())
 }
 
+/// The SHA-256 of bytes as lowercase hex: a model's `weights_sha256` and a commit stage's list.
+pub fn sha256_hex(bytes: &[u8]) -> String {
+    use sha2::Digest;
+    hex(&sha2::Sha256::digest(bytes))
+}
+
+fn hex(digest: &[u8]) -> String {
+    digest.iter().map(|b| format!("{b:02x}")).collect()
+}
+
+/// [`sha256_hex`] of a regular file, streamed.
 fn sha256_file(path: &Path) -> Result<String> {
     use sha2::Digest;
     let (mut f, _) = open_regular(path, max_input_bytes())?;
     let mut h = sha2::Sha256::new();
     std::io::copy(&mut f, &mut h).map_err(|e| DataError::io(path, e))?;
-    Ok(h.finalize().iter().map(|b| format!("{b:02x}")).collect())
+    Ok(hex(&h.finalize()))
 }
 
 /// Writes [`STAGE_LIST`] for the files of `stage`.

@@ -278,11 +278,9 @@ fn check_config_fields(text: &str, config: &ModelConfig) -> std::result::Result<
     Ok(())
 }
 
-/// The SHA-256 of bytes, as lowercase hex (`weights_sha256`).
-pub fn sha256_hex(bytes: &[u8]) -> String {
-    use sha2::Digest;
-    sha2::Sha256::digest(bytes).iter().map(|b| format!("{b:02x}")).collect()
-}
+/// The SHA-256 of bytes, as lowercase hex (`weights_sha256`; the data layer's, which commit
+/// stages use too).
+pub use touchstone_data::io::sha256_hex;
 
 fn err(path: &Path, msg: impl Into<String>) -> ModelError {
     ModelError::Artifact { path: path.to_path_buf(), msg: msg.into() }
