@@ -5,7 +5,7 @@ T x C windows with K classes, dropout on, one thread, the median of `--steps` st
 `--warmup` warm-up steps.
 
 The architecture is the public HAPTR / HAPTR2 reference code's (Bednarek 2023), as
-`crates/touchstone-models/src/haptr.rs` builds it: per-step projection to 16 + LayerNorm,
+`crates/touchstone-nn/src/haptr.rs` builds it: per-step projection to 16 + LayerNorm,
 sinusoidal positions, a post-norm sequence-first TransformerEncoder (GELU, feed-forward 128,
 dropout 0.1) with a final LayerNorm, the mean over features per step, BatchNorm over the
 steps, dropout, a linear classifier; HAPTR2 adds the Modality Attention Layer (per-modality

@@ -1,6 +1,8 @@
 //! `touchstone`: a thin command line over the experiments crate (`touchstone-eval`): clap's
 //! arguments become the experiment's options, one library call does the work, and the result
 //! is printed.
+// Every dependency is used (checked here for normal dependencies; dev-dependencies by the tests).
+#![cfg_attr(not(test), deny(unused_crate_dependencies))]
 // Doc comments here are clap's --help text (`CODE[:LEVEL]` is a syntax, not a link).
 #![allow(rustdoc::broken_intra_doc_links)]
 

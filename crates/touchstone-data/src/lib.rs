@@ -4,6 +4,8 @@
 //! turns it into a [`Dataset`], [`transform`] standardises and crops it, [`split`] divides it
 //! without leakage, and [`metrics`] judge predictions ([`timing`] times them). Reports and
 //! pictures are written a layer up, in `touchstone-eval`.
+// Every dependency is used (checked here for normal dependencies; dev-dependencies by the tests).
+#![cfg_attr(not(test), deny(unused_crate_dependencies))]
 
 pub mod clustering;
 pub mod dataset;

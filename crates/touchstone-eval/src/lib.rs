@@ -9,6 +9,8 @@
 //! evaluation of the three task kinds (classes, real values, label sets); [`methods`] the one
 //! registry of method names; [`plot`] draws every picture. Front doors (the CLI, the Python
 //! package) parse their arguments into the options, call one function and print.
+// Every dependency is used (checked here for normal dependencies; dev-dependencies by the tests).
+#![cfg_attr(not(test), deny(unused_crate_dependencies))]
 
 pub mod ablation;
 pub mod bench;

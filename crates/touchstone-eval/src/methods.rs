@@ -9,6 +9,7 @@ use touchstone_classic::minirocket::MiniRocket;
 use touchstone_classic::rocket::Rocket;
 use touchstone_data::learn::{Fit, FitRegressor, Predict, PredictValue, StandardiseFirst};
 use touchstone_data::{Dataset, TaskKind};
+use touchstone_models::registry::MODELS;
 use touchstone_models::{fit, FitOptions, ModelName, TrainConfig};
 
 /// Whether a method is a burn network (trained by the training loop) or a classical one.
@@ -30,39 +31,13 @@ pub struct Method {
     pub help: &'static str,
 }
 
-const fn deep(name: &'static str, classes: bool, values: bool, help: &'static str) -> Method {
-    Method { name, kind: Kind::Deep, classes, values, help }
-}
-
 const fn classical(name: &'static str, help: &'static str) -> Method {
     Method { name, kind: Kind::Classical, classes: true, values: true, help }
 }
 
-/// Every method name of the CLI contract, in the order help lists them.
-pub const METHODS: &[Method] = &[
-    deep("haptr-light", true, false, "Haptic Transformer, 2 layers × 4 heads"),
-    deep("haptr-base", true, false, "Haptic Transformer, 4 layers × 8 heads"),
-    deep("haptr-large", true, false, "Haptic Transformer, 8 layers × 8 heads"),
-    deep("haptr2-light", true, false, "HAPTR2: HAPTR with the Modality Attention Layer, light"),
-    deep("haptr2-base", true, false, "HAPTR2, base"),
-    deep("haptr2-large", true, false, "HAPTR2, large"),
-    deep("tcn-light", true, true, "temporal convolutional network, 4 levels × 8 channels"),
-    deep("tcn-base", true, true, "TCN, 8 levels × 16 channels"),
-    deep("tcn-large", true, true, "TCN, 16 levels × 25 channels"),
-    deep("cnn-rnn", true, false, "convolutions then an LSTM"),
-    deep("cnn", false, true, "stiffness regressor: 1-D convolutions"),
-    deep("cnn-lstm", false, true, "stiffness regressor: convolutions then an LSTM"),
-    deep("cnn-bilstm", false, true, "stiffness regressor: convolutions then a bidirectional LSTM"),
-    deep("fusion-late", true, false, "one encoder per modality, summed logits"),
-    deep("fusion-moe", true, false, "one encoder per modality, mixed by a gate (mixture of experts)"),
-    deep("fusion-mid", true, false, "one encoder per modality, concatenated latents, MLP"),
-    deep("fusion-lmf", true, false, "one encoder per modality, low-rank multimodal fusion (rank 8)"),
-    deep(
-        "cnn-spectrogram",
-        true,
-        false,
-        "Vulpi et al.'s spectrogram CNN (1×1 and 3×3 convolutions on Hamming STFT magnitudes; --features sets the front-end)",
-    ),
+/// The classical methods of the CLI contract, in the order help lists them (after the deep
+/// models of `touchstone_models::registry::MODELS`).
+const CLASSICAL: &[Method] = &[
     classical("rocket", "ROCKET, 10,000 random kernels over all channels, ridge (the softmax head above 10,000 series)"),
     classical("rocket-per-channel", "ROCKET with each kernel on one channel"),
     classical("minirocket", "MiniROCKET, ~10,000 features, ridge (the softmax head above 10,000 series)"),
@@ -77,6 +52,26 @@ pub const METHODS: &[Method] = &[
     classical("1nn-dtw", "1 nearest neighbour by DTW, full window"),
     classical("knn-dtw-band", "k = 3 nearest neighbours by DTW in a 10 % Sakoe-Chiba band"),
 ];
+
+const ALL: [Method; MODELS.len() + CLASSICAL.len()] = {
+    let mut all = [CLASSICAL[0]; MODELS.len() + CLASSICAL.len()];
+    let mut i = 0;
+    while i < MODELS.len() {
+        let m = &MODELS[i];
+        all[i] = Method { name: m.name, kind: Kind::Deep, classes: m.classes, values: m.values, help: m.help };
+        i += 1;
+    }
+    let mut j = 0;
+    while j < CLASSICAL.len() {
+        all[MODELS.len() + j] = CLASSICAL[j];
+        j += 1;
+    }
+    all
+};
+
+/// Every method name of the CLI contract, in the order help lists them: the deep models of the
+/// model table (`touchstone_models::registry::MODELS`), then the classical methods.
+pub const METHODS: &[Method] = &ALL;
 
 /// The registered method of this name, or an error listing them all.
 pub fn lookup(name: &str) -> Result<&'static Method> {

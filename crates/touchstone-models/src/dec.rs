@@ -13,7 +13,8 @@
 //! Defaults (batch 16 in the refinement, as the thesis found batch 256 to collapse onto few
 //! clusters) are documented on [`DecConfig`].
 
-use crate::train::{progress_bar, scalar, training_turn};
+use crate::train::{progress_bar, scalar};
+use crate::training_turn;
 use crate::{ModelError, Result};
 use burn::config::Config;
 use burn::module::{Module, Param};

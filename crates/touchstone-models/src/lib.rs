@@ -1,44 +1,28 @@
-//! Touchstone's neural models (burn) and their training.
+//! Touchstone's models: training, the model folder and prediction, over the networks of
+//! `touchstone-nn` and the CPU engine of `touchstone-fast`.
 //!
-//! [`haptr`] holds the Haptic Transformer (HAPTR) and its successor with the Modality
-//! Attention Layer (HAPTR2); [`fusion`] the multi-modal fusion models (Late, MoE, Mid, LMF),
-//! the only ones that read modalities at their own rates and images; [`train`] the training loop; [`artifact`] the on-disk model
-//! directory; [`mod@fit`] a model trained on a dataset; [`infer`] prediction and latency measurement;
-//! [`fast`] the CPU fast path every prediction takes. Experiments (hold-out, CV, compare,
-//! robustness, clustering) live a layer up, in `touchstone-eval`.
+//! [`train`] holds the training loop (on the fast engine for HAPTR / HAPTR2, else burn);
+//! [`artifact`] the on-disk model directory; [`mod@fit`] a model trained on a dataset; [`infer`]
+//! prediction and latency measurement; [`dec`] Deep Embedded Clustering. The networks
+//! ([`haptr`], [`fusion`], [`tcn`], [`stiffness`], [`spectro`]), the [`registry`] and
+//! [`batch`] are `touchstone-nn`'s and the CPU fast path ([`fast`]) is `touchstone-fast`'s,
+//! re-exported here under their old paths. Experiments (hold-out, CV, compare, robustness,
+//! clustering) live a layer up, in `touchstone-eval`.
+// Every dependency is used (checked here for normal dependencies; dev-dependencies by the tests).
+#![cfg_attr(not(test), deny(unused_crate_dependencies))]
 
 pub mod artifact;
-pub mod batch;
 pub mod dec;
-pub mod device;
-pub mod fast;
 pub mod fit;
-pub mod fusion;
-pub mod haptr;
 pub mod infer;
-pub mod registry;
-pub mod spectro;
-pub mod stiffness;
-pub mod tcn;
 pub mod train;
+
+pub use touchstone_fast as fast;
+pub use touchstone_nn::{batch, device, fusion, haptr, registry, spectro, stiffness, tcn};
+pub use touchstone_nn::{training_turn, ModelError, Result};
 
 pub use artifact::TrainedModel;
 pub use fit::{fit, FitOptions};
 pub use haptr::{Classifier, Haptr, Haptr2, HaptrConfig, ModalityAttention};
 pub use registry::{ModelConfig, ModelName};
 pub use train::{RunOptions, TrainConfig, TrainOutcome};
-
-/// Errors of the models layer; data errors pass through with their file/line context.
-#[derive(Debug, thiserror::Error)]
-pub enum ModelError {
-    #[error(transparent)]
-    Data(#[from] touchstone_data::DataError),
-    #[error("{path}: {msg}")]
-    Artifact { path: std::path::PathBuf, msg: String },
-    #[error("{0}")]
-    Mismatch(String),
-    #[error("{0}")]
-    Invalid(String),
-}
-
-pub type Result<T, E = ModelError> = std::result::Result<T, E>;

@@ -8,7 +8,7 @@ use crate::fast::train::{AdamState, StepBatch};
 use crate::fast::FastTrainer;
 use crate::haptr::Classifier;
 use crate::registry::ModelConfig;
-use crate::{ModelError, Result};
+use crate::{training_turn, ModelError, Result};
 use burn::module::Module;
 use burn::nn::loss::{CrossEntropyLossConfig, HuberLossConfig, MseLoss, Reduction};
 use burn::optim::{AdamWConfig, GradientsParams};
@@ -188,13 +188,6 @@ pub struct RunOptions<'a> {
     pub show_progress: bool,
     /// Stop (as if interrupted) once this many epochs in total are done.
     pub stop_after_epochs: Option<usize>,
-}
-
-/// burn's backend RNG (initialisation, dropout) is per device and process-global: two
-/// trainings interleaving their draws would make both irreproducible, so they take turns.
-pub(crate) fn training_turn() -> std::sync::MutexGuard<'static, ()> {
-    static TRAINING: std::sync::Mutex<()> = std::sync::Mutex::new(());
-    TRAINING.lock().unwrap_or_else(|p| p.into_inner())
 }
 
 /// Trains `cfg` on `train`, selecting the epoch by loss on `val`.

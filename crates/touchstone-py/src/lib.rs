@@ -7,7 +7,12 @@
 //! Series arrive as aeon lays them out, `(n_cases, n_channels, n_timepoints)` float32 (or a list
 //! of `(n_channels, n_timepoints_i)` arrays for unequal lengths); the library's `Signal` is
 //! time-major, so each case is transposed once on the way in.
+// Every dependency is used (checked here for normal dependencies; dev-dependencies by the tests).
+#![cfg_attr(not(test), deny(unused_crate_dependencies))]
 
+// Declared only to unify features with the workspace's test build (see Cargo.toml).
+use bitflags as _;
+use fastrand as _;
 use numpy::ndarray::{Array2, ArrayView2};
 use numpy::{IntoPyArray, PyArray1, PyArray2, PyReadonlyArray1, PyReadonlyArray2, PyReadonlyArray3};
 use pyo3::exceptions::{PyRuntimeError, PyValueError};

@@ -137,3 +137,36 @@ def test_every_estimator_takes_random_state_and_imports_lazily():
     # Loading a model and predicting needs numpy and the extension, not scikit-learn.
     code = "import sys, touchstone; touchstone.load_model; assert 'sklearn' not in sys.modules, 'sklearn imported'"
     subprocess.run([sys.executable, "-c", code], check=True)
+
+
+def test_every_registered_method_has_an_estimator_that_trains_it():
+    """The estimators derive from the Rust registry: each registered method has a classifier
+    when it learns classes and a regressor when it learns values, and an estimator made for one
+    method (not a family with a parameter) asks Rust for exactly that method."""
+    for name, kind, classes, values, _help in ts.methods():
+        stem = ts._registry.class_stem(name)
+        for cls, wanted in ((stem + "Classifier", classes), (stem + "Regressor", values)):
+            if not wanted:
+                continue
+            assert hasattr(ts, cls), (name, cls)
+            est = getattr(ts, cls)()
+            assert cls in ts.__all__, cls
+            assert type(est).__init__.__qualname__ == f"{cls}.__init__", "explicit constructor"
+            assert est.__sklearn_tags__().input_tags.three_d_array, cls
+            if kind == "deep":
+                # Family estimators pick the name by a parameter; the others have one name.
+                assert name in {est._model_name()} or stem in {"Haptr", "Tcn", "Fusion", "Stiffness"}, (name, cls)
+            else:
+                assert est._name() == name or stem in {"Rocket", "MiniRocket", "KnnDtw"}, (name, cls)
+    for new in ["CnnSpectrogramClassifier", "RocketPerChannelClassifier", "RocketPerChannelRegressor", "MiniRocketSoftmaxClassifier",
+                "OneNnDtwClassifier", "OneNnDtwRegressor", "KnnDtwBandClassifier", "KnnDtwBandRegressor"]:
+        assert new in ts._ESTIMATORS, new
+
+
+def test_estimators_built_from_the_registry_learn(shared):
+    """Two of the estimators that exist only through the registry, on real data: 1-NN DTW and
+    ROCKET per channel well above chance on BasicMotions (4 classes)."""
+    ds = ts.load(f"ts:{shared}/BasicMotions")
+    X_train, y_train, X_test, y_test = ds.train_test()
+    assert ts.OneNnDtwClassifier().fit(X_train, y_train).score(X_test, y_test) >= 0.8
+    assert ts.RocketPerChannelClassifier(random_state=0).fit(X_train, y_train).score(X_test, y_test) >= 0.8

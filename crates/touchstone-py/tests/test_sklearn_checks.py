@@ -28,6 +28,15 @@ ESTIMATORS = [
     ts.RocketRegressor(random_state=0),
     ts.MiniRocketRegressor(random_state=0),
     ts.KnnDtwRegressor(),
+    # Built from the registry (no hand-written class).
+    ts.CnnSpectrogramClassifier(features="spectrogram:window=2,hop=1", **FAST_DEEP),  # frames that fit the checks' 2-10 step series
+    ts.RocketPerChannelClassifier(random_state=0),
+    ts.RocketPerChannelRegressor(random_state=0),
+    ts.MiniRocketSoftmaxClassifier(random_state=0),
+    ts.OneNnDtwClassifier(),
+    ts.OneNnDtwRegressor(),
+    ts.KnnDtwBandClassifier(),
+    ts.KnnDtwBandRegressor(),
     ts.DecClustering(pretrain_epochs=2, max_steps=50, random_state=0),
     ts.KMeansClustering(random_state=0),
     ts.GaussianMixtureClustering(random_state=0),
@@ -70,6 +79,13 @@ EXPECTED_FAILED = {
     # Its train and int checks use 10 features (a 10-step series, long enough): they pass.
     "MiniRocketRegressor": {c: SHORT_FOR_MINIROCKET for c in MINIROCKET_CHECKS if not c.startswith(("check_regressors_train", "check_regressors_int"))},
     "RocketClassifier": _poor("classifiers", "ROCKET (kernels of 7-11 steps, mostly over padding)"),
+    "RocketPerChannelClassifier": _poor("classifiers", "ROCKET per channel (kernels of 7-11 steps, mostly over padding)"),
+    "MiniRocketSoftmaxClassifier": {c: SHORT_FOR_MINIROCKET for c in MINIROCKET_CHECKS},
+    "CnnSpectrogramClassifier": {
+        **_poor("classifiers", "a CNN on 2-step spectrogram frames"),
+        "check_class_weight_classifiers": NO_PER_CLASS_WEIGHTS,
+        "check_fit2d_1feature": "a one-step series holds no spectrogram frame (2 steps at the least); refused with a one-line error",
+    },
     "KnnDtwRegressor": _poor("regressors", "DTW (it warps the features' order away)"),
     "StiffnessRegressor": _poor("regressors", "the stiffness CNN in 3 epochs"),
     "TcnRegressor": _poor("regressors", "a TCN in 20 epochs"),

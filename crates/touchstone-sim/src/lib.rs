@@ -10,6 +10,8 @@
 //! (dataset seed, episode index, attempt), so a dataset is the same whatever the thread count.
 //! Episodes whose simulation diverged (MuJoCo's bad-acceleration warning or a non-finite reading)
 //! are re-drawn, never kept. The generators write the project's generic `npz` directory format.
+// Every dependency is used (checked here for normal dependencies; dev-dependencies by the tests).
+#![cfg_attr(not(test), deny(unused_crate_dependencies))]
 
 pub mod dataset;
 pub mod gripper;

@@ -13,9 +13,11 @@ from ._model import Stream, TrainedModel, load_model
 from ._experiments import compare, cv, evaluate, methods, robustness, train
 # The estimators import scikit-learn (a second or more): loaded on first use, so a robot's node
 # that only loads a model and predicts pays for numpy and the extension alone.
+from ._registry import class_names as _registered_classes
+
+# One estimator per registered method (derived from the Rust registry), then the clusterers.
 _ESTIMATORS = [
-    "HaptrClassifier", "TcnClassifier", "CnnRnnClassifier", "FusionClassifier", "RocketClassifier", "MiniRocketClassifier", "KnnDtwClassifier",
-    "StiffnessRegressor", "TcnRegressor", "RocketRegressor", "MiniRocketRegressor", "KnnDtwRegressor",
+    *_registered_classes(),
     "DecClustering", "KMeansClustering", "GaussianMixtureClustering", "BirchClustering", "AgglomerativeClustering", "WardClustering",
     "SpectralClustering",
 ]

@@ -16,6 +16,7 @@ from sklearn.utils.validation import column_or_1d
 
 from . import _native
 from ._arrays import as_series, n_cases, n_channels
+from . import _registry
 from ._model import TrainedModel
 
 DEFAULT_SEED = 42  # the CLI's default --seed, used when random_state is None
@@ -103,6 +104,13 @@ def _modalities(modalities, channels):
     return out
 
 
+def _series_tags(tags):
+    """Tags every estimator here shares: `X` may be 3-D, aeon's `(n_cases, n_channels,
+    n_timepoints)` (a 2-D `X` is one channel)."""
+    tags.input_tags.three_d_array = True
+    return tags
+
+
 def _with_params(cls):
     """Gives `cls` an `__init__(self, *, name=default, ...)` of plain assignments for the
     `(name, default)` pairs in `cls._params`: scikit-learn reads an estimator's parameters from
@@ -125,6 +133,9 @@ CLASSIFY = [("class_weight", "balanced")]
 
 class _Deep(BaseEstimator):
     """What the deep estimators share: `train`'s options as parameters, a `TrainedModel`."""
+
+    def __sklearn_tags__(self):
+        return _series_tags(super().__sklearn_tags__())
 
     _family = None  # the registry's name stem, e.g. "tcn"
 
@@ -316,6 +327,9 @@ class _Classical(BaseEstimator):
 
     _method = None
 
+    def __sklearn_tags__(self):
+        return _series_tags(super().__sklearn_tags__())
+
     def _name(self):
         return self._method
 
@@ -386,8 +400,32 @@ MiniRocketRegressor = _classical("MiniRocketRegressor", _ClassicalRegressor, "mi
 KnnDtwRegressor = _classical("KnnDtwRegressor", _ClassicalRegressor, "knn-dtw", "Mean target of the k = 3 nearest neighbours by DTW.", seeded=False)
 
 
+def _from_registry():
+    """An estimator for every registered method that no class above covers, built from the
+    registry's row: deep models train through `fit_deep` with `train`'s options, classical ones
+    through `fit_classical`. The DTW methods draw nothing at random."""
+    made = {}
+    for cls, method, kind, help_, classes in _registry.registered():
+        if cls in globals() or cls in made:
+            continue
+        if kind == "deep":
+            base = _DeepClassifier if classes else _DeepRegressor
+            params = [("modalities", None)] + (CLASSIFY if classes else []) + TRAIN
+            made[cls] = _simple(cls, method, base, f"`{method}`: {help_}.\n", params)
+        else:
+            base = _ClassicalClassifier if classes else _ClassicalRegressor
+            made[cls] = _classical(cls, base, method, f"`{method}`: {help_}.", seeded="dtw" not in method)
+    return made
+
+
+globals().update(_from_registry())
+
+
 class _Clusterer(ClusterMixin, BaseEstimator):
     """The `touchstone cluster` methods: inputs standardised as the CLI scales them."""
+
+    def __sklearn_tags__(self):
+        return _series_tags(super().__sklearn_tags__())
 
     _method = None
 

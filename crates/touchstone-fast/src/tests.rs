@@ -3,12 +3,12 @@
 //! unpadded, streams and images included. Trained models: tests/training.rs.
 
 use super::*;
-use crate::fusion::{FusionConfig, FusionMethod, StreamShape};
-use crate::registry::ModelName;
-use crate::stiffness::{ConvRegressorConfig, RecurrentBlock};
-use crate::tcn::CnnRnnConfig;
 use burn::module::{Module, RunningState};
 use burn::tensor::{Bool, Device, Distribution, TensorData};
+use touchstone_nn::fusion::{FusionConfig, FusionMethod, StreamShape};
+use touchstone_nn::registry::ModelName;
+use touchstone_nn::stiffness::{ConvRegressorConfig, RecurrentBlock};
+use touchstone_nn::tcn::CnnRnnConfig;
 
 #[test]
 fn exp_and_gelu_match_the_library_functions() {
@@ -106,7 +106,7 @@ fn burn_forward(net: &Classifier, inputs: &[(Vec<f32>, usize, usize, usize)], de
         .collect();
     let mut it = tensors.into_iter();
     let (x, pad) = it.next().expect("a signal");
-    let (logits, w) = net.forward_batch(crate::batch::Batch { x, pad, streams: it.collect() });
+    let (logits, w) = net.forward_batch(touchstone_nn::batch::Batch { x, pad, streams: it.collect() });
     (values(logits), w.map(values))
 }
 
@@ -132,7 +132,7 @@ fn assert_parity(what: &str, net: &Classifier, inputs: &[(Vec<f32>, usize, usize
 
 #[test]
 fn tcn_cnn_rnn_and_stiffness_nets_match_burn() {
-    let _turn = crate::train::training_turn();
+    let _turn = touchstone_nn::training_turn();
     let device = Device::flex();
     device.seed(23);
     let (t, c, k) = (40, 4, 3);
@@ -140,8 +140,11 @@ fn tcn_cnn_rnn_and_stiffness_nets_match_burn() {
         .iter()
         .map(|n| (n.to_string(), ModelName::parse(n).unwrap().config(t, c, k, vec![]).init(&device)))
         .collect();
-    nets.push(("cnn-gru".into(), crate::registry::ModelConfig::CnnRnn(CnnRnnConfig::new(c, t, k).with_gru(true)).init(&device)));
-    nets.push(("cnn regressor".into(), crate::registry::ModelConfig::Conv(ConvRegressorConfig::new(c, t, 1, RecurrentBlock::None)).init(&device)));
+    nets.push(("cnn-gru".into(), touchstone_nn::registry::ModelConfig::CnnRnn(CnnRnnConfig::new(c, t, k).with_gru(true)).init(&device)));
+    nets.push((
+        "cnn regressor".into(),
+        touchstone_nn::registry::ModelConfig::Conv(ConvRegressorConfig::new(c, t, 1, RecurrentBlock::None)).init(&device),
+    ));
     for (name, net) in nets.iter_mut() {
         randomise_batch_norms(net, &device);
         let net = net.clone().valid();
@@ -153,16 +156,16 @@ fn tcn_cnn_rnn_and_stiffness_nets_match_burn() {
 
 #[test]
 fn spectrogram_cnn_matches_burn() {
-    let _turn = crate::train::training_turn();
+    let _turn = touchstone_nn::training_turn();
     let device = Device::flex();
     device.seed(31);
     // The published layout (10 sensors × 11 bins, 7 frames) and an odd one (3 × 5, 9 frames,
     // 5 × 5 kernels of 4 filters).
     for (sensors, bins, frames, cfg) in [
-        (10, 11, 7, crate::spectro::SpectrogramCnnConfig::new(110, 7, 4, 11)),
-        (3, 5, 9, crate::spectro::SpectrogramCnnConfig::new(15, 9, 3, 5).with_filters(4).with_kernel(5)),
+        (10, 11, 7, touchstone_nn::spectro::SpectrogramCnnConfig::new(110, 7, 4, 11)),
+        (3, 5, 9, touchstone_nn::spectro::SpectrogramCnnConfig::new(15, 9, 3, 5).with_filters(4).with_kernel(5)),
     ] {
-        let mut net = crate::registry::ModelConfig::SpectrogramCnn(cfg).init(&device);
+        let mut net = touchstone_nn::registry::ModelConfig::SpectrogramCnn(cfg).init(&device);
         randomise_batch_norms(&mut net, &device);
         let net = net.valid();
         let c = sensors * bins;
@@ -172,7 +175,7 @@ fn spectrogram_cnn_matches_burn() {
 
 #[test]
 fn fusion_models_match_burn_with_series_static_and_image_streams() {
-    let _turn = crate::train::training_turn();
+    let _turn = touchstone_nn::training_turn();
     let device = Device::flex();
     device.seed(29);
     let (t, c) = (30, 5);
@@ -186,7 +189,7 @@ fn fusion_models_match_burn_with_series_static_and_image_streams() {
         let mut net = Classifier::Fusion(cfg.init(&device)).valid();
         if let (Classifier::Fusion(f), FusionMethod::Moe) = (&mut net, method) {
             // The gate's last layer starts at zero (uniform weights): give it weights to test.
-            if let crate::fusion::FusionHead::Moe(h) = &mut f.head {
+            if let touchstone_nn::fusion::FusionHead::Moe(h) = &mut f.head {
                 let last = h.gate.last_mut().unwrap();
                 last.weight = Param::from_tensor(last.weight.val().random_like(Distribution::Normal(0.0, 0.5)));
             }

@@ -3,11 +3,11 @@
 //! backward against a finite difference of the engine's own loss.
 
 use super::*;
-use crate::registry::ModelName;
 use burn::module::{Module, ModuleVisitor, Param};
 use burn::nn::loss::CrossEntropyLossConfig;
 use burn::optim::GradientsParams;
 use burn::tensor::{Bool, Device, Int, Tensor, TensorData};
+use touchstone_nn::registry::ModelName;
 
 struct GradsOf<'a> {
     grads: &'a GradientsParams,
@@ -41,7 +41,7 @@ fn case(b: usize, t: usize, c: usize, k: usize, padded: bool, seed: usize) -> Ca
 /// burn's gradients (one per visited tensor; None for running statistics) and the network's
 /// tensors after its training-mode forward (running statistics updated).
 fn burn_grads(net: &Classifier, cs: &Case, t: usize, c: usize) -> (Vec<Option<Vec<f32>>>, FlatParams) {
-    let device = crate::device::training_device();
+    let device = touchstone_nn::device::training_device();
     let b = cs.labels.len();
     let x = Tensor::<3>::from_data(TensorData::new(cs.x.clone(), [b, t, c]), &device);
     let padded = cs.valid.iter().any(|&v| v < t);
@@ -94,12 +94,12 @@ fn excess(a: &[f32], b: &[f32]) -> f64 {
 /// The worst error (in tolerances, see [`excess`]) of the fast gradients (and running statistics) against
 /// burn's, with the path of that tensor.
 fn worst_error(name: &str, padded: bool, seed: usize, kernels: TrainKernels) -> (f64, String) {
-    let _turn = crate::train::training_turn();
+    let _turn = touchstone_nn::training_turn();
     let (t, c, k, b) = (37, 6, 4, 5);
-    let device = crate::device::training_device();
+    let device = touchstone_nn::device::training_device();
     device.seed(seed as u64 + 3);
     let cfg = match ModelName::parse(name).unwrap().config(t, c, k, vec![vec![0, 1, 2], vec![3, 4, 5]]) {
-        crate::registry::ModelConfig::Haptr(h) => h.with_dropout(0.0),
+        touchstone_nn::registry::ModelConfig::Haptr(h) => h.with_dropout(0.0),
         _ => unreachable!(),
     };
     let net = randomised(cfg.init(&device), seed as u32);
@@ -169,12 +169,12 @@ fn a_dropped_term_in_the_backward_pass_fails_the_comparison() {
 
 #[test]
 fn dropout_backward_matches_a_finite_difference_of_the_loss() {
-    let _turn = crate::train::training_turn();
+    let _turn = touchstone_nn::training_turn();
     let (t, c, k, b) = (40, 6, 3, 4);
     let device = Device::flex();
     device.seed(5);
     let cfg = match ModelName::parse("haptr2-light").unwrap().config(t, c, k, vec![vec![0, 1, 2], vec![3, 4, 5]]) {
-        crate::registry::ModelConfig::Haptr(h) => h.with_dropout(0.3),
+        touchstone_nn::registry::ModelConfig::Haptr(h) => h.with_dropout(0.3),
         _ => unreachable!(),
     };
     let net = randomised(cfg.init(&device), 4);

@@ -5,13 +5,13 @@
 //! recurrent product along the contiguous gate rows) and dense layers.
 
 use super::{folded_batch_norm, madd, param, resize, Dense, Kernels, Packed, LANES};
-use crate::haptr::Classifier;
-use crate::stiffness::Recurrence;
-use crate::tcn::Recurrent;
-use crate::{ModelError, Result};
 use burn::nn::activation::Activation;
 use burn::nn::conv::{Conv1d, Conv2d};
 use burn::nn::{BatchNorm, Gru, Lstm, PaddingConfig1d, PaddingConfig2d};
+use touchstone_nn::haptr::Classifier;
+use touchstone_nn::stiffness::Recurrence;
+use touchstone_nn::tcn::Recurrent;
+use touchstone_nn::{ModelError, Result};
 
 /// A feature-major activation `[rows][tp]`: `len` real columns, `tp` = `len` rounded up to 16.
 /// Columns past `len` hold leftovers and are never read back.

@@ -42,80 +42,89 @@ pub struct ModelName {
     pub size: Size,
 }
 
-pub const MODEL_NAMES: &[&str] = &[
-    "haptr-light",
-    "haptr-base",
-    "haptr-large",
-    "haptr2-light",
-    "haptr2-base",
-    "haptr2-large",
-    "tcn-light",
-    "tcn-base",
-    "tcn-large",
-    "cnn-rnn",
-    "cnn",
-    "cnn-lstm",
-    "cnn-bilstm",
-    "fusion-late",
-    "fusion-moe",
-    "fusion-mid",
-    "fusion-lmf",
-    "cnn-spectrogram",
+/// One row of [`MODELS`]: a deep model's CLI name (the contract), its family and size.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct ModelEntry {
+    /// The name the CLI, `model.json` and the reports use.
+    pub name: &'static str,
+    /// The architecture.
+    pub family: Family,
+    /// Its size (families with one size are `Light`).
+    pub size: Size,
+    /// Learns class labels.
+    pub classes: bool,
+    /// Learns a real-valued target.
+    pub values: bool,
+    /// One line for `--model` help and the README's model list.
+    pub help: &'static str,
+}
+
+const fn entry(name: &'static str, family: Family, size: Size, classes: bool, values: bool, help: &'static str) -> ModelEntry {
+    ModelEntry { name, family, size, classes, values, help }
+}
+
+/// Every deep model, declared once: [`ModelName::parse`], [`ModelName::as_str`] and
+/// [`MODEL_NAMES`] read this table (and through them the CLI help, the method registry and the
+/// Python estimators).
+pub const MODELS: &[ModelEntry] = &[
+    entry("haptr-light", Family::Haptr, Size::Light, true, false, "Haptic Transformer, 2 layers × 4 heads"),
+    entry("haptr-base", Family::Haptr, Size::Base, true, false, "Haptic Transformer, 4 layers × 8 heads"),
+    entry("haptr-large", Family::Haptr, Size::Large, true, false, "Haptic Transformer, 8 layers × 8 heads"),
+    entry("haptr2-light", Family::Haptr2, Size::Light, true, false, "HAPTR2: HAPTR with the Modality Attention Layer, light"),
+    entry("haptr2-base", Family::Haptr2, Size::Base, true, false, "HAPTR2, base"),
+    entry("haptr2-large", Family::Haptr2, Size::Large, true, false, "HAPTR2, large"),
+    entry("tcn-light", Family::Tcn, Size::Light, true, true, "temporal convolutional network, 4 levels × 8 channels"),
+    entry("tcn-base", Family::Tcn, Size::Base, true, true, "TCN, 8 levels × 16 channels"),
+    entry("tcn-large", Family::Tcn, Size::Large, true, true, "TCN, 16 levels × 25 channels"),
+    entry("cnn-rnn", Family::CnnRnn, Size::Light, true, false, "convolutions then an LSTM"),
+    entry("cnn", Family::Cnn, Size::Light, false, true, "stiffness regressor: 1-D convolutions"),
+    entry("cnn-lstm", Family::CnnLstm, Size::Light, false, true, "stiffness regressor: convolutions then an LSTM"),
+    entry("cnn-bilstm", Family::CnnBiLstm, Size::Light, false, true, "stiffness regressor: convolutions then a bidirectional LSTM"),
+    entry("fusion-late", Family::Fusion(FusionMethod::Late), Size::Light, true, false, "one encoder per modality, summed logits"),
+    entry(
+        "fusion-moe",
+        Family::Fusion(FusionMethod::Moe),
+        Size::Light,
+        true,
+        false,
+        "one encoder per modality, mixed by a gate (mixture of experts)",
+    ),
+    entry("fusion-mid", Family::Fusion(FusionMethod::Mid), Size::Light, true, false, "one encoder per modality, concatenated latents, MLP"),
+    entry("fusion-lmf", Family::Fusion(FusionMethod::Lmf), Size::Light, true, false, "one encoder per modality, low-rank multimodal fusion (rank 8)"),
+    entry(
+        "cnn-spectrogram",
+        Family::CnnSpectrogram,
+        Size::Light,
+        true,
+        false,
+        "Vulpi et al.'s spectrogram CNN (1×1 and 3×3 convolutions on Hamming STFT magnitudes; --features sets the front-end)",
+    ),
 ];
 
+const NAMES: [&str; MODELS.len()] = {
+    let mut names = [""; MODELS.len()];
+    let mut i = 0;
+    while i < MODELS.len() {
+        names[i] = MODELS[i].name;
+        i += 1;
+    }
+    names
+};
+
+/// The names of [`MODELS`], in its order.
+pub const MODEL_NAMES: &[&str] = &NAMES;
+
 impl ModelName {
+    /// The model called `name` (one of [`MODEL_NAMES`]), or an error listing them.
     pub fn parse(name: &str) -> Result<ModelName> {
-        let single = match name {
-            "cnn-rnn" => Some(Family::CnnRnn),
-            "cnn" => Some(Family::Cnn),
-            "cnn-lstm" => Some(Family::CnnLstm),
-            "cnn-bilstm" => Some(Family::CnnBiLstm),
-            "fusion-late" => Some(Family::Fusion(FusionMethod::Late)),
-            "fusion-moe" => Some(Family::Fusion(FusionMethod::Moe)),
-            "fusion-mid" => Some(Family::Fusion(FusionMethod::Mid)),
-            "fusion-lmf" => Some(Family::Fusion(FusionMethod::Lmf)),
-            "cnn-spectrogram" => Some(Family::CnnSpectrogram),
-            _ => None,
-        };
-        if let Some(family) = single {
-            return Ok(ModelName { family, size: Size::Light });
-        }
-        let (family, size) = name.split_once('-').ok_or_else(|| unknown(name))?;
-        let family = match family {
-            "haptr" => Family::Haptr,
-            "haptr2" => Family::Haptr2,
-            "tcn" => Family::Tcn,
-            _ => return Err(unknown(name)),
-        };
-        let size = match size {
-            "light" => Size::Light,
-            "base" => Size::Base,
-            "large" => Size::Large,
-            _ => return Err(unknown(name)),
-        };
-        Ok(ModelName { family, size })
+        MODELS.iter().find(|m| m.name == name).map(|m| ModelName { family: m.family, size: m.size }).ok_or_else(|| unknown(name))
     }
 
+    /// The model's name in [`MODELS`].
     pub fn as_str(&self) -> &'static str {
-        let size = match self.size {
-            Size::Light => 0,
-            Size::Base => 1,
-            Size::Large => 2,
-        };
-        match self.family {
-            Family::Haptr => MODEL_NAMES[size],
-            Family::Haptr2 => MODEL_NAMES[3 + size],
-            Family::Tcn => MODEL_NAMES[6 + size],
-            Family::CnnRnn => "cnn-rnn",
-            Family::Cnn => "cnn",
-            Family::CnnLstm => "cnn-lstm",
-            Family::CnnBiLstm => "cnn-bilstm",
-            Family::Fusion(FusionMethod::Late) => "fusion-late",
-            Family::Fusion(FusionMethod::Moe) => "fusion-moe",
-            Family::Fusion(FusionMethod::Mid) => "fusion-mid",
-            Family::Fusion(FusionMethod::Lmf) => "fusion-lmf",
-            Family::CnnSpectrogram => "cnn-spectrogram",
-        }
+        // A single-size family names its one model whatever `size` says.
+        let exact = MODELS.iter().find(|m| m.family == self.family && m.size == self.size);
+        exact.or_else(|| MODELS.iter().find(|m| m.family == self.family)).map_or(MODELS[0].name, |m| m.name)
     }
 
     /// HAPTR2 weighs modalities (and trains with warm restarts).

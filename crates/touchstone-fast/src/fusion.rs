@@ -4,8 +4,8 @@
 
 use super::seq::{mlp, Conv, ConvScratch, Fc, Feat, Rnn, RnnScratch};
 use super::{param, resize, Dense, Input, Kernels};
-use crate::fusion::{Fusion, FusionHead, ModalityEncoder};
-use crate::{ModelError, Result};
+use touchstone_nn::fusion::{Fusion, FusionHead, ModalityEncoder};
+use touchstone_nn::{ModelError, Result};
 
 #[derive(Debug, Clone)]
 enum Encoder {

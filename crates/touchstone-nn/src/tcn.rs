@@ -32,9 +32,9 @@ pub struct TcnConfig {
 
 #[derive(Module, Debug)]
 pub struct TcnBlock {
-    pub(crate) conv1: Conv1d,
-    pub(crate) conv2: Conv1d,
-    pub(crate) skip: Option<Conv1d>,
+    pub conv1: Conv1d,
+    pub conv2: Conv1d,
+    pub skip: Option<Conv1d>,
     dropout: Dropout,
 }
 
@@ -56,9 +56,9 @@ impl TcnBlock {
 
 #[derive(Module, Debug)]
 pub struct Tcn {
-    pub(crate) blocks: Vec<TcnBlock>,
-    pub(crate) fc: Linear,
-    pub(crate) out: Linear,
+    pub blocks: Vec<TcnBlock>,
+    pub fc: Linear,
+    pub out: Linear,
     dropout: Dropout,
 }
 
@@ -135,8 +135,8 @@ pub struct CnnRnnConfig {
 /// Conv1d followed by BatchNorm (ReLU applied by the caller); shared with the stiffness nets.
 #[derive(Module, Debug)]
 pub struct ConvBlock {
-    pub(crate) conv: Conv1d,
-    pub(crate) norm: BatchNorm,
+    pub conv: Conv1d,
+    pub norm: BatchNorm,
 }
 
 #[derive(Module, Debug)]
@@ -147,10 +147,10 @@ pub enum Recurrent {
 
 #[derive(Module, Debug)]
 pub struct CnnRnn {
-    pub(crate) convs: Vec<ConvBlock>,
-    pub(crate) rnn: Recurrent,
-    pub(crate) fc: Linear,
-    pub(crate) out: Linear,
+    pub convs: Vec<ConvBlock>,
+    pub rnn: Recurrent,
+    pub fc: Linear,
+    pub out: Linear,
     dropout: Dropout,
 }
 
@@ -181,7 +181,7 @@ impl CnnRnnConfig {
 }
 
 impl CnnRnn {
-    pub(crate) fn norms(&self) -> impl Iterator<Item = &BatchNorm> {
+    pub fn norms(&self) -> impl Iterator<Item = &BatchNorm> {
         self.convs.iter().map(|c| &c.norm)
     }
 

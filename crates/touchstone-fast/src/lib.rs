@@ -19,6 +19,8 @@
 //! would need the networks exported to ONNX first, and none of them reads burn's modules. Their
 //! per-op dispatch and scalar exp are the costs removed here. Outputs match burn's within 1e-4
 //! (tests).
+// Every dependency is used (checked here for normal dependencies; dev-dependencies by the tests).
+#![cfg_attr(not(test), deny(unused_crate_dependencies))]
 
 mod fusion;
 mod haptr;
@@ -31,12 +33,12 @@ pub use haptr::FastHaptr;
 pub use seq::FastSeq;
 pub use train::FastTrainer;
 
-use crate::haptr::Classifier;
-use crate::Result;
 use burn::module::Param;
 use burn::nn::{BatchNorm, LayerNorm, Linear};
 use burn::tensor::Tensor;
 use touchstone_data::timing::{time_calls, Latency};
+use touchstone_nn::haptr::Classifier;
+use touchstone_nn::Result;
 
 const LANES: usize = 16;
 const LN_EPS: f32 = 1e-5;
@@ -314,6 +316,84 @@ fn matmul_tile<const FMA: bool, const B: usize>(x: &[f32], l: &Packed, y: &mut [
         }
     }
 }
+
+/// LayerNorm over the `d` features of every step of a feature-major `[d][tp]` buffer, in place
+/// (γ `g`, β `b`). With `keep`, also the normalised values `[d][tp]` and each step's 1/σ `[tp]`,
+/// which the training engine's backward pass reads. The one LayerNorm of inference and
+/// training, so both give the same bits.
+#[inline(always)]
+fn layer_norm_t<const FMA: bool>(h: &mut [f32], g: &[f32], b: &[f32], d: usize, tp: usize, mut keep: Option<(&mut [f32], &mut [f32])>) {
+    let inv_d = 1.0 / d as f32;
+    for t0 in (0..tp).step_by(LANES) {
+        let mut mean = [0f32; LANES];
+        for f in 0..d {
+            let v = &h[f * tp + t0..f * tp + t0 + LANES];
+            for l in 0..LANES {
+                mean[l] += v[l];
+            }
+        }
+        for m in mean.iter_mut() {
+            *m *= inv_d;
+        }
+        let mut var = [0f32; LANES];
+        for f in 0..d {
+            let v = &h[f * tp + t0..f * tp + t0 + LANES];
+            for l in 0..LANES {
+                let c = v[l] - mean[l];
+                var[l] = madd::<FMA>(c, c, var[l]);
+            }
+        }
+        let mut inv = [0f32; LANES];
+        for l in 0..LANES {
+            inv[l] = 1.0 / (var[l] * inv_d + LN_EPS).sqrt();
+        }
+        if let Some((_, rstd)) = keep.as_mut() {
+            rstd[t0..t0 + LANES].copy_from_slice(&inv);
+        }
+        for f in 0..d {
+            let (gf, bf) = (g[f], b[f]);
+            let v = &mut h[f * tp + t0..f * tp + t0 + LANES];
+            let mut x = [0f32; LANES];
+            for l in 0..LANES {
+                x[l] = (v[l] - mean[l]) * inv[l];
+                v[l] = madd::<FMA>(x[l], gf, bf);
+            }
+            if let Some((xhat, _)) = keep.as_mut() {
+                xhat[f * tp + t0..f * tp + t0 + LANES].copy_from_slice(&x);
+            }
+        }
+    }
+}
+
+/// The head sizes (`d_model / heads`) the attention kernels are compiled for: the head size is
+/// a const generic, so the per-key loops unroll and the queries, sums and accumulators stay in
+/// registers.
+pub const HEAD_SIZES: [usize; 5] = [1, 2, 4, 8, 16];
+
+/// An error unless `d` features split into `heads` heads of one of the [`HEAD_SIZES`].
+fn check_head_size(d: usize, heads: usize) -> Result<()> {
+    if heads == 0 || !d.is_multiple_of(heads) || !HEAD_SIZES.contains(&(d / heads)) {
+        return Err(touchstone_nn::ModelError::Invalid(format!("{d} features in {heads} heads: the head size must be 1, 2, 4, 8 or 16")));
+    }
+    Ok(())
+}
+
+/// `$f::<G.., DK>(args)` with the const `DK` set to the head size `$dk`: the one head-size
+/// dispatch of the inference and the training attention (sizes checked by [`check_head_size`]
+/// when the network is built).
+macro_rules! with_head_size {
+    ($dk:expr, $f:ident::<$($g:ident),*>($($arg:expr),* $(,)?)) => {
+        match $dk {
+            1 => $f::<$($g,)* 1>($($arg),*),
+            2 => $f::<$($g,)* 2>($($arg),*),
+            4 => $f::<$($g,)* 4>($($arg),*),
+            8 => $f::<$($g,)* 8>($($arg),*),
+            16 => $f::<$($g,)* 16>($($arg),*),
+            dk => panic!("head size {dk} is not 1, 2, 4, 8 or 16"),
+        }
+    };
+}
+use with_head_size;
 
 /// `a += s · x` on 16 lanes (one AVX-512 register).
 #[inline(always)]

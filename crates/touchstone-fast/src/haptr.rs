@@ -1,11 +1,9 @@
 //! HAPTR and HAPTR2 on the CPU: the transformer body with fused attention, and HAPTR2's
 //! Modality Attention Layer, all feature-major (one time step per lane).
 
-use super::{
-    dense_row, exp, exp2_lanes, exp2_near, fma16, folded_batch_norm, gelu, madd, param, resize, Dense, Kernels, Norm, Packed, LANES, LN_EPS,
-};
-use crate::haptr::{Classifier, Haptr, ModalityAttention};
-use crate::{ModelError, Result};
+use super::{dense_row, exp, exp2_lanes, exp2_near, fma16, folded_batch_norm, gelu, madd, param, resize, Dense, Kernels, Norm, Packed, LANES};
+use touchstone_nn::haptr::{Classifier, Haptr, ModalityAttention};
+use touchstone_nn::{ModelError, Result};
 
 #[derive(Debug, Clone)]
 struct Layer {
@@ -213,6 +211,7 @@ impl FastHaptr {
         let tp = seq_len.div_ceil(LANES) * LANES;
         let first = body.encoder.layers.first().ok_or_else(|| ModelError::Invalid("HAPTR without encoder layers".into()))?;
         let heads = first.mha.n_heads;
+        crate::check_head_size(d, heads)?;
         let layers = body
             .encoder
             .layers
@@ -371,38 +370,7 @@ pub(super) fn residual_norm_t<const FMA: bool>(h: &mut [f32], add: Option<&[f32]
             *x += y;
         }
     }
-    let inv_d = 1.0 / d as f32;
-    for t0 in (0..tp).step_by(LANES) {
-        let mut mean = [0f32; LANES];
-        for f in 0..d {
-            let v = &h[f * tp + t0..f * tp + t0 + LANES];
-            for k in 0..LANES {
-                mean[k] += v[k];
-            }
-        }
-        for m in mean.iter_mut() {
-            *m *= inv_d;
-        }
-        let mut var = [0f32; LANES];
-        for f in 0..d {
-            let v = &h[f * tp + t0..f * tp + t0 + LANES];
-            for k in 0..LANES {
-                let c = v[k] - mean[k];
-                var[k] = madd::<FMA>(c, c, var[k]);
-            }
-        }
-        let mut inv = [0f32; LANES];
-        for k in 0..LANES {
-            inv[k] = 1.0 / (var[k] * inv_d + LN_EPS).sqrt();
-        }
-        for f in 0..d {
-            let (g, b) = (n.g[f], n.b[f]);
-            let v = &mut h[f * tp + t0..f * tp + t0 + LANES];
-            for k in 0..LANES {
-                v[k] = madd::<FMA>((v[k] - mean[k]) * inv[k], g, b);
-            }
-        }
-    }
+    crate::layer_norm_t::<FMA>(h, &n.g, &n.b, d, tp, None)
 }
 
 /// Multi-head self-attention on feature-major `qkv` `[3d][Tp]` → `ctx` `[d][Tp]`: sixteen
@@ -429,16 +397,7 @@ pub(super) fn attention_t<const FMA: bool, const WIDE: bool>(
     valid: usize,
     scale: f32,
 ) {
-    // The head size as a constant, so the per-key loops unroll and the queries, sums and
-    // accumulators stay in registers.
-    match d / heads {
-        1 => attention_dk::<FMA, WIDE, 1>(qkv, ctx, scores, t, tp, d, heads, valid, scale),
-        2 => attention_dk::<FMA, WIDE, 2>(qkv, ctx, scores, t, tp, d, heads, valid, scale),
-        4 => attention_dk::<FMA, WIDE, 4>(qkv, ctx, scores, t, tp, d, heads, valid, scale),
-        8 => attention_dk::<FMA, WIDE, 8>(qkv, ctx, scores, t, tp, d, heads, valid, scale),
-        16 => attention_dk::<FMA, WIDE, 16>(qkv, ctx, scores, t, tp, d, heads, valid, scale),
-        dk => panic!("head size {dk} is not 1, 2, 4, 8 or 16"),
-    }
+    crate::with_head_size!(d / heads, attention_dk::<FMA, WIDE>(qkv, ctx, scores, t, tp, d, heads, valid, scale))
 }
 
 /// The widest score bound (base 2) a block may have for the one-pass softmax.
@@ -574,8 +533,8 @@ impl FastHaptr {
 mod tests {
     use super::super::{values, Kernels};
     use super::*;
-    use crate::registry::ModelName;
     use burn::tensor::{Bool, Device, Tensor, TensorData};
+    use touchstone_nn::registry::ModelName;
 
     #[test]
     fn attention_equals_softmax_attention_on_both_sides_of_the_score_bound() {
@@ -615,7 +574,7 @@ mod tests {
 
     #[test]
     fn fast_path_matches_burn_for_every_haptr_size() {
-        let _turn = crate::train::training_turn();
+        let _turn = touchstone_nn::training_turn();
         let device = Device::flex();
         device.seed(17);
         for name in ["haptr-light", "haptr2-light", "haptr-base", "haptr2-base", "haptr2-large"] {

@@ -87,32 +87,32 @@ pub type StreamBatch = (Tensor<3>, Option<Tensor<2, Bool>>);
 /// 3 × (Conv1d k5 s2 + ReLU) → LSTM → FC → FC, for a modality that is a time series.
 #[derive(Module, Debug)]
 pub struct SeriesEncoder {
-    pub(crate) convs: Vec<Conv1d>,
-    pub(crate) lstm: Lstm,
-    pub(crate) fc: Linear,
-    pub(crate) out: Linear,
+    pub convs: Vec<Conv1d>,
+    pub lstm: Lstm,
+    pub fc: Linear,
+    pub out: Linear,
     dropout: Dropout,
 }
 
 /// An MLP for a static modality (one reading per sample).
 #[derive(Module, Debug)]
 pub struct StaticEncoder {
-    pub(crate) layers: Vec<Linear>,
-    pub(crate) out: Linear,
+    pub layers: Vec<Linear>,
+    pub out: Linear,
     dropout: Dropout,
 }
 
 /// 2 × (Conv2d 64 filters 5×5 stride 2 + ReLU) → FC 128 → FC latent, for an image modality.
 #[derive(Module, Debug)]
 pub struct ImageEncoder {
-    pub(crate) convs: Vec<Conv2d>,
-    pub(crate) fc: Linear,
-    pub(crate) out: Linear,
+    pub convs: Vec<Conv2d>,
+    pub fc: Linear,
+    pub out: Linear,
     dropout: Dropout,
     #[module(skip)]
-    pub(crate) height: usize,
+    pub height: usize,
     #[module(skip)]
-    pub(crate) width: usize,
+    pub width: usize,
 }
 
 impl ImageEncoder {
@@ -228,20 +228,20 @@ impl StaticEncoder {
 /// Per-modality linear heads (Late, and MoE's experts).
 #[derive(Module, Debug)]
 pub struct LateHead {
-    pub(crate) heads: Vec<Linear>,
+    pub heads: Vec<Linear>,
 }
 
 #[derive(Module, Debug)]
 pub struct MoeHead {
-    pub(crate) experts: Vec<Linear>,
+    pub experts: Vec<Linear>,
     /// latents → 128 → 64 → M.
-    pub(crate) gate: Vec<Linear>,
+    pub gate: Vec<Linear>,
 }
 
 #[derive(Module, Debug)]
 pub struct MidHead {
-    pub(crate) fc: Linear,
-    pub(crate) out: Linear,
+    pub fc: Linear,
+    pub out: Linear,
     dropout: Dropout,
 }
 
@@ -300,10 +300,10 @@ pub enum FusionHead {
 
 #[derive(Module, Debug)]
 pub struct Fusion {
-    pub(crate) encoders: Vec<ModalityEncoder>,
-    pub(crate) head: FusionHead,
+    pub encoders: Vec<ModalityEncoder>,
+    pub head: FusionHead,
     #[module(skip)]
-    pub(crate) channels: Vec<Vec<usize>>,
+    pub channels: Vec<Vec<usize>>,
 }
 
 impl FusionConfig {
@@ -466,7 +466,7 @@ mod tests {
         // Any weight tensor W[i, j, o] over the extended latents z1 = (a, 1), z2 = (b, 1) is a
         // rank-(d1+1)(d2+1) CP sum: term r = (i', j') has W1[r][i, o] = δ(i, i') W[i', j', o] and
         // W2[r][j, o] = δ(j, j'). With those factors LMF must equal Σ_ij W[i, j, :] z1_i z2_j.
-        let _turn = crate::train::training_turn();
+        let _turn = crate::training_turn();
         let device = Device::flex();
         let (d1, d2, out) = (2usize, 3usize, 4usize);
         let (e1, e2) = (d1 + 1, d2 + 1);
@@ -516,7 +516,7 @@ mod tests {
     fn lmf_with_trained_factors_is_a_linear_map_of_the_outer_product() {
         // The converse: whatever the factors, the output is Σ_ijk W z1_i z2_j z3_k + bias with
         // W = Σ_r λ_r W1[r] ⊗ W2[r] ⊗ W3[r] (three modalities, random factors).
-        let _turn = crate::train::training_turn();
+        let _turn = crate::training_turn();
         let device = Device::flex();
         device.seed(7);
         let dims = [2usize, 1, 2];
@@ -543,7 +543,7 @@ mod tests {
 
     #[test]
     fn moe_gate_weights_are_a_distribution_over_modalities() {
-        let _turn = crate::train::training_turn();
+        let _turn = crate::training_turn();
         let device = Device::flex();
         device.seed(3);
         for seq_len in [1, 12] {
@@ -562,7 +562,7 @@ mod tests {
 
     #[test]
     fn zeroing_a_modality_in_late_fusion_changes_only_its_contribution() {
-        let _turn = crate::train::training_turn();
+        let _turn = crate::training_turn();
         let device = Device::flex();
         device.seed(5);
         for seq_len in [1, 16] {
@@ -592,7 +592,7 @@ mod tests {
     #[test]
     fn padded_steps_do_not_change_a_series_latent() {
         // A sequence of 9 real steps gives the same latents alone and end-padded to 16.
-        let _turn = crate::train::training_turn();
+        let _turn = crate::training_turn();
         let device = Device::flex();
         device.seed(11);
         let net = config(FusionMethod::Mid, 16).init(&device);

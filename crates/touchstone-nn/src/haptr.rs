@@ -54,18 +54,18 @@ impl HaptrConfig {
 /// HAPTR: the transformer classifier (also HAPTR2's body).
 #[derive(Module, Debug)]
 pub struct Haptr {
-    pub(crate) projection: Linear,
-    pub(crate) projection_norm: LayerNorm,
-    pub(crate) encoder: TransformerEncoder,
-    pub(crate) final_norm: LayerNorm,
-    pub(crate) time_norm: BatchNorm,
-    pub(crate) dropout: Dropout,
-    pub(crate) head: Linear,
+    pub projection: Linear,
+    pub projection_norm: LayerNorm,
+    pub encoder: TransformerEncoder,
+    pub final_norm: LayerNorm,
+    pub time_norm: BatchNorm,
+    pub dropout: Dropout,
+    pub head: Linear,
     /// The `[T, d_model]` sinusoidal table, computed once (it is not a weight).
     #[module(skip)]
-    pub(crate) positions: Vec<f32>,
+    pub positions: Vec<f32>,
     #[module(skip)]
-    pub(crate) d_model: usize,
+    pub d_model: usize,
 }
 
 impl Haptr {
@@ -122,11 +122,11 @@ pub fn positional_table(len: usize, d_model: usize) -> Vec<f32> {
 /// One modality squeezed to one value per step: 1x1 Conv1d + BatchNorm + GELU + dropout.
 #[derive(Module, Debug)]
 pub struct ModalitySqueeze {
-    pub(crate) conv: Conv1d,
-    pub(crate) norm: BatchNorm,
-    pub(crate) dropout: Dropout,
+    pub conv: Conv1d,
+    pub norm: BatchNorm,
+    pub dropout: Dropout,
     #[module(skip)]
-    pub(crate) channels: Vec<usize>,
+    pub channels: Vec<usize>,
 }
 
 /// The Modality Attention Layer: per-time-step weights over modalities.
@@ -137,12 +137,12 @@ pub struct ModalitySqueeze {
 /// with `embed_dim = M`, `kdim = vdim = T`.
 #[derive(Module, Debug)]
 pub struct ModalityAttention {
-    pub(crate) squeeze: Vec<ModalitySqueeze>,
-    pub(crate) query: Linear,
-    pub(crate) key: Linear,
-    pub(crate) value: Linear,
-    pub(crate) output: Linear,
-    pub(crate) dropout: Dropout,
+    pub squeeze: Vec<ModalitySqueeze>,
+    pub query: Linear,
+    pub key: Linear,
+    pub value: Linear,
+    pub output: Linear,
+    pub dropout: Dropout,
 }
 
 impl ModalityAttention {
@@ -197,8 +197,8 @@ impl ModalityAttention {
 /// HAPTR2: [`ModalityAttention`] in front of a HAPTR body that sees `C + M` features per step.
 #[derive(Module, Debug)]
 pub struct Haptr2 {
-    pub(crate) attention: ModalityAttention,
-    pub(crate) body: Haptr,
+    pub attention: ModalityAttention,
+    pub body: Haptr,
 }
 
 impl Haptr2 {
@@ -287,7 +287,7 @@ mod tests {
     #[test]
     fn parameter_counts_match_the_reference() {
         // Draws from the device RNG: take turns with the seeded trainings in this test binary.
-        let _turn = crate::train::training_turn();
+        let _turn = crate::training_turn();
         let ft = vec![vec![0, 1, 2], vec![3, 4, 5]];
         assert_eq!(count("haptr-light", vec![]), 12_568);
         assert_eq!(count("haptr-base", vec![]), 23_352);
@@ -308,7 +308,7 @@ mod tests {
     #[test]
     fn modality_weights_are_a_distribution_per_step() {
         // Draws from the device RNG: take turns with the seeded trainings in this test binary.
-        let _turn = crate::train::training_turn();
+        let _turn = crate::training_turn();
         let cfg = ModelName::parse("haptr2-light").unwrap().config(20, 6, 3, vec![vec![0, 1, 2], vec![3, 4, 5]]);
         let dev = Device::flex();
         let model = cfg.init(&dev);

@@ -311,7 +311,7 @@ mod tests {
     #[test]
     fn degradation_augmentation_zeroes_or_noises_the_leading_channels_only() {
         // Draws from the device RNG: take turns with the seeded trainings in this test binary.
-        let _turn = crate::train::training_turn();
+        let _turn = crate::training_turn();
         let aug = Augment { degrade: 0.5, degrade_channels: vec![1, 2], ..Augment::none() };
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(5);
         let (t, c) = (50, 4);

@@ -50,10 +50,10 @@ pub enum Recurrence {
 
 #[derive(Module, Debug)]
 pub struct ConvRegressor {
-    pub(crate) convs: Vec<ConvBlock>,
-    pub(crate) recurrence: Option<Recurrence>,
-    pub(crate) head: Vec<Linear>,
-    pub(crate) out: Linear,
+    pub convs: Vec<ConvBlock>,
+    pub recurrence: Option<Recurrence>,
+    pub head: Vec<Linear>,
+    pub out: Linear,
     dropout: Dropout,
 }
 
@@ -110,7 +110,7 @@ impl ConvRegressorConfig {
 }
 
 impl ConvRegressor {
-    pub(crate) fn norms(&self) -> impl Iterator<Item = &BatchNorm> {
+    pub fn norms(&self) -> impl Iterator<Item = &BatchNorm> {
         self.convs.iter().map(|c| &c.norm)
     }
 
@@ -153,7 +153,7 @@ mod tests {
     #[test]
     fn shapes_and_parameter_counts_follow_the_thesis_layout() {
         // Draws from the device RNG: take turns with the seeded trainings in this test binary.
-        let _turn = crate::train::training_turn();
+        let _turn = crate::training_turn();
         let dev = Device::flex();
         for (kind, feat) in [(RecurrentBlock::None, 512), (RecurrentBlock::Lstm, 128), (RecurrentBlock::BiLstm, 256)] {
             let cfg = ConvRegressorConfig::new(12, 200, 1, kind);

@@ -34,15 +34,15 @@ pub struct SpectrogramCnnConfig {
 
 #[derive(Module, Debug)]
 pub struct SpectrogramCnn {
-    pub(crate) mix: Conv2d,
-    pub(crate) norm: BatchNorm,
-    pub(crate) conv: Conv2d,
-    pub(crate) out: Linear,
+    pub mix: Conv2d,
+    pub norm: BatchNorm,
+    pub conv: Conv2d,
+    pub out: Linear,
     dropout: Dropout,
     #[module(skip)]
-    pub(crate) sensors: usize,
+    pub sensors: usize,
     #[module(skip)]
-    pub(crate) bins: usize,
+    pub bins: usize,
 }
 
 impl SpectrogramCnnConfig {
@@ -94,7 +94,7 @@ mod tests {
 
     #[test]
     fn published_layout_and_parameter_count() {
-        let _turn = crate::train::training_turn();
+        let _turn = crate::training_turn();
         let dev = Device::flex();
         // 10 sensor channels, 11 bins, 7 frames, 4 classes: BorealTC's Vulpi input.
         let cfg = SpectrogramCnnConfig::new(110, 7, 4, 11);

@@ -3,10 +3,10 @@
 //! updates, and how its weights go back into the burn module that is saved, evaluated and
 //! resumed. BatchNorm running statistics are slots too (not trainable).
 
-use crate::haptr::Classifier;
-use crate::{ModelError, Result};
 use burn::module::{Module, ModuleMapper, ModuleVisitor, Param};
 use burn::tensor::{Tensor, TensorData};
+use touchstone_nn::haptr::Classifier;
+use touchstone_nn::{ModelError, Result};
 
 /// One tensor of the network inside [`FlatParams::values`].
 #[derive(Debug, Clone, PartialEq)]

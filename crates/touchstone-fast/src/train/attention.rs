@@ -1,0 +1,322 @@
+//! Multi-head self-attention in training without a stored `[T, T]` matrix: the forward keeps each
+//! query's log-sum-exp, the backward recomputes the weights (FlashAttention's scheme).
+
+use super::*;
+
+/// Two disjoint mutable ranges of the gradient vector: `[a, a + n)` and the rest from `b` on
+/// (a bias always follows its weight in burn's order; `b > a`).
+#[inline(always)]
+pub(super) fn two_mut(g: &mut [f32], a: usize, b: usize, n: usize) -> (&mut [f32], &mut [f32]) {
+    debug_assert!(b >= a + n);
+    let (lo, hi) = g.split_at_mut(b);
+    (&mut lo[a..a + n], hi)
+}
+
+/// Training attention forward: `ctx` `[d][Tp]` and each query's log-sum-exp `lse` `[heads][Tp]`
+/// from feature-major `qkv`; the weights are dropped out by `mask` (index (h·T + i)·T + j).
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+pub(super) fn attention_forward<const FMA: bool, const W: usize>(
+    qkv: &[f32],
+    ctx: &mut [f32],
+    lse: &mut [f32],
+    drop: &mut Vec<u16>,
+    work: &mut Work,
+    t: usize,
+    tp: usize,
+    d: usize,
+    heads: usize,
+    valid: usize,
+    scale: f32,
+    mask: &Mask,
+) {
+    crate::with_head_size!(d / heads, attn_fwd::<FMA, W>(qkv, ctx, lse, drop, work, t, tp, d, heads, valid, scale, mask))
+}
+
+/// The head's keys and values key-major, `[valid][2 DK]`, so a key's features are contiguous.
+#[inline(always)]
+pub(super) fn pack_kv<const DK: usize>(qkv: &[f32], kv: &mut Vec<f32>, h: usize, d: usize, tp: usize, valid: usize) {
+    resize(kv, valid * 2 * DK);
+    for f in 0..DK {
+        let (kr, vr) = ((d + h * DK + f) * tp, (2 * d + h * DK + f) * tp);
+        for (j, row) in kv.chunks_exact_mut(2 * DK).enumerate() {
+            row[f] = qkv[kr + j];
+            row[DK + f] = qkv[vr + j];
+        }
+    }
+}
+
+/// 2^x for x ≤ 0, flushed to 0 below 2^-126 ([`exp2_near`] needs |x| ≤ 126).
+#[inline(always)]
+pub(super) fn exp2_neg<const FMA: bool>(x: f32) -> f32 {
+    let x = if x > -126.0 { x } else { -126.0 };
+    crate::exp2_near::<FMA>(x)
+}
+
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+pub(super) fn attn_fwd<const FMA: bool, const W: usize, const DK: usize>(
+    qkv: &[f32],
+    ctx: &mut [f32],
+    lse: &mut [f32],
+    drop: &mut Vec<u16>,
+    work: &mut Work,
+    t: usize,
+    tp: usize,
+    d: usize,
+    heads: usize,
+    valid: usize,
+    scale: f32,
+    mask: &Mask,
+) {
+    // Scores in base 2 (the queries carry log2 e); `lse` is kept in base 2 as well.
+    let scale = scale * std::f32::consts::LOG2_E;
+    // The kept weights as bits, one word per (head, query block, key), for the backward pass.
+    let blocks = tp / W;
+    if mask.on {
+        drop.resize(heads * blocks * valid, 0);
+    }
+    for h in 0..heads {
+        pack_kv::<DK>(qkv, &mut work.kv, h, d, tp, valid);
+        let kv = &work.kv;
+        // The inference kernel's score bound: every score of query i lies within ±|q_i| max_j |k_j|.
+        let k_max = crate::haptr::key_norm_max::<DK>(kv);
+        for q0 in (0..tp).step_by(W) {
+            // The exponentials' shift: −max(0, b_i − 64) from the bound b_i when every bound
+            // of the block allows one pass (2^(s + shift) stays in [2^-126, 2^64]), else
+            // minus the scores' maximum (a first pass finds it).
+            let (q, mut shift, widest) = crate::haptr::bounded_queries::<FMA, W, DK>(qkv, h * DK * tp + q0, tp, scale, k_max);
+            let one_pass = widest <= crate::haptr::SCORE_BOUND;
+            if !one_pass {
+                let mut max = [f32::NEG_INFINITY; W];
+                for row in kv.chunks_exact(2 * DK) {
+                    let mut s = [0f32; W];
+                    for f in 0..DK {
+                        for l in 0..W {
+                            s[l] = madd::<FMA>(q[f][l], row[f], s[l]);
+                        }
+                    }
+                    for l in 0..W {
+                        max[l] = if s[l] > max[l] { s[l] } else { max[l] };
+                    }
+                }
+                for l in 0..W {
+                    shift[l] = -max[l];
+                }
+            }
+            let mut sum = [0f32; W];
+            let mut acc = [[0f32; W]; DK];
+            for (j, row) in kv.chunks_exact(2 * DK).enumerate() {
+                let mut s = shift;
+                for f in 0..DK {
+                    for l in 0..W {
+                        s[l] = madd::<FMA>(q[f][l], row[f], s[l]);
+                    }
+                }
+                let mut e = [0f32; W];
+                for l in 0..W {
+                    e[l] = exp2_neg::<FMA>(s[l]);
+                    sum[l] += e[l];
+                }
+                if mask.on {
+                    // Queries along the lanes are consecutive elements (index (h T + j) Tp + i).
+                    let (factor, bits) = mask.lanes::<W>(((h * t + j) * tp + q0) as u32);
+                    for l in 0..W {
+                        e[l] *= factor[l];
+                    }
+                    drop[(h * blocks + q0 / W) * valid + j] = bits;
+                }
+                for f in 0..DK {
+                    for l in 0..W {
+                        acc[f][l] = madd::<FMA>(e[l], row[DK + f], acc[f][l]);
+                    }
+                }
+            }
+            for (f, af) in acc.iter().enumerate() {
+                let dst = lanes_w_mut::<W>(ctx, (h * DK + f) * tp + q0);
+                for l in 0..W {
+                    dst[l] = af[l] / sum[l];
+                }
+            }
+            let dst = lanes_w_mut::<W>(lse, h * tp + q0);
+            for l in 0..W {
+                dst[l] = sum[l].log2() - shift[l];
+            }
+        }
+    }
+}
+
+/// Training attention backward: from `dctx` to `dqkv` (overwritten). The weights are
+/// recomputed from the scores and the stored log-sum-exp; with D_i = dO_i · O_i (which the
+/// dropout leaves as it is), dS_ij = P_ij (m_ij dO_i · v_j − D_i). One pass with the queries
+/// along the lanes gives dQ and keeps dS and the dropped weights; dK and dV are then dot
+/// products along the queries.
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+pub(super) fn attention_backward<const FMA: bool, const W: usize>(
+    qkv: &[f32],
+    ctx: &[f32],
+    dctx: &[f32],
+    lse: &[f32],
+    drop: &[u16],
+    dqkv: &mut [f32],
+    kv: &mut Vec<f32>,
+    t: usize,
+    tp: usize,
+    d: usize,
+    heads: usize,
+    valid: usize,
+    scale: f32,
+    mask: &Mask,
+) {
+    crate::with_head_size!(d / heads, attn_bwd::<FMA, W>(qkv, ctx, dctx, lse, drop, dqkv, kv, t, tp, d, heads, valid, scale, mask))
+}
+
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+pub(super) fn attn_bwd<const FMA: bool, const W: usize, const DK: usize>(
+    qkv: &[f32],
+    ctx: &[f32],
+    dctx: &[f32],
+    lse: &[f32],
+    drop: &[u16],
+    dqkv: &mut [f32],
+    scratch: &mut Vec<f32>,
+    t: usize,
+    tp: usize,
+    d: usize,
+    heads: usize,
+    valid: usize,
+    scale: f32,
+    mask: &Mask,
+) {
+    let _ = t; // the dropout bits came from the forward pass
+    dqkv.iter_mut().for_each(|v| *v = 0.0);
+    let tv = valid.div_ceil(W) * W;
+    // Scores in base 2 as in the forward pass; the gradients are w.r.t. the natural scores.
+    let scale2 = scale * std::f32::consts::LOG2_E;
+    let jacobian = mutation::keep(Term::SoftmaxJacobian);
+    // scratch: the head's keys and values `[valid][2 DK]`, then dS and the dropped weights
+    // `[tv / W][valid][W]` each (block-major: query blocks, keys, W queries along the lanes),
+    // then D `[tp]`.
+    resize(scratch, valid * 2 * DK + 2 * valid * tv + tp);
+    let (kv, rest) = scratch.split_at_mut(valid * 2 * DK);
+    let (dss, rest) = rest.split_at_mut(valid * tv);
+    let (pms, dsum) = rest.split_at_mut(valid * tv);
+    for h in 0..heads {
+        for q0 in (0..tp).step_by(W) {
+            let ds = lanes_w_mut::<W>(dsum, q0);
+            *ds = [0f32; W];
+            for f in 0..DK {
+                let (a, b) = (lanes_w::<W>(dctx, (h * DK + f) * tp + q0), lanes_w::<W>(ctx, (h * DK + f) * tp + q0));
+                for l in 0..W {
+                    ds[l] = madd::<FMA>(a[l], b[l], ds[l]);
+                }
+            }
+            for v in ds.iter_mut() {
+                *v *= jacobian;
+            }
+        }
+        for f in 0..DK {
+            let (kr, vr) = ((d + h * DK + f) * tp, (2 * d + h * DK + f) * tp);
+            for (j, row) in kv.chunks_exact_mut(2 * DK).enumerate() {
+                row[f] = qkv[kr + j];
+                row[DK + f] = qkv[vr + j];
+            }
+        }
+        // One pass over (query block, key): the weights again from the scores and the stored
+        // log-sum-exp, dQ accumulated in registers, dS and the dropped weights kept for dK, dV.
+        for q0 in (0..tv).step_by(W) {
+            let (mut q, mut dout) = ([[0f32; W]; DK], [[0f32; W]; DK]);
+            for f in 0..DK {
+                let (src, dsrc) = (lanes_w::<W>(qkv, (h * DK + f) * tp + q0), lanes_w::<W>(dctx, (h * DK + f) * tp + q0));
+                for l in 0..W {
+                    q[f][l] = src[l] * scale2;
+                    dout[f][l] = dsrc[l];
+                }
+            }
+            let (lq, dq_sum) = (*lanes_w::<W>(lse, h * tp + q0), *lanes_w::<W>(dsum, q0));
+            let mut dq = [[0f32; W]; DK];
+            for (j, row) in kv.chunks_exact(2 * DK).enumerate() {
+                let (mut s, mut dp) = ([0f32; W], [0f32; W]);
+                for f in 0..DK {
+                    for l in 0..W {
+                        s[l] = madd::<FMA>(q[f][l], row[f], s[l]);
+                        dp[l] = madd::<FMA>(dout[f][l], row[DK + f], dp[l]);
+                    }
+                }
+                let mf = if mask.on { mask.factors_of_bits::<W>(drop[(h * (tp / W) + q0 / W) * valid + j]) } else { [1f32; W] };
+                let (mut ds, mut pm) = ([0f32; W], [0f32; W]);
+                for l in 0..W {
+                    let pr = exp2_neg::<FMA>(s[l] - lq[l]);
+                    pm[l] = pr * mf[l];
+                    ds[l] = pr * (mf[l] * dp[l] - dq_sum[l]);
+                }
+                // Block-major (`[query block][key][W]`): this pass writes them in sequence.
+                *lanes_w_mut::<W>(dss, q0 * valid + j * W) = ds;
+                *lanes_w_mut::<W>(pms, q0 * valid + j * W) = pm;
+                for f in 0..DK {
+                    for l in 0..W {
+                        dq[f][l] = madd::<FMA>(ds[l], row[f], dq[f][l]);
+                    }
+                }
+            }
+            for (f, dqf) in dq.iter().enumerate() {
+                let dst = lanes_w_mut::<W>(dqkv, (h * DK + f) * tp + q0);
+                for l in 0..W {
+                    dst[l] = dqf[l] * scale;
+                }
+            }
+        }
+        // dK_j = scale Σ_i dS_ij q_i and dV_j = Σ_i m_ij P_ij dO_i: dot products along the
+        // queries (padded queries have dO = 0, so dS = 0 and they add nothing).
+        // Two keys at a time, dK and dV in loops of their own: each query block's q (or dO) is
+        // loaded once for both keys, and the accumulators fit the registers.
+        let (k_rows, v_rows) = ((d + h * DK) * tp, (2 * d + h * DK) * tp);
+        for j in (0..valid).step_by(2) {
+            let j1 = if j + 1 < valid { j + 1 } else { j };
+            let dk = two_key_dots::<FMA, W, DK>(qkv, h * DK * tp, tp, dss, j * W, j1 * W, valid, tv);
+            let dv = two_key_dots::<FMA, W, DK>(dctx, h * DK * tp, tp, pms, j * W, j1 * W, valid, tv);
+            for f in 0..DK {
+                dqkv[k_rows + f * tp + j] = dk[0][f] * scale;
+                dqkv[v_rows + f * tp + j] = dv[0][f];
+                dqkv[k_rows + f * tp + j1] = dk[1][f] * scale;
+                dqkv[v_rows + f * tp + j1] = dv[1][f];
+            }
+        }
+    }
+}
+
+/// Σ_i w_a[i] x_f[i] and Σ_i w_b[i] x_f[i] for the DK rows x_f = `x[x0 + f tp ..]` over `n`
+/// queries (a multiple of W), the weights block-major as the backward pass stores them: query
+/// block i0 / W of key row `a` (or `b`) at `w[i0 keys + a ..][..W]`.
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+pub(super) fn two_key_dots<const FMA: bool, const W: usize, const DK: usize>(
+    x: &[f32],
+    x0: usize,
+    tp: usize,
+    w: &[f32],
+    a: usize,
+    b: usize,
+    keys: usize,
+    n: usize,
+) -> [[f32; DK]; 2] {
+    let (mut acc_a, mut acc_b) = ([[0f32; W]; DK], [[0f32; W]; DK]);
+    for i0 in (0..n).step_by(W) {
+        let (wa, wb) = (lanes_w::<W>(w, i0 * keys + a), lanes_w::<W>(w, i0 * keys + b));
+        for f in 0..DK {
+            let xf = lanes_w::<W>(x, x0 + f * tp + i0);
+            for l in 0..W {
+                acc_a[f][l] = madd::<FMA>(wa[l], xf[l], acc_a[f][l]);
+                acc_b[f][l] = madd::<FMA>(wb[l], xf[l], acc_b[f][l]);
+            }
+        }
+    }
+    let mut out = [[0f32; DK]; 2];
+    for f in 0..DK {
+        out[0][f] = acc_a[f].iter().sum::<f32>();
+        out[1][f] = acc_b[f].iter().sum::<f32>();
+    }
+    out
+}

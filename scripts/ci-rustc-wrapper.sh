@@ -1,0 +1,34 @@
+#!/usr/bin/env bash
+# CI's RUSTC_WORKSPACE_WRAPPER (see .ci/run): cargo calls it for the workspace's own crates
+# only. Each crate is compiled by clippy-driver (rustc with clippy's lints, denied through
+# CLIPPY_ARGS, as `cargo clippy` runs it) and then, for a library or binary, documented by
+# rustdoc with warnings denied, against the dependencies this same build just compiled. So the
+# lints, the docs and the release build (tests, binary, Python package) share one compile of the
+# dependencies: `cargo clippy` and `cargo doc` would each compile them again in check mode.
+set -euo pipefail
+rustc=$1
+shift
+"${CLIPPY_DRIVER:?CLIPPY_DRIVER: the clippy-driver next to cargo}" "$rustc" "$@"
+
+# What cargo asks for besides compiling (versions, target info), tests, build scripts and
+# examples: nothing to document.
+crate="" kind="" src="" doc=(-D warnings)
+: "${CI_DOC_DIR:?CI_DOC_DIR: where rustdoc writes}"
+while (($#)); do
+    arg=$1
+    shift
+    case $arg in
+        -vV | -V | --version | --print* | --test) exit 0 ;;
+        --crate-name) crate=$1; doc+=("$arg" "$1"); shift ;;
+        --crate-type) kind=$1; doc+=("$arg" "$1"); shift ;;
+        --edition=* | --cfg=* | --check-cfg=* | --extern=* | --cap-lints=* | -[ADWF]?*) doc+=("$arg") ;;
+        --edition | --cfg | --check-cfg | -L | --extern | --cap-lints | -A | -D | -W | -F) doc+=("$arg" "$1"); shift ;;
+        -L*) doc+=("$arg") ;;
+        *.rs) src=$arg ;;
+    esac
+done
+case $crate in build_script_* | "") exit 0 ;; esac
+case $src in */examples/* | */benches/* | "") exit 0 ;; esac
+case $kind in lib | rlib | bin | cdylib | proc-macro) ;; *) exit 0 ;; esac
+# One folder per crate: crates documented at the same time share no file.
+exec "$(dirname "$CLIPPY_DRIVER")/rustdoc" "${doc[@]}" --out-dir "$CI_DOC_DIR/$crate" "$src"
