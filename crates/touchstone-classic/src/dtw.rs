@@ -16,7 +16,9 @@ use touchstone_data::{DataError, Dataset, Result, Signal};
 /// window).
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct KnnDtw {
+    /// Neighbours that vote (classification) or are averaged (regression).
     pub k: usize,
+    /// Sakoe–Chiba band as a fraction of the series length; `None`: unconstrained.
     pub band: Option<f64>,
 }
 
@@ -230,6 +232,8 @@ fn distance_lanes_body(
 
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx512f,avx2,fma")]
+/// # Safety
+/// The CPU must have AVX-512F, AVX2 and FMA (checked by `distance_lanes` before the call).
 unsafe fn distance_lanes_avx512(
     q: &[f64],
     cands: &[f64],
@@ -244,6 +248,8 @@ unsafe fn distance_lanes_avx512(
 
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2,fma")]
+/// # Safety
+/// The CPU must have AVX2 and FMA (checked by `distance_lanes` before the call).
 unsafe fn distance_lanes_avx2(
     q: &[f64],
     cands: &[f64],
@@ -352,6 +358,7 @@ impl Block {
     }
 }
 
+/// A fitted KNN-DTW: the standardised training series and their targets.
 pub struct KnnDtwModel {
     params: KnnDtw,
     train: Vec<Series>,

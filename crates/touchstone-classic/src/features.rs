@@ -10,7 +10,9 @@ use touchstone_data::{DataError, Dataset, Result, Signal};
 
 /// A fitted series → feature-vector map.
 pub trait FeatureTransform: Sync {
+    /// Features per series.
     fn n_features(&self) -> usize;
+    /// Channels the transform was fitted on.
     fn n_channels(&self) -> usize;
     /// Writes the features of `s` into `out` (`n_features()` long).
     fn transform_into(&self, s: &Signal, out: &mut [f32]);
@@ -34,7 +36,9 @@ pub enum HeadChoice {
     /// recipe: the ridge's leave-one-out solve grows as n·p²).
     #[default]
     Auto,
+    /// The ridge (`RidgeClassifierCV`) at any size.
     Ridge,
+    /// The Adam-trained softmax head at any size.
     Softmax,
 }
 
@@ -56,7 +60,9 @@ pub const SOFTMAX_FROM: usize = 10_000;
 /// A fitted linear head.
 #[derive(Debug, Clone)]
 pub enum Head {
+    /// Ridge regression of ±1 one-vs-all targets.
     Ridge(RidgeClassifier),
+    /// Softmax regression trained by Adam.
     Softmax(SoftmaxClassifier),
 }
 
@@ -76,9 +82,13 @@ impl Head {
     }
 }
 
+/// A fitted feature transform (ROCKET, MiniRocket) followed by a linear classification head.
 pub struct FeatureClassifier<T: FeatureTransform> {
+    /// The fitted transform.
     pub transform: T,
+    /// The fitted head.
     pub head: Head,
+    /// Classes of the training set.
     pub n_classes: usize,
 }
 
@@ -117,14 +127,18 @@ impl<T: FeatureTransform> Predict for FeatureClassifier<T> {
 /// [`SOFTMAX_FROM`] series least squares trained by Adam (the ridge's solve is as slow for one
 /// target as for classes).
 pub struct FeatureRegressor<T: FeatureTransform> {
+    /// The fitted transform.
     pub transform: T,
+    /// The fitted head.
     pub head: ValueHead,
 }
 
 /// A fitted regression head.
 #[derive(Debug, Clone)]
 pub enum ValueHead {
+    /// Ridge regression.
     Ridge(RidgeRegressor),
+    /// Least squares trained by Adam.
     Adam(AdamRegressor),
 }
 

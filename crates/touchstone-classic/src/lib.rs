@@ -3,6 +3,8 @@
 //! cross-validated ridge classifier, or the softmax head trained by Adam for large sets.
 // Every dependency is used (checked here for normal dependencies; dev-dependencies by the tests).
 #![cfg_attr(not(test), deny(unused_crate_dependencies))]
+// Every public item is documented (the docs are the API reference: docs.rs, `cargo doc`).
+#![deny(missing_docs)]
 
 pub mod cluster;
 pub mod dtw;

@@ -22,7 +22,9 @@ use touchstone_data::{DataError, Result};
 pub struct AdamHeadConfig {
     /// Adam's initial step (PyTorch's default, as the reference code).
     pub learning_rate: f32,
+    /// Series per Adam step.
     pub batch: usize,
+    /// Most epochs.
     pub max_epochs: usize,
     /// Epochs without a better validation loss before the learning rate is halved.
     pub lr_patience: usize,
@@ -30,6 +32,7 @@ pub struct AdamHeadConfig {
     pub patience: usize,
     /// Series held out for the validation loss (at most a tenth of the set).
     pub validation: usize,
+    /// Seeds the initial weights, the shuffles and the validation draw.
     pub seed: u64,
 }
 
@@ -43,6 +46,7 @@ impl Default for AdamHeadConfig {
 #[derive(Debug, Clone)]
 pub struct SoftmaxClassifier {
     linear: AdamLinear,
+    /// Classes of the training set.
     pub n_classes: usize,
 }
 
@@ -298,6 +302,7 @@ impl SoftmaxClassifier {
         (self.linear.epochs_run, self.linear.best_epoch)
     }
 
+    /// Learned weights and biases.
     pub fn n_params(&self) -> usize {
         self.linear.n_params()
     }
@@ -319,10 +324,12 @@ impl AdamRegressor {
         Ok(AdamRegressor { linear: fit_adam("least-squares head", x, n, p, Targets::Values(&z), cfg)?, y_mean, y_scale })
     }
 
+    /// The predicted value of one feature vector, in the target's units.
     pub fn predict(&self, f: &[f32]) -> f64 {
         self.y_mean + self.y_scale * self.linear.outputs(f)[0]
     }
 
+    /// Learned weights and biases.
     pub fn n_params(&self) -> usize {
         self.linear.n_params()
     }

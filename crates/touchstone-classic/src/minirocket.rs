@@ -16,10 +16,14 @@ use touchstone_data::{DataError, Dataset, Result, Signal};
 const KERNEL_LEN: usize = 9;
 const N_KERNELS: usize = 84;
 
+/// MiniRocket (Dempster et al., 2021): 84 fixed kernels at several dilations, biases from training quantiles, PPV features.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct MiniRocket {
+    /// Features to make (rounded down to a multiple of 84).
     pub features: usize,
+    /// Most dilations per kernel.
     pub max_dilations_per_kernel: usize,
+    /// Seeds the channel combinations and the quantile draws.
     pub seed: u64,
     /// The linear head (the ridge, or above 10,000 series the Adam-trained one).
     #[serde(default)]
@@ -91,6 +95,7 @@ fn quantile_sorted(sorted: &[f32], q: f64) -> f32 {
     (sorted[lo] as f64 * (1.0 - f) + sorted[hi] as f64 * f) as f32
 }
 
+/// A fitted MiniRocket transform: dilations, channel combinations and biases.
 #[derive(Debug, Clone)]
 pub struct Transform {
     dilations: Vec<usize>,
@@ -151,6 +156,7 @@ impl Transform {
         }
     }
 
+    /// Fits the dilations, channel combinations and biases on `train` (not empty, one channel count).
     pub fn fit(cfg: &MiniRocket, train: &[Signal]) -> Result<Transform> {
         let n_channels = train[0].channels;
         let len = train.iter().map(|s| s.len()).min().unwrap_or(0);

@@ -85,6 +85,7 @@ impl Linear {
 #[derive(Debug, Clone)]
 pub struct RidgeClassifier {
     linear: Linear,
+    /// Classes of the training set.
     pub n_classes: usize,
 }
 
@@ -98,6 +99,7 @@ impl RidgeClassifier {
         Ok(RidgeClassifier { linear: Linear::fit(x, n, p, y, alphas)?, n_classes })
     }
 
+    /// The regularisation strength leave-one-out cross-validation chose.
     pub fn alpha(&self) -> f64 {
         self.linear.alpha
     }
@@ -107,11 +109,13 @@ impl RidgeClassifier {
         self.linear.decision(f)
     }
 
+    /// The class of the largest decision value.
     pub fn predict(&self, f: &[f32]) -> usize {
         let d = self.decision(f);
         (0..self.n_classes).max_by(|&a, &b| d[a].total_cmp(&d[b]).then(b.cmp(&a))).unwrap_or(0)
     }
 
+    /// Learned weights and biases.
     pub fn n_params(&self) -> usize {
         self.linear.n_params()
     }
@@ -124,6 +128,7 @@ pub struct RidgeRegressor {
 }
 
 impl RidgeRegressor {
+    /// `x`: `n` rows of `p` features (row-major), `y` the targets; α chosen from `alphas` by leave-one-out error.
     pub fn fit(x: &[f32], n: usize, p: usize, y: &[f64], alphas: &[f64]) -> Result<RidgeRegressor> {
         if y.len() != n {
             return Err(DataError::invalid(format!("ridge: {n} samples but {} targets", y.len())));
@@ -134,14 +139,17 @@ impl RidgeRegressor {
         Ok(RidgeRegressor { linear: Linear::fit(x, n, p, Mat::<f64>::from_fn(n, 1, |r, _| y[r]), alphas)? })
     }
 
+    /// The regularisation strength leave-one-out cross-validation chose.
     pub fn alpha(&self) -> f64 {
         self.linear.alpha
     }
 
+    /// The predicted value of one feature vector.
     pub fn predict(&self, f: &[f32]) -> f64 {
         self.linear.decision(f)[0]
     }
 
+    /// Learned weights and biases.
     pub fn n_params(&self) -> usize {
         self.linear.n_params()
     }

@@ -16,13 +16,16 @@ use touchstone_data::degrade::standard_normal;
 use touchstone_data::learn::{Fit, FitRegressor};
 use touchstone_data::{DataError, Dataset, Result, Signal};
 
+/// ROCKET (Dempster et al., 2020): random dilated convolution kernels, PPV and max features, a linear head.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct Rocket {
+    /// Random kernels (each gives two features).
     pub kernels: usize,
     /// Apply univariate kernels to every channel separately instead of multivariate kernels.
     pub per_channel: bool,
     /// z-normalise each series per channel first (aeon's default).
     pub normalise: bool,
+    /// Seeds the kernels.
     pub seed: u64,
     /// The linear head (the ridge, or above 10,000 series the Adam-trained one).
     #[serde(default)]
@@ -46,6 +49,7 @@ struct Kernel {
     weights: Vec<f32>,
 }
 
+/// A fitted ROCKET transform: its random kernels.
 #[derive(Debug, Clone)]
 pub struct Transform {
     kernels: Vec<Kernel>,

@@ -1,44 +1,10 @@
 //! One function per subcommand: clap's arguments → the experiment's options → one library call
 //! → print. The work lives in `touchstone-eval` and the crates below it.
 
-use crate::TrainArgs;
 use anyhow::{Context, Result};
 use std::path::{Path, PathBuf};
 use std::time::Instant;
-use touchstone_eval::protocol::{self, TrainOptions};
-
-impl TrainArgs {
-    /// `--out` (clap requires it everywhere but in `cv`, whose folder `cv_folder` settles).
-    pub fn out_dir(&self) -> &Path {
-        self.out.as_deref().unwrap_or(Path::new(""))
-    }
-
-    pub fn options(&self) -> TrainOptions {
-        TrainOptions {
-            data: self.data.clone(),
-            model: self.model.clone(),
-            out: self.out_dir().to_path_buf(),
-            epochs: self.epochs,
-            seed: self.seed,
-            batch_size: self.batch_size,
-            lr: self.lr,
-            patience: self.patience,
-            no_class_weights: self.no_class_weights,
-            no_resume: self.no_resume,
-            dropout: self.dropout,
-            weight_decay: self.weight_decay,
-            augment: self.augment.clone(),
-            loss: self.loss.clone(),
-            engine: Some(self.engine.clone()),
-            features: self.features.clone(),
-            keep_epoch: Some(self.keep_epoch.clone()),
-            leading_modality: self.leading_modality.clone(),
-            latency_calls: self.latency_calls,
-            max_memory_gib: self.max_memory_gib,
-            show_progress: std::io::IsTerminal::is_terminal(&std::io::stderr()),
-        }
-    }
-}
+use touchstone_eval::protocol::{self, CvOptions, EvalOptions, TrainRunOptions};
 
 fn report_in(dir: &Path) -> String {
     format!("report in {}", dir.join("report.json").display())
@@ -51,56 +17,48 @@ pub fn inspect(spec: &str) -> Result<()> {
     Ok(())
 }
 
-pub fn train(a: &TrainArgs, holdout: f64) -> Result<()> {
-    let r = protocol::train(&a.options(), holdout)?;
-    say!("{}: {}; {}", a.model, r.summary_line(), report_in(a.out_dir()));
+pub fn train(o: &TrainRunOptions) -> Result<()> {
+    let r = protocol::train(&o.train, o.holdout)?;
+    say!("{}: {}; {}", o.train.model, r.summary_line(), report_in(&o.train.out));
     Ok(())
 }
 
-pub fn eval(model_dir: &Path, data: &str, split: &str, out: Option<PathBuf>, latency_calls: usize, crop_longer: bool) -> Result<()> {
-    let out = out.unwrap_or_else(|| model_dir.join(format!("eval-{split}")));
-    let r = protocol::eval(model_dir, data, split, &out, latency_calls, crop_longer)?;
-    say!("{} on {data} ({split}): {}; {}", model_dir.display(), r.summary_line(), report_in(&out));
+pub fn eval(o: &EvalOptions) -> Result<()> {
+    let r = protocol::eval(o)?;
+    say!("{} on {} ({}): {}; {}", o.model.display(), o.data, o.split, r.summary_line(), report_in(&o.out_dir()));
     Ok(())
 }
 
-pub fn cv(a: &TrainArgs, folds: usize, jobs: usize, fold: Option<usize>, merge: Option<Option<PathBuf>>) -> Result<()> {
+pub fn cv(mut o: CvOptions, merge: Option<Option<PathBuf>>) -> Result<()> {
     let t0 = Instant::now();
-    let a = &cv_folder(a, merge.as_ref().and_then(|m| m.as_deref()))?;
-    let how = match (fold, merge) {
-        (Some(k), _) => protocol::CvRun::Fold(k),
-        (None, Some(_)) => protocol::CvRun::Merge,
-        (None, None) => protocol::CvRun::All { jobs },
-    };
+    o.train.out = cv_folder(&o.train.out, merge.as_ref().map(|m| m.as_deref()))?;
+    o.merge = merge.is_some();
+    let folds = o.folds;
     let launch = |k: usize| launch_fold(k, folds);
-    match protocol::cross_validate_as(&a.options(), folds, how, Some(&launch), |i, line| touchstone_data::note!("fold {}/{folds}: {line}", i + 1))? {
+    let (model, out) = (&o.train.model, &o.train.out);
+    match protocol::cv(&o, Some(&launch), |i, line| touchstone_data::note!("fold {}/{folds}: {line}", i + 1))? {
         protocol::CvOutcome::Aggregate(cv) => {
-            say!("{} {}, {:.0} s; {}", a.model, cv.summary_line(), t0.elapsed().as_secs_f64(), report_in(a.out_dir()))
+            say!("{model} {}, {:.0} s; {}", cv.summary_line(), t0.elapsed().as_secs_f64(), report_in(out))
         }
         protocol::CvOutcome::Fold(r) => {
-            let k = fold.unwrap_or_default();
-            say!(
-                "{} fold {k}/{folds}: {}, {:.0} s; {}",
-                a.model,
-                r.summary_line(),
-                t0.elapsed().as_secs_f64(),
-                report_in(&a.out_dir().join(format!("fold-{k}")))
-            )
+            let k = o.fold.unwrap_or_default();
+            say!("{model} fold {k}/{folds}: {}, {:.0} s; {}", r.summary_line(), t0.elapsed().as_secs_f64(), report_in(&out.join(format!("fold-{k}"))))
         }
     }
     Ok(())
 }
 
-/// The CV's folder: `--out DIR`, or `--merge DIR` (the same folder when both are given).
-fn cv_folder(a: &TrainArgs, merge: Option<&Path>) -> Result<TrainArgs> {
-    let folder = match (merge, &a.out) {
+/// The CV's folder: `--out DIR` (empty when not given), or `--merge DIR` (the same folder when
+/// both are given).
+fn cv_folder(out: &Path, merge: Option<Option<&Path>>) -> Result<PathBuf> {
+    let out = Some(out).filter(|o| !o.as_os_str().is_empty());
+    Ok(match (merge.flatten(), out) {
         (Some(m), None) => m.to_path_buf(),
         (Some(m), Some(out)) if out == m => m.to_path_buf(),
         (Some(m), Some(out)) => anyhow::bail!("--merge {} and --out {}: two folders for one cv; give one of them", m.display(), out.display()),
-        (None, Some(out)) => out.clone(),
+        (None, Some(out)) => out.to_path_buf(),
         (None, None) => anyhow::bail!("cv: --out DIR is required (the folds' folder), or --merge DIR to aggregate it"),
-    };
-    Ok(TrainArgs { out: Some(folder), ..a.clone() })
+    })
 }
 
 /// `cv --jobs N`'s fold process: this program with the same arguments, less `--jobs`, plus
@@ -147,19 +105,44 @@ fn launch_fold(k: usize, folds: usize) -> Result<()> {
     }
 }
 
-pub fn ablation(a: &TrainArgs, holdout: f64) -> Result<()> {
-    let r = touchstone_eval::ablation::ablation(&a.options(), holdout)?;
-    say!("ablation: leading modality {}; {}", r["leading_modality"].as_str().unwrap_or_default(), report_in(a.out_dir()));
+pub fn ablation(o: &touchstone_eval::ablation::AblationOptions) -> Result<()> {
+    let r = touchstone_eval::ablation::run(o)?;
+    say!("ablation: leading modality {}; {}", r.leading_modality, report_in(&o.train.out));
     Ok(())
 }
 
-pub fn sim2real(a: &TrainArgs, real: &str, ns: &str) -> Result<()> {
-    let counts: Vec<usize> = ns
-        .split(',')
-        .map(|n| n.trim().parse::<usize>().with_context(|| format!("--n `{n}`: expected a count of real samples")))
-        .collect::<Result<_>>()?;
-    touchstone_eval::sim2real::sim2real(&a.options(), real, &counts)?;
-    say!("sim2real: {}", report_in(a.out_dir()));
+pub fn sim2real(o: &touchstone_eval::sim2real::Sim2RealOptions) -> Result<()> {
+    touchstone_eval::sim2real::run(o)?;
+    say!("sim2real: {}", report_in(&o.train.out));
+    Ok(())
+}
+
+pub fn compare(o: &touchstone_eval::compare::CompareOptions) -> Result<()> {
+    touchstone_eval::compare::run(o)?;
+    say!("{}", std::fs::read_to_string(o.out.join("report.md")).unwrap_or_default());
+    say!("{}", report_in(&o.out));
+    Ok(())
+}
+
+pub fn robustness(o: &touchstone_eval::robustness::RobustnessOptions) -> Result<()> {
+    let r = touchstone_eval::robustness::run(o)?;
+    say!(
+        "{}: clean accuracy {:.4}; {} scenario results, {} sweep curves{}; {}",
+        r.model,
+        r.clean_accuracy,
+        r.scenarios.len(),
+        r.sweeps.len(),
+        if r.payload.is_some() { ", payload curve" } else { "" },
+        report_in(&o.out)
+    );
+    Ok(())
+}
+
+/// `simulate gripper|terrain`: the lines that describe the run.
+pub fn simulated(r: Result<touchstone_eval::simulate::SimulationReport>) -> Result<()> {
+    for line in r?.lines() {
+        say!("{line}");
+    }
     Ok(())
 }
 

@@ -20,8 +20,14 @@ mod commands;
 
 use clap::{Parser, Subcommand};
 use std::path::PathBuf;
-use touchstone_eval::methods::{self, Kind};
-use touchstone_eval::simulate;
+use touchstone_eval::ablation::AblationOptions;
+use touchstone_eval::clustering::{ClusterRunOptions, SilhouetteOptions};
+use touchstone_eval::compare::CompareOptions;
+use touchstone_eval::demo::DemoOptions;
+use touchstone_eval::protocol::{CvOptions, EvalOptions, TrainRunOptions};
+use touchstone_eval::robustness::RobustnessOptions;
+use touchstone_eval::sim2real::Sim2RealOptions;
+use touchstone_eval::simulate::{GripperOptions, TerrainOptions};
 
 #[derive(Parser)]
 #[command(name = "touchstone", version, about = "Learn what a robot touches: haptic datasets, HAPTR/HAPTR2 models, reports")]
@@ -33,137 +39,25 @@ struct Cli {
     command: Command,
 }
 
-#[derive(clap::Args, Clone)]
-pub struct TrainArgs {
-    /// Data spec FORMAT:PATH[?key=value&...]
-    #[arg(long)]
-    pub data: String,
-    #[arg(long, help = deep_help())]
-    pub model: String,
-    /// Output folder (`cv --merge DIR` may name it instead).
-    #[arg(long, required = true)]
-    pub out: Option<PathBuf>,
-    #[arg(long)]
-    pub epochs: Option<usize>,
-    #[arg(long, default_value_t = 42)]
-    pub seed: u64,
-    #[arg(long)]
-    pub batch_size: Option<usize>,
-    #[arg(long)]
-    pub lr: Option<f64>,
-    #[arg(long)]
-    pub patience: Option<usize>,
-    /// Turn off inverse-frequency class weights in the loss.
-    #[arg(long)]
-    pub no_class_weights: bool,
-    /// Start afresh even if OUT holds a checkpoint of the same run.
-    #[arg(long)]
-    pub no_resume: bool,
-    /// Dropout rate of the model (default 0.1, as the thesis).
-    #[arg(long)]
-    pub dropout: Option<f64>,
-    /// AdamW weight decay (default 1e-3).
-    #[arg(long)]
-    pub weight_decay: Option<f64>,
-    /// Training augmentation: `none`, or `shift=F,scale=F,noise=F,degrade=F` (defaults 0.1, 0.1,
-    /// 0.03, 0); `degrade` is the fraction of samples whose --leading-modality is noised (N, σ 0.7)
-    /// or zeroed, half each (thesis section 7.1.3; 0.33 there).
-    #[arg(long)]
-    pub augment: Option<String>,
-    /// Regression loss on the standardised target: `mse` (default) or `huber[:DELTA]` (delta 1.0).
-    #[arg(long)]
-    pub loss: Option<String>,
-    /// Training engine: `fast` (the CPU engine; HAPTR and HAPTR2 on class labels, other models
-    /// fall back to burn) or `burn` (burn's autodiff). The report and model.json say which ran.
-    #[arg(long, value_parser = ["fast", "burn"], default_value = "fast")]
-    pub engine: String,
-    /// A feature front-end between the raw rows and the network, recorded in model.json and
-    /// applied by `predict` and `predict --stream`: `spectrogram[:window=STEPS,hop=STEPS,
-    /// taper=rect|hamming|hann,log=true|false,channels=A;B,group=modality|band|channel]`
-    /// (defaults 20, 10, hamming, false, all, modality: 0.4 s / 0.2 s frames at 50 Hz).
-    #[arg(long, value_name = "SPEC")]
-    pub features: Option<String>,
-    /// The epoch whose weights the run keeps: `best` (lowest validation loss) or `last` (the end
-    /// of the learning-rate schedule, which no noisy validation split can swing).
-    #[arg(long, value_parser = ["best", "last"], default_value = "best")]
-    pub keep_epoch: String,
-    /// The modality `--augment degrade=F` degrades (see `touchstone ablation`).
-    #[arg(long)]
-    pub leading_modality: Option<String>,
-    /// Timed single-sample calls for the report's latency.
-    #[arg(long, default_value_t = 1000)]
-    pub latency_calls: usize,
-    /// Refuse, before training, data whose shape needs more memory than this (GiB), e.g. HAPTR's
-    /// attention over very long samples.
-    #[arg(long, default_value_t = touchstone_models::fit::DEFAULT_MAX_MEMORY_GIB)]
-    pub max_memory_gib: f64,
-}
-
 #[derive(Subcommand)]
 enum Command {
     /// Summarise a dataset: samples, channels, modalities, classes, lengths, class balance.
     Inspect { spec: String },
     /// Train a model, evaluate it on the test split (or a stratified hold-out), write DIR/report.json.
-    Train {
-        #[command(flatten)]
-        args: TrainArgs,
-        /// Hold-out fraction when the dataset has no own test split.
-        #[arg(long, default_value_t = 0.2)]
-        holdout: f64,
-    },
+    Train(TrainRunOptions),
     /// Evaluate a trained model on a dataset.
-    Eval {
-        #[arg(long)]
-        model: PathBuf,
-        #[arg(long)]
-        data: String,
-        #[arg(long, default_value = "test")]
-        split: String,
-        /// Output directory (default: MODEL/eval-SPLIT)
-        #[arg(long)]
-        out: Option<PathBuf>,
-        #[arg(long, default_value_t = 1000)]
-        latency_calls: usize,
-        /// A sample longer than the model's window: `error` (default, as `predict`) or `crop` to
-        /// its first steps (the score is then of the cropped windows).
-        #[arg(long, default_value = "error", value_parser = ["error", "crop"])]
-        length_mismatch: String,
-    },
+    Eval(EvalOptions),
     /// Train on each modality alone and on all (same split): the table and the leading modality.
-    Ablation {
-        #[command(flatten)]
-        args: TrainArgs,
-        /// Hold-out fraction when the dataset has no own test split.
-        #[arg(long, default_value_t = 0.2)]
-        holdout: f64,
-    },
+    Ablation(AblationOptions),
     /// Sim-to-real: train on --data (simulated) plus N samples of --real, test on the rest of --real, for each N.
-    Sim2real {
-        #[command(flatten)]
-        args: TrainArgs,
-        /// The second ("real") dataset, same channels, real-valued target.
-        #[arg(long)]
-        real: String,
-        /// Real samples added to the training set, comma-separated.
-        #[arg(long, default_value = "0,50,100,150,200")]
-        n: String,
-    },
+    Sim2real(Sim2RealOptions),
     /// K-fold (grouped, stratified) cross-validation: all folds, one fold (--fold), or a merge.
-    // `--merge DIR` names the folder itself, so `--out` is optional here (checked in `cv`).
-    #[command(mut_arg("out", |a| a.required(false)))]
+    // `--merge DIR` names the folder itself, so `--out` is optional here (empty when not given,
+    // settled in `commands::cv`).
+    #[command(mut_arg("out", |a| a.required(false).default_value("")))]
     Cv {
         #[command(flatten)]
-        args: TrainArgs,
-        #[arg(long, default_value_t = 5)]
-        folds: usize,
-        /// Folds trained at once, as processes of their own, each on --threads threads (JOBS ×
-        /// --threads cores in all); every fold gives the same model as when trained alone.
-        #[arg(long, default_value_t = 1)]
-        jobs: usize,
-        /// Train only fold K (1 to --folds) into OUT/fold-K/: one task of a SLURM job array or a
-        /// Ray job. Tasks of one CV may run at once; `--merge` then writes OUT/report.json.
-        #[arg(long, value_name = "K", conflicts_with_all = ["merge", "jobs"])]
-        fold: Option<usize>,
+        options: CvOptions,
         /// Train nothing: aggregate the finished DIR/fold-*/ into DIR/report.json, as one cv run
         /// would (DIR: the folds' --out, which it replaces). Give the flags the folds ran with
         /// (each fold's fold.json is checked).
@@ -200,98 +94,20 @@ enum Command {
         length_mismatch: String,
     },
     /// Train and test several methods on the same split(s): accuracy, Acc_min, params, latency, train time.
-    Compare {
-        #[arg(long)]
-        data: String,
-        #[arg(long, help = methods_help())]
-        methods: String,
-        /// Grouped stratified K-fold CV instead of one train/test split.
-        #[arg(long)]
-        folds: Option<usize>,
-        #[arg(long, default_value_t = 42)]
-        seed: u64,
-        /// Feed the classical methods the raw recordings (as aeon and the published UCR/UEA
-        /// figures) instead of per-channel standardised ones.
-        #[arg(long)]
-        raw: bool,
-        /// Epochs of the deep methods (default: chosen from the data, as `train`).
-        #[arg(long)]
-        epochs: Option<usize>,
-        #[arg(long)]
-        out: PathBuf,
-    },
+    Compare(CompareOptions),
     /// Degrade a trained model's held-out data (noise, dead sensors, payload) per modality subset.
-    Robustness {
-        #[arg(long)]
-        model: PathBuf,
-        #[arg(long)]
-        data: String,
-        /// Which part of DATA to degrade: test (the model's held-out set), train or all.
-        #[arg(long, default_value = "test")]
-        split: String,
-        /// Degradations CODE[:LEVEL] (N σ 0.7, U a 0.5, 0, RN σ 0.7, RU a 0.5), each applied to every non-empty subset of modalities.
-        #[arg(long, default_value = "N,U,0,RN,RU")]
-        scenarios: String,
-        /// Noise sweep KIND:FROM:TO:STEPS or KIND:L1,L2,... (uniform, gaussian, replace-uniform, replace-gaussian) on each modality alone and on all (repeatable).
-        #[arg(long, default_value = "uniform:0:0.25:11")]
-        sweep: Vec<String>,
-        /// Payload sweep FROM:TO:STEPS of extra mass (0 = original, 2 = three times), e.g. 0:2:11.
-        #[arg(long)]
-        payload: Option<String>,
-        /// Force channels x,y,z (names or indices) for --payload (default: the `force` modality).
-        #[arg(long)]
-        force_channels: Option<String>,
-        /// Leg angle from the ground normal over the stance, FROM:TO degrees.
-        #[arg(long, default_value = "60:15")]
-        swing: String,
-        #[arg(long, default_value_t = 42)]
-        seed: u64,
-        #[arg(long)]
-        out: PathBuf,
-    },
+    Robustness(RobustnessOptions),
     /// Generate a dataset with the MuJoCo simulator, written as a directory readable as `npz:DIR`.
     Simulate {
         #[command(subcommand)]
         what: SimulateWhat,
     },
     /// The main job: simulate terrain, train HAPTR2-Light, test, sweep noise per modality, report.
-    Demo {
-        /// Report folder (default runs/demo, or runs/demo-quick with --quick).
-        #[arg(long)]
-        out: Option<PathBuf>,
-        /// Under 3 minutes: a smaller dataset and training budget (still a real model).
-        #[arg(long)]
-        quick: bool,
-        #[arg(long, default_value_t = 1)]
-        seed: u64,
-        /// Simulation worker threads (default: all cores).
-        #[arg(long)]
-        jobs: Option<usize>,
-    },
+    Demo(DemoOptions),
     /// Group samples without labels (DEC, k-means, GMM, BIRCH, agglomerative, Ward, spectral) and score against the labels.
-    Cluster {
-        #[command(flatten)]
-        flags: cluster::ClusterFlags,
-        /// dec-raw, dec-latent, kmeans, gmm, birch, agglomerative, ward, spectral (comma-separated) or all.
-        #[arg(long, default_value = "all")]
-        method: String,
-        /// Number of clusters (default: the number of classes).
-        #[arg(long)]
-        clusters: Option<usize>,
-        /// Report means over this many seeds (seed, seed+1, ...).
-        #[arg(long, default_value_t = 1)]
-        seeds: usize,
-    },
+    Cluster(ClusterRunOptions),
     /// Silhouette score of one clustering method for each number of clusters, with per-sample plots.
-    Silhouette {
-        #[command(flatten)]
-        flags: cluster::ClusterFlags,
-        #[arg(long, default_value = "dec-latent")]
-        method: String,
-        /// FROM..TO (inclusive) or a comma-separated list.
-        #[arg(long, default_value = "2..7")]
-        clusters: String,
-    },
+    Silhouette(SilhouetteOptions),
     /// Single-sample latency and batch throughput of a trained model or an untrained architecture.
     Bench {
         #[arg(long)]
@@ -317,48 +133,9 @@ enum Command {
 #[derive(Subcommand)]
 enum SimulateWhat {
     /// Soft-gripper squeezes of objects of stiffness k (regression, 200 × 12 finger-IMU channels).
-    Gripper {
-        /// Comma-separated object shapes: ball, box, cylinder.
-        #[arg(long, default_value = "box")]
-        shapes: String,
-        #[arg(long, default_value_t = 5000)]
-        episodes: usize,
-        #[arg(long, default_value_t = 1)]
-        seed: u64,
-        #[arg(long)]
-        out: PathBuf,
-        /// Worker threads (default: all cores).
-        #[arg(long)]
-        jobs: Option<usize>,
-        /// `shifted`: stiffer fingers, noisier and biased IMUs, a 0.8 ms step (a stand-in "real" domain for `sim2real`).
-        #[arg(long, default_value = "default")]
-        domain: String,
-    },
+    Gripper(GripperOptions),
     /// Foot steps on 8 terrain classes (classification, 160 × 6 force/torque channels).
-    Terrain {
-        #[arg(long, default_value_t = 4000)]
-        episodes: usize,
-        #[arg(long, default_value_t = 1)]
-        seed: u64,
-        #[arg(long)]
-        out: PathBuf,
-        /// Worker threads (default: all cores).
-        #[arg(long)]
-        jobs: Option<usize>,
-        /// Per-episode spread of the class properties (default 0.3: factors in [0.7, 1.3]).
-        #[arg(long)]
-        spread: Option<f64>,
-    },
-}
-
-/// `--model`'s help: every deep model name, from the registry.
-fn deep_help() -> String {
-    format!("Model name. {}", methods::help(|m| m.kind == Kind::Deep))
-}
-
-/// `--methods`' help: every method name, from the registry.
-fn methods_help() -> String {
-    format!("Comma-separated method names. {}", methods::help(|_| true))
+    Terrain(TerrainOptions),
 }
 
 /// burn allocates a fresh buffer for nearly every tensor op. glibc serves buffers over its
@@ -406,13 +183,11 @@ fn run() -> i32 {
     let _ = rayon::ThreadPoolBuilder::new().num_threads(cli.threads).build_global();
     let result = match cli.command {
         Command::Inspect { spec } => commands::inspect(&spec),
-        Command::Train { args, holdout } => commands::train(&args, holdout),
-        Command::Eval { model, data, split, out, latency_calls, length_mismatch } => {
-            commands::eval(&model, &data, &split, out, latency_calls, length_mismatch == "crop")
-        }
-        Command::Cv { args, folds, jobs, fold, merge } => commands::cv(&args, folds, jobs, fold, merge),
-        Command::Ablation { args, holdout } => commands::ablation(&args, holdout),
-        Command::Sim2real { args, real, n } => commands::sim2real(&args, &real, &n),
+        Command::Train(o) => commands::train(&o),
+        Command::Eval(o) => commands::eval(&o),
+        Command::Cv { options, merge } => commands::cv(options, merge),
+        Command::Ablation(o) => commands::ablation(&o),
+        Command::Sim2real(o) => commands::sim2real(&o),
         Command::Restamp { model } => touchstone_models::artifact::TrainedModel::restamp(&model)
             .map(|digest| say!("{}: weights_sha256 {digest}", model.join("model.json").display()))
             .map_err(anyhow::Error::from),
@@ -421,54 +196,15 @@ fn run() -> i32 {
             std::io::stdin().lock(),
             &mut std::io::stdout().lock(),
         ),
-        Command::Compare { data, methods, folds, seed, raw, epochs, out } => {
-            let methods = methods.split(',').map(str::trim).filter(|s| !s.is_empty()).map(String::from).collect();
-            touchstone_eval::compare::run(&touchstone_eval::compare::CompareOptions { data, methods, folds, seed, raw, epochs, out: out.clone() })
-                .map(|_| {
-                    say!("{}", std::fs::read_to_string(out.join("report.md")).unwrap_or_default());
-                    say!("report in {}", out.join("report.json").display());
-                })
-        }
+        Command::Compare(o) => commands::compare(&o),
         Command::Simulate { what } => match what {
-            SimulateWhat::Gripper { shapes, episodes, seed, out, jobs, domain } => {
-                simulate::gripper(&shapes, episodes, seed, jobs.unwrap_or_else(simulate::default_jobs), &domain, &out)
-                    .map(|lines| lines.iter().for_each(|l| say!("{l}")))
-            }
-            SimulateWhat::Terrain { episodes, seed, out, jobs, spread } => {
-                simulate::terrain(&simulate::terrain_config(episodes, seed, jobs.unwrap_or_else(simulate::default_jobs), spread), &out)
-                    .map(|(_, line)| say!("{line}"))
-            }
+            SimulateWhat::Gripper(o) => commands::simulated(touchstone_eval::simulate::gripper(&o)),
+            SimulateWhat::Terrain(o) => commands::simulated(touchstone_eval::simulate::terrain(&o)),
         },
-        Command::Robustness { model, data, split, scenarios, sweep, payload, force_channels, swing, seed, out } => {
-            let o = touchstone_eval::robustness::RobustnessOptions {
-                model,
-                data,
-                split,
-                scenarios,
-                sweeps: sweep,
-                payload,
-                force_channels,
-                swing,
-                seed,
-                out,
-            };
-            touchstone_eval::robustness::run(&o).map(|r| {
-                say!(
-                    "{}: clean accuracy {:.4}; {} scenario results, {} sweep curves{}; report in {}",
-                    r.model,
-                    r.clean_accuracy,
-                    r.scenarios.len(),
-                    r.sweeps.len(),
-                    if r.payload.is_some() { ", payload curve" } else { "" },
-                    o.out.join("report.json").display()
-                )
-            })
-        }
-        Command::Demo { out, quick, seed, jobs } => {
-            touchstone_eval::demo::run(out, quick, seed, jobs.unwrap_or_else(simulate::default_jobs)).map(|line| say!("{line}"))
-        }
-        Command::Cluster { flags, method, clusters, seeds } => cluster::cluster(&flags, &method, clusters, seeds),
-        Command::Silhouette { flags, method, clusters } => cluster::silhouette(&flags, &method, &clusters),
+        Command::Robustness(o) => commands::robustness(&o),
+        Command::Demo(o) => touchstone_eval::demo::run(&o).map(|r| say!("{}", r.summary_line(&o.out_dir()))),
+        Command::Cluster(o) => cluster::cluster(&o),
+        Command::Silhouette(o) => cluster::silhouette(&o),
         Command::Bench { model, shape, classes, calls, json, train_batch, train } => {
             commands::bench(&touchstone_eval::bench::BenchOptions { model, shape, classes, calls, json, train_batch, train })
         }
@@ -479,5 +215,106 @@ fn run() -> i32 {
             touchstone_data::note!("error: {e:#}");
             1
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use touchstone_eval::clustering::ClusterDataOptions;
+    use touchstone_eval::protocol::TrainOptions;
+
+    fn parse(args: &[&str]) -> Command {
+        match Cli::try_parse_from(std::iter::once("touchstone").chain(args.iter().copied())) {
+            Ok(cli) => cli.command,
+            Err(e) => panic!("{args:?}: {e}"),
+        }
+    }
+
+    /// The training run's required flags, and the options they give over the defaults.
+    const TRAIN: [&str; 6] = ["--data", "ts:d", "--model", "tcn-light", "--out", "o"];
+
+    fn train_options(parsed: &TrainOptions) -> TrainOptions {
+        // Progress bars follow the terminal, not a flag.
+        TrainOptions {
+            data: "ts:d".into(),
+            model: "tcn-light".into(),
+            out: "o".into(),
+            show_progress: parsed.show_progress,
+            ..TrainOptions::default()
+        }
+    }
+
+    /// Every subcommand left at its defaults parses to its options' `Default` (the required flags
+    /// aside), field by field: the CLI and the library (and so Python) agree on every default.
+    #[test]
+    fn every_experiment_flag_defaults_to_its_options_default() {
+        let with = |cmd: &'static str, extra: &[&'static str]| [&[cmd][..], &TRAIN[..], extra].concat();
+        match parse(&with("train", &[])) {
+            Command::Train(o) => assert_eq!(o, TrainRunOptions { train: train_options(&o.train), ..Default::default() }),
+            _ => unreachable!(),
+        }
+        match parse(&with("ablation", &[])) {
+            Command::Ablation(o) => assert_eq!(o, AblationOptions { train: train_options(&o.train), ..Default::default() }),
+            _ => unreachable!(),
+        }
+        match parse(&with("sim2real", &["--real", "ts:r"])) {
+            Command::Sim2real(o) => assert_eq!(o, Sim2RealOptions { train: train_options(&o.train), real: "ts:r".into(), ..Default::default() }),
+            _ => unreachable!(),
+        }
+        match parse(&with("cv", &[])) {
+            Command::Cv { options, merge: None } => assert_eq!(options, CvOptions { train: train_options(&options.train), ..Default::default() }),
+            _ => unreachable!(),
+        }
+        // `cv --merge DIR` needs no --out: it is left empty for `commands::cv` to settle.
+        match parse(&["cv", "--data", "ts:d", "--model", "tcn-light", "--merge", "m"]) {
+            Command::Cv { options, merge: Some(Some(dir)) } => assert_eq!((options.train.out, dir), (PathBuf::new(), PathBuf::from("m"))),
+            _ => unreachable!(),
+        }
+        match parse(&["eval", "--model", "m", "--data", "ts:d"]) {
+            Command::Eval(o) => assert_eq!(o, EvalOptions { model: "m".into(), data: "ts:d".into(), ..Default::default() }),
+            _ => unreachable!(),
+        }
+        match parse(&["compare", "--data", "ts:d", "--methods", "rocket,knn-dtw", "--out", "o"]) {
+            Command::Compare(o) => assert_eq!(
+                o,
+                CompareOptions { data: "ts:d".into(), methods: vec!["rocket".into(), "knn-dtw".into()], out: "o".into(), ..Default::default() }
+            ),
+            _ => unreachable!(),
+        }
+        match parse(&["robustness", "--model", "m", "--data", "ts:d", "--out", "o"]) {
+            Command::Robustness(o) => {
+                assert_eq!(o, RobustnessOptions { model: "m".into(), data: "ts:d".into(), out: "o".into(), ..Default::default() })
+            }
+            _ => unreachable!(),
+        }
+        let common = ClusterDataOptions { data: "ts:d".into(), out: "o".into(), ..Default::default() };
+        match parse(&["cluster", "--data", "ts:d", "--out", "o"]) {
+            Command::Cluster(o) => assert_eq!(o, ClusterRunOptions { common: common.clone(), ..Default::default() }),
+            _ => unreachable!(),
+        }
+        match parse(&["silhouette", "--data", "ts:d", "--out", "o"]) {
+            Command::Silhouette(o) => assert_eq!(o, SilhouetteOptions { common, ..Default::default() }),
+            _ => unreachable!(),
+        }
+        match parse(&["simulate", "gripper", "--out", "o"]) {
+            Command::Simulate { what: SimulateWhat::Gripper(o) } => assert_eq!(o, GripperOptions { out: "o".into(), ..Default::default() }),
+            _ => unreachable!(),
+        }
+        match parse(&["simulate", "terrain", "--out", "o"]) {
+            Command::Simulate { what: SimulateWhat::Terrain(o) } => assert_eq!(o, TerrainOptions { out: "o".into(), ..Default::default() }),
+            _ => unreachable!(),
+        }
+        match parse(&["demo"]) {
+            Command::Demo(o) => assert_eq!(o, DemoOptions::default()),
+            _ => unreachable!(),
+        }
+    }
+
+    /// clap's own consistency checks (ids, conflicts, defaults that parse) over every subcommand.
+    #[test]
+    fn the_command_line_is_consistent() {
+        use clap::CommandFactory;
+        Cli::command().debug_assert();
     }
 }

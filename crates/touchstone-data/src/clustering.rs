@@ -14,12 +14,16 @@ use serde::{Deserialize, Serialize};
 /// `n` rows of `d` features, row-major.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Points {
+    /// Rows.
     pub n: usize,
+    /// Features per row.
     pub d: usize,
+    /// `n × d` values, row-major.
     pub data: Vec<f64>,
 }
 
 impl Points {
+    /// `n` rows of `d` features from `data` (row-major); an error unless `data` holds `n · d` finite values.
     pub fn new(n: usize, d: usize, data: Vec<f64>) -> Result<Points> {
         if data.len() != n * d {
             return Err(DataError::invalid(format!("points: {} values for {n} rows × {d} features", data.len())));
@@ -30,6 +34,7 @@ impl Points {
         Ok(Points { n, d, data })
     }
 
+    /// Row `i`'s `d` features.
     pub fn row(&self, i: usize) -> &[f64] {
         &self.data[i * self.d..(i + 1) * self.d]
     }
@@ -40,6 +45,7 @@ impl Points {
         Points::from_signals(&ds.name, &signals)
     }
 
+    /// One row per signal, its time steps × channels flattened (every signal must have the same shape); `name` goes into the error.
     pub fn from_signals(name: &str, signals: &[&Signal]) -> Result<Points> {
         let Some(first) = signals.first() else {
             return Err(DataError::invalid(format!("{name}: no samples to cluster")));
@@ -60,6 +66,7 @@ impl Points {
         Points::new(signals.len(), d, data)
     }
 
+    /// Squared Euclidean distance from row `i` to `other`.
     pub fn sq_dist(&self, i: usize, other: &[f64]) -> f64 {
         self.row(i).iter().zip(other).map(|(a, b)| (a - b) * (a - b)).sum()
     }
@@ -152,6 +159,7 @@ impl Scaler {
         Scaler { kind, columns, channels: channels.max(1) }
     }
 
+    /// `x` scaled with the statistics this scaler was fitted on.
     pub fn apply(&self, x: &Points) -> Points {
         let mut out = x.clone();
         match self.kind {
@@ -204,6 +212,7 @@ fn empirical_cdf(sorted: &[f64], v: f64) -> f64 {
 /// A grouping of `n` rows into clusters `0..k`.
 #[derive(Debug, Clone)]
 pub struct Clustering {
+    /// The cluster of each row, in `0..k`.
     pub labels: Vec<usize>,
     /// Cluster means (one row per cluster, so `centroids.n` is the cluster count) in the space the method was given (the rule for new rows: nearest mean).
     pub centroids: Points,
@@ -229,6 +238,7 @@ impl Clustering {
 
 /// A clustering method: hyper-parameters that group rows into `k` clusters (seeded).
 pub trait FitClusters {
+    /// Groups the rows of `x` into `k` clusters, deterministically for a given `seed`.
     fn fit_clusters(&self, x: &Points, k: usize, seed: u64) -> Result<Clustering>;
 }
 
@@ -260,6 +270,7 @@ fn entropy(counts: impl Iterator<Item = u64>, n: f64) -> f64 {
     counts.filter(|&c| c > 0).map(|c| c as f64 / n).map(|p| -p * p.ln()).sum()
 }
 
+/// NMI, ARI and cluster purity of `pred` against the true classes `truth` (same length, not empty).
 pub fn cluster_scores(truth: &[usize], pred: &[usize]) -> Result<ClusterScores> {
     if truth.len() != pred.len() || truth.is_empty() {
         return Err(DataError::invalid(format!("cluster scores: {} true labels for {} assignments", truth.len(), pred.len())));
@@ -333,6 +344,7 @@ pub fn silhouette_samples(x: &Points, labels: &[usize]) -> Result<Vec<f64>> {
     Ok(out)
 }
 
+/// Mean silhouette coefficient of the grouping `labels` of `x` (−1 … 1, higher is better separated).
 pub fn silhouette(x: &Points, labels: &[usize]) -> Result<f64> {
     let s = silhouette_samples(x, labels)?;
     Ok(s.iter().sum::<f64>() / s.len() as f64)

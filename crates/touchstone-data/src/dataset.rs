@@ -9,26 +9,34 @@ use std::collections::BTreeMap;
 /// 2^62 must not allocate names).
 pub const MAX_UNNAMED_CLASSES: usize = 100_000;
 
+/// A multichannel time series: time steps × channels, row-major.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Signal {
+    /// `len() × channels` values, row-major (one row per time step).
     pub data: Vec<f32>,
+    /// Channels per time step.
     pub channels: usize,
 }
 
 impl Signal {
+    /// A signal from row-major `data` with `channels` values per time step.
     pub fn new(data: Vec<f32>, channels: usize) -> Self {
         debug_assert!(channels > 0 && data.len().is_multiple_of(channels));
         Signal { data, channels }
     }
+    /// Time steps.
     pub fn len(&self) -> usize {
         self.data.len().checked_div(self.channels).unwrap_or(0)
     }
+    /// No time steps.
     pub fn is_empty(&self) -> bool {
         self.data.is_empty()
     }
+    /// Time step `t`'s channel values.
     pub fn row(&self, t: usize) -> &[f32] {
         &self.data[t * self.channels..(t + 1) * self.channels]
     }
+    /// Channel `c` at time step `t`.
     pub fn at(&self, t: usize, c: usize) -> f32 {
         self.data[t * self.channels + c]
     }
@@ -60,6 +68,7 @@ pub enum Target {
 }
 
 impl Target {
+    /// The class index of a single-label target; `None` for the other kinds.
     pub fn class(&self) -> Option<usize> {
         match self {
             Target::Class(c) => Some(*c),
@@ -68,13 +77,16 @@ impl Target {
     }
 }
 
+/// What a dataset's targets are.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum TaskKind {
+    /// One class per sample (accuracy, Acc_min, macro F1).
     Classification,
     /// `multi_label` (also read as `multilabel`, the spelling the npz docs used).
     #[serde(alias = "multilabel")]
     MultiLabel,
+    /// A real value per sample (MAE, MAPE, RMSE).
     Regression,
 }
 
@@ -82,13 +94,18 @@ pub enum TaskKind {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum Partition {
+    /// The published training part.
     Train,
+    /// The published test part.
     Test,
 }
 
+/// One recording: its signal, its target and where it may go in a split.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Sample {
+    /// The time series the models read (all channels on one clock).
     pub signal: Signal,
+    /// What is to be learned from it.
     pub target: Target,
     /// Run, trial, partition or object: samples sharing a group never straddle a split.
     pub group: Option<String>,
@@ -102,14 +119,18 @@ pub struct Sample {
 /// A named group of channels (e.g. `force` = Fx,Fy,Fz).
 #[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
 pub struct Modality {
+    /// The modality's name (`force`, `imu`, …), as reports and `--modalities` spell it.
     pub name: String,
+    /// Its channels: indices into [`Dataset::channel_names`].
     pub channels: Vec<usize>,
 }
 
 /// A modality with its own clock: every sample holds it in `Sample::streams`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Stream {
+    /// The stream's name, as reports spell it.
     pub name: String,
+    /// Names of its channels, in order.
     pub channel_names: Vec<String>,
     /// Nominal sampling rate, when known (for reports only).
     #[serde(default, skip_serializing_if = "Option::is_none")]
@@ -120,19 +141,29 @@ pub struct Stream {
     pub image: Option<ImageShape>,
 }
 
+/// Height × width of a dataset's images.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 pub struct ImageShape {
+    /// Pixel rows.
     pub height: usize,
+    /// Pixel columns.
     pub width: usize,
 }
 
+/// A loaded dataset: samples, channel and class names, modalities and the task.
 #[derive(Debug, Clone)]
 pub struct Dataset {
+    /// The dataset's name (for reports).
     pub name: String,
+    /// Every sample, in the source's order.
     pub samples: Vec<Sample>,
+    /// Names of the signal's channels, in order.
     pub channel_names: Vec<String>,
+    /// Named groups of channels (force, torque, IMU, …).
     pub modalities: Vec<Modality>,
+    /// Class names; a class target indexes this list (empty for regression).
     pub class_names: Vec<String>,
+    /// Classification, multi-label or regression.
     pub task: TaskKind,
     /// Modalities at their own rates (empty for single-clock data): `modalities` group the
     /// channels of `signal`, these are the other series of each sample.
@@ -144,15 +175,19 @@ pub struct Dataset {
 }
 
 impl Dataset {
+    /// Channels of the signals.
     pub fn n_channels(&self) -> usize {
         self.channel_names.len()
     }
+    /// Classes (or labels).
     pub fn n_classes(&self) -> usize {
         self.class_names.len()
     }
+    /// Samples.
     pub fn len(&self) -> usize {
         self.samples.len()
     }
+    /// No samples.
     pub fn is_empty(&self) -> bool {
         self.samples.is_empty()
     }
@@ -290,6 +325,7 @@ impl Dataset {
         (0..self.len()).filter(|&i| self.samples[i].partition == Some(p)).collect()
     }
 
+    /// Every sample carries the dataset's own train/test partition.
     pub fn has_own_split(&self) -> bool {
         !self.partition_indices(Partition::Test).is_empty() && !self.partition_indices(Partition::Train).is_empty()
     }
@@ -307,9 +343,11 @@ impl Dataset {
         counts
     }
 
+    /// Time steps of the shortest signal.
     pub fn min_len(&self) -> usize {
         self.samples.iter().map(|s| s.signal.len()).min().unwrap_or(0)
     }
+    /// Time steps of the longest signal.
     pub fn max_len(&self) -> usize {
         self.samples.iter().map(|s| s.signal.len()).max().unwrap_or(0)
     }

@@ -18,6 +18,7 @@ use serde::{Deserialize, Serialize};
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(tag = "kind", rename_all = "snake_case")]
 pub enum Features {
+    /// A short-time Fourier magnitude front-end.
     Spectrogram(Spectrogram),
 }
 
@@ -46,6 +47,7 @@ pub enum Grouping {
     Channel,
 }
 
+/// A short-time Fourier transform front-end: frames of `window` steps every `hop` steps, tapered, magnitudes per frequency bin.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Spectrogram {
     /// Frame length, in time steps (from [`Spectrogram::window_s`] at the data's rate when that
@@ -64,12 +66,14 @@ pub struct Spectrogram {
     /// steps.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub rate_hz: Option<f32>,
+    /// The window each frame is multiplied by.
     pub taper: Taper,
     /// ln(amplitude + 1e-6) instead of the amplitude.
     pub log: bool,
     /// The input channels transformed, in order (`None`: all).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub channels: Option<Vec<String>>,
+    /// How the output bins are grouped into modalities.
     pub group: Grouping,
 }
 
@@ -201,8 +205,11 @@ fn seconds(v: &str) -> Option<Option<f32>> {
 /// channels' names and the modalities over them.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Layout {
+    /// The input channels read, in order (indices into the dataset's channels).
     pub inputs: Vec<usize>,
+    /// The output channels' names.
     pub channel_names: Vec<String>,
+    /// The modalities over the output channels.
     pub modalities: Vec<Modality>,
 }
 
@@ -255,6 +262,7 @@ impl Features {
         format!("spectrogram, {}-step frames every {} steps{secs}, {taper}{}", sp.window, sp.hop, if sp.log { ", log" } else { "" })
     }
 
+    /// The spectrogram's parameters (the only front-end).
     pub fn spectrogram(&self) -> &Spectrogram {
         match self {
             Features::Spectrogram(s) => s,
@@ -350,12 +358,14 @@ impl std::fmt::Debug for FrontEnd {
 }
 
 impl FrontEnd {
+    /// A front-end computing `features` with the channel `layout` resolved for a dataset.
     pub fn new(features: &Features, layout: Layout) -> FrontEnd {
         let sp = features.spectrogram().clone();
         let fft = RealFftPlanner::<f32>::new().plan_fft_forward(sp.window);
         FrontEnd { taper: sp.taper_weights(), spectrogram: sp, layout, fft }
     }
 
+    /// The input and output channels.
     pub fn layout(&self) -> &Layout {
         &self.layout
     }

@@ -184,10 +184,12 @@ pub struct CrashHook {
 }
 
 impl CrashHook {
+    /// A crash point read from the environment variable `var`.
     pub const fn new(var: &'static str) -> CrashHook {
         CrashHook { var, step: std::sync::atomic::AtomicUsize::new(0), at: std::sync::OnceLock::new() }
     }
 
+    /// Counts one call; aborts the process at the N-th when the variable asks for it.
     pub fn point(&self) {
         let at = *self.at.get_or_init(|| std::env::var(self.var).ok().and_then(|v| v.parse().ok()));
         if let Some(at) = at {

@@ -7,12 +7,15 @@ use crate::dataset::{Dataset, Signal};
 use crate::error::Result;
 use crate::transform::Standardizer;
 
+/// A classification method's hyper-parameters: fitting them to a training set gives a model.
 pub trait Fit {
+    /// What fitting returns.
     type Model: Predict;
     /// Learns from `train` (a classification dataset); the test data is never seen here.
     fn fit(&self, train: &Dataset) -> Result<Self::Model>;
 }
 
+/// A fitted classifier.
 pub trait Predict {
     /// One class index (into the training set's class list) per signal.
     fn predict(&self, signals: &[Signal]) -> Result<Vec<usize>>;
@@ -23,12 +26,17 @@ pub trait Predict {
 /// The regression twins of [`Fit`] / [`Predict`]: a method that learns a real-valued target,
 /// and a fitted model that predicts it (in the target's units).
 pub trait FitRegressor {
+    /// What fitting returns.
     type Model: PredictValue;
+    /// Learns from `train` (a regression dataset); the test data is never seen here.
     fn fit_regressor(&self, train: &Dataset) -> Result<Self::Model>;
 }
 
+/// A fitted regressor.
 pub trait PredictValue {
+    /// One predicted value per signal, in the target's units.
     fn predict_values(&self, signals: &[Signal]) -> Result<Vec<f64>>;
+    /// Learned parameters (weights, or stored training values for instance-based methods).
     fn n_params(&self) -> usize;
 }
 
@@ -40,7 +48,9 @@ pub struct StandardiseFirst<F>(pub F);
 
 /// A fitted model with the per-channel standardiser of its training split in front.
 pub struct Standardised<M> {
+    /// The training split's per-channel mean and SD.
     pub scaler: Standardizer,
+    /// The model fitted on standardised inputs.
     pub model: M,
 }
 

@@ -6,10 +6,13 @@
 //! pictures are written a layer up, in `touchstone-eval`.
 // Every dependency is used (checked here for normal dependencies; dev-dependencies by the tests).
 #![cfg_attr(not(test), deny(unused_crate_dependencies))]
+// Every public item is documented (the docs are the API reference: docs.rs, `cargo doc`).
+#![deny(missing_docs)]
 
 pub mod clustering;
 pub mod dataset;
 pub mod degrade;
+/// The error type every loader and transform returns: it names the file, line or field.
 pub mod error;
 pub mod features;
 pub mod formats;

@@ -2,31 +2,43 @@
 
 use serde::{Deserialize, Serialize};
 
+/// One class's scores.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct ClassScore {
+    /// The class's name.
     pub class: String,
     /// Recall of this class: the fraction of its samples predicted correctly.
     pub accuracy: f64,
+    /// Of the samples predicted as this class, the fraction that are.
     pub precision: f64,
+    /// Harmonic mean of precision and recall.
     pub f1: f64,
+    /// Test samples of this class.
     pub support: usize,
 }
 
+/// A classifier's scores on a test set (the report's field names).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct ClassificationMetrics {
+    /// Fraction of samples predicted correctly.
     pub accuracy: f64,
     /// Accuracy of the worst class (among classes with samples).
     pub acc_min: f64,
+    /// The worst class's name.
     pub acc_min_class: String,
+    /// F1 averaged over the classes, unweighted.
     pub macro_f1: f64,
+    /// Each class's scores, in class order.
     pub per_class: Vec<ClassScore>,
     /// `confusion[true][predicted]` counts.
     pub confusion: Vec<Vec<usize>>,
     /// Row-normalised confusion, in percent.
     pub confusion_pct: Vec<Vec<f64>>,
+    /// Test samples.
     pub n_samples: usize,
 }
 
+/// Scores of the predictions `pred` against `truth` (class indices into `class_names`).
 pub fn classification(truth: &[usize], pred: &[usize], class_names: &[String]) -> ClassificationMetrics {
     assert_eq!(truth.len(), pred.len(), "one prediction per sample");
     let k = class_names.len();
@@ -82,12 +94,16 @@ pub fn classification(truth: &[usize], pred: &[usize], class_names: &[String]) -
     }
 }
 
+/// A regressor's scores on a test set (the report's field names).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct RegressionMetrics {
+    /// Mean absolute error, in the target's units.
     pub mae: f64,
     /// Mean absolute percentage error, in percent (samples with a zero target are skipped).
     pub mape: f64,
+    /// Root mean squared error, in the target's units.
     pub rmse: f64,
+    /// Test samples.
     pub n_samples: usize,
 }
 
@@ -114,6 +130,7 @@ pub fn regression(pairs: &[(f64, f64)]) -> RegressionMetrics {
 /// One label of a multi-label task.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct LabelScore {
+    /// The label's name.
     pub label: String,
     /// Area under the ROC curve; `null` when the test set lacks positives or negatives.
     pub auc: Option<f64>,
@@ -127,13 +144,17 @@ pub struct LabelScore {
 /// negatives) is the headline figure, as in the thesis.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct MultiLabelMetrics {
+    /// AUC-ROC averaged over the labels that have both positives and negatives.
     pub auc: f64,
     /// Every label predicted exactly (at 0.5).
     pub subset_accuracy: f64,
     /// 1 - Hamming loss: the fraction of (sample, label) decisions that are right.
     pub label_accuracy: f64,
+    /// F1 over every (sample, label) decision.
     pub micro_f1: f64,
+    /// Each label's scores, in label order.
     pub per_label: Vec<LabelScore>,
+    /// Test samples.
     pub n_samples: usize,
 }
 
@@ -201,6 +222,7 @@ pub fn multilabel(truth: &[Vec<usize>], probs: &[Vec<f32>], label_names: &[Strin
     }
 }
 
+/// Mean and sample standard deviation of `xs` (NaN for none, SD 0 for one value).
 pub fn mean_sd(xs: &[f64]) -> (f64, f64) {
     let n = xs.len() as f64;
     if xs.is_empty() {

@@ -4,21 +4,27 @@ use crate::error::{DataError, Result};
 use std::collections::BTreeMap;
 use std::path::PathBuf;
 
+/// The formats a data spec may name, as `FORMAT:PATH`.
 pub const FORMATS: &[&str] = &["ts", "npz", "vulpi", "icub", "bigs2", "qcat", "putany", "rosbag"];
 
 /// Options every format takes: `modalities=name:first-last,...` declares modalities;
 /// `select=name,...` keeps only the channels of the named modalities (e.g. one sensor alone).
 pub const GENERIC_OPTIONS: &[&str] = &["modalities", "select"];
 
+/// A parsed data spec `FORMAT:PATH?key=value&…`.
 #[derive(Debug, Clone, PartialEq)]
 pub struct DataSpec {
+    /// One of [`FORMATS`].
     pub format: String,
+    /// The file or folder.
     pub path: PathBuf,
+    /// The options after `?`, by key.
     pub options: BTreeMap<String, String>,
     raw: String,
 }
 
 impl DataSpec {
+    /// Parses `FORMAT:PATH?key=value&…`; an error names what is wrong.
     pub fn parse(spec: &str) -> Result<DataSpec> {
         let err = |msg: String| DataError::Spec { spec: spec.to_string(), msg };
         let (format, rest) = spec.split_once(':').ok_or_else(|| err(format!("expected FORMAT:PATH with FORMAT one of {}", FORMATS.join(", "))))?;
@@ -40,6 +46,7 @@ impl DataSpec {
         Ok(DataSpec { format: format.into(), path: PathBuf::from(path), options, raw: spec.into() })
     }
 
+    /// The option `key`, when given.
     pub fn option(&self, key: &str) -> Option<&str> {
         self.options.get(key).map(|s| s.as_str())
     }
@@ -67,6 +74,7 @@ impl DataSpec {
         Ok(())
     }
 
+    /// The spec as written.
     pub fn raw(&self) -> &str {
         &self.raw
     }

@@ -11,7 +11,9 @@ use std::collections::BTreeMap;
 /// Train and test indices of one fold.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Fold {
+    /// Indices of the training samples.
     pub train: Vec<usize>,
+    /// Indices of the test samples.
     pub test: Vec<usize>,
 }
 

@@ -8,7 +8,9 @@ use std::time::Instant;
 /// Median and p99 of single-call times, in µs.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct Latency {
+    /// Median, µs.
     pub median: f64,
+    /// 99th percentile, µs.
     pub p99: f64,
 }
 

@@ -7,7 +7,9 @@ use serde::{Deserialize, Serialize};
 /// Per-channel standardisation `(x - mean) / std`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Standardizer {
+    /// Each channel's training mean.
     pub mean: Vec<f32>,
+    /// Each channel's training SD (never zero: a constant channel gets 1).
     pub std: Vec<f32>,
 }
 
@@ -54,6 +56,7 @@ impl Standardizer {
         Standardizer { mean: mean.iter().map(|&m| m as f32).collect(), std }
     }
 
+    /// `signal` standardised; an error if its channel count differs from the fitted one.
     pub fn apply(&self, signal: &Signal) -> Result<Signal> {
         if signal.channels != self.mean.len() {
             return Err(DataError::invalid(format!("signal has {} channels, the standardiser was fitted on {}", signal.channels, self.mean.len())));
@@ -63,6 +66,7 @@ impl Standardizer {
         Ok(Signal::new(data, c))
     }
 
+    /// Every sample of `ds` standardised.
     pub fn apply_dataset(&self, ds: &Dataset) -> Result<Dataset> {
         let mut out = ds.clone();
         for s in &mut out.samples {
@@ -76,11 +80,14 @@ impl Standardizer {
 /// `(y - mean) / sd` and their outputs are mapped back to the target's units.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct TargetScale {
+    /// The training targets' mean.
     pub mean: f64,
+    /// The training targets' SD (1 for a constant target).
     pub sd: f64,
 }
 
 impl TargetScale {
+    /// Fits the scale on `ds`'s real targets (an error when it has none).
     pub fn fit(ds: &Dataset) -> Result<TargetScale> {
         let v = ds.real_targets()?;
         if v.is_empty() {
@@ -90,9 +97,11 @@ impl TargetScale {
         let var = v.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / v.len() as f64;
         Ok(TargetScale { mean, sd: if var.sqrt() < 1e-12 { 1.0 } else { var.sqrt() } })
     }
+    /// `y` in standard units.
     pub fn standardise(&self, y: f64) -> f64 {
         (y - self.mean) / self.sd
     }
+    /// A standard-unit value `z` back in the target's units.
     pub fn restore(&self, z: f64) -> f64 {
         z * self.sd + self.mean
     }
@@ -101,7 +110,9 @@ impl TargetScale {
 /// A signal cropped or zero-padded to exactly `len` steps, with `mask[t] = true` on padding.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Fixed {
+    /// `len × channels` values, row-major.
     pub data: Vec<f32>,
+    /// `true` on the padded time steps.
     pub pad_mask: Vec<bool>,
 }
 

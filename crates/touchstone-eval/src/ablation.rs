@@ -1,16 +1,73 @@
 //! `touchstone ablation`: the same model trained on each modality alone and on all of them.
 
 use crate::evaluation::{Evaluation, TrainingSummary};
-use crate::protocol::{fit_options, load_classification, train_test, TrainOptions};
+use crate::protocol::{fit_options, load_classification, train_test, TrainOptions, DEFAULT_HOLDOUT};
 use anyhow::{bail, Result};
-use serde_json::json;
+use serde::{Deserialize, Serialize};
 use touchstone_data::io;
 use touchstone_data::metrics::ClassificationMetrics;
 use touchstone_models::fit;
 
+/// `touchstone ablation`'s options: the training run of every subset, and the hold-out.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, clap::Args)]
+pub struct AblationOptions {
+    /// The training run of every modality subset.
+    #[command(flatten)]
+    #[serde(flatten)]
+    pub train: TrainOptions,
+    /// Hold-out fraction when the dataset has no own test split.
+    #[arg(long, default_value_t = DEFAULT_HOLDOUT)]
+    pub holdout: f64,
+}
+
+impl Default for AblationOptions {
+    fn default() -> Self {
+        AblationOptions { train: TrainOptions::default(), holdout: DEFAULT_HOLDOUT }
+    }
+}
+
+/// One model of the ablation: what it was trained on and how it scored.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct AblationRow {
+    /// The modalities it saw.
+    pub modalities: Vec<String>,
+    /// Test accuracy.
+    pub accuracy: f64,
+    /// The lowest per-class accuracy.
+    pub acc_min: f64,
+    /// The class of `acc_min`.
+    pub acc_min_class: String,
+    /// Macro-averaged F1.
+    pub macro_f1: f64,
+    /// Trainable parameters.
+    pub params: usize,
+    /// Input channels.
+    pub channels: usize,
+    /// Its model folder, under the ablation's `out`.
+    pub model_dir: String,
+}
+
+/// `report.json` of `ablation`.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct AblationReport {
+    /// The model name.
+    pub model: String,
+    /// The data spec.
+    pub data: String,
+    /// The split every model was tested on.
+    pub split: String,
+    /// The run's seed.
+    pub seed: u64,
+    /// Each modality alone, then all of them.
+    pub ablation: Vec<AblationRow>,
+    /// The modality that scored best alone.
+    pub leading_modality: String,
+}
+
 /// Trains the model on each modality alone and on all of them, on the same hold-out split, and
 /// names the leading modality (the best alone). Each model is kept under `OUT/<modalities>/`.
-pub fn ablation(a: &TrainOptions, holdout: f64) -> Result<serde_json::Value> {
+pub fn run(o: &AblationOptions) -> Result<AblationReport> {
+    let (a, holdout) = (&o.train, o.holdout);
     crate::protocol::refuse_out_over_input(&a.out, &a.data)?;
     let ds = load_classification(&a.data)?;
     let _lock = crate::protocol::lock_out(&a.out)?;
@@ -43,30 +100,39 @@ pub fn ablation(a: &TrainOptions, holdout: f64) -> Result<serde_json::Value> {
         r.training = Some(TrainingSummary::of(&model));
         r.write(&dir, &model.manifest.class_names)?;
         touchstone_data::note!("ablation: {tag}: accuracy {:.4}, Acc_min {:.4} ({})", r.scores.accuracy, r.scores.acc_min, r.scores.acc_min_class);
-        rows.push(json!({
-            "modalities": sub, "accuracy": r.scores.accuracy, "acc_min": r.scores.acc_min, "acc_min_class": r.scores.acc_min_class,
-            "macro_f1": r.scores.macro_f1, "params": r.params, "channels": part.n_channels(), "model_dir": tag,
-        }));
+        rows.push(AblationRow {
+            modalities: sub.iter().map(|m| m.to_string()).collect(),
+            accuracy: r.scores.accuracy,
+            acc_min: r.scores.acc_min,
+            acc_min_class: r.scores.acc_min_class.clone(),
+            macro_f1: r.scores.macro_f1,
+            params: r.params,
+            channels: part.n_channels(),
+            model_dir: tag,
+        });
     }
-    let singles = &rows[..names.len()];
-    let best = singles.iter().max_by(|x, y| x["accuracy"].as_f64().unwrap().total_cmp(&y["accuracy"].as_f64().unwrap())).unwrap();
-    let leading = best["modalities"][0].as_str().unwrap_or_default().to_string();
-    let report = json!({"model": a.model, "data": a.data, "split": split_name, "seed": a.seed, "ablation": rows, "leading_modality": leading});
+    // At least two single-modality rows (checked above).
+    let best = rows[..names.len()].iter().max_by(|x, y| x.accuracy.total_cmp(&y.accuracy)).expect("two or more modalities");
+    let leading = best.modalities[0].clone();
+    let report =
+        AblationReport { model: a.model.clone(), data: a.data.clone(), split: split_name, seed: a.seed, ablation: rows, leading_modality: leading };
     io::write_json_atomic(&a.out.join("report.json"), &report)?;
-    let mut md = format!("# Modality ablation: {} on `{}` ({split_name}, seed {})\n\n| trained on | accuracy | Acc_min (class) | macro-F1 | params |\n|---|---|---|---|---|\n", a.model, a.data, a.seed);
-    for r in &rows {
-        let mods: Vec<&str> = r["modalities"].as_array().unwrap().iter().filter_map(|v| v.as_str()).collect();
+    let mut md = format!(
+        "# Modality ablation: {} on `{}` ({}, seed {})\n\n| trained on | accuracy | Acc_min (class) | macro-F1 | params |\n|---|---|---|---|---|\n",
+        a.model, a.data, report.split, a.seed
+    );
+    for r in &report.ablation {
         md += &format!(
             "| {} | {:.4} | {:.4} ({}) | {:.4} | {} |\n",
-            mods.join(" + "),
-            r["accuracy"].as_f64().unwrap(),
-            r["acc_min"].as_f64().unwrap(),
-            r["acc_min_class"].as_str().unwrap_or(""),
-            r["macro_f1"].as_f64().unwrap(),
-            r["params"]
+            r.modalities.join(" + "),
+            r.accuracy,
+            r.acc_min,
+            r.acc_min_class,
+            r.macro_f1,
+            r.params
         );
     }
-    md += &format!("\nLeading modality (best alone): **{leading}**.\n");
+    md += &format!("\nLeading modality (best alone): **{}**.\n", report.leading_modality);
     io::write_atomic(&a.out.join("report.md"), md.as_bytes())?;
     Ok(report)
 }

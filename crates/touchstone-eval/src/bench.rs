@@ -52,8 +52,11 @@ pub struct BenchOptions {
     pub model: String,
     /// `TxC` for an untrained architecture or a classical method.
     pub shape: Option<String>,
+    /// Classes of an untrained architecture's output.
     pub classes: usize,
+    /// Timed single-sample calls.
     pub calls: usize,
+    /// Also write the figures to this JSON file.
     pub json: Option<PathBuf>,
     /// Also measure training throughput at this batch size.
     pub train_batch: Option<usize>,

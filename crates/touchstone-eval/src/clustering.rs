@@ -22,18 +22,26 @@ use touchstone_models::{ModelError, Result};
 /// Every method `cluster --method all` runs, in report order.
 pub const METHODS: &[&str] = &["dec-raw", "dec-latent", "kmeans", "gmm", "birch", "agglomerative", "ward", "spectral"];
 
+/// How the clustering benchmark treats the data (stored in its report).
 #[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct ClusterOptions {
+    /// How rows are scaled before clustering.
     pub scaling: Scaling,
     /// Reduce the classical baselines' inputs to this many truncated-SVD dimensions first.
     pub svd: Option<usize>,
+    /// Seeds each method runs with (the report gives means and SDs).
     pub seeds: usize,
+    /// The first seed.
     pub seed: u64,
     /// Spectral affinity: `rbf` or `knn:M`.
     pub affinity: String,
+    /// DEC's pretraining epochs (`None`: its default).
     pub dec_pretrain_epochs: Option<usize>,
+    /// DEC's refinement batch (`None`: its default).
     pub dec_batch: Option<usize>,
+    /// DEC's most refinement steps (`None`: its default).
     pub dec_max_steps: Option<usize>,
+    /// Progress bars on stderr.
     pub show_progress: bool,
 }
 
@@ -135,17 +143,24 @@ fn is_dec(name: &str) -> bool {
 /// The data as the methods see it: scaled fit rows (and scored rows), their labels, and the
 /// baselines' SVD-reduced copies.
 pub struct ClusterInputs {
+    /// The scaled rows the methods fit on.
     pub fit: Points,
+    /// Their true classes.
     pub fit_labels: Vec<usize>,
     /// Rows scored when they are not the fit rows (the test split).
     pub scored: Option<(Points, Vec<usize>)>,
+    /// The SVD-reduced fit rows, scored rows and explained fractions (when `svd` is set).
     pub reduced: Option<(Points, Option<Points>, Vec<f64>)>,
+    /// Channels of the signals.
     pub channels: usize,
+    /// Time steps of the signals.
     pub steps: usize,
+    /// Class names.
     pub class_names: Vec<String>,
 }
 
 impl ClusterInputs {
+    /// Scales (and reduces) `ds` as `opts` ask; an error for a dataset without classes.
     pub fn new(ds: &Dataset, opts: &ClusterOptions) -> Result<ClusterInputs> {
         ds.require_classification()?;
         let (fit_ds, score_ds) = if ds.has_own_split() {
@@ -206,48 +221,77 @@ impl ClusterInputs {
 /// One method, one seed.
 #[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct SeedResult {
+    /// The seed.
     pub seed: u64,
+    /// Cluster accuracy (best one-to-one matching of clusters to classes).
     pub accuracy: f64,
+    /// Normalised mutual information.
     pub nmi: f64,
+    /// Purity.
     pub purity: f64,
+    /// Adjusted Rand index.
     pub ari: f64,
+    /// Mean silhouette coefficient.
     pub silhouette: f64,
+    /// Wall time, s.
     pub seconds: f64,
 }
 
 /// One method over all seeds (the contract fields are the means).
 #[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct MethodResult {
+    /// The method's name.
     pub name: String,
+    /// Mean cluster accuracy over the seeds.
     pub accuracy: f64,
+    /// Mean NMI.
     pub nmi: f64,
+    /// Mean purity.
     pub purity: f64,
+    /// Mean ARI.
     pub ari: f64,
+    /// Mean silhouette.
     pub silhouette: f64,
+    /// SD of the accuracy over the seeds.
     pub sd_accuracy: f64,
+    /// SD of the NMI.
     pub sd_nmi: f64,
+    /// SD of the purity.
     pub sd_purity: f64,
+    /// SD of the ARI.
     pub sd_ari: f64,
+    /// SD of the silhouette.
     pub sd_silhouette: f64,
     /// Where the silhouette was measured: `input` (scaled signals), `svd` or `latent` (DEC).
     pub silhouette_space: String,
+    /// Mean wall time per seed, s.
     pub seconds: f64,
+    /// Each seed's figures.
     pub seeds: Vec<SeedResult>,
 }
 
+/// `cluster`'s `report.json`.
 #[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct ClusterReport {
+    /// The data spec.
     pub data: String,
+    /// Clusters asked for.
     pub clusters: usize,
+    /// Rows clustered.
     pub n_fit: usize,
+    /// Rows scored.
     pub n_scored: usize,
+    /// Features per row.
     pub features: usize,
     /// `all` (every row clustered and scored) or `train` (test rows scored by nearest cluster mean).
     pub fit_on: String,
+    /// Which rows were scored: `all` or `test`.
     pub scored_on: String,
+    /// The options it ran with.
     pub options: ClusterOptions,
     /// Fraction of the squared norm the SVD components keep (when `--svd`).
     pub svd_explained: Option<f64>,
+    /// Every method's figures, in run order.
     pub methods: Vec<MethodResult>,
 }
 
@@ -402,6 +446,7 @@ pub fn benchmark(ds: &Dataset, data_spec: &str, names: &[String], k: usize, opts
     Ok(report)
 }
 
+/// The report as Markdown (`report.md`).
 pub fn markdown(r: &ClusterReport) -> String {
     let mut s = format!(
         "# Clustering: {}\n\n{} clusters; fitted on {} ({} rows), scored on {} ({} rows); {} features, scaling {:?}{}; mean ± SD over {} seed(s) from {}.\n\n",
@@ -430,20 +475,32 @@ pub fn markdown(r: &ClusterReport) -> String {
 /// One row of the silhouette analysis.
 #[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct SilhouetteRow {
+    /// Clusters.
     pub clusters: usize,
+    /// Mean silhouette coefficient.
     pub silhouette: f64,
+    /// Cluster accuracy against the classes.
     pub accuracy: f64,
+    /// NMI against the classes.
     pub nmi: f64,
+    /// Purity against the classes.
     pub purity: f64,
+    /// ARI against the classes.
     pub ari: f64,
 }
 
+/// `silhouette`'s `report.json`.
 #[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct SilhouetteReport {
+    /// The data spec.
     pub data: String,
+    /// The clustering method.
     pub method: String,
+    /// Where the silhouette was measured: `input`, `svd` or `latent`.
     pub silhouette_space: String,
+    /// The options it ran with.
     pub options: ClusterOptions,
+    /// One row per number of clusters.
     pub rows: Vec<SilhouetteRow>,
 }
 
@@ -508,4 +565,139 @@ pub fn parse_counts(s: &str) -> Result<Vec<usize>> {
         return Err(bad());
     }
     Ok(v)
+}
+
+// ---- The `cluster` and `silhouette` experiments ----
+
+/// What `cluster` and `silhouette` share: the data, how its points are prepared, the methods'
+/// settings, and the report folder.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, clap::Args)]
+pub struct ClusterDataOptions {
+    /// Data spec FORMAT:PATH[?key=value&...]
+    #[arg(long)]
+    pub data: String,
+    /// Input scaling per feature: standard, quantile (rank-based, robust to outliers), series (z-normalise each series), none.
+    #[arg(long, default_value_t = ClusterDataOptions::default().scale)]
+    pub scale: String,
+    /// Reduce the classical baselines' inputs to D truncated-SVD dimensions first (DEC keeps the signals).
+    #[arg(long)]
+    pub svd: Option<usize>,
+    /// The first seed (`cluster --seeds N` runs seed, seed+1, ...).
+    #[arg(long, default_value_t = ClusterDataOptions::default().seed)]
+    pub seed: u64,
+    /// Spectral clustering affinity: knn:M (symmetrised M-nearest-neighbour graph) or rbf.
+    #[arg(long, default_value_t = ClusterDataOptions::default().affinity)]
+    pub affinity: String,
+    /// DEC: autoencoder pretraining epochs (default 60).
+    #[arg(long)]
+    pub dec_epochs: Option<usize>,
+    /// DEC: refinement batch size (default 16).
+    #[arg(long)]
+    pub dec_batch: Option<usize>,
+    /// DEC: most refinement steps (default 5000).
+    #[arg(long)]
+    pub dec_steps: Option<usize>,
+    /// Report folder.
+    #[arg(long)]
+    pub out: std::path::PathBuf,
+}
+
+impl Default for ClusterDataOptions {
+    fn default() -> Self {
+        let d = ClusterOptions::default();
+        ClusterDataOptions {
+            data: String::new(),
+            scale: "standard".into(),
+            svd: d.svd,
+            seed: d.seed,
+            affinity: d.affinity,
+            dec_epochs: None,
+            dec_batch: None,
+            dec_steps: None,
+            out: Default::default(),
+        }
+    }
+}
+
+impl ClusterDataOptions {
+    /// The pipeline's options for `seeds` seeds.
+    fn options(&self, seeds: usize) -> Result<ClusterOptions> {
+        Ok(ClusterOptions {
+            scaling: self.scale.parse()?,
+            svd: self.svd,
+            seeds,
+            seed: self.seed,
+            affinity: self.affinity.clone(),
+            dec_pretrain_epochs: self.dec_epochs,
+            dec_batch: self.dec_batch,
+            dec_max_steps: self.dec_steps,
+            show_progress: std::io::IsTerminal::is_terminal(&std::io::stderr()),
+        })
+    }
+}
+
+/// `touchstone cluster`'s options.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, clap::Args)]
+pub struct ClusterRunOptions {
+    /// The data, its preparation and the report folder.
+    #[command(flatten)]
+    #[serde(flatten)]
+    pub common: ClusterDataOptions,
+    /// dec-raw, dec-latent, kmeans, gmm, birch, agglomerative, ward, spectral (comma-separated) or all.
+    #[arg(long, default_value_t = ClusterRunOptions::default().method)]
+    pub method: String,
+    /// Number of clusters (default: the number of classes).
+    #[arg(long)]
+    pub clusters: Option<usize>,
+    /// Report means over this many seeds (seed, seed+1, ...).
+    #[arg(long, default_value_t = ClusterRunOptions::default().seeds)]
+    pub seeds: usize,
+}
+
+impl Default for ClusterRunOptions {
+    fn default() -> Self {
+        ClusterRunOptions { common: ClusterDataOptions::default(), method: "all".into(), clusters: None, seeds: 1 }
+    }
+}
+
+/// `cluster`: every named method over `seeds` seeds, scored against the labels.
+pub fn cluster(o: &ClusterRunOptions) -> Result<ClusterReport> {
+    let names = parse_methods(&o.method)?;
+    let ds = touchstone_data::load(&o.common.data)?;
+    ds.require_classification()?;
+    let k = o.clusters.unwrap_or_else(|| ds.n_classes());
+    benchmark(&ds, &o.common.data, &names, k, &o.common.options(o.seeds)?, &o.common.out)
+}
+
+/// `touchstone silhouette`'s options.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, clap::Args)]
+pub struct SilhouetteOptions {
+    /// The data, its preparation and the report folder.
+    #[command(flatten)]
+    #[serde(flatten)]
+    pub common: ClusterDataOptions,
+    /// The one clustering method to score.
+    #[arg(long, default_value_t = SilhouetteOptions::default().method)]
+    pub method: String,
+    /// FROM..TO (inclusive) or a comma-separated list.
+    #[arg(long, default_value_t = SilhouetteOptions::default().clusters)]
+    pub clusters: String,
+}
+
+impl Default for SilhouetteOptions {
+    fn default() -> Self {
+        SilhouetteOptions { common: ClusterDataOptions::default(), method: "dec-latent".into(), clusters: "2..7".into() }
+    }
+}
+
+/// `silhouette`: one method's silhouette for each number of clusters.
+pub fn silhouette(o: &SilhouetteOptions) -> Result<SilhouetteReport> {
+    let names = parse_methods(&o.method)?;
+    if names.len() != 1 {
+        return Err(ModelError::Invalid(format!("silhouette: name one method (got {})", names.join(","))));
+    }
+    let counts = parse_counts(&o.clusters)?;
+    let ds = touchstone_data::load(&o.common.data)?;
+    ds.require_classification()?;
+    silhouette_analysis(&ds, &o.common.data, &names[0], &counts, &o.common.options(1)?, &o.common.out)
 }

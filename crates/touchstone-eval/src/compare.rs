@@ -13,34 +13,53 @@ use touchstone_data::metrics;
 use touchstone_data::timing::{time_within, Latency};
 use touchstone_data::{io, Dataset, Signal, TaskKind};
 
-/// What `compare` runs.
-#[derive(Debug, Clone, Serialize, Deserialize)]
+/// What `compare` runs (`touchstone compare`'s flags).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, clap::Args)]
 pub struct CompareOptions {
+    /// Data spec FORMAT:PATH[?key=value&...]
+    #[arg(long)]
     pub data: String,
-    /// Registered method names (see [`crate::methods`]).
+    /// Registered method names (see [`crate::methods`]), comma-separated on the command line.
+    #[arg(long, value_delimiter = ',', required = true, help = crate::methods::methods_help())]
     pub methods: Vec<String>,
     /// Grouped stratified K-fold CV instead of one train/test split.
+    #[arg(long)]
     pub folds: Option<usize>,
+    /// The seed of the splits and of every method.
+    #[arg(long, default_value_t = CompareOptions::default().seed)]
     pub seed: u64,
-    /// Feed the classical methods the raw recordings instead of per-channel standardised ones.
+    /// Feed the classical methods the raw recordings (as aeon and the published UCR/UEA
+    /// figures) instead of per-channel standardised ones.
+    #[arg(long)]
     pub raw: bool,
     /// Epochs of the deep methods (default: chosen from the data, as `train`).
+    #[arg(long)]
     pub epochs: Option<usize>,
+    /// Output folder.
+    #[arg(long)]
     pub out: PathBuf,
+}
+
+impl Default for CompareOptions {
+    fn default() -> Self {
+        CompareOptions { data: String::new(), methods: Vec::new(), folds: None, seed: 42, raw: false, epochs: None, out: PathBuf::new() }
+    }
 }
 
 type LatencyUs = Latency;
 
-#[derive(Serialize)]
-struct FoldResult {
+/// One split's scores of a classifier.
+#[derive(Debug, Serialize)]
+pub struct FoldResult {
     accuracy: f64,
     acc_min: f64,
     acc_min_class: String,
     train_s: f64,
 }
 
-#[derive(Serialize)]
-struct MethodResult {
+/// One classifier's row: means over the splits, and each split.
+#[derive(Debug, Serialize)]
+pub struct MethodResult {
     name: String,
     accuracy: f64,
     accuracy_sd: f64,
@@ -53,8 +72,9 @@ struct MethodResult {
     folds: Vec<FoldResult>,
 }
 
-#[derive(Serialize)]
-struct CompareReport {
+/// `report.json` of `compare` on class labels.
+#[derive(Debug, Serialize)]
+pub struct ClassesComparison {
     data: String,
     split: String,
     seed: u64,
@@ -83,16 +103,18 @@ fn splits(ds: &Dataset, folds: Option<usize>, seed: u64) -> Result<(Vec<(Dataset
     })
 }
 
-#[derive(Serialize)]
-struct RegressionFold {
+/// One split's scores of a regressor.
+#[derive(Debug, Serialize)]
+pub struct RegressionFold {
     mae: f64,
     mape: f64,
     rmse: f64,
     train_s: f64,
 }
 
-#[derive(Serialize)]
-struct RegressionMethod {
+/// One regressor's row: means over the splits, and each split.
+#[derive(Debug, Serialize)]
+pub struct RegressionMethod {
     name: String,
     mae: f64,
     mape: f64,
@@ -104,8 +126,30 @@ struct RegressionMethod {
     folds: Vec<RegressionFold>,
 }
 
+/// `report.json` of `compare` on a real-valued target.
+#[derive(Debug, Serialize)]
+pub struct RegressionComparison {
+    data: String,
+    split: String,
+    seed: u64,
+    /// Always `regression`.
+    task: &'static str,
+    classical_inputs: &'static str,
+    methods: Vec<RegressionMethod>,
+}
+
+/// `report.json` of `compare`: one row per method, of the kind the data's target is.
+#[derive(Debug, Serialize)]
+#[serde(untagged)]
+pub enum CompareReport {
+    /// Class labels: accuracy, Acc_min, macro-F1.
+    Classes(ClassesComparison),
+    /// A real target: MAE, MAPE, RMSE.
+    Values(RegressionComparison),
+}
+
 /// `compare` on a real-valued target: MAE, MAPE, RMSE per method (means over the splits).
-fn run_regression(ds: &Dataset, o: &CompareOptions, methods: &[&Method]) -> Result<serde_json::Value> {
+fn run_regression(ds: &Dataset, o: &CompareOptions, methods: &[&Method]) -> Result<RegressionComparison> {
     let (data, folds, seed, raw, out) = (o.data.as_str(), o.folds, o.seed, o.raw, o.out.as_path());
     let (splits, split_name) = splits(ds, folds, seed)?;
     let mut results = Vec::new();
@@ -143,12 +187,13 @@ fn run_regression(ds: &Dataset, o: &CompareOptions, methods: &[&Method]) -> Resu
         });
     }
     let classical_inputs = if raw { "raw" } else { "standardised" };
-    let report = serde_json::json!({"data": data, "split": split_name, "seed": seed, "task": "regression", "classical_inputs": classical_inputs, "methods": results});
+    let report =
+        RegressionComparison { data: data.to_string(), split: split_name.clone(), seed, task: "regression", classical_inputs, methods: results };
     io::write_json_atomic(&out.join("report.json"), &report)?;
     let mut md = format!(
         "# Method comparison on `{data}` (regression, {split_name}, seed {seed}; classical methods on {classical_inputs} inputs)\n\n| method | RMSE | MAE | MAPE % | params | latency median / p99 µs | train s |\n|---|---|---|---|---|---|---|\n"
     );
-    for r in &results {
+    for r in &report.methods {
         md += &format!(
             "| {} | {:.4} ± {:.4} | {:.4} | {:.2} | {} | {:.0} / {:.0} | {:.1} |\n",
             r.name, r.rmse, r.rmse_sd, r.mae, r.mape, r.params, r.latency_us.median, r.latency_us.p99, r.train_s
@@ -162,7 +207,7 @@ fn run_regression(ds: &Dataset, o: &CompareOptions, methods: &[&Method]) -> Resu
 /// `compare`: every method on the same split(s) with the same seed → `out/report.json` (the
 /// contract's `methods` rows), `report.md` and, for classes, the accuracy-vs-latency and
 /// accuracy-vs-parameters plots. Returns the report; its Markdown is in `out/report.md`.
-pub fn run(o: &CompareOptions) -> Result<serde_json::Value> {
+pub fn run(o: &CompareOptions) -> Result<CompareReport> {
     let (data, folds, seed, raw, out) = (o.data.as_str(), o.folds, o.seed, o.raw, o.out.as_path());
     crate::protocol::refuse_out_over_input(out, data)?;
     let ds = touchstone_data::load(data)?;
@@ -173,12 +218,14 @@ pub fn run(o: &CompareOptions) -> Result<serde_json::Value> {
             st.name
         );
     }
-    if o.methods.is_empty() {
+    // `a, b` on the command line: names trimmed, empty ones dropped.
+    let names: Vec<&str> = o.methods.iter().map(|n| n.trim()).filter(|n| !n.is_empty()).collect();
+    if names.is_empty() {
         bail!("--methods: name at least one method: {}", methods::names(|m| m.learns(ds.task)).join(", "));
     }
     let regression = ds.task == TaskKind::Regression;
-    let mut chosen = Vec::with_capacity(o.methods.len());
-    for n in &o.methods {
+    let mut chosen = Vec::with_capacity(names.len());
+    for &n in &names {
         let m = methods::lookup(n).map_err(|e| anyhow::anyhow!("--methods: {e}"))?;
         if !m.learns(ds.task) {
             bail!(
@@ -203,7 +250,7 @@ pub fn run(o: &CompareOptions) -> Result<serde_json::Value> {
         chosen.push(m);
     }
     if regression {
-        return run_regression(&ds, o, &chosen);
+        return run_regression(&ds, o, &chosen).map(CompareReport::Values);
     }
     ds.require_classification()?;
     let (splits, split_name) = splits(&ds, folds, seed)?;
@@ -247,7 +294,7 @@ pub fn run(o: &CompareOptions) -> Result<serde_json::Value> {
         });
     }
     let classical_inputs = if raw { "raw" } else { "standardised" };
-    let report = CompareReport { data: data.to_string(), split: split_name.clone(), seed, classical_inputs, methods: results };
+    let report = ClassesComparison { data: data.to_string(), split: split_name.clone(), seed, classical_inputs, methods: results };
     io::write_json_atomic(&out.join("report.json"), &report)?;
     let mut md = format!(
         "# Method comparison on `{data}` ({split_name}, seed {seed}; classical methods on {classical_inputs} inputs)\n\n| method | accuracy | Acc_min (worst class) | macro-F1 | params | latency median / p99 µs | train s |\n|---|---|---|---|---|---|---|\n"
@@ -270,5 +317,5 @@ pub fn run(o: &CompareOptions) -> Result<serde_json::Value> {
         true,
     )?;
     plot::scatter_png(&out.join("accuracy_params.png"), "accuracy vs parameters", "parameters (log)", "accuracy", &pts(&|r| r.params as f64), true)?;
-    Ok(serde_json::to_value(&report)?)
+    Ok(CompareReport::Classes(report))
 }

@@ -7,8 +7,8 @@ use crate::protocol::train_test;
 use crate::robustness::{self, SweepPoint};
 use crate::{plot, simulate};
 use anyhow::Result;
-use serde::Serialize;
-use std::path::PathBuf;
+use serde::{Deserialize, Serialize};
+use std::path::{Path, PathBuf};
 use std::time::Instant;
 use touchstone_data::io;
 use touchstone_data::metrics::ClassificationMetrics;
@@ -19,7 +19,7 @@ type Report = Evaluation<ClassificationMetrics>;
 
 /// Test-time Gaussian noise levels (standardised units) of the sweep.
 pub const NOISE_LEVELS: [f64; 7] = [0.0, 0.1, 0.2, 0.35, 0.5, 0.7, 1.0];
-const HOLDOUT: f64 = 0.2;
+const HOLDOUT: f64 = crate::protocol::DEFAULT_HOLDOUT;
 
 /// What one run costs: the full demo fits in 15 minutes on 2 cores, `--quick` in 3.
 struct Budget {
@@ -28,31 +28,88 @@ struct Budget {
     epochs: usize,
 }
 
-#[derive(Serialize)]
-struct DemoReport<'a> {
-    #[serde(flatten)]
-    report: &'a Report,
-    noise_sweep: &'a [SweepPoint],
-    simulation: &'a RunStats,
-    dataset: String,
-    model_dir: String,
-    quick: bool,
-    seed: u64,
-    total_s: f64,
+/// `touchstone demo`'s options.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, clap::Args)]
+pub struct DemoOptions {
+    /// Report folder (default runs/demo, or runs/demo-quick with --quick).
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// Under 3 minutes: a smaller dataset and training budget (still a real model).
+    #[arg(long)]
+    pub quick: bool,
+    /// The seed of the simulation, the split and the training.
+    #[arg(long, default_value_t = DemoOptions::default().seed)]
+    pub seed: u64,
+    /// Simulation worker threads (default: all cores).
+    #[arg(long)]
+    pub jobs: Option<usize>,
 }
 
-/// `demo`: the main job, end to end; returns the one-line summary to print.
-pub fn run(out: Option<PathBuf>, quick: bool, seed: u64, jobs: usize) -> Result<String> {
+impl Default for DemoOptions {
+    fn default() -> Self {
+        DemoOptions { out: None, quick: false, seed: 1, jobs: None }
+    }
+}
+
+impl DemoOptions {
+    /// The report folder: `out`, or `runs/demo` (`runs/demo-quick` with `quick`).
+    pub fn out_dir(&self) -> PathBuf {
+        self.out.clone().unwrap_or_else(|| PathBuf::from(if self.quick { "runs/demo-quick" } else { "runs/demo" }))
+    }
+}
+
+/// `report.json` of `demo`: the test evaluation, the noise sweep, the simulation run.
+#[derive(Debug, Clone, Serialize)]
+pub struct DemoReport {
+    /// The held-out evaluation of the trained model.
+    #[serde(flatten)]
+    pub report: Report,
+    /// Test accuracy under Gaussian noise on each modality (and all).
+    pub noise_sweep: Vec<SweepPoint>,
+    /// The simulation's run statistics.
+    pub simulation: RunStats,
+    /// The simulated dataset's spec.
+    pub dataset: String,
+    /// The trained model's folder.
+    pub model_dir: String,
+    /// Whether this was the `--quick` run.
+    pub quick: bool,
+    /// The run's seed.
+    pub seed: u64,
+    /// Seconds, start to end.
+    pub total_s: f64,
+}
+
+impl DemoReport {
+    /// The line the CLI prints, naming the report folder `out`.
+    pub fn summary_line(&self, out: &Path) -> String {
+        let m = &self.report.scores;
+        format!(
+            "demo: haptr2-light test accuracy {:.4}, Acc_min {:.4} ({}), latency median {:.0} µs, {:.0} s in all; report in {}",
+            m.accuracy,
+            m.acc_min,
+            m.acc_min_class,
+            self.report.latency_us.median,
+            self.total_s,
+            out.display()
+        )
+    }
+}
+
+/// `demo`: the main job, end to end.
+pub fn run(o: &DemoOptions) -> Result<DemoReport> {
     let start = Instant::now();
-    let out = out.unwrap_or_else(|| PathBuf::from(if quick { "runs/demo-quick" } else { "runs/demo" }));
+    let (out, quick, seed) = (o.out_dir(), o.quick, o.seed);
+    let jobs = o.jobs.unwrap_or_else(simulate::default_jobs);
+    let data_dir = out.join("data");
     let budget = if quick { Budget { episodes: 1000, epochs: 14 } } else { Budget { episodes: 4000, epochs: 21 } };
     let engine = touchstone_sim::mujoco_version().map(|v| format!("MuJoCo {v}")).unwrap_or_else(|| "no MuJoCo".into());
 
     touchstone_data::note!("[1/4] simulating {} foot steps on 8 terrains ({engine}, {jobs} threads)", budget.episodes);
-    let data_dir = out.join("data");
-    let cfg = simulate::terrain_config(budget.episodes, seed, jobs, None);
-    let (sim_stats, sim_line) = simulate::terrain(&cfg, &data_dir)?;
-    touchstone_data::note!("{sim_line}");
+    let sim =
+        simulate::terrain(&simulate::TerrainOptions { episodes: budget.episodes, seed, out: data_dir.clone(), jobs: Some(jobs), spread: None })?;
+    touchstone_data::note!("{}", sim.summary);
+    let sim_stats = sim.simulation;
     let data_spec = format!("npz:{}", data_dir.display());
     let ds = touchstone_data::load(&data_spec)?;
 
@@ -85,9 +142,9 @@ pub fn run(out: Option<PathBuf>, quick: bool, seed: u64, jobs: usize) -> Result<
 
     let total_s = start.elapsed().as_secs_f64();
     let json = DemoReport {
-        report: &report,
-        noise_sweep: &sweep,
-        simulation: &sim_stats,
+        report: report.clone(),
+        noise_sweep: sweep.clone(),
+        simulation: sim_stats.clone(),
         dataset: data_spec.clone(),
         model_dir: model_dir.display().to_string(),
         quick,
@@ -111,14 +168,5 @@ pub fn run(out: Option<PathBuf>, quick: bool, seed: u64, jobs: usize) -> Result<
         if quick { " --quick" } else { "" },
     );
     io::write_atomic(&out.join("report.md"), md.as_bytes())?;
-    let m = &report.scores;
-    Ok(format!(
-        "demo: haptr2-light test accuracy {:.4}, Acc_min {:.4} ({}), latency median {:.0} µs, {:.0} s in all; report in {}",
-        m.accuracy,
-        m.acc_min,
-        m.acc_min_class,
-        report.latency_us.median,
-        total_s,
-        out.display()
-    ))
+    Ok(json)
 }

@@ -20,9 +20,13 @@ use touchstone_models::TrainedModel;
 /// How the model's training went, for the report.
 #[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct TrainingSummary {
+    /// Epochs run.
     pub epochs_run: usize,
+    /// The epoch whose weights were kept.
     pub best_epoch: usize,
+    /// Training throughput.
     pub samples_per_s: f64,
+    /// Training wall time, s.
     pub train_s: f64,
     /// The engine that trained the model (`fast` or `burn`).
     #[serde(default)]
@@ -34,6 +38,7 @@ pub struct TrainingSummary {
 }
 
 impl TrainingSummary {
+    /// The summary of `m`'s manifest.
     pub fn of(m: &TrainedModel) -> TrainingSummary {
         TrainingSummary {
             epochs_run: m.manifest.history.len(),
@@ -51,13 +56,20 @@ impl TrainingSummary {
 #[derive(Debug, Clone, Serialize, Deserialize)]
 #[serde(bound = "S: Scores")]
 pub struct Evaluation<S: Scores> {
+    /// The model's name.
     pub model: String,
+    /// The data spec evaluated on.
     pub data: String,
+    /// Which part of it: `test`, `train`, `all` or `holdout`.
     pub split: String,
+    /// The task kind's scores (flattened into the report).
     #[serde(flatten)]
     pub scores: S,
+    /// Trainable parameters.
     pub params: usize,
+    /// Single-sample latency, µs.
     pub latency_us: Latency,
+    /// How training went (`train`; absent for `eval`).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub training: Option<TrainingSummary>,
 }
@@ -67,13 +79,20 @@ pub struct Evaluation<S: Scores> {
 #[derive(Debug, Clone, Serialize, Deserialize)]
 #[serde(bound = "S: Scores")]
 pub struct CvReport<S: Scores> {
+    /// The model's name.
     pub model: String,
+    /// The data spec.
     pub data: String,
+    /// Each fold's evaluation.
     pub folds: Vec<Evaluation<S>>,
+    /// The kind's summary over folds (flattened into the report).
     #[serde(flatten)]
     pub summary: S::Cv,
+    /// Trainable parameters.
     pub params: usize,
+    /// Median of the folds' latencies, µs.
     pub latency_us: Latency,
+    /// The folds kept groups together.
     pub grouped: bool,
 }
 
@@ -81,20 +100,29 @@ pub struct CvReport<S: Scores> {
 pub trait Scores: Serialize + DeserializeOwned + Clone + Sized {
     /// The kind's cross-validation summary (means and SDs over folds, pooled figures).
     type Cv: Serialize + DeserializeOwned + Clone + std::fmt::Debug;
+    /// The scores of `model` on `ds`.
     fn compute(model: &TrainedModel, ds: &Dataset) -> Result<Self>;
     /// `accuracy 0.9500, Acc_min 0.8000 (X)` or `MAE ..., MAPE ..., RMSE ...` or `AUC-ROC ...`.
     fn headline(&self) -> String;
+    /// The report as Markdown (`report.md`).
     fn markdown(r: &Evaluation<Self>) -> String;
+    /// The report's plots, written into `dir`.
     fn draw(r: &Evaluation<Self>, dir: &Path, class_names: &[String]) -> Result<()>;
     /// Whether a K-fold CV of `ds` keeps groups together (see `touchstone_data::split`).
     fn grouped(ds: &Dataset, _k: usize) -> bool {
         ds.samples.iter().any(|s| s.group.is_some())
     }
+    /// The summary of the folds' scores.
     fn summarise(folds: &[Evaluation<Self>], class_names: &[String]) -> Self::Cv;
+    /// One line of the summary for the terminal.
     fn cv_headline(cv: &Self::Cv) -> String;
+    /// The CV report as Markdown.
     fn cv_markdown(cv: &CvReport<Self>) -> String;
+    /// The CV report's plots, written into `dir`.
     fn cv_draw(cv: &CvReport<Self>, dir: &Path) -> Result<()>;
+    /// This kind's evaluation as an [`AnyEvaluation`].
     fn wrap(e: Evaluation<Self>) -> AnyEvaluation;
+    /// This kind's CV report as an [`AnyCv`].
     fn wrap_cv(cv: CvReport<Self>) -> AnyCv;
 }
 
@@ -119,6 +147,7 @@ impl<S: Scores> Evaluation<S> {
         S::draw(self, dir, class_names)
     }
 
+    /// One line for the terminal: the headline scores, parameters and latency.
     pub fn summary_line(&self) -> String {
         format!("{}, {} params, latency median {:.1} µs", self.scores.headline(), self.params, self.latency_us.median)
     }
@@ -138,12 +167,14 @@ impl<S: Scores> CvReport<S> {
         }
     }
 
+    /// Writes `report.json`, `report.md` and the plots into `dir` (each atomically).
     pub fn write(&self, dir: &Path) -> Result<()> {
         io::write_json_atomic(&dir.join("report.json"), self)?;
         io::write_atomic(&dir.join("report.md"), S::cv_markdown(self).as_bytes())?;
         S::cv_draw(self, dir)
     }
 
+    /// One line for the terminal: the headline summary, parameters and latency.
     pub fn summary_line(&self) -> String {
         format!("{}-fold CV: {}, {} params", self.folds.len(), S::cv_headline(&self.summary), self.params)
     }
@@ -153,8 +184,11 @@ impl<S: Scores> CvReport<S> {
 #[derive(Debug, Clone, Serialize)]
 #[serde(untagged)]
 pub enum AnyEvaluation {
+    /// A classifier's.
     Classes(Evaluation<ClassificationMetrics>),
+    /// A regressor's.
     Values(Evaluation<RegressionScores>),
+    /// A multi-label model's.
     Labels(Evaluation<MultiLabelMetrics>),
 }
 
@@ -162,8 +196,11 @@ pub enum AnyEvaluation {
 #[derive(Debug, Clone, Serialize)]
 #[serde(untagged)]
 pub enum AnyCv {
+    /// A classifier's.
     Classes(CvReport<ClassificationMetrics>),
+    /// A regressor's.
     Values(CvReport<RegressionScores>),
+    /// A multi-label model's.
     Labels(CvReport<MultiLabelMetrics>),
 }
 
@@ -179,24 +216,30 @@ macro_rules! each_kind {
 }
 
 impl AnyEvaluation {
+    /// Writes `report.json`, `report.md` and the plots into `dir` (each atomically).
     pub fn write(&self, dir: &Path, class_names: &[String]) -> Result<()> {
         each_kind!(self, e => e.write(dir, class_names))
     }
+    /// One line for the terminal.
     pub fn summary_line(&self) -> String {
         each_kind!(self, e => e.summary_line())
     }
+    /// Attaches the training summary.
     pub fn set_training(&mut self, t: TrainingSummary) {
         each_kind!(self, e => e.training = Some(t))
     }
+    /// Replaces the data spec the report names.
     pub fn set_data(&mut self, data: &str) {
         each_kind!(self, e => e.data = data.to_string())
     }
 }
 
 impl AnyCv {
+    /// Writes `report.json`, `report.md` and the plots into `dir` (each atomically).
     pub fn write(&self, dir: &Path) -> Result<()> {
         each_kind!(self, cv => cv.write(dir))
     }
+    /// One line for the terminal.
     pub fn summary_line(&self) -> String {
         each_kind!(self, cv => cv.summary_line())
     }
@@ -239,13 +282,19 @@ fn grouped_word(grouped: bool) -> &'static str {
 /// `cv`'s summary of a classifier.
 #[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct ClassesCv {
+    /// Mean accuracy over the folds.
     pub mean_accuracy: f64,
+    /// Its SD.
     pub sd_accuracy: f64,
+    /// Mean Acc_min over the folds.
     pub mean_acc_min: f64,
+    /// Its SD.
     pub sd_acc_min: f64,
+    /// Mean macro F1 over the folds.
     pub mean_macro_f1: f64,
     /// Confusion summed over the folds' test sets.
     pub confusion: Vec<Vec<usize>>,
+    /// Class names, in confusion order.
     pub class_names: Vec<String>,
 }
 
@@ -387,6 +436,7 @@ impl Scores for ClassificationMetrics {
 /// A regressor's scores: `mae`, `mape` (%), `rmse` are part of the CLI contract.
 #[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct RegressionScores {
+    /// MAE, MAPE, RMSE over the test set.
     #[serde(flatten)]
     pub metrics: RegressionMetrics,
     /// Per group of the test data (the gripper's object shape: thesis table 5.2), when it has
@@ -397,9 +447,12 @@ pub struct RegressionScores {
     pub predictions: Vec<(f64, f64)>,
 }
 
+/// One group's regression scores.
 #[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct GroupScore {
+    /// The group's name.
     pub group: String,
+    /// Its scores.
     #[serde(flatten)]
     pub metrics: RegressionMetrics,
 }
@@ -408,14 +461,23 @@ pub struct GroupScore {
 /// folds' test sets (each sample is tested once).
 #[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct ValuesCv {
+    /// Mean MAE over the folds.
     pub mean_mae: f64,
+    /// Its SD.
     pub sd_mae: f64,
+    /// Mean MAPE over the folds, %.
     pub mean_mape: f64,
+    /// Its SD.
     pub sd_mape: f64,
+    /// Mean RMSE over the folds.
     pub mean_rmse: f64,
+    /// Its SD.
     pub sd_rmse: f64,
+    /// MAE pooled over the folds' test sets.
     pub mae: f64,
+    /// MAPE pooled over the folds' test sets, %.
     pub mape: f64,
+    /// RMSE pooled over the folds' test sets.
     pub rmse: f64,
 }
 
@@ -541,10 +603,15 @@ fn pooled(folds: &[Evaluation<RegressionScores>]) -> Vec<(f64, f64)> {
 /// `cv`'s summary of a multi-label model.
 #[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct LabelsCv {
+    /// Mean AUC-ROC over the folds.
     pub mean_auc: f64,
+    /// Its SD.
     pub sd_auc: f64,
+    /// Mean subset accuracy over the folds.
     pub mean_subset_accuracy: f64,
+    /// Its SD.
     pub sd_subset_accuracy: f64,
+    /// Mean micro F1 over the folds.
     pub mean_micro_f1: f64,
 }
 

@@ -1,16 +1,21 @@
 //! Touchstone's experiments and their reports, one layer above the models, the classical
 //! baselines and the simulator.
 //!
-//! Each experiment is one public function that takes a typed, serialisable options struct and
-//! returns a typed report (also written to its output folder as JSON, Markdown and pictures):
-//! [`protocol::train`], [`protocol::eval`], [`protocol::cross_validate`], [`compare::run`],
-//! [`ablation::ablation`], [`sim2real::sim2real`], [`robustness::run`],
-//! [`clustering::benchmark`], [`bench::bench`], [`demo::run`]. [`evaluation`] is the one
-//! evaluation of the three task kinds (classes, real values, label sets); [`methods`] the one
-//! registry of method names; [`plot`] draws every picture. Front doors (the CLI, the Python
-//! package) parse their arguments into the options, call one function and print.
+//! Every experiment has one shape ([`experiment::Experiment`]): an options struct (`Default`,
+//! serde, clap's flags, documented fields) → `run` → a typed report, also written to its output
+//! folder as JSON, Markdown and pictures: `train`, `eval`, `cv` ([`protocol`]),
+//! [`ablation`], [`sim2real`], [`compare`], [`robustness`], `cluster` and `silhouette`
+//! ([`clustering`]), `simulate gripper|terrain` ([`simulate`]), [`demo`];
+//! [`experiment::EXPERIMENTS`] lists them for callers that speak JSON (the Python package).
+//! [`evaluation`] is the one evaluation of the three task kinds (classes, real values, label
+//! sets); [`methods`] the one registry of method names; [`plot`] draws every picture. Front
+//! doors (the CLI, the Python package) parse their arguments into the options, call one
+//! function and print. `bench` and `predict` measure and stream rather than report, and keep
+//! options of their own.
 // Every dependency is used (checked here for normal dependencies; dev-dependencies by the tests).
 #![cfg_attr(not(test), deny(unused_crate_dependencies))]
+// Every public item is documented (the docs are the API reference: docs.rs, `cargo doc`).
+#![deny(missing_docs)]
 
 pub mod ablation;
 pub mod bench;
@@ -18,6 +23,7 @@ pub mod clustering;
 pub mod compare;
 pub mod demo;
 pub mod evaluation;
+pub mod experiment;
 mod input;
 pub mod inspect;
 pub mod methods;

@@ -15,19 +15,24 @@ use touchstone_models::{fit, FitOptions, ModelName, TrainConfig};
 /// Whether a method is a burn network (trained by the training loop) or a classical one.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Kind {
+    /// A burn network (a `MODELS` row).
     Deep,
+    /// A classical method (`touchstone-classic`).
     Classical,
 }
 
 /// One registered method.
 #[derive(Debug, Clone, Copy)]
 pub struct Method {
+    /// The name `compare --methods` and `--model` take.
     pub name: &'static str,
+    /// Deep or classical.
     pub kind: Kind,
     /// Learns class labels (`compare` on a classification set).
     pub classes: bool,
     /// Learns a real-valued target (`compare` on a regression set).
     pub values: bool,
+    /// One line for the help and the README's table.
     pub help: &'static str,
 }
 
@@ -203,6 +208,16 @@ impl Classical {
 /// `--model` / `--methods` help: every name with its one-line description.
 pub fn help(keep: impl Fn(&Method) -> bool) -> String {
     METHODS.iter().filter(|m| keep(m)).map(|m| format!("{}: {}", m.name, m.help)).collect::<Vec<_>>().join("; ")
+}
+
+/// `--model`'s help: every deep model name, from the registry.
+pub fn deep_model_help() -> String {
+    format!("Model name. {}", help(|m| m.kind == Kind::Deep))
+}
+
+/// `--methods`' help: every method name, from the registry.
+pub fn methods_help() -> String {
+    format!("Comma-separated method names. {}", help(|_| true))
 }
 
 /// The README's model table (Markdown), generated from the registry.

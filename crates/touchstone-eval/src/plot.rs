@@ -37,7 +37,9 @@ fn plot_err(path: &Path, e: impl std::fmt::Display) -> DataError {
 
 /// One cell of a [`heatmap_png`]: its shade in [0, 1] (0 white, 1 full colour) and its text lines.
 pub struct Cell {
+    /// Colour intensity in [0, 1].
     pub shade: f64,
+    /// Lines of text drawn in the cell.
     pub text: Vec<String>,
 }
 
@@ -127,7 +129,9 @@ pub fn confusion_png(path: &Path, confusion: &[Vec<usize>], class_names: &[Strin
 
 /// One named series of a line chart.
 pub struct Series {
+    /// The legend's name.
     pub name: String,
+    /// (x, y) points, drawn in order.
     pub points: Vec<(f64, f64)>,
 }
 

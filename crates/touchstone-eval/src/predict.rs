@@ -13,6 +13,7 @@ use touchstone_models::TrainedModel;
 /// What `predict` reads and how.
 #[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct PredictOptions {
+    /// The model folder.
     pub model: PathBuf,
     /// A CSV file (rows = time steps, header = channel names), a `FORMAT:PATH` data spec, or `-`.
     pub input: String,

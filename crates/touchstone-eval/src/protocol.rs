@@ -12,57 +12,106 @@ use touchstone_models::batch::Augment;
 use touchstone_models::{fit, FitOptions, ModelName, TrainConfig, TrainedModel};
 
 /// What a user asks of a training run (the CLI's `train` / `cv` / `ablation` / `sim2real`
-/// flags); `None` means "chosen from the data" or the model's default.
-#[derive(Debug, Clone, Serialize, Deserialize)]
+/// flags, flattened into each by clap; the Python estimators' parameters); `None` means "chosen
+/// from the data" or the model's default. The doc comments are the CLI's `--help`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, clap::Args)]
 pub struct TrainOptions {
-    /// Data spec `FORMAT:PATH[?key=value&...]`.
+    /// Data spec FORMAT:PATH[?key=value&...]
+    #[arg(long)]
     pub data: String,
-    /// A deep model name (one of the registry's, `touchstone_eval::methods`).
+    /// The model: one of the registry's deep model names (`touchstone_eval::methods`).
+    #[arg(long, help = crate::methods::deep_model_help())]
     pub model: String,
+    /// Output folder (`cv --merge DIR` may name it instead).
+    // Parsed as any OS string, the empty one included: `cv` makes the flag optional with an
+    // empty default, which `cv` then settles (clap's own path parser refuses empty values).
+    #[arg(long, value_parser = clap::builder::TypedValueParser::map(clap::builder::OsStringValueParser::new(), PathBuf::from))]
     pub out: PathBuf,
+    /// Training epochs (default: chosen from the training-set size).
+    #[arg(long)]
     pub epochs: Option<usize>,
+    /// The run's seed: split, initialisation, batches, dropout, augmentation.
+    #[arg(long, default_value_t = TrainOptions::default().seed)]
     pub seed: u64,
+    /// Samples per step (default: chosen from the training-set size).
+    #[arg(long)]
     pub batch_size: Option<usize>,
+    /// Peak learning rate (default: the model's).
+    #[arg(long)]
     pub lr: Option<f64>,
+    /// Epochs without a better validation loss before stopping (default: chosen from the epochs).
+    #[arg(long)]
     pub patience: Option<usize>,
     /// Turn off inverse-frequency class weights in the loss.
+    #[arg(long)]
     pub no_class_weights: bool,
-    /// Start afresh even if `out` holds a checkpoint of the same run.
+    /// Start afresh even if OUT holds a checkpoint of the same run.
+    #[arg(long)]
     pub no_resume: bool,
+    /// Dropout rate of the model (default 0.1, as the thesis).
+    #[arg(long)]
     pub dropout: Option<f64>,
+    /// AdamW weight decay (default 1e-3).
+    #[arg(long)]
     pub weight_decay: Option<f64>,
-    /// `none`, or `shift=F,scale=F,noise=F,degrade=F`.
+    /// Training augmentation: `none`, or `shift=F,scale=F,noise=F,degrade=F` (defaults 0.1, 0.1,
+    /// 0.03, 0); `degrade` is the fraction of samples whose --leading-modality is noised (N, σ 0.7)
+    /// or zeroed, half each (thesis section 7.1.3; 0.33 there).
+    #[arg(long)]
     pub augment: Option<String>,
-    /// `mse` (default) or `huber[:DELTA]`.
+    /// Regression loss on the standardised target: `mse` (default) or `huber[:DELTA]` (delta 1.0).
+    #[arg(long)]
     pub loss: Option<String>,
-    /// `fast` (default where the model has it) or `burn`.
-    #[serde(default)]
-    pub engine: Option<String>,
-    /// A feature front-end before the network: `spectrogram[:window=STEPS,hop=STEPS,...]`
-    /// (`touchstone_data::features`); `None`: the model's default (raw input for all but
-    /// `cnn-spectrogram`).
+    /// Training engine: `fast` (the CPU engine; HAPTR and HAPTR2 on class labels, other models
+    /// fall back to burn) or `burn` (burn's autodiff). The report and model.json say which ran.
+    #[arg(long, value_parser = ["fast", "burn"], default_value_t = TrainOptions::default().engine)]
+    #[serde(default = "default_engine")]
+    pub engine: String,
+    /// A feature front-end between the raw rows and the network, recorded in model.json and
+    /// applied by `predict` and `predict --stream`: `spectrogram[:window=STEPS,hop=STEPS,
+    /// taper=rect|hamming|hann,log=true|false,channels=A;B,group=modality|band|channel]`
+    /// (defaults 20, 10, hamming, false, all, modality: 0.4 s / 0.2 s frames at 50 Hz). Default:
+    /// the model's (raw rows for all but `cnn-spectrogram`).
+    #[arg(long, value_name = "SPEC")]
     #[serde(default)]
     pub features: Option<String>,
-    /// `best` (lowest validation loss; default) or `last`.
-    #[serde(default)]
-    pub keep_epoch: Option<String>,
-    /// The modality `augment degrade=F` degrades.
+    /// The epoch whose weights the run keeps: `best` (lowest validation loss) or `last` (the end
+    /// of the learning-rate schedule, which no noisy validation split can swing).
+    #[arg(long, value_parser = ["best", "last"], default_value_t = TrainOptions::default().keep_epoch)]
+    #[serde(default = "default_keep_epoch")]
+    pub keep_epoch: String,
+    /// The modality `--augment degrade=F` degrades (see `touchstone ablation`).
+    #[arg(long)]
     pub leading_modality: Option<String>,
     /// Timed single-sample calls for the report's latency.
+    #[arg(long, default_value_t = TrainOptions::default().latency_calls)]
     pub latency_calls: usize,
-    /// Draw progress bars (on a terminal).
-    pub show_progress: bool,
-    /// Refuse data whose shape needs more training memory than this (GiB).
+    /// Refuse, before training, data whose shape needs more memory than this (GiB), e.g. HAPTR's
+    /// attention over very long samples.
+    #[arg(long, default_value_t = TrainOptions::default().max_memory_gib)]
     pub max_memory_gib: f64,
+    /// Draw progress bars: where stderr is a terminal (the CLI), never from Python. Not an
+    /// option: a fact of where the run is.
+    #[arg(skip = std::io::IsTerminal::is_terminal(&std::io::stderr()))]
+    #[serde(skip)]
+    pub show_progress: bool,
 }
 
-impl TrainOptions {
-    /// The defaults of the CLI for this data, model and output folder.
-    pub fn new(data: &str, model: &str, out: impl Into<PathBuf>) -> TrainOptions {
+fn default_engine() -> String {
+    TrainOptions::default().engine
+}
+
+fn default_keep_epoch() -> String {
+    TrainOptions::default().keep_epoch
+}
+
+impl Default for TrainOptions {
+    /// The CLI's defaults; `data`, `model` and `out` have none (they are required).
+    fn default() -> Self {
         TrainOptions {
-            data: data.to_string(),
-            model: model.to_string(),
-            out: out.into(),
+            data: String::new(),
+            model: String::new(),
+            out: PathBuf::new(),
             epochs: None,
             seed: 42,
             batch_size: None,
@@ -74,13 +123,27 @@ impl TrainOptions {
             weight_decay: None,
             augment: None,
             loss: None,
-            engine: None,
+            engine: "fast".into(),
             features: None,
-            keep_epoch: None,
+            keep_epoch: "best".into(),
             leading_modality: None,
             latency_calls: 1000,
             max_memory_gib: touchstone_models::fit::DEFAULT_MAX_MEMORY_GIB,
+            show_progress: false,
+        }
+    }
+}
+
+impl TrainOptions {
+    /// The defaults of the CLI for this data, model and output folder (progress bars where stderr
+    /// is a terminal, as the CLI draws them).
+    pub fn new(data: &str, model: &str, out: impl Into<PathBuf>) -> TrainOptions {
+        TrainOptions {
+            data: data.to_string(),
+            model: model.to_string(),
+            out: out.into(),
             show_progress: std::io::IsTerminal::is_terminal(&std::io::stderr()),
+            ..TrainOptions::default()
         }
     }
 }
@@ -121,14 +184,8 @@ fn train_config(a: &TrainOptions) -> Result<TrainConfig> {
         patience: a.patience.unwrap_or(0),
         class_weighted: !a.no_class_weights,
         seed: a.seed,
-        engine: match &a.engine {
-            Some(e) => touchstone_models::train::Engine::parse(e)?,
-            None => touchstone_models::train::Engine::Fast,
-        },
-        keep_epoch: match &a.keep_epoch {
-            Some(k) => touchstone_models::train::KeepEpoch::parse(k)?,
-            None => touchstone_models::train::KeepEpoch::Best,
-        },
+        engine: touchstone_models::train::Engine::parse(&a.engine)?,
+        keep_epoch: touchstone_models::train::KeepEpoch::parse(&a.keep_epoch)?,
         huber_delta: match a.loss.as_deref() {
             None | Some("mse") => None,
             Some("huber") => Some(1.0),
@@ -299,6 +356,9 @@ fn warn_single_modality(opts: &FitOptions, ds: &Dataset) {
 /// path, or a `labels=` / `manifest=` file of it): writing there would overwrite a recording, or
 /// leave a model folder inside a data root that then no longer loads.
 pub fn refuse_out_over_input(out: &Path, data: &str) -> Result<()> {
+    if out.as_os_str().is_empty() {
+        bail!("--out: expected an output folder, got an empty path");
+    }
     let Ok(spec) = touchstone_data::DataSpec::parse(data) else { return Ok(()) };
     let mut inputs = vec![spec.path.clone()];
     inputs.extend(["labels", "manifest"].iter().filter_map(|k| spec.option(k)).map(PathBuf::from));
@@ -462,11 +522,83 @@ fn check_test_classes_trained(tr: &Dataset, te: &Dataset, data: &str) -> Result<
     Ok(())
 }
 
+/// `touchstone train`'s options: a training run and the hold-out it is tested on.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, clap::Args)]
+pub struct TrainRunOptions {
+    /// The training run.
+    #[command(flatten)]
+    #[serde(flatten)]
+    pub train: TrainOptions,
+    /// Hold-out fraction when the dataset has no own test split.
+    #[arg(long, default_value_t = DEFAULT_HOLDOUT)]
+    pub holdout: f64,
+}
+
+/// The fraction of a dataset without its own test split that `train` (and `ablation`, `demo`)
+/// holds out to test on.
+pub const DEFAULT_HOLDOUT: f64 = 0.2;
+
+impl Default for TrainRunOptions {
+    fn default() -> Self {
+        TrainRunOptions { train: TrainOptions::default(), holdout: DEFAULT_HOLDOUT }
+    }
+}
+
+/// `touchstone eval`'s options: which model, on which part of which data, written where.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, clap::Args)]
+pub struct EvalOptions {
+    /// The trained model's folder.
+    #[arg(long)]
+    pub model: PathBuf,
+    /// Data spec FORMAT:PATH[?key=value&...]
+    #[arg(long)]
+    pub data: String,
+    /// Which part of DATA: `test` (the model's held-out set), `train` or `all`.
+    #[arg(long, default_value_t = EvalOptions::default().split)]
+    pub split: String,
+    /// Output directory (default: MODEL/eval-SPLIT)
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// Timed single-sample calls for the report's latency.
+    #[arg(long, default_value_t = EvalOptions::default().latency_calls)]
+    pub latency_calls: usize,
+    /// A sample longer than the model's window: `error` (default, as `predict`) or `crop` to
+    /// its first steps (the score is then of the cropped windows).
+    #[arg(long, default_value_t = EvalOptions::default().length_mismatch, value_parser = ["error", "crop"])]
+    pub length_mismatch: String,
+}
+
+impl Default for EvalOptions {
+    fn default() -> Self {
+        EvalOptions {
+            model: PathBuf::new(),
+            data: String::new(),
+            split: "test".into(),
+            out: None,
+            latency_calls: 1000,
+            length_mismatch: "error".into(),
+        }
+    }
+}
+
+impl EvalOptions {
+    /// Where the report goes: `out`, or `MODEL/eval-SPLIT`.
+    pub fn out_dir(&self) -> PathBuf {
+        self.out.clone().unwrap_or_else(|| self.model.join(format!("eval-{}", self.split)))
+    }
+}
+
 /// `eval`: scores a trained model on the `split` part of `data` → `out/report.json`.
 ///
-/// A window longer than the model's is refused unless `crop_longer` (`--length-mismatch crop`),
-/// as `predict` does; a shorter one is padded, as in training.
-pub fn eval(model_dir: &Path, data: &str, split: &str, out: &Path, latency_calls: usize, crop_longer: bool) -> Result<AnyEvaluation> {
+/// A window longer than the model's is refused unless `length_mismatch` is `crop`, as `predict`
+/// does; a shorter one is padded, as in training.
+pub fn eval(o: &EvalOptions) -> Result<AnyEvaluation> {
+    let (model_dir, data, split, out, latency_calls) = (o.model.as_path(), o.data.as_str(), o.split.as_str(), &o.out_dir(), o.latency_calls);
+    let crop_longer = match o.length_mismatch.as_str() {
+        "error" => false,
+        "crop" => true,
+        other => bail!("--length-mismatch `{other}`: expected error or crop"),
+    };
     let model = TrainedModel::load(model_dir)?;
     let ds = load_supervised(data)?;
     let task = model_task(&model);
@@ -499,18 +631,73 @@ pub fn eval(model_dir: &Path, data: &str, split: &str, out: &Path, latency_calls
 pub enum CvRun {
     /// All K folds, `jobs` of them at once (above 1: each a process started by the caller's
     /// [`FoldLauncher`], with the caller's thread count).
-    All { jobs: usize },
+    All {
+        /// Folds trained at once.
+        jobs: usize,
+    },
     /// Only this fold (1-based) into `out/fold-K/`; no aggregate report.
     Fold(usize),
     /// No training: aggregate the finished `out/fold-*/` into `out/report.json`.
     Merge,
 }
 
-/// What `cv` produced: the aggregate, or one fold's evaluation (`CvRun::Fold`).
-#[derive(Debug)]
+/// What `cv` produced: the aggregate, or one fold's evaluation (`CvRun::Fold`). Serialises as
+/// the report it is.
+#[derive(Debug, Serialize)]
+#[serde(untagged)]
 pub enum CvOutcome {
+    /// Every fold ran (or was merged): the aggregate report.
     Aggregate(AnyCv),
+    /// One fold's evaluation.
     Fold(AnyEvaluation),
+}
+
+/// `touchstone cv`'s options: a training run, the folds, and how they run.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, clap::Args)]
+pub struct CvOptions {
+    /// The training run of every fold.
+    #[command(flatten)]
+    #[serde(flatten)]
+    pub train: TrainOptions,
+    /// Folds (K).
+    #[arg(long, default_value_t = CvOptions::default().folds)]
+    pub folds: usize,
+    /// Folds trained at once, as processes of their own, each on --threads threads (JOBS ×
+    /// --threads cores in all); every fold gives the same model as when trained alone.
+    #[arg(long, default_value_t = CvOptions::default().jobs)]
+    pub jobs: usize,
+    /// Train only fold K (1 to --folds) into OUT/fold-K/: one task of a SLURM job array or a
+    /// Ray job. Tasks of one CV may run at once; `--merge` then writes OUT/report.json.
+    #[arg(long, value_name = "K", conflicts_with_all = ["merge", "jobs"])]
+    pub fold: Option<usize>,
+    /// Train nothing: aggregate the finished OUT/fold-*/ into OUT/report.json, as one run would
+    /// (the CLI's `--merge [DIR]`, which may name the folder).
+    #[arg(skip)]
+    pub merge: bool,
+}
+
+impl Default for CvOptions {
+    fn default() -> Self {
+        CvOptions { train: TrainOptions::default(), folds: 5, jobs: 1, fold: None, merge: false }
+    }
+}
+
+impl CvOptions {
+    /// How the folds run, or an error when `fold` and `merge` are both asked for.
+    pub fn how(&self) -> Result<CvRun> {
+        Ok(match (self.fold, self.merge) {
+            (Some(_), true) => bail!("cv: --fold and --merge exclude each other"),
+            (Some(k), false) => CvRun::Fold(k),
+            (None, true) => CvRun::Merge,
+            (None, false) => CvRun::All { jobs: self.jobs },
+        })
+    }
+}
+
+/// `cv` as its options say; folds run as processes (`jobs` above 1) only where the caller can
+/// start them (`launch`). The outcome is the aggregate, or the one fold's evaluation.
+pub fn cv(o: &CvOptions, launch: Option<&FoldLauncher<'_>>, on_fold: impl FnMut(usize, &str)) -> Result<CvOutcome> {
+    cross_validate_as(&o.train, o.folds, o.how()?, launch, on_fold)
 }
 
 /// Most folds trained at once (`--jobs`).

@@ -40,22 +40,32 @@ const SCHEMA: &str = r#"{
 /// One prediction message.
 #[derive(Debug, Clone, Serialize)]
 pub struct PredictionMessage {
+    /// The window's last row's stamp, ns since the epoch.
     pub stamp_ns: i64,
+    /// The bag the window came from.
     pub bag: String,
+    /// The predicted class.
     pub class: String,
+    /// Its index in the class list.
     pub class_index: usize,
+    /// Every class's probability.
     pub probabilities: Vec<f32>,
     /// HAPTR2's modality attention per layer, as offline `predict` prints it.
     pub modality_weights: Option<Vec<Vec<f32>>>,
+    /// Time the classification took, µs.
     pub latency_us: f64,
 }
 
 /// What a replay did, printed as one JSON line.
 #[derive(Debug, Clone, Serialize)]
 pub struct ReplaySummary {
+    /// Where the predictions were written.
     pub out: String,
+    /// Bags replayed.
     pub bags: usize,
+    /// Windows classified.
     pub windows: usize,
+    /// Steps between classified windows.
     pub stride_steps: usize,
     /// Windows classified per second of replay (decoding, resampling and writing included).
     pub windows_per_s: f64,

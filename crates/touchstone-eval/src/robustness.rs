@@ -18,7 +18,9 @@ use touchstone_models::{ModelError, Result, TrainedModel};
 /// A degradation code (`N`, `U`, `0`, `RN`, `RU`) at one level (standardised units).
 #[derive(Debug, Clone, PartialEq)]
 pub struct Scenario {
+    /// The degradation code.
     pub code: String,
+    /// Its level (σ or amplitude, in standardised units).
     pub level: f64,
 }
 
@@ -56,6 +58,7 @@ impl Scenario {
         Ok(out)
     }
 
+    /// The degradation this scenario applies.
     pub fn degradation(&self) -> Degradation {
         Degradation::parse(&self.code, self.level).expect("validated when parsed")
     }
@@ -74,7 +77,9 @@ impl Scenario {
 /// `replace-uniform`/`RU` or `replace-gaussian`/`RN`.
 #[derive(Debug, Clone, PartialEq)]
 pub struct SweepSpec {
+    /// The degradation code of the sweep.
     pub code: String,
+    /// The levels, in order.
     pub levels: Vec<f64>,
 }
 
@@ -103,6 +108,7 @@ pub fn parse_range(flag: &str, spec: &str) -> Result<Vec<f64>> {
 }
 
 impl SweepSpec {
+    /// Parses `KIND:FROM:TO:STEPS` or `KIND:L1,L2,...`; an error names what is wrong.
     pub fn parse(spec: &str) -> Result<SweepSpec> {
         let (kind, range) = spec
             .split_once(':')
@@ -147,45 +153,62 @@ impl SweepSpec {
 /// Accuracy under one degradation of one modality subset.
 #[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct ScenarioResult {
+    /// The degradation code.
     pub scenario: String,
+    /// The degraded modalities.
     pub modalities: Vec<String>,
+    /// The level.
     pub level: f64,
+    /// Accuracy under it.
     pub accuracy: f64,
+    /// Acc_min under it.
     pub acc_min: f64,
     /// HAPTR2: the mean modality weight (over samples and time steps), one per modality.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub modality_weights: Option<Vec<f64>>,
 }
 
+/// One point of an accuracy curve.
 #[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct CurvePoint {
+    /// The level (noise, or extra payload).
     pub level: f64,
+    /// Accuracy at it.
     pub accuracy: f64,
 }
 
 /// Accuracy against the noise level, for one modality subset.
 #[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct SweepCurve {
+    /// The sweep's kind (`uniform`, `gaussian`, …).
     pub kind: String,
+    /// Its degradation code.
     pub scenario: String,
+    /// The degraded modalities.
     pub modalities: Vec<String>,
+    /// The curve.
     pub points: Vec<CurvePoint>,
 }
 
 /// Accuracy against the extra payload (0 = original mass, 2 = three times).
 #[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct PayloadCurve {
+    /// The force channels the payload loads.
     pub force_channels: Vec<String>,
+    /// Leg angle from the ground normal over the stance (from, to), degrees.
     pub swing_deg: [f64; 2],
     /// Nominal load (norm of the training-set mean force), raw units.
     pub nominal_load: f64,
+    /// The curve.
     pub points: Vec<CurvePoint>,
 }
 
 /// HAPTR2's modality attention on the clean test set.
 #[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct ModalityWeights {
+    /// The modalities, in weight order.
     pub modalities: Vec<String>,
+    /// Class names, in `per_class` order.
     pub class_names: Vec<String>,
     /// `[class][modality]`: mean weight over the class's samples and their time steps.
     pub per_class: Vec<Vec<f64>>,
@@ -195,20 +218,33 @@ pub struct ModalityWeights {
     pub mean: Vec<f64>,
 }
 
+/// `robustness`'s `report.json`.
 #[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct RobustnessReport {
+    /// The model folder.
     pub model: String,
+    /// The data spec.
     pub data: String,
+    /// The part degraded: `test`, `train` or `all`.
     pub split: String,
+    /// Samples degraded.
     pub n_samples: usize,
+    /// Seeds the noise.
     pub seed: u64,
+    /// The model's modalities.
     pub modalities: Vec<String>,
+    /// Accuracy on the clean data.
     pub clean_accuracy: f64,
+    /// Acc_min on the clean data.
     pub clean_acc_min: f64,
+    /// Every scenario on every non-empty modality subset.
     pub scenarios: Vec<ScenarioResult>,
+    /// The noise sweeps.
     pub sweeps: Vec<SweepCurve>,
+    /// The payload curve (when asked for).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub payload: Option<PayloadCurve>,
+    /// HAPTR2's modality attention on the clean data.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub modality_weights: Option<ModalityWeights>,
 }
@@ -216,10 +252,13 @@ pub struct RobustnessReport {
 /// What to run.
 #[derive(Debug, Clone)]
 pub struct RobustnessPlan {
+    /// Degradations, each on every modality subset.
     pub scenarios: Vec<Scenario>,
+    /// Noise sweeps.
     pub sweeps: Vec<SweepSpec>,
     /// Payload levels with the sensor geometry.
     pub payload: Option<(Vec<f64>, Payload)>,
+    /// Seeds the noise.
     pub seed: u64,
 }
 
@@ -580,6 +619,7 @@ pub fn write(dir: &std::path::Path, r: &RobustnessReport) -> Result<()> {
     Ok(())
 }
 
+/// The report as Markdown (`report.md`).
 pub fn markdown(r: &RobustnessReport) -> String {
     let mut s = format!(
         "# Robustness of {} on `{}` ({}, {} samples, seed {})\n\nClean accuracy **{:.2} %** (Acc_min {:.2} %).\n\n",
@@ -638,11 +678,14 @@ pub fn markdown(r: &RobustnessReport) -> String {
 
 // ---- The demo's Gaussian-noise sweep, as one flat list of points ----
 
+/// One point of the demo's noise sweep.
 #[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct SweepPoint {
     /// The degraded modality (`all` for every channel).
     pub modality: String,
+    /// The noise level (σ, standardised units).
     pub level: f64,
+    /// Accuracy at it.
     pub accuracy: f64,
 }
 
@@ -750,23 +793,55 @@ mod tests {
 // ---- The `robustness` experiment ----
 
 /// What `robustness` degrades and how (the CLI's flags).
-#[derive(Debug, Clone, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, clap::Args)]
 pub struct RobustnessOptions {
+    /// The trained model's folder.
+    #[arg(long)]
     pub model: std::path::PathBuf,
+    /// Data spec FORMAT:PATH[?key=value&...]
+    #[arg(long)]
     pub data: String,
-    /// `test` (the model's held-out set), `train` or `all`.
+    /// Which part of DATA to degrade: test (the model's held-out set), train or all.
+    #[arg(long, default_value_t = RobustnessOptions::default().split)]
     pub split: String,
-    /// Degradations `CODE[:LEVEL]`, comma-separated.
+    /// Degradations, each CODE or CODE:LEVEL (N σ 0.7, U a 0.5, 0, RN σ 0.7, RU a 0.5), each applied to every non-empty subset of modalities.
+    #[arg(long, default_value_t = RobustnessOptions::default().scenarios)]
     pub scenarios: String,
-    /// Noise sweeps `KIND:FROM:TO:STEPS` or `KIND:L1,L2,...`.
+    /// Noise sweep KIND:FROM:TO:STEPS or KIND:L1,L2,... (uniform, gaussian, replace-uniform, replace-gaussian) on each modality alone and on all (repeatable).
+    #[arg(long = "sweep", default_values_t = RobustnessOptions::default().sweeps)]
     pub sweeps: Vec<String>,
-    /// Payload sweep `FROM:TO:STEPS`.
+    /// Payload sweep FROM:TO:STEPS of extra mass (0 = original, 2 = three times), e.g. 0:2:11.
+    #[arg(long)]
     pub payload: Option<String>,
+    /// Force channels x,y,z (names or indices) for --payload (default: the `force` modality).
+    #[arg(long)]
     pub force_channels: Option<String>,
-    /// Leg angle over the stance, `FROM:TO` degrees.
+    /// Leg angle from the ground normal over the stance, FROM:TO degrees.
+    #[arg(long, default_value_t = RobustnessOptions::default().swing)]
     pub swing: String,
+    /// The seed of every degraded copy.
+    #[arg(long, default_value_t = RobustnessOptions::default().seed)]
     pub seed: u64,
+    /// Output folder.
+    #[arg(long)]
     pub out: std::path::PathBuf,
+}
+
+impl Default for RobustnessOptions {
+    fn default() -> Self {
+        RobustnessOptions {
+            model: Default::default(),
+            data: String::new(),
+            split: "test".into(),
+            scenarios: "N,U,0,RN,RU".into(),
+            sweeps: vec!["uniform:0:0.25:11".into()],
+            payload: None,
+            force_channels: None,
+            swing: "60:15".into(),
+            seed: 42,
+            out: Default::default(),
+        }
+    }
 }
 
 /// The three force channels: named (or numbered) by `--force-channels`, else the model's

@@ -4,15 +4,69 @@ use crate::evaluation::{Evaluation, RegressionScores, TrainingSummary};
 use crate::plot;
 use crate::protocol::{fit_options, load_supervised, TrainOptions};
 use anyhow::{bail, Result};
-use serde_json::json;
+use serde::{Deserialize, Serialize};
 use touchstone_data::{io, TaskKind};
 use touchstone_models::fit;
+
+/// `touchstone sim2real`'s options.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, clap::Args)]
+pub struct Sim2RealOptions {
+    /// The training run (`data`: the simulated set).
+    #[command(flatten)]
+    #[serde(flatten)]
+    pub train: TrainOptions,
+    /// The second ("real") dataset, same channels, real-valued target.
+    #[arg(long)]
+    pub real: String,
+    /// Real samples added to the training set, comma-separated.
+    #[arg(long, value_delimiter = ',', default_values_t = Sim2RealOptions::default().n)]
+    pub n: Vec<usize>,
+}
+
+impl Default for Sim2RealOptions {
+    fn default() -> Self {
+        Sim2RealOptions { train: TrainOptions::default(), real: String::new(), n: vec![0, 50, 100, 150, 200] }
+    }
+}
+
+/// One point of the sim-to-real curve: the model trained with `n` real samples.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct Sim2RealPoint {
+    /// Real samples in training.
+    pub n: usize,
+    /// Mean absolute error on the real test set, in the target's units.
+    pub mae: f64,
+    /// Mean absolute percentage error (%).
+    pub mape: f64,
+    /// Root mean squared error.
+    pub rmse: f64,
+}
+
+/// `report.json` of `sim2real`.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct Sim2RealReport {
+    /// The model name.
+    pub model: String,
+    /// The simulated set's spec.
+    pub sim: String,
+    /// The real set's spec.
+    pub real: String,
+    /// The run's seed.
+    pub seed: u64,
+    /// Samples of the simulated set.
+    pub sim_samples: usize,
+    /// Real samples every model is tested on.
+    pub real_test_samples: usize,
+    /// One point per N.
+    pub curve: Vec<Sim2RealPoint>,
+}
 
 /// Sim-to-real (thesis table 5.3): train on the simulated set (`--data`) plus N samples of a
 /// second, "real" set, test on the rest of the real set, for each N. The real samples are
 /// shuffled once (seed); the first max(N) form the pool the training draws from, the others are
 /// the fixed test set, so every N is scored on the same samples.
-pub fn sim2real(a: &TrainOptions, real_spec: &str, counts: &[usize]) -> Result<serde_json::Value> {
+pub fn run(o: &Sim2RealOptions) -> Result<Sim2RealReport> {
+    let (a, real_spec, counts) = (&o.train, o.real.as_str(), o.n.as_slice());
     use rand::seq::SliceRandom;
     use rand::SeedableRng;
     let sim = load_supervised(&a.data)?;
@@ -48,19 +102,21 @@ pub fn sim2real(a: &TrainOptions, real_spec: &str, counts: &[usize]) -> Result<s
         r.write(&dir, &[])?;
         touchstone_data::note!("sim2real: N = {n}: MAE {:.4}, MAPE {:.2} %", r.scores.metrics.mae, r.scores.metrics.mape);
         curve.push((n as f64, r.scores.metrics.mae));
-        rows.push(json!({"n": n, "mae": r.scores.metrics.mae, "mape": r.scores.metrics.mape, "rmse": r.scores.metrics.rmse}));
+        rows.push(Sim2RealPoint { n, mae: r.scores.metrics.mae, mape: r.scores.metrics.mape, rmse: r.scores.metrics.rmse });
     }
-    let report = json!({"model": a.model, "sim": a.data, "real": real_spec, "seed": a.seed, "sim_samples": sim.len(), "real_test_samples": test.len(), "curve": rows});
+    let report = Sim2RealReport {
+        model: a.model.clone(),
+        sim: a.data.clone(),
+        real: real_spec.to_string(),
+        seed: a.seed,
+        sim_samples: sim.len(),
+        real_test_samples: test.len(),
+        curve: rows,
+    };
     io::write_json_atomic(&a.out.join("report.json"), &report)?;
     let mut md = format!("# Sim-to-real: {} trained on `{}` + N samples of `{real_spec}`\n\nTested on the same {} real samples for every N.\n\n| N | MAE | MAPE % | RMSE |\n|---|---|---|---|\n", a.model, a.data, test.len());
-    for r in &rows {
-        md += &format!(
-            "| {} | {:.4} | {:.2} | {:.4} |\n",
-            r["n"],
-            r["mae"].as_f64().unwrap_or(f64::NAN),
-            r["mape"].as_f64().unwrap_or(f64::NAN),
-            r["rmse"].as_f64().unwrap_or(f64::NAN)
-        );
+    for r in &report.curve {
+        md += &format!("| {} | {:.4} | {:.2} | {:.4} |\n", r.n, r.mae, r.mape, r.rmse);
     }
     md += "\n![MAE against N](curve.png)\n";
     io::write_atomic(&a.out.join("report.md"), md.as_bytes())?;

@@ -33,7 +33,7 @@ fn every_registered_name_trains_through_compare() {
         let methods: Vec<String> = names(|m| if regression { m.values } else { m.classes }).into_iter().map(String::from).collect();
         let out = dir.path().join(if regression { "values" } else { "classes" });
         let opts = CompareOptions { data, methods: methods.clone(), folds: None, seed: 3, raw: false, epochs: Some(2), out: out.clone() };
-        let report = run(&opts).unwrap();
+        let report = serde_json::to_value(run(&opts).unwrap()).unwrap();
         let rows = report["methods"].as_array().unwrap();
         assert_eq!(rows.iter().map(|r| r["name"].as_str().unwrap().to_string()).collect::<Vec<_>>(), methods);
         for r in rows {

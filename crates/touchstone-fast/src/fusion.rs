@@ -60,6 +60,7 @@ pub struct FastFusion {
 }
 
 impl FastFusion {
+    /// The fast path of fusion model `f` (its weights copied out).
     pub fn new(f: &Fusion) -> Result<FastFusion> {
         let fc = |l: &burn::nn::Linear, relu| Fc::new(l, relu);
         let encoders = f
@@ -109,10 +110,12 @@ impl FastFusion {
         Ok(FastFusion { encoders, channels: f.channels.clone(), head, latent, kernels: Kernels::for_this_cpu(), scratch: Scratch::default() })
     }
 
+    /// Modalities (encoders).
     pub fn n_modalities(&self) -> usize {
         self.encoders.len()
     }
 
+    /// The instruction set its kernels use (`avx512`, `avx2` or `portable`).
     pub fn instruction_set(&self) -> &'static str {
         self.kernels.name
     }

@@ -2,7 +2,8 @@
 //! Modality Attention Layer, all feature-major (one time step per lane).
 
 use super::{dense_row, exp, exp2_lanes, exp2_near, fma16, folded_batch_norm, gelu, madd, param, resize, Dense, Kernels, Norm, Packed, LANES};
-use touchstone_nn::haptr::{Classifier, Haptr, ModalityAttention};
+use touchstone_nn::haptr::{Haptr, ModalityAttention};
+use touchstone_nn::Classifier;
 use touchstone_nn::{ModelError, Result};
 
 #[derive(Debug, Clone)]
@@ -283,6 +284,7 @@ impl FastHaptr {
         })
     }
 
+    /// Modalities the Modality Attention Layer weighs (0 for HAPTR).
     pub fn n_modalities(&self) -> usize {
         self.mal.as_ref().map_or(0, |m| m.squeeze.len())
     }

@@ -21,6 +21,8 @@
 //! (tests).
 // Every dependency is used (checked here for normal dependencies; dev-dependencies by the tests).
 #![cfg_attr(not(test), deny(unused_crate_dependencies))]
+// Every public item is documented (the docs are the API reference: docs.rs, `cargo doc`).
+#![deny(missing_docs)]
 
 mod fusion;
 mod haptr;
@@ -37,7 +39,7 @@ use burn::module::Param;
 use burn::nn::{BatchNorm, LayerNorm, Linear};
 use burn::tensor::Tensor;
 use touchstone_data::timing::{time_calls, Latency};
-use touchstone_nn::haptr::Classifier;
+use touchstone_nn::Classifier;
 use touchstone_nn::Result;
 
 const LANES: usize = 16;
@@ -171,37 +173,61 @@ macro_rules! kernel_set {
             use super::haptr::{Mal, MalBuffers};
             use super::{Dense, Kernels, Norm, Packed};
             $(#[target_feature(enable = $features)])?
+            /// # Safety
+            /// The CPU must have this kernel set's instruction set: the dispatcher checks it at run time
+            /// before it picks the set (the portable set needs nothing).
             pub unsafe fn matmul(x: &[f32], l: &Packed, y: &mut [f32], tp: usize) {
                 super::matmul_t::<$fma, $wide>(x, l, y, tp)
             }
             $(#[target_feature(enable = $features)])?
+            /// # Safety
+            /// The CPU must have this kernel set's instruction set: the dispatcher checks it at run time
+            /// before it picks the set (the portable set needs nothing).
             pub unsafe fn dense(l: &Dense, x: &[f32], out: &mut [f32]) {
                 super::dense_row::<$fma>(l, x, out)
             }
             #[allow(clippy::too_many_arguments)]
             $(#[target_feature(enable = $features)])?
+            /// # Safety
+            /// The CPU must have this kernel set's instruction set: the dispatcher checks it at run time
+            /// before it picks the set (the portable set needs nothing).
             pub unsafe fn attention(qkv: &[f32], ctx: &mut [f32], scores: &mut [f32], t: usize, tp: usize, d: usize, heads: usize, valid: usize, scale: f32) {
                 super::haptr::attention_t::<$fma, $wide>(qkv, ctx, scores, t, tp, d, heads, valid, scale)
             }
             $(#[target_feature(enable = $features)])?
+            /// # Safety
+            /// The CPU must have this kernel set's instruction set: the dispatcher checks it at run time
+            /// before it picks the set (the portable set needs nothing).
             pub unsafe fn gelu(v: &mut [f32]) {
                 for x in v.iter_mut() {
                     *x = super::gelu::<$fma>(*x);
                 }
             }
             $(#[target_feature(enable = $features)])?
+            /// # Safety
+            /// The CPU must have this kernel set's instruction set: the dispatcher checks it at run time
+            /// before it picks the set (the portable set needs nothing).
             pub unsafe fn residual_norm(h: &mut [f32], add: Option<&[f32]>, n: &Norm, tp: usize) {
                 super::haptr::residual_norm_t::<$fma>(h, add, n, tp)
             }
             $(#[target_feature(enable = $features)])?
+            /// # Safety
+            /// The CPU must have this kernel set's instruction set: the dispatcher checks it at run time
+            /// before it picks the set (the portable set needs nothing).
             pub unsafe fn mal(m: &Mal, input: &mut [f32], t: usize, tp: usize, c: usize, b: &mut MalBuffers) {
                 super::haptr::modality_attention::<$fma>(m, input, t, tp, c, b)
             }
             $(#[target_feature(enable = $features)])?
+            /// # Safety
+            /// The CPU must have this kernel set's instruction set: the dispatcher checks it at run time
+            /// before it picks the set (the portable set needs nothing).
             pub unsafe fn lstm_cell(x: &[f32], hh: &[f32], c: &mut [f32], h: &mut [f32]) {
                 super::seq::lstm_cell_t::<$fma>(x, hh, c, h)
             }
             $(#[target_feature(enable = $features)])?
+            /// # Safety
+            /// The CPU must have this kernel set's instruction set: the dispatcher checks it at run time
+            /// before it picks the set (the portable set needs nothing).
             pub unsafe fn gru_cell(x: &[f32], hh: &[f32], h: &mut [f32]) {
                 super::seq::gru_cell_t::<$fma>(x, hh, h)
             }
@@ -586,20 +612,27 @@ fn erfc_denominator<const FMA: bool>(a: f32) -> f32 {
 /// its steps are real.
 #[derive(Debug, Clone, Copy)]
 pub struct Input<'a> {
+    /// `[steps * C]` standardised values, end-padded.
     pub x: &'a [f32],
+    /// Steps in `x` (the model's fixed length).
     pub steps: usize,
+    /// Real (unpadded) steps.
     pub valid: usize,
 }
 
 /// The fast CPU path of any Touchstone model.
 #[derive(Debug, Clone)]
 pub enum FastNet {
+    /// HAPTR or HAPTR2.
     Haptr(FastHaptr),
+    /// TCN, CNN-RNN, the stiffness regressors and the spectrogram CNN.
     Seq(FastSeq),
+    /// A fusion model.
     Fusion(FastFusion),
 }
 
 impl FastNet {
+    /// The fast path of `net` (its weights copied out), or an error for a network it cannot run.
     pub fn from_classifier(net: &Classifier) -> Result<FastNet> {
         match net {
             Classifier::Haptr(_) | Classifier::Haptr2(_) => FastHaptr::from_classifier(net).map(FastNet::Haptr),
@@ -607,6 +640,10 @@ impl FastNet {
                 FastSeq::from_classifier(net).map(FastNet::Seq)
             }
             Classifier::Fusion(f) => FastFusion::new(f).map(FastNet::Fusion),
+            // A fast path is optional: a network added to `Classifier` without one runs on
+            // burn's path (`TrainedModel` takes it when this fails).
+            #[allow(unreachable_patterns)]
+            _ => Err(touchstone_nn::ModelError::Invalid("this network has no fast path".into())),
         }
     }
 

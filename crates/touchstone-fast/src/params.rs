@@ -5,15 +5,19 @@
 
 use burn::module::{Module, ModuleMapper, ModuleVisitor, Param};
 use burn::tensor::{Tensor, TensorData};
-use touchstone_nn::haptr::Classifier;
+use touchstone_nn::Classifier;
 use touchstone_nn::{ModelError, Result};
 
 /// One tensor of the network inside [`FlatParams::values`].
 #[derive(Debug, Clone, PartialEq)]
 pub struct Slot {
+    /// The tensor's path in the module tree (`encoder.layers.0.mha.query.weight`).
     pub path: String,
+    /// Its shape.
     pub shape: Vec<usize>,
+    /// Where its values start in [`FlatParams::values`].
     pub offset: usize,
+    /// Its number of values.
     pub len: usize,
     /// False for BatchNorm's running mean and variance (state, not weights).
     pub trainable: bool,
@@ -22,7 +26,9 @@ pub struct Slot {
 /// Every float tensor of a network, concatenated.
 #[derive(Debug, Clone, PartialEq)]
 pub struct FlatParams {
+    /// Every tensor, in the module's visit order.
     pub slots: Vec<Slot>,
+    /// Every tensor's values, concatenated.
     pub values: Vec<f32>,
 }
 
@@ -72,6 +78,7 @@ impl ModuleMapper for Replace<'_> {
 }
 
 impl FlatParams {
+    /// Every float tensor of `net`, in visit order.
     pub fn of(net: &Classifier) -> FlatParams {
         let mut c = Collect::default();
         net.visit(&mut c);
@@ -90,6 +97,7 @@ impl FlatParams {
         self.slots.iter().find(|s| s.path == path).ok_or_else(|| ModelError::Invalid(format!("the network has no tensor {path}")))
     }
 
+    /// The values of the tensor at `path`, or an error naming it.
     pub fn get(&self, path: &str) -> Result<&[f32]> {
         let s = self.slot(path)?;
         Ok(&self.values[s.offset..s.offset + s.len])

@@ -8,9 +8,9 @@ use super::{folded_batch_norm, madd, param, resize, Dense, Kernels, Packed, LANE
 use burn::nn::activation::Activation;
 use burn::nn::conv::{Conv1d, Conv2d};
 use burn::nn::{BatchNorm, Gru, Lstm, PaddingConfig1d, PaddingConfig2d};
-use touchstone_nn::haptr::Classifier;
 use touchstone_nn::stiffness::Recurrence;
 use touchstone_nn::tcn::Recurrent;
+use touchstone_nn::Classifier;
 use touchstone_nn::{ModelError, Result};
 
 /// A feature-major activation `[rows][tp]`: `len` real columns, `tp` = `len` rounded up to 16.
@@ -618,6 +618,7 @@ impl FastSeq {
         Ok(FastSeq { channels, convs, blocks, tail, head, truncate, image, kernels, scratch: SeqScratch::default() })
     }
 
+    /// The instruction set its kernels use (`avx512`, `avx2` or `portable`).
     pub fn instruction_set(&self) -> &'static str {
         self.kernels.name
     }

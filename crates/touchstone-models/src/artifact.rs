@@ -4,9 +4,9 @@
 //! write a model and its report as one commit (`touchstone_data::io::commit_folder`), which
 //! `load` completes first if a crash interrupted it.
 
-use crate::haptr::Classifier;
 use crate::registry::ModelConfig;
 use crate::train::{EpochRecord, TrainConfig};
+use crate::Classifier;
 use crate::{ModelError, Result};
 use burn::module::Module;
 use burn::tensor::Device;
@@ -17,30 +17,47 @@ use touchstone_data::io::{with_temp_then_rename, write_json_atomic};
 use touchstone_data::transform::{Standardizer, TargetScale};
 use touchstone_data::{Dataset, Modality, Stream};
 
+/// The manifest's file name in a model folder.
 pub const MANIFEST: &str = "model.json";
+/// The weights' file name in a model folder.
 pub const WEIGHTS: &str = "model.bpk";
+/// The manifest format this build writes.
 pub const FORMAT_VERSION: u32 = 1;
 
+/// `model.json`: everything needed to rebuild, feed and trust a trained model.
 #[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct Manifest {
+    /// The manifest format ([`FORMAT_VERSION`]).
     pub format_version: u32,
     /// Contract model name, e.g. `haptr2-light`.
     pub model: String,
+    /// The network's hyper-parameters.
     pub config: ModelConfig,
+    /// Names of the raw channels a caller sends, in order.
     pub channel_names: Vec<String>,
+    /// The modalities over the channels.
     pub modalities: Vec<Modality>,
+    /// Class (or label) names, in output order.
     pub class_names: Vec<String>,
+    /// The training split's per-channel standardisation.
     pub standardizer: Standardizer,
+    /// How it was trained.
     pub train: TrainConfig,
+    /// Every epoch's losses and accuracies.
     pub history: Vec<EpochRecord>,
+    /// The epoch whose weights were kept.
     pub best_epoch: usize,
+    /// The data spec it was trained on.
     pub data_spec: String,
+    /// Training throughput (forward + backward + step).
     pub train_samples_per_s: f64,
+    /// Training wall time, s.
     pub train_s: f64,
     /// The engine that ran the training steps (`fast` or `burn`; manifests written before the
     /// fast engine existed were all trained on burn).
     #[serde(default = "burn_engine")]
     pub engine: String,
+    /// Trainable parameters.
     pub params: usize,
     /// Fraction held out as the test set when the data had no own split (so `eval` can
     /// reproduce it).
@@ -70,6 +87,7 @@ pub struct Manifest {
 /// The front-end a model applies to each raw signal, and the raw window it was trained on.
 #[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct FeatureInput {
+    /// The front-end's parameters.
     pub front_end: Features,
     /// Raw time steps of a training window (what `predict --stream` buffers).
     pub input_len: usize,
@@ -78,15 +96,22 @@ pub struct FeatureInput {
 /// A stream as a model reads it: its names, its own standardisation and its fixed length.
 #[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct StreamInput {
+    /// The stream's name and channels.
     #[serde(flatten)]
     pub stream: Stream,
+    /// Its standardisation (fitted on the training split).
     pub standardizer: Standardizer,
+    /// Steps the model reads.
     pub seq_len: usize,
 }
 
+/// A trained model: its manifest, its network and the device it runs on (a model folder loaded or about to be saved).
 pub struct TrainedModel {
+    /// `model.json`.
     pub manifest: Manifest,
+    /// The network, in inference mode.
     pub net: Classifier,
+    /// The device its tensors live on.
     pub device: Device,
     /// The fast CPU path of `net`, built on first use and reused by every prediction (building
     /// it copies burn's weights out; a stiffness net holds a million of them).
@@ -287,6 +312,7 @@ fn err(path: &Path, msg: impl Into<String>) -> ModelError {
 }
 
 impl TrainedModel {
+    /// Writes the folder: `model.bpk`, then `model.json` with its checksum (each replaced atomically).
     pub fn save(&self, dir: &Path) -> Result<()> {
         std::fs::create_dir_all(dir).map_err(|e| err(dir, e.to_string()))?;
         let weights = canonical_weights(&self.net).map_err(|e| err(&dir.join(WEIGHTS), e))?;
@@ -297,6 +323,7 @@ impl TrainedModel {
         Ok(())
     }
 
+    /// Loads a model folder, refusing weights that do not match the manifest's checksum or architecture.
     pub fn load(dir: &Path) -> Result<TrainedModel> {
         let mp = dir.join(MANIFEST);
         if !dir.is_dir() {
@@ -419,6 +446,7 @@ impl TrainedModel {
         Err(ModelError::Mismatch(msg))
     }
 
+    /// Trainable parameters.
     pub fn params(&self) -> usize {
         self.net.trainable_params()
     }

@@ -31,6 +31,7 @@ use serde::{Deserialize, Serialize};
 use touchstone_classic::cluster::KMeans;
 use touchstone_data::clustering::{Clustering, FitClusters, Points};
 
+/// What DEC clusters in: the inputs, or an autoencoder's latent space.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum EncoderKind {
@@ -42,29 +43,38 @@ pub enum EncoderKind {
     Conv,
 }
 
+/// Hyper-parameters of Deep Embedded Clustering (Xie et al., 2016).
 #[derive(Config, Debug, PartialEq)]
 pub struct DecConfig {
+    /// The encoder.
     pub encoder: EncoderKind,
     /// Channels of the input signals (rows are time-major `steps × channels`).
     pub channels: usize,
+    /// Width of the latent space.
     #[config(default = 10)]
     pub latent: usize,
+    /// Hidden widths of the dense encoder (the decoder mirrors them).
     #[config(default = "vec![500, 500, 2000]")]
     pub hidden: Vec<usize>,
+    /// Autoencoder pretraining epochs.
     #[config(default = 60)]
     pub pretrain_epochs: usize,
+    /// Pretraining batch size.
     #[config(default = 256)]
     pub pretrain_batch: usize,
+    /// Pretraining learning rate (Adam).
     #[config(default = 1e-3)]
     pub pretrain_lr: f64,
     /// Refinement batch: small (16), after the thesis.
     #[config(default = 16)]
     pub batch_size: usize,
+    /// Refinement learning rate of the encoder.
     #[config(default = 1e-4)]
     pub lr: f64,
     /// Learning rate of the centroids when there is no encoder (they are all that moves).
     #[config(default = 1e-2)]
     pub raw_lr: f64,
+    /// Degrees of freedom of the Student's t kernel.
     #[config(default = 1.0)]
     pub alpha: f64,
     /// Steps between target-distribution updates.
@@ -76,12 +86,15 @@ pub struct DecConfig {
     /// Upper bound on refinement steps (5000 batches of 16: about 14 passes over BiGS V2).
     #[config(default = 5000)]
     pub max_steps: usize,
+    /// k-means restarts for the initial centroids.
     #[config(default = 20)]
     pub kmeans_restarts: usize,
+    /// Progress bars on stderr.
     #[config(default = false)]
     pub show_progress: bool,
 }
 
+/// Linear layers with ReLU between them.
 #[derive(Module, Debug)]
 pub struct DenseStack {
     layers: Vec<Linear>,
@@ -104,6 +117,7 @@ impl DenseStack {
     }
 }
 
+/// Strided 1-D convolutions then a linear layer, for time series.
 #[derive(Module, Debug)]
 pub struct ConvEncoder {
     convs: Vec<Conv1d>,
@@ -123,9 +137,12 @@ impl ConvEncoder {
     }
 }
 
+/// DEC's encoder.
 #[derive(Module, Debug)]
 pub enum Encoder {
+    /// Dense layers.
     Dense(DenseStack),
+    /// Convolutions.
     Conv(ConvEncoder),
 }
 
@@ -138,6 +155,7 @@ impl Encoder {
     }
 }
 
+/// The encoder and its dense decoder, pretrained on reconstruction.
 #[derive(Module, Debug)]
 pub struct Autoencoder {
     encoder: Encoder,
@@ -236,10 +254,13 @@ fn argmax_rows(q: &[f32], k: usize) -> Vec<usize> {
 /// What a DEC run did, for the report.
 #[derive(Debug, Clone, Default, Serialize, Deserialize)]
 pub struct DecTrace {
+    /// Reconstruction loss of each pretraining epoch.
     pub pretrain_losses: Vec<f64>,
+    /// Refinement steps taken.
     pub steps: usize,
     /// Fraction of assignments changed at each target update.
     pub label_changes: Vec<f64>,
+    /// Stopped because the assignments settled (not at `max_steps`).
     pub converged: bool,
 }
 

@@ -17,9 +17,13 @@ use touchstone_data::{Dataset, TaskKind};
 /// Options shared by `train` and `cv`.
 #[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct FitOptions {
+    /// The model to train.
     pub model: ModelName,
+    /// How to train it.
     pub train: TrainConfig,
+    /// The data spec, recorded in the manifest.
     pub data_spec: String,
+    /// Progress bars on stderr.
     pub show_progress: bool,
     /// Timed single-sample calls for the report's latency (≥ 1000 for the contract).
     pub latency_calls: usize,

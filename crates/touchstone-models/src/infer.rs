@@ -3,7 +3,7 @@
 use crate::artifact::TrainedModel;
 use crate::batch::prepare_signal;
 use crate::fast::{FastNet, Input};
-use crate::haptr::Classifier;
+use crate::Classifier;
 use crate::{ModelError, Result};
 use burn::tensor::activation::softmax;
 use burn::tensor::{Bool, Device, Tensor, TensorData};
@@ -14,10 +14,14 @@ use touchstone_data::timing::{time_calls, Latency};
 use touchstone_data::transform::Standardizer;
 use touchstone_data::{Dataset, Sample, Signal};
 
+/// One sample's prediction (a JSON line of `predict`).
 #[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct Prediction {
+    /// The predicted class's name.
     pub class: String,
+    /// Its index in the class list.
     pub class_index: usize,
+    /// Every class's probability, in class order.
     pub probabilities: Vec<f32>,
     /// Multi-label models: every label with probability ≥ 0.5 (`probabilities` are then the
     /// labels' independent sigmoid outputs, and `class` the most probable label).
@@ -32,15 +36,21 @@ pub struct Prediction {
 /// forward pass (kept for comparison and as the reference the fast path is tested against).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Path {
+    /// The fast CPU path.
     Fast,
+    /// burn's forward pass.
     Burn,
 }
 
 /// One prepared array per input: `[T * C]` values and `[T]` padding flags per sample.
 pub struct Arrays<'a> {
+    /// `[T * C]` values per sample.
     pub xs: Vec<&'a [f32]>,
+    /// `[T]` padding flags per sample.
     pub pads: Vec<&'a [bool]>,
+    /// Steps per sample.
     pub seq_len: usize,
+    /// Channels per step.
     pub channels: usize,
 }
 
@@ -157,6 +167,7 @@ fn prepare_input(
 }
 
 impl TrainedModel {
+    /// The model predicts a real value.
     pub fn is_regression(&self) -> bool {
         self.manifest.target_scale.is_some()
     }
@@ -566,6 +577,7 @@ pub struct WindowClassifier<M: std::borrow::Borrow<TrainedModel>> {
 }
 
 impl<M: std::borrow::Borrow<TrainedModel>> WindowClassifier<M> {
+    /// A sliding-window classifier over the model `owner` (a raw model, no front-end state yet).
     pub fn new(owner: M) -> Result<WindowClassifier<M>> {
         let model = owner.borrow();
         if model.is_regression() {

@@ -10,6 +10,8 @@
 //! clustering) live a layer up, in `touchstone-eval`.
 // Every dependency is used (checked here for normal dependencies; dev-dependencies by the tests).
 #![cfg_attr(not(test), deny(unused_crate_dependencies))]
+// Every public item is documented (the docs are the API reference: docs.rs, `cargo doc`).
+#![deny(missing_docs)]
 
 pub mod artifact;
 pub mod dec;
@@ -23,6 +25,6 @@ pub use touchstone_nn::{training_turn, ModelError, Result};
 
 pub use artifact::TrainedModel;
 pub use fit::{fit, FitOptions};
-pub use haptr::{Classifier, Haptr, Haptr2, HaptrConfig, ModalityAttention};
-pub use registry::{ModelConfig, ModelName};
+pub use haptr::{Haptr, Haptr2, HaptrConfig, ModalityAttention};
+pub use registry::{Classifier, ModelConfig, ModelName};
 pub use train::{RunOptions, TrainConfig, TrainOutcome};

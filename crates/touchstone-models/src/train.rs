@@ -6,8 +6,8 @@
 use crate::batch::Prepared;
 use crate::fast::train::{AdamState, StepBatch};
 use crate::fast::FastTrainer;
-use crate::haptr::Classifier;
 use crate::registry::ModelConfig;
+use crate::Classifier;
 use crate::{training_turn, ModelError, Result};
 use burn::module::Module;
 use burn::nn::loss::{CrossEntropyLossConfig, HuberLossConfig, MseLoss, Reduction};
@@ -28,12 +28,15 @@ use touchstone_data::io::CrashHook;
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum Engine {
+    /// The hand-written CPU engine (`touchstone-fast`).
     #[default]
     Fast,
+    /// burn's autodiff.
     Burn,
 }
 
 impl Engine {
+    /// `fast` or `burn`, or an error naming the flag.
     pub fn parse(s: &str) -> Result<Engine> {
         match s {
             "fast" => Ok(Engine::Fast),
@@ -41,6 +44,7 @@ impl Engine {
             other => Err(ModelError::Invalid(format!("--engine `{other}`: expected fast or burn"))),
         }
     }
+    /// The name `parse` reads.
     pub fn as_str(&self) -> &'static str {
         match self {
             Engine::Fast => "fast",
@@ -49,13 +53,19 @@ impl Engine {
     }
 }
 
+/// How a model is trained (stored in the manifest).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default)]
 pub struct TrainConfig {
+    /// Most epochs.
     pub epochs: usize,
+    /// Samples per step.
     pub batch_size: usize,
+    /// Initial learning rate.
     pub lr: f64,
+    /// Learning rate at the end of the cosine schedule.
     pub min_lr: f64,
+    /// AdamW's decoupled weight decay.
     pub weight_decay: f64,
     /// Stop after this many epochs without a better validation loss.
     pub patience: usize,
@@ -65,8 +75,11 @@ pub struct TrainConfig {
     pub class_weighted: bool,
     /// Cosine annealing with warm restarts every `sgdr_period` epochs (doubling), else one cosine.
     pub sgdr_period: Option<usize>,
+    /// Clip each gradient tensor to this L2 norm.
     pub grad_clip: Option<f32>,
+    /// Training-time augmentation.
     pub augment: crate::batch::Augment,
+    /// Seeds initialisation, shuffles, augmentation and dropout.
     pub seed: u64,
     /// Regression loss: Huber with this delta (standardised target units), else MSE.
     pub huber_delta: Option<f64>,
@@ -89,6 +102,7 @@ pub enum KeepEpoch {
 }
 
 impl KeepEpoch {
+    /// `best` or `last`, or an error naming the flag.
     pub fn parse(s: &str) -> Result<KeepEpoch> {
         match s {
             "best" => Ok(KeepEpoch::Best),
@@ -140,19 +154,27 @@ impl TrainConfig {
     }
 }
 
+/// One epoch of training.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct EpochRecord {
+    /// The epoch, from 1.
     pub epoch: usize,
+    /// Its learning rate.
     pub lr: f64,
+    /// Mean training loss.
     pub train_loss: f64,
     /// Classification only (0 for a regression target).
     pub train_accuracy: f64,
+    /// Validation loss.
     pub val_loss: f64,
+    /// Validation accuracy (0 for a regression target).
     pub val_accuracy: f64,
+    /// Wall time, s.
     pub seconds: f64,
     /// Regression: mean absolute error in the target's units.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub train_mae: Option<f64>,
+    /// Regression: validation MAE in the target's units.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub val_mae: Option<f64>,
 }
@@ -167,14 +189,19 @@ struct CheckpointState {
     stale: usize,
 }
 
+/// What a training run returns.
 pub struct TrainOutcome {
     /// The best model (lowest validation loss), in inference mode on the inference device.
     pub model: Classifier,
+    /// Every epoch's record.
     pub history: Vec<EpochRecord>,
+    /// The epoch whose weights `model` holds.
     pub best_epoch: usize,
     /// Training throughput over all epochs run in this process (forward + backward + step).
     pub samples_per_s: f64,
+    /// Training wall time, s.
     pub train_s: f64,
+    /// The epoch a checkpoint resumed from.
     pub resumed_from_epoch: Option<usize>,
     /// The engine that ran the steps.
     pub engine: Engine,
@@ -185,6 +212,7 @@ pub struct TrainOutcome {
 pub struct RunOptions<'a> {
     /// Keep the state after every epoch here; a run finding a matching state resumes from it.
     pub checkpoint_dir: Option<&'a Path>,
+    /// Progress bars on stderr.
     pub show_progress: bool,
     /// Stop (as if interrupted) once this many epochs in total are done.
     pub stop_after_epochs: Option<usize>,

@@ -7,8 +7,11 @@ use touchstone_data::{Dataset, Signal, TaskKind};
 /// One model input: the signal `[B, T, C]`, its padding mask, and the streams (modalities at
 /// their own rates) with theirs.
 pub struct Batch {
+    /// Signals `[B, T, C]`.
     pub x: Tensor<3>,
+    /// `[B, T]`, `true` on padded steps; `None` when nothing is padded.
     pub pad: Option<Tensor<2, Bool>>,
+    /// One entry per stream.
     pub streams: Vec<crate::fusion::StreamBatch>,
 }
 
@@ -16,19 +19,29 @@ pub struct Batch {
 pub struct PreparedStream {
     /// An image (pixels, not time steps).
     pub image: bool,
+    /// Steps (or pixels) every sample is fixed to.
     pub seq_len: usize,
+    /// Channels per step.
     pub channels: usize,
+    /// `[seq_len * channels]` per sample, standardised.
     pub x: Vec<Vec<f32>>,
+    /// `[seq_len]` per sample, `true` on padding.
     pub pad: Vec<Vec<bool>>,
+    /// True when some sample needed padding.
     pub any_padding: bool,
 }
 
 /// A dataset ready for a fixed-length model: `[T * C]` per sample, a padding mask, labels.
 pub struct Prepared {
+    /// Steps every sample is fixed to.
     pub seq_len: usize,
+    /// Channels per step.
     pub channels: usize,
+    /// `[seq_len * channels]` per sample, standardised.
     pub x: Vec<Vec<f32>>,
+    /// `[seq_len]` per sample, `true` on padding.
     pub pad: Vec<Vec<bool>>,
+    /// Class index per sample (all 0 for regression and multi-label).
     pub labels: Vec<usize>,
     /// Regression: the standardised targets (then `labels` are all 0); empty for classification.
     pub values: Vec<f32>,
@@ -40,6 +53,7 @@ pub struct Prepared {
     pub streams: Vec<PreparedStream>,
     /// Multi-label: `[N * L]` 0/1 indicators (then `labels` are all 0); empty otherwise.
     pub multi_hot: Vec<f32>,
+    /// Multi-label: labels per sample (0 otherwise).
     pub n_labels: usize,
 }
 
@@ -93,15 +107,19 @@ impl Prepared {
         Ok(self)
     }
 
+    /// Samples.
     pub fn len(&self) -> usize {
         self.x.len()
     }
+    /// No samples.
     pub fn is_empty(&self) -> bool {
         self.x.is_empty()
     }
+    /// The targets are real values.
     pub fn is_regression(&self) -> bool {
         !self.values.is_empty()
     }
+    /// The targets are label sets.
     pub fn is_multilabel(&self) -> bool {
         self.n_labels > 0
     }
@@ -237,6 +255,7 @@ pub struct Augment {
     /// batch get `degrade_channels` (the leading modality) noised with N(0, 0.7) or zeroed,
     /// half each, so the model learns not to lean on one sensor alone.
     pub degrade: f32,
+    /// Channels of the leading modality that `degrade` noises or zeroes.
     pub degrade_channels: Vec<usize>,
     /// Streams (modalities at their own rates) degraded as the leading modality, whole.
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
@@ -250,10 +269,12 @@ impl Default for Augment {
 }
 
 impl Augment {
+    /// No augmentation at all.
     pub fn none() -> Self {
         Augment { shift: 0.0, scale: 0.0, noise: 0.0, degrade: 0.0, degrade_channels: vec![], degrade_streams: vec![] }
     }
 
+    /// Every augmentation is off.
     pub fn is_none(&self) -> bool {
         self.shift == 0.0
             && self.scale == 0.0

@@ -25,16 +25,22 @@ use burn::tensor::activation::{relu, softmax};
 use burn::tensor::{Bool, Device, Int, Tensor, TensorData};
 use serde::{Deserialize, Serialize};
 
+/// How the modality encoders' latents are combined (thesis chapter 7).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum FusionMethod {
+    /// Late fusion: one linear head per modality, logits summed.
     Late,
+    /// Mixture of experts: per-modality heads mixed by a learned gate.
     Moe,
+    /// Mid fusion: latents concatenated, then an MLP.
     Mid,
+    /// Low-rank multimodal fusion (Liu et al., 2018).
     Lmf,
 }
 
 impl FusionMethod {
+    /// The method's name as model names spell it (`late`, `moe`, `mid`, `lmf`).
     pub fn name(&self) -> &'static str {
         match self {
             FusionMethod::Late => "late",
@@ -45,25 +51,35 @@ impl FusionMethod {
     }
 }
 
+/// Hyper-parameters of a fusion model: one serialisable struct, stored in the model manifest.
 #[derive(Config, Debug, PartialEq)]
 pub struct FusionConfig {
+    /// Input channels per time step of the signal.
     pub n_channels: usize,
+    /// Time steps of the signal.
     pub seq_len: usize,
+    /// Classes.
     pub n_classes: usize,
+    /// How the latents are combined.
     pub method: FusionMethod,
     /// Channel indices of each modality.
     pub modalities: Vec<Vec<usize>>,
+    /// Width of each modality's latent vector.
     #[config(default = 10)]
     pub latent: usize,
+    /// Filters of each convolution of the encoders.
     #[config(default = 64)]
     pub conv_filters: usize,
+    /// Hidden units of the series encoders' LSTM.
     #[config(default = 32)]
     pub lstm_units: usize,
+    /// Width of the encoders' and Mid's hidden layer.
     #[config(default = 128)]
     pub hidden: usize,
     /// LMF's rank.
     #[config(default = 8)]
     pub rank: usize,
+    /// Dropout probability.
     #[config(default = 0.1)]
     pub dropout: f64,
     /// Modalities at their own rates (after the channel groups): channels and steps of each.
@@ -74,7 +90,9 @@ pub struct FusionConfig {
 /// A modality with its own clock, as the model reads it: `seq_len` steps of `channels` values.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 pub struct StreamShape {
+    /// Channels per step (per pixel for an image).
     pub channels: usize,
+    /// Steps (pixels for an image).
     pub seq_len: usize,
     /// An image modality: `seq_len` = height × width pixels, read by the 2-D encoder.
     #[serde(default, skip_serializing_if = "Option::is_none")]
@@ -87,9 +105,13 @@ pub type StreamBatch = (Tensor<3>, Option<Tensor<2, Bool>>);
 /// 3 × (Conv1d k5 s2 + ReLU) → LSTM → FC → FC, for a modality that is a time series.
 #[derive(Module, Debug)]
 pub struct SeriesEncoder {
+    /// The strided convolutions.
     pub convs: Vec<Conv1d>,
+    /// The LSTM over the convolved steps.
     pub lstm: Lstm,
+    /// Hidden layer.
     pub fc: Linear,
+    /// Output layer (the latent).
     pub out: Linear,
     dropout: Dropout,
 }
@@ -97,7 +119,9 @@ pub struct SeriesEncoder {
 /// An MLP for a static modality (one reading per sample).
 #[derive(Module, Debug)]
 pub struct StaticEncoder {
+    /// Hidden layers.
     pub layers: Vec<Linear>,
+    /// Output layer (the latent).
     pub out: Linear,
     dropout: Dropout,
 }
@@ -105,12 +129,17 @@ pub struct StaticEncoder {
 /// 2 × (Conv2d 64 filters 5×5 stride 2 + ReLU) → FC 128 → FC latent, for an image modality.
 #[derive(Module, Debug)]
 pub struct ImageEncoder {
+    /// The strided convolutions.
     pub convs: Vec<Conv2d>,
+    /// Hidden layer.
     pub fc: Linear,
+    /// Output layer (the latent).
     pub out: Linear,
     dropout: Dropout,
+    /// Image height, pixels.
     #[module(skip)]
     pub height: usize,
+    /// Image width, pixels.
     #[module(skip)]
     pub width: usize,
 }
@@ -149,10 +178,14 @@ impl ImageEncoder {
     }
 }
 
+/// The encoder of one modality, by the modality's kind.
 #[derive(Module, Debug)]
 pub enum ModalityEncoder {
+    /// A time series.
     Series(SeriesEncoder),
+    /// One reading per sample.
     Static(StaticEncoder),
+    /// An image.
     Image(ImageEncoder),
 }
 
@@ -228,19 +261,25 @@ impl StaticEncoder {
 /// Per-modality linear heads (Late, and MoE's experts).
 #[derive(Module, Debug)]
 pub struct LateHead {
+    /// One linear head per modality.
     pub heads: Vec<Linear>,
 }
 
+/// Mixture of experts: per-modality linear experts mixed by a gate over all latents.
 #[derive(Module, Debug)]
 pub struct MoeHead {
+    /// One linear head per modality.
     pub experts: Vec<Linear>,
     /// latents → 128 → 64 → M.
     pub gate: Vec<Linear>,
 }
 
+/// Mid fusion: the concatenated latents through an MLP.
 #[derive(Module, Debug)]
 pub struct MidHead {
+    /// Hidden layer.
     pub fc: Linear,
+    /// Output layer (logits).
     pub out: Linear,
     dropout: Dropout,
 }
@@ -252,10 +291,12 @@ pub struct LowRankFusion {
     pub factors: Vec<Param<Tensor<3>>>,
     /// `[rank]`: the weight of each rank-one term.
     pub rank_weights: Param<Tensor<1>>,
+    /// `[out]`.
     pub bias: Param<Tensor<1>>,
 }
 
 impl LowRankFusion {
+    /// Factors for modalities of latent widths `dims`, each of rank `rank`, to `out` outputs.
     pub fn new(dims: &[usize], rank: usize, out: usize, device: &Device) -> Self {
         // Each projection starts with unit variance, so their product does too.
         LowRankFusion {
@@ -290,23 +331,33 @@ impl LowRankFusion {
     }
 }
 
+/// How the latents become logits.
 #[derive(Module, Debug)]
 pub enum FusionHead {
+    /// Late fusion.
     Late(LateHead),
+    /// Mixture of experts.
     Moe(MoeHead),
+    /// Mid fusion.
     Mid(MidHead),
+    /// Low-rank multimodal fusion.
     Lmf(LowRankFusion),
 }
 
+/// A fusion model: one encoder per modality, then the fusion head.
 #[derive(Module, Debug)]
 pub struct Fusion {
+    /// One encoder per modality (the channel groups first, then the streams).
     pub encoders: Vec<ModalityEncoder>,
+    /// The fusion head.
     pub head: FusionHead,
+    /// Channel indices of each channel-group modality.
     #[module(skip)]
     pub channels: Vec<Vec<usize>>,
 }
 
 impl FusionConfig {
+    /// A freshly initialised model.
     pub fn init(&self, device: &Device) -> Fusion {
         let mut mods: Vec<Vec<usize>> =
             if self.modalities.is_empty() && self.n_channels > 0 { vec![(0..self.n_channels).collect()] } else { self.modalities.clone() };

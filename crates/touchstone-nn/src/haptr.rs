@@ -24,13 +24,19 @@ pub struct HaptrConfig {
     pub n_channels: usize,
     /// Time steps (the classifier and the modality attention are sized by it).
     pub seq_len: usize,
+    /// Classes.
     pub n_classes: usize,
+    /// Attention heads per encoder layer.
     pub n_heads: usize,
+    /// Encoder layers.
     pub n_layers: usize,
+    /// Features per step inside the transformer.
     #[config(default = 16)]
     pub d_model: usize,
+    /// Hidden width of the encoder's feed-forward blocks.
     #[config(default = 128)]
     pub d_ff: usize,
+    /// Dropout probability.
     #[config(default = 0.1)]
     pub dropout: f64,
     /// Channel indices of each modality (HAPTR2).
@@ -42,11 +48,12 @@ pub struct HaptrConfig {
 }
 
 impl HaptrConfig {
-    pub fn init(&self, device: &Device) -> Classifier {
+    /// A freshly initialised HAPTR (or HAPTR2 with `modality_attention`).
+    pub fn init(&self, device: &Device) -> crate::Classifier {
         if self.modality_attention {
-            Classifier::Haptr2(Haptr2::new(self, device))
+            crate::Classifier::Haptr2(Haptr2::new(self, device))
         } else {
-            Classifier::Haptr(Haptr::new(self, self.n_channels, device))
+            crate::Classifier::Haptr(Haptr::new(self, self.n_channels, device))
         }
     }
 }
@@ -54,16 +61,24 @@ impl HaptrConfig {
 /// HAPTR: the transformer classifier (also HAPTR2's body).
 #[derive(Module, Debug)]
 pub struct Haptr {
+    /// Channels → `d_model` per step.
     pub projection: Linear,
+    /// LayerNorm after the projection.
     pub projection_norm: LayerNorm,
+    /// The post-norm transformer encoder.
     pub encoder: TransformerEncoder,
+    /// LayerNorm after the encoder.
     pub final_norm: LayerNorm,
+    /// BatchNorm over the time steps of the averaged features.
     pub time_norm: BatchNorm,
+    /// Dropout before the head.
     pub dropout: Dropout,
+    /// `[T]` → logits.
     pub head: Linear,
     /// The `[T, d_model]` sinusoidal table, computed once (it is not a weight).
     #[module(skip)]
     pub positions: Vec<f32>,
+    /// Features per step inside the transformer.
     #[module(skip)]
     pub d_model: usize,
 }
@@ -122,9 +137,13 @@ pub fn positional_table(len: usize, d_model: usize) -> Vec<f32> {
 /// One modality squeezed to one value per step: 1x1 Conv1d + BatchNorm + GELU + dropout.
 #[derive(Module, Debug)]
 pub struct ModalitySqueeze {
+    /// 1×1 convolution of the modality's channels to one.
     pub conv: Conv1d,
+    /// BatchNorm of the squeezed value.
     pub norm: BatchNorm,
+    /// Dropout after the GELU.
     pub dropout: Dropout,
+    /// The modality's channel indices.
     #[module(skip)]
     pub channels: Vec<usize>,
 }
@@ -137,15 +156,22 @@ pub struct ModalitySqueeze {
 /// with `embed_dim = M`, `kdim = vdim = T`.
 #[derive(Module, Debug)]
 pub struct ModalityAttention {
+    /// One squeeze per modality.
     pub squeeze: Vec<ModalitySqueeze>,
+    /// Query projection (`M → M`).
     pub query: Linear,
+    /// Key projection (`T → M`).
     pub key: Linear,
+    /// Value projection (`T → M`).
     pub value: Linear,
+    /// Output projection (`M → M`).
     pub output: Linear,
+    /// Dropout on the attention weights.
     pub dropout: Dropout,
 }
 
 impl ModalityAttention {
+    /// A freshly initialised layer for `cfg`'s modalities and length.
     pub fn new(cfg: &HaptrConfig, device: &Device) -> Self {
         let m = cfg.modalities.len();
         ModalityAttention {
@@ -197,7 +223,9 @@ impl ModalityAttention {
 /// HAPTR2: [`ModalityAttention`] in front of a HAPTR body that sees `C + M` features per step.
 #[derive(Module, Debug)]
 pub struct Haptr2 {
+    /// The Modality Attention Layer.
     pub attention: ModalityAttention,
+    /// The HAPTR body.
     pub body: Haptr,
 }
 
@@ -211,66 +239,6 @@ impl Haptr2 {
         let (attended, weights) = self.attention.forward(x.clone());
         let logits = self.body.forward(Tensor::cat(vec![x, attended], 2), pad);
         (logits, weights)
-    }
-}
-
-/// Either architecture, behind one forward.
-#[derive(Module, Debug)]
-pub enum Classifier {
-    Haptr(Haptr),
-    Haptr2(Haptr2),
-    Tcn(crate::tcn::Tcn),
-    CnnRnn(crate::tcn::CnnRnn),
-    Conv(crate::stiffness::ConvRegressor),
-    Fusion(crate::fusion::Fusion),
-    SpectrogramCnn(crate::spectro::SpectrogramCnn),
-}
-
-/// BatchNorm's running mean and variance are module state, not trainable weights, but burn's
-/// `num_params` visits them too; the thesis and PyTorch count trainable weights only.
-fn batch_norm_running_stats(bn: &BatchNorm) -> usize {
-    2 * bn.gamma.val().dims()[0]
-}
-
-impl Classifier {
-    /// Trainable parameters (what the thesis and PyTorch report).
-    pub fn trainable_params(&self) -> usize {
-        let running = match self {
-            Classifier::Haptr(m) => batch_norm_running_stats(&m.time_norm),
-            Classifier::Haptr2(m) => {
-                batch_norm_running_stats(&m.body.time_norm) + m.attention.squeeze.iter().map(|s| batch_norm_running_stats(&s.norm)).sum::<usize>()
-            }
-            Classifier::Tcn(_) => 0,
-            Classifier::CnnRnn(m) => m.norms().map(batch_norm_running_stats).sum(),
-            Classifier::Conv(m) => m.norms().map(batch_norm_running_stats).sum(),
-            Classifier::Fusion(_) => 0,
-            Classifier::SpectrogramCnn(m) => batch_norm_running_stats(&m.norm),
-        };
-        self.num_params() - running
-    }
-
-    /// → (logits `[B, K]`, modality weights: `[B, T, M]` for HAPTR2, `[B, 1, M]` for the MoE gate).
-    pub fn forward(&self, x: Tensor<3>, pad: Option<Tensor<2, Bool>>) -> (Tensor<2>, Option<Tensor<3>>) {
-        match self {
-            Classifier::Haptr(m) => (m.forward(x, pad), None),
-            Classifier::Haptr2(m) => {
-                let (l, w) = m.forward(x, pad);
-                (l, Some(w))
-            }
-            Classifier::Tcn(m) => (m.forward(x, pad), None),
-            Classifier::CnnRnn(m) => (m.forward(x, pad), None),
-            Classifier::Conv(m) => (m.forward(x), None),
-            Classifier::SpectrogramCnn(m) => (m.forward(x), None),
-            Classifier::Fusion(m) => m.forward(x, pad, Vec::new()),
-        }
-    }
-
-    /// As [`forward`](Self::forward) on a whole batch: the fusion models also read its streams.
-    pub fn forward_batch(&self, b: crate::batch::Batch) -> (Tensor<2>, Option<Tensor<3>>) {
-        match self {
-            Classifier::Fusion(m) => m.forward(b.x, b.pad, b.streams),
-            _ => self.forward(b.x, b.pad),
-        }
     }
 }
 

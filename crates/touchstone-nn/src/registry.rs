@@ -2,33 +2,46 @@
 //! hyper-parameter value each one builds.
 
 use crate::fusion::{FusionConfig, FusionMethod};
-use crate::haptr::{Classifier, HaptrConfig};
+use crate::haptr::HaptrConfig;
 use crate::spectro::SpectrogramCnnConfig;
 use crate::stiffness::{ConvRegressorConfig, RecurrentBlock};
 use crate::tcn::{CnnRnnConfig, TcnConfig};
 use crate::{ModelError, Result};
+use burn::module::Module;
+use burn::nn::BatchNorm;
+use burn::tensor::{Bool, Tensor};
 use serde::{Deserialize, Serialize};
 use touchstone_data::features::{Features, Spectrogram};
 
+/// A model's size: layers, heads and widths grow from light to large.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum Size {
+    /// The smallest (and the only size of single-size families).
     Light,
+    /// Mid-sized.
     Base,
+    /// The largest.
     Large,
 }
 
+/// A model's architecture.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum Family {
+    /// The Haptic Transformer.
     Haptr,
     /// HAPTR with the Modality Attention Layer.
     Haptr2,
+    /// Temporal convolutional network.
     Tcn,
+    /// Convolutions then an LSTM (the thesis's CNN-RNN baseline).
     CnnRnn,
     /// The stiffness regressors (thesis section 2.4.4): CNN, CNN-LSTM, CNN-BiLSTM.
     Cnn,
+    /// Stiffness regressor: convolutions then two stacked LSTMs.
     CnnLstm,
+    /// Stiffness regressor: convolutions then a bidirectional LSTM.
     CnnBiLstm,
     /// Multi-modal fusion (thesis chapter 7): `fusion-late`, `fusion-moe`, `fusion-mid`, `fusion-lmf`.
     Fusion(FusionMethod),
@@ -36,9 +49,12 @@ pub enum Family {
     CnnSpectrogram,
 }
 
+/// A parsed model name: family and size.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 pub struct ModelName {
+    /// The architecture.
     pub family: Family,
+    /// The size.
     pub size: Size,
 }
 
@@ -113,6 +129,74 @@ const NAMES: [&str; MODELS.len()] = {
 
 /// The names of [`MODELS`], in its order.
 pub const MODEL_NAMES: &[&str] = &NAMES;
+
+/// Every network, behind one forward: the one enum a model file holds (a new model is a variant
+/// here, beside its [`MODELS`] row and [`ModelConfig`] variant).
+#[derive(Module, Debug)]
+pub enum Classifier {
+    /// HAPTR.
+    Haptr(crate::haptr::Haptr),
+    /// HAPTR2.
+    Haptr2(crate::haptr::Haptr2),
+    /// TCN.
+    Tcn(crate::tcn::Tcn),
+    /// CNN-RNN.
+    CnnRnn(crate::tcn::CnnRnn),
+    /// The stiffness regressors (CNN, CNN-LSTM, CNN-BiLSTM).
+    Conv(crate::stiffness::ConvRegressor),
+    /// A fusion model.
+    Fusion(crate::fusion::Fusion),
+    /// The spectrogram CNN.
+    SpectrogramCnn(crate::spectro::SpectrogramCnn),
+}
+
+/// BatchNorm's running mean and variance are module state, not trainable weights, but burn's
+/// `num_params` visits them too; the thesis and PyTorch count trainable weights only.
+fn batch_norm_running_stats(bn: &BatchNorm) -> usize {
+    2 * bn.gamma.val().dims()[0]
+}
+
+impl Classifier {
+    /// Trainable parameters (what the thesis and PyTorch report).
+    pub fn trainable_params(&self) -> usize {
+        let running = match self {
+            Classifier::Haptr(m) => batch_norm_running_stats(&m.time_norm),
+            Classifier::Haptr2(m) => {
+                batch_norm_running_stats(&m.body.time_norm) + m.attention.squeeze.iter().map(|s| batch_norm_running_stats(&s.norm)).sum::<usize>()
+            }
+            Classifier::Tcn(_) => 0,
+            Classifier::CnnRnn(m) => m.norms().map(batch_norm_running_stats).sum(),
+            Classifier::Conv(m) => m.norms().map(batch_norm_running_stats).sum(),
+            Classifier::Fusion(_) => 0,
+            Classifier::SpectrogramCnn(m) => batch_norm_running_stats(&m.norm),
+        };
+        self.num_params() - running
+    }
+
+    /// → (logits `[B, K]`, modality weights: `[B, T, M]` for HAPTR2, `[B, 1, M]` for the MoE gate).
+    pub fn forward(&self, x: Tensor<3>, pad: Option<Tensor<2, Bool>>) -> (Tensor<2>, Option<Tensor<3>>) {
+        match self {
+            Classifier::Haptr(m) => (m.forward(x, pad), None),
+            Classifier::Haptr2(m) => {
+                let (l, w) = m.forward(x, pad);
+                (l, Some(w))
+            }
+            Classifier::Tcn(m) => (m.forward(x, pad), None),
+            Classifier::CnnRnn(m) => (m.forward(x, pad), None),
+            Classifier::Conv(m) => (m.forward(x), None),
+            Classifier::SpectrogramCnn(m) => (m.forward(x), None),
+            Classifier::Fusion(m) => m.forward(x, pad, Vec::new()),
+        }
+    }
+
+    /// As [`forward`](Self::forward) on a whole batch: the fusion models also read its streams.
+    pub fn forward_batch(&self, b: crate::batch::Batch) -> (Tensor<2>, Option<Tensor<3>>) {
+        match self {
+            Classifier::Fusion(m) => m.forward(b.x, b.pad, b.streams),
+            _ => self.forward(b.x, b.pad),
+        }
+    }
+}
 
 impl ModelName {
     /// The model called `name` (one of [`MODEL_NAMES`]), or an error listing them.
@@ -192,17 +276,21 @@ pub enum ModelConfig {
     /// First: its required `method` keeps other configs from parsing as a fusion, while
     /// CNN-RNN's all-default fields would swallow a fusion config placed after it.
     Fusion(FusionConfig),
+    /// HAPTR and HAPTR2.
     Haptr(HaptrConfig),
+    /// TCN.
     Tcn(TcnConfig),
     /// Before CNN-RNN (whose all-default fields would swallow it); its required `bins` keeps
     /// the others from parsing as it.
     SpectrogramCnn(SpectrogramCnnConfig),
+    /// CNN-RNN.
     CnnRnn(CnnRnnConfig),
     /// `n_outputs` plays the role of `n_classes` (1 for a regression target).
     Conv(ConvRegressorConfig),
 }
 
 impl ModelConfig {
+    /// A freshly initialised network.
     pub fn init(&self, device: &burn::tensor::Device) -> Classifier {
         match self {
             ModelConfig::Haptr(c) => c.init(device),
@@ -213,6 +301,7 @@ impl ModelConfig {
             ModelConfig::SpectrogramCnn(c) => Classifier::SpectrogramCnn(c.init(device)),
         }
     }
+    /// Time steps the network reads.
     pub fn seq_len(&self) -> usize {
         match self {
             ModelConfig::Haptr(c) => c.seq_len,
@@ -223,6 +312,7 @@ impl ModelConfig {
             ModelConfig::SpectrogramCnn(c) => c.seq_len,
         }
     }
+    /// Channels per step it reads.
     pub fn n_channels(&self) -> usize {
         match self {
             ModelConfig::Haptr(c) => c.n_channels,
@@ -233,6 +323,7 @@ impl ModelConfig {
             ModelConfig::SpectrogramCnn(c) => c.n_channels,
         }
     }
+    /// Outputs: classes (1 for a regression target).
     pub fn n_classes(&self) -> usize {
         match self {
             ModelConfig::Haptr(c) => c.n_classes,
@@ -347,6 +438,7 @@ impl ModelConfig {
         }
     }
 
+    /// Sets the dropout probability.
     pub fn set_dropout(&mut self, p: f64) {
         match self {
             ModelConfig::Haptr(c) => c.dropout = p,

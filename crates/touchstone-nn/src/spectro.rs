@@ -14,17 +14,21 @@ use burn::nn::{BatchNorm, BatchNormConfig, Dropout, DropoutConfig, Linear, Linea
 use burn::tensor::activation::relu;
 use burn::tensor::{Device, Tensor};
 
+/// Hyper-parameters of the spectrogram CNN (Vulpi et al., 2021): one serialisable struct, stored in the model manifest.
 #[derive(Config, Debug, PartialEq)]
 pub struct SpectrogramCnnConfig {
     /// Input features per frame: sensor channels × `bins`.
     pub n_channels: usize,
     /// Frames.
     pub seq_len: usize,
+    /// Classes.
     pub n_classes: usize,
     /// Frequency bins per sensor channel (the front-end's `window / 2 + 1`).
     pub bins: usize,
+    /// Filters of the 3×3 convolution.
     #[config(default = 3)]
     pub filters: usize,
+    /// Kernel size of the 3×3 convolution.
     #[config(default = 3)]
     pub kernel: usize,
     /// Before the output layer (the published network has none).
@@ -32,24 +36,33 @@ pub struct SpectrogramCnnConfig {
     pub dropout: f64,
 }
 
+/// Vulpi et al.'s spectrogram CNN: a 1×1 convolution mixing the sensors, BatchNorm, a 3×3 convolution, a linear layer.
 #[derive(Module, Debug)]
 pub struct SpectrogramCnn {
+    /// 1×1 convolution across the sensor channels.
     pub mix: Conv2d,
+    /// BatchNorm after it.
     pub norm: BatchNorm,
+    /// The 3×3 convolution over frames × bins.
     pub conv: Conv2d,
+    /// Output layer.
     pub out: Linear,
     dropout: Dropout,
+    /// Sensor channels.
     #[module(skip)]
     pub sensors: usize,
+    /// Frequency bins per sensor channel.
     #[module(skip)]
     pub bins: usize,
 }
 
 impl SpectrogramCnnConfig {
+    /// Sensor channels (`n_channels / bins`).
     pub fn sensors(&self) -> usize {
         self.n_channels / self.bins.max(1)
     }
 
+    /// A freshly initialised network.
     pub fn init(&self, device: &Device) -> SpectrogramCnn {
         let s = self.sensors();
         SpectrogramCnn {

@@ -19,6 +19,7 @@ use burn::tensor::activation::relu;
 use burn::tensor::{Device, Tensor};
 use serde::{Deserialize, Serialize};
 
+/// What follows the convolutions of a stiffness regressor.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum RecurrentBlock {
@@ -30,29 +31,44 @@ pub enum RecurrentBlock {
     BiLstm,
 }
 
+/// Hyper-parameters of the CNN / CNN-LSTM / CNN-BiLSTM regressors (thesis section 2.4.4).
 #[derive(Config, Debug, PartialEq)]
 pub struct ConvRegressorConfig {
+    /// Input channels per time step.
     pub n_channels: usize,
+    /// Time steps.
     pub seq_len: usize,
+    /// Outputs (1 for one real target; classes when used as a classifier).
     pub n_outputs: usize,
+    /// What follows the convolutions.
     pub recurrent: RecurrentBlock,
+    /// Hidden units of each LSTM.
     #[config(default = 128)]
     pub lstm_units: usize,
+    /// Dropout probability.
     #[config(default = 0.1)]
     pub dropout: f64,
 }
 
+/// The recurrent layers of a stiffness regressor.
 #[derive(Module, Debug)]
 pub enum Recurrence {
+    /// Two stacked LSTMs.
     Stacked(Vec<Lstm>),
+    /// One bidirectional LSTM.
     Bidirectional(BiLstm),
 }
 
+/// A stiffness regressor: three convolution blocks, an optional recurrence, a fully connected head.
 #[derive(Module, Debug)]
 pub struct ConvRegressor {
+    /// The three convolution blocks.
     pub convs: Vec<ConvBlock>,
+    /// The recurrence (`None`: global average pooling).
     pub recurrence: Option<Recurrence>,
+    /// Fully connected layers (512, 256, 128, 64).
     pub head: Vec<Linear>,
+    /// Output layer.
     pub out: Linear,
     dropout: Dropout,
 }
@@ -61,6 +77,7 @@ pub struct ConvRegressor {
 const HEAD: [usize; 4] = [512, 256, 128, 64];
 
 impl ConvRegressorConfig {
+    /// Filters of the three convolution blocks.
     pub fn filters(&self) -> [usize; 3] {
         match self.recurrent {
             RecurrentBlock::None => [128, 256, 512],
@@ -68,6 +85,7 @@ impl ConvRegressorConfig {
         }
     }
 
+    /// A freshly initialised network.
     pub fn init(&self, device: &Device) -> ConvRegressor {
         let filters = self.filters();
         let mut c_in = self.n_channels;
@@ -110,6 +128,7 @@ impl ConvRegressorConfig {
 }
 
 impl ConvRegressor {
+    /// The BatchNorms of the convolution blocks.
     pub fn norms(&self) -> impl Iterator<Item = &BatchNorm> {
         self.convs.iter().map(|c| &c.norm)
     }

@@ -13,10 +13,14 @@ use burn::nn::{BatchNorm, BatchNormConfig, Dropout, DropoutConfig, Gru, GruConfi
 use burn::tensor::activation::relu;
 use burn::tensor::{Bool, Device, Int, Tensor};
 
+/// Hyper-parameters of a temporal convolutional network.
 #[derive(Config, Debug, PartialEq)]
 pub struct TcnConfig {
+    /// Input channels per time step.
     pub n_channels: usize,
+    /// Time steps.
     pub seq_len: usize,
+    /// Outputs: classes (1 for a regression target).
     pub n_classes: usize,
     /// Residual blocks; block i dilates by 2^i (capped at the sequence length).
     pub levels: usize,
@@ -24,16 +28,22 @@ pub struct TcnConfig {
     pub hidden: usize,
     /// Width of the MLP head's hidden layer.
     pub mlp: usize,
+    /// Kernel size of every convolution.
     #[config(default = 3)]
     pub kernel: usize,
+    /// Dropout probability.
     #[config(default = 0.1)]
     pub dropout: f64,
 }
 
+/// A residual block: two dilated causal convolutions, with a 1×1 skip where the width changes.
 #[derive(Module, Debug)]
 pub struct TcnBlock {
+    /// First dilated convolution.
     pub conv1: Conv1d,
+    /// Second dilated convolution.
     pub conv2: Conv1d,
+    /// 1×1 convolution on the skip path (`None` when the widths agree).
     pub skip: Option<Conv1d>,
     dropout: Dropout,
 }
@@ -54,15 +64,20 @@ impl TcnBlock {
     }
 }
 
+/// A temporal convolutional network: residual blocks, a masked mean over the steps, an MLP head.
 #[derive(Module, Debug)]
 pub struct Tcn {
+    /// The residual blocks.
     pub blocks: Vec<TcnBlock>,
+    /// Hidden layer of the head.
     pub fc: Linear,
+    /// Output layer.
     pub out: Linear,
     dropout: Dropout,
 }
 
 impl TcnConfig {
+    /// A freshly initialised network.
     pub fn init(&self, device: &Device) -> Tcn {
         let blocks = (0..self.levels)
             .map(|i| {
@@ -110,24 +125,34 @@ impl Tcn {
     }
 }
 
+/// Hyper-parameters of the CNN-RNN baseline.
 #[derive(Config, Debug, PartialEq)]
 pub struct CnnRnnConfig {
+    /// Input channels per time step.
     pub n_channels: usize,
+    /// Time steps.
     pub seq_len: usize,
+    /// Classes.
     pub n_classes: usize,
+    /// Convolution blocks.
     #[config(default = 2)]
     pub conv_layers: usize,
+    /// Filters of each convolution.
     #[config(default = 64)]
     pub conv_channels: usize,
+    /// Kernel size of each convolution.
     #[config(default = 5)]
     pub kernel: usize,
     /// `true`: GRU, `false`: LSTM.
     #[config(default = false)]
     pub gru: bool,
+    /// Hidden units of the recurrent layer.
     #[config(default = 64)]
     pub hidden: usize,
+    /// Width of the MLP head's hidden layer.
     #[config(default = 64)]
     pub mlp: usize,
+    /// Dropout probability.
     #[config(default = 0.1)]
     pub dropout: f64,
 }
@@ -135,26 +160,37 @@ pub struct CnnRnnConfig {
 /// Conv1d followed by BatchNorm (ReLU applied by the caller); shared with the stiffness nets.
 #[derive(Module, Debug)]
 pub struct ConvBlock {
+    /// The convolution.
     pub conv: Conv1d,
+    /// Its BatchNorm.
     pub norm: BatchNorm,
 }
 
+/// CNN-RNN's recurrent layer.
 #[derive(Module, Debug)]
 pub enum Recurrent {
+    /// An LSTM.
     Lstm(Lstm),
+    /// A GRU.
     Gru(Gru),
 }
 
+/// The CNN-RNN baseline: convolution blocks, a recurrent layer, an MLP head.
 #[derive(Module, Debug)]
 pub struct CnnRnn {
+    /// The convolution blocks.
     pub convs: Vec<ConvBlock>,
+    /// The recurrent layer.
     pub rnn: Recurrent,
+    /// Hidden layer of the head.
     pub fc: Linear,
+    /// Output layer.
     pub out: Linear,
     dropout: Dropout,
 }
 
 impl CnnRnnConfig {
+    /// A freshly initialised network.
     pub fn init(&self, device: &Device) -> CnnRnn {
         let convs = (0..self.conv_layers)
             .map(|i| ConvBlock {
@@ -181,6 +217,7 @@ impl CnnRnnConfig {
 }
 
 impl CnnRnn {
+    /// The BatchNorms of the convolution blocks.
     pub fn norms(&self) -> impl Iterator<Item = &BatchNorm> {
         self.convs.iter().map(|c| &c.norm)
     }

@@ -24,6 +24,7 @@ use std::path::PathBuf;
 use std::sync::{Arc, Mutex};
 use touchstone_data::learn::{Predict, PredictValue};
 use touchstone_data::{Dataset, Modality, Partition, Sample, Signal, Target, TaskKind};
+use touchstone_eval::experiment;
 use touchstone_eval::protocol::{self, TrainOptions};
 use touchstone_models::infer::WindowClassifier;
 use touchstone_models::TrainedModel;
@@ -107,23 +108,11 @@ fn dataset(
     Ok(ds)
 }
 
-/// `defaults` with the keys of the JSON object `overrides` replaced: the CLI's defaults, and
-/// the Python keyword arguments over them (an unknown key is an error naming it).
+/// `defaults` with the keys of the JSON object `overrides` replaced: the Rust defaults, and the
+/// Python keyword arguments over them (an unknown key is an error naming it).
 fn with_overrides<T: Serialize + DeserializeOwned>(defaults: &T, overrides: &str) -> PyResult<T> {
-    let mut base = serde_json::to_value(defaults).map_err(value_error)?;
     let over: serde_json::Value = serde_json::from_str(overrides).map_err(value_error)?;
-    let (Some(b), Some(o)) = (base.as_object_mut(), over.as_object()) else { return Err(value_error("options: expected a dict")) };
-    for (k, v) in o {
-        if !b.contains_key(k) {
-            let known: Vec<&String> = b.keys().collect();
-            return Err(value_error(format!(
-                "unknown option `{k}`: expected one of {}",
-                known.iter().map(|s| s.as_str()).collect::<Vec<_>>().join(", ")
-            )));
-        }
-        b.insert(k.clone(), v.clone());
-    }
-    serde_json::from_value(base).map_err(value_error)
+    experiment::with_overrides(defaults, &over).map_err(value_error)
 }
 
 /// A trained deep model: a model folder's `TrainedModel`, predicted on the fast path.
@@ -294,7 +283,7 @@ fn fit_deep(
     verbose: bool,
 ) -> PyResult<Model> {
     let ds = dataset(x, y, classes, channels, modalities)?;
-    let defaults = TrainOptions { show_progress: false, ..TrainOptions::new("python:arrays", "haptr2-light", "") };
+    let defaults = TrainOptions { data: "python:arrays".into(), model: "haptr2-light".into(), ..TrainOptions::default() };
     let a = with_overrides(&defaults, options)?;
     let m = py.detach(|| with_notes(verbose, || protocol::fit_dataset(&a, &ds))).map_err(value_error)?;
     Ok(Model { inner: Arc::new(m) })
@@ -427,114 +416,57 @@ fn load<'py>(py: Python<'py>, spec: &str) -> PyResult<Bound<'py, pyo3::types::Py
     Ok(d)
 }
 
-/// Runs the CLI's experiment `command` (`train`, `cv`, `compare`, `robustness`, `eval`) with
-/// `options` (JSON) over its defaults and returns the `report.json` it wrote, as text.
+/// Runs the experiment `command` (one of `experiments()`) with `options` (JSON) over its Rust
+/// defaults and returns its report as JSON text: the `report.json` it wrote, field for field.
 #[pyfunction]
 fn experiment(py: Python<'_>, command: &str, options: &str, verbose: bool) -> PyResult<String> {
     let over: serde_json::Value = serde_json::from_str(options).map_err(value_error)?;
-    with_notes(verbose, || run_experiment(py, command, &over, options))
+    let report = with_notes(verbose, || match command {
+        "cv" => run_cv(py, &over),
+        _ => py.detach(|| experiment::run_json(command, &over)).map_err(value_error),
+    })?;
+    Ok(report.to_string())
 }
 
-fn run_experiment(py: Python<'_>, command: &str, over: &serde_json::Value, options: &str) -> PyResult<String> {
-    let get = |k: &str| over.get(k).and_then(|v| v.as_str()).map(str::to_string).ok_or_else(|| value_error(format!("{command}: `{k}` is required")));
-    let out = PathBuf::from(get("out")?);
-    let rest = |drop: &[&str]| {
-        let mut o = over.clone();
-        if let Some(m) = o.as_object_mut() {
-            for k in drop {
-                m.remove(*k);
-            }
+/// `cv`, whose folds run as interpreters of their own when `jobs` > 1 (burn's generator is one
+/// per process): the one experiment that needs the front door's help.
+fn run_cv(py: Python<'_>, over: &serde_json::Value) -> PyResult<serde_json::Value> {
+    for r in <experiment::Cv as experiment::Experiment>::REQUIRED {
+        if over.get(r).is_none_or(serde_json::Value::is_null) {
+            return Err(value_error(format!("cv: `{r}` is required")));
         }
-        o.to_string()
-    };
-    match command {
-        "train" | "cv" => {
-            let defaults = TrainOptions { show_progress: false, ..TrainOptions::new(&get("data")?, &get("model")?, &out) };
-            let holdout = over.get("holdout").and_then(|v| v.as_f64()).unwrap_or(0.2);
-            let folds = over.get("folds").and_then(|v| v.as_u64()).unwrap_or(5) as usize;
-            let jobs = over.get("jobs").and_then(|v| v.as_u64()).unwrap_or(1) as usize;
-            let fold = over.get("fold").and_then(|v| v.as_u64()).map(|k| k as usize);
-            let merge = over.get("merge").and_then(|v| v.as_bool()).unwrap_or(false);
-            let how = match (fold, merge) {
-                (Some(_), true) => return Err(value_error("cv: `fold` and `merge` exclude each other")),
-                (Some(k), false) => protocol::CvRun::Fold(k),
-                (None, true) => protocol::CvRun::Merge,
-                (None, false) => protocol::CvRun::All { jobs },
-            };
-            let a = with_overrides(&defaults, &rest(&["holdout", "folds", "jobs", "fold", "merge"]))?;
-            // `jobs` > 1: each fold in an interpreter of its own (burn's generator is per process).
-            let python = py.import("sys")?.getattr("executable")?.extract::<String>()?;
-            let launch = |k: usize| -> anyhow::Result<()> {
-                let mut fold_options = over.clone();
-                if let Some(m) = fold_options.as_object_mut() {
-                    m.remove("jobs");
-                    m.insert("fold".into(), k.into());
-                }
-                let out = std::process::Command::new(&python)
-                    .args(["-c", "import sys, touchstone._experiments as e, json; e._run('cv', False, **json.loads(sys.argv[1]))"])
-                    .arg(fold_options.to_string())
-                    .stdin(std::process::Stdio::null())
-                    .output()?;
-                if !out.status.success() {
-                    let err = String::from_utf8_lossy(&out.stderr);
-                    anyhow::bail!("{}", err.lines().rev().find(|l| !l.trim().is_empty()).unwrap_or("the fold process failed"));
-                }
-                Ok(())
-            };
-            py.detach(|| {
-                if command == "train" {
-                    protocol::train(&a, holdout).map(|_| ())
-                } else {
-                    protocol::cross_validate_as(&a, folds, how, Some(&launch), |_, _| {}).map(|_| ())
-                }
-            })
-            .map_err(value_error)?;
-            if let Some(k) = fold {
-                // One fold's report: the fold's own folder.
-                let report = out.join(format!("fold-{k}/report.json"));
-                return std::fs::read_to_string(&report).map_err(|e| value_error(format!("{}: {e}", report.display())));
-            }
-        }
-        "compare" => {
-            let defaults = touchstone_eval::compare::CompareOptions {
-                data: get("data")?,
-                methods: Vec::new(),
-                folds: None,
-                seed: 42,
-                raw: false,
-                epochs: None,
-                out: out.clone(),
-            };
-            let o = with_overrides(&defaults, options)?;
-            py.detach(|| touchstone_eval::compare::run(&o).map(|_| ())).map_err(value_error)?;
-        }
-        "robustness" => {
-            let defaults = touchstone_eval::robustness::RobustnessOptions {
-                model: PathBuf::from(get("model")?),
-                data: get("data")?,
-                split: "test".into(),
-                scenarios: "N,U,0,RN,RU".into(),
-                sweeps: vec!["uniform:0:0.25:11".into()],
-                payload: None,
-                force_channels: None,
-                swing: "60:15".into(),
-                seed: 42,
-                out: out.clone(),
-            };
-            let o = with_overrides(&defaults, options)?;
-            py.detach(|| touchstone_eval::robustness::run(&o).map(|_| ())).map_err(value_error)?;
-        }
-        "eval" => {
-            let split = over.get("split").and_then(|v| v.as_str()).unwrap_or("test").to_string();
-            let calls = over.get("latency_calls").and_then(|v| v.as_u64()).unwrap_or(1000) as usize;
-            let crop = over.get("length_mismatch").and_then(|v| v.as_str()).unwrap_or("error") == "crop";
-            let (model, data) = (PathBuf::from(get("model")?), get("data")?);
-            py.detach(|| protocol::eval(&model, &data, &split, &out, calls, crop).map(|_| ())).map_err(value_error)?;
-        }
-        other => return Err(value_error(format!("unknown experiment `{other}`: expected train, cv, compare, robustness or eval"))),
     }
-    let report = out.join("report.json");
-    std::fs::read_to_string(&report).map_err(|e| value_error(format!("{}: {e}", report.display())))
+    let o: protocol::CvOptions = experiment::with_overrides(&protocol::CvOptions::default(), over).map_err(value_error)?;
+    let python = py.import("sys")?.getattr("executable")?.extract::<String>()?;
+    let launch = |k: usize| -> anyhow::Result<()> {
+        let mut fold_options = over.clone();
+        if let Some(m) = fold_options.as_object_mut() {
+            m.remove("jobs");
+            m.insert("fold".into(), k.into());
+        }
+        let out = std::process::Command::new(&python)
+            .args(["-c", "import sys, touchstone._experiments as e, json; e._run('cv', False, **json.loads(sys.argv[1]))"])
+            .arg(fold_options.to_string())
+            .stdin(std::process::Stdio::null())
+            .output()?;
+        if !out.status.success() {
+            let err = String::from_utf8_lossy(&out.stderr);
+            anyhow::bail!("{}", err.lines().rev().find(|l| !l.trim().is_empty()).unwrap_or("the fold process failed"));
+        }
+        Ok(())
+    };
+    let outcome = py.detach(|| protocol::cv(&o, Some(&launch), |_, _| {})).map_err(value_error)?;
+    serde_json::to_value(outcome).map_err(value_error)
+}
+
+/// Every experiment: `(name, required fields, defaults as JSON)`, the defaults being the Rust
+/// options' `Default` (the CLI's), which the Python functions take as their keyword defaults.
+#[pyfunction]
+fn experiments() -> Vec<(String, Vec<String>, String)> {
+    experiment::EXPERIMENTS
+        .iter()
+        .map(|e| (e.name.to_string(), e.required.iter().map(|r| r.to_string()).collect(), (e.defaults)().to_string()))
+        .collect()
 }
 
 /// The registered method names: `(name, kind, learns classes, learns values, help)`.
@@ -559,6 +491,7 @@ fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(cluster, m)?)?;
     m.add_function(wrap_pyfunction!(load, m)?)?;
     m.add_function(wrap_pyfunction!(experiment, m)?)?;
+    m.add_function(wrap_pyfunction!(experiments, m)?)?;
     m.add_function(wrap_pyfunction!(methods, m)?)?;
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     touchstone_data::set_notes(false);

@@ -170,3 +170,58 @@ def test_estimators_built_from_the_registry_learn(shared):
     X_train, y_train, X_test, y_test = ds.train_test()
     assert ts.OneNnDtwClassifier().fit(X_train, y_train).score(X_test, y_test) >= 0.8
     assert ts.RocketPerChannelClassifier(random_state=0).fit(X_train, y_train).score(X_test, y_test) >= 0.8
+
+
+def test_every_python_default_is_the_rust_default():
+    """Field by field, for every experiment and every estimator: the Python default is the Rust
+    options' `Default` (which the CLI's flags default to, tested on the Rust side)."""
+    import inspect
+    import json
+
+    from touchstone import _estimators, _experiments, _native
+
+    table = {name: (required, json.loads(defaults)) for name, required, defaults in _native.experiments()}
+    assert {fn.rust_name for fn in _experiments.EXPERIMENTS.values()} == set(table), "one Python function per experiment"
+    for py_name, fn in _experiments.EXPERIMENTS.items():
+        required, defaults = table[fn.rust_name]
+        assert getattr(ts, py_name) is fn and py_name in ts.__all__, py_name
+        params = inspect.signature(fn).parameters
+        assert set(params) - {"verbose"} == set(defaults), (py_name, set(params) ^ set(defaults))
+        for field, rust in defaults.items():
+            python = params[field].default
+            if field in required:
+                assert python is inspect.Parameter.empty, (py_name, field)
+            else:
+                # Lists sit in signatures as tuples; JSON compares them as lists.
+                assert json.loads(json.dumps(python)) == rust, (py_name, field, python, rust)
+
+    train, compare, cluster = table["train"][1], table["compare"][1], table["cluster"][1]
+    for name in ts._ESTIMATORS:
+        est = getattr(ts, name)()
+        params = est.get_params()
+        assert params["random_state"] is None, name
+        if isinstance(est, _estimators._Deep):
+            for param, option in _estimators.TRAIN_OPTIONS.items():
+                assert params[param] == train[option], (name, param, params[param], train[option])
+            assert est._options()["seed"] == train["seed"], name
+            if "class_weight" in params:
+                assert (params["class_weight"] is None) == train["no_class_weights"], name
+        elif isinstance(est, _estimators._Classical):
+            assert params["raw"] == compare["raw"], name
+            assert _estimators._seed(params["random_state"], _estimators.COMPARE_DEFAULTS["seed"]) == compare["seed"], name
+        else:
+            assert est._options()["seed"] == cluster["seed"], name
+
+
+def test_experiments_take_lists_as_the_cli_does(tmp_path):
+    """A string for a comma-separated list option is split as the CLI splits it; a required
+    option left out is named."""
+    from touchstone._experiments import _as_option
+
+    assert _as_option("methods", "rocket, knn-dtw", []) == ["rocket", "knn-dtw"]
+    assert _as_option("n", "0,20", [0, 50]) == [0, 20]
+    assert _as_option("sweeps", "gaussian:0.1,0.2", ["uniform:0:0.25:11"]) == ["gaussian:0.1,0.2"]
+    with pytest.raises(TypeError, match="real"):
+        ts.sim2real("ts:x", "cnn", tmp_path / "o")
+    with pytest.raises(ValueError, match="--out: expected an output folder"):
+        ts.train("ts:x", "tcn-light", "")

@@ -6,17 +6,25 @@ use ndarray::Array3;
 use std::path::Path;
 use touchstone_data::formats::npz::{self, Manifest, WriteTargets};
 
+/// A generated dataset's targets.
 pub enum Labels {
+    /// Class indices (terrain).
     Classes(Vec<i64>),
+    /// Real values (stiffness, N/m).
     Reals(Vec<f32>),
 }
 
+/// A simulated dataset, ready to be written as an `npz:` folder.
 pub struct GeneratedDataset {
     /// `[episodes, steps, channels]`.
     pub x: Array3<f32>,
+    /// One target per episode.
     pub y: Labels,
+    /// The group (object or run) of each episode, so splits keep groups together.
     pub groups: Option<Vec<i64>>,
+    /// The manifest (channels, modalities, classes, the parameter table).
     pub manifest: Manifest,
+    /// How the run went (episodes, redraws, time).
     pub stats: RunStats,
 }
 

@@ -32,16 +32,22 @@ use std::fmt::Write as _;
 use touchstone_data::formats::npz::{ChannelRef, Manifest, ManifestModality};
 use touchstone_data::TaskKind;
 
+/// The shape of a squeezed object.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum Shape {
+    /// A sphere.
     Ball,
+    /// A box.
     Box,
+    /// A cylinder.
     Cylinder,
 }
 
 impl Shape {
+    /// Every shape, in name order.
     pub const ALL: [Shape; 3] = [Shape::Ball, Shape::Box, Shape::Cylinder];
+    /// The shape's name (`ball`, `box`, `cylinder`).
     pub fn name(self) -> &'static str {
         match self {
             Shape::Ball => "ball",
@@ -49,6 +55,7 @@ impl Shape {
             Shape::Cylinder => "cylinder",
         }
     }
+    /// The shape called `s`, or an error listing the names.
     pub fn parse(s: &str) -> Result<Shape> {
         Shape::ALL
             .into_iter()
@@ -65,11 +72,15 @@ impl Shape {
     }
 }
 
+/// Recorded samples per episode.
 pub const SAMPLES: usize = 200;
+/// Channels: an accelerometer and a gyroscope on each finger.
 pub const CHANNELS: usize = 12;
+/// The channels' names (left and right finger IMU: `a` acceleration, `w` angular rate).
 pub const CHANNEL_NAMES: [&str; CHANNELS] = ["L_ax", "L_ay", "L_az", "L_wx", "L_wy", "L_wz", "R_ax", "R_ay", "R_az", "R_wx", "R_wy", "R_wz"];
 /// Nominal sample at which the tendon starts pulling, and at which it lets go (half the episode).
 pub const CLOSE_AT: usize = 20;
+/// Nominal sample at which the tendon lets go.
 pub const OPEN_AT: usize = 100;
 /// Samples over which the tension rises to half the squeeze force (0.35 s).
 pub const CLOSE_RAMP: usize = 10;
@@ -79,22 +90,35 @@ pub const CLOSE_RAMP: usize = 10;
 pub struct GripperRanges {
     /// The label: object stiffness (two pads of 2k in series), N/m.
     pub stiffness: Uniform,
+    /// Object size factor on the nominal shape.
     pub size_scale: Uniform,
+    /// Mass of each compliant pad (the object's mass), kg.
     pub pad_mass: Uniform,
+    /// Finger proximal pivot spring, N m/rad.
     pub pivot_stiffness: Uniform,
+    /// Finger flexure hinge springs (each hinge drawn), N m/rad.
     pub flexure_stiffness: Uniform,
+    /// Finger hinge damping, N m s/rad.
     pub hinge_damping: Uniform,
+    /// Tendon tension during the squeeze, N.
     pub tendon_force: Uniform,
+    /// Object offset towards one finger, m.
     pub object_offset_x: Uniform,
+    /// Object offset along the fingers, m.
     pub object_offset_z: Uniform,
+    /// Accelerometer white-noise SD (drawn per episode), m/s².
     pub acc_noise: Uniform,
+    /// Gyroscope white-noise SD (drawn per episode), rad/s.
     pub gyro_noise: Uniform,
+    /// Accelerometer bias per axis, m/s².
     pub acc_bias: Uniform,
+    /// Gyroscope bias per axis, rad/s.
     pub gyro_bias: Uniform,
     /// Shift of the close and open commands, in samples (drawn as integers).
     pub timing_jitter: Uniform,
     /// Range of the distal twist (roll about the finger axis) and yaw hinges, rad.
     pub twist_range: f64,
+    /// Range of the distal yaw hinge, rad.
     pub yaw_range: f64,
 }
 
@@ -122,6 +146,7 @@ impl Default for GripperRanges {
 }
 
 impl GripperRanges {
+    /// The ranges as the manifest's parameter table.
     pub fn table(&self) -> Vec<ParamRange> {
         vec![
             ParamRange::new("stiffness_k", self.stiffness, "N/m", "label: object stiffness (two pads of 2k in series)"),
@@ -144,15 +169,22 @@ impl GripperRanges {
     }
 }
 
+/// What `simulate gripper` generates.
 #[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct GripperConfig {
+    /// Object shapes, drawn in turn.
     pub shapes: Vec<Shape>,
+    /// Episodes (squeezes) to generate.
     pub episodes: usize,
+    /// Seeds every draw: the same seed gives the same dataset.
     pub seed: u64,
+    /// Worker threads (the dataset does not depend on it).
     pub threads: usize,
+    /// Physics time step, s.
     pub timestep: f64,
     /// Physics steps per recorded sample (35 ms at 1 ms).
     pub steps_per_sample: usize,
+    /// The randomised parameters' ranges.
     pub ranges: GripperRanges,
 }
 
@@ -196,21 +228,37 @@ impl Default for GripperConfig {
 /// One episode's drawn parameters.
 #[derive(Debug, Clone, Serialize)]
 pub struct Episode {
+    /// The object's shape.
     pub shape: Shape,
+    /// The object's stiffness (the label), N/m.
     pub k: f64,
+    /// Object size factor.
     pub size_scale: f64,
+    /// Mass of each pad, kg.
     pub pad_mass: f64,
+    /// Each finger's pivot spring, N m/rad.
     pub pivot_stiffness: [f64; 2],
+    /// Each finger's two flexure springs, N m/rad.
     pub flexure_stiffness: [[f64; 2]; 2],
+    /// Hinge damping, N m s/rad.
     pub hinge_damping: f64,
+    /// Tendon tension, N.
     pub tendon_force: f64,
+    /// Object offset (towards a finger, along the fingers), m.
     pub offset: [f64; 2],
+    /// Accelerometer noise SD, m/s².
     pub acc_noise: f64,
+    /// Gyroscope noise SD, rad/s.
     pub gyro_noise: f64,
+    /// Bias of each channel.
     pub bias: [f64; CHANNELS],
+    /// Sample at which the tendon starts pulling.
     pub close_at: usize,
+    /// Sample at which it lets go.
     pub open_at: usize,
+    /// Distal twist hinge range, rad.
     pub twist_range: f64,
+    /// Distal yaw hinge range, rad.
     pub yaw_range: f64,
 }
 
@@ -399,8 +447,11 @@ pub fn hold_phase(ranges: &GripperRanges) -> std::ops::Range<usize> {
 /// Hold-phase statistics of the episodes whose k falls in one bin.
 #[derive(Debug, Clone, Serialize)]
 pub struct KBin {
+    /// Lowest stiffness of the bin, N/m.
     pub k_low: f64,
+    /// Highest stiffness of the bin, N/m.
     pub k_high: f64,
+    /// Episodes in the bin.
     pub episodes: usize,
     /// Mean of |a| over the hold phase and the six accelerometer channels, m/s².
     pub mean_abs_acc: f64,

@@ -12,6 +12,8 @@
 //! are re-drawn, never kept. The generators write the project's generic `npz` directory format.
 // Every dependency is used (checked here for normal dependencies; dev-dependencies by the tests).
 #![cfg_attr(not(test), deny(unused_crate_dependencies))]
+// Every public item is documented (the docs are the API reference: docs.rs, `cargo doc`).
+#![deny(missing_docs)]
 
 pub mod dataset;
 pub mod gripper;
@@ -25,20 +27,34 @@ pub use dataset::{write_dataset, GeneratedDataset};
 pub use params::{ParamRange, Uniform};
 pub use runner::{run_episodes, RunStats};
 
+/// Why a simulation could not run.
 #[derive(Debug, thiserror::Error)]
 pub enum SimError {
+    /// The build has no MuJoCo (the `mujoco` feature is off).
     #[error("this build has no MuJoCo: rebuild with `--features mujoco` after scripts/setup-mujoco.sh")]
     NoMujoco,
+    /// MuJoCo refused the generated MJCF model.
     #[error("MuJoCo rejected the generated model: {0}")]
     Model(String),
+    /// An episode's simulation diverged in every draw the generator allows.
     #[error("episode {index}: the simulation diverged in {attempts} consecutive draws ({last})")]
-    Diverged { index: usize, attempts: usize, last: String },
+    Diverged {
+        /// The episode.
+        index: usize,
+        /// Draws tried.
+        attempts: usize,
+        /// What the last draw reported.
+        last: String,
+    },
+    /// A refused request (an unknown shape, zero episodes, …).
     #[error("{0}")]
     Invalid(String),
+    /// Writing the dataset failed.
     #[error(transparent)]
     Data(#[from] touchstone_data::DataError),
 }
 
+/// `Result` with [`SimError`].
 pub type Result<T> = std::result::Result<T, SimError>;
 
 /// Why one draw of an episode was thrown away.

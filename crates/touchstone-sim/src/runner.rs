@@ -10,13 +10,18 @@ use std::time::Instant;
 /// Draws of one episode before the generator gives up (a model that diverges this often is broken).
 pub const MAX_ATTEMPTS: usize = 20;
 
+/// How a generator run went (stored in the manifest, printed by the CLI).
 #[derive(Debug, Clone, serde::Serialize)]
 pub struct RunStats {
+    /// Episodes generated.
     pub episodes: usize,
     /// Draws thrown away because the simulation diverged (then re-drawn).
     pub redrawn: usize,
+    /// Worker threads.
     pub threads: usize,
+    /// Wall time, s.
     pub seconds: f64,
+    /// Throughput.
     pub episodes_per_s: f64,
 }
 

@@ -30,8 +30,11 @@ use std::fmt::Write as _;
 use touchstone_data::formats::npz::{ChannelRef, Manifest, ManifestModality};
 use touchstone_data::TaskKind;
 
+/// Recorded samples per foot step.
 pub const SAMPLES: usize = 160;
+/// Channels: a force/torque sensor.
 pub const CHANNELS: usize = 6;
+/// The channels' names.
 pub const CHANNEL_NAMES: [&str; CHANNELS] = ["Fx", "Fy", "Fz", "Tx", "Ty", "Tz"];
 /// Height-field resolution (cells per side) over the 0.5 m × 0.5 m patch.
 const HFIELD_CELLS: usize = 50;
@@ -42,23 +45,40 @@ const HFIELD_HALF: f64 = 0.25;
 #[serde(rename_all = "snake_case")]
 pub enum Relief {
     /// Independent random heights per cell, smoothed over `cells` (fibres, blades, grain).
-    Grain { cells: usize },
+    Grain {
+        /// Smoothing width, cells.
+        cells: usize,
+    },
     /// `count` round bumps (stones) of the given radius range.
-    Stones { count: usize, radius: Uniform },
+    Stones {
+        /// Stones on the patch.
+        count: usize,
+        /// Their radius range, m.
+        radius: Uniform,
+    },
     /// Flat tiles with grout grooves every `pitch` metres.
-    Grout { pitch: f64, width: f64 },
+    Grout {
+        /// Tile pitch, m.
+        pitch: f64,
+        /// Groove width, m.
+        width: f64,
+    },
 }
 
 /// The physical properties that define one terrain class (nominal values).
 #[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct TerrainClass {
+    /// The class's name.
     pub name: String,
     /// MuJoCo contact time constant (s) and damping ratio: how hard and how lossy the contact is.
     pub contact_timeconst: f64,
+    /// MuJoCo contact damping ratio.
     pub contact_dampratio: f64,
+    /// Sliding friction coefficient.
     pub friction: f64,
     /// Height-field amplitude (m) and the shape of the relief.
     pub roughness: f64,
+    /// The shape of the relief.
     pub relief: Relief,
     /// Soft layer: spring (N/m), damping (N s/m), thickness before it bottoms out (m); `None` = rigid.
     pub layer: Option<[f64; 3]>,
@@ -101,18 +121,29 @@ impl TerrainClass {
 pub struct TerrainRanges {
     /// Every class property is multiplied by a factor from `[1 - spread, 1 + spread]`.
     pub spread: f64,
+    /// Foot descent speed, m/s.
     pub approach_speed: Uniform,
+    /// Foot height above the surface at the start, m.
     pub start_height: Uniform,
+    /// Leg pitch at touch-down, rad (it swings to −angle/2 during stance).
     pub foot_angle: Uniform,
+    /// Forward hip travel during stance, m.
     pub stride: Uniform,
+    /// Vertical servo target below the surface during stance, m.
     pub preload: Uniform,
     /// Mass carried by the leg (kg); the controller feeds forward `nominal_mass`.
     pub payload: Uniform,
+    /// Mass the vertical servo compensates, kg.
     pub nominal_mass: f64,
+    /// Foot pad spring along the shank, N/m.
     pub foot_stiffness: Uniform,
+    /// Force white-noise SD (drawn per episode), N.
     pub force_noise: Uniform,
+    /// Torque white-noise SD (drawn per episode), N m.
     pub torque_noise: Uniform,
+    /// Force bias per axis, N.
     pub force_bias: Uniform,
+    /// Torque bias per axis, N m.
     pub torque_bias: Uniform,
 }
 
@@ -137,6 +168,7 @@ impl Default for TerrainRanges {
 }
 
 impl TerrainRanges {
+    /// The ranges as the manifest's parameter table.
     pub fn table(&self) -> Vec<ParamRange> {
         vec![
             ParamRange::new(
@@ -161,15 +193,22 @@ impl TerrainRanges {
     }
 }
 
+/// What `simulate terrain` generates.
 #[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct TerrainConfig {
+    /// The terrain classes, drawn in turn.
     pub classes: Vec<TerrainClass>,
+    /// Foot steps to generate.
     pub episodes: usize,
+    /// Seeds every draw: the same seed gives the same dataset.
     pub seed: u64,
+    /// Worker threads (the dataset does not depend on it).
     pub threads: usize,
+    /// Physics time step, s.
     pub timestep: f64,
     /// Physics steps per recorded sample (4 ms at 1 ms: 250 Hz).
     pub steps_per_sample: usize,
+    /// The nuisance ranges and the class spread.
     pub ranges: TerrainRanges,
 }
 
@@ -190,21 +229,37 @@ impl Default for TerrainConfig {
 /// One step's drawn parameters.
 #[derive(Debug, Clone, Serialize)]
 pub struct Step {
+    /// The terrain class (index into the config's classes).
     pub class: usize,
+    /// Contact time constant (s) and damping ratio.
     pub contact: [f64; 2],
+    /// Friction coefficient.
     pub friction: f64,
+    /// Height-field amplitude, m.
     pub roughness: f64,
+    /// Soft layer: spring (N/m), damping (N s/m), thickness (m); `None`: rigid.
     pub layer: Option<[f64; 3]>,
+    /// Inclination about the two horizontal axes, rad.
     pub incline: [f64; 2],
+    /// Foot descent speed, m/s.
     pub approach_speed: f64,
+    /// Start height, m.
     pub start_height: f64,
+    /// Leg pitch at touch-down, rad.
     pub foot_angle: f64,
+    /// Hip travel during stance, m.
     pub stride: f64,
+    /// Servo target below the surface, m.
     pub preload: f64,
+    /// Payload carried, kg.
     pub payload: f64,
+    /// Foot pad spring, N/m.
     pub foot_stiffness: f64,
+    /// Force noise SD, N.
     pub force_noise: f64,
+    /// Torque noise SD, N m.
     pub torque_noise: f64,
+    /// Bias of each channel.
     pub bias: [f64; CHANNELS],
     /// Height-field elevations in [0, 1], row-major `HFIELD_CELLS²`.
     #[serde(skip)]
@@ -264,6 +319,7 @@ impl Step {
             .collect()
     }
 
+    /// The MJCF model of this step's patch and leg.
     pub fn mjcf(&self, cfg: &TerrainConfig) -> String {
         let [tc, dr] = self.contact;
         let mu = self.friction;

@@ -8,11 +8,13 @@ use super::linkage::{cut, Linkage};
 use super::{check_k, Clustering, FitClusters, Points};
 use touchstone_data::{DataError, Result};
 
+/// BIRCH (Zhang et al., 1996): a clustering-feature tree of small subclusters, which agglomerative Ward clustering then groups into `k`.
 #[derive(Debug, Clone, Copy)]
 pub struct Birch {
     /// Largest radius of a leaf subcluster; `None`: half the median nearest-neighbour distance
     /// (over up to 1000 rows), a scale-free default for data of any units.
     pub threshold: Option<f64>,
+    /// Most subclusters a tree node holds before it splits.
     pub branching_factor: usize,
 }
 

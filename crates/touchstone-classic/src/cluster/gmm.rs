@@ -8,10 +8,14 @@ use rand_xoshiro::rand_core::SeedableRng;
 use rand_xoshiro::Xoshiro256Plus;
 use touchstone_data::{DataError, Result};
 
+/// A Gaussian mixture with full covariances, fitted by expectation–maximisation from k-means++ starts.
 #[derive(Debug, Clone, Copy)]
 pub struct GaussianMixture {
+    /// Fits from independent starts; the one of highest likelihood is kept.
     pub restarts: u64,
+    /// Most EM iterations per start.
     pub max_iterations: u64,
+    /// Stops a start when the mean log-likelihood gains less than this.
     pub tolerance: f64,
     /// Added to every covariance diagonal: with ~100 readings per cluster in 72 dimensions a
     /// full covariance is near-singular without it.

@@ -8,10 +8,14 @@ use rand_xoshiro::rand_core::SeedableRng;
 use rand_xoshiro::Xoshiro256Plus;
 use touchstone_data::{DataError, Result};
 
+/// k-means (Lloyd's iterations from k-means++ starts).
 #[derive(Debug, Clone, Copy)]
 pub struct KMeans {
+    /// Fits from independent starts; the one of lowest inertia is kept.
     pub restarts: usize,
+    /// Most Lloyd iterations per start.
     pub max_iterations: u64,
+    /// Stops a start when the centroids move less than this (relative to the data's scale).
     pub tolerance: f64,
 }
 

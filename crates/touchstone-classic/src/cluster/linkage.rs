@@ -4,14 +4,19 @@
 use super::{check_k, condensed_distances, Clustering, FitClusters, Points};
 use touchstone_data::Result;
 
+/// How agglomerative clustering measures the distance between two clusters.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Linkage {
+    /// The mean distance between their members (UPGMA).
     Average,
+    /// The increase in within-cluster variance if they merged.
     Ward,
 }
 
+/// Bottom-up hierarchical clustering, cut at `k` clusters.
 #[derive(Debug, Clone, Copy)]
 pub struct Agglomerative {
+    /// The distance between clusters it merges by.
     pub linkage: Linkage,
 }
 

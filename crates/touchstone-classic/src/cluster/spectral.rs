@@ -7,6 +7,7 @@ use super::{check_k, Clustering, FitClusters, KMeans, Points};
 use faer::{Mat, Side};
 use touchstone_data::{DataError, Result};
 
+/// The similarity graph spectral clustering partitions.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum Affinity {
     /// exp(−γ‖x − y‖²); `None`: γ = 1 / median squared distance (scale-free).
@@ -15,9 +16,12 @@ pub enum Affinity {
     NearestNeighbours(usize),
 }
 
+/// Spectral clustering: k-means on the leading eigenvectors of the normalised graph Laplacian.
 #[derive(Debug, Clone, Copy)]
 pub struct Spectral {
+    /// The similarity graph.
     pub affinity: Affinity,
+    /// The k-means run on the spectral embedding.
     pub kmeans: KMeans,
 }
 

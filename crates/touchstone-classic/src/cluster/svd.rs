@@ -6,6 +6,7 @@ use super::Points;
 use faer::Mat;
 use touchstone_data::{DataError, Result};
 
+/// A truncated singular value decomposition (the dimension reduction in front of the classical clusterers), fitted on uncentred rows.
 #[derive(Debug, Clone)]
 pub struct TruncatedSvd {
     /// `d × dims`, column j the j-th right singular vector.
@@ -15,6 +16,7 @@ pub struct TruncatedSvd {
 }
 
 impl TruncatedSvd {
+    /// Keeps the `dims` leading right singular vectors of `x` (1 ≤ `dims` ≤ min(n, d)).
     pub fn fit(x: &Points, dims: usize) -> Result<TruncatedSvd> {
         if dims == 0 || dims > x.d.min(x.n) {
             return Err(DataError::invalid(format!("truncated SVD to {dims} dimensions: expected 1..={}", x.d.min(x.n))));
@@ -27,6 +29,7 @@ impl TruncatedSvd {
         Ok(TruncatedSvd { components: Mat::from_fn(x.d, dims, |i, j| v[(i, j)]), explained: s[..dims].iter().map(|v| v * v / total).collect() })
     }
 
+    /// `x`'s rows projected onto the kept components (`x` must have the fitted width).
     pub fn transform(&self, x: &Points) -> Result<Points> {
         if x.d != self.components.nrows() {
             return Err(DataError::invalid(format!("truncated SVD fitted on {} features, given {}", self.components.nrows(), x.d)));

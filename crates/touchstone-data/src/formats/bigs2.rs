@@ -16,6 +16,7 @@ use crate::spec::DataSpec;
 const PALMS: [&str; 3] = ["down", "45", "side"];
 const FINGERS: [&str; 3] = ["ff", "mf", "th"];
 
+/// Loads `bigs2:PATH` (see the module docs for the layout and options).
 pub fn load(spec: &DataSpec) -> Result<Dataset> {
     spec.check_options(&["label", "split", "palm"])?;
     let only_palm = spec.option("palm");

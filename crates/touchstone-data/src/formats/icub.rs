@@ -17,6 +17,7 @@ use std::path::Path;
 const FINGERS: [&str; 5] = ["thumb", "index", "middle", "ring", "little"];
 const BLOCK: [usize; 7] = [9, 5, 12, 12, 12, 12, 12];
 
+/// Loads `icub:PATH` (see the module docs for the layout and options).
 pub fn load(spec: &DataSpec) -> Result<Dataset> {
     spec.check_options(&[])?;
     let mut dir = spec.path.clone();

@@ -8,11 +8,15 @@ use std::path::Path;
 
 /// One decoded image: its shape, channel names and pixels.
 pub struct Image {
+    /// Height × width.
     pub shape: ImageShape,
+    /// One name per colour channel (`r`, `g`, `b`, or `gray`).
     pub channel_names: Vec<String>,
+    /// Pixels in row-major order, one channel value per colour, scaled to 0…1.
     pub pixels: Signal,
 }
 
+/// Reads an 8-bit PNG (gray, RGB or RGBA; alpha dropped); errors name the file.
 pub fn read_png(path: &Path) -> Result<Image> {
     let (file, _) = crate::io::open_regular(path, crate::io::max_input_bytes())?;
     let mut decoder = png::Decoder::new(std::io::BufReader::new(file));

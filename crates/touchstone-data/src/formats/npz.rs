@@ -35,13 +35,19 @@ use ndarray_npy::NpzReader;
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 
+/// `manifest.toml` beside `data.npz`: what the arrays mean.
 #[derive(Debug, Default, Clone, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Manifest {
+    /// The dataset's name (default: the folder's).
     pub name: Option<String>,
+    /// Classification (default when `y` holds integers) or regression.
     pub task: Option<TaskKind>,
+    /// Channel names (default `ch0`, `ch1`, …).
     pub channels: Option<Vec<String>>,
+    /// Class names (default `0`, `1`, …).
     pub classes: Option<Vec<String>>,
+    /// Named groups of channels.
     #[serde(default)]
     pub modalities: Vec<ManifestModality>,
     /// Names of the group ids in `groups` (`groups[i]` indexes this list).
@@ -58,23 +64,32 @@ pub struct Manifest {
 #[derive(Debug, Clone, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct ManifestImages {
+    /// The image modality's name.
     pub name: String,
+    /// One path per sample.
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub files: Vec<String>,
+    /// A text file with one path per line, instead of `files`.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub list: Option<String>,
 }
 
+/// One `[[modalities]]` table of the manifest.
 #[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct ManifestModality {
+    /// The modality's name.
     pub name: String,
+    /// Its channels, by index or by name.
     pub channels: Vec<ChannelRef>,
 }
 
+/// A channel named in the manifest: by index or by name.
 #[derive(Debug, Clone, Serialize, Deserialize)]
 #[serde(untagged)]
 pub enum ChannelRef {
+    /// Position in the channel list.
     Index(usize),
+    /// A channel name.
     Name(String),
 }
 
@@ -157,6 +172,7 @@ fn npy_payload_bytes(dict: &str) -> Option<Option<u64>> {
     Some(bytes)
 }
 
+/// Loads `npz:DIR` (`DIR/data.npz` and its `manifest.toml`).
 pub fn load(spec: &DataSpec) -> Result<Dataset> {
     spec.check_options(&["manifest"])?;
     let dir_form = spec.path.is_dir();
@@ -366,7 +382,9 @@ pub const DATA_FILE: &str = "data.npz";
 
 /// What [`write()`] stores as `y`.
 pub enum WriteTargets<'a> {
+    /// Class indices, one per sample.
     Classes(&'a [i64]),
+    /// Real values, one per sample.
     Reals(&'a [f32]),
     /// `[N, L]` 0/1 label indicators (multi-label).
     Labels(&'a Array2<u8>),

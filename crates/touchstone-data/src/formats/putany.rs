@@ -13,6 +13,7 @@ use crate::spec::DataSpec;
 use serde_pickle::{DeOptions, HashableValue, Value};
 use std::path::Path;
 
+/// Loads `putany:PATH` (see the module docs for the layout and options).
 pub fn load(spec: &DataSpec) -> Result<Dataset> {
     spec.check_options(&[])?;
     let path = &spec.path;

@@ -17,8 +17,10 @@ use crate::error::{DataError, Result};
 use crate::spec::DataSpec;
 use std::collections::BTreeMap;
 
+/// The six terrain classes, in label order.
 pub const TERRAINS: [&str; 6] = ["Concrete", "Grass", "Gravel", "Mulch", "Dirt", "Sand"];
 
+/// Loads `qcat:PATH` (see the module docs for the layout and options).
 pub fn load(spec: &DataSpec) -> Result<Dataset> {
     spec.check_options(&["steps", "imu"])?;
     let steps: usize = spec.option_parse("steps", 8)?;

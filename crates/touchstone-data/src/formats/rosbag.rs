@@ -191,19 +191,25 @@ fn xyz(v: &Vector3) -> [f64; 3] {
 /// A topic as the bag declares it (with its schema, so a replay can copy it out).
 #[derive(Debug, Clone)]
 pub struct Topic {
+    /// The topic's name (`/imu/data`).
     pub name: String,
+    /// The message type (`sensor_msgs/msg/Imu`).
     pub type_name: String,
     /// The message encoding (`cdr`).
     pub encoding: String,
     /// The schema's encoding and text (`ros2msg`; empty from sqlite3 storage, which holds none).
     pub schema_encoding: String,
+    /// The schema's bytes.
     pub schema: Vec<u8>,
 }
 
 /// One message: its topic (index into the bag's topics), receive time and CDR bytes.
 pub struct Message {
+    /// Index into the bag's topics.
     pub topic: usize,
+    /// When the recorder received it, ns since the epoch.
     pub receive_ns: i64,
+    /// The serialised (CDR) message.
     pub data: Vec<u8>,
 }
 
@@ -794,6 +800,7 @@ fn labelled_bags(root: &Path) -> Result<Vec<(PathBuf, String)>> {
     Ok(out)
 }
 
+/// Loads `rosbag:PATH` (see the module docs for the topics, clocks and options).
 pub fn load(spec: &DataSpec) -> Result<Dataset> {
     let mut known = windows::OPTIONS.to_vec();
     known.extend(["topics", "names", "joint", "clock", "labels", "label_topic"]);
@@ -898,7 +905,9 @@ pub fn load(spec: &DataSpec) -> Result<Dataset> {
 /// topics on the first one's clock (the others resampled onto it, as `rates=resampled` loads
 /// them), each row's absolute stamp, and the bag's own topics and messages to copy out.
 pub struct Replay {
+    /// The bag read (its folder or file).
     pub bag: PathBuf,
+    /// Names of the chosen topics' channels, in column order.
     pub channel_names: Vec<String>,
     /// Each row's time on the chosen clock (header stamp or receive time), ns since the epoch.
     pub stamps_ns: Vec<i64>,
@@ -906,7 +915,9 @@ pub struct Replay {
     pub rows: Vec<f32>,
     /// The clock's median step, seconds.
     pub dt_s: f32,
+    /// Every topic of the bag.
     pub topics: Vec<Topic>,
+    /// Every message of the bag, in receive order.
     pub messages: Vec<Message>,
 }
 

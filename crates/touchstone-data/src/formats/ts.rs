@@ -11,6 +11,7 @@ use crate::error::{DataError, Result};
 use crate::spec::DataSpec;
 use std::path::{Path, PathBuf};
 
+/// Loads `ts:FILE` (a UEA/UCR `.ts` file; see the module docs for the options).
 pub fn load(spec: &DataSpec) -> Result<Dataset> {
     spec.check_options(&[])?;
     let path = &spec.path;

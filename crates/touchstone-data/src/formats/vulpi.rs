@@ -15,6 +15,7 @@ use crate::spec::DataSpec;
 const IMU_COLS: [&str; 6] = ["wx", "wy", "wz", "ax", "ay", "az"];
 const WHEEL_COLS: [&str; 4] = ["velL", "velR", "curL", "curR"];
 
+/// Loads `vulpi:PATH` (see the module docs for the layout and options).
 pub fn load(spec: &DataSpec) -> Result<Dataset> {
     spec.check_options(&windows::OPTIONS)?;
     let w = Windowing::from_spec(spec)?;

@@ -42,26 +42,44 @@ macro_rules! train_kernel_set {
             #![allow(clippy::too_many_arguments)]
             use super::{Mask, TrainKernels, Work};
             $(#[target_feature(enable = $features)])?
+            /// # Safety
+            /// The CPU must have this kernel set's instruction set: the dispatcher checks it at run time
+            /// before it picks the set (the portable set needs nothing).
             unsafe fn attn_fwd(qkv: &[f32], ctx: &mut [f32], lse: &mut [f32], drop: &mut Vec<u16>, work: &mut Work, t: usize, tp: usize, d: usize, heads: usize, valid: usize, scale: f32, mask: &Mask) {
                 super::attention_forward::<$fma, $width>(qkv, ctx, lse, drop, work, t, tp, d, heads, valid, scale, mask)
             }
             $(#[target_feature(enable = $features)])?
+            /// # Safety
+            /// The CPU must have this kernel set's instruction set: the dispatcher checks it at run time
+            /// before it picks the set (the portable set needs nothing).
             unsafe fn attn_bwd(qkv: &[f32], ctx: &[f32], dctx: &[f32], lse: &[f32], drop: &[u16], dqkv: &mut [f32], kv: &mut Vec<f32>, t: usize, tp: usize, d: usize, heads: usize, valid: usize, scale: f32, mask: &Mask) {
                 super::attention_backward::<$fma, $width>(qkv, ctx, dctx, lse, drop, dqkv, kv, t, tp, d, heads, valid, scale, mask)
             }
             $(#[target_feature(enable = $features)])?
+            /// # Safety
+            /// The CPU must have this kernel set's instruction set: the dispatcher checks it at run time
+            /// before it picks the set (the portable set needs nothing).
             unsafe fn ln_fwd(h: &mut [f32], xhat: &mut Vec<f32>, rstd: &mut Vec<f32>, g: &[f32], b: &[f32], d: usize, tp: usize) {
                 super::ln_forward::<$fma>(h, xhat, rstd, g, b, d, tp)
             }
             $(#[target_feature(enable = $features)])?
+            /// # Safety
+            /// The CPU must have this kernel set's instruction set: the dispatcher checks it at run time
+            /// before it picks the set (the portable set needs nothing).
             unsafe fn ln_bwd(dy: &mut [f32], xhat: &[f32], rstd: &[f32], g: &[f32], dg: &mut [f32], db: &mut [f32], d: usize, tp: usize, tv: usize) {
                 super::ln_backward::<$fma>(dy, xhat, rstd, g, dg, db, d, tp, tv)
             }
             $(#[target_feature(enable = $features)])?
+            /// # Safety
+            /// The CPU must have this kernel set's instruction set: the dispatcher checks it at run time
+            /// before it picks the set (the portable set needs nothing).
             unsafe fn outer(x: &[f32], dy: &[f32], n_in: usize, n_out: usize, tp: usize, tv: usize, gw: &mut [f32], gb: &mut [f32]) {
                 super::outer_acc::<$fma, $width>(x, dy, n_in, n_out, tp, tv, gw, gb)
             }
             $(#[target_feature(enable = $features)])?
+            /// # Safety
+            /// The CPU must have this kernel set's instruction set: the dispatcher checks it at run time
+            /// before it picks the set (the portable set needs nothing).
             unsafe fn gelu_fwd(u: &[f32], g: &mut [f32], mask: &Mask) {
                 for (g, &u) in g.iter_mut().zip(u) {
                     *g = crate::gelu::<$fma>(u);
@@ -69,6 +87,9 @@ macro_rules! train_kernel_set {
                 super::apply_mask(g, mask);
             }
             $(#[target_feature(enable = $features)])?
+            /// # Safety
+            /// The CPU must have this kernel set's instruction set: the dispatcher checks it at run time
+            /// before it picks the set (the portable set needs nothing).
             unsafe fn gelu_bwd(u: &[f32], g: &mut [f32], mask: &Mask) {
                 if mask.on {
                     for (i, (g, &u)) in g.iter_mut().zip(u).enumerate() {
@@ -81,6 +102,9 @@ macro_rules! train_kernel_set {
                 }
             }
             $(#[target_feature(enable = $features)])?
+            /// # Safety
+            /// The CPU must have this kernel set's instruction set: the dispatcher checks it at run time
+            /// before it picks the set (the portable set needs nothing).
             unsafe fn mask(y: &mut [f32], m: &Mask) {
                 super::apply_mask(y, m)
             }
@@ -265,6 +289,10 @@ pub(super) fn outer_acc<const FMA: bool, const W: usize>(
 #[cfg(target_arch = "x86_64")]
 #[inline(always)]
 #[allow(clippy::too_many_arguments)]
+///
+/// # Safety
+/// The CPU must have AVX2 and FMA (the caller's kernel set was picked for them); the slice
+/// lengths are asserted.
 pub(super) unsafe fn outer_avx2(x: &[f32], dy: &[f32], n_in: usize, n_out: usize, tp: usize, tv: usize, gw: &mut [f32]) {
     use std::arch::x86_64::*;
     assert!(tv.is_multiple_of(8) && n_in > 0 && n_out > 0 && x.len() >= (n_in - 1) * tp + tv && dy.len() >= (n_out - 1) * tp + tv);

@@ -98,6 +98,9 @@ impl Mask {
     /// [`Mask::lanes`] for 8 lanes in AVX2 registers.
     #[cfg(target_arch = "x86_64")]
     #[inline(always)]
+    ///
+    /// # Safety
+    /// The CPU must have AVX2 (called only from kernels compiled for it).
     unsafe fn lanes_avx2(&self, u: u32) -> ([f32; 8], u16) {
         use std::arch::x86_64::*;
         let c = |v: u32| _mm256_set1_epi32(v as i32);

@@ -22,7 +22,7 @@
 
 use crate::params::FlatParams;
 use crate::{exp, gelu, madd, resize, Packed, LANES};
-use touchstone_nn::haptr::Classifier;
+use touchstone_nn::Classifier;
 use touchstone_nn::{ModelError, Result};
 
 mod attention;
@@ -305,15 +305,20 @@ fn zeroed(v: &mut Vec<f32>, n: usize) -> &mut Vec<f32> {
 
 /// A training step's inputs: `[B][T * C]` standardised samples, their real steps and labels.
 pub struct StepBatch<'a> {
+    /// `[B][T * C]` standardised samples, end-padded.
     pub x: &'a [f32],
+    /// Real steps of each sample.
     pub valid: &'a [usize],
+    /// Class of each sample.
     pub labels: &'a [usize],
 }
 
 /// What a step reports: the batch's mean loss and how many predictions were right.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct StepResult {
+    /// The batch's mean loss.
     pub loss: f64,
+    /// Correct predictions in the batch.
     pub correct: usize,
 }
 
@@ -321,8 +326,11 @@ pub struct StepResult {
 /// moments; gradients clipped by each tensor's own L2 norm first).
 #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct AdamState {
+    /// Steps taken (for the bias correction).
     pub time: u32,
+    /// First moments, one per parameter.
     pub m: Vec<f32>,
+    /// Second moments, one per parameter.
     pub v: Vec<f32>,
 }
 
@@ -331,7 +339,9 @@ pub struct AdamState {
 pub struct FastTrainer {
     dims: Dims,
     dropout: f32,
+    /// The network's parameters, flat.
     pub params: FlatParams,
+    /// The last step's gradients, one per parameter.
     pub grads: Vec<f32>,
     at: At,
     positions: Vec<f32>,
@@ -340,6 +350,7 @@ pub struct FastTrainer {
     packs: Vec<LayerPacks>,
     caches: Vec<SampleCache>,
     work: Work,
+    /// The optimiser's state.
     pub adam: AdamState,
     /// Per-batch buffers of the time BatchNorm and the classifier.
     batch_bn: Vec<f32>,

@@ -10,7 +10,11 @@ scikit-learn estimators over them.
 from ._native import __version__
 from ._data import Dataset, load
 from ._model import Stream, TrainedModel, load_model
-from ._experiments import compare, cv, evaluate, methods, robustness, train
+from ._experiments import EXPERIMENTS as _EXPERIMENTS, methods
+
+# One function per Rust experiment (`train`, `evaluate`, `cv`, `compare`, ...), generated from
+# the experiment table with the Rust defaults.
+globals().update(_EXPERIMENTS)
 # The estimators import scikit-learn (a second or more): loaded on first use, so a robot's node
 # that only loads a model and predicts pays for numpy and the extension alone.
 from ._registry import class_names as _registered_classes
@@ -35,4 +39,4 @@ def __dir__():
     return sorted(list(globals()) + _ESTIMATORS)
 
 
-__all__ = ["__version__", "Dataset", "load", "TrainedModel", "Stream", "load_model", "train", "cv", "compare", "robustness", "evaluate", "methods", *_ESTIMATORS]
+__all__ = ["__version__", "Dataset", "load", "TrainedModel", "Stream", "load_model", *_EXPERIMENTS, "methods", *_ESTIMATORS]

@@ -19,13 +19,25 @@ from ._arrays import as_series, n_cases, n_channels
 from . import _registry
 from ._model import TrainedModel
 
-DEFAULT_SEED = 42  # the CLI's default --seed, used when random_state is None
+def _rust_defaults(experiment):
+    """The Rust options' defaults of an experiment (`XOptions::default()`, the CLI's)."""
+    for name, _required, defaults in _native.experiments():
+        if name == experiment:
+            return json.loads(defaults)
+    raise KeyError(experiment)
 
 
-def _seed(random_state):
+# The defaults every estimator parameter below takes: the Rust ones, never spelled here.
+TRAIN_DEFAULTS = _rust_defaults("train")
+COMPARE_DEFAULTS = _rust_defaults("compare")
+CLUSTER_DEFAULTS = _rust_defaults("cluster")
+DEFAULT_SEED = TRAIN_DEFAULTS["seed"]  # the CLI's default --seed, used when random_state is None
+
+
+def _seed(random_state, default=DEFAULT_SEED):
     """A 64-bit seed: an int as given, None as the CLI's default, a RandomState drawn from."""
     if random_state is None:
-        return DEFAULT_SEED
+        return default
     if isinstance(random_state, (int, np.integer)):
         return int(random_state) % (1 << 64)
     if isinstance(random_state, np.random.RandomState):
@@ -125,10 +137,12 @@ def _with_params(cls):
     return cls
 
 
-# `train`'s options as estimator parameters (None: chosen from the data, as the CLI does).
-TRAIN = [("epochs", None), ("batch_size", None), ("learning_rate", None), ("patience", None), ("dropout", None), ("weight_decay", None),
-         ("augment", None), ("engine", "fast"), ("features", None), ("keep_epoch", "best"), ("channel_names", None), ("random_state", None),
-         ("verbose", False)]
+# `train`'s options as estimator parameters: the parameter -> the Rust option it sets (None:
+# chosen from the data, as the CLI does). `random_state` sets `seed`, `class_weight`
+# `no_class_weights`.
+TRAIN_OPTIONS = {"epochs": "epochs", "batch_size": "batch_size", "learning_rate": "lr", "patience": "patience", "dropout": "dropout",
+                 "weight_decay": "weight_decay", "augment": "augment", "engine": "engine", "features": "features", "keep_epoch": "keep_epoch"}
+TRAIN = [(p, TRAIN_DEFAULTS[o]) for p, o in TRAIN_OPTIONS.items()] + [("channel_names", None), ("random_state", None), ("verbose", False)]
 CLASSIFY = [("class_weight", "balanced")]
 
 class _Deep(BaseEstimator):
@@ -143,22 +157,8 @@ class _Deep(BaseEstimator):
         return f"{self._family}-{self.size}"
 
     def _options(self):
-        o = {
-            "model": self._model_name(),
-            "seed": _seed(self.random_state),
-            "epochs": self.epochs,
-            "batch_size": self.batch_size,
-            "lr": self.learning_rate,
-            "patience": self.patience,
-            "dropout": self.dropout,
-            "weight_decay": self.weight_decay,
-            "augment": self.augment,
-            "engine": self.engine,
-            "features": self.features,
-            "keep_epoch": self.keep_epoch,
-            "show_progress": False,
-            "latency_calls": 1,
-        }
+        o = {option: getattr(self, p) for p, option in TRAIN_OPTIONS.items()}
+        o.update({"model": self._model_name(), "seed": _seed(self.random_state), "latency_calls": 1})
         weight = getattr(self, "class_weight", "balanced")
         if weight is None:
             o["no_class_weights"] = True
@@ -336,7 +336,7 @@ class _Classical(BaseEstimator):
     def _fit(self, X_raw, X, y, classes):
         _features(self, X_raw, reset=True)
         self._fit_args = (X, y, classes)
-        self.fitted_ = _native.fit_classical(self._name(), X, y, classes, _seed(getattr(self, "random_state", None)), bool(self.raw))
+        self.fitted_ = _native.fit_classical(self._name(), X, y, classes, _seed(self.random_state, COMPARE_DEFAULTS["seed"]), bool(self.raw))
         self.n_params_ = self.fitted_.n_params
         return self
 
@@ -352,7 +352,7 @@ class _Classical(BaseEstimator):
         self.__dict__.update(state)
         if "_fit_args" in state:
             X, y, classes = state["_fit_args"]
-            self.fitted_ = _native.fit_classical(self._name(), X, y, classes, _seed(getattr(self, "random_state", None)), bool(self.raw))
+            self.fitted_ = _native.fit_classical(self._name(), X, y, classes, _seed(self.random_state, COMPARE_DEFAULTS["seed"]), bool(self.raw))
 
 
 class _ClassicalClassifier(ClassifierMixin, _Classical):
@@ -388,7 +388,7 @@ def _classical(name, base, method, doc, seeded=True):
         full += "    random_state : int, RandomState or None (None: the CLI's default seed, 42).\n"
     else:
         full += "    random_state : accepted like every estimator's, and unused: the method draws nothing at random.\n"
-    params = [("raw", False), ("random_state", None)]
+    params = [("raw", COMPARE_DEFAULTS["raw"]), ("random_state", None)]
     return _with_params(type(name, (base,), {"__doc__": full, "_method": method, "_params": params, "__module__": __name__}))
 
 
@@ -433,7 +433,7 @@ class _Clusterer(ClusterMixin, BaseEstimator):
         return self._method
 
     def _options(self):
-        return {"seed": _seed(self.random_state)}
+        return {"seed": _seed(self.random_state, CLUSTER_DEFAULTS["seed"])}
 
     def fit(self, X, y=None):
         X_raw = X
@@ -481,7 +481,7 @@ class DecClustering(_Clusterer):
         return "dec-latent" if self.latent else "dec-raw"
 
     def _options(self):
-        return {"seed": _seed(self.random_state), "dec_pretrain_epochs": self.pretrain_epochs, "dec_batch": self.batch_size, "dec_max_steps": self.max_steps}
+        return {"seed": _seed(self.random_state, CLUSTER_DEFAULTS["seed"]), "dec_pretrain_epochs": self.pretrain_epochs, "dec_batch": self.batch_size, "dec_max_steps": self.max_steps}
 
 
 KMeansClustering = _clusterer("KMeansClustering", "kmeans", "k-means (k-means++ initialisation, several restarts).")

@@ -1,9 +1,41 @@
 """The CLI's experiments from Python: each writes the folder the CLI writes and returns its
-`report.json` as a dict (the same report, field for field)."""
+`report.json` as a dict (the same report, field for field).
+
+The functions are generated from the Rust experiment table (`_native.experiments()`): every
+option of `touchstone_eval`'s `XOptions` is a parameter, with `XOptions::default()` as its
+default, so a default is never spelled a second time here. The required options come first,
+positionally (and `out`, where it has a default); the rest are keyword-only.
+"""
 import json
 import os
 
 from . import _native
+
+# Python names of experiments whose CLI name is not an identifier or reads otherwise here.
+_PYTHON_NAMES = {"eval": "evaluate"}
+# List options the CLI takes comma-separated (`--methods a,b`, `--n 0,50`): a string given for
+# one is split the same way. Other lists (robustness `sweeps`, whose items hold commas) take a
+# string as their one item.
+_COMMA_LISTS = ("methods", "n")
+
+_ABOUT = {
+    "train": "`touchstone train`: trains on the data's train side, tests on its test split (or a hold-out).",
+    "eval": "`touchstone eval`: scores a model folder on a split of the data.",
+    "cv": """`touchstone cv`: grouped, stratified K-fold cross-validation (`out/fold-K/` and the aggregate).
+
+    `jobs`: folds trained at once (the same folds as one at a time). `fold=K`: train only fold K
+    (one task of a cluster job) and return its report; `merge=True`: train nothing, aggregate
+    the finished folds (given the options they ran with). See docs/scale-out.md.""",
+    "ablation": "`touchstone ablation`: the model trained on each modality alone and on all of them.",
+    "sim2real": "`touchstone sim2real`: trained on simulated data plus N real samples, tested on the rest of the real set.",
+    "compare": "`touchstone compare`: several methods on identical splits (accuracy, Acc_min, params, latency).",
+    "robustness": "`touchstone robustness`: degrades the model's held-out data per modality subset.",
+    "cluster": "`touchstone cluster`: groups the samples without labels by each method and scores the groups against the labels.",
+    "silhouette": "`touchstone silhouette`: one clustering method's silhouette for each number of clusters.",
+    "simulate-gripper": "`touchstone simulate gripper`: MuJoCo soft-gripper squeezes written as `npz:out`.",
+    "simulate-terrain": "`touchstone simulate terrain`: MuJoCo foot steps on 8 terrains written as `npz:out`.",
+    "demo": "`touchstone demo`: simulate terrain, train HAPTR2-Light, test, sweep noise, report.",
+}
 
 
 def _run(command, verbose=True, **options):
@@ -12,35 +44,48 @@ def _run(command, verbose=True, **options):
     return json.loads(_native.experiment(command, json.dumps(opts), bool(verbose)))
 
 
-def train(data, model, out, *, holdout=0.2, seed=42, **options):
-    """`touchstone train`: trains on the data's train side, tests on its test split (or a hold-out)."""
-    return _run("train", data=data, model=model, out=out, holdout=holdout, seed=seed, **options)
+def _as_option(name, value, default):
+    """A Python value as the Rust option wants it: a string for a list option split as the CLI
+    splits it (numbers where the default holds numbers), a tuple as a list."""
+    if isinstance(default, list) and isinstance(value, str):
+        if name not in _COMMA_LISTS:
+            return [value]
+        parts = [p.strip() for p in value.split(",") if p.strip()]
+        return [int(p) for p in parts] if default and all(isinstance(d, int) for d in default) else parts
+    if isinstance(value, tuple):
+        return list(value)
+    return value
 
 
-def cv(data, model, out, *, folds=5, seed=42, jobs=1, fold=None, merge=False, **options):
-    """`touchstone cv`: grouped, stratified K-fold cross-validation (`out/fold-K/` and the aggregate).
-
-    `jobs`: folds trained at once (the same folds as one at a time). `fold=K`: train only fold K
-    (one task of a cluster job) and return its report; `merge=True`: train nothing, aggregate
-    the finished folds (given the options they ran with). See docs/scale-out.md."""
-    return _run("cv", data=data, model=model, out=out, folds=folds, seed=seed, jobs=jobs, fold=fold, merge=merge, **options)
+def _signature_default(value):
+    """A default as it sits in a signature: lists as tuples (a signature's default is shared)."""
+    return tuple(value) if isinstance(value, list) else value
 
 
-def compare(data, methods, out, *, folds=None, seed=42, raw=False, epochs=None, verbose=True):
-    """`touchstone compare`: several methods on identical splits (accuracy, Acc_min, params, latency)."""
-    if isinstance(methods, str):
-        methods = [m.strip() for m in methods.split(",") if m.strip()]
-    return _run("compare", verbose, data=data, methods=list(methods), out=out, folds=folds, seed=seed, raw=raw, epochs=epochs)
+def _experiment(name, required, defaults):
+    """The Python function of the experiment `name`."""
+    positional = list(required) + (["out"] if "out" in defaults and "out" not in required else [])
+    keyword = [k for k in defaults if k not in positional]
+    ns = {"_run": _run, "_as_option": _as_option, "_defaults": defaults, "_d": {k: _signature_default(v) for k, v in defaults.items()}}
+    params = [p if p in required else f"{p}=_d[{p!r}]" for p in positional] + ["*"] + [f"{k}=_d[{k!r}]" for k in keyword] + ["verbose=True"]
+    names = positional + keyword
+    body = "    return _run({name!r}, verbose, **{{k: _as_option(k, v, _defaults[k]) for k, v in (({items}))}})\n".format(
+        name=name, items=", ".join(f"({k!r}, {k})" for k in names) + ","
+    )
+    py_name = _PYTHON_NAMES.get(name, name.replace("-", "_"))
+    exec(f"def {py_name}({', '.join(params)}):\n{body}", ns)  # noqa: S102 (one call, generated from the Rust table)
+    fn = ns[py_name]
+    fn.__module__ = __name__
+    fn.__doc__ = _ABOUT.get(name, f"`touchstone {name}`.") + "\n\n    Parameters are the CLI's flags (with `-` as `_`), defaults the CLI's; `verbose=False` silences progress."
+    fn.rust_name = name
+    return py_name, fn
 
 
-def robustness(model, data, out, **options):
-    """`touchstone robustness`: degrades the model's held-out data per modality subset."""
-    return _run("robustness", model=model, data=data, out=out, **options)
-
-
-def evaluate(model, data, out, *, split="test", latency_calls=1000, length_mismatch="error"):
-    """`touchstone eval`: scores a model folder on a split of the data."""
-    return _run("eval", model=model, data=data, out=out, split=split, latency_calls=latency_calls, length_mismatch=length_mismatch)
+EXPERIMENTS = {}
+for _name, _required, _defaults in _native.experiments():
+    _py, _fn = _experiment(_name, _required, json.loads(_defaults))
+    globals()[_py] = _fn
+    EXPERIMENTS[_py] = _fn
 
 
 def methods():
