@@ -8,7 +8,7 @@
 //! is spelled twice — and runs them by name with [`run_json`].
 
 use crate::{ablation, clustering, compare, demo, protocol, robustness, sim2real, simulate};
-use anyhow::{bail, Context, Result};
+use anyhow::{bail, Result};
 use serde::de::DeserializeOwned;
 use serde::Serialize;
 use serde_json::Value;
@@ -86,7 +86,7 @@ fn defaults_of<E: Experiment>() -> Value {
 }
 
 fn run_of<E: Experiment>(over: &Value) -> Result<Value> {
-    let options: E::Options = with_overrides(&E::Options::default(), over).with_context(|| E::NAME.to_string())?;
+    let options: E::Options = with_overrides(&E::Options::default(), over).map_err(|e| anyhow::anyhow!("{}: {e}", E::NAME))?;
     Ok(serde_json::to_value(E::run(&options)?)?)
 }
 

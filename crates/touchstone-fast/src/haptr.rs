@@ -1,7 +1,9 @@
 //! HAPTR and HAPTR2 on the CPU: the transformer body with fused attention, and HAPTR2's
 //! Modality Attention Layer, all feature-major (one time step per lane).
 
-use super::{dense_row, exp, exp2_lanes, exp2_near, fma16, folded_batch_norm, gelu, madd, param, resize, Dense, Kernels, Norm, Packed, LANES};
+use super::{
+    dense_row, exp, exp2_lanes, exp2_near, fma16, folded_batch_norm, gelu, madd, param, resize, AttnShape, Dense, Kernels, Norm, Packed, LANES,
+};
 use touchstone_nn::haptr::{Haptr, ModalityAttention};
 use touchstone_nn::Classifier;
 use touchstone_nn::{ModelError, Result};
@@ -342,7 +344,7 @@ impl FastHaptr {
             }
             for layer in &self.layers {
                 (k.matmul)(&s.h, &layer.qkv, &mut s.qkv, tp);
-                (k.attention)(&s.qkv, &mut s.ctx, &mut s.scores, t, tp, d, heads, valid, scale);
+                (k.attention)(&s.qkv, &mut s.ctx, &mut s.scores, AttnShape { t, tp, d, heads, valid, scale });
                 (k.matmul)(&s.ctx, &layer.out, &mut s.ff, tp);
                 (k.residual_norm)(&mut s.h, Some(&s.ff), &layer.norm1, tp);
                 (k.matmul)(&s.h, &layer.ff1, &mut s.tmp[..ff * tp], tp);
@@ -387,19 +389,8 @@ pub(super) fn residual_norm_t<const FMA: bool>(h: &mut [f32], add: Option<&[f32]
 /// whose bound is larger take the classic two passes (scores and their maximum, then the
 /// exponentials). Softmax is shift-invariant, so both give burn's weights.
 #[inline(always)]
-#[allow(clippy::too_many_arguments)]
-pub(super) fn attention_t<const FMA: bool, const WIDE: bool>(
-    qkv: &[f32],
-    ctx: &mut [f32],
-    scores: &mut [f32],
-    t: usize,
-    tp: usize,
-    d: usize,
-    heads: usize,
-    valid: usize,
-    scale: f32,
-) {
-    crate::with_head_size!(d / heads, attention_dk::<FMA, WIDE>(qkv, ctx, scores, t, tp, d, heads, valid, scale))
+pub(super) fn attention_t<const FMA: bool, const WIDE: bool>(qkv: &[f32], ctx: &mut [f32], scores: &mut [f32], s: AttnShape) {
+    crate::with_head_size!(s.d / s.heads, attention_dk::<FMA, WIDE>(qkv, ctx, scores, s))
 }
 
 /// The widest score bound (base 2) a block may have for the one-pass softmax.
@@ -443,18 +434,8 @@ pub(super) fn bounded_queries<const FMA: bool, const W: usize, const DK: usize>(
 }
 
 #[inline(always)]
-#[allow(clippy::too_many_arguments)]
-fn attention_dk<const FMA: bool, const WIDE: bool, const DK: usize>(
-    qkv: &[f32],
-    ctx: &mut [f32],
-    scores: &mut [f32],
-    t: usize,
-    tp: usize,
-    d: usize,
-    heads: usize,
-    valid: usize,
-    scale: f32,
-) {
+fn attention_dk<const FMA: bool, const WIDE: bool, const DK: usize>(qkv: &[f32], ctx: &mut [f32], scores: &mut [f32], s: AttnShape) {
+    let AttnShape { t, tp, d, heads, valid, scale } = s;
     let scale = scale * std::f32::consts::LOG2_E;
     // `scores` holds the head's keys and values packed key-major, `[valid][2 DK]`, so the
     // per-key loops read one contiguous run (broadcast straight from memory), then the scores
@@ -547,7 +528,7 @@ mod tests {
         let qkv: Vec<f32> = (0..3 * d * tp).map(|i| ((i * 7919) % 1013) as f32 / 300.0 - 1.7).collect();
         for scale in [0.5f32, 30.0] {
             let (mut ctx, mut sc) = (vec![0f32; d * tp], vec![0f32; t * (LANES + 2 * d)]);
-            unsafe { (Kernels::for_this_cpu().attention)(&qkv, &mut ctx, &mut sc, t, tp, d, heads, valid, scale) };
+            unsafe { (Kernels::for_this_cpu().attention)(&qkv, &mut ctx, &mut sc, AttnShape { t, tp, d, heads, valid, scale }) };
             let at = |row: usize, step: usize| qkv[row * tp + step] as f64;
             for h in 0..heads {
                 for i in 0..t {

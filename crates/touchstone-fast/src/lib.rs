@@ -150,7 +150,7 @@ struct Kernels {
     /// `out = b + x · W` for one input vector.
     dense: unsafe fn(&Dense, &[f32], &mut [f32]),
     #[allow(clippy::type_complexity)]
-    attention: unsafe fn(&[f32], &mut [f32], &mut [f32], usize, usize, usize, usize, usize, f32),
+    attention: unsafe fn(&[f32], &mut [f32], &mut [f32], AttnShape),
     gelu: unsafe fn(&mut [f32]),
     residual_norm: unsafe fn(&mut [f32], Option<&[f32]>, &Norm, usize),
     mal: unsafe fn(&haptr::Mal, &mut [f32], usize, usize, usize, &mut haptr::MalBuffers),
@@ -167,11 +167,24 @@ impl std::fmt::Debug for Kernels {
     }
 }
 
+/// One attention call's shape, shared by the inference and training kernels: `t` steps, their
+/// buffers' stride `tp` (padded to the lanes), `valid` real steps, `d` features in `heads` heads,
+/// and the score scale (1/√d_k).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(crate) struct AttnShape {
+    pub(crate) t: usize,
+    pub(crate) tp: usize,
+    pub(crate) d: usize,
+    pub(crate) heads: usize,
+    pub(crate) valid: usize,
+    pub(crate) scale: f32,
+}
+
 macro_rules! kernel_set {
     ($module:ident, $name:literal, $fma:literal, $wide:literal $(, $features:literal)?) => {
         mod $module {
             use super::haptr::{Mal, MalBuffers};
-            use super::{Dense, Kernels, Norm, Packed};
+            use super::{AttnShape, Dense, Kernels, Norm, Packed};
             $(#[target_feature(enable = $features)])?
             /// # Safety
             /// The CPU must have this kernel set's instruction set: the dispatcher checks it at run time
@@ -186,13 +199,12 @@ macro_rules! kernel_set {
             pub unsafe fn dense(l: &Dense, x: &[f32], out: &mut [f32]) {
                 super::dense_row::<$fma>(l, x, out)
             }
-            #[allow(clippy::too_many_arguments)]
             $(#[target_feature(enable = $features)])?
             /// # Safety
             /// The CPU must have this kernel set's instruction set: the dispatcher checks it at run time
             /// before it picks the set (the portable set needs nothing).
-            pub unsafe fn attention(qkv: &[f32], ctx: &mut [f32], scores: &mut [f32], t: usize, tp: usize, d: usize, heads: usize, valid: usize, scale: f32) {
-                super::haptr::attention_t::<$fma, $wide>(qkv, ctx, scores, t, tp, d, heads, valid, scale)
+            pub unsafe fn attention(qkv: &[f32], ctx: &mut [f32], scores: &mut [f32], s: AttnShape) {
+                super::haptr::attention_t::<$fma, $wide>(qkv, ctx, scores, s)
             }
             $(#[target_feature(enable = $features)])?
             /// # Safety

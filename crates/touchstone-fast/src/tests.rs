@@ -50,8 +50,8 @@ fn every_kernel_set_this_cpu_runs_gives_the_same_gelu_and_softmax_weights() {
     let tp = t.div_ceil(LANES) * LANES;
     let qkv: Vec<f32> = (0..3 * d * tp).map(|i| ((i * 7919) % 1013) as f32 / 300.0 - 1.7).collect();
     let (mut c1, mut c2, mut sc) = (vec![0f32; d * tp], vec![0f32; d * tp], vec![0f32; t * (LANES + 2 * d)]);
-    unsafe { (portable::SET.attention)(&qkv, &mut c1, &mut sc, t, tp, d, heads, 30, 0.5) };
-    unsafe { (Kernels::for_this_cpu().attention)(&qkv, &mut c2, &mut sc, t, tp, d, heads, 30, 0.5) };
+    unsafe { (portable::SET.attention)(&qkv, &mut c1, &mut sc, AttnShape { t, tp, d, heads, valid: 30, scale: 0.5 }) };
+    unsafe { (Kernels::for_this_cpu().attention)(&qkv, &mut c2, &mut sc, AttnShape { t, tp, d, heads, valid: 30, scale: 0.5 }) };
     for (a, b) in c1.iter().zip(&c2) {
         assert!((a - b).abs() < 1e-5, "{a} vs {b}");
     }

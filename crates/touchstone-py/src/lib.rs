@@ -24,7 +24,8 @@ use std::path::PathBuf;
 use std::sync::{Arc, Mutex};
 use touchstone_data::learn::{Predict, PredictValue};
 use touchstone_data::{Dataset, Modality, Partition, Sample, Signal, Target, TaskKind};
-use touchstone_eval::experiment;
+// `experiment` is the Python function below; the table of experiments is `table`.
+use touchstone_eval::experiment as table;
 use touchstone_eval::protocol::{self, TrainOptions};
 use touchstone_models::infer::WindowClassifier;
 use touchstone_models::TrainedModel;
@@ -112,7 +113,7 @@ fn dataset(
 /// Python keyword arguments over them (an unknown key is an error naming it).
 fn with_overrides<T: Serialize + DeserializeOwned>(defaults: &T, overrides: &str) -> PyResult<T> {
     let over: serde_json::Value = serde_json::from_str(overrides).map_err(value_error)?;
-    experiment::with_overrides(defaults, &over).map_err(value_error)
+    table::with_overrides(defaults, &over).map_err(value_error)
 }
 
 /// A trained deep model: a model folder's `TrainedModel`, predicted on the fast path.
@@ -423,7 +424,7 @@ fn experiment(py: Python<'_>, command: &str, options: &str, verbose: bool) -> Py
     let over: serde_json::Value = serde_json::from_str(options).map_err(value_error)?;
     let report = with_notes(verbose, || match command {
         "cv" => run_cv(py, &over),
-        _ => py.detach(|| experiment::run_json(command, &over)).map_err(value_error),
+        _ => py.detach(|| table::run_json(command, &over)).map_err(value_error),
     })?;
     Ok(report.to_string())
 }
@@ -431,12 +432,12 @@ fn experiment(py: Python<'_>, command: &str, options: &str, verbose: bool) -> Py
 /// `cv`, whose folds run as interpreters of their own when `jobs` > 1 (burn's generator is one
 /// per process): the one experiment that needs the front door's help.
 fn run_cv(py: Python<'_>, over: &serde_json::Value) -> PyResult<serde_json::Value> {
-    for r in <experiment::Cv as experiment::Experiment>::REQUIRED {
+    for r in <table::Cv as table::Experiment>::REQUIRED {
         if over.get(r).is_none_or(serde_json::Value::is_null) {
             return Err(value_error(format!("cv: `{r}` is required")));
         }
     }
-    let o: protocol::CvOptions = experiment::with_overrides(&protocol::CvOptions::default(), over).map_err(value_error)?;
+    let o: protocol::CvOptions = table::with_overrides(&protocol::CvOptions::default(), over).map_err(value_error)?;
     let python = py.import("sys")?.getattr("executable")?.extract::<String>()?;
     let launch = |k: usize| -> anyhow::Result<()> {
         let mut fold_options = over.clone();
@@ -463,10 +464,7 @@ fn run_cv(py: Python<'_>, over: &serde_json::Value) -> PyResult<serde_json::Valu
 /// options' `Default` (the CLI's), which the Python functions take as their keyword defaults.
 #[pyfunction]
 fn experiments() -> Vec<(String, Vec<String>, String)> {
-    experiment::EXPERIMENTS
-        .iter()
-        .map(|e| (e.name.to_string(), e.required.iter().map(|r| r.to_string()).collect(), (e.defaults)().to_string()))
-        .collect()
+    table::EXPERIMENTS.iter().map(|e| (e.name.to_string(), e.required.iter().map(|r| r.to_string()).collect(), (e.defaults)().to_string())).collect()
 }
 
 /// The registered method names: `(name, kind, learns classes, learns values, help)`.

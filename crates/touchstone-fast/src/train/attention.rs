@@ -22,15 +22,10 @@ pub(super) fn attention_forward<const FMA: bool, const W: usize>(
     lse: &mut [f32],
     drop: &mut Vec<u16>,
     work: &mut Work,
-    t: usize,
-    tp: usize,
-    d: usize,
-    heads: usize,
-    valid: usize,
-    scale: f32,
+    s: AttnShape,
     mask: &Mask,
 ) {
-    crate::with_head_size!(d / heads, attn_fwd::<FMA, W>(qkv, ctx, lse, drop, work, t, tp, d, heads, valid, scale, mask))
+    crate::with_head_size!(s.d / s.heads, attn_fwd::<FMA, W>(qkv, ctx, lse, drop, work, s, mask))
 }
 
 /// The head's keys and values key-major, `[valid][2 DK]`, so a key's features are contiguous.
@@ -61,14 +56,10 @@ pub(super) fn attn_fwd<const FMA: bool, const W: usize, const DK: usize>(
     lse: &mut [f32],
     drop: &mut Vec<u16>,
     work: &mut Work,
-    t: usize,
-    tp: usize,
-    d: usize,
-    heads: usize,
-    valid: usize,
-    scale: f32,
+    s: AttnShape,
     mask: &Mask,
 ) {
+    let AttnShape { t, tp, d, heads, valid, scale } = s;
     // Scores in base 2 (the queries carry log2 e); `lse` is kept in base 2 as well.
     let scale = scale * std::f32::consts::LOG2_E;
     // The kept weights as bits, one word per (head, query block, key), for the backward pass.
@@ -161,15 +152,10 @@ pub(super) fn attention_backward<const FMA: bool, const W: usize>(
     drop: &[u16],
     dqkv: &mut [f32],
     kv: &mut Vec<f32>,
-    t: usize,
-    tp: usize,
-    d: usize,
-    heads: usize,
-    valid: usize,
-    scale: f32,
+    s: AttnShape,
     mask: &Mask,
 ) {
-    crate::with_head_size!(d / heads, attn_bwd::<FMA, W>(qkv, ctx, dctx, lse, drop, dqkv, kv, t, tp, d, heads, valid, scale, mask))
+    crate::with_head_size!(s.d / s.heads, attn_bwd::<FMA, W>(qkv, ctx, dctx, lse, drop, dqkv, kv, s, mask))
 }
 
 #[inline(always)]
@@ -182,15 +168,11 @@ pub(super) fn attn_bwd<const FMA: bool, const W: usize, const DK: usize>(
     drop: &[u16],
     dqkv: &mut [f32],
     scratch: &mut Vec<f32>,
-    t: usize,
-    tp: usize,
-    d: usize,
-    heads: usize,
-    valid: usize,
-    scale: f32,
+    s: AttnShape,
     mask: &Mask,
 ) {
-    let _ = t; // the dropout bits came from the forward pass
+    // `t` is unused: the dropout bits came from the forward pass.
+    let AttnShape { tp, d, heads, valid, scale, .. } = s;
     dqkv.iter_mut().for_each(|v| *v = 0.0);
     let tv = valid.div_ceil(W) * W;
     // Scores in base 2 as in the forward pass; the gradients are w.r.t. the natural scores.

@@ -14,9 +14,9 @@ pub(super) struct TrainKernels {
     pub(super) name: &'static str,
     pub(super) matmul: unsafe fn(&[f32], &Packed, &mut [f32], usize),
     #[allow(clippy::type_complexity)]
-    pub(super) attn_fwd: unsafe fn(&[f32], &mut [f32], &mut [f32], &mut Vec<u16>, &mut Work, usize, usize, usize, usize, usize, f32, &Mask),
+    pub(super) attn_fwd: unsafe fn(&[f32], &mut [f32], &mut [f32], &mut Vec<u16>, &mut Work, AttnShape, &Mask),
     #[allow(clippy::type_complexity)]
-    pub(super) attn_bwd: unsafe fn(&[f32], &[f32], &[f32], &[f32], &[u16], &mut [f32], &mut Vec<f32>, usize, usize, usize, usize, usize, f32, &Mask),
+    pub(super) attn_bwd: unsafe fn(&[f32], &[f32], &[f32], &[f32], &[u16], &mut [f32], &mut Vec<f32>, AttnShape, &Mask),
     pub(super) ln_fwd: unsafe fn(&mut [f32], &mut Vec<f32>, &mut Vec<f32>, &[f32], &[f32], usize, usize),
     #[allow(clippy::type_complexity)]
     pub(super) ln_bwd: unsafe fn(&mut [f32], &[f32], &[f32], &[f32], &mut [f32], &mut [f32], usize, usize, usize),
@@ -40,20 +40,20 @@ macro_rules! train_kernel_set {
     ($module:ident, $name:literal, $fma:literal, $width:literal, $inference:path $(, $features:literal)?) => {
         pub(super) mod $module {
             #![allow(clippy::too_many_arguments)]
-            use super::{Mask, TrainKernels, Work};
+            use super::{AttnShape, Mask, TrainKernels, Work};
             $(#[target_feature(enable = $features)])?
             /// # Safety
             /// The CPU must have this kernel set's instruction set: the dispatcher checks it at run time
             /// before it picks the set (the portable set needs nothing).
-            unsafe fn attn_fwd(qkv: &[f32], ctx: &mut [f32], lse: &mut [f32], drop: &mut Vec<u16>, work: &mut Work, t: usize, tp: usize, d: usize, heads: usize, valid: usize, scale: f32, mask: &Mask) {
-                super::attention_forward::<$fma, $width>(qkv, ctx, lse, drop, work, t, tp, d, heads, valid, scale, mask)
+            unsafe fn attn_fwd(qkv: &[f32], ctx: &mut [f32], lse: &mut [f32], drop: &mut Vec<u16>, work: &mut Work, s: AttnShape, mask: &Mask) {
+                super::attention_forward::<$fma, $width>(qkv, ctx, lse, drop, work, s, mask)
             }
             $(#[target_feature(enable = $features)])?
             /// # Safety
             /// The CPU must have this kernel set's instruction set: the dispatcher checks it at run time
             /// before it picks the set (the portable set needs nothing).
-            unsafe fn attn_bwd(qkv: &[f32], ctx: &[f32], dctx: &[f32], lse: &[f32], drop: &[u16], dqkv: &mut [f32], kv: &mut Vec<f32>, t: usize, tp: usize, d: usize, heads: usize, valid: usize, scale: f32, mask: &Mask) {
-                super::attention_backward::<$fma, $width>(qkv, ctx, dctx, lse, drop, dqkv, kv, t, tp, d, heads, valid, scale, mask)
+            unsafe fn attn_bwd(qkv: &[f32], ctx: &[f32], dctx: &[f32], lse: &[f32], drop: &[u16], dqkv: &mut [f32], kv: &mut Vec<f32>, s: AttnShape, mask: &Mask) {
+                super::attention_backward::<$fma, $width>(qkv, ctx, dctx, lse, drop, dqkv, kv, s, mask)
             }
             $(#[target_feature(enable = $features)])?
             /// # Safety

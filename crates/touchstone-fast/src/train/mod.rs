@@ -21,7 +21,7 @@
 //! running statistics included).
 
 use crate::params::FlatParams;
-use crate::{exp, gelu, madd, resize, Packed, LANES};
+use crate::{exp, gelu, madd, resize, AttnShape, Packed, LANES};
 use touchstone_nn::Classifier;
 use touchstone_nn::{ModelError, Result};
 

@@ -54,7 +54,7 @@ pub(super) unsafe fn forward_sample(k: &TrainKernels, net: &NetRef, cache: &mut 
         resize(&mut lc.x1, d * tp);
         resize(&mut lc.u, ff * tp);
         (k.matmul)(&lc.x, &pk.qkv, &mut lc.qkv, tp);
-        (k.attn_fwd)(&lc.qkv, &mut lc.ctx, &mut lc.lse, &mut lc.drop, work, t, tp, d, heads, valid, scale, &masks.site(site, sample));
+        (k.attn_fwd)(&lc.qkv, &mut lc.ctx, &mut lc.lse, &mut lc.drop, work, AttnShape { t, tp, d, heads, valid, scale }, &masks.site(site, sample));
         // x1 = LN1(x + dropout(out(ctx)))
         (k.matmul)(&lc.ctx, &pk.out, &mut work.tmp[..d * tp], tp);
         (k.mask)(&mut work.tmp[..d * tp], &masks.site(site + 1, sample));
@@ -174,12 +174,7 @@ pub(super) unsafe fn backward_sample(
             &lc.drop,
             &mut work.dqkv,
             &mut work.kv,
-            t,
-            tp,
-            d,
-            heads,
-            valid,
-            scale,
+            AttnShape { t, tp, d, heads, valid, scale },
             &masks.site(site, sample),
         );
         for (j, (w, b)) in [la.q, la.k, la.v].into_iter().enumerate() {

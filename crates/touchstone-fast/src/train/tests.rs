@@ -261,7 +261,7 @@ fn training_attention_forward_equals_softmax_attention_on_both_sides_of_the_scor
             (0..3 * d * tp).map(|i| ((mix(i as u32) as f32 / u32::MAX as f32) - 0.5) * if i < d * tp { scale_q } else { 1.0 }).collect();
         let (mut ctx, mut lse, mut drop, mut work) = (vec![0f32; d * tp], vec![0f32; heads * tp], Vec::new(), Work::default());
         let scale = 1.0 / (dk as f32).sqrt();
-        attention_forward::<false, 16>(&qkv, &mut ctx, &mut lse, &mut drop, &mut work, t, tp, d, heads, valid, scale, &no_dropout);
+        attention_forward::<false, 16>(&qkv, &mut ctx, &mut lse, &mut drop, &mut work, AttnShape { t, tp, d, heads, valid, scale }, &no_dropout);
         // The widest score bound (base 2) of head 0, to see that each case takes its branch.
         let norm = |r: usize, j: usize| (0..dk).map(|f| qkv[(r + f) * tp + j].powi(2)).sum::<f32>().sqrt();
         let k_max = (0..valid).map(|j| norm(d, j)).fold(0f32, f32::max);

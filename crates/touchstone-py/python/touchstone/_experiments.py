@@ -38,7 +38,7 @@ _ABOUT = {
 }
 
 
-def _run(command, verbose=True, **options):
+def _run(command, verbose=True, /, **options):
     """Progress lines (one per epoch, fold, method) go to stderr unless `verbose=False`."""
     opts = {k: (os.fspath(v) if isinstance(v, os.PathLike) else v) for k, v in options.items() if v is not None}
     return json.loads(_native.experiment(command, json.dumps(opts), bool(verbose)))
@@ -67,9 +67,11 @@ def _experiment(name, required, defaults):
     positional = list(required) + (["out"] if "out" in defaults and "out" not in required else [])
     keyword = [k for k in defaults if k not in positional]
     ns = {"_run": _run, "_as_option": _as_option, "_defaults": defaults, "_d": {k: _signature_default(v) for k, v in defaults.items()}}
-    params = [p if p in required else f"{p}=_d[{p!r}]" for p in positional] + ["*"] + [f"{k}=_d[{k!r}]" for k in keyword] + ["verbose=True"]
+    params = [p if p in required else f"{p}=_d[{p!r}]" for p in positional] + ["*"] + [f"{k}=_d[{k!r}]" for k in keyword] + ["verbose=True", "**unknown"]
     names = positional + keyword
-    body = "    return _run({name!r}, verbose, **{{k: _as_option(k, v, _defaults[k]) for k, v in (({items}))}})\n".format(
+    # A misspelt option reaches Rust, which refuses it by name with the list of the known ones
+    # (`unknown option `bogus`: expected one of ...`), as the CLI does.
+    body = "    return _run({name!r}, verbose, **unknown, **{{k: _as_option(k, v, _defaults[k]) for k, v in (({items}))}})\n".format(
         name=name, items=", ".join(f"({k!r}, {k})" for k in names) + ","
     )
     py_name = _PYTHON_NAMES.get(name, name.replace("-", "_"))
