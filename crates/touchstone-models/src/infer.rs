@@ -337,7 +337,7 @@ impl TrainedModel {
         }
         let signals = self.signals_only(signals)?;
         let mut out = Vec::with_capacity(signals.len() * self.manifest.class_names.len());
-        self.with_fast(|fast| {
+        let on_fast = self.with_fast(|fast| {
             self.fast_outputs(fast, &signals, &[], |fast, inputs| {
                 let logits = fast.forward(inputs[0], &inputs[1..], None);
                 let max = logits.iter().fold(f32::NEG_INFINITY, |m, &v| m.max(v));
@@ -346,7 +346,12 @@ impl TrainedModel {
                 let sum: f32 = out[start..].iter().sum();
                 out[start..].iter_mut().for_each(|v| *v /= sum);
             })
-        })??;
+        });
+        match on_fast {
+            Ok(done) => done?,
+            // A network without a fast path: burn's forward pass.
+            Err(_) => return Ok(self.predictions(&signals, &[], Path::Burn)?.into_iter().flat_map(|p| p.probabilities).collect()),
+        }
         if let Some(i) = out.iter().position(|v| !v.is_finite()) {
             return Err(non_finite(&self.manifest.model, i / self.manifest.class_names.len().max(1)));
         }
@@ -590,7 +595,7 @@ impl<M: std::borrow::Borrow<TrainedModel>> WindowClassifier<M> {
             )));
         }
         let n = model.seq_len() * model.manifest.channel_names.len();
-        let fast = model.fast()?;
+        let fast = model.fast().map_err(|e| ModelError::Invalid(format!("{}: {e} (streaming needs one)", model.manifest.model)))?;
         // With a front-end, the ring holds raw rows: the window goes through the same front-end
         // and standardiser calls as an offline sample.
         Ok(WindowClassifier { owner, fast, ring: vec![0.0; n], next: 0, filled: 0, window: vec![0.0; n], weights: Vec::new() })
