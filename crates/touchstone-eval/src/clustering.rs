@@ -661,12 +661,11 @@ impl Default for ClusterRunOptions {
 }
 
 /// `cluster`: every named method over `seeds` seeds, scored against the labels.
-pub fn cluster(o: &ClusterRunOptions) -> Result<ClusterReport> {
+pub fn cluster(o: &ClusterRunOptions) -> anyhow::Result<ClusterReport> {
     let names = parse_methods(&o.method)?;
-    let ds = touchstone_data::load(&o.common.data)?;
-    ds.require_classification()?;
+    let ds = crate::protocol::load_classification(&o.common.data)?;
     let k = o.clusters.unwrap_or_else(|| ds.n_classes());
-    benchmark(&ds, &o.common.data, &names, k, &o.common.options(o.seeds)?, &o.common.out)
+    Ok(benchmark(&ds, &o.common.data, &names, k, &o.common.options(o.seeds)?, &o.common.out)?)
 }
 
 /// `touchstone silhouette`'s options.
@@ -691,13 +690,12 @@ impl Default for SilhouetteOptions {
 }
 
 /// `silhouette`: one method's silhouette for each number of clusters.
-pub fn silhouette(o: &SilhouetteOptions) -> Result<SilhouetteReport> {
+pub fn silhouette(o: &SilhouetteOptions) -> anyhow::Result<SilhouetteReport> {
     let names = parse_methods(&o.method)?;
     if names.len() != 1 {
-        return Err(ModelError::Invalid(format!("silhouette: name one method (got {})", names.join(","))));
+        anyhow::bail!("silhouette: name one method (got {})", names.join(","));
     }
     let counts = parse_counts(&o.clusters)?;
-    let ds = touchstone_data::load(&o.common.data)?;
-    ds.require_classification()?;
-    silhouette_analysis(&ds, &o.common.data, &names[0], &counts, &o.common.options(1)?, &o.common.out)
+    let ds = crate::protocol::load_classification(&o.common.data)?;
+    Ok(silhouette_analysis(&ds, &o.common.data, &names[0], &counts, &o.common.options(1)?, &o.common.out)?)
 }

@@ -141,17 +141,6 @@ pub fn run(o: &DemoOptions) -> Result<DemoReport> {
     let sweep = robustness::gaussian_noise_sweep(&model, &te, &NOISE_LEVELS, seed)?;
 
     let total_s = start.elapsed().as_secs_f64();
-    let json = DemoReport {
-        report: report.clone(),
-        noise_sweep: sweep.clone(),
-        simulation: sim_stats.clone(),
-        dataset: data_spec.clone(),
-        model_dir: model_dir.display().to_string(),
-        quick,
-        seed,
-        total_s,
-    };
-    io::write_json_atomic(&out.join("report.json"), &json)?;
     let title = format!("haptr2-light on simulated terrain ({split})");
     plot::confusion_png(&out.join("confusion.png"), &report.scores.confusion, &model.manifest.class_names, &title)?;
     robustness::sweep_png(&out.join("noise.png"), &sweep, "haptr2-light: test accuracy under sensor noise")?;
@@ -168,5 +157,16 @@ pub fn run(o: &DemoOptions) -> Result<DemoReport> {
         if quick { " --quick" } else { "" },
     );
     io::write_atomic(&out.join("report.md"), md.as_bytes())?;
-    Ok(json)
+    let demo = DemoReport {
+        report,
+        noise_sweep: sweep,
+        simulation: sim_stats,
+        dataset: data_spec,
+        model_dir: model_dir.display().to_string(),
+        quick,
+        seed,
+        total_s,
+    };
+    io::write_json_atomic(&out.join("report.json"), &demo)?;
+    Ok(demo)
 }

@@ -56,8 +56,8 @@ experiments! {
     Sim2Real: "sim2real", ["data", "model", "out", "real"], sim2real::Sim2RealOptions, sim2real::Sim2RealReport, |o| sim2real::run(o);
     Compare: "compare", ["data", "methods", "out"], compare::CompareOptions, compare::CompareReport, |o| compare::run(o);
     Robustness: "robustness", ["model", "data", "out"], robustness::RobustnessOptions, robustness::RobustnessReport, |o| robustness::run(o);
-    Cluster: "cluster", ["data", "out"], clustering::ClusterRunOptions, clustering::ClusterReport, |o| Ok(clustering::cluster(o)?);
-    Silhouette: "silhouette", ["data", "out"], clustering::SilhouetteOptions, clustering::SilhouetteReport, |o| Ok(clustering::silhouette(o)?);
+    Cluster: "cluster", ["data", "out"], clustering::ClusterRunOptions, clustering::ClusterReport, |o| clustering::cluster(o);
+    Silhouette: "silhouette", ["data", "out"], clustering::SilhouetteOptions, clustering::SilhouetteReport, |o| clustering::silhouette(o);
     SimulateGripper: "simulate-gripper", ["out"], simulate::GripperOptions, simulate::SimulationReport, |o| simulate::gripper(o);
     SimulateTerrain: "simulate-terrain", ["out"], simulate::TerrainOptions, simulate::SimulationReport, |o| simulate::terrain(o);
     Demo: "demo", [], demo::DemoOptions, demo::DemoReport, |o| demo::run(o);
@@ -71,7 +71,8 @@ pub struct Entry {
     pub required: &'static [&'static str],
     /// The defaults (`Options::default()`) as a JSON object.
     pub defaults: fn() -> Value,
-    /// Runs with the JSON object's fields over the defaults; returns the report as JSON.
+    /// Runs with the JSON object's fields over the defaults ([`options_of`]); returns the
+    /// report as JSON.
     pub run: fn(&Value) -> Result<Value>,
 }
 
@@ -86,8 +87,18 @@ fn defaults_of<E: Experiment>() -> Value {
 }
 
 fn run_of<E: Experiment>(over: &Value) -> Result<Value> {
-    let options: E::Options = with_overrides(&E::Options::default(), over).map_err(|e| anyhow::anyhow!("{}: {e}", E::NAME))?;
-    Ok(serde_json::to_value(E::run(&options)?)?)
+    Ok(serde_json::to_value(E::run(&options_of::<E>(over)?)?)?)
+}
+
+/// `E`'s options from the JSON object `over`: every required field given, the others over the
+/// defaults (an unknown one refused by name).
+pub fn options_of<E: Experiment>(over: &Value) -> Result<E::Options> {
+    for r in E::REQUIRED {
+        if over.get(r).is_none_or(Value::is_null) {
+            bail!("{}: `{r}` is required", E::NAME);
+        }
+    }
+    with_overrides(&E::Options::default(), over).map_err(|e| anyhow::anyhow!("{}: {e}", E::NAME))
 }
 
 /// `defaults` with the fields of the JSON object `over` replaced (an unknown field is an error
@@ -115,13 +126,7 @@ pub fn lookup(name: &str) -> Result<&'static Entry> {
 /// Runs the experiment `name` with `over`'s fields over its defaults. Every required field must
 /// be given.
 pub fn run_json(name: &str, over: &Value) -> Result<Value> {
-    let e = lookup(name)?;
-    for r in e.required {
-        if over.get(r).is_none_or(Value::is_null) {
-            bail!("{name}: `{r}` is required");
-        }
-    }
-    (e.run)(over)
+    (lookup(name)?.run)(over)
 }
 
 #[cfg(test)]

@@ -432,12 +432,7 @@ fn experiment(py: Python<'_>, command: &str, options: &str, verbose: bool) -> Py
 /// `cv`, whose folds run as interpreters of their own when `jobs` > 1 (burn's generator is one
 /// per process): the one experiment that needs the front door's help.
 fn run_cv(py: Python<'_>, over: &serde_json::Value) -> PyResult<serde_json::Value> {
-    for r in <table::Cv as table::Experiment>::REQUIRED {
-        if over.get(r).is_none_or(serde_json::Value::is_null) {
-            return Err(value_error(format!("cv: `{r}` is required")));
-        }
-    }
-    let o: protocol::CvOptions = table::with_overrides(&protocol::CvOptions::default(), over).map_err(value_error)?;
+    let o = table::options_of::<table::Cv>(over).map_err(value_error)?;
     let python = py.import("sys")?.getattr("executable")?.extract::<String>()?;
     let launch = |k: usize| -> anyhow::Result<()> {
         let mut fold_options = over.clone();

@@ -14,23 +14,17 @@ from sklearn.utils.multiclass import check_classification_targets
 from sklearn.exceptions import NotFittedError
 from sklearn.utils.validation import column_or_1d
 
-from . import _native
+from . import _experiments, _native
 from ._arrays import as_series, n_cases, n_channels
 from . import _registry
 from ._model import TrainedModel
 
-def _rust_defaults(experiment):
-    """The Rust options' defaults of an experiment (`XOptions::default()`, the CLI's)."""
-    for name, _required, defaults in _native.experiments():
-        if name == experiment:
-            return json.loads(defaults)
-    raise KeyError(experiment)
 
 
 # The defaults every estimator parameter below takes: the Rust ones, never spelled here.
-TRAIN_DEFAULTS = _rust_defaults("train")
-COMPARE_DEFAULTS = _rust_defaults("compare")
-CLUSTER_DEFAULTS = _rust_defaults("cluster")
+TRAIN_DEFAULTS = _experiments.DEFAULTS["train"]
+COMPARE_DEFAULTS = _experiments.DEFAULTS["compare"]
+CLUSTER_DEFAULTS = _experiments.DEFAULTS["cluster"]
 DEFAULT_SEED = TRAIN_DEFAULTS["seed"]  # the CLI's default --seed, used when random_state is None
 
 

@@ -84,8 +84,11 @@ def _experiment(name, required, defaults):
 
 
 EXPERIMENTS = {}
+# Each experiment's Rust defaults (`XOptions::default()`), by its Rust name.
+DEFAULTS = {}
 for _name, _required, _defaults in _native.experiments():
-    _py, _fn = _experiment(_name, _required, json.loads(_defaults))
+    DEFAULTS[_name] = json.loads(_defaults)
+    _py, _fn = _experiment(_name, _required, DEFAULTS[_name])
     globals()[_py] = _fn
     EXPERIMENTS[_py] = _fn
 
