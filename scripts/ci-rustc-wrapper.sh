@@ -30,5 +30,18 @@ done
 case $crate in build_script_* | "") exit 0 ;; esac
 case $src in */examples/* | */benches/* | "") exit 0 ;; esac
 case $kind in lib | rlib | bin | cdylib | proc-macro) ;; *) exit 0 ;; esac
-# One folder per crate: crates documented at the same time share no file.
-exec "$(dirname "$CLIPPY_DRIVER")/rustdoc" "${doc[@]}" --out-dir "$CI_DOC_DIR/$crate" "$src"
+# One folder per crate: crates documented at the same time share no file. rustdoc runs in the
+# background, off the build's critical path (the crates that depend on this one start now, not
+# after its docs): its stdio goes to files, so cargo does not wait for it, and it leaves
+# `$crate.rc` (its exit status) beside `$crate.log`. scripts/ci-docs-wait.sh waits for every one
+# and fails on any warning.
+mkdir -p "$CI_DOC_DIR"
+rm -f "$CI_DOC_DIR/$crate.rc"
+touch "$CI_DOC_DIR/$crate.running"
+rustdoc=$(dirname "$CLIPPY_DRIVER")/rustdoc
+(
+    rc=0
+    "$rustdoc" "${doc[@]}" --out-dir "$CI_DOC_DIR/$crate" "$src" || rc=$?
+    echo "$rc" >"$CI_DOC_DIR/$crate.rc"
+    rm -f "$CI_DOC_DIR/$crate.running"
+) </dev/null >"$CI_DOC_DIR/$crate.log" 2>&1 &

@@ -152,3 +152,9 @@ pub fn bench(o: &touchstone_eval::bench::BenchOptions) -> Result<()> {
     }
     Ok(())
 }
+
+/// A command's summary as one JSON line on stdout.
+pub fn json_line(summary: &impl serde::Serialize) -> Result<()> {
+    say!("{}", serde_json::to_string(summary)?);
+    Ok(())
+}

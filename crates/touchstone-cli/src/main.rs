@@ -108,6 +108,12 @@ enum Command {
     Cluster(ClusterRunOptions),
     /// Silhouette score of one clustering method for each number of clusters, with per-sample plots.
     Silhouette(SilhouetteOptions),
+    /// ROS 2 without a ROS install: a live node, a bag player and an echo (DDS from pure Rust;
+    /// discovery on this host only unless --discovery subnet).
+    Ros2 {
+        #[command(subcommand)]
+        what: Ros2What,
+    },
     /// Single-sample latency and batch throughput of a trained model or an untrained architecture.
     Bench {
         #[arg(long)]
@@ -128,6 +134,18 @@ enum Command {
         #[arg(long, default_value_t = 3443)]
         train: usize,
     },
+}
+
+#[derive(Subcommand)]
+enum Ros2What {
+    /// Serve a model on live ROS 2 topics: classify the model's input topics as they arrive and
+    /// publish each prediction on /touchstone/prediction (std_msgs/msg/String, JSON) and a 1 Hz
+    /// heartbeat on /touchstone/status.
+    Node(touchstone_ros2::node::NodeOptions),
+    /// Publish a bag's messages on their topics at the recorded pace, as `ros2 bag play`.
+    Play(touchstone_ros2::play::PlayOptions),
+    /// Print a std_msgs/msg/String topic's messages as JSON lines, with echo_received_ns added.
+    Echo(touchstone_ros2::echo::EchoOptions),
 }
 
 #[derive(Subcommand)]
@@ -205,6 +223,11 @@ fn run() -> i32 {
         Command::Demo(o) => touchstone_eval::demo::run(&o).map(|r| say!("{}", r.summary_line(&o.out_dir()))),
         Command::Cluster(o) => cluster::cluster(&o),
         Command::Silhouette(o) => cluster::silhouette(&o),
+        Command::Ros2 { what } => match what {
+            Ros2What::Node(o) => touchstone_ros2::node::run(&o).and_then(|s| commands::json_line(&s)),
+            Ros2What::Play(o) => touchstone_ros2::play::run(&o).and_then(|s| commands::json_line(&s)),
+            Ros2What::Echo(o) => touchstone_ros2::echo::run(&o).and_then(|s| if o.out.is_some() { commands::json_line(&s) } else { Ok(()) }),
+        },
         Command::Bench { model, shape, classes, calls, json, train_batch, train } => {
             commands::bench(&touchstone_eval::bench::BenchOptions { model, shape, classes, calls, json, train_batch, train })
         }

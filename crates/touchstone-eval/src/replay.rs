@@ -37,13 +37,11 @@ const SCHEMA: &str = r#"{
   "required": ["stamp_ns", "class", "probabilities"]
 }"#;
 
-/// One prediction message.
+/// One window's prediction, as the replay and the live ROS 2 node publish it.
 #[derive(Debug, Clone, Serialize)]
-pub struct PredictionMessage {
+pub struct WindowPrediction {
     /// The window's last row's stamp, ns since the epoch.
     pub stamp_ns: i64,
-    /// The bag the window came from.
-    pub bag: String,
     /// The predicted class.
     pub class: String,
     /// Its index in the class list.
@@ -54,6 +52,33 @@ pub struct PredictionMessage {
     pub modality_weights: Option<Vec<Vec<f32>>>,
     /// Time the classification took, µs.
     pub latency_us: f64,
+}
+
+impl WindowPrediction {
+    /// Classifies `window`'s current window, whose last row is stamped `stamp_ns`, timing it.
+    pub fn classify(window: &mut WindowClassifier<&TrainedModel>, model: &TrainedModel, stamp_ns: i64) -> Result<WindowPrediction> {
+        let t = Instant::now();
+        let p = window.classify().with_context(|| format!("model {}", model.manifest.model))?;
+        let latency_us = t.elapsed().as_secs_f64() * 1e6;
+        Ok(WindowPrediction {
+            stamp_ns,
+            class: p.class,
+            class_index: p.class_index,
+            probabilities: p.probabilities,
+            modality_weights: p.modality_weights,
+            latency_us,
+        })
+    }
+}
+
+/// One prediction message of the replay: the window's prediction and the bag it came from.
+#[derive(Debug, Clone, Serialize)]
+pub struct PredictionMessage {
+    /// The bag the window came from.
+    pub bag: String,
+    /// The window's prediction.
+    #[serde(flatten)]
+    pub window: WindowPrediction,
 }
 
 /// What a replay did, printed as one JSON line.
@@ -73,9 +98,9 @@ pub struct ReplaySummary {
     pub latency_median_us: f64,
 }
 
-/// The training data's stride in the clock's steps (the `stride` option of the model's data
+/// The training data's stride in the clock's steps (`dt_s`: the clock's interval) (the `stride` option of the model's data
 /// spec, 0.1 s by default as in the loaders).
-fn training_stride(model: &TrainedModel, dt_s: f32) -> usize {
+pub fn training_stride(model: &TrainedModel, dt_s: f32) -> usize {
     let stride_s =
         DataSpec::parse(&model.manifest.data_spec).ok().and_then(|s| s.option("stride").and_then(|v| v.parse::<f32>().ok())).unwrap_or(0.1);
     ((stride_s / dt_s).round() as usize).max(1)
@@ -108,19 +133,9 @@ pub fn run(model: &TrainedModel, input: &str, stride: Option<usize>, out: &Path)
             since += 1;
             if full && since >= stride {
                 since = 0;
-                let t = Instant::now();
-                let p = window.classify().with_context(|| format!("model {}", model.manifest.model))?;
-                let latency_us = t.elapsed().as_secs_f64() * 1e6;
-                latencies.push(latency_us);
-                predictions.push(PredictionMessage {
-                    stamp_ns: bag.stamps_ns[r],
-                    bag: bag.bag.display().to_string(),
-                    class: p.class,
-                    class_index: p.class_index,
-                    probabilities: p.probabilities,
-                    modality_weights: p.modality_weights,
-                    latency_us,
-                });
+                let p = WindowPrediction::classify(&mut window, model, bag.stamps_ns[r])?;
+                latencies.push(p.latency_us);
+                predictions.push(PredictionMessage { bag: bag.bag.display().to_string(), window: p });
             }
         }
     }
@@ -176,7 +191,8 @@ fn write_mcap<W: Write + std::io::Seek>(w: W, bags: &[rosbag::Replay], predictio
     }
     let schema = writer.add_schema("touchstone.Prediction", "jsonschema", SCHEMA.as_bytes())?;
     let channel = writer.add_channel(schema, TOPIC, "json", &BTreeMap::new())?;
-    let encoded: Vec<(u64, Vec<u8>)> = predictions.iter().map(|p| Ok((p.stamp_ns.max(0) as u64, serde_json::to_vec(p)?))).collect::<Result<_>>()?;
+    let encoded: Vec<(u64, Vec<u8>)> =
+        predictions.iter().map(|p| Ok((p.window.stamp_ns.max(0) as u64, serde_json::to_vec(p)?))).collect::<Result<_>>()?;
     records.extend(encoded.iter().map(|(t, d)| (*t, channel, d.as_slice())));
     records.sort_by_key(|r| r.0);
     let mut sequence: BTreeMap<u16, u32> = BTreeMap::new();

@@ -605,6 +605,12 @@ impl<M: std::borrow::Borrow<TrainedModel>> WindowClassifier<M> {
         self.owner.borrow()
     }
 
+    /// Forgets every row held (a gap in the stream: no window spans it).
+    pub fn reset(&mut self) {
+        self.next = 0;
+        self.filled = 0;
+    }
+
     /// The model's channels: what each row holds, in order.
     pub fn channels(&self) -> &[String] {
         &self.model().manifest.channel_names

@@ -504,6 +504,7 @@ pub fn simulate(ep: &Episode, cfg: &GripperConfig, rng: &mut impl Rng) -> Result
     Ok(clean.map(|c| ep.add_sensor_noise(&c, rng)))
 }
 
+/// Without the `mujoco` feature: always [`SimError::NoMujoco`].
 #[cfg(not(feature = "mujoco"))]
 pub fn simulate(_: &Episode, _: &GripperConfig, _: &mut impl Rng) -> Result<std::result::Result<Vec<f32>, Divergence>> {
     Err(SimError::NoMujoco)

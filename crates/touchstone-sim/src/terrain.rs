@@ -473,6 +473,7 @@ pub fn simulate(step: &Step, cfg: &TerrainConfig, rng: &mut impl Rng) -> Result<
     Ok(clean.map(|c| step.add_sensor_noise(&c, rng)))
 }
 
+/// Without the `mujoco` feature: always [`SimError::NoMujoco`].
 #[cfg(not(feature = "mujoco"))]
 pub fn simulate(_: &Step, _: &TerrainConfig, _: &mut impl Rng) -> Result<std::result::Result<Vec<f32>, Divergence>> {
     Err(SimError::NoMujoco)

@@ -116,6 +116,20 @@ pub fn resample_linear(src_t: &[f32], src: &[f32], channels: usize, dst_t: &[f32
     out
 }
 
+/// The latest value at or before each of the times `dst_t` (the first value before the first
+/// time): a causal resampling, what a live system knows at each instant.
+pub fn resample_hold(src_t: &[f32], src: &[f32], channels: usize, dst_t: &[f32]) -> Vec<f32> {
+    let mut out = Vec::with_capacity(dst_t.len() * channels);
+    let mut j = 0;
+    for &t in dst_t {
+        while j + 1 < src_t.len() && src_t[j + 1] <= t {
+            j += 1;
+        }
+        out.extend_from_slice(&src[j * channels..(j + 1) * channels]);
+    }
+    out
+}
+
 /// Requires strictly increasing time stamps.
 pub fn check_increasing(table: &Table, times: &[f32], col: usize) -> Result<()> {
     for i in 1..times.len() {

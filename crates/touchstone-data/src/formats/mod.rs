@@ -7,10 +7,12 @@ pub mod npz;
 pub mod putany;
 pub mod qcat;
 pub mod rosbag;
+pub mod rosmsg;
 pub mod ts;
 pub mod vulpi;
 
 mod csvutil;
+pub use csvutil::{resample_hold, resample_linear};
 mod windows;
 
 use crate::dataset::Dataset;

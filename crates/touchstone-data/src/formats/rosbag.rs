@@ -23,18 +23,22 @@
 //!   fields the first message fills).
 //! - `clock=header|receive`: time from the header stamp (default) or the bag's receive time.
 //! - `partition`, `window`, `stride` (seconds) as `vulpi` (the published protocol's defaults).
+//! - `resample=linear|hold`: the other topics interpolated linearly at each clock stamp
+//!   (default), or held at their latest message at or before it — causal, so a live node
+//!   (`touchstone ros2 node`) classifies a window the moment its last clock message arrives
+//!   instead of waiting for the next message of every slower topic.
 //!
 //! Decoded types: `sensor_msgs/msg/Imu` (angular velocity, linear acceleration, and orientation
 //! when its covariance does not mark it unset with -1), `geometry_msgs/msg/WrenchStamped`
 //! (force, torque), `sensor_msgs/msg/JointState`, `geometry_msgs/msg/TwistStamped` and
 //! `nav_msgs/msg/Odometry` (the twist). Other types are an error naming the topic and type.
 //!
-//! What is written here and why: the message structs below (the ROS 2 Humble definitions, as
-//! serde types for the `cdr` crate — a generic decoder from the bags' embedded schemas would be
-//! a dynamic-type system for five fixed types) and the bag layout (rosbag2's directory, its
-//! `topics`/`messages` tables), which no maintained Rust crate reads without a ROS install.
+//! What is written here and why: the bag layout (rosbag2's directory, its `topics`/`messages`
+//! tables), which no maintained Rust crate reads without a ROS install. The messages are
+//! `rosmsg`'s, the same structs live topics are read with.
 
 use super::csvutil::read_dir_sorted;
+use super::rosmsg::{self, Decoder, JointField};
 use super::windows::{self, Part, Series, Windowing};
 use crate::dataset::Dataset;
 use crate::error::{DataError, Result};
@@ -43,148 +47,7 @@ use serde::Deserialize;
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
-/// The message types this reader decodes.
-pub const TYPES: [&str; 5] = [
-    "sensor_msgs/msg/Imu",
-    "geometry_msgs/msg/WrenchStamped",
-    "sensor_msgs/msg/JointState",
-    "geometry_msgs/msg/TwistStamped",
-    "nav_msgs/msg/Odometry",
-];
-
-// ---- ROS 2 messages, field for field (CDR is positional) ----
-
-#[derive(Deserialize)]
-struct Time {
-    sec: i32,
-    nanosec: u32,
-}
-
-/// A CDR string, read as the byte sequence it is on the wire (a u32 length, then the bytes and a
-/// NUL). The `cdr` crate (0.2.4) allocates a string's declared length before checking it against
-/// the message, so a damaged length made a 20-byte message allocate 4 GiB (found by the fuzz
-/// suite); a sequence's elements are checked against the message one by one.
-#[derive(Deserialize, PartialEq)]
-#[serde(transparent)]
-struct CdrString(Vec<u8>);
-
-impl CdrString {
-    fn text(&self) -> std::result::Result<String, String> {
-        let bytes = self.0.strip_suffix(&[0]).unwrap_or(&self.0);
-        String::from_utf8(bytes.to_vec()).map_err(|e| format!("not a valid CDR message of this type: a string is not UTF-8 ({e})"))
-    }
-}
-
-fn texts(strings: &[CdrString]) -> std::result::Result<Vec<String>, String> {
-    strings.iter().map(CdrString::text).collect()
-}
-
-#[derive(Deserialize)]
-struct Header {
-    stamp: Time,
-    #[allow(dead_code)]
-    frame_id: CdrString,
-}
-
-#[derive(Deserialize)]
-struct Vector3 {
-    x: f64,
-    y: f64,
-    z: f64,
-}
-
-#[derive(Deserialize)]
-struct Quaternion {
-    x: f64,
-    y: f64,
-    z: f64,
-    w: f64,
-}
-
-#[derive(Deserialize)]
-struct Imu {
-    header: Header,
-    orientation: Quaternion,
-    orientation_covariance: [f64; 9],
-    angular_velocity: Vector3,
-    #[allow(dead_code)]
-    angular_velocity_covariance: [f64; 9],
-    linear_acceleration: Vector3,
-    #[allow(dead_code)]
-    linear_acceleration_covariance: [f64; 9],
-}
-
-#[derive(Deserialize)]
-struct JointState {
-    header: Header,
-    name: Vec<CdrString>,
-    position: Vec<f64>,
-    velocity: Vec<f64>,
-    effort: Vec<f64>,
-}
-
-#[derive(Deserialize)]
-struct Wrench {
-    force: Vector3,
-    torque: Vector3,
-}
-
-#[derive(Deserialize)]
-struct WrenchStamped {
-    header: Header,
-    wrench: Wrench,
-}
-
-#[derive(Deserialize)]
-struct Twist {
-    linear: Vector3,
-    angular: Vector3,
-}
-
-#[derive(Deserialize)]
-struct TwistStamped {
-    header: Header,
-    twist: Twist,
-}
-
-#[derive(Deserialize)]
-#[allow(dead_code)]
-struct Pose {
-    position: Vector3,
-    orientation: Quaternion,
-}
-
-#[derive(Deserialize)]
-#[allow(dead_code)]
-struct PoseWithCovariance {
-    pose: Pose,
-    covariance: [[f64; 6]; 6],
-}
-
-#[derive(Deserialize)]
-struct TwistWithCovariance {
-    twist: Twist,
-    #[allow(dead_code)]
-    covariance: [[f64; 6]; 6],
-}
-
-#[derive(Deserialize)]
-struct Odometry {
-    header: Header,
-    #[allow(dead_code)]
-    child_frame_id: CdrString,
-    #[allow(dead_code)]
-    pose: PoseWithCovariance,
-    twist: TwistWithCovariance,
-}
-
-fn stamp_ns(h: &Header) -> i64 {
-    h.stamp.sec as i64 * 1_000_000_000 + h.stamp.nanosec as i64
-}
-
-fn xyz(v: &Vector3) -> [f64; 3] {
-    [v.x, v.y, v.z]
-}
+pub use super::rosmsg::TYPES;
 
 // ---- Bags on disk ----
 
@@ -398,142 +261,33 @@ fn read_db3(path: &Path, bag: &mut Bag) -> Result<()> {
     Ok(())
 }
 
-// ---- Topics to series ----
-
-#[derive(Debug, Clone, Copy, PartialEq)]
-enum JointField {
-    Position,
-    Velocity,
-    Effort,
-}
-
-impl JointField {
-    fn name(self) -> &'static str {
-        match self {
-            JointField::Position => "position",
-            JointField::Velocity => "velocity",
-            JointField::Effort => "effort",
-        }
-    }
-    fn of(m: &JointState, f: JointField) -> &[f64] {
-        match f {
-            JointField::Position => &m.position,
-            JointField::Velocity => &m.velocity,
-            JointField::Effort => &m.effort,
-        }
-    }
-}
-
-/// How one topic's messages become channels; fixed by the first bag, checked in the others.
+/// What a `rosbag:` spec's topic options ask for, resolved once (the live ROS 2 node reads a
+/// model's inputs with the same options).
 #[derive(Debug, Clone, PartialEq)]
-enum Decoder {
-    Imu { orientation: bool },
-    Wrench,
-    Twist,
-    Odometry,
-    Joint { names: Vec<String>, fields: Vec<JointField> },
+pub struct TopicOptions {
+    /// `topics=`: the topics read, clock first (`None`: every decodable one, fastest first).
+    pub topics: Option<Vec<String>>,
+    /// `names=`: modality names by topic.
+    pub names: BTreeMap<String, String>,
+    /// `joint=`: the `JointState` fields read (`None`: those the first message fills).
+    pub joint: Option<Vec<JointField>>,
+    /// `clock=header` (true, the default) or `clock=receive`.
+    pub header_clock: bool,
+    /// `resample=hold` (true) or `resample=linear` (false, the default): how the other topics go
+    /// onto the clock.
+    pub hold: bool,
 }
 
-impl Decoder {
-    fn channel_names(&self) -> Vec<String> {
-        let axes = |prefix: &str| ["x", "y", "z"].map(|a| format!("{prefix}.{a}")).to_vec();
-        match self {
-            Decoder::Imu { orientation } => {
-                let mut v = if *orientation { ["x", "y", "z", "w"].map(|a| format!("orientation.{a}")).to_vec() } else { Vec::new() };
-                v.extend(axes("angular_velocity"));
-                v.extend(axes("linear_acceleration"));
-                v
-            }
-            Decoder::Wrench => [axes("force"), axes("torque")].concat(),
-            Decoder::Twist => [axes("linear"), axes("angular")].concat(),
-            Decoder::Odometry => [axes("twist.linear"), axes("twist.angular")].concat(),
-            Decoder::Joint { names, fields } => fields.iter().flat_map(|f| names.iter().map(move |n| format!("{n}.{}", f.name()))).collect(),
-        }
+impl TopicOptions {
+    /// A topic's modality name: its `names=` entry, else the topic without its leading `/` and
+    /// with other `/` as `_`.
+    pub fn modality(&self, topic: &str) -> String {
+        self.names.get(topic).cloned().unwrap_or_else(|| topic.trim_start_matches('/').replace('/', "_"))
     }
 }
 
-fn cdr<'a, T: Deserialize<'a>>(data: &'a [u8]) -> std::result::Result<T, String> {
-    cdr::deserialize_from::<_, T, _>(data, cdr::Bounded(data.len() as u64)).map_err(|e| format!("not a valid CDR message of this type: {e}"))
-}
-
-/// The decoder a topic's first message calls for (`joint`: the `joint=` option's fields).
-fn decoder_for(t: &Topic, first: &[u8], joint: Option<&[JointField]>) -> std::result::Result<Decoder, String> {
-    if t.encoding != "cdr" {
-        return Err(format!("topic `{}` is encoded as `{}`; this reader decodes ROS 2's cdr", t.name, t.encoding));
-    }
-    Ok(match t.type_name.as_str() {
-        "sensor_msgs/msg/Imu" => Decoder::Imu { orientation: cdr::<Imu>(first)?.orientation_covariance[0] != -1.0 },
-        "geometry_msgs/msg/WrenchStamped" => Decoder::Wrench,
-        "geometry_msgs/msg/TwistStamped" => Decoder::Twist,
-        "nav_msgs/msg/Odometry" => Decoder::Odometry,
-        "sensor_msgs/msg/JointState" => {
-            let m: JointState = cdr(first)?;
-            let fields = match joint {
-                Some(f) => f.to_vec(),
-                None => [JointField::Position, JointField::Velocity, JointField::Effort]
-                    .into_iter()
-                    .filter(|&f| !JointField::of(&m, f).is_empty())
-                    .collect(),
-            };
-            if m.name.is_empty() || fields.is_empty() {
-                return Err(format!("topic `{}`: the first JointState names no joints or fills no field", t.name));
-            }
-            Decoder::Joint { names: texts(&m.name)?, fields }
-        }
-        other => return Err(format!("topic `{}` has type `{other}`, which this reader does not decode (it decodes {})", t.name, TYPES.join(", "))),
-    })
-}
-
-/// One message's header stamp and values.
-fn decode(d: &Decoder, data: &[u8]) -> std::result::Result<(i64, Vec<f64>), String> {
-    Ok(match d {
-        Decoder::Imu { orientation } => {
-            let m: Imu = cdr(data)?;
-            let mut v = if *orientation { vec![m.orientation.x, m.orientation.y, m.orientation.z, m.orientation.w] } else { Vec::new() };
-            v.extend(xyz(&m.angular_velocity));
-            v.extend(xyz(&m.linear_acceleration));
-            (stamp_ns(&m.header), v)
-        }
-        Decoder::Wrench => {
-            let m: WrenchStamped = cdr(data)?;
-            (stamp_ns(&m.header), [xyz(&m.wrench.force), xyz(&m.wrench.torque)].concat())
-        }
-        Decoder::Twist => {
-            let m: TwistStamped = cdr(data)?;
-            (stamp_ns(&m.header), [xyz(&m.twist.linear), xyz(&m.twist.angular)].concat())
-        }
-        Decoder::Odometry => {
-            let m: Odometry = cdr(data)?;
-            (stamp_ns(&m.header), [xyz(&m.twist.twist.linear), xyz(&m.twist.twist.angular)].concat())
-        }
-        Decoder::Joint { names, fields } => {
-            let m: JointState = cdr(data)?;
-            let got = texts(&m.name)?;
-            if &got != names {
-                return Err(format!("joints [{}] differ from the first message's [{}]", got.join(", "), names.join(", ")));
-            }
-            let mut v = Vec::with_capacity(names.len() * fields.len());
-            for &f in fields {
-                let x = JointField::of(&m, f);
-                if x.len() != names.len() {
-                    return Err(format!("{} has {} values for {} joints", f.name(), x.len(), names.len()));
-                }
-                v.extend_from_slice(x);
-            }
-            (stamp_ns(&m.header), v)
-        }
-    })
-}
-
-/// What the options ask for, resolved once.
-struct Options {
-    topics: Option<Vec<String>>,
-    names: BTreeMap<String, String>,
-    joint: Option<Vec<JointField>>,
-    header_clock: bool,
-}
-
-fn options(spec: &DataSpec) -> Result<Options> {
+/// The topic options of a `rosbag:` spec (`topics`, `names`, `joint`, `clock`).
+pub fn topic_options(spec: &DataSpec) -> Result<TopicOptions> {
     let bad = |msg: String| DataError::Spec { spec: spec.raw().into(), msg };
     let topics = spec.option("topics").map(|t| t.split(',').filter(|s| !s.is_empty()).map(str::to_string).collect::<Vec<_>>());
     if topics.as_ref().is_some_and(|t| t.is_empty()) {
@@ -546,28 +300,19 @@ fn options(spec: &DataSpec) -> Result<Options> {
     }
     let joint = match spec.option("joint") {
         None => None,
-        Some(j) => Some(
-            j.split(',')
-                .map(|f| match f {
-                    "position" => Ok(JointField::Position),
-                    "velocity" => Ok(JointField::Velocity),
-                    "effort" => Ok(JointField::Effort),
-                    other => Err(bad(format!("joint: `{other}`: expected position, velocity or effort"))),
-                })
-                .collect::<Result<Vec<_>>>()?,
-        ),
+        Some(j) => Some(j.split(',').map(|f| JointField::parse(f).map_err(|e| bad(format!("joint: {e}")))).collect::<Result<Vec<_>>>()?),
     };
     let header_clock = match spec.option("clock").unwrap_or("header") {
         "header" => true,
         "receive" => false,
         other => return Err(bad(format!("clock=`{other}`: expected header or receive"))),
     };
-    Ok(Options { topics, names, joint, header_clock })
+    Ok(TopicOptions { topics, names, joint, header_clock, hold: windows::hold_of(spec)? })
 }
 
 /// The topics of the first bag to read, in clock-first order: those named, or every decodable one
 /// fastest first.
-fn choose_topics(bag: &Bag, o: &Options) -> Result<Vec<String>> {
+fn choose_topics(bag: &Bag, o: &TopicOptions) -> Result<Vec<String>> {
     let counts = |i: usize| bag.messages.iter().filter(|m| m.topic == i).count();
     if let Some(want) = &o.topics {
         for t in want {
@@ -593,13 +338,9 @@ fn topic_list(bag: &Bag) -> String {
     bag.topics.iter().map(|t| format!("{} ({})", t.name, t.type_name)).collect::<Vec<_>>().join(", ")
 }
 
-fn modality_name(topic: &str, o: &Options) -> String {
-    o.names.get(topic).cloned().unwrap_or_else(|| topic.trim_start_matches('/').replace('/', "_"))
-}
-
 /// The chosen topics of one bag as series on one time base (seconds since the earliest message
 /// of them), with each topic's decoder (fixed by the first bag: `decoders` is filled then).
-fn bag_series(bag: &Bag, topics: &[String], o: &Options, decoders: &mut Vec<Decoder>) -> Result<(Vec<Series>, Vec<i64>)> {
+fn bag_series(bag: &Bag, topics: &[String], o: &TopicOptions, decoders: &mut Vec<Decoder>) -> Result<(Vec<Series>, Vec<i64>)> {
     let mut raw: Vec<(Vec<i64>, Vec<f64>, usize)> = Vec::new();
     for (k, name) in topics.iter().enumerate() {
         let ti = bag
@@ -612,7 +353,7 @@ fn bag_series(bag: &Bag, topics: &[String], o: &Options, decoders: &mut Vec<Deco
         let Some(first) = msgs.first() else {
             return Err(DataError::format(&bag.file, format!("topic `{name}` has no messages")));
         };
-        let d = decoder_for(topic, &first.data, o.joint.as_deref()).map_err(|e| DataError::format(&bag.file, e))?;
+        let d = first_decoder(topic, &first.data, o.joint.as_deref()).map_err(|e| DataError::format(&bag.file, e))?;
         match decoders.get(k) {
             None => decoders.push(d),
             Some(want) if *want != d => {
@@ -631,7 +372,9 @@ fn bag_series(bag: &Bag, topics: &[String], o: &Options, decoders: &mut Vec<Deco
         let width = d.channel_names().len();
         let (mut t, mut v) = (Vec::with_capacity(msgs.len()), Vec::with_capacity(msgs.len() * width));
         for (i, m) in msgs.iter().enumerate() {
-            let (stamp, values) = decode(d, &m.data).map_err(|e| DataError::format(&bag.file, format!("topic `{name}`, message {i}: {e}")))?;
+            let (stamp, values) = rosmsg::from_cdr(&topic.type_name, &m.data)
+                .and_then(|msg| d.decode(&msg))
+                .map_err(|e| DataError::format(&bag.file, format!("topic `{name}`, message {i}: {e}")))?;
             let ns = if o.header_clock { stamp } else { m.receive_ns };
             if let Some(&prev) = t.last() {
                 if ns <= prev {
@@ -664,6 +407,17 @@ fn bag_series(bag: &Bag, topics: &[String], o: &Options, decoders: &mut Vec<Deco
         })
         .collect();
     Ok((series, clock_ns))
+}
+
+/// The decoder a topic's first message calls for.
+fn first_decoder(t: &Topic, first: &[u8], joint: Option<&[JointField]>) -> std::result::Result<Decoder, String> {
+    if t.encoding != "cdr" {
+        return Err(format!("topic `{}` is encoded as `{}`; this reader decodes ROS 2's cdr", t.name, t.encoding));
+    }
+    if !rosmsg::is_supported(&t.type_name) {
+        return Err(format!("topic `{}` has type `{}`, which this reader does not decode (it decodes {})", t.name, t.type_name, TYPES.join(", ")));
+    }
+    Decoder::for_first(&t.name, &rosmsg::from_cdr(&t.type_name, first)?, joint)
 }
 
 /// A bag's name in group ids: `run_N` as `runN` (the `vulpi` CSV run's), otherwise its name.
@@ -765,14 +519,9 @@ fn label_messages(bag: &Bag, topic: &str, t0_ns: i64) -> Result<Vec<(f32, String
             format!("label topic `{topic}` has type `{}`, expected std_msgs/msg/String", bag.topics[ti].type_name),
         ));
     }
-    #[derive(Deserialize)]
-    struct Text {
-        data: CdrString,
-    }
     let mut out: Vec<(f32, String)> = Vec::new();
     for (i, m) in bag.messages.iter().filter(|m| m.topic == ti).enumerate() {
-        let t: Text = cdr(&m.data).map_err(|e| DataError::format(&bag.file, format!("label topic `{topic}`, message {i}: {e}")))?;
-        let label = t.data.text().map_err(|e| DataError::format(&bag.file, format!("label topic `{topic}`, message {i}: {e}")))?;
+        let label = rosmsg::text_from_cdr(&m.data).map_err(|e| DataError::format(&bag.file, format!("label topic `{topic}`, message {i}: {e}")))?;
         out.push((((m.receive_ns - t0_ns) as f64 / 1e9) as f32, label));
     }
     out.sort_by(|a, b| a.0.total_cmp(&b.0));
@@ -806,7 +555,7 @@ pub fn load(spec: &DataSpec) -> Result<Dataset> {
     known.extend(["topics", "names", "joint", "clock", "labels", "label_topic"]);
     spec.check_options(&known)?;
     let w = Windowing::from_spec(spec)?;
-    let o = options(spec)?;
+    let o = topic_options(spec)?;
     let root = &spec.path;
     let (label_file, label_topic) = (spec.option("labels"), spec.option("label_topic"));
     if label_file.is_some() && label_topic.is_some() {
@@ -893,7 +642,7 @@ pub fn load(spec: &DataSpec) -> Result<Dataset> {
         .iter()
         .zip(&decoders)
         .map(|(t, d)| {
-            let m = modality_name(t, &o);
+            let m = o.modality(t);
             Part { channel_names: d.channel_names().into_iter().map(|c| format!("{m}.{c}")).collect(), name: m }
         })
         .collect();
@@ -929,20 +678,8 @@ pub fn replay(spec: &DataSpec) -> Result<Vec<Replay>> {
     known.extend(["topics", "names", "joint", "clock", "labels", "label_topic"]);
     spec.check_options(&known)?;
     let w = Windowing::from_spec(spec)?;
-    let o = options(spec)?;
-    let root = &spec.path;
-    let bags = if is_bag(root) {
-        vec![root.clone()]
-    } else {
-        let mut all = Vec::new();
-        for class in read_dir_sorted(root)?.into_iter().filter(|p| p.is_dir()) {
-            all.extend(bags_in(&class)?);
-        }
-        if all.is_empty() {
-            return Err(DataError::format(root, "expected a bag, or one sub-folder of bags per class"));
-        }
-        all
-    };
+    let o = topic_options(spec)?;
+    let bags = bags_of(&spec.path)?;
     let mut topics: Option<Vec<String>> = None;
     let mut decoders = Vec::new();
     let mut out = Vec::new();
@@ -960,12 +697,12 @@ pub fn replay(spec: &DataSpec) -> Result<Vec<Replay>> {
             clock = clock.rows(keep.clone());
             stamps_ns = stamps_ns[keep].to_vec();
         }
-        let rows = windows::merged(&clock, &series).data;
+        let rows = windows::merged(&clock, &series, w.hold).data;
         let channel_names = chosen
             .iter()
             .zip(&decoders)
             .flat_map(|(t, d)| {
-                let m = modality_name(t, &o);
+                let m = o.modality(t);
                 d.channel_names().into_iter().map(move |c| format!("{m}.{c}"))
             })
             .collect();
@@ -973,4 +710,43 @@ pub fn replay(spec: &DataSpec) -> Result<Vec<Replay>> {
         out.push(Replay { bag: bag.file, channel_names, stamps_ns, rows, dt_s, topics: bag.topics, messages: bag.messages });
     }
     Ok(out)
+}
+
+/// The bags under `root`: `root` itself, or those of its class folders, in the loader's order.
+fn bags_of(root: &Path) -> Result<Vec<PathBuf>> {
+    if is_bag(root) {
+        return Ok(vec![root.to_path_buf()]);
+    }
+    let mut all = Vec::new();
+    for class in read_dir_sorted(root)?.into_iter().filter(|p| p.is_dir()) {
+        all.extend(bags_in(&class)?);
+    }
+    if all.is_empty() {
+        return Err(DataError::format(root, "expected a bag, or one sub-folder of bags per class"));
+    }
+    Ok(all)
+}
+
+/// A bag as it was recorded, for playing back onto live topics (`touchstone ros2 play`).
+pub struct Recording {
+    /// The bag's storage file (the first, for a split bag).
+    pub bag: PathBuf,
+    /// Every topic of the bag.
+    pub topics: Vec<Topic>,
+    /// Every message, in receive order.
+    pub messages: Vec<Message>,
+}
+
+/// Every bag `spec` names (one bag, or a folder of class folders of bags, in the loader's
+/// order), as recorded. No topic option applies: every message is kept.
+pub fn recordings(spec: &DataSpec) -> Result<Vec<Recording>> {
+    spec.check_options(&[])?;
+    bags_of(&spec.path)?
+        .iter()
+        .map(|p| {
+            let mut bag = read_bag(p)?;
+            bag.messages.sort_by_key(|m| m.receive_ns);
+            Ok(Recording { bag: bag.file, topics: bag.topics, messages: bag.messages })
+        })
+        .collect()
 }

@@ -8,14 +8,14 @@
 //! linearly resampled onto the clock (`rates=resampled`) or kept at their native rate as the
 //! sample's streams (`rates=native`, which the fusion models read).
 
-use super::csvutil::resample_linear;
+use super::csvutil::{resample_hold, resample_linear};
 use crate::dataset::{Dataset, Modality, Sample, Signal, Stream, Target, TaskKind};
 use crate::error::{DataError, Result};
 use crate::spec::DataSpec;
 use std::path::PathBuf;
 
 /// The window options every timestamped loader takes.
-pub(crate) const OPTIONS: [&str; 5] = ["partition", "window", "stride", "rates", "span"];
+pub(crate) const OPTIONS: [&str; 6] = ["partition", "window", "stride", "rates", "span", "resample"];
 
 /// One time series of a run: times in seconds (increasing), row-major values.
 pub(crate) struct Series {
@@ -37,6 +37,18 @@ pub(crate) struct Windowing {
     /// `span=strict`: every other series must span the clock's whole run (within
     /// [`MAX_GAP_S`]); the default `span=common` cuts windows from the span they all cover.
     pub strict_span: bool,
+    /// `resample=hold`: other series take their latest value at or before each clock row (what a
+    /// live node knows at that instant) instead of the default `resample=linear` interpolation.
+    pub hold: bool,
+}
+
+/// `resample=linear` (false, the default) or `resample=hold` (true).
+pub fn hold_of(spec: &DataSpec) -> Result<bool> {
+    match spec.option("resample").unwrap_or("linear") {
+        "linear" => Ok(false),
+        "hold" => Ok(true),
+        other => Err(DataError::Spec { spec: spec.raw().into(), msg: format!("resample=`{other}`: expected linear or hold") }),
+    }
 }
 
 impl Windowing {
@@ -63,7 +75,7 @@ impl Windowing {
                 ),
             });
         }
-        Ok(Windowing { partition_s, window_s, stride_s, native, strict_span })
+        Ok(Windowing { partition_s, window_s, stride_s, native, strict_span, hold: hold_of(spec)? })
     }
 }
 
@@ -91,7 +103,7 @@ pub(crate) fn cut_run(
         &trimmed
     };
     let n = clock.t.len();
-    let run_signal = if w.native { Signal::new(clock.v.clone(), clock.channels) } else { merged(clock, others) };
+    let run_signal = if w.native { Signal::new(clock.v.clone(), clock.channels) } else { merged(clock, others, w.hold) };
     let native: Vec<Signal> = others.iter().map(|o| Signal::new(o.v.clone(), o.channels)).collect();
     let dt = median_dt(&clock.t);
     let part = (w.partition_s / dt).round() as usize;
@@ -156,9 +168,10 @@ pub(crate) fn cut_run(
 
 /// The clock's rows with every other series linearly resampled onto its time steps, their
 /// channels after the clock's.
-pub(crate) fn merged(clock: &Series, others: &[Series]) -> Signal {
+pub(crate) fn merged(clock: &Series, others: &[Series], hold: bool) -> Signal {
     let n = clock.t.len();
-    let resampled: Vec<Vec<f32>> = others.iter().map(|o| resample_linear(&o.t, &o.v, o.channels, &clock.t)).collect();
+    let resample = if hold { resample_hold } else { resample_linear };
+    let resampled: Vec<Vec<f32>> = others.iter().map(|o| resample(&o.t, &o.v, o.channels, &clock.t)).collect();
     let width = clock.channels + others.iter().map(|o| o.channels).sum::<usize>();
     let mut rows = Vec::with_capacity(n * width);
     for t in 0..n {
