@@ -106,10 +106,27 @@ pub fn training_stride(model: &TrainedModel, dt_s: f32) -> usize {
     ((stride_s / dt_s).round() as usize).max(1)
 }
 
+/// How the model's training data read its bags, where the replay's input does not say: the
+/// topics, their modality names, the joint fields, the clock and the resampling, so a replayed
+/// window is read as the model's training windows were (a model trained with `resample=hold`
+/// replays with it).
+pub fn inherit_topic_options(input: &mut DataSpec, model: &TrainedModel) {
+    let Ok(trained) = DataSpec::parse(&model.manifest.data_spec) else { return };
+    if trained.format != "rosbag" || input.format != "rosbag" {
+        return;
+    }
+    for key in ["topics", "names", "joint", "clock", "resample"] {
+        if let (None, Some(v)) = (input.option(key), trained.option(key)) {
+            input.options.insert(key.to_string(), v.to_string());
+        }
+    }
+}
+
 /// Replays every bag `input` names through `model` every `stride` steps and writes `out`.
 pub fn run(model: &TrainedModel, input: &str, stride: Option<usize>, out: &Path) -> Result<ReplaySummary> {
     crate::protocol::refuse_out_over_input(out, input)?;
-    let spec = DataSpec::parse(input)?;
+    let mut spec = DataSpec::parse(input)?;
+    inherit_topic_options(&mut spec, model);
     let started = Instant::now();
     let bags = rosbag::replay(&spec)?;
     let want = &model.manifest.channel_names;

@@ -1,7 +1,7 @@
 //! Live topics onto one clock, exactly as the offline loader puts a bag's topics onto it: the
 //! first topic's messages are the rows; every other topic is linearly interpolated at each clock
 //! stamp (`resample=linear`, the default: `formats::resample_linear`) or held at its latest
-//! message at or before it (`resample=hold`: `formats::resample_hold`); held at its first value
+//! message before it (`resample=hold`: `formats::resample_hold`); held at its first value
 //! for clock rows up to one of its intervals before its first message and at its last value up
 //! to one interval after its last (`windows::covered_rows`), and clock rows outside that are
 //! dropped. Offline, the whole recording is at hand. Live, under `linear` a clock row waits until
@@ -24,7 +24,18 @@ pub struct ClockRow {
 }
 
 /// A row of every input's channels on the clock (clock channels first, then each other topic's).
-pub type Row = ClockRow;
+#[derive(Debug, Clone, PartialEq)]
+pub struct Row {
+    /// The clock message's header stamp, ns since the epoch.
+    pub stamp_ns: i64,
+    /// When the clock message arrived, wall clock ns.
+    pub received_ns: i64,
+    /// Every topic's channels.
+    pub values: Vec<f32>,
+    /// Clock rows were dropped just before this one (not covered, or the resampler started
+    /// over): no window may span them.
+    pub after_gap: bool,
+}
 
 /// The recent messages of one non-clock topic.
 #[derive(Debug, Default)]
@@ -37,7 +48,7 @@ struct Other {
     first_dt: Option<i64>,
     /// Silent: pending rows past its last message's hold are dropped, not waited for.
     stale: bool,
-    /// `resample=hold`: the latest message at or before a row, not an interpolation.
+    /// `resample=hold`: the latest message before a row, not an interpolation.
     hold: bool,
 }
 
@@ -78,9 +89,13 @@ impl Other {
             }
             return Some(held.then(|| self.values.back().cloned().unwrap_or_default()));
         }
+        if self.hold {
+            // The latest message strictly before t (t > first here).
+            return Some(Some(self.values[self.times.partition_point(|&x| x < t) - 1].clone()));
+        }
         // times[j] <= t < times[j + 1], or t == the last time.
         let j = self.times.partition_point(|&x| x <= t) - 1;
-        if j + 1 >= self.times.len() || self.hold {
+        if j + 1 >= self.times.len() {
             return Some(Some(self.values[j].clone()));
         }
         let (t0, t1) = (self.times[j], self.times[j + 1]);
@@ -88,9 +103,9 @@ impl Other {
         Some(Some(self.values[j].iter().zip(&self.values[j + 1]).map(|(&a, &b)| a + w * (b - a)).collect()))
     }
 
-    /// Forgets the messages no row at or after `t` needs (all but the last one at or before it).
+    /// Forgets the messages no row after `t` needs (all but the last one before it).
     fn forget_before(&mut self, t: i64) {
-        while self.times.len() >= 2 && self.times[1] <= t {
+        while self.times.len() >= 2 && self.times[1] < t {
             self.times.pop_front();
             self.values.pop_front();
         }
@@ -125,6 +140,8 @@ pub struct Resampler {
     pending: VecDeque<ClockRow>,
     /// Clock rows dropped as not covered by another topic.
     pub dropped_rows: usize,
+    /// A row was dropped since the last one given out.
+    gap: bool,
 }
 
 /// The most clock rows held waiting for a lagging topic (at 1 kHz, 10 s); older ones are dropped.
@@ -140,6 +157,7 @@ impl Resampler {
             others: other_widths.iter().map(|&width| Other { width, hold, ..Other::default() }).collect(),
             pending: VecDeque::new(),
             dropped_rows: 0,
+            gap: false,
         }
     }
 
@@ -158,6 +176,7 @@ impl Resampler {
         if self.pending.len() > MAX_PENDING {
             self.pending.pop_front();
             self.dropped_rows += 1;
+            self.gap = true;
         }
         Ok(())
     }
@@ -197,6 +216,7 @@ impl Resampler {
         let dropped = self.dropped_rows + self.pending.len();
         *self = Resampler::new(self.clock_width, &widths, hold);
         self.dropped_rows = dropped;
+        self.gap = true;
     }
 
     /// The clock rows every other topic now covers, in order, with every topic's channels.
@@ -218,9 +238,10 @@ impl Resampler {
                 o.forget_before(t);
             }
             if covered {
-                out.push(ClockRow { values, ..row });
+                out.push(Row { stamp_ns: row.stamp_ns, received_ns: row.received_ns, values, after_gap: std::mem::take(&mut self.gap) });
             } else {
                 self.dropped_rows += 1;
+                self.gap = true;
             }
         }
     }

@@ -4,11 +4,13 @@
 //! `/touchstone/prediction` and a heartbeat on `/touchstone/status` (both `std_msgs/msg/String`
 //! holding JSON).
 //!
-//! A topic that goes silent (no message for 10 of its intervals, and at least 0.5 s) is listed
-//! in the status's `stale`, and the node pauses: no window is classified until it speaks again
-//! and a whole window of fresh rows has arrived (a window never spans the gap, as none spans
-//! two bags offline). A jump of the clock's stamps (backwards, or forward by more than 1 s and
-//! 25 intervals: another recording) starts the window over the same way.
+//! A topic that goes silent (no message for 10 of its intervals, and at least 0.5 s; or none
+//! 0.5 s after the start) is listed in the status's `stale`, and the node pauses: clock rows
+//! past the silent topic's last message (and its one-interval hold, as offline at a
+//! recording's end) are dropped, so no window is classified until it speaks again and a whole
+//! window of fresh rows has arrived — a window never spans the gap, as none spans two bags
+//! offline. A jump of the clock's stamps (backwards, or forward by more than 1 s: another
+//! recording) starts the window over the same way. A silent clock topic means no rows at all.
 
 use crate::dds::{self, DdsOptions, QosChoice};
 use crate::live::{ClockRow, Refused, Resampler, Row};
@@ -292,11 +294,12 @@ pub fn run(o: &NodeOptions) -> Result<Status> {
         for k in 0..inputs.len() {
             take_all(&mut inputs[k], k, &plan.options, &mut resampler)?;
         }
-        // Staleness: an input silent for 10 of its intervals (at least 0.5 s).
+        // Staleness: an input silent for 10 of its intervals (at least 0.5 s), or never heard
+        // 0.5 s after the start.
         let now = Instant::now();
         for (k, input) in inputs.iter_mut().enumerate() {
             let limit = input.interval.map_or(Duration::from_millis(500), |i| (i * 10).max(Duration::from_millis(500)));
-            let stale = input.last_arrival.is_some_and(|t| now.duration_since(t) > limit);
+            let stale = now.duration_since(input.last_arrival.unwrap_or(started)) > limit;
             if stale != input.stale {
                 input.stale = stale;
                 if k > 0 {
@@ -315,23 +318,16 @@ pub fn run(o: &NodeOptions) -> Result<Status> {
                 rows = std::mem::take(&mut early);
             }
         }
-        let Some(stride) = stride else { continue };
-        let paused = inputs.iter().any(|i| i.stale);
         for row in rows.drain(..) {
-            // A jump of the clock: no window spans it.
-            if let Some(prev) = last_stamp {
-                let gap = row.stamp_ns - prev;
-                if gap <= 0 || gap > 1_000_000_000 {
-                    window.reset();
-                    since = 0;
-                }
-            }
-            last_stamp = Some(row.stamp_ns);
-            if paused {
+            let Some(stride) = stride else { break };
+            // Rows dropped before this one (a silent topic), or a jump of the clock: no window
+            // spans the gap.
+            let jump = last_stamp.is_some_and(|prev| row.stamp_ns <= prev || row.stamp_ns - prev > 1_000_000_000);
+            if row.after_gap || jump {
                 window.reset();
                 since = 0;
-                continue;
             }
+            last_stamp = Some(row.stamp_ns);
             let full = window.push(&row.values).with_context(|| format!("the row stamped {} ns", row.stamp_ns))?;
             since += 1;
             if full && since >= stride {
@@ -347,7 +343,7 @@ pub fn run(o: &NodeOptions) -> Result<Status> {
         }
         if Instant::now() >= next_status {
             check_types(&context, &inputs)?;
-            let s = status(&model, &inputs, &resampler, started, in_second, total, Some(stride), None);
+            let s = status(&model, &inputs, &resampler, started, in_second, total, stride, None);
             // The heartbeat is best kept: a full send window drops it, not the node.
             let _ = status_pub.publish(serde_json::to_string(&s)?);
             in_second = 0;

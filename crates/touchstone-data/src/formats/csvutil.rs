@@ -116,13 +116,15 @@ pub fn resample_linear(src_t: &[f32], src: &[f32], channels: usize, dst_t: &[f32
     out
 }
 
-/// The latest value at or before each of the times `dst_t` (the first value before the first
-/// time): a causal resampling, what a live system knows at each instant.
+/// The latest value strictly before each of the times `dst_t` (the first value up to the first
+/// time): a causal resampling, what a live system knows at each instant. Strictly: a message
+/// stamped with the row's own instant may arrive after the row (another sensor, another
+/// writer), so it is not used, live or offline.
 pub fn resample_hold(src_t: &[f32], src: &[f32], channels: usize, dst_t: &[f32]) -> Vec<f32> {
     let mut out = Vec::with_capacity(dst_t.len() * channels);
     let mut j = 0;
     for &t in dst_t {
-        while j + 1 < src_t.len() && src_t[j + 1] <= t {
+        while j + 1 < src_t.len() && src_t[j + 1] < t {
             j += 1;
         }
         out.extend_from_slice(&src[j * channels..(j + 1) * channels]);

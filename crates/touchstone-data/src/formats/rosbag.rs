@@ -24,7 +24,7 @@
 //! - `clock=header|receive`: time from the header stamp (default) or the bag's receive time.
 //! - `partition`, `window`, `stride` (seconds) as `vulpi` (the published protocol's defaults).
 //! - `resample=linear|hold`: the other topics interpolated linearly at each clock stamp
-//!   (default), or held at their latest message at or before it — causal, so a live node
+//!   (default), or held at their latest message before it — causal, so a live node
 //!   (`touchstone ros2 node`) classifies a window the moment its last clock message arrives
 //!   instead of waiting for the next message of every slower topic.
 //!

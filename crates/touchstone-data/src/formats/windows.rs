@@ -37,7 +37,7 @@ pub(crate) struct Windowing {
     /// `span=strict`: every other series must span the clock's whole run (within
     /// [`MAX_GAP_S`]); the default `span=common` cuts windows from the span they all cover.
     pub strict_span: bool,
-    /// `resample=hold`: other series take their latest value at or before each clock row (what a
+    /// `resample=hold`: other series take their latest value before each clock row (what a
     /// live node knows at that instant) instead of the default `resample=linear` interpolation.
     pub hold: bool,
 }
