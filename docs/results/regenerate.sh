@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # Regenerates the results under docs/results/ (run from the repository root, with
-# ../shared/data beside it): `regenerate.sh [all|vulpi|small|bench|demo|sim|classic|robust|regress|stiffness|cluster|fusion|fast|rosbag|python|scale|train-engine|terrain|terrain-best]`. Each block is the exact
+# ../shared/data beside it): `regenerate.sh [all|vulpi|small|bench|demo|sim|classic|robust|regress|stiffness|cluster|fusion|fast|rosbag|python|scale|train-engine|terrain|terrain-best|ros2]`. Each block is the exact
 # command quoted in docs/results/README.md.
 set -euo pipefail
 cd "$(dirname "$0")/../.."
@@ -350,4 +350,35 @@ if [[ $part == all || $part == terrain ]]; then
         | taskset -c 0 $T predict --model runs/terrain-best/fold-1 --input - --stream > runs/terrain-stream.jsonl
     python3 $R/terrain_table.py latency runs/terrain-stream.jsonl > $R/terrain/stream-latency.json
     python3 $R/terrain_table.py table > $R/terrain.md
+fi
+
+if [[ $part == all || $part == ros2 ]]; then
+    # The live node's latency (issue 32): play -> node -> echo, three processes in a private
+    # network namespace, the node pinned to core 0 and play and echo to core 1. HAPTR2-Light
+    # trained on the two sqlite3 bags, with resample=hold (the node classifies a window when its
+    # last clock message arrives) and with the default linear resampling (it waits for the next
+    # wheel message); played at the recorded rate (one 20 s run) and as fast as possible (all 18
+    # MCAP bags).
+    rm -rf runs/ros2 && mkdir -p runs/ros2
+    for r in hold linear; do
+        $T train --data "rosbag:$D/vulpi_bags_sqlite3?topics=/imu/data,/wheels/joint_states&resample=$r" --model haptr2-light \
+            --epochs 3 --latency-calls 10 --out runs/ros2/model-$r --no-resume
+    done
+    live() { # live(run_dir, model, bag, rate, seconds)
+        mkdir -p "$1"
+        scripts/in-netns.sh bash -c "
+            taskset -c 1 $T ros2 echo /touchstone/prediction --timeout $5 --out $1/echo.jsonl > /dev/null &
+            taskset -c 0 $T ros2 node --model $2 --max-seconds $5 > $1/node.json &
+            taskset -c 1 $T ros2 play $3 --rate $4 > $1/play.json
+            wait"
+    }
+    live runs/ros2/hold-rate1 runs/ros2/model-hold "rosbag:$D/vulpi_bags/CONCRETE/run_1" 1 25
+    live runs/ros2/linear-rate1 runs/ros2/model-linear "rosbag:$D/vulpi_bags/CONCRETE/run_1" 1 25
+    # All 18 bags (820 s recorded) 20 times as fast (1,000 IMU messages a second), then as fast
+    # as play publishes (best effort: what the node cannot take in time is lost, and counted).
+    live runs/ros2/hold-rate20 runs/ros2/model-hold "rosbag:$D/vulpi_bags" 20 50
+    live runs/ros2/hold-rate0 runs/ros2/model-hold "rosbag:$D/vulpi_bags" 0 15
+    python3 $R/ros2_latency.py $R/ros2 "$(grep -m1 'model name' /proc/cpuinfo | cut -d: -f2 | xargs), $(grep -q avx512f /proc/cpuinfo && echo AVX-512 || echo AVX2)" \
+        "hold, recorded rate:runs/ros2/hold-rate1" "linear, recorded rate:runs/ros2/linear-rate1" \
+        "hold, --rate 20 (18 bags):runs/ros2/hold-rate20" "hold, --rate 0 (18 bags):runs/ros2/hold-rate0"
 fi
