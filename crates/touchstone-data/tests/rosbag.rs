@@ -251,7 +251,7 @@ fn bad_bags_get_one_line_naming_the_file_and_the_problem() {
                 err(&spec("strings", "?topics=/chatter"))
             }),
             "strings/a/run_1.mcap",
-            "topic `/chatter` has type `std_msgs/msg/String`, which this reader does not decode",
+            "topic `/chatter` has type `std_msgs/msg/String`, which this reader has no struct for",
         ),
         (
             "stamps out of order",
@@ -586,4 +586,79 @@ fn a_topic_renamed_to_nothing_is_refused() {
     let Some(d) = shared::data_dir() else { return };
     let e = err(&format!("rosbag:{}?names=/imu/data:", d.join("vulpi_bags_sqlite3").display()));
     assert!(e.contains("vulpi_bags_sqlite3") && e.contains("empty name"), "{e}");
+}
+
+/// A foot-contact sensor of a lab's own, `lab_msgs/msg/FootContact`: known to no struct here,
+/// only by the definition the MCAP bag embeds (as `ros2 bag record` writes it).
+const FOOT_CONTACT: &str = "std_msgs/Header header\nfloat64[3] force  # N\nstring frame_note\nfloat32[] raw\nuint8 CONTACT=1\nuint8 state\nPad pad\n================================================================================\nMSG: lab_msgs/Pad\nint16 pressure\nbool touching\n";
+
+#[derive(Serialize)]
+struct Pad {
+    pressure: i16,
+    touching: bool,
+}
+
+#[derive(Serialize)]
+struct FootContact {
+    header: Header,
+    force: [f64; 3],
+    frame_note: String,
+    raw: Vec<f32>,
+    state: u8,
+    pad: Pad,
+}
+
+fn foot_contact(t_ns: i64, i: i64) -> Vec<u8> {
+    let m = FootContact {
+        header: Header { stamp: Time { sec: (t_ns / 1_000_000_000) as i32, nanosec: (t_ns % 1_000_000_000) as u32 }, frame_id: "foot".into() },
+        force: [i as f64, 0.5, -2.0],
+        frame_note: "x".repeat((i % 3) as usize),
+        raw: vec![1.0; (i % 4) as usize],
+        state: (i % 2) as u8,
+        pad: Pad { pressure: -(i as i16), touching: i % 2 == 0 },
+    };
+    cdr::serialize::<_, _, cdr::CdrLe>(&m, cdr::Infinite).unwrap()
+}
+
+#[test]
+fn a_type_known_only_by_its_embedded_schema_or_a_msg_file_loads_its_numeric_fields() {
+    let dir = tempfile::tempdir().unwrap();
+    let t0 = 1_700_000_000_000_000_000i64;
+    let messages: Vec<(i64, Vec<u8>)> = (0..200).map(|i| (t0 + i * 10_000_000, foot_contact(t0 + i * 10_000_000, i))).collect();
+    let bag = dir.path().join("stone/run_1.mcap");
+    std::fs::create_dir_all(bag.parent().unwrap()).unwrap();
+    let mut w = mcap::Writer::new(std::io::BufWriter::new(std::fs::File::create(&bag).unwrap())).unwrap();
+    let schema = w.add_schema("lab_msgs/msg/FootContact", "ros2msg", FOOT_CONTACT.as_bytes()).unwrap();
+    let channel = w.add_channel(schema, "/foot/contact", "cdr", &BTreeMap::new()).unwrap();
+    for (i, (t, data)) in messages.iter().enumerate() {
+        let header = mcap::records::MessageHeader { channel_id: channel, sequence: i as u32, log_time: *t as u64, publish_time: *t as u64 };
+        w.write_to_known_channel(&header, data).unwrap();
+    }
+    w.finish().unwrap();
+    let q = "topics=/foot/contact&names=/foot/contact:foot&window=0.5&stride=0.5&partition=2";
+    let ds = load(&format!("rosbag:{}?{q}", dir.path().display()));
+    assert_eq!(ds.channel_names, ["foot.force.0", "foot.force.1", "foot.force.2", "foot.state", "foot.pad.pressure", "foot.pad.touching"]);
+    // 2 s: one piece of 200 steps, four windows of 50.
+    assert_eq!(ds.len(), 4);
+    let s = &ds.samples[1].signal;
+    // The second window starts at message 50: the strings and the float32 sequence were read past.
+    assert_eq!((s.at(0, 0), s.at(0, 1), s.at(0, 2), s.at(0, 3), s.at(0, 4), s.at(0, 5)), (50.0, 0.5, -2.0, 0.0, -50.0, 1.0));
+    assert_eq!((s.at(1, 0), s.at(1, 3), s.at(1, 4), s.at(1, 5)), (51.0, 1.0, -51.0, 0.0));
+
+    // The same type from .msg files (a bag without the schema, as sqlite3 storage writes them).
+    let bare = dir.path().join("bare");
+    write_mcap(&bare.join("stone/run_1.mcap"), "/foot/contact", "lab_msgs/msg/FootContact", &messages);
+    let e = err(&format!("rosbag:{}?{q}", bare.display()));
+    assert!(e.contains("`lab_msgs/msg/FootContact`") && e.contains("msg_path="), "{e}");
+    let msgs = dir.path().join("msgs");
+    let (own, pad) =
+        FOOT_CONTACT.split_once("================================================================================\nMSG: lab_msgs/Pad\n").unwrap();
+    std::fs::create_dir_all(msgs.join("lab_msgs/msg")).unwrap();
+    std::fs::write(msgs.join("lab_msgs/msg/FootContact.msg"), own).unwrap();
+    std::fs::write(msgs.join("lab_msgs/msg/Pad.msg"), pad).unwrap();
+    let from_files = load(&format!("rosbag:{}?{q}&msg_path={}", bare.display(), msgs.display()));
+    assert_same_windows(&ds, &from_files, "embedded schema vs .msg files");
+    std::fs::remove_file(msgs.join("lab_msgs/msg/Pad.msg")).unwrap();
+    let e = err(&format!("rosbag:{}?{q}&msg_path={}", bare.display(), msgs.display()));
+    assert!(e.contains("no definition of lab_msgs/Pad"), "{e}");
 }

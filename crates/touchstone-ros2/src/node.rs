@@ -135,7 +135,7 @@ struct LiveSeed(&'static str);
 impl<'de> serde::de::DeserializeSeed<'de> for LiveSeed {
     type Value = Live;
     fn deserialize<D: serde::Deserializer<'de>>(self, d: D) -> std::result::Result<Live, D::Error> {
-        MessageSeed { type_name: self.0 }.deserialize(d).map(Live)
+        MessageSeed { type_name: self.0, def: None }.deserialize(d).map(Live)
     }
 }
 
@@ -171,7 +171,7 @@ fn plan(model: &TrainedModel, o: &NodeOptions) -> Result<Plan> {
     let spec = DataSpec::parse(&m.data_spec).ok().filter(|s| s.format == "rosbag");
     let mut options = match &spec {
         Some(s) => rosbag::topic_options(s).with_context(|| format!("the model's data spec `{}`", m.data_spec))?,
-        None => TopicOptions { topics: None, names: BTreeMap::new(), joint: None, header_clock: true, hold: false },
+        None => TopicOptions { topics: None, names: BTreeMap::new(), joint: None, header_clock: true, hold: false, msg_path: None },
     };
     if let Some(t) = &o.topics {
         options.topics = Some(t.clone());

@@ -3,6 +3,7 @@
 pub mod bigs2;
 pub mod icub;
 pub mod image;
+pub mod msgdef;
 pub mod npz;
 pub mod putany;
 pub mod qcat;

@@ -31,13 +31,18 @@
 //! Decoded types: `sensor_msgs/msg/Imu` (angular velocity, linear acceleration, and orientation
 //! when its covariance does not mark it unset with -1), `geometry_msgs/msg/WrenchStamped`
 //! (force, torque), `sensor_msgs/msg/JointState`, `geometry_msgs/msg/TwistStamped` and
-//! `nav_msgs/msg/Odometry` (the twist). Other types are an error naming the topic and type.
+//! `nav_msgs/msg/Odometry` (the twist), by built-in structs; any other type whose definition is
+//! known — the `ros2msg` schema an MCAP bag embeds, or `.msg` files under `msg_path=DIR`
+//! (`DIR/package/msg/Type.msg`, for sqlite3 bags, which embed none) — into its numeric fields
+//! (`MODALITY.a.b`, fixed arrays indexed; see `msgdef`). Otherwise: an error naming the topic
+//! and type. Topics of such types are read when `topics=` names them.
 //!
 //! What is written here and why: the bag layout (rosbag2's directory, its `topics`/`messages`
 //! tables), which no maintained Rust crate reads without a ROS install. The messages are
 //! `rosmsg`'s, the same structs live topics are read with.
 
 use super::csvutil::read_dir_sorted;
+use super::msgdef::MsgDef;
 use super::rosmsg::{self, Decoder, JointField};
 use super::windows::{self, Part, Series, Windowing};
 use crate::dataset::Dataset;
@@ -276,6 +281,8 @@ pub struct TopicOptions {
     /// `resample=hold` (true) or `resample=linear` (false, the default): how the other topics go
     /// onto the clock.
     pub hold: bool,
+    /// `msg_path=DIR`: `.msg` files of types the bag holds no definition of (sqlite3 bags).
+    pub msg_path: Option<PathBuf>,
 }
 
 impl TopicOptions {
@@ -307,7 +314,7 @@ pub fn topic_options(spec: &DataSpec) -> Result<TopicOptions> {
         "receive" => false,
         other => return Err(bad(format!("clock=`{other}`: expected header or receive"))),
     };
-    Ok(TopicOptions { topics, names, joint, header_clock, hold: windows::hold_of(spec)? })
+    Ok(TopicOptions { topics, names, joint, header_clock, hold: windows::hold_of(spec)?, msg_path: spec.option("msg_path").map(PathBuf::from) })
 }
 
 /// The topics of the first bag to read, in clock-first order: those named, or every decodable one
@@ -353,7 +360,13 @@ fn bag_series(bag: &Bag, topics: &[String], o: &TopicOptions, decoders: &mut Vec
         let Some(first) = msgs.first() else {
             return Err(DataError::format(&bag.file, format!("topic `{name}` has no messages")));
         };
-        let d = first_decoder(topic, &first.data, o.joint.as_deref()).map_err(|e| DataError::format(&bag.file, e))?;
+        let d = first_decoder(topic, &first.data, o).map_err(|e| DataError::format(&bag.file, e))?;
+        if o.header_clock && !d.has_stamp() {
+            return Err(DataError::format(
+                &bag.file,
+                format!("topic `{name}`: type `{}` has no std_msgs/Header header to take the time from: load with clock=receive", topic.type_name),
+            ));
+        }
         match decoders.get(k) {
             None => decoders.push(d),
             Some(want) if *want != d => {
@@ -372,7 +385,7 @@ fn bag_series(bag: &Bag, topics: &[String], o: &TopicOptions, decoders: &mut Vec
         let width = d.channel_names().len();
         let (mut t, mut v) = (Vec::with_capacity(msgs.len()), Vec::with_capacity(msgs.len() * width));
         for (i, m) in msgs.iter().enumerate() {
-            let (stamp, values) = rosmsg::from_cdr(&topic.type_name, &m.data)
+            let (stamp, values) = rosmsg::from_cdr(&topic.type_name, d.definition(), &m.data)
                 .and_then(|msg| d.decode(&msg))
                 .map_err(|e| DataError::format(&bag.file, format!("topic `{name}`, message {i}: {e}")))?;
             let ns = if o.header_clock { stamp } else { m.receive_ns };
@@ -409,15 +422,33 @@ fn bag_series(bag: &Bag, topics: &[String], o: &TopicOptions, decoders: &mut Vec
     Ok((series, clock_ns))
 }
 
-/// The decoder a topic's first message calls for.
-fn first_decoder(t: &Topic, first: &[u8], joint: Option<&[JointField]>) -> std::result::Result<Decoder, String> {
+/// The decoder a topic's first message calls for: a built-in type's, or one from the type's
+/// definition (the bag's embedded `ros2msg` schema, else `.msg` files under `msg_path`).
+fn first_decoder(t: &Topic, first: &[u8], o: &TopicOptions) -> std::result::Result<Decoder, String> {
     if t.encoding != "cdr" {
         return Err(format!("topic `{}` is encoded as `{}`; this reader decodes ROS 2's cdr", t.name, t.encoding));
     }
-    if !rosmsg::is_supported(&t.type_name) {
-        return Err(format!("topic `{}` has type `{}`, which this reader does not decode (it decodes {})", t.name, t.type_name, TYPES.join(", ")));
+    if rosmsg::is_supported(&t.type_name) {
+        return Decoder::for_first(&t.name, &rosmsg::from_cdr(&t.type_name, None, first)?, o.joint.as_deref());
     }
-    Decoder::for_first(&t.name, &rosmsg::from_cdr(&t.type_name, first)?, joint)
+    let def = if t.schema_encoding == "ros2msg" && !t.schema.is_empty() {
+        let text = String::from_utf8(t.schema.clone()).map_err(|_| format!("topic `{}`: its ros2msg schema is not UTF-8", t.name))?;
+        MsgDef::from_schema(&t.type_name, &text)
+    } else if let Some(dir) = &o.msg_path {
+        MsgDef::from_msg_path(&t.type_name, dir)
+    } else {
+        return Err(format!(
+            "topic `{}` has type `{}`, which this reader has no struct for (it has {}) and the bag holds no definition of: name a folder of .msg files with msg_path=DIR",
+            t.name,
+            t.type_name,
+            TYPES.join(", ")
+        ));
+    }
+    .map_err(|e| format!("topic `{}`: {e}", t.name))?;
+    if def.channel_names().is_empty() {
+        return Err(format!("topic `{}`: type `{}` has no numeric field of fixed size", t.name, t.type_name));
+    }
+    Ok(Decoder::dynamic(def))
 }
 
 /// A bag's name in group ids: `run_N` as `runN` (the `vulpi` CSV run's), otherwise its name.
@@ -552,7 +583,7 @@ fn labelled_bags(root: &Path) -> Result<Vec<(PathBuf, String)>> {
 /// Loads `rosbag:PATH` (see the module docs for the topics, clocks and options).
 pub fn load(spec: &DataSpec) -> Result<Dataset> {
     let mut known = windows::OPTIONS.to_vec();
-    known.extend(["topics", "names", "joint", "clock", "labels", "label_topic"]);
+    known.extend(["topics", "names", "joint", "clock", "labels", "label_topic", "msg_path"]);
     spec.check_options(&known)?;
     let w = Windowing::from_spec(spec)?;
     let o = topic_options(spec)?;
@@ -675,7 +706,7 @@ pub struct Replay {
 /// whole recording, less the rows outside the span every topic covers (`span=`, as loading).
 pub fn replay(spec: &DataSpec) -> Result<Vec<Replay>> {
     let mut known = windows::OPTIONS.to_vec();
-    known.extend(["topics", "names", "joint", "clock", "labels", "label_topic"]);
+    known.extend(["topics", "names", "joint", "clock", "labels", "label_topic", "msg_path"]);
     spec.check_options(&known)?;
     let w = Windowing::from_spec(spec)?;
     let o = topic_options(spec)?;

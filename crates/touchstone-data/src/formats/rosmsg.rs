@@ -34,7 +34,7 @@ pub struct Time {
 /// suite); a sequence's elements are checked against the message one by one.
 #[derive(Deserialize, PartialEq)]
 #[serde(transparent)]
-pub(crate) struct CdrString(Vec<u8>);
+pub(crate) struct CdrString(#[allow(dead_code)] Vec<u8>);
 
 impl CdrString {
     pub(crate) fn text(&self) -> std::result::Result<String, String> {
@@ -179,6 +179,8 @@ pub enum RosMessage {
     Twist(TwistStamped),
     /// `nav_msgs/msg/Odometry`.
     Odometry(Odometry),
+    /// A type known by its definition (`super::msgdef`).
+    Dynamic(super::msgdef::DynamicMessage),
 }
 
 /// Deserialises one message of the type it names from any serde deserializer of CDR: the `cdr`
@@ -187,11 +189,16 @@ pub enum RosMessage {
 pub struct MessageSeed<'a> {
     /// The ROS 2 type name (`sensor_msgs/msg/Imu`).
     pub type_name: &'a str,
+    /// The definition of a type this reader has no struct for.
+    pub def: Option<&'a super::msgdef::MsgDef>,
 }
 
 impl<'de> DeserializeSeed<'de> for MessageSeed<'_> {
     type Value = RosMessage;
     fn deserialize<D: serde::Deserializer<'de>>(self, d: D) -> std::result::Result<RosMessage, D::Error> {
+        if let Some(def) = self.def {
+            return super::msgdef::DynamicSeed { def }.deserialize(d).map(RosMessage::Dynamic);
+        }
         Ok(match self.type_name {
             "sensor_msgs/msg/Imu" => RosMessage::Imu(Imu::deserialize(d)?),
             "geometry_msgs/msg/WrenchStamped" => RosMessage::Wrench(WrenchStamped::deserialize(d)?),
@@ -232,11 +239,12 @@ pub fn type_for_channels(channels: &[String]) -> Option<&'static str> {
     }
 }
 
-/// One serialised message (the 4-byte CDR encapsulation header, then the body) of `type_name`.
-pub fn from_cdr(type_name: &str, data: &[u8]) -> std::result::Result<RosMessage, String> {
+/// One serialised message (the 4-byte CDR encapsulation header, then the body) of `type_name`
+/// (`def`: its definition, for a type this reader has no struct for).
+pub fn from_cdr(type_name: &str, def: Option<&super::msgdef::MsgDef>, data: &[u8]) -> std::result::Result<RosMessage, String> {
     let bad = |e: cdr::Error| format!("not a valid CDR message of this type: {e}");
     let (head, body) = data.split_at_checked(4).ok_or_else(|| format!("not a CDR message: {} bytes, shorter than its 4-byte header", data.len()))?;
-    let seed = MessageSeed { type_name };
+    let seed = MessageSeed { type_name, def };
     let limit = cdr::Bounded(body.len() as u64);
     match head[1] {
         0 | 2 => seed.deserialize(&mut cdr::Deserializer::<_, _, cdr::BigEndian>::new(body, limit)).map_err(bad),
@@ -305,9 +313,29 @@ enum Kind {
     Twist,
     Odometry,
     Joint { names: Vec<String>, fields: Vec<JointField> },
+    Dynamic { def: std::sync::Arc<super::msgdef::MsgDef> },
 }
 
 impl Decoder {
+    /// The decoder of a type known by its definition.
+    pub fn dynamic(def: super::msgdef::MsgDef) -> Decoder {
+        Decoder(Kind::Dynamic { def: std::sync::Arc::new(def) })
+    }
+
+    /// The definition of a type known by it (`None` for the built-in types).
+    pub fn definition(&self) -> Option<&super::msgdef::MsgDef> {
+        match &self.0 {
+            Kind::Dynamic { def } => Some(def),
+            _ => None,
+        }
+    }
+
+    /// Whether its messages carry a header stamp (every built-in type does; a definition-only
+    /// type when it starts with `std_msgs/Header header`).
+    pub fn has_stamp(&self) -> bool {
+        self.definition().is_none_or(|d| d.has_header())
+    }
+
     /// The decoder topic `topic`'s first message `first` calls for (`joint`: the `joint=`
     /// option's fields; by default those the message fills).
     pub fn for_first(topic: &str, first: &RosMessage, joint: Option<&[JointField]>) -> std::result::Result<Decoder, String> {
@@ -316,6 +344,7 @@ impl Decoder {
             RosMessage::Wrench(_) => Kind::Wrench,
             RosMessage::Twist(_) => Kind::Twist,
             RosMessage::Odometry(_) => Kind::Odometry,
+            RosMessage::Dynamic(_) => return Err(format!("topic `{topic}`: a definition-only type's decoder is made from its definition")),
             RosMessage::Joint(m) => {
                 let fields = match joint {
                     Some(f) => f.to_vec(),
@@ -346,10 +375,12 @@ impl Decoder {
             Kind::Twist => [axes("linear"), axes("angular")].concat(),
             Kind::Odometry => [axes("twist.linear"), axes("twist.angular")].concat(),
             Kind::Joint { names, fields } => fields.iter().flat_map(|f| names.iter().map(move |n| format!("{n}.{}", f.name()))).collect(),
+            Kind::Dynamic { def } => def.channel_names(),
         }
     }
 
-    /// One message's header stamp (ns since the epoch) and values.
+    /// One message's header stamp (ns since the epoch; 0 for a type without one: see
+    /// [`Decoder::has_stamp`]) and values.
     pub fn decode(&self, m: &RosMessage) -> std::result::Result<(i64, Vec<f64>), String> {
         Ok(match (&self.0, m) {
             (Kind::Imu { orientation }, RosMessage::Imu(m)) => {
@@ -375,6 +406,13 @@ impl Decoder {
                     v.extend_from_slice(x);
                 }
                 (stamp_ns(&m.header), v)
+            }
+            (Kind::Dynamic { def }, RosMessage::Dynamic(m)) => {
+                let want = def.channel_names().len();
+                if m.values.len() != want {
+                    return Err(format!("{} numeric fields, the definition has {want}", m.values.len()));
+                }
+                (m.stamp_ns.unwrap_or(0), m.values.clone())
             }
             _ => return Err("a message of another type than the topic's first".into()),
         })
