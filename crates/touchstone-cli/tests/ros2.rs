@@ -154,3 +154,79 @@ fn bad_requests_get_one_line_before_anything_starts() {
     assert!(fails(&["ros2", "echo", "/x", "--out", "o.jsonl"]).contains("--count or --timeout"));
     assert!(fails(&["ros2", "node", "--model", m, "--domain-id", "300"]).contains("0–232"));
 }
+
+/// A lab's own sensor, known to the node only by its `.msg` file.
+const PRESSURE_MSG: &str = "std_msgs/Header header\nfloat64[2] pressure  # kPa, front and back\nuint8 contact\n";
+
+/// CDR (little endian) of a `lab_msgs/msg/FootPressure`: header (stamp, frame_id "f"), two
+/// float64 (aligned to 8), one uint8.
+fn foot_pressure(t_ns: i64, p: [f64; 2], contact: u8) -> Vec<u8> {
+    let mut b = vec![0u8, 1, 0, 0];
+    b.extend(((t_ns / 1_000_000_000) as i32).to_le_bytes());
+    b.extend(((t_ns % 1_000_000_000) as u32).to_le_bytes());
+    b.extend(2u32.to_le_bytes());
+    b.extend(b"f\0");
+    b.extend([0u8; 2]); // body offset 14 -> 16
+    for v in p {
+        b.extend(v.to_le_bytes());
+    }
+    b.push(contact);
+    b
+}
+
+/// A class folder of bags of `/foot/pressure`, 100 Hz for 6 s each, the schema embedded.
+fn pressure_bags(root: &Path) {
+    for (class, k) in [("grass", 1.0f64), ("stone", 3.0)] {
+        for run in 1..=2i64 {
+            let path = root.join(format!("{class}/run_{run}.mcap"));
+            std::fs::create_dir_all(path.parent().unwrap()).unwrap();
+            let mut w = mcap::Writer::new(std::io::BufWriter::new(std::fs::File::create(&path).unwrap())).unwrap();
+            let schema = w.add_schema("lab_msgs/msg/FootPressure", "ros2msg", PRESSURE_MSG.as_bytes()).unwrap();
+            let channel = w.add_channel(schema, "/foot/pressure", "cdr", &std::collections::BTreeMap::new()).unwrap();
+            let t0 = 1_700_000_000_000_000_000 + (run + if k > 2.0 { 10 } else { 0 }) * 3_600_000_000_000;
+            for i in 0..600i64 {
+                let t = t0 + i * 10_000_000;
+                let x = (i as f64 * 0.3 * k).sin() * k;
+                let header = mcap::records::MessageHeader { channel_id: channel, sequence: i as u32, log_time: t as u64, publish_time: t as u64 };
+                w.write_to_known_channel(&header, &foot_pressure(t, [x, 2.0 * k], (i % 2) as u8)).unwrap();
+            }
+            w.finish().unwrap();
+        }
+    }
+}
+
+#[test]
+fn the_live_node_reads_a_type_it_knows_only_from_a_msg_file() {
+    let dir = tempfile::tempdir().unwrap();
+    let bags = dir.path().join("bags");
+    pressure_bags(&bags);
+    let model = dir.path().join("m");
+    let data = format!("rosbag:{}?topics=/foot/pressure&names=/foot/pressure:foot&window=0.5&stride=0.25&partition=3", bags.display());
+    ok(&["train", "--data", &data, "--model", "haptr-light", "--epochs", "2", "--latency-calls", "10", "--out", model.to_str().unwrap()]);
+    let msgs = dir.path().join("msgs/lab_msgs/msg");
+    std::fs::create_dir_all(&msgs).unwrap();
+    std::fs::write(msgs.join("FootPressure.msg"), PRESSURE_MSG).unwrap();
+    let bag = format!("rosbag:{}", bags.join("stone/run_1.mcap").display());
+    // 6 s at 100 Hz: windows of 50 every 25 rows from row 49 — 23 of them.
+    netns(
+        dir.path(),
+        &format!(
+            "$T ros2 echo /touchstone/prediction --timeout 20 --count 23 --out echo.jsonl --domain-id 3 > /dev/null &\n\
+             $T ros2 node --model {} --msg-path {} --domain-id 3 --max-seconds 20 --max-predictions 23 > node.json &\n\
+             $T ros2 play {bag} --rate 2 --domain-id 3 > /dev/null\n\
+             wait",
+            model.display(),
+            dir.path().join("msgs").display()
+        ),
+    );
+    let offline_path = dir.path().join("offline.jsonl");
+    ok(&["predict", "--model", model.to_str().unwrap(), "--input", &bag, "--out", offline_path.to_str().unwrap()]);
+    let offline = lines(&offline_path);
+    let live: BTreeMap<i64, Value> = lines(&dir.path().join("echo.jsonl")).into_iter().map(|p| (p["stamp_ns"].as_i64().unwrap(), p)).collect();
+    assert_eq!(offline.len(), 23);
+    assert_eq!(live.len(), 23, "{}", std::fs::read_to_string(dir.path().join("node.json")).unwrap());
+    for o in &offline {
+        let p = &live[&o["stamp_ns"].as_i64().unwrap()];
+        assert_eq!((&p["class"], &p["probabilities"]), (&o["class"], &o["probabilities"]));
+    }
+}

@@ -22,6 +22,7 @@ use std::collections::BTreeMap;
 use std::path::PathBuf;
 use std::sync::atomic::Ordering;
 use std::time::{Duration, Instant};
+use touchstone_data::formats::msgdef::MsgDef;
 use touchstone_data::formats::rosbag::{self, TopicOptions};
 use touchstone_data::formats::rosmsg::{self, Decoder, JointField, MessageSeed, RosMessage};
 use touchstone_data::spec::DataSpec;
@@ -52,6 +53,10 @@ pub struct NodeOptions {
     /// Clock messages between classified windows (default: the training data's stride).
     #[arg(long)]
     pub stride: Option<usize>,
+    /// `.msg` files (`DIR/package/msg/Type.msg`) of input types the node has no struct for; the
+    /// type's name comes from the topic's publisher (default: the data spec's `msg_path=`).
+    #[arg(long, value_name = "DIR")]
+    pub msg_path: Option<PathBuf>,
     /// The DDS domain and discovery range.
     #[command(flatten)]
     pub dds: DdsOptions,
@@ -128,21 +133,21 @@ impl<'de> Deserialize<'de> for Live {
     }
 }
 
-/// Reads a [`Live`] message of the topic's type.
+/// Reads a [`Live`] message of the topic's type (and definition, for a type known by it).
 #[derive(Clone, Copy)]
-struct LiveSeed(&'static str);
+struct LiveSeed<'a>(&'a str, Option<&'a MsgDef>);
 
-impl<'de> serde::de::DeserializeSeed<'de> for LiveSeed {
+impl<'de> serde::de::DeserializeSeed<'de> for LiveSeed<'_> {
     type Value = Live;
     fn deserialize<D: serde::Deserializer<'de>>(self, d: D) -> std::result::Result<Live, D::Error> {
-        MessageSeed { type_name: self.0, def: None }.deserialize(d).map(Live)
+        MessageSeed { type_name: self.0, def: self.1 }.deserialize(d).map(Live)
     }
 }
 
 /// An input topic: its subscription, type, decoder (fixed by its first message) and counts.
 struct Input {
     topic: String,
-    type_name: &'static str,
+    type_name: String,
     /// The model's channels of this topic, without the modality.
     want: Vec<String>,
     sub: Subscription<Live>,
@@ -183,6 +188,9 @@ fn plan(model: &TrainedModel, o: &NodeOptions) -> Result<Plan> {
             options.names.insert(topic.to_string(), name.to_string());
         }
     }
+    if let Some(dir) = &o.msg_path {
+        options.msg_path = Some(dir.clone());
+    }
     if let Some(j) = &o.joint {
         options.joint = Some(j.split(',').map(JointField::parse).collect::<std::result::Result<_, _>>().map_err(|e| anyhow!("--joint: {e}"))?);
     }
@@ -219,19 +227,15 @@ pub fn run(o: &NodeOptions) -> Result<Status> {
     let plan = plan(&model, o)?;
     let mut window = WindowClassifier::new(&model).with_context(|| format!("model {}", o.model.display()))?;
     let stop = dds::stop_flag()?;
+    let started = Instant::now();
+    let deadline = o.max_seconds.map(|s| started + Duration::from_secs_f64(s.max(0.0)));
     let context = o.dds.context()?;
     let mut node = dds::node(&context, "node")?;
     let mut inputs = Vec::new();
     for (topic, want) in plan.topics.iter().zip(&plan.channels) {
-        let type_name = rosmsg::type_for_channels(want).ok_or_else(|| {
-            anyhow!(
-                "topic `{topic}`: the model's channels [{}] are of no message type the node decodes ({})",
-                want.join(", "),
-                rosmsg::TYPES.join(", ")
-            )
-        })?;
+        let (type_name, decoder) = input_type(&context, topic, want, &plan.options, deadline, &stop)?;
         let t = node
-            .create_topic(&dds::topic_name(topic)?, dds::message_type(type_name)?, &o.qos.profile())
+            .create_topic(&dds::topic_name(topic)?, dds::message_type(&type_name)?, &o.qos.profile())
             .map_err(|e| anyhow!("topic `{topic}`: {e:?}"))?;
         let sub = node.create_subscription::<Live>(&t, Some(o.qos.profile())).map_err(|e| anyhow!("subscribing to `{topic}`: {e:?}"))?;
         inputs.push(Input {
@@ -239,7 +243,7 @@ pub fn run(o: &NodeOptions) -> Result<Status> {
             type_name,
             want: want.clone(),
             sub,
-            decoder: None,
+            decoder,
             last_seq: None,
             last_arrival: None,
             interval: None,
@@ -262,8 +266,6 @@ pub fn run(o: &NodeOptions) -> Result<Status> {
 
     let widths: Vec<usize> = plan.channels.iter().map(Vec::len).collect();
     let mut resampler = Resampler::new(widths[0], &widths[1..], plan.options.hold);
-    let started = Instant::now();
-    let deadline = o.max_seconds.map(|s| started + Duration::from_secs_f64(s.max(0.0)));
     let mut next_status = started + Duration::from_secs(1);
     let mut stride = o.stride.map(|s| s.max(1));
     let mut early: Vec<Row> = Vec::new();
@@ -358,10 +360,53 @@ pub fn run(o: &NodeOptions) -> Result<Status> {
     Ok(s)
 }
 
+/// The type an input topic is read as: the built-in type its channels are, or — for a type the
+/// node has no struct for — the type its publisher announces, read from `.msg` files under
+/// `msg_path` (then its decoder too).
+fn input_type(
+    context: &ros2_client::Context,
+    topic: &str,
+    want: &[String],
+    options: &TopicOptions,
+    deadline: Option<Instant>,
+    stop: &std::sync::atomic::AtomicBool,
+) -> Result<(String, Option<Decoder>)> {
+    if let Some(t) = rosmsg::type_for_channels(want) {
+        return Ok((t.to_string(), None));
+    }
+    let Some(dir) = &options.msg_path else {
+        bail!(
+            "topic `{topic}`: the model's channels [{}] are of no type the node has a struct for ({}): give --msg-path DIR with the type's .msg files",
+            want.join(", "),
+            rosmsg::TYPES.join(", ")
+        );
+    };
+    // The publisher's type, from discovery (as `ros2 topic echo` learns it).
+    let until = deadline.unwrap_or_else(|| Instant::now() + Duration::from_secs(30));
+    let dds_topic = dds::dds_topic(topic);
+    let type_name = loop {
+        if let Some((_, t)) = dds::writer_types(context).into_iter().find(|(n, _)| *n == dds_topic) {
+            break t;
+        }
+        if Instant::now() >= until || stop.load(Ordering::Relaxed) {
+            bail!("topic `{topic}`: no publisher appeared, so its type is unknown (the model's channels are of no built-in type)");
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    };
+    let def = MsgDef::from_msg_path(&type_name, dir).map_err(|e| anyhow!("topic `{topic}`: {e}"))?;
+    if def.channel_names() != want {
+        bail!("topic `{topic}`: its type `{type_name}` gives channels [{}], the model reads [{}]", def.channel_names().join(", "), want.join(", "));
+    }
+    if options.header_clock && !def.has_header() {
+        bail!("topic `{topic}`: type `{type_name}` has no std_msgs/Header header to take the time from (the model was trained with clock=header)");
+    }
+    Ok((type_name, Some(Decoder::dynamic(def))))
+}
+
 /// Takes every message waiting on input `k` into the resampler.
 fn take_all(input: &mut Input, k: usize, options: &TopicOptions, resampler: &mut Resampler) -> Result<()> {
     loop {
-        let taken = input.sub.take_seed(LiveSeed(input.type_name));
+        let taken = input.sub.take_seed(LiveSeed(&input.type_name, input.decoder.as_ref().and_then(Decoder::definition)));
         let (msg, info) = match taken {
             Ok(Some((Live(m), info))) => (m, info),
             Ok(None) => return Ok(()),
@@ -428,12 +473,20 @@ fn take_all(input: &mut Input, k: usize, options: &TopicOptions, resampler: &mut
 fn check_types(context: &ros2_client::Context, inputs: &[Input]) -> Result<()> {
     for (dds_topic, ros_type) in dds::writer_types(context) {
         if let Some(i) = inputs.iter().find(|i| dds::dds_topic(&i.topic) == dds_topic) {
-            if ros_type != i.type_name {
+            if ros_type != canonical_type(&i.type_name) {
                 bail!("topic `{}` carries `{ros_type}` (a publisher of that type is on it); the model reads it as `{}`", i.topic, i.type_name);
             }
         }
     }
     Ok(())
+}
+
+/// `package/msg/Type` (discovery's form) of `package/msg/Type` or `package/Type`.
+fn canonical_type(t: &str) -> String {
+    match t.split('/').collect::<Vec<_>>()[..] {
+        [p, n] => format!("{p}/msg/{n}"),
+        _ => t.to_string(),
+    }
 }
 
 fn status(
