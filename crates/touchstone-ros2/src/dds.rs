@@ -183,6 +183,17 @@ pub fn stop_flag() -> Result<std::sync::Arc<std::sync::atomic::AtomicBool>> {
     Ok(flag)
 }
 
+/// A failed publish in words (the message itself is left out: it can be large).
+pub fn write_error<D>(e: ros2_client::WriteError<D>) -> String {
+    use ros2_client::WriteError as W;
+    match e {
+        W::Serialization { reason, .. } => format!("the message did not serialise: {reason}"),
+        W::Poisoned { reason, .. } | W::Internal { reason } | W::Middleware { reason, .. } => reason,
+        W::Io(e) => e.to_string(),
+        W::WouldBlock { .. } => "the reliable send window stayed full".into(),
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -200,16 +211,5 @@ mod tests {
         let o = DdsOptions { domain_id: Some(233), discovery: None };
         assert!(o.domain().unwrap_err().to_string().contains("0–232"));
         assert_eq!(DdsOptions { domain_id: Some(7), discovery: None }.domain().unwrap(), 7);
-    }
-}
-
-/// A failed publish in words (the message itself is left out: it can be large).
-pub fn write_error<D>(e: ros2_client::WriteError<D>) -> String {
-    use ros2_client::WriteError as W;
-    match e {
-        W::Serialization { reason, .. } => format!("the message did not serialise: {reason}"),
-        W::Poisoned { reason, .. } | W::Internal { reason } | W::Middleware { reason, .. } => reason,
-        W::Io(e) => e.to_string(),
-        W::WouldBlock { .. } => "the reliable send window stayed full".into(),
     }
 }

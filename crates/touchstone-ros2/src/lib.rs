@@ -9,6 +9,8 @@
 //! Discovery reaches this host only unless `--discovery subnet` (or
 //! `ROS_AUTOMATIC_DISCOVERY_RANGE=SUBNET`) widens it ([`dds`]).
 #![deny(missing_docs)]
+// Every dependency is used (checked here for normal dependencies; dev-dependencies by the tests).
+#![cfg_attr(not(test), deny(unused_crate_dependencies))]
 
 pub mod dds;
 pub mod echo;

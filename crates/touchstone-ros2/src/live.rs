@@ -323,11 +323,6 @@ mod tests {
         assert_eq!(r.push_clock(clock(150, 0.0)), Err(Refused::NotIncreasing { stamp_ns: 150, previous_ns: 150 }));
         assert_eq!(r.push_other(0, 300, vec![1.0]), Err(Refused::Width { got: 1, want: 2 }));
     }
-}
-
-#[cfg(test)]
-mod hold_tests {
-    use super::*;
 
     /// Under `resample=hold` a row goes out the moment it arrives, with the latest value of the
     /// other topic; under `linear` the same row waits for the next message.
