@@ -24,6 +24,7 @@ use std::path::PathBuf;
 use std::sync::{Arc, Mutex};
 use touchstone_data::learn::{Predict, PredictValue};
 use touchstone_data::{Dataset, Modality, Partition, Sample, Signal, Target, TaskKind};
+use touchstone_ros2 as _;
 // `experiment` is the Python function below; the table of experiments is `table`.
 use touchstone_eval::experiment as table;
 use touchstone_eval::protocol::{self, TrainOptions};

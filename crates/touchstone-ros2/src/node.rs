@@ -117,6 +117,11 @@ pub struct Status {
     pub dropped_rows: usize,
     /// Clock steps between classified windows.
     pub stride: Option<usize>,
+    /// Predictions that could not be published (a subscriber that stopped acknowledging).
+    pub unpublished: u64,
+    /// The last publish failure, in words.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub publish_error: Option<String>,
     /// Why the node stopped (in the last status only): `max-seconds`, `max-predictions`, `signal`.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub stopped: Option<String>,
@@ -271,6 +276,7 @@ pub fn run(o: &NodeOptions) -> Result<Status> {
     let mut early: Vec<Row> = Vec::new();
     let (mut since, mut last_stamp): (usize, Option<i64>) = (0, None);
     let (mut total, mut in_second) = (0u64, 0u64);
+    let (mut unpublished, mut last_publish_error): (u64, Option<String>) = (0, None);
     let mut rows: Vec<Row> = Vec::new();
     let stopped;
     loop {
@@ -336,23 +342,34 @@ pub fn run(o: &NodeOptions) -> Result<Status> {
                 since = 0;
                 let p = WindowPrediction::classify(&mut window, &model, row.stamp_ns)?;
                 let msg = LivePrediction { window: p, received_ns: row.received_ns, published_ns: dds::wall_ns() };
-                predictions
-                    .publish(serde_json::to_string(&msg)?)
-                    .map_err(|e| anyhow!("publishing on {PREDICTION_TOPIC}: {}", dds::write_error(e)))?;
+                // A subscriber that stops acknowledging (a full reliable send window for 100 ms)
+                // costs that prediction, counted in the status, never the node.
+                match predictions.publish(serde_json::to_string(&msg)?) {
+                    Ok(()) => {}
+                    Err(e) => {
+                        unpublished += 1;
+                        last_publish_error = Some(dds::write_error(e));
+                    }
+                }
                 total += 1;
                 in_second += 1;
+                if o.max_predictions.is_some_and(|n| total >= n as u64) {
+                    break;
+                }
             }
         }
         if Instant::now() >= next_status {
             check_types(&context, &inputs)?;
-            let s = status(&model, &inputs, &resampler, started, in_second, total, stride, None);
+            let mut s = status(&model, &inputs, &resampler, started, in_second, total, stride, None);
+            (s.unpublished, s.publish_error) = (unpublished, last_publish_error.clone());
             // The heartbeat is best kept: a full send window drops it, not the node.
             let _ = status_pub.publish(serde_json::to_string(&s)?);
             in_second = 0;
             next_status += Duration::from_secs(1);
         }
     }
-    let s = status(&model, &inputs, &resampler, started, in_second, total, stride, Some(stopped.to_string()));
+    let mut s = status(&model, &inputs, &resampler, started, in_second, total, stride, Some(stopped.to_string()));
+    (s.unpublished, s.publish_error) = (unpublished, last_publish_error);
     let _ = status_pub.publish(serde_json::to_string(&s)?);
     // Reliable outputs: give the last predictions a moment to be acknowledged before the
     // participant goes.
@@ -510,6 +527,8 @@ fn status(
         stale,
         dropped_rows: resampler.dropped_rows,
         stride,
+        unpublished: 0,
+        publish_error: None,
         stopped,
     }
 }

@@ -117,7 +117,9 @@ fn parse_fields(text: &str, package: &str) -> std::result::Result<Vec<Field>, St
         };
         let base = base.split("<=").next().unwrap_or(base);
         let base = match base {
-            "string" | "wstring" => Base::Str,
+            "string" => Base::Str,
+            // CDR writes a wstring as UTF-16 or UTF-32 code units, as the writer's vendor chose.
+            "wstring" => return Err(format!("line {}: `{ty}`: wstring fields are not read (their CDR width differs between DDS vendors)", i + 1)),
             b => match prim(b) {
                 Some(p) => Base::Prim(p),
                 None if b == "Header" => Base::Nested("std_msgs/Header".into()),
