@@ -66,8 +66,11 @@ pub fn run(o: &EchoOptions) -> Result<EchoSummary> {
     let stop = dds::stop_flag()?;
     let context = o.dds.context()?;
     let mut node = dds::node(&context, "echo")?;
-    let qos = o.qos.profile();
-    let qos = if matches!(o.qos, QosChoice::Reliable) { dds::reliable_qos(1000) } else { qos };
+    // Reliable with a deep history: a burst of predictions waits in the reader, not lost.
+    let qos = match o.qos {
+        QosChoice::Reliable => dds::reliable_qos(1000),
+        QosChoice::Sensor => o.qos.profile(),
+    };
     let topic = node
         .create_topic(&dds::topic_name(&o.topic)?, dds::message_type("std_msgs/msg/String")?, &qos)
         .map_err(|e| anyhow!("topic `{}`: {e:?}", o.topic))?;
@@ -76,7 +79,9 @@ pub fn run(o: &EchoOptions) -> Result<EchoSummary> {
     poll.registry().register(&mut sub, Token(0), Interest::READABLE).context("registering the subscription")?;
     let mut events = Events::with_capacity(8);
     let deadline = o.timeout.map(|s| Instant::now() + Duration::from_secs_f64(s.max(0.0)));
+    // Lines kept for --out (written whole at the end); without it each goes to stdout at once.
     let mut lines: Vec<String> = Vec::new();
+    let mut count = 0usize;
     let stdout = std::io::stdout();
     let stopped = 'run: loop {
         if stop.load(Ordering::Relaxed) {
@@ -90,15 +95,15 @@ pub fn run(o: &EchoOptions) -> Result<EchoSummary> {
             match sub.take() {
                 Ok(Some((text, _))) => {
                     let l = line(&text, dds::wall_ns());
+                    count += 1;
                     if o.out.is_some() {
                         lines.push(l);
                     } else {
                         let mut w = stdout.lock();
                         writeln!(w, "{l}")?;
                         w.flush()?;
-                        lines.push(String::new());
                     }
-                    if o.count.is_some_and(|n| lines.len() >= n) {
+                    if o.count.is_some_and(|n| count >= n) {
                         break 'run "count";
                     }
                 }
@@ -117,7 +122,7 @@ pub fn run(o: &EchoOptions) -> Result<EchoSummary> {
             Ok(())
         })?;
     }
-    Ok(EchoSummary { topic: o.topic.clone(), messages: lines.len(), stopped: stopped.to_string() })
+    Ok(EchoSummary { topic: o.topic.clone(), messages: count, stopped: stopped.to_string() })
 }
 
 #[cfg(test)]

@@ -24,7 +24,7 @@ use std::sync::atomic::Ordering;
 use std::time::{Duration, Instant};
 use touchstone_data::formats::msgdef::MsgDef;
 use touchstone_data::formats::rosbag::{self, TopicOptions};
-use touchstone_data::formats::rosmsg::{self, Decoder, JointField, MessageSeed, RosMessage};
+use touchstone_data::formats::rosmsg::{self, Decoder, MessageSeed, RosMessage};
 use touchstone_data::spec::DataSpec;
 use touchstone_eval::replay::{training_stride, WindowPrediction};
 use touchstone_models::infer::WindowClassifier;
@@ -178,27 +178,23 @@ fn plan(model: &TrainedModel, o: &NodeOptions) -> Result<Plan> {
     if let Some(st) = m.streams.first() {
         bail!("{} also reads `{}` at its own rate (a multi-rate fusion model): the live node resamples every topic onto one clock, so it serves single-clock models only", m.model, st.stream.name);
     }
-    let spec = DataSpec::parse(&m.data_spec).ok().filter(|s| s.format == "rosbag");
-    let mut options = match &spec {
-        Some(s) => rosbag::topic_options(s).with_context(|| format!("the model's data spec `{}`", m.data_spec))?,
-        None => TopicOptions { topics: None, names: BTreeMap::new(), joint: None, header_clock: true, hold: false, msg_path: None },
-    };
-    if let Some(t) = &o.topics {
-        options.topics = Some(t.clone());
-    }
-    if let Some(n) = &o.names {
-        options.names.clear();
-        for pair in n.split(',').filter(|s| !s.is_empty()) {
-            let (topic, name) = pair.rsplit_once(':').ok_or_else(|| anyhow!("--names: `{pair}` should be TOPIC:NAME"))?;
-            options.names.insert(topic.to_string(), name.to_string());
+    // The flags override the training spec's topic options, and the loader's own parser reads
+    // them all (one syntax and one set of errors for `rosbag:` specs and the node).
+    let mut spec =
+        DataSpec::parse(&m.data_spec).ok().filter(|s| s.format == "rosbag").unwrap_or_else(|| DataSpec::parse("rosbag:-").expect("a valid spec"));
+    let flags = [
+        ("topics", o.topics.as_ref().map(|t| t.join(","))),
+        ("names", o.names.clone()),
+        ("joint", o.joint.clone()),
+        ("msg_path", o.msg_path.as_ref().map(|p| p.display().to_string())),
+    ];
+    for (key, value) in flags {
+        if let Some(v) = value {
+            spec.options.insert(key.to_string(), v);
         }
     }
-    if let Some(dir) = &o.msg_path {
-        options.msg_path = Some(dir.clone());
-    }
-    if let Some(j) = &o.joint {
-        options.joint = Some(j.split(',').map(JointField::parse).collect::<std::result::Result<_, _>>().map_err(|e| anyhow!("--joint: {e}"))?);
-    }
+    let options =
+        rosbag::topic_options(&spec).with_context(|| format!("the topic options (the model's data spec `{}` and the flags)", m.data_spec))?;
     let Some(topics) = options.topics.clone() else {
         bail!("{}: name the input topics with --topics T1,T2,... (the model's data spec `{}` does not name them with topics=)", m.model, m.data_spec);
     };
