@@ -8,7 +8,17 @@
 set -euo pipefail
 rustc=$1
 shift
-"${CLIPPY_DRIVER:?CLIPPY_DRIVER: the clippy-driver next to cargo}" "$rustc" "$@"
+
+# A library's unit tests (`--test` on a `src/lib.rs`) are compiled at -O0: the crate is compiled
+# a second time, with its `#[cfg(test)]` modules, for them alone, and at -O3 that second compile
+# cost ~4x more. They are small known-answer tests that run in milliseconds; the libraries every
+# test links, and the integration tests (which instantiate the engines' generic code themselves),
+# stay at the release profile's level. A later `-C opt-level` overrides the profile's.
+extra=()
+if [[ " $* " == *" --test "* && " $* " == *"/src/lib.rs "* ]]; then
+    extra=(-C opt-level=0)
+fi
+"${CLIPPY_DRIVER:?CLIPPY_DRIVER: the clippy-driver next to cargo}" "$rustc" "$@" "${extra[@]}"
 
 # What cargo asks for besides compiling (versions, target info), tests, build scripts and
 # examples: nothing to document.
