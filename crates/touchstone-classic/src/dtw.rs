@@ -8,6 +8,7 @@
 //! (augurs-dtw) or have no pruning and abandon (dtw_rs 0.10: 67 ms per 1-NN query against 500 series of 160 × 6, measured on this machine
 //! kind); `dtw_rs` is the cross-check in the tests.
 
+use crate::state::{expect_finite, expect_in, split_by, State};
 use rayon::prelude::*;
 use touchstone_data::learn::{Fit, FitRegressor, Predict, PredictValue};
 use touchstone_data::{DataError, Dataset, Result, Signal};
@@ -383,12 +384,97 @@ impl KnnDtw {
             }
         }
         let series: Vec<Series> = train.samples.iter().map(|s| Series::from_signal(&s.signal)).collect();
-        let ch = train.n_channels();
+        Ok(KnnDtwModel::indexed(*self, series, train.n_channels()))
+    }
+}
+
+impl KnnDtwModel {
+    /// The model over `series` (targets filled in by the caller), with the batched search's
+    /// blocks when every series has the same length.
+    fn indexed(params: KnnDtw, series: Vec<Series>, ch: usize) -> KnnDtwModel {
         let blocks = (!series.is_empty() && series.iter().all(|s| s.len == series[0].len)).then(|| {
             let idx: Vec<usize> = (0..series.len()).collect();
             (series[0].len, idx.chunks(LANES).map(|m| Block::new(m.to_vec(), &series, ch)).collect())
         });
-        Ok(KnnDtwModel { params: *self, train: series, labels: Vec::new(), n_classes: 0, values: Vec::new(), channels: ch, blocks })
+        KnnDtwModel { params, train: series, labels: Vec::new(), n_classes: 0, values: Vec::new(), channels: ch, blocks }
+    }
+
+    /// Training series kept.
+    pub fn n_series(&self) -> usize {
+        self.train.len()
+    }
+
+    /// Channels of the series.
+    pub fn n_channels(&self) -> usize {
+        self.channels
+    }
+
+    /// Whether it was fitted on a real target (else on classes).
+    pub fn is_regression(&self) -> bool {
+        !self.values.is_empty()
+    }
+
+    /// Classes it was fitted on (0 for a regressor).
+    pub fn n_classes(&self) -> usize {
+        self.n_classes
+    }
+
+    /// Writes the training series and their targets into `st` under `knn.*`: the series as the
+    /// f32 values they were read as (their f64 copies are exact), with each one's length.
+    pub fn save(&self, st: &mut State) {
+        st.put_usize("knn.k", [self.params.k]);
+        st.put_f64("knn.band", self.params.band.into_iter().collect());
+        st.put_usize("knn.n_channels", [self.channels]);
+        st.put_usize("knn.lengths", self.train.iter().map(|s| s.len));
+        st.put_f32("knn.series", self.train.iter().flat_map(|s| s.data.iter().map(|&v| v as f32)).collect());
+        if self.is_regression() {
+            st.put_f64("knn.values", self.values.clone());
+        } else {
+            st.put_usize("knn.labels", self.labels.iter().copied());
+            st.put_usize("knn.n_classes", [self.n_classes]);
+        }
+    }
+
+    /// Reads a model [`save`](Self::save) wrote, checking every count and range.
+    pub fn load(st: &State) -> Result<KnnDtwModel> {
+        let k = st.scalar("knn.k")?;
+        expect_in("knn.k", &[k], 1..=1 << 20)?;
+        let band = st.f64("knn.band")?;
+        let band = match band {
+            [] => None,
+            [b] if (0.0..=1.0).contains(b) => Some(*b),
+            _ => return Err(DataError::invalid(format!("tensor `knn.band`: {band:?}, expected no value or one fraction in [0, 1]"))),
+        };
+        let ch = st.scalar("knn.n_channels")?;
+        expect_in("knn.n_channels", &[ch], 1..=1 << 16)?;
+        let lengths = st.usizes("knn.lengths")?;
+        expect_in("knn.lengths", &lengths, 1..=1 << 24)?;
+        let sizes: Vec<usize> = lengths.iter().map(|l| l * ch).collect();
+        let flat = st.f32_len("knn.series", sizes.iter().sum(), "the lengths × channels of knn.lengths")?;
+        expect_finite("knn.series", flat)?;
+        let series =
+            split_by(flat, &sizes).into_iter().zip(&lengths).map(|(d, &len)| Series { data: d.into_iter().map(f64::from).collect(), len }).collect();
+        let n = lengths.len();
+        let mut model = KnnDtwModel::indexed(KnnDtw { k, band }, series, ch);
+        if st.names().any(|s| s == "knn.values") {
+            model.values = st.f64_len("knn.values", n, "one per series of knn.lengths")?.to_vec();
+            expect_finite("knn.values", &model.values)?;
+        } else {
+            model.n_classes = st.scalar("knn.n_classes")?;
+            expect_in("knn.n_classes", &[model.n_classes], 2..=1 << 20)?;
+            model.labels = st.usizes_len("knn.labels", n, "one per series of knn.lengths")?;
+            expect_in("knn.labels", &model.labels, 0..=model.n_classes - 1)?;
+        }
+        if n == 0 {
+            return Err(DataError::invalid("tensor `knn.lengths`: no series, expected the training series"));
+        }
+        Ok(model)
+    }
+
+    /// Each signal's class and a one-hot row of it (the neighbours' vote decides one class).
+    pub fn predict_proba(&self, signals: &[Signal]) -> Result<Vec<(usize, Vec<f32>)>> {
+        let k = self.n_classes;
+        Ok(Predict::predict(self, signals)?.into_iter().map(|c| (c, (0..k).map(|i| (i == c) as u8 as f32).collect())).collect())
     }
 }
 

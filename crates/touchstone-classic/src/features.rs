@@ -3,6 +3,7 @@
 
 use crate::logistic::{AdamHeadConfig, AdamRegressor, SoftmaxClassifier};
 use crate::ridge::{default_alphas, RidgeClassifier, RidgeRegressor};
+use crate::state::{expect_in, State};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 use touchstone_data::learn::{Predict, PredictValue};
@@ -27,6 +28,36 @@ pub trait FeatureTransform: Sync {
         out
     }
 }
+
+/// A feature transform that can be written into a [`State`] and read back exactly.
+pub trait StoredTransform: FeatureTransform + Sized {
+    /// Writes the fitted transform into `st`.
+    fn save(&self, st: &mut State);
+    /// Reads a transform `save` wrote.
+    fn load(st: &State) -> Result<Self>;
+}
+
+impl StoredTransform for crate::rocket::Transform {
+    fn save(&self, st: &mut State) {
+        crate::rocket::Transform::save(self, st)
+    }
+    fn load(st: &State) -> Result<Self> {
+        crate::rocket::Transform::load(st)
+    }
+}
+
+impl StoredTransform for crate::minirocket::Transform {
+    fn save(&self, st: &mut State) {
+        crate::minirocket::Transform::save(self, st)
+    }
+    fn load(st: &State) -> Result<Self> {
+        crate::minirocket::Transform::load(st)
+    }
+}
+
+/// `head.kind` in a state: which head was fitted.
+const RIDGE_HEAD: usize = 0;
+const ADAM_HEAD: usize = 1;
 
 /// Which linear head a feature classifier fits on the transformed series.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
@@ -111,6 +142,94 @@ impl<T: FeatureTransform> FeatureClassifier<T> {
     fn class_of(&self, f: &[f32]) -> usize {
         let d = self.head.decision(f);
         (0..self.n_classes).max_by(|&a, &b| d[a].total_cmp(&d[b]).then(b.cmp(&a))).unwrap_or(0)
+    }
+}
+
+impl<T: FeatureTransform> FeatureClassifier<T> {
+    /// Each signal's class and probabilities: the softmax head's softmax, or for the ridge a
+    /// one-hot row of its class (a ridge's decision values are not probabilities; aeon's ROCKET
+    /// classifiers answer `predict_proba` the same way).
+    pub fn predict_proba(&self, signals: &[Signal]) -> Result<Vec<(usize, Vec<f32>)>> {
+        let k = self.n_classes;
+        map_features(&self.transform, signals, |f| {
+            let d = self.head.decision(f);
+            let class = (0..k).max_by(|&a, &b| d[a].total_cmp(&d[b]).then(b.cmp(&a))).unwrap_or(0);
+            let p = match &self.head {
+                Head::Ridge(_) => (0..k).map(|c| (c == class) as u8 as f32).collect(),
+                Head::Softmax(_) => {
+                    let max = d[..k].iter().fold(f64::NEG_INFINITY, |m, &v| m.max(v));
+                    let e: Vec<f64> = d[..k].iter().map(|&v| (v - max).exp()).collect();
+                    let sum: f64 = e.iter().sum();
+                    e.into_iter().map(|v| (v / sum) as f32).collect()
+                }
+            };
+            (class, p)
+        })
+    }
+}
+
+impl<T: StoredTransform> FeatureClassifier<T> {
+    /// Writes the transform and the head (`head.*`) into `st`.
+    pub fn save(&self, st: &mut State) {
+        self.transform.save(st);
+        st.put_usize("head.n_classes", [self.n_classes]);
+        match &self.head {
+            Head::Ridge(r) => {
+                st.put_usize("head.kind", [RIDGE_HEAD]);
+                r.save(st, "head");
+            }
+            Head::Softmax(h) => {
+                st.put_usize("head.kind", [ADAM_HEAD]);
+                h.save(st, "head");
+            }
+        }
+    }
+
+    /// Reads a classifier [`save`](Self::save) wrote.
+    pub fn load(st: &State) -> Result<Self> {
+        let transform = T::load(st)?;
+        let n_classes = st.scalar("head.n_classes")?;
+        expect_in("head.n_classes", &[n_classes], 2..=1 << 20)?;
+        let kind = st.scalar("head.kind")?;
+        expect_in("head.kind", &[kind], RIDGE_HEAD..=ADAM_HEAD)?;
+        let p = transform.n_features();
+        let head = if kind == RIDGE_HEAD {
+            Head::Ridge(RidgeClassifier::load(st, "head", p, n_classes)?)
+        } else {
+            Head::Softmax(SoftmaxClassifier::load(st, "head", p, n_classes)?)
+        };
+        Ok(FeatureClassifier { transform, head, n_classes })
+    }
+}
+
+impl<T: StoredTransform> FeatureRegressor<T> {
+    /// Writes the transform and the head (`head.*`) into `st`.
+    pub fn save(&self, st: &mut State) {
+        self.transform.save(st);
+        match &self.head {
+            ValueHead::Ridge(r) => {
+                st.put_usize("head.kind", [RIDGE_HEAD]);
+                r.save(st, "head");
+            }
+            ValueHead::Adam(h) => {
+                st.put_usize("head.kind", [ADAM_HEAD]);
+                h.save(st, "head");
+            }
+        }
+    }
+
+    /// Reads a regressor [`save`](Self::save) wrote.
+    pub fn load(st: &State) -> Result<Self> {
+        let transform = T::load(st)?;
+        let kind = st.scalar("head.kind")?;
+        expect_in("head.kind", &[kind], RIDGE_HEAD..=ADAM_HEAD)?;
+        let p = transform.n_features();
+        let head = if kind == RIDGE_HEAD {
+            ValueHead::Ridge(RidgeRegressor::load(st, "head", p)?)
+        } else {
+            ValueHead::Adam(AdamRegressor::load(st, "head", p)?)
+        };
+        Ok(FeatureRegressor { transform, head })
     }
 }
 

@@ -11,6 +11,7 @@
 //! in-memory f32 features with this recipe (linfa-logistic is L-BFGS on f64 ndarrays, a full
 //! copy of the 1 GB feature matrix and many passes over it).
 
+use crate::state::{expect_finite, State};
 use faer::{Accum, Mat, MatRef, Par};
 use rand::seq::SliceRandom;
 use rand::SeedableRng;
@@ -119,6 +120,38 @@ impl AdamLinear {
 
     fn n_params(&self) -> usize {
         self.weights.nrows() * self.weights.ncols() + self.bias.len()
+    }
+}
+
+impl AdamLinear {
+    /// Writes the head under `{prefix}.*`: weights `[outputs × features]`, biases, the
+    /// features' standardisation, and the epochs run and kept.
+    fn save(&self, st: &mut State, prefix: &str) {
+        let (p, k) = (self.weights.nrows(), self.weights.ncols());
+        let w: Vec<f32> = (0..k).flat_map(|c| (0..p).map(move |r| (r, c))).map(|(r, c)| self.weights[(r, c)]).collect();
+        st.put_f32_shaped(&format!("{prefix}.weights"), &[k, p], w);
+        st.put_f32(&format!("{prefix}.bias"), self.bias.clone());
+        st.put_f32(&format!("{prefix}.feature_mean"), self.mean.clone());
+        st.put_f32(&format!("{prefix}.feature_scale"), self.scale.clone());
+        st.put_usize(&format!("{prefix}.epochs_run_best"), [self.epochs_run, self.best_epoch]);
+    }
+
+    /// Reads a head of `outputs` outputs over `features` features.
+    fn load(st: &State, prefix: &str, features: usize, outputs: usize) -> Result<AdamLinear> {
+        let name = |n: &str| format!("{prefix}.{n}");
+        let w = st.f32_len(&name("weights"), outputs * features, "outputs × the transform's features")?;
+        let bias = st.f32_len(&name("bias"), outputs, "one per output")?.to_vec();
+        let mean = st.f32_len(&name("feature_mean"), features, "one per feature")?.to_vec();
+        let scale = st.f32_len(&name("feature_scale"), features, "one per feature")?.to_vec();
+        let epochs = st.usizes_len(&name("epochs_run_best"), 2, "epochs run, best epoch")?;
+        for (n, v) in [("weights", w), ("bias", &bias[..]), ("feature_mean", &mean[..]), ("feature_scale", &scale[..])] {
+            expect_finite(&name(n), v)?;
+        }
+        if let Some(i) = scale.iter().position(|&s| s <= 0.0) {
+            return Err(DataError::invalid(format!("tensor `{}`[{i}]: {}, expected a scale > 0", name("feature_scale"), scale[i])));
+        }
+        let weights = Mat::<f32>::from_fn(features, outputs, |r, c| w[c * features + r]);
+        Ok(AdamLinear { weights, bias, mean, scale, epochs_run: epochs[0], best_epoch: epochs[1] })
     }
 }
 
@@ -297,6 +330,16 @@ impl SoftmaxClassifier {
         self.linear.outputs(f)
     }
 
+    /// Writes the head under `{prefix}.*`.
+    pub fn save(&self, st: &mut State, prefix: &str) {
+        self.linear.save(st, prefix);
+    }
+
+    /// Reads a head of `n_classes` classes over `features` features.
+    pub fn load(st: &State, prefix: &str, features: usize, n_classes: usize) -> Result<SoftmaxClassifier> {
+        Ok(SoftmaxClassifier { linear: AdamLinear::load(st, prefix, features, n_classes.max(2))?, n_classes })
+    }
+
     /// Epochs run and the one whose weights were kept (1-based).
     pub fn epochs(&self) -> (usize, usize) {
         (self.linear.epochs_run, self.linear.best_epoch)
@@ -322,6 +365,20 @@ impl AdamRegressor {
         let y_scale = if sd > 1e-12 { sd } else { 1.0 };
         let z: Vec<f32> = y.iter().map(|v| ((v - y_mean) / y_scale) as f32).collect();
         Ok(AdamRegressor { linear: fit_adam("least-squares head", x, n, p, Targets::Values(&z), cfg)?, y_mean, y_scale })
+    }
+
+    /// Writes the head under `{prefix}.*` (with the target's mean and scale).
+    pub fn save(&self, st: &mut State, prefix: &str) {
+        self.linear.save(st, prefix);
+        st.put_f64(&format!("{prefix}.target_mean_scale"), vec![self.y_mean, self.y_scale]);
+    }
+
+    /// Reads a head over `features` features.
+    pub fn load(st: &State, prefix: &str, features: usize) -> Result<AdamRegressor> {
+        let name = format!("{prefix}.target_mean_scale");
+        let ms = st.f64_len(&name, 2, "the target's mean and scale")?;
+        expect_finite(&name, ms)?;
+        Ok(AdamRegressor { linear: AdamLinear::load(st, prefix, features, 1)?, y_mean: ms[0], y_scale: ms[1] })
     }
 
     /// The predicted value of one feature vector, in the target's units.

@@ -7,6 +7,7 @@
 //! Written here (no maintained crate has it); follows the reference algorithm step for step.
 
 use crate::features::{channel_major, random_channels, FeatureClassifier, FeatureRegressor, FeatureTransform, HeadChoice};
+use crate::state::{expect_finite, expect_in, split_by, State};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
@@ -185,6 +186,41 @@ impl Transform {
             }
         }
         Ok(Transform { dilations, per_dilation, channels, biases, n_channels })
+    }
+}
+
+impl Transform {
+    /// (dilation, kernel) combinations: 84 per dilation.
+    pub fn n_kernels(&self) -> usize {
+        self.channels.len()
+    }
+
+    /// Writes the fitted transform into `st` under `minirocket.*`.
+    pub fn save(&self, st: &mut State) {
+        st.put_usize("minirocket.dilations", self.dilations.iter().copied());
+        st.put_usize("minirocket.features_per_dilation", self.per_dilation.iter().copied());
+        st.put_usize("minirocket.combination_channels", self.channels.iter().map(Vec::len));
+        st.put_usize("minirocket.channels", self.channels.iter().flatten().copied());
+        st.put_f32("minirocket.biases", self.biases.clone());
+        st.put_usize("minirocket.n_channels", [self.n_channels]);
+    }
+
+    /// Reads a transform [`save`](Self::save) wrote, checking every count and range.
+    pub fn load(st: &State) -> Result<Transform> {
+        let dilations = st.usizes("minirocket.dilations")?;
+        let d = dilations.len();
+        expect_in("minirocket.dilations", &dilations, 1..=1 << 20)?;
+        let per_dilation = st.usizes_len("minirocket.features_per_dilation", d, "one per dilation")?;
+        expect_in("minirocket.features_per_dilation", &per_dilation, 1..=1 << 16)?;
+        let n_channels = st.scalar("minirocket.n_channels")?;
+        expect_in("minirocket.n_channels", &[n_channels], 1..=1 << 16)?;
+        let counts = st.usizes_len("minirocket.combination_channels", d * N_KERNELS, "84 per dilation")?;
+        expect_in("minirocket.combination_channels", &counts, 1..=n_channels)?;
+        let channels = st.usizes_len("minirocket.channels", counts.iter().sum(), "the sum of minirocket.combination_channels")?;
+        expect_in("minirocket.channels", &channels, 0..=n_channels - 1)?;
+        let biases = st.f32_len("minirocket.biases", per_dilation.iter().sum::<usize>() * N_KERNELS, "84 × the features per dilation")?;
+        expect_finite("minirocket.biases", biases)?;
+        Ok(Transform { dilations, per_dilation, channels: split_by(&channels, &counts), biases: biases.to_vec(), n_channels })
     }
 }
 

@@ -4,6 +4,7 @@
 //! every candidate α — of the Gram matrix X Xᵀ when there are fewer samples than features (the
 //! ROCKET case), of Xᵀ X otherwise. Linear algebra on faer (no hand-rolled solver).
 
+use crate::state::{expect_finite, State};
 #[cfg(test)]
 use faer::linalg::solvers::Solve;
 use faer::{Accum, Mat, Par, Side};
@@ -81,6 +82,38 @@ impl Linear {
     }
 }
 
+impl Linear {
+    /// Writes the head under `{prefix}.*`: weights `[outputs × features]` (one output's
+    /// weights contiguous), intercepts, the features' standardisation and α.
+    fn save(&self, st: &mut State, prefix: &str) {
+        let (p, k) = (self.weights.nrows(), self.weights.ncols());
+        let w: Vec<f64> = (0..k).flat_map(|c| (0..p).map(move |r| (r, c))).map(|(r, c)| self.weights[(r, c)]).collect();
+        st.put_f64_shaped(&format!("{prefix}.weights"), &[k, p], w);
+        st.put_f64(&format!("{prefix}.intercept"), self.intercept.clone());
+        st.put_f64(&format!("{prefix}.feature_mean"), self.mean.clone());
+        st.put_f64(&format!("{prefix}.feature_scale"), self.scale.clone());
+        st.put_f64(&format!("{prefix}.alpha"), vec![self.alpha]);
+    }
+
+    /// Reads a head of `outputs` outputs over `features` features.
+    fn load(st: &State, prefix: &str, features: usize, outputs: usize) -> Result<Linear> {
+        let name = |n: &str| format!("{prefix}.{n}");
+        let w = st.f64_len(&name("weights"), outputs * features, "outputs × the transform's features")?;
+        let intercept = st.f64_len(&name("intercept"), outputs, "one per output")?.to_vec();
+        let mean = st.f64_len(&name("feature_mean"), features, "one per feature")?.to_vec();
+        let scale = st.f64_len(&name("feature_scale"), features, "one per feature")?.to_vec();
+        let alpha = st.scalar_f64(&name("alpha"))?;
+        for (n, v) in [("weights", w), ("intercept", &intercept[..]), ("feature_mean", &mean[..]), ("feature_scale", &scale[..])] {
+            expect_finite(&name(n), v)?;
+        }
+        if let Some(i) = scale.iter().position(|&s| s <= 0.0) {
+            return Err(DataError::invalid(format!("tensor `{}`[{i}]: {}, expected a scale > 0", name("feature_scale"), scale[i])));
+        }
+        let weights = Mat::<f64>::from_fn(features, outputs, |r, c| w[c * features + r]);
+        Ok(Linear { weights, intercept, mean, scale, alpha })
+    }
+}
+
 /// `RidgeClassifierCV`: ±1 one-vs-all targets, the class of the largest decision value.
 #[derive(Debug, Clone)]
 pub struct RidgeClassifier {
@@ -107,6 +140,16 @@ impl RidgeClassifier {
     /// Decision values of one feature vector.
     pub fn decision(&self, f: &[f32]) -> Vec<f64> {
         self.linear.decision(f)
+    }
+
+    /// Writes the head under `{prefix}.*`.
+    pub fn save(&self, st: &mut State, prefix: &str) {
+        self.linear.save(st, prefix);
+    }
+
+    /// Reads a head of `n_classes` classes over `features` features.
+    pub fn load(st: &State, prefix: &str, features: usize, n_classes: usize) -> Result<RidgeClassifier> {
+        Ok(RidgeClassifier { linear: Linear::load(st, prefix, features, n_classes.max(2))?, n_classes })
     }
 
     /// The class of the largest decision value.
@@ -142,6 +185,16 @@ impl RidgeRegressor {
     /// The regularisation strength leave-one-out cross-validation chose.
     pub fn alpha(&self) -> f64 {
         self.linear.alpha
+    }
+
+    /// Writes the head under `{prefix}.*`.
+    pub fn save(&self, st: &mut State, prefix: &str) {
+        self.linear.save(st, prefix);
+    }
+
+    /// Reads a head over `features` features.
+    pub fn load(st: &State, prefix: &str, features: usize) -> Result<RidgeRegressor> {
+        Ok(RidgeRegressor { linear: Linear::load(st, prefix, features, 1)? })
     }
 
     /// The predicted value of one feature vector.

@@ -9,6 +9,7 @@
 //! convolution runs tap by tap over contiguous slices so the compiler vectorises it.
 
 use crate::features::{channel_major, random_channels, FeatureClassifier, FeatureRegressor, FeatureTransform, HeadChoice};
+use crate::state::{expect_finite, expect_in, split_by, State};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
@@ -240,6 +241,75 @@ impl FeatureTransform for Transform {
     }
     fn n_params(&self) -> usize {
         self.kernels.iter().map(|k| k.weights.len() + 1).sum()
+    }
+}
+
+impl Transform {
+    /// Random kernels drawn.
+    pub fn n_kernels(&self) -> usize {
+        self.kernels.len()
+    }
+
+    /// Writes the kernels into `st` under `rocket.*`: per kernel its length, dilation, padding,
+    /// bias and channel count, then every kernel's channels and weights concatenated in order.
+    pub fn save(&self, st: &mut State) {
+        let ks = &self.kernels;
+        st.put_usize("rocket.length", ks.iter().map(|k| k.length));
+        st.put_usize("rocket.dilation", ks.iter().map(|k| k.dilation));
+        st.put_usize("rocket.padding", ks.iter().map(|k| k.padding));
+        st.put_f32("rocket.bias", ks.iter().map(|k| k.bias).collect());
+        st.put_usize("rocket.kernel_channels", ks.iter().map(|k| k.channels.len()));
+        st.put_usize("rocket.channels", ks.iter().flat_map(|k| k.channels.iter().copied()));
+        st.put_f32("rocket.weights", ks.iter().flat_map(|k| k.weights.iter().copied()).collect());
+        st.put_usize("rocket.n_channels", [self.n_channels]);
+        st.put_usize("rocket.per_channel_normalise", [self.per_channel as usize, self.normalise as usize]);
+    }
+
+    /// Reads kernels [`save`](Self::save) wrote, checking every count and range (a flipped bit
+    /// is an error naming the tensor, never a kernel reading past a series).
+    pub fn load(st: &State) -> Result<Transform> {
+        let lengths = st.usizes("rocket.length")?;
+        let k = lengths.len();
+        let per_kernel = "one per kernel of rocket.length";
+        let dilations = st.usizes_len("rocket.dilation", k, per_kernel)?;
+        let paddings = st.usizes_len("rocket.padding", k, per_kernel)?;
+        let biases = st.f32_len("rocket.bias", k, per_kernel)?;
+        let counts = st.usizes_len("rocket.kernel_channels", k, per_kernel)?;
+        let n_channels = st.scalar("rocket.n_channels")?;
+        let flags = st.usizes_len("rocket.per_channel_normalise", 2, "two flags")?;
+        expect_in("rocket.per_channel_normalise", &flags, 0..=1)?;
+        expect_in("rocket.n_channels", &[n_channels], 1..=1 << 16)?;
+        let per_channel = flags[0] == 1;
+        let kernel_inputs = if per_channel { 1 } else { n_channels };
+        expect_in("rocket.length", &lengths, 1..=255)?;
+        expect_in("rocket.dilation", &dilations, 1..=1 << 20)?;
+        expect_in("rocket.kernel_channels", &counts, 1..=kernel_inputs)?;
+        expect_finite("rocket.bias", biases)?;
+        if let Some(i) = (0..k).find(|&i| paddings[i] > (lengths[i] - 1) * dilations[i]) {
+            return Err(DataError::invalid(format!(
+                "tensor `rocket.padding`[{i}]: {}, expected at most the kernel's span {}",
+                paddings[i],
+                (lengths[i] - 1) * dilations[i]
+            )));
+        }
+        let channels = st.usizes_len("rocket.channels", counts.iter().sum(), "the sum of rocket.kernel_channels")?;
+        expect_in("rocket.channels", &channels, 0..=kernel_inputs - 1)?;
+        let sizes: Vec<usize> = (0..k).map(|i| counts[i] * lengths[i]).collect();
+        let weights = st.f32_len("rocket.weights", sizes.iter().sum(), "channels × length per kernel")?;
+        expect_finite("rocket.weights", weights)?;
+        let (channels, weights) = (split_by(&channels, &counts), split_by(weights, &sizes));
+        let kernels = (0..k)
+            .zip(channels.into_iter().zip(weights))
+            .map(|(i, (channels, weights))| Kernel {
+                length: lengths[i],
+                dilation: dilations[i],
+                padding: paddings[i],
+                bias: biases[i],
+                channels,
+                weights,
+            })
+            .collect();
+        Ok(Transform { kernels, per_channel, normalise: flags[1] == 1, n_channels })
     }
 }
 

@@ -8,7 +8,7 @@ use std::time::Instant;
 use touchstone_data::timing::time_within;
 use touchstone_data::{Dataset, Signal};
 use touchstone_models::infer::{latency_with_streams, throughput_with_streams};
-use touchstone_models::{ModelName, TrainedModel};
+use touchstone_models::{AnyModel, ClassicalModel, ModelName};
 
 /// Longest series `--shape` takes (attention is quadratic in it) and most values per sample.
 const MAX_STEPS: usize = 4096;
@@ -79,7 +79,10 @@ pub fn bench(o: &BenchOptions) -> Result<Vec<String>> {
         return bench_classic(model, t, c, classes, train_n, 7, json_out.as_deref());
     }
     let (name, cfg, net, t, c, device, streams) = if dir.is_dir() {
-        let m = TrainedModel::load(dir)?;
+        let m = match AnyModel::load(dir)? {
+            AnyModel::Deep(m) => m,
+            AnyModel::Classical(m) => return bench_folder(&m, calls, json_out.as_deref()),
+        };
         // The network's own input: after the front-end, when the model has one.
         let (t, c) = m.net_input();
         let streams = m.stream_shapes();
@@ -160,6 +163,28 @@ pub fn bench(o: &BenchOptions) -> Result<Vec<String>> {
             "train": train_thr.map(|(burn, fast)| json!({ "burn_samples_per_s": burn, "fast_samples_per_s": fast, "batch": train_batch })),
         });
         touchstone_data::io::write_json_atomic(&p, &v)?;
+    }
+    Ok(lines)
+}
+
+/// A classical model folder in `touchstone bench --model DIR`: single-sample latency of a raw
+/// window of the training length (standardiser included, as `predict` runs it) and batch-256
+/// throughput.
+fn bench_folder(m: &ClassicalModel, calls: usize, json_out: Option<&Path>) -> Result<Vec<String>> {
+    let (name, t, c) = (&m.manifest.model, m.manifest.seq_len, m.manifest.channel_names.len());
+    let lat = m.latency(calls, (calls / 10).max(10));
+    let thr = m.throughput(256, 3);
+    let lines = vec![
+        format!("model        {name} ({t}x{c}, {} params, {} thread(s))", m.manifest.params, rayon::current_num_threads()),
+        format!("latency      median {:.1} µs, p99 {:.1} µs (1 sample, {calls} calls, classical)", lat.median, lat.p99),
+        format!("throughput   {thr:.0} samples/s (batch 256)"),
+    ];
+    if let Some(p) = json_out {
+        let v = json!({
+            "model": name, "shape": [t, c], "params": m.manifest.params, "threads": rayon::current_num_threads(),
+            "latency_us": { "median": lat.median, "p99": lat.p99 }, "throughput_per_s": thr, "path": "classical", "calls": calls,
+        });
+        touchstone_data::io::write_json_atomic(p, &v)?;
     }
     Ok(lines)
 }

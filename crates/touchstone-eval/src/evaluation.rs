@@ -15,6 +15,7 @@ use std::path::Path;
 use touchstone_data::metrics::{self, mean_sd, ClassificationMetrics, MultiLabelMetrics, RegressionMetrics};
 use touchstone_data::timing::Latency;
 use touchstone_data::{io, Dataset, TaskKind};
+use touchstone_models::folder::Scorable;
 use touchstone_models::TrainedModel;
 
 /// How the model's training went, for the report.
@@ -28,7 +29,8 @@ pub struct TrainingSummary {
     pub samples_per_s: f64,
     /// Training wall time, s.
     pub train_s: f64,
-    /// The engine that trained the model (`fast` or `burn`).
+    /// The engine that trained the model (`fast` or `burn`; `classical` for a classical
+    /// method, fitted without epochs).
     #[serde(default)]
     pub engine: String,
     /// The feature front-end the network read, in steps and (when given so) seconds at the
@@ -38,6 +40,18 @@ pub struct TrainingSummary {
 }
 
 impl TrainingSummary {
+    /// A classical method's fit: no epochs, `train_s` the fit's wall time over `n` series.
+    pub fn classical(n: usize, train_s: f64) -> TrainingSummary {
+        TrainingSummary {
+            epochs_run: 0,
+            best_epoch: 0,
+            samples_per_s: n as f64 / train_s.max(1e-9),
+            train_s,
+            engine: "classical".into(),
+            front_end: None,
+        }
+    }
+
     /// The summary of `m`'s manifest.
     pub fn of(m: &TrainedModel) -> TrainingSummary {
         TrainingSummary {
@@ -101,7 +115,7 @@ pub trait Scores: Serialize + DeserializeOwned + Clone + Sized {
     /// The kind's cross-validation summary (means and SDs over folds, pooled figures).
     type Cv: Serialize + DeserializeOwned + Clone + std::fmt::Debug;
     /// The scores of `model` on `ds`.
-    fn compute(model: &TrainedModel, ds: &Dataset) -> Result<Self>;
+    fn compute(model: &dyn Scorable, ds: &Dataset) -> Result<Self>;
     /// `accuracy 0.9500, Acc_min 0.8000 (X)` or `MAE ..., MAPE ..., RMSE ...` or `AUC-ROC ...`.
     fn headline(&self) -> String;
     /// The report as Markdown (`report.md`).
@@ -128,14 +142,14 @@ pub trait Scores: Serialize + DeserializeOwned + Clone + Sized {
 
 impl<S: Scores> Evaluation<S> {
     /// Scores `model` on `ds` and times its single-sample latency (`latency_calls` calls).
-    pub fn of(model: &TrainedModel, ds: &Dataset, split: &str, latency_calls: usize) -> Result<Self> {
+    pub fn of(model: &dyn Scorable, ds: &Dataset, split: &str, latency_calls: usize) -> Result<Self> {
         Ok(Evaluation {
-            model: model.manifest.model.clone(),
-            data: model.manifest.data_spec.clone(),
+            model: model.model_name().to_string(),
+            data: model.trained_on().to_string(),
             split: split.to_string(),
             scores: S::compute(model, ds)?,
-            params: model.params(),
-            latency_us: if latency_calls == 0 { Latency::UNMEASURED } else { model.latency(latency_calls, latency_calls / 5) },
+            params: model.n_params(),
+            latency_us: if latency_calls == 0 { Latency::UNMEASURED } else { model.time_latency(latency_calls, latency_calls / 5) },
             training: None,
         })
     }
@@ -246,18 +260,12 @@ impl AnyCv {
 }
 
 /// The kind of target `model` predicts.
-pub fn model_task(model: &TrainedModel) -> TaskKind {
-    if model.manifest.multi_label {
-        TaskKind::MultiLabel
-    } else if model.is_regression() {
-        TaskKind::Regression
-    } else {
-        TaskKind::Classification
-    }
+pub fn model_task(model: &dyn Scorable) -> TaskKind {
+    model.target_kind()
 }
 
 /// Scores `model` on `ds` with the metrics of the kind it predicts.
-pub fn evaluate(model: &TrainedModel, ds: &Dataset, split: &str, latency_calls: usize) -> Result<AnyEvaluation> {
+pub fn evaluate(model: &dyn Scorable, ds: &Dataset, split: &str, latency_calls: usize) -> Result<AnyEvaluation> {
     Ok(match model_task(model) {
         TaskKind::Classification => ClassificationMetrics::wrap(Evaluation::of(model, ds, split, latency_calls)?),
         TaskKind::Regression => RegressionScores::wrap(Evaluation::of(model, ds, split, latency_calls)?),
@@ -301,8 +309,8 @@ pub struct ClassesCv {
 impl Scores for ClassificationMetrics {
     type Cv = ClassesCv;
 
-    fn compute(model: &TrainedModel, ds: &Dataset) -> Result<Self> {
-        Ok(model.evaluate(ds)?)
+    fn compute(model: &dyn Scorable, ds: &Dataset) -> Result<Self> {
+        Ok(model.score_classes(ds)?)
     }
 
     fn headline(&self) -> String {
@@ -484,8 +492,8 @@ pub struct ValuesCv {
 impl Scores for RegressionScores {
     type Cv = ValuesCv;
 
-    fn compute(model: &TrainedModel, ds: &Dataset) -> Result<Self> {
-        let (metrics, predictions) = model.evaluate_regression(ds)?;
+    fn compute(model: &dyn Scorable, ds: &Dataset) -> Result<Self> {
+        let (metrics, predictions) = model.score_values(ds)?;
         let mut names: Vec<&String> = ds.samples.iter().filter_map(|s| s.group.as_ref()).collect();
         names.sort();
         names.dedup();
@@ -618,8 +626,8 @@ pub struct LabelsCv {
 impl Scores for MultiLabelMetrics {
     type Cv = LabelsCv;
 
-    fn compute(model: &TrainedModel, ds: &Dataset) -> Result<Self> {
-        Ok(model.evaluate_multilabel(ds)?)
+    fn compute(model: &dyn Scorable, ds: &Dataset) -> Result<Self> {
+        Ok(model.score_labels(ds)?)
     }
 
     fn headline(&self) -> String {

@@ -3,11 +3,9 @@
 //! from here.
 
 use anyhow::{bail, Result};
-use touchstone_classic::dtw::KnnDtw;
-use touchstone_classic::features::HeadChoice;
-use touchstone_classic::minirocket::MiniRocket;
-use touchstone_classic::rocket::Rocket;
-use touchstone_data::learn::{Fit, FitRegressor, Predict, PredictValue, StandardiseFirst};
+use touchstone_classic::method::{ClassicalMethod, Fitted, CLASSICAL as CLASSICAL_ROWS};
+use touchstone_data::learn::{Predict, PredictValue, Standardised};
+use touchstone_data::transform::Standardizer;
 use touchstone_data::{Dataset, TaskKind};
 use touchstone_models::registry::MODELS;
 use touchstone_models::{fit, FitOptions, ModelName, TrainConfig};
@@ -36,27 +34,18 @@ pub struct Method {
     pub help: &'static str,
 }
 
-const fn classical(name: &'static str, help: &'static str) -> Method {
-    Method { name, kind: Kind::Classical, classes: true, values: true, help }
-}
-
-/// The classical methods of the CLI contract, in the order help lists them (after the deep
-/// models of `touchstone_models::registry::MODELS`).
-const CLASSICAL: &[Method] = &[
-    classical("rocket", "ROCKET, 10,000 random kernels over all channels, ridge (the softmax head above 10,000 series)"),
-    classical("rocket-per-channel", "ROCKET with each kernel on one channel"),
-    classical("minirocket", "MiniROCKET, ~10,000 features, ridge (the softmax head above 10,000 series)"),
-    Method {
-        name: "minirocket-softmax",
-        kind: Kind::Classical,
-        classes: true,
-        values: false,
-        help: "MiniROCKET with the softmax head trained by Adam at any size",
-    },
-    classical("knn-dtw", "k = 3 nearest neighbours by DTW, full window"),
-    classical("1nn-dtw", "1 nearest neighbour by DTW, full window"),
-    classical("knn-dtw-band", "k = 3 nearest neighbours by DTW in a 10 % Sakoe-Chiba band"),
-];
+/// The classical methods of the CLI contract (`touchstone_classic::method::CLASSICAL`), in
+/// the order help lists them (after the deep models of `touchstone_models::registry::MODELS`).
+const CLASSICAL: [Method; CLASSICAL_ROWS.len()] = {
+    let mut all = [Method { name: "", kind: Kind::Classical, classes: false, values: false, help: "" }; CLASSICAL_ROWS.len()];
+    let mut i = 0;
+    while i < CLASSICAL_ROWS.len() {
+        let r = &CLASSICAL_ROWS[i];
+        all[i] = Method { name: r.name, kind: Kind::Classical, classes: r.classes, values: r.values, help: r.help };
+        i += 1;
+    }
+    all
+};
 
 const ALL: [Method; MODELS.len() + CLASSICAL.len()] = {
     let mut all = [CLASSICAL[0]; MODELS.len() + CLASSICAL.len()];
@@ -116,8 +105,8 @@ impl Method {
         raw: bool,
         epochs: Option<usize>,
     ) -> Result<Box<dyn Predict + Send + Sync>> {
-        Ok(match classical_of(self.name, seed) {
-            Some(m) => m.fit_classes(train, raw)?,
+        Ok(match fit_classical(self.name, seed, train, raw, |m, d| m.fit_classes(d))? {
+            Some(m) => Box::new(m),
             None => Box::new(fit(train, &deep_defaults(self.name, data_spec, seed, epochs)?, None)?),
         })
     }
@@ -132,8 +121,8 @@ impl Method {
         raw: bool,
         epochs: Option<usize>,
     ) -> Result<Box<dyn PredictValue + Send + Sync>> {
-        Ok(match classical_of(self.name, seed) {
-            Some(m) => m.fit_values(train, raw)?,
+        Ok(match fit_classical(self.name, seed, train, raw, |m, d| m.fit_values(d))? {
+            Some(m) => Box::new(m),
             None => Box::new(fit(train, &deep_defaults(self.name, data_spec, seed, epochs)?, None)?),
         })
     }
@@ -154,55 +143,22 @@ fn deep_defaults(name: &str, data_spec: &str, seed: u64, epochs: Option<usize>) 
     })
 }
 
-/// A classical method with its hyper-parameters.
-enum Classical {
-    Rocket(Rocket),
-    MiniRocket(MiniRocket),
-    KnnDtw(KnnDtw),
-}
-
-fn classical_of(name: &str, seed: u64) -> Option<Classical> {
-    Some(match name {
-        "rocket" => Classical::Rocket(Rocket { seed, ..Rocket::default() }),
-        "rocket-per-channel" => Classical::Rocket(Rocket { seed, per_channel: true, ..Rocket::default() }),
-        "minirocket" => Classical::MiniRocket(MiniRocket { seed, ..MiniRocket::default() }),
-        "minirocket-softmax" => Classical::MiniRocket(MiniRocket { seed, head: HeadChoice::Softmax, ..MiniRocket::default() }),
-        "knn-dtw" => Classical::KnnDtw(KnnDtw::thesis()),
-        "1nn-dtw" => Classical::KnnDtw(KnnDtw { k: 1, band: None }),
-        // k = 3 within a Sakoe-Chiba band of 10 % of the length.
-        "knn-dtw-band" => Classical::KnnDtw(KnnDtw { k: 3, band: Some(0.1) }),
-        _ => return None,
-    })
-}
-
-/// Boxes a fitted model, standardising its inputs per channel (training-split statistics, as the
-/// deep models' pipeline does) unless `raw` (as aeon and the published UCR/UEA figures).
-macro_rules! boxed {
-    ($method:expr, $fit:ident, $train:expr, $raw:expr) => {
-        if $raw {
-            Box::new($method.$fit($train)?)
-        } else {
-            Box::new(StandardiseFirst($method).$fit($train)?)
-        }
-    };
-}
-
-impl Classical {
-    fn fit_classes(self, train: &Dataset, raw: bool) -> Result<Box<dyn Predict + Send + Sync>> {
-        Ok(match self {
-            Classical::Rocket(m) => boxed!(m, fit, train, raw),
-            Classical::MiniRocket(m) => boxed!(m, fit, train, raw),
-            Classical::KnnDtw(m) => boxed!(m, fit, train, raw),
-        })
-    }
-
-    fn fit_values(self, train: &Dataset, raw: bool) -> Result<Box<dyn PredictValue + Send + Sync>> {
-        Ok(match self {
-            Classical::Rocket(m) => boxed!(m, fit_regressor, train, raw),
-            Classical::MiniRocket(m) => boxed!(m, fit_regressor, train, raw),
-            Classical::KnnDtw(m) => boxed!(m, fit_regressor, train, raw),
-        })
-    }
+/// The registry's classical method `name` fitted by `fit` on `train`, on per-channel standardised
+/// inputs (training-split statistics, as the deep models' pipeline does) unless `raw` (as aeon
+/// and the published UCR/UEA figures); None for a deep model's name.
+fn fit_classical(
+    name: &str,
+    seed: u64,
+    train: &Dataset,
+    raw: bool,
+    fit: impl Fn(&ClassicalMethod, &Dataset) -> touchstone_data::Result<Fitted>,
+) -> Result<Option<Standardised<Fitted>>> {
+    let Some(method) = ClassicalMethod::named(name, seed) else { return Ok(None) };
+    // Raw: a scaler of means 0 and SDs 1, which gives every value back exactly.
+    let c = train.n_channels();
+    let scaler = if raw { Standardizer { mean: vec![0.0; c], std: vec![1.0; c] } } else { Standardizer::fit(train) };
+    let model = if raw { fit(&method, train)? } else { fit(&method, &scaler.apply_dataset(train)?)? };
+    Ok(Some(Standardised { scaler, model }))
 }
 
 /// `--model` / `--methods` help: every name with its one-line description.
@@ -213,6 +169,12 @@ pub fn help(keep: impl Fn(&Method) -> bool) -> String {
 /// `--model`'s help: every deep model name, from the registry.
 pub fn deep_model_help() -> String {
     format!("Model name. {}", help(|m| m.kind == Kind::Deep))
+}
+
+/// `train --model`'s help: every method name (deep models, then the classical methods, which
+/// `train` fits into a model folder too), from the registry.
+pub fn model_help() -> String {
+    format!("Model name. {}", help(|_| true))
 }
 
 /// `--methods`' help: every method name, from the registry.

@@ -8,7 +8,7 @@ use serde_json::json;
 use std::io::{BufRead, Write};
 use std::path::{Path, PathBuf};
 use std::time::Instant;
-use touchstone_models::TrainedModel;
+use touchstone_models::AnyModel;
 
 /// What `predict` reads and how.
 #[derive(Debug, Clone, Serialize, Deserialize)]
@@ -38,8 +38,8 @@ pub fn run(o: &PredictOptions, stdin: impl BufRead, out: &mut impl Write) -> Res
     if o.stride == Some(0) {
         bail!("--stride 0: expected at least 1 step between predictions");
     }
-    let model = TrainedModel::load(&o.model)?;
-    let channels = model.manifest.channel_names.clone();
+    let model = AnyModel::load(&o.model)?;
+    let channels = model.channel_names().to_vec();
     if stream {
         if input_arg != "-" {
             bail!("--stream reads stdin: use --input -");
@@ -127,8 +127,8 @@ fn bare_samples(signals: Vec<touchstone_data::Signal>) -> Vec<touchstone_data::S
 }
 
 /// A ring buffer of the last T time steps from stdin, classified every `stride` new steps.
-fn predict_stream(model: &TrainedModel, stride: usize, mut stdin: impl BufRead, out: &mut impl Write) -> Result<()> {
-    let c = model.manifest.channel_names.len();
+fn predict_stream(model: &AnyModel, stride: usize, mut stdin: impl BufRead, out: &mut impl Write) -> Result<()> {
+    let c = model.channel_names().len();
     let mut window = touchstone_models::infer::WindowClassifier::new(model)?;
     let mut since = 0usize;
     let mut step = 0usize;
@@ -143,7 +143,7 @@ fn predict_stream(model: &TrainedModel, stride: usize, mut stdin: impl BufRead, 
         if i == 0 && !line.contains('\t') && line.split(',').any(|v| v.trim().parse::<f32>().is_err()) {
             bail!(
                 "<stdin>:1: --stream takes rows of {c} numbers in the model's channel order ({}), without a header",
-                model.manifest.channel_names.join(",")
+                model.channel_names().join(",")
             );
         }
         let row = input::parse_row(&line, &format!("<stdin>:{}", i + 1), c, None)?;

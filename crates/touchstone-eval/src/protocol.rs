@@ -9,7 +9,7 @@ use touchstone_data::metrics::{ClassificationMetrics, MultiLabelMetrics};
 use touchstone_data::split::{dataset_holdout, dataset_kfold, Fold};
 use touchstone_data::{io, Dataset, Partition, TaskKind};
 use touchstone_models::batch::Augment;
-use touchstone_models::{fit, FitOptions, ModelName, TrainConfig, TrainedModel};
+use touchstone_models::{fit, AnyModel, ClassicalModel, FitOptions, ModelName, TrainConfig, TrainedModel};
 
 /// What a user asks of a training run (the CLI's `train` / `cv` / `ablation` / `sim2real`
 /// flags, flattened into each by clap; the Python estimators' parameters); `None` means "chosen
@@ -19,8 +19,9 @@ pub struct TrainOptions {
     /// Data spec FORMAT:PATH[?key=value&...]
     #[arg(long)]
     pub data: String,
-    /// The model: one of the registry's deep model names (`touchstone_eval::methods`).
-    #[arg(long, help = crate::methods::deep_model_help())]
+    /// The model: one of the registry's names (`touchstone_eval::methods`): a deep model, or
+    /// for `train` a classical method.
+    #[arg(long, help = crate::methods::model_help())]
     pub model: String,
     /// Output folder (`cv --merge DIR` may name it instead).
     // Parsed as any OS string, the empty one included: `cv` makes the flag optional with an
@@ -319,16 +320,16 @@ pub fn kfold(ds: &Dataset, k: usize, seed: u64) -> Result<Vec<Fold>> {
 
 /// The part of `ds` named by `split`: `test` / `train` (the data's own split, or the hold-out
 /// `train` made, reproduced from the model's seed and fraction) or `all`.
-pub fn held_out(model: &TrainedModel, ds: &Dataset, data: &str, split: &str) -> Result<Dataset> {
+pub fn held_out(holdout: Option<(f64, u64)>, ds: &Dataset, data: &str, split: &str) -> Result<Dataset> {
     Ok(match split {
         "all" => ds.clone(),
         "train" | "test" => {
             let want_test = split == "test";
             if ds.has_own_split() {
                 ds.subset(&ds.partition_indices(if want_test { Partition::Test } else { Partition::Train }))
-            } else if let Some(f) = model.manifest.holdout_fraction {
+            } else if let Some((f, seed)) = holdout {
                 // Reproduce the hold-out `train` made (same seed, same fraction).
-                let (tr, te, _) = train_test(ds, f, model.manifest.train.seed)?;
+                let (tr, te, _) = train_test(ds, f, seed)?;
                 if want_test {
                     te
                 } else {
@@ -480,27 +481,77 @@ fn clear_checkpoint(dir: &Path, no_resume: bool) -> Result<()> {
 pub fn train(a: &TrainOptions, holdout: f64) -> Result<AnyEvaluation> {
     refuse_out_over_input(&a.out, &a.data)?;
     let ds = load_supervised(&a.data)?;
+    let classical = crate::methods::is_classical(&a.model);
+    if classical {
+        refuse_deep_flags(a)?;
+    }
     let _lock = lock_out(&a.out)?;
-    let opts = fit_options(a, &ds)?;
-    warn_single_modality(&opts, &ds);
+    let opts = if classical { None } else { Some(fit_options(a, &ds)?) };
+    if let Some(opts) = &opts {
+        warn_single_modality(opts, &ds);
+    }
     let (tr, te, split) = train_test(&ds, holdout, a.seed)?;
     check_test_classes_trained(&tr, &te, &a.data)?;
     let what = if ds.task == TaskKind::Regression { "a real target".to_string() } else { format!("{} classes", ds.n_classes()) };
     touchstone_data::note!("training {} on {} samples ({what}), testing on {} ({split})", a.model, tr.len(), te.len());
-    let ckpt = a.out.join("checkpoint");
-    clear_checkpoint(&ckpt, a.no_resume)?;
-    let mut model = fit(&tr, &opts, Some(&ckpt))?;
+    let (mut model, training) = match &opts {
+        Some(opts) => {
+            let ckpt = a.out.join("checkpoint");
+            clear_checkpoint(&ckpt, a.no_resume)?;
+            let model = fit(&tr, opts, Some(&ckpt))?;
+            let training = TrainingSummary::of(&model);
+            (AnyModel::from(model), training)
+        }
+        None => fit_classical(a, &tr)?,
+    };
     if !ds.has_own_split() {
-        model.manifest.holdout_fraction = Some(holdout);
+        model.set_holdout(holdout);
     }
     let mut r = evaluate(&model, &te, &split, a.latency_calls)?;
-    r.set_training(TrainingSummary::of(&model));
+    r.set_training(training);
     // The model and its report in one commit: never new weights beside an old report.
     io::commit_folder(&a.out, |stage| {
         model.save(stage)?;
-        r.write(stage, &model.manifest.class_names)
+        r.write(stage, model.class_names())
     })?;
     Ok(r)
+}
+
+/// Fits the classical method `a.model` on `tr` (seeded by `a.seed`), timing the fit.
+pub fn fit_classical(a: &TrainOptions, tr: &Dataset) -> Result<(AnyModel, TrainingSummary)> {
+    if a.latency_calls == 0 {
+        bail!("--latency-calls 0: expected at least 1 timed call (0 wrote NaN latencies)");
+    }
+    let started = std::time::Instant::now();
+    let model = ClassicalModel::fit(tr, &a.model, a.seed, &a.data)?;
+    let training = TrainingSummary::classical(tr.len(), started.elapsed().as_secs_f64());
+    touchstone_data::note!("fitted {} on {} samples in {:.2} s", a.model, tr.len(), training.train_s);
+    Ok((AnyModel::from(model), training))
+}
+
+/// A classical method has no epochs, optimiser or front-end: a flag for a deep model's training
+/// is refused by name, not silently ignored.
+fn refuse_deep_flags(a: &TrainOptions) -> Result<()> {
+    let d = TrainOptions::default();
+    let set = [
+        ("--epochs", a.epochs.is_some()),
+        ("--batch-size", a.batch_size.is_some()),
+        ("--lr", a.lr.is_some()),
+        ("--patience", a.patience.is_some()),
+        ("--no-class-weights", a.no_class_weights),
+        ("--dropout", a.dropout.is_some()),
+        ("--weight-decay", a.weight_decay.is_some()),
+        ("--augment", a.augment.is_some()),
+        ("--loss", a.loss.is_some()),
+        ("--engine", a.engine != d.engine),
+        ("--features", a.features.is_some()),
+        ("--keep-epoch", a.keep_epoch != d.keep_epoch),
+        ("--leading-modality", a.leading_modality.is_some()),
+    ];
+    if let Some((flag, _)) = set.iter().find(|(_, on)| *on) {
+        bail!("{flag}: {} is a classical method, fitted without epochs, an optimiser or a front-end; the flag is for deep models", a.model);
+    }
+    Ok(())
 }
 
 /// A test set whose classes the training side never shows cannot be learned: say so before
@@ -599,7 +650,7 @@ pub fn eval(o: &EvalOptions) -> Result<AnyEvaluation> {
         "crop" => true,
         other => bail!("--length-mismatch `{other}`: expected error or crop"),
     };
-    let model = TrainedModel::load(model_dir)?;
+    let model = AnyModel::load(model_dir)?;
     let ds = load_supervised(data)?;
     let task = model_task(&model);
     if task != ds.task {
@@ -612,9 +663,9 @@ pub fn eval(o: &EvalOptions) -> Result<AnyEvaluation> {
         bail!("{data}: the model {predicts} but the data has {:?} targets", ds.task);
     }
     model.check_compatible(&ds)?;
-    let part = held_out(&model, &ds, data, split)?;
+    let part = held_out(model.holdout(), &ds, data, split)?;
     // One rule with `predict`: a window longer than the model's is refused, a shorter one padded.
-    if model.manifest.streams.is_empty() {
+    if !model.reads_streams() {
         let remedy = format!("pass --length-mismatch crop to score their first {} steps", model.seq_len());
         crate::predict::check_lengths(&part.samples, model.seq_len(), crop_longer, data, &remedy)?;
     }
@@ -622,7 +673,7 @@ pub fn eval(o: &EvalOptions) -> Result<AnyEvaluation> {
     let _lock = lock_out(out)?;
     let mut r = evaluate(&model, &part, split, latency_calls)?;
     r.set_data(data);
-    io::commit_folder(out, |stage| r.write(stage, &model.manifest.class_names))?;
+    io::commit_folder(out, |stage| r.write(stage, model.class_names()))?;
     Ok(r)
 }
 

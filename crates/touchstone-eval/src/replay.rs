@@ -16,7 +16,7 @@ use std::time::Instant;
 use touchstone_data::formats::rosbag;
 use touchstone_data::spec::DataSpec;
 use touchstone_models::infer::WindowClassifier;
-use touchstone_models::TrainedModel;
+use touchstone_models::AnyModel;
 
 /// The prediction channel's name (contract).
 pub const TOPIC: &str = "/touchstone/prediction";
@@ -56,9 +56,9 @@ pub struct WindowPrediction {
 
 impl WindowPrediction {
     /// Classifies `window`'s current window, whose last row is stamped `stamp_ns`, timing it.
-    pub fn classify(window: &mut WindowClassifier<&TrainedModel>, model: &TrainedModel, stamp_ns: i64) -> Result<WindowPrediction> {
+    pub fn classify(window: &mut WindowClassifier<&AnyModel>, model: &AnyModel, stamp_ns: i64) -> Result<WindowPrediction> {
         let t = Instant::now();
-        let p = window.classify().with_context(|| format!("model {}", model.manifest.model))?;
+        let p = window.classify().with_context(|| format!("model {}", model.name()))?;
         let latency_us = t.elapsed().as_secs_f64() * 1e6;
         Ok(WindowPrediction {
             stamp_ns,
@@ -100,9 +100,8 @@ pub struct ReplaySummary {
 
 /// The training data's stride in the clock's steps (`dt_s`: the clock's interval) (the `stride` option of the model's data
 /// spec, 0.1 s by default as in the loaders).
-pub fn training_stride(model: &TrainedModel, dt_s: f32) -> usize {
-    let stride_s =
-        DataSpec::parse(&model.manifest.data_spec).ok().and_then(|s| s.option("stride").and_then(|v| v.parse::<f32>().ok())).unwrap_or(0.1);
+pub fn training_stride(model: &AnyModel, dt_s: f32) -> usize {
+    let stride_s = DataSpec::parse(model.data_spec()).ok().and_then(|s| s.option("stride").and_then(|v| v.parse::<f32>().ok())).unwrap_or(0.1);
     ((stride_s / dt_s).round() as usize).max(1)
 }
 
@@ -110,8 +109,8 @@ pub fn training_stride(model: &TrainedModel, dt_s: f32) -> usize {
 /// topics, their modality names, the joint fields, the clock and the resampling, so a replayed
 /// window is read as the model's training windows were (a model trained with `resample=hold`
 /// replays with it).
-pub fn inherit_topic_options(input: &mut DataSpec, model: &TrainedModel) {
-    let Ok(trained) = DataSpec::parse(&model.manifest.data_spec) else { return };
+pub fn inherit_topic_options(input: &mut DataSpec, model: &AnyModel) {
+    let Ok(trained) = DataSpec::parse(model.data_spec()) else { return };
     if trained.format != "rosbag" || input.format != "rosbag" {
         return;
     }
@@ -123,13 +122,13 @@ pub fn inherit_topic_options(input: &mut DataSpec, model: &TrainedModel) {
 }
 
 /// Replays every bag `input` names through `model` every `stride` steps and writes `out`.
-pub fn run(model: &TrainedModel, input: &str, stride: Option<usize>, out: &Path) -> Result<ReplaySummary> {
+pub fn run(model: &AnyModel, input: &str, stride: Option<usize>, out: &Path) -> Result<ReplaySummary> {
     crate::protocol::refuse_out_over_input(out, input)?;
     let mut spec = DataSpec::parse(input)?;
     inherit_topic_options(&mut spec, model);
     let started = Instant::now();
     let bags = rosbag::replay(&spec)?;
-    let want = &model.manifest.channel_names;
+    let want = model.channel_names();
     let got = &bags[0].channel_names;
     if want != got {
         bail!(

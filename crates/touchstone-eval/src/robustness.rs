@@ -894,7 +894,7 @@ pub fn run(a: &RobustnessOptions) -> anyhow::Result<RobustnessReport> {
     }
     let ds = load_classification(&a.data)?;
     model.check_compatible(&ds)?;
-    let part = held_out(&model, &ds, &a.data, &a.split)?;
+    let part = held_out(model.holdout(), &ds, &a.data, &a.split)?;
     crate::protocol::refuse_out_over_input(&a.out, &a.data)?;
     let _lock = crate::protocol::lock_out(&a.out)?;
     if part.is_empty() {

@@ -217,15 +217,7 @@ impl Manifest {
             self.streams.iter().enumerate().map(|(i, s)| (format!("streams[{i}].standardizer"), &s.standardizer, s.stream.channel_names.len())),
         );
         for (field, st, n) in standardizers {
-            if st.mean.len() != n || st.std.len() != n {
-                return Err(format!("{field}: {} means and {} SDs, expected {n}", st.mean.len(), st.std.len()));
-            }
-            if let Some(i) = st.mean.iter().position(|m| !m.is_finite() || m.abs() > 1e30) {
-                return Err(format!("{field}.mean[{i}]: {}, expected a finite value", st.mean[i]));
-            }
-            if let Some(i) = st.std.iter().position(|s| !(s.is_finite() && *s > 0.0)) {
-                return Err(format!("{field}.std[{i}]: {}, expected a finite value > 0", st.std[i]));
-            }
+            check_standardizer(&field, st, n)?;
         }
         if let Some(t) = &self.target_scale {
             if !(t.mean.is_finite() && t.sd.is_finite() && t.sd > 0.0) {
@@ -234,6 +226,21 @@ impl Manifest {
         }
         Ok(())
     }
+}
+
+/// A manifest's standardiser over `n` channels: finite means, finite positive SDs (a `std` of 0
+/// made every probability NaN while a class was still printed).
+pub(crate) fn check_standardizer(field: &str, st: &Standardizer, n: usize) -> std::result::Result<(), String> {
+    if st.mean.len() != n || st.std.len() != n {
+        return Err(format!("{field}: {} means and {} SDs, expected {n}", st.mean.len(), st.std.len()));
+    }
+    if let Some(i) = st.mean.iter().position(|m| !m.is_finite() || m.abs() > 1e30) {
+        return Err(format!("{field}.mean[{i}]: {}, expected a finite value", st.mean[i]));
+    }
+    if let Some(i) = st.std.iter().position(|s| !(s.is_finite() && *s > 0.0)) {
+        return Err(format!("{field}.std[{i}]: {}, expected a finite value > 0", st.std[i]));
+    }
+    Ok(())
 }
 
 /// A name from a manifest: non-empty and free of control characters (a NUL would cut it short in
@@ -249,7 +256,7 @@ fn check_name(field: &str, name: &str) -> std::result::Result<(), String> {
 }
 
 /// Names that must all differ (two classes of one name print as one class).
-fn distinct_names(field: &str, names: &[String]) -> std::result::Result<(), String> {
+pub(crate) fn distinct_names(field: &str, names: &[String]) -> std::result::Result<(), String> {
     let mut seen = std::collections::HashMap::new();
     for (i, n) in names.iter().enumerate() {
         check_name(&format!("{field}[{i}]"), n)?;
@@ -307,7 +314,7 @@ fn check_config_fields(text: &str, config: &ModelConfig) -> std::result::Result<
 /// stages use too).
 pub use touchstone_data::io::sha256_hex;
 
-fn err(path: &Path, msg: impl Into<String>) -> ModelError {
+pub(crate) fn err(path: &Path, msg: impl Into<String>) -> ModelError {
     ModelError::Artifact { path: path.to_path_buf(), msg: msg.into() }
 }
 
@@ -424,26 +431,12 @@ impl TrainedModel {
                 )));
             }
         }
-        let want = &self.manifest.channel_names;
-        let got = &ds.channel_names;
-        if want == got {
-            return Ok(());
-        }
-        let msg = if want.len() != got.len() {
-            format!("the model expects {} channels ({}) but the data has {} ({})", want.len(), want.join(","), got.len(), got.join(","))
-        } else {
-            let mut sorted_w = want.clone();
-            let mut sorted_g = got.clone();
-            sorted_w.sort();
-            sorted_g.sort();
-            let first = want.iter().zip(got).position(|(a, b)| a != b).unwrap_or(0);
-            if sorted_w == sorted_g {
-                format!("same channels in another order: position {first} is `{}` in the model but `{}` in the data", want[first], got[first])
-            } else {
-                format!("channel {first} is `{}` in the model but `{}` in the data", want[first], got[first])
-            }
-        };
-        Err(ModelError::Mismatch(msg))
+        check_channel_names(&self.manifest.channel_names, &ds.channel_names)
+    }
+
+    /// The hold-out it was tested on when the data had no own split: (fraction, seed).
+    pub fn holdout(&self) -> Option<(f64, u64)> {
+        self.manifest.holdout_fraction.map(|f| (f, self.manifest.train.seed))
     }
 
     /// Trainable parameters.
@@ -461,4 +454,27 @@ impl TrainedModel {
     pub fn net_input(&self) -> (usize, usize) {
         (self.manifest.config.seq_len(), self.manifest.config.n_channels())
     }
+}
+
+/// Refuses data whose channels are not the model's `want`, saying what differs (a count, an
+/// order, a name).
+pub(crate) fn check_channel_names(want: &[String], got: &[String]) -> Result<()> {
+    if want == got {
+        return Ok(());
+    }
+    let msg = if want.len() != got.len() {
+        format!("the model expects {} channels ({}) but the data has {} ({})", want.len(), want.join(","), got.len(), got.join(","))
+    } else {
+        let mut sorted_w = want.to_vec();
+        let mut sorted_g = got.to_vec();
+        sorted_w.sort();
+        sorted_g.sort();
+        let first = want.iter().zip(got).position(|(a, b)| a != b).unwrap_or(0);
+        if sorted_w == sorted_g {
+            format!("same channels in another order: position {first} is `{}` in the model but `{}` in the data", want[first], got[first])
+        } else {
+            format!("channel {first} is `{}` in the model but `{}` in the data", want[first], got[first])
+        }
+    };
+    Err(ModelError::Mismatch(msg))
 }

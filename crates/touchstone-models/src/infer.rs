@@ -3,6 +3,7 @@
 use crate::artifact::TrainedModel;
 use crate::batch::prepare_signal;
 use crate::fast::{FastNet, Input};
+use crate::folder::AnyModel;
 use crate::Classifier;
 use crate::{ModelError, Result};
 use burn::tensor::activation::softmax;
@@ -566,13 +567,15 @@ impl touchstone_data::learn::PredictValue for TrainedModel {
     }
 }
 
-/// Classifies the window of the last T rows of a stream (one row per time step), on the fast
-/// path: rows are standardised as they arrive into a ring buffer, and a window costs one copy
-/// into a preallocated buffer plus the forward pass. It holds the model as `&TrainedModel` or,
-/// to outlive the caller's borrow (the Python package's `Stream`), as `Arc<TrainedModel>`.
-pub struct WindowClassifier<M: std::borrow::Borrow<TrainedModel>> {
+/// Classifies the window of the last T rows of a stream (one row per time step): rows are
+/// standardised as they arrive into a ring buffer, and a window costs one copy into a
+/// preallocated buffer plus the model's forward pass (a deep model's fast path, or the classical
+/// method). It holds the model as `&AnyModel` or, to outlive the caller's borrow (the Python
+/// package's `Stream`), as `Arc<AnyModel>`.
+pub struct WindowClassifier<M: std::borrow::Borrow<AnyModel>> {
     owner: M,
-    fast: FastNet,
+    /// A deep model's fast path (None for a classical model).
+    fast: Option<FastNet>,
     ring: Vec<f32>,
     /// Where the next row goes (and, once full, the oldest row).
     next: usize,
@@ -581,28 +584,29 @@ pub struct WindowClassifier<M: std::borrow::Borrow<TrainedModel>> {
     weights: Vec<f32>,
 }
 
-impl<M: std::borrow::Borrow<TrainedModel>> WindowClassifier<M> {
+impl<M: std::borrow::Borrow<AnyModel>> WindowClassifier<M> {
     /// A sliding-window classifier over the model `owner` (a raw model, no front-end state yet).
     pub fn new(owner: M) -> Result<WindowClassifier<M>> {
-        let model = owner.borrow();
-        if model.is_regression() {
-            return Err(ModelError::Invalid(format!("{} predicts a real value: streaming classifies", model.manifest.model)));
+        let any = owner.borrow();
+        if any.is_regression() {
+            return Err(ModelError::Invalid(format!("{} predicts a real value: streaming classifies", any.name())));
         }
-        if let Some(st) = model.manifest.streams.first() {
-            return Err(ModelError::Mismatch(format!(
-                "{} also reads `{}` at its own rate; a stream of rows has one clock",
-                model.manifest.model, st.stream.name
-            )));
-        }
-        let n = model.seq_len() * model.manifest.channel_names.len();
-        let fast = model.fast().map_err(|e| ModelError::Invalid(format!("{}: {e} (streaming needs one)", model.manifest.model)))?;
+        let fast = match any {
+            AnyModel::Deep(model) => {
+                if let Some(st) = model.manifest.streams.first() {
+                    return Err(ModelError::Mismatch(format!(
+                        "{} also reads `{}` at its own rate; a stream of rows has one clock",
+                        model.manifest.model, st.stream.name
+                    )));
+                }
+                Some(model.fast().map_err(|e| ModelError::Invalid(format!("{}: {e} (streaming needs one)", model.manifest.model)))?)
+            }
+            AnyModel::Classical(_) => None,
+        };
+        let n = any.seq_len() * any.channel_names().len();
         // With a front-end, the ring holds raw rows: the window goes through the same front-end
         // and standardiser calls as an offline sample.
         Ok(WindowClassifier { owner, fast, ring: vec![0.0; n], next: 0, filled: 0, window: vec![0.0; n], weights: Vec::new() })
-    }
-
-    fn model(&self) -> &TrainedModel {
-        self.owner.borrow()
     }
 
     /// Forgets every row held (a gap in the stream: no window spans it).
@@ -613,29 +617,36 @@ impl<M: std::borrow::Borrow<TrainedModel>> WindowClassifier<M> {
 
     /// The model's channels: what each row holds, in order.
     pub fn channels(&self) -> &[String] {
-        &self.model().manifest.channel_names
+        self.owner.borrow().channel_names()
     }
 
     /// Adds one raw row (the model's channels, in order); true once a whole window is held.
     pub fn push(&mut self, row: &[f32]) -> Result<bool> {
-        let m = &self.owner.borrow().manifest;
-        let c = m.channel_names.len();
+        let any = self.owner.borrow();
+        let names = any.channel_names();
+        let c = names.len();
         if row.len() != c {
-            return Err(ModelError::Mismatch(format!("a row has {} values, the model expects {c} ({})", row.len(), m.channel_names.join(","))));
+            return Err(ModelError::Mismatch(format!("a row has {} values, the model expects {c} ({})", row.len(), names.join(","))));
         }
         if let Some(k) = row.iter().position(|v| !v.is_finite()) {
-            return Err(ModelError::Invalid(format!("non-finite value in channel `{}`", m.channel_names[k])));
+            return Err(ModelError::Invalid(format!("non-finite value in channel `{}`", names[k])));
         }
+        // The ring holds standardised rows, or raw ones for a deep model's front-end.
+        let standardizer = match any {
+            AnyModel::Deep(m) => m.manifest.features.is_none().then_some(&m.manifest.standardizer),
+            AnyModel::Classical(m) => Some(&m.manifest.standardizer),
+        };
         let dst = &mut self.ring[self.next * c..(self.next + 1) * c];
-        if m.features.is_some() {
-            dst.copy_from_slice(row);
-        } else {
-            for (k, (d, &v)) in dst.iter_mut().zip(row).enumerate() {
-                // The same expression as `Standardizer::apply`, so a window equals its offline copy.
-                *d = (v - m.standardizer.mean[k]) / m.standardizer.std[k];
+        match standardizer {
+            None => dst.copy_from_slice(row),
+            Some(st) => {
+                for (k, (d, &v)) in dst.iter_mut().zip(row).enumerate() {
+                    // The same expression as `Standardizer::apply`, so a window equals its offline copy.
+                    *d = (v - st.mean[k]) / st.std[k];
+                }
             }
         }
-        let t = self.owner.borrow().seq_len();
+        let t = any.seq_len();
         self.next = (self.next + 1) % t;
         self.filled = (self.filled + 1).min(t);
         Ok(self.filled == t)
@@ -643,24 +654,29 @@ impl<M: std::borrow::Borrow<TrainedModel>> WindowClassifier<M> {
 
     /// The class of the current window (the last T rows, oldest first).
     pub fn classify(&mut self) -> Result<Prediction> {
-        let model = self.owner.borrow();
-        let (t, c) = (model.seq_len(), model.manifest.channel_names.len());
+        let any = self.owner.borrow();
+        let (t, c) = (any.seq_len(), any.channel_names().len());
         if self.filled < t {
             return Err(ModelError::Invalid(format!("{} of {t} rows so far: no whole window yet", self.filled)));
         }
         let split = self.next * c;
         self.window[..t * c - split].copy_from_slice(&self.ring[split..]);
         self.window[t * c - split..].copy_from_slice(&self.ring[..split]);
-        let p = if model.manifest.features.is_some() {
-            let raw = Signal::new(self.window.clone(), c);
-            let chunk = model.prepare_chunk(&[&raw], &[], 0)?;
-            model.fast_prediction(&mut self.fast, &[chunk.0.input(0)], &mut self.weights)
-        } else {
-            let input = Input { x: &self.window, steps: t, valid: t };
-            model.fast_prediction(&mut self.fast, &[input], &mut self.weights)
+        let p = match (any, self.fast.as_mut()) {
+            (AnyModel::Deep(model), Some(fast)) if model.manifest.features.is_some() => {
+                let raw = Signal::new(self.window.clone(), c);
+                let chunk = model.prepare_chunk(&[&raw], &[], 0)?;
+                model.fast_prediction(fast, &[chunk.0.input(0)], &mut self.weights)
+            }
+            (AnyModel::Deep(model), Some(fast)) => {
+                let input = Input { x: &self.window, steps: t, valid: t };
+                model.fast_prediction(fast, &[input], &mut self.weights)
+            }
+            (AnyModel::Classical(model), _) => model.predict_standardised(&[Signal::new(self.window.clone(), c)])?.remove(0),
+            (AnyModel::Deep(model), None) => return Err(ModelError::Invalid(format!("{}: a stream without its fast path", model.manifest.model))),
         };
         if !p.is_finite() {
-            return Err(non_finite(&model.manifest.model, 0));
+            return Err(non_finite(any.name(), 0));
         }
         Ok(p)
     }

@@ -14,8 +14,10 @@
 #![deny(missing_docs)]
 
 pub mod artifact;
+pub mod classical;
 pub mod dec;
 pub mod fit;
+pub mod folder;
 pub mod infer;
 pub mod train;
 
@@ -24,7 +26,9 @@ pub use touchstone_nn::{batch, device, fusion, haptr, registry, spectro, stiffne
 pub use touchstone_nn::{training_turn, ModelError, Result};
 
 pub use artifact::TrainedModel;
+pub use classical::ClassicalModel;
 pub use fit::{fit, FitOptions};
+pub use folder::AnyModel;
 pub use haptr::{Haptr, Haptr2, HaptrConfig, ModalityAttention};
 pub use registry::{Classifier, ModelConfig, ModelName};
 pub use train::{RunOptions, TrainConfig, TrainOutcome};

@@ -22,14 +22,13 @@ use serde::de::DeserializeOwned;
 use serde::Serialize;
 use std::path::PathBuf;
 use std::sync::{Arc, Mutex};
-use touchstone_data::learn::{Predict, PredictValue};
 use touchstone_data::{Dataset, Modality, Partition, Sample, Signal, Target, TaskKind};
 use touchstone_ros2 as _;
 // `experiment` is the Python function below; the table of experiments is `table`.
 use touchstone_eval::experiment as table;
 use touchstone_eval::protocol::{self, TrainOptions};
 use touchstone_models::infer::WindowClassifier;
-use touchstone_models::TrainedModel;
+use touchstone_models::{AnyModel, ClassicalModel};
 
 /// Every error reaches Python as a `ValueError` with the library's one-line message.
 fn value_error(e: impl std::fmt::Display) -> PyErr {
@@ -117,18 +116,19 @@ fn with_overrides<T: Serialize + DeserializeOwned>(defaults: &T, overrides: &str
     table::with_overrides(defaults, &over).map_err(value_error)
 }
 
-/// A trained deep model: a model folder's `TrainedModel`, predicted on the fast path.
+/// A trained model folder, deep (predicted on the fast path) or classical.
 #[pyclass(frozen, module = "touchstone._native")]
 struct Model {
-    inner: Arc<TrainedModel>,
+    inner: Arc<AnyModel>,
 }
 
 #[pymethods]
 impl Model {
-    /// Loads a model folder (`model.json` + `model.bpk`), as `touchstone predict` does.
+    /// Loads a model folder (`model.json` + `model.bpk`, or a classical method's `model.json` +
+    /// `model.safetensors`), as `touchstone predict` does.
     #[staticmethod]
     fn load(py: Python<'_>, dir: PathBuf) -> PyResult<Model> {
-        let m = py.detach(|| TrainedModel::load(&dir)).map_err(value_error)?;
+        let m = py.detach(|| AnyModel::load(&dir)).map_err(value_error)?;
         Ok(Model { inner: Arc::new(m) })
     }
 
@@ -142,7 +142,7 @@ impl Model {
     fn predict_proba<'py>(&self, py: Python<'py>, x: &Bound<'py, PyAny>) -> PyResult<Bound<'py, PyArray2<f32>>> {
         let signals = signals(x)?;
         let m = &self.inner;
-        let k = m.manifest.class_names.len();
+        let k = m.class_names().len();
         let flat = py.detach(|| m.predict_proba(&signals)).map_err(value_error)?;
         Ok(Array2::from_shape_vec((flat.len() / k.max(1), k), flat).map_err(value_error)?.into_pyarray(py))
     }
@@ -164,22 +164,26 @@ impl Model {
 
     /// `model.json`, as text.
     fn manifest_json(&self) -> PyResult<String> {
-        serde_json::to_string(&self.inner.manifest).map_err(value_error)
+        match &*self.inner {
+            AnyModel::Deep(m) => serde_json::to_string(&m.manifest),
+            AnyModel::Classical(m) => serde_json::to_string(&m.manifest),
+        }
+        .map_err(value_error)
     }
 
     #[getter]
     fn class_names(&self) -> Vec<String> {
-        self.inner.manifest.class_names.clone()
+        self.inner.class_names().to_vec()
     }
 
     #[getter]
     fn channel_names(&self) -> Vec<String> {
-        self.inner.manifest.channel_names.clone()
+        self.inner.channel_names().to_vec()
     }
 
     #[getter]
     fn name(&self) -> String {
-        self.inner.manifest.model.clone()
+        self.inner.name().to_string()
     }
 
     #[getter]
@@ -225,7 +229,7 @@ impl Model {
 }
 
 struct StreamState {
-    window: WindowClassifier<Arc<TrainedModel>>,
+    window: WindowClassifier<Arc<AnyModel>>,
     /// Rows pushed since the last classified window (or the start).
     since: usize,
 }
@@ -288,18 +292,15 @@ fn fit_deep(
     let defaults = TrainOptions { data: "python:arrays".into(), model: "haptr2-light".into(), ..TrainOptions::default() };
     let a = with_overrides(&defaults, options)?;
     let m = py.detach(|| with_notes(verbose, || protocol::fit_dataset(&a, &ds))).map_err(value_error)?;
-    Ok(Model { inner: Arc::new(m) })
+    Ok(Model { inner: Arc::new(AnyModel::from(m)) })
 }
 
-enum Fitted {
-    Classes(Box<dyn Predict + Send + Sync>),
-    Values(Box<dyn PredictValue + Send + Sync>),
-}
-
-/// A fitted classical method (ROCKET, MiniROCKET, KNN-DTW) of the method registry.
+/// A fitted classical method (ROCKET, MiniROCKET, KNN-DTW) of the method registry: the same
+/// `ClassicalModel` a `train --model` folder holds, so a pickle carries its fitted state (the
+/// manifest and the safetensors bytes), never the training arrays.
 #[pyclass(frozen, module = "touchstone._native")]
 struct Classical {
-    fitted: Fitted,
+    model: ClassicalModel,
 }
 
 #[pymethods]
@@ -307,21 +308,49 @@ impl Classical {
     /// Class indices (classifiers) or values (regressors), one per case.
     fn predict<'py>(&self, py: Python<'py>, x: &Bound<'py, PyAny>) -> PyResult<Bound<'py, PyAny>> {
         let signals = signals(x)?;
-        Ok(match &self.fitted {
-            Fitted::Classes(m) => {
-                let k: Vec<i64> = py.detach(|| m.predict(&signals)).map_err(value_error)?.into_iter().map(|k| k as i64).collect();
-                k.into_pyarray(py).into_any()
-            }
-            Fitted::Values(m) => py.detach(|| m.predict_values(&signals)).map_err(value_error)?.into_pyarray(py).into_any(),
+        let m = &self.model;
+        Ok(if m.is_regression() {
+            py.detach(|| m.predict_values(&signals)).map_err(value_error)?.into_pyarray(py).into_any()
+        } else {
+            let k: Vec<i64> = py.detach(|| m.predict(&signals)).map_err(value_error)?.into_iter().map(|p| p.class_index as i64).collect();
+            k.into_pyarray(py).into_any()
         })
+    }
+
+    /// Class probabilities `(n_cases, n_classes)` (one-hot rows for the ridge and KNN-DTW, the
+    /// softmax head's probabilities).
+    fn predict_proba<'py>(&self, py: Python<'py>, x: &Bound<'py, PyAny>) -> PyResult<Bound<'py, PyArray2<f32>>> {
+        let signals = signals(x)?;
+        let m = &self.model;
+        let k = m.manifest.class_names.len();
+        let flat = py.detach(|| m.predict_proba(&signals)).map_err(value_error)?;
+        Ok(Array2::from_shape_vec((flat.len() / k.max(1), k), flat).map_err(value_error)?.into_pyarray(py))
     }
 
     #[getter]
     fn n_params(&self) -> usize {
-        match &self.fitted {
-            Fitted::Classes(m) => m.n_params(),
-            Fitted::Values(m) => m.n_params(),
-        }
+        self.model.manifest.params
+    }
+
+    /// `(model.json text, model.safetensors bytes)`: the fitted state, for a pickle or a folder.
+    fn to_parts<'py>(&self, py: Python<'py>) -> PyResult<(String, Bound<'py, pyo3::types::PyBytes>)> {
+        let (manifest, bytes) = self.model.to_parts();
+        Ok((serde_json::to_string(&manifest).map_err(value_error)?, pyo3::types::PyBytes::new(py, &bytes)))
+    }
+
+    /// The model [`to_parts`] gave, checked whole as a folder is on load (no fitting).
+    #[staticmethod]
+    fn from_parts(manifest: &str, state: &[u8]) -> PyResult<Classical> {
+        let m = touchstone_models::classical::ClassicalManifest::parse(manifest).map_err(|e| value_error(format!("model.json: {e}")))?;
+        let model = ClassicalModel::from_parts(m, state, std::path::Path::new("model.json"), std::path::Path::new("model.safetensors"))
+            .map_err(value_error)?;
+        Ok(Classical { model })
+    }
+
+    /// Writes the model folder (`train --model` writes the same), in one commit.
+    fn save(&self, py: Python<'_>, dir: PathBuf) -> PyResult<()> {
+        let m = &self.model;
+        py.detach(|| touchstone_data::io::commit_folder(&dir, |stage| m.save(stage).map_err(anyhow::Error::from))).map_err(value_error)
     }
 }
 
@@ -344,17 +373,11 @@ fn fit_classical(
     }
     let regression = classes.is_empty();
     let ds = dataset(x, y, classes, None, Vec::new())?;
-    let fitted = py
-        .detach(|| -> anyhow::Result<Fitted> {
-            Ok(if regression {
-                Fitted::Values(method.fit_values(&ds, "python:arrays", seed, raw, None)?)
-            } else {
-                ds.require_classification()?;
-                Fitted::Classes(method.fit_classes(&ds, "python:arrays", seed, raw, None)?)
-            })
-        })
-        .map_err(value_error)?;
-    Ok(Classical { fitted })
+    if !regression {
+        ds.require_classification().map_err(value_error)?;
+    }
+    let model = py.detach(|| ClassicalModel::fit_scaled(&ds, name, seed, "python:arrays", raw)).map_err(value_error)?;
+    Ok(Classical { model })
 }
 
 /// Cluster labels of `x` by the `cluster` command's method `name`; `options` (JSON) over the

@@ -28,7 +28,7 @@ use touchstone_data::formats::rosmsg::{self, Decoder, MessageSeed, RosMessage};
 use touchstone_data::spec::DataSpec;
 use touchstone_eval::replay::{training_stride, WindowPrediction};
 use touchstone_models::infer::WindowClassifier;
-use touchstone_models::TrainedModel;
+use touchstone_models::AnyModel;
 
 /// The prediction topic (contract), as the MCAP replay names its channel.
 pub const PREDICTION_TOPIC: &str = touchstone_eval::replay::TOPIC;
@@ -173,15 +173,15 @@ struct Plan {
 }
 
 /// The topics and channel split the node reads, from the model's data spec and the flags.
-fn plan(model: &TrainedModel, o: &NodeOptions) -> Result<Plan> {
-    let m = &model.manifest;
-    if let Some(st) = m.streams.first() {
-        bail!("{} also reads `{}` at its own rate (a multi-rate fusion model): the live node resamples every topic onto one clock, so it serves single-clock models only", m.model, st.stream.name);
+fn plan(model: &AnyModel, o: &NodeOptions) -> Result<Plan> {
+    if let Some(st) = model.deep().and_then(|m| m.manifest.streams.first()) {
+        bail!("{} also reads `{}` at its own rate (a multi-rate fusion model): the live node resamples every topic onto one clock, so it serves single-clock models only", model.name(), st.stream.name);
     }
+    let data_spec = model.data_spec();
     // The flags override the training spec's topic options, and the loader's own parser reads
     // them all (one syntax and one set of errors for `rosbag:` specs and the node).
     let mut spec =
-        DataSpec::parse(&m.data_spec).ok().filter(|s| s.format == "rosbag").unwrap_or_else(|| DataSpec::parse("rosbag:-").expect("a valid spec"));
+        DataSpec::parse(data_spec).ok().filter(|s| s.format == "rosbag").unwrap_or_else(|| DataSpec::parse("rosbag:-").expect("a valid spec"));
     let flags = [
         ("topics", o.topics.as_ref().map(|t| t.join(","))),
         ("names", o.names.clone()),
@@ -193,14 +193,16 @@ fn plan(model: &TrainedModel, o: &NodeOptions) -> Result<Plan> {
             spec.options.insert(key.to_string(), v);
         }
     }
-    let options =
-        rosbag::topic_options(&spec).with_context(|| format!("the topic options (the model's data spec `{}` and the flags)", m.data_spec))?;
+    let options = rosbag::topic_options(&spec).with_context(|| format!("the topic options (the model's data spec `{data_spec}` and the flags)"))?;
     let Some(topics) = options.topics.clone() else {
-        bail!("{}: name the input topics with --topics T1,T2,... (the model's data spec `{}` does not name them with topics=)", m.model, m.data_spec);
+        bail!(
+            "{}: name the input topics with --topics T1,T2,... (the model's data spec `{data_spec}` does not name them with topics=)",
+            model.name()
+        );
     };
     // Split the model's channels by modality, in topic order.
     let mut channels = Vec::new();
-    let mut rest: &[String] = &m.channel_names;
+    let mut rest: &[String] = model.channel_names();
     for t in &topics {
         let prefix = format!("{}.", options.modality(t));
         let n = rest.iter().take_while(|c| c.starts_with(&prefix)).count();
@@ -209,7 +211,7 @@ fn plan(model: &TrainedModel, o: &NodeOptions) -> Result<Plan> {
                 "topic `{t}` is modality `{}`, but the model's next channels are [{}] (its channels: {}); name the modalities with --names TOPIC:NAME",
                 options.modality(t),
                 rest.iter().take(3).cloned().collect::<Vec<_>>().join(", "),
-                m.channel_names.join(", ")
+                model.channel_names().join(", ")
             );
         }
         channels.push(rest[..n].iter().map(|c| c[prefix.len()..].to_string()).collect());
@@ -224,7 +226,7 @@ fn plan(model: &TrainedModel, o: &NodeOptions) -> Result<Plan> {
 /// Runs the node until `--max-seconds`, `--max-predictions`, SIGINT or SIGTERM; returns the last
 /// status.
 pub fn run(o: &NodeOptions) -> Result<Status> {
-    let model = TrainedModel::load(&o.model).with_context(|| format!("loading the model {}", o.model.display()))?;
+    let model = AnyModel::load(&o.model).with_context(|| format!("loading the model {}", o.model.display()))?;
     let plan = plan(&model, o)?;
     let mut window = WindowClassifier::new(&model).with_context(|| format!("model {}", o.model.display()))?;
     let stop = dds::stop_flag()?;
@@ -503,7 +505,7 @@ fn canonical_type(t: &str) -> String {
 }
 
 fn status(
-    model: &TrainedModel,
+    model: &AnyModel,
     inputs: &[Input],
     resampler: &Resampler,
     started: Instant,
@@ -514,7 +516,7 @@ fn status(
 ) -> Status {
     let stale: Vec<String> = inputs.iter().filter(|i| i.stale).map(|i| i.topic.clone()).collect();
     Status {
-        model: model.manifest.model.clone(),
+        model: model.name().to_string(),
         uptime_s: started.elapsed().as_secs_f64(),
         windows_per_s: in_second as f64,
         predictions: total,

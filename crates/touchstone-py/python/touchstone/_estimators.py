@@ -7,6 +7,7 @@ through the same library call as `touchstone train` (so the same data and seed g
 model files), the classical ones through the same registry as `touchstone compare`.
 """
 import json
+import os
 
 import numpy as np
 from sklearn.base import BaseEstimator, ClassifierMixin, ClusterMixin, RegressorMixin
@@ -315,8 +316,9 @@ class StiffnessRegressor(_DeepRegressor):
 class _Classical(BaseEstimator):
     """ROCKET, MiniROCKET and KNN-DTW from the method registry (`touchstone compare` fits the same).
 
-    Fitted state lives in Rust; a pickle holds the training arrays and refits on load, which is
-    deterministic (the same seed gives the same kernels), so predictions survive the round trip.
+    Fitted state lives in Rust, as the `model.json` + `model.safetensors` of a `train --model`
+    folder; a pickle carries exactly those (no training arrays), and unpickling reads them back
+    without fitting. `save(path)` writes the folder, which `load_model` and the CLI read.
     """
 
     _method = None
@@ -329,7 +331,6 @@ class _Classical(BaseEstimator):
 
     def _fit(self, X_raw, X, y, classes):
         _features(self, X_raw, reset=True)
-        self._fit_args = (X, y, classes)
         self.fitted_ = _native.fit_classical(self._name(), X, y, classes, _seed(self.random_state, COMPARE_DEFAULTS["seed"]), bool(self.raw))
         self.n_params_ = self.fitted_.n_params
         return self
@@ -337,16 +338,23 @@ class _Classical(BaseEstimator):
     def _series(self, X):
         return _series_for(self, X, "fitted_")
 
+    def save(self, path):
+        """Writes the fitted model as a model folder (`touchstone predict --model PATH` reads it)."""
+        self.fitted_.save(os.fspath(path))
+
     def __getstate__(self):
         state = self.__dict__.copy()
-        state.pop("fitted_", None)
+        fitted = state.pop("fitted_", None)
+        if fitted is not None:
+            state["_fitted_parts"] = fitted.to_parts()
         return state
 
     def __setstate__(self, state):
+        state = dict(state)
+        parts = state.pop("_fitted_parts", None)
         self.__dict__.update(state)
-        if "_fit_args" in state:
-            X, y, classes = state["_fit_args"]
-            self.fitted_ = _native.fit_classical(self._name(), X, y, classes, _seed(self.random_state, COMPARE_DEFAULTS["seed"]), bool(self.raw))
+        if parts is not None:
+            self.fitted_ = _native.Classical.from_parts(*parts)
 
 
 class _ClassicalClassifier(ClassifierMixin, _Classical):
@@ -362,13 +370,11 @@ class _ClassicalClassifier(ClassifierMixin, _Classical):
         return self.classes_[k]
 
     def predict_proba(self, X):
-        """One-hot rows of `predict` (a ridge or a neighbour vote decides one class, as aeon's
-        ROCKET classifiers' `predict_proba` does)."""
+        """Class probabilities: one-hot rows of `predict` for the ridge and KNN-DTW (a ridge or a
+        neighbour vote decides one class, as aeon's ROCKET classifiers' `predict_proba` does), the
+        softmax head's probabilities for `minirocket-softmax`."""
         X = self._series(X)
-        k = self.fitted_.predict(X)
-        p = np.zeros((len(k), len(self.classes_)))
-        p[np.arange(len(k)), k] = 1.0
-        return p
+        return np.asarray(self.fitted_.predict_proba(X), dtype=np.float64)
 
 
 class _ClassicalRegressor(_Regressor, _Classical):

@@ -77,25 +77,34 @@ class TrainedModel:
         return Stream(self.native.stream(int(stride)), self.class_names)
 
     def __reduce__(self):
+        # The folder's files as bytes: model.json with model.bpk (deep) or model.safetensors.
         with tempfile.TemporaryDirectory() as d:
             self.save(d)
-            with open(os.path.join(d, MANIFEST), "rb") as f:
-                manifest = f.read()
-            with open(os.path.join(d, WEIGHTS), "rb") as f:
-                weights = f.read()
-        return (_from_files, (manifest, weights))
+            files = {}
+            for name in sorted(os.listdir(d)):
+                path = os.path.join(d, name)
+                if os.path.isfile(path):
+                    with open(path, "rb") as f:
+                        files[name] = f.read()
+        return (_from_folder_files, (files,))
 
     def __repr__(self):
         return f"TrainedModel({self.name}, {len(self.channel_names)} channels, classes={self.class_names})"
 
 
-def _from_files(manifest, weights):
+def _from_folder_files(files):
     with tempfile.TemporaryDirectory() as d:
-        with open(os.path.join(d, MANIFEST), "wb") as f:
-            f.write(manifest)
-        with open(os.path.join(d, WEIGHTS), "wb") as f:
-            f.write(weights)
+        for name, data in files.items():
+            if os.path.basename(name) != name or name in (".", ".."):
+                raise ValueError(f"pickled model file name {name!r}: expected a plain file name")
+            with open(os.path.join(d, name), "wb") as f:
+                f.write(data)
         return TrainedModel(_native.Model.load(d))
+
+
+def _from_files(manifest, weights):
+    """Pickles written before the folder's files were kept by name (a deep model's two files)."""
+    return _from_folder_files({MANIFEST: manifest, WEIGHTS: weights})
 
 
 def load_model(path):
