@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # Regenerates the results under docs/results/ (run from the repository root, with
-# ../shared/data beside it): `regenerate.sh [all|vulpi|small|bench|demo|sim|classic|robust|regress|stiffness|cluster|fusion|fast|rosbag|python|scale|train-engine|terrain|terrain-best|ros2]`. Each block is the exact
+# ../shared/data beside it): `regenerate.sh [all|vulpi|small|bench|demo|sim|classic|robust|regress|stiffness|cluster|fusion|fast|rosbag|python|scale|train-engine|terrain|terrain-best|ros2|classical-folders]`. Each block is the exact
 # command quoted in docs/results/README.md.
 set -euo pipefail
 cd "$(dirname "$0")/../.."
@@ -381,4 +381,34 @@ if [[ $part == all || $part == ros2 ]]; then
     python3 $R/ros2_latency.py $R/ros2 "$(grep -m1 'model name' /proc/cpuinfo | cut -d: -f2 | xargs), $(grep -q avx512f /proc/cpuinfo && echo AVX-512 || echo AVX2)" \
         "hold, recorded rate:runs/ros2/hold-rate1" "linear, recorded rate:runs/ros2/linear-rate1" \
         "hold, --rate 20 (18 bags):runs/ros2/hold-rate20" "hold, --rate 0 (18 bags):runs/ros2/hold-rate0"
+fi
+
+if [[ $part == all || $part == classical-folders ]]; then
+    # Classical methods as model folders beside HAPTR2-Light (issue 33): 1,000 simulated
+    # foot-terrain windows of 160 x 6 (force/torque), each method trained into a folder
+    # (HAPTR2-Light for 20 epochs: its size and speed do not depend on them), then
+    # `bench --model DIR`: folder size, load time (read, checksum, decode), single-sample
+    # latency of a raw window (standardiser included), one thread.
+    $T simulate terrain --episodes 1000 --seed 1 --out runs/folders/terrain > /dev/null
+    mkdir -p $R/classical-folders
+    for m in rocket rocket-per-channel minirocket minirocket-softmax knn-dtw 1nn-dtw knn-dtw-band haptr2-light; do
+        extra=()
+        [[ $m == haptr2-light ]] && extra=(--epochs 20 --no-resume)
+        $T train --data npz:runs/folders/terrain --model $m --latency-calls 20 --out runs/folders/$m "${extra[@]}" > /dev/null
+        $T bench --model runs/folders/$m --calls 1000 --json $R/classical-folders/$m.json > /dev/null
+    done
+    python3 - "$R/classical-folders" "$(grep -m1 'model name' /proc/cpuinfo | cut -d: -f2 | xargs), $(grep -q avx512f /proc/cpuinfo && echo AVX-512 || echo AVX2)" <<'PY' > $R/classical-folders/README.md
+import json, pathlib, sys
+d, cpu = pathlib.Path(sys.argv[1]), sys.argv[2]
+print("# Classical model folders beside HAPTR2-Light\n")
+print(f"`docs/results/regenerate.sh classical-folders` on {cpu}, one thread: 800 training windows of")
+print("simulated foot-terrain force/torque (160 x 6), `touchstone bench --model DIR --calls 1000`.\n")
+print("| model | folder | load | latency median / p99 | batch-256 throughput |")
+print("|---|---|---|---|---|")
+for m in ["rocket", "rocket-per-channel", "minirocket", "minirocket-softmax", "knn-dtw", "1nn-dtw", "knn-dtw-band", "haptr2-light"]:
+    b = json.loads((d / f"{m}.json").read_text())
+    kib = b["folder_bytes"] / 1024
+    lat = b["latency_us"]
+    print(f"| `{m}` | {kib:,.0f} KiB | {b['load_ms']:.1f} ms | {lat['median']:,.0f} / {lat['p99']:,.0f} µs | {b['throughput_per_s']:,.0f} /s |")
+PY
 fi

@@ -121,3 +121,29 @@ fn five_fold_cv_on_the_bags_gives_the_folds_and_figures_of_the_csv_runs() {
     assert_eq!(folds(&csv), folds(&bags), "the same folds (confusion matrices) and the same figures");
     assert_eq!(csv["mean_accuracy"], bags["mean_accuracy"]);
 }
+
+#[test]
+fn a_minirocket_folder_replays_a_bag_as_it_predicts_offline() {
+    let Some(d) = shared() else { return };
+    let dir = tempfile::tempdir().unwrap();
+    let bags = d.join("vulpi_bags_sqlite3");
+    let model = dir.path().join("minirocket");
+    let m = model.to_str().unwrap();
+    ok(&["train", "--data", &format!("rosbag:{}?stride=1", bags.display()), "--model", "minirocket", "--latency-calls", "10", "--out", m]);
+    let out = dir.path().join("predictions.jsonl");
+    let summary: serde_json::Value = serde_json::from_str(
+        ok(&["predict", "--model", m, "--input", &format!("rosbag:{}", bags.display()), "--stride", "5", "--out", out.to_str().unwrap()]).trim(),
+    )
+    .unwrap();
+    let offline: Vec<serde_json::Value> =
+        ok(&["predict", "--model", m, "--input", &format!("rosbag:{}?partition=100000&stride=0.1", bags.display())])
+            .lines()
+            .map(|l| serde_json::from_str(l).unwrap())
+            .collect();
+    let replayed: Vec<serde_json::Value> = std::fs::read_to_string(&out).unwrap().lines().map(|l| serde_json::from_str(l).unwrap()).collect();
+    assert_eq!((replayed.len(), summary["windows"].as_u64().unwrap() as usize), (offline.len(), offline.len()));
+    assert!(replayed.len() > 500);
+    for (i, (r, o)) in replayed.iter().zip(&offline).enumerate() {
+        assert_eq!((&r["class"], &r["probabilities"]), (&o["class"], &o["probabilities"]), "window {i}");
+    }
+}

@@ -78,15 +78,18 @@ pub fn bench(o: &BenchOptions) -> Result<Vec<String>> {
         let (t, c) = parse_shape(shape.context("a classical method needs --shape TxC (e.g. 160x6)")?)?;
         return bench_classic(model, t, c, classes, train_n, 7, json_out.as_deref());
     }
-    let (name, cfg, net, t, c, device, streams) = if dir.is_dir() {
-        let m = match AnyModel::load(dir)? {
+    let (name, cfg, net, t, c, device, streams, load_ms) = if dir.is_dir() {
+        let loading = Instant::now();
+        let loaded = AnyModel::load(dir)?;
+        let load_ms = loading.elapsed().as_secs_f64() * 1e3;
+        let m = match loaded {
             AnyModel::Deep(m) => m,
-            AnyModel::Classical(m) => return bench_folder(&m, calls, json_out.as_deref()),
+            AnyModel::Classical(m) => return bench_folder(&m, dir, load_ms, calls, json_out.as_deref()),
         };
         // The network's own input: after the front-end, when the model has one.
         let (t, c) = m.net_input();
         let streams = m.stream_shapes();
-        (m.manifest.model.clone(), m.manifest.config.clone(), m.net, t, c, m.device, streams)
+        (m.manifest.model.clone(), m.manifest.config.clone(), m.net, t, c, m.device, streams, Some(load_ms))
     } else {
         let name = ModelName::parse(model)?;
         let (t, c) = parse_shape(shape.context("an untrained architecture needs --shape TxC (e.g. 160x6)")?)?;
@@ -95,7 +98,7 @@ pub fn bench(o: &BenchOptions) -> Result<Vec<String>> {
         let device = touchstone_models::device::inference_device();
         let cfg = name.config(t, c, classes, mods);
         let net = cfg.init(&device);
-        (name.as_str().to_string(), cfg, net, t, c, device, Vec::new())
+        (name.as_str().to_string(), cfg, net, t, c, device, Vec::new(), None)
     };
     let params = net.trainable_params();
     let warmup = (calls / 10).max(10);
@@ -117,6 +120,9 @@ pub fn bench(o: &BenchOptions) -> Result<Vec<String>> {
         None => (burn_lat, burn_thr, "burn"),
     };
     lines.push(format!("model        {name} ({t}x{c}, {params} params, {} thread(s))", rayon::current_num_threads()));
+    if let Some(ms) = load_ms {
+        lines.push(format!("folder       {} bytes, loaded (checked and decoded) in {ms:.1} ms", folder_bytes(dir)));
+    }
     lines.push(format!(
         "latency      median {:.1} µs, p99 {:.1} µs (1 sample, {calls} calls, {path} path{})",
         lat.median,
@@ -155,6 +161,8 @@ pub fn bench(o: &BenchOptions) -> Result<Vec<String>> {
             "latency_ratio": burn_lat.median / lat.median,
             "throughput_ratio": thr / burn_thr,
             "calls": calls,
+            "load_ms": load_ms,
+            "folder_bytes": load_ms.map(|_| folder_bytes(dir)),
             // The engine a training of this model takes by default.
             "train_samples_per_s": train_thr.map(|(burn, fast)| fast.unwrap_or(burn)),
             "train_batch": train_batch,
@@ -170,12 +178,14 @@ pub fn bench(o: &BenchOptions) -> Result<Vec<String>> {
 /// A classical model folder in `touchstone bench --model DIR`: single-sample latency of a raw
 /// window of the training length (standardiser included, as `predict` runs it) and batch-256
 /// throughput.
-fn bench_folder(m: &ClassicalModel, calls: usize, json_out: Option<&Path>) -> Result<Vec<String>> {
+fn bench_folder(m: &ClassicalModel, dir: &Path, load_ms: f64, calls: usize, json_out: Option<&Path>) -> Result<Vec<String>> {
     let (name, t, c) = (&m.manifest.model, m.manifest.seq_len, m.manifest.channel_names.len());
     let lat = m.latency(calls, (calls / 10).max(10));
     let thr = m.throughput(256, 3);
+    let folder_bytes = folder_bytes(dir);
     let lines = vec![
         format!("model        {name} ({t}x{c}, {} params, {} thread(s))", m.manifest.params, rayon::current_num_threads()),
+        format!("folder       {folder_bytes} bytes, loaded (checked and decoded) in {load_ms:.1} ms"),
         format!("latency      median {:.1} µs, p99 {:.1} µs (1 sample, {calls} calls, classical)", lat.median, lat.p99),
         format!("throughput   {thr:.0} samples/s (batch 256)"),
     ];
@@ -183,10 +193,16 @@ fn bench_folder(m: &ClassicalModel, calls: usize, json_out: Option<&Path>) -> Re
         let v = json!({
             "model": name, "shape": [t, c], "params": m.manifest.params, "threads": rayon::current_num_threads(),
             "latency_us": { "median": lat.median, "p99": lat.p99 }, "throughput_per_s": thr, "path": "classical", "calls": calls,
+            "load_ms": load_ms, "folder_bytes": folder_bytes,
         });
         touchstone_data::io::write_json_atomic(p, &v)?;
     }
     Ok(lines)
+}
+
+/// Bytes of the model folder's own files (`model.json` and the weights or state).
+fn folder_bytes(dir: &Path) -> u64 {
+    ["model.json", "model.bpk", "model.safetensors"].iter().filter_map(|f| std::fs::metadata(dir.join(f)).ok()).map(|m| m.len()).sum()
 }
 
 /// Classical methods in `touchstone bench`: fitted on `train_n` random series of the given shape

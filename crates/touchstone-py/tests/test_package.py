@@ -1,5 +1,6 @@
 """The package as a user meets it: loading data specs, unequal lengths, streaming rows, pickles,
 and one-line errors for bad input."""
+import json
 import pickle
 
 import numpy as np
@@ -79,6 +80,44 @@ def test_pickles_round_trip_the_exact_model(shared):
         back = pickle.loads(pickle.dumps(est))
         assert np.array_equal(back.predict(X_test), est.predict(X_test))
         assert np.array_equal(back.predict_proba(X_test), est.predict_proba(X_test))
+
+
+def test_classical_estimators_pickle_their_fitted_state_and_save_the_cli_folder(shared, cli, tmp_path, monkeypatch):
+    ds = ts.load(f"ts:{shared}/BasicMotions")
+    X_train, y_train, X_test, _ = ds.train_test()
+    test_spec = f"ts:{shared}/BasicMotions/BasicMotions_TEST.ts"
+    fitted = [cls(random_state=3).fit(X_train, y_train) for cls in (ts.RocketClassifier, ts.MiniRocketClassifier, ts.KnnDtwClassifier)]
+    covid = ts.load(f"ts:{shared}/Covid3Month")
+    cx, cy, cx_test, _ = covid.train_test()
+    regressor = ts.MiniRocketRegressor(random_state=3).fit(cx, cy)
+    blobs = [pickle.dumps(est) for est in [*fitted, regressor]]
+
+    def no_fit(*args, **kwargs):
+        raise AssertionError("unpickling fitted a model")
+
+    monkeypatch.setattr(ts._native, "fit_classical", no_fit)
+    for est, blob in zip(fitted, blobs):
+        back = pickle.loads(blob)
+        assert "_fit_args" not in back.__dict__, "the pickle holds the fitted state, not the training arrays"
+        assert np.array_equal(back.predict(X_test), est.predict(X_test))
+        assert np.array_equal(back.predict_proba(X_test), est.predict_proba(X_test))
+        # The folder it saves is the one `touchstone predict` and `load_model` serve.
+        folder = tmp_path / est.fitted_.__class__.__name__ / type(est).__name__
+        est.save(folder)
+        served = ts.load_model(folder)
+        assert np.array_equal(np.asarray(served.predict_proba(X_test), dtype=np.float64), est.predict_proba(X_test))
+    back = pickle.loads(blobs[-1])
+    assert np.array_equal(back.predict(cx_test), regressor.predict(cx_test))
+    monkeypatch.undo()
+    # The CLI's `train` with the same seed fits the same model (its classes in the file's order,
+    # the estimator's sorted): its folder predicts what the estimator does, column for column.
+    cli("train", "--data", f"ts:{shared}/BasicMotions", "--model", "minirocket-softmax", "--seed", "3", "--latency-calls", "5", "--out", tmp_path / "cli")
+    est = ts.MiniRocketSoftmaxClassifier(random_state=3).fit(X_train, y_train)
+    order = [json.loads((tmp_path / "cli" / "model.json").read_text())["class_names"].index(c) for c in est.classes_]
+    lines = [json.loads(line) for line in cli("predict", "--model", tmp_path / "cli", "--input", test_spec).splitlines()]
+    from_cli = np.array([l["probabilities"] for l in lines], dtype=np.float32)[:, order]
+    assert np.array_equal(np.array([l["class"] for l in lines]), est.predict(X_test))
+    assert np.allclose(from_cli, est.predict_proba(X_test), atol=1e-6), "the softmax head's probabilities"
 
 
 def test_bad_arrays_are_refused_with_a_clear_error(shared):
