@@ -185,3 +185,38 @@ fn damaged_classical_folders_are_refused_naming_the_file_and_the_field() {
     let e = fails(&["train", "--data", &data, "--model", "knn-dtw", "--lr", "0.1", "--out", dir.path().join("lr").to_str().unwrap()]);
     assert!(e.contains("--lr") && e.contains("classical method"), "{e}");
 }
+
+#[test]
+fn classical_cross_validation_keeps_fold_models_and_merges_as_one_run() {
+    let Some(s) = shared() else { return };
+    let dir = tempfile::tempdir().unwrap();
+    let data = format!("ts:{}/BasicMotions", s.display());
+    let path = |name: &str| dir.path().join(name).display().to_string();
+    let (seq, split) = (path("seq"), path("split"));
+    let cv = |out: &str, extra: &[&str]| {
+        let mut args = vec!["cv", "--data", &data, "--model", "minirocket", "--folds", "4", "--latency-calls", "10", "--out", out];
+        args.extend_from_slice(extra);
+        ok(&args)
+    };
+    cv(&seq, &[]);
+    for k in ["1", "2", "3", "4"] {
+        cv(&split, &["--fold", k]);
+    }
+    cv(&split, &["--merge", &split]);
+    let reference = json(&Path::new(&seq).join("report.json"));
+    assert_eq!(reference["folds"].as_array().unwrap().len(), 4);
+    assert!(reference["mean_accuracy"].as_f64().unwrap() >= 0.8, "{}", reference["mean_accuracy"]);
+    assert_eq!(without_timings(json(&Path::new(&split).join("report.json"))), without_timings(reference));
+    for k in 1..=4 {
+        let state = |root: &str| std::fs::read(Path::new(root).join(format!("fold-{k}/model.safetensors"))).unwrap();
+        assert!(state(&split) == state(&seq), "fold {k}: another state");
+    }
+    // A fold's folder is a model folder like any other.
+    let fold = Path::new(&seq).join("fold-2");
+    assert_eq!(
+        ok(&["predict", "--model", fold.to_str().unwrap(), "--input", &format!("ts:{}/BasicMotions/BasicMotions_TEST.ts", s.display())])
+            .lines()
+            .count(),
+        40
+    );
+}

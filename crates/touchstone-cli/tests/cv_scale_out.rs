@@ -5,30 +5,9 @@
 mod common;
 
 use common::*;
-use serde_json::Value;
 use std::path::Path;
 
 /// A report without what a run measures: latencies and training speed and time.
-fn without_timings(mut v: Value) -> Value {
-    match &mut v {
-        Value::Object(m) => {
-            for k in ["latency_us", "samples_per_s", "train_s"] {
-                m.remove(k);
-            }
-            for (_, x) in m.iter_mut() {
-                *x = without_timings(x.take());
-            }
-        }
-        Value::Array(a) => {
-            for x in a.iter_mut() {
-                *x = without_timings(x.take());
-            }
-        }
-        _ => {}
-    }
-    v
-}
-
 fn cv_args<'a>(data: &'a str, out: &'a str, extra: &[&'a str]) -> Vec<&'a str> {
     let mut a =
         vec!["cv", "--data", data, "--model", "haptr2-light", "--folds", "3", "--epochs", "2", "--seed", "3", "--latency-calls", "5", "--out", out];

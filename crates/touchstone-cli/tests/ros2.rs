@@ -32,17 +32,35 @@ fn lines(p: &Path) -> Vec<Value> {
 /// HAPTR2-Light trained on the two sqlite3 bags with the causal resampling the live node serves
 /// without waiting (`resample=hold`) → the model folder.
 fn live_model(d: &Path, dir: &Path) -> PathBuf {
+    live_model_of(d, dir, "haptr2-light")
+}
+
+/// The model `name` (a deep one for 3 epochs) trained as [`live_model`] trains HAPTR2-Light.
+fn live_model_of(d: &Path, dir: &Path, name: &str) -> PathBuf {
     let model = dir.join("m");
     let data = format!("rosbag:{}?topics=/imu/data,/wheels/joint_states&resample=hold", d.join("vulpi_bags_sqlite3").display());
-    ok(&["train", "--data", &data, "--model", "haptr2-light", "--epochs", "3", "--latency-calls", "10", "--out", model.to_str().unwrap()]);
+    let mut args = vec!["train", "--data", &data, "--model", name, "--latency-calls", "10", "--out", model.to_str().unwrap()];
+    if name == "haptr2-light" {
+        args.extend(["--epochs", "3"]);
+    }
+    ok(&args);
     model
 }
 
 #[test]
 fn a_played_bag_through_the_live_node_gives_the_offline_replay_predictions() {
+    played_bag_through_the_live_node_gives_the_offline_replay("haptr2-light");
+}
+
+#[test]
+fn a_minirocket_folder_on_the_live_node_gives_the_offline_replay_predictions() {
+    played_bag_through_the_live_node_gives_the_offline_replay("minirocket");
+}
+
+fn played_bag_through_the_live_node_gives_the_offline_replay(name: &str) {
     let Some(d) = shared() else { return };
     let dir = tempfile::tempdir().unwrap();
-    let model = live_model(&d, dir.path());
+    let model = live_model_of(&d, dir.path(), name);
     // The MCAP copy of a run (the model trained on sqlite3 bags): 1,018 IMU and 306 wheel
     // messages over 20 s, played four times as fast.
     let bag = format!("rosbag:{}", d.join("vulpi_bags/CONCRETE/run_1").display());
@@ -88,7 +106,7 @@ fn a_played_bag_through_the_live_node_gives_the_offline_replay_predictions() {
     }
     // The heartbeat: the model, and counts per topic.
     let status = lines(&dir.path().join("status.jsonl"));
-    assert!(status.iter().all(|s| s["model"] == "haptr2-light" && s["topics"]["/imu/data"].is_object()), "{status:?}");
+    assert!(status.iter().all(|s| s["model"] == name && s["topics"]["/imu/data"].is_object()), "{status:?}");
 }
 
 #[test]

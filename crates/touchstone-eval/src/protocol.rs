@@ -481,29 +481,21 @@ fn clear_checkpoint(dir: &Path, no_resume: bool) -> Result<()> {
 pub fn train(a: &TrainOptions, holdout: f64) -> Result<AnyEvaluation> {
     refuse_out_over_input(&a.out, &a.data)?;
     let ds = load_supervised(&a.data)?;
-    let classical = crate::methods::is_classical(&a.model);
-    if classical {
-        refuse_deep_flags(a)?;
-    }
     let _lock = lock_out(&a.out)?;
-    let opts = if classical { None } else { Some(fit_options(a, &ds)?) };
-    if let Some(opts) = &opts {
-        warn_single_modality(opts, &ds);
+    let opts = Recipe::of(a, &ds)?;
+    if let Recipe::Deep(deep) = &opts {
+        warn_single_modality(deep, &ds);
     }
     let (tr, te, split) = train_test(&ds, holdout, a.seed)?;
     check_test_classes_trained(&tr, &te, &a.data)?;
     let what = if ds.task == TaskKind::Regression { "a real target".to_string() } else { format!("{} classes", ds.n_classes()) };
     touchstone_data::note!("training {} on {} samples ({what}), testing on {} ({split})", a.model, tr.len(), te.len());
-    let (mut model, training) = match &opts {
-        Some(opts) => {
-            let ckpt = a.out.join("checkpoint");
-            clear_checkpoint(&ckpt, a.no_resume)?;
-            let model = fit(&tr, opts, Some(&ckpt))?;
-            let training = TrainingSummary::of(&model);
-            (AnyModel::from(model), training)
-        }
-        None => fit_classical(a, &tr)?,
-    };
+    let ckpt = a.out.join("checkpoint");
+    clear_checkpoint(&ckpt, a.no_resume)?;
+    let (mut model, training) = opts.fit(&tr, Some(&ckpt))?;
+    if let Recipe::Classical { .. } = opts {
+        touchstone_data::note!("fitted {} on {} samples in {:.2} s", a.model, tr.len(), training.train_s);
+    }
     if !ds.has_own_split() {
         model.set_holdout(holdout);
     }
@@ -515,18 +507,6 @@ pub fn train(a: &TrainOptions, holdout: f64) -> Result<AnyEvaluation> {
         r.write(stage, model.class_names())
     })?;
     Ok(r)
-}
-
-/// Fits the classical method `a.model` on `tr` (seeded by `a.seed`), timing the fit.
-pub fn fit_classical(a: &TrainOptions, tr: &Dataset) -> Result<(AnyModel, TrainingSummary)> {
-    if a.latency_calls == 0 {
-        bail!("--latency-calls 0: expected at least 1 timed call (0 wrote NaN latencies)");
-    }
-    let started = std::time::Instant::now();
-    let model = ClassicalModel::fit(tr, &a.model, a.seed, &a.data)?;
-    let training = TrainingSummary::classical(tr.len(), started.elapsed().as_secs_f64());
-    touchstone_data::note!("fitted {} on {} samples in {:.2} s", a.model, tr.len(), training.train_s);
-    Ok((AnyModel::from(model), training))
 }
 
 /// A classical method has no epochs, optimiser or front-end: a flag for a deep model's training
@@ -803,9 +783,9 @@ pub fn cross_validate_as(
         CvRun::Fold(_) => lock_out_shared(&a.out)?,
         _ => lock_out(&a.out)?,
     };
-    let opts = fit_options(a, &ds)?;
-    if how != CvRun::Merge {
-        warn_single_modality(&opts, &ds);
+    let opts = Recipe::of(a, &ds)?;
+    if let (Recipe::Deep(deep), true) = (&opts, how != CvRun::Merge) {
+        warn_single_modality(deep, &ds);
     }
     // `--no-resume` clears the checkpoints of the folds this run trains (none for a merge).
     let trained = match how {
@@ -827,21 +807,108 @@ pub fn cross_validate_as(
 /// the fold was trained on and with, so a merge refuses folds of another run.
 pub const FOLD_STAMP: &str = "fold.json";
 
-fn fold_stamp(ds: &Dataset, fold: &Fold, i: usize, k: usize, opts: &FitOptions) -> serde_json::Value {
+fn fold_stamp(ds: &Dataset, fold: &Fold, i: usize, k: usize, opts: &Recipe) -> serde_json::Value {
     // FNV-1a over the test indices: the same partition of the same data.
     let fingerprint = fold.test.iter().fold(0xcbf2_9ce4_8422_2325u64, |h, &x| (h ^ x as u64).wrapping_mul(0x0100_0000_01b3));
-    serde_json::json!({
-        "data": opts.data_spec,
-        "model": opts.model.as_str(),
+    let mut stamp = serde_json::json!({
+        "data": opts.data_spec(),
+        "model": opts.model(),
         "folds": k,
         "fold": i + 1,
         "samples": ds.len(),
         "test_samples": fold.test.len(),
         "test_fingerprint": format!("{fingerprint:016x}"),
-        "dropout": opts.dropout,
-        "features": opts.features,
-        "train": opts.train,
-    })
+    });
+    match opts {
+        Recipe::Deep(o) => {
+            stamp["dropout"] = serde_json::json!(o.dropout);
+            stamp["features"] = serde_json::json!(o.features);
+            stamp["train"] = serde_json::json!(o.train);
+        }
+        Recipe::Classical { seed, .. } => stamp["seed"] = serde_json::json!(seed),
+    }
+    stamp
+}
+
+/// How each fold's model is made: a deep model's training options, or a classical method of
+/// the registry with its seed.
+pub enum Recipe {
+    /// A deep model's training.
+    Deep(FitOptions),
+    /// A classical method's fit.
+    Classical {
+        /// The registry name.
+        model: String,
+        /// Its seed (and the folds').
+        seed: u64,
+        /// The data spec the models record.
+        data_spec: String,
+        /// Timed single-sample calls for each fold's latency.
+        latency_calls: usize,
+    },
+}
+
+impl Recipe {
+    /// `train`'s checks and options for `a.model` on `ds` (deep-only flags refused for a
+    /// classical method).
+    pub fn of(a: &TrainOptions, ds: &Dataset) -> Result<Recipe> {
+        if !crate::methods::is_classical(&a.model) {
+            return Ok(Recipe::Deep(fit_options(a, ds)?));
+        }
+        refuse_deep_flags(a)?;
+        if a.latency_calls == 0 {
+            bail!("--latency-calls 0: expected at least 1 timed call (0 wrote NaN latencies)");
+        }
+        Ok(Recipe::Classical { model: a.model.clone(), seed: a.seed, data_spec: a.data.clone(), latency_calls: a.latency_calls })
+    }
+
+    /// The model's registry name.
+    pub fn model(&self) -> &str {
+        match self {
+            Recipe::Deep(o) => o.model.as_str(),
+            Recipe::Classical { model, .. } => model,
+        }
+    }
+
+    /// The data spec the models record.
+    pub fn data_spec(&self) -> &str {
+        match self {
+            Recipe::Deep(o) => &o.data_spec,
+            Recipe::Classical { data_spec, .. } => data_spec,
+        }
+    }
+
+    /// The run's seed (the folds are drawn with it).
+    pub fn seed(&self) -> u64 {
+        match self {
+            Recipe::Deep(o) => o.train.seed,
+            Recipe::Classical { seed, .. } => *seed,
+        }
+    }
+
+    /// Timed single-sample calls for a report's latency.
+    pub fn latency_calls(&self) -> usize {
+        match self {
+            Recipe::Deep(o) => o.latency_calls,
+            Recipe::Classical { latency_calls, .. } => *latency_calls,
+        }
+    }
+
+    /// Trains (or fits) on `train`, a deep model resuming from `checkpoint`.
+    pub fn fit(&self, train: &Dataset, checkpoint: Option<&Path>) -> Result<(AnyModel, TrainingSummary)> {
+        match self {
+            Recipe::Deep(o) => {
+                let model = fit(train, o, checkpoint)?;
+                let training = TrainingSummary::of(&model);
+                Ok((AnyModel::from(model), training))
+            }
+            Recipe::Classical { model, seed, data_spec, .. } => {
+                let started = std::time::Instant::now();
+                let fitted = ClassicalModel::fit(train, model, *seed, data_spec)?;
+                Ok((AnyModel::from(fitted), TrainingSummary::classical(train.len(), started.elapsed().as_secs_f64())))
+            }
+        }
+    }
 }
 
 /// The first field (dotted path) where two stamps differ, with both values.
@@ -862,14 +929,14 @@ fn stamp_difference(found: &serde_json::Value, expected: &serde_json::Value, pat
 
 /// Trains and tests fold `i` of `folds`, committing its model, report and stamp into
 /// `out/fold-(i+1)/` (whose lock it holds meanwhile).
-fn run_fold<S: Scores>(ds: &Dataset, folds: &[Fold], i: usize, opts: &FitOptions, out: &Path) -> Result<Evaluation<S>> {
+fn run_fold<S: Scores>(ds: &Dataset, folds: &[Fold], i: usize, opts: &Recipe, out: &Path) -> Result<Evaluation<S>> {
     let k = folds.len();
     let dir = out.join(format!("fold-{}", i + 1));
     let _lock = lock_out(&dir)?;
     let f = &folds[i];
-    let model = fit(&ds.subset(&f.train), opts, Some(&dir.join("checkpoint")))?;
-    let mut r = Evaluation::<S>::of(&model, &ds.subset(&f.test), &format!("fold {}/{k}", i + 1), opts.latency_calls)?;
-    r.training = Some(TrainingSummary::of(&model));
+    let (model, training) = opts.fit(&ds.subset(&f.train), Some(&dir.join("checkpoint")))?;
+    let mut r = Evaluation::<S>::of(&model, &ds.subset(&f.test), &format!("fold {}/{k}", i + 1), opts.latency_calls())?;
+    r.training = Some(training);
     let stamp = fold_stamp(ds, f, i, k, opts);
     io::commit_folder(&dir, |stage| {
         model.save(stage)?;
@@ -880,7 +947,7 @@ fn run_fold<S: Scores>(ds: &Dataset, folds: &[Fold], i: usize, opts: &FitOptions
 }
 
 /// A finished fold's report, refused unless its stamp matches this run's fold.
-fn read_fold<S: Scores>(ds: &Dataset, folds: &[Fold], i: usize, opts: &FitOptions, out: &Path) -> Result<Evaluation<S>> {
+fn read_fold<S: Scores>(ds: &Dataset, folds: &[Fold], i: usize, opts: &Recipe, out: &Path) -> Result<Evaluation<S>> {
     let dir = out.join(format!("fold-{}", i + 1));
     let committed = io::finish_pending_commit(&dir)?;
     let read = |name: &str| -> Result<serde_json::Value> {
@@ -908,14 +975,14 @@ fn read_fold<S: Scores>(ds: &Dataset, folds: &[Fold], i: usize, opts: &FitOption
 fn run_cv<S: Scores>(
     ds: &Dataset,
     k: usize,
-    opts: &FitOptions,
+    opts: &Recipe,
     out: &Path,
     how: CvRun,
     on_fold: impl FnMut(usize, &str),
     wrap_cv: fn(CvReport<S>) -> AnyCv,
     wrap: fn(Evaluation<S>) -> AnyEvaluation,
 ) -> Result<CvOutcome> {
-    let folds = kfold(ds, k, opts.train.seed)?;
+    let folds = kfold(ds, k, opts.seed())?;
     let reports: Vec<Evaluation<S>> = match how {
         CvRun::Fold(f) => {
             let mut on_fold = on_fold;
@@ -926,7 +993,7 @@ fn run_cv<S: Scores>(
         CvRun::Merge => (0..k).map(|i| read_fold::<S>(ds, &folds, i, opts, out)).collect::<Result<_>>()?,
         CvRun::All { .. } => run_folds_in_turn(ds, &folds, opts, out, on_fold)?,
     };
-    let cv = CvReport::aggregate(opts.model.as_str(), &opts.data_spec, reports, &ds.class_names, S::grouped(ds, k));
+    let cv = CvReport::aggregate(opts.model(), opts.data_spec(), reports, &ds.class_names, S::grouped(ds, k));
     io::commit_folder(out, |stage| cv.write(stage))?;
     Ok(CvOutcome::Aggregate(wrap_cv(cv)))
 }
@@ -935,7 +1002,7 @@ fn run_cv<S: Scores>(
 fn run_folds_in_turn<S: Scores>(
     ds: &Dataset,
     folds: &[Fold],
-    opts: &FitOptions,
+    opts: &Recipe,
     out: &Path,
     mut on_fold: impl FnMut(usize, &str),
 ) -> Result<Vec<Evaluation<S>>> {
@@ -953,7 +1020,7 @@ fn run_folds_in_turn<S: Scores>(
 /// new ones from starting and is reported once the running ones end.
 fn launch_folds(a: &TrainOptions, k: usize, jobs: usize, launch: &FoldLauncher<'_>) -> Result<CvOutcome> {
     let ds = load_supervised(&a.data)?;
-    fit_options(a, &ds)?;
+    Recipe::of(a, &ds)?;
     kfold(&ds, k, a.seed)?;
     drop(ds);
     // Finish what a killed run left (exclusive), then share the folder with the fold processes.

@@ -77,6 +77,12 @@ pub fn is_classical(name: &str) -> bool {
     CLASSICAL.iter().any(|r| r.name == name)
 }
 
+/// Whether the registry's method `name` draws anything at random: every deep model does; of the
+/// classical methods, the registry row says (the DTW methods draw nothing).
+pub fn is_seeded(name: &str) -> bool {
+    CLASSICAL.iter().find(|r| r.name == name).is_none_or(|r| r.seeded)
+}
+
 impl ClassicalModel {
     /// Fits the registry's method `name` on `train` (standardised per channel with its own
     /// statistics, as `compare` fits it), recording `data_spec`.

@@ -498,6 +498,13 @@ fn methods() -> Vec<(String, String, bool, bool, String)> {
         .collect()
 }
 
+/// Whether the registry's method `name` draws anything at random (every deep model does; of the
+/// classical methods, the registry's `seeded` flag says).
+#[pyfunction]
+fn is_seeded(name: &str) -> bool {
+    touchstone_models::classical::is_seeded(name)
+}
+
 #[pymodule]
 fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<Model>()?;
@@ -505,6 +512,7 @@ fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<Classical>()?;
     m.add_function(wrap_pyfunction!(fit_deep, m)?)?;
     m.add_function(wrap_pyfunction!(fit_classical, m)?)?;
+    m.add_function(wrap_pyfunction!(is_seeded, m)?)?;
     m.add_function(wrap_pyfunction!(cluster, m)?)?;
     m.add_function(wrap_pyfunction!(load, m)?)?;
     m.add_function(wrap_pyfunction!(experiment, m)?)?;

@@ -134,3 +134,25 @@ pub fn multilabel_npz(dir: &Path) -> String {
     touchstone_data::formats::npz::write(dir, &x, touchstone_data::formats::npz::WriteTargets::Labels(&y), None, &manifest).unwrap();
     format!("npz:{}", dir.display())
 }
+
+/// A report with its timings (latency, throughput, wall time) removed, at every depth: what two
+/// runs of the same work must agree on.
+pub fn without_timings(mut v: Value) -> Value {
+    match &mut v {
+        Value::Object(m) => {
+            for k in ["latency_us", "samples_per_s", "train_s"] {
+                m.remove(k);
+            }
+            for (_, x) in m.iter_mut() {
+                *x = without_timings(x.take());
+            }
+        }
+        Value::Array(a) => {
+            for x in a.iter_mut() {
+                *x = without_timings(x.take());
+            }
+        }
+        _ => {}
+    }
+    v
+}

@@ -414,7 +414,7 @@ def _from_registry():
             made[cls] = _simple(cls, method, base, f"`{method}`: {help_}.\n", params)
         else:
             base = _ClassicalClassifier if classes else _ClassicalRegressor
-            made[cls] = _classical(cls, base, method, f"`{method}`: {help_}.", seeded="dtw" not in method)
+            made[cls] = _classical(cls, base, method, f"`{method}`: {help_}.", seeded=_native.is_seeded(method))
     return made
 
 
