@@ -355,6 +355,10 @@ class _Classical(BaseEstimator):
         self.__dict__.update(state)
         if parts is not None:
             self.fitted_ = _native.Classical.from_parts(*parts)
+        elif "_fit_args" in state:
+            # A pickle of an earlier version holds the training arrays: refit them (deterministic).
+            X, y, classes = self.__dict__.pop("_fit_args")
+            self._fit(X, X, y, classes)
 
 
 class _ClassicalClassifier(ClassifierMixin, _Classical):
