@@ -220,3 +220,27 @@ fn classical_cross_validation_keeps_fold_models_and_merges_as_one_run() {
         40
     );
 }
+
+#[test]
+fn a_longer_window_is_refused_or_cut_for_a_classical_model_as_for_a_deep_one() {
+    let Some(s) = shared() else { return };
+    let dir = tempfile::tempdir().unwrap();
+    let model = dir.path().join("m");
+    train(&format!("ts:{}/BasicMotions", s.display()), "minirocket-softmax", &model);
+    let ds = touchstone_data::load(&format!("ts:{}/BasicMotions/BasicMotions_TEST.ts", s.display())).unwrap();
+    let rows: Vec<Vec<f32>> = ds.samples.iter().take(2).flat_map(|s| (0..s.signal.len()).map(|t| s.signal.row(t).to_vec())).collect();
+    let csv = |rows: &[Vec<f32>]| -> String {
+        let mut text = String::from("dim_0,dim_1,dim_2,dim_3,dim_4,dim_5\n");
+        for r in rows {
+            text += &format!("{}\n", r.iter().map(|v| v.to_string()).collect::<Vec<_>>().join(","));
+        }
+        text
+    };
+    let (long, first) = (write(dir.path(), "long.csv", &csv(&rows[..150])), write(dir.path(), "first.csv", &csv(&rows[..100])));
+    let m = model.to_str().unwrap();
+    assert!(fails(&["predict", "--model", m, "--input", &long]).contains("sample 0 has 150 time steps, the model reads 100"));
+    let cut = ok(&["predict", "--model", m, "--input", &long, "--length-mismatch", "crop"]);
+    let direct = ok(&["predict", "--model", m, "--input", &first]);
+    let p = |line: &str| -> Value { serde_json::from_str(line.trim()).unwrap() };
+    assert_eq!(p(&cut)["probabilities"], p(&direct)["probabilities"], "cropping reads the first 100 rows only");
+}

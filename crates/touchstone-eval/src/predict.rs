@@ -67,7 +67,7 @@ pub fn run(o: &PredictOptions, stdin: impl BufRead, out: &mut impl Write) -> Res
         bare_samples(input::parse_csv(&text, input_arg, &channels)?)
     };
     let remedy = format!("pass --length-mismatch crop to use the first {}", model.seq_len());
-    check_lengths(&samples, model.seq_len(), o.crop_longer, input_arg, &remedy)?;
+    let samples = check_lengths(samples, &model, o.crop_longer, input_arg, &remedy)?;
     if model.is_regression() {
         let signals: Vec<touchstone_data::Signal> = samples.into_iter().map(|s| s.signal).collect();
         for (i, v) in model.predict_values(&signals).with_context(|| format!("model {}", o.model.display()))?.into_iter().enumerate() {
@@ -93,10 +93,18 @@ pub fn run(o: &PredictOptions, stdin: impl BufRead, out: &mut impl Write) -> Res
 }
 
 /// A sample longer than the model's window would be cut without a word: refuse it unless asked
-/// to crop; say how many shorter ones are padded.
+/// to crop (then cut it: a deep model's batches cut it anyway, a classical method would read it
+/// whole); say how many shorter ones are padded (deep) or read at their own length (classical).
 /// `eval` applies the same rule (without the crop: a score of cropped windows is not the
 /// model's score on that data).
-pub(crate) fn check_lengths(samples: &[touchstone_data::Sample], window: usize, crop_longer: bool, source: &str, remedy: &str) -> Result<()> {
+pub(crate) fn check_lengths(
+    mut samples: Vec<touchstone_data::Sample>,
+    model: &AnyModel,
+    crop_longer: bool,
+    source: &str,
+    remedy: &str,
+) -> Result<Vec<touchstone_data::Sample>> {
+    let window = model.seq_len();
     let longer: Vec<usize> = samples.iter().enumerate().filter(|(_, s)| s.signal.len() > window).map(|(i, _)| i).collect();
     if let Some(&first) = longer.first() {
         let rows = samples[first].signal.len();
@@ -104,12 +112,20 @@ pub(crate) fn check_lengths(samples: &[touchstone_data::Sample], window: usize, 
             bail!("{source}: sample {first} has {rows} time steps, the model reads {window} ({} such samples): {remedy}", longer.len());
         }
         touchstone_data::note!("note: {source}: {} samples longer than the model's {window} steps were cut to their first {window}", longer.len());
+        // A deep model's input preparation cuts them itself.
+        if model.deep().is_none() {
+            for &i in &longer {
+                samples[i].signal = samples[i].signal.slice(0, window);
+            }
+        }
     }
     let shorter = samples.iter().filter(|s| s.signal.len() < window).count();
     if shorter > 0 {
-        touchstone_data::note!("note: {source}: {shorter} samples shorter than the model's {window} steps were padded, as in training");
+        let how =
+            if model.deep().is_some() { "were padded, as in training" } else { "are read at their own length (the classical methods take any)" };
+        touchstone_data::note!("note: {source}: {shorter} samples shorter than the model's {window} steps {how}");
     }
-    Ok(())
+    Ok(samples)
 }
 
 /// Signals with no target or streams, for prediction.

@@ -643,11 +643,11 @@ pub fn eval(o: &EvalOptions) -> Result<AnyEvaluation> {
         bail!("{data}: the model {predicts} but the data has {:?} targets", ds.task);
     }
     model.check_compatible(&ds)?;
-    let part = held_out(model.holdout(), &ds, data, split)?;
+    let mut part = held_out(model.holdout(), &ds, data, split)?;
     // One rule with `predict`: a window longer than the model's is refused, a shorter one padded.
     if !model.reads_streams() {
         let remedy = format!("pass --length-mismatch crop to score their first {} steps", model.seq_len());
-        crate::predict::check_lengths(&part.samples, model.seq_len(), crop_longer, data, &remedy)?;
+        part.samples = crate::predict::check_lengths(std::mem::take(&mut part.samples), &model, crop_longer, data, &remedy)?;
     }
     refuse_out_over_input(out, data)?;
     let _lock = lock_out(out)?;
