@@ -14,6 +14,12 @@ pub struct Standardizer {
 }
 
 impl Standardizer {
+    /// Means 0 and SDs 1: gives every value back exactly (`(v - 0) / 1` rounds to `v`), for a
+    /// method fitted on the recordings as given.
+    pub fn identity(channels: usize) -> Standardizer {
+        Standardizer { mean: vec![0.0; channels], std: vec![1.0; channels] }
+    }
+
     /// Fits on every time step of every sample (f64 accumulation, so long recordings stay exact).
     pub fn fit(ds: &Dataset) -> Standardizer {
         Self::fit_signals(ds.samples.iter().map(|s| &s.signal), ds.n_channels())

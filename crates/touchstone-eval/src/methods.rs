@@ -154,9 +154,7 @@ fn fit_classical(
     fit: impl Fn(&ClassicalMethod, &Dataset) -> touchstone_data::Result<Fitted>,
 ) -> Result<Option<Standardised<Fitted>>> {
     let Some(method) = ClassicalMethod::named(name, seed) else { return Ok(None) };
-    // Raw: a scaler of means 0 and SDs 1, which gives every value back exactly.
-    let c = train.n_channels();
-    let scaler = if raw { Standardizer { mean: vec![0.0; c], std: vec![1.0; c] } } else { Standardizer::fit(train) };
+    let scaler = if raw { Standardizer::identity(train.n_channels()) } else { Standardizer::fit(train) };
     let model = if raw { fit(&method, train)? } else { fit(&method, &scaler.apply_dataset(train)?)? };
     Ok(Some(Standardised { scaler, model }))
 }

@@ -229,9 +229,7 @@ pub fn fit_options(a: &TrainOptions, ds: &Dataset) -> Result<FitOptions> {
             bail!("{flag} 0: expected at least 1 (leave the flag out to choose from the data)");
         }
     }
-    if a.latency_calls == 0 {
-        bail!("--latency-calls 0: expected at least 1 timed call (0 wrote NaN latencies)");
-    }
+    check_latency_calls(a.latency_calls)?;
     let mut train = train_config(a)?;
     (train.augment.degrade_channels, train.augment.degrade_streams) = leading_channels(a, ds)?;
     if train.augment.degrade > 0.0 && train.augment.degrade_channels.is_empty() && train.augment.degrade_streams.is_empty() {
@@ -507,6 +505,14 @@ pub fn train(a: &TrainOptions, holdout: f64) -> Result<AnyEvaluation> {
         r.write(stage, model.class_names())
     })?;
     Ok(r)
+}
+
+/// At least one timed call for a report's latency (0 wrote NaN latencies).
+fn check_latency_calls(calls: usize) -> Result<()> {
+    if calls == 0 {
+        bail!("--latency-calls 0: expected at least 1 timed call (0 wrote NaN latencies)");
+    }
+    Ok(())
 }
 
 /// A classical method has no epochs, optimiser or front-end: a flag for a deep model's training
@@ -856,9 +862,7 @@ impl Recipe {
             return Ok(Recipe::Deep(fit_options(a, ds)?));
         }
         refuse_deep_flags(a)?;
-        if a.latency_calls == 0 {
-            bail!("--latency-calls 0: expected at least 1 timed call (0 wrote NaN latencies)");
-        }
+        check_latency_calls(a.latency_calls)?;
         Ok(Recipe::Classical { model: a.model.clone(), seed: a.seed, data_spec: a.data.clone(), latency_calls: a.latency_calls })
     }
 

@@ -90,9 +90,8 @@ impl ClassicalModel {
         Self::fit_scaled(train, name, seed, data_spec, false)
     }
 
-    /// [`fit`](Self::fit), or with `raw` on the recordings as given (a standardiser of means 0
-    /// and SDs 1, which gives every value back exactly: aeon's setting and the published UCR /
-    /// UEA figures').
+    /// [`fit`](Self::fit), or with `raw` on the recordings as given (`Standardizer::identity`:
+    /// aeon's setting and the published UCR / UEA figures').
     pub fn fit_scaled(train: &Dataset, name: &str, seed: u64, data_spec: &str, raw: bool) -> Result<ClassicalModel> {
         let method = ClassicalMethod::named(name, seed).ok_or_else(|| ModelError::Invalid(format!("`{name}` is not a classical method")))?;
         let row = CLASSICAL.iter().find(|r| r.name == name).expect("named() knows only the table's names");
@@ -108,8 +107,7 @@ impl ClassicalModel {
             TaskKind::MultiLabel => return Err(ModelError::Invalid(format!("{name} learns one class or one value per sample, not label sets"))),
             _ => return Err(ModelError::Invalid(format!("{name} does not learn this data's target ({:?})", train.task))),
         };
-        let c = train.n_channels();
-        let standardizer = if raw { Standardizer { mean: vec![0.0; c], std: vec![1.0; c] } } else { Standardizer::fit(train) };
+        let standardizer = if raw { Standardizer::identity(train.n_channels()) } else { Standardizer::fit(train) };
         let z = standardizer.apply_dataset(train)?;
         let fitted = match target {
             Target::Classes => method.fit_classes(&z)?,
