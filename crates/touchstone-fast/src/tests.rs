@@ -1,6 +1,6 @@
 //! The kernels against reference functions, and every fast path against burn's forward pass
 //! on random networks (BatchNorm statistics randomised, so the folding is exercised), padded and
-//! unpadded, streams and images included. Trained models: tests/training.rs.
+//! unpadded, streams and images included. Trained models: touchstone-models/tests/it/training.rs.
 
 use super::*;
 use burn::module::{Module, RunningState};

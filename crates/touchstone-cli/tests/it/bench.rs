@@ -1,8 +1,6 @@
 //! `bench` end to end: the contract fields of the fast path beside burn.
 
-mod common;
-
-use common::*;
+use crate::common::*;
 
 #[test]
 fn bench_untrained_architecture_json() {

@@ -2,9 +2,7 @@
 //! a one-line error or the right behaviour. The loader-level cases are in touchstone-data's
 //! `trust_inputs.rs` and `rosbag.rs`.
 
-mod common;
-
-use common::*;
+use crate::common::*;
 use std::io::Write;
 use std::process::Stdio;
 use std::time::{Duration, Instant};
@@ -83,7 +81,7 @@ fn model_files_that_are_devices_or_fifos_are_refused_without_reading_them() {
     ok(&["predict", "--model", m, "--input", sample]);
 }
 
-#[path = "../../touchstone-data/tests/mutate/inflating.rs"]
+#[path = "../../../touchstone-data/tests/it/mutate/inflating.rs"]
 mod inflating;
 
 #[test]

@@ -1,8 +1,6 @@
 //! Fusion models end to end: unseen BiGS objects, the Vulpi wheel at its own rate, label sets, image modalities.
 
-mod common;
-
-use common::*;
+use crate::common::*;
 
 #[test]
 fn fusion_beats_one_nn_on_unseen_bigs_objects_and_reports_moe_gates() {

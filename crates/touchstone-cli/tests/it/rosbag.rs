@@ -3,26 +3,7 @@
 //! Python `mcap` package (not our code), every prediction equal to offline `predict` on the same
 //! windows.
 
-mod common;
-
-use common::*;
-use std::path::{Path, PathBuf};
-
-/// The Python with the `mcap` package (`.ci/run` makes `.venv-ci`); required in CI.
-fn python_with_mcap() -> Option<PathBuf> {
-    let p = std::env::var_os("TOUCHSTONE_PYTHON")
-        .map(PathBuf::from)
-        .unwrap_or_else(|| PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../.venv-ci/bin/python"));
-    let ok = std::process::Command::new(&p).args(["-c", "import mcap"]).output().is_ok_and(|o| o.status.success());
-    if ok {
-        return Some(p);
-    }
-    if std::env::var_os("CI").is_some() {
-        panic!("{} cannot import mcap (.ci/run makes .venv-ci with it)", p.display());
-    }
-    eprintln!("NOTICE: skipping: no Python with the mcap package at {}", p.display());
-    None
-}
+use crate::common::*;
 
 /// HAPTR-Light trained for `epochs` on the two sqlite3 bags (windows every 1 s) → (bags, model).
 fn bag_model(d: &Path, dir: &Path, epochs: usize) -> (PathBuf, PathBuf) {
@@ -59,7 +40,7 @@ with open(sys.argv[1], "rb") as f:
 #[test]
 fn a_replayed_bag_predicts_into_mcap_that_another_reader_reads_as_offline_predict_does() {
     let Some(d) = shared() else { return };
-    let Some(python) = python_with_mcap() else { return };
+    let Some(python) = python_with(&["mcap"]) else { return };
     let dir = tempfile::tempdir().unwrap();
     let (bags, model) = bag_model(&d, dir.path(), 2);
     let m = model.to_str().unwrap();

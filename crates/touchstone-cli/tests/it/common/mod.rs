@@ -1,6 +1,4 @@
-//! Helpers shared by the end-to-end test files (each file is its own test binary and uses a
-//! subset of them, hence the `dead_code` allowance below).
-#![allow(dead_code)]
+//! Helpers shared by the end-to-end test modules.
 
 pub use serde_json::Value;
 pub use std::path::{Path, PathBuf};
@@ -35,6 +33,25 @@ pub fn fails(args: &[&str]) -> String {
 
 pub fn json(p: &Path) -> Value {
     serde_json::from_str(&std::fs::read_to_string(p).unwrap_or_else(|e| panic!("{}: {e}", p.display()))).unwrap()
+}
+
+/// The Python of `.ci/run`'s `.venv-ci` (or `TOUCHSTONE_PYTHON`) when it imports every one of
+/// `modules` (readers that are not ours: `mcap`, `onnx`, `onnxruntime`). Required in CI; skipped
+/// with a notice elsewhere.
+pub fn python_with(modules: &[&str]) -> Option<PathBuf> {
+    let p = std::env::var_os("TOUCHSTONE_PYTHON")
+        .map(PathBuf::from)
+        .unwrap_or_else(|| PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../.venv-ci/bin/python"));
+    let import = format!("import {}", modules.join(", "));
+    let ok = Command::new(&p).args(["-c", &import]).output().is_ok_and(|o| o.status.success());
+    if ok {
+        return Some(p);
+    }
+    if std::env::var_os("CI").is_some() {
+        panic!("{} cannot `{import}` (.ci/run makes .venv-ci with them)", p.display());
+    }
+    eprintln!("NOTICE: skipping: no Python that can `{import}` at {}", p.display());
+    None
 }
 
 pub fn shared() -> Option<PathBuf> {

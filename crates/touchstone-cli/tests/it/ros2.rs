@@ -3,9 +3,7 @@
 //! by scripts/in-netns.sh (loopback only, multicast on; every process bounded by --max-seconds or
 //! --timeout). The echoed predictions must equal the offline replay of the same bag.
 
-mod common;
-
-use common::*;
+use crate::common::*;
 use std::collections::BTreeMap;
 
 /// The repository's network-namespace script.

@@ -3,9 +3,7 @@
 //! `predict` (batch and `--stream`) and `bench --model` serve without refitting; the folder is
 //! byte-identical for a seed; a damaged folder is refused in one line naming the file and field.
 
-mod common;
-
-use common::*;
+use crate::common::*;
 use std::io::Write;
 use std::process::Stdio;
 

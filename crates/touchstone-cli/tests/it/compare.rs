@@ -1,8 +1,6 @@
 //! `compare` end to end: the contract table on classes and on a real-valued target.
 
-mod common;
-
-use common::*;
+use crate::common::*;
 
 #[test]
 fn compare_writes_the_contract_table_on_basic_motions() {

@@ -1,8 +1,6 @@
 //! `cluster` and `silhouette` end to end: published clustering accuracy, every baseline, bad requests.
 
-mod common;
-
-use common::*;
+use crate::common::*;
 
 /// k-means (Euclidean) on the UCR sets, fitted on the train split and scored on the test split
 /// with z-normalised series, against Holder, Middlehurst & Bagnall (2023), `ed` column of
@@ -43,7 +41,8 @@ fn kmeans_on_ucr_matches_the_published_clustering_accuracy() {
 }
 
 /// The contract of `cluster` on BiGS V2 (51 objects pooled): every baseline's row with the five
-/// scores, t-SNE pictures, the same numbers from the same seed; bad requests fail in one line.
+/// scores and t-SNE pictures; the same numbers from the same seed (on GunPoint); bad requests
+/// fail in one line.
 #[test]
 fn cluster_reports_every_baseline_on_bigs_and_rejects_bad_requests() {
     let Some(d) = shared() else { return };
@@ -70,14 +69,22 @@ fn cluster_reports_every_baseline_on_bigs_and_rejects_bad_requests() {
         assert!(out.join(format!("tsne-input-{name}.png")).exists());
     }
     assert!(out.join("tsne-input-labels.png").exists() && out.join("report.md").exists());
-    // Same seed, same scores.
-    let again = dir.path().join("b");
-    ok(&["cluster", "--data", &spec, "--method", "kmeans,birch", "--clusters", "51", "--out", again.to_str().unwrap()]);
-    let r2 = json(&again.join("report.json"));
-    for (i, name) in ["kmeans", "birch"].iter().enumerate() {
-        let a = rows.iter().find(|m| m["name"] == *name).unwrap();
+    // Same seed, same scores, for the seeded methods (k-means restarts, GMM initialisation) and
+    // BIRCH: on GunPoint, so that checking it does not cluster BiGS twice (t-SNE included).
+    let gun = format!("ts:{}", d.join("GunPoint").display());
+    let runs: Vec<Value> = ["g1", "g2"]
+        .iter()
+        .map(|name| {
+            let out = dir.path().join(name);
+            ok(&["cluster", "--data", &gun, "--method", "kmeans,gmm,birch", "--seed", "3", "--out", out.to_str().unwrap()]);
+            json(&out.join("report.json"))
+        })
+        .collect();
+    for (i, name) in ["kmeans", "gmm", "birch"].iter().enumerate() {
+        assert_eq!(runs[0]["methods"][i]["name"], *name);
         for f in ["accuracy", "nmi", "purity", "ari", "silhouette"] {
-            assert_eq!(a[f], r2["methods"][i][f], "{name} {f}");
+            assert!(runs[0]["methods"][i][f].is_f64(), "{name} {f}");
+            assert_eq!(runs[0]["methods"][i][f], runs[1]["methods"][i][f], "{name} {f}");
         }
     }
     let o = dir.path().join("c");

@@ -1,9 +1,7 @@
 //! Inputs that used to panic, abort or kill a run (issue 18's first cases): each now gets a
 //! one-line error, or works.
 
-mod common;
-
-use common::*;
+use crate::common::*;
 use std::io::Write;
 use std::process::Stdio;
 

@@ -6,7 +6,7 @@
 //! burn's random parameter ids and `model.json` the training time, so how many mutants predict
 //! varies by a few between runs; every mutant's outcome is checked all the same.
 
-#[path = "../../touchstone-data/tests/mutate/mod.rs"]
+#[path = "../../../touchstone-data/tests/it/mutate/mod.rs"]
 mod mutate;
 
 use mutate::{guarded, Mutator};

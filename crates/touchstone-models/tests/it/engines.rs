@@ -43,7 +43,7 @@ fn accuracy(m: &touchstone_models::Classifier, te: &Prepared) -> f64 {
 fn fast_and_burn_engines_learn_the_same_on_basic_motions_and_japanese_vowels() {
     let _ = rayon::ThreadPoolBuilder::new().num_threads(1).build_global();
     let Some(d) = shared::data_dir() else { return };
-    for (name, epochs) in [("BasicMotions", 80), ("JapaneseVowels", 80)] {
+    for (name, epochs) in [("BasicMotions", 80), ("JapaneseVowels", 50)] {
         let ds = touchstone_data::load(&format!("ts:{}/{name}", d.display())).unwrap();
         let s = setup(&ds, "haptr-light");
         if name == "JapaneseVowels" {

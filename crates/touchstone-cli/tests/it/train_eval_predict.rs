@@ -1,8 +1,6 @@
 //! `inspect`, `train`, `eval`, `cv`, `predict` (batch and streaming) end to end: contract fields, accuracy floors on real data, one-line errors for bad input.
 
-mod common;
-
-use common::*;
+use crate::common::*;
 use std::io::Write;
 use std::process::Stdio;
 

@@ -5,6 +5,7 @@
 
 #[path = "mutate/inflating.rs"]
 mod inflating;
+#[path = "mutate/mod.rs"]
 mod mutate;
 
 use mutate::{guarded, Mutator};

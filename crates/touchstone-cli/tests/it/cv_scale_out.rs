@@ -2,9 +2,7 @@
 //! separate processes (a SLURM array), or all in one run give the same folds and the same
 //! aggregate report.
 
-mod common;
-
-use common::*;
+use crate::common::*;
 use std::path::Path;
 
 /// A report without what a run measures: latencies and training speed and time.

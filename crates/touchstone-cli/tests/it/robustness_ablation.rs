@@ -1,8 +1,6 @@
 //! `robustness`, `ablation` and `sim2real` end to end.
 
-mod common;
-
-use common::*;
+use crate::common::*;
 
 #[test]
 fn robustness_writes_the_contract_report_deterministically() {
