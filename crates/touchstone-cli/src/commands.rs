@@ -158,3 +158,11 @@ pub fn json_line(summary: &impl serde::Serialize) -> Result<()> {
     say!("{}", serde_json::to_string(summary)?);
     Ok(())
 }
+
+/// `export`: the flags are checked before the folder is read; the summary is one JSON line.
+pub fn export(model: &Path, format: &str, out: &Path, batch: &str) -> Result<()> {
+    let format = touchstone_export::Format::parse(format).map_err(anyhow::Error::msg)?;
+    let batch = touchstone_export::Batch::parse(batch).map_err(anyhow::Error::msg)?;
+    let summary = touchstone_export::export(model, format, batch, out).map_err(anyhow::Error::msg)?;
+    json_line(&summary)
+}

@@ -71,6 +71,23 @@ enum Command {
         /// The model folder.
         model: PathBuf,
     },
+    /// Export a trained model folder for another runtime: one ONNX graph (opset 17) that takes
+    /// raw rows, the standardiser inside, with channel and class names in its metadata. Prints
+    /// what the graph reads and writes (one JSON line).
+    Export {
+        /// The model folder.
+        #[arg(long)]
+        model: PathBuf,
+        /// The format: onnx.
+        #[arg(long, default_value = "onnx")]
+        format: String,
+        /// The file to write (atomically: a refused or interrupted export leaves none).
+        #[arg(long)]
+        out: PathBuf,
+        /// The batch dimension: 1 (one sample per call) or dynamic.
+        #[arg(long, default_value = "dynamic")]
+        batch: String,
+    },
     /// Classify samples from a CSV file, a data spec, or stdin (one JSON line per sample).
     Predict {
         #[arg(long)]
@@ -209,6 +226,7 @@ fn run() -> i32 {
         Command::Restamp { model } => touchstone_models::artifact::TrainedModel::restamp(&model)
             .map(|digest| say!("{}: weights_sha256 {digest}", model.join("model.json").display()))
             .map_err(anyhow::Error::from),
+        Command::Export { model, format, out, batch } => commands::export(&model, &format, &out, &batch),
         Command::Predict { model, input, stream, stride, out, length_mismatch } => touchstone_eval::predict::run(
             &touchstone_eval::predict::PredictOptions { model, input, stream, stride, out, crop_longer: length_mismatch == "crop" },
             std::io::stdin().lock(),

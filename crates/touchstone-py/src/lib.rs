@@ -382,6 +382,16 @@ fn fit_classical(
 
 /// Cluster labels of `x` by the `cluster` command's method `name`; `options` (JSON) over the
 /// `cluster` defaults.
+/// Exports the model folder `model_dir` as an ONNX graph at `out` (`batch`: "dynamic" or "1"):
+/// the CLI's `touchstone export`. Returns what the graph reads and writes, as JSON text.
+#[pyfunction]
+#[pyo3(signature = (model_dir, out, batch="dynamic"))]
+fn export_onnx(py: Python<'_>, model_dir: PathBuf, out: PathBuf, batch: &str) -> PyResult<String> {
+    let batch = touchstone_export::Batch::parse(batch).map_err(value_error)?;
+    let summary = py.detach(|| touchstone_export::export(&model_dir, touchstone_export::Format::Onnx, batch, &out)).map_err(value_error)?;
+    serde_json::to_string(&summary).map_err(value_error)
+}
+
 #[pyfunction]
 fn cluster<'py>(py: Python<'py>, name: &str, x: &Bound<'py, PyAny>, k: usize, options: &str) -> PyResult<Bound<'py, PyArray1<i64>>> {
     let signals = signals(x)?;
@@ -514,6 +524,7 @@ fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(fit_classical, m)?)?;
     m.add_function(wrap_pyfunction!(is_seeded, m)?)?;
     m.add_function(wrap_pyfunction!(cluster, m)?)?;
+    m.add_function(wrap_pyfunction!(export_onnx, m)?)?;
     m.add_function(wrap_pyfunction!(load, m)?)?;
     m.add_function(wrap_pyfunction!(experiment, m)?)?;
     m.add_function(wrap_pyfunction!(experiments, m)?)?;

@@ -264,3 +264,26 @@ def test_experiments_take_lists_as_the_cli_does(tmp_path):
         ts.sim2real("ts:x", "cnn", tmp_path / "o")
     with pytest.raises(ValueError, match="--out: expected an output folder"):
         ts.train("ts:x", "tcn-light", "")
+
+
+def test_an_exported_onnx_graph_gives_predict_proba_in_onnx_runtime(shared, tmp_path):
+    ort = pytest.importorskip("onnxruntime")
+    ds = ts.load(f"ts:{shared}/BasicMotions")
+    X_train, y_train, X_test, _ = ds.train_test()
+    clf = ts.HaptrClassifier(modalities="acc:0-2,gyro:3-5", variant="haptr2", epochs=5, random_state=0).fit(X_train, y_train)
+    summary = clf.model_.export_onnx(tmp_path / "m.onnx")
+    assert summary["class_names"] == clf.model_.class_names
+    assert summary["inputs"] == [["signal", ["batch", "100", "6"]]]
+    session = ort.InferenceSession(str(tmp_path / "m.onnx"), providers=["CPUExecutionProvider"])
+    rows = np.ascontiguousarray(X_test.transpose(0, 2, 1), dtype=np.float32)
+    probabilities, weights = session.run(["probabilities", "modality_weights"], {"signal": rows})
+    want = clf.model_.predict_proba(X_test)
+    assert np.abs(probabilities - want).max() < 1e-4
+    assert weights.shape == (len(X_test), 100, 2) and np.allclose(weights.sum(axis=2), 1.0, atol=1e-5)
+    # The CLI's folder exports the same graph: the same bytes from the module function.
+    clf.save(tmp_path / "folder")
+    ts.export_onnx(tmp_path / "folder", tmp_path / "again.onnx")
+    same = (tmp_path / "again.onnx").read_bytes() == (tmp_path / "m.onnx").read_bytes()
+    assert same, "two exports of one model differ"
+    with pytest.raises(ValueError, match="--batch `8`: expected 1 or dynamic"):
+        ts.export_onnx(tmp_path / "folder", tmp_path / "x.onnx", batch=8)

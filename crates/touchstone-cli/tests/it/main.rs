@@ -10,6 +10,7 @@ mod clustering;
 mod common;
 mod compare;
 mod cv_scale_out;
+mod export;
 mod fusion;
 mod robustness_ablation;
 mod ros2;

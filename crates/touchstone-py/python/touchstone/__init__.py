@@ -9,7 +9,7 @@ scikit-learn estimators over them.
 """
 from ._native import __version__
 from ._data import Dataset, load
-from ._model import Stream, TrainedModel, load_model
+from ._model import Stream, TrainedModel, export_onnx, load_model
 from ._experiments import EXPERIMENTS as _EXPERIMENTS, methods
 
 # One function per Rust experiment (`train`, `evaluate`, `cv`, `compare`, ...), generated from
@@ -39,4 +39,4 @@ def __dir__():
     return sorted(list(globals()) + _ESTIMATORS)
 
 
-__all__ = ["__version__", "Dataset", "load", "TrainedModel", "Stream", "load_model", *_EXPERIMENTS, "methods", *_ESTIMATORS]
+__all__ = ["__version__", "Dataset", "load", "TrainedModel", "Stream", "load_model", "export_onnx", *_EXPERIMENTS, "methods", *_ESTIMATORS]

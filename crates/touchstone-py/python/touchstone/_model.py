@@ -63,6 +63,17 @@ class TrainedModel:
     def predict_values(self, X):
         return self.native.predict_values(as_series(X))
 
+    def export_onnx(self, path, batch="dynamic"):
+        """Writes the model as one ONNX graph (opset 17), as `touchstone export` does, and returns
+        what it reads and writes. Its input `signal` holds raw rows, time-major:
+        `(batch, seq_len, n_channels)` — `X.transpose(0, 2, 1)` of aeon's `(n, C, T)`; the
+        standardiser is inside. Outputs: `probabilities` (classifiers, `class_names` order) or
+        `value` (regressors, the target's units), and `modality_weights` for HAPTR2.
+        `batch`: "dynamic" or 1."""
+        with tempfile.TemporaryDirectory() as d:
+            self.save(d)
+            return export_onnx(d, path, batch)
+
     def latency_us(self, calls=1000):
         """Median single-case latency of the Rust fast path (µs), timed in Rust as the reports time it."""
         return self.native.latency_us(int(calls))
@@ -105,6 +116,15 @@ def _from_folder_files(files):
 def _from_files(manifest, weights):
     """Pickles written before the folder's files were kept by name (a deep model's two files)."""
     return _from_folder_files({MANIFEST: manifest, WEIGHTS: weights})
+
+
+def export_onnx(model_dir, out, batch="dynamic"):
+    """Exports the model folder `model_dir` (as `touchstone train` writes it) as an ONNX graph at
+    `out`: `touchstone export --model DIR --out FILE.onnx --batch 1|dynamic`. Returns what the
+    graph reads and writes (inputs, outputs with shapes, channel and class names)."""
+    import json
+
+    return json.loads(_native.export_onnx(os.fspath(model_dir), os.fspath(out), str(batch)))
 
 
 def load_model(path):

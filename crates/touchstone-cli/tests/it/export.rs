@@ -1,0 +1,164 @@
+//! `touchstone export --format onnx` (issue 34), checked by readers that are not ours: the
+//! `onnx` package's full checker and ONNX Runtime's CPU provider, which must give the
+//! probabilities (or values) `touchstone predict` gives on the same raw test samples within
+//! 1e-4, with batches of 1, 7 and 256 from the dynamic-batch graph and one at a time from the
+//! `--batch 1` graph.
+
+use crate::common::*;
+
+/// Runs every exported graph of `job` (JSON: `samples` `[n][T][C]`, `graphs` [{dynamic, one}])
+/// and prints, per graph, the outputs of each batch size and the graph's metadata.
+const RUN_ONNX: &str = r#"
+import json, sys
+import numpy as np
+import onnx, onnxruntime as ort
+
+job = json.load(open(sys.argv[1]))
+x = np.asarray(job["samples"], dtype=np.float32)
+result = []
+for g in job["graphs"]:
+    for path in (g["dynamic"], g["one"]):
+        onnx.checker.check_model(onnx.load(path), full_check=True)
+    opts = ort.SessionOptions()
+    opts.intra_op_num_threads = 1
+    run = lambda path: ort.InferenceSession(path, opts, providers=["CPUExecutionProvider"])
+    dyn, one = run(g["dynamic"]), run(g["one"])
+    out = g["output"]
+    by_batch = {}
+    by_batch["1"] = np.concatenate([one.run([out], {"signal": x[i:i + 1]})[0] for i in range(len(x))])
+    by_batch["7"] = np.concatenate([dyn.run([out], {"signal": x[i:i + 7]})[0] for i in range(0, len(x), 7)])
+    reps = -(-256 // len(x))
+    big = np.concatenate([x] * reps)[:256]
+    by_batch["256"] = dyn.run([out], {"signal": big})[0][: len(x)]
+    meta = dyn.get_modelmeta().custom_metadata_map
+    shapes = {i.name: i.shape for i in dyn.get_inputs() + dyn.get_outputs()}
+    result.append({k: v.tolist() for k, v in by_batch.items()} | {"metadata": meta, "shapes": shapes})
+print(json.dumps(result))
+"#;
+
+/// Raw samples of `spec` as `[n][T][C]` JSON values.
+fn raw_samples(spec: &str) -> Value {
+    let ds = touchstone_data::load(spec).unwrap();
+    Value::Array(
+        ds.samples.iter().map(|s| Value::Array(s.signal.data.chunks(s.signal.channels).map(|row| serde_json::json!(row)).collect())).collect(),
+    )
+}
+
+/// Trains `models` on `train_spec` (few epochs: the check is of the export, not the model),
+/// exports each twice, runs them on `test_spec` in ONNX Runtime and compares with `predict`.
+fn check_family(python: &Path, dir: &Path, train_spec: &str, test_spec: &str, models: &[&str], regression: bool) {
+    let mut graphs = Vec::new();
+    for m in models {
+        let folder = dir.join(m);
+        let f = folder.to_str().unwrap();
+        ok(&["train", "--data", train_spec, "--model", m, "--epochs", "3", "--latency-calls", "1", "--out", f]);
+        let (dynamic, one) = (dir.join(format!("{m}.onnx")), dir.join(format!("{m}-1.onnx")));
+        let summary: Value = serde_json::from_str(ok(&["export", "--model", f, "--out", dynamic.to_str().unwrap()]).trim()).unwrap();
+        assert_eq!(summary["model"], *m);
+        assert_eq!(summary["opset"], 17);
+        ok(&["export", "--model", f, "--format", "onnx", "--batch", "1", "--out", one.to_str().unwrap()]);
+        graphs.push(serde_json::json!({
+            "dynamic": dynamic, "one": one, "output": if regression { "value" } else { "probabilities" }
+        }));
+    }
+    let job = dir.join("job.json");
+    std::fs::write(&job, serde_json::json!({"samples": raw_samples(test_spec), "graphs": graphs}).to_string()).unwrap();
+    let o = Command::new(python).args(["-c", RUN_ONNX, job.to_str().unwrap()]).output().unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let results: Vec<Value> = serde_json::from_slice(&o.stdout).unwrap();
+    for (m, r) in models.iter().zip(&results) {
+        let predicted: Vec<Value> = ok(&["predict", "--model", dir.join(m).to_str().unwrap(), "--input", test_spec])
+            .lines()
+            .map(|l| serde_json::from_str(l).unwrap())
+            .collect();
+        let want: Vec<Vec<f64>> = predicted
+            .iter()
+            .map(|p| {
+                if regression {
+                    vec![p["value"].as_f64().unwrap()]
+                } else {
+                    p["probabilities"].as_array().unwrap().iter().map(|v| v.as_f64().unwrap()).collect()
+                }
+            })
+            .collect();
+        // How much the outputs vary over the test set: an export error inside the network must
+        // show against it, so the comparison is relative to it too (a stiffness net trained for a
+        // few epochs gives nearly the same value for every sample).
+        let flat: Vec<f64> = want.iter().flatten().copied().collect();
+        let mean = flat.iter().sum::<f64>() / flat.len() as f64;
+        let spread = (flat.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / flat.len() as f64).sqrt();
+        assert!(spread > 0.0, "{m}: predict gives one value for every sample");
+        for batch in ["1", "7", "256"] {
+            let got = r[batch].as_array().unwrap();
+            assert_eq!(got.len(), want.len(), "{m} batch {batch}");
+            let mut worst = 0f64;
+            for (g, w) in got.iter().zip(&want) {
+                for (a, b) in g.as_array().unwrap().iter().zip(w) {
+                    // A regressor's value is in the target's units: compare relative to its size.
+                    let tol = if regression { 1e-4 * b.abs().max(1.0) } else { 1e-4 };
+                    let d = (a.as_f64().unwrap() - b).abs();
+                    worst = worst.max(d);
+                    assert!(d <= tol, "{m} batch {batch}: onnxruntime {a} vs predict {b}");
+                }
+            }
+            eprintln!("{m}: batch {batch}, {} samples, largest difference {worst:.2e} (outputs' SD {spread:.2e})", want.len());
+            assert!(worst <= 1e-3 * spread, "{m} batch {batch}: largest difference {worst:.2e} against the outputs' SD {spread:.2e}");
+        }
+        let meta = &r["metadata"];
+        assert_eq!(meta["touchstone.model"], *m);
+        let channels: Value = serde_json::from_str(meta["touchstone.channel_names"].as_str().unwrap()).unwrap();
+        assert_eq!(channels, json(&dir.join(m).join("model.json"))["channel_names"]);
+        if !regression {
+            let classes: Value = serde_json::from_str(meta["touchstone.class_names"].as_str().unwrap()).unwrap();
+            assert_eq!(classes, json(&dir.join(m).join("model.json"))["class_names"]);
+        }
+    }
+}
+
+#[test]
+fn exported_classifiers_give_predicts_probabilities_in_onnx_runtime() {
+    let (Some(d), Some(python)) = (shared(), python_with(&["onnx", "onnxruntime", "numpy"])) else { return };
+    let dir = tempfile::tempdir().unwrap();
+    let bm = d.join("BasicMotions");
+    let train = format!("ts:{}?modalities=acc:0-2,gyro:3-5", bm.display());
+    let test = format!("ts:{}?modalities=acc:0-2,gyro:3-5", bm.join("BasicMotions_TEST.ts").display());
+    check_family(&python, dir.path(), &train, &test, &["haptr-light", "haptr2-light", "tcn-light", "cnn-rnn"], false);
+}
+
+#[test]
+fn exported_stiffness_regressors_give_predicts_values_in_onnx_runtime() {
+    let (Some(d), Some(python)) = (shared(), python_with(&["onnx", "onnxruntime", "numpy"])) else { return };
+    let dir = tempfile::tempdir().unwrap();
+    let covid = d.join("Covid3Month");
+    let train = format!("ts:{}", covid.display());
+    let test = format!("ts:{}", covid.join("Covid3Month_TEST.ts").display());
+    check_family(&python, dir.path(), &train, &test, &["cnn", "cnn-lstm", "cnn-bilstm"], true);
+}
+
+#[test]
+fn export_refuses_what_it_cannot_write_in_one_line_and_leaves_no_file() {
+    let dir = tempfile::tempdir().unwrap();
+    let data = write(dir.path(), "tiny.ts", &tiny_ts(2, 12));
+    let spec = format!("ts:{data}");
+    let out = dir.path().join("m.onnx");
+    let o = out.to_str().unwrap();
+    let classical = dir.path().join("rocket");
+    ok(&["train", "--data", &spec, "--model", "minirocket", "--out", classical.to_str().unwrap()]);
+    assert!(fails(&["export", "--model", classical.to_str().unwrap(), "--out", o]).contains("is a classical method"));
+    let fusion = dir.path().join("fusion");
+    ok(&["train", "--data", &spec, "--model", "fusion-late", "--epochs", "1", "--latency-calls", "1", "--out", fusion.to_str().unwrap()]);
+    assert!(fails(&["export", "--model", fusion.to_str().unwrap(), "--out", o]).contains("not lowered to ONNX yet"));
+    assert!(fails(&["export", "--model", fusion.to_str().unwrap(), "--format", "tflite", "--out", o]).contains("--format `tflite`: expected onnx"));
+    assert!(fails(&["export", "--model", fusion.to_str().unwrap(), "--batch", "8", "--out", o]).contains("--batch `8`: expected 1 or dynamic"));
+    // A damaged folder: the manifest's checksum no longer matches the weights.
+    let haptr = dir.path().join("haptr");
+    ok(&["train", "--data", &spec, "--model", "haptr-light", "--epochs", "1", "--latency-calls", "1", "--out", haptr.to_str().unwrap()]);
+    let weights = haptr.join("model.bpk");
+    let mut bytes = std::fs::read(&weights).unwrap();
+    let last = bytes.len() - 1;
+    bytes[last] ^= 1;
+    std::fs::write(&weights, bytes).unwrap();
+    assert!(fails(&["export", "--model", haptr.to_str().unwrap(), "--out", o]).contains("model.bpk"));
+    assert!(!out.exists(), "a refused export wrote {o}");
+    assert_eq!(std::fs::read_dir(dir.path()).unwrap().filter(|e| e.as_ref().unwrap().file_name().to_string_lossy().contains("onnx")).count(), 0);
+}

@@ -1,0 +1,60 @@
+//! Models that leave Touchstone: a trained model folder exported as an ONNX graph that other
+//! runtimes (ONNX Runtime, TensorRT, OpenVINO, a C++ ROS node) run on raw sensor rows.
+//!
+//! The graph is built with `onnx-protobuf`'s message types (the ONNX `.proto` compiled by
+//! rust-protobuf and kept current with ONNX's IR): burn-onnx 0.22's exporter lowers no
+//! Transpose, Softmax, LayerNorm or Erf, which every HAPTR layer needs, and the other ONNX
+//! crates only import. Each burn layer becomes the ONNX nodes that compute what its inference
+//! `forward` computes ([`layers`]); each family is composed from them in [`onnx`].
+// Every dependency is used (checked here for normal dependencies; dev-dependencies by the tests).
+#![cfg_attr(not(test), deny(unused_crate_dependencies))]
+// Every public item is documented (the docs are the API reference: docs.rs, `cargo doc`).
+#![deny(missing_docs)]
+
+pub mod graph;
+pub mod layers;
+pub mod onnx;
+
+pub use onnx::{onnx_model, Batch, OnnxSummary};
+// Pinned for onnx-protobuf's generated code (see Cargo.toml), used only through it.
+use protobuf as _;
+use std::path::Path;
+use touchstone_models::AnyModel;
+
+/// An export format of `touchstone export --format`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Format {
+    /// One ONNX graph (opset [`onnx::OPSET`]), standardiser included.
+    Onnx,
+}
+
+impl Format {
+    /// `onnx`, or an error naming the flag.
+    pub fn parse(s: &str) -> Result<Format, String> {
+        match s {
+            "onnx" => Ok(Format::Onnx),
+            other => Err(format!("--format `{other}`: expected onnx")),
+        }
+    }
+}
+
+/// Exports the model folder `model_dir` to `out`, written atomically (a temporary file renamed
+/// into place: a crash leaves no partial file under `out`'s name). A classical folder, a damaged
+/// folder or a model this format cannot hold is refused in one line before anything is written.
+pub fn export(model_dir: &Path, format: Format, batch: Batch, out: &Path) -> Result<OnnxSummary, String> {
+    let model = match AnyModel::load(model_dir).map_err(|e| e.to_string())? {
+        AnyModel::Deep(m) => m,
+        AnyModel::Classical(m) => {
+            return Err(format!(
+                "export: {}: `{}` is a classical method; --format onnx exports the deep models (MiniROCKET is not lowered yet)",
+                model_dir.display(),
+                m.manifest.model
+            ))
+        }
+    };
+    let (bytes, summary) = match format {
+        Format::Onnx => onnx_model(&model, batch)?,
+    };
+    touchstone_data::io::write_atomic(out, &bytes).map_err(|e| e.to_string())?;
+    Ok(summary)
+}

@@ -1,0 +1,353 @@
+//! A trained model folder as one ONNX graph that takes raw rows, as `touchstone predict` does:
+//! the standardiser is the graph's first two nodes, so a caller feeds sensor values and reads
+//! class probabilities (or the value in the target's units).
+
+use crate::graph::{Attr, Dim, Graph};
+use crate::layers::{batch_norm, conv1d, gelu, layer_norm, linear, lstm, reshape, transpose};
+use burn::nn::activation::Activation;
+use burn::nn::transformer::TransformerEncoder;
+use onnx_protobuf::{Message, ModelProto, OperatorSetIdProto, StringStringEntryProto};
+use touchstone_models::haptr::{Haptr, Haptr2};
+use touchstone_models::stiffness::{ConvRegressor, Recurrence};
+use touchstone_models::tcn::{CnnRnn, Recurrent, Tcn};
+use touchstone_models::{Classifier, TrainedModel};
+
+/// The operator set the graphs use: 17 has `LayerNormalization` and is read by every current
+/// runtime (ONNX Runtime ≥ 1.13, TensorRT ≥ 8.6, OpenVINO ≥ 2022.3).
+pub const OPSET: i64 = 17;
+/// The IR version that goes with opset 17 (ONNX 1.13).
+const IR_VERSION: i64 = 8;
+
+/// The batch dimension of the exported graph.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Batch {
+    /// Exactly one sample per call (`--batch 1`): the shape some embedded runtimes need.
+    One,
+    /// Any number of samples (`--batch dynamic`): a symbolic `batch` dimension.
+    Dynamic,
+}
+
+impl Batch {
+    /// `1` or `dynamic`, or an error naming the flag.
+    pub fn parse(s: &str) -> Result<Batch, String> {
+        match s {
+            "1" => Ok(Batch::One),
+            "dynamic" => Ok(Batch::Dynamic),
+            other => Err(format!("--batch `{other}`: expected 1 or dynamic")),
+        }
+    }
+
+    fn dim(self) -> Dim {
+        match self {
+            Batch::One => Dim::Fixed(1),
+            Batch::Dynamic => Dim::Named("batch"),
+        }
+    }
+}
+
+/// What an exported graph reads and writes, also written into its `metadata_props`.
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct OnnxSummary {
+    /// The contract model name (`haptr2-light`, ...).
+    pub model: String,
+    /// The operator set.
+    pub opset: i64,
+    /// The graph inputs: name and shape (`batch` is symbolic with `--batch dynamic`).
+    pub inputs: Vec<(String, Vec<String>)>,
+    /// The graph outputs: name and shape.
+    pub outputs: Vec<(String, Vec<String>)>,
+    /// The raw channels of the input's last axis, in order.
+    pub channel_names: Vec<String>,
+    /// The classes of `probabilities`, in order (empty for a regressor).
+    pub class_names: Vec<String>,
+    /// Exported graph size in bytes.
+    pub bytes: usize,
+}
+
+fn shape_text(dims: &[Dim]) -> Vec<String> {
+    dims.iter()
+        .map(|d| match d {
+            Dim::Fixed(n) => n.to_string(),
+            Dim::Named(s) => s.to_string(),
+        })
+        .collect()
+}
+
+/// The ONNX bytes of `model` and what they hold. Refused in one line: a model that reads a
+/// feature front-end, streams or several labels per sample, and the families not yet lowered.
+pub fn onnx_model(model: &TrainedModel, batch: Batch) -> Result<(Vec<u8>, OnnxSummary), String> {
+    let m = &model.manifest;
+    let name = m.model.as_str();
+    let refuse = |why: &str| Err(format!("export --format onnx: {name}: {why}"));
+    if m.features.is_some() {
+        return refuse("a model with a feature front-end (--features) is not exported yet");
+    }
+    if !m.streams.is_empty() {
+        return refuse("a model that reads streams at their own rates is not exported yet");
+    }
+    if m.multi_label {
+        return refuse("a multi-label model is not exported yet");
+    }
+    let (t, c) = (model.seq_len(), m.channel_names.len());
+    let mut g = Graph::default();
+    // The standardiser, as predict applies it: (v - mean) / sd per channel, in f32.
+    let mean = g.floats("channel_mean", &[c], m.standardizer.mean.clone());
+    let sd = g.floats("channel_sd", &[c], m.standardizer.std.clone());
+    let centred = g.op("Sub", &["signal", &mean], vec![]);
+    let x = g.op("Div", &[&centred, &sd], vec![]);
+    let b = batch.dim();
+    let mut outputs = Vec::new();
+    let logits = match &model.net {
+        Classifier::Haptr(h) => haptr(&mut g, &x, h, t)?,
+        Classifier::Haptr2(h) => {
+            let (logits, n_mod) = haptr2(&mut g, &x, h, t)?;
+            outputs.push(("modality_weights".to_string(), vec![b.clone(), Dim::Fixed(t), Dim::Fixed(n_mod)]));
+            logits
+        }
+        Classifier::Conv(r) => conv_regressor(&mut g, &x, r, t)?,
+        Classifier::Tcn(n) => tcn(&mut g, &x, n, t),
+        Classifier::CnnRnn(n) => cnn_rnn(&mut g, &x, n, t)?,
+        _ => return refuse("this family is not lowered to ONNX yet (exported: haptr-*, haptr2-*, tcn-*, cnn-rnn, cnn, cnn-lstm, cnn-bilstm)"),
+    };
+    match m.target_scale {
+        // A regressor: the standard-unit output back in the target's units.
+        Some(scale) => {
+            let sd = g.scalar("target_sd", scale.sd as f32);
+            let mean = g.scalar("target_mean", scale.mean as f32);
+            let scaled = g.op("Mul", &[&logits, &sd], vec![]);
+            g.op_named("Add", &[&scaled, &mean], vec![], "value");
+            outputs.insert(0, ("value".to_string(), vec![b.clone(), Dim::Fixed(1)]));
+        }
+        None => {
+            g.op_named("Softmax", &[&logits], vec![Attr::Int("axis", -1)], "probabilities");
+            outputs.insert(0, ("probabilities".to_string(), vec![b.clone(), Dim::Fixed(m.class_names.len())]));
+        }
+    }
+    let inputs = vec![("signal".to_string(), vec![b, Dim::Fixed(t), Dim::Fixed(c)])];
+    let graph = g.finish(name, &inputs, &outputs);
+    let mut summary = OnnxSummary {
+        model: name.to_string(),
+        opset: OPSET,
+        inputs: inputs.iter().map(|(n, d)| (n.clone(), shape_text(d))).collect(),
+        outputs: outputs.iter().map(|(n, d)| (n.clone(), shape_text(d))).collect(),
+        channel_names: m.channel_names.clone(),
+        class_names: if m.target_scale.is_some() { Vec::new() } else { m.class_names.clone() },
+        bytes: 0,
+    };
+    let mut proto = ModelProto::new();
+    proto.ir_version = IR_VERSION;
+    let mut opset = OperatorSetIdProto::new();
+    opset.version = OPSET;
+    proto.opset_import = vec![opset];
+    proto.producer_name = "touchstone".into();
+    proto.producer_version = env!("CARGO_PKG_VERSION").into();
+    proto.doc_string = format!(
+        "{name}: input `signal` holds raw rows (the standardiser is inside the graph), exactly {t} steps of {c} channels; \
+         a shorter recording is padded by the caller with each channel's training mean"
+    );
+    proto.graph = Some(graph).into();
+    proto.metadata_props = metadata(&summary, model);
+    let bytes = proto.write_to_bytes().map_err(|e| format!("export --format onnx: {name}: encoding the graph: {e}"))?;
+    summary.bytes = bytes.len();
+    Ok((bytes, summary))
+}
+
+/// The graph's `metadata_props`: every value a caller needs to feed it, as JSON text.
+fn metadata(s: &OnnxSummary, model: &TrainedModel) -> Vec<StringStringEntryProto> {
+    let m = &model.manifest;
+    let entries: Vec<(&str, String)> = vec![
+        ("touchstone.model", s.model.clone()),
+        ("touchstone.inputs", json(&s.inputs)),
+        ("touchstone.outputs", json(&s.outputs)),
+        ("touchstone.channel_names", json(&s.channel_names)),
+        ("touchstone.class_names", json(&s.class_names)),
+        ("touchstone.seq_len", model.seq_len().to_string()),
+        ("touchstone.channel_mean", json(&m.standardizer.mean)),
+        ("touchstone.channel_sd", json(&m.standardizer.std)),
+        ("touchstone.data_spec", m.data_spec.clone()),
+    ];
+    entries
+        .into_iter()
+        .map(|(k, v)| {
+            let mut e = StringStringEntryProto::new();
+            e.key = k.into();
+            e.value = v;
+            e
+        })
+        .collect()
+}
+
+fn json<T: serde::Serialize>(v: &T) -> String {
+    serde_json::to_string(v).expect("plain values serialise")
+}
+
+/// burn's post-norm TransformerEncoder (self-attention, GELU feed-forward), layer by layer.
+fn encoder(g: &mut Graph, x: &str, enc: &TransformerEncoder) -> Result<String, String> {
+    let mut h = x.to_string();
+    for layer in &enc.layers {
+        if layer.norm_first || layer.mha.quiet_softmax || !matches!(layer.pwff.activation, Activation::Gelu(_)) {
+            return Err("export --format onnx: only the post-norm GELU encoder HAPTR builds is lowered".into());
+        }
+        let mha = &layer.mha;
+        let (heads, d_k) = (mha.n_heads as i64, mha.d_k as i64);
+        let split = |g: &mut Graph, l, perm: &[i64]| {
+            let y = linear(g, &h, l);
+            let y = reshape(g, &y, &[0, 0, heads, d_k]);
+            transpose(g, &y, perm)
+        };
+        let q = split(g, &mha.query, &[0, 2, 1, 3]); // [N, H, T, d_k]
+        let k = split(g, &mha.key, &[0, 2, 3, 1]); // [N, H, d_k, T]
+        let v = split(g, &mha.value, &[0, 2, 1, 3]);
+        let scores = g.op("MatMul", &[&q, &k], vec![]);
+        let root = g.scalar("sqrt_dk", (mha.d_k as f32).sqrt());
+        let scores = g.op("Div", &[&scores, &root], vec![]);
+        let weights = g.op("Softmax", &[&scores], vec![Attr::Int("axis", -1)]);
+        let context = g.op("MatMul", &[&weights, &v], vec![]);
+        let context = transpose(g, &context, &[0, 2, 1, 3]);
+        let context = reshape(g, &context, &[0, 0, mha.d_model as i64]);
+        let attended = linear(g, &context, &mha.output);
+        let sum = g.op("Add", &[&h, &attended], vec![]);
+        h = layer_norm(g, &sum, &layer.norm_1);
+        let inner = linear(g, &h, &layer.pwff.linear_inner);
+        let inner = gelu(g, &inner);
+        let outer = linear(g, &inner, &layer.pwff.linear_outer);
+        let sum = g.op("Add", &[&h, &outer], vec![]);
+        h = layer_norm(g, &sum, &layer.norm_2);
+    }
+    Ok(h)
+}
+
+/// HAPTR on standardised `x` `[N, T, F]` → logits `[N, K]` (no padding: every step is real).
+fn haptr(g: &mut Graph, x: &str, h: &Haptr, t: usize) -> Result<String, String> {
+    let p = linear(g, x, &h.projection);
+    let p = layer_norm(g, &p, &h.projection_norm);
+    let pe = g.floats("positions", &[1, t, h.d_model], h.positions[..t * h.d_model].to_vec());
+    let p = g.op("Add", &[&p, &pe], vec![]);
+    let e = encoder(g, &p, &h.encoder)?;
+    let e = layer_norm(g, &e, &h.final_norm);
+    let per_step = g.op("ReduceMean", &[&e], vec![Attr::Ints("axes", vec![2]), Attr::Int("keepdims", 0)]);
+    let z = batch_norm(g, &per_step, &h.time_norm);
+    Ok(linear(g, &z, &h.head))
+}
+
+/// HAPTR2: the Modality Attention Layer, then the HAPTR body on `[x, attended]`. Its softmax
+/// output is the graph output `modality_weights` `[N, T, M]`. Returns (logits, M).
+fn haptr2(g: &mut Graph, x: &str, h: &Haptr2, t: usize) -> Result<(String, usize), String> {
+    let a = &h.attention;
+    let squeezed: Vec<String> = a
+        .squeeze
+        .iter()
+        .map(|s| {
+            let idx = g.ints("modality_channels", &s.channels.iter().map(|&c| c as i64).collect::<Vec<_>>());
+            let xm = g.op("Gather", &[x, &idx], vec![Attr::Int("axis", 2)]); // [N, T, c_m]
+            let xm = transpose(g, &xm, &[0, 2, 1]); // [N, c_m, T]
+            let (y, _) = conv1d(g, &xm, &s.conv, t);
+            let y = batch_norm(g, &y, &s.norm);
+            gelu(g, &y) // [N, 1, T]
+        })
+        .collect();
+    let refs: Vec<&str> = squeezed.iter().map(String::as_str).collect();
+    let mods = g.op("Concat", &refs, vec![Attr::Int("axis", 1)]); // [N, M, T]
+    let n_mod = a.squeeze.len();
+    let steps = transpose(g, &mods, &[0, 2, 1]); // [N, T, M]
+    let q = linear(g, &steps, &a.query);
+    let k = linear(g, &mods, &a.key); // [N, M, M]
+    let v = linear(g, &mods, &a.value);
+    let kt = transpose(g, &k, &[0, 2, 1]);
+    let scores = g.op("MatMul", &[&q, &kt], vec![]);
+    let root = g.scalar("sqrt_m", (n_mod as f32).sqrt());
+    let scores = g.op("Div", &[&scores, &root], vec![]);
+    g.op_named("Softmax", &[&scores], vec![Attr::Int("axis", 2)], "modality_weights");
+    let mixed = g.op("MatMul", &["modality_weights", &v], vec![]);
+    let attended = linear(g, &mixed, &a.output);
+    let joined = g.op("Concat", &[x, &attended], vec![Attr::Int("axis", 2)]);
+    Ok((haptr(g, &joined, &h.body, t)?, n_mod))
+}
+
+/// The stiffness nets: three Conv1d + BatchNorm + ReLU blocks, then global average pooling,
+/// two stacked LSTMs (the last step) or a bidirectional LSTM (both final states), then the
+/// ReLU head. `x` `[N, T, C]` → `[N, outputs]`.
+fn conv_regressor(g: &mut Graph, x: &str, r: &ConvRegressor, t: usize) -> Result<String, String> {
+    let mut h = transpose(g, x, &[0, 2, 1]); // [N, C, T]
+    let mut len = t;
+    for c in &r.convs {
+        let (y, l) = conv1d(g, &h, &c.conv, len);
+        let y = batch_norm(g, &y, &c.norm);
+        h = g.op("Relu", &[&y], vec![]);
+        len = l;
+    }
+    let axis0 = g.ints("axis0", &[0]);
+    let features = match &r.recurrence {
+        None => g.op("ReduceMean", &[&h], vec![Attr::Ints("axes", vec![2]), Attr::Int("keepdims", 0)]),
+        Some(Recurrence::Stacked(layers)) => {
+            let axis1 = g.ints("axis1", &[1]);
+            let mut seq = transpose(g, &h, &[2, 0, 1]); // [T', N, F]
+            let mut last = String::new();
+            for l in layers {
+                let (all, final_h) = lstm(g, &seq, l, false).map_err(|e| format!("export --format onnx: {e}"))?;
+                seq = g.op("Squeeze", &[&all, &axis1], vec![]); // [T', N, H]
+                last = final_h;
+            }
+            g.op("Squeeze", &[&last, &axis0], vec![]) // [N, H]
+        }
+        Some(Recurrence::Bidirectional(bi)) => {
+            let seq = transpose(g, &h, &[2, 0, 1]);
+            let (_, fwd) = lstm(g, &seq, &bi.forward, false).map_err(|e| format!("export --format onnx: {e}"))?;
+            let (_, rev) = lstm(g, &seq, &bi.reverse, true).map_err(|e| format!("export --format onnx: {e}"))?;
+            let fwd = g.op("Squeeze", &[&fwd, &axis0], vec![]);
+            let rev = g.op("Squeeze", &[&rev, &axis0], vec![]);
+            g.op("Concat", &[&fwd, &rev], vec![Attr::Int("axis", 1)])
+        }
+    };
+    let mut z = features;
+    for l in &r.head {
+        let y = linear(g, &z, l);
+        z = g.op("Relu", &[&y], vec![]);
+    }
+    Ok(linear(g, &z, &r.out))
+}
+
+/// The TCN: residual blocks of two dilated causal convolutions with ReLU (a 1×1 convolution on
+/// the skip path where the width changes), the mean over time, then the ReLU MLP head.
+fn tcn(g: &mut Graph, x: &str, n: &Tcn, t: usize) -> String {
+    let mut h = transpose(g, x, &[0, 2, 1]); // [N, C, T]
+    for b in &n.blocks {
+        // Left-only padding of (k - 1)·d keeps every output length at T (burn's `narrow` to T
+        // is then the identity).
+        let (y, _) = conv1d(g, &h, &b.conv1, t);
+        let y = g.op("Relu", &[&y], vec![]);
+        let (y, _) = conv1d(g, &y, &b.conv2, t);
+        let y = g.op("Relu", &[&y], vec![]);
+        let res = match &b.skip {
+            Some(s) => conv1d(g, &h, s, t).0,
+            None => h.clone(),
+        };
+        let sum = g.op("Add", &[&y, &res], vec![]);
+        h = g.op("Relu", &[&sum], vec![]);
+    }
+    let z = g.op("ReduceMean", &[&h], vec![Attr::Ints("axes", vec![2]), Attr::Int("keepdims", 0)]);
+    let z = linear(g, &z, &n.fc);
+    let z = g.op("Relu", &[&z], vec![]);
+    linear(g, &z, &n.out)
+}
+
+/// CNN-RNN: Conv + BatchNorm + ReLU blocks, an LSTM, the hidden state of the last step, the
+/// ReLU MLP head.
+fn cnn_rnn(g: &mut Graph, x: &str, n: &CnnRnn, t: usize) -> Result<String, String> {
+    let mut h = transpose(g, x, &[0, 2, 1]);
+    for c in &n.convs {
+        let (y, _) = conv1d(g, &h, &c.conv, t);
+        let y = batch_norm(g, &y, &c.norm);
+        h = g.op("Relu", &[&y], vec![]);
+    }
+    let seq = transpose(g, &h, &[2, 0, 1]); // [T, N, F]
+    let last = match &n.rnn {
+        Recurrent::Lstm(l) => lstm(g, &seq, l, false).map_err(|e| format!("export --format onnx: {e}"))?.1,
+        Recurrent::Gru(_) => return Err("export --format onnx: cnn-rnn with a GRU is not lowered yet (the LSTM one is)".into()),
+    };
+    let axis0 = g.ints("axis0", &[0]);
+    let last = g.op("Squeeze", &[&last, &axis0], vec![]);
+    let z = linear(g, &last, &n.fc);
+    let z = g.op("Relu", &[&z], vec![]);
+    Ok(linear(g, &z, &n.out))
+}
