@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # Regenerates the results under docs/results/ (run from the repository root, with
-# ../shared/data beside it): `regenerate.sh [all|vulpi|small|bench|demo|sim|classic|robust|regress|stiffness|cluster|fusion|fast|rosbag|python|scale|train-engine|terrain|terrain-best|ros2|classical-folders]`. Each block is the exact
+# ../shared/data beside it): `regenerate.sh [all|vulpi|small|bench|demo|sim|classic|robust|regress|stiffness|cluster|fusion|fast|rosbag|python|scale|train-engine|terrain|terrain-best|ros2|classical-folders|onnx]`. Each block is the exact
 # command quoted in docs/results/README.md.
 set -euo pipefail
 cd "$(dirname "$0")/../.."
@@ -410,5 +410,65 @@ for m in ["rocket", "rocket-per-channel", "minirocket", "minirocket-softmax", "k
     kib = b["folder_bytes"] / 1024
     lat = b["latency_us"]
     print(f"| `{m}` | {kib:,.0f} KiB | {b['load_ms']:.1f} ms | {lat['median']:,.0f} / {lat['p99']:,.0f} µs | {b['throughput_per_s']:,.0f} /s |")
+PY
+fi
+
+if [[ $part == all || $part == onnx ]]; then
+    # Exported graphs in ONNX Runtime beside Touchstone's fast path (issue 34): HAPTR-Light,
+    # HAPTR2-Light and TCN-Light trained for 20 epochs on 1,000 simulated foot-terrain windows
+    # (160 x 6), each exported with `touchstone export`; one thread each. ONNX Runtime: the
+    # single-sample latency of the `--batch 1` graph (1,000 calls after 100 warm-up calls) and
+    # the batch-256 throughput of the dynamic one; Touchstone: `bench --model DIR`, the same run.
+    # Needs a Python with onnxruntime (PYTHON=..., default .ci/run's .venv-ci).
+    PY=${PYTHON:-.venv-ci/bin/python}
+    $T simulate terrain --episodes 1000 --seed 1 --out runs/onnx/terrain > /dev/null
+    mkdir -p $R/onnx
+    for m in haptr-light haptr2-light tcn-light; do
+        $T train --data npz:runs/onnx/terrain --model $m --epochs 20 --no-resume --latency-calls 20 --out runs/onnx/$m > /dev/null
+        $T export --model runs/onnx/$m --out runs/onnx/$m.onnx > /dev/null
+        $T export --model runs/onnx/$m --batch 1 --out runs/onnx/$m-1.onnx > /dev/null
+        $T bench --model runs/onnx/$m --calls 1000 --json $R/onnx/$m-touchstone.json > /dev/null
+    done
+    $PY - runs/onnx $R/onnx "$(grep -m1 'model name' /proc/cpuinfo | cut -d: -f2 | xargs), $(grep -q avx512f /proc/cpuinfo && echo AVX-512 || echo AVX2)" <<'PY'
+import json, pathlib, statistics, sys, time
+import numpy as np, onnxruntime as ort
+runs, out, cpu = pathlib.Path(sys.argv[1]), pathlib.Path(sys.argv[2]), sys.argv[3]
+rng = np.random.default_rng(0)
+opts = ort.SessionOptions()
+opts.intra_op_num_threads = opts.inter_op_num_threads = 1
+rows = ["| model | ONNX Runtime latency median / p99 | Touchstone fast path | ONNX Runtime batch-256 | Touchstone batch-256 | graph |", "|---|---|---|---|---|---|"]
+for m in ["haptr-light", "haptr2-light", "tcn-light"]:
+    one = ort.InferenceSession(str(runs / f"{m}-1.onnx"), opts, providers=["CPUExecutionProvider"])
+    dyn = ort.InferenceSession(str(runs / f"{m}.onnx"), opts, providers=["CPUExecutionProvider"])
+    _, t, c = one.get_inputs()[0].shape
+    x1 = rng.standard_normal((1, t, c), dtype=np.float32)
+    for _ in range(100):
+        one.run(None, {"signal": x1})
+    lat = []
+    for _ in range(1000):
+        s = time.perf_counter_ns()
+        one.run(None, {"signal": x1})
+        lat.append((time.perf_counter_ns() - s) / 1e3)
+    lat.sort()
+    xb = rng.standard_normal((256, t, c), dtype=np.float32)
+    dyn.run(None, {"signal": xb})
+    reps = []
+    for _ in range(10):
+        s = time.perf_counter()
+        dyn.run(None, {"signal": xb})
+        reps.append(256 / (time.perf_counter() - s))
+    r = {"model": m, "onnxruntime": ort.__version__, "threads": 1, "latency_us": {"median": statistics.median(lat), "p99": lat[int(0.99 * len(lat))]},
+         "throughput_per_s": statistics.median(reps), "graph_bytes": (runs / f"{m}.onnx").stat().st_size, "cpu": cpu}
+    (out / f"{m}-onnxruntime.json").write_text(json.dumps(r, indent=2) + "\n")
+    b = json.loads((out / f"{m}-touchstone.json").read_text())
+    rows.append(f"| `{m}` | {r['latency_us']['median']:,.0f} / {r['latency_us']['p99']:,.0f} µs | {b['latency_us']['median']:,.0f} / {b['latency_us']['p99']:,.0f} µs "
+                f"| {r['throughput_per_s']:,.0f} /s | {b['throughput_per_s']:,.0f} /s | {r['graph_bytes'] / 1024:,.0f} KiB |")
+text = [f"# Exported graphs in ONNX Runtime beside Touchstone's fast path\n",
+        f"`docs/results/regenerate.sh onnx` on {cpu}, one thread, ONNX Runtime {ort.__version__} (CPU provider):",
+        "160 x 6 raw windows (simulated foot-terrain force/torque), models trained 20 epochs on 800 of them.",
+        "Latency: one sample per call (the `--batch 1` graph; Touchstone: `bench --model DIR --calls 1000`, the",
+        "standardiser included in both). Throughput: batches of 256 (the dynamic graph).\n", *rows]
+(out / "README.md").write_text("\n".join(text) + "\n")
+print("\n".join(text))
 PY
 fi

@@ -72,19 +72,20 @@ enum Command {
         model: PathBuf,
     },
     /// Export a trained model folder for another runtime: one ONNX graph (opset 17) that takes
-    /// raw rows, the standardiser inside, with channel and class names in its metadata. Prints
-    /// what the graph reads and writes (one JSON line).
+    /// raw rows, the standardiser inside, with channel and class names in its metadata; or
+    /// HAPTR / HAPTR2 weights as safetensors in the reference PyTorch layout. Prints what was
+    /// written (one JSON line).
     Export {
         /// The model folder.
         #[arg(long)]
         model: PathBuf,
-        /// The format: onnx.
+        /// The format: onnx or safetensors.
         #[arg(long, default_value = "onnx")]
         format: String,
         /// The file to write (atomically: a refused or interrupted export leaves none).
         #[arg(long)]
         out: PathBuf,
-        /// The batch dimension: 1 (one sample per call) or dynamic.
+        /// The ONNX graph's batch dimension: 1 (one sample per call) or dynamic.
         #[arg(long, default_value = "dynamic")]
         batch: String,
     },

@@ -1,5 +1,6 @@
 //! Models that leave Touchstone: a trained model folder exported as an ONNX graph that other
-//! runtimes (ONNX Runtime, TensorRT, OpenVINO, a C++ ROS node) run on raw sensor rows.
+//! runtimes (ONNX Runtime, TensorRT, OpenVINO, a C++ ROS node) run on raw sensor rows, or as
+//! safetensors weights in the reference PyTorch layout ([`pytorch`]).
 //!
 //! The graph is built with `onnx-protobuf`'s message types (the ONNX `.proto` compiled by
 //! rust-protobuf and kept current with ONNX's IR): burn-onnx 0.22's exporter lowers no
@@ -14,6 +15,7 @@
 pub mod graph;
 pub mod layers;
 pub mod onnx;
+pub mod pytorch;
 
 pub use onnx::{onnx_model, Batch, OnnxSummary};
 // Pinned for onnx-protobuf's generated code (see Cargo.toml), used only through it.
@@ -26,6 +28,9 @@ use touchstone_models::AnyModel;
 pub enum Format {
     /// One ONNX graph (opset [`onnx::OPSET`]), standardiser included.
     Onnx,
+    /// The weights as safetensors, named and laid out as the reference PyTorch module's
+    /// `state_dict` (HAPTR / HAPTR2).
+    Safetensors,
 }
 
 impl Format {
@@ -33,7 +38,8 @@ impl Format {
     pub fn parse(s: &str) -> Result<Format, String> {
         match s {
             "onnx" => Ok(Format::Onnx),
-            other => Err(format!("--format `{other}`: expected onnx")),
+            "safetensors" => Ok(Format::Safetensors),
+            other => Err(format!("--format `{other}`: expected onnx or safetensors")),
         }
     }
 }
@@ -41,7 +47,9 @@ impl Format {
 /// Exports the model folder `model_dir` to `out`, written atomically (a temporary file renamed
 /// into place: a crash leaves no partial file under `out`'s name). A classical folder, a damaged
 /// folder or a model this format cannot hold is refused in one line before anything is written.
-pub fn export(model_dir: &Path, format: Format, batch: Batch, out: &Path) -> Result<OnnxSummary, String> {
+/// Returns what was written: the [`OnnxSummary`], or for safetensors the model, the tensor
+/// names and the size.
+pub fn export(model_dir: &Path, format: Format, batch: Batch, out: &Path) -> Result<serde_json::Value, String> {
     let model = match AnyModel::load(model_dir).map_err(|e| e.to_string())? {
         AnyModel::Deep(m) => m,
         AnyModel::Classical(m) => {
@@ -53,8 +61,22 @@ pub fn export(model_dir: &Path, format: Format, batch: Batch, out: &Path) -> Res
         }
     };
     let (bytes, summary) = match format {
-        Format::Onnx => onnx_model(&model, batch)?,
+        Format::Onnx => {
+            let (bytes, summary) = onnx_model(&model, batch)?;
+            (bytes, serde_json::to_value(summary).expect("plain values serialise"))
+        }
+        Format::Safetensors => {
+            let bytes = pytorch::safetensors_model(&model)?;
+            let names = safetensors::SafeTensors::deserialize(&bytes).map_err(|e| e.to_string())?.names().len();
+            let summary = serde_json::json!({"model": model.manifest.model, "format": "safetensors", "tensors": names, "bytes": bytes.len()});
+            (bytes, summary)
+        }
     };
     touchstone_data::io::write_atomic(out, &bytes).map_err(|e| e.to_string())?;
     Ok(summary)
+}
+
+/// serde_json text of a plain value (metadata entries).
+pub(crate) fn json<T: serde::Serialize>(v: &T) -> String {
+    serde_json::to_string(v).expect("plain values serialise")
 }

@@ -157,13 +157,13 @@ fn metadata(s: &OnnxSummary, model: &TrainedModel) -> Vec<StringStringEntryProto
     let m = &model.manifest;
     let entries: Vec<(&str, String)> = vec![
         ("touchstone.model", s.model.clone()),
-        ("touchstone.inputs", json(&s.inputs)),
-        ("touchstone.outputs", json(&s.outputs)),
-        ("touchstone.channel_names", json(&s.channel_names)),
-        ("touchstone.class_names", json(&s.class_names)),
+        ("touchstone.inputs", crate::json(&s.inputs)),
+        ("touchstone.outputs", crate::json(&s.outputs)),
+        ("touchstone.channel_names", crate::json(&s.channel_names)),
+        ("touchstone.class_names", crate::json(&s.class_names)),
         ("touchstone.seq_len", model.seq_len().to_string()),
-        ("touchstone.channel_mean", json(&m.standardizer.mean)),
-        ("touchstone.channel_sd", json(&m.standardizer.std)),
+        ("touchstone.channel_mean", crate::json(&m.standardizer.mean)),
+        ("touchstone.channel_sd", crate::json(&m.standardizer.std)),
         ("touchstone.data_spec", m.data_spec.clone()),
     ];
     entries
@@ -175,10 +175,6 @@ fn metadata(s: &OnnxSummary, model: &TrainedModel) -> Vec<StringStringEntryProto
             e
         })
         .collect()
-}
-
-fn json<T: serde::Serialize>(v: &T) -> String {
-    serde_json::to_string(v).expect("plain values serialise")
 }
 
 /// burn's post-norm TransformerEncoder (self-attention, GELU feed-forward), layer by layer.

@@ -115,6 +115,121 @@ fn check_family(python: &Path, dir: &Path, train_spec: &str, test_spec: &str, mo
     }
 }
 
+/// The reference PyTorch HAPTR / HAPTR2 forward pass (docs/results/torch_train_bench.py's
+/// modules, in inference mode), written in numpy over a `--format safetensors` file's tensors by
+/// their PyTorch names and layouts; prints each model's class probabilities on the raw samples.
+const RUN_PYTORCH_LAYOUT: &str = r#"
+import json, math, sys
+import numpy as np
+from safetensors import safe_open
+
+job = json.load(open(sys.argv[1]))
+raw = np.asarray(job["samples"], dtype=np.float64)
+erf = np.vectorize(math.erf)
+
+def softmax(a, axis):
+    e = np.exp(a - a.max(axis=axis, keepdims=True))
+    return e / e.sum(axis=axis, keepdims=True)
+
+result = []
+for path in job["files"]:
+    with safe_open(path, "np") as f:
+        meta = f.metadata()
+        w = {k: f.get_tensor(k).astype(np.float64) for k in f.keys()}
+    cfg = json.loads(meta["touchstone.config"])
+    x = (raw - np.array(json.loads(meta["touchstone.channel_mean"]))) / np.array(json.loads(meta["touchstone.channel_sd"]))
+    lin = lambda p, h: h @ w[p + ".weight"].T + w[p + ".bias"]
+    def ln(p, h):
+        mu, var = h.mean(-1, keepdims=True), h.var(-1, keepdims=True)
+        return (h - mu) / np.sqrt(var + 1e-5) * w[p + ".weight"] + w[p + ".bias"]
+    def bn(p, h):  # channels on axis 1
+        shape = (1, -1) + (1,) * (h.ndim - 2)
+        r = lambda k: w[p + k].reshape(shape)
+        return (h - r(".running_mean")) / np.sqrt(r(".running_var") + 1e-5) * r(".weight") + r(".bias")
+    gelu = lambda h: 0.5 * h * (1 + erf(h / math.sqrt(2)))
+    def haptr(pre, h):
+        h = ln(pre + "projection_norm", lin(pre + "projection", h)) + w[pre + "positions"]
+        n, t, d = h.shape
+        heads = cfg["n_heads"]
+        for i in range(cfg["n_layers"]):
+            p = f"{pre}encoder.layers.{i}"
+            qkv = h @ w[p + ".self_attn.in_proj_weight"].T + w[p + ".self_attn.in_proj_bias"]
+            q, k, v = (a.reshape(n, t, heads, d // heads).transpose(0, 2, 1, 3) for a in np.split(qkv, 3, axis=-1))
+            att = softmax(q @ k.transpose(0, 1, 3, 2) / math.sqrt(d // heads), -1) @ v
+            h = ln(p + ".norm1", h + lin(p + ".self_attn.out_proj", att.transpose(0, 2, 1, 3).reshape(n, t, d)))
+            h = ln(p + ".norm2", h + lin(p + ".linear2", gelu(lin(p + ".linear1", h))))
+        h = ln(pre + "encoder.norm", h)
+        return lin(pre + "head", bn(pre + "time_norm", h.mean(axis=2)))
+    if cfg["modality_attention"]:
+        mods = []
+        for j, ch in enumerate(cfg["modalities"]):
+            xm = x[:, :, ch].transpose(0, 2, 1)  # [n, c_m, T]
+            y = np.einsum("oc,nct->not", w[f"attention.convs.{j}.weight"][:, :, 0], xm) + w[f"attention.convs.{j}.bias"][None, :, None]
+            mods.append(gelu(bn(f"attention.norms.{j}", y)))
+        mods = np.concatenate(mods, axis=1)  # [n, M, T]
+        q, k, v = lin("attention.query", mods.transpose(0, 2, 1)), lin("attention.key", mods), lin("attention.value", mods)
+        weights = softmax(q @ k.transpose(0, 2, 1) / math.sqrt(len(cfg["modalities"])), 2)
+        logits = haptr("body.", np.concatenate([x, lin("attention.output", weights @ v)], axis=2))
+    else:
+        logits = haptr("", x)
+    result.append({"probabilities": softmax(logits, 1).tolist(), "keys": sorted(w), "metadata": meta})
+print(json.dumps(result))
+"#;
+
+#[test]
+fn safetensors_in_the_reference_pytorch_layout_give_predicts_probabilities() {
+    let (Some(d), Some(python)) = (shared(), python_with(&["safetensors", "numpy"])) else { return };
+    let dir = tempfile::tempdir().unwrap();
+    let bm = d.join("BasicMotions");
+    let train = format!("ts:{}?modalities=acc:0-2,gyro:3-5", bm.display());
+    let test = format!("ts:{}?modalities=acc:0-2,gyro:3-5", bm.join("BasicMotions_TEST.ts").display());
+    let models = ["haptr-light", "haptr2-light"];
+    let mut files = Vec::new();
+    for m in models {
+        let folder = dir.path().join(m);
+        ok(&["train", "--data", &train, "--model", m, "--epochs", "3", "--latency-calls", "1", "--out", folder.to_str().unwrap()]);
+        let file = dir.path().join(format!("{m}.safetensors"));
+        let summary: Value = serde_json::from_str(
+            ok(&["export", "--model", folder.to_str().unwrap(), "--format", "safetensors", "--out", file.to_str().unwrap()]).trim(),
+        )
+        .unwrap();
+        assert_eq!(summary["format"], "safetensors");
+        files.push(file);
+    }
+    let job = dir.path().join("job.json");
+    std::fs::write(&job, serde_json::json!({"samples": raw_samples(&test), "files": files}).to_string()).unwrap();
+    let o = Command::new(&python).args(["-c", RUN_PYTORCH_LAYOUT, job.to_str().unwrap()]).output().unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let results: Vec<Value> = serde_json::from_slice(&o.stdout).unwrap();
+    for (m, r) in models.iter().zip(&results) {
+        let predicted: Vec<Value> = ok(&["predict", "--model", dir.path().join(m).to_str().unwrap(), "--input", &test])
+            .lines()
+            .map(|l| serde_json::from_str(l).unwrap())
+            .collect();
+        let mut worst = 0f64;
+        for (got, want) in r["probabilities"].as_array().unwrap().iter().zip(&predicted) {
+            for (a, b) in got.as_array().unwrap().iter().zip(want["probabilities"].as_array().unwrap()) {
+                worst = worst.max((a.as_f64().unwrap() - b.as_f64().unwrap()).abs());
+            }
+        }
+        eprintln!("{m}: the reference layout in numpy vs predict, largest difference {worst:.2e}");
+        assert!(worst < 1e-4, "{m}: {worst:.2e}");
+        let keys: Vec<&str> = r["keys"].as_array().unwrap().iter().map(|k| k.as_str().unwrap()).collect();
+        // The names PyTorch's modules give their state (nn.TransformerEncoder, nn.BatchNorm1d).
+        let body = if *m == "haptr2-light" { "body." } else { "" };
+        for k in [
+            "encoder.layers.0.self_attn.in_proj_weight",
+            "encoder.layers.0.norm2.bias",
+            "encoder.norm.weight",
+            "time_norm.num_batches_tracked",
+            "head.bias",
+        ] {
+            assert!(keys.contains(&format!("{body}{k}").as_str()), "{m}: no `{body}{k}` in {keys:?}");
+        }
+        assert_eq!(r["metadata"]["touchstone.model"], *m);
+    }
+}
+
 #[test]
 fn exported_classifiers_give_predicts_probabilities_in_onnx_runtime() {
     let (Some(d), Some(python)) = (shared(), python_with(&["onnx", "onnxruntime", "numpy"])) else { return };

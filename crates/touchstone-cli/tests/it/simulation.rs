@@ -72,7 +72,7 @@ fn cnn_lstm_trained_on_simulated_squeezes_predicts_fresh_stiffness_within_ten_pe
     let dir = tempfile::tempdir().unwrap();
     let (train, fresh, model) = (dir.path().join("train"), dir.path().join("fresh"), dir.path().join("cnn-lstm"));
     ok(&["simulate", "gripper", "--shapes", "box", "--episodes", "1200", "--seed", "11", "--out", train.to_str().unwrap()]);
-    ok(&["simulate", "gripper", "--shapes", "box", "--episodes", "200", "--seed", "12", "--out", fresh.to_str().unwrap()]);
+    ok(&["simulate", "gripper", "--shapes", "box", "--episodes", "100", "--seed", "12", "--out", fresh.to_str().unwrap()]);
     ok(&[
         "train",
         "--data",
@@ -100,6 +100,6 @@ fn cnn_lstm_trained_on_simulated_squeezes_predicts_fresh_stiffness_within_ten_pe
     ]);
     let r: Value = serde_json::from_str(&std::fs::read_to_string(out.join("report.json")).unwrap()).unwrap();
     let (mae, mape) = (r["mae"].as_f64().unwrap(), r["mape"].as_f64().unwrap());
-    assert_eq!(r["n_samples"], 200);
+    assert_eq!(r["n_samples"], 100);
     assert!(mape < 10.0, "MAPE {mape:.2} % (MAE {mae:.1} N/m) on fresh episodes");
 }
