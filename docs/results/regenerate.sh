@@ -467,7 +467,8 @@ text = [f"# Exported graphs in ONNX Runtime beside Touchstone's fast path\n",
         f"`docs/results/regenerate.sh onnx` on {cpu}, one thread, ONNX Runtime {ort.__version__} (CPU provider):",
         "160 x 6 raw windows (simulated foot-terrain force/torque), models trained 20 epochs on 800 of them.",
         "Latency: one sample per call (the `--batch 1` graph; Touchstone: `bench --model DIR --calls 1000`, the",
-        "standardiser included in both). Throughput: batches of 256 (the dynamic graph).\n", *rows]
+        "standardiser included in both; ONNX Runtime is timed around `InferenceSession.run` from Python, so its",
+        "figures include the binding's few microseconds per call). Throughput: batches of 256 (the dynamic graph).\n", *rows]
 (out / "README.md").write_text("\n".join(text) + "\n")
 print("\n".join(text))
 PY
