@@ -134,10 +134,12 @@ pub fn safetensors_model(model: &TrainedModel) -> Result<Vec<u8>, String> {
     match &model.net {
         Classifier::Haptr(h) => haptr_tensors(&mut t, "", h),
         Classifier::Haptr2(h) => haptr2_tensors(&mut t, h),
-        _ => return Err(format!(
+        _ => {
+            return Err(format!(
             "export --format safetensors: {}: only haptr-* and haptr2-* have a reference PyTorch layout to write (--format onnx exports the others)",
             m.model
-        )),
+        ))
+        }
     }
     let metadata: HashMap<String, String> = [
         ("format", "pt".to_string()),

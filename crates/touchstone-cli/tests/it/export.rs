@@ -44,15 +44,20 @@ fn raw_samples(spec: &str) -> Value {
     )
 }
 
-/// Trains `models` on `train_spec` (few epochs: the check is of the export, not the model),
-/// exports each twice, runs them on `test_spec` in ONNX Runtime and compares with `predict`.
+/// Trains each of `models` on `train_spec` twice — for 3 epochs, and a random one (1 epoch at
+/// learning rate 0: the initial weights) — exports each both ways, runs them on `test_spec` in
+/// ONNX Runtime and compares with `predict`.
 fn check_family(python: &Path, dir: &Path, train_spec: &str, test_spec: &str, models: &[&str], regression: bool) {
+    let runs: Vec<(String, &str)> = models.iter().flat_map(|&m| [(m.to_string(), m), (format!("{m}-random"), m)]).collect();
     let mut graphs = Vec::new();
-    for m in models {
-        let folder = dir.join(m);
+    for (name, m) in &runs {
+        let folder = dir.join(name);
         let f = folder.to_str().unwrap();
-        ok(&["train", "--data", train_spec, "--model", m, "--epochs", "3", "--latency-calls", "1", "--out", f]);
-        let (dynamic, one) = (dir.join(format!("{m}.onnx")), dir.join(format!("{m}-1.onnx")));
+        let budget: &[&str] = if name.ends_with("-random") { &["--epochs", "1", "--lr", "0"] } else { &["--epochs", "3"] };
+        let mut args = vec!["train", "--data", train_spec, "--model", m, "--latency-calls", "1", "--out", f];
+        args.extend_from_slice(budget);
+        ok(&args);
+        let (dynamic, one) = (dir.join(format!("{name}.onnx")), dir.join(format!("{name}-1.onnx")));
         let summary: Value = serde_json::from_str(ok(&["export", "--model", f, "--out", dynamic.to_str().unwrap()]).trim()).unwrap();
         assert_eq!(summary["model"], *m);
         assert_eq!(summary["opset"], 17);
@@ -66,7 +71,8 @@ fn check_family(python: &Path, dir: &Path, train_spec: &str, test_spec: &str, mo
     let o = Command::new(python).args(["-c", RUN_ONNX, job.to_str().unwrap()]).output().unwrap();
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let results: Vec<Value> = serde_json::from_slice(&o.stdout).unwrap();
-    for (m, r) in models.iter().zip(&results) {
+    for ((name, model), r) in runs.iter().zip(&results) {
+        let m = name.as_str();
         let predicted: Vec<Value> = ok(&["predict", "--model", dir.join(m).to_str().unwrap(), "--input", test_spec])
             .lines()
             .map(|l| serde_json::from_str(l).unwrap())
@@ -105,7 +111,7 @@ fn check_family(python: &Path, dir: &Path, train_spec: &str, test_spec: &str, mo
             assert!(worst <= 1e-3 * spread, "{m} batch {batch}: largest difference {worst:.2e} against the outputs' SD {spread:.2e}");
         }
         let meta = &r["metadata"];
-        assert_eq!(meta["touchstone.model"], *m);
+        assert_eq!(meta["touchstone.model"], *model);
         let channels: Value = serde_json::from_str(meta["touchstone.channel_names"].as_str().unwrap()).unwrap();
         assert_eq!(channels, json(&dir.join(m).join("model.json"))["channel_names"]);
         if !regression {
