@@ -3,7 +3,7 @@
 //! `nn.Linear`, `nn.LayerNorm`, `nn.TransformerEncoder` with a final norm, `nn.BatchNorm1d`,
 //! `nn.Conv1d`), so `model.load_state_dict(safetensors.torch.load_file(path))` loads them.
 //!
-//! [`haptr_tensors`] and [`haptr2_tensors`] are the one name table: each PyTorch name is written
+//! `haptr_tensors` and `haptr2_tensors` (below) are the one name table: each PyTorch name is written
 //! once, beside the burn field it comes from and the layout change it needs. PyTorch keeps a
 //! Linear's weight as `[out, in]` (burn: `[in, out]`) and the query, key and value projections
 //! of `nn.MultiheadAttention` packed as `in_proj_weight` `[3·d, d]` (burn: three Linears).
