@@ -272,12 +272,12 @@ fn conv_regressor(g: &mut Graph, x: &str, r: &ConvRegressor, t: usize) -> Result
         h = g.op("Relu", &[&y], vec![]);
         len = l;
     }
-    let axis0 = g.ints("axis0", &[0]);
     let features = match &r.recurrence {
         None => g.op("ReduceMean", &[&h], vec![Attr::Ints("axes", vec![2]), Attr::Int("keepdims", 0)]),
         Some(Recurrence::Stacked(layers)) => {
             let axis1 = g.ints("axis1", &[1]);
             let mut seq = transpose(g, &h, &[2, 0, 1]); // [T', N, F]
+            let axis0 = g.ints("axis0", &[0]);
             let mut last = String::new();
             for l in layers {
                 let (all, final_h) = lstm(g, &seq, l, false).map_err(|e| format!("export --format onnx: {e}"))?;
@@ -287,6 +287,7 @@ fn conv_regressor(g: &mut Graph, x: &str, r: &ConvRegressor, t: usize) -> Result
             g.op("Squeeze", &[&last, &axis0], vec![]) // [N, H]
         }
         Some(Recurrence::Bidirectional(bi)) => {
+            let axis0 = g.ints("axis0", &[0]);
             let seq = transpose(g, &h, &[2, 0, 1]);
             let (_, fwd) = lstm(g, &seq, &bi.forward, false).map_err(|e| format!("export --format onnx: {e}"))?;
             let (_, rev) = lstm(g, &seq, &bi.reverse, true).map_err(|e| format!("export --format onnx: {e}"))?;

@@ -2,33 +2,11 @@
 //! several seeds (BasicMotions: fixed length; JapaneseVowels: variable length, so padded), loss
 //! curves that follow each other, and a checkpoint written by one engine resumed by the other.
 
-use touchstone_data::transform::Standardizer;
-use touchstone_data::{shared, Dataset, Partition};
+use crate::setup::setup;
+use touchstone_data::shared;
 use touchstone_models::batch::Prepared;
 use touchstone_models::train::{train, Engine, RunOptions};
-use touchstone_models::{ModelName, TrainConfig};
-
-struct Setup {
-    cfg: touchstone_models::ModelConfig,
-    tr: Prepared,
-    va: Prepared,
-    te: Prepared,
-}
-
-fn setup(ds: &Dataset, model: &str) -> Setup {
-    let train = ds.subset(&ds.partition_indices(Partition::Train));
-    let test = ds.subset(&ds.partition_indices(Partition::Test));
-    let norm = Standardizer::fit(&train);
-    let seq_len = ds.samples.iter().map(|s| s.signal.len()).max().unwrap();
-    let (a, b): (Vec<usize>, Vec<usize>) = (0..train.len()).partition(|i| i % 5 != 0);
-    let mods = ds.modalities.iter().map(|m| m.channels.clone()).collect();
-    Setup {
-        cfg: ModelName::parse(model).unwrap().config(seq_len, ds.n_channels(), ds.n_classes(), mods),
-        tr: Prepared::new(&train.subset(&a), &norm, seq_len, None).unwrap(),
-        va: Prepared::new(&train.subset(&b), &norm, seq_len, None).unwrap(),
-        te: Prepared::new(&test, &norm, seq_len, None).unwrap(),
-    }
-}
+use touchstone_models::TrainConfig;
 
 fn accuracy(m: &touchstone_models::Classifier, te: &Prepared) -> f64 {
     let xs: Vec<&[f32]> = te.x.iter().map(|v| v.as_slice()).collect();

@@ -7,4 +7,5 @@
 mod baselines;
 mod classical;
 mod engines;
+mod setup;
 mod training;

@@ -1,7 +1,7 @@
 //! Training on real data (BasicMotions): determinism, resumption, model files, bad model files.
 
+use crate::setup::setup;
 use std::path::Path;
-use touchstone_data::transform::Standardizer;
 use touchstone_data::{shared, Dataset, Partition};
 use touchstone_models::batch::Prepared;
 use touchstone_models::train::{train, RunOptions};
@@ -15,27 +15,6 @@ fn basic_motions() -> Option<Dataset> {
 
 fn one_thread() {
     let _ = rayon::ThreadPoolBuilder::new().num_threads(1).build_global();
-}
-
-struct Setup {
-    cfg: touchstone_models::ModelConfig,
-    tr: Prepared,
-    va: Prepared,
-    te: Prepared,
-}
-
-fn setup(ds: &Dataset, model: &str) -> Setup {
-    let train = ds.subset(&ds.partition_indices(Partition::Train));
-    let test = ds.subset(&ds.partition_indices(Partition::Test));
-    let norm = Standardizer::fit(&train);
-    let (a, b): (Vec<usize>, Vec<usize>) = (0..train.len()).partition(|i| i % 5 != 0);
-    let mods = ds.modalities.iter().map(|m| m.channels.clone()).collect();
-    Setup {
-        cfg: ModelName::parse(model).unwrap().config(100, 6, 4, mods),
-        tr: Prepared::new(&train.subset(&a), &norm, 100, None).unwrap(),
-        va: Prepared::new(&train.subset(&b), &norm, 100, None).unwrap(),
-        te: Prepared::new(&test, &norm, 100, None).unwrap(),
-    }
 }
 
 fn test_logits(m: &touchstone_models::Classifier, te: &Prepared) -> Vec<f32> {
