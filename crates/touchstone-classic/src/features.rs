@@ -88,6 +88,38 @@ impl HeadChoice {
 /// paper's "more than about 10,000 training examples").
 pub const SOFTMAX_FROM: usize = 10_000;
 
+/// How a linear head computes its outputs, so that code re-implementing it (the ONNX export)
+/// rounds as it does.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum HeadArithmetic {
+    /// The ridge: features standardised in f64, f64 products summed in f64.
+    F64,
+    /// The Adam-trained heads: features standardised in f32, f32 products summed in f64.
+    F32Products,
+}
+
+/// A fitted linear head's numbers: `output_o = bias_o + Σ_j ((f_j - mean_j) / scale_j) ·
+/// weights[j][o]`, and for a regression head `value = y_mean + y_scale · output_0`.
+#[derive(Debug, Clone)]
+pub struct LinearParts {
+    /// Outputs (classes, at least 2; 1 for a value).
+    pub outputs: usize,
+    /// `[features][outputs]` row-major.
+    pub weights: Vec<f64>,
+    /// One per output.
+    pub bias: Vec<f64>,
+    /// The features' means.
+    pub mean: Vec<f64>,
+    /// The features' scales.
+    pub scale: Vec<f64>,
+    /// How the sum is rounded.
+    pub arithmetic: HeadArithmetic,
+    /// A regression head's target mean (0 for the ridge, which fits the target as given).
+    pub y_mean: f64,
+    /// A regression head's target scale (1 for the ridge).
+    pub y_scale: f64,
+}
+
 /// A fitted linear head.
 #[derive(Debug, Clone)]
 pub enum Head {
@@ -102,6 +134,14 @@ impl Head {
         match self {
             Head::Ridge(r) => r.decision(f),
             Head::Softmax(s) => s.decision(f),
+        }
+    }
+
+    /// Its numbers and arithmetic.
+    pub fn parts(&self) -> LinearParts {
+        match self {
+            Head::Ridge(r) => r.parts(),
+            Head::Softmax(s) => s.parts(),
         }
     }
 
@@ -281,6 +321,14 @@ impl ValueHead {
         match self {
             ValueHead::Ridge(r) => r.predict(f),
             ValueHead::Adam(a) => a.predict(f),
+        }
+    }
+
+    /// Its numbers and arithmetic.
+    pub fn parts(&self) -> LinearParts {
+        match self {
+            ValueHead::Ridge(r) => r.parts(),
+            ValueHead::Adam(a) => a.parts(),
         }
     }
 

@@ -121,6 +121,21 @@ impl AdamLinear {
     fn n_params(&self) -> usize {
         self.weights.nrows() * self.weights.ncols() + self.bias.len()
     }
+
+    fn parts(&self, y_mean: f64, y_scale: f64) -> crate::features::LinearParts {
+        let (p, k) = (self.weights.nrows(), self.weights.ncols());
+        let wide = |v: &[f32]| v.iter().map(|&x| x as f64).collect();
+        crate::features::LinearParts {
+            outputs: k,
+            weights: (0..p).flat_map(|r| (0..k).map(move |c| (r, c))).map(|(r, c)| self.weights[(r, c)] as f64).collect(),
+            bias: wide(&self.bias),
+            mean: wide(&self.mean),
+            scale: wide(&self.scale),
+            arithmetic: crate::features::HeadArithmetic::F32Products,
+            y_mean,
+            y_scale,
+        }
+    }
 }
 
 impl AdamLinear {
@@ -330,6 +345,11 @@ impl SoftmaxClassifier {
         self.linear.outputs(f)
     }
 
+    /// Its numbers and arithmetic.
+    pub fn parts(&self) -> crate::features::LinearParts {
+        self.linear.parts(0.0, 1.0)
+    }
+
     /// Writes the head under `{prefix}.*`.
     pub fn save(&self, st: &mut State, prefix: &str) {
         self.linear.save(st, prefix);
@@ -384,6 +404,11 @@ impl AdamRegressor {
     /// The predicted value of one feature vector, in the target's units.
     pub fn predict(&self, f: &[f32]) -> f64 {
         self.y_mean + self.y_scale * self.linear.outputs(f)[0]
+    }
+
+    /// Its numbers and arithmetic.
+    pub fn parts(&self) -> crate::features::LinearParts {
+        self.linear.parts(self.y_mean, self.y_scale)
     }
 
     /// Learned weights and biases.

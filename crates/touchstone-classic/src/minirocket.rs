@@ -14,8 +14,10 @@ use serde::{Deserialize, Serialize};
 use touchstone_data::learn::{Fit, FitRegressor};
 use touchstone_data::{DataError, Dataset, Result, Signal};
 
-const KERNEL_LEN: usize = 9;
-const N_KERNELS: usize = 84;
+/// The kernels' length.
+pub const KERNEL_LEN: usize = 9;
+/// Kernels per dilation.
+pub const N_KERNELS: usize = 84;
 
 /// MiniRocket (Dempster et al., 2021): 84 fixed kernels at several dilations, biases from training quantiles, PPV features.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -39,7 +41,7 @@ impl Default for MiniRocket {
 
 /// The positions of the three 2-weights of each of the 84 kernels (all 3-subsets of 0..9, in
 /// lexicographic order as `itertools.combinations`).
-fn kernel_indices() -> Vec<[usize; 3]> {
+pub fn kernel_indices() -> Vec<[usize; 3]> {
     let mut v = Vec::with_capacity(N_KERNELS);
     for a in 0..KERNEL_LEN {
         for b in a + 1..KERNEL_LEN {
@@ -189,7 +191,32 @@ impl Transform {
     }
 }
 
+/// A fitted MiniROCKET transform's numbers, for code that re-implements it (the ONNX export).
+/// Feature `f` of (dilation `i`, kernel `k`, bias `b`) is the fraction of steps where the
+/// kernel's response, summed over its channels in the listed order, exceeds `biases[f]`; over
+/// the whole (zero-padded) response when `i + k` is even or the series is no longer than
+/// `2 · 4 · d`, else over the steps `4d..T - 4d`. The response on one channel is
+/// `alpha + 3 · ((s_a + s_b) + s_c)`, where `s_j` is the series shifted by `(j - 4) · d` (zeros
+/// beyond its ends), `alpha = -s_0 - s_1 - … - s_8` summed in that order, and `a, b, c` the
+/// kernel's [`kernel_indices`].
+#[derive(Debug, Clone)]
+pub struct MiniRocketParts<'a> {
+    /// The dilations.
+    pub dilations: &'a [usize],
+    /// Biases (features) per (dilation, kernel) pair, one count per dilation.
+    pub per_dilation: &'a [usize],
+    /// Channels of each (dilation, kernel) pair, dilation-major.
+    pub channels: &'a [Vec<usize>],
+    /// Every feature's bias, in feature order (dilation, kernel, bias).
+    pub biases: &'a [f32],
+}
+
 impl Transform {
+    /// Its numbers.
+    pub fn parts(&self) -> MiniRocketParts<'_> {
+        MiniRocketParts { dilations: &self.dilations, per_dilation: &self.per_dilation, channels: &self.channels, biases: &self.biases }
+    }
+
     /// (dilation, kernel) combinations: 84 per dilation.
     pub fn n_kernels(&self) -> usize {
         self.channels.len()

@@ -83,6 +83,20 @@ impl Linear {
 }
 
 impl Linear {
+    fn parts(&self) -> crate::features::LinearParts {
+        let (p, k) = (self.weights.nrows(), self.weights.ncols());
+        crate::features::LinearParts {
+            outputs: k,
+            weights: (0..p).flat_map(|r| (0..k).map(move |c| (r, c))).map(|(r, c)| self.weights[(r, c)]).collect(),
+            bias: self.intercept.clone(),
+            mean: self.mean.clone(),
+            scale: self.scale.clone(),
+            arithmetic: crate::features::HeadArithmetic::F64,
+            y_mean: 0.0,
+            y_scale: 1.0,
+        }
+    }
+
     /// Writes the head under `{prefix}.*`: weights `[outputs × features]` (one output's
     /// weights contiguous), intercepts, the features' standardisation and α.
     fn save(&self, st: &mut State, prefix: &str) {
@@ -140,6 +154,11 @@ impl RidgeClassifier {
     /// Decision values of one feature vector.
     pub fn decision(&self, f: &[f32]) -> Vec<f64> {
         self.linear.decision(f)
+    }
+
+    /// Its numbers and arithmetic.
+    pub fn parts(&self) -> crate::features::LinearParts {
+        self.linear.parts()
     }
 
     /// Writes the head under `{prefix}.*`.
@@ -200,6 +219,11 @@ impl RidgeRegressor {
     /// The predicted value of one feature vector.
     pub fn predict(&self, f: &[f32]) -> f64 {
         self.linear.decision(f)[0]
+    }
+
+    /// Its numbers and arithmetic.
+    pub fn parts(&self) -> crate::features::LinearParts {
+        self.linear.parts()
     }
 
     /// Learned weights and biases.

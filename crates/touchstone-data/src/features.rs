@@ -116,7 +116,9 @@ impl Spectrogram {
         }
     }
 
-    fn taper_weights(&self) -> Vec<f32> {
+    /// The taper's `window` weights, as every frame is multiplied by them (also what an exported
+    /// ONNX graph folds into its DFT kernels).
+    pub fn taper_weights(&self) -> Vec<f32> {
         let n = self.window;
         if n == 1 {
             return vec![1.0];

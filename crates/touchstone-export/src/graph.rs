@@ -85,18 +85,37 @@ impl Graph {
         name
     }
 
+    /// A double initialiser of shape `dims` (the classical heads compute in f64).
+    pub fn doubles(&mut self, hint: &str, dims: &[usize], data: Vec<f64>) -> String {
+        assert_eq!(dims.iter().product::<usize>(), data.len(), "{hint}: {dims:?} does not hold {} values", data.len());
+        let name = self.fresh(hint);
+        let mut t = TensorProto::new();
+        t.name = name.clone();
+        t.data_type = DataType::DOUBLE as i32;
+        t.dims = dims.iter().map(|&d| d as i64).collect();
+        t.raw_data = data.iter().flat_map(|v| v.to_le_bytes()).collect();
+        self.initializers.push(t);
+        name
+    }
+
     /// A one-value float initialiser (a scalar, broadcast by the elementwise ops).
     pub fn scalar(&mut self, hint: &str, v: f32) -> String {
         self.floats(hint, &[], vec![v])
     }
 
-    /// An int64 initialiser (shapes, axes, indices).
+    /// A one-dimensional int64 initialiser (shapes, axes, indices).
     pub fn ints(&mut self, hint: &str, data: &[i64]) -> String {
+        self.ints_shaped(hint, &[data.len()], data)
+    }
+
+    /// An int64 initialiser of shape `dims` (an empty `dims`: a scalar).
+    pub fn ints_shaped(&mut self, hint: &str, dims: &[usize], data: &[i64]) -> String {
+        assert_eq!(dims.iter().product::<usize>(), data.len(), "{hint}: {dims:?} does not hold {} values", data.len());
         let name = self.fresh(hint);
         let mut t = TensorProto::new();
         t.name = name.clone();
         t.data_type = DataType::INT64 as i32;
-        t.dims = vec![data.len() as i64];
+        t.dims = dims.iter().map(|&d| d as i64).collect();
         t.raw_data = data.iter().flat_map(|v| v.to_le_bytes()).collect();
         self.initializers.push(t);
         name

@@ -4,8 +4,8 @@
 use crate::graph::{Attr, Graph};
 use burn::module::Param;
 use burn::nn::activation::Activation;
-use burn::nn::conv::Conv1d;
-use burn::nn::{BatchNorm, LayerNorm, Linear, Lstm, PaddingConfig1d};
+use burn::nn::conv::{Conv1d, Conv2d};
+use burn::nn::{BatchNorm, LayerNorm, Linear, Lstm, PaddingConfig1d, PaddingConfig2d};
 use burn::tensor::Tensor;
 
 /// burn's LayerNorm epsilon: its field is private, and every LayerNorm here is built with the
@@ -53,17 +53,19 @@ pub fn batch_norm(g: &mut Graph, x: &str, bn: &BatchNorm) -> String {
     g.op("BatchNormalization", &[x, &scale, &bias, &mean, &var], vec![Attr::Float("epsilon", bn.epsilon as f32)])
 }
 
-/// burn's `Same` padding of one axis (its arithmetic: dilation ignored, as burn does) or the
-/// explicit (start, end).
+/// burn's `Same` padding of one axis (its arithmetic: dilation ignored, as burn does).
+fn same_padding(size: usize, k: usize, stride: usize) -> (usize, usize) {
+    let out = size.div_ceil(stride);
+    let total = if out > 0 { ((out - 1) * stride + k).saturating_sub(size) } else { 0 };
+    (total / 2, total - total / 2)
+}
+
+/// The (start, end) padding of a 1-D convolution.
 fn pads_1d(p: &PaddingConfig1d, size: usize, k: usize, stride: usize) -> (usize, usize) {
     match p {
         PaddingConfig1d::Valid => (0, 0),
         PaddingConfig1d::Explicit(a, b) => (*a, *b),
-        PaddingConfig1d::Same => {
-            let out = size.div_ceil(stride);
-            let total = if out > 0 { ((out - 1) * stride + k).saturating_sub(size) } else { 0 };
-            (total / 2, total - total / 2)
-        }
+        PaddingConfig1d::Same => same_padding(size, k, stride),
     }
 }
 
@@ -88,6 +90,35 @@ pub fn conv1d(g: &mut Graph, x: &str, c: &Conv1d, len: usize) -> (String, usize)
     };
     let span = c.dilation * (c.kernel_size - 1) + 1;
     (y, (len + a + b - span) / c.stride + 1)
+}
+
+/// A 2-D convolution of `x` `[N, C, H, W]` (`size`: H, W); returns the output and its size.
+pub fn conv2d(g: &mut Graph, x: &str, c: &Conv2d, size: [usize; 2]) -> (String, [usize; 2]) {
+    let dims = c.weight.val().dims();
+    let w = g.floats("conv2d_w", &dims, param(&c.weight));
+    let ((top, bottom), (left, right)) = match &c.padding {
+        PaddingConfig2d::Valid => ((0, 0), (0, 0)),
+        // burn's order: top, left, bottom, right.
+        PaddingConfig2d::Explicit(t, l, b, r) => ((*t, *b), (*l, *r)),
+        PaddingConfig2d::Same => (same_padding(size[0], c.kernel_size[0], c.stride[0]), same_padding(size[1], c.kernel_size[1], c.stride[1])),
+    };
+    let attrs = vec![
+        Attr::Ints("kernel_shape", c.kernel_size.iter().map(|&k| k as i64).collect()),
+        Attr::Ints("strides", c.stride.iter().map(|&s| s as i64).collect()),
+        Attr::Ints("dilations", c.dilation.iter().map(|&d| d as i64).collect()),
+        // ONNX's order: every axis's start, then every axis's end.
+        Attr::Ints("pads", vec![top as i64, left as i64, bottom as i64, right as i64]),
+        Attr::Int("group", c.groups as i64),
+    ];
+    let y = match &c.bias {
+        Some(bias) => {
+            let bias = g.floats("conv2d_b", &[dims[0]], param(bias));
+            g.op("Conv", &[x, &w, &bias], attrs)
+        }
+        None => g.op("Conv", &[x, &w], attrs),
+    };
+    let out = |axis: usize, pad: usize| (size[axis] + pad - (c.dilation[axis] * (c.kernel_size[axis] - 1) + 1)) / c.stride[axis] + 1;
+    (y, [out(0, top + bottom), out(1, left + right)])
 }
 
 /// The exact (erf) GELU burn uses: `x · (1 + erf(x / √2)) / 2` (opset 17 has no `Gelu`).

@@ -12,6 +12,7 @@
 // Every public item is documented (the docs are the API reference: docs.rs, `cargo doc`).
 #![deny(missing_docs)]
 
+pub mod classical;
 pub mod graph;
 pub mod layers;
 pub mod onnx;
@@ -53,11 +54,16 @@ pub fn export(model_dir: &Path, format: Format, batch: Batch, out: &Path) -> Res
     let model = match AnyModel::load(model_dir).map_err(|e| e.to_string())? {
         AnyModel::Deep(m) => m,
         AnyModel::Classical(m) => {
-            return Err(format!(
-                "export: {}: `{}` is a classical method; --format onnx exports the deep models (MiniROCKET is not lowered yet)",
-                model_dir.display(),
-                m.manifest.model
-            ))
+            if format != Format::Onnx {
+                return Err(format!(
+                    "export: {}: `{}` is a classical method; --format safetensors holds the deep models' weights (use --format onnx)",
+                    model_dir.display(),
+                    m.manifest.model
+                ));
+            }
+            let (bytes, summary) = classical::classical_onnx_model(&m, batch)?;
+            touchstone_data::io::write_atomic(out, &bytes).map_err(|e| e.to_string())?;
+            return Ok(serde_json::to_value(summary).expect("plain values serialise"));
         }
     };
     let (bytes, summary) = match format {

@@ -3,11 +3,13 @@
 //! class probabilities (or the value in the target's units).
 
 use crate::graph::{Attr, Dim, Graph};
-use crate::layers::{batch_norm, conv1d, gelu, layer_norm, linear, lstm, reshape, transpose};
+use crate::layers::{batch_norm, conv1d, conv2d, gelu, layer_norm, linear, lstm, reshape, transpose};
 use burn::nn::activation::Activation;
 use burn::nn::transformer::TransformerEncoder;
 use onnx_protobuf::{Message, ModelProto, OperatorSetIdProto, StringStringEntryProto};
+use touchstone_models::artifact::FeatureInput;
 use touchstone_models::haptr::{Haptr, Haptr2};
+use touchstone_models::spectro::SpectrogramCnn;
 use touchstone_models::stiffness::{ConvRegressor, Recurrence};
 use touchstone_models::tcn::{CnnRnn, Recurrent, Tcn};
 use touchstone_models::{Classifier, TrainedModel};
@@ -37,7 +39,7 @@ impl Batch {
         }
     }
 
-    fn dim(self) -> Dim {
+    pub(crate) fn dim(self) -> Dim {
         match self {
             Batch::One => Dim::Fixed(1),
             Batch::Dynamic => Dim::Named("batch"),
@@ -60,11 +62,13 @@ pub struct OnnxSummary {
     pub channel_names: Vec<String>,
     /// The classes of `probabilities`, in order (empty for a regressor).
     pub class_names: Vec<String>,
+    /// The feature front-end inside the graph (`--features`), described; `None` without one.
+    pub front_end: Option<String>,
     /// Exported graph size in bytes.
     pub bytes: usize,
 }
 
-fn shape_text(dims: &[Dim]) -> Vec<String> {
+pub(crate) fn shape_text(dims: &[Dim]) -> Vec<String> {
     dims.iter()
         .map(|d| match d {
             Dim::Fixed(n) => n.to_string(),
@@ -79,36 +83,49 @@ pub fn onnx_model(model: &TrainedModel, batch: Batch) -> Result<(Vec<u8>, OnnxSu
     let m = &model.manifest;
     let name = m.model.as_str();
     let refuse = |why: &str| Err(format!("export --format onnx: {name}: {why}"));
-    if m.features.is_some() {
-        return refuse("a model with a feature front-end (--features) is not exported yet");
-    }
     if !m.streams.is_empty() {
         return refuse("a model that reads streams at their own rates is not exported yet");
     }
     if m.multi_label {
         return refuse("a multi-label model is not exported yet");
     }
-    let (t, c) = (model.seq_len(), m.channel_names.len());
+    // Raw steps and channels in; the network's steps after the front-end.
+    let (t_raw, c_raw) = (model.seq_len(), m.channel_names.len());
+    let (t, c) = model.net_input();
     let mut g = Graph::default();
+    let features = match &m.features {
+        Some(f) => {
+            let (spectra, frames) = spectrogram(&mut g, "signal", f, &m.channel_names)?;
+            if frames != t {
+                return refuse(&format!("the front-end makes {frames} frames of {t_raw} raw steps, the network reads {t}"));
+            }
+            spectra
+        }
+        None => "signal".to_string(),
+    };
     // The standardiser, as predict applies it: (v - mean) / sd per channel, in f32.
     let mean = g.floats("channel_mean", &[c], m.standardizer.mean.clone());
     let sd = g.floats("channel_sd", &[c], m.standardizer.std.clone());
-    let centred = g.op("Sub", &["signal", &mean], vec![]);
+    let centred = g.op("Sub", &[&features, &mean], vec![]);
     let x = g.op("Div", &[&centred, &sd], vec![]);
     let b = batch.dim();
     let mut outputs = Vec::new();
-    let logits = match &model.net {
-        Classifier::Haptr(h) => haptr(&mut g, &x, h, t)?,
-        Classifier::Haptr2(h) => {
-            let (logits, n_mod) = haptr2(&mut g, &x, h, t)?;
-            outputs.push(("modality_weights".to_string(), vec![b.clone(), Dim::Fixed(t), Dim::Fixed(n_mod)]));
-            logits
-        }
-        Classifier::Conv(r) => conv_regressor(&mut g, &x, r, t)?,
-        Classifier::Tcn(n) => tcn(&mut g, &x, n, t),
-        Classifier::CnnRnn(n) => cnn_rnn(&mut g, &x, n, t)?,
-        _ => return refuse("this family is not lowered to ONNX yet (exported: haptr-*, haptr2-*, tcn-*, cnn-rnn, cnn, cnn-lstm, cnn-bilstm)"),
-    };
+    let logits =
+        match &model.net {
+            Classifier::Haptr(h) => haptr(&mut g, &x, h, t)?,
+            Classifier::Haptr2(h) => {
+                let (logits, n_mod) = haptr2(&mut g, &x, h, t)?;
+                outputs.push(("modality_weights".to_string(), vec![b.clone(), Dim::Fixed(t), Dim::Fixed(n_mod)]));
+                logits
+            }
+            Classifier::Conv(r) => conv_regressor(&mut g, &x, r, t)?,
+            Classifier::Tcn(n) => tcn(&mut g, &x, n, t),
+            Classifier::CnnRnn(n) => cnn_rnn(&mut g, &x, n, t)?,
+            Classifier::SpectrogramCnn(n) => spectrogram_cnn(&mut g, &x, n, t),
+            _ => return refuse(
+                "this family is not lowered to ONNX yet (exported: haptr-*, haptr2-*, tcn-*, cnn-rnn, cnn, cnn-lstm, cnn-bilstm, cnn-spectrogram)",
+            ),
+        };
     match m.target_scale {
         // A regressor: the standard-unit output back in the target's units.
         Some(scale) => {
@@ -123,7 +140,7 @@ pub fn onnx_model(model: &TrainedModel, batch: Batch) -> Result<(Vec<u8>, OnnxSu
             outputs.insert(0, ("probabilities".to_string(), vec![b.clone(), Dim::Fixed(m.class_names.len())]));
         }
     }
-    let inputs = vec![("signal".to_string(), vec![b, Dim::Fixed(t), Dim::Fixed(c)])];
+    let inputs = vec![("signal".to_string(), vec![b, Dim::Fixed(t_raw), Dim::Fixed(c_raw)])];
     let graph = g.finish(name, &inputs, &outputs);
     let mut summary = OnnxSummary {
         model: name.to_string(),
@@ -132,8 +149,38 @@ pub fn onnx_model(model: &TrainedModel, batch: Batch) -> Result<(Vec<u8>, OnnxSu
         outputs: outputs.iter().map(|(n, d)| (n.clone(), shape_text(d))).collect(),
         channel_names: m.channel_names.clone(),
         class_names: if m.target_scale.is_some() { Vec::new() } else { m.class_names.clone() },
+        front_end: m.features.as_ref().map(|f| f.front_end.describe()),
         bytes: 0,
     };
+    let doc = format!(
+        "{name}: input `signal` holds raw rows (the standardiser{} is inside the graph), exactly {t_raw} steps of {c_raw} channels; \
+         a shorter recording is padded by the caller with each channel's training mean",
+        if m.features.is_some() { " and the feature front-end" } else { "" }
+    );
+    let mut extra = Vec::new();
+    if let Some(f) = &m.features {
+        // The front-end's parameters as model.json holds them, and the standardiser's channels
+        // (the front-end's outputs, which `channel_names` are not).
+        extra.push(("touchstone.front_end", crate::json(&f.front_end)));
+        if let Ok(layout) = f.front_end.layout(&m.channel_names, &[]) {
+            extra.push(("touchstone.feature_names", crate::json(&layout.channel_names)));
+        }
+    }
+    let standardizer = (&m.standardizer, t_raw, m.data_spec.as_str());
+    let bytes = encode(graph, &mut summary, doc, standardizer, extra)?;
+    Ok((bytes, summary))
+}
+
+/// The model file around `graph`: opset, producer, `doc`, and the `metadata_props` a caller
+/// needs to feed it (the summary's names and shapes, `seq_len`, the standardiser, the data spec,
+/// then `extra`), all as JSON text. Sets the summary's size.
+pub(crate) fn encode(
+    graph: onnx_protobuf::GraphProto,
+    summary: &mut OnnxSummary,
+    doc: String,
+    (standardizer, seq_len, data_spec): (&touchstone_data::transform::Standardizer, usize, &str),
+    extra: Vec<(&str, String)>,
+) -> Result<Vec<u8>, String> {
     let mut proto = ModelProto::new();
     proto.ir_version = IR_VERSION;
     let mut opset = OperatorSetIdProto::new();
@@ -141,40 +188,94 @@ pub fn onnx_model(model: &TrainedModel, batch: Batch) -> Result<(Vec<u8>, OnnxSu
     proto.opset_import = vec![opset];
     proto.producer_name = "touchstone".into();
     proto.producer_version = env!("CARGO_PKG_VERSION").into();
-    proto.doc_string = format!(
-        "{name}: input `signal` holds raw rows (the standardiser is inside the graph), exactly {t} steps of {c} channels; \
-         a shorter recording is padded by the caller with each channel's training mean"
-    );
+    proto.doc_string = doc;
     proto.graph = Some(graph).into();
-    proto.metadata_props = metadata(&summary, model);
-    let bytes = proto.write_to_bytes().map_err(|e| format!("export --format onnx: {name}: encoding the graph: {e}"))?;
-    summary.bytes = bytes.len();
-    Ok((bytes, summary))
-}
-
-/// The graph's `metadata_props`: every value a caller needs to feed it, as JSON text.
-fn metadata(s: &OnnxSummary, model: &TrainedModel) -> Vec<StringStringEntryProto> {
-    let m = &model.manifest;
+    let s = &*summary;
     let entries: Vec<(&str, String)> = vec![
         ("touchstone.model", s.model.clone()),
         ("touchstone.inputs", crate::json(&s.inputs)),
         ("touchstone.outputs", crate::json(&s.outputs)),
         ("touchstone.channel_names", crate::json(&s.channel_names)),
         ("touchstone.class_names", crate::json(&s.class_names)),
-        ("touchstone.seq_len", model.seq_len().to_string()),
-        ("touchstone.channel_mean", crate::json(&m.standardizer.mean)),
-        ("touchstone.channel_sd", crate::json(&m.standardizer.std)),
-        ("touchstone.data_spec", m.data_spec.clone()),
+        ("touchstone.seq_len", seq_len.to_string()),
+        ("touchstone.channel_mean", crate::json(&standardizer.mean)),
+        ("touchstone.channel_sd", crate::json(&standardizer.std)),
+        ("touchstone.data_spec", data_spec.to_string()),
     ];
-    entries
+    proto.metadata_props = entries
         .into_iter()
+        .chain(extra)
         .map(|(k, v)| {
             let mut e = StringStringEntryProto::new();
             e.key = k.into();
             e.value = v;
             e
         })
-        .collect()
+        .collect();
+    let bytes = proto.write_to_bytes().map_err(|e| format!("export --format onnx: {}: encoding the graph: {e}", s.model))?;
+    summary.bytes = bytes.len();
+    Ok(bytes)
+}
+
+/// The spectrogram front-end (`touchstone_data::features`) on raw `x` `[N, T, C]`. Each chosen
+/// channel's frames (`window` steps every `hop`) are one strided grouped `Conv` whose kernels
+/// are the DFT's cosine and sine rows times the taper and the single-sided amplitude scale
+/// (`2 / N`, `1 / N` at DC and Nyquist); the magnitude is √(re² + im²), then `ln(a + 1e-6)` with
+/// `log=true`. (opset 17's `DFT` gives the same numbers but runtimes implement it unevenly; a
+/// convolution is what every runtime and accelerator runs.) Returns `[N, frames, P·bins]`, bins
+/// fastest as the front-end lays them out, and the frame count.
+fn spectrogram(g: &mut Graph, x: &str, f: &FeatureInput, names: &[String]) -> Result<(String, usize), String> {
+    let layout = f.front_end.layout(names, &[]).map_err(|e| format!("export --format onnx: {e}"))?;
+    let sp = f.front_end.spectrogram();
+    let (n, bins, p) = (sp.window, sp.bins(), layout.inputs.len());
+    let frames = sp.frames(f.input_len);
+    let taper = sp.taper_weights();
+    let mut basis = Vec::with_capacity(p * 2 * bins * n);
+    for _ in 0..p {
+        for part in 0..2 {
+            for b in 0..bins {
+                let double = b != 0 && !(n % 2 == 0 && b == n / 2);
+                let scale = if double { 2.0 } else { 1.0 } / n as f64;
+                for (i, &w) in taper.iter().enumerate() {
+                    let angle = 2.0 * std::f64::consts::PI * ((b * i) % n) as f64 / n as f64;
+                    let wave = if part == 0 { angle.cos() } else { angle.sin() };
+                    basis.push((w as f64 * wave * scale) as f32);
+                }
+            }
+        }
+    }
+    let idx = g.ints("spectrogram_channels", &layout.inputs.iter().map(|&c| c as i64).collect::<Vec<_>>());
+    let chosen = g.op("Gather", &[x, &idx], vec![Attr::Int("axis", 2)]); // [N, T, P]
+    let chosen = transpose(g, &chosen, &[0, 2, 1]); // [N, P, T]
+    let w = g.floats("dft_basis", &[p * 2 * bins, 1, n], basis);
+    let attrs = vec![Attr::Ints("kernel_shape", vec![n as i64]), Attr::Ints("strides", vec![sp.hop as i64]), Attr::Int("group", p as i64)];
+    let parts = g.op("Conv", &[&chosen, &w], attrs); // [N, P·2·bins, frames]
+    let parts = reshape(g, &parts, &[0, p as i64, 2, bins as i64, frames as i64]);
+    let squares = g.op("Mul", &[&parts, &parts], vec![]);
+    let axis = g.ints("axis2", &[2]);
+    let power = g.op("ReduceSum", &[&squares, &axis], vec![Attr::Int("keepdims", 0)]); // [N, P, bins, frames]
+    let mut amplitude = g.op("Sqrt", &[&power], vec![]);
+    if sp.log {
+        let eps = g.scalar("log_eps", 1e-6);
+        let shifted = g.op("Add", &[&amplitude, &eps], vec![]);
+        amplitude = g.op("Log", &[&shifted], vec![]);
+    }
+    let flat = reshape(g, &amplitude, &[0, (p * bins) as i64, frames as i64]);
+    Ok((transpose(g, &flat, &[0, 2, 1]), frames))
+}
+
+/// Vulpi et al.'s spectrogram CNN on standardised `x` `[N, frames, sensors·bins]`: the image
+/// `[N, sensors, bins, frames]`, a 1×1 convolution, BatchNorm, a `k×k` "same" convolution,
+/// ReLU, flattened (filter, bin, frame), the linear layer.
+fn spectrogram_cnn(g: &mut Graph, x: &str, n: &SpectrogramCnn, t: usize) -> String {
+    let img = reshape(g, x, &[0, t as i64, n.sensors as i64, n.bins as i64]);
+    let img = transpose(g, &img, &[0, 2, 3, 1]);
+    let (h, size) = conv2d(g, &img, &n.mix, [n.bins, t]);
+    let h = batch_norm(g, &h, &n.norm);
+    let (h, _) = conv2d(g, &h, &n.conv, size);
+    let h = g.op("Relu", &[&h], vec![]);
+    let flat = reshape(g, &h, &[0, -1]);
+    linear(g, &flat, &n.out)
 }
 
 /// burn's post-norm TransformerEncoder (self-attention, GELU feed-forward), layer by layer.

@@ -27,9 +27,13 @@ for g in job["graphs"]:
     by_batch = {}
     by_batch["1"] = np.concatenate([one.run([out], {"signal": x[i:i + 1]})[0] for i in range(len(x))])
     by_batch["7"] = np.concatenate([dyn.run([out], {"signal": x[i:i + 7]})[0] for i in range(0, len(x), 7)])
-    reps = -(-256 // len(x))
-    big = np.concatenate([x] * reps)[:256]
-    by_batch["256"] = dyn.run([out], {"signal": big})[0][: len(x)]
+    # Whole batches of 256: a shorter last one is filled up with its own samples repeated.
+    chunks = []
+    for i in range(0, len(x), 256):
+        part = x[i:i + 256]
+        big = np.concatenate([part] * -(-256 // len(part)))[:256]
+        chunks.append(dyn.run([out], {"signal": big})[0][: len(part)])
+    by_batch["256"] = np.concatenate(chunks)
     meta = dyn.get_modelmeta().custom_metadata_map
     shapes = {i.name: i.shape for i in dyn.get_inputs() + dyn.get_outputs()}
     result.append({k: v.tolist() for k, v in by_batch.items()} | {"metadata": meta, "shapes": shapes})
@@ -44,18 +48,31 @@ fn raw_samples(spec: &str) -> Value {
     )
 }
 
-/// Trains each of `models` on `train_spec` twice — for 3 epochs, and a random one (1 epoch at
-/// learning rate 0: the initial weights) — exports each both ways, runs them on `test_spec` in
-/// ONNX Runtime and compares with `predict`.
-fn check_family(python: &Path, dir: &Path, train_spec: &str, test_spec: &str, models: &[&str], regression: bool) {
-    let runs: Vec<(String, &str)> = models.iter().flat_map(|&m| [(m.to_string(), m), (format!("{m}-random"), m)]).collect();
+/// Trains each of `models` (a name and its extra `train` flags) on `train_spec` twice — for 3
+/// epochs, and a random one (1 epoch at learning rate 0: the initial weights) — exports each
+/// both ways, runs them on `test_spec` in ONNX Runtime and compares with `predict`. MiniROCKET
+/// is fitted once (it has no epochs, and nothing random to leave untrained).
+fn check_family(python: &Path, dir: &Path, train_spec: &str, test_spec: &str, models: &[(&str, &[&str])], regression: bool) {
+    let classical = |m: &str| m.starts_with("minirocket");
+    let runs: Vec<(String, &str, &[&str])> = models
+        .iter()
+        .flat_map(|&(m, extra)| {
+            let random = (!classical(m)).then(|| (format!("{m}-random"), m, extra));
+            std::iter::once((m.to_string(), m, extra)).chain(random)
+        })
+        .collect();
     let mut graphs = Vec::new();
-    for (name, m) in &runs {
+    for (name, m, extra) in &runs {
         let folder = dir.join(name);
         let f = folder.to_str().unwrap();
-        let budget: &[&str] = if name.ends_with("-random") { &["--epochs", "1", "--lr", "0"] } else { &["--epochs", "3"] };
+        let budget: &[&str] = match name {
+            _ if classical(m) => &[],
+            _ if name.ends_with("-random") => &["--epochs", "1", "--lr", "0"],
+            _ => &["--epochs", "3"],
+        };
         let mut args = vec!["train", "--data", train_spec, "--model", m, "--latency-calls", "1", "--out", f];
         args.extend_from_slice(budget);
+        args.extend_from_slice(extra);
         ok(&args);
         let (dynamic, one) = (dir.join(format!("{name}.onnx")), dir.join(format!("{name}-1.onnx")));
         let summary: Value = serde_json::from_str(ok(&["export", "--model", f, "--out", dynamic.to_str().unwrap()]).trim()).unwrap();
@@ -71,7 +88,7 @@ fn check_family(python: &Path, dir: &Path, train_spec: &str, test_spec: &str, mo
     let o = Command::new(python).args(["-c", RUN_ONNX, job.to_str().unwrap()]).output().unwrap();
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let results: Vec<Value> = serde_json::from_slice(&o.stdout).unwrap();
-    for ((name, model), r) in runs.iter().zip(&results) {
+    for ((name, model, _), r) in runs.iter().zip(&results) {
         let m = name.as_str();
         let predicted: Vec<Value> = ok(&["predict", "--model", dir.join(m).to_str().unwrap(), "--input", test_spec])
             .lines()
@@ -243,7 +260,7 @@ fn exported_classifiers_give_predicts_probabilities_in_onnx_runtime() {
     let bm = d.join("BasicMotions");
     let train = format!("ts:{}?modalities=acc:0-2,gyro:3-5", bm.display());
     let test = format!("ts:{}?modalities=acc:0-2,gyro:3-5", bm.join("BasicMotions_TEST.ts").display());
-    check_family(&python, dir.path(), &train, &test, &["haptr-light", "haptr2-light", "tcn-light", "cnn-rnn"], false);
+    check_family(&python, dir.path(), &train, &test, &[("haptr-light", &[]), ("haptr2-light", &[]), ("tcn-light", &[]), ("cnn-rnn", &[])], false);
 }
 
 #[test]
@@ -253,7 +270,41 @@ fn exported_stiffness_regressors_give_predicts_values_in_onnx_runtime() {
     let covid = d.join("Covid3Month");
     let train = format!("ts:{}", covid.display());
     let test = format!("ts:{}", covid.join("Covid3Month_TEST.ts").display());
-    check_family(&python, dir.path(), &train, &test, &["cnn", "cnn-lstm", "cnn-bilstm"], true);
+    check_family(&python, dir.path(), &train, &test, &[("cnn", &[]), ("cnn-lstm", &[]), ("cnn-bilstm", &[])], true);
+}
+
+/// The spectrogram front-end inside the graph, on the wheeled-robot terrain set (10 channels at
+/// 50 Hz, 1.7 s windows): HAPTR2 on the published front-end (its modalities are the IMU's and
+/// the wheels' bins), the spectrogram CNN on a Hann-tapered one with an even frame (so a
+/// Nyquist bin). The test windows start at other times than the training windows. (`log=true`
+/// exports too, but there a bin of near-zero amplitude differs between the FFT and the graph's
+/// DFT by rounding the logarithm magnifies: up to 2.4e-4 in a probability on this set.)
+#[test]
+fn exported_spectrogram_models_give_predicts_probabilities_in_onnx_runtime() {
+    let (Some(d), Some(python)) = (shared(), python_with(&["onnx", "onnxruntime", "numpy"])) else { return };
+    let dir = tempfile::tempdir().unwrap();
+    let root = d.join("vulpi_terrain");
+    let train = format!("vulpi:{}?stride=1.7", root.display());
+    let test = format!("vulpi:{}?stride=2.9", root.display());
+    let models: &[(&str, &[&str])] =
+        &[("haptr2-light", &["--features", "spectrogram"]), ("cnn-spectrogram", &["--features", "spectrogram:window=16,hop=8,taper=hann"])];
+    check_family(&python, dir.path(), &train, &test, models, false);
+}
+
+/// MiniROCKET's transform and heads: the ridge (one-hot probabilities: the same class for every
+/// test sample) and the Adam-trained softmax head on BasicMotions, the ridge regressor on
+/// Covid3Month. A feature is a count of responses above a bias, so any response computed in
+/// another order would show as a flipped class or a changed value.
+#[test]
+fn exported_minirocket_gives_predicts_probabilities_and_values_in_onnx_runtime() {
+    let (Some(d), Some(python)) = (shared(), python_with(&["onnx", "onnxruntime", "numpy"])) else { return };
+    let dir = tempfile::tempdir().unwrap();
+    let bm = d.join("BasicMotions");
+    let (train, test) = (format!("ts:{}", bm.display()), format!("ts:{}", bm.join("BasicMotions_TEST.ts").display()));
+    check_family(&python, &dir.path().join("classes"), &train, &test, &[("minirocket", &[]), ("minirocket-softmax", &[])], false);
+    let covid = d.join("Covid3Month");
+    let (train, test) = (format!("ts:{}", covid.display()), format!("ts:{}", covid.join("Covid3Month_TEST.ts").display()));
+    check_family(&python, &dir.path().join("values"), &train, &test, &[("minirocket", &[])], true);
 }
 
 #[test]
@@ -264,8 +315,14 @@ fn export_refuses_what_it_cannot_write_in_one_line_and_leaves_no_file() {
     let out = dir.path().join("m.onnx");
     let o = out.to_str().unwrap();
     let classical = dir.path().join("rocket");
-    ok(&["train", "--data", &spec, "--model", "minirocket", "--out", classical.to_str().unwrap()]);
-    assert!(fails(&["export", "--model", classical.to_str().unwrap(), "--out", o]).contains("is a classical method"));
+    ok(&["train", "--data", &spec, "--model", "rocket", "--out", classical.to_str().unwrap()]);
+    assert!(fails(&["export", "--model", classical.to_str().unwrap(), "--out", o]).contains("only MiniROCKET of the classical methods"));
+    let knn = dir.path().join("knn");
+    ok(&["train", "--data", &spec, "--model", "knn-dtw", "--out", knn.to_str().unwrap()]);
+    assert!(fails(&["export", "--model", knn.to_str().unwrap(), "--out", o]).contains("only MiniROCKET of the classical methods"));
+    let mini = dir.path().join("minirocket");
+    ok(&["train", "--data", &spec, "--model", "minirocket", "--out", mini.to_str().unwrap()]);
+    assert!(fails(&["export", "--model", mini.to_str().unwrap(), "--format", "safetensors", "--out", o]).contains("is a classical method"));
     let fusion = dir.path().join("fusion");
     ok(&["train", "--data", &spec, "--model", "fusion-late", "--epochs", "1", "--latency-calls", "1", "--out", fusion.to_str().unwrap()]);
     assert!(fails(&["export", "--model", fusion.to_str().unwrap(), "--out", o]).contains("not lowered to ONNX yet"));
