@@ -90,6 +90,7 @@ pub fn classical_onnx_model(model: &ClassicalModel, batch: Batch) -> Result<(Vec
         inputs: inputs.iter().map(|(n, d)| (n.clone(), shape_text(d))).collect(),
         outputs: outputs.iter().map(|(n, d)| (n.clone(), shape_text(d))).collect(),
         channel_names: m.channel_names.clone(),
+        input_channels: vec![("signal".to_string(), m.channel_names.clone())],
         class_names: m.class_names.clone(),
         front_end: None,
         bytes: 0,

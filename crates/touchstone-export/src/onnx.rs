@@ -8,6 +8,7 @@ use burn::nn::activation::Activation;
 use burn::nn::transformer::TransformerEncoder;
 use onnx_protobuf::{Message, ModelProto, OperatorSetIdProto, StringStringEntryProto};
 use touchstone_models::artifact::FeatureInput;
+use touchstone_models::fusion::{Fusion, FusionHead, ModalityEncoder, SeriesEncoder};
 use touchstone_models::haptr::{Haptr, Haptr2};
 use touchstone_models::spectro::SpectrogramCnn;
 use touchstone_models::stiffness::{ConvRegressor, Recurrence};
@@ -60,6 +61,9 @@ pub struct OnnxSummary {
     pub outputs: Vec<(String, Vec<String>)>,
     /// The raw channels of the input's last axis, in order.
     pub channel_names: Vec<String>,
+    /// Each graph input's raw channels, in the order of its last axis (`signal`: all of
+    /// `channel_names`; a fusion model: one input per modality, named after it).
+    pub input_channels: Vec<(String, Vec<String>)>,
     /// The classes of `probabilities`, in order (empty for a regressor).
     pub class_names: Vec<String>,
     /// The feature front-end inside the graph (`--features`), described; `None` without one.
@@ -89,6 +93,7 @@ pub fn onnx_model(model: &TrainedModel, batch: Batch) -> Result<(Vec<u8>, OnnxSu
     if m.multi_label {
         return refuse("a multi-label model is not exported yet");
     }
+
     // Raw steps and channels in; the network's steps after the front-end.
     let (t_raw, c_raw) = (model.seq_len(), m.channel_names.len());
     let (t, c) = model.net_input();
@@ -110,36 +115,21 @@ pub fn onnx_model(model: &TrainedModel, batch: Batch) -> Result<(Vec<u8>, OnnxSu
     let x = g.op("Div", &[&centred, &sd], vec![]);
     let b = batch.dim();
     let mut outputs = Vec::new();
-    let logits =
-        match &model.net {
-            Classifier::Haptr(h) => haptr(&mut g, &x, h, t)?,
-            Classifier::Haptr2(h) => {
-                let (logits, n_mod) = haptr2(&mut g, &x, h, t)?;
-                outputs.push(("modality_weights".to_string(), vec![b.clone(), Dim::Fixed(t), Dim::Fixed(n_mod)]));
-                logits
-            }
-            Classifier::Conv(r) => conv_regressor(&mut g, &x, r, t)?,
-            Classifier::Tcn(n) => tcn(&mut g, &x, n, t),
-            Classifier::CnnRnn(n) => cnn_rnn(&mut g, &x, n, t)?,
-            Classifier::SpectrogramCnn(n) => spectrogram_cnn(&mut g, &x, n, t),
-            _ => return refuse(
-                "this family is not lowered to ONNX yet (exported: haptr-*, haptr2-*, tcn-*, cnn-rnn, cnn, cnn-lstm, cnn-bilstm, cnn-spectrogram)",
-            ),
-        };
-    match m.target_scale {
-        // A regressor: the standard-unit output back in the target's units.
-        Some(scale) => {
-            let sd = g.scalar("target_sd", scale.sd as f32);
-            let mean = g.scalar("target_mean", scale.mean as f32);
-            let scaled = g.op("Mul", &[&logits, &sd], vec![]);
-            g.op_named("Add", &[&scaled, &mean], vec![], "value");
-            outputs.insert(0, ("value".to_string(), vec![b.clone(), Dim::Fixed(1)]));
+    let logits = match &model.net {
+        Classifier::Haptr(h) => haptr(&mut g, &x, h, t)?,
+        Classifier::Haptr2(h) => {
+            let (logits, n_mod) = haptr2(&mut g, &x, h, t)?;
+            outputs.push(("modality_weights".to_string(), vec![b.clone(), Dim::Fixed(t), Dim::Fixed(n_mod)]));
+            logits
         }
-        None => {
-            g.op_named("Softmax", &[&logits], vec![Attr::Int("axis", -1)], "probabilities");
-            outputs.insert(0, ("probabilities".to_string(), vec![b.clone(), Dim::Fixed(m.class_names.len())]));
-        }
-    }
+        Classifier::Conv(r) => conv_regressor(&mut g, &x, r, t)?,
+        Classifier::Tcn(n) => tcn(&mut g, &x, n, t),
+        Classifier::CnnRnn(n) => cnn_rnn(&mut g, &x, n, t)?,
+        Classifier::SpectrogramCnn(n) => spectrogram_cnn(&mut g, &x, n, t),
+        // One input per modality: a graph of its own.
+        Classifier::Fusion(f) => return fusion_model(model, f, batch),
+    };
+    outputs.insert(0, head_output(&mut g, &logits, m, &b));
     let inputs = vec![("signal".to_string(), vec![b, Dim::Fixed(t_raw), Dim::Fixed(c_raw)])];
     let graph = g.finish(name, &inputs, &outputs);
     let mut summary = OnnxSummary {
@@ -148,6 +138,7 @@ pub fn onnx_model(model: &TrainedModel, batch: Batch) -> Result<(Vec<u8>, OnnxSu
         inputs: inputs.iter().map(|(n, d)| (n.clone(), shape_text(d))).collect(),
         outputs: outputs.iter().map(|(n, d)| (n.clone(), shape_text(d))).collect(),
         channel_names: m.channel_names.clone(),
+        input_channels: vec![("signal".to_string(), m.channel_names.clone())],
         class_names: if m.target_scale.is_some() { Vec::new() } else { m.class_names.clone() },
         front_end: m.features.as_ref().map(|f| f.front_end.describe()),
         bytes: 0,
@@ -169,6 +160,186 @@ pub fn onnx_model(model: &TrainedModel, batch: Batch) -> Result<(Vec<u8>, OnnxSu
     let standardizer = (&m.standardizer, t_raw, m.data_spec.as_str());
     let bytes = encode(graph, &mut summary, doc, standardizer, extra)?;
     Ok((bytes, summary))
+}
+
+/// The graph's first output from the network's `logits`: `value` in the target's units for a
+/// regressor (the standard-unit output scaled back), else the softmax `probabilities`.
+fn head_output(g: &mut Graph, logits: &str, m: &touchstone_models::artifact::Manifest, b: &Dim) -> (String, Vec<Dim>) {
+    match m.target_scale {
+        Some(scale) => {
+            let sd = g.scalar("target_sd", scale.sd as f32);
+            let mean = g.scalar("target_mean", scale.mean as f32);
+            let scaled = g.op("Mul", &[logits, &sd], vec![]);
+            g.op_named("Add", &[&scaled, &mean], vec![], "value");
+            ("value".to_string(), vec![b.clone(), Dim::Fixed(1)])
+        }
+        None => {
+            g.op_named("Softmax", &[logits], vec![Attr::Int("axis", -1)], "probabilities");
+            ("probabilities".to_string(), vec![b.clone(), Dim::Fixed(m.class_names.len())])
+        }
+    }
+}
+
+/// A fusion model with one input per modality (its raw channels, named after it), each
+/// standardised with its channels' statistics and read by its encoder, then the fusion head.
+/// Outputs `probabilities`, and `modality_weights` `[batch, 1, M]` (the gate) for MoE.
+fn fusion_model(model: &TrainedModel, f: &Fusion, batch: Batch) -> Result<(Vec<u8>, OnnxSummary), String> {
+    let m = &model.manifest;
+    let name = m.model.as_str();
+    let t = model.seq_len();
+    let b = batch.dim();
+    let mut g = Graph::default();
+    let mut inputs = Vec::new();
+    let mut input_channels = Vec::new();
+    let mut latents = Vec::new();
+    for (i, (enc, chans)) in f.encoders.iter().zip(&f.channels).enumerate() {
+        let input = m.modalities.iter().find(|md| &md.channels == chans).map(|md| md.name.clone()).unwrap_or_else(|| {
+            if f.channels.len() == 1 {
+                "signal".to_string()
+            } else {
+                format!("modality{i}")
+            }
+        });
+        let pick = |v: &[f32]| chans.iter().map(|&c| v[c]).collect::<Vec<_>>();
+        let mean = g.floats("channel_mean", &[chans.len()], pick(&m.standardizer.mean));
+        let sd = g.floats("channel_sd", &[chans.len()], pick(&m.standardizer.std));
+        let centred = g.op("Sub", &[&input, &mean], vec![]);
+        let x = g.op("Div", &[&centred, &sd], vec![]);
+        latents.push(match enc {
+            ModalityEncoder::Series(e) => series_encoder(&mut g, &x, e, t)?,
+            ModalityEncoder::Static(e) => {
+                let mut h = reshape(&mut g, &x, &[0, (t * chans.len()) as i64]);
+                for l in &e.layers {
+                    let y = linear(&mut g, &h, l);
+                    h = g.op("Relu", &[&y], vec![]);
+                }
+                linear(&mut g, &h, &e.out)
+            }
+            ModalityEncoder::Image(_) => return Err(format!("export --format onnx: {name}: an image modality is not exported yet")),
+        });
+        inputs.push((input.clone(), vec![b.clone(), Dim::Fixed(t), Dim::Fixed(chans.len())]));
+        input_channels.push((input, chans.iter().map(|&c| m.channel_names[c].clone()).collect()));
+    }
+    let mut outputs = Vec::new();
+    let logits = match &f.head {
+        FusionHead::Late(h) => {
+            let mut sum: Option<String> = None;
+            for (l, z) in h.heads.iter().zip(&latents) {
+                let y = linear(&mut g, z, l);
+                sum = Some(match sum {
+                    None => y,
+                    Some(s) => g.op("Add", &[&s, &y], vec![]),
+                });
+            }
+            sum.expect("at least one modality")
+        }
+        FusionHead::Moe(h) => {
+            let refs: Vec<&str> = latents.iter().map(String::as_str).collect();
+            let mut gate = g.op("Concat", &refs, vec![Attr::Int("axis", 1)]);
+            for (i, l) in h.gate.iter().enumerate() {
+                gate = linear(&mut g, &gate, l);
+                if i + 1 < h.gate.len() {
+                    gate = g.op("Relu", &[&gate], vec![]);
+                }
+            }
+            let w = g.op("Softmax", &[&gate], vec![Attr::Int("axis", 1)]); // [N, M]
+            let axis1 = g.ints("axis1", &[1]);
+            let experts: Vec<String> = h
+                .experts
+                .iter()
+                .zip(&latents)
+                .map(|(l, z)| {
+                    let y = linear(&mut g, z, l);
+                    g.op("Unsqueeze", &[&y, &axis1], vec![])
+                })
+                .collect();
+            let refs: Vec<&str> = experts.iter().map(String::as_str).collect();
+            let experts = g.op("Concat", &refs, vec![Attr::Int("axis", 1)]); // [N, M, K]
+            let axis2 = g.ints("axis2", &[2]);
+            let w3 = g.op("Unsqueeze", &[&w, &axis2], vec![]);
+            let mixed = g.op("Mul", &[&experts, &w3], vec![]);
+            g.op_named("Unsqueeze", &[&w, &axis1], vec![], "modality_weights");
+            outputs.push(("modality_weights".to_string(), vec![b.clone(), Dim::Fixed(1), Dim::Fixed(latents.len())]));
+            g.op("ReduceSum", &[&mixed, &axis1], vec![Attr::Int("keepdims", 0)])
+        }
+        FusionHead::Mid(h) => {
+            let refs: Vec<&str> = latents.iter().map(String::as_str).collect();
+            let z = g.op("Concat", &refs, vec![Attr::Int("axis", 1)]);
+            let y = linear(&mut g, &z, &h.fc);
+            let y = g.op("Relu", &[&y], vec![]);
+            linear(&mut g, &y, &h.out)
+        }
+        FusionHead::Lmf(h) => {
+            // z₁ · W over the extended latent (z, 1) = z · W[:, :d] + W[:, d]: no ones column to
+            // build for a dynamic batch.
+            let mut fused: Option<String> = None;
+            for (w, z) in h.factors.iter().zip(&latents) {
+                let [rank, d1, out] = w.val().dims();
+                let v = crate::layers::param(w);
+                let (mut head, mut last) = (Vec::new(), Vec::new());
+                for r in 0..rank {
+                    head.extend_from_slice(&v[r * d1 * out..(r * d1 + d1 - 1) * out]);
+                    last.extend_from_slice(&v[(r * d1 + d1 - 1) * out..(r + 1) * d1 * out]);
+                }
+                let wa = g.floats("lmf_w", &[rank, d1 - 1, out], head);
+                let wb = g.floats("lmf_w_one", &[rank, 1, out], last);
+                let proj = g.op("MatMul", &[z, &wa], vec![]); // [R, N, out]
+                let proj = g.op("Add", &[&proj, &wb], vec![]);
+                fused = Some(match fused {
+                    None => proj,
+                    Some(f) => g.op("Mul", &[&f, &proj], vec![]),
+                });
+            }
+            let fused = fused.expect("at least one modality");
+            let rw = crate::layers::param(&h.rank_weights);
+            let rw = g.floats("rank_weights", &[rw.len(), 1, 1], rw);
+            let weighted = g.op("Mul", &[&fused, &rw], vec![]);
+            let axis0 = g.ints("axis0", &[0]);
+            let sum = g.op("ReduceSum", &[&weighted, &axis0], vec![Attr::Int("keepdims", 0)]);
+            let bias = crate::layers::param(&h.bias);
+            let bias = g.floats("lmf_bias", &[bias.len()], bias);
+            g.op("Add", &[&sum, &bias], vec![])
+        }
+    };
+    outputs.insert(0, head_output(&mut g, &logits, m, &b));
+    let graph = g.finish(name, &inputs, &outputs);
+    let mut summary = OnnxSummary {
+        model: name.to_string(),
+        opset: OPSET,
+        inputs: inputs.iter().map(|(n, d)| (n.clone(), shape_text(d))).collect(),
+        outputs: outputs.iter().map(|(n, d)| (n.clone(), shape_text(d))).collect(),
+        channel_names: m.channel_names.clone(),
+        input_channels,
+        class_names: if m.target_scale.is_some() { Vec::new() } else { m.class_names.clone() },
+        front_end: None,
+        bytes: 0,
+    };
+    let doc = format!(
+        "{name}: one input per modality, each raw rows of its channels (the standardiser is inside the graph), exactly {t} steps; \
+         `touchstone.input_channels` names each input's channels"
+    );
+    let extra = vec![("touchstone.input_channels", crate::json(&summary.input_channels))];
+    let bytes = encode(graph, &mut summary, doc, (&m.standardizer, t, m.data_spec.as_str()), extra)?;
+    Ok((bytes, summary))
+}
+
+/// A fusion model's series encoder on standardised `x` `[N, T, C_m]` (every step real): three
+/// Conv1d (k5, s2) + ReLU, the LSTM's last hidden state, FC + ReLU, FC → `[N, latent]`.
+fn series_encoder(g: &mut Graph, x: &str, e: &SeriesEncoder, t: usize) -> Result<String, String> {
+    let mut h = transpose(g, x, &[0, 2, 1]); // [N, C, T]
+    let mut len = t;
+    for c in &e.convs {
+        let (y, l) = conv1d(g, &h, c, len);
+        h = g.op("Relu", &[&y], vec![]);
+        len = l;
+    }
+    let seq = transpose(g, &h, &[2, 0, 1]); // [T', N, F]
+    let (_, last) = lstm(g, &seq, &e.lstm, false).map_err(|e| format!("export --format onnx: {e}"))?;
+    let axis0 = g.ints("axis0", &[0]);
+    let last = g.op("Squeeze", &[&last, &axis0], vec![]); // [N, H]
+    let y = linear(g, &last, &e.fc);
+    let y = g.op("Relu", &[&y], vec![]);
+    Ok(linear(g, &y, &e.out))
 }
 
 /// The model file around `graph`: opset, producer, `doc`, and the `metadata_props` a caller

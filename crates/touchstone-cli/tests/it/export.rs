@@ -24,15 +24,17 @@ for g in job["graphs"]:
     run = lambda path: ort.InferenceSession(path, opts, providers=["CPUExecutionProvider"])
     dyn, one = run(g["dynamic"]), run(g["one"])
     out = g["output"]
+    # Each graph input gets its channels of the raw samples (a fusion model: one per modality).
+    feed = lambda part: {name: np.ascontiguousarray(part[:, :, idx]) for name, idx in g["inputs"]}
     by_batch = {}
-    by_batch["1"] = np.concatenate([one.run([out], {"signal": x[i:i + 1]})[0] for i in range(len(x))])
-    by_batch["7"] = np.concatenate([dyn.run([out], {"signal": x[i:i + 7]})[0] for i in range(0, len(x), 7)])
+    by_batch["1"] = np.concatenate([one.run([out], feed(x[i:i + 1]))[0] for i in range(len(x))])
+    by_batch["7"] = np.concatenate([dyn.run([out], feed(x[i:i + 7]))[0] for i in range(0, len(x), 7)])
     # Whole batches of 256: a shorter last one is filled up with its own samples repeated.
     chunks = []
     for i in range(0, len(x), 256):
         part = x[i:i + 256]
         big = np.concatenate([part] * -(-256 // len(part)))[:256]
-        chunks.append(dyn.run([out], {"signal": big})[0][: len(part)])
+        chunks.append(dyn.run([out], feed(big))[0][: len(part)])
     by_batch["256"] = np.concatenate(chunks)
     meta = dyn.get_modelmeta().custom_metadata_map
     shapes = {i.name: i.shape for i in dyn.get_inputs() + dyn.get_outputs()}
@@ -79,8 +81,17 @@ fn check_family(python: &Path, dir: &Path, train_spec: &str, test_spec: &str, mo
         assert_eq!(summary["model"], *m);
         assert_eq!(summary["opset"], 17);
         ok(&["export", "--model", f, "--format", "onnx", "--batch", "1", "--out", one.to_str().unwrap()]);
+        // Each input's raw channels, as indices of the model's (the test data's) channels.
+        let names = json(&folder.join("model.json"))["channel_names"].clone();
+        let position = |c: &Value| names.as_array().unwrap().iter().position(|n| n == c).unwrap();
+        let inputs: Vec<Value> = summary["input_channels"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|io| serde_json::json!([io[0], io[1].as_array().unwrap().iter().map(position).collect::<Vec<_>>()]))
+            .collect();
         graphs.push(serde_json::json!({
-            "dynamic": dynamic, "one": one, "output": if regression { "value" } else { "probabilities" }
+            "dynamic": dynamic, "one": one, "inputs": inputs, "output": if regression { "value" } else { "probabilities" }
         }));
     }
     let job = dir.join("job.json");
@@ -291,6 +302,19 @@ fn exported_spectrogram_models_give_predicts_probabilities_in_onnx_runtime() {
     check_family(&python, dir.path(), &train, &test, models, false);
 }
 
+/// The fusion models, one graph input per modality, on BasicMotions' accelerometer and
+/// gyroscope: every head (late, mixture of experts, mid, low-rank).
+#[test]
+fn exported_fusion_models_give_predicts_probabilities_in_onnx_runtime() {
+    let (Some(d), Some(python)) = (shared(), python_with(&["onnx", "onnxruntime", "numpy"])) else { return };
+    let dir = tempfile::tempdir().unwrap();
+    let bm = d.join("BasicMotions");
+    let train = format!("ts:{}?modalities=acc:0-2,gyro:3-5", bm.display());
+    let test = format!("ts:{}?modalities=acc:0-2,gyro:3-5", bm.join("BasicMotions_TEST.ts").display());
+    let models: &[(&str, &[&str])] = &[("fusion-late", &[]), ("fusion-moe", &[]), ("fusion-mid", &[]), ("fusion-lmf", &[])];
+    check_family(&python, dir.path(), &train, &test, models, false);
+}
+
 /// MiniROCKET's transform and heads: the ridge (one-hot probabilities: the same class for every
 /// test sample) and the Adam-trained softmax head on BasicMotions, the ridge regressor on
 /// Covid3Month. A feature is a count of responses above a bias, so any response computed in
@@ -325,7 +349,6 @@ fn export_refuses_what_it_cannot_write_in_one_line_and_leaves_no_file() {
     assert!(fails(&["export", "--model", mini.to_str().unwrap(), "--format", "safetensors", "--out", o]).contains("is a classical method"));
     let fusion = dir.path().join("fusion");
     ok(&["train", "--data", &spec, "--model", "fusion-late", "--epochs", "1", "--latency-calls", "1", "--out", fusion.to_str().unwrap()]);
-    assert!(fails(&["export", "--model", fusion.to_str().unwrap(), "--out", o]).contains("not lowered to ONNX yet"));
     assert!(fails(&["export", "--model", fusion.to_str().unwrap(), "--format", "tflite", "--out", o]).contains("--format `tflite`: expected onnx"));
     assert!(fails(&["export", "--model", fusion.to_str().unwrap(), "--batch", "8", "--out", o]).contains("--batch `8`: expected 1 or dynamic"));
     // A damaged folder: the manifest's checksum no longer matches the weights.
