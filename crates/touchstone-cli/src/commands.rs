@@ -160,6 +160,11 @@ pub fn json_line(summary: &impl serde::Serialize) -> Result<()> {
 }
 
 /// `export`: the flags are checked before the folder is read; the summary is one JSON line.
+/// `touchstone inspect-model PATH`: one JSON line.
+pub fn inspect_model(path: &Path) -> Result<()> {
+    json_line(&touchstone_export::inspect(path).map_err(anyhow::Error::msg)?)
+}
+
 pub fn export(model: &Path, format: &str, out: &Path, batch: &str) -> Result<()> {
     let format = touchstone_export::Format::parse(format).map_err(anyhow::Error::msg)?;
     let batch = touchstone_export::Batch::parse(batch).map_err(anyhow::Error::msg)?;

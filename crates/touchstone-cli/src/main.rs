@@ -89,6 +89,13 @@ enum Command {
         #[arg(long, default_value = "dynamic")]
         batch: String,
     },
+    /// What a model folder's ONNX graph reads and writes (inputs and their channels, outputs,
+    /// shapes, class names, front-end), or why it cannot be exported; or what an `.onnx` file
+    /// declares (opset, inputs, outputs, metadata). One JSON line; nothing is written.
+    InspectModel {
+        /// A model folder or an .onnx file.
+        path: PathBuf,
+    },
     /// Classify samples from a CSV file, a data spec, or stdin (one JSON line per sample).
     Predict {
         #[arg(long)]
@@ -228,6 +235,7 @@ fn run() -> i32 {
             .map(|digest| say!("{}: weights_sha256 {digest}", model.join("model.json").display()))
             .map_err(anyhow::Error::from),
         Command::Export { model, format, out, batch } => commands::export(&model, &format, &out, &batch),
+        Command::InspectModel { path } => commands::inspect_model(&path),
         Command::Predict { model, input, stream, stride, out, length_mismatch } => touchstone_eval::predict::run(
             &touchstone_eval::predict::PredictOptions { model, input, stream, stride, out, crop_longer: length_mismatch == "crop" },
             std::io::stdin().lock(),

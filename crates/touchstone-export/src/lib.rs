@@ -82,6 +82,67 @@ pub fn export(model_dir: &Path, format: Format, batch: Batch, out: &Path) -> Res
     Ok(summary)
 }
 
+/// What a model folder's ONNX graph would read and write (`touchstone inspect-model DIR`), built
+/// in memory and not written; or, for an `.onnx` file, what the file declares: its opset,
+/// inputs and outputs with their shapes, and its `metadata_props`. A folder that cannot be
+/// exported is described with `exportable: false` and the reason.
+pub fn inspect(path: &Path) -> Result<serde_json::Value, String> {
+    if path.is_file() {
+        return inspect_file(path);
+    }
+    let exported = match AnyModel::load(path).map_err(|e| e.to_string())? {
+        AnyModel::Deep(m) => onnx_model(&m, Batch::Dynamic).map(|(_, s)| s),
+        AnyModel::Classical(m) => classical::classical_onnx_model(&m, Batch::Dynamic).map(|(_, s)| s),
+    };
+    Ok(match exported {
+        Ok(summary) => {
+            let mut v = serde_json::to_value(summary).expect("plain values serialise");
+            v["exportable"] = true.into();
+            v
+        }
+        Err(why) => serde_json::json!({"folder": path, "exportable": false, "why": why}),
+    })
+}
+
+fn inspect_file(path: &Path) -> Result<serde_json::Value, String> {
+    use onnx_protobuf::tensor_shape_proto::dimension::Value as DimValue;
+    use onnx_protobuf::Message;
+    let bytes = std::fs::read(path).map_err(|e| format!("{}: {e}", path.display()))?;
+    let model = onnx_protobuf::ModelProto::parse_from_bytes(&bytes).map_err(|e| format!("{}: not an ONNX model: {e}", path.display()))?;
+    let values = |v: &[onnx_protobuf::ValueInfoProto]| -> Vec<(String, Vec<String>)> {
+        v.iter()
+            .map(|vi| {
+                let dims = match &vi.type_.value {
+                    Some(onnx_protobuf::type_proto::Value::TensorType(t)) => t
+                        .shape
+                        .dim
+                        .iter()
+                        .map(|d| match &d.value {
+                            Some(DimValue::DimValue(n)) => n.to_string(),
+                            Some(DimValue::DimParam(s)) => s.clone(),
+                            _ => "?".to_string(),
+                        })
+                        .collect(),
+                    _ => Vec::new(),
+                };
+                (vi.name.clone(), dims)
+            })
+            .collect()
+    };
+    let metadata: serde_json::Map<String, serde_json::Value> =
+        model.metadata_props.iter().map(|e| (e.key.clone(), serde_json::Value::String(e.value.clone()))).collect();
+    Ok(serde_json::json!({
+        "file": path,
+        "opset": model.opset_import.first().map(|o| o.version),
+        "producer": format!("{} {}", model.producer_name, model.producer_version),
+        "inputs": values(&model.graph.input),
+        "outputs": values(&model.graph.output),
+        "nodes": model.graph.node.len(),
+        "metadata": metadata,
+        "bytes": bytes.len(),
+    }))
+}
+
 /// serde_json text of a plain value (metadata entries).
 pub(crate) fn json<T: serde::Serialize>(v: &T) -> String {
     serde_json::to_string(v).expect("plain values serialise")

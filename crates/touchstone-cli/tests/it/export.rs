@@ -347,6 +347,25 @@ fn export_refuses_what_it_cannot_write_in_one_line_and_leaves_no_file() {
     let mini = dir.path().join("minirocket");
     ok(&["train", "--data", &spec, "--model", "minirocket", "--out", mini.to_str().unwrap()]);
     assert!(fails(&["export", "--model", mini.to_str().unwrap(), "--format", "safetensors", "--out", o]).contains("is a classical method"));
+    // inspect-model: what a folder's graph would hold (nothing written), why one cannot be
+    // exported, and what an exported file declares.
+    let described: Value = serde_json::from_str(ok(&["inspect-model", mini.to_str().unwrap()]).trim()).unwrap();
+    assert_eq!(described["exportable"], true);
+    assert_eq!(described["outputs"][0][0], "probabilities");
+    assert_eq!(described["outputs"][1][0], "decision");
+    assert_eq!(described["inputs"][0][1][0], "batch");
+    let refused: Value = serde_json::from_str(ok(&["inspect-model", classical.to_str().unwrap()]).trim()).unwrap();
+    assert_eq!(refused["exportable"], false);
+    assert!(refused["why"].as_str().unwrap().contains("only MiniROCKET"), "{refused}");
+    assert!(!out.exists(), "inspect-model wrote {o}");
+    let file = dir.path().join("mini.graph");
+    let summary: Value = serde_json::from_str(ok(&["export", "--model", mini.to_str().unwrap(), "--out", file.to_str().unwrap()]).trim()).unwrap();
+    let declared: Value = serde_json::from_str(ok(&["inspect-model", file.to_str().unwrap()]).trim()).unwrap();
+    assert_eq!(declared["opset"], 17);
+    assert_eq!(declared["inputs"], summary["inputs"]);
+    assert_eq!(declared["outputs"], summary["outputs"]);
+    assert_eq!(declared["metadata"]["touchstone.model"], "minirocket");
+    std::fs::remove_file(&file).unwrap();
     let fusion = dir.path().join("fusion");
     ok(&["train", "--data", &spec, "--model", "fusion-late", "--epochs", "1", "--latency-calls", "1", "--out", fusion.to_str().unwrap()]);
     assert!(fails(&["export", "--model", fusion.to_str().unwrap(), "--format", "tflite", "--out", o]).contains("--format `tflite`: expected onnx"));
@@ -360,6 +379,7 @@ fn export_refuses_what_it_cannot_write_in_one_line_and_leaves_no_file() {
     bytes[last] ^= 1;
     std::fs::write(&weights, bytes).unwrap();
     assert!(fails(&["export", "--model", haptr.to_str().unwrap(), "--out", o]).contains("model.bpk"));
+    assert!(fails(&["inspect-model", haptr.to_str().unwrap()]).contains("model.bpk"));
     assert!(!out.exists(), "a refused export wrote {o}");
     assert_eq!(std::fs::read_dir(dir.path()).unwrap().filter(|e| e.as_ref().unwrap().file_name().to_string_lossy().contains("onnx")).count(), 0);
 }
