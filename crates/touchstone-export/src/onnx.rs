@@ -81,17 +81,14 @@ pub(crate) fn shape_text(dims: &[Dim]) -> Vec<String> {
         .collect()
 }
 
-/// The ONNX bytes of `model` and what they hold. Refused in one line: a model that reads a
-/// feature front-end, streams or several labels per sample, and the families not yet lowered.
+/// The ONNX bytes of `model` and what they hold. Refused in one line: a model that reads streams
+/// at their own rates (a fusion model on `rates=native` data).
 pub fn onnx_model(model: &TrainedModel, batch: Batch) -> Result<(Vec<u8>, OnnxSummary), String> {
     let m = &model.manifest;
     let name = m.model.as_str();
     let refuse = |why: &str| Err(format!("export --format onnx: {name}: {why}"));
     if !m.streams.is_empty() {
         return refuse("a model that reads streams at their own rates is not exported yet");
-    }
-    if m.multi_label {
-        return refuse("a multi-label model is not exported yet");
     }
 
     // Raw steps and channels in; the network's steps after the front-end.
@@ -163,7 +160,8 @@ pub fn onnx_model(model: &TrainedModel, batch: Batch) -> Result<(Vec<u8>, OnnxSu
 }
 
 /// The graph's first output from the network's `logits`: `value` in the target's units for a
-/// regressor (the standard-unit output scaled back), else the softmax `probabilities`.
+/// regressor (the standard-unit output scaled back), else `probabilities`: the softmax, or a
+/// multi-label model's per-label sigmoids.
 fn head_output(g: &mut Graph, logits: &str, m: &touchstone_models::artifact::Manifest, b: &Dim) -> (String, Vec<Dim>) {
     match m.target_scale {
         Some(scale) => {
@@ -172,6 +170,11 @@ fn head_output(g: &mut Graph, logits: &str, m: &touchstone_models::artifact::Man
             let scaled = g.op("Mul", &[logits, &sd], vec![]);
             g.op_named("Add", &[&scaled, &mean], vec![], "value");
             ("value".to_string(), vec![b.clone(), Dim::Fixed(1)])
+        }
+        // Several labels per sample: one sigmoid per label, as predict gives them.
+        None if m.multi_label => {
+            g.op_named("Sigmoid", &[logits], vec![], "probabilities");
+            ("probabilities".to_string(), vec![b.clone(), Dim::Fixed(m.class_names.len())])
         }
         None => {
             g.op_named("Softmax", &[logits], vec![Attr::Int("axis", -1)], "probabilities");

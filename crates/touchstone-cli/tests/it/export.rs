@@ -315,6 +315,17 @@ fn exported_fusion_models_give_predicts_probabilities_in_onnx_runtime() {
     check_family(&python, dir.path(), &train, &test, models, false);
 }
 
+/// Multi-label models: one sigmoid per label (a synthetic set of three overlapping labels).
+#[test]
+fn exported_multi_label_models_give_predicts_label_probabilities_in_onnx_runtime() {
+    let Some(python) = python_with(&["onnx", "onnxruntime", "numpy"]) else { return };
+    let dir = tempfile::tempdir().unwrap();
+    let data = dir.path().join("data");
+    std::fs::create_dir_all(&data).unwrap();
+    let spec = multilabel_npz(&data);
+    check_family(&python, dir.path(), &spec, &spec, &[("fusion-mid", &[]), ("tcn-light", &[])], false);
+}
+
 /// MiniROCKET's transform and heads: the ridge (one-hot probabilities: the same class for every
 /// test sample) and the Adam-trained softmax head on BasicMotions, the ridge regressor on
 /// Covid3Month. A feature is a count of responses above a bias, so any response computed in
