@@ -63,6 +63,8 @@ pub struct Graph {
     nodes: Vec<NodeProto>,
     initializers: Vec<TensorProto>,
     next: usize,
+    /// Graph inputs of int64 elements (every other input and output is float).
+    int64_inputs: Vec<String>,
 }
 
 impl Graph {
@@ -148,19 +150,26 @@ impl Graph {
         self.nodes.push(n);
     }
 
-    /// The finished graph with its typed inputs and outputs (float tensors).
+    /// Declares graph input `name` as int64 (a count per sample), not float.
+    pub fn int64_input(&mut self, name: &str) {
+        self.int64_inputs.push(name.to_string());
+    }
+
+    /// The finished graph with its typed inputs and outputs (float tensors, but the int64
+    /// inputs declared).
     pub fn finish(self, name: &str, inputs: &[(String, Vec<Dim>)], outputs: &[(String, Vec<Dim>)]) -> GraphProto {
         let mut g = GraphProto::new();
         g.name = name.into();
         g.node = self.nodes;
         g.initializer = self.initializers;
-        g.input = inputs.iter().map(|(n, d)| value_info(n, d)).collect();
-        g.output = outputs.iter().map(|(n, d)| value_info(n, d)).collect();
+        let elem = |n: &str| if self.int64_inputs.iter().any(|i| i == n) { DataType::INT64 } else { DataType::FLOAT };
+        g.input = inputs.iter().map(|(n, d)| value_info(n, d, elem(n))).collect();
+        g.output = outputs.iter().map(|(n, d)| value_info(n, d, DataType::FLOAT)).collect();
         g
     }
 }
 
-fn value_info(name: &str, dims: &[Dim]) -> ValueInfoProto {
+fn value_info(name: &str, dims: &[Dim], elem: DataType) -> ValueInfoProto {
     let mut shape = TensorShapeProto::new();
     shape.dim = dims
         .iter()
@@ -174,7 +183,7 @@ fn value_info(name: &str, dims: &[Dim]) -> ValueInfoProto {
         })
         .collect();
     let mut tensor = type_proto::Tensor::new();
-    tensor.elem_type = DataType::FLOAT as i32;
+    tensor.elem_type = elem as i32;
     tensor.shape = Some(shape).into();
     let mut ty = TypeProto::new();
     ty.value = Some(type_proto::Value::TensorType(tensor));

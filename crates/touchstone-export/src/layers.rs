@@ -145,9 +145,11 @@ pub fn reshape(g: &mut Graph, x: &str, shape: &[i64]) -> String {
 
 /// burn's LSTM (gates i, f, g, o; sigmoid, tanh; no clipping) as ONNX's `LSTM` op, whose gate
 /// order is i, o, f, c and which keeps input weights `[4H, in]`, recurrent weights `[4H, H]`
-/// and the biases `Wb`, `Rb` apart. `x`: `[T, N, in]`; `reverse` runs it backwards. Returns
-/// (all hidden states `[T, 1, N, H]`, the last `[1, N, H]`).
-pub fn lstm(g: &mut Graph, x: &str, l: &Lstm, reverse: bool) -> Result<(String, String), String> {
+/// and the biases `Wb`, `Rb` apart. `x`: `[T, N, in]`; `reverse` runs it backwards;
+/// `steps` (int32 `[N]`, optional) are each sequence's real steps, and the last hidden state is
+/// then the one at each sequence's last real step. Returns (all hidden states `[T, 1, N, H]`,
+/// the last `[1, N, H]`).
+pub fn lstm(g: &mut Graph, x: &str, l: &Lstm, reverse: bool, steps: Option<&str>) -> Result<(String, String), String> {
     let plain = !l.input_forget
         && l.clip.is_none()
         && matches!(l.gate_activation, Activation::Sigmoid(_))
@@ -180,6 +182,9 @@ pub fn lstm(g: &mut Graph, x: &str, l: &Lstm, reverse: bool) -> Result<(String, 
     if reverse {
         attrs.push(Attr::Str("direction", "reverse"));
     }
-    let out = g.op_n("LSTM", &[x, &w, &r, &b], attrs, 2);
+    let out = match steps {
+        Some(steps) => g.op_n("LSTM", &[x, &w, &r, &b, steps], attrs, 2),
+        None => g.op_n("LSTM", &[x, &w, &r, &b], attrs, 2),
+    };
     Ok((out[0].clone(), out[1].clone()))
 }

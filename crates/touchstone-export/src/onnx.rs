@@ -8,7 +8,7 @@ use burn::nn::activation::Activation;
 use burn::nn::transformer::TransformerEncoder;
 use onnx_protobuf::{Message, ModelProto, OperatorSetIdProto, StringStringEntryProto};
 use touchstone_models::artifact::FeatureInput;
-use touchstone_models::fusion::{Fusion, FusionHead, ModalityEncoder, SeriesEncoder};
+use touchstone_models::fusion::{Fusion, FusionHead, ImageEncoder, ModalityEncoder, SeriesEncoder, StaticEncoder};
 use touchstone_models::haptr::{Haptr, Haptr2};
 use touchstone_models::spectro::SpectrogramCnn;
 use touchstone_models::stiffness::{ConvRegressor, Recurrence};
@@ -81,15 +81,12 @@ pub(crate) fn shape_text(dims: &[Dim]) -> Vec<String> {
         .collect()
 }
 
-/// The ONNX bytes of `model` and what they hold. Refused in one line: a model that reads streams
-/// at their own rates (a fusion model on `rates=native` data).
+/// The ONNX bytes of `model` and what they hold (refused in one line when a layer has no exact
+/// ONNX form).
 pub fn onnx_model(model: &TrainedModel, batch: Batch) -> Result<(Vec<u8>, OnnxSummary), String> {
     let m = &model.manifest;
     let name = m.model.as_str();
     let refuse = |why: &str| Err(format!("export --format onnx: {name}: {why}"));
-    if !m.streams.is_empty() {
-        return refuse("a model that reads streams at their own rates is not exported yet");
-    }
 
     // Raw steps and channels in; the network's steps after the front-end.
     let (t_raw, c_raw) = (model.seq_len(), m.channel_names.len());
@@ -204,24 +201,34 @@ fn fusion_model(model: &TrainedModel, f: &Fusion, batch: Batch) -> Result<(Vec<u
             }
         });
         let pick = |v: &[f32]| chans.iter().map(|&c| v[c]).collect::<Vec<_>>();
-        let mean = g.floats("channel_mean", &[chans.len()], pick(&m.standardizer.mean));
-        let sd = g.floats("channel_sd", &[chans.len()], pick(&m.standardizer.std));
-        let centred = g.op("Sub", &[&input, &mean], vec![]);
-        let x = g.op("Div", &[&centred, &sd], vec![]);
+        let x = standardised(&mut g, &input, pick(&m.standardizer.mean), pick(&m.standardizer.std));
         latents.push(match enc {
-            ModalityEncoder::Series(e) => series_encoder(&mut g, &x, e, t)?,
-            ModalityEncoder::Static(e) => {
-                let mut h = reshape(&mut g, &x, &[0, (t * chans.len()) as i64]);
-                for l in &e.layers {
-                    let y = linear(&mut g, &h, l);
-                    h = g.op("Relu", &[&y], vec![]);
-                }
-                linear(&mut g, &h, &e.out)
-            }
-            ModalityEncoder::Image(_) => return Err(format!("export --format onnx: {name}: an image modality is not exported yet")),
+            ModalityEncoder::Series(e) => series_encoder(&mut g, &x, e, t, None)?,
+            ModalityEncoder::Static(e) => static_encoder(&mut g, &x, e, t * chans.len()),
+            ModalityEncoder::Image(e) => image_encoder(&mut g, &x, e),
         });
         inputs.push((input.clone(), vec![b.clone(), Dim::Fixed(t), Dim::Fixed(chans.len())]));
         input_channels.push((input, chans.iter().map(|&c| m.channel_names[c].clone()).collect()));
+    }
+    // The modalities at their own rates: one input each, `[batch, steps, channels]`; a series
+    // also takes `NAME_steps` (int64 `[batch]`), its real steps, the rest of the input being
+    // padding the graph ignores (predict pads a shorter recording so).
+    for (enc, st) in f.encoders[f.channels.len()..].iter().zip(&m.streams) {
+        let input = st.stream.name.clone();
+        let (steps, c_s) = (st.seq_len, st.stream.channel_names.len());
+        let x = standardised(&mut g, &input, st.standardizer.mean.clone(), st.standardizer.std.clone());
+        latents.push(match enc {
+            ModalityEncoder::Series(e) => {
+                let real = format!("{input}_steps");
+                g.int64_input(&real);
+                inputs.push((real.clone(), vec![b.clone()]));
+                series_encoder(&mut g, &x, e, steps, Some(&real))?
+            }
+            ModalityEncoder::Static(e) => static_encoder(&mut g, &x, e, steps * c_s),
+            ModalityEncoder::Image(e) => image_encoder(&mut g, &x, e),
+        });
+        inputs.push((input.clone(), vec![b.clone(), Dim::Fixed(steps), Dim::Fixed(c_s)]));
+        input_channels.push((input, st.stream.channel_names.clone()));
     }
     let mut outputs = Vec::new();
     let logits = match &f.head {
@@ -326,23 +333,85 @@ fn fusion_model(model: &TrainedModel, f: &Fusion, batch: Batch) -> Result<(Vec<u
     Ok((bytes, summary))
 }
 
-/// A fusion model's series encoder on standardised `x` `[N, T, C_m]` (every step real): three
-/// Conv1d (k5, s2) + ReLU, the LSTM's last hidden state, FC + ReLU, FC → `[N, latent]`.
-fn series_encoder(g: &mut Graph, x: &str, e: &SeriesEncoder, t: usize) -> Result<String, String> {
+/// `(x - mean) / sd` over the last axis of graph input `input`.
+fn standardised(g: &mut Graph, input: &str, mean: Vec<f32>, sd: Vec<f32>) -> String {
+    let c = mean.len();
+    let mean = g.floats("channel_mean", &[c], mean);
+    let sd = g.floats("channel_sd", &[c], sd);
+    let centred = g.op("Sub", &[input, &mean], vec![]);
+    g.op("Div", &[&centred, &sd], vec![])
+}
+
+/// `[N, 1, len]`: 1 where the step is below `steps` (int64 `[N]`), else 0.
+fn step_mask(g: &mut Graph, steps: &str, len: usize) -> String {
+    let range = g.ints_shaped("step_range", &[1, len], &(0..len as i64).collect::<Vec<_>>());
+    let axis1 = g.ints("axis1", &[1]);
+    let limit = g.op("Unsqueeze", &[steps, &axis1], vec![]); // [N, 1]
+    let below = g.op("Less", &[&range, &limit], vec![]); // [N, len]
+    let below = g.op("Cast", &[&below], vec![Attr::Int("to", 1)]);
+    g.op("Unsqueeze", &[&below, &axis1], vec![])
+}
+
+/// A fusion model's series encoder on standardised `x` `[N, T, C_m]`: three Conv1d (k5, s2) +
+/// ReLU, the LSTM's hidden state at the last real step, FC + ReLU, FC → `[N, latent]`. With
+/// `steps` (each sequence's real steps), padded steps are zeroed before the first convolution and
+/// after each (their real length halving, rounded up), as the encoder does in Touchstone.
+fn series_encoder(g: &mut Graph, x: &str, e: &SeriesEncoder, t: usize, steps: Option<&str>) -> Result<String, String> {
     let mut h = transpose(g, x, &[0, 2, 1]); // [N, C, T]
     let mut len = t;
+    let mut real = steps.map(str::to_string);
+    if let Some(r) = &real {
+        let mask = step_mask(g, r, len);
+        h = g.op("Mul", &[&h, &mask], vec![]);
+    }
     for c in &e.convs {
         let (y, l) = conv1d(g, &h, c, len);
         h = g.op("Relu", &[&y], vec![]);
         len = l;
+        if let Some(r) = real.as_mut() {
+            let (one, two) = (g.ints_shaped("one", &[], &[1]), g.ints_shaped("two", &[], &[2]));
+            let plus = g.op("Add", &[r.as_str(), &one], vec![]);
+            *r = g.op("Div", &[&plus, &two], vec![]); // ⌈r / 2⌉
+            let mask = step_mask(g, r, len);
+            h = g.op("Mul", &[&h, &mask], vec![]);
+        }
     }
     let seq = transpose(g, &h, &[2, 0, 1]); // [T', N, F]
-    let (_, last) = lstm(g, &seq, &e.lstm, false).map_err(|e| format!("export --format onnx: {e}"))?;
+    let lens = real.map(|r| g.op("Cast", &[&r], vec![Attr::Int("to", 6)])); // int32, as LSTM reads it
+    let (_, last) = lstm(g, &seq, &e.lstm, false, lens.as_deref()).map_err(|e| format!("export --format onnx: {e}"))?;
     let axis0 = g.ints("axis0", &[0]);
     let last = g.op("Squeeze", &[&last, &axis0], vec![]); // [N, H]
     let y = linear(g, &last, &e.fc);
     let y = g.op("Relu", &[&y], vec![]);
     Ok(linear(g, &y, &e.out))
+}
+
+/// A static modality (one reading, `width` values per sample): the ReLU MLP → `[N, latent]`.
+fn static_encoder(g: &mut Graph, x: &str, e: &StaticEncoder, width: usize) -> String {
+    let mut h = reshape(g, x, &[0, width as i64]);
+    for l in &e.layers {
+        let y = linear(g, &h, l);
+        h = g.op("Relu", &[&y], vec![]);
+    }
+    linear(g, &h, &e.out)
+}
+
+/// An image modality `[N, H·W, C]` (row-major pixels): two strided Conv2d + ReLU, flattened,
+/// FC + ReLU, FC → `[N, latent]`.
+fn image_encoder(g: &mut Graph, x: &str, e: &ImageEncoder) -> String {
+    let c = e.convs[0].weight.val().dims()[1];
+    let img = reshape(g, x, &[0, e.height as i64, e.width as i64, c as i64]);
+    let mut h = transpose(g, &img, &[0, 3, 1, 2]);
+    let mut size = [e.height, e.width];
+    for conv in &e.convs {
+        let (y, s) = conv2d(g, &h, conv, size);
+        h = g.op("Relu", &[&y], vec![]);
+        size = s;
+    }
+    let flat = reshape(g, &h, &[0, -1]);
+    let y = linear(g, &flat, &e.fc);
+    let y = g.op("Relu", &[&y], vec![]);
+    linear(g, &y, &e.out)
 }
 
 /// The model file around `graph`: opset, producer, `doc`, and the `metadata_props` a caller
@@ -555,7 +624,7 @@ fn conv_regressor(g: &mut Graph, x: &str, r: &ConvRegressor, t: usize) -> Result
             let axis0 = g.ints("axis0", &[0]);
             let mut last = String::new();
             for l in layers {
-                let (all, final_h) = lstm(g, &seq, l, false).map_err(|e| format!("export --format onnx: {e}"))?;
+                let (all, final_h) = lstm(g, &seq, l, false, None).map_err(|e| format!("export --format onnx: {e}"))?;
                 seq = g.op("Squeeze", &[&all, &axis1], vec![]); // [T', N, H]
                 last = final_h;
             }
@@ -564,8 +633,8 @@ fn conv_regressor(g: &mut Graph, x: &str, r: &ConvRegressor, t: usize) -> Result
         Some(Recurrence::Bidirectional(bi)) => {
             let axis0 = g.ints("axis0", &[0]);
             let seq = transpose(g, &h, &[2, 0, 1]);
-            let (_, fwd) = lstm(g, &seq, &bi.forward, false).map_err(|e| format!("export --format onnx: {e}"))?;
-            let (_, rev) = lstm(g, &seq, &bi.reverse, true).map_err(|e| format!("export --format onnx: {e}"))?;
+            let (_, fwd) = lstm(g, &seq, &bi.forward, false, None).map_err(|e| format!("export --format onnx: {e}"))?;
+            let (_, rev) = lstm(g, &seq, &bi.reverse, true, None).map_err(|e| format!("export --format onnx: {e}"))?;
             let fwd = g.op("Squeeze", &[&fwd, &axis0], vec![]);
             let rev = g.op("Squeeze", &[&rev, &axis0], vec![]);
             g.op("Concat", &[&fwd, &rev], vec![Attr::Int("axis", 1)])
@@ -614,7 +683,7 @@ fn cnn_rnn(g: &mut Graph, x: &str, n: &CnnRnn, t: usize) -> Result<String, Strin
     }
     let seq = transpose(g, &h, &[2, 0, 1]); // [T, N, F]
     let last = match &n.rnn {
-        Recurrent::Lstm(l) => lstm(g, &seq, l, false).map_err(|e| format!("export --format onnx: {e}"))?.1,
+        Recurrent::Lstm(l) => lstm(g, &seq, l, false, None).map_err(|e| format!("export --format onnx: {e}"))?.1,
         Recurrent::Gru(_) => return Err("export --format onnx: cnn-rnn with a GRU is not lowered yet (the LSTM one is)".into()),
     };
     let axis0 = g.ints("axis0", &[0]);

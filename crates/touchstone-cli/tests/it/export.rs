@@ -15,6 +15,7 @@ import onnx, onnxruntime as ort
 
 job = json.load(open(sys.argv[1]))
 x = np.asarray(job["samples"], dtype=np.float32)
+streams = {k: [np.asarray(s, dtype=np.float32).reshape(len(s), -1) for s in v] for k, v in job["streams"].items()}
 result = []
 for g in job["graphs"]:
     for path in (g["dynamic"], g["one"]):
@@ -24,30 +25,65 @@ for g in job["graphs"]:
     run = lambda path: ort.InferenceSession(path, opts, providers=["CPUExecutionProvider"])
     dyn, one = run(g["dynamic"]), run(g["one"])
     out = g["output"]
-    # Each graph input gets its channels of the raw samples (a fusion model: one per modality).
-    feed = lambda part: {name: np.ascontiguousarray(part[:, :, idx]) for name, idx in g["inputs"]}
+    signal = {name: idx for name, idx in g["inputs"] if idx is not None}
+    shapes = {i.name: i.shape for i in dyn.get_inputs()}
+
+    def feed(ix):
+        # A signal input gets its channels of the raw samples (a fusion model: one per
+        # modality); a stream its recordings, padded with zeros to the input's steps, and
+        # NAME_steps their real lengths.
+        d = {}
+        for name, shape in shapes.items():
+            if name in signal:
+                d[name] = np.ascontiguousarray(x[ix][:, :, signal[name]])
+            elif name in streams:
+                arr = np.zeros((len(ix), shape[1], shape[2]), dtype=np.float32)
+                for r, k in enumerate(ix):
+                    rec = streams[name][k][: shape[1]]
+                    arr[r, : len(rec)] = rec
+                d[name] = arr
+            else:
+                base = name[: -len("_steps")]
+                d[name] = np.array([min(len(streams[base][k]), shapes[base][1]) for k in ix], dtype=np.int64)
+        return d
+
+    n = len(x)
     by_batch = {}
-    by_batch["1"] = np.concatenate([one.run([out], feed(x[i:i + 1]))[0] for i in range(len(x))])
-    by_batch["7"] = np.concatenate([dyn.run([out], feed(x[i:i + 7]))[0] for i in range(0, len(x), 7)])
+    by_batch["1"] = np.concatenate([one.run([out], feed([i]))[0] for i in range(n)])
+    by_batch["7"] = np.concatenate([dyn.run([out], feed(list(range(i, min(i + 7, n)))))[0] for i in range(0, n, 7)])
     # Whole batches of 256: a shorter last one is filled up with its own samples repeated.
     chunks = []
-    for i in range(0, len(x), 256):
-        part = x[i:i + 256]
-        big = np.concatenate([part] * -(-256 // len(part)))[:256]
+    for i in range(0, n, 256):
+        part = list(range(i, min(i + 256, n)))
+        big = (part * -(-256 // len(part)))[:256]
         chunks.append(dyn.run([out], feed(big))[0][: len(part)])
     by_batch["256"] = np.concatenate(chunks)
     meta = dyn.get_modelmeta().custom_metadata_map
-    shapes = {i.name: i.shape for i in dyn.get_inputs() + dyn.get_outputs()}
-    result.append({k: v.tolist() for k, v in by_batch.items()} | {"metadata": meta, "shapes": shapes})
+    io = {i.name: i.shape for i in dyn.get_inputs() + dyn.get_outputs()}
+    result.append({k: v.tolist() for k, v in by_batch.items()} | {"metadata": meta, "shapes": io})
 print(json.dumps(result))
 "#;
+
+/// A signal as `[T][C]` JSON rows.
+fn rows(s: &touchstone_data::Signal) -> Value {
+    Value::Array(s.data.chunks(s.channels).map(|row| serde_json::json!(row)).collect())
+}
 
 /// Raw samples of `spec` as `[n][T][C]` JSON values.
 fn raw_samples(spec: &str) -> Value {
     let ds = touchstone_data::load(spec).unwrap();
-    Value::Array(
-        ds.samples.iter().map(|s| Value::Array(s.signal.data.chunks(s.signal.channels).map(|row| serde_json::json!(row)).collect())).collect(),
-    )
+    Value::Array(ds.samples.iter().map(|s| rows(&s.signal)).collect())
+}
+
+/// The modalities of `spec` at their own rates: `{name: [n][T_s][C_s]}` (each recording its own
+/// length).
+fn raw_streams(spec: &str) -> Value {
+    let ds = touchstone_data::load(spec).unwrap();
+    let mut out = serde_json::Map::new();
+    for (i, st) in ds.streams.iter().enumerate() {
+        out.insert(st.name.clone(), Value::Array(ds.samples.iter().map(|s| rows(&s.streams[i])).collect()));
+    }
+    Value::Object(out)
 }
 
 /// Trains each of `models` (a name and its extra `train` flags) on `train_spec` twice — for 3
@@ -83,19 +119,21 @@ fn check_family(python: &Path, dir: &Path, train_spec: &str, test_spec: &str, mo
         ok(&["export", "--model", f, "--format", "onnx", "--batch", "1", "--out", one.to_str().unwrap()]);
         // Each input's raw channels, as indices of the model's (the test data's) channels.
         let names = json(&folder.join("model.json"))["channel_names"].clone();
-        let position = |c: &Value| names.as_array().unwrap().iter().position(|n| n == c).unwrap();
+        // (A stream's channels are not the signal's: its input is fed from the recordings.)
+        let position = |c: &Value| names.as_array().unwrap().iter().position(|n| n == c);
         let inputs: Vec<Value> = summary["input_channels"]
             .as_array()
             .unwrap()
             .iter()
-            .map(|io| serde_json::json!([io[0], io[1].as_array().unwrap().iter().map(position).collect::<Vec<_>>()]))
+            .map(|io| serde_json::json!([io[0], io[1].as_array().unwrap().iter().map(position).collect::<Option<Vec<_>>>()]))
             .collect();
         graphs.push(serde_json::json!({
             "dynamic": dynamic, "one": one, "inputs": inputs, "output": if regression { "value" } else { "probabilities" }
         }));
     }
     let job = dir.join("job.json");
-    std::fs::write(&job, serde_json::json!({"samples": raw_samples(test_spec), "graphs": graphs}).to_string()).unwrap();
+    let job_text = serde_json::json!({"samples": raw_samples(test_spec), "streams": raw_streams(test_spec), "graphs": graphs});
+    std::fs::write(&job, job_text.to_string()).unwrap();
     let o = Command::new(python).args(["-c", RUN_ONNX, job.to_str().unwrap()]).output().unwrap();
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let results: Vec<Value> = serde_json::from_slice(&o.stdout).unwrap();
@@ -302,8 +340,9 @@ fn exported_spectrogram_models_give_predicts_probabilities_in_onnx_runtime() {
     check_family(&python, dir.path(), &train, &test, models, false);
 }
 
-/// The fusion models, one graph input per modality, on BasicMotions' accelerometer and
-/// gyroscope: every head (late, mixture of experts, mid, low-rank).
+/// The fusion models, one graph input per modality: every head (late, mixture of experts, mid,
+/// low-rank) on BasicMotions' accelerometer and gyroscope, the wheeled-robot terrain set with
+/// its wheel at its own rate, and an image modality.
 #[test]
 fn exported_fusion_models_give_predicts_probabilities_in_onnx_runtime() {
     let (Some(d), Some(python)) = (shared(), python_with(&["onnx", "onnxruntime", "numpy"])) else { return };
@@ -312,7 +351,15 @@ fn exported_fusion_models_give_predicts_probabilities_in_onnx_runtime() {
     let train = format!("ts:{}?modalities=acc:0-2,gyro:3-5", bm.display());
     let test = format!("ts:{}?modalities=acc:0-2,gyro:3-5", bm.join("BasicMotions_TEST.ts").display());
     let models: &[(&str, &[&str])] = &[("fusion-late", &[]), ("fusion-moe", &[]), ("fusion-mid", &[]), ("fusion-lmf", &[])];
-    check_family(&python, dir.path(), &train, &test, models, false);
+    check_family(&python, &dir.path().join("basic-motions"), &train, &test, models, false);
+    // The wheel at its own rate (15 Hz beside the IMU's 50 Hz): windows hold 25 or 26 of its
+    // steps, so the graph's `wheel_steps` input and the padding it ignores are exercised.
+    let vulpi = d.join("vulpi_terrain");
+    let (train, test) = (format!("vulpi:{}?rates=native&stride=1.7", vulpi.display()), format!("vulpi:{}?rates=native&stride=2.9", vulpi.display()));
+    check_family(&python, &dir.path().join("vulpi"), &train, &test, &[("fusion-late", &[])], false);
+    // A 12 × 12 image beside a time series.
+    let images = image_npz(&dir.path().join("images-data"));
+    check_family(&python, &dir.path().join("images"), &images, &images, &[("fusion-mid", &[])], false);
 }
 
 /// Multi-label models: one sigmoid per label (a synthetic set of three overlapping labels).

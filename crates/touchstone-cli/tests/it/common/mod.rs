@@ -173,3 +173,46 @@ pub fn without_timings(mut v: Value) -> Value {
     }
     v
 }
+
+/// An npz set of 150 samples in `d`: a 10 × 2 noise series beside a 12 × 12 grey PNG per sample
+/// (`cam`), three classes told apart only by where a bright square sits in the image. Returns
+/// its data spec.
+pub fn image_npz(d: &Path) -> String {
+    use ndarray::Array3;
+    use touchstone_data::formats::npz::{self, Manifest, ManifestImages, WriteTargets};
+    std::fs::create_dir_all(d.join("img")).unwrap();
+    let n = 150usize;
+    let mut x = Array3::<f32>::zeros((n, 10, 2));
+    let mut state = 99u64;
+    let mut next = || {
+        state = state.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+        ((state >> 33) as f64 / (1u64 << 31) as f64) as f32
+    };
+    let mut y = Vec::with_capacity(n);
+    let mut list = String::new();
+    for i in 0..n {
+        let k = i % 3;
+        y.push(k as i64);
+        for v in x.slice_mut(ndarray::s![i, .., ..]).iter_mut() {
+            *v = next() - 0.5;
+        }
+        let mut px: Vec<u8> = (0..144).map(|_| (next() * 60.0) as u8).collect();
+        let (r0, c0) = [(1usize, 1usize), (1, 7), (7, 4)][k];
+        for r in r0..r0 + 4 {
+            for c in c0..c0 + 4 {
+                px[r * 12 + c] = 200 + (next() * 55.0) as u8;
+            }
+        }
+        let name = format!("img/{i:03}.png");
+        touchstone_data::formats::image::write_png(&d.join(&name), 12, 12, 1, &px).unwrap();
+        list += &format!("{name}\n");
+    }
+    std::fs::write(d.join("cam.txt"), list).unwrap();
+    let manifest = Manifest {
+        classes: Some(vec!["left".into(), "right".into(), "low".into()]),
+        images: vec![ManifestImages { name: "cam".into(), files: vec![], list: Some("cam.txt".into()) }],
+        ..Default::default()
+    };
+    npz::write(d, &x, WriteTargets::Classes(&y), None, &manifest).unwrap();
+    format!("npz:{}", d.display())
+}
