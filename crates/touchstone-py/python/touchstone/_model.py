@@ -67,8 +67,10 @@ class TrainedModel:
         """Writes the model as one ONNX graph (opset 17), as `touchstone export` does, and returns
         what it reads and writes. Its input `signal` holds raw rows, time-major:
         `(batch, seq_len, n_channels)` — `X.transpose(0, 2, 1)` of aeon's `(n, C, T)`; the
-        standardiser is inside. Outputs: `probabilities` (classifiers, `class_names` order) or
-        `value` (regressors, the target's units), and `modality_weights` for HAPTR2.
+        standardiser (and any spectrogram front-end) is inside; a fusion model takes one input
+        per modality instead (`input_channels` in the returned summary names their channels).
+        Outputs: `probabilities` (classifiers, `class_names` order) or `value` (regressors, the
+        target's units), and `modality_weights` for HAPTR2 and MoE fusion.
         `batch`: "dynamic" or 1."""
         with tempfile.TemporaryDirectory() as d:
             self.save(d)
