@@ -17,7 +17,7 @@
 
 use crate::graph::{Attr, Dim, Graph};
 use crate::layers::{reshape, transpose};
-use crate::onnx::{encode, shape_text, Batch, OnnxSummary, OPSET};
+use crate::onnx::{encode, Batch, OnnxSummary};
 use touchstone_classic::features::{HeadArithmetic, LinearParts};
 use touchstone_classic::method::Fitted;
 use touchstone_classic::minirocket::{kernel_indices, MiniRocketParts, KERNEL_LEN, N_KERNELS};
@@ -84,17 +84,15 @@ pub fn classical_onnx_model(model: &ClassicalModel, batch: Batch) -> Result<(Vec
     };
     let inputs = vec![("signal".to_string(), vec![b, Dim::Fixed(t), Dim::Fixed(c)])];
     let graph = g.finish(name, &inputs, &outputs);
-    let mut summary = OnnxSummary {
-        model: name.to_string(),
-        opset: OPSET,
-        inputs: inputs.iter().map(|(n, d)| (n.clone(), shape_text(d))).collect(),
-        outputs: outputs.iter().map(|(n, d)| (n.clone(), shape_text(d))).collect(),
-        channel_names: m.channel_names.clone(),
-        input_channels: vec![("signal".to_string(), m.channel_names.clone())],
-        class_names: m.class_names.clone(),
-        front_end: None,
-        bytes: 0,
-    };
+    let class_names = m.class_names.clone();
+    let mut summary = OnnxSummary::new(
+        name,
+        (&inputs, &outputs),
+        m.channel_names.clone(),
+        vec![("signal".to_string(), m.channel_names.clone())],
+        class_names,
+        None,
+    );
     let doc = format!(
         "{name}: input `signal` holds raw rows (the standardiser is inside the graph), exactly {t} steps of {c} channels \
          (MiniROCKET reads no padding: every series has the training length)"

@@ -72,7 +72,32 @@ pub struct OnnxSummary {
     pub bytes: usize,
 }
 
-pub(crate) fn shape_text(dims: &[Dim]) -> Vec<String> {
+impl OnnxSummary {
+    /// The summary of a graph with these inputs and outputs (its size set by [`encode`]).
+    pub(crate) fn new(
+        model: &str,
+        (inputs, outputs): (&[(String, Vec<Dim>)], &[(String, Vec<Dim>)]),
+        channel_names: Vec<String>,
+        input_channels: Vec<(String, Vec<String>)>,
+        class_names: Vec<String>,
+        front_end: Option<String>,
+    ) -> OnnxSummary {
+        let text = |v: &[(String, Vec<Dim>)]| v.iter().map(|(n, d)| (n.clone(), shape_text(d))).collect();
+        OnnxSummary {
+            model: model.to_string(),
+            opset: OPSET,
+            inputs: text(inputs),
+            outputs: text(outputs),
+            channel_names,
+            input_channels,
+            class_names,
+            front_end,
+            bytes: 0,
+        }
+    }
+}
+
+fn shape_text(dims: &[Dim]) -> Vec<String> {
     dims.iter()
         .map(|d| match d {
             Dim::Fixed(n) => n.to_string(),
@@ -126,17 +151,15 @@ pub fn onnx_model(model: &TrainedModel, batch: Batch) -> Result<(Vec<u8>, OnnxSu
     outputs.insert(0, head_output(&mut g, &logits, m, &b));
     let inputs = vec![("signal".to_string(), vec![b, Dim::Fixed(t_raw), Dim::Fixed(c_raw)])];
     let graph = g.finish(name, &inputs, &outputs);
-    let mut summary = OnnxSummary {
-        model: name.to_string(),
-        opset: OPSET,
-        inputs: inputs.iter().map(|(n, d)| (n.clone(), shape_text(d))).collect(),
-        outputs: outputs.iter().map(|(n, d)| (n.clone(), shape_text(d))).collect(),
-        channel_names: m.channel_names.clone(),
-        input_channels: vec![("signal".to_string(), m.channel_names.clone())],
-        class_names: if m.target_scale.is_some() { Vec::new() } else { m.class_names.clone() },
-        front_end: m.features.as_ref().map(|f| f.front_end.describe()),
-        bytes: 0,
-    };
+    let class_names = if m.target_scale.is_some() { Vec::new() } else { m.class_names.clone() };
+    let mut summary = OnnxSummary::new(
+        name,
+        (&inputs, &outputs),
+        m.channel_names.clone(),
+        vec![("signal".to_string(), m.channel_names.clone())],
+        class_names,
+        m.features.as_ref().map(|f| f.front_end.describe()),
+    );
     let doc = format!(
         "{name}: input `signal` holds raw rows (the standardiser{} is inside the graph), exactly {t_raw} steps of {c_raw} channels; \
          a shorter recording is padded by the caller with each channel's training mean",
@@ -313,17 +336,8 @@ fn fusion_model(model: &TrainedModel, f: &Fusion, batch: Batch) -> Result<(Vec<u
     };
     outputs.insert(0, head_output(&mut g, &logits, m, &b));
     let graph = g.finish(name, &inputs, &outputs);
-    let mut summary = OnnxSummary {
-        model: name.to_string(),
-        opset: OPSET,
-        inputs: inputs.iter().map(|(n, d)| (n.clone(), shape_text(d))).collect(),
-        outputs: outputs.iter().map(|(n, d)| (n.clone(), shape_text(d))).collect(),
-        channel_names: m.channel_names.clone(),
-        input_channels,
-        class_names: if m.target_scale.is_some() { Vec::new() } else { m.class_names.clone() },
-        front_end: None,
-        bytes: 0,
-    };
+    let class_names = if m.target_scale.is_some() { Vec::new() } else { m.class_names.clone() };
+    let mut summary = OnnxSummary::new(name, (&inputs, &outputs), m.channel_names.clone(), input_channels, class_names, None);
     let doc = format!(
         "{name}: one input per modality, each raw rows of its channels (the standardiser is inside the graph), exactly {t} steps; \
          `touchstone.input_channels` names each input's channels"
