@@ -117,6 +117,10 @@ enum Command {
         /// A sample longer than the model's window: `error` (default) or `crop` to its first steps.
         #[arg(long, default_value = "error", value_parser = ["error", "crop"])]
         length_mismatch: String,
+        /// Print the most probable known class even when the novelty score is above the model's
+        /// threshold (else the class is `unknown`; `novelty` is printed either way).
+        #[arg(long)]
+        no_unknown: bool,
     },
     /// Train and test several methods on the same split(s): accuracy, Acc_min, params, latency, train time.
     Compare(CompareOptions),
@@ -236,8 +240,8 @@ fn run() -> i32 {
             .map_err(anyhow::Error::from),
         Command::Export { model, format, out, batch } => commands::export(&model, &format, &out, &batch),
         Command::InspectModel { path } => commands::inspect_model(&path),
-        Command::Predict { model, input, stream, stride, out, length_mismatch } => touchstone_eval::predict::run(
-            &touchstone_eval::predict::PredictOptions { model, input, stream, stride, out, crop_longer: length_mismatch == "crop" },
+        Command::Predict { model, input, stream, stride, out, length_mismatch, no_unknown } => touchstone_eval::predict::run(
+            &touchstone_eval::predict::PredictOptions { model, input, stream, stride, out, crop_longer: length_mismatch == "crop", no_unknown },
             std::io::stdin().lock(),
             &mut std::io::stdout().lock(),
         ),

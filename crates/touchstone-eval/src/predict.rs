@@ -28,6 +28,9 @@ pub struct PredictOptions {
     /// Cut samples longer than the model's window to the window (noted on stderr) instead of
     /// refusing them. Shorter samples are padded, as the training batches were.
     pub crop_longer: bool,
+    /// Give the most probable known class even above the model's novelty threshold (else such a
+    /// prediction's class is `unknown`).
+    pub no_unknown: bool,
 }
 
 /// `predict`: one JSON line per sample of `o.input` (a CSV file, a data spec, or `-` for
@@ -38,7 +41,10 @@ pub fn run(o: &PredictOptions, stdin: impl BufRead, out: &mut impl Write) -> Res
     if o.stride == Some(0) {
         bail!("--stride 0: expected at least 1 step between predictions");
     }
-    let model = AnyModel::load(&o.model)?;
+    let mut model = AnyModel::load(&o.model)?;
+    if let AnyModel::Deep(m) = &mut model {
+        m.unknown = !o.no_unknown;
+    }
     let channels = model.channel_names().to_vec();
     if stream {
         if input_arg != "-" {
@@ -86,6 +92,9 @@ pub fn run(o: &PredictOptions, stdin: impl BufRead, out: &mut impl Write) -> Res
         });
         if let Some(labels) = p.labels {
             line["labels"] = json!(labels);
+        }
+        if let Some(n) = p.novelty {
+            line["novelty"] = json!(n);
         }
         writeln!(out, "{line}")?;
     }
@@ -171,13 +180,16 @@ fn predict_stream(model: &AnyModel, stride: usize, mut stdin: impl BufRead, out:
             let start = Instant::now();
             let p = window.classify()?;
             let latency = start.elapsed().as_secs_f64() * 1e6;
-            let line = json!({
+            let mut line = json!({
                 "step": step,
                 "class": p.class,
                 "probabilities": p.probabilities,
                 "modality_weights": p.modality_weights,
                 "latency_us": latency,
             });
+            if let Some(n) = p.novelty {
+                line["novelty"] = json!(n);
+            }
             writeln!(out, "{line}")?;
             out.flush()?;
         }

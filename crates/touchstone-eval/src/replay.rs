@@ -32,6 +32,7 @@ const SCHEMA: &str = r#"{
     "class_index": {"type": "integer"},
     "probabilities": {"type": "array", "items": {"type": "number"}},
     "modality_weights": {"type": ["array", "null"], "items": {"type": "array", "items": {"type": "number"}}},
+    "novelty": {"type": "number", "description": "energy of the logits; above the model's threshold the class is `unknown`"},
     "latency_us": {"type": "number"}
   },
   "required": ["stamp_ns", "class", "probabilities"]
@@ -50,6 +51,9 @@ pub struct WindowPrediction {
     pub probabilities: Vec<f32>,
     /// HAPTR2's modality attention per layer, as offline `predict` prints it.
     pub modality_weights: Option<Vec<Vec<f32>>>,
+    /// A deep classifier's novelty score (above its threshold, `class` is `unknown`).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub novelty: Option<f32>,
     /// Time the classification took, µs.
     pub latency_us: f64,
 }
@@ -66,6 +70,7 @@ impl WindowPrediction {
             class_index: p.class_index,
             probabilities: p.probabilities,
             modality_weights: p.modality_weights,
+            novelty: p.novelty,
             latency_us,
         })
     }

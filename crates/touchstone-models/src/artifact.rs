@@ -82,6 +82,51 @@ pub struct Manifest {
     /// config are over the front-end's output.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub features: Option<FeatureInput>,
+    /// A single-label classifier's novelty calibration: predictions whose novelty score is above
+    /// its threshold are called `unknown` (manifests written before it existed: no threshold,
+    /// every prediction a known class).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub novelty: Option<Novelty>,
+}
+
+/// How a classifier says "not a class I know" (issue 35): the energy score of its logits,
+/// `−log Σ_k exp(logit_k)` (Liu et al., NeurIPS 2020), is higher for inputs unlike its training
+/// classes; the threshold is the score that [`Novelty::DEFAULT_FALSE_ALARM_RATE`] of the
+/// validation split (known classes, never trained on) exceeds.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Novelty {
+    /// The score: `energy`.
+    pub score: String,
+    /// Scores above it are `unknown`.
+    pub threshold: f32,
+    /// The share of validation windows the threshold was set to let through as `unknown`.
+    pub false_alarm_rate: f64,
+    /// Validation windows it was calibrated on.
+    pub calibration_samples: usize,
+}
+
+impl Novelty {
+    /// The false-alarm rate a threshold is calibrated to unless asked otherwise.
+    pub const DEFAULT_FALSE_ALARM_RATE: f64 = 0.05;
+
+    /// The energy score of one sample's logits (computed in f64 around the largest logit).
+    pub fn energy(logits: &[f32]) -> f32 {
+        let max = logits.iter().fold(f32::NEG_INFINITY, |m, &v| m.max(v)) as f64;
+        let sum: f64 = logits.iter().map(|&v| (v as f64 - max).exp()).sum();
+        -(max + sum.ln()) as f32
+    }
+
+    /// The threshold that at most `rate` of `scores` (validation windows of the known classes)
+    /// exceed: the ⌈(1 − rate)·n⌉-th smallest. `None` without scores.
+    pub fn calibrate(mut scores: Vec<f32>, rate: f64) -> Option<Novelty> {
+        if scores.is_empty() || scores.iter().any(|s| !s.is_finite()) {
+            return None;
+        }
+        scores.sort_by(f32::total_cmp);
+        let n = scores.len();
+        let rank = (((1.0 - rate) * n as f64).ceil() as usize).clamp(1, n);
+        Some(Novelty { score: "energy".into(), threshold: scores[rank - 1], false_alarm_rate: rate, calibration_samples: n })
+    }
 }
 
 /// The front-end a model applies to each raw signal, and the raw window it was trained on.
@@ -118,6 +163,9 @@ pub struct TrainedModel {
     pub(crate) fast: std::sync::Mutex<Option<std::result::Result<crate::fast::FastNet, String>>>,
     /// The manifest's front-end, planned once for its channels ([`Manifest::plan_front_end`]).
     pub(crate) front_end: Option<touchstone_data::features::FrontEnd>,
+    /// Whether a prediction above the novelty threshold is called `unknown` (true unless a
+    /// caller asks for the most probable known class: `predict --no-unknown`).
+    pub unknown: bool,
 }
 
 fn burn_engine() -> String {
@@ -222,6 +270,20 @@ impl Manifest {
         if let Some(t) = &self.target_scale {
             if !(t.mean.is_finite() && t.sd.is_finite() && t.sd > 0.0) {
                 return Err(format!("target_scale: mean {}, sd {}, expected finite with sd > 0", t.mean, t.sd));
+            }
+        }
+        if let Some(n) = &self.novelty {
+            if n.score != "energy" {
+                return Err(format!("novelty.score: `{}`, expected energy", n.score));
+            }
+            if !n.threshold.is_finite() || !(0.0..1.0).contains(&n.false_alarm_rate) {
+                return Err(format!(
+                    "novelty: threshold {}, false_alarm_rate {}, expected a finite threshold and a rate in [0, 1)",
+                    n.threshold, n.false_alarm_rate
+                ));
+            }
+            if regression || self.multi_label {
+                return Err("novelty: a threshold on a regressor or a multi-label model, expected one on a single-label classifier".into());
             }
         }
         Ok(())
@@ -383,7 +445,7 @@ impl TrainedModel {
             .map_err(|e| err(&wp, format!("corrupt or mismatched weights: {e}")))?;
         let net = fresh.try_load_record(record).map_err(|e| err(&wp, format!("corrupt or mismatched weights: {e}")))?.valid();
         let front_end = manifest.plan_front_end().map_err(|e| err(&mp, e))?;
-        Ok(TrainedModel { manifest, net, device, fast: Default::default(), front_end })
+        Ok(TrainedModel { manifest, net, device, fast: Default::default(), front_end, unknown: true })
     }
 
     /// Writes the SHA-256 of the folder's `model.bpk` into its `model.json` (`touchstone restamp`):

@@ -234,7 +234,14 @@ impl ClassicalModel {
             .fitted
             .predict_proba(z)?
             .into_iter()
-            .map(|(k, probabilities)| Prediction { class: names[k].clone(), class_index: k, probabilities, labels: None, modality_weights: None })
+            .map(|(k, probabilities)| Prediction {
+                class: names[k].clone(),
+                class_index: k,
+                probabilities,
+                labels: None,
+                modality_weights: None,
+                novelty: None,
+            })
             .collect())
     }
 

@@ -1,7 +1,7 @@
 //! A model trained on a dataset: the architecture sized from the data, standardisers fitted on
 //! the training side, a validation part held out of it, then [`crate::train`]'s loop.
 
-use crate::artifact::{FeatureInput, Manifest, StreamInput, TrainedModel, FORMAT_VERSION};
+use crate::artifact::{FeatureInput, Manifest, Novelty, StreamInput, TrainedModel, FORMAT_VERSION};
 use crate::batch::Prepared;
 use crate::fusion::StreamShape;
 use crate::registry::{ModelConfig, ModelName};
@@ -184,9 +184,19 @@ pub fn fit(raw: &Dataset, opts: &FitOptions, checkpoint_dir: Option<&Path>) -> R
             .map(|((stream, standardizer), &seq_len)| StreamInput { stream: stream.clone(), standardizer, seq_len })
             .collect(),
         features: front_end.map(|front_end| FeatureInput { front_end, input_len: raw.max_len() }),
+        novelty: None,
     };
     let front_end = manifest.plan_front_end().map_err(ModelError::Invalid)?;
-    Ok(TrainedModel { manifest, net: out.model, fast: Default::default(), device: crate::device::inference_device(), front_end })
+    let mut model =
+        TrainedModel { manifest, net: out.model, fast: Default::default(), device: crate::device::inference_device(), front_end, unknown: true };
+    // The novelty threshold, on the validation windows: known classes the weights never saw (as
+    // raw samples, through the same path predict takes).
+    if ds.task == TaskKind::Classification && !split.test.is_empty() {
+        let held_out = raw.subset(&split.test);
+        let scores = model.predict_samples(&held_out.samples)?.into_iter().filter_map(|p| p.novelty).collect();
+        model.manifest.novelty = Novelty::calibrate(scores, Novelty::DEFAULT_FALSE_ALARM_RATE);
+    }
+    Ok(model)
 }
 
 /// `epochs = 0` / `batch_size = 0` / `patience = 0` mean "choose from the data": small sets get small batches

@@ -31,7 +31,15 @@ pub struct Prediction {
     /// HAPTR2: per-time-step modality weights `[T][M]`; MoE fusion: `[1][M]` gate weights.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub modality_weights: Option<Vec<Vec<f32>>>,
+    /// A single-label deep classifier's novelty score (the energy of its logits: higher is less
+    /// like its training classes). Above the model's calibrated threshold `class` is `unknown`
+    /// (`class_index` and `probabilities` stay the known classes').
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub novelty: Option<f32>,
 }
+
+/// The class a prediction above the novelty threshold is given.
+pub const UNKNOWN: &str = "unknown";
 
 /// Which implementation runs a model: the fast CPU path (every model has one), or burn's
 /// forward pass (kept for comparison and as the reference the fast path is tested against).
@@ -280,12 +288,15 @@ impl TrainedModel {
             e.into_iter().map(|v| v / sum).collect()
         };
         let k = argmax(&p);
+        let novelty = (!multi).then(|| crate::artifact::Novelty::energy(logits));
+        let unknown = self.unknown && matches!((&self.manifest.novelty, novelty), (Some(n), Some(e)) if e > n.threshold);
         Prediction {
-            class: names[k].clone(),
+            class: if unknown { UNKNOWN.to_string() } else { names[k].clone() },
             class_index: k,
             labels: multi.then(|| p.iter().zip(names).filter(|(&v, _)| v >= 0.5).map(|(_, n)| n.clone()).collect()),
             probabilities: p,
             modality_weights,
+            novelty,
         }
     }
 

@@ -154,6 +154,24 @@ impl Model {
         Ok(py.detach(|| m.predict_values(&signals)).map_err(value_error)?.into_pyarray(py))
     }
 
+    /// Novelty scores `(n_cases,)` (the energy of the logits; above `novelty_threshold` the CLI
+    /// calls a case `unknown`). A single-label deep classifier's only.
+    fn novelty_score<'py>(&self, py: Python<'py>, x: &Bound<'py, PyAny>) -> PyResult<Bound<'py, PyArray1<f32>>> {
+        let signals = signals(x)?;
+        let m = &self.inner;
+        let preds = py.detach(|| m.predict(&signals)).map_err(value_error)?;
+        let scores: Option<Vec<f32>> = preds.iter().map(|p| p.novelty).collect();
+        let scores = scores.ok_or_else(|| PyValueError::new_err(format!("{}: novelty scores are a single-label deep classifier's", m.name())))?;
+        Ok(scores.into_pyarray(py))
+    }
+
+    /// The novelty threshold calibrated at training (on the validation split, to a 5 %
+    /// false-alarm rate); `None` for a model without one.
+    #[getter]
+    fn novelty_threshold(&self) -> Option<f32> {
+        self.inner.deep().and_then(|m| m.manifest.novelty.as_ref()).map(|n| n.threshold)
+    }
+
     /// HAPTR2's per-step modality weights `(n_timepoints, n_modalities)` for one case.
     fn modality_weights<'py>(&self, py: Python<'py>, x: &Bound<'py, PyAny>) -> PyResult<Option<Vec<Vec<f32>>>> {
         let signals = signals(x)?;
@@ -244,9 +262,9 @@ struct Stream {
 
 #[pymethods]
 impl Stream {
-    /// Adds one raw row (the model's channels in order); returns `(class_index, probabilities)`
-    /// when a window is due, else `None`.
-    fn push(&self, row: PyReadonlyArray1<'_, f32>) -> PyResult<Option<(usize, Vec<f32>)>> {
+    /// Adds one raw row (the model's channels in order); returns `(class_index, probabilities,
+    /// novelty, unknown)` when a window is due, else `None`.
+    fn push(&self, row: PyReadonlyArray1<'_, f32>) -> PyResult<Option<(usize, Vec<f32>, Option<f32>, bool)>> {
         let row = row.as_slice().map_err(value_error)?;
         let mut s = self.state.lock().map_err(|_| PyRuntimeError::new_err("stream poisoned by an earlier panic"))?;
         let full = s.window.push(row).map_err(value_error)?;
@@ -257,7 +275,8 @@ impl Stream {
         }
         s.since = 0;
         let p = s.window.classify().map_err(value_error)?;
-        Ok(Some((p.class_index, p.probabilities)))
+        let unknown = p.class == touchstone_models::infer::UNKNOWN;
+        Ok(Some((p.class_index, p.probabilities, p.novelty, unknown)))
     }
 
     #[getter]

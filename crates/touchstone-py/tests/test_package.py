@@ -55,6 +55,26 @@ def test_streaming_rows_equals_predicting_each_window_offline(shared):
     assert [p["class"] for _, p in got] == list(clf.model_.predict(windows))
 
 
+def test_novelty_scores_and_the_streams_unknown_flag_follow_the_calibrated_threshold(shared):
+    ds = ts.load(f"ts:{shared}/BasicMotions")
+    X_train, y_train, X_test, _ = ds.train_test()
+    clf = ts.HaptrClassifier(epochs=5, random_state=1).fit(X_train, y_train)
+    scores = clf.novelty_score(X_test)
+    assert scores.shape == (len(X_test),) and np.isfinite(scores).all()
+    threshold = clf.model_.novelty_threshold
+    assert threshold is not None and np.isfinite(threshold)
+    stream, t = clf.model_.stream(stride=100), clf.model_.seq_len
+    rows = np.concatenate([x.T for x in X_test[:5]])  # windows end where each case ends
+    got = [p for row in rows if (p := stream.push(row)) is not None]
+    assert len(got) == 5
+    for k, p in enumerate(got):
+        assert abs(p["novelty"] - scores[k]) < 1e-4
+        assert p["unknown"] == (p["novelty"] > threshold)
+        assert p["class"] in clf.classes_  # the most probable known class, as predict gives
+    with pytest.raises(ValueError, match="predicts a real value, not a class"):
+        ts.StiffnessRegressor(architecture="cnn", epochs=1, random_state=0).fit(X_train, np.arange(len(X_train), dtype=float)).model_.novelty_score(X_test)
+
+
 def test_a_spectrogram_front_end_takes_raw_cases_and_rows(shared):
     # The front-end is part of the model: fit, predict and Stream all take raw time steps.
     ds = ts.load(f"ts:{shared}/BasicMotions")

@@ -69,6 +69,10 @@ pub struct NodeOptions {
     /// Stop after this many predictions.
     #[arg(long)]
     pub max_predictions: Option<usize>,
+    /// Publish the most probable known class even above the model's novelty threshold (else the
+    /// class is `unknown`).
+    #[arg(long)]
+    pub no_unknown: bool,
 }
 
 /// One prediction as the node publishes it: the replay's message plus when the window's last
@@ -226,7 +230,10 @@ fn plan(model: &AnyModel, o: &NodeOptions) -> Result<Plan> {
 /// Runs the node until `--max-seconds`, `--max-predictions`, SIGINT or SIGTERM; returns the last
 /// status.
 pub fn run(o: &NodeOptions) -> Result<Status> {
-    let model = AnyModel::load(&o.model).with_context(|| format!("loading the model {}", o.model.display()))?;
+    let mut model = AnyModel::load(&o.model).with_context(|| format!("loading the model {}", o.model.display()))?;
+    if let AnyModel::Deep(m) = &mut model {
+        m.unknown = !o.no_unknown;
+    }
     let plan = plan(&model, o)?;
     let mut window = WindowClassifier::new(&model).with_context(|| format!("model {}", o.model.display()))?;
     let stop = dds::stop_flag()?;

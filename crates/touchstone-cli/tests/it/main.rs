@@ -12,6 +12,7 @@ mod compare;
 mod cv_scale_out;
 mod export;
 mod fusion;
+mod novelty;
 mod robustness_ablation;
 mod ros2;
 mod rosbag;

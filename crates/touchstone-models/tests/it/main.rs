@@ -7,5 +7,6 @@
 mod baselines;
 mod classical;
 mod engines;
+mod novelty;
 mod setup;
 mod training;

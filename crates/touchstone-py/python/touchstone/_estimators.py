@@ -195,6 +195,11 @@ class _DeepClassifier(ClassifierMixin, _Deep):
         k = np.argmax(self.predict_proba(X), axis=1)
         return self.classes_[k]
 
+    def novelty_score(self, X):
+        """Novelty scores `(n_cases,)` (the energy of the logits: higher is less like the training
+        classes); `self.model_.novelty_threshold` is the calibrated threshold."""
+        return self.model_.novelty_score(self._series(X)).astype(np.float64)
+
 
 class _Regressor(RegressorMixin):
     """`fit` / `predict` of every regressor: real targets in, values in the target's units out."""

@@ -63,6 +63,18 @@ class TrainedModel:
     def predict_values(self, X):
         return self.native.predict_values(as_series(X))
 
+    def novelty_score(self, X):
+        """Novelty scores `(n_cases,)`: the energy of the logits, higher for cases less like the
+        training classes. Above `novelty_threshold` (calibrated at training on the validation
+        split to a 5 % false-alarm rate) `touchstone predict` calls a case `unknown`."""
+        return self.native.novelty_score(as_series(X))
+
+    @property
+    def novelty_threshold(self):
+        """The calibrated novelty threshold, or `None` (a regressor, a multi-label or classical
+        model, a folder written before thresholds existed)."""
+        return self.native.novelty_threshold
+
     def export_onnx(self, path, batch="dynamic"):
         """Writes the model as one ONNX graph (opset 17), as `touchstone export` does, and returns
         what it reads and writes. Its input `signal` holds raw rows, time-major:
@@ -151,9 +163,18 @@ class Stream:
         return list(self._native.channel_names)
 
     def push(self, row):
-        """One raw row; returns `{"class", "class_index", "probabilities"}` when a window is due."""
+        """One raw row; returns `{"class", "class_index", "probabilities", "novelty", "unknown"}`
+        when a window is due: `class` is the most probable known class, `novelty` the window's
+        novelty score (`None` for a model without one) and `unknown` whether it is above the
+        model's threshold (where `touchstone predict` prints the class `unknown`)."""
         out = self._native.push(np.ascontiguousarray(row, dtype=np.float32).reshape(-1))
         if out is None:
             return None
-        k, p = out
-        return {"class": self._class_names[k], "class_index": k, "probabilities": np.asarray(p, dtype=np.float32)}
+        k, p, novelty, unknown = out
+        return {
+            "class": self._class_names[k],
+            "class_index": k,
+            "probabilities": np.asarray(p, dtype=np.float32),
+            "novelty": novelty,
+            "unknown": unknown,
+        }
