@@ -8,7 +8,7 @@ Two scores side by side, from the same model: the energy of the logits (what `to
 predict` reports as `novelty`) and one minus the largest softmax probability (the usual
 baseline). The `unknown` rates use the threshold `train` calibrated on its own validation split.
 
-    python docs/results/novelty_loco.py ../shared/data/vulpi_terrain docs/results/novelty-loco
+    RAYON_NUM_THREADS=1 python docs/results/novelty_loco.py ../shared/data/vulpi_terrain docs/results/novelty-loco
 """
 import json
 import os
@@ -28,6 +28,13 @@ def vulpi(root, keep):
         for c in keep:
             os.symlink(os.path.abspath(os.path.join(root, c)), os.path.join(d, c))
         return ts.load(f"vulpi:{d}")
+
+
+def cpu():
+    """The CPU's model name and whether it has AVX-512 (the fast path's kernels differ)."""
+    info = open("/proc/cpuinfo").read()
+    name = next((l.split(":", 1)[1].strip() for l in info.splitlines() if l.startswith("model name")), "unknown CPU")
+    return f"{name}, {'AVX-512' if ' avx512f' in info else 'AVX2'}, one thread (RAYON_NUM_THREADS=1)"
 
 
 def main(root, out):
@@ -67,7 +74,7 @@ def main(root, out):
         print(json.dumps(row), flush=True)
         rows.append(row)
     mean = {k: float(np.mean([r[k] for r in rows])) for k in ("known_accuracy", "novelty_auroc", "msp_auroc", "unknown_rate_unseen", "unknown_rate_known")}
-    report = {"rows": rows, "mean": mean, "model": "haptr2-light", "features": "spectrogram", "seed": 0}
+    report = {"rows": rows, "mean": mean, "model": "haptr2-light", "features": "spectrogram", "seed": 0, "cpu": cpu()}
     os.makedirs(out, exist_ok=True)
     with open(os.path.join(out, "report.json"), "w") as f:
         json.dump(report, f, indent=2)
@@ -75,7 +82,8 @@ def main(root, out):
         "# Unknown terrain before adaptation: leave one terrain out",
         "",
         "HAPTR2-Light, spectrogram front-end, trained on three terrains; the fourth is new. Command:",
-        "`python docs/results/novelty_loco.py ../shared/data/vulpi_terrain docs/results/novelty-loco`.",
+        "`RAYON_NUM_THREADS=1 python docs/results/novelty_loco.py ../shared/data/vulpi_terrain docs/results/novelty-loco`",
+        f"(training times on {cpu()}).",
         "",
         "| left out | known accuracy | AUROC energy | AUROC 1 − max p | unknown: new | unknown: known | train s |",
         "|---|---|---|---|---|---|---|",
@@ -85,6 +93,14 @@ def main(root, out):
             f"| {r['class']} | {r['known_accuracy']:.3f} | {r['novelty_auroc']:.3f} | {r['msp_auroc']:.3f} | "
             f"{r['unknown_rate_unseen']:.2f} | {r['unknown_rate_known']:.2f} | {r['train_s']} |"
         )
+    lines += [
+        "",
+        "The estimator's `fit(X, y)` receives no partitions, so the validation windows its threshold is",
+        "calibrated on share partitions (overlapping windows) with its training windows: their scores",
+        "are lower than those of unseen partitions, and the known terrains' held-out windows are called",
+        "`unknown` more often than the 5 % the threshold was set to. `touchstone train` on a `vulpi:`",
+        "spec validates on whole partitions.",
+    ]
     with open(os.path.join(out, "README.md"), "w") as f:
         f.write("\n".join(lines) + "\n")
 
