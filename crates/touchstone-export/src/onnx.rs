@@ -148,7 +148,9 @@ pub fn onnx_model(model: &TrainedModel, batch: Batch) -> Result<(Vec<u8>, OnnxSu
         // One input per modality: a graph of its own.
         Classifier::Fusion(f) => return fusion_model(model, f, batch),
     };
-    outputs.insert(0, head_output(&mut g, &logits, m, &b));
+    let mut head = head_outputs(&mut g, &logits, m, &b);
+    head.append(&mut outputs);
+    let outputs = head;
     let inputs = vec![("signal".to_string(), vec![b, Dim::Fixed(t_raw), Dim::Fixed(c_raw)])];
     let graph = g.finish(name, &inputs, &outputs);
     let class_names = if m.target_scale.is_some() { Vec::new() } else { m.class_names.clone() };
@@ -165,7 +167,7 @@ pub fn onnx_model(model: &TrainedModel, batch: Batch) -> Result<(Vec<u8>, OnnxSu
          a shorter recording is padded by the caller with each channel's training mean",
         if m.features.is_some() { " and the feature front-end" } else { "" }
     );
-    let mut extra = Vec::new();
+    let mut extra = novelty_metadata(m);
     if let Some(f) = &m.features {
         // The front-end's parameters as model.json holds them, and the standardiser's channels
         // (the front-end's outputs, which `channel_names` are not).
@@ -179,28 +181,37 @@ pub fn onnx_model(model: &TrainedModel, batch: Batch) -> Result<(Vec<u8>, OnnxSu
     Ok((bytes, summary))
 }
 
-/// The graph's first output from the network's `logits`: `value` in the target's units for a
+/// The graph's outputs from the network's `logits`: `value` in the target's units for a
 /// regressor (the standard-unit output scaled back), else `probabilities`: the softmax, or a
-/// multi-label model's per-label sigmoids.
-fn head_output(g: &mut Graph, logits: &str, m: &touchstone_models::artifact::Manifest, b: &Dim) -> (String, Vec<Dim>) {
+/// multi-label model's per-label sigmoids. A single-label classifier also gives `novelty`
+/// `[batch]`, the energy of its logits (−log Σ exp) as `predict` reports it: above the model's
+/// threshold (`touchstone.novelty` in the metadata) Touchstone calls a sample `unknown`.
+fn head_outputs(g: &mut Graph, logits: &str, m: &touchstone_models::artifact::Manifest, b: &Dim) -> Vec<(String, Vec<Dim>)> {
     match m.target_scale {
         Some(scale) => {
             let sd = g.scalar("target_sd", scale.sd as f32);
             let mean = g.scalar("target_mean", scale.mean as f32);
             let scaled = g.op("Mul", &[logits, &sd], vec![]);
             g.op_named("Add", &[&scaled, &mean], vec![], "value");
-            ("value".to_string(), vec![b.clone(), Dim::Fixed(1)])
+            vec![("value".to_string(), vec![b.clone(), Dim::Fixed(1)])]
         }
         // Several labels per sample: one sigmoid per label, as predict gives them.
         None if m.multi_label => {
             g.op_named("Sigmoid", &[logits], vec![], "probabilities");
-            ("probabilities".to_string(), vec![b.clone(), Dim::Fixed(m.class_names.len())])
+            vec![("probabilities".to_string(), vec![b.clone(), Dim::Fixed(m.class_names.len())])]
         }
         None => {
             g.op_named("Softmax", &[logits], vec![Attr::Int("axis", -1)], "probabilities");
-            ("probabilities".to_string(), vec![b.clone(), Dim::Fixed(m.class_names.len())])
+            let lse = g.op("ReduceLogSumExp", &[logits], vec![Attr::Ints("axes", vec![1]), Attr::Int("keepdims", 0)]);
+            g.op_named("Neg", &[&lse], vec![], "novelty");
+            vec![("probabilities".to_string(), vec![b.clone(), Dim::Fixed(m.class_names.len())]), ("novelty".to_string(), vec![b.clone()])]
         }
     }
+}
+
+/// The metadata entries every deep graph adds: the novelty calibration, when the model has one.
+fn novelty_metadata(m: &touchstone_models::artifact::Manifest) -> Vec<(&'static str, String)> {
+    m.novelty.iter().map(|n| ("touchstone.novelty", crate::json(n))).collect()
 }
 
 /// A fusion model with one input per modality (its raw channels, named after it), each
@@ -334,7 +345,9 @@ fn fusion_model(model: &TrainedModel, f: &Fusion, batch: Batch) -> Result<(Vec<u
             g.op("Add", &[&sum, &bias], vec![])
         }
     };
-    outputs.insert(0, head_output(&mut g, &logits, m, &b));
+    let mut head = head_outputs(&mut g, &logits, m, &b);
+    head.append(&mut outputs);
+    let outputs = head;
     let graph = g.finish(name, &inputs, &outputs);
     let class_names = if m.target_scale.is_some() { Vec::new() } else { m.class_names.clone() };
     let mut summary = OnnxSummary::new(name, (&inputs, &outputs), m.channel_names.clone(), input_channels, class_names, None);
@@ -342,7 +355,8 @@ fn fusion_model(model: &TrainedModel, f: &Fusion, batch: Batch) -> Result<(Vec<u
         "{name}: one input per modality, each raw rows of its channels (the standardiser is inside the graph), exactly {t} steps; \
          `touchstone.input_channels` names each input's channels"
     );
-    let extra = vec![("touchstone.input_channels", crate::json(&summary.input_channels))];
+    let mut extra = novelty_metadata(m);
+    extra.push(("touchstone.input_channels", crate::json(&summary.input_channels)));
     let bytes = encode(graph, &mut summary, doc, (&m.standardizer, t, m.data_spec.as_str()), extra)?;
     Ok((bytes, summary))
 }

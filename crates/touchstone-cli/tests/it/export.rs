@@ -58,6 +58,8 @@ for g in job["graphs"]:
         big = (part * -(-256 // len(part)))[:256]
         chunks.append(dyn.run([out], feed(big))[0][: len(part)])
     by_batch["256"] = np.concatenate(chunks)
+    if "novelty" in [o.name for o in dyn.get_outputs()]:
+        by_batch["novelty"] = np.concatenate([dyn.run(["novelty"], feed(list(range(i, min(i + 7, n)))))[0] for i in range(0, n, 7)])
     meta = dyn.get_modelmeta().custom_metadata_map
     io = {i.name: i.shape for i in dyn.get_inputs() + dyn.get_outputs()}
     result.append({k: v.tolist() for k, v in by_batch.items()} | {"metadata": meta, "shapes": io})
@@ -175,6 +177,20 @@ fn check_family(python: &Path, dir: &Path, train_spec: &str, test_spec: &str, mo
             }
             eprintln!("{m}: batch {batch}, {} samples, largest difference {worst:.2e} (outputs' SD {spread:.2e})", want.len());
             assert!(worst <= 1e-3 * spread, "{m} batch {batch}: largest difference {worst:.2e} against the outputs' SD {spread:.2e}");
+        }
+        // A single-label classifier's novelty score (the energy of its logits), and its threshold.
+        let model_json = json(&dir.join(m).join("model.json"));
+        match predicted[0].get("novelty") {
+            Some(_) => {
+                let got = r["novelty"].as_array().unwrap_or_else(|| panic!("{m}: no `novelty` output"));
+                for (i, (g, p)) in got.iter().zip(&predicted).enumerate() {
+                    let (a, b) = (g.as_f64().unwrap(), p["novelty"].as_f64().unwrap());
+                    assert!((a - b).abs() <= 1e-4 * b.abs().max(1.0), "{m} sample {i}: novelty {a} in onnxruntime, {b} from predict");
+                }
+                let meta: Value = serde_json::from_str(r["metadata"]["touchstone.novelty"].as_str().unwrap()).unwrap();
+                assert_eq!(meta, model_json["novelty"], "{m}");
+            }
+            None => assert!(r.get("novelty").is_none(), "{m}: a novelty output predict does not give"),
         }
         let meta = &r["metadata"];
         assert_eq!(meta["touchstone.model"], *model);
