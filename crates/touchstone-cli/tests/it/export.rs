@@ -176,7 +176,10 @@ fn check_family(python: &Path, dir: &Path, train_spec: &str, test_spec: &str, mo
                 }
             }
             eprintln!("{m}: batch {batch}, {} samples, largest difference {worst:.2e} (outputs' SD {spread:.2e})", want.len());
-            assert!(worst <= 1e-3 * spread, "{m} batch {batch}: largest difference {worst:.2e} against the outputs' SD {spread:.2e}");
+            // (Plus what f32 can resolve at the outputs' size: an untrained regressor's values are
+            // one value in N/m give or take a few hundredths, and their last bits are rounding.)
+            let resolution = 4.0 * f64::from(f32::EPSILON) * flat.iter().fold(0f64, |m, v| m.max(v.abs()));
+            assert!(worst <= 1e-3 * spread + resolution, "{m} batch {batch}: largest difference {worst:.2e} against the outputs' SD {spread:.2e}");
         }
         // A single-label classifier's novelty score (the energy of its logits), and its threshold.
         let model_json = json(&dir.join(m).join("model.json"));
@@ -336,6 +339,21 @@ fn exported_stiffness_regressors_give_predicts_values_in_onnx_runtime() {
     let train = format!("ts:{}", covid.display());
     let test = format!("ts:{}", covid.join("Covid3Month_TEST.ts").display());
     check_family(&python, dir.path(), &train, &test, &[("cnn", &[]), ("cnn-lstm", &[]), ("cnn-bilstm", &[])], true);
+}
+
+/// The stiffness regressors on the data they are made for: squeezes of the simulated soft
+/// gripper (MuJoCo), 80 to train on and 40 fresh ones (another seed) to compare on.
+#[cfg(feature = "mujoco")]
+#[test]
+fn exported_stiffness_regressors_on_simulated_squeezes_give_predicts_values() {
+    let Some(python) = python_with(&["onnx", "onnxruntime", "numpy"]) else { return };
+    let dir = tempfile::tempdir().unwrap();
+    let (train, fresh) = (dir.path().join("train"), dir.path().join("fresh"));
+    for (out, episodes, seed) in [(&train, "80", "5"), (&fresh, "40", "6")] {
+        ok(&["simulate", "gripper", "--shapes", "box", "--episodes", episodes, "--seed", seed, "--out", out.to_str().unwrap()]);
+    }
+    let (train, fresh) = (format!("npz:{}", train.display()), format!("npz:{}", fresh.display()));
+    check_family(&python, &dir.path().join("models"), &train, &fresh, &[("cnn", &[]), ("cnn-lstm", &[]), ("cnn-bilstm", &[])], true);
 }
 
 /// The spectrogram front-end inside the graph, on the wheeled-robot terrain set (10 channels at
