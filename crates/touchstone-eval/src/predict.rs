@@ -42,9 +42,7 @@ pub fn run(o: &PredictOptions, stdin: impl BufRead, out: &mut impl Write) -> Res
         bail!("--stride 0: expected at least 1 step between predictions");
     }
     let mut model = AnyModel::load(&o.model)?;
-    if let AnyModel::Deep(m) = &mut model {
-        m.unknown = !o.no_unknown;
-    }
+    model.call_unknown(!o.no_unknown);
     let channels = model.channel_names().to_vec();
     if stream {
         if input_arg != "-" {

@@ -59,13 +59,9 @@ pub fn classical_onnx_model(model: &ClassicalModel, batch: Batch) -> Result<(Vec
         vec![("value".to_string(), vec![b.clone(), Dim::Fixed(1)])]
     } else {
         let k = m.class_names.len();
-        let decision = if head.outputs > k {
-            // A one-class training set still has a two-column head: keep the classes' columns.
-            let (starts, ends, axes) = (g.ints("start", &[0]), g.ints("end", &[k as i64]), g.ints("axis1", &[1]));
-            g.op("Slice", &[&decision, &starts, &ends, &axes], vec![])
-        } else {
-            decision
-        };
+        if head.outputs != k {
+            return Err(format!("export --format onnx: {name}: the head has {} outputs for {k} classes", head.outputs));
+        }
         match head.arithmetic {
             // The ridge's classes are one-hot: the first of the largest decision values.
             HeadArithmetic::F64 => {
@@ -172,8 +168,8 @@ fn minirocket(g: &mut Graph, x: &str, tr: &MiniRocketParts, t: usize, c: usize) 
         let count = g.op("ReduceSum", &[&above, &axis3], vec![Attr::Int("keepdims", 0)]); // [N, 84, nb]
         let full_len = g.scalar("steps", t as f32);
         let full = g.op("Div", &[&count, &full_len], vec![]);
-        let valid_kernels = (0..N_KERNELS).any(|k| (di + k) % 2 == 1);
-        let ppv = if t > 2 * pad && valid_kernels {
+        // Half the kernels of every dilation read only the valid part (when there is one).
+        let ppv = if t > 2 * pad {
             let (starts, ends) = (g.ints("start", &[pad as i64]), g.ints("end", &[(t - pad) as i64]));
             let part = g.op("Slice", &[&above, &starts, &ends, &axis3], vec![]);
             let count = g.op("ReduceSum", &[&part, &axis3], vec![Attr::Int("keepdims", 0)]);

@@ -32,6 +32,15 @@ impl From<ClassicalModel> for AnyModel {
 }
 
 impl AnyModel {
+    /// Whether a deep classifier's prediction above its novelty threshold is called `unknown`
+    /// (`false`: `--no-unknown`, the most probable known class). Classical methods have no
+    /// threshold, so this changes nothing for them.
+    pub fn call_unknown(&mut self, on: bool) {
+        if let AnyModel::Deep(m) = self {
+            m.unknown = on;
+        }
+    }
+
     /// Loads the folder `dir`, deep or classical by its manifest's `model` name.
     pub fn load(dir: &Path) -> Result<AnyModel> {
         if !dir.is_dir() {

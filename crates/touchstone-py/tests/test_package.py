@@ -55,7 +55,7 @@ def test_streaming_rows_equals_predicting_each_window_offline(shared):
     assert [p["class"] for _, p in got] == list(clf.model_.predict(windows))
 
 
-def test_novelty_scores_and_the_streams_unknown_flag_follow_the_calibrated_threshold(shared):
+def test_novelty_scores_and_the_streams_unknown_flag_follow_the_calibrated_threshold(shared, tmp_path):
     ds = ts.load(f"ts:{shared}/BasicMotions")
     X_train, y_train, X_test, _ = ds.train_test()
     clf = ts.HaptrClassifier(epochs=5, random_state=1).fit(X_train, y_train)
@@ -73,6 +73,12 @@ def test_novelty_scores_and_the_streams_unknown_flag_follow_the_calibrated_thres
         assert p["class"] in clf.classes_  # the most probable known class, as predict gives
     with pytest.raises(ValueError, match="predicts a real value, not a class"):
         ts.StiffnessRegressor(architecture="cnn", epochs=1, random_state=0).fit(X_train, np.arange(len(X_train), dtype=float)).model_.novelty_score(X_test)
+    # A classical method has no novelty score (nor a threshold).
+    ts.MiniRocketClassifier(random_state=0).fit(X_train, y_train).save(tmp_path / "mini")
+    mini = ts.load_model(tmp_path / "mini")
+    assert mini.novelty_threshold is None
+    with pytest.raises(ValueError, match="novelty scores are a single-label deep classifier's"):
+        mini.novelty_score(X_test)
 
 
 def test_a_spectrogram_front_end_takes_raw_cases_and_rows(shared):

@@ -231,9 +231,7 @@ fn plan(model: &AnyModel, o: &NodeOptions) -> Result<Plan> {
 /// status.
 pub fn run(o: &NodeOptions) -> Result<Status> {
     let mut model = AnyModel::load(&o.model).with_context(|| format!("loading the model {}", o.model.display()))?;
-    if let AnyModel::Deep(m) = &mut model {
-        m.unknown = !o.no_unknown;
-    }
+    model.call_unknown(!o.no_unknown);
     let plan = plan(&model, o)?;
     let mut window = WindowClassifier::new(&model).with_context(|| format!("model {}", o.model.display()))?;
     let stop = dds::stop_flag()?;
