@@ -21,6 +21,7 @@ mod commands;
 use clap::{Parser, Subcommand};
 use std::path::PathBuf;
 use touchstone_eval::ablation::AblationOptions;
+use touchstone_eval::adapt::AdaptRunOptions;
 use touchstone_eval::clustering::{ClusterRunOptions, SilhouetteOptions};
 use touchstone_eval::compare::CompareOptions;
 use touchstone_eval::demo::DemoOptions;
@@ -126,6 +127,9 @@ enum Command {
     Compare(CompareOptions),
     /// Degrade a trained model's held-out data (noise, dead sensors, payload) per modality subset.
     Robustness(RobustnessOptions),
+    /// Continue a trained classifier on new labelled data (new classes grow its head) without
+    /// forgetting: its exemplar memory is replayed. Writes a model folder and report.json.
+    Adapt(AdaptRunOptions),
     /// Generate a dataset with the MuJoCo simulator, written as a directory readable as `npz:DIR`.
     Simulate {
         #[command(subcommand)]
@@ -251,6 +255,7 @@ fn run() -> i32 {
             SimulateWhat::Terrain(o) => commands::simulated(touchstone_eval::simulate::terrain(&o)),
         },
         Command::Robustness(o) => commands::robustness(&o),
+        Command::Adapt(o) => commands::adapt(&o),
         Command::Demo(o) => touchstone_eval::demo::run(&o).map(|r| say!("{}", r.summary_line(&o.out_dir()))),
         Command::Cluster(o) => cluster::cluster(&o),
         Command::Silhouette(o) => cluster::silhouette(&o),

@@ -7,7 +7,7 @@
 //! ([`Experiment::Options`]`::default()`) become its function's keyword defaults, so no default
 //! is spelled twice — and runs them by name with [`run_json`].
 
-use crate::{ablation, clustering, compare, demo, protocol, robustness, sim2real, simulate};
+use crate::{ablation, adapt, clustering, compare, demo, protocol, robustness, sim2real, simulate};
 use anyhow::{bail, Result};
 use serde::de::DeserializeOwned;
 use serde::Serialize;
@@ -55,6 +55,7 @@ experiments! {
     Ablation: "ablation", ["data", "model", "out"], ablation::AblationOptions, ablation::AblationReport, |o| ablation::run(o);
     Sim2Real: "sim2real", ["data", "model", "out", "real"], sim2real::Sim2RealOptions, sim2real::Sim2RealReport, |o| sim2real::run(o);
     Compare: "compare", ["data", "methods", "out"], compare::CompareOptions, compare::CompareReport, |o| compare::run(o);
+    Adapt: "adapt", ["model", "data", "out"], adapt::AdaptRunOptions, adapt::AdaptReport, |o| adapt::run(o);
     Robustness: "robustness", ["model", "data", "out"], robustness::RobustnessOptions, robustness::RobustnessReport, |o| robustness::run(o);
     Cluster: "cluster", ["data", "out"], clustering::ClusterRunOptions, clustering::ClusterReport, |o| clustering::cluster(o);
     Silhouette: "silhouette", ["data", "out"], clustering::SilhouetteOptions, clustering::SilhouetteReport, |o| clustering::silhouette(o);

@@ -18,6 +18,7 @@
 #![deny(missing_docs)]
 
 pub mod ablation;
+pub mod adapt;
 pub mod bench;
 pub mod clustering;
 pub mod compare;

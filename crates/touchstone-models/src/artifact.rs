@@ -87,6 +87,14 @@ pub struct Manifest {
     /// every prediction a known class).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub novelty: Option<Novelty>,
+    /// A single-label classifier's exemplar memory (`exemplars.safetensors`): raw training windows
+    /// `touchstone adapt` replays so the classes it knew are not forgotten (manifests written
+    /// before it existed: none, and adapt refuses the folder).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub exemplars: Option<crate::adapt::ExemplarMemory>,
+    /// The adaptations the model went through, oldest first (`touchstone adapt`).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub adaptations: Vec<crate::adapt::Adaptation>,
 }
 
 /// How a classifier says "not a class I know" (issue 35): the energy score of its logits,
@@ -166,6 +174,8 @@ pub struct TrainedModel {
     /// Whether a prediction above the novelty threshold is called `unknown` (true unless a
     /// caller asks for the most probable known class: `predict --no-unknown`).
     pub unknown: bool,
+    /// The exemplar memory `manifest.exemplars` describes (what `adapt` replays).
+    pub exemplars: Option<crate::adapt::Exemplars>,
 }
 
 fn burn_engine() -> String {
@@ -286,6 +296,12 @@ impl Manifest {
                 return Err("novelty: a threshold on a regressor or a multi-label model, expected one on a single-label classifier".into());
             }
         }
+        if let Some(e) = &self.exemplars {
+            if regression || self.multi_label {
+                return Err("exemplars: a memory on a regressor or a multi-label model, expected one on a single-label classifier".into());
+            }
+            crate::adapt::check_memory(e, self.class_names.len())?;
+        }
         Ok(())
     }
 }
@@ -387,6 +403,16 @@ impl TrainedModel {
         let weights = canonical_weights(&self.net).map_err(|e| err(&dir.join(WEIGHTS), e))?;
         let digest = sha256_hex(&weights);
         with_temp_then_rename(&dir.join(WEIGHTS), |tmp| std::fs::write(tmp, &weights).map_err(|e| err(tmp, e.to_string())))?;
+        let memory = dir.join(crate::adapt::EXEMPLARS);
+        match &self.exemplars {
+            Some(ex) => {
+                let bytes = ex.to_bytes();
+                with_temp_then_rename(&memory, |tmp| std::fs::write(tmp, &bytes).map_err(|e| err(tmp, e.to_string())))?;
+            }
+            // A memory left from an earlier model in this folder is not this one's.
+            None if memory.exists() => std::fs::remove_file(&memory).map_err(|e| err(&memory, e.to_string()))?,
+            None => {}
+        }
         let manifest = Manifest { weights_sha256: Some(digest), ..self.manifest.clone() };
         write_json_atomic(&dir.join(MANIFEST), &manifest)?;
         Ok(())
@@ -445,7 +471,18 @@ impl TrainedModel {
             .map_err(|e| err(&wp, format!("corrupt or mismatched weights: {e}")))?;
         let net = fresh.try_load_record(record).map_err(|e| err(&wp, format!("corrupt or mismatched weights: {e}")))?.valid();
         let front_end = manifest.plan_front_end().map_err(|e| err(&mp, e))?;
-        Ok(TrainedModel { manifest, net, device, fast: Default::default(), front_end, unknown: true })
+        let exemplars = match &manifest.exemplars {
+            Some(memory) => {
+                let path = dir.join(crate::adapt::EXEMPLARS);
+                if !committed.path(crate::adapt::EXEMPLARS).exists() {
+                    return Err(err(&path, "missing: model.json describes an exemplar memory"));
+                }
+                let bytes = committed.read(crate::adapt::EXEMPLARS, memory.bytes)?;
+                Some(crate::adapt::load_memory(&bytes, memory, &manifest, &path)?)
+            }
+            None => None,
+        };
+        Ok(TrainedModel { manifest, net, device, fast: Default::default(), front_end, unknown: true, exemplars })
     }
 
     /// Writes the SHA-256 of the folder's `model.bpk` into its `model.json` (`touchstone restamp`):

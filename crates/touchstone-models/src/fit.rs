@@ -103,6 +103,13 @@ pub fn fit(raw: &Dataset, opts: &FitOptions, checkpoint_dir: Option<&Path>) -> R
     let multi_label = ds.task == TaskKind::MultiLabel;
     if ds.task == TaskKind::Classification {
         ds.require_classification()?;
+        if ds.class_names.iter().any(|c| c == crate::infer::UNKNOWN) {
+            return Err(ModelError::Invalid(format!(
+                "{}: class `{}` is what predict calls windows above the novelty threshold: rename the class",
+                ds.name,
+                crate::infer::UNKNOWN
+            )));
+        }
     }
     // Regression: one stratum (the holdout stays grouped where the data has groups).
     let split = dataset_holdout(ds, opts.train.val_fraction, opts.train.seed ^ 0x5EED)?;
@@ -154,7 +161,7 @@ pub fn fit(raw: &Dataset, opts: &FitOptions, checkpoint_dir: Option<&Path>) -> R
     }
     let ptr = Prepared::new(&tr, &standardizer, seq_len, target_scale.as_ref())?.with_streams(&tr, &stream_norms, &stream_lens)?;
     let pva = Prepared::new(&va, &standardizer, seq_len, target_scale.as_ref())?.with_streams(&va, &stream_norms, &stream_lens)?;
-    let out = train(&cfg, &tc, &ptr, &pva, &RunOptions { checkpoint_dir, show_progress: opts.show_progress, stop_after_epochs: None })?;
+    let out = train(&cfg, &tc, &ptr, &pva, &RunOptions { checkpoint_dir, show_progress: opts.show_progress, ..Default::default() })?;
     let params = out.model.trainable_params();
     let manifest = Manifest {
         format_version: FORMAT_VERSION,
@@ -185,10 +192,24 @@ pub fn fit(raw: &Dataset, opts: &FitOptions, checkpoint_dir: Option<&Path>) -> R
             .collect(),
         features: front_end.map(|front_end| FeatureInput { front_end, input_len: raw.max_len() }),
         novelty: None,
+        exemplars: None,
+        adaptations: Vec::new(),
     };
     let front_end = manifest.plan_front_end().map_err(ModelError::Invalid)?;
-    let mut model =
-        TrainedModel { manifest, net: out.model, fast: Default::default(), device: crate::device::inference_device(), front_end, unknown: true };
+    // The exemplar memory `adapt` replays: raw training windows of each class.
+    let exemplars = (ds.task == TaskKind::Classification && ds.streams.is_empty())
+        .then(|| crate::adapt::Exemplars::select(&raw.subset(&split.train), crate::adapt::DEFAULT_PER_CLASS, opts.train.seed));
+    let mut manifest = manifest;
+    manifest.exemplars = exemplars.as_ref().map(|e| e.describe(crate::adapt::DEFAULT_PER_CLASS, ds.n_classes()));
+    let mut model = TrainedModel {
+        manifest,
+        net: out.model,
+        fast: Default::default(),
+        device: crate::device::inference_device(),
+        front_end,
+        unknown: true,
+        exemplars,
+    };
     // The novelty threshold, on the validation windows: known classes the weights never saw (as
     // raw samples, through the same path predict takes).
     if ds.task == TaskKind::Classification && !split.test.is_empty() {

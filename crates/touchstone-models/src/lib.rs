@@ -13,6 +13,7 @@
 // Every public item is documented (the docs are the API reference: docs.rs, `cargo doc`).
 #![deny(missing_docs)]
 
+pub mod adapt;
 pub mod artifact;
 pub mod classical;
 pub mod dec;
@@ -25,6 +26,7 @@ pub use touchstone_fast as fast;
 pub use touchstone_nn::{batch, device, fusion, haptr, registry, spectro, stiffness, tcn};
 pub use touchstone_nn::{training_turn, ModelError, Result};
 
+pub use adapt::{adapt, AdaptOptions, Adapted};
 pub use artifact::TrainedModel;
 pub use classical::ClassicalModel;
 pub use fit::{fit, FitOptions};

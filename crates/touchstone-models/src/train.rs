@@ -216,6 +216,9 @@ pub struct RunOptions<'a> {
     pub show_progress: bool,
     /// Stop (as if interrupted) once this many epochs in total are done.
     pub stop_after_epochs: Option<usize>,
+    /// Start from these weights instead of the seed's initialisation (`adapt`: a trained model,
+    /// its head grown); they must be `cfg`'s architecture.
+    pub initial: Option<&'a crate::fast::params::FlatParams>,
 }
 
 /// Trains `cfg` on `train`, selecting the epoch by loss on `val`.
@@ -231,6 +234,13 @@ pub fn train(cfg: &ModelConfig, tc: &TrainConfig, train: &Prepared, val: &Prepar
     let device = crate::device::training_device();
     device.seed(tc.seed);
     let mut model = cfg.init(&device);
+    if let Some(p) = run.initial {
+        let shapes = |f: &crate::fast::params::FlatParams| f.slots.iter().map(|s| s.shape.clone()).collect::<Vec<_>>();
+        if shapes(p) != shapes(&crate::fast::params::FlatParams::of(&model)) {
+            return Err(ModelError::Invalid("the initial weights are not this configuration's network".into()));
+        }
+        model = p.write_into(model);
+    }
     let mut optim = optimizer(tc).init();
     let mut state =
         CheckpointState { config: cfg.clone(), train: tc.clone(), history: Vec::new(), best_epoch: 0, best_val_loss: f64::INFINITY, stale: 0 };

@@ -438,6 +438,19 @@ impl ModelConfig {
         }
     }
 
+    /// Sets the number of classes (a classifier's head grown by `touchstone adapt`; for a
+    /// regressor, its outputs).
+    pub fn set_n_classes(&mut self, k: usize) {
+        match self {
+            ModelConfig::Haptr(c) => c.n_classes = k,
+            ModelConfig::Tcn(c) => c.n_classes = k,
+            ModelConfig::CnnRnn(c) => c.n_classes = k,
+            ModelConfig::Conv(c) => c.n_outputs = k,
+            ModelConfig::Fusion(c) => c.n_classes = k,
+            ModelConfig::SpectrogramCnn(c) => c.n_classes = k,
+        }
+    }
+
     /// Sets the dropout probability.
     pub fn set_dropout(&mut self, p: f64) {
         match self {

@@ -1,0 +1,527 @@
+//! Learning on the robot (issue 35): a trained classifier continues training on new labelled
+//! windows — new classes, for which its output head grows (class names appended in order), or
+//! more data of known ones — without forgetting the classes it knew, by replaying a small
+//! exemplar memory of its original training windows that `train` stored in the model folder.
+//!
+//! The standardiser and the front-end stay the base model's: the new windows are read exactly as
+//! `predict` reads them, so every other tool reads the adapted folder as any model.
+
+use crate::artifact::{err, Manifest, Novelty, TrainedModel};
+use crate::batch::Prepared;
+use crate::fast::params::FlatParams;
+use crate::infer::UNKNOWN;
+use crate::train::{train, KeepEpoch, RunOptions};
+use crate::{ModelError, Result};
+use rand::seq::SliceRandom;
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use serde::{Deserialize, Serialize};
+use std::collections::BTreeMap;
+use std::time::Instant;
+use touchstone_classic::state::{expect_finite, expect_in, expect_len, State};
+use touchstone_data::split::dataset_holdout;
+use touchstone_data::{Dataset, Sample, Signal, Target, TaskKind};
+
+/// The exemplar memory's file name in a model folder.
+pub const EXEMPLARS: &str = "exemplars.safetensors";
+/// Windows kept per class unless the size bound asks for fewer.
+pub const DEFAULT_PER_CLASS: usize = 32;
+/// The most bytes the memory's windows may hold (f32 values): 16 MiB.
+pub const MAX_EXEMPLAR_BYTES: usize = 16 << 20;
+
+/// `model.json`'s description of the exemplar memory: what `adapt` replays.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ExemplarMemory {
+    /// The file in the folder ([`EXEMPLARS`]).
+    pub file: String,
+    /// The most windows kept of one class.
+    pub per_class: usize,
+    /// Windows kept in all.
+    pub windows: usize,
+    /// Windows kept of each class, in `class_names` order.
+    pub class_windows: Vec<usize>,
+    /// The file's size.
+    pub bytes: u64,
+    /// SHA-256 of the file (hex), checked on load.
+    pub sha256: String,
+    /// How the windows were chosen.
+    pub selection: String,
+}
+
+/// What [`ExemplarMemory::selection`] says.
+const SELECTION: &str =
+    "training-split windows, round-robin over each class's recordings (groups) in seeded order, raw (before front-end and standardiser)";
+
+/// Raw training windows and their classes, kept to be replayed by [`adapt`].
+#[derive(Debug, Clone, PartialEq)]
+pub struct Exemplars {
+    /// The windows as a caller sends them (raw channels).
+    pub signals: Vec<Signal>,
+    /// Each window's class index.
+    pub labels: Vec<usize>,
+}
+
+impl Exemplars {
+    /// Up to `per_class` windows of each class of `train` (its single-label samples), spread over
+    /// the class's recordings: the groups in seeded order, one window of each in turn, so a class
+    /// recorded in twelve runs keeps windows of all twelve. Fewer per class where
+    /// [`MAX_EXEMPLAR_BYTES`] asks for it (at least one).
+    pub fn select(train: &Dataset, per_class: usize, seed: u64) -> Exemplars {
+        let k = train.n_classes();
+        let longest = train.samples.iter().map(|s| s.signal.data.len()).max().unwrap_or(0).max(1);
+        let per_class = per_class.min((MAX_EXEMPLAR_BYTES / (4 * longest * k.max(1))).max(1));
+        let (mut signals, mut labels) = (Vec::new(), Vec::new());
+        for class in 0..k {
+            let mut groups: BTreeMap<String, Vec<usize>> = BTreeMap::new();
+            for (i, s) in train.samples.iter().enumerate() {
+                if s.target.class() == Some(class) {
+                    // A sample without a group is a recording of its own.
+                    groups.entry(s.group.clone().unwrap_or_else(|| format!("#{i}"))).or_default().push(i);
+                }
+            }
+            let mut rng = ChaCha8Rng::seed_from_u64(seed ^ (class as u64 + 1).wrapping_mul(0x9E37_79B9_7F4A_7C15));
+            let mut queues: Vec<Vec<usize>> = groups.into_values().collect();
+            queues.shuffle(&mut rng);
+            for q in &mut queues {
+                q.shuffle(&mut rng);
+            }
+            let mut taken = 0;
+            'fill: for round in 0.. {
+                let mut any = false;
+                for q in &queues {
+                    if let Some(&i) = q.get(round) {
+                        any = true;
+                        signals.push(train.samples[i].signal.clone());
+                        labels.push(class);
+                        taken += 1;
+                        if taken == per_class {
+                            break 'fill;
+                        }
+                    }
+                }
+                if !any {
+                    break;
+                }
+            }
+        }
+        Exemplars { signals, labels }
+    }
+
+    /// The memory as a safetensors file: `signals` (f32, every window's rows concatenated),
+    /// `lengths` and `labels` (u32, one per window), `channels` (u32, one value).
+    pub fn to_bytes(&self) -> Vec<u8> {
+        let mut st = State::new();
+        let channels = self.signals.first().map_or(1, |s| s.channels);
+        st.put_f32("signals", self.signals.iter().flat_map(|s| s.data.iter().copied()).collect());
+        st.put_usize("lengths", self.signals.iter().map(Signal::len));
+        st.put_usize("labels", self.labels.iter().copied());
+        st.put_usize("channels", [channels]);
+        st.to_bytes()
+    }
+
+    /// Reads [`to_bytes`](Self::to_bytes)' file for a model of `channels` raw channels and
+    /// `classes` classes; the error names the tensor and what was expected.
+    pub fn from_bytes(bytes: &[u8], channels: usize, classes: usize) -> std::result::Result<Exemplars, String> {
+        let st = State::from_bytes(bytes).map_err(|e| e.to_string())?;
+        let go = || -> touchstone_data::Result<Exemplars> {
+            let stored = st.scalar("channels")?;
+            expect_len("channels", stored, channels, "the model's raw channels")?;
+            let lengths = st.usizes("lengths")?;
+            let labels = st.usizes_len("labels", lengths.len(), "one per window")?;
+            expect_in("labels", &labels, 0..=classes.saturating_sub(1))?;
+            expect_in("lengths", &lengths, 1..=1 << 20)?;
+            let total: usize = lengths.iter().sum::<usize>() * channels;
+            let values = st.f32_len("signals", total, "the windows' lengths × channels")?;
+            expect_finite("signals", values)?;
+            let mut at = 0;
+            let signals = lengths
+                .iter()
+                .map(|&n| {
+                    let s = Signal::new(values[at..at + n * channels].to_vec(), channels);
+                    at += n * channels;
+                    s
+                })
+                .collect();
+            Ok(Exemplars { signals, labels })
+        };
+        go().map_err(|e| e.to_string())
+    }
+
+    /// The manifest's description of this memory (its bytes hashed).
+    pub fn describe(&self, per_class: usize, classes: usize) -> ExemplarMemory {
+        let bytes = self.to_bytes();
+        let mut class_windows = vec![0; classes];
+        for &l in &self.labels {
+            class_windows[l] += 1;
+        }
+        ExemplarMemory {
+            file: EXEMPLARS.into(),
+            per_class,
+            windows: self.labels.len(),
+            class_windows,
+            bytes: bytes.len() as u64,
+            sha256: touchstone_data::io::sha256_hex(&bytes),
+            selection: SELECTION.into(),
+        }
+    }
+}
+
+/// Checks a manifest's exemplar description against itself and the class list.
+pub(crate) fn check_memory(m: &ExemplarMemory, classes: usize) -> std::result::Result<(), String> {
+    if m.bytes > 4 * MAX_EXEMPLAR_BYTES as u64 {
+        return Err(format!("exemplars.bytes: {}, expected at most {}", m.bytes, 4 * MAX_EXEMPLAR_BYTES));
+    }
+    if m.file != EXEMPLARS {
+        return Err(format!("exemplars.file: `{}`, expected {EXEMPLARS}", touchstone_data::io::excerpt(&m.file, 60)));
+    }
+    if m.class_windows.len() != classes || m.class_windows.iter().sum::<usize>() != m.windows {
+        return Err(format!(
+            "exemplars.class_windows: {} counts summing to {}, expected one per class ({classes}) summing to windows ({})",
+            m.class_windows.len(),
+            m.class_windows.iter().sum::<usize>(),
+            m.windows
+        ));
+    }
+    Ok(())
+}
+
+/// One adaptation a model went through (`model.json`'s `adaptations`, oldest first).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Adaptation {
+    /// The base folder's `weights_sha256`.
+    pub base_weights_sha256: Option<String>,
+    /// The classes the base model had.
+    pub base_classes: usize,
+    /// The adaptation data's spec.
+    pub data_spec: String,
+    /// Classes the head gained, in output order.
+    pub classes_added: Vec<String>,
+    /// New windows trained on.
+    pub adapt_windows: usize,
+    /// Exemplar windows replayed beside them.
+    pub replayed_windows: usize,
+    /// New windows held out to validate and calibrate the novelty threshold.
+    pub validation_windows: usize,
+    /// Epochs run.
+    pub epochs: usize,
+    /// Peak learning rate.
+    pub lr: f64,
+    /// The seed.
+    pub seed: u64,
+    /// Training wall time, s.
+    pub adapt_s: f64,
+}
+
+/// How [`adapt`] trains (the CLI's `adapt` flags).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
+pub struct AdaptOptions {
+    /// Epochs over the new windows and the replayed ones (one cosine schedule, the last epoch
+    /// kept); `None`: enough for about [`AUTO_STEPS`] optimiser steps (5 to 200 epochs).
+    pub epochs: Option<usize>,
+    /// Seeds the head's new columns, the validation split, shuffles and dropout.
+    pub seed: u64,
+    /// Peak learning rate (default: half the base model's).
+    pub lr: Option<f64>,
+    /// Fraction of the new data's recordings held out to validate and to recalibrate the novelty
+    /// threshold (0: train on all of it and keep the base threshold).
+    pub val_fraction: f64,
+    /// The adaptation data's spec, recorded in the manifest.
+    pub data_spec: String,
+    /// Progress bars on stderr.
+    pub show_progress: bool,
+}
+
+impl Default for AdaptOptions {
+    fn default() -> Self {
+        AdaptOptions { epochs: None, seed: 42, lr: None, val_fraction: 0.15, data_spec: String::new(), show_progress: false }
+    }
+}
+
+/// The optimiser steps an adaptation takes unless its epochs are given: on the wheeled-robot
+/// terrain set (a new terrain's minute of driving and the memory) about 12 epochs.
+pub const AUTO_STEPS: usize = 200;
+
+/// Validation windows below which [`adapt`] moves the base's novelty threshold instead of
+/// calibrating a new one (a rate of 5 % needs a few tens of windows to mean anything).
+pub const MIN_CALIBRATION_WINDOWS: usize = 20;
+
+fn median(mut v: Vec<f32>) -> Option<f32> {
+    if v.is_empty() || v.iter().any(|x| !x.is_finite()) {
+        return None;
+    }
+    v.sort_by(f32::total_cmp);
+    Some(v[v.len() / 2])
+}
+
+/// What [`adapt`] returns.
+pub struct Adapted {
+    /// The adapted model (a normal model, its manifest's `adaptations` extended).
+    pub model: TrainedModel,
+    /// This adaptation's record (also the last of `model.manifest.adaptations`).
+    pub record: Adaptation,
+}
+
+/// The base model's flat weights with the head grown from `from` to `to` classes: every tensor
+/// whose last axis is the class axis keeps its old columns, and the new columns come from
+/// `fresh` (a network of `to` classes initialised by the seed). Any other difference is refused.
+fn grow_head(old: &FlatParams, fresh: &FlatParams, from: usize, to: usize) -> Result<FlatParams> {
+    let mut out = fresh.clone();
+    if old.slots.len() != fresh.slots.len() {
+        return Err(ModelError::Invalid(format!(
+            "growing the head: {} tensors in the base network, {} in the grown one",
+            old.slots.len(),
+            fresh.slots.len()
+        )));
+    }
+    for (o, f) in old.slots.iter().zip(&fresh.slots) {
+        let (src, dst) = (&old.values[o.offset..o.offset + o.len], &mut out.values[f.offset..f.offset + f.len]);
+        if o.shape == f.shape {
+            dst.copy_from_slice(src);
+            continue;
+        }
+        let (Some((&lo, lead_o)), Some((&lf, lead_f))) = (o.shape.split_last(), f.shape.split_last()) else {
+            unreachable!("shapes differ, so neither is empty")
+        };
+        if lead_o != lead_f || lo != from || lf != to {
+            return Err(ModelError::Invalid(format!(
+                "growing the head: tensor {} is {:?} in the base network and {:?} grown",
+                o.path, o.shape, f.shape
+            )));
+        }
+        for (row_o, row_f) in src.chunks(from).zip(dst.chunks_mut(to)) {
+            row_f[..from].copy_from_slice(row_o);
+        }
+    }
+    Ok(out)
+}
+
+/// Continues training `base` on `new` (labelled windows of its raw channels): classes the base
+/// does not know are appended to its head; a validation part of `new` (whole recordings) is held
+/// out to recalibrate the novelty threshold; the exemplar memory is replayed beside the new
+/// windows, class-weighted so every class counts alike; the new classes' windows join the
+/// memory of the adapted model.
+pub fn adapt(base: &TrainedModel, new: &Dataset, o: &AdaptOptions) -> Result<Adapted> {
+    let m = &base.manifest;
+    if m.target_scale.is_some() || m.multi_label || !m.streams.is_empty() {
+        return Err(ModelError::Invalid(format!(
+            "adapt continues single-label classifiers of one clock; {} is a {}",
+            m.model,
+            if m.target_scale.is_some() {
+                "regressor"
+            } else if m.multi_label {
+                "multi-label model"
+            } else {
+                "model of modalities at their own rates"
+            }
+        )));
+    }
+    let (Some(memory), Some(exemplars)) = (&m.exemplars, &base.exemplars) else {
+        return Err(ModelError::Invalid(format!(
+            "{} has no exemplar memory ({EXEMPLARS}) to replay, so adapting it would forget its classes: retrain it with this version's `touchstone train`",
+            m.model
+        )));
+    };
+    if new.task != TaskKind::Classification {
+        return Err(ModelError::Invalid(format!("{}: adapt needs one class per window, the data is {:?}", new.name, new.task)));
+    }
+    base.check_compatible(new)?;
+    if !(0.0..1.0).contains(&o.val_fraction) || o.epochs == Some(0) {
+        return Err(ModelError::Invalid(format!(
+            "adapt: epochs {:?} and a validation fraction of {}, expected at least 1 and [0, 1)",
+            o.epochs, o.val_fraction
+        )));
+    }
+    // Classes: the base's, then the new data's unknown ones (those with windows) in its order.
+    let mut present = vec![false; new.n_classes()];
+    for s in &new.samples {
+        if let Some(c) = s.target.class() {
+            present[c] = true;
+        }
+    }
+    let mut class_names = m.class_names.clone();
+    let mut added = Vec::new();
+    for (c, name) in new.class_names.iter().enumerate() {
+        if present[c] && !class_names.contains(name) {
+            if name == UNKNOWN {
+                return Err(ModelError::Invalid(format!(
+                    "{}: class `{UNKNOWN}` is what predict calls windows above the novelty threshold: rename the class",
+                    new.name
+                )));
+            }
+            class_names.push(name.clone());
+            added.push(name.clone());
+        }
+    }
+    let index: Vec<usize> = new.class_names.iter().map(|n| class_names.iter().position(|c| c == n).unwrap_or(0)).collect();
+    let relabelled = Dataset {
+        samples: new
+            .samples
+            .iter()
+            .map(|s| Sample {
+                target: Target::Class(index[s.target.class().expect("checked: classification")]),
+                group: s.group.as_ref().map(|g| format!("new/{g}")),
+                ..s.clone()
+            })
+            .collect(),
+        class_names: class_names.clone(),
+        ..new.empty_like()
+    };
+    if relabelled.is_empty() {
+        return Err(ModelError::Invalid(format!("{}: no windows to adapt on", new.name)));
+    }
+    // The validation part: whole recordings of the new data (none when it cannot be split).
+    let (fit_idx, val_idx) = match o.val_fraction {
+        f if f > 0.0 => match dataset_holdout(&relabelled, f, o.seed ^ 0x5EED) {
+            Ok(s) if !s.train.is_empty() && !s.test.is_empty() => (s.train, s.test),
+            _ => ((0..relabelled.len()).collect(), Vec::new()),
+        },
+        _ => ((0..relabelled.len()).collect(), Vec::new()),
+    };
+    let fit_part = relabelled.subset(&fit_idx);
+    let val_part = relabelled.subset(&val_idx);
+    let replay: Vec<Sample> = exemplars
+        .signals
+        .iter()
+        .zip(&exemplars.labels)
+        .enumerate()
+        .map(|(i, (s, &l))| Sample {
+            signal: s.clone(),
+            target: Target::Class(l),
+            group: Some(format!("exemplar/{i}")),
+            partition: None,
+            streams: Vec::new(),
+        })
+        .collect();
+    let training = Dataset { samples: replay.into_iter().chain(fit_part.samples.iter().cloned()).collect(), ..fit_part.empty_like() };
+    // Through the base's front-end and standardiser, as predict reads a window.
+    let net_view = |ds: &Dataset| -> Result<Prepared> {
+        let samples = ds
+            .samples
+            .iter()
+            .enumerate()
+            .map(|(i, s)| {
+                let signal = match &base.front_end {
+                    Some(f) => f.apply(&s.signal, &format!("adaptation window {i}"))?,
+                    None => s.signal.clone(),
+                };
+                Ok(Sample { signal, ..s.clone() })
+            })
+            .collect::<touchstone_data::Result<Vec<_>>>()?;
+        let featured = Dataset {
+            samples,
+            channel_names: base.front_end.as_ref().map_or_else(|| m.channel_names.clone(), |f| f.layout().channel_names.clone()),
+            modalities: m.modalities.clone(),
+            ..ds.empty_like()
+        };
+        Ok(Prepared::new(&featured, &m.standardizer, m.config.seq_len(), None)?)
+    };
+    let ptr = net_view(&training)?;
+    let pva = if val_part.is_empty() { net_view(&fit_part)? } else { net_view(&val_part)? };
+    let mut cfg = m.config.clone();
+    cfg.set_n_classes(class_names.len());
+    let device = crate::device::training_device();
+    device.seed(o.seed);
+    let old = FlatParams::of(&base.net);
+    let initial = grow_head(&old, &FlatParams::of(&cfg.init(&device)), m.class_names.len(), class_names.len())?;
+    let batch_size = m.train.batch_size.max(1);
+    let epochs = o.epochs.unwrap_or_else(|| AUTO_STEPS.div_ceil(ptr.len().div_ceil(batch_size)).clamp(5, 200));
+    let tc = crate::TrainConfig {
+        epochs,
+        batch_size,
+        lr: o.lr.unwrap_or(m.train.lr * 0.5),
+        min_lr: m.train.min_lr.min(o.lr.unwrap_or(m.train.lr * 0.5)),
+        sgdr_period: None,
+        patience: epochs,
+        keep_epoch: KeepEpoch::Last,
+        class_weighted: true,
+        seed: o.seed,
+        ..m.train.clone()
+    };
+    let t0 = Instant::now();
+    let out = train(&cfg, &tc, &ptr, &pva, &RunOptions { show_progress: o.show_progress, initial: Some(&initial), ..Default::default() })?;
+    let adapt_s = t0.elapsed().as_secs_f64();
+    // The memory: the base's windows, then those of the classes it did not have.
+    let mut memory_after = exemplars.clone();
+    let fresh = Exemplars::select(&fit_part, memory.per_class, o.seed);
+    for (s, l) in fresh.signals.into_iter().zip(fresh.labels) {
+        if l >= m.class_names.len() {
+            memory_after.signals.push(s);
+            memory_after.labels.push(l);
+        }
+    }
+    let record = Adaptation {
+        base_weights_sha256: m.weights_sha256.clone(),
+        base_classes: m.class_names.len(),
+        data_spec: o.data_spec.clone(),
+        classes_added: added,
+        adapt_windows: fit_part.len(),
+        replayed_windows: exemplars.labels.len(),
+        validation_windows: val_part.len(),
+        epochs: out.history.len(),
+        lr: tc.lr,
+        seed: o.seed,
+        adapt_s,
+    };
+    let manifest = Manifest {
+        config: cfg,
+        class_names: class_names.clone(),
+        history: out.history,
+        best_epoch: out.best_epoch,
+        train_samples_per_s: out.samples_per_s,
+        train_s: out.train_s,
+        engine: out.engine.as_str().into(),
+        params: out.model.trainable_params(),
+        weights_sha256: None,
+        exemplars: Some(memory_after.describe(memory.per_class, class_names.len())),
+        adaptations: m.adaptations.iter().cloned().chain([record.clone()]).collect(),
+        ..m.clone()
+    };
+    let mut model = TrainedModel {
+        manifest,
+        net: out.model,
+        device: crate::device::inference_device(),
+        fast: Default::default(),
+        front_end: base.front_end.clone(),
+        unknown: true,
+        exemplars: Some(memory_after),
+    };
+    // The novelty threshold: calibrated afresh on the validation windows where there are enough
+    // of them; else the base's, moved by how much the adaptation moved the median score of the
+    // memory's windows (the scale of the logits changes as the head trains on).
+    let rate = m.novelty.as_ref().map_or(Novelty::DEFAULT_FALSE_ALARM_RATE, |n| n.false_alarm_rate);
+    let scores = |net: &TrainedModel, samples: &[Sample]| -> Result<Vec<f32>> {
+        Ok(net.predict_samples(samples)?.into_iter().filter_map(|p| p.novelty).collect())
+    };
+    if val_part.len() >= MIN_CALIBRATION_WINDOWS {
+        model.manifest.novelty = Novelty::calibrate(scores(&model, &val_part.samples)?, rate).or(model.manifest.novelty);
+    } else if let Some(n) = &m.novelty {
+        let replayed = &training.samples[..exemplars.labels.len()];
+        let (before, after) = (median(scores(base, replayed)?), median(scores(&model, replayed)?));
+        if let (Some(b), Some(a)) = (before, after) {
+            model.manifest.novelty = Some(Novelty { threshold: n.threshold + (a - b), ..n.clone() });
+        }
+    }
+    Ok(Adapted { model, record })
+}
+
+/// Reads a folder's exemplar memory (`dir` names the file in errors).
+pub(crate) fn load_memory(bytes: &[u8], m: &ExemplarMemory, manifest: &Manifest, path: &std::path::Path) -> Result<Exemplars> {
+    let got = touchstone_data::io::sha256_hex(bytes);
+    if got != m.sha256 {
+        return Err(err(
+            path,
+            format!(
+                "checksum {got} differs from model.json's exemplars.sha256 {}: the file is corrupted or not this model's",
+                touchstone_data::io::excerpt(&m.sha256, 64)
+            ),
+        ));
+    }
+    let ex = Exemplars::from_bytes(bytes, manifest.channel_names.len(), manifest.class_names.len()).map_err(|e| err(path, e))?;
+    if ex.labels.len() != m.windows {
+        return Err(err(path, format!("{} windows, expected model.json's exemplars.windows {}", ex.labels.len(), m.windows)));
+    }
+    Ok(ex)
+}
