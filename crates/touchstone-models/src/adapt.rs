@@ -525,3 +525,75 @@ pub(crate) fn load_memory(bytes: &[u8], m: &ExemplarMemory, manifest: &Manifest,
     }
     Ok(ex)
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::fast::params::Slot;
+
+    fn flat(slots: &[(&str, Vec<usize>)], fill: impl Fn(usize) -> f32) -> FlatParams {
+        let (mut out, mut values) = (Vec::new(), Vec::new());
+        for (path, shape) in slots {
+            let len = shape.iter().product();
+            out.push(Slot { path: path.to_string(), shape: shape.clone(), offset: values.len(), len, trainable: true });
+            values.extend((0..len).map(|i| fill(values.len() + i)));
+        }
+        FlatParams { slots: out, values }
+    }
+
+    #[test]
+    fn a_grown_head_keeps_every_old_weight_and_takes_the_new_columns_from_the_fresh_network() {
+        let old = flat(&[("body.weight", vec![2, 3]), ("head.weight", vec![4, 2]), ("head.bias", vec![2])], |i| i as f32);
+        let fresh = flat(&[("body.weight", vec![2, 3]), ("head.weight", vec![4, 3]), ("head.bias", vec![3])], |i| -(i as f32) - 1.0);
+        let grown = grow_head(&old, &fresh, 2, 3).unwrap();
+        assert_eq!(grown.get("body.weight").unwrap(), old.get("body.weight").unwrap());
+        let (w, w_old, w_new) = (grown.get("head.weight").unwrap(), old.get("head.weight").unwrap(), fresh.get("head.weight").unwrap());
+        for r in 0..4 {
+            assert_eq!(&w[r * 3..r * 3 + 2], &w_old[r * 2..r * 2 + 2], "row {r}: the known classes' columns");
+            assert_eq!(w[r * 3 + 2], w_new[r * 3 + 2], "row {r}: the new class's column");
+        }
+        assert_eq!(grown.get("head.bias").unwrap()[..2], old.get("head.bias").unwrap()[..]);
+        assert_eq!(grown.get("head.bias").unwrap()[2], fresh.get("head.bias").unwrap()[2]);
+        // A tensor that changed otherwise is refused, by name.
+        let odd = flat(&[("body.weight", vec![3, 3]), ("head.weight", vec![4, 3]), ("head.bias", vec![3])], |_| 0.0);
+        let e = grow_head(&old, &odd, 2, 3).unwrap_err().to_string();
+        assert!(e.contains("body.weight"), "{e}");
+    }
+
+    #[test]
+    fn the_memory_spreads_over_recordings_and_round_trips_exactly() {
+        let sample = |class: usize, group: &str, v: f32| Sample {
+            signal: Signal::new(vec![v; 8], 2),
+            target: Target::Class(class),
+            group: Some(group.into()),
+            partition: None,
+            streams: Vec::new(),
+        };
+        // Class 0: five windows of run a, one of run b; class 1: two windows.
+        let mut samples: Vec<Sample> = (0..5).map(|i| sample(0, "a", i as f32)).collect();
+        samples.push(sample(0, "b", 9.0));
+        samples.extend([sample(1, "c", 20.0), sample(1, "c", 21.0)]);
+        let ds = Dataset {
+            name: "t".into(),
+            samples,
+            channel_names: vec!["x".into(), "y".into()],
+            modalities: Vec::new(),
+            class_names: vec!["p".into(), "q".into()],
+            task: TaskKind::Classification,
+            streams: Vec::new(),
+            rate_hz: None,
+        };
+        let ex = Exemplars::select(&ds, 2, 7);
+        assert_eq!(ex.labels, vec![0, 0, 1, 1]);
+        assert!(ex.signals[..2].iter().any(|s| s.data[0] == 9.0), "run b's only window is kept beside one of run a's");
+        assert_eq!(Exemplars::select(&ds, 2, 7), ex, "one seed, one memory");
+        let bytes = ex.to_bytes();
+        assert_eq!(Exemplars::from_bytes(&bytes, 2, 2).unwrap(), ex);
+        let e = Exemplars::from_bytes(&bytes, 3, 2).unwrap_err();
+        assert!(e.contains("channels"), "{e}");
+        let e = Exemplars::from_bytes(&bytes, 2, 1).unwrap_err();
+        assert!(e.contains("labels"), "{e}");
+        let memory = ex.describe(2, 2);
+        assert_eq!((memory.windows, memory.class_windows.clone(), memory.bytes), (4, vec![2, 2], bytes.len() as u64));
+    }
+}

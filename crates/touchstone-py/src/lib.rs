@@ -294,9 +294,40 @@ fn with_notes<T>(verbose: bool, f: impl FnOnce() -> T) -> T {
     out
 }
 
+/// A line chart PNG drawn by the CLI's own plotting (`touchstone_eval::plot`): `series` are
+/// `(name, [(x, y), ...])`, `y_range` the axis limits (None: from the points).
+#[pyfunction]
+#[pyo3(signature = (path, title, x_label, y_label, series, y_range=None))]
+fn line_chart(
+    path: PathBuf,
+    title: &str,
+    x_label: &str,
+    y_label: &str,
+    series: Vec<(String, Vec<(f64, f64)>)>,
+    y_range: Option<(f64, f64)>,
+) -> PyResult<()> {
+    let series: Vec<touchstone_eval::plot::Series> =
+        series.into_iter().map(|(name, points)| touchstone_eval::plot::Series { name, points }).collect();
+    touchstone_eval::plot::line_chart_png(&path, title, x_label, y_label, &series, y_range).map_err(value_error)
+}
+
+/// Gives each case its group (recording, run, partition: the validation split keeps a group on
+/// one side), one per case.
+fn set_groups(ds: &mut Dataset, groups: Option<Vec<String>>) -> PyResult<()> {
+    let Some(groups) = groups else { return Ok(()) };
+    if groups.len() != ds.len() {
+        return Err(value_error(format!("groups has {} entries but X has {} cases", groups.len(), ds.len())));
+    }
+    for (s, g) in ds.samples.iter_mut().zip(groups) {
+        s.group = Some(g);
+    }
+    Ok(())
+}
+
 /// Trains a deep model on arrays: `options` (JSON) are `train`'s options over its defaults.
 #[pyfunction]
-#[pyo3(signature = (x, y, classes, channels, modalities, options, verbose=false))]
+#[pyo3(signature = (x, y, classes, channels, modalities, options, verbose=false, groups=None))]
+#[allow(clippy::too_many_arguments)]
 fn fit_deep(
     py: Python<'_>,
     x: &Bound<'_, PyAny>,
@@ -306,12 +337,41 @@ fn fit_deep(
     modalities: Vec<(String, Vec<usize>)>,
     options: &str,
     verbose: bool,
+    groups: Option<Vec<String>>,
 ) -> PyResult<Model> {
-    let ds = dataset(x, y, classes, channels, modalities)?;
+    let mut ds = dataset(x, y, classes, channels, modalities)?;
+    set_groups(&mut ds, groups)?;
     let defaults = TrainOptions { data: "python:arrays".into(), model: "haptr2-light".into(), ..TrainOptions::default() };
     let a = with_overrides(&defaults, options)?;
     let m = py.detach(|| with_notes(verbose, || protocol::fit_dataset(&a, &ds))).map_err(value_error)?;
     Ok(Model { inner: Arc::new(AnyModel::from(m)) })
+}
+
+/// `model` continued on new labelled cases (`touchstone adapt`'s library call): `classes` are the
+/// names `y` indexes (the model's classes and any new ones), `options` a JSON object of
+/// `AdaptOptions` fields over their defaults.
+#[pyfunction]
+#[pyo3(signature = (model, x, y, classes, options, verbose=false, groups=None))]
+#[allow(clippy::too_many_arguments)]
+fn adapt_deep(
+    py: Python<'_>,
+    model: &Model,
+    x: &Bound<'_, PyAny>,
+    y: &Bound<'_, PyAny>,
+    classes: Vec<String>,
+    options: &str,
+    verbose: bool,
+    groups: Option<Vec<String>>,
+) -> PyResult<Model> {
+    let Some(base) = model.inner.deep() else {
+        return Err(value_error(format!("{} is a classical method; partial_fit continues the training of deep classifiers", model.inner.name())));
+    };
+    let mut ds = dataset(x, y, classes, Some(base.manifest.channel_names.clone()), Vec::new())?;
+    set_groups(&mut ds, groups)?;
+    let defaults = touchstone_models::AdaptOptions { data_spec: "python:arrays".into(), ..Default::default() };
+    let o = with_overrides(&defaults, options)?;
+    let adapted = py.detach(|| with_notes(verbose, || touchstone_models::adapt(base, &ds, &o))).map_err(value_error)?;
+    Ok(Model { inner: Arc::new(AnyModel::from(adapted.model)) })
 }
 
 /// A fitted classical method (ROCKET, MiniROCKET, KNN-DTW) of the method registry: the same
@@ -540,6 +600,8 @@ fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<Stream>()?;
     m.add_class::<Classical>()?;
     m.add_function(wrap_pyfunction!(fit_deep, m)?)?;
+    m.add_function(wrap_pyfunction!(adapt_deep, m)?)?;
+    m.add_function(wrap_pyfunction!(line_chart, m)?)?;
     m.add_function(wrap_pyfunction!(fit_classical, m)?)?;
     m.add_function(wrap_pyfunction!(is_seeded, m)?)?;
     m.add_function(wrap_pyfunction!(cluster, m)?)?;

@@ -81,6 +81,38 @@ def test_novelty_scores_and_the_streams_unknown_flag_follow_the_calibrated_thres
         mini.novelty_score(X_test)
 
 
+def test_partial_fit_learns_a_new_class_keeps_the_old_ones_and_pickles_its_memory(shared, tmp_path):
+    ds = ts.load(f"ts:{shared}/BasicMotions")
+    X_train, y_train, X_test, y_test = ds.train_test()
+    known, new = y_train != "Badminton", y_train == "Badminton"
+    clf = ts.HaptrClassifier(variant="haptr", random_state=3)
+    # The first call fits (with `classes`, the ones it knows); later calls adapt.
+    clf.partial_fit(X_train[known], y_train[known], classes=np.unique(y_train[known]))
+    before = clf.predict(X_test[y_test != "Badminton"])
+    manifest = clf.model_.manifest()
+    assert sum(manifest["exemplars"]["class_windows"]) == manifest["exemplars"]["windows"] > 0
+    old_classes = list(clf.classes_)
+    again = pickle.loads(pickle.dumps(clf))  # the memory travels with the model
+    clf.partial_fit(X_train[new], y_train[new])
+    assert list(clf.classes_) == old_classes + ["Badminton"], "the new class is appended, the old outputs keep their place"
+    assert clf.predict_proba(X_test).shape == (len(X_test), 4)
+    new_acc = np.mean(clf.predict(X_test[y_test == "Badminton"]) == "Badminton")
+    old_before = np.mean(before == y_test[y_test != "Badminton"])
+    old_after = np.mean(clf.predict(X_test[y_test != "Badminton"]) == y_test[y_test != "Badminton"])
+    assert new_acc >= 0.8, new_acc
+    assert old_after >= old_before - 0.1, (old_before, old_after)
+    record = clf.model_.manifest()["adaptations"][0]
+    assert record["classes_added"] == ["Badminton"] and record["adapt_windows"] + record["validation_windows"] == int(new.sum())
+    # Deterministic: the unpickled base adapted with the same seed gives the same model.
+    again.partial_fit(X_train[new], y_train[new])
+    assert np.array_equal(again.predict_proba(X_test), clf.predict_proba(X_test))
+    # The adapted folder is a model like any other.
+    clf.save(tmp_path / "adapted")
+    assert ts.load_model(tmp_path / "adapted").class_names == old_classes + ["Badminton"]
+    with pytest.raises(ValueError, match="not in classes"):
+        ts.HaptrClassifier(epochs=1).partial_fit(X_train, y_train, classes=["Standing"])
+
+
 def test_a_spectrogram_front_end_takes_raw_cases_and_rows(shared):
     # The front-end is part of the model: fit, predict and Stream all take raw time steps.
     ds = ts.load(f"ts:{shared}/BasicMotions")

@@ -4,6 +4,7 @@
 //! one binary instead of one per file saves the CI build a link and a round of generic code per
 //! file. `cargo nextest` still runs every test in its own process.
 
+mod adapt;
 mod bench;
 mod classical;
 mod clustering;

@@ -4,25 +4,6 @@
 
 use crate::common::*;
 
-/// BasicMotions' training file without one activity (the `@classLabel` line lists the rest).
-fn without_class(src: &Path, drop: &str) -> String {
-    let text = std::fs::read_to_string(src).unwrap();
-    let mut out = String::new();
-    let mut data = false;
-    for line in text.lines() {
-        if line.starts_with("@classLabel") {
-            let kept: Vec<&str> = line.split_whitespace().filter(|w| *w != drop).collect();
-            out += &(kept.join(" ") + "\n");
-        } else if data && line.rsplit(':').next() == Some(drop) {
-            continue;
-        } else {
-            out += &(line.to_string() + "\n");
-        }
-        data |= line.starts_with("@data");
-    }
-    out
-}
-
 /// The area under the ROC curve of `scores` for telling `positive` ones from the rest (ties
 /// count half).
 fn auroc(scores: &[f64], positive: &[bool]) -> f64 {
@@ -49,7 +30,7 @@ fn an_activity_the_model_never_saw_is_called_unknown_and_no_unknown_gives_the_kn
     let Some(d) = shared() else { return };
     let dir = tempfile::tempdir().unwrap();
     let bm = d.join("BasicMotions");
-    let train = write(dir.path(), "three.ts", &without_class(&bm.join("BasicMotions_TRAIN.ts"), "Badminton"));
+    let train = write(dir.path(), "three.ts", &only_classes(&bm.join("BasicMotions_TRAIN.ts"), &["Standing", "Running", "Walking"]));
     let model = dir.path().join("m");
     let m = model.to_str().unwrap();
     ok(&["train", "--data", &format!("ts:{train}"), "--model", "haptr-light", "--seed", "3", "--latency-calls", "1", "--out", m]);

@@ -161,13 +161,13 @@ class _Deep(BaseEstimator):
             raise ValueError(f"class_weight: expected 'balanced' (inverse class frequency) or None, got {weight!r}; per-class weights are not supported")
         return o
 
-    def _fit(self, X_raw, X, y, classes):
+    def _fit(self, X_raw, X, y, classes, groups=None):
         _features(self, X_raw, reset=True)
         channels = list(self.channel_names) if self.channel_names is not None else None
         if channels is not None and len(channels) != n_channels(X):
             raise ValueError(f"channel_names: {len(channels)} names for {n_channels(X)} channels")
         mods = _modalities(self.modalities, channels or [f"ch_{i}" for i in range(n_channels(X))])
-        native = _native.fit_deep(X, y, classes, channels, mods, json.dumps(self._options()), bool(self.verbose))
+        native = _native.fit_deep(X, y, classes, channels, mods, json.dumps(self._options()), bool(self.verbose), _groups(groups, n_cases(X)))
         self.model_ = TrainedModel(native)
         self.n_params_ = native.n_params
         return self
@@ -181,10 +181,60 @@ class _Deep(BaseEstimator):
         return _series_for(self, X, "model_")
 
 
+def _groups(groups, n):
+    """`groups` (one recording / run / partition id per case, as scikit-learn's `GroupKFold`
+    takes them) as strings, or None."""
+    if groups is None:
+        return None
+    groups = column_or_1d(np.asarray(groups))
+    if len(groups) != n:
+        raise ValueError(f"groups has {len(groups)} entries but X has {n} cases")
+    return [str(g) for g in groups.tolist()]
+
+
 class _DeepClassifier(ClassifierMixin, _Deep):
-    def fit(self, X, y):
-        """Trains on `X` (`(n_cases, n_channels, n_timepoints)`) and labels `y`."""
-        return self._fit(*_classes(self, X, y))
+    def fit(self, X, y, groups=None):
+        """Trains on `X` (`(n_cases, n_channels, n_timepoints)`) and labels `y`. `groups` (one
+        recording id per case, optional) keeps each recording on one side of the validation
+        split the epoch and the novelty threshold are chosen on, as `touchstone train` does with
+        a data spec's groups: overlapping windows of one recording on both sides make both
+        optimistic."""
+        return self._fit(*_classes(self, X, y), groups=groups)
+
+    def partial_fit(self, X, y, classes=None, groups=None):
+        """Continues training on `X`, `y` (scikit-learn's incremental convention).
+
+        The first call fits as `fit` does; `classes`, when given, lists every class the model
+        knows (`y` must lie in it). Each later call adapts the fitted model as `touchstone adapt`
+        does: labels it does not know are appended to `classes_` (the output head grows), and the
+        exemplar memory kept from the first training is replayed beside the new cases, so the
+        known classes are not forgotten. The standardiser and any front-end stay the first
+        fit's; the novelty threshold is recalibrated. Deterministic for a `random_state`.
+        """
+        if not hasattr(self, "model_"):
+            if classes is None:
+                return self.fit(X, y, groups=groups)
+            X_raw, X, y = X, *_checked(X, y)
+            check_classification_targets(y)
+            self.classes_ = np.unique(np.asarray(classes))
+            unknown = np.setdiff1d(np.unique(y), self.classes_)
+            if unknown.size:
+                raise ValueError(f"y holds {unknown.tolist()}, which are not in classes={self.classes_.tolist()}")
+            idx = np.searchsorted(self.classes_, y).astype(np.int64)
+            return self._fit(X_raw, X, idx, [str(c) for c in self.classes_], groups=groups)
+        X_raw, X, y = X, *_checked(X, y)
+        check_classification_targets(y)
+        _features(self, X_raw, reset=False)
+        new = np.setdiff1d(np.unique(y), self.classes_)
+        names = np.concatenate([self.classes_, new]) if new.size else self.classes_
+        index = {c: i for i, c in enumerate(names.tolist())}
+        idx = np.asarray([index[c] for c in y.tolist()], dtype=np.int64)
+        options = {"seed": _seed(self.random_state)}
+        native = _native.adapt_deep(self.model_.native, X, idx, [str(c) for c in names], json.dumps(options), bool(self.verbose), _groups(groups, n_cases(X)))
+        self.model_ = TrainedModel(native)
+        self.classes_ = names
+        self.n_params_ = native.n_params
+        return self
 
     def predict_proba(self, X):
         """Class probabilities `(n_cases, n_classes)`, columns in `classes_` order (fast path)."""

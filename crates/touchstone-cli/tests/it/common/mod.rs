@@ -65,6 +65,26 @@ pub fn write(dir: &Path, name: &str, text: &str) -> String {
     p.display().to_string()
 }
 
+/// A UEA `.ts` file with only the series of the classes `keep` (and the `@classLabel` line
+/// listing only them): BasicMotions without one activity, or that activity alone.
+pub fn only_classes(src: &Path, keep: &[&str]) -> String {
+    let text = std::fs::read_to_string(src).unwrap();
+    let mut out = String::new();
+    let mut data = false;
+    for line in text.lines() {
+        if line.starts_with("@classLabel") {
+            let kept: Vec<&str> = line.split_whitespace().enumerate().filter(|(i, w)| *i < 2 || keep.contains(w)).map(|(_, w)| w).collect();
+            out += &(kept.join(" ") + "\n");
+        } else if data && !line.trim().is_empty() && !keep.contains(&line.rsplit(':').next().unwrap_or("")) {
+            continue;
+        } else {
+            out += &(line.to_string() + "\n");
+        }
+        data |= line.starts_with("@data");
+    }
+    out
+}
+
 /// A small two-class `.ts` problem: class b has a bump in its second half.
 pub fn tiny_ts(dims: usize, n: usize) -> String {
     let mut s = format!("@problemName tiny\n@dimensions {dims}\n@classLabel true a b\n@data\n");

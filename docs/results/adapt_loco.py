@@ -1,0 +1,185 @@
+"""Adapt on the robot (issue 35): for each terrain of the wheeled-robot set in turn, HAPTR2-Light
+with the spectrogram front-end (the best recipe) is trained on the other three; then it learns
+the left-out terrain from a minute of its driving with `partial_fit` (the library call behind
+`touchstone adapt`: the head grows, the exemplar memory is replayed) and is tested on the
+terrain's remaining partitions and on held-out partitions of the known ones.
+
+Splits are by 5 s partition, as the CV groups: 20 % of each known terrain's partitions are held
+out (seeded); the new terrain adapts on its first partitions in recording order (a minute of
+driving: at most 12 partitions and at most half of them) and is tested on the rest, so no
+partition is both adapted on and tested. Beside it, the baseline: retraining from scratch on the
+known training partitions plus the adaptation partitions. The curve adapts on the first 10, 20,
+50, 100 and all adaptation windows.
+
+    RAYON_NUM_THREADS=1 python docs/results/adapt_loco.py ../shared/data/vulpi_terrain docs/results/adapt
+"""
+import copy
+import json
+import os
+import re
+import sys
+import tempfile
+import time
+
+import numpy as np
+from sklearn.metrics import roc_auc_score
+
+import touchstone as ts
+from touchstone import _native
+
+SEED = 0
+PARTITION_S = 5.0
+MAX_ADAPT_S = 60.0
+CURVE = (10, 20, 50, 100, None)
+
+
+def vulpi(root, keep):
+    """The terrain set restricted to the terrains `keep` (a folder of links to their folders)."""
+    with tempfile.TemporaryDirectory() as d:
+        for c in keep:
+            os.symlink(os.path.abspath(os.path.join(root, c)), os.path.join(d, c))
+        return ts.load(f"vulpi:{d}")
+
+
+def cpu():
+    """The CPU's model name and whether it has AVX-512 (the fast path's kernels differ)."""
+    info = open("/proc/cpuinfo").read()
+    name = next((l.split(":", 1)[1].strip() for l in info.splitlines() if l.startswith("model name")), "unknown CPU")
+    return f"{name}, {'AVX-512' if ' avx512f' in info else 'AVX2'}, one thread (RAYON_NUM_THREADS=1)"
+
+
+def natural(s):
+    """`run2/part10` after `run2/part9`: digits compare as numbers (recording order)."""
+    return [int(t) if t.isdigit() else t for t in re.split(r"(\d+)", str(s))]
+
+
+def classifier():
+    return ts.HaptrClassifier(variant="haptr2", modalities=MODALITIES, features="spectrogram", random_state=SEED)
+
+
+def accuracy(clf, X, y):
+    return float(np.mean(clf.predict(X) == y)) if len(y) else float("nan")
+
+
+def main(root, out):
+    global MODALITIES
+    terrains = sorted(c for c in os.listdir(root) if os.path.isdir(os.path.join(root, c)))
+    rows, curves = [], {}
+    for left in terrains:
+        known = vulpi(root, [c for c in terrains if c != left])
+        unseen = vulpi(root, [left])
+        MODALITIES = ",".join(f"{m}:{c[0]}-{c[-1]}" for m, c in known.modalities)
+        rng = np.random.default_rng(SEED)
+        test = np.zeros(len(known), dtype=bool)
+        for c in known.class_names:
+            parts = np.unique(known.groups[known.y == c])
+            held = rng.choice(parts, size=max(1, round(0.2 * len(parts))), replace=False)
+            test |= (known.y == c) & np.isin(known.groups, held)
+        parts = sorted(np.unique(unseen.groups), key=natural)
+        n_adapt = min(int(MAX_ADAPT_S // PARTITION_S), len(parts) // 2)
+        adapt_mask = np.isin(unseen.groups, parts[:n_adapt])
+        Xa, ya, ga = unseen.X[adapt_mask], unseen.y[adapt_mask], unseen.groups[adapt_mask]
+        Xn, yn = unseen.X[~adapt_mask], unseen.y[~adapt_mask]
+        Xk, yk = known.X[test], known.y[test]
+
+        base = classifier()
+        start = time.perf_counter()
+        base.fit(known.X[~test], known.y[~test], groups=known.groups[~test])
+        base_s = time.perf_counter() - start
+        energy = np.concatenate([base.novelty_score(Xk), base.novelty_score(unseen.X)])
+        is_new = np.concatenate([np.zeros(len(Xk), bool), np.ones(len(unseen.X), bool)])
+        old_before = accuracy(base, Xk, yk)
+
+        adapted = copy.deepcopy(base)
+        start = time.perf_counter()
+        adapted.partial_fit(Xa, ya, groups=ga)
+        adapt_wall = time.perf_counter() - start
+        record = adapted.model_.manifest()["adaptations"][-1]
+
+        curve = []
+        for n in CURVE:
+            if n is not None and n >= len(ya):
+                continue
+            pick = np.sort(np.random.default_rng(SEED).choice(len(ya), size=n, replace=False)) if n else np.arange(len(ya))
+            m = copy.deepcopy(base).partial_fit(Xa[pick], ya[pick], groups=ga[pick])
+            curve.append({"adapt_windows": int(len(pick)), "new_class_accuracy": accuracy(m, Xn, yn), "old_accuracy": accuracy(m, Xk, yk)})
+        curves[left] = curve
+
+        scratch = classifier()
+        start = time.perf_counter()
+        scratch.fit(np.concatenate([known.X[~test], Xa]), np.concatenate([known.y[~test], ya]), groups=np.concatenate([known.groups[~test], ga]))
+        scratch_s = time.perf_counter() - start
+
+        row = {
+            "class": left,
+            "adapt_windows": int(len(ya)),
+            "adapt_partitions": int(n_adapt),
+            "adapt_driving_s": n_adapt * PARTITION_S,
+            "adapt_s": round(record["adapt_s"], 2),
+            "adapt_wall_s": round(adapt_wall, 2),
+            "adapt_epochs": record["epochs"],
+            "replayed_windows": record["replayed_windows"],
+            "new_test_windows": int(len(yn)),
+            "old_test_windows": int(len(yk)),
+            "new_class_accuracy": accuracy(adapted, Xn, yn),
+            "old_accuracy_before": old_before,
+            "old_accuracy_after": accuracy(adapted, Xk, yk),
+            "novelty_auroc": float(roc_auc_score(is_new, energy)),
+            "base_train_s": round(base_s, 1),
+            "retrain_new_class_accuracy": accuracy(scratch, Xn, yn),
+            "retrain_old_accuracy": accuracy(scratch, Xk, yk),
+            "retrain_s": round(scratch_s, 1),
+        }
+        print(json.dumps(row), flush=True)
+        rows.append(row)
+
+    keys = ("new_class_accuracy", "old_accuracy_before", "old_accuracy_after", "novelty_auroc", "adapt_s", "retrain_new_class_accuracy", "retrain_old_accuracy", "retrain_s")
+    mean = {k: float(np.mean([r[k] for r in rows])) for k in keys}
+    mean["old_accuracy_drop"] = mean["old_accuracy_before"] - mean["old_accuracy_after"]
+    report = {
+        "rows": rows,
+        "mean": mean,
+        "curves": curves,
+        "model": "haptr2-light",
+        "features": "spectrogram",
+        "seed": SEED,
+        "cpu": cpu(),
+        "command": "RAYON_NUM_THREADS=1 python docs/results/adapt_loco.py ../shared/data/vulpi_terrain docs/results/adapt",
+    }
+    os.makedirs(out, exist_ok=True)
+    with open(os.path.join(out, "report.json"), "w") as f:
+        json.dump(report, f, indent=2)
+    # Accuracy against adaptation windows: new terrain (solid) and known terrains, per left-out terrain.
+    series = []
+    for left, curve in curves.items():
+        series.append((f"{left}: new", [(c["adapt_windows"], c["new_class_accuracy"]) for c in curve]))
+        series.append((f"{left}: known", [(c["adapt_windows"], c["old_accuracy"]) for c in curve]))
+    _native.line_chart(os.path.join(out, "accuracy-vs-windows.png"), "Adapting HAPTR2-Light to a new terrain", "adaptation windows", "accuracy", series, (0.0, 1.0))
+    lines = [
+        "# Adapt on the robot: leave one terrain out, learn it from a minute of driving",
+        "",
+        "HAPTR2-Light with the spectrogram front-end, trained on three terrains; the fourth is learnt",
+        "with `partial_fit` (the library call of `touchstone adapt`) from its first partitions in",
+        "recording order. Command:",
+        f"`{report['command']}` (times on {cpu()}).",
+        "",
+        "| new terrain | adapt windows (s of driving) | adapt s | new-class acc | known acc before → after | novelty AUROC | retrain: new / known acc, s |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for r in rows:
+        lines.append(
+            f"| {r['class']} | {r['adapt_windows']} ({r['adapt_driving_s']:.0f}) | {r['adapt_s']:.2f} | {r['new_class_accuracy']:.3f} | "
+            f"{r['old_accuracy_before']:.3f} → {r['old_accuracy_after']:.3f} | {r['novelty_auroc']:.3f} | "
+            f"{r['retrain_new_class_accuracy']:.3f} / {r['retrain_old_accuracy']:.3f}, {r['retrain_s']:.1f} |"
+        )
+    lines.append(
+        f"| **mean** | | {mean['adapt_s']:.2f} | {mean['new_class_accuracy']:.3f} | {mean['old_accuracy_before']:.3f} → {mean['old_accuracy_after']:.3f} | "
+        f"{mean['novelty_auroc']:.3f} | {mean['retrain_new_class_accuracy']:.3f} / {mean['retrain_old_accuracy']:.3f}, {mean['retrain_s']:.1f} |"
+    )
+    lines += ["", "![accuracy against adaptation windows](accuracy-vs-windows.png)", ""]
+    with open(os.path.join(out, "README.md"), "w") as f:
+        f.write("\n".join(lines) + "\n")
+
+
+if __name__ == "__main__":
+    main(sys.argv[1], sys.argv[2])
