@@ -26,15 +26,19 @@ pub struct AdaptRunOptions {
     #[arg(long, value_parser = clap::builder::TypedValueParser::map(clap::builder::OsStringValueParser::new(), PathBuf::from))]
     pub out: PathBuf,
     /// Epochs over the new windows and the replayed exemplars (one cosine schedule, last epoch
-    /// kept; default: enough for about 200 optimiser steps, 5 to 200 epochs).
+    /// kept; default: enough for about 900 optimiser steps, 5 to 200 epochs).
     #[arg(long)]
     pub epochs: Option<usize>,
     /// Seeds the split, the head's new columns, shuffles and dropout.
     #[arg(long, default_value_t = AdaptOptions::default().seed)]
     pub seed: u64,
-    /// Peak learning rate (default: half the base model's).
+    /// Peak learning rate (default: twice the base model's).
     #[arg(long)]
     pub lr: Option<f64>,
+    /// Pull toward the base model's weights, λ of λ/2 ‖θ − θ_base‖² (L2-SP; HAPTR and HAPTR2,
+    /// whose fast engine applies it; 0: none).
+    #[arg(long, default_value_t = AdaptOptions::default().anchor)]
+    pub anchor: f32,
     /// Fraction of the new data's recordings held out to test on (0: adapt on all of it and
     /// report no new-data accuracy).
     #[arg(long, default_value_t = AdaptRunOptions::default().holdout)]
@@ -63,6 +67,7 @@ impl Default for AdaptRunOptions {
             epochs: d.epochs,
             seed: d.seed,
             lr: None,
+            anchor: d.anchor,
             holdout: 0.2,
             val_fraction: d.val_fraction,
             base_data: None,
@@ -184,6 +189,7 @@ pub fn run(o: &AdaptRunOptions) -> Result<AdaptReport> {
         epochs: o.epochs,
         seed: o.seed,
         lr: o.lr,
+        anchor: o.anchor,
         val_fraction: o.val_fraction,
         data_spec: o.data.clone(),
         show_progress: o.show_progress,

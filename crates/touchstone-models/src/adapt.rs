@@ -208,6 +208,8 @@ pub struct Adaptation {
     pub epochs: usize,
     /// Peak learning rate.
     pub lr: f64,
+    /// The pull toward the base weights applied (0 on burn).
+    pub anchor: f32,
     /// The seed.
     pub seed: u64,
     /// Training wall time, s.
@@ -223,8 +225,11 @@ pub struct AdaptOptions {
     pub epochs: Option<usize>,
     /// Seeds the head's new columns, the validation split, shuffles and dropout.
     pub seed: u64,
-    /// Peak learning rate (default: half the base model's).
+    /// Peak learning rate (default: twice the base model's: a new class must move the encoder).
     pub lr: Option<f64>,
+    /// Strength λ of the pull toward the base model's weights (the gradient of λ/2 ‖θ − θ_base‖²,
+    /// L2-SP): what keeps the known classes when few of their windows are replayed (0: none).
+    pub anchor: f32,
     /// Fraction of the new data's recordings held out to validate and to recalibrate the novelty
     /// threshold (0: train on all of it and keep the base threshold).
     pub val_fraction: f64,
@@ -236,13 +241,13 @@ pub struct AdaptOptions {
 
 impl Default for AdaptOptions {
     fn default() -> Self {
-        AdaptOptions { epochs: None, seed: 42, lr: None, val_fraction: 0.15, data_spec: String::new(), show_progress: false }
+        AdaptOptions { epochs: None, seed: 42, lr: None, anchor: 0.1, val_fraction: 0.15, data_spec: String::new(), show_progress: false }
     }
 }
 
 /// The optimiser steps an adaptation takes unless its epochs are given: on the wheeled-robot
-/// terrain set (a new terrain's minute of driving and the memory) about 12 epochs.
-pub const AUTO_STEPS: usize = 200;
+/// terrain set (a new terrain's minute of driving and the memory) about 60 epochs, 2–3 s.
+pub const AUTO_STEPS: usize = 900;
 
 /// Validation windows below which [`adapt`] moves the base's novelty threshold instead of
 /// calibrating a new one (a rate of 5 % needs a few tens of windows to mean anything).
@@ -296,6 +301,26 @@ fn grow_head(old: &FlatParams, fresh: &FlatParams, from: usize, to: usize) -> Re
         }
     }
     Ok(out)
+}
+
+/// The grown network's values that came from the base (the rest NaN: free).
+fn anchored(old: &FlatParams, grown: &FlatParams, from: usize) -> Vec<f32> {
+    let mut out = vec![f32::NAN; grown.values.len()];
+    for (o, g) in old.slots.iter().zip(&grown.slots) {
+        if !g.trainable {
+            continue;
+        }
+        let dst = &mut out[g.offset..g.offset + g.len];
+        if o.shape == g.shape {
+            dst.copy_from_slice(&grown.values[g.offset..g.offset + g.len]);
+        } else {
+            let to = g.shape.last().copied().unwrap_or(1);
+            for (row, src) in dst.chunks_mut(to).zip(grown.values[g.offset..g.offset + g.len].chunks(to)) {
+                row[..from].copy_from_slice(&src[..from]);
+            }
+        }
+    }
+    out
 }
 
 /// Continues training `base` on `new` (labelled windows of its raw channels): classes the base
@@ -431,8 +456,8 @@ pub fn adapt(base: &TrainedModel, new: &Dataset, o: &AdaptOptions) -> Result<Ada
     let tc = crate::TrainConfig {
         epochs,
         batch_size,
-        lr: o.lr.unwrap_or(m.train.lr * 0.5),
-        min_lr: m.train.min_lr.min(o.lr.unwrap_or(m.train.lr * 0.5)),
+        lr: o.lr.unwrap_or(m.train.lr * 2.0),
+        min_lr: m.train.min_lr.min(o.lr.unwrap_or(m.train.lr * 2.0)),
         sgdr_period: None,
         patience: epochs,
         keep_epoch: KeepEpoch::Last,
@@ -441,7 +466,20 @@ pub fn adapt(base: &TrainedModel, new: &Dataset, o: &AdaptOptions) -> Result<Ada
         ..m.train.clone()
     };
     let t0 = Instant::now();
-    let out = train(&cfg, &tc, &ptr, &pva, &RunOptions { show_progress: o.show_progress, initial: Some(&initial), ..Default::default() })?;
+    // The base's weights anchor every value they gave; the head's new columns are free. Only
+    // the fast engine applies the pull, so on burn (every family but HAPTR / HAPTR2) it is 0.
+    let strength = if crate::train::fast_engine_covers(&cfg, &tc, &ptr) { o.anchor } else { 0.0 };
+    if strength != o.anchor {
+        touchstone_data::note!("note: {} trains on burn, which has no pull toward the base weights: --anchor {} not applied", m.model, o.anchor);
+    }
+    let anchor = anchored(&old, &initial, m.class_names.len());
+    let run = RunOptions {
+        show_progress: o.show_progress,
+        initial: Some(&initial),
+        anchor: (strength > 0.0).then_some((&anchor[..], strength)),
+        ..Default::default()
+    };
+    let out = train(&cfg, &tc, &ptr, &pva, &run)?;
     let adapt_s = t0.elapsed().as_secs_f64();
     // The memory: the base's windows, then those of the classes it did not have.
     let mut memory_after = exemplars.clone();
@@ -462,6 +500,7 @@ pub fn adapt(base: &TrainedModel, new: &Dataset, o: &AdaptOptions) -> Result<Ada
         validation_windows: val_part.len(),
         epochs: out.history.len(),
         lr: tc.lr,
+        anchor: strength,
         seed: o.seed,
         adapt_s,
     };

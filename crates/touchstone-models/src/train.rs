@@ -219,6 +219,10 @@ pub struct RunOptions<'a> {
     /// Start from these weights instead of the seed's initialisation (`adapt`: a trained model,
     /// its head grown); they must be `cfg`'s architecture.
     pub initial: Option<&'a crate::fast::params::FlatParams>,
+    /// Pull the weights toward these values with strength λ (the gradient of λ/2 ‖θ − θ₀‖²;
+    /// NaN entries are free): `adapt`'s guard against drifting away from the base model
+    /// (L2-SP, Li et al. 2018). The fast engine applies it; burn's runs are refused with one.
+    pub anchor: Option<(&'a [f32], f32)>,
 }
 
 /// Trains `cfg` on `train`, selecting the epoch by loss on `val`.
@@ -264,6 +268,9 @@ pub fn train(cfg: &ModelConfig, tc: &TrainConfig, train: &Prepared, val: &Prepar
     // A class with no training samples never weighs a term of the loss, but burn requires every
     // weight to be positive (its 0 panicked inside burn): give it 1, which changes nothing.
     let weights = weights.map(|w| w.into_iter().map(|v| if v > 0.0 { v } else { 1.0 }).collect::<Vec<_>>());
+    if run.anchor.is_some() && !fast_engine_covers(cfg, tc, train) {
+        return Err(ModelError::Invalid("a pull toward anchor weights runs on the fast engine only (HAPTR and HAPTR2 on class labels)".into()));
+    }
     if fast_engine_covers(cfg, tc, train) {
         let resumed = resumed_from_epoch.zip(resumed_generation);
         return train_fast(cfg, tc, train, val, run, model, state, resumed, weights, &device);
@@ -432,7 +439,7 @@ fn end_epoch(
 
 /// Whether the fast engine trains this run: asked for, a HAPTR / HAPTR2, one class per sample,
 /// no streams.
-fn fast_engine_covers(cfg: &ModelConfig, tc: &TrainConfig, train: &Prepared) -> bool {
+pub(crate) fn fast_engine_covers(cfg: &ModelConfig, tc: &TrainConfig, train: &Prepared) -> bool {
     tc.engine == Engine::Fast && matches!(cfg, ModelConfig::Haptr(_)) && !train.is_regression() && !train.is_multilabel() && train.streams.is_empty()
 }
 
@@ -494,6 +501,13 @@ fn train_fast(
             }
             loss_sum += r.loss * idx.len() as f64;
             correct += r.correct as f64;
+            if let Some((anchor, strength)) = run.anchor {
+                for ((g, &v), &a) in tr.grads.iter_mut().zip(&tr.params.values).zip(anchor) {
+                    if !a.is_nan() {
+                        *g += strength * (v - a);
+                    }
+                }
+            }
             tr.adamw_step(lr, tc.weight_decay, tc.grad_clip);
             seen += idx.len();
             bar.inc(1);
