@@ -5,13 +5,15 @@ the left-out terrain from a minute of its driving with `partial_fit` (the librar
 terrain's remaining partitions and on held-out partitions of the known ones.
 
 Splits are by 5 s partition, as the CV groups: 20 % of each known terrain's partitions are held
-out (seeded); the new terrain adapts on its first partitions in recording order (a minute of
-driving: at most 12 partitions and at most half of them) and is tested on the rest, so no
-partition is both adapted on and tested. Beside it, the baseline: retraining from scratch on the
+out (seeded); the new terrain adapts on at most 12 of its partitions (a minute of driving) and at
+most half of them, drawn as the CV draws its groups (seeded), and is tested on the rest, so no
+partition is both adapted on and tested. A harder variant beside it (`first_minute`): the first
+partitions in recording order, as a robot that has just driven onto the terrain would have. Beside it, the baseline: retraining from scratch on the
 known training partitions plus the adaptation partitions. The curve adapts on the first 10, 20,
 50, 100 and all adaptation windows.
 
-    RAYON_NUM_THREADS=1 python docs/results/adapt_loco.py ../shared/data/vulpi_terrain docs/results/adapt
+    docs/results/regenerate.sh adapt
+    (= RAYON_NUM_THREADS=1 python docs/results/adapt_loco.py ../shared/data/vulpi_terrain docs/results/adapt)
 """
 import copy
 import json
@@ -64,7 +66,7 @@ def accuracy(clf, X, y):
 def main(root, out):
     global MODALITIES
     terrains = sorted(c for c in os.listdir(root) if os.path.isdir(os.path.join(root, c)))
-    rows, curves = [], {}
+    rows, curves, firsts = [], {}, []
     for left in terrains:
         known = vulpi(root, [c for c in terrains if c != left])
         unseen = vulpi(root, [left])
@@ -77,7 +79,8 @@ def main(root, out):
             test |= (known.y == c) & np.isin(known.groups, held)
         parts = sorted(np.unique(unseen.groups), key=natural)
         n_adapt = min(int(MAX_ADAPT_S // PARTITION_S), len(parts) // 2)
-        adapt_mask = np.isin(unseen.groups, parts[:n_adapt])
+        first = np.isin(unseen.groups, parts[:n_adapt])
+        adapt_mask = np.isin(unseen.groups, np.random.default_rng(SEED).choice(parts, size=n_adapt, replace=False))
         Xa, ya, ga = unseen.X[adapt_mask], unseen.y[adapt_mask], unseen.groups[adapt_mask]
         Xn, yn = unseen.X[~adapt_mask], unseen.y[~adapt_mask]
         Xk, yk = known.X[test], known.y[test]
@@ -95,6 +98,18 @@ def main(root, out):
         adapted.partial_fit(Xa, ya, groups=ga)
         adapt_wall = time.perf_counter() - start
         record = adapted.model_.manifest()["adaptations"][-1]
+
+        # The first minute in recording order instead.
+        m = copy.deepcopy(base).partial_fit(unseen.X[first], unseen.y[first], groups=unseen.groups[first])
+        first_minute = {
+            "class": left,
+            "adapt_windows": int(first.sum()),
+            "new_class_accuracy": accuracy(m, unseen.X[~first], unseen.y[~first]),
+            "old_accuracy_after": accuracy(m, Xk, yk),
+            "adapt_s": round(m.model_.manifest()["adaptations"][-1]["adapt_s"], 2),
+        }
+        print(json.dumps(first_minute), flush=True)
+        firsts.append(first_minute)
 
         curve = []
         for n in CURVE:
@@ -136,15 +151,17 @@ def main(root, out):
     keys = ("new_class_accuracy", "old_accuracy_before", "old_accuracy_after", "novelty_auroc", "adapt_s", "retrain_new_class_accuracy", "retrain_old_accuracy", "retrain_s")
     mean = {k: float(np.mean([r[k] for r in rows])) for k in keys}
     mean["old_accuracy_drop"] = mean["old_accuracy_before"] - mean["old_accuracy_after"]
+    first_mean = {k: float(np.mean([r[k] for r in firsts])) for k in ("new_class_accuracy", "old_accuracy_after", "adapt_s")}
     report = {
         "rows": rows,
         "mean": mean,
+        "first_minute": {"rows": firsts, "mean": first_mean},
         "curves": curves,
         "model": "haptr2-light",
         "features": "spectrogram",
         "seed": SEED,
         "cpu": cpu(),
-        "command": "RAYON_NUM_THREADS=1 python docs/results/adapt_loco.py ../shared/data/vulpi_terrain docs/results/adapt",
+        "command": "docs/results/regenerate.sh adapt",
     }
     os.makedirs(out, exist_ok=True)
     with open(os.path.join(out, "report.json"), "w") as f:
@@ -159,8 +176,9 @@ def main(root, out):
         "# Adapt on the robot: leave one terrain out, learn it from a minute of driving",
         "",
         "HAPTR2-Light with the spectrogram front-end, trained on three terrains; the fourth is learnt",
-        "with `partial_fit` (the library call of `touchstone adapt`) from its first partitions in",
-        "recording order. Command:",
+        "with `partial_fit` (the library call of `touchstone adapt`) from at most 12 of its 5 s",
+        "partitions (a minute of driving) and at most half, drawn as the CV draws groups; tested on",
+        "its other partitions and on 20 % of the known terrains' partitions. Command:",
         f"`{report['command']}` (times on {cpu()}).",
         "",
         "| new terrain | adapt windows (s of driving) | adapt s | new-class acc | known acc before → after | novelty AUROC | retrain: new / known acc, s |",
@@ -176,6 +194,15 @@ def main(root, out):
         f"| **mean** | | {mean['adapt_s']:.2f} | {mean['new_class_accuracy']:.3f} | {mean['old_accuracy_before']:.3f} → {mean['old_accuracy_after']:.3f} | "
         f"{mean['novelty_auroc']:.3f} | {mean['retrain_new_class_accuracy']:.3f} / {mean['retrain_old_accuracy']:.3f}, {mean['retrain_s']:.1f} |"
     )
+    lines += [
+        "",
+        "The first minute in recording order instead (a robot that has just driven onto the terrain):",
+        "",
+        "| new terrain | adapt windows | adapt s | new-class acc | known acc after |",
+        "|---|---|---|---|---|",
+    ]
+    for r in firsts + [dict(first_mean, **{"class": "**mean**", "adapt_windows": ""})]:
+        lines.append(f"| {r['class']} | {r['adapt_windows']} | {r['adapt_s']:.2f} | {r['new_class_accuracy']:.3f} | {r['old_accuracy_after']:.3f} |")
     lines += ["", "![accuracy against adaptation windows](accuracy-vs-windows.png)", ""]
     with open(os.path.join(out, "README.md"), "w") as f:
         f.write("\n".join(lines) + "\n")

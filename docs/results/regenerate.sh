@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # Regenerates the results under docs/results/ (run from the repository root, with
-# ../shared/data beside it): `regenerate.sh [all|vulpi|small|bench|demo|sim|classic|robust|regress|stiffness|cluster|fusion|fast|rosbag|python|scale|train-engine|terrain|terrain-best|ros2|classical-folders|onnx]`. Each block is the exact
+# ../shared/data beside it): `regenerate.sh [all|vulpi|small|bench|demo|sim|classic|robust|regress|stiffness|cluster|fusion|fast|rosbag|python|scale|train-engine|terrain|terrain-best|ros2|classical-folders|onnx|novelty|adapt]`. Each block is the exact
 # command quoted in docs/results/README.md.
 set -euo pipefail
 cd "$(dirname "$0")/../.."
@@ -275,6 +275,22 @@ if [[ $part == all || $part == python ]]; then
     python3 -m venv runs/venv-py
     MATURIN_PEP517_ARGS="--features mujoco" runs/venv-py/bin/pip install --quiet ./crates/touchstone-py
     runs/venv-py/bin/python crates/touchstone-py/bench/bench.py --out $R/python --calls 3000
+fi
+
+if [[ $part == all || $part == novelty || $part == adapt ]]; then
+    # Issue 35 on the wheeled-robot terrain set, leave one terrain out (HAPTR2-Light with the
+    # spectrogram front-end, one thread): how well the novelty score flags the unseen terrain
+    # (docs/results/novelty-loco), and learning it from a minute of driving with the exemplar
+    # memory against retraining from scratch (docs/results/adapt). The package in a venv of its
+    # own, as the python block.
+    python3 -m venv runs/venv-py
+    MATURIN_PEP517_ARGS="--features mujoco" runs/venv-py/bin/pip install --quiet ./crates/touchstone-py
+    if [[ $part != adapt ]]; then
+        runs/venv-py/bin/python $R/novelty_loco.py $D/vulpi_terrain $R/novelty-loco
+    fi
+    if [[ $part != novelty ]]; then
+        runs/venv-py/bin/python $R/adapt_loco.py $D/vulpi_terrain $R/adapt
+    fi
 fi
 
 if [[ $part == all || $part == scale ]]; then

@@ -25,7 +25,7 @@ use touchstone_data::{Dataset, Sample, Signal, Target, TaskKind};
 /// The exemplar memory's file name in a model folder.
 pub const EXEMPLARS: &str = "exemplars.safetensors";
 /// Windows kept per class unless the size bound asks for fewer.
-pub const DEFAULT_PER_CLASS: usize = 32;
+pub const DEFAULT_PER_CLASS: usize = 128;
 /// The most bytes the memory's windows may hold (f32 values): 16 MiB.
 pub const MAX_EXEMPLAR_BYTES: usize = 16 << 20;
 

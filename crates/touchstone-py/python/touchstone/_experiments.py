@@ -29,6 +29,7 @@ _ABOUT = {
     "ablation": "`touchstone ablation`: the model trained on each modality alone and on all of them.",
     "sim2real": "`touchstone sim2real`: trained on simulated data plus N real samples, tested on the rest of the real set.",
     "compare": "`touchstone compare`: several methods on identical splits (accuracy, Acc_min, params, latency).",
+    "adapt": "`touchstone adapt`: continues a model folder on new labelled data (new classes grow its head), replaying its exemplar memory; writes the adapted folder and a before/after report.",
     "robustness": "`touchstone robustness`: degrades the model's held-out data per modality subset.",
     "cluster": "`touchstone cluster`: groups the samples without labels by each method and scores the groups against the labels.",
     "silhouette": "`touchstone silhouette`: one clustering method's silhouette for each number of clusters.",
