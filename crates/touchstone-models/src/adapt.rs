@@ -575,7 +575,8 @@ mod tests {
         for (path, shape) in slots {
             let len = shape.iter().product();
             out.push(Slot { path: path.to_string(), shape: shape.clone(), offset: values.len(), len, trainable: true });
-            values.extend((0..len).map(|i| fill(values.len() + i)));
+            let start = values.len();
+            values.extend((0..len).map(|i| fill(start + i)));
         }
         FlatParams { slots: out, values }
     }
