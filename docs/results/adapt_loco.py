@@ -20,34 +20,20 @@ import json
 import os
 import re
 import sys
-import tempfile
 import time
 
 import numpy as np
 from sklearn.metrics import roc_auc_score
 
-import touchstone as ts
 from touchstone import _native
+
+import touchstone as ts
+from novelty_loco import cpu, vulpi  # the terrain subsets and the CPU line, as that study reads them
 
 SEED = 0
 PARTITION_S = 5.0
 MAX_ADAPT_S = 60.0
 CURVE = (10, 20, 50, 100, None)
-
-
-def vulpi(root, keep):
-    """The terrain set restricted to the terrains `keep` (a folder of links to their folders)."""
-    with tempfile.TemporaryDirectory() as d:
-        for c in keep:
-            os.symlink(os.path.abspath(os.path.join(root, c)), os.path.join(d, c))
-        return ts.load(f"vulpi:{d}")
-
-
-def cpu():
-    """The CPU's model name and whether it has AVX-512 (the fast path's kernels differ)."""
-    info = open("/proc/cpuinfo").read()
-    name = next((l.split(":", 1)[1].strip() for l in info.splitlines() if l.startswith("model name")), "unknown CPU")
-    return f"{name}, {'AVX-512' if ' avx512f' in info else 'AVX2'}, one thread (RAYON_NUM_THREADS=1)"
 
 
 def natural(s):
