@@ -471,16 +471,15 @@ impl TrainedModel {
             .map_err(|e| err(&wp, format!("corrupt or mismatched weights: {e}")))?;
         let net = fresh.try_load_record(record).map_err(|e| err(&wp, format!("corrupt or mismatched weights: {e}")))?.valid();
         let front_end = manifest.plan_front_end().map_err(|e| err(&mp, e))?;
+        // The memory only serves `adapt`: a folder copied without it (model.json and model.bpk,
+        // what a robot needs) predicts as before; a memory that is there must be this model's.
         let exemplars = match &manifest.exemplars {
-            Some(memory) => {
+            Some(memory) if committed.path(crate::adapt::EXEMPLARS).exists() => {
                 let path = dir.join(crate::adapt::EXEMPLARS);
-                if !committed.path(crate::adapt::EXEMPLARS).exists() {
-                    return Err(err(&path, "missing: model.json describes an exemplar memory"));
-                }
                 let bytes = committed.read(crate::adapt::EXEMPLARS, memory.bytes)?;
                 Some(crate::adapt::load_memory(&bytes, memory, &manifest, &path)?)
             }
-            None => None,
+            _ => None,
         };
         Ok(TrainedModel { manifest, net, device, fast: Default::default(), front_end, unknown: true, exemplars })
     }

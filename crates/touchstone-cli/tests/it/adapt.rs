@@ -117,6 +117,12 @@ fn adapt_refuses_what_it_cannot_learn_from_in_one_line_naming_it() {
     std::fs::write(&memory, &flipped).unwrap();
     let e = adapt(&spec, m, o);
     assert!(e.contains("exemplars.safetensors") && e.contains("checksum"), "{e}");
+    // Without the file the folder still predicts (a robot needs only model.json and model.bpk),
+    // and adapt says what is missing.
+    std::fs::remove_file(&memory).unwrap();
+    assert!(ok(&["predict", "--model", m, "--input", &spec]).lines().count() == 20);
+    let e = adapt(&spec, m, o);
+    assert!(e.contains("no exemplar memory") && e.contains("lacks the file"), "{e}");
     std::fs::write(&memory, &bytes).unwrap();
     // A folder written before the memory existed: adapting it would forget its classes.
     let path = base.join("model.json");
