@@ -123,6 +123,7 @@ pub fn run(o: &DemoOptions) -> Result<DemoReport> {
         latency_calls: 1000,
         dropout: None,
         max_memory_gib: touchstone_models::fit::DEFAULT_MAX_MEMORY_GIB,
+        exemplars: touchstone_models::adapt::DEFAULT_PER_CLASS,
         features: None,
     };
     let model_dir = out.join("model");

@@ -139,6 +139,7 @@ fn deep_defaults(name: &str, data_spec: &str, seed: u64, epochs: Option<usize>) 
         latency_calls: 0,
         dropout: None,
         max_memory_gib: touchstone_models::fit::DEFAULT_MAX_MEMORY_GIB,
+        exemplars: touchstone_models::adapt::DEFAULT_PER_CLASS,
         features: None,
     })
 }

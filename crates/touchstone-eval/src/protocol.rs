@@ -81,6 +81,12 @@ pub struct TrainOptions {
     #[arg(long, value_parser = ["best", "last"], default_value_t = TrainOptions::default().keep_epoch)]
     #[serde(default = "default_keep_epoch")]
     pub keep_epoch: String,
+    /// Windows per class a classifier keeps in its folder's exemplar memory
+    /// (`exemplars.safetensors`), which `touchstone adapt` replays; 0 keeps none (a smaller
+    /// folder, which `adapt` refuses).
+    #[arg(long, value_name = "N", default_value_t = TrainOptions::default().exemplars)]
+    #[serde(default = "default_exemplars")]
+    pub exemplars: usize,
     /// The modality `--augment degrade=F` degrades (see `touchstone ablation`).
     #[arg(long)]
     pub leading_modality: Option<String>,
@@ -100,6 +106,10 @@ pub struct TrainOptions {
 
 fn default_engine() -> String {
     TrainOptions::default().engine
+}
+
+fn default_exemplars() -> usize {
+    TrainOptions::default().exemplars
 }
 
 fn default_keep_epoch() -> String {
@@ -127,6 +137,7 @@ impl Default for TrainOptions {
             engine: "fast".into(),
             features: None,
             keep_epoch: "best".into(),
+            exemplars: touchstone_models::adapt::DEFAULT_PER_CLASS,
             leading_modality: None,
             latency_calls: 1000,
             max_memory_gib: touchstone_models::fit::DEFAULT_MAX_MEMORY_GIB,
@@ -262,6 +273,7 @@ pub fn fit_options(a: &TrainOptions, ds: &Dataset) -> Result<FitOptions> {
             g if g.is_finite() && g > 0.0 => g,
             g => bail!("--max-memory-gib {g}: expected a positive size in GiB"),
         },
+        exemplars: a.exemplars,
     })
 }
 
@@ -532,6 +544,7 @@ fn refuse_deep_flags(a: &TrainOptions) -> Result<()> {
         ("--engine", a.engine != d.engine),
         ("--features", a.features.is_some()),
         ("--keep-epoch", a.keep_epoch != d.keep_epoch),
+        ("--exemplars", a.exemplars != d.exemplars),
         ("--leading-modality", a.leading_modality.is_some()),
     ];
     if let Some((flag, _)) = set.iter().find(|(_, on)| *on) {

@@ -344,7 +344,8 @@ pub fn adapt(base: &TrainedModel, new: &Dataset, o: &AdaptOptions) -> Result<Ada
         )));
     }
     let (Some(memory), Some(exemplars)) = (&m.exemplars, &base.exemplars) else {
-        let why = if m.exemplars.is_some() { "its folder lacks the file" } else { "trained before the memory existed" };
+        let why =
+            if m.exemplars.is_some() { "its folder lacks the file" } else { "trained without one: before the memory existed, or with --exemplars 0" };
         return Err(ModelError::Invalid(format!(
             "{} has no exemplar memory ({EXEMPLARS}: {why}) to replay, so adapting it would forget its classes: retrain it with this version's `touchstone train`, or copy the file back",
             m.model

@@ -37,6 +37,14 @@ pub struct FitOptions {
     /// `cnn-spectrogram`'s published spectrogram).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub features: Option<Features>,
+    /// Windows per class kept in the exemplar memory `adapt` replays (0: none, a smaller
+    /// folder that `adapt` refuses).
+    #[serde(default = "default_exemplars")]
+    pub exemplars: usize,
+}
+
+fn default_exemplars() -> usize {
+    crate::adapt::DEFAULT_PER_CLASS
 }
 
 /// The default of [`FitOptions::max_memory_gib`] (`--max-memory-gib`).
@@ -197,10 +205,10 @@ pub fn fit(raw: &Dataset, opts: &FitOptions, checkpoint_dir: Option<&Path>) -> R
     };
     let front_end = manifest.plan_front_end().map_err(ModelError::Invalid)?;
     // The exemplar memory `adapt` replays: raw training windows of each class.
-    let exemplars = (ds.task == TaskKind::Classification && ds.streams.is_empty())
-        .then(|| crate::adapt::Exemplars::select(&raw.subset(&split.train), crate::adapt::DEFAULT_PER_CLASS, opts.train.seed));
+    let exemplars = (ds.task == TaskKind::Classification && ds.streams.is_empty() && opts.exemplars > 0)
+        .then(|| crate::adapt::Exemplars::select(&raw.subset(&split.train), opts.exemplars, opts.train.seed));
     let mut manifest = manifest;
-    manifest.exemplars = exemplars.as_ref().map(|e| e.describe(crate::adapt::DEFAULT_PER_CLASS, ds.n_classes()));
+    manifest.exemplars = exemplars.as_ref().map(|e| e.describe(opts.exemplars, ds.n_classes()));
     let mut model = TrainedModel {
         manifest,
         net: out.model,

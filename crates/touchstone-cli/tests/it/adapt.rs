@@ -132,6 +132,26 @@ fn adapt_refuses_what_it_cannot_learn_from_in_one_line_naming_it() {
     let e = adapt(&spec, m, o);
     assert!(e.contains("no exemplar memory"), "{e}");
     assert!(!out.join("model.json").exists(), "a refused adaptation wrote a model");
+    // Trained with --exemplars 0: no memory file, and adapt says why.
+    let bare = dir.path().join("bare");
+    ok(&[
+        "train",
+        "--data",
+        &spec,
+        "--model",
+        "haptr-light",
+        "--epochs",
+        "2",
+        "--latency-calls",
+        "1",
+        "--exemplars",
+        "0",
+        "--out",
+        bare.to_str().unwrap(),
+    ]);
+    assert!(!bare.join("exemplars.safetensors").exists() && json(&bare.join("model.json"))["exemplars"].is_null());
+    let e = adapt(&spec, bare.to_str().unwrap(), o);
+    assert!(e.contains("--exemplars 0"), "{e}");
     // `train` refuses the class name too, before training.
     let e = fails(&["train", "--data", &format!("ts:{renamed}"), "--model", "haptr-light", "--epochs", "1", "--out", o]);
     assert!(e.contains("class `unknown`"), "{e}");

@@ -23,6 +23,7 @@ fn tcn_and_cnn_rnn_learn_basic_motions() {
             latency_calls: 0,
             dropout: None,
             max_memory_gib: touchstone_models::fit::DEFAULT_MAX_MEMORY_GIB,
+            exemplars: touchstone_models::adapt::DEFAULT_PER_CLASS,
             features: None,
         };
         let model = fit(&train, &opts, None).unwrap();

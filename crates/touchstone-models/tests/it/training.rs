@@ -115,6 +115,7 @@ fn fit_small(ds: &Dataset, dir: &Path) -> TrainedModel {
         latency_calls: 20,
         dropout: None,
         max_memory_gib: touchstone_models::fit::DEFAULT_MAX_MEMORY_GIB,
+        exemplars: touchstone_models::adapt::DEFAULT_PER_CLASS,
         features: None,
     };
     let train = ds.subset(&ds.partition_indices(Partition::Train));
@@ -189,6 +190,7 @@ fn a_front_end_in_model_json_is_checked_at_load() {
         latency_calls: 5,
         dropout: None,
         max_memory_gib: touchstone_models::fit::DEFAULT_MAX_MEMORY_GIB,
+        exemplars: touchstone_models::adapt::DEFAULT_PER_CLASS,
         features: None,
     };
     let train = ds.subset(&ds.partition_indices(Partition::Train));
@@ -246,6 +248,7 @@ fn fit_briefly(train: &Dataset, model: &str, data: &str, epochs: usize) -> Train
         latency_calls: 10,
         dropout: None,
         max_memory_gib: touchstone_models::fit::DEFAULT_MAX_MEMORY_GIB,
+        exemplars: touchstone_models::adapt::DEFAULT_PER_CLASS,
         features: None,
     };
     fit(train, &opts, None).unwrap()

@@ -136,7 +136,8 @@ def _with_params(cls):
 # chosen from the data, as the CLI does). `random_state` sets `seed`, `class_weight`
 # `no_class_weights`.
 TRAIN_OPTIONS = {"epochs": "epochs", "batch_size": "batch_size", "learning_rate": "lr", "patience": "patience", "dropout": "dropout",
-                 "weight_decay": "weight_decay", "augment": "augment", "engine": "engine", "features": "features", "keep_epoch": "keep_epoch"}
+                 "weight_decay": "weight_decay", "augment": "augment", "engine": "engine", "features": "features", "keep_epoch": "keep_epoch",
+                 "exemplars": "exemplars"}
 TRAIN = [(p, TRAIN_DEFAULTS[o]) for p, o in TRAIN_OPTIONS.items()] + [("channel_names", None), ("random_state", None), ("verbose", False)]
 CLASSIFY = [("class_weight", "balanced")]
 
@@ -279,6 +280,8 @@ _TRAIN_PARAMS = """
         rate, so frames given in seconds are refused and the 0.4 s / 0.2 s defaults are taken as
         20 / 10 steps); kept in the model, so `predict` and `Stream` take raw time steps.
     keep_epoch : `best` (lowest validation loss, default) or `last`, as `--keep-epoch`.
+    exemplars : windows per class kept in the model's exemplar memory, which `partial_fit`
+        replays (classifiers; 0 keeps none, and `partial_fit` after `fit` is then refused).
     channel_names : list of str, names recorded in the model (default `ch_0`, `ch_1`, ...).
     random_state : int, RandomState or None (None: the CLI's default seed, 42).
     verbose : bool, draw training progress.
