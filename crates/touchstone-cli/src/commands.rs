@@ -126,24 +126,7 @@ pub fn compare(o: &touchstone_eval::compare::CompareOptions) -> Result<()> {
 
 pub fn adapt(o: &touchstone_eval::adapt::AdaptRunOptions) -> Result<()> {
     let r = touchstone_eval::adapt::run(o)?;
-    let a = &r.adaptation;
-    let acc = |t: &Option<touchstone_eval::adapt::BeforeAfter>, what: &str| {
-        t.as_ref().map_or(String::new(), |t| format!("; {what} accuracy {:.4} -> {:.4}", t.accuracy_before, t.accuracy_after))
-    };
-    say!(
-        "{}: {} classes -> {} (added {}), {} new + {} replayed windows, {} epochs in {:.2} s{}{}; {}",
-        r.model,
-        r.classes_before.len(),
-        r.classes_after.len(),
-        if a.classes_added.is_empty() { "none".to_string() } else { a.classes_added.join(", ") },
-        a.adapt_windows,
-        a.replayed_windows,
-        a.epochs,
-        a.adapt_s,
-        acc(&r.new_data, "new data"),
-        acc(&r.base_data, "base data"),
-        report_in(&o.out)
-    );
+    say!("{}; {}", r.summary(), report_in(&o.out));
     Ok(())
 }
 

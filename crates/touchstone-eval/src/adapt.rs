@@ -236,6 +236,39 @@ pub fn run(o: &AdaptRunOptions) -> Result<AdaptReport> {
     Ok(report)
 }
 
+impl AdaptReport {
+    /// The classes added, comma-separated (`none`).
+    fn added(&self) -> String {
+        let a = &self.adaptation.classes_added;
+        if a.is_empty() {
+            "none".into()
+        } else {
+            a.join(", ")
+        }
+    }
+
+    /// One line: what was learnt from what, how long it took, and the accuracies before → after.
+    pub fn summary(&self) -> String {
+        let a = &self.adaptation;
+        let acc = |t: &Option<BeforeAfter>, what: &str| {
+            t.as_ref().map_or(String::new(), |t| format!("; {what} accuracy {:.4} -> {:.4}", t.accuracy_before, t.accuracy_after))
+        };
+        format!(
+            "{}: {} classes -> {} (added {}), {} new + {} replayed windows, {} epochs in {:.2} s{}{}",
+            self.model,
+            self.classes_before.len(),
+            self.classes_after.len(),
+            self.added(),
+            a.adapt_windows,
+            a.replayed_windows,
+            a.epochs,
+            a.adapt_s,
+            acc(&self.new_data, "new data"),
+            acc(&self.base_data, "base data")
+        )
+    }
+}
+
 fn markdown(r: &AdaptReport) -> String {
     let a = &r.adaptation;
     let mut s = format!(
@@ -244,7 +277,7 @@ fn markdown(r: &AdaptReport) -> String {
         r.model,
         r.classes_before.len(),
         r.classes_after.len(),
-        if a.classes_added.is_empty() { "none".to_string() } else { a.classes_added.join(", ") },
+        r.added(),
         a.adapt_windows,
         a.replayed_windows,
         a.epochs,
