@@ -382,6 +382,7 @@ pub fn adapt(base: &TrainedModel, new: &Dataset, o: &AdaptOptions) -> Result<Ada
             added.push(name.clone());
         }
     }
+    // A class of the data's list with no window (and so not appended) indexes nothing.
     let index: Vec<usize> = new.class_names.iter().map(|n| class_names.iter().position(|c| c == n).unwrap_or(0)).collect();
     let relabelled = Dataset {
         samples: new

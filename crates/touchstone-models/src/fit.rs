@@ -171,6 +171,9 @@ pub fn fit(raw: &Dataset, opts: &FitOptions, checkpoint_dir: Option<&Path>) -> R
     let pva = Prepared::new(&va, &standardizer, seq_len, target_scale.as_ref())?.with_streams(&va, &stream_norms, &stream_lens)?;
     let out = train(&cfg, &tc, &ptr, &pva, &RunOptions { checkpoint_dir, show_progress: opts.show_progress, ..Default::default() })?;
     let params = out.model.trainable_params();
+    // The exemplar memory `adapt` replays: raw training windows of each class.
+    let exemplars = (ds.task == TaskKind::Classification && ds.streams.is_empty() && opts.exemplars > 0)
+        .then(|| crate::adapt::Exemplars::select(&raw.subset(&split.train), opts.exemplars, opts.train.seed));
     let manifest = Manifest {
         format_version: FORMAT_VERSION,
         model: opts.model.as_str().to_string(),
@@ -200,15 +203,10 @@ pub fn fit(raw: &Dataset, opts: &FitOptions, checkpoint_dir: Option<&Path>) -> R
             .collect(),
         features: front_end.map(|front_end| FeatureInput { front_end, input_len: raw.max_len() }),
         novelty: None,
-        exemplars: None,
+        exemplars: exemplars.as_ref().map(|e| e.describe(opts.exemplars, ds.n_classes())),
         adaptations: Vec::new(),
     };
     let front_end = manifest.plan_front_end().map_err(ModelError::Invalid)?;
-    // The exemplar memory `adapt` replays: raw training windows of each class.
-    let exemplars = (ds.task == TaskKind::Classification && ds.streams.is_empty() && opts.exemplars > 0)
-        .then(|| crate::adapt::Exemplars::select(&raw.subset(&split.train), opts.exemplars, opts.train.seed));
-    let mut manifest = manifest;
-    manifest.exemplars = exemplars.as_ref().map(|e| e.describe(opts.exemplars, ds.n_classes()));
     let mut model = TrainedModel {
         manifest,
         net: out.model,
