@@ -2,6 +2,7 @@
 //! → print. The work lives in `touchstone-eval` and the crates below it.
 
 use anyhow::{Context, Result};
+use std::ffi::OsString;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 use touchstone_eval::protocol::{self, CvOptions, EvalOptions, TrainRunOptions};
@@ -29,12 +30,77 @@ pub fn eval(o: &EvalOptions) -> Result<()> {
     Ok(())
 }
 
-pub fn cv(mut o: CvOptions, merge: Option<Option<PathBuf>>) -> Result<()> {
+/// How this command line was started: what `cv --jobs` needs to start its fold processes.
+pub struct Invocation {
+    /// The arguments after the program's name.
+    pub args: Vec<OsString>,
+    /// The command that starts this command line again (the binary, or `python -m touchstone`).
+    pub relaunch: Vec<OsString>,
+    /// `--threads`, which a sweep's task processes are given too.
+    pub threads: usize,
+}
+
+/// Runs `touchstone ARGS` (this command line started again) to completion; its stderr forwarded
+/// line by line with `prefix`, its `error:` line kept for the failure.
+fn run_child(invocation: &Invocation, args: &[OsString], prefix: &str) -> Result<()> {
+    use std::io::BufRead;
+    let (exe, first) = invocation.relaunch.split_first().context("cannot find this program to start a process of its own")?;
+    let mut child = std::process::Command::new(exe)
+        .args(first)
+        .args(args)
+        .stdin(std::process::Stdio::null())
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .with_context(|| format!("cannot start {} for {prefix}", Path::new(exe).display()))?;
+    let mut error = None;
+    if let Some(stderr) = child.stderr.take() {
+        for line in std::io::BufReader::new(stderr).lines().map_while(std::result::Result::ok) {
+            if let Some(e) = line.strip_prefix("error: ") {
+                error = Some(e.to_string());
+            } else {
+                touchstone_data::note!("[{prefix}] {line}");
+            }
+        }
+    }
+    let status = child.wait().with_context(|| prefix.to_string())?;
+    match (status.success(), error) {
+        (true, _) => Ok(()),
+        (false, Some(e)) => anyhow::bail!("{e}"),
+        (false, None) => anyhow::bail!("the process ended with {status}"),
+    }
+}
+
+/// `sweep`: the report's ranking, or (`--list-tasks`) one command line per task on stdout.
+pub fn sweep(o: &touchstone_eval::sweep::SweepOptions, invocation: &Invocation) -> Result<()> {
+    let launch = |args: &[String]| {
+        let fold = args.iter().skip_while(|a| *a != "--fold").nth(1).cloned().unwrap_or_default();
+        let out =
+            args.iter().skip_while(|a| *a != "--out").nth(1).map(|o| Path::new(o).file_name().unwrap_or_default().to_string_lossy().into_owned());
+        // A task runs on this sweep's --threads (its own command line has none).
+        let args: Vec<OsString> = ["--threads".to_string(), invocation.threads.to_string()].iter().chain(args).map(OsString::from).collect();
+        run_child(invocation, &args, &format!("{} fold {fold}", out.unwrap_or_default()))
+    };
+    match touchstone_eval::sweep::run(o, Some(&launch))? {
+        touchstone_eval::sweep::SweepOutcome::Tasks(lines) => {
+            for line in lines {
+                say!("{line}");
+            }
+        }
+        touchstone_eval::sweep::SweepOutcome::Report(r) => {
+            say!("{}", r.markdown().trim_end());
+            say!("{}", report_in(&o.train.out));
+        }
+    }
+    Ok(())
+}
+
+pub fn cv(mut o: CvOptions, merge: Option<Option<PathBuf>>, invocation: &Invocation) -> Result<()> {
     let t0 = Instant::now();
     o.train.out = cv_folder(&o.train.out, merge.as_ref().map(|m| m.as_deref()))?;
     o.merge = merge.is_some();
     let folds = o.folds;
-    let launch = |k: usize| launch_fold(k, folds);
+    let launch = |k: usize| launch_fold(k, folds, invocation);
     let (model, out) = (&o.train.model, &o.train.out);
     match protocol::cv(&o, Some(&launch), |i, line| touchstone_data::note!("fold {}/{folds}: {line}", i + 1))? {
         protocol::CvOutcome::Aggregate(cv) => {
@@ -61,14 +127,13 @@ fn cv_folder(out: &Path, merge: Option<Option<&Path>>) -> Result<PathBuf> {
     })
 }
 
-/// `cv --jobs N`'s fold process: this program with the same arguments, less `--jobs`, plus
-/// `--fold K`; its stderr forwarded line by line (it is not a terminal, so it prints epoch lines
-/// instead of progress bars), its error line kept for the failure.
-fn launch_fold(k: usize, folds: usize) -> Result<()> {
-    use std::io::BufRead;
-    let mut args: Vec<std::ffi::OsString> = Vec::new();
+/// `cv --jobs N`'s fold process: this command line started again with the same arguments, less
+/// `--jobs`, plus `--fold K` (it is not a terminal, so it prints epoch lines instead of
+/// progress bars).
+fn launch_fold(k: usize, folds: usize, invocation: &Invocation) -> Result<()> {
+    let mut args: Vec<OsString> = Vec::new();
     let mut skip_value = false;
-    for arg in std::env::args_os().skip(1) {
+    for arg in invocation.args.iter().cloned() {
         if std::mem::take(&mut skip_value) {
             continue;
         }
@@ -78,31 +143,8 @@ fn launch_fold(k: usize, folds: usize) -> Result<()> {
             _ => args.push(arg),
         }
     }
-    let exe = std::env::current_exe().context("cv --jobs: cannot find this program to start a fold")?;
-    let mut child = std::process::Command::new(&exe)
-        .args(&args)
-        .args(["--fold", &k.to_string()])
-        .stdin(std::process::Stdio::null())
-        .stdout(std::process::Stdio::null())
-        .stderr(std::process::Stdio::piped())
-        .spawn()
-        .with_context(|| format!("cv --jobs: cannot start {} for fold {k}", exe.display()))?;
-    let mut error = None;
-    if let Some(stderr) = child.stderr.take() {
-        for line in std::io::BufReader::new(stderr).lines().map_while(std::result::Result::ok) {
-            if let Some(e) = line.strip_prefix("error: ") {
-                error = Some(e.to_string());
-            } else {
-                touchstone_data::note!("[fold {k}/{folds}] {line}");
-            }
-        }
-    }
-    let status = child.wait().with_context(|| format!("cv --jobs: fold {k}"))?;
-    match (status.success(), error) {
-        (true, _) => Ok(()),
-        (false, Some(e)) => anyhow::bail!("{e}"),
-        (false, None) => anyhow::bail!("the fold process ended with {status}"),
-    }
+    args.extend(["--fold".into(), k.to_string().into()]);
+    run_child(invocation, &args, &format!("fold {k}/{folds}"))
 }
 
 pub fn ablation(o: &touchstone_eval::ablation::AblationOptions) -> Result<()> {

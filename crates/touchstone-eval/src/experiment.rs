@@ -7,7 +7,7 @@
 //! ([`Experiment::Options`]`::default()`) become its function's keyword defaults, so no default
 //! is spelled twice — and runs them by name with [`run_json`].
 
-use crate::{ablation, adapt, clustering, compare, demo, protocol, robustness, sim2real, simulate};
+use crate::{ablation, adapt, clustering, compare, demo, protocol, robustness, sim2real, simulate, sweep};
 use anyhow::{bail, Result};
 use serde::de::DeserializeOwned;
 use serde::Serialize;
@@ -52,6 +52,7 @@ experiments! {
     Train: "train", ["data", "model", "out"], protocol::TrainRunOptions, crate::AnyEvaluation, |o| protocol::train(&o.train, o.holdout);
     Eval: "eval", ["model", "data"], protocol::EvalOptions, crate::AnyEvaluation, |o| protocol::eval(o);
     Cv: "cv", ["data", "model", "out"], protocol::CvOptions, protocol::CvOutcome, |o| protocol::cv(o, None, |_, _| {});
+    Sweep: "sweep", ["data", "model", "out", "grid"], sweep::SweepOptions, sweep::SweepOutcome, |o| sweep::run(o, None);
     Ablation: "ablation", ["data", "model", "out"], ablation::AblationOptions, ablation::AblationReport, |o| ablation::run(o);
     Sim2Real: "sim2real", ["data", "model", "out", "real"], sim2real::Sim2RealOptions, sim2real::Sim2RealReport, |o| sim2real::run(o);
     Compare: "compare", ["data", "methods", "out"], compare::CompareOptions, compare::CompareReport, |o| compare::run(o);

@@ -35,6 +35,7 @@ pub mod replay;
 pub mod robustness;
 pub mod sim2real;
 pub mod simulate;
+pub mod sweep;
 
 pub use evaluation::{AnyCv, AnyEvaluation, CvReport, Evaluation, Scores};
 pub use protocol::TrainOptions;

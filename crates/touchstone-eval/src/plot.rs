@@ -180,6 +180,56 @@ pub fn line_chart_png(path: &Path, title: &str, x_label: &str, y_label: &str, se
     std::fs::rename(&tmp, path).map_err(|e| DataError::io(path, e))
 }
 
+/// Horizontal bars ranked top to bottom, each `(label, value, sd)` with a ± SD whisker (a
+/// sweep's points by mean accuracy). Written to a temporary file, then renamed.
+pub fn ranked_bars_png(path: &Path, title: &str, x_label: &str, bars: &[(String, f64, f64)]) -> Result<()> {
+    let tmp = png_temp(path)?;
+    if bars.is_empty() {
+        return Err(DataError::invalid(format!("{}: no bars to draw", path.display())));
+    }
+    let n = bars.len();
+    let hi = bars.iter().map(|b| b.1 + b.2).fold(0.0f64, f64::max).max(1e-9);
+    let (x0, x1) = (0.0, if hi <= 1.0 { 1.0 } else { hi * 1.05 });
+    let longest = bars.iter().map(|b| b.0.chars().count()).max().unwrap_or(0) as u32;
+    {
+        let root = BitMapBackend::new(&tmp, (900, (120 + 32 * n as u32).max(260))).into_drawing_area();
+        root.fill(&WHITE).map_err(|e| plot_err(path, e))?;
+        let mut chart = ChartBuilder::on(&root)
+            .caption(title, ("sans-serif", 20))
+            .margin(15)
+            .x_label_area_size(45)
+            .y_label_area_size((longest * 7 + 20).min(420))
+            .build_cartesian_2d(x0..x1, -0.5..(n as f64 - 0.5))
+            .map_err(|e| plot_err(path, e))?;
+        // Row i (rank i + 1) sits at y = n - 1 - i: the best on top.
+        let label = |y: &f64| {
+            let i = n as f64 - 1.0 - y.round();
+            if (y - y.round()).abs() < 1e-6 && i >= 0.0 && (i as usize) < n {
+                bars[i as usize].0.clone()
+            } else {
+                String::new()
+            }
+        };
+        chart.configure_mesh().x_desc(x_label).y_labels(n.max(1)).y_label_formatter(&label).disable_y_mesh().draw().map_err(|e| plot_err(path, e))?;
+        for (i, (_, v, sd)) in bars.iter().enumerate() {
+            let y = (n - 1 - i) as f64;
+            let color = Palette99::pick(i).to_rgba();
+            chart
+                .draw_series(std::iter::once(Rectangle::new([(x0, y - 0.35), (*v, y + 0.35)], color.mix(0.7).filled())))
+                .map_err(|e| plot_err(path, e))?;
+            let (lo, up) = ((v - sd).max(x0), v + sd);
+            let whisker = vec![
+                PathElement::new(vec![(lo, y), (up, y)], BLACK.stroke_width(2)),
+                PathElement::new(vec![(lo, y - 0.15), (lo, y + 0.15)], BLACK.stroke_width(2)),
+                PathElement::new(vec![(up, y - 0.15), (up, y + 0.15)], BLACK.stroke_width(2)),
+            ];
+            chart.draw_series(whisker).map_err(|e| plot_err(path, e))?;
+        }
+        root.present().map_err(|e| plot_err(path, e))?;
+    }
+    std::fs::rename(&tmp, path).map_err(|e| DataError::io(path, e))
+}
+
 /// A labelled scatter plot, optionally with a log-scale x axis (accuracy against latency or
 /// parameters, as the thesis's figures 6.1-6.2).
 pub fn scatter_png(path: &Path, title: &str, x_label: &str, y_label: &str, points: &[(String, f64, f64)], log_x: bool) -> Result<()> {

@@ -1032,13 +1032,21 @@ fn run_folds_in_turn<S: Scores>(
     Ok(reports)
 }
 
+/// What a `k`-fold `cv` of `ds` with `a` checks before its first fold trains (the recipe: model
+/// name, front-end, flags against the data; the fold plan: enough samples or groups per class),
+/// for callers that start folds elsewhere (`cv --jobs`, a sweep).
+pub fn check_cv(a: &TrainOptions, ds: &Dataset, k: usize) -> Result<()> {
+    Recipe::of(a, ds)?;
+    kfold(ds, k, a.seed)?;
+    Ok(())
+}
+
 /// `cv --jobs N`: the folds as N concurrent processes, then their merge. The data and flags are
 /// checked first (a bad flag fails once, here, not in N children); the first failed fold stops
 /// new ones from starting and is reported once the running ones end.
 fn launch_folds(a: &TrainOptions, k: usize, jobs: usize, launch: &FoldLauncher<'_>) -> Result<CvOutcome> {
     let ds = load_supervised(&a.data)?;
-    Recipe::of(a, &ds)?;
-    kfold(&ds, k, a.seed)?;
+    check_cv(a, &ds, k)?;
     drop(ds);
     // Finish what a killed run left (exclusive), then share the folder with the fold processes.
     drop(lock_out(&a.out)?);

@@ -568,6 +568,18 @@ fn run_cv(py: Python<'_>, over: &serde_json::Value) -> PyResult<serde_json::Valu
     serde_json::to_value(outcome).map_err(value_error)
 }
 
+/// The `touchstone` command line (the binary's, from `touchstone_cli`) run in this process:
+/// `argv` as `sys.argv` (its first item the program's name), `relaunch` the command that starts
+/// it again (for `cv --jobs`' fold processes). Returns the exit status. Its progress and error
+/// lines go to stderr, its output to stdout, as the binary's do.
+#[pyfunction]
+fn cli_main(py: Python<'_>, argv: Vec<String>, relaunch: Vec<String>) -> i32 {
+    touchstone_data::set_notes(true);
+    let args = argv.into_iter().map(std::ffi::OsString::from).collect();
+    let relaunch = relaunch.into_iter().map(std::ffi::OsString::from).collect();
+    py.detach(|| touchstone_cli::main_with(args, relaunch))
+}
+
 /// Every experiment: `(name, required fields, defaults as JSON)`, the defaults being the Rust
 /// options' `Default` (the CLI's), which the Python functions take as their keyword defaults.
 #[pyfunction]
@@ -610,6 +622,7 @@ fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(experiment, m)?)?;
     m.add_function(wrap_pyfunction!(experiments, m)?)?;
     m.add_function(wrap_pyfunction!(methods, m)?)?;
+    m.add_function(wrap_pyfunction!(cli_main, m)?)?;
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     touchstone_data::set_notes(false);
     Ok(())

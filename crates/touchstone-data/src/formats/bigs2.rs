@@ -18,7 +18,7 @@ const FINGERS: [&str; 3] = ["ff", "mf", "th"];
 
 /// Loads `bigs2:PATH` (see the module docs for the layout and options).
 pub fn load(spec: &DataSpec) -> Result<Dataset> {
-    spec.check_options(&["label", "split", "palm"])?;
+    spec.check_options(&super::load_options("bigs2"))?;
     let only_palm = spec.option("palm");
     if let Some(p) = only_palm.filter(|p| !PALMS.contains(p)) {
         return Err(DataError::Spec { spec: spec.raw().into(), msg: format!("palm=`{p}`: expected down, 45 or side") });

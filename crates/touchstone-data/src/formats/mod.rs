@@ -20,6 +20,19 @@ use crate::dataset::Dataset;
 use crate::error::{DataError, Result};
 use crate::spec::DataSpec;
 
+/// The options a format's loader takes besides [`crate::spec::GENERIC_OPTIONS`] (`vulpi:DIR?window=1.5`):
+/// what each loader checks a spec against, and what a sweep's grid may vary for that format.
+pub fn load_options(format: &str) -> Vec<&'static str> {
+    match format {
+        "vulpi" => windows::OPTIONS.to_vec(),
+        "rosbag" => [&windows::OPTIONS[..], &rosbag::TOPIC_OPTIONS[..]].concat(),
+        "npz" => vec!["manifest"],
+        "bigs2" => vec!["label", "split", "palm"],
+        "qcat" => vec!["steps", "imu"],
+        _ => Vec::new(),
+    }
+}
+
 /// Loads the dataset a spec names, applies `modalities=` / `select=` and validates it. Every
 /// error names the file, or the spec (which holds the path) where a check spans the dataset.
 pub fn load_spec(spec: &DataSpec) -> Result<Dataset> {

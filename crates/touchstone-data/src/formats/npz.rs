@@ -174,7 +174,7 @@ fn npy_payload_bytes(dict: &str) -> Option<Option<u64>> {
 
 /// Loads `npz:DIR` (`DIR/data.npz` and its `manifest.toml`).
 pub fn load(spec: &DataSpec) -> Result<Dataset> {
-    spec.check_options(&["manifest"])?;
+    spec.check_options(&super::load_options("npz"))?;
     let dir_form = spec.path.is_dir();
     let path = &if dir_form { spec.path.join(DATA_FILE) } else { spec.path.clone() };
     let manifest_path: PathBuf = match spec.option("manifest") {

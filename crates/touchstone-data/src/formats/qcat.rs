@@ -22,7 +22,7 @@ pub const TERRAINS: [&str; 6] = ["Concrete", "Grass", "Gravel", "Mulch", "Dirt",
 
 /// Loads `qcat:PATH` (see the module docs for the layout and options).
 pub fn load(spec: &DataSpec) -> Result<Dataset> {
-    spec.check_options(&["steps", "imu"])?;
+    spec.check_options(&super::load_options("qcat"))?;
     let steps: usize = spec.option_parse("steps", 8)?;
     let use_imu: bool = spec.option_parse("imu", true)?;
     if steps == 0 {

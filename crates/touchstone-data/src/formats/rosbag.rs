@@ -580,11 +580,12 @@ fn labelled_bags(root: &Path) -> Result<Vec<(PathBuf, String)>> {
     Ok(out)
 }
 
+/// The options of `rosbag:` besides the windows' (topics, clocks and labels; see the module docs).
+pub(crate) const TOPIC_OPTIONS: [&str; 7] = ["topics", "names", "joint", "clock", "labels", "label_topic", "msg_path"];
+
 /// Loads `rosbag:PATH` (see the module docs for the topics, clocks and options).
 pub fn load(spec: &DataSpec) -> Result<Dataset> {
-    let mut known = windows::OPTIONS.to_vec();
-    known.extend(["topics", "names", "joint", "clock", "labels", "label_topic", "msg_path"]);
-    spec.check_options(&known)?;
+    spec.check_options(&super::load_options("rosbag"))?;
     let w = Windowing::from_spec(spec)?;
     let o = topic_options(spec)?;
     let root = &spec.path;
@@ -705,9 +706,7 @@ pub struct Replay {
 /// loader's order), each as a [`Replay`]. The window options do not apply: a replay is the
 /// whole recording, less the rows outside the span every topic covers (`span=`, as loading).
 pub fn replay(spec: &DataSpec) -> Result<Vec<Replay>> {
-    let mut known = windows::OPTIONS.to_vec();
-    known.extend(["topics", "names", "joint", "clock", "labels", "label_topic", "msg_path"]);
-    spec.check_options(&known)?;
+    spec.check_options(&super::load_options("rosbag"))?;
     let w = Windowing::from_spec(spec)?;
     let o = topic_options(spec)?;
     let bags = bags_of(&spec.path)?;

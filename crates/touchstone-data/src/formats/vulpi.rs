@@ -17,7 +17,7 @@ const WHEEL_COLS: [&str; 4] = ["velL", "velR", "curL", "curR"];
 
 /// Loads `vulpi:PATH` (see the module docs for the layout and options).
 pub fn load(spec: &DataSpec) -> Result<Dataset> {
-    spec.check_options(&windows::OPTIONS)?;
+    spec.check_options(&super::load_options("vulpi"))?;
     let w = Windowing::from_spec(spec)?;
     let root = &spec.path;
     let mut classes: Vec<String> =
