@@ -23,6 +23,16 @@ def shared():
     return shared_data()
 
 
+def cargo_binary():
+    """The cargo-built `touchstone` binary (TOUCHSTONE=PATH, else target/release/touchstone)."""
+    exe = pathlib.Path(os.environ.get("TOUCHSTONE", REPO / "target" / "release" / "touchstone"))
+    if not exe.exists():
+        if os.environ.get("CI"):
+            raise RuntimeError(f"{exe} is missing: build it first (cargo test --release builds it)")
+        pytest.skip(f"{exe} is missing: cargo build --release -p touchstone-cli")
+    return exe
+
+
 @pytest.fixture
 def cli():
     """Runs the `touchstone` binary (TOUCHSTONE=PATH, else target/release/touchstone)."""

@@ -283,7 +283,8 @@ def test_every_python_default_is_the_rust_default():
         required, defaults = table[fn.rust_name]
         assert getattr(ts, py_name) is fn and py_name in ts.__all__, py_name
         params = inspect.signature(fn).parameters
-        assert set(params) - {"verbose", "unknown"} == set(defaults), (py_name, set(params) ^ set(defaults))
+        # Python's own parameters: `verbose`, misspelt options (refused by Rust), and `cv`'s executor.
+        assert set(params) - {"verbose", "unknown", "executor"} == set(defaults), (py_name, set(params) ^ set(defaults))
         for field, rust in defaults.items():
             python = params[field].default
             if field in required:

@@ -25,7 +25,16 @@ _ABOUT = {
 
     `jobs`: folds trained at once (the same folds as one at a time). `fold=K`: train only fold K
     (one task of a cluster job) and return its report; `merge=True`: train nothing, aggregate
-    the finished folds (given the options they ran with). See docs/scale-out.md.""",
+    the finished folds (given the options they ran with). `executor=EX`: any
+    `concurrent.futures.Executor` (a `ProcessPoolExecutor`, dask.distributed's
+    `Client.get_executor()`, Ray's) runs one fold per task, then the folds are merged here: the
+    same report as one sequential run (`out` must be a folder every worker sees). See
+    docs/scale-out.md.""",
+    "sweep": """`touchstone sweep`: cross-validates every point of `grid` (`"seed=1,2;window=1.5,1.7"`), each in `out/POINT/`, and ranks them.
+
+    Resumable (a finished point or fold is not rerun); `list_tasks=True` returns the
+    `touchstone cv ... --fold K` command line of every unfinished (point, fold) for a scheduler,
+    `merge=True` merges finished folds into the ranked report.""",
     "ablation": "`touchstone ablation`: the model trained on each modality alone and on all of them.",
     "sim2real": "`touchstone sim2real`: trained on simulated data plus N real samples, tested on the rest of the real set.",
     "compare": "`touchstone compare`: several methods on identical splits (accuracy, Acc_min, params, latency).",
@@ -39,10 +48,39 @@ _ABOUT = {
 }
 
 
-def _run(command, verbose=True, /, **options):
+def _run(command, verbose=True, /, executor=None, **options):
     """Progress lines (one per epoch, fold, method) go to stderr unless `verbose=False`."""
     opts = {k: (os.fspath(v) if isinstance(v, os.PathLike) else v) for k, v in options.items() if v is not None}
+    if executor is not None:
+        return _cv_on(executor, verbose, opts)
     return json.loads(_native.experiment(command, json.dumps(opts), bool(verbose)))
+
+
+def _cv_fold(options, fold):
+    """One fold of a cv (`touchstone cv ... --fold K`): an executor's task, importable by name
+    wherever the executor runs it."""
+    return _run("cv", False, **{**options, "fold": fold})
+
+
+def _cv_on(executor, verbose, options):
+    """`cv(..., executor=EX)`: every fold submitted as one task, then the merge, here."""
+    if options.get("fold") is not None or options.get("merge"):
+        raise ValueError("cv: executor= runs every fold and merges them; give fold= or merge= without it")
+    if options.get("jobs", 1) != 1:
+        raise ValueError("cv: executor= and jobs= both say how the folds run; give one of them")
+    folds = options.get("folds", DEFAULTS["cv"]["folds"])
+    futures = [executor.submit(_cv_fold, options, k) for k in range(1, folds + 1)]
+    # Every fold ends (a failed one raises here, the others still finish their folders).
+    errors = []
+    for k, f in enumerate(futures, start=1):
+        try:
+            f.result()
+        except Exception as e:  # noqa: BLE001 (reported with its fold below)
+            errors.append((k, e))
+    if errors:
+        k, e = errors[0]
+        raise RuntimeError(f"cv: fold {k}/{folds} failed: {e}") from e
+    return _run("cv", verbose, **{**options, "merge": True})
 
 
 def _as_option(name, value, default):
@@ -68,12 +106,14 @@ def _experiment(name, required, defaults):
     positional = list(required) + (["out"] if "out" in defaults and "out" not in required else [])
     keyword = [k for k in defaults if k not in positional]
     ns = {"_run": _run, "_as_option": _as_option, "_defaults": defaults, "_d": {k: _signature_default(v) for k, v in defaults.items()}}
-    params = [p if p in required else f"{p}=_d[{p!r}]" for p in positional] + ["*"] + [f"{k}=_d[{k!r}]" for k in keyword] + ["verbose=True", "**unknown"]
+    # `cv` also takes `executor=` (one fold per task), which is Python's alone.
+    extra = ["executor=None"] if name == "cv" else []
+    params = [p if p in required else f"{p}=_d[{p!r}]" for p in positional] + ["*"] + [f"{k}=_d[{k!r}]" for k in keyword] + extra + ["verbose=True", "**unknown"]
     names = positional + keyword
     # A misspelt option reaches Rust, which refuses it by name with the list of the known ones
     # (`unknown option `bogus`: expected one of ...`), as the CLI does.
-    body = "    return _run({name!r}, verbose, **unknown, **{{k: _as_option(k, v, _defaults[k]) for k, v in (({items}))}})\n".format(
-        name=name, items=", ".join(f"({k!r}, {k})" for k in names) + ","
+    body = "    return _run({name!r}, verbose, {extra}**unknown, **{{k: _as_option(k, v, _defaults[k]) for k, v in (({items}))}})\n".format(
+        name=name, extra="executor=executor, " if extra else "", items=", ".join(f"({k!r}, {k})" for k in names) + ","
     )
     py_name = _PYTHON_NAMES.get(name, name.replace("-", "_"))
     exec(f"def {py_name}({', '.join(params)}):\n{body}", ns)  # noqa: S102 (one call, generated from the Rust table)
