@@ -18,6 +18,7 @@ mod robustness_ablation;
 mod ros2;
 mod rosbag;
 mod simulation;
+mod slurm;
 mod sweep;
 mod train_eval_predict;
 mod trust;
