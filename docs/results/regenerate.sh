@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # Regenerates the results under docs/results/ (run from the repository root, with
-# ../shared/data beside it): `regenerate.sh [all|vulpi|small|bench|demo|sim|classic|robust|regress|stiffness|cluster|fusion|fast|rosbag|python|scale|train-engine|terrain|terrain-best|ros2|classical-folders|onnx|novelty|adapt]`. Each block is the exact
+# ../shared/data beside it): `regenerate.sh [all|vulpi|small|bench|demo|sim|classic|robust|regress|stiffness|cluster|fusion|fast|rosbag|python|scale|train-engine|terrain|terrain-best|ros2|classical-folders|onnx|novelty|adapt|scale-out]`. Each block is the exact
 # command quoted in docs/results/README.md.
 set -euo pipefail
 cd "$(dirname "$0")/../.."
@@ -291,6 +291,15 @@ if [[ $part == all || $part == novelty || $part == adapt ]]; then
     if [[ $part != novelty ]]; then
         runs/venv-py/bin/python $R/adapt_loco.py $D/vulpi_terrain $R/adapt
     fi
+fi
+
+if [[ $part == all || $part == scale || $part == scale-out ]]; then
+    # Issue 36's worked sweep on every engine (one process, --fold-tasks, SLURM, Dask, Ray) and
+    # the docs' Ray script, in a private network namespace (docs/results/scale-out/,
+    # docs/scale-out.md). Ray is large: a venv of its own, not CI's. SLURM: slurm-wlm and munge.
+    python3 -m venv runs/venv-scale
+    MATURIN_PEP517_ARGS="--features mujoco" runs/venv-scale/bin/pip install --quiet ./crates/touchstone-py "dask[distributed]==2026.11.0" "ray==2.61.0"
+    TOUCHSTONE=$T RAY_USAGE_STATS_ENABLED=0 scripts/in-netns.sh runs/venv-scale/bin/python $R/scale_out.py $D/vulpi_terrain $R/scale-out
 fi
 
 if [[ $part == all || $part == scale ]]; then

@@ -2,7 +2,7 @@
 # sweep-array.sh: a sweep's (point, fold) tasks as one array, then its merge.
 set -euo pipefail
 DATA=${DATA:-vulpi:/data/vulpi_terrain} OUT=${OUT:-runs/sweep}
-SWEEP=(touchstone sweep --data "$DATA" --model haptr2-light --folds 5 --out "$OUT"
+SWEEP=(touchstone sweep --data "$DATA" --model haptr2-light --folds "${FOLDS:-5}" --out "$OUT"
     --grid "${GRID:-seed=1,2,3;window=1.5,1.7}" ${CV_FLAGS:-})
 mkdir -p logs
 "${SWEEP[@]}" --list-tasks > "$OUT.tasks"

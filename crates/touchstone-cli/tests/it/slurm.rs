@@ -14,8 +14,10 @@ fn repo() -> PathBuf {
 /// Whether this machine has SLURM and munge. CI installs them (.ci/run), so there a missing one
 /// is a failure; elsewhere the test is skipped with a notice.
 fn slurm_installed() -> bool {
-    let missing: Vec<&str> =
-        ["sbatch", "squeue", "slurmctld", "slurmd", "munged"].into_iter().filter(|t| !Command::new("sh").args(["-c", &format!("command -v {t}")]).output().is_ok_and(|o| o.status.success())).collect();
+    let missing: Vec<&str> = ["sbatch", "squeue", "slurmctld", "slurmd", "munged"]
+        .into_iter()
+        .filter(|t| !Command::new("sh").args(["-c", &format!("command -v {t}")]).output().is_ok_and(|o| o.status.success()))
+        .collect();
     if missing.is_empty() {
         return true;
     }
@@ -32,9 +34,9 @@ const GRID: &str = "seed=1,2;lr=0.002,0.004";
 #[test]
 fn the_docs_slurm_array_and_sweep_scripts_give_the_sequential_reports() {
     let docs = std::fs::read_to_string(repo().join("docs/scale-out.md")).unwrap();
-    for script in ["cv-array.sh", "cv-submit.sh", "sweep-array.sh"] {
+    for (script, fence) in [("cv-array.sh", "bash"), ("cv-submit.sh", "bash"), ("sweep-array.sh", "bash"), ("cv_ray.py", "python")] {
         let text = std::fs::read_to_string(repo().join("docs/scale-out").join(script)).unwrap();
-        assert!(docs.contains(&format!("```bash\n{text}```")), "docs/scale-out.md does not show docs/scale-out/{script} as it is");
+        assert!(docs.contains(&format!("```{fence}\n{text}```")), "docs/scale-out.md does not show docs/scale-out/{script} as it is");
     }
     if !slurm_installed() {
         return;
