@@ -363,6 +363,10 @@ mod tests {
             Command::Cv { options, merge: Some(Some(dir)) } => assert_eq!((options.train.out, dir), (PathBuf::new(), PathBuf::from("m"))),
             _ => unreachable!(),
         }
+        match parse(&with("sweep", &["--grid", "seed=1,2"])) {
+            Command::Sweep(o) => assert_eq!(o, SweepOptions { train: train_options(&o.train), grid: "seed=1,2".into(), ..Default::default() }),
+            _ => unreachable!(),
+        }
         match parse(&["eval", "--model", "m", "--data", "ts:d"]) {
             Command::Eval(o) => assert_eq!(o, EvalOptions { model: "m".into(), data: "ts:d".into(), ..Default::default() }),
             _ => unreachable!(),

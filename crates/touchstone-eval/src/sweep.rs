@@ -304,6 +304,15 @@ fn option_value(value: &str) -> Value {
     }
 }
 
+/// A grid value as it was given (`none` for a cleared option).
+fn grid_text(v: &Value) -> String {
+    match v {
+        Value::Null => "none".to_string(),
+        Value::String(s) => s.clone(),
+        other => other.to_string(),
+    }
+}
+
 /// The data spec with `key=value` set (replaced where the spec has it).
 fn with_spec_option(spec: &str, key: &str, value: &str) -> Result<String> {
     let (head, query) = spec.split_once('?').unwrap_or((spec, ""));
@@ -326,7 +335,12 @@ fn folder_name(index: usize, width: usize, label: &str) -> String {
 const POINT_STAMP: &str = "point.json";
 
 fn point_stamp(p: &Point) -> Result<Value> {
-    Ok(serde_json::json!({ "params": p.params, "cv": serde_json::to_value(&p.cv)? }))
+    // Not `out`: the folder is where the stamp is, whichever path (relative, absolute) led here.
+    let mut cv = serde_json::to_value(&p.cv)?;
+    if let Some(o) = cv.as_object_mut() {
+        o.remove("out");
+    }
+    Ok(serde_json::json!({ "params": p.params, "cv": cv }))
 }
 
 /// Writes a point's stamp, or checks the one it has: a folder made by other options is refused
@@ -336,7 +350,10 @@ fn stamp_point(p: &Point) -> Result<()> {
     let want = point_stamp(p)?;
     if path.exists() {
         let text = std::fs::read_to_string(&path).with_context(|| format!("{}: cannot read it", path.display()))?;
-        let have: Value = serde_json::from_str(&text).with_context(|| format!("{}: not valid JSON", path.display()))?;
+        let mut have: Value = serde_json::from_str(&text).with_context(|| format!("{}: not valid JSON", path.display()))?;
+        if let Some(cv) = have.get_mut("cv").and_then(Value::as_object_mut) {
+            cv.remove("out");
+        }
         if have.get("cv") != want.get("cv") {
             bail!("{}: this point was run with other options; give the sweep its first flags again, or another --out", path.display());
         }
@@ -520,11 +537,7 @@ impl SweepReport {
             "---|".repeat(self.grid.len())
         );
         for p in self.ranked() {
-            let values: Vec<String> = self
-                .grid
-                .iter()
-                .map(|(k, _)| p.params.get(k).map(|v| v.as_str().map_or(v.to_string(), str::to_string)).unwrap_or_default())
-                .collect();
+            let values: Vec<String> = self.grid.iter().map(|(k, _)| p.params.get(k).map(grid_text).unwrap_or_default()).collect();
             md += &format!(
                 "| {} | `{}` | {} | {} | {} | {} |\n",
                 p.rank,

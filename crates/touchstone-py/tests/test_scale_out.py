@@ -83,3 +83,16 @@ def test_cv_on_a_dask_cluster_and_grid_search_under_joblibs_dask_backend(shared,
         np.testing.assert_allclose(on_dask.cv_results_["mean_test_score"], here.cv_results_["mean_test_score"])
         assert on_dask.best_params_ == here.best_params_
         np.testing.assert_array_equal(on_dask.predict(X), here.predict(X))
+
+
+def test_sweep_from_python_ranks_its_points_and_lists_no_task_once_done(shared, tmp_path):
+    data = f"ts:{shared / 'BasicMotions'}"
+    kw = dict(grid="seed=1,2", folds=2, epochs=1, latency_calls=5, verbose=False)
+    assert len(ts.sweep(data, "haptr-light", str(tmp_path / "s"), list_tasks=True, **kw)) == 4
+    report = ts.sweep(data, "haptr-light", str(tmp_path / "s"), **kw)
+    assert [p["params"] for p in report["points"]] == [{"seed": 1}, {"seed": 2}]
+    assert sorted(p["rank"] for p in report["points"]) == [1, 2]
+    assert report == json.loads((tmp_path / "s" / "report.json").read_text())
+    assert ts.sweep(data, "haptr-light", str(tmp_path / "s"), list_tasks=True, **kw) == []
+    with pytest.raises(ValueError, match="--fold-tasks"):
+        ts.sweep(data, "haptr-light", str(tmp_path / "t"), fold_tasks=True, **kw)

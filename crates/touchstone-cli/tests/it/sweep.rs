@@ -4,6 +4,10 @@
 
 use crate::common::*;
 
+fn run_in(dir: &Path, args: &[&str]) -> Output {
+    bin().args(args).current_dir(dir).output().unwrap()
+}
+
 fn sweep_args<'a>(data: &'a str, out: &'a str, extra: &[&'a str]) -> Vec<&'a str> {
     let mut a = vec![
         "sweep",
@@ -144,6 +148,47 @@ fn sweeps_refuse_bad_grids_and_mixed_folders_before_any_training() {
         assert!(e.contains(says), "{grid}: {e}");
         assert!(!Path::new(&out).join("1-model=haptr2-light/fold-1").exists(), "{grid}: a point trained before the refusal");
     }
+    // A sweep's folder is found by any path to it (here relative, from its parent).
+    let relative = run_in(
+        d,
+        &[
+            "sweep",
+            "--data",
+            &data,
+            "--model",
+            "haptr2-light",
+            "--grid",
+            "seed=1,2",
+            "--folds",
+            "3",
+            "--epochs",
+            "2",
+            "--latency-calls",
+            "5",
+            "--out",
+            "rel",
+        ],
+    );
+    assert!(relative.status.success(), "{}", String::from_utf8_lossy(&relative.stderr));
+    let rel = d.join("rel").display().to_string();
+    let again = run(&[
+        "sweep",
+        "--data",
+        &data,
+        "--model",
+        "haptr2-light",
+        "--grid",
+        "seed=1,2",
+        "--folds",
+        "3",
+        "--epochs",
+        "2",
+        "--latency-calls",
+        "5",
+        "--out",
+        &rel,
+    ]);
+    assert!(again.status.success() && String::from_utf8_lossy(&again.stderr).contains("0 tasks left"), "{}", String::from_utf8_lossy(&again.stderr));
     // A data-spec key goes into the spec (here `select`, which every format takes): one point
     // per modality subset.
     let lines = ok(&with_grid("select=[a,b],a"));
