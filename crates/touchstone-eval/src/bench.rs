@@ -147,8 +147,48 @@ pub fn bench(o: &BenchOptions) -> Result<Vec<String>> {
         }
         (burn, fast)
     });
+    // The roofline: the counted multiply-adds at this core's multiply-add peak (fast path only:
+    // burn's forward is not what a deployment runs). The exponentials and GELUs are counted and
+    // their kernels' rates reported, but not added (`touchstone_fast::peak::PeakRates`).
+    let roofline = (path == "fast").then(|| cfg.work()).flatten().map(|work| {
+        let peak = touchstone_models::fast::peak::peak_rates();
+        let train = work.training();
+        let (one, one_train) = (peak.roofline_us(work.macs), peak.roofline_us(train.macs));
+        let fraction = json!({
+            "latency": one / lat.median,
+            "throughput": one * thr / 1e6,
+            // Against the engine a training of this model takes (burn where the fast one does not cover it).
+            "train": train_thr.map(|(burn, fast)| one_train * fast.unwrap_or(burn) / 1e6),
+        });
+        lines.push(format!(
+            "roofline     {one:.1} µs per sample: {:.2} M multiply-adds at {:.1} GFLOP/s ({} peak, this run); latency {:.0} %, throughput {:.0} % of it{} (also {} exp, {} GELU per sample: {:.0} µs at their kernels' rates alone)",
+            work.macs as f64 / 1e6,
+            peak.peak_gflops(),
+            peak.instruction_set,
+            100.0 * one / lat.median,
+            100.0 * one * thr / 1e6,
+            fraction["train"].as_f64().map(|f| format!(", training {:.0} % ({one_train:.1} µs per sample)", 100.0 * f)).unwrap_or_default(),
+            work.exps,
+            work.gelus,
+            peak.transcendental_us(work.exps, work.gelus),
+        ));
+        json!({
+            "macs_per_sample": work.macs,
+            "exps_per_sample": work.exps,
+            "gelus_per_sample": work.gelus,
+            "train_macs_per_sample": train.macs,
+            "train_exps_per_sample": train.exps,
+            "train_gelus_per_sample": train.gelus,
+            "peak_gflops": peak.peak_gflops(),
+            "peak": peak,
+            "roofline_us": one,
+            "roofline_train_us": one_train,
+            "transcendental_us": peak.transcendental_us(work.exps, work.gelus),
+            "peak_fraction": fraction,
+        })
+    });
     if let Some(p) = json_out {
-        let v = json!({
+        let mut v = json!({
             "model": name,
             "shape": [t, c],
             "params": params,
@@ -170,6 +210,22 @@ pub fn bench(o: &BenchOptions) -> Result<Vec<String>> {
             // for a model the fast engine does not cover.
             "train": train_thr.map(|(burn, fast)| json!({ "burn_samples_per_s": burn, "fast_samples_per_s": fast, "batch": train_batch })),
         });
+        // The roofline's fields at the top level (null where the fast path or the count is missing).
+        for key in [
+            "macs_per_sample",
+            "exps_per_sample",
+            "gelus_per_sample",
+            "train_macs_per_sample",
+            "train_exps_per_sample",
+            "train_gelus_per_sample",
+            "peak_gflops",
+            "peak",
+            "roofline_us",
+            "roofline_train_us",
+            "peak_fraction",
+        ] {
+            v[key] = roofline.as_ref().map(|r| r[key].clone()).unwrap_or(serde_json::Value::Null);
+        }
         touchstone_data::io::write_json_atomic(&p, &v)?;
     }
     Ok(lines)

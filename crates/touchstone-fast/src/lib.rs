@@ -27,6 +27,7 @@
 mod fusion;
 mod haptr;
 pub mod params;
+pub mod peak;
 mod seq;
 pub mod train;
 
@@ -159,6 +160,10 @@ struct Kernels {
     lstm_cell: unsafe fn(&[f32], &[f32], &mut [f32], &mut [f32]),
     /// One GRU step from the input part `[3H]` and the hidden part `[3H]` (z, r, n): updates `h`.
     gru_cell: unsafe fn(&[f32], &[f32], &mut [f32]),
+    /// `rounds` rounds of independent multiply-add chains (`peak`): (a checksum, multiply-adds done).
+    fma_peak: unsafe fn(usize, f32) -> (f32, u64),
+    /// `out = 2^x` by the softmax's exponential kernel, 16 lanes at a time (`peak`).
+    exp_peak: unsafe fn(&[f32], &mut [f32]),
 }
 
 impl std::fmt::Debug for Kernels {
@@ -243,7 +248,22 @@ macro_rules! kernel_set {
             pub unsafe fn gru_cell(x: &[f32], hh: &[f32], h: &mut [f32]) {
                 super::seq::gru_cell_t::<$fma>(x, hh, h)
             }
-            pub const SET: Kernels = Kernels { name: $name, matmul, dense, attention, gelu, residual_norm, mal, lstm_cell, gru_cell };
+            $(#[target_feature(enable = $features)])?
+            /// # Safety
+            /// The CPU must have this kernel set's instruction set: the dispatcher checks it at run time
+            /// before it picks the set (the portable set needs nothing).
+            pub unsafe fn fma_peak(rounds: usize, seed: f32) -> (f32, u64) {
+                super::peak::fma_chains_t::<$fma, $wide>(rounds, seed)
+            }
+            $(#[target_feature(enable = $features)])?
+            /// # Safety
+            /// The CPU must have this kernel set's instruction set: the dispatcher checks it at run time
+            /// before it picks the set (the portable set needs nothing).
+            pub unsafe fn exp_peak(x: &[f32], out: &mut [f32]) {
+                super::peak::exp2_stream_t::<$fma, $wide>(x, out)
+            }
+            pub const SET: Kernels =
+                Kernels { name: $name, matmul, dense, attention, gelu, residual_norm, mal, lstm_cell, gru_cell, fma_peak, exp_peak };
         }
     };
 }

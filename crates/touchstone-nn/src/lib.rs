@@ -22,6 +22,7 @@ pub mod registry;
 pub mod spectro;
 pub mod stiffness;
 pub mod tcn;
+pub mod work;
 
 pub use haptr::{Haptr, Haptr2, HaptrConfig, ModalityAttention};
 pub use registry::{Classifier, ModelConfig, ModelName};

@@ -18,6 +18,21 @@ fn bench_untrained_architecture_json() {
     }
     assert!(b["burn"]["throughput_per_s"].as_f64().unwrap() > 0.0);
     assert!(b["latency_ratio"].as_f64().unwrap() > 0.0);
+    // The roofline (issue 37's contract): HAPTR2-Light's counted work (the hand count of
+    // touchstone-nn's work tests), the multiply-add peak measured in this run, and fractions of
+    // it that no run can exceed.
+    assert_eq!(b["macs_per_sample"], 3_293_440 + 4_800 + 5_120);
+    assert_eq!((b["exps_per_sample"].as_u64(), b["gelus_per_sample"].as_u64()), (Some(205_120), Some(41_280)));
+    assert_eq!(b["train_macs_per_sample"].as_u64(), b["macs_per_sample"].as_u64().map(|m| 3 * m));
+    let peak = b["peak_gflops"].as_f64().unwrap();
+    assert!(peak > 1.0 && b["peak"]["instruction_set"] == b["instruction_set"], "{b}");
+    let roofline = b["roofline_us"].as_f64().unwrap();
+    assert!((roofline - 2.0 * b["macs_per_sample"].as_f64().unwrap() / (peak * 1e3)).abs() < 1e-6 * roofline, "{b}");
+    for k in ["latency", "throughput"] {
+        let f = b["peak_fraction"][k].as_f64().unwrap();
+        assert!(f > 0.0 && f <= 1.0, "peak_fraction.{k} {f}: a roofline is a lower bound");
+    }
+    assert!(b["peak_fraction"]["train"].is_null(), "no --train-batch, no training fraction");
     // Training throughput: the engines side by side under `train` (the fast engine's figure is
     // null until it can train).
     ok(&[
@@ -39,6 +54,8 @@ fn bench_untrained_architecture_json() {
     assert!(b["train"]["burn_samples_per_s"].as_f64().unwrap() > 0.0, "{b}");
     assert!(b["train"].as_object().unwrap().contains_key("fast_samples_per_s"), "{b}");
     assert_eq!(b["train"]["batch"], 8);
+    let f = b["peak_fraction"]["train"].as_f64().unwrap();
+    assert!(f > 0.0 && f <= 1.0, "peak_fraction.train {f}");
     let text = ok(&["bench", "--model", "haptr-light", "--shape", "160x6", "--calls", "20"]);
     assert!(text.contains("ratio"), "{text}");
     assert!(text.contains("12568 params"), "{text}");
