@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # Regenerates the results under docs/results/ (run from the repository root, with
-# ../shared/data beside it): `regenerate.sh [all|vulpi|small|bench|demo|sim|classic|robust|regress|stiffness|cluster|fusion|fast|rosbag|python|scale|train-engine|terrain|terrain-best|ros2|classical-folders|onnx|novelty|adapt|scale-out]`. Each block is the exact
+# ../shared/data beside it): `regenerate.sh [all|vulpi|small|bench|demo|sim|classic|robust|regress|stiffness|cluster|fusion|fast|rosbag|python|scale|train-engine|terrain|terrain-best|ros2|classical-folders|onnx|novelty|adapt|scale-out|roofline]`. Each block is the exact
 # command quoted in docs/results/README.md.
 set -euo pipefail
 cd "$(dirname "$0")/../.."
@@ -291,6 +291,16 @@ if [[ $part == all || $part == novelty || $part == adapt ]]; then
     if [[ $part != novelty ]]; then
         runs/venv-py/bin/python $R/adapt_loco.py $D/vulpi_terrain $R/adapt
     fi
+fi
+
+if [[ $part == all || $part == roofline ]]; then
+    # Issue 37's figures before the kernel work (docs/results/roofline.md): each model's
+    # single-sample latency, batch-256 throughput and training samples/s beside its roofline
+    # (multiply-adds at this core's measured peak), one thread.
+    mkdir -p $R/roofline
+    for m in haptr-light haptr2-light haptr2-base tcn-light cnn-rnn; do
+        $T bench --model $m --shape 160x6 --classes 8 --calls 5000 --train-batch 64 --json $R/roofline/$m-160x6.json
+    done
 fi
 
 if [[ $part == all || $part == scale || $part == scale-out ]]; then
