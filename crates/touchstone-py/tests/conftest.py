@@ -33,14 +33,20 @@ def cargo_binary():
     return exe
 
 
+def without_timings(v):
+    """A report without what a run measures (latencies, training speed and time), at every
+    depth: what two runs of the same work must agree on."""
+    if isinstance(v, dict):
+        return {k: without_timings(x) for k, x in v.items() if k not in ("latency_us", "samples_per_s", "train_s")}
+    if isinstance(v, list):
+        return [without_timings(x) for x in v]
+    return v
+
+
 @pytest.fixture
 def cli():
     """Runs the `touchstone` binary (TOUCHSTONE=PATH, else target/release/touchstone)."""
-    exe = pathlib.Path(os.environ.get("TOUCHSTONE", REPO / "target" / "release" / "touchstone"))
-    if not exe.exists():
-        if os.environ.get("CI"):
-            raise RuntimeError(f"{exe} is missing: build it first (cargo test --release builds it)")
-        pytest.skip(f"{exe} is missing: cargo build --release -p touchstone-cli")
+    exe = cargo_binary()
 
     def run(*args):
         p = subprocess.run([str(exe), *map(str, args)], capture_output=True, text=True)

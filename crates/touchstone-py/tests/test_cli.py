@@ -9,7 +9,7 @@ import sys
 
 import pytest
 
-from conftest import cargo_binary
+from conftest import cargo_binary, without_timings
 
 INSTALLED = pathlib.Path(sys.executable).parent / "touchstone"
 
@@ -49,14 +49,6 @@ def test_every_subcommands_help_and_the_version_are_the_binarys():
     assert run(pip, "train", "--bogus") == run(binary, "train", "--bogus")
     code, _, err = run(pip, "inspect", "ts:/nonexistent")
     assert (code, err) == run(binary, "inspect", "ts:/nonexistent")[::2] and code == 1 and err.startswith("error: "), err
-
-
-def without_timings(v):
-    if isinstance(v, dict):
-        return {k: without_timings(x) for k, x in v.items() if k not in ("latency_us", "samples_per_s", "train_s")}
-    if isinstance(v, list):
-        return [without_timings(x) for x in v]
-    return v
 
 
 def test_train_predict_and_cv_jobs_through_the_installed_command_give_what_the_binary_gives(shared, tmp_path):

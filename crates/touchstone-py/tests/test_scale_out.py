@@ -10,14 +10,7 @@ import numpy as np
 import pytest
 
 import touchstone as ts
-
-
-def without_timings(v):
-    if isinstance(v, dict):
-        return {k: without_timings(x) for k, x in v.items() if k not in ("latency_us", "samples_per_s", "train_s")}
-    if isinstance(v, list):
-        return [without_timings(x) for x in v]
-    return v
+from conftest import without_timings
 
 
 def _cv(data, out, **kw):

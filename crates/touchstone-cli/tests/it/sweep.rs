@@ -149,9 +149,8 @@ fn sweeps_refuse_bad_grids_and_mixed_folders_before_any_training() {
         assert!(!Path::new(&out).join("1-model=haptr2-light/fold-1").exists(), "{grid}: a point trained before the refusal");
     }
     // A sweep's folder is found by any path to it (here relative, from its parent).
-    let relative = run_in(
-        d,
-        &[
+    let small = |out: &str| -> Vec<String> {
+        [
             "sweep",
             "--data",
             &data,
@@ -166,28 +165,14 @@ fn sweeps_refuse_bad_grids_and_mixed_folders_before_any_training() {
             "--latency-calls",
             "5",
             "--out",
-            "rel",
-        ],
-    );
-    assert!(relative.status.success(), "{}", String::from_utf8_lossy(&relative.stderr));
-    let rel = d.join("rel").display().to_string();
-    let again = run(&[
-        "sweep",
-        "--data",
-        &data,
-        "--model",
-        "haptr2-light",
-        "--grid",
-        "seed=1,2",
-        "--folds",
-        "3",
-        "--epochs",
-        "2",
-        "--latency-calls",
-        "5",
-        "--out",
-        &rel,
-    ]);
+            out,
+        ]
+        .map(str::to_string)
+        .to_vec()
+    };
+    let first = run_in(d, &small("rel").iter().map(String::as_str).collect::<Vec<_>>());
+    assert!(first.status.success(), "{}", String::from_utf8_lossy(&first.stderr));
+    let again = run(&small(&d.join("rel").display().to_string()).iter().map(String::as_str).collect::<Vec<_>>());
     assert!(again.status.success() && String::from_utf8_lossy(&again.stderr).contains("0 tasks left"), "{}", String::from_utf8_lossy(&again.stderr));
     // A data-spec key goes into the spec (here `select`, which every format takes): one point
     // per modality subset.
