@@ -147,13 +147,13 @@ pub fn bench(o: &BenchOptions) -> Result<Vec<String>> {
         }
         (burn, fast)
     });
-    // The roofline: the counted multiply-adds at this core's multiply-add peak (fast path only:
-    // burn's forward is not what a deployment runs). The exponentials and GELUs are counted and
-    // their kernels' rates reported, but not added (`touchstone_fast::peak::PeakRates`).
+    // The roofline: the counted work at this core's peak rates, measured now (fast path only:
+    // burn's forward is not what a deployment runs).
     let roofline = (path == "fast").then(|| cfg.work()).flatten().map(|work| {
         let peak = touchstone_models::fast::peak::peak_rates();
         let train = work.training();
-        let (one, one_train) = (peak.roofline_us(work.macs), peak.roofline_us(train.macs));
+        let one = peak.roofline_us(work.macs, work.exps, work.gelus);
+        let one_train = peak.roofline_us(train.macs, train.exps, train.gelus);
         let fraction = json!({
             "latency": one / lat.median,
             "throughput": one * thr / 1e6,
@@ -161,16 +161,19 @@ pub fn bench(o: &BenchOptions) -> Result<Vec<String>> {
             "train": train_thr.map(|(burn, fast)| one_train * fast.unwrap_or(burn) / 1e6),
         });
         lines.push(format!(
-            "roofline     {one:.1} µs per sample: {:.2} M multiply-adds at {:.1} GFLOP/s ({} peak, this run); latency {:.0} %, throughput {:.0} % of it{} (also {} exp, {} GELU per sample: {:.0} µs at their kernels' rates alone)",
+            "roofline     {one:.1} µs per sample: {:.2} M multiply-adds at {:.1} GFLOP/s ({:.1} µs), {} exp at {:.2} G/s and {} GELU at {:.2} G/s ({:.1} µs) ({} peak, this run); latency {:.0} %, throughput {:.0} % of it{}",
             work.macs as f64 / 1e6,
             peak.peak_gflops(),
+            peak.macs_us(work.macs),
+            work.exps,
+            peak.exps_per_s / 1e9,
+            work.gelus,
+            peak.gelus_per_s / 1e9,
+            peak.transcendental_us(work.exps, work.gelus),
             peak.instruction_set,
             100.0 * one / lat.median,
             100.0 * one * thr / 1e6,
             fraction["train"].as_f64().map(|f| format!(", training {:.0} % ({one_train:.1} µs per sample)", 100.0 * f)).unwrap_or_default(),
-            work.exps,
-            work.gelus,
-            peak.transcendental_us(work.exps, work.gelus),
         ));
         json!({
             "macs_per_sample": work.macs,
@@ -182,8 +185,8 @@ pub fn bench(o: &BenchOptions) -> Result<Vec<String>> {
             "peak_gflops": peak.peak_gflops(),
             "peak": peak,
             "roofline_us": one,
+            "roofline_macs_us": peak.macs_us(work.macs),
             "roofline_train_us": one_train,
-            "transcendental_us": peak.transcendental_us(work.exps, work.gelus),
             "peak_fraction": fraction,
         })
     });
@@ -221,6 +224,7 @@ pub fn bench(o: &BenchOptions) -> Result<Vec<String>> {
             "peak_gflops",
             "peak",
             "roofline_us",
+            "roofline_macs_us",
             "roofline_train_us",
             "peak_fraction",
         ] {

@@ -562,7 +562,7 @@ fn exp<const FMA: bool>(x: f32) -> f32 {
 /// error (Lawson-weighted least squares on Chebyshev nodes), 2.6e-6. That is the softmax's
 /// error budget: it moves the logits by ~1e-7 (tests hold them within 1e-4 of burn), and one
 /// fewer multiply-add per (query, key) pair is 6 % of the attention.
-const EXP2_POLY: [f32; 5] = [9.570_101e-3, 5.591_786e-2, 0.240_247_45, 0.693_121_8, 0.999_999_3];
+pub(crate) const EXP2_POLY: [f32; 5] = [9.570_101e-3, 5.591_786e-2, 0.240_247_45, 0.693_121_8, 0.999_999_3];
 
 /// 2^x for |x| ≤ 126, without clamps (the caller guarantees the range): x = n + r with
 /// |r| ≤ 1/2, 2^r by [`EXP2_POLY`], and n added straight to the result's exponent bits. Nine

@@ -4,7 +4,7 @@
 //! portable). `touchstone bench` divides a network's counted work (`touchstone_nn::work`) by
 //! these rates for its roofline.
 
-use crate::{exp2_lanes, madd, Kernels, LANES};
+use crate::{exp2_lanes, madd, Kernels, EXP2_POLY, LANES};
 use std::time::Instant;
 
 /// The core's peak rates on the kernel set in use.
@@ -14,11 +14,9 @@ pub struct PeakRates {
     pub instruction_set: &'static str,
     /// Multiply-adds per second (one FMA lane = one multiply-add).
     pub macs_per_s: f64,
-    /// Exponentials per second by the softmax's kernel (`2^x`, 16 lanes at a time) streamed
-    /// over a buffer in L1. Not a peak: inside the attention, where each exponential sits
-    /// between independent multiply-adds, the same kernel runs faster than this (adding the
-    /// exponentials' time at this rate to the multiply-adds' gave HAPTR2-Light a "roofline"
-    /// above its measured latency), so the roofline counts multiply-adds only.
+    /// Exponentials per second by the softmax's kernel (`2^x`): on AVX2 its operations on six
+    /// independent registers (`exp2_avx2_rounds`), elsewhere the kernel itself streamed over a
+    /// buffer in L1.
     pub exps_per_s: f64,
     /// GELUs per second by the activation kernel.
     pub gelus_per_s: f64,
@@ -30,15 +28,19 @@ impl PeakRates {
         2.0 * self.macs_per_s / 1e9
     }
 
-    /// The time `macs` multiply-adds need at the multiply-add peak, µs: the roofline of a
-    /// network's work. A lower bound on any run of it; exponentials and GELUs are counted
-    /// beside it but not added (see [`PeakRates::exps_per_s`]).
-    pub fn roofline_us(&self, macs: u64) -> f64 {
+    /// The time the work needs at these rates, µs: its multiply-adds, exponentials and GELUs
+    /// each at its own peak, one after another (they share the vector units). The roofline of a
+    /// network's work: a lower bound on any run of it.
+    pub fn roofline_us(&self, macs: u64, exps: u64, gelus: u64) -> f64 {
+        self.macs_us(macs) + self.transcendental_us(exps, gelus)
+    }
+
+    /// The multiply-adds' part of [`PeakRates::roofline_us`], µs.
+    pub fn macs_us(&self, macs: u64) -> f64 {
         1e6 * macs as f64 / self.macs_per_s
     }
 
-    /// The time the exponentials and GELUs take at the rates measured for their kernels alone,
-    /// µs (for information: not a bound, see [`PeakRates::exps_per_s`]).
+    /// The exponentials' and GELUs' part of [`PeakRates::roofline_us`], µs.
     pub fn transcendental_us(&self, exps: u64, gelus: u64) -> f64 {
         1e6 * (exps as f64 / self.exps_per_s + gelus as f64 / self.gelus_per_s)
     }
@@ -81,6 +83,47 @@ pub(crate) fn exp2_stream_t<const FMA: bool, const WIDE: bool>(x: &[f32], out: &
     }
 }
 
+/// The softmax exponential's rate on AVX2: [`crate::exp2_near`]'s operations (round by the
+/// magic constant, the degree-4 polynomial, n added into the exponent bits) on six independent
+/// ymm registers per round, the results summed, written with intrinsics. The same loop written
+/// over lane arrays, with nothing around it, compiled to lane shuffles (`vinsertps`) or scalar
+/// code and ran at a quarter of this, while inside the attention the compiler vectorises it.
+/// Returns a checksum and the exponentials done.
+///
+/// # Safety
+/// The CPU must have AVX2 and FMA.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+unsafe fn exp2_avx2_rounds(rounds: usize) -> (f32, u64) {
+    use std::arch::x86_64::*;
+    const N: usize = 6;
+    let magic = _mm256_set1_ps(12_582_912.0);
+    let c = EXP2_POLY.map(|v| _mm256_set1_ps(v));
+    let step = _mm256_set1_ps(std::hint::black_box(1e-7));
+    let mut x: [__m256; N] = std::array::from_fn(|i| _mm256_set1_ps(-0.5 * i as f32 / N as f32));
+    let mut acc = [_mm256_setzero_ps(); N];
+    for _ in 0..rounds {
+        for i in 0..N {
+            let y = _mm256_add_ps(x[i], magic);
+            let r = _mm256_sub_ps(x[i], _mm256_sub_ps(y, magic));
+            let mut p = c[0];
+            for ck in &c[1..] {
+                p = _mm256_fmadd_ps(p, r, *ck);
+            }
+            let e = _mm256_castsi256_ps(_mm256_add_epi32(_mm256_castps_si256(p), _mm256_slli_epi32::<23>(_mm256_castps_si256(y))));
+            acc[i] = _mm256_add_ps(acc[i], e);
+            x[i] = _mm256_sub_ps(x[i], step);
+        }
+    }
+    let mut lanes = [0f32; 8];
+    let mut sum = 0f32;
+    for a in acc {
+        _mm256_storeu_ps(lanes.as_mut_ptr(), a);
+        sum += lanes.iter().sum::<f32>();
+    }
+    (sum, (rounds * N * 8) as u64)
+}
+
 /// The median of `runs` timings of `f`, each repeated until it has run for `min_s` seconds:
 /// operations per second, `f` returning how many it did.
 fn rate(runs: usize, min_s: f64, mut f: impl FnMut() -> u64) -> f64 {
@@ -111,8 +154,15 @@ pub fn peak_rates() -> PeakRates {
     // 1,024 values in and out: 8 KiB, inside L1.
     let x: Vec<f32> = (0..1024).map(|i| -20.0 + 20.0 * i as f32 / 1024.0).collect();
     let mut out = vec![0f32; x.len()];
-    // SAFETY: as above.
     let exps_per_s = rate(5, 0.02, || {
+        #[cfg(target_arch = "x86_64")]
+        if k.name == "avx2" {
+            // SAFETY: the avx2 set is only picked where AVX2 and FMA are (`for_this_cpu`).
+            let (sum, n) = unsafe { exp2_avx2_rounds(1 << 10) };
+            checksum += sum;
+            return n;
+        }
+        // SAFETY: as above.
         unsafe { (k.exp_peak)(&x, &mut out) };
         checksum += out[17];
         x.len() as u64

@@ -26,8 +26,12 @@ fn bench_untrained_architecture_json() {
     assert_eq!(b["train_macs_per_sample"].as_u64(), b["macs_per_sample"].as_u64().map(|m| 3 * m));
     let peak = b["peak_gflops"].as_f64().unwrap();
     assert!(peak > 1.0 && b["peak"]["instruction_set"] == b["instruction_set"], "{b}");
-    let roofline = b["roofline_us"].as_f64().unwrap();
-    assert!((roofline - 2.0 * b["macs_per_sample"].as_f64().unwrap() / (peak * 1e3)).abs() < 1e-6 * roofline, "{b}");
+    // The roofline: the multiply-adds at the FMA peak plus the exponentials and GELUs at theirs.
+    let (roofline, macs_part) = (b["roofline_us"].as_f64().unwrap(), b["roofline_macs_us"].as_f64().unwrap());
+    assert!((macs_part - 2.0 * b["macs_per_sample"].as_f64().unwrap() / (peak * 1e3)).abs() < 1e-6 * macs_part, "{b}");
+    let rate = |k: &str| b["peak"][k].as_f64().unwrap();
+    let transcendental = 1e6 * (205_120.0 / rate("exps_per_s") + 41_280.0 / rate("gelus_per_s"));
+    assert!((roofline - macs_part - transcendental).abs() < 1e-6 * roofline, "{b}");
     for k in ["latency", "throughput"] {
         let f = b["peak_fraction"][k].as_f64().unwrap();
         assert!(f > 0.0 && f <= 1.0, "peak_fraction.{k} {f}: a roofline is a lower bound");
