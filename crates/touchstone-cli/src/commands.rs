@@ -73,13 +73,10 @@ fn run_child(invocation: &Invocation, args: &[OsString], prefix: &str) -> Result
 
 /// `sweep`: the report's ranking, or (`--list-tasks`) one command line per task on stdout.
 pub fn sweep(o: &touchstone_eval::sweep::SweepOptions, invocation: &Invocation) -> Result<()> {
-    let launch = |args: &[String]| {
-        let fold = args.iter().skip_while(|a| *a != "--fold").nth(1).cloned().unwrap_or_default();
-        let out =
-            args.iter().skip_while(|a| *a != "--out").nth(1).map(|o| Path::new(o).file_name().unwrap_or_default().to_string_lossy().into_owned());
+    let launch = |args: &[String], label: &str| {
         // A task runs on this sweep's --threads (its own command line has none).
         let args: Vec<OsString> = ["--threads".to_string(), invocation.threads.to_string()].iter().chain(args).map(OsString::from).collect();
-        run_child(invocation, &args, &format!("{} fold {fold}", out.unwrap_or_default()))
+        run_child(invocation, &args, label)
     };
     match touchstone_eval::sweep::run(o, Some(&launch))? {
         touchstone_eval::sweep::SweepOutcome::Tasks(lines) => {

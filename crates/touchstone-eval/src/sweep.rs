@@ -110,9 +110,9 @@ pub enum SweepOutcome {
     Tasks(Vec<String>),
 }
 
-/// Starts one task: the arguments after the program's name (`["cv", "--data", ...]`); the front
-/// door knows how (the CLI starts itself, Python its interpreter).
-pub type TaskLauncher<'a> = dyn Fn(&[String]) -> Result<()> + Sync + 'a;
+/// Starts one task: the arguments after the program's name (`["cv", "--data", ...]`) and a label
+/// for its progress lines (`POINT fold K`); the front door knows how (the CLI starts itself).
+pub type TaskLauncher<'a> = dyn Fn(&[String], &str) -> Result<()> + Sync + 'a;
 
 /// A grid point: its folder name, its values, and the cross-validation it is.
 #[derive(Debug, Clone)]
@@ -437,7 +437,7 @@ fn run_tasks(points: &[Point], pending: &[(usize, usize)], jobs: usize, launch: 
                 }
                 let (i, k) = pending[n];
                 touchstone_data::note!("sweep: task {}/{}: {} fold {k}", n + 1, pending.len(), points[i].name);
-                if let Err(e) = launch(&task_args(&points[i].cv, k)) {
+                if let Err(e) = launch(&task_args(&points[i].cv, k), &format!("{} fold {k}", points[i].name)) {
                     let mut f = failure.lock().unwrap_or_else(|p| p.into_inner());
                     if f.as_ref().is_none_or(|(first, _)| n < *first) {
                         *f = Some((n, e.context(format!("point {} fold {k}", points[i].name))));
@@ -635,7 +635,8 @@ mod tests {
         assert_eq!(CvOptions { train: TrainOptions { show_progress: want.train.show_progress, ..parsed.train }, ..parsed }, want);
         let line = shell_line(&args);
         assert!(line.starts_with("touchstone cv --data vulpi:/d") && line.ends_with("--fold 2"), "{line}");
-        assert!(line.contains("'spectrogram:window=20,hop=10'") || line.contains("spectrogram:window=20,hop=10"), "{line}");
+        // Colons, commas and equals signs need no quotes; a space or a quote does.
+        assert!(line.contains(" --features spectrogram:window=20,hop=10 "), "{line}");
         assert_eq!(shell_line(&["a b".into(), "it's".into()]), r"touchstone 'a b' 'it'\''s'");
     }
 }

@@ -175,8 +175,7 @@ mod tests {
         assert_eq!((w2.exps, w2.gelus), (w.exps + 320, w.gelus + 320));
     }
 
-    /// TCN-Light (4 levels × 8 channels, kernel 3, MLP 64... as the registry builds it) and
-    /// CNN-RNN from their layer shapes.
+    /// TCN-Light and CNN-RNN, layer by layer, at the registry's sizes.
     #[test]
     fn tcn_and_cnn_rnn_follow_their_layers() {
         let cfg = ModelName::parse("tcn-light").unwrap().config(100, 6, 4, vec![]);
@@ -189,6 +188,10 @@ mod tests {
         let crate::registry::ModelConfig::CnnRnn(c) = &cfg else { panic!("cnn-rnn is a CNN-RNN") };
         let w = cfg.work().unwrap();
         assert_eq!(w.exps, (50 * c.hidden * 5) as u64, "3 sigmoids and 2 tanh per unit and step");
-        assert!(w.macs as usize > 50 * 4 * c.hidden * (c.conv_channels + c.hidden));
+        // Two "same" convolutions (kernel 5, 3 → 64 → 64 channels), the LSTM's four gates over input and
+        // hidden state at every step, the MLP head.
+        assert_eq!((c.conv_layers, c.conv_channels, c.kernel, c.hidden, c.mlp), (2, 64, 5, 64, 64));
+        let convs = 50 * 3 * 64 * 5 + 50 * 64 * 64 * 5;
+        assert_eq!(w.macs, (convs + 50 * 4 * 64 * (64 + 64) + 64 * 64 + 64 * 5) as u64);
     }
 }
