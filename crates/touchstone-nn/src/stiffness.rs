@@ -12,7 +12,7 @@
 
 use crate::tcn::ConvBlock;
 use burn::config::Config;
-use burn::module::Module;
+use burn::module::{Module, Param};
 use burn::nn::conv::Conv1dConfig;
 use burn::nn::{BatchNorm, BatchNormConfig, BiLstm, BiLstmConfig, Dropout, DropoutConfig, Linear, LinearConfig, Lstm, LstmConfig, PaddingConfig1d};
 use burn::tensor::activation::relu;
@@ -104,9 +104,15 @@ impl ConvRegressorConfig {
         let (recurrence, features) = match self.recurrent {
             RecurrentBlock::None => (None, filters[2]),
             RecurrentBlock::Lstm => {
-                (Some(Recurrence::Stacked(vec![LstmConfig::new(filters[2], u, true).init(device), LstmConfig::new(u, u, true).init(device)])), u)
+                let layers = vec![LstmConfig::new(filters[2], u, true).init(device), LstmConfig::new(u, u, true).init(device)];
+                (Some(Recurrence::Stacked(layers.into_iter().map(|l| with_forget_bias_one(l, device)).collect())), u)
             }
-            RecurrentBlock::BiLstm => (Some(Recurrence::Bidirectional(BiLstmConfig::new(filters[2], u, true).init(device))), 2 * u),
+            RecurrentBlock::BiLstm => {
+                let mut bi = BiLstmConfig::new(filters[2], u, true).init(device);
+                bi.forward = with_forget_bias_one(bi.forward, device);
+                bi.reverse = with_forget_bias_one(bi.reverse, device);
+                (Some(Recurrence::Bidirectional(bi)), 2 * u)
+            }
         };
         let mut d = features;
         let head = HEAD
@@ -125,6 +131,21 @@ impl ConvRegressorConfig {
             dropout: DropoutConfig::new(self.dropout).init(),
         }
     }
+}
+
+/// The forget gate's bias starts at 1 (input transform 1, hidden transform 0; the other gates
+/// keep burn's initialisation), as Keras' LSTM does (`unit_forget_bias`) and as Jozefowicz et al.
+/// (2015) recommend: with burn's zero-mean bias the forget gate starts near σ(0) = ½, so a cell
+/// keeps half its state per step and the gradient to the early steps vanishes over the 25 steps
+/// the convolutions leave; the CNN-LSTM then sat on the mean-prediction loss for the first ten
+/// epochs of every run.
+fn with_forget_bias_one(mut lstm: Lstm, device: &Device) -> Lstm {
+    let u = lstm.d_hidden;
+    if let Some(gate) = lstm.forget_gate.as_mut() {
+        gate.input_transform.bias = Some(Param::from_tensor(Tensor::<1>::ones([u], device)));
+        gate.hidden_transform.bias = Some(Param::from_tensor(Tensor::<1>::zeros([u], device)));
+    }
+    lstm
 }
 
 impl ConvRegressor {
@@ -191,6 +212,19 @@ mod tests {
             };
             let running = 2 * (f[0] + f[1] + f[2]);
             assert_eq!(m.num_params() - running, head + conv + rnn, "{kind:?}");
+            // Every LSTM's forget gate starts with bias 1 (input side 1, hidden side 0).
+            let lstms: Vec<&Lstm> = match &m.recurrence {
+                None => vec![],
+                Some(Recurrence::Stacked(layers)) => layers.iter().collect(),
+                Some(Recurrence::Bidirectional(bi)) => vec![&bi.forward, &bi.reverse],
+            };
+            assert_eq!(lstms.len(), [0, 2, 2][kind as usize]);
+            for l in lstms {
+                let gate = l.forget_gate.as_ref().unwrap();
+                let bias = |lin: &Linear| lin.bias.as_ref().unwrap().val().into_data().iter::<f32>().collect::<Vec<_>>();
+                assert_eq!(bias(&gate.input_transform), vec![1.0; 128], "{kind:?}");
+                assert_eq!(bias(&gate.hidden_transform), vec![0.0; 128], "{kind:?}");
+            }
         }
     }
 }

@@ -66,7 +66,9 @@ fn quick_demo_trains_a_real_model_and_writes_the_report_folder() {
 
 /// The floor: a stiffness regressor trained on simulated squeezes predicts k of fresh
 /// episodes of the same simulator (other seed) with MAPE under 10 %. (CNN-LSTM: 4.6 % after 60
-/// epochs on 1200 episodes in a trial run, the pure CNN 8.4 %: the thesis's ranking.)
+/// epochs on 1200 episodes in a trial run, the pure CNN 8.4 %: the thesis's ranking. With the
+/// forget gate's bias at 1 the LSTM leaves the mean-prediction plateau after 3 epochs instead of
+/// 10: 15 epochs gave 6.4 %, where 30 had given 5.7 % before.)
 #[test]
 fn cnn_lstm_trained_on_simulated_squeezes_predicts_fresh_stiffness_within_ten_percent() {
     let dir = tempfile::tempdir().unwrap();
@@ -80,7 +82,7 @@ fn cnn_lstm_trained_on_simulated_squeezes_predicts_fresh_stiffness_within_ten_pe
         "--model",
         "cnn-lstm",
         "--epochs",
-        "30",
+        "15",
         "--latency-calls",
         "10",
         "--out",
