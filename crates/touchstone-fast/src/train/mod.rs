@@ -8,10 +8,10 @@
 //! - products (forward, and the backward's `dx = Wᵀ dy`) are the fast path's register-tiled
 //!   `matmul_t` on packed (and transposed) weights, repacked once per step; weight gradients
 //!   are lane-wise dot products along the steps;
-//! - attention never stores its `[T, T]` weights: the forward keeps each query's log-sum-exp
-//!   and the backward recomputes the weights twice, once with 16 queries per register (for the
-//!   query gradients) and once with 16 keys per register (key and value gradients), as
-//!   FlashAttention's backward does;
+//! - the forward attention never stores its `[T, T]` weights, only each query's log-sum-exp;
+//!   the backward recomputes them once per head (queries along the lanes), accumulating the
+//!   query gradients in registers and keeping dS and the dropped weights of that head for the
+//!   key and value gradients (dot products along the queries);
 //! - dropout masks are a hash of (step seed, site, sample, element), so the backward pass
 //!   recomputes them instead of storing them, and a seed gives the same masks on any machine;
 //! - BatchNorm (over the time steps before the classifier, and HAPTR2's per-modality squeeze)
