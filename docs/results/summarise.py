@@ -232,8 +232,8 @@ if st:
             "CNN-LSTM 6.8 / 0.9 %, CNN-BiLSTM 6.5 / 0.9 %: the same ranking (the recurrent block halves the error). The "
             "5-fold CV on 5000 episodes is not run yet (about 5 h of one core for the three models). Trained while other "
             "jobs shared the 2 cores. The CNN-LSTM row was retrained on 2026-12-24 after its forget-gate bias started at 1 "
-            "(before: MAE 37.4, MAPE 4.55 %, RMSE 47.8, best epoch 43 of 58; now best epoch 47 of 60: the same error, "
-            "reached sooner in the first epochs).", ""]
+            "(before: MAE 37.4, MAPE 4.55 %, RMSE 47.8, best epoch 43 of 58; now best epoch 47 of 60: the same error "
+            "after 60 epochs, and no ten-epoch plateau at the start).", ""]
 
 scv = [(m, load(f"stiffness-cv5-{m}/report.json")) for m in ["cnn", "cnn-lstm", "cnn-bilstm"]]
 scv = [(m, r) for m, r in scv if r]
