@@ -162,8 +162,9 @@ struct Kernels {
     gru_cell: unsafe fn(&[f32], &[f32], &mut [f32]),
     /// `rounds` rounds of independent multiply-add chains (`peak`): (a checksum, multiply-adds done).
     fma_peak: unsafe fn(usize, f32) -> (f32, u64),
-    /// `out = 2^x` by the softmax's exponential kernel, 16 lanes at a time (`peak`).
-    exp_peak: unsafe fn(&[f32], &mut [f32]),
+    /// `rounds` rounds of the softmax's exponential on independent registers (`peak`): (a
+    /// checksum, exponentials done).
+    exp_peak: unsafe fn(usize) -> (f32, u64),
 }
 
 impl std::fmt::Debug for Kernels {
@@ -253,14 +254,16 @@ macro_rules! kernel_set {
             /// The CPU must have this kernel set's instruction set: the dispatcher checks it at run time
             /// before it picks the set (the portable set needs nothing).
             pub unsafe fn fma_peak(rounds: usize, seed: f32) -> (f32, u64) {
-                super::peak::fma_chains_t::<$fma, $wide>(rounds, seed)
+                // SAFETY: this set's instruction set is here (the dispatcher's check).
+                unsafe { super::peak::fma_chains_t::<$fma, $wide>(rounds, seed) }
             }
             $(#[target_feature(enable = $features)])?
             /// # Safety
             /// The CPU must have this kernel set's instruction set: the dispatcher checks it at run time
             /// before it picks the set (the portable set needs nothing).
-            pub unsafe fn exp_peak(x: &[f32], out: &mut [f32]) {
-                super::peak::exp2_stream_t::<$fma, $wide>(x, out)
+            pub unsafe fn exp_peak(rounds: usize) -> (f32, u64) {
+                // SAFETY: as above.
+                unsafe { super::peak::exp2_rounds_t::<$fma, $wide>(rounds) }
             }
             pub const SET: Kernels =
                 Kernels { name: $name, matmul, dense, attention, gelu, residual_norm, mal, lstm_cell, gru_cell, fma_peak, exp_peak };
@@ -468,18 +471,38 @@ kernel_set!(avx2, "avx2", true, false, "avx2,fma");
 kernel_set!(portable, "portable", false, false);
 
 impl Kernels {
-    /// The fastest set this CPU runs.
+    /// The fastest set this CPU runs, or the set the `TOUCHSTONE_KERNELS` environment variable
+    /// names (`avx512`, `avx2` or `portable`) where this CPU runs it: to compare the sets on one
+    /// machine (`touchstone bench`), or to rule one out. A name this CPU cannot run is ignored
+    /// with a one-line warning on stderr.
     fn for_this_cpu() -> Kernels {
+        let runnable = Self::runnable();
+        let Ok(wanted) = std::env::var("TOUCHSTONE_KERNELS") else { return runnable[0] };
+        if let Some(k) = runnable.iter().find(|k| k.name == wanted) {
+            return *k;
+        }
+        static WARNED: std::sync::Once = std::sync::Once::new();
+        WARNED.call_once(|| {
+            let names: Vec<&str> = runnable.iter().map(|k| k.name).collect();
+            eprintln!("warning: TOUCHSTONE_KERNELS={wanted:?}: this CPU runs {}; using {}", names.join(", "), runnable[0].name);
+        });
+        runnable[0]
+    }
+
+    /// The sets this CPU runs, fastest first.
+    fn runnable() -> Vec<Kernels> {
+        let mut sets = Vec::with_capacity(3);
         #[cfg(target_arch = "x86_64")]
         {
             if std::is_x86_feature_detected!("avx512f") && std::is_x86_feature_detected!("fma") {
-                return avx512::SET;
+                sets.push(avx512::SET);
             }
             if std::is_x86_feature_detected!("avx2") && std::is_x86_feature_detected!("fma") {
-                return avx2::SET;
+                sets.push(avx2::SET);
             }
         }
-        portable::SET
+        sets.push(portable::SET);
+        sets
     }
 }
 

@@ -14,9 +14,8 @@ pub struct PeakRates {
     pub instruction_set: &'static str,
     /// Multiply-adds per second (one FMA lane = one multiply-add).
     pub macs_per_s: f64,
-    /// Exponentials per second by the softmax's kernel (`2^x`): on AVX2 its operations on six
-    /// independent registers (`exp2_avx2_rounds`), elsewhere the kernel itself streamed over a
-    /// buffer in L1.
+    /// Exponentials per second by the softmax's kernel (`2^x`): its operations on independent
+    /// registers (`exp2_rounds_t`).
     pub exps_per_s: f64,
     /// GELUs per second by the activation kernel.
     pub gelus_per_s: f64,
@@ -46,17 +45,30 @@ impl PeakRates {
     }
 }
 
-/// Chains of multiply-adds on 16-lane accumulators, each step depending on the last (so the
-/// compiler can neither hoist nor fold them): `CHAINS` of them, enough to cover the FMA
-/// latency on both ports (12 × 16 lanes fill 12 AVX-512 or 24 AVX2 registers' worth; AVX2 has
-/// 16, so it runs 6 × 16 = 12 ymm chains). Returns a checksum and the multiply-adds done.
+/// Independent chains of multiply-adds, each step depending on the last (so the compiler can
+/// neither hoist nor fold them), enough of them to cover the FMA latency on every port: on the
+/// x86 sets written with intrinsics, twelve registers (AVX-512: zmm, AVX2 + FMA: ymm), because
+/// the same loop over lane arrays compiled to gathers and scatters of the stack on AVX-512 (a
+/// fiftieth of the peak) and can fall to shuffles on AVX2; the portable set runs it over lane
+/// arrays, as its kernels are written. Returns a checksum and the multiply-adds done.
+///
+/// # Safety
+/// With `FMA` the CPU must have AVX2 and FMA, and with `WIDE` also AVX-512F (the kernel set's
+/// dispatcher checks both).
 #[inline(always)]
-pub(crate) fn fma_chains_t<const FMA: bool, const WIDE: bool>(rounds: usize, seed: f32) -> (f32, u64) {
-    if WIDE {
-        chains::<FMA, 12>(rounds, seed)
-    } else {
-        chains::<FMA, 6>(rounds, seed)
+pub(crate) unsafe fn fma_chains_t<const FMA: bool, const WIDE: bool>(rounds: usize, seed: f32) -> (f32, u64) {
+    #[cfg(target_arch = "x86_64")]
+    if FMA {
+        // SAFETY: the caller's contract.
+        return unsafe {
+            if WIDE {
+                fma_avx512_chains(rounds, seed)
+            } else {
+                fma_avx2_chains(rounds, seed)
+            }
+        };
     }
+    chains::<FMA, 6>(rounds, seed)
 }
 
 #[inline(always)]
@@ -75,20 +87,119 @@ fn chains<const FMA: bool, const N: usize>(rounds: usize, seed: f32) -> (f32, u6
     (acc.iter().flatten().sum(), (rounds * N * LANES) as u64)
 }
 
-/// `out = 2^x`, 16 lanes at a time, by the softmax's exponential kernel, over a buffer in L1.
-#[inline(always)]
-pub(crate) fn exp2_stream_t<const FMA: bool, const WIDE: bool>(x: &[f32], out: &mut [f32]) {
-    for (xs, os) in x.chunks_exact(LANES).zip(out.chunks_exact_mut(LANES)) {
-        os.copy_from_slice(&exp2_lanes::<FMA, WIDE>(xs.try_into().expect("16 lanes")));
+/// Twelve zmm chains of `a ← a·m + s` (see [`fma_chains_t`]).
+///
+/// # Safety
+/// The CPU must have AVX-512F.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f")]
+unsafe fn fma_avx512_chains(rounds: usize, seed: f32) -> (f32, u64) {
+    use std::arch::x86_64::*;
+    const N: usize = 12;
+    let m = _mm512_set1_ps(std::hint::black_box(0.999_99));
+    let s = _mm512_set1_ps(std::hint::black_box(1e-3));
+    let mut acc = [_mm512_set1_ps(seed); N];
+    for _ in 0..rounds {
+        for a in acc.iter_mut() {
+            *a = _mm512_fmadd_ps(*a, m, s);
+        }
     }
+    (acc.iter().map(|a| _mm512_reduce_add_ps(*a)).sum(), (rounds * N * 16) as u64)
 }
 
-/// The softmax exponential's rate on AVX2: [`crate::exp2_near`]'s operations (round by the
-/// magic constant, the degree-4 polynomial, n added into the exponent bits) on six independent
-/// ymm registers per round, the results summed, written with intrinsics. The same loop written
-/// over lane arrays, with nothing around it, compiled to lane shuffles (`vinsertps`) or scalar
-/// code and ran at a quarter of this, while inside the attention the compiler vectorises it.
-/// Returns a checksum and the exponentials done.
+/// Twelve ymm chains of `a ← a·m + s` (see [`fma_chains_t`]).
+///
+/// # Safety
+/// The CPU must have AVX2 and FMA.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+unsafe fn fma_avx2_chains(rounds: usize, seed: f32) -> (f32, u64) {
+    use std::arch::x86_64::*;
+    const N: usize = 12;
+    let m = _mm256_set1_ps(std::hint::black_box(0.999_99));
+    let s = _mm256_set1_ps(std::hint::black_box(1e-3));
+    let mut acc = [_mm256_set1_ps(seed); N];
+    for _ in 0..rounds {
+        for a in acc.iter_mut() {
+            *a = _mm256_fmadd_ps(*a, m, s);
+        }
+    }
+    let mut lanes = [0f32; 8];
+    let mut sum = 0f32;
+    for a in acc {
+        _mm256_storeu_ps(lanes.as_mut_ptr(), a);
+        sum += lanes.iter().sum::<f32>();
+    }
+    (sum, (rounds * N * 8) as u64)
+}
+
+/// The softmax exponential's rate: its operations on independent registers per round, the
+/// results summed. On the x86 sets, written with intrinsics, the kernel's own sequence: AVX-512
+/// [`crate::exp2_lanes`]' (`vrndscaleps`, the degree-4 polynomial, `vscalefps`), AVX2
+/// [`crate::exp2_near`]'s (round by the magic constant, the polynomial, n added into the
+/// exponent bits). The same loops over lane arrays, with nothing around them, compiled to lane
+/// shuffles, scalar code or gathers and ran at a quarter of this or less, while inside the
+/// attention the compiler vectorises them. The portable set streams [`crate::exp2_lanes`] over a
+/// buffer in L1. Returns a checksum and the exponentials done.
+///
+/// # Safety
+/// As [`fma_chains_t`].
+#[inline(always)]
+pub(crate) unsafe fn exp2_rounds_t<const FMA: bool, const WIDE: bool>(rounds: usize) -> (f32, u64) {
+    #[cfg(target_arch = "x86_64")]
+    if FMA {
+        // SAFETY: the caller's contract.
+        return unsafe {
+            if WIDE {
+                exp2_avx512_rounds(rounds)
+            } else {
+                exp2_avx2_rounds(rounds)
+            }
+        };
+    }
+    // 1,024 values in and out: 8 KiB, inside L1; a pass per 64 rounds (16 exponentials each).
+    let x: [f32; 1024] = std::array::from_fn(|i| -20.0 + 20.0 * i as f32 / 1024.0);
+    let mut out = [0f32; 1024];
+    let passes = rounds.div_ceil(64);
+    let mut checksum = 0f32;
+    for _ in 0..passes {
+        for (xs, os) in x.chunks_exact(LANES).zip(out.chunks_exact_mut(LANES)) {
+            os.copy_from_slice(&exp2_lanes::<FMA, WIDE>(xs.try_into().expect("16 lanes")));
+        }
+        checksum += std::hint::black_box(&out)[17];
+    }
+    (checksum, (passes * x.len()) as u64)
+}
+
+/// [`exp2_rounds_t`] on AVX-512: eight independent zmm registers per round.
+///
+/// # Safety
+/// The CPU must have AVX-512F.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f")]
+unsafe fn exp2_avx512_rounds(rounds: usize) -> (f32, u64) {
+    use std::arch::x86_64::*;
+    const N: usize = 8;
+    let c = EXP2_POLY.map(|v| _mm512_set1_ps(v));
+    let step = _mm512_set1_ps(std::hint::black_box(1e-7));
+    let mut x: [__m512; N] = std::array::from_fn(|i| _mm512_set1_ps(-0.5 * i as f32 / N as f32));
+    let mut acc = [_mm512_setzero_ps(); N];
+    for _ in 0..rounds {
+        for i in 0..N {
+            let n = _mm512_roundscale_ps::<{ _MM_FROUND_TO_NEAREST_INT | _MM_FROUND_NO_EXC }>(x[i]);
+            let r = _mm512_sub_ps(x[i], n);
+            let mut p = c[0];
+            for ck in &c[1..] {
+                p = _mm512_fmadd_ps(p, r, *ck);
+            }
+            acc[i] = _mm512_add_ps(acc[i], _mm512_scalef_ps(p, n));
+            x[i] = _mm512_sub_ps(x[i], step);
+        }
+    }
+    (acc.iter().map(|a| _mm512_reduce_add_ps(*a)).sum(), (rounds * N * 16) as u64)
+}
+
+/// [`exp2_rounds_t`] on AVX2: six independent ymm registers per round.
 ///
 /// # Safety
 /// The CPU must have AVX2 and FMA.
@@ -151,21 +262,11 @@ pub fn peak_rates() -> PeakRates {
         checksum += sum;
         n
     });
-    // 1,024 values in and out: 8 KiB, inside L1.
-    let x: Vec<f32> = (0..1024).map(|i| -20.0 + 20.0 * i as f32 / 1024.0).collect();
-    let mut out = vec![0f32; x.len()];
+    // SAFETY: as above.
     let exps_per_s = rate(5, 0.02, || {
-        #[cfg(target_arch = "x86_64")]
-        if k.name == "avx2" {
-            // SAFETY: the avx2 set is only picked where AVX2 and FMA are (`for_this_cpu`).
-            let (sum, n) = unsafe { exp2_avx2_rounds(1 << 10) };
-            checksum += sum;
-            return n;
-        }
-        // SAFETY: as above.
-        unsafe { (k.exp_peak)(&x, &mut out) };
-        checksum += out[17];
-        x.len() as u64
+        let (sum, n) = unsafe { (k.exp_peak)(1 << 10) };
+        checksum += sum;
+        n
     });
     // 1,024 values, 4 KiB, in L1; GELU of GELU stays in range (GELU(x) ≤ max(x, 0)).
     let mut g: Vec<f32> = (0..1024).map(|i| -5.0 + 10.0 * i as f32 / 1024.0).collect();

@@ -284,6 +284,11 @@ pub(super) fn two_key_dots<const FMA: bool, const W: usize, const DK: usize>(
     keys: usize,
     n: usize,
 ) -> [[f32; DK]; 2] {
+    #[cfg(target_arch = "x86_64")]
+    if FMA && W == 16 {
+        // SAFETY: FMA with W = 16 runs only in the AVX-512 kernel set (see `train_kernel_set!`).
+        return unsafe { two_key_dots_avx512::<DK>(x, x0, tp, w, a, b, keys, n) };
+    }
     let (mut acc_a, mut acc_b) = ([[0f32; W]; DK], [[0f32; W]; DK]);
     for i0 in (0..n).step_by(W) {
         let (wa, wb) = (lanes_w::<W>(w, i0 * keys + a), lanes_w::<W>(w, i0 * keys + b));
@@ -299,6 +304,45 @@ pub(super) fn two_key_dots<const FMA: bool, const W: usize, const DK: usize>(
     for f in 0..DK {
         out[0][f] = acc_a[f].iter().sum::<f32>();
         out[1][f] = acc_b[f].iter().sum::<f32>();
+    }
+    out
+}
+
+/// [`two_key_dots`] on AVX-512, written with intrinsics: the portable form compiled for
+/// AVX-512 kept its accumulators on the stack and ran lane by lane (scalar multiply-adds and
+/// stores), which made the AVX-512 backward pass twice as slow as the AVX2 one on one core.
+///
+/// # Safety
+/// The CPU must have AVX-512F; the slice lengths are asserted.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f")]
+#[allow(clippy::too_many_arguments)]
+unsafe fn two_key_dots_avx512<const DK: usize>(
+    x: &[f32],
+    x0: usize,
+    tp: usize,
+    w: &[f32],
+    a: usize,
+    b: usize,
+    keys: usize,
+    n: usize,
+) -> [[f32; DK]; 2] {
+    use std::arch::x86_64::*;
+    assert!(n.is_multiple_of(16) && (n == 0 || (x.len() >= x0 + (DK - 1) * tp + n && w.len() >= (n - 16) * keys + a.max(b) + 16)));
+    let (mut acc_a, mut acc_b) = ([_mm512_setzero_ps(); DK], [_mm512_setzero_ps(); DK]);
+    for i0 in (0..n).step_by(16) {
+        let wa = _mm512_loadu_ps(w.as_ptr().add(i0 * keys + a));
+        let wb = _mm512_loadu_ps(w.as_ptr().add(i0 * keys + b));
+        for f in 0..DK {
+            let xf = _mm512_loadu_ps(x.as_ptr().add(x0 + f * tp + i0));
+            acc_a[f] = _mm512_fmadd_ps(wa, xf, acc_a[f]);
+            acc_b[f] = _mm512_fmadd_ps(wb, xf, acc_b[f]);
+        }
+    }
+    let mut out = [[0f32; DK]; 2];
+    for f in 0..DK {
+        out[0][f] = _mm512_reduce_add_ps(acc_a[f]);
+        out[1][f] = _mm512_reduce_add_ps(acc_b[f]);
     }
     out
 }

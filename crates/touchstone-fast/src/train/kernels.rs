@@ -248,6 +248,12 @@ pub(super) fn outer_acc<const FMA: bool, const W: usize>(
         unsafe { outer_avx2(x, dy, n_in, n_out, tp, tv, gw) };
         return;
     }
+    #[cfg(target_arch = "x86_64")]
+    if FMA && W == 16 {
+        // SAFETY: FMA with W = 16 runs only in the AVX-512 kernel set (see `train_kernel_set!`).
+        unsafe { outer_avx512(x, dy, n_in, n_out, tp, tv, gw) };
+        return;
+    }
     let mut i = 0;
     while i < n_in {
         let two_i = i + 1 < n_in;
@@ -318,6 +324,41 @@ pub(super) unsafe fn outer_avx2(x: &[f32], dy: &[f32], n_in: usize, n_out: usize
             for (a, row) in acc.iter().enumerate().take(n_in - i) {
                 for (b, &v) in row.iter().enumerate().take(n_out - o) {
                     gw[(i + a) * n_out + o + b] += hsum(v);
+                }
+            }
+        }
+    }
+}
+
+/// [`outer_avx2`]'s tile on AVX-512: 2 inputs × 4 outputs, 16 steps per register. The portable
+/// form compiled for AVX-512 kept its accumulators on the stack and ran lane by lane (scalar
+/// multiply-adds and stores), 2.5× slower than the AVX2 tile on the same core.
+///
+/// # Safety
+/// The CPU must have AVX-512F (the caller's kernel set was picked for it); the slice lengths
+/// are asserted.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f")]
+pub(super) unsafe fn outer_avx512(x: &[f32], dy: &[f32], n_in: usize, n_out: usize, tp: usize, tv: usize, gw: &mut [f32]) {
+    use std::arch::x86_64::*;
+    assert!(tv.is_multiple_of(16) && n_in > 0 && n_out > 0 && x.len() >= (n_in - 1) * tp + tv && dy.len() >= (n_out - 1) * tp + tv);
+    for i in (0..n_in).step_by(2) {
+        let xr = [x.as_ptr().add(i * tp), x.as_ptr().add((i + 1).min(n_in - 1) * tp)];
+        for o in (0..n_out).step_by(4) {
+            let dr: [*const f32; 4] = std::array::from_fn(|r| dy.as_ptr().add((o + r).min(n_out - 1) * tp));
+            let mut acc = [[_mm512_setzero_ps(); 4]; 2];
+            for t0 in (0..tv).step_by(16) {
+                let xa = _mm512_loadu_ps(xr[0].add(t0));
+                let xb = _mm512_loadu_ps(xr[1].add(t0));
+                for b in 0..4 {
+                    let d = _mm512_loadu_ps(dr[b].add(t0));
+                    acc[0][b] = _mm512_fmadd_ps(xa, d, acc[0][b]);
+                    acc[1][b] = _mm512_fmadd_ps(xb, d, acc[1][b]);
+                }
+            }
+            for (a, row) in acc.iter().enumerate().take(n_in - i) {
+                for (b, &v) in row.iter().enumerate().take(n_out - o) {
+                    gw[(i + a) * n_out + o + b] += _mm512_reduce_add_ps(v);
                 }
             }
         }
