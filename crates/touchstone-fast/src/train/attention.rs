@@ -111,7 +111,7 @@ pub(super) fn attn_fwd<const FMA: bool, const W: usize, const DK: usize>(
                 }
                 if mask.on {
                     // Queries along the lanes are consecutive elements (index (h T + j) Tp + i).
-                    let (factor, bits) = mask.lanes::<W>(((h * t + j) * tp + q0) as u32);
+                    let (factor, bits) = mask.lanes::<FMA, W>(((h * t + j) * tp + q0) as u32);
                     for l in 0..W {
                         e[l] *= factor[l];
                     }
@@ -227,7 +227,7 @@ pub(super) fn attn_bwd<const FMA: bool, const W: usize, const DK: usize>(
                         dp[l] = madd::<FMA>(dout[f][l], row[DK + f], dp[l]);
                     }
                 }
-                let mf = if mask.on { mask.factors_of_bits::<W>(drop[(h * (tp / W) + q0 / W) * valid + j]) } else { [1f32; W] };
+                let mf = if mask.on { mask.factors_of_bits::<FMA, W>(drop[(h * (tp / W) + q0 / W) * valid + j]) } else { [1f32; W] };
                 let (mut ds, mut pm) = ([0f32; W], [0f32; W]);
                 for l in 0..W {
                     let pr = exp2_neg::<FMA>(s[l] - lq[l]);

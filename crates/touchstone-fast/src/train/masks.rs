@@ -50,17 +50,26 @@ impl Mask {
 
     /// The factors of elements `u .. u + W` (`u` even) and which of them are kept, as bits: the
     /// same draws as `Mask::pair`, one hash per lane (each pair's hash twice) so that the
-    /// lanes vectorise. W = 8 is the AVX2 kernels' width (only they instantiate it), where the
-    /// draws and the bits are explicit intrinsics: LLVM turned the portable loop's bit packing
-    /// into a chain of scalar inserts.
+    /// lanes vectorise. W = 8 is the AVX2 kernels' width (only they instantiate it), and `FMA`
+    /// with W = 16 the AVX-512 kernels': there the draws and the bits are explicit intrinsics
+    /// (LLVM turned the portable loop's bit packing into a chain of scalar inserts on AVX2, and
+    /// into a horizontal OR reduction on AVX-512, where a compare gives the bits as a mask).
     #[inline(always)]
-    pub(super) fn lanes<const W: usize>(&self, u: u32) -> ([f32; W], u16) {
+    pub(super) fn lanes<const FMA: bool, const W: usize>(&self, u: u32) -> ([f32; W], u16) {
         #[cfg(target_arch = "x86_64")]
         if W == 8 {
             // SAFETY: W = 8 runs only in the AVX2 kernel set (see `train_kernel_set!`).
             let (f, bits) = unsafe { self.lanes_avx2(u) };
             let mut out = [0f32; W];
             out[..8].copy_from_slice(&f);
+            return (out, bits);
+        }
+        #[cfg(target_arch = "x86_64")]
+        if FMA && W == 16 {
+            // SAFETY: FMA with W = 16 runs only in the AVX-512 kernel set (see `train_kernel_set!`).
+            let (f, bits) = unsafe { self.lanes_avx512(u) };
+            let mut out = [0f32; W];
+            out.copy_from_slice(&f);
             return (out, bits);
         }
         let (mut factor, mut bits) = ([0f32; W], 0u16);
@@ -75,7 +84,17 @@ impl Mask {
 
     /// The factors of W lanes from their kept bits (as [`Mask::lanes`] returns them).
     #[inline(always)]
-    pub(super) fn factors_of_bits<const W: usize>(&self, bits: u16) -> [f32; W] {
+    pub(super) fn factors_of_bits<const FMA: bool, const W: usize>(&self, bits: u16) -> [f32; W] {
+        #[cfg(target_arch = "x86_64")]
+        if FMA && W == 16 {
+            use std::arch::x86_64::*;
+            // SAFETY: FMA with W = 16 runs only in the AVX-512 kernel set (see `train_kernel_set!`).
+            unsafe {
+                let mut out = [0f32; W];
+                _mm512_storeu_ps(out.as_mut_ptr(), _mm512_maskz_mov_ps(bits, _mm512_set1_ps(self.scale)));
+                return out;
+            }
+        }
         #[cfg(target_arch = "x86_64")]
         if W == 8 {
             use std::arch::x86_64::*;
@@ -118,6 +137,32 @@ impl Mask {
         let mut out = [0f32; 8];
         _mm256_storeu_ps(out.as_mut_ptr(), factor);
         (out, _mm256_movemask_ps(_mm256_castsi256_ps(kept)) as u16)
+    }
+
+    /// [`Mask::lanes`] for 16 lanes in AVX-512 registers: [`Mask::lanes_avx2`]'s draws, the kept
+    /// bits straight from the compare's mask register.
+    #[cfg(target_arch = "x86_64")]
+    #[inline(always)]
+    ///
+    /// # Safety
+    /// The CPU must have AVX-512F (called only from kernels compiled for it, and from tests
+    /// where the CPU has it).
+    unsafe fn lanes_avx512(&self, u: u32) -> ([f32; 16], u16) {
+        use std::arch::x86_64::*;
+        let c = |v: u32| _mm512_set1_epi32(v as i32);
+        let pair = _mm512_add_epi32(c(u >> 1), _mm512_setr_epi32(0, 0, 1, 1, 2, 2, 3, 3, 4, 4, 5, 5, 6, 6, 7, 7));
+        let mut x = _mm512_xor_si512(c(self.seed), _mm512_mullo_epi32(pair, c(0x9E37_79B9)));
+        x = _mm512_xor_si512(x, _mm512_srli_epi32::<16>(x));
+        x = _mm512_mullo_epi32(x, c(0x21f0_aaad));
+        x = _mm512_xor_si512(x, _mm512_srli_epi32::<15>(x));
+        x = _mm512_mullo_epi32(x, c(0x735a_2d97));
+        x = _mm512_xor_si512(x, _mm512_srli_epi32::<15>(x));
+        let shifts = _mm512_setr_epi32(0, 16, 0, 16, 0, 16, 0, 16, 0, 16, 0, 16, 0, 16, 0, 16);
+        let half = _mm512_and_si512(_mm512_srlv_epi32(x, shifts), c(0xFFFF));
+        let kept = _mm512_cmpge_epu32_mask(half, c(self.threshold16));
+        let mut out = [0f32; 16];
+        _mm512_storeu_ps(out.as_mut_ptr(), _mm512_maskz_mov_ps(kept, _mm512_set1_ps(self.scale)));
+        (out, kept)
     }
 
     #[inline(always)]

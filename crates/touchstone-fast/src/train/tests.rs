@@ -228,22 +228,26 @@ fn dropout_masks_keep_one_minus_p_and_depend_on_the_site() {
 
 #[test]
 fn the_attention_lanes_draw_the_pair_masks_and_their_bits_give_back_the_factors() {
-    fn check<const W: usize>(m: &Mask) {
+    fn check<const FMA: bool, const W: usize>(m: &Mask) {
         for block in 0..500u32 {
             let u = block * W as u32;
-            let (factor, bits) = m.lanes::<W>(u);
+            let (factor, bits) = m.lanes::<FMA, W>(u);
             let want: Vec<f32> = (0..W as u32 / 2).flat_map(|k| <[f32; 2]>::from(m.pair(u + 2 * k))).collect();
             assert_eq!(factor.to_vec(), want, "lanes from element {u}");
             assert_eq!((0..W).filter(|&l| (bits >> l) & 1 == 1).count(), want.iter().filter(|&&f| f > 0.0).count());
-            assert_eq!(m.factors_of_bits::<W>(bits), factor, "factors of the bits {bits:#b}");
+            assert_eq!(m.factors_of_bits::<FMA, W>(bits), factor, "factors of the bits {bits:#b}");
         }
     }
     let m = Mask::new(0.3, 9, 4, 2);
-    check::<16>(&m);
-    // W = 8 takes the AVX2 intrinsics (the AVX2 kernels' width).
+    check::<false, 16>(&m);
+    // W = 8 takes the AVX2 intrinsics (the AVX2 kernels' width), FMA with W = 16 the AVX-512 ones.
     #[cfg(target_arch = "x86_64")]
     if std::arch::is_x86_feature_detected!("avx2") {
-        check::<8>(&m);
+        check::<true, 8>(&m);
+    }
+    #[cfg(target_arch = "x86_64")]
+    if std::arch::is_x86_feature_detected!("avx512f") {
+        check::<true, 16>(&m);
     }
 }
 
