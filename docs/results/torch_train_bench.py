@@ -2,7 +2,9 @@
 """The reference PyTorch HAPTR-Light / HAPTR2-Light training step, timed as `touchstone bench
 --train-batch B` times Touchstone's engines: forward + backward + AdamW on a random batch of
 T x C windows with K classes, dropout on, one thread, the median of `--steps` steps after
-`--warmup` warm-up steps.
+`--warmup` warm-up steps. With `--inference`, also the forward pass as `touchstone bench` times
+it: single-sample latency (median and p99 of `--calls` calls) and batch-256 throughput (best of
+three), eval mode, no autograd.
 
 The architecture is the public HAPTR / HAPTR2 reference code's (Bednarek 2023), as
 `crates/touchstone-nn/src/haptr.rs` builds it: per-step projection to 16 + LayerNorm,
@@ -125,6 +127,32 @@ def time_steps(model, t, c, k, batch, warmup, steps, seed):
     return {"median_step_s": median, "samples_per_s": batch / median, "final_loss": float(loss.detach())}
 
 
+def time_inference(model, t, c, calls, seed):
+    """Single-sample latency (median, p99 in µs) and batch-256 throughput, as `touchstone bench`."""
+    torch.manual_seed(seed)
+    model.eval()
+    one = torch.randn(1, t, c)
+    batch = torch.randn(256, t, c)
+    with torch.inference_mode():
+        for _ in range(max(calls // 10, 10)):
+            model(one)
+        lat = []
+        for _ in range(calls):
+            start = time.perf_counter()
+            model(one)
+            lat.append((time.perf_counter() - start) * 1e6)
+        lat.sort()
+        model(batch)
+        best = min(_timed(lambda: model(batch)) for _ in range(3))
+    return {"latency_us": {"median": statistics.median(lat), "p99": lat[min(len(lat) - 1, int(0.99 * len(lat)))]}, "throughput_per_s": 256 / best}
+
+
+def _timed(f):
+    start = time.perf_counter()
+    f()
+    return time.perf_counter() - start
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--shape", default="160x6", help="TxC of one window (C even: HAPTR2 splits it into two modalities)")
@@ -134,6 +162,8 @@ def main():
     ap.add_argument("--steps", type=int, default=10)
     ap.add_argument("--seed", type=int, default=42)
     ap.add_argument("--models", default="haptr-light,haptr2-light")
+    ap.add_argument("--inference", action="store_true", help="also time the forward pass (latency of one sample, throughput of 256)")
+    ap.add_argument("--calls", type=int, default=2000, help="--inference: single-sample calls timed")
     ap.add_argument("--json", help="write the figures here as JSON")
     a = ap.parse_args()
     t, c = (int(v) for v in a.shape.lower().split("x"))
@@ -153,8 +183,13 @@ def main():
         params = sum(p.numel() for p in model.parameters() if p.requires_grad)
         r = time_steps(model, t, c, a.classes, a.batch, a.warmup, a.steps, a.seed)
         r["params"] = params
+        if a.inference:
+            r["inference"] = time_inference(model, t, c, a.calls, a.seed)
         results[name] = r
         print(f"{name}: {params} params, {r['samples_per_s']:.1f} samples/s (median step {r['median_step_s'] * 1e3:.1f} ms, batch {a.batch})")
+        if a.inference:
+            i = r["inference"]
+            print(f"{name}: latency median {i['latency_us']['median']:.1f} µs, p99 {i['latency_us']['p99']:.1f} µs; {i['throughput_per_s']:.0f} samples/s (batch 256)")
     out = {
         "shape": a.shape,
         "classes": a.classes,
