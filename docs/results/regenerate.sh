@@ -294,12 +294,31 @@ if [[ $part == all || $part == novelty || $part == adapt ]]; then
 fi
 
 if [[ $part == all || $part == roofline ]]; then
-    # Issue 37's figures before the kernel work (docs/results/roofline.md): each model's
-    # single-sample latency, batch-256 throughput and training samples/s beside its roofline
-    # (multiply-adds at this core's measured peak), one thread.
-    mkdir -p $R/roofline
+    # Issue 37 (docs/results/roofline.md): each model's single-sample latency, batch-256
+    # throughput and training samples/s beside its roofline (its work at this core's measured
+    # peaks), one thread, on every kernel set this CPU runs (TOUCHSTONE_KERNELS), then the
+    # reference PyTorch's training step and forward pass on the same instruction sets in the
+    # same run (PYTHON_TORCH names a Python with torch). BEFORE=path/to/an/older/touchstone measures that build too, on its
+    # default kernels, between the two (the before/after rows). Output: $R/roofline/<machine>/,
+    # <machine> from ROOFLINE_MACHINE (default: the instruction set the fast path picks).
+    sets=$(grep -qw avx512f /proc/cpuinfo && echo "avx512 avx2" || echo avx2)
+    machine=${ROOFLINE_MACHINE:-${sets%% *}}
+    out=$R/roofline/$machine
+    mkdir -p $out
+    lscpu | grep -E "Model name|CPU family|^Model:|Flags" | sed -E 's/^(Flags: +).*/\1(see below)/' >$out/cpu.txt
+    { grep -m1 -ow -E "avx512f|avx2|fma" /proc/cpuinfo | sort -u | tr '\n' ' '; echo; } >>$out/cpu.txt
     for m in haptr-light haptr2-light haptr2-base tcn-light cnn-rnn; do
-        $T bench --model $m --shape 160x6 --classes 8 --calls 5000 --train-batch 64 --json $R/roofline/$m-160x6.json
+        for k in $sets; do
+            TOUCHSTONE_KERNELS=$k $T bench --model $m --shape 160x6 --classes 8 --calls 5000 --train-batch 64 --json $out/$m-160x6-$k.json
+        done
+        if [[ -n ${BEFORE:-} ]]; then
+            $BEFORE bench --model $m --shape 160x6 --classes 8 --calls 5000 --train-batch 64 --json $out/$m-160x6-before.json
+        fi
+    done
+    # PyTorch on each instruction set too (ATen's own dispatch: ATEN_CPU_CAPABILITY).
+    for k in $sets; do
+        ATEN_CPU_CAPABILITY=$k ${PYTHON_TORCH:-python3} $R/torch_train_bench.py --shape 160x6 --classes 8 --batch 64 --inference --calls 2000 \
+            --json $out/torch-160x6-$k.json
     done
 fi
 
