@@ -22,10 +22,12 @@ pub(super) struct TrainKernels {
     pub(super) ln_bwd: unsafe fn(&mut [f32], &[f32], &[f32], &[f32], &mut [f32], &mut [f32], usize, usize, usize),
     #[allow(clippy::type_complexity)]
     pub(super) outer: unsafe fn(&[f32], &[f32], usize, usize, usize, usize, &mut [f32], &mut [f32]),
-    /// `g = gelu(u)`, then masked.
-    pub(super) gelu_fwd: unsafe fn(&[f32], &mut [f32], &Mask),
-    /// `g *= mask · gelu'(u)`.
-    pub(super) gelu_bwd: unsafe fn(&[f32], &mut [f32], &Mask),
+    /// `g = mask · gelu(u)` and `gd = mask · gelu'(u)`: the forward keeps the derivative, so
+    /// the backward neither recomputes the activations nor evaluates the derivative's
+    /// erfc and exp.
+    pub(super) gelu_fwd: unsafe fn(&[f32], &mut [f32], &mut [f32], &Mask),
+    /// `g *= gd` (the derivative [`TrainKernels::gelu_fwd`] kept).
+    pub(super) gelu_bwd: unsafe fn(&[f32], &mut [f32]),
     /// `y *= mask` (dropout, forward and backward).
     pub(super) mask: unsafe fn(&mut [f32], &Mask),
 }
@@ -80,25 +82,25 @@ macro_rules! train_kernel_set {
             /// # Safety
             /// The CPU must have this kernel set's instruction set: the dispatcher checks it at run time
             /// before it picks the set (the portable set needs nothing).
-            unsafe fn gelu_fwd(u: &[f32], g: &mut [f32], mask: &Mask) {
-                for (g, &u) in g.iter_mut().zip(u) {
-                    *g = crate::gelu::<$fma>(u);
+            unsafe fn gelu_fwd(u: &[f32], g: &mut [f32], gd: &mut [f32], mask: &Mask) {
+                for ((g, gd), &u) in g.iter_mut().zip(gd.iter_mut()).zip(u) {
+                    (*g, *gd) = super::gelu_and_grad::<$fma>(u);
                 }
-                super::apply_mask(g, mask);
+                if mask.on {
+                    for (i, (g, gd)) in g.iter_mut().zip(gd.iter_mut()).enumerate() {
+                        let f = mask.factor(i as u32);
+                        *g *= f;
+                        *gd *= f;
+                    }
+                }
             }
             $(#[target_feature(enable = $features)])?
             /// # Safety
             /// The CPU must have this kernel set's instruction set: the dispatcher checks it at run time
             /// before it picks the set (the portable set needs nothing).
-            unsafe fn gelu_bwd(u: &[f32], g: &mut [f32], mask: &Mask) {
-                if mask.on {
-                    for (i, (g, &u)) in g.iter_mut().zip(u).enumerate() {
-                        *g *= mask.factor(i as u32) * super::gelu_grad::<$fma>(u);
-                    }
-                } else {
-                    for (g, &u) in g.iter_mut().zip(u) {
-                        *g *= super::gelu_grad::<$fma>(u);
-                    }
+            unsafe fn gelu_bwd(gd: &[f32], g: &mut [f32]) {
+                for (g, &gd) in g.iter_mut().zip(gd) {
+                    *g *= gd;
                 }
             }
             $(#[target_feature(enable = $features)])?
@@ -161,6 +163,19 @@ pub(super) fn gelu_grad<const FMA: bool>(x: f32) -> f32 {
     let half_q = 0.5 / crate::erfc_denominator::<FMA>(x.abs());
     let cdf = if x > 0.0 { 1.0 - half_q } else { half_q };
     madd::<FMA>(x * 0.398_942_3 * mutation::keep(Term::GeluDensity), exp::<FMA>(-0.5 * x * x), cdf)
+}
+
+/// GELU and its derivative from one erfc evaluation: the value exactly as [`crate::gelu`]
+/// computes it and the derivative exactly as [`gelu_grad`] does (same operations, same bits).
+#[inline(always)]
+pub(super) fn gelu_and_grad<const FMA: bool>(x: f32) -> (f32, f32) {
+    let a = x.abs();
+    let den = crate::erfc_denominator::<FMA>(a);
+    let positive = if x > 0.0 { x } else { 0.0 };
+    let value = positive - (0.5 * a) / den;
+    let half_q = 0.5 / den;
+    let cdf = if x > 0.0 { 1.0 - half_q } else { half_q };
+    (value, madd::<FMA>(x * 0.398_942_3 * mutation::keep(Term::GeluDensity), exp::<FMA>(-0.5 * x * x), cdf))
 }
 
 /// LayerNorm over the features of every step, in place: `h` ← γ x̂ + β, keeping x̂ and 1/σ.

@@ -217,8 +217,10 @@ struct LayerCache {
     rstd1: Vec<f32>,
     /// Output of the first norm, the feed-forward's input.
     x1: Vec<f32>,
-    /// The feed-forward's pre-activation `[ff][Tp]`.
-    u: Vec<f32>,
+    /// The feed-forward's dropped-out activations, mask · gelu(u) `[ff][Tp]` (u its
+    /// pre-activation), and their derivative w.r.t. u, mask · gelu'(u).
+    g: Vec<f32>,
+    gd: Vec<f32>,
     xhat2: Vec<f32>,
     rstd2: Vec<f32>,
 }

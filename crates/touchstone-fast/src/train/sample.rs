@@ -52,7 +52,8 @@ pub(super) unsafe fn forward_sample(k: &TrainKernels, net: &NetRef, cache: &mut 
         resize(&mut lc.ctx, d * tp);
         resize(&mut lc.lse, heads * tp);
         resize(&mut lc.x1, d * tp);
-        resize(&mut lc.u, ff * tp);
+        resize(&mut lc.g, ff * tp);
+        resize(&mut lc.gd, ff * tp);
         (k.matmul)(&lc.x, &pk.qkv, &mut lc.qkv, tp);
         (k.attn_fwd)(&lc.qkv, &mut lc.ctx, &mut lc.lse, &mut lc.drop, work, AttnShape { t, tp, d, heads, valid, scale }, &masks.site(site, sample));
         // x1 = LN1(x + dropout(out(ctx)))
@@ -63,9 +64,9 @@ pub(super) unsafe fn forward_sample(k: &TrainKernels, net: &NetRef, cache: &mut 
         }
         (k.ln_fwd)(&mut lc.x1, &mut lc.xhat1, &mut lc.rstd1, &p[la.n1.0..la.n1.0 + d], &p[la.n1.1..la.n1.1 + d], d, tp);
         // out = LN2(x1 + dropout(ff2(dropout(gelu(ff1(x1))))))
-        (k.matmul)(&lc.x1, &pk.ff1, &mut lc.u, tp);
-        (k.gelu_fwd)(&lc.u, &mut work.dff, &masks.site(site + 2, sample));
-        (k.matmul)(&work.dff, &pk.ff2, &mut work.tmp[..d * tp], tp);
+        (k.matmul)(&lc.x1, &pk.ff1, &mut work.dff, tp);
+        (k.gelu_fwd)(&work.dff, &mut lc.g, &mut lc.gd, &masks.site(site + 2, sample));
+        (k.matmul)(&lc.g, &pk.ff2, &mut work.tmp[..d * tp], tp);
         (k.mask)(&mut work.tmp[..d * tp], &masks.site(site + 3, sample));
         let out = if l + 1 < n_layers { &mut tail[0].x } else { &mut cache.h };
         resize(out, d * tp);
@@ -134,16 +135,14 @@ pub(super) unsafe fn backward_sample(
         let df = &mut work.tmp[..d * tp];
         df.copy_from_slice(&work.dh);
         (k.mask)(df, &masks.site(site + 3, sample));
-        // ff2: the dropped activations again, then their weight gradient.
-        let mask_ff = masks.site(site + 2, sample);
-        (k.gelu_fwd)(&lc.u, &mut work.dff, &mask_ff);
+        // ff2: the weight gradient from the kept dropped-out activations.
         {
             let (gw, gb) = two_mut(grads, la.ff2.0, la.ff2.1, ff * d);
-            (k.outer)(&work.dff, &work.tmp[..d * tp], ff, d, tp, tv, gw, &mut gb[..d]);
+            (k.outer)(&lc.g, &work.tmp[..d * tp], ff, d, tp, tv, gw, &mut gb[..d]);
         }
-        // d gelu input = (W2ᵀ df) · mask · gelu'(u)
+        // d gelu input = (W2ᵀ df) · mask · gelu'(u), the last factor kept by the forward pass.
         (k.matmul)(&work.tmp[..d * tp], &pk.ff2_t, &mut work.dff, tp);
-        (k.gelu_bwd)(&lc.u, &mut work.dff, &mask_ff);
+        (k.gelu_bwd)(&lc.gd, &mut work.dff);
         {
             let (gw, gb) = two_mut(grads, la.ff1.0, la.ff1.1, d * ff);
             (k.outer)(&lc.x1, &work.dff, d, ff, tp, tv, gw, &mut gb[..ff]);
