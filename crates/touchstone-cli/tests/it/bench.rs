@@ -72,3 +72,32 @@ fn bench_untrained_architecture_json() {
         assert!(b["throughput_per_s"].as_f64().unwrap() > 0.0, "{model}");
     }
 }
+
+/// `TOUCHSTONE_KERNELS` picks the fast path's kernel set (here the portable one, which every CPU
+/// runs) and the roofline's peaks are measured on that set, so its fractions stay lower bounds;
+/// a name this CPU cannot run is ignored with one warning line, and the best set runs.
+#[test]
+fn touchstone_kernels_picks_the_kernel_set_and_warns_once_on_a_set_this_cpu_cannot_run() {
+    let dir = tempfile::tempdir().unwrap();
+    let j = dir.path().join("b.json");
+    let args = ["bench", "--model", "haptr2-light", "--shape", "40x6", "--classes", "3", "--calls", "10", "--json", j.to_str().unwrap()];
+    ok(&args);
+    let best = json(&j)["instruction_set"].clone();
+    let with = |name: &str| {
+        let o = bin().env("TOUCHSTONE_KERNELS", name).args(args).output().unwrap();
+        assert!(o.status.success(), "TOUCHSTONE_KERNELS={name}: {}", String::from_utf8_lossy(&o.stderr));
+        (json(&j), String::from_utf8(o.stderr).unwrap())
+    };
+    let (b, err) = with("portable");
+    assert_eq!((b["instruction_set"].as_str(), b["peak"]["instruction_set"].as_str()), (Some("portable"), Some("portable")), "{b}");
+    assert!(!err.contains("warning"), "{err}");
+    for k in ["latency", "throughput"] {
+        let f = b["peak_fraction"][k].as_f64().unwrap();
+        assert!(f > 0.0 && f <= 1.0, "portable peak_fraction.{k} {f}: a roofline is a lower bound");
+    }
+    let (b, err) = with("neon");
+    assert_eq!(b["instruction_set"], best, "an unknown set falls back to the best one");
+    let warnings: Vec<&str> = err.lines().filter(|l| l.starts_with("warning: TOUCHSTONE_KERNELS=\"neon\"")).collect();
+    assert_eq!(warnings.len(), 1, "one warning line:\n{err}");
+    assert!(warnings[0].contains("portable"), "the warning names the sets this CPU runs: {}", warnings[0]);
+}
