@@ -165,17 +165,12 @@ pub(super) fn gelu_grad<const FMA: bool>(x: f32) -> f32 {
     madd::<FMA>(x * 0.398_942_3 * mutation::keep(Term::GeluDensity), exp::<FMA>(-0.5 * x * x), cdf)
 }
 
-/// GELU and its derivative from one erfc evaluation: the value exactly as [`crate::gelu`]
-/// computes it and the derivative exactly as [`gelu_grad`] does (same operations, same bits).
+/// GELU and its derivative, as [`crate::gelu`] and [`gelu_grad`] compute them (same bits): both
+/// start from the same erfc denominator of |x|, which the compiler evaluates once when both are
+/// inlined here.
 #[inline(always)]
 pub(super) fn gelu_and_grad<const FMA: bool>(x: f32) -> (f32, f32) {
-    let a = x.abs();
-    let den = crate::erfc_denominator::<FMA>(a);
-    let positive = if x > 0.0 { x } else { 0.0 };
-    let value = positive - (0.5 * a) / den;
-    let half_q = 0.5 / den;
-    let cdf = if x > 0.0 { 1.0 - half_q } else { half_q };
-    (value, madd::<FMA>(x * 0.398_942_3 * mutation::keep(Term::GeluDensity), exp::<FMA>(-0.5 * x * x), cdf))
+    (crate::gelu::<FMA>(x), gelu_grad::<FMA>(x))
 }
 
 /// LayerNorm over the features of every step, in place: `h` ← γ x̂ + β, keeping x̂ and 1/σ.
