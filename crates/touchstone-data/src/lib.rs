@@ -19,6 +19,7 @@ pub mod formats;
 pub mod io;
 pub mod learn;
 pub mod metrics;
+pub mod signature;
 pub mod spec;
 pub mod split;
 pub mod timing;

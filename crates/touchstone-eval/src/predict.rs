@@ -88,11 +88,9 @@ pub fn run(o: &PredictOptions, stdin: impl BufRead, out: &mut impl Write) -> Res
             "probabilities": p.probabilities,
             "modality_weights": p.modality_weights,
         });
+        novelty_fields(&mut line, &p);
         if let Some(labels) = p.labels {
             line["labels"] = json!(labels);
-        }
-        if let Some(n) = p.novelty {
-            line["novelty"] = json!(n);
         }
         writeln!(out, "{line}")?;
     }
@@ -185,9 +183,7 @@ fn predict_stream(model: &AnyModel, stride: usize, mut stdin: impl BufRead, out:
                 "modality_weights": p.modality_weights,
                 "latency_us": latency,
             });
-            if let Some(n) = p.novelty {
-                line["novelty"] = json!(n);
-            }
+            novelty_fields(&mut line, &p);
             writeln!(out, "{line}")?;
             out.flush()?;
         }
@@ -196,4 +192,14 @@ fn predict_stream(model: &AnyModel, stride: usize, mut stdin: impl BufRead, out:
         bail!("<stdin>: the stream ended after {step} rows, before the first whole window of {} rows", model.seq_len());
     }
     Ok(())
+}
+
+/// A classifier's novelty score on an output line, and the two parts it is made of: the energy
+/// of the logits and, with the model's exemplar memory, the window's distance to it.
+fn novelty_fields(line: &mut serde_json::Value, p: &touchstone_models::infer::Prediction) {
+    for (key, value) in [("novelty", p.novelty), ("energy", p.energy), ("memory_distance", p.memory_distance)] {
+        if let Some(v) = value {
+            line[key] = json!(v);
+        }
+    }
 }

@@ -32,7 +32,7 @@ const SCHEMA: &str = r#"{
     "class_index": {"type": "integer"},
     "probabilities": {"type": "array", "items": {"type": "number"}},
     "modality_weights": {"type": ["array", "null"], "items": {"type": "array", "items": {"type": "number"}}},
-    "novelty": {"type": "number", "description": "energy of the logits; above the model's threshold the class is `unknown`"},
+    "novelty": {"type": "number", "description": "energy of the logits, plus the distance to the exemplar memory where the model has one (model.json novelty.score); above the model's threshold the class is `unknown`"},
     "latency_us": {"type": "number"}
   },
   "required": ["stamp_ns", "class", "probabilities"]

@@ -184,8 +184,10 @@ pub fn onnx_model(model: &TrainedModel, batch: Batch) -> Result<(Vec<u8>, OnnxSu
 /// The graph's outputs from the network's `logits`: `value` in the target's units for a
 /// regressor (the standard-unit output scaled back), else `probabilities`: the softmax, or a
 /// multi-label model's per-label sigmoids. A single-label classifier also gives `novelty`
-/// `[batch]`, the energy of its logits (−log Σ exp) as `predict` reports it: above the model's
-/// threshold (`touchstone.novelty` in the metadata) Touchstone calls a sample `unknown`.
+/// `[batch]`, the energy of its logits (−log Σ exp), `predict`'s `energy`: a sample is `unknown`
+/// above the calibration's threshold (`touchstone.novelty` in the metadata), or, for a model
+/// whose score adds the exemplar memory's distance (`energy+memory`: the graph holds no memory),
+/// above its `memory.energy_threshold`.
 fn head_outputs(g: &mut Graph, logits: &str, m: &touchstone_models::artifact::Manifest, b: &Dim) -> Vec<(String, Vec<Dim>)> {
     match m.target_scale {
         Some(scale) => {

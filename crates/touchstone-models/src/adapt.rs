@@ -529,21 +529,30 @@ pub fn adapt(base: &TrainedModel, new: &Dataset, o: &AdaptOptions) -> Result<Ada
         front_end: base.front_end.clone(),
         unknown: true,
         exemplars: Some(memory_after),
+        memory_index: Default::default(),
     };
     // The novelty threshold: calibrated afresh on the validation windows where there are enough
     // of them; else the base's, moved by how much the adaptation moved the median score of the
     // memory's windows (the scale of the logits changes as the head trains on).
     let rate = m.novelty.as_ref().map_or(Novelty::DEFAULT_FALSE_ALARM_RATE, |n| n.false_alarm_rate);
-    let scores = |net: &TrainedModel, samples: &[Sample]| -> Result<Vec<f32>> {
-        Ok(net.predict_samples(samples)?.into_iter().filter_map(|p| p.novelty).collect())
-    };
     if val_part.len() >= MIN_CALIBRATION_WINDOWS {
-        model.manifest.novelty = Novelty::calibrate(scores(&model, &val_part.samples)?, rate).or(model.manifest.novelty);
+        let windows = crate::novelty::calibration_windows(&model.predict_samples(&val_part.samples)?);
+        model.manifest.novelty = Novelty::calibrate_windows(&windows, rate).or(model.manifest.novelty);
     } else if let Some(n) = &m.novelty {
         let replayed = &training.samples[..exemplars.labels.len()];
-        let (before, after) = (median(scores(base, replayed)?), median(scores(&model, replayed)?));
-        if let (Some(b), Some(a)) = (before, after) {
-            model.manifest.novelty = Some(Novelty { threshold: n.threshold + (a - b), ..n.clone() });
+        let (before, after) = (base.predict_samples(replayed)?, model.predict_samples(replayed)?);
+        let shift = |score: fn(&crate::infer::Prediction) -> Option<f32>| {
+            let med = |ps: &[crate::infer::Prediction]| median(ps.iter().filter_map(score).collect());
+            Some(med(&after)? - med(&before)?)
+        };
+        if let Some(moved) = shift(|p| p.novelty) {
+            let mut novelty = Novelty { threshold: n.threshold + moved, ..n.clone() };
+            // The energy-only threshold (a folder without its memory, an ONNX graph) moves with
+            // the energy.
+            if let (Some(memory), Some(energy_moved)) = (novelty.memory.as_mut(), shift(|p| p.energy)) {
+                memory.energy_threshold += energy_moved;
+            }
+            model.manifest.novelty = Some(novelty);
         }
     }
     Ok(Adapted { model, record })

@@ -97,13 +97,15 @@ pub struct Manifest {
     pub adaptations: Vec<crate::adapt::Adaptation>,
 }
 
-/// How a classifier says "not a class I know" (issue 35): the energy score of its logits,
-/// `−log Σ_k exp(logit_k)` (Liu et al., NeurIPS 2020), is higher for inputs unlike its training
-/// classes; the threshold is the score that [`Novelty::DEFAULT_FALSE_ALARM_RATE`] of the
-/// validation split (known classes, never trained on) exceeds.
+/// How a classifier says "not a class I know" (issue 35). The score is the energy of its logits,
+/// `−log Σ_k exp(logit_k)` (Liu et al., NeurIPS 2020), higher for inputs unlike its training
+/// classes; with an exemplar memory, plus the window's distance to the memory
+/// ([`crate::novelty`]), each standardised on the calibration windows. The threshold is the score
+/// that [`Novelty::DEFAULT_FALSE_ALARM_RATE`] of the validation split (known classes, never
+/// trained on) exceeds.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Novelty {
-    /// The score: `energy`.
+    /// The score: `energy`, or `energy+memory` (with [`memory`](Self::memory)).
     pub score: String,
     /// Scores above it are `unknown`.
     pub threshold: f32,
@@ -111,6 +113,10 @@ pub struct Novelty {
     pub false_alarm_rate: f64,
     /// Validation windows it was calibrated on.
     pub calibration_samples: usize,
+    /// The memory distance's standardisation, and the energy-only threshold (score
+    /// `energy+memory`; manifests written before it existed: the energy alone).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub memory: Option<crate::novelty::MemoryNovelty>,
 }
 
 impl Novelty {
@@ -124,17 +130,76 @@ impl Novelty {
         -(max + sum.ln()) as f32
     }
 
-    /// The threshold that at most `rate` of `scores` (validation windows of the known classes)
-    /// exceed: the ⌈(1 − rate)·n⌉-th smallest. `None` without scores.
-    pub fn calibrate(mut scores: Vec<f32>, rate: f64) -> Option<Novelty> {
-        if scores.is_empty() || scores.iter().any(|s| !s.is_finite()) {
-            return None;
+    /// The calibration on validation windows (known classes) given as `(energy, memory
+    /// distance)`: the combined score where every window has a distance and there are enough of
+    /// them to standardise on ([`crate::novelty::MIN_CALIBRATION_WINDOWS`]), else the energy
+    /// alone. `None` without windows or with a non-finite score.
+    pub fn calibrate_windows(windows: &[(f32, Option<f32>)], rate: f64) -> Option<Novelty> {
+        let energies: Vec<f32> = windows.iter().map(|w| w.0).collect();
+        let energy_only = Self::calibrate(energies.clone(), rate)?;
+        let energy_threshold = energy_only.threshold;
+        let distances = windows.iter().map(|w| w.1).collect::<Option<Vec<f32>>>();
+        let Some(distances) = distances.filter(|d| d.len() >= crate::novelty::MIN_CALIBRATION_WINDOWS) else {
+            return Some(energy_only);
+        };
+        let (em, es) = mean_std(&energies);
+        let (dm, ds) = mean_std(&distances);
+        let memory = crate::novelty::MemoryNovelty {
+            neighbours: crate::novelty::NEIGHBOURS,
+            energy_mean: em,
+            energy_std: es,
+            distance_mean: dm,
+            distance_std: ds,
+            energy_threshold,
+        };
+        // Too few or identical windows to standardise on: the energy alone.
+        if memory.check().is_err() {
+            return Some(energy_only);
         }
-        scores.sort_by(f32::total_cmp);
-        let n = scores.len();
-        let rank = (((1.0 - rate) * n as f64).ceil() as usize).clamp(1, n);
-        Some(Novelty { score: "energy".into(), threshold: scores[rank - 1], false_alarm_rate: rate, calibration_samples: n })
+        let scores = energies.iter().zip(&distances).map(|(&e, &d)| memory.combine(e, d)).collect();
+        let threshold = quantile_threshold(scores, rate)?;
+        Some(Novelty { score: "energy+memory".into(), threshold, memory: Some(memory), ..energy_only })
     }
+
+    /// The energy-only calibration: the threshold that at most `rate` of `scores` (energies of
+    /// validation windows of the known classes) exceed, the ⌈(1 − rate)·n⌉-th smallest. `None`
+    /// without scores or with a non-finite one.
+    pub fn calibrate(scores: Vec<f32>, rate: f64) -> Option<Novelty> {
+        let n = scores.len();
+        let threshold = quantile_threshold(scores, rate)?;
+        Some(Novelty { score: "energy".into(), threshold, false_alarm_rate: rate, calibration_samples: n, memory: None })
+    }
+
+    /// The score of a window and the threshold it is compared with: the combined score when the
+    /// calibration and the window have a memory distance, else the energy against the
+    /// energy-only threshold.
+    pub fn judge(&self, energy: f32, distance: Option<f32>) -> (f32, f32) {
+        match (&self.memory, distance) {
+            (Some(m), Some(d)) => (m.combine(energy, d), self.threshold),
+            (Some(m), None) => (energy, m.energy_threshold),
+            (None, _) => (energy, self.threshold),
+        }
+    }
+}
+
+/// The threshold that at most `rate` of `scores` exceed: the ⌈(1 − rate)·n⌉-th smallest. `None`
+/// without scores or with a non-finite one.
+fn quantile_threshold(mut scores: Vec<f32>, rate: f64) -> Option<f32> {
+    if scores.is_empty() || scores.iter().any(|s| !s.is_finite()) {
+        return None;
+    }
+    scores.sort_by(f32::total_cmp);
+    let n = scores.len();
+    let rank = (((1.0 - rate) * n as f64).ceil() as usize).clamp(1, n);
+    Some(scores[rank - 1])
+}
+
+/// Mean and (population) standard deviation, in f64.
+fn mean_std(v: &[f32]) -> (f32, f32) {
+    let n = v.len().max(1) as f64;
+    let mean = v.iter().map(|&x| x as f64).sum::<f64>() / n;
+    let var = v.iter().map(|&x| (x as f64 - mean).powi(2)).sum::<f64>() / n;
+    (mean as f32, var.sqrt() as f32)
 }
 
 /// The front-end a model applies to each raw signal, and the raw window it was trained on.
@@ -176,6 +241,9 @@ pub struct TrainedModel {
     pub unknown: bool,
     /// The exemplar memory `manifest.exemplars` describes (what `adapt` replays).
     pub exemplars: Option<crate::adapt::Exemplars>,
+    /// The memory's signatures for the novelty score's distance, built on first use
+    /// ([`TrainedModel::memory_index`]).
+    pub(crate) memory_index: std::sync::OnceLock<Option<crate::novelty::MemoryIndex>>,
 }
 
 fn burn_engine() -> String {
@@ -283,8 +351,16 @@ impl Manifest {
             }
         }
         if let Some(n) = &self.novelty {
-            if n.score != "energy" {
-                return Err(format!("novelty.score: `{}`, expected energy", n.score));
+            match (n.score.as_str(), &n.memory) {
+                ("energy", None) => {}
+                ("energy+memory", Some(m)) => m.check()?,
+                (score, _) => {
+                    return Err(format!(
+                        "novelty.score: `{}`{}, expected energy, or energy+memory with its `memory` calibration",
+                        touchstone_data::io::excerpt(score, 40),
+                        if n.memory.is_some() { " with a `memory` calibration" } else { "" }
+                    ))
+                }
             }
             if !n.threshold.is_finite() || !(0.0..1.0).contains(&n.false_alarm_rate) {
                 return Err(format!(
@@ -481,7 +557,7 @@ impl TrainedModel {
             }
             _ => None,
         };
-        Ok(TrainedModel { manifest, net, device, fast: Default::default(), front_end, unknown: true, exemplars })
+        Ok(TrainedModel { manifest, net, device, fast: Default::default(), front_end, unknown: true, exemplars, memory_index: Default::default() })
     }
 
     /// Writes the SHA-256 of the folder's `model.bpk` into its `model.json` (`touchstone restamp`):

@@ -241,6 +241,8 @@ impl ClassicalModel {
                 labels: None,
                 modality_weights: None,
                 novelty: None,
+                energy: None,
+                memory_distance: None,
             })
             .collect())
     }

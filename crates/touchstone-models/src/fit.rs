@@ -215,13 +215,14 @@ pub fn fit(raw: &Dataset, opts: &FitOptions, checkpoint_dir: Option<&Path>) -> R
         front_end,
         unknown: true,
         exemplars,
+        memory_index: Default::default(),
     };
     // The novelty threshold, on the validation windows: known classes the weights never saw (as
     // raw samples, through the same path predict takes).
     if ds.task == TaskKind::Classification && !split.test.is_empty() {
         let held_out = raw.subset(&split.test);
-        let scores = model.predict_samples(&held_out.samples)?.into_iter().filter_map(|p| p.novelty).collect();
-        model.manifest.novelty = Novelty::calibrate(scores, Novelty::DEFAULT_FALSE_ALARM_RATE);
+        let windows = crate::novelty::calibration_windows(&model.predict_samples(&held_out.samples)?);
+        model.manifest.novelty = Novelty::calibrate_windows(&windows, Novelty::DEFAULT_FALSE_ALARM_RATE);
     }
     Ok(model)
 }

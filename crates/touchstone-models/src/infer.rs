@@ -31,11 +31,20 @@ pub struct Prediction {
     /// HAPTR2: per-time-step modality weights `[T][M]`; MoE fusion: `[1][M]` gate weights.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub modality_weights: Option<Vec<Vec<f32>>>,
-    /// A single-label deep classifier's novelty score (the energy of its logits: higher is less
-    /// like its training classes). Above the model's calibrated threshold `class` is `unknown`
-    /// (`class_index` and `probabilities` stay the known classes').
+    /// A single-label deep classifier's novelty score (higher is less like its training classes):
+    /// the energy of its logits, plus its memory distance where the model's calibration has one
+    /// ([`crate::artifact::Novelty`]). Above the model's calibrated threshold `class` is
+    /// `unknown` (`class_index` and `probabilities` stay the known classes').
     #[serde(skip_serializing_if = "Option::is_none")]
     pub novelty: Option<f32>,
+    /// The energy of the logits, `−log Σ exp(logit)` (what an exported ONNX graph's `novelty`
+    /// output gives).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub energy: Option<f32>,
+    /// The window's distance to the exemplar memory ([`crate::novelty::MemoryIndex`]), for a
+    /// model whose folder has its memory.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub memory_distance: Option<f32>,
 }
 
 /// The class a prediction above the novelty threshold is given.
@@ -259,13 +268,17 @@ impl TrainedModel {
         let mut out = Vec::with_capacity(signals.len());
         let mut weights = Vec::new();
         match self.on_path(path, |fast| {
-            self.fast_outputs(fast, signals, streams, |fast, inputs| out.push(self.fast_prediction(fast, inputs, &mut weights)))
+            self.fast_outputs(fast, signals, streams, |fast, inputs| {
+                let raw = signals[out.len()];
+                out.push(self.fast_prediction(fast, inputs, &mut weights, Some(raw)))
+            })
         }) {
             Some(done) => done?,
             None => self.forward_chunks(signals, streams, |logits, weights| {
                 let raw = rows(logits);
                 for (i, logits) in raw.into_iter().enumerate() {
-                    out.push(self.prediction(&logits, weights.as_ref().map(|w| w[i].clone())));
+                    let signal = signals[out.len()];
+                    out.push(self.prediction(&logits, weights.as_ref().map(|w| w[i].clone()), Some(signal)));
                 }
             })?,
         }
@@ -275,8 +288,19 @@ impl TrainedModel {
         Ok(out)
     }
 
-    /// Probabilities (softmax, or per-label sigmoid) and the class or label set of raw outputs.
-    fn prediction(&self, logits: &[f32], modality_weights: Option<Vec<Vec<f32>>>) -> Prediction {
+    /// The exemplar memory's index (built on first use), when the folder has its memory.
+    pub fn memory_index(&self) -> Option<&crate::novelty::MemoryIndex> {
+        self.memory_index
+            .get_or_init(|| {
+                let k = self.manifest.novelty.as_ref().and_then(|n| n.memory.as_ref()).map_or(crate::novelty::NEIGHBOURS, |m| m.neighbours);
+                self.exemplars.as_ref().and_then(|e| crate::novelty::MemoryIndex::new(e, k))
+            })
+            .as_ref()
+    }
+
+    /// Probabilities (softmax, or per-label sigmoid) and the class or label set of raw outputs;
+    /// `raw`, the window as a caller sent it, gives the memory distance of the novelty score.
+    fn prediction(&self, logits: &[f32], modality_weights: Option<Vec<Vec<f32>>>, raw: Option<&Signal>) -> Prediction {
         let multi = self.manifest.multi_label;
         let names = &self.manifest.class_names;
         let p: Vec<f32> = if multi {
@@ -288,8 +312,19 @@ impl TrainedModel {
             e.into_iter().map(|v| v / sum).collect()
         };
         let k = argmax(&p);
-        let novelty = (!multi).then(|| crate::artifact::Novelty::energy(logits));
-        let unknown = self.unknown && matches!((&self.manifest.novelty, novelty), (Some(n), Some(e)) if e > n.threshold);
+        let energy = (!multi).then(|| crate::artifact::Novelty::energy(logits));
+        let memory_distance = match (energy, raw) {
+            (Some(_), Some(raw)) => self.memory_index().and_then(|m| m.distance(raw)),
+            _ => None,
+        };
+        let (novelty, unknown) = match (energy, &self.manifest.novelty) {
+            (Some(e), Some(n)) => {
+                let (score, threshold) = n.judge(e, memory_distance);
+                (Some(score), self.unknown && score > threshold)
+            }
+            (e, None) => (e, false),
+            (None, Some(_)) => (None, false),
+        };
         Prediction {
             class: if unknown { UNKNOWN.to_string() } else { names[k].clone() },
             class_index: k,
@@ -297,6 +332,8 @@ impl TrainedModel {
             probabilities: p,
             modality_weights,
             novelty,
+            energy,
+            memory_distance,
         }
     }
 
@@ -328,11 +365,11 @@ impl TrainedModel {
 
     /// One sample's inputs through the fast path: probabilities, class and the modality weights
     /// (HAPTR2 per step, the MoE gate), `weights` being the reusable buffer they land in.
-    fn fast_prediction(&self, fast: &mut FastNet, inputs: &[Input], weights: &mut Vec<f32>) -> Prediction {
+    fn fast_prediction(&self, fast: &mut FastNet, inputs: &[Input], weights: &mut Vec<f32>, raw: Option<&Signal>) -> Prediction {
         let n_mod = fast.weight_width();
         let logits = fast.forward(inputs[0], &inputs[1..], (n_mod > 0).then_some(&mut *weights)).to_vec();
         let w = (n_mod > 0).then(|| weights.chunks(n_mod).map(|r| r.to_vec()).collect());
-        self.prediction(&logits, w)
+        self.prediction(&logits, w, raw)
     }
 
     /// Predicts raw (unstandardised) signals with this model's channels.
@@ -588,6 +625,9 @@ pub struct WindowClassifier<M: std::borrow::Borrow<AnyModel>> {
     /// A deep model's fast path (None for a classical model).
     fast: Option<FastNet>,
     ring: Vec<f32>,
+    /// The raw rows beside a standardised `ring`, for a model whose novelty score reads the
+    /// window as sent (its memory distance); empty otherwise.
+    raw_ring: Vec<f32>,
     /// Where the next row goes (and, once full, the oldest row).
     next: usize,
     filled: usize,
@@ -617,7 +657,11 @@ impl<M: std::borrow::Borrow<AnyModel>> WindowClassifier<M> {
         let n = any.seq_len() * any.channel_names().len();
         // With a front-end, the ring holds raw rows: the window goes through the same front-end
         // and standardiser calls as an offline sample.
-        Ok(WindowClassifier { owner, fast, ring: vec![0.0; n], next: 0, filled: 0, window: vec![0.0; n], weights: Vec::new() })
+        let raw_ring = match any {
+            AnyModel::Deep(m) if m.manifest.features.is_none() && m.memory_index().is_some() => vec![0.0; n],
+            _ => Vec::new(),
+        };
+        Ok(WindowClassifier { owner, fast, ring: vec![0.0; n], raw_ring, next: 0, filled: 0, window: vec![0.0; n], weights: Vec::new() })
     }
 
     /// Forgets every row held (a gap in the stream: no window spans it).
@@ -647,6 +691,9 @@ impl<M: std::borrow::Borrow<AnyModel>> WindowClassifier<M> {
             AnyModel::Deep(m) => m.manifest.features.is_none().then_some(&m.manifest.standardizer),
             AnyModel::Classical(m) => Some(&m.manifest.standardizer),
         };
+        if !self.raw_ring.is_empty() {
+            self.raw_ring[self.next * c..(self.next + 1) * c].copy_from_slice(row);
+        }
         let dst = &mut self.ring[self.next * c..(self.next + 1) * c];
         match standardizer {
             None => dst.copy_from_slice(row),
@@ -677,11 +724,18 @@ impl<M: std::borrow::Borrow<AnyModel>> WindowClassifier<M> {
             (AnyModel::Deep(model), Some(fast)) if model.manifest.features.is_some() => {
                 let raw = Signal::new(self.window.clone(), c);
                 let chunk = model.prepare_chunk(&[&raw], &[], 0)?;
-                model.fast_prediction(fast, &[chunk.0.input(0)], &mut self.weights)
+                model.fast_prediction(fast, &[chunk.0.input(0)], &mut self.weights, Some(&raw))
             }
             (AnyModel::Deep(model), Some(fast)) => {
                 let input = Input { x: &self.window, steps: t, valid: t };
-                model.fast_prediction(fast, &[input], &mut self.weights)
+                // The memory distance reads the window as the caller sent it (the raw ring, in
+                // order), only for a model with its memory.
+                let raw = (!self.raw_ring.is_empty()).then(|| {
+                    let mut raw = self.raw_ring[split..].to_vec();
+                    raw.extend_from_slice(&self.raw_ring[..split]);
+                    Signal::new(raw, c)
+                });
+                model.fast_prediction(fast, &[input], &mut self.weights, raw.as_ref())
             }
             (AnyModel::Classical(model), _) => model.predict_standardised(&[Signal::new(self.window.clone(), c)])?.remove(0),
             (AnyModel::Deep(model), None) => return Err(ModelError::Invalid(format!("{}: a stream without its fast path", model.manifest.model))),

@@ -20,6 +20,7 @@ pub mod dec;
 pub mod fit;
 pub mod folder;
 pub mod infer;
+pub mod novelty;
 pub mod train;
 
 pub use touchstone_fast as fast;

@@ -154,8 +154,9 @@ impl Model {
         Ok(py.detach(|| m.predict_values(&signals)).map_err(value_error)?.into_pyarray(py))
     }
 
-    /// Novelty scores `(n_cases,)` (the energy of the logits; above `novelty_threshold` the CLI
-    /// calls a case `unknown`). A single-label deep classifier's only.
+    /// Novelty scores `(n_cases,)` (the energy of the logits, plus the distance to the exemplar
+    /// memory for a model calibrated with it; above `novelty_threshold` the CLI calls a case
+    /// `unknown`). A single-label deep classifier's only.
     fn novelty_score<'py>(&self, py: Python<'py>, x: &Bound<'py, PyAny>) -> PyResult<Bound<'py, PyArray1<f32>>> {
         let signals = signals(x)?;
         let m = &self.inner;

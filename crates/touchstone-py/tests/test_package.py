@@ -346,3 +346,30 @@ def test_an_exported_onnx_graph_gives_predict_proba_in_onnx_runtime(shared, tmp_
     assert same, "two exports of one model differ"
     with pytest.raises(ValueError, match="--batch `8`: expected 1 or dynamic"):
         ts.export_onnx(tmp_path / "folder", tmp_path / "x.onnx", batch=8)
+
+
+def test_a_model_calibrated_with_its_memory_streams_the_novelty_predict_gives():
+    # Enough validation cases (15 % of 240) to standardise the memory distance on: the score is
+    # energy + memory, and a stream (whose ring holds standardised rows) must read the raw
+    # window the memory distance is measured on, as predict does.
+    rng = np.random.default_rng(0)
+    n, t = 240, 64
+    y = np.repeat(np.array(["slow", "fast"]), n // 2)
+    steps = np.arange(t)
+    X = np.stack(
+        [np.stack([(1 + k) * np.sin(2 * np.pi * (steps + rng.integers(0, 20)) / (16.0 if c == "slow" else 5.0)) + 5 * k + 0.3 * rng.standard_normal(t) for k in range(3)]) for c in y]
+    ).astype(np.float32)
+    clf = ts.HaptrClassifier(epochs=3, random_state=0).fit(X, y)
+    novelty = clf.model_.manifest()["novelty"]
+    assert novelty["score"] == "energy+memory" and novelty["calibration_samples"] >= 20, novelty
+    # Unlike anything it was trained on: a square wave of another period and offset.
+    odd = np.sign(np.sin(2 * np.pi * steps / 9.0))[None, None, :].repeat(3, axis=1).astype(np.float32) * 4 - 2
+    cases = np.concatenate([X[:4], odd])
+    scores = clf.novelty_score(cases)
+    stream = clf.model_.stream(stride=t)
+    got = [p for row in np.concatenate([x.T for x in cases]) if (p := stream.push(row)) is not None]
+    assert len(got) == len(cases)
+    for k, p in enumerate(got):
+        assert abs(p["novelty"] - scores[k]) < 1e-4 * max(1.0, abs(scores[k])), (k, p["novelty"], scores[k])
+        assert p["unknown"] == (p["novelty"] > novelty["threshold"])
+    assert scores[-1] > novelty["threshold"] and got[-1]["unknown"]

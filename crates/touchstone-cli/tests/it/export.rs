@@ -181,14 +181,15 @@ fn check_family(python: &Path, dir: &Path, train_spec: &str, test_spec: &str, mo
             let resolution = 4.0 * f64::from(f32::EPSILON) * flat.iter().fold(0f64, |m, v| m.max(v.abs()));
             assert!(worst <= 1e-3 * spread + resolution, "{m} batch {batch}: largest difference {worst:.2e} against the outputs' SD {spread:.2e}");
         }
-        // A single-label classifier's novelty score (the energy of its logits), and its threshold.
+        // A single-label classifier's novelty output (the energy of its logits, as predict's
+        // `energy`: the graph has no exemplar memory), and the calibration in the metadata.
         let model_json = json(&dir.join(m).join("model.json"));
         match predicted[0].get("novelty") {
             Some(_) => {
                 let got = r["novelty"].as_array().unwrap_or_else(|| panic!("{m}: no `novelty` output"));
                 for (i, (g, p)) in got.iter().zip(&predicted).enumerate() {
-                    let (a, b) = (g.as_f64().unwrap(), p["novelty"].as_f64().unwrap());
-                    assert!((a - b).abs() <= 1e-4 * b.abs().max(1.0), "{m} sample {i}: novelty {a} in onnxruntime, {b} from predict");
+                    let (a, b) = (g.as_f64().unwrap(), p["energy"].as_f64().unwrap());
+                    assert!((a - b).abs() <= 1e-4 * b.abs().max(1.0), "{m} sample {i}: novelty {a} in onnxruntime, energy {b} from predict");
                 }
                 let meta: Value = serde_json::from_str(r["metadata"]["touchstone.novelty"].as_str().unwrap()).unwrap();
                 assert_eq!(meta, model_json["novelty"], "{m}");

@@ -1,6 +1,6 @@
 //! Unknown inputs (issue 35): a classifier's predictions carry a novelty score (the energy of
-//! its logits), its threshold is calibrated at training on the validation split, and above it
-//! `predict` says `unknown` unless `--no-unknown`.
+//! its logits, plus the distance to its exemplar memory), its threshold is calibrated at training
+//! on the validation split, and above it `predict` says `unknown` unless `--no-unknown`.
 
 use crate::common::*;
 
@@ -106,4 +106,87 @@ fn a_folder_without_a_threshold_predicts_known_classes_and_a_bad_one_is_refused_
     manifest["novelty"] = serde_json::json!({"score": "energy", "threshold": 1.0, "false_alarm_rate": 1.5, "calibration_samples": 4});
     std::fs::write(&path, manifest.to_string()).unwrap();
     assert!(fails(&["predict", "--model", m, "--input", &spec]).contains("false_alarm_rate"));
+}
+
+/// Symlinks `runs` of the terrain `class` (their `imu_N.csv` and `pro_N.csv`) into `dir/class`.
+fn link_runs(src: &std::path::Path, dir: &std::path::Path, class: &str, runs: std::ops::RangeInclusive<usize>) {
+    let to = dir.join(class);
+    std::fs::create_dir_all(&to).unwrap();
+    for n in runs {
+        for kind in ["imu", "pro"] {
+            let name = format!("{kind}_{n}.csv");
+            std::os::unix::fs::symlink(src.join(class).join(&name), to.join(&name)).unwrap();
+        }
+    }
+}
+
+#[test]
+fn a_terrain_the_network_takes_for_a_known_one_is_caught_by_the_memory_distance() {
+    // Leave ploughed ground out: a network trained on concrete, dirt road and unploughed ground
+    // takes much of it for unploughed ground (its energy alone hardly tells it apart), while its
+    // vibration spectra are unlike any window the exemplar memory holds.
+    let Some(d) = shared() else { return };
+    let src = d.join("vulpi_terrain");
+    let dir = tempfile::tempdir().unwrap();
+    let (train, known, new) = (dir.path().join("train"), dir.path().join("known"), dir.path().join("new"));
+    // Held out by whole runs: the last run of each known terrain recorded in several.
+    link_runs(&src, &train, "CONCRETE", 1..=5);
+    link_runs(&src, &train, "DIRT_ROAD", 1..=1);
+    link_runs(&src, &train, "UNPLOUGHED", 1..=4);
+    link_runs(&src, &known, "CONCRETE", 6..=6);
+    link_runs(&src, &known, "UNPLOUGHED", 5..=5);
+    link_runs(&src, &new, "PLOUGHED", 1..=3);
+    let model = dir.path().join("m");
+    let m = model.to_str().unwrap();
+    let spec = |p: &std::path::Path| format!("vulpi:{}", p.display());
+    ok(&[
+        "train",
+        "--data",
+        &spec(&train),
+        "--model",
+        "haptr2-light",
+        "--features",
+        "spectrogram",
+        "--seed",
+        "0",
+        "--latency-calls",
+        "1",
+        "--out",
+        m,
+    ]);
+    let novelty = json(&model.join("model.json"))["novelty"].clone();
+    assert_eq!(novelty["score"], "energy+memory", "{novelty}");
+    assert!(novelty["calibration_samples"].as_u64().unwrap() >= 20, "{novelty}");
+    let threshold = novelty["threshold"].as_f64().unwrap();
+    let predict = |p: &std::path::Path| -> Vec<Value> {
+        ok(&["predict", "--model", m, "--input", &spec(p)]).lines().map(|l| serde_json::from_str(l).unwrap()).collect()
+    };
+    let (known, new) = (predict(&known), predict(&new));
+    let lines: Vec<&Value> = known.iter().chain(&new).collect();
+    let is_new: Vec<bool> = known.iter().map(|_| false).chain(new.iter().map(|_| true)).collect();
+    let field = |key: &str| -> Vec<f64> { lines.iter().map(|l| l[key].as_f64().unwrap_or_else(|| panic!("no `{key}` in {l}"))).collect() };
+    let (score, energy, distance) = (field("novelty"), field("energy"), field("memory_distance"));
+    // The score is the calibration's sum of the two standardised halves, and the rule is exact.
+    let mem = &novelty["memory"];
+    let z = |v: f64, m: &str, s: &str| (v - mem[m].as_f64().unwrap()) / mem[s].as_f64().unwrap();
+    for (i, l) in lines.iter().enumerate() {
+        let want = z(energy[i], "energy_mean", "energy_std") + z(distance[i], "distance_mean", "distance_std");
+        assert!((score[i] - want).abs() <= 1e-4 * want.abs().max(1.0), "window {i}: novelty {} against {want}", score[i]);
+        assert_eq!(l["class"] == "unknown", score[i] > threshold, "window {i}: novelty {} against {threshold}", score[i]);
+    }
+    let (by_score, by_energy, by_distance) = (auroc(&score, &is_new), auroc(&energy, &is_new), auroc(&distance, &is_new));
+    let rate = |want: bool| {
+        let of: Vec<&&Value> = lines.iter().zip(&is_new).filter(|(_, &u)| u == want).map(|(l, _)| l).collect();
+        of.iter().filter(|l| l["class"] == "unknown").count() as f64 / of.len() as f64
+    };
+    let (caught, false_alarms) = (rate(true), rate(false));
+    eprintln!("AUROC: novelty {by_score:.3}, energy alone {by_energy:.3}, memory distance alone {by_distance:.3}; unknown: new {caught:.2}, known {false_alarms:.2}");
+    // Measured: novelty 0.920, energy 0.632, distance 0.941; 0.99 of the new windows unknown.
+    assert!(by_score >= 0.85, "the novelty score hardly tells ploughed ground apart: AUROC {by_score:.3}");
+    assert!(by_score >= by_energy + 0.15, "the memory distance adds little: AUROC {by_score:.3} against the energy's {by_energy:.3}");
+    assert!(caught >= 0.8, "only {caught:.2} of the ploughed windows were called unknown");
+    // The threshold was calibrated on windows of the training runs: other runs of the known
+    // terrains (another day, other ground) raise more false alarms than the 5 % it was set to,
+    // but not most.
+    assert!(false_alarms <= 0.5, "{false_alarms:.2} of the known terrains' held-out runs were called unknown");
 }

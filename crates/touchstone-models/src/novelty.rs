@@ -1,0 +1,179 @@
+//! The second half of a classifier's novelty score (issue 35): how far a window's spectral
+//! signature ([`touchstone_data::signature`]) lies from the exemplar memory's, the training
+//! windows the folder keeps for `adapt`.
+//!
+//! Why two halves: the energy of the logits only sees what the network learnt to tell apart,
+//! and a terrain it never saw that looks to it like a known one (ploughed ground to a model that
+//! knows unploughed) gets a confident, low-energy answer. The distance to the nearest remembered
+//! windows sees the input itself. On the wheeled-robot set, leave one terrain out, the energy
+//! alone told the unseen terrain from held-out known windows with AUROC 0.67–0.76 on average,
+//! the distance alone 0.70–0.75, and their sum (each standardised on the validation split) 0.82
+//! (docs/results/novelty-loco): each catches terrains the other misses.
+
+use crate::adapt::Exemplars;
+use serde::{Deserialize, Serialize};
+use touchstone_data::signature::SignaturePlan;
+use touchstone_data::Signal;
+
+/// Neighbours the distance is taken to (the k-th nearest signature): one stray memory window
+/// near a new terrain does not make it familiar.
+pub const NEIGHBOURS: usize = 3;
+
+/// Validation windows below which the two halves cannot be standardised reliably (a mean and a
+/// spread of a handful of scores): the calibration then uses the energy alone.
+pub const MIN_CALIBRATION_WINDOWS: usize = 20;
+
+/// How the memory distance enters a model's novelty score ([`crate::artifact::Novelty::memory`]):
+/// the score is `(energy − energy_mean) / energy_std + (distance − distance_mean) / distance_std`,
+/// both standardised on the validation windows it was calibrated on.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct MemoryNovelty {
+    /// The distance is to the `neighbours`-th nearest memory window.
+    pub neighbours: usize,
+    /// Mean energy of the calibration windows.
+    pub energy_mean: f32,
+    /// Standard deviation of their energies.
+    pub energy_std: f32,
+    /// Mean memory distance of the calibration windows.
+    pub distance_mean: f32,
+    /// Standard deviation of their distances.
+    pub distance_std: f32,
+    /// The threshold on the energy alone at the same false-alarm rate: what a folder without its
+    /// memory, or a runtime that has only the logits (an exported ONNX graph), compares with.
+    pub energy_threshold: f32,
+}
+
+impl MemoryNovelty {
+    /// The combined score of one window.
+    pub fn combine(&self, energy: f32, distance: f32) -> f32 {
+        (energy - self.energy_mean) / self.energy_std + (distance - self.distance_mean) / self.distance_std
+    }
+
+    /// `field: what was expected` for a calibration that cannot score.
+    pub(crate) fn check(&self) -> std::result::Result<(), String> {
+        let finite = [self.energy_mean, self.distance_mean, self.energy_threshold].iter().all(|v| v.is_finite());
+        let spread = [self.energy_std, self.distance_std].iter().all(|v| v.is_finite() && *v > 0.0);
+        if !finite || !spread || self.neighbours == 0 {
+            return Err(format!(
+                "novelty.memory: neighbours {}, means {} / {}, spreads {} / {}, energy_threshold {}: expected neighbours ≥ 1, finite means and threshold, positive spreads",
+                self.neighbours, self.energy_mean, self.distance_mean, self.energy_std, self.distance_std, self.energy_threshold
+            ));
+        }
+        Ok(())
+    }
+}
+
+/// The memory's signatures, each entry standardised over the memory, for nearest-neighbour
+/// distances. A brute-force scan: a memory holds hundreds of windows of a few hundred entries
+/// (512 × 190 for the terrain set, ~0.1 M multiply-adds per window, a fraction of a forward
+/// pass), below the size where a k-d tree or an approximate index pays for itself.
+#[derive(Debug, Clone)]
+pub struct MemoryIndex {
+    plan: SignaturePlan,
+    mean: Vec<f32>,
+    inv_std: Vec<f32>,
+    rows: Vec<f32>,
+    dim: usize,
+    neighbours: usize,
+}
+
+impl MemoryIndex {
+    /// The index of a memory (`None` for an empty one).
+    pub fn new(memory: &Exemplars, neighbours: usize) -> Option<MemoryIndex> {
+        let plan = SignaturePlan::new();
+        let signatures: Vec<Vec<f32>> = memory.signals.iter().map(|s| plan.signature(s)).collect();
+        let dim = signatures.first()?.len();
+        let n = signatures.len() as f64;
+        let mut mean = vec![0f64; dim];
+        let mut var = vec![0f64; dim];
+        for s in &signatures {
+            for (m, &v) in mean.iter_mut().zip(s) {
+                *m += v as f64 / n;
+            }
+        }
+        for s in &signatures {
+            for ((q, &m), &v) in var.iter_mut().zip(&mean).zip(s) {
+                *q += (v as f64 - m).powi(2) / n;
+            }
+        }
+        // An entry constant over the memory (a silent channel) says nothing about novelty:
+        // weight 0 rather than dividing by a zero spread.
+        let inv_std: Vec<f32> = var.iter().map(|&q| if q > 1e-12 { (1.0 / q.sqrt()) as f32 } else { 0.0 }).collect();
+        let mean: Vec<f32> = mean.into_iter().map(|m| m as f32).collect();
+        let mut rows = Vec::with_capacity(signatures.len() * dim);
+        for s in &signatures {
+            rows.extend(s.iter().zip(&mean).zip(&inv_std).map(|((&v, &m), &w)| (v - m) * w));
+        }
+        Some(MemoryIndex { plan, mean, inv_std, rows, dim, neighbours: neighbours.clamp(1, signatures.len()) })
+    }
+
+    /// Windows in the memory.
+    pub fn len(&self) -> usize {
+        self.rows.len() / self.dim
+    }
+
+    /// Whether the memory is empty (never: [`MemoryIndex::new`] refuses one).
+    pub fn is_empty(&self) -> bool {
+        self.rows.is_empty()
+    }
+
+    /// The neighbour the distance is taken to.
+    pub fn neighbours(&self) -> usize {
+        self.neighbours
+    }
+
+    /// Euclidean distance from a raw window's standardised signature to its
+    /// [`neighbours`](Self::neighbours)-th nearest memory window. `None` for a window of other
+    /// channels than the memory's.
+    pub fn distance(&self, signal: &Signal) -> Option<f32> {
+        let sig = self.plan.signature(signal);
+        if sig.len() != self.dim {
+            return None;
+        }
+        let q: Vec<f32> = sig.iter().zip(&self.mean).zip(&self.inv_std).map(|((&v, &m), &w)| (v - m) * w).collect();
+        // The k smallest squared distances, kept sorted (k is small).
+        let mut best = vec![f32::INFINITY; self.neighbours];
+        for row in self.rows.chunks_exact(self.dim) {
+            let d: f32 = row.iter().zip(&q).map(|(a, b)| (a - b) * (a - b)).sum();
+            if d < best[self.neighbours - 1] {
+                let at = best.partition_point(|&b| b <= d);
+                best.insert(at, d);
+                best.pop();
+            }
+        }
+        Some(best[self.neighbours - 1].sqrt())
+    }
+}
+
+/// The `(energy, memory distance)` of predictions, as [`crate::artifact::Novelty::calibrate`]
+/// takes them (predictions without an energy, of a multi-label model, are left out).
+pub fn calibration_windows(predictions: &[crate::infer::Prediction]) -> Vec<(f32, Option<f32>)> {
+    predictions.iter().filter_map(|p| p.energy.map(|e| (e, p.memory_distance))).collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn tone(period: f64, phase: usize) -> Signal {
+        Signal::new((0..64).map(|i| (std::f64::consts::TAU * (i + phase) as f64 / period).sin() as f32).collect(), 1)
+    }
+
+    #[test]
+    fn a_window_like_the_memory_is_nearer_than_an_unlike_one() {
+        // Memory: slow and fast tones at many phases.
+        let signals: Vec<Signal> = (0..8).flat_map(|p| [tone(16.0, p), tone(4.0, p)]).collect();
+        let labels = (0..16).map(|i| i % 2).collect();
+        let index = MemoryIndex::new(&Exemplars { signals, labels }, NEIGHBOURS).unwrap();
+        assert_eq!((index.len(), index.neighbours()), (16, 3));
+        let near = index.distance(&tone(16.0, 11)).unwrap();
+        let far = index.distance(&tone(6.0, 0)).unwrap();
+        assert!(near < far, "a seen tone at a new phase {near}, an unseen tone {far}");
+        // Another channel count has no distance.
+        assert_eq!(index.distance(&Signal::new(vec![0.0; 128], 2)), None);
+        let calibration =
+            MemoryNovelty { neighbours: 3, energy_mean: 1.0, energy_std: 2.0, distance_mean: 3.0, distance_std: 0.5, energy_threshold: 0.0 };
+        assert_eq!(calibration.combine(5.0, 4.0), 2.0 + 2.0);
+    }
+}
