@@ -4,9 +4,9 @@ trained on the other three; its novelty score must tell the left-out terrain's w
 held-out windows of the known ones. The known terrains are split by 5 s partition (20 % of each
 terrain's partitions held out, seeded), so no partition is both trained on and tested.
 
-Two scores side by side, from the same model: the energy of the logits (what `touchstone
-predict` reports as `novelty`) and one minus the largest softmax probability (the usual
-baseline). The `unknown` rates use the threshold `train` calibrated on its own validation split.
+Scores side by side, from the same model: its novelty score (what `touchstone predict` reports
+as `novelty`: the energy of the logits plus the distance to the exemplar memory), each of those
+two alone, and one minus the largest softmax probability (the usual baseline). The `unknown` rates use the threshold `train` calibrated on its own validation split.
 
     RAYON_NUM_THREADS=1 python docs/results/novelty_loco.py ../shared/data/vulpi_terrain docs/results/novelty-loco
 """
@@ -57,6 +57,9 @@ def main(root, out):
         threshold = clf.model_.novelty_threshold
         x_known, x_new = known.X[test], unseen.X
         energy = np.concatenate([clf.novelty_score(x_known), clf.novelty_score(x_new)])
+        parts = [clf.model_.novelty_parts(x) for x in (x_known, x_new)]
+        energy_alone = np.concatenate([p[0] for p in parts])
+        distance_alone = np.concatenate([p[1] for p in parts])
         msp = 1.0 - np.concatenate([clf.predict_proba(x_known).max(axis=1), clf.predict_proba(x_new).max(axis=1)])
         is_new = np.concatenate([np.zeros(len(x_known), bool), np.ones(len(x_new), bool)])
         row = {
@@ -66,6 +69,9 @@ def main(root, out):
             "known_accuracy": float(np.mean(clf.predict(x_known) == known.y[test])),
             "novelty_auroc": float(roc_auc_score(is_new, energy)),
             "msp_auroc": float(roc_auc_score(is_new, msp)),
+            "energy_auroc": float(roc_auc_score(is_new, energy_alone)),
+            "memory_distance_auroc": float(roc_auc_score(is_new, distance_alone)),
+            "score": clf.model_.manifest()["novelty"]["score"],
             "threshold": float(threshold),
             "unknown_rate_unseen": float(np.mean(energy[is_new] > threshold)),
             "unknown_rate_known": float(np.mean(energy[~is_new] > threshold)),
@@ -73,7 +79,7 @@ def main(root, out):
         }
         print(json.dumps(row), flush=True)
         rows.append(row)
-    mean = {k: float(np.mean([r[k] for r in rows])) for k in ("known_accuracy", "novelty_auroc", "msp_auroc", "unknown_rate_unseen", "unknown_rate_known")}
+    mean = {k: float(np.mean([r[k] for r in rows])) for k in ("known_accuracy", "novelty_auroc", "energy_auroc", "memory_distance_auroc", "msp_auroc", "unknown_rate_unseen", "unknown_rate_known")}
     report = {"rows": rows, "mean": mean, "model": "haptr2-light", "features": "spectrogram", "seed": 0, "cpu": cpu()}
     os.makedirs(out, exist_ok=True)
     with open(os.path.join(out, "report.json"), "w") as f:
@@ -85,15 +91,22 @@ def main(root, out):
         "`RAYON_NUM_THREADS=1 python docs/results/novelty_loco.py ../shared/data/vulpi_terrain docs/results/novelty-loco`",
         f"(training times on {cpu()}).",
         "",
-        "| left out | known accuracy | AUROC energy | AUROC 1 − max p | unknown: new | unknown: known | train s |",
-        "|---|---|---|---|---|---|---|",
+        "| left out | known accuracy | AUROC novelty score | AUROC energy alone | AUROC memory distance alone | AUROC 1 − max p | unknown: new | unknown: known | train s |",
+        "|---|---|---|---|---|---|---|---|---|",
     ]
     for r in rows + [dict(mean, **{"class": "**mean**", "train_s": ""})]:
         lines.append(
-            f"| {r['class']} | {r['known_accuracy']:.3f} | {r['novelty_auroc']:.3f} | {r['msp_auroc']:.3f} | "
+            f"| {r['class']} | {r['known_accuracy']:.3f} | {r['novelty_auroc']:.3f} | {r['energy_auroc']:.3f} | "
+            f"{r['memory_distance_auroc']:.3f} | {r['msp_auroc']:.3f} | "
             f"{r['unknown_rate_unseen']:.2f} | {r['unknown_rate_known']:.2f} | {r['train_s']} |"
         )
     lines += [
+        "",
+        "The novelty score is `energy+memory` (model.json's `novelty.score`): the energy of the logits",
+        "plus the distance of the window's spectral signature to the third nearest window of the",
+        "exemplar memory, each standardised on the validation split. The energy only sees what the",
+        "network learnt to tell apart; the distance sees the input: each catches terrains the other",
+        "misses, and their sum beats both on average.",
         "",
         "The estimator's `fit(X, y)` receives no partitions, so the validation windows its threshold is",
         "calibrated on share partitions (overlapping windows) with its training windows: their scores",

@@ -166,6 +166,19 @@ impl Model {
         Ok(scores.into_pyarray(py))
     }
 
+    /// The two parts of the novelty score, `(energy, memory_distance)`, each `(n_cases,)`: the
+    /// energy of the logits and the distance to the exemplar memory (NaN for a model whose folder
+    /// has no memory). A single-label deep classifier's only.
+    fn novelty_parts<'py>(&self, py: Python<'py>, x: &Bound<'py, PyAny>) -> PyResult<(Bound<'py, PyArray1<f32>>, Bound<'py, PyArray1<f32>>)> {
+        let signals = signals(x)?;
+        let m = &self.inner;
+        let preds = py.detach(|| m.predict(&signals)).map_err(value_error)?;
+        let energy: Option<Vec<f32>> = preds.iter().map(|p| p.energy).collect();
+        let energy = energy.ok_or_else(|| PyValueError::new_err(format!("{}: novelty scores are a single-label deep classifier's", m.name())))?;
+        let distance: Vec<f32> = preds.iter().map(|p| p.memory_distance.unwrap_or(f32::NAN)).collect();
+        Ok((energy.into_pyarray(py), distance.into_pyarray(py)))
+    }
+
     /// The novelty threshold calibrated at training (on the validation split, to a 5 %
     /// false-alarm rate); `None` for a model without one.
     #[getter]

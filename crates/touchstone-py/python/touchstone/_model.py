@@ -69,6 +69,13 @@ class TrainedModel:
         split to a 5 % false-alarm rate) `touchstone predict` calls a case `unknown`."""
         return self.native.novelty_score(as_series(X))
 
+    def novelty_parts(self, X):
+        """The two parts of `novelty_score`: `(energy, memory_distance)`, each `(n_cases,)`: the
+        energy of the logits and the distance of each case's spectral signature to the exemplar
+        memory (NaN without the memory). The score is their sum, each standardised on the
+        validation split (`manifest()["novelty"]["memory"]`), or the energy alone."""
+        return self.native.novelty_parts(as_series(X))
+
     @property
     def novelty_threshold(self):
         """The calibrated novelty threshold, or `None` (a regressor, a multi-label or classical
