@@ -228,7 +228,10 @@ pub struct AdaptOptions {
     /// Peak learning rate (default: twice the base model's: a new class must move the encoder).
     pub lr: Option<f64>,
     /// Strength λ of the pull toward the base model's weights (the gradient of λ/2 ‖θ − θ_base‖²,
-    /// L2-SP): what keeps the known classes when few of their windows are replayed (0: none).
+    /// L2-SP), for keeping the known classes when few of their windows are replayed. Default 0:
+    /// on the wheeled-robot set (leave one terrain out, a minute of driving, 128 replayed windows
+    /// per class) λ = 0.1 gave new-class accuracy 0.810 and a 6.0-point drop on the known ones, λ = 0
+    /// 0.891 and 4.9 (λ = 1: 0.814 and 15.8): the replay alone keeps them better than the pull.
     pub anchor: f32,
     /// Fraction of the new data's recordings held out to validate and to recalibrate the novelty
     /// threshold (0: train on all of it and keep the base threshold).
@@ -241,7 +244,7 @@ pub struct AdaptOptions {
 
 impl Default for AdaptOptions {
     fn default() -> Self {
-        AdaptOptions { epochs: None, seed: 42, lr: None, anchor: 0.1, val_fraction: 0.15, data_spec: String::new(), show_progress: false }
+        AdaptOptions { epochs: None, seed: 42, lr: None, anchor: 0.0, val_fraction: 0.15, data_spec: String::new(), show_progress: false }
     }
 }
 
