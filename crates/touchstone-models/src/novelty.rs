@@ -135,7 +135,7 @@ impl MemoryIndex {
         // The k smallest squared distances, kept sorted (k is small).
         let mut best = vec![f32::INFINITY; self.neighbours];
         for row in self.rows.chunks_exact(self.dim) {
-            let d: f32 = row.iter().zip(&q).map(|(a, b)| (a - b) * (a - b)).sum();
+            let d = squared_distance(row, &q);
             if d < best[self.neighbours - 1] {
                 let at = best.partition_point(|&b| b <= d);
                 best.insert(at, d);
@@ -144,6 +144,23 @@ impl MemoryIndex {
         }
         Some(best[self.neighbours - 1].sqrt())
     }
+}
+
+/// ‖a − b‖² in LANES independent partial sums: a plain f32 sum is one dependency chain the
+/// compiler may not reorder (3× the forward pass of a terrain model per window, measured); these
+/// vectorise. Fixed order, so the same bits on every call.
+fn squared_distance(a: &[f32], b: &[f32]) -> f32 {
+    const LANES: usize = 16;
+    let mut acc = [0f32; LANES];
+    let (ca, cb) = (a.chunks_exact(LANES), b.chunks_exact(LANES));
+    let tail: f32 = ca.remainder().iter().zip(cb.remainder()).map(|(x, y)| (x - y) * (x - y)).sum();
+    for (x, y) in ca.zip(cb) {
+        for l in 0..LANES {
+            let d = x[l] - y[l];
+            acc[l] += d * d;
+        }
+    }
+    acc.iter().sum::<f32>() + tail
 }
 
 /// The `(energy, memory distance)` of predictions, as [`crate::artifact::Novelty::calibrate`]
