@@ -10,7 +10,8 @@ most half of them, drawn as the CV draws its groups (seeded), and is tested on t
 partition is both adapted on and tested. A harder variant beside it (`first_minute`): the first
 partitions in recording order, as a robot that has just driven onto the terrain would have. Beside it, the baseline: retraining from scratch on the
 known training partitions plus the adaptation partitions. The curve adapts on the first 10, 20,
-50, 100 and all adaptation windows.
+50, 100 and all adaptation windows. Last, the exemplar memory's size (`exemplars` 64 to 512
+windows per class) against what adaptation keeps and the base's novelty score.
 
     docs/results/regenerate.sh adapt
     (= RAYON_NUM_THREADS=1 python docs/results/adapt_loco.py ../shared/data/vulpi_terrain docs/results/adapt)
@@ -34,6 +35,7 @@ SEED = 0
 PARTITION_S = 5.0
 MAX_ADAPT_S = 60.0
 CURVE = (10, 20, 50, 100, None)
+MEMORY_SIZES = (64, 128, 256, 512)
 
 
 def natural(s):
@@ -49,24 +51,61 @@ def accuracy(clf, X, y):
     return float(np.mean(clf.predict(X) == y)) if len(y) else float("nan")
 
 
-def main(root, out):
+def split(root, terrains, left):
+    """The known terrains, the left-out one, the known test mask (20 % of each terrain's
+    partitions), and the left-out terrain's first-minute and adaptation masks."""
     global MODALITIES
+    known = vulpi(root, [c for c in terrains if c != left])
+    unseen = vulpi(root, [left])
+    MODALITIES = ",".join(f"{m}:{c[0]}-{c[-1]}" for m, c in known.modalities)
+    rng = np.random.default_rng(SEED)
+    test = np.zeros(len(known), dtype=bool)
+    for c in known.class_names:
+        parts = np.unique(known.groups[known.y == c])
+        held = rng.choice(parts, size=max(1, round(0.2 * len(parts))), replace=False)
+        test |= (known.y == c) & np.isin(known.groups, held)
+    parts = sorted(np.unique(unseen.groups), key=natural)
+    n_adapt = min(int(MAX_ADAPT_S // PARTITION_S), len(parts) // 2)
+    first = np.isin(unseen.groups, parts[:n_adapt])
+    adapt_mask = np.isin(unseen.groups, np.random.default_rng(SEED).choice(parts, size=n_adapt, replace=False))
+    return known, unseen, test, first, adapt_mask
+
+
+def memory_sweep(root, terrains, sizes):
+    """The exemplar memory's size (`exemplars`, windows per class) against what adaptation keeps
+    and the novelty score: each left-out terrain, default adaptation options."""
+    out = []
+    for size in sizes:
+        per = []
+        for left in terrains:
+            known, unseen, test, _, adapt_mask = split(root, terrains, left)
+            Xk, yk = known.X[test], known.y[test]
+            base = ts.HaptrClassifier(variant="haptr2", modalities=MODALITIES, features="spectrogram", random_state=SEED, exemplars=size)
+            base.fit(known.X[~test], known.y[~test], groups=known.groups[~test])
+            score = np.concatenate([base.novelty_score(Xk), base.novelty_score(unseen.X)])
+            is_new = np.concatenate([np.zeros(len(Xk), bool), np.ones(len(unseen.X), bool)])
+            before = accuracy(base, Xk, yk)
+            adapted = copy.deepcopy(base).partial_fit(unseen.X[adapt_mask], unseen.y[adapt_mask], groups=unseen.groups[adapt_mask])
+            per.append({
+                "class": left,
+                "new_class_accuracy": accuracy(adapted, unseen.X[~adapt_mask], unseen.y[~adapt_mask]),
+                "old_accuracy_drop": before - accuracy(adapted, Xk, yk),
+                "novelty_auroc": float(roc_auc_score(is_new, score)),
+                "adapt_s": adapted.model_.manifest()["adaptations"][-1]["adapt_s"],
+                "memory_bytes": base.model_.manifest()["exemplars"]["bytes"],
+            })
+        row = {"per_class": size, **{k: float(np.mean([r[k] for r in per])) for k in per[0] if k != "class"}, "rows": per}
+        print(json.dumps({k: v for k, v in row.items() if k != "rows"}), flush=True)
+        out.append(row)
+    return out
+
+
+def main(root, out):
     terrains = sorted(c for c in os.listdir(root) if os.path.isdir(os.path.join(root, c)))
     rows, curves, firsts = [], {}, []
     for left in terrains:
-        known = vulpi(root, [c for c in terrains if c != left])
-        unseen = vulpi(root, [left])
-        MODALITIES = ",".join(f"{m}:{c[0]}-{c[-1]}" for m, c in known.modalities)
-        rng = np.random.default_rng(SEED)
-        test = np.zeros(len(known), dtype=bool)
-        for c in known.class_names:
-            parts = np.unique(known.groups[known.y == c])
-            held = rng.choice(parts, size=max(1, round(0.2 * len(parts))), replace=False)
-            test |= (known.y == c) & np.isin(known.groups, held)
-        parts = sorted(np.unique(unseen.groups), key=natural)
-        n_adapt = min(int(MAX_ADAPT_S // PARTITION_S), len(parts) // 2)
-        first = np.isin(unseen.groups, parts[:n_adapt])
-        adapt_mask = np.isin(unseen.groups, np.random.default_rng(SEED).choice(parts, size=n_adapt, replace=False))
+        known, unseen, test, first, adapt_mask = split(root, terrains, left)
+        n_adapt = len(np.unique(unseen.groups[adapt_mask]))
         Xa, ya, ga = unseen.X[adapt_mask], unseen.y[adapt_mask], unseen.groups[adapt_mask]
         Xn, yn = unseen.X[~adapt_mask], unseen.y[~adapt_mask]
         Xk, yk = known.X[test], known.y[test]
@@ -143,6 +182,7 @@ def main(root, out):
         "mean": mean,
         "first_minute": {"rows": firsts, "mean": first_mean},
         "curves": curves,
+        "memory_sweep": memory_sweep(root, terrains, MEMORY_SIZES),
         "model": "haptr2-light",
         "features": "spectrogram",
         "seed": SEED,
@@ -189,7 +229,27 @@ def main(root, out):
     ]
     for r in firsts + [dict(first_mean, **{"class": "**mean**", "adapt_windows": ""})]:
         lines.append(f"| {r['class']} | {r['adapt_windows']} | {r['adapt_s']:.2f} | {r['new_class_accuracy']:.3f} | {r['old_accuracy_after']:.3f} |")
-    lines += ["", "![accuracy against adaptation windows](accuracy-vs-windows.png)", ""]
+    lines += [
+        "",
+        "The exemplar memory's size (`train --exemplars N`, windows per class; 128 by default) against",
+        "what adaptation keeps and the base's novelty score, each left-out terrain, default options:",
+        "",
+        "| windows per class | memory (MB) | new-class acc | known-class drop (points) | novelty AUROC | adapt s |",
+        "|---|---|---|---|---|---|",
+    ]
+    for r in report["memory_sweep"]:
+        lines.append(
+            f"| {r['per_class']} | {r['memory_bytes'] / 1e6:.1f} | {r['new_class_accuracy']:.3f} | {100 * r['old_accuracy_drop']:.1f} | "
+            f"{r['novelty_auroc']:.3f} | {r['adapt_s']:.2f} |"
+        )
+    lines += [
+        "",
+        "A larger memory forgets less, and costs folder size and, per prediction, the novelty",
+        "score's distance to every memory window (a brute-force scan).",
+        "",
+        "![accuracy against adaptation windows](accuracy-vs-windows.png)",
+        "",
+    ]
     with open(os.path.join(out, "README.md"), "w") as f:
         f.write("\n".join(lines) + "\n")
 
