@@ -78,6 +78,9 @@ pub fn bench(o: &BenchOptions) -> Result<Vec<String>> {
         let (t, c) = parse_shape(shape.context("a classical method needs --shape TxC (e.g. 160x6)")?)?;
         return bench_classic(model, t, c, classes, train_n, 7, json_out.as_deref());
     }
+    // What the novelty score adds to a prediction of a folder with its exemplar memory: the
+    // window's signature and its distance to every memory window (median µs, one window).
+    let mut memory_distance_us = None;
     let (name, cfg, net, t, c, device, streams, load_ms) = if dir.is_dir() {
         let loading = Instant::now();
         let loaded = AnyModel::load(dir)?;
@@ -86,6 +89,18 @@ pub fn bench(o: &BenchOptions) -> Result<Vec<String>> {
             AnyModel::Deep(m) => m,
             AnyModel::Classical(m) => return bench_folder(&m, dir, load_ms, calls, json_out.as_deref()),
         };
+        if let (Some(index), Some(memory)) = (m.memory_index(), m.exemplars.as_ref()) {
+            let window = &memory.signals[0];
+            let mut times: Vec<f64> = (0..calls.clamp(11, 2000))
+                .map(|_| {
+                    let start = Instant::now();
+                    std::hint::black_box(index.distance(std::hint::black_box(window)));
+                    start.elapsed().as_secs_f64() * 1e6
+                })
+                .collect();
+            times.sort_by(f64::total_cmp);
+            memory_distance_us = Some((times[times.len() / 2], index.len()));
+        }
         // The network's own input: after the front-end, when the model has one.
         let (t, c) = m.net_input();
         let streams = m.stream_shapes();
@@ -121,7 +136,8 @@ pub fn bench(o: &BenchOptions) -> Result<Vec<String>> {
     };
     lines.push(format!("model        {name} ({t}x{c}, {params} params, {} thread(s))", rayon::current_num_threads()));
     if let Some(ms) = load_ms {
-        lines.push(format!("folder       {} bytes, loaded (checked and decoded) in {ms:.1} ms", folder_bytes(dir)));
+        let memory = std::fs::metadata(dir.join(touchstone_models::adapt::EXEMPLARS)).map(|m| format!(" + {} bytes of exemplar memory", m.len()));
+        lines.push(format!("folder       {} bytes{}, loaded (checked and decoded) in {ms:.1} ms", folder_bytes(dir), memory.unwrap_or_default()));
     }
     lines.push(format!(
         "latency      median {:.1} µs, p99 {:.1} µs (1 sample, {calls} calls, {path} path{})",
@@ -130,6 +146,9 @@ pub fn bench(o: &BenchOptions) -> Result<Vec<String>> {
         instruction_set.map(|k| format!(", {k} kernels")).unwrap_or_default()
     ));
     lines.push(format!("throughput   {thr:.0} samples/s (batch 256, {path} path)"));
+    if let Some((us, windows)) = memory_distance_us {
+        lines.push(format!("novelty      + median {us:.1} µs per prediction for the exemplar memory's distance ({windows} windows)"));
+    }
     if path == "fast" {
         lines.push(format!(
             "burn         median {:.1} µs, p99 {:.1} µs ({burn_calls} calls), {burn_thr:.0} samples/s (batch 256)",
@@ -206,6 +225,12 @@ pub fn bench(o: &BenchOptions) -> Result<Vec<String>> {
             "calls": calls,
             "load_ms": load_ms,
             "folder_bytes": load_ms.map(|_| folder_bytes(dir)),
+            // A folder with its exemplar memory: what the novelty score's memory distance adds
+            // to each prediction beside `latency_us` (median µs) and the windows it scans.
+            "memory_distance_us": memory_distance_us.map(|(us, _)| us),
+            "memory_windows": memory_distance_us.map(|(_, n)| n),
+            // The memory's file, beside `folder_bytes` (what predicting needs).
+            "memory_bytes": std::fs::metadata(dir.join(touchstone_models::adapt::EXEMPLARS)).ok().map(|m| m.len()),
             // The engine a training of this model takes by default.
             "train_samples_per_s": train_thr.map(|(burn, fast)| fast.unwrap_or(burn)),
             "train_batch": train_batch,

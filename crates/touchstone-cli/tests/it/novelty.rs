@@ -189,4 +189,12 @@ fn a_terrain_the_network_takes_for_a_known_one_is_caught_by_the_memory_distance(
     // terrains (another day, other ground) raise more false alarms than the 5 % it was set to,
     // but not most.
     assert!(false_alarms <= 0.5, "{false_alarms:.2} of the known terrains' held-out runs were called unknown");
+    // `bench` says what the memory distance adds to a prediction, over the whole memory.
+    let bench = dir.path().join("bench.json");
+    ok(&["bench", "--model", m, "--calls", "20", "--json", bench.to_str().unwrap()]);
+    let b = json(&bench);
+    assert_eq!(b["memory_windows"], json(&model.join("model.json"))["exemplars"]["windows"], "{b}");
+    let us = b["memory_distance_us"].as_f64().unwrap();
+    assert!(us.is_finite() && us > 0.0, "memory distance {us} µs");
+    assert_eq!(b["memory_bytes"], json(&model.join("model.json"))["exemplars"]["bytes"], "{b}");
 }

@@ -247,8 +247,9 @@ class _DeepClassifier(ClassifierMixin, _Deep):
         return self.classes_[k]
 
     def novelty_score(self, X):
-        """Novelty scores `(n_cases,)` (the energy of the logits: higher is less like the training
-        classes); `self.model_.novelty_threshold` is the calibrated threshold."""
+        """Novelty scores `(n_cases,)` (higher is less like the training classes: the energy of the
+        logits plus the distance to the exemplar memory, `self.model_.novelty_parts`);
+        `self.model_.novelty_threshold` is the calibrated threshold."""
         return self.model_.novelty_score(self._series(X)).astype(np.float64)
 
 
