@@ -42,7 +42,7 @@ pub struct Prediction {
     #[serde(skip_serializing_if = "Option::is_none")]
     pub energy: Option<f32>,
     /// The window's distance to the exemplar memory ([`crate::novelty::MemoryIndex`]), for a
-    /// model whose folder has its memory.
+    /// model whose folder has its memory and whose calibration uses it.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub memory_distance: Option<f32>,
 }
@@ -298,6 +298,13 @@ impl TrainedModel {
             .as_ref()
     }
 
+    /// Whether predictions measure the memory distance: when the calibration uses it, and while
+    /// there is no calibration yet (`train` calibrates on it); an energy-only calibration skips
+    /// the scan.
+    fn scores_memory(&self) -> bool {
+        self.manifest.novelty.as_ref().is_none_or(|n| n.memory.is_some())
+    }
+
     /// Probabilities (softmax, or per-label sigmoid) and the class or label set of raw outputs;
     /// `raw`, the window as a caller sent it, gives the memory distance of the novelty score.
     fn prediction(&self, logits: &[f32], modality_weights: Option<Vec<Vec<f32>>>, raw: Option<&Signal>) -> Prediction {
@@ -314,7 +321,7 @@ impl TrainedModel {
         let k = argmax(&p);
         let energy = (!multi).then(|| crate::artifact::Novelty::energy(logits));
         let memory_distance = match (energy, raw) {
-            (Some(_), Some(raw)) => self.memory_index().and_then(|m| m.distance(raw)),
+            (Some(_), Some(raw)) if self.scores_memory() => self.memory_index().and_then(|m| m.distance(raw)),
             _ => None,
         };
         let (novelty, unknown) = match (energy, &self.manifest.novelty) {
@@ -658,7 +665,7 @@ impl<M: std::borrow::Borrow<AnyModel>> WindowClassifier<M> {
         // With a front-end, the ring holds raw rows: the window goes through the same front-end
         // and standardiser calls as an offline sample.
         let raw_ring = match any {
-            AnyModel::Deep(m) if m.manifest.features.is_none() && m.memory_index().is_some() => vec![0.0; n],
+            AnyModel::Deep(m) if m.manifest.features.is_none() && m.scores_memory() && m.memory_index().is_some() => vec![0.0; n],
             _ => Vec::new(),
         };
         Ok(WindowClassifier { owner, fast, ring: vec![0.0; n], raw_ring, next: 0, filled: 0, window: vec![0.0; n], weights: Vec::new() })
