@@ -457,13 +457,19 @@ d, cpu = pathlib.Path(sys.argv[1]), sys.argv[2]
 print("# Classical model folders beside HAPTR2-Light\n")
 print(f"`docs/results/regenerate.sh classical-folders` on {cpu}, one thread: 800 training windows of")
 print("simulated foot-terrain force/torque (160 x 6), `touchstone bench --model DIR --calls 1000`.\n")
-print("| model | folder | load | latency median / p99 | batch-256 throughput |")
-print("|---|---|---|---|---|")
+print("| model | folder | exemplar memory | load | latency median / p99 | + novelty's memory distance | batch-256 throughput |")
+print("|---|---|---|---|---|---|---|")
 for m in ["rocket", "rocket-per-channel", "minirocket", "minirocket-softmax", "knn-dtw", "1nn-dtw", "knn-dtw-band", "haptr2-light"]:
     b = json.loads((d / f"{m}.json").read_text())
     kib = b["folder_bytes"] / 1024
     lat = b["latency_us"]
-    print(f"| `{m}` | {kib:,.0f} KiB | {b['load_ms']:.1f} ms | {lat['median']:,.0f} / {lat['p99']:,.0f} µs | {b['throughput_per_s']:,.0f} /s |")
+    memory = f"{b['memory_bytes'] / 1024:,.0f} KiB" if b.get("memory_bytes") else "none"
+    novelty = f"{b['memory_distance_us']:,.0f} µs" if b.get("memory_distance_us") else "—"
+    print(f"| `{m}` | {kib:,.0f} KiB | {memory} | {b['load_ms']:.1f} ms | {lat['median']:,.0f} / {lat['p99']:,.0f} µs | {novelty} | {b['throughput_per_s']:,.0f} /s |")
+print("\n`folder` is what predicting needs (`model.json` and the weights). The exemplar memory")
+print("(`exemplars.safetensors`, 128 windows per class) serves `adapt` and the novelty score, whose memory")
+print("distance adds the time in its column to each prediction; a folder copied without it scores novelty")
+print("by the energy alone.")
 PY
 fi
 
