@@ -19,7 +19,7 @@ pub const BINS: usize = SEGMENT / 2 + 1;
 /// Entries per channel: the bins, the mean and the log standard deviation.
 pub const PER_CHANNEL: usize = BINS + 2;
 
-/// Keeps the log of a silent channel's power and spread finite.
+/// Keeps the log of a silent channel's power finite.
 const FLOOR: f64 = 1e-12;
 
 /// The transform and the taper, planned once for many windows.
@@ -62,6 +62,8 @@ impl SignaturePlan {
         let starts: Vec<usize> = if t < SEGMENT { vec![0] } else { (0..=t - SEGMENT).step_by(SEGMENT / 2).collect() };
         let mut out = Vec::with_capacity(Self::len(channels));
         let mut power = [0f64; BINS];
+        // Each channel's mean and spread over the window (a constant channel's spread is 1).
+        let moments = crate::transform::Standardizer::fit_signals(std::iter::once(signal), channels);
         for c in 0..channels {
             power.fill(0.0);
             for &start in &starts {
@@ -77,10 +79,8 @@ impl SignaturePlan {
                 }
             }
             out.extend(power.iter().map(|&p| (p / starts.len() as f64 + FLOOR).ln() as f32));
-            let mean = (0..t).map(|i| signal.at(i, c) as f64).sum::<f64>() / t.max(1) as f64;
-            let var = (0..t).map(|i| (signal.at(i, c) as f64 - mean).powi(2)).sum::<f64>() / t.max(1) as f64;
-            out.push(mean as f32);
-            out.push((var.sqrt() + FLOOR).ln() as f32);
+            out.push(moments.mean[c]);
+            out.push(moments.std[c].ln());
         }
         out
     }

@@ -91,15 +91,10 @@ pub fn bench(o: &BenchOptions) -> Result<Vec<String>> {
         };
         if let (Some(index), Some(memory)) = (m.memory_index(), m.exemplars.as_ref()) {
             let window = &memory.signals[0];
-            let mut times: Vec<f64> = (0..calls.clamp(11, 2000))
-                .map(|_| {
-                    let start = Instant::now();
-                    std::hint::black_box(index.distance(std::hint::black_box(window)));
-                    start.elapsed().as_secs_f64() * 1e6
-                })
-                .collect();
-            times.sort_by(f64::total_cmp);
-            memory_distance_us = Some((times[times.len() / 2], index.len()));
+            let lat = touchstone_data::timing::time_calls(calls.clamp(11, 2000), 10, || {
+                std::hint::black_box(index.distance(std::hint::black_box(window)));
+            });
+            memory_distance_us = Some((lat.median, index.len()));
         }
         // The network's own input: after the front-end, when the model has one.
         let (t, c) = m.net_input();

@@ -539,7 +539,7 @@ pub fn adapt(base: &TrainedModel, new: &Dataset, o: &AdaptOptions) -> Result<Ada
     // memory's windows (the scale of the logits changes as the head trains on).
     let rate = m.novelty.as_ref().map_or(Novelty::DEFAULT_FALSE_ALARM_RATE, |n| n.false_alarm_rate);
     if val_part.len() >= MIN_CALIBRATION_WINDOWS {
-        let windows = crate::novelty::calibration_windows(&model.predict_samples(&val_part.samples)?);
+        let windows = model.calibration_windows(&val_part.samples)?;
         model.manifest.novelty = Novelty::calibrate_windows(&windows, rate).or(model.manifest.novelty);
     } else if let Some(n) = &m.novelty {
         let replayed = &training.samples[..exemplars.labels.len()];

@@ -142,17 +142,18 @@ impl Novelty {
         let Some(distances) = distances.filter(|d| d.len() >= crate::novelty::MIN_CALIBRATION_WINDOWS) else {
             return Some(energy_only);
         };
-        let (em, es) = mean_std(&energies);
-        let (dm, ds) = mean_std(&distances);
+        // Both parts standardised over the windows: each window one step of two channels.
+        let pairs = touchstone_data::Signal::new(energies.iter().zip(&distances).flat_map(|(&e, &d)| [e, d]).collect(), 2);
+        let st = touchstone_data::transform::Standardizer::fit_signals(std::iter::once(&pairs), 2);
         let memory = crate::novelty::MemoryNovelty {
             neighbours: crate::novelty::NEIGHBOURS,
-            energy_mean: em,
-            energy_std: es,
-            distance_mean: dm,
-            distance_std: ds,
+            energy_mean: st.mean[0],
+            energy_std: st.std[0],
+            distance_mean: st.mean[1],
+            distance_std: st.std[1],
             energy_threshold,
         };
-        // Too few or identical windows to standardise on: the energy alone.
+        // Non-finite windows: the energy alone.
         if memory.check().is_err() {
             return Some(energy_only);
         }
@@ -192,14 +193,6 @@ fn quantile_threshold(mut scores: Vec<f32>, rate: f64) -> Option<f32> {
     let n = scores.len();
     let rank = (((1.0 - rate) * n as f64).ceil() as usize).clamp(1, n);
     Some(scores[rank - 1])
-}
-
-/// Mean and (population) standard deviation, in f64.
-fn mean_std(v: &[f32]) -> (f32, f32) {
-    let n = v.len().max(1) as f64;
-    let mean = v.iter().map(|&x| x as f64).sum::<f64>() / n;
-    let var = v.iter().map(|&x| (x as f64 - mean).powi(2)).sum::<f64>() / n;
-    (mean as f32, var.sqrt() as f32)
 }
 
 /// The front-end a model applies to each raw signal, and the raw window it was trained on.

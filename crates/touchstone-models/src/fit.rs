@@ -221,7 +221,7 @@ pub fn fit(raw: &Dataset, opts: &FitOptions, checkpoint_dir: Option<&Path>) -> R
     // raw samples, through the same path predict takes).
     if ds.task == TaskKind::Classification && !split.test.is_empty() {
         let held_out = raw.subset(&split.test);
-        let windows = crate::novelty::calibration_windows(&model.predict_samples(&held_out.samples)?);
+        let windows = model.calibration_windows(&held_out.samples)?;
         model.manifest.novelty = Novelty::calibrate_windows(&windows, Novelty::DEFAULT_FALSE_ALARM_RATE);
     }
     Ok(model)

@@ -298,6 +298,19 @@ impl TrainedModel {
             .as_ref()
     }
 
+    /// The `(energy, memory distance)` of each sample, as [`crate::artifact::Novelty::calibrate_windows`]
+    /// takes them: the distance whenever the folder has its memory, whatever the current
+    /// calibration (adapt recalibrates a model that may have been calibrated on the energy alone).
+    pub fn calibration_windows(&self, samples: &[Sample]) -> Result<Vec<(f32, Option<f32>)>> {
+        let memory = self.memory_index();
+        Ok(self
+            .predict_samples(samples)?
+            .into_iter()
+            .zip(samples)
+            .filter_map(|(p, s)| p.energy.map(|e| (e, p.memory_distance.or_else(|| memory.and_then(|m| m.distance(&s.signal))))))
+            .collect())
+    }
+
     /// Whether predictions measure the memory distance: when the calibration uses it, and while
     /// there is no calibration yet (`train` calibrates on it); an energy-only calibration skips
     /// the scan.
