@@ -219,7 +219,23 @@ pub(super) fn attn_bwd<const FMA: bool, const W: usize, const DK: usize>(
             }
             let (lq, dq_sum) = (*lanes_w::<W>(lse, h * tp + q0), *lanes_w::<W>(dsum, q0));
             let mut dq = [[0f32; W]; DK];
-            for (j, row) in kv.chunks_exact(2 * DK).enumerate() {
+            // AVX2 (W = 8) runs this pass from intrinsics, every other set from the loop below.
+            let intrinsics = cfg!(target_arch = "x86_64") && W == 8;
+            #[cfg(target_arch = "x86_64")]
+            if intrinsics {
+                let bits = &drop[if mask.on { (h * (tp / W) + q0 / W) * valid..(h * (tp / W) + q0 / W + 1) * valid } else { 0..0 }];
+                let (ds_out, pm_out) = (&mut dss[q0 * valid..(q0 + W) * valid], &mut pms[q0 * valid..(q0 + W) * valid]);
+                let pass = QueryPass { kv, q: q.as_flattened(), dout: dout.as_flattened(), lse: &lq, dsum: &dq_sum };
+                // SAFETY: W = 8 runs only in the AVX2 kernel set (see `train_kernel_set!`).
+                unsafe {
+                    if mask.on {
+                        query_pass_avx2::<DK, true>(&pass, bits, mask.scale, ds_out, pm_out, dq.as_flattened_mut())
+                    } else {
+                        query_pass_avx2::<DK, false>(&pass, bits, mask.scale, ds_out, pm_out, dq.as_flattened_mut())
+                    }
+                };
+            }
+            for (j, row) in kv.chunks_exact(2 * DK).enumerate().take(if intrinsics { 0 } else { valid }) {
                 let (mut s, mut dp) = ([0f32; W], [0f32; W]);
                 for f in 0..DK {
                     for l in 0..W {
@@ -269,6 +285,90 @@ pub(super) fn attn_bwd<const FMA: bool, const W: usize, const DK: usize>(
     }
 }
 
+/// One query block's inputs to the backward pass over the keys: the head's keys and values
+/// `[valid][2 DK]`, the block's scaled queries and dO `[DK][W]`, its log-sum-exps and D `[W]`.
+pub(super) struct QueryPass<'a> {
+    kv: &'a [f32],
+    q: &'a [f32],
+    dout: &'a [f32],
+    lse: &'a [f32],
+    dsum: &'a [f32],
+}
+
+/// The backward pass over the keys for one block of 8 queries on AVX2, written with
+/// intrinsics: dS and the dropped weights stored block-major, dQ (before the scale) into
+/// `dq` `[DK][8]`. The same operations in the same order as the portable loop in
+/// [`attn_bwd`], so the same bits; compiled from that loop, every key paid two bounds checks,
+/// a test of the mask and four broadcasts of the keys twice, and the pass was instruction-bound.
+/// `bits`: the kept weights of each key (`MASKED` only).
+///
+/// # Safety
+/// The CPU must have AVX2 and FMA; the slice lengths are asserted.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+unsafe fn query_pass_avx2<const DK: usize, const MASKED: bool>(
+    pass: &QueryPass,
+    bits: &[u16],
+    keep_scale: f32,
+    dss: &mut [f32],
+    pms: &mut [f32],
+    dq: &mut [f32],
+) {
+    use std::arch::x86_64::*;
+    let valid = pass.kv.len() / (2 * DK);
+    assert!(
+        pass.q.len() == DK * 8
+            && pass.dout.len() == DK * 8
+            && pass.lse.len() == 8
+            && pass.dsum.len() == 8
+            && dq.len() == DK * 8
+            && dss.len() >= valid * 8
+            && pms.len() >= valid * 8
+            && (!MASKED || bits.len() >= valid)
+    );
+    let q: [__m256; DK] = std::array::from_fn(|f| _mm256_loadu_ps(pass.q.as_ptr().add(f * 8)));
+    let dout: [__m256; DK] = std::array::from_fn(|f| _mm256_loadu_ps(pass.dout.as_ptr().add(f * 8)));
+    let (lse, dsum) = (_mm256_loadu_ps(pass.lse.as_ptr()), _mm256_loadu_ps(pass.dsum.as_ptr()));
+    // exp2_neg's clamp and exp2_near's rounding constant and polynomial.
+    let (floor, magic) = (_mm256_set1_ps(-126.0), _mm256_set1_ps(12_582_912.0));
+    let poly = crate::EXP2_POLY.map(|c| _mm256_set1_ps(c));
+    let (lane_bits, keep) = (_mm256_setr_epi32(1, 2, 4, 8, 16, 32, 64, 128), _mm256_set1_ps(keep_scale));
+    let mut acc = [_mm256_setzero_ps(); DK];
+    let (kv, ds_out, pm_out) = (pass.kv.as_ptr(), dss.as_mut_ptr(), pms.as_mut_ptr());
+    for j in 0..valid {
+        let row = kv.add(j * 2 * DK);
+        let key: [__m256; DK] = std::array::from_fn(|f| _mm256_broadcast_ss(&*row.add(f)));
+        let (mut s, mut dp) = (_mm256_setzero_ps(), _mm256_setzero_ps());
+        for f in 0..DK {
+            s = _mm256_fmadd_ps(q[f], key[f], s);
+            dp = _mm256_fmadd_ps(dout[f], _mm256_broadcast_ss(&*row.add(DK + f)), dp);
+        }
+        let x = _mm256_max_ps(_mm256_sub_ps(s, lse), floor);
+        let y = _mm256_add_ps(x, magic);
+        let r = _mm256_sub_ps(x, _mm256_sub_ps(y, magic));
+        let mut p = poly[0];
+        for c in &poly[1..] {
+            p = _mm256_fmadd_ps(p, r, *c);
+        }
+        let pr = _mm256_castsi256_ps(_mm256_add_epi32(_mm256_castps_si256(p), _mm256_slli_epi32::<23>(_mm256_castps_si256(y))));
+        let (pm, ds) = if MASKED {
+            let kept = _mm256_cmpeq_epi32(_mm256_and_si256(_mm256_set1_epi32(*bits.get_unchecked(j) as i32), lane_bits), lane_bits);
+            let mf = _mm256_and_ps(_mm256_castsi256_ps(kept), keep);
+            (_mm256_mul_ps(pr, mf), _mm256_mul_ps(pr, _mm256_sub_ps(_mm256_mul_ps(mf, dp), dsum)))
+        } else {
+            (pr, _mm256_mul_ps(pr, _mm256_sub_ps(dp, dsum)))
+        };
+        _mm256_storeu_ps(ds_out.add(j * 8), ds);
+        _mm256_storeu_ps(pm_out.add(j * 8), pm);
+        for f in 0..DK {
+            acc[f] = _mm256_fmadd_ps(ds, key[f], acc[f]);
+        }
+    }
+    for (f, a) in acc.iter().enumerate() {
+        _mm256_storeu_ps(dq.as_mut_ptr().add(f * 8), *a);
+    }
+}
+
 /// Σ_i w_a[i] x_f[i] and Σ_i w_b[i] x_f[i] for the DK rows x_f = `x[x0 + f tp ..]` over `n`
 /// queries (a multiple of W), the weights block-major as the backward pass stores them: query
 /// block i0 / W of key row `a` (or `b`) at `w[i0 keys + a ..][..W]`.
@@ -288,6 +388,11 @@ pub(super) fn two_key_dots<const FMA: bool, const W: usize, const DK: usize>(
     if FMA && W == 16 {
         // SAFETY: FMA with W = 16 runs only in the AVX-512 kernel set (see `train_kernel_set!`).
         return unsafe { two_key_dots_avx512::<DK>(x, x0, tp, w, a, b, keys, n) };
+    }
+    #[cfg(target_arch = "x86_64")]
+    if W == 8 {
+        // SAFETY: W = 8 runs only in the AVX2 kernel set (see `train_kernel_set!`).
+        return unsafe { two_key_dots_avx2::<DK>(x, x0, tp, w, a, b, keys, n) };
     }
     let (mut acc_a, mut acc_b) = ([[0f32; W]; DK], [[0f32; W]; DK]);
     for i0 in (0..n).step_by(W) {
@@ -345,4 +450,40 @@ unsafe fn two_key_dots_avx512<const DK: usize>(
         out[1][f] = _mm512_reduce_add_ps(acc_b[f]);
     }
     out
+}
+
+/// [`two_key_dots`] on AVX2, written with intrinsics: the portable form compiled for AVX2 kept
+/// its row pointers on the stack and bounds-checked every load (three times the instructions
+/// of its 8 multiply-adds), and summed each accumulator's lanes one by one. The sums of four
+/// accumulators come out of one `hadd` tree.
+///
+/// # Safety
+/// The CPU must have AVX2 and FMA; the slice lengths are asserted.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+#[allow(clippy::too_many_arguments)]
+unsafe fn two_key_dots_avx2<const DK: usize>(
+    x: &[f32],
+    x0: usize,
+    tp: usize,
+    w: &[f32],
+    a: usize,
+    b: usize,
+    keys: usize,
+    n: usize,
+) -> [[f32; DK]; 2] {
+    use std::arch::x86_64::*;
+    assert!(n.is_multiple_of(8) && (n == 0 || (x.len() >= x0 + (DK - 1) * tp + n && w.len() >= (n - 8) * keys + a.max(b) + 8)));
+    let (mut acc_a, mut acc_b) = ([_mm256_setzero_ps(); DK], [_mm256_setzero_ps(); DK]);
+    let (xp, wp) = (x.as_ptr().add(x0), w.as_ptr());
+    for i0 in (0..n).step_by(8) {
+        let wa = _mm256_loadu_ps(wp.add(i0 * keys + a));
+        let wb = _mm256_loadu_ps(wp.add(i0 * keys + b));
+        for f in 0..DK {
+            let xf = _mm256_loadu_ps(xp.add(f * tp + i0));
+            acc_a[f] = _mm256_fmadd_ps(wa, xf, acc_a[f]);
+            acc_b[f] = _mm256_fmadd_ps(wb, xf, acc_b[f]);
+        }
+    }
+    [super::kernels::hsums_avx2(&acc_a), super::kernels::hsums_avx2(&acc_b)]
 }

@@ -312,11 +312,6 @@ pub(super) fn outer_acc<const FMA: bool, const W: usize>(
 pub(super) unsafe fn outer_avx2(x: &[f32], dy: &[f32], n_in: usize, n_out: usize, tp: usize, tv: usize, gw: &mut [f32]) {
     use std::arch::x86_64::*;
     assert!(tv.is_multiple_of(8) && n_in > 0 && n_out > 0 && x.len() >= (n_in - 1) * tp + tv && dy.len() >= (n_out - 1) * tp + tv);
-    let hsum = |v: __m256| {
-        let s = _mm_add_ps(_mm256_castps256_ps128(v), _mm256_extractf128_ps::<1>(v));
-        let s = _mm_add_ps(s, _mm_movehl_ps(s, s));
-        _mm_cvtss_f32(_mm_add_ss(s, _mm_movehdup_ps(s)))
-    };
     for i in (0..n_in).step_by(2) {
         let xr = [x.as_ptr().add(i * tp), x.as_ptr().add((i + 1).min(n_in - 1) * tp)];
         for o in (0..n_out).step_by(4) {
@@ -332,12 +327,41 @@ pub(super) unsafe fn outer_avx2(x: &[f32], dy: &[f32], n_in: usize, n_out: usize
                 }
             }
             for (a, row) in acc.iter().enumerate().take(n_in - i) {
-                for (b, &v) in row.iter().enumerate().take(n_out - o) {
-                    gw[(i + a) * n_out + o + b] += hsum(v);
+                for (b, v) in hsums_avx2(row).into_iter().enumerate().take(n_out - o) {
+                    gw[(i + a) * n_out + o + b] += v;
                 }
             }
         }
     }
+}
+
+/// The lane sums of `N` AVX2 registers: four at a time from one `hadd` tree (three `hadd`s and
+/// one add for four sums), the rest one by one.
+///
+/// # Safety
+/// The CPU must have AVX2.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+#[inline]
+pub(super) unsafe fn hsums_avx2<const N: usize>(v: &[std::arch::x86_64::__m256; N]) -> [f32; N] {
+    use std::arch::x86_64::*;
+    let mut out = [0f32; N];
+    let mut i = 0;
+    while i + 4 <= N {
+        // [v0 v0 v1 v1 | v0 v0 v1 v1] pairs, then [v0 v1 v2 v3 | v0 v1 v2 v3] quads: the two
+        // halves added give the four sums.
+        let h = _mm256_hadd_ps(_mm256_hadd_ps(v[i], v[i + 1]), _mm256_hadd_ps(v[i + 2], v[i + 3]));
+        let s = _mm_add_ps(_mm256_castps256_ps128(h), _mm256_extractf128_ps::<1>(h));
+        _mm_storeu_ps(out.as_mut_ptr().add(i), s);
+        i += 4;
+    }
+    while i < N {
+        let s = _mm_add_ps(_mm256_castps256_ps128(v[i]), _mm256_extractf128_ps::<1>(v[i]));
+        let s = _mm_add_ps(s, _mm_movehl_ps(s, s));
+        out[i] = _mm_cvtss_f32(_mm_add_ss(s, _mm_movehdup_ps(s)));
+        i += 1;
+    }
+    out
 }
 
 /// [`outer_avx2`]'s tile on AVX-512: 2 inputs × 4 outputs, 16 steps per register. The portable
