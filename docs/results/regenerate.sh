@@ -298,8 +298,8 @@ if [[ $part == all || $part == roofline ]]; then
     # throughput and training samples/s beside its roofline (its work at this core's measured
     # peaks), one thread, on every kernel set this CPU runs (TOUCHSTONE_KERNELS), then the
     # reference PyTorch's training step and forward pass on the same instruction sets in the
-    # same run (PYTHON_TORCH names a Python with torch). BEFORE=path/to/an/older/touchstone measures that build too, on its
-    # default kernels, between the two (the before/after rows). Output: $R/roofline/<machine>/,
+    # same run (PYTHON_TORCH names a Python with torch). BEFORE=path/to/an/older/touchstone measures that build too, on
+    # the same kernel sets (it must know TOUCHSTONE_KERNELS: 2026-12-24 or later), between the two (the before/after rows). Output: $R/roofline/<machine>/,
     # <machine> from ROOFLINE_MACHINE (default: the instruction set the fast path picks).
     sets=$(grep -qw avx512f /proc/cpuinfo && echo "avx512 avx2" || echo avx2)
     machine=${ROOFLINE_MACHINE:-${sets%% *}}
@@ -312,7 +312,9 @@ if [[ $part == all || $part == roofline ]]; then
             TOUCHSTONE_KERNELS=$k $T bench --model $m --shape 160x6 --classes 8 --calls 5000 --train-batch 64 --json $out/$m-160x6-$k.json
         done
         if [[ -n ${BEFORE:-} ]]; then
-            $BEFORE bench --model $m --shape 160x6 --classes 8 --calls 5000 --train-batch 64 --json $out/$m-160x6-before.json
+            for k in $sets; do
+                TOUCHSTONE_KERNELS=$k $BEFORE bench --model $m --shape 160x6 --classes 8 --calls 5000 --train-batch 64 --json $out/$m-160x6-before-$k.json
+            done
         fi
     done
     # PyTorch on each instruction set too (ATen's own dispatch: ATEN_CPU_CAPABILITY).

@@ -27,7 +27,7 @@ use touchstone_ros2 as _;
 // `experiment` is the Python function below; the table of experiments is `table`.
 use touchstone_eval::experiment as table;
 use touchstone_eval::protocol::{self, TrainOptions};
-use touchstone_models::infer::WindowClassifier;
+use touchstone_models::infer::{Prediction, WindowClassifier};
 use touchstone_models::{AnyModel, ClassicalModel};
 
 /// Every error reaches Python as a `ValueError` with the library's one-line message.
@@ -122,6 +122,19 @@ struct Model {
     inner: Arc<AnyModel>,
 }
 
+impl Model {
+    /// One field of every case's prediction (`score`: the novelty or its energy part) and the
+    /// memory distance (NaN without the memory); refused for models without novelty scores.
+    fn novelty_of(&self, py: Python<'_>, x: &Bound<'_, PyAny>, score: fn(&Prediction) -> Option<f32>) -> PyResult<(Vec<f32>, Vec<f32>)> {
+        let signals = signals(x)?;
+        let m = &self.inner;
+        let preds = py.detach(|| m.predict(&signals)).map_err(value_error)?;
+        let scores: Option<Vec<f32>> = preds.iter().map(score).collect();
+        let scores = scores.ok_or_else(|| PyValueError::new_err(format!("{}: novelty scores are a single-label deep classifier's", m.name())))?;
+        Ok((scores, preds.iter().map(|p| p.memory_distance.unwrap_or(f32::NAN)).collect()))
+    }
+}
+
 #[pymethods]
 impl Model {
     /// Loads a model folder (`model.json` + `model.bpk`, or a classical method's `model.json` +
@@ -158,11 +171,7 @@ impl Model {
     /// memory for a model calibrated with it; above `novelty_threshold` the CLI calls a case
     /// `unknown`). A single-label deep classifier's only.
     fn novelty_score<'py>(&self, py: Python<'py>, x: &Bound<'py, PyAny>) -> PyResult<Bound<'py, PyArray1<f32>>> {
-        let signals = signals(x)?;
-        let m = &self.inner;
-        let preds = py.detach(|| m.predict(&signals)).map_err(value_error)?;
-        let scores: Option<Vec<f32>> = preds.iter().map(|p| p.novelty).collect();
-        let scores = scores.ok_or_else(|| PyValueError::new_err(format!("{}: novelty scores are a single-label deep classifier's", m.name())))?;
+        let (scores, _) = self.novelty_of(py, x, |p| p.novelty)?;
         Ok(scores.into_pyarray(py))
     }
 
@@ -170,12 +179,7 @@ impl Model {
     /// energy of the logits and the distance to the exemplar memory (NaN for a model whose folder
     /// has no memory). A single-label deep classifier's only.
     fn novelty_parts<'py>(&self, py: Python<'py>, x: &Bound<'py, PyAny>) -> PyResult<(Bound<'py, PyArray1<f32>>, Bound<'py, PyArray1<f32>>)> {
-        let signals = signals(x)?;
-        let m = &self.inner;
-        let preds = py.detach(|| m.predict(&signals)).map_err(value_error)?;
-        let energy: Option<Vec<f32>> = preds.iter().map(|p| p.energy).collect();
-        let energy = energy.ok_or_else(|| PyValueError::new_err(format!("{}: novelty scores are a single-label deep classifier's", m.name())))?;
-        let distance: Vec<f32> = preds.iter().map(|p| p.memory_distance.unwrap_or(f32::NAN)).collect();
+        let (energy, distance) = self.novelty_of(py, x, |p| p.energy)?;
         Ok((energy.into_pyarray(py), distance.into_pyarray(py)))
     }
 
