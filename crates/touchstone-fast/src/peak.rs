@@ -235,10 +235,13 @@ unsafe fn exp2_avx2_rounds(rounds: usize) -> (f32, u64) {
     (sum, (rounds * N * 8) as u64)
 }
 
-/// The median of `runs` timings of `f`, each repeated until it has run for `min_s` seconds:
-/// operations per second, `f` returning how many it did.
+/// The best of `runs` timings of `f`, each repeated until it has run for `min_s` seconds:
+/// operations per second, `f` returning how many it did. The best, not the median: a peak is
+/// what the core can do, and a busy host only ever lowers a run's rate. On a shared machine
+/// the median once came out at 67 GFLOP/s against 117 a run later, which put a measured
+/// throughput at 1.21 of its "roofline".
 fn rate(runs: usize, min_s: f64, mut f: impl FnMut() -> u64) -> f64 {
-    let mut rates: Vec<f64> = (0..runs)
+    (0..runs)
         .map(|_| {
             let (t0, mut done) = (Instant::now(), 0u64);
             while t0.elapsed().as_secs_f64() < min_s {
@@ -246,13 +249,11 @@ fn rate(runs: usize, min_s: f64, mut f: impl FnMut() -> u64) -> f64 {
             }
             done as f64 / t0.elapsed().as_secs_f64()
         })
-        .collect();
-    rates.sort_by(f64::total_cmp);
-    rates[rates.len() / 2]
+        .fold(0.0, f64::max)
 }
 
 /// Measures the peak rates on this CPU's kernel set: five runs of 20 ms each per rate (about
-/// 0.3 s in all), the median kept.
+/// 0.3 s in all), the best kept.
 pub fn peak_rates() -> PeakRates {
     let k = Kernels::for_this_cpu();
     let mut checksum = 0f32;
