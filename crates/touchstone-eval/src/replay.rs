@@ -33,6 +33,8 @@ const SCHEMA: &str = r#"{
     "probabilities": {"type": "array", "items": {"type": "number"}},
     "modality_weights": {"type": ["array", "null"], "items": {"type": "array", "items": {"type": "number"}}},
     "novelty": {"type": "number", "description": "energy of the logits, plus the distance to the exemplar memory where the model has one (model.json novelty.score); above the model's threshold the class is `unknown`"},
+    "energy": {"type": "number", "description": "the energy of the logits, −log Σ exp(logit): the novelty score's first part"},
+    "memory_distance": {"type": "number", "description": "the window's distance to the exemplar memory, the score's second part, where the model's calibration uses it"},
     "latency_us": {"type": "number"}
   },
   "required": ["stamp_ns", "class", "probabilities"]
@@ -54,6 +56,13 @@ pub struct WindowPrediction {
     /// A deep classifier's novelty score (above its threshold, `class` is `unknown`).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub novelty: Option<f32>,
+    /// The energy of the logits, the novelty score's first part (as offline `predict` prints it).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub energy: Option<f32>,
+    /// The window's distance to the exemplar memory, the score's second part, where the model's
+    /// calibration uses it.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub memory_distance: Option<f32>,
     /// Time the classification took, µs.
     pub latency_us: f64,
 }
@@ -71,6 +80,8 @@ impl WindowPrediction {
             probabilities: p.probabilities,
             modality_weights: p.modality_weights,
             novelty: p.novelty,
+            energy: p.energy,
+            memory_distance: p.memory_distance,
             latency_us,
         })
     }

@@ -98,6 +98,16 @@ fn played_bag_through_the_live_node_gives_the_offline_replay(name: &str) {
         let p = &live[&o["stamp_ns"].as_i64().unwrap()];
         assert_eq!(p["class"], o["class"], "window at {}", o["stamp_ns"]);
         assert_eq!(p["probabilities"], o["probabilities"], "the live window is the offline window");
+        for field in ["novelty", "energy", "memory_distance"] {
+            assert_eq!(p[field], o[field], "{field} of the window at {}", o["stamp_ns"]);
+        }
+        if name == "haptr2-light" {
+            // The novelty score is energy + memory distance (calibrated on enough validation
+            // windows, the memory in the folder), and the live node serves both parts.
+            assert!(p["energy"].is_f64() && p["memory_distance"].is_f64(), "{p}");
+        } else {
+            assert!(p["novelty"].is_null() && p["memory_distance"].is_null(), "a classical model has no novelty score: {p}");
+        }
         let (received, published, echoed) =
             (p["received_ns"].as_i64().unwrap(), p["published_ns"].as_i64().unwrap(), p["echo_received_ns"].as_i64().unwrap());
         assert!(received <= published && published <= echoed, "{p}");
