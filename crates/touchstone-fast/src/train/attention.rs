@@ -271,10 +271,12 @@ pub(super) fn attn_bwd<const FMA: bool, const W: usize, const DK: usize>(
         // Two keys at a time, dK and dV in loops of their own: each query block's q (or dO) is
         // loaded once for both keys, and the accumulators fit the registers.
         let (k_rows, v_rows) = ((d + h * DK) * tp, (2 * d + h * DK) * tp);
+        let k_dots = KeyDots { x: qkv, x0: h * DK * tp, tp, w: dss, keys: valid, n: tv };
+        let v_dots = KeyDots { x: dctx, w: pms, ..k_dots };
         for j in (0..valid).step_by(2) {
             let j1 = if j + 1 < valid { j + 1 } else { j };
-            let dk = two_key_dots::<FMA, W, DK>(qkv, h * DK * tp, tp, dss, j * W, j1 * W, valid, tv);
-            let dv = two_key_dots::<FMA, W, DK>(dctx, h * DK * tp, tp, pms, j * W, j1 * W, valid, tv);
+            let dk = two_key_dots::<FMA, W, DK>(&k_dots, j * W, j1 * W);
+            let dv = two_key_dots::<FMA, W, DK>(&v_dots, j * W, j1 * W);
             for f in 0..DK {
                 dqkv[k_rows + f * tp + j] = dk[0][f] * scale;
                 dqkv[v_rows + f * tp + j] = dv[0][f];
@@ -369,30 +371,34 @@ unsafe fn query_pass_avx2<const DK: usize, const MASKED: bool>(
     }
 }
 
+/// The operands of the backward attention's dK / dV dot products for one head: the DK rows
+/// `x_f = x[x0 + f tp ..]` and the weights `w` of `keys` keys over `n` queries (a multiple of
+/// W), block-major as the pass over the keys stores them.
+#[derive(Clone, Copy)]
+pub(super) struct KeyDots<'a> {
+    x: &'a [f32],
+    x0: usize,
+    tp: usize,
+    w: &'a [f32],
+    keys: usize,
+    n: usize,
+}
+
 /// Σ_i w_a[i] x_f[i] and Σ_i w_b[i] x_f[i] for the DK rows x_f = `x[x0 + f tp ..]` over `n`
 /// queries (a multiple of W), the weights block-major as the backward pass stores them: query
 /// block i0 / W of key row `a` (or `b`) at `w[i0 keys + a ..][..W]`.
 #[inline(always)]
-#[allow(clippy::too_many_arguments)]
-pub(super) fn two_key_dots<const FMA: bool, const W: usize, const DK: usize>(
-    x: &[f32],
-    x0: usize,
-    tp: usize,
-    w: &[f32],
-    a: usize,
-    b: usize,
-    keys: usize,
-    n: usize,
-) -> [[f32; DK]; 2] {
+pub(super) fn two_key_dots<const FMA: bool, const W: usize, const DK: usize>(rows: &KeyDots, a: usize, b: usize) -> [[f32; DK]; 2] {
+    let KeyDots { x, x0, tp, w, keys, n } = *rows;
     #[cfg(target_arch = "x86_64")]
     if FMA && W == 16 {
         // SAFETY: FMA with W = 16 runs only in the AVX-512 kernel set (see `train_kernel_set!`).
-        return unsafe { two_key_dots_avx512::<DK>(x, x0, tp, w, a, b, keys, n) };
+        return unsafe { two_key_dots_avx512::<DK>(rows, a, b) };
     }
     #[cfg(target_arch = "x86_64")]
     if W == 8 {
         // SAFETY: W = 8 runs only in the AVX2 kernel set (see `train_kernel_set!`).
-        return unsafe { two_key_dots_avx2::<DK>(x, x0, tp, w, a, b, keys, n) };
+        return unsafe { two_key_dots_avx2::<DK>(rows, a, b) };
     }
     let (mut acc_a, mut acc_b) = ([[0f32; W]; DK], [[0f32; W]; DK]);
     for i0 in (0..n).step_by(W) {
@@ -421,18 +427,9 @@ pub(super) fn two_key_dots<const FMA: bool, const W: usize, const DK: usize>(
 /// The CPU must have AVX-512F; the slice lengths are asserted.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx512f")]
-#[allow(clippy::too_many_arguments)]
-unsafe fn two_key_dots_avx512<const DK: usize>(
-    x: &[f32],
-    x0: usize,
-    tp: usize,
-    w: &[f32],
-    a: usize,
-    b: usize,
-    keys: usize,
-    n: usize,
-) -> [[f32; DK]; 2] {
+unsafe fn two_key_dots_avx512<const DK: usize>(rows: &KeyDots, a: usize, b: usize) -> [[f32; DK]; 2] {
     use std::arch::x86_64::*;
+    let KeyDots { x, x0, tp, w, keys, n } = *rows;
     assert!(n.is_multiple_of(16) && (n == 0 || (x.len() >= x0 + (DK - 1) * tp + n && w.len() >= (n - 16) * keys + a.max(b) + 16)));
     let (mut acc_a, mut acc_b) = ([_mm512_setzero_ps(); DK], [_mm512_setzero_ps(); DK]);
     for i0 in (0..n).step_by(16) {
@@ -461,18 +458,9 @@ unsafe fn two_key_dots_avx512<const DK: usize>(
 /// The CPU must have AVX2 and FMA; the slice lengths are asserted.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2,fma")]
-#[allow(clippy::too_many_arguments)]
-unsafe fn two_key_dots_avx2<const DK: usize>(
-    x: &[f32],
-    x0: usize,
-    tp: usize,
-    w: &[f32],
-    a: usize,
-    b: usize,
-    keys: usize,
-    n: usize,
-) -> [[f32; DK]; 2] {
+unsafe fn two_key_dots_avx2<const DK: usize>(rows: &KeyDots, a: usize, b: usize) -> [[f32; DK]; 2] {
     use std::arch::x86_64::*;
+    let KeyDots { x, x0, tp, w, keys, n } = *rows;
     assert!(n.is_multiple_of(8) && (n == 0 || (x.len() >= x0 + (DK - 1) * tp + n && w.len() >= (n - 8) * keys + a.max(b) + 8)));
     let (mut acc_a, mut acc_b) = ([_mm256_setzero_ps(); DK], [_mm256_setzero_ps(); DK]);
     let (xp, wp) = (x.as_ptr().add(x0), w.as_ptr());
