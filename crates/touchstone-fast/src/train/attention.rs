@@ -289,6 +289,7 @@ pub(super) fn attn_bwd<const FMA: bool, const W: usize, const DK: usize>(
 
 /// One query block's inputs to the backward pass over the keys: the head's keys and values
 /// `[valid][2 DK]`, the block's scaled queries and dO `[DK][W]`, its log-sum-exps and D `[W]`.
+#[cfg(target_arch = "x86_64")]
 pub(super) struct QueryPass<'a> {
     kv: &'a [f32],
     q: &'a [f32],
