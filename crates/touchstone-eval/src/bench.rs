@@ -130,8 +130,10 @@ pub fn bench(o: &BenchOptions) -> Result<Vec<String>> {
         None => (burn_lat, burn_thr, "burn"),
     };
     lines.push(format!("model        {name} ({t}x{c}, {params} params, {} thread(s))", rayon::current_num_threads()));
+    // The exemplar memory's file, beside the model files `folder_bytes` counts.
+    let memory_bytes = std::fs::metadata(dir.join(touchstone_models::adapt::EXEMPLARS)).ok().map(|m| m.len());
     if let Some(ms) = load_ms {
-        let memory = std::fs::metadata(dir.join(touchstone_models::adapt::EXEMPLARS)).map(|m| format!(" + {} bytes of exemplar memory", m.len()));
+        let memory = memory_bytes.map(|b| format!(" + {b} bytes of exemplar memory"));
         lines.push(format!("folder       {} bytes{}, loaded (checked and decoded) in {ms:.1} ms", folder_bytes(dir), memory.unwrap_or_default()));
     }
     lines.push(format!(
@@ -225,7 +227,7 @@ pub fn bench(o: &BenchOptions) -> Result<Vec<String>> {
             "memory_distance_us": memory_distance_us.map(|(us, _)| us),
             "memory_windows": memory_distance_us.map(|(_, n)| n),
             // The memory's file, beside `folder_bytes` (what predicting needs).
-            "memory_bytes": std::fs::metadata(dir.join(touchstone_models::adapt::EXEMPLARS)).ok().map(|m| m.len()),
+            "memory_bytes": memory_bytes,
             // The engine a training of this model takes by default.
             "train_samples_per_s": train_thr.map(|(burn, fast)| fast.unwrap_or(burn)),
             "train_batch": train_batch,

@@ -65,8 +65,9 @@ class TrainedModel:
 
     def novelty_score(self, X):
         """Novelty scores `(n_cases,)`, higher for cases less like the training classes: the
-        energy of the logits plus the distance to the exemplar memory (`novelty_parts`). Above `novelty_threshold` (calibrated at training on the validation
-        split to a 5 % false-alarm rate) `touchstone predict` calls a case `unknown`."""
+        energy of the logits plus the distance to the exemplar memory (`novelty_parts`). Above
+        `novelty_threshold` (calibrated at training on the validation split to a 5 % false-alarm
+        rate) `touchstone predict` calls a case `unknown`."""
         return self.native.novelty_score(as_series(X))
 
     def novelty_parts(self, X):
