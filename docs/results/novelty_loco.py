@@ -91,22 +91,23 @@ def main(root, out):
         "`RAYON_NUM_THREADS=1 python docs/results/novelty_loco.py ../shared/data/vulpi_terrain docs/results/novelty-loco`",
         f"(training times on {cpu()}).",
         "",
-        "| left out | known accuracy | AUROC novelty score | AUROC energy alone | AUROC memory distance alone | AUROC 1 − max p | unknown: new | unknown: known | train s |",
-        "|---|---|---|---|---|---|---|---|---|",
+        "| left out | known accuracy | AUROC novelty score | AUROC energy | AUROC 1 − max p | unknown: new | unknown: known | train s |",
+        "|---|---|---|---|---|---|---|---|",
     ]
     for r in rows + [dict(mean, **{"class": "**mean**", "train_s": ""})]:
         lines.append(
             f"| {r['class']} | {r['known_accuracy']:.3f} | {r['novelty_auroc']:.3f} | {r['energy_auroc']:.3f} | "
-            f"{r['memory_distance_auroc']:.3f} | {r['msp_auroc']:.3f} | "
+            f"{r['msp_auroc']:.3f} | "
             f"{r['unknown_rate_unseen']:.2f} | {r['unknown_rate_known']:.2f} | {r['train_s']} |"
         )
     lines += [
         "",
-        "The novelty score is `energy+memory` (model.json's `novelty.score`): the energy of the logits",
-        "plus the distance of the window's spectral signature to the third nearest window of the",
-        "exemplar memory, each standardised on the validation split. The energy only sees what the",
-        "network learnt to tell apart; the distance sees the input: each catches terrains the other",
-        "misses, and their sum beats both on average.",
+        "The novelty score is `memory-lof` (model.json's `novelty.score`): the local outlier factor of",
+        "the window's spectral signature (Welch log-power spectra over 8, 16 and 32-step segments, mean",
+        "and log std, per channel; every entry standardised over the exemplar memory and weighted by",
+        "how well it separates the memory's terrains) among the memory's windows, 10 neighbours. The",
+        "energy only sees what the network learnt to tell apart. One seed: over five, and the other",
+        "candidates, see [novelty-scores](../novelty-scores/README.md).",
         "",
         "The estimator's `fit(X, y)` receives no partitions, so the validation windows its threshold is",
         "calibrated on share partitions (overlapping windows) with its training windows: their scores",

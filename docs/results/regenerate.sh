@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # Regenerates the results under docs/results/ (run from the repository root, with
-# ../shared/data beside it): `regenerate.sh [all|vulpi|small|bench|demo|sim|classic|robust|regress|stiffness|cluster|fusion|fast|rosbag|python|scale|train-engine|terrain|terrain-best|ros2|classical-folders|onnx|novelty|adapt|adapt-seeds|scale-out|roofline]`. Each block is the exact
+# ../shared/data beside it): `regenerate.sh [all|vulpi|small|bench|demo|sim|classic|robust|regress|stiffness|cluster|fusion|fast|rosbag|python|scale|train-engine|terrain|terrain-best|ros2|classical-folders|onnx|novelty|adapt|adapt-seeds|novelty-scores|scale-out|roofline]`. Each block is the exact
 # command quoted in docs/results/README.md.
 set -euo pipefail
 cd "$(dirname "$0")/../.."
@@ -277,7 +277,7 @@ if [[ $part == all || $part == python ]]; then
     runs/venv-py/bin/python crates/touchstone-py/bench/bench.py --out $R/python --calls 3000
 fi
 
-if [[ $part == all || $part == novelty || $part == adapt || $part == adapt-seeds ]]; then
+if [[ $part == all || $part == novelty || $part == adapt || $part == adapt-seeds || $part == novelty-scores ]]; then
     # Issue 35 on the wheeled-robot terrain set, leave one terrain out (HAPTR2-Light with the
     # spectrogram front-end, one thread): how well the novelty score flags the unseen terrain
     # (docs/results/novelty-loco), and learning it from a minute of driving with the exemplar
@@ -294,6 +294,10 @@ if [[ $part == all || $part == novelty || $part == adapt || $part == adapt-seeds
     # The same study over five seeds, without its curves and memory sweep (docs/results/adapt-seeds).
     if [[ $part == all || $part == adapt-seeds ]]; then
         runs/venv-py/bin/python $R/adapt_seeds.py $D/vulpi_terrain $R/adapt-seeds
+    fi
+    # Which novelty score: the candidates on the same base models (docs/results/novelty-scores).
+    if [[ $part == all || $part == novelty-scores ]]; then
+        runs/venv-py/bin/python $R/novelty_scores.py $D/vulpi_terrain $R/novelty-scores
     fi
 fi
 

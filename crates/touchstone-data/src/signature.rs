@@ -2,36 +2,45 @@
 //! window an event falls, for telling "like the windows a model was trained on" from "never
 //! seen" (issue 35's novelty score measures distances between signatures).
 //!
-//! Per channel: the log of the Welch power spectrum (Hann segments of [`SEGMENT`] steps, half
-//! overlapping, each with its own mean removed, powers averaged over the segments), then the
-//! channel's mean and the log of its standard deviation. A window shorter than one segment is one
-//! zero-padded segment. Every entry is an affine function of the channel's scale and offset, so
-//! after each entry is standardised over a reference set, signatures of raw and of standardised
-//! windows agree (up to rounding).
+//! Per channel, at each of the [`SEGMENTS`] resolutions: the log of the Welch power spectrum
+//! (Hann segments, half overlapping, each with its own mean removed, powers averaged over the
+//! segments); then the channel's mean and the log of its standard deviation. A window shorter
+//! than a segment is one zero-padded segment. Three resolutions because short segments resolve
+//! bursts and long ones tones: on the wheeled-robot set, leave one terrain out, the novelty score
+//! on 8 + 16 + 32-step segments told unseen terrain apart with AUROC 0.886 ± 0.016 over five
+//! seeds, on 16 + 32 0.883, on 32 alone 0.873 (docs/results/novelty-scores). Every entry is an
+//! affine function of the channel's scale and offset, so after each entry is standardised over a reference set,
+//! signatures of raw and of standardised windows agree (up to rounding).
 
 use crate::Signal;
 use realfft::RealFftPlanner;
 
-/// Steps per Welch segment (half-overlapping): 17 frequency bins.
-pub const SEGMENT: usize = 32;
-/// Frequency bins per channel.
-pub const BINS: usize = SEGMENT / 2 + 1;
+/// Steps per Welch segment at each resolution (half-overlapping).
+pub const SEGMENTS: [usize; 3] = [8, 16, 32];
+/// Frequency bins per channel, over all resolutions (`segment / 2 + 1` each).
+pub const BINS: usize = SEGMENTS[0] / 2 + SEGMENTS[1] / 2 + SEGMENTS[2] / 2 + 3;
 /// Entries per channel: the bins, the mean and the log standard deviation.
 pub const PER_CHANNEL: usize = BINS + 2;
 
 /// Keeps the log of a silent channel's power finite.
 const FLOOR: f64 = 1e-12;
 
-/// The transform and the taper, planned once for many windows.
+/// One resolution: its transform and its taper.
 #[derive(Clone)]
-pub struct SignaturePlan {
+struct Resolution {
     fft: std::sync::Arc<dyn realfft::RealToComplex<f32>>,
     hann: Vec<f32>,
 }
 
+/// The transforms and tapers, planned once for many windows.
+#[derive(Clone)]
+pub struct SignaturePlan {
+    resolutions: Vec<Resolution>,
+}
+
 impl std::fmt::Debug for SignaturePlan {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.debug_struct("SignaturePlan").field("segment", &SEGMENT).finish()
+        f.debug_struct("SignaturePlan").field("segments", &SEGMENTS).finish()
     }
 }
 
@@ -42,12 +51,18 @@ impl Default for SignaturePlan {
 }
 
 impl SignaturePlan {
-    /// Plans the segment transform.
+    /// Plans the segment transforms.
     pub fn new() -> SignaturePlan {
-        let fft = RealFftPlanner::<f32>::new().plan_fft_forward(SEGMENT);
-        // The symmetric Hann window (zero at both ends), as numpy's `hanning`.
-        let hann = (0..SEGMENT).map(|n| (0.5 - 0.5 * (std::f64::consts::TAU * n as f64 / (SEGMENT - 1) as f64).cos()) as f32).collect();
-        SignaturePlan { fft, hann }
+        let mut planner = RealFftPlanner::<f32>::new();
+        let resolutions = SEGMENTS
+            .iter()
+            .map(|&segment| Resolution {
+                fft: planner.plan_fft_forward(segment),
+                // The symmetric Hann window (zero at both ends), as numpy's `hanning`.
+                hann: (0..segment).map(|n| (0.5 - 0.5 * (std::f64::consts::TAU * n as f64 / (segment - 1) as f64).cos()) as f32).collect(),
+            })
+            .collect();
+        SignaturePlan { resolutions }
     }
 
     /// Entries in the signature of a window of `channels` channels.
@@ -55,34 +70,45 @@ impl SignaturePlan {
         channels * PER_CHANNEL
     }
 
-    /// The signature of one window: [`PER_CHANNEL`] entries per channel, channel after channel.
+    /// The signature of one window: [`PER_CHANNEL`] entries per channel, channel after channel
+    /// (each channel's bins from the shortest segments to the longest, then its mean and log
+    /// standard deviation).
     pub fn signature(&self, signal: &Signal) -> Vec<f32> {
-        let (t, channels) = (signal.len(), signal.channels);
-        let (mut frame, mut spectrum, mut scratch) = (self.fft.make_input_vec(), self.fft.make_output_vec(), self.fft.make_scratch_vec());
-        let starts: Vec<usize> = if t < SEGMENT { vec![0] } else { (0..=t - SEGMENT).step_by(SEGMENT / 2).collect() };
+        let channels = signal.channels;
         let mut out = Vec::with_capacity(Self::len(channels));
-        let mut power = [0f64; BINS];
         // Each channel's mean and spread over the window (a constant channel's spread is 1).
         let moments = crate::transform::Standardizer::fit_signals(std::iter::once(signal), channels);
         for c in 0..channels {
-            power.fill(0.0);
-            for &start in &starts {
-                let n = SEGMENT.min(t - start);
-                let mean = (0..n).map(|i| signal.at(start + i, c) as f64).sum::<f64>() / n as f64;
-                for (i, v) in frame.iter_mut().enumerate() {
-                    *v = if i < n { (signal.at(start + i, c) as f64 - mean) as f32 * self.hann[i] } else { 0.0 };
-                }
-                // A segment of SEGMENT finite values: the transform cannot fail on its lengths.
-                self.fft.process_with_scratch(&mut frame, &mut spectrum, &mut scratch).expect("planned segment lengths");
-                for (p, z) in power.iter_mut().zip(&spectrum) {
-                    *p += z.norm_sqr() as f64;
-                }
+            for r in &self.resolutions {
+                r.log_power(signal, c, &mut out);
             }
-            out.extend(power.iter().map(|&p| (p / starts.len() as f64 + FLOOR).ln() as f32));
             out.push(moments.mean[c]);
             out.push(moments.std[c].ln());
         }
         out
+    }
+}
+
+impl Resolution {
+    /// Appends channel `c`'s Welch log-power spectrum at this resolution to `out`.
+    fn log_power(&self, signal: &Signal, c: usize, out: &mut Vec<f32>) {
+        let (t, segment) = (signal.len(), self.hann.len());
+        let (mut frame, mut spectrum, mut scratch) = (self.fft.make_input_vec(), self.fft.make_output_vec(), self.fft.make_scratch_vec());
+        let starts: Vec<usize> = if t < segment { vec![0] } else { (0..=t - segment).step_by(segment / 2).collect() };
+        let mut power = vec![0f64; spectrum.len()];
+        for &start in &starts {
+            let n = segment.min(t - start);
+            let mean = (0..n).map(|i| signal.at(start + i, c) as f64).sum::<f64>() / n as f64;
+            for (i, v) in frame.iter_mut().enumerate() {
+                *v = if i < n { (signal.at(start + i, c) as f64 - mean) as f32 * self.hann[i] } else { 0.0 };
+            }
+            // A segment of `segment` finite values: the transform cannot fail on its lengths.
+            self.fft.process_with_scratch(&mut frame, &mut spectrum, &mut scratch).expect("planned segment lengths");
+            for (p, z) in power.iter_mut().zip(&spectrum) {
+                *p += z.norm_sqr() as f64;
+            }
+        }
+        out.extend(power.iter().map(|&p| (p / starts.len() as f64 + FLOOR).ln() as f32));
     }
 }
 
@@ -94,14 +120,22 @@ mod tests {
         Signal::new((0..t).map(|i| (offset + amplitude * (std::f64::consts::TAU * i as f64 / period).sin()) as f32).collect(), 1)
     }
 
+    /// Where each resolution's bins start in a channel's entries.
+    fn offsets() -> [usize; 3] {
+        [0, SEGMENTS[0] / 2 + 1, SEGMENTS[0] / 2 + SEGMENTS[1] / 2 + 2]
+    }
+
     #[test]
     fn a_sine_peaks_in_its_bin_and_scale_and_offset_move_every_entry_by_a_constant() {
         let plan = SignaturePlan::new();
-        // Period 8 steps: bin 32 / 8 = 4.
         let a = plan.signature(&sine(96, 8.0, 1.0, 0.0));
         assert_eq!(a.len(), PER_CHANNEL);
-        let peak = (0..BINS).max_by(|&i, &j| a[i].total_cmp(&a[j])).unwrap();
-        assert_eq!(peak, 4);
+        // Period 8 steps: bin segment / 8 at every resolution (1, 2, 4).
+        for (&segment, at) in SEGMENTS.iter().zip(offsets()) {
+            let bins = &a[at..at + segment / 2 + 1];
+            let peak = (0..bins.len()).max_by(|&i, &j| bins[i].total_cmp(&bins[j])).unwrap();
+            assert_eq!(peak, segment / 8, "segment {segment}: {bins:?}");
+        }
         // Mean 0 and std 1/√2.
         assert!(a[BINS].abs() < 1e-6 && (a[BINS + 1] - (0.5f32).sqrt().ln()).abs() < 1e-4, "{:?}", &a[BINS..]);
         // Three times the amplitude: every log power up by ln 9, the log std by ln 3; an offset
@@ -124,7 +158,8 @@ mod tests {
         assert!(sig.iter().all(|v| v.is_finite()));
         // A shifted window of the same stationary signal has (nearly) the same spectrum.
         let (x, y) = (plan.signature(&sine(160, 10.0, 1.0, 0.0)), plan.signature(&Signal::new(sine(170, 10.0, 1.0, 0.0).data[7..167].to_vec(), 1)));
-        let peak = (0..BINS).max_by(|&i, &j| x[i].total_cmp(&x[j])).unwrap();
+        let longest = offsets()[2]..BINS;
+        let peak = longest.clone().max_by(|&i, &j| x[i].total_cmp(&x[j])).unwrap();
         assert!((x[peak] - y[peak]).abs() < 0.05, "{} vs {}", x[peak], y[peak]);
     }
 }

@@ -79,7 +79,8 @@ pub fn bench(o: &BenchOptions) -> Result<Vec<String>> {
         return bench_classic(model, t, c, classes, train_n, 7, json_out.as_deref());
     }
     // What the novelty score adds to a prediction of a folder with its exemplar memory: the
-    // window's signature and its distance to every memory window (median µs, one window).
+    // window's signature and its local outlier factor among the memory windows (median µs, one
+    // window).
     let mut memory_distance_us = None;
     let (name, cfg, net, t, c, device, streams, load_ms) = if dir.is_dir() {
         let loading = Instant::now();
@@ -92,7 +93,7 @@ pub fn bench(o: &BenchOptions) -> Result<Vec<String>> {
         if let (Some(index), Some(memory)) = (m.memory_index(), m.exemplars.as_ref()) {
             let window = &memory.signals[0];
             let lat = touchstone_data::timing::time_calls(calls.clamp(11, 2000), 10, || {
-                std::hint::black_box(index.distance(std::hint::black_box(window)));
+                std::hint::black_box(index.score(std::hint::black_box(window)));
             });
             memory_distance_us = Some((lat.median, index.len()));
         }
@@ -144,7 +145,7 @@ pub fn bench(o: &BenchOptions) -> Result<Vec<String>> {
     ));
     lines.push(format!("throughput   {thr:.0} samples/s (batch 256, {path} path)"));
     if let Some((us, windows)) = memory_distance_us {
-        lines.push(format!("novelty      + median {us:.1} µs per prediction for the exemplar memory's distance ({windows} windows)"));
+        lines.push(format!("novelty      + median {us:.1} µs per prediction for the exemplar memory's score ({windows} windows)"));
     }
     if path == "fast" {
         lines.push(format!(
@@ -222,7 +223,7 @@ pub fn bench(o: &BenchOptions) -> Result<Vec<String>> {
             "calls": calls,
             "load_ms": load_ms,
             "folder_bytes": load_ms.map(|_| folder_bytes(dir)),
-            // A folder with its exemplar memory: what the novelty score's memory distance adds
+            // A folder with its exemplar memory: what the novelty score's memory scan adds
             // to each prediction beside `latency_us` (median µs) and the windows it scans.
             "memory_distance_us": memory_distance_us.map(|(us, _)| us),
             "memory_windows": memory_distance_us.map(|(_, n)| n),

@@ -32,9 +32,9 @@ const SCHEMA: &str = r#"{
     "class_index": {"type": "integer"},
     "probabilities": {"type": "array", "items": {"type": "number"}},
     "modality_weights": {"type": ["array", "null"], "items": {"type": "array", "items": {"type": "number"}}},
-    "novelty": {"type": "number", "description": "energy of the logits, plus the distance to the exemplar memory where the model has one (model.json novelty.score); above the model's threshold the class is `unknown`"},
-    "energy": {"type": "number", "description": "the energy of the logits, −log Σ exp(logit): the novelty score's first part"},
-    "memory_distance": {"type": "number", "description": "the window's distance to the exemplar memory, the score's second part, where the model's calibration uses it"},
+    "novelty": {"type": "number", "description": "the window's local outlier factor among the exemplar memory's windows where the model is calibrated on it (model.json novelty.score memory-lof), else the energy of the logits; above the model's threshold the class is `unknown`"},
+    "energy": {"type": "number", "description": "the energy of the logits, −log Σ exp(logit): the score of a model without its memory, and of an exported ONNX graph"},
+    "memory_distance": {"type": "number", "description": "the window's local outlier factor among the exemplar memory's windows (its spectral signature's, class-weighted): the novelty score, where the model's calibration uses it"},
     "latency_us": {"type": "number"}
   },
   "required": ["stamp_ns", "class", "probabilities"]

@@ -539,8 +539,7 @@ pub fn adapt(base: &TrainedModel, new: &Dataset, o: &AdaptOptions) -> Result<Ada
     // memory's windows (the scale of the logits changes as the head trains on).
     let rate = m.novelty.as_ref().map_or(Novelty::DEFAULT_FALSE_ALARM_RATE, |n| n.false_alarm_rate);
     if val_part.len() >= MIN_CALIBRATION_WINDOWS {
-        let windows = model.calibration_windows(&val_part.samples)?;
-        model.manifest.novelty = Novelty::calibrate_windows(&windows, rate).or(model.manifest.novelty);
+        model.manifest.novelty = model.calibrate_novelty(&val_part.samples, rate)?.or(model.manifest.novelty);
     } else if let Some(n) = &m.novelty {
         let replayed = &training.samples[..exemplars.labels.len()];
         let (before, after) = (base.predict_samples(replayed)?, model.predict_samples(replayed)?);

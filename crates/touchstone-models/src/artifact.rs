@@ -97,15 +97,16 @@ pub struct Manifest {
     pub adaptations: Vec<crate::adapt::Adaptation>,
 }
 
-/// How a classifier says "not a class I know" (issue 35). The score is the energy of its logits,
-/// `−log Σ_k exp(logit_k)` (Liu et al., NeurIPS 2020), higher for inputs unlike its training
-/// classes; with an exemplar memory, plus the window's distance to the memory
-/// ([`crate::novelty`]), each standardised on the calibration windows. The threshold is the score
-/// that [`Novelty::DEFAULT_FALSE_ALARM_RATE`] of the validation split (known classes, never
-/// trained on) exceeds.
+/// How a classifier says "not a class I know" (issue 35). With its exemplar memory, the score
+/// is the window's local outlier factor among the memory's windows (`memory-lof`,
+/// [`crate::novelty`]); without one, the energy of its logits, `−log Σ_k exp(logit_k)` (Liu et
+/// al., NeurIPS 2020). Both are higher for inputs unlike the training classes. The threshold is
+/// the score that [`Novelty::DEFAULT_FALSE_ALARM_RATE`] of the validation split (known classes,
+/// never trained on) exceeds.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Novelty {
-    /// The score: `energy`, or `energy+memory` (with [`memory`](Self::memory)).
+    /// The score: `memory-lof` (with [`memory`](Self::memory)) or `energy`; `energy+memory` in
+    /// folders written before the factor, judged on the energy alone.
     pub score: String,
     /// Scores above it are `unknown`.
     pub threshold: f32,
@@ -113,8 +114,8 @@ pub struct Novelty {
     pub false_alarm_rate: f64,
     /// Validation windows it was calibrated on.
     pub calibration_samples: usize,
-    /// The memory distance's standardisation, and the energy-only threshold (score
-    /// `energy+memory`; manifests written before it existed: the energy alone).
+    /// The memory score's neighbours and the energy-only threshold (scores `memory-lof` and
+    /// `energy+memory`; manifests written before the memory existed: none).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub memory: Option<crate::novelty::MemoryNovelty>,
 }
@@ -131,35 +132,22 @@ impl Novelty {
     }
 
     /// The calibration on validation windows (known classes) given as `(energy, memory
-    /// distance)`: the combined score where every window has a distance and there are enough of
-    /// them to standardise on ([`crate::novelty::MIN_CALIBRATION_WINDOWS`]), else the energy
-    /// alone. `None` without windows or with a non-finite score.
-    pub fn calibrate_windows(windows: &[(f32, Option<f32>)], rate: f64) -> Option<Novelty> {
-        let energies: Vec<f32> = windows.iter().map(|w| w.0).collect();
-        let energy_only = Self::calibrate(energies.clone(), rate)?;
-        let energy_threshold = energy_only.threshold;
-        let distances = windows.iter().map(|w| w.1).collect::<Option<Vec<f32>>>();
-        let Some(distances) = distances.filter(|d| d.len() >= crate::novelty::MIN_CALIBRATION_WINDOWS) else {
+    /// score)`: the memory's where every window has one and there are enough of them for a
+    /// quantile ([`crate::novelty::MIN_CALIBRATION_WINDOWS`]), else the energy alone. `None`
+    /// without windows or with a non-finite score. `neighbours`: those of the factor that gave
+    /// the memory's scores.
+    pub fn calibrate_windows(windows: &[(f32, Option<f32>)], rate: f64, neighbours: usize) -> Option<Novelty> {
+        let energy_only = Self::calibrate(windows.iter().map(|w| w.0).collect(), rate)?;
+        let scores = windows.iter().map(|w| w.1).collect::<Option<Vec<f32>>>();
+        let Some(scores) = scores.filter(|d| d.len() >= crate::novelty::MIN_CALIBRATION_WINDOWS) else {
             return Some(energy_only);
         };
-        // Both parts standardised over the windows: each window one step of two channels.
-        let pairs = touchstone_data::Signal::new(energies.iter().zip(&distances).flat_map(|(&e, &d)| [e, d]).collect(), 2);
-        let st = touchstone_data::transform::Standardizer::fit_signals(std::iter::once(&pairs), 2);
-        let memory = crate::novelty::MemoryNovelty {
-            neighbours: crate::novelty::NEIGHBOURS,
-            energy_mean: st.mean[0],
-            energy_std: st.std[0],
-            distance_mean: st.mean[1],
-            distance_std: st.std[1],
-            energy_threshold,
-        };
-        // Non-finite windows: the energy alone.
-        if memory.check().is_err() {
+        // A non-finite memory score: the energy alone.
+        let Some(threshold) = quantile_threshold(scores, rate) else {
             return Some(energy_only);
-        }
-        let scores = energies.iter().zip(&distances).map(|(&e, &d)| memory.combine(e, d)).collect();
-        let threshold = quantile_threshold(scores, rate)?;
-        Some(Novelty { score: "energy+memory".into(), threshold, memory: Some(memory), ..energy_only })
+        };
+        let memory = crate::novelty::MemoryNovelty::new(neighbours, energy_only.threshold);
+        Some(Novelty { score: MEMORY_SCORE.into(), threshold, memory: Some(memory), ..energy_only })
     }
 
     /// The energy-only calibration: the threshold that at most `rate` of `scores` (energies of
@@ -171,17 +159,26 @@ impl Novelty {
         Some(Novelty { score: "energy".into(), threshold, false_alarm_rate: rate, calibration_samples: n, memory: None })
     }
 
-    /// The score of a window and the threshold it is compared with: the combined score when the
-    /// calibration and the window have a memory distance, else the energy against the
-    /// energy-only threshold.
-    pub fn judge(&self, energy: f32, distance: Option<f32>) -> (f32, f32) {
-        match (&self.memory, distance) {
-            (Some(m), Some(d)) => (m.combine(energy, d), self.threshold),
-            (Some(m), None) => (energy, m.energy_threshold),
+    /// The score of a window and the threshold it is compared with: the memory's score when
+    /// the calibration and the window have one, else the energy against the energy-only
+    /// threshold (also for an `energy+memory` folder, written before the factor: its calibration
+    /// was of another score).
+    pub fn judge(&self, energy: f32, memory_score: Option<f32>) -> (f32, f32) {
+        match (&self.memory, memory_score) {
+            (Some(_), Some(d)) if self.score == MEMORY_SCORE => (d, self.threshold),
+            (Some(m), _) => (energy, m.energy_threshold),
             (None, _) => (energy, self.threshold),
         }
     }
+
+    /// Whether predictions need the memory's score (a `memory-lof` calibration).
+    pub fn uses_memory(&self) -> bool {
+        self.score == MEMORY_SCORE && self.memory.is_some()
+    }
 }
+
+/// [`Novelty::score`] of a calibration on the exemplar memory's local outlier factor.
+pub const MEMORY_SCORE: &str = "memory-lof";
 
 /// The threshold that at most `rate` of `scores` exceed: the ⌈(1 − rate)·n⌉-th smallest. `None`
 /// without scores or with a non-finite one.
@@ -346,10 +343,10 @@ impl Manifest {
         if let Some(n) = &self.novelty {
             match (n.score.as_str(), &n.memory) {
                 ("energy", None) => {}
-                ("energy+memory", Some(m)) => m.check()?,
+                (MEMORY_SCORE | "energy+memory", Some(m)) => m.check()?,
                 (score, _) => {
                     return Err(format!(
-                        "novelty.score: `{}`{}, expected energy, or energy+memory with its `memory` calibration",
+                        "novelty.score: `{}`{}, expected energy, or memory-lof (energy+memory before it) with its `memory` calibration",
                         touchstone_data::io::excerpt(score, 40),
                         if n.memory.is_some() { " with a `memory` calibration" } else { "" }
                     ))

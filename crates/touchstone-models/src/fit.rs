@@ -221,8 +221,7 @@ pub fn fit(raw: &Dataset, opts: &FitOptions, checkpoint_dir: Option<&Path>) -> R
     // raw samples, through the same path predict takes).
     if ds.task == TaskKind::Classification && !split.test.is_empty() {
         let held_out = raw.subset(&split.test);
-        let windows = model.calibration_windows(&held_out.samples)?;
-        model.manifest.novelty = Novelty::calibrate_windows(&windows, Novelty::DEFAULT_FALSE_ALARM_RATE);
+        model.manifest.novelty = model.calibrate_novelty(&held_out.samples, Novelty::DEFAULT_FALSE_ALARM_RATE)?;
     }
     Ok(model)
 }

@@ -32,8 +32,8 @@ pub struct Prediction {
     #[serde(skip_serializing_if = "Option::is_none")]
     pub modality_weights: Option<Vec<Vec<f32>>>,
     /// A single-label deep classifier's novelty score (higher is less like its training classes):
-    /// the energy of its logits, plus its memory distance where the model's calibration has one
-    /// ([`crate::artifact::Novelty`]). Above the model's calibrated threshold `class` is
+    /// its exemplar memory's score where the model's calibration uses it, else the energy of its
+    /// logits ([`crate::artifact::Novelty`]). Above the model's calibrated threshold `class` is
     /// `unknown` (`class_index` and `probabilities` stay the known classes').
     #[serde(skip_serializing_if = "Option::is_none")]
     pub novelty: Option<f32>,
@@ -41,8 +41,9 @@ pub struct Prediction {
     /// output gives).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub energy: Option<f32>,
-    /// The window's distance to the exemplar memory ([`crate::novelty::MemoryIndex`]), for a
-    /// model whose folder has its memory and whose calibration uses it.
+    /// The window's local outlier factor among the exemplar memory's windows
+    /// ([`crate::novelty::MemoryIndex`]; the name is older than the factor), for a model whose
+    /// folder has its memory and whose calibration uses it.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub memory_distance: Option<f32>,
 }
@@ -292,34 +293,40 @@ impl TrainedModel {
     pub fn memory_index(&self) -> Option<&crate::novelty::MemoryIndex> {
         self.memory_index
             .get_or_init(|| {
-                let k = self.manifest.novelty.as_ref().and_then(|n| n.memory.as_ref()).map_or(crate::novelty::NEIGHBOURS, |m| m.neighbours);
+                // A calibration on the factor keeps its neighbours; anything else (none yet, the
+                // energy, a folder from before the factor) is calibrated with the default.
+                let calibrated = self.manifest.novelty.as_ref().filter(|n| n.uses_memory()).and_then(|n| n.memory.as_ref());
+                let k = calibrated.map_or(crate::novelty::NEIGHBOURS, |m| m.neighbours);
                 self.exemplars.as_ref().and_then(|e| crate::novelty::MemoryIndex::new(e, k))
             })
             .as_ref()
     }
 
-    /// The `(energy, memory distance)` of each sample, as [`crate::artifact::Novelty::calibrate_windows`]
-    /// takes them: the distance whenever the folder has its memory, whatever the current
-    /// calibration (adapt recalibrates a model that may have been calibrated on the energy alone).
-    pub fn calibration_windows(&self, samples: &[Sample]) -> Result<Vec<(f32, Option<f32>)>> {
+    /// The calibration of the novelty threshold on `samples` (validation windows of known
+    /// classes) at false-alarm `rate`: on the memory's score whenever the folder has its memory,
+    /// whatever the current calibration (adapt recalibrates a model that may have been
+    /// calibrated on the energy alone), with the memory index's neighbours.
+    pub fn calibrate_novelty(&self, samples: &[Sample], rate: f64) -> Result<Option<crate::artifact::Novelty>> {
         let memory = self.memory_index();
-        Ok(self
+        let windows: Vec<(f32, Option<f32>)> = self
             .predict_samples(samples)?
             .into_iter()
             .zip(samples)
-            .filter_map(|(p, s)| p.energy.map(|e| (e, p.memory_distance.or_else(|| memory.and_then(|m| m.distance(&s.signal))))))
-            .collect())
+            .filter_map(|(p, s)| p.energy.map(|e| (e, p.memory_distance.or_else(|| memory.and_then(|m| m.score(&s.signal))))))
+            .collect();
+        let neighbours = memory.map_or(crate::novelty::NEIGHBOURS, |m| m.neighbours());
+        Ok(crate::artifact::Novelty::calibrate_windows(&windows, rate, neighbours))
     }
 
-    /// Whether predictions measure the memory distance: when the calibration uses it, and while
+    /// Whether predictions measure the memory's score: when the calibration uses it, and while
     /// there is no calibration yet (`train` calibrates on it); an energy-only calibration skips
     /// the scan.
     fn scores_memory(&self) -> bool {
-        self.manifest.novelty.as_ref().is_none_or(|n| n.memory.is_some())
+        self.manifest.novelty.as_ref().is_none_or(|n| n.uses_memory())
     }
 
     /// Probabilities (softmax, or per-label sigmoid) and the class or label set of raw outputs;
-    /// `raw`, the window as a caller sent it, gives the memory distance of the novelty score.
+    /// `raw`, the window as a caller sent it, gives the memory's novelty score.
     fn prediction(&self, logits: &[f32], modality_weights: Option<Vec<Vec<f32>>>, raw: Option<&Signal>) -> Prediction {
         let multi = self.manifest.multi_label;
         let names = &self.manifest.class_names;
@@ -334,7 +341,7 @@ impl TrainedModel {
         let k = argmax(&p);
         let energy = (!multi).then(|| crate::artifact::Novelty::energy(logits));
         let memory_distance = match (energy, raw) {
-            (Some(_), Some(raw)) if self.scores_memory() => self.memory_index().and_then(|m| m.distance(raw)),
+            (Some(_), Some(raw)) if self.scores_memory() => self.memory_index().and_then(|m| m.score(raw)),
             _ => None,
         };
         let (novelty, unknown) = match (energy, &self.manifest.novelty) {

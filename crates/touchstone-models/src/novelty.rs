@@ -1,14 +1,28 @@
-//! The second half of a classifier's novelty score (issue 35): how far a window's spectral
-//! signature ([`touchstone_data::signature`]) lies from the exemplar memory's, the training
-//! windows the folder keeps for `adapt`.
+//! A classifier's novelty score (issue 35): how unlike the exemplar memory — the training
+//! windows the folder keeps for `adapt` — a window's spectral signature
+//! ([`touchstone_data::signature`]) is, as its local outlier factor among the memory's.
 //!
-//! Why two halves: the energy of the logits only sees what the network learnt to tell apart,
-//! and a terrain it never saw that looks to it like a known one (ploughed ground to a model that
-//! knows unploughed) gets a confident, low-energy answer. The distance to the nearest remembered
-//! windows sees the input itself. On the wheeled-robot set, leave one terrain out, the energy
-//! alone told the unseen terrain from held-out known windows with AUROC 0.67–0.76 on average,
-//! the distance alone 0.70–0.75, and their sum (each standardised on the validation split) 0.82
-//! (docs/results/novelty-loco): each catches terrains the other misses.
+//! Why the memory and not the logits: the energy of the logits only sees what the network learnt
+//! to tell apart, and a terrain it never saw that looks to it like a known one gets a confident,
+//! low-energy answer. On the wheeled-robot set, leave one terrain out, over five seeds
+//! (docs/results/novelty-scores), the energy told the unseen terrain from held-out known windows
+//! with AUROC 0.541 ± 0.092 (below 0.5 on some seeds: more confident on the new terrain), the
+//! plain distance to the third nearest memory window 0.710 ± 0.016, and the earlier score, their
+//! standardised sum, 0.703 ± 0.078 (docs/results/adapt-seeds). Two choices raised the memory's
+//! score to 0.886 ± 0.016:
+//!
+//! * each signature entry weighted by how well it separates the memory's classes (the square
+//!   root of its Fisher ratio, between-class over within-class variance): entries that vary as
+//!   much within a terrain as between terrains (speed, noise bins) stop drowning the ones that
+//!   tell ground apart (the distance 0.710 → 0.792);
+//! * the local outlier factor (Breunig et al., SIGMOD 2000) instead of the distance itself: a
+//!   window's reachability distance to its nearest memory windows relative to theirs to their own
+//!   neighbours, so a terrain whose windows spread widely (rough ground) does not make its whole
+//!   neighbourhood look familiar (0.792 → 0.873; 0.886 with the signature's three resolutions).
+//!
+//! Adding the energy to it lowered the average (0.835 ± 0.072: it is inverted on some seeds), so
+//! the score is the factor alone; the energy stays what a runtime without the memory (an ONNX
+//! graph) compares with its own threshold.
 
 use crate::adapt::Exemplars;
 use serde::{Deserialize, Serialize};
@@ -16,118 +30,233 @@ use touchstone_data::signature::SignaturePlan;
 use touchstone_data::transform::Standardizer;
 use touchstone_data::Signal;
 
-/// Neighbours the distance is taken to (the k-th nearest signature): one stray memory window
-/// near a new terrain does not make it familiar.
-pub const NEIGHBOURS: usize = 3;
+/// Neighbours of the local outlier factor.
+pub const NEIGHBOURS: usize = 10;
 
-/// Validation windows below which the two halves cannot be standardised reliably (a mean and a
-/// spread of a handful of scores): the calibration then uses the energy alone.
+/// Validation windows below which a threshold on the memory's score is not calibrated (a
+/// quantile of a handful of scores): the calibration then uses the energy alone.
 pub const MIN_CALIBRATION_WINDOWS: usize = 20;
 
-/// How the memory distance enters a model's novelty score ([`crate::artifact::Novelty::memory`]):
-/// the score is `(energy − energy_mean) / energy_std + (distance − distance_mean) / distance_std`,
-/// both standardised on the validation windows it was calibrated on.
+/// The smallest within-class variance a Fisher ratio divides by (entries are standardised over
+/// the memory, so their variance is 1): an entry constant within every class weighs at most
+/// √(1 / 0.01) = 10 times an uninformative one instead of without bound.
+const MIN_WITHIN_VARIANCE: f32 = 0.01;
+
+/// Keeps a reachability density finite where memory windows coincide (as scikit-learn's LOF).
+const DENSITY_EPSILON: f32 = 1e-10;
+
+/// How the memory enters a model's novelty score ([`crate::artifact::Novelty::memory`]).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct MemoryNovelty {
-    /// The distance is to the `neighbours`-th nearest memory window.
+    /// Neighbours of the local outlier factor (score `memory-lof`); the neighbour the plain
+    /// distance was taken to (`energy+memory`, written before the factor).
     pub neighbours: usize,
-    /// Mean energy of the calibration windows.
-    pub energy_mean: f32,
-    /// Standard deviation of their energies.
-    pub energy_std: f32,
-    /// Mean memory distance of the calibration windows.
-    pub distance_mean: f32,
-    /// Standard deviation of their distances.
-    pub distance_std: f32,
     /// The threshold on the energy alone at the same false-alarm rate: what a folder without its
     /// memory, or a runtime that has only the logits (an exported ONNX graph), compares with.
     pub energy_threshold: f32,
+    /// `energy+memory` folders only (written before the factor): the standardisation of their
+    /// sum, read so that such folders load, not used (they are judged on the energy alone).
+    #[serde(default, skip_serializing)]
+    pub energy_mean: Option<f32>,
+    /// As [`energy_mean`](Self::energy_mean).
+    #[serde(default, skip_serializing)]
+    pub energy_std: Option<f32>,
+    /// As [`energy_mean`](Self::energy_mean).
+    #[serde(default, skip_serializing)]
+    pub distance_mean: Option<f32>,
+    /// As [`energy_mean`](Self::energy_mean).
+    #[serde(default, skip_serializing)]
+    pub distance_std: Option<f32>,
 }
 
 impl MemoryNovelty {
-    /// The combined score of one window.
-    pub fn combine(&self, energy: f32, distance: f32) -> f32 {
-        (energy - self.energy_mean) / self.energy_std + (distance - self.distance_mean) / self.distance_std
+    /// The calibration of a memory score with `neighbours` and the energy-only threshold.
+    pub fn new(neighbours: usize, energy_threshold: f32) -> MemoryNovelty {
+        MemoryNovelty { neighbours, energy_threshold, energy_mean: None, energy_std: None, distance_mean: None, distance_std: None }
     }
 
     /// `field: what was expected` for a calibration that cannot score.
     pub(crate) fn check(&self) -> std::result::Result<(), String> {
-        let finite = [self.energy_mean, self.distance_mean, self.energy_threshold].iter().all(|v| v.is_finite());
-        let spread = [self.energy_std, self.distance_std].iter().all(|v| v.is_finite() && *v > 0.0);
-        if !finite || !spread || self.neighbours == 0 {
+        if !self.energy_threshold.is_finite() || self.neighbours == 0 {
             return Err(format!(
-                "novelty.memory: neighbours {}, means {} / {}, spreads {} / {}, energy_threshold {}: expected neighbours ≥ 1, finite means and threshold, positive spreads",
-                self.neighbours, self.energy_mean, self.distance_mean, self.energy_std, self.distance_std, self.energy_threshold
+                "novelty.memory: neighbours {}, energy_threshold {}: expected neighbours ≥ 1 and a finite threshold",
+                self.neighbours, self.energy_threshold
             ));
         }
         Ok(())
     }
 }
 
-/// The memory's signatures, each entry standardised over the memory, for nearest-neighbour
-/// distances. A brute-force scan: a memory holds hundreds of windows of a few hundred entries
-/// (384 × 190 for the terrain set: ~8 µs per window on a Zen 5 core, beside ~8 µs for the
-/// signature), below the size where a k-d tree or an approximate index pays for itself.
+/// The memory's signatures, standardised and class-weighted, for the local outlier factor of
+/// new windows.
 #[derive(Debug, Clone)]
 pub struct MemoryIndex {
     plan: SignaturePlan,
     standardizer: Standardizer,
-    rows: Vec<f32>,
-    dim: usize,
-    neighbours: usize,
+    /// Each entry's class-separation weight (applied after standardising).
+    weights: Vec<f32>,
+    factor: LocalOutlierFactor,
 }
 
 impl MemoryIndex {
-    /// The index of a memory (`None` for an empty one).
+    /// The index of a memory (`None` for one of fewer than two windows).
     pub fn new(memory: &Exemplars, neighbours: usize) -> Option<MemoryIndex> {
         let plan = SignaturePlan::new();
         let signatures: Vec<Vec<f32>> = memory.signals.iter().map(|s| plan.signature(s)).collect();
         let dim = signatures.first()?.len();
+        if signatures.iter().any(|s| s.len() != dim) {
+            return None;
+        }
         // Each entry standardised over the memory: every signature as one time step of `dim`
         // channels (an entry constant over the memory keeps a spread of 1).
         let as_steps: Vec<Signal> = signatures.into_iter().map(|s| Signal::new(s, dim)).collect();
         let standardizer = Standardizer::fit_signals(as_steps.iter(), dim);
-        let rows: Vec<f32> = as_steps.iter().map(|s| standardizer.apply(s).ok().map(|z| z.data)).collect::<Option<Vec<_>>>()?.concat();
-        Some(MemoryIndex { plan, standardizer, neighbours: neighbours.clamp(1, as_steps.len()), rows, dim })
+        let standardised: Vec<Vec<f32>> = as_steps.iter().map(|s| standardizer.apply(s).ok().map(|z| z.data)).collect::<Option<_>>()?;
+        let weights = fisher_weights(&standardised, &memory.labels, dim);
+        let rows: Vec<f32> = standardised.iter().flat_map(|z| z.iter().zip(&weights).map(|(v, w)| v * w)).collect();
+        let factor = LocalOutlierFactor::fit(rows, dim, neighbours)?;
+        Some(MemoryIndex { plan, standardizer, weights, factor })
     }
 
     /// Windows in the memory.
     pub fn len(&self) -> usize {
-        self.rows.len() / self.dim
+        self.factor.len()
     }
 
     /// Whether the memory is empty (never: [`MemoryIndex::new`] refuses one).
     pub fn is_empty(&self) -> bool {
-        self.rows.is_empty()
+        self.factor.len() == 0
     }
 
-    /// The neighbour the distance is taken to.
+    /// Neighbours of the factor.
     pub fn neighbours(&self) -> usize {
-        self.neighbours
+        self.factor.neighbours
     }
 
-    /// Euclidean distance from a raw window's standardised signature to its
-    /// [`neighbours`](Self::neighbours)-th nearest memory window. `None` for a window of other
-    /// channels than the memory's.
-    pub fn distance(&self, signal: &Signal) -> Option<f32> {
+    /// The local outlier factor of a raw window among the memory's: about 1 for a window as
+    /// densely surrounded by memory windows as they are by each other, higher the more isolated.
+    /// `None` for a window of other channels than the memory's.
+    pub fn score(&self, signal: &Signal) -> Option<f32> {
         let sig = self.plan.signature(signal);
-        if sig.len() != self.dim {
+        if sig.len() != self.factor.dim {
             return None;
         }
-        let q = self.standardizer.apply(&Signal::new(sig, self.dim)).ok()?.data;
-        // The k smallest squared distances, kept sorted (k is small).
-        let mut best = vec![f32::INFINITY; self.neighbours];
-        for row in self.rows.chunks_exact(self.dim) {
-            let d = squared_distance(row, &q);
-            if d < best[self.neighbours - 1] {
-                let at = best.partition_point(|&b| b <= d);
-                best.insert(at, d);
-                best.pop();
+        let z = self.standardizer.apply(&Signal::new(sig, self.factor.dim)).ok()?.data;
+        let q: Vec<f32> = z.iter().zip(&self.weights).map(|(v, w)| v * w).collect();
+        Some(self.factor.score(&q))
+    }
+}
+
+/// The local outlier factor (Breunig et al., SIGMOD 2000) of new points against a fitted set,
+/// as scikit-learn's `LocalOutlierFactor(novelty=True)` computes it (`-score_samples`). A
+/// brute-force scan: a memory holds hundreds of windows of a few hundred entries (384 × 330 for
+/// the terrain set), below the size where a k-d tree or an approximate index pays for itself.
+/// Written here because the crates that have it do not fit: `geo`'s is for 2-D points, and
+/// `aprender` is a whole machine-learning framework brought in for a few lines over the scan.
+#[derive(Debug, Clone)]
+pub struct LocalOutlierFactor {
+    rows: Vec<f32>,
+    dim: usize,
+    neighbours: usize,
+    /// Each fitted point's distance to its k-th nearest other point.
+    k_distance: Vec<f32>,
+    /// Each fitted point's local reachability density.
+    density: Vec<f32>,
+}
+
+impl LocalOutlierFactor {
+    /// Fits `rows` (points of `dim` entries, concatenated) with `neighbours` neighbours (at most
+    /// one fewer than the points). `None` for fewer than two points.
+    pub fn fit(rows: Vec<f32>, dim: usize, neighbours: usize) -> Option<LocalOutlierFactor> {
+        let n = rows.len().checked_div(dim).unwrap_or(0);
+        if n < 2 || rows.len() != n * dim {
+            return None;
+        }
+        let k = neighbours.clamp(1, n - 1);
+        let mut lof = LocalOutlierFactor { rows, dim, neighbours: k, k_distance: Vec::new(), density: Vec::new() };
+        // Each point's neighbours among the others, then the k-distances, then the densities
+        // (which read the neighbours' k-distances).
+        let near: Vec<Vec<(f32, usize)>> = (0..n).map(|i| lof.nearest(&lof.rows[i * dim..(i + 1) * dim], Some(i))).collect();
+        lof.k_distance = near.iter().map(|nb| nb[k - 1].0).collect();
+        lof.density = near.iter().map(|nb| lof.density_of(nb)).collect();
+        Some(lof)
+    }
+
+    /// Points fitted.
+    pub fn len(&self) -> usize {
+        self.k_distance.len()
+    }
+
+    /// Whether no point is fitted (never: [`LocalOutlierFactor::fit`] refuses it).
+    pub fn is_empty(&self) -> bool {
+        self.k_distance.is_empty()
+    }
+
+    /// The factor of a new point `q` (`dim` entries): the mean density of its k nearest fitted
+    /// points over its own.
+    pub fn score(&self, q: &[f32]) -> f32 {
+        let near = self.nearest(q, None);
+        let neighbour_density = near.iter().map(|&(_, j)| self.density[j]).sum::<f32>() / near.len() as f32;
+        neighbour_density / self.density_of(&near)
+    }
+
+    /// The k nearest fitted points to `q` (distance, index), nearest first, leaving out `skip`.
+    /// Ties keep the lower index first.
+    fn nearest(&self, q: &[f32], skip: Option<usize>) -> Vec<(f32, usize)> {
+        let k = self.neighbours;
+        let mut best: Vec<(f32, usize)> = Vec::with_capacity(k + 1);
+        for (j, row) in self.rows.chunks_exact(self.dim).enumerate() {
+            if Some(j) == skip {
+                continue;
+            }
+            let d = squared_distance(row, q);
+            if best.len() < k || d < best[k - 1].0 {
+                let at = best.partition_point(|&(b, _)| b <= d);
+                best.insert(at, (d, j));
+                best.truncate(k);
             }
         }
-        Some(best[self.neighbours - 1].sqrt())
+        best.iter_mut().for_each(|b| b.0 = b.0.sqrt());
+        best
     }
+
+    /// The local reachability density of a point with neighbours `near`: the inverse of its
+    /// mean reachability distance, `max(d(p, o), k-distance(o))`.
+    fn density_of(&self, near: &[(f32, usize)]) -> f32 {
+        let reach = near.iter().map(|&(d, j)| d.max(self.k_distance[j])).sum::<f32>() / near.len() as f32;
+        1.0 / (reach + DENSITY_EPSILON)
+    }
+}
+
+/// Each entry's weight: the square root of its Fisher ratio over the memory's classes (entries
+/// standardised, so the total variance is 1 and between + within = 1), the within-class variance
+/// floored at [`MIN_WITHIN_VARIANCE`]. A memory of one class has no ratio: every weight is 1.
+fn fisher_weights(rows: &[Vec<f32>], labels: &[usize], dim: usize) -> Vec<f32> {
+    let classes = labels.iter().copied().max().map_or(0, |m| m + 1);
+    let mut sums = vec![vec![0f64; dim]; classes];
+    let mut counts = vec![0usize; classes];
+    for (r, &c) in rows.iter().zip(labels) {
+        counts[c] += 1;
+        sums[c].iter_mut().zip(r).for_each(|(s, &v)| *s += v as f64);
+    }
+    let present: Vec<usize> = (0..classes).filter(|&c| counts[c] > 0).collect();
+    if present.len() < 2 {
+        return vec![1.0; dim];
+    }
+    let n = rows.len() as f64;
+    let total: Vec<f64> = (0..dim).map(|e| present.iter().map(|&c| sums[c][e]).sum::<f64>() / n).collect();
+    let means: Vec<Vec<f64>> = (0..classes).map(|c| sums[c].iter().map(|s| s / counts[c].max(1) as f64).collect()).collect();
+    let mut within = vec![0f64; dim];
+    for (r, &c) in rows.iter().zip(labels) {
+        within.iter_mut().zip(r).zip(&means[c]).for_each(|((w, &v), m)| *w += (v as f64 - m).powi(2));
+    }
+    (0..dim)
+        .map(|e| {
+            let between = present.iter().map(|&c| counts[c] as f64 * (means[c][e] - total[e]).powi(2)).sum::<f64>() / n;
+            (between / (within[e] / n).max(MIN_WITHIN_VARIANCE as f64)).sqrt() as f32
+        })
+        .collect()
 }
 
 /// ‖a − b‖² in LANES independent partial sums: a plain f32 sum is one dependency chain the
@@ -156,19 +285,46 @@ mod tests {
     }
 
     #[test]
-    fn a_window_like_the_memory_is_nearer_than_an_unlike_one() {
+    fn a_window_like_the_memory_scores_lower_than_an_unlike_one() {
         // Memory: slow and fast tones at many phases.
         let signals: Vec<Signal> = (0..8).flat_map(|p| [tone(16.0, p), tone(4.0, p)]).collect();
         let labels = (0..16).map(|i| i % 2).collect();
         let index = MemoryIndex::new(&Exemplars { signals, labels }, NEIGHBOURS).unwrap();
-        assert_eq!((index.len(), index.neighbours()), (16, 3));
-        let near = index.distance(&tone(16.0, 11)).unwrap();
-        let far = index.distance(&tone(6.0, 0)).unwrap();
+        assert_eq!((index.len(), index.neighbours()), (16, 10));
+        let near = index.score(&tone(16.0, 11)).unwrap();
+        let far = index.score(&tone(6.0, 0)).unwrap();
         assert!(near < far, "a seen tone at a new phase {near}, an unseen tone {far}");
-        // Another channel count has no distance.
-        assert_eq!(index.distance(&Signal::new(vec![0.0; 128], 2)), None);
-        let calibration =
-            MemoryNovelty { neighbours: 3, energy_mean: 1.0, energy_std: 2.0, distance_mean: 3.0, distance_std: 0.5, energy_threshold: 0.0 };
-        assert_eq!(calibration.combine(5.0, 4.0), 2.0 + 2.0);
+        // Another channel count has no score; one window is no memory.
+        assert_eq!(index.score(&Signal::new(vec![0.0; 128], 2)), None);
+        assert!(MemoryIndex::new(&Exemplars { signals: vec![tone(4.0, 0)], labels: vec![0] }, 3).is_none());
+    }
+
+    #[test]
+    fn the_factor_equals_scikit_learns() {
+        // sklearn.neighbors.LocalOutlierFactor(n_neighbors=3, novelty=True).fit(points), then
+        // -score_samples(queries) (scikit-learn 1.x).
+        let points = [[0.0, 0.0], [0.0, 1.0], [1.0, 0.0], [1.0, 1.0], [0.5, 0.5], [3.0, 3.0], [3.0, 4.0], [4.0, 3.0], [5.0, 5.0], [2.0, 0.0]];
+        let lof = LocalOutlierFactor::fit(points.concat(), 2, 3).unwrap();
+        let queries = [[0.5, 0.2], [2.0, 2.0], [10.0, 10.0], [3.2, 3.5]];
+        let expected = [0.967_456_3, 1.574_528_4, 3.319_443_8, 0.949_967_1];
+        for (q, e) in queries.iter().zip(expected) {
+            let got = lof.score(q);
+            assert!((got - e).abs() < 1e-5, "{q:?}: {got}, scikit-learn {e}");
+        }
+        // Fewer than two points, or rows that do not divide into points, fit nothing.
+        assert!(LocalOutlierFactor::fit(vec![1.0, 2.0], 2, 3).is_none());
+        assert!(LocalOutlierFactor::fit(vec![1.0, 2.0, 3.0], 2, 3).is_none());
+    }
+
+    #[test]
+    fn an_entry_that_separates_the_classes_outweighs_one_that_does_not() {
+        // Entry 0 is the class (±1, standardised), entry 1 alternates within each class.
+        let rows: Vec<Vec<f32>> = (0..8).map(|i| vec![if i < 4 { -1.0 } else { 1.0 }, if i % 2 == 0 { -1.0 } else { 1.0 }]).collect();
+        let labels: Vec<usize> = (0..8).map(|i| usize::from(i >= 4)).collect();
+        let w = fisher_weights(&rows, &labels, 2);
+        // Entry 0: between 1, within 0 floored at 0.01 → √100; entry 1: between 0.
+        assert!((w[0] - 10.0).abs() < 1e-4 && w[1].abs() < 1e-6, "{w:?}");
+        // One class: no ratio, every entry weighs the same.
+        assert_eq!(fisher_weights(&rows, &[0; 8], 2), vec![1.0, 1.0]);
     }
 }

@@ -123,8 +123,8 @@ struct Model {
 }
 
 impl Model {
-    /// One field of every case's prediction (`score`: the novelty or its energy part) and the
-    /// memory distance (NaN without the memory); refused for models without novelty scores.
+    /// One field of every case's prediction (`score`: the novelty or its energy) and the
+    /// memory's score (NaN without the memory); refused for models without novelty scores.
     fn novelty_of(&self, py: Python<'_>, x: &Bound<'_, PyAny>, score: fn(&Prediction) -> Option<f32>) -> PyResult<(Vec<f32>, Vec<f32>)> {
         let signals = signals(x)?;
         let m = &self.inner;
@@ -167,17 +167,17 @@ impl Model {
         Ok(py.detach(|| m.predict_values(&signals)).map_err(value_error)?.into_pyarray(py))
     }
 
-    /// Novelty scores `(n_cases,)` (the energy of the logits, plus the distance to the exemplar
-    /// memory for a model calibrated with it; above `novelty_threshold` the CLI calls a case
+    /// Novelty scores `(n_cases,)` (the local outlier factor among the exemplar memory's windows
+    /// for a model calibrated with it, else the energy of the logits; above `novelty_threshold` the CLI calls a case
     /// `unknown`). A single-label deep classifier's only.
     fn novelty_score<'py>(&self, py: Python<'py>, x: &Bound<'py, PyAny>) -> PyResult<Bound<'py, PyArray1<f32>>> {
         let (scores, _) = self.novelty_of(py, x, |p| p.novelty)?;
         Ok(scores.into_pyarray(py))
     }
 
-    /// The two parts of the novelty score, `(energy, memory_distance)`, each `(n_cases,)`: the
-    /// energy of the logits and the distance to the exemplar memory (NaN for a model whose folder
-    /// has no memory). A single-label deep classifier's only.
+    /// The novelty score's two candidates, `(energy, memory_distance)`, each `(n_cases,)`: the
+    /// energy of the logits and the local outlier factor among the exemplar memory's windows
+    /// (NaN for a model whose folder has no memory, or one calibrated before the factor). A single-label deep classifier's only.
     fn novelty_parts<'py>(&self, py: Python<'py>, x: &Bound<'py, PyAny>) -> PyResult<(Bound<'py, PyArray1<f32>>, Bound<'py, PyArray1<f32>>)> {
         let (energy, distance) = self.novelty_of(py, x, |p| p.energy)?;
         Ok((energy.into_pyarray(py), distance.into_pyarray(py)))

@@ -349,8 +349,8 @@ def test_an_exported_onnx_graph_gives_predict_proba_in_onnx_runtime(shared, tmp_
 
 
 def test_a_model_calibrated_with_its_memory_streams_the_novelty_predict_gives():
-    # Enough validation cases (15 % of 240) to standardise the memory distance on: the score is
-    # energy + memory, and a stream (whose ring holds standardised rows) must read the raw
+    # Enough validation cases (15 % of 240) to calibrate the memory's score on: the score is
+    # the memory's local outlier factor, and a stream (whose ring holds standardised rows) must read the raw
     # window the memory distance is measured on, as predict does.
     rng = np.random.default_rng(0)
     n, t = 240, 64
@@ -361,7 +361,7 @@ def test_a_model_calibrated_with_its_memory_streams_the_novelty_predict_gives():
     ).astype(np.float32)
     clf = ts.HaptrClassifier(epochs=3, random_state=0).fit(X, y)
     novelty = clf.model_.manifest()["novelty"]
-    assert novelty["score"] == "energy+memory" and novelty["calibration_samples"] >= 20, novelty
+    assert novelty["score"] == "memory-lof" and novelty["calibration_samples"] >= 20, novelty
     # Unlike anything it was trained on: a square wave of another period and offset.
     odd = np.sign(np.sin(2 * np.pi * steps / 9.0))[None, None, :].repeat(3, axis=1).astype(np.float32) * 4 - 2
     cases = np.concatenate([X[:4], odd])

@@ -121,10 +121,10 @@ fn link_runs(src: &std::path::Path, dir: &std::path::Path, class: &str, runs: st
 }
 
 #[test]
-fn a_terrain_the_network_takes_for_a_known_one_is_caught_by_the_memory_distance() {
+fn a_terrain_the_network_takes_for_a_known_one_is_caught_by_the_memory() {
     // Leave ploughed ground out: a network trained on concrete, dirt road and unploughed ground
-    // takes much of it for unploughed ground (its energy alone hardly tells it apart), while its
-    // vibration spectra are unlike any window the exemplar memory holds.
+    // takes much of it for unploughed ground (its energy hardly tells it apart), while its
+    // vibration spectra are unlike the windows the exemplar memory holds.
     let Some(d) = shared() else { return };
     let src = d.join("vulpi_terrain");
     let dir = tempfile::tempdir().unwrap();
@@ -155,7 +155,7 @@ fn a_terrain_the_network_takes_for_a_known_one_is_caught_by_the_memory_distance(
         m,
     ]);
     let novelty = json(&model.join("model.json"))["novelty"].clone();
-    assert_eq!(novelty["score"], "energy+memory", "{novelty}");
+    assert_eq!(novelty["score"], "memory-lof", "{novelty}");
     assert!(novelty["calibration_samples"].as_u64().unwrap() >= 20, "{novelty}");
     let threshold = novelty["threshold"].as_f64().unwrap();
     let predict = |p: &std::path::Path| -> Vec<Value> {
@@ -166,35 +166,49 @@ fn a_terrain_the_network_takes_for_a_known_one_is_caught_by_the_memory_distance(
     let is_new: Vec<bool> = known.iter().map(|_| false).chain(new.iter().map(|_| true)).collect();
     let field = |key: &str| -> Vec<f64> { lines.iter().map(|l| l[key].as_f64().unwrap_or_else(|| panic!("no `{key}` in {l}"))).collect() };
     let (score, energy, distance) = (field("novelty"), field("energy"), field("memory_distance"));
-    // The score is the calibration's sum of the two standardised halves, and the rule is exact.
-    let mem = &novelty["memory"];
-    let z = |v: f64, m: &str, s: &str| (v - mem[m].as_f64().unwrap()) / mem[s].as_f64().unwrap();
+    // The score is the memory's factor, and the rule is exact.
     for (i, l) in lines.iter().enumerate() {
-        let want = z(energy[i], "energy_mean", "energy_std") + z(distance[i], "distance_mean", "distance_std");
-        assert!((score[i] - want).abs() <= 1e-4 * want.abs().max(1.0), "window {i}: novelty {} against {want}", score[i]);
+        assert_eq!(score[i], distance[i], "window {i}: novelty {} against its memory score {}", score[i], distance[i]);
         assert_eq!(l["class"] == "unknown", score[i] > threshold, "window {i}: novelty {} against {threshold}", score[i]);
     }
-    let (by_score, by_energy, by_distance) = (auroc(&score, &is_new), auroc(&energy, &is_new), auroc(&distance, &is_new));
+    let (by_score, by_energy) = (auroc(&score, &is_new), auroc(&energy, &is_new));
     let rate = |want: bool| {
         let of: Vec<&&Value> = lines.iter().zip(&is_new).filter(|(_, &u)| u == want).map(|(l, _)| l).collect();
         of.iter().filter(|l| l["class"] == "unknown").count() as f64 / of.len() as f64
     };
     let (caught, false_alarms) = (rate(true), rate(false));
-    eprintln!("AUROC: novelty {by_score:.3}, energy alone {by_energy:.3}, memory distance alone {by_distance:.3}; unknown: new {caught:.2}, known {false_alarms:.2}");
-    // Measured: novelty 0.920, energy 0.632, distance 0.941; 0.99 of the new windows unknown.
+    eprintln!("AUROC: novelty {by_score:.3}, the energy {by_energy:.3}; unknown: new {caught:.2}, known {false_alarms:.2}");
+    // Measured: novelty 0.908, the energy 0.632; 0.92 of the new windows unknown, 0.34 of the
+    // known terrains' held-out runs.
     assert!(by_score >= 0.85, "the novelty score hardly tells ploughed ground apart: AUROC {by_score:.3}");
-    assert!(by_score >= by_energy + 0.15, "the memory distance adds little: AUROC {by_score:.3} against the energy's {by_energy:.3}");
+    assert!(by_score >= by_energy + 0.15, "the memory adds little: AUROC {by_score:.3} against the energy's {by_energy:.3}");
     assert!(caught >= 0.8, "only {caught:.2} of the ploughed windows were called unknown");
     // The threshold was calibrated on windows of the training runs: other runs of the known
     // terrains (another day, other ground) raise more false alarms than the 5 % it was set to,
     // but not most.
     assert!(false_alarms <= 0.5, "{false_alarms:.2} of the known terrains' held-out runs were called unknown");
-    // `bench` says what the memory distance adds to a prediction, over the whole memory.
+    // `bench` says what the memory's score adds to a prediction, over the whole memory.
     let bench = dir.path().join("bench.json");
     ok(&["bench", "--model", m, "--calls", "20", "--json", bench.to_str().unwrap()]);
     let b = json(&bench);
     assert_eq!(b["memory_windows"], json(&model.join("model.json"))["exemplars"]["windows"], "{b}");
     let us = b["memory_distance_us"].as_f64().unwrap();
-    assert!(us.is_finite() && us > 0.0, "memory distance {us} µs");
+    assert!(us.is_finite() && us > 0.0, "memory score {us} µs");
     assert_eq!(b["memory_bytes"], json(&model.join("model.json"))["exemplars"]["bytes"], "{b}");
+    // A folder calibrated before the factor (`energy+memory`, the standardisation of a sum the
+    // code no longer computes) loads and is judged on the energy alone, against its energy-only
+    // threshold: never the factor against a threshold set for another score.
+    let path = model.join("model.json");
+    let mut manifest = json(&path);
+    let energy_threshold = manifest["novelty"]["memory"]["energy_threshold"].as_f64().unwrap();
+    manifest["novelty"]["score"] = "energy+memory".into();
+    manifest["novelty"]["memory"] = serde_json::json!({"neighbours": 3, "energy_mean": -5.0, "energy_std": 1.0, "distance_mean": 20.0,
+        "distance_std": 4.0, "energy_threshold": energy_threshold});
+    std::fs::write(&path, manifest.to_string()).unwrap();
+    for l in predict(&dir.path().join("new")).iter().chain(&predict(&dir.path().join("known"))) {
+        let (score, energy) = (l["novelty"].as_f64().unwrap(), l["energy"].as_f64().unwrap());
+        assert_eq!(score, energy, "{l}");
+        assert!(l.get("memory_distance").is_none(), "{l}");
+        assert_eq!(l["class"] == "unknown", energy > energy_threshold, "{l}");
+    }
 }

@@ -102,9 +102,10 @@ fn played_bag_through_the_live_node_gives_the_offline_replay(name: &str) {
             assert_eq!(p[field], o[field], "{field} of the window at {}", o["stamp_ns"]);
         }
         if name == "haptr2-light" {
-            // The novelty score is energy + memory distance (calibrated on enough validation
-            // windows, the memory in the folder), and the live node serves both parts.
+            // The novelty score is the memory's factor (calibrated on enough validation windows,
+            // the memory in the folder), and the live node serves it beside the energy.
             assert!(p["energy"].is_f64() && p["memory_distance"].is_f64(), "{p}");
+            assert_eq!(p["novelty"], p["memory_distance"], "{p}");
         } else {
             assert!(p["novelty"].is_null() && p["memory_distance"].is_null(), "a classical model has no novelty score: {p}");
         }

@@ -247,9 +247,10 @@ class _DeepClassifier(ClassifierMixin, _Deep):
         return self.classes_[k]
 
     def novelty_score(self, X):
-        """Novelty scores `(n_cases,)` (higher is less like the training classes: the energy of the
-        logits plus the distance to the exemplar memory, `self.model_.novelty_parts`);
-        `self.model_.novelty_threshold` is the calibrated threshold."""
+        """Novelty scores `(n_cases,)` (higher is less like the training classes: the local outlier
+        factor of each case among the exemplar memory's windows, else the energy of the logits;
+        both in `self.model_.novelty_parts`); `self.model_.novelty_threshold` is the calibrated
+        threshold."""
         return self.model_.novelty_score(self._series(X)).astype(np.float64)
 
 
