@@ -26,7 +26,7 @@ pub struct AdaptRunOptions {
     #[arg(long, value_parser = clap::builder::TypedValueParser::map(clap::builder::OsStringValueParser::new(), PathBuf::from))]
     pub out: PathBuf,
     /// Epochs over the new windows and the replayed exemplars (one cosine schedule, last epoch
-    /// kept; default: enough for about 900 optimiser steps, 5 to 200 epochs).
+    /// kept; default: enough for about 2,600 optimiser steps, 5 to 200 epochs).
     #[arg(long)]
     pub epochs: Option<usize>,
     /// Seeds the split, the head's new columns, shuffles and dropout.
@@ -39,6 +39,10 @@ pub struct AdaptRunOptions {
     /// whose fast engine applies it; 0: none).
     #[arg(long, default_value_t = AdaptOptions::default().anchor)]
     pub anchor: f32,
+    /// Weight λ of the distillation toward the base model's outputs over its classes (on the
+    /// replayed exemplars, temperature 2; HAPTR and HAPTR2, whose fast engine applies it; 0: none).
+    #[arg(long, default_value_t = AdaptOptions::default().distill)]
+    pub distill: f32,
     /// Fraction of the new data's recordings held out to test on (0: adapt on all of it and
     /// report no new-data accuracy).
     #[arg(long, default_value_t = AdaptRunOptions::default().holdout)]
@@ -68,6 +72,7 @@ impl Default for AdaptRunOptions {
             seed: d.seed,
             lr: None,
             anchor: d.anchor,
+            distill: d.distill,
             holdout: 0.2,
             val_fraction: d.val_fraction,
             base_data: None,
@@ -190,6 +195,7 @@ pub fn run(o: &AdaptRunOptions) -> Result<AdaptReport> {
         seed: o.seed,
         lr: o.lr,
         anchor: o.anchor,
+        distill: o.distill,
         val_fraction: o.val_fraction,
         data_spec: o.data.clone(),
         show_progress: o.show_progress,

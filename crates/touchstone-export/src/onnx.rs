@@ -186,8 +186,8 @@ pub fn onnx_model(model: &TrainedModel, batch: Batch) -> Result<(Vec<u8>, OnnxSu
 /// multi-label model's per-label sigmoids. A single-label classifier also gives `novelty`
 /// `[batch]`, the energy of its logits (−log Σ exp), `predict`'s `energy`: a sample is `unknown`
 /// above the calibration's threshold (`touchstone.novelty` in the metadata), or, for a model
-/// whose score adds the exemplar memory's distance (`energy+memory`: the graph holds no memory),
-/// above its `memory.energy_threshold`.
+/// whose score is the exemplar memory's (`memory-lof`; `energy+memory` before it: the graph
+/// holds no memory), above its `memory.energy_threshold`.
 fn head_outputs(g: &mut Graph, logits: &str, m: &touchstone_models::artifact::Manifest, b: &Dim) -> Vec<(String, Vec<Dim>)> {
     match m.target_scale {
         Some(scale) => {

@@ -210,6 +210,10 @@ pub struct Adaptation {
     pub lr: f64,
     /// The pull toward the base weights applied (0 on burn).
     pub anchor: f32,
+    /// The distillation toward the base's outputs applied (0 on burn; absent in folders adapted
+    /// before it existed: none).
+    #[serde(default)]
+    pub distill: f32,
     /// The seed.
     pub seed: u64,
     /// Training wall time, s.
@@ -233,6 +237,12 @@ pub struct AdaptOptions {
     /// per class) λ = 0.1 gave new-class accuracy 0.810 and a 6.0-point drop on the known ones, λ = 0
     /// 0.891 and 4.9 (λ = 1: 0.814 and 15.8): the replay alone keeps them better than the pull.
     pub anchor: f32,
+    /// Weight λ of the distillation term: knowledge distillation toward the base model's
+    /// probabilities over its classes at temperature [`DISTILL_TEMPERATURE`], on every replayed
+    /// exemplar (as iCaRL does); 0: none. Default [`DEFAULT_DISTILL`]. On the new windows too
+    /// (learning without forgetting's choice) it forgot more: 7 points against 3 on seed 0 of
+    /// the terrain study, the new terrain's windows held to the known one the base took them for.
+    pub distill: f32,
     /// Fraction of the new data's recordings held out to validate and to recalibrate the novelty
     /// threshold (0: train on all of it and keep the base threshold).
     pub val_fraction: f64,
@@ -244,13 +254,35 @@ pub struct AdaptOptions {
 
 impl Default for AdaptOptions {
     fn default() -> Self {
-        AdaptOptions { epochs: None, seed: 42, lr: None, anchor: 0.0, val_fraction: 0.15, data_spec: String::new(), show_progress: false }
+        AdaptOptions {
+            epochs: None,
+            seed: 42,
+            lr: None,
+            anchor: 0.0,
+            distill: DEFAULT_DISTILL,
+            val_fraction: 0.15,
+            data_spec: String::new(),
+            show_progress: false,
+        }
     }
 }
 
+/// [`AdaptOptions::distill`] unless asked otherwise: over five seeds of leave one terrain out
+/// (120 epochs), λ = 1 forgot 2.7 points of the known terrains against 3.0 without, new terrain
+/// 0.903 against 0.912; λ = 2 2.7 and 0.893. At 60 epochs λ = 0.5 / 1 / 2 / 4 gave 3.3 / 3.2 /
+/// 3.2 / 3.8 points against 3.6.
+pub const DEFAULT_DISTILL: f32 = 1.0;
+
+/// The temperature of the distillation's softmaxes: soft enough that the base's second choices
+/// (which terrain a window resembles besides its own) carry weight (Hinton et al. use 2–20).
+pub const DISTILL_TEMPERATURE: f32 = 2.0;
+
 /// The optimiser steps an adaptation takes unless its epochs are given: on the wheeled-robot
-/// terrain set (a new terrain's minute of driving and the memory) about 60 epochs, 2–3 s.
-pub const AUTO_STEPS: usize = 900;
+/// terrain set (a new terrain's minute of driving and the memory, batches of 32: about 22 steps
+/// an epoch) about 120 epochs, 4–5 s. Raised from 900 (about 40 epochs): over five seeds of
+/// leave one terrain out, 120 epochs forgot 3.0 points of the known terrains against 3.6, new
+/// terrain 0.912 against 0.904; 200 epochs 3.3.
+pub const AUTO_STEPS: usize = 2600;
 
 /// Validation windows below which [`adapt`] moves the base's novelty threshold instead of
 /// calibrating a new one (a rate of 5 % needs a few tens of windows to mean anything).
@@ -479,10 +511,37 @@ pub fn adapt(base: &TrainedModel, new: &Dataset, o: &AdaptOptions) -> Result<Ada
         touchstone_data::note!("note: {} trains on burn, which has no pull toward the base weights: --anchor {} not applied", m.model, o.anchor);
     }
     let anchor = anchored(&old, &initial, m.class_names.len());
+    let distill = if crate::train::fast_engine_covers(&cfg, &tc, &ptr) { o.distill } else { 0.0 };
+    if distill != o.distill {
+        touchstone_data::note!("note: {} trains on burn, which has no distillation: --distill {} not applied", m.model, o.distill);
+    }
+    // The base's probabilities over its classes for every training window (raw, as predict
+    // reads them), at the distillation's temperature: p^(1/τ) renormalised is softmax(z / τ).
+    let targets: Vec<f32> = if distill > 0.0 {
+        let k_old = m.class_names.len();
+        let replayed = exemplars.labels.len();
+        base.predict_samples(&training.samples[..replayed])?
+            .iter()
+            .flat_map(|p| {
+                let tempered: Vec<f64> = p.probabilities.iter().map(|&v| (v as f64).powf(1.0 / DISTILL_TEMPERATURE as f64)).collect();
+                let sum: f64 = tempered.iter().sum();
+                tempered.into_iter().map(move |v| (v / sum) as f32)
+            })
+            .chain(std::iter::repeat_n(f32::NAN, (training.len() - replayed) * k_old))
+            .collect()
+    } else {
+        Vec::new()
+    };
     let run = RunOptions {
         show_progress: o.show_progress,
         initial: Some(&initial),
         anchor: (strength > 0.0).then_some((&anchor[..], strength)),
+        distill: (distill > 0.0).then_some(crate::train::DistillTargets {
+            targets: &targets,
+            classes: m.class_names.len(),
+            temperature: DISTILL_TEMPERATURE,
+            strength: distill,
+        }),
         ..Default::default()
     };
     let out = train(&cfg, &tc, &ptr, &pva, &run)?;
@@ -507,6 +566,7 @@ pub fn adapt(base: &TrainedModel, new: &Dataset, o: &AdaptOptions) -> Result<Ada
         epochs: out.history.len(),
         lr: tc.lr,
         anchor: strength,
+        distill,
         seed: o.seed,
         adapt_s,
     };

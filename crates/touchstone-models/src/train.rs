@@ -223,6 +223,24 @@ pub struct RunOptions<'a> {
     /// NaN entries are free): `adapt`'s guard against drifting away from the base model
     /// (L2-SP, Li et al. 2018). The fast engine applies it; burn's runs are refused with one.
     pub anchor: Option<(&'a [f32], f32)>,
+    /// Keep the first classes' logits close to a teacher's (knowledge distillation): `adapt`'s
+    /// guard against the known classes drifting apart. The fast engine applies it; burn's runs
+    /// are refused with one.
+    pub distill: Option<DistillTargets<'a>>,
+}
+
+/// A teacher's soft targets for every training sample (`targets` `[N][classes]`, rows in the
+/// training set's order), the temperature they were taken at and the term's weight.
+#[derive(Debug, Clone, Copy)]
+pub struct DistillTargets<'a> {
+    /// `[N][classes]` probabilities at `temperature`.
+    pub targets: &'a [f32],
+    /// Classes each row covers (the first of the model's).
+    pub classes: usize,
+    /// Temperature τ.
+    pub temperature: f32,
+    /// Weight beside the cross-entropy.
+    pub strength: f32,
 }
 
 /// Trains `cfg` on `train`, selecting the epoch by loss on `val`.
@@ -268,8 +286,21 @@ pub fn train(cfg: &ModelConfig, tc: &TrainConfig, train: &Prepared, val: &Prepar
     // A class with no training samples never weighs a term of the loss, but burn requires every
     // weight to be positive (its 0 panicked inside burn): give it 1, which changes nothing.
     let weights = weights.map(|w| w.into_iter().map(|v| if v > 0.0 { v } else { 1.0 }).collect::<Vec<_>>());
-    if run.anchor.is_some() && !fast_engine_covers(cfg, tc, train) {
-        return Err(ModelError::Invalid("a pull toward anchor weights runs on the fast engine only (HAPTR and HAPTR2 on class labels)".into()));
+    if (run.anchor.is_some() || run.distill.is_some()) && !fast_engine_covers(cfg, tc, train) {
+        return Err(ModelError::Invalid(
+            "a pull toward anchor weights and distillation run on the fast engine only (HAPTR and HAPTR2 on class labels)".into(),
+        ));
+    }
+    if let Some(d) = run.distill {
+        if d.targets.len() != train.len() * d.classes || d.classes == 0 || d.temperature.is_nan() || d.temperature <= 0.0 {
+            return Err(ModelError::Invalid(format!(
+                "distillation targets: {} values for {} samples of {} classes at temperature {}, expected one row per sample and τ > 0",
+                d.targets.len(),
+                train.len(),
+                d.classes,
+                d.temperature
+            )));
+        }
     }
     if fast_engine_covers(cfg, tc, train) {
         let resumed = resumed_from_epoch.zip(resumed_generation);
@@ -495,7 +526,14 @@ fn train_fast(
             let (x, valid) = train.signal_augmented(idx, &tc.augment, &mut rng);
             let labels: Vec<usize> = idx.iter().map(|&i| train.labels[i]).collect();
             let step_seed = tc.seed.wrapping_mul(1_000_003) ^ (((epoch as u64) << 32) | step as u64);
-            let r = tr.forward_backward(&StepBatch { x: &x, valid: &valid, labels: &labels }, weights.as_deref(), step_seed)?;
+            let soft: Option<Vec<f32>> =
+                run.distill.map(|d| idx.iter().flat_map(|&i| &d.targets[i * d.classes..(i + 1) * d.classes]).copied().collect());
+            let distill = run.distill.zip(soft.as_deref()).map(|(d, targets)| crate::fast::train::Distill {
+                targets,
+                temperature: d.temperature,
+                strength: d.strength,
+            });
+            let r = tr.forward_backward(&StepBatch { x: &x, valid: &valid, labels: &labels, distill }, weights.as_deref(), step_seed)?;
             if !r.loss.is_finite() {
                 return Err(ModelError::Invalid(format!("training diverged at epoch {} (loss {}); try a lower --lr", epoch + 1, r.loss)));
             }

@@ -45,6 +45,8 @@ fn a_new_activity_is_learnt_from_ten_recordings_without_forgetting_the_known_one
     let record = &after["adaptations"][0];
     assert_eq!(record["classes_added"], serde_json::json!(["Badminton"]));
     assert_eq!((record["adapt_windows"].as_u64(), record["replayed_windows"].as_u64()), (Some(10), memory["windows"].as_u64()));
+    // HAPTR trains on the fast engine, which applies the default distillation on the replay.
+    assert_eq!(record["distill"], 1.0, "{record}");
     // The adapted memory keeps the base's windows and adds the new class's.
     assert_eq!(after["exemplars"]["class_windows"][3], 10);
     assert_eq!(after["exemplars"]["windows"].as_u64().unwrap(), memory["windows"].as_u64().unwrap() + 10);

@@ -313,6 +313,23 @@ pub struct StepBatch<'a> {
     pub valid: &'a [usize],
     /// Class of each sample.
     pub labels: &'a [usize],
+    /// Soft targets on the first classes to keep the logits close to (knowledge distillation,
+    /// Hinton et al. 2015, as learning without forgetting uses it, Li & Hoiem 2016).
+    pub distill: Option<Distill<'a>>,
+}
+
+/// A teacher's soft targets for a batch: `targets` `[B][K_old]`, each row the teacher's
+/// probabilities over the first `K_old` classes at `temperature` (a row of NaN: no term for
+/// that sample). The loss adds
+/// `strength · τ² · KL(target ‖ softmax(logits[..K_old] / τ))`, averaged over the batch.
+#[derive(Debug, Clone, Copy)]
+pub struct Distill<'a> {
+    /// `[B][K_old]` probabilities, rows summing to 1.
+    pub targets: &'a [f32],
+    /// Temperature τ of both softmaxes.
+    pub temperature: f32,
+    /// Weight of the term beside the cross-entropy.
+    pub strength: f32,
 }
 
 /// What a step reports: the batch's mean loss and how many predictions were right.
@@ -509,7 +526,7 @@ impl FastTrainer {
             unsafe { forward_sample(&kern, &net, cache, &masks, s as u32, &mut self.work) };
         }
         // ---- BatchNorm over the steps, dropout, classifier, loss; their backward ----
-        let result = self.head_and_loss(b, batch.labels, class_weights, &masks);
+        let result = self.head_and_loss(b, batch.labels, class_weights, batch.distill, &masks);
         // ---- Every sample's backward pass ----
         for (s, cache) in self.caches[..b].iter_mut().enumerate() {
             let net =
@@ -527,7 +544,7 @@ impl FastTrainer {
     /// The batch part: time BatchNorm (training statistics, running ones updated), dropout,
     /// the linear classifier and the weighted cross-entropy; leaves d loss / d per-step mean
     /// `[B][T]` in `batch_bn`.
-    fn head_and_loss(&mut self, b: usize, labels: &[usize], class_weights: Option<&[f32]>, masks: &Masks) -> StepResult {
+    fn head_and_loss(&mut self, b: usize, labels: &[usize], class_weights: Option<&[f32]>, distill: Option<Distill>, masks: &Masks) -> StepResult {
         let Dims { t, k, .. } = self.dims;
         let [g, beta, rm, rv] = self.at.time_bn;
         let (hw, hb) = self.at.head;
@@ -576,9 +593,28 @@ impl FastTrainer {
             let sum: f32 = row.iter().map(|v| (v - max).exp()).sum();
             let w = class_weights.map_or(1.0, |w| w[y]);
             loss += (w * (max + sum.ln() - row[y])) as f64;
+            // The distillation term reads the logits before they become gradients.
+            let soft = distill.and_then(|d| {
+                let k_old = d.targets.len() / b;
+                let (q, tau) = (&d.targets[s * k_old..(s + 1) * k_old], d.temperature);
+                // A row of NaN: no target for this sample.
+                if q.first().is_none_or(|v| v.is_nan()) {
+                    return None;
+                }
+                let scaled_max = row[..k_old].iter().fold(f32::NEG_INFINITY, |a, &v| a.max(v / tau));
+                let p: Vec<f32> = row[..k_old].iter().map(|&v| (v / tau - scaled_max).exp()).collect();
+                let z: f32 = p.iter().sum();
+                let kl: f32 = q.iter().zip(&p).filter(|(&qi, _)| qi > 0.0).map(|(&qi, &pi)| qi * (qi.ln() - (pi / z).ln())).sum();
+                loss += (d.strength * tau * tau * kl / b as f32) as f64;
+                // d/dlogit of strength · τ² · KL / B: strength · τ · (p − q) / B.
+                Some(p.into_iter().zip(q).map(|(pi, &qi)| d.strength * tau * (pi / z - qi) / b as f32).collect::<Vec<f32>>())
+            });
             for (o, r) in row.iter_mut().enumerate() {
                 let prob = (*r - max).exp() / sum;
                 *r = w * (prob - if o == y { 1.0 } else { 0.0 }) / total_w;
+            }
+            if let Some(soft) = soft {
+                row.iter_mut().zip(soft).for_each(|(r, g)| *r += g);
             }
         }
         // Backward: classifier, dropout, BatchNorm.
@@ -669,7 +705,7 @@ pub fn step_throughput(cfg: &touchstone_nn::registry::ModelConfig, batch: usize,
     let mut times = Vec::with_capacity(steps);
     for i in 0..steps + 2 {
         let t0 = std::time::Instant::now();
-        tr.forward_backward(&StepBatch { x: &x, valid: &valid, labels: &labels }, None, i as u64).ok()?;
+        tr.forward_backward(&StepBatch { x: &x, valid: &valid, labels: &labels, distill: None }, None, i as u64).ok()?;
         tr.adamw_step(1e-3, 1e-3, Some(1.0));
         if i >= 2 {
             times.push(t0.elapsed().as_secs_f64());

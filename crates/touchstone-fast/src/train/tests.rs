@@ -107,7 +107,7 @@ fn worst_error(name: &str, padded: bool, seed: usize, kernels: TrainKernels) -> 
     let mut fast = FastTrainer::new(&net, 0.0).unwrap();
     fast.kernels = kernels;
     let (want, after) = burn_grads(&net, &cs, t, c);
-    fast.forward_backward(&StepBatch { x: &cs.x, valid: &cs.valid, labels: &cs.labels }, Some(&cs.weights), 9).unwrap();
+    fast.forward_backward(&StepBatch { x: &cs.x, valid: &cs.valid, labels: &cs.labels, distill: None }, Some(&cs.weights), 9).unwrap();
     let mut worst = (0.0, String::new());
     for (slot, w) in fast.params.slots.iter().zip(&want) {
         let r = slot.offset..slot.offset + slot.len;
@@ -169,6 +169,17 @@ fn a_dropped_term_in_the_backward_pass_fails_the_comparison() {
 
 #[test]
 fn dropout_backward_matches_a_finite_difference_of_the_loss() {
+    directional_derivative_check(false);
+}
+
+#[test]
+fn distillation_backward_matches_a_finite_difference_of_the_loss() {
+    directional_derivative_check(true);
+}
+
+/// The backward pass's derivative of the loss along a random direction against a central
+/// difference, with dropout on and, if `distill`, a distillation term on the first two classes.
+fn directional_derivative_check(distill: bool) {
     let _turn = touchstone_nn::training_turn();
     let (t, c, k, b) = (40, 6, 3, 4);
     let device = Device::flex();
@@ -179,10 +190,19 @@ fn dropout_backward_matches_a_finite_difference_of_the_loss() {
     };
     let net = randomised(cfg.init(&device), 4);
     let cs = case(b, t, c, k, true, 4);
-    let batch = StepBatch { x: &cs.x, valid: &cs.valid, labels: &cs.labels };
+    // A teacher's targets at τ = 2 on classes 0 and 1 (rows summing to 1, one with a zero, and
+    // one sample without a target: a NaN row adds no term, or the loss would be NaN).
+    let targets: Vec<f32> = (0..b).flat_map(|s| [[0.7, 0.3], [0.2, 0.8], [1.0, 0.0], [f32::NAN, f32::NAN]][s % 4]).collect();
+    let soft = distill.then_some(super::Distill { targets: &targets, temperature: 2.0, strength: 0.8 });
+    let batch = StepBatch { x: &cs.x, valid: &cs.valid, labels: &cs.labels, distill: soft };
     let mut fast = FastTrainer::new(&net, 0.3).unwrap();
     let loss = fast.forward_backward(&batch, None, 77).unwrap().loss;
     let grads = fast.grads.clone();
+    if distill {
+        // The term is there: the loss without it is another number.
+        let plain = FastTrainer::new(&net, 0.3).unwrap().forward_backward(&StepBatch { distill: None, ..batch }, None, 77).unwrap().loss;
+        assert!((plain - loss).abs() > 1e-3, "distillation added nothing to the loss ({plain} without, {loss} with)");
+    }
     // The portable kernels (16 lanes) draw the same masks as this CPU's (AVX2: 8 lanes), so
     // they compute the same loss and gradients up to rounding.
     let mut portable_engine = FastTrainer::new(&net, 0.3).unwrap();
