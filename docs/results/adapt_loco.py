@@ -245,7 +245,7 @@ def main(root, out):
     lines += [
         "",
         "A larger memory forgets less, and costs folder size and, per prediction, the novelty",
-        "score's distance to every memory window (a brute-force scan).",
+        "score's scan of every memory window (brute force).",
         "",
         "![accuracy against adaptation windows](accuracy-vs-windows.png)",
         "",

@@ -97,9 +97,12 @@ def main(root, out):
         "|---|---|---|---|---|---|---|---|---|",
         *[line(p["class"], p) for p in per_class],
         "",
-        "The novelty score is the sum of its two parts, each standardised on the validation split",
-        "(`model.json` `novelty.memory`). An energy AUROC under 0.5 means that the network was *more*",
-        "confident on the new terrain than on the known ones.",
+        "The novelty score is the local outlier factor of each window among the exemplar memory's",
+        "(`model.json` `novelty.score` `memory-lof`), so its AUROC is its memory part's; the energy is",
+        "scored beside it. An energy AUROC under 0.5 means that the network was *more* confident on",
+        "the new terrain than on the known ones. `adapt s` is the wall time of each adaptation on one",
+        "thread, taken while the machine's other core may have been",
+        "busy: docs/results/adapt gives seed 0's on a quiet machine.",
         "",
     ]
     with open(os.path.join(out, "README.md"), "w") as f:

@@ -513,7 +513,11 @@ pub fn adapt(base: &TrainedModel, new: &Dataset, o: &AdaptOptions) -> Result<Ada
     let anchor = anchored(&old, &initial, m.class_names.len());
     let distill = if crate::train::fast_engine_covers(&cfg, &tc, &ptr) { o.distill } else { 0.0 };
     if distill != o.distill {
-        touchstone_data::note!("note: {} trains on burn, which has no distillation: --distill {} not applied", m.model, o.distill);
+        touchstone_data::note!(
+            "note: {} trains on burn, which has no distillation (--distill {}): the replay alone keeps its classes",
+            m.model,
+            o.distill
+        );
     }
     // The base's probabilities over its classes for every training window (raw, as predict
     // reads them), at the distillation's temperature: p^(1/τ) renormalised is softmax(z / τ).

@@ -576,7 +576,9 @@ impl FastTrainer {
         // Logits, softmax, loss and d loss / d logits.
         let total_w: f32 = labels.iter().map(|&y| class_weights.map_or(1.0, |w| w[y])).sum();
         let dlogits = zeroed(&mut h.dlogits, b * k);
-        let (mut loss, mut correct) = (0f64, 0usize);
+        // The cross-entropy is a class-weighted mean (divided by the weights' sum at the end),
+        // the distillation a plain mean over the batch.
+        let (mut loss, mut distill_loss, mut correct) = (0f64, 0f64, 0usize);
         for s in 0..b {
             let row = &mut dlogits[s * k..(s + 1) * k];
             row.copy_from_slice(&p[hb..hb + k]);
@@ -605,7 +607,7 @@ impl FastTrainer {
                 let p: Vec<f32> = row[..k_old].iter().map(|&v| (v / tau - scaled_max).exp()).collect();
                 let z: f32 = p.iter().sum();
                 let kl: f32 = q.iter().zip(&p).filter(|(&qi, _)| qi > 0.0).map(|(&qi, &pi)| qi * (qi.ln() - (pi / z).ln())).sum();
-                loss += (d.strength * tau * tau * kl / b as f32) as f64;
+                distill_loss += (d.strength * tau * tau * kl / b as f32) as f64;
                 // d/dlogit of strength · τ² · KL / B: strength · τ · (p − q) / B.
                 Some(p.into_iter().zip(q).map(|(pi, &qi)| d.strength * tau * (pi / z - qi) / b as f32).collect::<Vec<f32>>())
             });
@@ -653,7 +655,7 @@ impl FastTrainer {
                 self.batch_bn[s * t + step] = if step < valid { rstd[step] * (dxh - m1 - xhat[s * t + step] * m2) } else { 0.0 };
             }
         }
-        StepResult { loss: loss / total_w as f64, correct }
+        StepResult { loss: loss / total_w as f64 + distill_loss, correct }
     }
 
     /// Clips each tensor's gradient to `clip` (L2), then one AdamW step at `lr`; repacks.

@@ -208,8 +208,8 @@ class _DeepClassifier(ClassifierMixin, _Deep):
         The first call fits as `fit` does; `classes`, when given, lists every class the model
         knows (`y` must lie in it). Each later call adapts the fitted model as `touchstone adapt`
         does: labels it does not know are appended to `classes_` (the output head grows), and the
-        exemplar memory kept from the first training is replayed beside the new cases, so the
-        known classes are not forgotten. The standardiser and any front-end stay the first
+        exemplar memory kept from the first training is replayed beside the new cases (and the
+        fitted model distilled onto it), so the known classes are not forgotten. The standardiser and any front-end stay the first
         fit's; the novelty threshold is recalibrated. Deterministic for a `random_state`.
         """
         if not hasattr(self, "model_"):
