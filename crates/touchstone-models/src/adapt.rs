@@ -519,8 +519,9 @@ pub fn adapt(base: &TrainedModel, new: &Dataset, o: &AdaptOptions) -> Result<Ada
             o.distill
         );
     }
-    // The base's probabilities over its classes for every training window (raw, as predict
-    // reads them), at the distillation's temperature: p^(1/τ) renormalised is softmax(z / τ).
+    // The base's probabilities over its classes for every replayed exemplar (raw, as predict
+    // reads them), at the distillation's temperature: p^(1/τ) renormalised is softmax(z / τ);
+    // the new windows get NaN rows (no term).
     let targets: Vec<f32> = if distill > 0.0 {
         let k_old = m.class_names.len();
         let replayed = exemplars.labels.len();
