@@ -194,8 +194,8 @@ fn predict_stream(model: &AnyModel, stride: usize, mut stdin: impl BufRead, out:
     Ok(())
 }
 
-/// A classifier's novelty score on an output line, and the two parts it is made of: the energy
-/// of the logits and, with the model's exemplar memory, the window's distance to it.
+/// A classifier's novelty score on an output line, and the two it is chosen from: the energy of
+/// the logits and, with the model's exemplar memory, the window's local outlier factor among it.
 fn novelty_fields(line: &mut serde_json::Value, p: &touchstone_models::infer::Prediction) {
     for (key, value) in [("novelty", p.novelty), ("energy", p.energy), ("memory_distance", p.memory_distance)] {
         if let Some(v) = value {

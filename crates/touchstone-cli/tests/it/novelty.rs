@@ -1,5 +1,6 @@
-//! Unknown inputs (issue 35): a classifier's predictions carry a novelty score (the energy of
-//! its logits, plus the distance to its exemplar memory), its threshold is calibrated at training
+//! Unknown inputs (issue 35): a classifier's predictions carry a novelty score (the local
+//! outlier factor among its exemplar memory's windows, or the energy of its logits without
+//! one), its threshold is calibrated at training
 //! on the validation split, and above it `predict` says `unknown` unless `--no-unknown`.
 
 use crate::common::*;

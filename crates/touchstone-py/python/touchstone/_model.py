@@ -64,17 +64,19 @@ class TrainedModel:
         return self.native.predict_values(as_series(X))
 
     def novelty_score(self, X):
-        """Novelty scores `(n_cases,)`, higher for cases less like the training classes: the
-        energy of the logits plus the distance to the exemplar memory (`novelty_parts`). Above
+        """Novelty scores `(n_cases,)`, higher for cases less like the training classes: each
+        case's local outlier factor among the exemplar memory's windows, or the energy of the
+        logits for a model without its memory (both in `novelty_parts`). Above
         `novelty_threshold` (calibrated at training on the validation split to a 5 % false-alarm
         rate) `touchstone predict` calls a case `unknown`."""
         return self.native.novelty_score(as_series(X))
 
     def novelty_parts(self, X):
-        """The two parts of `novelty_score`: `(energy, memory_distance)`, each `(n_cases,)`: the
-        energy of the logits and the distance of each case's spectral signature to the exemplar
-        memory (NaN without the memory). The score is their sum, each standardised on the
-        validation split (`manifest()["novelty"]["memory"]`), or the energy alone."""
+        """The two candidates of `novelty_score`: `(energy, memory_distance)`, each `(n_cases,)`:
+        the energy of the logits and the local outlier factor of each case's spectral signature
+        among the exemplar memory's (NaN without the memory, or for a model calibrated before the
+        factor). The score is the factor (`manifest()["novelty"]["score"]` `memory-lof`), or the
+        energy alone."""
         return self.native.novelty_parts(as_series(X))
 
     @property
