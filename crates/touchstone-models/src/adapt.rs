@@ -519,20 +519,22 @@ pub fn adapt(base: &TrainedModel, new: &Dataset, o: &AdaptOptions) -> Result<Ada
             o.distill
         );
     }
-    // The base's probabilities over its classes for every replayed exemplar (raw, as predict
-    // reads them), at the distillation's temperature: p^(1/τ) renormalised is softmax(z / τ);
-    // the new windows get NaN rows (no term).
+    // The base's predictions on the replayed exemplars (raw, as predict reads them): the
+    // distillation's targets, and what the novelty threshold's fallback below compares with.
+    let replayed = &training.samples[..exemplars.labels.len()];
+    let base_on_replay = base.predict_samples(replayed)?;
+    // Its probabilities over its classes at the distillation's temperature: p^(1/τ)
+    // renormalised is softmax(z / τ); the new windows get NaN rows (no term).
     let targets: Vec<f32> = if distill > 0.0 {
         let k_old = m.class_names.len();
-        let replayed = exemplars.labels.len();
-        base.predict_samples(&training.samples[..replayed])?
+        base_on_replay
             .iter()
             .flat_map(|p| {
                 let tempered: Vec<f64> = p.probabilities.iter().map(|&v| (v as f64).powf(1.0 / DISTILL_TEMPERATURE as f64)).collect();
                 let sum: f64 = tempered.iter().sum();
                 tempered.into_iter().map(move |v| (v / sum) as f32)
             })
-            .chain(std::iter::repeat_n(f32::NAN, (training.len() - replayed) * k_old))
+            .chain(std::iter::repeat_n(f32::NAN, (training.len() - replayed.len()) * k_old))
             .collect()
     } else {
         Vec::new()
@@ -606,11 +608,10 @@ pub fn adapt(base: &TrainedModel, new: &Dataset, o: &AdaptOptions) -> Result<Ada
     if val_part.len() >= MIN_CALIBRATION_WINDOWS {
         model.manifest.novelty = model.calibrate_novelty(&val_part.samples, rate)?.or(model.manifest.novelty);
     } else if let Some(n) = &m.novelty {
-        let replayed = &training.samples[..exemplars.labels.len()];
-        let (before, after) = (base.predict_samples(replayed)?, model.predict_samples(replayed)?);
+        let (before, after) = (base_on_replay.as_slice(), model.predict_samples(replayed)?);
         let shift = |score: fn(&crate::infer::Prediction) -> Option<f32>| {
             let med = |ps: &[crate::infer::Prediction]| median(ps.iter().filter_map(score).collect());
-            Some(med(&after)? - med(&before)?)
+            Some(med(&after)? - med(before)?)
         };
         if let Some(moved) = shift(|p| p.novelty) {
             let mut novelty = Novelty { threshold: n.threshold + moved, ..n.clone() };
