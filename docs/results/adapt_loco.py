@@ -36,6 +36,8 @@ PARTITION_S = 5.0
 MAX_ADAPT_S = 60.0
 CURVE = (10, 20, 50, 100, None)
 MEMORY_SIZES = (64, 128, 256, 512)
+DEFAULT_MEMORY = 256  # touchstone-models' adapt::DEFAULT_PER_CLASS
+SCORED_PER_CLASS = 128  # touchstone-models' novelty::SCORED_PER_CLASS
 
 
 def natural(s):
@@ -231,7 +233,7 @@ def main(root, out):
         lines.append(f"| {r['class']} | {r['adapt_windows']} | {r['adapt_s']:.2f} | {r['new_class_accuracy']:.3f} | {r['old_accuracy_after']:.3f} |")
     lines += [
         "",
-        "The exemplar memory's size (`train --exemplars N`, windows per class; 128 by default) against",
+        f"The exemplar memory's size (`train --exemplars N`, windows per class; {DEFAULT_MEMORY} by default) against",
         "what adaptation keeps and the base's novelty score, each left-out terrain, default options:",
         "",
         "| windows per class | memory (MB) | new-class acc | known-class drop (points) | novelty AUROC | adapt s |",
@@ -244,8 +246,9 @@ def main(root, out):
         )
     lines += [
         "",
-        "A larger memory forgets less, and costs folder size and, per prediction, the novelty",
-        "score's scan of every memory window (brute force).",
+        "A larger memory forgets less but fences the new terrain in more tightly, and costs folder",
+        f"size. The novelty score reads the first {SCORED_PER_CLASS} windows of each class whatever the",
+        "memory's size (the factor does worse on more), so a prediction's cost stops growing there.",
         "",
         "![accuracy against adaptation windows](accuracy-vs-windows.png)",
         "",

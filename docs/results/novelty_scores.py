@@ -31,6 +31,7 @@ SEEDS = (0, 1, 2, 3, 4)
 CHOSEN = "fisher-lof10 (8+16+32)"
 FLOOR = 1e-12
 MIN_WITHIN_VARIANCE = 0.01  # as touchstone-models' novelty.rs
+SCORED_PER_CLASS = 128  # as novelty.rs: the memory windows of one class the score reads
 
 
 def read_memory(folder):
@@ -44,7 +45,11 @@ def read_memory(folder):
     c, lengths = int(arr["channels"][0]), arr["lengths"].astype(int)
     assert len(set(lengths)) == 1, "windows of one length"
     windows = arr["signals"].reshape(len(lengths), lengths[0], c).transpose(0, 2, 1)
-    return windows, arr["labels"].astype(int)
+    labels = arr["labels"].astype(int)
+    # The score's windows: the first SCORED_PER_CLASS of each class in the file's order (novelty.rs).
+    keep = np.concatenate([np.flatnonzero(labels == k)[:SCORED_PER_CLASS] for k in np.unique(labels)])
+    keep.sort()
+    return windows[keep], labels[keep]
 
 
 def signature(X, segments):

@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # Regenerates the results under docs/results/ (run from the repository root, with
-# ../shared/data beside it): `regenerate.sh [all|vulpi|small|bench|demo|sim|classic|robust|regress|stiffness|cluster|fusion|fast|rosbag|python|scale|train-engine|terrain|terrain-best|ros2|classical-folders|onnx|novelty|adapt|adapt-seeds|novelty-scores|scale-out|roofline]`. Each block is the exact
+# ../shared/data beside it): `regenerate.sh [all|vulpi|small|bench|demo|sim|classic|robust|regress|stiffness|cluster|fusion|fast|rosbag|python|scale|train-engine|terrain|terrain-best|ros2|classical-folders|onnx|novelty|adapt|adapt-seeds|adapt-sweep|novelty-scores|scale-out|roofline]`. Each block is the exact
 # command quoted in docs/results/README.md.
 set -euo pipefail
 cd "$(dirname "$0")/../.."
@@ -277,7 +277,7 @@ if [[ $part == all || $part == python ]]; then
     runs/venv-py/bin/python crates/touchstone-py/bench/bench.py --out $R/python --calls 3000
 fi
 
-if [[ $part == all || $part == novelty || $part == adapt || $part == adapt-seeds || $part == novelty-scores ]]; then
+if [[ $part == all || $part == novelty || $part == adapt || $part == adapt-seeds || $part == adapt-sweep || $part == novelty-scores ]]; then
     # Issue 35 on the wheeled-robot terrain set, leave one terrain out (HAPTR2-Light with the
     # spectrogram front-end, one thread): how well the novelty score flags the unseen terrain
     # (docs/results/novelty-loco), and learning it from a minute of driving with the exemplar
@@ -294,6 +294,10 @@ if [[ $part == all || $part == novelty || $part == adapt || $part == adapt-seeds
     # The same study over five seeds, without its curves and memory sweep (docs/results/adapt-seeds).
     if [[ $part == all || $part == adapt-seeds ]]; then
         runs/venv-py/bin/python $R/adapt_seeds.py $D/vulpi_terrain $R/adapt-seeds
+    fi
+    # The sweeps behind adapt's defaults: memory size, length, distillation (docs/results/adapt-sweep).
+    if [[ $part == all || $part == adapt-sweep ]]; then
+        runs/venv-py/bin/python $R/adapt_sweep.py $D/vulpi_terrain $R/adapt-sweep
     fi
     # Which novelty score: the candidates on the same base models (docs/results/novelty-scores).
     if [[ $part == all || $part == novelty-scores ]]; then
@@ -477,7 +481,8 @@ for m in ["rocket", "rocket-per-channel", "minirocket", "minirocket-softmax", "k
     novelty = f"{b['memory_distance_us']:,.0f} µs" if b.get("memory_distance_us") else "—"
     print(f"| `{m}` | {kib:,.0f} KiB | {memory} | {b['load_ms']:.1f} ms | {lat['median']:,.0f} / {lat['p99']:,.0f} µs | {novelty} | {b['throughput_per_s']:,.0f} /s |")
 print("\n`folder` is what predicting needs (`model.json` and the weights). The exemplar memory")
-print("(`exemplars.safetensors`, 128 windows per class) serves `adapt` and the novelty score, whose memory")
+per_class = json.loads(pathlib.Path("runs/folders/haptr2-light/model.json").read_text())["exemplars"]["per_class"]
+print(f"(`exemplars.safetensors`, {per_class} windows per class) serves `adapt` and the novelty score, whose memory")
 print("distance adds the time in its column to each prediction; a folder copied without it scores novelty")
 print("by the energy alone.")
 PY

@@ -26,7 +26,7 @@ pub struct AdaptRunOptions {
     #[arg(long, value_parser = clap::builder::TypedValueParser::map(clap::builder::OsStringValueParser::new(), PathBuf::from))]
     pub out: PathBuf,
     /// Epochs over the new windows and the replayed exemplars (one cosine schedule, last epoch
-    /// kept; default: enough for about 2,600 optimiser steps, 5 to 200 epochs).
+    /// kept; default: enough for about 3,000 optimiser steps, 5 to 200 epochs).
     #[arg(long)]
     pub epochs: Option<usize>,
     /// Seeds the split, the head's new columns, shuffles and dropout.

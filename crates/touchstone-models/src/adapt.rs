@@ -24,8 +24,13 @@ use touchstone_data::{Dataset, Sample, Signal, Target, TaskKind};
 
 /// The exemplar memory's file name in a model folder.
 pub const EXEMPLARS: &str = "exemplars.safetensors";
-/// Windows kept per class unless the size bound asks for fewer.
-pub const DEFAULT_PER_CLASS: usize = 128;
+/// Windows kept per class unless the size bound asks for fewer. Raised from 128: over five seeds
+/// of leave one terrain out on the wheeled-robot set at the default length (docs/results/
+/// adapt-sweep), 128 forgot 2.9 ± 1.4 points of the known terrains (new terrain 0.906), 256
+/// 1.7 ± 1.8 (0.878), 512 1.4 ± 1.1 (0.867, in 55 epochs). The old classes' exemplars are what
+/// keeps the new class off their windows; the novelty score reads only the first
+/// [`crate::novelty::SCORED_PER_CLASS`] of each class.
+pub const DEFAULT_PER_CLASS: usize = 256;
 /// The most bytes the memory's windows may hold (f32 values): 16 MiB.
 pub const MAX_EXEMPLAR_BYTES: usize = 16 << 20;
 
@@ -270,7 +275,8 @@ impl Default for AdaptOptions {
 /// [`AdaptOptions::distill`] unless asked otherwise: over five seeds of leave one terrain out
 /// (120 epochs), λ = 1 forgot 2.7 points of the known terrains against 3.0 without, new terrain
 /// 0.903 against 0.912; λ = 2 2.7 and 0.893. At 60 epochs λ = 0.5 / 1 / 2 / 4 gave 3.3 / 3.2 /
-/// 3.2 / 3.8 points against 3.6.
+/// 3.2 / 3.8 points against 3.6 (128 windows per class). With 256 at the default length
+/// (docs/results/adapt-sweep): 1.7 points against 2.0 without, new terrain 0.878 against 0.893.
 pub const DEFAULT_DISTILL: f32 = 1.0;
 
 /// The temperature of the distillation's softmaxes: soft enough that the base's second choices
@@ -278,11 +284,15 @@ pub const DEFAULT_DISTILL: f32 = 1.0;
 pub const DISTILL_TEMPERATURE: f32 = 2.0;
 
 /// The optimiser steps an adaptation takes unless its epochs are given: on the wheeled-robot
-/// terrain set (a new terrain's minute of driving and the memory, batches of 32: about 22 steps
-/// an epoch) about 120 epochs, 4–5 s. Raised from 900 (about 40 epochs): over five seeds of
-/// leave one terrain out, 120 epochs forgot 3.0 points of the known terrains against 3.6, new
-/// terrain 0.912 against 0.904; 200 epochs 3.3.
-pub const AUTO_STEPS: usize = 2600;
+/// terrain set (a new terrain's minute of driving and a memory of 256 windows per class,
+/// batches of 32: about 34 steps an epoch) about 90 epochs, 6 s. With 128 windows per class
+/// (22 steps an epoch), raised from 900 (about 40 epochs) to 2600: over five seeds of leave one
+/// terrain out, 120 epochs forgot 3.0 points of the known terrains against 3.6, new terrain
+/// 0.912 against 0.904; 200 epochs 3.3. With 256 windows (docs/results/adapt-sweep), 80 and 120
+/// epochs forgot 1.8 and 1.4 points (new terrain 0.881 and 0.890), this length 1.7 (0.878):
+/// it sits between them, in 4.8–6.6 s on a quiet Zen 5 core, inside the ten seconds a robot
+/// can wait with room for a slower core.
+pub const AUTO_STEPS: usize = 3000;
 
 /// Validation windows below which [`adapt`] moves the base's novelty threshold instead of
 /// calibrating a new one (a rate of 5 % needs a few tens of windows to mean anything).

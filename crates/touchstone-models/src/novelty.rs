@@ -26,12 +26,22 @@
 
 use crate::adapt::Exemplars;
 use serde::{Deserialize, Serialize};
+use std::collections::BTreeMap;
 use touchstone_data::signature::SignaturePlan;
 use touchstone_data::transform::Standardizer;
 use touchstone_data::Signal;
 
 /// Neighbours of the local outlier factor.
 pub const NEIGHBOURS: usize = 10;
+
+/// The memory windows of one class the score is computed against (the first in the memory's
+/// order, which are those a memory of this size would hold: `train` picks round-robin over the
+/// recordings). The replay uses the whole memory ([`crate::adapt::DEFAULT_PER_CLASS`], 256); the
+/// factor does better on fewer: leaving ploughed ground out of the terrain set (the CLI's
+/// novelty test), AUROC 0.908 against 128 windows a class and 0.837 against 256; in the
+/// adaptation study's memory sweep (seed 0) 0.886 against 128, 0.885 against 256 and 0.846
+/// against 512. It also halves the scan.
+pub const SCORED_PER_CLASS: usize = 128;
 
 /// Validation windows below which a threshold on the memory's score is not calibrated (a
 /// quantile of a handful of scores): the calibration then uses the energy alone.
@@ -100,10 +110,23 @@ pub struct MemoryIndex {
 }
 
 impl MemoryIndex {
-    /// The index of a memory (`None` for one of fewer than two windows).
+    /// The index of a memory (`None` for one of fewer than two windows): of each class, its
+    /// first [`SCORED_PER_CLASS`] windows in the memory's order.
     pub fn new(memory: &Exemplars, neighbours: usize) -> Option<MemoryIndex> {
         let plan = SignaturePlan::new();
-        let signatures: Vec<Vec<f32>> = memory.signals.iter().map(|s| plan.signature(s)).collect();
+        let mut seen: BTreeMap<usize, usize> = BTreeMap::new();
+        let (signals, labels): (Vec<&Signal>, Vec<usize>) = memory
+            .signals
+            .iter()
+            .zip(&memory.labels)
+            .filter(|&(_, &l)| {
+                let n = seen.entry(l).or_default();
+                *n += 1;
+                *n <= SCORED_PER_CLASS
+            })
+            .map(|(s, &l)| (s, l))
+            .unzip();
+        let signatures: Vec<Vec<f32>> = signals.iter().map(|s| plan.signature(s)).collect();
         let dim = signatures.first()?.len();
         if signatures.iter().any(|s| s.len() != dim) {
             return None;
@@ -113,13 +136,13 @@ impl MemoryIndex {
         let as_steps: Vec<Signal> = signatures.into_iter().map(|s| Signal::new(s, dim)).collect();
         let standardizer = Standardizer::fit_signals(as_steps.iter(), dim);
         let standardised: Vec<Vec<f32>> = as_steps.iter().map(|s| standardizer.apply(s).ok().map(|z| z.data)).collect::<Option<_>>()?;
-        let weights = fisher_weights(&standardised, &memory.labels, dim);
+        let weights = fisher_weights(&standardised, &labels, dim);
         let rows: Vec<f32> = standardised.iter().flat_map(|z| z.iter().zip(&weights).map(|(v, w)| v * w)).collect();
         let factor = LocalOutlierFactor::fit(rows, dim, neighbours)?;
         Some(MemoryIndex { plan, standardizer, weights, factor })
     }
 
-    /// Windows in the memory.
+    /// Windows scored against (at most [`SCORED_PER_CLASS`] of each class).
     pub fn len(&self) -> usize {
         self.factor.len()
     }

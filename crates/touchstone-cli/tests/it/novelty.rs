@@ -192,7 +192,11 @@ fn a_terrain_the_network_takes_for_a_known_one_is_caught_by_the_memory() {
     let bench = dir.path().join("bench.json");
     ok(&["bench", "--model", m, "--calls", "20", "--json", bench.to_str().unwrap()]);
     let b = json(&bench);
-    assert_eq!(b["memory_windows"], json(&model.join("model.json"))["exemplars"]["windows"], "{b}");
+    // The score scans the first 128 windows of each class (`SCORED_PER_CLASS`), the replay all of them.
+    let class_windows = json(&model.join("model.json"))["exemplars"]["class_windows"].clone();
+    let scanned: u64 = class_windows.as_array().unwrap().iter().map(|n| n.as_u64().unwrap().min(128)).sum();
+    assert!(class_windows.as_array().unwrap().iter().any(|n| n.as_u64().unwrap() > 128), "{class_windows}");
+    assert_eq!(b["memory_windows"], scanned, "{b}");
     let us = b["memory_distance_us"].as_f64().unwrap();
     assert!(us.is_finite() && us > 0.0, "memory score {us} µs");
     assert_eq!(b["memory_bytes"], json(&model.join("model.json"))["exemplars"]["bytes"], "{b}");
