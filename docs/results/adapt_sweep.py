@@ -8,7 +8,8 @@ the left-out terrain's adaptation partitions with each setting, tested on its re
 partitions and on the held-out partitions of the known terrains.
 
     docs/results/regenerate.sh adapt-sweep
-    (= RAYON_NUM_THREADS=1 python docs/results/adapt_sweep.py ../shared/data/vulpi_terrain docs/results/adapt-sweep)
+    (= RAYON_NUM_THREADS=1 python docs/results/adapt_sweep.py ../shared/data/vulpi_terrain docs/results/adapt-sweep;
+     `adapt_sweep.py --render docs/results/adapt-sweep` redraws the picture and README from its report.json)
 """
 import copy
 import json
@@ -91,20 +92,29 @@ def main(root, out):
     os.makedirs(out, exist_ok=True)
     with open(os.path.join(out, "report.json"), "w") as f:
         json.dump(report, f, indent=2)
+    render(report, out)
+
+
+def render(report, out):
+    """The picture and README.md of a report (`--render`: again, from `out/report.json`)."""
+    rows, summary = report["rows"], report["settings"]
     # The memory's size at the default length: what the new terrain gains against what the known ones keep.
-    at_default = [s for s in summary if not s["options"]]
+    at_default = sorted((s for s in summary if not s["options"]), key=lambda s: s["per_class"])
+    known_after = lambda s: float(np.mean([r["old_accuracy_before"] - r["old_accuracy_drop"] / 100 for r in rows if r["setting"] == s["setting"]]))
+    known_before = float(np.mean([r["old_accuracy_before"] for r in rows if r["setting"] == at_default[0]["setting"]]))
     series = [("new terrain", [(s["per_class"], s["new_class_accuracy"]["mean"]) for s in at_default]),
-              ("known terrains (1 - drop)", [(s["per_class"], 1 - s["old_accuracy_drop"]["mean"] / 100) for s in at_default])]
+              ("known terrains after", [(s["per_class"], known_after(s)) for s in at_default]),
+              ("known terrains before", [(s["per_class"], known_before) for s in at_default])]
     _native.line_chart(os.path.join(out, "memory-size.png"), "Adapting HAPTR2-Light: the exemplar memory's size (five seeds)",
                        "memory windows per class", "accuracy", series, (0.8, 1.0))
     md = [
         "# The sweeps behind `adapt`'s defaults",
         "",
-        "docs/results/adapt-seeds' study (issue 35; seeds " + ", ".join(map(str, SEEDS)) + ", every terrain left out in turn) with",
+        "docs/results/adapt-seeds' study (issue 35; seeds " + ", ".join(map(str, report["seeds"])) + ", every terrain left out in turn) with",
         "each setting of the exemplar memory's size (windows per class kept at `train`), the adaptation's",
         "length and the distillation. Means ± sd over the seeds of each seed's mean over the four",
         "terrains. The floors are new-class accuracy ≥ 0.85 and known-class drop ≤ 2 points. Command:",
-        "`docs/results/regenerate.sh adapt-sweep` (" + cpu() + ").",
+        "`docs/results/regenerate.sh adapt-sweep` (" + report["cpu"] + ").",
         "",
         "| setting | new-class acc | known-class drop (points) | per seed | epochs | adapt s (mean / max) |",
         "|---|---|---|---|---|---|",
@@ -125,4 +135,7 @@ def main(root, out):
 
 
 if __name__ == "__main__":
-    main(sys.argv[1], sys.argv[2])
+    if sys.argv[1] == "--render":
+        render(json.load(open(os.path.join(sys.argv[2], "report.json"))), sys.argv[2])
+    else:
+        main(sys.argv[1], sys.argv[2])
