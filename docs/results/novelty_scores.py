@@ -32,6 +32,7 @@ CHOSEN = "fisher-lof10 (8+16+32)"
 FLOOR = 1e-12
 MIN_WITHIN_VARIANCE = 0.01  # as touchstone-models' novelty.rs
 SCORED_PER_CLASS = 128  # as novelty.rs: the memory windows of one class the score reads
+STREAM_WINDOWS = (5, 10, 20)  # a stream's trailing mean: 0.4, 0.9 and 1.9 s more of driving
 
 
 def read_memory(folder):
@@ -100,6 +101,20 @@ def candidates(memory, labels, queries):
     return out
 
 
+def trailing_mean(score, groups, n):
+    """Each window's mean of `score` over the last `n` windows of its recording (partition), itself
+    included: what a stream that averages the score would give, windows in recording order
+    (consecutive windows are 0.1 s apart)."""
+    out = np.empty_like(score)
+    for g in np.unique(groups):
+        at = np.flatnonzero(groups == g)
+        sums = np.cumsum(np.r_[0.0, score[at]])
+        for j, i in enumerate(at):
+            lo = max(0, j - n + 1)
+            out[i] = (sums[j + 1] - sums[lo]) / (j + 1 - lo)
+    return out
+
+
 def main(root, out):
     terrains = sorted(c for c in os.listdir(root) if os.path.isdir(os.path.join(root, c)))
     rows, worst = [], 0.0
@@ -119,6 +134,9 @@ def main(root, out):
             # Standardised on the held-out known windows: the most a sum of the two could give.
             z = lambda v: (v - v[~is_new].mean()) / v[~is_new].std()
             scores["fisher-lof10 (8+16+32) + energy, each standardised"] = z(scores[CHOSEN]) + z(energy)
+            groups = np.concatenate([known.groups[test], unseen.groups])
+            for n in STREAM_WINDOWS:
+                scores[f"touchstone score, log averaged over the last {n} windows"] = trailing_mean(np.log(touchstone_score), groups, n)
             worst = max(worst, float(np.max(np.abs(scores[CHOSEN] - touchstone_score) / np.maximum(1.0, np.abs(touchstone_score)))))
             row = {"seed": seed, "class": left, "memory_windows": int(len(labels)), **{k: float(roc_auc_score(is_new, v)) for k, v in scores.items()}}
             print(json.dumps(row), flush=True)
@@ -153,6 +171,12 @@ def main(root, out):
         "",
         f"`touchstone score` is what `predict` gives (`novelty`); it equals the numpy `{CHOSEN}` row to",
         f"a relative {worst:.1e} at most. The issue's floor is 0.90 on average.",
+        "",
+        "The `log averaged over the last N windows` rows are not per-window scores: each window's",
+        "log factor is averaged with those of the N − 1 windows before it in its 5 s partition",
+        "(recording order, 0.1 s apart), as a stream that smooths the score would see it after",
+        "(N − 1) × 0.1 s more of the same ground. `predict --stream` does not smooth today; these rows",
+        "measure what it would gain.",
         "",
     ]
     with open(os.path.join(out, "README.md"), "w") as f:
