@@ -323,6 +323,31 @@ mod tests {
     }
 
     #[test]
+    fn the_score_reads_the_first_windows_of_each_class_only() {
+        // Class 0: SCORED_PER_CLASS slow tones, then fast ones past the limit; class 1, later in
+        // the memory (as adapt appends a new class): a few very slow tones.
+        let mut signals: Vec<Signal> = (0..SCORED_PER_CLASS).map(|p| tone(16.0, p)).collect();
+        let mut labels = vec![0; SCORED_PER_CLASS];
+        signals.extend((0..20).map(|p| tone(4.0, p)));
+        labels.extend([0; 20]);
+        signals.extend((0..12).map(|p| tone(40.0, 3 * p)));
+        labels.extend([1; 12]);
+        let full = Exemplars { signals, labels };
+        let index = MemoryIndex::new(&full, NEIGHBOURS).unwrap();
+        assert_eq!(index.len(), SCORED_PER_CLASS + 12);
+        // The same as the index of the memory without the windows past the limit, bit for bit.
+        let keep: Vec<usize> = (0..SCORED_PER_CLASS).chain(SCORED_PER_CLASS + 20..full.labels.len()).collect();
+        let trimmed =
+            Exemplars { signals: keep.iter().map(|&i| full.signals[i].clone()).collect(), labels: keep.iter().map(|&i| full.labels[i]).collect() };
+        let reference = MemoryIndex::new(&trimmed, NEIGHBOURS).unwrap();
+        for q in [tone(4.0, 7), tone(16.0, 5), tone(40.0, 1)] {
+            assert_eq!(index.score(&q).unwrap().to_bits(), reference.score(&q).unwrap().to_bits());
+        }
+        // So a fast tone, kept in the memory for the replay only, is still far from what is scored.
+        assert!(index.score(&tone(4.0, 7)).unwrap() > index.score(&tone(16.0, 5)).unwrap());
+    }
+
+    #[test]
     fn the_factor_equals_scikit_learns() {
         // sklearn.neighbors.LocalOutlierFactor(n_neighbors=3, novelty=True).fit(points), then
         // -score_samples(queries) (scikit-learn 1.x).
