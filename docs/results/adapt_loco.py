@@ -38,6 +38,7 @@ CURVE = (10, 20, 50, 100, None)
 MEMORY_SIZES = (64, 128, 256, 512)
 DEFAULT_MEMORY = 256  # touchstone-models' adapt::DEFAULT_PER_CLASS
 SCORED_PER_CLASS = 128  # touchstone-models' novelty::SCORED_PER_CLASS
+STREAM_SPAN = 10  # touchstone-models' novelty::DEFAULT_STREAM_SPAN
 
 
 def natural(s):
@@ -71,6 +72,20 @@ def split(root, terrains, left):
     first = np.isin(unseen.groups, parts[:n_adapt])
     adapt_mask = np.isin(unseen.groups, np.random.default_rng(SEED).choice(parts, size=n_adapt, replace=False))
     return known, unseen, test, first, adapt_mask
+
+
+def trailing_mean(score, groups, n):
+    """Each window's mean of `score` over the last `n` windows of its recording (partition), itself
+    included: what a stream that averages the score would give, windows in recording order
+    (consecutive windows are 0.1 s apart)."""
+    out = np.empty_like(score)
+    for g in np.unique(groups):
+        at = np.flatnonzero(groups == g)
+        sums = np.cumsum(np.r_[0.0, score[at]])
+        for j, i in enumerate(at):
+            lo = max(0, j - n + 1)
+            out[i] = (sums[j + 1] - sums[lo]) / (j + 1 - lo)
+    return out
 
 
 def memory_sweep(root, terrains, sizes):
@@ -167,6 +182,8 @@ def main(root, out):
             "old_accuracy_before": old_before,
             "old_accuracy_after": accuracy(adapted, Xk, yk),
             "novelty_auroc": float(roc_auc_score(is_new, energy)),
+            # As a stream gives it: the log factor averaged over the last windows of the partition.
+            "novelty_auroc_stream": float(roc_auc_score(is_new, trailing_mean(np.log(energy), np.concatenate([known.groups[test], unseen.groups]), STREAM_SPAN))),
             "base_train_s": round(base_s, 1),
             "retrain_new_class_accuracy": accuracy(scratch, Xn, yn),
             "retrain_old_accuracy": accuracy(scratch, Xk, yk),
@@ -175,7 +192,7 @@ def main(root, out):
         print(json.dumps(row), flush=True)
         rows.append(row)
 
-    keys = ("new_class_accuracy", "old_accuracy_before", "old_accuracy_after", "novelty_auroc", "adapt_s", "retrain_new_class_accuracy", "retrain_old_accuracy", "retrain_s")
+    keys = ("new_class_accuracy", "old_accuracy_before", "old_accuracy_after", "novelty_auroc", "novelty_auroc_stream", "adapt_s", "retrain_new_class_accuracy", "retrain_old_accuracy", "retrain_s")
     mean = {k: float(np.mean([r[k] for r in rows])) for k in keys}
     mean["old_accuracy_drop"] = mean["old_accuracy_before"] - mean["old_accuracy_after"]
     first_mean = {k: float(np.mean([r[k] for r in firsts])) for k in ("new_class_accuracy", "old_accuracy_after", "adapt_s")}
@@ -209,20 +226,25 @@ def main(root, out):
         "its other partitions and on 20 % of the known terrains' partitions. Command:",
         f"`{report['command']}` (times on {cpu()}).",
         "",
-        "| new terrain | adapt windows (s of driving) | adapt s | new-class acc | known acc before → after | novelty AUROC | retrain: new / known acc, s |",
+        "| new terrain | adapt windows (s of driving) | adapt s | new-class acc | known acc before → after | novelty AUROC (window / stream) | retrain: new / known acc, s |",
         "|---|---|---|---|---|---|---|",
     ]
     for r in rows:
         lines.append(
             f"| {r['class']} | {r['adapt_windows']} ({r['adapt_driving_s']:.0f}) | {r['adapt_s']:.2f} | {r['new_class_accuracy']:.3f} | "
-            f"{r['old_accuracy_before']:.3f} → {r['old_accuracy_after']:.3f} | {r['novelty_auroc']:.3f} | "
+            f"{r['old_accuracy_before']:.3f} → {r['old_accuracy_after']:.3f} | {r['novelty_auroc']:.3f} / {r['novelty_auroc_stream']:.3f} | "
             f"{r['retrain_new_class_accuracy']:.3f} / {r['retrain_old_accuracy']:.3f}, {r['retrain_s']:.1f} |"
         )
     lines.append(
         f"| **mean** | | {mean['adapt_s']:.2f} | {mean['new_class_accuracy']:.3f} | {mean['old_accuracy_before']:.3f} → {mean['old_accuracy_after']:.3f} | "
-        f"{mean['novelty_auroc']:.3f} | {mean['retrain_new_class_accuracy']:.3f} / {mean['retrain_old_accuracy']:.3f}, {mean['retrain_s']:.1f} |"
+        f"{mean['novelty_auroc']:.3f} / {mean['novelty_auroc_stream']:.3f} | {mean['retrain_new_class_accuracy']:.3f} / {mean['retrain_old_accuracy']:.3f}, {mean['retrain_s']:.1f} |"
     )
     lines += [
+        "",
+        "Novelty AUROC: the base model's score, the left-out terrain's windows against the known ones'",
+        "held-out windows. `window`: each window's own (`novelty_auroc`, the issue's figure); `stream`:",
+        f"its log averaged over the last {STREAM_SPAN} windows of its 5 s partition (`novelty_auroc_stream`), what",
+        "`predict --stream`, the bag replay, `ros2 node` and Python's `Stream` judge by default.",
         "",
         "The first minute in recording order instead (a robot that has just driven onto the terrain):",
         "",

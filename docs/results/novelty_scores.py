@@ -101,20 +101,6 @@ def candidates(memory, labels, queries):
     return out
 
 
-def trailing_mean(score, groups, n):
-    """Each window's mean of `score` over the last `n` windows of its recording (partition), itself
-    included: what a stream that averages the score would give, windows in recording order
-    (consecutive windows are 0.1 s apart)."""
-    out = np.empty_like(score)
-    for g in np.unique(groups):
-        at = np.flatnonzero(groups == g)
-        sums = np.cumsum(np.r_[0.0, score[at]])
-        for j, i in enumerate(at):
-            lo = max(0, j - n + 1)
-            out[i] = (sums[j + 1] - sums[lo]) / (j + 1 - lo)
-    return out
-
-
 def main(root, out):
     terrains = sorted(c for c in os.listdir(root) if os.path.isdir(os.path.join(root, c)))
     rows, worst = [], 0.0
@@ -136,7 +122,7 @@ def main(root, out):
             scores["fisher-lof10 (8+16+32) + energy, each standardised"] = z(scores[CHOSEN]) + z(energy)
             groups = np.concatenate([known.groups[test], unseen.groups])
             for n in STREAM_WINDOWS:
-                scores[f"touchstone score, log averaged over the last {n} windows"] = trailing_mean(np.log(touchstone_score), groups, n)
+                scores[f"touchstone score, log averaged over the last {n} windows"] = study.trailing_mean(np.log(touchstone_score), groups, n)
             worst = max(worst, float(np.max(np.abs(scores[CHOSEN] - touchstone_score) / np.maximum(1.0, np.abs(touchstone_score)))))
             row = {"seed": seed, "class": left, "memory_windows": int(len(labels)), **{k: float(roc_auc_score(is_new, v)) for k, v in scores.items()}}
             print(json.dumps(row), flush=True)
@@ -175,8 +161,9 @@ def main(root, out):
         "The `log averaged over the last N windows` rows are not per-window scores: each window's",
         "log factor is averaged with those of the N − 1 windows before it in its 5 s partition",
         "(recording order, 0.1 s apart), as a stream that smooths the score would see it after",
-        "(N − 1) × 0.1 s more of the same ground. `predict --stream` does not smooth today; these rows",
-        "measure what it would gain.",
+        "(N − 1) × 0.1 s more of the same ground: what `predict --stream`, the bag replay, `ros2 node`",
+        "and Python's `Stream` give at the training stride (`--novelty-window N`, 10 by default;",
+        "the CLI's novelty test checks the stream against this mean), judged against the per-window threshold.",
         "",
     ]
     with open(os.path.join(out, "README.md"), "w") as f:

@@ -129,6 +129,11 @@ enum Command {
         /// threshold (else the class is `unknown`; `novelty` is printed either way).
         #[arg(long)]
         no_unknown: bool,
+        /// A stream or bag replay: judge the novelty score smoothed (geometric mean) over the
+        /// last N windows of the training stride, against the model's threshold (up to 600;
+        /// default 10 where the model has a stream calibration), or 1 for each window alone.
+        #[arg(long, value_name = "N")]
+        novelty_window: Option<usize>,
     },
     /// Cross-validate every point of a grid of options (--grid "seed=1,2;window=1.5,1.7"), each
     /// point in OUT/POINT/, resumable; --list-tasks prints one `cv --fold K` line per (point,
@@ -276,8 +281,17 @@ fn run(args: Vec<OsString>, relaunch: &[OsString]) -> i32 {
             .map_err(anyhow::Error::from),
         Command::Export { model, format, out, batch } => commands::export(&model, &format, &out, &batch),
         Command::InspectModel { path } => commands::inspect_model(&path),
-        Command::Predict { model, input, stream, stride, out, length_mismatch, no_unknown } => touchstone_eval::predict::run(
-            &touchstone_eval::predict::PredictOptions { model, input, stream, stride, out, crop_longer: length_mismatch == "crop", no_unknown },
+        Command::Predict { model, input, stream, stride, out, length_mismatch, no_unknown, novelty_window } => touchstone_eval::predict::run(
+            &touchstone_eval::predict::PredictOptions {
+                model,
+                input,
+                stream,
+                stride,
+                out,
+                crop_longer: length_mismatch == "crop",
+                no_unknown,
+                novelty_window,
+            },
             std::io::stdin().lock(),
             &mut std::io::stdout().lock(),
         ),

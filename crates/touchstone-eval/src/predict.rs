@@ -31,6 +31,11 @@ pub struct PredictOptions {
     /// Give the most probable known class even above the model's novelty threshold (else such a
     /// prediction's class is `unknown`).
     pub no_unknown: bool,
+    /// A stream or bag replay: the windows (training strides) the novelty score is smoothed over,
+    /// or 1 for each window alone (default:
+    /// [`touchstone_models::novelty::DEFAULT_STREAM_SPAN`] for a model with a stream calibration).
+    #[serde(default)]
+    pub novelty_window: Option<usize>,
 }
 
 /// `predict`: one JSON line per sample of `o.input` (a CSV file, a data spec, or `-` for
@@ -48,13 +53,13 @@ pub fn run(o: &PredictOptions, stdin: impl BufRead, out: &mut impl Write) -> Res
         if input_arg != "-" {
             bail!("--stream reads stdin: use --input -");
         }
-        return predict_stream(&model, o.stride.unwrap_or(1), stdin, out);
+        return predict_stream(&model, o.stride.unwrap_or(1), o.novelty_window, stdin, out);
     }
     if let Some(path) = &o.out {
         if !input_arg.starts_with("rosbag:") {
             bail!("--out {}: a replay's output; the input must be a bag (rosbag:PATH), else predictions go to stdout", path.display());
         }
-        let summary = crate::replay::run(&model, input_arg, o.stride, path)?;
+        let summary = crate::replay::run(&model, input_arg, o.stride, o.novelty_window, path)?;
         writeln!(out, "{}", serde_json::to_string(&summary)?)?;
         return Ok(());
     }
@@ -148,9 +153,9 @@ fn bare_samples(signals: Vec<touchstone_data::Signal>) -> Vec<touchstone_data::S
 }
 
 /// A ring buffer of the last T time steps from stdin, classified every `stride` new steps.
-fn predict_stream(model: &AnyModel, stride: usize, mut stdin: impl BufRead, out: &mut impl Write) -> Result<()> {
+fn predict_stream(model: &AnyModel, stride: usize, novelty_window: Option<usize>, mut stdin: impl BufRead, out: &mut impl Write) -> Result<()> {
     let c = model.channel_names().len();
-    let mut window = touchstone_models::infer::WindowClassifier::new(model)?;
+    let mut window = crate::replay::window_classifier(model, novelty_window)?;
     let mut since = 0usize;
     let mut step = 0usize;
     let (mut line, max_line) = (String::new(), input::max_line_bytes(c));
@@ -201,5 +206,8 @@ fn novelty_fields(line: &mut serde_json::Value, p: &touchstone_models::infer::Pr
         if let Some(v) = value {
             line[key] = json!(v);
         }
+    }
+    if let Some(n) = p.novelty_windows {
+        line["novelty_windows"] = json!(n);
     }
 }

@@ -63,6 +63,9 @@ pub struct WindowPrediction {
     /// calibration uses it.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub memory_distance: Option<f32>,
+    /// The windows (training strides) `novelty` is smoothed over, 1 for the window's own score.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub novelty_windows: Option<usize>,
     /// Time the classification took, µs.
     pub latency_us: f64,
 }
@@ -82,6 +85,7 @@ impl WindowPrediction {
             novelty: p.novelty,
             energy: p.energy,
             memory_distance: p.memory_distance,
+            novelty_windows: p.novelty_windows,
             latency_us,
         })
     }
@@ -137,8 +141,18 @@ pub fn inherit_topic_options(input: &mut DataSpec, model: &AnyModel) {
     }
 }
 
+/// A stream's window classifier over `model`, its novelty score smoothed over `novelty_window`
+/// training strides (`--novelty-window`; default the model's own choice).
+pub fn window_classifier(model: &AnyModel, novelty_window: Option<usize>) -> Result<WindowClassifier<&AnyModel>> {
+    let mut window = WindowClassifier::new(model)?;
+    if let Some(n) = novelty_window {
+        window.set_novelty_window(n).context("--novelty-window")?;
+    }
+    Ok(window)
+}
+
 /// Replays every bag `input` names through `model` every `stride` steps and writes `out`.
-pub fn run(model: &AnyModel, input: &str, stride: Option<usize>, out: &Path) -> Result<ReplaySummary> {
+pub fn run(model: &AnyModel, input: &str, stride: Option<usize>, novelty_window: Option<usize>, out: &Path) -> Result<ReplaySummary> {
     crate::protocol::refuse_out_over_input(out, input)?;
     let mut spec = DataSpec::parse(input)?;
     inherit_topic_options(&mut spec, model);
@@ -158,7 +172,7 @@ pub fn run(model: &AnyModel, input: &str, stride: Option<usize>, out: &Path) -> 
     let mut predictions = Vec::new();
     let mut latencies = Vec::new();
     for bag in &bags {
-        let mut window = WindowClassifier::new(model)?;
+        let mut window = window_classifier(model, novelty_window)?;
         let mut since = 0usize;
         for (r, row) in bag.rows.chunks(c).enumerate() {
             let full = window.push(row).with_context(|| format!("{}: row {r}", bag.bag.display()))?;

@@ -118,6 +118,10 @@ pub struct Novelty {
     /// `energy+memory`; manifests written before the memory existed: none).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub memory: Option<crate::novelty::MemoryNovelty>,
+    /// A stream's smoothed memory score and its thresholds per span (folders whose validation
+    /// windows came in runs; older ones: none, and a stream judges each window alone).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub stream: Option<crate::novelty::StreamNovelty>,
 }
 
 impl Novelty {
@@ -156,7 +160,7 @@ impl Novelty {
     pub fn calibrate(scores: Vec<f32>, rate: f64) -> Option<Novelty> {
         let n = scores.len();
         let threshold = quantile_threshold(scores, rate)?;
-        Some(Novelty { score: "energy".into(), threshold, false_alarm_rate: rate, calibration_samples: n, memory: None })
+        Some(Novelty { score: "energy".into(), threshold, false_alarm_rate: rate, calibration_samples: n, memory: None, stream: None })
     }
 
     /// The score of a window and the threshold it is compared with: the memory's score when
@@ -182,7 +186,7 @@ pub const MEMORY_SCORE: &str = "memory-lof";
 
 /// The threshold that at most `rate` of `scores` exceed: the ⌈(1 − rate)·n⌉-th smallest. `None`
 /// without scores or with a non-finite one.
-fn quantile_threshold(mut scores: Vec<f32>, rate: f64) -> Option<f32> {
+pub(crate) fn quantile_threshold(mut scores: Vec<f32>, rate: f64) -> Option<f32> {
     if scores.is_empty() || scores.iter().any(|s| !s.is_finite()) {
         return None;
     }
@@ -351,6 +355,9 @@ impl Manifest {
                         if n.memory.is_some() { " with a `memory` calibration" } else { "" }
                     ))
                 }
+            }
+            if let Some(stream) = &n.stream {
+                stream.check()?;
             }
             if !n.threshold.is_finite() || !(0.0..1.0).contains(&n.false_alarm_rate) {
                 return Err(format!(

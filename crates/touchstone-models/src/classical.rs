@@ -243,6 +243,7 @@ impl ClassicalModel {
                 novelty: None,
                 energy: None,
                 memory_distance: None,
+                novelty_windows: None,
             })
             .collect())
     }

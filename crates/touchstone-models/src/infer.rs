@@ -46,6 +46,10 @@ pub struct Prediction {
     /// folder has its memory and whose calibration uses it.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub memory_distance: Option<f32>,
+    /// A stream's prediction: the windows (training strides of stream) `novelty` is the smoothed
+    /// score over ([`crate::novelty::StreamNovelty`]), 1 where it is the window's own.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub novelty_windows: Option<usize>,
 }
 
 /// The class a prediction above the novelty threshold is given.
@@ -315,7 +319,15 @@ impl TrainedModel {
             .filter_map(|(p, s)| p.energy.map(|e| (e, p.memory_distance.or_else(|| memory.and_then(|m| m.score(&s.signal))))))
             .collect();
         let neighbours = memory.map_or(crate::novelty::NEIGHBOURS, |m| m.neighbours());
-        Ok(crate::artifact::Novelty::calibrate_windows(&windows, rate, neighbours))
+        let mut novelty = crate::artifact::Novelty::calibrate_windows(&windows, rate, neighbours);
+        // The stream's smoothed score, where every window has the memory's factor (all the
+        // samples scored, so the runs are the samples' own).
+        if let Some(n) = novelty.as_mut().filter(|n| n.uses_memory() && windows.len() == samples.len()) {
+            let factors: Option<Vec<f32>> = windows.iter().map(|w| w.1).collect();
+            let signals: Vec<&Signal> = samples.iter().map(|s| &s.signal).collect();
+            n.stream = factors.and_then(|f| crate::novelty::StreamNovelty::calibrate(&signals, &f, n.threshold));
+        }
+        Ok(novelty)
     }
 
     /// Whether predictions measure the memory's score: when the calibration uses it, and while
@@ -361,6 +373,7 @@ impl TrainedModel {
             novelty,
             energy,
             memory_distance,
+            novelty_windows: None,
         }
     }
 
@@ -660,6 +673,11 @@ pub struct WindowClassifier<M: std::borrow::Borrow<AnyModel>> {
     filled: usize,
     window: Vec<f32>,
     weights: Vec<f32>,
+    /// Rows pushed since the start (the stream's clock for the smoother).
+    step: u64,
+    /// The smoothed novelty score of a model with a stream calibration (None: each window
+    /// judged alone).
+    smoother: Option<crate::novelty::NoveltySmoother>,
 }
 
 impl<M: std::borrow::Borrow<AnyModel>> WindowClassifier<M> {
@@ -688,13 +706,65 @@ impl<M: std::borrow::Borrow<AnyModel>> WindowClassifier<M> {
             AnyModel::Deep(m) if m.manifest.features.is_none() && m.scores_memory() && m.memory_index().is_some() => vec![0.0; n],
             _ => Vec::new(),
         };
-        Ok(WindowClassifier { owner, fast, ring: vec![0.0; n], raw_ring, next: 0, filled: 0, window: vec![0.0; n], weights: Vec::new() })
+        let mut classifier = WindowClassifier {
+            owner,
+            fast,
+            ring: vec![0.0; n],
+            raw_ring,
+            next: 0,
+            filled: 0,
+            window: vec![0.0; n],
+            weights: Vec::new(),
+            step: 0,
+            smoother: None,
+        };
+        if classifier.stream_calibration().is_some() {
+            classifier.set_novelty_window(crate::novelty::DEFAULT_STREAM_SPAN)?;
+        }
+        Ok(classifier)
     }
 
-    /// Forgets every row held (a gap in the stream: no window spans it).
+    /// The model's calibration of the smoothed stream score, where it has one and its
+    /// predictions measure the memory's factor.
+    fn stream_calibration(&self) -> Option<&crate::novelty::StreamNovelty> {
+        match self.owner.borrow() {
+            AnyModel::Deep(m) if !self.raw_ring.is_empty() || m.manifest.features.is_some() => {
+                m.manifest.novelty.as_ref().filter(|n| n.uses_memory() && m.memory_index().is_some()).and_then(|n| n.stream.as_ref())
+            }
+            _ => None,
+        }
+    }
+
+    /// Smooths the novelty score over `windows` training strides of stream
+    /// ([`crate::novelty::StreamNovelty`]), or judges each window alone (1).
+    pub fn set_novelty_window(&mut self, windows: usize) -> Result<()> {
+        self.smoother = match (windows, self.stream_calibration()) {
+            (1, _) => None,
+            (n, Some(c)) => Some(crate::novelty::NoveltySmoother::new(c.stride_steps, n).map_err(ModelError::Invalid)?),
+            (0, None) => return Err(ModelError::Invalid("a novelty window of 0: expected 1 (each window alone) or more".into())),
+            (n, None) => {
+                return Err(ModelError::Invalid(format!(
+                    "a novelty window of {n}: {} has no stream calibration of its memory score (its validation windows were not runs of one stride, or the folder predates it): only 1",
+                    self.owner.borrow().name()
+                )))
+            }
+        };
+        Ok(())
+    }
+
+    /// The span the novelty score is smoothed over at most (1: each window alone).
+    pub fn novelty_window(&self) -> usize {
+        self.smoother.as_ref().map_or(1, |s| s.span())
+    }
+
+    /// Forgets every row held (a gap in the stream: no window spans it), and the scores the
+    /// novelty was smoothed over.
     pub fn reset(&mut self) {
         self.next = 0;
         self.filled = 0;
+        if let Some(s) = self.smoother.as_mut() {
+            s.reset();
+        }
     }
 
     /// The model's channels: what each row holds, in order.
@@ -734,6 +804,7 @@ impl<M: std::borrow::Borrow<AnyModel>> WindowClassifier<M> {
         let t = any.seq_len();
         self.next = (self.next + 1) % t;
         self.filled = (self.filled + 1).min(t);
+        self.step += 1;
         Ok(self.filled == t)
     }
 
@@ -769,6 +840,18 @@ impl<M: std::borrow::Borrow<AnyModel>> WindowClassifier<M> {
         };
         if !p.is_finite() {
             return Err(non_finite(any.name(), 0));
+        }
+        let mut p = p;
+        p.novelty_windows = p.novelty.map(|_| 1);
+        if let (Some(smoother), Some(factor), AnyModel::Deep(model)) = (self.smoother.as_mut(), p.memory_distance, any) {
+            // The per-window threshold (the stream calibration's reason says why).
+            if let Some(threshold) = model.manifest.novelty.as_ref().map(|n| n.threshold) {
+                let (score, windows) = smoother.observe(self.step, factor);
+                p.novelty = Some(score);
+                p.novelty_windows = Some(windows);
+                let unknown = model.unknown && score > threshold;
+                p.class = if unknown { UNKNOWN.to_string() } else { model.manifest.class_names[p.class_index].clone() };
+            }
         }
         Ok(p)
     }

@@ -55,6 +55,168 @@ const MIN_WITHIN_VARIANCE: f32 = 0.01;
 /// Keeps a reachability density finite where memory windows coincide (as scikit-learn's LOF).
 const DENSITY_EPSILON: f32 = 1e-10;
 
+/// Spans, in windows at the training stride, whose false-alarm rate on the validation runs the
+/// calibration measures ([`StreamNovelty`]); a stream may smooth over any span.
+pub const STREAM_SPANS: [usize; 3] = [5, 10, 20];
+
+/// The span a stream smooths over unless asked otherwise: 10 windows, 0.9 s more of the same
+/// ground on the wheeled-robot set (0.1 s apart), where the smoothed score told unseen terrain
+/// apart with AUROC 0.911 ± 0.017 over five seeds against 0.886 per window
+/// (docs/results/novelty-scores; 5 windows 0.900, 20 windows 0.927).
+pub const DEFAULT_STREAM_SPAN: usize = 10;
+
+/// The longest span a stream may smooth over (a minute of windows 0.1 s apart).
+pub const MAX_STREAM_SPAN: usize = 600;
+
+/// A stream's novelty score (issue 35): the geometric mean of the memory's factor over the
+/// windows of the last `span` training strides, judged against the per-window threshold. The
+/// factor's logarithm is averaged: the factor is a ratio, and one isolated window (a factor of
+/// 10) should not outweigh nine ordinary ones.
+///
+/// Why the per-window threshold and not one calibrated on the smoothed validation scores: the
+/// smoothed scores spread less, so their own 95th percentile sits lower (1.083 against 1.129 in
+/// the CLI's novelty test), and another day's run of a known terrain, whose scores sit a little
+/// higher as a whole, then crossed it in 56 % of its windows against 36 % window by window. On
+/// the per-window threshold the smoothed score raised 35 % there and caught 95 % of the unseen
+/// terrain's windows against 92 %: the same rule, a steadier score. The calibration measures the
+/// rate it gives on the validation runs (consecutive windows one training stride apart).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct StreamNovelty {
+    /// Steps between consecutive windows of a validation run (the training data's stride): a
+    /// span of n windows covers n × stride steps of a stream.
+    pub stride_steps: usize,
+    /// The smoothed score's false-alarm rate on the validation runs, for each span of
+    /// [`STREAM_SPANS`] they were long enough for, shortest first.
+    pub spans: Vec<SpanRate>,
+}
+
+/// What one smoothing span does on the validation runs.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SpanRate {
+    /// Windows (training strides) averaged.
+    pub windows: usize,
+    /// The share of smoothed validation scores above the per-window threshold.
+    pub false_alarm_rate: f64,
+    /// Smoothed validation scores it was measured on (one per window with `windows − 1` run
+    /// windows before it).
+    pub calibration_scores: usize,
+}
+
+impl StreamNovelty {
+    /// The calibration of the smoothed score on validation windows in their split's order, each
+    /// with its memory factor, against the per-window `threshold`: runs are found as
+    /// consecutive windows that overlap one stride apart (the stride most consecutive pairs
+    /// share). `None` where windows do not come in runs (separate cases).
+    pub fn calibrate(signals: &[&Signal], factors: &[f32], threshold: f32) -> Option<StreamNovelty> {
+        if signals.len() != factors.len() || factors.iter().any(|f| !(f.is_finite() && *f > 0.0)) {
+            return None;
+        }
+        let shifts: Vec<Option<usize>> = signals.windows(2).map(|w| stride_between(w[0], w[1])).collect();
+        let mut counts: BTreeMap<usize, usize> = BTreeMap::new();
+        shifts.iter().flatten().for_each(|&s| *counts.entry(s).or_default() += 1);
+        // The most common shift, the smaller on a tie.
+        let stride = counts.iter().max_by(|a, b| a.1.cmp(b.1).then(b.0.cmp(a.0)))?.0.to_owned();
+        // Runs: maximal chains of windows one stride apart.
+        let logs: Vec<f64> = factors.iter().map(|&f| (f as f64).ln()).collect();
+        let mut runs: Vec<&[f64]> = Vec::new();
+        let mut start = 0;
+        for (i, s) in shifts.iter().enumerate() {
+            if *s != Some(stride) {
+                runs.push(&logs[start..=i]);
+                start = i + 1;
+            }
+        }
+        runs.push(&logs[start..]);
+        let spans = STREAM_SPANS
+            .iter()
+            .filter_map(|&n| {
+                let smoothed: Vec<f32> = runs.iter().flat_map(|r| r.windows(n).map(|w| (w.iter().sum::<f64>() / n as f64).exp() as f32)).collect();
+                let above = smoothed.iter().filter(|&&v| v > threshold).count();
+                (!smoothed.is_empty()).then(|| SpanRate {
+                    windows: n,
+                    false_alarm_rate: above as f64 / smoothed.len() as f64,
+                    calibration_scores: smoothed.len(),
+                })
+            })
+            .collect();
+        Some(StreamNovelty { stride_steps: stride, spans })
+    }
+
+    /// `field: what was expected` for a calibration that cannot smooth.
+    pub(crate) fn check(&self) -> std::result::Result<(), String> {
+        if self.stride_steps == 0 || self.spans.iter().any(|s| s.windows < 2 || !(0.0..=1.0).contains(&s.false_alarm_rate)) {
+            return Err(format!(
+                "novelty.stream: stride_steps {}, spans {:?}: expected a stride ≥ 1 and spans of ≥ 2 windows with rates in [0, 1]",
+                self.stride_steps,
+                self.spans.iter().map(|s| (s.windows, s.false_alarm_rate)).collect::<Vec<_>>()
+            ));
+        }
+        Ok(())
+    }
+}
+
+/// The shift s (1 ≤ s < T) with `b` = `a` moved s steps on: `b`'s first T − s steps are `a`'s
+/// last, bit for bit (consecutive windows of one run), else `None`. The smallest such shift.
+fn stride_between(a: &Signal, b: &Signal) -> Option<usize> {
+    let c = a.channels;
+    if c == 0 || b.channels != c || a.data.len() != b.data.len() {
+        return None;
+    }
+    let t = a.data.len() / c;
+    let same = |x: &[f32], y: &[f32]| x.iter().zip(y).all(|(u, v)| u.to_bits() == v.to_bits());
+    (1..t).find(|&s| same(&a.data[s * c..(s + 1) * c], &b.data[..c]) && same(&a.data[s * c..], &b.data[..(t - s) * c]))
+}
+
+/// The stream's side of [`StreamNovelty`]: the factors of the windows of the last span.
+#[derive(Debug, Clone)]
+pub struct NoveltySmoother {
+    /// Steps of stream per training stride.
+    stride: u64,
+    /// The span asked for, in training strides.
+    span: usize,
+    /// (step, log factor) of the windows classified within the span, oldest first.
+    history: std::collections::VecDeque<(u64, f64)>,
+    /// The step of the first window since the start or the last reset.
+    first: Option<u64>,
+}
+
+impl NoveltySmoother {
+    /// Smooths over `span` (2 to [`MAX_STREAM_SPAN`]) training strides of `stride_steps` steps.
+    pub fn new(stride_steps: usize, span: usize) -> std::result::Result<NoveltySmoother, String> {
+        if !(2..=MAX_STREAM_SPAN).contains(&span) || stride_steps == 0 {
+            return Err(format!("a novelty window of {span}: expected 1 (each window alone) to {MAX_STREAM_SPAN} windows"));
+        }
+        Ok(NoveltySmoother { stride: stride_steps as u64, span, history: Default::default(), first: None })
+    }
+
+    /// The span asked for.
+    pub fn span(&self) -> usize {
+        self.span
+    }
+
+    /// Forgets the windows held (a gap in the stream).
+    pub fn reset(&mut self) {
+        self.history.clear();
+        self.first = None;
+    }
+
+    /// Adds the factor of the window ending at stream step `step` (steps increasing); returns
+    /// the geometric mean of the factors over the last `span` strides, or over the strides held
+    /// since the start or the last reset where fewer, and that count of strides.
+    pub fn observe(&mut self, step: u64, factor: f32) -> (f32, usize) {
+        let first = *self.first.get_or_insert(step);
+        self.history.push_back((step, (factor.max(f32::MIN_POSITIVE) as f64).ln()));
+        while self.history.front().is_some_and(|&(s, _)| s + self.stride * self.span as u64 <= step) {
+            self.history.pop_front();
+        }
+        let held = ((step - first) / self.stride + 1) as usize;
+        let mean = self.history.iter().map(|&(_, l)| l).sum::<f64>() / self.history.len() as f64;
+        (mean.exp() as f32, held.min(self.span))
+    }
+}
+
 /// How the memory enters a model's novelty score ([`crate::artifact::Novelty::memory`]).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -345,6 +507,82 @@ mod tests {
         }
         // So a fast tone, kept in the memory for the replay only, is still far from what is scored.
         assert!(index.score(&tone(4.0, 7)).unwrap() > index.score(&tone(16.0, 5)).unwrap());
+    }
+
+    /// Windows of `t` steps of a 2-channel ramp run starting at `from`, `stride` apart.
+    fn run(from: usize, windows: usize, t: usize, stride: usize) -> Vec<Signal> {
+        (0..windows)
+            .map(|w| {
+                Signal::new(
+                    (0..t)
+                        .flat_map(|i| {
+                            let k = (from + w * stride + i) as f32;
+                            [k.sin(), 0.5 * k]
+                        })
+                        .collect(),
+                    2,
+                )
+            })
+            .collect()
+    }
+
+    #[test]
+    fn runs_are_found_by_their_overlap_and_each_span_measures_its_false_alarms() {
+        let t = 16;
+        assert_eq!(stride_between(&run(0, 2, t, 3)[0], &run(0, 2, t, 3)[1]), Some(3));
+        assert_eq!(stride_between(&run(0, 1, t, 3)[0], &run(500, 1, t, 3)[0]), None);
+        // Two runs of 30 windows, 3 steps apart, then 5 separate cases.
+        let mut signals = run(0, 30, t, 3);
+        signals.extend(run(1000, 30, t, 3));
+        signals.extend((0..5).map(|k| run(5000 + 100 * k, 1, t, 1).remove(0)));
+        // Factors: ordinary ground at 1, one spike of 8 in the first run, above the threshold 1.5.
+        let mut factors = vec![1.0f32; signals.len()];
+        factors[10] = 8.0;
+        let refs: Vec<&Signal> = signals.iter().collect();
+        let c = StreamNovelty::calibrate(&refs, &factors, 1.5).unwrap();
+        assert_eq!(c.stride_steps, 3);
+        // Smoothed scores per span: each run's windows with span − 1 before them (no span crosses
+        // from one run into the next, or into the separate cases). Span 5: the 5 means over the
+        // spike are 8^(1/5) = 1.516 > 1.5; span 10: 8^(1/10) = 1.23, none above.
+        let got: Vec<(usize, usize, f64)> = c.spans.iter().map(|s| (s.windows, s.calibration_scores, s.false_alarm_rate)).collect();
+        assert_eq!(got, [(5, 52, 5.0 / 52.0), (10, 42, 0.0), (20, 22, 0.0)]);
+        c.check().unwrap();
+        // Separate cases only: no runs, no calibration; a factor that is not positive: none.
+        let cases: Vec<Signal> = (0..40).map(|k| run(100 * k, 1, t, 1).remove(0)).collect();
+        assert_eq!(StreamNovelty::calibrate(&cases.iter().collect::<Vec<_>>(), &[1.0; 40], 1.5), None);
+        factors[0] = 0.0;
+        assert_eq!(StreamNovelty::calibrate(&refs, &factors, 1.5), None);
+    }
+
+    #[test]
+    fn a_stream_averages_the_log_factor_over_the_span_it_has_held() {
+        assert!(NoveltySmoother::new(10, 1).unwrap_err().contains("expected 1 (each window alone) to 600"));
+        let mut s = NoveltySmoother::new(10, 10).unwrap();
+        // Classified every 5 steps (twice a training stride): what is held, strides counted.
+        assert_eq!(s.observe(100, 2.0), (2.0, 1));
+        for step in [105u64, 110, 115, 120, 125, 130, 135] {
+            s.observe(step, 2.0);
+        }
+        let (score, windows) = s.observe(140, 2.0f32.powi(10));
+        let expected = ((8.0 * 2f64.ln() + 10.0 * 2f64.ln()) / 9.0).exp() as f32;
+        assert_eq!(windows, 5);
+        assert!((score - expected).abs() < 1e-4 * expected, "{score} vs {expected}");
+        // From step 190 on, ten strides: the windows of steps 90 < s ≤ 190 (19 of them: 8 of 2,
+        // one of 1024, 10 of 1), then older ones drop out.
+        let mut last = (0.0, 0);
+        for step in (145..=190).step_by(5) {
+            last = s.observe(step, 1.0);
+        }
+        let expected = ((8.0 * 2f64.ln() + 10.0 * 2f64.ln()) / 19.0).exp() as f32;
+        assert_eq!(last.1, 10);
+        assert!((last.0 - expected).abs() < 1e-4 * expected, "{} vs {expected}", last.0);
+        for step in (195..=290).step_by(5) {
+            last = s.observe(step, 1.0);
+        }
+        assert_eq!(last, (1.0, 10));
+        // A gap forgets it all.
+        s.reset();
+        assert_eq!(s.observe(500, 3.0), (3.0, 1));
     }
 
     #[test]

@@ -257,9 +257,14 @@ impl Model {
         }))
     }
 
-    /// A row-by-row classifier of the last `seq_len` rows.
-    fn stream(&self, stride: usize) -> PyResult<Stream> {
-        let window = WindowClassifier::new(self.inner.clone()).map_err(value_error)?;
+    /// A row-by-row classifier of the last `seq_len` rows, its novelty score smoothed over
+    /// `novelty_window` training strides (default the model's choice).
+    #[pyo3(signature = (stride, novelty_window=None))]
+    fn stream(&self, stride: usize, novelty_window: Option<usize>) -> PyResult<Stream> {
+        let mut window = WindowClassifier::new(self.inner.clone()).map_err(value_error)?;
+        if let Some(n) = novelty_window {
+            window.set_novelty_window(n).map_err(|e| value_error(format!("novelty_window: {e}")))?;
+        }
         Ok(Stream { state: Mutex::new(StreamState { window, since: 0 }), stride: stride.max(1) })
     }
 }
@@ -281,8 +286,9 @@ struct Stream {
 #[pymethods]
 impl Stream {
     /// Adds one raw row (the model's channels in order); returns `(class_index, probabilities,
-    /// novelty, unknown)` when a window is due, else `None`.
-    fn push(&self, row: PyReadonlyArray1<'_, f32>) -> PyResult<Option<(usize, Vec<f32>, Option<f32>, bool)>> {
+    /// novelty, unknown, novelty_windows)` when a window is due, else `None`.
+    #[allow(clippy::type_complexity)]
+    fn push(&self, row: PyReadonlyArray1<'_, f32>) -> PyResult<Option<(usize, Vec<f32>, Option<f32>, bool, Option<usize>)>> {
         let row = row.as_slice().map_err(value_error)?;
         let mut s = self.state.lock().map_err(|_| PyRuntimeError::new_err("stream poisoned by an earlier panic"))?;
         let full = s.window.push(row).map_err(value_error)?;
@@ -294,7 +300,7 @@ impl Stream {
         s.since = 0;
         let p = s.window.classify().map_err(value_error)?;
         let unknown = p.class == touchstone_models::infer::UNKNOWN;
-        Ok(Some((p.class_index, p.probabilities, p.novelty, unknown)))
+        Ok(Some((p.class_index, p.probabilities, p.novelty, unknown, p.novelty_windows)))
     }
 
     #[getter]

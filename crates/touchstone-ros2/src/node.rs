@@ -27,7 +27,6 @@ use touchstone_data::formats::rosbag::{self, TopicOptions};
 use touchstone_data::formats::rosmsg::{self, Decoder, MessageSeed, RosMessage};
 use touchstone_data::spec::DataSpec;
 use touchstone_eval::replay::{training_stride, WindowPrediction};
-use touchstone_models::infer::WindowClassifier;
 use touchstone_models::AnyModel;
 
 /// The prediction topic (contract), as the MCAP replay names its channel.
@@ -73,6 +72,10 @@ pub struct NodeOptions {
     /// class is `unknown`).
     #[arg(long)]
     pub no_unknown: bool,
+    /// Judge the novelty score smoothed over the last N windows of the training stride (up to 600;
+    /// default 10; the model's own threshold), or 1 for each window alone.
+    #[arg(long, value_name = "N")]
+    pub novelty_window: Option<usize>,
 }
 
 /// One prediction as the node publishes it: the replay's message plus when the window's last
@@ -233,7 +236,7 @@ pub fn run(o: &NodeOptions) -> Result<Status> {
     let mut model = AnyModel::load(&o.model).with_context(|| format!("loading the model {}", o.model.display()))?;
     model.call_unknown(!o.no_unknown);
     let plan = plan(&model, o)?;
-    let mut window = WindowClassifier::new(&model).with_context(|| format!("model {}", o.model.display()))?;
+    let mut window = touchstone_eval::replay::window_classifier(&model, o.novelty_window).with_context(|| format!("model {}", o.model.display()))?;
     let stop = dds::stop_flag()?;
     let started = Instant::now();
     let deadline = o.max_seconds.map(|s| started + Duration::from_secs_f64(s.max(0.0)));

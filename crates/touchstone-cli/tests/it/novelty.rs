@@ -200,6 +200,7 @@ fn a_terrain_the_network_takes_for_a_known_one_is_caught_by_the_memory() {
     let us = b["memory_distance_us"].as_f64().unwrap();
     assert!(us.is_finite() && us > 0.0, "memory score {us} µs");
     assert_eq!(b["memory_bytes"], json(&model.join("model.json"))["exemplars"]["bytes"], "{b}");
+    streamed_novelty_is_smoothed_over_the_calibrated_span(m, &spec(&dir.path().join("known")), &spec(&dir.path().join("new")), &novelty);
     // A folder calibrated before the factor (`energy+memory`, the standardisation of a sum the
     // code no longer computes) loads and is judged on the energy alone, against its energy-only
     // threshold: never the factor against a threshold set for another score.
@@ -216,4 +217,106 @@ fn a_terrain_the_network_takes_for_a_known_one_is_caught_by_the_memory() {
         assert!(l.get("memory_distance").is_none(), "{l}");
         assert_eq!(l["class"] == "unknown", energy > energy_threshold, "{l}");
     }
+}
+
+/// The rows of a stream rebuilt from a dataset's windows, and the windows' stride: each run of
+/// windows one stride apart (a 5 s partition's, in order) gives its first window's rows, then
+/// each next window's new ones; the partitions follow one another.
+fn stream_rows(spec: &str) -> (String, usize) {
+    let ds = touchstone_data::load(spec).unwrap();
+    let c = ds.n_channels();
+    let (mut text, mut stride) = (String::new(), None);
+    let mut push = |rows: &[f32]| {
+        for row in rows.chunks(c) {
+            text += &row.iter().map(|v| v.to_string()).collect::<Vec<_>>().join(",");
+            text.push('\n');
+        }
+    };
+    for (i, s) in ds.samples.iter().enumerate() {
+        let same_run = i > 0 && ds.samples[i - 1].group == s.group;
+        if !same_run {
+            push(&s.signal.data);
+            continue;
+        }
+        let prev = &ds.samples[i - 1].signal.data;
+        let t = prev.len() / c;
+        let shift = (1..t).find(|&k| prev[k * c..] == s.signal.data[..(t - k) * c]).expect("consecutive windows of a partition overlap");
+        let first = *stride.get_or_insert(shift);
+        assert_eq!(first, shift, "windows {first} apart, then {shift}");
+        push(&s.signal.data[(t - shift) * c..]);
+    }
+    (text, stride.unwrap())
+}
+
+/// `predict --stream` over `rows` (CSV lines), one JSON line per classified window.
+fn stream(model: &str, rows: &str, extra: &[&str]) -> Vec<Value> {
+    use std::io::Write;
+    let mut child = bin()
+        .args(["predict", "--model", model, "--input", "-", "--stream"])
+        .args(extra)
+        .stdin(std::process::Stdio::piped())
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    let mut stdin = child.stdin.take().unwrap();
+    let rows = rows.to_string();
+    let writer = std::thread::spawn(move || stdin.write_all(rows.as_bytes()).unwrap());
+    let out = child.wait_with_output().unwrap();
+    writer.join().unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    String::from_utf8(out.stdout).unwrap().lines().map(|l| serde_json::from_str(l).unwrap()).collect()
+}
+
+/// A stream judges the memory's factor averaged (geometric mean) over the last 10 windows of
+/// the training stride, against the model's threshold: the same rule on a steadier score, so the
+/// unseen terrain is told apart better than window by window, without more false alarms on the
+/// known terrains' other runs.
+fn streamed_novelty_is_smoothed_over_the_calibrated_span(model: &str, known: &str, new: &str, novelty: &Value) {
+    let calibration = &novelty["stream"];
+    let spans: Vec<u64> = calibration["spans"].as_array().unwrap().iter().map(|s| s["windows"].as_u64().unwrap()).collect();
+    assert_eq!(spans, [5, 10, 20], "{calibration}");
+    let ((known_rows, stride), (new_rows, _)) = (stream_rows(known), stream_rows(new));
+    assert_eq!(calibration["stride_steps"].as_u64().unwrap() as usize, stride, "the calibration found the data's stride: {calibration}");
+    // Validation runs: smoothing lowers the share above the threshold (5 % window by window).
+    for span in calibration["spans"].as_array().unwrap() {
+        assert!(span["false_alarm_rate"].as_f64().unwrap() <= novelty["false_alarm_rate"].as_f64().unwrap(), "{span}");
+    }
+    let threshold = novelty["threshold"].as_f64().unwrap();
+    let s = stride.to_string();
+    let (known, new) = (stream(model, &known_rows, &["--stride", &s]), stream(model, &new_rows, &["--stride", &s]));
+    let rule = |lines: &[Value]| {
+        let factors: Vec<f64> = lines.iter().map(|l| l["memory_distance"].as_f64().unwrap()).collect();
+        for (i, l) in lines.iter().enumerate() {
+            // What the stream has held, up to ten strides.
+            let n = l["novelty_windows"].as_u64().unwrap() as usize;
+            assert_eq!(n, (i + 1).min(10), "line {i}: {l}");
+            let (score, mean) = (l["novelty"].as_f64().unwrap(), factors[i + 1 - n..=i].iter().map(|f| f.ln()).sum::<f64>() / n as f64);
+            assert!((score - mean.exp()).abs() <= 1e-5 * score, "line {i}: {score} against the geometric mean {}", mean.exp());
+            assert_eq!(l["class"] == "unknown", score > threshold, "line {i}: {l}");
+        }
+    };
+    rule(&known);
+    rule(&new);
+    let lines: Vec<&Value> = known.iter().chain(&new).collect();
+    let is_new: Vec<bool> = known.iter().map(|_| false).chain(new.iter().map(|_| true)).collect();
+    let field = |key: &str| -> Vec<f64> { lines.iter().map(|l| l[key].as_f64().unwrap()).collect() };
+    let (smoothed, alone) = (auroc(&field("novelty"), &is_new), auroc(&field("memory_distance"), &is_new));
+    let unknown = |of: &[Value], key: &str| of.iter().filter(|l| l[key].as_f64().unwrap() > threshold).count() as f64 / of.len() as f64;
+    let (caught, false_alarms) = (unknown(&new, "novelty"), unknown(&known, "novelty"));
+    let (caught_alone, false_alarms_alone) = (unknown(&new, "memory_distance"), unknown(&known, "memory_distance"));
+    eprintln!(
+        "stream AUROC: smoothed {smoothed:.3}, each window alone {alone:.3}; unknown: new {caught:.3} ({caught_alone:.3} alone), known {false_alarms:.3} ({false_alarms_alone:.3} alone)"
+    );
+    // Measured: AUROC 0.913 against 0.890; new 0.951 (0.916), known 0.350 (0.359).
+    assert!(smoothed >= alone + 0.01, "smoothing adds little: AUROC {smoothed:.3} against {alone:.3} window by window");
+    assert!(
+        caught > caught_alone && false_alarms <= false_alarms_alone + 0.01,
+        "smoothed: {caught:.3} / {false_alarms:.3}, alone {caught_alone:.3} / {false_alarms_alone:.3}"
+    );
+    // `--novelty-window 1` is the window's own score; a span past the limit is refused by name.
+    let alone_lines = stream(model, &new_rows, &["--stride", &s, "--novelty-window", "1"]);
+    assert!(alone_lines.iter().all(|l| l["novelty"] == l["memory_distance"] && l["novelty_windows"] == 1));
+    let err = fails(&["predict", "--model", model, "--input", "-", "--stream", "--novelty-window", "601"]);
+    assert!(err.contains("--novelty-window") && err.contains("to 600"), "{err}");
 }

@@ -29,8 +29,16 @@ fn sample_csv(d: &Path) -> Vec<u8> {
 
 /// Predicts under the guard; checks what came back.
 fn check(what: &str, model: PathBuf, input: PathBuf, names: &[&Path]) -> bool {
-    let o =
-        PredictOptions { model, input: input.display().to_string(), stream: false, stride: None, out: None, crop_longer: false, no_unknown: false };
+    let o = PredictOptions {
+        model,
+        input: input.display().to_string(),
+        stream: false,
+        stride: None,
+        out: None,
+        crop_longer: false,
+        no_unknown: false,
+        novelty_window: None,
+    };
     let result = guarded(what, Duration::from_secs(60), move || {
         let mut out = Vec::new();
         run(&o, std::io::empty(), &mut out).map(|_| out).map_err(|e| format!("{e:#}"))

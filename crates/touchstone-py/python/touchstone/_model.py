@@ -106,10 +106,13 @@ class TrainedModel:
         """Writes the folder; both files change together or not at all."""
         self.native.save(os.fspath(path))
 
-    def stream(self, stride=1):
+    def stream(self, stride=1, novelty_window=None):
         """A `Stream` of rows (the model's channels in order), classified every `stride` rows once
-        `seq_len` rows are held — as `touchstone predict --stream` does."""
-        return Stream(self.native.stream(int(stride)), self.class_names)
+        `seq_len` rows are held — as `touchstone predict --stream` does. `novelty_window`: the
+        windows of the training stride the novelty score is smoothed over (up to 600; default
+        10 for a model whose validation windows came in runs), or 1 for each window alone."""
+        window = None if novelty_window is None else int(novelty_window)
+        return Stream(self.native.stream(int(stride), window), self.class_names)
 
     def __reduce__(self):
         # The folder's files as bytes: model.json with model.bpk (deep) or model.safetensors.
@@ -173,18 +176,21 @@ class Stream:
         return list(self._native.channel_names)
 
     def push(self, row):
-        """One raw row; returns `{"class", "class_index", "probabilities", "novelty", "unknown"}`
-        when a window is due: `class` is the most probable known class, `novelty` the window's
-        novelty score (`None` for a model without one) and `unknown` whether it is above the
-        model's threshold (where `touchstone predict` prints the class `unknown`)."""
+        """One raw row; returns `{"class", "class_index", "probabilities", "novelty", "unknown",
+        "novelty_windows"}` when a window is due: `class` is the most probable known class,
+        `novelty` the novelty score (`None` for a model without one), smoothed over the last
+        `novelty_windows` windows of the training stride (1: the window's own), and `unknown`
+        whether it is above the model's threshold (where `touchstone predict`
+        prints the class `unknown`)."""
         out = self._native.push(np.ascontiguousarray(row, dtype=np.float32).reshape(-1))
         if out is None:
             return None
-        k, p, novelty, unknown = out
+        k, p, novelty, unknown, windows = out
         return {
             "class": self._class_names[k],
             "class_index": k,
             "probabilities": np.asarray(p, dtype=np.float32),
             "novelty": novelty,
             "unknown": unknown,
+            "novelty_windows": windows,
         }
