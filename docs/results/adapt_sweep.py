@@ -39,16 +39,10 @@ KEYS = ("new_class_accuracy", "old_accuracy_drop", "epochs", "adapt_s")
 
 
 def adapt(base, X, y, groups, options):
-    """`partial_fit` with `options` beside the defaults (the library call behind `touchstone adapt`)."""
-    names = np.concatenate([base.classes_, np.setdiff1d(np.unique(y), base.classes_)])
-    index = {c: i for i, c in enumerate(names.tolist())}
-    idx = np.asarray([index[c] for c in y.tolist()], dtype=np.int64)
-    native = _native.adapt_deep(base.model_.native, X.astype(np.float32), idx, [str(c) for c in names],
-                                json.dumps({"seed": study.SEED, **options}), False, [str(g) for g in groups])
-    adapted = copy.copy(base)
-    adapted.model_ = ts.TrainedModel(native)
-    adapted.classes_ = names
-    return adapted
+    """`partial_fit` with `options` (`touchstone adapt`'s flags: `epochs`, `distill`) beside the
+    defaults, through the estimator's `adapt_*` parameters."""
+    adapted = copy.deepcopy(base).set_params(**{f"adapt_{k}": v for k, v in options.items()})
+    return adapted.partial_fit(X, y, groups=groups)
 
 
 def one_seed(root, terrains, seed):

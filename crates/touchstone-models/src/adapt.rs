@@ -290,7 +290,7 @@ pub const DISTILL_TEMPERATURE: f32 = 2.0;
 /// terrain out, 120 epochs forgot 3.0 points of the known terrains against 3.6, new terrain
 /// 0.912 against 0.904; 200 epochs 3.3. With 256 windows (docs/results/adapt-sweep), 80 and 120
 /// epochs forgot 1.8 and 1.4 points (new terrain 0.881 and 0.890), this length 1.7 (0.878):
-/// it sits between them, in 4.8–6.7 s on a quiet Zen 5 core, inside the ten seconds a robot
+/// it sits between them, in 4.8–7.6 s on a quiet Zen 5 core, inside the ten seconds a robot
 /// can wait with room for a slower core.
 pub const AUTO_STEPS: usize = 3000;
 

@@ -71,6 +71,11 @@ def test_novelty_scores_and_the_streams_unknown_flag_follow_the_calibrated_thres
         assert abs(p["novelty"] - scores[k]) < 1e-4
         assert p["unknown"] == (p["novelty"] > threshold)
         assert p["class"] in clf.classes_  # the most probable known class, as predict gives
+        assert p["novelty_windows"] == 1  # separate cases: no runs to smooth over
+    # BasicMotions' validation cases are separate recordings: no stream calibration, each window alone.
+    assert "stream" not in clf.model_.manifest()["novelty"]
+    with pytest.raises(ValueError, match="novelty_window: .*no stream calibration"):
+        clf.model_.stream(stride=100, novelty_window=10)
     with pytest.raises(ValueError, match="predicts a real value, not a class"):
         ts.StiffnessRegressor(architecture="cnn", epochs=1, random_state=0).fit(X_train, np.arange(len(X_train), dtype=float)).model_.novelty_score(X_test)
     # A classical method has no novelty score (nor a threshold).
@@ -93,6 +98,7 @@ def test_partial_fit_learns_a_new_class_keeps_the_old_ones_and_pickles_its_memor
     assert sum(manifest["exemplars"]["class_windows"]) == manifest["exemplars"]["windows"] > 0
     old_classes = list(clf.classes_)
     again = pickle.loads(pickle.dumps(clf))  # the memory travels with the model
+    short = pickle.loads(pickle.dumps(clf))
     clf.partial_fit(X_train[new], y_train[new])
     assert list(clf.classes_) == old_classes + ["Badminton"], "the new class is appended, the old outputs keep their place"
     assert clf.predict_proba(X_test).shape == (len(X_test), 4)
@@ -106,6 +112,11 @@ def test_partial_fit_learns_a_new_class_keeps_the_old_ones_and_pickles_its_memor
     # Deterministic: the unpickled base adapted with the same seed gives the same model.
     again.partial_fit(X_train[new], y_train[new])
     assert np.array_equal(again.predict_proba(X_test), clf.predict_proba(X_test))
+    # The `adapt_*` parameters set the adaptation as `touchstone adapt`'s flags do.
+    short.set_params(adapt_epochs=2, adapt_distill=0.0, adapt_learning_rate=1e-3).partial_fit(X_train[new], y_train[new])
+    quick = short.model_.manifest()["adaptations"][0]
+    assert (quick["epochs"], quick["distill"], quick["lr"]) == (2, 0.0, 1e-3), quick
+    assert (record["distill"], record["epochs"]) == (1.0, record["epochs"]) and record["epochs"] > 2, record
     # The adapted folder is a model like any other.
     clf.save(tmp_path / "adapted")
     assert ts.load_model(tmp_path / "adapted").class_names == old_classes + ["Badminton"]

@@ -92,20 +92,31 @@ fn played_bag_through_the_live_node_gives_the_offline_replay(name: &str) {
     let offline = lines(&offline_path);
     let live: BTreeMap<i64, Value> = lines(&dir.path().join("echo.jsonl")).into_iter().map(|p| (p["stamp_ns"].as_i64().unwrap(), p)).collect();
     assert_eq!(offline.len(), 187);
+    if name == "haptr2-light" {
+        // The replay (every training stride) smooths as a stream does: the geometric mean of the
+        // factors of the last 10 windows, fewer at the start.
+        for (i, o) in offline.iter().enumerate() {
+            let n = o["novelty_windows"].as_u64().unwrap() as usize;
+            assert_eq!(n, (i + 1).min(10), "{o}");
+            let mean = offline[i + 1 - n..=i].iter().map(|w| w["memory_distance"].as_f64().unwrap().ln()).sum::<f64>() / n as f64;
+            let novelty = o["novelty"].as_f64().unwrap();
+            assert!((novelty - mean.exp()).abs() <= 1e-5 * novelty, "window {i}: {novelty} against {}", mean.exp());
+        }
+    }
     let present: Vec<&Value> = offline.iter().filter(|o| live.contains_key(&o["stamp_ns"].as_i64().unwrap())).collect();
     assert!(present.len() * 100 >= offline.len() * 99, "{} of {} offline windows arrived live", present.len(), offline.len());
     for o in present {
         let p = &live[&o["stamp_ns"].as_i64().unwrap()];
         assert_eq!(p["class"], o["class"], "window at {}", o["stamp_ns"]);
         assert_eq!(p["probabilities"], o["probabilities"], "the live window is the offline window");
-        for field in ["novelty", "energy", "memory_distance"] {
+        for field in ["novelty", "energy", "memory_distance", "novelty_windows"] {
             assert_eq!(p[field], o[field], "{field} of the window at {}", o["stamp_ns"]);
         }
         if name == "haptr2-light" {
             // The novelty score is the memory's factor (calibrated on enough validation windows,
-            // the memory in the folder), and the live node serves it beside the energy.
-            assert!(p["energy"].is_f64() && p["memory_distance"].is_f64(), "{p}");
-            assert_eq!(p["novelty"], p["memory_distance"], "{p}");
+            // the memory in the folder), smoothed over the stream, and the live node serves it
+            // beside the energy and the window's own factor.
+            assert!(p["energy"].is_f64() && p["memory_distance"].is_f64() && p["novelty_windows"].is_u64(), "{p}");
         } else {
             assert!(p["novelty"].is_null() && p["memory_distance"].is_null(), "a classical model has no novelty score: {p}");
         }

@@ -292,6 +292,8 @@ struct HeadScratch {
     zd: Vec<f32>,
     rstd: Vec<f32>,
     dlogits: Vec<f32>,
+    /// One sample's tempered old-class exponentials (the distillation term).
+    soft: Vec<f32>,
     dz: Vec<f32>,
     masks: Vec<Mask>,
     /// The q, k, v biases side by side (`repack`).
@@ -576,6 +578,7 @@ impl FastTrainer {
         // Logits, softmax, loss and d loss / d logits.
         let total_w: f32 = labels.iter().map(|&y| class_weights.map_or(1.0, |w| w[y])).sum();
         let dlogits = zeroed(&mut h.dlogits, b * k);
+        let soft = &mut h.soft;
         // The cross-entropy is a class-weighted mean (divided by the weights' sum at the end),
         // the distillation a plain mean over the batch.
         let (mut loss, mut distill_loss, mut correct) = (0f64, 0f64, 0usize);
@@ -595,8 +598,9 @@ impl FastTrainer {
             let sum: f32 = row.iter().map(|v| (v - max).exp()).sum();
             let w = class_weights.map_or(1.0, |w| w[y]);
             loss += (w * (max + sum.ln() - row[y])) as f64;
-            // The distillation term reads the logits before they become gradients.
-            let soft = distill.and_then(|d| {
+            // The distillation term reads the logits before they become gradients (into `soft`,
+            // reused: no allocation per sample).
+            let target = distill.and_then(|d| {
                 let k_old = d.targets.len() / b;
                 let (q, tau) = (&d.targets[s * k_old..(s + 1) * k_old], d.temperature);
                 // A row of NaN: no target for this sample.
@@ -604,19 +608,21 @@ impl FastTrainer {
                     return None;
                 }
                 let scaled_max = row[..k_old].iter().fold(f32::NEG_INFINITY, |a, &v| a.max(v / tau));
-                let p: Vec<f32> = row[..k_old].iter().map(|&v| (v / tau - scaled_max).exp()).collect();
-                let z: f32 = p.iter().sum();
-                let kl: f32 = q.iter().zip(&p).filter(|(&qi, _)| qi > 0.0).map(|(&qi, &pi)| qi * (qi.ln() - (pi / z).ln())).sum();
+                soft.clear();
+                soft.extend(row[..k_old].iter().map(|&v| (v / tau - scaled_max).exp()));
+                let z: f32 = soft.iter().sum();
+                let kl: f32 = q.iter().zip(soft.iter()).filter(|(&qi, _)| qi > 0.0).map(|(&qi, &pi)| qi * (qi.ln() - (pi / z).ln())).sum();
                 distill_loss += (d.strength * tau * tau * kl / b as f32) as f64;
-                // d/dlogit of strength · τ² · KL / B: strength · τ · (p − q) / B.
-                Some(p.into_iter().zip(q).map(|(pi, &qi)| d.strength * tau * (pi / z - qi) / b as f32).collect::<Vec<f32>>())
+                Some((d, q, z))
             });
             for (o, r) in row.iter_mut().enumerate() {
                 let prob = (*r - max).exp() / sum;
                 *r = w * (prob - if o == y { 1.0 } else { 0.0 }) / total_w;
             }
-            if let Some(soft) = soft {
-                row.iter_mut().zip(soft).for_each(|(r, g)| *r += g);
+            // d/dlogit of strength · τ² · KL / B: strength · τ · (p − q) / B.
+            if let Some((d, q, z)) = target {
+                let tau = d.temperature;
+                row.iter_mut().zip(soft.iter()).zip(q).for_each(|((r, &pi), &qi)| *r += d.strength * tau * (pi / z - qi) / b as f32);
             }
         }
         // Backward: classifier, dropout, BatchNorm.

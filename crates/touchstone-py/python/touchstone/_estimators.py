@@ -139,7 +139,11 @@ TRAIN_OPTIONS = {"epochs": "epochs", "batch_size": "batch_size", "learning_rate"
                  "weight_decay": "weight_decay", "augment": "augment", "engine": "engine", "features": "features", "keep_epoch": "keep_epoch",
                  "exemplars": "exemplars"}
 TRAIN = [(p, TRAIN_DEFAULTS[o]) for p, o in TRAIN_OPTIONS.items()] + [("channel_names", None), ("random_state", None), ("verbose", False)]
-CLASSIFY = [("class_weight", "balanced")]
+# `adapt`'s options as the deep classifiers' parameters, read by `partial_fit` after the first
+# call: the parameter -> the Rust `AdaptOptions` field (None: its default).
+ADAPT_OPTIONS = {"adapt_epochs": "epochs", "adapt_learning_rate": "lr", "adapt_distill": "distill", "adapt_anchor": "anchor",
+                 "adapt_val_fraction": "val_fraction"}
+CLASSIFY = [("class_weight", "balanced")] + [(p, None) for p in ADAPT_OPTIONS]
 
 class _Deep(BaseEstimator):
     """What the deep estimators share: `train`'s options as parameters, a `TrainedModel`."""
@@ -210,7 +214,11 @@ class _DeepClassifier(ClassifierMixin, _Deep):
         does: labels it does not know are appended to `classes_` (the output head grows), and the
         exemplar memory kept from the first training is replayed beside the new cases (and the
         fitted model distilled onto it), so the known classes are not forgotten. The standardiser and any front-end stay the first
-        fit's; the novelty threshold is recalibrated. Deterministic for a `random_state`.
+        fit's; the novelty threshold is recalibrated. Deterministic for a `random_state`. The
+        `adapt_*` parameters set the adaptation as `touchstone adapt`'s flags do: `adapt_epochs`
+        (`--epochs`; None: about 3,000 optimiser steps), `adapt_learning_rate` (`--lr`; None:
+        twice the fit's), `adapt_distill` (`--distill`; None: 1, 0 for none), `adapt_anchor`
+        (`--anchor`; None: 0) and `adapt_val_fraction` (`--val-fraction`; None: 0.15).
         """
         if not hasattr(self, "model_"):
             if classes is None:
@@ -231,6 +239,7 @@ class _DeepClassifier(ClassifierMixin, _Deep):
         index = {c: i for i, c in enumerate(names.tolist())}
         idx = np.asarray([index[c] for c in y.tolist()], dtype=np.int64)
         options = {"seed": _seed(self.random_state)}
+        options.update({o: getattr(self, p) for p, o in ADAPT_OPTIONS.items() if getattr(self, p, None) is not None})
         native = _native.adapt_deep(self.model_.native, X, idx, [str(c) for c in names], json.dumps(options), bool(self.verbose), _groups(groups, n_cases(X)))
         self.model_ = TrainedModel(native)
         self.classes_ = names
@@ -302,6 +311,8 @@ class HaptrClassifier(_DeepClassifier):
     modalities : channel groups HAPTR2 weighs, as `{"acc": [0, 1, 2], "gyro": [3, 4, 5]}`,
         `[(name, channels)]` or `"acc:0-2,gyro:3-5"` (default: all channels form one).
     class_weight : "balanced" (inverse-frequency loss weights, the default) or None.
+    adapt_epochs, adapt_learning_rate, adapt_distill, adapt_anchor, adapt_val_fraction : how
+        `partial_fit` adapts a fitted model (None: `touchstone adapt`'s defaults; see there).
 """
         + _TRAIN_PARAMS
     )
