@@ -21,7 +21,7 @@ import adapt_loco as study  # the splits, the recipe and the accuracy, exactly a
 from novelty_loco import cpu
 
 SEEDS = (0, 1, 2, 3, 4)
-KEYS = ("new_class_accuracy", "old_accuracy_drop", "novelty_auroc", "energy_auroc", "memory_distance_auroc", "adapt_s", "retrain_new_class_accuracy",
+KEYS = ("new_class_accuracy", "old_accuracy_drop", "novelty_auroc", "novelty_auroc_stream", "energy_auroc", "memory_distance_auroc", "adapt_s", "retrain_new_class_accuracy",
         "retrain_old_accuracy_drop")
 
 
@@ -51,6 +51,7 @@ def one_seed(root, terrains, seed):
             "old_accuracy_after": study.accuracy(adapted, Xk, yk),
             "old_accuracy_drop": 100 * (before - study.accuracy(adapted, Xk, yk)),
             "novelty_auroc": float(roc_auc_score(is_new, scores)),
+            "novelty_auroc_stream": float(roc_auc_score(is_new, study.trailing_mean(np.log(scores), np.concatenate([known.groups[test], unseen.groups]), study.STREAM_SPAN))),
             "energy_auroc": float(roc_auc_score(is_new, np.concatenate([e_known, e_new]))),
             "memory_distance_auroc": float(roc_auc_score(is_new, np.concatenate([d_known, d_new]))),
             "adapt_s": round(adapted.model_.manifest()["adaptations"][-1]["adapt_s"], 2),
@@ -73,8 +74,8 @@ def main(root, out):
     os.makedirs(out, exist_ok=True)
     with open(os.path.join(out, "report.json"), "w") as f:
         json.dump(report, f, indent=2)
-    head = "| {} | new-class acc | known-class drop (points) | novelty AUROC | its energy alone | its memory distance alone | adapt s | retrain: new-class acc | retrain: known-class drop |"
-    line = lambda name, p: (f"| {name} | {p['new_class_accuracy']:.3f} | {p['old_accuracy_drop']:.1f} | {p['novelty_auroc']:.3f} | {p['energy_auroc']:.3f} | "
+    head = "| {} | new-class acc | known-class drop (points) | novelty AUROC | as a stream judges it | its energy alone | its memory distance alone | adapt s | retrain: new-class acc | retrain: known-class drop |"
+    line = lambda name, p: (f"| {name} | {p['new_class_accuracy']:.3f} | {p['old_accuracy_drop']:.1f} | {p['novelty_auroc']:.3f} | {p['novelty_auroc_stream']:.3f} | {p['energy_auroc']:.3f} | "
                             f"{p['memory_distance_auroc']:.3f} | {p['adapt_s']:.2f} | {p['retrain_new_class_accuracy']:.3f} | {p['retrain_old_accuracy_drop']:.1f} |")
     md = [
         "# Adapt on the robot over five seeds",
@@ -85,7 +86,7 @@ def main(root, out):
         "`docs/results/regenerate.sh adapt-seeds` (" + cpu() + ").",
         "",
         head.format("seed"),
-        "|---|---|---|---|---|---|---|---|---|",
+        "|---|---|---|---|---|---|---|---|---|---|",
         *[line(str(p["seed"]), p) for p in per_seed],
         "| **mean ± sd over seeds** | " + " | ".join(
             f"{over_seeds[k]['mean']:.3f} ± {over_seeds[k]['sd']:.3f}" if k not in ("old_accuracy_drop", "retrain_old_accuracy_drop", "adapt_s")
@@ -94,13 +95,15 @@ def main(root, out):
         "Each left-out terrain, averaged over the seeds:",
         "",
         head.format("new terrain"),
-        "|---|---|---|---|---|---|---|---|---|",
+        "|---|---|---|---|---|---|---|---|---|---|",
         *[line(p["class"], p) for p in per_class],
         "",
         "The novelty score is the local outlier factor of each window among the exemplar memory's",
         "(`model.json` `novelty.score` `memory-lof`), so its AUROC is its memory part's; the energy is",
         "scored beside it. An energy AUROC under 0.5 means that the network was *more* confident on",
-        "the new terrain than on the known ones. `adapt s` is the wall time of each adaptation on one",
+        "the new terrain than on the known ones. `as a stream judges it`: each window's log score averaged",
+        f"over the last {study.STREAM_SPAN} windows of its 5 s partition, what `predict --stream`, the bag replay, `ros2 node`",
+        "and Python's `Stream` compare with the threshold by default. `adapt s` is the wall time of each adaptation on one",
         "thread, taken while the machine's other core may have been",
         "busy: docs/results/adapt gives seed 0's on a quiet machine.",
         "",
