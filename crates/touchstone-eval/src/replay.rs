@@ -112,6 +112,8 @@ pub struct ReplaySummary {
     pub windows: usize,
     /// Steps between classified windows.
     pub stride_steps: usize,
+    /// Training strides the novelty score was smoothed over at most (1: each window alone).
+    pub novelty_window: usize,
     /// Windows classified per second of replay (decoding, resampling and writing included).
     pub windows_per_s: f64,
     /// The classifier's own median time per window.
@@ -171,8 +173,10 @@ pub fn run(model: &AnyModel, input: &str, stride: Option<usize>, novelty_window:
     let c = want.len();
     let mut predictions = Vec::new();
     let mut latencies = Vec::new();
+    let mut smoothed_over = 1;
     for bag in &bags {
         let mut window = window_classifier(model, novelty_window)?;
+        smoothed_over = window.novelty_window();
         let mut since = 0usize;
         for (r, row) in bag.rows.chunks(c).enumerate() {
             let full = window.push(row).with_context(|| format!("{}: row {r}", bag.bag.display()))?;
@@ -208,6 +212,7 @@ pub fn run(model: &AnyModel, input: &str, stride: Option<usize>, novelty_window:
         bags: bags.len(),
         windows: predictions.len(),
         stride_steps: stride,
+        novelty_window: smoothed_over,
         windows_per_s: predictions.len() as f64 / started.elapsed().as_secs_f64(),
         latency_median_us: latencies[latencies.len() / 2],
     })

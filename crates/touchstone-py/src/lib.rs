@@ -307,6 +307,12 @@ impl Stream {
     fn channel_names(&self) -> PyResult<Vec<String>> {
         Ok(self.state.lock().map_err(|_| PyRuntimeError::new_err("stream poisoned"))?.window.channels().to_vec())
     }
+
+    /// Training strides the novelty score is smoothed over at most (1: each window alone).
+    #[getter]
+    fn novelty_window(&self) -> PyResult<usize> {
+        Ok(self.state.lock().map_err(|_| PyRuntimeError::new_err("stream poisoned"))?.window.novelty_window())
+    }
 }
 
 /// Runs `f` with the library's progress lines on when `verbose` (a library is quiet unless

@@ -74,6 +74,7 @@ def test_novelty_scores_and_the_streams_unknown_flag_follow_the_calibrated_thres
         assert p["novelty_windows"] == 1  # separate cases: no runs to smooth over
     # BasicMotions' validation cases are separate recordings: no stream calibration, each window alone.
     assert "stream" not in clf.model_.manifest()["novelty"]
+    assert clf.model_.stream(stride=100).novelty_window == 1
     with pytest.raises(ValueError, match="novelty_window: .*no stream calibration"):
         clf.model_.stream(stride=100, novelty_window=10)
     with pytest.raises(ValueError, match="predicts a real value, not a class"):

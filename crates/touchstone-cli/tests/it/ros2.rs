@@ -88,7 +88,10 @@ fn played_bag_through_the_live_node_gives_the_offline_replay(name: &str) {
     assert_eq!(node["stride"], 5, "the training data's 0.1 s stride at 50 Hz");
     // Offline: the same bag replayed through the streaming classifier.
     let offline_path = dir.path().join("offline.jsonl");
-    ok(&["predict", "--model", model.to_str().unwrap(), "--input", &bag, "--out", offline_path.to_str().unwrap()]);
+    let summary: Value =
+        serde_json::from_str(ok(&["predict", "--model", model.to_str().unwrap(), "--input", &bag, "--out", offline_path.to_str().unwrap()]).trim())
+            .unwrap();
+    assert_eq!(summary["novelty_window"], if name == "haptr2-light" { 10 } else { 1 }, "{summary}");
     let offline = lines(&offline_path);
     let live: BTreeMap<i64, Value> = lines(&dir.path().join("echo.jsonl")).into_iter().map(|p| (p["stamp_ns"].as_i64().unwrap(), p)).collect();
     assert_eq!(offline.len(), 187);

@@ -175,6 +175,12 @@ class Stream:
     def channel_names(self):
         return list(self._native.channel_names)
 
+    @property
+    def novelty_window(self):
+        """Windows of the training stride the novelty score is smoothed over at most (1: each
+        window alone)."""
+        return self._native.novelty_window
+
     def push(self, row):
         """One raw row; returns `{"class", "class_index", "probabilities", "novelty", "unknown",
         "novelty_windows"}` when a window is due: `class` is the most probable known class,
