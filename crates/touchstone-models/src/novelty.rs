@@ -108,7 +108,8 @@ impl StreamNovelty {
     /// The calibration of the smoothed score on validation windows in their split's order, each
     /// with its memory factor, against the per-window `threshold`: runs are found as
     /// consecutive windows that overlap one stride apart (the stride most consecutive pairs
-    /// share). `None` where windows do not come in runs (separate cases).
+    /// share); each span of [`STREAM_SPANS`] with at least [`MIN_CALIBRATION_WINDOWS`] smoothed
+    /// scores is measured. `None` where windows do not come in runs that long (separate cases).
     pub fn calibrate(signals: &[&Signal], factors: &[f32], threshold: f32) -> Option<StreamNovelty> {
         if signals.len() != factors.len() || factors.iter().any(|f| !(f.is_finite() && *f > 0.0)) {
             return None;
@@ -134,21 +135,22 @@ impl StreamNovelty {
             .filter_map(|&n| {
                 let smoothed: Vec<f32> = runs.iter().flat_map(|r| r.windows(n).map(|w| (w.iter().sum::<f64>() / n as f64).exp() as f32)).collect();
                 let above = smoothed.iter().filter(|&&v| v > threshold).count();
-                (!smoothed.is_empty()).then(|| SpanRate {
+                (smoothed.len() >= MIN_CALIBRATION_WINDOWS).then(|| SpanRate {
                     windows: n,
                     false_alarm_rate: above as f64 / smoothed.len() as f64,
                     calibration_scores: smoothed.len(),
                 })
             })
-            .collect();
-        Some(StreamNovelty { stride_steps: stride, spans })
+            .collect::<Vec<_>>();
+        // A pair of windows that happen to overlap is no run: a span needs enough of them.
+        (!spans.is_empty()).then_some(StreamNovelty { stride_steps: stride, spans })
     }
 
     /// `field: what was expected` for a calibration that cannot smooth.
     pub(crate) fn check(&self) -> std::result::Result<(), String> {
-        if self.stride_steps == 0 || self.spans.iter().any(|s| s.windows < 2 || !(0.0..=1.0).contains(&s.false_alarm_rate)) {
+        if self.stride_steps == 0 || self.spans.is_empty() || self.spans.iter().any(|s| s.windows < 2 || !(0.0..=1.0).contains(&s.false_alarm_rate)) {
             return Err(format!(
-                "novelty.stream: stride_steps {}, spans {:?}: expected a stride ≥ 1 and spans of ≥ 2 windows with rates in [0, 1]",
+                "novelty.stream: stride_steps {}, spans {:?}: expected a stride ≥ 1 and at least one span of ≥ 2 windows, rates in [0, 1]",
                 self.stride_steps,
                 self.spans.iter().map(|s| (s.windows, s.false_alarm_rate)).collect::<Vec<_>>()
             ));
@@ -547,6 +549,9 @@ mod tests {
         let got: Vec<(usize, usize, f64)> = c.spans.iter().map(|s| (s.windows, s.calibration_scores, s.false_alarm_rate)).collect();
         assert_eq!(got, [(5, 52, 5.0 / 52.0), (10, 42, 0.0), (20, 22, 0.0)]);
         c.check().unwrap();
+        // Runs too short for any span's 20 scores: none (here, 3 runs of 8 windows).
+        let short: Vec<Signal> = (0..3).flat_map(|r| run(1000 * r, 8, t, 3)).collect();
+        assert_eq!(StreamNovelty::calibrate(&short.iter().collect::<Vec<_>>(), &[1.0; 24], 1.5), None);
         // Separate cases only: no runs, no calibration; a factor that is not positive: none.
         let cases: Vec<Signal> = (0..40).map(|k| run(100 * k, 1, t, 1).remove(0)).collect();
         assert_eq!(StreamNovelty::calibrate(&cases.iter().collect::<Vec<_>>(), &[1.0; 40], 1.5), None);
