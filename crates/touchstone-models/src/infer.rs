@@ -849,8 +849,11 @@ impl<M: std::borrow::Borrow<AnyModel>> WindowClassifier<M> {
                 let (score, windows) = smoother.observe(self.step, factor);
                 p.novelty = Some(score);
                 p.novelty_windows = Some(windows);
+                // The name changes only where the smoothed score decides otherwise than the window's.
                 let unknown = model.unknown && score > threshold;
-                p.class = if unknown { UNKNOWN.to_string() } else { model.manifest.class_names[p.class_index].clone() };
+                if unknown != (p.class == UNKNOWN) {
+                    p.class = if unknown { UNKNOWN.to_string() } else { model.manifest.class_names[p.class_index].clone() };
+                }
             }
         }
         Ok(p)
