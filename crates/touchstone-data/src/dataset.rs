@@ -116,6 +116,21 @@ pub struct Sample {
     pub streams: Vec<Signal>,
 }
 
+impl Sample {
+    /// The recording the sample was cut from: its group without the `/partK` suffix the window
+    /// loaders give each partition of a run (`CONCRETE/run3/part4` → `CONCRETE/run3`), else the
+    /// group itself (an object, a trial, a file); `None` without a group. Partitions of one run
+    /// share its day, ground and speed, so a score calibrated on one against the others is lower
+    /// than on a run never seen.
+    pub fn recording(&self) -> Option<&str> {
+        let group = self.group.as_deref()?;
+        Some(match group.rsplit_once("/part") {
+            Some((run, k)) if !run.is_empty() && !k.is_empty() && k.bytes().all(|b| b.is_ascii_digit()) => run,
+            _ => group,
+        })
+    }
+}
+
 /// A named group of channels (e.g. `force` = Fx,Fy,Fz).
 #[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
 pub struct Modality {
@@ -537,5 +552,28 @@ impl Dataset {
         } else {
             self.modalities.clone()
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_partition_belongs_to_its_run_and_other_groups_to_themselves() {
+        let of = |group: Option<&str>| Sample {
+            signal: Signal::new(vec![0.0; 2], 1),
+            target: Target::Class(0),
+            group: group.map(String::from),
+            partition: None,
+            streams: Vec::new(),
+        };
+        assert_eq!(of(Some("CONCRETE/run3/part4")).recording(), Some("CONCRETE/run3"));
+        assert_eq!(of(Some("new/bags/day2.mcap/part12")).recording(), Some("new/bags/day2.mcap"));
+        // Not a partition suffix: the group is the recording.
+        for g in ["apple_3", "run/part", "run/partA", "/part2", "DIRT_ROAD/run1/partner"] {
+            assert_eq!(of(Some(g)).recording(), Some(g), "{g}");
+        }
+        assert_eq!(of(None).recording(), None);
     }
 }

@@ -65,6 +65,11 @@ pub struct Exemplars {
     pub signals: Vec<Signal>,
     /// Each window's class index.
     pub labels: Vec<usize>,
+    /// The recording each window was cut from ([`Sample::recording`]), where the session that
+    /// chose the windows knows it; empty for a memory read from a folder (the file does not keep
+    /// it). The novelty calibration at `train` and `adapt` reads it to score each validation
+    /// window as if its recording were new.
+    pub recordings: Vec<Option<String>>,
 }
 
 impl Exemplars {
@@ -76,7 +81,7 @@ impl Exemplars {
         let k = train.n_classes();
         let longest = train.samples.iter().map(|s| s.signal.data.len()).max().unwrap_or(0).max(1);
         let per_class = per_class.min((MAX_EXEMPLAR_BYTES / (4 * longest * k.max(1))).max(1));
-        let (mut signals, mut labels) = (Vec::new(), Vec::new());
+        let (mut signals, mut labels, mut recordings) = (Vec::new(), Vec::new(), Vec::new());
         for class in 0..k {
             let mut groups: BTreeMap<String, Vec<usize>> = BTreeMap::new();
             for (i, s) in train.samples.iter().enumerate() {
@@ -99,6 +104,7 @@ impl Exemplars {
                         any = true;
                         signals.push(train.samples[i].signal.clone());
                         labels.push(class);
+                        recordings.push(train.samples[i].recording().map(String::from));
                         taken += 1;
                         if taken == per_class {
                             break 'fill;
@@ -110,7 +116,12 @@ impl Exemplars {
                 }
             }
         }
-        Exemplars { signals, labels }
+        Exemplars { signals, labels, recordings }
+    }
+
+    /// The recording of window `i`, where known.
+    pub fn recording(&self, i: usize) -> Option<&str> {
+        self.recordings.get(i).and_then(|r| r.as_deref())
     }
 
     /// The memory as a safetensors file: `signals` (f32, every window's rows concatenated),
@@ -148,7 +159,7 @@ impl Exemplars {
                     s
                 })
                 .collect();
-            Ok(Exemplars { signals, labels })
+            Ok(Exemplars { signals, labels, recordings: Vec::new() })
         };
         go().map_err(|e| e.to_string())
     }
@@ -566,10 +577,13 @@ pub fn adapt(base: &TrainedModel, new: &Dataset, o: &AdaptOptions) -> Result<Ada
     // The memory: the base's windows, then those of the classes it did not have.
     let mut memory_after = exemplars.clone();
     let fresh = Exemplars::select(&fit_part, memory.per_class, o.seed);
-    for (s, l) in fresh.signals.into_iter().zip(fresh.labels) {
+    // The base's windows' recordings are not kept in its folder; the new ones' are known here.
+    memory_after.recordings.resize(memory_after.labels.len(), None);
+    for ((s, l), r) in fresh.signals.into_iter().zip(fresh.labels).zip(fresh.recordings) {
         if l >= m.class_names.len() {
             memory_after.signals.push(s);
             memory_after.labels.push(l);
+            memory_after.recordings.push(r);
         }
     }
     let record = Adaptation {
@@ -718,7 +732,16 @@ mod tests {
         assert!(ex.signals[..2].iter().any(|s| s.data[0] == 9.0), "run b's only window is kept beside one of run a's");
         assert_eq!(Exemplars::select(&ds, 2, 7), ex, "one seed, one memory");
         let bytes = ex.to_bytes();
-        assert_eq!(Exemplars::from_bytes(&bytes, 2, 2).unwrap(), ex);
+        for (i, s) in ex.signals.iter().enumerate() {
+            let run = match (ex.labels[i], s.data[0]) {
+                (1, _) => "c",
+                (_, v) if v == 9.0 => "b",
+                _ => "a",
+            };
+            assert_eq!(ex.recording(i), Some(run), "window {i}");
+        }
+        // The file keeps the windows and their classes, not the recordings.
+        assert_eq!(Exemplars::from_bytes(&bytes, 2, 2).unwrap(), Exemplars { recordings: Vec::new(), ..ex.clone() });
         let e = Exemplars::from_bytes(&bytes, 3, 2).unwrap_err();
         assert!(e.contains("channels"), "{e}");
         let e = Exemplars::from_bytes(&bytes, 2, 1).unwrap_err();

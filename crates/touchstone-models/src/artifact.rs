@@ -114,6 +114,12 @@ pub struct Novelty {
     pub false_alarm_rate: f64,
     /// Validation windows it was calibrated on.
     pub calibration_samples: usize,
+    /// Of those, the windows scored against the memory without the windows of their own
+    /// recording (a run cut into partitions: [`touchstone_data::Sample::recording`]), as another
+    /// day's run of known ground would be ([`crate::novelty::score_as_new_recordings`]); 0 where
+    /// none shares a recording with the memory, and in folders written before.
+    #[serde(default)]
+    pub held_out_recording_samples: usize,
     /// The memory score's neighbours and the energy-only threshold (scores `memory-lof` and
     /// `energy+memory`; manifests written before the memory existed: none).
     #[serde(default, skip_serializing_if = "Option::is_none")]
@@ -160,7 +166,15 @@ impl Novelty {
     pub fn calibrate(scores: Vec<f32>, rate: f64) -> Option<Novelty> {
         let n = scores.len();
         let threshold = quantile_threshold(scores, rate)?;
-        Some(Novelty { score: "energy".into(), threshold, false_alarm_rate: rate, calibration_samples: n, memory: None, stream: None })
+        Some(Novelty {
+            score: "energy".into(),
+            threshold,
+            false_alarm_rate: rate,
+            calibration_samples: n,
+            held_out_recording_samples: 0,
+            memory: None,
+            stream: None,
+        })
     }
 
     /// The score of a window and the threshold it is compared with: the memory's score when
@@ -363,6 +377,12 @@ impl Manifest {
                 return Err(format!(
                     "novelty: threshold {}, false_alarm_rate {}, expected a finite threshold and a rate in [0, 1)",
                     n.threshold, n.false_alarm_rate
+                ));
+            }
+            if n.held_out_recording_samples > n.calibration_samples {
+                return Err(format!(
+                    "novelty.held_out_recording_samples: {}, expected at most calibration_samples ({})",
+                    n.held_out_recording_samples, n.calibration_samples
                 ));
             }
             if regression || self.multi_label {

@@ -312,14 +312,20 @@ impl TrainedModel {
     /// calibrated on the energy alone), with the memory index's neighbours.
     pub fn calibrate_novelty(&self, samples: &[Sample], rate: f64) -> Result<Option<crate::artifact::Novelty>> {
         let memory = self.memory_index();
-        let windows: Vec<(f32, Option<f32>)> = self
-            .predict_samples(samples)?
-            .into_iter()
-            .zip(samples)
-            .filter_map(|(p, s)| p.energy.map(|e| (e, p.memory_distance.or_else(|| memory.and_then(|m| m.score(&s.signal))))))
-            .collect();
+        let predictions = self.predict_samples(samples)?;
+        let mut factors: Vec<Option<f32>> =
+            predictions.iter().zip(samples).map(|(p, s)| p.memory_distance.or_else(|| memory.and_then(|m| m.score(&s.signal)))).collect();
         let neighbours = memory.map_or(crate::novelty::NEIGHBOURS, |m| m.neighbours());
+        // Each validation window scored as a recording the memory never saw would be.
+        let held_out = match (&self.exemplars, memory) {
+            (Some(exemplars), Some(_)) => crate::novelty::score_as_new_recordings(exemplars, neighbours, samples, &mut factors),
+            _ => 0,
+        };
+        let windows: Vec<(f32, Option<f32>)> = predictions.iter().zip(&factors).filter_map(|(p, &f)| p.energy.map(|e| (e, f))).collect();
         let mut novelty = crate::artifact::Novelty::calibrate_windows(&windows, rate, neighbours);
+        if let Some(n) = novelty.as_mut().filter(|n| n.uses_memory()) {
+            n.held_out_recording_samples = held_out;
+        }
         // The stream's smoothed score, where every window has the memory's factor (all the
         // samples scored, so the runs are the samples' own).
         if let Some(n) = novelty.as_mut().filter(|n| n.uses_memory() && windows.len() == samples.len()) {

@@ -158,6 +158,10 @@ fn a_terrain_the_network_takes_for_a_known_one_is_caught_by_the_memory() {
     let novelty = json(&model.join("model.json"))["novelty"].clone();
     assert_eq!(novelty["score"], "memory-lof", "{novelty}");
     assert!(novelty["calibration_samples"].as_u64().unwrap() >= 20, "{novelty}");
+    // Validation partitions of runs the memory holds windows of are scored without them; dirt
+    // road's, its class's only run, against the whole memory.
+    let (held_out, calibrated) = (novelty["held_out_recording_samples"].as_u64().unwrap(), novelty["calibration_samples"].as_u64().unwrap());
+    assert!(held_out > calibrated / 2 && held_out < calibrated, "{novelty}");
     let threshold = novelty["threshold"].as_f64().unwrap();
     let predict = |p: &std::path::Path| -> Vec<Value> {
         ok(&["predict", "--model", m, "--input", &spec(p)]).lines().map(|l| serde_json::from_str(l).unwrap()).collect()
@@ -179,15 +183,16 @@ fn a_terrain_the_network_takes_for_a_known_one_is_caught_by_the_memory() {
     };
     let (caught, false_alarms) = (rate(true), rate(false));
     eprintln!("AUROC: novelty {by_score:.3}, the energy {by_energy:.3}; unknown: new {caught:.2}, known {false_alarms:.2}");
-    // Measured: novelty 0.908, the energy 0.632; 0.92 of the new windows unknown, 0.34 of the
-    // known terrains' held-out runs.
+    // Measured: novelty 0.908, the energy 0.632; 0.87 of the new windows unknown, 0.23 of the
+    // known terrains' held-out runs (0.92 and 0.34 with the threshold set on partitions scored
+    // against their own runs' windows).
     assert!(by_score >= 0.85, "the novelty score hardly tells ploughed ground apart: AUROC {by_score:.3}");
     assert!(by_score >= by_energy + 0.15, "the memory adds little: AUROC {by_score:.3} against the energy's {by_energy:.3}");
     assert!(caught >= 0.8, "only {caught:.2} of the ploughed windows were called unknown");
-    // The threshold was calibrated on windows of the training runs: other runs of the known
-    // terrains (another day, other ground) raise more false alarms than the 5 % it was set to,
-    // but not most.
-    assert!(false_alarms <= 0.5, "{false_alarms:.2} of the known terrains' held-out runs were called unknown");
+    // The threshold was calibrated on partitions of the training runs, each scored as a new run:
+    // other runs of the known terrains (another day, other ground) still raise more false alarms
+    // than the 5 % it was set to, but far from most.
+    assert!(false_alarms <= 0.3, "{false_alarms:.2} of the known terrains' held-out runs were called unknown");
     // `bench` says what the memory's score adds to a prediction, over the whole memory.
     let bench = dir.path().join("bench.json");
     ok(&["bench", "--model", m, "--calls", "20", "--json", bench.to_str().unwrap()]);
@@ -308,7 +313,7 @@ fn streamed_novelty_is_smoothed_over_the_calibrated_span(model: &str, known: &st
     eprintln!(
         "stream AUROC: smoothed {smoothed:.3}, each window alone {alone:.3}; unknown: new {caught:.3} ({caught_alone:.3} alone), known {false_alarms:.3} ({false_alarms_alone:.3} alone)"
     );
-    // Measured: AUROC 0.913 against 0.890; new 0.951 (0.916), known 0.350 (0.359).
+    // Measured: AUROC 0.913 against 0.890; new 0.902 (0.867), known 0.251 (0.252).
     assert!(smoothed >= alone + 0.01, "smoothing adds little: AUROC {smoothed:.3} against {alone:.3} window by window");
     assert!(
         caught > caught_alone && false_alarms <= false_alarms_alone + 0.01,
