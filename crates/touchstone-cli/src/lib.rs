@@ -129,9 +129,11 @@ enum Command {
         /// threshold (else the class is `unknown`; `novelty` is printed either way).
         #[arg(long)]
         no_unknown: bool,
-        /// A stream or bag replay: judge the novelty score smoothed (geometric mean) over the
-        /// last N windows of the training stride, against the model's threshold (up to 600;
-        /// default 10 where the model has a stream calibration), or 1 for each window alone.
+        /// Judge the novelty score smoothed (geometric mean) over the last N windows of the
+        /// training stride, against the model's threshold (up to 600), or 1 for each window
+        /// alone. A stream or bag replay: default 10 where the model has a stream calibration.
+        /// A file or data spec: off by default; smooths over consecutive overlapping windows of
+        /// one recording, as a stream of it would.
         #[arg(long, value_name = "N")]
         novelty_window: Option<usize>,
     },

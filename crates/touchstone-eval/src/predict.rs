@@ -8,6 +8,7 @@ use serde_json::json;
 use std::io::{BufRead, Write};
 use std::path::{Path, PathBuf};
 use std::time::Instant;
+use touchstone_models::infer::WindowClassifier;
 use touchstone_models::AnyModel;
 
 /// What `predict` reads and how.
@@ -31,9 +32,11 @@ pub struct PredictOptions {
     /// Give the most probable known class even above the model's novelty threshold (else such a
     /// prediction's class is `unknown`).
     pub no_unknown: bool,
-    /// A stream or bag replay: the windows (training strides) the novelty score is smoothed over,
-    /// or 1 for each window alone (default:
-    /// [`touchstone_models::novelty::DEFAULT_STREAM_SPAN`] for a model with a stream calibration).
+    /// The windows (training strides) the novelty score is smoothed over, or 1 for each window
+    /// alone. A stream or bag replay smooths by default
+    /// ([`touchstone_models::novelty::DEFAULT_STREAM_SPAN`] for a model with a stream
+    /// calibration); samples read from a file or data spec only when asked, over consecutive
+    /// windows of one recording ([`WindowClassifier::judge_recorded`]).
     #[serde(default)]
     pub novelty_window: Option<usize>,
 }
@@ -85,7 +88,12 @@ pub fn run(o: &PredictOptions, stdin: impl BufRead, out: &mut impl Write) -> Res
         return Ok(());
     }
     // A model that computes NaN is named, so the user knows which folder is broken.
-    for (i, p) in model.predict_samples(&samples).with_context(|| format!("model {}", o.model.display()))?.into_iter().enumerate() {
+    let mut predictions = model.predict_samples(&samples).with_context(|| format!("model {}", o.model.display()))?;
+    if o.novelty_window.is_some() {
+        // Recorded runs judged as a stream would judge them.
+        WindowClassifier::with_novelty_window(&model, o.novelty_window, "--novelty-window")?.judge_recorded(&samples, &mut predictions);
+    }
+    for (i, p) in predictions.into_iter().enumerate() {
         let mut line = json!({
             "sample": i,
             "class": p.class,
@@ -155,7 +163,7 @@ fn bare_samples(signals: Vec<touchstone_data::Signal>) -> Vec<touchstone_data::S
 /// A ring buffer of the last T time steps from stdin, classified every `stride` new steps.
 fn predict_stream(model: &AnyModel, stride: usize, novelty_window: Option<usize>, mut stdin: impl BufRead, out: &mut impl Write) -> Result<()> {
     let c = model.channel_names().len();
-    let mut window = crate::replay::window_classifier(model, novelty_window)?;
+    let mut window = WindowClassifier::with_novelty_window(model, novelty_window, "--novelty-window")?;
     let mut since = 0usize;
     let mut step = 0usize;
     let (mut line, max_line) = (String::new(), input::max_line_bytes(c));

@@ -143,16 +143,6 @@ pub fn inherit_topic_options(input: &mut DataSpec, model: &AnyModel) {
     }
 }
 
-/// A stream's window classifier over `model`, its novelty score smoothed over `novelty_window`
-/// training strides (`--novelty-window`; default the model's own choice).
-pub fn window_classifier(model: &AnyModel, novelty_window: Option<usize>) -> Result<WindowClassifier<&AnyModel>> {
-    let mut window = WindowClassifier::new(model)?;
-    if let Some(n) = novelty_window {
-        window.set_novelty_window(n).context("--novelty-window")?;
-    }
-    Ok(window)
-}
-
 /// Replays every bag `input` names through `model` every `stride` steps and writes `out`.
 pub fn run(model: &AnyModel, input: &str, stride: Option<usize>, novelty_window: Option<usize>, out: &Path) -> Result<ReplaySummary> {
     crate::protocol::refuse_out_over_input(out, input)?;
@@ -175,7 +165,7 @@ pub fn run(model: &AnyModel, input: &str, stride: Option<usize>, novelty_window:
     let mut latencies = Vec::new();
     let mut smoothed_over = 1;
     for bag in &bags {
-        let mut window = window_classifier(model, novelty_window)?;
+        let mut window = WindowClassifier::with_novelty_window(model, novelty_window, "--novelty-window")?;
         smoothed_over = window.novelty_window();
         let mut since = 0usize;
         for (r, row) in bag.rows.chunks(c).enumerate() {

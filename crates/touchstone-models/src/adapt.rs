@@ -733,11 +733,7 @@ mod tests {
         assert_eq!(Exemplars::select(&ds, 2, 7), ex, "one seed, one memory");
         let bytes = ex.to_bytes();
         for (i, s) in ex.signals.iter().enumerate() {
-            let run = match (ex.labels[i], s.data[0]) {
-                (1, _) => "c",
-                (_, v) if v == 9.0 => "b",
-                _ => "a",
-            };
+            let run = ["a", "b", "c"][if ex.labels[i] == 1 { 2 } else { usize::from(s.data[0] == 9.0) }];
             assert_eq!(ex.recording(i), Some(run), "window {i}");
         }
         // The file keeps the windows and their classes, not the recordings.

@@ -741,6 +741,18 @@ impl<M: std::borrow::Borrow<AnyModel>> WindowClassifier<M> {
         }
     }
 
+    /// [`new`](Self::new), its novelty score smoothed over `novelty_window` training strides
+    /// where one is asked for ([`set_novelty_window`](Self::set_novelty_window); `None`: the
+    /// model's default span); `option` names what asked in the error (`--novelty-window`, a
+    /// Python argument).
+    pub fn with_novelty_window(owner: M, novelty_window: Option<usize>, option: &str) -> Result<WindowClassifier<M>> {
+        let mut window = Self::new(owner)?;
+        if let Some(n) = novelty_window {
+            window.set_novelty_window(n).map_err(|e| ModelError::Invalid(format!("{option}: {e}")))?;
+        }
+        Ok(window)
+    }
+
     /// Smooths the novelty score over `windows` training strides of stream
     /// ([`crate::novelty::StreamNovelty`]), or judges each window alone (1).
     pub fn set_novelty_window(&mut self, windows: usize) -> Result<()> {
@@ -848,8 +860,15 @@ impl<M: std::borrow::Borrow<AnyModel>> WindowClassifier<M> {
             return Err(non_finite(any.name(), 0));
         }
         let mut p = p;
+        self.smooth(&mut p);
+        Ok(p)
+    }
+
+    /// Judges `p`, the window ending at the stream's current step, on the novelty score smoothed
+    /// over the windows before it (where the model smooths).
+    fn smooth(&mut self, p: &mut Prediction) {
         p.novelty_windows = p.novelty.map(|_| 1);
-        if let (Some(smoother), Some(factor), AnyModel::Deep(model)) = (self.smoother.as_mut(), p.memory_distance, any) {
+        if let (Some(smoother), Some(factor), AnyModel::Deep(model)) = (self.smoother.as_mut(), p.memory_distance, self.owner.borrow()) {
             // The per-window threshold (the stream calibration's reason says why).
             if let Some(threshold) = model.manifest.novelty.as_ref().map(|n| n.threshold) {
                 let (score, windows) = smoother.observe(self.step, factor);
@@ -862,6 +881,29 @@ impl<M: std::borrow::Borrow<AnyModel>> WindowClassifier<M> {
                 }
             }
         }
-        Ok(p)
+    }
+
+    /// Judges the predictions of recorded windows (`samples`, in recording order, as a data
+    /// spec loads a run) as this stream would have judged them: consecutive samples whose
+    /// windows overlap, one a whole number of steps after the other, are one run and their
+    /// novelty scores are smoothed over it; anything else (another recording, a gap, a sample
+    /// of its own) starts afresh, so separate samples are judged alone. Forgets any rows pushed.
+    pub fn judge_recorded(&mut self, samples: &[touchstone_data::Sample], predictions: &mut [Prediction]) {
+        self.reset();
+        let mut previous: Option<&touchstone_data::Sample> = None;
+        for (s, p) in samples.iter().zip(predictions) {
+            let shift = previous.filter(|q| q.group == s.group).and_then(|q| crate::novelty::stride_between(&q.signal, &s.signal));
+            match shift {
+                Some(steps) => self.step += steps as u64,
+                None => {
+                    if let Some(smoother) = self.smoother.as_mut() {
+                        smoother.reset();
+                    }
+                    self.step += 1;
+                }
+            }
+            self.smooth(p);
+            previous = Some(s);
+        }
     }
 }

@@ -161,7 +161,7 @@ impl StreamNovelty {
 
 /// The shift s (1 ≤ s < T) with `b` = `a` moved s steps on: `b`'s first T − s steps are `a`'s
 /// last, bit for bit (consecutive windows of one run), else `None`. The smallest such shift.
-fn stride_between(a: &Signal, b: &Signal) -> Option<usize> {
+pub(crate) fn stride_between(a: &Signal, b: &Signal) -> Option<usize> {
     let c = a.channels;
     if c == 0 || b.channels != c || a.data.len() != b.data.len() {
         return None;

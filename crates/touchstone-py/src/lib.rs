@@ -261,10 +261,7 @@ impl Model {
     /// `novelty_window` training strides (default the model's choice).
     #[pyo3(signature = (stride, novelty_window=None))]
     fn stream(&self, stride: usize, novelty_window: Option<usize>) -> PyResult<Stream> {
-        let mut window = WindowClassifier::new(self.inner.clone()).map_err(value_error)?;
-        if let Some(n) = novelty_window {
-            window.set_novelty_window(n).map_err(|e| value_error(format!("novelty_window: {e}")))?;
-        }
+        let window = WindowClassifier::with_novelty_window(self.inner.clone(), novelty_window, "novelty_window").map_err(value_error)?;
         Ok(Stream { state: Mutex::new(StreamState { window, since: 0 }), stride: stride.max(1) })
     }
 }

@@ -27,6 +27,7 @@ use touchstone_data::formats::rosbag::{self, TopicOptions};
 use touchstone_data::formats::rosmsg::{self, Decoder, MessageSeed, RosMessage};
 use touchstone_data::spec::DataSpec;
 use touchstone_eval::replay::{training_stride, WindowPrediction};
+use touchstone_models::infer::WindowClassifier;
 use touchstone_models::AnyModel;
 
 /// The prediction topic (contract), as the MCAP replay names its channel.
@@ -236,7 +237,8 @@ pub fn run(o: &NodeOptions) -> Result<Status> {
     let mut model = AnyModel::load(&o.model).with_context(|| format!("loading the model {}", o.model.display()))?;
     model.call_unknown(!o.no_unknown);
     let plan = plan(&model, o)?;
-    let mut window = touchstone_eval::replay::window_classifier(&model, o.novelty_window).with_context(|| format!("model {}", o.model.display()))?;
+    let mut window = WindowClassifier::with_novelty_window(&model, o.novelty_window, "--novelty-window")
+        .with_context(|| format!("model {}", o.model.display()))?;
     let stop = dds::stop_flag()?;
     let started = Instant::now();
     let deadline = o.max_seconds.map(|s| started + Duration::from_secs_f64(s.max(0.0)));

@@ -206,6 +206,7 @@ fn a_terrain_the_network_takes_for_a_known_one_is_caught_by_the_memory() {
     assert!(us.is_finite() && us > 0.0, "memory score {us} µs");
     assert_eq!(b["memory_bytes"], json(&model.join("model.json"))["exemplars"]["bytes"], "{b}");
     streamed_novelty_is_smoothed_over_the_calibrated_span(m, &spec(&dir.path().join("known")), &spec(&dir.path().join("new")), &novelty);
+    recorded_runs_are_smoothed_as_a_stream_of_them_when_asked(m, &spec(&dir.path().join("known")), &spec(&dir.path().join("new")), threshold);
     // A folder calibrated before the factor (`energy+memory`, the standardisation of a sum the
     // code no longer computes) loads and is judged on the energy alone, against its energy-only
     // threshold: never the factor against a threshold set for another score.
@@ -324,4 +325,34 @@ fn streamed_novelty_is_smoothed_over_the_calibrated_span(model: &str, known: &st
     assert!(alone_lines.iter().all(|l| l["novelty"] == l["memory_distance"] && l["novelty_windows"] == 1));
     let err = fails(&["predict", "--model", model, "--input", "-", "--stream", "--novelty-window", "601"]);
     assert!(err.contains("--novelty-window") && err.contains("to 600"), "{err}");
+}
+
+/// Offline, `--novelty-window N` judges a data spec's windows as a stream of each recording
+/// would: within a partition (consecutive windows one stride apart), the geometric mean of the
+/// last N factors, starting afresh at each partition.
+fn recorded_runs_are_smoothed_as_a_stream_of_them_when_asked(model: &str, known: &str, new: &str, threshold: f64) {
+    let judged = |spec: &str| -> Vec<Value> {
+        let lines: Vec<Value> =
+            ok(&["predict", "--model", model, "--input", spec, "--novelty-window", "10"]).lines().map(|l| serde_json::from_str(l).unwrap()).collect();
+        let groups: Vec<Option<String>> = touchstone_data::load(spec).unwrap().samples.into_iter().map(|s| s.group).collect();
+        assert_eq!(lines.len(), groups.len());
+        let mut held = 0;
+        for (i, l) in lines.iter().enumerate() {
+            held = if i > 0 && groups[i - 1] == groups[i] { held + 1 } else { 1 };
+            let n = held.min(10);
+            assert_eq!(l["novelty_windows"].as_u64().unwrap() as usize, n, "sample {i}: {l}");
+            let mean = lines[i + 1 - n..=i].iter().map(|l| l["memory_distance"].as_f64().unwrap().ln()).sum::<f64>() / n as f64;
+            let score = l["novelty"].as_f64().unwrap();
+            assert!((score - mean.exp()).abs() <= 1e-5 * score, "sample {i}: {score} against the geometric mean {}", mean.exp());
+            assert_eq!(l["class"] == "unknown", score > threshold, "sample {i}: {l}");
+        }
+        lines
+    };
+    let (known, new) = (judged(known), judged(new));
+    let lines: Vec<&Value> = known.iter().chain(&new).collect();
+    let is_new: Vec<bool> = known.iter().map(|_| false).chain(new.iter().map(|_| true)).collect();
+    let field = |key: &str| -> Vec<f64> { lines.iter().map(|l| l[key].as_f64().unwrap()).collect() };
+    let (smoothed, alone) = (auroc(&field("novelty"), &is_new), auroc(&field("memory_distance"), &is_new));
+    eprintln!("offline, smoothed per recording: AUROC {smoothed:.3} against {alone:.3} window by window");
+    assert!(smoothed >= alone + 0.01, "smoothing adds little offline: AUROC {smoothed:.3} against {alone:.3}");
 }
