@@ -11,6 +11,7 @@ use serde::{Deserialize, Serialize};
 use std::path::PathBuf;
 use touchstone_data::{io, Dataset};
 use touchstone_models::adapt::{AdaptOptions, Adaptation};
+use touchstone_models::infer::{Prediction, WindowClassifier};
 use touchstone_models::{AnyModel, TrainedModel};
 
 /// `touchstone adapt`'s options.
@@ -117,6 +118,18 @@ pub struct AdaptReport {
     /// The base model's novelty score on the new data's held-out windows of classes it did not
     /// know against the base test windows: AUROC (absent without both).
     pub novelty_auroc: Option<f64>,
+    /// The same, each recording's windows judged as a stream of it would judge them (the score
+    /// smoothed over the model's default span: `predict --novelty-window`); absent for a model
+    /// whose stream judges each window alone.
+    pub novelty_auroc_stream: Option<f64>,
+}
+
+/// AUROC of the novelty scores of predictions of new classes against those of known ones
+/// (None where a score is missing or not finite).
+fn novelty_auroc(new: &[Prediction], known: &[Prediction]) -> Option<f64> {
+    let scores: Vec<f64> = new.iter().chain(known).map(|p| p.novelty.map_or(f64::NAN, f64::from)).collect();
+    let truth: Vec<bool> = new.iter().map(|_| true).chain(known.iter().map(|_| false)).collect();
+    scores.iter().all(|s| s.is_finite()).then(|| touchstone_data::metrics::roc_auc(&scores, &truth)).flatten()
 }
 
 fn accuracy(model: &TrainedModel, ds: &Dataset) -> Result<(f64, Vec<Option<f64>>)> {
@@ -170,7 +183,8 @@ pub fn run(o: &AdaptRunOptions) -> Result<AdaptReport> {
     if o.out == o.model {
         bail!("--out {}: the base model's own folder; adapt writes a new folder and leaves the base as it is", o.out.display());
     }
-    let base = match AnyModel::load(&o.model)? {
+    let any = AnyModel::load(&o.model)?;
+    let base = match &any {
         AnyModel::Deep(m) => m,
         AnyModel::Classical(m) => {
             bail!("{}: {} is a classical method; adapt continues the training of deep classifiers", o.model.display(), m.manifest.model)
@@ -188,7 +202,7 @@ pub fn run(o: &AdaptRunOptions) -> Result<AdaptReport> {
     } else {
         (ds, None)
     };
-    let base_test = base_test(&base, o.base_data.as_deref());
+    let base_test = base_test(base, o.base_data.as_deref());
     let _lock = lock_out(&o.out)?;
     let opts = AdaptOptions {
         epochs: o.epochs,
@@ -201,27 +215,25 @@ pub fn run(o: &AdaptRunOptions) -> Result<AdaptReport> {
         show_progress: o.show_progress,
     };
     touchstone_data::note!("adapting {} on {} windows of {} classes", base.manifest.model, adapt_part.len(), adapt_part.n_classes());
-    let adapted = touchstone_models::adapt(&base, &adapt_part, &opts)?;
+    let adapted = touchstone_models::adapt(base, &adapt_part, &opts)?;
     let after = &adapted.model;
-    let new_data = test_part.as_ref().map(|t| before_after(&base, after, t, &format!("{} (held out)", o.data))).transpose()?;
-    let base_data = base_test.as_ref().map(|(t, d)| before_after(&base, after, t, d)).transpose()?;
-    let novelty_auroc = match (&test_part, &base_test) {
+    let new_data = test_part.as_ref().map(|t| before_after(base, after, t, &format!("{} (held out)", o.data))).transpose()?;
+    let base_data = base_test.as_ref().map(|(t, d)| before_after(base, after, t, d)).transpose()?;
+    let (novelty_auroc, novelty_auroc_stream) = match (&test_part, &base_test) {
         (Some(t), Some((b, _))) => {
             let known = &base.manifest.class_names;
             let unseen: Vec<_> = t.samples.iter().filter(|s| s.target.class().is_some_and(|c| !known.contains(&t.class_names[c]))).cloned().collect();
-            let score = |samples: &[touchstone_data::Sample]| -> Result<Vec<f64>> {
-                Ok(base.predict_samples(samples)?.into_iter().map(|p| p.novelty.map_or(f64::NAN, f64::from)).collect())
-            };
-            let (new_scores, known_scores) = (score(&unseen)?, score(&b.samples)?);
-            let truth: Vec<bool> = new_scores.iter().map(|_| true).chain(known_scores.iter().map(|_| false)).collect();
-            let scores: Vec<f64> = new_scores.into_iter().chain(known_scores).collect();
-            if scores.iter().all(|s| s.is_finite()) {
-                touchstone_data::metrics::roc_auc(&scores, &truth)
-            } else {
-                None
-            }
+            let (new_p, known_p) = (base.predict_samples(&unseen)?, base.predict_samples(&b.samples)?);
+            // The same recordings judged as a stream of each would be (a model that smooths).
+            let stream = WindowClassifier::new(&any).ok().filter(|w| w.novelty_window() > 1).and_then(|mut window| {
+                let (mut new_s, mut known_s) = (new_p.clone(), known_p.clone());
+                window.judge_recorded(&unseen, &mut new_s);
+                window.judge_recorded(&b.samples, &mut known_s);
+                novelty_auroc(&new_s, &known_s)
+            });
+            (novelty_auroc(&new_p, &known_p), stream)
         }
-        _ => None,
+        _ => (None, None),
     };
     let report = AdaptReport {
         base_model: o.model.display().to_string(),
@@ -232,6 +244,7 @@ pub fn run(o: &AdaptRunOptions) -> Result<AdaptReport> {
         new_data,
         base_data,
         novelty_auroc,
+        novelty_auroc_stream,
     };
     io::commit_folder(&o.out, |stage| {
         after.save(stage)?;
@@ -296,7 +309,11 @@ fn markdown(r: &AdaptReport) -> String {
         s += &format!("| {} | {} | {:.3} | {:.3} |\n", t.data, t.windows, t.accuracy_before, t.accuracy_after);
     }
     if let Some(auc) = r.novelty_auroc {
-        s += &format!("\nThe base model's novelty score told the new classes' held-out windows from its own test windows with AUROC {auc:.3}.\n");
+        s += &format!("\nThe base model's novelty score told the new classes' held-out windows from its own test windows with AUROC {auc:.3}");
+        s += &match r.novelty_auroc_stream {
+            Some(stream) => format!(" ({stream:.3} with each recording judged as a stream of it would be).\n"),
+            None => ".\n".into(),
+        };
     }
     s
 }

@@ -207,6 +207,7 @@ fn a_terrain_the_network_takes_for_a_known_one_is_caught_by_the_memory() {
     assert_eq!(b["memory_bytes"], json(&model.join("model.json"))["exemplars"]["bytes"], "{b}");
     streamed_novelty_is_smoothed_over_the_calibrated_span(m, &spec(&dir.path().join("known")), &spec(&dir.path().join("new")), &novelty);
     recorded_runs_are_smoothed_as_a_stream_of_them_when_asked(m, &spec(&dir.path().join("known")), &spec(&dir.path().join("new")), threshold);
+    the_adaptation_report_says_how_well_the_base_flagged_the_new_terrain(m, &spec(&dir.path().join("new")), &dir.path().join("adapted"));
     // A folder calibrated before the factor (`energy+memory`, the standardisation of a sum the
     // code no longer computes) loads and is judged on the energy alone, against its energy-only
     // threshold: never the factor against a threshold set for another score.
@@ -355,4 +356,18 @@ fn recorded_runs_are_smoothed_as_a_stream_of_them_when_asked(model: &str, known:
     let (smoothed, alone) = (auroc(&field("novelty"), &is_new), auroc(&field("memory_distance"), &is_new));
     eprintln!("offline, smoothed per recording: AUROC {smoothed:.3} against {alone:.3} window by window");
     assert!(smoothed >= alone + 0.01, "smoothing adds little offline: AUROC {smoothed:.3} against {alone:.3}");
+}
+
+/// `adapt` on the unseen terrain reports the base's novelty AUROC on the new data's held-out
+/// recordings, window by window and as a stream of each recording would judge it, and
+/// recalibrates the threshold with the new terrain's validation partitions scored as new runs.
+fn the_adaptation_report_says_how_well_the_base_flagged_the_new_terrain(model: &str, new: &str, out: &std::path::Path) {
+    ok(&["adapt", "--model", model, "--data", new, "--out", out.to_str().unwrap(), "--seed", "0"]);
+    let report = json(&out.join("report.json"));
+    let (alone, stream) = (report["novelty_auroc"].as_f64().unwrap(), report["novelty_auroc_stream"].as_f64().unwrap());
+    eprintln!("adapt report: novelty AUROC {alone:.3}, as a stream {stream:.3}");
+    assert!(alone >= 0.85 && stream > alone, "novelty AUROC {alone:.3}, as a stream {stream:.3}: {report}");
+    assert!(std::fs::read_to_string(out.join("report.md")).unwrap().contains("as a stream of it would be"));
+    let novelty = json(&out.join("model.json"))["novelty"].clone();
+    assert!(novelty["held_out_recording_samples"].as_u64().unwrap() > 0, "{novelty}");
 }
