@@ -124,6 +124,7 @@ pub fn run(o: &DemoOptions) -> Result<DemoReport> {
         dropout: None,
         max_memory_gib: touchstone_models::fit::DEFAULT_MAX_MEMORY_GIB,
         exemplars: touchstone_models::adapt::DEFAULT_PER_CLASS,
+        false_alarm_rate: touchstone_models::artifact::Novelty::DEFAULT_FALSE_ALARM_RATE,
         features: None,
     };
     let model_dir = out.join("model");

@@ -140,6 +140,7 @@ fn deep_defaults(name: &str, data_spec: &str, seed: u64, epochs: Option<usize>) 
         dropout: None,
         max_memory_gib: touchstone_models::fit::DEFAULT_MAX_MEMORY_GIB,
         exemplars: touchstone_models::adapt::DEFAULT_PER_CLASS,
+        false_alarm_rate: touchstone_models::artifact::Novelty::DEFAULT_FALSE_ALARM_RATE,
         features: None,
     })
 }

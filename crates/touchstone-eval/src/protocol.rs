@@ -87,6 +87,12 @@ pub struct TrainOptions {
     #[arg(long, value_name = "N", default_value_t = TrainOptions::default().exemplars)]
     #[serde(default = "default_exemplars")]
     pub exemplars: usize,
+    /// The share of known windows (the validation split's) a classifier's novelty threshold
+    /// lets through as `unknown`: higher catches more unknown ground and raises more false
+    /// alarms. In (0, 1).
+    #[arg(long, value_name = "R", default_value_t = TrainOptions::default().false_alarm_rate)]
+    #[serde(default = "default_false_alarm_rate")]
+    pub false_alarm_rate: f64,
     /// The modality `--augment degrade=F` degrades (see `touchstone ablation`).
     #[arg(long)]
     pub leading_modality: Option<String>,
@@ -110,6 +116,10 @@ fn default_engine() -> String {
 
 fn default_exemplars() -> usize {
     TrainOptions::default().exemplars
+}
+
+fn default_false_alarm_rate() -> f64 {
+    TrainOptions::default().false_alarm_rate
 }
 
 fn default_keep_epoch() -> String {
@@ -138,6 +148,7 @@ impl Default for TrainOptions {
             features: None,
             keep_epoch: "best".into(),
             exemplars: touchstone_models::adapt::DEFAULT_PER_CLASS,
+            false_alarm_rate: touchstone_models::artifact::Novelty::DEFAULT_FALSE_ALARM_RATE,
             leading_modality: None,
             latency_calls: 1000,
             max_memory_gib: touchstone_models::fit::DEFAULT_MAX_MEMORY_GIB,
@@ -246,6 +257,9 @@ pub fn fit_options(a: &TrainOptions, ds: &Dataset) -> Result<FitOptions> {
     if train.augment.degrade > 0.0 && train.augment.degrade_channels.is_empty() && train.augment.degrade_streams.is_empty() {
         bail!("--augment degrade={}: name the modality to degrade with --leading-modality", train.augment.degrade);
     }
+    if a.false_alarm_rate != TrainOptions::default().false_alarm_rate && ds.task != TaskKind::Classification {
+        bail!("--false-alarm-rate: a novelty threshold is a single-label classifier's, and {} has {:?} targets", a.data, ds.task);
+    }
     let model = ModelName::parse(&a.model)?;
     let features = a.features.as_deref().map(str::parse::<touchstone_data::features::Features>).transpose()?;
     // Seconds become steps at the data's rate now, so the checks below and the fold stamps see
@@ -274,6 +288,10 @@ pub fn fit_options(a: &TrainOptions, ds: &Dataset) -> Result<FitOptions> {
             g => bail!("--max-memory-gib {g}: expected a positive size in GiB"),
         },
         exemplars: a.exemplars,
+        false_alarm_rate: match a.false_alarm_rate {
+            r if r > 0.0 && r < 1.0 => r,
+            r => bail!("--false-alarm-rate {r}: expected a share of known windows in (0, 1), e.g. 0.05"),
+        },
     })
 }
 
@@ -545,6 +563,7 @@ fn refuse_deep_flags(a: &TrainOptions) -> Result<()> {
         ("--features", a.features.is_some()),
         ("--keep-epoch", a.keep_epoch != d.keep_epoch),
         ("--exemplars", a.exemplars != d.exemplars),
+        ("--false-alarm-rate", a.false_alarm_rate != d.false_alarm_rate),
         ("--leading-modality", a.leading_modality.is_some()),
     ];
     if let Some((flag, _)) = set.iter().find(|(_, on)| *on) {

@@ -41,10 +41,18 @@ pub struct FitOptions {
     /// folder that `adapt` refuses).
     #[serde(default = "default_exemplars")]
     pub exemplars: usize,
+    /// The share of the validation split's known windows a classifier's novelty threshold lets
+    /// through as `unknown` (in (0, 1); [`Novelty::DEFAULT_FALSE_ALARM_RATE`]).
+    #[serde(default = "default_false_alarm_rate")]
+    pub false_alarm_rate: f64,
 }
 
 fn default_exemplars() -> usize {
     crate::adapt::DEFAULT_PER_CLASS
+}
+
+fn default_false_alarm_rate() -> f64 {
+    Novelty::DEFAULT_FALSE_ALARM_RATE
 }
 
 /// The default of [`FitOptions::max_memory_gib`] (`--max-memory-gib`).
@@ -221,7 +229,7 @@ pub fn fit(raw: &Dataset, opts: &FitOptions, checkpoint_dir: Option<&Path>) -> R
     // raw samples, through the same path predict takes).
     if ds.task == TaskKind::Classification && !split.test.is_empty() {
         let held_out = raw.subset(&split.test);
-        model.manifest.novelty = model.calibrate_novelty(&held_out.samples, Novelty::DEFAULT_FALSE_ALARM_RATE)?;
+        model.manifest.novelty = model.calibrate_novelty(&held_out.samples, opts.false_alarm_rate)?;
     }
     Ok(model)
 }

@@ -93,6 +93,33 @@ fn a_folder_without_a_threshold_predicts_known_classes_and_a_bad_one_is_refused_
     let path = model.join("model.json");
     let mut manifest = json(&path);
     assert!(manifest["novelty"]["threshold"].as_f64().unwrap().is_finite());
+    // `--false-alarm-rate` moves the threshold along the same scores (same seed, same weights):
+    // letting half the validation windows through sets it no higher.
+    let loose = dir.path().join("loose");
+    ok(&[
+        "train",
+        "--data",
+        &spec,
+        "--model",
+        "haptr-light",
+        "--epochs",
+        "2",
+        "--latency-calls",
+        "1",
+        "--false-alarm-rate",
+        "0.5",
+        "--out",
+        loose.to_str().unwrap(),
+    ]);
+    let loose_novelty = json(&loose.join("model.json"))["novelty"].clone();
+    assert_eq!(loose_novelty["false_alarm_rate"], 0.5, "{loose_novelty}");
+    assert_eq!(loose_novelty["calibration_samples"], manifest["novelty"]["calibration_samples"]);
+    assert!(loose_novelty["threshold"].as_f64().unwrap() <= manifest["novelty"]["threshold"].as_f64().unwrap(), "{loose_novelty}");
+    for rate in ["0", "1", "1.5", "NaN"] {
+        let e =
+            fails(&["train", "--data", &spec, "--model", "haptr-light", "--false-alarm-rate", rate, "--out", dir.path().join("x").to_str().unwrap()]);
+        assert!(e.contains("--false-alarm-rate") && e.contains("(0, 1)"), "{rate}: {e}");
+    }
     // Written before thresholds existed: every prediction a known class, the score still given.
     manifest.as_object_mut().unwrap().remove("novelty");
     std::fs::write(&path, manifest.to_string()).unwrap();

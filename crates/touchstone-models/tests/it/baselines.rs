@@ -24,6 +24,7 @@ fn tcn_and_cnn_rnn_learn_basic_motions() {
             dropout: None,
             max_memory_gib: touchstone_models::fit::DEFAULT_MAX_MEMORY_GIB,
             exemplars: touchstone_models::adapt::DEFAULT_PER_CLASS,
+            false_alarm_rate: touchstone_models::artifact::Novelty::DEFAULT_FALSE_ALARM_RATE,
             features: None,
         };
         let model = fit(&train, &opts, None).unwrap();

@@ -116,6 +116,7 @@ fn fit_small(ds: &Dataset, dir: &Path) -> TrainedModel {
         dropout: None,
         max_memory_gib: touchstone_models::fit::DEFAULT_MAX_MEMORY_GIB,
         exemplars: touchstone_models::adapt::DEFAULT_PER_CLASS,
+        false_alarm_rate: touchstone_models::artifact::Novelty::DEFAULT_FALSE_ALARM_RATE,
         features: None,
     };
     let train = ds.subset(&ds.partition_indices(Partition::Train));
@@ -191,6 +192,7 @@ fn a_front_end_in_model_json_is_checked_at_load() {
         dropout: None,
         max_memory_gib: touchstone_models::fit::DEFAULT_MAX_MEMORY_GIB,
         exemplars: touchstone_models::adapt::DEFAULT_PER_CLASS,
+        false_alarm_rate: touchstone_models::artifact::Novelty::DEFAULT_FALSE_ALARM_RATE,
         features: None,
     };
     let train = ds.subset(&ds.partition_indices(Partition::Train));
@@ -249,6 +251,7 @@ fn fit_briefly(train: &Dataset, model: &str, data: &str, epochs: usize) -> Train
         dropout: None,
         max_memory_gib: touchstone_models::fit::DEFAULT_MAX_MEMORY_GIB,
         exemplars: touchstone_models::adapt::DEFAULT_PER_CLASS,
+        false_alarm_rate: touchstone_models::artifact::Novelty::DEFAULT_FALSE_ALARM_RATE,
         features: None,
     };
     fit(train, &opts, None).unwrap()

@@ -137,7 +137,7 @@ def _with_params(cls):
 # `no_class_weights`.
 TRAIN_OPTIONS = {"epochs": "epochs", "batch_size": "batch_size", "learning_rate": "lr", "patience": "patience", "dropout": "dropout",
                  "weight_decay": "weight_decay", "augment": "augment", "engine": "engine", "features": "features", "keep_epoch": "keep_epoch",
-                 "exemplars": "exemplars"}
+                 "exemplars": "exemplars", "false_alarm_rate": "false_alarm_rate"}
 TRAIN = [(p, TRAIN_DEFAULTS[o]) for p, o in TRAIN_OPTIONS.items()] + [("channel_names", None), ("random_state", None), ("verbose", False)]
 # `adapt`'s options as the deep classifiers' parameters, read by `partial_fit` after the first
 # call: the parameter -> the Rust `AdaptOptions` field (None: its default).
@@ -293,6 +293,9 @@ _TRAIN_PARAMS = """
     keep_epoch : `best` (lowest validation loss, default) or `last`, as `--keep-epoch`.
     exemplars : windows per class kept in the model's exemplar memory, which `partial_fit`
         replays (classifiers; 0 keeps none, and `partial_fit` after `fit` is then refused).
+    false_alarm_rate : the share of known windows (the validation split's) the novelty threshold
+        lets through as `unknown`, in (0, 1) (classifiers; default 0.05), as
+        `--false-alarm-rate`: higher catches more unknown input and raises more false alarms.
     channel_names : list of str, names recorded in the model (default `ch_0`, `ch_1`, ...).
     random_state : int, RandomState or None (None: the CLI's default seed, 42).
     verbose : bool, draw training progress.
