@@ -72,8 +72,17 @@ def test_novelty_scores_and_the_streams_unknown_flag_follow_the_calibrated_thres
         assert p["unknown"] == (p["novelty"] > threshold)
         assert p["class"] in clf.classes_  # the most probable known class, as predict gives
         assert p["novelty_windows"] == 1  # separate cases: no runs to smooth over
-    # BasicMotions' validation cases are separate recordings: no stream calibration, each window alone.
+    # BasicMotions' validation cases are separate recordings: no stream calibration, each window
+    # alone, and none is rescored without its own recording.
     assert "stream" not in clf.model_.manifest()["novelty"]
+    assert clf.model_.manifest()["novelty"]["held_out_recording_samples"] == 0
+    # `false_alarm_rate` moves the threshold along the same scores (same seed, same weights).
+    loose = ts.HaptrClassifier(epochs=5, random_state=1, false_alarm_rate=0.5).fit(X_train, y_train)
+    assert loose.model_.manifest()["novelty"]["false_alarm_rate"] == 0.5
+    assert loose.model_.novelty_threshold <= threshold
+    assert np.array_equal(loose.novelty_score(X_test), scores)
+    with pytest.raises(ValueError, match="--false-alarm-rate 1.5: expected a share of known windows in"):
+        ts.HaptrClassifier(epochs=1, false_alarm_rate=1.5).fit(X_train, y_train)
     assert clf.model_.stream(stride=100).novelty_window == 1
     with pytest.raises(ValueError, match="novelty_window: .*no stream calibration"):
         clf.model_.stream(stride=100, novelty_window=10)
