@@ -283,8 +283,12 @@ impl MemoryIndex {
     /// The index of the memory's windows `at` (indices into it).
     fn of_windows(memory: &Exemplars, at: &[usize], neighbours: usize) -> Option<MemoryIndex> {
         let plan = SignaturePlan::new();
-        let (signals, labels): (Vec<&Signal>, Vec<usize>) = at.iter().map(|&i| (&memory.signals[i], memory.labels[i])).unzip();
-        let signatures: Vec<Vec<f32>> = signals.iter().map(|s| plan.signature(s)).collect();
+        let signatures = at.iter().map(|&i| plan.signature(&memory.signals[i])).collect();
+        Self::of_signatures(plan, signatures, at.iter().map(|&i| memory.labels[i]).collect(), neighbours)
+    }
+
+    /// The index of windows' signatures (by `plan`) and their classes.
+    fn of_signatures(plan: SignaturePlan, signatures: Vec<Vec<f32>>, labels: Vec<usize>, neighbours: usize) -> Option<MemoryIndex> {
         let dim = signatures.first()?.len();
         if signatures.iter().any(|s| s.len() != dim) {
             return None;
@@ -356,6 +360,9 @@ fn scored_windows(memory: &Exemplars) -> Vec<usize> {
 /// it the class would be missing, not new). Returns how many samples were scored so.
 pub fn score_as_new_recordings(memory: &Exemplars, neighbours: usize, samples: &[Sample], factors: &mut [Option<f32>]) -> usize {
     let scored = scored_windows(memory);
+    // Each memory window's signature once, whichever recordings leave it out.
+    let plan = SignaturePlan::new();
+    let signatures: BTreeMap<usize, Vec<f32>> = scored.iter().map(|&m| (m, plan.signature(&memory.signals[m]))).collect();
     let mut by_recording: BTreeMap<&str, Vec<usize>> = BTreeMap::new();
     for (i, s) in samples.iter().enumerate() {
         if let Some(r) = s.recording().filter(|r| scored.iter().any(|&m| memory.recording(m) == Some(r))) {
@@ -370,7 +377,9 @@ pub fn score_as_new_recordings(memory: &Exemplars, neighbours: usize, samples: &
         if at.is_empty() {
             continue;
         }
-        let Some(index) = MemoryIndex::of_windows(memory, &others, neighbours) else { continue };
+        let without: Vec<Vec<f32>> = others.iter().map(|m| signatures[m].clone()).collect();
+        let labels = others.iter().map(|&m| memory.labels[m]).collect();
+        let Some(index) = MemoryIndex::of_signatures(plan.clone(), without, labels, neighbours) else { continue };
         for i in at {
             factors[i] = index.score(&samples[i].signal);
             rescored += 1;
