@@ -225,7 +225,7 @@ pub fn run(o: &AdaptRunOptions) -> Result<AdaptReport> {
             let unseen: Vec<_> = t.samples.iter().filter(|s| s.target.class().is_some_and(|c| !known.contains(&t.class_names[c]))).cloned().collect();
             let (new_p, known_p) = (base.predict_samples(&unseen)?, base.predict_samples(&b.samples)?);
             // The same recordings judged as a stream of each would be (a model that smooths).
-            let stream = WindowClassifier::new(&any).ok().filter(|w| w.novelty_window() > 1).and_then(|mut window| {
+            let stream = WindowClassifier::for_recorded(&any, None, "").ok().filter(|w| w.novelty_window() > 1).and_then(|mut window| {
                 let (mut new_s, mut known_s) = (new_p.clone(), known_p.clone());
                 window.judge_recorded(&unseen, &mut new_s);
                 window.judge_recorded(&b.samples, &mut known_s);

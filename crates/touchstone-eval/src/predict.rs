@@ -87,11 +87,13 @@ pub fn run(o: &PredictOptions, stdin: impl BufRead, out: &mut impl Write) -> Res
         }
         return Ok(());
     }
+    // Recorded runs judged as a stream would judge them: a window the model cannot smooth over
+    // is refused before anything is predicted.
+    let mut judge = o.novelty_window.map(|n| WindowClassifier::for_recorded(&model, Some(n), "--novelty-window")).transpose()?;
     // A model that computes NaN is named, so the user knows which folder is broken.
     let mut predictions = model.predict_samples(&samples).with_context(|| format!("model {}", o.model.display()))?;
-    if o.novelty_window.is_some() {
-        // Recorded runs judged as a stream would judge them.
-        WindowClassifier::with_novelty_window(&model, o.novelty_window, "--novelty-window")?.judge_recorded(&samples, &mut predictions);
+    if let Some(judge) = judge.as_mut() {
+        judge.judge_recorded(&samples, &mut predictions);
     }
     for (i, p) in predictions.into_iter().enumerate() {
         let mut line = json!({

@@ -65,10 +65,11 @@ pub struct Exemplars {
     pub signals: Vec<Signal>,
     /// Each window's class index.
     pub labels: Vec<usize>,
-    /// The recording each window was cut from ([`Sample::recording`]), where the session that
-    /// chose the windows knows it; empty for a memory read from a folder (the file does not keep
-    /// it). The novelty calibration at `train` and `adapt` reads it to score each validation
-    /// window as if its recording were new.
+    /// The recording each window was cut from ([`Sample::recording`]), where known. A memory
+    /// read from a folder names them `memory/K` (the file keeps which windows share one, not
+    /// the data's names); one from a folder written before the file kept them knows none
+    /// (empty). The novelty calibration at `train` and `adapt` reads it to score each window as
+    /// if its recording were new.
     pub recordings: Vec<Option<String>>,
 }
 
@@ -125,7 +126,9 @@ impl Exemplars {
     }
 
     /// The memory as a safetensors file: `signals` (f32, every window's rows concatenated),
-    /// `lengths` and `labels` (u32, one per window), `channels` (u32, one value).
+    /// `lengths` and `labels` (u32, one per window), `channels` (u32, one value), and
+    /// `recordings` (u32, one per window: K ≥ 1 for the K-th distinct recording in window order,
+    /// 0 where unknown) where any is known.
     pub fn to_bytes(&self) -> Vec<u8> {
         let mut st = State::new();
         let channels = self.signals.first().map_or(1, |s| s.channels);
@@ -133,6 +136,18 @@ impl Exemplars {
         st.put_usize("lengths", self.signals.iter().map(Signal::len));
         st.put_usize("labels", self.labels.iter().copied());
         st.put_usize("channels", [channels]);
+        if self.recordings.iter().any(Option::is_some) {
+            let mut ids: BTreeMap<&str, usize> = BTreeMap::new();
+            let numbered: Vec<usize> = (0..self.labels.len())
+                .map(|i| {
+                    self.recording(i).map_or(0, |r| {
+                        let next = ids.len() + 1;
+                        *ids.entry(r).or_insert(next)
+                    })
+                })
+                .collect();
+            st.put_usize("recordings", numbered);
+        }
         st.to_bytes()
     }
 
@@ -159,7 +174,16 @@ impl Exemplars {
                     s
                 })
                 .collect();
-            Ok(Exemplars { signals, labels, recordings: Vec::new() })
+            // A file written before the recordings were kept has none.
+            let recordings = match st.names().any(|n| n == "recordings") {
+                true => {
+                    let ids = st.usizes_len("recordings", lengths.len(), "one per window")?;
+                    expect_in("recordings", &ids, 0..=lengths.len())?;
+                    ids.into_iter().map(|k| (k > 0).then(|| format!("memory/{k}"))).collect()
+                }
+                false => Vec::new(),
+            };
+            Ok(Exemplars { signals, labels, recordings })
         };
         go().map_err(|e| e.to_string())
     }
@@ -577,7 +601,7 @@ pub fn adapt(base: &TrainedModel, new: &Dataset, o: &AdaptOptions) -> Result<Ada
     // The memory: the base's windows, then those of the classes it did not have.
     let mut memory_after = exemplars.clone();
     let fresh = Exemplars::select(&fit_part, memory.per_class, o.seed);
-    // The base's windows' recordings are not kept in its folder; the new ones' are known here.
+    // A folder from before the file kept the recordings knows none of its windows'.
     memory_after.recordings.resize(memory_after.labels.len(), None);
     for ((s, l), r) in fresh.signals.into_iter().zip(fresh.labels).zip(fresh.recordings) {
         if l >= m.class_names.len() {
@@ -626,11 +650,14 @@ pub fn adapt(base: &TrainedModel, new: &Dataset, o: &AdaptOptions) -> Result<Ada
         memory_index: Default::default(),
     };
     // The novelty threshold: calibrated afresh on the validation windows where there are enough
-    // of them; else the base's, moved by how much the adaptation moved the median score of the
-    // memory's windows (the scale of the logits changes as the head trains on).
+    // of them, with the base's memory windows beside them (each scored as a new recording), so
+    // the rate holds over the classes the model knew, not the new ones' alone; else the base's,
+    // moved by how much the adaptation moved the median score of the memory's windows (the
+    // scale of the logits changes as the head trains on).
     let rate = m.novelty.as_ref().map_or(Novelty::DEFAULT_FALSE_ALARM_RATE, |n| n.false_alarm_rate);
     if val_part.len() >= MIN_CALIBRATION_WINDOWS {
-        model.manifest.novelty = model.calibrate_novelty(&val_part.samples, rate)?.or(model.manifest.novelty);
+        model.manifest.novelty =
+            model.calibrate_novelty_beside_memory(&val_part.samples, 0..exemplars.labels.len(), rate)?.or(model.manifest.novelty);
     } else if let Some(n) = &m.novelty {
         let (before, after) = (base_on_replay.as_slice(), model.predict_samples(replayed)?);
         let shift = |score: fn(&crate::infer::Prediction) -> Option<f32>| {
@@ -736,8 +763,20 @@ mod tests {
             let run = ["a", "b", "c"][if ex.labels[i] == 1 { 2 } else { usize::from(s.data[0] == 9.0) }];
             assert_eq!(ex.recording(i), Some(run), "window {i}");
         }
-        // The file keeps the windows and their classes, not the recordings.
-        assert_eq!(Exemplars::from_bytes(&bytes, 2, 2).unwrap(), Exemplars { recordings: Vec::new(), ..ex.clone() });
+        // The file keeps the windows, their classes and which share a recording (numbered in
+        // window order), not the data's names; one from before it kept them knows none.
+        let read = Exemplars::from_bytes(&bytes, 2, 2).unwrap();
+        assert_eq!((&read.signals, &read.labels), (&ex.signals, &ex.labels));
+        for i in 0..4 {
+            for j in 0..4 {
+                assert_eq!(read.recording(i) == read.recording(j), ex.recording(i) == ex.recording(j), "windows {i}, {j}");
+            }
+        }
+        assert_eq!(read.recording(0), Some("memory/1"));
+        assert_eq!(read.to_bytes(), bytes, "written again, the same file");
+        let older = Exemplars { recordings: Vec::new(), ..ex.clone() };
+        assert!(!State::from_bytes(&older.to_bytes()).unwrap().names().any(|n| n == "recordings"));
+        assert_eq!(Exemplars::from_bytes(&older.to_bytes(), 2, 2).unwrap(), older);
         let e = Exemplars::from_bytes(&bytes, 3, 2).unwrap_err();
         assert!(e.contains("channels"), "{e}");
         let e = Exemplars::from_bytes(&bytes, 2, 1).unwrap_err();

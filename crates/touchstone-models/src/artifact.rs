@@ -120,6 +120,11 @@ pub struct Novelty {
     /// none shares a recording with the memory, and in folders written before.
     #[serde(default)]
     pub held_out_recording_samples: usize,
+    /// Of those, windows of the exemplar memory itself (`adapt`, whose validation windows are
+    /// the new data's alone, calibrates on the known classes' memory windows too, each without
+    /// its recording: [`TrainedModel::calibrate_novelty_beside_memory`]); 0 for `train`.
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub exemplar_samples: usize,
     /// The memory score's neighbours and the energy-only threshold (scores `memory-lof` and
     /// `energy+memory`; manifests written before the memory existed: none).
     #[serde(default, skip_serializing_if = "Option::is_none")]
@@ -146,18 +151,28 @@ impl Novelty {
     /// quantile ([`crate::novelty::MIN_CALIBRATION_WINDOWS`]), else the energy alone. `None`
     /// without windows or with a non-finite score. `neighbours`: those of the factor that gave
     /// the memory's scores.
-    pub fn calibrate_windows(windows: &[(f32, Option<f32>)], rate: f64, neighbours: usize) -> Option<Novelty> {
+    /// `exemplar_scores`: memory scores of known windows without an energy (the memory's own,
+    /// [`Novelty::exemplar_samples`]) that join the memory's quantile.
+    pub fn calibrate_windows(windows: &[(f32, Option<f32>)], exemplar_scores: &[f32], rate: f64, neighbours: usize) -> Option<Novelty> {
         let energy_only = Self::calibrate(windows.iter().map(|w| w.0).collect(), rate)?;
         let scores = windows.iter().map(|w| w.1).collect::<Option<Vec<f32>>>();
         let Some(scores) = scores.filter(|d| d.len() >= crate::novelty::MIN_CALIBRATION_WINDOWS) else {
             return Some(energy_only);
         };
+        let calibration_samples = scores.len() + exemplar_scores.len();
         // A non-finite memory score: the energy alone.
-        let Some(threshold) = quantile_threshold(scores, rate) else {
+        let Some(threshold) = quantile_threshold(scores.into_iter().chain(exemplar_scores.iter().copied()).collect(), rate) else {
             return Some(energy_only);
         };
         let memory = crate::novelty::MemoryNovelty::new(neighbours, energy_only.threshold);
-        Some(Novelty { score: MEMORY_SCORE.into(), threshold, memory: Some(memory), ..energy_only })
+        Some(Novelty {
+            score: MEMORY_SCORE.into(),
+            threshold,
+            calibration_samples,
+            exemplar_samples: exemplar_scores.len(),
+            memory: Some(memory),
+            ..energy_only
+        })
     }
 
     /// The energy-only calibration: the threshold that at most `rate` of `scores` (energies of
@@ -172,6 +187,7 @@ impl Novelty {
             false_alarm_rate: rate,
             calibration_samples: n,
             held_out_recording_samples: 0,
+            exemplar_samples: 0,
             memory: None,
             stream: None,
         })
@@ -193,6 +209,10 @@ impl Novelty {
     pub fn uses_memory(&self) -> bool {
         self.score == MEMORY_SCORE && self.memory.is_some()
     }
+}
+
+fn is_zero(n: &usize) -> bool {
+    *n == 0
 }
 
 /// [`Novelty::score`] of a calibration on the exemplar memory's local outlier factor.
@@ -383,6 +403,12 @@ impl Manifest {
                 return Err(format!(
                     "novelty.held_out_recording_samples: {}, expected at most calibration_samples ({})",
                     n.held_out_recording_samples, n.calibration_samples
+                ));
+            }
+            if n.exemplar_samples > n.held_out_recording_samples {
+                return Err(format!(
+                    "novelty.exemplar_samples: {}, expected at most held_out_recording_samples ({})",
+                    n.exemplar_samples, n.held_out_recording_samples
                 ));
             }
             if regression || self.multi_label {

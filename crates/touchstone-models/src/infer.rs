@@ -311,20 +311,51 @@ impl TrainedModel {
     /// whatever the current calibration (adapt recalibrates a model that may have been
     /// calibrated on the energy alone), with the memory index's neighbours.
     pub fn calibrate_novelty(&self, samples: &[Sample], rate: f64) -> Result<Option<crate::artifact::Novelty>> {
+        self.calibrate_novelty_beside_memory(samples, 0..0, rate)
+    }
+
+    /// [`calibrate_novelty`](Self::calibrate_novelty), the memory's score also calibrated on the
+    /// exemplar windows `memory_windows` (indices into the memory), each scored against the
+    /// memory without its recording's windows; those that cannot be (a recording not known, a
+    /// class the rest of the memory holds too few windows of) are left out. `adapt` calibrates
+    /// so: its validation windows are the new data's alone, and the threshold is asked to let
+    /// through the rate of every class's. The energy-only threshold reads `samples` alone (the
+    /// network was trained on the memory).
+    pub fn calibrate_novelty_beside_memory(
+        &self,
+        samples: &[Sample],
+        memory_windows: std::ops::Range<usize>,
+        rate: f64,
+    ) -> Result<Option<crate::artifact::Novelty>> {
         let memory = self.memory_index();
         let predictions = self.predict_samples(samples)?;
         let mut factors: Vec<Option<f32>> =
             predictions.iter().zip(samples).map(|(p, s)| p.memory_distance.or_else(|| memory.and_then(|m| m.score(&s.signal)))).collect();
         let neighbours = memory.map_or(crate::novelty::NEIGHBOURS, |m| m.neighbours());
         // Each validation window scored as a recording the memory never saw would be.
-        let held_out = match (&self.exemplars, memory) {
-            (Some(exemplars), Some(_)) => crate::novelty::score_as_new_recordings(exemplars, neighbours, samples, &mut factors),
-            _ => 0,
+        let (held_out, exemplar_factors) = match (&self.exemplars, memory) {
+            (Some(exemplars), Some(_)) => {
+                let held_out = crate::novelty::score_as_new_recordings(exemplars, neighbours, samples, &mut factors);
+                let own: Vec<Sample> = memory_windows
+                    .filter(|&i| i < exemplars.labels.len())
+                    .map(|i| Sample {
+                        signal: exemplars.signals[i].clone(),
+                        target: touchstone_data::Target::Class(exemplars.labels[i]),
+                        group: exemplars.recording(i).map(String::from),
+                        partition: None,
+                        streams: Vec::new(),
+                    })
+                    .collect();
+                let mut own_factors = vec![None; own.len()];
+                crate::novelty::score_as_new_recordings(exemplars, neighbours, &own, &mut own_factors);
+                (held_out, own_factors.into_iter().flatten().collect())
+            }
+            _ => (0, Vec::new()),
         };
         let windows: Vec<(f32, Option<f32>)> = predictions.iter().zip(&factors).filter_map(|(p, &f)| p.energy.map(|e| (e, f))).collect();
-        let mut novelty = crate::artifact::Novelty::calibrate_windows(&windows, rate, neighbours);
+        let mut novelty = crate::artifact::Novelty::calibrate_windows(&windows, &exemplar_factors, rate, neighbours);
         if let Some(n) = novelty.as_mut().filter(|n| n.uses_memory()) {
-            n.held_out_recording_samples = held_out;
+            n.held_out_recording_samples = held_out + n.exemplar_samples;
         }
         // The stream's smoothed score, where every window has the memory's factor (all the
         // samples scored, so the runs are the samples' own).
@@ -689,11 +720,24 @@ pub struct WindowClassifier<M: std::borrow::Borrow<AnyModel>> {
 impl<M: std::borrow::Borrow<AnyModel>> WindowClassifier<M> {
     /// A sliding-window classifier over the model `owner` (a raw model, no front-end state yet).
     pub fn new(owner: M) -> Result<WindowClassifier<M>> {
+        Self::build(owner, true)
+    }
+
+    /// A classifier that only judges recorded windows ([`judge_recorded`](Self::judge_recorded)):
+    /// it takes no rows, so it builds no fast path and asks for no single clock of rows. `novelty_window` and `option` as in
+    /// [`with_novelty_window`](Self::with_novelty_window).
+    pub fn for_recorded(owner: M, novelty_window: Option<usize>, option: &str) -> Result<WindowClassifier<M>> {
+        Self::build(owner, false)?.smoothing_over(novelty_window, option)
+    }
+
+    /// `live`: rows will be pushed and classified (one clock and the fast path needed).
+    fn build(owner: M, live: bool) -> Result<WindowClassifier<M>> {
         let any = owner.borrow();
         if any.is_regression() {
             return Err(ModelError::Invalid(format!("{} predicts a real value: streaming classifies", any.name())));
         }
         let fast = match any {
+            AnyModel::Deep(_) if !live => None,
             AnyModel::Deep(model) => {
                 if let Some(st) = model.manifest.streams.first() {
                     return Err(ModelError::Mismatch(format!(
@@ -746,11 +790,15 @@ impl<M: std::borrow::Borrow<AnyModel>> WindowClassifier<M> {
     /// model's default span); `option` names what asked in the error (`--novelty-window`, a
     /// Python argument).
     pub fn with_novelty_window(owner: M, novelty_window: Option<usize>, option: &str) -> Result<WindowClassifier<M>> {
-        let mut window = Self::new(owner)?;
+        Self::new(owner)?.smoothing_over(novelty_window, option)
+    }
+
+    /// This classifier with the novelty window asked for, where one is; `option` names the asker.
+    fn smoothing_over(mut self, novelty_window: Option<usize>, option: &str) -> Result<WindowClassifier<M>> {
         if let Some(n) = novelty_window {
-            window.set_novelty_window(n).map_err(|e| ModelError::Invalid(format!("{option}: {e}")))?;
+            self.set_novelty_window(n).map_err(|e| ModelError::Invalid(format!("{option}: {e}")))?;
         }
-        Ok(window)
+        Ok(self)
     }
 
     /// Smooths the novelty score over `windows` training strides of stream
@@ -854,7 +902,9 @@ impl<M: std::borrow::Borrow<AnyModel>> WindowClassifier<M> {
                 model.fast_prediction(fast, &[input], &mut self.weights, raw.as_ref())
             }
             (AnyModel::Classical(model), _) => model.predict_standardised(&[Signal::new(self.window.clone(), c)])?.remove(0),
-            (AnyModel::Deep(model), None) => return Err(ModelError::Invalid(format!("{}: a stream without its fast path", model.manifest.model))),
+            (AnyModel::Deep(model), None) => {
+                return Err(ModelError::Invalid(format!("{}: a classifier made to judge recorded windows takes no rows", model.manifest.model)))
+            }
         };
         if !p.is_finite() {
             return Err(non_finite(any.name(), 0));

@@ -103,6 +103,12 @@ fn fusion_reads_the_vulpi_wheel_at_its_own_rate() {
     let first: Value = serde_json::from_str(lines.lines().next().unwrap()).unwrap();
     assert_eq!(first["probabilities"].as_array().unwrap().len(), 4);
     assert_eq!(lines.lines().count(), 5478);
+    // A model of several clocks keeps no exemplar memory (its novelty is the energy), so it
+    // judges each window alone: offline smoothing is refused for that reason, not for the live
+    // stream's clock, which `--stream` refuses it for.
+    let e = fails(&["predict", "--model", &o, "--input", &spec, "--novelty-window", "10"]);
+    assert!(e.contains("--novelty-window") && e.contains("no stream calibration"), "{e}");
+    assert!(fails(&["predict", "--model", &o, "--input", "-", "--stream"]).contains("own rate"));
     // Single-clock models and the classical comparison refuse streamed data, saying why.
     let x = dir.path().join("x").display().to_string();
     assert!(fails(&["train", "--data", &spec, "--model", "haptr-light", "--out", &x]).contains("own rate"));

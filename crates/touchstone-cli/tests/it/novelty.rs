@@ -234,7 +234,12 @@ fn a_terrain_the_network_takes_for_a_known_one_is_caught_by_the_memory() {
     assert_eq!(b["memory_bytes"], json(&model.join("model.json"))["exemplars"]["bytes"], "{b}");
     streamed_novelty_is_smoothed_over_the_calibrated_span(m, &spec(&dir.path().join("known")), &spec(&dir.path().join("new")), &novelty);
     recorded_runs_are_smoothed_as_a_stream_of_them_when_asked(m, &spec(&dir.path().join("known")), &spec(&dir.path().join("new")), threshold);
-    the_adaptation_report_says_how_well_the_base_flagged_the_new_terrain(m, &spec(&dir.path().join("new")), &dir.path().join("adapted"));
+    the_adaptation_report_says_how_well_the_base_flagged_the_new_terrain(
+        m,
+        &spec(&dir.path().join("known")),
+        &spec(&dir.path().join("new")),
+        &dir.path().join("adapted"),
+    );
     // A folder calibrated before the factor (`energy+memory`, the standardisation of a sum the
     // code no longer computes) loads and is judged on the energy alone, against its energy-only
     // threshold: never the factor against a threshold set for another score.
@@ -387,8 +392,9 @@ fn recorded_runs_are_smoothed_as_a_stream_of_them_when_asked(model: &str, known:
 
 /// `adapt` on the unseen terrain reports the base's novelty AUROC on the new data's held-out
 /// recordings, window by window and as a stream of each recording would judge it, and
-/// recalibrates the threshold with the new terrain's validation partitions scored as new runs.
-fn the_adaptation_report_says_how_well_the_base_flagged_the_new_terrain(model: &str, new: &str, out: &std::path::Path) {
+/// recalibrates the threshold with the new terrain's validation partitions and the known
+/// terrains' memory windows, each scored as a new run.
+fn the_adaptation_report_says_how_well_the_base_flagged_the_new_terrain(model: &str, known: &str, new: &str, out: &std::path::Path) {
     ok(&["adapt", "--model", model, "--data", new, "--out", out.to_str().unwrap(), "--seed", "0"]);
     let report = json(&out.join("report.json"));
     let (alone, stream) = (report["novelty_auroc"].as_f64().unwrap(), report["novelty_auroc_stream"].as_f64().unwrap());
@@ -396,5 +402,25 @@ fn the_adaptation_report_says_how_well_the_base_flagged_the_new_terrain(model: &
     assert!(alone >= 0.85 && stream > alone, "novelty AUROC {alone:.3}, as a stream {stream:.3}: {report}");
     assert!(std::fs::read_to_string(out.join("report.md")).unwrap().contains("as a stream of it would be"));
     let novelty = json(&out.join("model.json"))["novelty"].clone();
-    assert!(novelty["held_out_recording_samples"].as_u64().unwrap() > 0, "{novelty}");
+    let unknown = |m: &std::path::Path| {
+        let lines = ok(&["predict", "--model", m.to_str().unwrap(), "--input", known]);
+        lines.lines().filter(|l| serde_json::from_str::<Value>(l).unwrap()["class"] == "unknown").count() as f64 / lines.lines().count() as f64
+    };
+    let (before, after) = (unknown(std::path::Path::new(model)), unknown(out));
+    eprintln!("known terrains' other runs called unknown: {before:.3} by the base, {after:.3} adapted (threshold {})", novelty["threshold"]);
+    let count = |key: &str| novelty[key].as_u64().unwrap_or_else(|| panic!("no `{key}` in {novelty}"));
+    // The known terrains' memory windows join (each class of several runs scored without its
+    // run's windows; dirt road, recorded in one, cannot be), beside the new terrain's validation
+    // partitions.
+    let memory = json(&std::path::Path::new(model).join("model.json"))["exemplars"]["class_windows"].clone();
+    let several_runs = memory[0].as_u64().unwrap() + memory[2].as_u64().unwrap();
+    assert_eq!(count("exemplar_samples"), several_runs, "{novelty} ({memory})");
+    assert!(
+        count("held_out_recording_samples") > count("exemplar_samples") && count("calibration_samples") >= count("held_out_recording_samples"),
+        "{novelty}"
+    );
+    // Measured: 0.234 by the base, 0.019 adapted (threshold 1.239; 1.190 set on the new
+    // terrain's windows alone). Ploughed windows in the memory make unploughed ground's other
+    // run less isolated; adapting never makes known ground look newer.
+    assert!(after <= before.min(0.1), "adapting on ploughed ground moved the known runs' false alarms from {before:.3} to {after:.3}");
 }
