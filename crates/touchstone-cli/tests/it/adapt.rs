@@ -94,7 +94,7 @@ fn adapt_refuses_what_it_cannot_learn_from_in_one_line_naming_it() {
     let spec = format!("ts:{data}");
     let base = dir.path().join("m");
     let m = base.to_str().unwrap();
-    ok(&["train", "--data", &spec, "--model", "haptr-light", "--epochs", "2", "--latency-calls", "1", "--out", m]);
+    train_light(&spec, m, &[]);
     let out = dir.path().join("out");
     let o = out.to_str().unwrap();
     let adapt = |data: &str, model: &str, out: &str| fails(&["adapt", "--model", model, "--data", data, "--out", out, "--epochs", "1"]);
@@ -136,21 +136,7 @@ fn adapt_refuses_what_it_cannot_learn_from_in_one_line_naming_it() {
     assert!(!out.join("model.json").exists(), "a refused adaptation wrote a model");
     // Trained with --exemplars 0: no memory file, and adapt says why.
     let bare = dir.path().join("bare");
-    ok(&[
-        "train",
-        "--data",
-        &spec,
-        "--model",
-        "haptr-light",
-        "--epochs",
-        "2",
-        "--latency-calls",
-        "1",
-        "--exemplars",
-        "0",
-        "--out",
-        bare.to_str().unwrap(),
-    ]);
+    train_light(&spec, bare.to_str().unwrap(), &["--exemplars", "0"]);
     assert!(!bare.join("exemplars.safetensors").exists() && json(&bare.join("model.json"))["exemplars"].is_null());
     let e = adapt(&spec, bare.to_str().unwrap(), o);
     assert!(e.contains("--exemplars 0"), "{e}");

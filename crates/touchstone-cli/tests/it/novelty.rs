@@ -89,28 +89,14 @@ fn a_folder_without_a_threshold_predicts_known_classes_and_a_bad_one_is_refused_
     let spec = format!("ts:{data}");
     let model = dir.path().join("m");
     let m = model.to_str().unwrap();
-    ok(&["train", "--data", &spec, "--model", "haptr-light", "--epochs", "2", "--latency-calls", "1", "--out", m]);
+    train_light(&spec, m, &[]);
     let path = model.join("model.json");
     let mut manifest = json(&path);
     assert!(manifest["novelty"]["threshold"].as_f64().unwrap().is_finite());
     // `--false-alarm-rate` moves the threshold along the same scores (same seed, same weights):
     // letting half the validation windows through sets it no higher.
     let loose = dir.path().join("loose");
-    ok(&[
-        "train",
-        "--data",
-        &spec,
-        "--model",
-        "haptr-light",
-        "--epochs",
-        "2",
-        "--latency-calls",
-        "1",
-        "--false-alarm-rate",
-        "0.5",
-        "--out",
-        loose.to_str().unwrap(),
-    ]);
+    train_light(&spec, loose.to_str().unwrap(), &["--false-alarm-rate", "0.5"]);
     let loose_novelty = json(&loose.join("model.json"))["novelty"].clone();
     assert_eq!(loose_novelty["false_alarm_rate"], 0.5, "{loose_novelty}");
     assert_eq!(loose_novelty["calibration_samples"], manifest["novelty"]["calibration_samples"]);

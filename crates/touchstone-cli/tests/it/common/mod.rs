@@ -31,6 +31,15 @@ pub fn fails(args: &[&str]) -> String {
     lines[0].to_string()
 }
 
+/// `train`s a HAPTR-Light for 2 epochs (one latency call) on `spec` into `out`, with `extra`
+/// flags before `--out`: the quick model the novelty and adapt tests start from.
+pub fn train_light(spec: &str, out: &str, extra: &[&str]) -> String {
+    let mut args = vec!["train", "--data", spec, "--model", "haptr-light", "--epochs", "2", "--latency-calls", "1"];
+    args.extend_from_slice(extra);
+    args.extend_from_slice(&["--out", out]);
+    ok(&args)
+}
+
 pub fn json(p: &Path) -> Value {
     serde_json::from_str(&std::fs::read_to_string(p).unwrap_or_else(|e| panic!("{}: {e}", p.display()))).unwrap()
 }
