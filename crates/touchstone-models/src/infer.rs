@@ -332,10 +332,10 @@ impl TrainedModel {
         let mut factors: Vec<Option<f32>> =
             predictions.iter().zip(samples).map(|(p, s)| p.memory_distance.or_else(|| memory.and_then(|m| m.score(&s.signal)))).collect();
         let neighbours = memory.map_or(crate::novelty::NEIGHBOURS, |m| m.neighbours());
-        // Each validation window scored as a recording the memory never saw would be.
+        // Each validation window, and each memory window asked for, scored as a recording the
+        // memory never saw would be (one pass: the memory's signatures are computed once).
         let (held_out, exemplar_factors) = match (&self.exemplars, memory) {
             (Some(exemplars), Some(_)) => {
-                let held_out = crate::novelty::score_as_new_recordings(exemplars, neighbours, samples, &mut factors);
                 let own: Vec<Sample> = memory_windows
                     .filter(|&i| i < exemplars.labels.len())
                     .map(|i| Sample {
@@ -346,9 +346,12 @@ impl TrainedModel {
                         streams: Vec::new(),
                     })
                     .collect();
-                let mut own_factors = vec![None; own.len()];
-                crate::novelty::score_as_new_recordings(exemplars, neighbours, &own, &mut own_factors);
-                (held_out, own_factors.into_iter().flatten().collect())
+                let queries: Vec<&Sample> = samples.iter().chain(&own).collect();
+                // The memory's own windows have no factor but the one without their recording.
+                factors.resize(queries.len(), None);
+                let held_out = crate::novelty::score_as_new_recordings(exemplars, neighbours, &queries, &mut factors);
+                let own_factors: Vec<f32> = factors.split_off(samples.len()).into_iter().flatten().collect();
+                (held_out - own_factors.len(), own_factors)
             }
             _ => (0, Vec::new()),
         };

@@ -358,7 +358,7 @@ fn scored_windows(memory: &Exemplars) -> Vec<usize> {
 /// 7 %, the unseen terrain 56 % against 39 % (the AUROC, threshold-free, is unchanged). A sample keeps its factor where its class would keep
 /// fewer than the factor's neighbours of other recordings (a class recorded in one run: without
 /// it the class would be missing, not new). Returns how many samples were scored so.
-pub fn score_as_new_recordings(memory: &Exemplars, neighbours: usize, samples: &[Sample], factors: &mut [Option<f32>]) -> usize {
+pub fn score_as_new_recordings(memory: &Exemplars, neighbours: usize, samples: &[&Sample], factors: &mut [Option<f32>]) -> usize {
     let scored = scored_windows(memory);
     // Each memory window's signature once, whichever recordings leave it out.
     let plan = SignaturePlan::new();
@@ -560,7 +560,7 @@ mod tests {
         let index = MemoryIndex::new(&memory, NEIGHBOURS).unwrap();
         let before: Vec<Option<f32>> = samples.iter().map(|s| index.score(&s.signal)).collect();
         let mut factors = before.clone();
-        assert_eq!(score_as_new_recordings(&memory, NEIGHBOURS, &samples, &mut factors), 1);
+        assert_eq!(score_as_new_recordings(&memory, NEIGHBOURS, &samples.each_ref(), &mut factors), 1);
         // Run a's window: against the memory without run a, bit for bit.
         let keep: Vec<usize> = (12..36).collect();
         let without_a = Exemplars {
@@ -576,7 +576,7 @@ mod tests {
         // A memory read from a folder knows no recordings: nothing changes.
         let mut unchanged = before.clone();
         let read = Exemplars { recordings: Vec::new(), ..memory.clone() };
-        assert_eq!(score_as_new_recordings(&read, NEIGHBOURS, &samples, &mut unchanged), 0);
+        assert_eq!(score_as_new_recordings(&read, NEIGHBOURS, &samples.each_ref(), &mut unchanged), 0);
         assert_eq!(unchanged, before);
     }
 
